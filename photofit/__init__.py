@@ -1,0 +1,13 @@
+"""photofit: photometric calibration and shading fitter for real-style images.
+
+The layers, from the bottom up: :mod:`photofit.model` (the notes' formulas), :mod:`photofit.camera`
+(projections), :mod:`photofit.mesh` (triangle meshes and primitives), :mod:`photofit.raster` (the
+scanline shader), :mod:`photofit.io` (files) and :mod:`photofit.bench` (benchmarks).
+"""
+
+from .errors import PhotofitError
+from .model import Light, Material
+
+__version__ = "0.1.0"
+
+__all__ = ["PhotofitError", "Light", "Material", "__version__"]

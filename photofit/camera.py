@@ -1,0 +1,208 @@
+r"""Cameras: projections, pixel rays, and the one place where image and camera frames meet.
+
+Conventions (shared with OpenGL, pyrender and DiLiGenT):
+
+* camera space is right-handed, x to the right, y up, z toward the viewer; the camera looks
+  down :math:`-z` and the depth of a point is :math:`d = -z`;
+* image coordinates are continuous pixel units ``(u, v)``, u to the right, v **down**; pixel
+  ``(row, col)`` covers :math:`[col, col+1) \times [row, row+1)` and its centre is
+  :math:`(col + \tfrac12, row + \tfrac12)`;
+* a pose is the 4x4 camera-to-world matrix (pyrender's ``pose``).
+
+The flip between "y up" and "rows down" happens in :func:`image_from_plane` and
+:func:`plane_from_image` and nowhere else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import PhotofitError
+from .model import normalize
+
+__all__ = [
+    "image_from_plane",
+    "plane_from_image",
+    "look_at",
+    "Camera",
+    "OrthographicCamera",
+    "PerspectiveCamera",
+]
+
+
+def image_from_plane(a, b, fx, fy, cx, cy):
+    """Image coordinates of a point of the camera's image plane.
+
+    :math:`u = c_x + f_x a, \\quad v = c_y - f_y b` where ``(a, b)`` is ``(x, y)`` for an
+    orthographic camera and ``(x/d, y/d)`` for a perspective one (y up, v down).
+    """
+    return cx + fx * a, cy - fy * b
+
+
+def plane_from_image(u, v, fx, fy, cx, cy):
+    """Inverse of :func:`image_from_plane`: :math:`a = (u - c_x)/f_x, \\ b = -(v - c_y)/f_y`."""
+    return (np.asarray(u) - cx) / fx, -(np.asarray(v) - cy) / fy
+
+
+def look_at(eye, target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0)):
+    """Camera-to-world pose of a camera at ``eye`` looking at ``target``.
+
+    Returns
+    -------
+    (4, 4) ndarray
+        Columns are the camera's x, y, z axes and its position in world coordinates.
+    """
+    eye = np.asarray(eye, dtype=float)
+    z_axis = normalize(eye - np.asarray(target, dtype=float))
+    x_axis = normalize(np.cross(np.asarray(up, dtype=float), z_axis))
+    if not np.all(np.isfinite(x_axis)) or not np.all(np.isfinite(z_axis)):
+        raise PhotofitError("look_at: eye, target and up must not be collinear")
+    pose = np.eye(4)
+    pose[:3, 0] = x_axis
+    pose[:3, 1] = np.cross(z_axis, x_axis)
+    pose[:3, 2] = z_axis
+    pose[:3, 3] = eye
+    return pose
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Common part of the cameras: image size and pose.
+
+    Parameters
+    ----------
+    width, height : int
+        Image size in pixels.
+    fx, fy : float
+        Pixels per unit of the image plane (focal lengths in pixels for a perspective camera,
+        pixels per world unit for an orthographic one).
+    cx, cy : float
+        Principal point in image coordinates (default: the image centre).
+    pose : (4, 4) array_like
+        Camera-to-world transform (default: identity, camera at the origin looking down -z).
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float | None = None
+    cy: float | None = None
+    pose: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    is_perspective = False
+
+    def __post_init__(self):
+        if self.cx is None:
+            object.__setattr__(self, "cx", self.width / 2.0)
+        if self.cy is None:
+            object.__setattr__(self, "cy", self.height / 2.0)
+        object.__setattr__(self, "pose", np.asarray(self.pose, dtype=float))
+        self.validate()
+
+    def validate(self):
+        """Raise :class:`PhotofitError` for a zero-size image or a bad intrinsic or pose."""
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise PhotofitError(f"camera {name}: must be a whole number of pixels >= 1, "
+                                    f"got {value}")
+        for name in ("fx", "fy", "cx", "cy"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or (name in ("fx", "fy") and value <= 0):
+                raise PhotofitError(f"camera {name}: must be finite (and > 0 for fx, fy), "
+                                    f"got {value}")
+        if self.pose.shape != (4, 4) or not np.all(np.isfinite(self.pose)):
+            raise PhotofitError("camera pose: must be a finite 4x4 matrix")
+        return self
+
+    @property
+    def shape(self):
+        """``(height, width)`` of the image."""
+        return (int(self.height), int(self.width))
+
+    def world_to_camera(self, points):
+        """Camera-space coordinates of world points, ``(..., 3) -> (..., 3)``."""
+        world_from_camera = self.pose
+        rotation = world_from_camera[:3, :3]
+        return (np.asarray(points) - world_from_camera[:3, 3]) @ rotation
+
+    def directions_to_camera(self, directions):
+        """Camera-space components of world directions (normals, light vectors)."""
+        return np.asarray(directions) @ self.pose[:3, :3]
+
+    def pixel_centres(self):
+        """Image coordinates of every pixel centre, two ``(H, W)`` arrays ``u, v``."""
+        rows, cols = np.mgrid[0:self.height, 0:self.width]
+        return cols + 0.5, rows + 0.5
+
+
+@dataclass(frozen=True)
+class OrthographicCamera(Camera):
+    """Parallel projection along -z: :math:`u = c_x + f_x x,\\ v = c_y - f_y y`.
+
+    The view vector is the same everywhere, :math:`V = (0, 0, 1)`.
+    """
+
+    @classmethod
+    def fit_extent(cls, width, height, half_extent, pose=None):
+        """A camera whose image spans ``[-half_extent, half_extent]`` along its shorter side."""
+        scale = min(width, height) / (2.0 * half_extent)
+        return cls(width, height, scale, scale, pose=np.eye(4) if pose is None else pose)
+
+    def project(self, points):
+        """Image coordinates and depth of camera-space points: ``(u, v, d)`` with d = -z."""
+        points = np.asarray(points)
+        u, v = image_from_plane(points[..., 0], points[..., 1], self.fx, self.fy, self.cx, self.cy)
+        return u, v, -points[..., 2]
+
+    def view_dirs(self, points):
+        """Unit vectors from the points toward the camera, here all ``(0, 0, 1)``."""
+        return np.broadcast_to(np.array([0.0, 0.0, 1.0]), np.shape(points))
+
+    def pixel_rays(self):
+        """Ray origins on the z = 0 plane and the common direction (0, 0, -1), per pixel."""
+        a, b = plane_from_image(*self.pixel_centres(), self.fx, self.fy, self.cx, self.cy)
+        origins = np.stack([a, b, np.zeros_like(a)], axis=-1)
+        return origins, np.broadcast_to(np.array([0.0, 0.0, -1.0]), origins.shape)
+
+
+@dataclass(frozen=True)
+class PerspectiveCamera(Camera):
+    """Pinhole projection: :math:`u = c_x + f_x x/d,\\ v = c_y - f_y y/d`, d = -z.
+
+    The view vector of a point p is :math:`V = -p/|p|`.
+    """
+
+    znear: float = 1e-3
+
+    is_perspective = True
+
+    @classmethod
+    def from_fov(cls, width, height, fov_y_deg, pose=None):
+        """A camera with the given vertical field of view, principal point at the centre."""
+        if not 0 < fov_y_deg < 180:
+            raise PhotofitError(f"fov: must be in (0, 180) degrees, got {fov_y_deg}")
+        focal = (height / 2.0) / np.tan(np.radians(fov_y_deg) / 2.0)
+        return cls(width, height, focal, focal, pose=np.eye(4) if pose is None else pose)
+
+    def project(self, points):
+        """Image coordinates and depth of camera-space points: ``(u, v, d)`` with d = -z."""
+        points = np.asarray(points)
+        depth = -points[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = points[..., 0] / depth, points[..., 1] / depth
+        u, v = image_from_plane(a, b, self.fx, self.fy, self.cx, self.cy)
+        return u, v, depth
+
+    def view_dirs(self, points):
+        """Unit vectors from camera-space points toward the camera centre, ``-p / |p|``."""
+        return normalize(-np.asarray(points))
+
+    def pixel_rays(self):
+        """Ray origins (the camera centre) and unit directions through each pixel centre."""
+        a, b = plane_from_image(*self.pixel_centres(), self.fx, self.fy, self.cx, self.cy)
+        directions = normalize(np.stack([a, b, -np.ones_like(a)], axis=-1))
+        return np.zeros_like(directions), directions

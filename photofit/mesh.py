@@ -1,0 +1,149 @@
+"""Triangle meshes: built-in primitives, loading through trimesh, and validation.
+
+A :class:`TriangleMesh` holds float64 vertices, int32 faces and unit vertex normals. Primitives
+carry their exact analytic normals (a sphere's normals are radial), so the shader's Phong mode
+converges to the exact surface as the tessellation grows.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from .errors import PhotofitError
+from .model import normalize
+
+__all__ = ["TriangleMesh", "icosphere", "load_mesh", "MESH_SUFFIXES"]
+
+#: File types photofit loads (through trimesh).
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
+
+
+@dataclass(frozen=True)
+class TriangleMesh:
+    """An indexed triangle mesh with per-vertex unit normals.
+
+    Parameters
+    ----------
+    vertices : (V, 3) array_like of float
+    faces : (F, 3) array_like of int
+        Counter-clockwise when seen from outside (front faces).
+    vertex_normals : (V, 3) array_like of float, optional
+        Unit normals; by default the area-weighted average of the adjacent face normals.
+    name : str
+        Where the mesh came from, for messages.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    vertex_normals: np.ndarray | None = None
+    name: str = "mesh"
+
+    def __post_init__(self):
+        vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
+        faces = np.asarray(self.faces)
+        if vertices.ndim != 2 or vertices.shape[1] != 3:
+            raise PhotofitError(f"{self.name}: vertices must have shape (V, 3), got "
+                                f"{vertices.shape}")
+        if faces.size == 0:
+            raise PhotofitError(f"{self.name}: the mesh has no faces")
+        if faces.ndim != 2 or faces.shape[1] != 3 or not np.issubdtype(faces.dtype, np.integer):
+            raise PhotofitError(f"{self.name}: faces must be integer triangles of shape (F, 3)")
+        if faces.min() < 0 or faces.max() >= len(vertices):
+            raise PhotofitError(f"{self.name}: a face refers to a vertex that does not exist")
+        if not np.all(np.isfinite(vertices)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(vertices), axis=1))[0])
+            raise PhotofitError(f"{self.name}: vertex {bad} is not finite (NaN or inf)")
+        faces = np.ascontiguousarray(faces, dtype=np.int32)
+        object.__setattr__(self, "vertices", vertices)
+        object.__setattr__(self, "faces", faces)
+        if self.vertex_normals is None:
+            normals = _area_weighted_vertex_normals(vertices, faces)
+        else:
+            normals = normalize(np.asarray(self.vertex_normals, dtype=np.float64))
+            if normals.shape != vertices.shape:
+                raise PhotofitError(f"{self.name}: vertex_normals must have the vertices' shape")
+        object.__setattr__(self, "vertex_normals", np.ascontiguousarray(normals))
+
+    @cached_property
+    def face_normals(self):
+        """Unit normals of the faces, ``(F, 3)``, from the counter-clockwise winding."""
+        a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
+        return normalize(np.cross(b - a, c - a))
+
+    @cached_property
+    def face_centroids(self):
+        """Centroids of the faces, ``(F, 3)``."""
+        return self.vertices[self.faces].mean(axis=1)
+
+    def transformed(self, matrix):
+        """The mesh moved by a 4x4 rigid (or similarity) transform."""
+        matrix = np.asarray(matrix, dtype=float)
+        vertices = self.vertices @ matrix[:3, :3].T + matrix[:3, 3]
+        normals = normalize(self.vertex_normals @ np.linalg.inv(matrix[:3, :3]))
+        return TriangleMesh(vertices, self.faces, normals, self.name)
+
+
+def _area_weighted_vertex_normals(vertices, faces):
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    weighted = np.cross(b - a, c - a)  # length = twice the face area
+    normals = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(normals, faces[:, k], weighted)
+    return normalize(normals)
+
+
+def icosphere(subdivisions=4, radius=1.0, centre=(0.0, 0.0, 0.0)):
+    """A sphere tessellated by subdividing an icosahedron, with exact radial normals.
+
+    Each subdivision multiplies the face count by four: ``20 * 4**subdivisions`` faces
+    (subdivisions=6 gives 81,920).
+
+    Parameters
+    ----------
+    subdivisions : int
+        0 (an icosahedron) to 8.
+    radius : float
+    centre : (3,) array_like
+    """
+    import trimesh  # heavy import, kept out of module import time
+
+    if int(subdivisions) != subdivisions or not 0 <= subdivisions <= 8:
+        raise PhotofitError(f"subdivisions: must be a whole number in 0..8, got {subdivisions}")
+    if not np.isfinite(radius) or radius <= 0:
+        raise PhotofitError(f"radius: must be a finite number > 0, got {radius}")
+    unit = trimesh.creation.icosphere(subdivisions=int(subdivisions), radius=1.0)
+    directions = normalize(np.asarray(unit.vertices, dtype=float))
+    vertices = np.asarray(centre, dtype=float) + radius * directions
+    return TriangleMesh(vertices, unit.faces, directions,
+                        name=f"icosphere(subdivisions={int(subdivisions)})")
+
+
+def load_mesh(path):
+    """Load a triangle mesh file (OBJ, PLY, STL, GLB/glTF, OFF) through trimesh.
+
+    Scenes with several geometries are merged. Vertex normals are the area-weighted averages of
+    the adjacent face normals. Any problem gives a :class:`PhotofitError` naming the file.
+    """
+    import trimesh
+
+    path = os.fspath(path)
+    suffix = os.path.splitext(path)[1].lower()
+    if suffix not in MESH_SUFFIXES:
+        raise PhotofitError(f"{path}: not a mesh file photofit reads "
+                            f"(valid: {', '.join(MESH_SUFFIXES)})")
+    if not os.path.isfile(path):
+        raise PhotofitError(f"{path}: no such file")
+    try:
+        loaded = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for files it cannot parse
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise PhotofitError(f"{path}: cannot parse the mesh ({reason})") from None
+    faces = getattr(loaded, "faces", None)
+    vertices = getattr(loaded, "vertices", None)
+    if faces is None or vertices is None or len(faces) == 0:
+        raise PhotofitError(f"{path}: the mesh has no faces")
+    return TriangleMesh(np.asarray(vertices), np.asarray(faces), name=path)

@@ -1,0 +1,457 @@
+r"""The lecture notes' illumination model, implemented once.
+
+Every renderer (the scanline shader, the synthetic captures) and every estimator of photofit
+evaluates light through the functions of this module; nothing else writes the formulas again.
+
+All vectors are unit vectors, :math:`|L| = |N| = |R| = |V| = 1`, in camera space (x right, y up,
+z toward the viewer). ``L`` points from the surface toward the light and ``V`` from the surface
+toward the camera. Every function broadcasts over leading axes: vectors are ``(..., 3)`` arrays,
+scalars are ``(...)`` arrays or plain numbers.
+
+The terms of the notes:
+
+.. math::
+
+    I_d &= I_s\, k_d \max(\cos\alpha, 0), \qquad \cos\alpha = L \cdot N \\
+    I_{sp} &= I_s\, k_{sp} \max(\cos\beta, 0)^n, \qquad \cos\beta = R \cdot V,
+        \quad R = 2N(L \cdot N) - L \\
+    I_a &= I_s\, k_a
+
+and the colour of a surface point, written with separate light colours as in the notes' flat
+and Gouraud formulas (:math:`I_a` ambient light, :math:`I_i` the directional light, :math:`w`
+the surface colour :math:`C_s`):
+
+.. math::
+
+    C = w \odot (I_a k_a + I_i k_d \max(L\cdot N, 0)) + t \odot I_i k_{sp} \max(R\cdot V, 0)^n
+
+where the specular tint :math:`t` is white, :math:`C_{white} = (1, 1, 1)`, in the notes' Phong
+formula (``specular_tint="white"``) and the surface colour :math:`w` in their Gouraud formula
+(``specular_tint="surface"``). With :math:`I_a = I_i = 1` this is exactly the notes' Lambert
+(:math:`k_{sp} = 0`) and Phong formulas.
+
+Conventions the notes leave open, fixed here:
+
+* the specular term is zero wherever :math:`L \cdot N \le 0` (a surface facing away from the
+  light has no highlight, even where :math:`R \cdot V > 0`);
+* the shininess :math:`n` is a real number (the notes: an experimental integer 1..200), accepted
+  in :data:`SHININESS_RANGE`;
+* NaN in any input gives NaN in the outputs it touches and nowhere else; infinite vectors are not
+  unit vectors and give NaN or inf, never an exception.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit, vectorize
+
+from .errors import PhotofitError, check_choice
+
+__all__ = [
+    "SHININESS_RANGE",
+    "SPECULAR_TINTS",
+    "Material",
+    "Light",
+    "dot",
+    "normalize",
+    "reflect",
+    "diffuse_factor",
+    "specular_factor",
+    "diffuse_intensity",
+    "specular_intensity",
+    "ambient_intensity",
+    "lambert_colour",
+    "phong_colour",
+    "shade",
+]
+
+#: Accepted shininess exponents n (inclusive). The notes use 1..200; fits search up to 1000.
+SHININESS_RANGE = (1.0, 1000.0)
+
+#: Specular tints: "white" is the notes' Phong formula (C_white), "surface" their Gouraud formula (w).
+SPECULAR_TINTS = ("white", "surface")
+
+
+# ---- the formulas, once, as scalar functions ------------------------------------------------
+# They are compiled by numba into numpy ufuncs below (float32 and float64 loops, cached on disk),
+# which broadcast like any numpy function; the renderer and the fitters call those ufuncs.
+
+
+@njit(cache=True, inline="always")
+def _dot3(ax, ay, az, bx, by, bz):
+    return ax * bx + ay * by + az * bz
+
+
+@njit(cache=True, inline="always")
+def _clamp_at_zero(x):
+    """max(x, 0), keeping NaN as NaN."""
+    return 0.0 if x < 0.0 else x
+
+
+@njit(cache=True, inline="always")
+def _reflect_component(l_c, n_c, l_dot_n):
+    """One component of R = 2N(L·N) - L."""
+    return 2.0 * n_c * l_dot_n - l_c
+
+
+def _diffuse_scalar(lx, ly, lz, nx, ny, nz):
+    """max(cos α, 0) with cos α = L·N."""
+    return _clamp_at_zero(_dot3(lx, ly, lz, nx, ny, nz))
+
+
+def _specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
+    """max(cos β, 0)^n with cos β = R·V, and 0 where L·N <= 0."""
+    l_dot_n = _dot3(lx, ly, lz, nx, ny, nz)
+    if l_dot_n <= 0.0:  # NaN passes through to the NaN result below
+        return 0.0
+    rx = _reflect_component(lx, nx, l_dot_n)
+    ry = _reflect_component(ly, ny, l_dot_n)
+    rz = _reflect_component(lz, nz, l_dot_n)
+    return _clamp_at_zero(_dot3(rx, ry, rz, vx, vy, vz)) ** n
+
+
+def _colour_scalar(diffuse, highlight, w, tint, direct, ambient, kd, ka, ks):
+    """One channel of C = w (I_a k_a + I_i k_d diffuse) + t I_i k_sp highlight."""
+    return w * (ambient * ka + direct * kd * diffuse) + tint * direct * ks * highlight
+
+
+def _signatures(arity):
+    return [f"float32({', '.join(['float32'] * arity)})",
+            f"float64({', '.join(['float64'] * arity)})"]
+
+
+_diffuse_ufunc = vectorize(_signatures(6), cache=True)(_diffuse_scalar)
+_specular_ufunc = vectorize(_signatures(10), cache=True)(_specular_scalar)
+_colour_ufunc = vectorize(_signatures(9), cache=True)(_colour_scalar)
+_reflect_ufunc = vectorize(_signatures(3), cache=True)(_reflect_component.py_func)
+
+_QUIET = {"invalid": "ignore", "over": "ignore", "divide": "ignore"}
+
+
+def _common_float(*arrays):
+    """The arrays as one floating dtype: float32 when every array is float32, else float64."""
+    arrays = [np.asarray(a) for a in arrays]
+    single = all(a.dtype == np.float32 for a in arrays)
+    dtype = np.float32 if single else np.float64
+    return [a.astype(dtype, copy=False) for a in arrays]
+
+
+def _components(v):
+    v = np.asarray(v)
+    if v.shape[-1:] != (3,):
+        raise ValueError(f"expected vectors of shape (..., 3), got {v.shape}")
+    return v[..., 0], v[..., 1], v[..., 2]
+
+
+def dot(a, b):
+    """Dot product over the last axis, ``a · b``, broadcasting the leading axes.
+
+    Parameters
+    ----------
+    a, b : (..., 3) array_like
+
+    Returns
+    -------
+    (...) ndarray
+
+    Examples
+    --------
+    >>> float(dot([1.0, 2.0, 3.0], [4.0, 5.0, 6.0]))
+    32.0
+    """
+    a = np.asarray(a)
+    b = np.asarray(b)
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def normalize(v):
+    """Unit vectors ``v / |v|`` over the last axis; a zero vector gives NaN.
+
+    Parameters
+    ----------
+    v : (..., 3) array_like
+
+    Returns
+    -------
+    (..., 3) ndarray
+    """
+    v = np.asarray(v)
+    with np.errstate(**_QUIET):
+        return v / np.sqrt(dot(v, v))[..., None]
+
+
+def reflect(light_dir, normal):
+    """Mirror reflection of the light vector about the normal, :math:`R = 2N(L \\cdot N) - L`.
+
+    Parameters
+    ----------
+    light_dir : (..., 3) array_like
+        Unit vector L from the surface toward the light.
+    normal : (..., 3) array_like
+        Unit surface normal N.
+
+    Returns
+    -------
+    (..., 3) ndarray
+        The unit reflected vector R.
+
+    Examples
+    --------
+    >>> reflect([0.0, 0.6, 0.8], [0.0, 0.0, 1.0]).tolist()
+    [0.0, -0.6, 0.8]
+    """
+    light_dir, normal = _common_float(light_dir, normal)
+    with np.errstate(**_QUIET):
+        return _reflect_ufunc(light_dir, normal, dot(light_dir, normal)[..., None])
+
+
+def diffuse_factor(light_dir, normal):
+    """Lambert's cosine, :math:`\\max(\\cos\\alpha, 0)` with :math:`\\cos\\alpha = L \\cdot N`.
+
+    Parameters
+    ----------
+    light_dir, normal : (..., 3) array_like
+        Unit vectors L and N.
+
+    Returns
+    -------
+    (...) ndarray
+
+    Examples
+    --------
+    >>> s = 0.5 ** 0.5
+    >>> round(float(diffuse_factor([0.0, s, s], [0.0, 0.0, 1.0])), 12)  # 45 degrees
+    0.707106781187
+    """
+    with np.errstate(**_QUIET):
+        light_dir, normal = _common_float(light_dir, normal)
+        return _diffuse_ufunc(*_components(light_dir), *_components(normal))
+
+
+def specular_factor(light_dir, normal, view_dir, shininess):
+    """Phong's highlight, :math:`\\max(\\cos\\beta, 0)^n` with :math:`\\cos\\beta = R \\cdot V`.
+
+    Zero wherever :math:`L \\cdot N \\le 0` (see the module's conventions).
+
+    Parameters
+    ----------
+    light_dir, normal, view_dir : (..., 3) array_like
+        Unit vectors L, N and V.
+    shininess : float or (...) array_like
+        The exponent n.
+
+    Returns
+    -------
+    (...) ndarray
+    """
+    with np.errstate(**_QUIET):
+        light_dir, normal, view_dir, shininess = _common_float(light_dir, normal, view_dir,
+                                                               shininess)
+        return _specular_ufunc(*_components(light_dir), *_components(normal),
+                               *_components(view_dir), shininess)
+
+
+def diffuse_intensity(source_intensity, kd, light_dir, normal):
+    """The notes' diffuse term, :math:`I_d = I_s k_d \\max(\\cos\\alpha, 0)`."""
+    return source_intensity * kd * diffuse_factor(light_dir, normal)
+
+
+def specular_intensity(source_intensity, ks, light_dir, normal, view_dir, shininess):
+    """The notes' specular term, :math:`I_{sp} = I_s k_{sp} \\max(\\cos\\beta, 0)^n`."""
+    return source_intensity * ks * specular_factor(light_dir, normal, view_dir, shininess)
+
+
+def ambient_intensity(source_intensity, ka):
+    """The notes' ambient term, :math:`I_a = I_s k_a`."""
+    return np.multiply(source_intensity, ka)
+
+
+def lambert_colour(surface_colour, kd, ka, light_dir, normal):
+    """The notes' Lambert model, :math:`C_L = C_s \\{k_d \\max(\\cos\\alpha, 0) + k_a\\}`.
+
+    Parameters
+    ----------
+    surface_colour : (..., 3) array_like
+        C_s.
+    kd, ka : float or (...) array_like
+    light_dir, normal : (..., 3) array_like
+
+    Returns
+    -------
+    (..., 3) ndarray
+    """
+    return shade(normal, None, Material(kd=kd, ka=ka, ks=0.0, surface_colour=surface_colour),
+                 Light(direction=light_dir), _validate=False)
+
+
+def phong_colour(surface_colour, kd, ka, ks, shininess, light_dir, normal, view_dir):
+    """The notes' Phong model, :math:`C_L = C_s\\{k_d \\max(\\cos\\alpha,0) + k_a\\} +
+    C_{white} k_{sp} \\max(\\cos\\beta, 0)^n`.
+
+    Returns
+    -------
+    (..., 3) ndarray
+    """
+    material = Material(kd=kd, ka=ka, ks=ks, shininess=shininess, surface_colour=surface_colour)
+    return shade(normal, view_dir, material, Light(direction=light_dir), _validate=False)
+
+
+@dataclass(frozen=True)
+class Material:
+    """The material coefficients of the notes.
+
+    Parameters
+    ----------
+    kd : float
+        Diffuse coefficient k_d.
+    ka : float
+        Ambient coefficient k_a.
+    ks : float
+        Specular coefficient k_sp (0 gives the Lambert model).
+    shininess : float
+        Phong exponent n, in :data:`SHININESS_RANGE`.
+    surface_colour : (3,) array_like
+        Linear RGB surface colour C_s (the notes' w), each channel in [0, 1].
+    specular_tint : {"white", "surface"}
+        Colour of the highlight: C_white (the notes' Phong formula) or C_s (their Gouraud one).
+    """
+
+    kd: float = 0.8
+    ka: float = 0.1
+    ks: float = 0.0
+    shininess: float = 20.0
+    surface_colour: np.ndarray = field(default_factory=lambda: np.ones(3))
+    specular_tint: str = "white"
+
+    def __post_init__(self):
+        object.__setattr__(self, "surface_colour", np.asarray(self.surface_colour, dtype=float))
+
+    def validate(self):
+        """Raise :class:`PhotofitError` naming the first coefficient that is out of range."""
+        for name in ("kd", "ka", "ks"):
+            value = getattr(self, name)
+            if not np.all(np.isfinite(value)) or np.any(np.asarray(value) < 0):
+                raise PhotofitError(f"{name}: must be a finite number >= 0, got {value}")
+        lo, hi = SHININESS_RANGE
+        n = self.shininess
+        if not np.all(np.isfinite(n)) or np.any(np.asarray(n) < lo) or np.any(np.asarray(n) > hi):
+            raise PhotofitError(f"shininess: must be in [{lo:g}, {hi:g}], got {n}")
+        colour = self.surface_colour
+        if colour.shape[-1:] != (3,) or not np.all(np.isfinite(colour)) or np.any(colour < 0):
+            raise PhotofitError(f"surface_colour: must be 3 finite numbers >= 0, got {colour}")
+        check_choice("specular_tint", self.specular_tint, SPECULAR_TINTS)
+        return self
+
+    def to_dict(self):
+        """JSON-ready description (stable field names)."""
+        return {
+            "kd": float(self.kd),
+            "ka": float(self.ka),
+            "ks": float(self.ks),
+            "shininess": float(self.shininess),
+            "surface_colour": [float(c) for c in self.surface_colour],
+            "specular_tint": self.specular_tint,
+        }
+
+
+@dataclass(frozen=True)
+class Light:
+    """One directional light plus ambient light, in camera space.
+
+    Parameters
+    ----------
+    direction : (3,) array_like
+        Vector from the surface toward the light; it is normalised here.
+    colour : (3,) array_like
+        Linear RGB intensity of the directional light, I_s (I_i in the shading formulas).
+    ambient : (3,) array_like
+        Linear RGB intensity of the ambient light, I_a.
+    """
+
+    direction: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    colour: np.ndarray = field(default_factory=lambda: np.ones(3))
+    ambient: np.ndarray = field(default_factory=lambda: np.ones(3))
+
+    def __post_init__(self):
+        direction = np.asarray(self.direction, dtype=float)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            norm = np.sqrt(dot(direction, direction))
+            unit = direction / norm[..., None]
+        object.__setattr__(self, "direction", unit)
+        object.__setattr__(self, "colour", np.asarray(self.colour, dtype=float))
+        object.__setattr__(self, "ambient", np.asarray(self.ambient, dtype=float))
+
+    def validate(self):
+        """Raise :class:`PhotofitError` for a direction of zero length or a bad colour."""
+        if self.direction.shape != (3,) or not np.all(np.isfinite(self.direction)):
+            raise PhotofitError("light direction: must be 3 finite numbers of non-zero length")
+        for name in ("colour", "ambient"):
+            value = getattr(self, name)
+            if value.shape != (3,) or not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise PhotofitError(f"light {name}: must be 3 finite numbers >= 0, got {value}")
+        return self
+
+    def to_dict(self):
+        """JSON-ready description (stable field names)."""
+        return {
+            "direction": [float(c) for c in self.direction],
+            "colour": [float(c) for c in self.colour],
+            "ambient": [float(c) for c in self.ambient],
+        }
+
+
+def shade(normal, view_dir, material, light, *, _validate=True):
+    """Colour of surface points under the model of the notes (see the module docstring).
+
+    .. math::
+
+        C = w \\odot (I_a k_a + I_i k_d \\max(L\\cdot N, 0))
+            + t \\odot I_i k_{sp} \\max(R\\cdot V, 0)^n
+
+    Parameters
+    ----------
+    normal : (..., 3) array_like
+        Unit normals N.
+    view_dir : (..., 3) array_like or None
+        Unit view vectors V; may be a single (3,) vector (orthographic camera). Only read when
+        ``material.ks`` is not zero.
+    material : Material
+    light : Light
+
+    Returns
+    -------
+    (..., 3) ndarray
+        Linear RGB colour C, in the dtype of ``normal`` when it is floating point.
+    """
+    if _validate:
+        material.validate()
+        light.validate()
+    normal = np.asarray(normal)
+    dtype = normal.dtype if normal.dtype in (np.float32, np.float64) else np.dtype(np.float64)
+    normal = normal.astype(dtype, copy=False)
+    light_dir = light.direction.astype(dtype)
+    diffuse = diffuse_factor(light_dir, normal)
+    if np.any(np.asarray(material.ks) != 0):
+        if view_dir is None:
+            raise PhotofitError("view_dir: needed when ks is not zero")
+        highlight = specular_factor(light_dir, normal, np.asarray(view_dir, dtype=dtype),
+                                    np.asarray(material.shininess, dtype=dtype))
+    else:
+        highlight = np.zeros((), dtype)
+    surface = material.surface_colour.astype(dtype)
+    tint = np.ones(3, dtype) if material.specular_tint == "white" else surface
+
+    shape = np.broadcast_shapes(diffuse.shape, highlight.shape, np.shape(material.kd),
+                                np.shape(material.ka), np.shape(material.ks),
+                                material.surface_colour.shape[:-1])
+    colour = np.empty(shape + (3,), dtype)
+    direct = light.colour.astype(dtype)
+    ambient = light.ambient.astype(dtype)
+    kd, ka, ks = (np.asarray(k, dtype=dtype) for k in (material.kd, material.ka, material.ks))
+    with np.errstate(**_QUIET):
+        for c in range(3):  # one channel at a time keeps the ufunc's inner loop long
+            _colour_ufunc(diffuse, highlight, surface[..., c], tint[..., c], direct[c],
+                          ambient[c], kd, ka, ks, out=colour[..., c])
+    return colour

@@ -1,0 +1,181 @@
+"""Rasterize a mesh seen by a camera into a fragments record, and interpolate vertex values.
+
+The record (:class:`Fragments`) is what shading reads: which face is visible at each pixel, its
+perspective-correct barycentric coordinates and its depth. It is immutable; the buffers it is
+made from may be passed in by the caller (:class:`FrameBuffers`) and reused between frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import check_choice
+from .scanline import CULL_MODES, interpolate_kernel, rasterize_kernel
+
+__all__ = ["FrameBuffers", "Fragments", "ScreenMesh", "project_mesh", "rasterize", "interpolate"]
+
+
+@dataclass
+class FrameBuffers:
+    """Caller-owned buffers for :func:`rasterize` (allocate once, reuse for many frames).
+
+    Parameters
+    ----------
+    height, width : int
+    count_coverage : bool
+        Also count every fragment generated per pixel, before the depth test (for tests of the
+        fill rule).
+    """
+
+    height: int
+    width: int
+    count_coverage: bool = False
+
+    def __post_init__(self):
+        self.face_index = np.empty((self.height, self.width), np.int32)
+        self.barycentric = np.empty((self.height, self.width, 3), np.float32)
+        self.zbuffer = np.empty((self.height, self.width), np.float64)
+        shape = (self.height, self.width) if self.count_coverage else (0, 0)
+        self.coverage = np.empty(shape, np.int32)
+
+    def clear(self):
+        """Reset to an empty frame: no face, infinite depth, zero coverage."""
+        self.face_index.fill(-1)
+        self.barycentric.fill(0.0)
+        self.zbuffer.fill(np.inf)
+        self.coverage.fill(0)
+
+
+@dataclass(frozen=True)
+class ScreenMesh:
+    """A mesh in camera space and projected to the image: the per-vertex part of rendering.
+
+    Attributes
+    ----------
+    vertices, vertex_normals : (V, 3) float64
+        Camera-space positions and unit normals.
+    faces : (F, 3) int32
+    face_normals, face_centroids : (F, 3) float64
+        Camera-space face normals (from the winding) and centroids.
+    u, v, depth, weight : (V,) float64
+        Image coordinates, depth d = -z, and perspective weight q (1/d or 1).
+    """
+
+    vertices: np.ndarray
+    vertex_normals: np.ndarray
+    faces: np.ndarray
+    face_normals: np.ndarray
+    face_centroids: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    depth: np.ndarray
+    weight: np.ndarray
+
+
+def project_mesh(mesh, camera):
+    """Transform a :class:`~photofit.mesh.TriangleMesh` into the camera and project it."""
+    vertices = camera.world_to_camera(mesh.vertices)
+    u, v, depth = camera.project(vertices)
+    weight = 1.0 / depth if camera.is_perspective else np.ones_like(depth)
+    return ScreenMesh(
+        vertices=vertices,
+        vertex_normals=camera.directions_to_camera(mesh.vertex_normals),
+        faces=mesh.faces,
+        face_normals=camera.directions_to_camera(mesh.face_normals),
+        face_centroids=camera.world_to_camera(mesh.face_centroids),
+        u=np.ascontiguousarray(u, np.float64),
+        v=np.ascontiguousarray(v, np.float64),
+        depth=np.ascontiguousarray(depth, np.float64),
+        weight=np.ascontiguousarray(weight, np.float64),
+    )
+
+
+@dataclass(frozen=True)
+class Fragments:
+    """What the rasterizer saw at each pixel (a G-buffer without shading).
+
+    Attributes
+    ----------
+    face_index : (H, W) int32
+        Index of the visible face, -1 for background.
+    barycentric : (H, W, 3) float32
+        Perspective-correct barycentric coordinates of the pixel centre in that face.
+    depth : (H, W) float64
+        Camera depth d = -z of the visible surface, +inf for background.
+    coverage : (H, W) int32 or None
+        Fragments generated per pixel before the depth test, when counted.
+    """
+
+    face_index: np.ndarray
+    barycentric: np.ndarray
+    depth: np.ndarray
+    coverage: np.ndarray | None = None
+
+    @property
+    def mask(self):
+        """Pixels covered by the mesh, ``(H, W)`` bool."""
+        return self.face_index >= 0
+
+    @property
+    def pixels(self):
+        """Flat indices of the covered pixels, in row-major order."""
+        return np.flatnonzero(self.face_index.ravel() >= 0)
+
+
+def rasterize(screen_mesh, camera, cull="back", buffers=None):
+    """Scanline-rasterize a projected mesh (see :mod:`photofit.raster.scanline`).
+
+    Parameters
+    ----------
+    screen_mesh : ScreenMesh
+        From :func:`project_mesh`.
+    camera : photofit.camera.Camera
+    cull : {"back", "front", "none"}
+    buffers : FrameBuffers, optional
+        Reused when given (they must match the camera's size); the returned record views them.
+
+    Returns
+    -------
+    Fragments
+    """
+    check_choice("cull", cull, CULL_MODES)
+    height, width = camera.shape
+    if buffers is None:
+        buffers = FrameBuffers(height, width)
+    elif (buffers.height, buffers.width) != (height, width):
+        raise ValueError("buffers: size differs from the camera's image size")
+    buffers.clear()
+    min_depth = camera.znear if camera.is_perspective else -np.inf
+    rasterize_kernel(screen_mesh.u, screen_mesh.v, screen_mesh.depth, screen_mesh.weight,
+                     screen_mesh.faces, CULL_MODES[cull], float(min_depth),
+                     buffers.face_index, buffers.barycentric, buffers.zbuffer, buffers.coverage)
+    return Fragments(buffers.face_index, buffers.barycentric, buffers.zbuffer,
+                     buffers.coverage if buffers.count_coverage else None)
+
+
+def interpolate(fragments, faces, vertex_values, pixels=None):
+    """Vertex values interpolated at the covered pixels.
+
+    Parameters
+    ----------
+    fragments : Fragments
+    faces : (F, 3) int array
+    vertex_values : (V, C) array
+    pixels : (P,) int array, optional
+        Flat pixel indices (default: :attr:`Fragments.pixels`).
+
+    Returns
+    -------
+    (P, C) ndarray
+        :math:`\\sum_k b_k\\, x_{face_k}`, in the dtype of ``vertex_values``.
+    """
+    if pixels is None:
+        pixels = fragments.pixels
+    values = np.ascontiguousarray(vertex_values)
+    out = np.empty((len(pixels), values.shape[1]), values.dtype)
+    height, width = fragments.face_index.shape
+    interpolate_kernel(pixels, fragments.face_index.reshape(-1),
+                       fragments.barycentric.reshape(height * width, 3), faces, values, out)
+    return out

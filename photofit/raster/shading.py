@@ -1,0 +1,123 @@
+"""Flat, Gouraud and Phong shading of a fragments record, all through :func:`photofit.model.shade`.
+
+* **flat** — the model once per face, with the face normal and the view vector at the face's
+  centroid; every pixel of a face has the same colour;
+* **Gouraud** — the model at the vertices (vertex normals), colours interpolated across the face;
+  a highlight that falls inside a face, away from its vertices, is lost;
+* **Phong** — normals (and positions) interpolated across the face, renormalised, and the model
+  evaluated at every pixel; the highlight is kept.
+
+Interpolation uses the rasterizer's perspective-correct barycentric coordinates, which is the
+same as walking the values along edges and spans with :math:`P(t) = (1-t)p_0 + t p_1`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import check_choice
+from ..model import normalize, shade
+from .fragments import interpolate
+
+__all__ = ["SHADING_MODES", "GBuffer", "gbuffer", "shade_fragments"]
+
+
+@dataclass(frozen=True)
+class GBuffer:
+    """Per-pixel geometry of the covered pixels, in camera space.
+
+    Attributes
+    ----------
+    pixels : (P,) int64
+        Flat indices of the covered pixels (row-major).
+    normal : (P, 3) float32
+        Interpolated and renormalised vertex normals.
+    position : (P, 3) float32
+        Interpolated surface points.
+    shape : tuple
+        ``(H, W)`` of the image.
+    """
+
+    pixels: np.ndarray
+    normal: np.ndarray
+    position: np.ndarray
+    shape: tuple
+
+    @property
+    def mask(self):
+        """Covered pixels, ``(H, W)`` bool."""
+        mask = np.zeros(self.shape[0] * self.shape[1], bool)
+        mask[self.pixels] = True
+        return mask.reshape(self.shape)
+
+    def to_image(self, values, background=0.0):
+        """Scatter per-pixel ``(P, C)`` values into an ``(H, W, C)`` image."""
+        image = np.full((self.shape[0] * self.shape[1], values.shape[1]), background,
+                        values.dtype)
+        image[self.pixels] = values
+        return image.reshape(*self.shape, values.shape[1])
+
+
+def gbuffer(fragments, screen_mesh):
+    """Interpolated normals and positions at every covered pixel."""
+    pixels = fragments.pixels
+    faces = screen_mesh.faces
+    normal = normalize(interpolate(fragments, faces, screen_mesh.vertex_normals.astype(np.float32),
+                                   pixels))
+    position = interpolate(fragments, faces, screen_mesh.vertices.astype(np.float32), pixels)
+    return GBuffer(pixels, normal, position, fragments.face_index.shape)
+
+
+def _flat(fragments, screen_mesh, camera, material, light):
+    centroids = screen_mesh.face_centroids
+    colours = shade(screen_mesh.face_normals.astype(np.float32),
+                    camera.view_dirs(centroids).astype(np.float32), material, light)
+    pixels = fragments.pixels
+    return pixels, colours[fragments.face_index.reshape(-1)[pixels]]
+
+
+def _gouraud(fragments, screen_mesh, camera, material, light):
+    colours = shade(screen_mesh.vertex_normals.astype(np.float32),
+                    camera.view_dirs(screen_mesh.vertices).astype(np.float32), material, light)
+    pixels = fragments.pixels
+    return pixels, interpolate(fragments, screen_mesh.faces, colours, pixels)
+
+
+def _phong(fragments, screen_mesh, camera, material, light):
+    geometry = gbuffer(fragments, screen_mesh)
+    view = camera.view_dirs(geometry.position).astype(np.float32)
+    return geometry.pixels, shade(geometry.normal, view, material, light)
+
+
+#: The shading modes, by name.
+SHADING_MODES = {"flat": _flat, "gouraud": _gouraud, "phong": _phong}
+
+
+def shade_fragments(fragments, screen_mesh, camera, material, light, mode="phong",
+                    background=0.0):
+    """Shade a fragments record into a linear RGB image.
+
+    Parameters
+    ----------
+    fragments : Fragments
+    screen_mesh : ScreenMesh
+    camera : photofit.camera.Camera
+    material : photofit.model.Material
+    light : photofit.model.Light
+        In camera space.
+    mode : {"flat", "gouraud", "phong"}
+    background : float
+        Value of uncovered pixels.
+
+    Returns
+    -------
+    (H, W, 3) float32
+    """
+    check_choice("shading", mode, SHADING_MODES)
+    pixels, colours = SHADING_MODES[mode](fragments, screen_mesh, camera, material, light)
+    height, width = fragments.face_index.shape
+    image = np.full((height * width, 3), background, np.float32)
+    image[pixels] = colours
+    return image.reshape(height, width, 3)
