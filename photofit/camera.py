@@ -29,6 +29,8 @@ __all__ = [
     "Camera",
     "OrthographicCamera",
     "PerspectiveCamera",
+    "PROJECTIONS",
+    "framing_camera",
 ]
 
 
@@ -206,3 +208,40 @@ class PerspectiveCamera(Camera):
         a, b = plane_from_image(*self.pixel_centres(), self.fx, self.fy, self.cx, self.cy)
         directions = normalize(np.stack([a, b, -np.ones_like(a)], axis=-1))
         return np.zeros_like(directions), directions
+
+
+PROJECTIONS = ("orthographic", "perspective")
+
+
+def framing_camera(width, height, centre, radius, projection="orthographic", fov_y_deg=30.0,
+                   margin=1.1):
+    """A camera on the +z side of an object, looking at it, that fits it in the image.
+
+    Parameters
+    ----------
+    width, height : int
+    centre : (3,) array_like
+        Centre of the object's bounding sphere (world coordinates).
+    radius : float
+        Radius of the bounding sphere.
+    projection : {"orthographic", "perspective"}
+    fov_y_deg : float
+        Vertical field of view of a perspective camera.
+    margin : float
+        The bounding sphere fills ``1 / margin`` of the shorter image side.
+    """
+    from .errors import check_choice
+
+    check_choice("projection", projection, PROJECTIONS)
+    centre = np.asarray(centre, dtype=float)
+    if not np.isfinite(radius) or radius <= 0:
+        raise PhotofitError(f"object radius: must be a finite number > 0, got {radius}")
+    if projection == "orthographic":
+        pose = look_at(centre + [0.0, 0.0, 3.0 * radius], centre)
+        return OrthographicCamera.fit_extent(width, height, margin * radius, pose=pose)
+    camera = PerspectiveCamera.from_fov(width, height, fov_y_deg)
+    half_angle = np.arctan((min(width, height) / 2.0) / camera.fy)
+    distance = margin * radius / np.sin(half_angle)
+    pose = look_at(centre + [0.0, 0.0, distance], centre)
+    return PerspectiveCamera(width, height, camera.fx, camera.fy, pose=pose,
+                             znear=max(1e-3, 1e-3 * distance))

@@ -1,0 +1,1 @@
+"""The ``photofit`` command line (installed as the ``photofit_cli`` package)."""

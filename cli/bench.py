@@ -1,0 +1,59 @@
+"""``photofit bench``: benchmarks that print ratios against a peer run in the same process."""
+
+from __future__ import annotations
+
+from .arguments import int_list, name_list
+
+
+def add_parser(commands):
+    from photofit.raster import SHADING_MODES
+
+    p = commands.add_parser("bench", help="run a benchmark",
+                            description="Benchmarks. Each compares photofit with a peer in the "
+                                        "same process and prints the ratio.")
+    kinds = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
+    kinds.required = True
+    speed = kinds.add_parser(
+        "speed", help="scanline shader against pyrender offscreen",
+        description="Render the same icosphere scene with photofit's scanline shader and with "
+                    "pyrender (EGL/OSMesa offscreen) and print median times and their ratio "
+                    "(scanline / pyrender; below 1 is faster).")
+    speed.add_argument("--sizes", type=int_list, default=[256, 512, 1024], metavar="N,N,...",
+                       help="square image sizes (default 256,512,1024)")
+    speed.add_argument("--modes", type=name_list(list(SHADING_MODES)),
+                       default=list(SHADING_MODES), metavar="MODE,...",
+                       help="shading modes (default flat,gouraud,phong)")
+    speed.add_argument("--repeats", type=int, default=7, help="timed frames per row (default 7)")
+    speed.add_argument("--subdivisions", type=int, default=6,
+                       help="icosphere subdivisions (default 6: 81,920 faces)")
+    speed.set_defaults(run=run_speed)
+
+
+def run_speed(args):
+    from photofit.bench.speed import cold_start_report, format_table, run_speed_benchmark
+    from photofit.errors import PhotofitError
+
+    if args.repeats < 1:
+        raise PhotofitError("--repeats: must be at least 1")
+    if not 0 <= args.subdivisions <= 8:
+        raise PhotofitError("--subdivisions: must be in 0..8")
+    total = len(args.sizes) * len(args.modes)
+    done = []
+
+    def progress(row):
+        done.append(row)
+        print(f"[{len(done)}/{total}] {row.size}² {row.shading}: scanline {row.scanline_ms:.1f} "
+              f"ms, pyrender {row.pyrender_ms:.1f} ms, ratio {row.ratio:.2f}", flush=True)
+
+    rows, jit = run_speed_benchmark(args.sizes, args.modes, args.repeats, args.subdivisions,
+                                    on_row=progress)
+    print()
+    print(format_table(rows))
+    print()
+    print(f"JIT, this process: first frame cost {jit['first_call_ms']:.0f} ms more than the "
+          f"steady state; rasterizer kernels loaded from cache: {jit['hits']}, "
+          f"compiled: {jit['misses']}")
+    cold = cold_start_report()
+    print(f"JIT, a new process: import {cold['import_ms']:.0f} ms, first 64² render "
+          f"{cold['first_render_ms']:.0f} ms; kernels loaded from cache: {cold['hits']}, "
+          f"compiled: {cold['misses']}")

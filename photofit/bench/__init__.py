@@ -1,0 +1,1 @@
+"""Benchmarks that compare photofit with a peer run in the same process."""

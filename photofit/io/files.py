@@ -1,0 +1,56 @@
+"""Safe output: never overwrite without ``force``, never leave a half-written file.
+
+Every file photofit writes goes through :func:`atomic_output`: the data is written to a
+temporary file beside the target and renamed over it only when complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+
+from ..errors import PhotofitError
+
+__all__ = ["check_output_path", "atomic_output"]
+
+
+def check_output_path(path, force=False):
+    """Raise :class:`PhotofitError` unless ``path`` can be written.
+
+    The path must not be a folder, its folder must exist and be writable, and an existing file
+    is only replaced with ``force``.
+    """
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise PhotofitError(f"{path}: is a folder, not a file")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise PhotofitError(f"{path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise PhotofitError(f"{path}: the folder {folder} is not writable")
+    if os.path.lexists(path) and not force:
+        raise PhotofitError(f"{path}: already exists (use --force to replace it)")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_output(path, force=False):
+    """Context manager giving a temporary path to write; it becomes ``path`` on success.
+
+    The temporary file keeps ``path``'s suffix (some writers choose the format from it). If the
+    body raises, the temporary file is removed and ``path`` is untouched.
+    """
+    path = check_output_path(path, force)
+    folder = os.path.dirname(os.path.abspath(path))
+    base, suffix = os.path.splitext(os.path.basename(path))
+    handle, temporary = tempfile.mkstemp(prefix=f".{base}.", suffix=f".part{suffix}", dir=folder)
+    os.close(handle)
+    try:
+        yield temporary
+        if os.path.lexists(path) and not force:  # appeared while we were writing
+            raise PhotofitError(f"{path}: already exists (use --force to replace it)")
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.unlink(temporary)

@@ -1,0 +1,163 @@
+"""Image files: one reader and one writer that hide OpenCV's BGR order and codec gaps.
+
+Inside photofit an image is float32, shape (H, W, 3), RGB. On disk:
+
+===========  ==========================  ==============================================
+suffix       bit depth                   values
+===========  ==========================  ==============================================
+.png         8 (default) or 16           8-bit: sRGB-encoded; 16-bit: linear by default
+.jpg .jpeg   8                           sRGB-encoded
+.tif .tiff   16                          linear by default
+.exr         32-bit float (``openexr``)  linear, unclipped
+===========  ==========================  ==============================================
+
+OpenCV's PyPI wheel has no EXR codec, so EXR goes through the ``openexr`` package.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..calibrate.tone import TONE_CURVES, encode
+from ..errors import PhotofitError, check_choice
+from .files import atomic_output
+
+__all__ = ["IMAGE_WRITE_SUFFIXES", "write_image", "read_image"]
+
+#: Suffix -> (allowed bit depths, default bit depth).
+IMAGE_WRITE_SUFFIXES = {
+    ".png": ((8, 16), 8),
+    ".jpg": ((8,), 8),
+    ".jpeg": ((8,), 8),
+    ".tif": ((16,), 16),
+    ".tiff": ((16,), 16),
+    ".exr": ((32,), 32),
+}
+
+
+def _suffix(path):
+    return os.path.splitext(os.fspath(path))[1].lower()
+
+
+def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, force=False):
+    """Write a linear RGB image.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file; its suffix picks the format (see the module docstring).
+    image : (H, W, 3) array_like
+        Linear RGB values (1.0 is the sensor's white).
+    bit_depth : int, optional
+        8 or 16 for PNG; the format's default otherwise.
+    encoding : {"srgb", "gamma", "linear"}, optional
+        Tone curve applied before quantisation; sRGB for 8-bit files, linear for 16-bit and EXR
+        by default. EXR is always linear.
+    jpeg_quality : int
+        0..100, for JPEG.
+    force : bool
+        Replace an existing file.
+    """
+    import cv2
+
+    path = os.fspath(path)
+    suffix = _suffix(path)
+    if suffix not in IMAGE_WRITE_SUFFIXES:
+        raise PhotofitError(f"{path}: cannot write this image type "
+                            f"(valid: {', '.join(IMAGE_WRITE_SUFFIXES)})")
+    depths, default_depth = IMAGE_WRITE_SUFFIXES[suffix]
+    bit_depth = default_depth if bit_depth is None else int(bit_depth)
+    if bit_depth not in depths:
+        raise PhotofitError(f"{path}: bit depth {bit_depth} is not available for {suffix} "
+                            f"(valid: {', '.join(map(str, depths))})")
+    if encoding is None:
+        encoding = "srgb" if bit_depth == 8 else "linear"
+    check_choice("encoding", encoding, TONE_CURVES)
+    if suffix == ".exr" and encoding != "linear":
+        raise PhotofitError(f"{path}: EXR files hold linear values (encoding must be linear)")
+    image = np.asarray(image, dtype=np.float32)
+    if image.ndim != 3 or image.shape[2] != 3 or image.shape[0] == 0 or image.shape[1] == 0:
+        raise PhotofitError(f"{path}: image must have shape (H, W, 3), got {image.shape}")
+    if not np.all(np.isfinite(image)):
+        raise PhotofitError(f"{path}: image has NaN or infinite values")
+
+    with atomic_output(path, force) as temporary:
+        if suffix == ".exr":
+            _write_exr(temporary, image)
+            return
+        top = 2**bit_depth - 1
+        coded = np.rint(encode(image, encoding) * top).astype(np.uint8 if bit_depth == 8
+                                                              else np.uint16)
+        params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if suffix in (".jpg", ".jpeg") \
+            else []
+        if not cv2.imwrite(temporary, coded[..., ::-1], params):
+            raise PhotofitError(f"{path}: OpenCV could not write the file")
+
+
+def _write_exr(path, image):
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with OpenEXR.File(header, {"RGB": np.ascontiguousarray(image)}) as exr:
+        exr.write(path)
+
+
+def read_image(path):
+    """Read an image file as float32 (H, W, 3) RGB values in [0, 1] (EXR: as stored).
+
+    Values are returned as stored (sRGB-encoded files stay encoded); undoing the tone curve is
+    calibration's job. Grey images are repeated to three channels; an alpha channel is dropped.
+
+    Returns
+    -------
+    image : (H, W, 3) float32
+    bit_depth : int
+        8, 16 or 32 (float).
+    """
+    import cv2
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise PhotofitError(f"{path}: no such file")
+    if _suffix(path) == ".exr":
+        data = _read_exr(path)
+        bit_depth = 32
+    else:
+        data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        if data is None:
+            raise PhotofitError(f"{path}: not an image OpenCV can decode (truncated or unknown)")
+        if data.dtype == np.uint8:
+            bit_depth = 8
+        elif data.dtype == np.uint16:
+            bit_depth = 16
+        else:
+            raise PhotofitError(f"{path}: unsupported sample type {data.dtype}")
+        data = data.astype(np.float32) / (2**bit_depth - 1)
+        if data.ndim == 3:
+            data = data[..., 2::-1] if data.shape[2] >= 3 else data
+    if data.ndim == 2:
+        data = np.repeat(data[..., None], 3, axis=2)
+    if data.ndim != 3 or data.shape[2] not in (3, 4):
+        raise PhotofitError(f"{path}: expected a grey, RGB or RGBA image, got shape {data.shape}")
+    return np.ascontiguousarray(data[..., :3], dtype=np.float32), bit_depth
+
+
+def _read_exr(path):
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(path) as exr:
+            channels = exr.channels()
+            if "RGB" in channels:
+                return np.asarray(channels["RGB"].pixels, np.float32)
+            if "RGBA" in channels:
+                return np.asarray(channels["RGBA"].pixels, np.float32)
+            if all(c in channels for c in "RGB"):
+                return np.stack([channels[c].pixels for c in "RGB"], -1).astype(np.float32)
+            if "Y" in channels:
+                return np.asarray(channels["Y"].pixels, np.float32)
+    except Exception as exc:
+        raise PhotofitError(f"{path}: not a readable EXR file ({exc})") from None
+    raise PhotofitError(f"{path}: EXR file has no R, G, B or Y channels")

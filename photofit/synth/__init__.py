@@ -1,0 +1,1 @@
+"""Synthetic captures. For now: pyrender scenes of photofit's meshes and cameras."""
