@@ -22,7 +22,7 @@ import numpy as np
 
 from ..calibrate.tone import TONE_CURVES, encode
 from ..errors import PhotofitError, check_choice
-from .files import atomic_output
+from .files import atomic_output, check_output_path
 
 __all__ = ["IMAGE_WRITE_SUFFIXES", "write_image", "read_image"]
 
@@ -62,7 +62,7 @@ def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, 
     """
     import cv2
 
-    path = os.fspath(path)
+    path = check_output_path(path, force)
     suffix = _suffix(path)
     if suffix not in IMAGE_WRITE_SUFFIXES:
         raise PhotofitError(f"{path}: cannot write this image type "

@@ -1,0 +1,49 @@
+"""Shared helpers for the tests: analytic reference scenes and small metrics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+#: One tolerance for comparisons against values worked by hand.
+HAND_TOLERANCE = 1e-12
+
+
+def psnr(reference, test, peak=1.0):
+    """Peak signal-to-noise ratio in dB of ``test`` against ``reference``."""
+    mse = float(np.mean((np.asarray(reference, float) - np.asarray(test, float)) ** 2))
+    return float("inf") if mse == 0 else 10.0 * np.log10(peak**2 / mse)
+
+
+def analytic_sphere(camera, centre, radius):
+    """Exact ray-sphere intersection at every pixel centre of a photofit camera.
+
+    Returns
+    -------
+    hit : (H, W) bool
+    normal, point : (H, W, 3) camera-space unit normals and surface points (NaN where missed)
+    margin_px : (H, W) float
+        Distance in pixels (approximately) of each pixel centre from the silhouette.
+    """
+    centre_cam = camera.world_to_camera(np.asarray(centre, float))
+    origins, directions = camera.pixel_rays()
+    oc = origins - centre_cam
+    b = np.sum(oc * directions, axis=-1)
+    c = np.sum(oc * oc, axis=-1) - radius**2
+    disc = b * b - c
+    hit = disc > 0
+    with np.errstate(invalid="ignore"):
+        t = -b - np.sqrt(disc)
+    point = origins + t[..., None] * directions
+    normal = (point - centre_cam) / radius
+    # distance of the ray from the centre, compared with the radius, in pixels
+    closest = np.sqrt(np.maximum(c - b * b + radius**2, 0.0))
+    depth = np.maximum(-centre_cam[2], 1e-9)
+    pixels_per_unit = camera.fy / depth if camera.is_perspective else camera.fy
+    margin_px = np.abs(closest - radius) * pixels_per_unit
+    return hit, normal, point, margin_px
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)

@@ -1,0 +1,120 @@
+"""Image and material files, and the never-overwrite, never-half-written output rule."""
+
+import json
+import os
+
+import cv2
+import numpy as np
+import pytest
+
+from photofit import PhotofitError
+from photofit.calibrate.tone import srgb_encode
+from photofit.io import atomic_output, load_material, read_image, write_image
+
+
+@pytest.fixture
+def gradient():
+    ramp = np.linspace(0.0, 1.0, 64, dtype=np.float32)
+    return np.stack([np.tile(ramp, (8, 1)), np.tile(ramp[::-1], (8, 1)),
+                     np.full((8, 64), 0.25, np.float32)], -1)
+
+
+def test_png_8_bit_is_srgb_encoded_rgb(tmp_path, gradient):
+    path = tmp_path / "a.png"
+    write_image(path, gradient)
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    assert raw.dtype == np.uint8
+    np.testing.assert_array_equal(raw[..., 2], np.rint(srgb_encode(gradient[..., 0]) * 255))
+    image, depth = read_image(path)
+    assert depth == 8
+    np.testing.assert_allclose(image, srgb_encode(gradient), atol=0.5 / 255 + 1e-6)
+
+
+def test_png_16_bit_is_linear(tmp_path, gradient):
+    path = tmp_path / "a.png"
+    write_image(path, gradient, bit_depth=16)
+    image, depth = read_image(path)
+    assert depth == 16
+    np.testing.assert_allclose(image, gradient, atol=0.5 / 65535 + 1e-7)
+
+
+def test_exr_round_trip_keeps_float_values(tmp_path, gradient):
+    path = tmp_path / "a.exr"
+    write_image(path, gradient * 3.0)  # values above 1 survive in EXR
+    image, depth = read_image(path)
+    assert depth == 32
+    np.testing.assert_array_equal(image, gradient * 3.0)
+
+
+def test_existing_output_is_not_overwritten(tmp_path, gradient):
+    path = tmp_path / "a.png"
+    path.write_bytes(b"precious")
+    with pytest.raises(PhotofitError, match="already exists"):
+        write_image(path, gradient)
+    assert path.read_bytes() == b"precious"
+    write_image(path, gradient, force=True)
+    assert path.read_bytes() != b"precious"
+
+
+def test_failed_write_leaves_nothing(tmp_path, gradient):
+    path = tmp_path / "a.png"
+    with pytest.raises(RuntimeError), atomic_output(path) as temporary:
+        with open(temporary, "wb") as handle:
+            handle.write(b"half")
+        raise RuntimeError("writer crashed")
+    assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("image, message", [
+    (np.zeros((0, 4, 3)), "shape"),
+    (np.zeros((4, 4)), "shape"),
+    (np.full((2, 2, 3), np.nan), "NaN"),
+])
+def test_bad_images_are_refused(tmp_path, image, message):
+    with pytest.raises(PhotofitError, match=message):
+        write_image(tmp_path / "a.png", image)
+    assert os.listdir(tmp_path) == []
+
+
+def test_bad_output_paths(tmp_path, gradient):
+    with pytest.raises(PhotofitError, match="cannot write this image type"):
+        write_image(tmp_path / "a.gif", gradient)
+    with pytest.raises(PhotofitError, match="does not exist"):
+        write_image(tmp_path / "missing" / "a.png", gradient)
+    with pytest.raises(PhotofitError, match="is a folder"):
+        write_image(tmp_path, gradient)
+    with pytest.raises(PhotofitError, match="bit depth 16"):
+        write_image(tmp_path / "a.jpg", gradient, bit_depth=16)
+
+
+def test_truncated_png_is_a_one_line_error(tmp_path, gradient):
+    path = tmp_path / "a.png"
+    write_image(path, gradient)
+    path.write_bytes(path.read_bytes()[:40])
+    with pytest.raises(PhotofitError, match="a.png"):
+        read_image(path)
+
+
+def test_material_file(tmp_path):
+    path = tmp_path / "m.json"
+    path.write_text(json.dumps({"kd": 0.6, "ks": 0.3, "shininess": 50,
+                                "surface_colour": [1, 0.5, 0.25]}))
+    material = load_material(path, {"ka": 0.2})
+    assert (material.kd, material.ka, material.ks, material.shininess) == (0.6, 0.2, 0.3, 50)
+    np.testing.assert_array_equal(material.surface_colour, [1, 0.5, 0.25])
+
+
+@pytest.mark.parametrize("content, message", [
+    ("{not json", "not valid JSON"),
+    ('{"kd": "high"}', "'kd' has the wrong type"),
+    ('{"glossiness": 1}', "unknown field 'glossiness'"),
+    ('{"surface_colour": [1, 2]}', "3 numbers"),
+    ('{"ks": -1}', "ks"),
+    ("[1, 2]", "JSON object"),
+])
+def test_bad_material_files(tmp_path, content, message):
+    path = tmp_path / "m.json"
+    path.write_text(content)
+    with pytest.raises(PhotofitError, match=message) as error:
+        load_material(path)
+    assert str(path) in str(error.value)
