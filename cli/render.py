@@ -31,6 +31,8 @@ def add_parser(commands):
                        help=f"a mesh file ({', '.join(MESH_SUFFIXES)}), loaded with trimesh")
     geometry.add_argument("--subdivisions", type=int, default=5, metavar="N",
                           help="icosphere tessellation: 20*4^N faces (default: 5, 20,480 faces)")
+    geometry.add_argument("--rotate", type=vector3, default=[0.0, 0.0, 0.0], metavar="RX,RY,RZ",
+                          help="turn the object about the x, then y, then z axis, in degrees")
 
     material = p.add_argument_group("material (flags override --material)")
     material.add_argument("--material", metavar="FILE",
@@ -100,6 +102,12 @@ def run(args):
     light = Light(direction=args.light_dir, colour=args.light_colour,
                   ambient=args.ambient).validate()
     mesh = load_mesh(args.mesh) if args.mesh else icosphere(args.subdivisions)
+    if any(args.rotate):
+        from scipy.spatial.transform import Rotation
+
+        turn = np.eye(4)
+        turn[:3, :3] = Rotation.from_euler("xyz", args.rotate, degrees=True).as_matrix()
+        mesh = mesh.transformed(turn)
     lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     centre = (lo + hi) / 2.0
     radius = float(np.max(np.linalg.norm(mesh.vertices - centre, axis=1)))

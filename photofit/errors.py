@@ -11,7 +11,8 @@ class PhotofitError(ValueError):
     """Bad input: a file, an argument or a value that photofit cannot use.
 
     The message is a single line naming the offending input, e.g.
-    ``"mesh.obj: no faces"`` or ``"--shading: unknown mode 'smooth' (valid: flat, gouraud, phong)"``.
+    ``"mesh.obj: no faces"`` or
+    ``"shading: unknown value 'smooth' (valid: flat, gouraud, phong)"``.
     """
 
 

@@ -70,7 +70,7 @@ __all__ = [
 #: Accepted shininess exponents n (inclusive). The notes use 1..200; fits search up to 1000.
 SHININESS_RANGE = (1.0, 1000.0)
 
-#: Specular tints: "white" is the notes' Phong formula (C_white), "surface" their Gouraud formula (w).
+#: Specular tints: "white" is the notes' Phong formula (C_white), "surface" their Gouraud one (w).
 SPECULAR_TINTS = ("white", "surface")
 
 

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
@@ -102,18 +103,18 @@ def run_speed_benchmark(sizes=(256, 512, 1024), modes=("flat", "gouraud", "phong
             start = time.perf_counter()
             render(mesh, camera, material, light, "phong", buffers=buffers)
             first = (time.perf_counter() - start) * 1e3
-            steady = _median_ms(lambda: render(mesh, camera, material, light, "phong",
-                                               buffers=buffers), 3)
+            steady = _median_ms(partial(render, mesh, camera, material, light, "phong",
+                                        buffers=buffers), 3)
             kernels = (rasterize_kernel, interpolate_kernel)
             jit = {"first_call_ms": first - steady,
                    "hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
                    "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels)}
         with offscreen_renderer(size, size) as gl:
             scene = pyrender_scene(mesh, camera, light)
-            pyrender_ms = _median_ms(lambda: gl.render(scene), repeats)  # noqa: B023
+            pyrender_ms = _median_ms(partial(gl.render, scene), repeats)
         for mode in modes:
-            scanline_ms = _median_ms(lambda: render(mesh, camera, material, light,  # noqa: B023
-                                                    mode, buffers=buffers), repeats)  # noqa: B023
+            scanline_ms = _median_ms(partial(render, mesh, camera, material, light, mode,
+                                             buffers=buffers), repeats)
             row = SpeedRow(size, mode, len(mesh.faces), scanline_ms, pyrender_ms)
             rows.append(row)
             if on_row is not None:

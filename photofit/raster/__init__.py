@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .fragments import FrameBuffers, Fragments, ScreenMesh, interpolate, project_mesh, rasterize
+from .fragments import Fragments, FrameBuffers, ScreenMesh, interpolate, project_mesh, rasterize
 from .scanline import CULL_MODES
 from .shading import SHADING_MODES, GBuffer, gbuffer, shade_fragments
 

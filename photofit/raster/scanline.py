@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 __all__ = ["CULL_MODES", "rasterize_kernel", "interpolate_kernel"]

@@ -1,0 +1,63 @@
+# photofit: `make demo` sets everything up and runs the main job on a bundled sample;
+# `make test` sets everything up and runs the whole test suite.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+OUT    := out
+
+# System libraries pyrender needs for headless OpenGL: EGL with Mesa's software renderer
+# (llvmpipe), and OSMesa as the fallback.
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6
+
+.PHONY: setup system-deps demo test bench lint clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory system-deps
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+system-deps:
+	@missing=""; \
+	for lib in libEGL.so.1 libGL.so.1 libOSMesa.so; do \
+	  ldconfig -p | grep -q "$$lib" || missing="$$missing $$lib"; \
+	done; \
+	ls /usr/lib/*/dri/swrast_dri.so /usr/lib/*/dri/libgallium*.so >/dev/null 2>&1 \
+	  || missing="$$missing mesa-dri"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing OpenGL libraries for headless rendering (missing:$$missing)"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi; \
+	  $$SUDO apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $(APT_PACKAGES) >/dev/null \
+	  || { echo "could not install $(APT_PACKAGES); install them and run make again"; exit 1; }; \
+	fi
+
+demo: setup
+	@mkdir -p $(OUT)
+	@for mode in flat gouraud phong; do \
+	  $(BIN)/photofit render --mesh samples/meshes/sphere-320.obj \
+	    --material samples/materials/glossy-orange.json --light-dir 0.25,0.45,0.86 \
+	    --shading $$mode --size 384 --output $(OUT)/demo-$$mode.png --force || exit $$?; \
+	done
+	$(BIN)/photofit render --mesh samples/meshes/capsule.obj \
+	  --material samples/materials/glossy-orange.json --projection perspective \
+	  --rotate 70,0,30 --light-dir=-0.4,0.6,0.7 --size 384 --output $(OUT)/demo-capsule.png --force
+	@echo "demo images are in $(OUT)/: flat, Gouraud and Phong shading of a 320-face sphere"
+
+test: setup
+	$(BIN)/python -m pytest
+
+bench: setup
+	$(BIN)/photofit bench speed
+
+lint: setup
+	$(BIN)/ruff check .
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

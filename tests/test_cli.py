@@ -1,0 +1,116 @@
+"""The real ``photofit`` command: help, rendering, and one-line errors for bad input."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from photofit.io import read_image
+
+PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+
+
+def photofit(*args, cwd=None):
+    return subprocess.run([PHOTOFIT, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+@pytest.mark.parametrize("command", [[], ["render"], ["bench"], ["bench", "speed"]])
+def test_every_command_has_help(command):
+    result = photofit(*command, "--help")
+    assert result.returncode == 0, result.stderr
+    assert "usage: photofit" in result.stdout
+
+
+def test_render_png_exr_and_a_mesh_file(tmp_path):
+    png = tmp_path / "sphere.png"
+    result = photofit("render", "--subdivisions", 3, "--ks", 0.5, "--shininess", 40,
+                      "--size", "96x64", "-o", png)
+    assert result.returncode == 0, result.stderr
+    image, depth = read_image(png)
+    assert image.shape == (64, 96, 3) and depth == 8 and image.max() > 0.5
+    exr = tmp_path / "sphere.exr"
+    assert photofit("render", "--subdivisions", 3, "--size", 32, "--shading", "gouraud",
+                    "--projection", "perspective", "-o", exr).returncode == 0
+    assert read_image(exr)[1] == 32
+    mesh_file = tmp_path / "box.obj"
+    trimesh.creation.box().export(mesh_file)
+    sixteen = tmp_path / "box.png"
+    result = photofit("render", "--mesh", mesh_file, "--shading", "flat", "--size", 48,
+                      "--bit-depth", 16, "--light-dir", "0.2,0.4,1", "-o", sixteen)
+    assert result.returncode == 0, result.stderr
+    image, depth = read_image(sixteen)
+    assert depth == 16 and np.count_nonzero(image.max(axis=2)) > 100
+
+
+def test_material_file_and_flags(tmp_path):
+    material = tmp_path / "gloss.json"
+    material.write_text('{"kd": 0.5, "ks": 0.5, "shininess": 80}')
+    out = tmp_path / "a.png"
+    result = photofit("render", "--material", material, "--kd", 0.9, "--subdivisions", 2,
+                      "--size", 32, "-o", out)
+    assert result.returncode == 0, result.stderr
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+BAD_CASES = {
+    "mesh that does not parse": (lambda d: ["--mesh", _write(d / "bad.ply", "ply\nnonsense\n")],
+                                 "bad.ply"),
+    "mesh with NaN vertices": (lambda d: ["--mesh", _write(d / "nan.obj",
+                                                           "v 0 0 0\nv nan 0 0\nv 0 1 0\n"
+                                                           "f 1 2 3\n")], "not finite"),
+    "empty mesh": (lambda d: ["--mesh", _write(d / "empty.obj", "v 0 0 0\nv 1 0 0\n")],
+                   "no faces"),
+    "missing mesh": (lambda d: ["--mesh", d / "nowhere.obj"], "no such file"),
+    "zero-size image": (lambda d: ["--size", "0"], "--size"),
+    "unknown shading mode": (lambda d: ["--shading", "smooth"], "--shading"),
+    "negative ks": (lambda d: ["--ks", "-0.5"], "ks"),
+    "n out of range": (lambda d: ["--shininess", "5000"], "shininess"),
+    "zero light direction": (lambda d: ["--light-dir", "0,0,0"], "light direction"),
+    "light direction not three numbers": (lambda d: ["--light-dir", "1,2"], "--light-dir"),
+    "bad material file": (lambda d: ["--material", _write(d / "m.json", "{oops")], "m.json"),
+    "unknown output type": (lambda d: ["--output", d / "out.gif"], "out.gif"),
+    "output folder missing": (lambda d: ["--output", d / "no" / "out.png"], "does not exist"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_CASES))
+def test_bad_input_gets_one_line_and_exit_2(tmp_path, case):
+    make_args, expected = BAD_CASES[case]
+    args = make_args(tmp_path)
+    if "--output" not in args:
+        args += ["--output", tmp_path / "out.png"]
+    before = set(tmp_path.rglob("*"))
+    result = photofit("render", "--subdivisions", 1, *args)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("photofit"), result.stderr
+    assert expected in lines[0]
+    assert "Traceback" not in result.stderr
+    assert set(tmp_path.rglob("*")) == before  # no output, no leftovers
+
+
+def test_existing_output_needs_force(tmp_path):
+    out = tmp_path / "a.png"
+    out.write_bytes(b"user's file")
+    result = photofit("render", "--subdivisions", 1, "--size", 16, "-o", out)
+    assert result.returncode == 2 and "--force" in result.stderr
+    assert out.read_bytes() == b"user's file"
+    assert photofit("render", "--subdivisions", 1, "--size", 16, "-o", out,
+                    "--force").returncode == 0
+    assert out.read_bytes() != b"user's file"
+
+
+def test_speed_benchmark_runs_and_prints_ratios():
+    result = photofit("bench", "speed", "--sizes", 64, "--modes", "phong", "--repeats", 1,
+                      "--subdivisions", 2)
+    assert result.returncode == 0, result.stderr
+    assert "| 64² | 320 | phong |" in result.stdout
+    assert "kernels loaded from cache" in result.stdout
