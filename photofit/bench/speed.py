@@ -134,16 +134,19 @@ def format_table(rows):
 
 _COLD_START = """
 import json, time
+import trimesh  # builds the test mesh; its import is not the renderer's start-up
 start = time.perf_counter()
 from photofit.raster import render
 from photofit.raster.scanline import interpolate_kernel, rasterize_kernel
-from photofit.bench.speed import _scene
 imported = time.perf_counter()
+from photofit.bench.speed import _scene
 mesh, camera, material, light = _scene(64, 2)
+scene_ready = time.perf_counter()
 render(mesh, camera, material, light, "phong")
 done = time.perf_counter()
 kernels = (rasterize_kernel, interpolate_kernel)
-print(json.dumps({"import_ms": (imported - start) * 1e3, "first_render_ms": (done - imported) * 1e3,
+print(json.dumps({"import_ms": (imported - start) * 1e3,
+                  "first_render_ms": (done - scene_ready) * 1e3,
                   "hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
                   "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels)}))
 """
