@@ -30,6 +30,7 @@ __all__ = [
     "OrthographicCamera",
     "PerspectiveCamera",
     "PROJECTIONS",
+    "camera_from_dict",
     "framing_camera",
 ]
 
@@ -135,6 +136,17 @@ class Camera:
         """Camera-space components of world directions (normals, light vectors)."""
         return np.asarray(directions) @ self.pose[:3, :3]
 
+    def to_dict(self):
+        """JSON-ready description; :func:`camera_from_dict` reads it back."""
+        data = {"projection": "perspective" if self.is_perspective else "orthographic",
+                "width": int(self.width), "height": int(self.height),
+                "fx": float(self.fx), "fy": float(self.fy),
+                "cx": float(self.cx), "cy": float(self.cy),
+                "pose": [[float(v) for v in row] for row in self.pose]}
+        if self.is_perspective:
+            data["znear"] = float(self.znear)
+        return data
+
     def pixel_centres(self):
         """Image coordinates of every pixel centre, two ``(H, W)`` arrays ``u, v``."""
         rows, cols = np.mgrid[0:self.height, 0:self.width]
@@ -211,6 +223,29 @@ class PerspectiveCamera(Camera):
 
 
 PROJECTIONS = ("orthographic", "perspective")
+
+
+def camera_from_dict(data, where="camera"):
+    """A camera from :meth:`Camera.to_dict`'s description; errors name ``where`` and the field."""
+    from .errors import check_choice
+
+    if not isinstance(data, dict):
+        raise PhotofitError(f"{where}: expected an object")
+    projection = check_choice(f"{where}.projection", data.get("projection"), PROJECTIONS)
+    fields = ["width", "height", "fx", "fy", "cx", "cy", "pose"]
+    missing = [f for f in fields if f not in data]
+    if missing:
+        raise PhotofitError(f"{where}: missing field {missing[0]!r}")
+    try:
+        kwargs = {f: data[f] for f in fields}
+        kwargs["pose"] = np.asarray(kwargs["pose"], dtype=float)
+        if projection == "perspective":
+            return PerspectiveCamera(**kwargs, znear=float(data.get("znear", 1e-3)))
+        return OrthographicCamera(**kwargs)
+    except PhotofitError as exc:
+        raise PhotofitError(f"{where}: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise PhotofitError(f"{where}: bad value ({exc})") from None
 
 
 def framing_camera(width, height, centre, radius, projection="orthographic", fov_y_deg=30.0,

@@ -46,11 +46,22 @@ def offscreen_renderer(width, height):
         renderer.delete()
 
 
-def pyrender_scene(mesh, camera, light):
+def pyrender_scene(mesh, camera, light, material=None, ambient=None):
     """A pyrender scene of a :class:`~photofit.mesh.TriangleMesh` seen by a photofit camera.
 
-    The mesh uses pyrender's own metallic-roughness material with smooth (interpolated) normals,
-    and the light is a pyrender directional light along ``light.direction`` (camera space).
+    Parameters
+    ----------
+    mesh : photofit.mesh.TriangleMesh
+        Drawn with its vertex normals (smooth).
+    camera : photofit.camera.Camera
+    light : photofit.model.Light
+        A pyrender directional light along ``light.direction`` (camera space), of colour
+        ``light.colour`` and intensity pi (so that a Lambertian base colour c gives
+        c max(L.N, 0), as in the notes).
+    material : pyrender.Material, optional
+        pyrender's default material when not given.
+    ambient : (3,) array_like, optional
+        pyrender's ambient light (default: none).
     """
     select_gl_platform()
     import pyrender
@@ -58,15 +69,16 @@ def pyrender_scene(mesh, camera, light):
 
     surface = trimesh.Trimesh(mesh.vertices, mesh.faces, vertex_normals=mesh.vertex_normals,
                               process=False)
-    scene = pyrender.Scene(ambient_light=np.asarray(light.ambient, float) * 0.1,
-                           bg_color=np.zeros(4))
-    scene.add(pyrender.Mesh.from_trimesh(surface, smooth=True))
+    ambient = np.zeros(3) if ambient is None else np.asarray(ambient, float)
+    scene = pyrender.Scene(ambient_light=ambient, bg_color=np.zeros(4))
+    scene.add(pyrender.Mesh.from_trimesh(surface, material=material, smooth=True))
     if camera.is_perspective:
         gl_camera = pyrender.IntrinsicsCamera(camera.fx, camera.fy, camera.cx, camera.cy,
                                               znear=camera.znear)
     else:
         gl_camera = pyrender.OrthographicCamera(xmag=camera.width / (2 * camera.fx),
-                                                ymag=camera.height / (2 * camera.fy))
+                                                ymag=camera.height / (2 * camera.fy),
+                                                znear=0.01, zfar=1000.0)
     scene.add(gl_camera, pose=camera.pose)
     # a pyrender directional light shines along its own -z axis: make +z point at the light
     to_light = camera.pose[:3, :3] @ light.direction
@@ -77,6 +89,6 @@ def pyrender_scene(mesh, camera, light):
     light_pose[:3, 0] = x_axis
     light_pose[:3, 1] = np.cross(to_light, x_axis)
     light_pose[:3, 2] = to_light
-    scene.add(pyrender.DirectionalLight(color=np.clip(light.colour, 0, None), intensity=3.0),
+    scene.add(pyrender.DirectionalLight(color=np.clip(light.colour, 0, None), intensity=np.pi),
               pose=light_pose)
     return scene

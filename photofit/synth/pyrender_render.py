@@ -1,0 +1,226 @@
+"""pyrender as a second, independent renderer of the notes' model, and its own PBR shading.
+
+* ``pyrender-phong`` draws with photofit's GLSL shaders (``glsl/notes_model.*``), which evaluate
+  the notes' model per pixel (Phong), per vertex (Gouraud) or per face (flat), into a 32-bit float
+  framebuffer: the values read back are linear and unclamped, like the scanline shader's.
+  These shaders are the one deliberate second writing of the model's formulas; the tests check
+  them against :mod:`photofit.model` pixel by pixel.
+* ``pyrender-pbr`` draws with pyrender's own metallic-roughness shader: the honest
+  model-mismatch case. That shader gamma-encodes its output with ``x ** (1 / 2.2)`` and clamps it
+  to [0, 1]; the value returned here is decoded with ``x ** 2.2`` (so clipped highlights stay
+  clipped), and :data:`PBR_OUTPUT_NOTE` says so in every sidecar.
+
+pyrender 0.1.45 renders to an 8-bit framebuffer; :class:`_FloatFramebufferRenderer` replaces the
+two methods that allocate and read it, and nothing else. Both renderers draw with pyrender's
+4x multisampling, so silhouette pixels are anti-aliased; the alpha channel returned is the
+covered fraction of each pixel.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+from pathlib import Path
+
+import numpy as np
+
+from .offscreen import offscreen_renderer, pyrender_scene
+
+__all__ = ["PBR_OUTPUT_NOTE", "render_pyrender_phong", "render_pyrender_pbr", "pbr_material"]
+
+GLSL_DIR = Path(__file__).with_name("glsl")
+
+PBR_OUTPUT_NOTE = ("pyrender's metallic-roughness shader gamma-encodes (x^(1/2.2)) and clamps "
+                   "to [0, 1]; photofit decodes with x^2.2, so values above 1 are lost")
+
+
+@functools.cache
+def _renderer_classes():
+    """Build the pyrender subclasses lazily: importing pyrender needs the GL platform chosen."""
+    from OpenGL import GL
+    from pyrender.renderer import Renderer
+    from pyrender.shader_program import ShaderProgram
+
+    class FloatFramebufferRenderer(Renderer):
+        """pyrender's renderer with RGBA32F colour buffers read back as float32."""
+
+        def _configure_main_framebuffer(self):
+            size = (self.viewport_width, self.viewport_height)
+            if self._main_fb is not None and size != self._main_fb_dims:
+                self._delete_main_framebuffer()
+            if self._main_fb is not None:
+                return
+            self._main_cb, self._main_db = GL.glGenRenderbuffers(2)
+            self._main_fb = _framebuffer(self._main_cb, self._main_db, size, samples=0)
+            self._main_cb_ms, self._main_db_ms = GL.glGenRenderbuffers(2)
+            self._main_fb_ms = _framebuffer(self._main_cb_ms, self._main_db_ms, size, samples=4)
+            self._main_fb_dims = size
+
+        def _read_main_framebuffer(self, scene, flags):
+            width, height = self._main_fb_dims
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
+            GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height,
+                                 GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
+            data = GL.glReadPixels(0, 0, width, height, GL.GL_RGBA, GL.GL_FLOAT)
+            rgba = np.frombuffer(data, dtype=np.float32).reshape(height, width, 4)
+            return np.flip(rgba, axis=0).copy(), None
+
+    def _framebuffer(colour, depth, size, samples):
+        for buffer, fmt in ((colour, GL.GL_RGBA32F), (depth, GL.GL_DEPTH_COMPONENT24)):
+            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, buffer)
+            if samples:
+                GL.glRenderbufferStorageMultisample(GL.GL_RENDERBUFFER, samples, fmt, *size)
+            else:
+                GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, fmt, *size)
+        framebuffer = GL.glGenFramebuffers(1)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, framebuffer)
+        GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
+                                     GL.GL_RENDERBUFFER, colour)
+        GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT,
+                                     GL.GL_RENDERBUFFER, depth)
+        return framebuffer
+
+    class NotesModelProgram(ShaderProgram):
+        """photofit's GLSL program; sets the model's uniforms whenever pyrender binds it."""
+
+        def __init__(self, shading, defines, uniforms):
+            defines = dict(defines)
+            defines[f"SHADING_{shading.upper()}"] = 1
+            super().__init__(str(GLSL_DIR / "notes_model.vert"),
+                             str(GLSL_DIR / "notes_model.frag"), defines=defines)
+            self.uniforms = uniforms
+
+        def _load(self, shader_filename):
+            source = Path(shader_filename).read_text()
+            source = source.replace("//INCLUDE notes_model.glsl",
+                                    (GLSL_DIR / "notes_model.glsl").read_text())
+            version, rest = source.split("\n", 1)
+            defines = "".join(f"#define {k} {v}\n" for k, v in self.defines.items())
+            return f"{version}\n{defines}{rest}"
+
+        def _bind(self):
+            super()._bind()
+            for name, value in self.uniforms.items():
+                self.set_uniform(name, value)
+
+    class NotesModelProgramCache:
+        """Serves the notes' program for meshes, and pyrender's own for anything else."""
+
+        def __init__(self, fallback, shading, uniforms):
+            self.fallback = fallback
+            self.shading = shading
+            self.uniforms = uniforms
+            self.programs = {}
+
+        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None,
+                        defines=None):
+            if vertex_shader != "mesh.vert":
+                return self.fallback.get_program(vertex_shader, fragment_shader,
+                                                 geometry_shader, defines)
+            key = tuple(sorted((defines or {}).items()))
+            if key not in self.programs:
+                self.programs[key] = NotesModelProgram(self.shading, defines or {}, self.uniforms)
+            return self.programs[key]
+
+        def clear(self):
+            for program in self.programs.values():
+                program.delete()
+            self.programs = {}
+            self.fallback.clear()
+
+    return FloatFramebufferRenderer, NotesModelProgramCache
+
+
+def _model_uniforms(material, light, camera):
+    surface = np.asarray(material.surface_colour, np.float32)
+    return {
+        "light_direction": np.asarray(light.direction, np.float32),
+        "light_colour": np.asarray(light.colour, np.float32),
+        "ambient_colour": np.asarray(light.ambient, np.float32),
+        "surface_colour": surface,
+        "specular_tint": np.ones(3, np.float32) if material.specular_tint == "white" else surface,
+        "kd": float(material.kd),
+        "ka": float(material.ka),
+        "ks": float(material.ks),
+        "shininess": float(material.shininess),
+        "perspective": int(camera.is_perspective),
+    }
+
+
+@contextlib.contextmanager
+def _float_renderer(width, height, program_cache=None):
+    float_renderer, _ = _renderer_classes()
+    with offscreen_renderer(width, height) as offscreen:
+        offscreen._renderer.__class__ = float_renderer
+        if program_cache is not None:
+            program_cache.fallback = offscreen._renderer._program_cache
+            offscreen._renderer._program_cache = program_cache
+        yield offscreen
+
+
+def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
+    """Render the notes' model with pyrender and photofit's GLSL shaders.
+
+    Parameters
+    ----------
+    mesh : photofit.mesh.TriangleMesh
+    camera : photofit.camera.Camera
+    material : photofit.model.Material
+    light : photofit.model.Light
+        In camera space.
+    shading : {"flat", "gouraud", "phong"}
+
+    Returns
+    -------
+    image : (H, W, 3) float32
+        Linear RGB, unclamped; premultiplied by coverage at the silhouette.
+    coverage : (H, W) float32
+        Covered fraction of each pixel (4x multisampling).
+    """
+    from ..errors import check_choice
+    from ..raster import SHADING_MODES
+
+    check_choice("shading", shading, SHADING_MODES)
+    material.validate()
+    light.validate()
+    _, cache_class = _renderer_classes()
+    cache = cache_class(None, shading, _model_uniforms(material, light, camera))
+    scene = pyrender_scene(mesh, camera, light, ambient=np.zeros(3))
+    with _float_renderer(camera.width, camera.height, cache) as offscreen:
+        rgba, _ = offscreen.render(scene)
+    return np.ascontiguousarray(rgba[..., :3]), np.ascontiguousarray(rgba[..., 3])
+
+
+def pbr_material(material):
+    """The pyrender metallic-roughness material standing in for a notes material.
+
+    Base colour C_s * k_d, metallic 0, roughness from the Phong exponent by the usual
+    Blinn-Phong/Beckmann correspondence :math:`\\alpha = \\sqrt{2 / (n + 2)}`.
+    """
+    import pyrender
+
+    roughness = float(np.sqrt(2.0 / (material.shininess + 2.0)))
+    base = np.clip(np.asarray(material.surface_colour) * material.kd, 0.0, 1.0)
+    return pyrender.MetallicRoughnessMaterial(baseColorFactor=[*base, 1.0], metallicFactor=0.0,
+                                              roughnessFactor=roughness)
+
+
+def render_pyrender_pbr(mesh, camera, material, light):
+    """Render with pyrender's own metallic-roughness shading (see :data:`PBR_OUTPUT_NOTE`).
+
+    Returns
+    -------
+    image : (H, W, 3) float32
+        ``x ** 2.2`` of pyrender's gamma-encoded, clamped output.
+    coverage : (H, W) float32
+    """
+    material.validate()
+    light.validate()
+    scene = pyrender_scene(mesh, camera, light, material=pbr_material(material),
+                           ambient=np.asarray(light.ambient) * material.ka)
+    with _float_renderer(camera.width, camera.height) as offscreen:
+        rgba, _ = offscreen.render(scene)
+    encoded = np.clip(rgba[..., :3], 0.0, 1.0)
+    return np.ascontiguousarray(encoded**2.2, dtype=np.float32), np.ascontiguousarray(rgba[..., 3])
