@@ -11,7 +11,7 @@ OUT    := out
 # (llvmpipe), and OSMesa as the fallback.
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup system-deps demo test bench lint clean
+.PHONY: setup system-deps demo test bench samples lint clean
 
 setup: $(STAMP)
 
@@ -20,6 +20,10 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@# pyrender 0.1.45 pins PyOpenGL 3.1.0, whose OSMesa binding is broken; 3.1.7 works with
+	@# both EGL and OSMesa. pip reports the pin as a conflict and installs it all the same.
+	$(BIN)/python -m pip install --quiet --no-deps 'PyOpenGL==3.1.7' 2>&1 | grep -v 'pyrender 0.1.45 requires' || true
+	@$(BIN)/python -c "import OpenGL; assert OpenGL.__version__ == '3.1.7', OpenGL.__version__"
 	@touch $(STAMP)
 
 system-deps:
@@ -51,6 +55,9 @@ demo: setup
 
 test: setup
 	$(BIN)/python -m pytest
+
+samples: setup
+	$(BIN)/python samples/make_samples.py
 
 bench: setup
 	$(BIN)/photofit bench speed

@@ -67,3 +67,21 @@ def name_list(valid):
         return names
 
     return parse
+
+
+def float_list(count=None):
+    """Comma-separated finite floats (exactly ``count`` of them when given)."""
+
+    def parse(text):
+        try:
+            values = [float(p) for p in text.split(",")]
+        except ValueError:
+            values = []
+        if not values or not all(math.isfinite(v) for v in values) or (
+                count is not None and len(values) != count):
+            what = f"{count} numbers" if count else "numbers"
+            raise argparse.ArgumentTypeError(f"expected {what} separated by commas, "
+                                             f"got {text!r}")
+        return values
+
+    return parse

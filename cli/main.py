@@ -11,6 +11,7 @@ import sys
 
 from . import bench as bench_command
 from . import render as render_command
+from . import synth as synth_command
 
 __all__ = ["main", "build_parser"]
 
@@ -34,6 +35,7 @@ def build_parser():
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
     render_command.add_parser(commands)
+    synth_command.add_parser(commands)
     bench_command.add_parser(commands)
     return parser
 

@@ -48,6 +48,9 @@ def atomic_output(path, force=False):
     os.close(handle)
     try:
         yield temporary
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
         if os.path.lexists(path) and not force:  # appeared while we were writing
             raise PhotofitError(f"{path}: already exists (use --force to replace it)")
         os.replace(temporary, path)

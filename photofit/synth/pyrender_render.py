@@ -153,6 +153,8 @@ def _model_uniforms(material, light, camera):
 def _float_renderer(width, height, program_cache=None):
     float_renderer, _ = _renderer_classes()
     with offscreen_renderer(width, height) as offscreen:
+        # OSMesa contexts have framebuffer objects too; pyrender only assumes they do not
+        offscreen._platform.supports_framebuffers = lambda: True
         offscreen._renderer.__class__ = float_renderer
         if program_cache is not None:
             program_cache.fallback = offscreen._renderer._program_cache

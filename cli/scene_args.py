@@ -1,0 +1,98 @@
+"""Scene arguments shared by ``photofit render`` and ``photofit synth``: geometry, material,
+light and camera, and the library objects they describe."""
+
+from __future__ import annotations
+
+from .arguments import finite_float, image_size, vector3
+
+
+def add_scene_arguments(parser, default_subdivisions):
+    """Add the geometry, material, light and camera groups to ``parser``."""
+    from photofit.camera import PROJECTIONS
+    from photofit.mesh import MESH_SUFFIXES
+    from photofit.model import SHININESS_RANGE, SPECULAR_TINTS
+
+    geometry = parser.add_argument_group("geometry")
+    which = geometry.add_mutually_exclusive_group()
+    which.add_argument("--sphere", action="store_true",
+                       help="a unit sphere (an icosphere; the default when --mesh is not given)")
+    which.add_argument("--mesh", metavar="FILE",
+                       help=f"a mesh file ({', '.join(MESH_SUFFIXES)}), loaded with trimesh")
+    geometry.add_argument("--subdivisions", type=int, default=default_subdivisions, metavar="N",
+                          help=f"icosphere tessellation: 20*4^N faces "
+                               f"(default: {default_subdivisions})")
+    geometry.add_argument("--rotate", type=vector3, default=[0.0, 0.0, 0.0], metavar="RX,RY,RZ",
+                          help="turn the object about the x, then y, then z axis, in degrees")
+
+    material = parser.add_argument_group("material (flags override --material)")
+    material.add_argument("--material", metavar="FILE",
+                          help="JSON file with kd, ka, ks, shininess, surface_colour, "
+                               "specular_tint")
+    material.add_argument("--kd", type=finite_float, help="diffuse coefficient (default 0.8)")
+    material.add_argument("--ka", type=finite_float, help="ambient coefficient (default 0.1)")
+    material.add_argument("--ks", type=finite_float,
+                          help="specular coefficient (default 0: Lambert)")
+    material.add_argument("--shininess", "-n", type=finite_float,
+                          help=f"Phong exponent n, {SHININESS_RANGE[0]:g}..{SHININESS_RANGE[1]:g}"
+                               " (default 20)")
+    material.add_argument("--colour", "--color", type=vector3, dest="surface_colour",
+                          metavar="R,G,B", help="linear surface colour (default 1,1,1)")
+    material.add_argument("--specular-tint", choices=SPECULAR_TINTS,
+                          help="highlight colour: white (notes' Phong formula, default) or "
+                               "surface (notes' Gouraud formula)")
+
+    light = parser.add_argument_group("light (camera space; write negative values as "
+                                      "--light-dir=-0.4,0.6,0.7)")
+    light.add_argument("--light-dir", type=vector3, default=[0.3, 0.5, 0.8], metavar="X,Y,Z",
+                       help="direction from the surface toward the light (default 0.3,0.5,0.8)")
+    light.add_argument("--light-colour", "--light-color", type=vector3, default=[1.0, 1.0, 1.0],
+                       metavar="R,G,B", help="directional light intensity (default 1,1,1)")
+    light.add_argument("--ambient", type=vector3, default=[1.0, 1.0, 1.0], metavar="R,G,B",
+                       help="ambient light intensity I_a (default 1,1,1)")
+
+    view = parser.add_argument_group("camera")
+    view.add_argument("--size", type=image_size, default=(512, 512), metavar="W[xH]",
+                      help="image size in pixels (default 512)")
+    view.add_argument("--projection", choices=PROJECTIONS, default="orthographic",
+                      help="camera model (default orthographic)")
+    view.add_argument("--fov", type=finite_float, default=30.0, metavar="DEG",
+                      help="vertical field of view of the perspective camera (default 30)")
+    view.add_argument("--margin", type=finite_float, default=1.1,
+                      help="the object fills 1/MARGIN of the shorter image side (default 1.1)")
+
+
+def material_from_args(args):
+    from photofit.io import load_material
+    from photofit.model import Material
+
+    overrides = {k: getattr(args, k) for k in ("kd", "ka", "ks", "shininess", "surface_colour",
+                                               "specular_tint") if getattr(args, k) is not None}
+    if args.material:
+        return load_material(args.material, overrides)
+    return Material(**overrides).validate()
+
+
+def light_from_args(args):
+    from photofit.model import Light
+
+    return Light(direction=args.light_dir, colour=args.light_colour,
+                 ambient=args.ambient).validate()
+
+
+def scene_from_args(args):
+    """The :class:`photofit.synth.scene.Scene` the arguments describe."""
+    from photofit.errors import PhotofitError
+    from photofit.synth.scene import mesh_scene, pose_matrix, sphere_scene
+
+    material = material_from_args(args)
+    light = light_from_args(args)
+    width, height = args.size
+    if not args.margin >= 1.0:
+        raise PhotofitError(f"--margin: must be at least 1, got {args.margin}")
+    if args.mesh:
+        return mesh_scene(args.mesh, material, light, width, height, pose_matrix(args.rotate),
+                          args.projection, args.fov, args.margin)
+    if not 0 <= args.subdivisions <= 8:
+        raise PhotofitError(f"--subdivisions: must be in 0..8, got {args.subdivisions}")
+    return sphere_scene(material, light, width, height, projection=args.projection,
+                        fov_y_deg=args.fov, margin=args.margin, subdivisions=args.subdivisions)

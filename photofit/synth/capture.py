@@ -1,0 +1,227 @@
+"""Synthetic captures with known truth: render, pass through the sensor, write image + sidecar.
+
+A capture on disk is ``NAME.png`` (or ``.jpg``, ``.exr``) with ``NAME.json`` beside it. The
+sidecar (schema :data:`CAPTURE_SCHEMA`, version :data:`CAPTURE_SCHEMA_VERSION`) holds what a user
+would know (``camera``, ``geometry``, the ``files`` beside it) and, separately, ``truth``:
+material, light, sensor, renderer and seed. The fitter never reads ``truth``; the benchmark does.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import PhotofitError, check_choice
+from ..io.files import atomic_output, check_output_path
+from ..io.images import write_image
+
+__all__ = ["CAPTURE_SCHEMA", "CAPTURE_SCHEMA_VERSION", "RENDERERS", "Capture", "render_scene",
+           "synthesize", "write_capture"]
+
+CAPTURE_SCHEMA = "photofit.capture"
+CAPTURE_SCHEMA_VERSION = 1
+
+#: Renderers of synthetic captures.
+RENDERERS = ("pyrender-phong", "pyrender-pbr", "scanline")
+
+
+def render_scene(scene, renderer="pyrender-phong", shading="phong"):
+    """Linear radiance (H, W, 3) float32 and coverage (H, W) float32 of a scene."""
+    check_choice("renderer", renderer, RENDERERS)
+    if renderer == "scanline":
+        from ..raster import render
+
+        frame = render(scene.mesh, scene.camera, scene.material, scene.light, shading)
+        return frame.image, frame.mask.astype(np.float32)
+    from .pyrender_render import render_pyrender_pbr, render_pyrender_phong
+
+    if renderer == "pyrender-pbr":
+        return render_pyrender_pbr(scene.mesh, scene.camera, scene.material, scene.light)
+    return render_pyrender_phong(scene.mesh, scene.camera, scene.material, scene.light, shading)
+
+
+def exact_normals(scene):
+    """Camera-space normal map (H, W, 3) of the scene's surface (0 outside), from the G-buffer."""
+    from ..raster import gbuffer, project_mesh, rasterize
+
+    screen = project_mesh(scene.mesh, scene.camera)
+    fragments = rasterize(screen, scene.camera)
+    geometry = gbuffer(fragments, screen)
+    return geometry.to_image(geometry.normal)
+
+
+@dataclass
+class Capture:
+    """A synthetic capture in memory.
+
+    Attributes
+    ----------
+    pixels : (H, W, 3) uint8, uint16 or float32
+        What goes into the image file.
+    radiance : (H, W, 3) float32
+        The linear scene radiance before the sensor (truth).
+    coverage : (H, W) float32
+        Object coverage (truth mask).
+    sidecar : dict
+        The JSON sidecar (without the ``files`` block, filled in by :func:`write_capture`).
+    extras : dict
+        Named extra frames (``"flat"``, ``"ev+1"``, ...) as stored pixel arrays.
+    normals : (H, W, 3) float32 or None
+    """
+
+    pixels: np.ndarray
+    radiance: np.ndarray
+    coverage: np.ndarray
+    sidecar: dict
+    extras: dict = field(default_factory=dict)
+    normals: np.ndarray | None = None
+
+
+def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0, chart=False,
+               bracket=(), flat_field=False, normals=False):
+    """Render a scene and pass it through a sensor.
+
+    Parameters
+    ----------
+    scene : photofit.synth.scene.Scene
+    sensor : photofit.synth.sensor.Sensor
+    renderer : {"pyrender-phong", "pyrender-pbr", "scanline"}
+    shading : {"flat", "gouraud", "phong"}
+        For pyrender-phong and scanline.
+    seed : int
+        Seeds the sensor noise (same seed, same bytes).
+    chart : bool
+        Put a ColorChecker in a free corner of the frame.
+    bracket : sequence of float
+        Extra exposures, in stops relative to ``sensor.exposure`` (e.g. ``(-2, -1, 1, 2)``).
+    flat_field : bool
+        Also capture a uniformly lit white frame through the same sensor (vignetting).
+    normals : bool
+        Keep the exact normal map.
+    """
+    from dataclasses import replace
+
+    sensor.validate()
+    if not isinstance(seed, int | np.integer) or seed < 0:
+        raise PhotofitError(f"seed: must be a whole number >= 0, got {seed!r}")
+    radiance, coverage = render_scene(scene, renderer, shading)
+    radiance = np.array(radiance, np.float32)
+    chart_truth = None
+    if chart:
+        from .chart import draw_chart
+
+        chart_truth = draw_chart(radiance, coverage, scene.light)
+        if chart_truth is None:
+            raise PhotofitError("chart: no free corner for the chart (use a wider framing)")
+    rng = np.random.default_rng(seed)
+    pixels = sensor.capture(radiance, rng)
+    extras = {}
+    exposures = {}
+    for stops in bracket:
+        name = f"ev{stops:+g}"
+        bracketed = replace(sensor, exposure=sensor.exposure * 2.0**stops)
+        extras[name] = bracketed.capture(radiance, rng)
+        exposures[name] = bracketed.exposure
+    if flat_field:
+        white = np.full_like(radiance, 0.5)
+        extras["flat"] = sensor.capture(white, rng)
+    truth = {
+        "renderer": renderer,
+        "shading": shading if renderer != "pyrender-pbr" else None,
+        "material": scene.material.to_dict(),
+        "light": scene.light.to_dict(),
+        "sensor": sensor.to_dict(),
+        "seed": int(seed),
+    }
+    if renderer == "pyrender-pbr":
+        from .pyrender_render import PBR_OUTPUT_NOTE
+
+        truth["renderer_note"] = PBR_OUTPUT_NOTE
+    if chart_truth is not None:
+        truth["chart"] = chart_truth
+    if exposures:
+        truth["bracket_exposures"] = exposures
+    if flat_field:
+        truth["flat_field_radiance"] = 0.5
+    sidecar = {
+        "schema": CAPTURE_SCHEMA,
+        "schema_version": CAPTURE_SCHEMA_VERSION,
+        "camera": scene.camera.to_dict(),
+        "geometry": scene.geometry,
+        "image": {"bit_depth": sensor.bit_depth,
+                  "encoding": sensor.tone_curve if sensor.bit_depth != 32 else "linear"},
+        "truth": truth,
+    }
+    if exposures:
+        # what a photographer knows: the relative exposure times of the bracket
+        sidecar["bracket"] = {name: value / sensor.exposure for name, value in exposures.items()}
+    normal_map = exact_normals(scene).astype(np.float32) if normals else None
+    return Capture(pixels, radiance, np.asarray(coverage, np.float32), sidecar, extras,
+                   normal_map)
+
+
+def _suffix_for(sensor_dict):
+    if sensor_dict["bit_depth"] == 32:
+        return ".exr"
+    return ".jpg" if sensor_dict.get("jpeg_quality") else ".png"
+
+
+def _write_pixels(path, pixels, jpeg_quality, force):
+    """Write already-quantised pixels (no tone curve applied here)."""
+    import cv2
+
+    if pixels.dtype == np.float32:
+        write_image(path, pixels, force=force)
+        return
+    with atomic_output(path, force) as temporary:
+        params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if jpeg_quality else []
+        if not cv2.imwrite(temporary, np.ascontiguousarray(pixels[..., ::-1]), params):
+            raise PhotofitError(f"{path}: OpenCV could not write the file")
+
+
+def capture_paths(stem, capture):
+    """Every file :func:`write_capture` would write for ``stem`` (path without suffix)."""
+    suffix = _suffix_for(capture.sidecar["truth"]["sensor"])
+    paths = {"image": stem + suffix, "sidecar": stem + ".json", "mask": stem + "_mask.png"}
+    for name in capture.extras:
+        paths[name] = f"{stem}_{name}{suffix}"
+    if capture.normals is not None:
+        paths["normals"] = stem + "_normals.exr"
+    return paths
+
+
+def write_capture(capture, stem, force=False):
+    """Write the capture's files next to each other; returns the sidecar path.
+
+    Every path is checked first, so an existing file (without ``force``) or an unwritable folder
+    stops the whole capture before anything is written.
+    """
+    stem = os.fspath(stem)
+    paths = capture_paths(stem, capture)
+    for path in paths.values():
+        check_output_path(path, force)
+    quality = capture.sidecar["truth"]["sensor"].get("jpeg_quality")
+    _write_pixels(paths["image"], capture.pixels, quality, force)
+    for name, pixels in capture.extras.items():
+        _write_pixels(paths[name], pixels, quality, force)
+    _write_pixels(paths["mask"], np.repeat(
+        np.rint(np.clip(capture.coverage, 0, 1) * 255).astype(np.uint8)[..., None], 3, axis=2),
+        None, force)
+    if capture.normals is not None:
+        write_image(paths["normals"], capture.normals, force=force)
+    sidecar = dict(capture.sidecar)
+    folder = os.path.dirname(os.path.abspath(paths["sidecar"]))
+    sidecar["files"] = {name: os.path.basename(path) for name, path in paths.items()
+                        if name != "sidecar"}
+    geometry = sidecar.get("geometry", {})
+    if geometry.get("kind") == "mesh":  # the mesh is found relative to the sidecar
+        sidecar["geometry"] = dict(geometry, path=os.path.relpath(
+            os.path.abspath(geometry["path"]), folder))
+    with atomic_output(paths["sidecar"], force) as temporary:
+        with open(temporary, "w", encoding="utf-8") as handle:
+            json.dump(sidecar, handle, indent=2, sort_keys=True)
+            handle.write("\n")
+    return paths["sidecar"]

@@ -1,0 +1,100 @@
+"""Scenes for synthetic captures: a sphere or a posed mesh, a material, a light and a camera."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera import framing_camera
+from ..errors import PhotofitError
+from ..mesh import icosphere, load_mesh
+
+__all__ = ["Scene", "sphere_scene", "mesh_scene", "pose_matrix"]
+
+#: Icosphere tessellation used for spheres (81,920 faces: the scanline and GLSL renderers then
+#: agree with the exact sphere to far below one 16-bit code).
+SPHERE_SUBDIVISIONS = 6
+
+
+def pose_matrix(rotate_deg=(0.0, 0.0, 0.0), translate=(0.0, 0.0, 0.0)):
+    """Object-to-world 4x4: rotations about x, then y, then z (degrees), then a translation."""
+    from scipy.spatial.transform import Rotation
+
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("xyz", rotate_deg, degrees=True).as_matrix()
+    pose[:3, 3] = translate
+    return pose
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything a renderer needs, and the geometry description for the sidecar.
+
+    Attributes
+    ----------
+    mesh : photofit.mesh.TriangleMesh
+        In world coordinates (already posed).
+    geometry : dict
+        JSON-ready description: ``{"kind": "sphere", ...}`` or ``{"kind": "mesh", ...}``.
+    camera : photofit.camera.Camera
+    material : photofit.model.Material
+    light : photofit.model.Light
+        In camera space.
+    """
+
+    mesh: object
+    geometry: dict
+    camera: object
+    material: object
+    light: object
+
+    def with_light(self, light):
+        """The same scene under another light."""
+        return Scene(self.mesh, self.geometry, self.camera, self.material, light)
+
+    def with_material(self, material):
+        """The same scene with another material."""
+        return Scene(self.mesh, self.geometry, self.camera, material, self.light)
+
+
+def _sphere_geometry(camera, centre, radius):
+    centre_cam = camera.world_to_camera(np.asarray(centre, float))
+    u, v, depth = camera.project(centre_cam)
+    if camera.is_perspective:
+        if depth <= radius:
+            raise PhotofitError("sphere: the camera is inside or too close to the sphere")
+        radius_px = camera.fy * radius / np.sqrt(depth**2 - radius**2)
+    else:
+        radius_px = camera.fy * radius
+    return {"kind": "sphere", "radius": float(radius),
+            "centre_world": [float(c) for c in centre],
+            "centre_camera": [float(c) for c in centre_cam],
+            "centre_image": [float(u), float(v)],
+            "radius_image_px": float(radius_px)}
+
+
+def sphere_scene(material, light, width, height, radius=1.0, centre=(0.0, 0.0, 0.0),
+                 projection="orthographic", fov_y_deg=30.0, margin=1.1,
+                 subdivisions=SPHERE_SUBDIVISIONS):
+    """A sphere framed by a camera on its +z side (see :func:`photofit.camera.framing_camera`)."""
+    camera = framing_camera(width, height, centre, radius, projection, fov_y_deg, margin)
+    mesh = icosphere(subdivisions, radius, centre)
+    return Scene(mesh, _sphere_geometry(camera, centre, radius), camera, material, light)
+
+
+def mesh_scene(path, material, light, width, height, pose=None, projection="orthographic",
+               fov_y_deg=30.0, margin=1.1):
+    """A mesh file at a pose (object-to-world 4x4), framed by a camera on its +z side."""
+    pose = np.eye(4) if pose is None else np.asarray(pose, float)
+    mesh = load_mesh(path).transformed(pose)
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    centre = (lo + hi) / 2.0
+    radius = float(np.max(np.linalg.norm(mesh.vertices - centre, axis=1)))
+    if not radius > 0:
+        raise PhotofitError(f"{path}: the mesh has no extent (all vertices coincide)")
+    camera = framing_camera(width, height, centre, radius, projection, fov_y_deg, margin)
+    geometry = {"kind": "mesh", "path": os.fspath(path),
+                "pose": [[float(v) for v in row] for row in pose]}
+    return Scene(mesh, geometry, camera, material, light)
