@@ -32,10 +32,11 @@ def chart_albedos():
     checker = colour.SDS_COLOURCHECKERS["ColorChecker N Ohta"]
     names = list(checker.keys())
     white = colour.sd_ones(shape)
-    white_y = colour.sd_to_XYZ(white, cmfs, illuminant)[1]
+    white_y = colour.sd_to_XYZ(white, cmfs, illuminant, method="Integration")[1]
     albedos = []
     for name in names:
-        xyz = colour.sd_to_XYZ(checker[name].copy().align(shape), cmfs, illuminant) / white_y
+        xyz = colour.sd_to_XYZ(checker[name].copy().align(shape), cmfs, illuminant,
+                               method="Integration") / white_y
         albedos.append(colour.XYZ_to_sRGB(xyz, apply_cctf_encoding=False))
     return np.clip(np.array(albedos), 0.0, 1.0), tuple(names)
 
