@@ -1,0 +1,129 @@
+r"""Lambert fit: the light direction and the diffuse and ambient products from pixel values.
+
+On lit pixels the notes' Lambert model is linear in the normal, per channel c:
+
+.. math::
+
+    I_c = \rho_c\,(N \cdot L) + \alpha_c = b_c \cdot N + \alpha_c, \qquad b_c = \rho_c L,
+
+with :math:`\rho_c = I_{i,c} k_d C_{s,c}` and :math:`\alpha_c = I_{a,c} k_a C_{s,c}` (the
+identifiable products). So: linear least squares of :math:`I_c` on :math:`[N, 1]` per channel,
+then :math:`L` is the common direction of the three :math:`b_c` (the leading right singular
+vector of the 3x3 matrix of them), and :math:`\rho_c, \alpha_c` follow by least squares with that
+:math:`L`. The refinement repeats this on the pixels that are lit by the current estimate
+(:math:`N \cdot L > 0.05`, dropping the attached shadow where the clamp max(., 0) bends the
+model) and whose residual is not an outlier (specular highlights, clipped pixels).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PhotofitError
+from ..model import dot
+
+__all__ = ["LambertEstimate", "fit_lambert"]
+
+#: Pixels with N.L at or below this are treated as being in attached shadow.
+LIT_THRESHOLD = 0.05
+
+
+@dataclass(frozen=True)
+class LambertEstimate:
+    """Closed-form Lambert estimate.
+
+    Attributes
+    ----------
+    light_direction : (3,) unit vector L
+    diffuse : (3,) rho_c = I_i k_d C_s per channel
+    ambient : (3,) alpha_c = I_a k_a C_s per channel
+    used : (P,) bool
+        The pixels the final solve used (lit, not outliers).
+    rss : float
+        Residual sum of squares on the used pixels.
+    """
+
+    light_direction: np.ndarray
+    diffuse: np.ndarray
+    ambient: np.ndarray
+    used: np.ndarray
+    rss: float
+
+
+def _gram(columns, values):
+    """Gram matrix of [columns, values] in one matrix product."""
+    stacked = np.column_stack([*columns, values])
+    return stacked.T @ stacked
+
+
+def _solve_given_light(values, cos_alpha):
+    """(rho, alpha) per channel by least squares of I_c on [N.L, 1]; and the RSS."""
+    gram = _gram([cos_alpha, np.ones_like(cos_alpha)], values)
+    coefficients = np.linalg.solve(gram[:2, :2], gram[:2, 2:])
+    rss = np.trace(gram[2:, 2:]) - np.sum(coefficients * gram[:2, 2:])
+    return coefficients[0], coefficients[1], float(max(rss, 0.0))
+
+
+def _robust_scale(residual, step):
+    """1.4826 MAD per channel, from every ``step``-th pixel (a cheap, stable estimate)."""
+    sample = residual[::step]
+    return 1.4826 * np.median(np.abs(sample - np.median(sample, axis=0)), axis=0)
+
+
+def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5,
+                sample_pixels=4096):
+    """Estimate L, rho and alpha from (P, 3) pixel values and (P, 3) unit normals.
+
+    Parameters
+    ----------
+    values : (P, 3) array
+        Linear pixel values.
+    normals : (P, 3) array
+        Unit normals at those pixels.
+    valid : (P,) bool array, optional
+        Pixels that may be used (e.g. not saturated).
+    iterations : int
+        Refinement rounds.
+    outlier_sigmas : float
+        Residuals beyond this many robust standard deviations (1.4826 MAD, estimated on about
+        ``sample_pixels`` pixels) are dropped.
+    """
+    values = np.asarray(values, np.float64)
+    normals = np.asarray(normals, np.float64)
+    valid = np.ones(len(values), bool) if valid is None else np.asarray(valid, bool)
+    if valid.sum() < 10:
+        raise PhotofitError("too few object pixels to fit (fewer than 10 usable)")
+    step = max(1, len(values) // sample_pixels)
+    brightness = values.sum(axis=1)
+    # first guess of the lit pixels: brighter than the dimmest quarter of the object
+    used = valid & (brightness > np.percentile(brightness[valid][::step], 25))
+    light = None
+    for _ in range(max(1, iterations)):
+        if used.sum() < 10:
+            raise PhotofitError("too few lit pixels to fit the light")
+        n_used = normals[used]
+        gram = _gram([n_used[:, 0], n_used[:, 1], n_used[:, 2], np.ones(len(n_used))],
+                     values[used])
+        try:
+            coefficients = np.linalg.solve(gram[:4, :4], gram[:4, 4:])
+        except np.linalg.LinAlgError:
+            raise PhotofitError("no shading variation to fix the light direction") from None
+        b = coefficients[:3].T  # (3 channels, 3 components): b_c = rho_c L
+        _, _, vt = np.linalg.svd(b)
+        light = vt[0] * np.sign(vt[0] @ b.sum(axis=0))
+        cos_alpha = dot(normals, light)
+        rho, alpha, _ = _solve_given_light(values[used], cos_alpha[used])
+        residual = values - (cos_alpha[:, None] * rho + alpha)
+        scale = _robust_scale(residual[used], step)
+        tolerance = outlier_sigmas * np.maximum(scale, 1e-12) + 1e-9 * np.abs(values).max()
+        inlier = np.all(np.abs(residual) <= tolerance, axis=1)
+        used = valid & (cos_alpha > LIT_THRESHOLD) & inlier
+    if not np.all(np.isfinite(light)):
+        raise PhotofitError("no shading variation to fix the light direction")
+    cos_alpha = dot(normals, light)
+    rho, alpha, rss = _solve_given_light(values[used], cos_alpha[used])
+    if np.all(rho <= 0):
+        raise PhotofitError("nothing is lit: the diffuse term is not positive")
+    return LambertEstimate(light, rho, alpha, used, rss)

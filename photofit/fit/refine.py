@@ -1,0 +1,294 @@
+r"""Joint least-squares refinement of the notes' model over the light and the coefficients.
+
+Per pixel and channel c the model is
+
+.. math::
+
+    m_c = \rho_c\, d + \alpha_c + \sigma_c\, s, \qquad d = \max(L\cdot N, 0), \quad
+    s = \max(R\cdot V, 0)^n \ (0 \text{ where } L\cdot N \le 0)
+
+(``d`` and ``s`` come from :mod:`photofit.model`; :math:`\sigma_c = 0` for Lambert). For fixed
+:math:`L` and :math:`n` it is linear in :math:`\rho, \alpha, \sigma`, so the initial ``n`` is
+found by solving that linear problem over a grid of exponents. Then a Levenberg-Marquardt
+iteration with the analytic Jacobian refines everything at once: :math:`L` through two tangent
+angles :math:`\delta_1, \delta_2` (re-centred every step, so :math:`L` stays a unit vector and no
+pole is special), :math:`\log n`, and the 3 to 9 linear coefficients. With
+
+.. math::
+
+    \cos\beta = R\cdot V = 2 (L\cdot N)(N\cdot V) - L\cdot V, \qquad
+    \frac{\partial \cos\beta}{\partial \delta_k} = 2 (t_k\cdot N)(N\cdot V) - t_k\cdot V,
+
+the derivatives are :math:`\partial d/\partial\delta_k = [L\cdot N > 0]\, t_k\cdot N`,
+:math:`\partial s/\partial\delta_k = n\, s/\cos\beta\; \partial\cos\beta/\partial\delta_k` and
+:math:`\partial s/\partial \log n = n\, s \ln\cos\beta`. The Jacobian is never formed whole: each
+channel's block is accumulated into the normal equations. Robust fitting re-weights residuals
+with Huber weights (iteratively re-weighted least squares) against a MAD scale.
+
+The covariance of the parameters is :math:`\hat s^2 (J^T W J)^{-1}` with
+:math:`\hat s^2 = \mathrm{RSS}_W / (m - p)`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PhotofitError
+from ..model import SHININESS_RANGE, diffuse_factor, dot, reflect, specular_factor
+
+__all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis"]
+
+LOG_N_RANGE = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
+
+
+def tangent_basis(direction):
+    """Two unit vectors perpendicular to ``direction`` and to each other."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(direction[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(direction, helper)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(direction, t1)
+
+
+@dataclass(frozen=True)
+class ShadingFit:
+    """Result of :func:`refine`.
+
+    Attributes
+    ----------
+    light_direction : (3,) unit vector
+    shininess : float or None
+        n (None for Lambert).
+    diffuse, ambient : (3,) rho_c and alpha_c
+    specular : (3,) or None
+        sigma_c = I_i k_sp t_c per channel.
+    covariance : (p, p) array
+        Of ``[delta_1, delta_2, (log n), then per channel (rho_c, alpha_c, (sigma_c))]``.
+    rss : float
+        Weighted residual sum of squares.
+    observations : int
+        Number of residuals (3 per pixel).
+    iterations : int
+    converged : bool
+    """
+
+    light_direction: np.ndarray
+    shininess: float | None
+    diffuse: np.ndarray
+    ambient: np.ndarray
+    specular: np.ndarray | None
+    covariance: np.ndarray
+    rss: float
+    observations: int
+    iterations: int
+    converged: bool
+
+    @property
+    def parameters(self):
+        return 2 + (1 if self.shininess is not None else 0) + 3 * (
+            3 if self.specular is not None else 2)
+
+    @property
+    def light_angle_std_deg(self):
+        """RMS angular standard error of L, in degrees: sqrt(var(delta_1) + var(delta_2))."""
+        return float(np.degrees(np.sqrt(max(np.trace(self.covariance[:2, :2]), 0.0))))
+
+
+def _basis(light, normals, view, shininess):
+    d = diffuse_factor(light, normals)
+    s = None if shininess is None else specular_factor(light, normals, view, shininess)
+    return d, s
+
+
+def initial_shininess(values, normals, view, light, grid=None, max_pixels=20000):
+    """The exponent on a log grid (1..1000) whose linear solve fits best, with L fixed."""
+    grid = np.geomspace(*SHININESS_RANGE, 16) if grid is None else grid
+    step = max(1, len(values) // max_pixels)
+    v, nrm, vw = values[::step], normals[::step], view[::step]
+    d = diffuse_factor(light, nrm)
+    best, best_rss = grid[0], np.inf
+    for n in grid:
+        s = specular_factor(light, nrm, vw, n)
+        design = np.column_stack([d, np.ones_like(d), s])
+        _, rss, rank, _ = np.linalg.lstsq(design, v, rcond=None)
+        total = float(np.sum(rss)) if rank == 3 and len(rss) else np.inf
+        if total < best_rss:
+            best, best_rss = n, total
+    return float(best)
+
+
+def _linear_solve(values, d, s, weights):
+    columns = [d, np.ones_like(d)] + ([] if s is None else [s])
+    design = np.column_stack(columns)
+    root = np.sqrt(weights)[:, None]
+    coefficients, *_ = np.linalg.lstsq(design * root, values * root, rcond=None)
+    return coefficients  # (k, 3)
+
+
+# Columns of the basis matrix B: the derivatives of d and s, then d, 1 and s themselves.
+_SPECULAR_COLUMNS = ("dd1", "dd2", "ds1", "ds2", "ds_logn", "d", "one", "s")
+_LAMBERT_COLUMNS = ("dd1", "dd2", "d", "one")
+
+
+def _statistics(values, normals, view, n_dot_v, light, shininess, weights):
+    """Gram matrix of [B, I] (weighted): everything the normal equations need, in one pass.
+
+    Every channel's Jacobian is B times a small matrix of the coefficients (see
+    :func:`_normal_equations`), so the pixels are visited once per evaluation.
+    """
+    specular = shininess is not None
+    t1, t2 = tangent_basis(light)
+    d, s = _basis(light, normals, view, shininess)
+    lit = dot(normals, light) > 0.0
+    tn1, tn2 = dot(normals, t1), dot(normals, t2)
+    columns = len(_SPECULAR_COLUMNS if specular else _LAMBERT_COLUMNS)
+    stacked = np.empty((len(values), columns + 3))
+    stacked[:, 0] = np.where(lit, tn1, 0.0)
+    stacked[:, 1] = np.where(lit, tn2, 0.0)
+    if specular:
+        cos_beta = dot(reflect(light, normals), view)
+        positive = s > 0.0
+        safe = np.where(positive, cos_beta, 1.0)
+        factor = np.where(positive, shininess * s / safe, 0.0)
+        stacked[:, 2] = factor * (2.0 * tn1 * n_dot_v - dot(view, t1))
+        stacked[:, 3] = factor * (2.0 * tn2 * n_dot_v - dot(view, t2))
+        stacked[:, 4] = np.where(positive, shininess * s * np.log(safe), 0.0)
+        stacked[:, 5], stacked[:, 6], stacked[:, 7] = d, 1.0, s
+    else:
+        stacked[:, 2], stacked[:, 3] = d, 1.0
+    stacked[:, columns:] = values
+    if np.all(weights == 1.0):
+        return stacked.T @ stacked, columns
+    return (stacked * weights[:, None]).T @ stacked, columns
+
+
+def _normal_equations(values, normals, view, n_dot_v, light, shininess, coefficients,
+                      weights):
+    """Residual cost, J^T W J and J^T W r of the current parameters."""
+    specular = shininess is not None
+    gram, k = _statistics(values, normals, view, n_dot_v, light, shininess, weights)
+    basis_gram = gram[:k, :k]
+    shared = 3 if specular else 2
+    per_channel = 3 if specular else 2
+    linear = [5, 6, 7] if specular else [2, 3]  # columns d, 1, (s) of B
+    size = shared + 3 * per_channel
+    jtj = np.zeros((size, size))
+    jtr = np.zeros(size)
+    cost = 0.0
+    for c in range(3):
+        x = coefficients[:, c]
+        mix = np.zeros((k, shared + per_channel))  # J_c = B @ mix
+        mix[0, 0] = mix[1, 1] = x[0]  # rho * dd
+        if specular:
+            mix[2, 0] = mix[3, 1] = mix[4, 2] = x[2]  # sigma * ds
+        for j, column in enumerate(linear):
+            mix[column, shared + j] = 1.0
+        b_dot_i = gram[:k, k + c]
+        model_dot_i = x @ b_dot_i[linear]
+        model_dot_model = x @ basis_gram[np.ix_(linear, linear)] @ x
+        cost += float(gram[k + c, k + c] - 2.0 * model_dot_i + model_dot_model)
+        residual_dot_b = b_dot_i - basis_gram[:, linear] @ x
+        index = list(range(shared)) + [shared + per_channel * c + j for j in range(per_channel)]
+        jtj[np.ix_(index, index)] += mix.T @ basis_gram @ mix
+        jtr[index] += mix.T @ residual_dot_b
+    return max(cost, 0.0), jtj, jtr
+
+
+def _unpack_step(step, specular):
+    shared = 3 if specular else 2
+    per_channel = 3 if specular else 2
+    return step[:2], (step[2] if specular else 0.0), step[shared:].reshape(3, per_channel).T
+
+
+def _apply(light, shininess, coefficients, step, specular):
+    delta, dlogn, dcoef = _unpack_step(step, specular)
+    t1, t2 = tangent_basis(light)
+    new_light = light + delta[0] * t1 + delta[1] * t2
+    new_light /= np.linalg.norm(new_light)
+    new_n = None
+    if specular:
+        new_n = float(np.exp(np.clip(np.log(shininess) + dlogn, *LOG_N_RANGE)))
+    return new_light, new_n, coefficients + dcoef
+
+
+def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345):
+    d, s = _basis(light, normals, view, shininess)
+    model = np.outer(d, coefficients[0]) + coefficients[1]
+    if s is not None:
+        model = model + np.outer(s, coefficients[2])
+    residual = np.abs(values - model).max(axis=1)
+    scale = 1.4826 * np.median(residual)
+    if not scale > 1e-12 * max(np.abs(values).max(), 1e-300):
+        return np.ones(len(values))
+    return np.minimum(1.0, k * scale / np.maximum(residual, 1e-300))
+
+
+def refine(values, normals, view, light, shininess=None, robust=False, max_iterations=50,
+           tolerance=1e-14):
+    """Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
+
+    Parameters
+    ----------
+    values : (P, 3) linear pixel values
+    normals : (P, 3) unit normals
+    view : (P, 3) or (3,) unit view vectors
+    light : (3,) initial unit light direction
+    shininess : float or None
+        Initial n for the Phong model; None fits Lambert.
+    robust : bool
+        Huber re-weighting of the residuals.
+    """
+    values = np.asarray(values, np.float64)
+    normals = np.asarray(normals, np.float64)
+    view = np.asarray(view, np.float64)
+    light = np.asarray(light, np.float64) / np.linalg.norm(light)
+    specular = shininess is not None
+    if specular:
+        shininess = float(np.clip(shininess, *SHININESS_RANGE))
+    n_dot_v = dot(normals, view)
+    weights = np.ones(len(values))
+    d, s = _basis(light, normals, view, shininess)
+    coefficients = _linear_solve(values, d, s, weights)
+    damping = 1e-3
+    cost, jtj, jtr = _normal_equations(values, normals, view, n_dot_v, light, shininess,
+                                       coefficients, weights)
+    converged = False
+    iteration = 0
+    for iteration in range(1, max_iterations + 1):
+        if robust and iteration in (3, 6, 9):
+            weights = _huber_weights(values, normals, view, light, shininess, coefficients)
+            cost, jtj, jtr = _normal_equations(values, normals, view, n_dot_v, light,
+                                               shininess, coefficients, weights)
+        diagonal = np.diag(jtj).copy()
+        diagonal[diagonal <= 0] = 1.0
+        try:
+            step = np.linalg.solve(jtj + damping * np.diag(diagonal), jtr)
+        except np.linalg.LinAlgError:
+            raise PhotofitError("no shading variation to fix the light direction") from None
+        candidate = _apply(light, shininess, coefficients, step, specular)
+        new_cost, new_jtj, new_jtr = _normal_equations(values, normals, view, n_dot_v,
+                                                       *candidate, weights)
+        if new_cost <= cost:
+            improvement = cost - new_cost
+            light, shininess, coefficients = candidate
+            cost, jtj, jtr = new_cost, new_jtj, new_jtr
+            damping = max(damping / 4.0, 1e-12)
+            if improvement <= tolerance * max(cost, 1e-300) or improvement < 1e-30:
+                converged = True
+                break
+        else:
+            damping *= 8.0
+            if damping > 1e12:
+                converged = True  # no step decreases the cost: a minimum to precision
+                break
+    observations = 3 * len(values)
+    parameters = len(jtr)
+    dof = max(observations - parameters, 1)
+    try:
+        covariance = np.linalg.inv(jtj) * (cost / dof)
+    except np.linalg.LinAlgError:
+        covariance = np.full((parameters, parameters), np.inf)
+    return ShadingFit(light, shininess, coefficients[0].copy(), coefficients[1].copy(),
+                      coefficients[2].copy() if specular else None, covariance, cost,
+                      observations, iteration, converged)
