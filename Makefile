@@ -43,15 +43,14 @@ system-deps:
 
 demo: setup
 	@mkdir -p $(OUT)
+	$(BIN)/photofit fit samples/glossy-sphere.png --output $(OUT)/glossy-sphere_fit.json --force
 	@for mode in flat gouraud phong; do \
 	  $(BIN)/photofit render --mesh samples/meshes/sphere-320.obj \
 	    --material samples/materials/glossy-orange.json --light-dir 0.25,0.45,0.86 \
 	    --shading $$mode --size 384 --output $(OUT)/demo-$$mode.png --force || exit $$?; \
 	done
-	$(BIN)/photofit render --mesh samples/meshes/capsule.obj \
-	  --material samples/materials/glossy-orange.json --projection perspective \
-	  --rotate 70,0,30 --light-dir=-0.4,0.6,0.7 --size 384 --output $(OUT)/demo-capsule.png --force
-	@echo "demo images are in $(OUT)/: flat, Gouraud and Phong shading of a 320-face sphere"
+	@echo "demo: the fit of samples/glossy-sphere.png is in $(OUT)/glossy-sphere_fit.json;"
+	@echo "      flat, Gouraud and Phong renders of a 320-face sphere are in $(OUT)/demo-*.png"
 
 test: setup
 	$(BIN)/python -m pytest

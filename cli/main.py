@@ -10,6 +10,7 @@ import argparse
 import sys
 
 from . import bench as bench_command
+from . import fit as fit_command
 from . import render as render_command
 from . import synth as synth_command
 
@@ -34,6 +35,7 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"photofit {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
+    fit_command.add_parser(commands)
     render_command.add_parser(commands)
     synth_command.add_parser(commands)
     bench_command.add_parser(commands)

@@ -1,0 +1,290 @@
+"""Fit the light vector and the notes' material to an image whose geometry is known.
+
+``fit_surface`` does the work on per-pixel values, normals and view vectors; ``fit`` takes an
+image, a camera and a sphere or mesh; ``fit_capture`` reads a capture (image + sidecar). All
+return a :class:`FitResult`, which tests false and carries the reason when the input cannot
+determine the answer (too few object pixels, nothing lit, everything saturated, no shading
+variation) instead of returning a confident wrong number.
+
+What one image determines (and so what is reported): the light direction L; per channel the
+products rho_c = I_i k_d C_s (diffuse), alpha_c = I_a k_a C_s (ambient), sigma_c = I_i k_sp t_c
+(specular); and n. With the light's intensity I_i (and the ambient's I_a) given, these become
+absolute k_d C_s, k_a and k_sp; without them they are relative to the light (I_i = 1).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import PhotofitError, check_choice
+from .lambert import fit_lambert
+from .refine import initial_shininess, refine
+
+__all__ = ["FIT_SCHEMA_VERSION", "MODELS", "FitResult", "fit_surface", "fit", "fit_capture"]
+
+FIT_SCHEMA_VERSION = 1
+#: Models the fitter knows; "auto" picks between them by BIC.
+MODELS = ("auto", "lambert", "phong")
+Z95 = 1.959963984540054
+
+
+@dataclass
+class FitResult:
+    """What a fit found, or why it could not.
+
+    ``bool(result)`` is ``result.success``. ``data`` holds the JSON-ready result (see
+    :meth:`to_dict` and the README's description of ``fit.json``).
+    """
+
+    success: bool
+    message: str
+    data: dict = field(default_factory=dict)
+
+    def __bool__(self):
+        return self.success
+
+    def to_dict(self):
+        return {"schema": "photofit.fit", "schema_version": FIT_SCHEMA_VERSION,
+                "success": self.success, "message": self.message, **self.data}
+
+    @property
+    def light_direction(self):
+        return np.array(self.data["light"]["direction"]) if self.success else None
+
+
+def _interval(value, std):
+    return [float(value - Z95 * std), float(value + Z95 * std)]
+
+
+def _channel_block(values, stds):
+    return {"value": [float(v) for v in values], "std": [float(s) for s in stds],
+            "ci95": [_interval(v, s) for v, s in zip(values, stds, strict=True)]}
+
+
+def _bic(rss, observations, parameters):
+    return float(observations * np.log(max(rss, 1e-300) / observations)
+                 + parameters * np.log(observations))
+
+
+def _describe(shading, model, light_colour, ambient_colour):
+    cov = shading.covariance
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    specular = shading.specular is not None
+    shared = 3 if specular else 2
+    per = 3 if specular else 2
+    idx = {name: [shared + per * c + k for c in range(3)]
+           for k, name in enumerate(["diffuse", "ambient", "specular"][:per])}
+    # 95% cone of the light direction: chi-square with 2 degrees of freedom
+    eigen = np.linalg.eigvalsh(cov[:2, :2]) if np.all(np.isfinite(cov[:2, :2])) else [np.inf]
+    cone = float(np.degrees(np.sqrt(max(max(eigen), 0.0) * 5.991464547107979)))
+    result = {
+        "model": model,
+        "light": {"direction": [float(v) for v in shading.light_direction],
+                  "angle_std_deg": shading.light_angle_std_deg,
+                  "cone95_deg": cone},
+        "diffuse_rgb": _channel_block(shading.diffuse, std[idx["diffuse"]]),
+        "ambient_rgb": _channel_block(shading.ambient, std[idx["ambient"]]),
+    }
+    if specular:
+        log_n_std = float(std[2])
+        n = shading.shininess
+        result["specular_rgb"] = _channel_block(shading.specular, std[idx["specular"]])
+        result["shininess"] = {"value": float(n), "std": float(n * log_n_std),
+                               "ci95": [float(n * np.exp(-Z95 * log_n_std)),
+                                        float(n * np.exp(Z95 * log_n_std))]}
+    # the notes' coefficients, when the light's scale is known (else relative to I_i = 1)
+    direct = np.ones(3) if light_colour is None else np.asarray(light_colour, float)
+    ambient = np.ones(3) if ambient_colour is None else np.asarray(ambient_colour, float)
+    albedo = shading.diffuse / direct
+    kd = float(np.max(albedo))
+    colour = albedo / kd if kd > 0 else albedo
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ka_per_channel = shading.ambient / ambient / np.where(colour > 0, colour, np.nan)
+    derived = {"kd": kd, "surface_colour": [float(c) for c in colour],
+               "ka": float(np.nanmean(ka_per_channel)),
+               "scale": "absolute" if light_colour is not None else
+                        "relative to the light's intensity (unknown: I_i = 1 assumed)",
+               "convention": "kd is the largest channel of kd*C_s; surface_colour = kd*C_s / kd"}
+    if specular:
+        per_channel = shading.specular / direct
+        derived["ks"] = float(np.mean(per_channel))
+        derived["specular_colour"] = [float(c) for c in per_channel / max(np.max(per_channel),
+                                                                            1e-300)]
+        derived["shininess"] = float(shading.shininess)
+    result["coefficients"] = derived
+    return result
+
+
+_SELECTION_NOTE = ("lowest BIC; Phong only when its highlight is also measurable: peak specular "
+                   "term above 0.5% of the brightest pixel and ks's 95% interval above zero")
+
+
+def _highlight_matters(phong, values):
+    specular = phong.specular
+    std = np.sqrt(np.clip(np.diag(phong.covariance)[5::3], 0.0, None))
+    significant = np.all(specular - Z95 * std > 0)
+    return bool(significant and np.max(specular) > 0.005 * np.max(values))
+
+
+def fit_surface(values, normals, view, valid=None, model="auto", light_colour=None,
+                ambient_colour=None, robust=True):
+    """Fit the notes' model to pixel values at known normals and view vectors.
+
+    Parameters
+    ----------
+    values : (P, 3) array
+        Linear pixel values.
+    normals, view : (P, 3) arrays
+        Unit normals and view vectors (camera space).
+    valid : (P,) bool array, optional
+        Pixels to use (e.g. not saturated).
+    model : {"auto", "lambert", "phong"}
+        "auto" fits both and keeps the one with the lower BIC.
+    light_colour, ambient_colour : (3,) array_like, optional
+        Known I_i and I_a, for absolute coefficients.
+    robust : bool
+        Huber re-weighting in the refinement.
+
+    Returns
+    -------
+    FitResult
+    """
+    check_choice("model", model, MODELS)
+    start = time.perf_counter()
+    values = np.asarray(values, np.float64)
+    valid = np.ones(len(values), bool) if valid is None else np.asarray(valid, bool)
+    if len(values) < 50 or valid.sum() < 50:
+        return FitResult(False, f"too few object pixels to fit ({int(valid.sum())} usable, "
+                                "50 needed)")
+    if not np.all(np.isfinite(values[valid])):
+        return FitResult(False, "the image has NaN or infinite values on the object")
+    brightness = values[valid].max(axis=1)
+    if brightness.max() <= 1e-6:
+        return FitResult(False, "nothing is lit: the object is black")
+    spread = np.std(values[valid], axis=0).max()
+    if spread <= 1e-6 * max(brightness.max(), 1e-12):
+        return FitResult(False, "no shading variation to fix the light (the object is flat)")
+    try:
+        lambert = fit_lambert(values, normals, valid)
+        candidates = {}
+        use = valid
+        if model in ("auto", "lambert"):
+            candidates["lambert"] = refine(values[use], normals[use], view[use],
+                                           lambert.light_direction, None, robust)
+        if model in ("auto", "phong"):
+            n0 = initial_shininess(values[use], normals[use], view[use],
+                                   lambert.light_direction)
+            candidates["phong"] = refine(values[use], normals[use], view[use],
+                                         lambert.light_direction, n0, robust)
+    except PhotofitError as exc:
+        return FitResult(False, str(exc))
+    selection = {}
+    for name, shading in candidates.items():
+        selection[name] = {"rss": shading.rss, "parameters": shading.parameters,
+                           "bic": _bic(shading.rss, shading.observations, shading.parameters),
+                           "converged": shading.converged, "iterations": shading.iterations}
+    chosen = min(selection, key=lambda name: selection[name]["bic"])
+    if model == "auto" and chosen == "phong" and not _highlight_matters(candidates["phong"],
+                                                                        values[use]):
+        chosen = "lambert"  # BIC's pick, but a highlight too faint to matter: keep it simple
+    selection_note = _SELECTION_NOTE
+    shading = candidates[chosen]
+    if not np.all(shading.diffuse >= -1e-9) or not np.any(shading.diffuse > 0):
+        return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
+    if shading.specular is not None and np.any(shading.specular < -1e-9):
+        return FitResult(False, "the fitted specular term is negative: the highlight is not "
+                                "the Phong model's (clipped, or another material)")
+    data = _describe(shading, chosen, light_colour, ambient_colour)
+    data["model_selection"] = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
+                               "note": selection_note}
+    residual_rms = float(np.sqrt(shading.rss / shading.observations))
+    peak = float(values[use].max())
+    data["metrics"] = {"pixels_used": int(use.sum()), "pixels_excluded": int((~use).sum()),
+                       "residual_rmse": residual_rms,
+                       "psnr_db": float(20 * np.log10(peak / residual_rms)) if residual_rms > 0
+                       else float("inf"),
+                       "fit_time_s": time.perf_counter() - start}
+    return FitResult(True, f"fitted {chosen} model to {int(use.sum()):,} pixels", data)
+
+
+def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", gamma=2.2,
+        saturation=0.99, light_colour=None, ambient_colour=None, robust=True):
+    """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
+
+    Parameters
+    ----------
+    image : (H, W, 3) array
+        As stored; ``tone_curve`` is undone here.
+    camera : photofit.camera.Camera
+    geometry : dict
+        ``{"kind": "sphere", "centre_camera": [...], "radius": r}`` or
+        ``{"kind": "mesh", "mesh": TriangleMesh}`` (already posed, world coordinates).
+    mask : (H, W) bool array, optional
+    saturation : float or None
+        Pixels with any stored channel at or above this are left out (clipped); None for
+        float images, which do not clip.
+    """
+    from ..calibrate.tone import decode
+    from ..geometry import mesh_surface, sphere_surface
+
+    image = np.asarray(image, np.float64)
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise PhotofitError(f"image: expected shape (H, W, 3), got {image.shape}")
+    if image.shape[:2] != camera.shape:
+        raise PhotofitError(f"image: size {image.shape[1]}x{image.shape[0]} differs from the "
+                            f"camera's {camera.width}x{camera.height}")
+    if mask is not None and np.asarray(mask).shape != camera.shape:
+        raise PhotofitError(f"mask: shape {np.asarray(mask).shape} differs from the image's "
+                            f"{camera.shape}")
+    if not np.all(np.isfinite(image)):
+        raise PhotofitError("image: has NaN or infinite values")
+    if geometry.get("kind") == "sphere":
+        surface = sphere_surface(camera, geometry["centre_camera"], geometry["radius"], mask)
+    else:
+        surface = mesh_surface(geometry["mesh"], camera, mask)
+    stored = surface.values(image)
+    clipped = (np.any(stored >= saturation, axis=1) if saturation is not None
+               else np.zeros(len(stored), bool))
+    if clipped.all():
+        return FitResult(False, "every object pixel is saturated")
+    values = decode(stored, tone_curve, gamma) if tone_curve != "linear" else stored
+    result = fit_surface(values, surface.normals, surface.view, ~clipped, model, light_colour,
+                         ambient_colour, robust)
+    if result:
+        result.data["metrics"]["pixels_saturated"] = int(clipped.sum())
+        result.data["assumed"] = {"tone_curve": tone_curve, "saturation": saturation,
+                                  "geometry": geometry.get("kind"),
+                                  "identifiability": "one image fixes L and the products "
+                                  "I_i*kd*C_s, I_a*ka*C_s, I_i*ks and n"}
+    return result
+
+
+def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=None,
+                ambient_colour=None, robust=True):
+    """Fit a capture on disk (image + sidecar). ``tone_curve`` defaults to the sidecar's."""
+    import os
+
+    from ..camera import camera_from_dict
+    from ..io.capture import load_capture
+    from ..mesh import load_mesh
+
+    image, bit_depth, sidecar, image_path, sidecar_path = load_capture(path)
+    camera = camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera")
+    geometry = dict(sidecar["geometry"])
+    if geometry["kind"] == "mesh":
+        mesh_path = os.path.join(os.path.dirname(sidecar_path), geometry["path"])
+        pose = np.asarray(geometry["pose"], float)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise PhotofitError(f"{sidecar_path}: geometry.pose: expected a finite 4x4 matrix")
+        geometry["mesh"] = load_mesh(mesh_path).transformed(pose)
+    encoding = sidecar.get("image", {}).get("encoding", "linear")
+    curve = tone_curve or (encoding if encoding in ("srgb", "gamma", "linear") else "linear")
+    result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
+                 saturation=None if bit_depth == 32 else 0.99, light_colour=light_colour,
+                 ambient_colour=ambient_colour, robust=robust)
+    result.data["capture"] = {"image": os.path.basename(image_path),
+                              "sidecar": os.path.basename(sidecar_path)}
+    return result

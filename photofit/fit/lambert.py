@@ -72,9 +72,39 @@ def _robust_scale(residual, step):
     return 1.4826 * np.median(np.abs(sample - np.median(sample, axis=0)), axis=0)
 
 
+def _closed_form(values, normals, used):
+    """L from the per-channel linear fits on the used pixels, then (rho, alpha) given L."""
+    n_used = normals[used]
+    gram = _gram([n_used[:, 0], n_used[:, 1], n_used[:, 2], np.ones(len(n_used))],
+                 values[used])
+    try:
+        coefficients = np.linalg.solve(gram[:4, :4], gram[:4, 4:])
+    except np.linalg.LinAlgError:
+        raise PhotofitError("no shading variation to fix the light direction") from None
+    b = coefficients[:3].T  # (3 channels, 3 components): b_c = rho_c L
+    _, singular, vt = np.linalg.svd(b)
+    if not singular[0] > 0:
+        raise PhotofitError("no shading variation to fix the light direction")
+    return vt[0] * np.sign(vt[0] @ b.sum(axis=0))
+
+
+def _select(values, normals, valid, light, used, outlier_sigmas, step):
+    """Pixels lit by ``light`` whose residual is not an outlier."""
+    cos_alpha = dot(normals, light)
+    rho, alpha, _ = _solve_given_light(values[used], cos_alpha[used])
+    residual = values - (cos_alpha[:, None] * rho + alpha)
+    scale = _robust_scale(residual[used], step)
+    tolerance = outlier_sigmas * np.maximum(scale, 1e-12) + 1e-9 * np.abs(values).max()
+    inlier = np.all(np.abs(residual) <= tolerance, axis=1)
+    return valid & (cos_alpha > LIT_THRESHOLD) & inlier
+
+
 def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5,
-                sample_pixels=4096):
+                sample_pixels=8192):
     """Estimate L, rho and alpha from (P, 3) pixel values and (P, 3) unit normals.
+
+    The refinement rounds run on an even subsample of about ``sample_pixels`` pixels; the final
+    selection of lit inliers and the final solve use every pixel.
 
     Parameters
     ----------
@@ -87,8 +117,7 @@ def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5,
     iterations : int
         Refinement rounds.
     outlier_sigmas : float
-        Residuals beyond this many robust standard deviations (1.4826 MAD, estimated on about
-        ``sample_pixels`` pixels) are dropped.
+        Residuals beyond this many robust standard deviations (1.4826 MAD) are dropped.
     """
     values = np.asarray(values, np.float64)
     normals = np.asarray(normals, np.float64)
@@ -96,32 +125,23 @@ def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5,
     if valid.sum() < 10:
         raise PhotofitError("too few object pixels to fit (fewer than 10 usable)")
     step = max(1, len(values) // sample_pixels)
-    brightness = values.sum(axis=1)
+    sub_values, sub_normals, sub_valid = values[::step], normals[::step], valid[::step]
+    if sub_valid.sum() < 10:
+        sub_values, sub_normals, sub_valid, step = values, normals, valid, 1
+    brightness = sub_values.sum(axis=1)
     # first guess of the lit pixels: brighter than the dimmest quarter of the object
-    used = valid & (brightness > np.percentile(brightness[valid][::step], 25))
-    light = None
+    used = sub_valid & (brightness > np.percentile(brightness[sub_valid], 25))
     for _ in range(max(1, iterations)):
         if used.sum() < 10:
             raise PhotofitError("too few lit pixels to fit the light")
-        n_used = normals[used]
-        gram = _gram([n_used[:, 0], n_used[:, 1], n_used[:, 2], np.ones(len(n_used))],
-                     values[used])
-        try:
-            coefficients = np.linalg.solve(gram[:4, :4], gram[:4, 4:])
-        except np.linalg.LinAlgError:
-            raise PhotofitError("no shading variation to fix the light direction") from None
-        b = coefficients[:3].T  # (3 channels, 3 components): b_c = rho_c L
-        _, _, vt = np.linalg.svd(b)
-        light = vt[0] * np.sign(vt[0] @ b.sum(axis=0))
-        cos_alpha = dot(normals, light)
-        rho, alpha, _ = _solve_given_light(values[used], cos_alpha[used])
-        residual = values - (cos_alpha[:, None] * rho + alpha)
-        scale = _robust_scale(residual[used], step)
-        tolerance = outlier_sigmas * np.maximum(scale, 1e-12) + 1e-9 * np.abs(values).max()
-        inlier = np.all(np.abs(residual) <= tolerance, axis=1)
-        used = valid & (cos_alpha > LIT_THRESHOLD) & inlier
-    if not np.all(np.isfinite(light)):
-        raise PhotofitError("no shading variation to fix the light direction")
+        light = _closed_form(sub_values, sub_normals, used)
+        used = _select(sub_values, sub_normals, sub_valid, light, used, outlier_sigmas, 1)
+    if used.sum() < 10:
+        raise PhotofitError("too few lit pixels to fit the light")
+    cos_alpha = dot(normals, light)
+    lit = valid & (cos_alpha > LIT_THRESHOLD)
+    used = _select(values, normals, valid, light, lit, outlier_sigmas, step)
+    light = _closed_form(values, normals, used)
     cos_alpha = dot(normals, light)
     rho, alpha, rss = _solve_given_light(values[used], cos_alpha[used])
     if np.all(rho <= 0):

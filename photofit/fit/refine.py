@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PhotofitError
-from ..model import SHININESS_RANGE, diffuse_factor, dot, reflect, specular_factor
+from ..model import SHININESS_RANGE, diffuse_factor, dot, specular_factor
 
 __all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis"]
 
@@ -147,7 +147,8 @@ def _statistics(values, normals, view, n_dot_v, light, shininess, weights):
     stacked[:, 0] = np.where(lit, tn1, 0.0)
     stacked[:, 1] = np.where(lit, tn2, 0.0)
     if specular:
-        cos_beta = dot(reflect(light, normals), view)
+        # R.V with R = 2N(L.N) - L, from dot products already at hand
+        cos_beta = 2.0 * dot(normals, light) * n_dot_v - dot(view, light)
         positive = s > 0.0
         safe = np.where(positive, cos_beta, 1.0)
         factor = np.where(positive, shininess * s / safe, 0.0)
@@ -224,9 +225,28 @@ def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.34
     return np.minimum(1.0, k * scale / np.maximum(residual, 1e-300))
 
 
-def refine(values, normals, view, light, shininess=None, robust=False, max_iterations=50,
-           tolerance=1e-14):
+def refine(values, normals, view, light, shininess=None, robust=False, sample_pixels=16384,
+           max_iterations=50):
     """Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
+
+    The iterations run first on an even subsample of about ``sample_pixels`` pixels, then a few
+    more on all of them (which also give the covariance), so the cost grows with the pixel count
+    only through those last iterations. See :func:`_levenberg_marquardt` for the parameters.
+    """
+    values = np.asarray(values, np.float64)
+    step = max(1, len(values) // max(sample_pixels, 1))
+    if step > 1:
+        coarse = _levenberg_marquardt(values[::step], normals[::step],
+                                      view[::step] if np.ndim(view) == 2 else view, light,
+                                      shininess, robust, max_iterations)
+        light, shininess = coarse.light_direction, coarse.shininess
+    return _levenberg_marquardt(values, normals, view, light, shininess, robust,
+                                max_iterations if step == 1 else 6)
+
+
+def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=False,
+                         max_iterations=50, tolerance=1e-9):
+    """Levenberg-Marquardt on all the given pixels.
 
     Parameters
     ----------
@@ -253,8 +273,11 @@ def refine(values, normals, view, light, shininess=None, robust=False, max_itera
     damping = 1e-3
     cost, jtj, jtr = _normal_equations(values, normals, view, n_dot_v, light, shininess,
                                        coefficients, weights)
+    # the cost comes from expanded sums (I.I - 2 x.B^T I + x^T G x): below this it is rounding
+    cost_floor = 1e-12 * float(np.sum(values**2))
     converged = False
     iteration = 0
+    rejected = 0
     for iteration in range(1, max_iterations + 1):
         if robust and iteration in (3, 6, 9):
             weights = _huber_weights(values, normals, view, light, shininess, coefficients)
@@ -269,17 +292,20 @@ def refine(values, normals, view, light, shininess=None, robust=False, max_itera
         candidate = _apply(light, shininess, coefficients, step, specular)
         new_cost, new_jtj, new_jtr = _normal_equations(values, normals, view, n_dot_v,
                                                        *candidate, weights)
-        if new_cost <= cost:
+        if new_cost <= cost + cost_floor:
+            rejected = 0
             improvement = cost - new_cost
             light, shininess, coefficients = candidate
             cost, jtj, jtr = new_cost, new_jtj, new_jtr
             damping = max(damping / 4.0, 1e-12)
-            if improvement <= tolerance * max(cost, 1e-300) or improvement < 1e-30:
+            small_step = np.max(np.abs(step[:3 if specular else 2])) < 1e-9
+            if small_step or improvement <= tolerance * cost + cost_floor:
                 converged = True
                 break
         else:
             damping *= 8.0
-            if damping > 1e12:
+            rejected += 1
+            if rejected >= 3 or damping > 1e12:
                 converged = True  # no step decreases the cost: a minimum to precision
                 break
     observations = 3 * len(values)

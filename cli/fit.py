@@ -1,0 +1,90 @@
+"""``photofit fit``: light and material from one capture, written to a JSON result."""
+
+from __future__ import annotations
+
+import os
+
+from .arguments import vector3
+
+
+def add_parser(commands):
+    from photofit.fit import MODELS
+
+    p = commands.add_parser(
+        "fit", help="fit the light and the Lambert/Phong material of a capture",
+        description="Fit the light direction and the lecture notes' material (Lambert: kd, ka, "
+                    "surface colour; Phong: also ks, n, specular colour) to a capture: an image "
+                    "with its JSON sidecar (camera and geometry). Writes the result with "
+                    "uncertainties as JSON and prints a summary. Exit status: 0 fitted, 1 the fit "
+                    "failed on valid input (the reason is printed), 2 bad input.",
+        epilog="example: photofit fit samples/glossy-sphere.png -o glossy-fit.json")
+    p.add_argument("capture", help="the image (with NAME.json beside it) or the sidecar")
+    p.add_argument("--model", choices=MODELS, default="auto",
+                   help="auto (default: the lower BIC of Lambert and Phong), lambert or phong")
+    p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"),
+                   help="undo this tone curve (default: the sidecar's image.encoding)")
+    p.add_argument("--mask", metavar="FILE", help="only the pixels that are white in this image")
+    p.add_argument("--light-colour", "--light-color", type=vector3, metavar="R,G,B",
+                   help="known light intensity I_i, for absolute kd, ks")
+    p.add_argument("--ambient", type=vector3, metavar="R,G,B",
+                   help="known ambient intensity I_a, for an absolute ka")
+    p.add_argument("--no-robust", action="store_true",
+                   help="plain least squares (no Huber re-weighting)")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help="result file (default: NAME_fit.json in the current folder)")
+    p.add_argument("--force", action="store_true", help="replace an existing result file")
+    p.set_defaults(run=run)
+
+
+def _summary(result):
+    data = result.data
+    light = data["light"]
+    c = data["coefficients"]
+    lines = [f"model {data['model']} (BIC), {data['metrics']['pixels_used']:,} pixels, "
+             f"residual RMSE {data['metrics']['residual_rmse']:.2e}",
+             "light direction " + ", ".join(f"{v:.4f}" for v in light["direction"])
+             + f"  (± {light['angle_std_deg']:.2g}°, 95% cone {light['cone95_deg']:.2g}°)",
+             f"kd {c['kd']:.4f}  surface colour " + ", ".join(f"{v:.3f}" for v in
+                                                             c["surface_colour"])
+             + f"  ka {c['ka']:.4f}"]
+    if "ks" in c:
+        n = data["shininess"]
+        lines.append(f"ks {c['ks']:.4f}  n {n['value']:.2f} (95%: {n['ci95'][0]:.2f} to "
+                     f"{n['ci95'][1]:.2f})")
+    lines.append(f"scale: {c['scale']}")
+    return "\n".join(lines)
+
+
+def run(args):
+    import json
+
+    import cv2
+    import numpy as np
+
+    from photofit.errors import PhotofitError
+    from photofit.fit import fit_capture
+    from photofit.io.files import atomic_output, check_output_path
+
+    stem = os.path.splitext(os.path.basename(args.capture))[0]
+    output = args.output or f"{stem}_fit.json"
+    check_output_path(output, args.force)
+    mask = None
+    if args.mask:
+        raw = cv2.imread(args.mask, cv2.IMREAD_GRAYSCALE)
+        if raw is None:
+            raise PhotofitError(f"{args.mask}: not an image OpenCV can decode")
+        mask = raw > (np.iinfo(raw.dtype).max // 2)
+        if not mask.any():
+            raise PhotofitError(f"{args.mask}: the mask is empty (no white pixels)")
+    result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,
+                         args.ambient, robust=not args.no_robust)
+    with atomic_output(output, args.force) as temporary:
+        with open(temporary, "w", encoding="utf-8") as handle:
+            json.dump(result.to_dict(), handle, indent=2, sort_keys=True)
+            handle.write("\n")
+    if not result:
+        print(f"photofit: fit failed: {result.message} (details in {output})")
+        return 1
+    print(_summary(result))
+    print(f"wrote {output}")
+    return 0

@@ -1,0 +1,115 @@
+"""Reading captures: an image and its JSON sidecar, validated field by field.
+
+The sidecar's schema is written by :mod:`photofit.synth.capture`; users' own captures need only
+``schema``, ``schema_version``, ``camera`` and ``geometry`` (``truth`` is never read here).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+from ..errors import PhotofitError
+from .images import read_image
+
+__all__ = ["CAPTURE_SCHEMA", "SUPPORTED_SCHEMA_VERSIONS", "load_sidecar", "load_capture",
+           "find_sidecar"]
+
+CAPTURE_SCHEMA = "photofit.capture"
+SUPPORTED_SCHEMA_VERSIONS = (1,)
+_TOP_LEVEL = {"schema", "schema_version", "camera", "geometry", "image", "files", "truth",
+              "bracket"}
+
+
+def _require(data, key, kind, where):
+    if key not in data:
+        raise PhotofitError(f"{where}: missing field '{key}'")
+    value = data[key]
+    if kind is float:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, kind)
+    if not ok:
+        raise PhotofitError(f"{where}.{key}: expected {kind.__name__}, got "
+                            f"{type(value).__name__}")
+    return value
+
+
+def load_sidecar(path):
+    """Read and validate a capture sidecar; every error names the file and the field."""
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = json.load(handle)
+    except FileNotFoundError:
+        raise PhotofitError(f"{path}: no such file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise PhotofitError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise PhotofitError(f"{path}: expected a JSON object")
+    unknown = sorted(set(data) - _TOP_LEVEL)
+    if unknown:
+        raise PhotofitError(f"{path}: unknown field '{unknown[0]}'")
+    if _require(data, "schema", str, path) != CAPTURE_SCHEMA:
+        raise PhotofitError(f"{path}.schema: expected {CAPTURE_SCHEMA!r}, got {data['schema']!r}")
+    version = _require(data, "schema_version", int, path)
+    if version not in SUPPORTED_SCHEMA_VERSIONS:
+        raise PhotofitError(f"{path}.schema_version: {version} is not supported (this photofit "
+                            f"reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))})")
+    from ..camera import camera_from_dict
+
+    camera_from_dict(_require(data, "camera", dict, path), where=f"{path}: camera")
+    geometry = _require(data, "geometry", dict, path)
+    kind = _require(geometry, "kind", str, f"{path}: geometry")
+    if kind == "sphere":
+        _require(geometry, "radius", float, f"{path}: geometry")
+        centre = _require(geometry, "centre_camera", list, f"{path}: geometry")
+        if len(centre) != 3 or not all(isinstance(c, int | float) for c in centre):
+            raise PhotofitError(f"{path}: geometry.centre_camera: expected 3 numbers")
+    elif kind == "mesh":
+        _require(geometry, "path", str, f"{path}: geometry")
+        _require(geometry, "pose", list, f"{path}: geometry")
+    else:
+        raise PhotofitError(f"{path}: geometry.kind: expected 'sphere' or 'mesh', got {kind!r}")
+    return data
+
+
+def find_sidecar(image_path):
+    """``NAME.json`` beside ``NAME.png`` (None when there is none)."""
+    candidate = os.path.splitext(os.fspath(image_path))[0] + ".json"
+    return candidate if os.path.isfile(candidate) else None
+
+
+def load_capture(path):
+    """An image and its sidecar, from the path of either.
+
+    Returns
+    -------
+    image : (H, W, 3) float32
+        As stored (still encoded), in [0, 1].
+    bit_depth : int
+    sidecar : dict
+    image_path, sidecar_path : str
+    """
+    path = os.fspath(path)
+    if path.lower().endswith(".json"):
+        sidecar_path = path
+        sidecar = load_sidecar(path)
+        files = sidecar.get("files", {})
+        name = files.get("image") if isinstance(files, dict) else None
+        if not isinstance(name, str):
+            raise PhotofitError(f"{path}: files.image: missing (which image is this?)")
+        image_path = os.path.join(os.path.dirname(path), name)
+    else:
+        image_path = path
+        sidecar_path = find_sidecar(path)
+        if sidecar_path is None:
+            raise PhotofitError(f"{path}: no sidecar {os.path.splitext(path)[0]}.json beside it "
+                                "(give the geometry with --sphere-circle, or --detect-sphere)")
+        sidecar = load_sidecar(sidecar_path)
+    image, bit_depth = read_image(image_path)
+    width, height = sidecar["camera"]["width"], sidecar["camera"]["height"]
+    if image.shape[:2] != (height, width):
+        raise PhotofitError(f"{image_path}: image is {image.shape[1]}x{image.shape[0]} but "
+                            f"{sidecar_path} says camera {width}x{height}")
+    return image, bit_depth, sidecar, image_path, sidecar_path

@@ -1,0 +1,212 @@
+"""The fitter: exact-model accuracy, model choice, failures with reasons, and bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from photofit.fit import fit_capture, fit_surface
+from photofit.geometry import sphere_surface
+from photofit.model import Light, Material, shade
+from photofit.synth.capture import synthesize, write_capture
+from photofit.synth.scene import sphere_scene
+from photofit.synth.sensor import Sensor
+
+PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+FLOAT = Sensor(bit_depth=32)
+
+
+def angle_deg(a, b):
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b) / np.linalg.norm(a)
+                                              / np.linalg.norm(b), -1, 1))))
+
+
+def relative(fitted, truth):
+    return np.max(np.abs(np.asarray(fitted) / np.asarray(truth) - 1.0))
+
+
+def write(tmp_path, scene, renderer="scanline", sensor=FLOAT, name="cap"):
+    capture = synthesize(scene, sensor, renderer)
+    return write_capture(capture, str(tmp_path / name))
+
+
+EXACT_CASES = [
+    ("scanline", "orthographic", [0.3, 0.5, 0.8],
+     Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])),
+    ("pyrender-phong", "perspective", [0.0, 0.0, 1.0], Material(kd=0.5, ka=0.2, ks=0.6,
+                                                               shininess=120,
+                                                               surface_colour=[0.4, 0.8, 0.6])),
+    ("pyrender-phong", "orthographic", [-0.6, 0.2, 0.5], Material(kd=0.8, ka=0.05, ks=0.3,
+                                                                  shininess=8,
+                                                                  surface_colour=[1, 1, 1])),
+]
+
+
+@pytest.mark.parametrize("renderer, projection, direction, material", EXACT_CASES)
+def test_exact_model_captures_are_recovered(tmp_path, renderer, projection, direction, material):
+    light = Light(direction=direction)
+    scene = sphere_scene(material, light, 256, 256, projection=projection, fov_y_deg=35.0)
+    result = fit_capture(write(tmp_path, scene, renderer), model="phong")
+    assert result, result.message
+    data = result.data
+    assert angle_deg(data["light"]["direction"], light.direction) <= 0.01
+    albedo = material.kd * material.surface_colour
+    assert relative(data["diffuse_rgb"]["value"], albedo) <= 1e-3
+    assert relative(data["ambient_rgb"]["value"], material.ka * material.surface_colour) <= 1e-3
+    assert relative(data["specular_rgb"]["value"], material.ks * np.ones(3)) <= 1e-3
+    assert abs(data["shininess"]["value"] / material.shininess - 1) <= 0.005
+    assert data["coefficients"]["ks"] == pytest.approx(material.ks, rel=1e-3)
+
+
+def test_lambert_surface_is_recognised_and_exact(tmp_path):
+    material = Material(kd=0.8, ka=0.05, ks=0.0, surface_colour=[0.8, 0.7, 0.6])
+    light = Light(direction=[0.4, 0.3, 0.87])
+    result = fit_capture(write(tmp_path, sphere_scene(material, light, 200, 200)))
+    assert result and result.data["model"] == "lambert"
+    assert angle_deg(result.data["light"]["direction"], light.direction) <= 0.01
+    assert relative(result.data["diffuse_rgb"]["value"], 0.8 * material.surface_colour) <= 1e-3
+    assert "specular_rgb" not in result.data
+
+
+def test_known_light_intensity_gives_absolute_coefficients(tmp_path):
+    material = Material(kd=0.6, ka=0.2, ks=0.3, shininess=20, surface_colour=[1.0, 0.8, 0.6])
+    light = Light(direction=[0.2, 0.3, 0.93], colour=[2.0, 2.0, 2.0], ambient=[1.5, 1.5, 1.5])
+    path = write(tmp_path, sphere_scene(material, light, 200, 200))
+    relative_fit = fit_capture(path, model="phong")
+    absolute_fit = fit_capture(path, model="phong", light_colour=light.colour,
+                               ambient_colour=light.ambient)
+    assert relative_fit.data["coefficients"]["kd"] == pytest.approx(1.2, rel=1e-3)
+    assert absolute_fit.data["coefficients"]["kd"] == pytest.approx(0.6, rel=1e-3)
+    assert absolute_fit.data["coefficients"]["ka"] == pytest.approx(0.2, rel=1e-3)
+    assert absolute_fit.data["coefficients"]["ks"] == pytest.approx(0.3, rel=1e-3)
+    assert absolute_fit.data["coefficients"]["scale"] == "absolute"
+
+
+def test_noisy_fits_are_close_and_their_intervals_are_honest():
+    """Exact-model data plus seeded Gaussian noise: errors near the reported uncertainty."""
+    material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+    light = Light(direction=[0.3, 0.5, 0.8])
+    scene = sphere_scene(material, light, 128, 128)
+    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"], 1.0)
+    clean = shade(surface.normals, surface.view, material, light)
+    inside = 0
+    cases = 40
+    for seed in range(cases):
+        rng = np.random.default_rng(seed)
+        noisy = clean + rng.normal(0.0, 0.01, clean.shape)
+        result = fit_surface(noisy, surface.normals, surface.view, model="phong", robust=False)
+        assert result, result.message
+        low, high = result.data["shininess"]["ci95"]
+        inside += low <= material.shininess <= high
+        assert angle_deg(result.data["light"]["direction"], light.direction) < 0.3
+    assert 0.85 * cases <= inside <= cases, f"{inside}/{cases} intervals contain the truth"
+
+
+@pytest.mark.parametrize("image, reason", [
+    (np.zeros((128, 128, 3)), "nothing is lit"),
+    (np.ones((128, 128, 3)), "saturated"),
+    (np.full((128, 128, 3), 0.4), "no shading variation"),
+])
+def test_degenerate_inputs_fail_with_the_reason(image, reason):
+    from photofit.fit import fit
+
+    scene = sphere_scene(Material(), Light(), 128, 128)
+    result = fit(image, scene.camera, scene.geometry)
+    assert not result and reason in result.message
+
+
+def test_too_few_pixels_fail_with_the_reason():
+    from photofit.fit import fit
+
+    scene = sphere_scene(Material(), Light(), 128, 128)
+    mask = np.zeros((128, 128), bool)
+    mask[64, 60:66] = True
+    image = np.random.default_rng(0).uniform(0.1, 0.5, (128, 128, 3))
+    result = fit(image, scene.camera, scene.geometry, mask=mask)
+    assert not result and "too few object pixels" in result.message
+
+
+def fit_command(*args, cwd):
+    return subprocess.run([PHOTOFIT, "fit", *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=300)
+
+
+def test_fit_command_writes_a_result(tmp_path):
+    material = Material(kd=0.6, ka=0.05, ks=0.5, shininess=40, surface_colour=[0.9, 0.5, 0.2])
+    sidecar = write(tmp_path, sphere_scene(material, Light(), 160, 160), name="glossy")
+    result = fit_command(tmp_path / "glossy.exr", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    data = json.loads((tmp_path / "glossy_fit.json").read_text())
+    assert data["schema"] == "photofit.fit" and data["schema_version"] == 1
+    assert data["success"] and data["model"] == "phong"
+    assert "light direction" in result.stdout
+    assert Path(sidecar).exists()
+
+
+def test_failed_fit_exits_1_with_the_reason(tmp_path):
+    capture = synthesize(sphere_scene(Material(), Light(), 96, 96), FLOAT, "scanline")
+    capture.pixels[:] = 0.0
+    write_capture(capture, str(tmp_path / "black"))
+    result = fit_command(tmp_path / "black.exr", cwd=tmp_path)
+    assert result.returncode == 1 and "nothing is lit" in result.stdout
+    assert json.loads((tmp_path / "black_fit.json").read_text())["success"] is False
+
+
+def _edit_sidecar(path, edit):
+    data = json.loads(Path(path).read_text())
+    edit(data)
+    Path(path).write_text(json.dumps(data))
+
+
+BAD_FIT = {
+    "sidecar not JSON": (lambda p: Path(p).write_text("{broken"), "not valid JSON"),
+    "missing field": (lambda p: _edit_sidecar(p, lambda d: d["geometry"].pop("radius")),
+                      "geometry: missing field 'radius'"),
+    "wrong type": (lambda p: _edit_sidecar(p, lambda d: d.update(schema_version="one")),
+                   "schema_version: expected int"),
+    "unknown schema version": (lambda p: _edit_sidecar(p, lambda d: d.update(schema_version=9)),
+                               "schema_version: 9 is not supported"),
+    "extra field": (lambda p: _edit_sidecar(p, lambda d: d.update(colour="red")),
+                    "unknown field 'colour'"),
+    "camera of another size": (lambda p: _edit_sidecar(p, lambda d: d["camera"].update(
+        width=50)), "says camera 50x96"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_FIT))
+def test_bad_captures_get_one_line_naming_the_file(tmp_path, case):
+    edit, expected = BAD_FIT[case]
+    sidecar = write(tmp_path, sphere_scene(Material(), Light(), 96, 96))
+    edit(sidecar)
+    result = fit_command(tmp_path / "cap.exr", cwd=tmp_path)
+    assert result.returncode == 2, result.stdout + result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0] and "cap." in lines[0], result.stderr
+    assert not (tmp_path / "cap_fit.json").exists()
+
+
+def test_mask_of_another_size_and_empty_mask(tmp_path):
+    import cv2
+
+    write(tmp_path, sphere_scene(Material(), Light(), 96, 96))
+    cv2.imwrite(str(tmp_path / "small.png"), np.full((40, 40), 255, np.uint8))
+    cv2.imwrite(str(tmp_path / "empty.png"), np.zeros((96, 96), np.uint8))
+    small = fit_command(tmp_path / "cap.exr", "--mask", tmp_path / "small.png", cwd=tmp_path)
+    assert small.returncode == 2 and "mask" in small.stderr and "(40, 40)" in small.stderr
+    empty = fit_command(tmp_path / "cap.exr", "--mask", tmp_path / "empty.png", cwd=tmp_path)
+    assert empty.returncode == 2 and "empty" in empty.stderr
+
+
+def test_image_with_nan_is_refused(tmp_path):
+    capture = synthesize(sphere_scene(Material(), Light(), 96, 96), FLOAT, "scanline")
+    capture.pixels[40, 40] = np.nan
+    from photofit.io.images import _write_exr  # write the NaN through (write_image refuses it)
+
+    write_capture(synthesize(sphere_scene(Material(), Light(), 96, 96), FLOAT, "scanline"),
+                  str(tmp_path / "cap"))
+    _write_exr(str(tmp_path / "cap.exr"), capture.pixels)
+    result = fit_command(tmp_path / "cap.exr", cwd=tmp_path)
+    assert result.returncode == 2 and "NaN" in result.stderr
