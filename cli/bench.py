@@ -27,6 +27,17 @@ def add_parser(commands):
     speed.add_argument("--subdivisions", type=int, default=6,
                        help="icosphere subdivisions (default 6: 81,920 faces)")
     speed.set_defaults(run=run_speed)
+    fitting = kinds.add_parser(
+        "fit", help="photofit's fitter against a naive joint least-squares fit",
+        description="Fit a 512x512 noisy exact-model sphere capture with photofit's Lambert and "
+                    "Phong fitters and with scipy's least_squares over all parameters jointly, "
+                    "on one core; print medians, accuracies, the ratio, and how the Phong fit "
+                    "time grows with the object's pixels.")
+    fitting.add_argument("--repeats", type=int, default=5, help="timed fits per row (default 5)")
+    fitting.add_argument("--sizes", type=int_list, default=[128, 256, 512, 1024, 2048],
+                         metavar="N,N,...", help="image sizes of the scaling rows")
+    fitting.add_argument("--no-naive", action="store_true", help="skip the naive baseline")
+    fitting.set_defaults(run=run_fit)
 
 
 def run_speed(args):
@@ -57,3 +68,13 @@ def run_speed(args):
     print(f"JIT, a new process: import {cold['import_ms']:.0f} ms, first 64² render "
           f"{cold['first_render_ms']:.0f} ms; kernels loaded from cache: {cold['hits']}, "
           f"compiled: {cold['misses']}")
+
+
+def run_fit(args):
+    from photofit.bench.fit_speed import format_fit_report, run_in_one_core
+    from photofit.errors import PhotofitError
+
+    if args.repeats < 1:
+        raise PhotofitError("--repeats: must be at least 1")
+    print("fitting (one core; the naive baseline takes a while) ...", flush=True)
+    print(format_fit_report(run_in_one_core(args.repeats, args.sizes, not args.no_naive)))

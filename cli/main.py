@@ -11,6 +11,7 @@ import sys
 
 from . import bench as bench_command
 from . import fit as fit_command
+from . import lights as lights_command
 from . import render as render_command
 from . import synth as synth_command
 
@@ -36,6 +37,7 @@ def build_parser():
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
     fit_command.add_parser(commands)
+    lights_command.add_parser(commands)
     render_command.add_parser(commands)
     synth_command.add_parser(commands)
     bench_command.add_parser(commands)

@@ -6,6 +6,7 @@ Inside photofit an image is float32, shape (H, W, 3), RGB. On disk:
 suffix       bit depth                   values
 ===========  ==========================  ==============================================
 .png         8 (default) or 16           8-bit: sRGB-encoded; 16-bit: linear by default
+.tga         8 (read only, via Pillow)   as stored
 .jpg .jpeg   8                           sRGB-encoded
 .tif .tiff   16                          linear by default
 .exr         32-bit float (``openexr``)  linear, unclipped
@@ -124,6 +125,8 @@ def read_image(path):
     if _suffix(path) == ".exr":
         data = _read_exr(path)
         bit_depth = 32
+    elif _suffix(path) == ".tga":  # OpenCV has no TGA codec; Pillow has
+        data, bit_depth = _read_tga(path), 8
     else:
         data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
         if data is None:
@@ -142,6 +145,17 @@ def read_image(path):
     if data.ndim != 3 or data.shape[2] not in (3, 4):
         raise PhotofitError(f"{path}: expected a grey, RGB or RGBA image, got shape {data.shape}")
     return np.ascontiguousarray(data[..., :3], dtype=np.float32), bit_depth
+
+
+def _read_tga(path):
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with Image.open(path) as tga:
+            rgb = np.asarray(tga.convert("RGB"))
+    except (UnidentifiedImageError, OSError) as exc:
+        raise PhotofitError(f"{path}: not a readable TGA file ({exc})") from None
+    return rgb.astype(np.float32) / 255.0
 
 
 def _read_exr(path):

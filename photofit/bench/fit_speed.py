@@ -1,0 +1,159 @@
+"""Fitting speed: photofit's fitter against a naive joint nonlinear fit, in the same run.
+
+The capture is a 512x512 orthographic sphere (about 170k object pixels) rendered with the
+notes' model by the scanline shader, plus seeded Gaussian noise (sigma = 0.005). photofit's
+Lambert fit (closed form and robust refinement) and Phong fit (Lambert start, shininess grid,
+Levenberg-Marquardt with the analytic Jacobian) are timed against
+``scipy.optimize.least_squares`` over all eleven parameters jointly with its default
+finite-difference Jacobian, started from a generic guess (light toward the camera, n = 10).
+Both accuracies are printed. Run on one core: :func:`run_in_one_core` starts a process with
+the BLAS and numba thread counts set to 1.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["run_fit_benchmark", "run_in_one_core", "format_fit_report"]
+
+MATERIAL = {"kd": 0.7, "ka": 0.1, "ks": 0.4, "shininess": 30.0,
+            "surface_colour": [0.9, 0.6, 0.3]}
+LIGHT = [0.3, 0.5, 0.8]
+NOISE = 0.005
+
+
+def _capture(size, seed=0):
+    from ..geometry import sphere_surface
+    from ..model import Light, Material
+    from ..raster import render
+    from ..synth.scene import sphere_scene
+
+    material = Material(**MATERIAL)
+    light = Light(direction=LIGHT)
+    scene = sphere_scene(material, light, size, size)
+    image = render(scene.mesh, scene.camera, material, light, "phong").image
+    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"], 1.0)
+    values = surface.values(image).astype(np.float64)
+    values += np.random.default_rng(seed).normal(0.0, NOISE, values.shape)
+    return values, surface, material, light
+
+
+def _median_s(function, repeats):
+    function()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = function()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), result
+
+
+def _errors(direction, shininess, ks, light, material):
+    angle = float(np.degrees(np.arccos(np.clip(np.dot(direction, light.direction), -1, 1))))
+    return {"angle_error_deg": angle,
+            "shininess_rel_error": abs(shininess / material.shininess - 1.0),
+            "ks_rel_error": abs(ks / material.ks - 1.0)}
+
+
+def _naive_fit(values, surface):
+    """least_squares over (theta, phi, log n, rho, alpha, sigma) jointly, 2-point Jacobian."""
+    from scipy.optimize import least_squares
+
+    from ..model import diffuse_factor, specular_factor
+
+    def unpack(p):
+        theta, phi = p[0], p[1]
+        light = np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi),
+                          np.cos(theta)])
+        return light, np.exp(p[2]), p[3:6], p[6:9], p[9:12]
+
+    def residual(p):
+        light, n, rho, alpha, sigma = unpack(p)
+        d = diffuse_factor(light, surface.normals)
+        s = specular_factor(light, surface.normals, surface.view, n)
+        model = np.outer(d, rho) + alpha + np.outer(s, sigma)
+        return (model - values).ravel()
+
+    start = np.concatenate([[0.3, 0.0, np.log(10.0)], np.full(3, 0.5), np.full(3, 0.05),
+                            np.full(3, 0.2)])
+    solution = least_squares(residual, start, method="trf", x_scale="jac")
+    light, n, _, _, sigma = unpack(solution.x)
+    return light, float(n), float(np.mean(sigma))
+
+
+def run_fit_benchmark(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
+    """Time the fits; returns a JSON-ready dict (see :func:`format_fit_report`)."""
+    from ..fit import fit_surface
+    from ..fit.lambert import fit_lambert
+
+    values, surface, material, light = _capture(512)
+    lambert_s, lambert = _median_s(lambda: fit_lambert(values, surface.normals), repeats)
+    phong_s, phong = _median_s(lambda: fit_surface(values, surface.normals, surface.view,
+                                                   model="phong"), repeats)
+    data = phong.data
+    report = {
+        "pixels": len(values),
+        "lambert_ms": lambert_s * 1e3,
+        "lambert_angle_error_deg": _errors(lambert.light_direction, 1, 1, light, material)[
+            "angle_error_deg"],
+        "phong_ms": phong_s * 1e3,
+        "phong": _errors(np.array(data["light"]["direction"]), data["shininess"]["value"],
+                         float(np.mean(data["specular_rgb"]["value"])), light, material),
+        "scaling": [],
+    }
+    if naive:
+        naive_s, (direction, n, ks) = _median_s(lambda: _naive_fit(values, surface), 1)
+        report["naive_ms"] = naive_s * 1e3
+        report["naive"] = _errors(direction, n, ks, light, material)
+    for size in sizes:
+        v, s, _, _ = _capture(size)
+        seconds, _ = _median_s(lambda: fit_surface(v, s.normals, s.view, model="phong"),  # noqa: B023
+                               max(1, repeats if size <= 512 else 2))
+        report["scaling"].append({"size": size, "pixels": len(v), "phong_ms": seconds * 1e3,
+                                  "us_per_pixel": seconds * 1e6 / len(v)})
+    return report
+
+
+def format_fit_report(report):
+    lines = [f"512² sphere, {report['pixels']:,} object pixels, noise sigma {NOISE}, one core",
+             "",
+             "| fit | median ms | light error ° | n rel. error | ks rel. error |",
+             "|---|---:|---:|---:|---:|",
+             f"| photofit Lambert (closed form + robust) | {report['lambert_ms']:.1f} | "
+             f"{report['lambert_angle_error_deg']:.4f} | | |"]
+    p = report["phong"]
+    lines.append(f"| photofit Phong | {report['phong_ms']:.1f} | {p['angle_error_deg']:.4f} | "
+                 f"{p['shininess_rel_error']:.2e} | {p['ks_rel_error']:.2e} |")
+    if "naive_ms" in report:
+        q = report["naive"]
+        lines.append(f"| naive least_squares, all 12 parameters | {report['naive_ms']:.1f} | "
+                     f"{q['angle_error_deg']:.4f} | {q['shininess_rel_error']:.2e} | "
+                     f"{q['ks_rel_error']:.2e} |")
+        lines.append("")
+        lines.append(f"photofit Phong is {report['naive_ms'] / report['phong_ms']:.1f}x faster "
+                     "than the naive fit")
+    lines += ["", "| image | object pixels | Phong fit ms | µs per pixel |",
+              "|---:|---:|---:|---:|"]
+    for row in report["scaling"]:
+        lines.append(f"| {row['size']}² | {row['pixels']:,} | {row['phong_ms']:.1f} | "
+                     f"{row['us_per_pixel']:.3f} |")
+    return "\n".join(lines)
+
+
+def run_in_one_core(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
+    """Run :func:`run_fit_benchmark` in a new process limited to one thread everywhere."""
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1", MKL_NUM_THREADS="1",
+               NUMBA_NUM_THREADS="1")
+    code = ("import json, sys; from photofit.bench.fit_speed import run_fit_benchmark; "
+            f"print(json.dumps(run_fit_benchmark({repeats}, {tuple(sizes)!r}, {naive})))")
+    result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                            text=True, check=False)
+    if result.returncode != 0:
+        raise RuntimeError(result.stderr.strip().splitlines()[-1])
+    return json.loads(result.stdout.strip().splitlines()[-1])
