@@ -24,6 +24,9 @@ def add_parser(commands):
     p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"),
                    help="undo this tone curve (default: the sidecar's image.encoding)")
     p.add_argument("--mask", metavar="FILE", help="only the pixels that are white in this image")
+    p.add_argument("--detect-sphere", action="store_true",
+                   help="no sidecar: find the sphere in the image (orthographic camera assumed; "
+                        "default tone curve srgb)")
     p.add_argument("--light-colour", "--light-color", type=vector3, metavar="R,G,B",
                    help="known light intensity I_i, for absolute kd, ks")
     p.add_argument("--ambient", type=vector3, metavar="R,G,B",
@@ -76,8 +79,14 @@ def run(args):
         mask = raw > (np.iinfo(raw.dtype).max // 2)
         if not mask.any():
             raise PhotofitError(f"{args.mask}: the mask is empty (no white pixels)")
-    result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,
-                         args.ambient, robust=not args.no_robust)
+    if args.detect_sphere:
+        from photofit.fit import fit_detected_sphere
+
+        result = fit_detected_sphere(args.capture, args.model, args.tone_curve or "srgb", mask,
+                                     args.light_colour, args.ambient, robust=not args.no_robust)
+    else:
+        result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,
+                             args.ambient, robust=not args.no_robust)
     with atomic_output(output, args.force) as temporary:
         with open(temporary, "w", encoding="utf-8") as handle:
             json.dump(result.to_dict(), handle, indent=2, sort_keys=True)

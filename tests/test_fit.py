@@ -210,3 +210,31 @@ def test_image_with_nan_is_refused(tmp_path):
     _write_exr(str(tmp_path / "cap.exr"), capture.pixels)
     result = fit_command(tmp_path / "cap.exr", cwd=tmp_path)
     assert result.returncode == 2 and "NaN" in result.stderr
+
+
+def test_sphere_found_in_an_image_without_sidecar(tmp_path):
+    material = Material(kd=0.7, ka=0.05, ks=0.3, shininess=25, surface_colour=[0.9, 0.7, 0.5])
+    light = Light(direction=[0.3, 0.4, 0.87])
+    capture = synthesize(sphere_scene(material, light, 256, 256, margin=1.4), FLOAT,
+                         "pyrender-phong")
+    write_capture(capture, str(tmp_path / "cap"))
+    (tmp_path / "cap.json").unlink()
+    result = fit_command(tmp_path / "cap.exr", "--detect-sphere", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    data = json.loads((tmp_path / "cap_fit.json").read_text())
+    circle = data["capture"]["detected_sphere_px"]
+    assert circle["u"] == pytest.approx(128, abs=0.3) and circle["v"] == pytest.approx(128, abs=0.3)
+    assert circle["radius"] == pytest.approx(128 / 1.4, abs=0.5)
+    assert angle_deg(data["light"]["direction"], light.direction) < 0.5
+
+
+def test_no_sphere_in_the_image(tmp_path):
+    from photofit.io.images import write_image
+
+    image = np.zeros((96, 96, 3), np.float32)
+    image[20:70, 10:80] = 0.6  # a bright rectangle, not a circle
+    write_image(tmp_path / "box.png", image)
+    result = fit_command(tmp_path / "box.png", "--detect-sphere", cwd=tmp_path)
+    assert result.returncode == 2 and "sphere: not found" in result.stderr
+    no_sidecar = fit_command(tmp_path / "box.png", cwd=tmp_path)
+    assert no_sidecar.returncode == 2 and "no sidecar" in no_sidecar.stderr

@@ -23,7 +23,8 @@ from ..errors import PhotofitError, check_choice
 from .lambert import fit_lambert
 from .refine import initial_shininess, refine
 
-__all__ = ["FIT_SCHEMA_VERSION", "MODELS", "FitResult", "fit_surface", "fit", "fit_capture"]
+__all__ = ["FIT_SCHEMA_VERSION", "MODELS", "FitResult", "fit_surface", "fit", "fit_capture",
+           "fit_detected_sphere"]
 
 FIT_SCHEMA_VERSION = 1
 #: Models the fitter knows; "auto" picks between them by BIC.
@@ -259,6 +260,42 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
                                   "geometry": geometry.get("kind"),
                                   "identifiability": "one image fixes L and the products "
                                   "I_i*kd*C_s, I_a*ka*C_s, I_i*ks and n"}
+    return result
+
+
+def fit_detected_sphere(path, model="auto", tone_curve="srgb", mask=None, light_colour=None,
+                        ambient_colour=None, robust=True):
+    """Fit an image without a sidecar: the sphere is found in it, the camera is orthographic.
+
+    The object mask is ``mask`` or found automatically (:func:`photofit.geometry.object_mask`);
+    the sphere is the circle fitted to its edge (:func:`photofit.geometry.detect_sphere`).
+    """
+    import os
+
+    from ..camera import OrthographicCamera
+    from ..geometry import detect_sphere, object_mask, sphere_from_circle
+    from ..io.images import read_image
+
+    image, bit_depth = read_image(path)
+    height, width = image.shape[:2]
+    if mask is not None and np.asarray(mask).shape != (height, width):
+        raise PhotofitError(f"mask: shape {np.asarray(mask).shape} differs from the image's "
+                            f"{(height, width)}")
+    silhouette = object_mask(image) if mask is None else np.asarray(mask, bool)
+    try:
+        circle = detect_sphere(silhouette)
+    except PhotofitError as exc:
+        raise PhotofitError(f"{path}: {exc}") from None
+    camera = OrthographicCamera(width, height, 1.0, 1.0)
+    centre, radius = sphere_from_circle(camera, circle)
+    geometry = {"kind": "sphere", "centre_camera": centre, "radius": radius}
+    result = fit(image, camera, geometry, mask=silhouette, model=model,
+                 tone_curve="linear" if bit_depth == 32 else tone_curve,
+                 saturation=None if bit_depth == 32 else 0.99, light_colour=light_colour,
+                 ambient_colour=ambient_colour, robust=robust)
+    result.data["capture"] = {"image": os.path.basename(path), "sidecar": None,
+                              "detected_sphere_px": {"u": circle.u, "v": circle.v,
+                                                     "radius": circle.radius}}
     return result
 
 
