@@ -238,3 +238,44 @@ def test_no_sphere_in_the_image(tmp_path):
     assert result.returncode == 2 and "sphere: not found" in result.stderr
     no_sidecar = fit_command(tmp_path / "box.png", cwd=tmp_path)
     assert no_sidecar.returncode == 2 and "no sidecar" in no_sidecar.stderr
+
+
+@pytest.mark.slow
+def test_real_style_captures_with_the_known_sensor_undone():
+    """8-bit sRGB JPEG, noise, vignetting, black level, white-balance error (50 seeds).
+
+    The known sensor is undone (tone curve, black level, vignetting); the white-balance gains
+    and the exposure stay in the identifiable products, so the truth compared with is
+    exposure * gain_c * kd * C_s (and exposure * gain_c * ks).
+    """
+    import cv2
+
+    from photofit.fit import fit
+    from photofit.synth.capture import render_scene
+
+    material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+    light = Light(direction=[0.3, 0.5, 0.8])
+    scene = sphere_scene(material, light, 256, 256)
+    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000.0,
+                    read_noise=4.0, black_level=0.02, tone_curve="srgb", bit_depth=8,
+                    jpeg_quality=92)
+    radiance, _ = render_scene(scene, "pyrender-phong")
+    effective = sensor.exposure * np.array(sensor.gains)
+    errors = []
+    for seed in range(50):
+        pixels = sensor.capture(radiance, np.random.default_rng(seed))
+        _, jpeg = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
+        stored = cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED)[..., ::-1] / 255.0
+        linear, clipped = sensor.linearize(stored)
+        result = fit(linear, scene.camera, scene.geometry, mask=~clipped, model="phong",
+                     saturation=None)
+        assert result, result.message
+        data = result.data
+        kd = np.array(data["diffuse_rgb"]["value"]) / (effective * material.kd
+                                                       * material.surface_colour)
+        ks = np.array(data["specular_rgb"]["value"]) / (effective * material.ks)
+        errors.append([angle_deg(data["light"]["direction"], light.direction),
+                       np.max(np.abs(kd - 1)), abs(np.mean(ks) - 1),
+                       abs(data["shininess"]["value"] / material.shininess - 1)])
+    angle, kd, ks, n = np.median(errors, axis=0)
+    assert angle <= 0.3 and kd <= 0.01 and ks <= 0.05 and n <= 0.10, (angle, kd, ks, n)

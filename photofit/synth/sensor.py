@@ -175,6 +175,23 @@ class Sensor:
             return response_decode(encoded)
         return decode(encoded, self.tone_curve, self.gamma)
 
+    def linearize(self, stored, saturation=0.99):
+        """Undo the known sensor on stored values in [0, 1] (for benchmarks with known truth).
+
+        Decodes the tone curve, subtracts the black level and divides out the vignetting (not
+        the gains or the colour matrix: those stay in the identifiable products). Returns the
+        linear values and the mask of pixels clipped in any channel.
+        """
+        stored = np.asarray(stored, np.float64)
+        clipped = np.any(stored >= saturation, axis=-1) if self.bit_depth != 32 else \
+            np.zeros(stored.shape[:-1], bool)
+        values = stored if self.bit_depth == 32 else self.decode(stored)
+        values = values - self.black_level
+        if self.vignetting:
+            values = values / vignetting_gain(stored.shape[0], stored.shape[1],
+                                              self.vignetting)[..., None]
+        return values, clipped
+
     def quantise(self, encoded):
         """Stage 6: integer codes (uint8 / uint16), or float32 for bit_depth 32."""
         if self.bit_depth == 32:
