@@ -20,7 +20,8 @@ def add_parser(commands):
         epilog="example: photofit fit samples/glossy-sphere.png -o glossy-fit.json")
     p.add_argument("capture", help="the image (with NAME.json beside it) or the sidecar")
     p.add_argument("--model", choices=MODELS, default="auto",
-                   help="auto (default: the lower BIC of Lambert and Phong), lambert or phong")
+                   help="auto (default: the lower BIC of Lambert and Phong), lambert, phong, "
+                        "blinn (Blinn-Phong, an extra) or auto-all (all three)")
     p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"),
                    help="undo this tone curve (default: the sidecar's image.encoding)")
     p.add_argument("--mask", metavar="FILE", help="only the pixels that are white in this image")

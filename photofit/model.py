@@ -112,6 +112,16 @@ def _specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
     return _clamp_at_zero(_dot3(rx, ry, rz, vx, vy, vz)) ** n
 
 
+def _blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
+    """Blinn-Phong's lobe max(N.H, 0)^n with H = (L + V)/|L + V|, and 0 where L.N <= 0."""
+    l_dot_n = _dot3(lx, ly, lz, nx, ny, nz)
+    if l_dot_n <= 0.0:
+        return 0.0
+    hx, hy, hz = lx + vx, ly + vy, lz + vz
+    length = (hx * hx + hy * hy + hz * hz) ** 0.5
+    return _clamp_at_zero(_dot3(hx, hy, hz, nx, ny, nz) / length) ** n
+
+
 def _colour_scalar(diffuse, highlight, w, tint, direct, ambient, kd, ka, ks):
     """One channel of C = w (I_a k_a + I_i k_d diffuse) + t I_i k_sp highlight."""
     return w * (ambient * ka + direct * kd * diffuse) + tint * direct * ks * highlight
@@ -124,8 +134,12 @@ def _signatures(arity):
 
 _diffuse_ufunc = vectorize(_signatures(6), cache=True)(_diffuse_scalar)
 _specular_ufunc = vectorize(_signatures(10), cache=True)(_specular_scalar)
+_blinn_ufunc = vectorize(_signatures(10), cache=True)(_blinn_scalar)
 _colour_ufunc = vectorize(_signatures(9), cache=True)(_colour_scalar)
 _reflect_ufunc = vectorize(_signatures(3), cache=True)(_reflect_component.py_func)
+
+#: Specular lobes: the notes' Phong lobe, and Blinn-Phong's half-vector lobe as an extra.
+_SPECULAR_LOBES = {"phong": _specular_ufunc, "blinn": _blinn_ufunc}
 
 _QUIET = {"invalid": "ignore", "over": "ignore", "divide": "ignore"}
 
@@ -230,10 +244,12 @@ def diffuse_factor(light_dir, normal):
         return _diffuse_ufunc(*_components(light_dir), *_components(normal))
 
 
-def specular_factor(light_dir, normal, view_dir, shininess):
+def specular_factor(light_dir, normal, view_dir, shininess, lobe="phong"):
     """Phong's highlight, :math:`\\max(\\cos\\beta, 0)^n` with :math:`\\cos\\beta = R \\cdot V`.
 
-    Zero wherever :math:`L \\cdot N \\le 0` (see the module's conventions).
+    Zero wherever :math:`L \\cdot N \\le 0` (see the module's conventions). With
+    ``lobe="blinn"`` (an extra beyond the notes), Blinn-Phong's
+    :math:`\\max(N \\cdot H, 0)^n`, :math:`H = (L + V)/|L + V|`.
 
     Parameters
     ----------
@@ -241,16 +257,18 @@ def specular_factor(light_dir, normal, view_dir, shininess):
         Unit vectors L, N and V.
     shininess : float or (...) array_like
         The exponent n.
+    lobe : {"phong", "blinn"}
 
     Returns
     -------
     (...) ndarray
     """
+    ufunc = _SPECULAR_LOBES[check_choice("lobe", lobe, _SPECULAR_LOBES)]
     with np.errstate(**_QUIET):
         light_dir, normal, view_dir, shininess = _common_float(light_dir, normal, view_dir,
                                                                shininess)
-        return _specular_ufunc(*_components(light_dir), *_components(normal),
-                               *_components(view_dir), shininess)
+        return ufunc(*_components(light_dir), *_components(normal), *_components(view_dir),
+                     shininess)
 
 
 def diffuse_intensity(source_intensity, kd, light_dir, normal):

@@ -279,3 +279,19 @@ def test_real_style_captures_with_the_known_sensor_undone():
                        abs(data["shininess"]["value"] / material.shininess - 1)])
     angle, kd, ks, n = np.median(errors, axis=0)
     assert angle <= 0.3 and kd <= 0.01 and ks <= 0.05 and n <= 0.10, (angle, kd, ks, n)
+
+
+def test_blinn_phong_data_is_recognised():
+    """Exact Blinn-Phong pixels: the Blinn fit recovers them and auto-all prefers it."""
+    from photofit.model import diffuse_factor, specular_factor
+
+    scene = sphere_scene(Material(), Light(), 160, 160)
+    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"], 1.0)
+    light = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
+    d = diffuse_factor(light, surface.normals)
+    s = specular_factor(light, surface.normals, surface.view, 60.0, lobe="blinn")
+    values = np.outer(d, [0.6, 0.4, 0.2]) + [0.05, 0.04, 0.03] + np.outer(s, [0.5, 0.5, 0.5])
+    result = fit_surface(values, surface.normals, surface.view, model="auto-all")
+    assert result and result.data["model"] == "blinn"
+    assert angle_deg(result.data["light"]["direction"], light) <= 0.01
+    assert result.data["shininess"]["value"] == pytest.approx(60.0, rel=1e-3)

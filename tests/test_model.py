@@ -171,3 +171,20 @@ class TestValidation:
     def test_notes_range_of_n_is_accepted(self):
         for n in (1, 200, 1000):
             Material(ks=0.5, shininess=n).validate()
+
+
+class TestBlinnPhong:
+    def test_half_vector_lobe_by_hand(self):
+        from photofit.model import specular_factor
+
+        # H = normalize(L + V) = normalize(0, s, s + 1); N.H = (s + 1)/sqrt(s^2 + (s + 1)^2)
+        cos = (S + 1) / np.sqrt(S**2 + (S + 1) ** 2)
+        close(specular_factor([0, S, S], Z, Z, 2.0, lobe="blinn"), cos**2)
+        close(specular_factor([0, S, S], Z, [0, -S, S], 7.0, lobe="blinn"), 1.0)
+
+    def test_zero_behind_the_light_and_unknown_lobe(self):
+        from photofit.model import specular_factor
+
+        close(specular_factor([0.0, 0.8, -0.6], Z, Z, 5, lobe="blinn"), 0.0)
+        with pytest.raises(PhotofitError, match="lobe"):
+            specular_factor(Z, Z, Z, 5, lobe="cook-torrance")

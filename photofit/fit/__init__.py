@@ -27,8 +27,9 @@ __all__ = ["FIT_SCHEMA_VERSION", "MODELS", "FitResult", "fit_surface", "fit", "f
            "fit_detected_sphere"]
 
 FIT_SCHEMA_VERSION = 1
-#: Models the fitter knows; "auto" picks between them by BIC.
-MODELS = ("auto", "lambert", "phong")
+#: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
+#: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
+MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
 Z95 = 1.959963984540054
 
 
@@ -142,8 +143,9 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         Unit normals and view vectors (camera space).
     valid : (P,) bool array, optional
         Pixels to use (e.g. not saturated).
-    model : {"auto", "lambert", "phong"}
-        "auto" fits both and keeps the one with the lower BIC.
+    model : {"auto", "lambert", "phong", "blinn", "auto-all"}
+        "auto" fits Lambert and Phong and keeps the one with the lower BIC; "auto-all" also
+        tries Blinn-Phong.
     light_colour, ambient_colour : (3,) array_like, optional
         Known I_i and I_a, for absolute coefficients.
     robust : bool
@@ -172,14 +174,16 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         lambert = fit_lambert(values, normals, valid)
         candidates = {}
         use = valid
-        if model in ("auto", "lambert"):
+        if model in ("auto", "auto-all", "lambert") and "lambert" not in candidates:
             candidates["lambert"] = refine(values[use], normals[use], view[use],
                                            lambert.light_direction, None, robust)
-        if model in ("auto", "phong"):
+        lobes = {"auto": ["phong"], "phong": ["phong"], "blinn": ["blinn"],
+                 "auto-all": ["phong", "blinn"]}.get(model, [])
+        for lobe in lobes:
             n0 = initial_shininess(values[use], normals[use], view[use],
-                                   lambert.light_direction)
-            candidates["phong"] = refine(values[use], normals[use], view[use],
-                                         lambert.light_direction, n0, robust)
+                                   lambert.light_direction, lobe=lobe)
+            candidates[lobe] = refine(values[use], normals[use], view[use],
+                                      lambert.light_direction, n0, robust, lobe=lobe)
     except PhotofitError as exc:
         return FitResult(False, str(exc))
     selection = {}
@@ -188,8 +192,8 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                            "bic": _bic(shading.rss, shading.observations, shading.parameters),
                            "converged": shading.converged, "iterations": shading.iterations}
     chosen = min(selection, key=lambda name: selection[name]["bic"])
-    if model == "auto" and chosen == "phong" and not _highlight_matters(candidates["phong"],
-                                                                        values[use]):
+    if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(
+            candidates[chosen], values[use]):
         chosen = "lambert"  # BIC's pick, but a highlight too faint to matter: keep it simple
     selection_note = _SELECTION_NOTE
     shading = candidates[chosen]

@@ -95,13 +95,13 @@ class ShadingFit:
         return float(np.degrees(np.sqrt(max(np.trace(self.covariance[:2, :2]), 0.0))))
 
 
-def _basis(light, normals, view, shininess):
+def _basis(light, normals, view, shininess, lobe="phong"):
     d = diffuse_factor(light, normals)
-    s = None if shininess is None else specular_factor(light, normals, view, shininess)
+    s = None if shininess is None else specular_factor(light, normals, view, shininess, lobe)
     return d, s
 
 
-def initial_shininess(values, normals, view, light, grid=None, max_pixels=20000):
+def initial_shininess(values, normals, view, light, grid=None, max_pixels=20000, lobe="phong"):
     """The exponent on a log grid (1..1000) whose linear solve fits best, with L fixed."""
     grid = np.geomspace(*SHININESS_RANGE, 16) if grid is None else grid
     step = max(1, len(values) // max_pixels)
@@ -109,7 +109,7 @@ def initial_shininess(values, normals, view, light, grid=None, max_pixels=20000)
     d = diffuse_factor(light, nrm)
     best, best_rss = grid[0], np.inf
     for n in grid:
-        s = specular_factor(light, nrm, vw, n)
+        s = specular_factor(light, nrm, vw, n, lobe)
         design = np.column_stack([d, np.ones_like(d), s])
         _, rss, rank, _ = np.linalg.lstsq(design, v, rcond=None)
         total = float(np.sum(rss)) if rank == 3 and len(rss) else np.inf
@@ -131,7 +131,7 @@ _SPECULAR_COLUMNS = ("dd1", "dd2", "ds1", "ds2", "ds_logn", "d", "one", "s")
 _LAMBERT_COLUMNS = ("dd1", "dd2", "d", "one")
 
 
-def _statistics(values, normals, view, n_dot_v, light, shininess, weights):
+def _statistics(values, normals, view, n_dot_v, light, shininess, weights, lobe="phong"):
     """Gram matrix of [B, I] (weighted): everything the normal equations need, in one pass.
 
     Every channel's Jacobian is B times a small matrix of the coefficients (see
@@ -139,7 +139,7 @@ def _statistics(values, normals, view, n_dot_v, light, shininess, weights):
     """
     specular = shininess is not None
     t1, t2 = tangent_basis(light)
-    d, s = _basis(light, normals, view, shininess)
+    d, s = _basis(light, normals, view, shininess, lobe)
     lit = dot(normals, light) > 0.0
     tn1, tn2 = dot(normals, t1), dot(normals, t2)
     columns = len(_SPECULAR_COLUMNS if specular else _LAMBERT_COLUMNS)
@@ -147,13 +147,22 @@ def _statistics(values, normals, view, n_dot_v, light, shininess, weights):
     stacked[:, 0] = np.where(lit, tn1, 0.0)
     stacked[:, 1] = np.where(lit, tn2, 0.0)
     if specular:
-        # R.V with R = 2N(L.N) - L, from dot products already at hand
-        cos_beta = 2.0 * dot(normals, light) * n_dot_v - dot(view, light)
+        if lobe == "phong":
+            # R.V with R = 2N(L.N) - L, from dot products already at hand
+            cos_beta = 2.0 * dot(normals, light) * n_dot_v - dot(view, light)
+            dcos1 = 2.0 * tn1 * n_dot_v - dot(view, t1)
+            dcos2 = 2.0 * tn2 * n_dot_v - dot(view, t2)
+        else:
+            # N.H with H = (L + V)/|L + V|; dH/d(delta_k) = (t_k - H (H.t_k)) / |L + V|
+            length = np.sqrt(np.maximum(2.0 + 2.0 * dot(view, light), 1e-300))
+            cos_beta = (dot(normals, light) + n_dot_v) / length
+            dcos1 = (tn1 - cos_beta * dot(view, t1) / length) / length
+            dcos2 = (tn2 - cos_beta * dot(view, t2) / length) / length
         positive = s > 0.0
         safe = np.where(positive, cos_beta, 1.0)
         factor = np.where(positive, shininess * s / safe, 0.0)
-        stacked[:, 2] = factor * (2.0 * tn1 * n_dot_v - dot(view, t1))
-        stacked[:, 3] = factor * (2.0 * tn2 * n_dot_v - dot(view, t2))
+        stacked[:, 2] = factor * dcos1
+        stacked[:, 3] = factor * dcos2
         stacked[:, 4] = np.where(positive, shininess * s * np.log(safe), 0.0)
         stacked[:, 5], stacked[:, 6], stacked[:, 7] = d, 1.0, s
     else:
@@ -165,10 +174,10 @@ def _statistics(values, normals, view, n_dot_v, light, shininess, weights):
 
 
 def _normal_equations(values, normals, view, n_dot_v, light, shininess, coefficients,
-                      weights):
+                      weights, lobe="phong"):
     """Residual cost, J^T W J and J^T W r of the current parameters."""
     specular = shininess is not None
-    gram, k = _statistics(values, normals, view, n_dot_v, light, shininess, weights)
+    gram, k = _statistics(values, normals, view, n_dot_v, light, shininess, weights, lobe)
     basis_gram = gram[:k, :k]
     shared = 3 if specular else 2
     per_channel = 3 if specular else 2
@@ -213,8 +222,9 @@ def _apply(light, shininess, coefficients, step, specular):
     return new_light, new_n, coefficients + dcoef
 
 
-def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345):
-    d, s = _basis(light, normals, view, shininess)
+def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345,
+                   lobe="phong"):
+    d, s = _basis(light, normals, view, shininess, lobe)
     model = np.outer(d, coefficients[0]) + coefficients[1]
     if s is not None:
         model = model + np.outer(s, coefficients[2])
@@ -226,7 +236,7 @@ def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.34
 
 
 def refine(values, normals, view, light, shininess=None, robust=False, sample_pixels=16384,
-           max_iterations=50):
+           max_iterations=50, lobe="phong"):
     """Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
 
     The iterations run first on an even subsample of about ``sample_pixels`` pixels, then a few
@@ -238,14 +248,14 @@ def refine(values, normals, view, light, shininess=None, robust=False, sample_pi
     if step > 1:
         coarse = _levenberg_marquardt(values[::step], normals[::step],
                                       view[::step] if np.ndim(view) == 2 else view, light,
-                                      shininess, robust, max_iterations)
+                                      shininess, robust, max_iterations, lobe=lobe)
         light, shininess = coarse.light_direction, coarse.shininess
     return _levenberg_marquardt(values, normals, view, light, shininess, robust,
-                                max_iterations if step == 1 else 6)
+                                max_iterations if step == 1 else 6, lobe=lobe)
 
 
 def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=False,
-                         max_iterations=50, tolerance=1e-9):
+                         max_iterations=50, tolerance=1e-9, lobe="phong"):
     """Levenberg-Marquardt on all the given pixels.
 
     Parameters
@@ -268,11 +278,11 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         shininess = float(np.clip(shininess, *SHININESS_RANGE))
     n_dot_v = dot(normals, view)
     weights = np.ones(len(values))
-    d, s = _basis(light, normals, view, shininess)
+    d, s = _basis(light, normals, view, shininess, lobe)
     coefficients = _linear_solve(values, d, s, weights)
     damping = 1e-3
     cost, jtj, jtr = _normal_equations(values, normals, view, n_dot_v, light, shininess,
-                                       coefficients, weights)
+                                       coefficients, weights, lobe)
     # the cost comes from expanded sums (I.I - 2 x.B^T I + x^T G x): below this it is rounding
     cost_floor = 1e-12 * float(np.sum(values**2))
     converged = False
@@ -280,9 +290,10 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     rejected = 0
     for iteration in range(1, max_iterations + 1):
         if robust and iteration in (3, 6, 9):
-            weights = _huber_weights(values, normals, view, light, shininess, coefficients)
+            weights = _huber_weights(values, normals, view, light, shininess, coefficients,
+                                     lobe=lobe)
             cost, jtj, jtr = _normal_equations(values, normals, view, n_dot_v, light,
-                                               shininess, coefficients, weights)
+                                               shininess, coefficients, weights, lobe)
         diagonal = np.diag(jtj).copy()
         diagonal[diagonal <= 0] = 1.0
         try:
@@ -291,7 +302,7 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
             raise PhotofitError("no shading variation to fix the light direction") from None
         candidate = _apply(light, shininess, coefficients, step, specular)
         new_cost, new_jtj, new_jtr = _normal_equations(values, normals, view, n_dot_v,
-                                                       *candidate, weights)
+                                                       *candidate, weights, lobe)
         if new_cost <= cost + cost_floor:
             rejected = 0
             improvement = cost - new_cost
