@@ -170,20 +170,24 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     spread = np.std(values[valid], axis=0).max()
     if spread <= 1e-6 * max(brightness.max(), 1e-12):
         return FitResult(False, "no shading variation to fix the light (the object is flat)")
+    normals = np.asarray(normals, np.float64)
+    view = np.asarray(view, np.float64)
     try:
         lambert = fit_lambert(values, normals, valid)
         candidates = {}
         use = valid
+        if not use.all():  # the pixels to fit, copied once
+            values, normals, view = values[use], normals[use], view[use]
+            use = np.ones(len(values), bool)
         if model in ("auto", "auto-all", "lambert") and "lambert" not in candidates:
-            candidates["lambert"] = refine(values[use], normals[use], view[use],
-                                           lambert.light_direction, None, robust)
+            candidates["lambert"] = refine(values, normals, view, lambert.light_direction,
+                                           None, robust)
         lobes = {"auto": ["phong"], "phong": ["phong"], "blinn": ["blinn"],
                  "auto-all": ["phong", "blinn"]}.get(model, [])
         for lobe in lobes:
-            n0 = initial_shininess(values[use], normals[use], view[use],
-                                   lambert.light_direction, lobe=lobe)
-            candidates[lobe] = refine(values[use], normals[use], view[use],
-                                      lambert.light_direction, n0, robust, lobe=lobe)
+            n0 = initial_shininess(values, normals, view, lambert.light_direction, lobe=lobe)
+            candidates[lobe] = refine(values, normals, view, lambert.light_direction, n0,
+                                      robust, lobe=lobe)
     except PhotofitError as exc:
         return FitResult(False, str(exc))
     selection = {}
@@ -193,7 +197,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                            "converged": shading.converged, "iterations": shading.iterations}
     chosen = min(selection, key=lambda name: selection[name]["bic"])
     if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(
-            candidates[chosen], values[use]):
+            candidates[chosen], values):
         chosen = "lambert"  # BIC's pick, but a highlight too faint to matter: keep it simple
     selection_note = _SELECTION_NOTE
     shading = candidates[chosen]
@@ -206,13 +210,13 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     data["model_selection"] = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
                                "note": selection_note}
     residual_rms = float(np.sqrt(shading.rss / shading.observations))
-    peak = float(values[use].max())
-    data["metrics"] = {"pixels_used": int(use.sum()), "pixels_excluded": int((~use).sum()),
+    peak = float(values.max())
+    data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
                        "residual_rmse": residual_rms,
                        "psnr_db": float(20 * np.log10(peak / residual_rms)) if residual_rms > 0
                        else float("inf"),
                        "fit_time_s": time.perf_counter() - start}
-    return FitResult(True, f"fitted {chosen} model to {int(use.sum()):,} pixels", data)
+    return FitResult(True, f"fitted {chosen} model to {int(valid.sum()):,} pixels", data)
 
 
 def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", gamma=2.2,

@@ -140,37 +140,38 @@ def _statistics(values, normals, view, n_dot_v, light, shininess, weights, lobe=
     specular = shininess is not None
     t1, t2 = tangent_basis(light)
     d, s = _basis(light, normals, view, shininess, lobe)
-    lit = dot(normals, light) > 0.0
+    l_dot_n = dot(normals, light)
+    lit = l_dot_n > 0.0
     tn1, tn2 = dot(normals, t1), dot(normals, t2)
     columns = len(_SPECULAR_COLUMNS if specular else _LAMBERT_COLUMNS)
-    stacked = np.empty((len(values), columns + 3))
-    stacked[:, 0] = np.where(lit, tn1, 0.0)
-    stacked[:, 1] = np.where(lit, tn2, 0.0)
+    rows = np.empty((columns + 3, len(values)))  # one basis vector per row: contiguous writes
+    np.multiply(tn1, lit, out=rows[0])
+    np.multiply(tn2, lit, out=rows[1])
     if specular:
         if lobe == "phong":
             # R.V with R = 2N(L.N) - L, from dot products already at hand
-            cos_beta = 2.0 * dot(normals, light) * n_dot_v - dot(view, light)
+            cos_beta = 2.0 * l_dot_n * n_dot_v - dot(view, light)
             dcos1 = 2.0 * tn1 * n_dot_v - dot(view, t1)
             dcos2 = 2.0 * tn2 * n_dot_v - dot(view, t2)
         else:
             # N.H with H = (L + V)/|L + V|; dH/d(delta_k) = (t_k - H (H.t_k)) / |L + V|
             length = np.sqrt(np.maximum(2.0 + 2.0 * dot(view, light), 1e-300))
-            cos_beta = (dot(normals, light) + n_dot_v) / length
+            cos_beta = (l_dot_n + n_dot_v) / length
             dcos1 = (tn1 - cos_beta * dot(view, t1) / length) / length
             dcos2 = (tn2 - cos_beta * dot(view, t2) / length) / length
         positive = s > 0.0
         safe = np.where(positive, cos_beta, 1.0)
-        factor = np.where(positive, shininess * s / safe, 0.0)
-        stacked[:, 2] = factor * dcos1
-        stacked[:, 3] = factor * dcos2
-        stacked[:, 4] = np.where(positive, shininess * s * np.log(safe), 0.0)
-        stacked[:, 5], stacked[:, 6], stacked[:, 7] = d, 1.0, s
+        factor = shininess * s / safe  # zero where s is zero
+        np.multiply(factor, dcos1, out=rows[2])
+        np.multiply(factor, dcos2, out=rows[3])
+        np.multiply(shininess * s, np.log(safe), out=rows[4])
+        rows[5], rows[6], rows[7] = d, 1.0, s
     else:
-        stacked[:, 2], stacked[:, 3] = d, 1.0
-    stacked[:, columns:] = values
+        rows[2], rows[3] = d, 1.0
+    rows[columns:] = values.T
     if np.all(weights == 1.0):
-        return stacked.T @ stacked, columns
-    return (stacked * weights[:, None]).T @ stacked, columns
+        return rows @ rows.T, columns
+    return (rows * weights) @ rows.T, columns
 
 
 def _normal_equations(values, normals, view, n_dot_v, light, shininess, coefficients,
@@ -251,7 +252,7 @@ def refine(values, normals, view, light, shininess=None, robust=False, sample_pi
                                       shininess, robust, max_iterations, lobe=lobe)
         light, shininess = coarse.light_direction, coarse.shininess
     return _levenberg_marquardt(values, normals, view, light, shininess, robust,
-                                max_iterations if step == 1 else 6, lobe=lobe)
+                                max_iterations if step == 1 else 3, lobe=lobe)
 
 
 def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=False,
