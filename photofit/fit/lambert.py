@@ -23,6 +23,7 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..model import dot
+from .kernels import cosine_gram, normal_gram, select_lit_inliers
 
 __all__ = ["LambertEstimate", "fit_lambert"]
 
@@ -52,33 +53,24 @@ class LambertEstimate:
     rss: float
 
 
-def _gram(columns, values):
-    """Gram matrix of [columns, values] in one matrix product."""
-    stacked = np.column_stack([*columns, values])
-    return stacked.T @ stacked
+def _solve_gram(gram, unknowns):
+    """Least-squares coefficients (unknowns, 3) and the RSS from a Gram matrix of [X, I]."""
+    coefficients = np.linalg.solve(gram[:unknowns, :unknowns], gram[:unknowns, unknowns:])
+    rss = np.trace(gram[unknowns:, unknowns:]) - np.sum(coefficients * gram[:unknowns,
+                                                                              unknowns:])
+    return coefficients, float(max(rss, 0.0))
 
 
-def _solve_given_light(values, cos_alpha):
-    """(rho, alpha) per channel by least squares of I_c on [N.L, 1]; and the RSS."""
-    gram = _gram([cos_alpha, np.ones_like(cos_alpha)], values)
-    coefficients = np.linalg.solve(gram[:2, :2], gram[:2, 2:])
-    rss = np.trace(gram[2:, 2:]) - np.sum(coefficients * gram[:2, 2:])
-    return coefficients[0], coefficients[1], float(max(rss, 0.0))
-
-
-def _robust_scale(residual, step):
-    """1.4826 MAD per channel, from every ``step``-th pixel (a cheap, stable estimate)."""
-    sample = residual[::step]
-    return 1.4826 * np.median(np.abs(sample - np.median(sample, axis=0)), axis=0)
+def _solve_given_light(values, normals, used, light):
+    """(rho, alpha) per channel by least squares of I_c on [N.L, 1] over the used pixels."""
+    coefficients, rss = _solve_gram(cosine_gram(normals, values, used, light), 2)
+    return coefficients[0], coefficients[1], rss
 
 
 def _closed_form(values, normals, used):
-    """L from the per-channel linear fits on the used pixels, then (rho, alpha) given L."""
-    n_used = normals[used]
-    gram = _gram([n_used[:, 0], n_used[:, 1], n_used[:, 2], np.ones(len(n_used))],
-                 values[used])
+    """L from the per-channel linear fits on the used pixels (see the module docstring)."""
     try:
-        coefficients = np.linalg.solve(gram[:4, :4], gram[:4, 4:])
+        coefficients, _ = _solve_gram(normal_gram(normals, values, used), 4)
     except np.linalg.LinAlgError:
         raise PhotofitError("no shading variation to fix the light direction") from None
     b = coefficients[:3].T  # (3 channels, 3 components): b_c = rho_c L
@@ -89,18 +81,20 @@ def _closed_form(values, normals, used):
 
 
 def _select(values, normals, valid, light, used, outlier_sigmas, step):
-    """Pixels lit by ``light`` whose residual is not an outlier."""
-    cos_alpha = dot(normals, light)
-    rho, alpha, _ = _solve_given_light(values[used], cos_alpha[used])
-    residual = values - (cos_alpha[:, None] * rho + alpha)
-    scale = _robust_scale(residual[used], step)
+    """Pixels lit by ``light`` whose residual is not an outlier (scale from a subsample)."""
+    rho, alpha, _ = _solve_given_light(values, normals, used, light)
+    sample = np.flatnonzero(used)[::step]
+    residual = values[sample] - (dot(normals[sample], light)[:, None] * rho + alpha)
+    scale = 1.4826 * np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
     tolerance = outlier_sigmas * np.maximum(scale, 1e-12) + 1e-9 * np.abs(values).max()
-    inlier = np.all(np.abs(residual) <= tolerance, axis=1)
-    return valid & (cos_alpha > LIT_THRESHOLD) & inlier
+    selected = np.empty(len(values), bool)
+    select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, LIT_THRESHOLD,
+                       selected)
+    return selected
 
 
 def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5,
-                sample_pixels=8192):
+                sample_pixels=4096):
     """Estimate L, rho and alpha from (P, 3) pixel values and (P, 3) unit normals.
 
     The refinement rounds run on an even subsample of about ``sample_pixels`` pixels; the final
@@ -119,13 +113,15 @@ def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5,
     outlier_sigmas : float
         Residuals beyond this many robust standard deviations (1.4826 MAD) are dropped.
     """
-    values = np.asarray(values, np.float64)
-    normals = np.asarray(normals, np.float64)
-    valid = np.ones(len(values), bool) if valid is None else np.asarray(valid, bool)
+    values = np.ascontiguousarray(values, np.float64)
+    normals = np.ascontiguousarray(normals, np.float64)
+    valid = np.ones(len(values), bool) if valid is None else np.ascontiguousarray(valid, bool)
     if valid.sum() < 10:
         raise PhotofitError("too few object pixels to fit (fewer than 10 usable)")
     step = max(1, len(values) // sample_pixels)
-    sub_values, sub_normals, sub_valid = values[::step], normals[::step], valid[::step]
+    sub_values = np.ascontiguousarray(values[::step])
+    sub_normals = np.ascontiguousarray(normals[::step])
+    sub_valid = np.ascontiguousarray(valid[::step])
     if sub_valid.sum() < 10:
         sub_values, sub_normals, sub_valid, step = values, normals, valid, 1
     brightness = sub_values.sum(axis=1)
@@ -138,12 +134,10 @@ def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5,
         used = _select(sub_values, sub_normals, sub_valid, light, used, outlier_sigmas, 1)
     if used.sum() < 10:
         raise PhotofitError("too few lit pixels to fit the light")
-    cos_alpha = dot(normals, light)
-    lit = valid & (cos_alpha > LIT_THRESHOLD)
+    lit = valid & (dot(normals, light) > LIT_THRESHOLD)
     used = _select(values, normals, valid, light, lit, outlier_sigmas, step)
     light = _closed_form(values, normals, used)
-    cos_alpha = dot(normals, light)
-    rho, alpha, rss = _solve_given_light(values[used], cos_alpha[used])
+    rho, alpha, rss = _solve_given_light(values, normals, used, light)
     if np.all(rho <= 0):
         raise PhotofitError("nothing is lit: the diffuse term is not positive")
     return LambertEstimate(light, rho, alpha, used, rss)

@@ -101,7 +101,7 @@ def _basis(light, normals, view, shininess, lobe="phong"):
     return d, s
 
 
-def initial_shininess(values, normals, view, light, grid=None, max_pixels=20000, lobe="phong"):
+def initial_shininess(values, normals, view, light, grid=None, max_pixels=8192, lobe="phong"):
     """The exponent on a log grid (1..1000) whose linear solve fits best, with L fixed."""
     grid = np.geomspace(*SHININESS_RANGE, 16) if grid is None else grid
     step = max(1, len(values) // max_pixels)
@@ -110,20 +110,35 @@ def initial_shininess(values, normals, view, light, grid=None, max_pixels=20000,
     best, best_rss = grid[0], np.inf
     for n in grid:
         s = specular_factor(light, nrm, vw, n, lobe)
-        design = np.column_stack([d, np.ones_like(d), s])
-        _, rss, rank, _ = np.linalg.lstsq(design, v, rcond=None)
-        total = float(np.sum(rss)) if rank == 3 and len(rss) else np.inf
+        total = _linear_solve(v, d, s, None, rss_only=True)
         if total < best_rss:
             best, best_rss = n, total
     return float(best)
 
 
-def _linear_solve(values, d, s, weights):
-    columns = [d, np.ones_like(d)] + ([] if s is None else [s])
-    design = np.column_stack(columns)
-    root = np.sqrt(weights)[:, None]
-    coefficients, *_ = np.linalg.lstsq(design * root, values * root, rcond=None)
-    return coefficients  # (k, 3)
+def _linear_solve(values, d, s, weights, rss_only=False):
+    """(k, 3) least-squares coefficients of I_c on [d, 1, (s)], from the normal equations.
+
+    With ``rss_only`` the residual sum of squares instead (inf when the system is singular).
+    """
+    rows = np.empty((2 if s is None else 3, len(d)))
+    rows[0], rows[1] = d, 1.0
+    if s is not None:
+        rows[2] = s
+    weighted = rows if weights is None else rows * weights
+    gram = weighted @ rows.T
+    rhs = weighted @ values
+    try:
+        coefficients = np.linalg.solve(gram, rhs)
+    except np.linalg.LinAlgError:
+        if rss_only:
+            return np.inf
+        coefficients = np.linalg.lstsq(gram, rhs, rcond=None)[0]
+    if rss_only:
+        signal = np.sum(values * values if weights is None else values * values
+                        * weights[:, None])
+        return float(signal - np.sum(coefficients * rhs))
+    return coefficients
 
 
 # Columns of the basis matrix B: the derivatives of d and s, then d, 1 and s themselves.
@@ -251,12 +266,16 @@ def refine(values, normals, view, light, shininess=None, robust=False, sample_pi
                                       view[::step] if np.ndim(view) == 2 else view, light,
                                       shininess, robust, max_iterations, lobe=lobe)
         light, shininess = coarse.light_direction, coarse.shininess
+        start = np.vstack([coarse.diffuse, coarse.ambient] + (
+            [] if coarse.specular is None else [coarse.specular]))
+        return _levenberg_marquardt(values, normals, view, light, shininess, robust, 3,
+                                    lobe=lobe, coefficients=start)
     return _levenberg_marquardt(values, normals, view, light, shininess, robust,
-                                max_iterations if step == 1 else 3, lobe=lobe)
+                                max_iterations, lobe=lobe)
 
 
 def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=False,
-                         max_iterations=50, tolerance=1e-9, lobe="phong"):
+                         max_iterations=50, tolerance=1e-9, lobe="phong", coefficients=None):
     """Levenberg-Marquardt on all the given pixels.
 
     Parameters
@@ -279,8 +298,9 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         shininess = float(np.clip(shininess, *SHININESS_RANGE))
     n_dot_v = dot(normals, view)
     weights = np.ones(len(values))
-    d, s = _basis(light, normals, view, shininess, lobe)
-    coefficients = _linear_solve(values, d, s, weights)
+    if coefficients is None:
+        d, s = _basis(light, normals, view, shininess, lobe)
+        coefficients = _linear_solve(values, d, s, weights)
     damping = 1e-3
     cost, jtj, jtr = _normal_equations(values, normals, view, n_dot_v, light, shininess,
                                        coefficients, weights, lobe)
