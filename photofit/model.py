@@ -76,7 +76,9 @@ SPECULAR_TINTS = ("white", "surface")
 
 # ---- the formulas, once, as scalar functions ------------------------------------------------
 # They are compiled by numba into numpy ufuncs below (float32 and float64 loops, cached on disk),
-# which broadcast like any numpy function; the renderer and the fitters call those ufuncs.
+# which broadcast like any numpy function; the renderer and the fitters call those ufuncs, and
+# the fitters' numba kernels call the scalar functions (diffuse_scalar, specular_scalar,
+# blinn_scalar) themselves.
 
 
 @njit(cache=True, inline="always")
@@ -96,12 +98,14 @@ def _reflect_component(l_c, n_c, l_dot_n):
     return 2.0 * n_c * l_dot_n - l_c
 
 
-def _diffuse_scalar(lx, ly, lz, nx, ny, nz):
+@njit(cache=True, inline="always")
+def diffuse_scalar(lx, ly, lz, nx, ny, nz):
     """max(cos α, 0) with cos α = L·N."""
     return _clamp_at_zero(_dot3(lx, ly, lz, nx, ny, nz))
 
 
-def _specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
+@njit(cache=True, inline="always")
+def specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
     """max(cos β, 0)^n with cos β = R·V, and 0 where L·N <= 0."""
     l_dot_n = _dot3(lx, ly, lz, nx, ny, nz)
     if l_dot_n <= 0.0:  # NaN passes through to the NaN result below
@@ -112,7 +116,8 @@ def _specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
     return _clamp_at_zero(_dot3(rx, ry, rz, vx, vy, vz)) ** n
 
 
-def _blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
+@njit(cache=True, inline="always")
+def blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
     """Blinn-Phong's lobe max(N.H, 0)^n with H = (L + V)/|L + V|, and 0 where L.N <= 0."""
     l_dot_n = _dot3(lx, ly, lz, nx, ny, nz)
     if l_dot_n <= 0.0:
@@ -132,9 +137,9 @@ def _signatures(arity):
             f"float64({', '.join(['float64'] * arity)})"]
 
 
-_diffuse_ufunc = vectorize(_signatures(6), cache=True)(_diffuse_scalar)
-_specular_ufunc = vectorize(_signatures(10), cache=True)(_specular_scalar)
-_blinn_ufunc = vectorize(_signatures(10), cache=True)(_blinn_scalar)
+_diffuse_ufunc = vectorize(_signatures(6), cache=True)(diffuse_scalar.py_func)
+_specular_ufunc = vectorize(_signatures(10), cache=True)(specular_scalar.py_func)
+_blinn_ufunc = vectorize(_signatures(10), cache=True)(blinn_scalar.py_func)
 _colour_ufunc = vectorize(_signatures(9), cache=True)(_colour_scalar)
 _reflect_ufunc = vectorize(_signatures(3), cache=True)(_reflect_component.py_func)
 

@@ -1,8 +1,9 @@
-"""Single-pass numba kernels for the Lambert estimator's full-resolution steps.
+"""Single-pass numba kernels for the estimators' full-resolution steps.
 
 Each visits the pixels once and keeps only small sums, instead of building (P, k) design
-matrices: the Gram matrix of ``[N, 1, I]`` over the used pixels, the Gram matrix of
-``[N.L, 1, I]``, and the selection of lit, non-outlier pixels.
+matrices: for the Lambert estimator the Gram matrices of ``[N, 1, I]`` and ``[N.L, 1, I]`` and
+the selection of lit, non-outlier pixels; for the refinement the Gram matrix of the model's
+basis and its derivatives with the pixel values (:func:`shading_gram`).
 """
 
 from __future__ import annotations
@@ -10,7 +11,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["normal_gram", "cosine_gram", "select_lit_inliers"]
+from ..model import blinn_scalar, diffuse_scalar, specular_scalar
+
+__all__ = ["normal_gram", "cosine_gram", "select_lit_inliers", "shading_gram", "LAMBERT",
+           "PHONG", "BLINN"]
 
 
 @njit(cache=True)
@@ -70,3 +74,67 @@ def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit
         out[p] = keep
         count += keep
     return count
+
+
+#: Modes of :func:`shading_gram`.
+LAMBERT, PHONG, BLINN = 0, 1, 2
+
+
+@njit(cache=True)
+def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights):
+    """Weighted Gram matrix of [B, I] for the refinement (see :mod:`photofit.fit.refine`).
+
+    B's columns: Lambert (mode 0) ``[dd1, dd2, d, 1]``; Phong (1) and Blinn-Phong (2)
+    ``[dd1, dd2, ds1, ds2, ds_logn, d, 1, s]``; then the three channels of I. d and s are the
+    model's own scalar functions; their derivatives follow the refinement's docstring.
+    """
+    k = 4 if mode == LAMBERT else 8
+    size = k + 3
+    gram = np.zeros((size, size))
+    row = np.empty(size)
+    lx, ly, lz = light[0], light[1], light[2]
+    use_weights = weights.shape[0] > 0
+    for p in range(normals.shape[0]):
+        nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
+        vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
+        l_dot_n = nx * lx + ny * ly + nz * lz
+        tn1 = nx * t1[0] + ny * t1[1] + nz * t1[2]
+        tn2 = nx * t2[0] + ny * t2[1] + nz * t2[2]
+        lit = 1.0 if l_dot_n > 0.0 else 0.0
+        row[0], row[1] = lit * tn1, lit * tn2
+        d = diffuse_scalar(lx, ly, lz, nx, ny, nz)
+        if mode == LAMBERT:
+            row[2], row[3] = d, 1.0
+        else:
+            n_dot_v = nx * vx + ny * vy + nz * vz
+            v_dot_l = vx * lx + vy * ly + vz * lz
+            vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
+            vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
+            if mode == PHONG:
+                s = specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
+                cos_beta = 2.0 * l_dot_n * n_dot_v - v_dot_l  # R.V
+                dcos1 = 2.0 * tn1 * n_dot_v - vt1
+                dcos2 = 2.0 * tn2 * n_dot_v - vt2
+            else:
+                s = blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
+                length = np.sqrt(max(2.0 + 2.0 * v_dot_l, 1e-300))
+                cos_beta = (l_dot_n + n_dot_v) / length  # N.H
+                dcos1 = (tn1 - cos_beta * vt1 / length) / length
+                dcos2 = (tn2 - cos_beta * vt2 / length) / length
+            if s > 0.0:
+                factor = shininess * s / cos_beta
+                row[2], row[3] = factor * dcos1, factor * dcos2
+                row[4] = shininess * s * np.log(cos_beta)
+            else:
+                row[2], row[3], row[4] = 0.0, 0.0, 0.0
+            row[5], row[6], row[7] = d, 1.0, s
+        row[k], row[k + 1], row[k + 2] = values[p, 0], values[p, 1], values[p, 2]
+        w = weights[p] if use_weights else 1.0
+        for i in range(size):
+            wi = w * row[i]
+            for j in range(i, size):
+                gram[i, j] += wi * row[j]
+    for i in range(size):
+        for j in range(i):
+            gram[i, j] = gram[j, i]
+    return gram

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..model import SHININESS_RANGE, diffuse_factor, dot, specular_factor
+from .kernels import BLINN, LAMBERT, PHONG, shading_gram
 
 __all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis"]
 
@@ -150,43 +151,16 @@ def _statistics(values, normals, view, n_dot_v, light, shininess, weights, lobe=
     """Gram matrix of [B, I] (weighted): everything the normal equations need, in one pass.
 
     Every channel's Jacobian is B times a small matrix of the coefficients (see
-    :func:`_normal_equations`), so the pixels are visited once per evaluation.
+    :func:`_normal_equations`), so the pixels are visited once per evaluation, by
+    :func:`photofit.fit.kernels.shading_gram`.
     """
-    specular = shininess is not None
     t1, t2 = tangent_basis(light)
-    d, s = _basis(light, normals, view, shininess, lobe)
-    l_dot_n = dot(normals, light)
-    lit = l_dot_n > 0.0
-    tn1, tn2 = dot(normals, t1), dot(normals, t2)
-    columns = len(_SPECULAR_COLUMNS if specular else _LAMBERT_COLUMNS)
-    rows = np.empty((columns + 3, len(values)))  # one basis vector per row: contiguous writes
-    np.multiply(tn1, lit, out=rows[0])
-    np.multiply(tn2, lit, out=rows[1])
-    if specular:
-        if lobe == "phong":
-            # R.V with R = 2N(L.N) - L, from dot products already at hand
-            cos_beta = 2.0 * l_dot_n * n_dot_v - dot(view, light)
-            dcos1 = 2.0 * tn1 * n_dot_v - dot(view, t1)
-            dcos2 = 2.0 * tn2 * n_dot_v - dot(view, t2)
-        else:
-            # N.H with H = (L + V)/|L + V|; dH/d(delta_k) = (t_k - H (H.t_k)) / |L + V|
-            length = np.sqrt(np.maximum(2.0 + 2.0 * dot(view, light), 1e-300))
-            cos_beta = (l_dot_n + n_dot_v) / length
-            dcos1 = (tn1 - cos_beta * dot(view, t1) / length) / length
-            dcos2 = (tn2 - cos_beta * dot(view, t2) / length) / length
-        positive = s > 0.0
-        safe = np.where(positive, cos_beta, 1.0)
-        factor = shininess * s / safe  # zero where s is zero
-        np.multiply(factor, dcos1, out=rows[2])
-        np.multiply(factor, dcos2, out=rows[3])
-        np.multiply(shininess * s, np.log(safe), out=rows[4])
-        rows[5], rows[6], rows[7] = d, 1.0, s
-    else:
-        rows[2], rows[3] = d, 1.0
-    rows[columns:] = values.T
-    if np.all(weights == 1.0):
-        return rows @ rows.T, columns
-    return (rows * weights) @ rows.T, columns
+    mode = LAMBERT if shininess is None else (PHONG if lobe == "phong" else BLINN)
+    uniform = np.all(weights == 1.0)
+    gram = shading_gram(values, normals, view, light, t1, t2,
+                        1.0 if shininess is None else float(shininess), mode,
+                        np.empty(0) if uniform else np.ascontiguousarray(weights, np.float64))
+    return gram, (4 if shininess is None else 8)
 
 
 def _normal_equations(values, normals, view, n_dot_v, light, shininess, coefficients,
@@ -289,9 +263,9 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     robust : bool
         Huber re-weighting of the residuals.
     """
-    values = np.asarray(values, np.float64)
-    normals = np.asarray(normals, np.float64)
-    view = np.asarray(view, np.float64)
+    values = np.ascontiguousarray(values, np.float64)
+    normals = np.ascontiguousarray(normals, np.float64)
+    view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
     light = np.asarray(light, np.float64) / np.linalg.norm(light)
     specular = shininess is not None
     if specular:
