@@ -31,6 +31,8 @@ FIT_SCHEMA_VERSION = 1
 #: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
 MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
 Z95 = 1.959963984540054
+#: Side of the square pixel blocks whose errors may be correlated (JPEG's 8x8 blocks).
+CLUSTER_PX = 8
 
 
 @dataclass
@@ -132,7 +134,7 @@ def _highlight_matters(phong, values):
 
 
 def fit_surface(values, normals, view, valid=None, model="auto", light_colour=None,
-                ambient_colour=None, robust=True):
+                ambient_colour=None, robust=True, clusters=None):
     """Fit the notes' model to pixel values at known normals and view vectors.
 
     Parameters
@@ -150,6 +152,10 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         Known I_i and I_a, for absolute coefficients.
     robust : bool
         Huber re-weighting in the refinement.
+    clusters : (P,) int array, optional
+        Groups of neighbouring pixels (e.g. 8x8 image blocks). When given, the uncertainties
+        are cluster-robust (see :func:`photofit.fit.refine.cluster_robust_covariance`);
+        otherwise they assume independent pixels of equal noise.
 
     Returns
     -------
@@ -175,10 +181,9 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     try:
         lambert = fit_lambert(values, normals, valid)
         candidates = {}
-        use = valid
-        if not use.all():  # the pixels to fit, copied once
-            values, normals, view = values[use], normals[use], view[use]
-            use = np.ones(len(values), bool)
+        if not valid.all():  # the pixels to fit, copied once
+            values, normals, view = values[valid], normals[valid], view[valid]
+            clusters = None if clusters is None else np.asarray(clusters)[valid]
         if model in ("auto", "auto-all", "lambert") and "lambert" not in candidates:
             candidates["lambert"] = refine(values, normals, view, lambert.light_direction,
                                            None, robust)
@@ -201,6 +206,16 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         chosen = "lambert"  # BIC's pick, but a highlight too faint to matter: keep it simple
     selection_note = _SELECTION_NOTE
     shading = candidates[chosen]
+    uncertainty = "independent pixels"
+    if clusters is not None:
+        from dataclasses import replace
+
+        from .refine import cluster_robust_covariance
+
+        lobe = chosen if chosen in ("phong", "blinn") else "phong"
+        shading = replace(shading, covariance=cluster_robust_covariance(
+            values, normals, view, shading, clusters, lobe))
+        uncertainty = "cluster-robust (sandwich), clusters of neighbouring pixels"
     if not np.all(shading.diffuse >= -1e-9) or not np.any(shading.diffuse > 0):
         return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
     if shading.specular is not None and np.any(shading.specular < -1e-9):
@@ -209,6 +224,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     data = _describe(shading, chosen, light_colour, ambient_colour)
     data["model_selection"] = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
                                "note": selection_note}
+    data["uncertainty"] = uncertainty
     residual_rms = float(np.sqrt(shading.rss / shading.observations))
     peak = float(values.max())
     data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
@@ -260,8 +276,10 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     if clipped.all():
         return FitResult(False, "every object pixel is saturated")
     values = decode(stored, tone_curve, gamma) if tone_curve != "linear" else stored
+    rows, cols = np.divmod(surface.pixels, camera.width)
+    blocks = (rows // CLUSTER_PX) * (camera.width // CLUSTER_PX + 1) + cols // CLUSTER_PX
     result = fit_surface(values, surface.normals, surface.view, ~clipped, model, light_colour,
-                         ambient_colour, robust)
+                         ambient_colour, robust, clusters=blocks)
     if result:
         result.data["metrics"]["pixels_saturated"] = int(clipped.sum())
         result.data["assumed"] = {"tone_curve": tone_curve, "saturation": saturation,

@@ -13,8 +13,11 @@ from numba import njit
 
 from ..model import blinn_scalar, diffuse_scalar, specular_scalar
 
-__all__ = ["normal_gram", "cosine_gram", "select_lit_inliers", "shading_gram", "LAMBERT",
-           "PHONG", "BLINN"]
+#: Modes of :func:`shading_gram`.
+LAMBERT, PHONG, BLINN = 0, 1, 2
+
+__all__ = ["normal_gram", "cosine_gram", "select_lit_inliers", "shading_gram",
+           "cluster_scores", "LAMBERT", "PHONG", "BLINN"]
 
 
 @njit(cache=True)
@@ -76,8 +79,46 @@ def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit
     return count
 
 
-#: Modes of :func:`shading_gram`.
-LAMBERT, PHONG, BLINN = 0, 1, 2
+@njit(cache=True, inline="always")
+def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
+    """Fill ``row`` with pixel p's [B, I] (the columns are listed in :func:`shading_gram`)."""
+    lx, ly, lz = light[0], light[1], light[2]
+    nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
+    vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
+    l_dot_n = nx * lx + ny * ly + nz * lz
+    tn1 = nx * t1[0] + ny * t1[1] + nz * t1[2]
+    tn2 = nx * t2[0] + ny * t2[1] + nz * t2[2]
+    lit = 1.0 if l_dot_n > 0.0 else 0.0
+    row[0], row[1] = lit * tn1, lit * tn2
+    d = diffuse_scalar(lx, ly, lz, nx, ny, nz)
+    k = 4
+    if mode == LAMBERT:
+        row[2], row[3] = d, 1.0
+    else:
+        k = 8
+        n_dot_v = nx * vx + ny * vy + nz * vz
+        v_dot_l = vx * lx + vy * ly + vz * lz
+        vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
+        vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
+        if mode == PHONG:
+            s = specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
+            cos_beta = 2.0 * l_dot_n * n_dot_v - v_dot_l  # R.V
+            dcos1 = 2.0 * tn1 * n_dot_v - vt1
+            dcos2 = 2.0 * tn2 * n_dot_v - vt2
+        else:
+            s = blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
+            length = np.sqrt(max(2.0 + 2.0 * v_dot_l, 1e-300))
+            cos_beta = (l_dot_n + n_dot_v) / length  # N.H
+            dcos1 = (tn1 - cos_beta * vt1 / length) / length
+            dcos2 = (tn2 - cos_beta * vt2 / length) / length
+        if s > 0.0:
+            factor = shininess * s / cos_beta
+            row[2], row[3] = factor * dcos1, factor * dcos2
+            row[4] = shininess * s * np.log(cos_beta)
+        else:
+            row[2], row[3], row[4] = 0.0, 0.0, 0.0
+        row[5], row[6], row[7] = d, 1.0, s
+    row[k], row[k + 1], row[k + 2] = values[p, 0], values[p, 1], values[p, 2]
 
 
 @njit(cache=True)
@@ -88,47 +129,12 @@ def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights)
     ``[dd1, dd2, ds1, ds2, ds_logn, d, 1, s]``; then the three channels of I. d and s are the
     model's own scalar functions; their derivatives follow the refinement's docstring.
     """
-    k = 4 if mode == LAMBERT else 8
-    size = k + 3
+    size = (4 if mode == LAMBERT else 8) + 3
     gram = np.zeros((size, size))
     row = np.empty(size)
-    lx, ly, lz = light[0], light[1], light[2]
     use_weights = weights.shape[0] > 0
     for p in range(normals.shape[0]):
-        nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
-        vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
-        l_dot_n = nx * lx + ny * ly + nz * lz
-        tn1 = nx * t1[0] + ny * t1[1] + nz * t1[2]
-        tn2 = nx * t2[0] + ny * t2[1] + nz * t2[2]
-        lit = 1.0 if l_dot_n > 0.0 else 0.0
-        row[0], row[1] = lit * tn1, lit * tn2
-        d = diffuse_scalar(lx, ly, lz, nx, ny, nz)
-        if mode == LAMBERT:
-            row[2], row[3] = d, 1.0
-        else:
-            n_dot_v = nx * vx + ny * vy + nz * vz
-            v_dot_l = vx * lx + vy * ly + vz * lz
-            vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
-            vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
-            if mode == PHONG:
-                s = specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
-                cos_beta = 2.0 * l_dot_n * n_dot_v - v_dot_l  # R.V
-                dcos1 = 2.0 * tn1 * n_dot_v - vt1
-                dcos2 = 2.0 * tn2 * n_dot_v - vt2
-            else:
-                s = blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
-                length = np.sqrt(max(2.0 + 2.0 * v_dot_l, 1e-300))
-                cos_beta = (l_dot_n + n_dot_v) / length  # N.H
-                dcos1 = (tn1 - cos_beta * vt1 / length) / length
-                dcos2 = (tn2 - cos_beta * vt2 / length) / length
-            if s > 0.0:
-                factor = shininess * s / cos_beta
-                row[2], row[3] = factor * dcos1, factor * dcos2
-                row[4] = shininess * s * np.log(cos_beta)
-            else:
-                row[2], row[3], row[4] = 0.0, 0.0, 0.0
-            row[5], row[6], row[7] = d, 1.0, s
-        row[k], row[k + 1], row[k + 2] = values[p, 0], values[p, 1], values[p, 2]
+        _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode)
         w = weights[p] if use_weights else 1.0
         for i in range(size):
             wi = w * row[i]
@@ -138,3 +144,31 @@ def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights)
         for j in range(i):
             gram[i, j] = gram[j, i]
     return gram
+
+
+@njit(cache=True)
+def cluster_scores(values, normals, view, light, t1, t2, shininess, mode, coefficients, linear,
+                   mix, index, clusters, n_clusters, n_parameters):
+    """Per-cluster sums of the score J_i^T r_i, for a cluster-robust (sandwich) covariance.
+
+    ``coefficients`` (k_lin, 3) are the linear coefficients of the columns ``linear`` of B;
+    channel c's Jacobian row is ``B @ mix[c]`` and lands on the parameters ``index[c]``.
+    """
+    size = (4 if mode == LAMBERT else 8) + 3
+    k = size - 3
+    scores = np.zeros((n_clusters, n_parameters))
+    row = np.empty(size)
+    for p in range(normals.shape[0]):
+        _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode)
+        cluster = clusters[p]
+        for c in range(3):
+            model = 0.0
+            for j in range(linear.shape[0]):
+                model += coefficients[j, c] * row[linear[j]]
+            residual = row[k + c] - model
+            for q in range(mix.shape[2]):
+                jac = 0.0
+                for i in range(k):
+                    jac += row[i] * mix[c, i, q]
+                scores[cluster, index[c, q]] += jac * residual
+    return scores

@@ -37,9 +37,10 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..model import SHININESS_RANGE, diffuse_factor, dot, specular_factor
-from .kernels import BLINN, LAMBERT, PHONG, shading_gram
+from .kernels import BLINN, LAMBERT, PHONG, cluster_scores, shading_gram
 
-__all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis"]
+__all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis",
+           "cluster_robust_covariance"]
 
 LOG_N_RANGE = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
 
@@ -163,36 +164,80 @@ def _statistics(values, normals, view, n_dot_v, light, shininess, weights, lobe=
     return gram, (4 if shininess is None else 8)
 
 
+def _channel_maps(coefficients, specular):
+    """Per channel c: the matrix M_c with J_c = B @ M_c, and the parameters J_c's columns are.
+
+    Returns ``linear`` (the columns d, 1, (s) of B), ``mix`` (3, k, q) and ``index`` (3, q).
+    """
+    k = 8 if specular else 4
+    shared = 3 if specular else 2
+    per_channel = 3 if specular else 2
+    linear = np.array([5, 6, 7] if specular else [2, 3])
+    mix = np.zeros((3, k, shared + per_channel))
+    index = np.zeros((3, shared + per_channel), np.int64)
+    for c in range(3):
+        x = coefficients[:, c]
+        mix[c, 0, 0] = mix[c, 1, 1] = x[0]  # rho * dd
+        if specular:
+            mix[c, 2, 0] = mix[c, 3, 1] = mix[c, 4, 2] = x[2]  # sigma * ds
+        for j, column in enumerate(linear):
+            mix[c, column, shared + j] = 1.0
+        index[c] = list(range(shared)) + [shared + per_channel * c + j
+                                          for j in range(per_channel)]
+    return linear, mix, index
+
+
 def _normal_equations(values, normals, view, n_dot_v, light, shininess, coefficients,
                       weights, lobe="phong"):
     """Residual cost, J^T W J and J^T W r of the current parameters."""
     specular = shininess is not None
     gram, k = _statistics(values, normals, view, n_dot_v, light, shininess, weights, lobe)
     basis_gram = gram[:k, :k]
-    shared = 3 if specular else 2
-    per_channel = 3 if specular else 2
-    linear = [5, 6, 7] if specular else [2, 3]  # columns d, 1, (s) of B
-    size = shared + 3 * per_channel
+    linear, mix, index = _channel_maps(coefficients, specular)
+    size = int(index.max()) + 1
     jtj = np.zeros((size, size))
     jtr = np.zeros(size)
     cost = 0.0
     for c in range(3):
         x = coefficients[:, c]
-        mix = np.zeros((k, shared + per_channel))  # J_c = B @ mix
-        mix[0, 0] = mix[1, 1] = x[0]  # rho * dd
-        if specular:
-            mix[2, 0] = mix[3, 1] = mix[4, 2] = x[2]  # sigma * ds
-        for j, column in enumerate(linear):
-            mix[column, shared + j] = 1.0
         b_dot_i = gram[:k, k + c]
         model_dot_i = x @ b_dot_i[linear]
         model_dot_model = x @ basis_gram[np.ix_(linear, linear)] @ x
         cost += float(gram[k + c, k + c] - 2.0 * model_dot_i + model_dot_model)
         residual_dot_b = b_dot_i - basis_gram[:, linear] @ x
-        index = list(range(shared)) + [shared + per_channel * c + j for j in range(per_channel)]
-        jtj[np.ix_(index, index)] += mix.T @ basis_gram @ mix
-        jtr[index] += mix.T @ residual_dot_b
+        jtj[np.ix_(index[c], index[c])] += mix[c].T @ basis_gram @ mix[c]
+        jtr[index[c]] += mix[c].T @ residual_dot_b
     return max(cost, 0.0), jtj, jtr
+
+
+def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong"):
+    """Sandwich covariance (J^T J)^-1 (sum_b g_b g_b^T) (J^T J)^-1, g_b the score of cluster b.
+
+    Neighbouring pixels share errors (JPEG's 8x8 blocks, interpolation, unmodelled shading), so
+    the classical covariance, which assumes independent pixels, is too small. Summing the scores
+    over clusters of neighbours first keeps any correlation inside a cluster, and also allows
+    noise whose variance changes from pixel to pixel (shot noise).
+    """
+    values = np.ascontiguousarray(values, np.float64)
+    normals = np.ascontiguousarray(normals, np.float64)
+    view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
+    specular = fit.shininess is not None
+    coefficients = np.vstack([fit.diffuse, fit.ambient] + ([fit.specular] if specular else []))
+    _, jtj, _ = _normal_equations(values, normals, view, dot(normals, view),
+                                  fit.light_direction, fit.shininess, coefficients,
+                                  np.ones(len(values)), lobe)
+    linear, mix, index = _channel_maps(coefficients, specular)
+    ids, clusters = np.unique(np.asarray(clusters), return_inverse=True)
+    t1, t2 = tangent_basis(fit.light_direction)
+    mode = LAMBERT if not specular else (PHONG if lobe == "phong" else BLINN)
+    scores = cluster_scores(values, normals, view, fit.light_direction, t1, t2,
+                            1.0 if not specular else float(fit.shininess), mode, coefficients,
+                            linear, mix, index, clusters.astype(np.int64), len(ids), len(jtj))
+    bread = np.linalg.inv(jtj)
+    groups, observations, parameters = len(ids), 3 * len(values), len(jtj)
+    correction = groups / max(groups - 1, 1) * (observations - 1) / max(
+        observations - parameters, 1)
+    return correction * bread @ (scores.T @ scores) @ bread
 
 
 def _unpack_step(step, specular):
