@@ -18,7 +18,9 @@ def add_parser(commands):
                     "uncertainties as JSON and prints a summary. Exit status: 0 fitted, 1 the fit "
                     "failed on valid input (the reason is printed), 2 bad input.",
         epilog="example: photofit fit samples/glossy-sphere.png -o glossy-fit.json")
-    p.add_argument("capture", help="the image (with NAME.json beside it) or the sidecar")
+    p.add_argument("capture", help="the image (with NAME.json beside it) or the sidecar; or a "
+                                   "folder in the DiLiGenT layout, for a joint material fit "
+                                   "over its images with their listed lights")
     p.add_argument("--model", choices=MODELS, default="auto",
                    help="auto (default: the lower BIC of Lambert and Phong), lambert, phong, "
                         "blinn (Blinn-Phong, an extra) or auto-all (all three)")
@@ -69,9 +71,26 @@ def run(args):
     from photofit.fit import fit_capture
     from photofit.io.files import atomic_output, check_output_path
 
-    stem = os.path.splitext(os.path.basename(args.capture))[0]
+    stem = os.path.splitext(os.path.basename(os.path.normpath(args.capture)))[0]
     output = args.output or f"{stem}_fit.json"
     check_output_path(output, args.force)
+    if os.path.isdir(args.capture):
+        from photofit.fit.joint import fit_light_set
+
+        joint = fit_light_set(args.capture, args.tone_curve or "linear")
+        data = {"schema": "photofit.fit", "schema_version": 1, "success": True,
+                "message": f"joint fit over {joint['images']} images with known lights",
+                "model": "phong", **joint}
+        with atomic_output(output, args.force) as temporary:
+            with open(temporary, "w", encoding="utf-8") as handle:
+                json.dump(data, handle, indent=2, sort_keys=True)
+                handle.write("\n")
+        print(f"joint fit over {joint['images']} images, {joint['pixels']:,} pixels: kd*C_s "
+              + ", ".join(f"{v:.4f}" for v in joint["diffuse_rgb"]["value"])
+              + f"; ks {np.mean(joint['specular_rgb']['value']):.4f}; "
+              f"n {joint['shininess']['value']:.2f}")
+        print(f"wrote {output}")
+        return 0
     mask = None
     if args.mask:
         raw = cv2.imread(args.mask, cv2.IMREAD_GRAYSCALE)

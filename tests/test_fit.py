@@ -295,3 +295,28 @@ def test_blinn_phong_data_is_recognised():
     assert result and result.data["model"] == "blinn"
     assert angle_deg(result.data["light"]["direction"], light) <= 0.01
     assert result.data["shininess"]["value"] == pytest.approx(60.0, rel=1e-3)
+
+
+def test_mesh_capture_is_fitted_through_the_g_buffer():
+    samples = Path(__file__).resolve().parents[1] / "samples"
+    result = fit_capture(samples / "capsule.png")
+    truth = json.loads((samples / "capsule.json").read_text())["truth"]
+    assert result, result.message
+    assert angle_deg(result.data["light"]["direction"], truth["light"]["direction"]) < 0.05
+    assert result.data["shininess"]["value"] == pytest.approx(truth["material"]["shininess"],
+                                                              rel=0.01)
+
+
+@pytest.mark.parametrize("direction", [[0.3, 0.5, 0.8], [-0.5, 0.2, 0.84]])
+def test_pyrender_pbr_captures_give_the_light_within_two_degrees(direction):
+    """Model mismatch: pyrender's metallic-roughness shading, fitted with the notes' model."""
+    from photofit.fit import fit
+    from photofit.synth.capture import render_scene
+
+    material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+    light = Light(direction=direction)
+    scene = sphere_scene(material, light, 192, 192)
+    image, coverage = render_scene(scene, "pyrender-pbr")
+    result = fit(image, scene.camera, scene.geometry, mask=coverage >= 1, saturation=0.999)
+    assert result, result.message
+    assert angle_deg(result.data["light"]["direction"], light.direction) <= 2.0

@@ -91,3 +91,29 @@ def test_filenames_outside_the_folder_are_refused(tmp_path):
     (folder / "filenames.txt").write_text("../escape.png\n" * 12)
     with pytest.raises(PhotofitError, match="outside the folder"):
         read_light_set(folder)
+
+
+def test_joint_material_fit_over_images_with_known_lights():
+    import json
+
+    from photofit.fit.joint import fit_known_lights
+    from photofit.geometry import sphere_surface
+    from photofit.io.images import read_image
+
+    folder = SAMPLES / "lights12"
+    light_set = read_light_set(folder)
+    sidecar = json.loads((folder / "photofit.json").read_text())
+    from photofit.camera import camera_from_dict
+
+    camera = camera_from_dict(sidecar["camera"])
+    mask = cv2.imread(str(folder / "mask.png"), cv2.IMREAD_GRAYSCALE) == 255
+    surface = sphere_surface(camera, sidecar["geometry"]["centre_camera"], 1.0, mask)
+    values = np.stack([surface.values(read_image(light_set.image_path(k))[0])
+                       for k in range(len(light_set.filenames))])
+    result = fit_known_lights(values, surface.normals, surface.view, light_set.directions,
+                              light_set.intensities)
+    truth = sidecar["truth"]["material"]
+    albedo = truth["kd"] * np.array(truth["surface_colour"])
+    np.testing.assert_allclose(result["diffuse_rgb"]["value"], albedo, rtol=2e-3)
+    np.testing.assert_allclose(result["specular_rgb"]["value"], truth["ks"], rtol=5e-3)
+    assert result["shininess"]["value"] == pytest.approx(truth["shininess"], rel=5e-3)
