@@ -45,9 +45,10 @@ class Surface:
 
     @property
     def mask(self):
-        mask = np.zeros(self.shape[0] * self.shape[1], bool)
-        mask[self.pixels] = True
-        return mask.reshape(self.shape)
+        """The object's pixels, ``(H, W)`` bool."""
+        from .raster.shading import mask_from_pixels
+
+        return mask_from_pixels(self.pixels, self.shape)
 
     def select(self, keep):
         """The surface restricted to ``keep`` (a (P,) bool array)."""

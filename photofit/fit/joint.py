@@ -108,24 +108,17 @@ def fit_known_lights(values, normals, view, directions, intensities=None):
 
 def fit_light_set(folder, tone_curve="linear", saturation=0.99):
     """:func:`fit_known_lights` on a DiLiGenT-layout folder, with its listed lights."""
-    from ..calibrate.tone import decode
     from ..io.diligent import read_light_set
-    from ..io.images import read_image
-    from .lights import _set_geometry
+    from .lights import _set_geometry, light_set_values
 
     light_set = read_light_set(folder)
     camera, surface = _set_geometry(light_set)
     stack = []
     valid = np.ones(len(surface.pixels), bool)
-    for index in range(len(light_set.filenames)):
-        path = light_set.image_path(index)
-        image, _ = read_image(path)
-        if image.shape[:2] != camera.shape:
-            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the mask "
-                                f"{camera.width}x{camera.height}")
-        stored = surface.values(image)
-        valid &= ~np.any(stored >= saturation, axis=1)
-        stack.append(decode(stored, tone_curve) if tone_curve != "linear" else stored)
+    for _, values, unclipped in light_set_values(light_set, camera, surface, tone_curve,
+                                                 saturation):
+        valid &= unclipped
+        stack.append(values)
     if valid.sum() < 50:
         raise PhotofitError(f"{folder}: fewer than 50 pixels are unsaturated in every image")
     values = np.stack(stack)[:, valid]

@@ -76,13 +76,13 @@ def _set_geometry(light_set):
     From photofit's own ``photofit.json`` when the folder has one; otherwise the sphere is found
     in ``mask.png`` (a circle fit) and seen by an orthographic camera of one unit per pixel.
     """
-    import json
     import os
 
     import cv2
 
     from ..camera import OrthographicCamera, camera_from_dict
     from ..geometry import Circle, detect_sphere, sphere_from_circle, sphere_surface
+    from ..io.files import read_json_object
 
     sidecar_path = os.path.join(light_set.folder, "photofit.json")
     mask = None
@@ -92,13 +92,12 @@ def _set_geometry(light_set):
             raise PhotofitError(f"{light_set.mask_path}: not an image OpenCV can decode")
         mask = raw > 127
     if os.path.exists(sidecar_path):
+        sidecar = read_json_object(sidecar_path)
         try:
-            with open(sidecar_path, encoding="utf-8") as handle:
-                sidecar = json.load(handle)
             geometry = sidecar["geometry"]
             camera = camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera")
             centre, radius = geometry["centre_camera"], geometry["radius"]
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        except (KeyError, TypeError) as exc:
             raise PhotofitError(f"{sidecar_path}: not a photofit light-set sidecar ({exc})") \
                 from None
     else:
@@ -112,6 +111,22 @@ def _set_geometry(light_set):
     return camera, sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
 
 
+def light_set_values(light_set, camera, surface, tone_curve="linear", saturation=0.99):
+    """Yield (path, linear values (P, 3), unclipped (P,) bool) for each image of the set."""
+    from ..calibrate.tone import decode
+    from ..io.images import read_image
+
+    for index in range(len(light_set.filenames)):
+        path = light_set.image_path(index)
+        image, _ = read_image(path)
+        if image.shape[:2] != camera.shape:
+            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the mask "
+                                f"{camera.width}x{camera.height}")
+        stored = surface.values(image)
+        valid = ~np.any(stored >= saturation, axis=1)
+        yield path, (decode(stored, tone_curve) if tone_curve != "linear" else stored), valid
+
+
 def calibrate_light_set(folder, chrome=False, tone_curve="linear", saturation=0.99,
                         progress=None):
     """Estimate every image's light in a DiLiGenT-layout folder.
@@ -122,22 +137,13 @@ def calibrate_light_set(folder, chrome=False, tone_curve="linear", saturation=0.
         ``directions`` (K, 3), ``intensities`` (K, 3) scaled to a largest value of 1, and,
         when the folder lists its own lights, ``angle_errors_deg`` (K,).
     """
-    from ..calibrate.tone import decode
     from ..io.diligent import read_light_set
-    from ..io.images import read_image
 
     light_set = read_light_set(folder)
     camera, surface = _set_geometry(light_set)
     directions, intensities = [], []
-    for index in range(len(light_set.filenames)):
-        path = light_set.image_path(index)
-        image, _ = read_image(path)
-        if image.shape[:2] != camera.shape:
-            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the mask "
-                                f"{camera.width}x{camera.height}")
-        stored = surface.values(image)
-        valid = ~np.any(stored >= saturation, axis=1)
-        values = decode(stored, tone_curve) if tone_curve != "linear" else stored
+    images = light_set_values(light_set, camera, surface, tone_curve, saturation)
+    for index, (path, values, valid) in enumerate(images):
         try:
             estimate = (chrome_light if chrome else matte_light)(values, surface, valid)
         except PhotofitError as exc:

@@ -6,10 +6,10 @@ The sidecar's schema is written by :mod:`photofit.synth.capture`; users' own cap
 
 from __future__ import annotations
 
-import json
 import os
 
 from ..errors import PhotofitError
+from .files import read_json_object
 from .images import read_image
 
 __all__ = ["CAPTURE_SCHEMA", "SUPPORTED_SCHEMA_VERSIONS", "load_sidecar", "load_capture",
@@ -38,15 +38,7 @@ def _require(data, key, kind, where):
 def load_sidecar(path):
     """Read and validate a capture sidecar; every error names the file and the field."""
     path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as handle:
-            data = json.load(handle)
-    except FileNotFoundError:
-        raise PhotofitError(f"{path}: no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise PhotofitError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise PhotofitError(f"{path}: expected a JSON object")
+    data = read_json_object(path, "a JSON object")
     unknown = sorted(set(data) - _TOP_LEVEL)
     if unknown:
         raise PhotofitError(f"{path}: unknown field '{unknown[0]}'")

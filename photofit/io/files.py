@@ -7,12 +7,13 @@ temporary file beside the target and renamed over it only when complete.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 
 from ..errors import PhotofitError
 
-__all__ = ["check_output_path", "atomic_output"]
+__all__ = ["check_output_path", "atomic_output", "read_json_object"]
 
 
 def check_output_path(path, force=False):
@@ -57,3 +58,18 @@ def atomic_output(path, force=False):
     finally:
         if os.path.exists(temporary):
             os.unlink(temporary)
+
+
+def read_json_object(path, what="a JSON object"):
+    """A JSON file's top-level object; a missing file, bad JSON or a non-object is one error."""
+    path = os.fspath(path)
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = json.load(handle)
+    except FileNotFoundError:
+        raise PhotofitError(f"{path}: no such file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise PhotofitError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise PhotofitError(f"{path}: expected {what}")
+    return data

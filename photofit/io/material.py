@@ -11,11 +11,11 @@ a value of the wrong type is an error naming the file and the field.
 
 from __future__ import annotations
 
-import json
 import os
 
 from ..errors import PhotofitError
 from ..model import Material
+from .files import read_json_object
 
 __all__ = ["MATERIAL_FIELDS", "load_material"]
 
@@ -32,15 +32,7 @@ MATERIAL_FIELDS = {
 def load_material(path, overrides=None):
     """Read a material file; ``overrides`` (a dict of fields) win over the file's values."""
     path = os.fspath(path)
-    try:
-        with open(path, encoding="utf-8") as handle:
-            data = json.load(handle)
-    except FileNotFoundError:
-        raise PhotofitError(f"{path}: no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise PhotofitError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise PhotofitError(f"{path}: expected a JSON object of material fields")
+    data = read_json_object(path, "a JSON object of material fields")
     for key, value in data.items():
         if key not in MATERIAL_FIELDS:
             raise PhotofitError(f"{path}: unknown field {key!r} "

@@ -21,7 +21,7 @@ from ..errors import check_choice
 from ..model import normalize, shade
 from .fragments import interpolate
 
-__all__ = ["SHADING_MODES", "GBuffer", "gbuffer", "shade_fragments"]
+__all__ = ["SHADING_MODES", "GBuffer", "gbuffer", "mask_from_pixels", "shade_fragments"]
 
 
 @dataclass(frozen=True)
@@ -48,9 +48,7 @@ class GBuffer:
     @property
     def mask(self):
         """Covered pixels, ``(H, W)`` bool."""
-        mask = np.zeros(self.shape[0] * self.shape[1], bool)
-        mask[self.pixels] = True
-        return mask.reshape(self.shape)
+        return mask_from_pixels(self.pixels, self.shape)
 
     def to_image(self, values, background=0.0):
         """Scatter per-pixel ``(P, C)`` values into an ``(H, W, C)`` image."""
@@ -58,6 +56,13 @@ class GBuffer:
                         values.dtype)
         image[self.pixels] = values
         return image.reshape(*self.shape, values.shape[1])
+
+
+def mask_from_pixels(pixels, shape):
+    """An ``(H, W)`` bool mask that is True at the flat (row-major) indices ``pixels``."""
+    mask = np.zeros(shape[0] * shape[1], bool)
+    mask[pixels] = True
+    return mask.reshape(shape)
 
 
 def gbuffer(fragments, screen_mesh):
