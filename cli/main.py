@@ -34,6 +34,9 @@ def build_parser():
                      description="Photometric calibration and Lambert/Phong shading fitter, "
                                  "with a CPU scanline shader.")
     parser.add_argument("--version", action="version", version=f"photofit {__version__}")
+    parser.add_argument("--max-pixels", type=int, default=None, metavar="N",
+                        help="refuse images that claim more than N pixels, before decoding them "
+                             "(default 100,000,000)")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
     fit_command.add_parser(commands)
@@ -51,6 +54,10 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        if args.max_pixels is not None:
+            from photofit.io.images import set_max_pixels
+
+            set_max_pixels(args.max_pixels)
         return args.run(args) or 0
     except PhotofitError as exc:
         print(f"photofit: error: {exc}", file=sys.stderr)

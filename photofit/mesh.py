@@ -122,12 +122,38 @@ def icosphere(subdivisions=4, radius=1.0, centre=(0.0, 0.0, 0.0)):
                         name=f"icosphere(subdivisions={int(subdivisions)})")
 
 
-def load_mesh(path):
+#: Lines of text mesh formats that name other files.
+_REFERENCE_KEYWORDS = (b"mtllib", b"map_kd", b"map_ka", b"map_ks", b"map_bump", b"bump")
+
+
+def _check_references(path, data):
+    """Refuse a text mesh that names files outside its folder (absolute or ``..`` paths).
+
+    photofit never opens them anyway (meshes are parsed without a resolver); a reference that
+    tries to leave the folder is a sign of a hostile file and is reported as such.
+    """
+    for line in data.splitlines():
+        words = line.strip().split(maxsplit=1)
+        if len(words) == 2 and words[0].lower() in _REFERENCE_KEYWORDS:
+            target = words[1].decode("utf-8", "replace").strip()
+            parts = target.replace("\\", "/").split("/")
+            if os.path.isabs(target) or target.startswith(("/", "\\")) or ".." in parts or \
+                    "://" in target:
+                raise PhotofitError(f"{path}: refers to a file outside its folder ({target!r})")
+
+
+def load_mesh(path, allow_non_manifold=False):
     """Load a triangle mesh file (OBJ, PLY, STL, GLB/glTF, OFF) through trimesh.
 
-    Scenes with several geometries are merged. Vertex normals are the area-weighted averages of
-    the adjacent face normals. Any problem gives a :class:`PhotofitError` naming the file.
+    The file is parsed from its bytes without a resolver: no other file (material, texture,
+    external buffer) and no network address is ever opened. Scenes with several geometries are
+    merged. Vertex normals are the area-weighted averages of the adjacent face normals. Any
+    problem gives a :class:`PhotofitError` naming the file: a parse error, no faces, a vertex
+    that is not finite, a reference to a file outside the mesh's folder, or (unless
+    ``allow_non_manifold``) an edge shared by more than two faces.
     """
+    import io
+
     import trimesh
 
     path = os.fspath(path)
@@ -137,8 +163,15 @@ def load_mesh(path):
                             f"(valid: {', '.join(MESH_SUFFIXES)})")
     if not os.path.isfile(path):
         raise PhotofitError(f"{path}: no such file")
+    with open(path, "rb") as handle:
+        data = handle.read()
+    if not data:
+        raise PhotofitError(f"{path}: the file is empty")
+    if suffix in (".obj", ".gltf"):
+        _check_references(path, data)
     try:
-        loaded = trimesh.load(path, force="mesh", process=False)
+        loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], force="mesh",
+                              process=False, resolver=None)
     except Exception as exc:  # trimesh raises many types for files it cannot parse
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise PhotofitError(f"{path}: cannot parse the mesh ({reason})") from None
@@ -146,4 +179,12 @@ def load_mesh(path):
     vertices = getattr(loaded, "vertices", None)
     if faces is None or vertices is None or len(faces) == 0:
         raise PhotofitError(f"{path}: the mesh has no faces")
-    return TriangleMesh(np.asarray(vertices), np.asarray(faces), name=path)
+    mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces), name=path)
+    if not allow_non_manifold:
+        edges = np.sort(mesh.faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+        _, counts = np.unique(edges, axis=0, return_counts=True)
+        shared = int(np.sum(counts > 2))
+        if shared:
+            raise PhotofitError(f"{path}: {shared} non-manifold edges (shared by more than two "
+                                "faces)")
+    return mesh

@@ -25,7 +25,53 @@ from ..calibrate.tone import TONE_CURVES, encode
 from ..errors import PhotofitError, check_choice
 from .files import atomic_output, check_output_path
 
-__all__ = ["IMAGE_WRITE_SUFFIXES", "write_image", "read_image"]
+__all__ = ["IMAGE_WRITE_SUFFIXES", "DEFAULT_MAX_PIXELS", "set_max_pixels", "image_size",
+           "write_image", "read_image"]
+
+#: Images claiming more pixels than this are refused before decoding (``photofit --max-pixels``).
+DEFAULT_MAX_PIXELS = 100_000_000
+_limits = {"max_pixels": DEFAULT_MAX_PIXELS}
+
+
+def set_max_pixels(count):
+    """Set the largest image (width x height) :func:`read_image` will decode."""
+    if int(count) != count or count < 1:
+        raise PhotofitError(f"--max-pixels: must be a whole number >= 1, got {count}")
+    _limits["max_pixels"] = int(count)
+
+
+def image_size(path):
+    """(width, height) from the file's header, without decoding the pixels."""
+    import warnings
+
+    from PIL import Image, UnidentifiedImageError
+
+    path = os.fspath(path)
+    if _suffix(path) == ".exr":
+        import OpenEXR
+
+        try:
+            with OpenEXR.File(path, header_only=True) as exr:
+                (x0, y0), (x1, y1) = exr.header()["dataWindow"]
+        except Exception as exc:
+            raise PhotofitError(f"{path}: not a readable EXR file ({exc})") from None
+        return int(x1 - x0 + 1), int(y1 - y0 + 1)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(path) as header:
+                return header.size
+    except Image.DecompressionBombError:
+        # Pillow refuses above twice its own limit before telling the size: that is enough
+        claimed = 2 * Image.MAX_IMAGE_PIXELS
+        if claimed <= _limits["max_pixels"]:
+            raise PhotofitError(f"{path}: claims more than {claimed:,} pixels, more than "
+                                "photofit can decode") from None
+        raise PhotofitError(f"{path}: claims more than {claimed:,} pixels, more than the limit "
+                            f"of {_limits['max_pixels']:,} (photofit --max-pixels N)") from None
+    except (UnidentifiedImageError, OSError, SyntaxError):
+        raise PhotofitError(f"{path}: not an image file photofit can read (truncated or of an "
+                            "unknown type)") from None
 
 #: Suffix -> (allowed bit depths, default bit depth).
 IMAGE_WRITE_SUFFIXES = {
@@ -122,6 +168,14 @@ def read_image(path):
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise PhotofitError(f"{path}: no such file")
+    if os.path.getsize(path) == 0:
+        raise PhotofitError(f"{path}: the file is empty")
+    width, height = image_size(path)
+    if width * height > _limits["max_pixels"]:
+        raise PhotofitError(f"{path}: claims {width}x{height} pixels, more than the limit of "
+                            f"{_limits['max_pixels']:,} (photofit --max-pixels N)")
+    if width < 2 or height < 2:
+        raise PhotofitError(f"{path}: image of {width}x{height} pixels is too small")
     if _suffix(path) == ".exr":
         data = _read_exr(path)
         bit_depth = 32
@@ -138,12 +192,16 @@ def read_image(path):
         else:
             raise PhotofitError(f"{path}: unsupported sample type {data.dtype}")
         data = data.astype(np.float32) / (2**bit_depth - 1)
-        if data.ndim == 3:
-            data = data[..., 2::-1] if data.shape[2] >= 3 else data
+        if data.ndim == 3 and data.shape[2] >= 3:
+            data = data[..., 2::-1]  # OpenCV's BGR(A) -> RGB
+    if data.ndim == 3 and data.shape[2] in (1, 2):  # grey, grey + alpha
+        data = data[..., 0]
     if data.ndim == 2:
         data = np.repeat(data[..., None], 3, axis=2)
     if data.ndim != 3 or data.shape[2] not in (3, 4):
         raise PhotofitError(f"{path}: expected a grey, RGB or RGBA image, got shape {data.shape}")
+    if not np.all(np.isfinite(data[..., :3])):
+        raise PhotofitError(f"{path}: the image has NaN or infinite values")
     return np.ascontiguousarray(data[..., :3], dtype=np.float32), bit_depth
 
 
