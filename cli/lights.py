@@ -37,9 +37,11 @@ def run(args):
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise PhotofitError(f"{args.output}: exists and is not a folder")
     names = ("filenames.txt", "light_directions.txt", "light_intensities.txt")
-    os.makedirs(args.output, exist_ok=True)
-    for name in names:
-        check_output_path(os.path.join(args.output, name), args.force)
+    if os.path.isdir(args.output):
+        for name in names:
+            check_output_path(os.path.join(args.output, name), args.force)
+    else:
+        check_output_path(args.output, args.force)  # its parent must exist and be writable
 
     def progress(done, total):
         bar = "#" * (30 * done // total)
@@ -47,6 +49,7 @@ def run(args):
 
     result = calibrate_light_set(args.folder, args.chrome, args.tone_curve, progress=progress)
     print(file=sys.stderr)
+    os.makedirs(args.output, exist_ok=True)  # only now that there is something to write
     texts = {"filenames.txt": "".join(f + "\n" for f in result["filenames"]),
              "light_directions.txt": format_light_list(result["directions"]),
              "light_intensities.txt": format_light_list(result["intensities"])}

@@ -146,8 +146,12 @@ def object_mask(image, threshold=None):
     labels, count = ndimage.label(binary)
     if count == 0:
         raise PhotofitError("mask: no object stands out from the background")
-    sizes = ndimage.sum(binary, labels, index=np.arange(1, count + 1))
-    largest = labels == (1 + int(np.argmax(sizes)))
+    sizes = np.sort(ndimage.sum(binary, labels, index=np.arange(1, count + 1)))[::-1]
+    if count > 1 and sizes[1] >= 0.25 * sizes[0]:
+        raise PhotofitError(f"mask: {int(np.sum(sizes >= 0.25 * sizes[0]))} objects of similar "
+                            "size stand out from the background (give a mask of the one to fit)")
+    sizes_by_label = ndimage.sum(binary, labels, index=np.arange(1, count + 1))
+    largest = labels == (1 + int(np.argmax(sizes_by_label)))
     return ndimage.binary_fill_holes(largest)
 
 
@@ -210,7 +214,7 @@ def detect_sphere(mask, seed=0, iterations=300, tolerance_px=1.0):
         raise PhotofitError("sphere: not found (no circle fits the silhouette)")
     cu, cv, r = best
     inliers = np.abs(np.hypot(points[:, 0] - cu, points[:, 1] - cv) - r) < tolerance_px * 2
-    if inliers.sum() < 0.5 * len(points):
+    if inliers.sum() < 0.8 * len(points):
         raise PhotofitError("sphere: not found (the silhouette is not a circle)")
     pts = points[inliers]
 
@@ -219,8 +223,15 @@ def detect_sphere(mask, seed=0, iterations=300, tolerance_px=1.0):
 
     solution = least_squares(residuals, np.array(best), loss="soft_l1", f_scale=0.5).x
     # the contour runs through boundary pixel centres: the true edge lies half a pixel outside
-    return Circle(float(solution[0]), float(solution[1]), float(solution[2]) + 0.5,
-                  int(inliers.sum()))
+    circle = Circle(float(solution[0]), float(solution[1]), float(solution[2]) + 0.5,
+                    int(inliers.sum()))
+    rows, cols = np.mgrid[0:height, 0:width]
+    disc = (cols + 0.5 - circle.u) ** 2 + (rows + 0.5 - circle.v) ** 2 < circle.radius**2
+    overlap = np.sum(disc & mask) / max(np.sum(disc | mask), 1)
+    if overlap < 0.95:
+        raise PhotofitError(f"sphere: not found (the silhouette fills only {overlap:.0%} of the "
+                            "best circle)")
+    return circle
 
 
 def sphere_from_circle(camera, circle, radius=1.0):

@@ -307,7 +307,10 @@ def fit_detected_sphere(path, model="auto", tone_curve="srgb", mask=None, light_
     if mask is not None and np.asarray(mask).shape != (height, width):
         raise PhotofitError(f"mask: shape {np.asarray(mask).shape} differs from the image's "
                             f"{(height, width)}")
-    silhouette = object_mask(image) if mask is None else np.asarray(mask, bool)
+    try:
+        silhouette = object_mask(image) if mask is None else np.asarray(mask, bool)
+    except PhotofitError as exc:
+        raise PhotofitError(f"{path}: {exc}") from None
     try:
         circle = detect_sphere(silhouette)
     except PhotofitError as exc:

@@ -45,7 +45,11 @@ def atomic_output(path, force=False):
     path = check_output_path(path, force)
     folder = os.path.dirname(os.path.abspath(path))
     base, suffix = os.path.splitext(os.path.basename(path))
-    handle, temporary = tempfile.mkstemp(prefix=f".{base}.", suffix=f".part{suffix}", dir=folder)
+    try:
+        handle, temporary = tempfile.mkstemp(prefix=f".{base}.", suffix=f".part{suffix}",
+                                             dir=folder)
+    except OSError as exc:
+        raise PhotofitError(f"{path}: cannot write in {folder} ({exc.strerror})") from None
     os.close(handle)
     try:
         yield temporary

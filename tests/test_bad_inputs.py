@@ -1,0 +1,204 @@
+"""A corpus of bad inputs, each through the real ``photofit`` command: one line on stderr that
+names the file or argument, exit status 2 (1 for a fit that fails on valid input), no
+traceback, and nothing written."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from photofit.io.images import _write_exr, write_image
+from photofit.model import Light, Material
+from photofit.synth.capture import synthesize, write_capture
+from photofit.synth.scene import sphere_scene
+from photofit.synth.sensor import Sensor
+
+PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    """Files for the cases below, made once."""
+    d = tmp_path_factory.mktemp("corpus")
+    scene = sphere_scene(Material(ks=0.3), Light(), 64, 64, margin=1.3, subdivisions=4)
+    write_capture(synthesize(scene, Sensor(bit_depth=16), "scanline"), str(d / "good"))
+    png = (d / "good.png").read_bytes()
+    (d / "zero.png").write_bytes(b"")
+    (d / "truncated.png").write_bytes(png[:60])
+    write_image(d / "good.jpg", np.full((32, 32, 3), 0.5))
+    (d / "zero.jpg").write_bytes(b"")
+    (d / "truncated.jpg").write_bytes((d / "good.jpg").read_bytes()[:100])
+    _write_exr(str(d / "good.exr"), np.full((32, 32, 3), 0.5, np.float32))
+    (d / "zero.exr").write_bytes(b"")
+    (d / "truncated.exr").write_bytes((d / "good.exr").read_bytes()[:200])
+    write_image(d / "one.png", np.full((1, 1, 3), 0.5))
+    nan = np.full((32, 32, 3), 0.5, np.float32)
+    nan[3, 3] = np.nan
+    _write_exr(str(d / "nan.exr"), nan)
+    inf = np.full((32, 32, 3), 0.5, np.float32)
+    inf[4, 4] = np.inf
+    _write_exr(str(d / "inf.exr"), inf)
+    import OpenEXR
+    with OpenEXR.File({"type": OpenEXR.scanlineimage},
+                      {"Z": np.zeros((8, 8), np.float32)}) as exr:
+        exr.write(str(d / "nochannels.exr"))
+    rgb = cv2.imread(str(d / "good.png"), cv2.IMREAD_UNCHANGED)
+    for name, fill in (("black", 0), ("white", 65535)):
+        shutil.copy(d / "good.json", d / f"{name}.json")
+        sidecar = json.loads((d / f"{name}.json").read_text())
+        sidecar["files"]["image"] = f"{name}.png"
+        (d / f"{name}.json").write_text(json.dumps(sidecar))
+        cv2.imwrite(str(d / f"{name}.png"), np.full_like(rgb, fill))
+    cv2.imwrite(str(d / "empty_mask.png"), np.zeros((64, 64), np.uint8))
+    cv2.imwrite(str(d / "small_mask.png"), np.full((20, 20), 255, np.uint8))
+    two = np.zeros((64, 96, 3), np.float32)
+    yy, xx = np.mgrid[0:64, 0:96]
+    two[(xx - 24) ** 2 + (yy - 32) ** 2 < 300] = 0.7
+    two[(xx - 72) ** 2 + (yy - 32) ** 2 < 300] = 0.7
+    write_image(d / "two.png", two)
+    box = np.zeros((64, 64, 3), np.float32)
+    box[10:50, 8:56] = 0.6
+    write_image(d / "nosphere.png", box)
+    for name, text in {"nan.obj": "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
+                       "nofaces.obj": "v 0 0 0\nv 1 0 0\n",
+                       "bad.ply": "ply\nformat nonsense\n",
+                       "nonmanifold.obj": "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\n"
+                                          "f 1 2 3\nf 1 2 4\nf 1 2 5\n",
+                       "absolute.obj": "mtllib /etc/passwd\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+                       "dotdot.obj": "mtllib ../../secret.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
+                                     "f 1 2 3\n"}.items():
+        (d / name).write_text(text)
+    sidecars = {
+        "notjson": "{not json",
+        "wrongtype": lambda s: s.update(schema_version="1"),
+        "missing": lambda s: s["camera"].pop("fx"),
+        "version": lambda s: s.update(schema_version=42),
+        "extra": lambda s: s.update(owner="me"),
+    }
+    for name, edit in sidecars.items():
+        shutil.copy(d / "good.png", d / f"{name}.png")
+        if isinstance(edit, str):
+            (d / f"{name}.json").write_text(edit)
+        else:
+            sidecar = json.loads((d / "good.json").read_text())
+            sidecar["files"]["image"] = f"{name}.png"
+            edit(sidecar)
+            (d / f"{name}.json").write_text(json.dumps(sidecar))
+    shutil.copytree(SAMPLES / "lights12", d / "lights")
+    lines = (d / "lights" / "light_intensities.txt").read_text().splitlines()
+    (d / "lights" / "light_intensities.txt").write_text("\n".join(lines[:5]) + "\n")
+    (d / "a_file").write_text("not a folder")
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    (d / "bomb.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(
+        ">IIBBBBB", 100000, 100000, 8, 2, 0, 0, 0)) + chunk(b"IDAT", zlib.compress(b"\0" * 99))
+        + chunk(b"IEND", b""))
+    (d / "out").mkdir()
+    return d
+
+
+FIT = ["fit", "--output", "{out}/result.json"]
+DETECT = [*FIT, "--detect-sphere"]
+RENDER = ["render", "--size", "16", "--output", "{out}/render.png"]
+
+# name: (arguments, expected words in the error, exit status)
+CASES = {
+    "zero-byte PNG": ([*DETECT, "zero.png"], "zero.png: the file is empty", 2),
+    "truncated PNG": ([*DETECT, "truncated.png"], "truncated.png", 2),
+    "zero-byte JPEG": ([*DETECT, "zero.jpg"], "zero.jpg: the file is empty", 2),
+    "truncated JPEG": ([*DETECT, "truncated.jpg"], "truncated.jpg", 2),
+    "zero-byte EXR": ([*DETECT, "zero.exr"], "zero.exr: the file is empty", 2),
+    "truncated EXR": ([*DETECT, "truncated.exr"], "truncated.exr", 2),
+    "1x1 image": ([*DETECT, "one.png"], "one.png: image of 1x1 pixels", 2),
+    "EXR without colour channels": ([*DETECT, "nochannels.exr"], "nochannels.exr", 2),
+    "NaN in an EXR": ([*DETECT, "nan.exr"], "nan.exr: the image has NaN", 2),
+    "inf in an EXR": ([*DETECT, "inf.exr"], "inf.exr: the image has NaN or infinite", 2),
+    "decompression bomb": ([*DETECT, "bomb.png"], "bomb.png: claims more than", 2),
+    "all black": ([*FIT, "black.png"], "nothing is lit", 1),
+    "all saturated": ([*FIT, "white.png"], "saturated", 1),
+    "empty mask": ([*FIT, "good.png", "--mask", "empty_mask.png"], "empty_mask.png", 2),
+    "mask of another size": ([*FIT, "good.png", "--mask", "small_mask.png"], "mask: shape", 2),
+    "two spheres": ([*DETECT, "two.png"], "two.png: mask: 2 objects", 2),
+    "no sphere": ([*DETECT, "nosphere.png"], "nosphere.png: sphere: not found", 2),
+    "no sidecar": ([*FIT, "nosphere.png"], "nosphere.png: no sidecar", 2),
+    "sidecar not JSON": ([*FIT, "notjson.png"], "notjson.json: not valid JSON", 2),
+    "sidecar wrong type": ([*FIT, "wrongtype.png"], "wrongtype.json.schema_version", 2),
+    "sidecar missing field": ([*FIT, "missing.png"], "missing field 'fx'", 2),
+    "unknown schema version": ([*FIT, "version.png"], "schema_version: 42 is not supported", 2),
+    "sidecar extra field": ([*FIT, "extra.png"], "extra.json: unknown field 'owner'", 2),
+    "mesh with NaN vertices": ([*RENDER, "--mesh", "nan.obj"], "nan.obj: vertex 1", 2),
+    "mesh without faces": ([*RENDER, "--mesh", "nofaces.obj"], "nofaces.obj: the mesh has no", 2),
+    "mesh that does not parse": ([*RENDER, "--mesh", "bad.ply"], "bad.ply: cannot parse", 2),
+    "non-manifold mesh": ([*RENDER, "--mesh", "nonmanifold.obj"], "non-manifold edges", 2),
+    "mesh naming an absolute path": ([*RENDER, "--mesh", "absolute.obj"],
+                                     "absolute.obj: refers to a file outside its folder", 2),
+    "mesh naming a .. path": ([*RENDER, "--mesh", "dotdot.obj"],
+                              "dotdot.obj: refers to a file outside its folder", 2),
+    "DiLiGenT lists disagree": (["lights", "lights", "-o", "{out}/lights"], "must agree", 2),
+    "output path is a folder": (["fit", "good.png", "--output", "{out}"], "is a folder", 2),
+    "output inside a file": (["fit", "good.png", "--output", "a_file/result.json"],
+                             "does not exist", 2),
+    "output folder not writable": (["fit", "good.png", "--output", "/sys/result.json"],
+                                   "/sys/result.json", 2),
+    "unknown shading mode": ([*RENDER, "--shading", "smooth"], "--shading", 2),
+    "zero-size image": (["render", "--size", "0x10", "--output", "{out}/r.png"], "--size", 2),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input(corpus, case):
+    args, expected, status = CASES[case]
+    out = corpus / "out" / case.replace(" ", "_")
+    out.mkdir()
+    args = [a.format(out=out) for a in args]
+    before = sorted(p.name for p in corpus.iterdir())
+    result = subprocess.run([PHOTOFIT, *args], capture_output=True, text=True, cwd=corpus,
+                            timeout=300)
+    assert result.returncode == status, (result.stdout, result.stderr)
+    assert "Traceback" not in result.stderr + result.stdout
+    if status == 2:
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("photofit"), result.stderr
+        assert expected in lines[0], lines[0]
+        assert list(out.iterdir()) == [], "no output is written for bad input"
+    else:
+        assert expected in result.stdout
+    assert sorted(p.name for p in corpus.iterdir()) == before, "nothing else is written"
+
+
+@pytest.mark.parametrize("channels", [2, 4])
+def test_grey_alpha_and_rgba_images_are_read(tmp_path, channels):
+    from PIL import Image
+
+    scene = sphere_scene(Material(ks=0.3), Light(), 64, 64, margin=1.3, subdivisions=4)
+    capture = synthesize(scene, Sensor(bit_depth=8, tone_curve="srgb"), "scanline")
+    pixels = capture.pixels
+    if channels == 2:
+        array = np.stack([pixels[..., 1], np.full(pixels.shape[:2], 255, np.uint8)], -1)
+        Image.fromarray(array, "LA").save(tmp_path / "cap.png")
+    else:
+        array = np.concatenate([pixels, np.full((*pixels.shape[:2], 1), 255, np.uint8)], -1)
+        Image.fromarray(array, "RGBA").save(tmp_path / "cap.png")
+    result = subprocess.run([PHOTOFIT, "fit", "cap.png", "--detect-sphere"], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+
+
+def test_sphere_cut_off_by_the_border_is_still_found(tmp_path):
+    from photofit.geometry import detect_sphere
+
+    yy, xx = np.mgrid[0:80, 0:80]
+    mask = (xx - 70) ** 2 + (yy - 40) ** 2 < 30**2  # a third of it is outside the image
+    circle = detect_sphere(mask)
+    assert circle.u == pytest.approx(70, abs=0.5) and circle.radius == pytest.approx(30, abs=0.7)
