@@ -73,9 +73,18 @@ def _bic(rss, observations, parameters):
                  + parameters * np.log(observations))
 
 
+#: The solver stops at this relative precision: no standard error is reported below it.
+PRECISION_FLOOR = 1e-8
+
+
 def _describe(shading, model, light_colour, ambient_colour):
     cov = shading.covariance
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    values = np.concatenate([[0.0, 0.0], [] if shading.shininess is None else [1.0],
+                             np.column_stack([shading.diffuse, shading.ambient] + (
+                                 [] if shading.specular is None else [shading.specular])
+                                             ).ravel()])
+    std = np.maximum(std, PRECISION_FLOOR * np.maximum(np.abs(values), 1e-3))
     specular = shading.specular is not None
     shared = 3 if specular else 2
     per = 3 if specular else 2
@@ -83,11 +92,12 @@ def _describe(shading, model, light_colour, ambient_colour):
            for k, name in enumerate(["diffuse", "ambient", "specular"][:per])}
     # 95% cone of the light direction: chi-square with 2 degrees of freedom
     eigen = np.linalg.eigvalsh(cov[:2, :2]) if np.all(np.isfinite(cov[:2, :2])) else [np.inf]
-    cone = float(np.degrees(np.sqrt(max(max(eigen), 0.0) * 5.991464547107979)))
+    cone = float(np.degrees(np.sqrt(max(max(eigen), PRECISION_FLOOR**2) * 5.991464547107979)))
     result = {
         "model": model,
         "light": {"direction": [float(v) for v in shading.light_direction],
-                  "angle_std_deg": shading.light_angle_std_deg,
+                  "angle_std_deg": max(shading.light_angle_std_deg,
+                                       float(np.degrees(PRECISION_FLOOR))),
                   "cone95_deg": cone},
         "diffuse_rgb": _channel_block(shading.diffuse, std[idx["diffuse"]]),
         "ambient_rgb": _channel_block(shading.ambient, std[idx["ambient"]]),

@@ -1,0 +1,103 @@
+"""Property tests (hypothesis) on the model, the rasterizer and the fitter."""
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from photofit.camera import OrthographicCamera, look_at
+from photofit.fit import fit_surface
+from photofit.geometry import sphere_surface
+from photofit.mesh import icosphere
+from photofit.model import Light, Material, normalize, shade
+from photofit.raster import FrameBuffers, project_mesh, rasterize, render
+
+FAST = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+unit = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: 0.1 < np.linalg.norm(v)).map(
+    lambda v: np.array(v) / np.linalg.norm(v))
+facing = unit.filter(lambda v: v[2] > 0.35)  # lights the camera-facing half well enough
+material = st.builds(Material, kd=st.floats(0.05, 1), ka=st.floats(0.0, 0.5),
+                     ks=st.floats(0.05, 1), shininess=st.floats(2, 200),
+                     surface_colour=st.tuples(*[st.floats(0.1, 1)] * 3).map(np.array))
+
+
+@FAST
+@given(normal=unit, light=unit, view=unit, mat=material)
+def test_model_is_finite_and_non_negative_for_unit_inputs(normal, light, view, mat):
+    colour = shade(normal, view, mat, Light(direction=light))
+    assert np.all(np.isfinite(colour)) and np.all(colour >= 0)
+
+
+@FAST
+@given(rx=st.floats(-180, 180), ry=st.floats(-180, 180), size=st.integers(24, 80))
+def test_rasterizer_covers_each_pixel_once_per_layer_at_any_pose(rx, ry, size):
+    from scipy.spatial.transform import Rotation
+
+    pose = np.eye(4)
+    pose[:3, :3] = Rotation.from_euler("xy", [rx, ry], degrees=True).as_matrix()
+    mesh = icosphere(2).transformed(pose)
+    camera = OrthographicCamera.fit_extent(size, size, 1.2, pose=look_at([0, 0, 3.0]))
+    counts = []
+    for cull in ("back", "front"):
+        buffers = FrameBuffers(size, size, count_coverage=True)
+        counts.append(rasterize(project_mesh(mesh, camera), camera, cull, buffers).coverage.copy())
+    assert counts[0].max() == 1 and np.array_equal(counts[0], counts[1])
+    image = render(mesh, camera, Material(ks=0.5), Light()).image
+    assert np.all(np.isfinite(image))
+
+
+SCENE_CAMERA = OrthographicCamera.fit_extent(48, 48, 1.1, pose=look_at([0, 0, 3.0]))
+SURFACE = sphere_surface(SCENE_CAMERA, [0.0, 0.0, -3.0], 1.0)
+
+
+def exact_values(mat, light):
+    return shade(SURFACE.normals, SURFACE.view, mat, light)
+
+
+@FAST
+@given(light=facing, mat=material)
+def test_exact_model_data_the_intervals_contain_the_truth(light, mat):
+    result = fit_surface(exact_values(mat, Light(direction=light)), SURFACE.normals,
+                         SURFACE.view, model="phong", robust=False)
+    if not result:  # a failure with a reason is allowed; a confident wrong answer is not
+        assert result.message
+        return
+    data = result.data
+    truth = {"diffuse_rgb": mat.kd * mat.surface_colour, "specular_rgb": mat.ks * np.ones(3)}
+    for key, values in truth.items():
+        low, high = np.array(data[key]["ci95"]).T
+        assert np.all((low <= values) & (values <= high)), (key, low, values, high)
+    angle = np.degrees(np.arccos(np.clip(np.dot(data["light"]["direction"], light), -1, 1)))
+    assert angle <= data["light"]["cone95_deg"] + 1e-9
+
+
+@FAST
+@given(light=facing, mat=material, axis=unit, angle=st.floats(-40, 40))
+def test_rotating_the_scene_rotates_the_fitted_light(light, mat, axis, angle):
+    from scipy.spatial.transform import Rotation
+
+    rotation = Rotation.from_rotvec(np.radians(angle) * axis).as_matrix()
+    values = exact_values(mat, Light(direction=light))
+    first = fit_surface(values, SURFACE.normals, SURFACE.view, model="phong", robust=False)
+    turned = fit_surface(values, SURFACE.normals @ rotation.T, SURFACE.view @ rotation.T,
+                         model="phong", robust=False)
+    if first and turned:
+        expected = rotation @ np.array(first.data["light"]["direction"])
+        got = np.array(turned.data["light"]["direction"])
+        assert np.degrees(np.arccos(np.clip(expected @ got, -1, 1))) < 1e-3
+
+
+@FAST
+@given(light=facing, scale=st.floats(0.1, 10))
+def test_scaling_the_image_scales_the_diffuse_coefficients(light, scale):
+    mat = Material(kd=0.6, ka=0.1, ks=0.0, surface_colour=np.array([0.9, 0.6, 0.3]))
+    values = exact_values(mat, Light(direction=light))
+    base = fit_surface(values, SURFACE.normals, SURFACE.view, model="lambert")
+    scaled = fit_surface(values * scale, SURFACE.normals, SURFACE.view, model="lambert")
+    assert base and scaled
+    np.testing.assert_allclose(scaled.data["diffuse_rgb"]["value"],
+                               scale * np.array(base.data["diffuse_rgb"]["value"]), rtol=1e-6)
+
+
+def test_normalize_is_idempotent():
+    v = normalize(np.random.default_rng(3).normal(size=(50, 3)))
+    np.testing.assert_allclose(normalize(v), v, atol=1e-15)
