@@ -29,7 +29,7 @@ def add_parser(commands):
     p.add_argument("--mask", metavar="FILE", help="only the pixels that are white in this image")
     p.add_argument("--detect-sphere", action="store_true",
                    help="no sidecar: find the sphere in the image (orthographic camera assumed; "
-                        "default tone curve srgb)")
+                        "default tone curve: srgb for 8-bit files, linear for 16-bit and EXR)")
     p.add_argument("--light-colour", "--light-color", type=vector3, metavar="R,G,B",
                    help="known light intensity I_i, for absolute kd, ks")
     p.add_argument("--ambient", type=vector3, metavar="R,G,B",
@@ -64,7 +64,6 @@ def _summary(result):
 def run(args):
     import json
 
-    import cv2
     import numpy as np
 
     from photofit.errors import PhotofitError
@@ -77,6 +76,14 @@ def run(args):
     if os.path.isdir(args.capture):
         from photofit.fit.joint import fit_light_set
 
+        ignored = [flag for flag, given in (("--model", args.model != "auto"),
+                                            ("--mask", args.mask), ("--detect-sphere",
+                                                                    args.detect_sphere),
+                                            ("--light-colour", args.light_colour),
+                                            ("--ambient", args.ambient)) if given]
+        if ignored:
+            raise PhotofitError(f"{ignored[0]}: not available for a folder (the joint fit is "
+                                "Phong, with the folder's mask and listed lights)")
         joint = fit_light_set(args.capture, args.tone_curve or "linear")
         data = {"schema": "photofit.fit", "schema_version": 1, "success": True,
                 "message": f"joint fit over {joint['images']} images with known lights",
@@ -93,16 +100,13 @@ def run(args):
         return 0
     mask = None
     if args.mask:
-        raw = cv2.imread(args.mask, cv2.IMREAD_GRAYSCALE)
-        if raw is None:
-            raise PhotofitError(f"{args.mask}: not an image OpenCV can decode")
-        mask = raw > (np.iinfo(raw.dtype).max // 2)
-        if not mask.any():
-            raise PhotofitError(f"{args.mask}: the mask is empty (no white pixels)")
+        from photofit.io.images import read_mask
+
+        mask = read_mask(args.mask)
     if args.detect_sphere:
         from photofit.fit import fit_detected_sphere
 
-        result = fit_detected_sphere(args.capture, args.model, args.tone_curve or "srgb", mask,
+        result = fit_detected_sphere(args.capture, args.model, args.tone_curve, mask,
                                      args.light_colour, args.ambient, robust=not args.no_robust)
     else:
         result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,

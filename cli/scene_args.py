@@ -86,7 +86,12 @@ def scene_from_args(args):
 
     material = material_from_args(args)
     light = light_from_args(args)
+    from photofit.io.images import _limits
+
     width, height = args.size
+    if width * height > _limits["max_pixels"]:
+        raise PhotofitError(f"--size: {width}x{height} is more than the limit of "
+                            f"{_limits['max_pixels']:,} pixels (photofit --max-pixels N)")
     if not args.margin >= 1.0:
         raise PhotofitError(f"--margin: must be at least 1, got {args.margin}")
     if args.mesh:

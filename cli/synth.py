@@ -94,7 +94,7 @@ def sensor_from_args(args):
         value = getattr(args, name)
         if value is not None:
             settings[name] = value
-    if args.lights:
+    if args.lights is not None:
         settings.setdefault("bit_depth", 16)
         settings["jpeg_quality"] = None
         return Sensor(**_tuples(settings)).validate()
@@ -137,6 +137,8 @@ def run(args):
 
     if args.seed < 0:
         raise PhotofitError(f"--seed: must be >= 0, got {args.seed}")
+    if args.bracket and max(abs(stops) for stops in args.bracket) > 16:
+        raise PhotofitError("--bracket: stops must be within -16..16")
     sensor = sensor_from_args(args)
     if args.lights is not None:
         if args.lights < 1:

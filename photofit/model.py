@@ -336,7 +336,7 @@ class Material:
     shininess : float
         Phong exponent n, in :data:`SHININESS_RANGE`.
     surface_colour : (3,) array_like
-        Linear RGB surface colour C_s (the notes' w), each channel in [0, 1].
+        Linear RGB surface colour C_s (the notes' w), each channel >= 0 (usually at most 1).
     specular_tint : {"white", "surface"}
         Colour of the highlight: C_white (the notes' Phong formula) or C_s (their Gouraud one).
     """

@@ -65,6 +65,7 @@ def _naive_fit(values, surface):
     """least_squares over (theta, phi, log n, rho, alpha, sigma) jointly, 2-point Jacobian."""
     from scipy.optimize import least_squares
 
+    from ..fit.refine import predicted_values
     from ..model import diffuse_factor, specular_factor
 
     def unpack(p):
@@ -77,8 +78,7 @@ def _naive_fit(values, surface):
         light, n, rho, alpha, sigma = unpack(p)
         d = diffuse_factor(light, surface.normals)
         s = specular_factor(light, surface.normals, surface.view, n)
-        model = np.outer(d, rho) + alpha + np.outer(s, sigma)
-        return (model - values).ravel()
+        return (predicted_values(d, s, np.vstack([rho, alpha, sigma])) - values).ravel()
 
     start = np.concatenate([[0.3, 0.0, np.log(10.0)], np.full(3, 0.5), np.full(3, 0.05),
                             np.full(3, 0.2)])

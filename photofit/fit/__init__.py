@@ -207,8 +207,10 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         return FitResult(False, str(exc))
     selection = {}
     for name, shading in candidates.items():
-        selection[name] = {"rss": shading.rss, "parameters": shading.parameters,
-                           "bic": _bic(shading.rss, shading.observations, shading.parameters),
+        # compare the models on the plain residuals: robust weights differ between models
+        selection[name] = {"rss": shading.plain_rss, "parameters": shading.parameters,
+                           "bic": _bic(shading.plain_rss, shading.observations,
+                                       shading.parameters),
                            "converged": shading.converged, "iterations": shading.iterations}
     chosen = min(selection, key=lambda name: selection[name]["bic"])
     if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(
@@ -235,7 +237,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     data["model_selection"] = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
                                "note": selection_note}
     data["uncertainty"] = uncertainty
-    residual_rms = float(np.sqrt(shading.rss / shading.observations))
+    residual_rms = float(np.sqrt(shading.plain_rss / shading.observations))
     peak = float(values.max())
     data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
                        "residual_rmse": residual_rms,
@@ -299,12 +301,13 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     return result
 
 
-def fit_detected_sphere(path, model="auto", tone_curve="srgb", mask=None, light_colour=None,
+def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_colour=None,
                         ambient_colour=None, robust=True):
     """Fit an image without a sidecar: the sphere is found in it, the camera is orthographic.
 
     The object mask is ``mask`` or found automatically (:func:`photofit.geometry.object_mask`);
     the sphere is the circle fitted to its edge (:func:`photofit.geometry.detect_sphere`).
+    ``tone_curve`` defaults to sRGB for 8-bit files and linear for 16-bit and float ones.
     """
     import os
 
@@ -328,6 +331,8 @@ def fit_detected_sphere(path, model="auto", tone_curve="srgb", mask=None, light_
     camera = OrthographicCamera(width, height, 1.0, 1.0)
     centre, radius = sphere_from_circle(camera, circle)
     geometry = {"kind": "sphere", "centre_camera": centre, "radius": radius}
+    if tone_curve is None:
+        tone_curve = "srgb" if bit_depth == 8 else "linear"
     result = fit(image, camera, geometry, mask=silhouette, model=model,
                  tone_curve="linear" if bit_depth == 32 else tone_curve,
                  saturation=None if bit_depth == 32 else 0.99, light_colour=light_colour,
@@ -356,9 +361,13 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise PhotofitError(f"{sidecar_path}: geometry.pose: expected a finite 4x4 matrix")
         geometry["mesh"] = load_mesh(mesh_path).transformed(pose)
-    encoding = sidecar.get("image", {}).get("encoding", "linear")
-    curve = tone_curve or (encoding if encoding in ("srgb", "gamma", "linear") else "linear")
+    image_block = sidecar.get("image", {})
+    curve = tone_curve or image_block.get("encoding", "linear")
+    if curve not in ("srgb", "gamma", "linear"):
+        raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone without "
+                            "a calibration; give --tone-curve srgb, gamma or linear")
     result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
+                 gamma=float(image_block.get("gamma", 2.2)),
                  saturation=None if bit_depth == 32 else 0.99, light_colour=light_colour,
                  ambient_colour=ambient_colour, robust=robust)
     result.data["capture"] = {"image": os.path.basename(image_path),

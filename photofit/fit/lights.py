@@ -78,19 +78,15 @@ def _set_geometry(light_set):
     """
     import os
 
-    import cv2
-
     from ..camera import OrthographicCamera, camera_from_dict
     from ..geometry import Circle, detect_sphere, sphere_from_circle, sphere_surface
     from ..io.files import read_json_object
+    from ..io.images import read_mask
 
     sidecar_path = os.path.join(light_set.folder, "photofit.json")
     mask = None
     if light_set.mask_path:
-        raw = cv2.imread(light_set.mask_path, cv2.IMREAD_GRAYSCALE)
-        if raw is None:
-            raise PhotofitError(f"{light_set.mask_path}: not an image OpenCV can decode")
-        mask = raw > 127
+        mask = read_mask(light_set.mask_path)
     if os.path.exists(sidecar_path):
         sidecar = read_json_object(sidecar_path)
         try:

@@ -40,7 +40,7 @@ from ..model import SHININESS_RANGE, diffuse_factor, dot, specular_factor
 from .kernels import BLINN, LAMBERT, PHONG, cluster_scores, shading_gram
 
 __all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis",
-           "cluster_robust_covariance"]
+           "cluster_robust_covariance", "predicted_values"]
 
 LOG_N_RANGE = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
 
@@ -68,7 +68,9 @@ class ShadingFit:
     covariance : (p, p) array
         Of ``[delta_1, delta_2, (log n), then per channel (rho_c, alpha_c, (sigma_c))]``.
     rss : float
-        Weighted residual sum of squares.
+        Weighted residual sum of squares (the robust fit's objective).
+    plain_rss : float
+        Unweighted residual sum of squares at the solution (for comparing models).
     observations : int
         Number of residuals (3 per pixel).
     iterations : int
@@ -82,6 +84,7 @@ class ShadingFit:
     specular: np.ndarray | None
     covariance: np.ndarray
     rss: float
+    plain_rss: float
     observations: int
     iterations: int
     converged: bool
@@ -257,13 +260,21 @@ def _apply(light, shininess, coefficients, step, specular):
     return new_light, new_n, coefficients + dcoef
 
 
-def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345,
-                   lobe="phong"):
-    d, s = _basis(light, normals, view, shininess, lobe)
+def predicted_values(d, s, coefficients):
+    """The fitted model's pixel values, :math:`m_c = \\rho_c d + \\alpha_c + \\sigma_c s`.
+
+    ``coefficients`` is (2, 3) [rho, alpha] or (3, 3) [rho, alpha, sigma]; ``s`` may be None.
+    """
     model = np.outer(d, coefficients[0]) + coefficients[1]
     if s is not None:
         model = model + np.outer(s, coefficients[2])
-    residual = np.abs(values - model).max(axis=1)
+    return model
+
+
+def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345,
+                   lobe="phong"):
+    d, s = _basis(light, normals, view, shininess, lobe)
+    residual = np.abs(values - predicted_values(d, s, coefficients)).max(axis=1)
     scale = 1.4826 * np.median(residual)
     if not scale > 1e-12 * max(np.abs(values).max(), 1e-300):
         return np.ones(len(values))
@@ -366,6 +377,10 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         covariance = np.linalg.inv(jtj) * (cost / dof)
     except np.linalg.LinAlgError:
         covariance = np.full((parameters, parameters), np.inf)
+    plain_cost = cost
+    if not np.all(weights == 1.0):
+        plain_cost = _normal_equations(values, normals, view, n_dot_v, light, shininess,
+                                       coefficients, np.ones(len(values)), lobe)[0]
     return ShadingFit(light, shininess, coefficients[0].copy(), coefficients[1].copy(),
                       coefficients[2].copy() if specular else None, covariance, cost,
-                      observations, iteration, converged)
+                      plain_cost, observations, iteration, converged)

@@ -6,6 +6,7 @@ The sidecar's schema is written by :mod:`photofit.synth.capture`; users' own cap
 
 from __future__ import annotations
 
+import math
 import os
 
 from ..errors import PhotofitError
@@ -54,16 +55,34 @@ def load_sidecar(path):
     geometry = _require(data, "geometry", dict, path)
     kind = _require(geometry, "kind", str, f"{path}: geometry")
     if kind == "sphere":
-        _require(geometry, "radius", float, f"{path}: geometry")
+        radius = _require(geometry, "radius", float, f"{path}: geometry")
+        if not (math.isfinite(radius) and radius > 0):
+            raise PhotofitError(f"{path}: geometry.radius: must be a finite number > 0")
         centre = _require(geometry, "centre_camera", list, f"{path}: geometry")
-        if len(centre) != 3 or not all(isinstance(c, int | float) for c in centre):
-            raise PhotofitError(f"{path}: geometry.centre_camera: expected 3 numbers")
+        if len(centre) != 3 or not all(_is_number(c) and math.isfinite(c) for c in centre):
+            raise PhotofitError(f"{path}: geometry.centre_camera: expected 3 finite numbers")
     elif kind == "mesh":
         _require(geometry, "path", str, f"{path}: geometry")
-        _require(geometry, "pose", list, f"{path}: geometry")
+        pose = _require(geometry, "pose", list, f"{path}: geometry")
+        if len(pose) != 4 or not all(isinstance(row, list) and len(row) == 4
+                                     and all(_is_number(v) and math.isfinite(v) for v in row)
+                                     for row in pose):
+            raise PhotofitError(f"{path}: geometry.pose: expected a 4x4 matrix of finite numbers")
     else:
         raise PhotofitError(f"{path}: geometry.kind: expected 'sphere' or 'mesh', got {kind!r}")
+    image = data.get("image", {})
+    if not isinstance(image, dict):
+        raise PhotofitError(f"{path}.image: expected dict, got {type(image).__name__}")
+    if "gamma" in image and not (_is_number(image["gamma"]) and image["gamma"] > 0):
+        raise PhotofitError(f"{path}: image.gamma: must be a number > 0")
+    files = data.get("files", {})
+    if not isinstance(files, dict):
+        raise PhotofitError(f"{path}.files: expected dict, got {type(files).__name__}")
     return data
+
+
+def _is_number(value):
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def find_sidecar(image_path):
@@ -97,7 +116,7 @@ def load_capture(path):
         sidecar_path = find_sidecar(path)
         if sidecar_path is None:
             raise PhotofitError(f"{path}: no sidecar {os.path.splitext(path)[0]}.json beside it "
-                                "(give the geometry with --sphere-circle, or --detect-sphere)")
+                                "(or find the sphere in the image with --detect-sphere)")
         sidecar = load_sidecar(sidecar_path)
     image, bit_depth = read_image(image_path)
     width, height = sidecar["camera"]["width"], sidecar["camera"]["height"]

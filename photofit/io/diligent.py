@@ -64,6 +64,8 @@ def read_light_set(folder):
             filenames = tuple(line.strip() for line in handle if line.strip())
     except FileNotFoundError:
         raise PhotofitError(f"{names_path}: no such file") from None
+    except UnicodeDecodeError:
+        raise PhotofitError(f"{names_path}: not a text file") from None
     for name in filenames:
         if os.path.isabs(name) or ".." in name.replace("\\", "/").split("/"):
             raise PhotofitError(f"{names_path}: {name!r} points outside the folder")
@@ -77,6 +79,11 @@ def read_light_set(folder):
                             f"{len(intensities)}: they must agree")
     if len(filenames) == 0:
         raise PhotofitError(f"{names_path}: lists no images")
+    lengths = np.linalg.norm(directions, axis=1)
+    if np.any(lengths == 0):
+        raise PhotofitError(f"{os.path.join(folder, 'light_directions.txt')}: line "
+                            f"{int(np.argmin(lengths)) + 1} is a direction of zero length")
+    directions = directions / lengths[:, None]
     mask = os.path.join(folder, "mask.png")
     return LightSet(folder, filenames, directions, intensities,
                     mask if os.path.exists(mask) else None)

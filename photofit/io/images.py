@@ -26,7 +26,7 @@ from ..errors import PhotofitError, check_choice
 from .files import atomic_output, check_output_path
 
 __all__ = ["IMAGE_WRITE_SUFFIXES", "DEFAULT_MAX_PIXELS", "set_max_pixels", "image_size",
-           "write_image", "read_image"]
+           "write_image", "read_image", "read_mask"]
 
 #: Images claiming more pixels than this are refused before decoding (``photofit --max-pixels``).
 DEFAULT_MAX_PIXELS = 100_000_000
@@ -69,7 +69,7 @@ def image_size(path):
                                 "photofit can decode") from None
         raise PhotofitError(f"{path}: claims more than {claimed:,} pixels, more than the limit "
                             f"of {_limits['max_pixels']:,} (photofit --max-pixels N)") from None
-    except (UnidentifiedImageError, OSError, SyntaxError):
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
         raise PhotofitError(f"{path}: not an image file photofit can read (truncated or of an "
                             "unknown type)") from None
 
@@ -203,6 +203,15 @@ def read_image(path):
     if not np.all(np.isfinite(data[..., :3])):
         raise PhotofitError(f"{path}: the image has NaN or infinite values")
     return np.ascontiguousarray(data[..., :3], dtype=np.float32), bit_depth
+
+
+def read_mask(path):
+    """A mask image (white = inside) as an (H, W) bool array, through :func:`read_image`."""
+    image, _ = read_image(path)
+    mask = image.max(axis=2) > 0.5
+    if not mask.any():
+        raise PhotofitError(f"{path}: the mask is empty (no white pixels)")
+    return mask
 
 
 def _read_tga(path):

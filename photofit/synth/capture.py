@@ -152,7 +152,8 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
         "camera": scene.camera.to_dict(),
         "geometry": scene.geometry,
         "image": {"bit_depth": sensor.bit_depth,
-                  "encoding": sensor.tone_curve if sensor.bit_depth != 32 else "linear"},
+                  "encoding": sensor.tone_curve if sensor.bit_depth != 32 else "linear",
+                  **({"gamma": sensor.gamma} if sensor.tone_curve == "gamma" else {})},
         "truth": truth,
     }
     if exposures:

@@ -39,8 +39,9 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
                     shading="phong", seed=0, force=False):
     """Render one image per light and write the folder in the DiLiGenT layout.
 
-    The images are 16-bit linear PNGs unless the sensor says otherwise; ``photofit.json`` beside
-    them holds photofit's sidecar (camera, geometry, truth).
+    The images are 16-bit PNGs (whatever bit depth the sensor names), encoded with the sensor's
+    tone curve (linear by default); ``photofit.json`` beside them holds photofit's sidecar
+    (camera, geometry, the image encoding, truth).
     """
     folder = os.fspath(folder)
     if os.path.exists(folder) and not os.path.isdir(folder):
@@ -76,6 +77,7 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
         cv2.imwrite(temporary, encode_normal_map(exact_normals(scene))[..., ::-1])
     sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
                "camera": scene.camera.to_dict(), "geometry": scene.geometry,
+               "image": {"bit_depth": 16, "encoding": sensor.tone_curve},
                "truth": {"renderer": renderer, "shading": shading,
                          "material": scene.material.to_dict(),
                          "ambient": [float(a) for a in scene.light.ambient],

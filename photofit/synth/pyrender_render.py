@@ -198,12 +198,14 @@ def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
 def pbr_material(material):
     """The pyrender metallic-roughness material standing in for a notes material.
 
-    Base colour C_s * k_d, metallic 0, roughness from the Phong exponent by the usual
-    Blinn-Phong/Beckmann correspondence :math:`\\alpha = \\sqrt{2 / (n + 2)}`.
+    Base colour C_s * k_d, metallic 0. The lobe width follows the usual correspondence of a
+    Phong exponent and a microfacet slope, :math:`\\alpha = \\sqrt{2 / (n + 2)}`; pyrender's
+    shader squares its ``roughnessFactor`` into the GGX alpha, so the factor passed is
+    :math:`\\sqrt{\\alpha} = (2 / (n + 2))^{1/4}`.
     """
     import pyrender
 
-    roughness = float(np.sqrt(2.0 / (material.shininess + 2.0)))
+    roughness = float((2.0 / (material.shininess + 2.0)) ** 0.25)
     base = np.clip(np.asarray(material.surface_colour) * material.kd, 0.0, 1.0)
     return pyrender.MetallicRoughnessMaterial(baseColorFactor=[*base, 1.0], metallicFactor=0.0,
                                               roughnessFactor=roughness)
@@ -224,5 +226,7 @@ def render_pyrender_pbr(mesh, camera, material, light):
                            ambient=np.asarray(light.ambient) * material.ka)
     with _float_renderer(camera.width, camera.height) as offscreen:
         rgba, _ = offscreen.render(scene)
-    encoded = np.clip(rgba[..., :3], 0.0, 1.0)
-    return np.ascontiguousarray(encoded**2.2, dtype=np.float32), np.ascontiguousarray(rgba[..., 3])
+    from ..calibrate.tone import decode
+
+    linear = decode(np.clip(rgba[..., :3], 0.0, 1.0), "gamma", 2.2)
+    return np.ascontiguousarray(linear, dtype=np.float32), np.ascontiguousarray(rgba[..., 3])

@@ -37,13 +37,13 @@ SENSOR_TONE_CURVES = ("srgb", "gamma", "response", "linear")
 
 
 def response_encode(x, strength=4.0):
-    r"""A camera-like S-free response: :math:`f(x) = (1 + a)\,x / (x + a)` after a 1/2.2 gamma.
+    r"""A camera-like response with a shoulder: :math:`f(y) = (1 + a)\,y / (y + a)`, y = x^(1/2.2).
 
     Monotone, :math:`f(0) = 0`, :math:`f(1) = 1`, with a shoulder controlled by
     :math:`a` = ``1 / strength``. Stands in for a measured camera response curve.
     """
     a = 1.0 / strength
-    y = np.power(np.clip(np.asarray(x, np.float64), 0.0, 1.0), 1.0 / 2.2)
+    y = encode(x, "gamma", 2.2)
     return (1.0 + a) * y / (y + a)
 
 
@@ -52,7 +52,7 @@ def response_decode(e, strength=4.0):
     a = 1.0 / strength
     e = np.clip(np.asarray(e, np.float64), 0.0, 1.0)
     y = a * e / (1.0 + a - e)
-    return np.power(y, 2.2)
+    return decode(y, "gamma", 2.2)
 
 
 def vignetting_gain(height, width, falloff):

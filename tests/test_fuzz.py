@@ -1,0 +1,92 @@
+"""A bounded fuzz run of the loaders: mutated files give a PhotofitError or load, nothing else.
+
+Each loader gets seeded random byte mutations (flips, truncations, insertions) of a valid file,
+for a fixed number of cases and at most a few seconds; anything but success or the documented
+one-line error (PhotofitError) fails the test.
+"""
+
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from photofit import PhotofitError
+from photofit.io.capture import load_sidecar
+from photofit.io.diligent import read_light_set
+from photofit.io.images import read_image, write_image
+from photofit.io.material import load_material
+from photofit.mesh import load_mesh
+
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+CASES, SECONDS = 150, 6.0
+
+
+def mutate(data, rng):
+    data = bytearray(data)
+    for _ in range(int(rng.integers(1, 6))):
+        kind = rng.integers(0, 4)
+        position = int(rng.integers(0, max(len(data), 1)))
+        if kind == 0 and data:
+            data[position % len(data)] ^= 1 << int(rng.integers(0, 8))
+        elif kind == 1:
+            data = data[:position]
+        elif kind == 2:
+            data[position:position] = rng.bytes(int(rng.integers(1, 16)))
+        elif data:
+            data[position % len(data)] = int(rng.integers(0, 256))
+    return bytes(data)
+
+
+def sources(tmp_path):
+    write_image(tmp_path / "seed.png", np.random.default_rng(0).uniform(0, 1, (16, 16, 3)))
+    write_image(tmp_path / "seed.jpg", np.random.default_rng(1).uniform(0, 1, (16, 16, 3)))
+    write_image(tmp_path / "seed.exr", np.random.default_rng(2).uniform(0, 1, (16, 16, 3)))
+    trimesh.creation.box().export(tmp_path / "seed.obj")
+    trimesh.creation.box().export(tmp_path / "seed.ply")
+    return {
+        "png": (tmp_path / "seed.png", read_image),
+        "jpeg": (tmp_path / "seed.jpg", read_image),
+        "exr": (tmp_path / "seed.exr", read_image),
+        "sidecar": (SAMPLES / "glossy-sphere.json", load_sidecar),
+        "material": (SAMPLES / "materials" / "glossy-orange.json", load_material),
+        "obj": (tmp_path / "seed.obj", load_mesh),
+        "ply": (tmp_path / "seed.ply", load_mesh),
+    }
+
+
+@pytest.mark.parametrize("kind", ["png", "jpeg", "exr", "sidecar", "material", "obj", "ply"])
+def test_fuzzed_files(tmp_path, kind):
+    source, loader = sources(tmp_path)[kind]
+    original = source.read_bytes()
+    rng = np.random.default_rng(abs(hash(kind)) % 2**32)
+    target = tmp_path / f"fuzz{source.suffix}"
+    start = time.perf_counter()
+    for case in range(CASES):
+        if time.perf_counter() - start > SECONDS:
+            break
+        target.write_bytes(mutate(original, rng))
+        try:
+            loader(target)
+        except PhotofitError as exc:
+            assert "\n" not in str(exc) and str(target) in str(exc), (case, str(exc))
+
+
+def test_fuzzed_light_set_lists(tmp_path):
+    folder = tmp_path / "set"
+    shutil.copytree(SAMPLES / "lights12", folder)
+    rng = np.random.default_rng(7)
+    start = time.perf_counter()
+    for _case in range(CASES):
+        if time.perf_counter() - start > SECONDS:
+            break
+        for name in ("filenames.txt", "light_directions.txt", "light_intensities.txt"):
+            original = (SAMPLES / "lights12" / name).read_bytes()
+            (folder / name).write_bytes(mutate(original, rng) if rng.random() < 0.5
+                                        else original)
+        try:
+            read_light_set(folder)
+        except PhotofitError as exc:
+            assert "\n" not in str(exc)
