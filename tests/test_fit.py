@@ -307,16 +307,30 @@ def test_mesh_capture_is_fitted_through_the_g_buffer():
                                                               rel=0.01)
 
 
-@pytest.mark.parametrize("direction", [[0.3, 0.5, 0.8], [-0.5, 0.2, 0.84]])
-def test_pyrender_pbr_captures_give_the_light_within_two_degrees(direction):
+PBR_CASES = [
+    (Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3]),
+     [0.3, 0.5, 0.8]),
+    (Material(kd=0.6, ka=0.05, ks=0.2, shininess=80, surface_colour=[0.4, 0.7, 0.9]),
+     [-0.5, 0.2, 0.84]),
+    (Material(kd=0.8, ka=0.1, ks=0.0, shininess=10, surface_colour=[0.8, 0.8, 0.8]),
+     [0.0, 0.6, 0.8]),
+]
+
+
+@pytest.mark.parametrize("material, direction", PBR_CASES)
+def test_pyrender_pbr_captures_light_and_phong_rerender(material, direction):
     """Model mismatch: pyrender's metallic-roughness shading, fitted with the notes' model."""
     from photofit.fit import fit
+    from photofit.report import psnr, rerender_phong
     from photofit.synth.capture import render_scene
 
-    material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
     light = Light(direction=direction)
-    scene = sphere_scene(material, light, 192, 192)
+    scene = sphere_scene(material, light, 256, 256)
     image, coverage = render_scene(scene, "pyrender-pbr")
     result = fit(image, scene.camera, scene.geometry, mask=coverage >= 1, saturation=0.999)
     assert result, result.message
     assert angle_deg(result.data["light"]["direction"], light.direction) <= 2.0
+    rendered, mask = rerender_phong(result.data, scene.mesh, scene.camera)
+    inside = mask & (coverage >= 1)
+    value = psnr(image[inside], np.clip(rendered[inside], 0, 1))  # the capture clips at 1
+    assert value >= 35.0, f"Phong re-render PSNR {value:.1f} dB"
