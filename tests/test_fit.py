@@ -266,9 +266,8 @@ def test_real_style_captures_with_the_known_sensor_undone():
         pixels = sensor.capture(radiance, np.random.default_rng(seed))
         _, jpeg = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
         stored = cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED)[..., ::-1] / 255.0
-        linear, clipped = sensor.linearize(stored)
-        result = fit(linear, scene.camera, scene.geometry, mask=~clipped, model="phong",
-                     saturation=None)
+        linear, clipped = sensor.linearize(stored, saturation=0.95)
+        result = fit(linear, scene.camera, scene.geometry, model="phong", clipped=clipped)
         assert result, result.message
         data = result.data
         kd = np.array(data["diffuse_rgb"]["value"]) / (effective * material.kd
@@ -334,3 +333,40 @@ def test_pyrender_pbr_captures_light_and_phong_rerender(material, direction):
     inside = mask & (coverage >= 1)
     value = psnr(image[inside], np.clip(rendered[inside], 0, 1))  # the capture clips at 1
     assert value >= 35.0, f"Phong re-render PSNR {value:.1f} dB"
+
+
+@pytest.mark.slow
+def test_intervals_cover_the_truth_on_real_style_captures():
+    """200 seeded 8-bit sRGB captures with noise, vignetting, black level and white-balance
+    error (known sensor undone): each parameter's 95% interval holds the truth 90-99% of the
+    time."""
+    from photofit.fit import fit
+    from photofit.synth.capture import render_scene
+
+    material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+    light = Light(direction=[0.3, 0.5, 0.8])
+    scene = sphere_scene(material, light, 128, 128)
+    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000.0,
+                    read_noise=4.0, black_level=0.02, tone_curve="srgb", bit_depth=8)
+    radiance, _ = render_scene(scene, "pyrender-phong")
+    effective = sensor.exposure * np.array(sensor.gains)
+    truth = {"diffuse_rgb": effective * material.kd * material.surface_colour,
+             "ambient_rgb": effective * material.ka * material.surface_colour,
+             "specular_rgb": effective * material.ks}
+    inside = {key: np.zeros(3) for key in truth}
+    shininess_inside = 0
+    cases = 200
+    for seed in range(cases):
+        stored = sensor.capture(radiance, np.random.default_rng(seed)) / 255.0
+        linear, clipped = sensor.linearize(stored, saturation=0.95)
+        result = fit(linear, scene.camera, scene.geometry, model="phong", clipped=clipped)
+        assert result, result.message
+        for key, values in truth.items():
+            low, high = np.array(result.data[key]["ci95"]).T
+            inside[key] += (low <= values) & (values <= high)
+        low, high = result.data["shininess"]["ci95"]
+        shininess_inside += low <= material.shininess <= high
+    coverage = {key: value / cases for key, value in inside.items()}
+    coverage["shininess"] = shininess_inside / cases
+    for value in coverage.values():
+        assert np.all((0.90 <= np.asarray(value)) & (np.asarray(value) <= 0.99)), coverage

@@ -248,7 +248,8 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
 
 
 def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", gamma=2.2,
-        saturation=0.99, light_colour=None, ambient_colour=None, robust=True):
+        saturation=0.95, light_colour=None, ambient_colour=None, robust=True, clipped=None,
+        clip_margin_px=2):
     """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
 
     Parameters
@@ -262,7 +263,13 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     mask : (H, W) bool array, optional
     saturation : float or None
         Pixels with any stored channel at or above this are left out (clipped); None for
-        float images, which do not clip.
+        float images, which do not clip. Noise lets some pixels just below the clip through;
+        they bias the highlight, hence a threshold below 1 and a margin.
+    clipped : (H, W) bool array, optional
+        Clipped pixels known otherwise (e.g. from the raw values); used instead of
+        ``saturation``.
+    clip_margin_px : int
+        Clipped regions grow by this many pixels before they are left out.
     """
     from ..calibrate.tone import decode
     from ..geometry import mesh_surface, sphere_surface
@@ -283,8 +290,16 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     else:
         surface = mesh_surface(geometry["mesh"], camera, mask)
     stored = surface.values(image)
-    clipped = (np.any(stored >= saturation, axis=1) if saturation is not None
-               else np.zeros(len(stored), bool))
+    if clipped is None:
+        clipped = (np.any(image >= saturation, axis=2) if saturation is not None
+                   else np.zeros(camera.shape, bool))
+    clipped = np.asarray(clipped, bool)
+    if clip_margin_px and clipped.any():
+        import cv2
+
+        size = 2 * int(clip_margin_px) + 1
+        clipped = cv2.dilate(clipped.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
+    clipped = clipped.ravel()[surface.pixels]
     if clipped.all():
         return FitResult(False, "every object pixel is saturated")
     values = decode(stored, tone_curve, gamma) if tone_curve != "linear" else stored
@@ -335,7 +350,7 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
         tone_curve = "srgb" if bit_depth == 8 else "linear"
     result = fit(image, camera, geometry, mask=silhouette, model=model,
                  tone_curve="linear" if bit_depth == 32 else tone_curve,
-                 saturation=None if bit_depth == 32 else 0.99, light_colour=light_colour,
+                 saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
                  ambient_colour=ambient_colour, robust=robust)
     result.data["capture"] = {"image": os.path.basename(path), "sidecar": None,
                               "detected_sphere_px": {"u": circle.u, "v": circle.v,
@@ -368,7 +383,7 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
                             "a calibration; give --tone-curve srgb, gamma or linear")
     result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
                  gamma=float(image_block.get("gamma", 2.2)),
-                 saturation=None if bit_depth == 32 else 0.99, light_colour=light_colour,
+                 saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
                  ambient_colour=ambient_colour, robust=robust)
     result.data["capture"] = {"image": os.path.basename(image_path),
                               "sidecar": os.path.basename(sidecar_path)}
