@@ -1,7 +1,7 @@
 """Property tests (hypothesis) on the model, the rasterizer and the fitter."""
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from photofit.camera import OrthographicCamera, look_at
@@ -11,7 +11,8 @@ from photofit.mesh import icosphere
 from photofit.model import Light, Material, normalize, shade
 from photofit.raster import FrameBuffers, project_mesh, rasterize, render
 
-FAST = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=25, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow])
 unit = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: 0.1 < np.linalg.norm(v)).map(
     lambda v: np.array(v) / np.linalg.norm(v))
 facing = unit.filter(lambda v: v[2] > 0.35)  # lights the camera-facing half well enough
@@ -53,8 +54,11 @@ def exact_values(mat, light):
     return shade(SURFACE.normals, SURFACE.view, mat, light)
 
 
-@FAST
+@settings(FAST, max_examples=80)
 @given(light=facing, mat=material)
+@example(light=np.array([1.0, 1.0, 5.0]) / np.sqrt(27.0),  # found by a random run once
+         mat=Material(kd=0.125, ka=0.0, ks=1.0, shininess=2.0,
+                      surface_colour=np.array([1.0, 0.5, 0.125])))
 def test_exact_model_data_the_intervals_contain_the_truth(light, mat):
     result = fit_surface(exact_values(mat, Light(direction=light)), SURFACE.normals,
                          SURFACE.view, model="phong", robust=False)

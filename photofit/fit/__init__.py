@@ -73,8 +73,9 @@ def _bic(rss, observations, parameters):
                  + parameters * np.log(observations))
 
 
-#: The solver stops at this relative precision: no standard error is reported below it.
-PRECISION_FLOOR = 1e-8
+#: The solver stops where the cost changes by 1e-12 of the signal, which fixes the parameters to
+#: about this relative precision: no standard error is reported below it.
+PRECISION_FLOOR = 1e-6
 
 
 def _describe(shading, model, light_colour, ambient_colour):
