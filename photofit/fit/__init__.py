@@ -195,23 +195,24 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         if not valid.all():  # the pixels to fit, copied once
             values, normals, view = values[valid], normals[valid], view[valid]
             clusters = None if clusters is None else np.asarray(clusters)[valid]
+        comparing = model.startswith("auto")  # plain residuals are needed to compare models
         if model in ("auto", "auto-all", "lambert") and "lambert" not in candidates:
             candidates["lambert"] = refine(values, normals, view, lambert.light_direction,
-                                           None, robust)
+                                           None, robust, plain_rss=comparing)
         lobes = {"auto": ["phong"], "phong": ["phong"], "blinn": ["blinn"],
                  "auto-all": ["phong", "blinn"]}.get(model, [])
         for lobe in lobes:
             n0 = initial_shininess(values, normals, view, lambert.light_direction, lobe=lobe)
             candidates[lobe] = refine(values, normals, view, lambert.light_direction, n0,
-                                      robust, lobe=lobe)
+                                      robust, lobe=lobe, plain_rss=comparing)
     except PhotofitError as exc:
         return FitResult(False, str(exc))
     selection = {}
     for name, shading in candidates.items():
         # compare the models on the plain residuals: robust weights differ between models
-        selection[name] = {"rss": shading.plain_rss, "parameters": shading.parameters,
-                           "bic": _bic(shading.plain_rss, shading.observations,
-                                       shading.parameters),
+        rss = shading.plain_rss if np.isfinite(shading.plain_rss) else shading.rss
+        selection[name] = {"rss": rss, "parameters": shading.parameters,
+                           "bic": _bic(rss, shading.observations, shading.parameters),
                            "converged": shading.converged, "iterations": shading.iterations}
     chosen = min(selection, key=lambda name: selection[name]["bic"])
     if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(
@@ -238,7 +239,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     data["model_selection"] = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
                                "note": selection_note}
     data["uncertainty"] = uncertainty
-    residual_rms = float(np.sqrt(shading.plain_rss / shading.observations))
+    residual_rms = float(np.sqrt(selection[chosen]["rss"] / shading.observations))
     peak = float(values.max())
     data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
                        "residual_rmse": residual_rms,

@@ -17,7 +17,7 @@ from ..model import blinn_scalar, diffuse_scalar, specular_scalar
 LAMBERT, PHONG, BLINN = 0, 1, 2
 
 __all__ = ["normal_gram", "cosine_gram", "select_lit_inliers", "shading_gram",
-           "cluster_scores", "LAMBERT", "PHONG", "BLINN"]
+           "cluster_scores", "largest_residuals", "LAMBERT", "PHONG", "BLINN"]
 
 
 @njit(cache=True)
@@ -172,3 +172,26 @@ def cluster_scores(values, normals, view, light, t1, t2, shininess, mode, coeffi
                     jac += row[i] * mix[c, i, q]
                 scores[cluster, index[c, q]] += jac * residual
     return scores
+
+
+@njit(cache=True)
+def largest_residuals(values, normals, view, light, shininess, mode, coefficients, out):
+    """out[p] = max over channels of |I_c - (rho_c d + alpha_c + sigma_c s)| at pixel p."""
+    lx, ly, lz = light[0], light[1], light[2]
+    for p in range(normals.shape[0]):
+        nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
+        d = diffuse_scalar(lx, ly, lz, nx, ny, nz)
+        s = 0.0
+        if mode == PHONG:
+            s = specular_scalar(lx, ly, lz, nx, ny, nz, view[p, 0], view[p, 1], view[p, 2],
+                                shininess)
+        elif mode == BLINN:
+            s = blinn_scalar(lx, ly, lz, nx, ny, nz, view[p, 0], view[p, 1], view[p, 2],
+                             shininess)
+        largest = 0.0
+        for c in range(3):
+            model = coefficients[0, c] * d + coefficients[1, c]
+            if mode != LAMBERT:
+                model += coefficients[2, c] * s
+            largest = max(largest, abs(values[p, c] - model))
+        out[p] = largest

@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..model import SHININESS_RANGE, diffuse_factor, dot, specular_factor
-from .kernels import BLINN, LAMBERT, PHONG, cluster_scores, shading_gram
+from .kernels import BLINN, LAMBERT, PHONG, cluster_scores, largest_residuals, shading_gram
 
 __all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis",
            "cluster_robust_covariance", "predicted_values"]
@@ -70,7 +70,8 @@ class ShadingFit:
     rss : float
         Weighted residual sum of squares (the robust fit's objective).
     plain_rss : float
-        Unweighted residual sum of squares at the solution (for comparing models).
+        Unweighted residual sum of squares at the solution (for comparing models); NaN when
+        not asked for (``refine(..., plain_rss=False)``) and the fit was weighted.
     observations : int
         Number of residuals (3 per pixel).
     iterations : int
@@ -106,9 +107,9 @@ def _basis(light, normals, view, shininess, lobe="phong"):
     return d, s
 
 
-def initial_shininess(values, normals, view, light, grid=None, max_pixels=8192, lobe="phong"):
+def initial_shininess(values, normals, view, light, grid=None, max_pixels=4096, lobe="phong"):
     """The exponent on a log grid (1..1000) whose linear solve fits best, with L fixed."""
-    grid = np.geomspace(*SHININESS_RANGE, 16) if grid is None else grid
+    grid = np.geomspace(*SHININESS_RANGE, 13) if grid is None else grid
     step = max(1, len(values) // max_pixels)
     v, nrm, vw = values[::step], normals[::step], view[::step]
     d = diffuse_factor(light, nrm)
@@ -273,16 +274,21 @@ def predicted_values(d, s, coefficients):
 
 def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345,
                    lobe="phong"):
-    d, s = _basis(light, normals, view, shininess, lobe)
-    residual = np.abs(values - predicted_values(d, s, coefficients)).max(axis=1)
-    scale = 1.4826 * np.median(residual)
+    """Huber weights min(1, k s / |r|) of each pixel's largest residual, s = 1.4826 MAD."""
+    mode = LAMBERT if shininess is None else (PHONG if lobe == "phong" else BLINN)
+    residual = np.empty(len(values))
+    largest_residuals(np.ascontiguousarray(values), np.ascontiguousarray(normals),
+                      np.ascontiguousarray(np.broadcast_to(view, np.shape(normals))), light,
+                      1.0 if shininess is None else float(shininess), mode,
+                      np.ascontiguousarray(coefficients, np.float64), residual)
+    scale = 1.4826 * np.median(residual[:: max(1, len(residual) // 16384)])
     if not scale > 1e-12 * max(np.abs(values).max(), 1e-300):
         return np.ones(len(values))
     return np.minimum(1.0, k * scale / np.maximum(residual, 1e-300))
 
 
 def refine(values, normals, view, light, shininess=None, robust=False, sample_pixels=16384,
-           max_iterations=50, lobe="phong"):
+           max_iterations=50, lobe="phong", plain_rss=True):
     """Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
 
     The iterations run first on an even subsample of about ``sample_pixels`` pixels, then a few
@@ -298,14 +304,19 @@ def refine(values, normals, view, light, shininess=None, robust=False, sample_pi
         light, shininess = coarse.light_direction, coarse.shininess
         start = np.vstack([coarse.diffuse, coarse.ambient] + (
             [] if coarse.specular is None else [coarse.specular]))
-        return _levenberg_marquardt(values, normals, view, light, shininess, robust, 3,
-                                    lobe=lobe, coefficients=start)
+        # the coarse stage settled the robust weights' pattern: compute them once, here
+        weights = (_huber_weights(values, normals, view, light, shininess, start, lobe=lobe)
+                   if robust else None)
+        return _levenberg_marquardt(values, normals, view, light, shininess, False, 3,
+                                    lobe=lobe, coefficients=start, weights=weights,
+                                    plain_rss=plain_rss)
     return _levenberg_marquardt(values, normals, view, light, shininess, robust,
-                                max_iterations, lobe=lobe)
+                                max_iterations, lobe=lobe, plain_rss=plain_rss)
 
 
 def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=False,
-                         max_iterations=50, tolerance=1e-9, lobe="phong", coefficients=None):
+                         max_iterations=50, tolerance=1e-9, lobe="phong", coefficients=None,
+                         weights=None, plain_rss=True):
     """Levenberg-Marquardt on all the given pixels.
 
     Parameters
@@ -327,7 +338,7 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     if specular:
         shininess = float(np.clip(shininess, *SHININESS_RANGE))
     n_dot_v = dot(normals, view)
-    weights = np.ones(len(values))
+    weights = np.ones(len(values)) if weights is None else np.asarray(weights, np.float64)
     if coefficients is None:
         d, s = _basis(light, normals, view, shininess, lobe)
         coefficients = _linear_solve(values, d, s, weights)
@@ -377,8 +388,8 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         covariance = np.linalg.inv(jtj) * (cost / dof)
     except np.linalg.LinAlgError:
         covariance = np.full((parameters, parameters), np.inf)
-    plain_cost = cost
-    if not np.all(weights == 1.0):
+    plain_cost = cost if np.all(weights == 1.0) else np.nan
+    if plain_rss and not np.all(weights == 1.0):
         plain_cost = _normal_equations(values, normals, view, n_dot_v, light, shininess,
                                        coefficients, np.ones(len(values)), lobe)[0]
     return ShadingFit(light, shininess, coefficients[0].copy(), coefficients[1].copy(),
