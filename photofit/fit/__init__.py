@@ -179,13 +179,14 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     if len(values) < 50 or valid.sum() < 50:
         return FitResult(False, f"too few object pixels to fit ({int(valid.sum())} usable, "
                                 "50 needed)")
-    if not np.all(np.isfinite(values[valid])):
+    usable = values if valid.all() else values[valid]  # one copy at most
+    if not np.all(np.isfinite(usable)):
         return FitResult(False, "the image has NaN or infinite values on the object")
-    brightness = values[valid].max(axis=1)
-    if brightness.max() <= 1e-6:
+    peak = float(usable.max())
+    if peak <= 1e-6:
         return FitResult(False, "nothing is lit: the object is black")
-    spread = np.std(values[valid], axis=0).max()
-    if spread <= 1e-6 * max(brightness.max(), 1e-12):
+    spread = float(np.max(usable[:: max(1, len(usable) // 16384)].std(axis=0)))
+    if spread <= 1e-6 * max(peak, 1e-12):
         return FitResult(False, "no shading variation to fix the light (the object is flat)")
     normals = np.asarray(normals, np.float64)
     view = np.asarray(view, np.float64)
@@ -193,7 +194,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         lambert = fit_lambert(values, normals, valid)
         candidates = {}
         if not valid.all():  # the pixels to fit, copied once
-            values, normals, view = values[valid], normals[valid], view[valid]
+            values, normals, view = usable, normals[valid], view[valid]
             clusters = None if clusters is None else np.asarray(clusters)[valid]
         comparing = model.startswith("auto")  # plain residuals are needed to compare models
         if model in ("auto", "auto-all", "lambert") and "lambert" not in candidates:
@@ -240,7 +241,6 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                                "note": selection_note}
     data["uncertainty"] = uncertainty
     residual_rms = float(np.sqrt(selection[chosen]["rss"] / shading.observations))
-    peak = float(values.max())
     data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
                        "residual_rmse": residual_rms,
                        "psnr_db": float(20 * np.log10(peak / residual_rms)) if residual_rms > 0
