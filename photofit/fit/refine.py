@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PhotofitError
-from ..model import SHININESS_RANGE, diffuse_factor, dot, specular_factor
+from ..model import SHININESS_RANGE, diffuse_factor, specular_factor
 from .kernels import BLINN, LAMBERT, PHONG, cluster_scores, largest_residuals, shading_gram
 
 __all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis",
@@ -147,12 +147,12 @@ def _linear_solve(values, d, s, weights, rss_only=False):
     return coefficients
 
 
-# Columns of the basis matrix B: the derivatives of d and s, then d, 1 and s themselves.
-_SPECULAR_COLUMNS = ("dd1", "dd2", "ds1", "ds2", "ds_logn", "d", "one", "s")
-_LAMBERT_COLUMNS = ("dd1", "dd2", "d", "one")
+# Columns of the basis matrix B (see photofit.fit.kernels.shading_gram): the derivatives of
+# d and s, then d, 1 and s themselves: ("dd1", "dd2", "ds1", "ds2", "ds_logn", "d", "one",
+# "s") for Phong and Blinn-Phong, ("dd1", "dd2", "d", "one") for Lambert.
 
 
-def _statistics(values, normals, view, n_dot_v, light, shininess, weights, lobe="phong"):
+def _statistics(values, normals, view, light, shininess, weights, lobe="phong"):
     """Gram matrix of [B, I] (weighted): everything the normal equations need, in one pass.
 
     Every channel's Jacobian is B times a small matrix of the coefficients (see
@@ -191,11 +191,11 @@ def _channel_maps(coefficients, specular):
     return linear, mix, index
 
 
-def _normal_equations(values, normals, view, n_dot_v, light, shininess, coefficients,
+def _normal_equations(values, normals, view, light, shininess, coefficients,
                       weights, lobe="phong"):
     """Residual cost, J^T W J and J^T W r of the current parameters."""
     specular = shininess is not None
-    gram, k = _statistics(values, normals, view, n_dot_v, light, shininess, weights, lobe)
+    gram, k = _statistics(values, normals, view, light, shininess, weights, lobe)
     basis_gram = gram[:k, :k]
     linear, mix, index = _channel_maps(coefficients, specular)
     size = int(index.max()) + 1
@@ -227,9 +227,8 @@ def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong"
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
     specular = fit.shininess is not None
     coefficients = np.vstack([fit.diffuse, fit.ambient] + ([fit.specular] if specular else []))
-    _, jtj, _ = _normal_equations(values, normals, view, dot(normals, view),
-                                  fit.light_direction, fit.shininess, coefficients,
-                                  np.ones(len(values)), lobe)
+    _, jtj, _ = _normal_equations(values, normals, view, fit.light_direction, fit.shininess,
+                                  coefficients, np.ones(len(values)), lobe)
     linear, mix, index = _channel_maps(coefficients, specular)
     ids, clusters = np.unique(np.asarray(clusters), return_inverse=True)
     t1, t2 = tangent_basis(fit.light_direction)
@@ -337,13 +336,12 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     specular = shininess is not None
     if specular:
         shininess = float(np.clip(shininess, *SHININESS_RANGE))
-    n_dot_v = dot(normals, view)
     weights = np.ones(len(values)) if weights is None else np.asarray(weights, np.float64)
     if coefficients is None:
         d, s = _basis(light, normals, view, shininess, lobe)
         coefficients = _linear_solve(values, d, s, weights)
     damping = 1e-3
-    cost, jtj, jtr = _normal_equations(values, normals, view, n_dot_v, light, shininess,
+    cost, jtj, jtr = _normal_equations(values, normals, view, light, shininess,
                                        coefficients, weights, lobe)
     # the cost comes from expanded sums (I.I - 2 x.B^T I + x^T G x): below this it is rounding
     cost_floor = 1e-12 * float(np.sum(values**2))
@@ -354,7 +352,7 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         if robust and iteration in (3, 6, 9):
             weights = _huber_weights(values, normals, view, light, shininess, coefficients,
                                      lobe=lobe)
-            cost, jtj, jtr = _normal_equations(values, normals, view, n_dot_v, light,
+            cost, jtj, jtr = _normal_equations(values, normals, view, light,
                                                shininess, coefficients, weights, lobe)
         diagonal = np.diag(jtj).copy()
         diagonal[diagonal <= 0] = 1.0
@@ -363,8 +361,8 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         except np.linalg.LinAlgError:
             raise PhotofitError("no shading variation to fix the light direction") from None
         candidate = _apply(light, shininess, coefficients, step, specular)
-        new_cost, new_jtj, new_jtr = _normal_equations(values, normals, view, n_dot_v,
-                                                       *candidate, weights, lobe)
+        new_cost, new_jtj, new_jtr = _normal_equations(values, normals, view, *candidate,
+                                                       weights, lobe)
         if new_cost <= cost + cost_floor:
             rejected = 0
             improvement = cost - new_cost
@@ -390,7 +388,7 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         covariance = np.full((parameters, parameters), np.inf)
     plain_cost = cost if np.all(weights == 1.0) else np.nan
     if plain_rss and not np.all(weights == 1.0):
-        plain_cost = _normal_equations(values, normals, view, n_dot_v, light, shininess,
+        plain_cost = _normal_equations(values, normals, view, light, shininess,
                                        coefficients, np.ones(len(values)), lobe)[0]
     return ShadingFit(light, shininess, coefficients[0].copy(), coefficients[1].copy(),
                       coefficients[2].copy() if specular else None, covariance, cost,
