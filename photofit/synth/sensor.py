@@ -3,8 +3,9 @@ r"""A camera as a real one: optics, sensor and image processing, applied to line
 The stages, in order (each recorded in the capture's sidecar), for linear scene RGB :math:`x`:
 
 1. **exposure** :math:`e` and **vignetting**: :math:`x \leftarrow e\,g_v(r)\,x` with the radial
-   gain :math:`g_v(r) = 1 - v\,r^2` (:math:`r` the distance from the image centre, 1 at the
-   corners; :math:`v` = ``vignetting``, the fall-off at the corners, up to 0.5);
+   gain :math:`g_v(r) = 1 - v\,r^2` (:math:`r` the distance from the image centre over the
+   half diagonal, 1 at the corners; :math:`v` = ``vignetting``, the fall-off at the corners,
+   up to 0.5);
 2. **colour mixing** by the 3x3 matrix :math:`M` (the camera's own primaries), then the per-channel
    **gains** :math:`g` (a white-balance error): :math:`x \leftarrow g \odot (M x)`;
 3. **noise** (Poisson-Gaussian): with a full well of :math:`F` electrons and a read noise of
@@ -56,12 +57,11 @@ def response_decode(e, strength=4.0):
 
 
 def vignetting_gain(height, width, falloff):
-    """Radial gain :math:`1 - v r^2`, r = 0 at the image centre and 1 at the corners."""
-    rows, cols = np.mgrid[0:height, 0:width]
-    dy = (rows + 0.5 - height / 2.0) / (height / 2.0)
-    dx = (cols + 0.5 - width / 2.0) / (width / 2.0)
-    r2 = (dx**2 + dy**2) / 2.0
-    return 1.0 - falloff * r2
+    """Radial gain :math:`1 - v r^2`, r the distance from the image centre over the half
+    diagonal (0 at the centre, 1 at the corners)."""
+    from ..calibrate.vignetting import radial_distance2
+
+    return 1.0 - falloff * radial_distance2((height, width))
 
 
 @dataclass(frozen=True)
