@@ -62,13 +62,11 @@ def _summary(result):
 
 
 def run(args):
-    import json
-
     import numpy as np
 
     from photofit.errors import PhotofitError
     from photofit.fit import fit_capture
-    from photofit.io.files import atomic_output, check_output_path
+    from photofit.io.files import check_output_path, write_json
 
     stem = os.path.splitext(os.path.basename(os.path.normpath(args.capture)))[0]
     output = args.output or f"{stem}_fit.json"
@@ -88,10 +86,7 @@ def run(args):
         data = {"schema": "photofit.fit", "schema_version": 1, "success": True,
                 "message": f"joint fit over {joint['images']} images with known lights",
                 "model": "phong", **joint}
-        with atomic_output(output, args.force) as temporary:
-            with open(temporary, "w", encoding="utf-8") as handle:
-                json.dump(data, handle, indent=2, sort_keys=True)
-                handle.write("\n")
+        write_json(output, data, args.force)
         print(f"joint fit over {joint['images']} images, {joint['pixels']:,} pixels: kd*C_s "
               + ", ".join(f"{v:.4f}" for v in joint["diffuse_rgb"]["value"])
               + f"; ks {np.mean(joint['specular_rgb']['value']):.4f}; "
@@ -111,10 +106,7 @@ def run(args):
     else:
         result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,
                              args.ambient, robust=not args.no_robust)
-    with atomic_output(output, args.force) as temporary:
-        with open(temporary, "w", encoding="utf-8") as handle:
-            json.dump(result.to_dict(), handle, indent=2, sort_keys=True)
-            handle.write("\n")
+    write_json(output, result.to_dict(), args.force)
     if not result:
         print(f"photofit: fit failed: {result.message} (details in {output})")
         return 1

@@ -32,7 +32,7 @@ def run(args):
     from photofit.errors import PhotofitError
     from photofit.fit.lights import calibrate_light_set
     from photofit.io.diligent import format_light_list
-    from photofit.io.files import atomic_output, check_output_path
+    from photofit.io.files import check_output_path, write_text
 
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise PhotofitError(f"{args.output}: exists and is not a folder")
@@ -54,9 +54,7 @@ def run(args):
              "light_directions.txt": format_light_list(result["directions"]),
              "light_intensities.txt": format_light_list(result["intensities"])}
     for name in names:
-        with atomic_output(os.path.join(args.output, name), args.force) as temporary:
-            with open(temporary, "w", encoding="utf-8") as handle:
-                handle.write(texts[name])
+        write_text(os.path.join(args.output, name), texts[name], args.force)
     print(f"wrote {len(result['filenames'])} lights to {args.output}/")
     errors = result.get("angle_errors_deg")
     if errors is not None:

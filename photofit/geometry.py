@@ -146,12 +146,13 @@ def object_mask(image, threshold=None):
     labels, count = ndimage.label(binary)
     if count == 0:
         raise PhotofitError("mask: no object stands out from the background")
-    sizes = np.sort(ndimage.sum(binary, labels, index=np.arange(1, count + 1)))[::-1]
-    if count > 1 and sizes[1] >= 0.25 * sizes[0]:
-        raise PhotofitError(f"mask: {int(np.sum(sizes >= 0.25 * sizes[0]))} objects of similar "
-                            "size stand out from the background (give a mask of the one to fit)")
-    sizes_by_label = ndimage.sum(binary, labels, index=np.arange(1, count + 1))
-    largest = labels == (1 + int(np.argmax(sizes_by_label)))
+    sizes = ndimage.sum(binary, labels, index=np.arange(1, count + 1))
+    ranked = np.sort(sizes)[::-1]
+    if count > 1 and ranked[1] >= 0.25 * ranked[0]:
+        raise PhotofitError(f"mask: {int(np.sum(ranked >= 0.25 * ranked[0]))} objects of "
+                            "similar size stand out from the background (give a mask of the "
+                            "one to fit)")
+    largest = labels == (1 + int(np.argmax(sizes)))
     return ndimage.binary_fill_holes(largest)
 
 

@@ -13,7 +13,8 @@ import tempfile
 
 from ..errors import PhotofitError
 
-__all__ = ["check_output_path", "atomic_output", "read_json_object"]
+__all__ = ["check_output_path", "atomic_output", "read_json_object", "write_text",
+           "write_json"]
 
 
 def check_output_path(path, force=False):
@@ -77,3 +78,15 @@ def read_json_object(path, what="a JSON object"):
     if not isinstance(data, dict):
         raise PhotofitError(f"{path}: expected {what}")
     return data
+
+
+def write_text(path, text, force=False):
+    """Write a text file through :func:`atomic_output` (UTF-8)."""
+    with atomic_output(path, force) as temporary:
+        with open(temporary, "w", encoding="utf-8") as handle:
+            handle.write(text)
+
+
+def write_json(path, data, force=False):
+    """Write a JSON file (indented, sorted keys: the same data gives the same bytes)."""
+    write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n", force)

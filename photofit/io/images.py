@@ -26,7 +26,7 @@ from ..errors import PhotofitError, check_choice
 from .files import atomic_output, check_output_path
 
 __all__ = ["IMAGE_WRITE_SUFFIXES", "DEFAULT_MAX_PIXELS", "set_max_pixels", "image_size",
-           "write_image", "read_image", "read_mask"]
+           "write_image", "write_pixels", "read_image", "read_mask"]
 
 #: Images claiming more pixels than this are refused before decoding (``photofit --max-pixels``).
 DEFAULT_MAX_PIXELS = 100_000_000
@@ -107,7 +107,6 @@ def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, 
     force : bool
         Replace an existing file.
     """
-    import cv2
 
     path = check_output_path(path, force)
     suffix = _suffix(path)
@@ -130,16 +129,32 @@ def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, 
     if not np.all(np.isfinite(image)):
         raise PhotofitError(f"{path}: image has NaN or infinite values")
 
-    with atomic_output(path, force) as temporary:
-        if suffix == ".exr":
+    if suffix == ".exr":
+        with atomic_output(path, force) as temporary:
             _write_exr(temporary, image)
-            return
-        top = 2**bit_depth - 1
-        coded = np.rint(encode(image, encoding) * top).astype(np.uint8 if bit_depth == 8
-                                                              else np.uint16)
-        params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if suffix in (".jpg", ".jpeg") \
-            else []
-        if not cv2.imwrite(temporary, coded[..., ::-1], params):
+        return
+    top = 2**bit_depth - 1
+    coded = np.rint(encode(image, encoding) * top).astype(np.uint8 if bit_depth == 8
+                                                          else np.uint16)
+    write_pixels(path, coded, jpeg_quality if suffix in (".jpg", ".jpeg") else None, force)
+
+
+def write_pixels(path, pixels, jpeg_quality=None, force=False):
+    """Write integer pixels as they are: (H, W) grey or (H, W, 3) RGB, uint8 or uint16.
+
+    No tone curve is applied (``write_image`` applies one, then calls this). Atomic, and never
+    over an existing file without ``force``.
+    """
+    import cv2
+
+    pixels = np.asarray(pixels)
+    if pixels.dtype not in (np.uint8, np.uint16) or pixels.ndim not in (2, 3):
+        raise PhotofitError(f"{path}: pixels must be uint8/uint16 (H, W) or (H, W, 3), got "
+                            f"{pixels.dtype} {pixels.shape}")
+    bgr = np.ascontiguousarray(pixels[..., ::-1] if pixels.ndim == 3 else pixels)
+    params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if jpeg_quality else []
+    with atomic_output(path, force) as temporary:
+        if not cv2.imwrite(temporary, bgr, params):
             raise PhotofitError(f"{path}: OpenCV could not write the file")
 
 

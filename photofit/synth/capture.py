@@ -8,15 +8,14 @@ material, light, sensor, renderer and seed. The fitter never reads ``truth``; th
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
-from ..io.files import atomic_output, check_output_path
-from ..io.images import write_image
+from ..io.files import check_output_path, write_json
+from ..io.images import write_image, write_pixels
 
 __all__ = ["CAPTURE_SCHEMA", "CAPTURE_SCHEMA_VERSION", "RENDERERS", "Capture", "render_scene",
            "synthesize", "write_capture"]
@@ -171,16 +170,11 @@ def _suffix_for(sensor_dict):
 
 
 def _write_pixels(path, pixels, jpeg_quality, force):
-    """Write already-quantised pixels (no tone curve applied here)."""
-    import cv2
-
+    """Stored pixels as they are: float32 to EXR, integers through ``write_pixels``."""
     if pixels.dtype == np.float32:
         write_image(path, pixels, force=force)
-        return
-    with atomic_output(path, force) as temporary:
-        params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if jpeg_quality else []
-        if not cv2.imwrite(temporary, np.ascontiguousarray(pixels[..., ::-1]), params):
-            raise PhotofitError(f"{path}: OpenCV could not write the file")
+    else:
+        write_pixels(path, pixels, jpeg_quality, force)
 
 
 def capture_paths(stem, capture):
@@ -221,8 +215,5 @@ def write_capture(capture, stem, force=False):
     if geometry.get("kind") == "mesh":  # the mesh is found relative to the sidecar
         sidecar["geometry"] = dict(geometry, path=os.path.relpath(
             os.path.abspath(geometry["path"]), folder))
-    with atomic_output(paths["sidecar"], force) as temporary:
-        with open(temporary, "w", encoding="utf-8") as handle:
-            json.dump(sidecar, handle, indent=2, sort_keys=True)
-            handle.write("\n")
+    write_json(paths["sidecar"], sidecar, force)
     return paths["sidecar"]

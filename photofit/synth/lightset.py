@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import replace
 
@@ -10,7 +9,8 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..io.diligent import encode_normal_map, format_light_list
-from ..io.files import atomic_output, check_output_path
+from ..io.files import check_output_path, write_json, write_text
+from ..io.images import write_pixels
 from ..model import Light
 from .capture import CAPTURE_SCHEMA_VERSION, exact_normals, render_scene
 
@@ -54,27 +54,21 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
                        "mask.png", "Normal_gt.png", "photofit.json"]
     for name in outputs:
         check_output_path(os.path.join(folder, name), force)
-    import cv2
-
     rng = np.random.default_rng(seed)
     coverage = None
     for name, direction, intensity in zip(names, directions, intensities, strict=True):
         light = Light(direction=direction, colour=intensity, ambient=scene.light.ambient)
         radiance, coverage = render_scene(scene.with_light(light.validate()), renderer, shading)
-        pixels = sensor.capture(radiance, rng)
-        with atomic_output(os.path.join(folder, name), force) as temporary:
-            cv2.imwrite(temporary, np.ascontiguousarray(pixels[..., ::-1]))
+        write_pixels(os.path.join(folder, name), sensor.capture(radiance, rng), force=force)
     texts = {"filenames.txt": "".join(n + "\n" for n in names),
              "light_directions.txt": format_light_list(directions),
              "light_intensities.txt": format_light_list(intensities)}
     for name, text in texts.items():
-        with atomic_output(os.path.join(folder, name), force) as temporary:
-            with open(temporary, "w", encoding="utf-8") as handle:
-                handle.write(text)
-    with atomic_output(os.path.join(folder, "mask.png"), force) as temporary:
-        cv2.imwrite(temporary, np.rint(np.clip(coverage, 0, 1) * 255).astype(np.uint8))
-    with atomic_output(os.path.join(folder, "Normal_gt.png"), force) as temporary:
-        cv2.imwrite(temporary, encode_normal_map(exact_normals(scene))[..., ::-1])
+        write_text(os.path.join(folder, name), text, force)
+    write_pixels(os.path.join(folder, "mask.png"),
+                 np.rint(np.clip(coverage, 0, 1) * 255).astype(np.uint8), force=force)
+    write_pixels(os.path.join(folder, "Normal_gt.png"), encode_normal_map(exact_normals(scene)),
+                 force=force)
     sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
                "camera": scene.camera.to_dict(), "geometry": scene.geometry,
                "image": {"bit_depth": 16, "encoding": sensor.tone_curve},
@@ -82,8 +76,5 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
                          "material": scene.material.to_dict(),
                          "ambient": [float(a) for a in scene.light.ambient],
                          "sensor": sensor.to_dict(), "seed": int(seed)}}
-    with atomic_output(os.path.join(folder, "photofit.json"), force) as temporary:
-        with open(temporary, "w", encoding="utf-8") as handle:
-            json.dump(sidecar, handle, indent=2, sort_keys=True)
-            handle.write("\n")
+    write_json(os.path.join(folder, "photofit.json"), sidecar, force)
     return folder
