@@ -10,6 +10,7 @@ suffix       bit depth                   values
 .jpg .jpeg   8                           sRGB-encoded
 .tif .tiff   16                          linear by default
 .exr         32-bit float (``openexr``)  linear, unclipped
+.dng .cr2 …  16 (read only, via rawpy)   linear, camera colour (see :mod:`.raw`)
 ===========  ==========================  ==============================================
 
 OpenCV's PyPI wheel has no EXR codec, so EXR goes through the ``openexr`` package.
@@ -46,7 +47,11 @@ def image_size(path):
 
     from PIL import Image, UnidentifiedImageError
 
+    from .raw import is_raw, raw_size
+
     path = os.fspath(path)
+    if is_raw(path):
+        return raw_size(path)
     if _suffix(path) == ".exr":
         import OpenEXR
 
@@ -176,7 +181,7 @@ def read_image(path):
     -------
     image : (H, W, 3) float32
     bit_depth : int
-        8, 16 or 32 (float).
+        8, 16 or 32 (float); 16 for camera RAW files, which are linear.
     """
     import cv2
 
@@ -191,7 +196,11 @@ def read_image(path):
                             f"{_limits['max_pixels']:,} (photofit --max-pixels N)")
     if width < 2 or height < 2:
         raise PhotofitError(f"{path}: image of {width}x{height} pixels is too small")
-    if _suffix(path) == ".exr":
+    from .raw import is_raw, read_raw
+
+    if is_raw(path):  # linear counts over the white level; 16 bits as LibRaw develops them
+        data, bit_depth = read_raw(path)[0], 16
+    elif _suffix(path) == ".exr":
         data = _read_exr(path)
         bit_depth = 32
     elif _suffix(path) == ".tga":  # OpenCV has no TGA codec; Pillow has
