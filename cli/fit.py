@@ -26,6 +26,10 @@ def add_parser(commands):
                         "blinn (Blinn-Phong, an extra) or auto-all (all three)")
     p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"),
                    help="undo this tone curve (default: the sidecar's image.encoding)")
+    p.add_argument("--calib", metavar="PROFILE",
+                   help="correct the image with this calibration profile (photofit calibrate): "
+                        "tone curve, black level, colour, vignetting, clipped pixels, and the "
+                        "light's intensity for absolute coefficients")
     p.add_argument("--mask", metavar="FILE", help="only the pixels that are white in this image")
     p.add_argument("--detect-sphere", action="store_true",
                    help="no sidecar: find the sphere in the image (orthographic camera assumed; "
@@ -75,7 +79,8 @@ def run(args):
         from photofit.fit.joint import fit_light_set
 
         ignored = [flag for flag, given in (("--model", args.model != "auto"),
-                                            ("--mask", args.mask), ("--detect-sphere",
+                                            ("--mask", args.mask), ("--calib", args.calib),
+                                            ("--detect-sphere",
                                                                     args.detect_sphere),
                                             ("--light-colour", args.light_colour),
                                             ("--ambient", args.ambient)) if given]
@@ -98,14 +103,20 @@ def run(args):
         from photofit.io.images import read_mask
 
         mask = read_mask(args.mask)
+    profile = None
+    if args.calib:
+        from photofit.io.profile import read_profile
+
+        profile = read_profile(args.calib)
     if args.detect_sphere:
         from photofit.fit import fit_detected_sphere
 
         result = fit_detected_sphere(args.capture, args.model, args.tone_curve, mask,
-                                     args.light_colour, args.ambient, robust=not args.no_robust)
+                                     args.light_colour, args.ambient, robust=not args.no_robust,
+                                     profile=profile)
     else:
         result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,
-                             args.ambient, robust=not args.no_robust)
+                             args.ambient, robust=not args.no_robust, profile=profile)
     write_json(output, result.to_dict(), args.force)
     if not result:
         print(f"photofit: fit failed: {result.message} (details in {output})")

@@ -10,6 +10,7 @@ import argparse
 import sys
 
 from . import bench as bench_command
+from . import calibrate as calibrate_command
 from . import fit as fit_command
 from . import lights as lights_command
 from . import render as render_command
@@ -39,6 +40,7 @@ def build_parser():
                              "(default 100,000,000)")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
+    calibrate_command.add_parser(commands)
     fit_command.add_parser(commands)
     lights_command.add_parser(commands)
     render_command.add_parser(commands)

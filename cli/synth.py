@@ -72,6 +72,8 @@ def add_parser(commands):
                        help="also capture these exposures, in stops (e.g. --bracket=-2,-1,1,2)")
     extra.add_argument("--flat-field", action="store_true",
                        help="also capture a uniformly lit white frame (vignetting)")
+    extra.add_argument("--dark-frame", action="store_true",
+                       help="also capture a frame with no light (black level)")
     extra.add_argument("--normals", action="store_true",
                        help="also write the exact camera-space normal map (EXR)")
     extra.add_argument("--lights", type=int, metavar="N",
@@ -155,7 +157,8 @@ def run(args):
     check_output_path(stem + ".json", args.force)
     scene = scene_from_args(args)
     capture = synthesize(scene, sensor, args.renderer, args.shading, args.seed, args.chart,
-                         tuple(args.bracket or ()), args.flat_field, args.normals)
+                         tuple(args.bracket or ()), args.flat_field, args.normals,
+                         args.dark_frame)
     sidecar = write_capture(capture, stem, args.force)
     written = list(capture_paths(stem, capture).values())
     print(f"wrote {len(written)} files: {', '.join(os.path.basename(p) for p in written)} "

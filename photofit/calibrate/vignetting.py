@@ -71,6 +71,22 @@ class Vignetting:
                 "coefficients": [float(k) for k in self.coefficients],
                 "residual_rms": float(self.residual_rms)}
 
+    @classmethod
+    def from_dict(cls, data, where="vignetting"):
+        """Inverse of :meth:`to_dict`; a missing or malformed field is one error naming it."""
+        def numbers(key, count):
+            value = data.get(key) if isinstance(data, dict) else None
+            if not (isinstance(value, list) and len(value) == count
+                    and all(isinstance(v, int | float) and not isinstance(v, bool)
+                            and np.isfinite(v) for v in value)):
+                raise PhotofitError(f"{where}.{key}: expected {count} finite numbers")
+            return tuple(float(v) for v in value)
+
+        residual = data.get("residual_rms", 0.0) if isinstance(data, dict) else None
+        if not isinstance(residual, int | float) or not np.isfinite(residual):
+            raise PhotofitError(f"{where}.residual_rms: expected a finite number")
+        return cls(numbers("centre_px", 2), numbers("coefficients", 3), float(residual))
+
 
 def _linear_fit(flat, rho2):
     design = np.column_stack([np.ones(rho2.size), rho2.ravel(), rho2.ravel() ** 2,

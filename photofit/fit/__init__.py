@@ -24,7 +24,7 @@ from .lambert import fit_lambert
 from .refine import initial_shininess, refine
 
 __all__ = ["FIT_SCHEMA_VERSION", "MODELS", "FitResult", "fit_surface", "fit", "fit_capture",
-           "fit_detected_sphere"]
+           "capture_scene", "fit_detected_sphere"]
 
 FIT_SCHEMA_VERSION = 1
 #: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
@@ -319,12 +319,13 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
 
 
 def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_colour=None,
-                        ambient_colour=None, robust=True):
+                        ambient_colour=None, robust=True, profile=None):
     """Fit an image without a sidecar: the sphere is found in it, the camera is orthographic.
 
     The object mask is ``mask`` or found automatically (:func:`photofit.geometry.object_mask`);
     the sphere is the circle fitted to its edge (:func:`photofit.geometry.detect_sphere`).
-    ``tone_curve`` defaults to sRGB for 8-bit files and linear for 16-bit and float ones.
+    ``tone_curve`` defaults to sRGB for 8-bit files and linear for 16-bit and float ones; a
+    calibration ``profile`` replaces it (as in :func:`fit_capture`).
     """
     import os
 
@@ -348,21 +349,40 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
     camera = OrthographicCamera(width, height, 1.0, 1.0)
     centre, radius = sphere_from_circle(camera, circle)
     geometry = {"kind": "sphere", "centre_camera": centre, "radius": radius}
-    if tone_curve is None:
-        tone_curve = "srgb" if bit_depth == 8 else "linear"
-    result = fit(image, camera, geometry, mask=silhouette, model=model,
-                 tone_curve="linear" if bit_depth == 32 else tone_curve,
-                 saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
-                 ambient_colour=ambient_colour, robust=robust)
+    if profile is not None:
+        if tone_curve is not None:
+            raise PhotofitError("--tone-curve: not with a calibration profile (it has its own)")
+        linear, clipped = profile.apply(image, where=path)
+        result = fit(linear, camera, geometry, mask=silhouette, model=model,
+                     light_colour=profile.light_intensity() if light_colour is None
+                     else light_colour, ambient_colour=ambient_colour, robust=robust,
+                     clipped=clipped, clip_margin_px=0)
+    else:
+        if tone_curve is None:
+            tone_curve = "srgb" if bit_depth == 8 else "linear"
+        result = fit(image, camera, geometry, mask=silhouette, model=model,
+                     tone_curve="linear" if bit_depth == 32 else tone_curve,
+                     saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
+                     ambient_colour=ambient_colour, robust=robust)
     result.data["capture"] = {"image": os.path.basename(path), "sidecar": None,
                               "detected_sphere_px": {"u": circle.u, "v": circle.v,
                                                      "radius": circle.radius}}
     return result
 
 
-def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=None,
-                ambient_colour=None, robust=True):
-    """Fit a capture on disk (image + sidecar). ``tone_curve`` defaults to the sidecar's."""
+def capture_scene(path):
+    """A capture on disk with its camera and posed geometry, ready for :func:`fit`.
+
+    Returns
+    -------
+    image : (H, W, 3) float32, as stored
+    bit_depth : int
+    sidecar : dict
+    camera : photofit.camera.Camera
+    geometry : dict
+        The sidecar's geometry; for a mesh with the posed ``TriangleMesh`` under ``"mesh"``.
+    image_path, sidecar_path : str
+    """
     import os
 
     from ..camera import camera_from_dict
@@ -378,15 +398,48 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise PhotofitError(f"{sidecar_path}: geometry.pose: expected a finite 4x4 matrix")
         geometry["mesh"] = load_mesh(mesh_path).transformed(pose)
+    return image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path
+
+
+def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=None,
+                ambient_colour=None, robust=True, profile=None):
+    """Fit a capture on disk (image + sidecar).
+
+    ``tone_curve`` defaults to the sidecar's ``image.encoding``. With a calibration
+    ``profile`` (:class:`photofit.calibrate.profile.CalibrationProfile`) the image is corrected
+    by it instead (tone curve, black level, colour, vignetting, clipped pixels), and its
+    calibrated light intensity, if any, makes the coefficients absolute.
+    """
+    import os
+
+    image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path = capture_scene(path)
     image_block = sidecar.get("image", {})
-    curve = tone_curve or image_block.get("encoding", "linear")
-    if curve not in ("srgb", "gamma", "linear"):
-        raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone without "
-                            "a calibration; give --tone-curve srgb, gamma or linear")
-    result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
-                 gamma=float(image_block.get("gamma", 2.2)),
-                 saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
-                 ambient_colour=ambient_colour, robust=robust)
+    if profile is not None:
+        if tone_curve is not None:
+            raise PhotofitError("--tone-curve: not with a calibration profile (it has its own)")
+        linear, clipped = profile.apply(image, where=image_path)
+        if light_colour is None:
+            light_colour = profile.light_intensity()
+        result = fit(linear, camera, geometry, mask=mask, model=model, tone_curve="linear",
+                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
+                     clipped=clipped, clip_margin_px=0)
+        if result:
+            result.data["assumed"]["calibration"] = {
+                "saturation_level": profile.saturation_level,
+                "tone_curve": profile.tone.get("curve"),
+                "stages": [name for name in ("vignetting", "colour", "light")
+                           if getattr(profile, name) is not None]}
+            result.data["assumed"]["saturation"] = profile.saturation_level
+    else:
+        curve = tone_curve or image_block.get("encoding", "linear")
+        if curve not in ("srgb", "gamma", "linear"):
+            raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone "
+                                "without a calibration; give --tone-curve srgb, gamma or linear, "
+                                "or --calib PROFILE")
+        result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
+                     gamma=float(image_block.get("gamma", 2.2)),
+                     saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
+                     ambient_colour=ambient_colour, robust=robust)
     result.data["capture"] = {"image": os.path.basename(image_path),
                               "sidecar": os.path.basename(sidecar_path)}
     return result

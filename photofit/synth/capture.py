@@ -80,7 +80,7 @@ class Capture:
 
 
 def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0, chart=False,
-               bracket=(), flat_field=False, normals=False):
+               bracket=(), flat_field=False, normals=False, dark_frame=False):
     """Render a scene and pass it through a sensor.
 
     Parameters
@@ -98,6 +98,8 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
         Extra exposures, in stops relative to ``sensor.exposure`` (e.g. ``(-2, -1, 1, 2)``).
     flat_field : bool
         Also capture a uniformly lit white frame through the same sensor (vignetting).
+    dark_frame : bool
+        Also capture a frame with no light (the lens cap on: black level and read noise).
     normals : bool
         Keep the exact normal map.
     """
@@ -127,6 +129,8 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
     if flat_field:
         white = np.full_like(radiance, 0.5)
         extras["flat"] = sensor.capture(white, rng)
+    if dark_frame:
+        extras["dark"] = sensor.capture(np.zeros_like(radiance), rng)
     truth = {
         "renderer": renderer,
         "shading": shading if renderer != "pyrender-pbr" else None,

@@ -1,0 +1,181 @@
+"""Making a calibration profile from calibration frames (arrays; the files are read above).
+
+The stages are estimated in the order each needs the previous ones:
+
+1. the **tone curve**: given (sRGB, a gamma, linear), a gamma estimated from an exposure bracket,
+   or a camera response curve from the bracket (Debevec or Robertson), with the stability of the
+   curve over subsets of the bracket;
+2. the **black level**: given, or from a dark frame; the **saturation level**: given, or where
+   the bracket's brightest frame piles up, else just below the top code;
+3. the **vignetting**: from a flat field, linearised by 1-2;
+4. the **colour**: the chart found in its frame, its patches linearised by 1-3, white-balance
+   gains and a 3x3 correction fitted to the chart's reference values (ΔE2000 reported);
+5. the **light**: the irradiance on the chart's white patches (known albedo) and the direction
+   from a calibration sphere fitted by :func:`photofit.fit.fit_surface` (matte) or its highlight
+   (chrome), on frames corrected by 1-4.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import PhotofitError
+from .profile import CalibrationProfile
+from .vignetting import fit_vignetting
+
+__all__ = ["make_profile", "light_from_sphere"]
+
+
+def _tone_stage(tone, gamma, bracket, times, response_method, quality):
+    """The tone block of the profile (and its quality record)."""
+    if tone in ("srgb", "linear"):
+        return {"curve": tone, "source": "given"}
+    if tone == "gamma" and gamma is not None:
+        return {"curve": "gamma", "gamma": float(gamma), "source": "given"}
+    if bracket is None:
+        raise PhotofitError(f"--tone-curve {tone}: needs an exposure bracket (--bracket) to "
+                            "estimate it" if tone == "response" else
+                            "--tone-curve gamma: give --gamma, or a bracket (--bracket) to "
+                            "estimate it")
+    from . import response as response_module
+
+    if tone == "response":
+        curve = response_module.fit_response(bracket, times, response_method)
+        stability = response_module.response_stability(bracket, times, response_method)
+        quality["response_stability"] = stability
+        return {"curve": "response", "response": curve.to_dict(),
+                "source": f"{response_method} calibration from a bracket of {len(bracket)}"}
+    estimate = response_module.estimate_gamma(bracket, times)
+    quality["gamma"] = {key: float(value) for key, value in estimate.items()
+                        if isinstance(value, int | float)}
+    return {"curve": "gamma", "gamma": float(estimate["gamma"]),
+            "source": f"estimated from a bracket of {len(bracket)}"}
+
+
+def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
+                 response_method="debevec", dark=None, black_level=None, saturation_level=None,
+                 flat=None, chart=None, bit_depth=8, inputs=None):
+    """Estimate a :class:`CalibrationProfile` from calibration frames.
+
+    Parameters
+    ----------
+    tone : {"srgb", "gamma", "linear", "response"}
+        "gamma" without ``gamma`` estimates it from the bracket; "response" fits the camera
+        response curve to the bracket.
+    gamma : float, optional
+    bracket : list of (H, W, 3) uint8 arrays, optional
+        The same scene at increasing exposure times ``exposure_times``.
+    response_method : {"debevec", "robertson"}
+    dark : (H, W, 3) array, optional
+        Stored values of a frame with no light.
+    black_level, saturation_level : float, optional
+        Given levels (fractions of the range); they override the estimates.
+    flat : (H, W, 3) array, optional
+        Stored values of a uniformly lit white target.
+    chart : (H, W, 3) array, optional
+        Stored values of a frame with a ColorChecker.
+    bit_depth : int
+        Of the stored frames (8, 16, or 32 for float).
+    inputs : dict, optional
+        Names of the files, recorded in the profile.
+
+    Returns
+    -------
+    CalibrationProfile
+    """
+    quality = {}
+    tone_block = _tone_stage(tone, gamma, bracket, exposure_times, response_method, quality)
+    profile = CalibrationProfile(tone=tone_block, inputs=dict(inputs or {}),
+                                 saturation_level=None if bit_depth == 32 else 0.95)
+    if saturation_level is not None:
+        profile = profile.with_stage(saturation_level=float(saturation_level))
+    elif bracket is not None:
+        from .levels import saturation_level as find_saturation
+
+        profile = profile.with_stage(saturation_level=float(find_saturation(bracket)))
+    if black_level is not None:
+        profile = profile.with_stage(black_level=(float(black_level),) * 3)
+    elif dark is not None:
+        from .levels import black_level as find_black
+
+        linear_dark = profile.decode(dark)
+        profile = profile.with_stage(black_level=tuple(float(b) for b in
+                                                       find_black(dark_frame=linear_dark)))
+    frames = [frame for frame in (flat, chart) if frame is not None]
+    if frames:
+        shape = frames[0].shape
+        for name, frame in (("flat field", flat), ("chart", chart)):
+            if frame is not None and frame.shape != shape:
+                raise PhotofitError(f"{name}: frame is {frame.shape[1]}x{frame.shape[0]}, the "
+                                    f"others are {shape[1]}x{shape[0]}")
+        profile = profile.with_stage(image_size=(shape[1], shape[0]))
+    if flat is not None:
+        vignetting = fit_vignetting(profile.decode(flat))
+        profile = profile.with_stage(vignetting=vignetting)
+        quality["vignetting_residual_rms"] = vignetting.residual_rms
+    if chart is not None:
+        from .colour import chart_light, detect_chart, fit_colour_correction, patch_values
+
+        detection = detect_chart(chart, where="chart")
+        linear = profile.decode(chart)
+        if profile.vignetting is not None:
+            linear = profile.vignetting.correct(linear)
+        patches = patch_values(linear, detection)
+        correction = fit_colour_correction(patches)
+        profile = profile.with_stage(colour=correction)
+        quality["chart_delta_e2000"] = {"mean": float(correction.delta_e_mean),
+                                        "max": float(correction.delta_e_max)}
+        light = chart_light(correction.apply(patches), correction)
+        profile = profile.with_stage(light={
+            "irradiance": [float(v) for v in np.broadcast_to(light["irradiance"], 3)],
+            "source": "the chart's neutral patches (known albedo), facing the camera"})
+    return profile.with_stage(quality=quality)
+
+
+def light_from_sphere(profile, stored, surface, chrome=False):
+    """Calibrate the light's direction on a sphere, in a frame corrected by ``profile``.
+
+    The chart faces the camera (normal +z), so with the direction known its irradiance gives
+    the light's intensity :math:`I = E / \\max(L_z, 0.05)` (the ambient light falling on the
+    chart is counted in: keep the calibration frame's ambient light low).
+
+    Parameters
+    ----------
+    profile : CalibrationProfile
+    stored : (H, W, 3) array
+        The sphere's frame, as stored.
+    surface : photofit.geometry.Surface
+        The sphere's pixels, normals and view vectors.
+    chrome : bool
+        A mirror sphere (the light from the highlight) instead of a matte one (the fitter).
+
+    Returns
+    -------
+    CalibrationProfile
+        ``profile`` with ``light.direction`` (and ``light.intensity`` when it has the chart's
+        irradiance).
+    """
+    from ..fit import fit_surface
+    from ..fit.lights import chrome_light
+
+    linear, clipped = profile.apply(stored, where="light sphere")
+    values = surface.values(linear)
+    valid = ~clipped.ravel()[surface.pixels]
+    light = dict(profile.light or {})
+    if chrome:
+        estimate = chrome_light(values, surface, valid)
+        light.update(direction=[float(v) for v in estimate.direction],
+                     direction_source="highlight of a chrome sphere")
+    else:
+        result = fit_surface(values, surface.normals, surface.view, valid)
+        if not result:
+            raise PhotofitError(f"light sphere: the fit failed ({result.message})")
+        light.update(direction=[float(v) for v in result.data["light"]["direction"]],
+                     direction_std_deg=float(result.data["light"]["angle_std_deg"]),
+                     direction_source="fit of the notes' model to a matte sphere")
+    if "irradiance" in light:
+        cosine = max(float(light["direction"][2]), 0.05)
+        light["intensity"] = [float(e) / cosine for e in light["irradiance"]]
+        light["intensity_note"] = ("irradiance on the chart / cos(angle between the light and "
+                                   "the chart's normal); ambient light on the chart counted in")
+    return profile.with_stage(light=light)

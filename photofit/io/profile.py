@@ -1,0 +1,171 @@
+"""Calibration profiles on disk, the calibration frames they are made from, and applying a
+profile to many images at once.
+
+``linearize_files`` writes, for each input image, the linear radiance as an EXR file, the
+clipped pixels as a mask, and (for a capture) a copy of its sidecar that says the image is now
+linear, so that ``photofit fit`` reads the result without further calibration.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..errors import PhotofitError
+from .files import check_output_path, read_json_object, write_json
+from .images import read_image, write_image, write_pixels
+
+__all__ = ["read_profile", "write_profile", "read_bracket", "read_frame", "linearize_files"]
+
+#: Image suffixes a folder given to :func:`linearize_files` is searched for.
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".tga", ".exr")
+
+
+def read_profile(path):
+    """A calibration profile from its JSON file (every error names the file and the field)."""
+    from ..calibrate.profile import CalibrationProfile
+
+    path = os.fspath(path)
+    return CalibrationProfile.from_dict(read_json_object(path, "a calibration profile"),
+                                        where=path)
+
+
+def write_profile(path, profile, force=False):
+    """Write a profile as JSON (atomically; an existing file only with ``force``)."""
+    write_json(path, profile.to_dict(), force)
+
+
+def read_frame(path, what):
+    """One calibration frame as stored, (H, W, 3) float32 in [0, 1], and its bit depth."""
+    try:
+        return read_image(path)
+    except PhotofitError as exc:
+        raise PhotofitError(f"{what}: {exc}") from None
+
+
+def _bracket_from_sidecar(path):
+    """The main image and the bracketed frames listed in a capture sidecar, by exposure."""
+    data = read_json_object(path, "a capture sidecar")
+    bracket, files = data.get("bracket"), data.get("files", {})
+    if not isinstance(bracket, dict) or not bracket or not isinstance(files, dict):
+        raise PhotofitError(f"{path}: has no 'bracket' block (relative exposure per frame)")
+    folder = os.path.dirname(os.path.abspath(path))
+    frames = [(1.0, files.get("image"))] + [(value, files.get(name))
+                                            for name, value in bracket.items()]
+    for value, name in frames:
+        if not isinstance(name, str) or not isinstance(value, int | float):
+            raise PhotofitError(f"{path}: bracket: each frame needs a file under 'files' and a "
+                                "relative exposure")
+    frames.sort()
+    return [os.path.join(folder, name) for _, name in frames], [float(v) for v, _ in frames]
+
+
+def read_bracket(paths, exposure_times=None):
+    """An exposure bracket: 8-bit frames and their exposure times.
+
+    Parameters
+    ----------
+    paths : list of str
+        The frames; or one capture sidecar (``.json``) whose ``bracket`` block lists them.
+    exposure_times : list of float, optional
+        One per frame. Without them, the times come from the sidecar or from each file's EXIF
+        ``ExposureTime``.
+
+    Returns
+    -------
+    frames : list of (H, W, 3) uint8
+    times : list of float
+    paths : list of str
+    """
+    paths = [os.fspath(p) for p in paths]
+    if len(paths) == 1 and paths[0].lower().endswith(".json"):
+        paths, sidecar_times = _bracket_from_sidecar(paths[0])
+        exposure_times = exposure_times or sidecar_times
+    if exposure_times is None:
+        from ..calibrate.response import exposure_times_from_exif
+
+        exposure_times = exposure_times_from_exif(paths)
+    if len(exposure_times) != len(paths):
+        raise PhotofitError(f"--exposure-times: {len(exposure_times)} times for "
+                            f"{len(paths)} bracket frames")
+    frames = []
+    for path in paths:
+        image, bit_depth = read_frame(path, "bracket")
+        if bit_depth != 8:
+            raise PhotofitError(f"bracket: {path}: the response calibration takes 8-bit frames "
+                                f"(this one is {bit_depth}-bit)")
+        frames.append(np.rint(image * 255.0).astype(np.uint8))
+    return frames, [float(t) for t in exposure_times], paths
+
+
+def _inputs(paths):
+    """Images named directly, and the images inside named folders (sorted)."""
+    found = []
+    for path in map(os.fspath, paths):
+        if os.path.isdir(path):
+            found += sorted(os.path.join(path, name) for name in os.listdir(path)
+                            if name.lower().endswith(IMAGE_SUFFIXES)
+                            and not os.path.splitext(name)[0].endswith("_mask"))
+        elif os.path.isfile(path):
+            found.append(path)
+        else:
+            raise PhotofitError(f"{path}: no such file or folder")
+    if not found:
+        raise PhotofitError(f"{', '.join(map(os.fspath, paths))}: no images found")
+    return found
+
+
+def linearize_files(profile, paths, output_folder, force=False, progress=None):
+    """Apply one profile to many images; returns the written image paths.
+
+    For ``NAME.ext`` it writes ``NAME.exr`` (linear), ``NAME_clipped.png`` and, when the image
+    has a sidecar ``NAME.json``, a copy of it with ``image.encoding`` linear. Every output path
+    is checked before anything is written; an input is never overwritten (the output folder
+    must not be the input's).
+    """
+    from .capture import find_sidecar
+
+    output_folder = os.fspath(output_folder)
+    if not os.path.isdir(output_folder):
+        raise PhotofitError(f"{output_folder}: no such folder (create it first)")
+    inputs = _inputs(paths)
+    plan = []
+    for path in inputs:
+        stem = os.path.join(output_folder, os.path.splitext(os.path.basename(path))[0])
+        if os.path.samefile(os.path.dirname(os.path.abspath(path)), output_folder):
+            raise PhotofitError(f"{output_folder}: is the folder of the input {path}; write the "
+                                "linear images elsewhere")
+        sidecar = find_sidecar(path)
+        outputs = {"image": stem + ".exr", "clipped": stem + "_clipped.png"}
+        if sidecar is not None:
+            outputs["sidecar"] = stem + ".json"
+        for output in outputs.values():
+            check_output_path(output, force)
+        plan.append((path, sidecar, outputs))
+    stems = [outputs["image"] for _, _, outputs in plan]
+    if len(set(stems)) != len(stems):
+        raise PhotofitError("inputs: two images have the same name; linearize them separately")
+    written = []
+    for path, sidecar, outputs in plan:
+        stored, _ = read_image(path)
+        linear, clipped = profile.apply(stored, where=path)
+        write_image(outputs["image"], np.asarray(linear, np.float32), force=force)
+        write_pixels(outputs["clipped"], clipped.astype(np.uint8) * 255, None, force)
+        if sidecar is not None:
+            data = read_json_object(sidecar, "a capture sidecar")
+            data["image"] = dict(data.get("image", {}), encoding="linear", bit_depth=32)
+            data["image"].pop("gamma", None)
+            files = dict(data.get("files", {}), image=os.path.basename(outputs["image"]))
+            data["files"] = {name: value for name, value in files.items()
+                             if name in ("image",)}
+            geometry = data.get("geometry", {})
+            if isinstance(geometry, dict) and isinstance(geometry.get("path"), str):
+                original = os.path.join(os.path.dirname(os.path.abspath(sidecar)),
+                                        geometry["path"])
+                data["geometry"] = dict(geometry, path=os.path.relpath(original, output_folder))
+            write_json(outputs["sidecar"], data, force)
+        written.append(outputs["image"])
+        if progress is not None:
+            progress(len(written), len(plan))
+    return written

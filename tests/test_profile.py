@@ -1,0 +1,100 @@
+"""Calibration profiles: made from frames, saved, read back, applied without re-estimation."""
+
+import json
+
+import numpy as np
+import pytest
+
+from photofit import PhotofitError
+from photofit.calibrate.estimate import make_profile
+from photofit.calibrate.profile import CalibrationProfile
+from photofit.calibrate.vignetting import Vignetting
+from photofit.io.profile import read_profile, write_profile
+from photofit.synth.sensor import Sensor, vignetting_gain
+
+SENSOR = Sensor(vignetting=0.3, full_well=20000.0, read_noise=2.0, black_level=0.03,
+                tone_curve="srgb", bit_depth=16)
+
+
+def frames(shape=(96, 128)):
+    rng = np.random.default_rng(3)
+    flat = SENSOR.capture(np.full(shape + (3,), 0.6), rng) / 65535.0
+    dark = SENSOR.capture(np.zeros(shape + (3,)), rng) / 65535.0
+    return flat, dark
+
+
+def test_profile_undoes_the_sensor():
+    """Black level from a dark frame and vignetting from a flat field, applied to a ramp."""
+    flat, dark = frames()
+    profile = make_profile("srgb", flat=flat, dark=dark, bit_depth=16)
+    assert profile.black_level == pytest.approx((0.03,) * 3, abs=2e-4)
+    assert profile.image_size == (128, 96)
+    height, width = 96, 128
+    radiance = np.repeat(np.linspace(0.05, 0.9, width)[None, :, None], height, 0) * np.ones(3)
+    stored = Sensor(vignetting=0.3, black_level=0.03, tone_curve="srgb",
+                    bit_depth=16).capture(radiance, None) / 65535.0
+    linear, clipped = profile.apply(stored)
+    assert not clipped.any()
+    # the flat field's brightness stays in the gain: compare up to one scale
+    scale = np.median(radiance / linear)
+    assert np.max(np.abs(linear * scale / radiance - 1)) < 0.005
+    assert vignetting_gain(height, width, 0.3).min() < 0.75  # the correction mattered
+
+
+def test_profile_json_round_trip(tmp_path):
+    flat, dark = frames()
+    profile = make_profile("gamma", gamma=2.2, flat=flat, dark=dark, bit_depth=16,
+                           inputs={"flat": "flat.png"})
+    path = tmp_path / "camera.json"
+    write_profile(path, profile)
+    again = read_profile(path)
+    assert again.to_dict() == profile.to_dict()
+    stored = flat[:, :, :]
+    assert np.array_equal(again.apply(stored)[0], profile.apply(stored)[0])
+    with pytest.raises(PhotofitError, match="already exists"):
+        write_profile(path, profile)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"schema": "photofit.capture"}, "schema: expected 'photofit.calibration'"),
+    ({"schema_version": 7}, "schema_version: 7 is not supported"),
+    ({"tone": {"curve": "sepia"}}, "tone.curve: expected one of"),
+    ({"tone": {"curve": "gamma", "gamma": -1}}, "tone.gamma"),
+    ({"black_level": [0, 0]}, "black_level: expected 3 finite numbers"),
+    ({"saturation_level": 2}, "saturation_level"),
+    ({"image_size": None}, "image_size: needed with vignetting"),
+    ({"vignetting": {"centre_px": [1, 2], "coefficients": [0, 0]}}, "vignetting.coefficients"),
+    ({"surprise": 1}, "unknown field 'surprise'"),
+])
+def test_bad_profiles_are_refused(tmp_path, change, message):
+    flat, dark = frames((32, 48))
+    data = make_profile("srgb", flat=flat, dark=dark, bit_depth=16).to_dict()
+    data.update(change)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(PhotofitError, match=message) as caught:
+        read_profile(path)
+    assert str(path) in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_a_profile_refuses_images_of_another_size():
+    profile = CalibrationProfile(image_size=(64, 48),
+                                 vignetting=Vignetting((32.0, 24.0), (-0.3, 0.0, 0.0), 0.0))
+    with pytest.raises(PhotofitError, match="image is 40x30 but the calibration profile was "
+                                            "made for 64x48"):
+        profile.apply(np.zeros((30, 40, 3)), where="shot.png")
+
+
+def test_frames_of_different_sizes_are_refused():
+    flat, _ = frames((32, 48))
+    chart = np.zeros((40, 48, 3))
+    with pytest.raises(PhotofitError, match="chart: frame is 48x40, the others are 48x32"):
+        make_profile("srgb", flat=flat, chart=chart, bit_depth=16)
+
+
+def test_clipped_pixels_are_masked():
+    profile = CalibrationProfile(tone={"curve": "srgb"}, saturation_level=0.9, clip_margin_px=1)
+    stored = np.full((20, 20, 3), 0.5)
+    stored[10, 10, 1] = 0.95
+    _, clipped = profile.apply(stored)
+    assert clipped.sum() == 9 and clipped[9:12, 9:12].all()
