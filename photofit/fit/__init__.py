@@ -401,6 +401,22 @@ def capture_scene(path):
     return image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path
 
 
+def _clipped_beside(sidecar, sidecar_path):
+    """The clipped-pixel mask a sidecar lists under ``files.clipped`` (``photofit linearize``
+    writes one beside each linear image), or None."""
+    import os
+
+    from ..io.images import read_image
+
+    name = sidecar.get("files", {}).get("clipped")
+    if not isinstance(name, str):
+        return None
+    mask, _ = read_image(os.path.join(os.path.dirname(sidecar_path), name))
+    if mask.shape[:2] != (sidecar["camera"]["height"], sidecar["camera"]["width"]):
+        raise PhotofitError(f"{sidecar_path}: files.clipped: {name} is not the image's size")
+    return mask.max(axis=2) > 0.5
+
+
 def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=None,
                 ambient_colour=None, robust=True, profile=None):
     """Fit a capture on disk (image + sidecar).
@@ -431,6 +447,7 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
                            if getattr(profile, name) is not None]}
             result.data["assumed"]["saturation"] = profile.saturation_level
     else:
+        clipped = _clipped_beside(sidecar, sidecar_path)
         curve = tone_curve or image_block.get("encoding", "linear")
         if curve not in ("srgb", "gamma", "linear"):
             raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone "
@@ -439,7 +456,8 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
         result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
                      gamma=float(image_block.get("gamma", 2.2)),
                      saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
-                     ambient_colour=ambient_colour, robust=robust)
+                     ambient_colour=ambient_colour, robust=robust, clipped=clipped,
+                     clip_margin_px=0 if clipped is not None else 2)
     result.data["capture"] = {"image": os.path.basename(image_path),
                               "sidecar": os.path.basename(sidecar_path)}
     return result

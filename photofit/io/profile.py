@@ -156,9 +156,8 @@ def linearize_files(profile, paths, output_folder, force=False, progress=None):
             data = read_json_object(sidecar, "a capture sidecar")
             data["image"] = dict(data.get("image", {}), encoding="linear", bit_depth=32)
             data["image"].pop("gamma", None)
-            files = dict(data.get("files", {}), image=os.path.basename(outputs["image"]))
-            data["files"] = {name: value for name, value in files.items()
-                             if name in ("image",)}
+            data["files"] = {"image": os.path.basename(outputs["image"]),
+                             "clipped": os.path.basename(outputs["clipped"])}
             geometry = data.get("geometry", {})
             if isinstance(geometry, dict) and isinstance(geometry.get("path"), str):
                 original = os.path.join(os.path.dirname(os.path.abspath(sidecar)),

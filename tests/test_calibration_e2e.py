@@ -1,0 +1,97 @@
+"""End to end: real-style 8-bit JPEG captures, fitted without and with a calibration profile.
+
+One set of calibration frames (a dark frame, a flat field, a chart in the frame) makes the
+profile with ``photofit calibrate``; ``photofit linearize`` applies it, unchanged, to a folder of
+captures of other seeds. The camera has a colour matrix, a white-balance error, vignetting, a
+black level, Poisson-Gaussian noise, sRGB and JPEG compression.
+
+Truth for the identifiable products: the profile's colour correction keeps the camera's green
+scale (white-balance gains with green = 1, matrix rows summing to 1), so the corrected image is
+``exposure * gain_green`` times the scene's linear sRGB radiance.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from photofit.fit import fit_capture
+from photofit.io.profile import read_profile
+from photofit.model import Light, Material
+from photofit.synth.capture import synthesize, write_capture
+from photofit.synth.scene import sphere_scene
+from photofit.synth.sensor import Sensor
+
+PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+MATERIAL = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+LIGHT = Light(direction=[0.3, 0.5, 0.8], ambient=[0.05] * 3)
+SENSOR = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88),
+                colour_matrix=((0.8, 0.15, 0.05), (0.1, 0.8, 0.1), (0.05, 0.2, 0.75)),
+                vignetting=0.3, full_well=4000.0, read_noise=4.0, black_level=0.02,
+                tone_curve="srgb", bit_depth=8, jpeg_quality=92)
+SEEDS = range(1, 9)
+
+
+def errors(data):
+    """Light angle (degrees) and relative errors of kd*C_s (worst channel), ks and n."""
+    scale = SENSOR.exposure * SENSOR.gains[1]
+    light = np.asarray(data["light"]["direction"])
+    angle = np.degrees(np.arccos(np.clip(light @ LIGHT.direction, -1, 1)))
+    kd = np.array(data["diffuse_rgb"]["value"]) / (scale * MATERIAL.kd
+                                                    * MATERIAL.surface_colour)
+    ks = np.mean(data["specular_rgb"]["value"]) / (scale * MATERIAL.ks)
+    return [angle, np.max(np.abs(kd - 1)), abs(ks - 1),
+            abs(data["shininess"]["value"] / MATERIAL.shininess - 1)]
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    root = tmp_path_factory.mktemp("e2e")
+    scene = sphere_scene(MATERIAL, LIGHT, 384, 384, margin=2.0)
+    calibration = synthesize(scene, SENSOR, "pyrender-phong", seed=0, chart=True,
+                             flat_field=True, dark_frame=True)
+    write_capture(calibration, str(root / "cal"))
+    (root / "shots").mkdir()
+    for seed in SEEDS:
+        write_capture(synthesize(scene, SENSOR, "pyrender-phong", seed=seed, chart=True),
+                      str(root / "shots" / f"shot{seed}"))
+    made = subprocess.run([PHOTOFIT, "calibrate", "--dark", "cal_dark.jpg", "--flat",
+                           "cal_flat.jpg", "--chart", "cal.jpg", "-o", "camera.json"],
+                          cwd=root, capture_output=True, text=True, timeout=300)
+    assert made.returncode == 0, made.stderr
+    print(made.stdout)
+    (root / "linear").mkdir()
+    applied = subprocess.run([PHOTOFIT, "linearize", "--calib", "camera.json", "shots",
+                              "-o", "linear"], cwd=root, capture_output=True, text=True,
+                             timeout=300)
+    assert applied.returncode == 0, applied.stderr
+    return root
+
+
+@pytest.mark.slow
+def test_a_profile_makes_real_style_jpegs_fit(calibrated):
+    profile = read_profile(calibrated / "camera.json")
+    delta_e = profile.quality["chart_delta_e2000"]
+    assert delta_e["mean"] <= 1.0 and delta_e["max"] <= 3.0, delta_e
+    raw, corrected, folder = [], [], []
+    for seed in SEEDS:
+        shot = calibrated / "shots" / f"shot{seed}.jpg"
+        raw.append(errors(fit_capture(shot, model="phong").data))
+        with_profile = fit_capture(shot, model="phong", profile=profile)
+        corrected.append(errors(with_profile.data))
+        from_folder = fit_capture(calibrated / "linear" / f"shot{seed}.json", model="phong")
+        folder.append(errors(from_folder.data))
+        # the folder's EXR is the profile applied once: the same fit within float32 rounding
+        assert from_folder.data["light"]["direction"] == pytest.approx(
+            with_profile.data["light"]["direction"], abs=1e-5)
+    raw, corrected, folder = (np.median(e, axis=0) for e in (raw, corrected, folder))
+    print("median errors (light deg, kd, ks, n): uncalibrated", np.round(raw, 4),
+          "calibrated", np.round(corrected, 4), "linearized folder", np.round(folder, 4))
+    # the fitter issue's real-style targets, met with the profile ...
+    for angle, kd, ks, n in (corrected, folder):
+        assert angle <= 0.3 and kd <= 0.01 and ks <= 0.05 and n <= 0.10
+    # ... and measurably missed without it (sRGB undone, nothing else): the black level,
+    # vignetting and colour stay in the data
+    assert raw[0] > 0.3 and raw[1] > 0.05, raw
