@@ -58,7 +58,8 @@ def calibrated(tmp_path_factory):
         write_capture(synthesize(scene, SENSOR, "pyrender-phong", seed=seed, chart=True),
                       str(root / "shots" / f"shot{seed}"))
     made = subprocess.run([PHOTOFIT, "calibrate", "--dark", "cal_dark.jpg", "--flat",
-                           "cal_flat.jpg", "--chart", "cal.jpg", "-o", "camera.json"],
+                           "cal_flat.jpg", "--chart", "cal.jpg", "--light-sphere", "cal.jpg",
+                           "-o", "camera.json"],
                           cwd=root, capture_output=True, text=True, timeout=300)
     assert made.returncode == 0, made.stderr
     print(made.stdout)
@@ -75,6 +76,18 @@ def test_a_profile_makes_real_style_jpegs_fit(calibrated):
     profile = read_profile(calibrated / "camera.json")
     delta_e = profile.quality["chart_delta_e2000"]
     assert delta_e["mean"] <= 1.0 and delta_e["max"] <= 3.0, delta_e
+    # the light, calibrated on the chart's white patches and the sphere of the calibration frame
+    light = profile.light
+    direction_error = np.degrees(np.arccos(np.clip(np.dot(light["direction"], LIGHT.direction),
+                                                   -1, 1)))
+    assert direction_error <= 0.3, direction_error
+    # irradiance on the chart: exposure * gain_green * (I_i L_z + I_a); the intensity divides
+    # by L_z, so the ambient light on the chart stays in it (documented)
+    scale = SENSOR.exposure * SENSOR.gains[1]
+    irradiance = scale * (LIGHT.colour * LIGHT.direction[2] + LIGHT.ambient)
+    assert np.array(light["irradiance"]) == pytest.approx(irradiance, rel=0.01)
+    assert np.array(light["intensity"]) == pytest.approx(irradiance / LIGHT.direction[2],
+                                                         rel=0.01)
     raw, corrected, folder = [], [], []
     for seed in SEEDS:
         shot = calibrated / "shots" / f"shot{seed}.jpg"
