@@ -28,7 +28,8 @@ def add_parser(commands):
         description="Render a sphere or a mesh with a renderer of your choice, pass it through a "
                     "simulated camera, and write the image with a JSON sidecar (camera, "
                     "geometry, and a separate truth block). The output's suffix picks the file "
-                    "type: .png (8 or 16 bit), .jpg (8 bit) or .exr (linear float). With "
+                    "type: .png (8 or 16 bit), .jpg (8 bit), .exr (linear float) or .dng (camera "
+                    "RAW: the linear sensor values as an RGGB mosaic). With "
                     "--lights N the output is a folder in the DiLiGenT layout.",
         epilog="example: photofit synth --ks 0.4 --shininess 40 --preset real-style --chart "
                "--margin 1.8 -o capture.jpg")
@@ -101,9 +102,10 @@ def sensor_from_args(args):
         settings["jpeg_quality"] = None
         return Sensor(**_tuples(settings)).validate()
     suffix = os.path.splitext(args.output)[1].lower()
-    if suffix == ".exr":
+    if suffix in (".exr", ".dng"):
         if settings.get("tone_curve", "linear") != "linear":
-            raise PhotofitError(f"{args.output}: EXR captures are linear (no --tone-curve)")
+            raise PhotofitError(f"{args.output}: {suffix[1:].upper()} captures are linear (no "
+                                "--tone-curve)")
         settings["bit_depth"] = 32
         settings["jpeg_quality"] = None
     elif suffix in (".jpg", ".jpeg"):
@@ -118,7 +120,7 @@ def sensor_from_args(args):
         if settings["bit_depth"] == 8:
             settings.setdefault("tone_curve", "srgb")
     else:
-        raise PhotofitError(f"{args.output}: the capture must be .png, .jpg or .exr")
+        raise PhotofitError(f"{args.output}: the capture must be .png, .jpg, .exr or .dng")
     return Sensor(**_tuples(settings)).validate()
 
 
@@ -159,8 +161,9 @@ def run(args):
     capture = synthesize(scene, sensor, args.renderer, args.shading, args.seed, args.chart,
                          tuple(args.bracket or ()), args.flat_field, args.normals,
                          args.dark_frame)
-    sidecar = write_capture(capture, stem, args.force)
-    written = list(capture_paths(stem, capture).values())
+    raw = args.output.lower().endswith(".dng")
+    sidecar = write_capture(capture, stem, args.force, raw=raw)
+    written = list(capture_paths(stem, capture, raw).values())
     print(f"wrote {len(written)} files: {', '.join(os.path.basename(p) for p in written)} "
           f"({args.renderer}, sensor {args.preset}); truth in {os.path.basename(sidecar)}")
     return 0

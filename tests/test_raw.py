@@ -51,3 +51,50 @@ def test_not_a_raw_file(tmp_path):
     path.write_bytes(b"this is not a raw file" * 10)
     with pytest.raises(PhotofitError, match="fake.nef: not a camera RAW file"):
         read_image(path)
+
+
+@pytest.mark.slow
+def test_raw_captures_calibrate_and_fit(tmp_path):
+    """DNG frames (chart, flat field) -> profile with a linear tone curve -> a fit near the truth.
+
+    RAW data needs no tone curve; the colour matrix and the white balance are the chart's, the
+    vignetting the flat field's.
+    """
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from photofit.fit import fit_capture
+    from photofit.io.profile import read_profile
+    from photofit.model import Light, Material
+    from photofit.synth.capture import synthesize, write_capture
+    from photofit.synth.scene import sphere_scene
+    from photofit.synth.sensor import Sensor
+
+    material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+    light = Light(direction=[0.3, 0.5, 0.8], ambient=[0.05] * 3)
+    sensor = Sensor(exposure=0.7, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=8000.0,
+                    read_noise=4.0, colour_matrix=((0.8, 0.15, 0.05), (0.1, 0.8, 0.1),
+                                                   (0.05, 0.2, 0.75)))
+    scene = sphere_scene(material, light, 320, 320, margin=2.0)
+    write_capture(synthesize(scene, sensor, "scanline", seed=1, chart=True, flat_field=True),
+                  str(tmp_path / "cal"), raw=True)
+    assert (tmp_path / "cal.dng").is_file() and (tmp_path / "cal_flat.dng").is_file()
+    photofit = str(Path(sys.executable).with_name("photofit"))
+    made = subprocess.run([photofit, "calibrate", "--flat", "cal_flat.dng", "--chart", "cal.dng",
+                           "-o", "raw.json"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300)
+    assert made.returncode == 0, made.stderr
+    profile = read_profile(tmp_path / "raw.json")
+    assert profile.tone["curve"] == "linear"
+    delta_e = profile.quality["chart_delta_e2000"]
+    assert delta_e["mean"] <= 1.0 and delta_e["max"] <= 3.0, delta_e
+    result = fit_capture(tmp_path / "cal.dng", model="phong", profile=profile)
+    assert result, result.message
+    data = result.data
+    angle = np.degrees(np.arccos(np.clip(np.dot(data["light"]["direction"], light.direction),
+                                         -1, 1)))
+    scale = sensor.exposure * sensor.gains[1]
+    kd = np.array(data["diffuse_rgb"]["value"]) / (scale * material.kd * material.surface_colour)
+    print("RAW: ΔE2000", delta_e, "light error", angle, "kd", kd)
+    assert angle <= 0.3 and np.max(np.abs(kd - 1)) <= 0.01

@@ -167,23 +167,30 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
                    normal_map)
 
 
-def _suffix_for(sensor_dict):
+def _suffix_for(sensor_dict, raw=False):
     if sensor_dict["bit_depth"] == 32:
-        return ".exr"
+        return ".dng" if raw else ".exr"
+    if raw:
+        raise PhotofitError("raw: a RAW capture keeps the linear sensor values (bit depth 32, "
+                            "no tone curve)")
     return ".jpg" if sensor_dict.get("jpeg_quality") else ".png"
 
 
 def _write_pixels(path, pixels, jpeg_quality, force):
-    """Stored pixels as they are: float32 to EXR, integers through ``write_pixels``."""
-    if pixels.dtype == np.float32:
+    """Stored pixels as they are: float32 to EXR or DNG, integers through ``write_pixels``."""
+    if path.lower().endswith(".dng"):
+        from .dng import write_dng
+
+        write_dng(path, pixels, force)
+    elif pixels.dtype == np.float32:
         write_image(path, pixels, force=force)
     else:
         write_pixels(path, pixels, jpeg_quality, force)
 
 
-def capture_paths(stem, capture):
+def capture_paths(stem, capture, raw=False):
     """Every file :func:`write_capture` would write for ``stem`` (path without suffix)."""
-    suffix = _suffix_for(capture.sidecar["truth"]["sensor"])
+    suffix = _suffix_for(capture.sidecar["truth"]["sensor"], raw)
     paths = {"image": stem + suffix, "sidecar": stem + ".json", "mask": stem + "_mask.png"}
     for name in capture.extras:
         paths[name] = f"{stem}_{name}{suffix}"
@@ -192,14 +199,16 @@ def capture_paths(stem, capture):
     return paths
 
 
-def write_capture(capture, stem, force=False):
+def write_capture(capture, stem, force=False, raw=False):
     """Write the capture's files next to each other; returns the sidecar path.
 
     Every path is checked first, so an existing file (without ``force``) or an unwritable folder
-    stops the whole capture before anything is written.
+    stops the whole capture before anything is written. With ``raw`` the frames are camera RAW
+    files (DNG, :mod:`photofit.synth.dng`) of the linear sensor values; the sensor's black
+    level is then the DNG's own.
     """
     stem = os.fspath(stem)
-    paths = capture_paths(stem, capture)
+    paths = capture_paths(stem, capture, raw)
     for path in paths.values():
         check_output_path(path, force)
     quality = capture.sidecar["truth"]["sensor"].get("jpeg_quality")
@@ -212,6 +221,8 @@ def write_capture(capture, stem, force=False):
     if capture.normals is not None:
         write_image(paths["normals"], capture.normals, force=force)
     sidecar = dict(capture.sidecar)
+    if raw:  # LibRaw develops DNGs to 16-bit linear values
+        sidecar["image"] = {"bit_depth": 16, "encoding": "linear", "raw": True}
     folder = os.path.dirname(os.path.abspath(paths["sidecar"]))
     sidecar["files"] = {name: os.path.basename(path) for name, path in paths.items()
                         if name != "sidecar"}
