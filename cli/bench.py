@@ -38,6 +38,39 @@ def add_parser(commands):
                          metavar="N,N,...", help="image sizes of the scaling rows")
     fitting.add_argument("--no-naive", action="store_true", help="skip the naive baseline")
     fitting.set_defaults(run=run_fit)
+    add_run_parser(kinds)
+
+
+def add_run_parser(kinds):
+    run = kinds.add_parser(
+        "run", help="the benchmark matrix: synthesise, calibrate, fit and score every case",
+        description="Run a benchmark definition (a JSON file, or a shipped name such as "
+                    "'standard'): every case of its matrix is synthesised, calibrated, fitted "
+                    "and scored; rows go to OUT/results.jsonl as cases finish, and a run that "
+                    "is stopped resumes where it was. Then OUT/summary.md, summary.csv and "
+                    "plots/ are written, and the throughput is printed.",
+        epilog="example: photofit bench run standard -o bench-standard")
+    run.add_argument("definition", metavar="DEFINITION",
+                     help="definition file, or the name of a shipped one (standard)")
+    run.add_argument("-o", "--out", metavar="DIR",
+                     help="benchmark folder (default: bench-NAME in the current folder)")
+    run.add_argument("--workers", type=int, metavar="N",
+                     help="local processes (default: one per core; 1 runs in this process)")
+    run.add_argument("--scheduler", metavar="ADDRESS",
+                     help="run on a Dask cluster instead, e.g. tcp://host:8786")
+    run.add_argument("--chunk", type=int, metavar="N",
+                     help="most cases per task (default: about four tasks per worker, cases "
+                          "sharing a render kept together)")
+    run.add_argument("--limit", type=int, metavar="N", help="only the first N cases")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--no-summary", action="store_true", help="do not write the summaries")
+    run.set_defaults(run=run_matrix)
+    summary = kinds.add_parser(
+        "summary", help="rewrite a benchmark folder's summaries from its results",
+        description="Read DIR/results.jsonl and write DIR/summary.md, summary.csv and plots/; "
+                    "print the Markdown tables.")
+    summary.add_argument("folder", metavar="DIR", help="a folder written by 'photofit bench run'")
+    summary.set_defaults(run=run_summary)
 
 
 def run_speed(args):
@@ -78,3 +111,30 @@ def run_fit(args):
         raise PhotofitError("--repeats: must be at least 1")
     print("fitting (one core; the naive baseline takes a while) ...", flush=True)
     print(format_fit_report(run_in_one_core(args.repeats, args.sizes, not args.no_naive)))
+
+
+def run_matrix(args):
+    from photofit.bench.matrix import load_definition
+    from photofit.bench.runner import format_report, run_benchmark
+
+    definition = load_definition(args.definition)
+    out = args.out or f"bench-{definition.name}"
+    report = run_benchmark(definition, out, workers=args.workers, scheduler=args.scheduler,
+                           chunk_size=args.chunk, limit=args.limit, quiet=args.quiet,
+                           summary=not args.no_summary)
+    print(format_report(report))
+    if not args.no_summary:
+        print(f"summaries: {out}/summary.md, {out}/summary.csv, {out}/plots/")
+
+
+def run_summary(args):
+    import os
+
+    from photofit.bench.results import read_rows
+    from photofit.bench.summary import write_summaries
+    from photofit.errors import PhotofitError
+
+    if not os.path.isdir(args.folder):
+        raise PhotofitError(f"{args.folder}: no such benchmark folder")
+    header, _ = read_rows(os.path.join(args.folder, "results.jsonl"))
+    print(write_summaries(args.folder, title=f"{header.get('benchmark')} benchmark"))

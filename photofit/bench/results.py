@@ -1,0 +1,184 @@
+"""The results file: append-only JSON Lines, one row per finished case, and its loader.
+
+The first line is a header, ``{"record": "definition", "schema": "photofit.bench.results",
+"schema_version": 1, "benchmark": NAME, "definition_id": ID, "definition": {...}}``; every
+other line is a case row (``"record": "case"``, see :mod:`photofit.bench.case`). Each row is
+written with one ``write`` and ``fsync``-ed before the next, so a killed run loses at most the
+line it was writing: on opening, an unparsable **last** line (a torn write) is cut away; an
+unparsable line anywhere else means the file is not a results file and nothing is written.
+
+Rows are deterministic functions of their case except the ``timing`` block
+(:data:`TIMING_FIELD`): :func:`metric_view` drops it, and runs of one definition (resumed or
+not, local or on Dask) give the same set of metric views.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+from ..errors import PhotofitError
+
+__all__ = ["RESULTS_SCHEMA", "TIMING_FIELD", "ResultsFile", "read_rows", "metric_view",
+           "load_results", "json_line"]
+
+RESULTS_SCHEMA = "photofit.bench.results"
+RESULTS_SCHEMA_VERSION = 1
+#: The one block of a row that is not a deterministic function of the case (clock readings,
+#: which worker ran it, whether its render was cached).
+TIMING_FIELD = "timing"
+
+
+def json_line(data):
+    """One JSON line (sorted keys, no NaN: a value that is not finite is written as null)."""
+    return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
+
+
+def metric_view(row):
+    """The deterministic part of a row: all of it but :data:`TIMING_FIELD`, as JSON text."""
+    return json_line({k: v for k, v in row.items() if k != TIMING_FIELD})
+
+
+def _parse_lines(path, data):
+    """-> (records, length of the good part, whether the last line was torn)."""
+    records, good, torn = [], 0, False
+    lines = data.split(b"\n")
+    complete = lines[:-1]  # the piece after the last newline is not a finished line
+    tail = lines[-1]
+    for number, line in enumerate(complete, start=1):
+        try:
+            records.append(json.loads(line))
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            if number == len(complete) and not tail:
+                torn = True  # the last line, finished by a newline but not parsable
+                break
+            raise PhotofitError(f"{path}: line {number} is not JSON: not a results file, or "
+                                "damaged") from None
+        good += len(line) + 1
+    if tail:
+        torn = True
+    return records, good, torn
+
+
+def read_rows(path):
+    """The header and case rows of a results file (a torn last line is ignored)."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read()
+    except FileNotFoundError:
+        raise PhotofitError(f"{path}: no such results file") from None
+    records, _, _ = _parse_lines(path, data)
+    if not records or records[0].get("schema") != RESULTS_SCHEMA:
+        raise PhotofitError(f"{path}: not a photofit benchmark results file (no header line)")
+    return records[0], [r for r in records[1:] if r.get("record") == "case"]
+
+
+class ResultsFile:
+    """The results file of one definition, opened for appending (a context manager).
+
+    Opening creates it with its header, or reads it: rows of another definition are refused
+    (one file, one definition), a torn last line is cut away, and :attr:`done` holds the case
+    ids already there. An exclusive lock keeps a second run from writing to it at once.
+    """
+
+    def __init__(self, path, definition):
+        self.path = os.fspath(path)
+        self.definition = definition
+        self.done = set()
+        self.rows = []
+        self._fd = None
+
+    def __enter__(self):
+        import fcntl
+
+        from ..io.files import check_output_path
+
+        if not os.path.exists(self.path):
+            check_output_path(self.path)
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o666)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self._fd)
+            raise PhotofitError(f"{self.path}: another benchmark run is writing to it") from None
+        try:
+            self._open_existing()
+        except BaseException:
+            os.close(self._fd)
+            raise
+        return self
+
+    def _open_existing(self):
+        definition = self.definition
+        header = {"record": "definition", "schema": RESULTS_SCHEMA,
+                  "schema_version": RESULTS_SCHEMA_VERSION, "benchmark": definition.name,
+                  "definition_id": definition.definition_id, "definition": definition.data}
+        size = os.fstat(self._fd).st_size
+        data = os.pread(self._fd, size, 0) if size else b""
+        if json_line(header).encode().startswith(data):  # new, or a header cut short
+            os.ftruncate(self._fd, 0)
+            self.append(header)
+            _fsync_folder(self.path)
+            return
+        records, good, torn = _parse_lines(self.path, data)
+        if not records or records[0].get("schema") != RESULTS_SCHEMA:
+            raise PhotofitError(f"{self.path}: not a photofit benchmark results file")
+        if torn:
+            os.ftruncate(self._fd, good)
+            os.fsync(self._fd)
+        header = records[0]
+        if header.get("definition_id") != definition.definition_id:
+            raise PhotofitError(
+                f"{self.path}: holds rows of another benchmark definition "
+                f"({header.get('benchmark')!r}, id {header.get('definition_id')}), not of "
+                f"{definition.source} (id {definition.definition_id}); use another output folder")
+        self.rows = [r for r in records[1:] if r.get("record") == "case"]
+        self.done = {r["case_id"] for r in self.rows}
+
+    def append(self, row):
+        """Write one row and make it durable (one ``write``, then ``fsync``)."""
+        data = json_line(row).encode()
+        written = os.write(self._fd, data)
+        if written != len(data):  # a full disk: cut the partial line away and stop
+            os.ftruncate(self._fd, os.fstat(self._fd).st_size - written)
+            raise PhotofitError(f"{self.path}: could not write a whole row (disk full?)")
+        os.fsync(self._fd)
+        if row.get("record") == "case":
+            self.done.add(row["case_id"])
+
+    def __exit__(self, *exc):
+        os.close(self._fd)
+        self._fd = None
+
+
+def _fsync_folder(path):
+    folder = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
+    try:
+        os.fsync(folder)
+    finally:
+        os.close(folder)
+
+
+def load_results(path):
+    """A results file as a :class:`pandas.DataFrame`, one row per case.
+
+    Nested fields are flattened with dots: ``case.renderer``, ``case.noise_level``,
+    ``metrics.angle_error_deg``, ``metrics.rel_error.diffuse_max``, ``timing.fit_s``, ...
+    Failed cases are rows too (``success`` False, ``message``; their metrics are NaN).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``results.jsonl`` file, or a benchmark output folder holding one.
+    """
+    import pandas as pd
+
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        path = os.path.join(path, "results.jsonl")
+    _, rows = read_rows(path)
+    frame = pd.json_normalize(rows, sep=".")
+    if frame.empty:
+        frame = pd.DataFrame(columns=["benchmark", "case_id", "success", "message"])
+    return frame
