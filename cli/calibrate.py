@@ -23,8 +23,9 @@ def add_parser(commands):
     tone = p.add_argument_group("tone curve")
     tone.add_argument("--tone-curve", choices=("srgb", "gamma", "linear", "response"),
                       help="srgb, gamma (--gamma, or estimated from --bracket), linear, or "
-                           "response (measured from --bracket); default: srgb for 8-bit "
-                           "frames, linear for 16-bit, float and RAW ones")
+                           "response (measured from --bracket); default: response with "
+                           "--bracket, else srgb for 8-bit frames and linear for 16-bit, float "
+                           "and RAW ones")
     tone.add_argument("--gamma", type=finite_float, help="a known gamma for --tone-curve gamma")
     tone.add_argument("--bracket", nargs="+", metavar="FILE",
                       help="frames of one scene at increasing exposure times (8-bit), or a "
@@ -117,11 +118,11 @@ def run(args):
         inputs["bracket"] = [os.path.basename(p) for p in paths]
         inputs["exposure_times"] = times
         bit_depths.append(8)
-    frames = {}
+    frames, labels = {}, {}
     for name, path in (("dark", args.dark), ("flat", args.flat), ("chart", args.chart)):
         if path:
-            frames[name], depth = read_frame(path, {"dark": "--dark", "flat": "--flat",
-                                                    "chart": "--chart"}[name])
+            labels[name] = f"--{name} {path}"
+            frames[name], depth = read_frame(path, f"--{name}")
             inputs[name] = os.path.basename(path)
             bit_depths.append(depth)
     if len(set(bit_depths)) > 1:
@@ -129,12 +130,13 @@ def run(args):
                             f"({', '.join(map(str, sorted(set(bit_depths))))}); use one camera "
                             "setting for all")
     bit_depth = bit_depths[0] if bit_depths else 8
-    tone = args.tone_curve or ("gamma" if args.gamma is not None else
-                               "srgb" if bit_depth == 8 else "linear")
+    tone = args.tone_curve or ("gamma" if args.gamma is not None else "response" if bracket
+                               else "srgb" if bit_depth == 8 else "linear")
     profile = make_profile(tone, args.gamma, bracket, times, args.response_method,
                            dark=frames.get("dark"), black_level=args.black_level,
                            saturation_level=args.saturation_level, flat=frames.get("flat"),
-                           chart=frames.get("chart"), bit_depth=bit_depth, inputs=inputs)
+                           chart=frames.get("chart"), bit_depth=bit_depth, inputs=inputs,
+                           labels=labels)
     if args.light_sphere:
         from photofit.fit import capture_scene
         from photofit.geometry import sphere_surface

@@ -104,6 +104,15 @@ def corpus(tmp_path_factory):
     (d / "bomb.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(
         ">IIBBBBB", 100000, 100000, 8, 2, 0, 0, 0)) + chunk(b"IDAT", zlib.compress(b"\0" * 99))
         + chunk(b"IEND", b""))
+    from photofit.calibrate.estimate import make_profile
+    from photofit.io.profile import write_profile
+
+    flat = Sensor(vignetting=0.3, bit_depth=16).capture(np.full((32, 32, 3), 0.5), None)
+    write_profile(d / "profile32.json", make_profile("linear", flat=flat / 65535.0,
+                                                     bit_depth=16))
+    write_image(d / "dark.jpg", np.full((32, 32, 3), 0.2))
+    (d / "shots").mkdir()
+    write_image(d / "shots" / "shot.jpg", np.full((32, 32, 3), 0.5))
     (d / "out").mkdir()
     return d
 
@@ -111,6 +120,7 @@ def corpus(tmp_path_factory):
 FIT = ["fit", "--output", "{out}/result.json"]
 DETECT = [*FIT, "--detect-sphere"]
 RENDER = ["render", "--size", "16", "--output", "{out}/render.png"]
+CALIBRATE = ["calibrate", "--output", "{out}/profile.json"]
 
 # name: (arguments, expected words in the error, exit status)
 CASES = {
@@ -152,6 +162,28 @@ CASES = {
     "output folder not writable": (["fit", "good.png", "--output", "/sys/result.json"],
                                    "/sys/result.json", 2),
     "unknown shading mode": ([*RENDER, "--shading", "smooth"], "--shading", 2),
+    "bracket of one exposure": ([*CALIBRATE, "--bracket", "good.jpg", "--exposure-times", "1"],
+                                "a bracket needs at least 2 exposures, got 1", 2),
+    "bracket exposures not increasing": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg",
+                                          "--exposure-times", "2,1"], "strictly increasing", 2),
+    "bracket without times": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg"],
+                              "good.jpg", 2),
+    "bracket times miscounted": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg",
+                                  "--exposure-times", "1,2,4"], "3 times for 2", 2),
+    "no chart in the chart frame": ([*CALIBRATE, "--chart", "nosphere.png"],
+                                    "--chart nosphere.png: no ColorChecker found", 2),
+    "flat field of another size": ([*CALIBRATE, "--flat", "good.jpg", "--chart", "nosphere.png"],
+                                   "--chart nosphere.png: frame is 64x64 but --flat good.jpg is "
+                                   "32x32", 2),
+    "profile of another size": ([*FIT, "good.png", "--calib", "profile32.json"],
+                                "made for 32x32", 2),
+    "profile that is not one": ([*FIT, "good.png", "--calib", "good.json"],
+                                "good.json.schema: expected 'photofit.calibration'", 2),
+    "linearize into the inputs' folder": (["linearize", "--calib", "profile32.json", "shots",
+                                           "-o", "shots"], "is the folder of the input", 2),
+    "linearize with a profile of another size": (["linearize", "--calib", "profile32.json",
+                                                  "good.png", "-o", "{out}"], "made for 32x32",
+                                                 2),
     "zero-size image": (["render", "--size", "0x10", "--output", "{out}/r.png"], "--size", 2),
 }
 

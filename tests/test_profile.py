@@ -88,7 +88,7 @@ def test_a_profile_refuses_images_of_another_size():
 def test_frames_of_different_sizes_are_refused():
     flat, _ = frames((32, 48))
     chart = np.zeros((40, 48, 3))
-    with pytest.raises(PhotofitError, match="chart: frame is 48x40, the others are 48x32"):
+    with pytest.raises(PhotofitError, match="chart: frame is 48x40 but flat field is 48x32"):
         make_profile("srgb", flat=flat, chart=chart, bit_depth=16)
 
 

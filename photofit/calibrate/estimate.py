@@ -54,7 +54,7 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
 
 def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
                  response_method="debevec", dark=None, black_level=None, saturation_level=None,
-                 flat=None, chart=None, bit_depth=8, inputs=None):
+                 flat=None, chart=None, bit_depth=8, inputs=None, labels=None):
     """Estimate a :class:`CalibrationProfile` from calibration frames.
 
     Parameters
@@ -78,6 +78,8 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
         Of the stored frames (8, 16, or 32 for float).
     inputs : dict, optional
         Names of the files, recorded in the profile.
+    labels : dict, optional
+        How error messages name the frames (``{"flat": "--flat f.png", ...}``).
 
     Returns
     -------
@@ -101,22 +103,28 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
         linear_dark = profile.decode(dark)
         profile = profile.with_stage(black_level=tuple(float(b) for b in
                                                        find_black(dark_frame=linear_dark)))
-    frames = [frame for frame in (flat, chart) if frame is not None]
+    labels = {"flat": "flat field", "chart": "chart", "dark": "dark frame", **(labels or {})}
+    frames = [(name, frame) for name, frame in (("flat", flat), ("chart", chart), ("dark", dark))
+              if frame is not None]
     if frames:
-        shape = frames[0].shape
-        for name, frame in (("flat field", flat), ("chart", chart)):
-            if frame is not None and frame.shape != shape:
-                raise PhotofitError(f"{name}: frame is {frame.shape[1]}x{frame.shape[0]}, the "
-                                    f"others are {shape[1]}x{shape[0]}")
+        first, shape = frames[0][0], frames[0][1].shape
+        for name, frame in frames[1:]:
+            if frame.shape[:2] != shape[:2]:
+                raise PhotofitError(f"{labels[name]}: frame is {frame.shape[1]}x"
+                                    f"{frame.shape[0]} but {labels[first]} is {shape[1]}x"
+                                    f"{shape[0]} (one camera setting for all frames)")
         profile = profile.with_stage(image_size=(shape[1], shape[0]))
     if flat is not None:
-        vignetting = fit_vignetting(profile.decode(flat))
+        try:
+            vignetting = fit_vignetting(profile.decode(flat))
+        except PhotofitError as exc:
+            raise PhotofitError(f"{labels['flat']}: {exc}") from None
         profile = profile.with_stage(vignetting=vignetting)
         quality["vignetting_residual_rms"] = vignetting.residual_rms
     if chart is not None:
         from .colour import chart_light, detect_chart, fit_colour_correction, patch_values
 
-        detection = detect_chart(chart, where="chart")
+        detection = detect_chart(chart, where=labels["chart"])
         linear = profile.decode(chart)
         if profile.vignetting is not None:
             linear = profile.vignetting.correct(linear)
