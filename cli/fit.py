@@ -43,6 +43,11 @@ def add_parser(commands):
     p.add_argument("-o", "--output", metavar="FILE",
                    help="result file (default: NAME_fit.json in the current folder)")
     p.add_argument("--force", action="store_true", help="replace an existing result file")
+    reporting = p.add_mutually_exclusive_group()
+    reporting.add_argument("--report", metavar="FILE",
+                           help="the re-render report, an HTML page (default: NAME_report.html "
+                                "beside the result; see photofit report)")
+    reporting.add_argument("--no-report", action="store_true", help="do not write the report")
     p.set_defaults(run=run)
 
 
@@ -75,6 +80,10 @@ def run(args):
     stem = os.path.splitext(os.path.basename(os.path.normpath(args.capture)))[0]
     output = args.output or f"{stem}_fit.json"
     check_output_path(output, args.force)
+    report = None
+    if not args.no_report and not os.path.isdir(args.capture):
+        report = args.report or os.path.join(os.path.dirname(output), f"{stem}_report.html")
+        check_output_path(report, args.force)
     if os.path.isdir(args.capture):
         from photofit.fit.joint import fit_light_set
 
@@ -83,7 +92,8 @@ def run(args):
                                             ("--detect-sphere",
                                                                     args.detect_sphere),
                                             ("--light-colour", args.light_colour),
-                                            ("--ambient", args.ambient)) if given]
+                                            ("--ambient", args.ambient),
+                                            ("--report", args.report)) if given]
         if ignored:
             raise PhotofitError(f"{ignored[0]}: not available for a folder (the joint fit is "
                                 "Phong, with the folder's mask and listed lights)")
@@ -123,4 +133,9 @@ def run(args):
         return 1
     print(_summary(result))
     print(f"wrote {output}")
+    if report:
+        from photofit.report import build_report, write_report
+
+        write_report(build_report(args.capture, result, profile=profile), report, args.force)
+        print(f"wrote {report}")
     return 0

@@ -14,6 +14,7 @@ from . import calibrate as calibrate_command
 from . import fit as fit_command
 from . import lights as lights_command
 from . import render as render_command
+from . import report as report_command
 from . import synth as synth_command
 
 __all__ = ["main", "build_parser"]
@@ -44,6 +45,7 @@ def build_parser():
     fit_command.add_parser(commands)
     lights_command.add_parser(commands)
     render_command.add_parser(commands)
+    report_command.add_parser(commands)
     synth_command.add_parser(commands)
     bench_command.add_parser(commands)
     return parser

@@ -21,7 +21,8 @@ from ..errors import check_choice
 from ..model import normalize, shade
 from .fragments import interpolate
 
-__all__ = ["SHADING_MODES", "GBuffer", "gbuffer", "mask_from_pixels", "shade_fragments"]
+__all__ = ["SHADING_MODES", "GBuffer", "gbuffer", "mask_from_pixels", "shade_fragments",
+           "shade_fragments_with"]
 
 
 @dataclass(frozen=True)
@@ -75,25 +76,25 @@ def gbuffer(fragments, screen_mesh):
     return GBuffer(pixels, normal, position, fragments.face_index.shape)
 
 
-def _flat(fragments, screen_mesh, camera, material, light):
+def _flat(fragments, screen_mesh, camera, colour_at):
     centroids = screen_mesh.face_centroids
-    colours = shade(screen_mesh.face_normals.astype(np.float32),
-                    camera.view_dirs(centroids).astype(np.float32), material, light)
+    colours = colour_at(screen_mesh.face_normals.astype(np.float32),
+                        camera.view_dirs(centroids).astype(np.float32))
     pixels = fragments.pixels
     return pixels, colours[fragments.face_index.reshape(-1)[pixels]]
 
 
-def _gouraud(fragments, screen_mesh, camera, material, light):
-    colours = shade(screen_mesh.vertex_normals.astype(np.float32),
-                    camera.view_dirs(screen_mesh.vertices).astype(np.float32), material, light)
+def _gouraud(fragments, screen_mesh, camera, colour_at):
+    colours = colour_at(screen_mesh.vertex_normals.astype(np.float32),
+                        camera.view_dirs(screen_mesh.vertices).astype(np.float32))
     pixels = fragments.pixels
     return pixels, interpolate(fragments, screen_mesh.faces, colours, pixels)
 
 
-def _phong(fragments, screen_mesh, camera, material, light):
+def _phong(fragments, screen_mesh, camera, colour_at):
     geometry = gbuffer(fragments, screen_mesh)
     view = camera.view_dirs(geometry.position).astype(np.float32)
-    return geometry.pixels, shade(geometry.normal, view, material, light)
+    return geometry.pixels, colour_at(geometry.normal, view)
 
 
 #: The shading modes, by name.
@@ -120,8 +121,29 @@ def shade_fragments(fragments, screen_mesh, camera, material, light, mode="phong
     -------
     (H, W, 3) float32
     """
+    return shade_fragments_with(fragments, screen_mesh, camera,
+                                lambda normal, view: shade(normal, view, material, light), mode,
+                                background)
+
+
+def shade_fragments_with(fragments, screen_mesh, camera, colour_at, mode="phong",
+                         background=0.0):
+    """Shade a fragments record with any colour function of the normal and view vector.
+
+    :func:`shade_fragments` is this with :func:`photofit.model.shade` of a material and a light;
+    a fit's products (:mod:`photofit.report.rerender`) are shaded the same way.
+
+    Parameters
+    ----------
+    colour_at : callable
+        ``colour_at(normal, view)`` with ``(P, 3)`` float32 unit normals and view vectors
+        (camera space), returning ``(P, 3)`` linear RGB colours. Flat shading calls it at the
+        face normals and centroids, Gouraud at the vertices, Phong at every covered pixel.
+
+    Other parameters and the result are those of :func:`shade_fragments`.
+    """
     check_choice("shading", mode, SHADING_MODES)
-    pixels, colours = SHADING_MODES[mode](fragments, screen_mesh, camera, material, light)
+    pixels, colours = SHADING_MODES[mode](fragments, screen_mesh, camera, colour_at)
     height, width = fragments.face_index.shape
     image = np.full((height * width, 3), background, np.float32)
     image[pixels] = colours

@@ -1,0 +1,238 @@
+"""Build the re-render report of a fit: re-renders, metrics per shading mode, figures.
+
+:func:`build_report` reads the capture the fit was made from, decodes it to linear values with
+the tone curve the fit assumed, places the geometry (a sphere as an icosphere of
+:data:`~photofit.report.rerender.REPORT_SUBDIVISIONS` subdivisions at the sidecar's centre and
+radius; a mesh at its pose), re-renders the fit in flat, Gouraud and Phong shading, and scores
+each mode against the capture (:mod:`photofit.report.metrics`) on the object's pixels that the
+re-rendered mesh covers. :func:`write_report` writes the HTML page (:mod:`photofit.report.html`).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import PhotofitError
+from .rerender import REPORT_SUBDIVISIONS, FittedShading, check_fit_data
+
+__all__ = ["MODES", "Report", "CaptureView", "load_capture_view", "build_report",
+           "write_report"]
+
+#: The shading modes compared, in the notes' order.
+MODES = ("flat", "gouraud", "phong")
+
+
+@dataclass(frozen=True)
+class Report:
+    """A fit's re-render report.
+
+    Attributes
+    ----------
+    title : str
+    fit : dict
+        The fit's data (``FitResult.data`` or ``fit.json``).
+    metrics : dict
+        Mode -> metric name -> float (:data:`photofit.report.metrics.METRIC_NAMES`, plus
+        ``highlight_rmse``: the RMSE inside the enlarged highlight window).
+    figures : dict
+        Figure name -> PNG bytes: ``comparison``, ``cosine``, ``highlight``.
+    details : dict
+        What was compared: capture, mesh, faces, pixels, tone curve, the highlight window.
+    """
+
+    title: str
+    fit: dict
+    metrics: dict
+    figures: dict
+    details: dict = field(default_factory=dict)
+
+    def html(self):
+        """The self-contained HTML page (figures embedded as data URIs)."""
+        from .html import report_html
+
+        return report_html(self)
+
+
+@dataclass(frozen=True)
+class CaptureView:
+    """A capture as the report needs it: linear values, camera, geometry and mesh."""
+
+    name: str
+    linear: np.ndarray
+    clips: bool
+    camera: object
+    geometry: dict
+    mesh: object
+    tone_curve: str
+
+
+def _decode(stored, curve, gamma, where):
+    from ..calibrate.tone import decode
+
+    if curve not in ("srgb", "gamma", "linear"):
+        raise PhotofitError(f"{where}: tone curve {curve!r} cannot be undone without a "
+                            "calibration")
+    return np.asarray(stored, np.float64) if curve == "linear" else decode(stored, curve, gamma)
+
+
+def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, profile=None):
+    """Read the capture of a fit, with its sidecar or as the fit detected its sphere, and
+    linearise it as the fit did: with the calibration ``profile``, or the fit's tone curve."""
+    from ..camera import OrthographicCamera
+    from ..fit import capture_scene
+    from .rerender import sphere_mesh
+
+    capture_path = os.fspath(capture_path)
+    recorded = data.get("capture") if isinstance(data.get("capture"), dict) else {}
+    assumed = data.get("assumed") if isinstance(data.get("assumed"), dict) else {}
+    if assumed.get("calibration") is not None and profile is None:
+        raise PhotofitError(f"{capture_path}: the fit corrected it with a calibration profile; "
+                            "give the same profile (--calib PROFILE)")
+    curve = assumed.get("tone_curve")
+    gamma = 2.2
+    if recorded.get("detected_sphere_px") is not None and recorded.get("sidecar") is None:
+        from ..geometry import Circle, sphere_from_circle
+        from ..io.images import read_image
+
+        stored, bit_depth = read_image(capture_path)
+        image_path = capture_path
+        height, width = stored.shape[:2]
+        camera = OrthographicCamera(width, height, 1.0, 1.0)
+        px = recorded["detected_sphere_px"]
+        centre, radius = sphere_from_circle(camera, Circle(px["u"], px["v"], px["radius"], 0))
+        geometry = {"kind": "sphere", "centre_camera": [float(c) for c in centre],
+                    "radius": float(radius)}
+        curve = curve or ("srgb" if bit_depth == 8 else "linear")
+    else:
+        stored, bit_depth, sidecar, camera, geometry, image_path, _ = capture_scene(capture_path)
+        image_block = sidecar.get("image", {})
+        curve = curve or image_block.get("encoding", "linear")
+        gamma = float(image_block.get("gamma", gamma))
+        if stored.shape[:2] != camera.shape:
+            raise PhotofitError(f"{image_path}: size {stored.shape[1]}x{stored.shape[0]} differs "
+                                f"from its sidecar camera's {camera.width}x{camera.height}")
+    name = os.path.basename(image_path)
+    fitted_name = recorded.get("image")
+    if isinstance(fitted_name, str) and fitted_name != name:
+        raise PhotofitError(f"{capture_path}: the fit was made from {fitted_name!r}, not from "
+                            "this capture")
+    if geometry["kind"] == "sphere":
+        mesh = sphere_mesh(camera, geometry["centre_camera"], geometry["radius"], subdivisions)
+    else:
+        mesh = geometry["mesh"]
+    if profile is not None:
+        linear, _ = profile.apply(stored, where=image_path)
+        curve = "calibration profile"
+    else:
+        linear = _decode(stored, curve, gamma, image_path)
+    return CaptureView(name, linear, bit_depth != 32, camera, geometry, mesh, curve)
+
+
+def _surface(view):
+    from ..geometry import mesh_surface, sphere_surface
+
+    geometry = view.geometry
+    if geometry["kind"] == "sphere":
+        return sphere_surface(view.camera, geometry["centre_camera"], geometry["radius"])
+    return mesh_surface(geometry["mesh"], view.camera)
+
+
+def _highlight_window(surface, diffuse, specular, shape):
+    """Centre (row, col) and half size of the window around the brightest fitted highlight
+    (the brightest fitted diffuse point when there is none)."""
+    from .figures import luminance
+
+    brightest = luminance(specular if specular is not None and np.max(specular) > 0
+                          else diffuse)
+    row, col = divmod(int(surface.pixels[int(np.argmax(brightest))]), shape[1])
+    radius_px = np.sqrt(len(surface.pixels) / np.pi)
+    return (row, col), max(6, int(round(0.22 * radius_px)))
+
+
+def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profile=None):
+    """Re-render a fit in flat, Gouraud and Phong shading and score it against its capture.
+
+    Parameters
+    ----------
+    capture_path : str or path
+        The capture the fit was made from (image or sidecar; for a ``--detect-sphere`` fit,
+        the image).
+    fit_data : dict or FitResult
+        A successful fit: ``FitResult`` (or its ``data``) or the ``fit.json`` object.
+    subdivisions : int
+        Icosphere subdivisions for a sphere (``20 * 4**subdivisions`` faces). Coarse on
+        purpose: the notes' differences between the modes show on facets that can be seen.
+    profile : photofit.calibrate.profile.CalibrationProfile, optional
+        The calibration the fit corrected the capture with (``photofit fit --calib``); without
+        one the capture is decoded with the fit's tone curve.
+
+    Returns
+    -------
+    Report
+    """
+    from .figures import comparison_figure, cosine_figure, highlight_figure
+    from .metrics import image_metrics, rmse
+    from .rerender import rerender_modes
+
+    data = getattr(fit_data, "data", fit_data)
+    check_fit_data(data)
+    view = load_capture_view(capture_path, data, subdivisions, profile)
+    linear = view.linear
+    shading = FittedShading.from_fit(data)
+    renders, covered = rerender_modes(data, view.mesh, view.camera, MODES)
+    if view.clips:  # the camera saturates at full scale: so does what it is compared with
+        renders = {mode: np.clip(image, 0.0, 1.0) for mode, image in renders.items()}
+    surface = _surface(view)
+    compared = surface.mask & covered
+    if compared.sum() < 16:
+        raise PhotofitError(f"{capture_path}: the re-rendered object covers only "
+                            f"{int(compared.sum())} of the capture's object pixels")
+    values = surface.values(linear)
+    diffuse, specular = shading.parts(surface.normals, surface.view)
+    centre, half = _highlight_window(surface, diffuse, specular, linear.shape)
+    window = np.zeros(compared.shape, bool)
+    window[max(centre[0] - half, 0):centre[0] + half + 1,
+           max(centre[1] - half, 0):centre[1] + half + 1] = True
+    window &= compared
+    metrics = {}
+    for mode, image in renders.items():
+        metrics[mode] = image_metrics(linear, image, compared)
+        metrics[mode]["highlight_rmse"] = rmse(linear[window], image[window])
+    from ..model import dot
+
+    highlight = None
+    if shading.has_highlight:
+        label = "cos β = R·V" if shading.lobe == "phong" else "N·H (Blinn-Phong)"
+        highlight = (shading.lobe_cosine(surface.normals, surface.view), specular, label)
+    figures = {
+        "comparison": comparison_figure(linear, renders, compared),
+        "cosine": cosine_figure(values, dot(shading.light, surface.normals), diffuse,
+                                highlight),
+        "highlight": highlight_figure(linear, renders, centre, half),
+    }
+    faces = len(view.mesh.faces)
+    details = {
+        "capture": view.name,
+        "geometry": view.geometry["kind"],
+        "mesh": (f"icosphere, {subdivisions} subdivisions" if view.geometry["kind"] == "sphere"
+                 else getattr(view.mesh, "name", "mesh")),
+        "subdivisions": subdivisions if view.geometry["kind"] == "sphere" else None,
+        "faces": faces,
+        "image_size": [int(view.camera.width), int(view.camera.height)],
+        "tone_curve": view.tone_curve,
+        "pixels_compared": int(compared.sum()),
+        "object_pixels_not_covered": int((surface.mask & ~covered).sum()),
+        "rerender_clipped_at_full_scale": bool(view.clips),
+        "highlight_window": {"centre_row_col": list(centre), "size_px": 2 * half + 1},
+    }
+    return Report(f"photofit report: {view.name}", data, metrics, figures, details)
+
+
+def write_report(report, path, force=False):
+    """Write the report's HTML page to ``path`` (atomically; an existing file needs ``force``)."""
+    from ..io.files import write_text
+
+    write_text(path, report.html(), force)
