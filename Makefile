@@ -11,7 +11,7 @@ OUT    := out
 # (llvmpipe), and OSMesa as the fallback.
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup system-deps demo test bench samples lint clean
+.PHONY: setup system-deps test-deps demo test bench samples lint clean
 
 setup: $(STAMP)
 
@@ -52,7 +52,17 @@ demo: setup
 	@echo "demo: the fit of samples/glossy-sphere.png is in $(OUT)/glossy-sphere_fit.json;"
 	@echo "      flat, Gouraud and Phong renders of a 320-face sphere are in $(OUT)/demo-*.png"
 
-test: setup
+# Debian's chromium, for the test that opens the HTML report headless and checks every figure.
+test-deps:
+	@if ! command -v chromium >/dev/null 2>&1; then \
+	  echo "installing chromium for the report test (headless)"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi; \
+	  $$SUDO apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq chromium >/dev/null \
+	  || { echo "could not install chromium; install it and run make test again"; exit 1; }; \
+	fi
+
+test: setup test-deps
 	$(BIN)/python -m pytest
 
 samples: setup
