@@ -8,6 +8,10 @@ black level, Poisson-Gaussian noise, sRGB and JPEG compression.
 Truth for the identifiable products: the profile's colour correction keeps the camera's green
 scale (white-balance gains with green = 1, matrix rows summing to 1), so the corrected image is
 ``exposure * gain_green`` times the scene's linear sRGB radiance.
+
+The frames are 512² so that the chart's patches are about 21 px across: at 384² (16 px) the
+colour matrix fitted on the noisy JPEG patches is off enough to bias the weak blue channel of
+this orange sphere by 1-2%, over the 1% target.
 """
 
 import subprocess
@@ -49,7 +53,7 @@ def errors(data):
 @pytest.fixture(scope="module")
 def calibrated(tmp_path_factory):
     root = tmp_path_factory.mktemp("e2e")
-    scene = sphere_scene(MATERIAL, LIGHT, 384, 384, margin=2.0)
+    scene = sphere_scene(MATERIAL, LIGHT, 512, 512, margin=2.0)
     calibration = synthesize(scene, SENSOR, "pyrender-phong", seed=0, chart=True,
                              flat_field=True, dark_frame=True)
     write_capture(calibration, str(root / "cal"))

@@ -128,7 +128,7 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
         linear = profile.decode(chart)
         if profile.vignetting is not None:
             linear = profile.vignetting.correct(linear)
-        patches = patch_values(linear, detection)
+        patches = patch_values(linear, detection, clipped=profile.clipped(chart))
         correction = fit_colour_correction(patches)
         profile = profile.with_stage(colour=correction)
         quality["chart_delta_e2000"] = {"mean": float(correction.delta_e_mean),
