@@ -12,6 +12,7 @@ import json
 import re
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,10 +140,30 @@ def test_a_fine_tessellation_brings_the_modes_together(capture, fitted, report):
     assert spread["fine"] < 0.5 * spread["coarse"]
 
 
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+
+
+@pytest.mark.parametrize("sample", ["capsule.png", "matte-sphere.png"])
+def test_mesh_and_detected_sphere_captures(sample, tmp_path):
+    """A mesh at its pose (1,152 faces), and a sphere found in an image without a sidecar."""
+    from photofit.fit import fit_detected_sphere
+
+    if sample == "capsule.png":
+        path = SAMPLES / sample
+        result = fit_capture(path)
+    else:
+        path = tmp_path / sample
+        shutil.copy(SAMPLES / sample, path)
+        result = fit_detected_sphere(path)
+    assert result, result.message
+    m = build_report(path, result).metrics
+    assert m["phong"]["psnr_db"] > m["gouraud"]["psnr_db"] > m["flat"]["psnr_db"] > 25.0
+
+
 # ---- the page ----------------------------------------------------------------------------
 
 
-def test_page_is_self_contained(page, report):
+def test_page_is_self_contained(page, report, fitted):
     from PIL import Image
 
     text = page.read_text(encoding="utf-8")
@@ -157,6 +178,7 @@ def test_page_is_self_contained(page, report):
                    "95% interval", "SSIM", "ΔE2000"):
         assert needle in text, needle
     assert f"{report.metrics['phong']['psnr_db']:.2f}" in text
+    assert fitted.message.replace(",", "") in text.replace(",", "")
 
 
 def _probe(page, tmp_path):

@@ -177,7 +177,7 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
     from .metrics import image_metrics, rmse
     from .rerender import rerender_modes
 
-    data = getattr(fit_data, "data", fit_data)
+    data = fit_data.to_dict() if hasattr(fit_data, "to_dict") else fit_data
     check_fit_data(data)
     view = load_capture_view(capture_path, data, subdivisions, profile)
     linear = view.linear
@@ -218,7 +218,7 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
         "capture": view.name,
         "geometry": view.geometry["kind"],
         "mesh": (f"icosphere, {subdivisions} subdivisions" if view.geometry["kind"] == "sphere"
-                 else getattr(view.mesh, "name", "mesh")),
+                 else os.path.basename(view.mesh.name)),
         "subdivisions": subdivisions if view.geometry["kind"] == "sphere" else None,
         "faces": faces,
         "image_size": [int(view.camera.width), int(view.camera.height)],

@@ -16,12 +16,14 @@ import io
 
 import numpy as np
 
-__all__ = ["LUMINANCE", "luminance", "display", "comparison_figure", "cosine_figure",
+__all__ = ["LUMINANCE", "MODE_NAMES", "luminance", "display", "comparison_figure", "cosine_figure",
            "highlight_figure"]
 
 #: Rec. 709 / sRGB luminance weights of linear R, G, B.
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 _CHANNELS = (("R", "#d62728"), ("G", "#2ca02c"), ("B", "#1f77b4"))
+#: How the shading modes are written in figures and the page.
+MODE_NAMES = {"flat": "flat", "gouraud": "Gouraud", "phong": "Phong"}
 
 
 def luminance(rgb):
@@ -93,10 +95,11 @@ def comparison_figure(capture, renders, mask, limit=None):
         left.imshow(display(capture[box]), interpolation="nearest")
         left.set_title("capture")
         middle.imshow(display(image[box]), interpolation="nearest")
-        middle.set_title(f"{mode} re-render")
+        name = MODE_NAMES.get(mode, mode)
+        middle.set_title(f"{name} re-render")
         shown = right.imshow(errors[mode], cmap="RdBu_r", vmin=-limit, vmax=limit,
                              interpolation="nearest")
-        right.set_title(f"{mode}: ΔY, re-render − capture")
+        right.set_title(f"{name}: ΔY, re-render − capture")
         figure.colorbar(shown, ax=right, shrink=0.85, label="linear luminance")
         for axis in axes[row]:
             axis.set_xticks([])
@@ -175,7 +178,8 @@ def highlight_figure(capture, renders, centre, half_size):
     height, width = capture.shape[:2]
     box = (slice(max(row - half_size, 0), min(row + half_size + 1, height)),
            slice(max(col - half_size, 0), min(col + half_size + 1, width)))
-    panels = {"capture": capture, **{f"{mode}": image for mode, image in renders.items()}}
+    panels = {"capture": capture,
+              **{MODE_NAMES.get(mode, mode): image for mode, image in renders.items()}}
     figure = _figure(2.6 * len(panels), 2.9)
     axes = figure.subplots(1, len(panels), squeeze=False)[0]
     for axis, (name, image) in zip(axes, panels.items(), strict=True):

@@ -8,6 +8,8 @@ from __future__ import annotations
 import base64
 import html
 
+from .figures import MODE_NAMES
+
 __all__ = ["report_html"]
 
 _STYLE = """
@@ -93,7 +95,7 @@ def _metrics_table(metrics):
     for mode, values in metrics.items():
         cells = "".join(f"<td class=num>{_e(fmt.format(values[key]))}</td>"
                         for key, _, fmt in _METRIC_COLUMNS)
-        rows.append(f"<tr><th>{_e(mode)}</th>{cells}</tr>")
+        rows.append(f"<tr><th>{_e(MODE_NAMES.get(mode, mode))}</th>{cells}</tr>")
     return f"<table>{head}{''.join(rows)}</table>"
 
 
