@@ -19,7 +19,8 @@ import numpy as np
 
 from ..errors import PhotofitError
 
-__all__ = ["black_level", "saturation_level", "clipped_mask", "integer_top", "stored_values"]
+__all__ = ["black_level", "saturation_level", "clipped_mask", "grow_mask", "integer_top",
+           "stored_values"]
 
 #: A dark frame's pixels further than this many robust standard deviations (1.4826 MAD) from
 #: the median are left out of the black level (hot pixels, cosmic rays).
@@ -197,12 +198,17 @@ def clipped_mask(stored, saturation_level, margin_px=2):
             or np.any(level <= 0) or np.any(level > 1):
         raise PhotofitError(f"saturation_level: expected a level in (0, 1] (or three), got "
                             f"{saturation_level!r}")
+    return grow_mask(np.any(values >= level, axis=2), margin_px)
+
+
+def grow_mask(mask, margin_px):
+    """A (H, W) bool mask dilated by a square of side ``2 margin_px + 1`` (``cv2.dilate``)."""
     if int(margin_px) != margin_px or margin_px < 0:
         raise PhotofitError(f"margin_px: expected a whole number >= 0, got {margin_px!r}")
-    clipped = np.any(values >= level, axis=2)
-    if margin_px and clipped.any():
+    mask = np.asarray(mask, bool)
+    if margin_px and mask.any():
         import cv2
 
         size = 2 * int(margin_px) + 1
-        clipped = cv2.dilate(clipped.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
-    return clipped
+        mask = cv2.dilate(mask.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
+    return mask
