@@ -21,10 +21,11 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
        \sigma_c = e\,g_c\,[M (I_i \odot k_{sp} t)]_c
 
    (``t`` white or :math:`C_s`). Relative errors are :math:`\hat p / p - 1` (None where the
-   truth is 0); the light's error is the angle between the fitted and true directions. The
-   fitted model is re-rendered with :func:`photofit.report.rerender_phong` and compared (PSNR,
-   peak 1) with the calibrated capture (``rerender_psnr_db``) and with the noise-free
-   calibrated radiance (``rerender_clean_psnr_db``) on the fully covered, unclipped pixels.
+   truth is 0, and for n where :math:`k_{sp} = 0`); the light's error is the angle between the
+   fitted and true directions. The fitted model is re-rendered with
+   :func:`photofit.report.rerender_phong` and compared (PSNR, peak 1) with the calibrated
+   capture (``rerender_psnr_db``) and with the noise-free calibrated radiance
+   (``rerender_clean_psnr_db``) on the fully covered, unclipped pixels.
 
 ``pyrender-pbr`` is the model-mismatch case: its truth products are the nominal ones of the
 material it was made from, and it clamps radiance at 1 (those pixels are marked clipped).
@@ -220,7 +221,7 @@ def _score(params, sensor, data, scene, linear, clipped, radiance, coverage):
         if block in data:
             for channel, value in _relative(data[block]["value"], truth[key]).items():
                 errors[f"{key}_{channel}"] = value
-    if "shininess" in data:
+    if "shininess" in data and params["material"]["ks"] > 0:  # n means nothing without ks
         errors["shininess"] = float(data["shininess"]["value"] / params["material"]["shininess"]
                                     - 1.0)
     rendered, mask = rerender_phong(data, scene.mesh, scene.camera)

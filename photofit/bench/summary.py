@@ -8,9 +8,10 @@ bad, the tail given is the 5th percentile. Relative errors are taken as absolute
 largest channel's for the per-channel products).
 
 Written into the benchmark's folder: ``summary.csv`` (one row per group), ``summary.md`` (one
-table per axis) and ``plots/error_vs_noise.png``, ``error_vs_light_angle.png``,
-``error_vs_shininess.png`` (median solid, 95th percentile dashed, one colour per renderer).
-They are derived from ``results.jsonl`` and rewritten from it on every run.
+table per axis that has more than one value, in the definition's order) and
+``plots/error_vs_noise.png``, ``error_vs_light_angle.png``, ``error_vs_shininess.png``
+(median solid, 95th percentile dashed, one colour per renderer). They are derived from
+``results.jsonl`` and rewritten from it on every run.
 """
 
 from __future__ import annotations
@@ -40,9 +41,15 @@ def _tail(kind):
     return 5 if kind == "psnr" else 95
 
 
-def summary_table(frame):
-    """One row per (axis, value) group: counts, rates, medians and tails (a DataFrame)."""
+def summary_table(frame, order=None):
+    """One row per (axis, value) group: counts, rates, medians and tails (a DataFrame).
+
+    ``order`` maps an axis to its value names in the order wanted (the definition's); other
+    values follow in the order they appear.
+    """
     import pandas as pd
+
+    order = order or {}
 
     frame = frame.copy()
     for column in SUMMARY_METRICS:
@@ -59,7 +66,9 @@ def summary_table(frame):
     for axis in GROUP_AXES:
         column = f"case.{axis}"
         if column in frame:
-            for value in pd.unique(frame[column]):
+            present = list(pd.unique(frame[column]))
+            wanted = [v for v in order.get(axis, []) if v in present]
+            for value in wanted + [v for v in present if v not in wanted]:
                 groups.append((axis, value, frame[frame[column] == value]))
     rows = []
     for axis, value, part in groups:
@@ -186,11 +195,15 @@ def write_summaries(folder, frame=None, title=None):
     Returns the Markdown text.
     """
     from ..io.files import write_text
-    from .results import load_results
+    from .results import load_results, read_rows
 
+    header, _ = read_rows(os.path.join(folder, "results.jsonl"))
     if frame is None:
         frame = load_results(os.path.join(folder, "results.jsonl"))
-    table = summary_table(frame)
+    axes = header.get("definition", {}).get("axes", {})
+    order = {axis: [v["name"] if isinstance(v, dict) else v for v in values]
+             for axis, values in axes.items()}
+    table = summary_table(frame, order)
     write_text(os.path.join(folder, "summary.csv"), table.to_csv(index=False), force=True)
     markdown = format_markdown(table, title)
     write_text(os.path.join(folder, "summary.md"), markdown + "\n", force=True)
