@@ -152,6 +152,21 @@ def _highlight_window(surface, diffuse, specular, shape):
     return (row, col), max(6, int(round(0.22 * radius_px)))
 
 
+def _score(linear, renders, compared, centre, half):
+    """Each mode's metrics on the compared pixels, and the RMSE inside the highlight window."""
+    from .metrics import image_metrics, rmse
+
+    window = np.zeros(compared.shape, bool)
+    window[max(centre[0] - half, 0):centre[0] + half + 1,
+           max(centre[1] - half, 0):centre[1] + half + 1] = True
+    window &= compared
+    metrics = {}
+    for mode, image in renders.items():
+        metrics[mode] = image_metrics(linear, image, compared)
+        metrics[mode]["highlight_rmse"] = rmse(linear[window], image[window])
+    return metrics
+
+
 def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profile=None):
     """Re-render a fit in flat, Gouraud and Phong shading and score it against its capture.
 
@@ -173,8 +188,8 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
     -------
     Report
     """
+    from ..model import dot
     from .figures import comparison_figure, cosine_figure, highlight_figure
-    from .metrics import image_metrics, rmse
     from .rerender import rerender_modes
 
     data = fit_data.to_dict() if hasattr(fit_data, "to_dict") else fit_data
@@ -193,16 +208,7 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
     values = surface.values(linear)
     diffuse, specular = shading.parts(surface.normals, surface.view)
     centre, half = _highlight_window(surface, diffuse, specular, linear.shape)
-    window = np.zeros(compared.shape, bool)
-    window[max(centre[0] - half, 0):centre[0] + half + 1,
-           max(centre[1] - half, 0):centre[1] + half + 1] = True
-    window &= compared
-    metrics = {}
-    for mode, image in renders.items():
-        metrics[mode] = image_metrics(linear, image, compared)
-        metrics[mode]["highlight_rmse"] = rmse(linear[window], image[window])
-    from ..model import dot
-
+    metrics = _score(linear, renders, compared, centre, half)
     highlight = None
     if shading.has_highlight:
         label = "cos β = R·V" if shading.lobe == "phong" else "N·H (Blinn-Phong)"
