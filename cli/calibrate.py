@@ -33,8 +33,10 @@ def add_parser(commands):
     tone.add_argument("--exposure-times", type=float_list(), metavar="T,...",
                       help="exposure time of each bracket frame, in seconds (default: from "
                            "the sidecar or the files' EXIF)")
-    tone.add_argument("--response-method", choices=("debevec", "robertson"), default="debevec",
-                      help="OpenCV's response calibration (default debevec)")
+    tone.add_argument("--response-method", choices=("robertson", "debevec"),
+                      default="robertson",
+                      help="OpenCV's response calibration (default robertson: on synthetic "
+                           "brackets it was the more accurate and stable of the two)")
     levels = p.add_argument_group("levels")
     levels.add_argument("--dark", metavar="FILE", help="a frame with no light (black level)")
     levels.add_argument("--black-level", type=finite_float, metavar="B",

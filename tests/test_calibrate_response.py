@@ -16,11 +16,11 @@ from photofit import PhotofitError
 from photofit.calibrate.levels import black_level, clipped_mask, saturation_level
 from photofit.calibrate.response import (
     ResponseCurve,
-    exposure_times_from_exif,
     fit_response,
     response_stability,
 )
 from photofit.calibrate.tone import estimate_gamma, estimate_gamma_from_patches
+from photofit.io.exif import exposure_times_from_exif
 from photofit.synth.sensor import Sensor
 
 TIMES = 2.0 ** np.arange(-3, 3)  # -3 .. +2 stops

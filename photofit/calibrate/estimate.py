@@ -45,7 +45,9 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
         quality["response_stability"] = stability
         return {"curve": "response", "response": curve.to_dict(),
                 "source": f"{response_method} calibration from a bracket of {len(bracket)}"}
-    estimate = response_module.estimate_gamma(bracket, times)
+    from .tone import estimate_gamma
+
+    estimate = estimate_gamma(bracket, times)
     quality["gamma"] = {key: float(value) for key, value in estimate.items()
                         if isinstance(value, int | float)}
     return {"curve": "gamma", "gamma": float(estimate["gamma"]),
@@ -53,7 +55,7 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
 
 
 def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
-                 response_method="debevec", dark=None, black_level=None, saturation_level=None,
+                 response_method="robertson", dark=None, black_level=None, saturation_level=None,
                  flat=None, chart=None, bit_depth=8, inputs=None, labels=None):
     """Estimate a :class:`CalibrationProfile` from calibration frames.
 
@@ -65,7 +67,7 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
     gamma : float, optional
     bracket : list of (H, W, 3) uint8 arrays, optional
         The same scene at increasing exposure times ``exposure_times``.
-    response_method : {"debevec", "robertson"}
+    response_method : {"robertson", "debevec"}
     dark : (H, W, 3) array, optional
         Stored values of a frame with no light.
     black_level, saturation_level : float, optional

@@ -54,7 +54,7 @@ from ..errors import PhotofitError, check_choice
 from .levels import saturation_level
 
 __all__ = ["RESPONSE_METHODS", "ResponseCurve", "check_bracket", "fit_response",
-           "response_stability", "exposure_times_from_exif", "STABILITY_THRESHOLD"]
+           "response_stability", "STABILITY_THRESHOLD"]
 
 #: Ways of recovering a response curve from a bracket.
 RESPONSE_METHODS = ("debevec", "robertson")
@@ -72,8 +72,6 @@ MIN_FRACTION_PER_CODE = 1e-5
 CLIP_MARGIN_CODES = 4
 #: Fewer measured codes than this: the bracket does not span the range.
 MIN_MEASURED_CODES = 16
-#: EXIF tags: the Exif sub-IFD and ExposureTime (seconds, a rational).
-EXIF_IFD, EXIF_EXPOSURE_TIME = 0x8769, 0x829A
 
 
 def check_bracket(images, exposure_times, where="bracket", *, eight_bit=True):
@@ -369,33 +367,3 @@ def response_stability(images, exposure_times, method="debevec", where="bracket"
             "codes_measured": list(full.codes_measured), "max_deviation": worst,
             "rms_deviation": rms, "threshold": float(threshold),
             "stable": bool(worst <= threshold), "subsets": subsets}
-
-
-def exposure_times_from_exif(paths):
-    """Exposure times in seconds from the EXIF ExposureTime tag (0x829A) of JPEG/TIFF files.
-
-    The tag is read from the Exif sub-IFD (where cameras write it) or from IFD0 (where TIFF
-    files keep it). A file without it, unreadable, or with a value that is not finite and > 0,
-    raises a :class:`PhotofitError` naming the file.
-    """
-    from PIL import Image, UnidentifiedImageError
-
-    times = []
-    for path in paths:
-        try:
-            with Image.open(path) as image:
-                exif = image.getexif()
-                value = exif.get_ifd(EXIF_IFD).get(EXIF_EXPOSURE_TIME,
-                                                   exif.get(EXIF_EXPOSURE_TIME))
-        except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
-            raise PhotofitError(f"{path}: cannot read its EXIF ({exc})") from None
-        if value is None:
-            raise PhotofitError(f"{path}: no ExposureTime in its EXIF")
-        try:
-            seconds = float(value)
-        except (TypeError, ValueError, ZeroDivisionError):
-            raise PhotofitError(f"{path}: EXIF ExposureTime {value!r} is not a number") from None
-        if not np.isfinite(seconds) or seconds <= 0:
-            raise PhotofitError(f"{path}: EXIF ExposureTime {value!r} is not a time > 0")
-        times.append(seconds)
-    return times

@@ -273,6 +273,7 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     clip_margin_px : int
         Clipped regions grow by this many pixels before they are left out.
     """
+    from ..calibrate.levels import grow_mask
     from ..calibrate.tone import decode
     from ..geometry import mesh_surface, sphere_surface
 
@@ -295,13 +296,7 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     if clipped is None:
         clipped = (np.any(image >= saturation, axis=2) if saturation is not None
                    else np.zeros(camera.shape, bool))
-    clipped = np.asarray(clipped, bool)
-    if clip_margin_px and clipped.any():
-        import cv2
-
-        size = 2 * int(clip_margin_px) + 1
-        clipped = cv2.dilate(clipped.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
-    clipped = clipped.ravel()[surface.pixels]
+    clipped = grow_mask(clipped, clip_margin_px).ravel()[surface.pixels]
     if clipped.all():
         return FitResult(False, "every object pixel is saturated")
     values = decode(stored, tone_curve, gamma) if tone_curve != "linear" else stored

@@ -83,7 +83,7 @@ def read_bracket(paths, exposure_times=None):
         paths, sidecar_times = _bracket_from_sidecar(paths[0])
         exposure_times = exposure_times or sidecar_times
     if exposure_times is None:
-        from ..calibrate.response import exposure_times_from_exif
+        from .exif import exposure_times_from_exif
 
         exposure_times = exposure_times_from_exif(paths)
     if len(exposure_times) != len(paths):
