@@ -49,7 +49,8 @@ demo: setup
 	    --material samples/materials/glossy-orange.json --light-dir 0.25,0.45,0.86 \
 	    --shading $$mode --size 384 --output $(OUT)/demo-$$mode.png --force || exit $$?; \
 	done
-	@echo "demo: the fit of samples/glossy-sphere.png is in $(OUT)/glossy-sphere_fit.json;"
+	@echo "demo: the fit of samples/glossy-sphere.png is in $(OUT)/glossy-sphere_fit.json, its"
+	@echo "      report (re-renders in flat, Gouraud and Phong) in $(OUT)/glossy-sphere_report.html;"
 	@echo "      flat, Gouraud and Phong renders of a 320-face sphere are in $(OUT)/demo-*.png"
 
 # Debian's chromium, for the test that opens the HTML report headless and checks every figure.
