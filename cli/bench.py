@@ -9,8 +9,10 @@ def add_parser(commands):
     from photofit.raster import SHADING_MODES
 
     p = commands.add_parser("bench", help="run a benchmark",
-                            description="Benchmarks. Each compares photofit with a peer in the "
-                                        "same process and prints the ratio.")
+                            description="Benchmarks. 'speed' and 'fit' compare photofit with a "
+                                        "peer in the same process and print the ratio; 'run' "
+                                        "runs a benchmark matrix of synthetic cases with known "
+                                        "truth, locally or on a Dask cluster.")
     kinds = p.add_subparsers(dest="benchmark", metavar="BENCHMARK")
     kinds.required = True
     speed = kinds.add_parser(

@@ -179,7 +179,7 @@ def test_dask_local_cluster_gives_the_same_metrics(small, tmp_path):
                                   dashboard_address=None) as cluster:
         report = run_benchmark(load_definition(path), tmp_path / "dask",
                                scheduler=cluster.scheduler_address, quiet=True, summary=False)
-    assert report.mode == "Dask threads" and report.cases_run == 48
+    assert report.mode == "Dask worker threads" and report.cases_run == 48
     rows = _metric_rows(tmp_path / "dask")
     assert {metric_view(r) for r in rows} == {metric_view(r) for r in _metric_rows(reference)}
 

@@ -12,7 +12,9 @@
   One worker runs in this process.
 * **Dask** (``scheduler`` an address like ``tcp://host:8786``, or a ``distributed.Client``):
   one task per chunk; the rows of a chunk arrive when it finishes. Results are the same as
-  local ones: every case is seeded from its parameters.
+  local ones: every case is seeded from its parameters. The workers need photofit installed,
+  and a mesh geometry's file at the path this machine found it at (a shared file system or the
+  same checkout).
 
 The :class:`RunReport` says how fast it went and where the time went.
 """
@@ -115,9 +117,10 @@ def format_report(report):
     in_case = r.case_s - sum(r.stages.values())
     lines.append(f"  {'case bookkeeping':<18}{in_case:8.1f} s {100 * in_case / capacity:5.1f}%")
     if r.startup_s or r.spawn_s:
+        spawn = f"spawn + import {sum(r.spawn_s):.1f} s, " if r.spawn_s else ""
         lines.append(f"  {'process start-up':<18}{startup:8.1f} s {100 * startup / capacity:5.1f}%"
-                     f"  (spawn + import {sum(r.spawn_s):.1f} s, warm-up "
-                     f"{sum(r.startup_s):.1f} s, over {max(len(r.startup_s), 1)} processes)")
+                     f"  ({spawn}warm-up {sum(r.startup_s):.1f} s, over "
+                     f"{max(len(r.startup_s), 1)} processes)")
     lines.append(f"  {'other':<18}{other:8.1f} s {100 * other / capacity:5.1f}%  (scheduling, "
                  f"idle workers at the end, results IO: {r.write_s:.2f} s of writes + fsync)")
     per_renderer = ", ".join(f"{name} {1000 * total / count:.0f}"
@@ -250,7 +253,7 @@ def _dask_client(scheduler):
     if isinstance(scheduler, distributed.Client):
         return scheduler, False
     try:
-        return distributed.Client(scheduler, timeout=30), True
+        return distributed.Client(scheduler, timeout=10), True
     except (OSError, TimeoutError, ValueError) as exc:
         raise PhotofitError(f"--scheduler: cannot reach the Dask scheduler at {scheduler} "
                             f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
@@ -334,9 +337,10 @@ def run_benchmark(definition, out_dir, workers=None, scheduler=None, chunk_size=
         with ResultsFile(os.path.join(out_dir, "results.jsonl"), definition) as results:
             todo = [c for c in cases if c.case_id not in results.done]
             if client is not None:
-                workers, mode = _dask_workers(client), "Dask threads"
+                workers, mode = _dask_workers(client), "Dask worker threads"
             else:
-                workers = workers or len(os.sched_getaffinity(0))
+                workers = workers or (len(os.sched_getaffinity(0)) if hasattr(
+                    os, "sched_getaffinity") else os.cpu_count() or 1)
                 workers = max(1, min(workers, len(todo)))
                 mode = "local processes" if workers > 1 else "process (this one)"
             report = RunReport(definition.name, mode, workers, len(cases),
