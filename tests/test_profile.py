@@ -98,3 +98,30 @@ def test_clipped_pixels_are_masked():
     stored[10, 10, 1] = 0.95
     _, clipped = profile.apply(stored)
     assert clipped.sum() == 9 and clipped[9:12, 9:12].all()
+
+
+@pytest.mark.parametrize("gamma", [1.8, 2.4])
+def test_gamma_from_the_chart_within_one_percent(gamma):
+    """One JPEG frame with a chart (and a flat field): gamma from the six neutral patches."""
+    import cv2
+
+    from photofit.model import Light, Material
+    from photofit.synth.capture import synthesize
+    from photofit.synth.scene import sphere_scene
+
+    scene = sphere_scene(Material(ks=0.3), Light(direction=[0.3, 0.5, 0.8], ambient=[0.05] * 3),
+                         512, 512, margin=2.0)
+    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000.0,
+                    read_noise=4.0, black_level=0.02, tone_curve="gamma", gamma=gamma,
+                    bit_depth=8, jpeg_quality=92)
+    capture = synthesize(scene, sensor, "scanline", seed=2, chart=True, flat_field=True)
+
+    def stored(pixels):
+        _, data = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
+        return cv2.imdecode(data, cv2.IMREAD_UNCHANGED)[..., ::-1] / 255.0
+
+    profile = make_profile("gamma", chart=stored(capture.pixels),
+                           flat=stored(capture.extras["flat"]), bit_depth=8)
+    print("gamma", gamma, "->", profile.tone["gamma"], "black", profile.black_level)
+    assert profile.tone["gamma"] == pytest.approx(gamma, rel=0.01)
+    assert profile.black_level == pytest.approx((0.02,) * 3, abs=0.003)

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import PhotofitError
 from .profile import CalibrationProfile
+from .tone import decode
 from .vignetting import fit_vignetting
 
 __all__ = ["make_profile", "light_from_sphere"]
@@ -35,8 +36,8 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
     if bracket is None:
         raise PhotofitError(f"--tone-curve {tone}: needs an exposure bracket (--bracket) to "
                             "estimate it" if tone == "response" else
-                            "--tone-curve gamma: give --gamma, or a bracket (--bracket) to "
-                            "estimate it")
+                            "--tone-curve gamma: give --gamma, or a bracket (--bracket) or a "
+                            "chart (--chart) to estimate it")
     from . import response as response_module
 
     if tone == "response":
@@ -52,6 +53,41 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
                         if isinstance(value, int | float)}
     return {"curve": "gamma", "gamma": float(estimate["gamma"]),
             "source": f"estimated from a bracket of {len(bracket)}"}
+
+
+def _gamma_from_chart(chart, flat, saturation, label, quality):
+    r"""Gamma and black level from the chart's neutral patches, of known albedo :math:`a_n`.
+
+    :math:`E_{nc} = (b_c + s_c\,v_n a_n)^{1/\gamma}` (:func:`.tone.estimate_gamma_from_patches`)
+    with the vignetting gain :math:`v_n` at each patch; with a flat field, :math:`v` is fitted on
+    the flat decoded with the current estimate, and the two are alternated three times.
+    """
+    from .colour import NEUTRALS, detect_chart, patch_values
+    from .tone import estimate_gamma_from_patches
+
+    detection = detect_chart(chart, where=label)
+    neutrals = list(NEUTRALS)
+    encoded = patch_values(np.asarray(chart, np.float64), detection)[neutrals]
+    usable = np.all((encoded > 0) & (encoded < saturation), axis=1)
+    from ..synth.chart import chart_albedos
+
+    albedo = chart_albedos()[0][neutrals]
+    gain = np.ones(len(neutrals))
+    for _ in range(3 if flat is not None else 1):
+        estimate = estimate_gamma_from_patches(encoded[usable], (albedo * gain[:, None])[usable],
+                                               where=f"{label}: neutral patches")
+        if flat is None:
+            break
+        black = np.asarray(estimate["black_level"], float)
+        vignetting = fit_vignetting(decode(flat, "gamma", estimate["gamma"]) - black)
+        u, v = detection.centres[neutrals].T
+        shape = flat.shape[:2]
+        gain = vignetting.gain(shape)[np.clip(v.astype(int), 0, shape[0] - 1),
+                                      np.clip(u.astype(int), 0, shape[1] - 1)]
+    quality["gamma"] = {"gamma": float(estimate["gamma"]),
+                        "gamma_std": float(estimate["gamma_std"]),
+                        "source": "the chart's neutral patches"}
+    return float(estimate["gamma"]), tuple(float(b) for b in estimate["black_level"])
 
 
 def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
@@ -88,7 +124,16 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
     CalibrationProfile
     """
     quality = {}
-    tone_block = _tone_stage(tone, gamma, bracket, exposure_times, response_method, quality)
+    labels = {"flat": "flat field", "chart": "chart", "dark": "dark frame", **(labels or {})}
+    chart_black = None
+    if tone == "gamma" and gamma is None and bracket is None and chart is not None:
+        gamma, chart_black = _gamma_from_chart(chart, flat, saturation_level or 0.95,
+                                               labels["chart"], quality)
+        tone_block = {"curve": "gamma", "gamma": gamma,
+                      "source": "estimated from the chart's neutral patches"}
+    else:
+        tone_block = _tone_stage(tone, gamma, bracket, exposure_times, response_method,
+                                 quality)
     profile = CalibrationProfile(tone=tone_block, inputs=dict(inputs or {}),
                                  saturation_level=None if bit_depth == 32 else 0.95)
     if saturation_level is not None:
@@ -105,7 +150,8 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
         linear_dark = profile.decode(dark)
         profile = profile.with_stage(black_level=tuple(float(b) for b in
                                                        find_black(dark_frame=linear_dark)))
-    labels = {"flat": "flat field", "chart": "chart", "dark": "dark frame", **(labels or {})}
+    if chart_black is not None and black_level is None and dark is None:
+        profile = profile.with_stage(black_level=chart_black)
     frames = [(name, frame) for name, frame in (("flat", flat), ("chart", chart), ("dark", dark))
               if frame is not None]
     if frames:
