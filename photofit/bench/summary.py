@@ -2,10 +2,11 @@
 
 For each axis of the matrix (and for all cases together) the cases are grouped by the axis's
 value; each group gets its case count, the share of fits that succeeded and that chose the true
-model (Lambert for ``ks = 0``, else Phong), and for each metric of :data:`SUMMARY_METRICS` the
-median and the 95th percentile over the successful fits. For the re-render PSNR, where low is
-bad, the tail given is the 5th percentile. Relative errors are taken as absolute values (the
-largest channel's for the per-channel products).
+model (Lambert for ``ks = 0``, else Phong; pyrender-pbr's dielectric has a highlight even at
+``ks = 0``, so Phong is the better pick there and counts as a miss), and for each metric of
+:data:`SUMMARY_METRICS` the median and the 95th percentile over the successful fits. For the
+re-render PSNR, where low is bad, the tail given is the 5th percentile. Relative errors are
+taken as absolute values (the largest channel's for the per-channel products).
 
 Written into the benchmark's folder: ``summary.csv`` (one row per group), ``summary.md`` (one
 table per axis that has more than one value, in the definition's order) and
@@ -110,7 +111,7 @@ def format_markdown(table, title=None):
         if axis != "all" and len(part) < 2:
             continue  # one value: the same numbers as all cases
         lines += [f"## by {axis}" if axis != "all" else "## all cases", "",
-                  f"| {axis} | " + " | ".join(heads) + " |",
+                  f"| {axis if axis != 'all' else ''} | " + " | ".join(heads) + " |",
                   "|---|" + "---:|" * len(heads)]
         for _, row in part.iterrows():
             cells = [str(row["value"]), f"{row['cases']}", _cell(row["success_rate"], "relative"),
