@@ -7,6 +7,7 @@ one-line error (PhotofitError) fails the test.
 
 import shutil
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from photofit.io.capture import load_sidecar
 from photofit.io.diligent import read_light_set
 from photofit.io.images import read_image, write_image
 from photofit.io.material import load_material
+from photofit.io.profile import read_profile, write_profile
 from photofit.mesh import load_mesh
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
@@ -46,7 +48,17 @@ def sources(tmp_path):
     write_image(tmp_path / "seed.exr", np.random.default_rng(2).uniform(0, 1, (16, 16, 3)))
     trimesh.creation.box().export(tmp_path / "seed.obj")
     trimesh.creation.box().export(tmp_path / "seed.ply")
+    from photofit.calibrate.estimate import make_profile
+    from photofit.synth.dng import write_dng
+    from photofit.synth.sensor import Sensor
+
+    flat = Sensor(vignetting=0.3, bit_depth=16).capture(np.full((24, 32, 3), 0.5), None)
+    write_profile(tmp_path / "seed.json", make_profile("gamma", gamma=2.2, dark=flat * 0.0,
+                                                       flat=flat / 65535.0, bit_depth=16))
+    write_dng(tmp_path / "seed.dng", np.random.default_rng(3).uniform(0, 1, (16, 24, 3)))
     return {
+        "profile": (tmp_path / "seed.json", read_profile),
+        "dng": (tmp_path / "seed.dng", read_image),
         "png": (tmp_path / "seed.png", read_image),
         "jpeg": (tmp_path / "seed.jpg", read_image),
         "exr": (tmp_path / "seed.exr", read_image),
@@ -57,11 +69,12 @@ def sources(tmp_path):
     }
 
 
-@pytest.mark.parametrize("kind", ["png", "jpeg", "exr", "sidecar", "material", "obj", "ply"])
+@pytest.mark.parametrize("kind", ["png", "jpeg", "exr", "dng", "sidecar", "material", "profile",
+                                  "obj", "ply"])
 def test_fuzzed_files(tmp_path, kind):
     source, loader = sources(tmp_path)[kind]
     original = source.read_bytes()
-    rng = np.random.default_rng(abs(hash(kind)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(kind.encode()))  # the same cases every run
     target = tmp_path / f"fuzz{source.suffix}"
     start = time.perf_counter()
     for case in range(CASES):
