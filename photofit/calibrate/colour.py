@@ -5,16 +5,35 @@ Image coordinates follow photofit's convention: pixel ``(row, col)`` covers
 row + \tfrac12)`.
 
 **Detection** (:func:`detect_chart`). OpenCV-contrib's ``cv2.mcc`` detector (``MCC24``) finds the
-chart and its orientation and gives a first position of each patch; its patch layout is that of
-the physical ColorChecker Classic, so on charts with other proportions its patch quads drift by
-up to a quarter of a patch. Each patch is therefore refined: the pixels of the patch's own colour
-connected to mcc's centre give the patch's centroid and area, and a homography
-:math:`H` from grid coordinates :math:`(j, i)` (column, row) to the image is fitted to the
-centroids (RANSAC, so a patch that merges with the dark card, such as *black*, is left out). The
-sampling region of patch :math:`(j, i)` is the image of the square
-:math:`[j - s h, j + s h] \times [i - s h, i + s h]` under :math:`H`, :math:`h` the measured patch
-half-size in grid units and :math:`s` = :data:`SAMPLING_SHRINK`, so edges (blur, JPEG ringing)
-stay out of the sample.
+chart and gives a first grid of patch positions. That grid is only a starting point: its patch
+layout is that of the physical ColorChecker Classic, so on charts with other proportions its
+patch quads drift by up to a quarter of a patch, and when bright patches clip under a tone curve
+with a shoulder it can put the grid a row off the chart and mirrored (then no patch of the chart
+lands where mcc says). So:
+
+1. mcc's grid, extended by :data:`SEARCH_CELLS` cells on every side, is a lattice of candidate
+   patch positions. At each, the pixels of the colour found there connected to it give a
+   patch's centroid, area and colour, unless they reach out of a 1.5-pitch window (the card,
+   the background, black merging with the card). The lattice is refitted to the patches found
+   and measured again.
+2. The chart's placement on the lattice is searched over the 8 turns and mirrors of the 6x4
+   grid and all shifts: of those covering the most patches, one whose neutral row darkens from
+   white to black, with the smallest misfit of an affine map from the sRGB-encoded reference
+   colours to the unsaturated patches' (stored values), wins. The neutral row alone fixes the
+   labelling; the misfit breaks ties.
+3. A homography :math:`H` from grid coordinates :math:`(j, i)` (column, row) to the image is
+   fitted to the placed patches' centroids (RANSAC, so a patch that merges with the dark card,
+   such as *black*, is left out). The sampling region of patch :math:`(j, i)` is the image of
+   the square :math:`[j - s h, j + s h] \times [i - s h, i + s h]` under :math:`H`, :math:`h`
+   the measured patch half-size in grid units and :math:`s` = :data:`SAMPLING_SHRINK`, so
+   edges (blur, JPEG ringing) stay out of the sample.
+4. Look-alikes are refused: the six neutrals' regions must darken from white to black, at
+   least :data:`MIN_UNSATURATED` patches must be unsaturated, and the colour misfit must stay
+   under :data:`MAX_COLOUR_MISFIT`. A chart with fewer unsaturated patches is refused, saying
+   so: its colours cannot tell it from a look-alike, and the correction needs as many.
+
+Clipped patches are found like the others (a saturated patch is still a uniform square); they
+are left out later, by :func:`patch_values` given the clipped mask.
 
 **Correction** (:func:`fit_colour_correction`). For camera values :math:`c_i` (linear) and
 reference linear sRGB albedos :math:`r_i` of the 24 patches:
@@ -52,6 +71,7 @@ response included.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +89,18 @@ NEUTRALS = tuple(range(18, 24))
 BRIGHT_NEUTRALS = tuple(range(18, 22))
 #: Fraction of the measured patch half-size kept in the sampling region.
 SAMPLING_SHRINK = 0.7
+#: Cells around mcc's grid searched for the chart's patches (mcc can be a row off, or mirrored).
+SEARCH_CELLS = 2
+#: Stored value at or above which a patch's colour is taken as saturated (left out of the
+#: colour test that orients the chart).
+SATURATED_CODE = 0.98
+#: Fewest unsaturated patches the colour test needs (as many as the correction needs).
+MIN_UNSATURATED = 8
+#: Largest RMS misfit (stored units) of the affine map from the reference colours to the
+#: found patches' (:func:`_colour_misfit`) for a chart to be accepted. Synthetic captures
+#: (four tone curves, exposures 0.3-3, gains, colour matrix, JPEG) give 0.014-0.026; grids of
+#: random colours, or of the chart's colours shuffled around its true neutral row, 0.17-0.28.
+MAX_COLOUR_MISFIT = 0.1
 #: Fewest pixels a sampling region may have.
 MIN_REGION_PIXELS = 9
 #: Most alternations of the white balance and matrix steps (they settle in a few).
@@ -192,12 +224,13 @@ def _map(homography, points):
 
 
 def _measure_patch(encoded, seed, pitch):
-    """Centroid (x, y) and area (pixels) of the patch around ``seed``, or None.
+    """Centroid (x, y), area (pixels) and colour of the patch around ``seed``, or None.
 
     The patch is the connected set of pixels within tau of the colour at its centre (max over
-    channels, stored values), tau = max(0.05, 5 sigma) with sigma the robust spread there. None
-    when that set reaches the edge of a window of 1.5 patch pitches (the patch merges with the
-    card or a neighbour, or is cut by the image border) or is tiny.
+    channels, stored values), tau = max(0.05, 5 sigma) with sigma the robust spread there; its
+    colour is the median there. None when that set reaches the edge of a window of 1.5 patch
+    pitches (the patch merges with the card or a neighbour, or is cut by the image border, or
+    the seed is on the card or the background) or is tiny.
     """
     import cv2
 
@@ -224,25 +257,130 @@ def _measure_patch(encoded, seed, pitch):
     if left == 0 or top == 0 or left + w == close.shape[1] or top + h == close.shape[0] \
             or area < 0.1 * pitch**2:
         return None
-    return centroids[label] + (x0 + 0.5, y0 + 0.5), float(area)
+    return centroids[label] + (x0 + 0.5, y0 + 0.5), float(area), centre_colour
 
 
-def _fit_grid(detected_centres, encoded):
-    """Homography grid -> image, patch half-size (grid units) and the number of patches used."""
+def _pitch(homography):
+    """Patch pitch (pixels) of a grid -> image homography, at the grid's centre."""
+    return float(np.sqrt(abs(np.linalg.det(_jacobian(homography, _grid_points().mean(axis=0))))))
+
+
+def _measure_lattice(encoded, homography, pitch):
+    """Patches measured at the lattice points around the grid, {(j, i): measurement}.
+
+    The lattice extends the grid by :data:`SEARCH_CELLS` cells on every side; a point whose
+    measurement is None (card, background, a patch merged with the card) is left out.
+    """
+    cells = [(j, i) for i in range(-SEARCH_CELLS, CHART_ROWS + SEARCH_CELLS)
+             for j in range(-SEARCH_CELLS, CHART_COLUMNS + SEARCH_CELLS)]
+    points = _map(homography, np.array(cells, float))
+    found = {}
+    for cell, point in zip(cells, points, strict=True):
+        measured = _measure_patch(encoded, point, pitch)
+        if measured is not None:
+            found[cell] = measured
+    return found
+
+
+def _placements(found):
+    """The chart placements on the lattice that cover the most measured patches.
+
+    A placement maps chart cell (column, row) to lattice cell ``R (column, row) + t``, R one of
+    the 8 symmetries of the square (signed permutation matrices: the chart turned by a multiple
+    of 90 degrees, or mirrored, as in a mirrored photograph) and t integer.
+
+    Returns
+    -------
+    list of (24, 2) int arrays
+        Lattice cell of each chart patch, standard order; all with the same, largest count.
+    """
+    grid = _grid_points().astype(int)
+    lo, hi = -SEARCH_CELLS, (CHART_COLUMNS + SEARCH_CELLS, CHART_ROWS + SEARCH_CELLS)
+    best, placements = 0, []
+    for swap, sx, sy in itertools.product((False, True), (1, -1), (1, -1)):
+        cells = grid @ np.array([[0, sx], [sy, 0]] if swap else [[sx, 0], [0, sy]]).T
+        for tx in range(lo - cells[:, 0].min(), hi[0] - cells[:, 0].max()):
+            for ty in range(lo - cells[:, 1].min(), hi[1] - cells[:, 1].max()):
+                placed = cells + (tx, ty)
+                count = sum((int(j), int(i)) in found for j, i in placed)
+                if count > best:
+                    best, placements = count, [placed]
+                elif count == best and count > 0:
+                    placements.append(placed)
+    return placements
+
+
+def _colour_misfit(colours, reference):
+    r"""RMS residual of the best affine map from the reference to the measured patch colours.
+
+    ``colours`` (24, 3), NaN where not measured or saturated; the reference albedos are
+    sRGB-encoded first (the stored values are encoded by some tone curve), then
+    :math:`m_i \approx A\,\mathrm{srgb}(r_i) + b` by least squares over the usable patches.
+    """
+    from .tone import encode
+
+    usable = np.all(np.isfinite(colours), axis=1)
+    if usable.sum() < MIN_UNSATURATED:
+        return np.inf
+    design = np.column_stack([encode(reference[usable], "srgb"), np.ones(int(usable.sum()))])
+    solution = np.linalg.lstsq(design, colours[usable], rcond=None)[0]
+    return float(np.sqrt(np.mean((design @ solution - colours[usable]) ** 2)))
+
+
+def _register(encoded, seed_h):
+    """Per chart patch (standard order), its :func:`_measure_patch` result or None.
+
+    mcc's grid (``seed_h``) gives a lattice of patch positions, refitted to the patches found on
+    it and measured again; the chart's placement on the lattice is searched, since mcc can put
+    its grid a row off the chart and mirrored (seen on captures whose tone curve has a strong
+    shoulder, which crowds the bright patches together near white). Of the placements covering
+    the most measured patches (:func:`_placements`), those whose neutral row darkens from white
+    to black come first, and among them the one whose colours fit the reference best
+    (:func:`_colour_misfit`) wins.
+    """
+    import cv2
+
+    pitch = _pitch(seed_h)
+    found = _measure_lattice(encoded, seed_h, pitch)
+    if len(found) >= 8:  # the lattice refitted to the patches themselves, measured again
+        cells = np.array(list(found), float)
+        centroids = np.array([m[0] for m in found.values()])
+        lattice_h, _ = cv2.findHomography(cells, centroids, cv2.RANSAC,
+                                          ransacReprojThreshold=0.1 * pitch)
+        if lattice_h is not None:
+            seed_h, pitch = lattice_h, _pitch(lattice_h)
+            found = _measure_lattice(encoded, seed_h, pitch)
+    placements = _placements(found)
+    if not placements:
+        return [None] * CHART_PATCHES
+    reference = _chart_reference(None)
+    ranked = []
+    for placed in placements:
+        measured = [found.get((int(j), int(i))) for j, i in placed]
+        colours = np.array([np.full(3, np.nan) if m is None else m[2] for m in measured])
+        misfit = _colour_misfit(_unsaturated(colours), reference)
+        ladder = _ladder_ok(colours[list(NEUTRALS)].mean(axis=1), 4)
+        ranked.append((not ladder, misfit, len(ranked), measured))
+    return min(ranked)[3]
+
+
+def _fit_grid(measured, pitch):
+    """Homography grid -> image, patch half-size (grid units) and the number of patches used.
+
+    Fitted to the measured patches' centroids (RANSAC, so a patch that merges with the dark card
+    is left out); (None, None, 0) when fewer than 8 were measured.
+    """
     import cv2
 
     grid = _grid_points()
-    seed_h, _ = cv2.findHomography(grid, detected_centres)
-    pitch = float(np.sqrt(abs(np.linalg.det(_jacobian(seed_h, grid.mean(axis=0))))))
-    measured = [_measure_patch(encoded, c, pitch) for c in detected_centres]
     used = [k for k, m in enumerate(measured) if m is not None]
     if len(used) < 8:
-        return seed_h, None, 0
+        return None, None, 0
     centroids = np.array([measured[k][0] for k in used])
     homography, inliers = cv2.findHomography(grid[used], centroids, cv2.RANSAC,
                                              ransacReprojThreshold=0.1 * pitch)
     if homography is None:
-        return seed_h, None, 0
+        return None, None, 0
     inliers = inliers.ravel().astype(bool)
     cell_areas = np.array([abs(np.linalg.det(_jacobian(homography, grid[k]))) for k in used])
     areas = np.array([measured[k][1] for k in used])
@@ -257,16 +395,31 @@ def _jacobian(homography, point, step=1e-3):
     return np.stack([mapped[1] - mapped[0], mapped[2] - mapped[0]], axis=1) / step
 
 
-def _neutral_ladder_ok(encoded, regions):
-    """The six neutrals must darken from white to black (rejects look-alikes)."""
-    levels = []
-    for k in NEUTRALS:
-        rows, cols = _region_pixels(regions[k], encoded.shape)
-        if rows.size == 0:
-            return False
-        levels.append(float(np.median(encoded[rows, cols].mean(axis=1))))
-    levels = np.array(levels)
-    return bool(np.all(np.diff(levels) <= 0.02) and levels[0] - levels[-1] > 0.1)
+def _unsaturated(colours):
+    """Patch colours with the saturated ones (a channel at :data:`SATURATED_CODE`) set to NaN."""
+    return np.where(colours.max(axis=1, keepdims=True) < SATURATED_CODE, colours, np.nan)
+
+
+def _ladder_ok(levels, fewest):
+    """Neutral levels (white .. black; NaN where unmeasured) darken from white to black.
+
+    Each measured level at most 0.02 above the one before it, the first measured at least 0.1
+    above the last, and at least ``fewest`` measured: the test that rejects look-alikes.
+    """
+    levels = np.asarray(levels, float)
+    levels = levels[np.isfinite(levels)]
+    return bool(levels.size >= fewest and np.all(np.diff(levels) <= 0.02)
+                and levels[0] - levels[-1] > 0.1)
+
+
+def _region_colours(encoded, regions):
+    """(24, 3) median stored colour of each sampling region; NaN where a region is empty."""
+    colours = np.full((CHART_PATCHES, 3), np.nan)
+    for k, quad in enumerate(regions):
+        rows, cols = _region_pixels(quad, encoded.shape)
+        if rows.size:
+            colours[k] = np.median(encoded[rows, cols], axis=0)
+    return colours
 
 
 def detect_chart(image, where="image"):
@@ -302,8 +455,10 @@ def detect_chart(image, where="image"):
     quads = np.asarray(checker.getColorCharts(), np.float64).reshape(CHART_PATCHES, 4, 2)
     detected_centres = quads.mean(axis=1) + 0.5  # OpenCV: pixel centres at integers
     encoded = cv2.medianBlur(bgr, 3)[..., ::-1].astype(np.float64) / 255.0
-    homography, half, refined = _fit_grid(detected_centres, encoded)
+    seed_h, _ = cv2.findHomography(_grid_points(), detected_centres)
+    homography, half, refined = _fit_grid(_register(encoded, seed_h), _pitch(seed_h))
     if half is None:  # too few patches measured: mcc's own patch quads, shrunk
+        homography = seed_h
         areas = [abs(cv2.contourArea(q.astype(np.float32))) for q in quads]
         cell = abs(np.linalg.det(_jacobian(homography, _grid_points().mean(axis=0))))
         half = 0.5 * float(np.sqrt(np.median(areas) / cell))
@@ -317,7 +472,16 @@ def detect_chart(image, where="image"):
     if min(sizes) < MIN_REGION_PIXELS:
         raise PhotofitError(f"{where}: no ColorChecker found (a chart too small to sample: "
                             f"{min(sizes)} pixels in a patch)")
-    if not _neutral_ladder_ok(encoded, regions):
+    colours = _region_colours(encoded, regions)
+    if not _ladder_ok(colours[list(NEUTRALS)].mean(axis=1), len(NEUTRALS)):
+        raise PhotofitError(f"{where}: no ColorChecker found")
+    unsaturated = _unsaturated(colours)
+    count = int(np.isfinite(unsaturated).all(axis=1).sum())
+    if count < MIN_UNSATURATED:
+        raise PhotofitError(f"{where}: no ColorChecker found (only {count} of {CHART_PATCHES} "
+                            f"patches unsaturated, {MIN_UNSATURATED} needed to recognise the "
+                            f"chart's colours; lower the exposure)")
+    if _colour_misfit(unsaturated, _chart_reference(None)) > MAX_COLOUR_MISFIT:
         raise PhotofitError(f"{where}: no ColorChecker found")
     return ChartDetection(regions, centres, corners, tuple(_chart_names()), refined,
                           float(checker.getCost()))
