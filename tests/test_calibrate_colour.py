@@ -24,12 +24,12 @@ from photofit.calibrate.colour import (
     fit_colour_correction,
     patch_values,
 )
+from photofit.calibrate.reference import chart_albedos
 from photofit.calibrate.tone import decode
 from photofit.errors import PhotofitError
 from photofit.io.images import read_image
 from photofit.model import Light, Material
 from photofit.synth.capture import synthesize, write_capture
-from photofit.synth.chart import chart_albedos
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor
 

@@ -230,7 +230,7 @@ def test_gamma_from_a_16_bit_bracket(sphere_radiance):
 
 @pytest.fixture(scope="module")
 def neutral_albedos():
-    from photofit.synth.chart import chart_albedos
+    from photofit.calibrate.reference import chart_albedos
 
     return chart_albedos()[0][18:24]  # the chart's neutral row, white to black
 

@@ -110,14 +110,14 @@ CORRECTION_METHODS = ("linear", "delta_e")
 
 
 def _chart_names():
-    from ..synth.chart import chart_albedos  # numpy + colour-science only; no OpenGL
+    from .reference import chart_albedos
 
     return chart_albedos()[1]
 
 
 def _chart_reference(reference):
     if reference is None:
-        from ..synth.chart import chart_albedos
+        from .reference import chart_albedos
 
         return np.array(chart_albedos()[0], float)
     reference = np.asarray(reference, float)
@@ -146,7 +146,7 @@ class ChartDetection:
         Outer corners of the patch grid (the cells' outer boundary), in the chart's own order:
         the dark-skin corner, the bluish-green corner, the black corner, the white corner.
     names : tuple of str
-        Patch names, as :func:`photofit.synth.chart.chart_albedos` gives them.
+        Patch names, as :func:`photofit.calibrate.reference.chart_albedos` gives them.
     refined : int
         Patches whose own outline was measured and used in the grid fit (the rest are placed by
         the grid).
@@ -686,7 +686,7 @@ def fit_colour_correction(patch_rgb, reference=None, method="delta_e"):
         patches) are left out.
     reference : (24, 3) float array, optional
         Linear sRGB albedos of the patches; by default the ColorChecker's under D65
-        (:func:`photofit.synth.chart.chart_albedos`).
+        (:func:`photofit.calibrate.reference.chart_albedos`).
     method : {"delta_e", "linear"}
         ``"linear"``: steps 1-2 of the module docstring; ``"delta_e"``: then CIEDE2000 refined.
 

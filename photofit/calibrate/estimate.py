@@ -69,7 +69,7 @@ def _gamma_from_chart(chart, flat, saturation, label, quality):
     neutrals = list(NEUTRALS)
     encoded = patch_values(np.asarray(chart, np.float64), detection)[neutrals]
     usable = np.all((encoded > 0) & (encoded < saturation), axis=1)
-    from ..synth.chart import chart_albedos
+    from .reference import chart_albedos
 
     albedo = chart_albedos()[0][neutrals]
     gain = np.ones(len(neutrals))

@@ -8,37 +8,15 @@ a flat Lambertian card facing the camera, lit by the scene's light: its radiance
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
+from ..calibrate.reference import chart_albedos
 from ..model import Material, shade
 
 __all__ = ["CHART_ROWS", "CHART_COLUMNS", "chart_albedos", "draw_chart"]
 
 CHART_ROWS, CHART_COLUMNS = 4, 6
 CHART_BODY_ALBEDO = 0.03  # the black card between the patches
-
-
-@functools.cache
-def chart_albedos():
-    """Linear sRGB albedo of the 24 patches, row by row, (24, 3), and their names."""
-    import colour
-
-    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
-    shape = colour.SpectralShape(400, 700, 10)  # where the chart's spectra are measured
-    cmfs = cmfs.copy().align(shape)
-    illuminant = colour.SDS_ILLUMINANTS["D65"].copy().align(shape)
-    checker = colour.SDS_COLOURCHECKERS["ColorChecker N Ohta"]
-    names = list(checker.keys())
-    white = colour.sd_ones(shape)
-    white_y = colour.sd_to_XYZ(white, cmfs, illuminant, method="Integration")[1]
-    albedos = []
-    for name in names:
-        xyz = colour.sd_to_XYZ(checker[name].copy().align(shape), cmfs, illuminant,
-                               method="Integration") / white_y
-        albedos.append(colour.XYZ_to_sRGB(xyz, apply_cctf_encoding=False))
-    return np.clip(np.array(albedos), 0.0, 1.0), tuple(names)
 
 
 def draw_chart(radiance, mask, light):
