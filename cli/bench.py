@@ -64,6 +64,11 @@ def add_run_parser(kinds):
                      help="most cases per task (default: about four tasks per worker, cases "
                           "sharing a render kept together)")
     run.add_argument("--limit", type=int, metavar="N", help="only the first N cases")
+    run.add_argument("--calibration", choices=("known-sensor", "profile"),
+                     help="override the definition's calibration: the known sensor undone, or "
+                          "a calibration profile measured on synthetic dark, flat-field and "
+                          "chart frames of each sensor (a new definition id: default folder "
+                          "bench-NAME-CALIBRATION)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--no-summary", action="store_true", help="do not write the summaries")
     run.set_defaults(run=run_matrix)
@@ -121,6 +126,9 @@ def run_matrix(args):
 
     definition = load_definition(args.definition)
     out = args.out or f"bench-{definition.name}"
+    if args.calibration and args.calibration != definition.data["settings"]["calibration"]:
+        definition = definition.with_settings(calibration=args.calibration)
+        out = args.out or f"bench-{definition.name}-{args.calibration}"
     report = run_benchmark(definition, out, workers=args.workers, scheduler=args.scheduler,
                            chunk_size=args.chunk, limit=args.limit, quiet=args.quiet,
                            summary=not args.no_summary)

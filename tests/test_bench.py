@@ -273,3 +273,157 @@ def test_the_standard_definition_ships_and_parses():
     assert set(axes["renderer"]) == {"pyrender-phong", "pyrender-pbr", "scanline"}
     assert {g["kind"] for g in axes["geometry"]} == {"sphere", "icosphere", "mesh"}
     assert definition.data["settings"]["size"] == 256
+
+
+# ---- the profile calibration -----------------------------------------------------------------
+
+#: A camera with a colour matrix whose green row does not sum to 1 (so the truth's scale
+#: e g_G (M 1)_G differs from e g_G), white-balance gains, vignetting, a black level and sRGB,
+#: stored in 16 bits: the profile measured on its frames should invert it almost exactly.
+MIXING_SRGB16 = {"name": "mixing-srgb16", "exposure": 0.8, "gains": [1.1, 1.0, 0.9],
+                 "colour_matrix": [[0.85, 0.1, 0.0], [0.05, 0.9, 0.1], [0.0, 0.1, 0.9]],
+                 "vignetting": 0.2, "black_level": 0.01, "tone_curve": "srgb", "bit_depth": 16}
+
+
+def _profile_case(noise, calibration="profile", size=96):
+    definition = parse_definition({"name": "profiled", "settings": {
+        "size": size, "calibration": calibration}, "axes": {
+        "sensor": [MIXING_SRGB16], "noise": [noise],
+        "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}]}}, "profiled")
+    return definition.cases[0]
+
+
+def test_the_measured_profile_inverts_the_camera_and_is_made_once():
+    """The profile of a 96 px case: black level and vignetting from 96 px frames, the colour
+    from a chart frame of CHART_FRAME_MIN_SIZE (the chart's patches at 96 px are 4 px); the
+    colour correction times the camera is s * identity, s = e g_G (M 1)_G."""
+    from photofit.bench import case as bench_case
+    from photofit.synth.sensor import Sensor
+
+    sensor = Sensor.from_dict({k: v for k, v in MIXING_SRGB16.items() if k != "name"})
+    profile = bench_case.measured_profile(sensor, (96, 96, 3))
+    assert profile is bench_case.measured_profile(sensor, (96, 96, 3))  # cached
+    assert profile.image_size == (96, 96)
+    size = bench_case.CHART_FRAME_MIN_SIZE
+    assert profile.quality["chart_frame_px"] == [size, size]
+    assert np.allclose(profile.black_level, 0.01, atol=1e-4)
+    truth_gain = 1.0 - 0.2 * np.array([0.0, 1.0])  # 1 - v r^2 at the centre and the corners
+    gain = profile.vignetting.gain((96, 96))
+    assert gain[48, 48] == pytest.approx(truth_gain[0], abs=2e-3)
+    assert gain[0, 0] == pytest.approx(truth_gain[1], rel=0.02)
+    camera = sensor.exposure * np.diag(sensor.gains) @ np.asarray(sensor.colour_matrix)
+    scale = sensor.exposure * sensor.gains[1] * np.sum(sensor.colour_matrix[1])
+    corrected = (profile.colour.matrix * profile.colour.gains) @ camera
+    assert np.abs(corrected / scale - np.eye(3)).max() < 1e-3
+    assert bench_case.camera_scale("profile", sensor)[0] == pytest.approx([scale] * 3)
+    # seeded from the parameters: made again (another process), the same profile
+    key = bench_case._cached_profile.cache_info().currsize
+    bench_case._cached_profile.cache_clear()
+    again = bench_case.measured_profile(sensor, (96, 96, 3))
+    assert key >= 1 and again is not profile and again.to_dict() == profile.to_dict()
+
+
+def test_a_profile_calibrated_case_scores_small_errors():
+    """Exact and low-noise 16-bit captures, calibrated by the measured profile, score the errors
+    of an exact fit against the profile's truth products (s I_i k_d C_s, ...); against the
+    known-sensor truth (e g ⊙ M ...) the same fit would be off by the camera's colour."""
+    from photofit.bench.case import run_case
+
+    rows = {}
+    for name, noise in (("none", {"name": "none"}),
+                        ("low", {"name": "low", "full_well": 20000, "read_noise": 2})):
+        row = run_case(_profile_case(noise), "profiled")
+        assert row["success"], row["message"]
+        rows[name] = row["metrics"]
+    exact, low = rows["none"], rows["low"]
+    assert exact["model"] == "phong" and exact["angle_error_deg"] < 0.01
+    for key in ("diffuse_max", "ambient_max", "specular_max", "shininess"):
+        assert abs(exact["rel_error"][key]) < 2e-3, (key, exact["rel_error"])
+    assert exact["rerender_psnr_db"] > 60 and exact["rerender_clean_psnr_db"] > 60
+    assert low["model"] == "phong" and low["angle_error_deg"] < 0.1
+    for key in ("diffuse_max", "ambient_max", "specular_max", "shininess"):
+        assert abs(low["rel_error"][key]) < 0.01, (key, low["rel_error"])
+    known = run_case(_profile_case({"name": "none"}, "known-sensor"), "profiled")["metrics"]
+    assert abs(known["rel_error"]["diffuse_max"]) < 2e-3  # its own truth, the known sensor's
+    assert known["rel_error"] != exact["rel_error"]
+
+
+def test_the_profile_finds_the_chart_at_the_standard_size():
+    """The standard benchmark's JPEG sensor at 256 px, high noise: the chart (patches about
+    11 px) is found in the frame itself, ΔE2000 on the chart within the calibration's targets
+    (mean 1.0, max 3.0), and the standard materials' colours corrected within 5% (worst
+    channel; 3.9% at these parameters' seed, from shiny's weak red; over 8 other seeds median
+    1.5%, max 2.9%; noise free 1.4%, the JPEG's floor: 0.5% for an 8-bit PNG, 0 at 16 bits)."""
+    from photofit.bench.case import measured_profile
+    from photofit.bench.matrix import load_definition
+    from photofit.synth.sensor import Sensor
+
+    standard = load_definition("standard").data["axes"]
+    fields = {k: v for k, v in standard["sensor"][1].items() if k != "name"}
+    high = {k: v for k, v in standard["noise"][2].items() if k != "name"}
+    sensor = Sensor.from_dict({**fields, **high})
+    profile = measured_profile(sensor, (256, 256, 3))
+    assert "chart_frame_px" not in profile.quality and profile.image_size == (256, 256)
+    delta_e = profile.quality["chart_delta_e2000"]
+    assert delta_e["mean"] < 1.0 and delta_e["max"] < 3.0, delta_e
+    assert np.allclose(profile.black_level, sensor.black_level, atol=1e-3)
+    camera = sensor.exposure * np.diag(sensor.gains) @ np.asarray(sensor.colour_matrix)
+    corrected = (profile.colour.matrix * profile.colour.gains) @ camera
+    corrected /= sensor.exposure * sensor.gains[1] * np.sum(sensor.colour_matrix[1])
+    colours = np.array([m["surface_colour"] for m in standard["material"]])
+    assert np.abs(colours @ corrected.T / colours - 1).max() < 0.05
+
+
+def test_standard_with_the_profile_calibration():
+    definition = load_definition("standard")
+    profiled = definition.with_settings(calibration="profile")
+    assert profiled.data["settings"]["calibration"] == "profile"
+    assert len(profiled.cases) == len(definition.cases)
+    assert profiled.definition_id != definition.definition_id
+    assert not {c.case_id for c in profiled.cases} & {c.case_id for c in definition.cases}
+    assert profiled.with_settings(calibration="known-sensor").definition_id == \
+        definition.definition_id
+    response = {**SMALL, "settings": {"size": 64, "calibration": "profile"},
+                "axes": {"sensor": [{"name": "curved", "tone_curve": "response",
+                                     "bit_depth": 8}]}}
+    with pytest.raises(PhotofitError, match=r"axes.sensor\[0\]: the 'response' tone curve"):
+        parse_definition(response, "response.json")
+
+
+def test_the_header_records_the_version_and_a_file_of_another_version_is_not_resumed(tmp_path):
+    import photofit
+
+    definition = _fake_definition()
+    path = tmp_path / "results.jsonl"
+    with ResultsFile(path, definition) as results:
+        results.append({"record": "case", "case_id": "c0", "success": True})
+    header, rows = read_rows(path)
+    assert header["photofit_version"] == photofit.__version__
+    assert header["calibration"] == {"name": "known-sensor"}
+    lines = path.read_text().splitlines(keepends=True)
+    for version, message in (("0.0.1", "written by photofit 0.0.1, not by this photofit"),
+                             (None, "written by a photofit that recorded no version")):
+        old = dict(header, photofit_version=version)
+        if version is None:
+            old.pop("photofit_version")
+        stale = tmp_path / f"stale-{version}.jsonl"
+        stale.write_text(json.dumps(old) + "\n" + "".join(lines[1:]))
+        before = stale.read_bytes()
+        with pytest.raises(PhotofitError, match=message) as caught:
+            ResultsFile(stale, definition).__enter__()
+        assert "\n" not in str(caught.value) and "use another output folder" in str(caught.value)
+        assert stale.read_bytes() == before
+    with ResultsFile(path, definition) as results:  # its own version resumes
+        assert results.done == {"c0"}
+
+
+def test_command_runs_the_profile_calibration(tmp_path, capsys):
+    path = _write_definition(tmp_path, {**SMALL, "axes": {**SMALL["axes"], "seed": [0]}})
+    out = tmp_path / "profiled"
+    assert _main("bench", "run", path, "-o", out, "--calibration", "profile", "--workers", "1",
+                 "--limit", "3", "--quiet", "--no-summary") == 0
+    assert "cases/s" in capsys.readouterr().out
+    header, rows = read_rows(out / "results.jsonl")
+    assert header["calibration"]["name"] == "profile"
+    assert header["definition"]["settings"]["calibration"] == "profile"
+    assert len(rows) == 3 and all(r["success"] for r in rows)

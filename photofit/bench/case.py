@@ -6,13 +6,21 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
    :func:`photofit.synth.capture.synthesize` does; a JPEG sensor's bytes are encoded and decoded
    in memory. The result is the stored values in [0, 1] a file would hold.
 2. **calibrate**: stored values to linear values and a clipped-pixel mask, by a method in
-   :data:`CALIBRATIONS` (``known-sensor``: :meth:`photofit.synth.sensor.Sensor.linearize`
-   undoes the tone curve, black level and vignetting of the known sensor). A calibration
-   profile measured by ``photofit.calibrate`` can take its place as another entry.
+   :data:`CALIBRATIONS`:
+
+   * ``known-sensor``: :meth:`photofit.synth.sensor.Sensor.linearize` undoes the tone curve,
+     black level and vignetting of the known sensor;
+   * ``profile``: a :class:`~photofit.calibrate.CalibrationProfile` *measured* by
+     :func:`photofit.calibrate.make_profile` from synthetic calibration frames of the case's
+     sensor (same sensor and noise, same image size; see :func:`measured_profile`): the black
+     level from a dark frame, the vignetting from a flat field, white balance and a 3x3 colour
+     correction from a ColorChecker; only the tone curve is given (the sensor's own), since
+     estimating it is tested elsewhere. Made once per process per (sensor, noise, size).
 3. **fit**: :func:`photofit.fit.fit` with the capture's camera and geometry.
-4. **score** against the truth. What one image determines are products; after the known
-   sensor is undone the camera's exposure :math:`e`, gains :math:`g` and colour matrix
-   :math:`M` remain in them, so the truth compared with is, per channel :math:`c`,
+4. **score** against the truth. What one image determines are products, and what camera
+   scale stays in them depends on the calibration. After the known sensor is undone the
+   camera's exposure :math:`e`, gains :math:`g` and colour matrix :math:`M` remain, so the
+   truth compared with is, per channel :math:`c`,
 
    .. math::
 
@@ -20,15 +28,24 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
        \alpha_c = e\,g_c\,[M (I_a \odot k_a C_s)]_c,\quad
        \sigma_c = e\,g_c\,[M (I_i \odot k_{sp} t)]_c
 
-   (``t`` white or :math:`C_s`). Relative errors are :math:`\hat p / p - 1` (None where the
+   (``t`` white or :math:`C_s`). After a profile, the colour correction maps the camera's
+   values back to linear sRGB but keeps the camera's green scale (white-balance gains with
+   green = 1, matrix rows summing to 1): for exact data the corrected value of radiance
+   :math:`x` is :math:`s\,x` with :math:`s = e\,g_G\,(M\mathbf{1})_G` (the green row of the
+   camera, :math:`e\,g_G` when M's rows sum to 1), so :math:`\rho = s\,I_i \odot k_d C_s`, and
+   likewise for :math:`\alpha` and :math:`\sigma` (:func:`camera_scale`).
+   Relative errors are :math:`\hat p / p - 1` (None where the
    truth is 0, and for n where :math:`k_{sp} = 0`); the light's error is the angle between the
    fitted and true directions. The fitted model is re-rendered with
    :func:`photofit.report.rerender_phong` and compared (PSNR, peak 1) with the calibrated
    capture (``rerender_psnr_db``) and with the noise-free calibrated radiance
-   (``rerender_clean_psnr_db``) on the fully covered, unclipped pixels.
+   (``rerender_clean_psnr_db``, the radiance through the same camera scale) on the fully
+   covered, unclipped pixels.
 
 ``pyrender-pbr`` is the model-mismatch case: its truth products are the nominal ones of the
-material it was made from, and it clamps radiance at 1 (those pixels are marked clipped).
+material it was made from, and it clamps radiance at 1 (those pixels are marked clipped, from
+the known sensor in either calibration: the clamp is the renderer's, not the camera's, and no
+camera profile can know it).
 
 A row's ``timing`` block holds every clock reading; everything else in it is a deterministic
 function of the case.
@@ -45,8 +62,9 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["CALIBRATIONS", "Synthetic", "synthesise_case", "run_case", "warm_up",
-           "capture_values", "known_sensor"]
+__all__ = ["CALIBRATIONS", "CHART_LIGHT", "CHART_FRAME_MIN_SIZE", "Synthetic",
+           "synthesise_case", "run_case", "warm_up", "capture_values", "known_sensor",
+           "measured_profile", "profile_calibration", "calibration_record", "camera_scale"]
 
 _RENDER_CACHE_SIZE = 2
 
@@ -164,6 +182,13 @@ def capture_values(pixels, sensor):
     return pixels / float(np.iinfo(pixels.dtype).max)
 
 
+def _renderer_clamped(linear, sensor):
+    r"""Pixels at or above 0.999 of the level radiance 1 reaches through the known sensor,
+    :math:`e\,g \odot (M \mathbf{1})`, in ``linear`` values with the known sensor undone."""
+    top = sensor.exposure * np.asarray(sensor.gains) * np.sum(sensor.colour_matrix, axis=1)
+    return np.any(linear >= 0.999 * top, axis=-1)
+
+
 def known_sensor(stored, sensor, clamp_radiance=False):
     """The ``known-sensor`` calibration: :meth:`Sensor.linearize` (saturation 0.95).
 
@@ -172,14 +197,176 @@ def known_sensor(stored, sensor, clamp_radiance=False):
     """
     linear, clipped = sensor.linearize(stored, saturation=0.95)
     if clamp_radiance:
-        top = sensor.exposure * np.asarray(sensor.gains) * np.sum(sensor.colour_matrix, axis=1)
-        clipped = clipped | np.any(linear >= 0.999 * top, axis=-1)
+        clipped = clipped | _renderer_clamped(linear, sensor)
+    return linear, clipped
+
+
+#: The calibration frames of :func:`measured_profile`: the chart is lit head-on by a white
+#: light of this intensity (no ambient light), so that its white patch (albedo 0.9) stays below
+#: the saturation level through the standard sensors; the flat field is radiance 0.5
+#: (:func:`photofit.synth.capture.synthesize`).
+CHART_LIGHT = 0.75
+#: The smallest chart frame (pixels, square): below it the chart's patches (0.36 of the width
+#: over six columns, 70% of each sampled) are too few pixels for the colour fit. At 256 px
+#: (patches 11 px) the real-style JPEG sensor's corrected colours are within 1.2-1.6% of the
+#: truth (worst channel of the standard materials), about what 512 px and 768 px give
+#: (0.6-1.8%), at 192 px 2.8-3.5%, at 128 px 13-17%; see the module docstring.
+CHART_FRAME_MIN_SIZE = 256
+
+
+def _frame_seed(key, part):
+    import hashlib
+
+    return int(hashlib.sha256(f"{key}/{part}".encode()).hexdigest()[:8], 16)
+
+
+def _calibration_frames(sensor, width, height, seed, chart=True):
+    """Stored values in [0, 1] of a dark frame, a flat field and (``chart``) a chart frame of
+    ``sensor``.
+
+    The chart frame is a sphere framed wide (``sphere_scene(..., margin=2.0)``, scanline
+    rendered) with the ColorChecker in a free corner, lit by :data:`CHART_LIGHT`.
+    """
+    from ..model import Light, Material
+    from ..synth.capture import synthesize
+    from ..synth.scene import sphere_scene
+
+    light = Light(direction=[0.0, 0.0, 1.0], colour=[CHART_LIGHT] * 3, ambient=[0.0] * 3)
+    scene = sphere_scene(Material(), light, width, height, margin=2.0)
+    capture = synthesize(scene, sensor, "scanline", seed=seed, chart=chart, flat_field=True,
+                         dark_frame=True)
+    frames = {"flat": capture_values(capture.extras["flat"], sensor),
+              "dark": capture_values(capture.extras["dark"], sensor)}
+    if chart:
+        frames["chart"] = capture_values(capture.pixels, sensor)
+    return frames
+
+
+def _profile_from_frames(sensor, frames, where):
+    """:func:`photofit.calibrate.make_profile` with the sensor's tone curve given.
+
+    A flat field that is exactly uniform (a camera without vignetting, and no noise) says
+    there is no vignetting: the profile gets no vignetting stage (the fit of a radial gain
+    would refuse it as clipped, a quarter of the frame being at its maximum).
+    """
+    from ..calibrate import make_profile
+
+    flat = frames["flat"]
+    if np.all(flat == flat.reshape(-1, 3)[0]):
+        flat = None
+    tone = sensor.tone_curve if sensor.bit_depth != 32 else "linear"
+    labels = {"flat": f"{where}: flat field", "chart": f"{where}: chart frame",
+              "dark": f"{where}: dark frame"}
+    return make_profile(tone=tone, gamma=sensor.gamma if tone == "gamma" else None,
+                        dark=frames["dark"], flat=flat, chart=frames.get("chart"),
+                        bit_depth=sensor.bit_depth, labels=labels)
+
+
+@functools.lru_cache(maxsize=32)
+def _cached_profile(key):
+    """The profile of :func:`measured_profile` for a JSON key, or the one-line message of the
+    :class:`PhotofitError` that making it raised (cached too: it would fail again)."""
+    import json
+
+    from ..synth.sensor import Sensor
+
+    params = json.loads(key)
+    sensor = Sensor.from_dict(params["sensor"])
+    width, height = params["size"]
+    small = width < CHART_FRAME_MIN_SIZE
+    try:
+        frames = _calibration_frames(sensor, width, height, _frame_seed(key, "frames"),
+                                     chart=not small)
+        profile = _profile_from_frames(sensor, frames,
+                                       f"calibration 'profile' at {width}x{height}")
+        if small:
+            size = CHART_FRAME_MIN_SIZE
+            chart = _profile_from_frames(
+                sensor, _calibration_frames(sensor, size, size, _frame_seed(key, "chart")),
+                f"calibration 'profile', chart at {size}x{size}")
+            quality = dict(profile.quality, chart_frame_px=[size, size],
+                           chart_delta_e2000=chart.quality["chart_delta_e2000"])
+            profile = profile.with_stage(colour=chart.colour, light=chart.light, quality=quality)
+    except PhotofitError as exc:
+        return str(exc)
+    return profile
+
+
+def measured_profile(sensor, shape):
+    """The calibration profile measured for ``sensor`` and images of ``shape`` (H, W, ...).
+
+    Synthetic calibration frames of the same sensor (noise included) at the same size: a dark
+    frame, a flat field and a chart frame (:func:`_calibration_frames`), passed to
+    :func:`photofit.calibrate.make_profile` with the sensor's own tone curve given (sRGB, a
+    gamma, linear). When the frame is narrower than :data:`CHART_FRAME_MIN_SIZE`, the colour
+    correction and the chart's light come from a second set of frames, square, of that size
+    (their own dark frame and flat field linearise the chart), combined with
+    :meth:`~photofit.calibrate.CalibrationProfile.with_stage`; the black level and vignetting
+    stay those of the case's size. The frames' noise is seeded from SHA-256 of the parameters,
+    so every process makes the same profile; each process makes it once (an LRU cache keyed
+    on the JSON of the sensor and the size).
+
+    Raises
+    ------
+    PhotofitError
+        When the calibration fails (no chart found, a clipped flat field, a sensor whose tone
+        curve a profile cannot be given: ``response``), naming the calibration.
+    """
+    from .matrix import canonical_json
+
+    if sensor.tone_curve == "response" and sensor.bit_depth != 32:
+        raise PhotofitError("calibration 'profile': a sensor with the 'response' tone curve "
+                            "needs a measured response curve (not given in the benchmark)")
+    key = canonical_json({"sensor": sensor.to_dict(),
+                          "size": [int(shape[1]), int(shape[0])]})
+    profile = _cached_profile(key)
+    if isinstance(profile, str):
+        raise PhotofitError(profile)
+    return profile
+
+
+def profile_calibration(stored, sensor, clamp_radiance=False):
+    """The ``profile`` calibration: :meth:`CalibrationProfile.apply` of
+    :func:`measured_profile` (saturation 0.95, clipped regions grown by 2 px).
+
+    With ``clamp_radiance`` the pixels the renderer clamped are marked clipped too, found as
+    :func:`known_sensor` finds them (on the known sensor's linear values).
+    """
+    linear, clipped = measured_profile(sensor, stored.shape).apply(stored)
+    if clamp_radiance:
+        clipped = clipped | _renderer_clamped(sensor.linearize(stored)[0], sensor)
     return linear, clipped
 
 
 #: Calibrations between the stored values and the fit: name -> (stored, sensor, clamp) ->
 #: (linear, clipped).
-CALIBRATIONS = {"known-sensor": known_sensor}
+CALIBRATIONS = {"known-sensor": known_sensor, "profile": profile_calibration}
+
+
+def calibration_record(name):
+    """What the results file's header says about a calibration (JSON-ready)."""
+    if name == "profile":
+        return {"name": name, "tone_curve": "the sensor's own, given",
+                "frames": "dark frame, flat field (radiance 0.5), chart frame "
+                          "(sphere_scene margin 2.0, scanline)",
+                "chart_light": CHART_LIGHT, "chart_frame_min_size": CHART_FRAME_MIN_SIZE}
+    return {"name": name}
+
+
+def camera_scale(calibration, sensor):
+    r"""The camera scale left in calibrated values: (scale (3,), matrix (3, 3)) such that the
+    calibrated value of linear sRGB radiance :math:`x` is :math:`\mathrm{scale} \odot
+    (\mathrm{matrix}\,x)` for exact data.
+
+    ``known-sensor``: :math:`(e\,g,\ M)`; ``profile``: :math:`(s\mathbf{1},\ I)` with
+    :math:`s = e\,g_G\,(M\mathbf{1})_G` (see the module docstring).
+    """
+    gains = np.asarray(sensor.gains, float)
+    matrix = np.asarray(sensor.colour_matrix, float)
+    if calibration == "profile":
+        green = sensor.exposure * gains[1] * float(np.sum(matrix[1]))
+        return np.full(3, green), np.eye(3)
+    return sensor.exposure * gains, matrix
 
 
 def _truth_products(params, sensor):
@@ -187,8 +374,7 @@ def _truth_products(params, sensor):
     light_colour = np.ones(3)  # the matrix's lights are white, I_i = I_a = 1
     colour = np.asarray(material["surface_colour"], float)
     tint = np.ones(3) if material["specular_tint"] == "white" else colour
-    camera = sensor.exposure * np.asarray(sensor.gains, float)
-    matrix = np.asarray(sensor.colour_matrix, float)
+    camera, matrix = camera_scale(params["calibration"], sensor)
     return {"diffuse": camera * (matrix @ (light_colour * material["kd"] * colour)),
             "ambient": camera * (matrix @ (light_colour * material["ka"] * colour)),
             "specular": camera * (matrix @ (light_colour * material["ks"] * tint))}
@@ -226,8 +412,8 @@ def _score(params, sensor, data, scene, linear, clipped, radiance, coverage):
                                     - 1.0)
     rendered, mask = rerender_phong(data, scene.mesh, scene.camera)
     inside = mask & (coverage >= 1.0) & ~clipped
-    clean = radiance.astype(np.float64) @ np.asarray(sensor.colour_matrix, float).T
-    clean *= sensor.exposure * np.asarray(sensor.gains, float)
+    scale, matrix = camera_scale(params["calibration"], sensor)
+    clean = scale * (radiance.astype(np.float64) @ matrix.T)
     metrics = {"model": data["model"], "model_correct": data["model"] == truth_model,
                "angle_error_deg": angle, "light_cone95_deg": data["light"]["cone95_deg"],
                "light_in_cone95": angle <= data["light"]["cone95_deg"],
@@ -249,7 +435,8 @@ def run_case(case, benchmark):
     """Run one case; returns its result row (a JSON-ready dict, see the module docstring).
 
     A fit that fails (a :class:`~photofit.fit.FitResult` that tests false, or a
-    :class:`PhotofitError` from the fitter) is a row with ``success`` false and the message;
+    :class:`PhotofitError` from the fitter or the calibration) is a row with ``success`` false
+    and the message;
     any other exception is a bug or a broken set-up, and propagates.
     """
     from ..fit import fit
@@ -263,9 +450,15 @@ def run_case(case, benchmark):
     stored = capture_values(synthetic.pixels, sensor)
     synthesised = clock()
     calibrate = CALIBRATIONS[check_choice("calibration", params["calibration"], CALIBRATIONS)]
-    linear, clipped = calibrate(stored, sensor, clamp_radiance=params["renderer"] == "pyrender-pbr")
+    try:
+        linear, clipped = calibrate(stored, sensor,
+                                    clamp_radiance=params["renderer"] == "pyrender-pbr")
+    except PhotofitError as exc:  # the calibration frames could not be calibrated
+        linear, message = None, str(exc)
     calibrated = clock()
     try:
+        if linear is None:
+            raise PhotofitError(message)
         result = fit(linear, scene.camera, _fit_geometry(scene), model=params["fit_model"],
                      clipped=clipped)
     except PhotofitError as exc:

@@ -48,8 +48,9 @@ __all__ = ["DEFINITION_SCHEMA", "AXES", "SETTINGS", "Definition", "Case", "load_
 
 DEFINITION_SCHEMA = "photofit.bench.definition"
 DEFINITION_SCHEMA_VERSION = 1
-#: Calibrations a case can use between the capture and the fit (see photofit.bench.case).
-CALIBRATIONS = ("known-sensor",)
+#: Calibrations a case can use between the capture and the fit (see photofit.bench.case):
+#: the known sensor undone, or a calibration profile measured on the sensor's frames.
+CALIBRATIONS = ("known-sensor", "profile")
 #: Settings shared by every case, and their defaults.
 SETTINGS = {"size": 256, "projection": "orthographic", "shading": "phong", "fit_model": "auto",
             "calibration": "known-sensor"}
@@ -130,6 +131,8 @@ class Definition:
     source : str
         Where it came from (a path), for messages.
     cases : tuple of Case
+    given : dict
+        The definition as given (before normalisation), for :meth:`with_settings`.
     """
 
     name: str
@@ -137,10 +140,18 @@ class Definition:
     data: dict
     source: str
     cases: tuple
+    given: dict | None = None
 
     @property
     def renderers(self):
         return tuple(self.data["axes"]["renderer"])
+
+    def with_settings(self, **settings):
+        """The same definition with some settings replaced (``calibration="profile"``, ...),
+        parsed and validated again: a new definition id and new case ids."""
+        given = self.given if self.given is not None else self.data
+        data = {**given, "settings": {**given.get("settings", {}), **settings}}
+        return parse_definition(data, self.source)
 
 
 def shipped_definitions():
@@ -322,6 +333,16 @@ def _sensor(w, where, value):
     return {"name": value["name"], **data}
 
 
+def _check_profile_sensors(w, sensors):
+    """The ``profile`` calibration gives the profile the sensor's tone curve; a ``response``
+    curve would have to be measured from a bracket (not part of the benchmark)."""
+    for index, sensor in enumerate(sensors):
+        if sensor["tone_curve"] == "response" and sensor["bit_depth"] != 32:
+            raise w.error(f"axes.sensor[{index}]", "the 'response' tone curve cannot be given "
+                                                   "to a calibration profile (settings."
+                                                   "calibration 'profile'): use 'known-sensor'")
+
+
 def _noise(w, where, value):
     if isinstance(value, str):
         value = {"name": value}
@@ -377,6 +398,8 @@ def parse_definition(data, source="definition"):
             raise w.error(f"axes.{axis}", "expected a non-empty list of values")
         axes[axis] = [parsers[axis](w, f"axes.{axis}[{i}]", v) for i, v in enumerate(values)]
         names = [v["name"] if isinstance(v, dict) else v for v in axes[axis]]
+        if axis == "sensor" and settings["calibration"] == "profile":
+            _check_profile_sensors(w, axes[axis])
         repeated = sorted({n for n in names if names.count(n) > 1}, key=str)
         if repeated:
             raise w.error(f"axes.{axis}", f"the value {repeated[0]!r} appears twice")
@@ -385,7 +408,8 @@ def parse_definition(data, source="definition"):
     meshes = {g["name"]: os.fspath(_mesh_file(w, "axes.geometry", g["mesh"], folder))
               for g in axes["geometry"] if g["kind"] == "mesh"}
     cases = tuple(_cases(settings, axes, meshes))
-    return Definition(name, _digest(normalised)[:16], normalised, source, cases)
+    return Definition(name, _digest(normalised)[:16], normalised, source, cases,
+                      json.loads(json.dumps(data)))
 
 
 def _labels(params):

@@ -1,8 +1,12 @@
 """The results file: append-only JSON Lines, one row per finished case, and its loader.
 
 The first line is a header, ``{"record": "definition", "schema": "photofit.bench.results",
-"schema_version": 1, "benchmark": NAME, "definition_id": ID, "definition": {...}}``; every
-other line is a case row (``"record": "case"``, see :mod:`photofit.bench.case`). Each row is
+"schema_version": 1, "benchmark": NAME, "definition_id": ID, "definition": {...},
+"photofit_version": "0.1.0", "calibration": {"name": "known-sensor", ...}}``; every other line
+is a case row (``"record": "case"``, see :mod:`photofit.bench.case`). A file is resumed only
+by the photofit version that wrote it, with the same calibration
+(:func:`photofit.bench.case.calibration_record`): another version's rows need not be
+comparable, and mixing them would go unnoticed. Each row is
 written with one ``write`` and ``fsync``-ed before the next, so a killed run loses at most the
 line it was writing: on opening, an unparsable **last** line (a torn write) is cut away; an
 unparsable line anywhere else means the file is not a results file and nothing is written.
@@ -20,7 +24,7 @@ import os
 from ..errors import PhotofitError
 
 __all__ = ["RESULTS_SCHEMA", "TIMING_FIELD", "ResultsFile", "read_rows", "metric_view",
-           "load_results", "json_line"]
+           "load_results", "json_line", "header_record"]
 
 RESULTS_SCHEMA = "photofit.bench.results"
 RESULTS_SCHEMA_VERSION = 1
@@ -74,11 +78,39 @@ def read_rows(path):
     return records[0], [r for r in records[1:] if r.get("record") == "case"]
 
 
+def header_record(definition):
+    """The results file's first line for ``definition`` (a dict): schema, benchmark, the
+    normalised definition, the photofit version and the calibration."""
+    from .. import __version__
+    from .case import calibration_record
+
+    return {"record": "definition", "schema": RESULTS_SCHEMA,
+            "schema_version": RESULTS_SCHEMA_VERSION, "benchmark": definition.name,
+            "definition_id": definition.definition_id, "definition": definition.data,
+            "photofit_version": __version__,
+            "calibration": calibration_record(definition.data["settings"]["calibration"])}
+
+
+def _check_same_writer(path, found, expected):
+    """Refuse to resume rows written by another photofit version or calibration method."""
+    version = found.get("photofit_version")
+    if version != expected["photofit_version"]:
+        written = f"photofit {version}" if version else "a photofit that recorded no version"
+        raise PhotofitError(f"{path}: written by {written}, not by this photofit "
+                            f"{expected['photofit_version']}: its rows are not resumed; use "
+                            "another output folder")
+    if found.get("calibration") != expected["calibration"]:
+        raise PhotofitError(f"{path}: written with the calibration {found.get('calibration')}, "
+                            f"not {expected['calibration']}: its rows are not resumed; use "
+                            "another output folder")
+
+
 class ResultsFile:
     """The results file of one definition, opened for appending (a context manager).
 
-    Opening creates it with its header, or reads it: rows of another definition are refused
-    (one file, one definition), a torn last line is cut away, and :attr:`done` holds the case
+    Opening creates it with its header, or reads it: rows of another definition, or written
+    by another photofit version or calibration, are refused (one file, one definition, one
+    writer), a torn last line is cut away, and :attr:`done` holds the case
     ids already there. An exclusive lock keeps a second run from writing to it at once.
     """
 
@@ -111,9 +143,7 @@ class ResultsFile:
 
     def _open_existing(self):
         definition = self.definition
-        header = {"record": "definition", "schema": RESULTS_SCHEMA,
-                  "schema_version": RESULTS_SCHEMA_VERSION, "benchmark": definition.name,
-                  "definition_id": definition.definition_id, "definition": definition.data}
+        header = header_record(definition)
         size = os.fstat(self._fd).st_size
         data = os.pread(self._fd, size, 0) if size else b""
         if json_line(header).encode().startswith(data):  # new, or a header cut short
@@ -133,6 +163,7 @@ class ResultsFile:
                 f"{self.path}: holds rows of another benchmark definition "
                 f"({header.get('benchmark')!r}, id {header.get('definition_id')}), not of "
                 f"{definition.source} (id {definition.definition_id}); use another output folder")
+        _check_same_writer(self.path, records[0], header_record(definition))
         self.rows = [r for r in records[1:] if r.get("record") == "case"]
         self.done = {r["case_id"] for r in self.rows}
 
