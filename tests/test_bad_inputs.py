@@ -113,6 +113,8 @@ def corpus(tmp_path_factory):
     write_image(d / "dark.jpg", np.full((32, 32, 3), 0.2))
     (d / "shots").mkdir()
     write_image(d / "shots" / "shot.jpg", np.full((32, 32, 3), 0.5))
+    (d / "failed_fit.json").write_text(json.dumps({"schema": "photofit.fit", "schema_version": 1,
+                                                   "success": False, "message": "no pixels"}))
     (d / "out").mkdir()
     return d
 
@@ -162,6 +164,14 @@ CASES = {
     "output folder not writable": (["fit", "good.png", "--output", "/sys/result.json"],
                                    "/sys/result.json", 2),
     "unknown shading mode": ([*RENDER, "--shading", "smooth"], "--shading", 2),
+    "report of a file that is not a fit": (["report", "good.png", "good.json", "-o",
+                                            "{out}/r.html"], "not a photofit fit", 2),
+    "report of a failed fit": (["report", "good.png", "failed_fit.json", "-o", "{out}/r.html"],
+                               "the fit failed", 2),
+    "benchmark definition missing": (["bench", "run", "nosuch.json", "-o", "{out}/bench"],
+                                     "nosuch.json", 2),
+    "benchmark definition not JSON": (["bench", "run", "notjson.json", "-o", "{out}/bench"],
+                                      "notjson.json", 2),
     "bracket of one exposure": ([*CALIBRATE, "--bracket", "good.jpg", "--exposure-times", "1"],
                                 "a bracket needs at least 2 exposures, got 1", 2),
     "bracket exposures not increasing": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg",
