@@ -206,11 +206,13 @@ def known_sensor(stored, sensor, clamp_radiance=False):
 #: the saturation level through the standard sensors; the flat field is radiance 0.5
 #: (:func:`photofit.synth.capture.synthesize`).
 CHART_LIGHT = 0.75
-#: The smallest chart frame (pixels, square): below it the chart's patches (0.36 of the width
-#: over six columns, 70% of each sampled) are too few pixels for the colour fit. At 256 px
-#: (patches 11 px) the real-style JPEG sensor's corrected colours are within 1.2-1.6% of the
-#: truth (worst channel of the standard materials), about what 512 px and 768 px give
-#: (0.6-1.8%), at 192 px 2.8-3.5%, at 128 px 13-17%; see the module docstring.
+#: The smallest chart frame (pixels, square): narrower frames take their colour from a second
+#: set of frames of this size. The chart is 0.36 of the width (six patches across, 70% of each
+#: sampled). Measured on the standard JPEG sensor (8 seeds, high noise; worst channel of the
+#: standard materials' colours after correction): 256 px (patches 11 px) median 1.5%, max
+#: 2.9%; 384 px 1.4% / 3.0%; 512 px 1.0% / 1.9%; noise free 1.4-1.5% at every size (the
+#: JPEG's floor: 0.5% for an 8-bit PNG, 0 at 16 bits). At 192 px 2.8-3.5%, at 128 px 13-17%
+#: (one seed): the chart is found, but its colours are not good enough.
 CHART_FRAME_MIN_SIZE = 256
 
 
