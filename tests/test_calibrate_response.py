@@ -419,3 +419,19 @@ def test_a_flat_bracket_is_refused():
     images = bracket(sensor, np.full((32, 32, 3), 0.1), times=TIMES[2:4])
     with pytest.raises(PhotofitError, match="bracket: only codes .* are well exposed"):
         fit_response(images, TIMES[2:4])
+
+
+@pytest.mark.parametrize("true_black", [0.0, 0.002])
+def test_black_level_near_zero_is_not_biased_by_the_clip(true_black):
+    """Read noise of 8 e- in a 2000 e- well (sigma 0.004) around a black level of 0 clips half
+    the dark frame at 0; the mean of the rest would be biased by sigma / sqrt(2 pi) = 0.0016.
+    The censored fit recovers the level within 2e-4 (its standard error here is about 8e-5:
+    sigma over the square root of the ~2,500 pixels above 0)."""
+    sensor = Sensor(full_well=2000.0, read_noise=8.0, black_level=true_black,
+                    tone_curve="linear", bit_depth=16)
+    dark = sensor.capture(np.zeros((64, 64, 3)), np.random.default_rng(4))
+    level = black_level(dark)
+    naive = (dark / 65535.0).reshape(-1, 3).mean(axis=0)
+    print(f"black level {true_black}: censored {level}, plain mean {naive}")
+    np.testing.assert_allclose(level, true_black, atol=2e-4)
+    assert np.all(naive - true_black > 5e-4)  # the bias the censored fit removes

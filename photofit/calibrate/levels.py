@@ -26,6 +26,10 @@ __all__ = ["black_level", "saturation_level", "clipped_mask", "grow_mask", "inte
 #: the median are left out of the black level (hot pixels, cosmic rays).
 DARK_OUTLIER_SIGMAS = 5.0
 
+#: More of a dark frame's pixels than this at 0 (clipped): the black level is estimated as the
+#: mean of a normal distribution censored at 0 (the plain mean would be biased up).
+CENSORED_FRACTION = 0.01
+
 #: A code "piles up" when it holds at least this many times the mean count of the codes below
 #: it (``PILE_UP_WINDOW`` of them) ...
 PILE_UP_RATIO = 4.0
@@ -73,7 +77,10 @@ def black_level(dark_frame=None, *, decode=None, estimate=None):
     :math:`d` over the pixels of channel :math:`c` within ``DARK_OUTLIER_SIGMAS`` robust
     standard deviations (:math:`1.4826\,\mathrm{MAD}`) of the median. Linearising each pixel
     before averaging keeps the mean unbiased (noise is additive in the linear domain); the mean
-    rather than the median recovers :math:`b` between two codes, which noise dithers.
+    rather than the median recovers :math:`b` between two codes, which noise dithers. When
+    more than ``CENSORED_FRACTION`` of the pixels sit at 0 (a black level within the noise of
+    0, clipped), :math:`b_c` is the mean of a normal distribution censored at 0, fitted by
+    maximum likelihood, instead (hot pixels are still left out).
 
     Parameters
     ----------
@@ -112,10 +119,44 @@ def black_level(dark_frame=None, *, decode=None, estimate=None):
     level = np.empty(3)
     for c in range(3):
         kept = values[:, c]
-        if spread[c] > 0:
-            kept = kept[np.abs(kept - median[c]) <= DARK_OUTLIER_SIGMAS * spread[c]]
-        level[c] = kept.mean()
+        at_floor = kept <= 0.0
+        if np.mean(at_floor) > CENSORED_FRACTION:
+            # the clip piles pixels up at 0, so the MAD says little: the spread between the
+            # 84th and 98th percentiles (+1 and +2 sigma) of the uncensored side does
+            one, two = np.quantile(kept, [0.8413, 0.9772])
+            kept = kept[kept <= one + DARK_OUTLIER_SIGMAS * max(two - one, 0.0)]
+            level[c] = _censored_mean(kept, kept <= 0.0)
+        else:
+            if spread[c] > 0:
+                kept = kept[np.abs(kept - median[c]) <= DARK_OUTLIER_SIGMAS * spread[c]]
+            level[c] = kept.mean()
     return level
+
+
+def _censored_mean(values, at_floor):
+    r"""The mean :math:`\mu` of a normal sample clipped at 0 (a Tobit fit).
+
+    A black level near 0 with read noise :math:`\sigma` clips part of the dark frame at 0, and
+    the plain mean of what is left is biased up (by up to :math:`\sigma/\sqrt{2\pi}`). The
+    likelihood of the values above 0, :math:`\phi((x - \mu)/\sigma)/\sigma`, and of those at
+    0, :math:`\Phi(-\mu/\sigma)`, is maximised over :math:`(\mu, \log\sigma)`.
+    """
+    from scipy.optimize import minimize
+    from scipy.stats import norm
+
+    above = values[~at_floor]
+    floored = int(at_floor.sum())
+    if above.size < 2:
+        return 0.0  # all at the floor: the level is at most 0 as far as the frame can tell
+
+    unit = max(float(np.std(values)), 1e-12)  # work in units of the spread: both O(1)
+
+    def negative_log_likelihood(params):
+        mu, sigma = params[0] * unit, unit * np.exp(params[1])
+        return -(np.sum(norm.logpdf(above, mu, sigma)) + floored * norm.logcdf(-mu / sigma))
+
+    start = [float(np.mean(values)) / unit, 0.0]
+    return float(minimize(negative_log_likelihood, start, method="BFGS").x[0] * unit)
 
 
 def _pile_up_code(counts):
