@@ -125,3 +125,49 @@ def test_gamma_from_the_chart_within_one_percent(gamma):
     print("gamma", gamma, "->", profile.tone["gamma"], "black", profile.black_level)
     assert profile.tone["gamma"] == pytest.approx(gamma, rel=0.01)
     assert profile.black_level == pytest.approx((0.02,) * 3, abs=0.003)
+
+
+def test_calibrate_command_reads_a_bracket_from_a_sidecar_or_exif(tmp_path):
+    """`photofit calibrate --bracket`: the frames and relative exposures a capture's sidecar
+    lists, or plain JPEGs with their EXIF exposure times; gamma within 1% either way."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from PIL import Image
+
+    from photofit.model import Light, Material
+    from photofit.synth.capture import synthesize, write_capture
+    from photofit.synth.scene import sphere_scene
+
+    sensor = Sensor(full_well=8000.0, read_noise=3.0, black_level=0.02, tone_curve="gamma",
+                    gamma=2.4, bit_depth=8, jpeg_quality=95)
+    scene = sphere_scene(Material(ks=0.3), Light(direction=[0.3, 0.5, 0.8]), 128, 128)
+    capture = synthesize(scene, sensor, "scanline", seed=3, bracket=(-3, -2, -1, 1))
+    write_capture(capture, str(tmp_path / "cal"))
+    photofit = str(Path(sys.executable).with_name("photofit"))
+
+    def calibrate(*args):
+        done = subprocess.run([photofit, "calibrate", *args], cwd=tmp_path, capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        return read_profile(tmp_path / args[-1])
+
+    from_sidecar = calibrate("--bracket", "cal.json", "--tone-curve", "gamma", "-o", "a.json")
+    assert from_sidecar.tone["gamma"] == pytest.approx(2.4, rel=0.01)
+    assert from_sidecar.inputs["exposure_times"] == [0.125, 0.25, 0.5, 1.0, 2.0]
+    names = []
+    for stops, name in ((-3, "cal_ev-3.jpg"), (-2, "cal_ev-2.jpg"), (-1, "cal_ev-1.jpg"),
+                        (0, "cal.jpg"), (1, "cal_ev+1.jpg")):
+        exif = Image.Exif()
+        exif[0x829A] = 2.0**stops / 100  # ExposureTime, seconds
+        with Image.open(tmp_path / name) as frame:
+            frame.save(tmp_path / f"exif{stops}.jpg", exif=exif, quality=100)
+        names.append(f"exif{stops}.jpg")
+    from_exif = calibrate("--bracket", *names, "--tone-curve", "gamma", "-o", "b.json")
+    assert from_exif.inputs["exposure_times"] == pytest.approx([2.0**s / 100
+                                                                for s in (-3, -2, -1, 0, 1)])
+    assert from_exif.tone["gamma"] == pytest.approx(2.4, rel=0.01)
+    response = calibrate("--bracket", "cal.json", "-o", "c.json")
+    assert response.tone["curve"] == "response"
+    assert "response_stability" in response.quality
