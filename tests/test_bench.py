@@ -124,6 +124,28 @@ def test_results_file_cuts_a_torn_last_line_and_refuses_what_is_not_its_own(tmp_
     assert notes.read_text() == "my notes\n"
 
 
+def test_a_row_with_values_that_are_not_finite_is_written_with_nulls(tmp_path):
+    """A degenerate case (a light's cone95_deg of inf, a NaN error) is a row with nulls, not a
+    ValueError that ends the run."""
+    from photofit.bench.results import json_line
+
+    row = {"record": "case", "case_id": "c0", "success": True,
+           "metrics": {"light_cone95_deg": float("inf"), "angle_error_deg": 0.5,
+                       "rel_error": {"shininess": float("nan"), "diffuse_r": -float("inf"),
+                                     "diffuse_g": np.float64("nan"), "diffuse_b": 0.25},
+                       "intervals": [[1.0, float("inf")], (float("nan"), 2)]}}
+    assert json.loads(json_line(row))["metrics"] == {
+        "light_cone95_deg": None, "angle_error_deg": 0.5,
+        "rel_error": {"shininess": None, "diffuse_r": None, "diffuse_g": None,
+                      "diffuse_b": 0.25},
+        "intervals": [[1.0, None], [None, 2]]}
+    path = tmp_path / "results.jsonl"
+    with ResultsFile(path, _fake_definition()) as results:
+        results.append(row)
+    assert read_rows(path)[1][0]["metrics"]["light_cone95_deg"] is None
+    assert metric_view(row) == json_line(row)
+
+
 def test_resume_after_a_torn_line_gives_the_uninterrupted_rows(small, tmp_path):
     path, reference = small
     definition = load_definition(path)
@@ -252,7 +274,9 @@ def test_command_help_and_bad_input(small, tmp_path, capsys):
                         "axes.geometry[0]: unknown geometry 'teapot'"),
            "material": ({**SMALL, "axes": {"material": [{"name": "m", "roughness": 1}]}},
                         "axes.material[0]: unknown field 'roughness'"),
-           "size": ({**SMALL, "settings": {"size": 8}}, "settings.size")}
+           "size": ({**SMALL, "settings": {"size": 8}}, "settings.size"),
+           "notmesh": ({**SMALL, "axes": {"geometry": ["/etc/passwd"]}},
+                       "axes.geometry[0]: /etc/passwd: not a mesh file photofit reads")}
     for name, (data, message) in bad.items():
         path = _write_definition(tmp_path, data, f"{name}.json")
         err = error_of(path, "-o", tmp_path / name)
@@ -266,13 +290,43 @@ def test_command_help_and_bad_input(small, tmp_path, capsys):
     assert (small[1] / "results.jsonl").read_bytes() == before
 
 
+def test_a_geometry_file_that_is_not_a_mesh_is_refused_with_the_definition(tmp_path):
+    """A path that exists but is not a mesh photofit reads (a system file, reached by '..' or
+    absolutely; a text file named .obj; an OBJ that references a file outside its folder) is
+    refused when the definition is parsed, in one line naming the item and the file."""
+    folder = tmp_path / "defs"
+    folder.mkdir()
+    (folder / "notes.obj").write_text("these are my notes\n")
+    (folder / "escape.obj").write_text("mtllib ../../secret.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
+                                       "f 1 2 3\n")
+    up = "../" * (len(folder.parts) - 1) + "etc/passwd"
+    assert (folder / up).resolve() == Path("/etc/passwd")
+    for geometry, message in ((up, "not a mesh file photofit reads"),
+                              ("/etc/passwd", "not a mesh file photofit reads"),
+                              ("notes.obj", "notes.obj: the mesh has no faces"),
+                              ({"name": "escape", "mesh": "escape.obj"}, "escape.obj: ")):
+        data = {**SMALL, "axes": {"geometry": ["sphere", geometry]}}
+        with pytest.raises(PhotofitError) as caught:
+            load_definition(_write_definition(folder, data))
+        text = str(caught.value)
+        assert "def.json: axes.geometry[1]: " in text and message in text, text
+        assert "\n" not in text
+
+
 def test_the_standard_definition_ships_and_parses():
+    """It parses, and its capsule mesh ships beside it (a wheel has no samples/ folder)."""
+    from photofit.bench.matrix import SHIPPED_FOLDER
+
     definition = load_definition("standard")
     assert definition.name == "standard" and len(definition.cases) >= 1000
     axes = definition.data["axes"]
     assert set(axes["renderer"]) == {"pyrender-phong", "pyrender-pbr", "scanline"}
     assert {g["kind"] for g in axes["geometry"]} == {"sphere", "icosphere", "mesh"}
     assert definition.data["settings"]["size"] == 256
+    meshes = {case.mesh_path for case in definition.cases} - {None}
+    assert meshes == {str(SHIPPED_FOLDER / "capsule.obj")}
+    sample = Path(__file__).resolve().parents[1] / "samples" / "meshes" / "capsule.obj"
+    assert Path(meshes.pop()).read_bytes() == sample.read_bytes()
 
 
 # ---- the profile calibration -----------------------------------------------------------------
@@ -346,6 +400,48 @@ def test_a_profile_calibrated_case_scores_small_errors():
     known = run_case(_profile_case({"name": "none"}, "known-sensor"), "profiled")["metrics"]
     assert abs(known["rel_error"]["diffuse_max"]) < 2e-3  # its own truth, the known sensor's
     assert known["rel_error"] != exact["rel_error"]
+
+
+def test_clipped_regions_are_grown_once_in_either_calibration(monkeypatch):
+    """A 16-bit capture whose highlight clips (stored >= 0.95): the fit leaves out the clipped
+    pixels grown by CLIP_MARGIN_PX = 2 once, in either calibration (the profile's mask comes
+    grown; the fit must not grow it again), and the renderer's clamp is grown alike."""
+    from photofit.bench import case as bench_case
+    from photofit.calibrate import grow_mask
+    from photofit.geometry import sphere_surface
+
+    bright = {"name": "bright-srgb16", "exposure": 1.3, "tone_curve": "srgb", "bit_depth": 16}
+    rows = {}
+    for calibration in ("profile", "known-sensor"):
+        case = parse_definition({"name": "clipped", "settings": {
+            "size": 96, "calibration": calibration}, "axes": {
+            "sensor": [bright], "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}]}},
+            "clipped").cases[0]
+        synthetic = bench_case.synthesise_case(case)
+        stored = bench_case.capture_values(synthetic.pixels, synthetic.sensor)
+        raw = np.any(stored >= 0.95, axis=2)
+        geometry = synthetic.scene.geometry
+        pixels = sphere_surface(synthetic.scene.camera, geometry["centre_camera"],
+                                geometry["radius"]).pixels
+        grown = grow_mask(raw, 2)
+        assert raw.ravel()[pixels].sum() > 100  # the highlight does clip
+        row = bench_case.run_case(case, "clipped")
+        assert row["success"], row["message"]
+        rows[calibration] = row["metrics"]
+        assert row["metrics"]["pixels_saturated"] == grown.ravel()[pixels].sum(), calibration
+        # the renderer's clamp (pyrender-pbr) is grown by the same margin, once
+        calibrate = bench_case.CALIBRATIONS[calibration]
+        clamped = bench_case._renderer_clamped(synthetic.sensor.linearize(stored)[0],
+                                               synthetic.sensor)
+        fake = clamped | np.roll(raw, 20, axis=1)  # a clamped region apart from the clip
+        with monkeypatch.context() as patch:
+            patch.setattr(bench_case, "_renderer_clamped", lambda linear, sensor, fake=fake: fake)
+            _, mask = calibrate(stored, synthetic.sensor, clamp_radiance=True)
+        assert np.array_equal(mask, grow_mask(raw | fake, 2))
+    # one fit: the same pixels left out, the same specular error (13.9% when grown twice)
+    assert rows["profile"]["pixels_used"] == rows["known-sensor"]["pixels_used"]
+    for metrics in rows.values():
+        assert abs(metrics["rel_error"]["specular_max"]) < 0.03, metrics["rel_error"]
 
 
 def test_the_profile_finds_the_chart_at_the_standard_size():

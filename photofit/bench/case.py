@@ -6,7 +6,8 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
    :func:`photofit.synth.capture.synthesize` does; a JPEG sensor's bytes are encoded and decoded
    in memory. The result is the stored values in [0, 1] a file would hold.
 2. **calibrate**: stored values to linear values and a clipped-pixel mask, by a method in
-   :data:`CALIBRATIONS`:
+   :data:`CALIBRATIONS`; the mask's regions are grown once, by :data:`CLIP_MARGIN_PX`, and the
+   fit and the score leave out the same pixels:
 
    * ``known-sensor``: :meth:`photofit.synth.sensor.Sensor.linearize` undoes the tone curve,
      black level and vignetting of the known sensor;
@@ -16,7 +17,8 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
      level from a dark frame, the vignetting from a flat field, white balance and a 3x3 colour
      correction from a ColorChecker; only the tone curve is given (the sensor's own), since
      estimating it is tested elsewhere. Made once per process per (sensor, noise, size).
-3. **fit**: :func:`photofit.fit.fit` with the capture's camera and geometry.
+3. **fit**: :func:`photofit.fit.fit` with the capture's camera and geometry (and the mask,
+   not grown again: ``clip_margin_px=0``).
 4. **score** against the truth. What one image determines are products, and what camera
    scale stays in them depends on the calibration. After the known sensor is undone the
    camera's exposure :math:`e`, gains :math:`g` and colour matrix :math:`M` remain, so the
@@ -40,7 +42,7 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
    :func:`photofit.report.rerender_phong` and compared (PSNR, peak 1) with the calibrated
    capture (``rerender_psnr_db``) and with the noise-free calibrated radiance
    (``rerender_clean_psnr_db``, the radiance through the same camera scale) on the fully
-   covered, unclipped pixels.
+   covered pixels outside the grown clipped regions (those the fit used).
 
 ``pyrender-pbr`` is the model-mismatch case: its truth products are the nominal ones of the
 material it was made from, and it clamps radiance at 1 (those pixels are marked clipped, from
@@ -62,7 +64,7 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["CALIBRATIONS", "CHART_LIGHT", "CHART_FRAME_MIN_SIZE", "Synthetic",
+__all__ = ["CALIBRATIONS", "CLIP_MARGIN_PX", "CHART_LIGHT", "CHART_FRAME_MIN_SIZE", "Synthetic",
            "synthesise_case", "run_case", "warm_up", "capture_values", "known_sensor",
            "measured_profile", "profile_calibration", "calibration_record", "camera_scale"]
 
@@ -189,16 +191,26 @@ def _renderer_clamped(linear, sensor):
     return np.any(linear >= 0.999 * top, axis=-1)
 
 
+#: Clipped regions grow by this many pixels before they are left out (the default of
+#: :func:`photofit.fit.fit` and of a calibration profile): noise lets pixels just below the clip
+#: through next to a clipped region. Each calibration grows its mask once, by this margin.
+CLIP_MARGIN_PX = 2
+
+
 def known_sensor(stored, sensor, clamp_radiance=False):
-    """The ``known-sensor`` calibration: :meth:`Sensor.linearize` (saturation 0.95).
+    """The ``known-sensor`` calibration: :meth:`Sensor.linearize` (saturation 0.95), its
+    clipped regions grown by :data:`CLIP_MARGIN_PX`.
 
     With ``clamp_radiance`` (a renderer that clips its radiance at 1), pixels at or above 0.999
-    of the level radiance 1 reaches, :math:`e\\,g \\odot (M \\mathbf{1})`, are marked clipped too.
+    of the level radiance 1 reaches, :math:`e\\,g \\odot (M \\mathbf{1})`, are marked clipped too
+    (and grown alike).
     """
+    from ..calibrate import grow_mask
+
     linear, clipped = sensor.linearize(stored, saturation=0.95)
     if clamp_radiance:
         clipped = clipped | _renderer_clamped(linear, sensor)
-    return linear, clipped
+    return linear, grow_mask(clipped, CLIP_MARGIN_PX)
 
 
 #: The calibration frames of :func:`measured_profile`: the chart is lit head-on by a white
@@ -329,19 +341,25 @@ def measured_profile(sensor, shape):
 
 def profile_calibration(stored, sensor, clamp_radiance=False):
     """The ``profile`` calibration: :meth:`CalibrationProfile.apply` of
-    :func:`measured_profile` (saturation 0.95, clipped regions grown by 2 px).
+    :func:`measured_profile` (saturation 0.95, clipped regions grown by the profile's
+    ``clip_margin_px``, :data:`CLIP_MARGIN_PX`).
 
     With ``clamp_radiance`` the pixels the renderer clamped are marked clipped too, found as
-    :func:`known_sensor` finds them (on the known sensor's linear values).
+    :func:`known_sensor` finds them (on the known sensor's linear values), grown by the same
+    margin.
     """
-    linear, clipped = measured_profile(sensor, stored.shape).apply(stored)
+    from ..calibrate import grow_mask
+
+    profile = measured_profile(sensor, stored.shape)
+    linear, clipped = profile.apply(stored)
     if clamp_radiance:
-        clipped = clipped | _renderer_clamped(sensor.linearize(stored)[0], sensor)
+        clamped = _renderer_clamped(sensor.linearize(stored)[0], sensor)
+        clipped = clipped | grow_mask(clamped, profile.clip_margin_px)
     return linear, clipped
 
 
 #: Calibrations between the stored values and the fit: name -> (stored, sensor, clamp) ->
-#: (linear, clipped).
+#: (linear, clipped), the clipped regions already grown by :data:`CLIP_MARGIN_PX`.
 CALIBRATIONS = {"known-sensor": known_sensor, "profile": profile_calibration}
 
 
@@ -462,7 +480,7 @@ def run_case(case, benchmark):
         if linear is None:
             raise PhotofitError(message)
         result = fit(linear, scene.camera, _fit_geometry(scene), model=params["fit_model"],
-                     clipped=clipped)
+                     clipped=clipped, clip_margin_px=0)  # grown once, by the calibration
     except PhotofitError as exc:
         result = None
         message = str(exc)

@@ -24,7 +24,9 @@ the same numbers wherever and whenever it runs. A definition's id hashes its nor
 Geometry values: ``"sphere"`` (an icosphere rendered, fitted as an exact sphere),
 ``"icosphere-N"`` (the icosphere of ``N`` subdivisions fitted as a mesh, through the scanline
 shader's G-buffer), or a mesh file: a name ``"NAME"`` or ``{"mesh": "FILE"}``, looked up beside
-the definition file and then in the project's ``samples/meshes``. Light values: a direction
+the definition file and then in the project's ``samples/meshes``, and loaded once when the
+definition is parsed (a file that is not a mesh is refused then, before anything is written;
+the standard definition's ``capsule.obj`` ships beside it). Light values: a direction
 ``[x, y, z]`` (camera space, toward the light) or ``{"angle_deg": a, "azimuth_deg": b}`` (``a``
 from the view axis +z). Sensor values: :class:`photofit.synth.sensor.Sensor` fields except the
 noise, which is its own axis (``full_well``, ``read_noise``).
@@ -238,6 +240,20 @@ def _mesh_file(w, where, name, folder):
                          f"file beside the definition or in {SAMPLE_MESHES}")
 
 
+def _checked_mesh(w, where, name, folder):
+    """The mesh file of a geometry, loaded once (:func:`photofit.mesh.load_mesh`) so that a file
+    that is not a mesh photofit reads is refused with the definition, before anything is
+    written; returns its path."""
+    from ..mesh import load_mesh
+
+    path = _mesh_file(w, where, name, folder)
+    try:
+        load_mesh(path)
+    except PhotofitError as exc:
+        raise w.error(where, str(exc)) from None
+    return os.fspath(path)
+
+
 def _geometry(w, where, value, folder):
     """-> the normalised description (the mesh path as given, so that ids do not depend on
     where the project lives) and the file found."""
@@ -405,8 +421,8 @@ def parse_definition(data, source="definition"):
             raise w.error(f"axes.{axis}", f"the value {repeated[0]!r} appears twice")
     normalised = {"schema": DEFINITION_SCHEMA, "schema_version": DEFINITION_SCHEMA_VERSION,
                   "name": name, "settings": settings, "axes": axes}
-    meshes = {g["name"]: os.fspath(_mesh_file(w, "axes.geometry", g["mesh"], folder))
-              for g in axes["geometry"] if g["kind"] == "mesh"}
+    meshes = {g["name"]: _checked_mesh(w, f"axes.geometry[{index}]", g["mesh"], folder)
+              for index, g in enumerate(axes["geometry"]) if g["kind"] == "mesh"}
     cases = tuple(_cases(settings, axes, meshes))
     return Definition(name, _digest(normalised)[:16], normalised, source, cases,
                       json.loads(json.dumps(data)))

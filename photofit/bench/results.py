@@ -19,6 +19,7 @@ not, local or on Dask) give the same set of metric views.
 from __future__ import annotations
 
 import json
+import math
 import os
 
 from ..errors import PhotofitError
@@ -33,9 +34,23 @@ RESULTS_SCHEMA_VERSION = 1
 TIMING_FIELD = "timing"
 
 
+def _finite_or_none(value):
+    """``value`` with every float that is not finite (NaN, +-inf), at any depth of dicts,
+    lists and tuples, replaced by None."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _finite_or_none(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_none(item) for item in value]
+    return value
+
+
 def json_line(data):
-    """One JSON line (sorted keys, no NaN: a value that is not finite is written as null)."""
-    return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
+    """One JSON line (sorted keys, no NaN: a value that is not finite is written as null, e.g.
+    a light's ``cone95_deg`` of inf)."""
+    return json.dumps(_finite_or_none(data), sort_keys=True, separators=(",", ":"),
+                      allow_nan=False) + "\n"
 
 
 def metric_view(row):
