@@ -65,7 +65,8 @@ def add_parser(commands):
     q.add_argument("inputs", nargs="+", metavar="IMAGE_OR_FOLDER")
     q.add_argument("--calib", required=True, metavar="PROFILE", help="the calibration profile")
     q.add_argument("-o", "--output", required=True, metavar="FOLDER",
-                   help="an existing folder for the linear images (not the inputs' folder)")
+                   help="the folder for the linear images (created if missing; not the inputs' "
+                        "folder)")
     q.add_argument("--force", action="store_true", help="replace existing files there")
     q.set_defaults(run=run_linearize)
 
@@ -78,8 +79,10 @@ def _summary(profile):
              + ("" if profile.saturation_level is None
                 else f"; saturation level {profile.saturation_level:.4f}")]
     quality = profile.quality
-    if "response_stability" in quality:
-        stability = quality["response_stability"]
+    stability = quality.get("response_stability", {})
+    if stability.get("checked") is False:
+        lines.append(f"response curve stability: not checked ({stability['reason']})")
+    elif stability:
         lines.append("response curve over subsets of the bracket: "
                      + ("stable" if stability.get("stable") else "NOT stable")
                      + f" (max deviation {stability.get('max_deviation', float('nan')):.4f})")

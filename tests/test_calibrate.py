@@ -40,3 +40,10 @@ def test_bad_flat_fields():
 def test_clipped_flat_field_is_refused():
     with pytest.raises(PhotofitError, match="clipped"):
         fit_vignetting(np.ones((32, 32)))
+
+
+def test_an_exactly_uniform_flat_field_has_no_vignetting():
+    """An ideal sensor's flat field (below the clip) is no vignetting, not an error."""
+    fitted = fit_vignetting(np.full((24, 32, 3), 0.5))
+    assert fitted.coefficients == (0.0, 0.0, 0.0)
+    assert np.array_equal(fitted.gain((24, 32)), np.ones((24, 32)))

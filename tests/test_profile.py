@@ -65,6 +65,12 @@ def test_profile_json_round_trip(tmp_path):
     ({"image_size": None}, "image_size: needed with vignetting"),
     ({"vignetting": {"centre_px": [1, 2], "coefficients": [0, 0]}}, "vignetting.coefficients"),
     ({"surprise": 1}, "unknown field 'surprise'"),
+    ({"black_level": [5, 0, 0]}, "black_level: expected values in"),
+    ({"light": {"intensity": [0, 1, 1]}}, "light.intensity: expected values > 0"),
+    ({"light": {"direction": [0, 0, 2]}}, "light.direction: expected a unit vector"),
+    ({"vignetting": {"centre_px": [24, 16], "coefficients": [-2, 0, 0]}},
+     "vignetting.coefficients: the gain is not positive"),
+    ({"colour": {"gains": [1, 1]}}, "colour: "),
 ])
 def test_bad_profiles_are_refused(tmp_path, change, message):
     flat, dark = frames((32, 48))
@@ -142,7 +148,7 @@ def test_calibrate_command_reads_a_bracket_from_a_sidecar_or_exif(tmp_path):
 
     sensor = Sensor(full_well=8000.0, read_noise=3.0, black_level=0.02, tone_curve="gamma",
                     gamma=2.4, bit_depth=8, jpeg_quality=95)
-    scene = sphere_scene(Material(ks=0.3), Light(direction=[0.3, 0.5, 0.8]), 128, 128)
+    scene = sphere_scene(Material(ks=0.3), Light(direction=[0.3, 0.5, 0.8]), 256, 256)
     capture = synthesize(scene, sensor, "scanline", seed=3, bracket=(-3, -2, -1, 1))
     write_capture(capture, str(tmp_path / "cal"))
     photofit = str(Path(sys.executable).with_name("photofit"))
@@ -155,6 +161,8 @@ def test_calibrate_command_reads_a_bracket_from_a_sidecar_or_exif(tmp_path):
 
     from_sidecar = calibrate("--bracket", "cal.json", "--tone-curve", "gamma", "-o", "a.json")
     assert from_sidecar.tone["gamma"] == pytest.approx(2.4, rel=0.01)
+    # the bracket's fit fixes the black level too; the profile keeps it
+    assert from_sidecar.black_level == pytest.approx((0.02,) * 3, abs=2e-3)
     assert from_sidecar.inputs["exposure_times"] == [0.125, 0.25, 0.5, 1.0, 2.0]
     names = []
     for stops, name in ((-3, "cal_ev-3.jpg"), (-2, "cal_ev-2.jpg"), (-1, "cal_ev-1.jpg"),
@@ -170,4 +178,61 @@ def test_calibrate_command_reads_a_bracket_from_a_sidecar_or_exif(tmp_path):
     assert from_exif.tone["gamma"] == pytest.approx(2.4, rel=0.01)
     response = calibrate("--bracket", "cal.json", "-o", "c.json")
     assert response.tone["curve"] == "response"
-    assert "response_stability" in response.quality
+    assert response.quality["response_stability"]["stable"] in (True, False)
+    assert response.saturation_level <= 0.95
+
+
+def test_a_two_frame_bracket_gives_a_curve_without_a_stability_check():
+    """Two exposures fix a response curve; there are no subsets to compare, and the profile
+    says so instead of refusing the bracket."""
+    from dataclasses import replace
+
+    sensor = Sensor(full_well=4000.0, read_noise=4.0, black_level=0.02, tone_curve="response",
+                    bit_depth=8)
+    across = 10.0 ** (-3.0 + 3.0 * np.linspace(0.0, 1.0, 128))
+    radiance = np.stack([across, 0.8 * across, 0.6 * across], -1)[None].repeat(64, 0)
+    rng = np.random.default_rng(0)
+    frames = [replace(sensor, exposure=t).capture(radiance, rng) for t in (0.25, 2.0)]
+    profile = make_profile("response", bracket=frames, exposure_times=[0.25, 2.0])
+    assert profile.tone["curve"] == "response"
+    assert profile.quality["response_stability"]["checked"] is False
+
+
+def test_a_frame_that_is_not_flat_is_refused_as_a_flat_field():
+    from photofit.model import Light, Material
+    from photofit.synth.capture import synthesize
+    from photofit.synth.scene import sphere_scene
+
+    sphere = synthesize(sphere_scene(Material(), Light(), 64, 64), Sensor(bit_depth=16),
+                        "scanline").pixels / 65535.0
+    with pytest.raises(PhotofitError, match="flat field: the radial vignetting model leaves"):
+        make_profile("linear", flat=sphere, bit_depth=16)
+
+
+def test_integer_frames_are_read_as_codes():
+    """uint8 frames decode as code / 255, like the floats read_image gives."""
+    profile = CalibrationProfile(tone={"curve": "srgb"})
+    codes = np.full((4, 4, 3), 128, np.uint8)
+    assert np.allclose(profile.apply(codes)[0], profile.apply(codes / 255.0)[0])
+
+
+def test_linearize_checks_every_input_before_writing(tmp_path):
+    """A folder with one image of another size: nothing is written, the output folder is not
+    even made; with good inputs the folder is created and RAW files are found in it."""
+    from photofit.io.images import write_image
+    from photofit.io.profile import linearize_files
+    from photofit.synth.dng import write_dng
+
+    flat, _ = frames((32, 48))
+    profile = make_profile("linear", flat=flat, bit_depth=16)
+    shots = tmp_path / "shots"
+    shots.mkdir()
+    write_image(shots / "a.png", np.full((32, 48, 3), 0.4), bit_depth=16)
+    write_image(shots / "z.png", np.full((40, 48, 3), 0.4), bit_depth=16)
+    with pytest.raises(PhotofitError, match="z.png: image is 48x40"):
+        linearize_files(profile, [shots], tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+    (shots / "z.png").unlink()
+    write_dng(shots / "b.dng", np.full((32, 48, 3), 0.3))
+    written = linearize_files(profile, [shots], tmp_path / "out")
+    assert [p.rsplit("/", 1)[1] for p in written] == ["a.exr", "b.exr"]

@@ -24,15 +24,22 @@ from .profile import CalibrationProfile
 from .tone import decode
 from .vignetting import fit_vignetting
 
-__all__ = ["make_profile", "light_from_sphere"]
+__all__ = ["FLAT_FIELD_MAX_RESIDUAL", "make_profile", "light_from_sphere"]
+
+#: A flat field whose relative residual about the fitted vignetting is above this is refused
+#: (noisy 8-bit JPEG flat fields leave about 1.3%; a frame that is not flat, tens of percent).
+FLAT_FIELD_MAX_RESIDUAL = 0.05
 
 
 def _tone_stage(tone, gamma, bracket, times, response_method, quality):
-    """The tone block of the profile (and its quality record)."""
+    """The tone block of the profile (its quality record in ``quality``), and the black level
+    when the curve's estimate fixed one (a gamma from the bracket), else None."""
     if tone in ("srgb", "linear"):
-        return {"curve": tone, "source": "given"}
+        return {"curve": tone, "source": "given"}, None
     if tone == "gamma" and gamma is not None:
-        return {"curve": "gamma", "gamma": float(gamma), "source": "given"}
+        if not (np.isfinite(gamma) and gamma > 0):
+            raise PhotofitError(f"--gamma: must be a number > 0, got {gamma:g}")
+        return {"curve": "gamma", "gamma": float(gamma), "source": "given"}, None
     if bracket is None:
         raise PhotofitError(f"--tone-curve {tone}: needs an exposure bracket (--bracket) to "
                             "estimate it" if tone == "response" else
@@ -42,17 +49,22 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
 
     if tone == "response":
         curve = response_module.fit_response(bracket, times, response_method)
-        stability = response_module.response_stability(bracket, times, response_method)
-        quality["response_stability"] = stability
+        if len(bracket) >= 3:
+            quality["response_stability"] = response_module.response_stability(
+                bracket, times, response_method)
+        else:
+            quality["response_stability"] = {"checked": False, "reason": "a bracket of 2 has "
+                                             "no subsets to compare (3 frames or more needed)"}
         return {"curve": "response", "response": curve.to_dict(),
-                "source": f"{response_method} calibration from a bracket of {len(bracket)}"}
+                "source": f"{response_method} calibration from a bracket of {len(bracket)}"}, None
     from .tone import estimate_gamma
 
     estimate = estimate_gamma(bracket, times)
     quality["gamma"] = {key: float(value) for key, value in estimate.items()
                         if isinstance(value, int | float)}
-    return {"curve": "gamma", "gamma": float(estimate["gamma"]),
-            "source": f"estimated from a bracket of {len(bracket)}"}
+    return ({"curve": "gamma", "gamma": float(estimate["gamma"]),
+             "source": f"estimated from a bracket of {len(bracket)}"},
+            tuple(float(b) for b in np.broadcast_to(estimate["black_level"], 3)))
 
 
 def _gamma_from_chart(chart, flat, saturation, label, quality):
@@ -125,33 +137,44 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
     """
     quality = {}
     labels = {"flat": "flat field", "chart": "chart", "dark": "dark frame", **(labels or {})}
-    chart_black = None
+    estimated_black = None
     if tone == "gamma" and gamma is None and bracket is None and chart is not None:
-        gamma, chart_black = _gamma_from_chart(chart, flat, saturation_level or 0.95,
+        gamma, estimated_black = _gamma_from_chart(chart, flat, saturation_level or 0.95,
                                                labels["chart"], quality)
         tone_block = {"curve": "gamma", "gamma": gamma,
                       "source": "estimated from the chart's neutral patches"}
     else:
-        tone_block = _tone_stage(tone, gamma, bracket, exposure_times, response_method,
-                                 quality)
+        tone_block, estimated_black = _tone_stage(tone, gamma, bracket, exposure_times,
+                                              response_method, quality)
     profile = CalibrationProfile(tone=tone_block, inputs=dict(inputs or {}),
                                  saturation_level=None if bit_depth == 32 else 0.95)
     if saturation_level is not None:
+        if not (np.isfinite(saturation_level) and 0 < saturation_level <= 1):
+            raise PhotofitError(f"--saturation-level: must be in (0, 1], got "
+                                f"{saturation_level:g}")
         profile = profile.with_stage(saturation_level=float(saturation_level))
     elif bracket is not None:
         from .levels import saturation_level as find_saturation
 
-        profile = profile.with_stage(saturation_level=float(find_saturation(bracket)))
+        # where the bracket piles up, but never above 0.95: JPEG rings below the clip and a
+        # tone curve's shoulder is not worth fitting
+        level = min(float(find_saturation(bracket)), 0.95)
+        profile = profile.with_stage(saturation_level=level)
     if black_level is not None:
+        if not (np.isfinite(black_level) and 0 <= black_level < 0.5):
+            raise PhotofitError(f"--black-level: must be in [0, 0.5), got {black_level:g}")
         profile = profile.with_stage(black_level=(float(black_level),) * 3)
+    elif dark is not None and tone_block["curve"] == "response":
+        quality["black_level"] = ("dark frame not used: a response curve is measured above the "
+                                  "black level, which it already removes")
     elif dark is not None:
         from .levels import black_level as find_black
 
         linear_dark = profile.decode(dark)
         profile = profile.with_stage(black_level=tuple(float(b) for b in
                                                        find_black(dark_frame=linear_dark)))
-    if chart_black is not None and black_level is None and dark is None:
-        profile = profile.with_stage(black_level=chart_black)
+    if estimated_black is not None and black_level is None and dark is None:
+        profile = profile.with_stage(black_level=estimated_black)  # the tone curve's own estimate
     frames = [(name, frame) for name, frame in (("flat", flat), ("chart", chart), ("dark", dark))
               if frame is not None]
     if frames:
@@ -167,6 +190,10 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
             vignetting = fit_vignetting(profile.decode(flat))
         except PhotofitError as exc:
             raise PhotofitError(f"{labels['flat']}: {exc}") from None
+        if vignetting.residual_rms > FLAT_FIELD_MAX_RESIDUAL:
+            raise PhotofitError(f"{labels['flat']}: the radial vignetting model leaves a "
+                                f"{100 * vignetting.residual_rms:.0f}% residual: not a uniformly "
+                                "lit white frame?")
         profile = profile.with_stage(vignetting=vignetting)
         quality["vignetting_residual_rms"] = vignetting.residual_rms
     if chart is not None:

@@ -108,7 +108,9 @@ class CalibrationProfile:
 
     def decode(self, stored):
         r"""Stage 1-2: :math:`f^{-1}(s) - b`, linear values still in the camera's colours."""
-        stored = np.asarray(stored, np.float64)
+        from .levels import stored_values
+
+        stored = stored_values(stored, "image")
         curve = self.tone.get("curve", "linear")
         if curve == "response":
             values = self.response().decode(stored)
@@ -145,9 +147,12 @@ class CalibrationProfile:
         linear : (H, W, 3) float64
         clipped : (H, W) bool
         """
-        stored = np.asarray(stored, np.float64)
+        from .levels import stored_values
+
+        stored = np.asarray(stored)
         if stored.ndim != 3 or stored.shape[2] != 3:
             raise PhotofitError(f"{where}: expected an (H, W, 3) image, got {stored.shape}")
+        stored = stored_values(stored, where)
         self.check_size(stored.shape, where)
         linear = self.decode(stored)
         if self.colour is not None:
@@ -196,7 +201,10 @@ class CalibrationProfile:
         if tone["curve"] == "response":
             from .response import ResponseCurve
 
-            ResponseCurve.from_dict(tone.get("response"))  # validates
+            try:
+                ResponseCurve.from_dict(tone.get("response"))  # validates
+            except PhotofitError as exc:
+                raise PhotofitError(f"{where}.tone.response: {exc}") from None
         size = data.get("image_size")
         if size is not None:
             size = _numbers(data, "image_size", 2, where, low=1)
@@ -204,6 +212,8 @@ class CalibrationProfile:
                 raise PhotofitError(f"{where}.image_size: expected whole numbers")
             size = tuple(int(v) for v in size)
         black = _numbers(data, "black_level", 3, where) if "black_level" in data else (0.0,) * 3
+        if not all(-0.1 < b < 0.5 for b in black):
+            raise PhotofitError(f"{where}.black_level: expected values in (-0.1, 0.5)")
         saturation = data.get("saturation_level", 0.95)
         if saturation is not None and not (_is_number(saturation) and 0 < saturation <= 1):
             raise PhotofitError(f"{where}.saturation_level: expected a number in (0, 1] or null")
@@ -214,19 +224,27 @@ class CalibrationProfile:
         if vignetting is not None:
             if size is None:
                 raise PhotofitError(f"{where}.image_size: needed with vignetting")
-            vignetting = Vignetting.from_dict(vignetting, f"{where}.vignetting")
+            vignetting = Vignetting.from_dict(vignetting, f"{where}.vignetting").check_positive(
+                (size[1], size[0]), f"{where}.vignetting")
         colour = data.get("colour")
         if colour is not None:
             from .colour import ColourCorrection
 
-            colour = ColourCorrection.from_dict(colour)
+            try:
+                colour = ColourCorrection.from_dict(colour)
+            except PhotofitError as exc:
+                raise PhotofitError(f"{where}.colour: {exc}") from None
         light = data.get("light")
         if light is not None:
             if not isinstance(light, dict):
                 raise PhotofitError(f"{where}.light: expected an object or null")
             for key in ("irradiance", "intensity", "direction"):
                 if key in light:
-                    _numbers(light, key, 3, f"{where}.light")
+                    values = _numbers(light, key, 3, f"{where}.light")
+                    if key != "direction" and not all(v > 0 for v in values):
+                        raise PhotofitError(f"{where}.light.{key}: expected values > 0")
+                    if key == "direction" and abs(np.linalg.norm(values) - 1) > 1e-3:
+                        raise PhotofitError(f"{where}.light.direction: expected a unit vector")
         for key in ("quality", "inputs"):
             if not isinstance(data.get(key, {}), dict):
                 raise PhotofitError(f"{where}.{key}: expected an object")

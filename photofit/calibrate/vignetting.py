@@ -60,6 +60,13 @@ class Vignetting:
         k1, k2, k3 = self.coefficients
         return 1.0 + rho2 * (k1 + rho2 * (k2 + rho2 * k3))
 
+    def check_positive(self, shape, where="vignetting"):
+        """Refuse coefficients whose gain is not > 0 everywhere in a frame of ``shape``."""
+        if not np.all(self.gain(shape) > 0):
+            raise PhotofitError(f"{where}.coefficients: the gain is not positive everywhere in a "
+                                f"{shape[1]}x{shape[0]} frame")
+        return self
+
     def correct(self, image):
         """Divide a linear (H, W, 3) image by the gain."""
         image = np.asarray(image, np.float64)
@@ -118,6 +125,9 @@ def fit_vignetting(flat, step=4):
         raise PhotofitError(f"flat field: expected an image of at least 8x8, got {flat.shape}")
     if not np.all(np.isfinite(flat)) or flat.max() <= 0:
         raise PhotofitError("flat field: values must be finite and not all zero")
+    if np.ptp(flat) <= 1e-9 * flat.max() and flat.max() < 0.98:  # ideal: nothing falls off
+        centre = (flat.shape[1] / 2.0, flat.shape[0] / 2.0)
+        return Vignetting(centre, (0.0, 0.0, 0.0), 0.0)
     if np.mean(flat >= 0.999 * flat.max()) > 0.25:
         raise PhotofitError("flat field: a quarter of the frame is at its maximum (clipped: "
                             "expose it darker)")

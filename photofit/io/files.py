@@ -14,7 +14,7 @@ import tempfile
 from ..errors import PhotofitError
 
 __all__ = ["check_output_path", "atomic_output", "read_json_object", "write_text",
-           "write_json"]
+           "write_json", "finite_json"]
 
 
 def check_output_path(path, force=False):
@@ -87,6 +87,26 @@ def write_text(path, text, force=False):
             handle.write(text)
 
 
+def finite_json(value):
+    """``value`` with every non-finite float (NaN, ±inf) replaced by None, nested.
+
+    Standard JSON has no NaN or Infinity; other readers refuse Python's extension of it.
+    """
+    import math
+
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: finite_json(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_json(item) for item in value]
+    return value
+
+
 def write_json(path, data, force=False):
-    """Write a JSON file (indented, sorted keys: the same data gives the same bytes)."""
-    write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n", force)
+    """Write a JSON file (indented, sorted keys: the same data gives the same bytes).
+
+    Non-finite numbers are written as null (:func:`finite_json`): the file is standard JSON.
+    """
+    text = json.dumps(finite_json(data), indent=2, sort_keys=True, allow_nan=False)
+    write_text(path, text + "\n", force)

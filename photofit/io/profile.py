@@ -22,6 +22,12 @@ __all__ = ["read_profile", "write_profile", "read_bracket", "read_frame", "linea
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".tga", ".exr")
 
 
+def _image_suffixes():
+    from .raw import RAW_SUFFIXES
+
+    return IMAGE_SUFFIXES + RAW_SUFFIXES
+
+
 def read_profile(path):
     """A calibration profile from its JSON file (every error names the file and the field)."""
     from ..calibrate.profile import CalibrationProfile
@@ -105,7 +111,7 @@ def _inputs(paths):
     for path in map(os.fspath, paths):
         if os.path.isdir(path):
             found += sorted(os.path.join(path, name) for name in os.listdir(path)
-                            if name.lower().endswith(IMAGE_SUFFIXES)
+                            if name.lower().endswith(_image_suffixes())
                             and not os.path.splitext(name)[0].endswith("_mask"))
         elif os.path.isfile(path):
             found.append(path)
@@ -120,32 +126,41 @@ def linearize_files(profile, paths, output_folder, force=False, progress=None):
     """Apply one profile to many images; returns the written image paths.
 
     For ``NAME.ext`` it writes ``NAME.exr`` (linear), ``NAME_clipped.png`` and, when the image
-    has a sidecar ``NAME.json``, a copy of it with ``image.encoding`` linear. Every output path
-    is checked before anything is written; an input is never overwritten (the output folder
-    must not be the input's).
+    has a sidecar ``NAME.json``, a copy of it with ``image.encoding`` linear. Every input's size
+    and every output path are checked before anything is written; an input is never
+    overwritten (the output folder must not be the input's; it is created when missing).
     """
     from .capture import find_sidecar
+    from .images import image_size
 
     output_folder = os.fspath(output_folder)
-    if not os.path.isdir(output_folder):
-        raise PhotofitError(f"{output_folder}: no such folder (create it first)")
     inputs = _inputs(paths)
+    for path in inputs:  # every size checked before anything is written
+        width, height = image_size(path)
+        profile.check_size((height, width), where=path)
+    exists = os.path.isdir(output_folder)
+    if not exists and not os.path.isdir(os.path.dirname(os.path.abspath(output_folder))):
+        raise PhotofitError(f"{output_folder}: its folder "
+                            f"{os.path.dirname(os.path.abspath(output_folder))} does not exist")
     plan = []
     for path in inputs:
         stem = os.path.join(output_folder, os.path.splitext(os.path.basename(path))[0])
-        if os.path.samefile(os.path.dirname(os.path.abspath(path)), output_folder):
+        if exists and os.path.samefile(os.path.dirname(os.path.abspath(path)), output_folder):
             raise PhotofitError(f"{output_folder}: is the folder of the input {path}; write the "
                                 "linear images elsewhere")
         sidecar = find_sidecar(path)
         outputs = {"image": stem + ".exr", "clipped": stem + "_clipped.png"}
         if sidecar is not None:
             outputs["sidecar"] = stem + ".json"
-        for output in outputs.values():
-            check_output_path(output, force)
+        if exists:
+            for output in outputs.values():
+                check_output_path(output, force)
         plan.append((path, sidecar, outputs))
     stems = [outputs["image"] for _, _, outputs in plan]
     if len(set(stems)) != len(stems):
         raise PhotofitError("inputs: two images have the same name; linearize them separately")
+    if not exists:
+        os.mkdir(output_folder)
     written = []
     for path, sidecar, outputs in plan:
         stored, _ = read_image(path)

@@ -204,17 +204,21 @@ def write_capture(capture, stem, force=False, raw=False):
 
     Every path is checked first, so an existing file (without ``force``) or an unwritable folder
     stops the whole capture before anything is written. With ``raw`` the frames are camera RAW
-    files (DNG, :mod:`photofit.synth.dng`) of the linear sensor values; the sensor's black
-    level is then the DNG's own.
+    files (DNG, :mod:`photofit.synth.dng`) of the linear sensor values: the sensor's black level
+    is taken off them, as the DNG's own black level (its ``BlackLevel`` tag) stands for it and a
+    raw developer subtracts that.
     """
     stem = os.fspath(stem)
     paths = capture_paths(stem, capture, raw)
     for path in paths.values():
         check_output_path(path, force)
-    quality = capture.sidecar["truth"]["sensor"].get("jpeg_quality")
-    _write_pixels(paths["image"], capture.pixels, quality, force)
+    sensor = capture.sidecar["truth"]["sensor"]
+    quality = sensor.get("jpeg_quality")
+    black = float(sensor.get("black_level", 0.0)) if raw else 0.0
+    _write_pixels(paths["image"], capture.pixels - black if raw else capture.pixels, quality,
+                  force)
     for name, pixels in capture.extras.items():
-        _write_pixels(paths[name], pixels, quality, force)
+        _write_pixels(paths[name], pixels - black if raw else pixels, quality, force)
     _write_pixels(paths["mask"], np.repeat(
         np.rint(np.clip(capture.coverage, 0, 1) * 255).astype(np.uint8)[..., None], 3, axis=2),
         None, force)

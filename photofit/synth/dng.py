@@ -1,7 +1,8 @@
 r"""Synthetic camera RAW files: linear sensor values as a Bayer-mosaic DNG.
 
 The sensor values :math:`x \in [0, 1]` (after exposure, vignetting, colour mixing, gains and
-noise: :meth:`photofit.synth.sensor.Sensor.expose` with no black level) are sampled through an
+noise: :meth:`photofit.synth.sensor.Sensor.expose` less the sensor's black level, which the DNG's
+own black level :math:`b` stands for) are sampled through an
 RGGB colour filter array and stored as 14-bit counts
 
 .. math::
