@@ -103,8 +103,9 @@ def _summary(profile):
 
 
 def run(args):
-    from photofit.calibrate.estimate import light_from_sphere, make_profile
+    from photofit.calibrate.estimate import make_profile
     from photofit.errors import PhotofitError
+    from photofit.fit.lights import light_from_sphere
     from photofit.io.files import check_output_path
     from photofit.io.profile import read_bracket, read_frame, write_profile
 

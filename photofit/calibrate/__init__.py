@@ -22,7 +22,7 @@ from .colour import (
                      fit_colour_correction,
                      patch_values,
 )
-from .estimate import light_from_sphere, make_profile
+from .estimate import make_profile
 from .levels import black_level, clipped_mask, grow_mask, saturation_level
 from .profile import PROFILE_SCHEMA, PROFILE_SCHEMA_VERSION, CalibrationProfile
 from .response import ResponseCurve, fit_response, response_stability
@@ -41,6 +41,6 @@ __all__ = ["PROFILE_SCHEMA", "PROFILE_SCHEMA_VERSION", "TONE_CURVES", "Calibrati
            "ColourCorrection", "ResponseCurve", "Vignetting", "black_level", "chart_light",
            "clipped_mask", "decode", "delta_e_2000", "detect_chart", "encode", "estimate_gamma",
            "estimate_gamma_from_patches", "fit_colour_correction", "fit_response",
-           "fit_vignetting", "grow_mask", "light_from_sphere", "make_profile", "patch_values",
+           "fit_vignetting", "grow_mask", "make_profile", "patch_values",
            "radial_distance2", "response_stability", "saturation_level", "srgb_decode",
            "srgb_encode"]

@@ -10,9 +10,9 @@ The stages are estimated in the order each needs the previous ones:
 3. the **vignetting**: from a flat field, linearised by 1-2;
 4. the **colour**: the chart found in its frame, its patches linearised by 1-3, white-balance
    gains and a 3x3 correction fitted to the chart's reference values (ΔE2000 reported);
-5. the **light**: the irradiance on the chart's white patches (known albedo) and the direction
-   from a calibration sphere fitted by :func:`photofit.fit.fit_surface` (matte) or its highlight
-   (chrome), on frames corrected by 1-4.
+5. the **light**: the irradiance on the chart's white patches (known albedo); its direction
+   from a calibration sphere is the fitter's job
+   (:func:`photofit.fit.lights.light_from_sphere`, on a frame corrected by 1-4).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from .profile import CalibrationProfile
 from .tone import decode
 from .vignetting import fit_vignetting
 
-__all__ = ["FLAT_FIELD_MAX_RESIDUAL", "make_profile", "light_from_sphere"]
+__all__ = ["FLAT_FIELD_MAX_RESIDUAL", "make_profile"]
 
 #: A flat field whose relative residual about the fitted vignetting is above this is refused
 #: (noisy 8-bit JPEG flat fields leave about 1.3%; a frame that is not flat, tens of percent).
@@ -213,52 +213,3 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
             "irradiance": [float(v) for v in np.broadcast_to(light["irradiance"], 3)],
             "source": "the chart's neutral patches (known albedo), facing the camera"})
     return profile.with_stage(quality=quality)
-
-
-def light_from_sphere(profile, stored, surface, chrome=False):
-    """Calibrate the light's direction on a sphere, in a frame corrected by ``profile``.
-
-    The chart faces the camera (normal +z), so with the direction known its irradiance gives
-    the light's intensity :math:`I = E / \\max(L_z, 0.05)` (the ambient light falling on the
-    chart is counted in: keep the calibration frame's ambient light low).
-
-    Parameters
-    ----------
-    profile : CalibrationProfile
-    stored : (H, W, 3) array
-        The sphere's frame, as stored.
-    surface : photofit.geometry.Surface
-        The sphere's pixels, normals and view vectors.
-    chrome : bool
-        A mirror sphere (the light from the highlight) instead of a matte one (the fitter).
-
-    Returns
-    -------
-    CalibrationProfile
-        ``profile`` with ``light.direction`` (and ``light.intensity`` when it has the chart's
-        irradiance).
-    """
-    from ..fit import fit_surface
-    from ..fit.lights import chrome_light
-
-    linear, clipped = profile.apply(stored, where="light sphere")
-    values = surface.values(linear)
-    valid = ~clipped.ravel()[surface.pixels]
-    light = dict(profile.light or {})
-    if chrome:
-        estimate = chrome_light(values, surface, valid)
-        light.update(direction=[float(v) for v in estimate.direction],
-                     direction_source="highlight of a chrome sphere")
-    else:
-        result = fit_surface(values, surface.normals, surface.view, valid)
-        if not result:
-            raise PhotofitError(f"light sphere: the fit failed ({result.message})")
-        light.update(direction=[float(v) for v in result.data["light"]["direction"]],
-                     direction_std_deg=float(result.data["light"]["angle_std_deg"]),
-                     direction_source="fit of the notes' model to a matte sphere")
-    if "irradiance" in light:
-        cosine = max(float(light["direction"][2]), 0.05)
-        light["intensity"] = [float(e) / cosine for e in light["irradiance"]]
-        light["intensity_note"] = ("irradiance on the chart / cos(angle between the light and "
-                                   "the chart's normal); ambient light on the chart counted in")
-    return profile.with_stage(light=light)

@@ -19,7 +19,8 @@ import numpy as np
 from ..errors import PhotofitError
 from ..model import normalize, reflect
 
-__all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg"]
+__all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg",
+           "light_from_sphere"]
 
 
 @dataclass(frozen=True)
@@ -155,3 +156,51 @@ def calibrate_light_set(folder, chrome=False, tone_curve="linear", saturation=0.
     if np.all(np.isfinite(listed)) and np.all(np.linalg.norm(listed, axis=1) > 0):
         result["angle_errors_deg"] = angle_errors_deg(result["directions"], listed)
     return result
+
+
+def light_from_sphere(profile, stored, surface, chrome=False):
+    """Calibrate the light's direction on a sphere, in a frame corrected by ``profile``.
+
+    The chart faces the camera (normal +z), so with the direction known its irradiance gives
+    the light's intensity :math:`I = E / \\max(L_z, 0.05)` (the ambient light falling on the
+    chart is counted in: keep the calibration frame's ambient light low).
+
+    Parameters
+    ----------
+    profile : photofit.calibrate.profile.CalibrationProfile
+    stored : (H, W, 3) array
+        The sphere's frame, as stored.
+    surface : photofit.geometry.Surface
+        The sphere's pixels, normals and view vectors.
+    chrome : bool
+        A mirror sphere (the light from the highlight) instead of a matte one (the fitter).
+
+    Returns
+    -------
+    CalibrationProfile
+        ``profile`` with ``light.direction`` (and ``light.intensity`` when it has the chart's
+        irradiance).
+    """
+    from . import fit_surface
+
+    linear, clipped = profile.apply(stored, where="light sphere")
+    values = surface.values(linear)
+    valid = ~clipped.ravel()[surface.pixels]
+    light = dict(profile.light or {})
+    if chrome:
+        estimate = chrome_light(values, surface, valid)
+        light.update(direction=[float(v) for v in estimate.direction],
+                     direction_source="highlight of a chrome sphere")
+    else:
+        result = fit_surface(values, surface.normals, surface.view, valid)
+        if not result:
+            raise PhotofitError(f"light sphere: the fit failed ({result.message})")
+        light.update(direction=[float(v) for v in result.data["light"]["direction"]],
+                     direction_std_deg=float(result.data["light"]["angle_std_deg"]),
+                     direction_source="fit of the notes' model to a matte sphere")
+    if "irradiance" in light:
+        cosine = max(float(light["direction"][2]), 0.05)
+        light["intensity"] = [float(e) / cosine for e in light["irradiance"]]
+        light["intensity_note"] = ("irradiance on the chart / cos(angle between the light and "
+                                   "the chart's normal); ambient light on the chart counted in")
+    return profile.with_stage(light=light)
