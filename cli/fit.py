@@ -75,7 +75,7 @@ def run(args):
 
     from photofit.errors import PhotofitError
     from photofit.fit import fit_capture
-    from photofit.io.files import check_output_path, write_json
+    from photofit.io.files import check_output_path, write_json, write_text
 
     stem = os.path.splitext(os.path.basename(os.path.normpath(args.capture)))[0]
     output = args.output or f"{stem}_fit.json"
@@ -84,6 +84,8 @@ def run(args):
     if not args.no_report and not os.path.isdir(args.capture):
         report = args.report or os.path.join(os.path.dirname(output), f"{stem}_report.html")
         check_output_path(report, args.force)
+        if os.path.abspath(report) == os.path.abspath(output):
+            raise PhotofitError(f"--report {report}: is the result file too; give another name")
     if os.path.isdir(args.capture):
         from photofit.fit.joint import fit_light_set
 
@@ -127,15 +129,22 @@ def run(args):
     else:
         result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,
                              args.ambient, robust=not args.no_robust, profile=profile)
+    page = None
+    if result and report:  # built before anything is written: a report error leaves nothing
+        from photofit.report import build_report
+
+        try:
+            page = build_report(args.capture, result, profile=profile).html()
+        except PhotofitError as exc:
+            raise PhotofitError(f"{exc} (the report; --no-report writes the fit without it)"
+                                ) from None
     write_json(output, result.to_dict(), args.force)
     if not result:
         print(f"photofit: fit failed: {result.message} (details in {output})")
         return 1
     print(_summary(result))
     print(f"wrote {output}")
-    if report:
-        from photofit.report import build_report, write_report
-
-        write_report(build_report(args.capture, result, profile=profile), report, args.force)
+    if page is not None:
+        write_text(report, page, args.force)
         print(f"wrote {report}")
     return 0

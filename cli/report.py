@@ -37,7 +37,7 @@ def add_parser(commands):
 def run(args):
     from photofit.io.files import check_output_path, read_json_object
     from photofit.report import build_report, write_report
-    from photofit.report.rerender import check_fit_data
+    from photofit.report.fit_data import check_fit_data
 
     stem = os.path.splitext(os.path.basename(os.path.normpath(args.capture)))[0]
     output = args.output or f"{stem}_report.html"
@@ -58,8 +58,10 @@ def run(args):
 
 def format_metrics(report):
     """The metrics of each shading mode, one line each."""
-    lines = [f"re-render ({report.details['mesh']}, {report.details['faces']:,} faces) against "
-             f"the capture, {report.details['pixels_compared']:,} pixels:"]
+    details = report.details
+    lines = [f"re-render ({details['mesh']}, {details['faces']:,} faces) against the capture, "
+             f"{details['pixels_compared']:,} pixels ({details['pixels_clipped']:,} clipped "
+             "left out):"]
     for mode, m in report.metrics.items():
         lines.append(f"  {mode:<8} RMSE {m['rmse']:.4f}  PSNR {m['psnr_db']:6.2f} dB  "
                      f"SSIM {m['ssim']:.4f}  ΔE2000 mean {m['delta_e2000_mean']:.3f}, "

@@ -1,7 +1,10 @@
 """The re-render report: the fit shaded in flat, Gouraud and Phong, metrics, figures, HTML.
 
 The capture: a glossy sphere (kd 0.7, ks 0.4, n 40) rendered by the scanline shader at 160 px and
-passed through an 8-bit sRGB camera with shot and read noise (seed 0). The report re-renders it
+passed through an 8-bit sRGB camera with shot and read noise (seed 0), exposed at 0.7 so that no
+pixel clips: the notes' difference between Gouraud and Phong shading is in the highlight, and
+clipped pixels are left out of the comparison (at exposure 1 the highlight's 272 brightest pixels
+clip; the tests of clipped captures use that one and a brighter one). The report re-renders it
 as an icosphere of 3 subdivisions (1,280 faces), coarse enough for the notes' differences between
 the shading modes to show.
 """
@@ -22,14 +25,15 @@ from photofit.errors import PhotofitError
 from photofit.fit import fit_capture
 from photofit.model import Light, Material
 from photofit.report import build_report, rerender_modes, write_report
-from photofit.report.metrics import delta_e2000, image_metrics, linear_srgb_to_lab
+from photofit.report.fit_data import check_fit_data
+from photofit.report.metrics import image_metrics
 from photofit.synth.capture import synthesize, write_capture
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor
 
 MATERIAL = Material(kd=0.7, ka=0.1, ks=0.4, shininess=40, surface_colour=[0.9, 0.6, 0.3])
 LIGHT = Light(direction=[0.3, 0.5, 0.8])
-SENSOR = Sensor(bit_depth=8, tone_curve="srgb", full_well=4000.0, read_noise=2.0)
+SENSOR = Sensor(exposure=0.7, bit_depth=8, tone_curve="srgb", full_well=4000.0, read_noise=2.0)
 CHROMIUM = shutil.which("chromium")
 DATA_URI = re.compile(r'<img src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
@@ -106,11 +110,32 @@ def test_metrics_by_hand():
     assert 0 < noisy["ssim"] < 0.99 and 0 < noisy["delta_e2000_mean"] < noisy["delta_e2000_p95"]
 
 
-def test_lab_of_linear_srgb():
-    assert linear_srgb_to_lab([1.0, 1.0, 1.0]) == pytest.approx([100.0, 0.0, 0.0], abs=0.01)
-    assert linear_srgb_to_lab([0.0, 0.0, 0.0]) == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)
-    assert linear_srgb_to_lab([0.18] * 3)[0] == pytest.approx(49.5, abs=0.1)  # mid grey
-    assert float(delta_e2000([0.5, 0.2, 0.1], [0.5, 0.2, 0.1])) == 0.0
+def test_colour_differences_are_the_calibrations_ciede2000(monkeypatch):
+    """One CIEDE2000 in photofit (calibrate.colour.delta_e_2000): the report calls it. By hand,
+    for greys (a* = b* = 0) CIEDE2000 is |dL*| / S_L, S_L = 1 + 0.015 (Lm - 50)^2 /
+    sqrt(20 + (Lm - 50)^2), Lm the mean L*: white (L* 100) against black (0) is 100, and
+    linear 0.18 (L* = 116 0.18^(1/3) - 16 = 49.496) against black is 49.496 / 1.37297."""
+    import photofit.calibrate.colour as calibration_colour
+
+    shared = calibration_colour.delta_e_2000
+    calls = []
+
+    def spy(linear_rgb, reference_rgb):
+        calls.append(np.shape(linear_rgb))
+        return shared(linear_rgb, reference_rgb)
+
+    monkeypatch.setattr(calibration_colour, "delta_e_2000", spy)
+    mask = np.zeros((24, 24), bool)
+    mask[4:20, 4:20] = True
+    black = np.zeros((24, 24, 3))
+    assert image_metrics(black, black + 1.0, mask)["delta_e2000_mean"] == pytest.approx(100, 1e-6)
+    assert calls == [(256, 3)]
+    lightness = 116 * 0.18 ** (1 / 3) - 16
+    mean_l = lightness / 2
+    s_l = 1 + 0.015 * (mean_l - 50) ** 2 / np.sqrt(20 + (mean_l - 50) ** 2)
+    grey = image_metrics(black, black + 0.18, mask)
+    assert grey["delta_e2000_mean"] == pytest.approx(lightness / s_l, rel=1e-4)  # 36.05
+    assert grey["delta_e2000_p95"] == pytest.approx(lightness / s_l, rel=1e-4)
 
 
 def test_report_metrics_follow_the_notes(report):
@@ -126,10 +151,12 @@ def test_report_metrics_follow_the_notes(report):
     assert (m["phong"]["delta_e2000_mean"] < m["gouraud"]["delta_e2000_mean"]
             < m["flat"]["delta_e2000_mean"])
     assert m["phong"]["highlight_rmse"] < 0.5 * m["gouraud"]["highlight_rmse"]
-    # measured: flat 34.97, Gouraud 37.82, Phong 40.98 dB; Phong is limited by the 8-bit noise
-    assert m["phong"]["psnr_db"] >= 39.0
+    # measured: flat 37.60, Gouraud 39.90, Phong 42.54 dB; Phong is limited by the 8-bit noise
+    # (highlight RMSE: Gouraud 0.0277, Phong 0.0099)
+    assert m["phong"]["psnr_db"] >= 42.0
     assert report.details["faces"] == 1280
     assert report.details["object_pixels_not_covered"] == 0
+    assert report.details["pixels_clipped"] == 0
     assert report.details["pixels_compared"] > 0.95 * np.pi * (160 / 2.2) ** 2
 
 
@@ -244,6 +271,137 @@ def test_a_calibrated_fit_needs_its_profile(capture):
     assert calibrated.metrics["phong"]["psnr_db"] > 39.0
 
 
+# ---- clipped pixels ----------------------------------------------------------------------
+
+#: name -> (sensor, whether the fit and the report correct it with a calibration profile). The
+#: offset camera has a black level of 0.05 and gains 0.8, 1, 1.2: its profile's corrected full
+#: scale is (1 - 0.05) g^-1, not 1.
+CLIPPING = {
+    "exposure 1": (Sensor(bit_depth=8, tone_curve="srgb", full_well=4000.0, read_noise=2.0),
+                   False),
+    "exposure 1.6": (Sensor(exposure=1.6, bit_depth=8, tone_curve="srgb", full_well=4000.0,
+                            read_noise=2.0), False),
+    "exposure 1.6, offset, profile": (Sensor(exposure=1.6, black_level=0.05,
+                                             gains=(0.8, 1.0, 1.2), bit_depth=8,
+                                             tone_curve="srgb", full_well=4000.0,
+                                             read_noise=2.0), True),
+}
+
+
+def _offset_profile():
+    from photofit.calibrate.colour import ColourCorrection
+    from photofit.calibrate.profile import CalibrationProfile
+
+    gains = ColourCorrection(np.array([1 / 0.8, 1.0, 1 / 1.2]), np.eye(3), 1.0,
+                             np.full(24, np.nan), 0.0, 0.0, "linear")
+    return CalibrationProfile(tone={"curve": "srgb", "source": "given"},
+                              black_level=(0.05, 0.05, 0.05), colour=gains)
+
+
+@pytest.mark.parametrize("name", list(CLIPPING))
+def test_clipped_pixels_are_left_out_as_the_fit_left_them_out(name, tmp_path):
+    """The pixels the fit found clipped (stored value >= 0.95 grown by 2 px, or the profile's
+    mask) are not scored; with a profile the re-renders are not clipped at 1. Measured before
+    the report left them out (PSNR flat / Gouraud / Phong): exposure 1: 34.97 / 37.82 / 40.98 dB;
+    1.6: 27.89 / 28.55 / 28.61; offset with its profile: 26.43 / 26.89 / 26.93. After:
+    36.58 / 40.13 / 41.06; 33.65 / 39.99 / 40.38; 33.72 / 38.89 / 39.17."""
+    sensor, calibrated = CLIPPING[name]
+    profile = _offset_profile() if calibrated else None
+    scene = sphere_scene(MATERIAL, LIGHT, 160, 160)
+    write_capture(synthesize(scene, sensor, "scanline", seed=0), str(tmp_path / "clipped"))
+    path = tmp_path / "clipped.png"
+    result = fit_capture(path, profile=profile)
+    assert result, result.message
+    report = build_report(path, result, profile=profile)
+    details, fit_pixels = report.details, result.data["metrics"]
+    # measured: 272, 6,931 and 3,584 clipped pixels
+    assert details["pixels_clipped"] == fit_pixels["pixels_saturated"] > 250
+    assert (details["pixels_compared"] + details["pixels_clipped"]
+            + details["object_pixels_not_covered"]
+            == fit_pixels["pixels_used"] + fit_pixels["pixels_excluded"])
+    assert details["rerender_clipped_at_full_scale"] is not calibrated
+    m = report.metrics
+    assert m["phong"]["psnr_db"] > m["gouraud"]["psnr_db"] > m["flat"]["psnr_db"]
+    assert m["gouraud"]["psnr_db"] >= 38.5 and m["phong"]["psnr_db"] >= 39.0
+    page = report.html()
+    assert f"{details['pixels_clipped']:,} clipped pixels" in page
+    if name != "exposure 1":  # the highlight window is all clipped: no RMSE to give there
+        assert details["highlight_window"]["pixels_compared"] == 0
+        assert all(np.isnan(values["highlight_rmse"]) for values in m.values())
+        assert "Every pixel of the highlight window is clipped" in page
+
+
+# ---- what the report reads of a fit ---------------------------------------------------------
+
+
+def _changed(data, path, value):
+    """A deep copy of a fit's data with the field at the dotted ``path`` set to ``value``
+    (deleted for ``...``)."""
+    data = json.loads(json.dumps(data))
+    *parents, key = path.split(".")
+    block = data
+    for parent in parents:
+        block = block[parent]
+    if value is ...:
+        del block[key]
+    else:
+        block[key] = value
+    return data
+
+
+#: dotted field -> (bad value, words of the one-line error after the file's name).
+BAD_FIELDS = {
+    "light.direction": ([0, 0, 0], "light.direction: expected a unit vector (|L| = 0"),
+    "light": ({"direction": [0.0, 0.0, 1.01]}, "light.direction: expected a unit vector"),
+    "light.cone95_deg": ("wide", "light.cone95_deg: expected a number or null"),
+    "shininess.value": (-5, "shininess.value: expected a shininess n from 1 to 1000"),
+    "shininess": ({"value": 1e4}, "shininess.value: expected a shininess n from 1 to 1000"),
+    "shininess.ci95": ([1.0], "shininess.ci95: expected a pair of numbers"),
+    "diffuse_rgb.value": ([0.5, None, 0.1], "diffuse_rgb.value: expected 3 finite numbers"),
+    "ambient_rgb.ci95": ([[0.0, 0.1]], "ambient_rgb.ci95: expected 3 pairs of numbers"),
+    "specular_rgb": ([0.4, 0.4, 0.4], "specular_rgb: expected a JSON object"),
+    "coefficients.kd": ("0.6", "coefficients.kd: expected a finite number"),
+    "coefficients.surface_colour": (..., "coefficients.surface_colour: expected 3 finite "
+                                         "numbers (missing)"),
+    "metrics.residual_rmse": ([0.01], "metrics.residual_rmse: expected a number or null"),
+    "model_selection": ("lowest BIC", "model_selection: expected a JSON object"),
+    "model": (3, "model: expected a string"),
+    "assumed.saturation": (95, "assumed.saturation: expected a level in (0, 1] or null"),
+    "capture": ({"image": "glossy.png", "detected_sphere_px": {"u": 80, "v": 80}},
+                "capture.detected_sphere_px.radius: expected a number > 0 (missing)"),
+}
+
+
+@pytest.mark.parametrize("field", list(BAD_FIELDS))
+def test_every_field_the_page_reads_is_checked(capture, fitted, field):
+    value, expected = BAD_FIELDS[field]
+    with pytest.raises(PhotofitError, match="^" + re.escape(f"fit: {expected}")):
+        build_report(capture, _changed(fitted.to_dict(), field, value), subdivisions=1)
+    with pytest.raises(PhotofitError, match="^" + re.escape(f"fit.json: {expected}")):
+        check_fit_data(_changed(fitted.to_dict(), field, value), where="fit.json")
+
+
+def test_optional_blocks_may_be_left_out(capture, fitted, tmp_path, capsys):
+    """Without any ci95, the light's uncertainty, coefficients, metrics or model selection
+    (a hand-written fit, say) the page is made, with "—" for what is not known; a light
+    direction rounded to 4 decimals (|L| within 1e-3 of 1) is accepted."""
+    data = fitted.to_dict()
+    for path in ("diffuse_rgb.ci95", "ambient_rgb.ci95", "specular_rgb.ci95", "shininess.ci95",
+                 "light.angle_std_deg", "light.cone95_deg", "coefficients", "metrics",
+                 "model_selection", "message"):
+        data = _changed(data, path, ...)
+    data["light"]["direction"] = [round(v, 4) for v in data["light"]["direction"]]
+    data["diffuse_rgb"]["ci95"] = [[None, None]] * 3  # JSON's null: the fit could not bound it
+    fit_json = tmp_path / "fit.json"
+    fit_json.write_text(json.dumps(data))
+    out_page = tmp_path / "page.html"
+    status, out, err = run(capsys, "report", capture, fit_json, "-o", out_page)
+    assert status == 0, err
+    text = out_page.read_text(encoding="utf-8")
+    assert "— to —; — to —; — to —" in text and "± —° (1 s.d.), 95% cone —°" in text
+    assert "the notes' coefficients" not in text and "fit residual" not in text
+
+
 # ---- the commands ------------------------------------------------------------------------
 
 
@@ -281,6 +439,30 @@ def test_fit_command_writes_the_report_unless_told_not_to(capture, tmp_path, cap
     assert status == 0 and (tmp_path / "mine.html").exists(), err
 
 
+def test_fit_command_writes_nothing_when_its_report_cannot_be_made(capture, tmp_path, capsys,
+                                                                   monkeypatch):
+    """The report is made before anything is written: a report error is one line, exit 2, and
+    neither the fit nor the page (exit status and files agree); --no-report writes the fit."""
+    import photofit.report
+
+    def refuse(capture_path, fit_data, subdivisions=3, profile=None):
+        raise PhotofitError(f"{capture_path}: the re-rendered object covers only 3 of the "
+                            "capture's object pixels")
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(photofit.report, "build_report", refuse)
+    status, out, err = run(capsys, "fit", capture)
+    lines = err.strip().splitlines()
+    assert status == 2 and len(lines) == 1, err
+    assert "covers only 3" in lines[0] and "--no-report" in lines[0]
+    assert list(tmp_path.iterdir()) == [] and out == ""
+    status, out, err = run(capsys, "fit", capture, "-o", "same.html", "--report", "same.html")
+    assert status == 2 and "--report same.html: is the result file too" in err
+    assert list(tmp_path.iterdir()) == []
+    status, out, err = run(capsys, "fit", capture, "--no-report")
+    assert status == 0 and [p.name for p in tmp_path.iterdir()] == ["glossy_fit.json"], err
+
+
 def _bad_inputs(root, capture, fitted):
     """name -> (arguments, words expected in the one-line error)."""
     good = root / "good_fit.json"
@@ -297,7 +479,12 @@ def _bad_inputs(root, capture, fitted):
     data = json.loads((root / "small.json").read_text())
     data["camera"]["width"] = 50
     (root / "small.json").write_text(json.dumps(data))
-    return {
+    cases = {}
+    for field, (value, expected) in BAD_FIELDS.items():
+        bad = root / f"bad_{field}.json"
+        bad.write_text(json.dumps(_changed(fitted.to_dict(), field, value)))
+        cases[f"fit with a bad {field}"] = ([capture, bad], f"{bad}: {expected}")
+    return cases | {
         "a capture sidecar given as the fit": ([capture, sidecar], "not a photofit fit"),
         "fit file not JSON": ([capture, notjson], "not valid JSON"),
         "fit file missing": ([capture, root / "nothing.json"], "no such file"),
@@ -311,7 +498,7 @@ def _bad_inputs(root, capture, fitted):
 
 def test_bad_input_gets_one_line_and_no_page(capture, fitted, tmp_path, capsys):
     cases = _bad_inputs(tmp_path, capture, fitted)
-    assert len(cases) == 6
+    assert len(cases) == 6 + len(BAD_FIELDS)
     for name, (args, expected) in cases.items():
         out_page = tmp_path / "page.html"
         status, _, err = run(capsys, "report", *args, "-o", out_page)

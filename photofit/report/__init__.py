@@ -1,6 +1,7 @@
 """The re-render report: the fit shaded by the scanline shader in flat, Gouraud and Phong
 shading, its error against the capture, figures, and one self-contained HTML page.
 
+* :mod:`.fit_data` — what the report reads of a fit, checked field by field;
 * :mod:`.rerender` — the fitted products as a colour function for the scanline shader;
 * :mod:`.metrics` — RMSE, PSNR, SSIM, CIEDE2000 on the object's pixels;
 * :mod:`.figures` — matplotlib figures as PNG bytes;

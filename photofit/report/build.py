@@ -1,11 +1,22 @@
-"""Build the re-render report of a fit: re-renders, metrics per shading mode, figures.
+r"""Build the re-render report of a fit: re-renders, metrics per shading mode, figures.
 
 :func:`build_report` reads the capture the fit was made from, decodes it to linear values with
 the tone curve the fit assumed, places the geometry (a sphere as an icosphere of
 :data:`~photofit.report.rerender.REPORT_SUBDIVISIONS` subdivisions at the sidecar's centre and
 radius; a mesh at its pose), re-renders the fit in flat, Gouraud and Phong shading, and scores
 each mode against the capture (:mod:`photofit.report.metrics`) on the object's pixels that the
-re-rendered mesh covers. :func:`write_report` writes the HTML page (:mod:`photofit.report.html`).
+re-rendered mesh covers and that are not clipped. :func:`write_report` writes the HTML page
+(:mod:`photofit.report.html`).
+
+Clipped pixels are left out as the fit left them out: the calibration profile's mask
+(:meth:`~photofit.calibrate.profile.CalibrationProfile.clipped`), else the mask a sidecar lists
+under ``files.clipped``, else the stored values at or above the fit's saturation level
+(``assumed.saturation``, 0.95 by default; none for float images) grown by
+:data:`CLIP_MARGIN_PX` (:func:`photofit.calibrate.levels.clipped_mask`). A clipped pixel's value
+says only that the exposure was at least that much, so no model can be scored on it. Without a
+profile the re-renders are also clipped at 1, the camera's full scale in decoded values; with a
+profile they are not: full scale there is :math:`C(g \odot (1 - b))/v`, which differs per pixel
+and channel, and the clipped pixels are out of the comparison anyway.
 """
 
 from __future__ import annotations
@@ -18,11 +29,17 @@ import numpy as np
 from ..errors import PhotofitError
 from .rerender import REPORT_SUBDIVISIONS, FittedShading, check_fit_data
 
-__all__ = ["MODES", "Report", "CaptureView", "load_capture_view", "build_report",
-           "write_report"]
+__all__ = ["MODES", "CLIP_MARGIN_PX", "Report", "CaptureView", "load_capture_view",
+           "build_report", "write_report"]
 
 #: The shading modes compared, in the notes' order.
 MODES = ("flat", "gouraud", "phong")
+
+#: Growth of the clipped pixels found from the saturation level, as in :func:`photofit.fit.fit`.
+CLIP_MARGIN_PX = 2
+
+#: The fit's saturation level when its data does not say (:func:`photofit.fit.fit_capture`).
+DEFAULT_SATURATION = 0.95
 
 
 @dataclass(frozen=True)
@@ -58,11 +75,16 @@ class Report:
 
 @dataclass(frozen=True)
 class CaptureView:
-    """A capture as the report needs it: linear values, camera, geometry and mesh."""
+    """A capture as the report needs it: linear values, clipped pixels, camera, geometry, mesh.
+
+    ``clips`` says whether the linear values clip at 1 (decoded without a profile, not float);
+    ``clipped`` is the (H, W) mask of the pixels the fit left out as clipped.
+    """
 
     name: str
     linear: np.ndarray
     clips: bool
+    clipped: np.ndarray
     camera: object
     geometry: dict
     mesh: object
@@ -78,11 +100,22 @@ def _decode(stored, curve, gamma, where):
     return np.asarray(stored, np.float64) if curve == "linear" else decode(stored, curve, gamma)
 
 
+def _saturation_clipped(stored, bit_depth, assumed):
+    """The stored values at or above the fit's saturation level, grown (module docstring)."""
+    from ..calibrate.levels import clipped_mask
+
+    level = assumed.get("saturation", None if bit_depth == 32 else DEFAULT_SATURATION)
+    if level is None:
+        return np.zeros(stored.shape[:2], bool)
+    return clipped_mask(stored, level, CLIP_MARGIN_PX)
+
+
 def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, profile=None):
     """Read the capture of a fit, with its sidecar or as the fit detected its sphere, and
-    linearise it as the fit did: with the calibration ``profile``, or the fit's tone curve."""
+    linearise it as the fit did: with the calibration ``profile``, or the fit's tone curve;
+    its clipped pixels as the fit found them (module docstring)."""
     from ..camera import OrthographicCamera
-    from ..fit import capture_scene
+    from ..fit import _clipped_beside, capture_scene
     from .rerender import sphere_mesh
 
     capture_path = os.fspath(capture_path)
@@ -93,6 +126,7 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
                             "give the same profile (--calib PROFILE)")
     curve = assumed.get("tone_curve")
     gamma = 2.2
+    listed = None
     if recorded.get("detected_sphere_px") is not None and recorded.get("sidecar") is None:
         from ..geometry import Circle, sphere_from_circle
         from ..io.images import read_image
@@ -107,13 +141,16 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
                     "radius": float(radius)}
         curve = curve or ("srgb" if bit_depth == 8 else "linear")
     else:
-        stored, bit_depth, sidecar, camera, geometry, image_path, _ = capture_scene(capture_path)
+        stored, bit_depth, sidecar, camera, geometry, image_path, sidecar_path = \
+            capture_scene(capture_path)
         image_block = sidecar.get("image", {})
         curve = curve or image_block.get("encoding", "linear")
         gamma = float(image_block.get("gamma", gamma))
         if stored.shape[:2] != camera.shape:
             raise PhotofitError(f"{image_path}: size {stored.shape[1]}x{stored.shape[0]} differs "
                                 f"from its sidecar camera's {camera.width}x{camera.height}")
+        if profile is None:
+            listed = _clipped_beside(sidecar, sidecar_path)
     name = os.path.basename(image_path)
     fitted_name = recorded.get("image")
     if isinstance(fitted_name, str) and fitted_name != name:
@@ -124,11 +161,14 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     else:
         mesh = geometry["mesh"]
     if profile is not None:
-        linear, _ = profile.apply(stored, where=image_path)
+        linear, clipped = profile.apply(stored, where=image_path)
         curve = "calibration profile"
     else:
         linear = _decode(stored, curve, gamma, image_path)
-    return CaptureView(name, linear, bit_depth != 32, camera, geometry, mesh, curve)
+        clipped = (listed if listed is not None
+                   else _saturation_clipped(stored, bit_depth, assumed))
+    clips = profile is None and bit_depth != 32
+    return CaptureView(name, linear, clips, clipped, camera, geometry, mesh, curve)
 
 
 def _surface(view):
@@ -152,18 +192,24 @@ def _highlight_window(surface, diffuse, specular, shape):
     return (row, col), max(6, int(round(0.22 * radius_px)))
 
 
-def _score(linear, renders, compared, centre, half):
-    """Each mode's metrics on the compared pixels, and the RMSE inside the highlight window."""
-    from .metrics import image_metrics, rmse
-
+def _window(compared, centre, half):
+    """The compared pixels inside the square of side ``2 half + 1`` around ``centre``."""
     window = np.zeros(compared.shape, bool)
     window[max(centre[0] - half, 0):centre[0] + half + 1,
            max(centre[1] - half, 0):centre[1] + half + 1] = True
-    window &= compared
+    return window & compared
+
+
+def _score(linear, renders, compared, window):
+    """Each mode's metrics on the compared pixels, and the RMSE inside the highlight window
+    (NaN when every pixel there is clipped)."""
+    from .metrics import image_metrics, rmse
+
     metrics = {}
     for mode, image in renders.items():
         metrics[mode] = image_metrics(linear, image, compared)
-        metrics[mode]["highlight_rmse"] = rmse(linear[window], image[window])
+        metrics[mode]["highlight_rmse"] = (rmse(linear[window], image[window]) if window.any()
+                                           else float("nan"))
     return metrics
 
 
@@ -201,14 +247,20 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
     if view.clips:  # the camera saturates at full scale: so does what it is compared with
         renders = {mode: np.clip(image, 0.0, 1.0) for mode, image in renders.items()}
     surface = _surface(view)
-    compared = surface.mask & covered
-    if compared.sum() < 16:
+    overlap = surface.mask & covered
+    if overlap.sum() < 16:
         raise PhotofitError(f"{capture_path}: the re-rendered object covers only "
-                            f"{int(compared.sum())} of the capture's object pixels")
+                            f"{int(overlap.sum())} of the capture's object pixels")
+    compared = overlap & ~view.clipped
+    if compared.sum() < 16:
+        raise PhotofitError(f"{capture_path}: only {int(compared.sum())} of the "
+                            f"{int(overlap.sum())} object pixels the re-render covers are not "
+                            "clipped")
     values = surface.values(linear)
     diffuse, specular = shading.parts(surface.normals, surface.view)
     centre, half = _highlight_window(surface, diffuse, specular, linear.shape)
-    metrics = _score(linear, renders, compared, centre, half)
+    window = _window(compared, centre, half)
+    metrics = _score(linear, renders, compared, window)
     highlight = None
     if shading.has_highlight:
         label = "cos β = R·V" if shading.lobe == "phong" else "N·H (Blinn-Phong)"
@@ -216,7 +268,7 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
     figures = {
         "comparison": comparison_figure(linear, renders, compared),
         "cosine": cosine_figure(values, dot(shading.light, surface.normals), diffuse,
-                                highlight),
+                                highlight, kept=~view.clipped.ravel()[surface.pixels]),
         "highlight": highlight_figure(linear, renders, centre, half),
     }
     faces = len(view.mesh.faces)
@@ -230,9 +282,11 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
         "image_size": [int(view.camera.width), int(view.camera.height)],
         "tone_curve": view.tone_curve,
         "pixels_compared": int(compared.sum()),
+        "pixels_clipped": int((overlap & view.clipped).sum()),
         "object_pixels_not_covered": int((surface.mask & ~covered).sum()),
         "rerender_clipped_at_full_scale": bool(view.clips),
-        "highlight_window": {"centre_row_col": list(centre), "size_px": 2 * half + 1},
+        "highlight_window": {"centre_row_col": list(centre), "size_px": 2 * half + 1,
+                             "pixels_compared": int(window.sum())},
     }
     return Report(f"photofit report: {view.name}", data, metrics, figures, details)
 

@@ -107,7 +107,8 @@ def comparison_figure(capture, renders, mask, limit=None):
     return _png(figure)
 
 
-def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, points=4000):
+def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, points=4000,
+                  kept=None):
     """The capture's values against :math:`\\cos\\alpha`, with the fitted curves.
 
     Parameters
@@ -124,6 +125,9 @@ def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, point
         axis label. A second panel shows ``values - diffuse_part`` against it.
     seed : int
         Which pixels are drawn as points (a seeded subsample of ``points``).
+    kept : (P,) bool array, optional
+        The pixels that may be drawn as points (e.g. not clipped); all by default. The fitted
+        curves run over every pixel.
 
     Returns
     -------
@@ -131,7 +135,8 @@ def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, point
         PNG.
     """
     rng = np.random.default_rng(seed)
-    shown = rng.choice(len(values), min(points, len(values)), replace=False)
+    candidates = np.arange(len(values)) if kept is None else np.flatnonzero(kept)
+    shown = rng.choice(candidates, min(points, len(candidates)), replace=False)
     panels = 1 if highlight is None else 2
     figure = _figure(5.2 * panels, 4.0)
     axes = figure.subplots(1, panels, squeeze=False)[0]

@@ -48,28 +48,41 @@ def _numbers(values, fmt="{:.4f}"):
     return ", ".join(fmt.format(v) for v in values)
 
 
+def _number(value, fmt):
+    """A number as ``fmt``; "—" for one not given (missing, null) or undefined (NaN)."""
+    return "—" if value is None or value != value else fmt.format(value)
+
+
+def _interval(pair, fmt="{:.4f}"):
+    return f"{_number(pair[0], fmt)} to {_number(pair[1], fmt)}"
+
+
 def _interval_row(name, block):
     values = block["value"]
-    intervals = "; ".join(f"{lo:.4f} to {hi:.4f}" for lo, hi in block["ci95"])
+    intervals = ("; ".join(_interval(pair) for pair in block["ci95"]) if "ci95" in block
+                 else "—")
     return (f"<tr><th>{_e(name)}</th><td class=num>{_e(_numbers(values))}</td>"
             f"<td>{_e(intervals)}</td></tr>")
 
 
 def _summary(fit):
+    """The fit's table: what :func:`~photofit.report.fit_data.check_fit_data` requires, and
+    the optional fields it checked where the fit has them."""
     light = fit["light"]
-    rows = [f"<tr><th>model</th><td colspan=2>{_e(fit.get('model', '?'))} "
-            f"<span class=note>({_e(fit.get('model_selection', {}).get('note', ''))})</span>"
-            "</td></tr>",
+    note = fit.get("model_selection", {}).get("note")
+    rows = [f"<tr><th>model</th><td colspan=2>{_e(fit.get('model', '?'))}"
+            + (f" <span class=note>({_e(note)})</span>" if note else "") + "</td></tr>",
             f"<tr><th>light direction L</th><td class=num>{_e(_numbers(light['direction']))}"
-            f"</td><td>± {light.get('angle_std_deg', float('nan')):.3g}° (1 s.d.), 95% cone "
-            f"{light.get('cone95_deg', float('nan')):.3g}°</td></tr>",
+            f"</td><td>± {_number(light.get('angle_std_deg'), '{:.3g}')}° (1 s.d.), 95% cone "
+            f"{_number(light.get('cone95_deg'), '{:.3g}')}°</td></tr>",
             _interval_row("diffuse ρ = I_i k_d C_s (R, G, B)", fit["diffuse_rgb"]),
             _interval_row("ambient α = I_a k_a C_s", fit["ambient_rgb"])]
     if "specular_rgb" in fit:
         rows.append(_interval_row("specular σ = I_i k_sp t", fit["specular_rgb"]))
         n = fit["shininess"]
+        interval = _interval(n["ci95"], "{:.3f}") if "ci95" in n else "—"
         rows.append(f"<tr><th>shininess n</th><td class=num>{n['value']:.3f}</td>"
-                    f"<td>{n['ci95'][0]:.3f} to {n['ci95'][1]:.3f}</td></tr>")
+                    f"<td>{_e(interval)}</td></tr>")
     coefficients = fit.get("coefficients", {})
     if coefficients:
         derived = [f"k_d {coefficients['kd']:.4f}", f"k_a {coefficients['ka']:.4f}",
@@ -80,10 +93,11 @@ def _summary(fit):
                     f" <span class=note>(scale: {_e(coefficients.get('scale', ''))})</span>"
                     "</td></tr>")
     metrics = fit.get("metrics", {})
-    if "residual_rmse" in metrics:
+    if metrics.get("residual_rmse") is not None:
         rows.append(f"<tr><th>fit residual (exact geometry)</th><td colspan=2>RMSE "
-                    f"{metrics['residual_rmse']:.4g}, PSNR {metrics.get('psnr_db', 0):.2f} dB "
-                    f"over {metrics.get('pixels_used', 0):,} pixels</td></tr>")
+                    f"{metrics['residual_rmse']:.4g}, PSNR "
+                    f"{_number(metrics.get('psnr_db'), '{:.2f}')} dB over "
+                    f"{_number(metrics.get('pixels_used'), '{:,.0f}')} pixels</td></tr>")
     head = "<tr><th></th><th>value</th><th>95% interval</th></tr>"
     return f"<table>{head}{''.join(rows)}</table>"
 
@@ -93,7 +107,7 @@ def _metrics_table(metrics):
                                             for _, title, _ in _METRIC_COLUMNS) + "</tr>"
     rows = []
     for mode, values in metrics.items():
-        cells = "".join(f"<td class=num>{_e(fmt.format(values[key]))}</td>"
+        cells = "".join(f"<td class=num>{_e(_number(values[key], fmt))}</td>"
                         for key, _, fmt in _METRIC_COLUMNS)
         rows.append(f"<tr><th>{_e(MODE_NAMES.get(mode, mode))}</th>{cells}</tr>")
     return f"<table>{head}{''.join(rows)}</table>"
@@ -122,21 +136,26 @@ def report_html(report):
     compared = (f"{details.get('pixels_compared', 0):,} object pixels compared (the capture's "
                 "object that the re-rendered mesh covers; "
                 f"{details.get('object_pixels_not_covered', 0):,} silhouette pixels outside the "
-                f"mesh left out), in linear values: the capture {linearised}")
+                f"mesh and {details.get('pixels_clipped', 0):,} clipped pixels, as the fit found "
+                f"them, left out), in linear values: the capture {linearised}")
     if details.get("rerender_clipped_at_full_scale"):
         compared += ", the re-renders clipped at full scale as the camera clips"
     compared += ". PSNR has peak 1 (full scale); ΔE2000 reads the values as linear sRGB (D65)."
     window = details.get("highlight_window", {})
+    if window.get("pixels_compared") == 0:
+        compared += (" Every pixel of the highlight window is clipped: it has no RMSE (—), and "
+                     "the highlight cannot be scored.")
     figures = [
         _figure(report.figures["comparison"], "capture, re-render and error per shading mode",
                 "Capture | re-render | signed luminance error (re-render − capture, linear, "
                 "the same symmetric scale for every mode), for flat, Gouraud and Phong shading. "
                 "Images are shown sRGB-encoded."),
         _figure(report.figures["cosine"], "capture values against the cosines",
-                "Left: the capture's linear values against cos α = L·N (fitted L), with the "
-                "fitted ρ max(cos α, 0) + α; points above the lines are the highlight. Right "
-                "(with a highlight): what is left after the diffuse and ambient parts, against "
-                "the highlight's cosine, with the fitted σ max(cos β, 0)^n."),
+                "Left: the capture's linear values (clipped pixels left out) against cos α = "
+                "L·N (fitted L), with the fitted ρ max(cos α, 0) + α; points above the lines "
+                "are the highlight. Right (with a highlight): what is left after the diffuse "
+                "and ambient parts, against the highlight's cosine, with the fitted "
+                "σ max(cos β, 0)^n."),
         _figure(report.figures["highlight"], "the highlight region enlarged",
                 f"The highlight region enlarged ({window.get('size_px', '?')} px square around "
                 "the brightest fitted highlight, one display scale): the capture, then the flat, "

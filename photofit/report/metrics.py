@@ -10,17 +10,17 @@ tone curve). The metric names are fixed (:data:`METRIC_NAMES`):
   :math:`K_2 = 0.03`, data range 1) per channel, its map averaged over the masked pixels and the
   channels; pixels outside the mask are set to 0 in both images first, so windows at the
   silhouette compare the object only;
-* ``delta_e2000_mean``, ``delta_e2000_p95`` — CIEDE2000 colour differences (colour-science)
-  between the two images read as linear sRGB, converted to CIE XYZ and to CIELAB relative to
-  sRGB's D65 white (RGB = 1, 1, 1 is L* = 100): their mean and 95th percentile.
+* ``delta_e2000_mean``, ``delta_e2000_p95`` — CIEDE2000 colour differences between the two
+  images read as linear sRGB, per pixel, by the calibration's
+  :func:`photofit.calibrate.colour.delta_e_2000` (linear sRGB to CIE XYZ to CIELAB relative to
+  D65 with Y = 1, so RGB = 1, 1, 1 is L* = 100): their mean and 95th percentile.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["METRIC_NAMES", "rmse", "psnr", "ssim", "linear_srgb_to_lab", "delta_e2000",
-           "image_metrics"]
+__all__ = ["METRIC_NAMES", "rmse", "psnr", "ssim", "image_metrics"]
 
 #: The metrics of each shading mode, by their fixed names.
 METRIC_NAMES = ("rmse", "psnr_db", "ssim", "delta_e2000_mean", "delta_e2000_p95")
@@ -51,23 +51,6 @@ def ssim(reference, test, mask, data_range=1.0):
     return float(np.mean(ssim_map[mask]))
 
 
-def linear_srgb_to_lab(rgb):
-    """CIELAB (D65) of linear sRGB values, ``(..., 3) -> (..., 3)``."""
-    import colour
-
-    srgb = colour.RGB_COLOURSPACES["sRGB"]
-    xyz = colour.RGB_to_XYZ(np.asarray(rgb, np.float64), srgb)
-    return colour.XYZ_to_Lab(xyz, srgb.whitepoint)
-
-
-def delta_e2000(reference, test):
-    """CIEDE2000 difference of linear sRGB colours, ``(..., 3) -> (...)``."""
-    import colour
-
-    return np.asarray(colour.delta_E(linear_srgb_to_lab(reference), linear_srgb_to_lab(test),
-                                     method="CIE 2000"), float)
-
-
 def image_metrics(reference, test, mask):
     """Every metric of :data:`METRIC_NAMES` for ``test`` against ``reference`` on ``mask``.
 
@@ -82,11 +65,13 @@ def image_metrics(reference, test, mask):
     dict
         Metric name -> float.
     """
+    from ..calibrate.colour import delta_e_2000
+
     mask = np.asarray(mask, bool)
     reference = np.asarray(reference, np.float64)
     test = np.asarray(test, np.float64)
     inside_ref, inside_test = reference[mask], test[mask]
-    differences = delta_e2000(inside_ref, inside_test)
+    differences = delta_e_2000(inside_test, inside_ref)
     return {"rmse": rmse(inside_ref, inside_test), "psnr_db": psnr(inside_ref, inside_test),
             "ssim": ssim(reference, test, mask),
             "delta_e2000_mean": float(np.mean(differences)),

@@ -26,51 +26,15 @@ import numpy as np
 from ..errors import PhotofitError
 from ..fit.refine import predicted_values
 from ..model import diffuse_factor, specular_factor
+from .fit_data import check_fit_data
 
-__all__ = ["REPORT_SUBDIVISIONS", "FittedShading", "fitted_colour", "check_fit_data", "sphere_mesh",
-           "rerender", "rerender_modes", "rerender_phong"]
+__all__ = ["REPORT_SUBDIVISIONS", "FittedShading", "fitted_colour", "sphere_mesh", "rerender",
+           "rerender_modes", "rerender_phong"]
 
 #: Icosphere subdivisions for re-rendering a sphere: 1,280 faces, a few pixels to a dozen
 #: across at 128-512 px. The notes' comparison needs facets that can be seen: on a fine
 #: tessellation flat, Gouraud and Phong shading all converge to the same image.
 REPORT_SUBDIVISIONS = 3
-
-_REQUIRED = ("light", "diffuse_rgb", "ambient_rgb")
-
-
-def check_fit_data(data, where="fit"):
-    """Raise :class:`PhotofitError` unless ``data`` is a successful single-image fit's data.
-
-    Accepts ``FitResult.data`` or the whole ``fit.json`` object (``schema`` ``photofit.fit``).
-    """
-    if not isinstance(data, dict):
-        raise PhotofitError(f"{where}: expected a photofit fit (a JSON object)")
-    if "schema" in data and data["schema"] != "photofit.fit":
-        raise PhotofitError(f"{where}: not a photofit fit (schema {data['schema']!r}, expected "
-                            "'photofit.fit')")
-    if data.get("success") is False:
-        raise PhotofitError(f"{where}: the fit failed ({data.get('message', 'no reason given')})"
-                            "; there is nothing to re-render")
-    for key in _REQUIRED:
-        if key not in data:
-            if "images" in data:
-                raise PhotofitError(f"{where}: a joint fit over a photo set has no single "
-                                    "capture to re-render")
-            raise PhotofitError(f"{where}: not a photofit fit (missing field '{key}')")
-    try:
-        direction = np.asarray(data["light"]["direction"], float)
-        rows = [np.asarray(data[k]["value"], float) for k in _REQUIRED[1:]]
-        if "specular_rgb" in data:
-            rows.append(np.asarray(data["specular_rgb"]["value"], float))
-            float(data["shininess"]["value"])
-    except (KeyError, TypeError, ValueError):
-        raise PhotofitError(f"{where}: not a photofit fit (malformed light or coefficients)"
-                            ) from None
-    if direction.shape != (3,) or any(r.shape != (3,) for r in rows) or not (
-            np.all(np.isfinite(direction)) and all(np.all(np.isfinite(r)) for r in rows)):
-        raise PhotofitError(f"{where}: not a photofit fit (light or coefficients are not 3 "
-                            "finite numbers)")
-    return data
 
 
 @dataclass(frozen=True)
