@@ -24,7 +24,7 @@ from .lambert import fit_lambert
 from .refine import initial_shininess, refine
 
 __all__ = ["FIT_SCHEMA_VERSION", "MODELS", "FitResult", "fit_surface", "fit", "fit_capture",
-           "capture_scene", "fit_detected_sphere"]
+           "capture_scene", "clipped_beside", "fit_detected_sphere"]
 
 FIT_SCHEMA_VERSION = 1
 #: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
@@ -396,7 +396,7 @@ def capture_scene(path):
     return image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path
 
 
-def _clipped_beside(sidecar, sidecar_path):
+def clipped_beside(sidecar, sidecar_path):
     """The clipped-pixel mask a sidecar lists under ``files.clipped`` (``photofit linearize``
     writes one beside each linear image), or None."""
     import os
@@ -442,7 +442,7 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
                            if getattr(profile, name) is not None]}
             result.data["assumed"]["saturation"] = profile.saturation_level
     else:
-        clipped = _clipped_beside(sidecar, sidecar_path)
+        clipped = clipped_beside(sidecar, sidecar_path)
         curve = tone_curve or image_block.get("encoding", "linear")
         if curve not in ("srgb", "gamma", "linear"):
             raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone "

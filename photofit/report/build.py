@@ -115,7 +115,7 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     linearise it as the fit did: with the calibration ``profile``, or the fit's tone curve;
     its clipped pixels as the fit found them (module docstring)."""
     from ..camera import OrthographicCamera
-    from ..fit import _clipped_beside, capture_scene
+    from ..fit import capture_scene, clipped_beside
     from .rerender import sphere_mesh
 
     capture_path = os.fspath(capture_path)
@@ -150,7 +150,7 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
             raise PhotofitError(f"{image_path}: size {stored.shape[1]}x{stored.shape[0]} differs "
                                 f"from its sidecar camera's {camera.width}x{camera.height}")
         if profile is None:
-            listed = _clipped_beside(sidecar, sidecar_path)
+            listed = clipped_beside(sidecar, sidecar_path)
     name = os.path.basename(image_path)
     fitted_name = recorded.get("image")
     if isinstance(fitted_name, str) and fitted_name != name:
