@@ -19,10 +19,10 @@ not, local or on Dask) give the same set of metric views.
 from __future__ import annotations
 
 import json
-import math
 import os
 
 from ..errors import PhotofitError
+from ..io.files import finite_json
 
 __all__ = ["RESULTS_SCHEMA", "TIMING_FIELD", "ResultsFile", "read_rows", "metric_view",
            "load_results", "json_line", "header_record"]
@@ -34,22 +34,10 @@ RESULTS_SCHEMA_VERSION = 1
 TIMING_FIELD = "timing"
 
 
-def _finite_or_none(value):
-    """``value`` with every float that is not finite (NaN, +-inf), at any depth of dicts,
-    lists and tuples, replaced by None."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {key: _finite_or_none(item) for key, item in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite_or_none(item) for item in value]
-    return value
-
-
 def json_line(data):
     """One JSON line (sorted keys, no NaN: a value that is not finite is written as null, e.g.
     a light's ``cone95_deg`` of inf)."""
-    return json.dumps(_finite_or_none(data), sort_keys=True, separators=(",", ":"),
+    return json.dumps(finite_json(data), sort_keys=True, separators=(",", ":"),
                       allow_nan=False) + "\n"
 
 
