@@ -140,12 +140,12 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
     estimated_black = None
     if tone == "gamma" and gamma is None and bracket is None and chart is not None:
         gamma, estimated_black = _gamma_from_chart(chart, flat, saturation_level or 0.95,
-                                               labels["chart"], quality)
+                                                   labels["chart"], quality)
         tone_block = {"curve": "gamma", "gamma": gamma,
                       "source": "estimated from the chart's neutral patches"}
     else:
         tone_block, estimated_black = _tone_stage(tone, gamma, bracket, exposure_times,
-                                              response_method, quality)
+                                                  response_method, quality)
     profile = CalibrationProfile(tone=tone_block, inputs=dict(inputs or {}),
                                  saturation_level=None if bit_depth == 32 else 0.95)
     if saturation_level is not None:
