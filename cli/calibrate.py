@@ -52,6 +52,10 @@ def add_parser(commands):
                              "direction")
     frames.add_argument("--chrome", action="store_true",
                         help="the light sphere is a mirror (default: matte)")
+    frames.add_argument("--sphere-albedo", type=float_list(), metavar="A[,A,A]",
+                        help="the matte light sphere's known diffuse albedo (e.g. 0.9 for a "
+                             "white reference): the light's and the ambient's intensities "
+                             "from it, exactly (without it: from the chart, ambient counted in)")
     p.add_argument("-o", "--output", required=True, metavar="PROFILE", help="the profile (JSON)")
     p.add_argument("--force", action="store_true", help="replace an existing profile")
     p.set_defaults(run=run)
@@ -99,6 +103,8 @@ def _summary(profile):
         lines.append("light direction " + ", ".join(f"{v:.4f}" for v in light["direction"]))
     if "intensity" in light:
         lines.append("light intensity " + ", ".join(f"{v:.4f}" for v in light["intensity"]))
+    if "ambient" in light:
+        lines.append("ambient intensity " + ", ".join(f"{v:.4f}" for v in light["ambient"]))
     return "\n".join(lines)
 
 
@@ -116,6 +122,10 @@ def run(args):
         raise PhotofitError("--exposure-times: needs --bracket")
     if args.chrome and not args.light_sphere:
         raise PhotofitError("--chrome: needs --light-sphere")
+    if args.sphere_albedo is not None and not args.light_sphere:
+        raise PhotofitError("--sphere-albedo: needs --light-sphere")
+    if args.sphere_albedo is not None and len(args.sphere_albedo) not in (1, 3):
+        raise PhotofitError("--sphere-albedo: one value or three (R,G,B)")
     inputs = {}
     bracket = times = None
     bit_depths = []
@@ -152,7 +162,8 @@ def run(args):
             raise PhotofitError(f"--light-sphere: {args.light_sphere}: the capture's geometry is "
                                 f"a {geometry['kind']}, not a sphere")
         surface = sphere_surface(camera, geometry["centre_camera"], geometry["radius"])
-        profile = light_from_sphere(profile, image, surface, chrome=args.chrome)
+        profile = light_from_sphere(profile, image, surface, chrome=args.chrome,
+                                    albedo=args.sphere_albedo)
         profile = profile.with_stage(inputs=dict(profile.inputs,
                                                  light_sphere=os.path.basename(image_path)))
     write_profile(args.output, profile, args.force)

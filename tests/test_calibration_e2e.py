@@ -112,3 +112,38 @@ def test_a_profile_makes_real_style_jpegs_fit(calibrated):
     # ... and measurably missed without it (sRGB undone, nothing else): the black level,
     # vignetting and colour stay in the data
     assert raw[0] > 0.3 and raw[1] > 0.05, raw
+
+
+@pytest.mark.slow
+def test_a_reference_sphere_of_known_albedo_makes_the_coefficients_absolute(calibrated):
+    """A white matte reference sphere (kd = ka = 0.9) under the same light: the light's and the
+    ambient's intensities from its fit over its albedo, so the fit reports kd, C_s and ka
+    themselves (no ambient bias, unlike the chart's irradiance)."""
+    root = calibrated
+    reference = Material(kd=0.9, ka=0.9, ks=0.0, surface_colour=[1.0, 1.0, 1.0])
+    scene = sphere_scene(reference, LIGHT, 512, 512, margin=2.0)
+    write_capture(synthesize(scene, SENSOR, "pyrender-phong", seed=20), str(root / "white"))
+    made = subprocess.run([PHOTOFIT, "calibrate", "--dark", "cal_dark.jpg", "--flat",
+                           "cal_flat.jpg", "--chart", "cal.jpg", "--light-sphere", "white.jpg",
+                           "--sphere-albedo", "0.9", "-o", "absolute.json"],
+                          cwd=root, capture_output=True, text=True, timeout=300)
+    assert made.returncode == 0, made.stderr
+    profile = read_profile(root / "absolute.json")
+    scale = SENSOR.exposure * SENSOR.gains[1]
+    assert np.array(profile.light["intensity"]) == pytest.approx(scale * LIGHT.colour, rel=0.01)
+    assert np.array(profile.light["ambient"]) == pytest.approx(scale * LIGHT.ambient, rel=0.05)
+    kd, ka, colour = [], [], []
+    for seed in SEEDS:
+        coefficients = fit_capture(root / "shots" / f"shot{seed}.jpg", model="phong",
+                                   profile=profile).data["coefficients"]
+        assert coefficients["scale"] == "absolute"
+        kd.append(coefficients["kd"])
+        ka.append(coefficients["ka"])
+        colour.append(coefficients["surface_colour"])
+    kd, ka, colour = np.median(kd), np.median(ka), np.median(colour, axis=0)
+    print("absolute: kd", kd, "ka", ka, "surface colour", colour)
+    # the fit's convention: kd is the largest channel of kd*C_s, the colour is kd*C_s / kd, and
+    # ka is relative to that colour (so the truth is ka * max(C_s))
+    brightest = np.max(MATERIAL.surface_colour)
+    assert kd * colour == pytest.approx(MATERIAL.kd * MATERIAL.surface_colour, rel=0.01)
+    assert ka == pytest.approx(MATERIAL.ka * brightest, rel=0.05)

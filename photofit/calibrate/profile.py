@@ -238,7 +238,7 @@ class CalibrationProfile:
         if light is not None:
             if not isinstance(light, dict):
                 raise PhotofitError(f"{where}.light: expected an object or null")
-            for key in ("irradiance", "intensity", "direction"):
+            for key in ("irradiance", "intensity", "ambient", "direction"):
                 if key in light:
                     values = _numbers(light, key, 3, f"{where}.light")
                     if key != "direction" and not all(v > 0 for v in values):
@@ -257,3 +257,10 @@ class CalibrationProfile:
         if not self.light or "intensity" not in self.light:
             return None
         return np.asarray(self.light["intensity"], float)
+
+    def ambient_intensity(self):
+        """The ambient light's calibrated intensity I_a (3,), or None when the profile has
+        none."""
+        if not self.light or "ambient" not in self.light:
+            return None
+        return np.asarray(self.light["ambient"], float)

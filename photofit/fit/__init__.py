@@ -350,7 +350,8 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
         linear, clipped = profile.apply(image, where=path)
         result = fit(linear, camera, geometry, mask=silhouette, model=model,
                      light_colour=profile.light_intensity() if light_colour is None
-                     else light_colour, ambient_colour=ambient_colour, robust=robust,
+                     else light_colour, ambient_colour=profile.ambient_intensity()
+                     if ambient_colour is None else ambient_colour, robust=robust,
                      clipped=clipped, clip_margin_px=0)
     else:
         if tone_curve is None:
@@ -431,6 +432,8 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
         linear, clipped = profile.apply(image, where=image_path)
         if light_colour is None:
             light_colour = profile.light_intensity()
+        if ambient_colour is None:
+            ambient_colour = profile.ambient_intensity()
         result = fit(linear, camera, geometry, mask=mask, model=model, tone_curve="linear",
                      light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
                      clipped=clipped, clip_margin_px=0)

@@ -158,12 +158,17 @@ def calibrate_light_set(folder, chrome=False, tone_curve="linear", saturation=0.
     return result
 
 
-def light_from_sphere(profile, stored, surface, chrome=False):
-    """Calibrate the light's direction on a sphere, in a frame corrected by ``profile``.
+def light_from_sphere(profile, stored, surface, chrome=False, albedo=None):
+    r"""Calibrate the light on a sphere, in a frame corrected by ``profile``.
 
-    The chart faces the camera (normal +z), so with the direction known its irradiance gives
-    the light's intensity :math:`I = E / \\max(L_z, 0.05)` (the ambient light falling on the
-    chart is counted in: keep the calibration frame's ambient light low).
+    The direction is the fitter's (a matte or glossy sphere) or the mirror direction at a chrome
+    sphere's highlight. The intensity, in the profile's corrected units:
+
+    * with the sphere's **albedo** known (a white matte reference sphere, its :math:`k_d C_s` =
+      ``albedo`` per channel, and :math:`k_a C_s` taken equal to it): the fitted products give
+      :math:`I_i = \rho / \mathrm{albedo}` and :math:`I_a = \alpha / \mathrm{albedo}` exactly;
+    * otherwise, from the chart's irradiance :math:`E = I_i L_z + I_a` (the chart faces the
+      camera): :math:`I = E / \max(L_z, 0.05)`, with the ambient light on the chart counted in.
 
     Parameters
     ----------
@@ -174,15 +179,23 @@ def light_from_sphere(profile, stored, surface, chrome=False):
         The sphere's pixels, normals and view vectors.
     chrome : bool
         A mirror sphere (the light from the highlight) instead of a matte one (the fitter).
+    albedo : float or (3,) array_like, optional
+        The matte sphere's diffuse albedo, for the light's intensity and the ambient's.
 
     Returns
     -------
     CalibrationProfile
-        ``profile`` with ``light.direction`` (and ``light.intensity`` when it has the chart's
-        irradiance).
+        ``profile`` with ``light.direction`` and, when the albedo or the chart's irradiance is
+        known, ``light.intensity`` (and with the albedo ``light.ambient``).
     """
     from . import fit_surface
 
+    if chrome and albedo is not None:
+        raise PhotofitError("--sphere-albedo: a chrome sphere has no diffuse albedo")
+    if albedo is not None:
+        albedo = np.broadcast_to(np.asarray(albedo, float), 3)
+        if not np.all(np.isfinite(albedo) & (albedo > 0) & (albedo <= 1)):
+            raise PhotofitError(f"--sphere-albedo: must be in (0, 1], got {albedo.tolist()}")
     linear, clipped = profile.apply(stored, where="light sphere")
     values = surface.values(linear)
     valid = ~clipped.ravel()[surface.pixels]
@@ -198,7 +211,14 @@ def light_from_sphere(profile, stored, surface, chrome=False):
         light.update(direction=[float(v) for v in result.data["light"]["direction"]],
                      direction_std_deg=float(result.data["light"]["angle_std_deg"]),
                      direction_source="fit of the notes' model to a matte sphere")
-    if "irradiance" in light:
+    if albedo is not None:
+        light["intensity"] = [float(v) for v in
+                              np.asarray(result.data["diffuse_rgb"]["value"]) / albedo]
+        light["ambient"] = [float(v) for v in
+                            np.asarray(result.data["ambient_rgb"]["value"]) / albedo]
+        light["intensity_note"] = ("the sphere's fitted products over its known albedo: "
+                                   "I_i = rho / albedo, I_a = alpha / albedo (ka C_s = albedo)")
+    elif "irradiance" in light:
         cosine = max(float(light["direction"][2]), 0.05)
         light["intensity"] = [float(e) / cosine for e in light["irradiance"]]
         light["intensity_note"] = ("irradiance on the chart / cos(angle between the light and "
