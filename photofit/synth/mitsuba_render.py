@@ -1,0 +1,355 @@
+r"""Mitsuba 3 as an independent, physically based renderer of photofit's scenes.
+
+Mitsuba (BSD licence, ``pip install mitsuba``) is imported only when this renderer is used, in
+its ``scalar_rgb`` variant (CPU, no GPU, no LLVM). It renders the same sphere or posed mesh,
+seen by the same camera, as the other renderers, with Mitsuba's **own** BSDFs
+(:data:`BSDF_TYPES`): nobody here wrote them, so they are the honest model-mismatch case.
+
+Conventions (checked by ``tests/test_mitsuba.py``):
+
+* **camera**: photofit's camera-to-world pose is used as is; Mitsuba's camera frame (x to the
+  left, y up, looking along +z) is photofit's turned half a turn about y. An orthographic
+  camera's film spans :math:`W / f_x` by :math:`H / f_y` world units about the principal point;
+  a perspective one has the vertical field of view :math:`2\arctan(H / 2 f_y)` (square pixels,
+  principal point at the image centre). Pixel ``(row, col)`` covers
+  :math:`[col, col+1) \times [row, row+1)` in both.
+* **sampling**: with ``spp=1`` every pixel is sampled once, at its centre (a stratified sampler
+  without jitter), like the scanline shader and :func:`photofit.geometry.sphere_surface`. With a
+  directional light and no ambient the image is then exact and noise-free: the light is a delta
+  and the ``direct`` integrator evaluates the BSDF once per pixel. ``spp > 1`` averages
+  ``spp`` random samples over each pixel's area (box filter: anti-aliased silhouettes).
+* **light**: Mitsuba's ``directional`` emitter with irradiance :math:`E` (RGB, on a plane
+  facing the light) arriving from photofit's L (the emitter's ``direction`` is
+  :math:`-L` in world space). A Lambertian surface of reflectance :math:`\rho` then has radiance
+  :math:`L_o = \rho\,E\,\max(N\cdot L, 0)/\pi`: the notes' Lambert model with
+  :math:`I_i k_d C_s = \rho E / \pi`. The default :math:`E = \pi` makes the fitted
+  :math:`k_d C_s` (with :math:`I_i = 1`) equal Mitsuba's reflectance.
+* **ambient** (optional): Mitsuba's ``constant`` environment emitter of radiance
+  :math:`L_e`. A convex Lambertian object reflects :math:`\rho L_e` everywhere, the notes'
+  ambient term with :math:`I_a k_a C_s = \rho L_e`. It is integrated by Monte Carlo, so an
+  ambient image needs ``spp`` samples and carries their noise.
+
+The truth block of a capture is in Mitsuba's own terms (BSDF type and parameters, irradiance,
+light direction, environment radiance), with the notes-model equivalent where one exists (the
+``diffuse`` BSDF).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PhotofitError, check_choice
+
+__all__ = ["BSDF_TYPES", "BSDF_PARAMETERS", "DISTRIBUTIONS", "check_bsdf", "render_mitsuba",
+           "mitsuba_truth", "MitsubaSphere", "render_mitsuba_sphere"]
+
+#: Mitsuba BSDFs this renderer accepts.
+BSDF_TYPES = ("diffuse", "plastic", "roughplastic", "roughconductor", "principled")
+#: Microfacet distributions of the rough BSDFs.
+DISTRIBUTIONS = ("ggx", "beckmann")
+#: Parameters of each BSDF (Mitsuba's names), with the defaults used here. ``None`` means
+#: Mitsuba's own default applies (and the parameter is left out). Colours are RGB triples or
+#: one number; ``material`` names a conductor from Mitsuba's table (``"Al"``, ``"Au"``, ...).
+BSDF_PARAMETERS = {
+    "diffuse": {"reflectance": 0.5},
+    "plastic": {"diffuse_reflectance": 0.5, "specular_reflectance": None, "int_ior": 1.49,
+                "ext_ior": 1.000277, "nonlinear": False},
+    "roughplastic": {"distribution": "ggx", "alpha": 0.1, "diffuse_reflectance": 0.5,
+                     "specular_reflectance": None, "int_ior": 1.49, "ext_ior": 1.000277,
+                     "nonlinear": False},
+    "roughconductor": {"distribution": "ggx", "alpha": 0.1, "material": "Al", "eta": None,
+                       "k": None, "specular_reflectance": None},
+    "principled": {"base_color": 0.5, "roughness": 0.5, "metallic": 0.0, "specular": 0.5,
+                   "spec_tint": None, "anisotropic": None, "sheen": None, "clearcoat": None,
+                   "clearcoat_gloss": None, "spec_trans": None, "eta": None},
+}
+_COLOURS = {"reflectance", "diffuse_reflectance", "specular_reflectance", "base_color", "eta",
+            "k"}
+_STRINGS = {"distribution", "material"}
+_BOOLS = {"nonlinear"}
+
+
+@functools.cache
+def _mitsuba():
+    """Mitsuba in its ``scalar_rgb`` variant, or a one-line error saying how to install it."""
+    try:
+        import mitsuba as mi
+    except ImportError:
+        raise PhotofitError("renderer mitsuba: Mitsuba 3 is not installed (pip install "
+                            "'photofit[mitsuba]' or pip install mitsuba)") from None
+    mi.set_variant("scalar_rgb")
+    return mi
+
+
+def check_bsdf(bsdf):
+    """A complete, validated BSDF description: ``{"type": ..., parameter: value, ...}``.
+
+    Parameters
+    ----------
+    bsdf : dict or str
+        Mitsuba's BSDF type (one of :data:`BSDF_TYPES`) and any of its parameters
+        (:data:`BSDF_PARAMETERS`); a string is a type with the default parameters.
+
+    Returns
+    -------
+    dict
+        JSON-ready: the type, then every parameter with a value (given or the default).
+    """
+    if isinstance(bsdf, str):
+        bsdf = {"type": bsdf}
+    if not isinstance(bsdf, dict):
+        raise PhotofitError(f"bsdf: expected a dict with a 'type' or a type name, got {bsdf!r}")
+    kind = check_choice("bsdf type", bsdf.get("type"), BSDF_TYPES)
+    known = BSDF_PARAMETERS[kind]
+    unknown = sorted(set(bsdf) - set(known) - {"type"})
+    if unknown:
+        raise PhotofitError(f"bsdf: {kind} has no parameter {unknown[0]!r} (it has "
+                            f"{', '.join(known)})")
+    out = {"type": kind}
+    for name, default in known.items():
+        value = bsdf.get(name, default)
+        if value is None:
+            continue
+        if name in _STRINGS:
+            if name == "distribution":
+                value = check_choice(f"bsdf {name}", value, DISTRIBUTIONS)
+            elif not isinstance(value, str):
+                raise PhotofitError(f"bsdf {name}: expected a name, got {value!r}")
+        elif name in _BOOLS:
+            value = bool(value)
+        else:
+            array = np.asarray(value, float)
+            if array.shape not in ((), (3,)) or not np.all(np.isfinite(array)) or np.any(
+                    array < 0):
+                raise PhotofitError(f"bsdf {name}: must be a number or an RGB triple, finite "
+                                    f"and >= 0, got {value!r}")
+            if name == "alpha" and not 0 < float(array) <= 1:
+                raise PhotofitError(f"bsdf alpha: must be in (0, 1], got {value!r}")
+            value = [float(v) for v in array] if array.shape == (3,) else float(array)
+        out[name] = value
+    return out
+
+
+def _mitsuba_bsdf(spec):
+    """Mitsuba's scene-dictionary form of a checked BSDF description."""
+    entry = {}
+    for name, value in spec.items():
+        if name in _COLOURS and isinstance(value, list):
+            value = {"type": "rgb", "value": value}
+        entry[name] = value
+    return entry
+
+
+def _rgb(value, name):
+    array = np.broadcast_to(np.asarray(value, float), (3,))
+    if not np.all(np.isfinite(array)) or np.any(array < 0):
+        raise PhotofitError(f"{name}: must be a number or an RGB triple, finite and >= 0, got "
+                            f"{value!r}")
+    return [float(v) for v in array]
+
+
+def _sensor(camera, spp, seed):
+    """Mitsuba's sensor for a photofit camera (see the module docstring)."""
+    mi = _mitsuba()
+    transform = mi.ScalarTransform4f
+    # Mitsuba's camera frame is photofit's turned half a turn about y: x left, z forward
+    flip = np.diag([-1.0, 1.0, -1.0, 1.0])
+    width, height = camera.shape[1], camera.shape[0]
+    film = {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"},
+            "pixel_format": "rgba", "component_format": "float32"}
+    if spp == 1:
+        sampler = {"type": "stratified", "sample_count": 1, "jitter": False}
+    else:
+        sampler = {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
+    if camera.is_perspective:
+        if abs(camera.fx - camera.fy) > 1e-9 * camera.fy:
+            raise PhotofitError("camera: Mitsuba's perspective camera has square pixels "
+                                f"(fx = fy), got fx={camera.fx}, fy={camera.fy}")
+        if abs(camera.cx - width / 2) > 1e-9 or abs(camera.cy - height / 2) > 1e-9:
+            raise PhotofitError("camera: the mitsuba renderer needs the principal point at the "
+                                "image centre for a perspective camera")
+        fov = float(np.degrees(2.0 * np.arctan(height / (2.0 * camera.fy))))
+        to_world = camera.pose @ flip
+        return {"type": "perspective", "fov": fov, "fov_axis": "y",
+                "near_clip": float(camera.znear), "far_clip": 1e7,
+                "to_world": transform(to_world), "film": film, "sampler": sampler}
+    # Mitsuba's orthographic film spans [-1, 1] along x and [-H/W, H/W] along y before
+    # to_world; scale both to photofit's W/fx and H/fy, and shift to the principal point
+    shift = np.eye(4)
+    shift[0, 3] = -(camera.cx - width / 2.0) / camera.fx
+    shift[1, 3] = (camera.cy - height / 2.0) / camera.fy
+    scale = np.diag([width / (2.0 * camera.fx), width / (2.0 * camera.fy), 1.0, 1.0])
+    to_world = camera.pose @ shift @ flip @ scale
+    return {"type": "orthographic", "near_clip": 1e-4, "far_clip": 1e7,
+            "to_world": transform(to_world), "film": film, "sampler": sampler}
+
+
+def _shape(scene, bsdf):
+    """The scene's object: Mitsuba's exact ``sphere``, or the posed mesh with its normals."""
+    mi = _mitsuba()
+    geometry = scene.geometry
+    if geometry.get("kind") == "sphere":
+        return {"type": "sphere", "center": [float(c) for c in geometry["centre_world"]],
+                "radius": float(geometry["radius"]), "bsdf": bsdf}
+    import drjit as dr
+
+    mesh = scene.mesh
+    props = mi.Properties()
+    props["bsdf"] = mi.load_dict(bsdf)
+    shape = mi.Mesh(mesh.name, len(mesh.vertices), len(mesh.faces), props=props,
+                    has_vertex_normals=True, has_vertex_texcoords=False)
+    params = mi.traverse(shape)
+    params["vertex_positions"] = dr.scalar.ArrayXf(mesh.vertices.astype(np.float32).ravel())
+    params["vertex_normals"] = dr.scalar.ArrayXf(
+        mesh.vertex_normals.astype(np.float32).ravel())
+    params["faces"] = dr.scalar.ArrayXu(mesh.faces.astype(np.uint32).ravel())
+    params.update()
+    return shape
+
+
+def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0):
+    r"""Render a photofit scene's geometry and camera with a Mitsuba BSDF.
+
+    The scene's light direction (camera space, toward the light) is used; its colours and the
+    scene's notes-model material are not (Mitsuba's BSDF and irradiance stand for them).
+
+    Parameters
+    ----------
+    scene : photofit.synth.scene.Scene
+    bsdf : dict or str
+        See :func:`check_bsdf`.
+    irradiance : float or (3,) array_like
+        :math:`E` of the directional light; radiance of a Lambertian surface is
+        :math:`\rho E \max(N \cdot L, 0)/\pi`.
+    ambient : float or (3,) array_like, optional
+        Radiance :math:`L_e` of a ``constant`` environment emitter (None: no ambient light).
+    spp : int
+        Samples per pixel: 1 samples each pixel centre once (exact without ambient); more
+        average over the pixel (anti-aliased, and needed for ambient).
+    seed : int
+        Seeds the sampler when ``spp > 1``.
+
+    Returns
+    -------
+    radiance : (H, W, 3) float32
+        Linear radiance.
+    coverage : (H, W) float32
+        Fraction of each pixel covered by the object (0 or 1 with ``spp=1``).
+    """
+    if int(spp) != spp or spp < 1:
+        raise PhotofitError(f"spp: must be a whole number >= 1, got {spp!r}")
+    if not isinstance(seed, int | np.integer) or seed < 0:
+        raise PhotofitError(f"seed: must be a whole number >= 0, got {seed!r}")
+    spec = check_bsdf(bsdf)
+    irradiance = _rgb(irradiance, "irradiance")
+    mi = _mitsuba()
+    camera = scene.camera
+    light_world = camera.pose[:3, :3] @ np.asarray(scene.light.direction, float)
+    description = {
+        "type": "scene",
+        "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 1},
+        "sensor": _sensor(camera, int(spp), int(seed)),
+        "object": _shape(scene, _mitsuba_bsdf(spec)),
+        "sun": {"type": "directional", "direction": [float(-c) for c in light_world],
+                "irradiance": {"type": "rgb", "value": irradiance}},
+    }
+    if ambient is not None:
+        description["sky"] = {"type": "constant", "radiance": {
+            "type": "rgb", "value": _rgb(ambient, "ambient")}}
+    try:
+        loaded = mi.load_dict(description)
+    except RuntimeError as exc:  # Mitsuba's own check of a parameter value
+        message = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
+        raise PhotofitError(f"bsdf: Mitsuba refused the scene ({message})") from None
+    rgba = np.array(mi.render(loaded, seed=int(seed)), np.float32)
+    return np.ascontiguousarray(rgba[..., :3]), np.ascontiguousarray(rgba[..., 3])
+
+
+def notes_equivalent(spec, irradiance, ambient):
+    """The notes-model products a Lambert fit should find, where the BSDF is Lambertian."""
+    if spec["type"] != "diffuse":
+        return None
+    rho = np.broadcast_to(np.asarray(spec["reflectance"], float), (3,))
+    ambient = np.zeros(3) if ambient is None else np.asarray(ambient, float)
+    return {"model": "lambert",
+            "rho": [float(v) for v in rho * np.asarray(irradiance) / np.pi],
+            "alpha": [float(v) for v in rho * ambient],
+            "note": "rho_c = I_i kd C_s = reflectance * irradiance / pi; alpha_c = I_a ka C_s "
+                    "= reflectance * environment radiance (convex object)"}
+
+
+def mitsuba_truth(scene, bsdf, irradiance=np.pi, ambient=None, spp=1):
+    """The truth block of a Mitsuba capture, in Mitsuba's own terms (JSON-ready)."""
+    mi = _mitsuba()
+    spec = check_bsdf(bsdf)
+    irradiance = _rgb(irradiance, "irradiance")
+    ambient = None if ambient is None else _rgb(ambient, "ambient")
+    return {
+        "renderer": "mitsuba",
+        "shading": None,
+        "mitsuba": {"version": mi.__version__, "variant": "scalar_rgb", "integrator": "direct",
+                    "spp": int(spp), "sampling": "pixel centres" if spp == 1 else
+                    "random over each pixel (box filter)",
+                    "object": "sphere (exact)" if scene.geometry.get("kind") == "sphere"
+                    else "triangle mesh with vertex normals"},
+        "bsdf": spec,
+        "light": {"emitter": "directional",
+                  "direction": [float(c) for c in scene.light.direction],
+                  "irradiance": irradiance},
+        "ambient": None if ambient is None else {"emitter": "constant", "radiance": ambient},
+        "notes_model_equivalent": notes_equivalent(spec, irradiance, ambient),
+    }
+
+
+@dataclass(frozen=True)
+class MitsubaSphere:
+    """A Mitsuba sphere render in memory (linear radiance, no sensor).
+
+    Attributes
+    ----------
+    image : (H, W, 3) float32
+        Linear radiance.
+    mask : (H, W) bool
+        Pixels whose coverage is above one half.
+    coverage : (H, W) float32
+    camera : photofit.camera.Camera
+    geometry : dict
+        ``{"kind": "sphere", "centre_camera": [...], "radius": ...}`` as :func:`photofit.fit.fit`
+        takes it.
+    truth : dict
+        See :func:`mitsuba_truth`.
+    scene : photofit.synth.scene.Scene
+        For another light: ``render_mitsuba(result.scene.with_light(...), ...)``.
+    """
+
+    image: np.ndarray
+    mask: np.ndarray
+    coverage: np.ndarray
+    camera: object
+    geometry: dict
+    truth: dict
+    scene: object
+
+
+def render_mitsuba_sphere(bsdf="diffuse", light_direction=(0.3, 0.5, 0.8), size=128,
+                          projection="orthographic", fov_y_deg=30.0, margin=1.1,
+                          irradiance=np.pi, ambient=None, spp=1, seed=0):
+    """A unit sphere framed as :func:`photofit.synth.scene.sphere_scene` frames it, by Mitsuba.
+
+    ``size`` is ``W`` or ``(W, H)``; the other arguments are those of :func:`render_mitsuba`
+    and :func:`photofit.camera.framing_camera`.
+    """
+    from ..model import Light, Material
+    from .scene import sphere_scene
+
+    width, height = (size, size) if np.ndim(size) == 0 else size
+    light = Light(direction=light_direction).validate()
+    scene = sphere_scene(Material(), light, int(width), int(height), projection=projection,
+                         fov_y_deg=fov_y_deg, margin=margin, subdivisions=0)
+    image, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, seed)
+    truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp)
+    return MitsubaSphere(image, coverage > 0.5, coverage, scene.camera, scene.geometry, truth,
+                         scene)
