@@ -44,7 +44,8 @@ import numpy as np
 from ..errors import PhotofitError, check_choice
 
 __all__ = ["BSDF_TYPES", "BSDF_PARAMETERS", "DISTRIBUTIONS", "check_bsdf", "render_mitsuba",
-           "mitsuba_truth", "MitsubaSphere", "render_mitsuba_sphere"]
+           "mitsuba_truth", "MitsubaSphere", "render_mitsuba_sphere",
+           "render_mitsuba_light_set"]
 
 #: Mitsuba BSDFs this renderer accepts.
 BSDF_TYPES = ("diffuse", "plastic", "roughplastic", "roughconductor", "principled")
@@ -353,3 +354,45 @@ def render_mitsuba_sphere(bsdf="diffuse", light_direction=(0.3, 0.5, 0.8), size=
     truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp)
     return MitsubaSphere(image, coverage > 0.5, coverage, scene.camera, scene.geometry, truth,
                          scene)
+
+
+def render_mitsuba_light_set(bsdf, directions, irradiances=None, size=128,
+                             projection="orthographic", fov_y_deg=30.0, margin=1.1,
+                             ambient=None, spp=1, seed=0):
+    """One Mitsuba sphere image per light: a light set in memory (no sensor).
+
+    Parameters
+    ----------
+    directions : (K, 3) array_like
+        Camera-space directions toward each light (normalised here).
+    irradiances : sequence of K floats or RGB triples, optional
+        Irradiance of each light (default :math:`\\pi` each).
+    Other parameters as :func:`render_mitsuba_sphere`.
+
+    Returns
+    -------
+    images : (K, H, W, 3) float32
+    first : MitsubaSphere
+        The first light's render (mask, camera, geometry, scene; its truth names the first
+        light only).
+    truths : list of dict
+        :func:`mitsuba_truth` of each light.
+    """
+    directions = np.asarray(directions, float)
+    if directions.ndim != 2 or directions.shape[1] != 3 or len(directions) < 1:
+        raise PhotofitError(f"directions: expected shape (K, 3), got {directions.shape}")
+    irradiances = [np.pi] * len(directions) if irradiances is None else list(irradiances)
+    if len(irradiances) != len(directions):
+        raise PhotofitError(f"irradiances: {len(irradiances)} values for {len(directions)} "
+                            "lights")
+    from ..model import Light
+
+    first = render_mitsuba_sphere(bsdf, directions[0], size, projection, fov_y_deg, margin,
+                                  irradiances[0], ambient, spp, seed)
+    images, truths = [first.image], [first.truth]
+    for k in range(1, len(directions)):
+        scene = first.scene.with_light(Light(direction=directions[k]).validate())
+        image, _ = render_mitsuba(scene, bsdf, irradiances[k], ambient, spp, seed + k)
+        images.append(image)
+        truths.append(mitsuba_truth(scene, bsdf, irradiances[k], ambient, spp))
+    return np.stack(images), first, truths
