@@ -41,6 +41,26 @@ def add_parser(commands):
     fitting.add_argument("--no-naive", action="store_true", help="skip the naive baseline")
     fitting.set_defaults(run=run_fit)
     add_run_parser(kinds)
+    cli = kinds.add_parser(
+        "cli", help="whole-process times of the everyday commands against python's floor",
+        description="Run photofit --help, each SUBCOMMAND --help, fit (with and without its "
+                    "report, a 256² sample and a 512² capture), render and report as new "
+                    "processes, and print their median wall times beside that of python -c "
+                    "'import numpy' (the floor), as ratios.")
+    cli.add_argument("--repeats", type=int, default=3, help="runs per command (default 3)")
+    cli.set_defaults(run=run_cli)
+
+
+def run_cli(args):
+    from photofit.bench.cli_speed import format_cli_table, run_cli_benchmark
+    from photofit.errors import PhotofitError
+
+    if not 1 <= args.repeats <= 100:
+        raise PhotofitError("--repeats: must be in 1..100")
+    floor, rows = run_cli_benchmark(
+        args.repeats, on_row=lambda row: print(f"{row.name}: {row.median_s:.3f} s", flush=True))
+    print()
+    print(format_cli_table(floor, rows))
 
 
 def add_run_parser(kinds):

@@ -1,0 +1,161 @@
+"""``photofit bench cli``: whole-process times of the everyday commands, against a floor.
+
+Each command runs as a new process (the way a user runs it), ``repeats`` times, and the median
+wall time is reported beside the median of ``python -c "import numpy"``: the floor any
+numpy program pays on this machine. The ratio to the floor survives a busy machine better than
+the seconds do. The fits and renders write into a temporary folder that is removed afterwards;
+the 512² capture is synthesised there first (not timed).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+
+__all__ = ["CliTiming", "cli_commands", "time_command", "run_cli_benchmark", "format_cli_table",
+           "TARGETS_S"]
+
+#: The issue's targets, whole process, seconds (None: no target).
+TARGETS_S = {"--help": 0.3, "SUBCOMMAND --help (slowest)": 0.3, "fit sample, with report": 1.0,
+             "fit sample --no-report": None, "fit 512² capture, with report": 1.5,
+             "render demo mesh": 0.8, "report sample": None}
+
+
+@dataclass(frozen=True)
+class CliTiming:
+    """One command's whole-process wall times."""
+
+    name: str
+    command: str
+    seconds: tuple
+    error: str | None = None
+
+    @property
+    def median_s(self):
+        return statistics.median(self.seconds)
+
+
+def _photofit():
+    """The ``photofit`` command as an argv prefix (this interpreter, so the same install)."""
+    return [sys.executable, "-m", "photofit_cli.main"]
+
+
+def time_command(argv, cwd, repeats, expect=(0,), warm_up=True):
+    """Wall seconds of ``repeats`` runs of ``argv`` (each a new process; output discarded),
+    after one untimed run (``warm_up``: numba's on-disk cache and the OS's file cache filled).
+
+    Raises
+    ------
+    RuntimeError
+        When a run exits with a status outside ``expect`` (its stderr's last line said).
+    """
+    seconds = []
+    for _ in range(repeats + bool(warm_up)):
+        start = time.perf_counter()
+        done = subprocess.run(argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              text=True, check=False)
+        seconds.append(time.perf_counter() - start)
+        if done.returncode not in expect:
+            last = (done.stderr.strip().splitlines() or ["no message"])[-1]
+            raise RuntimeError(f"{' '.join(argv[2:])}: exit {done.returncode}: {last}")
+    return tuple(seconds[bool(warm_up):])
+
+
+def cli_commands(work):
+    """(name, argv, files to remove before each run) of the commands timed, in ``work``."""
+    from ..samples import sample_path
+
+    pf = _photofit()
+    glossy = str(sample_path("glossy-sphere.png"))
+    mesh = str(sample_path("meshes/sphere-320.obj"))
+    big = os.path.join(work, "big.png")
+    subcommands = ["fit", "render", "report", "synth", "lights", "calibrate", "bench"]
+    return [
+        ("--help", pf + ["--help"], []),
+        *[(f"{sub} --help", pf + [sub, "--help"], []) for sub in subcommands],
+        ("fit sample, with report", pf + ["fit", glossy, "-o", "g.json", "--force"], []),
+        ("fit sample --no-report", pf + ["fit", glossy, "-o", "n.json", "--no-report",
+                                          "--force"], []),
+        ("fit 512² capture, with report", pf + ["fit", big, "-o", "b.json", "--force"], []),
+        ("render demo mesh", pf + ["render", "--mesh", mesh, "--size", "384", "-o", "r.png",
+                                   "--force"], []),
+        ("report sample", pf + ["report", glossy, "g.json", "-o", "page.html", "--force"], []),
+    ]
+
+
+def _make_big_capture(work):
+    argv = _photofit() + ["synth", "--renderer", "scanline", "--size", "512", "--ks", "0.4",
+                          "--shininess", "40", "--colour", "0.9,0.6,0.3", "--seed", "1",
+                          "-o", os.path.join(work, "big.png")]
+    time_command(argv, work, 1, warm_up=False)
+
+
+def run_cli_benchmark(repeats=3, only=None, on_row=None):
+    """Time every command of :func:`cli_commands` and the floor.
+
+    Parameters
+    ----------
+    repeats : int
+        Runs per command (the median is reported).
+    only : callable, optional
+        ``only(name) -> bool``: which commands to time (all by default).
+    on_row : callable, optional
+        Called with each :class:`CliTiming` as it is measured.
+
+    Returns
+    -------
+    floor : CliTiming
+        ``python -c "import numpy"``.
+    rows : list of CliTiming
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats: must be at least 1, got {repeats}")
+    work = tempfile.mkdtemp(prefix="photofit-bench-cli-")
+    try:
+        floor_argv = [sys.executable, "-c", "import numpy"]
+        floor = CliTiming("python -c 'import numpy' (floor)", " ".join(floor_argv[1:]),
+                          time_command(floor_argv, work, repeats))
+        if on_row:
+            on_row(floor)
+        commands = [c for c in cli_commands(work) if only is None or only(c[0])]
+        if any("512" in name for name, _, _ in commands):
+            try:
+                _make_big_capture(work)
+            except RuntimeError:  # its row says it failed
+                pass
+        rows = []
+        for name, argv, _ in commands:
+            shown = " ".join(["photofit"] + argv[3:])
+            try:
+                row = CliTiming(name, shown, time_command(argv, work, repeats))
+            except RuntimeError as exc:  # reported in the table; the other rows still run
+                row = CliTiming(name, shown, (float("nan"),), str(exc))
+            rows.append(row)
+            if on_row:
+                on_row(row)
+        return floor, rows
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def format_cli_table(floor, rows):
+    """A Markdown table: command, median s, ratio to the floor, target."""
+    lines = [f"whole process, median of {len(floor.seconds)} runs; floor = "
+             f"`python -c \"import numpy\"` {floor.median_s:.3f} s", "",
+             "| command | median s | × floor | target s |", "|---|---:|---:|---:|"]
+    helps = [r for r in rows if r.name.endswith("--help") and r.name != "--help"]
+    for row in rows:
+        key = "SUBCOMMAND --help (slowest)" if row in helps else row.name
+        target = TARGETS_S.get(key)
+        if row.error:
+            lines.append(f"| `{row.name}` | failed | | {row.error} |")
+            continue
+        lines.append(f"| `{row.name}` | {row.median_s:.3f} | {row.median_s / floor.median_s:.1f} "
+                     f"| {'' if target is None else f'{target:g}'} |")
+    return "\n".join(lines)
