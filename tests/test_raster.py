@@ -180,6 +180,24 @@ def test_caller_owned_buffers_are_reused_without_state_leaking():
         render(mesh, large, GLOSSY, LIGHT, buffers=buffers)
 
 
+def test_fragments_are_read_only_and_a_copy_survives_the_next_frame():
+    mesh = icosphere(3)
+    camera = OrthographicCamera.fit_extent(64, 64, 1.1, pose=look_at([0, 0, 3.0]))
+    far = OrthographicCamera.fit_extent(64, 64, 4.0, pose=look_at([0, 0, 3.0]))
+    buffers = FrameBuffers(64, 64)
+    first = rasterize(project_mesh(mesh, camera), camera, buffers=buffers)
+    kept = first.copy()
+    covered = int(kept.mask.sum())
+    for name in ("face_index", "barycentric", "depth"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(first, name)[0, 0] = 0
+    second = rasterize(project_mesh(mesh, far), far, buffers=buffers)
+    assert int(second.mask.sum()) < covered / 4  # the smaller sphere really was drawn
+    assert int(kept.mask.sum()) == covered  # the copy owns its arrays
+    owned = rasterize(project_mesh(mesh, camera), camera)
+    np.testing.assert_array_equal(owned.face_index, kept.face_index)
+
+
 def test_unknown_shading_mode_and_cull():
     mesh = icosphere(1)
     camera = OrthographicCamera.fit_extent(16, 16, 1.1, pose=look_at([0, 0, 3.0]))

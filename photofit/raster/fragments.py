@@ -1,8 +1,11 @@
 """Rasterize a mesh seen by a camera into a fragments record, and interpolate vertex values.
 
 The record (:class:`Fragments`) is what shading reads: which face is visible at each pixel, its
-perspective-correct barycentric coordinates and its depth. It is immutable; the buffers it is
-made from may be passed in by the caller (:class:`FrameBuffers`) and reused between frames.
+perspective-correct barycentric coordinates and its depth. It is immutable: its arrays are
+read-only. The buffers it is made from may be passed in by the caller (:class:`FrameBuffers`) and
+reused between frames; the record then views them, so it shows the latest frame rasterized into
+those buffers: keep an earlier frame with :meth:`Fragments.copy`. Without buffers, each record
+owns its arrays.
 """
 
 from __future__ import annotations
@@ -113,6 +116,19 @@ class Fragments:
     depth: np.ndarray
     coverage: np.ndarray | None = None
 
+    def __post_init__(self):
+        for name in ("face_index", "barycentric", "depth", "coverage"):
+            array = getattr(self, name)
+            if array is not None:
+                view = array.view()
+                view.setflags(write=False)  # the record never changes through its own arrays
+                object.__setattr__(self, name, view)
+
+    def copy(self):
+        """A record that owns its arrays (unchanged by later frames in the same buffers)."""
+        return Fragments(self.face_index.copy(), self.barycentric.copy(), self.depth.copy(),
+                         None if self.coverage is None else self.coverage.copy())
+
     @property
     def mask(self):
         """Pixels covered by the mesh, ``(H, W)`` bool."""
@@ -134,7 +150,8 @@ def rasterize(screen_mesh, camera, cull="back", buffers=None):
     camera : photofit.camera.Camera
     cull : {"back", "front", "none"}
     buffers : FrameBuffers, optional
-        Reused when given (they must match the camera's size); the returned record views them.
+        Reused when given (they must match the camera's size); the returned record views them
+        read-only, and shows the next frame rasterized into them (see :meth:`Fragments.copy`).
 
     Returns
     -------
