@@ -35,13 +35,18 @@ def add_parser(commands):
                "--margin 1.8 -o capture.jpg")
     add_scene_arguments(p, default_subdivisions=6)
     render = p.add_argument_group("renderer")
-    render.add_argument("--renderer", choices=RENDERERS, default="pyrender-phong",
+    render.add_argument("--renderer", choices=RENDERERS + ("mitsuba",),
+                        default="pyrender-phong",
                         help="pyrender-phong: pyrender with GLSL shaders of the notes' model "
                              "(default); pyrender-pbr: pyrender's own metallic-roughness "
-                             "shading (model mismatch); scanline: photofit's own shader")
+                             "shading (model mismatch); scanline: photofit's own shader; "
+                             "mitsuba: Mitsuba 3's physically based BSDFs (--bsdf)")
     render.add_argument("--shading", choices=list(SHADING_MODES), default="phong",
                         help="shading mode for pyrender-phong and scanline (default phong)")
 
+    from .synth_mitsuba import add_mitsuba_arguments
+
+    add_mitsuba_arguments(p)
     sensor = p.add_argument_group("camera sensor (flags override --preset)")
     sensor.add_argument("--preset", choices=list(PRESETS), default="ideal",
                         help="ideal: linear float, no noise (default); real-style: 8-bit sRGB "
@@ -144,6 +149,9 @@ def run(args):
     if args.bracket and max(abs(stops) for stops in args.bracket) > 16:
         raise PhotofitError("--bracket: stops must be within -16..16")
     sensor = sensor_from_args(args)
+    if args.renderer == "mitsuba" and args.lights is not None:
+        raise PhotofitError("--lights: not yet with --renderer mitsuba (the library's "
+                            "photofit.synth.mitsuba_render.render_mitsuba_light_set makes one)")
     if args.lights is not None:
         if args.lights < 1:
             raise PhotofitError(f"--lights: must be at least 1, got {args.lights}")
@@ -157,10 +165,14 @@ def run(args):
     stem = os.path.splitext(args.output)[0]
     check_output_path(args.output, args.force)
     check_output_path(stem + ".json", args.force)
-    scene = scene_from_args(args)
-    capture = synthesize(scene, sensor, args.renderer, args.shading, args.seed, args.chart,
-                         tuple(args.bracket or ()), args.flat_field, args.normals,
-                         args.dark_frame)
+    if args.renderer == "mitsuba":
+        from .synth_mitsuba import mitsuba_capture_from_args
+
+        capture = mitsuba_capture_from_args(args, sensor)
+    else:
+        capture = synthesize(scene_from_args(args), sensor, args.renderer, args.shading,
+                             args.seed, args.chart, tuple(args.bracket or ()), args.flat_field,
+                             args.normals, args.dark_frame)
     raw = args.output.lower().endswith(".dng")
     sidecar = write_capture(capture, stem, args.force, raw=raw)
     written = list(capture_paths(stem, capture, raw).values())

@@ -1,0 +1,101 @@
+"""``photofit synth --renderer mitsuba``: the Mitsuba flags and the capture they describe."""
+
+from __future__ import annotations
+
+import math
+
+from .arguments import finite_float, vector3
+
+#: Where each material flag goes in each Mitsuba BSDF (Mitsuba's parameter names).
+FLAG_PARAMETERS = {
+    "reflectance": {"diffuse": "reflectance", "plastic": "diffuse_reflectance",
+                    "roughplastic": "diffuse_reflectance", "principled": "base_color",
+                    "roughconductor": "specular_reflectance"},
+    "alpha": {"roughplastic": "alpha", "roughconductor": "alpha"},
+    "distribution": {"roughplastic": "distribution", "roughconductor": "distribution"},
+    "int_ior": {"plastic": "int_ior", "roughplastic": "int_ior", "principled": "eta"},
+    "conductor": {"roughconductor": "material"},
+    "roughness": {"principled": "roughness"},
+    "metallic": {"principled": "metallic"},
+    "specular": {"principled": "specular"},
+}
+#: Notes-model flags that the Mitsuba renderer does not read.
+NOTES_FLAGS = ("material", "kd", "ka", "ks", "shininess", "surface_colour", "specular_tint")
+
+
+def add_mitsuba_arguments(parser):
+    """The ``mitsuba renderer`` group of ``photofit synth``."""
+    from photofit.synth.mitsuba_render import BSDF_TYPES, DISTRIBUTIONS
+
+    group = parser.add_argument_group(
+        "mitsuba renderer (--renderer mitsuba: Mitsuba 3's own BSDFs instead of the notes' "
+        "material flags)")
+    group.add_argument("--bsdf", choices=BSDF_TYPES, default="diffuse",
+                       help="Mitsuba BSDF (default diffuse)")
+    group.add_argument("--reflectance", type=vector3, metavar="R,G,B",
+                       help="diffuse reflectance (plastic substrate, principled base_color, "
+                            "conductor specular_reflectance); default 0.5")
+    group.add_argument("--alpha", type=finite_float,
+                       help="microfacet roughness alpha of roughplastic / roughconductor "
+                            "(default 0.1)")
+    group.add_argument("--distribution", choices=DISTRIBUTIONS,
+                       help="microfacet distribution (default ggx)")
+    group.add_argument("--int-ior", type=finite_float, metavar="IOR",
+                       help="interior index of refraction of the plastics (1.49) or principled")
+    group.add_argument("--conductor", metavar="NAME",
+                       help="roughconductor material from Mitsuba's table (default Al)")
+    group.add_argument("--roughness", type=finite_float, help="principled roughness (0.5)")
+    group.add_argument("--metallic", type=finite_float, help="principled metallic (0)")
+    group.add_argument("--specular", type=finite_float, help="principled specular (0.5)")
+    group.add_argument("--irradiance", type=vector3, metavar="R,G,B",
+                       help="directional irradiance E (default pi x --light-colour, so a "
+                            "Lambert fit's kd*C_s is the reflectance)")
+    group.add_argument("--env-radiance", type=vector3, metavar="R,G,B",
+                       help="ambient light: a constant environment of this radiance (Monte "
+                            "Carlo: use --spp 64 or more); default none")
+    group.add_argument("--spp", type=int, default=1, metavar="N",
+                       help="samples per pixel: 1 samples each pixel centre once, exact "
+                            "without ambient (default); more average over each pixel")
+
+
+def bsdf_from_args(args):
+    """The BSDF description the flags give (``check_bsdf`` validates it)."""
+    from photofit.errors import PhotofitError
+    from photofit.synth.mitsuba_render import check_bsdf
+
+    for name in NOTES_FLAGS:
+        if getattr(args, name, None) is not None:
+            flag = "--colour" if name == "surface_colour" else "--" + name.replace("_", "-")
+            raise PhotofitError(f"{flag}: not used by --renderer mitsuba (its material is "
+                                "--bsdf with --reflectance, --alpha, ...)")
+    bsdf = {"type": args.bsdf}
+    for flag, where in FLAG_PARAMETERS.items():
+        value = getattr(args, flag)
+        if value is None:
+            continue
+        if args.bsdf not in where:
+            raise PhotofitError(f"--{flag.replace('_', '-')}: the {args.bsdf} BSDF has no such "
+                                "parameter")
+        bsdf[where[args.bsdf]] = value
+    return check_bsdf(bsdf)
+
+
+def mitsuba_capture_from_args(args, sensor):
+    """The capture ``photofit synth --renderer mitsuba`` writes."""
+    from photofit.errors import PhotofitError
+    from photofit.synth.mitsuba_capture import synthesize_mitsuba
+
+    from .scene_args import scene_from_args
+
+    if args.chart:
+        raise PhotofitError("--chart: not available with --renderer mitsuba")
+    if list(args.ambient) != [1.0, 1.0, 1.0]:
+        raise PhotofitError("--ambient: not used by --renderer mitsuba (use --env-radiance)")
+    if not 1 <= args.spp <= 4096:
+        raise PhotofitError(f"--spp: must be in 1..4096, got {args.spp}")
+    bsdf = bsdf_from_args(args)
+    irradiance = args.irradiance or [math.pi * c for c in args.light_colour]
+    return synthesize_mitsuba(scene_from_args(args), bsdf, sensor, irradiance,
+                              args.env_radiance, args.spp, args.seed,
+                              tuple(args.bracket or ()), args.flat_field, args.normals,
+                              args.dark_frame)

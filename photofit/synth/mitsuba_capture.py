@@ -1,0 +1,81 @@
+"""Mitsuba captures: a Mitsuba render through photofit's sensor, with the usual sidecar.
+
+The capture is the same :class:`photofit.synth.capture.Capture` as the other renderers make
+(same sensor stages, same ``camera``, ``geometry`` and ``image`` blocks, written by
+:func:`photofit.synth.capture.write_capture`); only its ``truth`` block differs: it is in
+Mitsuba's terms (:func:`photofit.synth.mitsuba_render.mitsuba_truth`) plus the sensor and seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import PhotofitError
+from .capture import CAPTURE_SCHEMA, CAPTURE_SCHEMA_VERSION, Capture, exact_normals
+from .mitsuba_render import mitsuba_truth, render_mitsuba
+
+__all__ = ["synthesize_mitsuba"]
+
+
+def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=1, seed=0,
+                       bracket=(), flat_field=False, normals=False, dark_frame=False):
+    """Render a scene's geometry with a Mitsuba BSDF and pass it through a sensor.
+
+    Parameters
+    ----------
+    scene : photofit.synth.scene.Scene
+        Geometry, camera and light direction (its notes-model material is not used).
+    bsdf : dict or str
+        See :func:`photofit.synth.mitsuba_render.check_bsdf`.
+    sensor : photofit.synth.sensor.Sensor
+    irradiance, ambient, spp
+        See :func:`photofit.synth.mitsuba_render.render_mitsuba`.
+    seed : int
+        Seeds Mitsuba's sampler (``spp > 1``) and the sensor noise.
+    bracket, flat_field, normals, dark_frame
+        As :func:`photofit.synth.capture.synthesize`.
+
+    Returns
+    -------
+    photofit.synth.capture.Capture
+    """
+    sensor.validate()
+    if not isinstance(seed, int | np.integer) or seed < 0:
+        raise PhotofitError(f"seed: must be a whole number >= 0, got {seed!r}")
+    radiance, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, int(seed))
+    rng = np.random.default_rng(seed)
+    pixels = sensor.capture(radiance, rng)
+    extras, exposures = {}, {}
+    for stops in bracket:
+        name = f"ev{stops:+g}"
+        bracketed = replace(sensor, exposure=sensor.exposure * 2.0**stops)
+        extras[name] = bracketed.capture(radiance, rng)
+        exposures[name] = bracketed.exposure
+    if flat_field:
+        extras["flat"] = sensor.capture(np.full_like(radiance, 0.5), rng)
+    if dark_frame:
+        extras["dark"] = sensor.capture(np.zeros_like(radiance), rng)
+    truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp)
+    truth["sensor"] = sensor.to_dict()
+    truth["seed"] = int(seed)
+    if exposures:
+        truth["bracket_exposures"] = exposures
+    if flat_field:
+        truth["flat_field_radiance"] = 0.5
+    sidecar = {
+        "schema": CAPTURE_SCHEMA,
+        "schema_version": CAPTURE_SCHEMA_VERSION,
+        "camera": scene.camera.to_dict(),
+        "geometry": scene.geometry,
+        "image": {"bit_depth": sensor.bit_depth,
+                  "encoding": sensor.tone_curve if sensor.bit_depth != 32 else "linear",
+                  **({"gamma": sensor.gamma} if sensor.tone_curve == "gamma" else {})},
+        "truth": truth,
+    }
+    if exposures:
+        sidecar["bracket"] = {name: value / sensor.exposure for name, value in exposures.items()}
+    normal_map = exact_normals(scene).astype(np.float32) if normals else None
+    return Capture(pixels, radiance, np.asarray(coverage, np.float32), sidecar, extras,
+                   normal_map)
