@@ -6,7 +6,7 @@ from .arguments import int_list, name_list
 
 
 def add_parser(commands):
-    from photofit.raster import SHADING_MODES
+    from .choices import SHADING_MODES
 
     p = commands.add_parser("bench", help="run a benchmark",
                             description="Benchmarks. 'speed' and 'fit' compare photofit with a "
@@ -41,6 +41,16 @@ def add_parser(commands):
     fitting.add_argument("--no-naive", action="store_true", help="skip the naive baseline")
     fitting.set_defaults(run=run_fit)
     add_run_parser(kinds)
+    mitsuba = kinds.add_parser(
+        "mitsuba", help="the current fitter on Mitsuba 3's physically based spheres",
+        description="Render spheres with Mitsuba 3's own BSDFs (diffuse in float, 16-bit and "
+                    "8-bit sRGB with noise, orthographic and perspective; rough plastics GGX "
+                    "and Beckmann, rough conductors, plastic, principled), fit them as a user "
+                    "would, and print the light and albedo errors, the model BIC chose and "
+                    "its PSNR.")
+    mitsuba.add_argument("--size", type=int, default=256, help="image size (default 256)")
+    mitsuba.add_argument("--json", metavar="FILE", help="also write the rows to FILE")
+    mitsuba.set_defaults(run=run_mitsuba)
     cli = kinds.add_parser(
         "cli", help="whole-process times of the everyday commands against python's floor",
         description="Run photofit --help, each SUBCOMMAND --help, fit (with and without its "
@@ -49,6 +59,34 @@ def add_parser(commands):
                     "'import numpy' (the floor), as ratios.")
     cli.add_argument("--repeats", type=int, default=3, help="runs per command (default 3)")
     cli.set_defaults(run=run_cli)
+
+
+def run_mitsuba(args):
+    from photofit.bench.mitsuba_check import format_table, run_mitsuba_check, standard_cases
+    from photofit.errors import PhotofitError
+
+    if not 32 <= args.size <= 2048:
+        raise PhotofitError(f"--size: must be in 32..2048, got {args.size}")
+    if args.json:
+        from photofit.io import check_output_path
+
+        check_output_path(args.json, False)
+    cases = standard_cases(args.size)
+    count = []
+
+    def progress(row):
+        count.append(row)
+        print(f"[{len(count)}/{len(cases)}] {row['case']} {row['encoding']} "
+              f"{row['projection']}", flush=True)
+
+    rows = run_mitsuba_check(cases, on_row=progress)
+    print()
+    print(format_table(rows))
+    if args.json:
+        from photofit.io.files import write_json
+
+        write_json(args.json, {"schema": "photofit.bench.mitsuba", "schema_version": 1,
+                               "rows": rows})
 
 
 def run_cli(args):

@@ -1,0 +1,166 @@
+"""How the current fitter does on Mitsuba 3's physically based spheres (``photofit bench mitsuba``).
+
+The validation case every estimator needs: captures by a renderer nobody here wrote
+(:mod:`photofit.synth.mitsuba_render`), through photofit's sensor, fitted by
+:func:`photofit.fit.fit` as a user would (the sphere's geometry known, the tone curve undone).
+
+* ``diffuse`` spheres must come back exactly: the light within 0.01° and the albedo
+  (:math:`\\rho E/\\pi`, the Lambert fit's ``diffuse_rgb``) within 0.2%;
+* ``roughplastic`` (GGX and Beckmann) and ``roughconductor`` spheres are the model-mismatch
+  cases: the table gives the light error of the model BIC chose (``auto``: Lambert or the notes'
+  Phong) and of a plain Lambert fit, and the PSNR of the chosen model on the fitted pixels
+  (:math:`20 \\log_{10}(\\max / \\mathrm{RMSE})`).
+
+Every case has a fixed seed; the same call prints the same table.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["ENCODINGS", "MitsubaCase", "standard_cases", "run_case", "run_mitsuba_check",
+           "format_table"]
+
+#: Sensors of the cases: ideal float; 16-bit linear and 8-bit sRGB, each with shot and read
+#: noise (a full well of 20,000 electrons, 2 electrons read noise).
+ENCODINGS = {
+    "float": {},
+    "16-bit": {"bit_depth": 16, "full_well": 20000.0, "read_noise": 2.0},
+    "8-bit-srgb": {"bit_depth": 8, "tone_curve": "srgb", "full_well": 20000.0,
+                   "read_noise": 2.0},
+}
+LIGHT = (0.3, 0.5, 0.8)
+REFLECTANCE = [0.6, 0.5, 0.4]
+
+
+@dataclass(frozen=True)
+class MitsubaCase:
+    """One sphere: a Mitsuba BSDF, a sensor encoding, a projection and an image size."""
+
+    bsdf: dict
+    encoding: str = "float"
+    projection: str = "orthographic"
+    size: int = 256
+    light: tuple = LIGHT
+    seed: int = 0
+    models: tuple = field(default=("auto", "lambert"))
+
+    @property
+    def name(self):
+        bsdf = self.bsdf
+        label = bsdf["type"]
+        if "distribution" in bsdf:
+            label += f" {bsdf['distribution']} a={bsdf['alpha']:g}"
+        if "roughness" in bsdf:
+            label += f" roughness={bsdf['roughness']:g}"
+        return label
+
+
+def standard_cases(size=256):
+    """The table's cases: diffuse in every encoding and projection, then the glossy spheres."""
+    cases = [MitsubaCase({"type": "diffuse", "reflectance": REFLECTANCE}, encoding, projection,
+                         size, models=("lambert",))
+             for projection in ("orthographic", "perspective") for encoding in ENCODINGS]
+    for encoding in ("float", "8-bit-srgb"):
+        for distribution in ("ggx", "beckmann"):
+            for alpha in (0.05, 0.1, 0.2, 0.4):
+                cases.append(MitsubaCase({"type": "roughplastic", "distribution": distribution,
+                                          "alpha": alpha, "diffuse_reflectance": REFLECTANCE},
+                                         encoding, size=size))
+        for alpha in (0.1, 0.3):
+            cases.append(MitsubaCase({"type": "roughconductor", "distribution": "ggx",
+                                      "alpha": alpha, "material": "Al"}, encoding, size=size))
+    cases.append(MitsubaCase({"type": "plastic", "diffuse_reflectance": REFLECTANCE},
+                             size=size))
+    for roughness in (0.3, 0.6):
+        cases.append(MitsubaCase({"type": "principled", "base_color": REFLECTANCE,
+                                  "roughness": roughness}, size=size))
+    return cases
+
+
+def _capture(case):
+    """Stored image in [0, 1], the tone curve to undo, camera, geometry, truth and times."""
+    from ..synth.mitsuba_render import render_mitsuba_sphere
+    from ..synth.sensor import Sensor
+
+    start = time.perf_counter()
+    render = render_mitsuba_sphere(case.bsdf, case.light, case.size, case.projection)
+    render_s = time.perf_counter() - start
+    sensor = Sensor(**ENCODINGS[case.encoding]).validate()
+    stored = sensor.capture(render.image, np.random.default_rng(case.seed))
+    if stored.dtype != np.float32:
+        stored = stored.astype(np.float64) / float(np.iinfo(stored.dtype).max)
+    return stored, sensor, render, render_s
+
+
+def _angle_deg(a, b):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    cosine = np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
+
+
+def run_case(case):
+    """Fit one case with each of its models; a JSON-ready row."""
+    from ..fit import fit
+
+    stored, sensor, render, render_s = _capture(case)
+    row = {"case": case.name, "bsdf": render.truth["bsdf"], "encoding": case.encoding,
+           "projection": case.projection, "size": case.size, "render_s": render_s}
+    floating = sensor.bit_depth == 32
+    for model in case.models:
+        start = time.perf_counter()
+        result = fit(stored, render.camera, render.geometry, model=model,
+                     tone_curve=sensor.tone_curve, saturation=None if floating else 0.95)
+        fit_s = time.perf_counter() - start
+        if not result:
+            row[model] = {"success": False, "message": result.message}
+            continue
+        data = result.data
+        entry = {"success": True, "chosen": data["model"],
+                 "light_error_deg": _angle_deg(data["light"]["direction"], case.light),
+                 "psnr_db": data["metrics"]["psnr_db"], "fit_s": fit_s,
+                 "bic": {name: c["bic"] for name, c in
+                         data["model_selection"]["candidates"].items()}}
+        equivalent = render.truth["notes_model_equivalent"]
+        if equivalent is not None:
+            fitted = np.asarray(data["diffuse_rgb"]["value"])
+            truth = np.asarray(equivalent["rho"])
+            entry["albedo_error_pct"] = float(100 * np.max(np.abs(fitted / truth - 1)))
+        row[model] = entry
+    return row
+
+
+def run_mitsuba_check(cases=None, on_row=None):
+    """Run the cases (default :func:`standard_cases`); returns the rows."""
+    rows = []
+    for case in standard_cases() if cases is None else cases:
+        rows.append(run_case(case))
+        if on_row is not None:
+            on_row(rows[-1])
+    return rows
+
+
+def _cell(entry, key, digits):
+    if not entry or not entry.get("success"):
+        return "failed" if entry else "-"
+    value = entry.get(key)
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def format_table(rows):
+    """A Markdown table of the rows."""
+    lines = ["| case | encoding | projection | model chosen | light error ° | Lambert light "
+             "error ° | albedo error % | PSNR dB |",
+             "|---|---|---|---|---:|---:|---:|---:|"]
+    for row in rows:
+        main = row.get("auto") or row.get("lambert")
+        lambert = row.get("lambert")
+        chosen = main.get("chosen", "failed") if main else "-"
+        lines.append(f"| {row['case']} | {row['encoding']} | {row['projection'][:5]} | {chosen} "
+                     f"| {_cell(main, 'light_error_deg', 4)} "
+                     f"| {_cell(lambert, 'light_error_deg', 4)} "
+                     f"| {_cell(main, 'albedo_error_pct', 3)} | {_cell(main, 'psnr_db', 1)} |")
+    return "\n".join(lines)
