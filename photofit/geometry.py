@@ -1,7 +1,8 @@
 """The object in the image: its mask, and per pixel the unit normal N and view vector V.
 
 * a **sphere** given by its centre and radius (camera space, e.g. from a sidecar), or found in the
-  image (:func:`detect_sphere`: a robust circle fit to the silhouette's edge); N and V come from
+  image (:mod:`photofit.detect`: a circle fitted to the limb, to a fraction of a pixel, in an
+  image, a light set or a silhouette mask); N and V come from
   the exact ray-sphere intersection at each pixel centre, for orthographic and perspective
   cameras alike;
 * a **mesh** at a pose, through the scanline shader's G-buffer (:func:`mesh_surface`).
@@ -15,11 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .detect import Circle, detect_sphere, detect_sphere_in_image, detect_sphere_in_images
 from .errors import PhotofitError
 from .model import normalize
 
 __all__ = ["Surface", "sphere_surface", "mesh_surface", "object_mask", "detect_sphere",
-           "sphere_from_circle", "Circle"]
+           "detect_sphere_in_image", "detect_sphere_in_images", "sphere_from_circle", "Circle"]
 
 
 @dataclass(frozen=True)
@@ -154,85 +156,6 @@ def object_mask(image, threshold=None):
                             "one to fit)")
     largest = labels == (1 + int(np.argmax(sizes)))
     return ndimage.binary_fill_holes(largest)
-
-
-@dataclass(frozen=True)
-class Circle:
-    """A circle in image coordinates (pixels): centre ``(u, v)`` and radius."""
-
-    u: float
-    v: float
-    radius: float
-    inliers: int
-
-
-def _fit_circle_algebraic(points):
-    """Kasa's least-squares circle: u^2 + v^2 + D u + E v + F = 0."""
-    u, v = points[:, 0], points[:, 1]
-    design = np.column_stack([u, v, np.ones_like(u)])
-    (d, e, f), *_ = np.linalg.lstsq(design, -(u**2 + v**2), rcond=None)
-    cu, cv = -d / 2.0, -e / 2.0
-    return cu, cv, np.sqrt(max(cu**2 + cv**2 - f, 0.0))
-
-
-def detect_sphere(mask, seed=0, iterations=300, tolerance_px=1.0):
-    """Find the sphere's silhouette in a mask: RANSAC on its edge, then a geometric fit.
-
-    Edge points on the image border are left out, so a sphere cut off by the border is still
-    found from the part that is visible.
-
-    Returns
-    -------
-    Circle
-    """
-    import cv2
-    from scipy.optimize import least_squares
-
-    mask = np.asarray(mask, bool)
-    height, width = mask.shape
-    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL,
-                                   cv2.CHAIN_APPROX_NONE)
-    if not contours:
-        raise PhotofitError("sphere: not found (the mask is empty)")
-    points = np.vstack([c[:, 0, :] for c in contours]).astype(float)
-    on_border = ((points[:, 0] <= 0) | (points[:, 1] <= 0) | (points[:, 0] >= width - 1)
-                 | (points[:, 1] >= height - 1))
-    points = points[~on_border] + 0.5  # contour pixels -> pixel centres
-    if len(points) < 12:
-        raise PhotofitError("sphere: not found (too little of its edge is visible)")
-    rng = np.random.default_rng(seed)
-    best, best_count = None, -1
-    for _ in range(iterations):
-        sample = points[rng.choice(len(points), 3, replace=False)]
-        cu, cv, r = _fit_circle_algebraic(sample)
-        if not np.isfinite(r) or r <= 2:
-            continue
-        count = int(np.sum(np.abs(np.hypot(points[:, 0] - cu, points[:, 1] - cv) - r)
-                           < tolerance_px * 2))
-        if count > best_count:
-            best, best_count = (cu, cv, r), count
-    if best is None:
-        raise PhotofitError("sphere: not found (no circle fits the silhouette)")
-    cu, cv, r = best
-    inliers = np.abs(np.hypot(points[:, 0] - cu, points[:, 1] - cv) - r) < tolerance_px * 2
-    if inliers.sum() < 0.8 * len(points):
-        raise PhotofitError("sphere: not found (the silhouette is not a circle)")
-    pts = points[inliers]
-
-    def residuals(p):
-        return np.hypot(pts[:, 0] - p[0], pts[:, 1] - p[1]) - p[2]
-
-    solution = least_squares(residuals, np.array(best), loss="soft_l1", f_scale=0.5).x
-    # the contour runs through boundary pixel centres: the true edge lies half a pixel outside
-    circle = Circle(float(solution[0]), float(solution[1]), float(solution[2]) + 0.5,
-                    int(inliers.sum()))
-    rows, cols = np.mgrid[0:height, 0:width]
-    disc = (cols + 0.5 - circle.u) ** 2 + (rows + 0.5 - circle.v) ** 2 < circle.radius**2
-    overlap = np.sum(disc & mask) / max(np.sum(disc | mask), 1)
-    if overlap < 0.95:
-        raise PhotofitError(f"sphere: not found (the silhouette fills only {overlap:.0%} of the "
-                            "best circle)")
-    return circle
 
 
 def sphere_from_circle(camera, circle, radius=1.0):

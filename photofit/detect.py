@@ -1,0 +1,427 @@
+r"""Find a sphere in a photograph: a circle fitted to its true limb, to a fraction of a pixel.
+
+A sphere in a real photograph is rarely a clean disc. With no ambient light the half turned
+away from the light is as dark as the background, so the bright silhouette is a disc with the
+terminator cut out of it; a stand or clamp hides part of the rim; the background may be
+textured, cluttered or brighter than the sphere; the image border may cut the sphere. Only the
+**limb** -- the part of the outline where the sphere's surface turns away from the camera -- is
+a circle. The detector finds it in three steps:
+
+1. **Edges with a direction** (:func:`_edge_points`): Canny edges of the (square-rooted)
+   brightness, each with its unit gradient :math:`g_i`.
+2. **RANSAC** (:func:`_ransac_circle`): two edge points and their gradient lines
+   :math:`p_i + t\,g_i` meet at a candidate centre :math:`c`; the candidate's support is the
+   arc length (in pixels) of the edge points that lie within a pixel or two of its circle *and*
+   whose gradient is radial, :math:`|g_i\cdot(p_i - c)| / |p_i - c| \ge \cos 25^\circ`. The
+   terminator (an ellipse), the stand's straight edges, the highlight and the clutter do not
+   gather a long radial arc; the limb does.
+3. **Sub-pixel refinement** (:func:`_refine_profile`): the brightness of every pixel within a
+   few pixels of the supported arcs is fitted with the limb's own profile. At signed distance
+   :math:`d` inside a limb of radius :math:`R` a sphere's normal has :math:`N_z \approx
+   \sqrt{2d/R}`, so any shading is :math:`I(d) \approx A + S\sqrt{d} + T d` inside and the
+   background :math:`B` outside. A pixel (a unit square, the box filter of a sensor) sees the
+   mean of that over the square's projection on the limb's normal: for the normal
+   :math:`(\cos\phi, \sin\phi)` that projection is the sum of two uniform variables of widths
+   :math:`p = |\cos\phi|` and :math:`q = |\sin\phi|`, and for a profile :math:`f` with second
+   antiderivative :math:`F` its mean is
+
+   .. math::
+
+       \bar f(d) = \frac{F(d + s) - F(d + t) - F(d - t) + F(d - s)}{p\,q},
+       \quad s = \tfrac{p + q}{2},\ t = \tfrac{p - q}{2}.
+
+   With :math:`F = y_+^2/2` (the step), :math:`\tfrac{4}{15} y_+^{5/2}` (:math:`\sqrt{y}`) and
+   :math:`y_+^3/6` (:math:`y`) the model is linear in :math:`B, A, S, T`, solved in closed form
+   per 4° sector of the rim; the centre and radius are the nonlinear least-squares minimum of
+   what is left (variable projection).
+
+Then a check that what was left out lies inside the circle: the part of the bright region
+connected to the disc that reaches beyond the circle may cover only a small part of its rim
+(a stand does; a wrong circle does not).
+
+Image coordinates are pixels; pixel ``(row, col)``'s centre is at ``(col + 0.5, row + 0.5)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import PhotofitError
+
+__all__ = ["Circle", "detect_sphere", "detect_sphere_in_image", "detect_sphere_in_images",
+           "NOT_FOUND_ADVICE"]
+
+#: What a failure message tells the user to give instead (no command-line flags here).
+NOT_FOUND_ADVICE = "give a mask of the sphere, or its centre and radius in a sidecar"
+
+RADIAL_COS = np.cos(np.radians(25.0))
+SECTOR_DEG = 4.0
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circle in image coordinates (pixels): centre ``(u, v)`` and radius.
+
+    Attributes
+    ----------
+    u, v, radius : float
+    inliers : int
+        Edge points on the circle that the fit used.
+    rim_fraction : float
+        Fraction of the circle's rim the fit used (the rest is hidden, unlit or cut off).
+    """
+
+    u: float
+    v: float
+    radius: float
+    inliers: int
+    rim_fraction: float = float("nan")
+
+    def describe(self):
+        """One line: what was found."""
+        text = f"centre ({self.u:.2f}, {self.v:.2f}) px, radius {self.radius:.2f} px"
+        if np.isfinite(self.rim_fraction):
+            text += f", {self.rim_fraction:.0%} of the rim used"
+        return text
+
+
+def _not_found(why):
+    return PhotofitError(f"sphere: not found ({why}); {NOT_FOUND_ADVICE}")
+
+
+def _brightness(image, where="image"):
+    """Mean of the channels, float64, (H, W); finite and not constant."""
+    array = np.asarray(image)
+    if array.ndim == 3:
+        array = array.mean(axis=2, dtype=np.float64)
+    if array.ndim != 2 or min(array.shape) < 16:
+        raise PhotofitError(f"{where}: must be an (H, W) or (H, W, C) image of at least "
+                            f"16x16 pixels, got shape {np.shape(image)}")
+    array = np.asarray(array, np.float64)
+    if not np.all(np.isfinite(array)):
+        raise PhotofitError(f"{where}: has values that are not finite")
+    return array
+
+
+def _edge_points(brightness, sigma=1.0):
+    """Canny edge points ``(N, 2)`` (u, v), their unit gradients ``(N, 2)`` and magnitudes."""
+    from scipy import ndimage
+    from skimage.feature import canny
+
+    top = np.percentile(brightness, 99.9)
+    scaled = np.sqrt(np.clip(brightness, 0.0, None) / max(top, 1e-12))
+    smooth = ndimage.gaussian_filter(scaled, sigma)
+    gu = ndimage.sobel(smooth, axis=1)  # the scale of skimage.feature.canny
+    gv = ndimage.sobel(smooth, axis=0)
+    magnitude = np.hypot(gu, gv)
+    # most pixels are flat: the median magnitude measures the noise (Rayleigh: 1.18 sigma)
+    high = max(6.0 * np.median(magnitude), 0.1 * np.percentile(magnitude, 99.9))
+    edges = canny(scaled, sigma=sigma, low_threshold=0.4 * high, high_threshold=high,
+                  mode="nearest")
+    rows, cols = np.nonzero(edges)
+    points = np.column_stack([cols + 0.5, rows + 0.5])
+    norm = magnitude[rows, cols]
+    gradient = np.column_stack([gu[rows, cols], gv[rows, cols]]) / np.maximum(norm, 1e-12)[:, None]
+    return points, gradient, norm
+
+
+def _support(points, gradient, centre, radius, tolerance):
+    """Inlier mask (H, N): near the circle and with a radial gradient."""
+    du = points[None, :, 0] - centre[:, None, 0]
+    dv = points[None, :, 1] - centre[:, None, 1]
+    rho = np.hypot(du, dv)
+    radial = np.abs(du * gradient[None, :, 0] + dv * gradient[None, :, 1]) / np.maximum(rho, 1e-9)
+    return (np.abs(rho - radius[:, None]) < tolerance) & (radial >= RADIAL_COS)
+
+
+def _arc_bins(points, centre, inliers, bins=360):
+    """(H, bins) bool: the 1° sectors of each circle that hold an inlier."""
+    angle = np.arctan2(points[None, :, 1] - centre[:, None, 1],
+                       points[None, :, 0] - centre[:, None, 0])
+    index = ((angle + np.pi) / (2 * np.pi) * bins).astype(int) % bins
+    covered = np.zeros((len(centre), bins), bool)
+    hyp, point = np.nonzero(inliers)
+    covered[hyp, index[hyp, point]] = True
+    return covered
+
+
+def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolerance=1.5):
+    """The circle with the longest radial arc of edge points: (centre (2,), radius)."""
+    height, width = shape
+    count = len(points)
+    probability = weight / weight.sum()
+    i = rng.choice(count, hypotheses, p=probability)
+    j = rng.choice(count, hypotheses, p=probability)
+    gi, gj = gradient[i], gradient[j]
+    det = gi[:, 0] * -gj[:, 1] + gj[:, 0] * gi[:, 1]
+    ok = np.abs(det) > 0.2  # the two gradient lines meet at an angle of more than ~12°
+    delta = points[j] - points[i]
+    ti = (delta[:, 0] * -gj[:, 1] + gj[:, 0] * delta[:, 1]) / np.where(ok, det, 1.0)
+    tj = (gi[:, 0] * delta[:, 1] - gi[:, 1] * delta[:, 0]) / np.where(ok, det, 1.0)
+    centre = 0.5 * (points[i] + ti[:, None] * gi + points[j] + tj[:, None] * gj)
+    radius = 0.5 * (np.abs(ti) + np.abs(tj))
+    ok &= np.abs(np.abs(ti) - np.abs(tj)) < 2.0 + 0.03 * radius
+    ok &= (radius >= max(6.0, 0.03 * min(shape))) & (radius <= max(shape))
+    ok &= ((centre[:, 0] > -0.5 * radius) & (centre[:, 0] < width + 0.5 * radius)
+           & (centre[:, 1] > -0.5 * radius) & (centre[:, 1] < height + 0.5 * radius))
+    if not ok.any():
+        return None
+    centre, radius = centre[ok], radius[ok]
+    sample = points if count <= 4000 else None
+    if sample is None:
+        keep = rng.choice(count, 4000, replace=False)
+        sample, sample_gradient = points[keep], gradient[keep]
+    else:
+        sample_gradient = gradient
+    score = np.zeros(len(radius))
+    for start in range(0, len(radius), 250):
+        part = slice(start, start + 250)
+        inliers = _support(sample, sample_gradient, centre[part], radius[part], tolerance)
+        score[part] = _arc_bins(sample, centre[part], inliers).sum(axis=1) * radius[part]
+    best = int(np.argmax(score))
+    return centre[best], float(radius[best])
+
+
+def _fit_edge_circle(points, centre, radius):
+    """Geometric least-squares circle through points, started at (centre, radius)."""
+    from scipy.optimize import least_squares
+
+    def residuals(p):
+        return np.hypot(points[:, 0] - p[0], points[:, 1] - p[1]) - p[2]
+
+    solution = least_squares(residuals, [*centre, radius], loss="soft_l1", f_scale=0.5).x
+    return solution[:2], float(solution[2])
+
+
+def _box_mean(d, p, q, antiderivative):
+    """Mean of a profile over a unit pixel whose centre is at distance ``d`` (see module)."""
+    q = np.maximum(q, 1e-3)  # a pixel square to the limb: the limit of a thin trapezoid
+    s, t = 0.5 * (p + q), 0.5 * (p - q)
+    return (antiderivative(d + s) - antiderivative(d + t) - antiderivative(d - t)
+            + antiderivative(d - s)) / (p * q)
+
+
+def _profile_design(d, p, q):
+    """(n, 4) columns of the limb model for pixels at signed distance ``d`` inside."""
+    step = _box_mean(d, p, q, lambda y: 0.5 * np.maximum(y, 0.0) ** 2)
+    root = _box_mean(d, p, q, lambda y: (4.0 / 15.0) * np.maximum(y, 0.0) ** 2.5)
+    ramp = _box_mean(d, p, q, lambda y: np.maximum(y, 0.0) ** 3 / 6.0)
+    return np.column_stack([1.0 - step, step, root, ramp])
+
+
+def _sector_solve(design, values, sector, sectors):
+    """Per-sector linear least squares; returns the residuals (n,)."""
+    k = design.shape[1]
+    gram = np.zeros((sectors, k, k))
+    rhs = np.zeros((sectors, k))
+    for a in range(k):
+        rhs[:, a] = np.bincount(sector, design[:, a] * values, sectors)
+        for b in range(a, k):
+            gram[:, a, b] = gram[:, b, a] = np.bincount(sector, design[:, a] * design[:, b],
+                                                        sectors)
+    scale = np.trace(gram, axis1=1, axis2=2)[:, None, None] / k + 1e-12
+    coefficients = np.linalg.solve(gram + 1e-6 * scale * np.eye(k), rhs[..., None])[..., 0]
+    return values - np.einsum("nk,nk->n", design, coefficients[sector])
+
+
+def _refine_profile(brightness, centre, radius, used_bins, band=4.0):
+    """Centre and radius from the limb's brightness profile in the used sectors (see module)."""
+    from scipy.optimize import least_squares
+
+    height, width = brightness.shape
+    rows, cols = np.mgrid[0:height, 0:width]
+    u, v = cols.ravel() + 0.5, rows.ravel() + 0.5
+    rho = np.hypot(u - centre[0], v - centre[1])
+    near = np.abs(rho - radius) < band
+    angle = np.arctan2(v[near] - centre[1], u[near] - centre[0])
+    fine = ((angle + np.pi) / (2 * np.pi) * len(used_bins)).astype(int) % len(used_bins)
+    keep = used_bins[fine]
+    u, v = u[near][keep], v[near][keep]
+    values = brightness.ravel()[near][keep]
+    values = values / max(np.percentile(np.abs(values), 99), 1e-12)
+    sectors = int(round(360 / SECTOR_DEG))
+    sector = (((angle[keep] + np.pi) / (2 * np.pi)) * sectors).astype(int) % sectors
+    if len(values) < 30:
+        return centre, radius, 0.0
+
+    def residuals(x):
+        du, dv = u - x[0], v - x[1]
+        r = np.hypot(du, dv)
+        p, q = np.abs(du) / r, np.abs(dv) / r
+        p, q = np.maximum(p, q), np.minimum(p, q)
+        return _sector_solve(_profile_design(x[2] - r, p, q), values, sector, sectors)
+
+    start = np.array([*centre, radius])
+    solution = least_squares(residuals, start, x_scale=1.0, diff_step=1e-4, method="lm")
+    x = solution.x
+    if not np.all(np.isfinite(x)) or np.hypot(*(x[:2] - start[:2])) > 2.0 or \
+            abs(x[2] - radius) > 2.0:
+        return centre, radius, 0.0
+    return x[:2], float(x[2]), float(np.sqrt(np.mean(solution.fun**2)))
+
+
+def _used_bins(points, gradient, centre, radius, tolerance, bins=360, erode=2):
+    """(bins,) bool: 1° sectors with inliers, gaps of one sector closed, ends eroded."""
+    from scipy import ndimage
+
+    inliers = _support(points, gradient, centre[None], np.array([radius]), tolerance)
+    covered = _arc_bins(points, centre[None], inliers, bins)[0]
+    closed = ndimage.binary_closing(np.tile(covered, 3), np.ones(3, bool))[bins:2 * bins]
+    eroded = ndimage.binary_erosion(np.tile(closed, 3), np.ones(2 * erode + 1, bool))
+    return eroded[bins:2 * bins], inliers[0]
+
+
+def _spill_fraction(brightness, centre, radius, used_bins):
+    """Fraction of the rim where the lit region connected to the disc reaches beyond it.
+
+    Where the limb is seen, the median brightness just inside (``inside``) and just outside
+    (``outside``) the circle; when the background is the darker (``outside < inside / 2``),
+    pixels above their geometric mean are lit. Counted per 1° sector, in a ring from 2 px to 12%
+    of the radius outside the circle. A stand or clamp reaches out only where it crosses the
+    rim; a circle that is not the sphere's leaves the lit region spilling out all round. With a
+    background as bright as the sphere nothing is measured (0).
+    """
+    from scipy import ndimage
+
+    height, width = brightness.shape
+    rows, cols = np.mgrid[0:height, 0:width]
+    du, dv = cols + 0.5 - centre[0], rows + 0.5 - centre[1]
+    rho = np.hypot(du, dv)
+    bins = len(used_bins)
+    sector = ((np.arctan2(dv, du) + np.pi) / (2 * np.pi) * bins).astype(int) % bins
+    seen = used_bins[sector]
+    inside = brightness[seen & (rho > radius - 5) & (rho < radius - 2)]
+    outside = brightness[seen & (rho > radius + 2) & (rho < radius + 5)]
+    if inside.size == 0 or outside.size == 0:
+        return 0.0
+    lit_level, background = np.median(inside), np.median(outside)
+    if not background < 0.5 * lit_level:
+        return 0.0
+    lit = brightness > np.sqrt(max(background, 1e-6 * lit_level) * lit_level)
+    labels, _ = ndimage.label(lit)
+    core = labels[(rho < radius - 2) & lit]
+    if core.size == 0:
+        return 0.0
+    connected = np.isin(labels, np.unique(core[core > 0]))
+    ring = (rho > radius + 2) & (rho < radius * 1.12 + 2)
+    spill = np.zeros(bins, bool)
+    spill[np.unique(sector[ring & connected])] = True
+    in_image = np.zeros(bins, bool)
+    in_image[np.unique(sector[ring])] = True
+    return float(spill.sum() / max(in_image.sum(), 1))
+
+
+def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
+    """The detector on one brightness image (see the module docstring)."""
+    rng = np.random.default_rng(seed)
+    points, gradient, magnitude = _edge_points(brightness, sigma)
+    if mask is not None:
+        from scipy import ndimage
+
+        near = ndimage.binary_dilation(mask, iterations=3)
+        keep = near[(points[:, 1] - 0.5).astype(int), (points[:, 0] - 0.5).astype(int)]
+        points, gradient, magnitude = points[keep], gradient[keep], magnitude[keep]
+    if len(points) < 12:
+        raise _not_found("the image has almost no edges")
+    found = _ransac_circle(points, gradient, magnitude, brightness.shape, rng)
+    if found is None:
+        raise _not_found("no circle fits the edges")
+    centre, radius = found
+    for tolerance in (2.0, 1.5, 1.0):
+        used, inliers = _used_bins(points, gradient, centre, radius, tolerance)
+        if inliers.sum() < 8:
+            raise _not_found("too little of a circular outline is visible")
+        centre, radius = _fit_edge_circle(points[inliers], centre, radius)
+    used, inliers = _used_bins(points, gradient, centre, radius, 1.5)
+    rim_fraction = float(used.mean())
+    if rim_fraction < 0.2:
+        raise _not_found(f"only {rim_fraction:.0%} of a circle's rim is visible as an edge")
+    centre, radius, _ = _refine_profile(brightness, centre, radius, used)
+    if check_spill:
+        spill = _spill_fraction(brightness, centre, radius, used)
+        if spill > 0.3:
+            raise _not_found(f"the bright region reaches beyond the best circle over {spill:.0%}"
+                             " of its rim: the outline is not a sphere's")
+    return Circle(float(centre[0]), float(centre[1]), float(radius), int(inliers.sum()),
+                  rim_fraction)
+
+
+def detect_sphere_in_image(image, mask=None, seed=0):
+    """Find the sphere in one image (see the module docstring).
+
+    Parameters
+    ----------
+    image : (H, W, C) or (H, W) array
+        As read: linear values are best; a monotone tone curve changes the limb's profile a
+        little, not where the edges are.
+    mask : (H, W) bool array, optional
+        Look for the rim only in and at the edge of this region.
+    seed : int
+        Seeds the RANSAC (the same seed, the same circle).
+
+    Returns
+    -------
+    Circle
+
+    Raises
+    ------
+    PhotofitError
+        Saying why no sphere was found, and what to give instead.
+    """
+    brightness = _brightness(image)
+    if mask is not None:
+        mask = np.asarray(mask, bool)
+        if mask.shape != brightness.shape:
+            raise PhotofitError(f"mask: shape {mask.shape} differs from the image's "
+                                f"{brightness.shape}")
+    return _detect(brightness, mask, seed)
+
+
+def detect_sphere_in_images(images, mask=None, seed=0):
+    """Find the sphere once for a light set: in the per-pixel maximum over its images.
+
+    Each image lights a different part of the sphere; their maximum lights all of the disc
+    that some light reaches, so more of the limb is seen than in any one image.
+
+    Parameters
+    ----------
+    images : iterable of (H, W, C) or (H, W) arrays
+        All of one shape (an iterator is read once, one image at a time).
+    mask, seed :
+        As for :func:`detect_sphere_in_image`.
+    """
+    combined = None
+    for index, image in enumerate(images):
+        brightness = _brightness(image, f"images[{index}]")
+        if combined is None:
+            combined = brightness
+        elif brightness.shape != combined.shape:
+            raise PhotofitError(f"images[{index}]: shape {brightness.shape} differs from "
+                                f"images[0]'s {combined.shape}")
+        else:
+            np.maximum(combined, brightness, out=combined)
+    if combined is None:
+        raise PhotofitError("images: none given")
+    return detect_sphere_in_image(combined, mask, seed)
+
+
+def detect_sphere(mask, seed=0, iterations=None, tolerance_px=None):
+    """Find the sphere's circle in a silhouette mask.
+
+    The mask may have the terminator cut out of it and a stand's shadow in it: the circle is
+    fitted to the part of its outline that is a circle (as :func:`detect_sphere_in_image`),
+    and every mask pixel must then lie inside it. ``iterations`` and ``tolerance_px`` are
+    accepted for compatibility and ignored.
+    """
+    mask = np.asarray(mask, bool)
+    if mask.ndim != 2 or not mask.any():
+        raise _not_found("the mask is empty")
+    circle = _detect(mask.astype(np.float64), None, seed, sigma=1.0, check_spill=False)
+    rows, cols = np.nonzero(mask)
+    outside = np.hypot(cols + 0.5 - circle.u, rows + 0.5 - circle.v) > circle.radius + 1.5
+    if outside.mean() > 0.02:
+        raise _not_found(f"{outside.mean():.0%} of the mask lies outside the best circle: "
+                         "the silhouette is not a sphere's")
+    return circle
