@@ -8,7 +8,7 @@ from .arguments import vector3
 
 
 def add_parser(commands):
-    from photofit.fit import MODELS
+    from .choices import MODELS
 
     p = commands.add_parser(
         "fit", help="fit the light and the Lambert/Phong material of a capture",

@@ -8,9 +8,7 @@ from .scene_args import add_scene_arguments, scene_from_args
 
 
 def add_parser(commands):
-    from photofit.calibrate.tone import TONE_CURVES
-    from photofit.io.images import IMAGE_WRITE_SUFFIXES
-    from photofit.raster import CULL_MODES, SHADING_MODES
+    from .choices import CULL_MODES, IMAGE_WRITE_SUFFIXES, SHADING_MODES, TONE_CURVES
 
     p = commands.add_parser(
         "render", help="render a mesh or sphere with a material and a light",

@@ -6,7 +6,7 @@ import os
 
 
 def add_parser(commands):
-    from photofit.report import REPORT_SUBDIVISIONS
+    from .choices import REPORT_SUBDIVISIONS
 
     p = commands.add_parser(
         "report", help="re-render a fit in flat, Gouraud and Phong shading, as an HTML page",

@@ -8,9 +8,7 @@ from .arguments import finite_float, image_size, vector3
 
 def add_scene_arguments(parser, default_subdivisions):
     """Add the geometry, material, light and camera groups to ``parser``."""
-    from photofit.camera import PROJECTIONS
-    from photofit.mesh import MESH_SUFFIXES
-    from photofit.model import SHININESS_RANGE, SPECULAR_TINTS
+    from .choices import MESH_SUFFIXES, PROJECTIONS, SHININESS_RANGE, SPECULAR_TINTS
 
     geometry = parser.add_argument_group("geometry")
     which = geometry.add_mutually_exclusive_group()

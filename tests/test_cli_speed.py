@@ -1,0 +1,63 @@
+"""Start-up cost of the command line: what ``--help`` imports, and that the parsers' choices are
+the library's own names (cli/choices.py writes them out so that --help imports nothing heavy).
+
+Times are measured by ``photofit bench cli``, not asserted here; what is asserted is the cause
+of a slow --help: a heavy module imported before argparse has parsed.
+"""
+
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+from photofit_cli import choices
+
+HEAVY = ("numpy", "numba", "cv2", "trimesh", "matplotlib", "scipy", "colour", "skimage",
+         "pandas", "pyrender", "mitsuba")
+SUBCOMMANDS = ("fit", "render", "report", "synth", "lights", "calibrate", "bench")
+
+HELPS = [["--help"]] + [[s, "--help"] for s in SUBCOMMANDS] + [
+    ["bench", b, "--help"] for b in ("speed", "fit", "run", "cli", "summary")]
+
+_PROBE = """
+import contextlib, io, sys
+from photofit_cli.main import main
+for argv in {helps!r}:
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out):
+            main(argv)
+    except SystemExit as exc:
+        assert exc.code == 0, (argv, exc.code)
+    assert "usage: photofit" in out.getvalue(), argv
+print("heavy:", ",".join(sorted(m for m in {heavy!r} if m in sys.modules)))
+"""
+
+
+def test_help_imports_nothing_heavy():
+    # one process runs every --help: none of them may have loaded a heavy module
+    done = subprocess.run([sys.executable, "-c", _PROBE.format(helps=HELPS, heavy=HEAVY)],
+                          capture_output=True, text=True, check=True)
+    assert done.stdout.splitlines()[-1] == "heavy: "
+
+
+@pytest.mark.parametrize("name", sorted(choices.LIBRARY))
+def test_choices_are_the_librarys(name):
+    module, attribute = choices.LIBRARY[name]
+    value = getattr(importlib.import_module(module), attribute)
+    if isinstance(value, dict):
+        value = tuple(value)
+    assert (tuple(value) if isinstance(value, (tuple, list)) else value) == getattr(choices,
+                                                                                    name)
+
+
+def test_importing_photofit_does_not_load_the_model():
+    done = subprocess.run([sys.executable, "-c", "import sys, photofit; "
+                           "print('numba' in sys.modules, 'numpy' in sys.modules)"],
+                          capture_output=True, text=True, check=True)
+    assert done.stdout.split() == ["False", "False"]
+    import photofit
+    from photofit.model import Material
+
+    assert photofit.Material is Material
