@@ -19,9 +19,7 @@ SENSOR_FLAGS = ("exposure", "gains", "colour_matrix", "vignetting", "full_well",
 
 
 def add_parser(commands):
-    from photofit.raster import SHADING_MODES
-    from photofit.synth.capture import RENDERERS
-    from photofit.synth.sensor import SENSOR_TONE_CURVES
+    from .choices import RENDERERS, SENSOR_TONE_CURVES, SHADING_MODES
 
     p = commands.add_parser(
         "synth", help="make a synthetic capture (image + JSON sidecar with the truth)",

@@ -25,7 +25,7 @@ NOTES_FLAGS = ("material", "kd", "ka", "ks", "shininess", "surface_colour", "spe
 
 def add_mitsuba_arguments(parser):
     """The ``mitsuba renderer`` group of ``photofit synth``."""
-    from photofit.synth.mitsuba_render import BSDF_TYPES, DISTRIBUTIONS
+    from .choices import BSDF_TYPES, DISTRIBUTIONS
 
     group = parser.add_argument_group(
         "mitsuba renderer (--renderer mitsuba: Mitsuba 3's own BSDFs instead of the notes' "

@@ -6,8 +6,17 @@ scanline shader), :mod:`photofit.io` (files) and :mod:`photofit.bench` (benchmar
 """
 
 from .errors import PhotofitError
-from .model import Light, Material
 
 __version__ = "0.1.0"
 
 __all__ = ["PhotofitError", "Light", "Material", "__version__"]
+
+
+def __getattr__(name):
+    # Light and Material on first use: importing photofit (and so `photofit --help`) does not
+    # compile the numba model
+    if name in ("Light", "Material"):
+        from . import model
+
+        return getattr(model, name)
+    raise AttributeError(f"module 'photofit' has no attribute {name!r}")
