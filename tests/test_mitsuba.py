@@ -1,0 +1,212 @@
+"""Mitsuba 3 as an independent renderer: its camera is photofit's exactly, its diffuse sphere is
+fitted to the issue's targets, and the current fitter's figures on its glossy BSDFs are held
+(the baseline that microfacet lobes must beat)."""
+
+import json
+import sys
+
+import numpy as np
+import pytest
+from photofit_cli.main import main
+
+from photofit import PhotofitError
+from photofit.bench.mitsuba_check import REFLECTANCE, MitsubaCase, run_case
+from photofit.camera import OrthographicCamera, PerspectiveCamera, look_at
+from photofit.fit import fit, fit_capture
+from photofit.geometry import mesh_surface, sphere_surface
+from photofit.mesh import icosphere
+from photofit.model import Light, Material
+from photofit.synth.mitsuba_render import (
+    _mitsuba,
+    check_bsdf,
+    render_mitsuba,
+    render_mitsuba_light_set,
+    render_mitsuba_sphere,
+)
+from photofit.synth.scene import Scene, _sphere_geometry, mesh_scene, pose_matrix
+
+L = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
+DIFFUSE = {"type": "diffuse", "reflectance": REFLECTANCE}
+
+
+def lambert(normals, light, reflectance):
+    return np.clip(normals @ light, 0, None)[:, None] * np.asarray(reflectance, float)
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+@pytest.mark.parametrize("size", [64, (80, 60), (60, 80)])
+def test_diffuse_sphere_is_lambert_at_every_pixel_centre(projection, size):
+    r = render_mitsuba_sphere(DIFFUSE, L, size, projection)
+    surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
+    assert np.array_equal(surface.mask, r.mask)  # same pixels covered, to the last one
+    # E = pi: radiance = reflectance * cos, float32 rounding only
+    assert np.abs(surface.values(r.image) - lambert(surface.normals, L, REFLECTANCE)).max() < 1e-4
+    assert np.all(r.image[~r.mask] == 0)
+
+
+@pytest.mark.parametrize("camera", [
+    OrthographicCamera(100, 80, 30.0, 33.0, cx=47.3, cy=44.1,
+                       pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1], [0.2, 1, 0])),
+    PerspectiveCamera(100, 80, 90.0, 90.0, pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1],
+                                                         [0.2, 1, 0]))])
+def test_any_pose_and_principal_point(camera):
+    light = np.array([-0.2, 0.4, 0.7]) / np.linalg.norm([-0.2, 0.4, 0.7])
+    centre = [0.1, 0.2, -0.1]
+    scene = Scene(icosphere(0, 0.8, centre), _sphere_geometry(camera, centre, 0.8), camera,
+                  Material(), Light(direction=light))
+    image, coverage = render_mitsuba(scene, {"type": "diffuse", "reflectance": 0.7})
+    surface = sphere_surface(camera, scene.geometry["centre_camera"], 0.8, edge_margin_px=0)
+    assert np.array_equal(surface.mask, coverage > 0.5)
+    assert np.abs(surface.values(image)[:, 0] - 0.7 * np.clip(surface.normals @ light, 0, None)
+                  ).max() < 1e-4
+
+
+# The issue's diffuse targets: light <= 0.01 deg, albedo <= 0.2%, in every encoding and
+# projection. Measured at 256 px (photofit bench mitsuba): light 1e-5 deg (float),
+# 0.0033 / 0.0033 deg (ortho 16-bit / 8-bit sRGB), 0.0007 / 0.0011 deg (perspective); albedo
+# 1e-5 % (float), 0.009-0.021 %.
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+@pytest.mark.parametrize("encoding", ["float", "16-bit", "8-bit-srgb"])
+def test_diffuse_targets(projection, encoding):
+    row = run_case(MitsubaCase(DIFFUSE, encoding, projection, 256, models=("lambert",)))
+    result = row["lambert"]
+    assert result["success"]
+    assert result["light_error_deg"] <= 0.01
+    assert result["albedo_error_pct"] <= 0.2
+    if encoding == "float":  # noise-free: exact to the solver's precision
+        assert result["light_error_deg"] < 1e-3 and result["albedo_error_pct"] < 1e-3
+
+
+# The current fitter (auto: Lambert or the notes' Phong by BIC) on Mitsuba's glossy spheres at
+# 128 px: (light error deg, PSNR dB) measured; asserted with 3x margin (light error <= 3x,
+# RMSE <= 3x, i.e. PSNR >= measured - 9.5 dB). BIC picks Phong on all of them today. The issue's
+# target for microfacet lobes: light <= 0.2 deg (8-bit 0.4), PSNR >= 40 dB.
+GLOSSY = [
+    ("roughplastic", "ggx", 0.05, "float", 0.245, 44.2),
+    ("roughplastic", "ggx", 0.1, "float", 0.723, 37.6),
+    ("roughplastic", "ggx", 0.2, "float", 0.779, 34.6),
+    ("roughplastic", "ggx", 0.4, "float", 0.968, 36.4),
+    ("roughplastic", "beckmann", 0.05, "float", 0.123, 47.3),
+    ("roughplastic", "beckmann", 0.1, "float", 0.466, 38.5),
+    ("roughplastic", "beckmann", 0.2, "float", 0.962, 34.5),
+    ("roughplastic", "beckmann", 0.4, "float", 0.856, 39.5),
+    ("roughconductor", "ggx", 0.1, "float", 0.427, 36.3),
+    ("roughconductor", "ggx", 0.3, "float", 1.284, 35.0),
+    ("roughplastic", "ggx", 0.1, "8-bit-srgb", 0.975, 33.0),
+    ("roughconductor", "ggx", 0.1, "8-bit-srgb", 0.962, 34.3),
+]
+
+
+@pytest.mark.parametrize("kind, distribution, alpha, encoding, light_deg, psnr_db", GLOSSY)
+def test_glossy_baseline(kind, distribution, alpha, encoding, light_deg, psnr_db):
+    bsdf = {"type": kind, "distribution": distribution, "alpha": alpha}
+    bsdf.update({"diffuse_reflectance": REFLECTANCE} if kind == "roughplastic"
+                else {"material": "Al"})
+    result = run_case(MitsubaCase(bsdf, encoding, size=128, models=("auto",)))["auto"]
+    assert result["success"]
+    assert result["light_error_deg"] <= 3 * light_deg
+    assert result["psnr_db"] >= psnr_db - 9.5
+
+
+def test_mesh_capture_matches_the_gbuffer():
+    light = Light(direction=L)
+    scene = mesh_scene("photofit/bench/capsule.obj", Material(), light, 96, 96,
+                       pose_matrix((30, 20, 0)))
+    image, coverage = render_mitsuba(scene, {"type": "diffuse", "reflectance": 0.7})
+    surface = mesh_surface(scene.mesh, scene.camera)
+    assert np.array_equal(surface.mask, coverage > 0.5)
+    difference = np.abs(surface.values(image)[:, 0]
+                        - 0.7 * np.clip(surface.normals @ L, 0, None))
+    # Mitsuba shadows a few pixels near the terminator, where the interpolated normal faces
+    # the light but the triangle does not (9 of 2,576 here); the rest agree to float32
+    assert np.median(difference) < 1e-6
+    assert np.mean(difference > 1e-3) < 0.01
+    result = fit(image, scene.camera, {"kind": "mesh", "mesh": scene.mesh}, model="lambert",
+                 saturation=None)
+    assert result and np.degrees(np.arccos(result.light_direction @ L)) < 0.06  # 0.019
+
+
+def test_ambient_is_the_constant_environment():
+    # a convex Lambertian sphere in a constant environment L_e reflects rho * L_e everywhere
+    r = render_mitsuba_sphere(DIFFUSE, L, 96, ambient=0.2, spp=16, seed=1)
+    result = fit(r.image, r.camera, r.geometry, model="lambert", saturation=None)
+    ambient = np.asarray(result.data["ambient_rgb"]["value"])
+    assert np.allclose(ambient, 0.2 * np.asarray(REFLECTANCE), rtol=0.03)  # 0.6% measured
+    assert np.allclose(r.truth["notes_model_equivalent"]["alpha"], 0.2 * np.asarray(REFLECTANCE))
+    assert np.unique(r.coverage).size > 2  # anti-aliased silhouette: fractional coverage
+    assert abs(r.coverage.sum() / (np.pi * r.geometry["radius_image_px"] ** 2) - 1) < 0.01
+
+
+def test_light_set_and_irradiance_scale():
+    directions = [[0.3, 0.5, 0.8], [-0.4, 0.2, 0.9]]
+    images, first, truths = render_mitsuba_light_set(DIFFUSE, directions, [np.pi, [1, 2, 3]], 48)
+    assert images.shape == (2, 48, 48, 3)
+    surface = sphere_surface(first.camera, first.geometry["centre_camera"], 1.0)
+    second = np.asarray(directions[1]) / np.linalg.norm(directions[1])
+    expected = lambert(surface.normals, second, REFLECTANCE) * np.array([1, 2, 3]) / np.pi
+    assert np.abs(surface.values(images[1]) - expected).max() < 1e-4
+    assert truths[1]["light"]["irradiance"] == [1.0, 2.0, 3.0]
+    assert np.allclose(truths[1]["light"]["direction"], second)
+
+
+def test_cli_capture_sidecar_and_fit(tmp_path):
+    out = tmp_path / "sphere.png"
+    assert main(["synth", "--renderer", "mitsuba", "--bsdf", "diffuse", "--reflectance",
+                 "0.6,0.5,0.4", "--size", "128", "-o", str(out)]) == 0
+    sidecar = json.loads((tmp_path / "sphere.json").read_text())
+    truth = sidecar["truth"]
+    assert truth["renderer"] == "mitsuba" and truth["bsdf"] == {"type": "diffuse",
+                                                                "reflectance": REFLECTANCE}
+    assert truth["light"]["irradiance"] == [np.pi] * 3 and truth["sensor"]["bit_depth"] == 16
+    assert sidecar["image"] == {"bit_depth": 16, "encoding": "linear"}
+    result = fit_capture(str(tmp_path / "sphere.json"), model="lambert")
+    assert np.degrees(np.arccos(result.light_direction @ L)) < 0.01
+    assert np.allclose(result.data["diffuse_rgb"]["value"], REFLECTANCE, rtol=2e-3)
+
+    glossy = tmp_path / "glossy.exr"
+    assert main(["synth", "--renderer", "mitsuba", "--bsdf", "roughplastic", "--distribution",
+                 "beckmann", "--alpha", "0.2", "--size", "32", "-o", str(glossy)]) == 0
+    bsdf = json.loads((tmp_path / "glossy.json").read_text())["truth"]["bsdf"]
+    assert bsdf["distribution"] == "beckmann" and bsdf["alpha"] == 0.2
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--alpha", "0.1"], "--alpha: the diffuse BSDF has no such parameter"),
+    (["--ks", "0.3"], "--ks: not used by --renderer mitsuba"),
+    (["--ambient", "0.5,0.5,0.5"], "--ambient: not used by --renderer mitsuba"),
+    (["--bsdf", "roughplastic", "--alpha", "2"], "bsdf alpha: must be in (0, 1]"),
+    (["--lights", "3"], "--lights: not yet with --renderer mitsuba"),
+    (["--spp", "0"], "--spp: must be in 1..4096"),
+])
+def test_cli_bad_input(tmp_path, capsys, argv, message):
+    out = tmp_path / ("set" if "--lights" in argv else "x.png")
+    assert main(["synth", "--renderer", "mitsuba", "--size", "16", "-o", str(out), *argv]) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []  # nothing half-written
+
+
+def test_bsdf_checks():
+    assert check_bsdf("roughconductor") == {"type": "roughconductor", "distribution": "ggx",
+                                            "alpha": 0.1, "material": "Al"}
+    with pytest.raises(PhotofitError, match="bsdf type"):
+        check_bsdf({"type": "mirror"})
+    with pytest.raises(PhotofitError, match="has no parameter 'shininess'"):
+        check_bsdf({"type": "plastic", "shininess": 3})
+    with pytest.raises(PhotofitError, match="bsdf reflectance"):
+        check_bsdf({"type": "diffuse", "reflectance": [1, 2]})
+    with pytest.raises(PhotofitError, match="bsdf distribution"):
+        check_bsdf({"type": "roughplastic", "distribution": "phong"})
+    with pytest.raises(PhotofitError, match="Mitsuba refused"):
+        render_mitsuba_sphere({"type": "roughconductor", "material": "Unobtainium"}, L, 8)
+    with pytest.raises(PhotofitError, match="spp"):
+        render_mitsuba_sphere("diffuse", L, 8, spp=0)
+
+
+def test_missing_mitsuba_is_one_line(monkeypatch):
+    _mitsuba.cache_clear()
+    monkeypatch.setitem(sys.modules, "mitsuba", None)  # what an absent package looks like
+    try:
+        with pytest.raises(PhotofitError, match=r"Mitsuba 3 is not installed \(pip install"):
+            render_mitsuba_sphere("diffuse", L, 8)
+    finally:
+        _mitsuba.cache_clear()
