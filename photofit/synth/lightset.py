@@ -11,10 +11,10 @@ from ..errors import PhotofitError
 from ..io.diligent import encode_normal_map, format_light_list
 from ..io.files import check_output_path, write_json, write_text
 from ..io.images import write_pixels
-from ..model import Light
+from ..model import Light, shade
 from .capture import CAPTURE_SCHEMA_VERSION, exact_normals, render_scene
 
-__all__ = ["spread_lights", "write_light_set"]
+__all__ = ["spread_lights", "write_light_set", "render_exact_set", "write_exact_set"]
 
 
 def spread_lights(count, seed=0, min_elevation_deg=25.0, max_elevation_deg=65.0):
@@ -39,15 +39,16 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
                     shading="phong", seed=0, force=False):
     """Render one image per light and write the folder in the DiLiGenT layout.
 
-    The images are 16-bit PNGs (whatever bit depth the sensor names), encoded with the sensor's
-    tone curve (linear by default); ``photofit.json`` beside them holds photofit's sidecar
+    The images are PNGs of the sensor's bit depth (8 or 16; float sensors give 16), encoded
+    with the sensor's tone curve (linear by default); ``photofit.json`` beside them holds photofit's sidecar
     (camera, geometry, the image encoding, truth).
     """
     folder = os.fspath(folder)
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise PhotofitError(f"{folder}: exists and is not a folder")
     os.makedirs(folder, exist_ok=True)
-    sensor = replace(sensor, bit_depth=16, jpeg_quality=None) if sensor.bit_depth != 16 else sensor
+    if sensor.bit_depth not in (8, 16) or sensor.jpeg_quality is not None:
+        sensor = replace(sensor, bit_depth=16, jpeg_quality=None)
     sensor.validate()
     names = [f"{k + 1:03d}.png" for k in range(len(directions))]
     outputs = names + ["filenames.txt", "light_directions.txt", "light_intensities.txt",
@@ -71,10 +72,80 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
                  force=force)
     sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
                "camera": scene.camera.to_dict(), "geometry": scene.geometry,
-               "image": {"bit_depth": 16, "encoding": sensor.tone_curve},
+               "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve},
                "truth": {"renderer": renderer, "shading": shading,
                          "material": scene.material.to_dict(),
                          "ambient": [float(a) for a in scene.light.ambient],
                          "sensor": sensor.to_dict(), "seed": int(seed)}}
+    write_json(os.path.join(folder, "photofit.json"), sidecar, force)
+    return folder
+
+
+def render_exact_set(directions, intensities, material, sensor, size=(160, 160), radius_px=None,
+                     centre_px=None, projection="orthographic", fov_y_deg=30.0, ambient=0.0,
+                     seed=0):
+    """A light set rendered with the notes' model at every pixel centre of an exact sphere.
+
+    The fastest of photofit's own renderers (no mesh, no OpenGL): N and V come from the exact
+    ray-sphere intersection (:func:`photofit.geometry.sphere_surface`), the colour from
+    :func:`photofit.model.shade`, and the sensor adds its noise, tone curve and quantisation.
+
+    Returns
+    -------
+    images : list of (H, W, 3) arrays as stored (uint8 / uint16)
+    camera : photofit.camera.Camera
+    centre : (3,) sphere centre (camera space), radius : float
+    mask : (H, W) bool, the sphere's pixels
+    """
+    from ..camera import OrthographicCamera, PerspectiveCamera
+    from ..geometry import sphere_surface
+
+    width, height = size
+    radius_px = 0.42 * min(width, height) if radius_px is None else float(radius_px)
+    cu, cv = (width / 2.0, height / 2.0) if centre_px is None else centre_px
+    if projection == "orthographic":
+        camera = OrthographicCamera(width, height, radius_px, radius_px, cx=width / 2.0,
+                                    cy=height / 2.0)
+        centre = np.array([(cu - width / 2.0) / radius_px, (height / 2.0 - cv) / radius_px,
+                           -3.0])
+    else:
+        camera = PerspectiveCamera.from_fov(width, height, fov_y_deg)
+        distance = 1.0 / np.sin(np.arctan(radius_px / camera.fy))
+        axis = np.array([(cu - camera.cx) / camera.fx, (camera.cy - cv) / camera.fy, -1.0])
+        centre = axis / np.linalg.norm(axis) * distance
+    surface = sphere_surface(camera, centre, 1.0, edge_margin_px=0.0)
+    rng = np.random.default_rng(seed)
+    images = []
+    for direction, intensity in zip(directions, intensities, strict=True):
+        light = Light(direction=direction, colour=intensity, ambient=np.full(3, ambient))
+        radiance = np.zeros((height * width, 3))
+        radiance[surface.pixels] = shade(surface.normals, surface.view, material, light)
+        images.append(sensor.capture(radiance.reshape(height, width, 3), rng))
+    return images, camera, centre, 1.0, surface.mask
+
+
+def write_exact_set(folder, directions, intensities, material, sensor, force=False, **options):
+    """:func:`render_exact_set` written in the DiLiGenT layout with photofit's sidecar."""
+    folder = os.fspath(folder)
+    images, camera, centre, radius, mask = render_exact_set(directions, intensities, material,
+                                                            sensor, **options)
+    os.makedirs(folder, exist_ok=True)
+    names = [f"{k + 1:03d}.png" for k in range(len(images))]
+    for name, image in zip(names, images, strict=True):
+        write_pixels(os.path.join(folder, name), image, force=force)
+    texts = {"filenames.txt": "".join(n + "\n" for n in names),
+             "light_directions.txt": format_light_list(directions),
+             "light_intensities.txt": format_light_list(intensities)}
+    for name, text in texts.items():
+        write_text(os.path.join(folder, name), text, force)
+    write_pixels(os.path.join(folder, "mask.png"), mask.astype(np.uint8) * 255, force=force)
+    u, v, _ = camera.project(np.asarray(centre, float))
+    sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
+               "camera": camera.to_dict(),
+               "geometry": {"type": "sphere", "centre_camera": [float(c) for c in centre],
+                            "radius": float(radius), "centre_image": [float(u), float(v)]},
+               "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve},
+               "truth": {"renderer": "exact", "material": material.to_dict(),
+                         "sensor": sensor.to_dict(), "gamma": float(sensor.gamma)}}
     write_json(os.path.join(folder, "photofit.json"), sidecar, force)
     return folder

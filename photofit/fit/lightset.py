@@ -1,0 +1,362 @@
+r"""The joint fit of a light set: one sphere, one material, one light per image.
+
+Every image k of a set shows the same sphere with the same material under its own light
+:math:`L_k` of RGB intensity :math:`I_{k,c}`. Per pixel p and channel c the notes' model is
+
+.. math::
+
+    m_{kpc} = I_{kc}\,\bigl(\rho_c \max(L_k\cdot N_p, 0) + \sigma_c\, s(L_k, N_p, V_p; n)\bigr)
+              + \alpha_c, \qquad E_{kpc} = m_{kpc}^{1/\gamma} + \text{noise},
+
+with :math:`\rho_c = k_d C_{s,c}`, :math:`\sigma_c` the specular colour times :math:`k_{sp}`,
+:math:`\alpha_c` a shared ambient (or black) offset and :math:`s` the Phong or Blinn lobe.
+The highlight of a glossy sphere pins each :math:`L_k`; the shading of all images pins the
+material. Both uses run the same engine:
+
+* **unknown lights** (calibration): :math:`L_k, I_{k,c}` are estimated; only the products
+  :math:`I_{k,c}\rho_c` are identifiable, so :math:`\rho_c = 1` (the intensities are relative
+  to the sphere's albedo);
+* **known lights**: :math:`L_k, I_{k,c}` are fixed and :math:`\rho, \sigma, n, \alpha` are fitted.
+
+The tone curve's exponent :math:`\gamma` is one more shared parameter when it is estimated
+(residuals in the encoded values, where 8-bit quantisation noise is uniform); otherwise the
+values are linear and :math:`\gamma = 1`.
+
+The solver is Levenberg-Marquardt on the analytic Jacobian (:mod:`.lightset_kernels`) with the
+block structure of bundle adjustment: per image a 5x5 block (two tangent angles of L, three
+intensities), the shared parameters outside; the shared step comes from the Schur complement
+and the per-image steps follow in closed form, so a step costs one pass over the pixels and
+:math:`O(K)` small solves. Lambert, Phong (and Blinn) are compared by BIC over the whole set.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import PhotofitError, check_choice
+from ..model import SHININESS_RANGE, normalize, specular_factor
+from .lightset_kernels import BLINN, LAMBERT, PHONG, joint_sums
+
+__all__ = ["fit_set", "SET_MODELS", "set_threads"]
+
+SET_MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
+_MODES = {"lambert": LAMBERT, "phong": PHONG, "blinn": BLINN}
+_LOG_N = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
+_GAMMA_RANGE = (0.3, 5.0)
+# shared vector: rho 0-2, sigma 3-5, log n 6, alpha 7-9, gamma 10 (kernel index - 5)
+_RHO, _SIGMA, _LOGN, _ALPHA, _GAMMA = slice(0, 3), slice(3, 6), 6, slice(7, 10), 10
+
+
+def set_threads(jobs):
+    """Use ``jobs`` threads for the kernel (None: numba's default)."""
+    import numba
+
+    if jobs is not None:
+        if int(jobs) != jobs or jobs < 1:
+            raise PhotofitError(f"jobs: must be a whole number >= 1, got {jobs}")
+        numba.set_num_threads(min(int(jobs), numba.config.NUMBA_NUM_THREADS))
+
+
+def _tangents(lights):
+    helper = np.where(np.abs(lights[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    t1 = normalize(np.cross(lights, helper))
+    return t1, np.cross(lights, t1)
+
+
+class _Problem:
+    """The data and the free parameters of one fit."""
+
+    def __init__(self, values, used, normals, view, mode, free_local, free_global, robust):
+        self.values, self.used, self.normals, self.view = values, used, normals, view
+        self.mode = mode
+        self.local = np.flatnonzero(free_local)
+        self.glob = np.flatnonzero(free_global)
+        self.huber = 0.0
+        self.robust = robust
+
+    def sums(self, state):
+        lights, intensities, shared = state
+        t1, t2 = _tangents(lights)
+        return joint_sums(self.values, self.used, self.normals, self.view, lights, t1, t2,
+                          intensities, shared[_RHO].copy(), shared[_SIGMA].copy(),
+                          float(shared[_LOGN]), shared[_ALPHA].copy(), float(shared[_GAMMA]),
+                          self.mode, self.huber), (t1, t2)
+
+    def blocks(self, hessian, gradient):
+        local, glob = self.local, 5 + self.glob
+        u = hessian[:, local][:, :, local]
+        w = hessian[:, local][:, :, glob]
+        v = hessian[:, glob][:, :, glob].sum(axis=0)
+        return u, w, v, gradient[:, local], gradient[:, glob].sum(axis=0)
+
+    def step(self, hessian, gradient, damping):
+        u, w, v, bl, bg = self.blocks(hessian, gradient)
+        k = len(hessian)
+        if damping:
+            v = v + damping * np.diag(np.diag(v) + 1e-12)
+            if len(self.local):
+                u = u + damping * (np.eye(len(self.local)) * (np.diagonal(u, axis1=1, axis2=2)
+                                                              + 1e-12)[:, None, :])
+        dl = np.zeros((k, len(self.local)))
+        if len(self.local):
+            u_inv = np.linalg.inv(u)
+            uw = u_inv @ w  # (K, l, g)
+            reduced = v - np.einsum("kla,klb->ab", w, uw)
+            rhs = bg - np.einsum("kla,kl->a", w, np.einsum("kab,kb->ka", u_inv, bl))
+        else:
+            reduced, rhs = v, bg
+        dg = np.linalg.lstsq(reduced, rhs, rcond=None)[0] if len(self.glob) else np.zeros(0)
+        if len(self.local):
+            dl = np.einsum("kab,kb->ka", u_inv, bl - np.einsum("kag,g->ka", w, dg))
+        return dl, dg
+
+    def apply(self, state, tangents, dl, dg):
+        lights, intensities, shared = state
+        full = np.zeros((len(lights), 5))
+        full[:, self.local] = dl
+        t1, t2 = tangents
+        lights = normalize(lights + full[:, :1] * t1 + full[:, 1:2] * t2)
+        intensities = intensities + full[:, 2:5]
+        shared = shared.copy()
+        shared[self.glob] += dg
+        shared[_LOGN] = np.clip(shared[_LOGN], *_LOG_N)
+        shared[_GAMMA] = np.clip(shared[_GAMMA], *_GAMMA_RANGE)
+        return lights, intensities, shared
+
+    def solve(self, state, iterations=60, tolerance=1e-10):
+        (hessian, gradient, loss, rss, count), tangents = self.sums(state)
+        damping, total = 1e-4, loss.sum()
+        for _ in range(iterations):
+            dl, dg = self.step(hessian, gradient, damping)
+            trial = self.apply(state, tangents, dl, dg)
+            (h2, g2, loss2, rss2, count2), tangents2 = self.sums(trial)
+            if loss2.sum() <= total:
+                improvement = total - loss2.sum()
+                state, tangents, total = trial, tangents2, loss2.sum()
+                hessian, gradient, rss, count = h2, g2, rss2, count2
+                damping = max(damping / 4, 1e-9)
+                if improvement <= tolerance * total:
+                    break
+            else:
+                damping *= 8
+                if damping > 1e8:
+                    break
+        return state, (hessian, gradient, rss, count)
+
+
+def _linear(values, gamma):
+    return np.power(np.clip(values, 0, None), gamma) if gamma != 1.0 else values
+
+
+def _lambert_start(values, used, normals, gamma):
+    """Per-image closed-form Lambert fits (on the linearised values): L_k, I_k, alpha."""
+    from .lambert import fit_lambert
+
+    lights, intensities, ambients = [], [], []
+    for k in range(len(values)):
+        linear = np.ascontiguousarray(_linear(values[k].astype(np.float64), gamma))
+        try:
+            estimate = fit_lambert(linear, normals, used[k], sample_pixels=4096)
+        except PhotofitError as exc:
+            raise PhotofitError(f"image {k + 1}: {exc}") from None
+        lights.append(estimate.light_direction)
+        intensities.append(np.maximum(estimate.diffuse, 1e-6))
+        ambients.append(estimate.ambient)
+    return np.array(lights), np.array(intensities), np.median(ambients, axis=0)
+
+
+def _start_gamma(values, used, normals, grid=(1.0, 1.4, 1.8, 2.2, 2.6, 3.0)):
+    """The exponent of the grid whose Lambert fits leave the smallest median residual."""
+    pick = np.linspace(0, len(values) - 1, min(len(values), 6)).astype(int)
+    best, best_score = grid[0], np.inf
+    for gamma in grid:
+        try:
+            lights, intensities, alpha = _lambert_start(values[pick], used[pick], normals, gamma)
+        except PhotofitError:
+            continue
+        d = np.clip(np.einsum("pi,ki->kp", normals, lights), 0, None)
+        model = np.clip(intensities[:, None, :] * d[..., None] + alpha, 1e-9, None)
+        lit = used[pick] & (d > 0.1)
+        score = np.median(((values[pick] - model ** (1 / gamma)) ** 2)[lit])
+        if score < best_score:
+            best, best_score = gamma, score
+    return best
+
+
+def _start_shininess(values, used, normals, view, lights, intensities, rho, alpha, gamma, lobe):
+    """Grid over n with L fixed: sigma_c by linear least squares on what Lambert leaves."""
+    pick = np.linspace(0, len(values) - 1, min(len(values), 12)).astype(int)
+    step = max(1, values.shape[1] // 4096)
+    e = _linear(values[pick, ::step].astype(np.float64), gamma)
+    ok = used[pick, ::step]
+    n_, v_ = normals[::step], view[::step]
+    best = (np.inf, 10.0, np.zeros(3))
+    for shininess in np.exp(np.linspace(*_LOG_N, 14)):
+        rows = []
+        for j, k in enumerate(pick):
+            rows.append(specular_factor(lights[k], n_, v_, shininess, lobe=lobe))
+        s = np.array(rows)[..., None] * intensities[pick][:, None, :]  # (k, p, 3)
+        d = np.clip(np.einsum("pi,ki->kp", n_, lights[pick]), 0, None)
+        rest = e - intensities[pick][:, None, :] * rho * d[..., None] - alpha
+        sigma = np.array([np.sum((s[..., c] * rest[..., c])[ok]) /
+                          max(np.sum((s[..., c] ** 2)[ok]), 1e-300) for c in range(3)])
+        sigma = np.clip(sigma, 0, None)
+        rss = np.sum(((rest - sigma * s) ** 2)[ok])
+        if rss < best[0]:
+            best = (rss, shininess, sigma)
+    return best[1], best[2]
+
+
+def _staged_solve(values, used, normals, view, mode, free_local, free_global, robust, state,
+                  stride=4):
+    """Converge on every ``stride``-th pixel, then finish on all (Huber weights from there)."""
+    coarse = _Problem(np.ascontiguousarray(values[:, ::stride]),
+                      np.ascontiguousarray(used[:, ::stride]), np.ascontiguousarray(
+                          normals[::stride]), np.ascontiguousarray(view[::stride]), mode,
+                      free_local, free_global, robust)
+    state, sums = coarse.solve(state, tolerance=1e-8)
+    problem = _Problem(values, used, normals, view, mode, free_local, free_global, robust)
+    if robust:
+        problem.huber = 1.345 * np.sqrt(sums[2].sum() / max(sums[3].sum(), 1))
+    state, sums = problem.solve(state, iterations=30, tolerance=1e-9)
+    return state, sums, problem
+
+
+def _bic(rss, observations, parameters):
+    return observations * np.log(max(rss, 1e-300) / observations) + parameters * np.log(
+        observations)
+
+
+def fit_set(values, used, normals, view, model="auto", lights=None, intensities=None,
+            fit_gamma=False, robust=True, jobs=None):
+    """Fit one material (and, when not given, every image's light) to a set of K images.
+
+    Parameters
+    ----------
+    values : (K, P, 3) array
+        The same P sphere pixels in each image: linear values, or tone-encoded ones when
+        ``fit_gamma``.
+    used : (K, P) bool array
+        Pixels to use (not clipped, inside the mask).
+    normals, view : (P, 3) arrays
+        Unit normals and view vectors of those pixels (camera space).
+    model : {"auto", "lambert", "phong", "blinn", "auto-all"}
+        "auto": the lower BIC of Lambert and Phong; "auto-all" also Blinn-Phong.
+    lights, intensities : (K, 3) arrays, optional
+        Known light directions and RGB intensities (both, or neither: then they are estimated).
+    fit_gamma : bool
+        Estimate the tone curve's exponent, shared by all images.
+    robust : bool
+        Huber re-weighting (k = 1.345 robust standard deviations) after the first convergence.
+    jobs : int, optional
+        Threads for the kernel; the result does not depend on it.
+
+    Returns
+    -------
+    dict
+        ``model``, ``lights`` ((K, 3)), ``intensities`` ((K, 3)) with ``angle_std_deg``,
+        ``intensity_std`` (K, 3), and the shared ``rho``, ``sigma``, ``shininess``, ``alpha``,
+        ``gamma`` with their standard errors (``*_std``), ``model_selection`` (BIC per model),
+        ``residual_rmse``, ``observations``, ``fit_time_s``.
+    """
+    start = time.perf_counter()
+    check_choice("model", model, SET_MODELS)
+    values = np.ascontiguousarray(values, np.float32)
+    if values.ndim != 3 or values.shape[2] != 3:
+        raise PhotofitError(f"values: expected shape (K, P, 3), got {values.shape}")
+    count = len(values)
+    used = np.ascontiguousarray(used, bool)
+    normals = np.ascontiguousarray(normals, np.float64)
+    view = np.ascontiguousarray(view, np.float64)
+    known = lights is not None
+    if known != (intensities is not None):
+        raise PhotofitError("lights, intensities: give both or neither")
+    if not known and count < 2:
+        raise PhotofitError(f"values: a set needs at least 2 images to calibrate, got {count}")
+    set_threads(jobs)
+    gamma = _start_gamma(values, used, normals) if fit_gamma else 1.0
+    if known:
+        lights = normalize(np.asarray(lights, np.float64))
+        intensities = np.asarray(intensities, np.float64)
+        if lights.shape != (count, 3) or intensities.shape != (count, 3):
+            raise PhotofitError(f"lights, intensities: one (3,) row per image ({count}) needed")
+        d = np.clip(np.einsum("pi,ki->kp", normals, lights), 0, None)
+        e = _linear(values.astype(np.float64), gamma)
+        rho, alpha = np.zeros(3), np.zeros(3)
+        for c in range(3):
+            x = (intensities[:, None, c] * d)[used]
+            design = np.column_stack([x, np.ones_like(x)])
+            rho[c], alpha[c] = np.linalg.lstsq(design, e[..., c][used], rcond=None)[0]
+    else:
+        lights, intensities, alpha = _lambert_start(values, used, normals, gamma)
+        rho = np.ones(3)
+    if fit_gamma:  # m^(1/gamma) is steep at 0: only pixels the first estimate lights
+        used = used & (np.einsum("pi,ki->kp", normals, lights) > 0.05)
+    names = {"auto": ("lambert", "phong"), "auto-all": ("lambert", "phong", "blinn")}.get(
+        model, (model,))
+    fits = {}
+    observations = 3 * int(used.sum())
+    for name in names:
+        shared = np.zeros(11)
+        shared[_RHO], shared[_ALPHA], shared[_GAMMA] = rho, alpha, gamma
+        shared[_LOGN] = np.log(10.0)
+        free_global = np.ones(11, bool)
+        free_global[_RHO] = known
+        free_global[_GAMMA] = fit_gamma
+        if name == "lambert":
+            free_global[_SIGMA] = free_global[_LOGN] = False
+        else:
+            n0, sigma0 = _start_shininess(values, used, normals, view, lights, intensities, rho,
+                                          alpha, gamma, name)
+            shared[_LOGN], shared[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
+        free_local = np.full(5, not known)
+        state, sums, problem = _staged_solve(values, used, normals, view, _MODES[name],
+                                             free_local, free_global, robust,
+                                             (lights.copy(), intensities.copy(), shared))
+        parameters = len(problem.glob) + len(problem.local) * count
+        fits[name] = (problem, state, sums, _bic(sums[2].sum(), observations, parameters))
+    chosen = min(fits, key=lambda key: fits[key][3])
+    result = _statistics(*fits[chosen][:3], observations)
+    result.update(model=chosen, known_lights=known, fit_gamma=bool(fit_gamma),
+                  model_selection={"criterion": "BIC", **{k: float(v[3]) for k, v in
+                                                          fits.items()}},
+                  fit_time_s=time.perf_counter() - start)
+    return result
+
+
+def _statistics(problem, state, sums, observations):
+    """Standard errors from the undamped Gauss-Newton matrix (classical, sigma^2 from RSS)."""
+    lights, intensities, shared = state
+    hessian, gradient, rss, count = sums
+    rss = float(rss.sum())
+    free = len(problem.glob) + len(problem.local) * len(lights)
+    variance = rss / max(observations - free, 1)
+    u, w, v, _, _ = problem.blocks(hessian, gradient)
+    shared_std = np.zeros(11)
+    local_std = np.zeros((len(lights), 5))
+    if len(problem.local):
+        u_inv = np.linalg.pinv(u)
+        uw = u_inv @ w
+        reduced = v - np.einsum("kla,klb->ab", w, uw)
+        s_inv = np.linalg.pinv(reduced) if len(problem.glob) else np.zeros((0, 0))
+        cov_local = u_inv + np.einsum("kag,gh,kbh->kab", uw, s_inv, uw)
+        local_std[:, problem.local] = np.sqrt(np.clip(np.diagonal(cov_local, axis1=1,
+                                                                  axis2=2), 0, None) * variance)
+    else:
+        s_inv = np.linalg.pinv(v) if len(problem.glob) else np.zeros((0, 0))
+    shared_std[problem.glob] = np.sqrt(np.clip(np.diag(s_inv), 0, None) * variance)
+    angle_std = np.degrees(np.sqrt(0.5 * (local_std[:, 0] ** 2 + local_std[:, 1] ** 2)))
+    return {"lights": lights, "intensities": intensities, "angle_std_deg": angle_std,
+            "cone95_deg": angle_std * np.sqrt(2 * np.log(20.0)) * np.sqrt(1.0),
+            "intensity_std": local_std[:, 2:5],
+            "rho": shared[_RHO], "rho_std": shared_std[_RHO],
+            "sigma": shared[_SIGMA], "sigma_std": shared_std[_SIGMA],
+            "shininess": float(np.exp(shared[_LOGN])),
+            "shininess_std": float(np.exp(shared[_LOGN]) * shared_std[_LOGN]),
+            "alpha": shared[_ALPHA], "alpha_std": shared_std[_ALPHA],
+            "gamma": float(shared[_GAMMA]), "gamma_std": float(shared_std[_GAMMA]),
+            "residual_rmse": float(np.sqrt(rss / max(observations, 1))),
+            "observations": int(observations), "images": int(len(lights)),
+            "pixels": int(problem.values.shape[1])}

@@ -1,0 +1,154 @@
+r"""numba kernel of the joint light-set fit: the Gauss-Newton sums of every image in one pass.
+
+Image k, pixel p, channel c (see :mod:`photofit.fit.lightset` for the model):
+
+.. math::
+
+    m_{kpc} = I_{kc}\,(\rho_c\, d_{kp} + \sigma_c\, s_{kp}(n)) + \alpha_c, \qquad
+    f_{kpc} = m_{kpc}^{1/\gamma}, \qquad r_{kpc} = E_{kpc} - f_{kpc},
+
+with :math:`d = \max(L_k\cdot N, 0)` and :math:`s` the Phong lobe :math:`\max(R\cdot V, 0)^n`
+or the Blinn lobe :math:`\max(N\cdot H, 0)^n` (zero where :math:`L\cdot N \le 0`), from
+:mod:`photofit.model`. The 16 parameters a residual can depend on are numbered
+
+``0, 1``  the light's two tangent angles (about the current L, along ``t1``, ``t2``);
+``2-4``   :math:`I_{k,c}`; ``5-7`` :math:`\rho_c`; ``8-10`` :math:`\sigma_c`; ``11`` :math:`\log n`;
+``12-14`` :math:`\alpha_c`; ``15`` :math:`\gamma`.
+
+Each residual touches 8 of them (its channel's); the kernel accumulates, per image, the 16x16
+matrix :math:`\sum w J J^T`, the vector :math:`\sum w J r` and the Huber loss and :math:`\sum r^2`, with Huber
+weights :math:`w = \min(1, k s / |r|)` when a scale ``s`` > 0 is given. Images run in parallel
+(``prange``); each writes only its own sums, so the result is the same for any thread count.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ..model import blinn_scalar, diffuse_scalar, specular_scalar
+
+__all__ = ["LAMBERT", "PHONG", "BLINN", "joint_sums", "PARAMETERS"]
+
+LAMBERT, PHONG, BLINN = 0, 1, 2
+PARAMETERS = 16
+
+
+@njit(cache=True, parallel=True)
+def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, sigma, log_n,
+               alpha, gamma, mode, huber_scale):
+    """Per-image Gauss-Newton sums of the joint model.
+
+    Parameters
+    ----------
+    values : (K, P, 3) float32
+        Observed values E (linear, or tone-encoded when ``gamma`` is fitted).
+    used : (K, P) bool
+    normals, view : (P, 3) float64
+    lights, t1, t2 : (K, 3) float64
+        Current light directions and their tangent bases.
+    intensities : (K, 3) float64
+    rho, sigma, alpha : (3,) float64
+    log_n, gamma : float
+    mode : int
+        LAMBERT, PHONG or BLINN.
+    huber_scale : float
+        Huber's ``k s`` (the residual beyond which weights fall); 0 for plain least squares.
+
+    Returns
+    -------
+    hessian : (K, 16, 16), gradient : (K, 16), loss : (K,) (Huber's), rss : (K,), count : (K,)
+    """
+    count_k, count_p = values.shape[0], values.shape[1]
+    hessian = np.zeros((count_k, PARAMETERS, PARAMETERS))
+    gradient = np.zeros((count_k, PARAMETERS))
+    rss = np.zeros(count_k)
+    loss = np.zeros(count_k)
+    count = np.zeros(count_k)
+    shininess = np.exp(log_n)
+    inverse_gamma = 1.0 / gamma
+    for k in prange(count_k):
+        lx, ly, lz = lights[k, 0], lights[k, 1], lights[k, 2]
+        jac = np.empty(8)
+        hc = np.zeros((3, 8, 8))  # per channel, in the order of jac
+        gc = np.zeros((3, 8))
+        loss_k = rss_k = count_k_ = 0.0
+        for p in range(count_p):
+            if not used[k, p]:
+                continue
+            nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
+            vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
+            l_dot_n = nx * lx + ny * ly + nz * lz
+            d = diffuse_scalar(lx, ly, lz, nx, ny, nz)
+            dd1 = dd2 = 0.0
+            s = ds1 = ds2 = dsn = 0.0
+            if l_dot_n > 0.0:
+                tn1 = nx * t1[k, 0] + ny * t1[k, 1] + nz * t1[k, 2]
+                tn2 = nx * t2[k, 0] + ny * t2[k, 1] + nz * t2[k, 2]
+                dd1, dd2 = tn1, tn2
+                if mode != LAMBERT:
+                    n_dot_v = nx * vx + ny * vy + nz * vz
+                    v_dot_l = vx * lx + vy * ly + vz * lz
+                    vt1 = vx * t1[k, 0] + vy * t1[k, 1] + vz * t1[k, 2]
+                    vt2 = vx * t2[k, 0] + vy * t2[k, 1] + vz * t2[k, 2]
+                    if mode == PHONG:
+                        s = specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
+                        cos_beta = 2.0 * l_dot_n * n_dot_v - v_dot_l  # R.V
+                        dcos1 = 2.0 * tn1 * n_dot_v - vt1
+                        dcos2 = 2.0 * tn2 * n_dot_v - vt2
+                    else:
+                        s = blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
+                        length = np.sqrt(max(2.0 + 2.0 * v_dot_l, 1e-300))
+                        cos_beta = (l_dot_n + n_dot_v) / length  # N.H
+                        dcos1 = (tn1 - cos_beta * vt1 / length) / length
+                        dcos2 = (tn2 - cos_beta * vt2 / length) / length
+                    if s > 0.0:
+                        factor = shininess * s / cos_beta
+                        ds1, ds2 = factor * dcos1, factor * dcos2
+                        dsn = shininess * s * np.log(cos_beta)
+            for c in range(3):
+                ic = intensities[k, c]
+                shading = rho[c] * d + sigma[c] * s
+                m = ic * shading + alpha[c]
+                if gamma == 1.0:
+                    f, fm, fg = m, 1.0, 0.0
+                else:
+                    mm = max(m, 1e-9)
+                    f = mm ** inverse_gamma
+                    fm = f * inverse_gamma / mm
+                    fg = -f * np.log(mm) * inverse_gamma * inverse_gamma
+                r = values[k, p, c] - f
+                w = 1.0
+                if huber_scale > 0.0 and abs(r) > huber_scale:
+                    w = huber_scale / abs(r)
+                jac[0] = fm * ic * (rho[c] * dd1 + sigma[c] * ds1)
+                jac[1] = fm * ic * (rho[c] * dd2 + sigma[c] * ds2)
+                jac[2] = fm * shading
+                jac[3] = fm * ic * d
+                jac[4] = fm * ic * s
+                jac[5] = fm * ic * sigma[c] * dsn
+                jac[6] = fm
+                jac[7] = fg
+                for i in range(8):
+                    wi = w * jac[i]
+                    gc[c, i] += wi * r
+                    for j in range(i, 8):
+                        hc[c, i, j] += wi * jac[j]
+                if w < 1.0:
+                    loss_k += 2.0 * huber_scale * abs(r) - huber_scale * huber_scale
+                else:
+                    loss_k += r * r
+                rss_k += r * r
+                count_k_ += 1.0
+        index = np.empty(8, np.int64)
+        for c in range(3):
+            index[0], index[1], index[2], index[3] = 0, 1, 2 + c, 5 + c
+            index[4], index[5], index[6], index[7] = 8 + c, 11, 12 + c, 15
+            for i in range(8):
+                gradient[k, index[i]] += gc[c, i]
+                for j in range(i, 8):
+                    hessian[k, index[i], index[j]] += hc[c, i, j]
+                    if j != i:
+                        hessian[k, index[j], index[i]] += hc[c, i, j]
+        loss[k], rss[k], count[k] = loss_k, rss_k, count_k_
+    return hessian, gradient, loss, rss, count
