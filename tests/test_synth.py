@@ -178,9 +178,13 @@ def test_rendering_through_osmesa_gives_the_same_image(tmp_path):
     assert psnr(egl, osmesa) > 60
 
 
-@pytest.mark.slow
-def test_a_thousand_renders_do_not_grow_memory():
-    script = ("from photofit.model import Light, Material\n"
+@pytest.mark.slow  # 230 renders in a fresh process: ~20 s
+def test_repeated_renders_do_not_grow_memory():
+    # The growth slope of the resident set over 200 renders after a warm-up, by least squares
+    # over one sample every 10 renders: a leaked OpenGL context or framebuffer per render costs
+    # well over 10 kB each; measured here: within +-1 kB per render.
+    script = ("import numpy as np\n"
+              "from photofit.model import Light, Material\n"
               "from photofit.synth.scene import sphere_scene\n"
               "from photofit.synth.capture import render_scene\n"
               "def rss():\n"
@@ -188,17 +192,20 @@ def test_a_thousand_renders_do_not_grow_memory():
               "        if line.startswith('VmRSS'):\n"
               "            return int(line.split()[1])\n"
               "s = sphere_scene(Material(ks=0.3), Light(), 16, 16, subdivisions=1)\n"
-              "for _ in range(50):\n"
+              "for _ in range(30):\n"
               "    render_scene(s, 'pyrender-phong')\n"
-              "warm = rss()\n"
-              "for _ in range(950):\n"
+              "samples = []\n"
+              "for i in range(200):\n"
               "    render_scene(s, 'pyrender-phong')\n"
-              "print(warm, rss())\n")
+              "    if i % 10 == 9:\n"
+              "        samples.append(rss())\n"
+              "slope = np.polyfit(np.arange(10, 201, 10), samples, 1)[0]\n"
+              "print(samples[0], slope)\n")
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                            timeout=900)
+                            timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
-    warm, final = map(int, result.stdout.split())
-    assert final <= 1.05 * warm, f"RSS grew from {warm} kB to {final} kB"
+    warm, slope = map(float, result.stdout.split())
+    assert slope <= 4.0, f"RSS grows by {slope:.1f} kB per render (from {warm:.0f} kB)"
 
 
 # ---- files, seeds, bad input -------------------------------------------------------------------
@@ -257,7 +264,7 @@ BAD_SYNTH = {
     "zero light direction": (["--light-dir", "0,0,0"], "light direction"),
     "negative ks": (["--ks", "-0.1"], "ks"),
     "n out of range": (["--shininess", "0.5"], "shininess"),
-    "unknown renderer": (["--renderer", "mitsuba"], "--renderer"),
+    "unknown renderer": (["--renderer", "povray"], "--renderer"),
     "vignetting out of range": (["--vignetting", "0.9"], "vignetting"),
     "unknown output type": (["-o", "{d}/cap.gif"], "cap.gif"),
 }
