@@ -20,6 +20,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
+from .bounds import Censored
+from .describe import Z95, describe
+from .diagnostics import fit_warnings, lobe_pixels, residual_structure
 from .lambert import fit_lambert
 from .refine import initial_shininess, refine
 
@@ -30,9 +33,12 @@ FIT_SCHEMA_VERSION = 1
 #: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
 #: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
 MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
-Z95 = 1.959963984540054
 #: Side of the square pixel blocks whose errors may be correlated (JPEG's 8x8 blocks).
 CLUSTER_PX = 8
+#: The misfit term's blocks: about this many across the object (each a union of clusters).
+MISFIT_BLOCKS = 6
+#: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
+MIN_LOBE_PIXELS = 4
 
 
 @dataclass
@@ -59,103 +65,56 @@ class FitResult:
         return np.array(self.data["light"]["direction"]) if self.success else None
 
 
-def _interval(value, std):
-    return [float(value - Z95 * std), float(value + Z95 * std)]
-
-
-def _channel_block(values, stds):
-    return {"value": [float(v) for v in values], "std": [float(s) for s in stds],
-            "ci95": [_interval(v, s) for v, s in zip(values, stds, strict=True)]}
-
-
 def _bic(rss, observations, parameters):
     return float(observations * np.log(max(rss, 1e-300) / observations)
                  + parameters * np.log(observations))
 
 
-#: The solver stops where the cost changes by 1e-12 of the signal, which fixes the parameters to
-#: about this relative precision: no standard error is reported below it.
-PRECISION_FLOOR = 1e-6
+_SELECTION_NOTE = ("lowest BIC (parameters at a bound not counted); Phong only when its "
+                   "highlight is also measurable: peak specular term above 0.5% of the "
+                   "brightest pixel, ks's 95% interval above zero, n above its lower bound, and "
+                   f"at least {MIN_LOBE_PIXELS} pixels in the lobe's core")
 
 
-def _describe(shading, model, light_colour, ambient_colour):
-    cov = shading.covariance
-    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    values = np.concatenate([[0.0, 0.0], [] if shading.shininess is None else [1.0],
-                             np.column_stack([shading.diffuse, shading.ambient] + (
-                                 [] if shading.specular is None else [shading.specular])
-                                             ).ravel()])
-    std = np.maximum(std, PRECISION_FLOOR * np.maximum(np.abs(values), 1e-3))
-    specular = shading.specular is not None
-    shared = 3 if specular else 2
-    per = 3 if specular else 2
-    idx = {name: [shared + per * c + k for c in range(3)]
-           for k, name in enumerate(["diffuse", "ambient", "specular"][:per])}
-    # 95% cone of the light direction: chi-square with 2 degrees of freedom
-    eigen = np.linalg.eigvalsh(cov[:2, :2]) if np.all(np.isfinite(cov[:2, :2])) else [np.inf]
-    cone = float(np.degrees(np.sqrt(max(max(eigen), PRECISION_FLOOR**2) * 5.991464547107979)))
-    result = {
-        "model": model,
-        "light": {"direction": [float(v) for v in shading.light_direction],
-                  "angle_std_deg": max(shading.light_angle_std_deg,
-                                       float(np.degrees(PRECISION_FLOOR))),
-                  "cone95_deg": cone},
-        "diffuse_rgb": _channel_block(shading.diffuse, std[idx["diffuse"]]),
-        "ambient_rgb": _channel_block(shading.ambient, std[idx["ambient"]]),
-    }
-    if specular:
-        log_n_std = float(std[2])
-        n = shading.shininess
-        result["specular_rgb"] = _channel_block(shading.specular, std[idx["specular"]])
-        result["shininess"] = {"value": float(n), "std": float(n * log_n_std),
-                               "ci95": [float(n * np.exp(-Z95 * log_n_std)),
-                                        float(n * np.exp(Z95 * log_n_std))]}
-    # the notes' coefficients, when the light's scale is known (else relative to I_i = 1)
-    direct = np.ones(3) if light_colour is None else np.asarray(light_colour, float)
-    ambient = np.ones(3) if ambient_colour is None else np.asarray(ambient_colour, float)
-    albedo = shading.diffuse / direct
-    kd = float(np.max(albedo))
-    colour = albedo / kd if kd > 0 else albedo
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ka_per_channel = shading.ambient / ambient / np.where(colour > 0, colour, np.nan)
-    derived = {"kd": kd, "surface_colour": [float(c) for c in colour],
-               "ka": float(np.nanmean(ka_per_channel)),
-               "scale": "absolute" if light_colour is not None else
-                        "relative to the light's intensity (unknown: I_i = 1 assumed)",
-               "convention": "kd is the largest channel of kd*C_s; surface_colour = kd*C_s / kd"}
-    if specular:
-        per_channel = shading.specular / direct
-        derived["ks"] = float(np.mean(per_channel))
-        derived["specular_colour"] = [float(c) for c in per_channel / max(np.max(per_channel),
-                                                                            1e-300)]
-        derived["shininess"] = float(shading.shininess)
-    result["coefficients"] = derived
-    return result
-
-
-_SELECTION_NOTE = ("lowest BIC; Phong only when its highlight is also measurable: peak specular "
-                   "term above 0.5% of the brightest pixel and ks's 95% interval above zero")
-
-
-def _highlight_matters(phong, values):
+def _highlight_matters(phong, values, normals, view, censored, lobe):
     specular = phong.specular
     std = np.sqrt(np.clip(np.diag(phong.covariance)[5::3], 0.0, None))
     significant = np.all(specular - Z95 * std > 0)
-    return bool(significant and np.max(specular) > 0.005 * np.max(values))
+    if not (significant and np.max(specular) > 0.005 * np.max(values)):
+        return False
+    if phong.bound is not None and phong.bound[2] < 0:
+        return False  # n at 1: a broad lobe that stands in for diffuse or ambient light
+    core = int(lobe_pixels(phong, normals, view, lobe, 0.5).sum())
+    if censored is not None and len(censored):
+        core += int(lobe_pixels(phong, censored.normals, censored.view, lobe, 0.5).sum())
+    return core >= MIN_LOBE_PIXELS
+
+
+def _block_ids(rows, cols, side):
+    return (rows // side) * (int(cols.max()) // side + 2) + cols // side
+
+
+def _positive_part(matrix):
+    """The positive semi-definite part of a symmetric matrix (negative eigenvalues dropped)."""
+    if not np.all(np.isfinite(matrix)):
+        return np.zeros_like(matrix)
+    eigen, vectors = np.linalg.eigh((matrix + matrix.T) / 2.0)
+    return (vectors * np.maximum(eigen, 0.0)) @ vectors.T
 
 
 def fit_surface(values, normals, view, valid=None, model="auto", light_colour=None,
-                ambient_colour=None, robust=True, clusters=None):
+                ambient_colour=None, robust=True, clusters=None, censored=None, pixel_rc=None,
+                tone_curve_known=True, dropped_clipped=0):
     """Fit the notes' model to pixel values at known normals and view vectors.
 
     Parameters
     ----------
     values : (P, 3) array
-        Linear pixel values.
+        Linear pixel values; a censored channel holds its clip level.
     normals, view : (P, 3) arrays
         Unit normals and view vectors (camera space).
     valid : (P,) bool array, optional
-        Pixels to use (e.g. not saturated).
+        Pixels to use (e.g. not of unknown value).
     model : {"auto", "lambert", "phong", "blinn", "auto-all"}
         "auto" fits Lambert and Phong and keeps the one with the lower BIC; "auto-all" also
         tries Blinn-Phong.
@@ -167,6 +126,17 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         Groups of neighbouring pixels (e.g. 8x8 image blocks). When given, the uncertainties
         are cluster-robust (see :func:`photofit.fit.refine.cluster_robust_covariance`);
         otherwise they assume independent pixels of equal noise.
+    censored : (P, 3) bool array, optional
+        Clipped channels: the value is at least the level ``values`` holds (a Tobit-style
+        censored residual, :mod:`photofit.fit.bounds`).
+    pixel_rc : pair of (P,) int arrays, optional
+        The pixels' image rows and columns. With them the clusters are 8x8-pixel blocks (unless
+        given), a misfit term is added from blocks :data:`MISFIT_BLOCKS` across the object, and
+        the noise floor is measured from neighbouring pixels (:mod:`photofit.fit.diagnostics`).
+    tone_curve_known : bool
+        False adds the ``tone_curve_assumed`` warning.
+    dropped_clipped : int
+        Clipped pixels left out by the caller (counted in the clipping warning).
 
     Returns
     -------
@@ -176,36 +146,59 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     start = time.perf_counter()
     values = np.asarray(values, np.float64)
     valid = np.ones(len(values), bool) if valid is None else np.asarray(valid, bool)
-    if len(values) < 50 or valid.sum() < 50:
-        return FitResult(False, f"too few object pixels to fit ({int(valid.sum())} usable, "
+    if censored is not None:
+        censored = np.asarray(censored, bool)
+        clipped_pixel = valid & censored.any(axis=1)
+        clean = valid & ~clipped_pixel
+    else:
+        clipped_pixel, clean = None, valid
+    if len(values) < 50 or clean.sum() < 50:
+        return FitResult(False, f"too few object pixels to fit ({int(clean.sum())} usable, "
                                 "50 needed)")
-    usable = values if valid.all() else values[valid]  # one copy at most
-    if not np.all(np.isfinite(usable)):
+    usable = values if clean.all() else values[clean]  # one copy at most
+    if not np.all(np.isfinite(values[valid])):
         return FitResult(False, "the image has NaN or infinite values on the object")
-    peak = float(usable.max())
+    peak = float(values[valid].max())
     if peak <= 1e-6:
         return FitResult(False, "nothing is lit: the object is black")
     spread = float(np.max(usable[:: max(1, len(usable) // 16384)].std(axis=0)))
     if spread <= 1e-6 * max(peak, 1e-12):
         return FitResult(False, "no shading variation to fix the light (the object is flat)")
     normals = np.asarray(normals, np.float64)
-    view = np.asarray(view, np.float64)
+    view = np.asarray(np.broadcast_to(view, normals.shape), np.float64)
+    groups = None
+    if pixel_rc is not None:
+        rows, cols = (np.asarray(a, np.int64) for a in pixel_rc)
+        if clusters is None:
+            clusters = _block_ids(rows, cols, CLUSTER_PX)
+        extent = max(np.ptp(rows[valid]), np.ptp(cols[valid])) + 1
+        side = CLUSTER_PX * max(1, int(round(extent / MISFIT_BLOCKS / CLUSTER_PX)))
+        groups = _block_ids(rows, cols, side)
+    tails = None
+    if clipped_pixel is not None and clipped_pixel.any():
+        tails = Censored(values[clipped_pixel], normals[clipped_pixel], view[clipped_pixel],
+                         censored[clipped_pixel],
+                         None if clusters is None else np.asarray(clusters)[clipped_pixel],
+                         None if groups is None else groups[clipped_pixel])
     try:
-        lambert = fit_lambert(values, normals, valid)
+        lambert = fit_lambert(values, normals, clean)
         candidates = {}
-        if not valid.all():  # the pixels to fit, copied once
-            values, normals, view = usable, normals[valid], view[valid]
-            clusters = None if clusters is None else np.asarray(clusters)[valid]
+        if not clean.all():  # the pixels to fit, copied once
+            values, normals, view = usable, normals[clean], view[clean]
+            clusters = None if clusters is None else np.asarray(clusters)[clean]
+            groups = None if groups is None else groups[clean]
+            if pixel_rc is not None:
+                rows, cols = rows[clean], cols[clean]
         comparing = model.startswith("auto")  # plain residuals are needed to compare models
-        if model in ("auto", "auto-all", "lambert") and "lambert" not in candidates:
+        if model in ("auto", "auto-all", "lambert"):
             candidates["lambert"] = refine(values, normals, view, lambert.light_direction,
-                                           None, robust, plain_rss=comparing)
+                                           None, robust, plain_rss=comparing, censored=tails)
         lobes = {"auto": ["phong"], "phong": ["phong"], "blinn": ["blinn"],
                  "auto-all": ["phong", "blinn"]}.get(model, [])
         for lobe in lobes:
             n0 = initial_shininess(values, normals, view, lambert.light_direction, lobe=lobe)
             candidates[lobe] = refine(values, normals, view, lambert.light_direction, n0,
-                                      robust, lobe=lobe, plain_rss=comparing)
+                                      robust, lobe=lobe, plain_rss=comparing, censored=tails)
     except PhotofitError as exc:
         return FitResult(False, str(exc))
     selection = {}
@@ -217,41 +210,69 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                            "converged": shading.converged, "iterations": shading.iterations}
     chosen = min(selection, key=lambda name: selection[name]["bic"])
     if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(
-            candidates[chosen], values):
+            candidates[chosen], values, normals, view, tails, chosen):
         chosen = "lambert"  # BIC's pick, but a highlight too faint to matter: keep it simple
-    selection_note = _SELECTION_NOTE
     shading = candidates[chosen]
+    lobe = chosen if chosen in ("phong", "blinn") else "phong"
     uncertainty = "independent pixels"
+    noise_covariance = None
     if clusters is not None:
         from dataclasses import replace
 
         from .refine import cluster_robust_covariance
 
-        lobe = chosen if chosen in ("phong", "blinn") else "phong"
-        shading = replace(shading, covariance=cluster_robust_covariance(
-            values, normals, view, shading, clusters, lobe))
+        covariance = cluster_robust_covariance(values, normals, view, shading, clusters, lobe,
+                                               tails, groups)
         uncertainty = "cluster-robust (sandwich), clusters of neighbouring pixels"
-    if not np.all(shading.diffuse >= -1e-9) or not np.any(shading.diffuse > 0):
+        if groups is not None:
+            noise_covariance, total = covariance
+            covariance = noise_covariance + _positive_part(total - noise_covariance)
+            uncertainty = (f"cluster-robust (sandwich) over {CLUSTER_PX}x{CLUSTER_PX}-pixel "
+                           "blocks (noise), plus a misfit term: the positive part of the "
+                           f"sandwich over blocks about 1/{MISFIT_BLOCKS} of the object across "
+                           "in excess of it")
+        shading = replace(shading, covariance=covariance)
+    if not np.any(shading.diffuse > 0):
         return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
-    if shading.specular is not None and np.any(shading.specular < -1e-9):
-        return FitResult(False, "the fitted specular term is negative: the highlight is not "
-                                "the Phong model's (clipped, or another material)")
-    data = _describe(shading, chosen, light_colour, ambient_colour)
+    data = describe(shading, chosen, light_colour, ambient_colour, noise_covariance)
     data["model_selection"] = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
-                               "note": selection_note}
+                               "note": _SELECTION_NOTE}
     data["uncertainty"] = uncertainty
+    structure = None if pixel_rc is None else residual_structure(
+        shading, values, normals, view, rows, cols, lobe)
+    core = near = None
+    if shading.shininess is not None:
+        core = [0, int(lobe_pixels(shading, normals, view, lobe, 0.5).sum())]
+        near = int(lobe_pixels(shading, normals, view, lobe, 0.1).sum())
+        if tails is not None:
+            core[0] = int(lobe_pixels(shading, tails.normals, tails.view, lobe, 0.5).sum())
+            near += int(lobe_pixels(shading, tails.normals, tails.view, lobe, 0.1).sum())
+        core[1] += core[0]
+    clipped_count = (0 if tails is None else len(tails)) + int(dropped_clipped)
+    if core is None and clipped_count:
+        core = [clipped_count, int(valid.sum()) + int(dropped_clipped)]
+    elif core is not None and dropped_clipped:
+        core = [core[0] + int(dropped_clipped), core[1] + int(dropped_clipped)]
+    data["warnings"] = fit_warnings(shading, structure, core, near, tone_curve_known)
     residual_rms = float(np.sqrt(selection[chosen]["rss"] / shading.observations))
     data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
+                       "pixels_censored": 0 if tails is None else len(tails),
                        "residual_rmse": residual_rms,
                        "psnr_db": float(20 * np.log10(peak / residual_rms)) if residual_rms > 0
                        else float("inf"),
                        "fit_time_s": time.perf_counter() - start}
-    return FitResult(True, f"fitted {chosen} model to {int(valid.sum()):,} pixels", data)
+    if structure is not None:
+        data["metrics"]["noise_sigma"] = structure["noise_sigma"]
+        data["metrics"]["lack_of_fit_ratio"] = structure["ratio"]
+    message = f"fitted {chosen} model to {int(valid.sum()):,} pixels"
+    if data["warnings"]:
+        message += f" ({len(data['warnings'])} warning{'s' * (len(data['warnings']) > 1)})"
+    return FitResult(True, message, data)
 
 
 def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", gamma=2.2,
         saturation=0.95, light_colour=None, ambient_colour=None, robust=True, clipped=None,
-        clip_margin_px=2):
+        clip_margin_px=2, censor=True, tone_curve_known=True):
     """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
 
     Parameters
@@ -264,14 +285,20 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
         ``{"kind": "mesh", "mesh": TriangleMesh}`` (already posed, world coordinates).
     mask : (H, W) bool array, optional
     saturation : float or None
-        Pixels with any stored channel at or above this are left out (clipped); None for
-        float images, which do not clip. Noise lets some pixels just below the clip through;
-        they bias the highlight, hence a threshold below 1 and a margin.
+        Stored channels at or above this are clipped; None for float images, which do not
+        clip. With ``censor`` a clipped channel is a censored observation, "at least the
+        saturation level" (decoded), and the pixel's other channels are used as they are;
+        without, the pixels are left out with a margin of ``clip_margin_px``.
     clipped : (H, W) bool array, optional
-        Clipped pixels known otherwise (e.g. from the raw values); used instead of
-        ``saturation``.
+        Clipped pixels known otherwise (a calibration profile's mask, or one beside the image):
+        their value is unknown, so they are left out (grown by ``clip_margin_px``), and
+        ``saturation`` is not used.
     clip_margin_px : int
-        Clipped regions grow by this many pixels before they are left out.
+        Left-out clipped regions grow by this many pixels (blooming).
+    censor : bool
+        Treat pixels at the saturation level as censored (default) rather than leave them out.
+    tone_curve_known : bool
+        False when ``tone_curve`` was assumed (adds a warning).
     """
     from ..calibrate.levels import grow_mask
     from ..calibrate.tone import decode
@@ -293,20 +320,34 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     else:
         surface = mesh_surface(geometry["mesh"], camera, mask)
     stored = surface.values(image)
-    if clipped is None:
-        clipped = (np.any(image >= saturation, axis=2) if saturation is not None
-                   else np.zeros(camera.shape, bool))
-    clipped = grow_mask(clipped, clip_margin_px).ravel()[surface.pixels]
-    if clipped.all():
-        return FitResult(False, "every object pixel is saturated")
+    censored = None
+    if clipped is None and saturation is not None and censor:
+        censored = stored >= saturation
+        dropped = np.zeros(len(stored), bool)
+        if censored.all():
+            return FitResult(False, "every object pixel is saturated")
+    else:
+        if clipped is None:
+            clipped = (np.any(image >= saturation, axis=2) if saturation is not None
+                       else np.zeros(camera.shape, bool))
+        dropped = grow_mask(clipped, clip_margin_px).ravel()[surface.pixels]
+        if dropped.all():
+            return FitResult(False, "every object pixel is saturated")
     values = decode(stored, tone_curve, gamma) if tone_curve != "linear" else stored
+    if censored is not None and censored.any():
+        level = np.full(3, float(saturation))
+        level = decode(level[None], tone_curve, gamma)[0] if tone_curve != "linear" else level
+        values = np.where(censored, level, values)
     rows, cols = np.divmod(surface.pixels, camera.width)
-    blocks = (rows // CLUSTER_PX) * (camera.width // CLUSTER_PX + 1) + cols // CLUSTER_PX
-    result = fit_surface(values, surface.normals, surface.view, ~clipped, model, light_colour,
-                         ambient_colour, robust, clusters=blocks)
+    result = fit_surface(values, surface.normals, surface.view, ~dropped, model, light_colour,
+                         ambient_colour, robust, censored=censored, pixel_rc=(rows, cols),
+                         tone_curve_known=tone_curve_known, dropped_clipped=int(dropped.sum()))
     if result:
-        result.data["metrics"]["pixels_saturated"] = int(clipped.sum())
+        result.data["metrics"]["pixels_saturated"] = int(dropped.sum()) + (
+            0 if censored is None else int(censored.any(axis=1).sum()))
         result.data["assumed"] = {"tone_curve": tone_curve, "saturation": saturation,
+                                  "clipped": "censored (at least the saturation level)"
+                                  if censored is not None else "left out",
                                   "geometry": geometry.get("kind"),
                                   "identifiability": "one image fixes L and the products "
                                   "I_i*kd*C_s, I_a*ka*C_s, I_i*ks and n"}
@@ -455,7 +496,8 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
                      gamma=float(image_block.get("gamma", 2.2)),
                      saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
                      ambient_colour=ambient_colour, robust=robust, clipped=clipped,
-                     clip_margin_px=0 if clipped is not None else 2)
+                     clip_margin_px=0 if clipped is not None else 2,
+                     tone_curve_known=tone_curve is not None or "encoding" in image_block)
     result.data["capture"] = {"image": os.path.basename(image_path),
                               "sidecar": os.path.basename(sidecar_path)}
     return result

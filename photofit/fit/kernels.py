@@ -17,7 +17,7 @@ from ..model import blinn_scalar, diffuse_scalar, specular_scalar
 LAMBERT, PHONG, BLINN = 0, 1, 2
 
 __all__ = ["normal_gram", "cosine_gram", "select_lit_inliers", "shading_gram",
-           "cluster_scores", "largest_residuals", "LAMBERT", "PHONG", "BLINN"]
+           "cluster_scores", "largest_residuals", "basis_rows", "LAMBERT", "PHONG", "BLINN"]
 
 
 @njit(cache=True)
@@ -195,3 +195,11 @@ def largest_residuals(values, normals, view, light, shininess, mode, coefficient
                 model += coefficients[2, c] * s
             largest = max(largest, abs(values[p, c] - model))
         out[p] = largest
+
+
+@njit(cache=True)
+def basis_rows(values, normals, view, light, t1, t2, shininess, mode, out):
+    """out[p] = pixel p's row [B, I] (columns as in :func:`shading_gram`), for the few pixels
+    whose residuals are not plain squares (censored, clipped ones)."""
+    for p in range(normals.shape[0]):
+        _basis_row(out[p], values, normals, view, p, light, t1, t2, shininess, mode)

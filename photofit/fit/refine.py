@@ -37,6 +37,12 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..model import SHININESS_RANGE, diffuse_factor, specular_factor
+from .bounds import (
+    censored_normal_equations,
+    censored_scores,
+    free_parameters,
+    nonnegative_gram_solve,
+)
 from .kernels import BLINN, LAMBERT, PHONG, cluster_scores, largest_residuals, shading_gram
 
 __all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis",
@@ -76,6 +82,13 @@ class ShadingFit:
         Number of residuals (3 per pixel).
     iterations : int
     converged : bool
+    bound : (p,) int8 array
+        Per parameter: -1 at its lower bound (a coefficient at 0, n at 1), +1 at its upper
+        bound (n at 1000), 0 inside. A held parameter is not free: its covariance row is 0
+        but for the diagonal, the variance it would have if free (for a one-sided interval).
+    bound_z : (p,) array
+        For a held parameter, the unbounded optimum's distance past the bound in its standard
+        errors (one Gauss-Newton step without the bounds); 0 for the others.
     """
 
     light_direction: np.ndarray
@@ -89,11 +102,15 @@ class ShadingFit:
     observations: int
     iterations: int
     converged: bool
+    bound: np.ndarray | None = None
+    bound_z: np.ndarray | None = None
 
     @property
     def parameters(self):
-        return 2 + (1 if self.shininess is not None else 0) + 3 * (
+        """Free parameters (those at a bound are not): what the information criterion counts."""
+        total = 2 + (1 if self.shininess is not None else 0) + 3 * (
             3 if self.specular is not None else 2)
+        return total - (0 if self.bound is None else int(np.count_nonzero(self.bound)))
 
     @property
     def light_angle_std_deg(self):
@@ -123,9 +140,13 @@ def initial_shininess(values, normals, view, light, grid=None, max_pixels=4096, 
 
 
 def _linear_solve(values, d, s, weights, rss_only=False):
-    """(k, 3) least-squares coefficients of I_c on [d, 1, (s)], from the normal equations.
+    r"""(k, 3) non-negative least-squares coefficients of I_c on [d, 1, (s)].
 
-    With ``rss_only`` the residual sum of squares instead (inf when the system is singular).
+    From the normal equations, bounded by :func:`photofit.fit.bounds.nonnegative_gram_solve`
+    (every coefficient is a product of reflectances and intensities, so >= 0). With
+    ``rss_only`` the residual sum of squares instead (inf when the system is singular): at the
+    bounded optimum :math:`x^T G x = x^T b` (complementary slackness), so
+    :math:`\mathrm{RSS} = I^T I - x^T b`.
     """
     rows = np.empty((2 if s is None else 3, len(d)))
     rows[0], rows[1] = d, 1.0
@@ -134,12 +155,9 @@ def _linear_solve(values, d, s, weights, rss_only=False):
     weighted = rows if weights is None else rows * weights
     gram = weighted @ rows.T
     rhs = weighted @ values
-    try:
-        coefficients = np.linalg.solve(gram, rhs)
-    except np.linalg.LinAlgError:
-        if rss_only:
-            return np.inf
-        coefficients = np.linalg.lstsq(gram, rhs, rcond=None)[0]
+    if rss_only and not np.linalg.cond(gram) < 1e12:
+        return np.inf
+    coefficients = nonnegative_gram_solve(gram, rhs)
     if rss_only:
         signal = np.sum(values * values if weights is None else values * values
                         * weights[:, None])
@@ -191,9 +209,16 @@ def _channel_maps(coefficients, specular):
     return linear, mix, index
 
 
+def _mode(shininess, lobe):
+    return LAMBERT if shininess is None else (PHONG if lobe == "phong" else BLINN)
+
+
 def _normal_equations(values, normals, view, light, shininess, coefficients,
-                      weights, lobe="phong"):
-    """Residual cost, J^T W J and J^T W r of the current parameters."""
+                      weights, lobe="phong", censored=None):
+    """Residual cost, J^T W J and J^T W r of the current parameters.
+
+    ``censored`` (:class:`photofit.fit.bounds.Censored`) adds the clipped pixels' terms.
+    """
     specular = shininess is not None
     gram, k = _statistics(values, normals, view, light, shininess, weights, lobe)
     basis_gram = gram[:k, :k]
@@ -211,16 +236,86 @@ def _normal_equations(values, normals, view, light, shininess, coefficients,
         residual_dot_b = b_dot_i - basis_gram[:, linear] @ x
         jtj[np.ix_(index[c], index[c])] += mix[c].T @ basis_gram @ mix[c]
         jtr[index[c]] += mix[c].T @ residual_dot_b
-    return max(cost, 0.0), jtj, jtr
+    cost = max(cost, 0.0)
+    if censored is not None and len(censored):
+        t1, t2 = tangent_basis(light)
+        extra = censored_normal_equations(censored, light, t1, t2,
+                                          1.0 if shininess is None else shininess,
+                                          _mode(shininess, lobe), coefficients, linear, mix,
+                                          index, size)
+        cost, jtj, jtr = cost + extra[0], jtj + extra[1], jtr + extra[2]
+    return cost, jtj, jtr
 
 
-def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong"):
+def parameter_bounds(specular):
+    """Lower and upper bounds of ``[delta_1, delta_2, (log n), per channel (rho, alpha,
+    (sigma))]``: the angles are free, log n within :data:`LOG_N_RANGE`, the rest >= 0."""
+    shared = 3 if specular else 2
+    size = shared + 3 * (3 if specular else 2)
+    lower = np.zeros(size)
+    upper = np.full(size, np.inf)
+    lower[:2], upper[:2] = -np.inf, np.inf
+    if specular:
+        lower[2], upper[2] = LOG_N_RANGE
+    return lower, upper
+
+
+def _parameter_values(shininess, coefficients):
+    head = [0.0, 0.0] + ([] if shininess is None else [float(np.log(shininess))])
+    return np.concatenate([head, coefficients.T.ravel()])
+
+
+def _bound_state(shininess, coefficients):
+    """Per parameter: -1 at its lower bound, +1 at its upper bound, 0 inside."""
+    lower, upper = parameter_bounds(shininess is not None)
+    values = _parameter_values(shininess, coefficients)
+    state = np.zeros(len(values), np.int8)
+    state[values <= lower + 1e-12] = -1
+    state[values >= upper - 1e-12] = 1
+    return state
+
+
+def _bounded_inverse(matrix, state):
+    """Inverse of ``matrix`` over the parameters inside their bounds (0 elsewhere), and the
+    full inverse's diagonal (what the held parameters' variances would be if they were free)."""
+    free = state == 0
+    inverse = np.zeros_like(matrix)
+    try:
+        inverse[np.ix_(free, free)] = np.linalg.inv(matrix[np.ix_(free, free)])
+        full = np.diag(np.linalg.inv(matrix)).copy()
+    except np.linalg.LinAlgError:
+        return np.full_like(matrix, np.inf), np.full(len(matrix), np.inf)
+    return inverse, full
+
+
+def _embed_held(covariance, full_diagonal, state, scale):
+    """Held parameters (at a bound) get the variance they would have if free, times ``scale``
+    (for their one-sided interval); the free ones keep ``covariance``."""
+    held = np.flatnonzero(state != 0)
+    covariance[held, held] = full_diagonal[held] * scale
+    return covariance
+
+
+def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong",
+                              censored=None, groups=None):
     """Sandwich covariance (J^T J)^-1 (sum_b g_b g_b^T) (J^T J)^-1, g_b the score of cluster b.
 
     Neighbouring pixels share errors (JPEG's 8x8 blocks, interpolation, unmodelled shading), so
     the classical covariance, which assumes independent pixels, is too small. Summing the scores
     over clusters of neighbours first keeps any correlation inside a cluster, and also allows
-    noise whose variance changes from pixel to pixel (shot noise).
+    noise whose variance changes from pixel to pixel (shot noise). Parameters at a bound are
+    held: the sandwich is over the free ones (:func:`_bounded_inverse`).
+
+    Parameters
+    ----------
+    clusters : (P,) int array
+        The pixels' clusters (small blocks).
+    censored : photofit.fit.bounds.Censored, optional
+        Clipped pixels (with their ``clusters``), whose scores are the censored residuals'.
+    groups : (P,) int array, optional
+        Larger blocks, each a union of clusters. When given, the result is a pair: the
+        covariance over ``clusters`` and the one over ``groups`` (whose wider blocks also hold
+        residuals structured at larger scales: model misfit).
     """
     values = np.ascontiguousarray(values, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -228,19 +323,49 @@ def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong"
     specular = fit.shininess is not None
     coefficients = np.vstack([fit.diffuse, fit.ambient] + ([fit.specular] if specular else []))
     _, jtj, _ = _normal_equations(values, normals, view, fit.light_direction, fit.shininess,
-                                  coefficients, np.ones(len(values)), lobe)
+                                  coefficients, np.ones(len(values)), lobe, censored)
     linear, mix, index = _channel_maps(coefficients, specular)
-    ids, clusters = np.unique(np.asarray(clusters), return_inverse=True)
+    all_clusters = np.asarray(clusters) if censored is None or not len(censored) else \
+        np.concatenate([clusters, censored.clusters])
+    ids, inverse = np.unique(all_clusters, return_inverse=True)
     t1, t2 = tangent_basis(fit.light_direction)
-    mode = LAMBERT if not specular else (PHONG if lobe == "phong" else BLINN)
-    scores = cluster_scores(values, normals, view, fit.light_direction, t1, t2,
-                            1.0 if not specular else float(fit.shininess), mode, coefficients,
-                            linear, mix, index, clusters.astype(np.int64), len(ids), len(jtj))
-    bread = np.linalg.inv(jtj)
-    groups, observations, parameters = len(ids), 3 * len(values), len(jtj)
-    correction = groups / max(groups - 1, 1) * (observations - 1) / max(
-        observations - parameters, 1)
-    return correction * bread @ (scores.T @ scores) @ bread
+    mode = _mode(fit.shininess, lobe)
+    n = 1.0 if not specular else float(fit.shininess)
+    scores = cluster_scores(values, normals, view, fit.light_direction, t1, t2, n, mode,
+                            coefficients, linear, mix, index,
+                            inverse[:len(values)].astype(np.int64), len(ids), len(jtj))
+    if censored is not None and len(censored):
+        scores += censored_scores(censored, inverse[len(values):], len(ids),
+                                  fit.light_direction, t1, t2, n, mode, coefficients, linear,
+                                  mix, index, len(jtj))
+    state = fit.bound if fit.bound is not None else np.zeros(len(jtj), np.int8)
+    bread, full = _bounded_inverse(jtj, state)
+    observations = fit.observations
+    free = int(np.sum(state == 0))
+    classical = np.diag(fit.covariance)
+
+    def sandwich(block_scores):
+        count = len(block_scores)
+        correction = count / max(count - 1, 1) * (observations - 1) / max(
+            observations - free, 1)
+        covariance = correction * bread @ (block_scores.T @ block_scores) @ bread
+        inside = (state == 0) & (classical > 0) & np.isfinite(classical)
+        ratio = float(np.median(np.diag(covariance)[inside] / classical[inside])) \
+            if inside.any() else 1.0
+        return _embed_held(covariance, full * fit.rss / max(observations - free, 1), state,
+                           ratio)
+
+    noise = sandwich(scores)
+    if groups is None:
+        return noise
+    all_groups = np.asarray(groups) if censored is None or not len(censored) else \
+        np.concatenate([groups, censored.groups])
+    group_of_cluster = np.zeros(len(ids), np.int64)
+    group_of_cluster[inverse] = all_groups
+    _, group_index = np.unique(group_of_cluster, return_inverse=True)
+    grouped = np.zeros((group_index.max() + 1, scores.shape[1]))
+    np.add.at(grouped, group_index, scores)
+    return noise, sandwich(grouped)
 
 
 def _unpack_step(step, specular):
@@ -257,7 +382,7 @@ def _apply(light, shininess, coefficients, step, specular):
     new_n = None
     if specular:
         new_n = float(np.exp(np.clip(np.log(shininess) + dlogn, *LOG_N_RANGE)))
-    return new_light, new_n, coefficients + dcoef
+    return new_light, new_n, np.maximum(coefficients + dcoef, 0.0)  # projected on x >= 0
 
 
 def predicted_values(d, s, coefficients):
@@ -287,7 +412,7 @@ def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.34
 
 
 def refine(values, normals, view, light, shininess=None, robust=False, sample_pixels=16384,
-           max_iterations=50, lobe="phong", plain_rss=True):
+           max_iterations=50, lobe="phong", plain_rss=True, censored=None):
     """Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
 
     The iterations run first on an even subsample of about ``sample_pixels`` pixels, then a few
@@ -299,24 +424,32 @@ def refine(values, normals, view, light, shininess=None, robust=False, sample_pi
     if step > 1:
         coarse = _levenberg_marquardt(values[::step], normals[::step],
                                       view[::step] if np.ndim(view) == 2 else view, light,
-                                      shininess, robust, max_iterations, lobe=lobe)
+                                      shininess, robust, max_iterations, lobe=lobe,
+                                      censored=None if censored is None
+                                      else censored.subset(slice(None, None, step)))
         light, shininess = coarse.light_direction, coarse.shininess
         start = np.vstack([coarse.diffuse, coarse.ambient] + (
             [] if coarse.specular is None else [coarse.specular]))
         # the coarse stage settled the robust weights' pattern: compute them once, here
         weights = (_huber_weights(values, normals, view, light, shininess, start, lobe=lobe)
                    if robust else None)
-        return _levenberg_marquardt(values, normals, view, light, shininess, False, 3,
+        return _levenberg_marquardt(values, normals, view, light, shininess, False,
+                                    3 if censored is None or not len(censored) else 8,
                                     lobe=lobe, coefficients=start, weights=weights,
-                                    plain_rss=plain_rss)
+                                    plain_rss=plain_rss, censored=censored)
     return _levenberg_marquardt(values, normals, view, light, shininess, robust,
-                                max_iterations, lobe=lobe, plain_rss=plain_rss)
+                                max_iterations, lobe=lobe, plain_rss=plain_rss,
+                                censored=censored)
 
 
 def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=False,
                          max_iterations=50, tolerance=1e-9, lobe="phong", coefficients=None,
-                         weights=None, plain_rss=True):
-    """Levenberg-Marquardt on all the given pixels.
+                         weights=None, plain_rss=True, censored=None):
+    """Bounded Levenberg-Marquardt on all the given pixels.
+
+    Each step moves the parameters :func:`photofit.fit.bounds.free_parameters` allows (a
+    coefficient at 0 pulled lower, or n at an end of its range pulled outward, is held) and is
+    projected on the bounds (:func:`parameter_bounds`).
 
     Parameters
     ----------
@@ -328,6 +461,8 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         Initial n for the Phong model; None fits Lambert.
     robust : bool
         Huber re-weighting of the residuals.
+    censored : photofit.fit.bounds.Censored, optional
+        Clipped pixels, with Tobit-style residuals (weight 1).
     """
     values = np.ascontiguousarray(values, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -340,9 +475,15 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     if coefficients is None:
         d, s = _basis(light, normals, view, shininess, lobe)
         coefficients = _linear_solve(values, d, s, weights)
+    coefficients = np.maximum(coefficients, 0.0)
+    lower, upper = parameter_bounds(specular)
+
+    def equations(light, shininess, coefficients):
+        return _normal_equations(values, normals, view, light, shininess, coefficients,
+                                 weights, lobe, censored)
+
     damping = 1e-3
-    cost, jtj, jtr = _normal_equations(values, normals, view, light, shininess,
-                                       coefficients, weights, lobe)
+    cost, jtj, jtr = equations(light, shininess, coefficients)
     # the cost comes from expanded sums (I.I - 2 x.B^T I + x^T G x): below this it is rounding
     cost_floor = 1e-12 * float(np.sum(values**2))
     converged = False
@@ -352,17 +493,18 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         if robust and iteration in (3, 6, 9):
             weights = _huber_weights(values, normals, view, light, shininess, coefficients,
                                      lobe=lobe)
-            cost, jtj, jtr = _normal_equations(values, normals, view, light,
-                                               shininess, coefficients, weights, lobe)
+            cost, jtj, jtr = equations(light, shininess, coefficients)
+        free = free_parameters(_parameter_values(shininess, coefficients), jtr, lower, upper)
         diagonal = np.diag(jtj).copy()
         diagonal[diagonal <= 0] = 1.0
+        step = np.zeros(len(jtr))
         try:
-            step = np.linalg.solve(jtj + damping * np.diag(diagonal), jtr)
+            system = (jtj + damping * np.diag(diagonal))[np.ix_(free, free)]
+            step[free] = np.linalg.solve(system, jtr[free])
         except np.linalg.LinAlgError:
             raise PhotofitError("no shading variation to fix the light direction") from None
         candidate = _apply(light, shininess, coefficients, step, specular)
-        new_cost, new_jtj, new_jtr = _normal_equations(values, normals, view, *candidate,
-                                                       weights, lobe)
+        new_cost, new_jtj, new_jtr = equations(*candidate)
         if new_cost <= cost + cost_floor:
             rejected = 0
             improvement = cost - new_cost
@@ -379,17 +521,25 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
             if rejected >= 3 or damping > 1e12:
                 converged = True  # no step decreases the cost: a minimum to precision
                 break
-    observations = 3 * len(values)
-    parameters = len(jtr)
-    dof = max(observations - parameters, 1)
-    try:
-        covariance = np.linalg.inv(jtj) * (cost / dof)
-    except np.linalg.LinAlgError:
-        covariance = np.full((parameters, parameters), np.inf)
+    observations = 3 * len(values) + (0 if censored is None else 3 * len(censored))
+    state = _bound_state(shininess, coefficients)
+    dof = max(observations - int(np.sum(state == 0)), 1)
+    inverse, full = _bounded_inverse(jtj, state)
+    covariance = _embed_held(inverse * (cost / dof), full, state, cost / dof)
+    bound_z = np.zeros(len(jtr))
+    if np.any(state != 0) and np.all(np.isfinite(full)):
+        # where the unbounded optimum lies, one Gauss-Newton step away, in standard errors
+        try:
+            unbounded = np.linalg.solve(jtj, jtr)
+        except np.linalg.LinAlgError:
+            unbounded = np.zeros(len(jtr))
+        held = state != 0
+        std = np.sqrt(np.maximum(full[held] * cost / dof, 1e-300))
+        bound_z[held] = state[held] * unbounded[held] / std  # > 0: past the bound
     plain_cost = cost if np.all(weights == 1.0) else np.nan
     if plain_rss and not np.all(weights == 1.0):
         plain_cost = _normal_equations(values, normals, view, light, shininess,
-                                       coefficients, np.ones(len(values)), lobe)[0]
+                                       coefficients, np.ones(len(values)), lobe, censored)[0]
     return ShadingFit(light, shininess, coefficients[0].copy(), coefficients[1].copy(),
                       coefficients[2].copy() if specular else None, covariance, cost,
-                      plain_cost, observations, iteration, converged)
+                      plain_cost, observations, iteration, converged, state, bound_z)

@@ -1,0 +1,196 @@
+r"""Physical bounds and censored observations, for every estimator of the notes' model.
+
+**Bounds.** The notes' coefficients are reflectances and intensities: :math:`k_d, k_a, k_{sp}
+\ge 0`, so the products :math:`\rho_c, \alpha_c, \sigma_c \ge 0`. For fixed :math:`L` and
+:math:`n` the model is linear in them, and the bounded problem
+
+.. math::
+
+    \min_{x \ge 0} \; \lVert I - A x \rVert^2 = x^T G x - 2 x^T b + I^T I,
+    \qquad G = A^T A, \; b = A^T I,
+
+is solved exactly from the normal equations by the Lawson-Hanson active set
+(:func:`nonnegative_gram_solve`): a variable leaves the bound only while the gradient
+:math:`b - G x` pulls it up. The nonlinear refinement keeps the same rule
+(:func:`free_parameters`): a coefficient at 0 whose gradient pulls it below stays fixed for the
+step, the others move, and the result is projected on the bounds.
+
+**Censored observations.** A clipped channel says "the value is at least the clip level"
+:math:`c`. Its Tobit-style residual is
+
+.. math::
+
+    r = \begin{cases} c - m & m < c \\ 0 & m \ge c \end{cases}
+
+(zero when the model predicts at or above the clip, the distance below it otherwise), so a
+highlight whose core is clipped still pins the lobe's height and width from below.
+:func:`censored_normal_equations` adds these terms to the refinement's normal equations; the
+clipped pixels are few (a highlight's core), so they are handled row by row.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels import basis_rows
+
+__all__ = ["nonnegative_gram_solve", "free_parameters", "Censored",
+           "censored_normal_equations", "censored_scores"]
+
+
+def nonnegative_gram_solve(gram, rhs, bounded=None, tolerance=1e-12):
+    """Least squares with x >= 0 from the normal equations (Lawson-Hanson active set).
+
+    Parameters
+    ----------
+    gram : (k, k) array
+        :math:`G = A^T W A`.
+    rhs : (k,) or (k, m) array
+        :math:`b = A^T W I`; each column is solved on its own.
+    bounded : (k,) bool array, optional
+        Which variables are bounded below by 0 (default: all); the others are free.
+    tolerance : float
+        Relative to the largest gradient entry: smaller gradients count as zero.
+
+    Returns
+    -------
+    x : array, the shape of ``rhs``
+        The bounded minimiser; variables at the bound are exactly 0.
+    """
+    gram = np.asarray(gram, np.float64)
+    rhs = np.asarray(rhs, np.float64)
+    if rhs.ndim == 2:
+        return np.column_stack([nonnegative_gram_solve(gram, rhs[:, j], bounded, tolerance)
+                                for j in range(rhs.shape[1])])
+    k = len(rhs)
+    bounded = np.ones(k, bool) if bounded is None else np.asarray(bounded, bool)
+    scale = tolerance * max(float(np.max(np.abs(rhs))), 1e-300)
+    passive = ~bounded
+    x = np.zeros(k)
+    if passive.any():
+        x[passive] = _solve(gram, rhs, passive)
+    for _ in range(3 * k + 3):
+        gradient = rhs - gram @ x
+        candidates = bounded & ~passive & (gradient > scale)
+        if not candidates.any():
+            break
+        passive[np.flatnonzero(candidates)[np.argmax(gradient[candidates])]] = True
+        for _ in range(3 * k + 3):
+            z = np.zeros(k)
+            z[passive] = _solve(gram, rhs, passive)
+            infeasible = passive & bounded & (z <= 0)
+            if not infeasible.any():
+                x = z
+                break
+            step = np.min(x[infeasible] / np.maximum(x[infeasible] - z[infeasible], 1e-300))
+            x = x + step * (z - x)
+            passive &= ~(bounded & (x <= scale * 1e-3))
+            x[bounded & ~passive] = 0.0
+    return x
+
+
+def _solve(gram, rhs, selected):
+    sub = gram[np.ix_(selected, selected)]
+    try:
+        return np.linalg.solve(sub, rhs[selected])
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(sub, rhs[selected], rcond=None)[0]
+
+
+def free_parameters(values, gradient, lower, upper):
+    """Which parameters a bounded Gauss-Newton step may move.
+
+    A parameter at its lower bound whose gradient :math:`J^T r` pulls it lower (or at its upper
+    bound, pulled higher) is held; the others are free. ``lower``/``upper`` are arrays of
+    bounds (``-inf``/``inf`` for none).
+    """
+    at_lower = values <= lower
+    at_upper = values >= upper
+    return ~((at_lower & (gradient <= 0)) | (at_upper & (gradient >= 0)))
+
+
+@dataclass(frozen=True)
+class Censored:
+    """Pixels with at least one clipped channel.
+
+    Attributes
+    ----------
+    values : (Q, 3) array
+        Linear values; a censored channel holds its clip level c (the value is >= c).
+    normals, view : (Q, 3) arrays
+    censored : (Q, 3) bool array
+        Which channels are clipped (the others are plain observations).
+    clusters, groups : (Q,) int arrays or None
+        The pixels' small and large blocks, for the cluster-robust covariance.
+    """
+
+    values: np.ndarray
+    normals: np.ndarray
+    view: np.ndarray
+    censored: np.ndarray
+    clusters: np.ndarray | None = None
+    groups: np.ndarray | None = None
+
+    def __len__(self):
+        return len(self.values)
+
+    def subset(self, keep):
+        """The pixels ``keep`` (a boolean mask or indices)."""
+        return Censored(*(None if a is None else a[keep] for a in (
+            self.values, self.normals, self.view, self.censored, self.clusters, self.groups)))
+
+
+def _residuals(censored, light, t1, t2, shininess, mode, coefficients, linear, mix):
+    """Rows B, and per channel the Jacobian rows and the censored residuals (0 if inactive)."""
+    k = mix.shape[1]
+    rows = np.empty((len(censored), k + 3))
+    basis_rows(np.ascontiguousarray(censored.values, np.float64),
+               np.ascontiguousarray(censored.normals, np.float64),
+               np.ascontiguousarray(censored.view, np.float64), light, t1, t2,
+               float(shininess), mode, rows)
+    out = []
+    for c in range(3):
+        model = rows[:, linear] @ coefficients[:, c]
+        residual = rows[:, k + c] - model
+        # censored: zero residual where the model reaches the clip level
+        residual[censored.censored[:, c] & (residual < 0)] = 0.0
+        out.append((rows[:, :k] @ mix[c], residual))
+    return out
+
+
+def censored_normal_equations(censored, light, t1, t2, shininess, mode, coefficients, linear,
+                              mix, index, size):
+    """Cost, J^T J and J^T r of the censored pixels (module docstring), to add to the rest.
+
+    ``coefficients`` (k_lin, 3) multiply the columns ``linear`` of the basis B; channel c's
+    Jacobian is ``B @ mix[c]`` on the parameters ``index[c]`` (as in the refinement).
+    """
+    jtj = np.zeros((size, size))
+    jtr = np.zeros(size)
+    cost = 0.0
+    if len(censored) == 0:
+        return cost, jtj, jtr
+    for c, (jac, residual) in enumerate(_residuals(censored, light, t1, t2, shininess, mode,
+                                                   coefficients, linear, mix)):
+        active = ~censored.censored[:, c] | (residual > 0)
+        jac_active = jac[active]
+        jtj[np.ix_(index[c], index[c])] += jac_active.T @ jac_active
+        jtr[index[c]] += jac.T @ residual
+        cost += float(residual @ residual)
+    return cost, jtj, jtr
+
+
+def censored_scores(censored, clusters, n_clusters, light, t1, t2, shininess, mode,
+                    coefficients, linear, mix, index, size):
+    """(n_clusters, size) sums of the censored pixels' scores J^T r, by cluster."""
+    scores = np.zeros((n_clusters, size))
+    if len(censored) == 0:
+        return scores
+    for c, (jac, residual) in enumerate(_residuals(censored, light, t1, t2, shininess, mode,
+                                                   coefficients, linear, mix)):
+        contribution = np.zeros((len(censored), size))
+        contribution[:, index[c]] = jac * residual[:, None]
+        np.add.at(scores, clusters, contribution)
+    return scores

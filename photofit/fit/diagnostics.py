@@ -1,0 +1,205 @@
+r"""What a fit's residuals and bounds say about it: the noise floor, misfit, and warnings.
+
+**Noise floor.** Pixel noise is white; a wrong model's residual is smooth over the object. The
+difference of two neighbouring pixels' residuals cancels the smooth part, so
+
+.. math::
+
+    \hat\sigma_\text{noise} = 1.4826\,\mathrm{MAD}(r_p - r_q) / \sqrt 2
+
+over horizontally and vertically adjacent pixels p, q measures the noise from the image itself.
+The lack-of-fit ratio :math:`\hat\sigma_r / \hat\sigma_\text{noise}` (:math:`\hat\sigma_r` the
+residuals' RMS) is 1 for a model that describes the data up to noise.
+
+**Warnings** (:func:`fit_warnings`), each ``{"code", "message", ...numbers}``:
+
+* ``highlight_clipped``: part of the highlight's core (fitted lobe :math:`s \ge 0.5`) is
+  clipped, with the fraction; above one half the lobe is pinned mostly from below;
+* ``parameter_at_bound``: coefficients held at a physical bound;
+* ``optimum_outside_bounds``: the unbounded optimum lies more than
+  :data:`OUTSIDE_BOUND_Z` standard errors past a bound (the model does not describe the data);
+* ``residuals_structured``: the lack-of-fit ratio is above :data:`STRUCTURED_RATIO` (and the
+  residuals above :data:`MISFIT_FLOOR` of the peak), with where on the object the misfit is
+  largest;
+* ``highlight_underdetermined``: fewer than :data:`HIGHLIGHT_PIXELS` pixels near the
+  highlight (:math:`s \ge 0.1`) to pin n;
+* ``tone_curve_assumed``: the tone curve was assumed, not known.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import diffuse_factor, dot, specular_factor
+from .refine import predicted_values
+
+__all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "OUTSIDE_BOUND_Z", "HIGHLIGHT_PIXELS", "noise_floor",
+           "residual_structure", "fit_warnings", "lobe_pixels"]
+
+#: Lack-of-fit ratio above which the residuals are called structured.
+STRUCTURED_RATIO = 3.0
+#: ... and the residuals' RMS above this fraction of the brightest value (below it, a 16-bit
+#: or float image's misfit is too small to matter).
+MISFIT_FLOOR = 1e-3
+#: Standard errors past a bound beyond which the unbounded optimum is "well outside".
+OUTSIDE_BOUND_Z = 3.0
+#: Pixels near the highlight (s >= 0.1) fewer than this cannot pin n.
+HIGHLIGHT_PIXELS = 25
+_CHANNELS = "RGB"
+
+
+def noise_floor(residuals, rows, cols):
+    """Per channel noise sigma from the differences of adjacent pixels' residuals, or None
+    when fewer than 20 adjacent pairs exist."""
+    rows = np.asarray(rows, np.int64)
+    cols = np.asarray(cols, np.int64)
+    r0, c0 = rows.min(), cols.min()
+    height, width = rows.max() - r0 + 2, cols.max() - c0 + 2
+    index = np.full((height, width), -1, np.int64)
+    index[rows - r0, cols - c0] = np.arange(len(rows))
+    pairs = []
+    for a, b in ((index[:, :-1], index[:, 1:]), (index[:-1, :], index[1:, :])):
+        both = (a >= 0) & (b >= 0)
+        pairs.append((a[both], b[both]))
+    first = np.concatenate([p[0] for p in pairs])
+    second = np.concatenate([p[1] for p in pairs])
+    if len(first) < 20:
+        return None
+    difference = residuals[first] - residuals[second]
+    mad = np.median(np.abs(difference - np.median(difference, axis=0)), axis=0)
+    return 1.4826 * mad / np.sqrt(2.0)
+
+
+def _regions(shading, normals, view, d, s):
+    """Named parts of the object (boolean masks), for saying where the misfit is."""
+    n_dot_v = dot(normals, view)
+    regions = {"in attached shadow (N.L <= 0)": d <= 0.0,
+               "near the terminator (0 < N.L < 0.15)": (d > 0) & (d < 0.15),
+               "near the silhouette (N.V < 0.25)": n_dot_v < 0.25}
+    if s is not None:
+        regions["in the highlight"] = s >= 0.1
+    taken = np.zeros(len(d), bool)
+    for mask in regions.values():
+        taken |= mask
+    regions["on the lit body"] = ~taken
+    return regions
+
+
+def residual_structure(shading, values, normals, view, rows, cols, lobe="phong"):
+    """Lack-of-fit ratio, the noise floor, and where the misfit is largest.
+
+    Returns a dict ``{"ratio", "noise_sigma" (3,), "residual_rms" (3,), "where",
+    "where_ratio"}`` or None when the noise cannot be measured (no adjacent pixels, or a
+    noise-free image).
+    """
+    d = diffuse_factor(shading.light_direction, normals)
+    s = None if shading.shininess is None else specular_factor(
+        shading.light_direction, normals, view, shading.shininess, lobe)
+    coefficients = np.vstack([shading.diffuse, shading.ambient] + (
+        [] if s is None else [shading.specular]))
+    residuals = values - predicted_values(d, s, coefficients)
+    noise = noise_floor(residuals, rows, cols)
+    if noise is None:
+        return None
+    noise_power = float(np.mean(noise**2))
+    rms = np.sqrt(np.mean(residuals**2, axis=0))
+    scale = max(float(np.max(np.abs(values))), 1e-300)
+    if not noise_power > (1e-7 * scale) ** 2:
+        return None  # noise-free (a float render): no floor to compare with
+    ratio = float(np.sqrt(np.mean(rms**2) / noise_power))
+    where, where_ratio = None, 0.0
+    for name, mask in _regions(shading, normals, view, d, s).items():
+        if mask.sum() < 20:
+            continue
+        excess = float(np.mean(residuals[mask] ** 2)) / noise_power - 1.0
+        if excess > where_ratio:
+            where, where_ratio = name, excess
+    return {"ratio": ratio, "noise_sigma": [float(v) for v in noise], "peak": scale,
+            "residual_rms": [float(v) for v in rms], "where": where,
+            "where_ratio": float(np.sqrt(max(where_ratio, 0.0) + 1.0))}
+
+
+def lobe_pixels(shading, normals, view, lobe="phong", level=0.1):
+    """Boolean mask of the pixels where the fitted specular lobe s >= ``level``."""
+    if shading.shininess is None:
+        return np.zeros(len(normals), bool)
+    return specular_factor(shading.light_direction, normals, view, shading.shininess,
+                           lobe) >= level
+
+
+def _names(state, specular):
+    shared = 3 if specular else 2
+    per = 3 if specular else 2
+    kinds = ["diffuse", "ambient", "specular"][:per]
+    names = []
+    if specular and state[2] != 0:
+        names.append("n at " + ("1 (its lower bound)" if state[2] < 0 else
+                                "1000 (its upper bound)"))
+    for k, kind in enumerate(kinds):
+        channels = [_CHANNELS[c] for c in range(3) if state[shared + per * c + k] != 0]
+        if channels:
+            names.append(f"{kind} {'/'.join(channels)} at 0")
+    return names
+
+
+def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None,
+                 tone_curve_known=True):
+    """The warnings of one fit (module docstring).
+
+    Parameters
+    ----------
+    shading : photofit.fit.refine.ShadingFit
+        The chosen model's fit.
+    structure : dict, optional
+        :func:`residual_structure`'s result.
+    clipped_core : (clipped, core) pair of ints, optional
+        Pixels of the highlight's core (s >= 0.5) that are clipped, and all of them.
+    near_highlight : int, optional
+        Pixels near the highlight (s >= 0.1).
+    tone_curve_known : bool
+    """
+    warnings = []
+    if clipped_core is not None and clipped_core[0] > 0:
+        clipped, core = clipped_core
+        fraction = clipped / max(core, 1)
+        tail = (" — more than half: ks and n are pinned mostly from below, treat them as "
+                "lower bounds" if fraction > 0.5 else "; they are used as censored values "
+                "(at least the clip level)")
+        warnings.append({"code": "highlight_clipped", "fraction": float(fraction),
+                         "pixels": int(clipped),
+                         "message": f"{fraction:.0%} of the highlight's core is clipped "
+                                    f"({clipped} of {core} pixels){tail}"})
+    state = shading.bound
+    specular = shading.shininess is not None
+    if state is not None and np.any(state != 0):
+        names = _names(state, specular)
+        warnings.append({"code": "parameter_at_bound", "parameters": names,
+                         "message": "held at a physical bound: " + ", ".join(names)})
+        z = shading.bound_z
+        if z is not None and np.max(z) > OUTSIDE_BOUND_Z:
+            outside = _names(np.where(z > OUTSIDE_BOUND_Z, state, 0), specular)
+            warnings.append({"code": "optimum_outside_bounds", "parameters": outside,
+                             "z": float(np.max(z)),
+                             "message": "the unbounded optimum lies {:.1f} standard errors "
+                                        "past the bound ({}): the model does not describe "
+                                        "these data well".format(np.max(z),
+                                                                 ", ".join(outside))})
+    if (structure is not None and structure["ratio"] > STRUCTURED_RATIO
+            and max(structure["residual_rms"]) > MISFIT_FLOOR * structure["peak"]):
+        where = structure["where"] or "over the whole object"
+        warnings.append({"code": "residuals_structured", "ratio": structure["ratio"],
+                         "where": where,
+                         "message": f"residuals are {structure['ratio']:.1f}x the noise floor "
+                                    f"measured in the image, most {where} "
+                                    f"({structure['where_ratio']:.1f}x): the model misses "
+                                    "structure; the intervals include a misfit term"})
+    if specular and near_highlight is not None and near_highlight < HIGHLIGHT_PIXELS:
+        warnings.append({"code": "highlight_underdetermined", "pixels": int(near_highlight),
+                         "message": f"only {near_highlight} pixels near the highlight "
+                                    f"(fewer than {HIGHLIGHT_PIXELS}): n is poorly pinned"})
+    if not tone_curve_known:
+        warnings.append({"code": "tone_curve_assumed",
+                         "message": "the tone curve was assumed, not known (no encoding in a "
+                                    "sidecar, no calibration, none given): every value "
+                                    "depends on it"})
+    return warnings
