@@ -124,7 +124,10 @@ def _edge_points(brightness, sigma=1.0):
     points = np.column_stack([cols + 0.5, rows + 0.5])
     norm = magnitude[rows, cols]
     gradient = np.column_stack([gu[rows, cols], gv[rows, cols]]) / np.maximum(norm, 1e-12)[:, None]
-    return points, gradient, norm
+    # strength: the gradient of the linear brightness (the limb's step is sharper than the
+    # terminator's ramp there, which the square root would flatten)
+    linear = ndimage.gaussian_gradient_magnitude(brightness / max(top, 1e-12), sigma)
+    return points, gradient, linear[rows, cols]
 
 
 def _support(points, gradient, centre, radius, tolerance):
@@ -136,19 +139,20 @@ def _support(points, gradient, centre, radius, tolerance):
     return (np.abs(rho - radius[:, None]) < tolerance) & (radial >= RADIAL_COS)
 
 
-def _arc_bins(points, centre, inliers, bins=360):
-    """(H, bins) bool: the 1° sectors of each circle that hold an inlier."""
+def _arc_bins(points, strength, centre, inliers, bins=360):
+    """(H, bins): in each 1° sector of each circle, the strongest inlier's strength (or 0)."""
     angle = np.arctan2(points[None, :, 1] - centre[:, None, 1],
                        points[None, :, 0] - centre[:, None, 0])
     index = ((angle + np.pi) / (2 * np.pi) * bins).astype(int) % bins
-    covered = np.zeros((len(centre), bins), bool)
+    covered = np.zeros((len(centre), bins))
     hyp, point = np.nonzero(inliers)
-    covered[hyp, index[hyp, point]] = True
+    np.maximum.at(covered, (hyp, index[hyp, point]), strength[point])
     return covered
 
 
 def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolerance=1.5):
-    """The circle with the longest radial arc of edge points: (centre (2,), radius)."""
+    """The circle with the longest radial arc of edge points, each 1° of it weighted by its
+    strongest edge: (centre (2,), radius)."""
     height, width = shape
     count = len(points)
     probability = weight / weight.sum()
@@ -172,14 +176,15 @@ def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolera
     sample = points if count <= 4000 else None
     if sample is None:
         keep = rng.choice(count, 4000, replace=False)
-        sample, sample_gradient = points[keep], gradient[keep]
+        sample, sample_gradient, sample_strength = points[keep], gradient[keep], weight[keep]
     else:
-        sample_gradient = gradient
+        sample_gradient, sample_strength = gradient, weight
     score = np.zeros(len(radius))
     for start in range(0, len(radius), 250):
         part = slice(start, start + 250)
         inliers = _support(sample, sample_gradient, centre[part], radius[part], tolerance)
-        score[part] = _arc_bins(sample, centre[part], inliers).sum(axis=1) * radius[part]
+        score[part] = _arc_bins(sample, sample_strength, centre[part], inliers).sum(axis=1) \
+            * radius[part]
     best = int(np.argmax(score))
     return centre[best], float(radius[best])
 
@@ -226,48 +231,72 @@ def _sector_solve(design, values, sector, sectors):
     return values - np.einsum("nk,nk->n", design, coefficients[sector])
 
 
-def _refine_profile(brightness, centre, radius, used_bins, band=4.0):
-    """Centre and radius from the limb's brightness profile in the used sectors (see module)."""
+def _profile_pixels(brightness, centre, radius, used_bins, band):
+    """Pixels within ``band`` of the circle in the used sectors: u, v, value, 4° sector."""
+    height, width = brightness.shape
+    top, bottom = max(int(centre[1] - radius - band), 0), int(centre[1] + radius + band) + 1
+    left, right = max(int(centre[0] - radius - band), 0), int(centre[0] + radius + band) + 1
+    rows, cols = np.mgrid[top:min(bottom, height), left:min(right, width)]
+    u, v = cols.ravel() + 0.5, rows.ravel() + 0.5
+    values = brightness[top:bottom, left:right].ravel()
+    near = np.abs(np.hypot(u - centre[0], v - centre[1]) - radius) < band
+    u, v, values = u[near], v[near], values[near]
+    turn = (np.arctan2(v - centre[1], u - centre[0]) + np.pi) / (2 * np.pi)
+    keep = used_bins[(turn * len(used_bins)).astype(int) % len(used_bins)]
+    sectors = int(round(360 / SECTOR_DEG))
+    return u[keep], v[keep], values[keep], (turn[keep] * sectors).astype(int) % sectors
+
+
+def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
+    """Centre and radius from the limb's brightness profile in the used sectors (see module).
+
+    Each pass takes the pixels within ``band`` of the current circle, scans the radius in
+    quarter pixels (the cost is flat beside the minimum when the start is a pixel or two
+    inside a soft limb), then minimises over centre and radius (Levenberg-Marquardt).
+    Returns centre, radius and the rms of what is left (in units of the rim's brightness).
+    """
     from scipy.optimize import least_squares
 
-    height, width = brightness.shape
-    rows, cols = np.mgrid[0:height, 0:width]
-    u, v = cols.ravel() + 0.5, rows.ravel() + 0.5
-    rho = np.hypot(u - centre[0], v - centre[1])
-    near = np.abs(rho - radius) < band
-    angle = np.arctan2(v[near] - centre[1], u[near] - centre[0])
-    fine = ((angle + np.pi) / (2 * np.pi) * len(used_bins)).astype(int) % len(used_bins)
-    keep = used_bins[fine]
-    u, v = u[near][keep], v[near][keep]
-    values = brightness.ravel()[near][keep]
-    values = values / max(np.percentile(np.abs(values), 99), 1e-12)
+    centre, rms = np.asarray(centre, float), 0.0
     sectors = int(round(360 / SECTOR_DEG))
-    sector = (((angle[keep] + np.pi) / (2 * np.pi)) * sectors).astype(int) % sectors
-    if len(values) < 30:
-        return centre, radius, 0.0
+    for _ in range(passes):
+        u, v, values, sector = _profile_pixels(brightness, centre, radius, used_bins, band)
+        if len(values) < 30:
+            break
+        values = values / max(np.percentile(np.abs(values), 99), 1e-12)
 
-    def residuals(x):
-        du, dv = u - x[0], v - x[1]
-        r = np.hypot(du, dv)
-        p, q = np.abs(du) / r, np.abs(dv) / r
-        p, q = np.maximum(p, q), np.minimum(p, q)
-        return _sector_solve(_profile_design(x[2] - r, p, q), values, sector, sectors)
+        def residuals(x, u=u, v=v, values=values, sector=sector):
+            du, dv = u - x[0], v - x[1]
+            r = np.hypot(du, dv)
+            p, q = np.abs(du) / r, np.abs(dv) / r
+            return _sector_solve(_profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q)),
+                                 values, sector, sectors)
 
-    start = np.array([*centre, radius])
-    solution = least_squares(residuals, start, x_scale=1.0, diff_step=1e-4, method="lm")
-    x = solution.x
-    if not np.all(np.isfinite(x)) or np.hypot(*(x[:2] - start[:2])) > 2.0 or \
-            abs(x[2] - radius) > 2.0:
-        return centre, radius, 0.0
-    return x[:2], float(x[2]), float(np.sqrt(np.mean(solution.fun**2)))
+        offsets = np.arange(-2.0, 2.01, 0.25)
+        costs = [np.sum(residuals([*centre, radius + o]) ** 2) for o in offsets]
+        start = np.array([*centre, radius + offsets[int(np.argmin(costs))]])
+        solution = least_squares(residuals, start, diff_step=1e-4, method="lm")
+        x = solution.x
+        if not np.all(np.isfinite(x)) or np.hypot(*(x[:2] - centre)) > 2.0 or \
+                abs(x[2] - radius) > 2.5:
+            break
+        centre, radius = x[:2], float(x[2])
+        rms = float(np.sqrt(np.mean(solution.fun**2)))
+    return centre, radius, rms
 
 
-def _used_bins(points, gradient, centre, radius, tolerance, bins=360, erode=2):
-    """(bins,) bool: 1° sectors with inliers, gaps of one sector closed, ends eroded."""
+def _used_bins(points, gradient, strength, centre, radius, tolerance, bins=360, erode=2,
+               weak=0.2):
+    """(bins,) bool: 1° sectors with inliers at least ``weak`` times as strong as the rim's
+    strong part (its 90th percentile), gaps of one sector closed, ends eroded; the inliers."""
     from scipy import ndimage
 
     inliers = _support(points, gradient, centre[None], np.array([radius]), tolerance)
-    covered = _arc_bins(points, centre[None], inliers, bins)[0]
+    sectors = _arc_bins(points, strength, centre[None], inliers, bins)[0]
+    covered = sectors >= weak * np.percentile(sectors[sectors > 0], 90) if np.any(sectors) \
+        else sectors > 0
+    inliers[0] &= covered[(((np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
+                             + np.pi) / (2 * np.pi) * bins).astype(int) % bins)]
     closed = ndimage.binary_closing(np.tile(covered, 3), np.ones(3, bool))[bins:2 * bins]
     eroded = ndimage.binary_erosion(np.tile(closed, 3), np.ones(2 * erode + 1, bool))
     return eroded[bins:2 * bins], inliers[0]
@@ -330,11 +359,11 @@ def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
         raise _not_found("no circle fits the edges")
     centre, radius = found
     for tolerance in (2.0, 1.5, 1.0):
-        used, inliers = _used_bins(points, gradient, centre, radius, tolerance)
+        used, inliers = _used_bins(points, gradient, magnitude, centre, radius, tolerance)
         if inliers.sum() < 8:
             raise _not_found("too little of a circular outline is visible")
         centre, radius = _fit_edge_circle(points[inliers], centre, radius)
-    used, inliers = _used_bins(points, gradient, centre, radius, 1.5)
+    used, inliers = _used_bins(points, gradient, magnitude, centre, radius, 1.5)
     rim_fraction = float(used.mean())
     if rim_fraction < 0.2:
         raise _not_found(f"only {rim_fraction:.0%} of a circle's rim is visible as an edge")
