@@ -1,1 +1,107 @@
-"""Photometric stereo: per-pixel normals and albedo of any object from images under known lights."""
+"""Photometric stereo: per-pixel normals and albedo of any object, from images under known lights.
+
+The pipeline photofit runs for an object without a mesh: lights from a sphere
+(``photofit lights``), then the object's normals from the same lights (this package), then its
+material fitted on those normals (:func:`photofit.fit.joint.fit_known_lights`, or any fit on a
+normal-map geometry, :func:`photofit.geometry_normals.normal_map_surface`).
+
+* :func:`photofit.stereo.lambert.woodham` — Woodham's least squares, the baseline;
+* :func:`photofit.stereo.lambert.robust_lambert` — shadows and highlights left out per pixel,
+  with thresholds from a fitted noise model;
+* :func:`photofit.stereo.refine.refine_normals` — a shared Phong/Blinn lobe fitted with the
+  per-pixel normals (the highlight modelled rather than discarded);
+* :func:`photofit.stereo.integrate.integrate_normals` — depth from the normals;
+* :func:`photofit.stereo.folder.normals_from_folder` — all of it on a DiLiGenT-layout folder.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import check_choice
+
+__all__ = ["estimate_normals", "METHODS"]
+
+METHODS = ("woodham", "robust", "refined")
+
+
+def estimate_normals(values, directions, intensities=None, view=None, method="refined",
+                     ambient=False, lobe="phong", observed=None, progress=False):
+    """Normals, albedo and confidence of P object pixels seen under K known lights.
+
+    Parameters
+    ----------
+    values : (K, P, 3) array
+        Linear values of the same pixels in each image.
+    directions : (K, 3) array
+        Unit light directions (camera space).
+    intensities : (K, 3) array, optional
+        RGB light intensities (default ones).
+    view : (P, 3) array, optional
+        Unit view vectors (default ``(0, 0, 1)``: orthographic); used by the refinement.
+    method : {"woodham", "robust", "refined"}
+    ambient : bool
+        Fit a per-pixel ambient term (not with "woodham").
+    lobe : {"phong", "blinn"}
+    observed : (P, K) bool array, optional
+        Observations that may be used (e.g. not clipped); Woodham's baseline uses all.
+    progress : bool
+        A progress bar (tqdm; shown on terminals only) over the refinement's rounds.
+
+    Returns
+    -------
+    dict
+        ``estimate`` (:class:`~photofit.stereo.lambert.NormalEstimate`), ``albedo_rgb``
+        (P, 3) and ``summary`` (JSON-ready).
+    """
+    from .lambert import channel_albedo, grey_observations, robust_lambert, woodham
+
+    check_choice("method", method, METHODS)
+    check_choice("lobe", lobe, ("phong", "blinn"))
+    grey, column = grey_observations(values, intensities)
+    count = grey.shape[1]
+    intensities = np.ones((count, 3)) if intensities is None else np.asarray(intensities, float)
+    view = np.broadcast_to(np.array([0.0, 0.0, 1.0]) if view is None else
+                           np.asarray(view, np.float64), (len(grey), 3))
+    ambient_column = column if ambient and method != "woodham" else None
+    if method == "woodham":
+        estimate = woodham(grey, directions)
+    else:
+        estimate = robust_lambert(grey, directions, ambient_column, observed)
+        if method == "refined":
+            from tqdm import tqdm
+
+            from .refine import REFINE_ROUNDS, refine_normals
+
+            with tqdm(total=REFINE_ROUNDS, desc="refining", unit="round",
+                      disable=None if progress else True, leave=False) as bar:
+                estimate = refine_normals(grey, directions, view, estimate, ambient_column,
+                                          observed, lobe, progress=bar.update)
+    from ..model import diffuse_factor, specular_factor
+
+    light = np.asarray(directions, float)
+    light = light / np.linalg.norm(light, axis=1, keepdims=True)
+    shading = diffuse_factor(light[None], estimate.normals[:, None])
+    offset = None
+    if estimate.material is not None:
+        offset = estimate.material["specular"] * specular_factor(
+            light[None], estimate.normals[:, None], view[:, None],
+            estimate.material["shininess"], lobe)
+    if estimate.ambient is not None:
+        extra = estimate.ambient[:, None] * column[None]
+        offset = extra if offset is None else offset + extra
+    weights = estimate.weights if method != "woodham" else (shading > 0).astype(float)
+    albedo = channel_albedo(values, intensities, shading, weights, offset)
+    std = estimate.std_deg[np.isfinite(estimate.std_deg)]
+    summary = {"estimator": estimate.method, "iterations": int(estimate.iterations),
+               "ambient": bool(ambient_column is not None),
+               "angle_std_deg": {"median": float(np.median(std)) if len(std) else None,
+                                 "p90": float(np.percentile(std, 90)) if len(std) else None},
+               "observations_used": float(np.mean(estimate.weights > 0.1))}
+    if estimate.noise is not None:
+        summary["noise_model"] = {"s0": estimate.noise.s0, "s1": estimate.noise.s1,
+                                  "formula": "sigma^2 = s0^2 + s1^2 * expected (grey units)"}
+    if estimate.material is not None:
+        summary["material"] = {**estimate.material,
+                               "units": "grey: light-intensity units, mean over channels"}
+    return {"estimate": estimate, "albedo_rgb": albedo, "summary": summary}

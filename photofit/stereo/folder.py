@@ -1,0 +1,225 @@
+"""Photometric stereo on a photo set in the DiLiGenT layout, and its outputs on disk.
+
+:func:`normals_from_folder` reads the set (``filenames.txt``, ``mask.png``, the images, the
+lights: the set's own lists or another folder's, e.g. what ``photofit lights`` wrote), runs the
+estimators of :mod:`photofit.stereo` and, when the folder has ``Normal_gt.png`` or
+``Normal_gt.mat``, measures the angular error over the mask. :func:`write_outputs` writes the
+DiLiGenT-style results: ``normal.png`` (16-bit (n+1)/2), ``normal.npy``, ``albedo.png``,
+``normal_std_deg.npy``, ``depth.npy``, ``depth.ply`` and ``stereo.json``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from ..errors import PhotofitError, check_choice
+from . import METHODS
+
+__all__ = ["METHODS", "normals_from_folder", "write_outputs", "output_names", "angular_errors"]
+
+STEREO_SCHEMA_VERSION = 1
+
+
+def angular_errors(estimated, truth):
+    """Angles (degrees) between rows of two (P, 3) arrays of unit vectors."""
+    cosine = np.clip(np.sum(np.asarray(estimated) * np.asarray(truth), axis=-1), -1.0, 1.0)
+    return np.degrees(np.arccos(cosine))
+
+
+def _lights(light_set, lights):
+    if lights is None:
+        return light_set.directions, light_set.intensities
+    from ..io.diligent import read_light_set
+
+    folder = lights if os.path.isdir(lights) else os.path.dirname(os.path.abspath(lights))
+    other = read_light_set(folder)
+    if len(other.filenames) != len(light_set.filenames):
+        raise PhotofitError(f"{lights}: lists {len(other.filenames)} lights for "
+                            f"{len(light_set.filenames)} images")
+    if tuple(other.filenames) != tuple(light_set.filenames):
+        raise PhotofitError(f"{lights}: its filenames.txt names other images than "
+                            f"{light_set.folder}'s")
+    return other.directions, other.intensities
+
+
+def _camera(light_set, shape):
+    from ..camera import OrthographicCamera, camera_from_dict
+    from ..io.files import read_json_object
+
+    sidecar = os.path.join(light_set.folder, "photofit.json")
+    if os.path.exists(sidecar):
+        data = read_json_object(sidecar)
+        if "camera" in data:
+            camera = camera_from_dict(data["camera"], where=f"{sidecar}: camera")
+            if camera.shape != shape:
+                raise PhotofitError(f"{sidecar}: camera is {camera.width}x{camera.height} but "
+                                    f"the mask is {shape[1]}x{shape[0]}")
+            return camera
+    return OrthographicCamera(shape[1], shape[0], 1.0, 1.0)  # one unit per pixel
+
+
+def _read_stack(light_set, mask, tone_curve, saturation):
+    from tqdm import tqdm
+
+    from ..calibrate.tone import decode
+    from ..io.images import read_image
+
+    pixels = np.flatnonzero(mask.ravel())
+    values = np.empty((len(light_set.filenames), len(pixels), 3), np.float32)
+    observed = np.empty((len(pixels), len(light_set.filenames)), bool)
+    for k in tqdm(range(len(light_set.filenames)), desc="images", unit="image", disable=None,
+                  leave=False):
+        path = light_set.image_path(k)
+        image, bit_depth = read_image(path)
+        if image.shape[:2] != mask.shape:
+            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the mask "
+                                f"{mask.shape[1]}x{mask.shape[0]}")
+        stored = image.reshape(-1, 3)[pixels]
+        observed[:, k] = (~np.any(stored >= saturation, axis=1) if bit_depth != 32
+                          else True)
+        values[k] = decode(stored, tone_curve) if tone_curve != "linear" else stored
+    return pixels, values, observed
+
+
+def normals_from_folder(folder, lights=None, method="refined", ambient=False, lobe="phong",
+                        tone_curve="linear", saturation=0.99, integrate="poisson"):
+    """Per-pixel normals, albedo and depth of the object of a DiLiGenT-layout folder.
+
+    Parameters
+    ----------
+    folder : str
+    lights : str, optional
+        A folder (or its ``light_directions.txt``) with the lights to use instead of the set's
+        own, e.g. the output of ``photofit lights``; its ``filenames.txt`` must match.
+    method : {"woodham", "robust", "refined"}
+    ambient : bool
+        Fit a per-pixel ambient term too.
+    lobe : {"phong", "blinn"}
+        The specular lobe of the refinement.
+    tone_curve : {"linear", "srgb", "gamma"}
+    saturation : float
+        Stored values at or above it are clipped observations, left out.
+    integrate : {"poisson", "fft"} or None
+
+    Returns
+    -------
+    dict
+        ``summary`` (JSON-ready), and the arrays ``normals`` (H, W, 3), ``mask``, ``albedo``
+        (H, W, 3), ``std_deg`` (H, W), ``depth`` (H, W) or None, and ``camera``.
+    """
+    from ..io.diligent import read_light_set
+    from ..io.images import read_mask
+    from . import estimate_normals
+
+    check_choice("method", method, METHODS)
+    start = time.perf_counter()
+    light_set = read_light_set(folder)
+    if light_set.mask_path is None:
+        raise PhotofitError(f"{folder}: needs mask.png (the object's pixels)")
+    mask = read_mask(light_set.mask_path)
+    directions, intensities = _lights(light_set, lights)
+    camera = _camera(light_set, mask.shape)
+    pixels, values, observed = _read_stack(light_set, mask, tone_curve, saturation)
+    read_s = time.perf_counter() - start
+    _, rays = camera.pixel_rays()
+    view = -rays.reshape(-1, 3)[pixels]
+    result = estimate_normals(values, directions, intensities, view, method, ambient, lobe,
+                              observed, progress=True)
+    solve_s = time.perf_counter() - start - read_s
+    shape = mask.shape
+    normals = np.zeros(shape + (3,))
+    normals.reshape(-1, 3)[pixels] = result["estimate"].normals
+    albedo = np.zeros(shape + (3,))
+    albedo.reshape(-1, 3)[pixels] = result["albedo_rgb"]
+    std = np.full(shape, np.nan)
+    std.ravel()[pixels] = result["estimate"].std_deg
+    summary = {"schema": "photofit.stereo", "schema_version": STEREO_SCHEMA_VERSION,
+               "folder": os.fspath(folder), "method": method, "images": len(directions),
+               "pixels": int(len(pixels)), "lights": "own" if lights is None else lights,
+               **result["summary"]}
+    depth = None
+    if integrate is not None:
+        depth = integrate_map(normals, mask, camera, integrate)
+        summary["depth"] = {"integrator": integrate,
+                            "range": float(np.nanmax(depth) - np.nanmin(depth))}
+    truth = _ground_truth(light_set.folder, mask)
+    if truth is not None:
+        gt, valid, name = truth
+        both = valid.ravel()[pixels]  # the object's pixels that the map has a normal for
+        errors = angular_errors(result["estimate"].normals[both], gt.reshape(-1, 3)[pixels][both])
+        summary["angular_error_deg"] = {"against": name, "pixels": int(both.sum()),
+                                        "mean": float(np.mean(errors)),
+                                        "median": float(np.median(errors)),
+                                        "p90": float(np.percentile(errors, 90))}
+    summary["time_s"] = {"read": read_s, "solve": solve_s,
+                         "total": time.perf_counter() - start}
+    return {"summary": summary, "normals": normals, "mask": mask, "albedo": albedo,
+            "std_deg": std, "depth": depth, "camera": camera}
+
+
+def integrate_map(normals, mask, camera, method="poisson"):
+    from .integrate import integrate_normals
+
+    return integrate_normals(normals, mask, (1.0 / camera.fx, 1.0 / camera.fy), method)
+
+
+def _ground_truth(folder, mask):
+    from ..io.normalmap import read_normal_map
+
+    for name in ("Normal_gt.mat", "Normal_gt.png"):
+        path = os.path.join(folder, name)
+        if os.path.exists(path):
+            normals, valid = read_normal_map(path, shape=mask.shape)
+            return normals, valid, name
+    return None
+
+
+def output_names(depth=True):
+    """The files :func:`write_outputs` writes."""
+    names = ["normal.png", "normal.npy", "albedo.png", "normal_std_deg.npy", "stereo.json"]
+    return names + (["depth.npy", "depth.ply"] if depth else [])
+
+
+def write_outputs(result, folder, force=False):
+    """Write a :func:`normals_from_folder` result into ``folder``; nothing is replaced without
+    ``force``, and every target is checked before the first file is written."""
+    from ..io.files import atomic_output, check_output_path, write_json
+    from ..io.images import write_pixels
+    from ..io.normalmap import write_normal_map
+
+    folder = os.fspath(folder)
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise PhotofitError(f"{folder}: exists and is not a folder")
+    os.makedirs(folder, exist_ok=True)
+    names = output_names(result["depth"] is not None)
+    paths = {name: os.path.join(folder, name) for name in names}
+    for path in paths.values():
+        check_output_path(path, force)
+    mask = result["mask"]
+    write_normal_map(paths["normal.png"], result["normals"], mask, force)
+    write_normal_map(paths["normal.npy"], result["normals"], mask, force)
+    albedo = result["albedo"]
+    peak = float(np.max(albedo)) if np.max(albedo) > 0 else 1.0
+    write_pixels(paths["albedo.png"], np.rint(np.clip(albedo / peak, 0, 1) * 65535)
+                 .astype(np.uint16), force=force)
+    result["summary"]["albedo_png_scale"] = peak
+    with atomic_output(paths["normal_std_deg.npy"], force) as temporary, \
+            open(temporary, "wb") as handle:
+        np.save(handle, result["std_deg"].astype(np.float32))
+    if result["depth"] is not None:
+        import trimesh
+
+        from .integrate import depth_mesh
+
+        with atomic_output(paths["depth.npy"], force) as temporary, \
+                open(temporary, "wb") as handle:
+            np.save(handle, result["depth"].astype(np.float32))
+        vertices, faces = depth_mesh(result["depth"], result["camera"])
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        with atomic_output(paths["depth.ply"], force) as temporary:
+            mesh.export(temporary, file_type="ply")
+    write_json(paths["stereo.json"], result["summary"], force)
+    return list(paths.values())

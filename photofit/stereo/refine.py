@@ -1,0 +1,222 @@
+r"""Non-Lambertian photometric stereo: a shared specular lobe fitted with per-pixel normals.
+
+The grey observations (:func:`photofit.stereo.lambert.grey_observations`) are modelled with the
+notes' terms, from :mod:`photofit.model` (one formula, one place):
+
+.. math::
+
+    J_{pk} = \rho_p\, \max(L_k\cdot N_p, 0) + S\, s(L_k, N_p, V_p; n) \;[+\, a_p u_k]
+
+with the per-pixel albedo :math:`\rho_p` (and ambient :math:`a_p`), and one specular strength
+:math:`S` and exponent :math:`n` for the whole object (the Phong lobe
+:math:`s = \max(R\cdot V, 0)^n`, or Blinn-Phong's). Starting from the robust Lambertian
+normals, two steps alternate:
+
+* **material step** — for a given n the model is linear in :math:`\rho_p, a_p` (per pixel) and
+  S (shared): the per-pixel terms are projected out pixel by pixel and S is the one weighted
+  least-squares coefficient left; n is found by a bounded search over log n of that profiled
+  residual;
+* **normal step** — per pixel, damped Gauss-Newton over the normal's two tangent angles,
+  :math:`\rho_p` and :math:`a_p`, with S and n fixed (the normal's derivatives by finite
+  differences of the same model functions).
+
+Observations are weighted by Tukey's biweight of their residual over the noise model (cast
+shadows and anything else the model does not describe drop out; the highlights now stay). The
+angular standard error is :math:`\sqrt{C_{11} + C_{22}}` of the tangent angles' covariance
+:math:`(J^T W J)^{-1}`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model import SHININESS_RANGE, diffuse_factor, normalize, specular_factor
+from .lambert import TUKEY_C, NormalEstimate, fit_noise_model
+
+__all__ = ["REFINE_ROUNDS", "refine_normals", "profile_material"]
+
+#: Alternations of the material step and the normal step.
+REFINE_ROUNDS = 4
+#: Finite-difference step of the normal's tangent angles (radians).
+ANGLE_STEP = 1e-6
+
+
+def _tukey(residual, sigma):
+    scaled = residual / (TUKEY_C * sigma)
+    return np.where(np.abs(scaled) < 1.0, (1.0 - scaled**2) ** 2, 0.0)
+
+
+def _terms(light, normals, view, shininess, lobe):
+    """(P, K) diffuse and specular factors of the notes' model."""
+    diffuse = diffuse_factor(light[None], normals[:, None])
+    specular = specular_factor(light[None], normals[:, None], view[:, None], shininess, lobe)
+    return diffuse, specular
+
+
+def _project_out(columns, weights, target):
+    """Residual of ``target`` (P, K) after per-pixel weighted least squares on ``columns``."""
+    gram = np.einsum("pk,pki,pkj->pij", weights, columns, columns)
+    ridge = 1e-12 * np.trace(gram, axis1=1, axis2=2) + 1e-300  # a pixel with no weight: 0
+    gram += ridge[:, None, None] * np.eye(columns.shape[2])
+    rhs = np.einsum("pk,pki,pk->pi", weights, columns, target)
+    coefficients = np.linalg.solve(gram, rhs[..., None])[..., 0]
+    return target - np.einsum("pki,pi->pk", columns, coefficients)
+
+
+def profile_material(grey, light, normals, view, weights, ambient_column=None, lobe="phong"):
+    """The shared specular strength S and exponent n for fixed normals (the material step).
+
+    Returns
+    -------
+    strength : float
+    shininess : float
+    """
+    from scipy.optimize import minimize_scalar
+
+    diffuse = diffuse_factor(light[None], normals[:, None])
+    columns = diffuse[..., None] if ambient_column is None else np.stack(
+        [diffuse, np.broadcast_to(ambient_column[None], diffuse.shape)], axis=-1)
+    projected = _project_out(columns, weights, grey)
+
+    def solve(log_n):
+        highlight = specular_factor(light[None], normals[:, None], view[:, None],
+                                    float(np.exp(log_n)), lobe)
+        off = _project_out(columns, weights, highlight)
+        denominator = float(np.sum(weights * off * off))
+        strength = max(float(np.sum(weights * off * projected)) / denominator, 0.0) \
+            if denominator > 0 else 0.0
+        rest = projected - strength * off
+        return strength, float(np.sum(weights * rest * rest))
+
+    lo, hi = np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1])
+    grid = np.linspace(lo, hi, 13)
+    costs = [solve(g)[1] for g in grid]
+    best = int(np.argmin(costs))
+    step = grid[1] - grid[0]
+    result = minimize_scalar(lambda g: solve(g)[1], method="bounded",
+                             bounds=(max(lo, grid[best] - step), min(hi, grid[best] + step)),
+                             options={"xatol": 1e-4})
+    log_n = float(result.x) if result.fun <= costs[best] else float(grid[best])
+    return solve(log_n)[0], float(np.exp(log_n))
+
+
+def _tangents(normals):
+    helper = np.where(np.abs(normals[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    first = normalize(np.cross(normals, helper))
+    return first, np.cross(normals, first)
+
+
+def _model(light, normals, view, albedo, ambient, ambient_column, strength, shininess, lobe):
+    diffuse, specular = _terms(light, normals, view, shininess, lobe)
+    value = albedo[:, None] * diffuse + strength * specular
+    if ambient_column is not None:
+        value = value + ambient[:, None] * ambient_column[None]
+    return value, diffuse, specular
+
+
+def _normal_steps(grey, light, view, state, weights, ambient_column, strength, shininess, lobe,
+                  steps):
+    """Per-pixel Levenberg-Marquardt over (two tangent angles, albedo[, ambient])."""
+    normals, albedo, ambient = state
+    damping = np.full(len(grey), 1e-3)
+    value = _model(light, normals, view, albedo, ambient, ambient_column, strength, shininess,
+                   lobe)[0]
+    cost = np.einsum("pk,pk->p", weights, (grey - value) ** 2)
+    hessian = None
+    for _ in range(steps):
+        value, diffuse, specular = _model(light, normals, view, albedo, ambient, ambient_column,
+                                          strength, shininess, lobe)
+        first, second = _tangents(normals)
+        columns = []
+        for tangent in (first, second):
+            moved = normalize(normals + ANGLE_STEP * tangent)
+            d2, s2 = _terms(light, moved, view, shininess, lobe)
+            columns.append((albedo[:, None] * (d2 - diffuse) + strength * (s2 - specular))
+                           / ANGLE_STEP)
+        columns.append(diffuse)
+        if ambient_column is not None:
+            columns.append(np.broadcast_to(ambient_column[None], diffuse.shape))
+        jacobian = np.stack(columns, axis=-1)
+        hessian = np.einsum("pk,pki,pkj->pij", weights, jacobian, jacobian)
+        gradient = np.einsum("pk,pki,pk->pi", weights, jacobian, grey - value)
+        scale = np.einsum("pii->pi", hessian) + 1e-30
+        damped = hessian + (damping[:, None] * scale)[:, :, None] * np.eye(jacobian.shape[2])
+        step = np.linalg.solve(damped, gradient[..., None])[..., 0]
+        trial_normals = normalize(normals + step[:, :1] * first + step[:, 1:2] * second)
+        trial_albedo = albedo + step[:, 2]
+        trial_ambient = ambient + step[:, 3] if ambient_column is not None else ambient
+        trial = _model(light, trial_normals, view, trial_albedo, trial_ambient, ambient_column,
+                       strength, shininess, lobe)[0]
+        trial_cost = np.einsum("pk,pk->p", weights, (grey - trial) ** 2)
+        better = trial_cost < cost
+        normals = np.where(better[:, None], trial_normals, normals)
+        albedo = np.where(better, trial_albedo, albedo)
+        ambient = np.where(better, trial_ambient, ambient)
+        cost = np.where(better, trial_cost, cost)
+        damping = np.where(better, damping / 3.0, damping * 4.0)
+    return (normals, albedo, ambient), hessian
+
+
+def refine_normals(grey, directions, view, start, ambient_column=None, observed=None,
+                   lobe="phong", rounds=REFINE_ROUNDS, steps=3, progress=None):
+    """Alternate the material step and the normal step (see the module docstring).
+
+    Parameters
+    ----------
+    grey : (P, K) array
+        Grey observations.
+    directions : (K, 3) array
+        Unit light directions.
+    view : (P, 3) array
+        Unit view vectors.
+    start : NormalEstimate
+        The robust Lambertian estimate (normals, albedo, noise model, its weights).
+    ambient_column : (K,) array, optional
+    observed : (P, K) bool array, optional
+    lobe : {"phong", "blinn"}
+    rounds, steps : int
+        Alternations, and normal steps in each.
+    progress : callable, optional
+        Called once per round.
+
+    Returns
+    -------
+    NormalEstimate
+        With ``material`` = ``{"lobe", "specular", "shininess"}`` (specular in the grey
+        observations' units: :math:`k_{sp}` times the specular tint's mean, relative to the
+        lights' intensities).
+    """
+    grey = np.asarray(grey, np.float64)
+    light = np.asarray(directions, np.float64)
+    view = np.broadcast_to(np.asarray(view, np.float64), (len(grey), 3))
+    allowed = np.ones(grey.shape) if observed is None else np.asarray(observed, np.float64)
+    normals, albedo = start.normals.copy(), start.albedo.copy()
+    ambient = np.zeros(len(grey)) if start.ambient is None else start.ambient.copy()
+    lambert = albedo[:, None] * diffuse_factor(light[None], normals[:, None])
+    if ambient_column is not None:
+        lambert = lambert + ambient[:, None] * ambient_column[None]
+    noise = start.noise
+    sigma = noise.sigma(lambert)
+    # first weights: everything but what is far darker than the Lambertian fit (cast shadows)
+    weights = allowed * (grey - lambert > -TUKEY_C * sigma)
+    strength, shininess = 0.0, float(SHININESS_RANGE[0])
+    hessian = None
+    for _ in range(rounds):
+        strength, shininess = profile_material(grey, light, normals, view, weights / sigma**2,
+                                               ambient_column, lobe)
+        value = _model(light, normals, view, albedo, ambient, ambient_column, strength,
+                       shininess, lobe)[0]
+        noise = fit_noise_model(grey - value, value, weights)
+        sigma = noise.sigma(value)
+        weights = allowed * _tukey(grey - value, sigma)
+        (normals, albedo, ambient), hessian = _normal_steps(
+            grey, light, view, (normals, albedo, ambient), weights / sigma**2, ambient_column,
+            strength, shininess, lobe, steps)
+        if progress is not None:
+            progress()
+    with np.errstate(invalid="ignore"):
+        covariance = np.linalg.pinv(hessian)
+        std = np.degrees(np.sqrt(np.maximum(covariance[:, 0, 0] + covariance[:, 1, 1], 0.0)))
+    material = {"lobe": lobe, "specular": float(strength), "shininess": float(shininess)}
+    return NormalEstimate(normals, albedo, None if ambient_column is None else ambient, std,
+                          weights, noise, "refined", rounds, material)
