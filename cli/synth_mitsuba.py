@@ -51,8 +51,8 @@ def add_mitsuba_arguments(parser):
                        help="directional irradiance E (default pi x --light-colour, so a "
                             "Lambert fit's kd*C_s is the reflectance)")
     group.add_argument("--env-radiance", type=vector3, metavar="R,G,B",
-                       help="ambient light: a constant environment of this radiance (Monte "
-                            "Carlo: use --spp 64 or more); default none")
+                       help="ambient light: a constant environment of this radiance, "
+                            "rendered by sampling the BSDF (exact for diffuse); default none")
     group.add_argument("--spp", type=int, default=1, metavar="N",
                        help="samples per pixel: 1 samples each pixel centre once, exact "
                             "without ambient (default); more average over each pixel")

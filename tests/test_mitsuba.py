@@ -127,14 +127,23 @@ def test_mesh_capture_matches_the_gbuffer():
 
 
 def test_ambient_is_the_constant_environment():
-    # a convex Lambertian sphere in a constant environment L_e reflects rho * L_e everywhere
-    r = render_mitsuba_sphere(DIFFUSE, L, 96, ambient=0.2, spp=16, seed=1)
+    # a convex Lambertian sphere in a constant environment L_e reflects rho * L_e everywhere;
+    # sampled from the BSDF every sample carries exactly that
+    r = render_mitsuba_sphere(DIFFUSE, L, 96, ambient=0.2, seed=1)
     result = fit(r.image, r.camera, r.geometry, model="lambert", saturation=None)
     ambient = np.asarray(result.data["ambient_rgb"]["value"])
-    assert np.allclose(ambient, 0.2 * np.asarray(REFLECTANCE), rtol=0.03)  # 0.6% measured
+    assert np.allclose(ambient, 0.2 * np.asarray(REFLECTANCE), rtol=1e-4)
     assert np.allclose(r.truth["notes_model_equivalent"]["alpha"], 0.2 * np.asarray(REFLECTANCE))
-    assert np.unique(r.coverage).size > 2  # anti-aliased silhouette: fractional coverage
+    assert np.degrees(np.arccos(result.light_direction @ L)) < 1e-3
+    assert np.all(r.image[~r.mask] == 0)
+
+
+def test_many_samples_antialias():
+    r = render_mitsuba_sphere(DIFFUSE, L, 64, spp=16, seed=3)
+    assert np.unique(r.coverage).size > 2  # fractional coverage on the silhouette
     assert abs(r.coverage.sum() / (np.pi * r.geometry["radius_image_px"] ** 2) - 1) < 0.01
+    again = render_mitsuba_sphere(DIFFUSE, L, 64, spp=16, seed=3)
+    assert np.array_equal(r.image, again.image)  # same seed, same image
 
 
 def test_light_set_and_irradiance_scale():

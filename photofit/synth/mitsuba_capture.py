@@ -20,7 +20,8 @@ __all__ = ["synthesize_mitsuba"]
 
 
 def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=1, seed=0,
-                       bracket=(), flat_field=False, normals=False, dark_frame=False):
+                       bracket=(), flat_field=False, normals=False, dark_frame=False,
+                       ambient_spp=16):
     """Render a scene's geometry with a Mitsuba BSDF and pass it through a sensor.
 
     Parameters
@@ -30,7 +31,7 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
     bsdf : dict or str
         See :func:`photofit.synth.mitsuba_render.check_bsdf`.
     sensor : photofit.synth.sensor.Sensor
-    irradiance, ambient, spp
+    irradiance, ambient, spp, ambient_spp
         See :func:`photofit.synth.mitsuba_render.render_mitsuba`.
     seed : int
         Seeds Mitsuba's sampler (``spp > 1``) and the sensor noise.
@@ -44,7 +45,8 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
     sensor.validate()
     if not isinstance(seed, int | np.integer) or seed < 0:
         raise PhotofitError(f"seed: must be a whole number >= 0, got {seed!r}")
-    radiance, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, int(seed))
+    radiance, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, int(seed),
+                                        ambient_spp)
     rng = np.random.default_rng(seed)
     pixels = sensor.capture(radiance, rng)
     extras, exposures = {}, {}
@@ -57,7 +59,7 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
         extras["flat"] = sensor.capture(np.full_like(radiance, 0.5), rng)
     if dark_frame:
         extras["dark"] = sensor.capture(np.zeros_like(radiance), rng)
-    truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp)
+    truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp, ambient_spp)
     truth["sensor"] = sensor.to_dict()
     truth["seed"] = int(seed)
     if exposures:

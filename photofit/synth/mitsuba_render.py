@@ -26,8 +26,9 @@ Conventions (checked by ``tests/test_mitsuba.py``):
   :math:`k_d C_s` (with :math:`I_i = 1`) equal Mitsuba's reflectance.
 * **ambient** (optional): Mitsuba's ``constant`` environment emitter of radiance
   :math:`L_e`. A convex Lambertian object reflects :math:`\rho L_e` everywhere, the notes'
-  ambient term with :math:`I_a k_a C_s = \rho L_e`. It is integrated by Monte Carlo, so an
-  ambient image needs ``spp`` samples and carries their noise.
+  ambient term with :math:`I_a k_a C_s = \rho L_e`. It is rendered apart, by sampling the
+  BSDF (:func:`render_mitsuba`): exact for a Lambertian object, Monte Carlo noise for the
+  glossy BSDFs.
 
 The truth block of a capture is in Mitsuba's own terms (BSDF type and parameters, irradiance,
 light direction, environment radiance), with the notes-model equivalent where one exists (the
@@ -211,11 +212,25 @@ def _shape(scene, bsdf):
     return shape
 
 
-def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0):
+def _load(mi, description):
+    try:
+        return mi.load_dict(description)
+    except RuntimeError as exc:  # Mitsuba's own check of a parameter value
+        message = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
+        raise PhotofitError(f"bsdf: Mitsuba refused the scene ({message})") from None
+
+
+def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0, ambient_spp=16):
     r"""Render a photofit scene's geometry and camera with a Mitsuba BSDF.
 
     The scene's light direction (camera space, toward the light) is used; its colours and the
     scene's notes-model material are not (Mitsuba's BSDF and irradiance stand for them).
+
+    The directional light and the ambient environment are rendered apart and added (light adds
+    up): the directional part as ``spp`` says; the ambient part with ``ambient_spp`` random
+    samples per pixel drawn from the BSDF alone (for a convex Lambertian object every such
+    sample carries exactly :math:`\rho L_e`: no noise), then divided by its own coverage and
+    kept on the pixels the directional render covers, so both parts have the same silhouette.
 
     Parameters
     ----------
@@ -228,10 +243,12 @@ def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0):
     ambient : float or (3,) array_like, optional
         Radiance :math:`L_e` of a ``constant`` environment emitter (None: no ambient light).
     spp : int
-        Samples per pixel: 1 samples each pixel centre once (exact without ambient); more
-        average over the pixel (anti-aliased, and needed for ambient).
+        Samples per pixel of the directional light: 1 samples each pixel centre once (exact);
+        more average over the pixel (anti-aliased).
     seed : int
-        Seeds the sampler when ``spp > 1``.
+        Seeds the samplers.
+    ambient_spp : int
+        Samples per pixel of the ambient part.
 
     Returns
     -------
@@ -240,33 +257,44 @@ def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0):
     coverage : (H, W) float32
         Fraction of each pixel covered by the object (0 or 1 with ``spp=1``).
     """
-    if int(spp) != spp or spp < 1:
-        raise PhotofitError(f"spp: must be a whole number >= 1, got {spp!r}")
+    for name, value in (("spp", spp), ("ambient_spp", ambient_spp)):
+        if int(value) != value or value < 1:
+            raise PhotofitError(f"{name}: must be a whole number >= 1, got {value!r}")
     if not isinstance(seed, int | np.integer) or seed < 0:
         raise PhotofitError(f"seed: must be a whole number >= 0, got {seed!r}")
     spec = check_bsdf(bsdf)
     irradiance = _rgb(irradiance, "irradiance")
+    ambient = None if ambient is None else _rgb(ambient, "ambient")
     mi = _mitsuba()
     camera = scene.camera
     light_world = camera.pose[:3, :3] @ np.asarray(scene.light.direction, float)
-    description = {
-        "type": "scene",
-        "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 1},
-        "sensor": _sensor(camera, int(spp), int(seed)),
-        "object": _shape(scene, _mitsuba_bsdf(spec)),
-        "sun": {"type": "directional", "direction": [float(-c) for c in light_world],
-                "irradiance": {"type": "rgb", "value": irradiance}},
-    }
-    if ambient is not None:
-        description["sky"] = {"type": "constant", "radiance": {
-            "type": "rgb", "value": _rgb(ambient, "ambient")}}
+    entry = _mitsuba_bsdf(spec)
     try:
-        loaded = mi.load_dict(description)
-    except RuntimeError as exc:  # Mitsuba's own check of a parameter value
-        message = str(exc).strip().splitlines()[-1] if str(exc).strip() else repr(exc)
-        raise PhotofitError(f"bsdf: Mitsuba refused the scene ({message})") from None
+        shape = _shape(scene, entry)
+    except RuntimeError:
+        _load(mi, entry)  # Mitsuba's message about the BSDF
+        raise
+    loaded = _load(mi, {
+        "type": "scene",
+        "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
+        "sensor": _sensor(camera, int(spp), int(seed)),
+        "object": shape,
+        "sun": {"type": "directional", "direction": [float(-c) for c in light_world],
+                "irradiance": {"type": "rgb", "value": irradiance}}})
     rgba = np.array(mi.render(loaded, seed=int(seed)), np.float32)
-    return np.ascontiguousarray(rgba[..., :3]), np.ascontiguousarray(rgba[..., 3])
+    radiance, coverage = rgba[..., :3], rgba[..., 3]
+    if ambient is not None:
+        sky = _load(mi, {
+            "type": "scene",
+            "integrator": {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1},
+            "sensor": _sensor(camera, max(int(ambient_spp), 2), int(seed) + 1),
+            "object": _shape(scene, entry),
+            "sky": {"type": "constant", "radiance": {"type": "rgb", "value": ambient}}})
+        glow = np.array(mi.render(sky, seed=int(seed) + 1), np.float32)
+        covered = glow[..., 3:] > 0
+        part = np.where(covered, glow[..., :3] / np.where(covered, glow[..., 3:], 1), 0)
+        radiance = radiance + part * coverage[..., None]
+    return np.ascontiguousarray(radiance, np.float32), np.ascontiguousarray(coverage)
 
 
 def notes_equivalent(spec, irradiance, ambient):
@@ -282,7 +310,7 @@ def notes_equivalent(spec, irradiance, ambient):
                     "= reflectance * environment radiance (convex object)"}
 
 
-def mitsuba_truth(scene, bsdf, irradiance=np.pi, ambient=None, spp=1):
+def mitsuba_truth(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, ambient_spp=16):
     """The truth block of a Mitsuba capture, in Mitsuba's own terms (JSON-ready)."""
     mi = _mitsuba()
     spec = check_bsdf(bsdf)
@@ -300,7 +328,9 @@ def mitsuba_truth(scene, bsdf, irradiance=np.pi, ambient=None, spp=1):
         "light": {"emitter": "directional",
                   "direction": [float(c) for c in scene.light.direction],
                   "irradiance": irradiance},
-        "ambient": None if ambient is None else {"emitter": "constant", "radiance": ambient},
+        "ambient": None if ambient is None else {"emitter": "constant", "radiance": ambient,
+                                                 "spp": int(ambient_spp),
+                                                 "sampling": "the BSDF's, rendered apart"},
         "notes_model_equivalent": notes_equivalent(spec, irradiance, ambient),
     }
 
@@ -337,7 +367,7 @@ class MitsubaSphere:
 
 def render_mitsuba_sphere(bsdf="diffuse", light_direction=(0.3, 0.5, 0.8), size=128,
                           projection="orthographic", fov_y_deg=30.0, margin=1.1,
-                          irradiance=np.pi, ambient=None, spp=1, seed=0):
+                          irradiance=np.pi, ambient=None, spp=1, seed=0, ambient_spp=16):
     """A unit sphere framed as :func:`photofit.synth.scene.sphere_scene` frames it, by Mitsuba.
 
     ``size`` is ``W`` or ``(W, H)``; the other arguments are those of :func:`render_mitsuba`
@@ -350,8 +380,8 @@ def render_mitsuba_sphere(bsdf="diffuse", light_direction=(0.3, 0.5, 0.8), size=
     light = Light(direction=light_direction).validate()
     scene = sphere_scene(Material(), light, int(width), int(height), projection=projection,
                          fov_y_deg=fov_y_deg, margin=margin, subdivisions=0)
-    image, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, seed)
-    truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp)
+    image, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, seed, ambient_spp)
+    truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp, ambient_spp)
     return MitsubaSphere(image, coverage > 0.5, coverage, scene.camera, scene.geometry, truth,
                          scene)
 
