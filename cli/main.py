@@ -13,6 +13,7 @@ from . import bench as bench_command
 from . import calibrate as calibrate_command
 from . import fit as fit_command
 from . import lights as lights_command
+from . import normals as normals_command
 from . import render as render_command
 from . import report as report_command
 from . import synth as synth_command
@@ -44,6 +45,7 @@ def build_parser():
     calibrate_command.add_parser(commands)
     fit_command.add_parser(commands)
     lights_command.add_parser(commands)
+    normals_command.add_parser(commands)
     render_command.add_parser(commands)
     report_command.add_parser(commands)
     synth_command.add_parser(commands)

@@ -1,0 +1,80 @@
+"""``photofit normals``: per-pixel normals, albedo and depth of an object by photometric stereo."""
+
+from __future__ import annotations
+
+import os
+
+#: Written out here (not imported) so that ``photofit --help`` imports nothing heavy; the
+#: tests check them against photofit.stereo's.
+METHODS = ("woodham", "robust", "refined")
+INTEGRATORS = ("poisson", "fft")
+
+
+def add_parser(commands):
+    p = commands.add_parser(
+        "normals", help="normals and albedo of an object from a photo set with known lights",
+        description="Photometric stereo on a folder in the DiLiGenT layout (filenames.txt, "
+                    "mask.png, the images, light_directions.txt and light_intensities.txt, or "
+                    "--lights): per-pixel normals, albedo and their angular standard error, by "
+                    "Woodham's least squares, a robust version that leaves out shadows and "
+                    "highlights, or (default) a refinement with a shared Phong/Blinn lobe. "
+                    "Writes normal.png (16-bit (n+1)/2), normal.npy, albedo.png, "
+                    "normal_std_deg.npy, depth.npy, depth.ply and stereo.json; when the folder "
+                    "has Normal_gt.png or Normal_gt.mat, prints the mean and median angular "
+                    "error over the mask.",
+        epilog="example: photofit normals samples/lights12 --ambient -o normals12/")
+    p.add_argument("folder", help="the photo set")
+    p.add_argument("--lights", metavar="DIR",
+                   help="the lights to use (a folder written by photofit lights, or its "
+                        "light_directions.txt); default: the set's own lists")
+    p.add_argument("--method", choices=METHODS, default="refined",
+                   help="woodham, robust or refined (default)")
+    p.add_argument("--lobe", choices=("phong", "blinn"), default="phong",
+                   help="the refinement's specular lobe (default phong)")
+    p.add_argument("--ambient", action="store_true",
+                   help="fit a per-pixel ambient term too (images with ambient light)")
+    p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"), default="linear",
+                   help="undo this tone curve (default linear, as DiLiGenT's 16-bit PNGs)")
+    p.add_argument("--integrate", choices=INTEGRATORS + ("none",), default="poisson",
+                   help="depth from the normals: poisson (default, sparse least squares over "
+                        "the mask), fft (Frankot-Chellappa) or none")
+    p.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="the folder to write the results in")
+    p.add_argument("--force", action="store_true", help="replace existing files there")
+    p.set_defaults(run=run)
+
+
+def run(args):
+    from photofit.errors import PhotofitError
+    from photofit.io.files import check_output_path
+    from photofit.stereo.folder import normals_from_folder, output_names, write_outputs
+
+    if os.path.exists(args.output) and not os.path.isdir(args.output):
+        raise PhotofitError(f"{args.output}: exists and is not a folder")
+    integrate = None if args.integrate == "none" else args.integrate
+    if os.path.isdir(args.output):  # refuse before the work, not after it
+        for name in output_names(integrate is not None):
+            check_output_path(os.path.join(args.output, name), args.force)
+    else:
+        check_output_path(args.output, args.force)  # its parent must exist and be writable
+    if args.lights is not None and not os.path.exists(args.lights):
+        raise PhotofitError(f"--lights {args.lights}: no such file or folder")
+    result = normals_from_folder(args.folder, args.lights, args.method, args.ambient,
+                                 args.lobe, args.tone_curve, integrate=integrate)
+    write_outputs(result, args.output, args.force)
+    summary = result["summary"]
+    std = summary["angle_std_deg"]
+    print(f"{summary['method']} normals of {summary['pixels']:,} pixels from "
+          f"{summary['images']} images; angular standard error median {std['median']:.3g}°, "
+          f"90th percentile {std['p90']:.3g}°")
+    if "material" in summary:
+        material = summary["material"]
+        print(f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, "
+              f"n {material['shininess']:.2f}")
+    error = summary.get("angular_error_deg")
+    if error is not None:
+        print(f"angular error against {error['against']} over {error['pixels']:,} pixels: mean "
+              f"{error['mean']:.3f}°, median {error['median']:.3f}°")
+    print(f"wrote {args.output}/ ({', '.join(output_names(integrate is not None))}) in "
+          f"{summary['time_s']['total']:.1f} s")
+    return 0
