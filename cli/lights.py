@@ -1,29 +1,71 @@
-"""``photofit lights``: the light of every image of a photo set, from a sphere in it."""
+"""``photofit lights``: calibrate the lights of a photo set from the sphere it shows."""
 
 from __future__ import annotations
 
 import os
 import sys
 
+OUTPUT_LISTS = ("filenames.txt", "light_directions.txt", "light_intensities.txt", "mask.png",
+                "photofit.json", "lights.json")
+
 
 def add_parser(commands):
+    from photofit.fit.lightset import SET_MODELS
+    from photofit.fit.tone_choice import TONE_CHOICES
+
     p = commands.add_parser(
-        "lights", help="calibrate the lights of a DiLiGenT-layout photo set from its sphere",
-        description="Estimate the light direction and relative intensity of every image in a "
-                    "folder in the DiLiGenT layout (filenames.txt, mask.png, images), from the "
-                    "matte or chrome sphere it shows, and write light_directions.txt and "
-                    "light_intensities.txt in the same layout. When the folder has its own "
-                    "light_directions.txt, print the angle error of each image.")
+        "lights", help="calibrate the lights of a photo set from its sphere",
+        description="Estimate the light direction and relative intensity of every image of a "
+                    "set from the matte, glossy or chrome sphere it shows: one joint fit (one "
+                    "sphere, one material, one light per image). The folder may be in the "
+                    "DiLiGenT layout or a plain folder of images (sorted names, or --list). The "
+                    "output folder is a complete light set (filenames.txt, "
+                    "light_directions.txt, light_intensities.txt, mask.png, the images linked, "
+                    "photofit.json, lights.json with the uncertainties) that photofit fit DIR "
+                    "and other photometric-stereo tools read as is. When the folder lists its "
+                    "own lights, the angle error of each image is printed.",
+        epilog="example: photofit lights photos/ --detect-sphere -o calibrated/")
     p.add_argument("folder", help="the photo set")
     p.add_argument("--chrome", action="store_true",
-                   help="the sphere is a mirror: use its highlight (default: a matte sphere)")
-    p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"), default="linear",
-                   help="undo this tone curve (default linear, as DiLiGenT's 16-bit PNGs)")
+                   help="the sphere is a mirror: the light from a blob fitted to each highlight")
+    p.add_argument("--model", choices=SET_MODELS, default="auto",
+                   help="the sphere's material: auto (default: the lower BIC of Lambert and "
+                        "Phong over the set), lambert, phong, blinn, auto-all")
+    p.add_argument("--tone-curve", choices=TONE_CHOICES,
+                   help="undo this tone curve; auto estimates one gamma from the sphere "
+                        "(default: the sidecar's image.encoding, else auto)")
+    p.add_argument("--gamma", type=float, help="the exponent for --tone-curve gamma (2.2)")
+    p.add_argument("--mask", metavar="FILE",
+                   help="the sphere's mask, any name (default: mask.png, or the one file with "
+                        "'mask' in its name)")
+    p.add_argument("--detect-sphere", action="store_true",
+                   help="find the sphere in the images (once, on the whole set)")
+    p.add_argument("--list", metavar="FILE",
+                   help="the images, one name a line (default: filenames.txt, else every image "
+                        "of the folder in sorted order)")
+    p.add_argument("--jobs", type=int, default=2, metavar="N",
+                   help="threads (default 2); the result does not depend on it")
+    p.add_argument("--compare", action="store_true",
+                   help="also fit each image alone and print both errors (needs listed lights)")
     p.add_argument("-o", "--output", required=True, metavar="FOLDER",
-                   help="where to write filenames.txt, light_directions.txt, "
-                        "light_intensities.txt")
+                   help="the calibrated light set to write")
     p.add_argument("--force", action="store_true", help="replace existing files there")
     p.set_defaults(run=run)
+
+
+def _progress():
+    from tqdm import tqdm
+
+    bar = {}
+
+    def update(done, total):
+        if "bar" not in bar:
+            bar["bar"] = tqdm(total=total, unit="image", file=sys.stderr, disable=None,
+                              leave=False)
+        bar["bar"].update(1)
+        if done == total:
+            bar["bar"].close()
+    return update
 
 
 def run(args):
@@ -31,36 +73,63 @@ def run(args):
 
     from photofit.errors import PhotofitError
     from photofit.fit.lights import calibrate_light_set
-    from photofit.io.diligent import format_light_list
-    from photofit.io.files import check_output_path, write_text
+    from photofit.io.files import check_output_path
 
+    if args.jobs < 1:
+        raise PhotofitError(f"--jobs: must be at least 1, got {args.jobs}")
+    if args.chrome and args.model != "auto":
+        raise PhotofitError("--model: a chrome sphere has no material model to choose")
+    if args.gamma is not None and args.tone_curve != "gamma":
+        raise PhotofitError("--gamma: only with --tone-curve gamma")
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise PhotofitError(f"{args.output}: exists and is not a folder")
-    names = ("filenames.txt", "light_directions.txt", "light_intensities.txt")
+    same = os.path.isdir(args.output) and os.path.samefile(args.output, args.folder)
     if os.path.isdir(args.output):
-        for name in names:
+        for name in OUTPUT_LISTS:
             check_output_path(os.path.join(args.output, name), args.force)
     else:
         check_output_path(args.output, args.force)  # its parent must exist and be writable
+    try:
+        result = calibrate_light_set(args.folder, args.chrome, args.tone_curve, args.model,
+                                     args.mask, args.detect_sphere, args.list, args.jobs,
+                                     _progress(), gamma=args.gamma, compare=args.compare)
+    except PhotofitError as exc:
+        message = str(exc)
+        if "sphere: not found" in message and "--mask" not in message:
+            message += " (--mask FILE, or a photofit.json sidecar)"
+        raise PhotofitError(message) from None
+    baseline = result.get("alone_errors_deg")
+    from photofit.fit.lightset_io import lights_json, set_sidecar, sphere_mask
+    from photofit.io.diligent import write_set_folder
 
-    def progress(done, total):
-        bar = "#" * (30 * done // total)
-        print(f"\r[{bar:<30}] {done}/{total} images", end="", file=sys.stderr, flush=True)
-
-    result = calibrate_light_set(args.folder, args.chrome, args.tone_curve, progress=progress)
-    print(file=sys.stderr)
-    os.makedirs(args.output, exist_ok=True)  # only now that there is something to write
-    texts = {"filenames.txt": "".join(f + "\n" for f in result["filenames"]),
-             "light_directions.txt": format_light_list(result["directions"]),
-             "light_intensities.txt": format_light_list(result["intensities"])}
-    for name in names:
-        write_text(os.path.join(args.output, name), texts[name], args.force)
-    print(f"wrote {len(result['filenames'])} lights to {args.output}/")
+    intensities = np.where(result["intensity_measured"][:, None], result["intensities"], 1.0)
+    write_set_folder(args.output, args.folder, result["filenames"], result["directions"],
+                     intensities, sphere_mask(result), set_sidecar(result), lights_json(result),
+                     args.force, link_images=not same)
+    print(f"sphere: {result['geometry'].source}")
+    print(result["tone"]["choice"].describe(result["tone"].get("gamma"),
+                                            result["tone"].get("gamma_ci95")))
+    fit = result["fit"]
+    if fit is not None:
+        bic = ", ".join(f"{k} {v:.6g}" for k, v in fit["model_selection"].items()
+                        if k != "criterion")
+        print(f"model {fit['model']} (BIC: {bic}), {len(result['filenames'])} images, "
+              f"{fit['pixels']:,} pixels each, residual RMSE {fit['residual_rmse']:.2e}, "
+              f"{fit['fit_time_s']:.2f} s")
+    unmeasured = int(np.sum(~result["intensity_measured"]))
+    if unmeasured:
+        print(f"intensities: not measured for {unmeasured} image(s) (the highlight is clipped; "
+              "1 1 1 written, lights.json says so)")
     errors = result.get("angle_errors_deg")
     if errors is not None:
-        for name, error in zip(result["filenames"], errors, strict=True):
-            print(f"  {name}: {error:.3f}°")
+        for k, (name, error) in enumerate(zip(result["filenames"], errors, strict=True)):
+            extra = f"  (alone: {baseline[k]:.3f}°)" if baseline is not None else ""
+            print(f"  {name}: {error:.3f}°{extra}")
         print(f"angle error against the folder's own light_directions.txt: mean "
               f"{np.mean(errors):.3f}°, median {np.median(errors):.3f}°, max "
               f"{np.max(errors):.3f}°")
+        if baseline is not None:
+            print(f"each image fitted alone: median {np.median(baseline):.3f}°, max "
+                  f"{np.max(baseline):.3f}°")
+    print(f"wrote {len(result['filenames'])} lights to {args.output}/")
     return 0

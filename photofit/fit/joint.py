@@ -1,18 +1,15 @@
-r"""Joint material fit over several images of one object under known lights.
+r"""Joint material fit over the images of a light set whose lights are known.
 
-Image k has the known light direction :math:`L_k` and intensity :math:`I_{k,c}`; the material
-is shared. Per pixel and channel
+The same engine as the calibration (:func:`photofit.fit.lightset.fit_set`), with every image's
+light direction :math:`L_k` and intensity :math:`I_{k,c}` held fixed: per pixel and channel
 
 .. math::
 
     I_{k,c} = I_{k,c}^{light} \left(\rho_c\, d_k + \sigma_c\, s_k(n)\right) + \alpha_c,
 
-with :math:`d_k = \max(L_k\cdot N, 0)` and :math:`s_k` the Phong lobe (from
-:mod:`photofit.model`), :math:`\rho_c = k_d C_{s,c}`, :math:`\sigma_c = k_{sp}`-per-channel and
-:math:`\alpha_c` the ambient term. For a fixed n it is linear in (rho, sigma, alpha), so n is
-found by a bounded 1-D search over log n (a grid, then Brent's method) with the linear problem
-solved inside; the covariance of the linear coefficients is the classical one at that n, and
-n's standard error comes from the curvature of the profiled residual.
+with :math:`d_k = \max(L_k\cdot N, 0)`, :math:`s_k` the Phong (or Blinn) lobe,
+:math:`\rho_c = k_d C_{s,c}`, :math:`\sigma_c` the specular colour times :math:`k_{sp}` and
+:math:`\alpha_c` the ambient term; Lambert, Phong (and Blinn) compared by BIC over the set.
 """
 
 from __future__ import annotations
@@ -20,109 +17,108 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PhotofitError
-from ..model import SHININESS_RANGE, diffuse_factor, specular_factor
 
-__all__ = ["fit_known_lights"]
+__all__ = ["fit_known_lights", "fit_light_set"]
 
-
-def _design(normals, view, directions, intensities, shininess, channel):
-    columns = []
-    for direction, intensity in zip(directions, intensities, strict=True):
-        d = diffuse_factor(direction, normals) * intensity[channel]
-        s = specular_factor(direction, normals, view, shininess) * intensity[channel]
-        columns.append(np.column_stack([d, s, np.ones_like(d)]))
-    return np.vstack(columns)
+Z95 = 1.959964
 
 
-def _solve(stack, normals, view, directions, intensities, shininess):
-    coefficients, rss = np.zeros((3, 3)), 0.0
-    for c in range(3):
-        design = _design(normals, view, directions, intensities, shininess, c)
-        solution, residual, rank, _ = np.linalg.lstsq(design, stack[:, c], rcond=None)
-        if rank < 3:
-            raise PhotofitError("the images do not separate diffuse, specular and ambient")
-        coefficients[:, c] = solution
-        rss += float(residual[0]) if len(residual) else 0.0
-    return coefficients, rss
+def _block(values, stds):
+    values, stds = np.asarray(values, float), np.asarray(stds, float)
+    return {"value": values.tolist(), "std": stds.tolist(),
+            "ci95": [(values - Z95 * stds).tolist(), (values + Z95 * stds).tolist()]}
 
 
-def fit_known_lights(values, normals, view, directions, intensities=None):
+def _scalar(value, std):
+    return {"value": float(value), "std": float(std),
+            "ci95": [float(value - Z95 * std), float(value + Z95 * std)]}
+
+
+def fit_known_lights(values, normals, view, directions, intensities=None, model="auto",
+                     used=None, fit_gamma=False, jobs=None):
     """Fit kd*C_s, ks, n and the ambient term to K images under known lights.
 
     Parameters
     ----------
     values : (K, P, 3) array
-        Linear values of the same P object pixels in each image.
+        Linear values of the same P object pixels in each image (tone-encoded with
+        ``fit_gamma``).
     normals, view : (P, 3) arrays
     directions : (K, 3) unit light directions
     intensities : (K, 3) light intensities (default: all ones)
+    model : {"auto", "lambert", "phong", "blinn", "auto-all"}
+    used : (K, P) bool array, optional
+        Pixels to use (default: all).
 
     Returns
     -------
     dict
-        JSON-ready: ``diffuse_rgb``, ``specular_rgb``, ``ambient_rgb`` (value, std), and
-        ``shininess`` (value, std), ``images``, ``pixels``, ``residual_rmse``.
+        JSON-ready: ``model``, ``diffuse_rgb``, ``specular_rgb``, ``ambient_rgb`` (value, std,
+        ci95), ``shininess`` (value, std, ci95), ``model_selection``, ``images``, ``pixels``,
+        ``residual_rmse``, ``fit_time_s`` (and ``gamma`` when fitted).
     """
-    from scipy.optimize import minimize_scalar
+    from .lightset import fit_set
 
-    values = np.asarray(values, np.float64)
+    values = np.asarray(values, np.float32)
     if values.ndim != 3 or values.shape[2] != 3:
         raise PhotofitError(f"values: expected shape (K, P, 3), got {values.shape}")
     count = values.shape[0]
-    directions = np.asarray(directions, np.float64)
     intensities = np.ones((count, 3)) if intensities is None else np.asarray(intensities, float)
+    directions = np.asarray(directions, float)
     if len(directions) != count or len(intensities) != count:
         raise PhotofitError("directions and intensities: one per image is needed")
-    stack = values.reshape(-1, 3)
-
-    def profile(log_n):
-        return _solve(stack, normals, view, directions, intensities, float(np.exp(log_n)))[1]
-
-    lo, hi = np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1])
-    grid = np.linspace(lo, hi, 16)
-    best = grid[int(np.argmin([profile(g) for g in grid]))]
-    step = grid[1] - grid[0]
-    result = minimize_scalar(profile, bounds=(max(lo, best - step), min(hi, best + step)),
-                             method="bounded", options={"xatol": 1e-6})
-    log_n = float(result.x)
-    shininess = float(np.exp(log_n))
-    coefficients, rss = _solve(stack, normals, view, directions, intensities, shininess)
-    observations = stack.size
-    variance = rss / max(observations - 10, 1)
-    stds = np.zeros((3, 3))
-    for c in range(3):
-        design = _design(normals, view, directions, intensities, shininess, c)
-        stds[:, c] = np.sqrt(np.diag(np.linalg.inv(design.T @ design)) * variance)
-    h = 1e-3
-    curvature = (profile(log_n + h) - 2 * profile(log_n) + profile(log_n - h)) / h**2
-    log_n_std = float(np.sqrt(2 * variance / curvature)) if curvature > 0 else float("inf")
-    return {
-        "diffuse_rgb": {"value": coefficients[0].tolist(), "std": stds[0].tolist()},
-        "specular_rgb": {"value": coefficients[1].tolist(), "std": stds[1].tolist()},
-        "ambient_rgb": {"value": coefficients[2].tolist(), "std": stds[2].tolist()},
-        "shininess": {"value": shininess, "std": shininess * log_n_std},
-        "images": int(count), "pixels": int(values.shape[1]),
-        "residual_rmse": float(np.sqrt(rss / observations)),
-    }
-
-
-def fit_light_set(folder, tone_curve="linear", saturation=0.99):
-    """:func:`fit_known_lights` on a DiLiGenT-layout folder, with its listed lights."""
-    from ..io.diligent import read_light_set
-    from .lights import _set_geometry, light_set_values
-
-    light_set = read_light_set(folder)
-    camera, surface = _set_geometry(light_set)
-    stack = []
-    valid = np.ones(len(surface.pixels), bool)
-    for _, values, unclipped in light_set_values(light_set, camera, surface, tone_curve,
-                                                 saturation):
-        valid &= unclipped
-        stack.append(values)
-    if valid.sum() < 50:
-        raise PhotofitError(f"{folder}: fewer than 50 pixels are unsaturated in every image")
-    values = np.stack(stack)[:, valid]
-    result = fit_known_lights(values, surface.normals[valid], surface.view[valid],
-                              light_set.directions, light_set.intensities)
-    result["pixels_saturated_somewhere"] = int((~valid).sum())
+    used = np.ones(values.shape[:2], bool) if used is None else used
+    fit = fit_set(values, used, normals, view, model=model, lights=directions,
+                  intensities=intensities, fit_gamma=fit_gamma, jobs=jobs)
+    specular = fit["model"] != "lambert"
+    result = {"model": fit["model"], "diffuse_rgb": _block(fit["rho"], fit["rho_std"]),
+              "specular_rgb": _block(fit["sigma"], fit["sigma_std"]) if specular else None,
+              "ambient_rgb": _block(fit["alpha"], fit["alpha_std"]),
+              "shininess": _scalar(fit["shininess"], fit["shininess_std"]) if specular
+              else None,
+              "model_selection": fit["model_selection"], "images": int(count),
+              "pixels": int(values.shape[1]), "residual_rmse": fit["residual_rmse"],
+              "fit_time_s": fit["fit_time_s"]}
+    if fit_gamma:
+        result["gamma"] = _scalar(fit["gamma"], fit["gamma_std"])
     return result
+
+
+def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_path=None,
+                  jobs=None, progress=None, max_pixels=20000, gamma=None):
+    """:func:`fit_known_lights` on a light-set folder with its listed lights.
+
+    The tone curve follows :func:`photofit.fit.tone_choice.decide_tone_curve` (the sidecar's,
+    else one gamma estimated from the set). Returns the ``photofit.fit`` JSON data.
+    """
+    from ..io.diligent import read_light_set
+    from .lightset_io import read_set_samples, set_geometry
+    from .tone_choice import apply_tone_curve, decide_tone_curve
+
+    light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
+                               require_lights=True)
+    geometry = set_geometry(light_set, jobs=jobs)
+    choice = decide_tone_curve(tone_curve, (geometry.sidecar or {}).get("image"), gamma)
+    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress)
+    used = ~samples.clipped
+    if used.sum() < 50:
+        raise PhotofitError(f"{folder}: fewer than 50 sphere pixels are unsaturated")
+    linear = apply_tone_curve(samples.values, choice)
+    joint = fit_known_lights(linear, samples.surface.normals, samples.surface.view,
+                             light_set.directions, light_set.intensities, model, used,
+                             fit_gamma=choice.estimated, jobs=jobs)
+    tone = {"curve": "gamma" if choice.estimated else choice.curve, "source": choice.source}
+    if choice.estimated:
+        tone.update(gamma=joint["gamma"]["value"], gamma_ci95=joint["gamma"]["ci95"])
+    elif choice.gamma:
+        tone["gamma"] = choice.gamma
+    return {"schema": "photofit.fit", "schema_version": 1, "success": True,
+            "message": f"joint fit over {joint['images']} images with known lights",
+            **joint, "light": None,
+            "metrics": {"pixels_used": int(used.sum()), "residual_rmse": joint["residual_rmse"],
+                        "fit_time_s": joint["fit_time_s"], "images": joint["images"]},
+            "assumed": {"tone_curve": tone, "sphere": geometry.source,
+                        "lights": "the folder's light_directions.txt and "
+                                  "light_intensities.txt (fixed)",
+                        "clipped_pixels_left_out": int(samples.clipped.sum())},
+            "tone_curve": tone}

@@ -5,9 +5,10 @@
   the light's relative intensity;
 * **chrome** sphere: the light is seen as a highlight; at the highlight's normal N the mirror
   direction of the view vector is the light, :math:`L = 2(N\\cdot V)N - V` (the notes' R with
-  the roles of L and V swapped), not N itself.
+  the roles of L and V swapped), not N itself (:mod:`photofit.fit.chrome`: a fitted blob).
 
-Relative intensities are scaled so that their largest value is 1.
+A whole set is calibrated jointly (:func:`calibrate_light_set`, in
+:mod:`photofit.fit.lightset_io`, with the engine :func:`photofit.fit.lightset.fit_set`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from ..errors import PhotofitError
 from ..model import normalize, reflect
 
 __all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg",
-           "light_from_sphere"]
+           "light_from_sphere", "calibrate_light_set", "read_set_samples", "set_geometry"]
 
 
 @dataclass(frozen=True)
@@ -42,26 +43,18 @@ def matte_light(values, surface, valid=None):
                          np.array(result.data["diffuse_rgb"]["value"]))
 
 
-def chrome_light(values, surface, valid=None, top_fraction=0.5):
-    """Light of one image of a chrome (mirror) sphere, from its highlight.
+def chrome_light(values, surface, valid=None):
+    """Light of one image of a chrome (mirror) sphere, from a blob fitted to its highlight.
 
-    The highlight is the set of pixels brighter than ``top_fraction`` of the brightest; its
-    brightness-weighted mean normal (renormalised) is the mirror normal N, and
-    :math:`L = 2(N\\cdot V)N - V`.
+    See :func:`photofit.fit.chrome.chrome_blob`: sub-pixel, in the space of mirror directions
+    :math:`L = 2(N\\cdot V)N - V`; ``valid`` False marks clipped pixels. The intensity is None
+    when the highlight is clipped.
     """
-    brightness = np.asarray(values, float).sum(axis=1)
-    if valid is not None:
-        brightness = np.where(valid, brightness, 0.0)
-    peak = brightness.max()
-    if not peak > 0:
-        raise PhotofitError("no highlight on the chrome sphere (the image is black)")
-    spot = brightness >= top_fraction * peak
-    weights = brightness[spot]
-    normal = normalize(np.sum(surface.normals[spot] * weights[:, None], axis=0))
-    view = normalize(np.sum(surface.view[spot] * weights[:, None], axis=0))
-    direction = reflect(view, normal)  # mirror of V about N: 2(N.V)N - V
-    intensity = np.asarray(values, float)[spot].max(axis=0)
-    return LightEstimate(normalize(direction), intensity)
+    from .chrome import chrome_blob
+
+    clipped = None if valid is None else ~np.asarray(valid, bool)
+    direction, intensity, _ = chrome_blob(values, surface.normals, surface.view, clipped)
+    return LightEstimate(direction, intensity)
 
 
 def angle_errors_deg(estimated, truth):
@@ -71,91 +64,7 @@ def angle_errors_deg(estimated, truth):
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
 
 
-def _set_geometry(light_set):
-    """Camera and sphere surface of a DiLiGenT-layout folder.
-
-    From photofit's own ``photofit.json`` when the folder has one; otherwise the sphere is found
-    in ``mask.png`` (a circle fit) and seen by an orthographic camera of one unit per pixel.
-    """
-    import os
-
-    from ..camera import OrthographicCamera, camera_from_dict
-    from ..geometry import Circle, detect_sphere, sphere_from_circle, sphere_surface
-    from ..io.files import read_json_object
-    from ..io.images import read_mask
-
-    sidecar_path = os.path.join(light_set.folder, "photofit.json")
-    mask = None
-    if light_set.mask_path:
-        mask = read_mask(light_set.mask_path)
-    if os.path.exists(sidecar_path):
-        sidecar = read_json_object(sidecar_path)
-        try:
-            geometry = sidecar["geometry"]
-            camera = camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera")
-            centre, radius = geometry["centre_camera"], geometry["radius"]
-        except (KeyError, TypeError) as exc:
-            raise PhotofitError(f"{sidecar_path}: not a photofit light-set sidecar ({exc})") \
-                from None
-    else:
-        if mask is None:
-            raise PhotofitError(f"{light_set.folder}: needs mask.png (or photofit.json) to find "
-                                "the sphere")
-        circle = detect_sphere(mask)
-        camera = OrthographicCamera(mask.shape[1], mask.shape[0], 1.0, 1.0)
-        centre, radius = sphere_from_circle(camera, Circle(circle.u, circle.v, circle.radius,
-                                                           circle.inliers))
-    return camera, sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
-
-
-def light_set_values(light_set, camera, surface, tone_curve="linear", saturation=0.99):
-    """Yield (path, linear values (P, 3), unclipped (P,) bool) for each image of the set."""
-    from ..calibrate.tone import decode
-    from ..io.images import read_image
-
-    for index in range(len(light_set.filenames)):
-        path = light_set.image_path(index)
-        image, _ = read_image(path)
-        if image.shape[:2] != camera.shape:
-            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the mask "
-                                f"{camera.width}x{camera.height}")
-        stored = surface.values(image)
-        valid = ~np.any(stored >= saturation, axis=1)
-        yield path, (decode(stored, tone_curve) if tone_curve != "linear" else stored), valid
-
-
-def calibrate_light_set(folder, chrome=False, tone_curve="linear", saturation=0.99,
-                        progress=None):
-    """Estimate every image's light in a DiLiGenT-layout folder.
-
-    Returns
-    -------
-    dict
-        ``directions`` (K, 3), ``intensities`` (K, 3) scaled to a largest value of 1, and,
-        when the folder lists its own lights, ``angle_errors_deg`` (K,).
-    """
-    from ..io.diligent import read_light_set
-
-    light_set = read_light_set(folder)
-    camera, surface = _set_geometry(light_set)
-    directions, intensities = [], []
-    images = light_set_values(light_set, camera, surface, tone_curve, saturation)
-    for index, (path, values, valid) in enumerate(images):
-        try:
-            estimate = (chrome_light if chrome else matte_light)(values, surface, valid)
-        except PhotofitError as exc:
-            raise PhotofitError(f"{path}: {exc}") from None
-        directions.append(estimate.direction)
-        intensities.append(estimate.intensity)
-        if progress is not None:
-            progress(index + 1, len(light_set.filenames))
-    intensities = np.array(intensities)
-    result = {"filenames": light_set.filenames, "directions": np.array(directions),
-              "intensities": intensities / intensities.max()}
-    listed = np.asarray(light_set.directions, float)
-    if np.all(np.isfinite(listed)) and np.all(np.linalg.norm(listed, axis=1) > 0):
-        result["angle_errors_deg"] = angle_errors_deg(result["directions"], listed)
-    return result
+from .lightset_io import calibrate_light_set, read_set_samples, set_geometry  # noqa: E402
 
 
 def light_from_sphere(profile, stored, surface, chrome=False, albedo=None):

@@ -1,10 +1,16 @@
-"""Photo sets in the DiLiGenT layout, which photometric-stereo tools already read.
+"""Photo sets in the DiLiGenT layout, which photometric-stereo tools already read, and plain
+folders of images.
 
 A folder with ``filenames.txt`` (one image per line), ``light_directions.txt`` (one ``x y z``
 per line, camera space: x right, y up, z toward the viewer), ``light_intensities.txt`` (one
 ``r g b`` per line), ``mask.png`` and the images (16-bit PNG in DiLiGenT itself; 8-bit TGA and
 others are read too). Optionally ``Normal_gt.png``: normals encoded as ``(n + 1) / 2`` in a 16-bit
 PNG (rows down, RGB = xyz).
+
+What users have is often less: no ``filenames.txt`` (a folder of images, taken in sorted name
+order, or a list given elsewhere), a count line on top of the light lists (``12`` then 12
+rows), no light lists at all (the lights are what is to be calibrated), a mask named
+``NAME.mask.tga`` or anything else. :func:`read_light_set` reads all of these.
 """
 
 from __future__ import annotations
@@ -16,17 +22,22 @@ import numpy as np
 
 from ..errors import PhotofitError
 
-__all__ = ["LightSet", "read_light_set", "format_light_list", "encode_normal_map"]
+__all__ = ["LightSet", "read_light_set", "find_mask", "format_light_list", "encode_normal_map",
+           "write_set_folder", "IMAGE_SUFFIXES"]
 
 
 @dataclass(frozen=True)
 class LightSet:
-    """The lists of a DiLiGenT folder (images are read on demand)."""
+    """The lists of a DiLiGenT folder (images are read on demand).
+
+    ``directions`` is None when the folder lists no lights; ``intensities`` is None when it
+    lists no intensities (then all ones are assumed where lights are listed).
+    """
 
     folder: str
     filenames: tuple
-    directions: np.ndarray
-    intensities: np.ndarray
+    directions: np.ndarray | None
+    intensities: np.ndarray | None
     mask_path: str | None
 
     def image_path(self, index):
@@ -41,6 +52,15 @@ def _read_rows(path, columns):
         raise PhotofitError(f"{path}: no such file") from None
     except UnicodeDecodeError:
         raise PhotofitError(f"{path}: not a text file") from None
+    if lines and len(lines[0]) == 1 and columns > 1:  # a count line on top: "12" then 12 rows
+        try:
+            declared = float(lines[0][0])
+        except ValueError:
+            declared = -1.0
+        if declared != len(lines) - 1:
+            raise PhotofitError(f"{path}: line 1 is not {columns} numbers, nor the count of the "
+                                f"{len(lines) - 1} rows below it")
+        lines = lines[1:]
     rows = []
     for number, parts in enumerate(lines, 1):
         try:
@@ -53,40 +73,99 @@ def _read_rows(path, columns):
     return np.array(rows, dtype=float).reshape(-1, columns)
 
 
-def read_light_set(folder):
-    """Read a DiLiGenT-layout folder's lists, checking that they agree."""
+#: Image files a plain folder is read for (sorted by name).
+IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".tga", ".jpg", ".jpeg", ".exr", ".bmp")
+
+
+def _is_auxiliary(name):
+    lower = name.lower()
+    return "mask" in lower or lower.startswith(("normal_gt", "."))
+
+
+def _read_names(path):
+    try:
+        with open(path, encoding="utf-8") as handle:
+            return tuple(line.strip() for line in handle if line.strip())
+    except FileNotFoundError:
+        raise PhotofitError(f"{path}: no such file") from None
+    except (UnicodeDecodeError, IsADirectoryError):
+        raise PhotofitError(f"{path}: not a text file") from None
+
+
+def find_mask(folder):
+    """``mask.png``, else the one file whose name has ``mask`` in it; None when there is none."""
+    if os.path.exists(os.path.join(folder, "mask.png")):
+        return os.path.join(folder, "mask.png")
+    found = sorted(n for n in os.listdir(folder) if "mask" in n.lower()
+                   and n.lower().endswith(IMAGE_SUFFIXES))
+    if len(found) > 1:
+        raise PhotofitError(f"{folder}: several mask files ({', '.join(found[:3])}); give the "
+                            "one to use")
+    return os.path.join(folder, found[0]) if found else None
+
+
+def read_light_set(folder, list_path=None, mask_path=None, require_lights=True):
+    """Read a light set's lists, checking that they agree.
+
+    Parameters
+    ----------
+    folder : path
+        A DiLiGenT-layout folder, or a plain folder of images.
+    list_path : path, optional
+        The image names, one a line (relative to ``folder``); default ``filenames.txt``, else
+        every image file of the folder in sorted order (masks and ``Normal_gt`` left out).
+    mask_path : path, optional
+        The sphere's mask; default :func:`find_mask`.
+    require_lights : bool
+        Refuse a folder without ``light_directions.txt`` (its lights are not known).
+    """
     folder = os.fspath(folder)
     if not os.path.isdir(folder):
         raise PhotofitError(f"{folder}: not a folder")
-    names_path = os.path.join(folder, "filenames.txt")
-    try:
-        with open(names_path, encoding="utf-8") as handle:
-            filenames = tuple(line.strip() for line in handle if line.strip())
-    except FileNotFoundError:
-        raise PhotofitError(f"{names_path}: no such file") from None
-    except UnicodeDecodeError:
-        raise PhotofitError(f"{names_path}: not a text file") from None
+    names_path = os.path.join(folder, "filenames.txt") if list_path is None else \
+        os.fspath(list_path)
+    if list_path is not None or os.path.exists(names_path):
+        filenames = _read_names(names_path)
+    else:
+        names_path = folder
+        filenames = tuple(sorted(n for n in os.listdir(folder)
+                                 if n.lower().endswith(IMAGE_SUFFIXES) and not _is_auxiliary(n)
+                                 and os.path.isfile(os.path.join(folder, n))))
+        if not filenames:
+            raise PhotofitError(f"{folder}: no filenames.txt and no image files")
     for name in filenames:
         if os.path.isabs(name) or ".." in name.replace("\\", "/").split("/"):
             raise PhotofitError(f"{names_path}: {name!r} points outside the folder")
-    directions = _read_rows(os.path.join(folder, "light_directions.txt"), 3)
-    intensities_path = os.path.join(folder, "light_intensities.txt")
-    intensities = (_read_rows(intensities_path, 3) if os.path.exists(intensities_path)
-                   else np.ones((len(filenames), 3)))
-    if not (len(filenames) == len(directions) == len(intensities)):
-        raise PhotofitError(f"{folder}: filenames.txt has {len(filenames)} lines, "
-                            f"light_directions.txt {len(directions)}, light_intensities.txt "
-                            f"{len(intensities)}: they must agree")
     if len(filenames) == 0:
         raise PhotofitError(f"{names_path}: lists no images")
-    lengths = np.linalg.norm(directions, axis=1)
-    if np.any(lengths == 0):
-        raise PhotofitError(f"{os.path.join(folder, 'light_directions.txt')}: line "
-                            f"{int(np.argmin(lengths)) + 1} is a direction of zero length")
-    directions = directions / lengths[:, None]
-    mask = os.path.join(folder, "mask.png")
-    return LightSet(folder, filenames, directions, intensities,
-                    mask if os.path.exists(mask) else None)
+    directions_path = os.path.join(folder, "light_directions.txt")
+    directions = intensities = None
+    if os.path.exists(directions_path) or require_lights:
+        directions = _read_rows(directions_path, 3)
+    intensities_path = os.path.join(folder, "light_intensities.txt")
+    if os.path.exists(intensities_path):
+        intensities = _read_rows(intensities_path, 3)
+    counts = [("images", len(filenames))]
+    if directions is not None:
+        counts.append(("light_directions.txt", len(directions)))
+    if intensities is not None:
+        counts.append(("light_intensities.txt", len(intensities)))
+    if len({n for _, n in counts}) > 1:
+        raise PhotofitError(f"{folder}: " + ", ".join(f"{what} {n}" for what, n in counts)
+                            + " lines: they must agree")
+    if directions is not None:
+        lengths = np.linalg.norm(directions, axis=1)
+        if np.any(lengths == 0):
+            raise PhotofitError(f"{directions_path}: line {int(np.argmin(lengths)) + 1} is a "
+                                "direction of zero length")
+        directions = directions / lengths[:, None]
+        if intensities is None:
+            intensities = np.ones((len(filenames), 3))
+    if mask_path is None:
+        mask_path = find_mask(folder)
+    elif not os.path.isfile(mask_path):
+        raise PhotofitError(f"{mask_path}: no such file")
+    return LightSet(folder, filenames, directions, intensities, mask_path)
 
 
 def format_light_list(rows):
@@ -97,3 +176,49 @@ def format_light_list(rows):
 def encode_normal_map(normals):
     """Unit normals (H, W, 3) -> uint16 (n + 1) / 2 codes; zero vectors map to mid-grey."""
     return np.rint(np.clip((np.asarray(normals) + 1.0) / 2.0, 0, 1) * 65535).astype(np.uint16)
+
+
+def write_set_folder(output, source_folder, filenames, directions, intensities, mask, sidecar,
+                     results, force=False, link_images=True):
+    """Write a complete light set: the lists, ``mask.png``, the images and two JSON files.
+
+    The images are symbolic links to ``source_folder``'s files (relative, so the pair can move
+    together), or copies where links cannot be made; ``photofit.json`` is the set's sidecar
+    (camera, sphere, the tone curve found) and ``results`` goes to ``lights.json``. Every path
+    is checked before anything is written.
+    """
+    import shutil
+
+    from .files import check_output_path, write_json, write_text
+    from .images import write_pixels
+
+    output = os.fspath(output)
+    names = ("filenames.txt", "light_directions.txt", "light_intensities.txt", "mask.png",
+             "photofit.json", "lights.json")
+    links = [] if not link_images else list(filenames)
+    if os.path.isdir(output):
+        for name in names + tuple(links):
+            check_output_path(os.path.join(output, name), force)
+    os.makedirs(output, exist_ok=True)
+    write_text(os.path.join(output, "filenames.txt"), "".join(f + "\n" for f in filenames),
+               force)
+    write_text(os.path.join(output, "light_directions.txt"), format_light_list(directions),
+               force)
+    write_text(os.path.join(output, "light_intensities.txt"), format_light_list(intensities),
+               force)
+    write_pixels(os.path.join(output, "mask.png"), np.asarray(mask, np.uint8) * 255,
+                 force=force)
+    for name in links:
+        source = os.path.abspath(os.path.join(source_folder, name))
+        target = os.path.join(output, name)
+        os.makedirs(os.path.dirname(target) or ".", exist_ok=True)
+        if os.path.lexists(target):
+            os.remove(target)
+        try:
+            os.symlink(os.path.relpath(source, os.path.dirname(os.path.abspath(target))),
+                       target)
+        except OSError:
+            shutil.copyfile(source, target)
+    write_json(os.path.join(output, "photofit.json"), sidecar, force)
+    write_json(os.path.join(output, "lights.json"), results, force)
+    return output

@@ -1,0 +1,315 @@
+"""A light set on disk to the joint fit and back: geometry, sampled pixels, tone curve.
+
+The sphere comes from photofit's sidecar (``photofit.json``: camera, centre, radius), else from
+a mask (a circle fitted to its outline), else it is detected once on the whole set
+(:func:`photofit.geometry.detect_sphere_in_images`: the per-pixel maximum lights every visible
+part of the disc). Each image is read once, in a thread pool (the decoders release the GIL, and
+the order of the results is that of the files, so any number of threads gives the same bytes),
+and only an even sample of at most ``max_pixels`` sphere pixels is kept: a 96-image set of
+612x512 frames then takes tens of megabytes, not gigabytes.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PhotofitError
+
+__all__ = ["set_geometry", "read_set_samples", "SetSamples", "calibrate_light_set",
+           "lights_json", "set_sidecar", "sphere_mask", "SATURATION"]
+
+#: Stored values at or above this fraction of the range are clipped (censored, left out).
+SATURATION = 0.99
+
+
+@dataclass(frozen=True)
+class SetGeometry:
+    camera: object
+    centre: np.ndarray
+    radius: float
+    source: str
+    mask: np.ndarray | None
+    sidecar: dict | None
+
+
+@dataclass(frozen=True)
+class SetSamples:
+    """The sampled sphere pixels of every image: stored values (K, P, 3), clipped (K, P)."""
+
+    values: np.ndarray
+    clipped: np.ndarray
+    surface: object
+    bit_depth: int
+
+
+def _read(path):
+    from ..io.images import read_image
+
+    return read_image(path)
+
+
+def set_geometry(light_set, detect=False, jobs=None):
+    """The camera and the sphere of a light set (see the module docstring)."""
+    from ..camera import OrthographicCamera, camera_from_dict
+    from ..geometry import detect_sphere, detect_sphere_in_images, sphere_from_circle
+    from ..io.files import read_json_object
+    from ..io.images import read_mask
+
+    mask = read_mask(light_set.mask_path) if light_set.mask_path else None
+    sidecar_path = os.path.join(light_set.folder, "photofit.json")
+    if os.path.exists(sidecar_path) and not detect:
+        sidecar = read_json_object(sidecar_path)
+        try:
+            camera = camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera")
+            centre = np.asarray(sidecar["geometry"]["centre_camera"], float)
+            radius = float(sidecar["geometry"]["radius"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise PhotofitError(f"{sidecar_path}: not a photofit light-set sidecar ({exc})") \
+                from None
+        if mask is not None and mask.shape != camera.shape:
+            raise PhotofitError(f"{light_set.mask_path}: mask is {mask.shape[1]}x"
+                                f"{mask.shape[0]}, the images {camera.width}x{camera.height}")
+        return SetGeometry(camera, centre, radius, "photofit.json", mask, sidecar)
+    first, _ = _read(light_set.image_path(0))
+    height, width = first.shape[:2]
+    if mask is not None and mask.shape != (height, width):
+        raise PhotofitError(f"{light_set.mask_path}: mask is {mask.shape[1]}x{mask.shape[0]}, "
+                            f"the images {width}x{height}")
+    if mask is not None and not detect:
+        circle, source = detect_sphere(mask), f"circle fitted to {light_set.mask_path}"
+    else:
+        paths = [light_set.image_path(k) for k in range(len(light_set.filenames))]
+        with ThreadPoolExecutor(max_workers=jobs or 2) as pool:
+            images = (image for image, _ in pool.map(_read, paths))
+            circle = detect_sphere_in_images(images, mask=mask)
+        source = "detected on the set"
+    camera = OrthographicCamera(width, height, 1.0, 1.0)
+    centre, radius = sphere_from_circle(camera, circle)
+    return SetGeometry(camera, np.asarray(centre, float), float(radius),
+                       f"{source}: centre ({circle.u:.2f}, {circle.v:.2f}) px, radius "
+                       f"{circle.radius:.2f} px", mask, None)
+
+
+def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=None):
+    """Read every image once and keep its values at an even sample of the sphere's pixels.
+
+    ``max_pixels=None`` keeps every sphere pixel (the chrome fit needs the highlight's
+    neighbourhood at full resolution).
+    """
+    from ..geometry import sphere_surface
+
+    camera = geometry.camera
+    surface = sphere_surface(camera, geometry.centre, geometry.radius, geometry.mask,
+                             edge_margin_px=1.5)
+    if max_pixels is not None and len(surface.pixels) > max_pixels:
+        step = int(np.ceil(len(surface.pixels) / max_pixels))
+        keep = np.zeros(len(surface.pixels), bool)
+        keep[::step] = True
+        surface = surface.select(keep)
+    count = len(light_set.filenames)
+    values = np.empty((count, len(surface.pixels), 3), np.float32)
+    clipped = np.empty((count, len(surface.pixels)), bool)
+    depths = set()
+
+    def one(index):
+        path = light_set.image_path(index)
+        image, bit_depth = _read(path)
+        if image.shape[:2] != camera.shape:
+            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the set's "
+                                f"{camera.width}x{camera.height}")
+        picked = surface.values(image)
+        return picked, bit_depth
+
+    with ThreadPoolExecutor(max_workers=jobs or 2) as pool:
+        for index, (picked, bit_depth) in enumerate(pool.map(one, range(count))):
+            values[index] = picked
+            clipped[index] = (np.any(picked >= SATURATION, axis=1) if bit_depth != 32
+                              else np.zeros(len(picked), bool))
+            depths.add(bit_depth)
+            if progress is not None:
+                progress(index + 1, count)
+    return SetSamples(values, clipped, surface, max(depths))
+
+
+def _sidecar_image(geometry):
+    return (geometry.sidecar or {}).get("image") if geometry.sidecar else None
+
+
+def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mask_path=None,
+                        detect=False, list_path=None, jobs=None, progress=None,
+                        max_pixels=20000, gamma=None, compare=False):
+    """Estimate every image's light of a set, jointly (or from each highlight, ``chrome``).
+
+    Returns
+    -------
+    dict
+        ``filenames``, ``directions`` (K, 3), ``intensities`` (K, 3) scaled to a largest value
+        of 1 (relative to the sphere's albedo), ``intensity_measured`` (K,) bool,
+        ``angle_std_deg`` (K,), ``tone`` (the :class:`ToneChoice` and what was estimated),
+        ``fit`` (the engine's result, matte/glossy), ``geometry``, and when the folder lists
+        its own lights ``angle_errors_deg`` (K,).
+    """
+    from ..io.diligent import read_light_set
+    from .chrome import chrome_blob
+    from .lightset import fit_set
+    from .tone_choice import apply_tone_curve, decide_tone_curve
+
+    light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
+                               require_lights=False)
+    if len(light_set.filenames) < 2:
+        raise PhotofitError(f"{folder}: a set of {len(light_set.filenames)} image; calibrating "
+                            "lights jointly needs at least 2")
+    geometry = set_geometry(light_set, detect=detect, jobs=jobs)
+    choice = decide_tone_curve(tone_curve, _sidecar_image(geometry), gamma)
+    samples = read_set_samples(light_set, geometry, None if chrome else max_pixels, jobs,
+                               progress)
+    result = {"filenames": list(light_set.filenames), "geometry": geometry,
+              "bit_depth": samples.bit_depth, "pixels": int(samples.values.shape[1])}
+    if chrome:
+        if choice.estimated:  # the highlight's centre does not depend on a monotone curve
+            from .tone_choice import ToneChoice
+
+            choice = ToneChoice("linear", None, "assumed (a mirror's highlight gives no curve; "
+                                "the directions do not depend on it, the intensities do)")
+        linear = apply_tone_curve(samples.values, choice)
+        directions, intensities, measured = [], [], []
+        for k, name in enumerate(light_set.filenames):
+            try:
+                direction, intensity, _ = chrome_blob(linear[k], samples.surface.normals,
+                                                      samples.surface.view, samples.clipped[k])
+            except PhotofitError as exc:
+                raise PhotofitError(f"{light_set.image_path(k)}: {exc}") from None
+            directions.append(direction)
+            measured.append(intensity is not None)
+            intensities.append(intensity if intensity is not None else np.full(3, np.nan))
+        intensities = np.array(intensities)
+        result.update(directions=np.array(directions), intensity_measured=np.array(measured),
+                      angle_std_deg=None, fit=None, tone={"choice": choice})
+    else:
+        linear = apply_tone_curve(samples.values, choice)
+        fit = fit_set(linear, ~samples.clipped, samples.surface.normals, samples.surface.view,
+                      model=model, fit_gamma=choice.estimated, jobs=jobs)
+        intensities = np.asarray(fit["intensities"], float)
+        result.update(directions=fit["lights"], angle_std_deg=fit["angle_std_deg"], fit=fit,
+                      intensity_measured=np.ones(len(intensities), bool),
+                      tone={"choice": choice, **_gamma_block(fit, choice)})
+    top = np.nanmax(intensities) if np.any(np.isfinite(intensities)) else 1.0
+    result["intensities"] = intensities / top
+    if light_set.directions is not None:
+        from .lights import angle_errors_deg
+
+        result["angle_errors_deg"] = angle_errors_deg(result["directions"],
+                                                      light_set.directions)
+        result["listed_directions"] = light_set.directions
+        if compare and not chrome:
+            result["alone_errors_deg"] = angle_errors_deg(
+                _each_alone(samples, choice, result["fit"]), light_set.directions)
+    return result
+
+
+def _each_alone(samples, choice, fit):
+    """Each image's light by the single-image fitter, on the same pixels and tone curve."""
+    from . import fit_surface
+
+    values = samples.values.astype(np.float64)
+    if choice.estimated:
+        values = np.power(np.clip(values, 0, None), fit["gamma"])
+    directions = []
+    for k in range(len(values)):
+        alone = fit_surface(values[k], samples.surface.normals, samples.surface.view,
+                            ~samples.clipped[k])
+        directions.append(alone.data["light"]["direction"] if alone else [np.nan] * 3)
+    return np.array(directions)
+
+
+def lights_json(result):
+    """The JSON result of a calibration (``schema`` ``photofit.lights``)."""
+    def vec(v):
+        return [float(x) for x in v]
+
+    fit, tone = result["fit"], result["tone"]
+    images = []
+    for k, name in enumerate(result["filenames"]):
+        entry = {"file": name, "direction": vec(result["directions"][k]),
+                 "intensity": vec(result["intensities"][k]) if result["intensity_measured"][k]
+                 else None, "intensity_measured": bool(result["intensity_measured"][k])}
+        if result.get("angle_std_deg") is not None:
+            std = float(result["angle_std_deg"][k])
+            entry.update(angle_std_deg=std, cone95_deg=std * float(np.sqrt(2 * np.log(20.0))))
+        if "angle_errors_deg" in result:
+            entry["angle_error_deg"] = float(result["angle_errors_deg"][k])
+        images.append(entry)
+    data = {"schema": "photofit.lights", "schema_version": 1, "images": images,
+            "intensity_scale": "relative: the products I_i kd C_s over their largest value "
+                               "(one image fixes only products with the sphere's albedo)",
+            "tone_curve": {"curve": "gamma" if tone["choice"].estimated else
+                           tone["choice"].curve, "source": tone["choice"].source,
+                           **({"gamma": tone["gamma"], "gamma_std": tone["gamma_std"],
+                               "gamma_ci95": tone["gamma_ci95"]} if "gamma" in tone else
+                              ({"gamma": tone["choice"].gamma} if tone["choice"].gamma
+                               else {}))},
+            "sphere": {"source": result["geometry"].source,
+                       "centre_camera": vec(result["geometry"].centre),
+                       "radius": float(result["geometry"].radius)},
+            "metrics": {"images": len(images), "pixels_per_image": result["pixels"]}}
+    if fit is not None:
+        data["model"] = fit["model"]
+        data["model_selection"] = fit["model_selection"]
+        data["material"] = {"specular_over_diffuse": vec(fit["sigma"]),
+                            "specular_over_diffuse_std": vec(fit["sigma_std"]),
+                            "shininess": {"value": fit["shininess"],
+                                          "std": fit["shininess_std"]},
+                            "ambient": vec(fit["alpha"]), "ambient_std": vec(fit["alpha_std"])}
+        data["metrics"].update(residual_rmse=fit["residual_rmse"],
+                               fit_time_s=fit["fit_time_s"])
+    else:
+        data["model"] = "chrome"
+    if "angle_errors_deg" in result:
+        errors = result["angle_errors_deg"]
+        data["against_listed"] = {"median_deg": float(np.median(errors)),
+                                  "max_deg": float(np.max(errors))}
+        if "alone_errors_deg" in result:
+            alone = result["alone_errors_deg"]
+            data["against_listed"].update(alone_median_deg=float(np.nanmedian(alone)),
+                                          alone_max_deg=float(np.nanmax(alone)))
+    return data
+
+
+def set_sidecar(result):
+    """``photofit.json`` of the calibrated set: camera, sphere, and the tone curve found."""
+    from .. import __version__
+
+    geometry, tone = result["geometry"], result["tone"]
+    image = {"bit_depth": int(result["bit_depth"])}
+    if "gamma" in tone:
+        image.update(encoding="gamma", gamma=float(tone["gamma"]))
+    else:
+        image["encoding"] = tone["choice"].curve
+        if tone["choice"].gamma:
+            image["gamma"] = float(tone["choice"].gamma)
+    return {"schema": "photofit.lightset", "schema_version": 1,
+            "camera": geometry.camera.to_dict(),
+            "geometry": {"type": "sphere", "centre_camera": [float(c) for c in geometry.centre],
+                         "radius": float(geometry.radius)},
+            "image": image, "made_by": f"photofit {__version__} lights"}
+
+
+def sphere_mask(result):
+    """The (H, W) bool disc of the sphere (within the given mask), for ``mask.png``."""
+    from ..geometry import sphere_surface
+
+    geometry = result["geometry"]
+    return sphere_surface(geometry.camera, geometry.centre, geometry.radius, geometry.mask,
+                          edge_margin_px=0.0).mask
+
+
+def _gamma_block(fit, choice):
+    if not choice.estimated:
+        return {}
+    half = 1.959964 * fit["gamma_std"]
+    return {"gamma": fit["gamma"], "gamma_std": fit["gamma_std"],
+            "gamma_ci95": [fit["gamma"] - half, fit["gamma"] + half]}

@@ -1,0 +1,87 @@
+"""The one rule that decides which tone curve a fit undoes (``photofit fit`` and ``lights``).
+
+1. a curve the user names (``srgb``, ``gamma`` with its exponent, ``linear``) is used as is;
+   ``auto`` asks for the estimate even when a sidecar names a curve;
+2. otherwise the sidecar's ``image.encoding`` (and ``image.gamma``), when there is a sidecar
+   that says;
+3. otherwise ``auto``: the exponent of a power law :math:`E = x^{1/\\gamma}` is estimated from
+   the sphere itself (:func:`photofit.fit.lightset.fit_set` with ``fit_gamma``: the shading of
+   a sphere is the notes' model in the linear values only under the right curve), shared by
+   every image of a set, and stated in the result with its interval.
+
+Machine-vision PNGs and TGAs are often linear and phone JPEGs are not, so no bit depth implies
+a curve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PhotofitError, check_choice
+
+__all__ = ["TONE_CHOICES", "ToneChoice", "decide_tone_curve", "apply_tone_curve"]
+
+TONE_CHOICES = ("auto", "srgb", "gamma", "linear")
+
+
+@dataclass(frozen=True)
+class ToneChoice:
+    """The curve to undo: ``curve`` in :data:`TONE_CHOICES`, its ``gamma``, and why."""
+
+    curve: str
+    gamma: float | None
+    source: str
+
+    @property
+    def estimated(self):
+        return self.curve == "auto"
+
+    def describe(self, gamma=None, gamma_ci95=None):
+        """One line for the output: the curve assumed (or found) and where it came from."""
+        if self.curve == "auto" and gamma is not None:
+            interval = (f" (95%: {gamma_ci95[0]:.3f} to {gamma_ci95[1]:.3f})"
+                        if gamma_ci95 is not None else "")
+            return f"tone curve: gamma {gamma:.3f}{interval}, {self.source}"
+        if self.curve == "gamma":
+            return f"tone curve: gamma {self.gamma:g}, {self.source}"
+        return f"tone curve: {self.curve}, {self.source}"
+
+
+def decide_tone_curve(requested=None, sidecar_image=None, gamma=None):
+    """Which tone curve to undo (see the module docstring for the rule).
+
+    Parameters
+    ----------
+    requested : {None, "auto", "srgb", "gamma", "linear"}
+        What the user asked for (None: nothing).
+    sidecar_image : dict, optional
+        A sidecar's ``image`` block (``encoding``, optionally ``gamma``).
+    gamma : float, optional
+        The exponent for ``requested="gamma"`` (default 2.2).
+    """
+    if requested is not None:
+        check_choice("tone_curve", requested, TONE_CHOICES)
+    if gamma is not None and not (np.isfinite(gamma) and gamma > 0):
+        raise PhotofitError(f"gamma: must be a finite number > 0, got {gamma}")
+    if requested not in (None, "auto"):
+        return ToneChoice(requested, (gamma or 2.2) if requested == "gamma" else None,
+                          "as requested")
+    if requested is None and isinstance(sidecar_image, dict) and \
+            sidecar_image.get("encoding") in ("srgb", "gamma", "linear"):
+        encoding = sidecar_image["encoding"]
+        value = sidecar_image.get("gamma", 2.2) if encoding == "gamma" else None
+        if value is not None and not (isinstance(value, (int, float)) and value > 0):
+            raise PhotofitError(f"sidecar image.gamma: must be a number > 0, got {value!r}")
+        return ToneChoice(encoding, value, "the sidecar's image.encoding")
+    return ToneChoice("auto", None, "estimated from the sphere (one gamma for all images)")
+
+
+def apply_tone_curve(stored, choice):
+    """Linear values of stored ones under a fixed choice (``auto`` leaves them encoded)."""
+    from ..calibrate.tone import decode
+
+    if choice.curve in ("auto", "linear"):
+        return stored
+    return decode(stored, choice.curve, choice.gamma or 2.2).astype(np.float32)
