@@ -89,25 +89,35 @@ def run(args):
     if os.path.isdir(args.capture):
         from photofit.fit.joint import fit_light_set
 
-        ignored = [flag for flag, given in (("--model", args.model != "auto"),
-                                            ("--mask", args.mask), ("--calib", args.calib),
-                                            ("--detect-sphere",
-                                                                    args.detect_sphere),
+        ignored = [flag for flag, given in (("--calib", args.calib),
+                                            ("--detect-sphere", args.detect_sphere),
                                             ("--light-colour", args.light_colour),
                                             ("--ambient", args.ambient),
                                             ("--report", args.report)) if given]
         if ignored:
-            raise PhotofitError(f"{ignored[0]}: not available for a folder (the joint fit is "
-                                "Phong, with the folder's mask and listed lights)")
-        joint = fit_light_set(args.capture, args.tone_curve or "linear")
-        data = {"schema": "photofit.fit", "schema_version": 1, "success": True,
-                "message": f"joint fit over {joint['images']} images with known lights",
-                "model": "phong", **joint}
+            raise PhotofitError(f"{ignored[0]}: not available for a folder (the joint fit uses "
+                                "the folder's sphere, listed lights and intensities)")
+        from tqdm import tqdm
+
+        with tqdm(unit="image", disable=None, leave=False) as bar:
+            def progress(done, total):
+                bar.total = total
+                bar.update(1)
+
+            data = fit_light_set(args.capture, args.tone_curve, args.model, args.mask,
+                                 progress=progress)
         write_json(output, data, args.force)
-        print(f"joint fit over {joint['images']} images, {joint['pixels']:,} pixels: kd*C_s "
-              + ", ".join(f"{v:.4f}" for v in joint["diffuse_rgb"]["value"])
-              + f"; ks {np.mean(joint['specular_rgb']['value']):.4f}; "
-              f"n {joint['shininess']['value']:.2f}")
+        tone = data["tone_curve"]
+        print(f"tone curve: {tone['curve']}"
+              + (f" {tone['gamma']:.3f}" if "gamma" in tone else "") + f", {tone['source']}")
+        line = (f"model {data['model']} (BIC), joint fit over {data['images']} images, "
+                f"{data['pixels']:,} pixels each: kd*C_s "
+                + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"]))
+        if data["specular_rgb"] is not None:
+            line += (f"; ks {np.mean(data['specular_rgb']['value']):.4f}; n "
+                     f"{data['shininess']['value']:.2f} (95%: {data['shininess']['ci95'][0]:.2f}"
+                     f" to {data['shininess']['ci95'][1]:.2f})")
+        print(line)
         print(f"wrote {output}")
         return 0
     mask = None
