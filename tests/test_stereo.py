@@ -1,0 +1,195 @@
+"""Photometric stereo: Woodham, robust and non-Lambertian normals of the capsule, depth, the CLI.
+
+The light sets are the capsule mesh (samples/meshes/capsule.obj) rendered by the scanline shader
+(Phong shading: the exact model at the G-buffer's normals, which are the truth) under
+photofit's own spread of lights, through a 16-bit sensor with or without shot and read noise.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cli.main import main
+from photofit import PhotofitError
+from photofit.model import Light, Material
+from photofit.stereo import estimate_normals
+from photofit.stereo.folder import angular_errors
+from photofit.stereo.integrate import integrate_normals
+from photofit.stereo.lambert import grey_observations, robust_lambert, woodham
+
+ROOT = Path(__file__).resolve().parents[1]
+CAPSULE = ROOT / "samples" / "meshes" / "capsule.obj"
+SIZE = 96
+
+
+def render_set(material, lights=96, noise=True, seed=0):
+    """(values (K, P, 3), truth normals (P, 3), directions, intensities) of the capsule."""
+    from photofit.raster import render
+    from photofit.synth.capture import exact_normals
+    from photofit.synth.lightset import spread_lights
+    from photofit.synth.scene import mesh_scene, pose_matrix
+    from photofit.synth.sensor import Sensor
+
+    dark = Light(ambient=[0.0, 0.0, 0.0])
+    scene = mesh_scene(CAPSULE, material, dark, SIZE, SIZE, pose=pose_matrix((70, 0, 30)))
+    directions, intensities = spread_lights(lights, seed=3)
+    intensities = 0.8 * intensities
+    sensor = Sensor(bit_depth=16, full_well=20000 if noise else None, read_noise=5 if noise else 0)
+    rng = np.random.default_rng(seed)
+    images = []
+    for direction, intensity in zip(directions, intensities, strict=True):
+        frame = render(scene.mesh, scene.camera, material,
+                       Light(direction=direction, colour=intensity, ambient=[0, 0, 0]), "phong")
+        images.append(sensor.capture(frame.image, rng).astype(np.float64) / 65535)
+    mask = frame.mask
+    values = np.stack([image[mask] for image in images])
+    return values, exact_normals(scene)[mask].astype(np.float64), directions, intensities
+
+
+MATTE = Material(kd=0.7, ka=0.0, ks=0.0, surface_colour=[0.9, 0.6, 0.4])
+
+
+def mean_error(estimate, truth):
+    return float(np.mean(angular_errors(estimate.normals, truth)))
+
+
+def test_woodham_is_exact_where_every_light_is_in_front():
+    rng = np.random.default_rng(1234)
+    normals = rng.normal(size=(500, 3)) * 0.2 + [0, 0, 1]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    light = np.array([[0.1, 0.2, 0.97], [-0.3, 0.1, 0.95], [0.2, -0.3, 0.93], [0, 0, 1.0]])
+    light /= np.linalg.norm(light, axis=1, keepdims=True)
+    albedo = rng.uniform(0.2, 0.9, 500)
+    grey = albedo[:, None] * (normals @ light.T)
+    assert (grey > 0).all()
+    estimate = woodham(grey, light)
+    np.testing.assert_allclose(estimate.normals, normals, atol=1e-12)
+    np.testing.assert_allclose(estimate.albedo, albedo, rtol=1e-12)
+
+
+def test_robust_leaves_out_injected_shadows_and_highlights():
+    rng = np.random.default_rng(1234)
+    normals = np.tile([0.0, 0.0, 1.0], (300, 1)) + rng.normal(0, 0.2, (300, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    from photofit.synth.lightset import spread_lights
+
+    light, _ = spread_lights(24, seed=5)
+    grey = 0.6 * np.maximum(normals @ light.T, 0) + rng.normal(0, 1e-3, (300, 24))
+    corrupt = rng.random(grey.shape) < 0.1
+    grey[corrupt] = np.where(rng.random(corrupt.sum()) < 0.5, 0.0, grey[corrupt] + 0.5)
+    plain = mean_error(woodham(grey, light), normals)
+    robust = mean_error(robust_lambert(grey, light), normals)
+    assert robust < 0.5 and robust < plain / 10, (plain, robust)
+
+
+def test_lambertian_capsule_noise_free_and_noisy():
+    values, truth, directions, intensities = render_set(MATTE, noise=False)
+    exact = estimate_normals(values, directions, intensities, method="robust")["estimate"]
+    assert mean_error(exact, truth) <= 0.05  # measured 0.006°
+    values, truth, directions, intensities = render_set(MATTE, noise=True)
+    grey, _ = grey_observations(values, intensities)
+    noisy = robust_lambert(grey, directions)
+    errors = angular_errors(noisy.normals, truth)
+    assert errors.mean() <= 0.5  # measured 0.055°
+    # the angular standard error is the root mean square angle error: calibrated within 30%
+    rms = np.sqrt(np.mean(errors**2))
+    assert 0.7 < np.sqrt(np.mean(noisy.std_deg**2)) / rms < 1.3
+
+
+@pytest.mark.parametrize(("ks", "shininess"), [(0.6, 20.0), (0.2, 200.0)])
+def test_glossy_capsule_robust_and_refined_normals_and_material(ks, shininess):
+    from photofit.fit.joint import fit_known_lights
+
+    material = Material(kd=0.7, ka=0.0, ks=ks, shininess=shininess,
+                        surface_colour=[0.9, 0.6, 0.4])
+    values, truth, directions, intensities = render_set(material, noise=True, seed=7)
+    plain = mean_error(estimate_normals(values, directions, intensities,
+                                        method="woodham")["estimate"], truth)
+    robust = mean_error(estimate_normals(values, directions, intensities,
+                                         method="robust")["estimate"], truth)
+    refined_result = estimate_normals(values, directions, intensities, method="refined")
+    refined = refined_result["estimate"]
+    error = mean_error(refined, truth)
+    print(f"ks {ks} n {shininess}: Woodham {plain:.3f}°, robust {robust:.3f}°, "
+          f"refined {error:.3f}°")
+    assert robust <= plain / 2
+    assert error <= plain / 4 and error <= 1.0
+    assert refined.material["specular"] == pytest.approx(ks, rel=0.15)
+    assert refined.material["shininess"] == pytest.approx(shininess, rel=0.15)
+    # the material fitted on the estimated normals, by the joint known-lights fit
+    every = slice(None, None, 4)
+    fitted = fit_known_lights(values[:, every], refined.normals[every],
+                              np.tile([0.0, 0.0, 1.0], (len(truth[every]), 1)), directions,
+                              intensities)
+    kd_cs = np.array(fitted["diffuse_rgb"]["value"])
+    np.testing.assert_allclose(kd_cs, 0.7 * np.array([0.9, 0.6, 0.4]), rtol=0.05)
+    assert np.mean(fitted["specular_rgb"]["value"]) == pytest.approx(ks, rel=0.15)
+    assert fitted["shininess"]["value"] == pytest.approx(shininess, rel=0.15)
+
+
+def test_depth_of_a_sphere_from_its_normals():
+    size, radius = 80, 30.0
+    rows, cols = np.mgrid[0:size, 0:size]
+    x, y = cols + 0.5 - size / 2, size / 2 - (rows + 0.5)
+    mask = x**2 + y**2 < (0.9 * radius) ** 2
+    z = np.sqrt(np.maximum(radius**2 - x**2 - y**2, 0))
+    normals = np.dstack([x, y, z]) / radius
+    truth = np.where(mask, z, np.nan)
+    truth -= np.nanmean(truth)
+    for method, tolerance in (("poisson", 0.01), ("fft", 0.1)):
+        depth = integrate_normals(normals, mask, method=method)
+        rms = np.sqrt(np.nanmean((depth - truth) ** 2))
+        assert rms < tolerance * np.nanmax(truth), (method, rms)
+
+
+def write_capsule_set(folder, lights=12):
+    from photofit.synth.lightset import spread_lights, write_light_set
+    from photofit.synth.scene import mesh_scene, pose_matrix
+    from photofit.synth.sensor import Sensor
+
+    material = Material(kd=0.7, ka=0.0, ks=0.3, shininess=40, surface_colour=[0.9, 0.6, 0.4])
+    scene = mesh_scene(CAPSULE, material, Light(ambient=[0, 0, 0]), 64, 64,
+                       pose=pose_matrix((70, 0, 30)))
+    directions, intensities = spread_lights(lights, seed=2)
+    write_light_set(folder, scene, Sensor(bit_depth=16, full_well=20000, read_noise=5),
+                    directions, 0.8 * intensities, renderer="scanline", seed=4)
+
+
+def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, capsys):
+    import trimesh
+
+    from photofit.io.normalmap import read_normal_map
+
+    folder, out = tmp_path / "capsule", tmp_path / "out"
+    write_capsule_set(folder, lights=24)
+    assert main(["normals", str(folder), "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "angular error against Normal_gt.png" in printed
+    summary = json.loads((out / "stereo.json").read_text())
+    assert summary["angular_error_deg"]["mean"] < 1.0, summary["angular_error_deg"]
+    normals, mask = read_normal_map(out / "normal.png")
+    stored = np.load(out / "normal.npy")
+    assert np.degrees(np.arccos(np.clip(np.sum(normals[mask] * stored[mask], 1), -1, 1))).max() \
+        < 0.01  # 16-bit codes
+    mesh = trimesh.load(out / "depth.ply", process=False)
+    assert len(mesh.vertices) == int(np.isfinite(np.load(out / "depth.npy")).sum())
+    before = (out / "stereo.json").read_bytes()
+    assert main(["normals", str(folder), "-o", str(out)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert (out / "stereo.json").read_bytes() == before
+
+
+def test_lights_from_another_folder_must_match(tmp_path, capsys):
+    folder = tmp_path / "capsule"
+    write_capsule_set(folder)
+    other = tmp_path / "lights"
+    other.mkdir()
+    (other / "filenames.txt").write_text("001.png\n002.png\n")
+    (other / "light_directions.txt").write_text("0 0 1\n0 1 1\n")
+    assert main(["normals", str(folder), "--lights", str(other), "-o", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "lists 2 lights for 12 images" in err
+    with pytest.raises(PhotofitError, match="method: unknown value"):
+        estimate_normals(np.ones((3, 5, 3)), np.eye(3), method="magic")
