@@ -58,8 +58,8 @@ def normal_map_surface(normals, camera, mask=None):
     chosen = normals.reshape(-1, 3)[pixels]
     lengths = length.ravel()[pixels]
     if not np.all(np.isfinite(chosen)):
-        raise PhotofitError(f"normals: NaN or infinite values at {int(np.sum(~np.isfinite(lengths)))}"
-                            " object pixels")
+        count = int(np.sum(~np.isfinite(lengths)))
+        raise PhotofitError(f"normals: NaN or infinite values at {count} object pixels")
     bad = np.abs(lengths - 1.0) > UNIT_TOLERANCE
     if bad.any():
         row, col = divmod(int(pixels[np.argmax(bad)]), camera.width)

@@ -1,4 +1,4 @@
-r"""Normal maps on disk: per-pixel unit normals in camera space (x right, y up, z toward the viewer).
+r"""Normal maps on disk: per-pixel unit normals in camera space (x right, y up, z to the viewer).
 
 Formats, chosen by the file's suffix:
 
