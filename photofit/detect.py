@@ -18,9 +18,10 @@ a circle. The detector finds it in three steps:
 3. **Sub-pixel refinement** (:func:`_refine_profile`): the brightness of every pixel within a
    few pixels of the supported arcs is fitted with the limb's own profile. At signed distance
    :math:`d` inside a limb of radius :math:`R` a sphere's normal has :math:`N_z \approx
-   \sqrt{2d/R}`, so any shading is :math:`I(d) \approx A + S\sqrt{d} + T d` inside and the
-   background :math:`B` outside. A pixel (a unit square, the box filter of a sensor) sees the
-   mean of that over the square's projection on the limb's normal: for the normal
+   \sqrt{2d/R}` and :math:`|N_{xy}| = 1 - d/R`, so a shading linear in N is
+   :math:`I(d) \approx A (1 - d/R) + S\sqrt{d}` inside and the background :math:`B` outside.
+   A pixel (a unit square, the box filter of a sensor) sees the mean of that over the square's
+   projection on the limb's normal: for the normal
    :math:`(\cos\phi, \sin\phi)` that projection is the sum of two uniform variables of widths
    :math:`p = |\cos\phi|` and :math:`q = |\sin\phi|`, and for a profile :math:`f` with second
    antiderivative :math:`F` its mean is
@@ -31,7 +32,7 @@ a circle. The detector finds it in three steps:
        \quad s = \tfrac{p + q}{2},\ t = \tfrac{p - q}{2}.
 
    With :math:`F = y_+^2/2` (the step), :math:`\tfrac{4}{15} y_+^{5/2}` (:math:`\sqrt{y}`) and
-   :math:`y_+^3/6` (:math:`y`) the model is linear in :math:`B, A, S, T`, solved in closed form
+   :math:`y_+^3/6` (:math:`y`) the model is linear in :math:`B, A, S`, solved in closed form
    per 4° sector of the rim; the centre and radius are the nonlinear least-squares minimum of
    what is left (variable projection).
 
@@ -208,16 +209,16 @@ def _box_mean(d, p, q, antiderivative):
             + antiderivative(d - s)) / (p * q)
 
 
-def _profile_design(d, p, q):
-    """(n, 4) columns of the limb model for pixels at signed distance ``d`` inside."""
+def _profile_design(d, p, q, radius):
+    """(n, 3) columns of the limb model (B, A, S) at signed distance ``d`` inside the limb."""
     step = _box_mean(d, p, q, lambda y: 0.5 * np.maximum(y, 0.0) ** 2)
     root = _box_mean(d, p, q, lambda y: (4.0 / 15.0) * np.maximum(y, 0.0) ** 2.5)
     ramp = _box_mean(d, p, q, lambda y: np.maximum(y, 0.0) ** 3 / 6.0)
-    return np.column_stack([1.0 - step, step, root, ramp])
+    return np.column_stack([1.0 - step, step - ramp / radius, root])
 
 
-def _sector_solve(design, values, sector, sectors):
-    """Per-sector linear least squares; returns the residuals (n,)."""
+def _sector_solve(design, values, sector, sectors, coefficients_too=False):
+    """Per-sector linear least squares; returns the residuals (n,) (and the coefficients)."""
     k = design.shape[1]
     gram = np.zeros((sectors, k, k))
     rhs = np.zeros((sectors, k))
@@ -228,7 +229,8 @@ def _sector_solve(design, values, sector, sectors):
                                                         sectors)
     scale = np.trace(gram, axis1=1, axis2=2)[:, None, None] / k + 1e-12
     coefficients = np.linalg.solve(gram + 1e-6 * scale * np.eye(k), rhs[..., None])[..., 0]
-    return values - np.einsum("nk,nk->n", design, coefficients[sector])
+    residual = values - np.einsum("nk,nk->n", design, coefficients[sector])
+    return (residual, coefficients) if coefficients_too else residual
 
 
 def _profile_pixels(brightness, centre, radius, used_bins, band):
@@ -245,6 +247,26 @@ def _profile_pixels(brightness, centre, radius, used_bins, band):
     keep = used_bins[(turn * len(used_bins)).astype(int) % len(used_bins)]
     sectors = int(round(360 / SECTOR_DEG))
     return u[keep], v[keep], values[keep], (turn[keep] * sectors).astype(int) % sectors
+
+
+def _lit_sectors(coefficients, counts):
+    r"""Sectors where the limb itself is lit (or None: keep all).
+
+    Where the light is behind the limb (:math:`L\cdot N < 0` at the limb) the sphere is dark
+    out to the terminator, which a first circle may have followed; there the fitted step
+    :math:`A` just inside the limb is about 0. Sectors with :math:`A` under a quarter of the
+    lit sectors' (the 90th percentile) are left out, unless no sector has a real step (a light
+    near the view: :math:`A < S` -- the rise over the first pixel -- everywhere; the dark
+    crescent is then under a pixel wide and the whole limb alike).
+    """
+    filled = counts >= 8
+    if filled.sum() < 4:
+        return None
+    step, root = coefficients[filled, 1], coefficients[filled, 2]
+    top = np.percentile(step, 90)
+    if not top > np.median(np.abs(root)):
+        return None
+    return filled & (coefficients[:, 1] >= 0.25 * top)
 
 
 def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
@@ -265,16 +287,20 @@ def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
             break
         values = values / max(np.percentile(np.abs(values), 99), 1e-12)
 
-        def residuals(x, u=u, v=v, values=values, sector=sector):
+        def residuals(x, u=u, v=v, values=values, sector=sector, both=False):
             du, dv = u - x[0], v - x[1]
             r = np.hypot(du, dv)
             p, q = np.abs(du) / r, np.abs(dv) / r
-            return _sector_solve(_profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q)),
-                                 values, sector, sectors)
+            return _sector_solve(_profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q),
+                                                 x[2]), values, sector, sectors, both)
 
         offsets = np.arange(-2.0, 2.01, 0.25)
         costs = [np.sum(residuals([*centre, radius + o]) ** 2) for o in offsets]
         start = np.array([*centre, radius + offsets[int(np.argmin(costs))]])
+        lit = _lit_sectors(residuals(start, both=True)[1], np.bincount(sector, None, sectors))
+        if lit is not None and lit[sector].sum() >= 30:
+            u, v, values, sector = u[lit[sector]], v[lit[sector]], values[lit[sector]], \
+                sector[lit[sector]]
         solution = least_squares(residuals, start, diff_step=1e-4, method="lm")
         x = solution.x
         if not np.all(np.isfinite(x)) or np.hypot(*(x[:2] - centre)) > 2.0 or \

@@ -317,6 +317,12 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
         raise PhotofitError("image: has NaN or infinite values")
     if geometry.get("kind") == "sphere":
         surface = sphere_surface(camera, geometry["centre_camera"], geometry["radius"], mask)
+    elif geometry.get("kind") == "normals":  # a per-pixel normal map (and its mask, if any)
+        from ..geometry_normals import normal_map_surface
+
+        surface = normal_map_surface(geometry["normals"], camera, geometry.get("mask"))
+        if mask is not None:
+            surface = surface.select(np.asarray(mask, bool).ravel()[surface.pixels])
     else:
         surface = mesh_surface(geometry["mesh"], camera, mask)
     stored = surface.values(image)
@@ -435,6 +441,11 @@ def capture_scene(path):
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise PhotofitError(f"{sidecar_path}: geometry.pose: expected a finite 4x4 matrix")
         geometry["mesh"] = load_mesh(mesh_path).transformed(pose)
+    if geometry["kind"] == "normals":
+        from ..io.normalmap import read_normal_map
+
+        map_path = os.path.join(os.path.dirname(sidecar_path), geometry["path"])
+        geometry["normals"], geometry["mask"] = read_normal_map(map_path, shape=camera.shape)
     return image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path
 
 

@@ -68,8 +68,11 @@ def load_sidecar(path):
                                      and all(_is_number(v) and math.isfinite(v) for v in row)
                                      for row in pose):
             raise PhotofitError(f"{path}: geometry.pose: expected a 4x4 matrix of finite numbers")
+    elif kind == "normals":  # a normal map file beside the sidecar (photofit.io.normalmap)
+        _require(geometry, "path", str, f"{path}: geometry")
     else:
-        raise PhotofitError(f"{path}: geometry.kind: expected 'sphere' or 'mesh', got {kind!r}")
+        raise PhotofitError(f"{path}: geometry.kind: expected 'sphere', 'mesh' or 'normals', "
+                            f"got {kind!r}")
     image = data.get("image", {})
     if not isinstance(image, dict):
         raise PhotofitError(f"{path}.image: expected dict, got {type(image).__name__}")
