@@ -46,7 +46,11 @@ def normal_map_surface(normals, camera, mask=None):
                             f"camera is {camera.width}x{camera.height}")
     length = np.sqrt(np.einsum("...k,...k->...", normals, normals))
     if mask is None:
-        inside = np.isfinite(length) & (length > 0.5)
+        if not np.all(np.isfinite(length)):
+            raise PhotofitError(f"normals: NaN or infinite values at "
+                                f"{int(np.sum(~np.isfinite(length)))} pixels (zero vectors "
+                                "mark the background)")
+        inside = length > 0.5
     else:
         inside = np.asarray(mask, bool)
         if inside.shape != camera.shape:
