@@ -93,6 +93,14 @@ def corpus(tmp_path_factory):
     shutil.copytree(SAMPLES / "lights12", d / "lights")
     lines = (d / "lights" / "light_intensities.txt").read_text().splitlines()
     (d / "lights" / "light_intensities.txt").write_text("\n".join(lines[:5]) + "\n")
+    for name in ("lights_one", "lights_three", "lights_plain", "lights_blank"):  # lights sets
+        (d / name).mkdir()
+    shutil.copy(SAMPLES / "lights12" / "001.png", d / "lights_one")
+    for k in (1, 2, 3):
+        shutil.copy(SAMPLES / "lights12" / f"00{k}.png", d / "lights_three")
+        shutil.copy(SAMPLES / "lights12" / f"00{k}.png", d / "lights_plain")
+        cv2.imwrite(str(d / "lights_blank" / f"{k}.png"), np.full((64, 64, 3), 9, np.uint8))
+    (d / "lights_plain" / "light_directions.txt").write_text("0 0 1\n0 1 1\n")
     (d / "a_file").write_text("not a folder")
     import struct
     import zlib
@@ -158,6 +166,13 @@ CASES = {
     "mesh naming a .. path": ([*RENDER, "--mesh", "dotdot.obj"],
                               "dotdot.obj: refers to a file outside its folder", 2),
     "DiLiGenT lists disagree": (["lights", "lights", "-o", "{out}/lights"], "must agree", 2),
+    "light set of one image": (["lights", "lights_one", "-o", "{out}/l"], "a set of 1 image", 2),
+    "light set: lights and images disagree": (["lights", "lights_plain", "-o", "{out}/l"],
+                                              "images 3, light_directions.txt 2", 2),
+    "light set: mask of another size": (["lights", "lights_three", "--mask", "small_mask.png",
+                                         "-o", "{out}/l"], "small_mask.png: mask is 20x20", 2),
+    "light set: sphere not found": (["lights", "lights_blank", "--detect-sphere", "-o",
+                                     "{out}/l"], "sphere: not found", 2),
     "output path is a folder": (["fit", "good.png", "--output", "{out}"], "is a folder", 2),
     "output inside a file": (["fit", "good.png", "--output", "a_file/result.json"],
                              "does not exist", 2),
