@@ -40,6 +40,18 @@ def add_parser(commands):
                          metavar="N,N,...", help="image sizes of the scaling rows")
     fitting.add_argument("--no-naive", action="store_true", help="skip the naive baseline")
     fitting.set_defaults(run=run_fit)
+    stereo = kinds.add_parser(
+        "stereo", help="photometric stereo against Woodham's plain least squares in numpy",
+        description="Render 96 images of the glossy capsule at 612x512 (about 15,000 object "
+                    "pixels; scanline shader, noisy 16-bit sensor) and time photofit's Woodham, "
+                    "robust and refined normals against numpy.linalg.lstsq in the same "
+                    "process; print medians, ratios, peak memory and mean angle errors.")
+    stereo.add_argument("--lights", type=whole_number(3, 1000), default=96,
+                        help="images (default 96)")
+    stereo.add_argument("--repeats", type=whole_number(1, 100), default=3,
+                        help="timed runs per row (default 3; the refinement runs once)")
+    stereo.add_argument("--no-refine", action="store_true", help="skip the refinement's row")
+    stereo.set_defaults(run=run_stereo)
     add_run_parser(kinds)
     mitsuba = kinds.add_parser(
         "mitsuba", help="the current fitter on Mitsuba 3's physically based spheres",
@@ -176,6 +188,15 @@ def run_fit(args):
         raise PhotofitError("--repeats: must be at least 1")
     print("fitting (one core; the naive baseline takes a while) ...", flush=True)
     print(format_fit_report(run_in_one_core(args.repeats, args.sizes, not args.no_naive)))
+
+
+def run_stereo(args):
+    from photofit.stereo.bench import format_table, run_stereo_benchmark
+
+    print("rendering the set and timing (the refinement takes a while) ...", flush=True)
+    rows, info = run_stereo_benchmark(args.lights, repeats=args.repeats,
+                                      refine=not args.no_refine)
+    print(format_table(rows, info))
 
 
 def run_matrix(args):
