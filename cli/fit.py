@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from .arguments import vector3
+from .arguments import intensity_rgb, non_negative_rgb
 
 
 def add_parser(commands):
@@ -34,9 +34,9 @@ def add_parser(commands):
     p.add_argument("--detect-sphere", action="store_true",
                    help="no sidecar: find the sphere in the image (orthographic camera assumed; "
                         "default tone curve: srgb for 8-bit files, linear for 16-bit and EXR)")
-    p.add_argument("--light-colour", "--light-color", type=vector3, metavar="R,G,B",
+    p.add_argument("--light-colour", "--light-color", type=intensity_rgb, metavar="R,G,B",
                    help="known light intensity I_i, for absolute kd, ks")
-    p.add_argument("--ambient", type=vector3, metavar="R,G,B",
+    p.add_argument("--ambient", type=non_negative_rgb, metavar="R,G,B",
                    help="known ambient intensity I_a, for an absolute ka")
     p.add_argument("--no-robust", action="store_true",
                    help="plain least squares (no Huber re-weighting)")
@@ -45,8 +45,9 @@ def add_parser(commands):
     p.add_argument("--force", action="store_true", help="replace an existing result file")
     reporting = p.add_mutually_exclusive_group()
     reporting.add_argument("--report", metavar="FILE",
-                           help="the re-render report, an HTML page (default: NAME_report.html "
-                                "beside the result; see photofit report)")
+                           help="the re-render report, an HTML page (default: named after the "
+                                "result, beside it: out/a.json gives out/a_report.html, "
+                                "NAME_fit.json NAME_report.html; see photofit report)")
     reporting.add_argument("--no-report", action="store_true", help="do not write the report")
     p.set_defaults(run=run)
 
@@ -59,9 +60,10 @@ def _summary(result):
              f"residual RMSE {data['metrics']['residual_rmse']:.2e}",
              "light direction " + ", ".join(f"{v:.4f}" for v in light["direction"])
              + f"  (± {light['angle_std_deg']:.2g}°, 95% cone {light['cone95_deg']:.2g}°)",
-             f"kd {c['kd']:.4f}  surface colour " + ", ".join(f"{v:.3f}" for v in
-                                                             c["surface_colour"])
-             + f"  ka {c['ka']:.4f}"]
+             "diffuse kd*C_s " + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"])
+             + f" = kd {c['kd']:.4f} x surface colour "
+             + ", ".join(f"{v:.3f}" for v in c["surface_colour"])
+             + f" (C_s normalised: largest channel 1); ka {c['ka']:.4f}"]
     if "ks" in c:
         n = data["shininess"]
         lines.append(f"ks {c['ks']:.4f}  n {n['value']:.2f} (95%: {n['ci95'][0]:.2f} to "
@@ -75,17 +77,19 @@ def run(args):
 
     from photofit.errors import PhotofitError
     from photofit.fit import fit_capture
-    from photofit.io.files import check_output_path, write_json, write_text
+    from photofit.io.files import display_name, output_transaction, write_json, write_text
 
+    if not os.path.exists(args.capture):  # before any sidecar or output is looked for
+        raise PhotofitError(f"{display_name(args.capture)}: no such image, sidecar or folder")
     stem = os.path.splitext(os.path.basename(os.path.normpath(args.capture)))[0]
     output = args.output or f"{stem}_fit.json"
-    check_output_path(output, args.force)
     report = None
     if not args.no_report and not os.path.isdir(args.capture):
-        report = args.report or os.path.join(os.path.dirname(output), f"{stem}_report.html")
-        check_output_path(report, args.force)
+        report = args.report or default_report_path(output)
         if os.path.abspath(report) == os.path.abspath(output):
             raise PhotofitError(f"--report {report}: is the result file too; give another name")
+    # outputs are checked ("already exists") when the input has been read and fitted: a bad
+    # input is reported as such, never hidden behind an existing output
     if os.path.isdir(args.capture):
         from photofit.fit.joint import fit_light_set
 
@@ -148,13 +152,25 @@ def run(args):
         except PhotofitError as exc:
             raise PhotofitError(f"{exc} (the report; --no-report writes the fit without it)"
                                 ) from None
-    write_json(output, result.to_dict(), args.force)
+    outputs = [output] + ([report] if page is not None else [])
+    with output_transaction(outputs, args.force) as staged:  # both files, or neither
+        write_json(staged[output], result.to_dict(), force=True)
+        if page is not None:
+            write_text(staged[report], page, force=True)
     if not result:
         print(f"photofit: fit failed: {result.message} (details in {output})")
         return 1
     print(_summary(result))
     print(f"wrote {output}")
     if page is not None:
-        write_text(report, page, args.force)
         print(f"wrote {report}")
     return 0
+
+
+def default_report_path(output):
+    """The report beside the result, named after it: ``out/a.json`` -> ``out/a_report.html``,
+    ``NAME_fit.json`` -> ``NAME_report.html``."""
+    base = os.path.splitext(os.path.basename(output))[0]
+    if base.endswith("_fit"):
+        base = base[:-len("_fit")]
+    return os.path.join(os.path.dirname(output), f"{base}_report.html")

@@ -219,3 +219,27 @@ def test_missing_mitsuba_is_one_line(monkeypatch):
             render_mitsuba_sphere("diffuse", L, 8)
     finally:
         _mitsuba.cache_clear()
+
+
+def test_bench_matrix_renderer_axis():
+    from photofit.bench.case import run_case as run_matrix_case
+    from photofit.bench.matrix import parse_definition
+
+    definition = parse_definition({"name": "mitsuba", "settings": {"size": 96}, "axes": {
+        "renderer": ["mitsuba"],
+        "material": [{"name": "matte", "kd": 0.8, "ka": 0.05, "ks": 0.0,
+                      "surface_colour": [0.8, 0.7, 0.6]},
+                     {"name": "glossy", "kd": 0.6, "ka": 0.05, "ks": 0.4, "shininess": 40}],
+        "sensor": [{"name": "linear-16bit", "tone_curve": "linear", "bit_depth": 16}]}},
+        "mitsuba.json")
+    matte, glossy = (run_matrix_case(case, "mitsuba") for case in definition.cases)
+    # matte: Mitsuba's diffuse BSDF in a constant environment is the notes' Lambert exactly
+    assert matte["success"] and matte["metrics"]["model"] == "lambert"
+    assert matte["metrics"]["angle_error_deg"] < 0.01  # 1e-5 measured
+    for key in ("diffuse_max", "ambient_max"):
+        assert abs(matte["metrics"]["rel_error"][key]) < 2e-3  # <= 1e-4 measured
+    # glossy: a GGX rough plastic, nominal truth; the fit still finds a highlight
+    assert glossy["success"] and glossy["metrics"]["model"] == "phong"
+    assert glossy["metrics"]["angle_error_deg"] < 0.15  # 0.045 measured
+    with pytest.raises(PhotofitError, match="unknown renderer 'povray'"):
+        parse_definition({"name": "x", "axes": {"renderer": ["povray"]}}, "x.json")

@@ -47,7 +47,9 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
 ``pyrender-pbr`` is the model-mismatch case: its truth products are the nominal ones of the
 material it was made from, and it clamps radiance at 1 (those pixels are marked clipped, from
 the known sensor in either calibration: the clamp is the renderer's, not the camera's, and no
-camera profile can know it).
+camera profile can know it). ``mitsuba`` renders with Mitsuba 3's own BSDFs standing in for
+the notes material (:mod:`photofit.synth.mitsuba_notes`): the notes' Lambert exactly for
+``ks = 0``, a GGX rough plastic of nominal truth for ``ks > 0``.
 
 A row's ``timing`` block holds every clock reading; everything else in it is a deterministic
 function of the case.
@@ -147,19 +149,27 @@ class Synthetic:
     render_s: float
 
 
+def _render(scene, renderer, shading):
+    if renderer == "mitsuba":  # Mitsuba's BSDFs standing in for the notes material
+        from ..synth.mitsuba_notes import render_mitsuba_notes
+
+        return render_mitsuba_notes(scene)
+    from ..synth.capture import render_scene
+
+    return render_scene(scene, renderer, shading)
+
+
 def synthesise_case(case):
     """Render (or reuse this process's render of) the case's scene and capture it.
 
     The pixels are those of ``synthesize(scene, sensor, renderer, shading, seed=case.seed)``
     (:func:`photofit.synth.capture.synthesize`), which renders anew each time.
     """
-    from ..synth.capture import render_scene
-
     params = case.params
     start = time.perf_counter()
     scene = _scene(case)
     sensor = _sensor(params).validate()
-    (radiance, coverage), cached = _RENDERS.get(case.render_key, lambda: render_scene(
+    (radiance, coverage), cached = _RENDERS.get(case.render_key, lambda: _render(
         scene, params["renderer"], params["shading"]))
     render_s = time.perf_counter() - start
     radiance = np.array(radiance, np.float32)  # as synthesize() does

@@ -224,8 +224,9 @@ def _settings(w, data):
 def _renderer(w, where, value):
     from ..synth.capture import RENDERERS
 
-    if value not in RENDERERS:
-        raise w.error(where, f"unknown renderer {value!r} (valid: {', '.join(RENDERERS)})")
+    valid = (*RENDERERS, "mitsuba")  # mitsuba: photofit.synth.mitsuba_notes
+    if value not in valid:
+        raise w.error(where, f"unknown renderer {value!r} (valid: {', '.join(valid)})")
     return value
 
 
