@@ -193,3 +193,23 @@ def test_lights_from_another_folder_must_match(tmp_path, capsys):
     assert err.count("\n") == 1 and "lists 2 lights for 12 images" in err
     with pytest.raises(PhotofitError, match="method: unknown value"):
         estimate_normals(np.ones((3, 5, 3)), np.eye(3), method="magic")
+
+
+def test_normals_help_imports_nothing_heavy_and_its_choices_are_the_librarys():
+    import subprocess
+    import sys
+
+    from cli import normals
+    from photofit.stereo import METHODS
+    from photofit.stereo.integrate import INTEGRATORS
+
+    assert normals.METHODS == METHODS and normals.INTEGRATORS == INTEGRATORS
+    # the parser of this command alone (the others are tests/test_cli_speed.py's)
+    probe = ("import argparse, sys\nfrom cli import normals\n"
+             "commands = argparse.ArgumentParser(prog='photofit').add_subparsers()\n"
+             "normals.add_parser(commands)\n"
+             "print(sorted(m for m in ('numpy', 'scipy', 'numba', 'cv2', 'trimesh') "
+             "if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          check=True, cwd=ROOT)
+    assert done.stdout.strip() == "[]"
