@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import PhotofitError, check_choice
 from .bounds import Censored
 from .describe import Z95, describe
-from .diagnostics import fit_warnings, lobe_pixels, residual_structure
+from .diagnostics import fit_warnings, lobe_pixels, misfit_weight, residual_structure
 from .lambert import fit_lambert
 from .refine import initial_shininess, refine
 
@@ -92,14 +92,6 @@ def _highlight_matters(phong, values, normals, view, censored, lobe):
 
 def _block_ids(rows, cols, side):
     return (rows // side) * (int(cols.max()) // side + 2) + cols // side
-
-
-def _positive_part(matrix):
-    """The positive semi-definite part of a symmetric matrix (negative eigenvalues dropped)."""
-    if not np.all(np.isfinite(matrix)):
-        return np.zeros_like(matrix)
-    eigen, vectors = np.linalg.eigh((matrix + matrix.T) / 2.0)
-    return (vectors * np.maximum(eigen, 0.0)) @ vectors.T
 
 
 def fit_surface(values, normals, view, valid=None, model="auto", light_colour=None,
@@ -214,23 +206,27 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         chosen = "lambert"  # BIC's pick, but a highlight too faint to matter: keep it simple
     shading = candidates[chosen]
     lobe = chosen if chosen in ("phong", "blinn") else "phong"
+    structure = None if pixel_rc is None else residual_structure(
+        shading, values, normals, view, rows, cols, lobe)
     uncertainty = "independent pixels"
     noise_covariance = None
     if clusters is not None:
         from dataclasses import replace
 
-        from .refine import cluster_robust_covariance
+        from .refine import _positive_part, cluster_robust_covariance
 
         covariance = cluster_robust_covariance(values, normals, view, shading, clusters, lobe,
                                                tails, groups)
         uncertainty = "cluster-robust (sandwich), clusters of neighbouring pixels"
         if groups is not None:
             noise_covariance, total = covariance
-            covariance = noise_covariance + _positive_part(total - noise_covariance)
+            weight = misfit_weight(structure)
+            covariance = noise_covariance + weight * _positive_part(total - noise_covariance)
             uncertainty = (f"cluster-robust (sandwich) over {CLUSTER_PX}x{CLUSTER_PX}-pixel "
                            "blocks (noise), plus a misfit term: the positive part of the "
                            f"sandwich over blocks about 1/{MISFIT_BLOCKS} of the object across "
-                           "in excess of it")
+                           f"in excess of it, times {weight:.3g} (photofit.fit.diagnostics."
+                           "misfit_weight)")
         shading = replace(shading, covariance=covariance)
     if not np.any(shading.diffuse > 0):
         return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
@@ -238,8 +234,6 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     data["model_selection"] = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
                                "note": _SELECTION_NOTE}
     data["uncertainty"] = uncertainty
-    structure = None if pixel_rc is None else residual_structure(
-        shading, values, normals, view, rows, cols, lobe)
     core = near = None
     if shading.shininess is not None:
         core = [0, int(lobe_pixels(shading, normals, view, lobe, 0.5).sum())]
@@ -349,8 +343,10 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
                          ambient_colour, robust, censored=censored, pixel_rc=(rows, cols),
                          tone_curve_known=tone_curve_known, dropped_clipped=int(dropped.sum()))
     if result:
-        result.data["metrics"]["pixels_saturated"] = int(dropped.sum()) + (
-            0 if censored is None else int(censored.any(axis=1).sum()))
+        # the clipped regions grown by the margin (what a comparison of values leaves out)
+        result.data["metrics"]["pixels_saturated"] = int(dropped.sum()) if censored is None \
+            else int(grow_mask(np.any(image >= saturation, axis=2), clip_margin_px)
+                     .ravel()[surface.pixels].sum())
         result.data["assumed"] = {"tone_curve": tone_curve, "saturation": saturation,
                                   "clipped": "censored (at least the saturation level)"
                                   if censored is not None else "left out",

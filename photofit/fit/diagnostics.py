@@ -18,9 +18,9 @@ residuals' RMS) is 1 for a model that describes the data up to noise.
 * ``parameter_at_bound``: coefficients held at a physical bound;
 * ``optimum_outside_bounds``: the unbounded optimum lies more than
   :data:`OUTSIDE_BOUND_Z` standard errors past a bound (the model does not describe the data);
-* ``residuals_structured``: the lack-of-fit ratio is above :data:`STRUCTURED_RATIO` (and the
-  residuals above :data:`MISFIT_FLOOR` of the peak), with where on the object the misfit is
-  largest;
+* ``residuals_structured``: the :func:`block_ratio` is above :data:`STRUCTURED_RATIO` (and
+  the residuals above :data:`MISFIT_FLOOR` of the peak), with the lack-of-fit ratio and where
+  on the object the misfit is largest;
 * ``highlight_underdetermined``: fewer than :data:`HIGHLIGHT_PIXELS` pixels near the
   highlight (:math:`s \ge 0.1`) to pin n;
 * ``tone_curve_assumed``: the tone curve was assumed, not known.
@@ -33,11 +33,13 @@ import numpy as np
 from ..model import diffuse_factor, dot, specular_factor
 from .refine import predicted_values
 
-__all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "OUTSIDE_BOUND_Z", "HIGHLIGHT_PIXELS", "noise_floor",
+__all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "MISFIT_INFLATION", "misfit_weight", "block_ratio", "OUTSIDE_BOUND_Z", "HIGHLIGHT_PIXELS", "noise_floor",
            "residual_structure", "fit_warnings", "lobe_pixels"]
 
-#: Lack-of-fit ratio above which the residuals are called structured.
+#: Block ratio (:func:`block_ratio`) above which the residuals are called structured.
 STRUCTURED_RATIO = 3.0
+#: The misfit term's scale (see :func:`misfit_weight`).
+MISFIT_INFLATION = 6.0
 #: ... and the residuals' RMS above this fraction of the brightest value (below it, a 16-bit
 #: or float image's misfit is too small to matter).
 MISFIT_FLOOR = 1e-3
@@ -68,6 +70,25 @@ def noise_floor(residuals, rows, cols):
     difference = residuals[first] - residuals[second]
     mad = np.median(np.abs(difference - np.median(difference, axis=0)), axis=0)
     return 1.4826 * mad / np.sqrt(2.0)
+
+
+def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
+    r"""RMS of the residuals' block means against what white noise leaves in them.
+
+    :math:`T = \overline{n_b \bar r_b^2} / \hat\sigma^2_\text{noise}` over ``side`` x
+    ``side`` blocks with at least ``fewest`` pixels (and the channels); white noise gives
+    :math:`T \approx 1`, residuals smooth over the object :math:`T \approx 1 + n_b
+    \sigma^2_\text{misfit} / \sigma^2_\text{noise}`. Returns :math:`\sqrt T`.
+    """
+    ids = (np.asarray(rows) // side) * (int(np.max(cols)) // side + 2) + np.asarray(cols) // side
+    _, index, counts = np.unique(ids, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(counts), residuals.shape[1]))
+    np.add.at(sums, index, residuals)
+    full = counts >= fewest
+    if not full.any():
+        return None
+    statistic = (sums[full] ** 2 / counts[full, None]).mean() / noise_power
+    return float(np.sqrt(statistic))
 
 
 def _regions(shading, normals, view, d, s):
@@ -107,6 +128,7 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
     if not noise_power > (1e-7 * scale) ** 2:
         return None  # noise-free (a float render): no floor to compare with
     ratio = float(np.sqrt(np.mean(rms**2) / noise_power))
+    blocks = block_ratio(residuals, rows, cols, noise_power)
     where, where_ratio = None, 0.0
     for name, mask in _regions(shading, normals, view, d, s).items():
         if mask.sum() < 20:
@@ -114,9 +136,27 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
         excess = float(np.mean(residuals[mask] ** 2)) / noise_power - 1.0
         if excess > where_ratio:
             where, where_ratio = name, excess
-    return {"ratio": ratio, "noise_sigma": [float(v) for v in noise], "peak": scale,
+    return {"ratio": ratio, "block_ratio": blocks, "noise_sigma": [float(v) for v in noise],
+            "peak": scale,
             "residual_rms": [float(v) for v in rms], "where": where,
             "where_ratio": float(np.sqrt(max(where_ratio, 0.0) + 1.0))}
+
+
+def misfit_weight(structure):
+    r"""Weight of the misfit term: :data:`MISFIT_INFLATION` times how clearly the residuals
+    are structured, :math:`\mathrm{clip}((T - 1) / (T_s - 1), 0, 1)` with :math:`T` the squared
+    :func:`block_ratio` and :math:`T_s` = :data:`STRUCTURED_RATIO` squared; 0 without a
+    measured noise floor (then the intervals are noise only).
+
+    The coarse-block sandwich sees only the misfit the parameters could not absorb; what they
+    absorbed (a radial fall-off taken up by the light's tilt and kd) biases them without a
+    trace in the residuals, so the visible part is scaled up by a factor calibrated on captures
+    of known truth (:mod:`photofit.bench.coverage`).
+    """
+    if structure is None or structure.get("block_ratio") is None:
+        return 0.0
+    t = structure["block_ratio"] ** 2
+    return MISFIT_INFLATION * float(np.clip((t - 1.0) / (STRUCTURED_RATIO**2 - 1.0), 0.0, 1.0))
 
 
 def lobe_pixels(shading, normals, view, lobe="phong", level=0.1):
@@ -184,15 +224,17 @@ def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None
                                         "past the bound ({}): the model does not describe "
                                         "these data well".format(np.max(z),
                                                                  ", ".join(outside))})
-    if (structure is not None and structure["ratio"] > STRUCTURED_RATIO
+    if (structure is not None and (structure["block_ratio"] or 0.0) > STRUCTURED_RATIO
             and max(structure["residual_rms"]) > MISFIT_FLOOR * structure["peak"]):
         where = structure["where"] or "over the whole object"
-        warnings.append({"code": "residuals_structured", "ratio": structure["ratio"],
-                         "where": where,
-                         "message": f"residuals are {structure['ratio']:.1f}x the noise floor "
-                                    f"measured in the image, most {where} "
-                                    f"({structure['where_ratio']:.1f}x): the model misses "
-                                    "structure; the intervals include a misfit term"})
+        warnings.append({"code": "residuals_structured", "ratio": structure["block_ratio"],
+                         "lack_of_fit_ratio": structure["ratio"], "where": where,
+                         "message": f"residuals are structured: their 8x8-block means are "
+                                    f"{structure['block_ratio']:.1f}x what the noise floor "
+                                    f"measured in the image leaves (RMS {structure['ratio']:.2f}x"
+                                    f" the floor), most {where} ({structure['where_ratio']:.1f}x)"
+                                    ": the model misses structure; the intervals include a "
+                                    "misfit term"})
     if specular and near_highlight is not None and near_highlight < HIGHLIGHT_PIXELS:
         warnings.append({"code": "highlight_underdetermined", "pixels": int(near_highlight),
                          "message": f"only {near_highlight} pixels near the highlight "

@@ -296,6 +296,14 @@ def _embed_held(covariance, full_diagonal, state, scale):
     return covariance
 
 
+def _positive_part(matrix):
+    """The positive semi-definite part of a symmetric matrix (negative eigenvalues dropped)."""
+    if not np.all(np.isfinite(matrix)):
+        return np.zeros_like(matrix)
+    eigen, vectors = np.linalg.eigh((matrix + matrix.T) / 2.0)
+    return (vectors * np.maximum(eigen, 0.0)) @ vectors.T
+
+
 def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong",
                               censored=None, groups=None):
     """Sandwich covariance (J^T J)^-1 (sum_b g_b g_b^T) (J^T J)^-1, g_b the score of cluster b.
@@ -355,7 +363,18 @@ def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong"
         return _embed_held(covariance, full * fit.rss / max(observations - free, 1), state,
                            ratio)
 
-    noise = sandwich(scores)
+    blocks = sandwich(scores)
+    # a parameter that only a few clusters inform (a small highlight inside one or two blocks)
+    # has cluster scores that cancel: the same sandwich over single pixels is its floor
+    pixels = cluster_scores(values, normals, view, fit.light_direction, t1, t2, n, mode,
+                            coefficients, linear, mix, index, np.arange(len(values)),
+                            len(values), len(jtj))
+    if censored is not None and len(censored):
+        pixels = np.vstack([pixels, censored_scores(
+            censored, np.arange(len(censored)), len(censored), fit.light_direction, t1, t2, n,
+            mode, coefficients, linear, mix, index, len(jtj))])
+    single = sandwich(pixels)
+    noise = single + _positive_part(blocks - single)
     if groups is None:
         return noise
     all_groups = np.asarray(groups) if censored is None or not len(censored) else \

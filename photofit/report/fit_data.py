@@ -19,7 +19,8 @@ not bound it), ``light.angle_std_deg`` and ``light.cone95_deg`` (a number or nul
 ``model`` and ``message``; and what says how the capture is read back: ``assumed.tone_curve``
 (a string), ``assumed.saturation`` (a level in (0, 1], or null: nothing clips),
 ``capture.image`` (a file name) and ``capture.detected_sphere_px`` (``u``, ``v`` and a
-``radius`` > 0, in pixels).
+``radius`` > 0, in pixels); a coefficient's ``at_bound`` ("lower", "upper" or null per channel,
+one for n) and the ``warnings`` list (objects with a ``code`` and a ``message``).
 """
 
 from __future__ import annotations
@@ -149,7 +150,36 @@ def _check_products(fields, data):
         fields.intervals(shininess, "shininess", 1)
 
 
+_BOUNDS = (None, "lower", "upper")
+
+
+def _check_bounds_and_warnings(fields, data):
+    """``at_bound`` (per channel "lower"/"upper"/null, or one for n) and ``warnings`` (a list
+    of objects with a ``code`` and a ``message``)."""
+    for key, count in (("diffuse_rgb", 3), ("ambient_rgb", 3), ("specular_rgb", 3),
+                       ("shininess", 1)):
+        block = data.get(key)
+        if not isinstance(block, dict) or "at_bound" not in block:
+            continue
+        value = block["at_bound"]
+        ok = (value in _BOUNDS if count == 1 else isinstance(value, list)
+              and len(value) == count and all(v in _BOUNDS for v in value))
+        if not ok:
+            fields.fail(f"{key}.at_bound", '"lower", "upper" or null' if count == 1 else
+                        f'{count} of "lower", "upper" or null')
+    if "warnings" not in data:
+        return
+    warnings = data["warnings"]
+    if not isinstance(warnings, list):
+        fields.fail("warnings", "a list")
+    for i, warning in enumerate(warnings):
+        if not (isinstance(warning, dict) and isinstance(warning.get("code"), str)
+                and isinstance(warning.get("message"), str)):
+            fields.fail(f"warnings[{i}]", "an object with a code and a message (strings)")
+
+
 def _check_optional_blocks(fields, data):
+    _check_bounds_and_warnings(fields, data)
     fields.text(data, "model", "model")
     fields.text(data, "message", "message")
     selection = fields.block(data, "model_selection", required=False)

@@ -1,0 +1,184 @@
+r"""How often the fit's 95% intervals hold the truth, on captures its model does and does not
+describe.
+
+Each seed draws its own scene (a sphere, light within 50° of the view axis, a random material:
+kd 0.4-0.8, colour 0.3-1 per channel, ka 0.03-0.12, ks 0.15-0.5, n 10-300 log-uniform) and
+captures it through a real-style sensor (8-bit sRGB, shot and read noise, black level, white-
+balance gains; the known sensor undone as in the benchmark). The conditions:
+
+* ``own``: radiance of photofit's own model (exact), the sensor's vignetting undone;
+* ``jpeg``: the same, stored as a JPEG (quality 92);
+* ``vignetting``: the sensor has vignetting that is *not* undone (a sensor photofit does not
+  model);
+* ``pbr``: radiance of pyrender's metallic-roughness shading (model mismatch; only the light
+  has a truth to compare with).
+
+The truth of the products is exposure * gain_c * (kd C_s, ks) (what one image determines).
+Per parameter the table gives the coverage (the fraction of seeds whose interval holds the
+truth: the light's 95% cone, the per-channel intervals of the products, n's) and the width
+ratio: the RMS half-width of the intervals over 1.96 times the RMS error of the estimates (1 for
+intervals exactly as wide as the estimates' spread; relative units for the products and n).
+
+Run ``python -m photofit.bench.coverage [SEEDS] [SIZE] [CONDITIONS...]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["CONDITIONS", "coverage_case", "run_coverage", "format_coverage"]
+
+CONDITIONS = ("own", "jpeg", "vignetting", "pbr")
+Z95 = 1.959963984540054
+
+
+def _scene(seed, size):
+    from ..model import Light, Material
+    from ..synth.scene import sphere_scene
+
+    rng = np.random.default_rng([12, seed])
+    polar = np.radians(50.0) * np.sqrt(rng.uniform())
+    azimuth = rng.uniform(0, 2 * np.pi)
+    direction = [np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth),
+                 np.cos(polar)]
+    colour = rng.uniform(0.3, 1.0, 3)
+    material = Material(kd=rng.uniform(0.4, 0.8), ka=rng.uniform(0.03, 0.12),
+                        ks=rng.uniform(0.15, 0.5), shininess=float(np.exp(rng.uniform(
+                            np.log(10), np.log(300)))), surface_colour=colour / colour.max())
+    return sphere_scene(material, Light(direction=direction), size, size), rng
+
+
+def _radiance(scene, condition):
+    if condition == "pbr":
+        from ..synth.capture import render_scene
+
+        return render_scene(scene, "pyrender-pbr")[0]
+    from ..geometry import sphere_surface
+    from ..model import shade
+
+    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
+                             scene.geometry["radius"], edge_margin_px=0.0)
+    image = np.zeros((*scene.camera.shape, 3))
+    image.reshape(-1, 3)[surface.pixels] = shade(surface.normals, surface.view,
+                                                 scene.material, scene.light)
+    return image
+
+
+def coverage_case(condition, seed, size=128):
+    """One seeded capture's fit against its truth: a dict of hits, half-widths and errors."""
+    import cv2
+
+    from ..fit import fit
+    from ..synth.sensor import Sensor
+
+    scene, rng = _scene(seed, size)
+    vignetting = 0.15 if condition == "vignetting" else 0.0
+    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=vignetting,
+                    full_well=4000.0, read_noise=4.0, black_level=0.02, tone_curve="srgb",
+                    bit_depth=8)
+    pixels = sensor.capture(_radiance(scene, condition), rng)
+    if condition == "jpeg":
+        _, jpeg = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
+        pixels = cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED)[..., ::-1]
+    stored = pixels / 255.0
+    known = Sensor(**{**sensor.to_dict(), "vignetting": 0.0}) if condition == "vignetting" \
+        else sensor
+    linear, _ = known.linearize(stored, saturation=0.95)
+    # no vignetting is undone, so the clip level is the same everywhere: censored, in linear
+    level = float(known.decode(np.array([0.95]))[0]) - sensor.black_level
+    result = fit(linear, scene.camera, scene.geometry, model="phong", saturation=level)
+    if not result:
+        return {"condition": condition, "seed": seed, "success": False}
+    data = result.data
+    material, light = scene.material, scene.light
+    effective = sensor.exposure * np.array(sensor.gains)
+    angle = float(np.degrees(np.arccos(np.clip(np.dot(data["light"]["direction"],
+                                                      light.direction), -1, 1))))
+    row = {"condition": condition, "seed": seed, "success": True,
+           "light": (angle <= data["light"]["cone95_deg"], data["light"]["cone95_deg"]
+                     / np.sqrt(5.991464547107979) * Z95, angle),
+           "warnings": [w["code"] for w in data["warnings"]],
+           "lack_of_fit": data["metrics"].get("lack_of_fit_ratio"),
+           "misfit_share": float(np.mean(np.array(data["diffuse_rgb"]["std_misfit"])**2
+                                         / np.array(data["diffuse_rgb"]["std"])**2))}
+    if condition == "pbr":
+        return row
+    truth = {"diffuse_rgb": effective * material.kd * material.surface_colour,
+             "specular_rgb": effective * material.ks}
+    for key, values in truth.items():
+        low, high = np.array(data[key]["ci95"]).T
+        estimate = np.array(data[key]["value"])
+        row[key] = (list((low <= values) & (values <= high)), list((high - low) / 2 / values),
+                    list(estimate / values - 1))
+    low, high = data["shininess"]["ci95"]
+    n = material.shininess
+    row["shininess"] = ([low <= n <= high], [np.log(high / low) / 2],
+                        [np.log(data["shininess"]["value"] / n)])
+    return row
+
+
+def _summarise(rows):
+    summary = {}
+    for key in ("light", "diffuse_rgb", "specular_rgb", "shininess"):
+        present = [r[key] for r in rows if r.get("success") and key in r]
+        if not present:
+            continue
+        if key == "light":
+            hits = np.array([[p[0]] for p in present], float)
+            half = np.array([[p[1]] for p in present])
+            error = np.array([[p[2]] for p in present])
+        else:
+            hits = np.array([p[0] for p in present], float)
+            half = np.array([p[1] for p in present])
+            error = np.array([p[2] for p in present])
+        ratio = np.sqrt(np.mean(half**2, axis=0)) / (Z95 * np.sqrt(np.mean(error**2, axis=0)))
+        summary[key] = {"coverage": hits.mean(axis=0).tolist(), "width_ratio": ratio.tolist(),
+                        "cases": len(present)}
+    summary["failed"] = sum(not r.get("success") for r in rows)
+    return summary
+
+
+def run_coverage(conditions=CONDITIONS, seeds=200, size=128):
+    """Coverage summaries per condition (see the module docstring)."""
+    out = {}
+    for condition in conditions:
+        rows = [coverage_case(condition, seed, size) for seed in range(seeds)]
+        out[condition] = _summarise(rows)
+    return out
+
+
+def format_coverage(summary, seeds, size):
+    """A Markdown table of :func:`run_coverage`'s result."""
+    lines = [f"{seeds} seeded {size}² captures per condition; coverage of the 95% intervals "
+             "(width ratio: RMS half-width / (1.96 RMS error))", "",
+             "| condition | light cone | kd R/G/B | ks R/G/B | n |", "|---|---|---|---|---|"]
+
+    def cell(entry):
+        if entry is None:
+            return "—"
+        cover = "/".join(f"{c:.3f}" for c in entry["coverage"])
+        ratio = "/".join(f"{r:.2f}" for r in entry["width_ratio"])
+        return f"{cover} ({ratio})"
+
+    for condition, entry in summary.items():
+        lines.append(f"| {condition} | " + " | ".join(cell(entry.get(key)) for key in (
+            "light", "diffuse_rgb", "specular_rgb", "shininess")) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    seeds = int(argv[0]) if argv else 200
+    size = int(argv[1]) if len(argv) > 1 else 128
+    conditions = argv[2:] or CONDITIONS
+    start = time.perf_counter()
+    summary = run_coverage(conditions, seeds, size)
+    print(format_coverage(summary, seeds, size))
+    print(f"\n{time.perf_counter() - start:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
