@@ -31,6 +31,10 @@ def add_parser(commands):
                         "tone curve, black level, colour, vignetting, clipped pixels, and the "
                         "light's intensity for absolute coefficients")
     p.add_argument("--mask", metavar="FILE", help="only the pixels that are white in this image")
+    p.add_argument("--normals", metavar="FILE",
+                   help="fit on this normal map instead of the sidecar's geometry (16-bit PNG or "
+                        "EXR of (n+1)/2 codes, .npy or .mat, e.g. photofit normals' normal.npy); "
+                        "the camera is the sidecar's, or orthographic without one; no report")
     p.add_argument("--detect-sphere", action="store_true",
                    help="no sidecar: find the sphere in the image (orthographic camera assumed; "
                         "default tone curve: srgb for 8-bit files, linear for 16-bit and EXR)")
@@ -70,6 +74,46 @@ def _summary(result):
                      f"{n['ci95'][1]:.2f})")
     lines.append(f"scale: {c['scale']}")
     return "\n".join(lines)
+
+
+def _fit_on_normal_map(args, mask, profile):
+    """``fit IMAGE --normals FILE``: the image on a normal map (photofit.geometry_normals)."""
+    from photofit.camera import OrthographicCamera, camera_from_dict
+    from photofit.errors import PhotofitError
+    from photofit.fit import fit
+    from photofit.io.capture import find_sidecar, load_sidecar
+    from photofit.io.images import read_image
+    from photofit.io.normalmap import read_normal_map
+
+    if args.detect_sphere or args.report or os.path.isdir(args.capture):
+        raise PhotofitError("--normals: not with --detect-sphere, --report or a folder (the map "
+                            "is the geometry of one image)")
+    image, bit_depth = read_image(args.capture)
+    sidecar_path = find_sidecar(args.capture)
+    sidecar = load_sidecar(sidecar_path) if sidecar_path else {}
+    camera = (camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera") if sidecar
+              else OrthographicCamera(image.shape[1], image.shape[0], 1.0, 1.0))
+    if camera.shape != image.shape[:2]:
+        raise PhotofitError(f"{args.capture}: image is {image.shape[1]}x{image.shape[0]} but "
+                            f"{sidecar_path} says camera {camera.width}x{camera.height}")
+    normals, inside = read_normal_map(args.normals, shape=image.shape[:2])
+    geometry = {"kind": "normals", "normals": normals, "mask": inside}
+    options = {"mask": mask, "model": args.model, "robust": not args.no_robust}
+    if profile is not None:
+        linear, clipped = profile.apply(image, where=args.capture)
+        result = fit(linear, camera, geometry, light_colour=args.light_colour or
+                     profile.light_intensity(), ambient_colour=args.ambient or
+                     profile.ambient_intensity(), clipped=clipped, clip_margin_px=0, **options)
+    else:
+        curve = args.tone_curve or sidecar.get("image", {}).get("encoding") or (
+            "srgb" if bit_depth == 8 else "linear")
+        result = fit(image, camera, geometry, tone_curve="linear" if bit_depth == 32 else curve,
+                     saturation=None if bit_depth == 32 else 0.95,
+                     light_colour=args.light_colour, ambient_colour=args.ambient, **options)
+    result.data["capture"] = {"image": os.path.basename(args.capture),
+                              "sidecar": os.path.basename(sidecar_path) if sidecar_path else None,
+                              "normals": os.path.basename(args.normals)}
+    return result
 
 
 def run(args):
@@ -134,7 +178,10 @@ def run(args):
         from photofit.io.profile import read_profile
 
         profile = read_profile(args.calib)
-    if args.detect_sphere:
+    if args.normals:
+        result = _fit_on_normal_map(args, mask, profile)
+        report = None  # the report re-renders the sidecar's geometry, not a normal map
+    elif args.detect_sphere:
         from photofit.fit import fit_detected_sphere
 
         result = fit_detected_sphere(args.capture, args.model, args.tone_curve, mask,
