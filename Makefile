@@ -11,7 +11,7 @@ OUT    := out
 # (llvmpipe), and OSMesa as the fallback.
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup system-deps test-deps demo test bench samples lint clean
+.PHONY: setup system-deps test-deps demo test test-fast bench samples lint clean
 
 setup: $(STAMP)
 
@@ -64,7 +64,11 @@ test-deps:
 	fi
 
 test: setup test-deps
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest --durations=15
+
+# The edit loop: everything but the tests marked slow (CI runs them all, with `make test`).
+test-fast: setup test-deps
+	$(BIN)/python -m pytest -m "not slow" --durations=10
 
 samples: setup
 	$(BIN)/python samples/make_samples.py
