@@ -79,29 +79,36 @@ def test_diffuse_targets(projection, encoding):
 
 # The current fitter (auto: Lambert or the notes' Phong by BIC) on Mitsuba's glossy spheres at
 # 128 px: (light error deg, PSNR dB) measured; asserted with 3x margin (light error <= 3x,
-# RMSE <= 3x, i.e. PSNR >= measured - 9.5 dB). BIC picks Phong on all of them today. The issue's
-# target for microfacet lobes: light <= 0.2 deg (8-bit 0.4), PSNR >= 40 dB.
+# RMSE <= 3x, i.e. PSNR >= measured - 9.5 dB). BIC picks Phong on all the rough ones today. The
+# issue's target for microfacet lobes: light <= 0.2 deg (8-bit 0.4), PSNR >= 40 dB.
+def rough(kind, distribution, alpha):
+    extra = {"diffuse_reflectance": REFLECTANCE} if kind == "roughplastic" else {"material": "Al"}
+    return {"type": kind, "distribution": distribution, "alpha": alpha, **extra}
+
+
 GLOSSY = [
-    ("roughplastic", "ggx", 0.05, "float", 0.245, 44.2),
-    ("roughplastic", "ggx", 0.1, "float", 0.723, 37.6),
-    ("roughplastic", "ggx", 0.2, "float", 0.779, 34.6),
-    ("roughplastic", "ggx", 0.4, "float", 0.968, 36.4),
-    ("roughplastic", "beckmann", 0.05, "float", 0.123, 47.3),
-    ("roughplastic", "beckmann", 0.1, "float", 0.466, 38.5),
-    ("roughplastic", "beckmann", 0.2, "float", 0.962, 34.5),
-    ("roughplastic", "beckmann", 0.4, "float", 0.856, 39.5),
-    ("roughconductor", "ggx", 0.1, "float", 0.427, 36.3),
-    ("roughconductor", "ggx", 0.3, "float", 1.284, 35.0),
-    ("roughplastic", "ggx", 0.1, "8-bit-srgb", 0.975, 33.0),
-    ("roughconductor", "ggx", 0.1, "8-bit-srgb", 0.962, 34.3),
+    (rough("roughplastic", "ggx", 0.05), "float", 0.245, 44.2),
+    (rough("roughplastic", "ggx", 0.1), "float", 0.723, 37.6),
+    (rough("roughplastic", "ggx", 0.2), "float", 0.779, 34.6),
+    (rough("roughplastic", "ggx", 0.4), "float", 0.968, 36.4),
+    (rough("roughplastic", "beckmann", 0.05), "float", 0.123, 47.3),
+    (rough("roughplastic", "beckmann", 0.1), "float", 0.466, 38.5),
+    (rough("roughplastic", "beckmann", 0.2), "float", 0.962, 34.5),
+    (rough("roughplastic", "beckmann", 0.4), "float", 0.856, 39.5),
+    (rough("roughconductor", "ggx", 0.1), "float", 0.427, 36.3),
+    (rough("roughconductor", "ggx", 0.3), "float", 1.284, 35.0),
+    (rough("roughplastic", "ggx", 0.1), "8-bit-srgb", 0.975, 33.0),
+    (rough("roughconductor", "ggx", 0.1), "8-bit-srgb", 0.962, 34.3),
+    # smooth plastic: its delta highlight never meets the delta light; the Fresnel-weighted
+    # substrate alone bends a Lambert fit by 1.4 deg (BIC keeps Lambert here)
+    ({"type": "plastic", "diffuse_reflectance": REFLECTANCE}, "float", 1.371, 29.5),
+    ({"type": "principled", "base_color": REFLECTANCE, "roughness": 0.3}, "float", 0.001, 45.5),
+    ({"type": "principled", "base_color": REFLECTANCE, "roughness": 0.6}, "float", 0.245, 36.9),
 ]
 
 
-@pytest.mark.parametrize("kind, distribution, alpha, encoding, light_deg, psnr_db", GLOSSY)
-def test_glossy_baseline(kind, distribution, alpha, encoding, light_deg, psnr_db):
-    bsdf = {"type": kind, "distribution": distribution, "alpha": alpha}
-    bsdf.update({"diffuse_reflectance": REFLECTANCE} if kind == "roughplastic"
-                else {"material": "Al"})
+@pytest.mark.parametrize("bsdf, encoding, light_deg, psnr_db", GLOSSY)
+def test_glossy_baseline(bsdf, encoding, light_deg, psnr_db):
     result = run_case(MitsubaCase(bsdf, encoding, size=128, models=("auto",)))["auto"]
     assert result["success"]
     assert result["light_error_deg"] <= 3 * light_deg
