@@ -109,3 +109,28 @@ def test_a_sphere_given_as_its_exact_normal_map_fits_like_the_sphere(tmp_path):
     for block in ("diffuse_rgb", "ambient_rgb", "specular_rgb"):
         np.testing.assert_allclose(b[block]["value"], a[block]["value"], atol=1e-6)
     assert b["shininess"]["value"] == pytest.approx(a["shininess"]["value"], abs=1e-6)
+
+
+def test_fit_normals_on_the_command_line(tmp_path, capsys):
+    from cli.main import main
+    from photofit.fit import capture_scene
+    from photofit.geometry import sphere_surface
+
+    _, _, _, camera, geometry, _, _ = capture_scene(SAMPLES / "glossy-sphere.png")
+    surface = sphere_surface(camera, geometry["centre_camera"], geometry["radius"])
+    normals = np.zeros(camera.shape + (3,))
+    normals.reshape(-1, 3)[surface.pixels] = surface.normals
+    write_normal_map(tmp_path / "n.png", normals)  # 16-bit codes: close, not exact
+    out = tmp_path / "fit.json"
+    assert main(["fit", str(SAMPLES / "glossy-sphere.png"), "--normals", str(tmp_path / "n.png"),
+                 "-o", str(out)]) == 0
+    data = json.loads(out.read_text())
+    np.testing.assert_allclose(data["light"]["direction"], np.array([0.303, 0.505, 0.808]) /
+                               np.linalg.norm([0.303, 0.505, 0.808]), atol=2e-4)
+    assert data["shininess"]["value"] == pytest.approx(40, rel=0.01)
+    assert data["capture"]["normals"] == "n.png"
+    small = tmp_path / "small.npy"
+    np.save(small, normals[:100, :100])
+    assert main(["fit", str(SAMPLES / "glossy-sphere.png"), "--normals", str(small),
+                 "-o", str(tmp_path / "x.json")]) == 2
+    assert "the map is 100x100 but the image is 256x256" in capsys.readouterr().err
