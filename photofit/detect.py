@@ -191,13 +191,19 @@ def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolera
 
 
 def _fit_edge_circle(points, centre, radius):
-    """Geometric least-squares circle through points, started at (centre, radius)."""
+    """Geometric least-squares circle through points (robust), started at (centre, radius)."""
     from scipy.optimize import least_squares
 
     def residuals(p):
         return np.hypot(points[:, 0] - p[0], points[:, 1] - p[1]) - p[2]
 
-    solution = least_squares(residuals, [*centre, radius], loss="soft_l1", f_scale=0.5).x
+    def jacobian(p):
+        du, dv = points[:, 0] - p[0], points[:, 1] - p[1]
+        rho = np.maximum(np.hypot(du, dv), 1e-9)
+        return np.column_stack([-du / rho, -dv / rho, -np.ones_like(rho)])
+
+    solution = least_squares(residuals, [*centre, radius], jacobian, loss="soft_l1",
+                             f_scale=0.5).x
     return solution[:2], float(solution[2])
 
 
@@ -273,7 +279,7 @@ def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
     """Centre and radius from the limb's brightness profile in the used sectors (see module).
 
     Each pass takes the pixels within ``band`` of the current circle, scans the radius in
-    quarter pixels (the cost is flat beside the minimum when the start is a pixel or two
+    half pixels (the cost is flat beside the minimum when the start is a pixel or two
     inside a soft limb), then minimises over centre and radius (Levenberg-Marquardt).
     Returns centre, radius and the rms of what is left (in units of the rim's brightness).
     """
@@ -294,7 +300,7 @@ def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
             return _sector_solve(_profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q),
                                                  x[2]), values, sector, sectors, both)
 
-        offsets = np.arange(-2.0, 2.01, 0.25)
+        offsets = np.arange(-2.0, 2.01, 0.5)
         costs = [np.sum(residuals([*centre, radius + o]) ** 2) for o in offsets]
         start = np.array([*centre, radius + offsets[int(np.argmin(costs))]])
         lit = _lit_sectors(residuals(start, both=True)[1], np.bincount(sector, None, sectors))

@@ -1,0 +1,195 @@
+"""Sphere detection on real-photo conditions (photofit.detect), with fixed seeds.
+
+The captures: an anti-aliased exact-model sphere (photofit.synth.clutter.shade_sphere), lit by
+one directional light up to 70 degrees from the view with NO ambient light (the unlit half is
+as dark as the background), Phong highlights on half of them, a stand in front hiding up to 20%
+of the rim, dark or textured backgrounds (photofit.synth.clutter.add_clutter), through a noisy
+sensor (photofit.synth.sensor: shot and read noise, 8-bit sRGB or 16-bit linear), decoded with
+the known sensor. Target: centre within 0.5 px and radius within 0.5% on >= 95% of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from photofit.detect import (
+    NOT_FOUND_ADVICE,
+    detect_sphere,
+    detect_sphere_in_image,
+    detect_sphere_in_images,
+)
+from photofit.errors import PhotofitError
+from photofit.model import Light, Material
+from photofit.synth.clutter import add_clutter, shade_sphere
+from photofit.synth.sensor import Sensor
+
+CENTRE_TOL_PX = 0.5
+RADIUS_TOL = 0.005
+
+
+def _direction(theta_deg, phi):
+    theta = np.radians(theta_deg)
+    return [np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)]
+
+
+def _scene(rng, size):
+    """A random disc, material and stand for one capture or one light set."""
+    radius = rng.uniform(0.22, 0.4) * size
+    centre = (size / 2 + rng.uniform(-0.15, 0.15) * size,
+              size / 2 + rng.uniform(-0.15, 0.15) * size)
+    glossy = rng.random() < 0.5
+    material = Material(kd=rng.uniform(0.4, 0.9), ka=0.0, ks=rng.uniform(0.2, 0.6) * glossy,
+                        shininess=rng.uniform(10, 100), surface_colour=rng.uniform(0.3, 1, 3))
+    stand = {"rim_fraction": rng.uniform(0.0, 0.2), "stand_angle_deg": rng.uniform(0, 360),
+             "stand_level": rng.uniform(0.02, 0.2)}
+    return centre, radius, material, stand
+
+
+def _sensor(rng, eight_bit):
+    if eight_bit:
+        return Sensor(exposure=rng.uniform(0.7, 1.0), full_well=rng.uniform(1000, 5000),
+                      read_noise=3.0, tone_curve="srgb", bit_depth=8)
+    return Sensor(exposure=rng.uniform(0.7, 1.0), full_well=rng.uniform(3000, 20000),
+                  read_noise=3.0, tone_curve="linear", bit_depth=16)
+
+
+def _captured(sensor, radiance, rng):
+    stored = sensor.capture(radiance, rng) / float(2**sensor.bit_depth - 1)
+    return sensor.decode(stored)
+
+
+def single_capture(seed, background):
+    """One seeded capture: (linear image, (u, v), radius, max light angle)."""
+    rng = np.random.default_rng(seed)
+    size = int(rng.integers(160, 257))
+    centre, radius, material, stand = _scene(rng, size)
+    theta = rng.uniform(0, 70)
+    light = Light(direction=_direction(theta, rng.uniform(0, 2 * np.pi)), ambient=[0, 0, 0])
+    radiance, coverage = shade_sphere(size, size, centre, radius, material, light)
+    radiance, _ = add_clutter(radiance, coverage, centre, radius, background, seed=seed, **stand)
+    return _captured(_sensor(rng, seed % 3 != 0), radiance, rng), centre, radius
+
+
+def _errors(circle, centre, radius):
+    return np.hypot(circle.u - centre[0], circle.v - centre[1]), abs(circle.radius / radius - 1)
+
+
+def test_two_hundred_single_photos_dark_and_textured_backgrounds():
+    centre_errors, radius_errors, failures = [], [], []
+    for seed in range(200):
+        image, centre, radius = single_capture(seed, ("dark", "textured", "black")[seed % 3])
+        try:
+            circle = detect_sphere_in_image(image)
+        except PhotofitError as exc:
+            failures.append((seed, str(exc)))
+            continue
+        e_centre, e_radius = _errors(circle, centre, radius)
+        centre_errors.append(e_centre)
+        radius_errors.append(e_radius)
+        assert 0.2 <= circle.rim_fraction <= 1.0
+    centre_errors, radius_errors = np.array(centre_errors), np.array(radius_errors)
+    good = np.sum((centre_errors <= CENTRE_TOL_PX) & (radius_errors <= RADIUS_TOL))
+    # measured: 199/200; centre error median 0.03 px, 95th percentile 0.2 px; radius 0.05%/0.2%
+    assert good >= 0.95 * 200, (good, failures)
+    assert np.median(centre_errors) < 0.1 and np.median(radius_errors) < 0.0015
+    assert len(failures) <= 2, failures
+
+
+@pytest.mark.parametrize("count", [12, 96])
+def test_light_sets_are_found_once_on_the_per_pixel_maximum(count):
+    """Every set: 12 or 96 lights 25-65 degrees from the image plane, stand, no ambient."""
+    from photofit.synth.lightset import spread_lights
+
+    sets = 6 if count == 12 else 2
+    for seed in range(sets):
+        rng = np.random.default_rng(1000 + seed)
+        size = 160
+        centre, radius, material, stand = _scene(rng, size)
+        directions, intensities = spread_lights(count, seed)
+        sensor = _sensor(rng, seed % 2 == 0)
+        background = ("dark", "textured")[seed % 2]
+        images = []
+        for direction, intensity in zip(directions, intensities, strict=True):
+            light = Light(direction=direction, colour=intensity, ambient=[0, 0, 0])
+            radiance, coverage = shade_sphere(size, size, centre, radius, material, light, 2)
+            radiance, _ = add_clutter(radiance, coverage, centre, radius, background,
+                                      seed=seed, **stand)
+            images.append(_captured(sensor, radiance, rng))
+        circle = detect_sphere_in_images(iter(images))
+        e_centre, e_radius = _errors(circle, centre, radius)
+        assert e_centre <= CENTRE_TOL_PX and e_radius <= RADIUS_TOL, (seed, circle)
+        assert circle.rim_fraction > 0.6  # the set lights nearly all of the limb
+
+
+def test_sphere_cut_by_the_image_border():
+    rng = np.random.default_rng(7)
+    material = Material(kd=0.8, ka=0.0, ks=0.3, shininess=40, surface_colour=[0.8, 0.7, 0.6])
+    for k, centre in enumerate([(20.0, 90.0), (150.0, 60.0), (90.0, 165.0)]):
+        # lit from the side that is in the frame (image y grows down, camera y up)
+        toward_frame = np.arctan2(centre[1] - 90.0, 90.0 - centre[0]) + 0.4
+        light = Light(direction=_direction(40, toward_frame), ambient=[0, 0, 0])
+        radiance, coverage = shade_sphere(180, 180, centre, 55.3, material, light)
+        radiance, _ = add_clutter(radiance, coverage, centre, 55.3, "dark", seed=k)
+        circle = detect_sphere_in_image(_captured(_sensor(rng, True), radiance, rng))
+        e_centre, e_radius = _errors(circle, centre, 55.3)
+        assert e_centre <= CENTRE_TOL_PX and e_radius <= RADIUS_TOL, circle
+
+
+def test_bright_and_cluttered_backgrounds():
+    """Not in the target; measured 96 of 100 over five backgrounds (the misses: clutter)."""
+    good = 0
+    for seed in range(20):
+        image, centre, radius = single_capture(seed, ("bright", "cluttered")[seed % 2])
+        try:
+            circle = detect_sphere_in_image(image)
+        except PhotofitError:
+            continue
+        e_centre, e_radius = _errors(circle, centre, radius)
+        good += e_centre <= CENTRE_TOL_PX and e_radius <= RADIUS_TOL
+    assert good >= 17
+
+
+def test_the_result_says_what_was_found():
+    image, centre, radius = single_capture(3, "dark")
+    circle = detect_sphere_in_image(image)
+    text = circle.describe()
+    assert text.startswith(f"centre ({circle.u:.2f}, {circle.v:.2f}) px, radius ")
+    assert text.endswith("% of the rim used")
+
+
+def test_a_silhouette_mask_with_the_terminator_cut_out_and_a_stand():
+    yy, xx = np.mgrid[0:200, 0:200] + 0.5
+    u0, v0, r0 = 97.3, 104.6, 61.7
+    disc = (xx - u0) ** 2 + (yy - v0) ** 2 < r0**2
+    lit = (xx - u0) * 0.8 - (yy - v0) * 0.3 > -0.3 * r0  # a light 60 degrees to the right
+    stand = (np.abs(xx - u0 - 10) < 12) & (yy > v0 + 0.5 * r0)
+    circle = detect_sphere(disc & lit & ~stand)
+    assert np.hypot(circle.u - u0, circle.v - v0) <= CENTRE_TOL_PX
+    assert abs(circle.radius / r0 - 1) <= RADIUS_TOL
+
+
+@pytest.mark.parametrize("what", ["noise", "square", "empty"])
+def test_no_sphere_says_why_and_what_to_give(what):
+    rng = np.random.default_rng(5)
+    image = rng.uniform(0.0, 0.02, (160, 160, 3))
+    if what == "square":
+        image[40:120, 50:130] = 0.7
+    if what == "empty":
+        with pytest.raises(PhotofitError, match="the mask is empty"):
+            detect_sphere(np.zeros((50, 50), bool))
+        return
+    with pytest.raises(PhotofitError, match="^sphere: not found \\(") as info:
+        detect_sphere_in_image(image)
+    assert str(info.value).endswith(NOT_FOUND_ADVICE) and "--" not in str(info.value)
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(PhotofitError, match="^mask: shape"):
+        detect_sphere_in_image(np.zeros((40, 40, 3)), mask=np.ones((30, 30), bool))
+    with pytest.raises(PhotofitError, match=r"^images\[1\]: shape"):
+        detect_sphere_in_images([np.zeros((40, 40)), np.zeros((40, 41))])
+    with pytest.raises(PhotofitError, match="^images: none given"):
+        detect_sphere_in_images([])
+    with pytest.raises(PhotofitError, match="^image: has values that are not finite"):
+        detect_sphere_in_image(np.full((40, 40), np.nan))
