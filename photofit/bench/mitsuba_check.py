@@ -64,15 +64,17 @@ def standard_cases(size=256):
     cases = [MitsubaCase({"type": "diffuse", "reflectance": REFLECTANCE}, encoding, projection,
                          size, models=("lambert",))
              for projection in ("orthographic", "perspective") for encoding in ENCODINGS]
-    for encoding in ("float", "8-bit-srgb"):
+    for encoding, projection in (("float", "orthographic"), ("float", "perspective"),
+                                 ("8-bit-srgb", "orthographic")):
         for distribution in ("ggx", "beckmann"):
             for alpha in (0.05, 0.1, 0.2, 0.4):
                 cases.append(MitsubaCase({"type": "roughplastic", "distribution": distribution,
                                           "alpha": alpha, "diffuse_reflectance": REFLECTANCE},
-                                         encoding, size=size))
+                                         encoding, projection, size))
         for alpha in (0.1, 0.3):
             cases.append(MitsubaCase({"type": "roughconductor", "distribution": "ggx",
-                                      "alpha": alpha, "material": "Al"}, encoding, size=size))
+                                      "alpha": alpha, "material": "Al"}, encoding, projection,
+                                     size))
     cases.append(MitsubaCase({"type": "plastic", "diffuse_reflectance": REFLECTANCE},
                              size=size))
     for roughness in (0.3, 0.6):
