@@ -54,8 +54,9 @@ def add_mitsuba_arguments(parser):
                        help="ambient light: a constant environment of this radiance, "
                             "rendered by sampling the BSDF (exact for diffuse); default none")
     group.add_argument("--spp", type=int, default=1, metavar="N",
-                       help="samples per pixel: 1 samples each pixel centre once, exact "
-                            "without ambient (default); more average over each pixel")
+                       help="samples per pixel of the directional light: 1 samples each "
+                            "pixel centre once, exact and noise-free (default); more average "
+                            "over each pixel (anti-aliased)")
 
 
 def bsdf_from_args(args):
