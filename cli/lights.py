@@ -10,8 +10,7 @@ OUTPUT_LISTS = ("filenames.txt", "light_directions.txt", "light_intensities.txt"
 
 
 def add_parser(commands):
-    from photofit.fit.lightset import SET_MODELS
-    from photofit.fit.tone_choice import TONE_CHOICES
+    from .choices import MODELS, TONE_CURVES
 
     p = commands.add_parser(
         "lights", help="calibrate the lights of a photo set from its sphere",
@@ -28,10 +27,10 @@ def add_parser(commands):
     p.add_argument("folder", help="the photo set")
     p.add_argument("--chrome", action="store_true",
                    help="the sphere is a mirror: the light from a blob fitted to each highlight")
-    p.add_argument("--model", choices=SET_MODELS, default="auto",
+    p.add_argument("--model", choices=MODELS, default="auto",
                    help="the sphere's material: auto (default: the lower BIC of Lambert and "
                         "Phong over the set), lambert, phong, blinn, auto-all")
-    p.add_argument("--tone-curve", choices=TONE_CHOICES,
+    p.add_argument("--tone-curve", choices=("auto", *TONE_CURVES),
                    help="undo this tone curve; auto estimates one gamma from the sphere "
                         "(default: the sidecar's image.encoding, else auto)")
     p.add_argument("--gamma", type=float, help="the exponent for --tone-curve gamma (2.2)")

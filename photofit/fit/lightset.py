@@ -71,6 +71,7 @@ class _Problem:
     def __init__(self, values, used, normals, view, mode, free_local, free_global, robust):
         self.values, self.used, self.normals, self.view = values, used, normals, view
         self.mode = mode
+        self.local_mask, self.global_mask = free_local, free_global
         self.local = np.flatnonzero(free_local)
         self.glob = np.flatnonzero(free_global)
         self.huber = 0.0
@@ -82,7 +83,7 @@ class _Problem:
         return joint_sums(self.values, self.used, self.normals, self.view, lights, t1, t2,
                           intensities, shared[_RHO].copy(), shared[_SIGMA].copy(),
                           float(shared[_LOGN]), shared[_ALPHA].copy(), float(shared[_GAMMA]),
-                          self.mode, self.huber), (t1, t2)
+                          bool(self.global_mask[_GAMMA]), self.mode, self.huber), (t1, t2)
 
     def blocks(self, hessian, gradient):
         local, glob = self.local, 5 + self.glob
@@ -154,11 +155,14 @@ def _lambert_start(values, used, normals, gamma):
     """Per-image closed-form Lambert fits (on the linearised values): L_k, I_k, alpha."""
     from .lambert import fit_lambert
 
+    step = max(1, values.shape[1] // 4096)  # a start: an even sample of the pixels is enough
+    values, used, normals = values[:, ::step], used[:, ::step], np.ascontiguousarray(
+        normals[::step])
     lights, intensities, ambients = [], [], []
     for k in range(len(values)):
         linear = np.ascontiguousarray(_linear(values[k].astype(np.float64), gamma))
         try:
-            estimate = fit_lambert(linear, normals, used[k], sample_pixels=4096)
+            estimate = fit_lambert(linear, normals, used[k], iterations=2, sample_pixels=2048)
         except PhotofitError as exc:
             raise PhotofitError(f"image {k + 1}: {exc}") from None
         lights.append(estimate.light_direction)
@@ -209,18 +213,21 @@ def _start_shininess(values, used, normals, view, lights, intensities, rho, alph
     return best[1], best[2]
 
 
-def _staged_solve(values, used, normals, view, mode, free_local, free_global, robust, state,
-                  stride=4):
-    """Converge on every ``stride``-th pixel, then finish on all (Huber weights from there)."""
-    coarse = _Problem(np.ascontiguousarray(values[:, ::stride]),
-                      np.ascontiguousarray(used[:, ::stride]), np.ascontiguousarray(
-                          normals[::stride]), np.ascontiguousarray(view[::stride]), mode,
-                      free_local, free_global, robust)
-    state, sums = coarse.solve(state, tolerance=1e-8)
-    problem = _Problem(values, used, normals, view, mode, free_local, free_global, robust)
-    if robust:
+def _coarse_problem(values, used, normals, view, mode, free_local, free_global, robust,
+                    stride=4):
+    return _Problem(np.ascontiguousarray(values[:, ::stride]),
+                    np.ascontiguousarray(used[:, ::stride]), np.ascontiguousarray(
+                        normals[::stride]), np.ascontiguousarray(view[::stride]), mode,
+                    free_local, free_global, robust)
+
+
+def _fine_solve(coarse, values, used, normals, view, state, sums):
+    """Finish on every pixel from the coarse optimum (Huber weights from its residuals)."""
+    problem = _Problem(values, used, normals, view, coarse.mode, coarse.local_mask,
+                       coarse.global_mask, coarse.robust)
+    if coarse.robust:
         problem.huber = 1.345 * np.sqrt(sums[2].sum() / max(sums[3].sum(), 1))
-    state, sums = problem.solve(state, iterations=30, tolerance=1e-9)
+    state, sums = problem.solve(state, iterations=30, tolerance=1e-7)
     return state, sums, problem
 
 
@@ -297,7 +304,6 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     names = {"auto": ("lambert", "phong"), "auto-all": ("lambert", "phong", "blinn")}.get(
         model, (model,))
     fits = {}
-    observations = 3 * int(used.sum())
     for name in names:
         shared = np.zeros(11)
         shared[_RHO], shared[_ALPHA], shared[_GAMMA] = rho, alpha, gamma
@@ -312,13 +318,17 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
                                           alpha, gamma, name)
             shared[_LOGN], shared[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
         free_local = np.full(5, not known)
-        state, sums, problem = _staged_solve(values, used, normals, view, _MODES[name],
-                                             free_local, free_global, robust,
-                                             (lights.copy(), intensities.copy(), shared))
-        parameters = len(problem.glob) + len(problem.local) * count
-        fits[name] = (problem, state, sums, _bic(sums[2].sum(), observations, parameters))
-    chosen = min(fits, key=lambda key: fits[key][3])
-    result = _statistics(*fits[chosen][:3], observations)
+        coarse = _coarse_problem(values, used, normals, view, _MODES[name], free_local,
+                                 free_global, robust)
+        state, sums = coarse.solve((lights.copy(), intensities.copy(), shared),
+                                   tolerance=1e-8)
+        parameters = len(coarse.glob) + len(coarse.local) * count
+        fits[name] = (coarse, state, sums, _bic(sums[2].sum(), int(sums[3].sum()),
+                                                parameters))
+    chosen = min(fits, key=lambda key: fits[key][3])  # by BIC on the same coarse sample
+    state, sums, problem = _fine_solve(fits[chosen][0], values, used, normals, view,
+                                       *fits[chosen][1:3])
+    result = _statistics(problem, state, sums, int(sums[3].sum()))
     result.update(model=chosen, known_lights=known, fit_gamma=bool(fit_gamma),
                   model_selection={"criterion": "BIC", **{k: float(v[3]) for k, v in
                                                           fits.items()}},

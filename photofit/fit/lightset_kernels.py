@@ -36,7 +36,7 @@ PARAMETERS = 16
 
 @njit(cache=True, parallel=True)
 def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, sigma, log_n,
-               alpha, gamma, mode, huber_scale):
+               alpha, gamma, encoded, mode, huber_scale):
     """Per-image Gauss-Newton sums of the joint model.
 
     Parameters
@@ -50,6 +50,8 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
     intensities : (K, 3) float64
     rho, sigma, alpha : (3,) float64
     log_n, gamma : float
+    encoded : bool
+        The values are tone-encoded: f = m^(1/gamma) (else f = m and gamma is not used).
     mode : int
         LAMBERT, PHONG or BLINN.
     huber_scale : float
@@ -110,7 +112,7 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
                 ic = intensities[k, c]
                 shading = rho[c] * d + sigma[c] * s
                 m = ic * shading + alpha[c]
-                if gamma == 1.0:
+                if not encoded:
                     f, fm, fg = m, 1.0, 0.0
                 else:
                     mm = max(m, 1e-9)

@@ -1,0 +1,115 @@
+"""The joint light-set fit on photofit's own exact-model sets: no ambient light, highlights,
+shot and read noise of a real camera (10,000 electrons at full scale, 3 e- read noise), 8- and
+16-bit; against the same images fitted one by one."""
+
+import numpy as np
+import pytest
+
+from photofit.fit import fit_surface
+from photofit.fit.chrome import chrome_blob
+from photofit.fit.joint import fit_known_lights
+from photofit.fit.lights import angle_errors_deg
+from photofit.fit.lightset import fit_set
+from photofit.geometry import sphere_surface
+from photofit.model import Material
+from photofit.synth.lightset import render_exact_set, spread_lights
+from photofit.synth.sensor import Sensor
+
+GLOSSY = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.9, 0.7, 0.5])
+MATTE = Material(kd=0.7, ka=0.0, ks=0.0, surface_colour=[0.9, 0.7, 0.5])
+
+
+def camera_set(count, material, bits=16, tone="linear", gamma=2.2, size=112, seed=3,
+               exposure=0.6, projection="orthographic"):
+    directions, intensities = spread_lights(count, seed=1)
+    sensor = Sensor(exposure=exposure, full_well=10000, read_noise=3, bit_depth=bits,
+                    tone_curve=tone, gamma=gamma)
+    images, camera, centre, radius, mask = render_exact_set(
+        directions, intensities, material, sensor, size=(size, size), seed=seed,
+        projection=projection)
+    surface = sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
+    values = np.stack([surface.values(i) for i in images]).astype(np.float32) / (2**bits - 1)
+    return values, ~np.any(values >= 0.99, axis=2), surface, directions, intensities
+
+
+def one_by_one(values, used, surface, gamma):
+    linear = np.power(values.astype(np.float64), gamma)
+    return np.array([fit_surface(linear[k], surface.normals, surface.view, used[k])
+                     .data["light"]["direction"] for k in range(len(values))])
+
+
+@pytest.mark.parametrize("count, material, bits, tone, model", [
+    (12, GLOSSY, 16, "linear", "phong"),
+    (12, MATTE, 8, "gamma", "lambert"),
+    (96, GLOSSY, 8, "gamma", "phong"),
+    (96, MATTE, 16, "linear", "lambert"),
+])
+def test_joint_lights_meet_the_targets_and_beat_one_by_one(count, material, bits, tone, model):
+    values, used, surface, truth, _ = camera_set(count, material, bits, tone,
+                                                 size=112 if count == 12 else 80)
+    fit = fit_set(values, used, surface.normals, surface.view, fit_gamma=tone != "linear")
+    errors = angle_errors_deg(fit["lights"], truth)
+    alone = angle_errors_deg(one_by_one(values, used, surface, fit["gamma"]), truth)
+    # measured (112 px / 80 px sets): median 0.008-0.016 deg, max 0.02-0.04 deg
+    assert np.median(errors) <= 0.05 and errors.max() <= 0.15, errors
+    assert np.median(errors) <= np.median(alone) * 1.05, (np.median(errors), np.median(alone))
+    assert fit["model"] == model
+    # the intervals: the errors are of the size of the standard errors
+    assert np.median(errors / fit["angle_std_deg"]) < 3.0
+
+
+def test_chrome_set_with_clipped_highlights_orthographic_and_perspective():
+    chrome = Material(kd=0.0, ka=0.0, ks=1.0, shininess=1000)
+    for projection in ("orthographic", "perspective"):
+        values, used, surface, truth, _ = camera_set(12, chrome, exposure=3.0,
+                                                     projection=projection)
+        found = [chrome_blob(values[k], surface.normals, surface.view, ~used[k])
+                 for k in range(len(values))]
+        assert all(intensity is None for _, intensity, _ in found)  # clipped: not measured
+        errors = angle_errors_deg(np.array([d for d, _, _ in found]), truth)
+        assert np.median(errors) <= 0.03 and errors.max() <= 0.1, errors  # measured 0.004
+
+
+def test_chrome_intensity_is_the_peak_when_not_clipped():
+    chrome = Material(kd=0.0, ka=0.0, ks=1.0, shininess=1000)
+    values, used, surface, truth, intensities = camera_set(6, chrome, exposure=0.5)
+    for k in range(6):
+        _, intensity, _ = chrome_blob(values[k], surface.normals, surface.view, ~used[k])
+        np.testing.assert_allclose(intensity.sum(), 0.5 * intensities[k].sum(), rtol=0.05)
+
+
+@pytest.mark.parametrize("gamma", [1.0, 1.8, 2.2, 2.4])
+def test_tone_curve_from_the_sphere_on_eight_bit_sets(gamma):
+    values, used, surface, truth, _ = camera_set(8, MATTE, 8, "gamma", gamma, size=96)
+    fit = fit_set(values, used, surface.normals, surface.view, model="lambert", fit_gamma=True)
+    assert fit["gamma"] == pytest.approx(gamma, rel=0.02)  # measured within 0.1%
+    assert 0 < fit["gamma_std"] < 0.01 * gamma
+
+
+def test_known_lights_material_and_the_same_result_for_any_thread_count():
+    values, used, surface, truth, intensities = camera_set(12, GLOSSY, size=96)
+    one = fit_known_lights(values, surface.normals, surface.view, truth, intensities,
+                           used=used, jobs=1)
+    two = fit_known_lights(values, surface.normals, surface.view, truth, intensities,
+                           used=used, jobs=2)
+    assert one["model"] == "phong"
+    for key in ("diffuse_rgb", "specular_rgb", "ambient_rgb", "shininess"):
+        assert one[key]["value"] == two[key]["value"]
+    albedo = 0.6 * 0.7 * np.array([0.9, 0.7, 0.5])  # exposure x kd x C_s
+    np.testing.assert_allclose(one["diffuse_rgb"]["value"], albedo, rtol=2e-3)
+    np.testing.assert_allclose(one["specular_rgb"]["value"], 0.6 * 0.5, rtol=5e-3)
+    assert one["shininess"]["value"] == pytest.approx(40, rel=5e-3)
+    low, high = one["shininess"]["ci95"]
+    assert low < one["shininess"]["value"] < high
+
+
+def test_bad_arguments_are_named():
+    from photofit import PhotofitError
+
+    values, used, surface, truth, intensities = camera_set(2, MATTE, size=48)
+    with pytest.raises(PhotofitError, match="at least 2 images"):
+        fit_set(values[:1], used[:1], surface.normals, surface.view)
+    with pytest.raises(PhotofitError, match="give both or neither"):
+        fit_set(values, used, surface.normals, surface.view, lights=truth)
+    with pytest.raises(PhotofitError, match="model: unknown value"):
+        fit_set(values, used, surface.normals, surface.view, model="cook")
