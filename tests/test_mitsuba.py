@@ -115,6 +115,43 @@ def test_glossy_baseline(bsdf, encoding, light_deg, psnr_db):
     assert result["psnr_db"] >= psnr_db - 9.5
 
 
+def walter_microfacet(normals, view, light, alpha, distribution):
+    r"""Radiance of a perfect rough mirror (F = 1) under E = pi, written from Walter et al. 2007:
+    :math:`L = \pi D(h) G_1(v) G_1(l) / (4\,n\cdot v)` with :math:`\alpha` as given (not
+    squared), separable Smith masking, and Walter's rational approximation of Beckmann's G1."""
+    half = view + light
+    half /= np.linalg.norm(half, axis=-1, keepdims=True)
+    nh = np.clip(np.sum(normals * half, -1), 1e-12, 1)
+    nv, nl = np.sum(normals * view, -1), np.sum(normals * light, -1)
+    lit = (nl > 0) & (nv > 0)
+    nv, nl = np.where(lit, nv, 1), np.where(lit, nl, 1)
+    if distribution == "ggx":
+        d = alpha**2 / (np.pi * (nh**2 * (alpha**2 - 1) + 1) ** 2)
+
+        def g1(c):
+            return 2 / (1 + np.sqrt(1 + alpha**2 * (1 - c**2) / c**2))
+    else:
+        d = np.exp(-(1 - nh**2) / (nh**2 * alpha**2)) / (np.pi * alpha**2 * nh**4)
+
+        def g1(c):
+            b = c / (alpha * np.sqrt(np.maximum(1 - c**2, 1e-300)))
+            return np.where(b < 1.6, (3.535 * b + 2.181 * b**2) / (1 + 2.276 * b + 2.577 * b**2),
+                            1.0)
+    return np.where(lit, np.pi * d * g1(nv) * g1(nl) / (4 * nv), 0)
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+@pytest.mark.parametrize("distribution, alpha", [("ggx", 0.1), ("beckmann", 0.3)])
+def test_roughconductor_is_walters_microfacet(projection, distribution, alpha):
+    # pins Mitsuba's microfacet conventions for the lobes that will be fitted to it
+    r = render_mitsuba_sphere({"type": "roughconductor", "distribution": distribution,
+                               "alpha": alpha, "material": "none"}, L, 64, projection)
+    surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
+    expected = walter_microfacet(surface.normals, surface.view, L, alpha, distribution)
+    difference = np.abs(surface.values(r.image)[:, 0] - expected)
+    assert difference.max() < 1e-5 * expected.max()  # 1.6e-6 measured
+
+
 def test_mesh_capture_matches_the_gbuffer():
     light = Light(direction=L)
     scene = mesh_scene("photofit/bench/capsule.obj", Material(), light, 96, 96,
