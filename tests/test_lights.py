@@ -1,5 +1,6 @@
 """Light calibration over photo sets: matte and chrome spheres, TGA files, bad folders."""
 
+import json
 import shutil
 import subprocess
 import sys
@@ -117,3 +118,79 @@ def test_joint_material_fit_over_images_with_known_lights():
     np.testing.assert_allclose(result["diffuse_rgb"]["value"], albedo, rtol=2e-3)
     np.testing.assert_allclose(result["specular_rgb"]["value"], truth["ks"], rtol=5e-3)
     assert result["shininess"]["value"] == pytest.approx(truth["shininess"], rel=5e-3)
+
+
+def exact_set(folder, bits=16, tone="linear", gamma=2.2, count=12, size=112):
+    from photofit.model import Material
+    from photofit.synth.lightset import spread_lights, write_exact_set
+    from photofit.synth.sensor import Sensor
+
+    directions, intensities = spread_lights(count, seed=1)
+    material = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.9, 0.7, 0.5])
+    sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=bits,
+                    tone_curve=tone, gamma=gamma)
+    write_exact_set(folder, directions, intensities, material, sensor, size=(size, size),
+                    seed=3)
+    return directions
+
+
+def test_plain_folder_with_count_lines_and_a_mask_of_any_name(tmp_path):
+    from PIL import Image
+
+    folder = tmp_path / "shots"
+    exact_set(folder)
+    (folder / "photofit.json").unlink()
+    (folder / "filenames.txt").unlink()  # a plain folder: the images in sorted order
+    mask = cv2.imread(str(folder / "mask.png"), cv2.IMREAD_GRAYSCALE)
+    Image.fromarray(mask).save(folder / "ball.mask.tga")
+    (folder / "mask.png").unlink()
+    for name in ("light_directions.txt", "light_intensities.txt"):  # "12" on top
+        (folder / name).write_text("12\n" + (folder / name).read_text())
+    out = tmp_path / "calibrated"
+    run = subprocess.run([PHOTOFIT, "lights", str(folder), "--compare", "-o", str(out)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "ball.mask.tga" in run.stdout and "tone curve: gamma 1.0" in run.stdout
+    assert "each image fitted alone" in run.stdout
+    for name in ("filenames.txt", "light_directions.txt", "light_intensities.txt", "mask.png",
+                 "photofit.json", "lights.json", "001.png"):
+        assert (out / name).exists(), name
+    calibrated = read_light_set(out)
+    truth = read_light_set(folder)
+    errors = np.degrees(np.arccos(np.clip(np.sum(calibrated.directions * truth.directions,
+                                                 axis=1), -1, 1)))
+    assert np.median(errors) <= 0.1 and errors.max() <= 0.3, errors  # measured 0.03 / 0.06
+    result = json.loads((out / "lights.json").read_text())
+    assert result["model"] == "phong" and result["tone_curve"]["curve"] == "gamma"
+    low, high = result["tone_curve"]["gamma_ci95"]
+    assert low < 1.0 < high or abs(result["tone_curve"]["gamma"] - 1) < 0.01
+    # the output is a light set photofit fit DIR reads as is (the tone curve from its sidecar)
+    fit = subprocess.run([PHOTOFIT, "fit", str(out), "-o", str(tmp_path / "fit.json")],
+                         capture_output=True, text=True, timeout=600)
+    assert fit.returncode == 0, fit.stderr
+    assert "the sidecar's image.encoding" in fit.stdout and "model phong" in fit.stdout
+    data = json.loads((tmp_path / "fit.json").read_text())
+    assert data["shininess"]["value"] == pytest.approx(40, rel=0.02)
+    assert data["diffuse_rgb"]["ci95"][0][0] < data["diffuse_rgb"]["value"][0]
+
+
+def test_unknown_lights_an_eight_bit_gamma_and_the_sphere_detected(tmp_path):
+    folder = tmp_path / "shots"
+    truth = exact_set(folder, bits=8, tone="gamma", gamma=2.2)
+    for name in ("photofit.json", "mask.png", "light_directions.txt", "light_intensities.txt",
+                 "filenames.txt"):
+        (folder / name).unlink()
+    (tmp_path / "order.txt").write_text("".join(f"{k:03d}.png\n" for k in range(12, 0, -1)))
+    out = tmp_path / "calibrated"
+    run = subprocess.run([PHOTOFIT, "lights", str(folder), "--detect-sphere", "--list",
+                          str(tmp_path / "order.txt"), "-o", str(out)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "detected on the set" in run.stdout and "angle error" not in run.stdout
+    gamma = float(run.stdout.split("tone curve: gamma ")[1].split()[0])
+    assert gamma == pytest.approx(2.2, rel=0.02)
+    calibrated = read_light_set(out)
+    assert calibrated.filenames[0] == "012.png"
+    errors = np.degrees(np.arccos(np.clip(np.sum(calibrated.directions * truth[::-1], axis=1),
+                                          -1, 1)))
+    assert np.median(errors) <= 0.3, errors
