@@ -4,6 +4,7 @@ fitted to the issue's targets, and the current fitter's figures on its glossy BS
 
 import json
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -47,8 +48,8 @@ def test_diffuse_sphere_is_lambert_at_every_pixel_centre(projection, size):
 @pytest.mark.parametrize("camera", [
     OrthographicCamera(100, 80, 30.0, 33.0, cx=47.3, cy=44.1,
                        pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1], [0.2, 1, 0])),
-    PerspectiveCamera(100, 80, 90.0, 90.0, pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1],
-                                                         [0.2, 1, 0]))])
+    PerspectiveCamera(100, 80, 90.0, 90.0, cx=53.6, cy=37.2,
+                      pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1], [0.2, 1, 0]))])
 def test_any_pose_and_principal_point(camera):
     light = np.array([-0.2, 0.4, 0.7]) / np.linalg.norm([-0.2, 0.4, 0.7])
     centre = [0.1, 0.2, -0.1]
@@ -253,6 +254,10 @@ def test_bsdf_checks():
         render_mitsuba_sphere({"type": "roughconductor", "material": "Unobtainium"}, L, 8)
     with pytest.raises(PhotofitError, match="spp"):
         render_mitsuba_sphere("diffuse", L, 8, spp=0)
+    scene = render_mitsuba_sphere("diffuse", L, 8).scene
+    stretched = replace(scene, camera=PerspectiveCamera(8, 8, 20.0, 18.0))
+    with pytest.raises(PhotofitError, match="square pixels"):
+        render_mitsuba(stretched, "diffuse")
 
 
 def test_missing_mitsuba_is_one_line(monkeypatch):

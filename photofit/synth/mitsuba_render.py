@@ -10,8 +10,8 @@ Conventions (checked by ``tests/test_mitsuba.py``):
 * **camera**: photofit's camera-to-world pose is used as is; Mitsuba's camera frame (x to the
   left, y up, looking along +z) is photofit's turned half a turn about y. An orthographic
   camera's film spans :math:`W / f_x` by :math:`H / f_y` world units about the principal point;
-  a perspective one has the vertical field of view :math:`2\arctan(H / 2 f_y)` (square pixels,
-  principal point at the image centre). Pixel ``(row, col)`` covers
+  a perspective one has the vertical field of view :math:`2\arctan(H / 2 f_y)` (square pixels)
+  and Mitsuba's principal-point offsets. Pixel ``(row, col)`` covers
   :math:`[col, col+1) \times [row, row+1)` in both.
 * **sampling**: with ``spp=1`` every pixel is sampled once, at its centre (a stratified sampler
   without jitter), like the scanline shader and :func:`photofit.geometry.sphere_surface`. With a
@@ -170,12 +170,12 @@ def _sensor(camera, spp, seed):
         if abs(camera.fx - camera.fy) > 1e-9 * camera.fy:
             raise PhotofitError("camera: Mitsuba's perspective camera has square pixels "
                                 f"(fx = fy), got fx={camera.fx}, fy={camera.fy}")
-        if abs(camera.cx - width / 2) > 1e-9 or abs(camera.cy - height / 2) > 1e-9:
-            raise PhotofitError("camera: the mitsuba renderer needs the principal point at the "
-                                "image centre for a perspective camera")
         fov = float(np.degrees(2.0 * np.arctan(height / (2.0 * camera.fy))))
         to_world = camera.pose @ flip
+        # Mitsuba's offsets move the optical axis to (W/2 - x W, H/2 - y H) in the image
         return {"type": "perspective", "fov": fov, "fov_axis": "y",
+                "principal_point_offset_x": float((width / 2.0 - camera.cx) / width),
+                "principal_point_offset_y": float((height / 2.0 - camera.cy) / height),
                 "near_clip": float(camera.znear), "far_clip": 1e7,
                 "to_world": transform(to_world), "film": film, "sampler": sampler}
     # Mitsuba's orthographic film spans [-1, 1] along x and [-H/W, H/W] along y before
