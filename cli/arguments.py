@@ -1,13 +1,23 @@
-"""Argument types shared by the commands (each error names the value and what is wrong)."""
+"""Argument types shared by the commands (each error names the value and what is wrong).
+
+Every number given on the command line is checked here, once: finite, of the right kind, and
+in the range that makes physical sense for what it sets (:data:`LARGEST`: no intensity, gain or
+time photofit takes is larger). The library checks the same values again where they arrive
+(``Material.validate``, ``Light.validate``), naming its Python arguments.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
 
+#: The largest magnitude of a coefficient, an intensity or a coordinate given on the command
+#: line (1e308 would overflow the moment it is squared).
+LARGEST = 1e6
+
 
 def vector3(text):
-    """``"x,y,z"`` -> three finite floats."""
+    """``"x,y,z"`` -> three finite floats, each of magnitude at most :data:`LARGEST`."""
     parts = text.split(",")
     try:
         values = [float(p) for p in parts]
@@ -15,7 +25,72 @@ def vector3(text):
         values = []
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected three numbers like 0.3,0.5,0.8, got {text!r}")
+    if max(abs(v) for v in values) > LARGEST:
+        raise argparse.ArgumentTypeError(f"{text!r}: each number must be at most {LARGEST:g} "
+                                         "in magnitude")
     return values
+
+
+def direction(text):
+    """``"x,y,z"``: a direction, three numbers not all zero (normalised by the library)."""
+    values = vector3(text)
+    if math.hypot(*values) < 1e-9:
+        raise argparse.ArgumentTypeError(f"{text!r}: the light direction cannot be zero")
+    return values
+
+
+def intensity_rgb(text):
+    """``"r,g,b"``: a light's intensity, each >= 0 and not all zero."""
+    values = vector3(text)
+    if min(values) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: intensities cannot be negative")
+    if max(values) <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: a light of intensity 0 lights nothing")
+    return values
+
+
+def non_negative_rgb(text):
+    """``"r,g,b"``, each >= 0 (an ambient intensity, a colour; zero allowed)."""
+    values = vector3(text)
+    if min(values) < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: values cannot be negative")
+    return values
+
+
+def number(low=-LARGEST, high=LARGEST, low_open=False):
+    """A finite float in ``[low, high]`` (``low_open``: above ``low``)."""
+
+    def parse(text):
+        value = finite_float(text)
+        if not (low < value if low_open else low <= value) or value > high:
+            bracket = "(" if low_open else "["
+            raise argparse.ArgumentTypeError(f"must be in {bracket}{low:g}, {high:g}], got "
+                                             f"{text!r}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def whole_number(low=0, high=10**9):
+    """A whole number in ``[low, high]``."""
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be in {low:,}..{high:,}, got {text!r}")
+        return value
+
+    parse.__name__ = "whole number"
+    return parse
+
+
+def positive_int(text):
+    """A whole number >= 1 (a limit, a count)."""
+    return whole_number(1, 10**15)(text)
 
 
 def image_size(text):
@@ -34,25 +109,40 @@ def image_size(text):
 
 
 def finite_float(text):
-    """A finite float."""
+    """A finite float of magnitude at most :data:`LARGEST`."""
     try:
         value = float(text)
     except ValueError:
         value = math.nan
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    if abs(value) > LARGEST:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be at most {LARGEST:g} in magnitude")
     return value
 
 
-def int_list(text):
-    """``"256,512"`` -> [256, 512], each >= 1."""
+def int_list(text, high=10**6, longest=64):
+    """``"256,512"`` -> [256, 512], each in 1..``high``, at most ``longest`` of them."""
     try:
         values = [int(p) for p in text.split(",")]
     except ValueError:
         values = []
     if not values or min(values) < 1:
         raise argparse.ArgumentTypeError(f"expected whole numbers like 256,512, got {text!r}")
+    if max(values) > high or len(values) > longest:
+        raise argparse.ArgumentTypeError(f"at most {longest} numbers, each at most {high:,}, "
+                                         f"got {text!r}")
     return values
+
+
+def int_list_upto(high, longest=64):
+    """:func:`int_list` with another largest value."""
+
+    def parse(text):
+        return int_list(text, high, longest)
+
+    parse.__name__ = "whole numbers"
+    return parse
 
 
 def name_list(valid):
@@ -69,8 +159,9 @@ def name_list(valid):
     return parse
 
 
-def float_list(count=None):
-    """Comma-separated finite floats (exactly ``count`` of them when given)."""
+def float_list(count=None, low=-LARGEST, high=LARGEST, longest=1000):
+    """Comma-separated finite floats in ``[low, high]`` (exactly ``count`` of them when given,
+    at most ``longest``)."""
 
     def parse(text):
         try:
@@ -78,9 +169,12 @@ def float_list(count=None):
         except ValueError:
             values = []
         if not values or not all(math.isfinite(v) for v in values) or (
-                count is not None and len(values) != count):
+                count is not None and len(values) != count) or len(values) > longest:
             what = f"{count} numbers" if count else "numbers"
             raise argparse.ArgumentTypeError(f"expected {what} separated by commas, "
+                                             f"got {text!r}")
+        if min(values) < low or max(values) > high:
+            raise argparse.ArgumentTypeError(f"each number must be in [{low:g}, {high:g}], "
                                              f"got {text!r}")
         return values
 

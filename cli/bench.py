@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .arguments import int_list, name_list
+from .arguments import int_list_upto, name_list, positive_int, whole_number
 
 
 def add_parser(commands):
@@ -20,13 +20,15 @@ def add_parser(commands):
         description="Render the same icosphere scene with photofit's scanline shader and with "
                     "pyrender (EGL/OSMesa offscreen) and print median times and their ratio "
                     "(scanline / pyrender; below 1 is faster).")
-    speed.add_argument("--sizes", type=int_list, default=[256, 512, 1024], metavar="N,N,...",
+    speed.add_argument("--sizes", type=int_list_upto(8192, 16), default=[256, 512, 1024],
+                       metavar="N,N,...",
                        help="square image sizes (default 256,512,1024)")
     speed.add_argument("--modes", type=name_list(list(SHADING_MODES)),
                        default=list(SHADING_MODES), metavar="MODE,...",
                        help="shading modes (default flat,gouraud,phong)")
-    speed.add_argument("--repeats", type=int, default=7, help="timed frames per row (default 7)")
-    speed.add_argument("--subdivisions", type=int, default=6,
+    speed.add_argument("--repeats", type=whole_number(1, 1000), default=7,
+                       help="timed frames per row (default 7)")
+    speed.add_argument("--subdivisions", type=whole_number(0, 8), default=6,
                        help="icosphere subdivisions (default 6: 81,920 faces)")
     speed.set_defaults(run=run_speed)
     fitting = kinds.add_parser(
@@ -35,8 +37,10 @@ def add_parser(commands):
                     "Phong fitters and with scipy's least_squares over all parameters jointly, "
                     "on one core; print medians, accuracies, the ratio, and how the Phong fit "
                     "time grows with the object's pixels.")
-    fitting.add_argument("--repeats", type=int, default=5, help="timed fits per row (default 5)")
-    fitting.add_argument("--sizes", type=int_list, default=[128, 256, 512, 1024, 2048],
+    fitting.add_argument("--repeats", type=whole_number(1, 1000), default=5,
+                         help="timed fits per row (default 5)")
+    fitting.add_argument("--sizes", type=int_list_upto(4096, 16),
+                         default=[128, 256, 512, 1024, 2048],
                          metavar="N,N,...", help="image sizes of the scaling rows")
     fitting.add_argument("--no-naive", action="store_true", help="skip the naive baseline")
     fitting.set_defaults(run=run_fit)
@@ -69,7 +73,8 @@ def add_parser(commands):
                     "report, a 256² sample and a 512² capture), render and report as new "
                     "processes, and print their median wall times beside that of python -c "
                     "'import numpy' (the floor), as ratios.")
-    cli.add_argument("--repeats", type=int, default=3, help="runs per command (default 3)")
+    cli.add_argument("--repeats", type=whole_number(1, 100), default=3,
+                     help="runs per command (default 3)")
     cli.set_defaults(run=run_cli)
 
 
@@ -126,14 +131,14 @@ def add_run_parser(kinds):
                      help="definition file, or the name of a shipped one (standard)")
     run.add_argument("-o", "--out", metavar="DIR",
                      help="benchmark folder (default: bench-NAME in the current folder)")
-    run.add_argument("--workers", type=int, metavar="N",
+    run.add_argument("--workers", type=whole_number(1, 1024), metavar="N",
                      help="local processes (default: one per core; 1 runs in this process)")
     run.add_argument("--scheduler", metavar="ADDRESS",
                      help="run on a Dask cluster instead, e.g. tcp://host:8786")
-    run.add_argument("--chunk", type=int, metavar="N",
+    run.add_argument("--chunk", type=positive_int, metavar="N",
                      help="most cases per task (default: about four tasks per worker, cases "
                           "sharing a render kept together)")
-    run.add_argument("--limit", type=int, metavar="N", help="only the first N cases")
+    run.add_argument("--limit", type=positive_int, metavar="N", help="only the first N cases")
     run.add_argument("--calibration", choices=("known-sensor", "profile"),
                      help="override the definition's calibration: the known sensor undone, or "
                           "a calibration profile measured on synthetic dark, flat-field and "
@@ -186,7 +191,8 @@ def run_fit(args):
 
     if args.repeats < 1:
         raise PhotofitError("--repeats: must be at least 1")
-    print("fitting (one core; the naive baseline takes a while) ...", flush=True)
+    print("fitting (one core" + ("" if args.no_naive else "; the naive baseline takes a while")
+          + ") ...", flush=True)
     print(format_fit_report(run_in_one_core(args.repeats, args.sizes, not args.no_naive)))
 
 

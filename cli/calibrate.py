@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .arguments import finite_float, float_list
+from .arguments import float_list, number
 
 
 def add_parser(commands):
@@ -26,11 +26,12 @@ def add_parser(commands):
                            "response (measured from --bracket); default: response with "
                            "--bracket, else srgb for 8-bit frames and linear for 16-bit, float "
                            "and RAW ones")
-    tone.add_argument("--gamma", type=finite_float, help="a known gamma for --tone-curve gamma")
+    tone.add_argument("--gamma", type=number(0.1, 10), help="a known gamma for --tone-curve gamma")
     tone.add_argument("--bracket", nargs="+", metavar="FILE",
                       help="frames of one scene at increasing exposure times (8-bit), or a "
                            "capture's sidecar that lists its bracket")
-    tone.add_argument("--exposure-times", type=float_list(), metavar="T,...",
+    tone.add_argument("--exposure-times", type=float_list(low=1e-9, high=1e5, longest=64),
+                      metavar="T,...",
                       help="exposure time of each bracket frame, in seconds (default: from "
                            "the sidecar or the files' EXIF)")
     tone.add_argument("--response-method", choices=("robertson", "debevec"),
@@ -39,9 +40,9 @@ def add_parser(commands):
                            "brackets it was the more accurate and stable of the two)")
     levels = p.add_argument_group("levels")
     levels.add_argument("--dark", metavar="FILE", help="a frame with no light (black level)")
-    levels.add_argument("--black-level", type=finite_float, metavar="B",
+    levels.add_argument("--black-level", type=number(0, 0.5), metavar="B",
                         help="a known black level, fraction of the range")
-    levels.add_argument("--saturation-level", type=finite_float, metavar="S",
+    levels.add_argument("--saturation-level", type=number(0, 1, low_open=True), metavar="S",
                         help="stored value (fraction of the range) from which pixels count as "
                              "clipped (default: from the bracket, else 0.95)")
     frames = p.add_argument_group("flat field, chart and light")
@@ -52,7 +53,7 @@ def add_parser(commands):
                              "direction")
     frames.add_argument("--chrome", action="store_true",
                         help="the light sphere is a mirror (default: matte)")
-    frames.add_argument("--sphere-albedo", type=float_list(), metavar="A[,A,A]",
+    frames.add_argument("--sphere-albedo", type=float_list(low=0, high=1), metavar="A[,A,A]",
                         help="the matte light sphere's known diffuse albedo (e.g. 0.9 for a "
                              "white reference): the light's and the ambient's intensities "
                              "from it, exactly (without it: from the chart, ambient counted in)")

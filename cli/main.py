@@ -1,12 +1,17 @@
 """``photofit``: the command-line front end. Thin: it parses, calls the library, prints.
 
 Every problem with the user's input ends in one line on stderr, ``photofit: error: ...``, and
-exit status 2; nothing here prints a traceback for such errors.
+exit status 2; nothing here prints a traceback for such errors. The library's messages name
+Python arguments; :func:`cli.messages.to_cli` turns them into flags. Library noise (numpy's
+RuntimeWarnings, OpenCV's log) stays off stderr; SIGTERM ends a command as Ctrl-C does, so its
+staged outputs are removed; a closed pipe (``photofit ... | head``) ends it quietly.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 
 from . import bench as bench_command
@@ -17,6 +22,8 @@ from . import normals as normals_command
 from . import render as render_command
 from . import report as report_command
 from . import synth as synth_command
+from .arguments import positive_int
+from .messages import to_cli
 
 __all__ = ["main", "build_parser"]
 
@@ -37,9 +44,15 @@ def build_parser():
                      description="Photometric calibration and Lambert/Phong shading fitter, "
                                  "with a CPU scanline shader.")
     parser.add_argument("--version", action="version", version=f"photofit {__version__}")
-    parser.add_argument("--max-pixels", type=int, default=None, metavar="N",
+    parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
                         help="refuse images that claim more than N pixels, before decoding them "
                              "(default 100,000,000)")
+    parser.add_argument("--max-json-bytes", type=positive_int, default=None, metavar="N",
+                        help="refuse JSON files (sidecars, profiles, fits, definitions) larger "
+                             "than N bytes (default 33,554,432)")
+    parser.add_argument("--max-list-lines", type=positive_int, default=None, metavar="N",
+                        help="refuse lists (a set's filenames.txt, light lists) longer than N "
+                             "lines (default 10,000)")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
     calibrate_command.add_parser(commands)
@@ -53,28 +66,73 @@ def build_parser():
     return parser
 
 
+def _error(message):
+    """One line on stderr, in the command line's words."""
+    sys.stdout.flush()
+    if sys.stderr.isatty():
+        sys.stderr.write("\r\033[K")  # past a progress bar's unfinished line
+    print(f"photofit: error: {to_cli(message)}", file=sys.stderr, flush=True)
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # finally blocks run: staged outputs are removed
+
+
+def _quiet_libraries():
+    """numpy's RuntimeWarnings and OpenCV's log lines stay off stderr (photofit checks the
+    values it computes; a warning line would be a second line on stderr)."""
+    import warnings
+
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
+    warnings.filterwarnings("ignore", category=RuntimeWarning)
+
+
+def _apply_limits(args):
+    if args.max_pixels is not None:
+        from photofit.io.images import set_max_pixels
+
+        set_max_pixels(args.max_pixels)
+    from photofit.io.files import set_limit
+
+    for name, value in (("json_bytes", args.max_json_bytes),
+                        ("list_lines", args.max_list_lines)):
+        if value is not None:
+            set_limit(name, value)
+
+
 def main(argv=None):
     """Run the command line; returns the exit status."""
     from photofit.errors import PhotofitError
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    _quiet_libraries()
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        if args.max_pixels is not None:
-            from photofit.io.images import set_max_pixels
-
-            set_max_pixels(args.max_pixels)
+        _apply_limits(args)
         return args.run(args) or 0
     except PhotofitError as exc:
-        print(f"photofit: error: {exc}", file=sys.stderr)
+        _error(exc)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # photofit ... | head: the reader has gone; say nothing
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes
+        except (OSError, ValueError):
+            pass
+        return 0
     except OSError as exc:
-        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
-        print(f"photofit: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        from photofit.io.files import display_name
+
+        where = f"{display_name(exc.filename)}: " if getattr(exc, "filename", None) else ""
+        _error(f"{where}{exc.strerror or exc}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("photofit: interrupted", file=sys.stderr)
+        sys.stdout.flush()
+        print("photofit: interrupted (nothing written)", file=sys.stderr)
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

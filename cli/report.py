@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 
+from .arguments import whole_number
+
 
 def add_parser(commands):
     from .choices import REPORT_SUBDIVISIONS
@@ -26,7 +28,8 @@ def add_parser(commands):
     p.add_argument("--calib", metavar="PROFILE",
                    help="the calibration profile the fit corrected the capture with (photofit "
                         "fit --calib)")
-    p.add_argument("--subdivisions", type=int, default=REPORT_SUBDIVISIONS, metavar="N",
+    p.add_argument("--subdivisions", type=whole_number(0, 8), default=REPORT_SUBDIVISIONS,
+                   metavar="N",
                    help="icosphere for a sphere: 20*4^N faces (default "
                         f"{REPORT_SUBDIVISIONS}; coarse on purpose, so that the shading modes "
                         "differ visibly)")

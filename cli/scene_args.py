@@ -3,7 +3,15 @@ light and camera, and the library objects they describe."""
 
 from __future__ import annotations
 
-from .arguments import finite_float, image_size, vector3
+from .arguments import (
+    direction,
+    image_size,
+    intensity_rgb,
+    non_negative_rgb,
+    number,
+    vector3,
+    whole_number,
+)
 
 
 def add_scene_arguments(parser, default_subdivisions):
@@ -16,7 +24,8 @@ def add_scene_arguments(parser, default_subdivisions):
                        help="a unit sphere (an icosphere; the default when --mesh is not given)")
     which.add_argument("--mesh", metavar="FILE",
                        help=f"a mesh file ({', '.join(MESH_SUFFIXES)}), loaded with trimesh")
-    geometry.add_argument("--subdivisions", type=int, default=default_subdivisions, metavar="N",
+    geometry.add_argument("--subdivisions", type=whole_number(0, 8),
+                          default=default_subdivisions, metavar="N",
                           help=f"icosphere tessellation: 20*4^N faces "
                                f"(default: {default_subdivisions})")
     geometry.add_argument("--rotate", type=vector3, default=[0.0, 0.0, 0.0], metavar="RX,RY,RZ",
@@ -26,14 +35,14 @@ def add_scene_arguments(parser, default_subdivisions):
     material.add_argument("--material", metavar="FILE",
                           help="JSON file with kd, ka, ks, shininess, surface_colour, "
                                "specular_tint")
-    material.add_argument("--kd", type=finite_float, help="diffuse coefficient (default 0.8)")
-    material.add_argument("--ka", type=finite_float, help="ambient coefficient (default 0.1)")
-    material.add_argument("--ks", type=finite_float,
+    material.add_argument("--kd", type=number(0, 100), help="diffuse coefficient (default 0.8)")
+    material.add_argument("--ka", type=number(0, 100), help="ambient coefficient (default 0.1)")
+    material.add_argument("--ks", type=number(0, 100),
                           help="specular coefficient (default 0: Lambert)")
-    material.add_argument("--shininess", "-n", type=finite_float,
+    material.add_argument("--shininess", "-n", type=number(*SHININESS_RANGE),
                           help=f"Phong exponent n, {SHININESS_RANGE[0]:g}..{SHININESS_RANGE[1]:g}"
                                " (default 20)")
-    material.add_argument("--colour", "--color", type=vector3, dest="surface_colour",
+    material.add_argument("--colour", "--color", type=non_negative_rgb, dest="surface_colour",
                           metavar="R,G,B", help="linear surface colour (default 1,1,1)")
     material.add_argument("--specular-tint", choices=SPECULAR_TINTS,
                           help="highlight colour: white (notes' Phong formula, default) or "
@@ -41,11 +50,13 @@ def add_scene_arguments(parser, default_subdivisions):
 
     light = parser.add_argument_group("light (camera space; write negative values as "
                                       "--light-dir=-0.4,0.6,0.7)")
-    light.add_argument("--light-dir", type=vector3, default=[0.3, 0.5, 0.8], metavar="X,Y,Z",
+    light.add_argument("--light-dir", type=direction, default=[0.3, 0.5, 0.8], metavar="X,Y,Z",
                        help="direction from the surface toward the light (default 0.3,0.5,0.8)")
-    light.add_argument("--light-colour", "--light-color", type=vector3, default=[1.0, 1.0, 1.0],
+    light.add_argument("--light-colour", "--light-color", type=intensity_rgb,
+                       default=[1.0, 1.0, 1.0],
                        metavar="R,G,B", help="directional light intensity (default 1,1,1)")
-    light.add_argument("--ambient", type=vector3, default=[1.0, 1.0, 1.0], metavar="R,G,B",
+    light.add_argument("--ambient", type=non_negative_rgb, default=[1.0, 1.0, 1.0],
+                       metavar="R,G,B",
                        help="ambient light intensity I_a (default 1,1,1)")
 
     view = parser.add_argument_group("camera")
@@ -53,9 +64,9 @@ def add_scene_arguments(parser, default_subdivisions):
                       help="image size in pixels (default 512)")
     view.add_argument("--projection", choices=PROJECTIONS, default="orthographic",
                       help="camera model (default orthographic)")
-    view.add_argument("--fov", type=finite_float, default=30.0, metavar="DEG",
+    view.add_argument("--fov", type=number(0, 179, low_open=True), default=30.0, metavar="DEG",
                       help="vertical field of view of the perspective camera (default 30)")
-    view.add_argument("--margin", type=finite_float, default=1.1,
+    view.add_argument("--margin", type=number(1, 100), default=1.1,
                       help="the object fills 1/MARGIN of the shorter image side (default 1.1)")
 
 

@@ -96,11 +96,44 @@ def _area_weighted_vertex_normals(vertices, faces):
     return normalize(normals)
 
 
+#: The icosahedron photofit's spheres start from (trimesh's vertices and faces, written out:
+#: building a sphere does not import trimesh).
+_ICO_A, _ICO_B = 0.5257311121191336, 0.85065080835204
+_ICOSAHEDRON_VERTICES = (
+    (-_ICO_A, _ICO_B, 0.0), (_ICO_A, _ICO_B, 0.0), (-_ICO_A, -_ICO_B, 0.0), (_ICO_A, -_ICO_B, 0.0),
+    (0.0, -_ICO_A, _ICO_B), (0.0, _ICO_A, _ICO_B), (0.0, -_ICO_A, -_ICO_B), (0.0, _ICO_A, -_ICO_B),
+    (_ICO_B, 0.0, -_ICO_A), (_ICO_B, 0.0, _ICO_A), (-_ICO_B, 0.0, -_ICO_A), (-_ICO_B, 0.0, _ICO_A))
+_ICOSAHEDRON_FACES = (
+    (0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
+    (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9),
+    (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1))
+
+
+def _subdivide(vertices, faces):
+    """Each face into four at its edges' midpoints, in trimesh's order (``remesh.subdivide``:
+    the unique edges sorted by their second, then first vertex)."""
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, unique, inverse = np.unique(edges[:, ::-1], axis=0, return_index=True,
+                                   return_inverse=True)
+    middle = vertices[edges[unique]].mean(axis=1)
+    m = inverse.reshape(-1, 3) + len(vertices)
+    new_faces = np.column_stack([faces[:, 0], m[:, 0], m[:, 2], m[:, 0], faces[:, 1], m[:, 1],
+                                 m[:, 2], m[:, 1], faces[:, 2], m[:, 0], m[:, 1], m[:, 2]])
+    return np.vstack((vertices, middle)), new_faces.reshape(-1, 3)
+
+
+def _to_unit_sphere(vertices):
+    length = np.sqrt(np.dot(vertices**2, [1, 1, 1]))
+    return vertices + (vertices / length[:, None]) * (1.0 - length)[:, None]
+
+
 def icosphere(subdivisions=4, radius=1.0, centre=(0.0, 0.0, 0.0)):
     """A sphere tessellated by subdividing an icosahedron, with exact radial normals.
 
     Each subdivision multiplies the face count by four: ``20 * 4**subdivisions`` faces
-    (subdivisions=6 gives 81,920).
+    (subdivisions=6 gives 81,920). The vertices and faces are trimesh's
+    ``creation.icosphere`` exactly (a test compares them), computed here without importing
+    trimesh (a third of a second at start-up).
 
     Parameters
     ----------
@@ -109,16 +142,20 @@ def icosphere(subdivisions=4, radius=1.0, centre=(0.0, 0.0, 0.0)):
     radius : float
     centre : (3,) array_like
     """
-    import trimesh  # heavy import, kept out of module import time
-
     if int(subdivisions) != subdivisions or not 0 <= subdivisions <= 8:
         raise PhotofitError(f"subdivisions: must be a whole number in 0..8, got {subdivisions}")
     if not np.isfinite(radius) or radius <= 0:
         raise PhotofitError(f"radius: must be a finite number > 0, got {radius}")
-    unit = trimesh.creation.icosphere(subdivisions=int(subdivisions), radius=1.0)
-    directions = normalize(np.asarray(unit.vertices, dtype=float))
+    vertices = np.array(_ICOSAHEDRON_VERTICES, dtype=np.float64)
+    faces = np.array(_ICOSAHEDRON_FACES, dtype=np.int64)
+    for _ in range(int(subdivisions)):
+        vertices, faces = _subdivide(vertices, faces)
+        vertices = _to_unit_sphere(vertices)
+    if int(subdivisions) == 0:
+        vertices = _to_unit_sphere(vertices)
+    directions = normalize(vertices)
     vertices = np.asarray(centre, dtype=float) + radius * directions
-    return TriangleMesh(vertices, unit.faces, directions,
+    return TriangleMesh(vertices, faces, directions,
                         name=f"icosphere(subdivisions={int(subdivisions)})")
 
 

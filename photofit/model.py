@@ -137,11 +137,36 @@ def _signatures(arity):
             f"float64({', '.join(['float64'] * arity)})"]
 
 
-_diffuse_ufunc = vectorize(_signatures(6), cache=True)(diffuse_scalar.py_func)
-_specular_ufunc = vectorize(_signatures(10), cache=True)(specular_scalar.py_func)
-_blinn_ufunc = vectorize(_signatures(10), cache=True)(blinn_scalar.py_func)
-_colour_ufunc = vectorize(_signatures(9), cache=True)(_colour_scalar)
-_reflect_ufunc = vectorize(_signatures(3), cache=True)(_reflect_component.py_func)
+class _LazyUfunc:
+    """A numba ufunc with a float32 and a float64 loop, each compiled (or loaded from numba's
+    cache) on its first call: building one loop costs tens of milliseconds per process, and a
+    process uses a few of the ten (importing the model no longer pays for all of them).
+
+    A call takes the float32 loop when every input casts safely to float32 (numpy's rule for
+    choosing between the two loops of one ufunc, Python scalars weak), else the float64 one.
+    """
+
+    def __init__(self, function, arity):
+        self._function, self._arity, self._loops = function, arity, {}
+
+    def _loop(self, single):
+        if single not in self._loops:
+            signature = _signatures(self._arity)[0 if single else 1]
+            self._loops[single] = vectorize([signature], cache=True)(self._function)
+        return self._loops[single]
+
+    def __call__(self, *args, **kwargs):
+        out = kwargs.get("out")
+        single = np.can_cast(np.result_type(*args), np.float32) and (
+            out is None or np.asarray(out).dtype == np.float32)
+        return self._loop(bool(single))(*args, **kwargs)
+
+
+_diffuse_ufunc = _LazyUfunc(diffuse_scalar.py_func, 6)
+_specular_ufunc = _LazyUfunc(specular_scalar.py_func, 10)
+_blinn_ufunc = _LazyUfunc(blinn_scalar.py_func, 10)
+_colour_ufunc = _LazyUfunc(_colour_scalar, 9)
+_reflect_ufunc = _LazyUfunc(_reflect_component.py_func, 3)
 
 #: Specular lobes: the notes' Phong lobe, and Blinn-Phong's half-vector lobe as an extra.
 _SPECULAR_LOBES = {"phong": _specular_ufunc, "blinn": _blinn_ufunc}

@@ -61,3 +61,17 @@ def test_importing_photofit_does_not_load_the_model():
     from photofit.model import Material
 
     assert photofit.Material is Material
+
+
+def test_icosphere_is_trimeshs_without_importing_it():
+    import numpy as np
+    import trimesh
+
+    from photofit.mesh import icosphere
+
+    for n in range(5):
+        reference = trimesh.creation.icosphere(subdivisions=n)
+        mesh = icosphere(n, radius=2.0, centre=(1.0, 0.0, 0.0))
+        np.testing.assert_array_equal(mesh.faces, reference.faces)
+        np.testing.assert_allclose(mesh.vertices, [1.0, 0.0, 0.0] + 2.0 * reference.vertices,
+                                   rtol=0, atol=1e-12)

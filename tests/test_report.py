@@ -432,9 +432,12 @@ def test_fit_command_writes_the_report_unless_told_not_to(capture, tmp_path, cap
     (tmp_path / "results").mkdir()
     status, out, err = run(capsys, "fit", capture, "-o", "results/g.json")
     assert status == 0, err
+    # the report is named after the result, beside it (issue 16: not after the capture)
     assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["g.json",
-                                                                      "glossy_report.html"]
-    assert "wrote results/glossy_report.html" in out
+                                                                      "g_report.html"]
+    assert "wrote results/g_report.html" in out
+    status, out, err = run(capsys, "fit", capture, "--force")
+    assert status == 0 and "wrote glossy_report.html" in out, err
     status, out, err = run(capsys, "fit", capture, "-o", "h.json", "--report", "mine.html")
     assert status == 0 and (tmp_path / "mine.html").exists(), err
 
@@ -506,3 +509,42 @@ def test_bad_input_gets_one_line_and_no_page(capture, fitted, tmp_path, capsys):
         assert status == 2 and len(lines) == 1 and expected in lines[0], (name, err)
         assert lines[0].startswith("photofit: error: ")
         assert not out_page.exists(), name
+
+
+def test_delta_e_2000_matches_colour_science_without_importing_it():
+    import subprocess
+    import sys
+
+    import colour
+
+    from photofit.calibrate.colour import delta_e_2000
+
+    rng = np.random.default_rng(1234)
+    a = rng.uniform(0, 1, (500, 3))
+    b = np.clip(a + rng.normal(0, 0.05, a.shape), 0, 1)
+    d65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+
+    def lab(rgb):
+        return colour.XYZ_to_Lab(colour.sRGB_to_XYZ(rgb, apply_cctf_decoding=False), d65)
+
+    reference = colour.delta_E(lab(a), lab(b), method="CIE 2000")
+    np.testing.assert_allclose(delta_e_2000(a, b), reference, rtol=0, atol=1e-9)
+    probe = ("import sys, numpy as np; from photofit.calibrate.colour import delta_e_2000; "
+             "delta_e_2000(np.ones(3), np.zeros(3)); print('colour' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == "False"
+
+
+def test_figures_are_drawn_without_matplotlib(tmp_path):
+    import subprocess
+    import sys
+
+    probe = ("import sys; from photofit_cli.main import main; "
+             f"main(['fit', {str(SAMPLES / 'glossy-sphere.png')!r}, '-o', "
+             f"{str(tmp_path / 'g.json')!r}]); "
+             "print(sorted(m for m in ('matplotlib', 'colour', 'trimesh') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+    assert (tmp_path / "g_report.html").stat().st_size > 10_000

@@ -532,21 +532,39 @@ def patch_values(linear_image, detection, clipped=None, trim=0.2):
 # ---- correction --------------------------------------------------------------------------------
 
 
+#: Linear sRGB to CIE XYZ (IEC 61966-2-1, D65), the matrix colour-science uses too.
+SRGB_TO_XYZ = np.array([[0.4124, 0.3576, 0.1805],
+                        [0.2126, 0.7152, 0.0722],
+                        [0.0193, 0.1192, 0.9505]])
+#: The D65 white point (CIE 1931 2°, x 0.3127, y 0.3290) as XYZ with Y = 1.
+D65_XYZ = np.array([0.3127 / 0.3290, 1.0, (1.0 - 0.3127 - 0.3290) / 0.3290])
+
+
+def linear_srgb_to_lab(linear_rgb):
+    r"""CIE Lab (D65 white, :math:`Y_n = 1`) of linear sRGB values, (..., 3) -> (..., 3).
+
+    :math:`XYZ = M\,RGB`, :math:`L^* = 116 f(Y/Y_n) - 16`, :math:`a^* = 500 (f(X/X_n) -
+    f(Y/Y_n))`, :math:`b^* = 200 (f(Y/Y_n) - f(Z/Z_n))` with :math:`f(t) = t^{1/3}` above
+    :math:`(6/29)^3` and :math:`t / (3 (6/29)^2) + 4/29` below.
+    """
+    t = (np.asarray(linear_rgb, float) @ SRGB_TO_XYZ.T) / D65_XYZ
+    delta = 6.0 / 29.0
+    f = np.where(t > delta**3, np.cbrt(t), t / (3.0 * delta * delta) + 4.0 / 29.0)
+    return np.stack([116.0 * f[..., 1] - 16.0, 500.0 * (f[..., 0] - f[..., 1]),
+                     200.0 * (f[..., 1] - f[..., 2])], axis=-1)
+
+
 def delta_e_2000(linear_rgb, reference_rgb):
     r"""CIEDE2000 colour difference of linear sRGB values, (..., 3) each -> (...).
 
-    Both go linear sRGB (D65) :math:`\to` XYZ :math:`\to` CIE Lab (D65 white, :math:`Y = 1`),
-    then ``colour.delta_E(..., method="CIE 2000")``.
+    Both go linear sRGB (D65) :math:`\to` XYZ :math:`\to` CIE Lab (D65 white, :math:`Y = 1`,
+    :func:`linear_srgb_to_lab`), then scikit-image's ``deltaE_ciede2000`` (the same numbers as
+    ``colour.delta_E(..., method="CIE 2000")`` to 1e-12, without importing colour-science).
     """
-    import colour
+    from skimage.color import deltaE_ciede2000
 
-    d65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
-
-    def lab(rgb):
-        xyz = colour.sRGB_to_XYZ(np.asarray(rgb, float), apply_cctf_decoding=False)
-        return colour.XYZ_to_Lab(xyz, d65)
-
-    return np.asarray(colour.delta_E(lab(linear_rgb), lab(reference_rgb), method="CIE 2000"))
+    return np.asarray(deltaE_ciede2000(linear_srgb_to_lab(linear_rgb),
+                                       linear_srgb_to_lab(reference_rgb)))
 
 
 @dataclass(frozen=True)

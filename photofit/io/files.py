@@ -1,20 +1,160 @@
-"""Safe output: never overwrite without ``force``, never leave a half-written file.
+"""Safe files: never overwrite without ``force``, never leave a half-written output, never
+trust a number or a size that a file claims.
 
-Every file photofit writes goes through :func:`atomic_output`: the data is written to a
-temporary file beside the target and renamed over it only when complete.
+Every file photofit writes goes through :func:`output_transaction` (one file:
+:func:`atomic_output`): a command's outputs are staged in a hidden folder beside each target
+and moved into place only when every one of them is complete and has the bytes it should; on
+an error, Ctrl-C or SIGTERM (the command line turns it into an exception) the staging folder is
+removed and no target is touched.
+
+Every JSON file photofit reads goes through :func:`read_json_object`: at most
+:data:`LIMITS` ``["json_bytes"]`` bytes, nested at most :data:`MAX_JSON_DEPTH` levels, and
+every number finite, of a sensible magnitude (:data:`MAX_JSON_MAGNITUDE`) and at most
+:data:`MAX_INT_DIGITS` digits; the error names the field (``camera.width``). Fields with a
+tighter physical range are checked by their readers, through :func:`check_number`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
+import shutil
 import tempfile
 
 from ..errors import PhotofitError
 
-__all__ = ["check_output_path", "atomic_output", "read_json_object", "write_text",
-           "write_json", "finite_json"]
+__all__ = ["LIMITS", "MAX_JSON_DEPTH", "MAX_JSON_MAGNITUDE", "MAX_INT_DIGITS", "set_limit",
+           "check_number", "check_output_path", "output_transaction", "atomic_output",
+           "read_json_object", "parse_json", "write_bytes", "write_text", "write_json",
+           "finite_json", "display_name"]
+
+#: Size caps on inputs; ``set_limit`` (``photofit --max-json-bytes``) raises them.
+LIMITS = {"json_bytes": 32 * 2**20, "list_lines": 10_000}
+#: Nesting of JSON objects and arrays photofit reads (its own files nest 5 deep).
+MAX_JSON_DEPTH = 64
+#: The largest magnitude of a JSON number photofit accepts anywhere (no quantity it reads is
+#: larger: pixel counts, electrons, seeds and case counts all stay below it).
+MAX_JSON_MAGNITUDE = 1e15
+#: The most digits of a JSON integer (a 4,300-digit one stops Python's int()).
+MAX_INT_DIGITS = 18
+
+
+def set_limit(name, value):
+    """Set one of :data:`LIMITS` (a whole number >= 1)."""
+    if name not in LIMITS:
+        raise PhotofitError(f"name: unknown limit {name!r} (valid: {', '.join(LIMITS)})")
+    if isinstance(value, bool) or int(value) != value or value < 1:
+        raise PhotofitError(f"{name}: must be a whole number >= 1, got {value}")
+    LIMITS[name] = int(value)
+
+
+def display_name(path):
+    """A file name as it can be printed on one line (control characters escaped)."""
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        text = text.decode("utf-8", "replace")
+    if text.isprintable():
+        return text
+    return text.encode("unicode_escape").decode("ascii")
+
+
+def check_number(name, value, low=-math.inf, high=math.inf, integer=False, low_open=False):
+    """``value`` as a float (or int), if it is a finite number in ``[low, high]``.
+
+    Parameters
+    ----------
+    name : str
+        The field or argument, as the message names it (``"camera.width"``, ``"kd"``).
+    value : object
+        What was given; booleans and strings are refused.
+    low, high : float
+        The physically sensible range (inclusive; ``low_open``: ``low`` itself excluded).
+    integer : bool
+        A whole number is required (returned as int).
+
+    Examples
+    --------
+    >>> check_number("kd", 0.5, 0, 10)
+    0.5
+    >>> check_number("kd", 1e308, 0, 10)
+    Traceback (most recent call last):
+    ...
+    photofit.errors.PhotofitError: kd: must be in [0, 10], got 1e+308
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        try:
+            import numpy as np
+
+            if isinstance(value, np.generic) and np.isrealobj(value) and value.ndim == 0:
+                value = value.item()
+            else:
+                raise TypeError
+        except (ImportError, TypeError):
+            raise PhotofitError(f"{name}: expected a number, got {_short(value)}") from None
+    if isinstance(value, int) and abs(value) > 10**MAX_INT_DIGITS:
+        raise PhotofitError(f"{name}: a {len(str(abs(value)))}-digit number is out of range")
+    if not math.isfinite(value):
+        raise PhotofitError(f"{name}: expected a finite number, got {value}")
+    if integer and value != int(value):
+        raise PhotofitError(f"{name}: expected a whole number, got {value:g}")
+    if not (low < value if low_open else low <= value) or not value <= high:
+        bracket = "(" if low_open else "["
+        raise PhotofitError(f"{name}: must be in {bracket}{low:g}, {high:g}], got {value:g}")
+    return int(value) if integer else value
+
+
+def _short(value):
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+class _HugeInt:
+    def __init__(self, digits):
+        self.digits = digits
+
+
+def _parse_int(text):
+    digits = len(text.lstrip("-"))
+    return _HugeInt(digits) if digits > MAX_INT_DIGITS else int(text)
+
+
+def _check_tree(value, where, depth=0):
+    """Every number of a parsed JSON value finite and of a sensible size (message: the path)."""
+    if depth > MAX_JSON_DEPTH:
+        raise PhotofitError(f"{where}: nested more than {MAX_JSON_DEPTH} levels deep")
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _check_tree(item, f"{where}.{key}" if where else str(key), depth + 1)
+    elif isinstance(value, list):
+        for k, item in enumerate(value):
+            _check_tree(item, f"{where}[{k}]", depth + 1)
+    elif isinstance(value, _HugeInt):
+        raise PhotofitError(f"{where}: a {value.digits}-digit integer is out of range")
+    elif isinstance(value, float) and not math.isfinite(value):
+        raise PhotofitError(f"{where}: not a finite number ({value}; JSON has no NaN or "
+                            "Infinity)")
+    elif isinstance(value, int | float) and not isinstance(value, bool) and \
+            abs(value) > MAX_JSON_MAGNITUDE:
+        raise PhotofitError(f"{where}: {value:g} is out of range (larger than "
+                            f"{MAX_JSON_MAGNITUDE:g})")
+
+
+def parse_json(text, where="JSON"):
+    """Parse JSON text with the checks of :func:`read_json_object` (the message starts with
+    ``where``)."""
+    try:
+        data = json.loads(text, parse_int=_parse_int, parse_constant=float)
+    except RecursionError:
+        raise PhotofitError(f"{where}: nested too deeply to read") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise PhotofitError(f"{where}: not valid JSON ({exc})") from None
+    try:
+        _check_tree(data, "")
+    except PhotofitError as exc:
+        raise PhotofitError(f"{where}: {exc}") from None
+    return data
 
 
 def check_output_path(path, force=False):
@@ -32,59 +172,101 @@ def check_output_path(path, force=False):
     if not os.access(folder, os.W_OK | os.X_OK):
         raise PhotofitError(f"{path}: the folder {folder} is not writable")
     if os.path.lexists(path) and not force:
-        raise PhotofitError(f"{path}: already exists (use --force to replace it)")
+        raise PhotofitError(f"{path}: already exists (force=True replaces it)")
     return path
 
 
 @contextlib.contextmanager
-def atomic_output(path, force=False):
-    """Context manager giving a temporary path to write; it becomes ``path`` on success.
+def output_transaction(paths, force=False):
+    """Stage several output files; they all move into place at the end, or none does.
 
-    The temporary file keeps ``path``'s suffix (some writers choose the format from it). If the
-    body raises, the temporary file is removed and ``path`` is untouched.
+    Yields a dict: each target path -> the staged path to write it at (in a hidden staging
+    folder beside the target; the staged name keeps the target's suffix, which some writers
+    read). When the body returns, every staged file must exist; then each is renamed over its
+    target. When the body raises (an error, KeyboardInterrupt, SystemExit), the staging folders
+    are removed and no target is touched.
     """
-    path = check_output_path(path, force)
-    folder = os.path.dirname(os.path.abspath(path))
-    base, suffix = os.path.splitext(os.path.basename(path))
+    targets = [check_output_path(p, force) for p in paths]
+    staged, folders = {}, {}
     try:
-        handle, temporary = tempfile.mkstemp(prefix=f".{base}.", suffix=f".part{suffix}",
-                                             dir=folder)
-    except OSError as exc:
-        raise PhotofitError(f"{path}: cannot write in {folder} ({exc.strerror})") from None
-    os.close(handle)
-    try:
-        yield temporary
+        for path in targets:
+            folder = os.path.dirname(os.path.abspath(path))
+            if folder not in folders:
+                try:
+                    folders[folder] = tempfile.mkdtemp(prefix=".photofit-staging-", dir=folder)
+                except OSError as exc:
+                    raise PhotofitError(f"{path}: cannot write in {folder} "
+                                        f"({exc.strerror})") from None
+            staged[path] = os.path.join(folders[folder], os.path.basename(path))
+        yield dict(staged)
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
-        if os.path.lexists(path) and not force:  # appeared while we were writing
-            raise PhotofitError(f"{path}: already exists (use --force to replace it)")
-        os.replace(temporary, path)
+        for path, temporary in staged.items():
+            if not os.path.isfile(temporary):
+                raise PhotofitError(f"{path}: was not written")
+            os.chmod(temporary, 0o666 & ~umask)  # the usual permissions
+            if os.path.lexists(path) and not force:  # appeared while we were writing
+                raise PhotofitError(f"{path}: already exists (force=True replaces it)")
+        for path, temporary in staged.items():
+            os.replace(temporary, path)
     finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
+        for folder in folders.values():
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def atomic_output(path, force=False):
+    """Context manager giving a temporary path to write; it becomes ``path`` on success
+    (:func:`output_transaction` of one file)."""
+    path = os.fspath(path)
+    with output_transaction([path], force) as staged:
+        yield staged[path]
+
+
+def write_bytes(path, data):
+    """Write ``data`` to ``path`` (a staged file) and check that all of it is there.
+
+    A full disk or a quota can make a write look successful; the size read back must match.
+    """
+    with open(path, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+    if os.path.getsize(path) != len(data):
+        raise PhotofitError(f"{display_name(path)}: only {os.path.getsize(path):,} of "
+                            f"{len(data):,} bytes were written (disk full?)")
 
 
 def read_json_object(path, what="a JSON object"):
-    """A JSON file's top-level object; a missing file, bad JSON or a non-object is one error."""
+    """A JSON file's top-level object, with the checks of the module docstring; a missing file,
+    a file too large, bad JSON, a bad number or a non-object is one error naming the file."""
     path = os.fspath(path)
+    where = display_name(path)
     try:
-        with open(path, encoding="utf-8") as handle:
-            data = json.load(handle)
+        size = os.path.getsize(path)
+        if size > LIMITS["json_bytes"]:
+            raise PhotofitError(f"{where}: {size:,} bytes, more than the limit of "
+                                f"{LIMITS['json_bytes']:,} for a JSON file (json_bytes)")
+        with open(path, "rb") as handle:
+            raw = handle.read()
     except FileNotFoundError:
-        raise PhotofitError(f"{path}: no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise PhotofitError(f"{path}: not valid JSON ({exc})") from None
+        raise PhotofitError(f"{where}: no such file") from None
+    except IsADirectoryError:
+        raise PhotofitError(f"{where}: is a folder, not a JSON file") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise PhotofitError(f"{where}: not valid JSON ({exc})") from None
+    data = parse_json(text, where)
     if not isinstance(data, dict):
-        raise PhotofitError(f"{path}: expected {what}")
+        raise PhotofitError(f"{where}: expected {what}")
     return data
 
 
 def write_text(path, text, force=False):
-    """Write a text file through :func:`atomic_output` (UTF-8)."""
+    """Write a text file through :func:`atomic_output` (UTF-8, the bytes checked)."""
     with atomic_output(path, force) as temporary:
-        with open(temporary, "w", encoding="utf-8") as handle:
-            handle.write(text)
+        write_bytes(temporary, text.encode("utf-8"))
 
 
 def finite_json(value):

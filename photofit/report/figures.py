@@ -1,4 +1,4 @@
-"""The report's figures, drawn with matplotlib's Agg backend and returned as PNG bytes.
+"""The report's figures, drawn with Pillow (:mod:`photofit.report.canvas`) as PNG bytes.
 
 * :func:`comparison_figure` — capture | re-render | signed error, one row per shading mode;
 * :func:`cosine_figure` — the capture's values against :math:`\\cos\\alpha = L \\cdot N` with
@@ -11,8 +11,6 @@ capture's pixels (:mod:`photofit.report.rerender`).
 """
 
 from __future__ import annotations
-
-import io
 
 import numpy as np
 
@@ -38,20 +36,12 @@ def display(linear):
     return srgb_encode(linear)
 
 
-def _figure(width_in, height_in):
-    from matplotlib.figure import Figure
-
-    # a Figure without pyplot: no global state, and the Agg canvas draws it
-    return Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+_CHANNEL_RGB = {"R": (214, 39, 40), "G": (44, 160, 44), "B": (31, 119, 180)}
 
 
-def _png(figure):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    FigureCanvasAgg(figure)
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=100, metadata={"Software": None})
-    return buffer.getvalue()
+def _scale(size, target):
+    """A whole enlargement that brings ``size`` pixels near ``target`` (at least 1)."""
+    return max(1, min(8, int(target // max(size, 1))))
 
 
 def _bounds(mask, margin=4):
@@ -88,23 +78,17 @@ def comparison_figure(capture, renders, mask, limit=None):
     if limit is None:
         limit = max(float(np.nanpercentile(np.abs(e), 99.5)) for e in errors.values())
     limit = max(limit, 1e-6)
-    figure = _figure(9.0, 2.9 * len(renders))
-    axes = figure.subplots(len(renders), 3, squeeze=False)
-    for row, (mode, image) in enumerate(renders.items()):
-        left, middle, right = axes[row]
-        left.imshow(display(capture[box]), interpolation="nearest")
-        left.set_title("capture")
-        middle.imshow(display(image[box]), interpolation="nearest")
+    from .canvas import diverging, panel_grid
+
+    rows, bars = [], []
+    shown_capture = display(capture[box])
+    for mode, image in renders.items():
         name = MODE_NAMES.get(mode, mode)
-        middle.set_title(f"{name} re-render")
-        shown = right.imshow(errors[mode], cmap="RdBu_r", vmin=-limit, vmax=limit,
-                             interpolation="nearest")
-        right.set_title(f"{name}: ΔY, re-render − capture")
-        figure.colorbar(shown, ax=right, shrink=0.85, label="linear luminance")
-        for axis in axes[row]:
-            axis.set_xticks([])
-            axis.set_yticks([])
-    return _png(figure)
+        rows.append([("capture", shown_capture), (f"{name} re-render", display(image[box])),
+                     (f"{name}: ΔY, re-render − capture", diverging(errors[mode], limit))])
+        bars.append((limit, "ΔY linear"))
+    height, width = shown_capture.shape[:2]
+    return panel_grid(rows, _scale(max(height, width), 280), bars)
 
 
 def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, points=4000,
@@ -134,38 +118,48 @@ def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, point
     bytes
         PNG.
     """
+    from .canvas import Canvas, Plot
+
     rng = np.random.default_rng(seed)
     candidates = np.arange(len(values)) if kept is None else np.flatnonzero(kept)
     shown = rng.choice(candidates, min(points, len(candidates)), replace=False)
     panels = 1 if highlight is None else 2
-    figure = _figure(5.2 * panels, 4.0)
-    axes = figure.subplots(1, panels, squeeze=False)[0]
+    canvas = Canvas(520 * panels, 400)
     order = np.argsort(cos_alpha)
-    for c, (name, colour) in enumerate(_CHANNELS):
-        axes[0].scatter(cos_alpha[shown], values[shown, c], s=2, color=colour, alpha=0.25,
-                        linewidths=0)
-        axes[0].plot(cos_alpha[order], diffuse_part[order, c], color=colour, lw=1.5,
-                     label=f"{name}: fitted ρ max(cos α, 0) + α")
-    axes[0].set_xlabel("cos α = L·N (fitted L)")
-    axes[0].set_ylabel("linear capture value")
-    axes[0].set_title("diffuse: value against cos α")
-    axes[0].legend(fontsize=7, loc="upper left")
+    box = (80, 30, 420, 300)
+
+    def y_range(*arrays):
+        finite = np.concatenate([np.ravel(a)[np.isfinite(np.ravel(a))] for a in arrays])
+        low, high = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        pad = 0.04 * (high - low or 1.0)
+        return low - pad, high + pad
+
+    plot = Plot(canvas, box, (float(min(cos_alpha.min(), 0.0)), 1.0),
+                y_range(values[shown], diffuse_part))
+    for c, (name, _) in enumerate(_CHANNELS):
+        plot.points(cos_alpha[shown], values[shown, c], _CHANNEL_RGB[name], alpha=0.25)
+    for c, (name, _) in enumerate(_CHANNELS):
+        plot.line(cos_alpha[order], diffuse_part[order, c], _CHANNEL_RGB[name])
+    plot.axes("cos α = L·N (fitted L)", "linear capture value", "diffuse: value against cos α",
+              [(f"{name}: fitted ρ max(cos α, 0) + α", _CHANNEL_RGB[name])
+               for name, _ in _CHANNELS])
     if highlight is not None:
         cos_beta, specular_part, label = highlight
         lit = cos_beta > 0
         order = np.flatnonzero(lit)[np.argsort(cos_beta[lit])]
         rest = values - diffuse_part
         points_lit = shown[lit[shown]]
-        for c, (name, colour) in enumerate(_CHANNELS):
-            axes[1].scatter(cos_beta[points_lit], rest[points_lit, c], s=2, color=colour,
-                            alpha=0.25, linewidths=0)
-            axes[1].plot(cos_beta[order], specular_part[order, c], color=colour, lw=1.5,
-                         label=f"{name}: fitted σ max(cos β, 0)^n")
-        axes[1].set_xlabel(label)
-        axes[1].set_ylabel("capture − fitted diffuse and ambient")
-        axes[1].set_title("highlight: what is left against cos β")
-        axes[1].legend(fontsize=7, loc="upper left")
-    return _png(figure)
+        plot = Plot(canvas, (box[0] + 520, *box[1:]), (0.0, 1.0),
+                    y_range(rest[points_lit], specular_part[order]))
+        for c, (name, _) in enumerate(_CHANNELS):
+            plot.points(cos_beta[points_lit], rest[points_lit, c], _CHANNEL_RGB[name], 0.25)
+        for c, (name, _) in enumerate(_CHANNELS):
+            plot.line(cos_beta[order], specular_part[order, c], _CHANNEL_RGB[name])
+        plot.axes(label, "capture − fitted diffuse and ambient",
+                  "highlight: what is left against cos β",
+                  [(f"{name}: fitted σ max(cos β, 0)^n", _CHANNEL_RGB[name])
+                   for name, _ in _CHANNELS])
+    return canvas.png()
 
 
 def highlight_figure(capture, renders, centre, half_size):
@@ -185,11 +179,7 @@ def highlight_figure(capture, renders, centre, half_size):
            slice(max(col - half_size, 0), min(col + half_size + 1, width)))
     panels = {"capture": capture,
               **{MODE_NAMES.get(mode, mode): image for mode, image in renders.items()}}
-    figure = _figure(2.6 * len(panels), 2.9)
-    axes = figure.subplots(1, len(panels), squeeze=False)[0]
-    for axis, (name, image) in zip(axes, panels.items(), strict=True):
-        axis.imshow(display(image[box]), interpolation="nearest")
-        axis.set_title(name)
-        axis.set_xticks([])
-        axis.set_yticks([])
-    return _png(figure)
+    from .canvas import panel_grid
+
+    shown = [(name, display(image[box])) for name, image in panels.items()]
+    return panel_grid([shown], _scale(max(shown[0][1].shape[:2]), 200))
