@@ -67,6 +67,21 @@ def add_parser(commands):
     mitsuba.add_argument("--size", type=int, default=256, help="image size (default 256)")
     mitsuba.add_argument("--json", metavar="FILE", help="also write the rows to FILE")
     mitsuba.set_defaults(run=run_mitsuba)
+    lights = kinds.add_parser(
+        "lights", help="light-set calibration and known-light fit against one by one",
+        description="Write a 96-image set of 612x512 16-bit PNGs of a glossy sphere, time "
+                    "photofit lights and photofit fit DIR as whole commands (with peak memory), "
+                    "then in one process reading, the joint calibration, the known-light fit "
+                    "and the single-image fitter on each image (the ratio), and how the time "
+                    "grows with images and sphere pixels.")
+    lights.add_argument("--lights", type=whole_number(2, 1000), default=96,
+                        help="images (default 96)")
+    lights.add_argument("--repeats", type=whole_number(1, 100), default=3,
+                        help="timed runs per row (default 3)")
+    lights.add_argument("--jobs", type=whole_number(1, 256), default=2,
+                        help="threads (default 2)")
+    lights.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
+    lights.set_defaults(run=run_lights)
     cli = kinds.add_parser(
         "cli", help="whole-process times of the everyday commands against python's floor",
         description="Run photofit --help, each SUBCOMMAND --help, fit (with and without its "
@@ -104,6 +119,17 @@ def run_mitsuba(args):
 
         write_json(args.json, {"schema": "photofit.bench.mitsuba", "schema_version": 1,
                                "rows": rows})
+
+
+def run_lights(args):
+    from photofit.bench.lightset_speed import format_lightset_table, run_lightset_benchmark
+
+    print("writing the set and timing ...", flush=True)
+    rows, info = run_lightset_benchmark(
+        args.lights, args.repeats, args.jobs, scaling=not args.no_scaling,
+        on_row=lambda row: print(f"{row['name']}: {row['seconds']:.2f} s", flush=True))
+    print()
+    print(format_lightset_table(rows, info))
 
 
 def run_cli(args):

@@ -1,0 +1,173 @@
+"""Light-set speed: the joint calibration and the known-light fit against fitting one by one.
+
+The set is photofit's own: K images of 612x512 16-bit PNGs of an exact-model glossy sphere
+(radius 215 px, about 145,000 sphere pixels; shot and read noise), written once to a temporary
+folder. Rows, all in this process after a warm-up (numba compiled):
+
+* ``photofit lights`` as a whole command (a new process: start-up, reading, fit, writing),
+  with its peak resident memory;
+* ``photofit fit DIR`` (known lights) the same way;
+* in process: reading the set, the joint calibration, the known-light fit, and the baseline:
+  the single-image fitter on each image of the same samples, one by one;
+* the scaling: read + calibrate for K = 12..96 images and sphere radii 54..215 px.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+__all__ = ["run_lightset_benchmark", "format_lightset_table", "make_bench_set"]
+
+SIZE = (612, 512)
+
+
+def make_bench_set(folder, count=96, radius_px=215.0, seed=5):
+    """Write the benchmark's set (see the module docstring); returns the true directions."""
+    from ..model import Material
+    from ..synth.lightset import spread_lights, write_exact_set
+    from ..synth.sensor import Sensor
+
+    directions, intensities = spread_lights(count, seed=1)
+    material = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.9, 0.7, 0.5])
+    sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=16)
+    write_exact_set(folder, directions, intensities, material, sensor, force=True, size=SIZE,
+                    radius_px=radius_px, seed=seed)
+    return directions
+
+
+def _command(args):
+    """Wall time and peak memory (MB) of a photofit command in a new process."""
+    code = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
+            "r = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
+            "dt = time.perf_counter() - t; "
+            "m = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024; "
+            "print(dt, m, r.returncode); sys.stderr.write(r.stderr)")
+    photofit = os.path.join(os.path.dirname(sys.executable), "photofit")
+    out = subprocess.run([sys.executable, "-c", code, photofit, *args],
+                         capture_output=True, text=True, timeout=600)
+    wall, memory, status = out.stdout.split()
+    if int(status) != 0:
+        raise RuntimeError(out.stderr)
+    return float(wall), float(memory)
+
+
+def _timed(function, repeats):
+    times, value = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        value = function()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), value
+
+
+def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=None):
+    """Run the rows of the module docstring; returns (rows, info)."""
+    from ..fit import fit_surface
+    from ..fit.lights import angle_errors_deg
+    from ..fit.lightset import fit_set
+    from ..fit.lightset_io import read_set_samples, set_geometry
+    from ..io.diligent import read_light_set
+
+    rows = []
+
+    def row(name, seconds, **extra):
+        rows.append({"name": name, "seconds": seconds, **extra})
+        if on_row is not None:
+            on_row(rows[-1])
+
+    with tempfile.TemporaryDirectory(prefix="photofit-bench-lights-") as tmp:
+        folder = os.path.join(tmp, "set")
+        truth = make_bench_set(folder, count)
+        light_set = read_light_set(folder)
+        geometry = set_geometry(light_set)
+        samples = read_set_samples(light_set, geometry, jobs=jobs)  # warm-up (and numba)
+        fit_set(samples.values[:4], ~samples.clipped[:4], samples.surface.normals,
+                samples.surface.view, jobs=jobs)
+        for args, name in ((["lights", folder, "-o", os.path.join(tmp, "out"), "--force",
+                             "--jobs", str(jobs)], "photofit lights (whole command)"),
+                           (["fit", folder, "-o", os.path.join(tmp, "fit.json"), "--force"],
+                            "photofit fit DIR, known lights (whole command)")):
+            walls = [_command(args) for _ in range(repeats)]
+            row(name, float(np.median([w for w, _ in walls])),
+                peak_mb=max(m for _, m in walls))
+        seconds, samples = _timed(lambda: read_set_samples(light_set, geometry, jobs=jobs),
+                                  repeats)
+        row("read the set (sampled pixels)", seconds)
+        used = ~samples.clipped
+        normals, view = samples.surface.normals, samples.surface.view
+        seconds, fit = _timed(lambda: fit_set(samples.values, used, normals, view, jobs=jobs),
+                              repeats)
+        errors = angle_errors_deg(fit["lights"], truth)
+        row("joint calibration (unknown lights)", seconds, median_deg=float(np.median(errors)),
+            max_deg=float(errors.max()))
+        seconds, _ = _timed(lambda: fit_set(samples.values, used, normals, view,
+                                            lights=light_set.directions,
+                                            intensities=light_set.intensities, jobs=jobs),
+                            repeats)
+        row("joint fit, known lights", seconds)
+
+        def alone():
+            return np.array([fit_surface(samples.values[k].astype(np.float64), normals, view,
+                                         used[k]).data["light"]["direction"]
+                             for k in range(len(samples.values))])
+
+        seconds, directions = _timed(alone, 1)
+        errors = angle_errors_deg(directions, truth)
+        row("baseline: each image fitted alone", seconds, median_deg=float(np.median(errors)),
+            max_deg=float(errors.max()))
+        pixels = len(geometry.camera.pixel_centres()[0].ravel())
+    scale = []
+    if scaling:
+        for images, radius in ((12, 215.0), (24, 215.0), (48, 215.0), (96, 215.0),
+                               (24, 54.0), (24, 108.0)):
+            with tempfile.TemporaryDirectory(prefix="photofit-bench-lights-") as tmp:
+                make_bench_set(tmp, images, radius)
+                light_set = read_light_set(tmp)
+                geometry = set_geometry(light_set)
+
+                def calibrate():
+                    s = read_set_samples(light_set, geometry, jobs=jobs)
+                    fit_set(s.values, ~s.clipped, s.surface.normals, s.surface.view,
+                            jobs=jobs)
+                    return s
+
+                seconds, s = _timed(calibrate, 1)
+                sphere = int(np.pi * radius**2)
+                scale.append({"images": images, "radius_px": radius, "sphere_pixels": sphere,
+                              "sampled": int(s.values.shape[1]), "seconds": seconds,
+                              "ms_per_image": 1000 * seconds / images})
+                if on_row is not None:
+                    on_row({"name": f"scaling {images} images, radius {radius:g}",
+                            "seconds": seconds})
+    return rows, {"images": count, "jobs": jobs, "frame_pixels": pixels, "scaling": scale}
+
+
+def format_lightset_table(rows, info):
+    """Markdown tables of :func:`run_lightset_benchmark`'s rows."""
+    lines = [f"{info['images']} images of {SIZE[0]}x{SIZE[1]} 16-bit PNG, glossy exact-model "
+             f"sphere (radius 215 px), {info['jobs']} threads", "",
+             "| step | median s | peak MB | light error median ° | max ° |",
+             "|---|---:|---:|---:|---:|"]
+    for r in rows:
+        peak = f"{r['peak_mb']:.0f}" if "peak_mb" in r else ""
+        med = f"{r['median_deg']:.4f}" if "median_deg" in r else ""
+        top = f"{r['max_deg']:.4f}" if "max_deg" in r else ""
+        lines.append(f"| {r['name']} | {r['seconds']:.2f} | {peak} | {med} | {top} |")
+    by_name = {r["name"]: r["seconds"] for r in rows}
+    joint = by_name["joint calibration (unknown lights)"]
+    alone = by_name["baseline: each image fitted alone"]
+    lines += ["", f"joint calibration / one by one: {joint / alone:.2f} (time ratio, same "
+              "samples, same process)"]
+    if info["scaling"]:
+        lines += ["", "| images | sphere radius px | sphere pixels | sampled per image | "
+                      "read + calibrate s | ms per image |", "|---:|---:|---:|---:|---:|---:|"]
+        for s in info["scaling"]:
+            lines.append(f"| {s['images']} | {s['radius_px']:g} | {s['sphere_pixels']:,} | "
+                         f"{s['sampled']:,} | {s['seconds']:.2f} | {s['ms_per_image']:.1f} |")
+    return "\n".join(lines)
