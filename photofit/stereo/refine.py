@@ -55,6 +55,11 @@ def _terms(light, normals, view, shininess, lobe):
 
 def _project_out(columns, weights, target):
     """Residual of ``target`` (P, K) after per-pixel weighted least squares on ``columns``."""
+    if columns.shape[2] == 1:  # one column: a ratio of sums, no solve
+        column = columns[..., 0]
+        denominator = np.einsum("pk,pk,pk->p", weights, column, column) + 1e-300
+        ratio = np.einsum("pk,pk,pk->p", weights, column, target) / denominator
+        return target - ratio[:, None] * column
     gram = np.einsum("pk,pki,pkj->pij", weights, columns, columns)
     ridge = 1e-12 * np.trace(gram, axis1=1, axis2=2) + 1e-300  # a pixel with no weight: 0
     gram += ridge[:, None, None] * np.eye(columns.shape[2])
@@ -63,8 +68,13 @@ def _project_out(columns, weights, target):
     return target - np.einsum("pki,pi->pk", columns, coefficients)
 
 
-def profile_material(grey, light, normals, view, weights, ambient_column=None, lobe="phong"):
+def profile_material(grey, light, normals, view, weights, ambient_column=None, lobe="phong",
+                     around=None):
     """The shared specular strength S and exponent n for fixed normals (the material step).
+
+    n is searched over the whole of :data:`~photofit.model.SHININESS_RANGE` (a log grid, then
+    Brent's method), or, given ``around`` (the previous round's n), within a factor
+    :math:`e^{0.5}` of it.
 
     Returns
     -------
@@ -89,14 +99,18 @@ def profile_material(grey, light, normals, view, weights, ambient_column=None, l
         return strength, float(np.sum(weights * rest * rest))
 
     lo, hi = np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1])
-    grid = np.linspace(lo, hi, 13)
-    costs = [solve(g)[1] for g in grid]
-    best = int(np.argmin(costs))
-    step = grid[1] - grid[0]
+    if around is None:
+        grid = np.linspace(lo, hi, 13)
+        costs = [solve(g)[1] for g in grid]
+        best = int(np.argmin(costs))
+        centre, half, best_cost = grid[best], grid[1] - grid[0], costs[best]
+    else:
+        centre, half = float(np.log(around)), 0.5
+        best_cost = solve(centre)[1]
     result = minimize_scalar(lambda g: solve(g)[1], method="bounded",
-                             bounds=(max(lo, grid[best] - step), min(hi, grid[best] + step)),
-                             options={"xatol": 1e-4})
-    log_n = float(result.x) if result.fun <= costs[best] else float(grid[best])
+                             bounds=(max(lo, centre - half), min(hi, centre + half)),
+                             options={"xatol": 1e-3})
+    log_n = float(result.x) if result.fun <= best_cost else float(centre)
     return solve(log_n)[0], float(np.exp(log_n))
 
 
@@ -119,13 +133,11 @@ def _normal_steps(grey, light, view, state, weights, ambient_column, strength, s
     """Per-pixel Levenberg-Marquardt over (two tangent angles, albedo[, ambient])."""
     normals, albedo, ambient = state
     damping = np.full(len(grey), 1e-3)
-    value = _model(light, normals, view, albedo, ambient, ambient_column, strength, shininess,
-                   lobe)[0]
+    value, diffuse, specular = _model(light, normals, view, albedo, ambient, ambient_column,
+                                      strength, shininess, lobe)
     cost = np.einsum("pk,pk->p", weights, (grey - value) ** 2)
     hessian = None
     for _ in range(steps):
-        value, diffuse, specular = _model(light, normals, view, albedo, ambient, ambient_column,
-                                          strength, shininess, lobe)
         first, second = _tangents(normals)
         columns = []
         for tangent in (first, second):
@@ -145,10 +157,15 @@ def _normal_steps(grey, light, view, state, weights, ambient_column, strength, s
         trial_normals = normalize(normals + step[:, :1] * first + step[:, 1:2] * second)
         trial_albedo = albedo + step[:, 2]
         trial_ambient = ambient + step[:, 3] if ambient_column is not None else ambient
-        trial = _model(light, trial_normals, view, trial_albedo, trial_ambient, ambient_column,
-                       strength, shininess, lobe)[0]
+        trial, trial_diffuse, trial_specular = _model(
+            light, trial_normals, view, trial_albedo, trial_ambient, ambient_column, strength,
+            shininess, lobe)
         trial_cost = np.einsum("pk,pk->p", weights, (grey - trial) ** 2)
         better = trial_cost < cost
+        kept = better[:, None]
+        value = np.where(kept, trial, value)
+        diffuse = np.where(kept, trial_diffuse, diffuse)
+        specular = np.where(kept, trial_specular, specular)
         normals = np.where(better[:, None], trial_normals, normals)
         albedo = np.where(better, trial_albedo, albedo)
         ambient = np.where(better, trial_ambient, ambient)
@@ -201,9 +218,10 @@ def refine_normals(grey, directions, view, start, ambient_column=None, observed=
     weights = allowed * (grey - lambert > -TUKEY_C * sigma)
     strength, shininess = 0.0, float(SHININESS_RANGE[0])
     hessian = None
-    for _ in range(rounds):
+    for round_ in range(rounds):
         strength, shininess = profile_material(grey, light, normals, view, weights / sigma**2,
-                                               ambient_column, lobe)
+                                               ambient_column, lobe,
+                                               around=shininess if round_ else None)
         value = _model(light, normals, view, albedo, ambient, ambient_column, strength,
                        shininess, lobe)[0]
         noise = fit_noise_model(grey - value, value, weights)
