@@ -88,8 +88,6 @@ def mitsuba_capture_from_args(args, sensor):
 
     from .scene_args import scene_from_args
 
-    if args.chart:
-        raise PhotofitError("--chart: not available with --renderer mitsuba")
     if list(args.ambient) != [1.0, 1.0, 1.0]:
         raise PhotofitError("--ambient: not used by --renderer mitsuba (use --env-radiance)")
     if not 1 <= args.spp <= 4096:
@@ -99,4 +97,4 @@ def mitsuba_capture_from_args(args, sensor):
     return synthesize_mitsuba(scene_from_args(args), bsdf, sensor, irradiance,
                               args.env_radiance, args.spp, args.seed,
                               tuple(args.bracket or ()), args.flat_field, args.normals,
-                              args.dark_frame)
+                              args.dark_frame, chart=args.chart)

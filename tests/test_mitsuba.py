@@ -292,3 +292,18 @@ def test_bench_matrix_renderer_axis():
     assert glossy["metrics"]["angle_error_deg"] < 0.15  # 0.045 measured
     with pytest.raises(PhotofitError, match="unknown renderer 'povray'"):
         parse_definition({"name": "x", "axes": {"renderer": ["povray"]}}, "x.json")
+
+
+def test_chart_under_mitsubas_light():
+    from photofit.synth.mitsuba_capture import synthesize_mitsuba
+    from photofit.synth.scene import sphere_scene
+    from photofit.synth.sensor import Sensor
+
+    scene = sphere_scene(Material(), Light(direction=L), 128, 128, margin=1.8, subdivisions=0)
+    capture = synthesize_mitsuba(scene, "diffuse", Sensor(), irradiance=3.0, ambient=0.1,
+                                 chart=True)
+    white = capture.sidecar["truth"]["chart"]["patches"][18]
+    x0, y0, x1, y1 = white["box_px"]
+    # a Lambertian patch facing the camera: albedo * (E / pi * L_z + L_e)
+    expected = np.asarray(white["albedo_linear_srgb"]) * (3.0 / np.pi * L[2] + 0.1)
+    assert np.allclose(capture.pixels[(y0 + y1) // 2, (x0 + x1) // 2], expected, rtol=1e-5)

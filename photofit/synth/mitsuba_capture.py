@@ -21,8 +21,8 @@ __all__ = ["synthesize_mitsuba"]
 
 def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=1, seed=0,
                        bracket=(), flat_field=False, normals=False, dark_frame=False,
-                       ambient_spp=16):
-    """Render a scene's geometry with a Mitsuba BSDF and pass it through a sensor.
+                       ambient_spp=16, chart=False):
+    r"""Render a scene's geometry with a Mitsuba BSDF and pass it through a sensor.
 
     Parameters
     ----------
@@ -37,6 +37,10 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
         Seeds Mitsuba's sampler (``spp > 1``) and the sensor noise.
     bracket, flat_field, normals, dark_frame
         As :func:`photofit.synth.capture.synthesize`.
+    chart : bool
+        Paint a ColorChecker facing the camera in a free corner
+        (:func:`photofit.synth.chart.draw_chart`), Lambertian under the same light: irradiance
+        ``E`` and environment ``L_e`` give it the notes' :math:`I_i = E/\pi`, :math:`I_a = L_e`.
 
     Returns
     -------
@@ -47,6 +51,18 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
         raise PhotofitError(f"seed: must be a whole number >= 0, got {seed!r}")
     radiance, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, int(seed),
                                         ambient_spp)
+    chart_truth = None
+    if chart:
+        from ..model import Light
+        from .chart import draw_chart
+
+        light = Light(scene.light.direction, np.broadcast_to(np.asarray(irradiance, float),
+                                                             (3,)) / np.pi,
+                      np.zeros(3) if ambient is None else np.broadcast_to(
+                          np.asarray(ambient, float), (3,)))
+        chart_truth = draw_chart(radiance, coverage, light.validate())
+        if chart_truth is None:
+            raise PhotofitError("chart: no free corner for the chart (use a wider framing)")
     rng = np.random.default_rng(seed)
     pixels = sensor.capture(radiance, rng)
     extras, exposures = {}, {}
@@ -62,6 +78,8 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
     truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp, ambient_spp)
     truth["sensor"] = sensor.to_dict()
     truth["seed"] = int(seed)
+    if chart_truth is not None:
+        truth["chart"] = chart_truth
     if exposures:
         truth["bracket_exposures"] = exposures
     if flat_field:
