@@ -213,3 +213,14 @@ def test_normals_help_imports_nothing_heavy_and_its_choices_are_the_librarys():
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           check=True, cwd=ROOT)
     assert done.stdout.strip() == "[]"
+
+
+def test_bundled_twelve_light_sphere_with_ambient_light():
+    # pyrender's renders (an independent renderer), ka 0.1 under ambient light, ks 0.2, n 20
+    from photofit.stereo.folder import normals_from_folder
+
+    result = normals_from_folder(ROOT / "samples" / "lights12", ambient=True, integrate=None)
+    summary = result["summary"]
+    assert summary["angular_error_deg"]["mean"] < 0.7  # measured 0.232° (median 0.006°)
+    assert summary["material"]["specular"] == pytest.approx(0.2, rel=0.15)  # measured 0.184
+    assert summary["material"]["shininess"] == pytest.approx(20, rel=0.15)  # measured 19.7
