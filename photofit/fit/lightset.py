@@ -214,7 +214,7 @@ def _start_shininess(values, used, normals, view, lights, intensities, rho, alph
 
 
 def _coarse_problem(values, used, normals, view, mode, free_local, free_global, robust,
-                    stride=4):
+                    stride=8):
     return _Problem(np.ascontiguousarray(values[:, ::stride]),
                     np.ascontiguousarray(used[:, ::stride]), np.ascontiguousarray(
                         normals[::stride]), np.ascontiguousarray(view[::stride]), mode,
@@ -227,7 +227,8 @@ def _fine_solve(coarse, values, used, normals, view, state, sums):
                        coarse.global_mask, coarse.robust)
     if coarse.robust:
         problem.huber = 1.345 * np.sqrt(sums[2].sum() / max(sums[3].sum(), 1))
-    state, sums = problem.solve(state, iterations=30, tolerance=1e-7)
+    # from the coarse optimum, within noise of this one, Gauss-Newton needs a step or two
+    state, sums = problem.solve(state, iterations=3, tolerance=1e-7)
     return state, sums, problem
 
 
