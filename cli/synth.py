@@ -147,16 +147,18 @@ def run(args):
     if args.bracket and max(abs(stops) for stops in args.bracket) > 16:
         raise PhotofitError("--bracket: stops must be within -16..16")
     sensor = sensor_from_args(args)
-    if args.renderer == "mitsuba" and args.lights is not None:
-        raise PhotofitError("--lights: not yet with --renderer mitsuba (the library's "
-                            "photofit.synth.mitsuba_render.render_mitsuba_light_set makes one)")
     if args.lights is not None:
         if args.lights < 1:
             raise PhotofitError(f"--lights: must be at least 1, got {args.lights}")
         scene = scene_from_args(args)
         directions, intensities = spread_lights(args.lights, args.seed)
+        mitsuba = {}
+        if args.renderer == "mitsuba":
+            from .synth_mitsuba import mitsuba_light_set_options
+
+            mitsuba = mitsuba_light_set_options(args, scene)
         write_light_set(args.output, scene, sensor, directions, intensities, args.renderer,
-                        args.shading, args.seed, args.force)
+                        args.shading, args.seed, args.force, **mitsuba)
         print(f"wrote {args.output}/: {args.lights} lights in the DiLiGenT layout "
               f"({args.renderer}, {args.size[0]}x{args.size[1]})")
         return 0

@@ -81,18 +81,46 @@ def bsdf_from_args(args):
     return check_bsdf(bsdf)
 
 
-def mitsuba_capture_from_args(args, sensor):
-    """The capture ``photofit synth --renderer mitsuba`` writes."""
+def _check(args):
     from photofit.errors import PhotofitError
-    from photofit.synth.mitsuba_capture import synthesize_mitsuba
-
-    from .scene_args import scene_from_args
 
     if list(args.ambient) != [1.0, 1.0, 1.0]:
         raise PhotofitError("--ambient: not used by --renderer mitsuba (use --env-radiance)")
     if not 1 <= args.spp <= 4096:
         raise PhotofitError(f"--spp: must be in 1..4096, got {args.spp}")
-    bsdf = bsdf_from_args(args)
+    return bsdf_from_args(args)
+
+
+def mitsuba_light_set_options(args, scene):
+    """``render`` and ``truth`` for :func:`photofit.synth.lightset.write_light_set`: each light
+    is Mitsuba's directional emitter of irradiance pi x its intensity."""
+    from photofit.errors import PhotofitError
+    from photofit.synth.mitsuba_render import mitsuba_truth, render_mitsuba
+
+    bsdf = _check(args)
+    for flag in ("irradiance", "chart"):
+        if getattr(args, flag):
+            raise PhotofitError(f"--{flag}: not used with --lights (each light's irradiance is "
+                                "pi x its intensity in light_intensities.txt)")
+    truth = mitsuba_truth(scene, bsdf, math.pi, args.env_radiance, args.spp)
+    truth.pop("notes_model_equivalent")
+    truth["light"] = {"emitter": "directional",
+                      "irradiance": "pi x each light's intensity (light_intensities.txt)"}
+
+    def render(lit):
+        return render_mitsuba(lit, bsdf, [math.pi * c for c in lit.light.colour],
+                              args.env_radiance, args.spp, args.seed)
+
+    return {"render": render, "truth": truth}
+
+
+def mitsuba_capture_from_args(args, sensor):
+    """The capture ``photofit synth --renderer mitsuba`` writes."""
+    from photofit.synth.mitsuba_capture import synthesize_mitsuba
+
+    from .scene_args import scene_from_args
+
+    bsdf = _check(args)
     irradiance = args.irradiance or [math.pi * c for c in args.light_colour]
     return synthesize_mitsuba(scene_from_args(args), bsdf, sensor, irradiance,
                               args.env_radiance, args.spp, args.seed,

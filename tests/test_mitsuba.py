@@ -229,7 +229,7 @@ def test_cli_capture_sidecar_and_fit(tmp_path):
     (["--ks", "0.3"], "--ks: not used by --renderer mitsuba"),
     (["--ambient", "0.5,0.5,0.5"], "--ambient: not used by --renderer mitsuba"),
     (["--bsdf", "roughplastic", "--alpha", "2"], "bsdf alpha: must be in (0, 1]"),
-    (["--lights", "3"], "--lights: not yet with --renderer mitsuba"),
+    (["--lights", "3", "--irradiance", "1,1,1"], "--irradiance: not used with --lights"),
     (["--spp", "0"], "--spp: must be in 1..4096"),
 ])
 def test_cli_bad_input(tmp_path, capsys, argv, message):
@@ -307,3 +307,23 @@ def test_chart_under_mitsubas_light():
     # a Lambertian patch facing the camera: albedo * (E / pi * L_z + L_e)
     expected = np.asarray(white["albedo_linear_srgb"]) * (3.0 / np.pi * L[2] + 0.1)
     assert np.allclose(capture.pixels[(y0 + y1) // 2, (x0 + x1) // 2], expected, rtol=1e-5)
+
+
+def test_cli_light_set(tmp_path):
+    from photofit.io.diligent import read_light_set
+    from photofit.io.images import read_image
+
+    folder = tmp_path / "set"
+    assert main(["synth", "--renderer", "mitsuba", "--bsdf", "diffuse", "--reflectance",
+                 "0.6,0.5,0.4", "--lights", "4", "--size", "64", "-o", str(folder)]) == 0
+    light_set = read_light_set(str(folder))
+    truth = json.loads((folder / "photofit.json").read_text())["truth"]
+    assert truth["renderer"] == "mitsuba" and truth["bsdf"]["type"] == "diffuse"
+    assert "material" not in truth and truth["ambient"] is None
+    # each image: reflectance x intensity x cos (irradiance pi x intensity), 16-bit linear
+    surface = sphere_surface(render_mitsuba_sphere("diffuse", L, 64).camera, [0.0, 0.0, -3.0],
+                             1.0)
+    image, _ = read_image(str(folder / light_set.filenames[0]))
+    expected = lambert(surface.normals, light_set.directions[0], REFLECTANCE) \
+        * light_set.intensities[0]
+    assert np.abs(surface.values(image) - expected).max() < 1e-4

@@ -36,12 +36,18 @@ def spread_lights(count, seed=0, min_elevation_deg=25.0, max_elevation_deg=65.0)
 
 
 def write_light_set(folder, scene, sensor, directions, intensities, renderer="pyrender-phong",
-                    shading="phong", seed=0, force=False):
+                    shading="phong", seed=0, force=False, render=None, truth=None):
     """Render one image per light and write the folder in the DiLiGenT layout.
 
     The images are PNGs of the sensor's bit depth (8 or 16; float sensors give 16), encoded
-    with the sensor's tone curve (linear by default); ``photofit.json`` beside them holds photofit's sidecar
+    with the sensor's tone curve (linear by default); ``photofit.json`` beside them holds
+    photofit's sidecar
     (camera, geometry, the image encoding, truth).
+
+    ``render(scene) -> (radiance, coverage)``, when given, renders each light's scene instead of
+    :func:`photofit.synth.capture.render_scene` (e.g. Mitsuba's, :mod:`.mitsuba_render`), and
+    ``truth`` (a dict) replaces the truth's ``renderer``, ``shading``, ``material`` and
+    ``ambient`` entries.
     """
     folder = os.fspath(folder)
     if os.path.exists(folder) and not os.path.isdir(folder):
@@ -59,7 +65,9 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
     coverage = None
     for name, direction, intensity in zip(names, directions, intensities, strict=True):
         light = Light(direction=direction, colour=intensity, ambient=scene.light.ambient)
-        radiance, coverage = render_scene(scene.with_light(light.validate()), renderer, shading)
+        lit = scene.with_light(light.validate())
+        radiance, coverage = (render(lit) if render is not None
+                              else render_scene(lit, renderer, shading))
         write_pixels(os.path.join(folder, name), sensor.capture(radiance, rng), force=force)
     texts = {"filenames.txt": "".join(n + "\n" for n in names),
              "light_directions.txt": format_light_list(directions),
@@ -73,9 +81,10 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
     sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
                "camera": scene.camera.to_dict(), "geometry": scene.geometry,
                "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve},
-               "truth": {"renderer": renderer, "shading": shading,
-                         "material": scene.material.to_dict(),
-                         "ambient": [float(a) for a in scene.light.ambient],
+               "truth": {**(truth if truth is not None else {
+                             "renderer": renderer, "shading": shading,
+                             "material": scene.material.to_dict(),
+                             "ambient": [float(a) for a in scene.light.ambient]}),
                          "sensor": sensor.to_dict(), "seed": int(seed)}}
     write_json(os.path.join(folder, "photofit.json"), sidecar, force)
     return folder
