@@ -131,7 +131,7 @@ def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=Non
                 light_set = read_light_set(tmp)
                 geometry = set_geometry(light_set)
 
-                def calibrate():
+                def calibrate(light_set=light_set, geometry=geometry):
                     s = read_set_samples(light_set, geometry, jobs=jobs)
                     fit_set(s.values, ~s.clipped, s.surface.normals, s.surface.view,
                             jobs=jobs)

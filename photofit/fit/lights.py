@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PhotofitError
-from ..model import normalize, reflect
+from ..model import normalize
 
 __all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg",
            "light_from_sphere", "calibrate_light_set", "read_set_samples", "set_geometry"]

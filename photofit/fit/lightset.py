@@ -198,9 +198,7 @@ def _start_shininess(values, used, normals, view, lights, intensities, rho, alph
     n_, v_ = normals[::step], view[::step]
     best = (np.inf, 10.0, np.zeros(3))
     for shininess in np.exp(np.linspace(*_LOG_N, 14)):
-        rows = []
-        for j, k in enumerate(pick):
-            rows.append(specular_factor(lights[k], n_, v_, shininess, lobe=lobe))
+        rows = [specular_factor(lights[k], n_, v_, shininess, lobe=lobe) for k in pick]
         s = np.array(rows)[..., None] * intensities[pick][:, None, :]  # (k, p, 3)
         d = np.clip(np.einsum("pi,ki->kp", n_, lights[pick]), 0, None)
         rest = e - intensities[pick][:, None, :] * rho * d[..., None] - alpha

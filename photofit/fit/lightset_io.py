@@ -177,7 +177,7 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
                                 "the directions do not depend on it, the intensities do)")
         linear = apply_tone_curve(samples.values, choice)
         directions, intensities, measured = [], [], []
-        for k, name in enumerate(light_set.filenames):
+        for k in range(len(light_set.filenames)):
             try:
                 direction, intensity, _ = chrome_blob(linear[k], samples.surface.normals,
                                                       samples.surface.view, samples.clipped[k])

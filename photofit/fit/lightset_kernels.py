@@ -16,9 +16,10 @@ or the Blinn lobe :math:`\max(N\cdot H, 0)^n` (zero where :math:`L\cdot N \le 0`
 ``12-14`` :math:`\alpha_c`; ``15`` :math:`\gamma`.
 
 Each residual touches 8 of them (its channel's); the kernel accumulates, per image, the 16x16
-matrix :math:`\sum w J J^T`, the vector :math:`\sum w J r` and the Huber loss and :math:`\sum r^2`, with Huber
-weights :math:`w = \min(1, k s / |r|)` when a scale ``s`` > 0 is given. Images run in parallel
-(``prange``); each writes only its own sums, so the result is the same for any thread count.
+matrix :math:`\sum w J J^T`, the vector :math:`\sum w J r`, the Huber loss and
+:math:`\sum r^2`, with Huber weights :math:`w = \min(1, k s / |r|)` when a scale ``s`` > 0
+is given. Images run in parallel (``prange``); each writes only its own sums, so the result
+is the same for any thread count.
 """
 
 from __future__ import annotations

@@ -41,8 +41,7 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
 
     The images are PNGs of the sensor's bit depth (8 or 16; float sensors give 16), encoded
     with the sensor's tone curve (linear by default); ``photofit.json`` beside them holds
-    photofit's sidecar
-    (camera, geometry, the image encoding, truth).
+    photofit's sidecar (camera, geometry, the image encoding, truth).
 
     ``render(scene) -> (radiance, coverage)``, when given, renders each light's scene instead of
     :func:`photofit.synth.capture.render_scene` (e.g. Mitsuba's, :mod:`.mitsuba_render`), and
