@@ -184,9 +184,18 @@ def run(args):
     elif args.detect_sphere:
         from photofit.fit import fit_detected_sphere
 
-        result = fit_detected_sphere(args.capture, args.model, args.tone_curve, mask,
-                                     args.light_colour, args.ambient, robust=not args.no_robust,
-                                     profile=profile)
+        try:
+            result = fit_detected_sphere(args.capture, args.model, args.tone_curve, mask,
+                                         args.light_colour, args.ambient,
+                                         robust=not args.no_robust, profile=profile)
+        except PhotofitError as exc:
+            if "sphere: not found" not in str(exc):
+                raise
+            raise PhotofitError(f"{exc} (--mask FILE, or a sidecar NAME.json)") from None
+        found = result.data.get("capture", {}).get("detected_sphere_px")
+        if found:
+            print(f"sphere found: centre ({found['u']:.2f}, {found['v']:.2f}) px, radius "
+                  f"{found['radius']:.2f} px, {found['rim_fraction']:.0%} of the rim used")
     else:
         result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,
                              args.ambient, robust=not args.no_robust, profile=profile)

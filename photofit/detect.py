@@ -140,20 +140,28 @@ def _support(points, gradient, centre, radius, tolerance):
     return (np.abs(rho - radius[:, None]) < tolerance) & (radial >= RADIAL_COS)
 
 
-def _arc_bins(points, strength, centre, inliers, bins=360):
-    """(H, bins): in each 1° sector of each circle, the strongest inlier's strength (or 0)."""
+def _sector_count(radius):
+    """Sectors of a circle's rim about one pixel of arc long (36 to 360)."""
+    return np.clip(np.rint(2 * np.pi * np.asarray(radius)), 36, 360).astype(int)
+
+
+def _arc_bins(points, strength, centre, radius, inliers):
+    """(H, 360): in each sector of each circle (:func:`_sector_count` of them, the rest 0),
+    the strongest inlier's strength (or 0)."""
     angle = np.arctan2(points[None, :, 1] - centre[:, None, 1],
                        points[None, :, 0] - centre[:, None, 0])
+    bins = _sector_count(radius)[:, None]
     index = ((angle + np.pi) / (2 * np.pi) * bins).astype(int) % bins
-    covered = np.zeros((len(centre), bins))
+    covered = np.zeros((len(centre), 360))
     hyp, point = np.nonzero(inliers)
     np.maximum.at(covered, (hyp, index[hyp, point]), strength[point])
     return covered
 
 
 def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolerance=1.5):
-    """The circle with the longest radial arc of edge points, each 1° of it weighted by its
-    strongest edge: (centre (2,), radius)."""
+    """The circle with the longest radial arc of edge points, each pixel of it weighted by its
+    strongest edge: centre (2,), radius, and the best circle of a similar size (within 1.5x)
+    apart from it (its centre and its score over the best's)."""
     height, width = shape
     count = len(points)
     probability = weight / weight.sum()
@@ -184,10 +192,15 @@ def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolera
     for start in range(0, len(radius), 250):
         part = slice(start, start + 250)
         inliers = _support(sample, sample_gradient, centre[part], radius[part], tolerance)
-        score[part] = _arc_bins(sample, sample_strength, centre[part], inliers).sum(axis=1) \
-            * radius[part]
+        arc = 2 * np.pi * radius[part] / _sector_count(radius[part])  # px per sector
+        score[part] = _arc_bins(sample, sample_strength, centre[part], radius[part],
+                                inliers).sum(axis=1) * arc
     best = int(np.argmax(score))
-    return centre[best], float(radius[best])
+    apart = (np.hypot(*(centre - centre[best]).T) > radius[best] + 0.5 * radius) \
+        & (np.abs(np.log(radius / radius[best])) < np.log(1.5))
+    rival = int(np.argmax(np.where(apart, score, -1.0)))
+    rival = (centre[rival], score[rival] / score[best]) if apart.any() else (None, 0.0)
+    return centre[best], float(radius[best]), rival
 
 
 def _fit_edge_circle(points, centre, radius):
@@ -317,14 +330,15 @@ def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
     return centre, radius, rms
 
 
-def _used_bins(points, gradient, strength, centre, radius, tolerance, bins=360, erode=2,
-               weak=0.2):
-    """(bins,) bool: 1° sectors with inliers at least ``weak`` times as strong as the rim's
-    strong part (its 90th percentile), gaps of one sector closed, ends eroded; the inliers."""
+def _used_bins(points, gradient, strength, centre, radius, tolerance, erode=2, weak=0.2):
+    """(bins,) bool: the sectors (:func:`_sector_count`) with inliers at least ``weak`` times
+    as strong as the rim's strong part (its 90th percentile), gaps of one sector closed, ends
+    eroded; and the inliers."""
     from scipy import ndimage
 
+    bins = int(_sector_count(radius))
     inliers = _support(points, gradient, centre[None], np.array([radius]), tolerance)
-    sectors = _arc_bins(points, strength, centre[None], inliers, bins)[0]
+    sectors = _arc_bins(points, strength, centre[None], np.array([radius]), inliers)[0, :bins]
     covered = sectors >= weak * np.percentile(sectors[sectors > 0], 90) if np.any(sectors) \
         else sectors > 0
     inliers[0] &= covered[(((np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
@@ -335,14 +349,15 @@ def _used_bins(points, gradient, strength, centre, radius, tolerance, bins=360, 
 
 
 def _spill_fraction(brightness, centre, radius, used_bins):
-    """Fraction of the rim where the lit region connected to the disc reaches beyond it.
+    """Fraction of the rim where the lit region connected to the disc bulges out beyond it.
 
     Where the limb is seen, the median brightness just inside (``inside``) and just outside
     (``outside``) the circle; when the background is the darker (``outside < inside / 2``),
-    pixels above their geometric mean are lit. Counted per 1° sector, in a ring from 2 px to 12%
-    of the radius outside the circle. A stand or clamp reaches out only where it crosses the
-    rim; a circle that is not the sphere's leaves the lit region spilling out all round. With a
-    background as bright as the sphere nothing is measured (0).
+    pixels above their geometric mean are lit. A sector bulges where the lit region reaches
+    the ring from 2 px to 12% of the radius outside the circle but not the ring from 25% to 50%
+    outside: a stand or clamp in front runs on out of the frame, the corners of a square or
+    the rim of a larger disc stop. With a background as bright as the sphere nothing is
+    measured (0).
     """
     from scipy import ndimage
 
@@ -366,12 +381,20 @@ def _spill_fraction(brightness, centre, radius, used_bins):
     if core.size == 0:
         return 0.0
     connected = np.isin(labels, np.unique(core[core > 0]))
-    ring = (rho > radius + 2) & (rho < radius * 1.12 + 2)
-    spill = np.zeros(bins, bool)
-    spill[np.unique(sector[ring & connected])] = True
-    in_image = np.zeros(bins, bool)
-    in_image[np.unique(sector[ring])] = True
-    return float(spill.sum() / max(in_image.sum(), 1))
+
+    def sectors_of(where):
+        hit = np.zeros(bins, bool)
+        hit[np.unique(sector[where])] = True
+        return hit
+
+    near = (rho > radius + 2) & (rho < radius * 1.12 + 2)
+    far = (rho > radius * 1.25 + 2) & (rho < radius * 1.5 + 2)
+    far_count = np.bincount(sector[far], None, bins)
+    # where the frame cuts the far ring off, a stand cannot be told from a bulge: excused
+    full = np.pi * ((radius * 1.5 + 2) ** 2 - (radius * 1.25 + 2) ** 2) / bins
+    excused = sectors_of(far & connected) | (far_count < 0.5 * full)
+    bulge = sectors_of(near & connected) & ~excused
+    return float(bulge.sum() / max(sectors_of(near).sum(), 1))
 
 
 def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
@@ -389,7 +412,10 @@ def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
     found = _ransac_circle(points, gradient, magnitude, brightness.shape, rng)
     if found is None:
         raise _not_found("no circle fits the edges")
-    centre, radius = found
+    centre, radius, (rival, ratio) = found
+    if ratio >= 0.7:
+        raise _not_found(f"2 objects of similar size look like spheres, at ({centre[0]:.0f}, "
+                         f"{centre[1]:.0f}) and ({rival[0]:.0f}, {rival[1]:.0f}) px")
     for tolerance in (2.0, 1.5, 1.0):
         used, inliers = _used_bins(points, gradient, magnitude, centre, radius, tolerance)
         if inliers.sum() < 8:
@@ -402,9 +428,9 @@ def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
     centre, radius, _ = _refine_profile(brightness, centre, radius, used)
     if check_spill:
         spill = _spill_fraction(brightness, centre, radius, used)
-        if spill > 0.3:
-            raise _not_found(f"the bright region reaches beyond the best circle over {spill:.0%}"
-                             " of its rim: the outline is not a sphere's")
+        if spill > 0.2 or (spill > 0.1 and rim_fraction < 0.5):
+            raise _not_found(f"the lit outline bulges out of the best circle over {spill:.0%} "
+                             "of its rim: it is not a sphere's")
     return Circle(float(centre[0]), float(centre[1]), float(radius), int(inliers.sum()),
                   rim_fraction)
 

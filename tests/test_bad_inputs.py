@@ -149,7 +149,7 @@ CASES = {
     "all saturated": ([*FIT, "white.png"], "saturated", 1),
     "empty mask": ([*FIT, "good.png", "--mask", "empty_mask.png"], "empty_mask.png", 2),
     "mask of another size": ([*FIT, "good.png", "--mask", "small_mask.png"], "mask: shape", 2),
-    "two spheres": ([*DETECT, "two.png"], "two.png: mask: 2 objects", 2),
+    "two spheres": ([*DETECT, "two.png"], "two.png: sphere: not found (2 objects", 2),
     "no sphere": ([*DETECT, "nosphere.png"], "nosphere.png: sphere: not found", 2),
     "no sidecar": ([*FIT, "nosphere.png"], "nosphere.png: no sidecar", 2),
     "sidecar not JSON": ([*FIT, "notjson.png"], "notjson.json: not valid JSON", 2),

@@ -360,15 +360,18 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
                         ambient_colour=None, robust=True, profile=None):
     """Fit an image without a sidecar: the sphere is found in it, the camera is orthographic.
 
-    The object mask is ``mask`` or found automatically (:func:`photofit.geometry.object_mask`);
-    the sphere is the circle fitted to its edge (:func:`photofit.geometry.detect_sphere`).
-    ``tone_curve`` defaults to sRGB for 8-bit files and linear for 16-bit and float ones; a
-    calibration ``profile`` replaces it (as in :func:`fit_capture`).
+    The sphere is the circle fitted to its limb in the image (:func:`photofit.detect.
+    detect_sphere_in_image`, on values decoded with the assumed tone curve), or, with a
+    ``mask``, to the mask's outline (:func:`photofit.detect.detect_sphere`); the fit uses the
+    disc (and the mask). A stand in front of the sphere is left to the robust fit; a mask
+    leaves it out exactly. ``tone_curve`` defaults to sRGB for 8-bit files and linear for
+    16-bit and float ones; a calibration ``profile`` replaces it (as in :func:`fit_capture`).
     """
     import os
 
+    from ..calibrate.tone import decode
     from ..camera import OrthographicCamera
-    from ..geometry import detect_sphere, object_mask, sphere_from_circle
+    from ..geometry import detect_sphere, detect_sphere_in_image, sphere_from_circle
     from ..io.images import read_image
 
     image, bit_depth = read_image(path)
@@ -376,12 +379,13 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
     if mask is not None and np.asarray(mask).shape != (height, width):
         raise PhotofitError(f"mask: shape {np.asarray(mask).shape} differs from the image's "
                             f"{(height, width)}")
+    silhouette = None if mask is None else np.asarray(mask, bool)
     try:
-        silhouette = object_mask(image) if mask is None else np.asarray(mask, bool)
-    except PhotofitError as exc:
-        raise PhotofitError(f"{path}: {exc}") from None
-    try:
-        circle = detect_sphere(silhouette)
+        if silhouette is not None:
+            circle = detect_sphere(silhouette)
+        else:  # the limb's profile is that of linear values
+            srgb = profile is None and bit_depth == 8 and tone_curve in (None, "srgb")
+            circle = detect_sphere_in_image(decode(image, "srgb") if srgb else image)
     except PhotofitError as exc:
         raise PhotofitError(f"{path}: {exc}") from None
     camera = OrthographicCamera(width, height, 1.0, 1.0)
@@ -405,7 +409,8 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
                      ambient_colour=ambient_colour, robust=robust)
     result.data["capture"] = {"image": os.path.basename(path), "sidecar": None,
                               "detected_sphere_px": {"u": circle.u, "v": circle.v,
-                                                     "radius": circle.radius}}
+                                                     "radius": circle.radius,
+                                                     "rim_fraction": circle.rim_fraction}}
     return result
 
 
