@@ -203,8 +203,8 @@ def _solve_weighted(design, grey, weights, previous):
     return coefficients, inverse, usable
 
 
-def robust_lambert(grey, directions, ambient_column=None, observed=None, iterations=15,
-                   tolerance=0.05):
+def robust_lambert(grey, directions, ambient_column=None, observed=None, iterations=10,
+                   tolerance=0.2):
     """Robust Lambertian photometric stereo (see the module docstring).
 
     Parameters
