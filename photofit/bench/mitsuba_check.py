@@ -8,8 +8,9 @@ The validation case every estimator needs: captures by a renderer nobody here wr
   (:math:`\\rho E/\\pi`, the Lambert fit's ``diffuse_rgb``) within 0.2%;
 * ``roughplastic`` (GGX and Beckmann) and ``roughconductor`` spheres are the model-mismatch
   cases: the table gives the light error of the model BIC chose (``auto``: Lambert or the notes'
-  Phong) and of a plain Lambert fit, and the PSNR of the chosen model on the fitted pixels
-  (:math:`20 \\log_{10}(\\max / \\mathrm{RMSE})`).
+  Phong) and of a plain Lambert fit, the PSNR of the chosen model on the fitted pixels
+  (:math:`20 \\log_{10}(\\max / \\mathrm{RMSE})`, the fit's own, noise included) and its
+  "clean" PSNR against Mitsuba's noise-free radiance (the re-render PSNR of the issue).
 
 Every case has a fixed seed; the same call prints the same table.
 """
@@ -104,6 +105,21 @@ def _angle_deg(a, b):
     return float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
 
 
+def _clean_psnr(data, render, floating):
+    """PSNR of the fitted model against Mitsuba's noise-free radiance, on the sphere's pixels
+    (1 px inside the silhouette) that the sensor does not clip; peak: their largest value."""
+    from ..geometry import sphere_surface
+    from ..report.rerender import fitted_colour
+
+    surface = sphere_surface(render.camera, render.geometry["centre_camera"],
+                             render.geometry["radius"])
+    clean = surface.values(render.image).astype(np.float64)
+    keep = np.ones(len(clean), bool) if floating else np.all(clean < 1.0, axis=1)
+    model = fitted_colour(data)(surface.normals, surface.view)
+    rmse = float(np.sqrt(np.mean((model[keep] - clean[keep]) ** 2)))
+    return float(20 * np.log10(clean[keep].max() / rmse)) if rmse > 0 else float("inf")
+
+
 def run_case(case):
     """Fit one case with each of its models; a JSON-ready row."""
     from ..fit import fit
@@ -126,6 +142,7 @@ def run_case(case):
                  "psnr_db": data["metrics"]["psnr_db"], "fit_s": fit_s,
                  "bic": {name: c["bic"] for name, c in
                          data["model_selection"]["candidates"].items()}}
+        entry["clean_psnr_db"] = _clean_psnr(data, render, floating)
         equivalent = render.truth["notes_model_equivalent"]
         if equivalent is not None:
             fitted = np.asarray(data["diffuse_rgb"]["value"])
@@ -155,8 +172,8 @@ def _cell(entry, key, digits):
 def format_table(rows):
     """A Markdown table of the rows."""
     lines = ["| case | encoding | projection | model chosen | light error ° | Lambert light "
-             "error ° | albedo error % | PSNR dB |",
-             "|---|---|---|---|---:|---:|---:|---:|"]
+             "error ° | albedo error % | PSNR dB | clean PSNR dB |",
+             "|---|---|---|---|---:|---:|---:|---:|---:|"]
     for row in rows:
         main = row.get("auto") or row.get("lambert")
         lambert = row.get("lambert")
@@ -164,5 +181,6 @@ def format_table(rows):
         lines.append(f"| {row['case']} | {row['encoding']} | {row['projection'][:5]} | {chosen} "
                      f"| {_cell(main, 'light_error_deg', 4)} "
                      f"| {_cell(lambert, 'light_error_deg', 4)} "
-                     f"| {_cell(main, 'albedo_error_pct', 3)} | {_cell(main, 'psnr_db', 1)} |")
+                     f"| {_cell(main, 'albedo_error_pct', 3)} | {_cell(main, 'psnr_db', 1)} "
+                     f"| {_cell(main, 'clean_psnr_db', 1)} |")
     return "\n".join(lines)
