@@ -113,3 +113,27 @@ def test_bad_arguments_are_named():
         fit_set(values, used, surface.normals, surface.view, lights=truth)
     with pytest.raises(PhotofitError, match="model: unknown value"):
         fit_set(values, used, surface.normals, surface.view, model="cook")
+
+
+def test_mitsuba_roughplastic_set_joint_beats_one_by_one():
+    """A physically based sphere (GGX rough plastic, alpha 0.1: not the notes' model)."""
+    pytest.importorskip("mitsuba")
+    from photofit.synth.mitsuba_render import render_mitsuba_light_set
+
+    directions, _ = spread_lights(12, seed=1)
+    bsdf = {"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
+            "diffuse_reflectance": [0.6, 0.5, 0.4]}
+    images, first, _ = render_mitsuba_light_set(bsdf, directions, size=128)
+    surface = sphere_surface(first.camera, first.geometry["centre_camera"],
+                             first.geometry["radius"], first.mask, edge_margin_px=1.5)
+    sensor = Sensor(exposure=0.5, full_well=10000, read_noise=3, bit_depth=16)
+    rng = np.random.default_rng(0)
+    values = np.stack([surface.values(sensor.capture(image, rng)) for image in images])
+    values = values.astype(np.float32) / 65535
+    used = ~np.any(values >= 0.99, axis=2)
+    fit = fit_set(values, used, surface.normals, surface.view, model="auto-all")
+    errors = angle_errors_deg(fit["lights"], directions)
+    alone = angle_errors_deg(one_by_one(values, used, surface, 1.0), directions)
+    # measured: joint 0.15 deg median / 0.24 max; one by one 0.77 / 1.04
+    assert np.median(errors) <= 0.45 and errors.max() <= 0.7, errors
+    assert np.median(errors) < 0.5 * np.median(alone), (np.median(errors), np.median(alone))
