@@ -74,14 +74,17 @@ def test_diffuse_targets(projection, encoding):
     assert result["success"]
     assert result["light_error_deg"] <= 0.01
     assert result["albedo_error_pct"] <= 0.2
+    # against Mitsuba's noise-free radiance: 139 dB (float), 77-80 dB (noisy) measured at 128 px
+    assert result["clean_psnr_db"] >= (120 if encoding == "float" else 65)
     if encoding == "float":  # noise-free: exact to the solver's precision
         assert result["light_error_deg"] < 1e-3 and result["albedo_error_pct"] < 1e-3
 
 
 # The current fitter (auto: Lambert or the notes' Phong by BIC) on Mitsuba's glossy spheres at
-# 128 px: (light error deg, PSNR dB) measured; asserted with 3x margin (light error <= 3x,
-# RMSE <= 3x, i.e. PSNR >= measured - 9.5 dB). BIC picks Phong on all the rough ones today. The
-# issue's target for microfacet lobes: light <= 0.2 deg (8-bit 0.4), PSNR >= 40 dB.
+# 128 px: (light error deg, re-render PSNR dB against Mitsuba's noise-free radiance) measured;
+# asserted with 3x margin (light error <= 3x, RMSE <= 3x, i.e. PSNR >= measured - 9.5 dB).
+# BIC picks Phong on all the rough ones today. The issue's target for microfacet lobes:
+# light <= 0.2 deg (8-bit 0.4), PSNR >= 40 dB.
 def rough(kind, distribution, alpha):
     extra = {"diffuse_reflectance": REFLECTANCE} if kind == "roughplastic" else {"material": "Al"}
     return {"type": kind, "distribution": distribution, "alpha": alpha, **extra}
@@ -98,8 +101,8 @@ GLOSSY = [
     (rough("roughplastic", "beckmann", 0.4), "float", 0.856, 39.5),
     (rough("roughconductor", "ggx", 0.1), "float", 0.427, 36.3),
     (rough("roughconductor", "ggx", 0.3), "float", 1.284, 35.0),
-    (rough("roughplastic", "ggx", 0.1), "8-bit-srgb", 0.975, 33.0),
-    (rough("roughconductor", "ggx", 0.1), "8-bit-srgb", 0.962, 34.3),
+    (rough("roughplastic", "ggx", 0.1), "8-bit-srgb", 0.693, 34.9),
+    (rough("roughconductor", "ggx", 0.1), "8-bit-srgb", 0.598, 35.4),
     # smooth plastic: its delta highlight never meets the delta light; the Fresnel-weighted
     # substrate alone bends a Lambert fit by 1.4 deg (BIC keeps Lambert here)
     ({"type": "plastic", "diffuse_reflectance": REFLECTANCE}, "float", 1.371, 29.5),
@@ -113,7 +116,7 @@ def test_glossy_baseline(bsdf, encoding, light_deg, psnr_db):
     result = run_case(MitsubaCase(bsdf, encoding, size=128, models=("auto",)))["auto"]
     assert result["success"]
     assert result["light_error_deg"] <= 3 * light_deg
-    assert result["psnr_db"] >= psnr_db - 9.5
+    assert result["clean_psnr_db"] >= psnr_db - 9.5
 
 
 def walter_microfacet(normals, view, light, alpha, distribution):
