@@ -61,7 +61,12 @@ def number(low=-LARGEST, high=LARGEST, low_open=False):
     """A finite float in ``[low, high]`` (``low_open``: above ``low``)."""
 
     def parse(text):
-        value = finite_float(text)
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
         if not (low < value if low_open else low <= value) or value > high:
             bracket = "(" if low_open else "["
             raise argparse.ArgumentTypeError(f"must be in {bracket}{low:g}, {high:g}], got "

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .arguments import float_list, number
+from .arguments import finite_float, float_list, number
 
 
 def add_parser(commands):
@@ -26,7 +26,7 @@ def add_parser(commands):
                            "response (measured from --bracket); default: response with "
                            "--bracket, else srgb for 8-bit frames and linear for 16-bit, float "
                            "and RAW ones")
-    tone.add_argument("--gamma", type=number(0.1, 10), help="a known gamma for --tone-curve gamma")
+    tone.add_argument("--gamma", type=finite_float, help="a known gamma for --tone-curve gamma")
     tone.add_argument("--bracket", nargs="+", metavar="FILE",
                       help="frames of one scene at increasing exposure times (8-bit), or a "
                            "capture's sidecar that lists its bracket")
@@ -40,7 +40,7 @@ def add_parser(commands):
                            "brackets it was the more accurate and stable of the two)")
     levels = p.add_argument_group("levels")
     levels.add_argument("--dark", metavar="FILE", help="a frame with no light (black level)")
-    levels.add_argument("--black-level", type=number(0, 0.5), metavar="B",
+    levels.add_argument("--black-level", type=finite_float, metavar="B",
                         help="a known black level, fraction of the range")
     levels.add_argument("--saturation-level", type=number(0, 1, low_open=True), metavar="S",
                         help="stored value (fraction of the range) from which pixels count as "
@@ -53,7 +53,7 @@ def add_parser(commands):
                              "direction")
     frames.add_argument("--chrome", action="store_true",
                         help="the light sphere is a mirror (default: matte)")
-    frames.add_argument("--sphere-albedo", type=float_list(low=0, high=1), metavar="A[,A,A]",
+    frames.add_argument("--sphere-albedo", type=float_list(longest=3), metavar="A[,A,A]",
                         help="the matte light sphere's known diffuse albedo (e.g. 0.9 for a "
                              "white reference): the light's and the ambient's intensities "
                              "from it, exactly (without it: from the chart, ambient counted in)")

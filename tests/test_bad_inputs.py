@@ -123,6 +123,26 @@ def corpus(tmp_path_factory):
     write_image(d / "shots" / "shot.jpg", np.full((32, 32, 3), 0.5))
     (d / "failed_fit.json").write_text(json.dumps({"schema": "photofit.fit", "schema_version": 1,
                                                    "success": False, "message": "no pixels"}))
+    for name, text in {  # numbers that are valid JSON but not valid values (issue 16)
+        "infinity": '"fx": Infinity', "huge": '"fx": 1e308', "longint": '"fx": ' + "9" * 400,
+        "hugeint": '"fx": ' + "9" * 5000,
+    }.items():
+        shutil.copy(d / "good.png", d / f"{name}.png")
+        sidecar = json.loads((d / "good.json").read_text())
+        sidecar["files"]["image"] = f"{name}.png"
+        sidecar["camera"]["fx"] = "FX"
+        (d / f"{name}.json").write_text(json.dumps(sidecar).replace('"fx": "FX"', text))
+    shutil.copy(d / "good.png", d / "deep.png")
+    (d / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    jpeg = bytearray((d / "good.jpg").read_bytes())  # header claims 9999x9999: 629-byte trap
+    sof = jpeg.index(b"\xff\xc0")
+    jpeg[sof + 5:sof + 9] = (9999).to_bytes(2, "big") * 2
+    (d / "claims.jpg").write_bytes(bytes(jpeg))
+    for name, row in (("rows_list", "[]"), ("rows_number", "5"),
+                      ("rows_no_id", '{"record": "case"}')):
+        (d / name).mkdir()
+        header = {"record": "definition", "schema": "photofit.bench.results", "benchmark": "x"}
+        (d / name / "results.jsonl").write_text(json.dumps(header) + "\n" + row + "\n")
     (d / "out").mkdir()
     return d
 
@@ -222,6 +242,38 @@ CASES = {
                                                   "good.png", "-o", "{out}"], "made for 32x32",
                                                  2),
     "zero-size image": (["render", "--size", "0x10", "--output", "{out}/r.png"], "--size", 2),
+    # issue 16: rough edges and the bad-input probe's kinds
+    "image that does not exist": ([*FIT, "nonexist.png"], "nonexist.png: no such image", 2),
+    "bad input before an existing output": (["fit", "nonexist.png", "-o", "good.json"],
+                                            "nonexist.png: no such image", 2),
+    "file name with a newline": ([*FIT, "bad\nname.png"], "bad\\nname.png: no such image", 2),
+    "sidecar number Infinity": ([*FIT, "infinity.png"], "camera.fx: not a finite number", 2),
+    "sidecar number 1e308": ([*FIT, "huge.png"], "camera.fx: 1e+308 is out of range", 2),
+    "sidecar 400-digit integer": ([*FIT, "longint.png"], "camera.fx: a 400-digit integer", 2),
+    "sidecar 5,000-digit integer": ([*FIT, "hugeint.png"], "camera.fx: a 5000-digit integer", 2),
+    "sidecar nested 100,000 deep": ([*FIT, "deep.png"], "deep.json: nested too deeply", 2),
+    "sidecar over the size cap": (["--max-json-bytes", "100", *FIT, "good.png"],
+                                  "more than the limit of 100 for a JSON file (--max-json-bytes)",
+                                  2),
+    "JPEG header claiming 9999x9999": ([*DETECT, "claims.jpg"],
+                                       "claims.jpg: the header claims 9999x9999 pixels", 2),
+    "--kd 1e308": ([*RENDER, "--kd", "1e308"], "--kd: must be in [0, 100]", 2),
+    "--light-dir 1e308": ([*RENDER, "--light-dir", "1e308,1e308,1e308"], "--light-dir", 2),
+    "--light-colour 0,0,0": ([*RENDER, "--light-colour", "0,0,0"], "intensity 0", 2),
+    "--light-colour negative": ([*RENDER, "--light-colour=-1,-1,-1"], "cannot be negative", 2),
+    "fit --light-colour 0,0,0": ([*FIT, "good.png", "--light-colour", "0,0,0"],
+                                 "intensity 0", 2),
+    "--full-well 1e308": (["synth", "--size", "16", "--full-well", "1e308", "-o",
+                           "{out}/s.png"], "--full-well", 2),
+    "--exposure-times 1e-300,1,1e300": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg",
+                                         "good.jpg", "--exposure-times", "1e-300,1,1e300"],
+                                        "--exposure-times: each number must be in", 2),
+    "bench speed --sizes 100000": (["bench", "speed", "--sizes", "100000"], "--sizes", 2),
+    "results row []": (["bench", "summary", "rows_list"], "line 2 is not a results row", 2),
+    "results row 5": (["bench", "summary", "rows_number"], "line 2 is not a results row", 2),
+    "results row without case_id": (["bench", "summary", "rows_no_id"], "line 2", 2),
+    "report cannot be written: no fit either": ([*FIT, "good.png", "--report",
+                                                 "nofolder/r.html"], "does not exist", 2),
 }
 
 

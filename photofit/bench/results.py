@@ -61,6 +61,11 @@ def _parse_lines(path, data):
                 break
             raise PhotofitError(f"{path}: line {number} is not JSON: not a results file, or "
                                 "damaged") from None
+        if not isinstance(records[-1], dict) or (
+                records[-1].get("record") == "case"
+                and not isinstance(records[-1].get("case_id"), str)):
+            raise PhotofitError(f"{path}: line {number} is not a results row (an object with "
+                                "a record and, for a case, its case_id): damaged")
         good += len(line) + 1
     if tail:
         torn = True

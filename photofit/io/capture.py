@@ -116,10 +116,12 @@ def load_capture(path):
         image_path = os.path.join(os.path.dirname(path), name)
     else:
         image_path = path
+        if not os.path.isfile(path):  # the image itself first, then its sidecar
+            raise PhotofitError(f"{path}: no such image")
         sidecar_path = find_sidecar(path)
         if sidecar_path is None:
             raise PhotofitError(f"{path}: no sidecar {os.path.splitext(path)[0]}.json beside it "
-                                "(or find the sphere in the image with --detect-sphere)")
+                                "(or find the sphere in the image: detect_sphere=True)")
         sidecar = load_sidecar(sidecar_path)
     image, bit_depth = read_image(image_path)
     width, height = sidecar["camera"]["width"], sidecar["camera"]["height"]

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..calibrate.tone import TONE_CURVES, encode
 from ..errors import PhotofitError, check_choice
-from .files import atomic_output, check_output_path
+from .files import atomic_output, check_output_path, write_bytes
 
 __all__ = ["IMAGE_WRITE_SUFFIXES", "DEFAULT_MAX_PIXELS", "set_max_pixels", "image_size",
            "write_image", "write_pixels", "read_image", "read_mask"]
@@ -37,7 +37,7 @@ _limits = {"max_pixels": DEFAULT_MAX_PIXELS}
 def set_max_pixels(count):
     """Set the largest image (width x height) :func:`read_image` will decode."""
     if int(count) != count or count < 1:
-        raise PhotofitError(f"--max-pixels: must be a whole number >= 1, got {count}")
+        raise PhotofitError(f"max_pixels: must be a whole number >= 1, got {count}")
     _limits["max_pixels"] = int(count)
 
 
@@ -73,7 +73,7 @@ def image_size(path):
             raise PhotofitError(f"{path}: claims more than {claimed:,} pixels, more than "
                                 "photofit can decode") from None
         raise PhotofitError(f"{path}: claims more than {claimed:,} pixels, more than the limit "
-                            f"of {_limits['max_pixels']:,} (photofit --max-pixels N)") from None
+                            f"of {_limits['max_pixels']:,} (max_pixels)") from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
         raise PhotofitError(f"{path}: not an image file photofit can read (truncated or of an "
                             "unknown type)") from None
@@ -91,6 +91,23 @@ IMAGE_WRITE_SUFFIXES = {
 
 def _suffix(path):
     return os.path.splitext(os.fspath(path))[1].lower()
+
+
+#: The most pixels one byte of a PNG or JPEG file can hold: deflate expands at most about
+#: 1,032 times and a grey 8-bit PNG has a byte a pixel; a JPEG's uniform 8x8 block takes at
+#: least a few bits. A file claiming more (a 629-byte JPEG whose header says 9999x9999) is
+#: truncated or a decompression bomb, and is refused before OpenCV allocates for it.
+MAX_PIXELS_PER_BYTE = 1100
+
+
+def _check_claim(path, width, height):
+    """Refuse a compressed file whose header claims far more pixels than its bytes can hold."""
+    if _suffix(path) not in (".png", ".jpg", ".jpeg"):
+        return
+    size = os.path.getsize(path)
+    if width * height > MAX_PIXELS_PER_BYTE * size:
+        raise PhotofitError(f"{path}: the header claims {width}x{height} pixels but the file has "
+                            f"only {size:,} bytes (truncated, or a decompression bomb)")
 
 
 def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, force=False):
@@ -136,7 +153,7 @@ def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, 
 
     if suffix == ".exr":
         with atomic_output(path, force) as temporary:
-            _write_exr(temporary, image)
+            _write_exr(temporary, image, path)
         return
     top = 2**bit_depth - 1
     coded = np.rint(encode(image, encoding) * top).astype(np.uint8 if bit_depth == 8
@@ -158,17 +175,25 @@ def write_pixels(path, pixels, jpeg_quality=None, force=False):
                             f"{pixels.dtype} {pixels.shape}")
     bgr = np.ascontiguousarray(pixels[..., ::-1] if pixels.ndim == 3 else pixels)
     params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if jpeg_quality else []
+    suffix = _suffix(path)
+    # encoded in memory and written by photofit: OpenCV's imwrite can report success on a
+    # full disk and leave an undecodable file
+    ok, encoded = cv2.imencode(suffix if suffix != ".tiff" else ".tif", bgr, params)
+    if not ok:
+        raise PhotofitError(f"{path}: OpenCV could not encode the image")
     with atomic_output(path, force) as temporary:
-        if not cv2.imwrite(temporary, bgr, params):
-            raise PhotofitError(f"{path}: OpenCV could not write the file")
+        write_bytes(temporary, encoded.tobytes())
 
 
-def _write_exr(path, image):
+def _write_exr(path, image, where=None):
     import OpenEXR
 
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    with OpenEXR.File(header, {"RGB": np.ascontiguousarray(image)}) as exr:
-        exr.write(path)
+    try:
+        with OpenEXR.File(header, {"RGB": np.ascontiguousarray(image)}) as exr:
+            exr.write(path)
+    except RuntimeError as exc:  # OpenEXR's error for a full disk, an unwritable file
+        raise PhotofitError(f"{where or path}: could not write the EXR file ({exc})") from None
 
 
 def read_image(path):
@@ -193,7 +218,8 @@ def read_image(path):
     width, height = image_size(path)
     if width * height > _limits["max_pixels"]:
         raise PhotofitError(f"{path}: claims {width}x{height} pixels, more than the limit of "
-                            f"{_limits['max_pixels']:,} (photofit --max-pixels N)")
+                            f"{_limits['max_pixels']:,} (max_pixels)")
+    _check_claim(path, width, height)
     if width < 2 or height < 2:
         raise PhotofitError(f"{path}: image of {width}x{height} pixels is too small")
     from .raw import is_raw, read_raw
