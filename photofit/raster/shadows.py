@@ -1,0 +1,110 @@
+r"""Cast shadows by shadow mapping, the rasterizer's way.
+
+The mesh is rasterised a second time, by an orthographic camera looking along :math:`-L` (the
+directional light's rays), into a depth map. A pixel of the view is in cast shadow when its
+surface point, projected into that map, lies farther from the light than what the map saw
+there:
+
+.. math::
+
+    d_L(p) > D_L(u_L(p), v_L(p)) + b, \qquad
+    b = b_{px}\,\Delta\,(1 + \tan\theta), \quad \cos\theta = \max(N\cdot L, 0.05),
+
+with :math:`\Delta` the size of a shadow-map texel in world units and the slope-scaled bias
+:math:`b` keeping a lit surface from shadowing itself. Only points that face the light
+(:math:`N\cdot L > 0`) are marked: the others are in attached shadow, which the notes' model
+already gives (:math:`\max(L\cdot N, 0) = 0`, no highlight).
+
+A pixel in cast shadow receives only the ambient term :math:`w\, I_a k_a`
+(:func:`photofit.model.shade` with :math:`k_d = k_{sp} = 0`: one formula, one place).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import PhotofitError
+
+__all__ = ["light_camera", "cast_shadow_mask", "render_with_shadows", "SHADOW_MAP_SIZE"]
+
+#: Shadow-map side in texels (default).
+SHADOW_MAP_SIZE = 1024
+
+
+def light_camera(mesh, light_direction_world, size=SHADOW_MAP_SIZE):
+    """The orthographic camera that sees the whole mesh from the light, looking along -L."""
+    from ..camera import OrthographicCamera, look_at
+
+    direction = np.asarray(light_direction_world, float)
+    direction = direction / np.linalg.norm(direction)
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    centre = (lo + hi) / 2.0
+    radius = float(np.max(np.linalg.norm(mesh.vertices - centre, axis=1)))
+    if not radius > 0:
+        raise PhotofitError(f"{mesh.name}: the mesh has no extent")
+    up = (0.0, 1.0, 0.0) if abs(direction[1]) < 0.9 else (1.0, 0.0, 0.0)
+    pose = look_at(centre + 3.0 * radius * direction, centre, up)
+    return OrthographicCamera.fit_extent(size, size, 1.01 * radius, pose=pose)
+
+
+def cast_shadow_mask(mesh, camera, light, size=SHADOW_MAP_SIZE, bias_texels=1.5):
+    """(H, W) bool: the pixels of ``camera``'s view of ``mesh`` in cast shadow of ``light``.
+
+    Parameters
+    ----------
+    mesh : photofit.mesh.TriangleMesh
+        World coordinates.
+    camera : photofit.camera.Camera
+    light : photofit.model.Light
+        Its direction in **camera** space (as :func:`photofit.raster.render` takes it).
+    size : int
+        Shadow-map side in texels.
+    bias_texels : float
+        :math:`b_{px}` of the slope-scaled depth bias.
+    """
+    from . import gbuffer, project_mesh, rasterize
+
+    screen = project_mesh(mesh, camera)
+    view = gbuffer(rasterize(screen, camera), screen)
+    mask = np.zeros(camera.shape, bool)
+    if len(view.pixels) == 0:
+        return mask
+    rotation, origin = camera.pose[:3, :3], camera.pose[:3, 3]
+    direction_camera = np.asarray(light.direction, float)
+    sun = light_camera(mesh, rotation @ direction_camera, size)
+    depth_map = np.asarray(rasterize(project_mesh(mesh, sun), sun, cull="none").depth)
+    world = view.position.astype(np.float64) @ rotation.T + origin
+    u, v, depth = sun.project(sun.world_to_camera(world))
+    cols = np.clip(np.floor(u).astype(np.int64), 0, size - 1)
+    rows = np.clip(np.floor(v).astype(np.int64), 0, size - 1)
+    facing = view.normal.astype(np.float64) @ direction_camera
+    cosine = np.clip(facing, 0.05, 1.0)
+    bias = bias_texels / sun.fx * (1.0 + np.sqrt(1.0 - cosine**2) / cosine)
+    shadowed = (facing > 0) & (depth > depth_map[rows, cols] + bias)
+    mask.ravel()[view.pixels[shadowed]] = True
+    return mask
+
+
+def render_with_shadows(mesh, camera, material, light, shading="phong", size=SHADOW_MAP_SIZE):
+    """:func:`photofit.raster.render` with cast shadows: shadowed pixels get the ambient term.
+
+    Returns
+    -------
+    rendering : photofit.raster.Rendering
+    shadow : (H, W) bool
+        The cast-shadow mask.
+    """
+    from ..model import shade
+    from . import Rendering, render
+
+    frame = render(mesh, camera, material, light, shading)
+    shadow = cast_shadow_mask(mesh, camera, light, size)
+    if not shadow.any():
+        return frame, shadow
+    ambient_only = replace(material, kd=0.0, ks=0.0)
+    colour = shade(np.array([[0.0, 0.0, 1.0]]), None, ambient_only, light)[0]
+    image = np.array(frame.image)
+    image[shadow] = colour.astype(image.dtype)
+    return Rendering(image, frame.fragments), shadow
