@@ -105,12 +105,14 @@ def main(argv=None):
     from photofit.errors import PhotofitError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
-    _quiet_libraries()
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
+        args = parser.parse_args(argv)  # inside: --help into a closed pipe ends quietly too
+        _quiet_libraries()
         _apply_limits(args)
-        return args.run(args) or 0
+        status = args.run(args) or 0
+        sys.stdout.flush()  # a closed pipe is found here, not at exit
+        return status
     except PhotofitError as exc:
         _error(exc)
         return EXIT_BAD_INPUT

@@ -1,0 +1,123 @@
+"""The rough edges a new user hit (issue 16), each through the real ``photofit`` command."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+SAMPLES = Path(__file__).resolve().parents[1] / "samples"
+GLOSSY = str(SAMPLES / "glossy-sphere.png")
+
+
+def photofit(*args, cwd=None, **kwargs):
+    return subprocess.run([PHOTOFIT, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=300, **kwargs)
+
+
+def test_fit_of_a_missing_image_says_so_not_no_sidecar(tmp_path):
+    done = photofit("fit", "nonexist.png", cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr == "photofit: error: nonexist.png: no such image, sidecar or folder\n"
+
+
+def test_existing_output_is_reported_only_after_the_input_is_read(tmp_path):
+    (tmp_path / "a.json").write_text("{}")
+    done = photofit("fit", "nonexist.png", "-o", "a.json", cwd=tmp_path)
+    assert "no such image" in done.stderr and "already exists" not in done.stderr
+    done = photofit("fit", GLOSSY, "-o", "a.json", cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr == "photofit: error: a.json: already exists (--force replaces it)\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]  # not the report either
+
+
+def test_report_is_named_after_the_result_and_the_summary_says_what_kd_is(tmp_path):
+    (tmp_path / "out").mkdir()
+    done = photofit("fit", GLOSSY, "-o", "out/a.json", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.json", "a_report.html"]
+    fitted = json.loads((tmp_path / "out" / "a.json").read_text())
+    line = next(x for x in done.stdout.splitlines() if x.startswith("diffuse kd*C_s"))
+    products = ", ".join(f"{v:.4f}" for v in fitted["diffuse_rgb"]["value"])
+    assert line.startswith(f"diffuse kd*C_s {products} = kd ")  # 0.54, 0.30, 0.12 for the sample
+    assert "(C_s normalised: largest channel 1)" in line
+    assert max(fitted["coefficients"]["surface_colour"]) == pytest.approx(1.0)
+    assert done.stderr == ""  # no progress bar, no warning off a terminal
+
+
+def test_closed_pipe_ends_quietly(tmp_path):
+    for args in (["fit", GLOSSY, "-o", "p.json"], ["render", "--help"]):
+        reader, writer = os.pipe()
+        os.close(reader)  # like `| head` that has already exited
+        done = subprocess.run([PHOTOFIT, *args], stdout=writer, stderr=subprocess.PIPE,
+                              text=True, cwd=tmp_path, timeout=300)
+        os.close(writer)
+        assert done.returncode == 0 and done.stderr == "", (args, done.stderr)
+
+
+def test_progress_bar_only_on_a_terminal(tmp_path):
+    done = photofit("fit", SAMPLES / "lights12", "-o", "l.json", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "\r" not in done.stderr and done.stderr == ""
+    assert done.stdout.endswith("\n")
+
+
+def test_sigterm_leaves_all_outputs_or_none(tmp_path):
+    process = subprocess.Popen([PHOTOFIT, "fit", GLOSSY, "-o", "t.json"], cwd=tmp_path,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(1.0)  # start-up and the fit: somewhere inside the command
+    process.send_signal(signal.SIGTERM)
+    out, err = process.communicate(timeout=300)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert "Traceback" not in err and len(err.splitlines()) <= 1, err
+    if process.returncode == 0:  # finished before the signal
+        assert left == ["t.json", "t_report.html"]
+    else:
+        assert process.returncode in (130, -signal.SIGTERM), (process.returncode, err)
+        assert left == [], left  # no staging folder, no half of the pair
+
+
+def test_readme_example_runs_from_any_folder(tmp_path):
+    code = ("from photofit.fit import fit_capture\n"
+            "from photofit.samples import sample_path\n"
+            "result = fit_capture(sample_path('glossy-sphere.png'))\n"
+            "assert result, result.message\n"
+            "print(round(result.data['shininess']['value']))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=tmp_path, check=True, timeout=300)
+    assert done.stdout.strip() == "40"
+
+
+def test_library_errors_name_python_arguments_the_cli_flags(tmp_path):
+    from photofit.errors import PhotofitError
+    from photofit.fit import fit_capture
+    from photofit.io.files import check_output_path
+
+    (tmp_path / "x.json").write_text("{}")
+    with pytest.raises(PhotofitError, match=r"force=True") as caught:
+        check_output_path(tmp_path / "x.json")
+    assert "--" not in str(caught.value)
+    image = tmp_path / "lone.png"
+    image.write_bytes((SAMPLES / "glossy-sphere.png").read_bytes())
+    with pytest.raises(PhotofitError, match=r"detect_sphere=True") as caught:
+        fit_capture(image)
+    assert "--" not in str(caught.value)
+    done = photofit("fit", image, "-o", "y.json", cwd=tmp_path)
+    assert "--detect-sphere" in done.stderr and "detect_sphere" not in done.stderr
+
+
+def test_bench_fit_without_the_naive_baseline_does_not_announce_it():
+    from photofit_cli.main import build_parser
+
+    args = build_parser().parse_args(["bench", "fit", "--no-naive"])
+    assert args.no_naive
+    done = subprocess.run([PHOTOFIT, "bench", "fit", "--no-naive", "--sizes", "128",
+                           "--repeats", "1"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "naive baseline takes a while" not in done.stdout
+    assert done.stdout.startswith("fitting (one core) ...")
