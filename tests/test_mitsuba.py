@@ -156,6 +156,33 @@ def test_roughconductor_is_walters_microfacet(projection, distribution, alpha):
     assert difference.max() < 1e-5 * expected.max()  # 1.6e-6 measured
 
 
+def dielectric_fresnel(cosine, eta):
+    """Unpolarised Fresnel reflectance entering a dielectric of relative index eta > 1."""
+    transmitted = np.sqrt(np.clip(1 - (1 - cosine**2) / eta**2, 0, None))
+    rs = (cosine - eta * transmitted) / (cosine + eta * transmitted)
+    rp = (eta * cosine - transmitted) / (eta * cosine + transmitted)
+    return 0.5 * (rs**2 + rp**2)
+
+
+@pytest.mark.parametrize("projection", ["orthographic", "perspective"])
+def test_plastic_is_the_fresnel_weighted_substrate(projection):
+    # pins Mitsuba's smooth plastic for a coated-diffuse lobe: under E = pi,
+    # L = rho (1 - F(n.v)) (1 - F(n.l)) n.l / (eta^2 (1 - F_dr)), F_dr the internal diffuse
+    # Fresnel reflectance by Egan and Hilgeman's fit at 1/eta (as Mitsuba computes it)
+    eta = 1.49 / 1.000277
+    inverse = 1 / eta
+    fdr = -1.4399 * inverse**2 + 0.7099 * inverse + 0.6681 + 0.0636 / inverse  # 0.5905
+    r = render_mitsuba_sphere({"type": "plastic", "diffuse_reflectance": 0.6}, L, 64, projection)
+    surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
+    nl = surface.normals @ L
+    nv = np.clip(np.sum(surface.normals * surface.view, -1), 1e-9, 1)
+    expected = np.where(nl > 0, 0.6 * (1 - dielectric_fresnel(nv, eta))
+                        * (1 - dielectric_fresnel(np.clip(nl, 1e-9, 1), eta)) * nl
+                        / (eta**2 * (1 - fdr)), 0)
+    # 8e-6 (ortho), 6e-5 (perspective, at grazing view) of a 0.61 peak measured
+    assert np.abs(surface.values(r.image)[:, 0] - expected).max() < 2e-4
+
+
 def test_mesh_capture_matches_the_gbuffer():
     light = Light(direction=L)
     scene = mesh_scene("photofit/bench/capsule.obj", Material(), light, 96, 96,
