@@ -183,6 +183,21 @@ def test_plastic_is_the_fresnel_weighted_substrate(projection):
     assert np.abs(surface.values(r.image)[:, 0] - expected).max() < 2e-4
 
 
+@pytest.mark.parametrize("distribution, alpha", [("ggx", 0.1), ("beckmann", 0.3)])
+def test_roughplastic_coating_is_fresnel_times_microfacet(distribution, alpha):
+    # with a black substrate, roughplastic is its coating alone: the dielectric's exact Fresnel
+    # reflectance at the half vector times Walter's microfacet (1.9e-6 of the peak measured)
+    r = render_mitsuba_sphere({"type": "roughplastic", "distribution": distribution,
+                               "alpha": alpha, "diffuse_reflectance": 0.0}, L, 64)
+    surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
+    half = surface.view + L
+    half /= np.linalg.norm(half, axis=-1, keepdims=True)
+    expected = walter_microfacet(surface.normals, surface.view, L, alpha, distribution) \
+        * dielectric_fresnel(half @ L, 1.49 / 1.000277)
+    difference = np.abs(surface.values(r.image)[:, 0] - expected)
+    assert difference.max() < 1e-5 * expected.max()
+
+
 def test_mesh_capture_matches_the_gbuffer():
     light = Light(direction=L)
     scene = mesh_scene("photofit/bench/capsule.obj", Material(), light, 96, 96,
