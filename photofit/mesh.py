@@ -179,6 +179,33 @@ def _check_references(path, data):
                 raise PhotofitError(f"{path}: refers to a file outside its folder ({target!r})")
 
 
+def _plain_obj(data):
+    """(vertices, faces) of an OBJ file made only of ``v x y z`` and ``f i j k`` lines (1-based
+    positive indices, no slashes) and comments, as trimesh reads it; None for anything else
+    (trimesh reads that). Importing trimesh costs a third of a second at start-up."""
+    vertex_rows, face_rows = [], []
+    for line in data.splitlines():
+        words = line.split()
+        if not words or words[0].startswith(b"#"):
+            continue
+        if words[0] == b"v" and len(words) == 4:
+            vertex_rows.append(words[1:])
+        elif words[0] == b"f" and len(words) == 4 and all(w.isdigit() for w in words[1:]):
+            face_rows.append(words[1:])
+        else:
+            return None
+    if not vertex_rows or not face_rows:
+        return None
+    try:
+        vertices = np.array(vertex_rows, dtype=np.float64)
+    except ValueError:
+        return None
+    faces = np.array(face_rows, dtype=np.int64) - 1
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        return None
+    return vertices, faces
+
+
 def load_mesh(path, allow_non_manifold=False):
     """Load a triangle mesh file (OBJ, PLY, STL, GLB/glTF, OFF) through trimesh.
 
@@ -190,8 +217,6 @@ def load_mesh(path, allow_non_manifold=False):
     ``allow_non_manifold``) an edge shared by more than two faces.
     """
     import io
-
-    import trimesh
 
     path = os.fspath(path)
     suffix = os.path.splitext(path)[1].lower()
@@ -206,14 +231,20 @@ def load_mesh(path, allow_non_manifold=False):
         raise PhotofitError(f"{path}: the file is empty")
     if suffix in (".obj", ".gltf"):
         _check_references(path, data)
-    try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], force="mesh",
-                              process=False, resolver=None)
-    except Exception as exc:  # trimesh raises many types for files it cannot parse
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise PhotofitError(f"{path}: cannot parse the mesh ({reason})") from None
-    faces = getattr(loaded, "faces", None)
-    vertices = getattr(loaded, "vertices", None)
+    plain = _plain_obj(data) if suffix == ".obj" else None
+    if plain is not None:  # only v and triangle f lines: read here, trimesh not imported
+        vertices, faces = plain
+    else:
+        import trimesh
+
+        try:
+            loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], force="mesh",
+                                  process=False, resolver=None)
+        except Exception as exc:  # trimesh raises many types for files it cannot parse
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise PhotofitError(f"{path}: cannot parse the mesh ({reason})") from None
+        faces = getattr(loaded, "faces", None)
+        vertices = getattr(loaded, "vertices", None)
     if faces is None or vertices is None or len(faces) == 0:
         raise PhotofitError(f"{path}: the mesh has no faces")
     mesh = TriangleMesh(np.asarray(vertices), np.asarray(faces), name=path)

@@ -75,3 +75,22 @@ def test_icosphere_is_trimeshs_without_importing_it():
         np.testing.assert_array_equal(mesh.faces, reference.faces)
         np.testing.assert_allclose(mesh.vertices, [1.0, 0.0, 0.0] + 2.0 * reference.vertices,
                                    rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["meshes/sphere-320.obj", "meshes/capsule.obj"])
+def test_plain_obj_is_read_as_trimesh_reads_it(name):
+    import io
+
+    import numpy as np
+    import trimesh
+
+    from photofit.mesh import _plain_obj, load_mesh
+    from photofit.samples import sample_path
+
+    data = sample_path(name).read_bytes()
+    reference = trimesh.load(io.BytesIO(data), file_type="obj", force="mesh", process=False)
+    vertices, faces = _plain_obj(data)
+    np.testing.assert_array_equal(vertices, reference.vertices)
+    np.testing.assert_array_equal(faces, reference.faces)
+    assert len(load_mesh(sample_path(name)).faces) == len(reference.faces)
+    assert _plain_obj(data.replace(b"\nf ", b"\nvn 0 0 1\nf ", 1)) is None  # trimesh's then

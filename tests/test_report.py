@@ -543,8 +543,22 @@ def test_figures_are_drawn_without_matplotlib(tmp_path):
     probe = ("import sys; from photofit_cli.main import main; "
              f"main(['fit', {str(SAMPLES / 'glossy-sphere.png')!r}, '-o', "
              f"{str(tmp_path / 'g.json')!r}]); "
-             "print(sorted(m for m in ('matplotlib', 'colour', 'trimesh') if m in sys.modules))")
+             "print(sorted(m for m in ('matplotlib', 'colour', 'trimesh', 'scipy.ndimage') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           check=True)
     assert done.stdout.strip().splitlines()[-1] == "[]"
     assert (tmp_path / "g_report.html").stat().st_size > 10_000
+
+
+def test_ssim_map_is_scikit_images():
+    from skimage.metrics import structural_similarity
+
+    from photofit.report.metrics import ssim_map
+
+    rng = np.random.default_rng(1234)
+    a = rng.uniform(0, 1, (40, 56, 3))
+    b = np.clip(a + rng.normal(0, 0.1, a.shape), 0, 1)
+    _, reference = structural_similarity(a, b, channel_axis=2, data_range=1.0,
+                                         gaussian_weights=True, sigma=1.5,
+                                         use_sample_covariance=False, full=True)
+    np.testing.assert_allclose(ssim_map(a, b), reference, rtol=0, atol=1e-9)

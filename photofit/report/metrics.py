@@ -5,11 +5,18 @@ tone curve). The metric names are fixed (:data:`METRIC_NAMES`):
 
 * ``rmse`` — :math:`\sqrt{\frac{1}{3P}\sum_{p,c} (r_{pc} - x_{pc})^2}` over the P masked pixels;
 * ``psnr_db`` — :math:`10 \log_{10}(1 / \mathrm{MSE})`, peak 1 (full scale);
-* ``ssim`` — the structural similarity of Wang et al. (2004), scikit-image's
-  ``structural_similarity`` with its Gaussian window (sigma 1.5, :math:`K_1 = 0.01`,
-  :math:`K_2 = 0.03`, data range 1) per channel, its map averaged over the masked pixels and the
-  channels; pixels outside the mask are set to 0 in both images first, so windows at the
-  silhouette compare the object only;
+* ``ssim`` — the structural similarity of Wang et al. (2004) as scikit-image's
+  ``structural_similarity`` computes it with its Gaussian window (sigma 1.5, truncated at 3.5
+  sigma, reflected at the border, :math:`K_1 = 0.01`, :math:`K_2 = 0.03`, data range 1, the
+  population covariance) per channel,
+
+  .. math:: S = \frac{(2\mu_x\mu_y + C_1)(2\sigma_{xy} + C_2)}
+                      {(\mu_x^2 + \mu_y^2 + C_1)(\sigma_x^2 + \sigma_y^2 + C_2)},
+
+  its map averaged over the masked pixels and the channels; pixels outside the mask are set to
+  0 in both images first, so windows at the silhouette compare the object only. The filter is
+  OpenCV's separable one (scikit-image's import of scipy.ndimage costs a quarter of a second);
+  a test holds the two to 1e-9;
 * ``delta_e2000_mean``, ``delta_e2000_p95`` — CIEDE2000 colour differences between the two
   images read as linear sRGB, per pixel, by the calibration's
   :func:`photofit.calibrate.colour.delta_e_2000` (linear sRGB to CIE XYZ to CIELAB relative to
@@ -20,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["METRIC_NAMES", "rmse", "psnr", "ssim", "image_metrics"]
+__all__ = ["METRIC_NAMES", "SSIM_SIGMA", "rmse", "psnr", "ssim", "ssim_map", "image_metrics"]
 
 #: The metrics of each shading mode, by their fixed names.
 METRIC_NAMES = ("rmse", "psnr_db", "ssim", "delta_e2000_mean", "delta_e2000_p95")
@@ -38,17 +45,40 @@ def psnr(reference, test, peak=1.0):
     return float("inf") if mse == 0 else float(10.0 * np.log10(peak**2 / mse))
 
 
+#: The Gaussian window of SSIM: sigma, and its radius int(3.5 sigma + 0.5) (scikit-image's).
+SSIM_SIGMA = 1.5
+SSIM_RADIUS = int(3.5 * SSIM_SIGMA + 0.5)
+
+
+def _gaussian(image):
+    """scipy.ndimage.gaussian_filter(image, 1.5, truncate=3.5, mode="reflect") per channel."""
+    import cv2
+
+    x = np.arange(-SSIM_RADIUS, SSIM_RADIUS + 1, dtype=np.float64)
+    kernel = np.exp(-0.5 * (x / SSIM_SIGMA) ** 2)
+    kernel /= kernel.sum()
+    return cv2.sepFilter2D(np.ascontiguousarray(image, np.float64), cv2.CV_64F, kernel, kernel,
+                           borderType=cv2.BORDER_REFLECT)
+
+
+def ssim_map(reference, test, data_range=1.0):
+    """The SSIM map of two ``(H, W, 3)`` float images (module docstring), ``(H, W, 3)``."""
+    c1, c2 = (0.01 * data_range) ** 2, (0.03 * data_range) ** 2
+    x, y = np.asarray(reference, np.float64), np.asarray(test, np.float64)
+    mu_x, mu_y = _gaussian(x), _gaussian(y)
+    var_x = _gaussian(x * x) - mu_x * mu_x
+    var_y = _gaussian(y * y) - mu_y * mu_y
+    cov = _gaussian(x * y) - mu_x * mu_y
+    return ((2 * mu_x * mu_y + c1) * (2 * cov + c2)
+            / ((mu_x * mu_x + mu_y * mu_y + c1) * (var_x + var_y + c2)))
+
+
 def ssim(reference, test, mask, data_range=1.0):
     """Mean SSIM over the masked pixels of two ``(H, W, 3)`` images (module docstring)."""
-    from skimage.metrics import structural_similarity
-
     mask = np.asarray(mask, bool)
     reference = np.where(mask[..., None], np.asarray(reference, np.float64), 0.0)
     test = np.where(mask[..., None], np.asarray(test, np.float64), 0.0)
-    _, ssim_map = structural_similarity(reference, test, channel_axis=2, data_range=data_range,
-                                        gaussian_weights=True, sigma=1.5,
-                                        use_sample_covariance=False, full=True)
-    return float(np.mean(ssim_map[mask]))
+    return float(np.mean(ssim_map(reference, test, data_range)[mask]))
 
 
 def image_metrics(reference, test, mask):
