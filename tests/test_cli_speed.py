@@ -94,3 +94,17 @@ def test_plain_obj_is_read_as_trimesh_reads_it(name):
     np.testing.assert_array_equal(faces, reference.faces)
     assert len(load_mesh(sample_path(name)).faces) == len(reference.faces)
     assert _plain_obj(data.replace(b"\nf ", b"\nvn 0 0 1\nf ", 1)) is None  # trimesh's then
+
+
+def test_pose_matrix_is_scipys_euler_xyz():
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from photofit.synth.scene import pose_matrix
+
+    rng = np.random.default_rng(1234)
+    for angles in rng.uniform(-360, 360, (50, 3)):
+        np.testing.assert_allclose(pose_matrix(angles, (1, 2, 3))[:3, :3],
+                                   Rotation.from_euler("xyz", angles, degrees=True).as_matrix(),
+                                   rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(pose_matrix(), np.eye(4))

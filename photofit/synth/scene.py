@@ -19,11 +19,19 @@ SPHERE_SUBDIVISIONS = 6
 
 
 def pose_matrix(rotate_deg=(0.0, 0.0, 0.0), translate=(0.0, 0.0, 0.0)):
-    """Object-to-world 4x4: rotations about x, then y, then z (degrees), then a translation."""
-    from scipy.spatial.transform import Rotation
+    """Object-to-world 4x4: rotations about x, then y, then z (degrees), then a translation.
 
+    :math:`R = R_z(\\gamma) R_y(\\beta) R_x(\\alpha)` about the fixed axes (scipy's
+    ``Rotation.from_euler("xyz", ...)``, written out: importing scipy.spatial costs a third of
+    a second at start-up).
+    """
+    ax, ay, az = np.radians(np.asarray(rotate_deg, dtype=float))
+    cx, sx, cy, sy, cz, sz = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay), np.cos(az), np.sin(az)
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+    ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    rz = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
     pose = np.eye(4)
-    pose[:3, :3] = Rotation.from_euler("xyz", rotate_deg, degrees=True).as_matrix()
+    pose[:3, :3] = rz @ ry @ rx
     pose[:3, 3] = translate
     return pose
 
