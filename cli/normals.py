@@ -38,6 +38,9 @@ def add_parser(commands):
     p.add_argument("--integrate", choices=INTEGRATORS + ("none",), default="poisson",
                    help="depth from the normals: poisson (default, sparse least squares over "
                         "the mask), fft (Frankot-Chellappa) or none")
+    p.add_argument("--report", action="store_true",
+                   help="also write report.html: the maps, and the depth mesh re-rendered in "
+                        "flat, Gouraud and Phong shading beside a capture")
     p.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="the folder to write the results in")
     p.add_argument("--force", action="store_true", help="replace existing files there")
@@ -52,8 +55,10 @@ def run(args):
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise PhotofitError(f"{args.output}: exists and is not a folder")
     integrate = None if args.integrate == "none" else args.integrate
+    if args.report and integrate is None:
+        raise PhotofitError("--report: needs the depth (not with --integrate none)")
     if os.path.isdir(args.output):  # refuse before the work, not after it
-        for name in output_names(integrate is not None):
+        for name in output_names(integrate is not None, args.report):
             check_output_path(os.path.join(args.output, name), args.force)
     else:
         check_output_path(args.output, args.force)  # its parent must exist and be writable
@@ -61,7 +66,7 @@ def run(args):
         raise PhotofitError(f"--lights {args.lights}: no such file or folder")
     result = normals_from_folder(args.folder, args.lights, args.method, args.ambient,
                                  args.lobe, args.tone_curve, integrate=integrate)
-    write_outputs(result, args.output, args.force)
+    write_outputs(result, args.output, args.force, report=args.report)
     summary = result["summary"]
     std = summary["angle_std_deg"]
     print(f"{summary['method']} normals of {summary['pixels']:,} pixels from "
@@ -75,6 +80,6 @@ def run(args):
     if error is not None:
         print(f"angular error against {error['against']} over {error['pixels']:,} pixels: mean "
               f"{error['mean']:.3f}°, median {error['median']:.3f}°")
-    print(f"wrote {args.output}/ ({', '.join(output_names(integrate is not None))}) in "
-          f"{summary['time_s']['total']:.1f} s")
+    names = ", ".join(output_names(integrate is not None, args.report))
+    print(f"wrote {args.output}/ ({names}) in {summary['time_s']['total']:.1f} s")
     return 0

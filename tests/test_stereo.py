@@ -164,7 +164,7 @@ def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, 
 
     folder, out = tmp_path / "capsule", tmp_path / "out"
     write_capsule_set(folder, lights=24)
-    assert main(["normals", str(folder), "-o", str(out)]) == 0
+    assert main(["normals", str(folder), "--report", "-o", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "angular error against Normal_gt.png" in printed
     summary = json.loads((out / "stereo.json").read_text())
@@ -175,6 +175,8 @@ def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, 
         < 0.01  # 16-bit codes
     mesh = trimesh.load(out / "depth.ply", process=False)
     assert len(mesh.vertices) == int(np.isfinite(np.load(out / "depth.npy")).sum())
+    page = (out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == 1 and "Gouraud" in page
     before = (out / "stereo.json").read_bytes()
     assert main(["normals", str(folder), "-o", str(out)]) == 2
     assert "already exists" in capsys.readouterr().err
@@ -221,6 +223,6 @@ def test_bundled_twelve_light_sphere_with_ambient_light():
 
     result = normals_from_folder(ROOT / "samples" / "lights12", ambient=True, integrate=None)
     summary = result["summary"]
-    assert summary["angular_error_deg"]["mean"] < 0.7  # measured 0.232° (median 0.006°)
-    assert summary["material"]["specular"] == pytest.approx(0.2, rel=0.15)  # measured 0.184
-    assert summary["material"]["shininess"] == pytest.approx(20, rel=0.15)  # measured 19.7
+    assert summary["angular_error_deg"]["mean"] < 0.45  # measured 0.140° (median 0.011°)
+    assert summary["material"]["specular"] == pytest.approx(0.2, rel=0.05)  # measured 0.197
+    assert summary["material"]["shininess"] == pytest.approx(20, rel=0.05)  # measured 19.9

@@ -5,7 +5,8 @@ lights: the set's own lists or another folder's, e.g. what ``photofit lights`` w
 estimators of :mod:`photofit.stereo` and, when the folder has ``Normal_gt.png`` or
 ``Normal_gt.mat``, measures the angular error over the mask. :func:`write_outputs` writes the
 DiLiGenT-style results: ``normal.png`` (16-bit (n+1)/2), ``normal.npy``, ``albedo.png``,
-``normal_std_deg.npy``, ``depth.npy``, ``depth.ply`` and ``stereo.json``.
+``normal_std_deg.npy``, ``depth.npy``, ``depth.ply``, ``stereo.json`` and, when asked,
+``report.html`` (:mod:`photofit.report.normals_page`).
 """
 
 from __future__ import annotations
@@ -146,10 +147,13 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
         summary["depth"] = {"integrator": integrate,
                             "range": float(np.nanmax(depth) - np.nanmin(depth))}
     truth = _ground_truth(light_set.folder, mask)
+    error_map = None
     if truth is not None:
         gt, valid, name = truth
         both = valid.ravel()[pixels]  # the object's pixels that the map has a normal for
         errors = angular_errors(result["estimate"].normals[both], gt.reshape(-1, 3)[pixels][both])
+        error_map = np.full(shape, np.nan)
+        error_map.ravel()[pixels[both]] = errors
         summary["angular_error_deg"] = {"against": name, "pixels": int(both.sum()),
                                         "mean": float(np.mean(errors)),
                                         "median": float(np.median(errors)),
@@ -157,7 +161,10 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
     summary["time_s"] = {"read": read_s, "solve": solve_s,
                          "total": time.perf_counter() - start}
     return {"summary": summary, "normals": normals, "mask": mask, "albedo": albedo,
-            "std_deg": std, "depth": depth, "camera": camera}
+            "std_deg": std, "depth": depth, "camera": camera, "error_deg": error_map,
+            "directions": np.asarray(directions), "intensities": np.asarray(intensities),
+            "images": [light_set.image_path(k) for k in range(len(directions))],
+            "tone_curve": tone_curve}
 
 
 def integrate_map(normals, mask, camera, method="poisson"):
@@ -177,15 +184,32 @@ def _ground_truth(folder, mask):
     return None
 
 
-def output_names(depth=True):
+def output_names(depth=True, report=False):
     """The files :func:`write_outputs` writes."""
     names = ["normal.png", "normal.npy", "albedo.png", "normal_std_deg.npy", "stereo.json"]
-    return names + (["depth.npy", "depth.ply"] if depth else [])
+    return names + (["depth.npy", "depth.ply"] if depth else []) + (
+        ["report.html"] if report else [])
 
 
-def write_outputs(result, folder, force=False):
-    """Write a :func:`normals_from_folder` result into ``folder``; nothing is replaced without
-    ``force``, and every target is checked before the first file is written."""
+def report_page(result):
+    """The HTML report (:mod:`photofit.report.normals_page`) beside the capture whose light is
+    nearest the view axis."""
+    from ..calibrate.tone import decode
+    from ..io.images import read_image
+    from ..report.normals_page import normals_report_html
+
+    index = int(np.argmax(result["directions"][:, 2]))
+    image, _ = read_image(result["images"][index])
+    if result["tone_curve"] != "linear":
+        image = decode(image, result["tone_curve"])
+    return normals_report_html(result, image, index, result["directions"][index],
+                               result["intensities"][index], result["error_deg"])
+
+
+def write_outputs(result, folder, force=False, report=False):
+    """Write a :func:`normals_from_folder` result into ``folder`` (and ``report.html`` with
+    ``report``); nothing is replaced without ``force``, and every target is checked before
+    the first file is written."""
     from ..io.files import atomic_output, check_output_path, write_json
     from ..io.images import write_pixels
     from ..io.normalmap import write_normal_map
@@ -194,10 +218,11 @@ def write_outputs(result, folder, force=False):
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise PhotofitError(f"{folder}: exists and is not a folder")
     os.makedirs(folder, exist_ok=True)
-    names = output_names(result["depth"] is not None)
+    names = output_names(result["depth"] is not None, report)
     paths = {name: os.path.join(folder, name) for name in names}
     for path in paths.values():
         check_output_path(path, force)
+    page = report_page(result) if report else None  # built before anything is written
     mask = result["mask"]
     write_normal_map(paths["normal.png"], result["normals"], mask, force)
     write_normal_map(paths["normal.npy"], result["normals"], mask, force)
@@ -222,4 +247,8 @@ def write_outputs(result, folder, force=False):
         with atomic_output(paths["depth.ply"], force) as temporary:
             mesh.export(temporary, file_type="ply")
     write_json(paths["stereo.json"], result["summary"], force)
+    if page is not None:
+        from ..io.files import write_text
+
+        write_text(paths["report.html"], page, force)
     return list(paths.values())

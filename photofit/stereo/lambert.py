@@ -158,12 +158,13 @@ def woodham(grey, directions):
     return NormalEstimate(normals, albedo, None, std, np.ones_like(grey), None, "woodham", 1)
 
 
-def fit_noise_model(residual, expected, weights, bins=8):
+def fit_noise_model(residual, expected, weights, bins=8, relative_floor=1e-7):
     """:class:`NoiseModel` from residuals of the observations in use (weight > 0.5).
 
     Per bin of the expected value (quantiles), the robust standard deviation
     :math:`1.4826\\,\\mathrm{median}|r|`; then :math:`\\sigma^2 = s_0^2 + s_1^2 x` by
-    non-negative least squares over the bins.
+    non-negative least squares over the bins. :math:`s_0` is at least ``relative_floor`` of
+    the largest expected value (float precision of noise-free data, or the model's own).
     """
     from scipy.optimize import nnls
 
@@ -182,7 +183,7 @@ def fit_noise_model(residual, expected, weights, bins=8):
         variances.append((1.4826 * float(np.median(r[chunk]))) ** 2)
     design = np.column_stack([np.ones(len(centres)), centres])
     (v0, v1), _ = nnls(design, np.asarray(variances))
-    floor = 1e-7 * max(float(np.max(x)), 1e-12)  # float precision of noise-free data
+    floor = relative_floor * max(float(np.max(x)), 1e-12)
     return NoiseModel(max(float(np.sqrt(v0)), floor), float(np.sqrt(v1)))
 
 
@@ -283,7 +284,13 @@ def channel_albedo(values, intensities, shading, weights, offset=None):
     values = np.asarray(values)
     intensities = np.asarray(intensities, float)
     albedo = np.zeros((values.shape[1], 3))
-    denominator = np.maximum(np.einsum("pk,pk->p", weights, shading**2), 1e-300)
+    denominator = np.einsum("pk,pk->p", weights, shading**2)
+    # a pixel whose weighted observations barely see the light: all its lit observations
+    thin = denominator < 1e-3 * np.median(denominator)
+    if thin.any():
+        weights = np.where(thin[:, None], (shading > 0).astype(float), weights)
+        denominator = np.einsum("pk,pk->p", weights, shading**2)
+    denominator = np.maximum(denominator, 1e-300)
     for c in range(3):
         ratio = values[:, :, c].T / intensities[None, :, c]
         if offset is not None:

@@ -37,6 +37,10 @@ __all__ = ["REFINE_ROUNDS", "refine_normals", "profile_material"]
 
 #: Alternations of the material step and the normal step.
 REFINE_ROUNDS = 4
+#: The noise model's floor in the refinement, relative to the brightest value: the model's own
+#: precision (renderers and ground truths interpolate shading normals differently at about this
+#: level, and a highlight magnifies it); without it noise-free data reject the highlights.
+MODEL_PRECISION = 1e-3
 #: Finite-difference step of the normal's tangent angles (radians).
 ANGLE_STEP = 1e-6
 
@@ -224,7 +228,7 @@ def refine_normals(grey, directions, view, start, ambient_column=None, observed=
                                                around=shininess if round_ else None)
         value = _model(light, normals, view, albedo, ambient, ambient_column, strength,
                        shininess, lobe)[0]
-        noise = fit_noise_model(grey - value, value, weights)
+        noise = fit_noise_model(grey - value, value, weights, relative_floor=MODEL_PRECISION)
         sigma = noise.sigma(value)
         weights = allowed * _tukey(grey - value, sigma)
         (normals, albedo, ambient), hessian = _normal_steps(
