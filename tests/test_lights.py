@@ -194,3 +194,33 @@ def test_unknown_lights_an_eight_bit_gamma_and_the_sphere_detected(tmp_path):
     errors = np.degrees(np.arccos(np.clip(np.sum(calibrated.directions * truth[::-1], axis=1),
                                           -1, 1)))
     assert np.median(errors) <= 0.3, errors
+
+
+def test_a_stand_in_front_of_the_sphere_is_left_out(tmp_path):
+    """No ambient light, a dark background, a stand over 15% of the rim, sphere detected."""
+    from photofit.io.images import write_pixels
+    from photofit.model import Light, Material
+    from photofit.synth.clutter import add_clutter, shade_sphere
+    from photofit.synth.lightset import spread_lights
+    from photofit.synth.sensor import Sensor
+
+    folder = tmp_path / "stand"
+    folder.mkdir()
+    directions, intensities = spread_lights(12, seed=1)
+    material = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.9, 0.7, 0.5])
+    sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=16)
+    rng = np.random.default_rng(0)
+    for k, (direction, intensity) in enumerate(zip(directions, intensities, strict=True)):
+        light = Light(direction=direction, colour=intensity, ambient=np.zeros(3))
+        radiance, coverage = shade_sphere(160, 200, (97.3, 81.6), 60.0, material, light)
+        radiance, _ = add_clutter(radiance, coverage, (97.3, 81.6), 60.0, background="dark",
+                                  rim_fraction=0.15, stand_angle_deg=270, seed=0)
+        write_pixels(str(folder / f"{k:03d}.png"), sensor.capture(radiance, rng))
+    np.savetxt(folder / "light_directions.txt", directions)
+    result = calibrate_light_set(folder, detect=True, compare=True)
+    errors = result["angle_errors_deg"]
+    # measured: 0.030 median, 0.093 max; each image alone (stand pixels in): 2.2 / 13
+    assert np.median(errors) <= 0.1 and errors.max() <= 0.3, errors
+    assert np.median(result["alone_errors_deg"]) > 5 * np.median(errors)
+    assert result["fit"]["pixels_rejected"] > 0
+    assert abs(result["tone"]["gamma"] - 1.0) < 0.01

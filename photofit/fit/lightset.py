@@ -211,6 +211,63 @@ def _start_shininess(values, used, normals, view, lights, intensities, rho, alph
     return best[1], best[2]
 
 
+def _candidates(data, used, names, lights, intensities, rho, alpha, gamma):
+    """Each model's coarse fit from the same start: name -> (problem, state, sums, BIC)."""
+    values, normals, view, known, fit_gamma, robust = data
+    count, fits = len(values), {}
+    for name in names:
+        shared = np.zeros(11)
+        shared[_RHO], shared[_ALPHA], shared[_GAMMA] = rho, alpha, gamma
+        shared[_LOGN] = np.log(10.0)
+        free_global = np.ones(11, bool)
+        free_global[_RHO] = known
+        free_global[_GAMMA] = fit_gamma
+        if name == "lambert":
+            free_global[_SIGMA] = free_global[_LOGN] = False
+        else:
+            n0, sigma0 = _start_shininess(values, used, normals, view, lights, intensities, rho,
+                                          alpha, gamma, name)
+            shared[_LOGN], shared[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
+        free_local = np.full(5, not known)
+        coarse = _coarse_problem(values, used, normals, view, _MODES[name], free_local,
+                                 free_global, robust)
+        state, sums = coarse.solve((lights.copy(), intensities.copy(), shared),
+                                   tolerance=1e-8)
+        parameters = len(coarse.glob) + len(coarse.local) * count
+        fits[name] = (coarse, state, sums, _bic(sums[2].sum(), int(sums[3].sum()),
+                                                parameters))
+    return fits
+
+
+def _inconsistent_pixels(values, used, normals, view, name, state, encoded, limit=4.0):
+    r"""Pixels the fit misses in most of the images where they are lit.
+
+    Per pixel p, the median over the images that light it (:math:`L_k\cdot N_p > 0.1`) of
+    :math:`|r_{kp}| / s`, with :math:`s` = 1.4826 MAD of all lit residuals; above ``limit``
+    the pixel is not the sphere's (a highlight misfit or noise moves with the light, an
+    occluder does not).
+    """
+    lights, intensities, shared = state
+    d = np.clip(np.einsum("pi,ki->kp", normals, lights), 0, None)
+    m = intensities[:, None, :] * shared[_RHO] * d[..., None] + shared[_ALPHA]
+    if name != "lambert":
+        lobe = np.array([specular_factor(lights[k], normals, view, float(np.exp(shared[_LOGN])),
+                                         lobe=name) for k in range(len(lights))])
+        m = m + intensities[:, None, :] * shared[_SIGMA] * lobe[..., None]
+    if encoded:
+        m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
+    residual = np.sqrt(np.sum((values - m) ** 2, axis=2))
+    lit = used & (d > 0.1)
+    if lit.sum() < 100:
+        return np.zeros(values.shape[1], bool)
+    scale = 1.4826 * np.median(residual[lit]) + 1e-12
+    score = np.where(lit, residual / scale, np.nan)
+    enough = lit.sum(axis=0) >= 2
+    median = np.full(values.shape[1], 0.0)
+    median[enough] = np.nanmedian(score[:, enough], axis=0)
+    return median > limit
+
+
 def _coarse_problem(values, used, normals, view, mode, free_local, free_global, robust,
                     stride=8):
     return _Problem(np.ascontiguousarray(values[:, ::stride]),
@@ -236,7 +293,7 @@ def _bic(rss, observations, parameters):
 
 
 def fit_set(values, used, normals, view, model="auto", lights=None, intensities=None,
-            fit_gamma=False, robust=True, jobs=None):
+            fit_gamma=False, robust=True, jobs=None, reject_pixels=True):
     """Fit one material (and, when not given, every image's light) to a set of K images.
 
     Parameters
@@ -258,6 +315,9 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         Huber re-weighting (k = 1.345 robust standard deviations) after the first convergence.
     jobs : int, optional
         Threads for the kernel; the result does not depend on it.
+    reject_pixels : bool
+        Leave out pixels that the fit misses in most images (:func:`_inconsistent_pixels`: a
+        stand or clamp in front of the sphere, a label, dust) and fit again, up to twice.
 
     Returns
     -------
@@ -302,33 +362,26 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         used = used & (np.einsum("pi,ki->kp", normals, lights) > 0.05)
     names = {"auto": ("lambert", "phong"), "auto-all": ("lambert", "phong", "blinn")}.get(
         model, (model,))
-    fits = {}
-    for name in names:
-        shared = np.zeros(11)
-        shared[_RHO], shared[_ALPHA], shared[_GAMMA] = rho, alpha, gamma
-        shared[_LOGN] = np.log(10.0)
-        free_global = np.ones(11, bool)
-        free_global[_RHO] = known
-        free_global[_GAMMA] = fit_gamma
-        if name == "lambert":
-            free_global[_SIGMA] = free_global[_LOGN] = False
-        else:
-            n0, sigma0 = _start_shininess(values, used, normals, view, lights, intensities, rho,
-                                          alpha, gamma, name)
-            shared[_LOGN], shared[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
-        free_local = np.full(5, not known)
-        coarse = _coarse_problem(values, used, normals, view, _MODES[name], free_local,
-                                 free_global, robust)
-        state, sums = coarse.solve((lights.copy(), intensities.copy(), shared),
-                                   tolerance=1e-8)
-        parameters = len(coarse.glob) + len(coarse.local) * count
-        fits[name] = (coarse, state, sums, _bic(sums[2].sum(), int(sums[3].sum()),
-                                                parameters))
+    data = (values, normals, view, known, fit_gamma, robust)
+    fits = _candidates(data, used, names, lights, intensities, rho, alpha, gamma)
     chosen = min(fits, key=lambda key: fits[key][3])  # by BIC on the same coarse sample
+    rejected = np.zeros(values.shape[1], bool)
+    for _ in range(2 if reject_pixels else 0):  # a stand, a label, dust: wrong in every image
+        bad = _inconsistent_pixels(values, used, normals, view, chosen, fits[chosen][1],
+                                   fit_gamma) & ~rejected
+        if bad.sum() <= 0.001 * len(bad):
+            break
+        rejected |= bad
+        used = used & ~rejected[None, :]
+        lights, intensities, shared = fits[chosen][1]
+        fits = _candidates(data, used, names, lights, intensities, shared[_RHO],
+                           shared[_ALPHA], shared[_GAMMA])
+        chosen = min(fits, key=lambda key: fits[key][3])
     state, sums, problem = _fine_solve(fits[chosen][0], values, used, normals, view,
                                        *fits[chosen][1:3])
     result = _statistics(problem, state, sums, int(sums[3].sum()))
     result.update(model=chosen, known_lights=known, fit_gamma=bool(fit_gamma),
+                  pixels_rejected=int(rejected.sum()), rejected=rejected,
                   model_selection={"criterion": "BIC", **{k: float(v[3]) for k, v in
                                                           fits.items()}},
                   fit_time_s=time.perf_counter() - start)
