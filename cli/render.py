@@ -25,6 +25,9 @@ def add_parser(commands):
                               "default)")
     shading.add_argument("--cull", choices=list(CULL_MODES), default="back",
                          help="faces to skip (default back)")
+    shading.add_argument("--shadows", action="store_true",
+                         help="cast shadows by shadow mapping: pixels that something nearer the "
+                              "light covers get only the ambient term")
     out = p.add_argument_group("output")
     out.add_argument("-o", "--output", required=True, metavar="FILE",
                      help=f"image file ({', '.join(IMAGE_WRITE_SUFFIXES)})")
@@ -44,8 +47,16 @@ def run(args):
     check_output_path(args.output, args.force)  # fail before any work
     scene = scene_from_args(args)
     start = time.perf_counter()
-    rendering = render(scene.mesh, scene.camera, scene.material, scene.light, args.shading,
-                       args.cull)
+    shadowed = ""
+    if args.shadows:
+        from photofit.raster.shadows import render_with_shadows
+
+        rendering, shadow = render_with_shadows(scene.mesh, scene.camera, scene.material,
+                                                scene.light, args.shading, cull=args.cull)
+        shadowed = f" ({int(shadow.sum()):,} in cast shadow)"
+    else:
+        rendering = render(scene.mesh, scene.camera, scene.material, scene.light, args.shading,
+                           args.cull)
     seconds = time.perf_counter() - start
     write_image(args.output, rendering.image, bit_depth=args.bit_depth, encoding=args.encoding,
                 force=args.force)

@@ -87,7 +87,8 @@ def cast_shadow_mask(mesh, camera, light, size=SHADOW_MAP_SIZE, bias_texels=1.5)
     return mask
 
 
-def render_with_shadows(mesh, camera, material, light, shading="phong", size=SHADOW_MAP_SIZE):
+def render_with_shadows(mesh, camera, material, light, shading="phong", size=SHADOW_MAP_SIZE,
+                        cull="back"):
     """:func:`photofit.raster.render` with cast shadows: shadowed pixels get the ambient term.
 
     Returns
@@ -99,8 +100,8 @@ def render_with_shadows(mesh, camera, material, light, shading="phong", size=SHA
     from ..model import shade
     from . import Rendering, render
 
-    frame = render(mesh, camera, material, light, shading)
-    shadow = cast_shadow_mask(mesh, camera, light, size)
+    frame = render(mesh, camera, material, light, shading, cull)
+    shadow = cast_shadow_mask(mesh, camera, light, size) & frame.mask
     if not shadow.any():
         return frame, shadow
     ambient_only = replace(material, kd=0.0, ks=0.0)
