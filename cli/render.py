@@ -62,5 +62,5 @@ def run(args):
                 force=args.force)
     width, height = args.size
     print(f"wrote {args.output}: {width}x{height}, {args.shading} shading, "
-          f"{len(scene.mesh.faces):,} faces, {int(rendering.mask.sum()):,} object pixels, "
-          f"rendered in {seconds * 1e3:.0f} ms")
+          f"{len(scene.mesh.faces):,} faces, {int(rendering.mask.sum()):,} object pixels"
+          f"{shadowed}, rendered in {seconds * 1e3:.0f} ms")
