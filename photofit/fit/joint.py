@@ -14,6 +14,8 @@ with :math:`d_k = \max(L_k\cdot N, 0)`, :math:`s_k` the Phong (or Blinn) lobe,
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from ..errors import PhotofitError
@@ -96,7 +98,11 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     from .tone_choice import apply_tone_curve, decide_tone_curve
 
     light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
-                               require_lights=True)
+                               require_lights=False)
+    if light_set.directions is None:
+        raise PhotofitError(f"{os.path.join(os.fspath(folder), 'light_directions.txt')}: no "
+                            "such file (a joint fit with known lights needs them; photofit "
+                            "lights estimates them)")
     geometry = set_geometry(light_set, jobs=jobs)
     choice = decide_tone_curve(tone_curve, (geometry.sidecar or {}).get("image"), gamma)
     samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress)
