@@ -158,7 +158,7 @@ def _arc_bins(points, strength, centre, radius, inliers):
     return covered
 
 
-def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolerance=1.5):
+def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=800, tolerance=1.5):
     """The circle with the longest radial arc of edge points, each pixel of it weighted by its
     strongest edge: centre (2,), radius, and the best circle of a similar size (within 1.5x)
     apart from it (its centre and its score over the best's)."""
@@ -182,9 +182,9 @@ def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolera
     if not ok.any():
         return None
     centre, radius = centre[ok], radius[ok]
-    sample = points if count <= 4000 else None
+    sample = points if count <= 2500 else None
     if sample is None:
-        keep = rng.choice(count, 4000, replace=False)
+        keep = rng.choice(count, 2500, replace=False)
         sample, sample_gradient, sample_strength = points[keep], gradient[keep], weight[keep]
     else:
         sample_gradient, sample_strength = gradient, weight
@@ -203,21 +203,22 @@ def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=1500, tolera
     return centre[best], float(radius[best]), rival
 
 
-def _fit_edge_circle(points, centre, radius):
-    """Geometric least-squares circle through points (robust), started at (centre, radius)."""
-    from scipy.optimize import least_squares
-
-    def residuals(p):
-        return np.hypot(points[:, 0] - p[0], points[:, 1] - p[1]) - p[2]
-
-    def jacobian(p):
-        du, dv = points[:, 0] - p[0], points[:, 1] - p[1]
+def _fit_edge_circle(points, centre, radius, iterations=12, scale=0.5):
+    r"""Geometric circle through points, robust: Gauss-Newton on :math:`|p_i - c| - r` with
+    the soft-L1 weights :math:`(1 + (e_i/0.5)^2)^{-1/2}`, started at (centre, radius)."""
+    x = np.array([*centre, radius], float)
+    for _ in range(iterations):
+        du, dv = points[:, 0] - x[0], points[:, 1] - x[1]
         rho = np.maximum(np.hypot(du, dv), 1e-9)
-        return np.column_stack([-du / rho, -dv / rho, -np.ones_like(rho)])
-
-    solution = least_squares(residuals, [*centre, radius], jacobian, loss="soft_l1",
-                             f_scale=0.5).x
-    return solution[:2], float(solution[2])
+        error = rho - x[2]
+        weight = 1.0 / np.sqrt(1.0 + (error / scale) ** 2)
+        jacobian = np.column_stack([-du / rho, -dv / rho, -np.ones_like(rho)])
+        step = np.linalg.lstsq(jacobian * np.sqrt(weight)[:, None], -error * np.sqrt(weight),
+                               rcond=None)[0]
+        x += step
+        if np.max(np.abs(step)) < 1e-4:
+            break
+    return x[:2], float(x[2])
 
 
 def _box_mean(d, p, q, antiderivative):
@@ -228,12 +229,13 @@ def _box_mean(d, p, q, antiderivative):
             + antiderivative(d - s)) / (p * q)
 
 
-def _profile_design(d, p, q, radius):
-    """(n, 3) columns of the limb model (B, A, S) at signed distance ``d`` inside the limb."""
+def _profile_design(d, p, q, radius, free_ramp=False):
+    """(n, 3) columns of the limb model (B, A, S) at signed distance ``d`` inside the limb, and
+    with ``free_ramp`` a fourth, a ramp :math:`T d` of its own (see :func:`_refine_profile`)."""
     step = _box_mean(d, p, q, lambda y: 0.5 * np.maximum(y, 0.0) ** 2)
     root = _box_mean(d, p, q, lambda y: (4.0 / 15.0) * np.maximum(y, 0.0) ** 2.5)
     ramp = _box_mean(d, p, q, lambda y: np.maximum(y, 0.0) ** 3 / 6.0)
-    return np.column_stack([1.0 - step, step - ramp / radius, root])
+    return np.column_stack([1.0 - step, step - ramp / radius, root] + [ramp] * free_ramp)
 
 
 def _sector_solve(design, values, sector, sectors, coefficients_too=False):
@@ -288,6 +290,18 @@ def _lit_sectors(coefficients, counts):
     return filled & (coefficients[:, 1] >= 0.25 * top)
 
 
+def _profile_residuals(u, v, values, sector, sectors, free_ramp):
+    """The residual function of the limb model over (centre u, v, radius)."""
+    def residuals(x, coefficients_too=False):
+        du, dv = u - x[0], v - x[1]
+        r = np.hypot(du, dv)
+        p, q = np.abs(du) / r, np.abs(dv) / r
+        design = _profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q), x[2], free_ramp)
+        return _sector_solve(design, values, sector, sectors, coefficients_too)
+
+    return residuals
+
+
 def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
     """Centre and radius from the limb's brightness profile in the used sectors (see module).
 
@@ -306,20 +320,21 @@ def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
             break
         values = values / max(np.percentile(np.abs(values), 99), 1e-12)
 
-        def residuals(x, u=u, v=v, values=values, sector=sector, both=False):
-            du, dv = u - x[0], v - x[1]
-            r = np.hypot(du, dv)
-            p, q = np.abs(du) / r, np.abs(dv) / r
-            return _sector_solve(_profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q),
-                                                 x[2]), values, sector, sectors, both)
-
+        residuals = _profile_residuals(u, v, values, sector, sectors, False)
         offsets = np.arange(-2.0, 2.01, 0.5)
         costs = [np.sum(residuals([*centre, radius + o]) ** 2) for o in offsets]
         start = np.array([*centre, radius + offsets[int(np.argmin(costs))]])
-        lit = _lit_sectors(residuals(start, both=True)[1], np.bincount(sector, None, sectors))
+        lit = _lit_sectors(residuals(start, True)[1], np.bincount(sector, None, sectors))
         if lit is not None and lit[sector].sum() >= 30:
-            u, v, values, sector = u[lit[sector]], v[lit[sector]], values[lit[sector]], \
-                sector[lit[sector]]
+            keep = lit[sector]
+            u, v, values, sector = u[keep], v[keep], values[keep], sector[keep]
+        # a free ramp where it pays for its parameters (BIC): the diffuse of a plastic fades
+        # toward the limb as its Fresnel transmission does, which the tied model cannot follow
+        fits = [_profile_residuals(u, v, values, sector, sectors, free) for free in (False, True)]
+        used = len(np.unique(sector))
+        bic = [len(values) * np.log(np.mean(f(start) ** 2) + 1e-300)
+               + (3 + free) * used * np.log(len(values)) for free, f in enumerate(fits)]
+        residuals = fits[int(np.argmin(bic))]
         solution = least_squares(residuals, start, diff_step=1e-4, method="lm")
         x = solution.x
         if not np.all(np.isfinite(x)) or np.hypot(*(x[:2] - centre)) > 2.0 or \

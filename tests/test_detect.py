@@ -193,3 +193,74 @@ def test_bad_arguments_are_named():
         detect_sphere_in_images([])
     with pytest.raises(PhotofitError, match="^image: has values that are not finite"):
         detect_sphere_in_image(np.full((40, 40), np.nan))
+
+
+def _mitsuba_sphere(size, centre, radius, light_dir, bsdf, wall, seed):
+    """A Mitsuba 3 (scalar_rgb) render: orthographic camera seeing [-1, 1]^2, a sphere, a rod
+    in front of its lower rim, a directional light and no ambient; a dim checkered wall behind
+    it or nothing. Returns the linear image and the disc (u, v), radius in pixels."""
+    mi = pytest.importorskip("mitsuba")
+    mi.set_variant("scalar_rgb")
+    transform = mi.ScalarTransform4f
+    scene = {
+        "type": "scene", "integrator": {"type": "direct"},
+        "sensor": {"type": "orthographic",
+                   "to_world": transform().look_at(origin=[0, 0, 5], target=[0, 0, 0],
+                                                   up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": size, "height": size,
+                            "rfilter": {"type": "box"}, "pixel_format": "rgb"},
+                   "sampler": {"type": "independent", "sample_count": 16, "seed": seed}},
+        "ball": {"type": "sphere", "center": [centre[0], centre[1], 0.0], "radius": radius,
+                 "bsdf": bsdf},
+        "sun": {"type": "directional", "direction": [-c for c in light_dir],
+                "irradiance": {"type": "rgb", "value": 2.0}},
+        "rod": {"type": "cube", "bsdf": {"type": "diffuse",
+                                         "reflectance": {"type": "rgb", "value": 0.1}},
+                "to_world": transform().translate([centre[0] + 0.05, centre[1] - 0.6 * radius
+                                                   - 0.5, 1.5]) @ transform().scale(
+                    [0.1, 0.5, 0.1])},
+    }
+    if wall:
+        scene["wall"] = {"type": "rectangle", "to_world": transform().translate([0, 0, -2])
+                         @ transform().scale([3, 3, 1]),
+                         "bsdf": {"type": "diffuse", "reflectance": {
+                             "type": "checkerboard", "color0": {"type": "rgb", "value": 0.02},
+                             "color1": {"type": "rgb", "value": 0.06},
+                             "to_uv": mi.ScalarTransform4f().scale([7, 7, 1])}}}
+    image = np.array(mi.render(mi.load_dict(scene)), np.float64)
+    scale = size / 2.0  # pixels per unit: the camera sees [-1, 1] across the film
+    return image, (size / 2 + centre[0] * scale, size / 2 - centre[1] * scale), radius * scale
+
+
+@pytest.mark.parametrize("bsdf, theta, wall", [
+    ({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.7, 0.5, 0.3]}}, 30, False),
+    ({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.6, 0.6]}}, 65, True),
+    ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.15,
+      "diffuse_reflectance": {"type": "rgb", "value": [0.3, 0.5, 0.7]}}, 45, False),
+    ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
+      "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}, 30, True),
+])
+def test_an_independent_renderer_mitsuba(bsdf, theta, wall):
+    e_centre, e_radius = _mitsuba_errors(bsdf, theta, wall, seed=theta)
+    # measured: 0.02-0.25 px, 0.08-0.6% (128 px, 16 spp, 8-bit sRGB with shot noise)
+    assert e_centre <= CENTRE_TOL_PX and e_radius <= RADIUS_TOL, (e_centre, e_radius)
+
+
+def _mitsuba_errors(bsdf, theta, wall, seed):
+    rng = np.random.default_rng(seed)
+    centre, radius = (rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2)), rng.uniform(0.5, 0.65)
+    light = _direction(theta, rng.uniform(0, 2 * np.pi))
+    radiance, disc, radius_px = _mitsuba_sphere(128, centre, radius, light, bsdf, wall, seed)
+    circle = detect_sphere_in_image(_captured(_sensor(rng, True), radiance, rng))
+    return _errors(circle, disc, radius_px)
+
+
+def test_mitsuba_plastic_lit_near_the_view_is_outside_the_target():
+    """A known gap: a rough plastic lit 15 degrees from the view. Its diffuse fades toward the
+    limb (Fresnel), so no side of the limb has a step, and the dark crescent on the far side
+    (1.2 px wide) is taken for part of the limb: measured 0.75 px and 1.3% (target 0.5 px,
+    0.5%). Asserted with about 2.5x margin, to catch it getting worse."""
+    bsdf = {"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
+            "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}
+    e_centre, e_radius = _mitsuba_errors(bsdf, 15, True, seed=15)
+    assert e_centre <= 2.0 and e_radius <= 0.035, (e_centre, e_radius)
