@@ -38,15 +38,18 @@ def one_by_one(values, used, surface, gamma):
                      .data["light"]["direction"] for k in range(len(values))])
 
 
-@pytest.mark.parametrize("count, material, bits, tone, model", [
-    (12, GLOSSY, 16, "linear", "phong"),
-    (12, MATTE, 8, "gamma", "lambert"),
-    (96, GLOSSY, 8, "gamma", "phong"),
-    (96, MATTE, 16, "linear", "lambert"),
+@pytest.mark.parametrize("count, material, bits, tone, model, projection", [
+    (12, GLOSSY, 16, "linear", "phong", "orthographic"),
+    (12, GLOSSY, 16, "linear", "phong", "perspective"),
+    (12, MATTE, 8, "gamma", "lambert", "orthographic"),
+    (96, GLOSSY, 8, "gamma", "phong", "orthographic"),
+    (96, MATTE, 16, "linear", "lambert", "orthographic"),
 ])
-def test_joint_lights_meet_the_targets_and_beat_one_by_one(count, material, bits, tone, model):
+def test_joint_lights_meet_the_targets_and_beat_one_by_one(count, material, bits, tone, model,
+                                                           projection):
     values, used, surface, truth, _ = camera_set(count, material, bits, tone,
-                                                 size=112 if count == 12 else 80)
+                                                 size=112 if count == 12 else 80,
+                                                 projection=projection)
     fit = fit_set(values, used, surface.normals, surface.view, fit_gamma=tone != "linear")
     errors = angle_errors_deg(fit["lights"], truth)
     alone = angle_errors_deg(one_by_one(values, used, surface, fit["gamma"]), truth)
