@@ -42,27 +42,30 @@ def make_bench_set(folder, count=96, radius_px=215.0, seed=5):
 
 
 def _command(args):
-    """Wall time and peak memory (MB) of a photofit command in a new process."""
+    """Wall time, peak memory (MB) and CPU time of a photofit command in a new process."""
     code = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
             "r = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
             "dt = time.perf_counter() - t; "
-            "m = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024; "
-            "print(dt, m, r.returncode); sys.stderr.write(r.stderr)")
+            "u = resource.getrusage(resource.RUSAGE_CHILDREN); "
+            "print(dt, u.ru_maxrss / 1024, u.ru_utime + u.ru_stime, r.returncode); "
+            "sys.stderr.write(r.stderr)")
     photofit = os.path.join(os.path.dirname(sys.executable), "photofit")
     out = subprocess.run([sys.executable, "-c", code, photofit, *args],
                          capture_output=True, text=True, timeout=600)
-    wall, memory, status = out.stdout.split()
+    wall, memory, cpu, status = out.stdout.split()
     if int(status) != 0:
         raise RuntimeError(out.stderr)
-    return float(wall), float(memory)
+    return float(wall), float(memory), float(cpu)
 
 
 def _timed(function, repeats):
-    times, value = [], None
+    times, cpus, value = [], [], None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         value = function()
         times.append(time.perf_counter() - start)
+        cpus.append(time.process_time() - cpu)
+    _timed.cpu = float(np.median(cpus))
     return float(np.median(times)), value
 
 
@@ -77,6 +80,8 @@ def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=Non
     rows = []
 
     def row(name, seconds, **extra):
+        if "cpu_s" not in extra:
+            extra["cpu_s"] = _timed.cpu
         rows.append({"name": name, "seconds": seconds, **extra})
         if on_row is not None:
             on_row(rows[-1])
@@ -94,8 +99,9 @@ def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=Non
                            (["fit", folder, "-o", os.path.join(tmp, "fit.json"), "--force"],
                             "photofit fit DIR, known lights (whole command)")):
             walls = [_command(args) for _ in range(repeats)]
-            row(name, float(np.median([w for w, _ in walls])),
-                peak_mb=max(m for _, m in walls))
+            row(name, float(np.median([w for w, _, _ in walls])),
+                peak_mb=max(m for _, m, _ in walls),
+                cpu_s=float(np.median([c for _, _, c in walls])))
         seconds, samples = _timed(lambda: read_set_samples(light_set, geometry, jobs=jobs),
                                   repeats)
         row("read the set (sampled pixels)", seconds)
@@ -152,18 +158,21 @@ def format_lightset_table(rows, info):
     """Markdown tables of :func:`run_lightset_benchmark`'s rows."""
     lines = [f"{info['images']} images of {SIZE[0]}x{SIZE[1]} 16-bit PNG, glossy exact-model "
              f"sphere (radius 215 px), {info['jobs']} threads", "",
-             "| step | median s | peak MB | light error median ° | max ° |",
-             "|---|---:|---:|---:|---:|"]
+             "| step | median wall s | CPU s | peak MB | light error median ° | max ° |",
+             "|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         peak = f"{r['peak_mb']:.0f}" if "peak_mb" in r else ""
         med = f"{r['median_deg']:.4f}" if "median_deg" in r else ""
         top = f"{r['max_deg']:.4f}" if "max_deg" in r else ""
-        lines.append(f"| {r['name']} | {r['seconds']:.2f} | {peak} | {med} | {top} |")
+        lines.append(f"| {r['name']} | {r['seconds']:.2f} | {r['cpu_s']:.2f} | {peak} | {med} "
+                     f"| {top} |")
     by_name = {r["name"]: r["seconds"] for r in rows}
     joint = by_name["joint calibration (unknown lights)"]
     alone = by_name["baseline: each image fitted alone"]
     lines += ["", f"joint calibration / one by one: {joint / alone:.2f} (time ratio, same "
-              "samples, same process)"]
+              "samples, same process); CPU s: user + system of all threads (the wall time on "
+              f"an idle machine with {info['jobs']} cores is about CPU / {info['jobs']} where "
+              "the work is parallel)"]
     if info["scaling"]:
         lines += ["", "| images | sphere radius px | sphere pixels | sampled per image | "
                       "read + calibrate s | ms per image |", "|---:|---:|---:|---:|---:|---:|"]
