@@ -105,3 +105,50 @@ def test_scaling_the_image_scales_the_diffuse_coefficients(light, scale):
 def test_normalize_is_idempotent():
     v = normalize(np.random.default_rng(3).normal(size=(50, 3)))
     np.testing.assert_allclose(normalize(v), v, atol=1e-15)
+
+
+def _other_data(kind, mat, light, offset, noise, seed):
+    """Pixels of the notes' model or of others: Lambert, black shadows, Blinn-Phong, an
+    over-subtracted black level, seeded noise."""
+    from photofit.model import diffuse_factor, specular_factor
+
+    if kind == "lambert":
+        mat = Material(kd=mat.kd, ka=mat.ka, ks=0.0, surface_colour=mat.surface_colour)
+    if kind == "black shadows":
+        mat = Material(kd=mat.kd, ka=0.0, ks=mat.ks, shininess=mat.shininess,
+                       surface_colour=mat.surface_colour)
+    if kind == "blinn":
+        d = diffuse_factor(light, SURFACE.normals)
+        s = specular_factor(light, SURFACE.normals, SURFACE.view, mat.shininess, lobe="blinn")
+        values = (np.outer(d, mat.kd * mat.surface_colour) + mat.ka * mat.surface_colour
+                  + mat.ks * s[:, None])
+    else:
+        values = exact_values(mat, Light(direction=light))
+    rng = np.random.default_rng(seed)
+    return values - offset + rng.normal(0.0, noise, values.shape)
+
+
+@settings(FAST, max_examples=60)
+@given(kind=st.sampled_from(["phong", "lambert", "black shadows", "blinn"]), light=unit.filter(
+    lambda v: v[2] > -0.3), mat=material, offset=st.sampled_from([0.0, 0.0, 0.05]),
+    noise=st.sampled_from([0.0, 0.01]), seed=st.integers(0, 2**16),
+    model=st.sampled_from(["auto", "lambert", "phong", "blinn"]))
+def test_no_fitted_coefficient_is_ever_negative(kind, light, mat, offset, noise, seed, model):
+    """kd, ka, ks >= 0 over random captures, the notes' model's and others', whatever model is
+    fitted; a coefficient at 0 is marked at its bound with an interval from 0."""
+    values = _other_data(kind, mat, light, offset, noise, seed)
+    result = fit_surface(values, SURFACE.normals, SURFACE.view, model=model)
+    if not result:
+        assert result.message
+        return
+    data = result.data
+    for key in ("diffuse_rgb", "ambient_rgb", "specular_rgb"):
+        if key not in data:
+            continue
+        block = data[key]
+        assert min(block["value"]) >= 0.0, (key, block["value"])
+        for value, bound, (low, _) in zip(block["value"], block.get("at_bound", [None] * 3),
+                                          block["ci95"], strict=True):
+            assert (bound == "lower") == (value == 0.0) and (bound != "lower" or low == 0.0)
+    coefficients = data["coefficients"]
+    assert coefficients["kd"] >= 0 and coefficients["ka"] >= 0 and coefficients.get("ks", 0) >= 0

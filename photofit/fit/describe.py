@@ -3,15 +3,18 @@ r"""A fitted shading model as the JSON-ready blocks of ``fit.json``.
 Every coefficient gets its value, standard error and 95% interval. A coefficient held at its
 physical bound (a product at 0, n at an end of :data:`photofit.model.SHININESS_RANGE`) is marked
 ``"at_bound": "lower"`` (or ``"upper"``) and gets the one-sided interval
-:math:`[0, 1.645\,\sigma]` (for n: :math:`[1, e^{1.645\,\sigma_{\log n}}]`), :math:`\sigma` the
-standard error it would have if it were free. With a misfit term the standard errors are split
-into the part the pixel noise explains (``std_noise``) and the part model misfit adds
-(``std_misfit``), :math:`\sigma^2 = \sigma_\text{noise}^2 + \sigma_\text{misfit}^2`.
+:math:`[0, 1.645\,\sigma]` (for n: :math:`[1, e^{1.645\,\sigma_{\log n}}]`), :math:`\sigma`
+the standard error it would have if it were free; n's intervals stay inside its range. With a
+misfit term the standard errors are split into the part the pixel noise explains
+(``std_noise``) and the part model misfit adds (``std_misfit``),
+:math:`\sigma^2 = \sigma_\text{noise}^2 + \sigma_\text{misfit}^2`.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from ..model import SHININESS_RANGE
 
 __all__ = ["Z95", "Z95_ONE_SIDED", "PRECISION_FLOOR", "describe"]
 
@@ -50,11 +53,15 @@ def _channel_block(values, std, state, noise_std=None):
 
 def _cone(covariance):
     block = covariance[:2, :2]
+    if not np.all(np.abs(block) < 1e150):
+        return float("inf")  # not determined
     eigen = np.linalg.eigvalsh(block) if np.all(np.isfinite(block)) else [np.inf]
     return float(np.degrees(np.sqrt(max(max(eigen), PRECISION_FLOOR**2) * CHI2_2_95)))
 
 
 def _angle_std(covariance):
+    if not np.all(np.abs(np.diag(covariance)[:2]) < 1e150):
+        return float("inf")
     return max(float(np.degrees(np.sqrt(max(np.trace(covariance[:2, :2]), 0.0)))),
                float(np.degrees(PRECISION_FLOOR)))
 
@@ -89,16 +96,24 @@ def describe(shading, model, light_colour=None, ambient_colour=None, noise_covar
                                      None if noise_std is None else noise_std[idx[name]])
     if specular:
         n, log_n_std = shading.shininess, float(std[2])
+        low, high = SHININESS_RANGE
+
+        def within(log_offset):  # n e^offset, inside n's range
+            return float(np.clip(np.exp(np.clip(np.log(n) + log_offset, -700, 700)), low,
+                                 high))
+
         block = {"value": float(n), "std": float(n * log_n_std),
-                 "ci95": [float(n * np.exp(-Z95 * log_n_std)),
-                          float(n * np.exp(Z95 * log_n_std))]}
+                 "ci95": [within(-Z95 * log_n_std), within(Z95 * log_n_std)]}
         if state[2] < 0:
             block["at_bound"] = "lower"
-            block["ci95"] = [float(n), float(n * np.exp(Z95_ONE_SIDED * log_n_std))]
-        elif state[2] > 0:
+            block["ci95"] = [float(n), within(Z95_ONE_SIDED * log_n_std)]
+        elif state[2] == 1:
             block["at_bound"] = "upper"
-            block["ci95"] = [float(n * np.exp(-Z95_ONE_SIDED * log_n_std)), float(n)]
-        if noise_std is not None:
+            block["ci95"] = [within(-Z95_ONE_SIDED * log_n_std), float(n)]
+        elif state[2] > 1:  # no highlight: n is not determined at all
+            block["std"] = None
+            block["ci95"] = [float(low), float(high)]
+        if noise_std is not None and state[2] <= 1:
             block["std_noise"] = float(n * min(noise_std[2], log_n_std))
             block["std_misfit"] = float(n * np.sqrt(max(log_n_std**2 - noise_std[2]**2, 0.0)))
         result["shininess"] = block

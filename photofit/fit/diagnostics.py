@@ -173,8 +173,8 @@ def _names(state, specular):
     kinds = ["diffuse", "ambient", "specular"][:per]
     names = []
     if specular and state[2] != 0:
-        names.append("n at " + ("1 (its lower bound)" if state[2] < 0 else
-                                "1000 (its upper bound)"))
+        names.append({-1: "n at 1 (its lower bound)", 1: "n at 1000 (its upper bound)"}.get(
+            int(state[2]), "n undetermined (no highlight)"))
     for k, kind in enumerate(kinds):
         channels = [_CHANNELS[c] for c in range(3) if state[shared + per * c + k] != 0]
         if channels:

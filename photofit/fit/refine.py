@@ -84,7 +84,7 @@ class ShadingFit:
     converged : bool
     bound : (p,) int8 array
         Per parameter: -1 at its lower bound (a coefficient at 0, n at 1), +1 at its upper
-        bound (n at 1000), 0 inside. A held parameter is not free: its covariance row is 0
+        bound (n at 1000), 0 inside, 2 for n when the specular term is 0 (undetermined). A held parameter is not free: its covariance row is 0
         but for the diagonal, the variance it would have if free (for a one-sided interval).
     bound_z : (p,) array
         For a held parameter, the unbounded optimum's distance past the bound in its standard
@@ -265,13 +265,21 @@ def _parameter_values(shininess, coefficients):
     return np.concatenate([head, coefficients.T.ravel()])
 
 
+#: The state of n when every specular coefficient is 0 (see :func:`_bound_state`).
+HELD = 2
+
+
 def _bound_state(shininess, coefficients):
-    """Per parameter: -1 at its lower bound, +1 at its upper bound, 0 inside."""
+    """Per parameter: -1 at its lower bound, +1 at its upper bound, 0 inside; n is
+    :data:`HELD` (not free, not at a bound) when the specular term is 0 in every channel."""
     lower, upper = parameter_bounds(shininess is not None)
     values = _parameter_values(shininess, coefficients)
     state = np.zeros(len(values), np.int8)
-    state[values <= lower + 1e-12] = -1
+    state[values <= lower] = -1
     state[values >= upper - 1e-12] = 1
+    state[2:][(values[2:] <= lower[2:] + 1e-12) & (state[2:] == 0)] = -1
+    if shininess is not None and np.all(coefficients[2] == 0):
+        state[2] = HELD  # no highlight: n has no effect on the model
     return state
 
 
@@ -541,18 +549,23 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
                 converged = True  # no step decreases the cost: a minimum to precision
                 break
     observations = 3 * len(values) + (0 if censored is None else 3 * len(censored))
+    # a coefficient projected to rounding distance of 0 is at its bound
+    coefficients = np.where(np.abs(coefficients) <= 1e-12 * max(np.abs(coefficients).max(),
+                                                                1e-300), 0.0, coefficients)
     state = _bound_state(shininess, coefficients)
     dof = max(observations - int(np.sum(state == 0)), 1)
     inverse, full = _bounded_inverse(jtj, state)
-    covariance = _embed_held(inverse * (cost / dof), full, state, cost / dof)
+    with np.errstate(invalid="ignore"):  # a singular system (inf) at zero cost: unbounded
+        covariance = np.nan_to_num(_embed_held(inverse * (cost / dof), full, state, cost / dof),
+                                   nan=np.inf)
     bound_z = np.zeros(len(jtr))
-    if np.any(state != 0) and np.all(np.isfinite(full)):
+    if np.any(np.abs(state) == 1) and np.all(np.isfinite(full)):
         # where the unbounded optimum lies, one Gauss-Newton step away, in standard errors
         try:
             unbounded = np.linalg.solve(jtj, jtr)
         except np.linalg.LinAlgError:
             unbounded = np.zeros(len(jtr))
-        held = state != 0
+        held = np.abs(state) == 1
         std = np.sqrt(np.maximum(full[held] * cost / dof, 1e-300))
         bound_z[held] = state[held] * unbounded[held] / std  # > 0: past the bound
     plain_cost = cost if np.all(weights == 1.0) else np.nan

@@ -1,0 +1,90 @@
+"""Each warning of fit.json: a capture that triggers it and one that must not."""
+
+import json
+
+import numpy as np
+import pytest
+
+from photofit.fit import fit, fit_capture
+from photofit.geometry import sphere_surface
+from photofit.model import Light, Material, shade
+from photofit.synth.capture import synthesize, write_capture
+from photofit.synth.scene import sphere_scene
+from photofit.synth.sensor import Sensor
+
+LIGHT = Light(direction=[0.3, 0.5, 0.8])
+GLOSSY = Material(kd=0.6, ka=0.05, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+
+
+def capture(material=GLOSSY, size=128, exposure=0.85, offset=0.0, vignetting=0.0, sigma=0.004,
+            seed=0):
+    """An 8-bit linear capture of the notes' model, with optional unmodelled effects."""
+    scene = sphere_scene(material, LIGHT, size, size)
+    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
+                             scene.geometry["radius"])
+    values = exposure * shade(surface.normals, surface.view, material, LIGHT) + offset
+    if vignetting:
+        rows, cols = np.divmod(surface.pixels, size)
+        r2 = ((rows - size / 2) ** 2 + (cols - size / 2) ** 2) / (size / 2) ** 2
+        values = values * (1 - vignetting * r2)[:, None]
+    values = values + np.random.default_rng(seed).normal(0, sigma, values.shape)
+    image = np.zeros((size, size, 3))
+    image.reshape(-1, 3)[surface.pixels] = np.round(np.clip(values, 0, 1) * 255) / 255
+    return image, scene
+
+
+def codes(image, scene, **kwargs):
+    result = fit(image, scene.camera, scene.geometry, **kwargs)
+    assert result, result.message
+    return {w["code"]: w for w in result.data["warnings"]}
+
+
+def test_a_clean_capture_has_no_warnings():
+    assert codes(*capture()) == {}
+
+
+def test_clipped_highlight():
+    warning = codes(*capture(exposure=1.6))["highlight_clipped"]
+    assert 0 < warning["fraction"] <= 1 and warning["pixels"] > 0
+    assert f"{warning['fraction']:.0%}" in warning["message"]
+
+
+def test_parameter_at_bound_and_optimum_outside():
+    found = codes(*capture(offset=-0.08), model="phong")
+    assert "ambient R/G/B at 0" in found["parameter_at_bound"]["parameters"]
+    assert found["optimum_outside_bounds"]["z"] > 3
+    mild = codes(*capture(material=Material(kd=0.6, ka=0.0, ks=0.4, shininess=30,
+                                            surface_colour=[0.9, 0.6, 0.3])), model="phong")
+    assert "optimum_outside_bounds" not in mild  # ka's truth is 0: at the bound, not past it
+
+
+def test_structured_residuals_say_where():
+    """An unmodelled vignetting (30% at the image's half width) against the same capture
+    without it."""
+    warning = codes(*capture(vignetting=0.3))["residuals_structured"]
+    assert warning["ratio"] > 3 and warning["where"]
+    assert "residuals_structured" not in codes(*capture())
+
+
+def test_too_few_pixels_near_the_highlight():
+    sharp = Material(kd=0.6, ka=0.05, ks=0.6, shininess=900, surface_colour=[0.9, 0.6, 0.3])
+    warning = codes(*capture(material=sharp, size=64), model="phong")
+    assert warning["highlight_underdetermined"]["pixels"] < 25
+    assert "highlight_underdetermined" not in codes(*capture(), model="phong")
+
+
+@pytest.mark.parametrize("encoding_given", [True, False])
+def test_tone_curve_assumed_unless_the_sidecar_says(tmp_path, encoding_given):
+    scene = sphere_scene(GLOSSY, LIGHT, 96, 96)
+    sidecar = write_capture(synthesize(scene, Sensor(bit_depth=16, tone_curve="linear",
+                                                     full_well=20000.0), "scanline", seed=0),
+                            str(tmp_path / "cap"))
+    if not encoding_given:
+        path = tmp_path / "cap.json"
+        data = json.loads(path.read_text())
+        del data["image"]["encoding"]
+        path.write_text(json.dumps(data))
+    result = fit_capture(sidecar)
+    assert result, result.message
+    found = {w["code"] for w in result.data["warnings"]}
+    assert ("tone_curve_assumed" in found) is not encoding_given
