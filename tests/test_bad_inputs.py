@@ -143,6 +143,9 @@ def corpus(tmp_path_factory):
         (d / name).mkdir()
         header = {"record": "definition", "schema": "photofit.bench.results", "benchmark": "x"}
         (d / name / "results.jsonl").write_text(json.dumps(header) + "\n" + row + "\n")
+    write_image(d / "shots" / "later.png", np.full((32, 32, 3), 0.5), bit_depth=16)
+    whole = (d / "shots" / "later.png").read_bytes()
+    (d / "shots" / "later.png").write_bytes(whole[:int(len(whole) * 0.8)])  # header intact
     (d / "out").mkdir()
     return d
 
@@ -272,6 +275,9 @@ CASES = {
     "results row []": (["bench", "summary", "rows_list"], "line 2 is not a results row", 2),
     "results row 5": (["bench", "summary", "rows_number"], "line 2 is not a results row", 2),
     "results row without case_id": (["bench", "summary", "rows_no_id"], "line 2", 2),
+    "linearize: a later input does not decode": (["linearize", "--calib", "profile32.json",
+                                                  "shots/shot.jpg", "shots/later.png", "-o",
+                                                  "{out}"], "later.png", 2),
     "report cannot be written: no fit either": ([*FIT, "good.png", "--report",
                                                  "nofolder/r.html"], "does not exist", 2),
 }

@@ -82,6 +82,22 @@ def test_sigterm_leaves_all_outputs_or_none(tmp_path):
         assert left == [], left  # no staging folder, no half of the pair
 
 
+def test_sigterm_during_a_light_set_leaves_no_half_set(tmp_path):
+    process = subprocess.Popen([PHOTOFIT, "synth", "--lights", "300", "--size", "48",
+                                "--subdivisions", "3", "--renderer", "scanline", "-o", "set"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)
+    time.sleep(2.5)
+    process.send_signal(signal.SIGTERM)
+    out, err = process.communicate(timeout=300)
+    assert "Traceback" not in err and len(err.splitlines()) <= 1, err
+    if process.returncode == 0:
+        assert len(list((tmp_path / "set").iterdir())) == 306
+    else:
+        assert process.returncode in (130, -signal.SIGTERM)
+        assert list(tmp_path.iterdir()) == []  # not the folder, not a staging folder
+
+
 def test_readme_example_runs_from_any_folder(tmp_path):
     code = ("from photofit.fit import fit_capture\n"
             "from photofit.samples import sample_path\n"

@@ -13,7 +13,7 @@ import os
 import numpy as np
 
 from ..errors import PhotofitError
-from .files import check_output_path, read_json_object, write_json
+from .files import check_output_path, output_transaction, read_json_object, write_json
 from .images import read_image, write_image, write_pixels
 
 __all__ = ["read_profile", "write_profile", "read_bracket", "read_frame", "linearize_files"]
@@ -162,24 +162,32 @@ def linearize_files(profile, paths, output_folder, force=False, progress=None):
     if not exists:
         os.mkdir(output_folder)
     written = []
-    for path, sidecar, outputs in plan:
-        stored, _ = read_image(path)
-        linear, clipped = profile.apply(stored, where=path)
-        write_image(outputs["image"], np.asarray(linear, np.float32), force=force)
-        write_pixels(outputs["clipped"], clipped.astype(np.uint8) * 255, None, force)
-        if sidecar is not None:
-            data = read_json_object(sidecar, "a capture sidecar")
-            data["image"] = dict(data.get("image", {}), encoding="linear", bit_depth=32)
-            data["image"].pop("gamma", None)
-            data["files"] = {"image": os.path.basename(outputs["image"]),
-                             "clipped": os.path.basename(outputs["clipped"])}
-            geometry = data.get("geometry", {})
-            if isinstance(geometry, dict) and isinstance(geometry.get("path"), str):
-                original = os.path.join(os.path.dirname(os.path.abspath(sidecar)),
-                                        geometry["path"])
-                data["geometry"] = dict(geometry, path=os.path.relpath(original, output_folder))
-            write_json(outputs["sidecar"], data, force)
-        written.append(outputs["image"])
-        if progress is not None:
-            progress(len(written), len(plan))
+    every = [output for _, _, outputs in plan for output in outputs.values()]
+    try:  # one transaction: the outputs of every input, or none (nor a folder it created)
+        with output_transaction(every, force) as staged:
+            for path, sidecar, outputs in plan:
+                stored, _ = read_image(path)
+                linear, clipped = profile.apply(stored, where=path)
+                write_image(staged[outputs["image"]], np.asarray(linear, np.float32), force=True)
+                write_pixels(staged[outputs["clipped"]], clipped.astype(np.uint8) * 255, None, True)
+                if sidecar is not None:
+                    data = read_json_object(sidecar, "a capture sidecar")
+                    data["image"] = dict(data.get("image", {}), encoding="linear", bit_depth=32)
+                    data["image"].pop("gamma", None)
+                    data["files"] = {"image": os.path.basename(outputs["image"]),
+                                     "clipped": os.path.basename(outputs["clipped"])}
+                    geometry = data.get("geometry", {})
+                    if isinstance(geometry, dict) and isinstance(geometry.get("path"), str):
+                        original = os.path.join(os.path.dirname(os.path.abspath(sidecar)),
+                                                geometry["path"])
+                        data["geometry"] = dict(geometry, path=os.path.relpath(
+                            original, output_folder))
+                    write_json(staged[outputs["sidecar"]], data, True)
+                written.append(outputs["image"])
+                if progress is not None:
+                    progress(len(written), len(plan))
+    except BaseException:
+        if not exists and os.path.isdir(output_folder) and not os.listdir(output_folder):
+            os.rmdir(output_folder)
+        raise
     return written

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
-from ..io.files import check_output_path, write_json
+from ..io.files import check_output_path, output_transaction, write_json
 from ..io.images import write_image, write_pixels
 
 __all__ = ["CAPTURE_SCHEMA", "CAPTURE_SCHEMA_VERSION", "RENDERERS", "Capture", "render_scene",
@@ -203,27 +203,36 @@ def write_capture(capture, stem, force=False, raw=False):
     """Write the capture's files next to each other; returns the sidecar path.
 
     Every path is checked first, so an existing file (without ``force``) or an unwritable folder
-    stops the whole capture before anything is written. With ``raw`` the frames are camera RAW
-    files (DNG, :mod:`photofit.synth.dng`) of the linear sensor values: the sensor's black level
-    is taken off them, as the DNG's own black level (its ``BlackLevel`` tag) stands for it and a
+    stops the whole capture before anything is written; the files are one transaction
+    (:func:`photofit.io.files.output_transaction`): all of them appear, or none. With ``raw``
+    the frames are camera RAW files (DNG, :mod:`photofit.synth.dng`) of the linear sensor
+    values: the sensor's black level is taken off them, as the DNG's own black level (its ``BlackLevel`` tag) stands for it and a
     raw developer subtracts that.
     """
     stem = os.fspath(stem)
     paths = capture_paths(stem, capture, raw)
     for path in paths.values():
         check_output_path(path, force)
+    with output_transaction(list(paths.values()), force) as staged:
+        _write_files(capture, paths, {name: staged[path] for name, path in paths.items()}, raw)
+    return paths["sidecar"]
+
+
+def _write_files(capture, paths, staged, raw):
+    """The files of :func:`write_capture`, at their staged paths (``paths``: where they go)."""
+    force = True  # the staged files are new; the targets were checked
     sensor = capture.sidecar["truth"]["sensor"]
     quality = sensor.get("jpeg_quality")
     black = float(sensor.get("black_level", 0.0)) if raw else 0.0
-    _write_pixels(paths["image"], capture.pixels - black if raw else capture.pixels, quality,
+    _write_pixels(staged["image"], capture.pixels - black if raw else capture.pixels, quality,
                   force)
     for name, pixels in capture.extras.items():
-        _write_pixels(paths[name], pixels - black if raw else pixels, quality, force)
-    _write_pixels(paths["mask"], np.repeat(
+        _write_pixels(staged[name], pixels - black if raw else pixels, quality, force)
+    _write_pixels(staged["mask"], np.repeat(
         np.rint(np.clip(capture.coverage, 0, 1) * 255).astype(np.uint8)[..., None], 3, axis=2),
         None, force)
     if capture.normals is not None:
-        write_image(paths["normals"], capture.normals, force=force)
+        write_image(staged["normals"], capture.normals, force=force)
     sidecar = dict(capture.sidecar)
     if raw:  # LibRaw develops DNGs to 16-bit linear values
         sidecar["image"] = {"bit_depth": 16, "encoding": "linear", "raw": True}
@@ -234,5 +243,4 @@ def write_capture(capture, stem, force=False, raw=False):
     if geometry.get("kind") == "mesh":  # the mesh is found relative to the sidecar
         sidecar["geometry"] = dict(geometry, path=os.path.relpath(
             os.path.abspath(geometry["path"]), folder))
-    write_json(paths["sidecar"], sidecar, force)
-    return paths["sidecar"]
+    write_json(staged["sidecar"], sidecar, force)

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..io.diligent import encode_normal_map, format_light_list
-from ..io.files import check_output_path, write_json, write_text
+from ..io.files import check_output_path, output_transaction, write_json, write_text
 from ..io.images import write_pixels
 from ..model import Light, shade
 from .capture import CAPTURE_SCHEMA_VERSION, exact_normals, render_scene
@@ -51,6 +51,7 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
     folder = os.fspath(folder)
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise PhotofitError(f"{folder}: exists and is not a folder")
+    created = not os.path.isdir(folder)
     os.makedirs(folder, exist_ok=True)
     if sensor.bit_depth not in (8, 16) or sensor.jpeg_quality is not None:
         sensor = replace(sensor, bit_depth=16, jpeg_quality=None)
@@ -60,32 +61,40 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
                        "mask.png", "Normal_gt.png", "photofit.json"]
     for name in outputs:
         check_output_path(os.path.join(folder, name), force)
-    rng = np.random.default_rng(seed)
-    coverage = None
-    for name, direction, intensity in zip(names, directions, intensities, strict=True):
-        light = Light(direction=direction, colour=intensity, ambient=scene.light.ambient)
-        lit = scene.with_light(light.validate())
-        radiance, coverage = (render(lit) if render is not None
-                              else render_scene(lit, renderer, shading))
-        write_pixels(os.path.join(folder, name), sensor.capture(radiance, rng), force=force)
-    texts = {"filenames.txt": "".join(n + "\n" for n in names),
-             "light_directions.txt": format_light_list(directions),
-             "light_intensities.txt": format_light_list(intensities)}
-    for name, text in texts.items():
-        write_text(os.path.join(folder, name), text, force)
-    write_pixels(os.path.join(folder, "mask.png"),
-                 np.rint(np.clip(coverage, 0, 1) * 255).astype(np.uint8), force=force)
-    write_pixels(os.path.join(folder, "Normal_gt.png"), encode_normal_map(exact_normals(scene)),
-                 force=force)
-    sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
-               "camera": scene.camera.to_dict(), "geometry": scene.geometry,
-               "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve},
-               "truth": {**(truth if truth is not None else {
-                             "renderer": renderer, "shading": shading,
-                             "material": scene.material.to_dict(),
-                             "ambient": [float(a) for a in scene.light.ambient]}),
-                         "sensor": sensor.to_dict(), "seed": int(seed)}}
-    write_json(os.path.join(folder, "photofit.json"), sidecar, force)
+    targets = {name: os.path.join(folder, name) for name in outputs}
+    try:  # one transaction: every file of the set, or none (and no folder it created)
+        with output_transaction(list(targets.values()), force) as staged:
+            at = {name: staged[path] for name, path in targets.items()}
+            rng = np.random.default_rng(seed)
+            coverage = None
+            for name, direction, intensity in zip(names, directions, intensities, strict=True):
+                light = Light(direction=direction, colour=intensity, ambient=scene.light.ambient)
+                lit = scene.with_light(light.validate())
+                radiance, coverage = (render(lit) if render is not None
+                                      else render_scene(lit, renderer, shading))
+                write_pixels(at[name], sensor.capture(radiance, rng), force=True)
+            texts = {"filenames.txt": "".join(n + "\n" for n in names),
+                     "light_directions.txt": format_light_list(directions),
+                     "light_intensities.txt": format_light_list(intensities)}
+            for name, text in texts.items():
+                write_text(at[name], text, True)
+            write_pixels(at["mask.png"],
+                         np.rint(np.clip(coverage, 0, 1) * 255).astype(np.uint8), force=True)
+            write_pixels(at["Normal_gt.png"], encode_normal_map(exact_normals(scene)),
+                         force=True)
+            sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
+                       "camera": scene.camera.to_dict(), "geometry": scene.geometry,
+                       "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve},
+                       "truth": {**(truth if truth is not None else {
+                                     "renderer": renderer, "shading": shading,
+                                     "material": scene.material.to_dict(),
+                                     "ambient": [float(a) for a in scene.light.ambient]}),
+                                 "sensor": sensor.to_dict(), "seed": int(seed)}}
+            write_json(at["photofit.json"], sidecar, True)
+    except BaseException:
+        if created and os.path.isdir(folder) and not os.listdir(folder):
+            os.rmdir(folder)
+        raise
     return folder
 
 
