@@ -46,6 +46,9 @@ def add_parser(commands):
                    help="threads (default 2); the result does not depend on it")
     p.add_argument("--compare", action="store_true",
                    help="also fit each image alone and print both errors (needs listed lights)")
+    p.add_argument("--report", metavar="FILE",
+                   help="also write an HTML report: the sphere found, capture | re-render | "
+                        "error for a sample of images, the error per image")
     p.add_argument("-o", "--output", required=True, metavar="FOLDER",
                    help="the calibrated light set to write")
     p.add_argument("--force", action="store_true", help="replace existing files there")
@@ -88,6 +91,8 @@ def run(args):
             check_output_path(os.path.join(args.output, name), args.force)
     else:
         check_output_path(args.output, args.force)  # its parent must exist and be writable
+    if args.report:
+        check_output_path(args.report, args.force)
     try:
         result = calibrate_light_set(args.folder, args.chrome, args.tone_curve, args.model,
                                      args.mask, args.detect_sphere, args.list, args.jobs,
@@ -98,6 +103,11 @@ def run(args):
             message += " (--mask FILE, or a photofit.json sidecar)"
         raise PhotofitError(message) from None
     baseline = result.get("alone_errors_deg")
+    page = None
+    if args.report:  # built before anything is written
+        from photofit.report.lightset import lightset_report
+
+        page = lightset_report(result, result["light_set"])
     from photofit.fit.lightset_io import lights_json, set_sidecar, sphere_mask
     from photofit.io.diligent import write_set_folder
 
@@ -131,4 +141,9 @@ def run(args):
             print(f"each image fitted alone: median {np.median(baseline):.3f}°, max "
                   f"{np.max(baseline):.3f}°")
     print(f"wrote {len(result['filenames'])} lights to {args.output}/")
+    if page is not None:
+        from photofit.io.files import write_text
+
+        write_text(args.report, page, args.force)
+        print(f"wrote {args.report}")
     return 0

@@ -74,6 +74,16 @@ def corpus(tmp_path_factory):
                        "dotdot.obj": "mtllib ../../secret.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
                                      "f 1 2 3\n"}.items():
         (d / name).write_text(text)
+    yy, xx = (np.mgrid[0:64, 0:64] + 0.5 - 32) / 25.0  # normal maps of a sphere (issue 15)
+    unit = np.dstack([xx, -yy, np.sqrt(np.clip(1 - xx**2 - yy**2, 0, None))])
+    unit[xx**2 + yy**2 >= 1] = 0.0
+    np.save(d / "normals_small.npy", unit[:40, :40])
+    np.save(d / "normals_long.npy", unit * 1.3)
+    with_nan = unit.copy()
+    with_nan[32, 32] = np.nan
+    np.save(d / "normals_nan.npy", with_nan)
+    np.save(d / "normals_codes.npy", np.where(unit.any(axis=2)[..., None], (unit + 1) / 2, 0.0))
+    _write_exr(str(d / "normals_raw.exr"), unit.astype(np.float32))
     sidecars = {
         "notjson": "{not json",
         "wrongtype": lambda s: s.update(schema_version="1"),
@@ -280,6 +290,18 @@ CASES = {
                                                   "{out}"], "later.png", 2),
     "report cannot be written: no fit either": ([*FIT, "good.png", "--report",
                                                  "nofolder/r.html"], "does not exist", 2),
+    "normal map of another size": ([*FIT, "good.png", "--normals", "normals_small.npy"],
+                                   "the map is 40x40 but the image is 64x64", 2),
+    "non-unit normals": ([*FIT, "good.png", "--normals", "normals_long.npy"],
+                         "normals_long.npy: 1976 normals are not unit vectors", 2),
+    "NaN in a normal map": ([*FIT, "good.png", "--normals", "normals_nan.npy"],
+                            "normals_nan.npy: NaN or infinite values (first at row 32", 2),
+    "(n+1)/2 codes in a .npy": ([*FIT, "good.png", "--normals", "normals_codes.npy"],
+                                "look like (n + 1) / 2 codes", 2),
+    "raw normals in an EXR": ([*FIT, "good.png", "--normals", "normals_raw.exr"],
+                              "outside [0, 1]: expected (n + 1) / 2 codes", 2),
+    "normals of a folder that is no photo set": (["normals", "out", "-o", "{out}"],
+                                                 "out: no filenames.txt", 2),
 }
 
 

@@ -147,9 +147,12 @@ def test_plain_folder_with_count_lines_and_a_mask_of_any_name(tmp_path):
     for name in ("light_directions.txt", "light_intensities.txt"):  # "12" on top
         (folder / name).write_text("12\n" + (folder / name).read_text())
     out = tmp_path / "calibrated"
-    run = subprocess.run([PHOTOFIT, "lights", str(folder), "--compare", "-o", str(out)],
-                         capture_output=True, text=True, timeout=600)
+    report = tmp_path / "set.html"
+    run = subprocess.run([PHOTOFIT, "lights", str(folder), "--compare", "-o", str(out),
+                          "--report", str(report)], capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
+    page = report.read_text()
+    assert page.count("data:image/png;base64") == 3 and "re-render" in page
     assert "ball.mask.tga" in run.stdout and "tone curve: gamma 1.0" in run.stdout
     assert "each image fitted alone" in run.stdout
     for name in ("filenames.txt", "light_directions.txt", "light_intensities.txt", "mask.png",

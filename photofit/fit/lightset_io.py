@@ -168,6 +168,7 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
     samples = read_set_samples(light_set, geometry, None if chrome else max_pixels, jobs,
                                progress)
     result = {"filenames": list(light_set.filenames), "geometry": geometry,
+              "light_set": light_set,
               "bit_depth": samples.bit_depth, "pixels": int(samples.values.shape[1])}
     if chrome:
         if choice.estimated:  # the highlight's centre does not depend on a monotone curve
