@@ -153,6 +153,10 @@ def corpus(tmp_path_factory):
         (d / name).mkdir()
         header = {"record": "definition", "schema": "photofit.bench.results", "benchmark": "x"}
         (d / name / "results.jsonl").write_text(json.dumps(header) + "\n" + row + "\n")
+    shutil.copytree(SAMPLES / "lights12", d / "lights_huge")
+    rows = (d / "lights_huge" / "light_directions.txt").read_text().splitlines()
+    (d / "lights_huge" / "light_directions.txt").write_text(
+        "\n".join(["1e308 1e308 1e308", *rows[1:]]) + "\n")
     write_image(d / "shots" / "later.png", np.full((32, 32, 3), 0.5), bit_depth=16)
     whole = (d / "shots" / "later.png").read_bytes()
     (d / "shots" / "later.png").write_bytes(whole[:int(len(whole) * 0.8)])  # header intact
@@ -288,6 +292,10 @@ CASES = {
     "linearize: a later input does not decode": (["linearize", "--calib", "profile32.json",
                                                   "shots/shot.jpg", "shots/later.png", "-o",
                                                   "{out}"], "later.png", 2),
+    "list over the line cap": (["--max-list-lines", "5", "lights", "lights", "-o", "{out}/l"],
+                               "more than the limit of 5 (--max-list-lines)", 2),
+    "light list row of 1e308": (["lights", "lights_huge", "-o", "{out}/l"],
+                                "light_directions.txt: line 1: numbers above 1e6", 2),
     "report cannot be written: no fit either": ([*FIT, "good.png", "--report",
                                                  "nofolder/r.html"], "does not exist", 2),
     "normal map of another size": ([*FIT, "good.png", "--normals", "normals_small.npy"],

@@ -45,13 +45,9 @@ class LightSet:
 
 
 def _read_rows(path, columns):
-    try:
-        with open(path, encoding="utf-8") as handle:
-            lines = [line.split() for line in handle if line.strip()]
-    except FileNotFoundError:
-        raise PhotofitError(f"{path}: no such file") from None
-    except UnicodeDecodeError:
-        raise PhotofitError(f"{path}: not a text file") from None
+    from .files import read_lines  # size and line caps
+
+    lines = [line.split() for line in read_lines(path)]
     if lines and len(lines[0]) == 1 and columns > 1:  # a count line on top: "12" then 12 rows
         try:
             declared = float(lines[0][0])
@@ -69,6 +65,8 @@ def _read_rows(path, columns):
             values = []
         if len(values) != columns or not all(np.isfinite(values)):
             raise PhotofitError(f"{path}: line {number} is not {columns} finite numbers")
+        if max(abs(v) for v in values) > 1e6:  # 1e308 overflows when it is normalised
+            raise PhotofitError(f"{path}: line {number}: numbers above 1e6 in magnitude")
         rows.append(values)
     return np.array(rows, dtype=float).reshape(-1, columns)
 
@@ -83,13 +81,9 @@ def _is_auxiliary(name):
 
 
 def _read_names(path):
-    try:
-        with open(path, encoding="utf-8") as handle:
-            return tuple(line.strip() for line in handle if line.strip())
-    except FileNotFoundError:
-        raise PhotofitError(f"{path}: no such file") from None
-    except (UnicodeDecodeError, IsADirectoryError):
-        raise PhotofitError(f"{path}: not a text file") from None
+    from .files import read_lines  # size and line caps
+
+    return tuple(read_lines(path))
 
 
 def find_mask(folder):

@@ -28,7 +28,7 @@ from ..errors import PhotofitError
 __all__ = ["LIMITS", "MAX_JSON_DEPTH", "MAX_JSON_MAGNITUDE", "MAX_INT_DIGITS", "set_limit",
            "check_number", "check_output_path", "output_transaction", "atomic_output",
            "read_json_object", "parse_json", "write_bytes", "write_text", "write_json",
-           "finite_json", "display_name"]
+           "finite_json", "display_name", "read_lines"]
 
 #: Size caps on inputs; ``set_limit`` (``photofit --max-json-bytes``) raises them.
 LIMITS = {"json_bytes": 32 * 2**20, "list_lines": 10_000}
@@ -261,6 +261,28 @@ def read_json_object(path, what="a JSON object"):
     if not isinstance(data, dict):
         raise PhotofitError(f"{where}: expected {what}")
     return data
+
+
+def read_lines(path):
+    """The non-blank lines of a text list (a set's ``filenames.txt``, light lists), stripped;
+    at most :data:`LIMITS` ``["list_lines"]`` lines and ``["json_bytes"]`` bytes."""
+    path = os.fspath(path)
+    where = display_name(path)
+    try:
+        size = os.path.getsize(path)
+        if size > LIMITS["json_bytes"]:
+            raise PhotofitError(f"{where}: {size:,} bytes, more than the limit of "
+                                f"{LIMITS['json_bytes']:,} for a list (json_bytes)")
+        with open(path, encoding="utf-8") as handle:
+            lines = [line.strip() for line in handle if line.strip()]
+    except FileNotFoundError:
+        raise PhotofitError(f"{where}: no such file") from None
+    except (UnicodeDecodeError, IsADirectoryError):
+        raise PhotofitError(f"{where}: not a text file") from None
+    if len(lines) > LIMITS["list_lines"]:
+        raise PhotofitError(f"{where}: {len(lines):,} lines, more than the limit of "
+                            f"{LIMITS['list_lines']:,} (list_lines)")
+    return lines
 
 
 def write_text(path, text, force=False):
