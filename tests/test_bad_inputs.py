@@ -304,7 +304,7 @@ CASES = {
                          "normals_long.npy: 1976 normals are not unit vectors", 2),
     "NaN in a normal map": ([*FIT, "good.png", "--normals", "normals_nan.npy"],
                             "normals_nan.npy: NaN or infinite values (first at row 32", 2),
-    "(n+1)/2 codes in a .npy": ([*FIT, "good.png", "--normals", "normals_codes.npy"],
+    "(n+1) over 2 codes in a .npy": ([*FIT, "good.png", "--normals", "normals_codes.npy"],
                                 "look like (n + 1) / 2 codes", 2),
     "raw normals in an EXR": ([*FIT, "good.png", "--normals", "normals_raw.exr"],
                               "outside [0, 1]: expected (n + 1) / 2 codes", 2),
