@@ -372,3 +372,24 @@ def test_cli_light_set(tmp_path):
     expected = lambert(surface.normals, light_set.directions[0], REFLECTANCE) \
         * light_set.intensities[0]
     assert np.abs(surface.values(image) - expected).max() < 1e-4
+
+
+def test_matte_capsule_with_shadowed_pixels_fits():
+    # Mitsuba shadows a few pixels at the capsule's terminator (0 where the model says lit):
+    # on exact data they shifted the Lambert least squares by more than the inliers' spread,
+    # every pixel fell outside the outlier band, and the fit failed ("no shading variation");
+    # the band is now centred on the residuals' median. Measured: light 0.0115 deg.
+    from photofit.bench.case import run_case as run_matrix_case
+    from photofit.bench.matrix import parse_definition
+
+    definition = parse_definition({"name": "capsule", "settings": {"size": 256}, "axes": {
+        "renderer": ["mitsuba"],
+        "geometry": [{"name": "capsule", "mesh": "capsule.obj", "rotate_deg": [70, 0, 30]}],
+        "material": [{"name": "matte", "kd": 0.8, "ka": 0.05, "ks": 0.0,
+                      "surface_colour": [0.8, 0.7, 0.6]}],
+        "light": [{"name": "35deg", "angle_deg": 35, "azimuth_deg": 60}],
+        "sensor": [{"name": "linear-16bit", "tone_curve": "linear", "bit_depth": 16}]}},
+        "capsule.json")
+    row = run_matrix_case(definition.cases[0], "capsule")
+    assert row["success"], row["message"]
+    assert row["metrics"]["angle_error_deg"] < 0.035

@@ -85,11 +85,14 @@ def _select(values, normals, valid, light, used, outlier_sigmas, step):
     rho, alpha, _ = _solve_given_light(values, normals, used, light)
     sample = np.flatnonzero(used)[::step]
     residual = values[sample] - (dot(normals[sample], light)[:, None] * rho + alpha)
-    scale = 1.4826 * np.median(np.abs(residual - np.median(residual, axis=0)), axis=0)
+    # the band is centred on the residuals' median: a few gross outliers (shadowed pixels) shift
+    # the least-squares fit by more than the inliers' spread on exact data
+    centre = np.median(residual, axis=0)
+    scale = 1.4826 * np.median(np.abs(residual - centre), axis=0)
     tolerance = outlier_sigmas * np.maximum(scale, 1e-12) + 1e-9 * np.abs(values).max()
     selected = np.empty(len(values), bool)
-    select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, LIT_THRESHOLD,
-                       selected)
+    select_lit_inliers(normals, values, valid, light, rho, alpha + centre, tolerance,
+                       LIT_THRESHOLD, selected)
     return selected
 
 
