@@ -38,6 +38,10 @@ def add_parser(commands):
     p.add_argument("--integrate", choices=INTEGRATORS + ("none",), default="poisson",
                    help="depth from the normals: poisson (default, sparse least squares over "
                         "the mask), fft (Frankot-Chellappa) or none")
+    p.add_argument("--material", action="store_true",
+                   help="also fit the material (kd*C_s, ks, n, ambient, with 95%% intervals) "
+                        "jointly to the set on the estimated normals, to material.json "
+                        "(method refined)")
     p.add_argument("--report", action="store_true",
                    help="also write report.html: the maps, and the depth mesh re-rendered in "
                         "flat, Gouraud and Phong shading beside a capture")
@@ -58,14 +62,17 @@ def run(args):
     if args.report and integrate is None:
         raise PhotofitError("--report: needs the depth (not with --integrate none)")
     if os.path.isdir(args.output):  # refuse before the work, not after it
-        for name in output_names(integrate is not None, args.report):
+        for name in output_names(integrate is not None, args.report, args.material):
             check_output_path(os.path.join(args.output, name), args.force)
     else:
         check_output_path(args.output, args.force)  # its parent must exist and be writable
     if args.lights is not None and not os.path.exists(args.lights):
         raise PhotofitError(f"--lights {args.lights}: no such file or folder")
+    if args.material and args.method != "refined":
+        raise PhotofitError(f"--material: needs --method refined, not {args.method}")
     result = normals_from_folder(args.folder, args.lights, args.method, args.ambient,
-                                 args.lobe, args.tone_curve, integrate=integrate)
+                                 args.lobe, args.tone_curve, integrate=integrate,
+                                 material=args.material)
     write_outputs(result, args.output, args.force, report=args.report)
     summary = result["summary"]
     std = summary["angle_std_deg"]
@@ -76,10 +83,19 @@ def run(args):
         material = summary["material"]
         print(f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, "
               f"n {material['shininess']:.2f}")
+    fitted = result["material"]
+    if fitted is not None:
+        line = (f"material on the estimated normals ({fitted['model']}): kd*C_s "
+                + ", ".join(f"{v:.4f}" for v in fitted["diffuse_rgb"]["value"]))
+        if fitted["specular_rgb"] is not None:
+            n = fitted["shininess"]
+            line += (f"; ks {sum(fitted['specular_rgb']['value']) / 3:.4f}; n {n['value']:.2f} "
+                     f"(95%: {n['ci95'][0]:.2f} to {n['ci95'][1]:.2f})")
+        print(line)
     error = summary.get("angular_error_deg")
     if error is not None:
         print(f"angular error against {error['against']} over {error['pixels']:,} pixels: mean "
               f"{error['mean']:.3f}°, median {error['median']:.3f}°")
-    names = ", ".join(output_names(integrate is not None, args.report))
+    names = ", ".join(output_names(integrate is not None, args.report, args.material))
     print(f"wrote {args.output}/ ({names}) in {summary['time_s']['total']:.1f} s")
     return 0

@@ -164,8 +164,12 @@ def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, 
 
     folder, out = tmp_path / "capsule", tmp_path / "out"
     write_capsule_set(folder, lights=24)
-    assert main(["normals", str(folder), "--report", "-o", str(out)]) == 0
+    assert main(["normals", str(folder), "--report", "--material", "-o", str(out)]) == 0
     printed = capsys.readouterr().out
+    fitted = json.loads((out / "material.json").read_text())  # kd 0.7 C_s .9,.6,.4, ks .3, n 40
+    np.testing.assert_allclose(fitted["diffuse_rgb"]["value"], [0.63, 0.42, 0.28], rtol=0.05)
+    assert np.mean(fitted["specular_rgb"]["value"]) == pytest.approx(0.3, rel=0.15)
+    assert fitted["shininess"]["value"] == pytest.approx(40, rel=0.15)
     assert "angular error against Normal_gt.png" in printed
     summary = json.loads((out / "stereo.json").read_text())
     assert summary["angular_error_deg"]["mean"] < 1.0, summary["angular_error_deg"]

@@ -86,7 +86,8 @@ def _read_stack(light_set, mask, tone_curve, saturation):
 
 
 def normals_from_folder(folder, lights=None, method="refined", ambient=False, lobe="phong",
-                        tone_curve="linear", saturation=0.99, integrate="poisson"):
+                        tone_curve="linear", saturation=0.99, integrate="poisson",
+                        material=False):
     """Per-pixel normals, albedo and depth of the object of a DiLiGenT-layout folder.
 
     Parameters
@@ -104,6 +105,10 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
     saturation : float
         Stored values at or above it are clipped observations, left out.
     integrate : {"poisson", "fft"} or None
+    material : bool
+        Also fit the notes' material jointly to the set on the estimated normals
+        (:func:`photofit.fit.joint.fit_known_lights`, the observations the refinement kept, at
+        most :data:`MATERIAL_PIXELS` pixels); needs ``method="refined"``.
 
     Returns
     -------
@@ -116,6 +121,9 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
     from . import estimate_normals
 
     check_choice("method", method, METHODS)
+    if material and method != "refined":
+        raise PhotofitError("material: needs method 'refined' (the others leave the "
+                            "highlights out)")
     start = time.perf_counter()
     light_set = read_light_set(folder)
     if light_set.mask_path is None:
@@ -141,6 +149,12 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
                "folder": os.fspath(folder), "method": method, "images": len(directions),
                "pixels": int(len(pixels)), "lights": "own" if lights is None else lights,
                **result["summary"]}
+    fitted = None
+    if material:
+        fitted = _material(values, result["estimate"], view, observed, directions, intensities)
+        summary["material_fit"] = {key: fitted[key]["value"] if isinstance(fitted[key], dict)
+                                   else fitted[key] for key in ("model", "diffuse_rgb",
+                                                                "specular_rgb", "shininess")}
     depth = None
     if integrate is not None:
         depth = integrate_map(normals, mask, camera, integrate)
@@ -164,7 +178,27 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
             "std_deg": std, "depth": depth, "camera": camera, "error_deg": error_map,
             "directions": np.asarray(directions), "intensities": np.asarray(intensities),
             "images": [light_set.image_path(k) for k in range(len(directions))],
-            "tone_curve": tone_curve}
+            "tone_curve": tone_curve, "material": fitted}
+
+
+#: Most pixels the material fit on the estimated normals uses (an even subsample).
+MATERIAL_PIXELS = 20000
+
+
+def _material(values, estimate, view, observed, directions, intensities):
+    from ..fit.joint import fit_known_lights
+
+    every = max(1, values.shape[1] // MATERIAL_PIXELS)
+    used = ((estimate.weights[::every] > 0.1) & observed[::every]).T
+    fitted = fit_known_lights(values[:, ::every], estimate.normals[::every], view[::every],
+                              directions, intensities, "auto", used)
+    return {"schema": "photofit.fit", "schema_version": 1, "success": True,
+            "message": f"joint fit over {fitted['images']} images on the normals estimated by "
+                       "photometric stereo", **fitted,
+            "assumed": {"normals": "estimated by photometric stereo (refined), taken as exact",
+                        "pixels": f"every {every} of the object's",
+                        "observations": "those the refinement kept (cast shadows and outliers "
+                                        "left out)"}}
 
 
 def integrate_map(normals, mask, camera, method="poisson"):
@@ -184,11 +218,11 @@ def _ground_truth(folder, mask):
     return None
 
 
-def output_names(depth=True, report=False):
+def output_names(depth=True, report=False, material=False):
     """The files :func:`write_outputs` writes."""
     names = ["normal.png", "normal.npy", "albedo.png", "normal_std_deg.npy", "stereo.json"]
     return names + (["depth.npy", "depth.ply"] if depth else []) + (
-        ["report.html"] if report else [])
+        ["material.json"] if material else []) + (["report.html"] if report else [])
 
 
 def report_page(result):
@@ -218,7 +252,7 @@ def write_outputs(result, folder, force=False, report=False):
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise PhotofitError(f"{folder}: exists and is not a folder")
     os.makedirs(folder, exist_ok=True)
-    names = output_names(result["depth"] is not None, report)
+    names = output_names(result["depth"] is not None, report, result["material"] is not None)
     paths = {name: os.path.join(folder, name) for name in names}
     for path in paths.values():
         check_output_path(path, force)
@@ -247,6 +281,8 @@ def write_outputs(result, folder, force=False, report=False):
         with atomic_output(paths["depth.ply"], force) as temporary:
             mesh.export(temporary, file_type="ply")
     write_json(paths["stereo.json"], result["summary"], force)
+    if result["material"] is not None:
+        write_json(paths["material.json"], result["material"], force)
     if page is not None:
         from ..io.files import write_text
 
