@@ -158,6 +158,10 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
                             "this capture")
     if geometry["kind"] == "sphere":
         mesh = sphere_mesh(camera, geometry["centre_camera"], geometry["radius"], subdivisions)
+    elif geometry["kind"] == "normals":  # the map's own mesh: its normals are the G-buffer's
+        from ..stereo.integrate import normal_map_mesh
+
+        mesh = normal_map_mesh(geometry["normals"], geometry["mask"], camera)
     else:
         mesh = geometry["mesh"]
     if profile is not None:
@@ -177,6 +181,10 @@ def _surface(view):
     geometry = view.geometry
     if geometry["kind"] == "sphere":
         return sphere_surface(view.camera, geometry["centre_camera"], geometry["radius"])
+    if geometry["kind"] == "normals":
+        from ..geometry_normals import normal_map_surface
+
+        return normal_map_surface(geometry["normals"], view.camera, geometry["mask"])
     return mesh_surface(geometry["mesh"], view.camera)
 
 

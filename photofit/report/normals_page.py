@@ -17,20 +17,12 @@ __all__ = ["normals_report_html", "rerender_depth_mesh"]
 
 def rerender_depth_mesh(result, direction, intensity, modes=("flat", "gouraud", "phong")):
     """The depth mesh re-rendered under one light: ``{mode: (H, W, 3) linear image}``."""
-    from ..mesh import TriangleMesh
     from ..model import Light, Material
     from ..raster import render
-    from ..stereo.integrate import depth_mesh
+    from ..stereo.integrate import normal_map_mesh
 
-    camera, depth, normals, mask = (result["camera"], result["depth"], result["normals"],
-                                    result["mask"])
-    vertices, faces = depth_mesh(depth, camera)
-    inside = np.isfinite(depth)
-    # in front of the camera: the depth map's mean is 0, the camera plane is z = 0
-    vertices[:, 2] -= np.nanmax(depth) + 1.0
-    rotation, origin = camera.pose[:3, :3], camera.pose[:3, 3]
-    mesh = TriangleMesh(vertices @ rotation.T + origin, faces,
-                        vertex_normals=normals[inside] @ rotation.T, name="depth")
+    camera, mask = result["camera"], result["mask"]
+    mesh = normal_map_mesh(result["normals"], mask, camera, result["depth"])
     albedo = np.median(result["albedo"][mask], axis=0)
     strength = result["summary"].get("material", {})
     kd = float(np.max(albedo)) if np.max(albedo) > 0 else 1.0

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["INTEGRATORS", "integrate_normals", "depth_mesh"]
+__all__ = ["INTEGRATORS", "integrate_normals", "depth_mesh", "normal_map_mesh"]
 
 INTEGRATORS = ("poisson", "fft")
 #: Normals closer than this to the image plane give gradients that are clipped (|n_z| floor).
@@ -129,3 +129,37 @@ def depth_mesh(depth, camera):
     c, d = index[1:, :-1][block], index[1:, 1:][block]  # bottom-left, bottom-right
     faces = np.concatenate([np.column_stack([a, c, d]), np.column_stack([a, d, b])])
     return vertices, faces
+
+
+def normal_map_mesh(normals, mask, camera, depth=None):
+    """A normal map as a mesh the scanline shader can render at ``camera``'s pose.
+
+    The surface is the depth integrated from the normals (or ``depth``), placed in front of the
+    camera (for a perspective camera, a plane at unit depth), with the map's normals as its
+    vertex normals: Phong shading then evaluates the model with the map's normal at every
+    pixel centre (the G-buffer is the map's).
+
+    Returns
+    -------
+    photofit.mesh.TriangleMesh
+        In world coordinates.
+    """
+    from ..mesh import TriangleMesh
+
+    normals = np.asarray(normals, np.float64)
+    mask = np.asarray(mask, bool)
+    if depth is None:
+        depth = integrate_normals(normals, mask, (1.0 / camera.fx, 1.0 / camera.fy))
+    vertices, faces = depth_mesh(depth, camera)
+    if len(faces) == 0:
+        raise PhotofitError("normals: the map has no 2x2 block of object pixels to mesh")
+    inside = np.isfinite(depth)
+    if camera.is_perspective:
+        # x, y are per unit depth: the surface on the plane z = -1 (the relief is not known in
+        # the same units); each vertex's view vector is still its pixel's ray
+        vertices[:, 2] = -1.0
+    else:
+        vertices[:, 2] -= np.nanmax(depth) + 1.0  # in front of the camera plane z = 0
+    rotation, origin = camera.pose[:3, :3], camera.pose[:3, 3]
+    return TriangleMesh(vertices @ rotation.T + origin, faces,
+                        vertex_normals=normals[inside] @ rotation.T, name="normal map")
