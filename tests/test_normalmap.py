@@ -109,6 +109,12 @@ def test_a_sphere_given_as_its_exact_normal_map_fits_like_the_sphere(tmp_path):
     for block in ("diffuse_rgb", "ambient_rgb", "specular_rgb"):
         np.testing.assert_allclose(b[block]["value"], a[block]["value"], atol=1e-6)
     assert b["shininess"]["value"] == pytest.approx(a["shininess"]["value"], abs=1e-6)
+    # the report re-renders the map's own mesh (its normals are the G-buffer's)
+    from photofit.report import build_report
+
+    on_mesh = build_report(SAMPLES / "glossy-sphere.png", on_sphere).metrics["phong"]["psnr_db"]
+    report = build_report(tmp_path / "capture.png", on_map)
+    assert report.metrics["phong"]["psnr_db"] > on_mesh - 1.0  # measured 35.66 and 35.80 dB
 
 
 def test_fit_normals_on_the_command_line(tmp_path, capsys):
