@@ -35,6 +35,8 @@ FIT_SCHEMA_VERSION = 1
 MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
 #: Side of the square pixel blocks whose errors may be correlated (JPEG's 8x8 blocks).
 CLUSTER_PX = 8
+#: The cluster sizes of the noise covariance (photofit.fit.covariance).
+CLUSTER_SIDES = (2, 4, CLUSTER_PX)
 #: The misfit term's blocks: about this many across the object (each a union of clusters).
 MISFIT_BLOCKS = 6
 #: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
@@ -116,14 +118,14 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         Huber re-weighting in the refinement.
     clusters : (P,) int array, optional
         Groups of neighbouring pixels (e.g. 8x8 image blocks). When given, the uncertainties
-        are cluster-robust (see :func:`photofit.fit.refine.cluster_robust_covariance`);
+        are cluster-robust (see :func:`photofit.fit.covariance.cluster_robust_covariance`);
         otherwise they assume independent pixels of equal noise.
     censored : (P, 3) bool array, optional
         Clipped channels: the value is at least the level ``values`` holds (a Tobit-style
         censored residual, :mod:`photofit.fit.bounds`).
     pixel_rc : pair of (P,) int arrays, optional
-        The pixels' image rows and columns. With them the clusters are 8x8-pixel blocks (unless
-        given), a misfit term is added from blocks :data:`MISFIT_BLOCKS` across the object, and
+        The pixels' image rows and columns. With them the clusters are 2, 4 and 8 px blocks
+        (unless given), a misfit term is added from blocks :data:`MISFIT_BLOCKS` across the object, and
         the noise floor is measured from neighbouring pixels (:mod:`photofit.fit.diagnostics`).
     tone_curve_known : bool
         False adds the ``tone_curve_assumed`` warning.
@@ -162,23 +164,29 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     if pixel_rc is not None:
         rows, cols = (np.asarray(a, np.int64) for a in pixel_rc)
         if clusters is None:
-            clusters = _block_ids(rows, cols, CLUSTER_PX)
+            clusters = [_block_ids(rows, cols, side) for side in CLUSTER_SIDES]
         extent = max(np.ptp(rows[valid]), np.ptp(cols[valid])) + 1
         side = CLUSTER_PX * max(1, int(round(extent / MISFIT_BLOCKS / CLUSTER_PX)))
         groups = _block_ids(rows, cols, side)
+    if clusters is not None and isinstance(clusters, np.ndarray):
+        clusters = [clusters]
     tails = None
     if clipped_pixel is not None and clipped_pixel.any():
         tails = Censored(values[clipped_pixel], normals[clipped_pixel], view[clipped_pixel],
-                         censored[clipped_pixel],
-                         None if clusters is None else np.asarray(clusters)[clipped_pixel],
-                         None if groups is None else groups[clipped_pixel])
+                         censored[clipped_pixel])
+
+    def ordered(ids):  # the fitted pixels' ids, the censored ones' after them
+        ids = np.asarray(ids)
+        return ids[clean] if tails is None else np.concatenate([ids[clean],
+                                                                ids[clipped_pixel]])
+
+    clusters = None if clusters is None else [ordered(ids) for ids in clusters]
+    groups = None if groups is None else ordered(groups)
     try:
         lambert = fit_lambert(values, normals, clean)
         candidates = {}
         if not clean.all():  # the pixels to fit, copied once
             values, normals, view = usable, normals[clean], view[clean]
-            clusters = None if clusters is None else np.asarray(clusters)[clean]
-            groups = None if groups is None else groups[clean]
             if pixel_rc is not None:
                 rows, cols = rows[clean], cols[clean]
         comparing = model.startswith("auto")  # plain residuals are needed to compare models
@@ -213,7 +221,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     if clusters is not None:
         from dataclasses import replace
 
-        from .refine import _positive_part, cluster_robust_covariance
+        from .covariance import cluster_robust_covariance, positive_part
 
         covariance = cluster_robust_covariance(values, normals, view, shading, clusters, lobe,
                                                tails, groups)
@@ -221,9 +229,9 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         if groups is not None:
             noise_covariance, total = covariance
             weight = misfit_weight(structure)
-            covariance = noise_covariance + weight * _positive_part(total - noise_covariance)
-            uncertainty = (f"cluster-robust (sandwich) over {CLUSTER_PX}x{CLUSTER_PX}-pixel "
-                           "blocks (noise), plus a misfit term: the positive part of the "
+            covariance = noise_covariance + weight * positive_part(total - noise_covariance)
+            uncertainty = ("cluster-robust (sandwich) over single pixels and 2, 4 and 8 px "
+                           "blocks, the largest (noise), plus a misfit term: the positive part of the "
                            f"sandwich over blocks about 1/{MISFIT_BLOCKS} of the object across "
                            f"in excess of it, times {weight:.3g} (photofit.fit.diagnostics."
                            "misfit_weight)")

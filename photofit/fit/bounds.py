@@ -122,24 +122,20 @@ class Censored:
     normals, view : (Q, 3) arrays
     censored : (Q, 3) bool array
         Which channels are clipped (the others are plain observations).
-    clusters, groups : (Q,) int arrays or None
-        The pixels' small and large blocks, for the cluster-robust covariance.
     """
 
     values: np.ndarray
     normals: np.ndarray
     view: np.ndarray
     censored: np.ndarray
-    clusters: np.ndarray | None = None
-    groups: np.ndarray | None = None
 
     def __len__(self):
         return len(self.values)
 
     def subset(self, keep):
         """The pixels ``keep`` (a boolean mask or indices)."""
-        return Censored(*(None if a is None else a[keep] for a in (
-            self.values, self.normals, self.view, self.censored, self.clusters, self.groups)))
+        return Censored(self.values[keep], self.normals[keep], self.view[keep],
+                        self.censored[keep])
 
 
 def _residuals(censored, light, t1, t2, shininess, mode, coefficients, linear, mix):

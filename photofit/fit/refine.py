@@ -39,14 +39,13 @@ from ..errors import PhotofitError
 from ..model import SHININESS_RANGE, diffuse_factor, specular_factor
 from .bounds import (
     censored_normal_equations,
-    censored_scores,
     free_parameters,
     nonnegative_gram_solve,
 )
-from .kernels import BLINN, LAMBERT, PHONG, cluster_scores, largest_residuals, shading_gram
+from .kernels import BLINN, LAMBERT, PHONG, largest_residuals, shading_gram
 
-__all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis",
-           "cluster_robust_covariance", "predicted_values"]
+__all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis", "parameter_bounds",
+           "predicted_values"]
 
 LOG_N_RANGE = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
 
@@ -84,8 +83,9 @@ class ShadingFit:
     converged : bool
     bound : (p,) int8 array
         Per parameter: -1 at its lower bound (a coefficient at 0, n at 1), +1 at its upper
-        bound (n at 1000), 0 inside, 2 for n when the specular term is 0 (undetermined). A held parameter is not free: its covariance row is 0
-        but for the diagonal, the variance it would have if free (for a one-sided interval).
+        bound (n at 1000), 0 inside, 2 for n when the specular term is 0 (undetermined). A
+        held parameter is not free: its covariance row is 0 but for the diagonal, the
+        variance it would have if free (for a one-sided interval).
     bound_z : (p,) array
         For a held parameter, the unbounded optimum's distance past the bound in its standard
         errors (one Gauss-Newton step without the bounds); 0 for the others.
@@ -302,97 +302,6 @@ def _embed_held(covariance, full_diagonal, state, scale):
     held = np.flatnonzero(state != 0)
     covariance[held, held] = full_diagonal[held] * scale
     return covariance
-
-
-def _positive_part(matrix):
-    """The positive semi-definite part of a symmetric matrix (negative eigenvalues dropped)."""
-    if not np.all(np.isfinite(matrix)):
-        return np.zeros_like(matrix)
-    eigen, vectors = np.linalg.eigh((matrix + matrix.T) / 2.0)
-    return (vectors * np.maximum(eigen, 0.0)) @ vectors.T
-
-
-def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong",
-                              censored=None, groups=None):
-    """Sandwich covariance (J^T J)^-1 (sum_b g_b g_b^T) (J^T J)^-1, g_b the score of cluster b.
-
-    Neighbouring pixels share errors (JPEG's 8x8 blocks, interpolation, unmodelled shading), so
-    the classical covariance, which assumes independent pixels, is too small. Summing the scores
-    over clusters of neighbours first keeps any correlation inside a cluster, and also allows
-    noise whose variance changes from pixel to pixel (shot noise). Parameters at a bound are
-    held: the sandwich is over the free ones (:func:`_bounded_inverse`).
-
-    Parameters
-    ----------
-    clusters : (P,) int array
-        The pixels' clusters (small blocks).
-    censored : photofit.fit.bounds.Censored, optional
-        Clipped pixels (with their ``clusters``), whose scores are the censored residuals'.
-    groups : (P,) int array, optional
-        Larger blocks, each a union of clusters. When given, the result is a pair: the
-        covariance over ``clusters`` and the one over ``groups`` (whose wider blocks also hold
-        residuals structured at larger scales: model misfit).
-    """
-    values = np.ascontiguousarray(values, np.float64)
-    normals = np.ascontiguousarray(normals, np.float64)
-    view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
-    specular = fit.shininess is not None
-    coefficients = np.vstack([fit.diffuse, fit.ambient] + ([fit.specular] if specular else []))
-    _, jtj, _ = _normal_equations(values, normals, view, fit.light_direction, fit.shininess,
-                                  coefficients, np.ones(len(values)), lobe, censored)
-    linear, mix, index = _channel_maps(coefficients, specular)
-    all_clusters = np.asarray(clusters) if censored is None or not len(censored) else \
-        np.concatenate([clusters, censored.clusters])
-    ids, inverse = np.unique(all_clusters, return_inverse=True)
-    t1, t2 = tangent_basis(fit.light_direction)
-    mode = _mode(fit.shininess, lobe)
-    n = 1.0 if not specular else float(fit.shininess)
-    scores = cluster_scores(values, normals, view, fit.light_direction, t1, t2, n, mode,
-                            coefficients, linear, mix, index,
-                            inverse[:len(values)].astype(np.int64), len(ids), len(jtj))
-    if censored is not None and len(censored):
-        scores += censored_scores(censored, inverse[len(values):], len(ids),
-                                  fit.light_direction, t1, t2, n, mode, coefficients, linear,
-                                  mix, index, len(jtj))
-    state = fit.bound if fit.bound is not None else np.zeros(len(jtj), np.int8)
-    bread, full = _bounded_inverse(jtj, state)
-    observations = fit.observations
-    free = int(np.sum(state == 0))
-    classical = np.diag(fit.covariance)
-
-    def sandwich(block_scores):
-        count = len(block_scores)
-        correction = count / max(count - 1, 1) * (observations - 1) / max(
-            observations - free, 1)
-        covariance = correction * bread @ (block_scores.T @ block_scores) @ bread
-        inside = (state == 0) & (classical > 0) & np.isfinite(classical)
-        ratio = float(np.median(np.diag(covariance)[inside] / classical[inside])) \
-            if inside.any() else 1.0
-        return _embed_held(covariance, full * fit.rss / max(observations - free, 1), state,
-                           ratio)
-
-    blocks = sandwich(scores)
-    # a parameter that only a few clusters inform (a small highlight inside one or two blocks)
-    # has cluster scores that cancel: the same sandwich over single pixels is its floor
-    pixels = cluster_scores(values, normals, view, fit.light_direction, t1, t2, n, mode,
-                            coefficients, linear, mix, index, np.arange(len(values)),
-                            len(values), len(jtj))
-    if censored is not None and len(censored):
-        pixels = np.vstack([pixels, censored_scores(
-            censored, np.arange(len(censored)), len(censored), fit.light_direction, t1, t2, n,
-            mode, coefficients, linear, mix, index, len(jtj))])
-    single = sandwich(pixels)
-    noise = single + _positive_part(blocks - single)
-    if groups is None:
-        return noise
-    all_groups = np.asarray(groups) if censored is None or not len(censored) else \
-        np.concatenate([groups, censored.groups])
-    group_of_cluster = np.zeros(len(ids), np.int64)
-    group_of_cluster[inverse] = all_groups
-    _, group_index = np.unique(group_of_cluster, return_inverse=True)
-    grouped = np.zeros((group_index.max() + 1, scores.shape[1]))
-    np.add.at(grouped, group_index, scores)
-    return noise, sandwich(grouped)
 
 
 def _unpack_step(step, specular):

@@ -1,0 +1,113 @@
+r"""Uncertainty of a refined fit that holds when pixels share errors and when the model is off.
+
+The sandwich estimator over clusters :math:`b` of neighbouring pixels,
+
+.. math::
+
+    C = A^{-1} \Bigl(\sum_b g_b g_b^T\Bigr) A^{-1}, \qquad A = J^T J, \quad
+    g_b = \sum_{i \in b} J_i^T r_i,
+
+keeps any correlation of the errors inside a cluster (JPEG's 8x8 blocks, interpolation) and
+allows noise whose variance changes from pixel to pixel (shot noise). Its weakness: a parameter
+that only one or two clusters inform (a small highlight inside one 8x8 block) has cluster
+scores that cancel (the normal equations make them sum to 0), and its variance comes out near
+0. So the **noise** part is taken over several cluster sizes (single pixels, 2, 4 and 8 px
+blocks) and the largest in the positive semi-definite sense is kept:
+:math:`C \leftarrow C + (C_\ell - C)_+`.
+
+The **misfit** part is the same sandwich over coarse blocks (about 1/6 of the object across),
+which also hold residuals structured at the scale of the object, in excess of the noise part:
+:math:`(C_\text{coarse} - C_\text{noise})_+`; :func:`photofit.fit.diagnostics.misfit_weight`
+scales it. Parameters at a bound are held: the sandwich is over the free ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .bounds import censored_scores
+from .kernels import cluster_scores
+from .refine import (_bounded_inverse, _channel_maps, _embed_held, _mode, _normal_equations,
+                     tangent_basis)
+
+__all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance"]
+
+
+def positive_part(matrix):
+    """The positive semi-definite part of a symmetric matrix (negative eigenvalues dropped)."""
+    if not np.all(np.isfinite(matrix)):
+        return np.zeros_like(matrix)
+    eigen, vectors = np.linalg.eigh((matrix + matrix.T) / 2.0)
+    return (vectors * np.maximum(eigen, 0.0)) @ vectors.T
+
+
+def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
+    """J^T J of the fit and each pixel's score J_i^T r_i: (p, p) and (P + Q, p), the censored
+    pixels' rows (:class:`photofit.fit.bounds.Censored`) after the others."""
+    values = np.ascontiguousarray(values, np.float64)
+    normals = np.ascontiguousarray(normals, np.float64)
+    view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
+    specular = fit.shininess is not None
+    coefficients = np.vstack([fit.diffuse, fit.ambient] + ([fit.specular] if specular else []))
+    _, jtj, _ = _normal_equations(values, normals, view, fit.light_direction, fit.shininess,
+                                  coefficients, np.ones(len(values)), lobe, censored)
+    linear, mix, index = _channel_maps(coefficients, specular)
+    t1, t2 = tangent_basis(fit.light_direction)
+    mode = _mode(fit.shininess, lobe)
+    n = 1.0 if not specular else float(fit.shininess)
+    scores = cluster_scores(values, normals, view, fit.light_direction, t1, t2, n, mode,
+                            coefficients, linear, mix, index, np.arange(len(values)),
+                            len(values), len(jtj))
+    if censored is not None and len(censored):
+        scores = np.vstack([scores, censored_scores(
+            censored, np.arange(len(censored)), len(censored), fit.light_direction, t1, t2, n,
+            mode, coefficients, linear, mix, index, len(jtj))])
+    return jtj, scores
+
+
+def _sum_by(scores, ids):
+    order = np.argsort(ids, kind="stable")
+    _, starts = np.unique(ids[order], return_index=True)
+    return np.add.reduceat(scores[order], starts, axis=0)
+
+
+def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong",
+                              censored=None, groups=None):
+    """Noise covariance over ``clusters`` (module docstring), and the coarse one.
+
+    Parameters
+    ----------
+    values, normals, view : (P, 3) arrays
+    fit : photofit.fit.refine.ShadingFit
+    clusters : (P + Q,) int array, or a list of them
+        Cluster ids of the pixels (then of the censored ones), one array per cluster size;
+        single pixels are always among them.
+    censored : photofit.fit.bounds.Censored, optional
+    groups : (P + Q,) int array, optional
+        Coarse blocks. When given the result is the pair (noise, coarse) covariances.
+    """
+    jtj, scores = pixel_scores(values, normals, view, fit, lobe, censored)
+    state = fit.bound if fit.bound is not None else np.zeros(len(jtj), np.int8)
+    bread, full = _bounded_inverse(jtj, state)
+    observations = fit.observations
+    free = int(np.sum(state == 0))
+    classical = np.diag(fit.covariance)
+    inside = (state == 0) & (classical > 0) & np.isfinite(classical)
+
+    def sandwich(block_scores):
+        count = len(block_scores)
+        correction = count / max(count - 1, 1) * (observations - 1) / max(
+            observations - free, 1)
+        covariance = correction * bread @ (block_scores.T @ block_scores) @ bread
+        ratio = float(np.median(np.diag(covariance)[inside] / classical[inside])) \
+            if inside.any() else 1.0
+        return _embed_held(covariance, full * fit.rss / max(observations - free, 1), state,
+                           ratio)
+
+    noise = sandwich(scores)
+    levels = [clusters] if isinstance(clusters, np.ndarray) else list(clusters)
+    for ids in levels:
+        noise = noise + positive_part(sandwich(_sum_by(scores, np.asarray(ids))) - noise)
+    if groups is None:
+        return noise
+    return noise, sandwich(_sum_by(scores, np.asarray(groups)))
