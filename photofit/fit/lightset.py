@@ -248,20 +248,23 @@ def _inconsistent_pixels(values, used, normals, view, name, state, encoded, limi
     occluder does not).
     """
     lights, intensities, shared = state
-    d = np.clip(np.einsum("pi,ki->kp", normals, lights), 0, None)
-    m = intensities[:, None, :] * shared[_RHO] * d[..., None] + shared[_ALPHA]
-    if name != "lambert":
-        lobe = np.array([specular_factor(lights[k], normals, view, float(np.exp(shared[_LOGN])),
-                                         lobe=name) for k in range(len(lights))])
-        m = m + intensities[:, None, :] * shared[_SIGMA] * lobe[..., None]
-    if encoded:
-        m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
-    residual = np.sqrt(np.sum((values - m) ** 2, axis=2))
+    residual = np.empty(values.shape[:2], np.float32)  # image by image: (P, 3) at a time
+    d = np.empty(values.shape[:2], np.float32)
+    for k in range(len(lights)):
+        d[k] = np.clip(normals @ lights[k], 0, None)
+        m = intensities[k] * shared[_RHO] * d[k][:, None] + shared[_ALPHA]
+        if name != "lambert":
+            lobe = specular_factor(lights[k], normals, view, float(np.exp(shared[_LOGN])),
+                                   lobe=name)
+            m += intensities[k] * shared[_SIGMA] * lobe[:, None]
+        if encoded:
+            m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
+        residual[k] = np.sqrt(np.sum((values[k] - m) ** 2, axis=1))
     lit = used & (d > 0.1)
     if lit.sum() < 100:
         return np.zeros(values.shape[1], bool)
     scale = 1.4826 * np.median(residual[lit]) + 1e-12
-    score = np.where(lit, residual / scale, np.nan)
+    score = np.where(lit, residual / np.float32(scale), np.float32(np.nan))
     enough = lit.sum(axis=0) >= 2
     median = np.full(values.shape[1], 0.0)
     median[enough] = np.nanmedian(score[:, enough], axis=0)
@@ -348,13 +351,15 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         intensities = np.asarray(intensities, np.float64)
         if lights.shape != (count, 3) or intensities.shape != (count, 3):
             raise PhotofitError(f"lights, intensities: one (3,) row per image ({count}) needed")
-        d = np.clip(np.einsum("pi,ki->kp", normals, lights), 0, None)
-        e = _linear(values.astype(np.float64), gamma)
+        step = max(1, values.shape[1] // 4096)  # a start: an even sample is enough
+        d = np.clip(np.einsum("pi,ki->kp", normals[::step], lights), 0, None)
+        e = _linear(values[:, ::step].astype(np.float64), gamma)
+        sub = used[:, ::step]
         rho, alpha = np.zeros(3), np.zeros(3)
         for c in range(3):
-            x = (intensities[:, None, c] * d)[used]
+            x = (intensities[:, None, c] * d)[sub]
             design = np.column_stack([x, np.ones_like(x)])
-            rho[c], alpha[c] = np.linalg.lstsq(design, e[..., c][used], rcond=None)[0]
+            rho[c], alpha[c] = np.linalg.lstsq(design, e[..., c][sub], rcond=None)[0]
     else:
         lights, intensities, alpha = _lambert_start(values, used, normals, gamma)
         rho = np.ones(3)
