@@ -230,3 +230,20 @@ def test_bundled_twelve_light_sphere_with_ambient_light():
     assert summary["angular_error_deg"]["mean"] < 0.45  # measured 0.140° (median 0.011°)
     assert summary["material"]["specular"] == pytest.approx(0.2, rel=0.05)  # measured 0.197
     assert summary["material"]["shininess"] == pytest.approx(20, rel=0.05)  # measured 19.9
+
+
+def test_a_set_without_lists_takes_the_lights_of_another_folder(tmp_path):
+    import shutil
+
+    from photofit.stereo.folder import normals_from_folder
+
+    folder = tmp_path / "capsule"
+    write_capsule_set(folder)
+    lights = tmp_path / "lights"
+    lights.mkdir()
+    for name in ("filenames.txt", "light_directions.txt", "light_intensities.txt"):
+        shutil.move(folder / name, lights / name)
+    result = normals_from_folder(folder, lights=str(lights), method="robust", integrate=None)
+    assert result["summary"]["angular_error_deg"]["mean"] < 2.0
+    with pytest.raises(PhotofitError, match="light_directions.txt"):
+        normals_from_folder(folder, method="robust")

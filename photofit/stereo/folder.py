@@ -125,7 +125,7 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
         raise PhotofitError("material: needs method 'refined' (the others leave the "
                             "highlights out)")
     start = time.perf_counter()
-    light_set = read_light_set(folder)
+    light_set = read_light_set(folder, require_lights=lights is None)
     if light_set.mask_path is None:
         raise PhotofitError(f"{folder}: needs mask.png (the object's pixels)")
     mask = read_mask(light_set.mask_path)
