@@ -244,6 +244,6 @@ def test_a_set_without_lists_takes_the_lights_of_another_folder(tmp_path):
     for name in ("filenames.txt", "light_directions.txt", "light_intensities.txt"):
         shutil.move(folder / name, lights / name)
     result = normals_from_folder(folder, lights=str(lights), method="robust", integrate=None)
-    assert result["summary"]["angular_error_deg"]["mean"] < 2.0
+    assert result["summary"]["angular_error_deg"]["mean"] < 1.2  # measured 0.41° (12 lights)
     with pytest.raises(PhotofitError, match="light_directions.txt"):
         normals_from_folder(folder, method="robust")
