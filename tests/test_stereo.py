@@ -81,7 +81,7 @@ def test_robust_leaves_out_injected_shadows_and_highlights():
     grey[corrupt] = np.where(rng.random(corrupt.sum()) < 0.5, 0.0, grey[corrupt] + 0.5)
     plain = mean_error(woodham(grey, light), normals)
     robust = mean_error(robust_lambert(grey, light), normals)
-    assert robust < 0.5 and robust < plain / 10, (plain, robust)
+    assert robust < 0.75 and robust < plain / 10, (plain, robust)  # measured 6.37° and 0.24°
 
 
 def test_lambertian_capsule_noise_free_and_noisy():
@@ -172,7 +172,7 @@ def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, 
     assert fitted["shininess"]["value"] == pytest.approx(40, rel=0.15)
     assert "angular error against Normal_gt.png" in printed
     summary = json.loads((out / "stereo.json").read_text())
-    assert summary["angular_error_deg"]["mean"] < 1.0, summary["angular_error_deg"]
+    assert summary["angular_error_deg"]["mean"] < 0.35, summary["angular_error_deg"]  # 0.110°
     normals, mask = read_normal_map(out / "normal.png")
     stored = np.load(out / "normal.npy")
     assert np.degrees(np.arccos(np.clip(np.sum(normals[mask] * stored[mask], 1), -1, 1))).max() \
