@@ -1,5 +1,5 @@
-"""Cast shadows by shadow mapping: against Mitsuba's ray-traced shadows, the ambient-only rule,
-and photometric stereo on a concave object that shadows itself."""
+"""Cast shadows by shadow mapping: against Mitsuba's ray-traced shadows and pyrender's shadow
+maps, the ambient-only rule, and photometric stereo on a concave object that shadows itself."""
 
 import numpy as np
 import pytest
@@ -51,6 +51,35 @@ def test_shadow_masks_agree_with_mitsuba_away_from_the_edges():
     lit_side = view.mask & (coverage > 0.5) & (facing > 0.02)
     theirs = lit_side & (radiance.max(axis=2) < 1e-6)  # facing the light, yet dark: shadowed
     assert theirs.sum() > 300 and ours.sum() > 300  # a real shadow: about 420 pixels
+    edge = ndimage.binary_dilation(ours, iterations=2) & ~ndimage.binary_erosion(ours,
+                                                                                  iterations=2)
+    away = lit_side & ~edge
+    assert np.mean(ours[away] == theirs[away]) >= 0.99  # measured 99.96%
+
+
+def test_shadow_masks_agree_with_pyrenders_directional_shadows():
+    import pyrender
+
+    from photofit.synth.offscreen import offscreen_renderer, pyrender_scene
+
+    mesh = bumps()
+    camera = framing_camera(128, 128, [0, 0, 0.2], 1.45, margin=1.0)
+    light = low_light(ambient=[0, 0, 0])
+    ours = cast_shadow_mask(mesh, camera, light)
+    scene = pyrender_scene(mesh, camera, light)
+    for node in scene.meshes:  # pyrender 0.1.45's Mesh.bounds needs np.infty (not in NumPy 2)
+        node._bounds = np.array([mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)])
+    with offscreen_renderer(*camera.shape[::-1]) as renderer:
+        lit = renderer.render(scene, flags=pyrender.RenderFlags.RGBA)[0]
+        dark = renderer.render(scene, flags=pyrender.RenderFlags.RGBA
+                               | pyrender.RenderFlags.SHADOWS_DIRECTIONAL)[0]
+    lit, dark = lit[..., :3].max(axis=2).astype(float), dark[..., :3].max(axis=2).astype(float)
+    view = view_geometry(mesh, camera)
+    facing = np.zeros(camera.shape)
+    facing.ravel()[view.pixels] = view.normal @ light.direction
+    lit_side = view.mask & (facing > 0.02) & (lit > 10)
+    theirs = lit_side & (dark < 0.5 * lit)  # what pyrender's shadow map darkens
+    assert theirs.sum() > 300
     edge = ndimage.binary_dilation(ours, iterations=2) & ~ndimage.binary_erosion(ours,
                                                                                   iterations=2)
     away = lit_side & ~edge
