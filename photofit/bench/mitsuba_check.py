@@ -66,7 +66,7 @@ def standard_cases(size=256):
                          size, models=("lambert",))
              for projection in ("orthographic", "perspective") for encoding in ENCODINGS]
     for encoding, projection in (("float", "orthographic"), ("float", "perspective"),
-                                 ("8-bit-srgb", "orthographic")):
+                                 ("16-bit", "orthographic"), ("8-bit-srgb", "orthographic")):
         for distribution in ("ggx", "beckmann"):
             for alpha in (0.05, 0.1, 0.2, 0.4):
                 cases.append(MitsubaCase({"type": "roughplastic", "distribution": distribution,
