@@ -82,6 +82,9 @@ def add_parser(commands):
                        help="also write the exact camera-space normal map (EXR)")
     extra.add_argument("--lights", type=int, metavar="N",
                        help="write an N-light set in the DiLiGenT layout into the output folder")
+    extra.add_argument("--shadows", action="store_true",
+                       help="with --lights and --renderer scanline: cast shadows by shadow "
+                            "mapping (shadowed pixels get only the ambient term)")
 
     out = p.add_argument_group("output")
     out.add_argument("-o", "--output", required=True, metavar="PATH",
@@ -153,6 +156,17 @@ def run(args):
         scene = scene_from_args(args)
         directions, intensities = spread_lights(args.lights, args.seed)
         mitsuba = {}
+        if args.shadows:  # the scanline shader with shadow mapping
+            if args.renderer != "scanline":
+                raise PhotofitError(f"--shadows: needs --renderer scanline, not {args.renderer}")
+            from photofit.raster.shadows import render_with_shadows
+
+            def shadowed(lit):
+                frame = render_with_shadows(lit.mesh, lit.camera, lit.material, lit.light,
+                                            args.shading)[0]
+                return frame.image, frame.mask.astype("float32")
+
+            mitsuba = {"render": shadowed}
         if args.renderer == "mitsuba":
             from .synth_mitsuba import mitsuba_light_set_options
 
@@ -162,6 +176,8 @@ def run(args):
         print(f"wrote {args.output}/: {args.lights} lights in the DiLiGenT layout "
               f"({args.renderer}, {args.size[0]}x{args.size[1]})")
         return 0
+    if args.shadows:
+        raise PhotofitError("--shadows: only for a light set (--lights N)")
     stem = os.path.splitext(args.output)[0]
     check_output_path(args.output, args.force)
     check_output_path(stem + ".json", args.force)
