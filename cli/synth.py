@@ -166,7 +166,10 @@ def run(args):
                                             args.shading)[0]
                 return frame.image, frame.mask.astype("float32")
 
-            mitsuba = {"render": shadowed}
+            mitsuba = {"render": shadowed, "truth": {
+                "renderer": "scanline", "shading": args.shading, "shadows": "shadow mapping",
+                "material": scene.material.to_dict(),
+                "ambient": [float(a) for a in scene.light.ambient]}}
         if args.renderer == "mitsuba":
             from .synth_mitsuba import mitsuba_light_set_options
 
