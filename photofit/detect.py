@@ -270,33 +270,18 @@ def _profile_pixels(brightness, centre, radius, used_bins, band):
     return u[keep], v[keep], values[keep], (turn[keep] * sectors).astype(int) % sectors
 
 
-def _lit_sectors(coefficients, counts):
-    r"""Sectors where the limb itself is lit (or None: keep all).
-
-    Where the light is behind the limb (:math:`L\cdot N < 0` at the limb) the sphere is dark
-    out to the terminator, which a first circle may have followed; there the fitted step
-    :math:`A` just inside the limb is about 0. Sectors with :math:`A` under a quarter of the
-    lit sectors' (the 90th percentile) are left out, unless no sector has a real step (a light
-    near the view: :math:`A < S` -- the rise over the first pixel -- everywhere; the dark
-    crescent is then under a pixel wide and the whole limb alike).
-    """
-    filled = counts >= 8
-    if filled.sum() < 4:
-        return None
-    step, root = coefficients[filled, 1], coefficients[filled, 2]
-    top = np.percentile(step, 90)
-    if not top > np.median(np.abs(root)):
-        return None
-    return filled & (coefficients[:, 1] >= 0.25 * top)
-
-
 def _profile_residuals(u, v, values, sector, sectors, free_ramp):
-    """The residual function of the limb model over (centre u, v, radius)."""
+    """The residual function of the limb model over (centre u, v, radius); ``free_ramp``:
+    a bool, or a (sectors,) bool array of the sectors with a free ramp."""
+    per_sector = np.ndim(free_ramp) > 0
     def residuals(x, coefficients_too=False):
         du, dv = u - x[0], v - x[1]
         r = np.hypot(du, dv)
         p, q = np.abs(du) / r, np.abs(dv) / r
-        design = _profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q), x[2], free_ramp)
+        design = _profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q), x[2],
+                                 bool(np.any(free_ramp)))
+        if per_sector and design.shape[1] == 4:
+            design[:, 3] *= free_ramp[sector]
         return _sector_solve(design, values, sector, sectors, coefficients_too)
 
     return residuals
@@ -324,17 +309,13 @@ def _refine_profile(brightness, centre, radius, used_bins, band=4.0, passes=2):
         offsets = np.arange(-2.0, 2.01, 0.5)
         costs = [np.sum(residuals([*centre, radius + o]) ** 2) for o in offsets]
         start = np.array([*centre, radius + offsets[int(np.argmin(costs))]])
-        lit = _lit_sectors(residuals(start, True)[1], np.bincount(sector, None, sectors))
-        if lit is not None and lit[sector].sum() >= 30:
-            keep = lit[sector]
-            u, v, values, sector = u[keep], v[keep], values[keep], sector[keep]
-        # a free ramp where it pays for its parameters (BIC): the diffuse of a plastic fades
-        # toward the limb as its Fresnel transmission does, which the tied model cannot follow
-        fits = [_profile_residuals(u, v, values, sector, sectors, free) for free in (False, True)]
-        used = len(np.unique(sector))
-        bic = [len(values) * np.log(np.mean(f(start) ** 2) + 1e-300)
-               + (3 + free) * used * np.log(len(values)) for free, f in enumerate(fits)]
-        residuals = fits[int(np.argmin(bic))]
+        # a free ramp in the sectors where it pays for itself (AIC): the diffuse of a plastic
+        # fades toward the limb as its Fresnel transmission does; the tied model cannot follow
+        counts = np.bincount(sector, None, sectors)
+        rss = [np.bincount(sector, _profile_residuals(u, v, values, sector, sectors, free)(start)
+                           ** 2, sectors) + 1e-300 for free in (False, True)]
+        ramp = (counts > 0) & (counts * np.log(rss[1] / rss[0]) + 2.0 < 0)
+        residuals = _profile_residuals(u, v, values, sector, sectors, ramp)
         solution = least_squares(residuals, start, diff_step=1e-4, method="lm")
         x = solution.x
         if not np.all(np.isfinite(x)) or np.hypot(*(x[:2] - centre)) > 2.0 or \

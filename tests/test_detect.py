@@ -90,7 +90,8 @@ def test_two_hundred_single_photos_dark_and_textured_backgrounds():
         assert 0.2 <= circle.rim_fraction <= 1.0
     centre_errors, radius_errors = np.array(centre_errors), np.array(radius_errors)
     good = np.sum((centre_errors <= CENTRE_TOL_PX) & (radius_errors <= RADIUS_TOL))
-    # measured: 199/200; centre error median 0.03 px, 95th percentile 0.2 px; radius 0.05%/0.2%
+    # measured: 197/200; centre error median 0.04 px, 95th percentile 0.18 px; radius error
+    # median 0.05%, 95th percentile 0.28% (python tests/test_detect.py)
     assert good >= 0.95 * 200, (good, failures)
     assert np.median(centre_errors) < 0.1 and np.median(radius_errors) < 0.0015
     assert len(failures) <= 2, failures
@@ -137,7 +138,7 @@ def test_sphere_cut_by_the_image_border():
 
 
 def test_bright_and_cluttered_backgrounds():
-    """Not in the target; measured 96 of 100 over five backgrounds (the misses: clutter)."""
+    """Not in the target; measured 175 of 200 (11 not found: clutter, 2 spheres of a size)."""
     good = 0
     for seed in range(20):
         image, centre, radius = single_capture(seed, ("bright", "cluttered")[seed % 2])
@@ -239,10 +240,12 @@ def _mitsuba_sphere(size, centre, radius, light_dir, bsdf, wall, seed):
       "diffuse_reflectance": {"type": "rgb", "value": [0.3, 0.5, 0.7]}}, 45, False),
     ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
       "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}, 30, True),
+    ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
+      "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}, 15, True),
 ])
 def test_an_independent_renderer_mitsuba(bsdf, theta, wall):
     e_centre, e_radius = _mitsuba_errors(bsdf, theta, wall, seed=theta)
-    # measured: 0.02-0.25 px, 0.08-0.6% (128 px, 16 spp, 8-bit sRGB with shot noise)
+    # measured: 0.04-0.25 px, 0.1-0.4% (128 px, 16 spp, 8-bit sRGB with shot noise)
     assert e_centre <= CENTRE_TOL_PX and e_radius <= RADIUS_TOL, (e_centre, e_radius)
 
 
@@ -255,12 +258,40 @@ def _mitsuba_errors(bsdf, theta, wall, seed):
     return _errors(circle, disc, radius_px)
 
 
-def test_mitsuba_plastic_lit_near_the_view_is_outside_the_target():
-    """A known gap: a rough plastic lit 15 degrees from the view. Its diffuse fades toward the
-    limb (Fresnel), so no side of the limb has a step, and the dark crescent on the far side
-    (1.2 px wide) is taken for part of the limb: measured 0.75 px and 1.3% (target 0.5 px,
-    0.5%). Asserted with about 2.5x margin, to catch it getting worse."""
+def test_mitsuba_plastic_lit_near_the_view_on_black_is_outside_the_target():
+    """A known gap: a rough plastic lit 15 degrees from the view, on black. Its diffuse fades
+    toward the limb (Fresnel), so the limb has no step, and on the far side the dark crescent
+    (1.2 px wide) cannot be told from the black background: the terminator is taken for the
+    limb there. Measured 0.58 px and 0.71% (target 0.5 px, 0.5%); with a wall behind it (the
+    crescent seen against it) 0.18 px, 0.33%. Asserted with about 2.5x margin."""
     bsdf = {"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
             "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}
-    e_centre, e_radius = _mitsuba_errors(bsdf, 15, True, seed=15)
-    assert e_centre <= 2.0 and e_radius <= 0.035, (e_centre, e_radius)
+    e_centre, e_radius = _mitsuba_errors(bsdf, 15, False, seed=15)
+    assert e_centre <= 1.5 and e_radius <= 0.018, (e_centre, e_radius)
+
+
+if __name__ == "__main__":  # the figures of the README: python tests/test_detect.py
+    import time
+
+    for backgrounds in (("dark", "textured", "black"), ("bright", "cluttered")):
+        centre_errors, radius_errors, seconds, missed = [], [], [], 0
+        for seed in range(200):
+            image, centre, radius = single_capture(seed, backgrounds[seed % len(backgrounds)])
+            start = time.perf_counter()
+            try:
+                circle = detect_sphere_in_image(image)
+            except PhotofitError:
+                missed += 1
+                continue
+            finally:
+                seconds.append(time.perf_counter() - start)
+            e_centre, e_radius = _errors(circle, centre, radius)
+            centre_errors.append(e_centre)
+            radius_errors.append(e_radius)
+        c, r = np.array(centre_errors), np.array(radius_errors) * 100
+        good = np.sum((c <= CENTRE_TOL_PX) & (r <= RADIUS_TOL * 100))
+        print(f"{'/'.join(backgrounds)}: {good}/200 within 0.5 px and 0.5% ({missed} not "
+              f"found); centre error median {np.median(c):.3f} px, 95th percentile "
+              f"{np.percentile(c, 95):.3f} px; radius error median {np.median(r):.3f}%, 95th "
+              f"percentile {np.percentile(r, 95):.3f}%; one detection (160-256 px) median "
+              f"{np.median(seconds) * 1000:.0f} ms")
