@@ -133,3 +133,27 @@ def test_photometric_stereo_on_a_self_shadowing_glossy_object():
     assert errors["refined"] <= errors["woodham"] / 4 and errors["refined"] <= 1.0
     assert result["estimate"].material["specular"] == pytest.approx(0.4, rel=0.15)
     assert result["estimate"].material["shininess"] == pytest.approx(50, rel=0.15)
+
+
+def test_a_self_shadowing_light_set_from_the_command_line(tmp_path, capsys):
+    import json
+
+    import trimesh
+
+    from cli.main import main
+
+    mesh = bumps(48)
+    trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(tmp_path / "bumps.obj")
+    folder, out = tmp_path / "set", tmp_path / "out"
+    assert main(["synth", "--lights", "24", "--mesh", str(tmp_path / "bumps.obj"),
+                 "--renderer", "scanline", "--shadows", "--size", "64", "--ks", "0",
+                 "--ka", "0", "-o", str(folder)]) == 0
+    sidecar = json.loads((folder / "photofit.json").read_text())
+    assert sidecar["truth"]["shadows"] == "shadow mapping"
+    assert main(["normals", str(folder), "--method", "robust", "--integrate", "none",
+                 "-o", str(out)]) == 0
+    error = json.loads((out / "stereo.json").read_text())["angular_error_deg"]
+    assert error["mean"] < 0.05, error  # noise-free: measured 0.0007° (Woodham 4.6°)
+    assert main(["synth", "--lights", "3", "--renderer", "pyrender-phong", "--shadows",
+                 "-o", str(tmp_path / "x")]) == 2
+    assert "--shadows: needs --renderer scanline" in capsys.readouterr().err
