@@ -14,10 +14,14 @@ Conventions (checked by ``tests/test_mitsuba.py``):
   and Mitsuba's principal-point offsets. Pixel ``(row, col)`` covers
   :math:`[col, col+1) \times [row, row+1)` in both.
 * **sampling**: with ``spp=1`` every pixel is sampled once, at its centre (a stratified sampler
-  without jitter), like the scanline shader and :func:`photofit.geometry.sphere_surface`. With a
-  directional light and no ambient the image is then exact and noise-free: the light is a delta
-  and the ``direct`` integrator evaluates the BSDF once per pixel. ``spp > 1`` averages
-  ``spp`` random samples over each pixel's area (box filter: anti-aliased silhouettes).
+  without jitter), like the scanline shader and :func:`photofit.geometry.sphere_surface`. The
+  directional part of the image is then exact and noise-free: the light is a delta and the
+  ``direct`` integrator evaluates the BSDF once per pixel. ``spp > 1`` averages ``spp``
+  random samples over each pixel's area (box filter: anti-aliased silhouettes; a fit at pixel
+  centres then sees a small bias, 0.014 deg on a 128 px diffuse sphere at 4 spp).
+* **meshes** are Mitsuba triangle meshes with photofit's vertex normals; Mitsuba shadows a few
+  pixels at the terminator where the interpolated normal faces the light and the triangle does
+  not (0.4% of a 96 px capsule's pixels), as any ray tracer does.
 * **light**: Mitsuba's ``directional`` emitter with irradiance :math:`E` (RGB, on a plane
   facing the light) arriving from photofit's L (the emitter's ``direction`` is
   :math:`-L` in world space). A Lambertian surface of reflectance :math:`\rho` then has radiance
