@@ -124,9 +124,10 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         Clipped channels: the value is at least the level ``values`` holds (a Tobit-style
         censored residual, :mod:`photofit.fit.bounds`).
     pixel_rc : pair of (P,) int arrays, optional
-        The pixels' image rows and columns. With them the clusters are 2, 4 and 8 px blocks
-        (unless given), a misfit term is added from blocks :data:`MISFIT_BLOCKS` across the object, and
-        the noise floor is measured from neighbouring pixels (:mod:`photofit.fit.diagnostics`).
+        The pixels' image rows and columns. With them the clusters are 2, 4 and 8 px
+        blocks (unless given), a misfit term is added from blocks :data:`MISFIT_BLOCKS`
+        across the object, and the noise floor is measured from neighbouring pixels
+        (:mod:`photofit.fit.diagnostics`).
     tone_curve_known : bool
         False adds the ``tone_curve_assumed`` warning.
     dropped_clipped : int
@@ -230,11 +231,11 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
             noise_covariance, total = covariance
             weight = misfit_weight(structure)
             covariance = noise_covariance + weight * positive_part(total - noise_covariance)
-            uncertainty = ("cluster-robust (sandwich) over single pixels and 2, 4 and 8 px "
-                           "blocks, the largest (noise), plus a misfit term: the positive part of the "
-                           f"sandwich over blocks about 1/{MISFIT_BLOCKS} of the object across "
-                           f"in excess of it, times {weight:.3g} (photofit.fit.diagnostics."
-                           "misfit_weight)")
+            uncertainty = ("cluster-robust (sandwich) over single pixels and 2, 4 and 8 "
+                           "px blocks, the largest (noise), plus a misfit term: the positive "
+                           f"part of the sandwich over blocks about 1/{MISFIT_BLOCKS} of the "
+                           f"object across in excess of it, times {weight:.3g} "
+                           "(photofit.fit.diagnostics.misfit_weight)")
         shading = replace(shading, covariance=covariance)
     if not np.any(shading.diffuse > 0):
         return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")

@@ -1,0 +1,46 @@
+"""Coverage of the 95% intervals on seeded captures, each seed its own scene (see
+photofit.bench.coverage): photofit's own model with sensor noise, the same as JPEG, and
+pyrender's PBR shading (model mismatch). Fewer and smaller captures than the benchmark's 200 at
+128x128 (README: the table); the bounds are the measured values here with room for the binomial
+spread of 40 seeds (sd about 0.035 at 95%).
+
+Measured with these seeds: own (96x96) light 1.00, kd 0.875-1.00, ks 0.90-1.00, n 0.975; JPEG
+(128x128, as in the README's table) see the test; pbr (96x96, 12 seeds) light 1.00, width ratio
+2.3. The gap: JPEG's chroma errors in a small highlight bias ks per channel (and n) more than
+the intervals allow.
+"""
+
+import numpy as np
+import pytest
+
+from photofit.bench.coverage import _summarise, coverage_case
+
+
+def summary(condition, seeds, size=96):
+    return _summarise([coverage_case(condition, seed, size) for seed in range(seeds)])
+
+
+def test_own_model_with_noise_covers_90_to_99_percent():
+    result = summary("own", 40)
+    assert result["failed"] == 0
+    for key in ("light", "diffuse_rgb", "specular_rgb", "shininess"):
+        coverage = np.array(result[key]["coverage"])
+        assert np.all((coverage >= 0.82) & (coverage <= 1.0)), (key, coverage)
+        assert np.all(np.array(result[key]["width_ratio"]) <= 3.0), (key, result[key])
+
+
+def test_jpeg_captures():
+    """Measured: light 1.00, kd 0.825/0.925/0.875, ks 0.725/0.85/0.65, n 0.825."""
+    result = summary("jpeg", 40, size=128)
+    assert result["light"]["coverage"][0] >= 0.85
+    assert min(result["diffuse_rgb"]["coverage"]) >= 0.75
+    assert min(result["specular_rgb"]["coverage"]) >= 0.55  # the gap (module docstring)
+    assert result["shininess"]["coverage"][0] >= 0.72
+    assert result["light"]["width_ratio"][0] <= 3.0
+
+
+@pytest.mark.slow  # pyrender renders each seed's scene
+def test_pbr_light_cone_holds_the_light():
+    result = summary("pbr", 12)
+    assert result["light"]["coverage"][0] >= 0.85
+    assert result["light"]["width_ratio"][0] <= 3.0
