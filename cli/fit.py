@@ -73,6 +73,7 @@ def _summary(result):
         lines.append(f"ks {c['ks']:.4f}  n {n['value']:.2f} (95%: {n['ci95'][0]:.2f} to "
                      f"{n['ci95'][1]:.2f})")
     lines.append(f"scale: {c['scale']}")
+    lines += [f"warning: {w['message']}" for w in data.get("warnings", [])]
     return "\n".join(lines)
 
 
