@@ -393,3 +393,17 @@ def test_matte_capsule_with_shadowed_pixels_fits():
     row = run_matrix_case(definition.cases[0], "capsule")
     assert row["success"], row["message"]
     assert row["metrics"]["angle_error_deg"] < 0.035
+
+
+def test_bench_table_and_its_command(tmp_path, capsys):
+    from photofit.bench.mitsuba_check import format_table, run_mitsuba_check
+
+    cases = [MitsubaCase(DIFFUSE, "8-bit-srgb", "perspective", 64, models=("lambert",)),
+             MitsubaCase(rough("roughplastic", "beckmann", 0.2), size=48)]
+    rows = run_mitsuba_check(cases)
+    table = format_table(rows).splitlines()
+    assert len(table) == 4 and table[2].startswith("| diffuse | 8-bit-srgb | persp | lambert |")
+    assert table[3].startswith("| roughplastic beckmann a=0.2 | float | ortho | phong |")
+    assert rows[1]["bsdf"]["alpha"] == 0.2 and set(rows[1]["auto"]["bic"]) == {"lambert", "phong"}
+    assert main(["bench", "mitsuba", "--size", "8"]) == 2
+    assert "--size: must be in 32..2048" in capsys.readouterr().err
