@@ -351,7 +351,22 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     result = fit_surface(values, surface.normals, surface.view, ~dropped, model, light_colour,
                          ambient_colour, robust, censored=censored, pixel_rc=(rows, cols),
                          tone_curve_known=tone_curve_known, dropped_clipped=int(dropped.sum()))
+    shadowed = None
+    if result and geometry.get("kind") == "mesh" and not _is_convex(geometry["mesh"]):
+        # the fitted light's cast shadows hold only the ambient term: left out, and refitted
+        from ..model import Light
+        from ..raster.shadows import cast_shadow_mask
+
+        light = Light(direction=result.data["light"]["direction"])
+        shadowed = cast_shadow_mask(geometry["mesh"], camera, light).ravel()[surface.pixels]
+        if shadowed.any() and np.sum(~dropped & ~shadowed) >= 50:
+            result = fit_surface(values, surface.normals, surface.view, ~dropped & ~shadowed,
+                                 model, light_colour, ambient_colour, robust, censored=censored,
+                                 pixel_rc=(rows, cols), tone_curve_known=tone_curve_known,
+                                 dropped_clipped=int(dropped.sum()))
     if result:
+        if shadowed is not None:
+            result.data["metrics"]["pixels_in_cast_shadow"] = int(shadowed.sum())
         # the clipped regions grown by the margin (what a comparison of values leaves out)
         result.data["metrics"]["pixels_saturated"] = int(dropped.sum()) if censored is None \
             else int(grow_mask(np.any(image >= saturation, axis=2), clip_margin_px)
@@ -363,6 +378,13 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
                                   "identifiability": "one image fixes L and the products "
                                   "I_i*kd*C_s, I_a*ka*C_s, I_i*ks and n"}
     return result
+
+
+def _is_convex(mesh):
+    """Whether a mesh is convex (it then casts no shadow on itself)."""
+    import trimesh
+
+    return bool(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).is_convex)
 
 
 def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_colour=None,
