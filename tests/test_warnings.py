@@ -88,3 +88,16 @@ def test_tone_curve_assumed_unless_the_sidecar_says(tmp_path, encoding_given):
     assert result, result.message
     found = {w["code"] for w in result.data["warnings"]}
     assert ("tone_curve_assumed" in found) is not encoding_given
+
+
+def test_tone_curve_assumed_for_an_image_without_sidecar(tmp_path):
+    from photofit.fit import fit_detected_sphere
+    from photofit.io.images import write_image
+
+    image, _ = capture(material=Material(kd=0.7, ka=0.1, ks=0.0, surface_colour=[1, 1, 1]))
+    write_image(str(tmp_path / "ball.png"), image.astype(np.float32), bit_depth=8)
+    assumed = fit_detected_sphere(str(tmp_path / "ball.png"))
+    told = fit_detected_sphere(str(tmp_path / "ball.png"), tone_curve="srgb")
+    assert assumed and told
+    assert "tone_curve_assumed" in {w["code"] for w in assumed.data["warnings"]}
+    assert "tone_curve_assumed" not in {w["code"] for w in told.data["warnings"]}

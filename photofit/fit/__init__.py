@@ -432,12 +432,13 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
                      if ambient_colour is None else ambient_colour, robust=robust,
                      clipped=clipped, clip_margin_px=0)
     else:
+        known = tone_curve is not None or bit_depth == 32  # float files are linear
         if tone_curve is None:
             tone_curve = "srgb" if bit_depth == 8 else "linear"
         result = fit(image, camera, geometry, mask=silhouette, model=model,
                      tone_curve="linear" if bit_depth == 32 else tone_curve,
                      saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
-                     ambient_colour=ambient_colour, robust=robust)
+                     ambient_colour=ambient_colour, robust=robust, tone_curve_known=known)
     result.data["capture"] = {"image": os.path.basename(path), "sidecar": None,
                               "detected_sphere_px": {"u": circle.u, "v": circle.v,
                                                      "radius": circle.radius,
