@@ -382,9 +382,9 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
 
 def _is_convex(mesh):
     """Whether a mesh is convex (it then casts no shadow on itself)."""
-    import trimesh
+    from ..raster.shadows import is_convex
 
-    return bool(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).is_convex)
+    return is_convex(mesh)
 
 
 def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_colour=None,

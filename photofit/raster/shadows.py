@@ -27,7 +27,8 @@ import numpy as np
 
 from ..errors import PhotofitError
 
-__all__ = ["light_camera", "cast_shadow_mask", "render_with_shadows", "SHADOW_MAP_SIZE"]
+__all__ = ["light_camera", "cast_shadow_mask", "render_with_shadows", "is_convex",
+           "SHADOW_MAP_SIZE"]
 
 #: Shadow-map side in texels (default).
 SHADOW_MAP_SIZE = 1024
@@ -109,3 +110,31 @@ def render_with_shadows(mesh, camera, material, light, shading="phong", size=SHA
     image = np.array(frame.image)
     image[shadow] = colour.astype(image.dtype)
     return Rendering(image, frame.fragments), shadow
+
+
+def is_convex(mesh, tolerance=1e-6):
+    """Whether no two neighbouring faces of ``mesh`` fold inward (then it cannot shadow itself).
+
+    For every edge shared by two faces, the third vertex of each face must not lie in front of
+    the other face's plane (by more than ``tolerance`` times the mesh's size: files keep about
+    six digits). Open meshes are judged by their inner edges.
+    """
+    vertices = np.asarray(mesh.vertices, float)
+    faces = np.asarray(mesh.faces, np.int64)
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    normals = np.cross(b - a, c - a)
+    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    owner = np.tile(np.arange(len(faces)), 3)
+    opposite = np.concatenate([faces[:, 2], faces[:, 0], faces[:, 1]])
+    key = np.sort(edges, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    key, owner, opposite = key[order], owner[order], opposite[order]
+    pair = np.flatnonzero(np.all(key[1:] == key[:-1], axis=1))  # an edge and its twin
+    first, second = owner[pair], owner[pair + 1]
+    size = float(np.ptp(vertices, axis=0).max()) or 1.0
+    ahead = np.concatenate([
+        np.einsum("ij,ij->i", normals[first], vertices[opposite[pair + 1]] - a[first]),
+        np.einsum("ij,ij->i", normals[second], vertices[opposite[pair]] - a[second])])
+    scale = np.concatenate([np.linalg.norm(normals[first], axis=1),
+                            np.linalg.norm(normals[second], axis=1)])
+    return bool(np.all(ahead <= tolerance * size * np.maximum(scale, 1e-300)))
