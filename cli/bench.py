@@ -81,6 +81,9 @@ def add_parser(commands):
     lights.add_argument("--jobs", type=whole_number(1, 256), default=2,
                         help="threads (default 2)")
     lights.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
+    lights.add_argument("--accuracy", action="store_true",
+                        help="instead: the light errors of the joint fit and of each image "
+                             "alone on 12/96-light, glossy/matte, 16/8-bit sets")
     lights.set_defaults(run=run_lights)
     cli = kinds.add_parser(
         "cli", help="whole-process times of the everyday commands against python's floor",
@@ -123,6 +126,12 @@ def run_mitsuba(args):
 
 def run_lights(args):
     from photofit.bench.lightset_speed import format_lightset_table, run_lightset_benchmark
+
+    if args.accuracy:
+        from photofit.bench.lightset_speed import format_accuracy_table, run_lightset_accuracy
+
+        print(format_accuracy_table(run_lightset_accuracy()))
+        return
 
     print("writing the set and timing ...", flush=True)
     rows, info = run_lightset_benchmark(

@@ -138,8 +138,7 @@ def run(args):
     if os.path.isdir(args.capture):
         from photofit.fit.joint import fit_light_set
 
-        ignored = [flag for flag, given in (("--calib", args.calib),
-                                            ("--detect-sphere", args.detect_sphere),
+        ignored = [flag for flag, given in (("--detect-sphere", args.detect_sphere),
                                             ("--light-colour", args.light_colour),
                                             ("--ambient", args.ambient),
                                             ("--report", args.report)) if given]

@@ -34,6 +34,9 @@ def add_parser(commands):
                    help="undo this tone curve; auto estimates one gamma from the sphere "
                         "(default: the sidecar's image.encoding, else auto)")
     p.add_argument("--gamma", type=float, help="the exponent for --tone-curve gamma (2.2)")
+    p.add_argument("--calib", metavar="PROFILE",
+                   help="correct every image with this calibration profile (photofit "
+                        "calibrate): tone curve, black level, colour, vignetting, clipping")
     p.add_argument("--mask", metavar="FILE",
                    help="the sphere's mask, any name (default: mask.png, or the one file with "
                         "'mask' in its name)")
@@ -93,10 +96,18 @@ def run(args):
         check_output_path(args.output, args.force)  # its parent must exist and be writable
     if args.report:
         check_output_path(args.report, args.force)
+    profile = None
+    if args.calib:
+        if args.tone_curve is not None:
+            raise PhotofitError("--tone-curve: --calib undoes the tone curve already")
+        from photofit.io.profile import read_profile
+
+        profile = read_profile(args.calib)
     try:
         result = calibrate_light_set(args.folder, args.chrome, args.tone_curve, args.model,
                                      args.mask, args.detect_sphere, args.list, args.jobs,
-                                     _progress(), gamma=args.gamma, compare=args.compare)
+                                     _progress(), gamma=args.gamma, compare=args.compare,
+                                     profile=profile)
     except PhotofitError as exc:
         message = str(exc)
         if "sphere: not found" in message and "--mask" not in message:

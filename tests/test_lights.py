@@ -227,3 +227,30 @@ def test_a_stand_in_front_of_the_sphere_is_left_out(tmp_path):
     assert np.median(result["alone_errors_deg"]) > 5 * np.median(errors)
     assert result["fit"]["pixels_rejected"] > 0
     assert abs(result["tone"]["gamma"] - 1.0) < 0.01
+
+
+def test_a_calibration_profile_undoes_vignetting_and_black_level(tmp_path):
+    from photofit.calibrate.estimate import make_profile
+    from photofit.io.profile import write_profile
+    from photofit.model import Material
+    from photofit.synth.lightset import spread_lights, write_exact_set
+    from photofit.synth.sensor import Sensor
+
+    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000,
+                    read_noise=4, black_level=0.02, tone_curve="srgb", bit_depth=8)
+    directions, intensities = spread_lights(12, seed=1)
+    material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=30, surface_colour=[0.9, 0.7, 0.5])
+    write_exact_set(tmp_path / "set", directions, intensities, material, sensor,
+                    size=(128, 128), seed=3)
+    flat = sensor.capture(np.full((128, 128, 3), 0.6), np.random.default_rng(9))
+    dark = sensor.capture(np.zeros((128, 128, 3)), np.random.default_rng(10))
+    write_profile(tmp_path / "camera.json", make_profile(tone="srgb", flat=flat, dark=dark))
+    run = subprocess.run([PHOTOFIT, "lights", str(tmp_path / "set"), "--calib",
+                          str(tmp_path / "camera.json"), "-o", str(tmp_path / "out")],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "undone by the calibration profile" in run.stdout
+    median = float(run.stdout.split("median ")[1].split("°")[0])
+    plain = calibrate_light_set(tmp_path / "set")["angle_errors_deg"]
+    # measured (160 px): 0.017 deg with the profile, 1.5 deg without (vignetting 0.3)
+    assert median <= 0.1 and np.median(plain) > 5 * median, (median, np.median(plain))

@@ -87,15 +87,15 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
 
 
 def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_path=None,
-                  jobs=None, progress=None, max_pixels=20000, gamma=None):
+                  jobs=None, progress=None, max_pixels=20000, gamma=None, profile=None):
     """:func:`fit_known_lights` on a light-set folder with its listed lights.
 
     The tone curve follows :func:`photofit.fit.tone_choice.decide_tone_curve` (the sidecar's,
     else one gamma estimated from the set). Returns the ``photofit.fit`` JSON data.
     """
     from ..io.diligent import read_light_set
-    from .lightset_io import read_set_samples, set_geometry
-    from .tone_choice import apply_tone_curve, decide_tone_curve
+    from .lightset_io import _choice, read_set_samples, set_geometry
+    from .tone_choice import apply_tone_curve
 
     light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
                                require_lights=False)
@@ -104,8 +104,8 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
                             "such file (a joint fit with known lights needs them; photofit "
                             "lights estimates them)")
     geometry = set_geometry(light_set, jobs=jobs)
-    choice = decide_tone_curve(tone_curve, (geometry.sidecar or {}).get("image"), gamma)
-    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress)
+    choice = _choice(tone_curve, geometry, gamma, profile)
+    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile)
     used = ~samples.clipped
     if used.sum() < 50:
         raise PhotofitError(f"{folder}: fewer than 50 sphere pixels are unsaturated")

@@ -94,11 +94,13 @@ def set_geometry(light_set, detect=False, jobs=None):
                        f"{circle.radius:.2f} px", mask, None)
 
 
-def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=None):
+def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=None,
+                     profile=None):
     """Read every image once and keep its values at an even sample of the sphere's pixels.
 
     ``max_pixels=None`` keeps every sphere pixel (the chrome fit needs the highlight's
-    neighbourhood at full resolution).
+    neighbourhood at full resolution). With a calibration ``profile`` the values are its
+    linear ones (tone curve, black level, colour, vignetting undone) and its clipped mask.
     """
     from ..geometry import sphere_surface
 
@@ -121,14 +123,20 @@ def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=
         if image.shape[:2] != camera.shape:
             raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the set's "
                                 f"{camera.width}x{camera.height}")
-        picked = surface.values(image)
-        return picked, bit_depth
+        if profile is not None:
+            linear, clipped_image = profile.apply(image, where=path)
+            return (surface.values(linear).astype(np.float32),
+                    surface.values(clipped_image[..., None])[:, 0]), bit_depth
+        return (surface.values(image), None), bit_depth
 
     with ThreadPoolExecutor(max_workers=jobs or 2) as pool:
-        for index, (picked, bit_depth) in enumerate(pool.map(one, range(count))):
+        for index, ((picked, flags), bit_depth) in enumerate(pool.map(one, range(count))):
             values[index] = picked
-            clipped[index] = (np.any(picked >= SATURATION, axis=1) if bit_depth != 32
-                              else np.zeros(len(picked), bool))
+            if flags is not None:
+                clipped[index] = flags
+            else:
+                clipped[index] = (np.any(picked >= SATURATION, axis=1) if bit_depth != 32
+                                  else np.zeros(len(picked), bool))
             depths.add(bit_depth)
             if progress is not None:
                 progress(index + 1, count)
@@ -141,7 +149,7 @@ def _sidecar_image(geometry):
 
 def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mask_path=None,
                         detect=False, list_path=None, jobs=None, progress=None,
-                        max_pixels=20000, gamma=None, compare=False):
+                        max_pixels=20000, gamma=None, compare=False, profile=None):
     """Estimate every image's light of a set, jointly (or from each highlight, ``chrome``).
 
     Returns
@@ -156,7 +164,7 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
     from ..io.diligent import read_light_set
     from .chrome import chrome_blob
     from .lightset import fit_set
-    from .tone_choice import apply_tone_curve, decide_tone_curve
+    from .tone_choice import apply_tone_curve
 
     light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
                                require_lights=False)
@@ -164,9 +172,9 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
         raise PhotofitError(f"{folder}: a set of {len(light_set.filenames)} image; calibrating "
                             "lights jointly needs at least 2")
     geometry = set_geometry(light_set, detect=detect, jobs=jobs)
-    choice = decide_tone_curve(tone_curve, _sidecar_image(geometry), gamma)
+    choice = _choice(tone_curve, geometry, gamma, profile)
     samples = read_set_samples(light_set, geometry, None if chrome else max_pixels, jobs,
-                               progress)
+                               progress, profile)
     result = {"filenames": list(light_set.filenames), "geometry": geometry,
               "light_set": light_set,
               "bit_depth": samples.bit_depth, "pixels": int(samples.values.shape[1])}
@@ -306,6 +314,17 @@ def sphere_mask(result):
     geometry = result["geometry"]
     return sphere_surface(geometry.camera, geometry.centre, geometry.radius, geometry.mask,
                           edge_margin_px=0.0).mask
+
+
+def _choice(tone_curve, geometry, gamma, profile):
+    """The tone curve to undo: the shared rule, or none left after a calibration profile."""
+    from .tone_choice import ToneChoice, decide_tone_curve
+
+    if profile is None:
+        return decide_tone_curve(tone_curve, _sidecar_image(geometry), gamma)
+    if tone_curve is not None:
+        raise PhotofitError("tone_curve: the calibration profile undoes the tone curve already")
+    return ToneChoice("linear", None, "undone by the calibration profile")
 
 
 def _gamma_block(fit, choice):
