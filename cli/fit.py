@@ -152,8 +152,13 @@ def run(args):
                 bar.total = total
                 bar.update(1)
 
+            profile = None
+            if args.calib:
+                from photofit.io.profile import read_profile
+
+                profile = read_profile(args.calib)
             data = fit_light_set(args.capture, args.tone_curve, args.model, args.mask,
-                                 progress=progress)
+                                 progress=progress, profile=profile)
         write_json(output, data, args.force)
         tone = data["tone_curve"]
         print(f"tone curve: {tone['curve']}"
