@@ -157,3 +157,27 @@ def test_a_self_shadowing_light_set_from_the_command_line(tmp_path, capsys):
     assert main(["synth", "--lights", "3", "--renderer", "pyrender-phong", "--shadows",
                  "-o", str(tmp_path / "x")]) == 2
     assert "--shadows: needs --renderer scanline" in capsys.readouterr().err
+
+
+def test_a_mesh_fit_leaves_the_cast_shadows_out():
+    from photofit.fit import fit
+    from photofit.mesh import icosphere, load_mesh
+    from photofit.raster.shadows import is_convex
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    assert is_convex(load_mesh(root / "samples" / "meshes" / "capsule.obj"))
+    assert is_convex(icosphere(3)) and not is_convex(bumps())
+    mesh = bumps()
+    camera = framing_camera(128, 128, [0, 0, 0.2], 1.45, margin=1.0)
+    material = Material(kd=0.7, ka=0.1, ks=0.3, shininess=30, surface_colour=[0.9, 0.6, 0.4])
+    light = low_light(elevation_deg=35.0, ambient=[1, 1, 1])
+    frame, shadow = render_with_shadows(mesh, camera, material, light)
+    result = fit(frame.image.astype(np.float64), camera, {"kind": "mesh", "mesh": mesh},
+                 saturation=None)
+    assert result, result.message
+    # with the shadows in, the light was 0.34° off and the highlight lost (Lambert chosen)
+    error = np.degrees(np.arccos(np.clip(np.dot(result.data["light"]["direction"],
+                                                light.direction), -1, 1)))
+    assert error < 0.01 and result.data["model"] == "phong"  # measured 4e-5°
+    assert result.data["metrics"]["pixels_in_cast_shadow"] == pytest.approx(shadow.sum(), abs=20)
+    assert result.data["shininess"]["value"] == pytest.approx(30, rel=0.01)
