@@ -53,6 +53,9 @@ def build_parser():
     parser.add_argument("--max-list-lines", type=positive_int, default=None, metavar="N",
                         help="refuse lists (a set's filenames.txt, light lists) longer than N "
                              "lines (default 10,000)")
+    parser.add_argument("--max-cases", type=positive_int, default=None, metavar="N",
+                        help="refuse benchmark definitions of more than N cases (default "
+                             "100,000)")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
     calibrate_command.add_parser(commands)
@@ -95,7 +98,7 @@ def _apply_limits(args):
     from photofit.io.files import set_limit
 
     for name, value in (("json_bytes", args.max_json_bytes),
-                        ("list_lines", args.max_list_lines)):
+                        ("list_lines", args.max_list_lines), ("cases", args.max_cases)):
         if value is not None:
             set_limit(name, value)
 

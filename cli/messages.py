@@ -20,6 +20,7 @@ FLAGS = {
     "max_pixels": "--max-pixels",
     "json_bytes": "--max-json-bytes",
     "list_lines": "--max-list-lines",
+    "cases": "--max-cases",
     "tone_curve": "--tone-curve",
     "profile": "--calib",
     "light_colour": "--light-colour",

@@ -153,6 +153,12 @@ def corpus(tmp_path_factory):
         (d / name).mkdir()
         header = {"record": "definition", "schema": "photofit.bench.results", "benchmark": "x"}
         (d / name / "results.jsonl").write_text(json.dumps(header) + "\n" + row + "\n")
+    (d / "seeds.json").write_text(json.dumps({"name": "s", "axes": {"seed": list(range(100_000))}}))
+    (d / "billion.json").write_text(json.dumps({"name": "b", "axes": {
+        "seed": list(range(1000)), "light": [{"name": f"l{i}", "angle_deg": i % 80}
+                                             for i in range(1000)],
+        "noise": [{"name": f"n{i}", "full_well": 1000 + i, "read_noise": 1}
+                  for i in range(1000)]}}))
     shutil.copytree(SAMPLES / "lights12", d / "lights_huge")
     rows = (d / "lights_huge" / "light_directions.txt").read_text().splitlines()
     (d / "lights_huge" / "light_directions.txt").write_text(
@@ -296,6 +302,10 @@ CASES = {
                                "more than the limit of 5 (--max-list-lines)", 2),
     "light list row of 1e308": (["lights", "lights_huge", "-o", "{out}/l"],
                                 "light_directions.txt: line 1: numbers above 1e6", 2),
+    "benchmark of 100,000 seeds": (["bench", "run", "seeds.json", "-o", "{out}/b"],
+                                   "axes.seed: 100,000 values, more than the limit", 2),
+    "benchmark of 10^9 cases": (["bench", "run", "billion.json", "-o", "{out}/b"],
+                                "cases, the limit (--max-cases)", 2),
     "report cannot be written: no fit either": ([*FIT, "good.png", "--report",
                                                  "nofolder/r.html"], "does not exist", 2),
     "normal map of another size": ([*FIT, "good.png", "--normals", "normals_small.npy"],

@@ -34,6 +34,7 @@ noise, which is its own axis (``full_well``, ``read_noise``).
 
 from __future__ import annotations
 
+import collections
 import hashlib
 import itertools
 import json
@@ -408,16 +409,29 @@ def parse_definition(data, source="definition"):
     parsers = {"renderer": _renderer, "material": _material, "light": _light,
                "sensor": _sensor, "noise": _noise, "seed": _seed,
                "geometry": lambda w, where, v: _geometry(w, where, v, folder)}
-    axes = {}
-    for axis, default in AXES.items():
+    from ..io.files import LIMITS
+
+    count = 1
+    for axis, default in AXES.items():  # the size of the matrix, before any case is built
         values = axes_in.get(axis, default)
         if not isinstance(values, list) or not values:
             raise w.error(f"axes.{axis}", "expected a non-empty list of values")
+        if len(values) > LIMITS["list_lines"]:
+            raise w.error(f"axes.{axis}", f"{len(values):,} values, more than the limit of "
+                                          f"{LIMITS['list_lines']:,} (list_lines)")
+        count *= len(values)
+        if count > LIMITS["cases"]:
+            raise w.error(f"axes.{axis}", f"the matrix has more than {LIMITS['cases']:,} "
+                                          "cases, the limit (cases)")
+    axes = {}
+    for axis, default in AXES.items():
+        values = axes_in.get(axis, default)
         axes[axis] = [parsers[axis](w, f"axes.{axis}[{i}]", v) for i, v in enumerate(values)]
         names = [v["name"] if isinstance(v, dict) else v for v in axes[axis]]
         if axis == "sensor" and settings["calibration"] == "profile":
             _check_profile_sensors(w, axes[axis])
-        repeated = sorted({n for n in names if names.count(n) > 1}, key=str)
+        counts = collections.Counter(names)  # linear, not names.count per name
+        repeated = sorted({n for n in names if counts[n] > 1}, key=str)
         if repeated:
             raise w.error(f"axes.{axis}", f"the value {repeated[0]!r} appears twice")
     normalised = {"schema": DEFINITION_SCHEMA, "schema_version": DEFINITION_SCHEMA_VERSION,

@@ -31,7 +31,7 @@ __all__ = ["LIMITS", "MAX_JSON_DEPTH", "MAX_JSON_MAGNITUDE", "MAX_INT_DIGITS", "
            "finite_json", "display_name", "read_lines"]
 
 #: Size caps on inputs; ``set_limit`` (``photofit --max-json-bytes``) raises them.
-LIMITS = {"json_bytes": 32 * 2**20, "list_lines": 10_000}
+LIMITS = {"json_bytes": 32 * 2**20, "list_lines": 10_000, "cases": 100_000}
 #: Nesting of JSON objects and arrays photofit reads (its own files nest 5 deep).
 MAX_JSON_DEPTH = 64
 #: The largest magnitude of a JSON number photofit accepts anywhere (no quantity it reads is
