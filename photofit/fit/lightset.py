@@ -403,6 +403,7 @@ def _statistics(problem, state, sums, observations):
     u, w, v, _, _ = problem.blocks(hessian, gradient)
     shared_std = np.zeros(11)
     local_std = np.zeros((len(lights), 5))
+    light_cov = np.zeros((len(lights), 2, 2))
     if len(problem.local):
         u_inv = np.linalg.pinv(u)
         uw = u_inv @ w
@@ -411,12 +412,17 @@ def _statistics(problem, state, sums, observations):
         cov_local = u_inv + np.einsum("kag,gh,kbh->kab", uw, s_inv, uw)
         local_std[:, problem.local] = np.sqrt(np.clip(np.diagonal(cov_local, axis1=1,
                                                                   axis2=2), 0, None) * variance)
+        light_cov = cov_local[:, :2, :2] * variance
     else:
         s_inv = np.linalg.pinv(v) if len(problem.glob) else np.zeros((0, 0))
     shared_std[problem.glob] = np.sqrt(np.clip(np.diag(s_inv), 0, None) * variance)
-    angle_std = np.degrees(np.sqrt(0.5 * (local_std[:, 0] ** 2 + local_std[:, 1] ** 2)))
+    # as the single-image fit: the total angular standard error sqrt(trace), and the 95% cone
+    # from the larger axis of the 2x2 covariance (chi-square, 2 degrees of freedom: 5.991)
+    angle_std = np.degrees(np.sqrt(np.clip(np.trace(light_cov, axis1=1, axis2=2), 0, None)))
+    largest = np.linalg.eigvalsh(0.5 * (light_cov + light_cov.transpose(0, 2, 1)))[:, -1]
+    cone95 = np.degrees(np.sqrt(np.clip(largest, 0, None) * 5.991465))
     return {"lights": lights, "intensities": intensities, "angle_std_deg": angle_std,
-            "cone95_deg": angle_std * np.sqrt(2 * np.log(20.0)) * np.sqrt(1.0),
+            "cone95_deg": cone95,
             "intensity_std": local_std[:, 2:5],
             "rho": shared[_RHO], "rho_std": shared_std[_RHO],
             "sigma": shared[_SIGMA], "sigma_std": shared_std[_SIGMA],

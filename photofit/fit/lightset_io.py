@@ -246,9 +246,9 @@ def lights_json(result):
         entry = {"file": name, "direction": vec(result["directions"][k]),
                  "intensity": vec(result["intensities"][k]) if result["intensity_measured"][k]
                  else None, "intensity_measured": bool(result["intensity_measured"][k])}
-        if result.get("angle_std_deg") is not None:
-            std = float(result["angle_std_deg"][k])
-            entry.update(angle_std_deg=std, cone95_deg=std * float(np.sqrt(2 * np.log(20.0))))
+        if fit is not None:
+            entry.update(angle_std_deg=float(fit["angle_std_deg"][k]),
+                         cone95_deg=float(fit["cone95_deg"][k]))
         if "angle_errors_deg" in result:
             entry["angle_error_deg"] = float(result["angle_errors_deg"][k])
         images.append(entry)
