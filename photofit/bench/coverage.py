@@ -17,7 +17,8 @@ The truth of the products is exposure * gain_c * (kd C_s, ks) (what one image de
 Per parameter the table gives the coverage (the fraction of seeds whose interval holds the
 truth: the light's 95% cone, the per-channel intervals of the products, n's) and the width
 ratio: the RMS half-width of the intervals over 1.96 times the RMS error of the estimates (1 for
-intervals exactly as wide as the estimates' spread; relative units for the products and n).
+intervals exactly as wide as the estimates' spread; relative units for the products and n; for
+the light the cone's per-axis sigma against the angle's per-axis RMS, RMS angle / sqrt 2).
 
 Run ``python -m photofit.bench.coverage [SEEDS] [SIZE] [CONDITIONS...]``.
 """
@@ -98,8 +99,10 @@ def coverage_case(condition, seed, size=128):
     angle = float(np.degrees(np.arccos(np.clip(np.dot(data["light"]["direction"],
                                                       light.direction), -1, 1))))
     row = {"condition": condition, "seed": seed, "success": True,
+           # the cone's per-axis sigma (cone / sqrt(chi2_2)) against the angle's per-axis RMS
+           # (RMS angle / sqrt 2): as a half-width, sqrt 2 Z95 cone / sqrt(chi2_2)
            "light": (angle <= data["light"]["cone95_deg"], data["light"]["cone95_deg"]
-                     / np.sqrt(5.991464547107979) * Z95, angle),
+                     * np.sqrt(2.0 / 5.991464547107979) * Z95, angle),
            "warnings": [w["code"] for w in data["warnings"]],
            "lack_of_fit": data["metrics"].get("lack_of_fit_ratio"),
            "misfit_share": float(np.mean(np.array(data["diffuse_rgb"]["std_misfit"])**2

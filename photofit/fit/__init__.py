@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import PhotofitError, check_choice
 from .bounds import Censored
 from .describe import Z95, describe
-from .diagnostics import fit_warnings, lobe_pixels, misfit_weight, residual_structure
+from .diagnostics import fit_warnings, lobe_counts, misfit_weight, residual_structure
 from .lambert import fit_lambert
 from .refine import initial_shininess, refine
 
@@ -78,7 +78,7 @@ _SELECTION_NOTE = ("lowest BIC (parameters at a bound not counted); Phong only w
                    f"at least {MIN_LOBE_PIXELS} pixels in the lobe's core")
 
 
-def _highlight_matters(phong, values, normals, view, censored, lobe):
+def _highlight_matters(phong, values, counts):
     specular = phong.specular
     std = np.sqrt(np.clip(np.diag(phong.covariance)[5::3], 0.0, None))
     significant = np.all(specular - Z95 * std > 0)
@@ -86,10 +86,7 @@ def _highlight_matters(phong, values, normals, view, censored, lobe):
         return False
     if phong.bound is not None and phong.bound[2] < 0:
         return False  # n at 1: a broad lobe that stands in for diffuse or ambient light
-    core = int(lobe_pixels(phong, normals, view, lobe, 0.5).sum())
-    if censored is not None and len(censored):
-        core += int(lobe_pixels(phong, censored.normals, censored.view, lobe, 0.5).sum())
-    return core >= MIN_LOBE_PIXELS
+    return counts["core"] + counts["core_clipped"] >= MIN_LOBE_PIXELS
 
 
 def _block_ids(rows, cols, side):
@@ -210,9 +207,12 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                            "bic": _bic(rss, shading.observations, shading.parameters),
                            "converged": shading.converged, "iterations": shading.iterations}
     chosen = min(selection, key=lambda name: selection[name]["bic"])
-    if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(
-            candidates[chosen], values, normals, view, tails, chosen):
-        chosen = "lambert"  # BIC's pick, but a highlight too faint to matter: keep it simple
+    counts = None
+    if chosen != "lambert":
+        counts = lobe_counts(candidates[chosen], normals, view, chosen, tails)
+        if model.startswith("auto") and not _highlight_matters(candidates[chosen], values,
+                                                               counts):
+            chosen, counts = "lambert", None  # a highlight too faint to matter: keep it simple
     shading = candidates[chosen]
     lobe = chosen if chosen in ("phong", "blinn") else "phong"
     structure = None if pixel_rc is None else residual_structure(
@@ -244,13 +244,9 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                                "note": _SELECTION_NOTE}
     data["uncertainty"] = uncertainty
     core = near = None
-    if shading.shininess is not None:
-        core = [0, int(lobe_pixels(shading, normals, view, lobe, 0.5).sum())]
-        near = int(lobe_pixels(shading, normals, view, lobe, 0.1).sum())
-        if tails is not None:
-            core[0] = int(lobe_pixels(shading, tails.normals, tails.view, lobe, 0.5).sum())
-            near += int(lobe_pixels(shading, tails.normals, tails.view, lobe, 0.1).sum())
-        core[1] += core[0]
+    if counts is not None:
+        core = [counts["core_clipped"], counts["core"] + counts["core_clipped"]]
+        near = counts["near"] + counts["near_clipped"]
     clipped_count = (0 if tails is None else len(tails)) + int(dropped_clipped)
     if core is None and clipped_count:
         core = [clipped_count, int(valid.sum()) + int(dropped_clipped)]

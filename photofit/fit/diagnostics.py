@@ -33,8 +33,9 @@ import numpy as np
 from ..model import diffuse_factor, dot, specular_factor
 from .refine import predicted_values
 
-__all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "MISFIT_INFLATION", "misfit_weight", "block_ratio", "OUTSIDE_BOUND_Z", "HIGHLIGHT_PIXELS", "noise_floor",
-           "residual_structure", "fit_warnings", "lobe_pixels"]
+__all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "MISFIT_INFLATION", "OUTSIDE_BOUND_Z",
+           "HIGHLIGHT_PIXELS", "noise_floor", "block_ratio", "residual_structure",
+           "misfit_weight", "fit_warnings", "lobe_counts"]
 
 #: Block ratio (:func:`block_ratio`) above which the residuals are called structured.
 STRUCTURED_RATIO = 3.0
@@ -159,12 +160,20 @@ def misfit_weight(structure):
     return MISFIT_INFLATION * float(np.clip((t - 1.0) / (STRUCTURED_RATIO**2 - 1.0), 0.0, 1.0))
 
 
-def lobe_pixels(shading, normals, view, lobe="phong", level=0.1):
-    """Boolean mask of the pixels where the fitted specular lobe s >= ``level``."""
+def lobe_counts(shading, normals, view, lobe="phong", censored=None):
+    """Pixels in the fitted lobe's core (s >= 0.5) and near it (s >= 0.1), of the fitted ones
+    and of the censored ones: ``{"core", "near", "core_clipped", "near_clipped"}``."""
+    counts = {"core": 0, "near": 0, "core_clipped": 0, "near_clipped": 0}
     if shading.shininess is None:
-        return np.zeros(len(normals), bool)
-    return specular_factor(shading.light_direction, normals, view, shading.shininess,
-                           lobe) >= level
+        return counts
+    for suffix, (nrm, vw) in (("", (normals, view)), ("_clipped", (
+            (censored.normals, censored.view) if censored is not None else (None, None)))):
+        if nrm is None or not len(nrm):
+            continue
+        s = specular_factor(shading.light_direction, nrm, vw, shading.shininess, lobe)
+        counts["core" + suffix] = int(np.count_nonzero(s >= 0.5))
+        counts["near" + suffix] = int(np.count_nonzero(s >= 0.1))
+    return counts
 
 
 def _names(state, specular):
