@@ -247,3 +247,36 @@ def test_a_set_without_lists_takes_the_lights_of_another_folder(tmp_path):
     assert result["summary"]["angular_error_deg"]["mean"] < 1.2  # measured 0.41° (12 lights)
     with pytest.raises(PhotofitError, match="light_directions.txt"):
         normals_from_folder(folder, method="robust")
+
+
+def test_mitsuba_renders_of_the_capsule_and_pixels_never_lit():
+    # an independent renderer: Mitsuba 3's own diffuse BSDF, ray traced (a few silhouette
+    # pixels are black under every light: they are reported, not guessed)
+    pytest.importorskip("mitsuba")
+    from photofit.synth.capture import exact_normals
+    from photofit.synth.lightset import spread_lights
+    from photofit.synth.mitsuba_render import render_mitsuba
+    from photofit.synth.scene import mesh_scene, pose_matrix
+
+    scene = mesh_scene(CAPSULE, MATTE, Light(ambient=[0, 0, 0]), SIZE, SIZE,
+                       pose=pose_matrix((70, 0, 30)))
+    directions, _ = spread_lights(24, seed=3)
+    images = []
+    for direction in directions:
+        radiance, coverage = render_mitsuba(
+            scene.with_light(Light(direction=direction, ambient=[0, 0, 0])),
+            {"type": "diffuse", "reflectance": [0.8, 0.6, 0.4]}, spp=1)
+        images.append(radiance)
+    mask = coverage > 0.5
+    truth = exact_normals(scene)[mask]
+    values = np.stack([image[mask] for image in images])
+    values[:, :5] = 0.0  # and five pixels of the mask that no light reaches
+    for method in ("robust", "refined"):
+        result = estimate_normals(values, directions, method=method)
+        normals = result["estimate"].normals
+        measured = np.all(np.isfinite(normals), axis=1)
+        assert not measured[:5].any() and result["summary"]["pixels_unmeasured"] <= 10
+        errors = angular_errors(normals[measured], truth[measured])
+        assert errors.mean() <= 0.05  # measured 0.0056° (robust) and 0.0057° (refined)
+        np.testing.assert_allclose(np.median(result["albedo_rgb"][measured], axis=0),
+                                   [0.8, 0.6, 0.4], rtol=0.01)

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import check_choice
+from ..errors import PhotofitError, check_choice
 
 __all__ = ["estimate_normals", "METHODS"]
 
@@ -63,20 +63,28 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
     intensities = np.ones((count, 3)) if intensities is None else np.asarray(intensities, float)
     view = np.broadcast_to(np.array([0.0, 0.0, 1.0]) if view is None else
                            np.asarray(view, np.float64), (len(grey), 3))
+    observed = np.ones(grey.shape, bool) if observed is None else np.asarray(observed, bool)
     ambient_column = column if ambient and method != "woodham" else None
+    # pixels lit in fewer than three images cannot be measured (dark, or outside the object)
+    keep = np.count_nonzero((grey > 0) & observed, axis=1) >= 3
+    if not keep.any():
+        raise PhotofitError("values: no pixel is lit in three images")
     if method == "woodham":
-        estimate = woodham(grey, directions)
+        estimate = woodham(grey[keep], directions)
     else:
-        estimate = robust_lambert(grey, directions, ambient_column, observed)
-        if method == "refined":
-            from tqdm import tqdm
+        estimate = robust_lambert(grey[keep], directions, ambient_column, observed[keep])
+    estimate, keep = _measured(estimate, keep)
+    if method == "refined":
+        from tqdm import tqdm
 
-            from .refine import REFINE_ROUNDS, refine_normals
+        from .refine import REFINE_ROUNDS, refine_normals
 
-            with tqdm(total=REFINE_ROUNDS, desc="refining", unit="round",
-                      disable=None if progress else True, leave=False) as bar:
-                estimate = refine_normals(grey, directions, view, estimate, ambient_column,
-                                          observed, lobe, progress=bar.update)
+        with tqdm(total=REFINE_ROUNDS, desc="refining", unit="round",
+                  disable=None if progress else True, leave=False) as bar:
+            estimate = refine_normals(grey[keep], directions, view[keep], estimate,
+                                      ambient_column, observed[keep], lobe,
+                                      progress=bar.update)
+        estimate, keep = _measured(estimate, keep)
     from ..model import diffuse_factor, specular_factor
 
     light = np.asarray(directions, float)
@@ -85,19 +93,23 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
     offset = None
     if estimate.material is not None:
         offset = estimate.material["specular"] * specular_factor(
-            light[None], estimate.normals[:, None], view[:, None],
+            light[None], estimate.normals[:, None], view[keep][:, None],
             estimate.material["shininess"], lobe)
     if estimate.ambient is not None:
         extra = estimate.ambient[:, None] * column[None]
         offset = extra if offset is None else offset + extra
     weights = estimate.weights if method != "woodham" else (shading > 0).astype(float)
-    albedo = channel_albedo(values, intensities, shading, weights, offset)
+    albedo = np.zeros((len(grey), 3))
+    albedo[keep] = channel_albedo(np.asarray(values)[:, keep], intensities, shading, weights,
+                                  offset)
+    estimate = _scatter(estimate, keep)
     std = estimate.std_deg[np.isfinite(estimate.std_deg)]
     summary = {"estimator": estimate.method, "iterations": int(estimate.iterations),
                "ambient": bool(ambient_column is not None),
                "angle_std_deg": {"median": float(np.median(std)) if len(std) else None,
                                  "p90": float(np.percentile(std, 90)) if len(std) else None},
-               "observations_used": float(np.mean(estimate.weights > 0.1))}
+               "observations_used": float(np.mean(estimate.weights[keep] > 0.1)),
+               "pixels_unmeasured": int(np.sum(~keep))}
     if estimate.noise is not None:
         summary["noise_model"] = {"s0": estimate.noise.s0, "s1": estimate.noise.s1,
                                   "formula": "sigma^2 = s0^2 + s1^2 * expected (grey units)"}
@@ -105,3 +117,38 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
         summary["material"] = {**estimate.material,
                                "units": "grey: light-intensity units, mean over channels"}
     return {"estimate": estimate, "albedo_rgb": albedo, "summary": summary}
+
+
+def _measured(estimate, keep):
+    """The estimate without its pixels whose normal is not finite, and ``keep`` updated."""
+    fine = np.all(np.isfinite(estimate.normals), axis=1) & (estimate.albedo > 0)
+    if fine.all():
+        return estimate, keep
+    if not fine.any():
+        raise PhotofitError("values: no pixel's normal could be measured")
+    keep = keep.copy()
+    keep[np.flatnonzero(keep)[~fine]] = False
+    return _subset(estimate, fine), keep
+
+
+def _subset(estimate, rows):
+    from dataclasses import replace
+
+    return replace(estimate, normals=estimate.normals[rows], albedo=estimate.albedo[rows],
+                   ambient=None if estimate.ambient is None else estimate.ambient[rows],
+                   std_deg=estimate.std_deg[rows], weights=estimate.weights[rows])
+
+
+def _scatter(estimate, keep):
+    """The estimate over every pixel: NaN normals, zero albedo, infinite error elsewhere."""
+    from dataclasses import replace
+
+    def full(array, fill):
+        out = np.full((len(keep),) + array.shape[1:], fill, float)
+        out[keep] = array
+        return out
+
+    return replace(estimate, normals=full(estimate.normals, np.nan),
+                   albedo=full(estimate.albedo, 0.0),
+                   ambient=None if estimate.ambient is None else full(estimate.ambient, 0.0),
+                   std_deg=full(estimate.std_deg, np.inf), weights=full(estimate.weights, 0.0))

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
-from . import METHODS
+from . import METHODS, _subset
 
 __all__ = ["METHODS", "normals_from_folder", "write_outputs", "output_names", "angular_errors"]
 
@@ -139,8 +139,12 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
                               observed, progress=True)
     solve_s = time.perf_counter() - start - read_s
     shape = mask.shape
+    estimate = result["estimate"]
+    measured = np.all(np.isfinite(estimate.normals), axis=1)  # lit in 3 images at least
+    mask = mask.copy()
+    mask.ravel()[pixels[~measured]] = False
     normals = np.zeros(shape + (3,))
-    normals.reshape(-1, 3)[pixels] = result["estimate"].normals
+    normals.reshape(-1, 3)[pixels[measured]] = estimate.normals[measured]
     albedo = np.zeros(shape + (3,))
     albedo.reshape(-1, 3)[pixels] = result["albedo_rgb"]
     std = np.full(shape, np.nan)
@@ -151,7 +155,8 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
                **result["summary"]}
     fitted = None
     if material:
-        fitted = _material(values, result["estimate"], view, observed, directions, intensities)
+        fitted = _material(values[:, measured], _subset(estimate, measured), view[measured],
+                           observed[measured], directions, intensities)
         summary["material_fit"] = {key: fitted[key]["value"] if isinstance(fitted[key], dict)
                                    else fitted[key] for key in ("model", "diffuse_rgb",
                                                                 "specular_rgb", "shininess")}
@@ -164,8 +169,8 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
     error_map = None
     if truth is not None:
         gt, valid, name = truth
-        both = valid.ravel()[pixels]  # the object's pixels that the map has a normal for
-        errors = angular_errors(result["estimate"].normals[both], gt.reshape(-1, 3)[pixels][both])
+        both = valid.ravel()[pixels] & measured  # where the map has a normal, and we do
+        errors = angular_errors(estimate.normals[both], gt.reshape(-1, 3)[pixels][both])
         error_map = np.full(shape, np.nan)
         error_map.ravel()[pixels[both]] = errors
         summary["angular_error_deg"] = {"against": name, "pixels": int(both.sum()),
