@@ -345,8 +345,9 @@ def detect_sphere_in_image(image, mask=None, seed=0):
 def detect_sphere_in_images(images, mask=None, seed=0):
     """Find the sphere once for a light set: in the per-pixel maximum over its images.
 
-    Each image lights a different part of the sphere; their maximum lights all of the disc
-    that some light reaches, so more of the limb is seen than in any one image.
+    Each image lights a different part of the sphere; their maximum (per pixel and channel)
+    lights all of the disc that some light reaches, so more of the limb is seen than in any
+    one image.
 
     Parameters
     ----------
@@ -357,14 +358,15 @@ def detect_sphere_in_images(images, mask=None, seed=0):
     """
     combined = None
     for index, image in enumerate(images):
-        brightness = _brightness(image, f"images[{index}]")
+        image = np.asarray(image)
         if combined is None:
-            combined = brightness
-        elif brightness.shape != combined.shape:
-            raise PhotofitError(f"images[{index}]: shape {brightness.shape} differs from "
+            _brightness(image, f"images[{index}]")  # checked once: shape and values
+            combined = image.copy()
+        elif image.shape != combined.shape:
+            raise PhotofitError(f"images[{index}]: shape {image.shape} differs from "
                                 f"images[0]'s {combined.shape}")
-        else:
-            np.maximum(combined, brightness, out=combined)
+        else:  # per channel, in the images' own type (a 96-image set: ~1 ms an image)
+            np.maximum(combined, image, out=combined, casting="unsafe")
     if combined is None:
         raise PhotofitError("images: none given")
     return detect_sphere_in_image(combined, mask, seed)
