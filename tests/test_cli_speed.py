@@ -108,3 +108,13 @@ def test_pose_matrix_is_scipys_euler_xyz():
                                    Rotation.from_euler("xyz", angles, degrees=True).as_matrix(),
                                    rtol=0, atol=1e-14)
     np.testing.assert_array_equal(pose_matrix(), np.eye(4))
+
+
+def test_bench_cli_prints_medians_beside_the_floor():
+    from photofit.bench.cli_speed import format_cli_table, run_cli_benchmark
+
+    floor, rows = run_cli_benchmark(1, only=lambda name: name == "--help")
+    assert [r.name for r in rows] == ["--help"] and rows[0].error is None
+    assert rows[0].median_s > 0 and rows[0].median_cpu_s > 0 and floor.median_cpu_s > 0
+    table = format_cli_table(floor, rows)
+    assert "| `--help` |" in table and "× floor" in table and "| 0.3 |" in table

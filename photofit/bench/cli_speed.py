@@ -1,10 +1,12 @@
 """``photofit bench cli``: whole-process times of the everyday commands, against a floor.
 
-Each command runs as a new process (the way a user runs it), ``repeats`` times, and the median
-wall time is reported beside the median of ``python -c "import numpy"``: the floor any
-numpy program pays on this machine. The ratio to the floor survives a busy machine better than
-the seconds do. The fits and renders write into a temporary folder that is removed afterwards;
-the 512² capture is synthesised there first (not timed).
+Each command runs as a new process (the way a user runs it), ``repeats`` times after one
+untimed run, and the median wall time is reported beside the median of
+``python -c "import numpy"``: the floor any numpy program pays on this machine. The ratio to
+the floor survives a busy machine better than the seconds do, and the CPU seconds (user +
+system, from the children's resource usage) better still: on a machine shared with other jobs
+the wall time measures the queue. The fits and renders write into a temporary folder that is
+removed afterwards; the 512² capture is synthesised there first (not timed).
 """
 
 from __future__ import annotations
@@ -35,10 +37,17 @@ class CliTiming:
     command: str
     seconds: tuple
     error: str | None = None
+    cpu_seconds: tuple = ()
 
     @property
     def median_s(self):
         return statistics.median(self.seconds)
+
+    @property
+    def median_cpu_s(self):
+        """User + system CPU seconds of the process (median): what a busy machine's other jobs
+        change least."""
+        return statistics.median(self.cpu_seconds) if self.cpu_seconds else float("nan")
 
 
 def _photofit():
@@ -46,9 +55,17 @@ def _photofit():
     return [sys.executable, "-m", "photofit_cli.main"]
 
 
-def time_command(argv, cwd, repeats, expect=(0,), warm_up=True):
+def _children_cpu():
+    import resource
+
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def time_command(argv, cwd, repeats, expect=(0,), warm_up=True, cpu=None):
     """Wall seconds of ``repeats`` runs of ``argv`` (each a new process; output discarded),
     after one untimed run (``warm_up``: numba's on-disk cache and the OS's file cache filled).
+    ``cpu``, a list, receives each timed run's CPU seconds (user + system).
 
     Raises
     ------
@@ -57,10 +74,12 @@ def time_command(argv, cwd, repeats, expect=(0,), warm_up=True):
     """
     seconds = []
     for _ in range(repeats + bool(warm_up)):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), _children_cpu()
         done = subprocess.run(argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                               text=True, check=False)
         seconds.append(time.perf_counter() - start)
+        if cpu is not None and len(seconds) > bool(warm_up):
+            cpu.append(_children_cpu() - start_cpu)
         if done.returncode not in expect:
             last = (done.stderr.strip().splitlines() or ["no message"])[-1]
             raise RuntimeError(f"{' '.join(argv[2:])}: exit {done.returncode}: {last}")
@@ -119,8 +138,9 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
     work = tempfile.mkdtemp(prefix="photofit-bench-cli-")
     try:
         floor_argv = [sys.executable, "-c", "import numpy"]
+        cpu = []
         floor = CliTiming("python -c 'import numpy' (floor)", " ".join(floor_argv[1:]),
-                          time_command(floor_argv, work, repeats))
+                          time_command(floor_argv, work, repeats, cpu=cpu), None, tuple(cpu))
         if on_row:
             on_row(floor)
         commands = [c for c in cli_commands(work) if only is None or only(c[0])]
@@ -133,7 +153,9 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
         for name, argv, _ in commands:
             shown = " ".join(["photofit"] + argv[3:])
             try:
-                row = CliTiming(name, shown, time_command(argv, work, repeats))
+                cpu = []
+                row = CliTiming(name, shown, time_command(argv, work, repeats, cpu=cpu), None,
+                                tuple(cpu))
             except RuntimeError as exc:  # reported in the table; the other rows still run
                 row = CliTiming(name, shown, (float("nan"),), str(exc))
             rows.append(row)
@@ -147,15 +169,18 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
 def format_cli_table(floor, rows):
     """A Markdown table: command, median s, ratio to the floor, target."""
     lines = [f"whole process, median of {len(floor.seconds)} runs; floor = "
-             f"`python -c \"import numpy\"` {floor.median_s:.3f} s", "",
-             "| command | median s | × floor | target s |", "|---|---:|---:|---:|"]
+             f"`python -c \"import numpy\"` {floor.median_s:.3f} s wall, "
+             f"{floor.median_cpu_s:.3f} s CPU", "",
+             "| command | median s | × floor | CPU s | CPU × floor | target s |",
+             "|---|---:|---:|---:|---:|---:|"]
     helps = [r for r in rows if r.name.endswith("--help") and r.name != "--help"]
     for row in rows:
         key = "SUBCOMMAND --help (slowest)" if row in helps else row.name
         target = TARGETS_S.get(key)
         if row.error:
-            lines.append(f"| `{row.name}` | failed | | {row.error} |")
+            lines.append(f"| `{row.name}` | failed | | | | {row.error} |")
             continue
         lines.append(f"| `{row.name}` | {row.median_s:.3f} | {row.median_s / floor.median_s:.1f} "
+                     f"| {row.median_cpu_s:.3f} | {row.median_cpu_s / floor.median_cpu_s:.1f} "
                      f"| {'' if target is None else f'{target:g}'} |")
     return "\n".join(lines)
