@@ -144,6 +144,14 @@ def woodham(grey, directions):
     Returns
     -------
     NormalEstimate
+
+    Examples
+    --------
+    >>> light = np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8], [0.0, 0.6, 0.8]])
+    >>> normal = np.array([0.0, 0.6, 0.8])
+    >>> estimate = woodham(0.5 * (light @ normal)[None], light)  # one pixel, albedo 0.5
+    >>> estimate.normals.round(12).tolist(), estimate.albedo.round(12).tolist()
+    ([[0.0, 0.6, 0.8]], [0.5])
     """
     grey = np.asarray(grey, np.float64)
     light = _check(grey, directions)
