@@ -270,6 +270,41 @@ def test_mitsuba_plastic_lit_near_the_view_on_black_is_outside_the_target():
     assert e_centre <= 1.5 and e_radius <= 0.018, (e_centre, e_radius)
 
 
+
+def test_fit_detect_sphere_on_a_no_ambient_photo_with_a_stand(tmp_path):
+    """photofit fit PHOTO --detect-sphere: the sphere found (and said so), then the light."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from PIL import Image
+
+    material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+    light = Light(direction=[0.61, 0.46, 0.64], ambient=[0, 0, 0])
+    centre, radius = (130.4, 118.2), 88.3
+    radiance, coverage = shade_sphere(256, 256, centre, radius, material, light)
+    radiance, _ = add_clutter(radiance, coverage, centre, radius, "textured", 0.15, 290.0, 0.08,
+                              seed=3)
+    sensor = Sensor(full_well=3000, read_noise=3, tone_curve="srgb", bit_depth=8)
+    Image.fromarray(sensor.capture(radiance, np.random.default_rng(1))).save(tmp_path / "p.png")
+    Image.fromarray(np.full((64, 64, 3), 7, np.uint8)).save(tmp_path / "blank.png")
+    photofit = str(Path(sys.executable).with_name("photofit"))
+    result = subprocess.run([photofit, "fit", "p.png", "--detect-sphere", "--no-report"],
+                            cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("sphere found: centre (130.4"), result.stdout
+    found = json.loads((tmp_path / "p_fit.json").read_text())["capture"]["detected_sphere_px"]
+    assert np.hypot(found["u"] - centre[0], found["v"] - centre[1]) <= CENTRE_TOL_PX
+    assert 0.3 < found["rim_fraction"] < 0.7  # the lit half of the rim, less the stand
+    fitted = json.loads((tmp_path / "p_fit.json").read_text())["light"]["direction"]
+    assert np.degrees(np.arccos(np.dot(fitted, light.direction))) < 2.0  # measured 0.4
+    blank = subprocess.run([photofit, "fit", "blank.png", "--detect-sphere"], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=300)
+    assert blank.returncode == 2 and blank.stderr.startswith(
+        "photofit: error: blank.png: sphere: not found (") and "--mask" in blank.stderr
+    assert not list(tmp_path.glob("blank_*"))
+
 if __name__ == "__main__":  # the figures of the README: python tests/test_detect.py
     import time
 
