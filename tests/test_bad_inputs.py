@@ -122,6 +122,14 @@ def corpus(tmp_path_factory):
     (d / "bomb.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(
         ">IIBBBBB", 100000, 100000, 8, 2, 0, 0, 0)) + chunk(b"IDAT", zlib.compress(b"\0" * 99))
         + chunk(b"IEND", b""))
+    pixels = b"".join(b"\0" + b"\x80" * 64 * 3 for _ in range(64))  # libpng's own warnings
+    header = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 64, 64, 8, 2, 0, 0, 0))
+    iccp = chunk(b"iCCP", b"bad\0\0" + zlib.compress(b"not a profile" * 10))
+    (d / "iccp.png").write_bytes(header + iccp + chunk(b"IDAT", zlib.compress(pixels))
+                                 + chunk(b"IEND", b""))
+    bad = bytearray((d / "iccp.png").read_bytes())
+    bad[bad.index(b"IDAT") + 10] ^= 0xFF
+    (d / "badcode.png").write_bytes(bytes(bad))
     from photofit.calibrate.estimate import make_profile
     from photofit.io.profile import write_profile
 
@@ -306,6 +314,8 @@ CASES = {
                                    "axes.seed: 100,000 values, more than the limit", 2),
     "benchmark of 10^9 cases": (["bench", "run", "billion.json", "-o", "{out}/b"],
                                 "cases, the limit (--max-cases)", 2),
+    "libpng warnings stay off stderr": ([*DETECT, "iccp.png"], "iccp.png: sphere: not found", 2),
+    "libpng error stays off stderr": ([*DETECT, "badcode.png"], "badcode.png: not an image", 2),
     "report cannot be written: no fit either": ([*FIT, "good.png", "--report",
                                                  "nofolder/r.html"], "does not exist", 2),
     "normal map of another size": ([*FIT, "good.png", "--normals", "normals_small.npy"],

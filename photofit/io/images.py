@@ -18,7 +18,9 @@ OpenCV's PyPI wheel has no EXR codec, so EXR goes through the ``openexr`` packag
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 
 import numpy as np
 
@@ -98,6 +100,27 @@ def _suffix(path):
 #: least a few bits. A file claiming more (a 629-byte JPEG whose header says 9999x9999) is
 #: truncated or a decompression bomb, and is refused before OpenCV allocates for it.
 MAX_PIXELS_PER_BYTE = 1100
+
+
+@contextlib.contextmanager
+def library_output_silenced():
+    """File descriptor 2 sent to /dev/null while a C library decodes (libpng, libjpeg, LibRaw
+    and OpenEXR write their warnings straight to it): photofit's own error is then the only
+    line on stderr, and it says what matters."""
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable stderr: nothing to protect
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
 
 
 def _check_claim(path, width, height):
@@ -225,14 +248,17 @@ def read_image(path):
     from .raw import is_raw, read_raw
 
     if is_raw(path):  # linear counts over the white level; 16 bits as LibRaw develops them
-        data, bit_depth = read_raw(path)[0], 16
+        with library_output_silenced():
+            data, bit_depth = read_raw(path)[0], 16
     elif _suffix(path) == ".exr":
-        data = _read_exr(path)
+        with library_output_silenced():
+            data = _read_exr(path)
         bit_depth = 32
     elif _suffix(path) == ".tga":  # OpenCV has no TGA codec; Pillow has
         data, bit_depth = _read_tga(path), 8
     else:
-        data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        with library_output_silenced():
+            data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
         if data is None:
             raise PhotofitError(f"{path}: not an image OpenCV can decode (truncated or unknown)")
         if data.dtype == np.uint8:
