@@ -84,7 +84,9 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
                          force=True)
             sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
                        "camera": scene.camera.to_dict(), "geometry": scene.geometry,
-                       "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve},
+                       "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve,
+                                 **({"gamma": float(sensor.gamma)}
+                                    if sensor.tone_curve == "gamma" else {})},
                        "truth": {**(truth if truth is not None else {
                                      "renderer": renderer, "shading": shading,
                                      "material": scene.material.to_dict(),
@@ -161,7 +163,9 @@ def write_exact_set(folder, directions, intensities, material, sensor, force=Fal
                "camera": camera.to_dict(),
                "geometry": {"type": "sphere", "centre_camera": [float(c) for c in centre],
                             "radius": float(radius), "centre_image": [float(u), float(v)]},
-               "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve},
+               "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve,
+                         **({"gamma": float(sensor.gamma)} if sensor.tone_curve == "gamma"
+                            else {})},
                "truth": {"renderer": "exact", "material": material.to_dict(),
                          "sensor": sensor.to_dict(), "gamma": float(sensor.gamma)}}
     write_json(os.path.join(folder, "photofit.json"), sidecar, force)
