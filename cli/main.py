@@ -134,7 +134,7 @@ def main(argv=None):
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         sys.stdout.flush()
-        print("photofit: interrupted (nothing written)", file=sys.stderr)
+        print("photofit: interrupted", file=sys.stderr)
         return 130
     finally:
         signal.signal(signal.SIGTERM, previous)

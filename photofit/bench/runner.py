@@ -136,8 +136,14 @@ _WARM = {}
 
 
 def _init_worker(queue, renderers, submitted_at):
-    """Local pool initializer: warm up once, report the start-up."""
+    """Local pool initializer: warm up once, report the start-up. Ctrl-C reaches the whole
+    process group: the workers ignore it and the parent ends them (one line on stderr, not a
+    traceback per worker)."""
+    import signal
+
     from .case import warm_up
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     global _QUEUE
     _QUEUE = queue
@@ -218,7 +224,10 @@ def _run_local(chunks, definition, write, report, workers):
                 for row in future.result():  # raises the worker's exception, if any
                     write(row)
             pending -= finished
-    except BaseException:
+    except BaseException as exc:
+        if isinstance(exc, KeyboardInterrupt):  # the workers ignore SIGINT: end them quietly
+            for process in list(getattr(executor, "_processes", {}).values()):
+                process.terminate()
         executor.shutdown(wait=True, cancel_futures=True)
         raise
     finally:
