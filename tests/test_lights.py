@@ -254,3 +254,15 @@ def test_a_calibration_profile_undoes_vignetting_and_black_level(tmp_path):
     plain = calibrate_light_set(tmp_path / "set")["angle_errors_deg"]
     # measured (160 px): 0.017 deg with the profile, 1.5 deg without (vignetting 0.3)
     assert median <= 0.1 and np.median(plain) > 5 * median, (median, np.median(plain))
+
+
+def test_the_same_lights_for_any_number_of_jobs(tmp_path):
+    texts = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"jobs{jobs}"
+        run = subprocess.run([PHOTOFIT, "lights", str(SAMPLES / "lights12"), "--jobs", jobs,
+                              "-o", str(out)], capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stderr
+        texts.append([(out / n).read_bytes() for n in ("light_directions.txt",
+                                                        "light_intensities.txt")])
+    assert texts[0] == texts[1]
