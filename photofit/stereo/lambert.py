@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import PhotofitError
 
@@ -201,6 +202,12 @@ def _solve_weighted(design, grey, weights, previous):
     outer = (design[:, :, None] * design[:, None, :]).reshape(len(design), m * m)
     normal = (weights @ outer).reshape(-1, m, m)
     rhs = (weights * grey) @ design
+    return _solve_normal(normal, rhs, previous)
+
+
+def _solve_normal(normal, rhs, previous):
+    """Solve the per-pixel normal equations ``normal c = rhs`` (where well conditioned)."""
+    m = normal.shape[1]
     ridge = 1e-12 * np.trace(normal, axis1=1, axis2=2)[:, None, None] * np.eye(m)
     scale = np.trace(normal, axis1=1, axis2=2) / m
     usable = np.linalg.det(normal + ridge) > 1e-10 * scale**m  # well conditioned enough
@@ -250,21 +257,14 @@ def robust_lambert(grey, directions, ambient_column=None, observed=None, iterati
     done = 0
     for done in range(1, iterations + 1):
         b = coefficients[:, :3]
-        expected = b @ light.T
-        predicted = expected if ambient_column is None else \
-            expected + coefficients[:, 3:4] * ambient_column[None]
-        residual = grey - predicted
+        if done <= NOISE_ROUNDS:
+            expected = b @ light.T
+            residual = grey - coefficients @ design.T
         if done <= NOISE_ROUNDS:  # then fixed, so that the reweighting settles
             noise = fit_noise_model(residual, expected, weights)
-        sigma = noise.sigma(expected)
-        scaled = residual / (TUKEY_C * sigma)
-        tukey = np.where(np.abs(scaled) < 1.0, (1.0 - scaled**2) ** 2, 0.0)
-        weights = tukey * (allowed & (expected > SHADOW_C * sigma))
-        enough = np.count_nonzero(weights > 0.1, axis=1) >= m + 1
-        weights[~enough] = allowed[~enough] * (expected[~enough] > 0)
+        weights, normal, rhs = _reweight(grey, coefficients, design, allowed, noise)
         before = b / np.linalg.norm(b, axis=1, keepdims=True)
-        coefficients, inverse, usable = _solve_weighted(design, grey, weights / sigma**2,
-                                                        coefficients)
+        coefficients, inverse, usable = _solve_normal(normal, rhs, coefficients)
         b = coefficients[:, :3]
         after = b / np.linalg.norm(b, axis=1, keepdims=True)
         moved = np.degrees(np.arccos(np.clip(np.sum(before * after, axis=1), -1.0, 1.0)))
@@ -281,6 +281,63 @@ def robust_lambert(grey, directions, ambient_column=None, observed=None, iterati
     std[~usable] = np.inf
     return NormalEstimate(normals, albedo, None if ambient_column is None else coefficients[:, 3],
                           std, weights, noise, "robust", done)
+
+
+def _reweight(grey, coefficients, design, allowed, noise):
+    """Tukey weights w of every observation, and each pixel's normal equations weighted by
+    w / sigma^2 (see :func:`_reweight_kernel`): ``weights``, ``normal`` (P, m, m), ``rhs``."""
+    m = design.shape[1]
+    weights = np.empty_like(grey)
+    normal = np.zeros((len(grey), m, m))
+    rhs = np.zeros((len(grey), m))
+    _reweight_kernel(grey, np.ascontiguousarray(coefficients), np.ascontiguousarray(design),
+                     np.ascontiguousarray(allowed), float(noise.s0), float(noise.s1), weights,
+                     normal, rhs)
+    return weights, normal, rhs
+
+
+@njit(cache=True)
+def _reweight_kernel(grey, coefficients, design, allowed, s0, s1, weights, normal, rhs):
+    """Per observation: expected diffuse value e = b.L_k, residual r = J - M_k.c, noise
+    sigma^2 = s0^2 + s1^2 max(e, 0), Tukey's weight of r / (c sigma), zero in attached shadow
+    (e <= 3 sigma) or where not allowed; a pixel left with too few observations keeps every
+    allowed one in front of it (e > 0). Each pixel's normal equations sum
+    (w / sigma^2) M_k M_k^T and (w / sigma^2) J_k M_k."""
+    count, lights = grey.shape
+    m = design.shape[1]
+    scaled = np.empty(lights)
+    for p in range(count):
+        kept = 0
+        for k in range(lights):
+            e = (coefficients[p, 0] * design[k, 0] + coefficients[p, 1] * design[k, 1]
+                 + coefficients[p, 2] * design[k, 2])
+            predicted = e
+            for j in range(3, m):
+                predicted += coefficients[p, j] * design[k, j]
+            variance = s0 * s0 + s1 * s1 * max(e, 0.0)
+            sigma = variance**0.5
+            z = (grey[p, k] - predicted) / (TUKEY_C * sigma)
+            w = 0.0
+            if allowed[p, k] and e > SHADOW_C * sigma and abs(z) < 1.0:
+                w = (1.0 - z * z) ** 2
+            weights[p, k] = w
+            scaled[k] = w / variance
+            if w > 0.1:
+                kept += 1
+        if kept < m + 1:
+            for k in range(lights):
+                e = (coefficients[p, 0] * design[k, 0] + coefficients[p, 1] * design[k, 1]
+                     + coefficients[p, 2] * design[k, 2])
+                variance = s0 * s0 + s1 * s1 * max(e, 0.0)
+                w = 1.0 if allowed[p, k] and e > 0.0 else 0.0
+                weights[p, k] = w
+                scaled[k] = w / variance
+        for k in range(lights):
+            if scaled[k] != 0.0:
+                for i in range(m):
+                    rhs[p, i] += scaled[k] * grey[p, k] * design[k, i]
+                    for j in range(m):
+                        normal[p, i, j] += scaled[k] * design[k, i] * design[k, j]
 
 
 def channel_albedo(values, intensities, shading, weights, offset=None):
