@@ -247,49 +247,49 @@ def report_page(result):
 
 def write_outputs(result, folder, force=False, report=False):
     """Write a :func:`normals_from_folder` result into ``folder`` (and ``report.html`` with
-    ``report``); nothing is replaced without ``force``, and every target is checked before
-    the first file is written."""
-    from ..io.files import atomic_output, check_output_path, write_json
+    ``report``) as one transaction: every file, or none (nothing is replaced without
+    ``force``, and every target is checked before the first file is written)."""
+    import trimesh
+
+    from ..io.files import output_transaction, write_json, write_text
     from ..io.images import write_pixels
     from ..io.normalmap import write_normal_map
+    from .integrate import depth_mesh
 
     folder = os.fspath(folder)
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise PhotofitError(f"{folder}: exists and is not a folder")
-    os.makedirs(folder, exist_ok=True)
     names = output_names(result["depth"] is not None, report, result["material"] is not None)
     paths = {name: os.path.join(folder, name) for name in names}
-    for path in paths.values():
-        check_output_path(path, force)
     page = report_page(result) if report else None  # built before anything is written
+    created = not os.path.isdir(folder)
+    os.makedirs(folder, exist_ok=True)
     mask = result["mask"]
-    write_normal_map(paths["normal.png"], result["normals"], mask, force)
-    write_normal_map(paths["normal.npy"], result["normals"], mask, force)
     albedo = result["albedo"]
     peak = float(np.max(albedo)) if np.max(albedo) > 0 else 1.0
-    write_pixels(paths["albedo.png"], np.rint(np.clip(albedo / peak, 0, 1) * 65535)
-                 .astype(np.uint16), force=force)
     result["summary"]["albedo_png_scale"] = peak
-    with atomic_output(paths["normal_std_deg.npy"], force) as temporary, \
-            open(temporary, "wb") as handle:
-        np.save(handle, result["std_deg"].astype(np.float32))
-    if result["depth"] is not None:
-        import trimesh
-
-        from .integrate import depth_mesh
-
-        with atomic_output(paths["depth.npy"], force) as temporary, \
-                open(temporary, "wb") as handle:
-            np.save(handle, result["depth"].astype(np.float32))
-        vertices, faces = depth_mesh(result["depth"], result["camera"])
-        mesh = trimesh.Trimesh(vertices, faces, process=False)
-        with atomic_output(paths["depth.ply"], force) as temporary:
-            mesh.export(temporary, file_type="ply")
-    write_json(paths["stereo.json"], result["summary"], force)
-    if result["material"] is not None:
-        write_json(paths["material.json"], result["material"], force)
-    if page is not None:
-        from ..io.files import write_text
-
-        write_text(paths["report.html"], page, force)
+    try:
+        with output_transaction(list(paths.values()), force) as staging:
+            at = {name: staging[path] for name, path in paths.items()}
+            write_normal_map(at["normal.png"], result["normals"], mask, True)
+            write_normal_map(at["normal.npy"], result["normals"], mask, True)
+            write_pixels(at["albedo.png"], np.rint(np.clip(albedo / peak, 0, 1) * 65535)
+                         .astype(np.uint16), force=True)
+            with open(at["normal_std_deg.npy"], "wb") as handle:
+                np.save(handle, result["std_deg"].astype(np.float32))
+            if result["depth"] is not None:
+                with open(at["depth.npy"], "wb") as handle:
+                    np.save(handle, result["depth"].astype(np.float32))
+                vertices, faces = depth_mesh(result["depth"], result["camera"])
+                trimesh.Trimesh(vertices, faces, process=False).export(at["depth.ply"],
+                                                                       file_type="ply")
+            write_json(at["stereo.json"], result["summary"], True)
+            if result["material"] is not None:
+                write_json(at["material.json"], result["material"], True)
+            if page is not None:
+                write_text(at["report.html"], page, True)
+    except BaseException:
+        if created and os.path.isdir(folder) and not os.listdir(folder):
+            os.rmdir(folder)
+        raise
     return list(paths.values())
