@@ -148,7 +148,8 @@ def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=Non
                 sphere = int(np.pi * radius**2)
                 scale.append({"images": images, "radius_px": radius, "sphere_pixels": sphere,
                               "sampled": int(s.values.shape[1]), "seconds": seconds,
-                              "ms_per_image": 1000 * seconds / images})
+                              "cpu_s": _timed.cpu, "cpu_ms_per_image": 1000 * _timed.cpu
+                              / images})
                 if on_row is not None:
                     on_row({"name": f"scaling {images} images, radius {radius:g}",
                             "seconds": seconds})
@@ -176,10 +177,12 @@ def format_lightset_table(rows, info):
               "the work is parallel)"]
     if info["scaling"]:
         lines += ["", "| images | sphere radius px | sphere pixels | sampled per image | "
-                      "read + calibrate s | ms per image |", "|---:|---:|---:|---:|---:|---:|"]
+                      "read + calibrate wall s | CPU s | CPU ms per image |",
+                  "|---:|---:|---:|---:|---:|---:|---:|"]
         for s in info["scaling"]:
             lines.append(f"| {s['images']} | {s['radius_px']:g} | {s['sphere_pixels']:,} | "
-                         f"{s['sampled']:,} | {s['seconds']:.2f} | {s['ms_per_image']:.1f} |")
+                         f"{s['sampled']:,} | {s['seconds']:.2f} | {s['cpu_s']:.2f} | "
+                         f"{s['cpu_ms_per_image']:.1f} |")
     return "\n".join(lines)
 
 
