@@ -167,6 +167,13 @@ def corpus(tmp_path_factory):
                                              for i in range(1000)],
         "noise": [{"name": f"n{i}", "full_well": 1000 + i, "read_noise": 1}
                   for i in range(1000)]}}))
+    for name, edit in (("set_centre", lambda g, c: g.update(centre_camera=[0.0, 0.0])),
+                       ("set_radius", lambda g, c: g.update(radius="big")),
+                       ("set_camera", lambda g, c: c.update(width=100_000, height=100_000))):
+        shutil.copytree(SAMPLES / "lights12", d / name)
+        sidecar = json.loads((d / name / "photofit.json").read_text())
+        edit(sidecar["geometry"], sidecar["camera"])
+        (d / name / "photofit.json").write_text(json.dumps(sidecar))
     shutil.copytree(SAMPLES / "lights12", d / "lights_huge")
     rows = (d / "lights_huge" / "light_directions.txt").read_text().splitlines()
     (d / "lights_huge" / "light_directions.txt").write_text(
@@ -316,6 +323,12 @@ CASES = {
                                 "cases, the limit (--max-cases)", 2),
     "libpng warnings stay off stderr": ([*DETECT, "iccp.png"], "iccp.png: sphere: not found", 2),
     "libpng error stays off stderr": ([*DETECT, "badcode.png"], "badcode.png: not an image", 2),
+    "light set photofit.json: 2-value centre": (["fit", "set_centre", "-o", "{out}/f.json"],
+                                                 "geometry.centre_camera: expected 3", 2),
+    "light set photofit.json: radius a string": (["lights", "set_radius", "-o", "{out}/l"],
+                                                 "photofit.json: not a photofit light-set", 2),
+    "light set photofit.json: 100,000² camera": (["fit", "set_camera", "-o", "{out}/f.json"],
+                                                 "100000x100000 is more than the limit", 2),
     "report cannot be written: no fit either": ([*FIT, "good.png", "--report",
                                                  "nofolder/r.html"], "does not exist", 2),
     "normal map of another size": ([*FIT, "good.png", "--normals", "normals_small.npy"],

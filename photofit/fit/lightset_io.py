@@ -70,6 +70,16 @@ def set_geometry(light_set, detect=False, jobs=None):
         except (KeyError, TypeError, ValueError) as exc:
             raise PhotofitError(f"{sidecar_path}: not a photofit light-set sidecar ({exc})") \
                 from None
+        from ..io.files import check_number
+        from ..io.images import _limits
+
+        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
+            raise PhotofitError(f"{sidecar_path}: geometry.centre_camera: expected 3 finite "
+                                f"numbers, got {sidecar['geometry']['centre_camera']!r:.60}")
+        check_number(f"{sidecar_path}: geometry.radius", radius, 0, 1e6, low_open=True)
+        if camera.width * camera.height > _limits["max_pixels"]:
+            raise PhotofitError(f"{sidecar_path}: camera: {camera.width}x{camera.height} is more "
+                                f"than the limit of {_limits['max_pixels']:,} pixels (max_pixels)")
         if mask is not None and mask.shape != camera.shape:
             raise PhotofitError(f"{light_set.mask_path}: mask is {mask.shape[1]}x"
                                 f"{mask.shape[0]}, the images {camera.width}x{camera.height}")
