@@ -280,3 +280,29 @@ def test_mitsuba_renders_of_the_capsule_and_pixels_never_lit():
         assert errors.mean() <= 0.05  # measured 0.0056° (robust) and 0.0057° (refined)
         np.testing.assert_allclose(np.median(result["albedo_rgb"][measured], axis=0),
                                    [0.8, 0.6, 0.4], rtol=0.01)
+
+
+def test_a_perspective_camera_needs_each_pixels_view_vector():
+    from photofit.raster import render
+    from photofit.synth.capture import exact_normals
+    from photofit.synth.lightset import spread_lights
+    from photofit.synth.scene import mesh_scene, pose_matrix
+    from photofit.synth.sensor import Sensor
+
+    material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=50, surface_colour=[0.9, 0.6, 0.4])
+    scene = mesh_scene(CAPSULE, material, Light(ambient=[0, 0, 0]), SIZE, SIZE,
+                       pose=pose_matrix((70, 0, 30)), projection="perspective", fov_y_deg=40)
+    directions, intensities = spread_lights(48, seed=3)
+    sensor, rng = Sensor(bit_depth=16, full_well=20000, read_noise=5), np.random.default_rng(0)
+    frames = [render(scene.mesh, scene.camera, material,
+                     Light(direction=d, colour=e, ambient=[0, 0, 0])) for d, e in
+              zip(directions, intensities, strict=True)]
+    mask = frames[0].mask
+    values = np.stack([sensor.capture(f.image, rng)[mask] / 65535.0 for f in frames])
+    _, rays = scene.camera.pixel_rays()
+    view = -rays.reshape(-1, 3)[np.flatnonzero(mask.ravel())]
+    result = estimate_normals(values, directions, intensities, view=view)
+    assert mean_error(result["estimate"], exact_normals(scene)[mask]) <= 0.25  # measured 0.078°
+    lobe = result["estimate"].material
+    assert lobe["specular"] == pytest.approx(0.4, rel=0.05)  # measured 0.3994 (0.253 with
+    assert lobe["shininess"] == pytest.approx(50, rel=0.05)  # V = (0, 0, 1)); 50.003 (39.4)
