@@ -110,8 +110,8 @@ def test_bad_arguments_are_named():
     from photofit import PhotofitError
 
     values, used, surface, truth, intensities = camera_set(2, MATTE, size=48)
-    with pytest.raises(PhotofitError, match="at least 2 images"):
-        fit_set(values[:1], used[:1], surface.normals, surface.view)
+    with pytest.raises(PhotofitError, match="values: no images"):
+        fit_set(values[:0], used[:0], surface.normals, surface.view)
     with pytest.raises(PhotofitError, match="give both or neither"):
         fit_set(values, used, surface.normals, surface.view, lights=truth)
     with pytest.raises(PhotofitError, match="model: unknown value"):
@@ -140,3 +140,17 @@ def test_mitsuba_roughplastic_set_joint_beats_one_by_one():
     # measured: joint 0.15 deg median / 0.24 max; one by one 0.77 / 1.04
     assert np.median(errors) <= 0.45 and errors.max() <= 0.7, errors
     assert np.median(errors) < 0.5 * np.median(alone), (np.median(errors), np.median(alone))
+
+
+def test_gamma_from_one_image_for_the_single_image_fit():
+    from photofit.fit.tone_choice import decide_tone_curve, gamma_from_sphere
+
+    values, used, surface, _, _ = camera_set(1, GLOSSY, 8, "gamma", 1.8, size=96)
+    found = gamma_from_sphere(values[0], surface.normals, surface.view)
+    assert found["gamma"] == pytest.approx(1.8, rel=0.02)
+    low, high = found["gamma_ci95"]
+    assert low < found["gamma"] < high
+    assert decide_tone_curve(None, {"encoding": "srgb"}).curve == "srgb"
+    assert decide_tone_curve("auto", {"encoding": "srgb"}).curve == "auto"
+    assert decide_tone_curve(None, None).estimated
+    assert decide_tone_curve("gamma", None, 2.4).gamma == 2.4

@@ -342,8 +342,8 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     known = lights is not None
     if known != (intensities is not None):
         raise PhotofitError("lights, intensities: give both or neither")
-    if not known and count < 2:
-        raise PhotofitError(f"values: a set needs at least 2 images to calibrate, got {count}")
+    if count < 1:
+        raise PhotofitError("values: no images")
     set_threads(jobs)
     gamma = _start_gamma(values, used, normals) if fit_gamma else 1.0
     if known:

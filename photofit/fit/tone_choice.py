@@ -21,7 +21,8 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["TONE_CHOICES", "ToneChoice", "decide_tone_curve", "apply_tone_curve"]
+__all__ = ["TONE_CHOICES", "ToneChoice", "decide_tone_curve", "apply_tone_curve",
+           "gamma_from_sphere"]
 
 TONE_CHOICES = ("auto", "srgb", "gamma", "linear")
 
@@ -85,3 +86,33 @@ def apply_tone_curve(stored, choice):
     if choice.curve in ("auto", "linear"):
         return stored
     return decode(stored, choice.curve, choice.gamma or 2.2).astype(np.float32)
+
+
+def gamma_from_sphere(values, normals, view, used=None, model="auto"):
+    """The tone curve's gamma from one image of a sphere, or from a set (``auto``'s estimate).
+
+    Parameters
+    ----------
+    values : (P, 3) or (K, P, 3) array
+        Stored (encoded) values at the sphere's pixels, in [0, 1].
+    normals, view : (P, 3) arrays
+    used : (P,) or (K, P) bool array, optional
+        Pixels to use (default: those below 0.99 in every channel).
+
+    Returns
+    -------
+    dict
+        ``gamma``, ``gamma_std``, ``gamma_ci95`` and the ``model`` the fit chose.
+    """
+    from .lightset import fit_set
+
+    values = np.asarray(values, np.float32)
+    if values.ndim == 2:
+        values = values[None]
+    if used is None:
+        used = ~np.any(values >= 0.99, axis=2)
+    used = np.asarray(used, bool).reshape(values.shape[:2])
+    fit = fit_set(values, used, normals, view, model=model, fit_gamma=True)
+    half = 1.959964 * fit["gamma_std"]
+    return {"gamma": fit["gamma"], "gamma_std": fit["gamma_std"],
+            "gamma_ci95": [fit["gamma"] - half, fit["gamma"] + half], "model": fit["model"]}
