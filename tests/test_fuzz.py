@@ -103,3 +103,59 @@ def test_fuzzed_light_set_lists(tmp_path):
             read_light_set(folder)
         except PhotofitError as exc:
             assert "\n" not in str(exc)
+
+
+HOSTILE_NUMBERS = ["Infinity", "-Infinity", "NaN", "1e308", "-1e400", "9" * 400, "9" * 5000,
+                   '"1"', "true", "null", "[]", "{}", "[1, 2]", "-0", "1e-320"]
+
+
+def _numbers_replaced(text, rng):
+    """The JSON text with one to three of its numbers replaced by hostile values."""
+    import re
+
+    spans = [m.span() for m in re.finditer(r"(?<![\w.\"])-?\d+(\.\d+)?([eE][-+]?\d+)?", text)]
+    for k in sorted(rng.choice(len(spans), min(len(spans), int(rng.integers(1, 4))),
+                           replace=False), reverse=True):
+        start, end = spans[k]
+        text = text[:start] + HOSTILE_NUMBERS[int(rng.integers(len(HOSTILE_NUMBERS)))] + text[end:]
+    return text
+
+
+def _finite_numbers(value):
+    import math
+
+    if isinstance(value, dict):
+        return all(_finite_numbers(v) for v in value.values())
+    if isinstance(value, list | tuple):
+        return all(_finite_numbers(v) for v in value)
+    if isinstance(value, float):
+        return math.isfinite(value)
+    return True
+
+
+@pytest.mark.parametrize("kind", ["sidecar", "material", "profile", "definition"])
+def test_hostile_numbers_in_json(tmp_path, kind):
+    """Valid JSON, invalid values (issue 16): a PhotofitError naming the file, or a load whose
+    every number is finite; never another exception."""
+    from photofit.bench.matrix import load_definition
+
+    found = sources(tmp_path)
+    source, loader = {**found, "definition": (Path(__file__).resolve().parents[1] / "photofit"
+                                              / "bench" / "standard.json", load_definition)}[kind]
+    original = source.read_text()
+    rng = np.random.default_rng(zlib.crc32(b"numbers" + kind.encode()))
+    target = tmp_path / "fuzz_numbers.json"
+    if kind == "definition":  # its capsule mesh is found beside it
+        shutil.copy(source.parent / "capsule.obj", tmp_path / "capsule.obj")
+    start = time.perf_counter()
+    for case in range(CASES):
+        if time.perf_counter() - start > SECONDS:
+            break
+        target.write_text(_numbers_replaced(original, rng))
+        try:
+            loaded = loader(target)
+        except PhotofitError as exc:
+            assert "\n" not in str(exc) and str(target) in str(exc), (case, str(exc))
+            continue
+        data = getattr(loaded, "data", loaded)
+        assert _finite_numbers(data if isinstance(data, dict | list) else vars(data)), case

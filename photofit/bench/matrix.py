@@ -273,7 +273,7 @@ def _geometry(w, where, value, folder):
         return {"name": "sphere", "kind": "sphere", "rotate_deg": rotate}
     if "mesh" not in value and name.startswith("icosphere-"):
         level = name.split("-", 1)[1]
-        if not level.isdigit() or not 0 <= int(level) <= 7:
+        if not level.isdigit() or len(level) > 2 or not 0 <= int(level) <= 7:
             raise w.error(where, f"unknown geometry {name!r} (icosphere-N takes N in 0..7)")
         return {"name": name, "kind": "icosphere", "subdivisions": int(level),
                 "rotate_deg": rotate}
