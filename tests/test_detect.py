@@ -309,10 +309,10 @@ if __name__ == "__main__":  # the figures of the README: python tests/test_detec
     import time
 
     for backgrounds in (("dark", "textured", "black"), ("bright", "cluttered")):
-        centre_errors, radius_errors, seconds, missed = [], [], [], 0
+        centre_errors, radius_errors, seconds, cpu, missed = [], [], [], [], 0
         for seed in range(200):
             image, centre, radius = single_capture(seed, backgrounds[seed % len(backgrounds)])
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             try:
                 circle = detect_sphere_in_image(image)
             except PhotofitError:
@@ -320,6 +320,7 @@ if __name__ == "__main__":  # the figures of the README: python tests/test_detec
                 continue
             finally:
                 seconds.append(time.perf_counter() - start)
+                cpu.append(time.process_time() - start_cpu)
             e_centre, e_radius = _errors(circle, centre, radius)
             centre_errors.append(e_centre)
             radius_errors.append(e_radius)
@@ -329,4 +330,4 @@ if __name__ == "__main__":  # the figures of the README: python tests/test_detec
               f"found); centre error median {np.median(c):.3f} px, 95th percentile "
               f"{np.percentile(c, 95):.3f} px; radius error median {np.median(r):.3f}%, 95th "
               f"percentile {np.percentile(r, 95):.3f}%; one detection (160-256 px) median "
-              f"{np.median(seconds) * 1000:.0f} ms")
+              f"{np.median(seconds) * 1000:.0f} ms wall, {np.median(cpu) * 1000:.0f} ms CPU")
