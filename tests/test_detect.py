@@ -331,3 +331,21 @@ if __name__ == "__main__":  # the figures of the README: python tests/test_detec
               f"{np.percentile(c, 95):.3f} px; radius error median {np.median(r):.3f}%, 95th "
               f"percentile {np.percentile(r, 95):.3f}%; one detection (160-256 px) median "
               f"{np.median(seconds) * 1000:.0f} ms wall, {np.median(cpu) * 1000:.0f} ms CPU")
+
+    from photofit.synth.lightset import spread_lights
+
+    rng = np.random.default_rng(0)
+    material = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.8, 0.8, 0.8])
+    centre, radius, sensor = (305.6, 250.3), 71.2, _sensor(rng, False)
+    images = []
+    for direction, intensity in zip(*spread_lights(96, 3), strict=True):
+        light = Light(direction=direction, colour=intensity, ambient=[0, 0, 0])
+        radiance, coverage = shade_sphere(512, 612, centre, radius, material, light, 2)
+        radiance, _ = add_clutter(radiance, coverage, centre, radius, "dark", 0.1, 260.0, seed=1)
+        images.append(sensor.capture(radiance, rng))
+    start, start_cpu = time.perf_counter(), time.process_time()
+    circle = detect_sphere_in_images(images)
+    e_centre, e_radius = _errors(circle, centre, radius)
+    print(f"96-image 612x512 16-bit set: {circle.describe()}; error {e_centre:.3f} px, "
+          f"{e_radius * 100:.3f}%; {time.perf_counter() - start:.2f} s wall, "
+          f"{time.process_time() - start_cpu:.2f} s CPU")
