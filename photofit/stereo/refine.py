@@ -91,16 +91,18 @@ def profile_material(grey, light, normals, view, weights, ambient_column=None, l
     columns = diffuse[..., None] if ambient_column is None else np.stack(
         [diffuse, np.broadcast_to(ambient_column[None], diffuse.shape)], axis=-1)
     projected = _project_out(columns, weights, grey)
+    weighted = weights * projected
+    total = float(np.einsum("pk,pk->", weighted, projected))
 
     def solve(log_n):
         highlight = specular_factor(light[None], normals[:, None], view[:, None],
                                     float(np.exp(log_n)), lobe)
         off = _project_out(columns, weights, highlight)
-        denominator = float(np.sum(weights * off * off))
-        strength = max(float(np.sum(weights * off * projected)) / denominator, 0.0) \
-            if denominator > 0 else 0.0
-        rest = projected - strength * off
-        return strength, float(np.sum(weights * rest * rest))
+        denominator = float(np.einsum("pk,pk,pk->", weights, off, off))
+        across = float(np.einsum("pk,pk->", weighted, off))
+        strength = max(across / denominator, 0.0) if denominator > 0 else 0.0
+        # sum w (projected - S off)^2, expanded
+        return strength, total - 2.0 * strength * across + strength**2 * denominator
 
     lo, hi = np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1])
     if around is None:
@@ -132,6 +134,20 @@ def _model(light, normals, view, albedo, ambient, ambient_column, strength, shin
     return value, diffuse, specular
 
 
+def _normal_equations(columns, weights, residual):
+    """:math:`J^T W J` (P, m, m) and :math:`J^T W r` (P, m) from the Jacobian's (P, K) columns
+    (pairwise sums: no (P, K, m) array)."""
+    m = len(columns)
+    hessian = np.empty((len(residual), m, m))
+    gradient = np.empty((len(residual), m))
+    for i in range(m):
+        weighted = weights * columns[i]
+        gradient[:, i] = np.einsum("pk,pk->p", weighted, residual)
+        for j in range(i, m):
+            hessian[:, i, j] = hessian[:, j, i] = np.einsum("pk,pk->p", weighted, columns[j])
+    return hessian, gradient
+
+
 def _normal_steps(grey, light, view, state, weights, ambient_column, strength, shininess, lobe,
                   steps):
     """Per-pixel Levenberg-Marquardt over (two tangent angles, albedo[, ambient])."""
@@ -152,11 +168,9 @@ def _normal_steps(grey, light, view, state, weights, ambient_column, strength, s
         columns.append(diffuse)
         if ambient_column is not None:
             columns.append(np.broadcast_to(ambient_column[None], diffuse.shape))
-        jacobian = np.stack(columns, axis=-1)
-        hessian = np.einsum("pk,pki,pkj->pij", weights, jacobian, jacobian)
-        gradient = np.einsum("pk,pki,pk->pi", weights, jacobian, grey - value)
+        hessian, gradient = _normal_equations(columns, weights, grey - value)
         scale = np.einsum("pii->pi", hessian) + 1e-30
-        damped = hessian + (damping[:, None] * scale)[:, :, None] * np.eye(jacobian.shape[2])
+        damped = hessian + (damping[:, None] * scale)[:, :, None] * np.eye(len(columns))
         step = np.linalg.solve(damped, gradient[..., None])[..., 0]
         trial_normals = normalize(normals + step[:, :1] * first + step[:, 1:2] * second)
         trial_albedo = albedo + step[:, 2]
