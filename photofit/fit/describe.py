@@ -20,8 +20,6 @@ __all__ = ["Z95", "Z95_ONE_SIDED", "PRECISION_FLOOR", "describe"]
 
 Z95 = 1.959963984540054
 Z95_ONE_SIDED = 1.6448536269514722
-#: Chi-square (2 degrees of freedom) 95% quantile, for the light's cone.
-CHI2_2_95 = 5.991464547107979
 #: The solver stops where the cost changes by 1e-12 of the signal, which fixes the parameters to
 #: about this relative precision: no standard error is reported below it.
 PRECISION_FLOOR = 1e-6
@@ -52,11 +50,23 @@ def _channel_block(values, std, state, noise_std=None):
 
 
 def _cone(covariance):
+    r"""Radius (degrees) of the circle about L holding 95% of its error distribution.
+
+    The squared angle is :math:`\lambda_1 \chi^2_1 + \lambda_2 \chi^2_1` (the eigenvalues of
+    the tangent angles' covariance), taken as :math:`a \chi^2_\nu` with the same mean and
+    variance (Satterthwaite): :math:`a = (\lambda_1^2 + \lambda_2^2) / (\lambda_1 +
+    \lambda_2)`, :math:`\nu = (\lambda_1 + \lambda_2)^2 / (\lambda_1^2 + \lambda_2^2)`;
+    exact for a round error (:math:`\chi^2_2`) and a flat one (:math:`\chi^2_1`).
+    """
+    from scipy.stats import chi2
+
     block = covariance[:2, :2]
     if not np.all(np.abs(block) < 1e150):
         return float("inf")  # not determined
-    eigen = np.linalg.eigvalsh(block) if np.all(np.isfinite(block)) else [np.inf]
-    return float(np.degrees(np.sqrt(max(max(eigen), PRECISION_FLOOR**2) * CHI2_2_95)))
+    eigen = np.maximum(np.linalg.eigvalsh(block), PRECISION_FLOOR**2)
+    scale = float(np.sum(eigen**2) / np.sum(eigen))
+    dof = float(np.sum(eigen) ** 2 / np.sum(eigen**2))
+    return float(np.degrees(np.sqrt(scale * chi2.ppf(0.95, dof))))
 
 
 def _angle_std(covariance):
