@@ -5,37 +5,16 @@ Measured (160x160, sigma 0.003, linear encoding; relative errors of n / ks, cens
 dropping of clipped pixels with their 2-pixel margin, ``censor=False``): censored within
 0.6% / 0.3% for every n in 20, 100, 500, fraction 0-80%, 8 and 16 bits; dropped as good for
 n 20 and 100 but at n 500, 16 bits: -2.2% / -3.9% (20% clipped), -11% / -32% (50%), -11% / -30%
-(80%).
+(80%). The table: ``python -m photofit.bench.coverage clipping``.
 """
 
 import numpy as np
 import pytest
 
+from photofit.bench.coverage import clipped_capture
 from photofit.fit import fit
-from photofit.geometry import sphere_surface
-from photofit.model import Light, Material, shade, specular_factor
-from photofit.synth.scene import sphere_scene
 
-LIGHT = Light(direction=[0.3, 0.5, 0.8])
 SATURATION = 0.95
-
-
-def clipped_capture(n, fraction, bits, seed, size=160, sigma=0.003):
-    """A linear-encoded capture whose highlight core (s >= 0.5) is at or above the saturation
-    level over ``fraction`` of its area; returns the image, scene and the exposure."""
-    material = Material(kd=0.5, ka=0.05, ks=0.5, shininess=n, surface_colour=[0.9, 0.6, 0.3])
-    scene = sphere_scene(material, LIGHT, size, size)
-    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
-                             scene.geometry["radius"])
-    clean = shade(surface.normals, surface.view, material, LIGHT)
-    core = specular_factor(LIGHT.direction, surface.normals, surface.view, n) >= 0.5
-    exposure = (0.9 / clean.max() if fraction == 0 else
-                SATURATION / np.quantile(clean.max(axis=1)[core], 1 - fraction))
-    values = exposure * clean + np.random.default_rng(seed).normal(0, sigma, clean.shape)
-    top = 2**bits - 1
-    image = np.zeros((size, size, 3))
-    image.reshape(-1, 3)[surface.pixels] = np.round(np.clip(values, 0, 1) * top) / top
-    return image, scene, exposure
 
 
 CASES = [(n, fraction, bits) for n in (20, 500) for fraction in (0.0, 0.2, 0.5, 0.8)

@@ -20,7 +20,8 @@ ratio: the RMS half-width of the intervals over 1.96 times the RMS error of the 
 intervals exactly as wide as the estimates' spread; relative units for the products and n; for
 the light the cone's per-axis sigma against the angle's per-axis RMS, RMS angle / sqrt 2).
 
-Run ``python -m photofit.bench.coverage [SEEDS] [SIZE] [CONDITIONS...]``.
+Run ``python -m photofit.bench.coverage [SEEDS] [SIZE] [CONDITIONS...]``; ``python -m
+photofit.bench.coverage clipping`` prints the clipped-highlight sweep (:func:`clipping_sweep`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ import time
 
 import numpy as np
 
-__all__ = ["CONDITIONS", "coverage_case", "run_coverage", "format_coverage"]
+__all__ = ["CONDITIONS", "coverage_case", "run_coverage", "format_coverage", "clipped_capture",
+           "clipping_sweep"]
 
 CONDITIONS = ("own", "jpeg", "vignetting", "pbr")
 Z95 = 1.959963984540054
@@ -172,8 +174,55 @@ def format_coverage(summary, seeds, size):
     return "\n".join(lines)
 
 
+def clipped_capture(n, fraction, bits, seed, size=160, sigma=0.003, saturation=0.95):
+    """A linear-encoded glossy sphere (kd 0.5, ka 0.05, ks 0.5, n) whose highlight core
+    (s >= 0.5) is at or above ``saturation`` over ``fraction`` of its area: the image, the
+    scene and the exposure (the truth of ks is exposure * 0.5)."""
+    from ..geometry import sphere_surface
+    from ..model import Light, Material, shade, specular_factor
+    from ..synth.scene import sphere_scene
+
+    light = Light(direction=[0.3, 0.5, 0.8])
+    material = Material(kd=0.5, ka=0.05, ks=0.5, shininess=n, surface_colour=[0.9, 0.6, 0.3])
+    scene = sphere_scene(material, light, size, size)
+    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
+                             scene.geometry["radius"])
+    clean = shade(surface.normals, surface.view, material, light)
+    core = specular_factor(light.direction, surface.normals, surface.view, n) >= 0.5
+    exposure = (0.9 / clean.max() if fraction == 0 else
+                saturation / np.quantile(clean.max(axis=1)[core], 1 - fraction))
+    values = exposure * clean + np.random.default_rng(seed).normal(0, sigma, clean.shape)
+    top = 2**bits - 1
+    image = np.zeros((size, size, 3))
+    image.reshape(-1, 3)[surface.pixels] = np.round(np.clip(values, 0, 1) * top) / top
+    return image, scene, exposure
+
+
+def clipping_sweep():
+    """Relative errors of n and ks, censored and dropped, over n, clipped fraction, bits."""
+    from ..fit import fit
+
+    lines = ["| bits | n | clipped | n censored | ks censored | n dropped | ks dropped |",
+             "|---:|---:|---:|---:|---:|---:|---:|"]
+    for bits in (8, 16):
+        for n in (20, 100, 500):
+            for fraction in (0.0, 0.2, 0.5, 0.8):
+                image, scene, exposure = clipped_capture(n, fraction, bits, seed=n + bits)
+                cells = []
+                for censor in (True, False):
+                    data = fit(image, scene.camera, scene.geometry, model="phong",
+                               censor=censor).data
+                    ks = np.mean(data["specular_rgb"]["value"]) / (exposure * 0.5)
+                    cells += [f"{data['shininess']['value'] / n - 1:+.3f}", f"{ks - 1:+.3f}"]
+                lines.append(f"| {bits} | {n} | {fraction:.0%} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["clipping"]:
+        print(clipping_sweep())
+        return
     seeds = int(argv[0]) if argv else 200
     size = int(argv[1]) if len(argv) > 1 else 128
     conditions = argv[2:] or CONDITIONS
