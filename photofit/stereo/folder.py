@@ -63,16 +63,20 @@ def _camera(light_set, shape):
 
 
 def _read_stack(light_set, mask, tone_curve, saturation):
+    """The object's pixels of every image (decoded in threads: OpenCV releases the GIL)."""
+    from concurrent.futures import ThreadPoolExecutor
+
     from tqdm import tqdm
 
     from ..calibrate.tone import decode
     from ..io.images import read_image
 
     pixels = np.flatnonzero(mask.ravel())
-    values = np.empty((len(light_set.filenames), len(pixels), 3), np.float32)
-    observed = np.empty((len(pixels), len(light_set.filenames)), bool)
-    for k in tqdm(range(len(light_set.filenames)), desc="images", unit="image", disable=None,
-                  leave=False):
+    count = len(light_set.filenames)
+    values = np.empty((count, len(pixels), 3), np.float32)
+    observed = np.empty((len(pixels), count), bool)
+
+    def read(k):
         path = light_set.image_path(k)
         image, bit_depth = read_image(path)
         if image.shape[:2] != mask.shape:
@@ -82,6 +86,11 @@ def _read_stack(light_set, mask, tone_curve, saturation):
         observed[:, k] = (~np.any(stored >= saturation, axis=1) if bit_depth != 32
                           else True)
         values[k] = decode(stored, tone_curve) if tone_curve != "linear" else stored
+
+    with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
+        for _ in tqdm(pool.map(read, range(count)), total=count, desc="images", unit="image",
+                      disable=None, leave=False):
+            pass
     return pixels, values, observed
 
 
