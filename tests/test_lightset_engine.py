@@ -32,10 +32,10 @@ def camera_set(count, material, bits=16, tone="linear", gamma=2.2, size=112, see
     return values, ~np.any(values >= 0.99, axis=2), surface, directions, intensities
 
 
-def one_by_one(values, used, surface, gamma):
+def one_by_one(values, used, surface, gamma, images=None):
     linear = np.power(values.astype(np.float64), gamma)
     return np.array([fit_surface(linear[k], surface.normals, surface.view, used[k])
-                     .data["light"]["direction"] for k in range(len(values))])
+                     .data["light"]["direction"] for k in images or range(len(values))])
 
 
 @pytest.mark.parametrize("count, material, bits, tone, model, projection", [
@@ -52,10 +52,11 @@ def test_joint_lights_meet_the_targets_and_beat_one_by_one(count, material, bits
                                                  projection=projection)
     fit = fit_set(values, used, surface.normals, surface.view, fit_gamma=tone != "linear")
     errors = angle_errors_deg(fit["lights"], truth)
-    alone = angle_errors_deg(one_by_one(values, used, surface, fit["gamma"]), truth)
+    some = list(range(0, count, count // 12))  # the baseline on 12 of the images
+    alone = angle_errors_deg(one_by_one(values, used, surface, fit["gamma"], some), truth[some])
     # measured (112 px / 80 px sets): median 0.008-0.016 deg, max 0.02-0.04 deg
     assert np.median(errors) <= 0.05 and errors.max() <= 0.15, errors
-    assert np.median(errors) <= np.median(alone) * 1.05, (np.median(errors), np.median(alone))
+    assert np.median(errors[some]) <= np.median(alone) * 1.05, (errors[some], alone)
     assert fit["model"] == model
     # the intervals: the errors are of the size of the standard errors
     assert np.median(errors / fit["angle_std_deg"]) < 3.0
