@@ -19,7 +19,8 @@ import numpy as np
 from ..errors import PhotofitError, check_choice
 from . import METHODS, _subset
 
-__all__ = ["METHODS", "normals_from_folder", "write_outputs", "output_names", "angular_errors"]
+__all__ = ["METHODS", "normals_from_folder", "write_outputs", "output_names", "angular_errors",
+           "integrate_map", "report_page", "MATERIAL_PIXELS"]
 
 STEREO_SCHEMA_VERSION = 1
 
@@ -216,6 +217,7 @@ def _material(values, estimate, view, observed, directions, intensities):
 
 
 def integrate_map(normals, mask, camera, method="poisson"):
+    """Depth (H, W) of a normal map seen by ``camera`` (pixel size ``1/fx, 1/fy``)."""
     from .integrate import integrate_normals
 
     return integrate_normals(normals, mask, (1.0 / camera.fx, 1.0 / camera.fy), method)
