@@ -554,17 +554,20 @@ def linear_srgb_to_lab(linear_rgb):
                      200.0 * (f[..., 1] - f[..., 2])], axis=-1)
 
 
-def delta_e_2000(linear_rgb, reference_rgb):
+def delta_e_2000(linear_rgb, reference_rgb, reference_lab=None):
     r"""CIEDE2000 colour difference of linear sRGB values, (..., 3) each -> (...).
 
     Both go linear sRGB (D65) :math:`\to` XYZ :math:`\to` CIE Lab (D65 white, :math:`Y = 1`,
     :func:`linear_srgb_to_lab`), then scikit-image's ``deltaE_ciede2000`` (the same numbers as
     ``colour.delta_E(..., method="CIE 2000")`` to 1e-12, without importing colour-science).
+    ``reference_lab``, when given, is :func:`linear_srgb_to_lab` of ``reference_rgb`` already
+    computed (one capture compared with several re-renders).
     """
     from skimage.color import deltaE_ciede2000
 
-    return np.asarray(deltaE_ciede2000(linear_srgb_to_lab(linear_rgb),
-                                       linear_srgb_to_lab(reference_rgb)))
+    if reference_lab is None:
+        reference_lab = linear_srgb_to_lab(reference_rgb)
+    return np.asarray(deltaE_ciede2000(linear_srgb_to_lab(linear_rgb), reference_lab))
 
 
 @dataclass(frozen=True)

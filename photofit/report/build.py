@@ -211,11 +211,13 @@ def _window(compared, centre, half):
 def _score(linear, renders, compared, window):
     """Each mode's metrics on the compared pixels, and the RMSE inside the highlight window
     (NaN when every pixel there is clipped)."""
+    from ..calibrate.colour import linear_srgb_to_lab
     from .metrics import image_metrics, rmse
 
     metrics = {}
+    reference_lab = linear_srgb_to_lab(np.asarray(linear, np.float64)[compared])  # once
     for mode, image in renders.items():
-        metrics[mode] = image_metrics(linear, image, compared)
+        metrics[mode] = image_metrics(linear, image, compared, reference_lab)
         metrics[mode]["highlight_rmse"] = (rmse(linear[window], image[window]) if window.any()
                                            else float("nan"))
     return metrics

@@ -81,7 +81,7 @@ def ssim(reference, test, mask, data_range=1.0):
     return float(np.mean(ssim_map(reference, test, data_range)[mask]))
 
 
-def image_metrics(reference, test, mask):
+def image_metrics(reference, test, mask, reference_lab=None):
     """Every metric of :data:`METRIC_NAMES` for ``test`` against ``reference`` on ``mask``.
 
     Parameters
@@ -89,6 +89,9 @@ def image_metrics(reference, test, mask):
     reference, test : (H, W, 3) array
         Linear RGB, full scale 1.
     mask : (H, W) bool array
+    reference_lab : (P, 3) array, optional
+        CIE Lab of ``reference[mask]`` (:func:`photofit.calibrate.colour.linear_srgb_to_lab`),
+        when several images are compared with one reference.
 
     Returns
     -------
@@ -101,7 +104,7 @@ def image_metrics(reference, test, mask):
     reference = np.asarray(reference, np.float64)
     test = np.asarray(test, np.float64)
     inside_ref, inside_test = reference[mask], test[mask]
-    differences = delta_e_2000(inside_test, inside_ref)
+    differences = delta_e_2000(inside_test, inside_ref, reference_lab)
     return {"rmse": rmse(inside_ref, inside_test), "psnr_db": psnr(inside_ref, inside_test),
             "ssim": ssim(reference, test, mask),
             "delta_e2000_mean": float(np.mean(differences)),
