@@ -44,8 +44,8 @@ def run(args):
     from photofit.io import check_output_path, write_image
     from photofit.raster import render
 
-    check_output_path(args.output, args.force)  # fail before any work
-    scene = scene_from_args(args)
+    scene = scene_from_args(args)  # the input's errors first, then the output's
+    check_output_path(args.output, args.force)  # before the render
     start = time.perf_counter()
     shadowed = ""
     if args.shadows:

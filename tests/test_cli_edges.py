@@ -36,6 +36,12 @@ def test_existing_output_is_reported_only_after_the_input_is_read(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]  # not the report either
 
 
+def test_render_reports_a_bad_mesh_before_an_existing_output(tmp_path):
+    (tmp_path / "exist.png").write_bytes(b"")
+    done = photofit("render", "--mesh", "nonexist.obj", "-o", "exist.png", cwd=tmp_path)
+    assert done.stderr == "photofit: error: nonexist.obj: no such file\n"
+
+
 def test_report_is_named_after_the_result_and_the_summary_says_what_kd_is(tmp_path):
     (tmp_path / "out").mkdir()
     done = photofit("fit", GLOSSY, "-o", "out/a.json", cwd=tmp_path)
