@@ -116,7 +116,6 @@ def run(args):
     from photofit.io.files import check_output_path
     from photofit.io.profile import read_bracket, read_frame, write_profile
 
-    check_output_path(args.output, args.force)
     if args.gamma is not None and args.tone_curve not in (None, "gamma"):
         raise PhotofitError(f"--gamma: only with --tone-curve gamma (not {args.tone_curve})")
     if args.exposure_times and not args.bracket:
@@ -147,6 +146,7 @@ def run(args):
                             f"({', '.join(map(str, sorted(set(bit_depths))))}); use one camera "
                             "setting for all")
     bit_depth = bit_depths[0] if bit_depths else 8
+    check_output_path(args.output, args.force)  # after the frames are read: their errors first
     tone = args.tone_curve or ("gamma" if args.gamma is not None else "response" if bracket
                                else "srgb" if bit_depth == 8 else "linear")
     profile = make_profile(tone, args.gamma, bracket, times, args.response_method,

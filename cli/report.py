@@ -44,7 +44,6 @@ def run(args):
 
     stem = os.path.splitext(os.path.basename(os.path.normpath(args.capture)))[0]
     output = args.output or f"{stem}_report.html"
-    check_output_path(output, args.force)
     data = check_fit_data(read_json_object(args.fit, "a photofit fit (a JSON object)"),
                           where=args.fit)
     profile = None
@@ -53,6 +52,7 @@ def run(args):
 
         profile = read_profile(args.calib)
     report = build_report(args.capture, data, subdivisions=args.subdivisions, profile=profile)
+    check_output_path(output, args.force)  # after the inputs: their errors come first
     write_report(report, output, args.force)
     print(format_metrics(report))
     print(f"wrote {output}")
