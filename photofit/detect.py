@@ -44,6 +44,8 @@ __all__ = ["Circle", "detect_sphere", "detect_sphere_in_image", "detect_sphere_i
 NOT_FOUND_ADVICE = "give a mask of the sphere, or its centre and radius in a sidecar"
 
 RADIAL_COS = np.cos(np.radians(25.0))
+#: Least fraction of its rim a circle must show as edges.
+MIN_RIM = 0.2
 
 
 @dataclass(frozen=True)
@@ -177,9 +179,13 @@ def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=800, toleran
     for start in range(0, len(radius), 250):
         part = slice(start, start + 250)
         inliers = _support(sample, sample_gradient, centre[part], radius[part], tolerance)
-        arc = 2 * np.pi * radius[part] / _sector_count(radius[part])  # px per sector
-        score[part] = _arc_bins(sample, sample_strength, centre[part], radius[part],
-                                inliers).sum(axis=1) * arc
+        sectors = _sector_count(radius[part])
+        bins = _arc_bins(sample, sample_strength, centre[part], radius[part], inliers)
+        # a circle must see a fifth of its rim: a large one grazing straight edges does not
+        seen = np.count_nonzero(bins, axis=1) >= MIN_RIM * sectors
+        score[part] = bins.sum(axis=1) * (2 * np.pi * radius[part] / sectors) * seen
+    if not np.any(score > 0):
+        return None
     best = int(np.argmax(score))
     apart = (np.hypot(*(centre - centre[best]).T) > radius[best] + 0.5 * radius) \
         & (np.abs(np.log(radius / radius[best])) < np.log(1.5))
@@ -224,9 +230,11 @@ def _used_bins(points, gradient, strength, centre, radius, tolerance, erode=2, w
     return eroded[bins:2 * bins], inliers[0]
 
 
-def _spill_fraction(brightness, centre, radius, used_bins):
+def _spill_fraction(brightness, centre, radius, used_bins, edges=None):
     """Fraction of the rim where the lit region connected to the disc bulges out beyond it.
 
+    Lit pixels connect across no edge (``edges``, (H, W) bool): what touches the sphere
+    behind an edge -- a stand, a lit object beside it -- is not part of it.
     Where the limb is seen, the median brightness just inside (``inside``) and just outside
     (``outside``) the circle; when the background is the darker (``outside < inside / 2``),
     pixels above their geometric mean are lit. A sector bulges where the lit region reaches
@@ -252,6 +260,8 @@ def _spill_fraction(brightness, centre, radius, used_bins):
     if not background < 0.5 * lit_level:
         return 0.0
     lit = brightness > np.sqrt(max(background, 1e-6 * lit_level) * lit_level)
+    if edges is not None:
+        lit &= ~edges  # 4-connected labels cannot cross an 8-connected edge line
     labels, _ = ndimage.label(lit)
     core = labels[(rho < radius - 2) & lit]
     if core.size == 0:
@@ -277,6 +287,8 @@ def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
     """The detector on one brightness image (see the module docstring)."""
     rng = np.random.default_rng(seed)
     points, gradient, magnitude = _edge_points(brightness, sigma)
+    edges = np.zeros(brightness.shape, bool)
+    edges[(points[:, 1] - 0.5).astype(int), (points[:, 0] - 0.5).astype(int)] = True
     if mask is not None:
         from scipy import ndimage
 
@@ -299,11 +311,11 @@ def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
         centre, radius = _fit_edge_circle(points[inliers], centre, radius)
     used, inliers = _used_bins(points, gradient, magnitude, centre, radius, 1.5)
     rim_fraction = float(used.mean())
-    if rim_fraction < 0.2:
+    if rim_fraction < MIN_RIM:
         raise _not_found(f"only {rim_fraction:.0%} of a circle's rim is visible as an edge")
     centre, radius, _ = refine_limb(brightness, centre, radius, used)
     if check_spill:
-        spill = _spill_fraction(brightness, centre, radius, used)
+        spill = _spill_fraction(brightness, centre, radius, used, edges)
         if spill > 0.2 or (spill > 0.1 and rim_fraction < 0.5):
             raise _not_found(f"the lit outline bulges out of the best circle over {spill:.0%} "
                              "of its rim: it is not a sphere's")
