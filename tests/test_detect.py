@@ -90,8 +90,8 @@ def test_two_hundred_single_photos_dark_and_textured_backgrounds():
         assert 0.2 <= circle.rim_fraction <= 1.0
     centre_errors, radius_errors = np.array(centre_errors), np.array(radius_errors)
     good = np.sum((centre_errors <= CENTRE_TOL_PX) & (radius_errors <= RADIUS_TOL))
-    # measured: 197/200; centre error median 0.04 px, 95th percentile 0.18 px; radius error
-    # median 0.05%, 95th percentile 0.28% (python tests/test_detect.py)
+    # measured: 197/200 (none missed); centre error median 0.04 px, 95th percentile 0.20 px;
+    # radius error median 0.05%, 95th percentile 0.30% (python tests/test_detect.py)
     assert good >= 0.95 * 200, (good, failures)
     assert np.median(centre_errors) < 0.1 and np.median(radius_errors) < 0.0015
     assert len(failures) <= 2, failures
@@ -138,7 +138,7 @@ def test_sphere_cut_by_the_image_border():
 
 
 def test_bright_and_cluttered_backgrounds():
-    """Not in the target; measured 175 of 200 (11 not found: clutter, 2 spheres of a size)."""
+    """Not in the target; measured 179 of 200 (6 not found: clutter)."""
     good = 0
     for seed in range(20):
         image, centre, radius = single_capture(seed, ("bright", "cluttered")[seed % 2])
