@@ -11,7 +11,9 @@ balance gains; the known sensor undone as in the benchmark). The conditions:
 * ``vignetting``: the sensor has vignetting that is *not* undone (a sensor photofit does not
   model);
 * ``pbr``: radiance of pyrender's metallic-roughness shading (model mismatch; only the light
-  has a truth to compare with).
+  has a truth to compare with);
+* ``mitsuba``: Mitsuba 3's rough plastic (:data:`MITSUBA_BSDFS`), fitted with model choice
+  ("auto"); the light only.
 
 The truth of the products is exposure * gain_c * (kd C_s, ks) (what one image determines).
 Per parameter the table gives the coverage (the fraction of seeds whose interval holds the
@@ -34,7 +36,12 @@ import numpy as np
 __all__ = ["CONDITIONS", "coverage_case", "run_coverage", "format_coverage", "clipped_capture",
            "clipping_sweep"]
 
-CONDITIONS = ("own", "jpeg", "vignetting", "pbr")
+CONDITIONS = ("own", "jpeg", "vignetting", "pbr", "mitsuba")
+#: The ``mitsuba`` condition's materials, alternating by seed (rough plastic, model mismatch).
+MITSUBA_BSDFS = ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
+                  "diffuse_reflectance": [0.6, 0.5, 0.4]},
+                 {"type": "roughplastic", "distribution": "beckmann", "alpha": 0.2,
+                  "diffuse_reflectance": [0.6, 0.5, 0.4]})
 Z95 = 1.959963984540054
 
 
@@ -82,7 +89,15 @@ def coverage_case(condition, seed, size=128):
     sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=vignetting,
                     full_well=4000.0, read_noise=4.0, black_level=0.02, tone_curve="srgb",
                     bit_depth=8)
-    pixels = sensor.capture(_radiance(scene, condition), rng)
+    camera, geometry = scene.camera, scene.geometry
+    if condition == "mitsuba":
+        from ..synth.mitsuba_render import render_mitsuba_sphere
+
+        render = render_mitsuba_sphere(MITSUBA_BSDFS[seed % 2], scene.light.direction, size)
+        radiance, camera, geometry = render.image, render.camera, render.geometry
+    else:
+        radiance = _radiance(scene, condition)
+    pixels = sensor.capture(radiance, rng)
     if condition == "jpeg":
         _, jpeg = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
         pixels = cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED)[..., ::-1]
@@ -92,7 +107,8 @@ def coverage_case(condition, seed, size=128):
     linear, _ = known.linearize(stored, saturation=0.95)
     # no vignetting is undone, so the clip level is the same everywhere: censored, in linear
     level = float(known.decode(np.array([0.95]))[0]) - sensor.black_level
-    result = fit(linear, scene.camera, scene.geometry, model="phong", saturation=level)
+    result = fit(linear, camera, geometry, model="auto" if condition == "mitsuba" else "phong",
+                 saturation=level)
     if not result:
         return {"condition": condition, "seed": seed, "success": False}
     data = result.data
@@ -109,7 +125,7 @@ def coverage_case(condition, seed, size=128):
            "lack_of_fit": data["metrics"].get("lack_of_fit_ratio"),
            "misfit_share": float(np.mean(np.array(data["diffuse_rgb"]["std_misfit"])**2
                                          / np.array(data["diffuse_rgb"]["std"])**2))}
-    if condition == "pbr":
+    if condition in ("pbr", "mitsuba"):
         return row
     truth = {"diffuse_rgb": effective * material.kd * material.surface_colour,
              "specular_rgb": effective * material.ks}
