@@ -233,7 +233,8 @@ def _mitsuba_sphere(size, centre, radius, light_dir, bsdf, wall, seed):
     return image, (size / 2 + centre[0] * scale, size / 2 - centre[1] * scale), radius * scale
 
 
-@pytest.mark.parametrize("bsdf, theta, wall", [
+#: Mitsuba cases within the target: BSDF, light angle from the view, a wall behind.
+MITSUBA_CASES = [
     ({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.7, 0.5, 0.3]}}, 30, False),
     ({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.6, 0.6]}}, 65, True),
     ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.15,
@@ -242,7 +243,12 @@ def _mitsuba_sphere(size, centre, radius, light_dir, bsdf, wall, seed):
       "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}, 30, True),
     ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
       "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}, 15, True),
-])
+]
+#: The known gap (see the test below).
+MITSUBA_GAP = (MITSUBA_CASES[-1][0], 15, False)
+
+
+@pytest.mark.parametrize("bsdf, theta, wall", MITSUBA_CASES)
 def test_an_independent_renderer_mitsuba(bsdf, theta, wall):
     e_centre, e_radius = _mitsuba_errors(bsdf, theta, wall, seed=theta)
     # measured: 0.04-0.25 px, 0.1-0.4% (128 px, 16 spp, 8-bit sRGB with shot noise)
@@ -264,9 +270,7 @@ def test_mitsuba_plastic_lit_near_the_view_on_black_is_outside_the_target():
     (1.2 px wide) cannot be told from the black background: the terminator is taken for the
     limb there. Measured 0.58 px and 0.71% (target 0.5 px, 0.5%); with a wall behind it (the
     crescent seen against it) 0.18 px, 0.33%. Asserted with about 2.5x margin."""
-    bsdf = {"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
-            "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}
-    e_centre, e_radius = _mitsuba_errors(bsdf, 15, False, seed=15)
+    e_centre, e_radius = _mitsuba_errors(*MITSUBA_GAP, seed=15)
     assert e_centre <= 1.5 and e_radius <= 0.018, (e_centre, e_radius)
 
 
@@ -349,3 +353,8 @@ if __name__ == "__main__":  # the figures of the README: python tests/test_detec
     print(f"96-image 612x512 16-bit set: {circle.describe()}; error {e_centre:.3f} px, "
           f"{e_radius * 100:.3f}%; {time.perf_counter() - start:.2f} s wall, "
           f"{time.process_time() - start_cpu:.2f} s CPU")
+
+    for bsdf, theta, wall in [*MITSUBA_CASES, MITSUBA_GAP]:
+        e_centre, e_radius = _mitsuba_errors(bsdf, theta, wall, seed=theta)
+        print(f"Mitsuba {bsdf['type']}, light {theta} deg from the view, "
+              f"{'checkered wall' if wall else 'black'}: {e_centre:.3f} px, {e_radius:.2%}")
