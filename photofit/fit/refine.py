@@ -275,9 +275,10 @@ def _bound_state(shininess, coefficients):
     lower, upper = parameter_bounds(shininess is not None)
     values = _parameter_values(shininess, coefficients)
     state = np.zeros(len(values), np.int8)
-    state[values <= lower] = -1
-    state[values >= upper - 1e-12] = 1
-    state[2:][(values[2:] <= lower[2:] + 1e-12) & (state[2:] == 0)] = -1
+    state[values <= lower] = -1  # the coefficients: exactly 0 (projected, or set so)
+    if shininess is not None:  # log n, within rounding of an end of its range
+        state[2] = -1 if values[2] <= lower[2] + 1e-12 else (
+            1 if values[2] >= upper[2] - 1e-12 else 0)
     if shininess is not None and np.all(coefficients[2] == 0):
         state[2] = HELD  # no highlight: n has no effect on the model
     return state
