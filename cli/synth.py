@@ -149,6 +149,9 @@ def run(args):
         raise PhotofitError(f"--seed: must be >= 0, got {args.seed}")
     if args.bracket and max(abs(stops) for stops in args.bracket) > 16:
         raise PhotofitError("--bracket: stops must be within -16..16")
+    from .synth_mitsuba import check_renderer_flags
+
+    check_renderer_flags(args)
     sensor = sensor_from_args(args)
     if args.lights is not None:
         if args.lights < 1:

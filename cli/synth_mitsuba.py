@@ -30,7 +30,7 @@ def add_mitsuba_arguments(parser):
     group = parser.add_argument_group(
         "mitsuba renderer (--renderer mitsuba: Mitsuba 3's own BSDFs instead of the notes' "
         "material flags)")
-    group.add_argument("--bsdf", choices=BSDF_TYPES, default="diffuse",
+    group.add_argument("--bsdf", choices=BSDF_TYPES,
                        help="Mitsuba BSDF (default diffuse)")
     group.add_argument("--reflectance", type=vector3, metavar="R,G,B",
                        help="diffuse reflectance (plastic substrate, principled base_color, "
@@ -69,16 +69,31 @@ def bsdf_from_args(args):
             flag = "--colour" if name == "surface_colour" else "--" + name.replace("_", "-")
             raise PhotofitError(f"{flag}: not used by --renderer mitsuba (its material is "
                                 "--bsdf with --reflectance, --alpha, ...)")
-    bsdf = {"type": args.bsdf}
+    kind = args.bsdf or "diffuse"
+    bsdf = {"type": kind}
     for flag, where in FLAG_PARAMETERS.items():
         value = getattr(args, flag)
         if value is None:
             continue
-        if args.bsdf not in where:
-            raise PhotofitError(f"--{flag.replace('_', '-')}: the {args.bsdf} BSDF has no such "
+        if kind not in where:
+            raise PhotofitError(f"--{flag.replace('_', '-')}: the {kind} BSDF has no such "
                                 "parameter")
-        bsdf[where[args.bsdf]] = value
+        bsdf[where[kind]] = value
     return check_bsdf(bsdf)
+
+
+def check_renderer_flags(args):
+    """The Mitsuba flags are read only by ``--renderer mitsuba``: elsewhere they are an error."""
+    from photofit.errors import PhotofitError
+
+    if args.renderer == "mitsuba":
+        return
+    for name in ("bsdf", *FLAG_PARAMETERS, "irradiance", "env_radiance"):
+        if getattr(args, name, None) is not None:
+            raise PhotofitError(f"--{name.replace('_', '-')}: only with --renderer mitsuba "
+                                f"(not {args.renderer})")
+    if args.spp != 1:
+        raise PhotofitError(f"--spp: only with --renderer mitsuba (not {args.renderer})")
 
 
 def _check(args):

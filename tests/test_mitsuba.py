@@ -284,7 +284,22 @@ def test_cli_bad_input(tmp_path, capsys, argv, message):
     assert list(tmp_path.iterdir()) == []  # nothing half-written
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["--bsdf", "plastic"], "--bsdf: only with --renderer mitsuba (not scanline)"),
+    (["--env-radiance", "0.1,0.1,0.1"], "--env-radiance: only with --renderer mitsuba"),
+    (["--spp", "4"], "--spp: only with --renderer mitsuba"),
+])
+def test_cli_mitsuba_flags_need_mitsuba(tmp_path, capsys, argv, message):
+    out = tmp_path / "x.png"
+    assert main(["synth", "--renderer", "scanline", "--size", "16", "-o", str(out), *argv]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_bsdf_checks():
+    with pytest.raises(PhotofitError, match=r"bsdf alpha: must be in \(0, 1\] \(one number\)"):
+        check_bsdf({"type": "roughplastic", "alpha": [0.1, 0.1, 0.1]})
     assert check_bsdf("roughconductor") == {"type": "roughconductor", "distribution": "ggx",
                                             "alpha": 0.1, "material": "Al"}
     with pytest.raises(PhotofitError, match="bsdf type"):

@@ -132,8 +132,8 @@ def check_bsdf(bsdf):
                     array < 0):
                 raise PhotofitError(f"bsdf {name}: must be a number or an RGB triple, finite "
                                     f"and >= 0, got {value!r}")
-            if name == "alpha" and not 0 < float(array) <= 1:
-                raise PhotofitError(f"bsdf alpha: must be in (0, 1], got {value!r}")
+            if name == "alpha" and (array.shape != () or not 0 < float(array) <= 1):
+                raise PhotofitError(f"bsdf alpha: must be in (0, 1] (one number), got {value!r}")
             value = [float(v) for v in array] if array.shape == (3,) else float(array)
         out[name] = value
     return out
