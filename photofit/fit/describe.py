@@ -58,7 +58,7 @@ def _cone(covariance):
     \lambda_2)`, :math:`\nu = (\lambda_1 + \lambda_2)^2 / (\lambda_1^2 + \lambda_2^2)`;
     exact for a round error (:math:`\chi^2_2`) and a flat one (:math:`\chi^2_1`).
     """
-    from scipy.stats import chi2
+    from scipy.special import gammaincinv  # (scipy.stats would import scipy.ndimage)
 
     block = covariance[:2, :2]
     if not np.all(np.abs(block) < 1e150):
@@ -66,7 +66,7 @@ def _cone(covariance):
     eigen = np.maximum(np.linalg.eigvalsh(block), PRECISION_FLOOR**2)
     scale = float(np.sum(eigen**2) / np.sum(eigen))
     dof = float(np.sum(eigen) ** 2 / np.sum(eigen**2))
-    return float(np.degrees(np.sqrt(scale * chi2.ppf(0.95, dof))))
+    return float(np.degrees(np.sqrt(scale * 2.0 * gammaincinv(dof / 2.0, 0.95))))
 
 
 def _angle_std(covariance):
