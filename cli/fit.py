@@ -133,8 +133,13 @@ def run(args):
         report = args.report or default_report_path(output)
         if os.path.abspath(report) == os.path.abspath(output):
             raise PhotofitError(f"--report {report}: is the result file too; give another name")
-    # outputs are checked ("already exists") when the input has been read and fitted: a bad
-    # input is reported as such, never hidden behind an existing output
+    # where the outputs go is checked now (a folder, a missing or read-only folder); whether
+    # they already exist only when the input has been read and fitted: a bad input is
+    # reported as such, never hidden behind an existing output
+    from photofit.io.files import check_output_path
+
+    for path in [output] + ([report] if report else []):
+        check_output_path(path, force=True)
     if os.path.isdir(args.capture):
         from photofit.fit.joint import fit_light_set
 
