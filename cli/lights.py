@@ -82,6 +82,8 @@ def run(args):
 
     if args.jobs < 1:
         raise PhotofitError(f"--jobs: must be at least 1, got {args.jobs}")
+    if args.chrome and args.compare:
+        raise PhotofitError("--compare: a chrome sphere has no single-image fit to compare with")
     if args.chrome and args.model != "auto":
         raise PhotofitError("--model: a chrome sphere has no material model to choose")
     if args.gamma is not None and args.tone_curve != "gamma":
@@ -112,6 +114,8 @@ def run(args):
         message = str(exc)
         if "sphere: not found" in message and "--mask" not in message:
             message += " (--mask FILE, or a photofit.json sidecar)"
+        if message.startswith("compare: "):
+            message = "--" + message
         raise PhotofitError(message) from None
     baseline = result.get("alone_errors_deg")
     page = None

@@ -266,3 +266,19 @@ def test_the_same_lights_for_any_number_of_jobs(tmp_path):
         texts.append([(out / n).read_bytes() for n in ("light_directions.txt",
                                                         "light_intensities.txt")])
     assert texts[0] == texts[1]
+
+
+def test_compare_without_listed_lights_and_a_detected_sphere_keeps_the_encoding(tmp_path):
+    folder = tmp_path / "set"
+    shutil.copytree(SAMPLES / "lights12", folder)
+    (folder / "light_directions.txt").unlink()
+    for extra in (["--compare"], ["--chrome", "--compare"]):
+        run = subprocess.run([PHOTOFIT, "lights", str(folder), *extra, "-o",
+                              str(tmp_path / "out")], capture_output=True, text=True, timeout=600)
+        assert run.returncode == 2 and run.stderr.startswith("photofit: error: --compare: ")
+        assert run.stderr.count("\n") == 1 and not (tmp_path / "out").exists()
+    run = subprocess.run([PHOTOFIT, "lights", str(SAMPLES / "lights12"), "--detect-sphere",
+                          "-o", str(tmp_path / "out")], capture_output=True, text=True,
+                         timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "tone curve: linear, the sidecar's image.encoding" in run.stdout

@@ -99,9 +99,13 @@ def set_geometry(light_set, detect=False, jobs=None):
         source = "detected on the set"
     camera = OrthographicCamera(width, height, 1.0, 1.0)
     centre, radius = sphere_from_circle(camera, circle)
+    # a sphere detected in spite of a sidecar: its image block (the encoding) still holds
+    image = read_json_object(sidecar_path).get("image") if os.path.exists(sidecar_path) \
+        else None
     return SetGeometry(camera, np.asarray(centre, float), float(radius),
                        f"{source}: centre ({circle.u:.2f}, {circle.v:.2f}) px, radius "
-                       f"{circle.radius:.2f} px", mask, None)
+                       f"{circle.radius:.2f} px", mask,
+                       {"image": image} if isinstance(image, dict) else None)
 
 
 def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=None,
@@ -181,6 +185,10 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
     if len(light_set.filenames) < 2:
         raise PhotofitError(f"{folder}: a set of {len(light_set.filenames)} image; calibrating "
                             "lights jointly needs at least 2")
+    if compare and (chrome or light_set.directions is None):
+        raise PhotofitError(f"compare: needs the set's own lights "
+                            f"({folder} has no light_directions.txt)" if not chrome else
+                            "compare: a chrome sphere has no single-image fit to compare with")
     geometry = set_geometry(light_set, detect=detect, jobs=jobs)
     choice = _choice(tone_curve, geometry, gamma, profile)
     samples = read_set_samples(light_set, geometry, None if chrome else max_pixels, jobs,
