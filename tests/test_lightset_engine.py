@@ -60,6 +60,10 @@ def test_joint_lights_meet_the_targets_and_beat_one_by_one(count, material, bits
     assert fit["model"] == model
     # the intervals: the errors are of the size of the standard errors
     assert np.median(errors / fit["angle_std_deg"]) < 3.0
+    # the single-image fit's 95% cone: between the radius of a round error (sqrt(5.991 / 2)
+    # angle_std) and that of a flat one (1.96 angle_std)
+    ratio = fit["cone95_deg"] / fit["angle_std_deg"]
+    assert np.all((ratio > 1.7307) & (ratio < 1.9600)), ratio
 
 
 def test_chrome_set_with_clipped_highlights_orthographic_and_perspective():

@@ -416,11 +416,14 @@ def _statistics(problem, state, sums, observations):
     else:
         s_inv = np.linalg.pinv(v) if len(problem.glob) else np.zeros((0, 0))
     shared_std[problem.glob] = np.sqrt(np.clip(np.diag(s_inv), 0, None) * variance)
-    # as the single-image fit: the total angular standard error sqrt(trace), and the 95% cone
-    # from the larger axis of the 2x2 covariance (chi-square, 2 degrees of freedom: 5.991)
-    angle_std = np.degrees(np.sqrt(np.clip(np.trace(light_cov, axis1=1, axis2=2), 0, None)))
-    largest = np.linalg.eigvalsh(0.5 * (light_cov + light_cov.transpose(0, 2, 1)))[:, -1]
-    cone95 = np.degrees(np.sqrt(np.clip(largest, 0, None) * 5.991465))
+    # as the single-image fit (photofit.fit.describe): the total angular standard error
+    # sqrt(trace) and the circle holding 95% of the anisotropic error, both floored at the
+    # solver's precision
+    from .describe import _angle_std, _cone
+
+    light_cov = 0.5 * (light_cov + light_cov.transpose(0, 2, 1))
+    angle_std = np.array([_angle_std(c) for c in light_cov])
+    cone95 = np.array([_cone(c) for c in light_cov])
     return {"lights": lights, "intensities": intensities, "angle_std_deg": angle_std,
             "cone95_deg": cone95,
             "intensity_std": local_std[:, 2:5],
