@@ -18,7 +18,7 @@ from ..io.files import check_output_path, output_transaction, write_json
 from ..io.images import write_image, write_pixels
 
 __all__ = ["CAPTURE_SCHEMA", "CAPTURE_SCHEMA_VERSION", "RENDERERS", "Capture", "render_scene",
-           "synthesize", "write_capture"]
+           "synthesize", "sensor_capture", "write_capture"]
 
 CAPTURE_SCHEMA = "photofit.capture"
 CAPTURE_SCHEMA_VERSION = 1
@@ -103,8 +103,6 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
     normals : bool
         Keep the exact normal map.
     """
-    from dataclasses import replace
-
     sensor.validate()
     if not isinstance(seed, int | np.integer) or seed < 0:
         raise PhotofitError(f"seed: must be a whole number >= 0, got {seed!r}")
@@ -117,6 +115,34 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
         chart_truth = draw_chart(radiance, coverage, scene.light)
         if chart_truth is None:
             raise PhotofitError("chart: no free corner for the chart (use a wider framing)")
+    truth = {
+        "renderer": renderer,
+        "shading": shading if renderer != "pyrender-pbr" else None,
+        "material": scene.material.to_dict(),
+        "light": scene.light.to_dict(),
+        "sensor": sensor.to_dict(),
+        "seed": int(seed),
+    }
+    if renderer == "pyrender-pbr":
+        from .pyrender_render import PBR_OUTPUT_NOTE
+
+        truth["renderer_note"] = PBR_OUTPUT_NOTE
+    return sensor_capture(scene, sensor, radiance, coverage, truth, seed, chart_truth, bracket,
+                          flat_field, dark_frame, normals)
+
+
+def sensor_capture(scene, sensor, radiance, coverage, truth, seed=0, chart_truth=None,
+                   bracket=(), flat_field=False, dark_frame=False, normals=False):
+    """A rendered radiance through the sensor: the frames and the sidecar of a capture.
+
+    Every renderer's capture ends here (:func:`synthesize`,
+    :func:`photofit.synth.mitsuba_capture.synthesize_mitsuba`): the image, then the bracket,
+    the flat field and the dark frame, in that order from one generator seeded by ``seed``;
+    ``truth`` (the renderer's block) gets the chart, the bracket's exposures and the flat
+    field's radiance added.
+    """
+    from dataclasses import replace
+
     rng = np.random.default_rng(seed)
     pixels = sensor.capture(radiance, rng)
     extras = {}
@@ -131,18 +157,6 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
         extras["flat"] = sensor.capture(white, rng)
     if dark_frame:
         extras["dark"] = sensor.capture(np.zeros_like(radiance), rng)
-    truth = {
-        "renderer": renderer,
-        "shading": shading if renderer != "pyrender-pbr" else None,
-        "material": scene.material.to_dict(),
-        "light": scene.light.to_dict(),
-        "sensor": sensor.to_dict(),
-        "seed": int(seed),
-    }
-    if renderer == "pyrender-pbr":
-        from .pyrender_render import PBR_OUTPUT_NOTE
-
-        truth["renderer_note"] = PBR_OUTPUT_NOTE
     if chart_truth is not None:
         truth["chart"] = chart_truth
     if exposures:

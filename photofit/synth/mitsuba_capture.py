@@ -8,12 +8,10 @@ Mitsuba's terms (:func:`photofit.synth.mitsuba_render.mitsuba_truth`) plus the s
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from ..errors import PhotofitError
-from .capture import CAPTURE_SCHEMA, CAPTURE_SCHEMA_VERSION, Capture, exact_normals
+from .capture import sensor_capture
 from .mitsuba_render import mitsuba_truth, render_mitsuba
 
 __all__ = ["synthesize_mitsuba"]
@@ -63,39 +61,8 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
         chart_truth = draw_chart(radiance, coverage, light.validate())
         if chart_truth is None:
             raise PhotofitError("chart: no free corner for the chart (use a wider framing)")
-    rng = np.random.default_rng(seed)
-    pixels = sensor.capture(radiance, rng)
-    extras, exposures = {}, {}
-    for stops in bracket:
-        name = f"ev{stops:+g}"
-        bracketed = replace(sensor, exposure=sensor.exposure * 2.0**stops)
-        extras[name] = bracketed.capture(radiance, rng)
-        exposures[name] = bracketed.exposure
-    if flat_field:
-        extras["flat"] = sensor.capture(np.full_like(radiance, 0.5), rng)
-    if dark_frame:
-        extras["dark"] = sensor.capture(np.zeros_like(radiance), rng)
     truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp, ambient_spp)
     truth["sensor"] = sensor.to_dict()
     truth["seed"] = int(seed)
-    if chart_truth is not None:
-        truth["chart"] = chart_truth
-    if exposures:
-        truth["bracket_exposures"] = exposures
-    if flat_field:
-        truth["flat_field_radiance"] = 0.5
-    sidecar = {
-        "schema": CAPTURE_SCHEMA,
-        "schema_version": CAPTURE_SCHEMA_VERSION,
-        "camera": scene.camera.to_dict(),
-        "geometry": scene.geometry,
-        "image": {"bit_depth": sensor.bit_depth,
-                  "encoding": sensor.tone_curve if sensor.bit_depth != 32 else "linear",
-                  **({"gamma": sensor.gamma} if sensor.tone_curve == "gamma" else {})},
-        "truth": truth,
-    }
-    if exposures:
-        sidecar["bracket"] = {name: value / sensor.exposure for name, value in exposures.items()}
-    normal_map = exact_normals(scene).astype(np.float32) if normals else None
-    return Capture(pixels, radiance, np.asarray(coverage, np.float32), sidecar, extras,
-                   normal_map)
+    return sensor_capture(scene, sensor, radiance, coverage, truth, seed, chart_truth, bracket,
+                          flat_field, dark_frame, normals)
