@@ -86,7 +86,8 @@ def _highlight_matters(phong, values, counts):
         return False
     if phong.bound is not None and phong.bound[2] < 0:
         return False  # n at 1: a broad lobe that stands in for diffuse or ambient light
-    return counts["core"] + counts["core_clipped"] >= MIN_LOBE_PIXELS
+    # the object's pixels under the lobe, those left out (a clipped core) included
+    return counts["core"] + counts["core_clipped"] + counts["core_left_out"] >= MIN_LOBE_PIXELS
 
 
 def _block_ids(rows, cols, side):
@@ -180,10 +181,13 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
 
     clusters = None if clusters is None else [ordered(ids) for ids in clusters]
     groups = None if groups is None else ordered(groups)
+    left_out = None
     try:
         lambert = fit_lambert(values, normals, clean)
         candidates = {}
         if not clean.all():  # the pixels to fit, copied once
+            left_out = (normals[~clean & ~clipped_pixel], view[~clean & ~clipped_pixel]) \
+                if clipped_pixel is not None else (normals[~clean], view[~clean])
             values, normals, view = usable, normals[clean], view[clean]
             if pixel_rc is not None:
                 rows, cols = rows[clean], cols[clean]
@@ -209,7 +213,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     chosen = min(selection, key=lambda name: selection[name]["bic"])
     counts = None
     if chosen != "lambert":
-        counts = lobe_counts(candidates[chosen], normals, view, chosen, tails)
+        counts = lobe_counts(candidates[chosen], normals, view, chosen, tails, left_out)
         if model.startswith("auto") and not _highlight_matters(candidates[chosen], values,
                                                                counts):
             chosen, counts = "lambert", None  # a highlight too faint to matter: keep it simple

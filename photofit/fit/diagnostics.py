@@ -160,14 +160,17 @@ def misfit_weight(structure):
     return MISFIT_INFLATION * float(np.clip((t - 1.0) / (STRUCTURED_RATIO**2 - 1.0), 0.0, 1.0))
 
 
-def lobe_counts(shading, normals, view, lobe="phong", censored=None):
-    """Pixels in the fitted lobe's core (s >= 0.5) and near it (s >= 0.1), of the fitted ones
-    and of the censored ones: ``{"core", "near", "core_clipped", "near_clipped"}``."""
-    counts = {"core": 0, "near": 0, "core_clipped": 0, "near_clipped": 0}
+def lobe_counts(shading, normals, view, lobe="phong", censored=None, left_out=None):
+    """Pixels in the fitted lobe's core (s >= 0.5) and near it (s >= 0.1), of the fitted ones,
+    the censored ones and the ``left_out`` ones (a pair of normals and view vectors):
+    ``{"core", "near", "core_clipped", "near_clipped", "core_left_out", "near_left_out"}``."""
+    counts = {f"{kind}{suffix}": 0 for kind in ("core", "near")
+              for suffix in ("", "_clipped", "_left_out")}
     if shading.shininess is None:
         return counts
     for suffix, (nrm, vw) in (("", (normals, view)), ("_clipped", (
-            (censored.normals, censored.view) if censored is not None else (None, None)))):
+            (censored.normals, censored.view) if censored is not None else (None, None))),
+            ("_left_out", left_out if left_out is not None else (None, None))):
         if nrm is None or not len(nrm):
             continue
         s = specular_factor(shading.light_direction, nrm, vw, shading.shininess, lobe)
