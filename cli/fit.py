@@ -141,7 +141,7 @@ def run(args):
     for path in [output] + ([report] if report else []):
         check_output_path(path, force=True)
     if os.path.isdir(args.capture):
-        from photofit.fit.joint import fit_light_set
+        from photofit.pipeline.lightset import fit_light_set
 
         ignored = [flag for flag, given in (("--detect-sphere", args.detect_sphere),
                                             ("--light-colour", args.light_colour),

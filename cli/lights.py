@@ -77,8 +77,8 @@ def run(args):
     import numpy as np
 
     from photofit.errors import PhotofitError
-    from photofit.fit.lights import calibrate_light_set
     from photofit.io.files import check_output_path
+    from photofit.pipeline.lightset import calibrate_light_set
 
     if args.jobs < 1:
         raise PhotofitError(f"--jobs: must be at least 1, got {args.jobs}")
@@ -123,8 +123,8 @@ def run(args):
         from photofit.report.lightset import lightset_report
 
         page = lightset_report(result, result["light_set"])
-    from photofit.fit.lightset_io import lights_json, set_sidecar, sphere_mask
     from photofit.io.diligent import write_set_folder
+    from photofit.pipeline.lightset import lights_json, set_sidecar, sphere_mask
 
     intensities = np.where(result["intensity_measured"][:, None], result["intensities"], 1.0)
     write_set_folder(args.output, args.folder, result["filenames"], result["directions"],

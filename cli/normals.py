@@ -54,7 +54,7 @@ def add_parser(commands):
 def run(args):
     from photofit.errors import PhotofitError
     from photofit.io.files import check_output_path
-    from photofit.stereo.folder import normals_from_folder, output_names, write_outputs
+    from photofit.pipeline.normals import normals_from_folder, output_names, write_outputs
 
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise PhotofitError(f"{args.output}: exists and is not a folder")

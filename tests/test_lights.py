@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from photofit import PhotofitError
-from photofit.fit.lights import calibrate_light_set
+from photofit.pipeline.lightset import calibrate_light_set
 from photofit.io.diligent import read_light_set
 
 PHOTOFIT = str(Path(sys.executable).with_name("photofit"))

@@ -15,7 +15,7 @@ from cli.main import main
 from photofit import PhotofitError
 from photofit.model import Light, Material
 from photofit.stereo import estimate_normals
-from photofit.stereo.folder import angular_errors
+from photofit.stereo import angular_errors
 from photofit.stereo.integrate import integrate_normals
 from photofit.stereo.lambert import grey_observations, robust_lambert, woodham
 
@@ -223,7 +223,7 @@ def test_normals_help_imports_nothing_heavy_and_its_choices_are_the_librarys():
 
 def test_bundled_twelve_light_sphere_with_ambient_light():
     # pyrender's renders (an independent renderer), ka 0.1 under ambient light, ks 0.2, n 20
-    from photofit.stereo.folder import normals_from_folder
+    from photofit.pipeline.normals import normals_from_folder
 
     result = normals_from_folder(ROOT / "samples" / "lights12", ambient=True, integrate=None)
     summary = result["summary"]
@@ -235,7 +235,7 @@ def test_bundled_twelve_light_sphere_with_ambient_light():
 def test_a_set_without_lists_takes_the_lights_of_another_folder(tmp_path):
     import shutil
 
-    from photofit.stereo.folder import normals_from_folder
+    from photofit.pipeline.normals import normals_from_folder
 
     folder = tmp_path / "capsule"
     write_capsule_set(folder)
@@ -306,3 +306,29 @@ def test_a_perspective_camera_needs_each_pixels_view_vector():
     lobe = result["estimate"].material
     assert lobe["specular"] == pytest.approx(0.4, rel=0.05)  # measured 0.3994 (0.253 with
     assert lobe["shininess"] == pytest.approx(50, rel=0.05)  # V = (0, 0, 1)); 50.003 (39.4)
+
+
+def test_the_maths_reads_no_files():
+    """The layering rule on the light-set and stereo maths: no photofit.io, OpenGL or CLI
+    import (the folders are read by photofit.pipeline)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "photofit"
+    files = [*sorted((root / "stereo").glob("*.py")), root / "geometry_normals.py",
+             root / "raster" / "shadows.py"] + [
+        root / "fit" / f"{name}.py" for name in ("lightset", "lightset_kernels", "chrome",
+                                                 "tone_choice", "lights", "joint")]
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                names = [("." * node.level) + (node.module or "")]
+            elif isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            else:
+                continue
+            for name in names:
+                bad = (name.startswith("..io") or name.startswith("photofit.io")
+                       or name.startswith("..pipeline") or "OpenGL" in name
+                       or "pyrender" in name or name.startswith("photofit_cli"))
+                assert not bad, f"{path.relative_to(root)} imports {name}"

@@ -75,8 +75,8 @@ def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=Non
     from ..fit import fit_surface
     from ..fit.lights import angle_errors_deg
     from ..fit.lightset import fit_set
-    from ..fit.lightset_io import read_set_samples, set_geometry
     from ..io.diligent import read_light_set
+    from ..pipeline.lightset import read_set_samples, set_geometry
 
     rows = []
 

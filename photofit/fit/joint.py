@@ -14,13 +14,11 @@ with :math:`d_k = \max(L_k\cdot N, 0)`, :math:`s_k` the Phong (or Blinn) lobe,
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
 from ..errors import PhotofitError
 
-__all__ = ["fit_known_lights", "fit_light_set"]
+__all__ = ["fit_known_lights"]
 
 Z95 = 1.959964
 
@@ -84,47 +82,3 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
     if fit_gamma:
         result["gamma"] = _scalar(fit["gamma"], fit["gamma_std"])
     return result
-
-
-def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_path=None,
-                  jobs=None, progress=None, max_pixels=20000, gamma=None, profile=None):
-    """:func:`fit_known_lights` on a light-set folder with its listed lights.
-
-    The tone curve follows :func:`photofit.fit.tone_choice.decide_tone_curve` (the sidecar's,
-    else one gamma estimated from the set). Returns the ``photofit.fit`` JSON data.
-    """
-    from ..io.diligent import read_light_set
-    from .lightset_io import _choice, read_set_samples, set_geometry
-    from .tone_choice import apply_tone_curve
-
-    light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
-                               require_lights=False)
-    if light_set.directions is None:
-        raise PhotofitError(f"{os.path.join(os.fspath(folder), 'light_directions.txt')}: no "
-                            "such file (a joint fit with known lights needs them; photofit "
-                            "lights estimates them)")
-    geometry = set_geometry(light_set, jobs=jobs)
-    choice = _choice(tone_curve, geometry, gamma, profile)
-    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile)
-    used = ~samples.clipped
-    if used.sum() < 50:
-        raise PhotofitError(f"{folder}: fewer than 50 sphere pixels are unsaturated")
-    linear = apply_tone_curve(samples.values, choice)
-    joint = fit_known_lights(linear, samples.surface.normals, samples.surface.view,
-                             light_set.directions, light_set.intensities, model, used,
-                             fit_gamma=choice.estimated, jobs=jobs)
-    tone = {"curve": "gamma" if choice.estimated else choice.curve, "source": choice.source}
-    if choice.estimated:
-        tone.update(gamma=joint["gamma"]["value"], gamma_ci95=joint["gamma"]["ci95"])
-    elif choice.gamma:
-        tone["gamma"] = choice.gamma
-    return {"schema": "photofit.fit", "schema_version": 1, "success": True,
-            "message": f"joint fit over {joint['images']} images with known lights",
-            **joint, "light": None,
-            "metrics": {"pixels_used": int(used.sum()), "residual_rmse": joint["residual_rmse"],
-                        "fit_time_s": joint["fit_time_s"], "images": joint["images"]},
-            "assumed": {"tone_curve": tone, "sphere": geometry.source,
-                        "lights": "the folder's light_directions.txt and "
-                                  "light_intensities.txt (fixed)",
-                        "clipped_pixels_left_out": int(samples.clipped.sum())},
-            "tone_curve": tone}

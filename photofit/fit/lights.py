@@ -7,8 +7,8 @@
   direction of the view vector is the light, :math:`L = 2(N\\cdot V)N - V` (the notes' R with
   the roles of L and V swapped), not N itself (:mod:`photofit.fit.chrome`: a fitted blob).
 
-A whole set is calibrated jointly (:func:`calibrate_light_set`, in
-:mod:`photofit.fit.lightset_io`, with the engine :func:`photofit.fit.lightset.fit_set`).
+A whole set is calibrated jointly by the engine :func:`photofit.fit.lightset.fit_set`; its
+folders are read and written by :mod:`photofit.pipeline.lightset` (``calibrate_light_set``).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from ..errors import PhotofitError
 from ..model import normalize
 
 __all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg",
-           "light_from_sphere", "calibrate_light_set", "read_set_samples", "set_geometry"]
+           "light_from_sphere"]
 
 
 @dataclass(frozen=True)
@@ -62,9 +62,6 @@ def angle_errors_deg(estimated, truth):
     a = normalize(np.asarray(estimated, float))
     b = normalize(np.asarray(truth, float))
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
-
-
-from .lightset_io import calibrate_light_set, read_set_samples, set_geometry  # noqa: E402
 
 
 def light_from_sphere(profile, stored, surface, chrome=False, albedo=None):

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import PhotofitError
 
 __all__ = ["set_geometry", "read_set_samples", "SetSamples", "calibrate_light_set",
-           "lights_json", "set_sidecar", "sphere_mask", "SATURATION"]
+           "fit_light_set", "lights_json", "set_sidecar", "sphere_mask", "SATURATION"]
 
 #: Stored values at or above this fraction of the range are clipped (censored, left out).
 SATURATION = 0.99
@@ -175,10 +175,10 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
         ``fit`` (the engine's result, matte/glossy), ``geometry``, and when the folder lists
         its own lights ``angle_errors_deg`` (K,).
     """
+    from ..fit.chrome import chrome_blob
+    from ..fit.lightset import fit_set
+    from ..fit.tone_choice import apply_tone_curve
     from ..io.diligent import read_light_set
-    from .chrome import chrome_blob
-    from .lightset import fit_set
-    from .tone_choice import apply_tone_curve
 
     light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
                                require_lights=False)
@@ -198,7 +198,7 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
               "bit_depth": samples.bit_depth, "pixels": int(samples.values.shape[1])}
     if chrome:
         if choice.estimated:  # the highlight's centre does not depend on a monotone curve
-            from .tone_choice import ToneChoice
+            from ..fit.tone_choice import ToneChoice
 
             choice = ToneChoice("linear", None, "assumed (a mirror's highlight gives no curve; "
                                 "the directions do not depend on it, the intensities do)")
@@ -227,7 +227,7 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
     top = np.nanmax(intensities) if np.any(np.isfinite(intensities)) else 1.0
     result["intensities"] = intensities / top
     if light_set.directions is not None:
-        from .lights import angle_errors_deg
+        from ..fit.lights import angle_errors_deg
 
         result["angle_errors_deg"] = angle_errors_deg(result["directions"],
                                                       light_set.directions)
@@ -240,7 +240,7 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
 
 def _each_alone(samples, choice, fit):
     """Each image's light by the single-image fitter, on the same pixels and tone curve."""
-    from . import fit_surface
+    from ..fit import fit_surface
 
     values = samples.values.astype(np.float64)
     if choice.estimated:
@@ -251,6 +251,50 @@ def _each_alone(samples, choice, fit):
                             ~samples.clipped[k])
         directions.append(alone.data["light"]["direction"] if alone else [np.nan] * 3)
     return np.array(directions)
+
+
+def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_path=None,
+                  jobs=None, progress=None, max_pixels=20000, gamma=None, profile=None):
+    """:func:`photofit.fit.joint.fit_known_lights` on a light-set folder with its listed lights.
+
+    The tone curve follows :func:`photofit.fit.tone_choice.decide_tone_curve` (the sidecar's,
+    else one gamma estimated from the set). Returns the ``photofit.fit`` JSON data.
+    """
+    from ..fit.joint import fit_known_lights
+    from ..fit.tone_choice import apply_tone_curve
+    from ..io.diligent import read_light_set
+
+    light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
+                               require_lights=False)
+    if light_set.directions is None:
+        raise PhotofitError(f"{os.path.join(os.fspath(folder), 'light_directions.txt')}: no "
+                            "such file (a joint fit with known lights needs them; photofit "
+                            "lights estimates them)")
+    geometry = set_geometry(light_set, jobs=jobs)
+    choice = _choice(tone_curve, geometry, gamma, profile)
+    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile)
+    used = ~samples.clipped
+    if used.sum() < 50:
+        raise PhotofitError(f"{folder}: fewer than 50 sphere pixels are unsaturated")
+    linear = apply_tone_curve(samples.values, choice)
+    joint = fit_known_lights(linear, samples.surface.normals, samples.surface.view,
+                             light_set.directions, light_set.intensities, model, used,
+                             fit_gamma=choice.estimated, jobs=jobs)
+    tone = {"curve": "gamma" if choice.estimated else choice.curve, "source": choice.source}
+    if choice.estimated:
+        tone.update(gamma=joint["gamma"]["value"], gamma_ci95=joint["gamma"]["ci95"])
+    elif choice.gamma:
+        tone["gamma"] = choice.gamma
+    return {"schema": "photofit.fit", "schema_version": 1, "success": True,
+            "message": f"joint fit over {joint['images']} images with known lights",
+            **joint, "light": None,
+            "metrics": {"pixels_used": int(used.sum()), "residual_rmse": joint["residual_rmse"],
+                        "fit_time_s": joint["fit_time_s"], "images": joint["images"]},
+            "assumed": {"tone_curve": tone, "sphere": geometry.source,
+                        "lights": "the folder's light_directions.txt and "
+                                  "light_intensities.txt (fixed)",
+                        "clipped_pixels_left_out": int(samples.clipped.sum())},
+            "tone_curve": tone}
 
 
 def lights_json(result):
@@ -336,7 +380,7 @@ def sphere_mask(result):
 
 def _choice(tone_curve, geometry, gamma, profile):
     """The tone curve to undo: the shared rule, or none left after a calibration profile."""
-    from .tone_choice import ToneChoice, decide_tone_curve
+    from ..fit.tone_choice import ToneChoice, decide_tone_curve
 
     if profile is None:
         return decide_tone_curve(tone_curve, _sidecar_image(geometry), gamma)

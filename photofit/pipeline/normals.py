@@ -17,18 +17,12 @@ import time
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
-from . import METHODS, _subset
+from ..stereo import METHODS, _subset, angular_errors
 
 __all__ = ["METHODS", "normals_from_folder", "write_outputs", "output_names", "angular_errors",
            "integrate_map", "report_page", "MATERIAL_PIXELS"]
 
 STEREO_SCHEMA_VERSION = 1
-
-
-def angular_errors(estimated, truth):
-    """Angles (degrees) between rows of two (P, 3) arrays of unit vectors."""
-    cosine = np.clip(np.sum(np.asarray(estimated) * np.asarray(truth), axis=-1), -1.0, 1.0)
-    return np.degrees(np.arccos(cosine))
 
 
 def _lights(light_set, lights):
@@ -128,7 +122,7 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
     """
     from ..io.diligent import read_light_set
     from ..io.images import read_mask
-    from . import estimate_normals
+    from ..stereo import estimate_normals
 
     check_choice("method", method, METHODS)
     if material and method != "refined":
@@ -218,7 +212,7 @@ def _material(values, estimate, view, observed, directions, intensities):
 
 def integrate_map(normals, mask, camera, method="poisson"):
     """Depth (H, W) of a normal map seen by ``camera`` (pixel size ``1/fx, 1/fy``)."""
-    from .integrate import integrate_normals
+    from ..stereo.integrate import integrate_normals
 
     return integrate_normals(normals, mask, (1.0 / camera.fx, 1.0 / camera.fy), method)
 
@@ -265,7 +259,7 @@ def write_outputs(result, folder, force=False, report=False):
     from ..io.files import output_transaction, write_json, write_text
     from ..io.images import write_pixels
     from ..io.normalmap import write_normal_map
-    from .integrate import depth_mesh
+    from ..stereo.integrate import depth_mesh
 
     folder = os.fspath(folder)
     if os.path.exists(folder) and not os.path.isdir(folder):

@@ -47,7 +47,7 @@ def normals_report_html(result, capture, index, direction, intensity, ground_tru
     Parameters
     ----------
     result : dict
-        :func:`photofit.stereo.folder.normals_from_folder`'s result (with a depth map).
+        :func:`photofit.pipeline.normals.normals_from_folder`'s result (with a depth map).
     capture : (H, W, 3) array
         One image of the set, linear.
     index : int

@@ -11,7 +11,8 @@ normal-map geometry, :func:`photofit.geometry_normals.normal_map_surface`).
 * :func:`photofit.stereo.refine.refine_normals` — a shared Phong/Blinn lobe fitted with the
   per-pixel normals (the highlight modelled rather than discarded);
 * :func:`photofit.stereo.integrate.integrate_normals` — depth from the normals;
-* :func:`photofit.stereo.folder.normals_from_folder` — all of it on a DiLiGenT-layout folder.
+* :func:`photofit.pipeline.normals.normals_from_folder` — all of it on a DiLiGenT-layout folder
+  (above this package: it reads and writes the files).
 """
 
 from __future__ import annotations
@@ -20,9 +21,15 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["estimate_normals", "METHODS"]
+__all__ = ["estimate_normals", "METHODS", "angular_errors"]
 
 METHODS = ("woodham", "robust", "refined")
+
+
+def angular_errors(estimated, truth):
+    """Angles (degrees) between rows of two (P, 3) arrays of unit vectors."""
+    cosine = np.clip(np.sum(np.asarray(estimated) * np.asarray(truth), axis=-1), -1.0, 1.0)
+    return np.degrees(np.arccos(cosine))
 
 
 def estimate_normals(values, directions, intensities=None, view=None, method="refined",

@@ -65,8 +65,7 @@ def _measure(call, repeats):
 def run_stereo_benchmark(lights=96, width=612, height=512, repeats=3, refine=True):
     """Rows of ``{"name", "time_s", "ratio", "peak_mib", "mean_error_deg"}``, and the set's
     ``{"images", "pixels"}``."""
-    from . import estimate_normals
-    from .folder import angular_errors
+    from . import angular_errors, estimate_normals
     from .lambert import grey_observations
 
     values, truth, directions, intensities = make_set(lights, width, height)
