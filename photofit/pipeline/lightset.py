@@ -117,6 +117,7 @@ def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=
     linear ones (tone curve, black level, colour, vignetting undone) and its clipped mask.
     """
     from ..geometry import sphere_surface
+    from . import read_set_images
 
     camera = geometry.camera
     surface = sphere_surface(camera, geometry.centre, geometry.radius, geometry.mask,
@@ -131,29 +132,24 @@ def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=
     clipped = np.empty((count, len(surface.pixels)), bool)
     depths = set()
 
-    def one(index):
-        path = light_set.image_path(index)
-        image, bit_depth = _read(path)
-        if image.shape[:2] != camera.shape:
-            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the set's "
-                                f"{camera.width}x{camera.height}")
+    def one(path, image, bit_depth):
         if profile is not None:
             linear, clipped_image = profile.apply(image, where=path)
             return (surface.values(linear).astype(np.float32),
                     surface.values(clipped_image[..., None])[:, 0]), bit_depth
         return (surface.values(image), None), bit_depth
 
-    with ThreadPoolExecutor(max_workers=jobs or 2) as pool:
-        for index, ((picked, flags), bit_depth) in enumerate(pool.map(one, range(count))):
-            values[index] = picked
-            if flags is not None:
-                clipped[index] = flags
-            else:
-                clipped[index] = (np.any(picked >= SATURATION, axis=1) if bit_depth != 32
-                                  else np.zeros(len(picked), bool))
-            depths.add(bit_depth)
-            if progress is not None:
-                progress(index + 1, count)
+    images = read_set_images(light_set, camera.shape, "the set's", one, jobs or 2)
+    for index, ((picked, flags), bit_depth) in enumerate(images):
+        values[index] = picked
+        if flags is not None:
+            clipped[index] = flags
+        else:
+            clipped[index] = (np.any(picked >= SATURATION, axis=1) if bit_depth != 32
+                              else np.zeros(len(picked), bool))
+        depths.add(bit_depth)
+        if progress is not None:
+            progress(index + 1, count)
     return SetSamples(values, clipped, surface, max(depths))
 
 

@@ -59,33 +59,27 @@ def _camera(light_set, shape):
 
 def _read_stack(light_set, mask, tone_curve, saturation):
     """The object's pixels of every image (decoded in threads: OpenCV releases the GIL)."""
-    from concurrent.futures import ThreadPoolExecutor
-
     from tqdm import tqdm
 
     from ..calibrate.tone import decode
-    from ..io.images import read_image
+    from . import read_set_images
 
     pixels = np.flatnonzero(mask.ravel())
     count = len(light_set.filenames)
     values = np.empty((count, len(pixels), 3), np.float32)
     observed = np.empty((len(pixels), count), bool)
 
-    def read(k):
-        path = light_set.image_path(k)
-        image, bit_depth = read_image(path)
-        if image.shape[:2] != mask.shape:
-            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, the mask "
-                                f"{mask.shape[1]}x{mask.shape[0]}")
+    def pick(path, image, bit_depth):
         stored = image.reshape(-1, 3)[pixels]
-        observed[:, k] = (~np.any(stored >= saturation, axis=1) if bit_depth != 32
-                          else True)
-        values[k] = decode(stored, tone_curve) if tone_curve != "linear" else stored
+        seen = ~np.any(stored >= saturation, axis=1) if bit_depth != 32 else True
+        return (decode(stored, tone_curve) if tone_curve != "linear" else stored), seen
 
-    with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
-        for _ in tqdm(pool.map(read, range(count)), total=count, desc="images", unit="image",
-                      disable=None, leave=False):
-            pass
+    images = read_set_images(light_set, mask.shape, "the mask", pick,
+                             min(4, os.cpu_count() or 1))
+    for k, (value, seen) in enumerate(tqdm(images, total=count, desc="images", unit="image",
+                                           disable=None, leave=False)):
+        values[k] = value
+        observed[:, k] = seen
     return pixels, values, observed
 
 
