@@ -25,16 +25,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bounds import censored_scores
+from .bounds import _bounded_inverse, _embed_held, censored_scores
 from .kernels import cluster_scores
-from .refine import (
-    _bounded_inverse,
-    _channel_maps,
-    _embed_held,
-    _mode,
-    _normal_equations,
-    tangent_basis,
-)
+from .refine import _channel_maps, _mode, _normal_equations, tangent_basis
 
 __all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance"]
 

@@ -38,9 +38,14 @@ import numpy as np
 from ..errors import PhotofitError
 from ..model import SHININESS_RANGE, diffuse_factor, specular_factor
 from .bounds import (
+    _bound_state,
+    _bounded_inverse,
+    _embed_held,
+    _parameter_values,
     censored_normal_equations,
     free_parameters,
     nonnegative_gram_solve,
+    parameter_bounds,
 )
 from .kernels import BLINN, LAMBERT, PHONG, largest_residuals, shading_gram
 
@@ -245,64 +250,6 @@ def _normal_equations(values, normals, view, light, shininess, coefficients,
                                           index, size)
         cost, jtj, jtr = cost + extra[0], jtj + extra[1], jtr + extra[2]
     return cost, jtj, jtr
-
-
-def parameter_bounds(specular):
-    """Lower and upper bounds of ``[delta_1, delta_2, (log n), per channel (rho, alpha,
-    (sigma))]``: the angles are free, log n within :data:`LOG_N_RANGE`, the rest >= 0."""
-    shared = 3 if specular else 2
-    size = shared + 3 * (3 if specular else 2)
-    lower = np.zeros(size)
-    upper = np.full(size, np.inf)
-    lower[:2], upper[:2] = -np.inf, np.inf
-    if specular:
-        lower[2], upper[2] = LOG_N_RANGE
-    return lower, upper
-
-
-def _parameter_values(shininess, coefficients):
-    head = [0.0, 0.0] + ([] if shininess is None else [float(np.log(shininess))])
-    return np.concatenate([head, coefficients.T.ravel()])
-
-
-#: The state of n when every specular coefficient is 0 (see :func:`_bound_state`).
-HELD = 2
-
-
-def _bound_state(shininess, coefficients):
-    """Per parameter: -1 at its lower bound, +1 at its upper bound, 0 inside; n is
-    :data:`HELD` (not free, not at a bound) when the specular term is 0 in every channel."""
-    lower, upper = parameter_bounds(shininess is not None)
-    values = _parameter_values(shininess, coefficients)
-    state = np.zeros(len(values), np.int8)
-    state[values <= lower] = -1  # the coefficients: exactly 0 (projected, or set so)
-    if shininess is not None:  # log n, within rounding of an end of its range
-        state[2] = -1 if values[2] <= lower[2] + 1e-12 else (
-            1 if values[2] >= upper[2] - 1e-12 else 0)
-    if shininess is not None and np.all(coefficients[2] == 0):
-        state[2] = HELD  # no highlight: n has no effect on the model
-    return state
-
-
-def _bounded_inverse(matrix, state):
-    """Inverse of ``matrix`` over the parameters inside their bounds (0 elsewhere), and the
-    full inverse's diagonal (what the held parameters' variances would be if they were free)."""
-    free = state == 0
-    inverse = np.zeros_like(matrix)
-    try:
-        inverse[np.ix_(free, free)] = np.linalg.inv(matrix[np.ix_(free, free)])
-        full = np.diag(np.linalg.inv(matrix)).copy()
-    except np.linalg.LinAlgError:
-        return np.full_like(matrix, np.inf), np.full(len(matrix), np.inf)
-    return inverse, full
-
-
-def _embed_held(covariance, full_diagonal, state, scale):
-    """Held parameters (at a bound) get the variance they would have if free, times ``scale``
-    (for their one-sided interval); the free ones keep ``covariance``."""
-    held = np.flatnonzero(state != 0)
-    covariance[held, held] = full_diagonal[held] * scale
-    return covariance
 
 
 def _unpack_step(step, specular):
