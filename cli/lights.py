@@ -58,6 +58,20 @@ def add_parser(commands):
     p.set_defaults(run=run)
 
 
+def check_output_folder(folder, names, force):
+    """Refuse, before the work, an output folder that is a file or holds one of ``names``."""
+    from photofit.errors import PhotofitError
+    from photofit.io.files import check_output_path
+
+    if os.path.exists(folder) and not os.path.isdir(folder):
+        raise PhotofitError(f"{folder}: exists and is not a folder")
+    if os.path.isdir(folder):
+        for name in names:
+            check_output_path(os.path.join(folder, name), force)
+    else:
+        check_output_path(folder, force)  # its parent must exist and be writable
+
+
 def _progress():
     from tqdm import tqdm
 
@@ -88,14 +102,8 @@ def run(args):
         raise PhotofitError("--model: a chrome sphere has no material model to choose")
     if args.gamma is not None and args.tone_curve != "gamma":
         raise PhotofitError("--gamma: only with --tone-curve gamma")
-    if os.path.exists(args.output) and not os.path.isdir(args.output):
-        raise PhotofitError(f"{args.output}: exists and is not a folder")
+    check_output_folder(args.output, OUTPUT_LISTS, args.force)
     same = os.path.isdir(args.output) and os.path.samefile(args.output, args.folder)
-    if os.path.isdir(args.output):
-        for name in OUTPUT_LISTS:
-            check_output_path(os.path.join(args.output, name), args.force)
-    else:
-        check_output_path(args.output, args.force)  # its parent must exist and be writable
     if args.report:
         check_output_path(args.report, args.force)
     profile = None

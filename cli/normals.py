@@ -53,19 +53,17 @@ def add_parser(commands):
 
 def run(args):
     from photofit.errors import PhotofitError
-    from photofit.io.files import check_output_path
     from photofit.pipeline.normals import normals_from_folder, output_names, write_outputs
+
+    from .lights import check_output_folder
 
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise PhotofitError(f"{args.output}: exists and is not a folder")
     integrate = None if args.integrate == "none" else args.integrate
     if args.report and integrate is None:
         raise PhotofitError("--report: needs the depth (not with --integrate none)")
-    if os.path.isdir(args.output):  # refuse before the work, not after it
-        for name in output_names(integrate is not None, args.report, args.material):
-            check_output_path(os.path.join(args.output, name), args.force)
-    else:
-        check_output_path(args.output, args.force)  # its parent must exist and be writable
+    check_output_folder(args.output, output_names(integrate is not None, args.report,
+                                                  args.material), args.force)
     if args.lights is not None and not os.path.exists(args.lights):
         raise PhotofitError(f"--lights {args.lights}: no such file or folder")
     if args.material and args.method != "refined":
