@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from photofit import PhotofitError
-from photofit.pipeline.lightset import calibrate_light_set
 from photofit.io.diligent import read_light_set
+from photofit.pipeline.lightset import calibrate_light_set
 
 PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"

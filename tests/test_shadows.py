@@ -100,8 +100,7 @@ def test_shadowed_pixels_get_only_the_ambient_term_and_a_plane_has_none():
 
 
 def test_photometric_stereo_on_a_self_shadowing_glossy_object():
-    from photofit.stereo import estimate_normals
-    from photofit.stereo import angular_errors
+    from photofit.stereo import angular_errors, estimate_normals
     from photofit.synth.lightset import spread_lights
     from photofit.synth.sensor import Sensor
 

@@ -14,8 +14,7 @@ import pytest
 from cli.main import main
 from photofit import PhotofitError
 from photofit.model import Light, Material
-from photofit.stereo import estimate_normals
-from photofit.stereo import angular_errors
+from photofit.stereo import angular_errors, estimate_normals
 from photofit.stereo.integrate import integrate_normals
 from photofit.stereo.lambert import grey_observations, robust_lambert, woodham
 

@@ -68,8 +68,8 @@ def _error_plot(angles, errors, label):
 
 
 def lightset_report(result, light_set, samples=6):
-    """The HTML page of a calibration result (:func:`photofit.pipeline.lightset.calibrate_light_set`).
-    """
+    """The HTML page of a calibration result
+    (:func:`photofit.pipeline.lightset.calibrate_light_set`)."""
     from ..calibrate.tone import decode
     from ..geometry import sphere_surface
     from ..io.images import read_image
