@@ -102,6 +102,8 @@ def run(args):
         raise PhotofitError("--model: a chrome sphere has no material model to choose")
     if args.gamma is not None and args.tone_curve != "gamma":
         raise PhotofitError("--gamma: only with --tone-curve gamma")
+    if args.gamma is not None and not 0 < args.gamma < float("inf"):
+        raise PhotofitError(f"--gamma: must be a finite number > 0, got {args.gamma}")
     check_output_folder(args.output, OUTPUT_LISTS, args.force)
     same = os.path.isdir(args.output) and os.path.samefile(args.output, args.folder)
     if args.report:

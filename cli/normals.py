@@ -33,8 +33,11 @@ def add_parser(commands):
                    help="the refinement's specular lobe (default phong)")
     p.add_argument("--ambient", action="store_true",
                    help="fit a per-pixel ambient term too (images with ambient light)")
-    p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"), default="linear",
-                   help="undo this tone curve (default linear, as DiLiGenT's 16-bit PNGs)")
+    p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"),
+                   help="undo this tone curve (default: the set's photofit.json "
+                        "image.encoding, as photofit synth and photofit lights write it, else "
+                        "linear, as DiLiGenT's 16-bit PNGs)")
+    p.add_argument("--gamma", type=float, help="the exponent for --tone-curve gamma (2.2)")
     p.add_argument("--integrate", choices=INTEGRATORS + ("none",), default="poisson",
                    help="depth from the normals: poisson (default, sparse least squares over "
                         "the mask), fft (Frankot-Chellappa) or none")
@@ -66,13 +69,18 @@ def run(args):
                                                   args.material), args.force)
     if args.lights is not None and not os.path.exists(args.lights):
         raise PhotofitError(f"--lights {args.lights}: no such file or folder")
+    if args.gamma is not None and args.tone_curve != "gamma":
+        raise PhotofitError("--gamma: only with --tone-curve gamma")
+    if args.gamma is not None and not 0 < args.gamma < float("inf"):
+        raise PhotofitError(f"--gamma: must be a finite number > 0, got {args.gamma}")
     if args.material and args.method != "refined":
         raise PhotofitError(f"--material: needs --method refined, not {args.method}")
     result = normals_from_folder(args.folder, args.lights, args.method, args.ambient,
                                  args.lobe, args.tone_curve, integrate=integrate,
-                                 material=args.material)
+                                 material=args.material, gamma=args.gamma)
     write_outputs(result, args.output, args.force, report=args.report)
     summary = result["summary"]
+    print(result["tone_curve"].describe())
     std = summary["angle_std_deg"]
     print(f"{summary['method']} normals of {summary['pixels']:,} pixels from "
           f"{summary['images']} images; angular standard error median {std['median']:.3g}°, "

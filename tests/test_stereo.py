@@ -331,3 +331,19 @@ def test_the_maths_reads_no_files():
                        or name.startswith("..pipeline") or "OpenGL" in name
                        or "pyrender" in name or name.startswith("photofit_cli"))
                 assert not bad, f"{path.relative_to(root)} imports {name}"
+
+
+def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
+    # an 8-bit gamma-2.2 set (photofit.json image.encoding gamma): read as linear, the
+    # normals were 10.5° off (mean); decoded by the sidecar's curve, 0.115°
+    folder = tmp_path / "set"
+    assert main(["synth", "--sphere", "--lights", "8", "--size", "64", "--tone-curve", "gamma",
+                 "--bit-depth", "8", "--ka", "0", "-o", str(folder)]) == 0
+    assert main(["normals", str(folder), "--integrate", "none", "-o", str(tmp_path / "n")]) == 0
+    out = capsys.readouterr().out
+    assert "tone curve: gamma 2.2, the sidecar's image.encoding" in out
+    summary = json.loads((tmp_path / "n" / "stereo.json").read_text())
+    assert summary["tone_curve"]["curve"] == "gamma"
+    assert summary["angular_error_deg"]["mean"] < 0.35, summary["angular_error_deg"]
+    assert main(["normals", str(folder), "--gamma", "2", "-o", str(tmp_path / "m")]) == 2
+    assert capsys.readouterr().err.startswith("photofit: error: --gamma: only with")

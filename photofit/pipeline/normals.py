@@ -42,26 +42,42 @@ def _lights(light_set, lights):
 
 
 def _camera(light_set, shape):
+    """The set's camera (its ``photofit.json``, else one unit per pixel, orthographic) and
+    the sidecar's ``image`` block (the encoding), or None."""
     from ..camera import OrthographicCamera, camera_from_dict
     from ..io.files import read_json_object
 
     sidecar = os.path.join(light_set.folder, "photofit.json")
-    if os.path.exists(sidecar):
-        data = read_json_object(sidecar)
-        if "camera" in data:
-            camera = camera_from_dict(data["camera"], where=f"{sidecar}: camera")
-            if camera.shape != shape:
-                raise PhotofitError(f"{sidecar}: camera is {camera.width}x{camera.height} but "
-                                    f"the mask is {shape[1]}x{shape[0]}")
-            return camera
-    return OrthographicCamera(shape[1], shape[0], 1.0, 1.0)  # one unit per pixel
+    data = read_json_object(sidecar) if os.path.exists(sidecar) else {}
+    image = data.get("image") if isinstance(data.get("image"), dict) else None
+    if "camera" in data:
+        camera = camera_from_dict(data["camera"], where=f"{sidecar}: camera")
+        if camera.shape != shape:
+            raise PhotofitError(f"{sidecar}: camera is {camera.width}x{camera.height} but "
+                                f"the mask is {shape[1]}x{shape[0]}")
+        return camera, image
+    return OrthographicCamera(shape[1], shape[0], 1.0, 1.0), image  # one unit per pixel
 
 
-def _read_stack(light_set, mask, tone_curve, saturation):
+def _tone_choice(tone_curve, gamma, sidecar_image):
+    """The curve to undo: the one asked for, else the sidecar's, else linear (DiLiGenT)."""
+    from ..fit.tone_choice import ToneChoice, decide_tone_curve
+
+    if tone_curve == "auto":
+        raise PhotofitError("tone_curve: 'auto' estimates a gamma from a sphere (photofit "
+                            "lights); give srgb, gamma or linear")
+    choice = decide_tone_curve(tone_curve, sidecar_image, gamma)
+    if choice.estimated:
+        return ToneChoice("linear", None, "assumed (no photofit.json image.encoding: linear "
+                                          "as DiLiGenT's 16-bit PNGs)")
+    return choice
+
+
+def _read_stack(light_set, mask, choice, saturation):
     """The object's pixels of every image (decoded in threads: OpenCV releases the GIL)."""
     from tqdm import tqdm
 
-    from ..calibrate.tone import decode
+    from ..fit.tone_choice import apply_tone_curve
     from . import read_set_images
 
     pixels = np.flatnonzero(mask.ravel())
@@ -72,7 +88,7 @@ def _read_stack(light_set, mask, tone_curve, saturation):
     def pick(path, image, bit_depth):
         stored = image.reshape(-1, 3)[pixels]
         seen = ~np.any(stored >= saturation, axis=1) if bit_depth != 32 else True
-        return (decode(stored, tone_curve) if tone_curve != "linear" else stored), seen
+        return apply_tone_curve(stored, choice), seen
 
     images = read_set_images(light_set, mask.shape, "the mask", pick,
                              min(4, os.cpu_count() or 1))
@@ -84,8 +100,8 @@ def _read_stack(light_set, mask, tone_curve, saturation):
 
 
 def normals_from_folder(folder, lights=None, method="refined", ambient=False, lobe="phong",
-                        tone_curve="linear", saturation=0.99, integrate="poisson",
-                        material=False):
+                        tone_curve=None, saturation=0.99, integrate="poisson",
+                        material=False, gamma=None):
     """Per-pixel normals, albedo and depth of the object of a DiLiGenT-layout folder.
 
     Parameters
@@ -99,10 +115,14 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
         Fit a per-pixel ambient term too.
     lobe : {"phong", "blinn"}
         The specular lobe of the refinement.
-    tone_curve : {"linear", "srgb", "gamma"}
+    tone_curve : {None, "linear", "srgb", "gamma"}
+        None: the set's ``photofit.json`` ``image.encoding`` (what ``photofit synth`` and
+        ``photofit lights`` write), else linear (DiLiGenT's 16-bit PNGs).
     saturation : float
         Stored values at or above it are clipped observations, left out.
     integrate : {"poisson", "fft"} or None
+    gamma : float, optional
+        The exponent for ``tone_curve="gamma"`` (default 2.2).
     material : bool
         Also fit the notes' material jointly to the set on the estimated normals
         (:func:`photofit.fit.joint.fit_known_lights`, the observations the refinement kept, at
@@ -128,8 +148,9 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
         raise PhotofitError(f"{folder}: needs mask.png (the object's pixels)")
     mask = read_mask(light_set.mask_path)
     directions, intensities = _lights(light_set, lights)
-    camera = _camera(light_set, mask.shape)
-    pixels, values, observed = _read_stack(light_set, mask, tone_curve, saturation)
+    camera, sidecar_image = _camera(light_set, mask.shape)
+    choice = _tone_choice(tone_curve, gamma, sidecar_image)
+    pixels, values, observed = _read_stack(light_set, mask, choice, saturation)
     read_s = time.perf_counter() - start
     _, rays = camera.pixel_rays()
     view = -rays.reshape(-1, 3)[pixels]
@@ -150,6 +171,8 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
     summary = {"schema": "photofit.stereo", "schema_version": STEREO_SCHEMA_VERSION,
                "folder": os.fspath(folder), "method": method, "images": len(directions),
                "pixels": int(len(pixels)), "lights": "own" if lights is None else lights,
+               "tone_curve": {"curve": choice.curve, "source": choice.source,
+                              **({"gamma": choice.gamma} if choice.gamma else {})},
                **result["summary"]}
     fitted = None
     if material:
@@ -181,7 +204,7 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
             "std_deg": std, "depth": depth, "camera": camera, "error_deg": error_map,
             "directions": np.asarray(directions), "intensities": np.asarray(intensities),
             "images": [light_set.image_path(k) for k in range(len(directions))],
-            "tone_curve": tone_curve, "material": fitted}
+            "tone_curve": choice, "material": fitted}
 
 
 #: Most pixels the material fit on the estimated normals uses (an even subsample).
@@ -232,14 +255,13 @@ def output_names(depth=True, report=False, material=False):
 def report_page(result):
     """The HTML report (:mod:`photofit.report.normals_page`) beside the capture whose light is
     nearest the view axis."""
-    from ..calibrate.tone import decode
+    from ..fit.tone_choice import apply_tone_curve
     from ..io.images import read_image
     from ..report.normals_page import normals_report_html
 
     index = int(np.argmax(result["directions"][:, 2]))
     image, _ = read_image(result["images"][index])
-    if result["tone_curve"] != "linear":
-        image = decode(image, result["tone_curve"])
+    image = apply_tone_curve(image, result["tone_curve"])
     return normals_report_html(result, image, index, result["directions"][index],
                                result["intensities"][index], result["error_deg"])
 
