@@ -120,9 +120,9 @@ def test_colour_differences_are_the_calibrations_ciede2000(monkeypatch):
     shared = calibration_colour.delta_e_2000
     calls = []
 
-    def spy(linear_rgb, reference_rgb):
+    def spy(linear_rgb, reference_rgb, reference_lab=None):
         calls.append(np.shape(linear_rgb))
-        return shared(linear_rgb, reference_rgb)
+        return shared(linear_rgb, reference_rgb, reference_lab)
 
     monkeypatch.setattr(calibration_colour, "delta_e_2000", spy)
     mask = np.zeros((24, 24), bool)
