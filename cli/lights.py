@@ -165,7 +165,7 @@ def run(args):
         if baseline is not None:
             print(f"each image fitted alone: median {np.median(baseline):.3f}°, max "
                   f"{np.max(baseline):.3f}°")
-    print(f"wrote {len(result['filenames'])} lights to {args.output}/")
+    print(f"wrote {len(result['filenames'])} lights to {os.path.join(args.output, '')}")
     if page is not None:
         from photofit.io.files import write_text
 

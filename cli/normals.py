@@ -103,5 +103,5 @@ def run(args):
         print(f"angular error against {error['against']} over {error['pixels']:,} pixels: mean "
               f"{error['mean']:.3f}°, median {error['median']:.3f}°")
     names = ", ".join(output_names(integrate is not None, args.report, args.material))
-    print(f"wrote {args.output}/ ({names}) in {summary['time_s']['total']:.1f} s")
+    print(f"wrote {os.path.join(args.output, '')} ({names}) in {summary['time_s']['total']:.1f} s")
     return 0

@@ -339,8 +339,10 @@ def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     folder = tmp_path / "set"
     assert main(["synth", "--sphere", "--lights", "8", "--size", "64", "--tone-curve", "gamma",
                  "--bit-depth", "8", "--ka", "0", "-o", str(folder)]) == 0
-    assert main(["normals", str(folder), "--integrate", "none", "-o", str(tmp_path / "n")]) == 0
+    assert main(["normals", str(folder), "--integrate", "none", "-o",
+                 str(tmp_path / "n") + "/"]) == 0
     out = capsys.readouterr().out
+    assert f"wrote {tmp_path / 'n'}/ (" in out  # one slash, however the folder was written
     assert "tone curve: gamma 2.2, the sidecar's image.encoding" in out
     summary = json.loads((tmp_path / "n" / "stereo.json").read_text())
     assert summary["tone_curve"]["curve"] == "gamma"
