@@ -105,7 +105,8 @@ def run(args):
     if args.gamma is not None and not 0 < args.gamma < float("inf"):
         raise PhotofitError(f"--gamma: must be a finite number > 0, got {args.gamma}")
     check_output_folder(args.output, OUTPUT_LISTS, args.force)
-    same = os.path.isdir(args.output) and os.path.samefile(args.output, args.folder)
+    same = (os.path.isdir(args.output) and os.path.isdir(args.folder)
+            and os.path.samefile(args.output, args.folder))
     if args.report:
         check_output_path(args.report, args.force)
     profile = None

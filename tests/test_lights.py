@@ -277,6 +277,11 @@ def test_compare_without_listed_lights_and_a_detected_sphere_keeps_the_encoding(
                               str(tmp_path / "out")], capture_output=True, text=True, timeout=600)
         assert run.returncode == 2 and run.stderr.startswith("photofit: error: --compare: ")
         assert run.stderr.count("\n") == 1 and not (tmp_path / "out").exists()
+    (tmp_path / "out").mkdir()  # a missing set beside an existing output folder
+    run = subprocess.run([PHOTOFIT, "lights", str(tmp_path / "missing"), "-o",
+                          str(tmp_path / "out")], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 2 and run.stderr == f"photofit: error: {tmp_path / 'missing'}: " \
+        "not a folder\n", run.stderr
     run = subprocess.run([PHOTOFIT, "lights", str(SAMPLES / "lights12"), "--detect-sphere",
                           "-o", str(tmp_path / "out")], capture_output=True, text=True,
                          timeout=600)
