@@ -75,9 +75,15 @@ def run(args):
         raise PhotofitError(f"--gamma: must be a finite number > 0, got {args.gamma}")
     if args.material and args.method != "refined":
         raise PhotofitError(f"--material: needs --method refined, not {args.method}")
-    result = normals_from_folder(args.folder, args.lights, args.method, args.ambient,
-                                 args.lobe, args.tone_curve, integrate=integrate,
-                                 material=args.material, gamma=args.gamma)
+    try:
+        result = normals_from_folder(args.folder, args.lights, args.method, args.ambient,
+                                     args.lobe, args.tone_curve, integrate=integrate,
+                                     material=args.material, gamma=args.gamma)
+    except PhotofitError as exc:
+        if args.lights is None and str(exc).endswith("light_directions.txt: no such file"):
+            raise PhotofitError(f"{exc} (the lights must be known: --lights DIR, e.g. what "
+                                "photofit lights wrote from a sphere under them)") from None
+        raise
     write_outputs(result, args.output, args.force, report=args.report)
     summary = result["summary"]
     print(result["tone_curve"].describe())

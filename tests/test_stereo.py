@@ -349,3 +349,8 @@ def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     assert summary["angular_error_deg"]["mean"] < 0.35, summary["angular_error_deg"]
     assert main(["normals", str(folder), "--gamma", "2", "-o", str(tmp_path / "m")]) == 2
     assert capsys.readouterr().err.startswith("photofit: error: --gamma: only with")
+    (folder / "light_directions.txt").unlink()
+    assert main(["normals", str(folder), "-o", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err
+    assert err.endswith("light_directions.txt: no such file (the lights must be known: --lights "
+                        "DIR, e.g. what photofit lights wrote from a sphere under them)\n"), err
