@@ -234,7 +234,11 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         if groups is not None:
             noise_covariance, total = covariance
             weight = misfit_weight(structure)
-            covariance = noise_covariance + weight * positive_part(total - noise_covariance)
+            misfit = weight * positive_part(total - noise_covariance)
+            # what the parameters absorbed: at least the lack of fit's excess over the noise
+            excess = 0.0 if structure is None else max(structure["ratio"] ** 2 - 1.0, 0.0)
+            misfit = misfit + positive_part(excess * noise_covariance - misfit)
+            covariance = noise_covariance + misfit
             uncertainty = ("cluster-robust (sandwich) over single pixels and 2, 4 and 8 "
                            "px blocks, the largest (noise), plus a misfit term: the positive "
                            f"part of the sandwich over blocks about 1/{MISFIT_BLOCKS} of the "

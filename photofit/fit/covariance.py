@@ -18,7 +18,11 @@ blocks) and the largest in the positive semi-definite sense is kept:
 The **misfit** part is the same sandwich over coarse blocks (about 1/6 of the object across),
 which also hold residuals structured at the scale of the object, in excess of the noise part:
 :math:`(C_\text{coarse} - C_\text{noise})_+`; :func:`photofit.fit.diagnostics.misfit_weight`
-scales it. Parameters at a bound are held: the sandwich is over the free ones.
+scales it. The misfit the parameters absorbed leaves no residual for a sandwich to see, so the
+fitter (:func:`photofit.fit.fit_surface`) also takes the misfit part at least as large as the
+lack of fit's excess, :math:`(\rho^2 - 1)_+ C_\text{noise}` with :math:`\rho` the residuals'
+RMS over the noise floor measured in the image. Parameters at a bound are held: the sandwich is
+over the free ones.
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@ difference of two neighbouring pixels' residuals cancels the smooth part, so
 
     \hat\sigma_\text{noise} = 1.4826\,\mathrm{MAD}(r_p - r_q) / \sqrt 2
 
-over horizontally and vertically adjacent pixels p, q measures the noise from the image itself.
+over horizontally and vertically adjacent pixels p, q measures the noise from the image itself
+(robustly: sharp misfit makes large differences; with shot noise it is the typical pixel's).
 The lack-of-fit ratio :math:`\hat\sigma_r / \hat\sigma_\text{noise}` (:math:`\hat\sigma_r` the
 residuals' RMS) is 1 for a model that describes the data up to noise.
 
