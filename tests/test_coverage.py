@@ -5,9 +5,8 @@ pyrender's PBR shading (model mismatch). Fewer and smaller captures than the ben
 spread of 40 seeds (sd about 0.035 at 95%).
 
 Measured with these seeds: own (96x96) light 1.00, kd 0.875-1.00, ks 0.90-1.00, n 0.975; JPEG
-(128x128, as in the README's table) see the test; pbr (96x96, 12 seeds) light 1.00, width ratio
-2.3. The gap: JPEG's chroma errors in a small highlight bias ks per channel (and n) more than
-the intervals allow.
+(128x128, as in the README's table) light 1.00, kd 0.90-0.925, ks 0.825-0.95, n 0.975; pbr
+(96x96, 12 seeds) light 1.00, width ratio 2.7 (1.58 own, 1.93 JPEG).
 """
 
 import numpy as np
@@ -21,6 +20,7 @@ def summary(condition, seeds, size=96):
 
 
 def test_own_model_with_noise_covers_90_to_99_percent():
+    """The lower bound 0.82: 33 of 40 (measured at least 35)."""
     result = summary("own", 40)
     assert result["failed"] == 0
     for key in ("light", "diffuse_rgb", "specular_rgb", "shininess"):
@@ -30,13 +30,14 @@ def test_own_model_with_noise_covers_90_to_99_percent():
 
 
 def test_jpeg_captures():
-    """Measured: light 1.00, kd 0.825/0.925/0.875, ks 0.725/0.85/0.65, n 0.825."""
+    """Measured: light 1.00, kd 0.90/0.925/0.925, ks 0.825/0.95/0.925, n 0.975."""
     result = summary("jpeg", 40, size=128)
     assert result["light"]["coverage"][0] >= 0.85
-    assert min(result["diffuse_rgb"]["coverage"]) >= 0.75
-    assert min(result["specular_rgb"]["coverage"]) >= 0.55  # the gap (module docstring)
-    assert result["shininess"]["coverage"][0] >= 0.72
-    assert result["light"]["width_ratio"][0] <= 3.0
+    assert min(result["diffuse_rgb"]["coverage"]) >= 0.82
+    assert min(result["specular_rgb"]["coverage"]) >= 0.75
+    assert result["shininess"]["coverage"][0] >= 0.85
+    for key in ("light", "diffuse_rgb", "specular_rgb", "shininess"):
+        assert max(result[key]["width_ratio"]) <= 3.0, (key, result[key])
 
 
 @pytest.mark.slow  # pyrender renders each seed's scene
