@@ -142,9 +142,13 @@ def test_mitsuba_roughplastic_set_joint_beats_one_by_one():
     fit = fit_set(values, used, surface.normals, surface.view, model="auto-all")
     errors = angle_errors_deg(fit["lights"], directions)
     alone = angle_errors_deg(one_by_one(values, used, surface, 1.0), directions)
-    # measured: joint 0.15 deg median / 0.24 max; one by one 0.77 / 1.04
+    # measured with the ambient bounded at 0 (issue 12): joint 0.40 deg median / 0.68 max (Blinn);
+    # one by one 0.68 median. Unbounded, the joint fit read 0.15 / 0.24 by bending Phong to
+    # GGX's coated-diffuse fall-off with a negative ambient (-0.007, Mitsuba has none): the
+    # microfacet and coated-plastic lobes (issue 13) are what closes this gap honestly.
     assert np.median(errors) <= 0.45 and errors.max() <= 0.7, errors
-    assert np.median(errors) < 0.5 * np.median(alone), (np.median(errors), np.median(alone))
+    assert np.median(errors) < 0.7 * np.median(alone), (np.median(errors), np.median(alone))
+    assert np.all(fit["alpha"] >= 0) and np.all(fit["sigma"] >= 0)
 
 
 def test_gamma_from_one_image_for_the_single_image_fit():
@@ -159,3 +163,18 @@ def test_gamma_from_one_image_for_the_single_image_fit():
     assert decide_tone_curve("auto", {"encoding": "srgb"}).curve == "auto"
     assert decide_tone_curve(None, None).estimated
     assert decide_tone_curve("gamma", None, 2.4).gamma == 2.4
+
+
+@pytest.mark.parametrize("material, model", [(MATTE, "lambert"), (GLOSSY, "phong")])
+def test_known_lights_give_non_negative_coefficients_and_the_simpler_model_on_matte(material,
+                                                                                     model):
+    # before the bounds, a matte set with known lights came out Phong with ks 2e-5, n 1.00
+    # (the lobe at its floor) and could report a negative ambient; measured now: Lambert, and
+    # the glossy set stays Phong
+    values, used, surface, truth, intensities = camera_set(12, material, 16, size=96, seed=5)
+    fit = fit_set(values, used, surface.normals, surface.view, lights=truth,
+                  intensities=intensities)
+    assert fit["model"] == model
+    for name in ("rho", "sigma", "alpha"):
+        assert np.all(fit[name] >= 0), (name, fit[name])
+    assert np.all(fit["intensities"] >= 0)

@@ -119,9 +119,12 @@ class _Problem:
         full[:, self.local] = dl
         t1, t2 = tangents
         lights = normalize(lights + full[:, :1] * t1 + full[:, 1:2] * t2)
-        intensities = intensities + full[:, 2:5]
+        # projected steps: the coefficients and intensities are physical, never below 0
+        intensities = np.maximum(intensities + full[:, 2:5], 0.0)
         shared = shared.copy()
         shared[self.glob] += dg
+        for block in (_RHO, _SIGMA, _ALPHA):
+            shared[block] = np.maximum(shared[block], 0.0)
         shared[_LOGN] = np.clip(shared[_LOGN], *_LOG_N)
         shared[_GAMMA] = np.clip(shared[_GAMMA], *_GAMMA_RANGE)
         return lights, intensities, shared
@@ -217,7 +220,8 @@ def _candidates(data, used, names, lights, intensities, rho, alpha, gamma):
     count, fits = len(values), {}
     for name in names:
         shared = np.zeros(11)
-        shared[_RHO], shared[_ALPHA], shared[_GAMMA] = rho, alpha, gamma
+        shared[_RHO], shared[_ALPHA] = np.maximum(rho, 0.0), np.maximum(alpha, 0.0)
+        shared[_GAMMA] = gamma
         shared[_LOGN] = np.log(10.0)
         free_global = np.ones(11, bool)
         free_global[_RHO] = known
@@ -288,6 +292,17 @@ def _fine_solve(coarse, values, used, normals, view, state, sums):
     # from the coarse optimum, within noise of this one, Gauss-Newton needs a step or two
     state, sums = problem.solve(state, iterations=3, tolerance=1e-7)
     return state, sums, problem
+
+
+def _highlight_matters(result, z95=1.959963984540054):
+    """The single-image rule for a set: ks above 0 at 95% in every channel, n off its floor.
+
+    A specular lobe at n = 1 (its range's lower end) or with a coefficient indistinguishable
+    from 0 is not a highlight the data measure, whatever BIC says of a few extra parameters.
+    """
+    sigma, sigma_std = result["sigma"], result["sigma_std"]
+    return bool(np.all(sigma - z95 * sigma_std > 0)
+                and result["shininess"] > SHININESS_RANGE[0] * 1.001)
 
 
 def _bic(rss, observations, parameters):
@@ -385,6 +400,11 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     state, sums, problem = _fine_solve(fits[chosen][0], values, used, normals, view,
                                        *fits[chosen][1:3])
     result = _statistics(problem, state, sums, int(sums[3].sum()))
+    if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(result):
+        chosen = "lambert"  # BIC's pick, but no measurable highlight: the simpler model
+        state, sums, problem = _fine_solve(fits[chosen][0], values, used, normals, view,
+                                           *fits[chosen][1:3])
+        result = _statistics(problem, state, sums, int(sums[3].sum()))
     result.update(model=chosen, known_lights=known, fit_gamma=bool(fit_gamma),
                   pixels_rejected=int(rejected.sum()), rejected=rejected,
                   model_selection={"criterion": "BIC", **{k: float(v[3]) for k, v in
