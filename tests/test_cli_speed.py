@@ -10,7 +10,6 @@ import subprocess
 import sys
 
 import pytest
-
 from photofit_cli import choices
 
 HEAVY = ("numpy", "numba", "cv2", "trimesh", "matplotlib", "scipy", "colour", "skimage",

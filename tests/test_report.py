@@ -543,7 +543,8 @@ def test_figures_are_drawn_without_matplotlib(tmp_path):
     probe = ("import sys; from photofit_cli.main import main; "
              f"main(['fit', {str(SAMPLES / 'glossy-sphere.png')!r}, '-o', "
              f"{str(tmp_path / 'g.json')!r}]); "
-             "print(sorted(m for m in ('matplotlib', 'colour', 'trimesh', 'scipy.ndimage') if m in sys.modules))")
+             "print(sorted(m for m in ('matplotlib', 'colour', 'trimesh', 'scipy.ndimage') "
+             "if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           check=True)
     assert done.stdout.strip().splitlines()[-1] == "[]"

@@ -220,8 +220,8 @@ def write_capture(capture, stem, force=False, raw=False):
     stops the whole capture before anything is written; the files are one transaction
     (:func:`photofit.io.files.output_transaction`): all of them appear, or none. With ``raw``
     the frames are camera RAW files (DNG, :mod:`photofit.synth.dng`) of the linear sensor
-    values: the sensor's black level is taken off them, as the DNG's own black level (its ``BlackLevel`` tag) stands for it and a
-    raw developer subtracts that.
+    values: the sensor's black level is taken off them, as the DNG's own black level (its
+    ``BlackLevel`` tag) stands for it and a raw developer subtracts that.
     """
     stem = os.fspath(stem)
     paths = capture_paths(stem, capture, raw)
