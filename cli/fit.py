@@ -24,8 +24,10 @@ def add_parser(commands):
     p.add_argument("--model", choices=MODELS, default="auto",
                    help="auto (default: the lower BIC of Lambert and Phong), lambert, phong, "
                         "blinn (Blinn-Phong, an extra) or auto-all (all three)")
-    p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"),
-                   help="undo this tone curve (default: the sidecar's image.encoding)")
+    p.add_argument("--tone-curve", choices=("auto", "srgb", "gamma", "linear"),
+                   help="undo this tone curve (default: the sidecar's image.encoding; where "
+                        "nothing says, auto: a sphere's gamma estimated from its shading, "
+                        "the rule of photofit lights)")
     p.add_argument("--calib", metavar="PROFILE",
                    help="correct the image with this calibration profile (photofit calibrate): "
                         "tone curve, black level, colour, vignetting, clipped pixels, and the "

@@ -381,6 +381,8 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
                                   "geometry": geometry.get("kind"),
                                   "identifiability": "one image fixes L and the products "
                                   "I_i*kd*C_s, I_a*ka*C_s, I_i*ks and n"}
+        if tone_curve == "gamma":
+            result.data["assumed"]["gamma"] = float(gamma)
     return result
 
 
@@ -399,8 +401,11 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
     detect_sphere_in_image`, on values decoded with the assumed tone curve), or, with a
     ``mask``, to the mask's outline (:func:`photofit.detect.detect_sphere`); the fit uses the
     disc (and the mask). A stand in front of the sphere is left to the robust fit; a mask
-    leaves it out exactly. ``tone_curve`` defaults to sRGB for 8-bit files and linear for
-    16-bit and float ones; a calibration ``profile`` replaces it (as in :func:`fit_capture`).
+    leaves it out exactly. Without ``tone_curve`` (or with ``"auto"``) the curve is decided as
+    for a light set (:func:`photofit.fit.tone_choice.decide_tone_curve`): a gamma estimated
+    from the sphere's shading (:func:`~photofit.fit.tone_choice.gamma_from_sphere`), stated in
+    ``assumed`` with its interval (sRGB when the shading cannot fix one); float files are
+    linear. A calibration ``profile`` replaces it (as in :func:`fit_capture`).
     """
     import os
 
@@ -419,7 +424,7 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
         if silhouette is not None:
             circle = detect_sphere(silhouette)
         else:  # the limb's profile is that of linear values
-            srgb = profile is None and bit_depth == 8 and tone_curve in (None, "srgb")
+            srgb = profile is None and bit_depth == 8 and tone_curve in (None, "auto", "srgb")
             circle = detect_sphere_in_image(decode(image, "srgb") if srgb else image)
     except PhotofitError as exc:
         raise PhotofitError(f"{path}: {exc}") from None
@@ -435,14 +440,16 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
                      else light_colour, ambient_colour=profile.ambient_intensity()
                      if ambient_colour is None else ambient_colour, robust=robust,
                      clipped=clipped, clip_margin_px=0)
-    else:
-        known = tone_curve is not None or bit_depth == 32  # float files are linear
-        if tone_curve is None:
-            tone_curve = "srgb" if bit_depth == 8 else "linear"
-        result = fit(image, camera, geometry, mask=silhouette, model=model,
-                     tone_curve="linear" if bit_depth == 32 else tone_curve,
-                     saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
-                     ambient_colour=ambient_colour, robust=robust, tone_curve_known=known)
+    else:  # the one rule of photofit lights too: named, else estimated from the sphere
+        from .tone_choice import decide_tone_curve, sphere_tone
+
+        choice = decide_tone_curve("linear" if bit_depth == 32 else tone_curve)
+        curve, gamma, estimate = sphere_tone(choice, image, camera, centre, radius, silhouette)
+        result = fit(image, camera, geometry, mask=silhouette, model=model, tone_curve=curve,
+                     gamma=gamma, saturation=None if bit_depth == 32 else 0.95,
+                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
+                     tone_curve_known=tone_curve not in (None, "auto") or bit_depth == 32)
+        _state_tone(result, choice, estimate)
     result.data["capture"] = {"image": os.path.basename(path), "sidecar": None,
                               "detected_sphere_px": {"u": circle.u, "v": circle.v,
                                                      "radius": circle.radius,
@@ -502,11 +509,36 @@ def clipped_beside(sidecar, sidecar_path):
     return mask.max(axis=2) > 0.5
 
 
+def _state_tone(result, choice, estimate):
+    """Say in ``result`` how the tone curve was decided, and the gamma estimated if any."""
+    if not result:
+        return
+    assumed = result.data["assumed"]
+    assumed["tone_curve_rule"] = (
+        choice.source if not choice.estimated else
+        "sRGB assumed (the sphere's shading could not fix a curve)" if estimate is None else
+        "sRGB: it explains the sphere's shading" if estimate["curve"] == "srgb" else
+        "gamma estimated from the sphere's shading")
+    if estimate is not None and estimate["curve"] == "gamma":
+        assumed["gamma"], assumed["gamma_ci95"] = estimate["gamma"], estimate["gamma_ci95"]
+    if estimate is not None:
+        low, high = estimate["gamma_ci95"]
+        found = (f"gamma {estimate['gamma']:.3f} (95%: {low:.3f} to {high:.3f})"
+                 if estimate["curve"] == "gamma" else
+                 f"sRGB (the power law left after it: {estimate['gamma']:.4f}, 1 expected)")
+        for warning in result.data["warnings"]:
+            if warning["code"] == "tone_curve_assumed":
+                warning["message"] = (f"the tone curve was not known: {found}, decided from "
+                                      "the sphere's shading; every value depends on it")
+
+
 def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=None,
                 ambient_colour=None, robust=True, profile=None):
     """Fit a capture on disk (image + sidecar).
 
-    ``tone_curve`` defaults to the sidecar's ``image.encoding``. With a calibration
+    ``tone_curve`` defaults to the sidecar's ``image.encoding``; where it names none (or with
+    ``"auto"``), a sphere's gamma is estimated from its shading (as in
+    :func:`fit_detected_sphere`); other geometry is then taken as linear. With a calibration
     ``profile`` (:class:`photofit.calibrate.profile.CalibrationProfile`) the image is corrected
     by it instead (tone curve, black level, colour, vignetting, clipped pixels), and its
     calibrated light intensity, if any, makes the coefficients absolute.
@@ -536,16 +568,30 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
     else:
         clipped = clipped_beside(sidecar, sidecar_path)
         curve = tone_curve or image_block.get("encoding", "linear")
+        gamma, choice, estimate = float(image_block.get("gamma", 2.2)), None, None
+        if geometry.get("kind") == "sphere" and bit_depth != 32 and (
+                tone_curve == "auto" or (tone_curve is None and "encoding" not in image_block)):
+            from .tone_choice import decide_tone_curve, sphere_tone
+
+            choice = decide_tone_curve("auto")
+            curve, gamma, estimate = sphere_tone(choice, image, camera,
+                                                 geometry["centre_camera"], geometry["radius"],
+                                                 mask)
+        elif tone_curve == "auto":
+            raise PhotofitError("tone_curve: 'auto' estimates the gamma from a sphere; this "
+                                "capture's geometry is not one (name the curve instead)")
         if curve not in ("srgb", "gamma", "linear"):
             raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone "
                                 "without a calibration; give --tone-curve srgb, gamma or linear, "
                                 "or --calib PROFILE")
         result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
-                     gamma=float(image_block.get("gamma", 2.2)),
-                     saturation=None if bit_depth == 32 else 0.95, light_colour=light_colour,
-                     ambient_colour=ambient_colour, robust=robust, clipped=clipped,
-                     clip_margin_px=0 if clipped is not None else 2,
-                     tone_curve_known=tone_curve is not None or "encoding" in image_block)
+                     gamma=gamma, saturation=None if bit_depth == 32 else 0.95,
+                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
+                     clipped=clipped, clip_margin_px=0 if clipped is not None else 2,
+                     tone_curve_known=tone_curve not in (None, "auto") or
+                     "encoding" in image_block)
+        if choice is not None:
+            _state_tone(result, choice, estimate)
     result.data["capture"] = {"image": os.path.basename(image_path),
                               "sidecar": os.path.basename(sidecar_path)}
     return result

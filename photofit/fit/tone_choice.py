@@ -22,9 +22,11 @@ import numpy as np
 from ..errors import PhotofitError, check_choice
 
 __all__ = ["TONE_CHOICES", "ToneChoice", "decide_tone_curve", "apply_tone_curve",
-           "gamma_from_sphere"]
+           "gamma_from_sphere", "sphere_tone"]
 
 TONE_CHOICES = ("auto", "srgb", "gamma", "linear")
+#: How far from 1 the power law left in sRGB-decoded values may be for sRGB to explain them.
+SRGB_TOLERANCE = 0.005
 
 
 @dataclass(frozen=True)
@@ -116,3 +118,34 @@ def gamma_from_sphere(values, normals, view, used=None, model="auto"):
     half = 1.959964 * fit["gamma_std"]
     return {"gamma": fit["gamma"], "gamma_std": fit["gamma_std"],
             "gamma_ci95": [fit["gamma"] - half, fit["gamma"] + half], "model": fit["model"]}
+
+
+def sphere_tone(choice, stored, camera, centre, radius, mask=None):
+    """The curve a one-image sphere fit undoes under ``choice``: ``(curve, gamma, estimate)``.
+
+    A named curve is returned as is (``estimate`` None). ``auto`` first asks whether the sRGB
+    curve, the commonest, explains the sphere: its decoded values need no further power law
+    (:func:`gamma_from_sphere` on them gives 1 within :data:`SRGB_TOLERANCE`, or three
+    standard errors); then ``("srgb", None, estimate)``. Otherwise the power law's exponent is
+    estimated on the stored values: ``("gamma", gamma, estimate)``. Measured on 8-bit 256^2
+    spheres: sRGB files give 0.9997 +- 0.0008 and are taken as sRGB; gamma 2.2 files give
+    0.977 there and then 2.1985 (1.0, 1.8, 2.4: within 0.3%). When the shading cannot fix a
+    gamma, sRGB is assumed (``estimate`` None).
+    """
+    from ..calibrate.tone import decode
+    from ..geometry import sphere_surface
+
+    if not choice.estimated:
+        return choice.curve, choice.gamma or 2.2, None
+    disc = sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
+    stored = disc.values(stored)
+    try:
+        srgb = gamma_from_sphere(decode(stored, "srgb"), disc.normals, disc.view)
+        if abs(srgb["gamma"] - 1.0) <= max(SRGB_TOLERANCE, 3 * srgb["gamma_std"]):
+            return "srgb", 2.2, {**srgb, "curve": "srgb"}
+        estimate = gamma_from_sphere(stored, disc.normals, disc.view)
+    except PhotofitError:
+        return "srgb", 2.2, None
+    if not (np.isfinite(estimate["gamma"]) and np.all(np.isfinite(estimate["gamma_ci95"]))):
+        return "srgb", 2.2, None
+    return "gamma", float(estimate["gamma"]), {**estimate, "curve": "gamma"}

@@ -140,12 +140,13 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
         geometry = {"kind": "sphere", "centre_camera": [float(c) for c in centre],
                     "radius": float(radius)}
         curve = curve or ("srgb" if bit_depth == 8 else "linear")
+        gamma = float(assumed.get("gamma", gamma))  # the fit's, estimated from the sphere
     else:
         stored, bit_depth, sidecar, camera, geometry, image_path, sidecar_path = \
             capture_scene(capture_path)
         image_block = sidecar.get("image", {})
         curve = curve or image_block.get("encoding", "linear")
-        gamma = float(image_block.get("gamma", gamma))
+        gamma = float(assumed.get("gamma", image_block.get("gamma", gamma)))
         if stored.shape[:2] != camera.shape:
             raise PhotofitError(f"{image_path}: size {stored.shape[1]}x{stored.shape[0]} differs "
                                 f"from its sidecar camera's {camera.width}x{camera.height}")

@@ -17,7 +17,8 @@ not bound it), ``light.angle_std_deg`` and ``light.cone95_deg`` (a number or nul
 ``coefficients`` (``kd``, ``ka``, ``surface_colour``, and ``ks``, ``scale`` if there),
 ``metrics`` (``residual_rmse``, ``psnr_db``, ``pixels_used``), ``model_selection.note``,
 ``model`` and ``message``; and what says how the capture is read back: ``assumed.tone_curve``
-(a string), ``assumed.saturation`` (a level in (0, 1], or null: nothing clips),
+(a string), ``assumed.gamma`` (its exponent, when that is ``gamma``), ``assumed.saturation`` (a
+level in (0, 1], or null: nothing clips),
 ``capture.image`` (a file name) and ``capture.detected_sphere_px`` (``u``, ``v`` and a
 ``radius`` > 0, in pixels); a coefficient's ``at_bound`` ("lower", "upper" or null per channel,
 one for n) and the ``warnings`` list (objects with a ``code`` and a ``message``).
@@ -198,6 +199,8 @@ def _check_optional_blocks(fields, data):
         fields.number(assumed, "saturation", "assumed.saturation", required=False,
                       check=lambda s: s is None or (_finite(s) and 0 < s <= 1),
                       expected="a level in (0, 1] or null")
+        fields.number(assumed, "gamma", "assumed.gamma", required=False,
+                      check=lambda g: _finite(g) and 0 < g <= 10, expected="a gamma in (0, 10]")
     capture = fields.block(data, "capture", required=False)
     if capture is not None:
         fields.text(capture, "image", "capture.image")

@@ -1,0 +1,57 @@
+"""The tone curve of one image without a sidecar, decided from the sphere (the rule of
+``photofit lights``): sRGB when it explains the shading, else a power law's gamma estimated."""
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from photofit.fit import fit_detected_sphere
+from photofit.fit.lights import angle_errors_deg
+from photofit.model import Light, Material
+from photofit.synth.clutter import shade_sphere
+from photofit.synth.sensor import Sensor
+
+LIGHT = Light(direction=[0.4, 0.3, 0.866], ambient=[0, 0, 0])
+
+
+def angle_between_deg(a, b):
+    return float(angle_errors_deg(np.atleast_2d(a), np.atleast_2d(b))[0])
+
+
+def photo(path, curve, gamma=2.2, ks=0.0):
+    material = Material(kd=0.7, ka=0.0, ks=ks, shininess=30, surface_colour=[0.9, 0.7, 0.5])
+    radiance, _ = shade_sphere(192, 192, (96.3, 95.6), 70.2, material, LIGHT)
+    sensor = Sensor(full_well=10000, read_noise=3, tone_curve=curve, gamma=gamma, bit_depth=8)
+    Image.fromarray(sensor.capture(radiance * 0.8, np.random.default_rng(1))).save(path)
+    return str(path)
+
+
+@pytest.mark.parametrize("gamma", [1.0, 1.8, 2.2, 2.4])
+def test_gamma_of_one_8_bit_image_from_the_sphere(gamma, tmp_path):
+    curve = "linear" if gamma == 1.0 else "gamma"
+    result = fit_detected_sphere(photo(tmp_path / "ball.png", curve, gamma))
+    assert result, result.message
+    assumed = result.data["assumed"]
+    # measured at 256 px: within 0.3% of the truth; the issue's target is 2%
+    assert assumed["tone_curve"] == "gamma"
+    assert assumed["gamma"] == pytest.approx(gamma, rel=0.01)
+    assert assumed["gamma_ci95"][0] < assumed["gamma"] < assumed["gamma_ci95"][1]
+    assert "estimated" in assumed["tone_curve_rule"]
+    error = angle_between_deg(result.data["light"]["direction"], LIGHT.direction)
+    assert error < 0.3, error  # measured 0.01-0.07 deg at 256 px
+    assert any("gamma" in w["message"] for w in result.data["warnings"]
+               if w["code"] == "tone_curve_assumed")
+
+
+def test_srgb_image_is_taken_as_srgb_and_a_named_curve_as_named(tmp_path):
+    path = photo(tmp_path / "ball.png", "srgb", ks=0.4)
+    auto = fit_detected_sphere(path)
+    assert auto and auto.data["assumed"]["tone_curve"] == "srgb"
+    assert "explains" in auto.data["assumed"]["tone_curve_rule"]
+    told = fit_detected_sphere(path, tone_curve="gamma")
+    assert told.data["assumed"]["tone_curve"] == "gamma"
+    assert told.data["assumed"]["gamma"] == 2.2
+    assert "tone_curve_assumed" not in {w["code"] for w in told.data["warnings"]}
+    # sRGB found costs nothing against sRGB told (measured 0.005 deg at 256 px)
+    truth = LIGHT.direction
+    assert angle_between_deg(auto.data["light"]["direction"], truth) < 0.05
