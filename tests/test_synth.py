@@ -181,8 +181,9 @@ def test_rendering_through_osmesa_gives_the_same_image(tmp_path):
 @pytest.mark.slow  # 230 renders in a fresh process: ~20 s
 def test_repeated_renders_do_not_grow_memory():
     # The growth slope of the resident set over 200 renders after a warm-up, by least squares
-    # over one sample every 10 renders: a leaked OpenGL context or framebuffer per render costs
-    # well over 10 kB each; measured here: within +-1 kB per render.
+    # over one sample every 10 renders. Measured without a leak: 0.2-4.8 kB per render (the
+    # allocator's noise; the old test allowed 5% of 345 MB over 950 renders, 18 kB each); a
+    # 20 kB per render leak put in on purpose reads 17. A leaked OpenGL context costs far more.
     script = ("import numpy as np\n"
               "from photofit.model import Light, Material\n"
               "from photofit.synth.scene import sphere_scene\n"
@@ -205,7 +206,7 @@ def test_repeated_renders_do_not_grow_memory():
                             timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     warm, slope = map(float, result.stdout.split())
-    assert slope <= 4.0, f"RSS grows by {slope:.1f} kB per render (from {warm:.0f} kB)"
+    assert slope <= 10.0, f"RSS grows by {slope:.1f} kB per render (from {warm:.0f} kB)"
 
 
 # ---- files, seeds, bad input -------------------------------------------------------------------
