@@ -39,7 +39,8 @@ def add_parser(commands):
                         "the camera is the sidecar's, or orthographic without one; no report")
     p.add_argument("--detect-sphere", action="store_true",
                    help="no sidecar: find the sphere in the image (orthographic camera assumed; "
-                        "default tone curve: srgb for 8-bit files, linear for 16-bit and EXR)")
+                        "default tone curve: auto, sRGB where it explains the sphere's shading, "
+                        "else a gamma estimated from it; EXR is linear)")
     p.add_argument("--light-colour", "--light-color", type=intensity_rgb, metavar="R,G,B",
                    help="known light intensity I_i, for absolute kd, ks")
     p.add_argument("--ambient", type=non_negative_rgb, metavar="R,G,B",
