@@ -118,3 +118,29 @@ def test_bad_material_files(tmp_path, content, message):
     with pytest.raises(PhotofitError, match=message) as error:
         load_material(path)
     assert str(path) in str(error.value)
+
+
+def test_library_output_silenced_restores_stderr_across_threads():
+    # a set's images are decoded by a thread pool: each thread saving its own copy of fd 2 once
+    # left it on /dev/null for good, and the next error message vanished (found by the corpus'
+    # "light set: sphere not found" case, which failed one run in a few)
+    import os
+    import threading
+
+    from photofit.io.images import library_output_silenced
+
+    before = os.fstat(2)
+    barrier = threading.Barrier(4)
+
+    def decode():
+        for _ in range(50):
+            with library_output_silenced():
+                barrier.wait(timeout=10) if _ == 0 else None
+
+    threads = [threading.Thread(target=decode) for _ in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    after = os.fstat(2)
+    assert (after.st_dev, after.st_ino) == (before.st_dev, before.st_ino)

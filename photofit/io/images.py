@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import threading
 
 import numpy as np
 
@@ -102,25 +103,43 @@ def _suffix(path):
 MAX_PIXELS_PER_BYTE = 1100
 
 
+_SILENCE_LOCK = threading.Lock()
+_silence = {"depth": 0, "saved": None, "devnull": None}
+
+
 @contextlib.contextmanager
 def library_output_silenced():
     """File descriptor 2 sent to /dev/null while a C library decodes (libpng, libjpeg, LibRaw
     and OpenEXR write their warnings straight to it): photofit's own error is then the only
-    line on stderr, and it says what matters."""
+    line on stderr, and it says what matters.
+
+    Safe across threads (a set's images are decoded by a thread pool): the first thread in
+    saves the real stderr and redirects it, the last one out restores it. (Each thread saving
+    its own copy would let one save the /dev/null another had put there, and restore it for
+    good: a later error message would then vanish.)
+    """
+    with _SILENCE_LOCK:
+        if _silence["depth"] == 0:
+            try:
+                sys.stderr.flush()
+                saved = os.dup(2)
+            except (OSError, ValueError):  # no usable stderr: nothing to protect
+                saved = None
+            if saved is not None:
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, 2)
+                _silence.update(saved=saved, devnull=devnull)
+        _silence["depth"] += 1
     try:
-        sys.stderr.flush()
-        saved = os.dup(2)
-    except (OSError, ValueError):  # no usable stderr: nothing to protect
-        yield
-        return
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 2)
         yield
     finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
+        with _SILENCE_LOCK:
+            _silence["depth"] -= 1
+            if _silence["depth"] == 0 and _silence["saved"] is not None:
+                os.dup2(_silence["saved"], 2)
+                os.close(_silence["saved"])
+                os.close(_silence["devnull"])
+                _silence.update(saved=None, devnull=None)
 
 
 def _check_claim(path, width, height):
