@@ -237,22 +237,29 @@ def write_bytes(path, data):
                             f"{len(data):,} bytes were written (disk full?)")
 
 
-def read_json_object(path, what="a JSON object"):
-    """A JSON file's top-level object, with the checks of the module docstring; a missing file,
-    a file too large, bad JSON, a bad number or a non-object is one error naming the file."""
+def _read_capped(path, kind, folder_message):
+    """A file's bytes, at most :data:`LIMITS` ``["json_bytes"]`` of them (``kind`` names the
+    file in that message; ``folder_message`` is said of a folder); one error naming the file."""
     path = os.fspath(path)
     where = display_name(path)
     try:
         size = os.path.getsize(path)
         if size > LIMITS["json_bytes"]:
             raise PhotofitError(f"{where}: {size:,} bytes, more than the limit of "
-                                f"{LIMITS['json_bytes']:,} for a JSON file (json_bytes)")
+                                f"{LIMITS['json_bytes']:,} for {kind} (json_bytes)")
         with open(path, "rb") as handle:
-            raw = handle.read()
+            return handle.read()
     except FileNotFoundError:
         raise PhotofitError(f"{where}: no such file") from None
     except IsADirectoryError:
-        raise PhotofitError(f"{where}: is a folder, not a JSON file") from None
+        raise PhotofitError(f"{where}: {folder_message}") from None
+
+
+def read_json_object(path, what="a JSON object"):
+    """A JSON file's top-level object, with the checks of the module docstring; a missing file,
+    a file too large, bad JSON, a bad number or a non-object is one error naming the file."""
+    where = display_name(os.fspath(path))
+    raw = _read_capped(path, "a JSON file", "is a folder, not a JSON file")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -266,18 +273,12 @@ def read_json_object(path, what="a JSON object"):
 def read_lines(path):
     """The non-blank lines of a text list (a set's ``filenames.txt``, light lists), stripped;
     at most :data:`LIMITS` ``["list_lines"]`` lines and ``["json_bytes"]`` bytes."""
-    path = os.fspath(path)
-    where = display_name(path)
+    where = display_name(os.fspath(path))
+    raw = _read_capped(path, "a list", "not a text file")
     try:
-        size = os.path.getsize(path)
-        if size > LIMITS["json_bytes"]:
-            raise PhotofitError(f"{where}: {size:,} bytes, more than the limit of "
-                                f"{LIMITS['json_bytes']:,} for a list (json_bytes)")
-        with open(path, encoding="utf-8") as handle:
-            lines = [line.strip() for line in handle if line.strip()]
-    except FileNotFoundError:
-        raise PhotofitError(f"{where}: no such file") from None
-    except (UnicodeDecodeError, IsADirectoryError):
+        text = raw.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")  # as open()
+        lines = [line.strip() for line in text.split("\n") if line.strip()]
+    except UnicodeDecodeError:
         raise PhotofitError(f"{where}: not a text file") from None
     if len(lines) > LIMITS["list_lines"]:
         raise PhotofitError(f"{where}: {len(lines):,} lines, more than the limit of "
