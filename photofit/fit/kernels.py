@@ -17,7 +17,8 @@ from ..model import blinn_scalar, diffuse_scalar, specular_scalar
 LAMBERT, PHONG, BLINN = 0, 1, 2
 
 __all__ = ["normal_gram", "cosine_gram", "select_lit_inliers", "shading_gram",
-           "cluster_scores", "largest_residuals", "basis_rows", "LAMBERT", "PHONG", "BLINN"]
+           "cluster_scores", "largest_residuals", "basis_rows", "lobe_with_derivatives", "LAMBERT",
+           "PHONG", "BLINN"]
 
 
 @njit(cache=True)
@@ -80,6 +81,37 @@ def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit
 
 
 @njit(cache=True, inline="always")
+def lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess,
+                          mode):
+    """The specular lobe s = max(cos beta, 0)^n and its derivatives ``(s, ds1, ds2, dsn)``.
+
+    cos beta is R.V (``PHONG``, R = 2(N.L)N - L) or N.H (``BLINN``, H = (L + V)/|L + V|); the
+    light moves by two tangent angles, L' = L + e1 t1 + e2 t2, so with tn_i = N.t_i and
+    vt_i = V.t_i: d(R.V)/de_i = 2 tn_i (N.V) - vt_i and
+    d(N.H)/de_i = (tn_i - (N.H) vt_i / |L + V|) / |L + V|; ds/de_i = n s / cos beta *
+    dcos/de_i and ds/d(log n) = n s log(cos beta). The fitter and the joint set fit both use it.
+    """
+    l_dot_n = nx * lx + ny * ly + nz * lz
+    n_dot_v = nx * vx + ny * vy + nz * vz
+    v_dot_l = vx * lx + vy * ly + vz * lz
+    if mode == PHONG:
+        s = specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
+        cos_beta = 2.0 * l_dot_n * n_dot_v - v_dot_l  # R.V
+        dcos1 = 2.0 * tn1 * n_dot_v - vt1
+        dcos2 = 2.0 * tn2 * n_dot_v - vt2
+    else:
+        s = blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
+        length = np.sqrt(max(2.0 + 2.0 * v_dot_l, 1e-300))
+        cos_beta = (l_dot_n + n_dot_v) / length  # N.H
+        dcos1 = (tn1 - cos_beta * vt1 / length) / length
+        dcos2 = (tn2 - cos_beta * vt2 / length) / length
+    if s > 0.0:
+        factor = shininess * s / cos_beta
+        return s, factor * dcos1, factor * dcos2, shininess * s * np.log(cos_beta)
+    return s, 0.0, 0.0, 0.0
+
+
+@njit(cache=True, inline="always")
 def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
     """Fill ``row`` with pixel p's [B, I] (the columns are listed in :func:`shading_gram`)."""
     lx, ly, lz = light[0], light[1], light[2]
@@ -96,27 +128,10 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
         row[2], row[3] = d, 1.0
     else:
         k = 8
-        n_dot_v = nx * vx + ny * vy + nz * vz
-        v_dot_l = vx * lx + vy * ly + vz * lz
         vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
         vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
-        if mode == PHONG:
-            s = specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
-            cos_beta = 2.0 * l_dot_n * n_dot_v - v_dot_l  # R.V
-            dcos1 = 2.0 * tn1 * n_dot_v - vt1
-            dcos2 = 2.0 * tn2 * n_dot_v - vt2
-        else:
-            s = blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
-            length = np.sqrt(max(2.0 + 2.0 * v_dot_l, 1e-300))
-            cos_beta = (l_dot_n + n_dot_v) / length  # N.H
-            dcos1 = (tn1 - cos_beta * vt1 / length) / length
-            dcos2 = (tn2 - cos_beta * vt2 / length) / length
-        if s > 0.0:
-            factor = shininess * s / cos_beta
-            row[2], row[3] = factor * dcos1, factor * dcos2
-            row[4] = shininess * s * np.log(cos_beta)
-        else:
-            row[2], row[3], row[4] = 0.0, 0.0, 0.0
+        s, row[2], row[3], row[4] = lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz,
+                                                          tn1, tn2, vt1, vt2, shininess, mode)
         row[5], row[6], row[7] = d, 1.0, s
     row[k], row[k + 1], row[k + 2] = values[p, 0], values[p, 1], values[p, 2]
 

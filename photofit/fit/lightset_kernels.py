@@ -27,11 +27,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..model import blinn_scalar, diffuse_scalar, specular_scalar
+from ..model import diffuse_scalar
+from .kernels import BLINN, LAMBERT, PHONG, lobe_with_derivatives
 
 __all__ = ["LAMBERT", "PHONG", "BLINN", "joint_sums", "PARAMETERS"]
 
-LAMBERT, PHONG, BLINN = 0, 1, 2
 PARAMETERS = 16
 
 
@@ -90,25 +90,11 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
                 tn2 = nx * t2[k, 0] + ny * t2[k, 1] + nz * t2[k, 2]
                 dd1, dd2 = tn1, tn2
                 if mode != LAMBERT:
-                    n_dot_v = nx * vx + ny * vy + nz * vz
-                    v_dot_l = vx * lx + vy * ly + vz * lz
                     vt1 = vx * t1[k, 0] + vy * t1[k, 1] + vz * t1[k, 2]
                     vt2 = vx * t2[k, 0] + vy * t2[k, 1] + vz * t2[k, 2]
-                    if mode == PHONG:
-                        s = specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
-                        cos_beta = 2.0 * l_dot_n * n_dot_v - v_dot_l  # R.V
-                        dcos1 = 2.0 * tn1 * n_dot_v - vt1
-                        dcos2 = 2.0 * tn2 * n_dot_v - vt2
-                    else:
-                        s = blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
-                        length = np.sqrt(max(2.0 + 2.0 * v_dot_l, 1e-300))
-                        cos_beta = (l_dot_n + n_dot_v) / length  # N.H
-                        dcos1 = (tn1 - cos_beta * vt1 / length) / length
-                        dcos2 = (tn2 - cos_beta * vt2 / length) / length
-                    if s > 0.0:
-                        factor = shininess * s / cos_beta
-                        ds1, ds2 = factor * dcos1, factor * dcos2
-                        dsn = shininess * s * np.log(cos_beta)
+                    s, ds1, ds2, dsn = lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy,
+                                                             vz, tn1, tn2, vt1, vt2, shininess,
+                                                             mode)
             for c in range(3):
                 ic = intensities[k, c]
                 shading = rho[c] * d + sigma[c] * s
