@@ -78,7 +78,17 @@ def _error(message):
 
 
 def _terminate(signum, frame):
-    raise KeyboardInterrupt  # finally blocks run: staged outputs are removed
+    """SIGTERM as Ctrl-C: finally blocks run, staged outputs are removed. Not inside a
+    finalizer (a ``__del__`` of numba's llvmlite, say), where Python would swallow the
+    interrupt and print "Exception ignored": there, ask again in 10 ms (SIGALRM)."""
+    caller = frame
+    while caller is not None:
+        if caller.f_code.co_name == "__del__":
+            signal.signal(signal.SIGALRM, _terminate)
+            signal.setitimer(signal.ITIMER_REAL, 0.01)
+            return
+        caller = caller.f_back
+    raise KeyboardInterrupt
 
 
 def _quiet_libraries():

@@ -143,3 +143,30 @@ def test_bench_fit_without_the_naive_baseline_does_not_announce_it():
     assert done.returncode == 0, done.stderr
     assert "naive baseline takes a while" not in done.stdout
     assert done.stdout.startswith("fitting (one core) ...")
+
+
+def test_sigterm_inside_a_finalizer_still_ends_the_command_quietly():
+    # a SIGTERM that lands in a __del__ (numba's llvmlite frees its modules there while a cold
+    # cache compiles) was swallowed by Python with an "Exception ignored ... Traceback" on
+    # stderr, and the command went on; the fresh clone's CI hit it once in three runs
+    code = (
+        "import os, signal, time\n"
+        "from photofit_cli import main as m\n"
+        "signal.signal(signal.SIGTERM, m._terminate)\n"
+        "class D:\n"
+        "    def __del__(self):\n"
+        "        os.kill(os.getpid(), signal.SIGTERM)\n"
+        "        t = time.time()\n"
+        "        while time.time() - t < 0.2:\n"
+        "            pass\n"
+        "try:\n"
+        "    D()\n"
+        "    t = time.time()\n"
+        "    while time.time() - t < 5:\n"
+        "        pass\n"
+        "    print('not interrupted')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted')\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert done.stdout == "interrupted\n" and done.stderr == "", (done.stdout, done.stderr)
