@@ -155,8 +155,8 @@ def run(args):
                            chart=frames.get("chart"), bit_depth=bit_depth, inputs=inputs,
                            labels=labels)
     if args.light_sphere:
-        from photofit.fit import capture_scene
         from photofit.geometry import sphere_surface
+        from photofit.pipeline.capture import capture_scene
 
         image, _, _, camera, geometry, image_path, _ = capture_scene(args.light_sphere)
         if geometry["kind"] != "sphere":

@@ -124,8 +124,8 @@ def run(args):
     import numpy as np
 
     from photofit.errors import PhotofitError
-    from photofit.fit import fit_capture
     from photofit.io.files import display_name, output_transaction, write_json, write_text
+    from photofit.pipeline.capture import fit_capture
 
     if not os.path.exists(args.capture):  # before any sidecar or output is looked for
         raise PhotofitError(f"{display_name(args.capture)}: no such image, sidecar or folder")
@@ -195,7 +195,7 @@ def run(args):
         result = _fit_on_normal_map(args, mask, profile)
         report = None  # the report re-renders the sidecar's geometry, not a normal map
     elif args.detect_sphere:
-        from photofit.fit import fit_detected_sphere
+        from photofit.pipeline.capture import fit_detected_sphere
 
         try:
             result = fit_detected_sphere(args.capture, args.model, args.tone_curve, mask,

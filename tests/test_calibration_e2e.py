@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from photofit.fit import fit_capture
 from photofit.io.profile import read_profile
 from photofit.model import Light, Material
+from photofit.pipeline.capture import fit_capture
 from photofit.synth.capture import synthesize, write_capture
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor

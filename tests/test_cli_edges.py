@@ -105,7 +105,7 @@ def test_sigterm_during_a_light_set_leaves_no_half_set(tmp_path):
 
 
 def test_readme_example_runs_from_any_folder(tmp_path):
-    code = ("from photofit.fit import fit_capture\n"
+    code = ("from photofit.pipeline.capture import fit_capture\n"
             "from photofit.samples import sample_path\n"
             "result = fit_capture(sample_path('glossy-sphere.png'))\n"
             "assert result, result.message\n"
@@ -117,8 +117,8 @@ def test_readme_example_runs_from_any_folder(tmp_path):
 
 def test_library_errors_name_python_arguments_the_cli_flags(tmp_path):
     from photofit.errors import PhotofitError
-    from photofit.fit import fit_capture
     from photofit.io.files import check_output_path
+    from photofit.pipeline.capture import fit_capture
 
     (tmp_path / "x.json").write_text("{}")
     with pytest.raises(PhotofitError, match=r"force=True") as caught:

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from photofit.fit import fit_capture, fit_surface
+from photofit.fit import fit_surface
 from photofit.geometry import sphere_surface
 from photofit.model import Light, Material, shade
+from photofit.pipeline.capture import fit_capture
 from photofit.synth.capture import synthesize, write_capture
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor

@@ -13,10 +13,11 @@ from photofit_cli.main import main
 from photofit import PhotofitError
 from photofit.bench.mitsuba_check import REFLECTANCE, MitsubaCase, run_case
 from photofit.camera import OrthographicCamera, PerspectiveCamera, look_at
-from photofit.fit import fit, fit_capture
+from photofit.fit import fit
 from photofit.geometry import mesh_surface, sphere_surface
 from photofit.mesh import icosphere
 from photofit.model import Light, Material
+from photofit.pipeline.capture import fit_capture
 from photofit.synth.mitsuba_render import (
     _mitsuba,
     check_bsdf,

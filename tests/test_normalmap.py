@@ -88,8 +88,9 @@ def test_bad_maps_get_one_line_errors(tmp_path):
 
 
 def test_a_sphere_given_as_its_exact_normal_map_fits_like_the_sphere(tmp_path):
-    from photofit.fit import capture_scene, fit, fit_capture
+    from photofit.fit import fit
     from photofit.geometry import sphere_surface
+    from photofit.pipeline.capture import capture_scene, fit_capture
 
     image, _, sidecar, camera, geometry, _, _ = capture_scene(SAMPLES / "glossy-sphere.png")
     surface = sphere_surface(camera, geometry["centre_camera"], geometry["radius"])
@@ -118,9 +119,10 @@ def test_a_sphere_given_as_its_exact_normal_map_fits_like_the_sphere(tmp_path):
 
 
 def test_fit_normals_on_the_command_line(tmp_path, capsys):
-    from cli.main import main
-    from photofit.fit import capture_scene
+    from photofit_cli.main import main
+
     from photofit.geometry import sphere_surface
+    from photofit.pipeline.capture import capture_scene
 
     _, _, _, camera, geometry, _, _ = capture_scene(SAMPLES / "glossy-sphere.png")
     surface = sphere_surface(camera, geometry["centre_camera"], geometry["radius"])

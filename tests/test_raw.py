@@ -64,9 +64,9 @@ def test_raw_captures_calibrate_and_fit(tmp_path):
     import sys
     from pathlib import Path
 
-    from photofit.fit import fit_capture
     from photofit.io.profile import read_profile
     from photofit.model import Light, Material
+    from photofit.pipeline.capture import fit_capture
     from photofit.synth.capture import synthesize, write_capture
     from photofit.synth.scene import sphere_scene
     from photofit.synth.sensor import Sensor

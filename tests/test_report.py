@@ -22,8 +22,8 @@ import pytest
 from photofit_cli.main import main
 
 from photofit.errors import PhotofitError
-from photofit.fit import fit_capture
 from photofit.model import Light, Material
+from photofit.pipeline.capture import fit_capture
 from photofit.report import build_report, rerender_modes, write_report
 from photofit.report.fit_data import check_fit_data
 from photofit.report.metrics import image_metrics
@@ -173,7 +173,7 @@ SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 @pytest.mark.parametrize("sample", ["capsule.png", "matte-sphere.png"])
 def test_mesh_and_detected_sphere_captures(sample, tmp_path):
     """A mesh at its pose (1,152 faces), and a sphere found in an image without a sidecar."""
-    from photofit.fit import fit_detected_sphere
+    from photofit.pipeline.capture import fit_detected_sphere
 
     if sample == "capsule.png":
         path = SAMPLES / sample

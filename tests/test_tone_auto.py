@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from photofit.fit import fit_detected_sphere
 from photofit.fit.lights import angle_errors_deg
 from photofit.model import Light, Material
+from photofit.pipeline.capture import fit_detected_sphere
 from photofit.synth.clutter import shade_sphere
 from photofit.synth.sensor import Sensor
 

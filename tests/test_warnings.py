@@ -5,9 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from photofit.fit import fit, fit_capture
+from photofit.fit import fit
 from photofit.geometry import sphere_surface
 from photofit.model import Light, Material, shade
+from photofit.pipeline.capture import fit_capture
 from photofit.synth.capture import synthesize, write_capture
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor
@@ -91,8 +92,8 @@ def test_tone_curve_assumed_unless_the_sidecar_says(tmp_path, encoding_given):
 
 
 def test_tone_curve_assumed_for_an_image_without_sidecar(tmp_path):
-    from photofit.fit import fit_detected_sphere
     from photofit.io.images import write_image
+    from photofit.pipeline.capture import fit_detected_sphere
 
     image, _ = capture(material=Material(kd=0.7, ka=0.1, ks=0.0, surface_colour=[1, 1, 1]))
     write_image(str(tmp_path / "ball.png"), image.astype(np.float32), bit_depth=8)

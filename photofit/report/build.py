@@ -115,7 +115,7 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     linearise it as the fit did: with the calibration ``profile``, or the fit's tone curve;
     its clipped pixels as the fit found them (module docstring)."""
     from ..camera import OrthographicCamera
-    from ..fit import capture_scene, clipped_beside
+    from ..pipeline.capture import capture_scene, clipped_beside
     from .rerender import sphere_mesh
 
     capture_path = os.fspath(capture_path)

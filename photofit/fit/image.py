@@ -1,0 +1,138 @@
+"""The single-image estimator on an image: :func:`fit`, given its camera and geometry.
+
+The image's pixels on the object (a sphere, a posed mesh or a normal map, :mod:`photofit.
+geometry`) become per-pixel values, normals and view vectors; the tone curve is undone
+(:mod:`photofit.calibrate.tone`), clipped channels are censored or left out, and
+:func:`photofit.fit.surface.fit_surface` does the fit. A mesh that is not convex is fitted
+again without the fitted light's cast shadows. No file is read here: reading a capture is
+:mod:`photofit.pipeline.capture`'s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import PhotofitError
+from ..model import Light
+from .result import FitResult
+from .surface import fit_surface
+
+__all__ = ["fit"]
+
+
+def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", gamma=2.2,
+        saturation=0.95, light_colour=None, ambient_colour=None, robust=True, clipped=None,
+        clip_margin_px=2, censor=True, tone_curve_known=True):
+    """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
+
+    Parameters
+    ----------
+    image : (H, W, 3) array
+        As stored; ``tone_curve`` is undone here.
+    camera : photofit.camera.Camera
+    geometry : dict
+        ``{"kind": "sphere", "centre_camera": [...], "radius": r}`` or
+        ``{"kind": "mesh", "mesh": TriangleMesh}`` (already posed, world coordinates).
+    mask : (H, W) bool array, optional
+    saturation : float or None
+        Stored channels at or above this are clipped; None for float images, which do not
+        clip. With ``censor`` a clipped channel is a censored observation, "at least the
+        saturation level" (decoded), and the pixel's other channels are used as they are;
+        without, the pixels are left out with a margin of ``clip_margin_px``.
+    clipped : (H, W) bool array, optional
+        Clipped pixels known otherwise (a calibration profile's mask, or one beside the image):
+        their value is unknown, so they are left out (grown by ``clip_margin_px``), and
+        ``saturation`` is not used.
+    clip_margin_px : int
+        Left-out clipped regions grow by this many pixels (blooming).
+    censor : bool
+        Treat pixels at the saturation level as censored (default) rather than leave them out.
+    tone_curve_known : bool
+        False when ``tone_curve`` was assumed (adds a warning).
+    """
+    # start-up cost: photofit.calibrate's package imports scipy, photofit.geometry the
+    # sphere detection; `import photofit.fit` stays light
+    from ..calibrate.levels import grow_mask
+    from ..calibrate.tone import decode
+    from ..geometry import mesh_surface, sphere_surface
+
+    image = np.asarray(image, np.float64)
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise PhotofitError(f"image: expected shape (H, W, 3), got {image.shape}")
+    if image.shape[:2] != camera.shape:
+        raise PhotofitError(f"image: size {image.shape[1]}x{image.shape[0]} differs from the "
+                            f"camera's {camera.width}x{camera.height}")
+    if mask is not None and np.asarray(mask).shape != camera.shape:
+        raise PhotofitError(f"mask: shape {np.asarray(mask).shape} differs from the image's "
+                            f"{camera.shape}")
+    if not np.all(np.isfinite(image)):
+        raise PhotofitError("image: has NaN or infinite values")
+    if geometry.get("kind") == "sphere":
+        surface = sphere_surface(camera, geometry["centre_camera"], geometry["radius"], mask)
+    elif geometry.get("kind") == "normals":  # a per-pixel normal map (and its mask, if any)
+        from ..geometry_normals import normal_map_surface  # start-up cost, as above
+
+        surface = normal_map_surface(geometry["normals"], camera, geometry.get("mask"))
+        if mask is not None:
+            surface = surface.select(np.asarray(mask, bool).ravel()[surface.pixels])
+    else:
+        surface = mesh_surface(geometry["mesh"], camera, mask)
+    stored = surface.values(image)
+    censored = None
+    if clipped is None and saturation is not None and censor:
+        censored = stored >= saturation
+        dropped = np.zeros(len(stored), bool)
+        if censored.all():
+            return FitResult(False, "every object pixel is saturated")
+    else:
+        if clipped is None:
+            clipped = (np.any(image >= saturation, axis=2) if saturation is not None
+                       else np.zeros(camera.shape, bool))
+        dropped = grow_mask(clipped, clip_margin_px).ravel()[surface.pixels]
+        if dropped.all():
+            return FitResult(False, "every object pixel is saturated")
+    values = decode(stored, tone_curve, gamma) if tone_curve != "linear" else stored
+    if censored is not None and censored.any():
+        level = np.full(3, float(saturation))
+        level = decode(level[None], tone_curve, gamma)[0] if tone_curve != "linear" else level
+        values = np.where(censored, level, values)
+    rows, cols = np.divmod(surface.pixels, camera.width)
+    result = fit_surface(values, surface.normals, surface.view, ~dropped, model, light_colour,
+                         ambient_colour, robust, censored=censored, pixel_rc=(rows, cols),
+                         tone_curve_known=tone_curve_known, dropped_clipped=int(dropped.sum()))
+    shadowed = None
+    if result and geometry.get("kind") == "mesh" and not _is_convex(geometry["mesh"]):
+        # the fitted light's cast shadows hold only the ambient term: left out, and refitted
+        # (the rasterizer is imported only for meshes that need it: start-up cost)
+        from ..raster.shadows import cast_shadow_mask
+
+        light = Light(direction=result.data["light"]["direction"])
+        shadowed = cast_shadow_mask(geometry["mesh"], camera, light).ravel()[surface.pixels]
+        if shadowed.any() and np.sum(~dropped & ~shadowed) >= 50:
+            result = fit_surface(values, surface.normals, surface.view, ~dropped & ~shadowed,
+                                 model, light_colour, ambient_colour, robust, censored=censored,
+                                 pixel_rc=(rows, cols), tone_curve_known=tone_curve_known,
+                                 dropped_clipped=int(dropped.sum()))
+    if result:
+        if shadowed is not None:
+            result.data["metrics"]["pixels_in_cast_shadow"] = int(shadowed.sum())
+        # the clipped regions grown by the margin (what a comparison of values leaves out)
+        result.data["metrics"]["pixels_saturated"] = int(dropped.sum()) if censored is None \
+            else int(grow_mask(np.any(image >= saturation, axis=2), clip_margin_px)
+                     .ravel()[surface.pixels].sum())
+        result.data["assumed"] = {"tone_curve": tone_curve, "saturation": saturation,
+                                  "clipped": "censored (at least the saturation level)"
+                                  if censored is not None else "left out",
+                                  "geometry": geometry.get("kind"),
+                                  "identifiability": "one image fixes L and the products "
+                                  "I_i*kd*C_s, I_a*ka*C_s, I_i*ks and n"}
+        if tone_curve == "gamma":
+            result.data["assumed"]["gamma"] = float(gamma)
+    return result
+
+
+def _is_convex(mesh):
+    """Whether a mesh is convex (it then casts no shadow on itself)."""
+    from ..raster.shadows import is_convex  # start-up cost: only meshes need the rasterizer
+
+    return is_convex(mesh)

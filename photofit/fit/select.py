@@ -1,0 +1,97 @@
+"""Model choice for the single-image fit: the lowest BIC, and a highlight that must matter.
+
+For each candidate model fitted (Lambert, Phong, Blinn-Phong) the Bayesian information
+criterion on the plain (not robust-weighted) residuals,
+
+.. math:: \\mathrm{BIC} = m \\ln(\\mathrm{RSS}/m) + k \\ln m,
+
+with m observations and k free parameters (parameters at a bound not counted). The lowest
+wins; under ``"auto"`` a lobe is then kept only if its highlight is measurable
+(:func:`_highlight_matters`), otherwise the Lambert fit is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .describe import Z95
+from .diagnostics import lobe_counts
+
+__all__ = ["MODELS", "MIN_LOBE_PIXELS", "select_model"]
+
+#: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
+#: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
+MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
+#: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
+MIN_LOBE_PIXELS = 4
+
+_SELECTION_NOTE = ("lowest BIC (parameters at a bound not counted); Phong only when its "
+                   "highlight is also measurable: peak specular term above 0.5% of the "
+                   "brightest pixel, ks's 95% interval above zero, n above its lower bound, and "
+                   f"at least {MIN_LOBE_PIXELS} pixels in the lobe's core")
+
+
+def _bic(rss, observations, parameters):
+    """BIC = m ln(RSS/m) + k ln m (RSS floored at 1e-300)."""
+    return float(observations * np.log(max(rss, 1e-300) / observations)
+                 + parameters * np.log(observations))
+
+
+def _highlight_matters(phong, values, counts):
+    """Whether a fitted lobe's highlight is measurable (see :data:`_SELECTION_NOTE`)."""
+    specular = phong.specular
+    std = np.sqrt(np.clip(np.diag(phong.covariance)[5::3], 0.0, None))
+    significant = np.all(specular - Z95 * std > 0)
+    if not (significant and np.max(specular) > 0.005 * np.max(values)):
+        return False
+    if phong.bound is not None and phong.bound[2] < 0:
+        return False  # n at 1: a broad lobe that stands in for diffuse or ambient light
+    # the object's pixels under the lobe, those left out (a clipped core) included
+    return counts["core"] + counts["core_clipped"] + counts["core_left_out"] >= MIN_LOBE_PIXELS
+
+
+def select_model(candidates, model, values, normals, view, tails=None, left_out=None):
+    """Choose among fitted candidates by BIC (and, under ``"auto*"``, a measurable highlight).
+
+    Parameters
+    ----------
+    candidates : dict of str to photofit.fit.refine.ShadingFit
+        The fits, by model name ("lambert", "phong", "blinn").
+    model : str
+        What was asked (one of :data:`MODELS`).
+    values, normals, view : (P, 3) arrays
+        The fitted pixels.
+    tails : photofit.fit.bounds.Censored, optional
+        The censored (clipped) pixels.
+    left_out : pair of (Q, 3) arrays, optional
+        Normals and view vectors of pixels left out (counted under the lobe's core).
+
+    Returns
+    -------
+    chosen : str
+    selection : dict
+        Per candidate: ``rss``, ``parameters``, ``bic``, ``converged``, ``iterations``.
+    counts : dict or None
+        :func:`photofit.fit.diagnostics.lobe_counts` of the chosen lobe (None for Lambert).
+    """
+    selection = {}
+    for name, shading in candidates.items():
+        # compare the models on the plain residuals: robust weights differ between models
+        rss = shading.plain_rss if np.isfinite(shading.plain_rss) else shading.rss
+        selection[name] = {"rss": rss, "parameters": shading.parameters,
+                           "bic": _bic(rss, shading.observations, shading.parameters),
+                           "converged": shading.converged, "iterations": shading.iterations}
+    chosen = min(selection, key=lambda name: selection[name]["bic"])
+    counts = None
+    if chosen != "lambert":
+        counts = lobe_counts(candidates[chosen], normals, view, chosen, tails, left_out)
+        if model.startswith("auto") and not _highlight_matters(candidates[chosen], values,
+                                                               counts):
+            chosen, counts = "lambert", None  # a highlight too faint to matter: keep it simple
+    return chosen, selection, counts
+
+
+def selection_record(chosen, selection):
+    """The ``model_selection`` block of the fit's JSON."""
+    return {"criterion": "BIC", "chosen": chosen, "candidates": selection,
+            "note": _SELECTION_NOTE}

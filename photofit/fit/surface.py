@@ -1,0 +1,206 @@
+"""The single-image estimator on per-pixel data: :func:`fit_surface`.
+
+Pixel values at known unit normals N and view vectors V (camera space) give the light vector
+L and the notes' material: a Lambert fit for the start (:mod:`photofit.fit.lambert`), the
+Levenberg-Marquardt refinement of each candidate model (:mod:`photofit.fit.refine`; clipped
+channels as censored residuals, :mod:`photofit.fit.bounds`), the model chosen by BIC
+(:mod:`photofit.fit.select`), cluster-robust uncertainties with a misfit term
+(:mod:`photofit.fit.covariance`, :mod:`photofit.fit.diagnostics`) and the JSON blocks
+(:mod:`photofit.fit.describe`), in a :class:`~photofit.fit.result.FitResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import PhotofitError, check_choice
+from .bounds import Censored
+from .covariance import cluster_robust_covariance, positive_part
+from .describe import describe
+from .diagnostics import fit_warnings, misfit_weight, residual_structure
+from .lambert import fit_lambert
+from .refine import initial_shininess, refine
+from .result import FitResult
+from .select import MODELS, select_model, selection_record
+
+__all__ = ["CLUSTER_PX", "CLUSTER_SIDES", "MISFIT_BLOCKS", "fit_surface"]
+
+#: Side of the square pixel blocks whose errors may be correlated (JPEG's 8x8 blocks).
+CLUSTER_PX = 8
+#: The cluster sizes of the noise covariance (photofit.fit.covariance).
+CLUSTER_SIDES = (2, 4, CLUSTER_PX)
+#: The misfit term's blocks: about this many across the object (each a union of clusters).
+MISFIT_BLOCKS = 6
+
+
+def _block_ids(rows, cols, side):
+    return (rows // side) * (int(cols.max()) // side + 2) + cols // side
+
+
+def fit_surface(values, normals, view, valid=None, model="auto", light_colour=None,
+                ambient_colour=None, robust=True, clusters=None, censored=None, pixel_rc=None,
+                tone_curve_known=True, dropped_clipped=0):
+    """Fit the notes' model to pixel values at known normals and view vectors.
+
+    Parameters
+    ----------
+    values : (P, 3) array
+        Linear pixel values; a censored channel holds its clip level.
+    normals, view : (P, 3) arrays
+        Unit normals and view vectors (camera space).
+    valid : (P,) bool array, optional
+        Pixels to use (e.g. not of unknown value).
+    model : {"auto", "lambert", "phong", "blinn", "auto-all"}
+        "auto" fits Lambert and Phong and keeps the one with the lower BIC; "auto-all" also
+        tries Blinn-Phong.
+    light_colour, ambient_colour : (3,) array_like, optional
+        Known I_i and I_a, for absolute coefficients.
+    robust : bool
+        Huber re-weighting in the refinement.
+    clusters : (P,) int array, optional
+        Groups of neighbouring pixels (e.g. 8x8 image blocks). When given, the uncertainties
+        are cluster-robust (see :func:`photofit.fit.covariance.cluster_robust_covariance`);
+        otherwise they assume independent pixels of equal noise.
+    censored : (P, 3) bool array, optional
+        Clipped channels: the value is at least the level ``values`` holds (a Tobit-style
+        censored residual, :mod:`photofit.fit.bounds`).
+    pixel_rc : pair of (P,) int arrays, optional
+        The pixels' image rows and columns. With them the clusters are 2, 4 and 8 px
+        blocks (unless given), a misfit term is added from blocks :data:`MISFIT_BLOCKS`
+        across the object, and the noise floor is measured from neighbouring pixels
+        (:mod:`photofit.fit.diagnostics`).
+    tone_curve_known : bool
+        False adds the ``tone_curve_assumed`` warning.
+    dropped_clipped : int
+        Clipped pixels left out by the caller (counted in the clipping warning).
+
+    Returns
+    -------
+    FitResult
+    """
+    check_choice("model", model, MODELS)
+    start = time.perf_counter()
+    values = np.asarray(values, np.float64)
+    valid = np.ones(len(values), bool) if valid is None else np.asarray(valid, bool)
+    if censored is not None:
+        censored = np.asarray(censored, bool)
+        clipped_pixel = valid & censored.any(axis=1)
+        clean = valid & ~clipped_pixel
+    else:
+        clipped_pixel, clean = None, valid
+    if len(values) < 50 or clean.sum() < 50:
+        return FitResult(False, f"too few object pixels to fit ({int(clean.sum())} usable, "
+                                "50 needed)")
+    usable = values if clean.all() else values[clean]  # one copy at most
+    if not np.all(np.isfinite(values[valid])):
+        return FitResult(False, "the image has NaN or infinite values on the object")
+    peak = float(values[valid].max())
+    if peak <= 1e-6:
+        return FitResult(False, "nothing is lit: the object is black")
+    spread = float(np.max(usable[:: max(1, len(usable) // 16384)].std(axis=0)))
+    if spread <= 1e-6 * max(peak, 1e-12):
+        return FitResult(False, "no shading variation to fix the light (the object is flat)")
+    normals = np.asarray(normals, np.float64)
+    view = np.asarray(np.broadcast_to(view, normals.shape), np.float64)
+    groups = None
+    if pixel_rc is not None:
+        rows, cols = (np.asarray(a, np.int64) for a in pixel_rc)
+        if clusters is None:
+            clusters = [_block_ids(rows, cols, side) for side in CLUSTER_SIDES]
+        extent = max(np.ptp(rows[valid]), np.ptp(cols[valid])) + 1
+        side = CLUSTER_PX * max(1, int(round(extent / MISFIT_BLOCKS / CLUSTER_PX)))
+        groups = _block_ids(rows, cols, side)
+    if clusters is not None and isinstance(clusters, np.ndarray):
+        clusters = [clusters]
+    tails = None
+    if clipped_pixel is not None and clipped_pixel.any():
+        tails = Censored(values[clipped_pixel], normals[clipped_pixel], view[clipped_pixel],
+                         censored[clipped_pixel])
+
+    def ordered(ids):  # the fitted pixels' ids, the censored ones' after them
+        ids = np.asarray(ids)
+        return ids[clean] if tails is None else np.concatenate([ids[clean],
+                                                                ids[clipped_pixel]])
+
+    clusters = None if clusters is None else [ordered(ids) for ids in clusters]
+    groups = None if groups is None else ordered(groups)
+    left_out = None
+    try:
+        lambert = fit_lambert(values, normals, clean)
+        candidates = {}
+        if not clean.all():  # the pixels to fit, copied once
+            left_out = (normals[~clean & ~clipped_pixel], view[~clean & ~clipped_pixel]) \
+                if clipped_pixel is not None else (normals[~clean], view[~clean])
+            values, normals, view = usable, normals[clean], view[clean]
+            if pixel_rc is not None:
+                rows, cols = rows[clean], cols[clean]
+        comparing = model.startswith("auto")  # plain residuals are needed to compare models
+        if model in ("auto", "auto-all", "lambert"):
+            candidates["lambert"] = refine(values, normals, view, lambert.light_direction,
+                                           None, robust, plain_rss=comparing, censored=tails)
+        lobes = {"auto": ["phong"], "phong": ["phong"], "blinn": ["blinn"],
+                 "auto-all": ["phong", "blinn"]}.get(model, [])
+        for lobe in lobes:
+            n0 = initial_shininess(values, normals, view, lambert.light_direction, lobe=lobe)
+            candidates[lobe] = refine(values, normals, view, lambert.light_direction, n0,
+                                      robust, lobe=lobe, plain_rss=comparing, censored=tails)
+    except PhotofitError as exc:
+        return FitResult(False, str(exc))
+    chosen, selection, counts = select_model(candidates, model, values, normals, view, tails,
+                                             left_out)
+    shading = candidates[chosen]
+    lobe = chosen if chosen in ("phong", "blinn") else "phong"
+    structure = None if pixel_rc is None else residual_structure(
+        shading, values, normals, view, rows, cols, lobe)
+    uncertainty = "independent pixels"
+    noise_covariance = None
+    if clusters is not None:
+        covariance = cluster_robust_covariance(values, normals, view, shading, clusters, lobe,
+                                               tails, groups)
+        uncertainty = "cluster-robust (sandwich), clusters of neighbouring pixels"
+        if groups is not None:
+            noise_covariance, total = covariance
+            weight = misfit_weight(structure)
+            misfit = weight * positive_part(total - noise_covariance)
+            # what the parameters absorbed: at least the lack of fit's excess over the noise
+            excess = 0.0 if structure is None else max(structure["ratio"] ** 2 - 1.0, 0.0)
+            misfit = misfit + positive_part(excess * noise_covariance - misfit)
+            covariance = noise_covariance + misfit
+            uncertainty = ("cluster-robust (sandwich) over single pixels and 2, 4 and 8 "
+                           "px blocks, the largest (noise), plus a misfit term: the positive "
+                           f"part of the sandwich over blocks about 1/{MISFIT_BLOCKS} of the "
+                           f"object across in excess of it, times {weight:.3g} "
+                           "(photofit.fit.diagnostics.misfit_weight)")
+        shading = replace(shading, covariance=covariance)
+    if not np.any(shading.diffuse > 0):
+        return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
+    data = describe(shading, chosen, light_colour, ambient_colour, noise_covariance)
+    data["model_selection"] = selection_record(chosen, selection)
+    data["uncertainty"] = uncertainty
+    core = near = None
+    if counts is not None:
+        core = [counts["core_clipped"], counts["core"] + counts["core_clipped"]]
+        near = counts["near"] + counts["near_clipped"]
+    clipped_count = (0 if tails is None else len(tails)) + int(dropped_clipped)
+    if core is None and clipped_count:
+        core = [clipped_count, int(valid.sum()) + int(dropped_clipped)]
+    elif core is not None and dropped_clipped:
+        core = [core[0] + int(dropped_clipped), core[1] + int(dropped_clipped)]
+    data["warnings"] = fit_warnings(shading, structure, core, near, tone_curve_known)
+    residual_rms = float(np.sqrt(selection[chosen]["rss"] / shading.observations))
+    data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
+                       "pixels_censored": 0 if tails is None else len(tails),
+                       "residual_rmse": residual_rms,
+                       "psnr_db": float(20 * np.log10(peak / residual_rms)) if residual_rms > 0
+                       else float("inf"),
+                       "fit_time_s": time.perf_counter() - start}
+    if structure is not None:
+        data["metrics"]["noise_sigma"] = structure["noise_sigma"]
+        data["metrics"]["lack_of_fit_ratio"] = structure["ratio"]
+    message = f"fitted {chosen} model to {int(valid.sum()):,} pixels"
+    if data["warnings"]:
+        message += f" ({len(data['warnings'])} warning{'s' * (len(data['warnings']) > 1)})"
+    return FitResult(True, message, data)

@@ -1,0 +1,212 @@
+"""A capture on disk to the single-image fit: read the files, hand arrays to :mod:`photofit.fit`.
+
+* :func:`capture_scene` — an image and its sidecar (:mod:`photofit.io.capture`) with the camera
+  and the posed geometry (a mesh file, a normal map) read;
+* :func:`clipped_beside` — the clipped-pixel mask a sidecar lists beside a linear image;
+* :func:`fit_capture` — ``photofit fit CAPTURE``: the tone curve from the sidecar (or estimated
+  from a sphere, :mod:`photofit.fit.tone_choice`) or a calibration profile, then
+  :func:`photofit.fit.fit`;
+* :func:`fit_detected_sphere` — ``photofit fit --detect-sphere``: no sidecar, the sphere found
+  in the image, an orthographic camera.
+
+Each returns (or feeds) a :class:`photofit.fit.FitResult`, with a ``capture`` block naming the
+files.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..calibrate.tone import decode
+from ..camera import OrthographicCamera, camera_from_dict
+from ..errors import PhotofitError
+from ..fit import fit
+from ..fit.tone_choice import decide_tone_curve, sphere_tone
+from ..geometry import detect_sphere, detect_sphere_in_image, sphere_from_circle
+from ..io.capture import load_capture
+from ..io.images import read_image
+from ..io.normalmap import read_normal_map
+from ..mesh import load_mesh
+
+__all__ = ["capture_scene", "clipped_beside", "fit_capture", "fit_detected_sphere"]
+
+
+def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_colour=None,
+                        ambient_colour=None, robust=True, profile=None):
+    """Fit an image without a sidecar: the sphere is found in it, the camera is orthographic.
+
+    The sphere is the circle fitted to its limb in the image (:func:`photofit.detect.
+    detect_sphere_in_image`, on values decoded with the assumed tone curve), or, with a
+    ``mask``, to the mask's outline (:func:`photofit.detect.detect_sphere`); the fit uses the
+    disc (and the mask). A stand in front of the sphere is left to the robust fit; a mask
+    leaves it out exactly. Without ``tone_curve`` (or with ``"auto"``) the curve is decided as
+    for a light set (:func:`photofit.fit.tone_choice.decide_tone_curve`): a gamma estimated
+    from the sphere's shading (:func:`~photofit.fit.tone_choice.gamma_from_sphere`), stated in
+    ``assumed`` with its interval (sRGB when the shading cannot fix one); float files are
+    linear. A calibration ``profile`` replaces it (as in :func:`fit_capture`).
+    """
+    image, bit_depth = read_image(path)
+    height, width = image.shape[:2]
+    if mask is not None and np.asarray(mask).shape != (height, width):
+        raise PhotofitError(f"mask: shape {np.asarray(mask).shape} differs from the image's "
+                            f"{(height, width)}")
+    silhouette = None if mask is None else np.asarray(mask, bool)
+    try:
+        if silhouette is not None:
+            circle = detect_sphere(silhouette)
+        else:  # the limb's profile is that of linear values
+            srgb = profile is None and bit_depth == 8 and tone_curve in (None, "auto", "srgb")
+            circle = detect_sphere_in_image(decode(image, "srgb") if srgb else image)
+    except PhotofitError as exc:
+        raise PhotofitError(f"{path}: {exc}") from None
+    camera = OrthographicCamera(width, height, 1.0, 1.0)
+    centre, radius = sphere_from_circle(camera, circle)
+    geometry = {"kind": "sphere", "centre_camera": centre, "radius": radius}
+    if profile is not None:
+        if tone_curve is not None:
+            raise PhotofitError("--tone-curve: not with a calibration profile (it has its own)")
+        linear, clipped = profile.apply(image, where=path)
+        result = fit(linear, camera, geometry, mask=silhouette, model=model,
+                     light_colour=profile.light_intensity() if light_colour is None
+                     else light_colour, ambient_colour=profile.ambient_intensity()
+                     if ambient_colour is None else ambient_colour, robust=robust,
+                     clipped=clipped, clip_margin_px=0)
+    else:  # the one rule of photofit lights too: named, else estimated from the sphere
+        choice = decide_tone_curve("linear" if bit_depth == 32 else tone_curve)
+        curve, gamma, estimate = sphere_tone(choice, image, camera, centre, radius, silhouette)
+        result = fit(image, camera, geometry, mask=silhouette, model=model, tone_curve=curve,
+                     gamma=gamma, saturation=None if bit_depth == 32 else 0.95,
+                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
+                     tone_curve_known=tone_curve not in (None, "auto") or bit_depth == 32)
+        _state_tone(result, choice, estimate)
+    result.data["capture"] = {"image": os.path.basename(path), "sidecar": None,
+                              "detected_sphere_px": {"u": circle.u, "v": circle.v,
+                                                     "radius": circle.radius,
+                                                     "rim_fraction": circle.rim_fraction}}
+    return result
+
+
+def capture_scene(path):
+    """A capture on disk with its camera and posed geometry, ready for :func:`fit`.
+
+    Returns
+    -------
+    image : (H, W, 3) float32, as stored
+    bit_depth : int
+    sidecar : dict
+    camera : photofit.camera.Camera
+    geometry : dict
+        The sidecar's geometry; for a mesh with the posed ``TriangleMesh`` under ``"mesh"``.
+    image_path, sidecar_path : str
+    """
+    image, bit_depth, sidecar, image_path, sidecar_path = load_capture(path)
+    camera = camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera")
+    geometry = dict(sidecar["geometry"])
+    if geometry["kind"] == "mesh":
+        mesh_path = os.path.join(os.path.dirname(sidecar_path), geometry["path"])
+        pose = np.asarray(geometry["pose"], float)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise PhotofitError(f"{sidecar_path}: geometry.pose: expected a finite 4x4 matrix")
+        geometry["mesh"] = load_mesh(mesh_path).transformed(pose)
+    if geometry["kind"] == "normals":
+        map_path = os.path.join(os.path.dirname(sidecar_path), geometry["path"])
+        geometry["normals"], geometry["mask"] = read_normal_map(map_path, shape=camera.shape)
+    return image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path
+
+
+def clipped_beside(sidecar, sidecar_path):
+    """The clipped-pixel mask a sidecar lists under ``files.clipped`` (``photofit linearize``
+    writes one beside each linear image), or None."""
+    name = sidecar.get("files", {}).get("clipped")
+    if not isinstance(name, str):
+        return None
+    mask, _ = read_image(os.path.join(os.path.dirname(sidecar_path), name))
+    if mask.shape[:2] != (sidecar["camera"]["height"], sidecar["camera"]["width"]):
+        raise PhotofitError(f"{sidecar_path}: files.clipped: {name} is not the image's size")
+    return mask.max(axis=2) > 0.5
+
+
+def _state_tone(result, choice, estimate):
+    """Say in ``result`` how the tone curve was decided, and the gamma estimated if any."""
+    if not result:
+        return
+    assumed = result.data["assumed"]
+    assumed["tone_curve_rule"] = (
+        choice.source if not choice.estimated else
+        "sRGB assumed (the sphere's shading could not fix a curve)" if estimate is None else
+        "sRGB: it explains the sphere's shading" if estimate["curve"] == "srgb" else
+        "gamma estimated from the sphere's shading")
+    if estimate is not None and estimate["curve"] == "gamma":
+        assumed["gamma"], assumed["gamma_ci95"] = estimate["gamma"], estimate["gamma_ci95"]
+    if estimate is not None:
+        low, high = estimate["gamma_ci95"]
+        found = (f"gamma {estimate['gamma']:.3f} (95%: {low:.3f} to {high:.3f})"
+                 if estimate["curve"] == "gamma" else
+                 f"sRGB (the power law left after it: {estimate['gamma']:.4f}, 1 expected)")
+        for warning in result.data["warnings"]:
+            if warning["code"] == "tone_curve_assumed":
+                warning["message"] = (f"the tone curve was not known: {found}, decided from "
+                                      "the sphere's shading; every value depends on it")
+
+
+def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=None,
+                ambient_colour=None, robust=True, profile=None):
+    """Fit a capture on disk (image + sidecar).
+
+    ``tone_curve`` defaults to the sidecar's ``image.encoding``; where it names none (or with
+    ``"auto"``), a sphere's gamma is estimated from its shading (as in
+    :func:`fit_detected_sphere`); other geometry is then taken as linear. With a calibration
+    ``profile`` (:class:`photofit.calibrate.profile.CalibrationProfile`) the image is corrected
+    by it instead (tone curve, black level, colour, vignetting, clipped pixels), and its
+    calibrated light intensity, if any, makes the coefficients absolute.
+    """
+    image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path = capture_scene(path)
+    image_block = sidecar.get("image", {})
+    if profile is not None:
+        if tone_curve is not None:
+            raise PhotofitError("--tone-curve: not with a calibration profile (it has its own)")
+        linear, clipped = profile.apply(image, where=image_path)
+        if light_colour is None:
+            light_colour = profile.light_intensity()
+        if ambient_colour is None:
+            ambient_colour = profile.ambient_intensity()
+        result = fit(linear, camera, geometry, mask=mask, model=model, tone_curve="linear",
+                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
+                     clipped=clipped, clip_margin_px=0)
+        if result:
+            result.data["assumed"]["calibration"] = {
+                "saturation_level": profile.saturation_level,
+                "tone_curve": profile.tone.get("curve"),
+                "stages": [name for name in ("vignetting", "colour", "light")
+                           if getattr(profile, name) is not None]}
+            result.data["assumed"]["saturation"] = profile.saturation_level
+    else:
+        clipped = clipped_beside(sidecar, sidecar_path)
+        curve = tone_curve or image_block.get("encoding", "linear")
+        gamma, choice, estimate = float(image_block.get("gamma", 2.2)), None, None
+        if geometry.get("kind") == "sphere" and bit_depth != 32 and (
+                tone_curve == "auto" or (tone_curve is None and "encoding" not in image_block)):
+            choice = decide_tone_curve("auto")
+            curve, gamma, estimate = sphere_tone(choice, image, camera,
+                                                 geometry["centre_camera"], geometry["radius"],
+                                                 mask)
+        elif tone_curve == "auto":
+            raise PhotofitError("tone_curve: 'auto' estimates the gamma from a sphere; this "
+                                "capture's geometry is not one (name the curve instead)")
+        if curve not in ("srgb", "gamma", "linear"):
+            raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone "
+                                "without a calibration; give --tone-curve srgb, gamma or linear, "
+                                "or --calib PROFILE")
+        result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
+                     gamma=gamma, saturation=None if bit_depth == 32 else 0.95,
+                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
+                     clipped=clipped, clip_margin_px=0 if clipped is not None else 2,
+                     tone_curve_known=tone_curve not in (None, "auto") or
+                     "encoding" in image_block)
+        if choice is not None:
+            _state_tone(result, choice, estimate)
+    result.data["capture"] = {"image": os.path.basename(image_path),
+                              "sidecar": os.path.basename(sidecar_path)}
+    return result
