@@ -5,6 +5,8 @@ Layers import downward: :mod:`photofit.fit`, :mod:`photofit.stereo`, :mod:`photo
 do (through :mod:`photofit.io`) and hand arrays to them. The command line (``cli/``) sits on
 top.
 
+* :mod:`photofit.pipeline.capture` — one capture (an image and its sidecar, or an image whose
+  sphere is found in it) to the single-image fit (``photofit fit CAPTURE``);
 * :mod:`photofit.pipeline.lightset` — a light set on disk to the joint fit and back
   (``photofit lights``, ``photofit fit DIR``);
 * :mod:`photofit.pipeline.normals` — photometric stereo on a DiLiGenT-layout folder and its
