@@ -11,9 +11,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..model import blinn_scalar, diffuse_scalar, specular_scalar
+from ..lobes.dispatch import diffuse_lobe, specular_lobe
 
-#: Modes of :func:`shading_gram`.
+#: Modes of :func:`shading_gram`: the packed fitter modes of the lobe registry
+#: (:func:`photofit.lobes.family_mode`; GGX and Beckmann with the coated diffuse are
+#: ``photofit.lobes.family_mode("ggx")`` etc.).
 LAMBERT, PHONG, BLINN = 0, 1, 2
 
 __all__ = ["normal_gram", "cosine_gram", "select_lit_inliers", "shading_gram",
@@ -83,32 +85,14 @@ def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit
 @njit(cache=True, inline="always")
 def lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess,
                           mode):
-    """The specular lobe s = max(cos beta, 0)^n and its derivatives ``(s, ds1, ds2, dsn)``.
+    """The specular lobe of ``mode`` and its derivatives ``(s, ds1, ds2, ds/dlog slot)``.
 
-    cos beta is R.V (``PHONG``, R = 2(N.L)N - L) or N.H (``BLINN``, H = (L + V)/|L + V|); the
-    light moves by two tangent angles, L' = L + e1 t1 + e2 t2, so with tn_i = N.t_i and
-    vt_i = V.t_i: d(R.V)/de_i = 2 tn_i (N.V) - vt_i and
-    d(N.H)/de_i = (tn_i - (N.H) vt_i / |L + V|) / |L + V|; ds/de_i = n s / cos beta *
-    dcos/de_i and ds/d(log n) = n s log(cos beta). The fitter and the joint set fit both use it.
+    The formulas are the registry's (:mod:`photofit.lobes`, e.g. :mod:`photofit.lobes.phong`:
+    d(R.V)/de_i = 2 tn_i (N.V) - vt_i, ds/de_i = n s / cos beta * dcos/de_i,
+    ds/d(log n) = n s log(cos beta)); ``shininess`` is the fitter's shape slot (n, or 1/alpha
+    for a microfacet lobe). The fitter and the joint set fit both use it.
     """
-    l_dot_n = nx * lx + ny * ly + nz * lz
-    n_dot_v = nx * vx + ny * vy + nz * vz
-    v_dot_l = vx * lx + vy * ly + vz * lz
-    if mode == PHONG:
-        s = specular_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
-        cos_beta = 2.0 * l_dot_n * n_dot_v - v_dot_l  # R.V
-        dcos1 = 2.0 * tn1 * n_dot_v - vt1
-        dcos2 = 2.0 * tn2 * n_dot_v - vt2
-    else:
-        s = blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess)
-        length = np.sqrt(max(2.0 + 2.0 * v_dot_l, 1e-300))
-        cos_beta = (l_dot_n + n_dot_v) / length  # N.H
-        dcos1 = (tn1 - cos_beta * vt1 / length) / length
-        dcos2 = (tn2 - cos_beta * vt2 / length) / length
-    if s > 0.0:
-        factor = shininess * s / cos_beta
-        return s, factor * dcos1, factor * dcos2, shininess * s * np.log(cos_beta)
-    return s, 0.0, 0.0, 0.0
+    return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode)
 
 
 @njit(cache=True, inline="always")
@@ -117,19 +101,17 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
     lx, ly, lz = light[0], light[1], light[2]
     nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
     vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
-    l_dot_n = nx * lx + ny * ly + nz * lz
     tn1 = nx * t1[0] + ny * t1[1] + nz * t1[2]
     tn2 = nx * t2[0] + ny * t2[1] + nz * t2[2]
-    lit = 1.0 if l_dot_n > 0.0 else 0.0
-    row[0], row[1] = lit * tn1, lit * tn2
-    d = diffuse_scalar(lx, ly, lz, nx, ny, nz)
+    vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
+    vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
+    d, row[0], row[1] = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2,
+                                     0.0, mode)
     k = 4
     if mode == LAMBERT:
         row[2], row[3] = d, 1.0
     else:
         k = 8
-        vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
-        vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
         s, row[2], row[3], row[4] = lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz,
                                                           tn1, tn2, vt1, vt2, shininess, mode)
         row[5], row[6], row[7] = d, 1.0, s
@@ -195,14 +177,10 @@ def largest_residuals(values, normals, view, light, shininess, mode, coefficient
     lx, ly, lz = light[0], light[1], light[2]
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
-        d = diffuse_scalar(lx, ly, lz, nx, ny, nz)
-        s = 0.0
-        if mode == PHONG:
-            s = specular_scalar(lx, ly, lz, nx, ny, nz, view[p, 0], view[p, 1], view[p, 2],
-                                shininess)
-        elif mode == BLINN:
-            s = blinn_scalar(lx, ly, lz, nx, ny, nz, view[p, 0], view[p, 1], view[p, 2],
-                             shininess)
+        vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
+        d = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, 0.0, mode)[0]
+        s = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess,
+                          mode)[0]
         largest = 0.0
         for c in range(3):
             model = coefficients[0, c] * d + coefficients[1, c]

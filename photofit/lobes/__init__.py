@@ -1,0 +1,134 @@
+"""The registry of reflectance lobes (model layer: no IO).
+
+One file per lobe, each with its formula, its parameters and its analytic derivatives, numba
+compiled: :mod:`~photofit.lobes.lambert` and :mod:`~photofit.lobes.phong` (the notes' formulas,
+whose values stay in :mod:`photofit.model`), :mod:`~photofit.lobes.blinn`,
+:mod:`~photofit.lobes.ggx` and :mod:`~photofit.lobes.beckmann` (Cook-Torrance,
+:mod:`~photofit.lobes.cook_torrance`), :mod:`~photofit.lobes.coated` (a plastic's
+Fresnel-weighted substrate) and :mod:`~photofit.lobes.oren_nayar`.
+
+A fitter *family* is a specular lobe with the diffuse lobe fitted beside it (:data:`FAMILIES`):
+``phong`` and ``blinn`` with Lambert, ``ggx`` and ``beckmann`` with the coated diffuse (Mitsuba's
+rough plastic), ``ggx-lambert`` and ``beckmann-lambert`` with Lambert. Every function here takes
+the named parameter (n, alpha); the fitter's shape slot is its
+:meth:`~photofit.lobes.registry.Parameter.to_slot`.
+
+How to add a lobe: one file here with ``value_and_derivatives`` (numba, the formula in its
+docstring) and ``LOBE``; a branch in :mod:`~photofit.lobes.dispatch`; an entry in
+:data:`LOBES` (and :data:`FAMILIES` to fit it); tests/test_lobes.py then checks its gradient
+against finite differences and its energy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..errors import check_choice
+from . import beckmann, blinn, coated, ggx, lambert, oren_nayar, phong
+from .dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
+from .registry import Lobe, Parameter, ParameterLayout
+
+__all__ = ["LOBES", "FAMILIES", "Lobe", "Parameter", "ParameterLayout", "family_mode",
+           "family_lobe", "evaluate", "family_basis", "to_slot", "from_slot"]
+
+#: Every registered lobe, by name.
+LOBES = {lobe.LOBE.name: lobe.LOBE for lobe in (lambert, coated, oren_nayar, phong, blinn, ggx,
+                                                 beckmann)}
+
+#: Fitter families: name -> (specular lobe or None, diffuse lobe).
+FAMILIES = {"lambert": (None, "lambert"), "phong": ("phong", "lambert"),
+            "blinn": ("blinn", "lambert"), "ggx": ("ggx", "coated"),
+            "beckmann": ("beckmann", "coated"), "ggx-lambert": ("ggx", "lambert"),
+            "beckmann-lambert": ("beckmann", "lambert")}
+
+
+def family_mode(family):
+    """The packed numba mode of a fitter family (see :mod:`photofit.lobes.dispatch`)."""
+    specular, diffuse = FAMILIES[check_choice("model", family, FAMILIES)]
+    return (0 if specular is None else LOBES[specular].mode) + DIFFUSE_STRIDE * LOBES[diffuse].mode
+
+
+def family_lobe(family):
+    """The specular :class:`Lobe` of a family (None for Lambert)."""
+    specular = FAMILIES[check_choice("model", family, FAMILIES)][0]
+    return None if specular is None else LOBES[specular]
+
+
+def to_slot(family, value):
+    """The fitter's shape slot of a family's parameter value (n itself, 1/alpha)."""
+    return float(family_lobe(family).shape.to_slot(value))
+
+
+def from_slot(family, slot):
+    """The named parameter (n, alpha) of a family's shape slot."""
+    return float(family_lobe(family).shape.from_slot(slot))
+
+
+@njit(cache=True)
+def _evaluate(light, normals, view, t1, t2, slot, sigma, mode, out):
+    lx, ly, lz = light[0], light[1], light[2]
+    for p in range(normals.shape[0]):
+        nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
+        vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
+        tn1 = nx * t1[0] + ny * t1[1] + nz * t1[2]
+        tn2 = nx * t2[0] + ny * t2[1] + nz * t2[2]
+        vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
+        vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
+        out[p, 0], out[p, 1], out[p, 2] = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1,
+                                                       tn2, vt1, vt2, sigma, mode)
+        out[p, 3], out[p, 4], out[p, 5], out[p, 6] = specular_lobe(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode)
+
+
+def _tangents(direction):
+    helper = np.array([1.0, 0.0, 0.0]) if abs(direction[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(direction, helper)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(direction, t1)
+
+
+def evaluate(light, normals, view, specular=None, diffuse="lambert", value=1.0, sigma=0.0,
+             tangents=None):
+    """Values and derivatives of a diffuse and a specular lobe at many points.
+
+    Parameters
+    ----------
+    light : (3,) unit vector L
+    normals, view : (P, 3) unit vectors (``view`` may be (3,))
+    specular : str or None
+        A specular lobe of :data:`LOBES` (None: no specular term).
+    diffuse : str
+    value : float
+        The specular lobe's parameter (n, alpha).
+    sigma : float
+        Oren-Nayar's roughness.
+    tangents : pair of (3,) vectors, optional
+        The light's tangent directions (default: two perpendicular to L).
+
+    Returns
+    -------
+    (P, 7) array
+        ``[d, dd/de1, dd/de2, s, ds/de1, ds/de2, ds/dlog slot]``.
+    """
+    normals = np.ascontiguousarray(np.atleast_2d(normals), np.float64)
+    view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
+    light = np.asarray(light, np.float64)
+    mode = DIFFUSE_STRIDE * LOBES[diffuse].mode
+    slot = 1.0
+    if specular is not None:
+        mode += LOBES[specular].mode
+        slot = float(LOBES[specular].shape.to_slot(value))
+    t1, t2 = _tangents(light) if tangents is None else tangents
+    out = np.empty((len(normals), 7))
+    _evaluate(light, normals, view, np.asarray(t1, float), np.asarray(t2, float), slot,
+              float(sigma), mode, out)
+    return out
+
+
+def family_basis(family, light, normals, view, slot):
+    """``(d, s)`` arrays of a fitter family at its shape slot (s None for Lambert)."""
+    specular, diffuse = FAMILIES[check_choice("model", family, FAMILIES)]
+    value = 1.0 if specular is None else from_slot(family, slot)
+    out = evaluate(light, normals, view, specular, diffuse, value)
+    return out[:, 0], (None if specular is None else out[:, 3])

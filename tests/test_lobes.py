@@ -1,0 +1,225 @@
+"""The lobe registry: every lobe's value and derivatives against finite differences, its
+energy, and the microfacet lobes against Walter et al.'s formulas written again in numpy."""
+
+import numpy as np
+import pytest
+
+from photofit import model
+from photofit.lobes import FAMILIES, LOBES, ParameterLayout, beckmann, evaluate, family_mode, ggx
+from photofit.lobes._fresnel import MITSUBA_ETA, dielectric_fresnel, schlick_fresnel
+
+RNG = np.random.default_rng(13)
+
+
+def unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def points(count=400):
+    normals = unit(RNG.normal(size=(count, 3)) * [1, 1, 0.3] + [0, 0, 1])
+    view = unit(RNG.normal(size=(count, 3)) * 0.4 + [0, 0, 1])
+    light = unit(np.array([0.3, 0.5, 0.8]))
+    return light, normals, view
+
+
+# (specular, diffuse, parameter, sigma)
+CASES = [(None, "lambert", 1.0, 0.0), (None, "coated", 1.0, 0.0), (None, "oren-nayar", 1.0, 0.3),
+         ("phong", "lambert", 20.0, 0.0), ("phong", "lambert", 300.0, 0.0),
+         ("blinn", "lambert", 50.0, 0.0), ("ggx", "lambert", 0.05, 0.0),
+         ("ggx", "coated", 0.3, 0.0), ("beckmann", "lambert", 0.1, 0.0),
+         ("beckmann", "coated", 0.4, 0.0)]
+
+
+def kinks(light, normals, view):
+    """Distance of each point to a place where a lobe is not differentiable."""
+    nl, nv = normals @ light, np.sum(normals * view, -1)
+    reflected = 2 * nl[:, None] * normals - light
+    rv = np.sum(reflected * view, -1)
+    g = view @ light - nl * nv
+    return np.min(np.abs(np.stack([nl, nv, rv, g, nl - nv])), axis=0)
+
+
+@pytest.mark.parametrize("specular, diffuse, value, sigma", CASES)
+def test_derivatives_match_finite_differences(specular, diffuse, value, sigma):
+    light, normals, view = points()
+    keep = kinks(light, normals, view) > 1e-3
+    if specular == "beckmann":  # Walter's G1 switches to 1 at b = 1.6
+        for c in (normals @ light, np.sum(normals * view, -1)):
+            b = c / (value * np.sqrt(np.maximum(1 - c**2, 1e-300)))
+            keep &= np.abs(b - 1.6) > 1e-2
+    normals, view = normals[keep], view[keep]
+    t1 = unit(np.cross(light, [1.0, 0, 0]))
+    t2 = np.cross(light, t1)
+    out = evaluate(light, normals, view, specular, diffuse, value, sigma, (t1, t2))
+    h = 1e-5
+    for k, t in ((0, t1), (1, t2)):
+        plus = evaluate(unit(light + h * t), normals, view, specular, diffuse, value, sigma,
+                        (t1, t2))
+        minus = evaluate(unit(light - h * t), normals, view, specular, diffuse, value, sigma,
+                         (t1, t2))
+        numeric = (plus - minus) / (2 * h)
+        for value_col, deriv_col in ((0, 1 + k), (3, 4 + k)):
+            scale = max(np.abs(out[:, deriv_col]).max(), 1e-300)
+            assert np.abs(numeric[:, value_col] - out[:, deriv_col]).max() <= 1e-6 * scale
+    if specular is not None:  # d s / d log(slot)
+        lobe = LOBES[specular]
+        slot = lobe.shape.to_slot(value)
+        up = evaluate(light, normals, view, specular, diffuse,
+                      lobe.shape.from_slot(slot * np.exp(h)), sigma, (t1, t2))
+        down = evaluate(light, normals, view, specular, diffuse,
+                        lobe.shape.from_slot(slot * np.exp(-h)), sigma, (t1, t2))
+        numeric = (up[:, 3] - down[:, 3]) / (2 * h)
+        scale = np.abs(out[:, 6]).max()
+        assert scale > 0
+        assert np.abs(numeric - out[:, 6]).max() <= 1e-6 * scale
+    assert out[:, 0].max() > 0 and (specular is None or out[:, 3].max() > 0)
+
+
+def test_oren_nayar_sigma_derivative_and_lambert_limit():
+    from photofit.lobes.oren_nayar import value_and_derivatives
+    light, normals, view = points(50)
+    for p in range(50):
+        if kinks(light, normals[p:p + 1], view[p:p + 1])[0] < 1e-3:
+            continue
+        args = (*light, *normals[p], *view[p], 0.0, 0.0, 0.0, 0.0)
+        d, _, _, dsig = value_and_derivatives(*args, 0.3)
+        numeric = (value_and_derivatives(*args, 0.3 + 1e-6)[0]
+                   - value_and_derivatives(*args, 0.3 - 1e-6)[0]) / 2e-6
+        assert abs(numeric - dsig) <= 1e-6 * max(abs(dsig), 1e-3)
+        assert value_and_derivatives(*args, 0.0)[0] == pytest.approx(
+            max(light @ normals[p], 0), abs=1e-15)
+
+
+def test_notes_lobes_are_the_models_formulas():
+    light, normals, view = points()
+    for name in ("phong", "blinn"):
+        out = evaluate(light, normals, view, name, "lambert", 37.0)
+        assert np.array_equal(out[:, 3], model.specular_factor(light, normals, view, 37.0, name))
+        assert np.array_equal(out[:, 0], model.diffuse_factor(light, normals))
+
+
+def test_fresnel_derivatives():
+    c = np.linspace(0.01, 0.99, 97)
+    for function, argument in ((dielectric_fresnel, MITSUBA_ETA), (schlick_fresnel, 0.04)):
+        slope = np.array([function(x, argument)[1] for x in c])
+        numeric = np.array([(function(x + 1e-6, argument)[0] - function(x - 1e-6, argument)[0])
+                            / 2e-6 for x in c])
+        assert np.abs(numeric - slope).max() <= 1e-6 * np.abs(slope).max()
+    # at normal incidence both are F0 = ((eta - 1)/(eta + 1))^2
+    f0 = ((MITSUBA_ETA - 1) / (MITSUBA_ETA + 1)) ** 2
+    assert dielectric_fresnel(1.0, MITSUBA_ETA)[0] == pytest.approx(f0, rel=1e-12)
+    assert schlick_fresnel(1.0, f0)[0] == pytest.approx(f0, rel=1e-12)
+
+
+def walter(normals, view, light, alpha, distribution):
+    """Walter et al. 2007 (numpy, written separately): D G1 G1 F / (4 n.v), F dielectric."""
+    half = unit(view + light)
+    nh = np.sum(normals * half, -1)
+    nv, nl = np.sum(normals * view, -1), normals @ light
+    if distribution == "ggx":
+        d = alpha**2 / (np.pi * (nh**2 * (alpha**2 - 1) + 1) ** 2)
+
+        def g1(c):
+            return 2 / (1 + np.sqrt(1 + alpha**2 * (1 - c**2) / c**2))
+    else:
+        d = np.exp(-(1 - nh**2) / (nh**2 * alpha**2)) / (np.pi * alpha**2 * nh**4)
+
+        def g1(c):
+            b = c / (alpha * np.sqrt(1 - c**2))
+            return np.where(b < 1.6, (3.535 * b + 2.181 * b**2) / (1 + 2.276 * b + 2.577 * b**2),
+                            1.0)
+    cos = half @ light
+    t = np.sqrt(1 - (1 - cos**2) / MITSUBA_ETA**2)
+    fresnel = 0.5 * (((cos - MITSUBA_ETA * t) / (cos + MITSUBA_ETA * t)) ** 2
+                     + ((MITSUBA_ETA * cos - t) / (MITSUBA_ETA * cos + t)) ** 2)
+    lit = (nl > 0) & (nv > 0)
+    return np.where(lit, d * g1(np.clip(nv, 1e-9, 1)) * g1(np.clip(nl, 1e-9, 1)) * fresnel
+                    / (4 * np.clip(nv, 1e-9, 1)), 0)
+
+
+@pytest.mark.parametrize("distribution", ["ggx", "beckmann"])
+@pytest.mark.parametrize("alpha", [0.05, 0.1, 0.4])
+def test_microfacet_is_walters(distribution, alpha):
+    light, normals, view = points()
+    out = evaluate(light, normals, view, distribution, "lambert", alpha)
+    expected = walter(normals, view, light, alpha, distribution)
+    assert np.abs(out[:, 3] - expected).max() <= 1e-12 * expected.max()
+
+
+def hemisphere(count=1200):
+    """Midpoint quadrature of the hemisphere: directions (M, 3) and solid angles (M,)."""
+    mu = (np.arange(count) + 0.5) / count  # cos theta, uniform: d omega = d mu d phi
+    phi = (np.arange(2 * count) + 0.5) / (2 * count) * 2 * np.pi
+    mu, phi = np.meshgrid(mu, phi, indexing="ij")
+    sin = np.sqrt(1 - mu**2)
+    directions = np.stack([sin * np.cos(phi), sin * np.sin(phi), mu], -1).reshape(-1, 3)
+    return directions, np.full(len(directions), (1 / count) * (np.pi / count))
+
+
+@pytest.mark.parametrize("name, alpha", [("ggx", 0.1), ("ggx", 0.5), ("beckmann", 0.1),
+                                         ("beckmann", 0.5)])
+def test_microfacet_distributions_are_normalised(name, alpha):
+    # the projected microfacet area is the macro surface's: integral of D(n.h) n.h = 1
+    directions, weight = hemisphere(1500)
+    module = {"ggx": ggx, "beckmann": beckmann}[name]
+    d = np.array([module.distribution(c, alpha)[0] for c in directions[::2000, 2]])
+    assert d.size  # the compiled scalar runs; the vectorised integral below
+    c = directions[:, 2]
+    if name == "ggx":
+        dist = alpha**2 / (np.pi * (c**2 * (alpha**2 - 1) + 1) ** 2)
+    else:
+        dist = np.exp(-(1 - c**2) / (c**2 * alpha**2)) / (np.pi * alpha**2 * c**4)
+    assert np.allclose(d, dist[::2000], rtol=1e-12)
+    assert np.sum(dist * c * weight) == pytest.approx(1.0, abs=2e-3)
+
+
+ENERGY = [(None, "lambert", 1.0), (None, "coated", 1.0), (None, "oren-nayar", 1.0),
+          ("phong", "lambert", 1.0), ("phong", "lambert", 30.0), ("blinn", "lambert", 1.0),
+          ("blinn", "lambert", 30.0), ("ggx", "lambert", 0.1), ("ggx", "lambert", 1.0),
+          ("beckmann", "lambert", 0.2), ("beckmann", "lambert", 1.0)]
+
+
+@pytest.mark.parametrize("specular, diffuse, value", ENERGY)
+def test_no_lobe_reflects_more_than_it_receives(specular, diffuse, value):
+    # albedo(L) = integral of f cos(theta_o) d omega_o, f = brdf_scale * value / (N.L)
+    directions, weight = hemisphere(600)
+    normals = np.tile([0.0, 0.0, 1.0], (len(directions), 1))
+    for theta in (0.0, 30.0, 60.0, 85.0):
+        light = np.array([np.sin(np.radians(theta)), 0.0, np.cos(np.radians(theta))])
+        out = evaluate(light, normals, directions, specular, diffuse, value, 0.5)
+        if specular is None:
+            lobe, column = LOBES[diffuse], 0
+        else:
+            lobe, column = LOBES[specular], 3
+        f = lobe.scale_at(value) * out[:, column] / light[2]
+        albedo = float(np.sum(f * directions[:, 2] * weight))
+        if specular in ("phong", "blinn"):
+            # the notes' lobes have no N.L factor: normalised at N = L, more at grazing light
+            if theta == 0.0:
+                assert albedo == pytest.approx(1.0, abs=5e-3)
+            continue
+        assert albedo <= 1.0 + 2e-3, (theta, albedo)
+        if diffuse == "lambert" and specular is None:
+            assert albedo == pytest.approx(1.0, abs=1e-3)
+
+
+def test_layout_and_modes():
+    layout = ParameterLayout(LOBES["ggx"])
+    assert layout.size == 12 and list(layout.specular) == [5, 8, 11]
+    assert layout.index("sigma_g") == 8 and layout.names[2] == "log_alpha_slot"
+    assert ParameterLayout().size == 8 and ParameterLayout().specular is None
+    assert family_mode("lambert") == 0 and family_mode("phong") == 1
+    assert family_mode("ggx") == 3 + 8 and family_mode("beckmann-lambert") == 4
+    assert set(FAMILIES) >= {"lambert", "phong", "blinn", "ggx", "beckmann"}
+    assert LOBES["ggx"].shape.from_slot(LOBES["ggx"].shape.to_slot(0.2)) == pytest.approx(0.2)
+
+
+def test_the_registry_is_model_layer():
+    import subprocess
+    import sys
+    probe = ("import sys, photofit.lobes\n"
+             "print(sorted(m for m in sys.modules if m.startswith(('photofit.io', 'photofit.fit',"
+             " 'photofit.pipeline', 'photofit.report', 'photofit.synth', 'cv2', 'pyrender'))))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == "[]"
