@@ -198,16 +198,12 @@ def refine_normals(grey, directions, view, start, ambient_column=None, observed=
 
     Parameters
     ----------
-    grey : (P, K) array
-        Grey observations.
-    directions : (K, 3) array
-        Unit light directions.
+    grey, directions, ambient_column, observed
+        As in :func:`~photofit.stereo.lambert.robust_lambert`.
     view : (P, 3) array
         Unit view vectors.
     start : NormalEstimate
         The robust Lambertian estimate (normals, albedo, noise model, its weights).
-    ambient_column : (K,) array, optional
-    observed : (P, K) bool array, optional
     lobe : {"phong", "blinn"}
     rounds, steps : int
         Alternations, and normal steps in each.
