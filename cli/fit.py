@@ -83,6 +83,7 @@ def _summary(result):
 def _fit_on_normal_map(args, mask, profile):
     """``fit IMAGE --normals FILE``: the image on a normal map (photofit.geometry_normals)."""
     from photofit.camera import OrthographicCamera, camera_from_dict
+    from photofit.clip import DEFAULT_CLIP, ClipPolicy
     from photofit.errors import PhotofitError
     from photofit.fit import fit
     from photofit.io.capture import find_sidecar, load_sidecar
@@ -107,12 +108,13 @@ def _fit_on_normal_map(args, mask, profile):
         linear, clipped = profile.apply(image, where=args.capture)
         result = fit(linear, camera, geometry, light_colour=args.light_colour or
                      profile.light_intensity(), ambient_colour=args.ambient or
-                     profile.ambient_intensity(), clipped=clipped, clip_margin_px=0, **options)
+                     profile.ambient_intensity(), clipped=clipped,
+                     clip=DEFAULT_CLIP.known_mask(), **options)
     else:
         curve = args.tone_curve or sidecar.get("image", {}).get("encoding") or (
             "srgb" if bit_depth == 8 else "linear")
         result = fit(image, camera, geometry, tone_curve="linear" if bit_depth == 32 else curve,
-                     saturation=None if bit_depth == 32 else 0.95,
+                     clip=ClipPolicy.for_bit_depth(bit_depth),
                      light_colour=args.light_colour, ambient_colour=args.ambient, **options)
     result.data["capture"] = {"image": os.path.basename(args.capture),
                               "sidecar": os.path.basename(sidecar_path) if sidecar_path else None,

@@ -18,7 +18,7 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
      correction from a ColorChecker; only the tone curve is given (the sensor's own), since
      estimating it is tested elsewhere. Made once per process per (sensor, noise, size).
 3. **fit**: :func:`photofit.fit.fit` with the capture's camera and geometry (and the mask,
-   not grown again: ``clip_margin_px=0``).
+   not grown again: ``DEFAULT_CLIP.known_mask()``, margin 0).
 4. **score** against the truth. What one image determines are products, and what camera
    scale stays in them depends on the calibration. After the known sensor is undone the
    camera's exposure :math:`e`, gains :math:`g` and colour matrix :math:`M` remain, so the
@@ -64,6 +64,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..clip import DEFAULT_CLIP
 from ..errors import PhotofitError, check_choice
 
 __all__ = ["CALIBRATIONS", "CLIP_MARGIN_PX", "CHART_LIGHT", "CHART_FRAME_MIN_SIZE", "Synthetic",
@@ -203,8 +204,9 @@ def _renderer_clamped(linear, sensor):
 
 #: Clipped regions grow by this many pixels before they are left out (the default of
 #: :func:`photofit.fit.fit` and of a calibration profile): noise lets pixels just below the clip
-#: through next to a clipped region. Each calibration grows its mask once, by this margin.
-CLIP_MARGIN_PX = 2
+#: through next to a clipped region. Each calibration grows its mask once, by this margin
+#: (:data:`photofit.clip.DEFAULT_CLIP`'s, as its saturation level is the known sensor's).
+CLIP_MARGIN_PX = DEFAULT_CLIP.margin_px
 
 
 def known_sensor(stored, sensor, clamp_radiance=False):
@@ -217,7 +219,7 @@ def known_sensor(stored, sensor, clamp_radiance=False):
     """
     from ..calibrate import grow_mask
 
-    linear, clipped = sensor.linearize(stored, saturation=0.95)
+    linear, clipped = sensor.linearize(stored, saturation=DEFAULT_CLIP.saturation)
     if clamp_radiance:
         clipped = clipped | _renderer_clamped(linear, sensor)
     return linear, grow_mask(clipped, CLIP_MARGIN_PX)
@@ -490,7 +492,7 @@ def run_case(case, benchmark):
         if linear is None:
             raise PhotofitError(message)
         result = fit(linear, scene.camera, _fit_geometry(scene), model=params["fit_model"],
-                     clipped=clipped, clip_margin_px=0)  # grown once, by the calibration
+                     clipped=clipped, clip=DEFAULT_CLIP.known_mask())  # grown once already
     except PhotofitError as exc:
         result = None
         message = str(exc)

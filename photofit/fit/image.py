@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..clip import ClipPolicy
 from ..errors import PhotofitError
 from ..model import Light
 from .result import FitResult
@@ -22,7 +23,7 @@ __all__ = ["fit"]
 
 def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", gamma=2.2,
         saturation=0.95, light_colour=None, ambient_colour=None, robust=True, clipped=None,
-        clip_margin_px=2, censor=True, tone_curve_known=True):
+        clip_margin_px=2, censor=True, tone_curve_known=True, clip=None):
     """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
 
     Parameters
@@ -49,10 +50,12 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
         Treat pixels at the saturation level as censored (default) rather than leave them out.
     tone_curve_known : bool
         False when ``tone_curve`` was assumed (adds a warning).
+    clip : photofit.clip.ClipPolicy, optional
+        The three above in one object (:mod:`photofit.clip`); when given it replaces
+        ``saturation``, ``clip_margin_px`` and ``censor``.
     """
     # start-up cost: photofit.calibrate's package imports scipy, photofit.geometry the
     # sphere detection; `import photofit.fit` stays light
-    from ..calibrate.levels import grow_mask
     from ..calibrate.tone import decode
     from ..geometry import mesh_surface, sphere_surface
 
@@ -78,22 +81,23 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     else:
         surface = mesh_surface(geometry["mesh"], camera, mask)
     stored = surface.values(image)
+    if clip is None:
+        clip = ClipPolicy(saturation, clip_margin_px, "censored" if censor else "dropped")
     censored = None
-    if clipped is None and saturation is not None and censor:
-        censored = stored >= saturation
+    if clipped is None and clip.saturation is not None and clip.censored:
+        censored = stored >= clip.saturation
         dropped = np.zeros(len(stored), bool)
         if censored.all():
             return FitResult(False, "every object pixel is saturated")
     else:
         if clipped is None:
-            clipped = (np.any(image >= saturation, axis=2) if saturation is not None
-                       else np.zeros(camera.shape, bool))
-        dropped = grow_mask(clipped, clip_margin_px).ravel()[surface.pixels]
+            clipped = clip.clipped(image)
+        dropped = clip.grown(clipped).ravel()[surface.pixels]
         if dropped.all():
             return FitResult(False, "every object pixel is saturated")
     values = decode(stored, tone_curve, gamma) if tone_curve != "linear" else stored
     if censored is not None and censored.any():
-        level = np.full(3, float(saturation))
+        level = np.full(3, float(clip.saturation))
         level = decode(level[None], tone_curve, gamma)[0] if tone_curve != "linear" else level
         values = np.where(censored, level, values)
     rows, cols = np.divmod(surface.pixels, camera.width)
@@ -118,9 +122,8 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
             result.data["metrics"]["pixels_in_cast_shadow"] = int(shadowed.sum())
         # the clipped regions grown by the margin (what a comparison of values leaves out)
         result.data["metrics"]["pixels_saturated"] = int(dropped.sum()) if censored is None \
-            else int(grow_mask(np.any(image >= saturation, axis=2), clip_margin_px)
-                     .ravel()[surface.pixels].sum())
-        result.data["assumed"] = {"tone_curve": tone_curve, "saturation": saturation,
+            else int(clip.grown(clip.clipped(image)).ravel()[surface.pixels].sum())
+        result.data["assumed"] = {"tone_curve": tone_curve, "saturation": clip.saturation,
                                   "clipped": "censored (at least the saturation level)"
                                   if censored is not None else "left out",
                                   "geometry": geometry.get("kind"),

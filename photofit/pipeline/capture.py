@@ -21,6 +21,7 @@ import numpy as np
 
 from ..calibrate.tone import decode
 from ..camera import OrthographicCamera, camera_from_dict
+from ..clip import DEFAULT_CLIP, ClipPolicy
 from ..errors import PhotofitError
 from ..fit import fit
 from ..fit.tone_choice import decide_tone_curve, sphere_tone
@@ -65,19 +66,14 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
     centre, radius = sphere_from_circle(camera, circle)
     geometry = {"kind": "sphere", "centre_camera": centre, "radius": radius}
     if profile is not None:
-        if tone_curve is not None:
-            raise PhotofitError("--tone-curve: not with a calibration profile (it has its own)")
-        linear, clipped = profile.apply(image, where=path)
-        result = fit(linear, camera, geometry, mask=silhouette, model=model,
-                     light_colour=profile.light_intensity() if light_colour is None
-                     else light_colour, ambient_colour=profile.ambient_intensity()
-                     if ambient_colour is None else ambient_colour, robust=robust,
-                     clipped=clipped, clip_margin_px=0)
+        result = _fit_profiled(image, path, camera, geometry, profile, tone_curve,
+                               mask=silhouette, model=model, light_colour=light_colour,
+                               ambient_colour=ambient_colour, robust=robust)
     else:  # the one rule of photofit lights too: named, else estimated from the sphere
         choice = decide_tone_curve("linear" if bit_depth == 32 else tone_curve)
         curve, gamma, estimate = sphere_tone(choice, image, camera, centre, radius, silhouette)
         result = fit(image, camera, geometry, mask=silhouette, model=model, tone_curve=curve,
-                     gamma=gamma, saturation=None if bit_depth == 32 else 0.95,
+                     gamma=gamma, clip=ClipPolicy.for_bit_depth(bit_depth),
                      light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
                      tone_curve_known=tone_curve not in (None, "auto") or bit_depth == 32)
         _state_tone(result, choice, estimate)
@@ -86,6 +82,20 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
                                                      "radius": circle.radius,
                                                      "rim_fraction": circle.rim_fraction}}
     return result
+
+
+def _fit_profiled(image, where, camera, geometry, profile, tone_curve, **options):
+    """:func:`photofit.fit.fit` on ``image`` corrected by a calibration ``profile``: its
+    clipped mask (already grown) left out, its light and ambient intensities unless given."""
+    if tone_curve is not None:
+        raise PhotofitError("tone_curve: not with a calibration profile (it has its own)")
+    linear, clipped = profile.apply(image, where=where)
+    if options["light_colour"] is None:
+        options["light_colour"] = profile.light_intensity()
+    if options["ambient_colour"] is None:
+        options["ambient_colour"] = profile.ambient_intensity()
+    return fit(linear, camera, geometry, tone_curve="linear", clipped=clipped,
+               clip=DEFAULT_CLIP.known_mask(), **options)
 
 
 def capture_scene(path):
@@ -165,16 +175,9 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
     image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path = capture_scene(path)
     image_block = sidecar.get("image", {})
     if profile is not None:
-        if tone_curve is not None:
-            raise PhotofitError("--tone-curve: not with a calibration profile (it has its own)")
-        linear, clipped = profile.apply(image, where=image_path)
-        if light_colour is None:
-            light_colour = profile.light_intensity()
-        if ambient_colour is None:
-            ambient_colour = profile.ambient_intensity()
-        result = fit(linear, camera, geometry, mask=mask, model=model, tone_curve="linear",
-                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
-                     clipped=clipped, clip_margin_px=0)
+        result = _fit_profiled(image, image_path, camera, geometry, profile, tone_curve,
+                               mask=mask, model=model, light_colour=light_colour,
+                               ambient_colour=ambient_colour, robust=robust)
         if result:
             result.data["assumed"]["calibration"] = {
                 "saturation_level": profile.saturation_level,
@@ -197,12 +200,13 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
                                 "capture's geometry is not one (name the curve instead)")
         if curve not in ("srgb", "gamma", "linear"):
             raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone "
-                                "without a calibration; give --tone-curve srgb, gamma or linear, "
-                                "or --calib PROFILE")
+                                "without a calibration (profile=...); name the curve: srgb, "
+                                "gamma or linear (tone_curve=...)")
+        clip = ClipPolicy.for_bit_depth(bit_depth)
         result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
-                     gamma=gamma, saturation=None if bit_depth == 32 else 0.95,
-                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
-                     clipped=clipped, clip_margin_px=0 if clipped is not None else 2,
+                     gamma=gamma, light_colour=light_colour, ambient_colour=ambient_colour,
+                     robust=robust, clipped=clipped,
+                     clip=clip if clipped is None else clip.known_mask(),
                      tone_curve_known=tone_curve not in (None, "auto") or
                      "encoding" in image_block)
         if choice is not None:

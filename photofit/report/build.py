@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..clip import DEFAULT_CLIP
 from ..errors import PhotofitError
 from .rerender import REPORT_SUBDIVISIONS, FittedShading, check_fit_data
 
@@ -35,11 +36,13 @@ __all__ = ["MODES", "CLIP_MARGIN_PX", "Report", "CaptureView", "load_capture_vie
 #: The shading modes compared, in the notes' order.
 MODES = ("flat", "gouraud", "phong")
 
-#: Growth of the clipped pixels found from the saturation level, as in :func:`photofit.fit.fit`.
-CLIP_MARGIN_PX = 2
+#: Growth of the clipped pixels found from the saturation level, as in :func:`photofit.fit.fit`
+#: (:data:`photofit.clip.DEFAULT_CLIP`).
+CLIP_MARGIN_PX = DEFAULT_CLIP.margin_px
 
-#: The fit's saturation level when its data does not say (:func:`photofit.fit.fit_capture`).
-DEFAULT_SATURATION = 0.95
+#: The fit's saturation level when its data does not say (:func:`photofit.pipeline.capture.
+#: fit_capture`).
+DEFAULT_SATURATION = DEFAULT_CLIP.saturation
 
 
 @dataclass(frozen=True)
