@@ -36,7 +36,8 @@ def add_parser(commands):
     p.add_argument("--normals", metavar="FILE",
                    help="fit on this normal map instead of the sidecar's geometry (16-bit PNG or "
                         "EXR of (n+1)/2 codes, .npy or .mat, e.g. photofit normals' normal.npy); "
-                        "the camera is the sidecar's, or orthographic without one; no report")
+                        "the camera is the sidecar's, or orthographic without one; with a "
+                        "folder, the object's joint material over its images and listed lights")
     p.add_argument("--detect-sphere", action="store_true",
                    help="no sidecar: find the sphere in the image (orthographic camera assumed; "
                         "default tone curve: auto, sRGB where it explains the sphere's shading, "
@@ -90,9 +91,8 @@ def _fit_on_normal_map(args, mask, profile):
     from photofit.io.images import read_image
     from photofit.io.normalmap import read_normal_map
 
-    if args.detect_sphere or args.report or os.path.isdir(args.capture):
-        raise PhotofitError("--normals: not with --detect-sphere, --report or a folder (the map "
-                            "is the geometry of one image)")
+    if args.detect_sphere:
+        raise PhotofitError("--normals: not with --detect-sphere (the map is the geometry)")
     image, bit_depth = read_image(args.capture)
     sidecar_path = find_sidecar(args.capture)
     sidecar = load_sidecar(sidecar_path) if sidecar_path else {}
@@ -119,7 +119,7 @@ def _fit_on_normal_map(args, mask, profile):
     result.data["capture"] = {"image": os.path.basename(args.capture),
                               "sidecar": os.path.basename(sidecar_path) if sidecar_path else None,
                               "normals": os.path.basename(args.normals)}
-    return result
+    return result, (normals, inside)
 
 
 def run(args):
@@ -168,7 +168,7 @@ def run(args):
 
                 profile = read_profile(args.calib)
             data = fit_light_set(args.capture, args.tone_curve, args.model, args.mask,
-                                 progress=progress, profile=profile)
+                                 progress=progress, profile=profile, normals=args.normals)
         write_json(output, data, args.force)
         tone = data["tone_curve"]
         print(f"tone curve: {tone['curve']}"
@@ -193,9 +193,9 @@ def run(args):
         from photofit.io.profile import read_profile
 
         profile = read_profile(args.calib)
+    normal_map = None
     if args.normals:
-        result = _fit_on_normal_map(args, mask, profile)
-        report = None  # the report re-renders the sidecar's geometry, not a normal map
+        result, normal_map = _fit_on_normal_map(args, mask, profile)
     elif args.detect_sphere:
         from photofit.pipeline.capture import fit_detected_sphere
 
@@ -219,7 +219,8 @@ def run(args):
         from photofit.report import build_report
 
         try:
-            page = build_report(args.capture, result, profile=profile).html()
+            extra = {} if normal_map is None else {"normals": normal_map}
+            page = build_report(args.capture, result, profile=profile, **extra).html()
         except PhotofitError as exc:
             raise PhotofitError(f"{exc} (the report; --no-report writes the fit without it)"
                                 ) from None

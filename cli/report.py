@@ -28,6 +28,8 @@ def add_parser(commands):
     p.add_argument("--calib", metavar="PROFILE",
                    help="the calibration profile the fit corrected the capture with (photofit "
                         "fit --calib)")
+    p.add_argument("--normals", metavar="FILE",
+                   help="the normal map the fit was made on (photofit fit --normals)")
     p.add_argument("--subdivisions", type=whole_number(0, 8), default=REPORT_SUBDIVISIONS,
                    metavar="N",
                    help="icosphere for a sphere: 20*4^N faces (default "
@@ -51,7 +53,13 @@ def run(args):
         from photofit.io.profile import read_profile
 
         profile = read_profile(args.calib)
-    report = build_report(args.capture, data, subdivisions=args.subdivisions, profile=profile)
+    normals = None
+    if args.normals:  # its size is checked against the capture's by the report
+        from photofit.io.normalmap import read_normal_map
+
+        normals = read_normal_map(args.normals)
+    report = build_report(args.capture, data, subdivisions=args.subdivisions, profile=profile,
+                          normals=normals)
     check_output_path(output, args.force)  # after the inputs: their errors come first
     write_report(report, output, args.force)
     print(format_metrics(report))

@@ -137,6 +137,20 @@ def test_fit_normals_on_the_command_line(tmp_path, capsys):
                                np.linalg.norm([0.303, 0.505, 0.808]), atol=2e-4)
     assert data["shininess"]["value"] == pytest.approx(40, rel=0.01)
     assert data["capture"]["normals"] == "n.png"
+    # its report, as the sphere fit's: the map's own mesh re-rendered in the three modes
+    printed = capsys.readouterr().out
+    page = (tmp_path / "fit_report.html").read_text()
+    assert f"wrote {tmp_path / 'fit_report.html'}" in printed
+    assert page.count("data:image/png;base64,") >= 3 and "normals" in page
+    assert main(["report", str(SAMPLES / "glossy-sphere.png"), str(out), "--normals",
+                 str(tmp_path / "n.png"), "-o", str(tmp_path / "again.html")]) == 0
+    phong = [line for line in capsys.readouterr().out.splitlines() if "phong" in line]
+    assert phong and float(phong[0].split("PSNR")[1].split("dB")[0]) > 30, phong
+    assert main(["report", str(SAMPLES / "glossy-sphere.png"), str(out), "-o",
+                 str(tmp_path / "no.html")]) == 2  # the map is needed: not the sidecar's sphere
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "normal map 'n.png'" in err, err
+    assert not (tmp_path / "no.html").exists()
     small = tmp_path / "small.npy"
     np.save(small, normals[:100, :100])
     assert main(["fit", str(SAMPLES / "glossy-sphere.png"), "--normals", str(small),

@@ -138,8 +138,7 @@ def test_a_self_shadowing_light_set_from_the_command_line(tmp_path, capsys):
     import json
 
     import trimesh
-
-    from cli.main import main
+    from photofit_cli.main import main
 
     mesh = bumps(48)
     trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(tmp_path / "bumps.obj")

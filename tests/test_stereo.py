@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from photofit_cli.main import main
 
-from cli.main import main
 from photofit import PhotofitError
 from photofit.model import Light, Material
 from photofit.stereo import angular_errors, estimate_normals
@@ -354,3 +354,34 @@ def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.endswith("light_directions.txt: no such file (the lights must be known: --lights "
                         "DIR, e.g. what photofit lights wrote from a sphere under them)\n"), err
+
+
+def test_fit_a_folder_on_a_normal_map_given_or_estimated(tmp_path, capsys):
+    """``photofit fit DIR --normals MAP``: the object's material jointly over its 12 images with
+    their listed lights, on its ground-truth map and on the map ``photofit normals`` estimated
+    (kd 0.7 x C_s (0.9, 0.6, 0.4), ks 0.3, n 40)."""
+    folder = tmp_path / "capsule"
+    write_capsule_set(folder)
+    assert main(["normals", str(folder), "-o", str(tmp_path / "stereo")]) == 0
+    for name, normals in (("given", folder / "Normal_gt.png"),
+                          ("estimated", tmp_path / "stereo" / "normal.npy")):
+        out = tmp_path / f"{name}.json"
+        assert main(["fit", str(folder), "--normals", str(normals), "-o", str(out)]) == 0
+        data = json.loads(out.read_text())
+        print(name, data["diffuse_rgb"]["value"], data["specular_rgb"]["value"],
+              data["shininess"]["value"])
+        assert data["model"] == "phong" and data["images"] == 12
+        np.testing.assert_allclose(data["diffuse_rgb"]["value"], [0.63, 0.42, 0.28], rtol=0.05)
+        np.testing.assert_allclose(data["specular_rgb"]["value"], 0.3, rtol=0.15)
+        assert data["shininess"]["value"] == pytest.approx(40, rel=0.15)
+        low, high = data["diffuse_rgb"]["ci95"]
+        assert np.all(np.array(high) > np.array(low))
+        assert data["assumed"]["normals"].startswith(f"normal map {normals.name}")
+        assert "sphere" not in data["assumed"]
+    assert "wrote" in capsys.readouterr().out
+    small = tmp_path / "small.npy"
+    np.save(small, np.load(tmp_path / "stereo" / "normal.npy")[:32])
+    assert main(["fit", str(folder), "--normals", str(small), "-o", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "small.npy" in err, err
+    assert not (tmp_path / "x.json").exists()

@@ -109,19 +109,21 @@ def set_geometry(light_set, detect=False, jobs=None):
 
 
 def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=None,
-                     profile=None):
+                     profile=None, surface=None):
     """Read every image once and keep its values at an even sample of the sphere's pixels.
 
     ``max_pixels=None`` keeps every sphere pixel (the chrome fit needs the highlight's
     neighbourhood at full resolution). With a calibration ``profile`` the values are its
     linear ones (tone curve, black level, colour, vignetting undone) and its clipped mask.
+    A ``surface`` (e.g. a normal map's, :mod:`photofit.pipeline.mapset`) replaces the sphere.
     """
     from ..geometry import sphere_surface
     from . import read_set_images
 
     camera = geometry.camera
-    surface = sphere_surface(camera, geometry.centre, geometry.radius, geometry.mask,
-                             edge_margin_px=1.5)
+    if surface is None:
+        surface = sphere_surface(camera, geometry.centre, geometry.radius, geometry.mask,
+                                 edge_margin_px=1.5)
     if max_pixels is not None and len(surface.pixels) > max_pixels:
         step = int(np.ceil(len(surface.pixels) / max_pixels))
         keep = np.zeros(len(surface.pixels), bool)
@@ -250,11 +252,14 @@ def _each_alone(samples, choice, fit):
 
 
 def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_path=None,
-                  jobs=None, progress=None, max_pixels=20000, gamma=None, profile=None):
+                  jobs=None, progress=None, max_pixels=20000, gamma=None, profile=None,
+                  normals=None):
     """:func:`photofit.fit.joint.fit_known_lights` on a light-set folder with its listed lights.
 
     The tone curve follows :func:`photofit.fit.tone_choice.decide_tone_curve` (the sidecar's,
-    else one gamma estimated from the set). Returns the ``photofit.fit`` JSON data.
+    else one gamma estimated from the set). The geometry is the set's sphere, or the object
+    of the normal map ``normals`` (:func:`photofit.pipeline.mapset.map_geometry`). Returns the
+    ``photofit.fit`` JSON data.
     """
     from ..fit.joint import fit_known_lights
     from ..fit.tone_choice import apply_tone_curve
@@ -266,12 +271,20 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
         raise PhotofitError(f"{os.path.join(os.fspath(folder), 'light_directions.txt')}: no "
                             "such file (a joint fit with known lights needs them; photofit "
                             "lights estimates them)")
-    geometry = set_geometry(light_set, jobs=jobs)
+    surface = None
+    if normals is None:
+        geometry = set_geometry(light_set, jobs=jobs)
+    else:
+        from .mapset import map_geometry
+
+        geometry, surface = map_geometry(light_set, normals)
     choice = _choice(tone_curve, geometry, gamma, profile)
-    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile)
+    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile,
+                               surface)
     used = ~samples.clipped
     if used.sum() < 50:
-        raise PhotofitError(f"{folder}: fewer than 50 sphere pixels are unsaturated")
+        raise PhotofitError(f"{folder}: fewer than 50 {'sphere' if normals is None else 'object'}"
+                            " pixels are unsaturated")
     linear = apply_tone_curve(samples.values, choice)
     joint = fit_known_lights(linear, samples.surface.normals, samples.surface.view,
                              light_set.directions, light_set.intensities, model, used,
@@ -286,7 +299,8 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
             **joint, "light": None,
             "metrics": {"pixels_used": int(used.sum()), "residual_rmse": joint["residual_rmse"],
                         "fit_time_s": joint["fit_time_s"], "images": joint["images"]},
-            "assumed": {"tone_curve": tone, "sphere": geometry.source,
+            "assumed": {"tone_curve": tone,
+                        ("sphere" if normals is None else "normals"): geometry.source,
                         "lights": "the folder's light_directions.txt and "
                                   "light_intensities.txt (fixed)",
                         "clipped_pixels_left_out": int(samples.clipped.sum())},

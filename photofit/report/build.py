@@ -113,10 +113,13 @@ def _saturation_clipped(stored, bit_depth, assumed):
     return clipped_mask(stored, level, CLIP_MARGIN_PX)
 
 
-def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, profile=None):
+def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, profile=None,
+                      normals=None):
     """Read the capture of a fit, with its sidecar or as the fit detected its sphere, and
     linearise it as the fit did: with the calibration ``profile``, or the fit's tone curve;
-    its clipped pixels as the fit found them (module docstring)."""
+    its clipped pixels as the fit found them (module docstring). ``normals``: the ``(map,
+    mask)`` the fit was made on (``photofit fit --normals``), in place of the sidecar's
+    geometry (a capture without a sidecar: orthographic, one unit per pixel, as the fit)."""
     from ..camera import OrthographicCamera
     from ..pipeline.capture import capture_scene, clipped_beside
     from .rerender import sphere_mesh
@@ -127,10 +130,21 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     if assumed.get("calibration") is not None and profile is None:
         raise PhotofitError(f"{capture_path}: the fit corrected it with a calibration profile; "
                             "give the same profile (--calib PROFILE)")
+    if recorded.get("normals") is not None and normals is None:
+        raise PhotofitError(f"{capture_path}: the fit was made on the normal map "
+                            f"{recorded['normals']!r}; give it (--normals FILE)")
     curve = assumed.get("tone_curve")
     gamma = 2.2
     listed = None
-    if recorded.get("detected_sphere_px") is not None and recorded.get("sidecar") is None:
+    if normals is not None and recorded.get("sidecar") is None:
+        from ..io.images import read_image
+
+        stored, bit_depth = read_image(capture_path)
+        image_path = capture_path
+        camera = OrthographicCamera(stored.shape[1], stored.shape[0], 1.0, 1.0)
+        curve = curve or ("srgb" if bit_depth == 8 else "linear")
+        gamma = float(assumed.get("gamma", gamma))
+    elif recorded.get("detected_sphere_px") is not None and recorded.get("sidecar") is None:
         from ..geometry import Circle, sphere_from_circle
         from ..io.images import read_image
 
@@ -160,6 +174,12 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     if isinstance(fitted_name, str) and fitted_name != name:
         raise PhotofitError(f"{capture_path}: the fit was made from {fitted_name!r}, not from "
                             "this capture")
+    if normals is not None:
+        if np.shape(normals[0])[:2] != camera.shape:
+            raise PhotofitError(f"normals: the map is {np.shape(normals[0])[1]}x"
+                                f"{np.shape(normals[0])[0]} but {name} is {camera.width}x"
+                                f"{camera.height}")
+        geometry = {"kind": "normals", "normals": normals[0], "mask": normals[1]}
     if geometry["kind"] == "sphere":
         mesh = sphere_mesh(camera, geometry["centre_camera"], geometry["radius"], subdivisions)
     elif geometry["kind"] == "normals":  # the map's own mesh: its normals are the G-buffer's
@@ -227,7 +247,8 @@ def _score(linear, renders, compared, window):
     return metrics
 
 
-def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profile=None):
+def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profile=None,
+                 normals=None):
     """Re-render a fit in flat, Gouraud and Phong shading and score it against its capture.
 
     Parameters
@@ -243,6 +264,9 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
     profile : photofit.calibrate.profile.CalibrationProfile, optional
         The calibration the fit corrected the capture with (``photofit fit --calib``); without
         one the capture is decoded with the fit's tone curve.
+    normals : ((H, W, 3) array, (H, W) bool array), optional
+        The normal map and its mask the fit was made on (``photofit fit --normals``): the
+        re-renders are of the map's own mesh (:func:`photofit.stereo.integrate.normal_map_mesh`).
 
     Returns
     -------
@@ -254,7 +278,7 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
 
     data = fit_data.to_dict() if hasattr(fit_data, "to_dict") else fit_data
     check_fit_data(data)
-    view = load_capture_view(capture_path, data, subdivisions, profile)
+    view = load_capture_view(capture_path, data, subdivisions, profile, normals)
     linear = view.linear
     shading = FittedShading.from_fit(data)
     renders, covered = rerender_modes(data, view.mesh, view.camera, MODES)
