@@ -11,7 +11,10 @@ SHADING_MODES = ("flat", "gouraud", "phong")
 #: photofit.raster.CULL_MODES (its keys).
 CULL_MODES = ("none", "back", "front")
 #: photofit.fit.MODELS.
-MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
+MODELS = ("auto", "lambert", "phong", "blinn", "ggx", "beckmann", "ggx-lambert",
+          "beckmann-lambert", "auto-all")
+#: photofit.fit.lightset.SET_MODELS (the joint set fit has no microfacet families yet).
+SET_MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
 #: photofit.calibrate.tone.TONE_CURVES.
 TONE_CURVES = ("srgb", "gamma", "linear")
 #: photofit.io.images.IMAGE_WRITE_SUFFIXES (its keys).
@@ -37,7 +40,8 @@ DISTRIBUTIONS = ("ggx", "beckmann")
 #: Each name above -> (module, attribute) of the library's constant (for the test).
 LIBRARY = {name: (module, name) for name, module in {
     "SHADING_MODES": "photofit.raster", "CULL_MODES": "photofit.raster",
-    "MODELS": "photofit.fit", "TONE_CURVES": "photofit.calibrate.tone",
+    "MODELS": "photofit.fit", "SET_MODELS": "photofit.fit.lightset",
+    "TONE_CURVES": "photofit.calibrate.tone",
     "IMAGE_WRITE_SUFFIXES": "photofit.io.images", "REPORT_SUBDIVISIONS": "photofit.report",
     "PROJECTIONS": "photofit.camera", "MESH_SUFFIXES": "photofit.mesh",
     "SHININESS_RANGE": "photofit.model", "SPECULAR_TINTS": "photofit.model",

@@ -10,7 +10,7 @@ OUTPUT_LISTS = ("filenames.txt", "light_directions.txt", "light_intensities.txt"
 
 
 def add_parser(commands):
-    from .choices import MODELS, TONE_CURVES
+    from .choices import SET_MODELS, TONE_CURVES
 
     p = commands.add_parser(
         "lights", help="calibrate the lights of a photo set from its sphere",
@@ -27,7 +27,7 @@ def add_parser(commands):
     p.add_argument("folder", help="the photo set")
     p.add_argument("--chrome", action="store_true",
                    help="the sphere is a mirror: the light from a blob fitted to each highlight")
-    p.add_argument("--model", choices=MODELS, default="auto",
+    p.add_argument("--model", choices=SET_MODELS, default="auto",
                    help="the sphere's material: auto (default: the lower BIC of Lambert and "
                         "Phong over the set), lambert, phong, blinn, auto-all")
     p.add_argument("--tone-curve", choices=("auto", *TONE_CURVES),

@@ -287,12 +287,19 @@ def specular_factor(light_dir, normal, view_dir, shininess, lobe="phong"):
         Unit vectors L, N and V.
     shininess : float or (...) array_like
         The exponent n.
-    lobe : {"phong", "blinn"}
+    lobe : {"phong", "blinn"} or another specular lobe of :mod:`photofit.lobes`
+        For a registry lobe (``"ggx"``, ``"beckmann"``), ``shininess`` is the fitter's shape
+        slot (:meth:`photofit.lobes.Parameter.to_slot`: 1/alpha) and one light direction is
+        taken for all points.
 
     Returns
     -------
     (...) ndarray
     """
+    if lobe not in _SPECULAR_LOBES:
+        from .lobes import slot_factor  # the registry builds on this module
+
+        return slot_factor(light_dir, normal, view_dir, shininess, lobe)
     ufunc = _SPECULAR_LOBES[check_choice("lobe", lobe, _SPECULAR_LOBES)]
     with np.errstate(**_QUIET):
         light_dir, normal, view_dir, shininess = _common_float(light_dir, normal, view_dir,

@@ -143,7 +143,11 @@ def test_microfacet_is_walters(distribution, alpha):
     light, normals, view = points()
     out = evaluate(light, normals, view, distribution, "lambert", alpha)
     expected = walter(normals, view, light, alpha, distribution)
-    assert np.abs(out[:, 3] - expected).max() <= 1e-12 * expected.max()
+    peak = ((MITSUBA_ETA - 1) / (MITSUBA_ETA + 1)) ** 2 / (4 * np.pi * alpha**2)
+    assert np.abs(out[:, 3] * peak - expected).max() <= 1e-12 * expected.max()
+    # the registry's unit: 1 at the highlight's centre under head-on light
+    head_on = evaluate([0, 0, 1.0], [[0, 0, 1.0]], [0, 0, 1.0], distribution, "lambert", alpha)
+    assert head_on[0, 3] == pytest.approx(1.0, rel=1e-12)
 
 
 def hemisphere(count=1200):

@@ -348,9 +348,12 @@ def test_bench_matrix_renderer_axis():
     assert matte["metrics"]["angle_error_deg"] < 0.01  # 1e-5 measured
     for key in ("diffuse_max", "ambient_max"):
         assert abs(matte["metrics"]["rel_error"][key]) < 2e-3  # <= 1e-4 measured
-    # glossy: a GGX rough plastic, nominal truth; the fit still finds a highlight
-    assert glossy["success"] and glossy["metrics"]["model"] == "phong"
-    assert glossy["metrics"]["angle_error_deg"] < 0.15  # 0.045 measured
+    # glossy: a GGX rough plastic (alpha 0.22) in a constant environment, nominal truth; BIC
+    # takes the microfacet family (Phong before). 0.21 deg measured, 0.045 with Phong: the
+    # environment's reflection off the coating (rising toward the silhouette) is no model's
+    # constant ambient term, and here it pulls the GGX fit's light more than Phong's
+    assert glossy["success"] and glossy["metrics"]["model"] == "ggx"
+    assert glossy["metrics"]["angle_error_deg"] < 0.3
     with pytest.raises(PhotofitError, match="unknown renderer 'povray'"):
         parse_definition({"name": "x", "axes": {"renderer": ["povray"]}}, "x.json")
 
@@ -419,7 +422,9 @@ def test_bench_table_and_its_command(tmp_path, capsys):
     rows = run_mitsuba_check(cases)
     table = format_table(rows).splitlines()
     assert len(table) == 4 and table[2].startswith("| diffuse | 8-bit-srgb | persp | lambert |")
-    assert table[3].startswith("| roughplastic beckmann a=0.2 | float | ortho | phong |")
-    assert rows[1]["bsdf"]["alpha"] == 0.2 and set(rows[1]["auto"]["bic"]) == {"lambert", "phong"}
+    assert table[3].startswith("| roughplastic beckmann a=0.2 | float | ortho | beckmann |")
+    assert rows[1]["bsdf"]["alpha"] == 0.2
+    assert set(rows[1]["auto"]["bic"]) == {"lambert", "phong", "ggx", "beckmann"}
+    assert abs(rows[1]["auto"]["alpha_error_pct"]) < 10
     assert main(["bench", "mitsuba", "--size", "8"]) == 2
     assert "--size: must be in 32..2048" in capsys.readouterr().err

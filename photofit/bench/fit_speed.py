@@ -6,8 +6,10 @@ Lambert fit (closed form and robust refinement) and Phong fit (Lambert start, sh
 Levenberg-Marquardt with the analytic Jacobian) are timed against
 ``scipy.optimize.least_squares`` over all eleven parameters jointly with its default
 finite-difference Jacobian, started from a generic guess (light toward the camera, n = 10).
-Both accuracies are printed. Run on one core: :func:`run_in_one_core` starts a process with
-the BLAS and numba thread counts set to 1.
+Both accuracies are printed. A Cook-Torrance row (:data:`MICROFACET`: GGX, alpha 0.1, the
+coated diffuse, rendered by the scanline shader with the registry's lobes) times
+``fit_surface(model="ggx")`` on the same sphere. Run on one core: :func:`run_in_one_core`
+starts a process with the BLAS and numba thread counts set to 1.
 """
 
 from __future__ import annotations
@@ -42,6 +44,41 @@ def _capture(size, seed=0):
     values = surface.values(image).astype(np.float64)
     values += np.random.default_rng(seed).normal(0.0, NOISE, values.shape)
     return values, surface, material, light
+
+
+#: The Cook-Torrance row's truth: GGX with the coated diffuse (Mitsuba's rough plastic).
+MICROFACET = {"family": "ggx", "alpha": 0.1, "rho": [0.6, 0.5, 0.4], "ambient": 0.02,
+              "sigma": 0.35}
+
+
+def _microfacet_capture(size, seed=0):
+    """A GGX sphere (:data:`MICROFACET`) by the scanline shader, with the same noise."""
+    from ..geometry import sphere_surface
+    from ..lobes import FAMILIES, evaluate
+    from ..raster import project_mesh, rasterize
+    from ..raster.shading import shade_fragments_with
+    from ..synth.scene import sphere_scene
+
+    truth = MICROFACET
+    specular, diffuse = FAMILIES[truth["family"]]
+    direction = np.asarray(LIGHT) / np.linalg.norm(LIGHT)
+
+    def colour_at(normal, view):
+        out = evaluate(direction, normal, np.broadcast_to(view, normal.shape), specular,
+                       diffuse, truth["alpha"])
+        return (np.outer(out[:, 0], truth["rho"]) + truth["ambient"]
+                + truth["sigma"] * out[:, 3][:, None]).astype(np.float32)
+
+    from ..model import Light, Material
+
+    scene = sphere_scene(Material(), Light(direction=LIGHT), size, size)
+    screen = project_mesh(scene.mesh, scene.camera)
+    image = shade_fragments_with(rasterize(screen, scene.camera), screen, scene.camera,
+                                 colour_at, "phong").reshape(size, size, 3)
+    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"], 1.0)
+    values = surface.values(image).astype(np.float64)
+    values += np.random.default_rng(seed).normal(0.0, NOISE, values.shape)
+    return values, surface, direction
 
 
 def _median_s(function, repeats):
@@ -107,6 +144,15 @@ def run_fit_benchmark(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
                          float(np.mean(data["specular_rgb"]["value"])), light, material),
         "scaling": [],
     }
+    mv, ms, direction = _microfacet_capture(512)
+    ggx_s, ggx = _median_s(lambda: fit_surface(mv, ms.normals, ms.view,
+                                               model=MICROFACET["family"]), repeats)
+    report["ggx_ms"] = ggx_s * 1e3
+    report["ggx"] = {"angle_error_deg": float(np.degrees(np.arccos(np.clip(
+        np.dot(ggx.data["light"]["direction"], direction), -1, 1)))),
+        "alpha_rel_error": abs(ggx.data["roughness"]["alpha"] / MICROFACET["alpha"] - 1),
+        "ks_rel_error": abs(float(np.mean(ggx.data["specular_rgb"]["value"]))
+                            / MICROFACET["sigma"] - 1)}
     if naive:
         naive_s, (direction, n, ks) = _median_s(lambda: _naive_fit(values, surface), 1)
         report["naive_ms"] = naive_s * 1e3
@@ -130,6 +176,11 @@ def format_fit_report(report):
     p = report["phong"]
     lines.append(f"| photofit Phong | {report['phong_ms']:.1f} | {p['angle_error_deg']:.4f} | "
                  f"{p['shininess_rel_error']:.2e} | {p['ks_rel_error']:.2e} |")
+    if "ggx_ms" in report:
+        g = report["ggx"]
+        lines.append(f"| photofit Cook-Torrance GGX (coated diffuse; alpha rel. error in the n "
+                     f"column) | {report['ggx_ms']:.1f} | {g['angle_error_deg']:.4f} | "
+                     f"{g['alpha_rel_error']:.2e} | {g['ks_rel_error']:.2e} |")
     if "naive_ms" in report:
         q = report["naive"]
         lines.append(f"| naive least_squares, all 12 parameters | {report['naive_ms']:.1f} | "

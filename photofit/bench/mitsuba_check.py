@@ -143,6 +143,11 @@ def run_case(case):
                  "bic": {name: c["bic"] for name, c in
                          data["model_selection"]["candidates"].items()}}
         entry["clean_psnr_db"] = _clean_psnr(data, render, floating)
+        if "roughness" in data:
+            entry["alpha"] = data["roughness"]["alpha"]
+            if "alpha" in case.bsdf:
+                entry["alpha_error_pct"] = float(100 * (data["roughness"]["alpha"]
+                                                        / case.bsdf["alpha"] - 1))
         equivalent = render.truth["notes_model_equivalent"]
         if equivalent is not None:
             fitted = np.asarray(data["diffuse_rgb"]["value"])
@@ -172,8 +177,8 @@ def _cell(entry, key, digits):
 def format_table(rows):
     """A Markdown table of the rows."""
     lines = ["| case | encoding | projection | model chosen | light error ° | Lambert light "
-             "error ° | albedo error % | PSNR dB | clean PSNR dB |",
-             "|---|---|---|---|---:|---:|---:|---:|---:|"]
+             "error ° | albedo error % | PSNR dB | clean PSNR dB | alpha | alpha error % |",
+             "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for row in rows:
         main = row.get("auto") or row.get("lambert")
         lambert = row.get("lambert")
@@ -182,5 +187,6 @@ def format_table(rows):
                      f"| {_cell(main, 'light_error_deg', 4)} "
                      f"| {_cell(lambert, 'light_error_deg', 4)} "
                      f"| {_cell(main, 'albedo_error_pct', 3)} | {_cell(main, 'psnr_db', 1)} "
-                     f"| {_cell(main, 'clean_psnr_db', 1)} |")
+                     f"| {_cell(main, 'clean_psnr_db', 1)} | {_cell(main, 'alpha', 4)} "
+                     f"| {_cell(main, 'alpha_error_pct', 1)} |")
     return "\n".join(lines)

@@ -31,8 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import diffuse_factor, dot, specular_factor
-from .refine import predicted_values
+from ..model import dot, specular_factor
+from .refine import _basis, predicted_values
 
 __all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "MISFIT_INFLATION", "OUTSIDE_BOUND_Z",
            "HIGHLIGHT_PIXELS", "noise_floor", "block_ratio", "residual_structure",
@@ -115,9 +115,7 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
     "where_ratio"}`` or None when the noise cannot be measured (no adjacent pixels, or a
     noise-free image).
     """
-    d = diffuse_factor(shading.light_direction, normals)
-    s = None if shading.shininess is None else specular_factor(
-        shading.light_direction, normals, view, shading.shininess, lobe)
+    d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
     coefficients = np.vstack([shading.diffuse, shading.ambient] + (
         [] if s is None else [shading.specular]))
     residuals = values - predicted_values(d, s, coefficients)

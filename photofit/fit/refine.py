@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PhotofitError
+from ..lobes import family_basis, family_mode
 from ..model import SHININESS_RANGE, diffuse_factor, specular_factor
 from .bounds import (
     _bound_state,
@@ -47,7 +48,7 @@ from .bounds import (
     nonnegative_gram_solve,
     parameter_bounds,
 )
-from .kernels import BLINN, LAMBERT, PHONG, largest_residuals, shading_gram
+from .kernels import LAMBERT, largest_residuals, shading_gram
 
 __all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis", "parameter_bounds",
            "predicted_values"]
@@ -124,6 +125,8 @@ class ShadingFit:
 
 
 def _basis(light, normals, view, shininess, lobe="phong"):
+    if lobe not in ("phong", "blinn") and shininess is not None:  # a registry family
+        return family_basis(lobe, light, normals, view, shininess)
     d = diffuse_factor(light, normals)
     s = None if shininess is None else specular_factor(light, normals, view, shininess, lobe)
     return d, s
@@ -134,7 +137,7 @@ def initial_shininess(values, normals, view, light, grid=None, max_pixels=4096, 
     grid = np.geomspace(*SHININESS_RANGE, 13) if grid is None else grid
     step = max(1, len(values) // max_pixels)
     v, nrm, vw = values[::step], normals[::step], view[::step]
-    d = diffuse_factor(light, nrm)
+    d = _basis(light, nrm, vw, grid[0], lobe)[0]
     best, best_rss = grid[0], np.inf
     for n in grid:
         s = specular_factor(light, nrm, vw, n, lobe)
@@ -183,7 +186,7 @@ def _statistics(values, normals, view, light, shininess, weights, lobe="phong"):
     :func:`photofit.fit.kernels.shading_gram`.
     """
     t1, t2 = tangent_basis(light)
-    mode = LAMBERT if shininess is None else (PHONG if lobe == "phong" else BLINN)
+    mode = _mode(shininess, lobe)
     uniform = np.all(weights == 1.0)
     gram = shading_gram(values, normals, view, light, t1, t2,
                         1.0 if shininess is None else float(shininess), mode,
@@ -215,7 +218,9 @@ def _channel_maps(coefficients, specular):
 
 
 def _mode(shininess, lobe):
-    return LAMBERT if shininess is None else (PHONG if lobe == "phong" else BLINN)
+    """The kernels' mode of a lobe family (:func:`photofit.lobes.family_mode`: Phong 1,
+    Blinn 2, the microfacet families with their diffuse lobe)."""
+    return LAMBERT if shininess is None else family_mode(lobe)
 
 
 def _normal_equations(values, normals, view, light, shininess, coefficients,
@@ -283,7 +288,7 @@ def predicted_values(d, s, coefficients):
 def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345,
                    lobe="phong"):
     """Huber weights min(1, k s / |r|) of each pixel's largest residual, s = 1.4826 MAD."""
-    mode = LAMBERT if shininess is None else (PHONG if lobe == "phong" else BLINN)
+    mode = _mode(shininess, lobe)
     residual = np.empty(len(values))
     largest_residuals(np.ascontiguousarray(values), np.ascontiguousarray(normals),
                       np.ascontiguousarray(np.broadcast_to(view, np.shape(normals))), light,

@@ -14,14 +14,24 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..lobes import LOBES, ParameterLayout
 from .describe import Z95
 from .diagnostics import lobe_counts
 
-__all__ = ["MODELS", "MIN_LOBE_PIXELS", "select_model"]
+__all__ = ["MODELS", "CANDIDATES", "MIN_LOBE_PIXELS", "select_model"]
 
 #: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
 #: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
-MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
+#: "ggx" and "beckmann" are Cook-Torrance with the coated-plastic diffuse (Mitsuba's rough
+#: plastic), "ggx-lambert" and "beckmann-lambert" the same lobes beside Lambert
+#: (:mod:`photofit.lobes`, :mod:`photofit.fit.microfacet`).
+MODELS = ("auto", "lambert", "phong", "blinn", "ggx", "beckmann", "ggx-lambert",
+          "beckmann-lambert", "auto-all")
+#: The lobe families each model fits (beside Lambert under "auto*").
+CANDIDATES = {"auto": ["phong", "ggx", "beckmann"],
+              "auto-all": ["phong", "blinn", "ggx", "beckmann", "ggx-lambert",
+                           "beckmann-lambert"],
+              **{name: [name] for name in MODELS if name not in ("auto", "auto-all", "lambert")}}
 #: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
 MIN_LOBE_PIXELS = 4
 
@@ -40,12 +50,13 @@ def _bic(rss, observations, parameters):
 def _highlight_matters(phong, values, counts):
     """Whether a fitted lobe's highlight is measurable (see :data:`_SELECTION_NOTE`)."""
     specular = phong.specular
-    std = np.sqrt(np.clip(np.diag(phong.covariance)[5::3], 0.0, None))
+    layout = ParameterLayout(LOBES["phong"])  # every lobe family has this layout
+    std = np.sqrt(np.clip(np.diag(phong.covariance)[layout.specular], 0.0, None))
     significant = np.all(specular - Z95 * std > 0)
     if not (significant and np.max(specular) > 0.005 * np.max(values)):
         return False
-    if phong.bound is not None and phong.bound[2] < 0:
-        return False  # n at 1: a broad lobe that stands in for diffuse or ambient light
+    if phong.bound is not None and phong.bound[layout.shape] < 0:
+        return False  # n (1/alpha) at 1: a broad lobe that stands in for diffuse or ambient
     # the object's pixels under the lobe, those left out (a clipped core) included
     return counts["core"] + counts["core_clipped"] + counts["core_left_out"] >= MIN_LOBE_PIXELS
 

@@ -22,9 +22,10 @@ from .covariance import cluster_robust_covariance, positive_part
 from .describe import describe
 from .diagnostics import fit_warnings, misfit_weight, residual_structure
 from .lambert import fit_lambert
+from .microfacet import is_microfacet, roughness_block
 from .refine import initial_shininess, refine
 from .result import FitResult
-from .select import MODELS, select_model, selection_record
+from .select import CANDIDATES, MODELS, select_model, selection_record
 
 __all__ = ["CLUSTER_PX", "CLUSTER_SIDES", "MISFIT_BLOCKS", "fit_surface"]
 
@@ -141,8 +142,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         if model in ("auto", "auto-all", "lambert"):
             candidates["lambert"] = refine(values, normals, view, lambert.light_direction,
                                            None, robust, plain_rss=comparing, censored=tails)
-        lobes = {"auto": ["phong"], "phong": ["phong"], "blinn": ["blinn"],
-                 "auto-all": ["phong", "blinn"]}.get(model, [])
+        lobes = CANDIDATES.get(model, [])
         for lobe in lobes:
             n0 = initial_shininess(values, normals, view, lambert.light_direction, lobe=lobe)
             candidates[lobe] = refine(values, normals, view, lambert.light_direction, n0,
@@ -152,7 +152,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     chosen, selection, counts = select_model(candidates, model, values, normals, view, tails,
                                              left_out)
     shading = candidates[chosen]
-    lobe = chosen if chosen in ("phong", "blinn") else "phong"
+    lobe = chosen if chosen != "lambert" else "phong"
     structure = None if pixel_rc is None else residual_structure(
         shading, values, normals, view, rows, cols, lobe)
     uncertainty = "independent pixels"
@@ -175,9 +175,11 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                            f"object across in excess of it, times {weight:.3g} "
                            "(photofit.fit.diagnostics.misfit_weight)")
         shading = replace(shading, covariance=covariance)
-    if not np.any(shading.diffuse > 0):
+    if not np.any(shading.diffuse > 0) and not (  # a metal: a microfacet lobe, no diffuse
+            is_microfacet(chosen) and np.any(shading.specular > 0)):
         return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
-    data = describe(shading, chosen, light_colour, ambient_colour, noise_covariance)
+    data = roughness_block(describe(shading, chosen, light_colour, ambient_colour,
+                                    noise_covariance), chosen)
     data["model_selection"] = selection_record(chosen, selection)
     data["uncertainty"] = uncertainty
     core = near = None

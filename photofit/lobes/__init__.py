@@ -30,7 +30,7 @@ from .dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
 from .registry import Lobe, Parameter, ParameterLayout
 
 __all__ = ["LOBES", "FAMILIES", "Lobe", "Parameter", "ParameterLayout", "family_mode",
-           "family_lobe", "evaluate", "family_basis", "to_slot", "from_slot"]
+           "family_lobe", "evaluate", "family_basis", "to_slot", "from_slot", "slot_factor"]
 
 #: Every registered lobe, by name.
 LOBES = {lobe.LOBE.name: lobe.LOBE for lobe in (lambert, coated, oren_nayar, phong, blinn, ggx,
@@ -132,3 +132,20 @@ def family_basis(family, light, normals, view, slot):
     value = 1.0 if specular is None else from_slot(family, slot)
     out = evaluate(light, normals, view, specular, diffuse, value)
     return out[:, 0], (None if specular is None else out[:, 3])
+
+
+def slot_factor(light_dir, normal, view_dir, slot, lobe):
+    """A registry family's specular lobe at the fitter's shape slot, broadcasting like
+    :func:`photofit.model.specular_factor` (which hands its non-notes lobes here)."""
+    light_dir, normal, view_dir = np.broadcast_arrays(np.asarray(light_dir, float),
+                                                      np.asarray(normal, float),
+                                                      np.asarray(view_dir, float))
+    shape = normal.shape[:-1]
+    lights = light_dir.reshape(-1, 3)
+    if not np.all(lights == lights[:1]):
+        raise ValueError("slot_factor: one light direction for all points")
+    names = [k for k, v in FAMILIES.items() if v[0] is not None]
+    specular = family_lobe(check_choice("lobe", lobe, names))
+    out = evaluate(lights[0], normal.reshape(-1, 3), view_dir.reshape(-1, 3), specular.name,
+                   "lambert", float(specular.shape.from_slot(slot)))
+    return out[:, 3].reshape(shape)

@@ -7,7 +7,7 @@ r"""Beckmann microfacet lobe with Smith masking-shadowing (Cook-Torrance).
         1 & b \ge 1.6 \end{cases}, \quad b = \frac{c}{\alpha\sqrt{1 - c^2}}
 
 (Walter et al.'s rational approximation of Beckmann's Smith G1, which Mitsuba 3 uses),
-assembled by :mod:`photofit.lobes.cook_torrance`. Derivatives:
+assembled by :mod:`photofit.lobes.cook_torrance` (divided by its peak). Derivatives:
 :math:`\partial \ln D/\partial c = 2/(c^3\alpha^2) - 4/c`,
 :math:`\partial \ln D/\partial\alpha = 2(1-c^2)/(c^2\alpha^3) - 2/\alpha`,
 :math:`\partial b/\partial c = 1/(\alpha (1-c^2)^{3/2})`, :math:`\partial b/\partial\alpha =
@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .cook_torrance import combine
+from .cook_torrance import combine, peak
 from .registry import Lobe, Parameter
 
 __all__ = ["LOBE", "distribution", "smith_g1", "value_and_derivatives"]
@@ -57,5 +57,6 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
 
 
 LOBE = Lobe("beckmann", "specular", 4, (Parameter("alpha", (0.001, 1.0), "log", -1.0),),
+            brdf_scale=peak,
             summary="Cook-Torrance, Beckmann D, Smith G (Walter's G1), dielectric Fresnel",
             diffuse="coated")

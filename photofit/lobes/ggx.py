@@ -5,7 +5,8 @@ r"""GGX (Trowbridge-Reitz) microfacet lobe with Smith masking-shadowing (Cook-To
     D(c) = \frac{\alpha^2}{\pi\,(c^2(\alpha^2 - 1) + 1)^2}, \qquad
     G_1(c) = \frac{2}{1 + \sqrt{1 + \alpha^2 (1 - c^2)/c^2}},
 
-assembled by :mod:`photofit.lobes.cook_torrance` (s = D G1(N.V) G1(N.L) F / (4 N.V)). With
+assembled by :mod:`photofit.lobes.cook_torrance` (s = D G1(N.V) G1(N.L) F / (4 N.V),
+divided by its peak F0/(4 pi alpha^2)). With
 :math:`k = c^2(\alpha^2-1)+1` and :math:`q = \sqrt{1 + \alpha^2(1-c^2)/c^2}`:
 :math:`\partial D/\partial c = -4\alpha^2 c(\alpha^2-1)/(\pi k^3)`,
 :math:`\partial D/\partial\alpha = 2\alpha (k - 2\alpha^2 c^2)/(\pi k^3)`,
@@ -21,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .cook_torrance import combine
+from .cook_torrance import combine, peak
 from .registry import Lobe, Parameter
 
 __all__ = ["LOBE", "distribution", "smith_g1", "value_and_derivatives"]
@@ -54,5 +55,6 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
 
 
 LOBE = Lobe("ggx", "specular", 3, (Parameter("alpha", (0.001, 1.0), "log", -1.0),),
+            brdf_scale=peak,
             summary="Cook-Torrance, GGX D, Smith G, dielectric Fresnel (Mitsuba roughplastic)",
             diffuse="coated")

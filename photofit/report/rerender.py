@@ -25,6 +25,7 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..fit.refine import predicted_values
+from ..lobes import FAMILIES, family_basis
 from ..model import diffuse_factor, specular_factor
 from .fit_data import check_fit_data
 
@@ -49,7 +50,8 @@ class FittedShading:
         Rows :math:`\rho, \alpha` and, with a highlight, :math:`\sigma`.
     shininess : float or None
         n (None for a Lambert fit).
-    lobe : {"phong", "blinn"}
+    lobe : {"phong", "blinn"} or a family of :data:`photofit.lobes.FAMILIES`
+        (``shininess`` then holds the fitter's slot, 1/alpha for a microfacet family).
     """
 
     light: np.ndarray
@@ -66,8 +68,10 @@ class FittedShading:
         if "specular_rgb" in data:
             rows.append(data["specular_rgb"]["value"])
             shininess = float(data["shininess"]["value"])
+        model = data.get("model")
+        lobe = model if model in FAMILIES and model != "lambert" else "phong"
         return cls(np.asarray(data["light"]["direction"], float), np.array(rows, float),
-                   shininess, "blinn" if data.get("model") == "blinn" else "phong")
+                   shininess, lobe)
 
     @property
     def has_highlight(self):
@@ -76,6 +80,11 @@ class FittedShading:
     def factors(self, normal, view):
         r""":math:`d = \max(L\cdot N, 0)` and the lobe :math:`s` (None without a highlight)."""
         normal = np.asarray(normal, np.float64)
+        if self.has_highlight and self.lobe not in ("phong", "blinn"):  # a registry family
+            view = np.broadcast_to(np.asarray(view, np.float64), normal.shape)
+            d, s = family_basis(self.lobe, self.light, normal.reshape(-1, 3),
+                                view.reshape(-1, 3), self.shininess)
+            return d.reshape(normal.shape[:-1]), s.reshape(normal.shape[:-1])
         d = diffuse_factor(self.light, normal)
         if not self.has_highlight:
             return d, None

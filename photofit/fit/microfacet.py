@@ -1,0 +1,58 @@
+r"""The microfacet families in the single-image fitter: Cook-Torrance GGX and Beckmann.
+
+They are fitted by the same separable machinery as the notes' Phong
+(:mod:`photofit.fit.refine`): per channel the model is
+
+.. math::
+
+    m_c = \rho_c\, d + \alpha_c + \sigma_c\, \tilde s, \qquad
+    d = (1 - F(N\cdot L))(1 - F(N\cdot V)) \max(N\cdot L, 0) \ \text{(coated; or Lambert)},
+
+:math:`\tilde s` the peak-normalised Cook-Torrance lobe (:mod:`photofit.lobes.cook_torrance`),
+linear in :math:`\rho, \alpha, \sigma` (solved in closed form, bounded at 0) and nonlinear in
+L and the roughness, refined by Levenberg-Marquardt with the registry's analytic Jacobian
+(:func:`photofit.fit.kernels.lobe_with_derivatives`). The fitter's shape slot is the
+sharpness :math:`q = 1/\alpha` on a log scale (so :math:`\alpha \in [0.001, 1]`); the JSON's
+``shininess`` block holds q, and :func:`roughness_block` adds the ``roughness`` block in
+alpha. The physical specular reflectance is :math:`k_s = \sigma / s_0` with
+:math:`s_0 = F_0/(4\pi\alpha^2)` (``ks_physical``, relative to the light's radiance scale).
+"""
+
+from __future__ import annotations
+
+from ..lobes import FAMILIES, family_lobe
+from ..lobes.cook_torrance import peak
+
+__all__ = ["MICROFACET_FAMILIES", "is_microfacet", "roughness_block"]
+
+#: Fitter families with a microfacet lobe.
+MICROFACET_FAMILIES = tuple(name for name, (specular, _) in FAMILIES.items()
+                            if specular in ("ggx", "beckmann"))
+
+
+def is_microfacet(family):
+    return family in MICROFACET_FAMILIES
+
+
+def roughness_block(data, family):
+    """Add ``roughness`` (alpha, its std and 95% interval, the diffuse lobe) to a fit's data
+    whose ``shininess`` block holds the slot 1/alpha; a no-op for other families."""
+    if not is_microfacet(family) or "shininess" not in data:
+        return data
+    shape = family_lobe(family).shape
+    block = data["shininess"]
+    alpha = float(shape.from_slot(block["value"]))
+    low, high = (float(shape.from_slot(v)) for v in block["ci95"])
+    relative = None if block.get("std") is None else block["std"] / block["value"]
+    roughness = {"alpha": alpha, "std": None if relative is None else alpha * relative,
+                 "ci95": [min(low, high), max(low, high)],
+                 "distribution": family_lobe(family).name,
+                 "diffuse": FAMILIES[family][1],
+                 "note": "shininess holds the fitter's slot 1/alpha"}
+    if "at_bound" in block:
+        roughness["at_bound"] = {"lower": "upper", "upper": "lower"}[block["at_bound"]]
+    specular = data.get("specular_rgb", {}).get("value")
+    if specular is not None:
+        roughness["ks_physical_rgb"] = [float(v) / peak(alpha) for v in specular]
+    data["roughness"] = roughness
+    return data
