@@ -60,11 +60,21 @@ def test_parameter_at_bound_and_optimum_outside():
 
 
 def test_structured_residuals_say_where():
-    """An unmodelled vignetting (30% at the image's half width) against the same capture
-    without it."""
-    warning = codes(*capture(vignetting=0.3))["residuals_structured"]
+    """A vignetting (30% at the image's half width) the fit is told not to model, against the
+    same capture without it."""
+    warning = codes(*capture(vignetting=0.3), vignetting=False)["residuals_structured"]
     assert warning["ratio"] > 3 and warning["where"]
-    assert "residuals_structured" not in codes(*capture())
+    assert "residuals_structured" not in codes(*capture(), vignetting=False)
+
+
+def test_vignetting_fitted():
+    """The same vignetting, fitted: 1 - 0.3 (d / half width)^2 is 1 + a q with a = -0.6 (q
+    over the half diagonal^2); the residuals are then unstructured. The clean capture has no
+    such warning (test_a_clean_capture_has_no_warnings)."""
+    found = codes(*capture(vignetting=0.3), model="phong")
+    warning = found["vignetting_fitted"]
+    assert abs(warning["a"] + 0.6) < 0.03 and warning["std"] < 0.01, warning
+    assert "residuals_structured" not in found
 
 
 def test_too_few_pixels_near_the_highlight():

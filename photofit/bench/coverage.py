@@ -13,7 +13,9 @@ balance gains; the known sensor undone as in the benchmark). The conditions:
 * ``pbr``: radiance of pyrender's metallic-roughness shading (model mismatch; only the light
   has a truth to compare with);
 * ``mitsuba``: Mitsuba 3's rough plastic (:data:`MITSUBA_BSDFS`), fitted with model choice
-  ("auto"); the light only.
+  ("auto"); the light only;
+* ``mitsuba-vignetting``: the same through the sensor with vignetting not undone (model
+  mismatch and a sensor photofit does not model, at once).
 
 The truth of the products is exposure * gain_c * (kd C_s, ks) (what one image determines).
 Per parameter the table gives the coverage (the fraction of seeds whose interval holds the
@@ -36,7 +38,11 @@ import numpy as np
 __all__ = ["CONDITIONS", "coverage_case", "run_coverage", "format_coverage", "clipped_capture",
            "clipping_sweep"]
 
-CONDITIONS = ("own", "jpeg", "vignetting", "pbr", "mitsuba")
+CONDITIONS = ("own", "jpeg", "vignetting", "pbr", "mitsuba", "mitsuba-vignetting")
+#: The conditions whose sensor's vignetting (:data:`VIGNETTING`) is not undone.
+VIGNETTED = ("vignetting", "mitsuba-vignetting")
+#: Their sensor's fall-off in the corners.
+VIGNETTING = 0.15
 #: The ``mitsuba`` condition's materials, alternating by seed (rough plastic, model mismatch).
 MITSUBA_BSDFS = ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
                   "diffuse_reflectance": [0.6, 0.5, 0.4]},
@@ -85,12 +91,12 @@ def coverage_case(condition, seed, size=128):
     from ..synth.sensor import Sensor
 
     scene, rng = _scene(seed, size)
-    vignetting = 0.15 if condition == "vignetting" else 0.0
+    vignetting = VIGNETTING if condition in VIGNETTED else 0.0
     sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=vignetting,
                     full_well=4000.0, read_noise=4.0, black_level=0.02, tone_curve="srgb",
                     bit_depth=8)
     camera, geometry = scene.camera, scene.geometry
-    if condition == "mitsuba":
+    if condition.startswith("mitsuba"):
         from ..synth.mitsuba_render import render_mitsuba_sphere
 
         render = render_mitsuba_sphere(MITSUBA_BSDFS[seed % 2], scene.light.direction, size)
@@ -102,12 +108,13 @@ def coverage_case(condition, seed, size=128):
         _, jpeg = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
         pixels = cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED)[..., ::-1]
     stored = pixels / 255.0
-    known = Sensor(**{**sensor.to_dict(), "vignetting": 0.0}) if condition == "vignetting" \
+    known = Sensor(**{**sensor.to_dict(), "vignetting": 0.0}) if condition in VIGNETTED \
         else sensor
     linear, _ = known.linearize(stored, saturation=0.95)
     # no vignetting is undone, so the clip level is the same everywhere: censored, in linear
     level = float(known.decode(np.array([0.95]))[0]) - sensor.black_level
-    result = fit(linear, camera, geometry, model="auto" if condition == "mitsuba" else "phong",
+    result = fit(linear, camera, geometry,
+                 model="auto" if condition.startswith("mitsuba") else "phong",
                  saturation=level)
     if not result:
         return {"condition": condition, "seed": seed, "success": False}
@@ -125,7 +132,7 @@ def coverage_case(condition, seed, size=128):
            "lack_of_fit": data["metrics"].get("lack_of_fit_ratio"),
            "misfit_share": float(np.mean(np.array(data["diffuse_rgb"]["std_misfit"])**2
                                          / np.array(data["diffuse_rgb"]["std"])**2))}
-    if condition in ("pbr", "mitsuba"):
+    if condition in ("pbr", "mitsuba", "mitsuba-vignetting"):
         return row
     truth = {"diffuse_rgb": effective * material.kd * material.surface_colour,
              "specular_rgb": effective * material.ks}

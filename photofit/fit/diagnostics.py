@@ -24,7 +24,9 @@ residuals' RMS) is 1 for a model that describes the data up to noise.
   on the object the misfit is largest;
 * ``highlight_underdetermined``: fewer than :data:`HIGHLIGHT_PIXELS` pixels near the
   highlight (:math:`s \ge 0.1`) to pin n;
-* ``tone_curve_assumed``: the tone curve was assumed, not known.
+* ``tone_curve_assumed``: the tone curve was assumed, not known;
+* ``vignetting_fitted``: the image darkens (or brightens) away from its centre, and a radial
+  gain was fitted and undone (:mod:`photofit.fit.gain`), with its fall-off in the corners.
 """
 
 from __future__ import annotations
@@ -194,7 +196,7 @@ def _names(state, specular):
 
 
 def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None,
-                 tone_curve_known=True):
+                 tone_curve_known=True, gain=None):
     """The warnings of one fit (module docstring).
 
     Parameters
@@ -208,6 +210,8 @@ def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None
     near_highlight : int, optional
         Pixels near the highlight (s >= 0.1).
     tone_curve_known : bool
+    gain : photofit.fit.gain.GainFit, optional
+        The vignetting gain profiled (a warning when it was kept).
     """
     warnings = []
     if clipped_core is not None and clipped_core[0] > 0:
@@ -255,4 +259,13 @@ def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None
                          "message": "the tone curve was assumed, not known (no encoding in a "
                                     "sidecar, no calibration, none given): every value "
                                     "depends on it"})
+    if gain is not None and gain.kept:
+        low, high = gain.value - 1.96 * gain.std, gain.value + 1.96 * gain.std
+        warnings.append({"code": "vignetting_fitted", "a": float(gain.value),
+                         "std": float(gain.std),
+                         "message": f"the image's gain changes by {gain.value:+.1%} (95%: "
+                                    f"{low:+.1%} to {high:+.1%}) from its centre to its "
+                                    "corners (vignetting): fitted as 1 + a r^2 and undone, "
+                                    "its uncertainty in every interval; a flat field "
+                                    "(photofit calibrate) would measure it instead"})
     return warnings

@@ -15,6 +15,7 @@ import numpy as np
 from ..clip import ClipPolicy
 from ..errors import PhotofitError
 from ..model import Light
+from .gain import gain_basis
 from .result import FitResult
 from .surface import fit_surface
 
@@ -23,7 +24,7 @@ __all__ = ["fit"]
 
 def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", gamma=2.2,
         saturation=0.95, light_colour=None, ambient_colour=None, robust=True, clipped=None,
-        clip_margin_px=2, censor=True, tone_curve_known=True, clip=None):
+        clip_margin_px=2, censor=True, tone_curve_known=True, clip=None, vignetting=True):
     """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
 
     Parameters
@@ -53,6 +54,10 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     clip : photofit.clip.ClipPolicy, optional
         The three above in one object (:mod:`photofit.clip`); when given it replaces
         ``saturation``, ``clip_margin_px`` and ``censor``.
+    vignetting : bool
+        Profile a radial gain about the image centre (vignetting not undone) and keep it where
+        it is significant and explains the residuals (:mod:`photofit.fit.gain`); False for an
+        image whose vignetting is known to be undone.
     """
     # start-up cost: photofit.calibrate's package imports scipy, photofit.geometry the
     # sphere detection; `import photofit.fit` stays light
@@ -101,9 +106,11 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
         level = decode(level[None], tone_curve, gamma)[0] if tone_curve != "linear" else level
         values = np.where(censored, level, values)
     rows, cols = np.divmod(surface.pixels, camera.width)
+    gain = gain_basis(rows, cols, camera.height, camera.width) if vignetting else None
     result = fit_surface(values, surface.normals, surface.view, ~dropped, model, light_colour,
                          ambient_colour, robust, censored=censored, pixel_rc=(rows, cols),
-                         tone_curve_known=tone_curve_known, dropped_clipped=int(dropped.sum()))
+                         tone_curve_known=tone_curve_known, dropped_clipped=int(dropped.sum()),
+                         gain_basis=gain)
     shadowed = None
     if result and geometry.get("kind") == "mesh" and not _is_convex(geometry["mesh"]):
         # the fitted light's cast shadows hold only the ambient term: left out, and refitted
@@ -116,7 +123,7 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
             result = fit_surface(values, surface.normals, surface.view, ~dropped & ~shadowed,
                                  model, light_colour, ambient_colour, robust, censored=censored,
                                  pixel_rc=(rows, cols), tone_curve_known=tone_curve_known,
-                                 dropped_clipped=int(dropped.sum()))
+                                 dropped_clipped=int(dropped.sum()), gain_basis=gain)
     if result:
         if shadowed is not None:
             result.data["metrics"]["pixels_in_cast_shadow"] = int(shadowed.sum())

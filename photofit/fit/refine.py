@@ -301,7 +301,7 @@ def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.34
 
 
 def refine(values, normals, view, light, shininess=None, robust=False, sample_pixels=16384,
-           max_iterations=50, lobe="phong", plain_rss=True, censored=None):
+           max_iterations=50, lobe="phong", plain_rss=True, censored=None, prior=None):
     """Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
 
     The iterations run first on an even subsample of about ``sample_pixels`` pixels, then a few
@@ -315,7 +315,8 @@ def refine(values, normals, view, light, shininess=None, robust=False, sample_pi
                                       view[::step] if np.ndim(view) == 2 else view, light,
                                       shininess, robust, max_iterations, lobe=lobe,
                                       censored=None if censored is None
-                                      else censored.subset(slice(None, None, step)))
+                                      else censored.subset(slice(None, None, step)),
+                                      prior=None if prior is None else prior[::step])
         light, shininess = coarse.light_direction, coarse.shininess
         start = np.vstack([coarse.diffuse, coarse.ambient] + (
             [] if coarse.specular is None else [coarse.specular]))
@@ -325,15 +326,15 @@ def refine(values, normals, view, light, shininess=None, robust=False, sample_pi
         return _levenberg_marquardt(values, normals, view, light, shininess, False,
                                     3 if censored is None or not len(censored) else 8,
                                     lobe=lobe, coefficients=start, weights=weights,
-                                    plain_rss=plain_rss, censored=censored)
+                                    plain_rss=plain_rss, censored=censored, prior=prior)
     return _levenberg_marquardt(values, normals, view, light, shininess, robust,
                                 max_iterations, lobe=lobe, plain_rss=plain_rss,
-                                censored=censored)
+                                censored=censored, prior=prior)
 
 
 def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=False,
                          max_iterations=50, tolerance=1e-9, lobe="phong", coefficients=None,
-                         weights=None, plain_rss=True, censored=None):
+                         weights=None, plain_rss=True, censored=None, prior=None):
     """Bounded Levenberg-Marquardt on all the given pixels.
 
     Each step moves the parameters :func:`photofit.fit.bounds.free_parameters` allows (a
@@ -352,6 +353,10 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         Huber re-weighting of the residuals.
     censored : photofit.fit.bounds.Censored, optional
         Clipped pixels, with Tobit-style residuals (weight 1).
+    prior : (P,) array, optional
+        Fixed per-pixel weights (e.g. :math:`g^2` for values divided by a gain g, so that the
+        cost is that of the undivided values, :mod:`photofit.fit.gain`); the robust weights
+        multiply them, and ``plain_rss`` keeps them.
     """
     values = np.ascontiguousarray(values, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -360,7 +365,8 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     specular = shininess is not None
     if specular:
         shininess = float(np.clip(shininess, *SHININESS_RANGE))
-    weights = np.ones(len(values)) if weights is None else np.asarray(weights, np.float64)
+    prior = np.ones(len(values)) if prior is None else np.asarray(prior, np.float64)
+    weights = prior if weights is None else np.asarray(weights, np.float64) * prior
     if coefficients is None:
         d, s = _basis(light, normals, view, shininess, lobe)
         coefficients = _linear_solve(values, d, s, weights)
@@ -380,8 +386,8 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     rejected = 0
     for iteration in range(1, max_iterations + 1):
         if robust and iteration in (3, 6, 9):
-            weights = _huber_weights(values, normals, view, light, shininess, coefficients,
-                                     lobe=lobe)
+            weights = prior * _huber_weights(values, normals, view, light, shininess,
+                                             coefficients, lobe=lobe)
             cost, jtj, jtr = equations(light, shininess, coefficients)
         free = free_parameters(_parameter_values(shininess, coefficients), jtr, lower, upper)
         diagonal = np.diag(jtj).copy()
@@ -430,10 +436,10 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         held = np.abs(state) == 1
         std = np.sqrt(np.maximum(full[held] * cost / dof, 1e-300))
         bound_z[held] = state[held] * unbounded[held] / std  # > 0: past the bound
-    plain_cost = cost if np.all(weights == 1.0) else np.nan
-    if plain_rss and not np.all(weights == 1.0):
+    plain_cost = cost if np.all(weights == prior) else np.nan
+    if plain_rss and not np.all(weights == prior):
         plain_cost = _normal_equations(values, normals, view, light, shininess,
-                                       coefficients, np.ones(len(values)), lobe, censored)[0]
+                                       coefficients, prior, lobe, censored)[0]
     return ShadingFit(light, shininess, coefficients[0].copy(), coefficients[1].copy(),
                       coefficients[2].copy() if specular else None, covariance, cost,
                       plain_cost, observations, iteration, converged, state, bound_z)

@@ -21,6 +21,7 @@ from .bounds import Censored
 from .covariance import cluster_robust_covariance, positive_part
 from .describe import describe
 from .diagnostics import fit_warnings, misfit_weight, residual_structure
+from .gain import fit_gain
 from .lambert import fit_lambert
 from .microfacet import is_microfacet, roughness_block
 from .refine import initial_shininess, refine
@@ -43,7 +44,7 @@ def _block_ids(rows, cols, side):
 
 def fit_surface(values, normals, view, valid=None, model="auto", light_colour=None,
                 ambient_colour=None, robust=True, clusters=None, censored=None, pixel_rc=None,
-                tone_curve_known=True, dropped_clipped=0):
+                tone_curve_known=True, dropped_clipped=0, gain_basis=None):
     """Fit the notes' model to pixel values at known normals and view vectors.
 
     Parameters
@@ -77,6 +78,10 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         False adds the ``tone_curve_assumed`` warning.
     dropped_clipped : int
         Clipped pixels left out by the caller (counted in the clipping warning).
+    gain_basis : (P,) array, optional
+        q of :func:`photofit.fit.gain.gain_basis` per pixel: a vignetting gain 1 + a q is
+        profiled and kept where BIC favours it and it leaves the residuals unstructured
+        (:func:`photofit.fit.gain.fit_gain`); its uncertainty enters every interval.
 
     Returns
     -------
@@ -126,6 +131,11 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         return ids[clean] if tails is None else np.concatenate([ids[clean],
                                                                 ids[clipped_pixel]])
 
+    q_tails = None
+    if gain_basis is not None:
+        gain_basis = np.asarray(gain_basis, np.float64)
+        q_tails = None if tails is None else gain_basis[clipped_pixel]
+        gain_basis = gain_basis[clean]
     clusters = None if clusters is None else [ordered(ids) for ids in clusters]
     groups = None if groups is None else ordered(groups)
     left_out = None
@@ -153,8 +163,17 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                                              left_out)
     shading = candidates[chosen]
     lobe = chosen if chosen != "lambert" else "phong"
-    structure = None if pixel_rc is None else residual_structure(
-        shading, values, normals, view, rows, cols, lobe)
+    def structure_of(fitted, fitted_values):
+        return None if pixel_rc is None else residual_structure(
+            fitted, fitted_values, normals, view, rows, cols, lobe)
+
+    gain = None
+    if gain_basis is not None:
+        gain, shading, values, tails, structure = fit_gain(
+            values, normals, view, gain_basis, shading, lobe, robust, tails, q_tails,
+            structure_of if pixel_rc is not None else None)
+    else:
+        structure = structure_of(shading, values)
     uncertainty = "independent pixels"
     noise_covariance = None
     if clusters is not None:
@@ -175,6 +194,11 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                            f"object across in excess of it, times {weight:.3g} "
                            "(photofit.fit.diagnostics.misfit_weight)")
         shading = replace(shading, covariance=covariance)
+    if gain is not None and gain.kept:  # the gain's uncertainty, in every parameter's
+        shading = replace(shading, covariance=shading.covariance + gain.covariance_term())
+        if noise_covariance is not None:
+            noise_covariance = noise_covariance + gain.covariance_term()
+        uncertainty += "; plus the fitted vignetting gain's (photofit.fit.gain)"
     if not np.any(shading.diffuse > 0) and not (  # a metal: a microfacet lobe, no diffuse
             is_microfacet(chosen) and np.any(shading.specular > 0)):
         return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
@@ -182,6 +206,8 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
                                     noise_covariance), chosen)
     data["model_selection"] = selection_record(chosen, selection)
     data["uncertainty"] = uncertainty
+    if gain is not None:
+        data["vignetting"] = gain.to_dict()
     core = near = None
     if counts is not None:
         core = [counts["core_clipped"], counts["core"] + counts["core_clipped"]]
@@ -191,8 +217,11 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         core = [clipped_count, int(valid.sum()) + int(dropped_clipped)]
     elif core is not None and dropped_clipped:
         core = [core[0] + int(dropped_clipped), core[1] + int(dropped_clipped)]
-    data["warnings"] = fit_warnings(shading, structure, core, near, tone_curve_known)
-    residual_rms = float(np.sqrt(selection[chosen]["rss"] / shading.observations))
+    data["warnings"] = fit_warnings(shading, structure, core, near, tone_curve_known, gain)
+    rss = selection[chosen]["rss"]
+    if gain is not None and gain.kept:
+        rss = shading.plain_rss if np.isfinite(shading.plain_rss) else shading.rss
+    residual_rms = float(np.sqrt(rss / shading.observations))
     data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
                        "pixels_censored": 0 if tails is None else len(tails),
                        "residual_rmse": residual_rms,
@@ -202,6 +231,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     if structure is not None:
         data["metrics"]["noise_sigma"] = structure["noise_sigma"]
         data["metrics"]["lack_of_fit_ratio"] = structure["ratio"]
+        data["metrics"]["residual_block_ratio"] = structure["block_ratio"]
     message = f"fitted {chosen} model to {int(valid.sum()):,} pixels"
     if data["warnings"]:
         message += f" ({len(data['warnings'])} warning{'s' * (len(data['warnings']) > 1)})"

@@ -1,0 +1,265 @@
+r"""A smooth radial gain the image has and the model does not: vignetting as a nuisance.
+
+A lens darkens the image away from its optical centre. Not undone, that gain multiplies the
+whole shading, and the light's tilt, :math:`\rho` and :math:`\alpha` absorb most of it: the fit
+is biased and leaves little residual to show it. The fitter can estimate it alongside:
+
+.. math::
+
+    I_{p,c} = g_p\, m_{p,c}(\theta), \qquad g_p = 1 + a\, q_p, \qquad
+    q_p = \frac{\lVert u_p - c \rVert^2}{(\tfrac12\sqrt{W^2 + H^2})^2}
+
+(:math:`m` the notes' model, :math:`\theta` its parameters; :math:`q` the squared distance of
+the pixel from the image centre over the half diagonal, 1 in the corners, as in
+:func:`photofit.calibrate.vignetting.radial_distance2`; :math:`a = -v` for a sensor whose
+fall-off at the corners is :math:`v`; the products are those at the image centre). For a fixed
+:math:`a` this is the model fitted to :math:`I / g` with weights :math:`g^2`, whose cost is
+exactly :math:`\sum (I - g m)^2`; so :math:`a` is profiled (:func:`profile_gain`): the
+refinement at :math:`a = 0, \pm h` gives the profile cost :math:`J(a)`, a parabola, its minimum
+:math:`\hat a` and curvature; then parabolas about the last minimum until it moves by less than
+:math:`h/10` (at most :data:`ROUNDS`), and one more refinement at :math:`\hat a` gives the
+parameters there.
+
+The gain is also dropped where it does not explain the residuals' structure
+(:func:`fit_gain`): on a centred sphere the rim effects of a material the model does not have
+(rough plastic's) are as radial as vignetting.
+
+The gain is kept when it is significant by BIC (:math:`m \ln(J(0)/J(\hat a)) > \ln m`, one
+parameter more, :math:`m` the residuals). Its uncertainty enters every other parameter's: with
+:math:`\hat\theta(a)` the profiled parameters,
+
+.. math::
+
+    \mathrm{Var}\,\hat a = \frac{2 \hat s^2}{J''(\hat a)}, \qquad
+    C_\theta \leftarrow C_\theta + b\, b^T\, \mathrm{Var}\,\hat a, \qquad
+    b = \frac{\partial\hat\theta}{\partial a} \approx
+    \frac{\hat\theta(\hat a + h) - \hat\theta(\hat a - h)}{2h}
+
+(:math:`\hat s^2 = J(\hat a)/(m - p)`; for a model linear in :math:`a` it is the marginal
+covariance of :math:`\theta`, the Schur complement of the joint one). The light's part of
+:math:`b` is the change of :math:`L` in the tangent angles at :math:`\hat L`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .refine import refine, tangent_basis
+
+__all__ = ["GAIN_STEP", "GAIN_LIMIT", "GainFit", "gain_basis", "profile_gain", "divided",
+           "fit_gain"]
+
+#: The profile's step h in a (a 5% change of the gain in the corners).
+GAIN_STEP = 0.05
+#: A kept gain takes at least this share of the residuals' block-scale structure away: its
+#: excess T - 1 (T the squared block ratio) falls at least to this fraction.
+EXPLAINED = 0.5
+#: At most this many parabolas (each three refinements) to find the profile's minimum.
+ROUNDS = 5
+#: |a| beyond this is not a lens's vignetting (the gain would vanish in the corners).
+GAIN_LIMIT = 0.9
+
+
+def gain_basis(rows, cols, height, width):
+    """q per pixel: the squared distance of the pixel centre from the image centre over the
+    squared half diagonal (1 in the corners)."""
+    half_diagonal2 = (width**2 + height**2) / 4.0
+    return ((np.asarray(cols) + 0.5 - width / 2.0) ** 2
+            + (np.asarray(rows) + 0.5 - height / 2.0) ** 2) / half_diagonal2
+
+
+@dataclass(frozen=True)
+class GainFit:
+    """What :func:`profile_gain` found.
+
+    Attributes
+    ----------
+    value : float
+        :math:`\\hat a` (0 when not kept).
+    std : float
+        Its standard error (from the profile's curvature), also when not kept.
+    kept : bool
+        Significant by BIC.
+    delta_bic : float
+        BIC without the gain minus BIC with it (> 0 favours the gain).
+    reason : str or None
+        Why a gain BIC favours was not kept (:func:`fit_gain`).
+    sensitivity : (p,) array or None
+        :math:`b = \\partial\\hat\\theta / \\partial a` in the covariance's parameters.
+    """
+
+    value: float
+    std: float
+    kept: bool
+    delta_bic: float
+    sensitivity: np.ndarray | None = None
+    reason: str | None = None
+
+    def covariance_term(self):
+        """:math:`b b^T \\mathrm{Var}\\,\\hat a` to add to the parameters' covariance."""
+        if not self.kept or self.sensitivity is None:
+            return 0.0
+        return np.outer(self.sensitivity, self.sensitivity) * self.std**2
+
+    def to_dict(self):
+        return {"model": "1 + a q, q = (distance from the image centre / half diagonal)^2",
+                "a": float(self.value), "std": float(self.std),
+                "ci95": [float(self.value - 1.959963984540054 * self.std),
+                         float(self.value + 1.959963984540054 * self.std)],
+                "kept": bool(self.kept), "delta_bic": float(self.delta_bic),
+                **({} if self.reason is None else {"not_kept": self.reason})}
+
+
+def divided(values, q, a):
+    """Values divided by the gain 1 + a q (per pixel), and the weights g^2."""
+    gain = 1.0 + a * np.asarray(q, np.float64)
+    return values / gain[:, None], gain * gain
+
+
+def _parameters(shading, basis_light):
+    """The fit's parameters in the covariance's order, L as tangent angles about a fixed L."""
+    t1, t2, centre = basis_light
+    light = shading.light_direction
+    angles = [float(np.arctan2(light @ t1, light @ centre)),
+              float(np.arctan2(light @ t2, light @ centre))]
+    shared = angles + ([] if shading.shininess is None else [float(np.log(shading.shininess))])
+    columns = [shading.diffuse, shading.ambient] + (
+        [] if shading.specular is None else [shading.specular])
+    return np.concatenate([shared, np.column_stack(columns).ravel()])
+
+
+def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, censored=None,
+                 q_censored=None, step=GAIN_STEP):
+    """Profile the gain's a from the fit ``shading`` at a = 0 (module docstring).
+
+    Parameters
+    ----------
+    values, normals, view : (P, 3) arrays
+        The fitted pixels (as for :func:`photofit.fit.refine.refine`).
+    q : (P,) array
+        :func:`gain_basis` of the pixels.
+    shading : photofit.fit.refine.ShadingFit
+        The fit at a = 0 (its light and n start the others).
+    censored : photofit.fit.bounds.Censored, optional
+        The clipped pixels, with their ``q_censored``: their clip levels are divided too.
+
+    Returns
+    -------
+    gain : GainFit
+    shading : ShadingFit
+        The fit at :math:`\\hat a` (``shading`` itself when the gain is not kept).
+    """
+    from dataclasses import replace
+
+    def fit_at(a):
+        corrected, prior = divided(values, q, a)
+        tails = None
+        if censored is not None and len(censored):
+            tails = replace(censored, values=divided(censored.values, q_censored, a)[0])
+        return refine(corrected, normals, view, shading.light_direction, shading.shininess,
+                      robust, lobe=lobe, censored=tails, prior=prior, plain_rss=True)
+
+    def cost(fitted):
+        return fitted.plain_rss if np.isfinite(fitted.plain_rss) else fitted.rss
+
+    def parabola(a0):  # the profile's vertex and curvature from fits at a0 - h, a0, a0 + h
+        fits = [fit_at(a0 - step), fit_at(a0), fit_at(a0 + step)]
+        costs = [cost(f) for f in fits]
+        curvature = (costs[0] - 2.0 * costs[1] + costs[2]) / step**2
+        if not curvature > 0:
+            return None, curvature, fits, costs[1]
+        vertex = a0 - (costs[2] - costs[0]) / (2.0 * step * curvature)
+        return float(np.clip(vertex, -GAIN_LIMIT, GAIN_LIMIT)), curvature, fits, costs[1]
+
+    observations = shading.observations
+    a, curvature, fits, centre = parabola(0.0)
+    dof = max(observations - shading.parameters - 1, 1)
+    if a is None:
+        return GainFit(0.0, float("inf"), False, 0.0), shading
+    previous = 0.0
+    for _ in range(ROUNDS - 1):  # J(a) is not quite a parabola: again about the vertex
+        if abs(a - previous) <= 0.1 * step:
+            break
+        again, curvature_again, fits_again, _ = parabola(a)
+        if again is None:
+            break
+        previous, a, curvature, fits = a, again, curvature_again, fits_again
+    best = fit_at(a)
+    best_cost = min(cost(best), centre)
+    std = float(np.sqrt(2.0 * best_cost / dof / curvature))
+    delta_bic = float(observations * np.log(max(centre, 1e-300) / max(best_cost, 1e-300))
+                      - np.log(observations))
+    if not delta_bic > 0:
+        return GainFit(0.0, std, False, delta_bic, reason="not significant (BIC)"), shading
+    light = best.light_direction
+    t1, t2 = tangent_basis(light)
+    frame = (t1, t2, light)
+    sensitivity = (_parameters(fits[2], frame) - _parameters(fits[0], frame)) / (2.0 * step)
+    return GainFit(a, std, True, delta_bic, sensitivity), best
+
+
+def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censored=None,
+             q_censored=None, structure_of=None):
+    """:func:`profile_gain`, kept only where it also explains the residuals' structure.
+
+    A gain that BIC favours but after which the residuals are still structured (their
+    :func:`~photofit.fit.diagnostics.block_ratio` above
+    :data:`~photofit.fit.diagnostics.STRUCTURED_RATIO`), or which takes less than half of
+    their structure away (the excess :math:`T - 1` of the squared block ratio falls by less
+    than :data:`EXPLAINED`), is standing in for a misfit of the material (rough plastic's rim,
+    which on a centred sphere is as radial as vignetting): it is dropped, and the misfit term
+    covers what is left. ``structure_of(shading, values)`` gives
+    :func:`~photofit.fit.diagnostics.residual_structure` (None: not checked).
+
+    Returns
+    -------
+    gain : GainFit
+    shading : ShadingFit
+    values, censored
+        The pixel values and censored clip levels divided by the gain kept.
+    structure : dict or None
+        ``structure_of`` of the returned fit (None without it).
+    """
+    from dataclasses import replace
+
+    start = shading
+    gain, shading = profile_gain(values, normals, view, q, shading, lobe, robust, censored,
+                                 q_censored)
+    divided_values, divided_tails = values, censored
+    if gain.kept:
+        divided_values = divided(values, q, gain.value)[0]
+        if censored is not None and len(censored):
+            divided_tails = replace(censored, values=divided(censored.values, q_censored,
+                                                             gain.value)[0])
+    if structure_of is None:
+        return gain, shading, divided_values, divided_tails, None
+    before = structure_of(start, values)
+    if not gain.kept:
+        return gain, shading, values, censored, before
+    after = structure_of(shading, divided_values)
+    reason = _unexplained(before, after)
+    if reason is not None:
+        gain = replace(gain, kept=False, value=0.0, sensitivity=None, reason=reason)
+        return gain, start, values, censored, before
+    return gain, shading, divided_values, divided_tails, after
+
+
+def _unexplained(before, after):
+    """Why a gain does not explain the residuals' structure (None when it does)."""
+    from .diagnostics import STRUCTURED_RATIO
+
+    if before is None or after is None or before.get("block_ratio") is None \
+            or after.get("block_ratio") is None:
+        return None
+    excess_before = before["block_ratio"] ** 2 - 1.0
+    excess_after = after["block_ratio"] ** 2 - 1.0
+    if after["block_ratio"] > STRUCTURED_RATIO:
+        return (f"the residuals stay structured after it (block ratio "
+                f"{after['block_ratio']:.1f}): a misfit of the model, not the lens")
+    if excess_after > EXPLAINED * max(excess_before, 0.0):
+        return (f"it explains little of the residuals' structure (block ratio "
+                f"{before['block_ratio']:.2f} without it, {after['block_ratio']:.2f} with "
+                "it): a misfit of the model, not the lens")
+    return None
