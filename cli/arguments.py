@@ -184,3 +184,22 @@ def float_list(count=None, low=-LARGEST, high=LARGEST, longest=1000):
         return values
 
     return parse
+
+
+def cores():
+    """The CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where the
+    system has none)."""
+    import os
+
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def add_jobs_argument(parser, what):
+    """``--jobs N``: threads for the independent per-image work ``what`` (default: the cores
+    there are). Any N gives the same bytes."""
+    parser.add_argument("--jobs", type=whole_number(1, 256), default=cores(), metavar="N",
+                        help=f"threads for {what} (default: the {cores()} cores there are; "
+                             "any number gives the same results)")

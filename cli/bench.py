@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .arguments import int_list_upto, name_list, positive_int, whole_number
+from .arguments import cores, int_list_upto, name_list, positive_int, whole_number
 
 
 def add_parser(commands):
@@ -78,8 +78,8 @@ def add_parser(commands):
                         help="images (default 96)")
     lights.add_argument("--repeats", type=whole_number(1, 100), default=3,
                         help="timed runs per row (default 3)")
-    lights.add_argument("--jobs", type=whole_number(1, 256), default=2,
-                        help="threads (default 2)")
+    lights.add_argument("--jobs", type=whole_number(1, 256), default=cores(),
+                        help=f"threads (default: the {cores()} cores there are)")
     lights.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
     lights.add_argument("--accuracy", action="store_true",
                         help="instead: the light errors of the joint fit and of each image "

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from .arguments import intensity_rgb, non_negative_rgb
+from .arguments import add_jobs_argument, intensity_rgb, non_negative_rgb
 
 
 def add_parser(commands):
@@ -51,6 +51,7 @@ def add_parser(commands):
     p.add_argument("-o", "--output", metavar="FILE",
                    help="result file (default: NAME_fit.json in the current folder)")
     p.add_argument("--force", action="store_true", help="replace an existing result file")
+    add_jobs_argument(p, "a folder: reading its images and the joint fit's loops")
     reporting = p.add_mutually_exclusive_group()
     reporting.add_argument("--report", metavar="FILE",
                            help="the re-render report, an HTML page (default: named after the "
@@ -168,7 +169,8 @@ def run(args):
 
                 profile = read_profile(args.calib)
             data = fit_light_set(args.capture, args.tone_curve, args.model, args.mask,
-                                 progress=progress, profile=profile, normals=args.normals)
+                                 jobs=args.jobs, progress=progress, profile=profile,
+                                 normals=args.normals)
         write_json(output, data, args.force)
         tone = data["tone_curve"]
         print(f"tone curve: {tone['curve']}"

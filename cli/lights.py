@@ -10,6 +10,7 @@ OUTPUT_LISTS = ("filenames.txt", "light_directions.txt", "light_intensities.txt"
 
 
 def add_parser(commands):
+    from .arguments import add_jobs_argument
     from .choices import SET_MODELS, TONE_CURVES
 
     p = commands.add_parser(
@@ -45,8 +46,7 @@ def add_parser(commands):
     p.add_argument("--list", metavar="FILE",
                    help="the images, one name a line (default: filenames.txt, else every image "
                         "of the folder in sorted order)")
-    p.add_argument("--jobs", type=int, default=2, metavar="N",
-                   help="threads (default 2); the result does not depend on it")
+    add_jobs_argument(p, "reading the images, the joint fit's loops and the report")
     p.add_argument("--compare", action="store_true",
                    help="also fit each image alone and print both errors (needs listed lights)")
     p.add_argument("--report", metavar="FILE",
@@ -94,8 +94,6 @@ def run(args):
     from photofit.io.files import check_output_path
     from photofit.pipeline.lightset import calibrate_light_set
 
-    if args.jobs < 1:
-        raise PhotofitError(f"--jobs: must be at least 1, got {args.jobs}")
     if args.chrome and args.compare:
         raise PhotofitError("--compare: a chrome sphere has no single-image fit to compare with")
     if args.chrome and args.model != "auto":
@@ -133,7 +131,7 @@ def run(args):
     if args.report:  # built before anything is written
         from photofit.report.lightset import lightset_report
 
-        page = lightset_report(result, result["light_set"])
+        page = lightset_report(result, result["light_set"], jobs=args.jobs)
     from photofit.io.diligent import write_set_folder
     from photofit.pipeline.lightset import lights_json, set_sidecar, sphere_mask
 

@@ -113,9 +113,21 @@ def _apply_limits(args):
             set_limit(name, value)
 
 
+def _threads_sleep_when_idle():
+    """numba's OpenMP threads (the joint set fit's ``prange`` loops) block between parallel
+    regions instead of spinning (GNU OpenMP's default): on a 2-core machine shared with other
+    jobs a spinning worker takes the core the main thread or another process needs. Measured on
+    the joint calibration of the 96-image set at load 9: CPU 6.5 -> 5.0 s, wall 19.7 -> 15.8 s;
+    a parallel call on 10^5 values 20 ms -> 0.15 ms. Results do not depend on it (the work is
+    split the same way). A value the user set is kept; set before numba loads libgomp."""
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
 def main(argv=None):
     """Run the command line; returns the exit status."""
     from photofit.errors import PhotofitError
+
+    _threads_sleep_when_idle()
 
     parser = build_parser()
     previous = signal.signal(signal.SIGTERM, _terminate)

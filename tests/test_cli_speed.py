@@ -117,3 +117,134 @@ def test_bench_cli_prints_medians_beside_the_floor():
     assert rows[0].median_s > 0 and rows[0].median_cpu_s > 0 and floor.median_cpu_s > 0
     table = format_cli_table(floor, rows)
     assert "| `--help` |" in table and "× floor" in table and "| 0.3 |" in table
+
+
+# ---- reading sets: only the kept pixels converted, any number of threads the same bytes -----
+
+def _image_files(folder):
+    import cv2
+    import numpy as np
+    from PIL import Image
+
+    from photofit.io.images import write_image
+
+    rng = np.random.default_rng(7)
+    files = []
+    for name, data in (("rgb8.png", rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)),
+                       ("rgb16.png", rng.integers(0, 65536, (30, 40, 3), dtype=np.uint16)),
+                       ("grey16.png", rng.integers(0, 65536, (30, 40), dtype=np.uint16)),
+                       ("rgba8.png", rng.integers(0, 256, (30, 40, 4), dtype=np.uint8)),
+                       ("photo.jpg", rng.integers(0, 256, (30, 40, 3), dtype=np.uint8))):
+        cv2.imwrite(str(folder / name), data)
+        files.append(folder / name)
+    Image.fromarray(rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)).save(folder / "t.tga")
+    write_image(folder / "f.exr", rng.random((30, 40, 3)).astype(np.float32))
+    return files + [folder / "t.tga", folder / "f.exr"]
+
+
+def test_reading_some_pixels_gives_the_frames_values_there(tmp_path):
+    import cv2
+    import numpy as np
+
+    from photofit.io.images import read_image
+
+    rng = np.random.default_rng(3)
+    for path in _image_files(tmp_path):
+        image, bits = read_image(path)
+        pixels = rng.choice(30 * 40, 200, replace=False)
+        picked, picked_bits = read_image(path, pixels=pixels)
+        assert picked.dtype == np.float32 and picked.shape == (200, 3) and bits == picked_bits
+        assert picked.tobytes() == image.reshape(-1, 3)[pixels].tobytes(), path.name
+        if path.suffix == ".png":  # the values are the stored ones over 2^b - 1, RGB order
+            stored = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            stored = np.repeat(stored[..., None], 3, 2) if stored.ndim == 2 else stored
+            expected = stored[..., 2::-1].astype(np.float32) / (2**bits - 1)
+            assert image.tobytes() == np.ascontiguousarray(expected).tobytes(), path.name
+
+
+def test_a_sets_images_are_the_same_read_by_any_number_of_threads(tmp_path):
+    import numpy as np
+
+    from photofit.errors import PhotofitError
+    from photofit.io.diligent import read_light_set
+    from photofit.io.images import read_image
+    from photofit.pipeline import read_set_images
+    from photofit.samples import sample_path
+
+    light_set = read_light_set(sample_path("lights12"))
+    with pytest.raises(PhotofitError, match="001.png: image is 128x128, x 0x0"):  # the size check
+        next(read_set_images(light_set, (0, 0), "x", None, 1))
+    height, width = read_image(light_set.image_path(0))[0].shape[:2]
+    shape = (height, width)
+    pixels = np.arange(0, height * width, 37)
+    whole = [image.reshape(-1, 3)[pixels].tobytes() for image in
+             read_set_images(light_set, shape, "x", lambda p, image, b: image, 1)]
+    assert len(whole) == len(light_set.filenames)
+    for jobs in (1, 2, 3):
+        picked = [image.tobytes() for image in
+                  read_set_images(light_set, shape, "x", lambda p, image, b: image, jobs,
+                                  pixels=pixels)]
+        assert picked == whole, jobs
+    reader = read_set_images(light_set, shape, "x", lambda p, image, b: p, 2)
+    assert next(reader) == light_set.image_path(0)
+    reader.close()  # a reader that stops early leaves no thread decoding the rest
+
+
+def _outputs(folder):
+    """Every file's bytes under ``folder``; a fit's measured time taken out of its JSON."""
+    import json
+
+    found = {}
+    for path in sorted(folder.rglob("*")):
+        if path.is_file():
+            data = path.read_bytes()
+            if path.suffix == ".json":
+                value = json.loads(data)
+                value.get("metrics", {}).pop("fit_time_s", None)
+                value.pop("fit_time_s", None)
+                data = json.dumps(value, sort_keys=True).encode()
+            found[str(path.relative_to(folder))] = data
+    return found
+
+
+def _photofit(*args, cwd):
+    from pathlib import Path
+
+    command = str(Path(sys.executable).with_name("photofit"))
+    done = subprocess.run([command, *map(str, args)], capture_output=True, text=True, cwd=cwd,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    return done
+
+
+@pytest.mark.slow
+def test_lights_and_fit_dir_with_1_and_2_jobs_write_the_same_bytes(tmp_path):
+    from photofit.samples import sample_path
+
+    sets = sample_path("lights12")
+    for jobs in (1, 2):
+        out = tmp_path / f"jobs{jobs}"
+        out.mkdir()
+        _photofit("lights", sets, "-o", out / "set", "--jobs", jobs, "--report",
+                  out / "page.html", cwd=tmp_path)
+        _photofit("fit", sets, "-o", out / "fit.json", "--jobs", jobs, cwd=tmp_path)
+    one, two = _outputs(tmp_path / "jobs1"), _outputs(tmp_path / "jobs2")
+    assert {"set/lights.json", "page.html", "fit.json"} <= set(one) and len(one) > 10
+    assert one == two  # every byte but the fits' measured seconds
+
+
+def test_numba_threads_sleep_between_parallel_loops_unless_the_user_says(tmp_path):
+    # GNU OpenMP's spinning workers cost 100x per parallel call on a busy 2-core machine
+    # (cli/main.py); photofit sets the passive policy before numba loads libgomp
+    import os
+
+    probe = ("import os, sys\nfrom photofit_cli.main import main\n"
+             "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+             "sys.stderr.write(os.environ.get('OMP_WAIT_POLICY', 'unset'))")
+    for given, expected in ((None, "PASSIVE"), ("ACTIVE", "ACTIVE")):
+        env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+        if given:
+            env["OMP_WAIT_POLICY"] = given
+        done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                              env=env, cwd=tmp_path, check=True)
+        assert done.stderr == expected

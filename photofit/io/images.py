@@ -30,7 +30,8 @@ from ..errors import PhotofitError, check_choice
 from .files import atomic_output, check_output_path, write_bytes
 
 __all__ = ["IMAGE_WRITE_SUFFIXES", "DEFAULT_MAX_PIXELS", "set_max_pixels", "image_size",
-           "write_image", "write_pixels", "read_image", "read_mask"]
+           "write_image", "write_pixels", "read_image", "read_stored", "StoredImage",
+           "read_mask"]
 
 #: Images claiming more pixels than this are refused before decoding (``photofit --max-pixels``).
 DEFAULT_MAX_PIXELS = 100_000_000
@@ -238,18 +239,59 @@ def _write_exr(path, image, where=None):
         raise PhotofitError(f"{where or path}: could not write the EXR file ({exc})") from None
 
 
-def read_image(path):
+def read_image(path, pixels=None):
     """Read an image file as float32 (H, W, 3) RGB values in [0, 1] (EXR: as stored).
 
     Values are returned as stored (sRGB-encoded files stay encoded); undoing the tone curve is
     calibration's job. Grey images are repeated to three channels; an alpha channel is dropped.
 
+    Parameters
+    ----------
+    path : str or os.PathLike
+    pixels : (P,) int array, optional
+        Flat indices (``row * width + column``) of the only pixels wanted: their (P, 3) values
+        are returned, the same numbers as ``read_image(path)[0].reshape(-1, 3)[pixels]``
+        (see :func:`read_stored`).
+
     Returns
     -------
-    image : (H, W, 3) float32
+    image : (H, W, 3) float32, or (P, 3) with ``pixels``
     bit_depth : int
         8, 16 or 32 (float); 16 for camera RAW files, which are linear.
     """
+    stored = read_stored(path)
+    return stored.values(pixels), stored.bit_depth
+
+
+class StoredImage:
+    """A decoded image as the file stores it: RGB order, (H, W, 3) of its own sample type.
+
+    :meth:`values` converts to float32 in [0, 1], :math:`v = s / (2^b - 1)` for a stored
+    integer :math:`s` of :math:`b` bits (float files as stored). The conversion works sample by
+    sample, so converting only the pixels a caller keeps (a light set's sampled sphere pixels)
+    gives exactly the values the whole frame would have there, without converting the frame.
+    """
+
+    __slots__ = ("data", "bit_depth", "levels")
+
+    def __init__(self, data, bit_depth, levels):
+        self.data, self.bit_depth, self.levels = data, bit_depth, levels
+
+    @property
+    def shape(self):
+        """(height, width)."""
+        return self.data.shape[:2]
+
+    def values(self, pixels=None):
+        """float32 (H, W, 3), or (P, 3) at the flat pixel indices ``pixels``."""
+        data = self.data if pixels is None else self.data.reshape(-1, 3)[pixels]
+        if self.levels is not None:  # an integer sample type: s / (2^b - 1), in float32
+            data = data.astype(np.float32) / self.levels
+        return np.ascontiguousarray(data, dtype=np.float32)
+
+
+def read_stored(path):
+    """Decode an image file into a :class:`StoredImage` (checks of :func:`read_image`)."""
     import cv2
 
     path = os.fspath(path)
@@ -266,6 +308,7 @@ def read_image(path):
         raise PhotofitError(f"{path}: image of {width}x{height} pixels is too small")
     from .raw import is_raw, read_raw
 
+    levels = None  # float data (values as they are) unless the decoder gives integers
     if is_raw(path):  # linear counts over the white level; 16 bits as LibRaw develops them
         with library_output_silenced():
             data, bit_depth = read_raw(path)[0], 16
@@ -286,7 +329,7 @@ def read_image(path):
             bit_depth = 16
         else:
             raise PhotofitError(f"{path}: unsupported sample type {data.dtype}")
-        data = data.astype(np.float32) / (2**bit_depth - 1)
+        levels = 2**bit_depth - 1
         if data.ndim == 3 and data.shape[2] >= 3:
             data = data[..., 2::-1]  # OpenCV's BGR(A) -> RGB
     if data.ndim == 3 and data.shape[2] in (1, 2):  # grey, grey + alpha
@@ -295,9 +338,9 @@ def read_image(path):
         data = np.repeat(data[..., None], 3, axis=2)
     if data.ndim != 3 or data.shape[2] not in (3, 4):
         raise PhotofitError(f"{path}: expected a grey, RGB or RGBA image, got shape {data.shape}")
-    if not np.all(np.isfinite(data[..., :3])):
+    if levels is None and not np.all(np.isfinite(data[..., :3])):  # integers are finite
         raise PhotofitError(f"{path}: the image has NaN or infinite values")
-    return np.ascontiguousarray(data[..., :3], dtype=np.float32), bit_depth
+    return StoredImage(data[..., :3], bit_depth, levels)
 
 
 def read_mask(path):

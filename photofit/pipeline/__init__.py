@@ -16,7 +16,7 @@ top.
 __all__ = ["read_set_images"]
 
 
-def read_set_images(light_set, shape, against, pick, jobs=2):
+def read_set_images(light_set, shape, against, pick, jobs=2, pixels=None):
     """Read every image of a light set in a thread pool, each checked for its size.
 
     Parameters
@@ -29,24 +29,46 @@ def read_set_images(light_set, shape, against, pick, jobs=2):
     pick : callable
         ``pick(path, image, bit_depth)``, run in the worker threads (the decoders release the
         GIL): what to keep of each image.
+    jobs : int
+        Threads.
+    pixels : (P,) int array, optional
+        Flat pixel indices: ``image`` is then only their (P, 3) float32 values, picked from the
+        decoded samples before they are converted (:class:`photofit.io.images.StoredImage`:
+        the same numbers as the whole frame's at those pixels, without converting it).
 
     Yields
     ------
     What ``pick`` returns, in the order of the files (any number of threads gives the same
-    result).
+    result). At most ``2 jobs`` images are decoded ahead of the caller, so a ``pick`` that
+    keeps whole frames holds a few of them, not the set.
     """
+    from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 
     from ..errors import PhotofitError
-    from ..io.images import read_image
+    from ..io.images import read_stored
 
     def one(index):
         path = light_set.image_path(index)
-        image, bit_depth = read_image(path)
-        if image.shape[:2] != tuple(shape):
-            raise PhotofitError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, {against} "
+        stored = read_stored(path)
+        if stored.shape != tuple(shape):
+            height, width = stored.shape
+            raise PhotofitError(f"{path}: image is {width}x{height}, {against} "
                                 f"{shape[1]}x{shape[0]}")
-        return pick(path, image, bit_depth)
+        return pick(path, stored.values(pixels), stored.bit_depth)
 
+    count = len(light_set.filenames)
+    ahead = 2 * max(int(jobs), 1)  # images decoded ahead of the reader: memory stays bounded
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        yield from pool.map(one, range(len(light_set.filenames)))
+        pending = deque(pool.submit(one, index) for index in range(min(ahead, count)))
+        following = iter(range(len(pending), count))
+        try:
+            while pending:
+                done = pending.popleft().result()
+                index = next(following, None)
+                if index is not None:
+                    pending.append(pool.submit(one, index))
+                yield done
+        finally:  # an error, or a reader that stopped early: nothing more is decoded
+            for future in pending:
+                future.cancel()

@@ -67,12 +67,14 @@ def _error_plot(angles, errors, label):
     return canvas.png()
 
 
-def lightset_report(result, light_set, samples=6):
+def lightset_report(result, light_set, samples=6, jobs=1):
     """The HTML page of a calibration result
-    (:func:`photofit.pipeline.lightset.calibrate_light_set`)."""
+    (:func:`photofit.pipeline.lightset.calibrate_light_set`); the set's images are read again
+    in ``jobs`` threads (:func:`photofit.pipeline.read_set_images`: the same page for any
+    number)."""
     from ..calibrate.tone import decode
     from ..geometry import sphere_surface
-    from ..io.images import read_image
+    from ..pipeline import read_set_images
     from ..report.canvas import diverging, panel_grid
     from ..report.figures import display, luminance
 
@@ -87,8 +89,9 @@ def lightset_report(result, light_set, samples=6):
     rows, maximum = [], None
     rr, cc = np.divmod(surface.pixels, geometry.camera.width)
     box = (slice(max(rr.min() - 4, 0), rr.max() + 5), slice(max(cc.min() - 4, 0), cc.max() + 5))
-    for k in range(count):
-        stored, _ = read_image(light_set.image_path(k))
+    images = read_set_images(light_set, geometry.camera.shape, "the set's",
+                             lambda path, image, bit_depth: image, jobs)
+    for k, stored in enumerate(images):
         maximum = stored if maximum is None else np.maximum(maximum, stored)
         if k not in picks or fit is None:
             continue
