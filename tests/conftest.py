@@ -2,11 +2,32 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 #: One tolerance for comparisons against values worked by hand.
 HAND_TOLERANCE = 1e-12
+
+#: The installed ``photofit`` command beside this interpreter (the real entry point, as a user
+#: runs it): the one definition every CLI test uses (``from tests.conftest import PHOTOFIT``, or
+#: the :func:`photofit_cli` fixture).
+PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+
+
+def run_photofit(*args, cwd=None, timeout=600, **options):
+    """Run ``photofit ARGS...`` (each argument ``str``-ed), capturing its text output."""
+    return subprocess.run([PHOTOFIT, *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout, **options)
+
+
+@pytest.fixture(scope="session")
+def photofit_cli():
+    """:func:`run_photofit`: ``photofit_cli("fit", path, "-o", out).returncode``."""
+    return run_photofit
 
 
 def psnr(reference, test, peak=1.0):

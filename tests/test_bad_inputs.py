@@ -5,7 +5,6 @@ traceback, and nothing written."""
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -17,8 +16,8 @@ from photofit.model import Light, Material
 from photofit.synth.capture import synthesize, write_capture
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor
+from tests.conftest import PHOTOFIT
 
-PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 

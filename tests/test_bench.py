@@ -5,7 +5,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -16,8 +15,7 @@ from photofit.bench.matrix import load_definition, parse_definition
 from photofit.bench.results import ResultsFile, metric_view, read_rows
 from photofit.bench.runner import plan_chunks, run_benchmark
 from photofit.errors import PhotofitError
-
-PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+from tests.conftest import PHOTOFIT
 
 #: 2 renderers x 2 materials x 2 noise levels x 6 seeds = 48 cases in 4 render groups, 64 px.
 SMALL = {"name": "small", "settings": {"size": 64},

@@ -15,8 +15,6 @@ this orange sphere by 1-2%, over the 1% target.
 """
 
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,8 +25,8 @@ from photofit.pipeline.capture import fit_capture
 from photofit.synth.capture import synthesize, write_capture
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor
+from tests.conftest import PHOTOFIT
 
-PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
 MATERIAL = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
 LIGHT = Light(direction=[0.3, 0.5, 0.8], ambient=[0.05] * 3)
 SENSOR = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88),
@@ -66,7 +64,7 @@ def calibrated(tmp_path_factory):
                            "-o", "camera.json"],
                           cwd=root, capture_output=True, text=True, timeout=300)
     assert made.returncode == 0, made.stderr
-    print(made.stdout)
+    assert "wrote camera.json" in made.stdout, made.stdout
     (root / "linear").mkdir()
     applied = subprocess.run([PHOTOFIT, "linearize", "--calib", "camera.json", "shots",
                               "-o", "linear"], cwd=root, capture_output=True, text=True,

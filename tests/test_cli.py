@@ -1,21 +1,16 @@
 """The real ``photofit`` command: help, rendering, and one-line errors for bad input."""
 
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
 
 from photofit.io import read_image
-
-PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+from tests.conftest import run_photofit
 
 
 def photofit(*args, cwd=None):
-    return subprocess.run([PHOTOFIT, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          timeout=300)
+    return run_photofit(*args, cwd=cwd, timeout=300)
 
 
 @pytest.mark.parametrize("command", [[], ["render"], ["bench"], ["bench", "speed"]])
@@ -47,12 +42,23 @@ def test_render_png_exr_and_a_mesh_file(tmp_path):
 
 
 def test_material_file_and_flags(tmp_path):
+    """A flag overrides the material file's value; the file's other values are used."""
     material = tmp_path / "gloss.json"
     material.write_text('{"kd": 0.5, "ks": 0.5, "shininess": 80}')
-    out = tmp_path / "a.png"
-    result = photofit("render", "--material", material, "--kd", 0.9, "--subdivisions", 2,
-                      "--size", 32, "-o", out)
-    assert result.returncode == 0, result.stderr
+    renders = {}
+    for name, args in {"file + --kd": ["--material", material, "--kd", 0.9],
+                       "flags": ["--kd", 0.9, "--ks", 0.5, "--shininess", 80],
+                       "file": ["--material", material]}.items():
+        out = tmp_path / f"{len(renders)}.png"
+        result = photofit("render", *args, "--subdivisions", 2, "--size", 32, "--bit-depth",
+                          16, "-o", out)
+        assert result.returncode == 0, result.stderr
+        renders[name] = read_image(out)[0]
+    assert np.array_equal(renders["file + --kd"], renders["flags"])
+    # kd 0.9 against the file's 0.5: the lit pixels brighter (measured 1.60x the median, sRGB)
+    lit = renders["file"].max(axis=2) > 0.05
+    ratio = np.median(renders["file + --kd"][lit] / np.maximum(renders["file"][lit], 1e-6))
+    assert ratio > 1.2, ratio
 
 
 def _write(path, text):

@@ -10,14 +10,14 @@ from pathlib import Path
 
 import pytest
 
-PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
+from tests.conftest import PHOTOFIT, run_photofit
+
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 GLOSSY = str(SAMPLES / "glossy-sphere.png")
 
 
 def photofit(*args, cwd=None, **kwargs):
-    return subprocess.run([PHOTOFIT, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          timeout=300, **kwargs)
+    return run_photofit(*args, cwd=cwd, timeout=300, **kwargs)
 
 
 def test_fit_of_a_missing_image_says_so_not_no_sidecar(tmp_path):

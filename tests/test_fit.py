@@ -1,8 +1,6 @@
 """The fitter: exact-model accuracy, model choice, failures with reasons, and bad input."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +13,8 @@ from photofit.pipeline.capture import fit_capture
 from photofit.synth.capture import synthesize, write_capture
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor
+from tests.conftest import run_photofit
 
-PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
 FLOAT = Sensor(bit_depth=32)
 
 
@@ -93,7 +91,7 @@ def test_noisy_fits_are_close_and_their_intervals_are_honest():
     scene = sphere_scene(material, light, 128, 128)
     surface = sphere_surface(scene.camera, scene.geometry["centre_camera"], 1.0)
     clean = shade(surface.normals, surface.view, material, light)
-    inside = 0
+    inside, estimates, stds = 0, [], []
     cases = 40
     for seed in range(cases):
         rng = np.random.default_rng(seed)
@@ -102,8 +100,14 @@ def test_noisy_fits_are_close_and_their_intervals_are_honest():
         assert result, result.message
         low, high = result.data["shininess"]["ci95"]
         inside += low <= material.shininess <= high
+        estimates.append(result.data["shininess"]["value"])
+        stds.append(result.data["shininess"]["std"])
         assert angle_deg(result.data["light"]["direction"], light.direction) < 0.3
-    assert 0.85 * cases <= inside <= cases, f"{inside}/{cases} intervals contain the truth"
+    assert inside >= 0.85 * cases, f"{inside}/{cases} intervals contain the truth"
+    # not too wide either: the reported std against the spread of the 40 estimates, measured
+    # 1.18 (0.098 against 0.083); a 40-case std is itself uncertain by about 11%
+    ratio = np.mean(stds) / np.std(estimates, ddof=1)
+    assert 0.67 <= ratio <= 1.5, ratio
 
 
 @pytest.mark.parametrize("image, reason", [
@@ -131,8 +135,7 @@ def test_too_few_pixels_fail_with_the_reason():
 
 
 def fit_command(*args, cwd):
-    return subprocess.run([PHOTOFIT, "fit", *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=300)
+    return run_photofit("fit", *args, cwd=cwd, timeout=300)
 
 
 def test_fit_command_writes_a_result(tmp_path):

@@ -3,7 +3,6 @@
 import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import cv2
@@ -13,8 +12,8 @@ import pytest
 from photofit import PhotofitError
 from photofit.io.diligent import read_light_set
 from photofit.pipeline.lightset import calibrate_light_set
+from tests.conftest import PHOTOFIT
 
-PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 
@@ -27,14 +26,15 @@ def synth_set(folder, *material):
 def test_matte_sphere_lights_within_three_tenths_of_a_degree(tmp_path):
     synth_set(tmp_path / "matte", "--kd", "0.8", "--ka", "0.02", "--ks", "0")
     errors = calibrate_light_set(tmp_path / "matte")["angle_errors_deg"]
-    assert np.median(errors) <= 0.3, errors
+    assert np.median(errors) <= 0.002, errors  # measured 0.00059° (max 0.00066°)
 
 
 def test_chrome_sphere_uses_the_mirror_direction(tmp_path):
     # a mirror-like sphere: only a tight highlight, at N = normalize(L + V)
     synth_set(tmp_path / "chrome", "--kd", "0", "--ka", "0", "--ks", "1", "--shininess", "1000")
     result = calibrate_light_set(tmp_path / "chrome", chrome=True)
-    assert np.median(result["angle_errors_deg"]) <= 0.3, result["angle_errors_deg"]
+    # measured 0.0013° (max 0.0027°)
+    assert np.median(result["angle_errors_deg"]) <= 0.004, result["angle_errors_deg"]
 
 
 def test_glossy_sample_set_and_the_command(tmp_path):
@@ -46,7 +46,7 @@ def test_glossy_sample_set_and_the_command(tmp_path):
     estimated = read_light_set(out)
     truth = read_light_set(SAMPLES / "lights12")
     cosines = np.sum(estimated.directions * truth.directions, axis=1)
-    assert np.degrees(np.arccos(np.clip(cosines, -1, 1))).max() < 0.3
+    assert np.degrees(np.arccos(np.clip(cosines, -1, 1))).max() < 0.0015  # measured 0.00046°
     assert estimated.intensities.max() == pytest.approx(1.0)
 
 
@@ -55,7 +55,7 @@ def test_without_photofit_json_the_sphere_is_found_in_the_mask(tmp_path):
     shutil.copytree(SAMPLES / "lights12", folder)
     (folder / "photofit.json").unlink()
     errors = calibrate_light_set(folder)["angle_errors_deg"]
-    assert np.median(errors) <= 0.3, errors
+    assert np.median(errors) <= 0.007, errors  # measured 0.0024° (max 0.0045°)
 
 
 def test_eight_bit_tga_images_are_read(tmp_path):
@@ -71,7 +71,7 @@ def test_eight_bit_tga_images_are_read(tmp_path):
         names.append(name)
     (folder / "filenames.txt").write_text("\n".join(names) + "\n")
     errors = calibrate_light_set(folder)["angle_errors_deg"]
-    assert np.median(errors) <= 0.5, errors
+    assert np.median(errors) <= 0.2, errors  # measured 0.069° (max 0.094°): 8 bits of 16
 
 
 def test_lists_of_different_lengths_are_refused(tmp_path):
@@ -196,7 +196,7 @@ def test_unknown_lights_an_eight_bit_gamma_and_the_sphere_detected(tmp_path):
     assert calibrated.filenames[0] == "012.png"
     errors = np.degrees(np.arccos(np.clip(np.sum(calibrated.directions * truth[::-1], axis=1),
                                           -1, 1)))
-    assert np.median(errors) <= 0.3, errors
+    assert np.median(errors) <= 0.06, errors  # measured 0.019° (max 0.046°)
 
 
 def test_a_stand_in_front_of_the_sphere_is_left_out(tmp_path):

@@ -1,7 +1,7 @@
 """Property tests (hypothesis) on the model, the rasterizer and the fitter."""
 
 import numpy as np
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from photofit.camera import OrthographicCamera, look_at
@@ -84,10 +84,13 @@ def test_rotating_the_scene_rotates_the_fitted_light(light, mat, axis, angle):
     first = fit_surface(values, SURFACE.normals, SURFACE.view, model="phong", robust=False)
     turned = fit_surface(values, SURFACE.normals @ rotation.T, SURFACE.view @ rotation.T,
                          model="phong", robust=False)
-    if first and turned:
-        expected = rotation @ np.array(first.data["light"]["direction"])
-        got = np.array(turned.data["light"]["direction"])
-        assert np.degrees(np.arccos(np.clip(expected @ got, -1, 1))) < 1e-3
+    # the same data turned: a fit that holds must hold turned (a failure with a reason is
+    # test_exact_model_data_...'s case; hypothesis refuses a run where it always fails)
+    assume(first)
+    assert turned, turned.message
+    expected = rotation @ np.array(first.data["light"]["direction"])
+    got = np.array(turned.data["light"]["direction"])
+    assert np.degrees(np.arccos(np.clip(expected @ got, -1, 1))) < 1e-3
 
 
 @FAST

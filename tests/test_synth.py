@@ -20,9 +20,8 @@ from photofit.synth.capture import render_scene, synthesize, write_capture
 from photofit.synth.offscreen import select_gl_platform
 from photofit.synth.scene import sphere_scene
 from photofit.synth.sensor import Sensor, response_decode, response_encode, vignetting_gain
-from tests.conftest import analytic_sphere, psnr
+from tests.conftest import analytic_sphere, psnr, run_photofit
 
-PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
 GLOSSY = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30.0, surface_colour=[0.9, 0.6, 0.3])
 LIGHT = Light(direction=[0.3, 0.5, 0.8], colour=[1.0, 0.95, 0.9], ambient=[0.8, 0.8, 1.0])
 
@@ -212,8 +211,7 @@ def test_repeated_renders_do_not_grow_memory():
 # ---- files, seeds, bad input -------------------------------------------------------------------
 
 def synth(*args):
-    return subprocess.run([PHOTOFIT, "synth", *map(str, args)], capture_output=True, text=True,
-                          timeout=300)
+    return run_photofit("synth", *args, timeout=300)
 
 
 REAL_STYLE = ["--subdivisions", 4, "--size", 160, "--ks", 0.3, "--preset", "real-style",
