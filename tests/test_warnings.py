@@ -71,10 +71,14 @@ def test_vignetting_fitted():
     """The same vignetting, fitted: 1 - 0.3 (d / half width)^2 is 1 + a q with a = -0.6 (q
     over the half diagonal^2); the residuals are then unstructured. The clean capture has no
     such warning (test_a_clean_capture_has_no_warnings)."""
-    found = codes(*capture(vignetting=0.3), model="phong")
+    found = codes(*capture(vignetting=0.3))
     warning = found["vignetting_fitted"]
     assert abs(warning["a"] + 0.6) < 0.03 and warning["std"] < 0.01, warning
     assert "residuals_structured" not in found
+    # the model chosen with it: Phong (without it a microfacet lobe takes part of the gain)
+    result = fit(*capture(vignetting=0.3)[:1], *[getattr(capture()[1], k) for k in
+                                                  ("camera", "geometry")])
+    assert result.data["model"] == "phong" and result.data["vignetting"]["kept"]
 
 
 def test_too_few_pixels_near_the_highlight():

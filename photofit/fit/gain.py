@@ -56,6 +56,9 @@ GAIN_STEP = 0.05
 #: A kept gain takes at least this share of the residuals' block-scale structure away: its
 #: excess T - 1 (T the squared block ratio) falls at least to this fraction.
 EXPLAINED = 0.5
+#: The profile's minimum is located on an even subsample of about this many pixels (then
+#: refined on all of them).
+SAMPLE_PIXELS = 4096
 #: At most this many parabolas (each three refinements) to find the profile's minimum.
 ROUNDS = 5
 #: |a| beyond this is not a lens's vignetting (the gain would vanish in the corners).
@@ -153,40 +156,85 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
     """
     from dataclasses import replace
 
-    def fit_at(a):
-        corrected, prior = divided(values, q, a)
+    every = max(1, len(values) // SAMPLE_PIXELS)
+
+    def fit_at(a, coarse=False):
+        keep = slice(None, None, every if coarse else 1)
+        corrected, prior = divided(values[keep], q[keep], a)
         tails = None
         if censored is not None and len(censored):
-            tails = replace(censored, values=divided(censored.values, q_censored, a)[0])
-        return refine(corrected, normals, view, shading.light_direction, shading.shininess,
-                      robust, lobe=lobe, censored=tails, prior=prior, plain_rss=True)
+            tails = censored.subset(keep)
+            tails = replace(tails, values=divided(tails.values, q_censored[keep], a)[0])
+        return refine(corrected, normals[keep], view[keep], shading.light_direction,
+                      shading.shininess, robust, lobe=lobe, censored=tails, prior=prior,
+                      plain_rss=True)
 
     def cost(fitted):
         return fitted.plain_rss if np.isfinite(fitted.plain_rss) else fitted.rss
 
-    def parabola(a0):  # the profile's vertex and curvature from fits at a0 - h, a0, a0 + h
-        fits = [fit_at(a0 - step), fit_at(a0), fit_at(a0 + step)]
+    def parabola(a0, coarse):  # the profile's vertex and curvature from a0 - h, a0, a0 + h
+        fits = [fit_at(a0 - step, coarse), fit_at(a0, coarse), fit_at(a0 + step, coarse)]
         costs = [cost(f) for f in fits]
         curvature = (costs[0] - 2.0 * costs[1] + costs[2]) / step**2
         if not curvature > 0:
-            return None, curvature, fits, costs[1]
+            return None, curvature, fits, costs
         vertex = a0 - (costs[2] - costs[0]) / (2.0 * step * curvature)
-        return float(np.clip(vertex, -GAIN_LIMIT, GAIN_LIMIT)), curvature, fits, costs[1]
+        return float(np.clip(vertex, -GAIN_LIMIT, GAIN_LIMIT)), curvature, fits, costs
 
     observations = shading.observations
-    a, curvature, fits, centre = parabola(0.0)
     dof = max(observations - shading.parameters - 1, 1)
+    # the minimum located on an even subsample (every pixel for small images)
+    a, curvature, fits, costs = parabola(0.0, every > 1)
     if a is None:
-        return GainFit(0.0, float("inf"), False, 0.0), shading
-    previous = 0.0
-    for _ in range(ROUNDS - 1):  # J(a) is not quite a parabola: again about the vertex
-        if abs(a - previous) <= 0.1 * step:
+        return GainFit(0.0, float("inf"), False, 0.0, reason="the profile is not convex"), \
+            shading
+    centre = costs[1]  # J(0)
+    sampled = fits[1].observations
+    lowest = min(costs[1] - 0.5 * curvature * a**2, centre)
+    # successive parabolic interpolation: J at the vertex, the parabola of the last three
+    points = [(-step, costs[0]), (0.0, costs[1]), (step, costs[2])]
+    for _ in range(ROUNDS - 1):
+        if abs(a) <= 0.5 * step or any(abs(a - x) <= 0.1 * step for x, _ in points[-3:]):
             break
-        again, curvature_again, fits_again, _ = parabola(a)
-        if again is None:
+        points.append((a, cost(fit_at(a, every > 1))))
+        (x0, y0), (x1, y1), (x2, y2) = sorted(points[-3:])
+        denominator = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
+        if denominator == 0:
             break
-        previous, a, curvature, fits = a, again, curvature_again, fits_again
-    best = fit_at(a)
+        vertex = x1 - 0.5 * ((x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)) \
+            / denominator
+        if not np.isfinite(vertex):
+            break
+        lowest = min(lowest, points[-1][1])
+        a = float(np.clip(vertex, -GAIN_LIMIT, GAIN_LIMIT))
+    if every > 1:
+        # the subsample's BIC difference, scaled to all the pixels: not significant, stop
+        scaled = observations * np.log(max(centre, 1e-300) / max(lowest, 1e-300))
+        if not scaled - np.log(observations) > 0:
+            std = float(np.sqrt(2.0 * costs[1] / max(sampled - shading.parameters - 1, 1)
+                                / curvature * sampled / observations))
+            return GainFit(0.0, std, False, float(scaled - np.log(observations)),
+                           reason="not significant (BIC)"), shading
+        # all the pixels about the subsample's minimum: curvature, sensitivity, one more step
+        start = a
+        a, curvature, fits, costs = parabola(start, False)
+        if a is None:
+            return GainFit(0.0, float("inf"), False, 0.0,
+                           reason="the profile is not convex"), shading
+        plain = cost(shading) if np.isfinite(shading.plain_rss) else np.nan
+        # J(0) from the parabola where the fit at 0 has no plain cost (a robust fit)
+        centre = plain if np.isfinite(plain) else costs[1] + 0.5 * curvature * start**2
+        best = fits[1] if abs(a - start) <= 0.1 * step else fit_at(a)
+    else:
+        if abs(a) > 0.5 * step:  # the curvature and the sensitivity about the minimum
+            start = a
+            a, curvature, fits, costs = parabola(start, False)
+            if a is None:
+                return GainFit(0.0, float("inf"), False, 0.0,
+                               reason="the profile is not convex"), shading
+            best = fits[1] if abs(a - start) <= 0.1 * step else fit_at(a)
+        else:
+            best = fit_at(a)
     best_cost = min(cost(best), centre)
     std = float(np.sqrt(2.0 * best_cost / dof / curvature))
     delta_bic = float(observations * np.log(max(centre, 1e-300) / max(best_cost, 1e-300))

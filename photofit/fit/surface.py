@@ -162,18 +162,34 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     chosen, selection, counts = select_model(candidates, model, values, normals, view, tails,
                                              left_out)
     shading = candidates[chosen]
-    lobe = chosen if chosen != "lambert" else "phong"
-    def structure_of(fitted, fitted_values):
-        return None if pixel_rc is None else residual_structure(
-            fitted, fitted_values, normals, view, rows, cols, lobe)
+
+    def lobe_of(name):
+        return name if name != "lambert" else "phong"
+
+    def structure_of(name):
+        if pixel_rc is None:
+            return None
+        return lambda fitted, fitted_values: residual_structure(
+            fitted, fitted_values, normals, view, rows, cols, lobe_of(name))
 
     gain = None
     if gain_basis is not None:
-        gain, shading, values, tails, structure = fit_gain(
-            values, normals, view, gain_basis, shading, lobe, robust, tails, q_tails,
-            structure_of if pixel_rc is not None else None)
+        def gained(name):
+            return fit_gain(values, normals, view, gain_basis, candidates[name], lobe_of(name),
+                            robust, tails, q_tails, structure_of(name))
+
+        fitted = {chosen: gained(chosen)}
+        if fitted[chosen][0].delta_bic > 0 and len(candidates) > 1:
+            # a radial gain is in the data: each candidate with its own, and BIC again (a
+            # model with more shape freedom absorbs part of a gain the data's model needs)
+            fitted.update({name: gained(name) for name in candidates if name != chosen})
+            chosen, selection, counts = select_model(
+                {name: f[1] for name, f in fitted.items()}, model, values, normals, view,
+                tails, left_out)
+        gain, shading, values, tails, structure = fitted[chosen]
     else:
-        structure = structure_of(shading, values)
+        structure = structure_of(chosen)(shading, values) if pixel_rc is not None else None
+    lobe = lobe_of(chosen)
     uncertainty = "independent pixels"
     noise_covariance = None
     if clusters is not None:
@@ -207,7 +223,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     data["model_selection"] = selection_record(chosen, selection)
     data["uncertainty"] = uncertainty
     if gain is not None:
-        data["vignetting"] = gain.to_dict()
+        data["vignetting"] = {**gain.to_dict(), "models_compared_with_it": sorted(fitted)}
     core = near = None
     if counts is not None:
         core = [counts["core_clipped"], counts["core"] + counts["core_clipped"]]
