@@ -22,11 +22,14 @@ FLAGS = {
     "list_lines": "--max-list-lines",
     "cases": "--max-cases",
     "tone_curve": "--tone-curve",
+    "tone": "--tone-curve",  # photofit.calibrate.make_profile's name for it
+    "gamma": "--gamma",
     "profile": "--calib",
     "light_colour": "--light-colour",
     "surface_colour": "--colour",
     "light_dir": "--light-dir",
     "sphere_albedo": "--sphere-albedo",
+    "albedo": "--sphere-albedo",  # photofit.fit.lights.light_from_sphere's name for it
     "exposure_times": "--exposure-times",
     "saturation_level": "--saturation-level",
     "black_level": "--black-level",

@@ -133,6 +133,33 @@ def test_library_errors_name_python_arguments_the_cli_flags(tmp_path):
     assert "--detect-sphere" in done.stderr and "detect_sphere" not in done.stderr
 
 
+def test_library_errors_name_the_argument_and_the_cli_its_flag(tmp_path):
+    """The issue's examples: make_profile(gamma=-1) said "--gamma: ...", run_benchmark(
+    chunk_size=0) "--chunk: ..."; the library names its argument, cli.messages the flag."""
+    from photofit_cli.messages import to_cli
+
+    from photofit.bench.runner import run_benchmark
+    from photofit.calibrate.estimate import make_profile
+    from photofit.errors import PhotofitError
+    from photofit.fit.lights import light_from_sphere
+
+    cases = [(lambda: make_profile(tone="gamma", gamma=-1.0), "gamma", "--gamma"),
+             (lambda: make_profile(tone="gamma"), "tone", "--tone-curve"),
+             (lambda: make_profile(saturation_level=2.0), "saturation_level",
+              "--saturation-level"),
+             (lambda: make_profile(black_level=0.7), "black_level", "--black-level"),
+             (lambda: run_benchmark(None, tmp_path / "b", chunk_size=0), "chunk_size", "--chunk"),
+             (lambda: run_benchmark(None, tmp_path / "b", workers=0), "workers", "--workers"),
+             (lambda: light_from_sphere(None, None, None, albedo=2.0), "albedo",
+              "--sphere-albedo")]
+    for call, name, flag in cases:
+        with pytest.raises(PhotofitError) as caught:
+            call()
+        message = str(caught.value)
+        assert message.startswith(f"{name}: ") and "--" not in message, message
+        assert to_cli(message).startswith(f"{flag}: "), to_cli(message)
+
+
 def test_bench_fit_without_the_naive_baseline_does_not_announce_it():
     from photofit_cli.main import build_parser
 

@@ -257,14 +257,14 @@ def _dask_client(scheduler):
     try:
         import distributed
     except ImportError:
-        raise PhotofitError("--scheduler: Dask is not installed (pip install "
+        raise PhotofitError("scheduler: Dask is not installed (pip install "
                             "'dask[distributed]')") from None
     if isinstance(scheduler, distributed.Client):
         return scheduler, False
     try:
         return distributed.Client(scheduler, timeout=10), True
     except (OSError, TimeoutError, ValueError) as exc:
-        raise PhotofitError(f"--scheduler: cannot reach the Dask scheduler at {scheduler} "
+        raise PhotofitError(f"scheduler: cannot reach the Dask scheduler at {scheduler} "
                             f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
                             ) from None
 
@@ -334,11 +334,11 @@ def run_benchmark(definition, out_dir, workers=None, scheduler=None, chunk_size=
     if not os.path.isdir(parent):
         raise PhotofitError(f"{out_dir}: the folder {parent} does not exist")
     if workers is not None and workers < 1:
-        raise PhotofitError(f"--workers: must be at least 1, got {workers}")
+        raise PhotofitError(f"workers: must be at least 1, got {workers}")
     if chunk_size is not None and chunk_size < 1:
-        raise PhotofitError(f"--chunk: must be at least 1, got {chunk_size}")
+        raise PhotofitError(f"chunk_size: must be at least 1, got {chunk_size}")
     if limit is not None and limit < 1:
-        raise PhotofitError(f"--limit: must be at least 1, got {limit}")
+        raise PhotofitError(f"limit: must be at least 1, got {limit}")
     client, own_client = (_dask_client(scheduler) if scheduler is not None else (None, False))
     try:
         os.makedirs(out_dir, exist_ok=True)

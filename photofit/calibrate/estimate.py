@@ -38,13 +38,13 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
         return {"curve": tone, "source": "given"}, None
     if tone == "gamma" and gamma is not None:
         if not (np.isfinite(gamma) and gamma > 0):
-            raise PhotofitError(f"--gamma: must be a number > 0, got {gamma:g}")
+            raise PhotofitError(f"gamma: must be a number > 0, got {gamma:g}")
         return {"curve": "gamma", "gamma": float(gamma), "source": "given"}, None
     if bracket is None:
-        raise PhotofitError(f"--tone-curve {tone}: needs an exposure bracket (--bracket) to "
+        raise PhotofitError(f"tone: {tone!r} needs an exposure bracket (bracket) to "
                             "estimate it" if tone == "response" else
-                            "--tone-curve gamma: give --gamma, or a bracket (--bracket) or a "
-                            "chart (--chart) to estimate it")
+                            "tone: 'gamma' needs its gamma (gamma=...), or a bracket or a chart "
+                            "to estimate it")
     from . import response as response_module
 
     if tone == "response":
@@ -150,7 +150,7 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
                                  saturation_level=None if bit_depth == 32 else 0.95)
     if saturation_level is not None:
         if not (np.isfinite(saturation_level) and 0 < saturation_level <= 1):
-            raise PhotofitError(f"--saturation-level: must be in (0, 1], got "
+            raise PhotofitError(f"saturation_level: must be in (0, 1], got "
                                 f"{saturation_level:g}")
         profile = profile.with_stage(saturation_level=float(saturation_level))
     elif bracket is not None:
@@ -162,7 +162,7 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
         profile = profile.with_stage(saturation_level=level)
     if black_level is not None:
         if not (np.isfinite(black_level) and 0 <= black_level < 0.5):
-            raise PhotofitError(f"--black-level: must be in [0, 0.5), got {black_level:g}")
+            raise PhotofitError(f"black_level: must be in [0, 0.5), got {black_level:g}")
         profile = profile.with_stage(black_level=(float(black_level),) * 3)
     elif dark is not None and tone_block["curve"] == "response":
         quality["black_level"] = ("dark frame not used: a response curve is measured above the "

@@ -97,11 +97,11 @@ def light_from_sphere(profile, stored, surface, chrome=False, albedo=None):
     from . import fit_surface
 
     if chrome and albedo is not None:
-        raise PhotofitError("--sphere-albedo: a chrome sphere has no diffuse albedo")
+        raise PhotofitError("albedo: a chrome sphere has no diffuse albedo")
     if albedo is not None:
         albedo = np.broadcast_to(np.asarray(albedo, float), 3)
         if not np.all(np.isfinite(albedo) & (albedo > 0) & (albedo <= 1)):
-            raise PhotofitError(f"--sphere-albedo: must be in (0, 1], got {albedo.tolist()}")
+            raise PhotofitError(f"albedo: must be in (0, 1], got {albedo.tolist()}")
     linear, clipped = profile.apply(stored, where="light sphere")
     values = surface.values(linear)
     valid = ~clipped.ravel()[surface.pixels]

@@ -93,7 +93,7 @@ def read_bracket(paths, exposure_times=None):
 
         exposure_times = exposure_times_from_exif(paths)
     if len(exposure_times) != len(paths):
-        raise PhotofitError(f"--exposure-times: {len(exposure_times)} times for "
+        raise PhotofitError(f"exposure_times: {len(exposure_times)} times for "
                             f"{len(paths)} bracket frames")
     frames = []
     for path in paths:
