@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PhotofitError
+from ..validate import is_number
 
 __all__ = ["DEFINITION_SCHEMA", "AXES", "SETTINGS", "Definition", "Case", "load_definition",
            "parse_definition", "shipped_definitions", "canonical_json", "noise_level"]
@@ -196,8 +197,7 @@ class _Where:
 
 
 def _number(w, where, value, low=-np.inf, high=np.inf):
-    if isinstance(value, bool) or not isinstance(value, int | float) or not np.isfinite(value) \
-            or not low <= value <= high:
+    if not is_number(value, finite=True) or not low <= value <= high:
         raise w.error(where, f"expected a number in [{low:g}, {high:g}], got {value!r}")
     return float(value)
 

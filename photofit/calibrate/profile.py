@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import PhotofitError
+from ..validate import check_numbers, is_number
 from .tone import decode
 from .vignetting import Vignetting
 
@@ -42,17 +43,8 @@ _FIELDS = {"schema", "schema_version", "image_size", "tone", "black_level", "sat
            "clip_margin_px", "vignetting", "colour", "light", "quality", "inputs"}
 
 
-def _is_number(value):
-    return isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
-
-
 def _numbers(data, key, count, where, low=-np.inf):
-    value = data.get(key)
-    if not (isinstance(value, list) and len(value) == count
-            and all(_is_number(v) and v >= low for v in value)):
-        bound = "" if low == -np.inf else f" >= {low:g}"
-        raise PhotofitError(f"{where}.{key}: expected {count} finite numbers{bound}")
-    return tuple(float(v) for v in value)
+    return check_numbers(f"{where}.{key}", data.get(key), count, low)
 
 
 @dataclass(frozen=True)
@@ -196,7 +188,8 @@ class CalibrationProfile:
         if not isinstance(tone, dict) or tone.get("curve") not in PROFILE_TONE_CURVES:
             raise PhotofitError(f"{where}.tone.curve: expected one of "
                                 f"{', '.join(PROFILE_TONE_CURVES)}")
-        if tone["curve"] == "gamma" and not (_is_number(tone.get("gamma")) and tone["gamma"] > 0):
+        if tone["curve"] == "gamma" and not (is_number(tone.get("gamma"), finite=True)
+                                             and tone["gamma"] > 0):
             raise PhotofitError(f"{where}.tone.gamma: expected a number > 0")
         if tone["curve"] == "response":
             from .response import ResponseCurve
@@ -215,7 +208,8 @@ class CalibrationProfile:
         if not all(-0.1 < b < 0.5 for b in black):
             raise PhotofitError(f"{where}.black_level: expected values in (-0.1, 0.5)")
         saturation = data.get("saturation_level", 0.95)
-        if saturation is not None and not (_is_number(saturation) and 0 < saturation <= 1):
+        if saturation is not None and not (is_number(saturation, finite=True)
+                                           and 0 < saturation <= 1):
             raise PhotofitError(f"{where}.saturation_level: expected a number in (0, 1] or null")
         margin = data.get("clip_margin_px", 2)
         if not (isinstance(margin, int) and not isinstance(margin, bool) and 0 <= margin <= 64):

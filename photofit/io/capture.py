@@ -10,6 +10,7 @@ import math
 import os
 
 from ..errors import PhotofitError
+from ..validate import check_fields, is_number, require
 from .files import read_json_object
 from .images import read_image
 
@@ -22,70 +23,50 @@ _TOP_LEVEL = {"schema", "schema_version", "camera", "geometry", "image", "files"
               "bracket"}
 
 
-def _require(data, key, kind, where):
-    if key not in data:
-        raise PhotofitError(f"{where}: missing field '{key}'")
-    value = data[key]
-    if kind is float:
-        ok = isinstance(value, int | float) and not isinstance(value, bool)
-    else:
-        ok = isinstance(value, kind)
-    if not ok:
-        raise PhotofitError(f"{where}.{key}: expected {kind.__name__}, got "
-                            f"{type(value).__name__}")
-    return value
-
-
 def load_sidecar(path):
     """Read and validate a capture sidecar; every error names the file and the field."""
     path = os.fspath(path)
     data = read_json_object(path, "a JSON object")
-    unknown = sorted(set(data) - _TOP_LEVEL)
-    if unknown:
-        raise PhotofitError(f"{path}: unknown field '{unknown[0]}'")
-    if _require(data, "schema", str, path) != CAPTURE_SCHEMA:
+    check_fields(data, _TOP_LEVEL, path)
+    if require(data, "schema", str, path) != CAPTURE_SCHEMA:
         raise PhotofitError(f"{path}.schema: expected {CAPTURE_SCHEMA!r}, got {data['schema']!r}")
-    version = _require(data, "schema_version", int, path)
+    version = require(data, "schema_version", int, path)
     if version not in SUPPORTED_SCHEMA_VERSIONS:
         raise PhotofitError(f"{path}.schema_version: {version} is not supported (this photofit "
                             f"reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))})")
     from ..camera import camera_from_dict
 
-    camera_from_dict(_require(data, "camera", dict, path), where=f"{path}: camera")
-    geometry = _require(data, "geometry", dict, path)
-    kind = _require(geometry, "kind", str, f"{path}: geometry")
+    camera_from_dict(require(data, "camera", dict, path), where=f"{path}: camera")
+    geometry = require(data, "geometry", dict, path)
+    kind = require(geometry, "kind", str, f"{path}: geometry")
     if kind == "sphere":
-        radius = _require(geometry, "radius", float, f"{path}: geometry")
+        radius = require(geometry, "radius", float, f"{path}: geometry")
         if not (math.isfinite(radius) and radius > 0):
             raise PhotofitError(f"{path}: geometry.radius: must be a finite number > 0")
-        centre = _require(geometry, "centre_camera", list, f"{path}: geometry")
-        if len(centre) != 3 or not all(_is_number(c) and math.isfinite(c) for c in centre):
+        centre = require(geometry, "centre_camera", list, f"{path}: geometry")
+        if len(centre) != 3 or not all(is_number(c, finite=True) for c in centre):
             raise PhotofitError(f"{path}: geometry.centre_camera: expected 3 finite numbers")
     elif kind == "mesh":
-        _require(geometry, "path", str, f"{path}: geometry")
-        pose = _require(geometry, "pose", list, f"{path}: geometry")
+        require(geometry, "path", str, f"{path}: geometry")
+        pose = require(geometry, "pose", list, f"{path}: geometry")
         if len(pose) != 4 or not all(isinstance(row, list) and len(row) == 4
-                                     and all(_is_number(v) and math.isfinite(v) for v in row)
+                                     and all(is_number(v, finite=True) for v in row)
                                      for row in pose):
             raise PhotofitError(f"{path}: geometry.pose: expected a 4x4 matrix of finite numbers")
     elif kind == "normals":  # a normal map file beside the sidecar (photofit.io.normalmap)
-        _require(geometry, "path", str, f"{path}: geometry")
+        require(geometry, "path", str, f"{path}: geometry")
     else:
         raise PhotofitError(f"{path}: geometry.kind: expected 'sphere', 'mesh' or 'normals', "
                             f"got {kind!r}")
     image = data.get("image", {})
     if not isinstance(image, dict):
         raise PhotofitError(f"{path}.image: expected dict, got {type(image).__name__}")
-    if "gamma" in image and not (_is_number(image["gamma"]) and image["gamma"] > 0):
+    if "gamma" in image and not (is_number(image["gamma"]) and image["gamma"] > 0):
         raise PhotofitError(f"{path}: image.gamma: must be a number > 0")
     files = data.get("files", {})
     if not isinstance(files, dict):
         raise PhotofitError(f"{path}.files: expected dict, got {type(files).__name__}")
     return data
-
-
-def _is_number(value):
-    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def find_sidecar(image_path):

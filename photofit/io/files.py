@@ -24,6 +24,7 @@ import shutil
 import tempfile
 
 from ..errors import PhotofitError
+from ..validate import MAX_INT_DIGITS, check_number
 
 __all__ = ["LIMITS", "MAX_JSON_DEPTH", "MAX_JSON_MAGNITUDE", "MAX_INT_DIGITS", "set_limit",
            "check_number", "check_output_path", "output_transaction", "atomic_output",
@@ -37,8 +38,8 @@ MAX_JSON_DEPTH = 64
 #: The largest magnitude of a JSON number photofit accepts anywhere (no quantity it reads is
 #: larger: pixel counts, electrons, seeds and case counts all stay below it).
 MAX_JSON_MAGNITUDE = 1e15
-#: The most digits of a JSON integer (a 4,300-digit one stops Python's int()).
-MAX_INT_DIGITS = 18
+#: The most digits of a JSON integer (a 4,300-digit one stops Python's int()):
+#: :data:`photofit.validate.MAX_INT_DIGITS`.
 
 
 def set_limit(name, value):
@@ -58,56 +59,6 @@ def display_name(path):
     if text.isprintable():
         return text
     return text.encode("unicode_escape").decode("ascii")
-
-
-def check_number(name, value, low=-math.inf, high=math.inf, integer=False, low_open=False):
-    """``value`` as a float (or int), if it is a finite number in ``[low, high]``.
-
-    Parameters
-    ----------
-    name : str
-        The field or argument, as the message names it (``"camera.width"``, ``"kd"``).
-    value : object
-        What was given; booleans and strings are refused.
-    low, high : float
-        The physically sensible range (inclusive; ``low_open``: ``low`` itself excluded).
-    integer : bool
-        A whole number is required (returned as int).
-
-    Examples
-    --------
-    >>> check_number("kd", 0.5, 0, 10)
-    0.5
-    >>> check_number("kd", 1e308, 0, 10)
-    Traceback (most recent call last):
-    ...
-    photofit.errors.PhotofitError: kd: must be in [0, 10], got 1e+308
-    """
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        try:
-            import numpy as np
-
-            if isinstance(value, np.generic) and np.isrealobj(value) and value.ndim == 0:
-                value = value.item()
-            else:
-                raise TypeError
-        except (ImportError, TypeError):
-            raise PhotofitError(f"{name}: expected a number, got {_short(value)}") from None
-    if isinstance(value, int) and abs(value) > 10**MAX_INT_DIGITS:
-        raise PhotofitError(f"{name}: a {len(str(abs(value)))}-digit number is out of range")
-    if not math.isfinite(value):
-        raise PhotofitError(f"{name}: expected a finite number, got {value}")
-    if integer and value != int(value):
-        raise PhotofitError(f"{name}: expected a whole number, got {value:g}")
-    if not (low < value if low_open else low <= value) or not value <= high:
-        bracket = "(" if low_open else "["
-        raise PhotofitError(f"{name}: must be in {bracket}{low:g}, {high:g}], got {value:g}")
-    return int(value) if integer else value
-
-
-def _short(value):
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 class _HugeInt:

@@ -30,6 +30,7 @@ import math
 
 from ..errors import PhotofitError
 from ..model import SHININESS_RANGE
+from ..validate import is_number
 
 __all__ = ["UNIT_TOLERANCE", "check_fit_data"]
 
@@ -39,17 +40,13 @@ UNIT_TOLERANCE = 1e-3
 _REQUIRED = ("light", "diffuse_rgb", "ambient_rgb")
 
 
-def _is_number(value):
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
 def _finite(value):
-    return _is_number(value) and math.isfinite(value)
+    return is_number(value, finite=True)
 
 
 def _bound(value):
     """An interval's end or a standard deviation: a number (non-finite allowed) or null."""
-    return value is None or _is_number(value)
+    return value is None or is_number(value)
 
 
 class _Fields:
