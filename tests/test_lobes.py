@@ -27,7 +27,8 @@ CASES = [(None, "lambert", 1.0, 0.0), (None, "coated", 1.0, 0.0), (None, "oren-n
          ("phong", "lambert", 20.0, 0.0), ("phong", "lambert", 300.0, 0.0),
          ("blinn", "lambert", 50.0, 0.0), ("ggx", "lambert", 0.05, 0.0),
          ("ggx", "coated", 0.3, 0.0), ("beckmann", "lambert", 0.1, 0.0),
-         ("beckmann", "coated", 0.4, 0.0)]
+         ("beckmann", "coated", 0.4, 0.0), ("ggx", "rough-coated", 0.3, 0.0),
+         ("beckmann", "rough-coated", 0.12, 0.0)]
 
 
 def kinks(light, normals, view):
@@ -43,6 +44,10 @@ def kinks(light, normals, view):
 def test_derivatives_match_finite_differences(specular, diffuse, value, sigma):
     light, normals, view = points()
     keep = kinks(light, normals, view) > 1e-3
+    if diffuse == "rough-coated":  # the tabulated T is piecewise linear in the cosines
+        for c in (normals @ light, np.sum(normals * view, -1)):
+            frac = (np.clip(c, 0, 1) * 63) % 1
+            keep &= (frac > 1e-3) & (frac < 1 - 1e-3)
     if specular == "beckmann":  # Walter's G1 switches to 1 at b = 1.6
         for c in (normals @ light, np.sum(normals * view, -1)):
             b = c / (value * np.sqrt(np.maximum(1 - c**2, 1e-300)))
@@ -72,6 +77,10 @@ def test_derivatives_match_finite_differences(specular, diffuse, value, sigma):
         scale = np.abs(out[:, 6]).max()
         assert scale > 0
         assert np.abs(numeric - out[:, 6]).max() <= 1e-6 * scale
+        numeric = (up[:, 0] - down[:, 0]) / (2 * h)  # the diffuse lobe's slot derivative
+        if diffuse == "rough-coated":
+            assert np.abs(out[:, 7]).max() > 0
+        assert np.abs(numeric - out[:, 7]).max() <= 1e-6 * max(np.abs(out[:, 7]).max(), 1e-300)
     assert out[:, 0].max() > 0 and (specular is None or out[:, 3].max() > 0)
 
 
@@ -178,6 +187,7 @@ def test_microfacet_distributions_are_normalised(name, alpha):
 
 
 ENERGY = [(None, "lambert", 1.0), (None, "coated", 1.0), (None, "oren-nayar", 1.0),
+          ("ggx", "rough-coated", 0.3),
           ("phong", "lambert", 1.0), ("phong", "lambert", 30.0), ("blinn", "lambert", 1.0),
           ("blinn", "lambert", 30.0), ("ggx", "lambert", 0.1), ("ggx", "lambert", 1.0),
           ("beckmann", "lambert", 0.2), ("beckmann", "lambert", 1.0)]
@@ -191,7 +201,7 @@ def test_no_lobe_reflects_more_than_it_receives(specular, diffuse, value):
     for theta in (0.0, 30.0, 60.0, 85.0):
         light = np.array([np.sin(np.radians(theta)), 0.0, np.cos(np.radians(theta))])
         out = evaluate(light, normals, directions, specular, diffuse, value, 0.5)
-        if specular is None:
+        if specular is None or diffuse == "rough-coated":
             lobe, column = LOBES[diffuse], 0
         else:
             lobe, column = LOBES[specular], 3
@@ -213,7 +223,7 @@ def test_layout_and_modes():
     assert layout.index("sigma_g") == 8 and layout.names[2] == "log_alpha_slot"
     assert ParameterLayout().size == 8 and ParameterLayout().specular is None
     assert family_mode("lambert") == 0 and family_mode("phong") == 1
-    assert family_mode("ggx") == 3 + 8 and family_mode("beckmann-lambert") == 4
+    assert family_mode("ggx") == 3 + 8 * 3 and family_mode("beckmann-lambert") == 4
     assert set(FAMILIES) >= {"lambert", "phong", "blinn", "ggx", "beckmann"}
     assert LOBES["ggx"].shape.from_slot(LOBES["ggx"].shape.to_slot(0.2)) == pytest.approx(0.2)
 
@@ -227,3 +237,19 @@ def test_the_registry_is_model_layer():
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           check=True)
     assert done.stdout.strip() == "[]"
+
+
+def test_the_stored_rough_transmittance_is_the_integral():
+    from photofit.lobes.rough_coated import TABLES
+    from photofit.lobes.rough_transmittance import LOG_ALPHA_NODES, MU_NODES, directional_albedo
+    for d, name in enumerate(("ggx", "beckmann")):
+        for i, j in ((0, 5), (32, 40), (64, 63), (47, 10)):
+            alpha = np.exp(LOG_ALPHA_NODES[i])
+            fresh = directional_albedo(MU_NODES[j], alpha, name, transmitted=True)
+            assert TABLES[d, i, j] == pytest.approx(fresh, abs=2e-5)
+            # single scattering: what is transmitted and reflected is at most what came in
+            assert fresh + directional_albedo(MU_NODES[j], alpha, name) <= 1 + 1e-9
+    # a smooth coating's transmittance is 1 - F; at alpha 0.01 the table is within 1e-3 of it
+    # for cosines above 0.25 (4e-3 at 0.13)
+    t_smooth = 1 - np.array([dielectric_fresnel(mu, MITSUBA_ETA)[0] for mu in MU_NODES[16:]])
+    assert np.abs(TABLES[0, 0, 16:] - t_smooth).max() < 1e-3

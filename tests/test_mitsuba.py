@@ -184,6 +184,24 @@ def test_plastic_is_the_fresnel_weighted_substrate(projection):
     assert np.abs(surface.values(r.image)[:, 0] - expected).max() < 2e-4
 
 
+@pytest.mark.parametrize("distribution, alpha", [("ggx", 0.1), ("ggx", 0.4), ("beckmann", 0.1),
+                                                 ("beckmann", 0.4)])
+def test_roughplastic_substrate_is_the_rough_coated_lobe(distribution, alpha):
+    # with no specular part, roughplastic is its substrate seen through the rough coating:
+    # rho T(n.l) T(n.v) n.l, T the coating's tabulated transmittance (photofit.lobes.rough_coated)
+    from photofit.lobes import evaluate
+    r = render_mitsuba_sphere({"type": "roughplastic", "distribution": distribution,
+                               "alpha": alpha, "diffuse_reflectance": 0.6,
+                               "specular_reflectance": 0.0}, L, 96)
+    surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
+    value = surface.values(r.image)[:, 0].astype(float)
+    d = evaluate(L, surface.normals, surface.view, distribution, "rough-coated", alpha)[:, 0]
+    scale = (d @ value) / (d @ d)  # rho / (pi eta^2 (1 - R_int)) E, fitted
+    # 1.0e-3 to 2.4e-3 of the peak measured (Mitsuba's own 32 x 32 quadrature of T); the smooth
+    # coating's 1 - F leaves 16% to 37%, Lambert 12% to 33%
+    assert np.abs(value - scale * d).max() < 4e-3 * value.max()
+
+
 @pytest.mark.parametrize("distribution, alpha", [("ggx", 0.1), ("beckmann", 0.3)])
 def test_roughplastic_coating_is_fresnel_times_microfacet(distribution, alpha):
     # with a black substrate, roughplastic is its coating alone: the dielectric's exact Fresnel

@@ -105,16 +105,16 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
     tn2 = nx * t2[0] + ny * t2[1] + nz * t2[2]
     vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
     vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
-    d, row[0], row[1] = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2,
-                                     0.0, mode)
+    d, row[0], row[1], dd_slot = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2,
+                                              vt1, vt2, shininess, mode)
     k = 4
     if mode == LAMBERT:
         row[2], row[3] = d, 1.0
     else:
-        k = 8
+        k = 9
         s, row[2], row[3], row[4] = lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz,
                                                           tn1, tn2, vt1, vt2, shininess, mode)
-        row[5], row[6], row[7] = d, 1.0, s
+        row[5], row[6], row[7], row[8] = d, 1.0, s, dd_slot
     row[k], row[k + 1], row[k + 2] = values[p, 0], values[p, 1], values[p, 2]
 
 
@@ -122,11 +122,13 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
 def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights):
     """Weighted Gram matrix of [B, I] for the refinement (see :mod:`photofit.fit.refine`).
 
-    B's columns: Lambert (mode 0) ``[dd1, dd2, d, 1]``; Phong (1) and Blinn-Phong (2)
-    ``[dd1, dd2, ds1, ds2, ds_logn, d, 1, s]``; then the three channels of I. d and s are the
+    B's columns: Lambert (mode 0) ``[dd1, dd2, d, 1]``; a specular family (Phong 1, Blinn-Phong
+    2, the microfacet ones) ``[dd1, dd2, ds1, ds2, ds_logn, d, 1, s, dd_logn]`` (dd_logn, the
+    diffuse lobe's slot derivative, is 0 but for the rough-coated diffuse); then the three
+    channels of I. d and s are the
     model's own scalar functions; their derivatives follow the refinement's docstring.
     """
-    size = (4 if mode == LAMBERT else 8) + 3
+    size = (4 if mode == LAMBERT else 9) + 3
     gram = np.zeros((size, size))
     row = np.empty(size)
     use_weights = weights.shape[0] > 0
@@ -151,7 +153,7 @@ def cluster_scores(values, normals, view, light, t1, t2, shininess, mode, coeffi
     ``coefficients`` (k_lin, 3) are the linear coefficients of the columns ``linear`` of B;
     channel c's Jacobian row is ``B @ mix[c]`` and lands on the parameters ``index[c]``.
     """
-    size = (4 if mode == LAMBERT else 8) + 3
+    size = (4 if mode == LAMBERT else 9) + 3
     k = size - 3
     scores = np.zeros((n_clusters, n_parameters))
     row = np.empty(size)
@@ -178,7 +180,8 @@ def largest_residuals(values, normals, view, light, shininess, mode, coefficient
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
         vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
-        d = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, 0.0, mode)[0]
+        d = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess,
+                         mode)[0]
         s = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess,
                           mode)[0]
         largest = 0.0

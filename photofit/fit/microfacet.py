@@ -6,13 +6,15 @@ They are fitted by the same separable machinery as the notes' Phong
 .. math::
 
     m_c = \rho_c\, d + \alpha_c + \sigma_c\, \tilde s, \qquad
-    d = (1 - F(N\cdot L))(1 - F(N\cdot V)) \max(N\cdot L, 0) \ \text{(coated; or Lambert)},
+    d = T(N\cdot L)\, T(N\cdot V) \max(N\cdot L, 0) \ \text{(rough-coated; or Lambert)},
 
-:math:`\tilde s` the peak-normalised Cook-Torrance lobe (:mod:`photofit.lobes.cook_torrance`),
-linear in :math:`\rho, \alpha, \sigma` (solved in closed form, bounded at 0) and nonlinear in
-L and the roughness, refined by Levenberg-Marquardt with the registry's analytic Jacobian
-(:func:`photofit.fit.kernels.lobe_with_derivatives`). The fitter's shape slot is the
-sharpness :math:`q = 1/\alpha` on a log scale (so :math:`\alpha \in [0.001, 1]`); the JSON's
+:math:`\tilde s` the peak-normalised Cook-Torrance lobe (:mod:`photofit.lobes.cook_torrance`)
+and T the rough coating's transmittance at the same alpha (:mod:`photofit.lobes.rough_coated`:
+Mitsuba's rough plastic), linear in :math:`\rho, \alpha, \sigma` (solved in closed form,
+bounded at 0) and nonlinear in L and the roughness, refined by Levenberg-Marquardt with the
+registry's analytic Jacobian (:func:`photofit.fit.kernels.lobe_with_derivatives`; the diffuse
+lobe's alpha derivative is the basis' ninth column). The fitter's shape slot is the sharpness
+:math:`q = 1/\alpha` on a log scale (so :math:`\alpha \in [0.001, 1]`); the JSON's
 ``shininess`` block holds q, and :func:`roughness_block` adds the ``roughness`` block in
 alpha. The physical specular reflectance is :math:`k_s = \sigma / s_0` with
 :math:`s_0 = F_0/(4\pi\alpha^2)` (``ks_physical``, relative to the light's radiance scale).

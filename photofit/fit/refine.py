@@ -140,7 +140,10 @@ def initial_shininess(values, normals, view, light, grid=None, max_pixels=4096, 
     d = _basis(light, nrm, vw, grid[0], lobe)[0]
     best, best_rss = grid[0], np.inf
     for n in grid:
-        s = specular_factor(light, nrm, vw, n, lobe)
+        if lobe in ("phong", "blinn"):
+            s = specular_factor(light, nrm, vw, n, lobe)
+        else:  # a registry family: its diffuse lobe may share the slot (rough-coated)
+            d, s = _basis(light, nrm, vw, n, lobe)
         total = _linear_solve(v, d, s, None, rss_only=True)
         if total < best_rss:
             best, best_rss = n, total
@@ -175,7 +178,8 @@ def _linear_solve(values, d, s, weights, rss_only=False):
 
 # Columns of the basis matrix B (see photofit.fit.kernels.shading_gram): the derivatives of
 # d and s, then d, 1 and s themselves: ("dd1", "dd2", "ds1", "ds2", "ds_logn", "d", "one",
-# "s") for Phong and Blinn-Phong, ("dd1", "dd2", "d", "one") for Lambert.
+# "s", "dd_logn") for a specular family (dd_logn: the rough-coated diffuse's slot derivative,
+# 0 for the others), ("dd1", "dd2", "d", "one") for Lambert.
 
 
 def _statistics(values, normals, view, light, shininess, weights, lobe="phong"):
@@ -191,7 +195,7 @@ def _statistics(values, normals, view, light, shininess, weights, lobe="phong"):
     gram = shading_gram(values, normals, view, light, t1, t2,
                         1.0 if shininess is None else float(shininess), mode,
                         np.empty(0) if uniform else np.ascontiguousarray(weights, np.float64))
-    return gram, (4 if shininess is None else 8)
+    return gram, (4 if shininess is None else 9)
 
 
 def _channel_maps(coefficients, specular):
@@ -199,7 +203,7 @@ def _channel_maps(coefficients, specular):
 
     Returns ``linear`` (the columns d, 1, (s) of B), ``mix`` (3, k, q) and ``index`` (3, q).
     """
-    k = 8 if specular else 4
+    k = 9 if specular else 4
     shared = 3 if specular else 2
     per_channel = 3 if specular else 2
     linear = np.array([5, 6, 7] if specular else [2, 3])
@@ -210,6 +214,7 @@ def _channel_maps(coefficients, specular):
         mix[c, 0, 0] = mix[c, 1, 1] = x[0]  # rho * dd
         if specular:
             mix[c, 2, 0] = mix[c, 3, 1] = mix[c, 4, 2] = x[2]  # sigma * ds
+            mix[c, 8, 2] = x[0]  # rho * dd/dlog n (the rough-coated diffuse)
         for j, column in enumerate(linear):
             mix[c, column, shared + j] = 1.0
         index[c] = list(range(shared)) + [shared + per_channel * c + j

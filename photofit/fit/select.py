@@ -22,7 +22,7 @@ __all__ = ["MODELS", "CANDIDATES", "MIN_LOBE_PIXELS", "select_model"]
 
 #: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
 #: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
-#: "ggx" and "beckmann" are Cook-Torrance with the coated-plastic diffuse (Mitsuba's rough
+#: "ggx" and "beckmann" are Cook-Torrance with the rough-coated diffuse (Mitsuba's rough
 #: plastic), "ggx-lambert" and "beckmann-lambert" the same lobes beside Lambert
 #: (:mod:`photofit.lobes`, :mod:`photofit.fit.microfacet`).
 MODELS = ("auto", "lambert", "phong", "blinn", "ggx", "beckmann", "ggx-lambert",

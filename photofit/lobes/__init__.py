@@ -8,8 +8,9 @@ whose values stay in :mod:`photofit.model`), :mod:`~photofit.lobes.blinn`,
 Fresnel-weighted substrate) and :mod:`~photofit.lobes.oren_nayar`.
 
 A fitter *family* is a specular lobe with the diffuse lobe fitted beside it (:data:`FAMILIES`):
-``phong`` and ``blinn`` with Lambert, ``ggx`` and ``beckmann`` with the coated diffuse (Mitsuba's
-rough plastic), ``ggx-lambert`` and ``beckmann-lambert`` with Lambert. Every function here takes
+``phong`` and ``blinn`` with Lambert, ``ggx`` and ``beckmann`` with the rough-coated diffuse
+(Mitsuba's rough plastic: the substrate through the rough coating of the same alpha),
+``ggx-lambert`` and ``beckmann-lambert`` with Lambert. Every function here takes
 the named parameter (n, alpha); the fitter's shape slot is its
 :meth:`~photofit.lobes.registry.Parameter.to_slot`.
 
@@ -25,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import check_choice
-from . import beckmann, blinn, coated, ggx, lambert, oren_nayar, phong
+from . import beckmann, blinn, coated, ggx, lambert, oren_nayar, phong, rough_coated
 from .dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
 from .registry import Lobe, Parameter, ParameterLayout
 
@@ -33,13 +34,13 @@ __all__ = ["LOBES", "FAMILIES", "Lobe", "Parameter", "ParameterLayout", "family_
            "family_lobe", "evaluate", "family_basis", "to_slot", "from_slot", "slot_factor"]
 
 #: Every registered lobe, by name.
-LOBES = {lobe.LOBE.name: lobe.LOBE for lobe in (lambert, coated, oren_nayar, phong, blinn, ggx,
-                                                 beckmann)}
+LOBES = {lobe.LOBE.name: lobe.LOBE for lobe in (lambert, coated, rough_coated, oren_nayar, phong,
+                                                 blinn, ggx, beckmann)}
 
 #: Fitter families: name -> (specular lobe or None, diffuse lobe).
 FAMILIES = {"lambert": (None, "lambert"), "phong": ("phong", "lambert"),
-            "blinn": ("blinn", "lambert"), "ggx": ("ggx", "coated"),
-            "beckmann": ("beckmann", "coated"), "ggx-lambert": ("ggx", "lambert"),
+            "blinn": ("blinn", "lambert"), "ggx": ("ggx", "rough-coated"),
+            "beckmann": ("beckmann", "rough-coated"), "ggx-lambert": ("ggx", "lambert"),
             "beckmann-lambert": ("beckmann", "lambert")}
 
 
@@ -75,8 +76,9 @@ def _evaluate(light, normals, view, t1, t2, slot, sigma, mode, out):
         tn2 = nx * t2[0] + ny * t2[1] + nz * t2[2]
         vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
         vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
-        out[p, 0], out[p, 1], out[p, 2] = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1,
-                                                       tn2, vt1, vt2, sigma, mode)
+        out[p, 0], out[p, 1], out[p, 2], out[p, 7] = diffuse_lobe(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2,
+            slot if mode // DIFFUSE_STRIDE == 3 else sigma, mode)
         out[p, 3], out[p, 4], out[p, 5], out[p, 6] = specular_lobe(
             lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode)
 
@@ -108,19 +110,21 @@ def evaluate(light, normals, view, specular=None, diffuse="lambert", value=1.0, 
 
     Returns
     -------
-    (P, 7) array
-        ``[d, dd/de1, dd/de2, s, ds/de1, ds/de2, ds/dlog slot]``.
+    (P, 8) array
+        ``[d, dd/de1, dd/de2, s, ds/de1, ds/de2, ds/dlog slot, dd/dlog slot]``.
     """
     normals = np.ascontiguousarray(np.atleast_2d(normals), np.float64)
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
     light = np.asarray(light, np.float64)
     mode = DIFFUSE_STRIDE * LOBES[diffuse].mode
     slot = 1.0
+    if diffuse == "rough-coated" and specular not in ("ggx", "beckmann"):
+        raise ValueError("rough-coated: its alpha and distribution are a microfacet lobe's")
     if specular is not None:
         mode += LOBES[specular].mode
         slot = float(LOBES[specular].shape.to_slot(value))
     t1, t2 = _tangents(light) if tangents is None else tangents
-    out = np.empty((len(normals), 7))
+    out = np.empty((len(normals), 8))
     _evaluate(light, normals, view, np.asarray(t1, float), np.asarray(t2, float), slot,
               float(sigma), mode, out)
     return out

@@ -2,15 +2,16 @@
 
 A fitter mode packs a specular and a diffuse lobe, ``mode = specular + 8 * diffuse``
 (:func:`fitter_mode`); 0 is the notes' Lambert alone. Specular modes: 1 Phong, 2 Blinn-Phong,
-3 GGX, 4 Beckmann; diffuse modes: 0 Lambert, 1 coated, 2 Oren-Nayar (its sigma is passed
-separately; the fitter passes none).
+3 GGX, 4 Beckmann; diffuse modes: 0 Lambert, 1 coated, 2 Oren-Nayar (its sigma is passed as
+``param``; the fitter passes none), 3 rough-coated (``param`` is the specular lobe's slot
+1/alpha, its distribution the specular mode's).
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-from . import beckmann, blinn, coated, ggx, lambert, oren_nayar, phong
+from . import beckmann, blinn, coated, ggx, lambert, oren_nayar, phong, rough_coated
 
 __all__ = ["specular_lobe", "diffuse_lobe", "specular_mode", "diffuse_mode", "DIFFUSE_STRIDE"]
 
@@ -48,14 +49,22 @@ def specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, 
 
 
 @njit(cache=True, inline="always")
-def diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sigma, mode):
-    """``(d, dd/de1, dd/de2)`` of the diffuse lobe of ``mode``."""
+def diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode):
+    """``(d, dd/de1, dd/de2, dd/dlog slot)`` of the diffuse lobe of ``mode`` (the last is 0 but
+    for the rough-coated lobe, whose alpha is the specular slot's)."""
     m = mode // DIFFUSE_STRIDE
     if m == 1:
-        return coated.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                                            vt2)
+        d, d1, d2 = coated.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2,
+                                                 vt1, vt2)
+        return d, d1, d2, 0.0
     if m == 2:
         d, d1, d2, _ = oren_nayar.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz,
-                                                        tn1, tn2, vt1, vt2, sigma)
-        return d, d1, d2
-    return lambert.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2)
+                                                        tn1, tn2, vt1, vt2, param)
+        return d, d1, d2, 0.0
+    if m == 3:
+        return rough_coated.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2,
+                                                  vt1, vt2, param,
+                                                  0 if mode % DIFFUSE_STRIDE == 3 else 1)
+    d, d1, d2 = lambert.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
+                                              vt2)
+    return d, d1, d2, 0.0
