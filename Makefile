@@ -11,7 +11,7 @@ OUT    := out
 # (llvmpipe), and OSMesa as the fallback.
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup system-deps test-deps demo test test-fast bench samples lint clean
+.PHONY: setup system-deps test-deps demo test test-fast bench samples lint typecheck clean
 
 setup: $(STAMP)
 
@@ -78,6 +78,10 @@ bench: setup
 
 lint: setup
 	$(BIN)/ruff check .
+
+# mypy on the modules [tool.mypy] lists in pyproject.toml (the typed public ones).
+typecheck: setup
+	$(BIN)/python -m mypy
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

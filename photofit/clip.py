@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from numbers import Real
+from typing import Any
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class ClipPolicy:
         return self.treatment == "censored"
 
     @classmethod
-    def for_bit_depth(cls, bit_depth: int, **changes) -> ClipPolicy:
+    def for_bit_depth(cls, bit_depth: int, **changes: Any) -> ClipPolicy:
         """The default policy for an image file of ``bit_depth`` bits (32: float, no clip)."""
         policy = cls(**changes)
         return replace(policy, saturation=None) if bit_depth == 32 else policy

@@ -4,6 +4,9 @@ Every message is one line that names the file or argument and what is wrong; the
 prints it after ``photofit: error:`` and exits with status 2.
 """
 
+from collections.abc import Iterable
+from typing import Any
+
 __all__ = ["PhotofitError", "check_choice"]
 
 
@@ -16,7 +19,7 @@ class PhotofitError(ValueError):
     """
 
 
-def check_choice(name, value, valid):
+def check_choice(name: str, value: Any, valid: Iterable[Any]) -> Any:
     """Return ``value`` if it is one of ``valid``, else raise a :class:`PhotofitError`.
 
     Parameters

@@ -26,18 +26,18 @@ __all__ = ["sample_path", "sample_names", "SAMPLES_DIR"]
 SAMPLES_DIR = "_samples"
 
 
-def _root():
+def _root() -> Path:
     return Path(str(resources.files("photofit").joinpath(SAMPLES_DIR)))
 
 
-def sample_names():
+def sample_names() -> list[str]:
     """The bundled files, as paths relative to the samples folder (``"meshes/capsule.obj"``)."""
     root = _root()
     return sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
                   if p.is_file() and p.suffix != ".py" and "__pycache__" not in p.parts)
 
 
-def sample_path(name):
+def sample_path(name: str) -> Path:
     """The path of the bundled sample ``name`` (e.g. ``"glossy-sphere.png"``, ``"lights12"``).
 
     Parameters

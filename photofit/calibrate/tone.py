@@ -17,7 +17,11 @@ written here because importing colour-science costs about two seconds.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError, check_choice
 
@@ -26,13 +30,13 @@ __all__ = ["TONE_CURVES", "srgb_encode", "srgb_decode", "encode", "decode"]
 TONE_CURVES = ("srgb", "gamma", "linear")
 
 
-def srgb_encode(linear):
+def srgb_encode(linear: ArrayLike) -> np.ndarray:
     """sRGB encoding of linear values (clipped to [0, 1])."""
     x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
 
 
-def srgb_decode(encoded):
+def srgb_decode(encoded: ArrayLike) -> np.ndarray:
     """Linear values of sRGB-encoded values (inverse of :func:`srgb_encode`)."""
     e = np.clip(np.asarray(encoded, dtype=np.float64), 0.0, 1.0)
     return np.where(e <= 0.04045, e / 12.92, np.power((e + 0.055) / 1.055, 2.4))
@@ -43,7 +47,7 @@ def _check_gamma(gamma):
         raise PhotofitError(f"gamma: must be a finite number > 0, got {gamma}")
 
 
-def encode(linear, curve="srgb", gamma=2.2):
+def encode(linear: ArrayLike, curve: str = "srgb", gamma: float = 2.2) -> np.ndarray:
     """Encode linear values with a named tone curve (see the module docstring)."""
     check_choice("tone curve", curve, TONE_CURVES)
     if curve == "srgb":
@@ -55,7 +59,7 @@ def encode(linear, curve="srgb", gamma=2.2):
     return np.power(x, 1.0 / gamma)
 
 
-def decode(encoded, curve="srgb", gamma=2.2):
+def decode(encoded: ArrayLike, curve: str = "srgb", gamma: float = 2.2) -> np.ndarray:
     """Linear values of encoded values (inverse of :func:`encode`)."""
     check_choice("tone curve", curve, TONE_CURVES)
     if curve == "srgb":
@@ -172,8 +176,9 @@ def _levenberg_marquardt(encoded, multiplier, unit, channel, units, iterations):
             "observations": int(encoded.size), "dof": int(dof)}
 
 
-def estimate_gamma(images, exposure_times, where="bracket", *, samples=3000, low=0.02,
-                   high=0.95, seed=0):
+def estimate_gamma(images: Sequence[np.ndarray], exposure_times: Sequence[float],
+                   where: str = "bracket", *, samples: int = 3000, low: float = 0.02,
+                   high: float = 0.95, seed: int = 0) -> dict[str, Any]:
     r"""The exponent :math:`\gamma` and black level :math:`b` of a gamma camera, from a bracket.
 
     A pixel-channel :math:`p` of linear exposure :math:`x_p` per unit time, seen at the times
@@ -238,7 +243,8 @@ def estimate_gamma(images, exposure_times, where="bracket", *, samples=3000, low
     return result
 
 
-def estimate_gamma_from_patches(encoded, relative_linear, where="patches"):
+def estimate_gamma_from_patches(encoded: ArrayLike, relative_linear: ArrayLike,
+                                where: str = "patches") -> dict[str, Any]:
     r"""The exponent :math:`\gamma` and black level from patches of known relative radiance.
 
     Patches :math:`n` of known relative linear radiance :math:`a_n` (a chart's neutral patches:

@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
+
+import numpy as np
 
 from ..errors import PhotofitError
 from ..validate import check_fields, is_number, require
@@ -23,7 +26,7 @@ _TOP_LEVEL = {"schema", "schema_version", "camera", "geometry", "image", "files"
               "bracket"}
 
 
-def load_sidecar(path):
+def load_sidecar(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read and validate a capture sidecar; every error names the file and the field."""
     path = os.fspath(path)
     data = read_json_object(path, "a JSON object")
@@ -69,13 +72,14 @@ def load_sidecar(path):
     return data
 
 
-def find_sidecar(image_path):
+def find_sidecar(image_path: str | os.PathLike[str]) -> str | None:
     """``NAME.json`` beside ``NAME.png`` (None when there is none)."""
     candidate = os.path.splitext(os.fspath(image_path))[0] + ".json"
     return candidate if os.path.isfile(candidate) else None
 
 
-def load_capture(path):
+def load_capture(path: str | os.PathLike[str]
+                 ) -> tuple[np.ndarray, int, dict[str, Any], str, str]:
     """An image and its sidecar, from the path of either.
 
     Returns
@@ -99,10 +103,11 @@ def load_capture(path):
         image_path = path
         if not os.path.isfile(path):  # the image itself first, then its sidecar
             raise PhotofitError(f"{path}: no such image")
-        sidecar_path = find_sidecar(path)
-        if sidecar_path is None:
+        found = find_sidecar(path)
+        if found is None:
             raise PhotofitError(f"{path}: no sidecar {os.path.splitext(path)[0]}.json beside it "
                                 "(or find the sphere in the image: detect_sphere=True)")
+        sidecar_path = found
         sidecar = load_sidecar(sidecar_path)
     image, bit_depth = read_image(image_path)
     width, height = sidecar["camera"]["width"], sidecar["camera"]["height"]

@@ -22,6 +22,8 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Iterable, Iterator
+from typing import Any
 
 from ..errors import PhotofitError
 from ..validate import MAX_INT_DIGITS, check_number
@@ -42,7 +44,7 @@ MAX_JSON_MAGNITUDE = 1e15
 #: :data:`photofit.validate.MAX_INT_DIGITS`.
 
 
-def set_limit(name, value):
+def set_limit(name: str, value: int) -> None:
     """Set one of :data:`LIMITS` (a whole number >= 1)."""
     if name not in LIMITS:
         raise PhotofitError(f"name: unknown limit {name!r} (valid: {', '.join(LIMITS)})")
@@ -51,7 +53,7 @@ def set_limit(name, value):
     LIMITS[name] = int(value)
 
 
-def display_name(path):
+def display_name(path: str | os.PathLike[str] | bytes) -> str:
     """A file name as it can be printed on one line (control characters escaped)."""
     text = os.fspath(path)
     if isinstance(text, bytes):
@@ -92,7 +94,7 @@ def _check_tree(value, where, depth=0):
                             f"{MAX_JSON_MAGNITUDE:g})")
 
 
-def parse_json(text, where="JSON"):
+def parse_json(text: str, where: str = "JSON") -> Any:
     """Parse JSON text with the checks of :func:`read_json_object` (the message starts with
     ``where``)."""
     try:
@@ -108,7 +110,7 @@ def parse_json(text, where="JSON"):
     return data
 
 
-def check_output_path(path, force=False):
+def check_output_path(path: str | os.PathLike[str], force: bool = False) -> str:
     """Raise :class:`PhotofitError` unless ``path`` can be written.
 
     The path must not be a folder, its folder must exist and be writable, and an existing file
@@ -128,7 +130,8 @@ def check_output_path(path, force=False):
 
 
 @contextlib.contextmanager
-def output_transaction(paths, force=False):
+def output_transaction(paths: Iterable[str | os.PathLike[str]],
+                       force: bool = False) -> Iterator[dict[str, str]]:
     """Stage several output files; they all move into place at the end, or none does.
 
     Yields a dict: each target path -> the staged path to write it at (in a hidden staging
@@ -166,7 +169,7 @@ def output_transaction(paths, force=False):
 
 
 @contextlib.contextmanager
-def atomic_output(path, force=False):
+def atomic_output(path: str | os.PathLike[str], force: bool = False) -> Iterator[str]:
     """Context manager giving a temporary path to write; it becomes ``path`` on success
     (:func:`output_transaction` of one file)."""
     path = os.fspath(path)
@@ -174,7 +177,7 @@ def atomic_output(path, force=False):
         yield staged[path]
 
 
-def write_bytes(path, data):
+def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` (a staged file) and check that all of it is there.
 
     A full disk or a quota can make a write look successful; the size read back must match.
@@ -206,7 +209,7 @@ def _read_capped(path, kind, folder_message):
         raise PhotofitError(f"{where}: {folder_message}") from None
 
 
-def read_json_object(path, what="a JSON object"):
+def read_json_object(path: str | os.PathLike[str], what: str = "a JSON object") -> dict[str, Any]:
     """A JSON file's top-level object, with the checks of the module docstring; a missing file,
     a file too large, bad JSON, a bad number or a non-object is one error naming the file."""
     where = display_name(os.fspath(path))
@@ -221,7 +224,7 @@ def read_json_object(path, what="a JSON object"):
     return data
 
 
-def read_lines(path):
+def read_lines(path: str | os.PathLike[str]) -> list[str]:
     """The non-blank lines of a text list (a set's ``filenames.txt``, light lists), stripped;
     at most :data:`LIMITS` ``["list_lines"]`` lines and ``["json_bytes"]`` bytes."""
     where = display_name(os.fspath(path))
@@ -237,13 +240,13 @@ def read_lines(path):
     return lines
 
 
-def write_text(path, text, force=False):
+def write_text(path: str | os.PathLike[str], text: str, force: bool = False) -> None:
     """Write a text file through :func:`atomic_output` (UTF-8, the bytes checked)."""
     with atomic_output(path, force) as temporary:
         write_bytes(temporary, text.encode("utf-8"))
 
 
-def finite_json(value):
+def finite_json(value: Any) -> Any:
     """``value`` with every non-finite float (NaN, ±inf) replaced by None, nested.
 
     Standard JSON has no NaN or Infinity; other readers refuse Python's extension of it.
@@ -259,7 +262,7 @@ def finite_json(value):
     return value
 
 
-def write_json(path, data, force=False):
+def write_json(path: str | os.PathLike[str], data: Any, force: bool = False) -> None:
     """Write a JSON file (indented, sorted keys: the same data gives the same bytes).
 
     Non-finite numbers are written as null (:func:`finite_json`): the file is standard JSON.

@@ -12,6 +12,7 @@ a value of the wrong type is an error naming the file and the field.
 from __future__ import annotations
 
 import os
+from typing import Any
 
 from ..errors import PhotofitError
 from ..model import Material
@@ -29,7 +30,8 @@ MATERIAL_FIELDS = {
 }
 
 
-def load_material(path, overrides=None):
+def load_material(path: str | os.PathLike[str],
+                  overrides: dict[str, Any] | None = None) -> Material:
     """Read a material file; ``overrides`` (a dict of fields) win over the file's values."""
     path = os.fspath(path)
     data = read_json_object(path, "a JSON object of material fields")
