@@ -197,6 +197,13 @@ def cores():
         return os.cpu_count() or 1
 
 
+def add_output_arguments(parser, metavar, help, force_help, required=True):
+    """``-o/--output`` (the file or folder to write) and ``--force`` (replace what is there):
+    every writing command's pair."""
+    parser.add_argument("-o", "--output", required=required, metavar=metavar, help=help)
+    parser.add_argument("--force", action="store_true", help=force_help)
+
+
 def add_jobs_argument(parser, what):
     """``--jobs N``: threads for the independent per-image work ``what`` (default: the cores
     there are). Any N gives the same bytes."""

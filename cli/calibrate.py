@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .arguments import finite_float, float_list, number
+from .arguments import add_output_arguments, finite_float, float_list, number
 
 
 def add_parser(commands):
@@ -57,8 +57,7 @@ def add_parser(commands):
                         help="the matte light sphere's known diffuse albedo (e.g. 0.9 for a "
                              "white reference): the light's and the ambient's intensities "
                              "from it, exactly (without it: from the chart, ambient counted in)")
-    p.add_argument("-o", "--output", required=True, metavar="PROFILE", help="the profile (JSON)")
-    p.add_argument("--force", action="store_true", help="replace an existing profile")
+    add_output_arguments(p, "PROFILE", "the profile (JSON)", "replace an existing profile")
     p.set_defaults(run=run)
 
     q = commands.add_parser(
@@ -69,10 +68,8 @@ def add_parser(commands):
         epilog="example: photofit linearize --calib camera.json shots/ -o linear/")
     q.add_argument("inputs", nargs="+", metavar="IMAGE_OR_FOLDER")
     q.add_argument("--calib", required=True, metavar="PROFILE", help="the calibration profile")
-    q.add_argument("-o", "--output", required=True, metavar="FOLDER",
-                   help="the folder for the linear images (created if missing; not the inputs' "
-                        "folder)")
-    q.add_argument("--force", action="store_true", help="replace existing files there")
+    add_output_arguments(q, "FOLDER", "the folder for the linear images (created if missing; "
+                         "not the inputs' folder)", "replace existing files there")
     q.set_defaults(run=run_linearize)
 
 

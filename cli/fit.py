@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from .arguments import add_jobs_argument, intensity_rgb, non_negative_rgb
+from .arguments import add_jobs_argument, add_output_arguments, intensity_rgb, non_negative_rgb
 
 
 def add_parser(commands):
@@ -48,9 +48,8 @@ def add_parser(commands):
                    help="known ambient intensity I_a, for an absolute ka")
     p.add_argument("--no-robust", action="store_true",
                    help="plain least squares (no Huber re-weighting)")
-    p.add_argument("-o", "--output", metavar="FILE",
-                   help="result file (default: NAME_fit.json in the current folder)")
-    p.add_argument("--force", action="store_true", help="replace an existing result file")
+    add_output_arguments(p, "FILE", "result file (default: NAME_fit.json in the current folder)",
+                         "replace an existing result file", required=False)
     add_jobs_argument(p, "a folder: reading its images and the joint fit's loops")
     reporting = p.add_mutually_exclusive_group()
     reporting.add_argument("--report", metavar="FILE",

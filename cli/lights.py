@@ -10,7 +10,7 @@ OUTPUT_LISTS = ("filenames.txt", "light_directions.txt", "light_intensities.txt"
 
 
 def add_parser(commands):
-    from .arguments import add_jobs_argument
+    from .arguments import add_jobs_argument, add_output_arguments
     from .choices import SET_MODELS, TONE_CURVES
 
     p = commands.add_parser(
@@ -52,9 +52,8 @@ def add_parser(commands):
     p.add_argument("--report", metavar="FILE",
                    help="also write an HTML report: the sphere found, capture | re-render | "
                         "error for a sample of images, the error per image")
-    p.add_argument("-o", "--output", required=True, metavar="FOLDER",
-                   help="the calibrated light set to write")
-    p.add_argument("--force", action="store_true", help="replace existing files there")
+    add_output_arguments(p, "FOLDER", "the calibrated light set to write",
+                         "replace existing files there")
     p.set_defaults(run=run)
 
 
