@@ -1,7 +1,8 @@
 """The layering rule: the maths (photofit.fit, the model, the rasterizer) reads no files.
 
 Reading captures, sets and folders is :mod:`photofit.pipeline`'s (over :mod:`photofit.io`);
-the CLI sits on top. (tests/test_stereo.py checks the stereo maths the same way.)
+the CLI sits on top. The source check below covers the stereo maths too (tests/test_stereo.py's
+``test_the_maths_reads_no_files`` is the older copy of it, for a subset).
 """
 
 import ast
@@ -68,8 +69,11 @@ def test_the_fitter_does_not_reexport_the_file_level_entry_points():
 def test_the_maths_imports_no_io_opengl_or_cli():
     """The same rule read from the source: no import of photofit.io, photofit.pipeline,
     OpenGL, pyrender or the CLI, at module level or inside a function."""
+    # stereo/bench.py is `photofit bench stereo`: it synthesises its sets
+    stereo = [p for p in sorted((PACKAGE / "stereo").glob("*.py")) if p.name != "bench.py"]
     files = [*sorted((PACKAGE / "fit").glob("*.py")), PACKAGE / "model.py",
-             *sorted((PACKAGE / "raster").glob("*.py"))]
+             *sorted((PACKAGE / "raster").glob("*.py")), *stereo,
+             PACKAGE / "geometry_normals.py", PACKAGE / "clip.py", PACKAGE / "validate.py"]
     for path in files:
         with warnings.catch_warnings():  # a docstring's escapes are not this test's business
             warnings.simplefilter("ignore")
