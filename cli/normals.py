@@ -42,7 +42,8 @@ def add_parser(commands):
                    help="depth from the normals: poisson (default, sparse least squares over "
                         "the mask), fft (Frankot-Chellappa) or none")
     p.add_argument("--material", action="store_true",
-                   help="also fit the material (kd*C_s, ks, n, ambient, with 95%% intervals) "
+                   help="also fit the material (kd*C_s, ks, n, ambient, with 95%% intervals "
+                        "that count the normals' errors: a jackknife over pixels, 10 more fits) "
                         "jointly to the set on the estimated normals, to material.json "
                         "(method refined)")
     p.add_argument("--report", action="store_true",

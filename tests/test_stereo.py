@@ -167,6 +167,7 @@ def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, 
     printed = capsys.readouterr().out
     fitted = json.loads((out / "material.json").read_text())  # kd 0.7 C_s .9,.6,.4, ks .3, n 40
     np.testing.assert_allclose(fitted["diffuse_rgb"]["value"], [0.63, 0.42, 0.28], rtol=0.05)
+    assert fitted["uncertainty"]["groups"] == 10  # the normals' errors in the intervals
     assert np.mean(fitted["specular_rgb"]["value"]) == pytest.approx(0.3, rel=0.15)
     assert fitted["shininess"]["value"] == pytest.approx(40, rel=0.15)
     assert "angular error against Normal_gt.png" in printed
@@ -377,6 +378,9 @@ def test_fit_a_folder_on_a_normal_map_given_or_estimated(tmp_path, capsys):
         low, high = data["diffuse_rgb"]["ci95"]
         assert np.all(np.array(high) > np.array(low))
         assert data["assumed"]["normals"].startswith(f"normal map {normals.name}")
+        assert data["uncertainty"]["method"].startswith("delete-a-group jackknife over pixels")
+        assert np.all(np.array(data["specular_rgb"]["std"]) >=
+                      np.array(data["uncertainty"]["classical_std"]["specular_rgb"]))
         assert "sphere" not in data["assumed"]
     assert "wrote" in capsys.readouterr().out
     small = tmp_path / "small.npy"
@@ -385,3 +389,75 @@ def test_fit_a_folder_on_a_normal_map_given_or_estimated(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "small.npy" in err, err
     assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.slow
+def test_material_intervals_on_estimated_normals_cover_over_fifty_seeded_sets():
+    """The material's 95% intervals on the normals photometric stereo estimated, over 50 seeded
+    sets (the glossy capsule, 48x48, 12 lights, 16-bit noise; photofit.stereo.coverage).
+
+    The classical intervals take the normals as exact and are 2.5x too narrow for ks and n;
+    the jackknife over pixels measures the spread the normals add (its standard errors are the
+    seeds' spread within 12%). What it cannot count is a bias the estimated normals leave in
+    ks and n (about 1.5 standard errors, 2% of ks): their coverage stays below 0.95, the gap
+    this test records."""
+    from photofit.stereo.coverage import coverage_study
+
+    study = coverage_study(range(50), size=48, lights=12)
+    classical, jackknife = study["classical"], study["jackknife"]
+    ratio = study["se_ratio"]["jackknife"]
+    print("classical", classical.round(2), "jackknife", jackknife.round(2), "bias/se",
+          study["bias_over_se"].round(2), "se ratio", ratio.round(2),
+          study["se_ratio"]["classical"].round(2))
+    # measured (two runs, the joint engine changing under #11): classical 0.78-0.94 0.98-1.00
+    # 0.98-1.00 | 0.32 0.36 0.22-0.24 | 0.30; jackknife 0.96-0.98 1.00 0.98-1.00 | 0.68 0.74
+    # 0.64 | 0.80
+    assert np.all(jackknife[:3] >= 0.9)  # kd*C_s: covered
+    assert np.all(ratio[3:] > 0.85) and np.all(ratio[3:] < 1.3)  # measured 1.00-1.12
+    assert np.all(study["se_ratio"]["classical"][3:] < 0.6)  # measured 0.39-0.48
+    assert np.all(jackknife[3:] >= classical[3:] + 0.25)
+    # the known gap: ks and n are biased low by the estimated normals (-1.4 to -1.6 and -1.2
+    # to -1.3 standard errors measured), so their coverage is 0.64-0.80, not 0.95
+    assert np.all(study["bias_over_se"][3:] < -0.8) and np.all(jackknife[3:] < 0.9)
+
+
+def test_mitsuba_diffuse_and_roughplastic_capsule_under_twelve_lights():
+    """Mitsuba 3's ray-traced capsule, 64x64, photofit's 12 lights, noise-free: its diffuse BSDF
+    is photofit's Lambert, its GGX rough plastic is not any of the refinement's lobes (Fresnel
+    on the diffuse part too): the error that stays is the model's gap, recorded here."""
+    pytest.importorskip("mitsuba")
+    from photofit.synth.capture import exact_normals
+    from photofit.synth.lightset import spread_lights
+    from photofit.synth.mitsuba_render import render_mitsuba
+    from photofit.synth.scene import mesh_scene, pose_matrix
+
+    scene = mesh_scene(CAPSULE, MATTE, Light(ambient=[0, 0, 0]), 64, 64,
+                       pose=pose_matrix((70, 0, 30)))
+    directions, _ = spread_lights(12, seed=3)
+    errors = {}
+    for name, bsdf in (("diffuse", {"type": "diffuse", "reflectance": [0.8, 0.6, 0.4]}),
+                       ("roughplastic 0.1", {"type": "roughplastic", "alpha": 0.1,
+                                             "diffuse_reflectance": [0.8, 0.6, 0.4]}),
+                       ("roughplastic 0.2", {"type": "roughplastic", "alpha": 0.2,
+                                             "diffuse_reflectance": [0.8, 0.6, 0.4]})):
+        images = [render_mitsuba(scene.with_light(Light(direction=d, ambient=[0, 0, 0])), bsdf,
+                                 spp=1) for d in directions]
+        mask = images[0][1] > 0.5
+        truth = exact_normals(scene)[mask]
+        values = np.stack([radiance[mask] for radiance, _ in images])
+        for method in ("woodham", "robust", "refined"):
+            options = {"lobe": "blinn"} if method == "refined" else {}
+            normals = estimate_normals(values, directions, method=method,
+                                       **options)["estimate"].normals
+            measured = np.all(np.isfinite(normals), axis=1)
+            errors[name, method] = float(np.mean(angular_errors(normals[measured],
+                                                                truth[measured])))
+    print({key: round(value, 3) for key, value in errors.items()})
+    # measured: diffuse 6.25 / 0.006 / 0.006; rough plastic 0.1: 6.40 / 3.17 / 3.20; 0.2: 6.28 /
+    # 3.27 / 1.73 (Woodham / robust / refined, mean degrees)
+    assert errors["diffuse", "robust"] <= 0.05 and errors["diffuse", "refined"] <= 0.05
+    for alpha in ("0.1", "0.2"):
+        plain = errors[f"roughplastic {alpha}", "woodham"]
+        assert errors[f"roughplastic {alpha}", "robust"] <= plain / 1.8
+        assert 2.5 < errors[f"roughplastic {alpha}", "robust"] < 4.0  # the gap: not <= 1 deg
+    assert errors["roughplastic 0.2", "refined"] < 0.6 * errors["roughplastic 0.2", "robust"]

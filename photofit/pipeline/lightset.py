@@ -286,9 +286,12 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
         raise PhotofitError(f"{folder}: fewer than 50 {'sphere' if normals is None else 'object'}"
                             " pixels are unsaturated")
     linear = apply_tone_curve(samples.values, choice)
-    joint = fit_known_lights(linear, samples.surface.normals, samples.surface.view,
-                             light_set.directions, light_set.intensities, model, used,
-                             fit_gamma=choice.estimated, jobs=jobs)
+    estimator = fit_known_lights
+    if normals is not None:  # a map may be estimated: the jackknife counts its errors
+        from ..stereo.material import material_with_jackknife as estimator
+    joint = estimator(linear, samples.surface.normals, samples.surface.view,
+                      light_set.directions, light_set.intensities, model, used,
+                      fit_gamma=choice.estimated, jobs=jobs)
     tone = {"curve": "gamma" if choice.estimated else choice.curve, "source": choice.source}
     if choice.estimated:
         tone.update(gamma=joint["gamma"]["value"], gamma_ci95=joint["gamma"]["ci95"])

@@ -7,6 +7,9 @@ The map is read by :func:`photofit.io.normalmap.read_normal_map` (16-bit PNG or 
 where the map has a normal, within the set's ``mask.png`` when it has one (or the mask given).
 The camera is the set's ``photofit.json`` camera, else orthographic with one unit per pixel,
 and each pixel's view vector is :func:`photofit.geometry_normals.normal_map_surface`'s.
+The material's intervals come from a jackknife over pixels
+(:func:`photofit.stereo.material.material_with_jackknife`), so that the errors of a map that is
+itself an estimate (``photofit normals``' ``normal.npy``) are counted.
 """
 
 from __future__ import annotations
@@ -63,5 +66,5 @@ def map_geometry(light_set, normals_path):
     surface = normal_map_surface(np.where(valid[..., None], normals, 0.0), camera, valid)
     image = sidecar.get("image")
     return SetGeometry(camera, None, None, f"normal map {os.path.basename(normals_path)} "
-                       "(taken as exact)", mask,
+                       "(the intervals by a jackknife over pixels)", mask,
                        {"image": image} if isinstance(image, dict) else None), surface

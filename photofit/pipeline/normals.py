@@ -212,16 +212,17 @@ MATERIAL_PIXELS = 20000
 
 
 def _material(values, estimate, view, observed, directions, intensities):
-    from ..fit.joint import fit_known_lights
+    from ..stereo.material import material_with_jackknife
 
     every = max(1, values.shape[1] // MATERIAL_PIXELS)
     used = ((estimate.weights[::every] > 0.1) & observed[::every]).T
-    fitted = fit_known_lights(values[:, ::every], estimate.normals[::every], view[::every],
-                              directions, intensities, "auto", used)
+    fitted = material_with_jackknife(values[:, ::every], estimate.normals[::every],
+                                     view[::every], directions, intensities, "auto", used)
     return {"schema": "photofit.fit", "schema_version": 1, "success": True,
             "message": f"joint fit over {fitted['images']} images on the normals estimated by "
                        "photometric stereo", **fitted,
-            "assumed": {"normals": "estimated by photometric stereo (refined), taken as exact",
+            "assumed": {"normals": "estimated by photometric stereo (refined); their errors "
+                                   "counted in the intervals by a jackknife over pixels",
                         "pixels": f"every {every} of the object's",
                         "observations": "those the refinement kept (cast shadows and outliers "
                                         "left out)"}}
