@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import PhotofitError
 from .model import normalize
@@ -42,7 +43,7 @@ class TriangleMesh:
     vertex_normals: np.ndarray | None = None
     name: str = "mesh"
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
         faces = np.asarray(self.faces)
         if vertices.ndim != 2 or vertices.shape[1] != 3:
@@ -69,17 +70,17 @@ class TriangleMesh:
         object.__setattr__(self, "vertex_normals", np.ascontiguousarray(normals))
 
     @cached_property
-    def face_normals(self):
+    def face_normals(self) -> np.ndarray:
         """Unit normals of the faces, ``(F, 3)``, from the counter-clockwise winding."""
         a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
         return normalize(np.cross(b - a, c - a))
 
     @cached_property
-    def face_centroids(self):
+    def face_centroids(self) -> np.ndarray:
         """Centroids of the faces, ``(F, 3)``."""
         return self.vertices[self.faces].mean(axis=1)
 
-    def transformed(self, matrix):
+    def transformed(self, matrix: ArrayLike) -> TriangleMesh:
         """The mesh moved by a 4x4 rigid (or similarity) transform."""
         matrix = np.asarray(matrix, dtype=float)
         vertices = self.vertices @ matrix[:3, :3].T + matrix[:3, 3]
@@ -127,7 +128,8 @@ def _to_unit_sphere(vertices):
     return vertices + (vertices / length[:, None]) * (1.0 - length)[:, None]
 
 
-def icosphere(subdivisions=4, radius=1.0, centre=(0.0, 0.0, 0.0)):
+def icosphere(subdivisions: int = 4, radius: float = 1.0,
+              centre: ArrayLike = (0.0, 0.0, 0.0)) -> TriangleMesh:
     """A sphere tessellated by subdividing an icosahedron, with exact radial normals.
 
     Each subdivision multiplies the face count by four: ``20 * 4**subdivisions`` faces
@@ -206,7 +208,7 @@ def _plain_obj(data):
     return vertices, faces
 
 
-def load_mesh(path, allow_non_manifold=False):
+def load_mesh(path: str | os.PathLike[str], allow_non_manifold: bool = False) -> TriangleMesh:
     """Load a triangle mesh file (OBJ, PLY, STL, GLB/glTF, OFF) through trimesh.
 
     The file is parsed from its bytes without a resolver: no other file (material, texture,
