@@ -7,7 +7,7 @@ Levenberg-Marquardt with the analytic Jacobian) are timed against
 ``scipy.optimize.least_squares`` over all eleven parameters jointly with its default
 finite-difference Jacobian, started from a generic guess (light toward the camera, n = 10).
 Both accuracies are printed. A Cook-Torrance row (:data:`MICROFACET`: GGX, alpha 0.1, the
-coated diffuse, rendered by the scanline shader with the registry's lobes) times
+rough-coated diffuse, rendered by the scanline shader with the registry's lobes) times
 ``fit_surface(model="ggx")`` on the same sphere. Run on one core: :func:`run_in_one_core`
 starts a process with the BLAS and numba thread counts set to 1.
 """
@@ -178,7 +178,7 @@ def format_fit_report(report):
                  f"{p['shininess_rel_error']:.2e} | {p['ks_rel_error']:.2e} |")
     if "ggx_ms" in report:
         g = report["ggx"]
-        lines.append(f"| photofit Cook-Torrance GGX (coated diffuse; alpha rel. error in the n "
+        lines.append(f"| photofit Cook-Torrance GGX (rough-coated diffuse; alpha rel. error in n "
                      f"column) | {report['ggx_ms']:.1f} | {g['angle_error_deg']:.4f} | "
                      f"{g['alpha_rel_error']:.2e} | {g['ks_rel_error']:.2e} |")
     if "naive_ms" in report:
