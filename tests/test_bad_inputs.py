@@ -342,6 +342,10 @@ CASES = {
                               "outside [0, 1]: expected (n + 1) / 2 codes", 2),
     "normals of a folder that is no photo set": (["normals", "out", "-o", "{out}"],
                                                  "out: no filenames.txt", 2),
+    "light set on a normal map of another size": (["fit", str(SAMPLES / "lights12"), "--normals",
+                                                   "normals_small.npy", "-o", "{out}/f.json"],
+                                                  "the map is 40x40 but the image is 128x128",
+                                                  2),
 }
 
 
