@@ -139,9 +139,11 @@ def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=
             linear, clipped_image = profile.apply(image, where=path)
             return (surface.values(linear).astype(np.float32),
                     surface.values(clipped_image[..., None])[:, 0]), bit_depth
-        return (surface.values(image), None), bit_depth
+        return (image, None), bit_depth  # the kept pixels only: surface.values(frame)
 
-    images = read_set_images(light_set, camera.shape, "the set's", one, jobs or 2)
+    # without a profile only the kept pixels are converted to float (the same values)
+    images = read_set_images(light_set, camera.shape, "the set's", one, jobs or 2,
+                             pixels=None if profile is not None else surface.pixels)
     for index, ((picked, flags), bit_depth) in enumerate(images):
         values[index] = picked
         if flags is not None:
