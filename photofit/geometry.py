@@ -21,7 +21,8 @@ from .errors import PhotofitError
 from .model import normalize
 
 __all__ = ["Surface", "sphere_surface", "mesh_surface", "object_mask", "detect_sphere",
-           "detect_sphere_in_image", "detect_sphere_in_images", "sphere_from_circle", "Circle"]
+           "detect_sphere_in_image", "detect_sphere_in_images", "sphere_from_circle", "Circle",
+           "sphere_normals"]
 
 
 @dataclass(frozen=True)
@@ -97,13 +98,32 @@ def sphere_surface(camera, centre, radius, mask=None, edge_margin_px=1.0):
     pixels = np.flatnonzero(inside.ravel())
     if len(pixels) == 0:
         raise PhotofitError("sphere: it covers no pixel of the image")
-    t = -b.ravel()[pixels] - np.sqrt(disc.ravel()[pixels])
-    rays_o = origins.reshape(-1, 3)[pixels]
     rays_d = directions.reshape(-1, 3)[pixels]
-    points = rays_o + t[:, None] * rays_d
-    normals = (points - centre) / radius
-    view = np.ascontiguousarray(np.broadcast_to(-rays_d, points.shape))
-    return Surface(pixels, normalize(normals), view, camera.shape)
+    normals = sphere_normals(origins.reshape(-1, 3)[pixels], rays_d, centre, radius)
+    view = np.ascontiguousarray(np.broadcast_to(-rays_d, normals.shape))
+    return Surface(pixels, normals, view, camera.shape)
+
+
+def sphere_normals(origins, directions, centre, radius):
+    r"""Unit normals where rays first meet a sphere: :math:`N = (o + t d - C) / r`.
+
+    :math:`t = -b - \sqrt{b^2 - c}` with :math:`b = (o - C)\cdot d`,
+    :math:`c = |o - C|^2 - r^2` (unit ``directions``). A ray that misses (``b^2 < c``) gets the
+    normal of its closest approach, on the limb (:math:`N\cdot d = 0`); the normals are then a
+    smooth function of the sphere, as a refinement of ``centre`` and ``radius`` needs.
+
+    Parameters
+    ----------
+    origins, directions : (P, 3) arrays
+    centre : (3,) array_like
+    radius : float
+    """
+    centre = np.asarray(centre, float)
+    oc = origins - centre
+    b = np.einsum("...k,...k->...", oc, directions)
+    c = np.einsum("...k,...k->...", oc, oc) - radius**2
+    t = -b - np.sqrt(np.maximum(b * b - c, 0.0))
+    return normalize((origins + t[..., None] * directions - centre) / radius)
 
 
 def mesh_surface(mesh, camera, mask=None):

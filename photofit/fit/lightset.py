@@ -22,11 +22,16 @@ The tone curve's exponent :math:`\gamma` is one more shared parameter when it is
 (residuals in the encoded values, where 8-bit quantisation noise is uniform); otherwise the
 values are linear and :math:`\gamma = 1`.
 
-The solver is Levenberg-Marquardt on the analytic Jacobian (:mod:`.lightset_kernels`) with the
-block structure of bundle adjustment: per image a 5x5 block (two tangent angles of L, three
-intensities), the shared parameters outside; the shared step comes from the Schur complement
-and the per-image steps follow in closed form, so a step costs one pass over the pixels and
-:math:`O(K)` small solves. Lambert, Phong (and Blinn) are compared by BIC over the whole set.
+A sphere found in the images rather than given (a detected limb, a mask's outline) is refined
+by the same fit: its centre and radius are three more shared parameters, through the normals
+(:mod:`.sphere_refine`).
+
+The solver (:mod:`.lightset_solve`) is Levenberg-Marquardt on the analytic Jacobian
+(:mod:`.lightset_kernels`) with the block structure of bundle adjustment: per image a 5x5 block
+(two tangent angles of L, three intensities), the shared parameters outside; the shared step
+comes from the Schur complement and the per-image steps follow in closed form, so a step costs
+one pass over the pixels and :math:`O(K)` small solves. Lambert, Phong (and Blinn) are compared
+by BIC over the whole set.
 """
 
 from __future__ import annotations
@@ -37,16 +42,22 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 from ..model import SHININESS_RANGE, normalize, specular_factor
-from .lightset_kernels import BLINN, LAMBERT, PHONG, joint_sums
+from .lightset_kernels import BLINN, LAMBERT, PHONG
+from .lightset_solve import ALPHA as _ALPHA
+from .lightset_solve import GAMMA as _GAMMA
+from .lightset_solve import LOG_N as _LOG_N
+from .lightset_solve import LOGN as _LOGN
+from .lightset_solve import RHO as _RHO
+from .lightset_solve import SHARED as _SHARED
+from .lightset_solve import SIGMA as _SIGMA
+from .lightset_solve import SPHERE as _SPHERE
+from .lightset_solve import Problem as _Problem
+from .lightset_solve import statistics as _statistics
 
 __all__ = ["fit_set", "SET_MODELS", "set_threads"]
 
 SET_MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
 _MODES = {"lambert": LAMBERT, "phong": PHONG, "blinn": BLINN}
-_LOG_N = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
-_GAMMA_RANGE = (0.3, 5.0)
-# shared vector: rho 0-2, sigma 3-5, log n 6, alpha 7-9, gamma 10 (kernel index - 5)
-_RHO, _SIGMA, _LOGN, _ALPHA, _GAMMA = slice(0, 3), slice(3, 6), 6, slice(7, 10), 10
 
 
 def set_threads(jobs):
@@ -57,97 +68,6 @@ def set_threads(jobs):
         if int(jobs) != jobs or jobs < 1:
             raise PhotofitError(f"jobs: must be a whole number >= 1, got {jobs}")
         numba.set_num_threads(min(int(jobs), numba.config.NUMBA_NUM_THREADS))
-
-
-def _tangents(lights):
-    helper = np.where(np.abs(lights[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    t1 = normalize(np.cross(lights, helper))
-    return t1, np.cross(lights, t1)
-
-
-class _Problem:
-    """The data and the free parameters of one fit."""
-
-    def __init__(self, values, used, normals, view, mode, free_local, free_global, robust):
-        self.values, self.used, self.normals, self.view = values, used, normals, view
-        self.mode = mode
-        self.local_mask, self.global_mask = free_local, free_global
-        self.local = np.flatnonzero(free_local)
-        self.glob = np.flatnonzero(free_global)
-        self.huber = 0.0
-        self.robust = robust
-
-    def sums(self, state):
-        lights, intensities, shared = state
-        t1, t2 = _tangents(lights)
-        return joint_sums(self.values, self.used, self.normals, self.view, lights, t1, t2,
-                          intensities, shared[_RHO].copy(), shared[_SIGMA].copy(),
-                          float(shared[_LOGN]), shared[_ALPHA].copy(), float(shared[_GAMMA]),
-                          bool(self.global_mask[_GAMMA]), self.mode, self.huber), (t1, t2)
-
-    def blocks(self, hessian, gradient):
-        local, glob = self.local, 5 + self.glob
-        u = hessian[:, local][:, :, local]
-        w = hessian[:, local][:, :, glob]
-        v = hessian[:, glob][:, :, glob].sum(axis=0)
-        return u, w, v, gradient[:, local], gradient[:, glob].sum(axis=0)
-
-    def step(self, hessian, gradient, damping):
-        u, w, v, bl, bg = self.blocks(hessian, gradient)
-        k = len(hessian)
-        if damping:
-            v = v + damping * np.diag(np.diag(v) + 1e-12)
-            if len(self.local):
-                u = u + damping * (np.eye(len(self.local)) * (np.diagonal(u, axis1=1, axis2=2)
-                                                              + 1e-12)[:, None, :])
-        dl = np.zeros((k, len(self.local)))
-        if len(self.local):
-            u_inv = np.linalg.inv(u)
-            uw = u_inv @ w  # (K, l, g)
-            reduced = v - np.einsum("kla,klb->ab", w, uw)
-            rhs = bg - np.einsum("kla,kl->a", w, np.einsum("kab,kb->ka", u_inv, bl))
-        else:
-            reduced, rhs = v, bg
-        dg = np.linalg.lstsq(reduced, rhs, rcond=None)[0] if len(self.glob) else np.zeros(0)
-        if len(self.local):
-            dl = np.einsum("kab,kb->ka", u_inv, bl - np.einsum("kag,g->ka", w, dg))
-        return dl, dg
-
-    def apply(self, state, tangents, dl, dg):
-        lights, intensities, shared = state
-        full = np.zeros((len(lights), 5))
-        full[:, self.local] = dl
-        t1, t2 = tangents
-        lights = normalize(lights + full[:, :1] * t1 + full[:, 1:2] * t2)
-        # projected steps: the coefficients and intensities are physical, never below 0
-        intensities = np.maximum(intensities + full[:, 2:5], 0.0)
-        shared = shared.copy()
-        shared[self.glob] += dg
-        for block in (_RHO, _SIGMA, _ALPHA):
-            shared[block] = np.maximum(shared[block], 0.0)
-        shared[_LOGN] = np.clip(shared[_LOGN], *_LOG_N)
-        shared[_GAMMA] = np.clip(shared[_GAMMA], *_GAMMA_RANGE)
-        return lights, intensities, shared
-
-    def solve(self, state, iterations=60, tolerance=1e-10):
-        (hessian, gradient, loss, rss, count), tangents = self.sums(state)
-        damping, total = 1e-4, loss.sum()
-        for _ in range(iterations):
-            dl, dg = self.step(hessian, gradient, damping)
-            trial = self.apply(state, tangents, dl, dg)
-            (h2, g2, loss2, rss2, count2), tangents2 = self.sums(trial)
-            if loss2.sum() <= total:
-                improvement = total - loss2.sum()
-                state, tangents, total = trial, tangents2, loss2.sum()
-                hessian, gradient, rss, count = h2, g2, rss2, count2
-                damping = max(damping / 4, 1e-9)
-                if improvement <= tolerance * total:
-                    break
-            else:
-                damping *= 8
-                if damping > 1e8:
-                    break
-        return state, (hessian, gradient, rss, count)
 
 
 def _linear(values, gamma):
@@ -215,17 +135,19 @@ def _start_shininess(values, used, normals, view, lights, intensities, rho, alph
 
 
 def _candidates(data, used, names, lights, intensities, rho, alpha, gamma):
-    """Each model's coarse fit from the same start: name -> (problem, state, sums, BIC)."""
-    values, normals, view, known, fit_gamma, robust = data
+    """Each model's coarse fit from the same start, the sphere as given: name -> (problem,
+    state, sums, BIC)."""
+    values, normals, view, known, fit_gamma, robust = data[:6]
     count, fits = len(values), {}
     for name in names:
-        shared = np.zeros(11)
+        shared = np.zeros(_SHARED)
         shared[_RHO], shared[_ALPHA] = np.maximum(rho, 0.0), np.maximum(alpha, 0.0)
         shared[_GAMMA] = gamma
         shared[_LOGN] = np.log(10.0)
-        free_global = np.ones(11, bool)
+        free_global = np.ones(_SHARED, bool)
         free_global[_RHO] = known
         free_global[_GAMMA] = fit_gamma
+        free_global[_SPHERE] = False
         if name == "lambert":
             free_global[_SIGMA] = free_global[_LOGN] = False
         else:
@@ -234,7 +156,7 @@ def _candidates(data, used, names, lights, intensities, rho, alpha, gamma):
             shared[_LOGN], shared[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
         free_local = np.full(5, not known)
         coarse = _coarse_problem(values, used, normals, view, _MODES[name], free_local,
-                                 free_global, robust)
+                                 free_global, robust, None)
         state, sums = coarse.solve((lights.copy(), intensities.copy(), shared),
                                    tolerance=1e-8)
         parameters = len(coarse.glob) + len(coarse.local) * count
@@ -276,21 +198,56 @@ def _inconsistent_pixels(values, used, normals, view, name, state, encoded, limi
 
 
 def _coarse_problem(values, used, normals, view, mode, free_local, free_global, robust,
-                    stride=8):
-    return _Problem(np.ascontiguousarray(values[:, ::stride]),
-                    np.ascontiguousarray(used[:, ::stride]), np.ascontiguousarray(
-                        normals[::stride]), np.ascontiguousarray(view[::stride]), mode,
-                    free_local, free_global, robust)
+                    sphere, stride=8):
+    every = slice(None, None, stride)
+    return _Problem(np.ascontiguousarray(values[:, every]),
+                    np.ascontiguousarray(used[:, every]), np.ascontiguousarray(
+                        normals[every]), np.ascontiguousarray(view[every]), mode,
+                    free_local, free_global, robust,
+                    sphere.take(every) if sphere is not None else None)
 
 
-def _fine_solve(coarse, values, used, normals, view, state, sums):
+def _grown(rejected, sphere, iterations=2):
+    """``rejected`` grown by ``iterations`` pixels in the image: an occluder's edge pixels,
+    part covered, are wrong by less than the rejection's limit, and pull a refined sphere."""
+    from scipy import ndimage
+
+    if not rejected.any():
+        return rejected
+    rows, cols = np.divmod(sphere.pixels, sphere.camera.width)
+    image = np.zeros(sphere.camera.shape, bool)
+    image[rows[rejected], cols[rejected]] = True
+    return ndimage.binary_dilation(image, iterations=iterations)[rows, cols]
+
+
+def _with_sphere(fits, name, data, used, q=None):
+    """``fits[name]`` refitted with the sphere free too, from its optimum (and the sphere q,
+    when given), on the coarse sample."""
+    values, normals, view, sphere = data[0], data[1], data[2], data[6]
+    coarse, state = fits[name][0], fits[name][1]
+    if q is not None:
+        shared = state[2].copy()
+        shared[_SPHERE] = q
+        state = (state[0], state[1], shared)
+    free_global = coarse.global_mask.copy()
+    free_global[_SPHERE] = True
+    problem = _coarse_problem(values, used, normals, view, coarse.mode, coarse.local_mask,
+                              free_global, coarse.robust, sphere)
+    state, sums = problem.solve(state, tolerance=1e-8)
+    parameters = len(problem.glob) + len(problem.local) * len(values)
+    fits[name] = (problem, state, sums, _bic(sums[2].sum(), int(sums[3].sum()), parameters))
+
+
+def _fine_solve(coarse, data, used, state, sums):
     """Finish on every pixel from the coarse optimum (Huber weights from its residuals)."""
+    values, normals, view, sphere = data[0], data[1], data[2], data[6]
     problem = _Problem(values, used, normals, view, coarse.mode, coarse.local_mask,
-                       coarse.global_mask, coarse.robust)
-    if coarse.robust:
+                       coarse.global_mask, data[5], sphere)
+    if problem.robust:
         problem.huber = 1.345 * np.sqrt(sums[2].sum() / max(sums[3].sum(), 1))
-    # from the coarse optimum, within noise of this one, Gauss-Newton needs a step or two
-    state, sums = problem.solve(state, iterations=3, tolerance=1e-7)
+    # from the coarse optimum, within noise of this one, Gauss-Newton needs a step or two (the
+    # sphere, pinned by all pixels together, a few more)
+    state, sums = problem.solve(state, iterations=3 if sphere is None else 8, tolerance=1e-7)
     return state, sums, problem
 
 
@@ -311,7 +268,7 @@ def _bic(rss, observations, parameters):
 
 
 def fit_set(values, used, normals, view, model="auto", lights=None, intensities=None,
-            fit_gamma=False, robust=True, jobs=None, reject_pixels=True):
+            fit_gamma=False, robust=True, jobs=None, reject_pixels=True, sphere=None):
     """Fit one material (and, when not given, every image's light) to a set of K images.
 
     Parameters
@@ -330,12 +287,19 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     fit_gamma : bool
         Estimate the tone curve's exponent, shared by all images.
     robust : bool
-        Huber re-weighting (k = 1.345 robust standard deviations) after the first convergence.
+        Huber re-weighting (k = 1.345 robust standard deviations) after the first convergence,
+        where the set shows pixels that are not the sphere's (``reject_pixels`` found some) or
+        cannot show them (one image): without occluders the largest residuals are a lobe's
+        misfit at the highlight, the pixels that pin the light, and down-weighting them moves
+        it (a Mitsuba GGX set: 0.41 deg median plain, 0.74 re-weighted).
     jobs : int, optional
         Threads for the kernel; the result does not depend on it.
     reject_pixels : bool
         Leave out pixels that the fit misses in most images (:func:`_inconsistent_pixels`: a
         stand or clamp in front of the sphere, a label, dust) and fit again, up to twice.
+    sphere : photofit.fit.sphere_refine.SphereModel, optional
+        The sphere of these pixels (its normals at q = 0 are ``normals``): refine its centre
+        and radius with the rest (for a sphere found in the images, not one known exactly).
 
     Returns
     -------
@@ -343,7 +307,9 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         ``model``, ``lights`` ((K, 3)), ``intensities`` ((K, 3)) with ``angle_std_deg``,
         ``intensity_std`` (K, 3), and the shared ``rho``, ``sigma``, ``shininess``, ``alpha``,
         ``gamma`` with their standard errors (``*_std``), ``model_selection`` (BIC per model),
-        ``residual_rmse``, ``observations``, ``fit_time_s``.
+        ``residual_rmse``, ``observations``, ``fit_time_s``; with ``sphere`` also ``sphere``
+        (``offset_px`` q and ``offset_std_px``, ``at_bound``, ``centre_camera``, ``radius``,
+        ``circle_px`` (u, v, radius)).
     """
     start = time.perf_counter()
     check_choice("model", model, SET_MODELS)
@@ -359,6 +325,9 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         raise PhotofitError("lights, intensities: give both or neither")
     if count < 1:
         raise PhotofitError("values: no images")
+    if sphere is not None and len(sphere.pixels) != values.shape[1]:
+        raise PhotofitError(f"sphere: {len(sphere.pixels)} pixels, the values "
+                            f"{values.shape[1]}")
     set_threads(jobs)
     gamma = _start_gamma(values, used, normals) if fit_gamma else 1.0
     if known:
@@ -382,7 +351,9 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         used = used & (np.einsum("pi,ki->kp", normals, lights) > 0.05)
     names = {"auto": ("lambert", "phong"), "auto-all": ("lambert", "phong", "blinn")}.get(
         model, (model,))
-    data = (values, normals, view, known, fit_gamma, robust)
+    data = [values, normals, view, known, fit_gamma, robust, sphere]
+    # the model, and the pixels that are not the sphere's, with the sphere as given; then the
+    # sphere refined (a stand in front of it would pull it)
     fits = _candidates(data, used, names, lights, intensities, rho, alpha, gamma)
     chosen = min(fits, key=lambda key: fits[key][3])  # by BIC on the same coarse sample
     rejected = np.zeros(values.shape[1], bool)
@@ -397,62 +368,23 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         fits = _candidates(data, used, names, lights, intensities, shared[_RHO],
                            shared[_ALPHA], shared[_GAMMA])
         chosen = min(fits, key=lambda key: fits[key][3])
-    state, sums, problem = _fine_solve(fits[chosen][0], values, used, normals, view,
-                                       *fits[chosen][1:3])
+    selection = {"criterion": "BIC", **{k: float(v[3]) for k, v in fits.items()}}
+    # the final solves' Huber weights: where occluders were found, or cannot be (one image)
+    data[5] = robust and (bool(rejected.any()) or count == 1)
+    if sphere is not None:
+        rejected = _grown(rejected, sphere)
+        used = used & ~rejected[None, :]
+        _with_sphere(fits, chosen, data, used)
+    state, sums, problem = _fine_solve(fits[chosen][0], data, used, *fits[chosen][1:3])
     result = _statistics(problem, state, sums, int(sums[3].sum()))
     if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(result):
         chosen = "lambert"  # BIC's pick, but no measurable highlight: the simpler model
-        state, sums, problem = _fine_solve(fits[chosen][0], values, used, normals, view,
-                                           *fits[chosen][1:3])
+        if sphere is not None:
+            _with_sphere(fits, chosen, data, used, state[2][_SPHERE])
+        state, sums, problem = _fine_solve(fits[chosen][0], data, used, *fits[chosen][1:3])
         result = _statistics(problem, state, sums, int(sums[3].sum()))
     result.update(model=chosen, known_lights=known, fit_gamma=bool(fit_gamma),
                   pixels_rejected=int(rejected.sum()), rejected=rejected,
-                  model_selection={"criterion": "BIC", **{k: float(v[3]) for k, v in
-                                                          fits.items()}},
+                  model_selection=selection,
                   fit_time_s=time.perf_counter() - start)
     return result
-
-
-def _statistics(problem, state, sums, observations):
-    """Standard errors from the undamped Gauss-Newton matrix (classical, sigma^2 from RSS)."""
-    lights, intensities, shared = state
-    hessian, gradient, rss, count = sums
-    rss = float(rss.sum())
-    free = len(problem.glob) + len(problem.local) * len(lights)
-    variance = rss / max(observations - free, 1)
-    u, w, v, _, _ = problem.blocks(hessian, gradient)
-    shared_std = np.zeros(11)
-    local_std = np.zeros((len(lights), 5))
-    light_cov = np.zeros((len(lights), 2, 2))
-    if len(problem.local):
-        u_inv = np.linalg.pinv(u)
-        uw = u_inv @ w
-        reduced = v - np.einsum("kla,klb->ab", w, uw)
-        s_inv = np.linalg.pinv(reduced) if len(problem.glob) else np.zeros((0, 0))
-        cov_local = u_inv + np.einsum("kag,gh,kbh->kab", uw, s_inv, uw)
-        local_std[:, problem.local] = np.sqrt(np.clip(np.diagonal(cov_local, axis1=1,
-                                                                  axis2=2), 0, None) * variance)
-        light_cov = cov_local[:, :2, :2] * variance
-    else:
-        s_inv = np.linalg.pinv(v) if len(problem.glob) else np.zeros((0, 0))
-    shared_std[problem.glob] = np.sqrt(np.clip(np.diag(s_inv), 0, None) * variance)
-    # as the single-image fit (photofit.fit.describe): the total angular standard error
-    # sqrt(trace) and the circle holding 95% of the anisotropic error, both floored at the
-    # solver's precision
-    from .describe import _angle_std, _cone
-
-    light_cov = 0.5 * (light_cov + light_cov.transpose(0, 2, 1))
-    angle_std = np.array([_angle_std(c) for c in light_cov])
-    cone95 = np.array([_cone(c) for c in light_cov])
-    return {"lights": lights, "intensities": intensities, "angle_std_deg": angle_std,
-            "cone95_deg": cone95,
-            "intensity_std": local_std[:, 2:5],
-            "rho": shared[_RHO], "rho_std": shared_std[_RHO],
-            "sigma": shared[_SIGMA], "sigma_std": shared_std[_SIGMA],
-            "shininess": float(np.exp(shared[_LOGN])),
-            "shininess_std": float(np.exp(shared[_LOGN]) * shared_std[_LOGN]),
-            "alpha": shared[_ALPHA], "alpha_std": shared_std[_ALPHA],
-            "gamma": float(shared[_GAMMA]), "gamma_std": float(shared_std[_GAMMA]),
-            "residual_rmse": float(np.sqrt(rss / max(observations, 1))),
-            "observations": int(observations), "images": int(len(lights)),
-            "pixels": int(problem.values.shape[1])}

@@ -13,9 +13,14 @@ or the Blinn lobe :math:`\max(N\cdot H, 0)^n` (zero where :math:`L\cdot N \le 0`
 
 ``0, 1``  the light's two tangent angles (about the current L, along ``t1``, ``t2``);
 ``2-4``   :math:`I_{k,c}`; ``5-7`` :math:`\rho_c`; ``8-10`` :math:`\sigma_c`; ``11`` :math:`\log n`;
-``12-14`` :math:`\alpha_c`; ``15`` :math:`\gamma`.
+``12-14`` :math:`\alpha_c`; ``15`` :math:`\gamma`; ``16-18`` the sphere's three parameters q
+(:mod:`photofit.fit.sphere_refine`: centre and radius), through the normals,
+:math:`\partial f/\partial q_j = f'(m)\, I_{kc}\,(\rho_c \nabla_N d + \sigma_c \nabla_N s)
+\cdot \partial N/\partial q_j` with :math:`\nabla_N d = L` where lit and
+:math:`\nabla_N s` from :func:`lobe_normal_gradient`.
 
-Each residual touches 8 of them (its channel's); the kernel accumulates, per image, the 16x16
+Each residual touches 8 of them (its channel's), and the sphere's 3 when it is refined; the
+kernel accumulates, per image, the 19x19
 matrix :math:`\sum w J J^T`, the vector :math:`\sum w J r`, the Huber loss and
 :math:`\sum r^2`, with Huber weights :math:`w = \min(1, k s / |r|)` when a scale ``s`` > 0
 is given. Images run in parallel (``prange``); each writes only its own sums, so the result
@@ -30,15 +35,43 @@ from numba import njit, prange
 from ..model import diffuse_scalar
 from .kernels import BLINN, LAMBERT, PHONG, lobe_with_derivatives
 
-__all__ = ["LAMBERT", "PHONG", "BLINN", "joint_sums", "PARAMETERS"]
+__all__ = ["LAMBERT", "PHONG", "BLINN", "joint_sums", "lobe_normal_gradient", "PARAMETERS"]
 
-PARAMETERS = 16
+PARAMETERS = 19
+
+
+@njit(cache=True, inline="always")
+def lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, s, shininess, mode):
+    r"""The specular lobe's gradient with respect to the normal, :math:`\nabla_N s`.
+
+    With :math:`s = \cos^n\beta` (``s`` > 0): :math:`\nabla_N s = n\, s / \cos\beta\;
+    \nabla_N \cos\beta`, where for Phong :math:`\cos\beta = R\cdot V = 2(N\cdot L)
+    (N\cdot V) - L\cdot V` gives :math:`\nabla_N = 2(N\cdot V) L + 2(N\cdot L) V`, and for
+    Blinn :math:`\cos\beta = N\cdot H` gives :math:`\nabla_N = H = (L + V)/|L + V|`.
+    Zero where ``s`` is 0.
+    """
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    l_dot_n = nx * lx + ny * ly + nz * lz
+    n_dot_v = nx * vx + ny * vy + nz * vz
+    if mode == PHONG:
+        cos_beta = 2.0 * l_dot_n * n_dot_v - (vx * lx + vy * ly + vz * lz)
+        gx = 2.0 * (n_dot_v * lx + l_dot_n * vx)
+        gy = 2.0 * (n_dot_v * ly + l_dot_n * vy)
+        gz = 2.0 * (n_dot_v * lz + l_dot_n * vz)
+    else:
+        hx, hy, hz = lx + vx, ly + vy, lz + vz
+        length = np.sqrt(max(hx * hx + hy * hy + hz * hz, 1e-300))
+        gx, gy, gz = hx / length, hy / length, hz / length
+        cos_beta = nx * gx + ny * gy + nz * gz
+    factor = shininess * s / cos_beta
+    return factor * gx, factor * gy, factor * gz
 
 
 @njit(cache=True, parallel=True)
 def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, sigma, log_n,
-               alpha, gamma, encoded, mode, huber_scale):
-    """Per-image Gauss-Newton sums of the joint model.
+               alpha, gamma, encoded, mode, huber_scale, normal_jacobian, refine_sphere):
+    r"""Per-image Gauss-Newton sums of the joint model.
 
     Parameters
     ----------
@@ -57,10 +90,15 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
         LAMBERT, PHONG or BLINN.
     huber_scale : float
         Huber's ``k s`` (the residual beyond which weights fall); 0 for plain least squares.
+    normal_jacobian : (P, 3, 3) float64
+        :math:`\partial N_p / \partial q_j` as ``[p, j, component]`` (read only when
+        ``refine_sphere``; any (1, 3, 3) array otherwise).
+    refine_sphere : bool
+        Fill the sphere's rows and columns (16-18); else they stay 0.
 
     Returns
     -------
-    hessian : (K, 16, 16), gradient : (K, 16), loss : (K,) (Huber's), rss : (K,), count : (K,)
+    hessian : (K, 19, 19), gradient : (K, 19), loss : (K,) (Huber's), rss : (K,), count : (K,)
     """
     count_k, count_p = values.shape[0], values.shape[1]
     hessian = np.zeros((count_k, PARAMETERS, PARAMETERS))
@@ -75,6 +113,12 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
         jac = np.empty(8)
         hc = np.zeros((3, 8, 8))  # per channel, in the order of jac
         gc = np.zeros((3, 8))
+        gd = np.zeros(3)  # the sphere's: d(d)/dq_j and d(s)/dq_j of this pixel,
+        gs = np.zeros(3)
+        jq = np.zeros(3)  # a residual's d f/dq_j,
+        hx = np.zeros((3, 8, 3))  # per channel its products with jac,
+        hq = np.zeros((3, 3))  # and with itself (the sphere is shared by the channels)
+        gq = np.zeros(3)
         loss_k = rss_k = count_k_ = 0.0
         for p in range(count_p):
             if not used[k, p]:
@@ -95,6 +139,20 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
                     s, ds1, ds2, dsn = lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy,
                                                              vz, tn1, tn2, vt1, vt2, shininess,
                                                              mode)
+                if refine_sphere:
+                    sx = sy = sz = 0.0
+                    if mode != LAMBERT:
+                        sx, sy, sz = lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz,
+                                                          s, shininess, mode)
+                    for j in range(3):
+                        jx = normal_jacobian[p, j, 0]
+                        jy = normal_jacobian[p, j, 1]
+                        jz = normal_jacobian[p, j, 2]
+                        gd[j] = lx * jx + ly * jy + lz * jz
+                        gs[j] = sx * jx + sy * jy + sz * jz
+            elif refine_sphere:
+                for j in range(3):
+                    gd[j] = gs[j] = 0.0
             for c in range(3):
                 ic = intensities[k, c]
                 shading = rho[c] * d + sigma[c] * s
@@ -123,6 +181,16 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
                     gc[c, i] += wi * r
                     for j in range(i, 8):
                         hc[c, i, j] += wi * jac[j]
+                if refine_sphere:
+                    for a in range(3):
+                        jq[a] = fm * ic * (rho[c] * gd[a] + sigma[c] * gs[a])
+                    for a in range(3):
+                        wa = w * jq[a]
+                        gq[a] += wa * r
+                        for i in range(8):
+                            hx[c, i, a] += wa * jac[i]
+                        for b in range(a, 3):
+                            hq[a, b] += wa * jq[b]
                 if w < 1.0:
                     loss_k += 2.0 * huber_scale * abs(r) - huber_scale * huber_scale
                 else:
@@ -133,11 +201,20 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
         for c in range(3):
             index[0], index[1], index[2], index[3] = 0, 1, 2 + c, 5 + c
             index[4], index[5], index[6], index[7] = 8 + c, 11, 12 + c, 15
+            if refine_sphere:
+                for i in range(8):
+                    for a in range(3):
+                        hessian[k, index[i], 16 + a] += hx[c, i, a]
+                        hessian[k, 16 + a, index[i]] += hx[c, i, a]
             for i in range(8):
                 gradient[k, index[i]] += gc[c, i]
                 for j in range(i, 8):
                     hessian[k, index[i], index[j]] += hc[c, i, j]
                     if j != i:
                         hessian[k, index[j], index[i]] += hc[c, i, j]
+        for a in range(3):
+            gradient[k, 16 + a] = gq[a]
+            for b in range(a, 3):
+                hessian[k, 16 + a, 16 + b] = hessian[k, 16 + b, 16 + a] = hq[a, b]
         loss[k], rss[k], count[k] = loss_k, rss_k, count_k_
     return hessian, gradient, loss, rss, count

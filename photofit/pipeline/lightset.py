@@ -219,7 +219,9 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
     else:
         linear = apply_tone_curve(samples.values, choice)
         fit = fit_set(linear, ~samples.clipped, samples.surface.normals, samples.surface.view,
-                      model=model, fit_gamma=choice.estimated, jobs=jobs)
+                      model=model, fit_gamma=choice.estimated, jobs=jobs,
+                      sphere=_sphere_model(geometry, samples))
+        result["geometry"] = _refined(geometry, fit)
         intensities = np.asarray(fit["intensities"], float)
         result.update(directions=fit["lights"], angle_std_deg=fit["angle_std_deg"], fit=fit,
                       intensity_measured=np.ones(len(intensities), bool),
@@ -236,6 +238,32 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
             result["alone_errors_deg"] = angle_errors_deg(
                 _each_alone(samples, choice, result["fit"]), light_set.directions)
     return result
+
+
+def _sphere_model(geometry, samples):
+    """The sphere to refine in the joint fit: one found in the images, not a sidecar's."""
+    from ..fit.sphere_refine import SphereModel
+
+    if geometry.source == "photofit.json":
+        return None
+    return SphereModel(geometry.camera, geometry.centre, geometry.radius,
+                       samples.surface.pixels)
+
+
+def _refined(geometry, fit):
+    """The set's geometry with the sphere the joint fit refined (as it was without one)."""
+    import dataclasses
+
+    sphere = fit.get("sphere")
+    if sphere is None:
+        return geometry
+    u, v, radius = sphere["circle_px"]
+    du, dv, dr = sphere["offset_px"]
+    return dataclasses.replace(
+        geometry, centre=np.asarray(sphere["centre_camera"], float),
+        radius=float(sphere["radius"]),
+        source=f"{geometry.source}; refined on the set's shading: centre ({u:.2f}, {v:.2f}) px, "
+               f"radius {radius:.2f} px (moved {du:+.3f}, {dv:+.3f}, {dr:+.3f} px)")
 
 
 def _each_alone(samples, choice, fit):
