@@ -16,8 +16,10 @@ The flip between "y up" and "rows down" happens in :func:`image_from_plane` and
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import PhotofitError
 from .model import normalize
@@ -35,7 +37,8 @@ __all__ = [
 ]
 
 
-def image_from_plane(a, b, fx, fy, cx, cy):
+def image_from_plane(a: Any, b: Any, fx: float, fy: float, cx: float,
+                     cy: float) -> tuple[Any, Any]:
     """Image coordinates of a point of the camera's image plane.
 
     :math:`u = c_x + f_x a, \\quad v = c_y - f_y b` where ``(a, b)`` is ``(x, y)`` for an
@@ -44,12 +47,14 @@ def image_from_plane(a, b, fx, fy, cx, cy):
     return cx + fx * a, cy - fy * b
 
 
-def plane_from_image(u, v, fx, fy, cx, cy):
+def plane_from_image(u: ArrayLike, v: ArrayLike, fx: float, fy: float, cx: float,
+                     cy: float) -> tuple[np.ndarray, np.ndarray]:
     """Inverse of :func:`image_from_plane`: :math:`a = (u - c_x)/f_x, \\ b = -(v - c_y)/f_y`."""
     return (np.asarray(u) - cx) / fx, -(np.asarray(v) - cy) / fy
 
 
-def look_at(eye, target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0)):
+def look_at(eye: ArrayLike, target: ArrayLike = (0.0, 0.0, 0.0),
+            up: ArrayLike = (0.0, 1.0, 0.0)) -> np.ndarray:
     """Camera-to-world pose of a camera at ``eye`` looking at ``target``.
 
     Returns
@@ -91,13 +96,14 @@ class Camera:
     height: int
     fx: float
     fy: float
-    cx: float | None = None
-    cy: float | None = None
+    # None: the image centre, filled in by __post_init__ (a float from then on)
+    cx: float = None  # type: ignore[assignment]
+    cy: float = None  # type: ignore[assignment]
     pose: np.ndarray = field(default_factory=lambda: np.eye(4))
 
     is_perspective = False
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.cx is None:
             object.__setattr__(self, "cx", self.width / 2.0)
         if self.cy is None:
@@ -105,7 +111,7 @@ class Camera:
         object.__setattr__(self, "pose", np.asarray(self.pose, dtype=float))
         self.validate()
 
-    def validate(self):
+    def validate(self) -> Camera:
         """Raise :class:`PhotofitError` for a zero-size image or a bad intrinsic or pose."""
         for name in ("width", "height"):
             value = getattr(self, name)
@@ -122,32 +128,31 @@ class Camera:
         return self
 
     @property
-    def shape(self):
+    def shape(self) -> tuple[int, int]:
         """``(height, width)`` of the image."""
         return (int(self.height), int(self.width))
 
-    def world_to_camera(self, points):
+    def world_to_camera(self, points: ArrayLike) -> np.ndarray:
         """Camera-space coordinates of world points, ``(..., 3) -> (..., 3)``."""
         world_from_camera = self.pose
         rotation = world_from_camera[:3, :3]
         return (np.asarray(points) - world_from_camera[:3, 3]) @ rotation
 
-    def directions_to_camera(self, directions):
+    def directions_to_camera(self, directions: ArrayLike) -> np.ndarray:
         """Camera-space components of world directions (normals, light vectors)."""
         return np.asarray(directions) @ self.pose[:3, :3]
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready description; :func:`camera_from_dict` reads it back."""
-        data = {"projection": "perspective" if self.is_perspective else "orthographic",
-                "width": int(self.width), "height": int(self.height),
-                "fx": float(self.fx), "fy": float(self.fy),
-                "cx": float(self.cx), "cy": float(self.cy),
-                "pose": [[float(v) for v in row] for row in self.pose]}
-        if self.is_perspective:
-            data["znear"] = float(self.znear)
+        data: dict[str, Any] = {
+            "projection": "perspective" if self.is_perspective else "orthographic",
+            "width": int(self.width), "height": int(self.height),
+            "fx": float(self.fx), "fy": float(self.fy),
+            "cx": float(self.cx), "cy": float(self.cy),
+            "pose": [[float(v) for v in row] for row in self.pose]}
         return data
 
-    def pixel_centres(self):
+    def pixel_centres(self) -> tuple[np.ndarray, np.ndarray]:
         """Image coordinates of every pixel centre, two ``(H, W)`` arrays ``u, v``."""
         rows, cols = np.mgrid[0:self.height, 0:self.width]
         return cols + 0.5, rows + 0.5
@@ -161,22 +166,24 @@ class OrthographicCamera(Camera):
     """
 
     @classmethod
-    def fit_extent(cls, width, height, half_extent, pose=None):
+    def fit_extent(cls, width: int, height: int, half_extent: float,
+                   pose: ArrayLike | None = None) -> OrthographicCamera:
         """A camera whose image spans ``[-half_extent, half_extent]`` along its shorter side."""
         scale = min(width, height) / (2.0 * half_extent)
-        return cls(width, height, scale, scale, pose=np.eye(4) if pose is None else pose)
+        return cls(width, height, scale, scale,
+                   pose=np.eye(4) if pose is None else np.asarray(pose, dtype=float))
 
-    def project(self, points):
+    def project(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image coordinates and depth of camera-space points: ``(u, v, d)`` with d = -z."""
         points = np.asarray(points)
         u, v = image_from_plane(points[..., 0], points[..., 1], self.fx, self.fy, self.cx, self.cy)
         return u, v, -points[..., 2]
 
-    def view_dirs(self, points):
+    def view_dirs(self, points: ArrayLike) -> np.ndarray:
         """Unit vectors from the points toward the camera, here all ``(0, 0, 1)``."""
         return np.broadcast_to(np.array([0.0, 0.0, 1.0]), np.shape(points))
 
-    def pixel_rays(self):
+    def pixel_rays(self) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins on the z = 0 plane and the common direction (0, 0, -1), per pixel."""
         a, b = plane_from_image(*self.pixel_centres(), self.fx, self.fy, self.cx, self.cy)
         origins = np.stack([a, b, np.zeros_like(a)], axis=-1)
@@ -194,15 +201,23 @@ class PerspectiveCamera(Camera):
 
     is_perspective = True
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready description (with ``znear``); :func:`camera_from_dict` reads it back."""
+        data = super().to_dict()
+        data["znear"] = float(self.znear)
+        return data
+
     @classmethod
-    def from_fov(cls, width, height, fov_y_deg, pose=None):
+    def from_fov(cls, width: int, height: int, fov_y_deg: float,
+                 pose: ArrayLike | None = None) -> PerspectiveCamera:
         """A camera with the given vertical field of view, principal point at the centre."""
         if not 0 < fov_y_deg < 180:
             raise PhotofitError(f"fov: must be in (0, 180) degrees, got {fov_y_deg}")
         focal = (height / 2.0) / np.tan(np.radians(fov_y_deg) / 2.0)
-        return cls(width, height, focal, focal, pose=np.eye(4) if pose is None else pose)
+        return cls(width, height, focal, focal,
+                   pose=np.eye(4) if pose is None else np.asarray(pose, dtype=float))
 
-    def project(self, points):
+    def project(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image coordinates and depth of camera-space points: ``(u, v, d)`` with d = -z."""
         points = np.asarray(points)
         depth = -points[..., 2]
@@ -211,11 +226,11 @@ class PerspectiveCamera(Camera):
         u, v = image_from_plane(a, b, self.fx, self.fy, self.cx, self.cy)
         return u, v, depth
 
-    def view_dirs(self, points):
+    def view_dirs(self, points: ArrayLike) -> np.ndarray:
         """Unit vectors from camera-space points toward the camera centre, ``-p / |p|``."""
         return normalize(-np.asarray(points))
 
-    def pixel_rays(self):
+    def pixel_rays(self) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins (the camera centre) and unit directions through each pixel centre."""
         a, b = plane_from_image(*self.pixel_centres(), self.fx, self.fy, self.cx, self.cy)
         directions = normalize(np.stack([a, b, -np.ones_like(a)], axis=-1))
@@ -225,7 +240,7 @@ class PerspectiveCamera(Camera):
 PROJECTIONS = ("orthographic", "perspective")
 
 
-def camera_from_dict(data, where="camera"):
+def camera_from_dict(data: Any, where: str = "camera") -> Camera:
     """A camera from :meth:`Camera.to_dict`'s description; errors name ``where`` and the field."""
     from .errors import check_choice
 
@@ -248,8 +263,9 @@ def camera_from_dict(data, where="camera"):
         raise PhotofitError(f"{where}: bad value ({exc})") from None
 
 
-def framing_camera(width, height, centre, radius, projection="orthographic", fov_y_deg=30.0,
-                   margin=1.1):
+def framing_camera(width: int, height: int, centre: ArrayLike, radius: float,
+                   projection: str = "orthographic", fov_y_deg: float = 30.0,
+                   margin: float = 1.1) -> Camera:
     """A camera on the +z side of an object, looking at it, that fits it in the image.
 
     Parameters
