@@ -55,3 +55,31 @@ def test_srgb_image_is_taken_as_srgb_and_a_named_curve_as_named(tmp_path):
     # sRGB found costs nothing against sRGB told (measured 0.005 deg at 256 px)
     truth = LIGHT.direction
     assert angle_between_deg(auto.data["light"]["direction"], truth) < 0.05
+
+
+@pytest.mark.slow  # about 18 s at load 8 (the Mitsuba render and two fits)
+def test_a_rough_plastic_photo_with_a_real_sensor_falls_back_to_srgb(tmp_path):
+    """Mitsuba GGX rough plastic (not the notes' model), real-style sensor (vignetting 0.3,
+    black level 0.02, white-balance gains, 8-bit sRGB, JPEG 92), clipped highlight, no sidecar:
+    the exponent the shading gives is not consistent over the disc (1.62 whole, 1.72 at its
+    centre: the coated diffuse's fall-off is absorbed), so sRGB is assumed."""
+    import subprocess
+
+    from tests.conftest import PHOTOFIT
+
+    pytest.importorskip("mitsuba")
+    run = subprocess.run([PHOTOFIT, "synth", "--renderer", "mitsuba", "--bsdf", "roughplastic",
+                          "--alpha", "0.1", "--reflectance", "0.6,0.5,0.4",
+                          "--light-dir=-0.6,0.3,0.74", "--size", "320", "--preset",
+                          "real-style", "--exposure", "1.6", "--tone-curve", "srgb",
+                          "--bit-depth", "8", "-o", str(tmp_path / "ball.png")],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    (tmp_path / "ball.json").unlink()
+    result = fit_detected_sphere(str(tmp_path / "ball.png"))
+    assert result, result.message
+    assumed = result.data["assumed"]
+    assert assumed["tone_curve"] == "srgb" and "could not fix" in assumed["tone_curve_rule"]
+    # measured: 0.011 deg (with the power law estimated before this rule: 4.8 deg)
+    error = angle_between_deg(result.data["light"]["direction"], [-0.6, 0.3, 0.74])
+    assert error < 0.1, error

@@ -27,6 +27,9 @@ __all__ = ["TONE_CHOICES", "ToneChoice", "decide_tone_curve", "apply_tone_curve"
 TONE_CHOICES = ("auto", "srgb", "gamma", "linear")
 #: How far from 1 the power law left in sRGB-decoded values may be for sRGB to explain them.
 SRGB_TOLERANCE = 0.005
+#: How far apart (relative) the gammas of the whole disc and of its centre (N.V > 0.5) may be
+#: for the estimate to be trusted (measured on exact-model 8-bit spheres: 0.02-1.1%).
+CONSISTENCY = 0.03
 
 
 @dataclass(frozen=True)
@@ -121,7 +124,7 @@ def gamma_from_sphere(values, normals, view, used=None, model="auto"):
 
 
 def sphere_tone(choice, stored, camera, centre, radius, mask=None):
-    """The curve a one-image sphere fit undoes under ``choice``: ``(curve, gamma, estimate)``.
+    r"""The curve a one-image sphere fit undoes under ``choice``: ``(curve, gamma, estimate)``.
 
     A named curve is returned as is (``estimate`` None). ``auto`` first asks whether the sRGB
     curve, the commonest, explains the sphere: its decoded values need no further power law
@@ -131,6 +134,13 @@ def sphere_tone(choice, stored, camera, centre, radius, mask=None):
     spheres: sRGB files give 0.9997 +- 0.0008 and are taken as sRGB; gamma 2.2 files give
     0.977 there and then 2.1985 (1.0, 1.8, 2.4: within 0.3%). When the shading cannot fix a
     gamma, sRGB is assumed (``estimate`` None).
+
+    The estimate is trusted only when the centre of the disc (:math:`N\cdot V > 0.5`) gives the
+    same exponent within :data:`CONSISTENCY`: a shading the model misses (a rough plastic's
+    coated diffuse falling off toward the limb, vignetting) is absorbed into the exponent, and
+    by different amounts where the limb is in the data and where it is not (a Mitsuba GGX
+    sphere, real-style sensor: 1.62 over the disc, 1.72 at its centre; the light then 4.8 deg
+    off, 0.01 deg with sRGB). An estimate that is not trusted gives sRGB, ``estimate`` None.
     """
     from ..calibrate.tone import decode
     from ..geometry import sphere_surface
@@ -144,8 +154,12 @@ def sphere_tone(choice, stored, camera, centre, radius, mask=None):
         if abs(srgb["gamma"] - 1.0) <= max(SRGB_TOLERANCE, 3 * srgb["gamma_std"]):
             return "srgb", 2.2, {**srgb, "curve": "srgb"}
         estimate = gamma_from_sphere(stored, disc.normals, disc.view)
+        centre = ~np.any(stored >= 0.99, axis=-1) & (np.sum(disc.normals * disc.view, 1) > 0.5)
+        inner = gamma_from_sphere(stored, disc.normals, disc.view, used=centre)
     except PhotofitError:
         return "srgb", 2.2, None
     if not (np.isfinite(estimate["gamma"]) and np.all(np.isfinite(estimate["gamma_ci95"]))):
+        return "srgb", 2.2, None
+    if not abs(inner["gamma"] / estimate["gamma"] - 1.0) <= CONSISTENCY:
         return "srgb", 2.2, None
     return "gamma", float(estimate["gamma"]), {**estimate, "curve": "gamma"}
