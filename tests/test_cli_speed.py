@@ -119,6 +119,19 @@ def test_bench_cli_prints_medians_beside_the_floor():
     assert "| `--help` |" in table and "× floor" in table and "| 0.3 |" in table
 
 
+def test_bench_cli_times_numbas_start_up_beside_the_commands():
+    from photofit.bench.cli_speed import NUMBA_START, format_cli_table, run_cli_benchmark
+
+    floor, rows = run_cli_benchmark(1, only=lambda name: name in (NUMBA_START, "--help"))
+    numba = next(r for r in rows if r.name == NUMBA_START)
+    assert numba.error is None and numba.command == "python -m photofit.bench.numba_start"
+    # numba's start-up is well above the floor (measured 0.6 s CPU) and above --help's
+    helps = next(r for r in rows if r.name == "--help")
+    assert numba.median_cpu_s > floor.median_cpu_s + 0.1 and numba.median_cpu_s > \
+        helps.median_cpu_s
+    assert "numba's start-up is " in format_cli_table(floor, rows)
+
+
 # ---- reading sets: only the kept pixels converted, any number of threads the same bytes -----
 
 def _image_files(folder):

@@ -6,7 +6,9 @@ untimed run, and the median wall time is reported beside the median of
 the floor survives a busy machine better than the seconds do, and the CPU seconds (user +
 system, from the children's resource usage) better still: on a machine shared with other jobs
 the wall time measures the queue. The fits and renders write into a temporary folder that is
-removed afterwards; the 512² capture is synthesised there first (not timed).
+removed afterwards; the 512² capture is synthesised there first (not timed). One row times
+numba's own start-up (:mod:`photofit.bench.numba_start`), the part of every fit, render and
+report that photofit's code does not set.
 """
 
 from __future__ import annotations
@@ -21,7 +23,11 @@ import time
 from dataclasses import dataclass
 
 __all__ = ["CliTiming", "cli_commands", "time_command", "run_cli_benchmark", "format_cli_table",
-           "TARGETS_S"]
+           "TARGETS_S", "NUMBA_START"]
+
+#: The row of numba's fixed start-up (:mod:`photofit.bench.numba_start`): paid once by every
+#: command that calls a numba kernel (fit, render, report), whatever photofit's code does.
+NUMBA_START = "numba start-up (import, first cached kernel)"
 
 #: The issue's targets, whole process, seconds (None: no target).
 TARGETS_S = {"--help": 0.3, "SUBCOMMAND --help (slowest)": 0.3, "fit sample, with report": 1.0,
@@ -98,6 +104,7 @@ def cli_commands(work):
     return [
         ("--help", pf + ["--help"], []),
         *[(f"{sub} --help", pf + [sub, "--help"], []) for sub in subcommands],
+        (NUMBA_START, [sys.executable, "-m", "photofit.bench.numba_start"], []),
         ("fit sample, with report", pf + ["fit", glossy, "-o", "g.json", "--force"], []),
         ("fit sample --no-report", pf + ["fit", glossy, "-o", "n.json", "--no-report",
                                           "--force"], []),
@@ -151,7 +158,8 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
                 pass
         rows = []
         for name, argv, _ in commands:
-            shown = " ".join(["photofit"] + argv[3:])
+            shown = " ".join(["photofit"] + argv[3:] if argv[:3] == _photofit()
+                             else ["python"] + argv[1:])
             try:
                 cpu = []
                 row = CliTiming(name, shown, time_command(argv, work, repeats, cpu=cpu), None,
@@ -183,4 +191,9 @@ def format_cli_table(floor, rows):
         lines.append(f"| `{row.name}` | {row.median_s:.3f} | {row.median_s / floor.median_s:.1f} "
                      f"| {row.median_cpu_s:.3f} | {row.median_cpu_s / floor.median_cpu_s:.1f} "
                      f"| {'' if target is None else f'{target:g}'} |")
+    numba = next((r for r in rows if r.name == NUMBA_START and not r.error), None)
+    if numba is not None:
+        lines += ["", f"numba's start-up is {numba.median_s - floor.median_s:.3f} s wall, "
+                      f"{numba.median_cpu_s - floor.median_cpu_s:.3f} s CPU above the floor: "
+                      "every fit, render and report pays it once (photofit.bench.numba_start)"]
     return "\n".join(lines)

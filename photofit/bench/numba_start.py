@@ -1,0 +1,28 @@
+"""numba's fixed start-up, as ``photofit bench cli`` times it: ``import numba`` and the first
+call of a kernel that numba loads from its on-disk cache.
+
+That first call initialises numba's CPU target (its typing and lowering registries, the NRT
+runtime compiled by LLVM, and a BLAS check that imports scipy.linalg). Every photofit process
+that calls a numba kernel pays it once, however few kernels it uses and whether or not they are
+cached: it is the part of a command's time that photofit's own code does not set.
+
+Run as ``python -m photofit.bench.numba_start``.
+"""
+
+from numba import njit
+
+__all__ = ["first_call"]
+
+
+@njit(cache=True)
+def _add_one(x):
+    return x + 1.0
+
+
+def first_call():
+    """Call the cached kernel once (compiling it only where numba's cache has no copy)."""
+    return _add_one(1.0)
+
+
+if __name__ == "__main__":
+    first_call()
