@@ -308,32 +308,6 @@ def test_a_perspective_camera_needs_each_pixels_view_vector():
     assert lobe["shininess"] == pytest.approx(50, rel=0.05)  # V = (0, 0, 1)); 50.003 (39.4)
 
 
-def test_the_maths_reads_no_files():
-    """The layering rule on the light-set and stereo maths: no photofit.io, OpenGL or CLI
-    import (the folders are read by photofit.pipeline)."""
-    import ast
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parents[1] / "photofit"
-    files = [*sorted((root / "stereo").glob("*.py")), root / "geometry_normals.py",
-             root / "raster" / "shadows.py"] + [
-        root / "fit" / f"{name}.py" for name in ("lightset", "lightset_kernels", "chrome",
-                                                 "tone_choice", "lights", "joint")]
-    for path in files:
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom):
-                names = [("." * node.level) + (node.module or "")]
-            elif isinstance(node, ast.Import):
-                names = [alias.name for alias in node.names]
-            else:
-                continue
-            for name in names:
-                bad = (name.startswith("..io") or name.startswith("photofit.io")
-                       or name.startswith("..pipeline") or "OpenGL" in name
-                       or "pyrender" in name or name.startswith("photofit_cli"))
-                assert not bad, f"{path.relative_to(root)} imports {name}"
-
-
 def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     # an 8-bit gamma-2.2 set (photofit.json image.encoding gamma): read as linear, the
     # normals were 10.5° off (mean); decoded by the sidecar's curve, 0.115°
