@@ -16,13 +16,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from photofit.calibrate.chart import detect_chart, patch_values
 from photofit.calibrate.colour import (
     ColourCorrection,
     chart_light,
     delta_e_2000,
-    detect_chart,
     fit_colour_correction,
-    patch_values,
 )
 from photofit.calibrate.reference import chart_albedos
 from photofit.calibrate.tone import decode

@@ -5,7 +5,7 @@ strong shoulder) under the CLI's default light (ambient 1): the chart's irradian
 so the white patch clips. On such captures mcc finds the chart but puts its grid a row off and
 mirrored; the old detector then sampled outside the image ("a chart too small to sample: 0
 pixels in a patch"). Each case below failed that way before the chart's placement was searched
-on the lattice of patches (module docstring of photofit.calibrate.colour).
+on the lattice of patches (module docstring of photofit.calibrate.chart).
 """
 
 from dataclasses import replace
@@ -13,7 +13,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from photofit.calibrate.colour import detect_chart, fit_colour_correction, patch_values
+from photofit.calibrate.chart import detect_chart, patch_values
+from photofit.calibrate.colour import fit_colour_correction
 from photofit.calibrate.levels import clipped_mask
 from photofit.calibrate.tone import encode
 from photofit.camera import framing_camera

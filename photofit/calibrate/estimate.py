@@ -74,7 +74,8 @@ def _gamma_from_chart(chart, flat, saturation, label, quality):
     with the vignetting gain :math:`v_n` at each patch; with a flat field, :math:`v` is fitted on
     the flat decoded with the current estimate, and the two are alternated three times.
     """
-    from .colour import NEUTRALS, detect_chart, patch_values
+    from .chart import detect_chart, patch_values
+    from .reference import NEUTRALS
     from .tone import estimate_gamma_from_patches
 
     detection = detect_chart(chart, where=label)
@@ -197,7 +198,8 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
         profile = profile.with_stage(vignetting=vignetting)
         quality["vignetting_residual_rms"] = vignetting.residual_rms
     if chart is not None:
-        from .colour import chart_light, detect_chart, fit_colour_correction, patch_values
+        from .chart import detect_chart, patch_values
+        from .colour import chart_light, fit_colour_correction
 
         detection = detect_chart(chart, where=labels["chart"])
         linear = profile.decode(chart)

@@ -1,4 +1,5 @@
-"""The ColorChecker's reference values, shared by the chart detector and the synthetic chart.
+"""The ColorChecker's layout and reference values, shared by the chart detector
+(:mod:`.chart`), the colour correction (:mod:`.colour`) and the synthetic chart.
 
 Each of the 24 patches' reflectance spectrum ("ColorChecker N Ohta", measured, from
 colour-science) is integrated under CIE illuminant D65 to XYZ and converted to linear sRGB: the
@@ -11,7 +12,16 @@ import functools
 
 import numpy as np
 
-__all__ = ["chart_albedos"]
+from ..errors import PhotofitError
+
+__all__ = ["BRIGHT_NEUTRALS", "CHART_COLUMNS", "CHART_PATCHES", "CHART_ROWS", "NEUTRALS",
+           "chart_albedos", "chart_names", "chart_reference"]
+
+CHART_ROWS, CHART_COLUMNS, CHART_PATCHES = 4, 6, 24
+#: Indices of the neutral patches (white, neutral 8, 6.5, 5, 3.5, black).
+NEUTRALS = tuple(range(18, 24))
+#: The bright neutrals the light is measured on (white .. neutral 5).
+BRIGHT_NEUTRALS = tuple(range(18, 22))
 
 
 @functools.cache
@@ -33,3 +43,21 @@ def chart_albedos():
                                method="Integration") / white_y
         albedos.append(colour.XYZ_to_sRGB(xyz, apply_cctf_encoding=False))
     return np.clip(np.array(albedos), 0.0, 1.0), tuple(names)
+
+
+def chart_names():
+    """The 24 patch names, row by row (dark skin .. black)."""
+    return chart_albedos()[1]
+
+
+def chart_reference(reference=None):
+    """(24, 3) reference linear sRGB albedos: ``reference`` checked, or the chart's own
+    (:func:`chart_albedos`) when None."""
+    if reference is None:
+        return np.array(chart_albedos()[0], float)
+    reference = np.asarray(reference, float)
+    if reference.shape != (CHART_PATCHES, 3) or not np.all(np.isfinite(reference)) \
+            or np.any(reference < 0) or np.any(reference[list(NEUTRALS)] <= 0):
+        raise PhotofitError(f"reference: must be (24, 3) finite albedos >= 0 (neutrals > 0), "
+                            f"got shape {reference.shape}")
+    return reference
