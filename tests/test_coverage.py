@@ -45,3 +45,26 @@ def test_pbr_light_cone_holds_the_light():
     result = summary("pbr", 12)
     assert result["light"]["coverage"][0] >= 0.85
     assert result["light"]["width_ratio"][0] <= 3.0
+
+
+def test_unmodelled_vignetting_is_fitted():
+    """The sensor's vignetting (0.15 in the corners) not undone. The fitted gain takes it
+    (a = -0.15 in the sensor's units) and the intervals cover; without the gain the light's
+    cone holds the light in few seeds (the comparison line: the test can fail).
+
+    Measured (30 seeds, 96x96): with the gain light 0.933, kd 0.967-1.00, ks 0.933-1.00, n
+    0.967, width ratios 1.15-1.86; a -0.149 (RMS error 0.004); without it light 0.333, kd
+    0.50-0.567, n 0.40 (width ratios 0.51-0.54). The bound 0.82: 25 of 30.
+    """
+    rows = [coverage_case("vignetting", seed, 96) for seed in range(30)]
+    result = _summarise(rows)
+    assert result["failed"] == 0
+    a = np.array([r["vignetting"] for r in rows])
+    assert np.sqrt(np.mean((a + 0.15) ** 2)) < 0.01, a
+    for key in ("light", "diffuse_rgb", "specular_rgb", "shininess"):
+        coverage = np.array(result[key]["coverage"])
+        assert np.all(coverage >= 0.82), (key, coverage)
+        assert np.all(np.array(result[key]["width_ratio"]) <= 3.0), (key, result[key])
+    without = _summarise([coverage_case("vignetting", seed, 96, fit_vignetting=False)
+                          for seed in range(30)])
+    assert without["light"]["coverage"][0] < 0.6

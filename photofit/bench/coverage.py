@@ -24,8 +24,10 @@ ratio: the RMS half-width of the intervals over 1.96 times the RMS error of the 
 intervals exactly as wide as the estimates' spread; relative units for the products and n; for
 the light the cone's per-axis sigma against the angle's per-axis RMS, RMS angle / sqrt 2).
 
-Run ``python -m photofit.bench.coverage [SEEDS] [SIZE] [CONDITIONS...]``; ``python -m
-photofit.bench.coverage clipping`` prints the clipped-highlight sweep (:func:`clipping_sweep`).
+Run ``python -m photofit.bench.coverage [SEEDS] [SIZE] [CONDITIONS...] [--no-vignetting-fit]``
+(the last: without the fitted vignetting gain, :mod:`photofit.fit.gain`, the comparison line);
+``python -m photofit.bench.coverage clipping`` prints the clipped-highlight sweep
+(:func:`clipping_sweep`).
 """
 
 from __future__ import annotations
@@ -83,8 +85,12 @@ def _radiance(scene, condition):
     return image
 
 
-def coverage_case(condition, seed, size=128):
-    """One seeded capture's fit against its truth: a dict of hits, half-widths and errors."""
+def coverage_case(condition, seed, size=128, fit_vignetting=True):
+    """One seeded capture's fit against its truth: a dict of hits, half-widths and errors.
+
+    ``fit_vignetting`` False fits without the vignetting gain (:mod:`photofit.fit.gain`): the
+    comparison line.
+    """
     import cv2
 
     from ..fit import fit
@@ -115,7 +121,7 @@ def coverage_case(condition, seed, size=128):
     level = float(known.decode(np.array([0.95]))[0]) - sensor.black_level
     result = fit(linear, camera, geometry,
                  model="auto" if condition.startswith("mitsuba") else "phong",
-                 saturation=level)
+                 saturation=level, vignetting=fit_vignetting)
     if not result:
         return {"condition": condition, "seed": seed, "success": False}
     data = result.data
@@ -129,6 +135,7 @@ def coverage_case(condition, seed, size=128):
            "light": (angle <= data["light"]["cone95_deg"], data["light"]["cone95_deg"]
                      * np.sqrt(2.0 / 5.991464547107979) * Z95, angle),
            "warnings": [w["code"] for w in data["warnings"]],
+           "vignetting": data["vignetting"]["a"] if "vignetting" in data else None,
            "lack_of_fit": data["metrics"].get("lack_of_fit_ratio"),
            "misfit_share": float(np.mean(np.array(data["diffuse_rgb"]["std_misfit"])**2
                                          / np.array(data["diffuse_rgb"]["std"])**2))}
@@ -169,11 +176,11 @@ def _summarise(rows):
     return summary
 
 
-def run_coverage(conditions=CONDITIONS, seeds=200, size=128):
+def run_coverage(conditions=CONDITIONS, seeds=200, size=128, fit_vignetting=True):
     """Coverage summaries per condition (see the module docstring)."""
     out = {}
     for condition in conditions:
-        rows = [coverage_case(condition, seed, size) for seed in range(seeds)]
+        rows = [coverage_case(condition, seed, size, fit_vignetting) for seed in range(seeds)]
         out[condition] = _summarise(rows)
     return out
 
@@ -243,14 +250,19 @@ def clipping_sweep():
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] in (["--help"], ["-h"]):
+        print(__doc__)
+        return
     if argv[:1] == ["clipping"]:
         print(clipping_sweep())
         return
+    fit_vignetting = "--no-vignetting-fit" not in argv
+    argv = [a for a in argv if a != "--no-vignetting-fit"]
     seeds = int(argv[0]) if argv else 200
     size = int(argv[1]) if len(argv) > 1 else 128
     conditions = argv[2:] or CONDITIONS
     start = time.perf_counter()
-    summary = run_coverage(conditions, seeds, size)
+    summary = run_coverage(conditions, seeds, size, fit_vignetting)
     print(format_coverage(summary, seeds, size))
     print(f"\n{time.perf_counter() - start:.0f} s")
 

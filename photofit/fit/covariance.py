@@ -20,9 +20,11 @@ which also hold residuals structured at the scale of the object, in excess of th
 :math:`(C_\text{coarse} - C_\text{noise})_+`; :func:`photofit.fit.diagnostics.misfit_weight`
 scales it. The misfit the parameters absorbed leaves no residual for a sandwich to see, so the
 fitter (:func:`photofit.fit.fit_surface`) also takes the misfit part at least as large as the
-lack of fit's excess, :math:`(\rho^2 - 1)_+ C_\text{noise}` with :math:`\rho` the residuals'
-RMS over the noise floor measured in the image. Parameters at a bound are held: the sandwich is
-over the free ones.
+lack of fit's excess, :math:`D\,C_\text{noise} D` with :math:`D = \mathrm{diag}\sqrt{(\rho^2 -
+1)_+}` (:func:`lack_of_fit_covariance`): :math:`\rho` the residuals' RMS over the noise floor
+measured in the image, per channel for that channel's coefficients (JPEG's subsampled chroma
+misfits R and B more than G), over all channels for the light and n. Parameters at a bound are
+held: the sandwich is over the free ones.
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ from .bounds import _bounded_inverse, _embed_held, censored_scores
 from .kernels import cluster_scores
 from .refine import _channel_maps, _mode, _normal_equations, tangent_basis
 
-__all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance"]
+__all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance",
+           "lack_of_fit_covariance"]
 
 
 def positive_part(matrix):
@@ -114,3 +117,30 @@ def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong"
     if groups is None:
         return noise
     return noise, sandwich(_sum_by(scores, np.asarray(groups)))
+
+
+def lack_of_fit_covariance(noise, structure, specular):
+    r""":math:`D\,C_\text{noise} D`, :math:`D = \mathrm{diag}\sqrt{(\rho^2 - 1)_+}` (module
+    docstring): the covariance the misfit adds at least.
+
+    Parameters
+    ----------
+    noise : (p, p) array
+        The noise covariance, parameters ``[delta_1, delta_2, (log n), then per channel
+        (rho_c, alpha_c, (sigma_c))]``.
+    structure : dict or None
+        :func:`photofit.fit.diagnostics.residual_structure` (``ratio``, ``residual_rms`` and
+        ``noise_sigma`` per channel); None gives 0.
+    specular : bool
+    """
+    if structure is None:
+        return np.zeros_like(noise)
+    shared = 3 if specular else 2
+    per = (len(noise) - shared) // 3
+    pooled = max(structure["ratio"] ** 2 - 1.0, 0.0)
+    rms = np.asarray(structure["residual_rms"], float)
+    floor = np.maximum(np.asarray(structure["noise_sigma"], float), 1e-300)
+    channel = np.maximum((rms / floor) ** 2 - 1.0, 0.0)
+    scale = np.sqrt(np.concatenate([np.full(shared, pooled), np.repeat(channel, per)]))
+    return noise * np.outer(scale, scale)
+

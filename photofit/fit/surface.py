@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 from .bounds import Censored
-from .covariance import cluster_robust_covariance, positive_part
+from .covariance import cluster_robust_covariance, lack_of_fit_covariance, positive_part
 from .describe import describe
 from .diagnostics import fit_warnings, misfit_weight, residual_structure
 from .gain import fit_gain
@@ -201,8 +201,9 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
             weight = misfit_weight(structure)
             misfit = weight * positive_part(total - noise_covariance)
             # what the parameters absorbed: at least the lack of fit's excess over the noise
-            excess = 0.0 if structure is None else max(structure["ratio"] ** 2 - 1.0, 0.0)
-            misfit = misfit + positive_part(excess * noise_covariance - misfit)
+            excess = lack_of_fit_covariance(noise_covariance, structure,
+                                            shading.shininess is not None)
+            misfit = misfit + positive_part(excess - misfit)
             covariance = noise_covariance + misfit
             uncertainty = ("cluster-robust (sandwich) over single pixels and 2, 4 and 8 "
                            "px blocks, the largest (noise), plus a misfit term: the positive "
