@@ -135,12 +135,23 @@ def _other_data(kind, mat, light, offset, noise, seed):
 @given(kind=st.sampled_from(["phong", "lambert", "black shadows", "blinn"]), light=unit.filter(
     lambda v: v[2] > -0.3), mat=material, offset=st.sampled_from([0.0, 0.0, 0.05]),
     noise=st.sampled_from([0.0, 0.01]), seed=st.integers(0, 2**16),
-    model=st.sampled_from(["auto", "lambert", "phong", "blinn"]))
-def test_no_fitted_coefficient_is_ever_negative(kind, light, mat, offset, noise, seed, model):
+    model=st.sampled_from(["auto", "lambert", "phong", "blinn"]),
+    vignetting=st.sampled_from([None, 0.0, 0.3]))
+def test_no_fitted_coefficient_is_ever_negative(kind, light, mat, offset, noise, seed, model,
+                                                vignetting):
     """kd, ka, ks >= 0 over random captures, the notes' model's and others', whatever model is
-    fitted; a coefficient at 0 is marked at its bound with an interval from 0."""
+    fitted, with and without a vignetting (the fit's gain profiled: photofit.fit.gain); a
+    coefficient at 0 is marked at its bound with an interval from 0."""
+    from photofit.fit.gain import gain_basis
+
     values = _other_data(kind, mat, light, offset, noise, seed)
-    result = fit_surface(values, SURFACE.normals, SURFACE.view, model=model)
+    extra = {}
+    if vignetting is not None:
+        rows, cols = np.divmod(SURFACE.pixels, SCENE_CAMERA.width)
+        q = gain_basis(rows, cols, SCENE_CAMERA.height, SCENE_CAMERA.width)
+        values = values * (1.0 - vignetting * q)[:, None]
+        extra = {"gain_basis": q, "pixel_rc": (rows, cols)}
+    result = fit_surface(values, SURFACE.normals, SURFACE.view, model=model, **extra)
     if not result:
         assert result.message
         return
