@@ -144,3 +144,29 @@ def test_library_output_silenced_restores_stderr_across_threads():
         thread.join()
     after = os.fstat(2)
     assert (after.st_dev, after.st_ino) == (before.st_dev, before.st_ino)
+
+
+def test_in_memory_codec_is_the_image_files_codec(tmp_path):
+    """photofit.io.codec (the benchmark's JPEG sensors) gives the pixels a written and re-read
+    JPEG of the same quality holds: the same bytes as write_pixels writes, the same samples as
+    read_image returns; PNG is exact; bad pixels and bytes are one-line errors naming them."""
+    from photofit.io.codec import decode_pixels, encode_pixels, round_trip
+    from photofit.io.images import write_pixels
+
+    rng = np.random.default_rng(4)
+    pixels = rng.integers(0, 256, (40, 56, 3), dtype=np.uint8)
+    pixels[:, :28] = (200, 40, 90)  # a flat block, so channel order matters in the comparison
+    write_pixels(tmp_path / "a.jpg", pixels, jpeg_quality=92)
+    assert encode_pixels(pixels, ".jpg", 92) == (tmp_path / "a.jpg").read_bytes()
+    trip = round_trip(pixels, 92)
+    assert trip.dtype == np.uint8 and trip.shape == pixels.shape
+    image, _ = read_image(tmp_path / "a.jpg")
+    np.testing.assert_array_equal(trip / np.float32(255), image)
+    # RGB order kept: measured 4 (BGR order would be 112)
+    assert abs(trip[:, :16].astype(int) - (200, 40, 90)).max() <= 12
+    deep = rng.integers(0, 65536, (8, 9, 3), dtype=np.uint16)
+    np.testing.assert_array_equal(decode_pixels(encode_pixels(deep, ".png")), deep)
+    with pytest.raises(PhotofitError, match=r"^capture: pixels must be uint8/uint16"):
+        encode_pixels(pixels.astype(float), where="capture")
+    with pytest.raises(PhotofitError, match=r"^x.jpg: not an image OpenCV can decode"):
+        decode_pixels(b"not a jpeg", where="x.jpg")

@@ -4,7 +4,8 @@ r"""One benchmark case: synthesise, calibrate, fit, score, in memory.
    noise or seed share one render, see :attr:`photofit.bench.matrix.Case.render_key`) and passed
    through the simulated camera with the case's seed, exactly as
    :func:`photofit.synth.capture.synthesize` does; a JPEG sensor's bytes are encoded and decoded
-   in memory. The result is the stored values in [0, 1] a file would hold.
+   in memory (:mod:`photofit.io.codec`). The result is the stored values in [0, 1] a file would
+   hold.
 2. **calibrate**: stored values to linear values and a clipped-pixel mask, by a method in
    :data:`CALIBRATIONS`; the mask's regions are grown once, by :data:`CLIP_MARGIN_PX`, and the
    fit and the score leave out the same pixels:
@@ -66,6 +67,7 @@ import numpy as np
 
 from ..clip import DEFAULT_CLIP
 from ..errors import PhotofitError, check_choice
+from ..io.codec import round_trip
 
 __all__ = ["CALIBRATIONS", "CLIP_MARGIN_PX", "CHART_LIGHT", "CHART_FRAME_MIN_SIZE", "Synthetic",
            "synthesise_case", "run_case", "warm_up", "capture_values", "known_sensor",
@@ -181,17 +183,12 @@ def synthesise_case(case):
 
 def capture_values(pixels, sensor):
     """Stored pixels (uint8, uint16 or float32) as the values in [0, 1] a reader returns;
-    a JPEG sensor's 8-bit pixels go through an in-memory JPEG first."""
+    a JPEG sensor's 8-bit pixels go through an in-memory JPEG first
+    (:func:`photofit.io.codec.round_trip`, the codec calls of photofit's image files)."""
     if pixels.dtype == np.float32:
         return pixels.astype(np.float64)
     if sensor.jpeg_quality:
-        import cv2
-
-        ok, data = cv2.imencode(".jpg", np.ascontiguousarray(pixels[..., ::-1]),
-                                [cv2.IMWRITE_JPEG_QUALITY, int(sensor.jpeg_quality)])
-        if not ok:
-            raise RuntimeError("cv2.imencode failed on a JPEG capture")
-        pixels = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)[..., ::-1]
+        pixels = round_trip(pixels, int(sensor.jpeg_quality), where="JPEG capture")
     return pixels / float(np.iinfo(pixels.dtype).max)
 
 
