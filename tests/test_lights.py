@@ -287,3 +287,26 @@ def test_compare_without_listed_lights_and_a_detected_sphere_keeps_the_encoding(
                          timeout=600)
     assert run.returncode == 0, run.stderr
     assert "tone curve: linear, the sidecar's image.encoding" in run.stdout
+
+
+@pytest.mark.slow  # about 20 s at load 8: the Mitsuba render and five joint fits
+def test_a_mitsuba_rough_plastic_set_with_a_black_level_and_no_sidecar(tmp_path):
+    """GGX rough plastic (not the notes' model), 8-bit sRGB with a black level of 0.02, the
+    sphere from the mask. The sRGB check does not pass on it (the lobes miss the shading) and
+    the exponent is not the same over the disc and at its centre (1.82, 1.88): sRGB assumed,
+    not the power law of 1.8 that put the lights 2.2 deg off. The refined sphere would move 1
+    px (the radius, absorbing the coated diffuse's fall-off): kept as found."""
+    pytest.importorskip("mitsuba")
+    folder = tmp_path / "mitsuba"
+    run = subprocess.run([PHOTOFIT, "synth", "--renderer", "mitsuba", "--bsdf", "roughplastic",
+                          "--alpha", "0.1", "--reflectance", "0.6,0.5,0.4", "--lights", "12",
+                          "--size", "160", "--black-level", "0.02", "--tone-curve", "srgb",
+                          "--bit-depth", "8", "--full-well", "10000", "--read-noise", "3",
+                          "-o", str(folder)], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    (folder / "photofit.json").unlink()
+    result = calibrate_light_set(folder)
+    assert result["tone"]["choice"].curve == "srgb", result["tone"]["choice"]
+    assert "kept as found" in result["geometry"].source
+    errors = result["angle_errors_deg"]
+    assert np.median(errors) <= 0.2 and errors.max() <= 0.35, errors  # measured 0.117 / 0.231

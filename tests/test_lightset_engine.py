@@ -254,3 +254,19 @@ def test_a_sphere_found_a_fraction_of_a_pixel_off_is_refined_by_the_set(count, m
     assert np.median(errors[False]) > 5 * np.median(errors[True]), errors
     assert not fit["sphere"]["at_bound"]
     assert np.all(fit["sphere"]["offset_std_px"] > 0)
+
+
+@pytest.mark.parametrize("curve, gamma", [("gamma", 1.0), ("gamma", 1.8), ("gamma", 2.2),
+                                          ("gamma", 2.4), ("srgb", 2.2)])
+def test_the_set_tone_rule_keeps_a_consistent_gamma_and_recognises_srgb(curve, gamma):
+    """8-bit exact-model sets: a power law is left to the joint fit (its exponent is the same
+    over the disc and at its centre), an sRGB set is taken as sRGB."""
+    from photofit.fit.tone_choice import decide_tone_curve, set_tone
+
+    values, used, surface, _, _ = camera_set(4, GLOSSY, 8, curve, gamma, size=80)
+    choice = set_tone(decide_tone_curve(None, None), values, used, surface.normals,
+                      surface.view)
+    if curve == "srgb":
+        assert choice.curve == "srgb" and "explains" in choice.source, choice
+    else:  # the exponent itself: test_tone_curve_from_the_sphere_on_eight_bit_sets
+        assert choice.estimated, choice

@@ -53,6 +53,7 @@ from .lightset_solve import SIGMA as _SIGMA
 from .lightset_solve import SPHERE as _SPHERE
 from .lightset_solve import Problem as _Problem
 from .lightset_solve import statistics as _statistics
+from .sphere_refine import TRUSTED_PX
 
 __all__ = ["fit_set", "SET_MODELS", "set_threads"]
 
@@ -222,7 +223,8 @@ def _grown(rejected, sphere, iterations=2):
 
 def _with_sphere(fits, name, data, used, q=None):
     """``fits[name]`` refitted with the sphere free too, from its optimum (and the sphere q,
-    when given), on the coarse sample."""
+    when given), on the coarse sample. Returns None, or the refused q when the sphere moved
+    more than :data:`.sphere_refine.TRUSTED_PX` (``fits[name]`` is then left as it was)."""
     values, normals, view, sphere = data[0], data[1], data[2], data[6]
     coarse, state = fits[name][0], fits[name][1]
     if q is not None:
@@ -234,8 +236,11 @@ def _with_sphere(fits, name, data, used, q=None):
     problem = _coarse_problem(values, used, normals, view, coarse.mode, coarse.local_mask,
                               free_global, coarse.robust, sphere)
     state, sums = problem.solve(state, tolerance=1e-8)
+    if np.max(np.abs(state[2][_SPHERE])) > TRUSTED_PX:
+        return state[2][_SPHERE].copy()
     parameters = len(problem.glob) + len(problem.local) * len(values)
     fits[name] = (problem, state, sums, _bic(sums[2].sum(), int(sums[3].sum()), parameters))
+    return None
 
 
 def _fine_solve(coarse, data, used, state, sums):
@@ -309,7 +314,8 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         ``gamma`` with their standard errors (``*_std``), ``model_selection`` (BIC per model),
         ``residual_rmse``, ``observations``, ``fit_time_s``; with ``sphere`` also ``sphere``
         (``offset_px`` q and ``offset_std_px``, ``at_bound``, ``centre_camera``, ``radius``,
-        ``circle_px`` (u, v, radius)).
+        ``circle_px`` (u, v, radius)); ``sphere_refused_px``: None, or the move q (px) of a
+        refined sphere that was not used (:data:`.sphere_refine.TRUSTED_PX`).
     """
     start = time.perf_counter()
     check_choice("model", model, SET_MODELS)
@@ -371,20 +377,25 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     selection = {"criterion": "BIC", **{k: float(v[3]) for k, v in fits.items()}}
     # the final solves' Huber weights: where occluders were found, or cannot be (one image)
     data[5] = robust and (bool(rejected.any()) or count == 1)
+    refused = None
     if sphere is not None:
         rejected = _grown(rejected, sphere)
         used = used & ~rejected[None, :]
-        _with_sphere(fits, chosen, data, used)
+        refused = _with_sphere(fits, chosen, data, used)
+        if refused is not None:
+            data[6] = None  # the sphere as found
     state, sums, problem = _fine_solve(fits[chosen][0], data, used, *fits[chosen][1:3])
     result = _statistics(problem, state, sums, int(sums[3].sum()))
     if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(result):
         chosen = "lambert"  # BIC's pick, but no measurable highlight: the simpler model
-        if sphere is not None:
-            _with_sphere(fits, chosen, data, used, state[2][_SPHERE])
+        if data[6] is not None:
+            refused = _with_sphere(fits, chosen, data, used, state[2][_SPHERE])
+            if refused is not None:
+                data[6] = None
         state, sums, problem = _fine_solve(fits[chosen][0], data, used, *fits[chosen][1:3])
         result = _statistics(problem, state, sums, int(sums[3].sum()))
     result.update(model=chosen, known_lights=known, fit_gamma=bool(fit_gamma),
                   pixels_rejected=int(rejected.sum()), rejected=rejected,
-                  model_selection=selection,
+                  model_selection=selection, sphere_refused_px=refused,
                   fit_time_s=time.perf_counter() - start)
     return result

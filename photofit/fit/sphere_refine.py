@@ -19,17 +19,23 @@ sphere (the view vectors of a pixel do not depend on the sphere) and their deriv
 :math:`\partial N_p/\partial q_j` central differences of it (step 1e-3 px: the truncation error
 is about 1e-7 of the derivative). The steps are bounded to :data:`BOUND_PX` pixels: the pixels
 were chosen 1.5 px inside the first sphere's silhouette, and beyond that they may not be on
-the sphere.
+the sphere. A refined sphere more than :data:`TRUSTED_PX` from the one found (in any of the
+three) is not used: the limb fixes the sphere better than that (the detection's target is 0.5
+px; it measures 0.04 px median), so the shading is pulling it for another reason, a lobe that
+is not the material's (a Mitsuba GGX set under the Phong/Blinn lobes: the radius went to the
+1 px bound and the lights from 0.12 to 0.30 degrees).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SphereModel", "BOUND_PX"]
+__all__ = ["SphereModel", "BOUND_PX", "TRUSTED_PX"]
 
 #: The largest move of the centre (each image axis) and of the radius, in pixels.
 BOUND_PX = 1.0
+#: The largest move of a refined sphere that is used (see the module docstring), in pixels.
+TRUSTED_PX = 0.5
 _STEP_PX = 1e-3
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import PhotofitError, check_choice
 
 __all__ = ["TONE_CHOICES", "ToneChoice", "decide_tone_curve", "apply_tone_curve",
-           "gamma_from_sphere", "sphere_tone"]
+           "gamma_from_sphere", "sphere_tone", "set_tone"]
 
 TONE_CHOICES = ("auto", "srgb", "gamma", "linear")
 #: How far from 1 the power law left in sRGB-decoded values may be for sRGB to explain them.
@@ -163,3 +163,54 @@ def sphere_tone(choice, stored, camera, centre, radius, mask=None):
     if not abs(inner["gamma"] / estimate["gamma"] - 1.0) <= CONSISTENCY:
         return "srgb", 2.2, None
     return "gamma", float(estimate["gamma"]), {**estimate, "curve": "gamma"}
+
+
+def set_tone(choice, stored, used, normals, view, jobs=None):
+    """The curve a light set's joint fit undoes under ``choice``: :func:`sphere_tone`'s rule.
+
+    A named curve is returned as is. ``auto``: sRGB when it explains the shading (the power
+    law left in the sRGB-decoded values is 1 within :data:`SRGB_TOLERANCE` or three standard
+    errors); else ``auto`` is kept (the joint fit estimates the gamma) when the disc and its
+    centre (N.V > 0.5) give the same exponent within :data:`CONSISTENCY`; else sRGB is
+    assumed. The checks run on every fourth sampled pixel.
+
+    Parameters
+    ----------
+    choice : ToneChoice
+    stored : (K, P, 3) array
+        Stored (encoded) values of the sampled sphere pixels.
+    used : (K, P) bool array
+    normals, view : (P, 3) arrays
+
+    Returns
+    -------
+    ToneChoice
+    """
+    from ..calibrate.tone import decode
+    from .lightset import fit_set
+
+    if not choice.estimated:
+        return choice
+    step = slice(None, None, 4) if stored.shape[1] >= 4000 else slice(None)
+    stored, used = np.asarray(stored)[:, step], np.asarray(used)[:, step]
+    normals, view = normals[step], view[step]
+
+    def gamma(values, keep):
+        fit = fit_set(values, keep, normals, view, fit_gamma=True, jobs=jobs)
+        return fit["gamma"], fit["gamma_std"]
+
+    try:
+        left, left_std = gamma(decode(stored, "srgb").astype(np.float32), used)
+        if abs(left - 1.0) <= max(SRGB_TOLERANCE, 3 * left_std):
+            return ToneChoice("srgb", None, f"sRGB: it explains the sphere's shading (the power "
+                                            f"law left after it: {left:.4f}, 1 expected)")
+        whole, _ = gamma(stored, used)
+        inner, _ = gamma(stored, used & (np.sum(normals * view, axis=1) > 0.5)[None, :])
+    except PhotofitError:
+        return ToneChoice("srgb", None, "sRGB assumed (the sphere's shading could not fix a "
+                                        "curve)")
+    if abs(inner / whole - 1.0) <= CONSISTENCY:
+        return choice
+    return ToneChoice("srgb", None, f"sRGB assumed (the sphere's shading gives no one gamma: "
+                                    f"{whole:.3f} over the disc, {inner:.3f} at its centre)")
+

@@ -177,7 +177,7 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
     """
     from ..fit.chrome import chrome_blob
     from ..fit.lightset import fit_set
-    from ..fit.tone_choice import apply_tone_curve
+    from ..fit.tone_choice import apply_tone_curve, set_tone
     from ..io.diligent import read_light_set
 
     light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
@@ -193,6 +193,9 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
     choice = _choice(tone_curve, geometry, gamma, profile)
     samples = read_set_samples(light_set, geometry, None if chrome else max_pixels, jobs,
                                progress, profile)
+    if not chrome:
+        choice = set_tone(choice, samples.values, ~samples.clipped, samples.surface.normals,
+                          samples.surface.view, jobs)
     result = {"filenames": list(light_set.filenames), "geometry": geometry,
               "light_set": light_set,
               "bit_depth": samples.bit_depth, "pixels": int(samples.values.shape[1])}
@@ -256,7 +259,12 @@ def _refined(geometry, fit):
 
     sphere = fit.get("sphere")
     if sphere is None:
-        return geometry
+        if fit.get("sphere_refused_px") is None:
+            return geometry
+        du, dv, dr = fit["sphere_refused_px"]
+        return dataclasses.replace(geometry, source=f"{geometry.source}; kept as found: the set's "
+                                   f"shading would move it ({du:+.2f}, {dv:+.2f}, {dr:+.2f} px), "
+                                   "more than the limb allows (the model misses the shading)")
     u, v, radius = sphere["circle_px"]
     du, dv, dr = sphere["offset_px"]
     return dataclasses.replace(
@@ -269,8 +277,9 @@ def _refined(geometry, fit):
 def _each_alone(samples, choice, fit):
     """Each image's light by the single-image fitter, on the same pixels and tone curve."""
     from ..fit import fit_surface
+    from ..fit.tone_choice import apply_tone_curve
 
-    values = samples.values.astype(np.float64)
+    values = apply_tone_curve(samples.values, choice).astype(np.float64)  # a named curve too
     if choice.estimated:
         values = np.power(np.clip(values, 0, None), fit["gamma"])
     directions = []
@@ -292,7 +301,7 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     ``photofit.fit`` JSON data.
     """
     from ..fit.joint import fit_known_lights
-    from ..fit.tone_choice import apply_tone_curve
+    from ..fit.tone_choice import apply_tone_curve, set_tone
     from ..io.diligent import read_light_set
 
     light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
@@ -315,6 +324,8 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     if used.sum() < 50:
         raise PhotofitError(f"{folder}: fewer than 50 {'sphere' if normals is None else 'object'}"
                             " pixels are unsaturated")
+    choice = set_tone(choice, samples.values, used, samples.surface.normals,
+                      samples.surface.view, jobs)
     linear = apply_tone_curve(samples.values, choice)
     estimator = fit_known_lights
     if normals is not None:  # a map may be estimated: the jackknife counts its errors
