@@ -349,14 +349,14 @@ def test_the_measured_profile_inverts_the_camera_and_is_made_once():
     """The profile of a 96 px case: black level and vignetting from 96 px frames, the colour
     from a chart frame of CHART_FRAME_MIN_SIZE (the chart's patches at 96 px are 4 px); the
     colour correction times the camera is s * identity, s = e g_G (M 1)_G."""
-    from photofit.bench import case as bench_case
+    from photofit.bench import calibration
     from photofit.synth.sensor import Sensor
 
     sensor = Sensor.from_dict({k: v for k, v in MIXING_SRGB16.items() if k != "name"})
-    profile = bench_case.measured_profile(sensor, (96, 96, 3))
-    assert profile is bench_case.measured_profile(sensor, (96, 96, 3))  # cached
+    profile = calibration.measured_profile(sensor, (96, 96, 3))
+    assert profile is calibration.measured_profile(sensor, (96, 96, 3))  # cached
     assert profile.image_size == (96, 96)
-    size = bench_case.CHART_FRAME_MIN_SIZE
+    size = calibration.CHART_FRAME_MIN_SIZE
     assert profile.quality["chart_frame_px"] == [size, size]
     assert np.allclose(profile.black_level, 0.01, atol=1e-4)
     truth_gain = 1.0 - 0.2 * np.array([0.0, 1.0])  # 1 - v r^2 at the centre and the corners
@@ -367,11 +367,11 @@ def test_the_measured_profile_inverts_the_camera_and_is_made_once():
     scale = sensor.exposure * sensor.gains[1] * np.sum(sensor.colour_matrix[1])
     corrected = (profile.colour.matrix * profile.colour.gains) @ camera
     assert np.abs(corrected / scale - np.eye(3)).max() < 1e-3
-    assert bench_case.camera_scale("profile", sensor)[0] == pytest.approx([scale] * 3)
+    assert calibration.camera_scale("profile", sensor)[0] == pytest.approx([scale] * 3)
     # seeded from the parameters: made again (another process), the same profile
-    key = bench_case._cached_profile.cache_info().currsize
-    bench_case._cached_profile.cache_clear()
-    again = bench_case.measured_profile(sensor, (96, 96, 3))
+    key = calibration._cached_profile.cache_info().currsize
+    calibration._cached_profile.cache_clear()
+    again = calibration.measured_profile(sensor, (96, 96, 3))
     assert key >= 1 and again is not profile and again.to_dict() == profile.to_dict()
 
 
@@ -404,6 +404,7 @@ def test_clipped_regions_are_grown_once_in_either_calibration(monkeypatch):
     """A 16-bit capture whose highlight clips (stored >= 0.95): the fit leaves out the clipped
     pixels grown by CLIP_MARGIN_PX = 2 once, in either calibration (the profile's mask comes
     grown; the fit must not grow it again), and the renderer's clamp is grown alike."""
+    from photofit.bench import calibration as bench_calibration
     from photofit.bench import case as bench_case
     from photofit.calibrate import grow_mask
     from photofit.geometry import sphere_surface
@@ -416,7 +417,7 @@ def test_clipped_regions_are_grown_once_in_either_calibration(monkeypatch):
             "sensor": [bright], "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}]}},
             "clipped").cases[0]
         synthetic = bench_case.synthesise_case(case)
-        stored = bench_case.capture_values(synthetic.pixels, synthetic.sensor)
+        stored = bench_calibration.capture_values(synthetic.pixels, synthetic.sensor)
         raw = np.any(stored >= 0.95, axis=2)
         geometry = synthetic.scene.geometry
         pixels = sphere_surface(synthetic.scene.camera, geometry["centre_camera"],
@@ -428,12 +429,13 @@ def test_clipped_regions_are_grown_once_in_either_calibration(monkeypatch):
         rows[calibration] = row["metrics"]
         assert row["metrics"]["pixels_saturated"] == grown.ravel()[pixels].sum(), calibration
         # the renderer's clamp (pyrender-pbr) is grown by the same margin, once
-        calibrate = bench_case.CALIBRATIONS[calibration]
-        clamped = bench_case._renderer_clamped(synthetic.sensor.linearize(stored)[0],
-                                               synthetic.sensor)
+        calibrate = bench_calibration.CALIBRATIONS[calibration]
+        clamped = bench_calibration._renderer_clamped(
+            synthetic.sensor.linearize(stored)[0], synthetic.sensor)
         fake = clamped | np.roll(raw, 20, axis=1)  # a clamped region apart from the clip
         with monkeypatch.context() as patch:
-            patch.setattr(bench_case, "_renderer_clamped", lambda linear, sensor, fake=fake: fake)
+            patch.setattr(bench_calibration, "_renderer_clamped",
+                          lambda linear, sensor, fake=fake: fake)
             _, mask = calibrate(stored, synthetic.sensor, clamp_radiance=True)
         assert np.array_equal(mask, grow_mask(raw | fake, 2))
     # one fit: the same pixels left out, the same specular error (13.9% when grown twice)
@@ -448,7 +450,7 @@ def test_the_profile_finds_the_chart_at_the_standard_size():
     (mean 1.0, max 3.0), and the standard materials' colours corrected within 5% (worst
     channel; 3.9% at these parameters' seed, from shiny's weak red; over 8 other seeds median
     1.5%, max 2.9%; noise free 1.4%, the JPEG's floor: 0.5% for an 8-bit PNG, 0 at 16 bits)."""
-    from photofit.bench.case import measured_profile
+    from photofit.bench.calibration import measured_profile
     from photofit.bench.matrix import load_definition
     from photofit.synth.sensor import Sensor
 

@@ -5,7 +5,7 @@ The first line is a header, ``{"record": "definition", "schema": "photofit.bench
 "photofit_version": "0.1.0", "calibration": {"name": "known-sensor", ...}}``; every other line
 is a case row (``"record": "case"``, see :mod:`photofit.bench.case`). A file is resumed only
 by the photofit version that wrote it, with the same calibration
-(:func:`photofit.bench.case.calibration_record`): another version's rows need not be
+(:func:`photofit.bench.calibration.calibration_record`): another version's rows need not be
 comparable, and mixing them would go unnoticed. Each row is
 written with one ``write`` and ``fsync``-ed before the next, so a killed run loses at most the
 line it was writing: on opening, an unparsable **last** line (a torn write) is cut away; an
@@ -90,7 +90,7 @@ def header_record(definition):
     """The results file's first line for ``definition`` (a dict): schema, benchmark, the
     normalised definition, the photofit version and the calibration."""
     from .. import __version__
-    from .case import calibration_record
+    from .calibration import calibration_record
 
     return {"record": "definition", "schema": RESULTS_SCHEMA,
             "schema_version": RESULTS_SCHEMA_VERSION, "benchmark": definition.name,
