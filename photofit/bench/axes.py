@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PhotofitError
+from ..synth.sensor import Sensor
 from ..validate import is_number
 
 __all__ = ["AXIS_PARSERS", "CALIBRATIONS", "DEFAULT_MATERIAL", "SAMPLE_MESHES", "SETTINGS", "Where",
@@ -67,9 +68,9 @@ def parse_settings(w, data):
     if isinstance(size, bool) or not isinstance(size, int) or not 32 <= size <= 4096:
         raise w.error("settings.size", f"expected a whole number of pixels in 32..4096, got "
                                        f"{size!r}")
-    from ..camera import PROJECTIONS
-    from ..fit import MODELS
-    from ..raster import SHADING_MODES
+    from ..camera import PROJECTIONS  # start-up cost: loads the numba kernels
+    from ..fit import MODELS  # start-up cost: loads the numba kernels
+    from ..raster import SHADING_MODES  # start-up cost: loads the numba kernels
 
     for key, valid in (("projection", PROJECTIONS), ("shading", SHADING_MODES),
                        ("fit_model", MODELS), ("calibration", CALIBRATIONS)):
@@ -80,7 +81,7 @@ def parse_settings(w, data):
 
 
 def _renderer(w, where, value):
-    from ..synth.capture import RENDERERS
+    from ..synth.capture import RENDERERS  # start-up cost: loads the numba kernels
 
     valid = (*RENDERERS, "mitsuba")  # mitsuba: photofit.synth.mitsuba_notes
     if value not in valid:
@@ -103,7 +104,7 @@ def checked_mesh(w, where, name, folder):
     """The mesh file of a geometry, loaded once (:func:`photofit.mesh.load_mesh`) so that a file
     that is not a mesh photofit reads is refused with the definition, before anything is
     written; returns its path."""
-    from ..mesh import load_mesh
+    from ..mesh import load_mesh  # start-up cost: loads the numba kernels
 
     path = _mesh_file(w, where, name, folder)
     try:
@@ -142,7 +143,7 @@ def _geometry(w, where, value, folder):
 
 
 def _material(w, where, value):
-    from ..model import SPECULAR_TINTS, Material
+    from ..model import SPECULAR_TINTS, Material  # start-up cost: loads the numba kernels
 
     w.check_keys(where, value, DEFAULT_MATERIAL)
     out = dict(DEFAULT_MATERIAL, **value)
@@ -190,8 +191,6 @@ def _light(w, where, value):
 
 
 def _sensor(w, where, value):
-    from ..synth.sensor import Sensor
-
     if isinstance(value, str):
         value = {"name": value}
     w.check_keys(where, value, ("name", *_SENSOR_KEYS))

@@ -21,12 +21,18 @@ score compares with).
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
 
 import numpy as np
 
+from ..calibrate import grow_mask, make_profile
 from ..clip import DEFAULT_CLIP
 from ..errors import PhotofitError
 from ..io.codec import round_trip
+from ..model import Light, Material
+from ..synth.sensor import Sensor
+from .matrix import canonical_json
 
 __all__ = ["CALIBRATIONS", "CHART_FRAME_MIN_SIZE", "CHART_LIGHT", "CLIP_MARGIN_PX",
            "calibration_record", "camera_scale", "capture_values", "known_sensor",
@@ -66,8 +72,6 @@ def known_sensor(stored, sensor, clamp_radiance=False):
     of the level radiance 1 reaches, :math:`e\\,g \\odot (M \\mathbf{1})`, are marked clipped too
     (and grown alike).
     """
-    from ..calibrate import grow_mask
-
     linear, clipped = sensor.linearize(stored, saturation=DEFAULT_CLIP.saturation)
     if clamp_radiance:
         clipped = clipped | _renderer_clamped(linear, sensor)
@@ -90,8 +94,6 @@ CHART_FRAME_MIN_SIZE = 256
 
 
 def _frame_seed(key, part):
-    import hashlib
-
     return int(hashlib.sha256(f"{key}/{part}".encode()).hexdigest()[:8], 16)
 
 
@@ -102,9 +104,8 @@ def _calibration_frames(sensor, width, height, seed, chart=True):
     The chart frame is a sphere framed wide (``sphere_scene(..., margin=2.0)``, scanline
     rendered) with the ColorChecker in a free corner, lit by :data:`CHART_LIGHT`.
     """
-    from ..model import Light, Material
-    from ..synth.capture import synthesize
-    from ..synth.scene import sphere_scene
+    from ..synth.capture import synthesize  # start-up cost: loads the numba kernels
+    from ..synth.scene import sphere_scene  # start-up cost: loads the numba kernels
 
     light = Light(direction=[0.0, 0.0, 1.0], colour=[CHART_LIGHT] * 3, ambient=[0.0] * 3)
     scene = sphere_scene(Material(), light, width, height, margin=2.0)
@@ -124,8 +125,6 @@ def _profile_from_frames(sensor, frames, where):
     there is no vignetting: the profile gets no vignetting stage (the fit of a radial gain
     would refuse it as clipped, a quarter of the frame being at its maximum).
     """
-    from ..calibrate import make_profile
-
     flat = frames["flat"]
     if np.all(flat == flat.reshape(-1, 3)[0]):
         flat = None
@@ -141,10 +140,6 @@ def _profile_from_frames(sensor, frames, where):
 def _cached_profile(key):
     """The profile of :func:`measured_profile` for a JSON key, or the one-line message of the
     :class:`PhotofitError` that making it raised (cached too: it would fail again)."""
-    import json
-
-    from ..synth.sensor import Sensor
-
     params = json.loads(key)
     sensor = Sensor.from_dict(params["sensor"])
     width, height = params["size"]
@@ -187,8 +182,6 @@ def measured_profile(sensor, shape):
         When the calibration fails (no chart found, a clipped flat field, a sensor whose tone
         curve a profile cannot be given: ``response``), naming the calibration.
     """
-    from .matrix import canonical_json
-
     if sensor.tone_curve == "response" and sensor.bit_depth != 32:
         raise PhotofitError("calibration 'profile': a sensor with the 'response' tone curve "
                             "needs a measured response curve (not given in the benchmark)")
@@ -209,8 +202,6 @@ def profile_calibration(stored, sensor, clamp_radiance=False):
     :func:`known_sensor` finds them (on the known sensor's linear values), grown by the same
     margin.
     """
-    from ..calibrate import grow_mask
-
     profile = measured_profile(sensor, stored.shape)
     linear, clipped = profile.apply(stored)
     if clamp_radiance:

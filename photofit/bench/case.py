@@ -53,15 +53,19 @@ function of the case.
 from __future__ import annotations
 
 import functools
+import json
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..clip import DEFAULT_CLIP
 from ..errors import PhotofitError, check_choice
+from ..model import Light, Material
+from ..synth.sensor import Sensor
 from .calibration import CALIBRATIONS, CLIP_MARGIN_PX, camera_scale, capture_values
+from .matrix import canonical_json, parse_definition
 
 # CLIP_MARGIN_PX is calibration's, named here too (the margin every case's mask is grown by)
 __all__ = ["CLIP_MARGIN_PX", "Synthetic", "run_case", "synthesise_case", "warm_up"]
@@ -72,10 +76,9 @@ _RENDER_CACHE_SIZE = 2
 @functools.lru_cache(maxsize=8)
 def _base_scene(geometry_json, mesh_path, size, projection):
     """The scene's mesh and camera (material and light set per case)."""
-    import json
+    from ..mesh import icosphere  # start-up cost: loads the numba kernels
 
-    from ..mesh import icosphere
-    from ..model import Light, Material
+    # start-up cost: loads the numba kernels
     from ..synth.scene import mesh_scene, pose_matrix, sphere_scene
 
     geometry = json.loads(geometry_json)
@@ -84,8 +87,6 @@ def _base_scene(geometry_json, mesh_path, size, projection):
         return sphere_scene(material, light, size, size, projection=projection)
     pose = pose_matrix(geometry["rotate_deg"])
     if geometry["kind"] == "icosphere":
-        from dataclasses import replace
-
         scene = sphere_scene(material, light, size, size, projection=projection)
         mesh = icosphere(geometry["subdivisions"]).transformed(pose)
         return replace(scene, mesh=mesh, geometry={"kind": "mesh", "path": geometry["name"]})
@@ -93,9 +94,6 @@ def _base_scene(geometry_json, mesh_path, size, projection):
 
 
 def _scene(case):
-    from ..model import Light, Material
-    from .matrix import canonical_json
-
     params = case.params
     base = _base_scene(canonical_json(params["geometry"]), case.mesh_path, params["size"],
                        params["projection"])
@@ -125,8 +123,6 @@ _RENDERS = _RenderCache()
 
 
 def _sensor(params):
-    from ..synth.sensor import Sensor
-
     fields = {k: v for k, v in params["sensor"].items() if k != "name"}
     fields.update(full_well=params["noise"]["full_well"], read_noise=params["noise"]["read_noise"])
     return Sensor.from_dict(fields)
@@ -147,10 +143,11 @@ class Synthetic:
 
 def _render(scene, renderer, shading):
     if renderer == "mitsuba":  # Mitsuba's BSDFs standing in for the notes material
+        # start-up cost: loads the numba kernels
         from ..synth.mitsuba_notes import render_mitsuba_notes
 
         return render_mitsuba_notes(scene)
-    from ..synth.capture import render_scene
+    from ..synth.capture import render_scene  # start-up cost: loads the numba kernels
 
     return render_scene(scene, renderer, shading)
 
@@ -201,7 +198,7 @@ def _finite(value):
 
 
 def _score(params, sensor, data, scene, linear, clipped, radiance, coverage):
-    from ..report import psnr, rerender_phong
+    from ..report import psnr, rerender_phong  # start-up cost: loads the numba kernels
 
     truth = _truth_products(params, sensor)
     light = np.asarray(params["light"]["direction"], float)
@@ -246,7 +243,7 @@ def run_case(case, benchmark):
     and the message;
     any other exception is a bug or a broken set-up, and propagates.
     """
-    from ..fit import fit
+    from ..fit import fit  # start-up cost: loads the numba kernels
 
     params = case.params
     clock = time.perf_counter
@@ -289,8 +286,6 @@ def run_case(case, benchmark):
 def warm_up(renderers):
     """Load the numba kernels and open the OpenGL platform once in this process (a 48-pixel
     case per renderer); returns the seconds it took."""
-    from .matrix import parse_definition
-
     start = time.perf_counter()
     tiny = parse_definition({"name": "warm-up", "settings": {"size": 48},
                              "axes": {"renderer": list(renderers)}}, "warm-up")

@@ -31,10 +31,10 @@ NOISE = 0.005
 
 
 def _capture(size, seed=0):
-    from ..geometry import sphere_surface
-    from ..model import Light, Material
-    from ..raster import render
-    from ..synth.scene import sphere_scene
+    from ..geometry import sphere_surface  # start-up cost: loads the numba kernels
+    from ..model import Light, Material  # start-up cost: loads the numba kernels
+    from ..raster import render  # start-up cost: loads the numba kernels
+    from ..synth.scene import sphere_scene  # start-up cost: loads the numba kernels
 
     material = Material(**MATERIAL)
     light = Light(direction=LIGHT)
@@ -53,11 +53,11 @@ MICROFACET = {"family": "ggx", "alpha": 0.1, "rho": [0.6, 0.5, 0.4], "ambient": 
 
 def _microfacet_capture(size, seed=0):
     """A GGX sphere (:data:`MICROFACET`) by the scanline shader, with the same noise."""
-    from ..geometry import sphere_surface
-    from ..lobes import FAMILIES, evaluate
-    from ..raster import project_mesh, rasterize
-    from ..raster.shading import shade_fragments_with
-    from ..synth.scene import sphere_scene
+    from ..geometry import sphere_surface  # start-up cost: loads the numba kernels
+    from ..lobes import FAMILIES, evaluate  # start-up cost: loads the numba kernels
+    from ..raster import project_mesh, rasterize  # start-up cost: loads the numba kernels
+    from ..raster.shading import shade_fragments_with  # start-up cost: loads the numba kernels
+    from ..synth.scene import sphere_scene  # start-up cost: loads the numba kernels
 
     truth = MICROFACET
     specular, diffuse = FAMILIES[truth["family"]]
@@ -69,7 +69,7 @@ def _microfacet_capture(size, seed=0):
         return (np.outer(out[:, 0], truth["rho"]) + truth["ambient"]
                 + truth["sigma"] * out[:, 3][:, None]).astype(np.float32)
 
-    from ..model import Light, Material
+    from ..model import Light, Material  # start-up cost: loads the numba kernels
 
     scene = sphere_scene(Material(), Light(direction=LIGHT), size, size)
     screen = project_mesh(scene.mesh, scene.camera)
@@ -100,10 +100,10 @@ def _errors(direction, shininess, ks, light, material):
 
 def _naive_fit(values, surface):
     """least_squares over (theta, phi, log n, rho, alpha, sigma) jointly, 2-point Jacobian."""
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # start-up cost: SciPy loads only when used
 
-    from ..fit.refine import predicted_values
-    from ..model import diffuse_factor, specular_factor
+    from ..fit.refine import predicted_values  # start-up cost: loads the numba kernels
+    from ..model import diffuse_factor, specular_factor  # start-up cost: loads the numba kernels
 
     def unpack(p):
         theta, phi = p[0], p[1]
@@ -126,8 +126,8 @@ def _naive_fit(values, surface):
 
 def run_fit_benchmark(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
     """Time the fits; returns a JSON-ready dict (see :func:`format_fit_report`)."""
-    from ..fit import fit_surface
-    from ..fit.lambert import fit_lambert
+    from ..fit import fit_surface  # start-up cost: loads the numba kernels
+    from ..fit.lambert import fit_lambert  # start-up cost: loads the numba kernels
 
     values, surface, material, light = _capture(512)
     lambert_s, lambert = _median_s(lambda: fit_lambert(values, surface.normals), repeats)

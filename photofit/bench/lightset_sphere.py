@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..synth.sensor import Sensor
+
 __all__ = ["run_sphere_accuracy", "format_sphere_table", "CASES"]
 
 #: (images, sphere, bits) of every row.
@@ -35,20 +37,22 @@ def _values(images, surface, bits):
 def run_sphere_accuracy(size=(160, 160), radius_px=None, cases=CASES, alone=True, seed=3,
                         on_row=None):
     """One row per case of :data:`CASES` (see the module docstring)."""
-    from ..fit import fit_surface
-    from ..fit.lights import angle_errors_deg
-    from ..fit.lightset import fit_set
-    from ..fit.sphere_refine import SphereModel
+    from ..fit import fit_surface  # start-up cost: loads the numba kernels
+    from ..fit.lights import angle_errors_deg  # start-up cost: loads the numba kernels
+    from ..fit.lightset import fit_set  # start-up cost: loads the numba kernels
+    from ..fit.sphere_refine import SphereModel  # start-up cost: loads the numba kernels
+
+    # start-up cost: loads the numba kernels
     from ..geometry import (
         detect_sphere,
         detect_sphere_in_images,
         sphere_from_circle,
         sphere_surface,
     )
-    from ..model import Material
-    from ..synth.lightset import render_exact_set, spread_lights
-    from ..synth.sensor import Sensor
+    from ..model import Material  # start-up cost: loads the numba kernels
 
+    # start-up cost: loads the numba kernels
+    from ..synth.lightset import render_exact_set, spread_lights
     rows = []
     for count, name, bits in cases:
         directions, intensities = spread_lights(count, seed=1)

@@ -164,6 +164,7 @@ def shipped_definitions():
 
 def load_definition(name_or_path):
     """Read a definition file, or a shipped one by name (see :func:`shipped_definitions`)."""
+    # start-up cost: the photofit.io package loads the image codecs
     from ..io.files import read_json_object
 
     text = os.fspath(name_or_path)
@@ -203,7 +204,7 @@ def parse_definition(data, source="definition"):
     folder = os.path.dirname(os.path.abspath(source))
     parsers = dict(AXIS_PARSERS, geometry=lambda w, where, v: AXIS_PARSERS["geometry"](
         w, where, v, folder))
-    from ..io.files import LIMITS
+    from ..io.files import LIMITS  # start-up cost: the photofit.io package loads the image codecs
 
     count = 1
     for axis, default in AXES.items():  # the size of the matrix, before any case is built

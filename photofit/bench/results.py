@@ -21,8 +21,9 @@ from __future__ import annotations
 import json
 import os
 
+from .. import __version__
 from ..errors import PhotofitError
-from ..io.files import finite_json
+from ..io.files import check_output_path, finite_json
 
 __all__ = ["RESULTS_SCHEMA", "TIMING_FIELD", "ResultsFile", "read_rows", "metric_view",
            "load_results", "json_line", "header_record"]
@@ -89,7 +90,7 @@ def read_rows(path):
 def header_record(definition):
     """The results file's first line for ``definition`` (a dict): schema, benchmark, the
     normalised definition, the photofit version and the calibration."""
-    from .. import __version__
+    # start-up cost: bench.calibration loads photofit.io and the calibration
     from .calibration import calibration_record
 
     return {"record": "definition", "schema": RESULTS_SCHEMA,
@@ -130,9 +131,7 @@ class ResultsFile:
         self._fd = None
 
     def __enter__(self):
-        import fcntl
-
-        from ..io.files import check_output_path
+        import fcntl  # POSIX only (the results file's lock)
 
         if not os.path.exists(self.path):
             check_output_path(self.path)
@@ -211,7 +210,7 @@ def load_results(path):
     path : str or os.PathLike
         A ``results.jsonl`` file, or a benchmark output folder holding one.
     """
-    import pandas as pd
+    import pandas as pd  # start-up cost: pandas loads only for tables
 
     path = os.fspath(path)
     if os.path.isdir(path):

@@ -21,13 +21,19 @@ The :class:`RunReport` says how fast it went and where the time went.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import math
+import multiprocessing
 import os
+import queue as queue_module
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
 
 from ..errors import PhotofitError
+from .results import ResultsFile
+from .summary import write_summaries
 
 __all__ = ["RunReport", "plan_chunks", "run_benchmark", "format_report"]
 
@@ -139,8 +145,7 @@ def _init_worker(queue, renderers, submitted_at):
     """Local pool initializer: warm up once, report the start-up. Ctrl-C reaches the whole
     process group: the workers ignore it and the parent ends them (one line on stderr, not a
     traceback per worker)."""
-    import signal
-
+    # start-up cost: the fitter and renderers load only when cases run
     from .case import warm_up
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -154,6 +159,7 @@ def _init_worker(queue, renderers, submitted_at):
 
 
 def _run_chunk(chunk, benchmark):
+    # start-up cost: the fitter and renderers load only when cases run
     from .case import run_case
 
     rows = []
@@ -167,6 +173,7 @@ def _run_chunk(chunk, benchmark):
 
 def _run_chunk_dask(chunk, benchmark, renderers):
     """A Dask task: warm this worker process up on its first task, then run the chunk."""
+    # start-up cost: the fitter and renderers load only when cases run
     from .case import warm_up
 
     startup = None
@@ -179,11 +186,13 @@ def _run_chunk_dask(chunk, benchmark, renderers):
 # ---- drivers ---------------------------------------------------------------------------------
 
 def _run_serial(chunks, definition, write, report):
+    # start-up cost: the fitter and renderers load only when cases run
     from .case import warm_up
 
     if not _WARM.get(os.getpid()):
         report.startup_s.append(warm_up(definition.renderers))
         _WARM[os.getpid()] = True
+    # start-up cost: the fitter and renderers load only when cases run
     from .case import run_case
 
     for chunk in chunks:
@@ -192,10 +201,6 @@ def _run_serial(chunks, definition, write, report):
 
 
 def _run_local(chunks, definition, write, report, workers):
-    import concurrent.futures as cf
-    import multiprocessing
-    import queue as queue_module
-
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
@@ -241,8 +246,6 @@ def _run_local(chunks, definition, write, report, workers):
 
 
 def _drain(queue, report):
-    import queue as queue_module
-
     while True:
         try:
             message = queue.get(timeout=0.05)
@@ -255,7 +258,7 @@ def _drain(queue, report):
 
 def _dask_client(scheduler):
     try:
-        import distributed
+        import distributed  # optional dependency (the dask extra)
     except ImportError:
         raise PhotofitError("scheduler: Dask is not installed (pip install "
                             "'dask[distributed]')") from None
@@ -275,7 +278,7 @@ def _dask_workers(client):
 
 
 def _run_dask(chunks, definition, write, report, client):
-    import distributed
+    import distributed  # optional dependency (the dask extra)
 
     futures = [client.submit(_run_chunk_dask, chunk, definition.name, definition.renderers,
                              pure=False) for chunk in chunks]
@@ -292,7 +295,7 @@ def _run_dask(chunks, definition, write, report, client):
 
 
 def _progress(total, initial, name, quiet):
-    from tqdm import tqdm
+    from tqdm import tqdm  # start-up cost: tqdm loads only with a progress bar
 
     return tqdm(total=total, initial=initial, desc=name, unit="case", file=sys.stderr,
                 disable=quiet or not sys.stderr.isatty(), dynamic_ncols=True, smoothing=0.05)
@@ -325,8 +328,6 @@ def run_benchmark(definition, out_dir, workers=None, scheduler=None, chunk_size=
     -------
     RunReport
     """
-    from .results import ResultsFile
-
     out_dir = os.fspath(out_dir)
     if os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise PhotofitError(f"{out_dir}: is a file, not a benchmark folder")
@@ -383,7 +384,5 @@ def run_benchmark(definition, out_dir, workers=None, scheduler=None, chunk_size=
         if own_client:
             client.close()
     if summary:
-        from .summary import write_summaries
-
         write_summaries(out_dir, title=f"{definition.name} benchmark")
     return report

@@ -56,9 +56,9 @@ def _median_ms(function, repeats):
 
 
 def _scene(size, subdivisions):
-    from ..camera import OrthographicCamera, look_at
-    from ..mesh import icosphere
-    from ..model import Light, Material
+    from ..camera import OrthographicCamera, look_at  # start-up cost: loads the numba kernels
+    from ..mesh import icosphere  # start-up cost: loads the numba kernels
+    from ..model import Light, Material  # start-up cost: loads the numba kernels
 
     mesh = icosphere(subdivisions)
     camera = OrthographicCamera.fit_extent(size, size, 1.1, pose=look_at([0.0, 0.0, 3.0]))
@@ -90,8 +90,12 @@ def run_speed_benchmark(sizes=(256, 512, 1024), modes=("flat", "gouraud", "phong
         ``first_call_ms`` (first render minus the steady-state time) and numba cache
         ``hits``/``misses`` of the rasterizer's kernels in this process.
     """
-    from ..raster import FrameBuffers, render
+    from ..raster import FrameBuffers, render  # start-up cost: loads the numba kernels
+
+    # start-up cost: loads the numba kernels
     from ..raster.scanline import interpolate_kernel, rasterize_kernel
+
+    # start-up cost: loads the numba kernels
     from ..synth.offscreen import offscreen_renderer, pyrender_scene
 
     rows = []

@@ -21,6 +21,8 @@ import os
 
 import numpy as np
 
+from .results import load_results, read_rows
+
 __all__ = ["SUMMARY_METRICS", "GROUP_AXES", "summary_table", "format_markdown",
            "write_summaries", "write_plots"]
 
@@ -48,7 +50,7 @@ def summary_table(frame, order=None):
     ``order`` maps an axis to its value names in the order wanted (the definition's); other
     values follow in the order they appear.
     """
-    import pandas as pd
+    import pandas as pd  # start-up cost: pandas loads only for tables
 
     order = order or {}
 
@@ -126,8 +128,10 @@ def format_markdown(table, title=None):
 
 
 def _save(figure, path):
+    # start-up cost: matplotlib loads only to plot
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+    # start-up cost: the photofit.io package loads the image codecs
     from ..io.files import atomic_output
 
     FigureCanvasAgg(figure)
@@ -141,8 +145,8 @@ _PLOT_PANELS = (("metrics.angle_error_deg", "light error (°)"),
 
 
 def _plot(frame, x_column, x_label, path):
-    import pandas as pd
-    from matplotlib.figure import Figure
+    import pandas as pd  # start-up cost: pandas loads only for tables
+    from matplotlib.figure import Figure  # start-up cost: matplotlib loads only to plot
 
     figure = Figure(figsize=(12, 3.6), layout="constrained")
     axes = figure.subplots(1, len(_PLOT_PANELS))
@@ -195,9 +199,8 @@ def write_summaries(folder, frame=None, title=None):
 
     Returns the Markdown text.
     """
+    # start-up cost: the photofit.io package loads the image codecs
     from ..io.files import write_text
-    from .results import load_results, read_rows
-
     header, _ = read_rows(os.path.join(folder, "results.jsonl"))
     if frame is None:
         frame = load_results(os.path.join(folder, "results.jsonl"))

@@ -192,7 +192,7 @@ def detect_chart(image, where="image"):
         ``"{where}: no ColorChecker found"`` when there is none, or when it is too small to
         sample.
     """
-    import cv2
+    import cv2  # start-up cost: OpenCV loads only when used
 
     bgr = _to_bgr8(image, where)
     detector = cv2.mcc.CCheckerDetector_create()

@@ -12,6 +12,7 @@ import itertools
 import numpy as np
 
 from .reference import CHART_COLUMNS, CHART_PATCHES, CHART_ROWS, NEUTRALS, chart_reference
+from .tone import encode
 
 #: Cells around mcc's grid searched for the chart's patches (mcc can be a row off, or mirrored).
 SEARCH_CELLS = 2
@@ -29,7 +30,7 @@ def _grid_points():
 
 
 def _map(homography, points):
-    import cv2
+    import cv2  # start-up cost: OpenCV loads only when used
 
     points = np.asarray(points, np.float64).reshape(-1, 1, 2)
     return cv2.perspectiveTransform(points, homography).reshape(-1, 2)
@@ -44,7 +45,7 @@ def _measure_patch(encoded, seed, pitch):
     pitches (the patch merges with the card or a neighbour, or is cut by the image border, or
     the seed is on the card or the background) or is tiny.
     """
-    import cv2
+    import cv2  # start-up cost: OpenCV loads only when used
 
     height, width = encoded.shape[:2]
     half = int(np.ceil(0.75 * pitch))
@@ -129,8 +130,6 @@ def _colour_misfit(colours, reference):
     sRGB-encoded first (the stored values are encoded by some tone curve), then
     :math:`m_i \approx A\,\mathrm{srgb}(r_i) + b` by least squares over the usable patches.
     """
-    from .tone import encode
-
     usable = np.all(np.isfinite(colours), axis=1)
     if usable.sum() < MIN_UNSATURATED:
         return np.inf
@@ -150,7 +149,7 @@ def _register(encoded, seed_h):
     to black come first, and among them the one whose colours fit the reference best
     (:func:`_colour_misfit`) wins.
     """
-    import cv2
+    import cv2  # start-up cost: OpenCV loads only when used
 
     pitch = _pitch(seed_h)
     found = _measure_lattice(encoded, seed_h, pitch)
@@ -182,7 +181,7 @@ def _fit_grid(measured, pitch):
     Fitted to the measured patches' centroids (RANSAC, so a patch that merges with the dark card
     is left out); (None, None, 0) when fewer than 8 were measured.
     """
-    import cv2
+    import cv2  # start-up cost: OpenCV loads only when used
 
     grid = _grid_points()
     used = [k for k, m in enumerate(measured) if m is not None]

@@ -87,7 +87,7 @@ def delta_e_2000(linear_rgb, reference_rgb, reference_lab=None):
     ``reference_lab``, when given, is :func:`linear_srgb_to_lab` of ``reference_rgb`` already
     computed (one capture compared with several re-renders).
     """
-    from skimage.color import deltaE_ciede2000
+    from skimage.color import deltaE_ciede2000  # start-up cost: scikit-image loads only when used
 
     if reference_lab is None:
         reference_lab = linear_srgb_to_lab(reference_rgb)
@@ -260,7 +260,7 @@ def fit_colour_correction(patch_rgb, reference=None, method="delta_e"):
     if params[6] <= 0:
         raise PhotofitError("patch_rgb: the chart gives a non-positive exposure scale")
     if method == "delta_e":
-        from scipy.optimize import least_squares
+        from scipy.optimize import least_squares  # start-up cost: SciPy loads only when used
 
         def residuals(p):
             matrix, scale = _matrix_from(p)

@@ -20,8 +20,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PhotofitError
+from . import response as response_module
+from .chart import detect_chart, patch_values
+from .colour import chart_light, fit_colour_correction
+from .levels import black_level as find_black
+from .levels import saturation_level as find_saturation
 from .profile import CalibrationProfile
-from .tone import decode
+from .reference import NEUTRALS, chart_albedos
+from .tone import decode, estimate_gamma, estimate_gamma_from_patches
 from .vignetting import fit_vignetting
 
 __all__ = ["FLAT_FIELD_MAX_RESIDUAL", "make_profile"]
@@ -45,7 +51,6 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
                             "estimate it" if tone == "response" else
                             "tone: 'gamma' needs its gamma (gamma=...), or a bracket or a chart "
                             "to estimate it")
-    from . import response as response_module
 
     if tone == "response":
         curve = response_module.fit_response(bracket, times, response_method)
@@ -57,7 +62,6 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
                                              "no subsets to compare (3 frames or more needed)"}
         return {"curve": "response", "response": curve.to_dict(),
                 "source": f"{response_method} calibration from a bracket of {len(bracket)}"}, None
-    from .tone import estimate_gamma
 
     estimate = estimate_gamma(bracket, times)
     quality["gamma"] = {key: float(value) for key, value in estimate.items()
@@ -74,15 +78,10 @@ def _gamma_from_chart(chart, flat, saturation, label, quality):
     with the vignetting gain :math:`v_n` at each patch; with a flat field, :math:`v` is fitted on
     the flat decoded with the current estimate, and the two are alternated three times.
     """
-    from .chart import detect_chart, patch_values
-    from .reference import NEUTRALS
-    from .tone import estimate_gamma_from_patches
-
     detection = detect_chart(chart, where=label)
     neutrals = list(NEUTRALS)
     encoded = patch_values(np.asarray(chart, np.float64), detection)[neutrals]
     usable = np.all((encoded > 0) & (encoded < saturation), axis=1)
-    from .reference import chart_albedos
 
     albedo = chart_albedos()[0][neutrals]
     gain = np.ones(len(neutrals))
@@ -155,8 +154,6 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
                                 f"{saturation_level:g}")
         profile = profile.with_stage(saturation_level=float(saturation_level))
     elif bracket is not None:
-        from .levels import saturation_level as find_saturation
-
         # where the bracket piles up, but never above 0.95: JPEG rings below the clip and a
         # tone curve's shoulder is not worth fitting
         level = min(float(find_saturation(bracket)), 0.95)
@@ -169,8 +166,6 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
         quality["black_level"] = ("dark frame not used: a response curve is measured above the "
                                   "black level, which it already removes")
     elif dark is not None:
-        from .levels import black_level as find_black
-
         linear_dark = profile.decode(dark)
         profile = profile.with_stage(black_level=tuple(float(b) for b in
                                                        find_black(dark_frame=linear_dark)))
@@ -198,9 +193,6 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
         profile = profile.with_stage(vignetting=vignetting)
         quality["vignetting_residual_rms"] = vignetting.residual_rms
     if chart is not None:
-        from .chart import detect_chart, patch_values
-        from .colour import chart_light, fit_colour_correction
-
         detection = detect_chart(chart, where=labels["chart"])
         linear = profile.decode(chart)
         if profile.vignetting is not None:

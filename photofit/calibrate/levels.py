@@ -141,8 +141,8 @@ def _censored_mean(values, at_floor):
     likelihood of the values above 0, :math:`\phi((x - \mu)/\sigma)/\sigma`, and of those at
     0, :math:`\Phi(-\mu/\sigma)`, is maximised over :math:`(\mu, \log\sigma)`.
     """
-    from scipy.optimize import minimize
-    from scipy.stats import norm
+    from scipy.optimize import minimize  # start-up cost: SciPy loads only when used
+    from scipy.stats import norm  # start-up cost: SciPy loads only when used
 
     above = values[~at_floor]
     floored = int(at_floor.sum())
@@ -248,7 +248,7 @@ def grow_mask(mask, margin_px):
         raise PhotofitError(f"margin_px: expected a whole number >= 0, got {margin_px!r}")
     mask = np.asarray(mask, bool)
     if margin_px and mask.any():
-        import cv2
+        import cv2  # start-up cost: OpenCV loads only when used
 
         size = 2 * int(margin_px) + 1
         mask = cv2.dilate(mask.astype(np.uint8), np.ones((size, size), np.uint8)) > 0

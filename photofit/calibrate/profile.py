@@ -29,6 +29,9 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..validate import check_numbers, is_number
+from .colour import ColourCorrection
+from .levels import clipped_mask, stored_values
+from .response import ResponseCurve
 from .tone import decode
 from .vignetting import Vignetting
 
@@ -94,14 +97,11 @@ class CalibrationProfile:
         """The tone curve's :class:`~photofit.calibrate.response.ResponseCurve` (or None)."""
         if self.tone.get("curve") != "response":
             return None
-        from .response import ResponseCurve
 
         return ResponseCurve.from_dict(self.tone["response"])
 
     def decode(self, stored):
         r"""Stage 1-2: :math:`f^{-1}(s) - b`, linear values still in the camera's colours."""
-        from .levels import stored_values
-
         stored = stored_values(stored, "image")
         curve = self.tone.get("curve", "linear")
         if curve == "response":
@@ -115,8 +115,6 @@ class CalibrationProfile:
     def clipped(self, stored):
         """Mask (H, W) of pixels at or above the saturation level in any channel, grown by
         ``clip_margin_px``."""
-        from .levels import clipped_mask
-
         stored = np.asarray(stored)
         if self.saturation_level is None:
             return np.zeros(stored.shape[:2], bool)
@@ -139,8 +137,6 @@ class CalibrationProfile:
         linear : (H, W, 3) float64
         clipped : (H, W) bool
         """
-        from .levels import stored_values
-
         stored = np.asarray(stored)
         if stored.ndim != 3 or stored.shape[2] != 3:
             raise PhotofitError(f"{where}: expected an (H, W, 3) image, got {stored.shape}")
@@ -192,8 +188,6 @@ class CalibrationProfile:
                                              and tone["gamma"] > 0):
             raise PhotofitError(f"{where}.tone.gamma: expected a number > 0")
         if tone["curve"] == "response":
-            from .response import ResponseCurve
-
             try:
                 ResponseCurve.from_dict(tone.get("response"))  # validates
             except PhotofitError as exc:
@@ -222,8 +216,6 @@ class CalibrationProfile:
                 (size[1], size[0]), f"{where}.vignetting")
         colour = data.get("colour")
         if colour is not None:
-            from .colour import ColourCorrection
-
             try:
                 colour = ColourCorrection.from_dict(colour)
             except PhotofitError as exc:

@@ -27,7 +27,7 @@ BRIGHT_NEUTRALS = tuple(range(18, 22))
 @functools.cache
 def chart_albedos():
     """Linear sRGB albedo of the 24 patches, row by row, (24, 3), and their names."""
-    import colour
+    import colour  # start-up cost: colour-science (~1 s) loads only here, once (cached)
 
     cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
     shape = colour.SpectralShape(400, 700, 10)  # where the chart's spectra are measured

@@ -258,7 +258,7 @@ def _spread_samples(images, samples):
 
 
 def _raw_curve(images, times, method, samples, smoothness):
-    import cv2
+    import cv2  # start-up cost: OpenCV loads only when used
 
     if method == "debevec":
         # OpenCV samples a grid; a 1 x n image of the chosen pixels makes it take each of them

@@ -24,6 +24,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError, check_choice
+from .levels import stored_values
+from .response import check_bracket
 
 __all__ = ["TONE_CURVES", "srgb_encode", "srgb_decode", "encode", "decode"]
 
@@ -219,9 +221,6 @@ def estimate_gamma(images: Sequence[np.ndarray], exposure_times: Sequence[float]
         ``black_level_std``, ``residual_rms`` (encoded), ``observations``, ``dof``,
         ``pixels`` (pixel-channels used), ``source`` ("bracket").
     """
-    from .levels import stored_values
-    from .response import check_bracket
-
     images, times = check_bracket(images, exposure_times, where, eight_bit=False)
     if not 0 <= low < high <= 1:
         raise PhotofitError(f"low, high: expected 0 <= low < high <= 1, got {low}, {high}")

@@ -116,7 +116,7 @@ def fit_vignetting(flat, step=4):
     -------
     Vignetting
     """
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # start-up cost: SciPy loads only when used
 
     flat = np.asarray(flat, np.float64)
     if flat.ndim == 3:

@@ -37,7 +37,7 @@ def load_sidecar(path: str | os.PathLike[str]) -> dict[str, Any]:
     if version not in SUPPORTED_SCHEMA_VERSIONS:
         raise PhotofitError(f"{path}.schema_version: {version} is not supported (this photofit "
                             f"reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))})")
-    from ..camera import camera_from_dict
+    from ..camera import camera_from_dict  # start-up cost: loads the numba kernels
 
     camera_from_dict(require(data, "camera", dict, path), where=f"{path}: camera")
     geometry = require(data, "geometry", dict, path)

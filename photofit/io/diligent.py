@@ -16,11 +16,19 @@ rows), no light lists at all (the lights are what is to be calibrated), a mask n
 from __future__ import annotations
 
 import os
+import shutil
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import PhotofitError
+from .files import (
+    check_output_path,
+    read_lines,  # size and line caps
+    write_json,
+    write_text,
+)
+from .images import write_pixels
 
 __all__ = ["LightSet", "read_light_set", "find_mask", "format_light_list", "encode_normal_map",
            "write_set_folder", "IMAGE_SUFFIXES"]
@@ -45,8 +53,6 @@ class LightSet:
 
 
 def _read_rows(path, columns):
-    from .files import read_lines  # size and line caps
-
     lines = [line.split() for line in read_lines(path)]
     if lines and len(lines[0]) == 1 and columns > 1:  # a count line on top: "12" then 12 rows
         try:
@@ -81,8 +87,6 @@ def _is_auxiliary(name):
 
 
 def _read_names(path):
-    from .files import read_lines  # size and line caps
-
     return tuple(read_lines(path))
 
 
@@ -181,11 +185,6 @@ def write_set_folder(output, source_folder, filenames, directions, intensities, 
     (camera, sphere, the tone curve found) and ``results`` goes to ``lights.json``. Every path
     is checked before anything is written.
     """
-    import shutil
-
-    from .files import check_output_path, write_json, write_text
-    from .images import write_pixels
-
     output = os.fspath(output)
     names = ("filenames.txt", "light_directions.txt", "light_intensities.txt", "mask.png",
              "photofit.json", "lights.json")

@@ -18,7 +18,7 @@ def exposure_times_from_exif(paths):
     files keep it). A file without it, unreadable, or with a value that is not finite and > 0,
     raises a :class:`PhotofitError` naming the file.
     """
-    from PIL import Image, UnidentifiedImageError
+    from PIL import Image, UnidentifiedImageError  # start-up cost: Pillow loads only to read EXIF
 
     times = []
     for path in paths:

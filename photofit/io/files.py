@@ -251,8 +251,6 @@ def finite_json(value: Any) -> Any:
 
     Standard JSON has no NaN or Infinity; other readers refuse Python's extension of it.
     """
-    import math
-
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):

@@ -12,9 +12,12 @@ import os
 
 import numpy as np
 
+from ..calibrate.profile import CalibrationProfile
 from ..errors import PhotofitError
+from .exif import exposure_times_from_exif
 from .files import check_output_path, output_transaction, read_json_object, write_json
-from .images import read_image, write_image, write_pixels
+from .images import image_size, read_image, write_image, write_pixels
+from .raw import RAW_SUFFIXES
 
 __all__ = ["read_profile", "write_profile", "read_bracket", "read_frame", "linearize_files"]
 
@@ -23,15 +26,11 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".tga", ".exr")
 
 
 def _image_suffixes():
-    from .raw import RAW_SUFFIXES
-
     return IMAGE_SUFFIXES + RAW_SUFFIXES
 
 
 def read_profile(path):
     """A calibration profile from its JSON file (every error names the file and the field)."""
-    from ..calibrate.profile import CalibrationProfile
-
     path = os.fspath(path)
     return CalibrationProfile.from_dict(read_json_object(path, "a calibration profile"),
                                         where=path)
@@ -89,8 +88,6 @@ def read_bracket(paths, exposure_times=None):
         paths, sidecar_times = _bracket_from_sidecar(paths[0])
         exposure_times = exposure_times or sidecar_times
     if exposure_times is None:
-        from .exif import exposure_times_from_exif
-
         exposure_times = exposure_times_from_exif(paths)
     if len(exposure_times) != len(paths):
         raise PhotofitError(f"exposure_times: {len(exposure_times)} times for "
@@ -130,9 +127,8 @@ def linearize_files(profile, paths, output_folder, force=False, progress=None):
     and every output path are checked before anything is written; an input is never
     overwritten (the output folder must not be the input's; it is created when missing).
     """
+    # start-up cost: the capture sidecar reader loads the camera model
     from .capture import find_sidecar
-    from .images import image_size
-
     output_folder = os.fspath(output_folder)
     inputs = _inputs(paths)
     for path in inputs:  # every size checked before anything is written

@@ -33,7 +33,7 @@ def is_raw(path):
 
 
 def _open(path):
-    import rawpy
+    import rawpy  # start-up cost: LibRaw (rawpy) loads only for camera RAW files
 
     try:
         return rawpy.imread(os.fspath(path))
@@ -58,7 +58,7 @@ def read_raw(path):
         ``black_level`` (per CFA channel, counts), ``white_level`` (counts), ``camera_wb``
         (the camera's as-shot multipliers, not applied), ``colour_description``.
     """
-    import rawpy
+    import rawpy  # start-up cost: LibRaw (rawpy) loads only for camera RAW files
 
     with _open(path) as raw:
         try:

@@ -9,13 +9,15 @@ material, light, sensor, renderer and seed. The fitter never reads ``truth``; th
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
 from ..io.files import check_output_path, output_transaction, write_json
 from ..io.images import write_image, write_pixels
+from .chart import draw_chart
+from .dng import write_dng
 
 __all__ = ["CAPTURE_SCHEMA", "CAPTURE_SCHEMA_VERSION", "RENDERERS", "Capture", "render_scene",
            "synthesize", "sensor_capture", "write_capture"]
@@ -31,10 +33,11 @@ def render_scene(scene, renderer="pyrender-phong", shading="phong"):
     """Linear radiance (H, W, 3) float32 and coverage (H, W) float32 of a scene."""
     check_choice("renderer", renderer, RENDERERS)
     if renderer == "scanline":
-        from ..raster import render
+        from ..raster import render  # start-up cost: loads the numba kernels
 
         frame = render(scene.mesh, scene.camera, scene.material, scene.light, shading)
         return frame.image, frame.mask.astype(np.float32)
+    # start-up cost: loads the numba kernels
     from .pyrender_render import render_pyrender_pbr, render_pyrender_phong
 
     if renderer == "pyrender-pbr":
@@ -44,7 +47,7 @@ def render_scene(scene, renderer="pyrender-phong", shading="phong"):
 
 def exact_normals(scene):
     """Camera-space normal map (H, W, 3) of the scene's surface (0 outside), from the G-buffer."""
-    from ..raster import gbuffer, project_mesh, rasterize
+    from ..raster import gbuffer, project_mesh, rasterize  # start-up cost: loads the numba kernels
 
     screen = project_mesh(scene.mesh, scene.camera)
     fragments = rasterize(screen, scene.camera)
@@ -110,8 +113,6 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
     radiance = np.array(radiance, np.float32)
     chart_truth = None
     if chart:
-        from .chart import draw_chart
-
         chart_truth = draw_chart(radiance, coverage, scene.light)
         if chart_truth is None:
             raise PhotofitError("chart: no free corner for the chart (use a wider framing)")
@@ -124,7 +125,7 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
         "seed": int(seed),
     }
     if renderer == "pyrender-pbr":
-        from .pyrender_render import PBR_OUTPUT_NOTE
+        from .pyrender_render import PBR_OUTPUT_NOTE  # start-up cost: loads the numba kernels
 
         truth["renderer_note"] = PBR_OUTPUT_NOTE
     return sensor_capture(scene, sensor, radiance, coverage, truth, seed, chart_truth, bracket,
@@ -141,8 +142,6 @@ def sensor_capture(scene, sensor, radiance, coverage, truth, seed=0, chart_truth
     ``truth`` (the renderer's block) gets the chart, the bracket's exposures and the flat
     field's radiance added.
     """
-    from dataclasses import replace
-
     rng = np.random.default_rng(seed)
     pixels = sensor.capture(radiance, rng)
     extras = {}
@@ -193,8 +192,6 @@ def _suffix_for(sensor_dict, raw=False):
 def _write_pixels(path, pixels, jpeg_quality, force):
     """Stored pixels as they are: float32 to EXR or DNG, integers through ``write_pixels``."""
     if path.lower().endswith(".dng"):
-        from .dng import write_dng
-
         write_dng(path, pixels, force)
     elif pixels.dtype == np.float32:
         write_image(path, pixels, force=force)

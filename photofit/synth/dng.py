@@ -39,7 +39,7 @@ def write_dng(path, values, force=False):
 
     Values are clipped to [0, 1] (the sensor saturates at the white level).
     """
-    import tifffile
+    import tifffile  # start-up cost: tifffile loads only to write a DNG
 
     values = np.asarray(values, np.float64)
     if values.ndim != 3 or values.shape[2] != 3 or min(values.shape[:2]) < 2:

@@ -116,8 +116,9 @@ def render_exact_set(directions, intensities, material, sensor, size=(160, 160),
     centre : (3,) sphere centre (camera space), radius : float
     mask : (H, W) bool, the sphere's pixels
     """
+    # start-up cost: loads the numba kernels
     from ..camera import OrthographicCamera, PerspectiveCamera
-    from ..geometry import sphere_surface
+    from ..geometry import sphere_surface  # start-up cost: loads the numba kernels
 
     width, height = size
     radius_px = 0.42 * min(width, height) if radius_px is None else float(radius_px)

@@ -37,7 +37,7 @@ def select_gl_platform():
 def offscreen_renderer(width, height):
     """A ``pyrender.OffscreenRenderer`` that is deleted (its GL context freed) on exit."""
     select_gl_platform()
-    import pyrender
+    import pyrender  # start-up cost: pyrender and OpenGL load only to render
 
     renderer = pyrender.OffscreenRenderer(int(width), int(height))
     try:
@@ -64,8 +64,8 @@ def pyrender_scene(mesh, camera, light, material=None, ambient=None):
         pyrender's ambient light (default: none).
     """
     select_gl_platform()
-    import pyrender
-    import trimesh
+    import pyrender  # start-up cost: pyrender and OpenGL load only to render
+    import trimesh  # start-up cost: pyrender and OpenGL load only to render
 
     surface = trimesh.Trimesh(mesh.vertices, mesh.faces, vertex_normals=mesh.vertex_normals,
                               process=False)

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..calibrate.tone import decode
+from ..errors import check_choice
 from .offscreen import offscreen_renderer, pyrender_scene
 
 __all__ = ["PBR_OUTPUT_NOTE", "render_pyrender_phong", "render_pyrender_pbr", "pbr_material"]
@@ -37,8 +39,10 @@ PBR_OUTPUT_NOTE = ("pyrender's metallic-roughness shader gamma-encodes (x^(1/2.2
 @functools.cache
 def _renderer_classes():
     """Build the pyrender subclasses lazily: importing pyrender needs the GL platform chosen."""
-    from OpenGL import GL
-    from pyrender.renderer import Renderer
+    from OpenGL import GL  # start-up cost: pyrender and OpenGL load only to render
+    from pyrender.renderer import Renderer  # start-up cost: pyrender and OpenGL load only to render
+
+    # start-up cost: pyrender and OpenGL load only to render
     from pyrender.shader_program import ShaderProgram
 
     class FloatFramebufferRenderer(Renderer):
@@ -181,8 +185,7 @@ def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
     coverage : (H, W) float32
         Covered fraction of each pixel (4x multisampling).
     """
-    from ..errors import check_choice
-    from ..raster import SHADING_MODES
+    from ..raster import SHADING_MODES  # start-up cost: loads the numba kernels
 
     check_choice("shading", shading, SHADING_MODES)
     material.validate()
@@ -203,7 +206,7 @@ def pbr_material(material):
     shader squares its ``roughnessFactor`` into the GGX alpha, so the factor passed is
     :math:`\\sqrt{\\alpha} = (2 / (n + 2))^{1/4}`.
     """
-    import pyrender
+    import pyrender  # start-up cost: pyrender and OpenGL load only to render
 
     roughness = float((2.0 / (material.shininess + 2.0)) ** 0.25)
     base = np.clip(np.asarray(material.surface_colour) * material.kd, 0.0, 1.0)
@@ -226,7 +229,6 @@ def render_pyrender_pbr(mesh, camera, material, light):
                            ambient=np.asarray(light.ambient) * material.ka)
     with _float_renderer(camera.width, camera.height) as offscreen:
         rgba, _ = offscreen.render(scene)
-    from ..calibrate.tone import decode
 
     linear = decode(np.clip(rgba[..., :3], 0.0, 1.0), "gamma", 2.2)
     return np.ascontiguousarray(linear, dtype=np.float32), np.ascontiguousarray(rgba[..., 3])

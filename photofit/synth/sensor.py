@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..calibrate.tone import decode, encode
+from ..calibrate.vignetting import radial_distance2
 from ..errors import PhotofitError, check_choice
 
 __all__ = ["SENSOR_TONE_CURVES", "Sensor", "response_encode", "response_decode",
@@ -59,8 +60,6 @@ def response_decode(e, strength=4.0):
 def vignetting_gain(height, width, falloff):
     """Radial gain :math:`1 - v r^2`, r the distance from the image centre over the half
     diagonal (0 at the centre, 1 at the corners)."""
-    from ..calibrate.vignetting import radial_distance2
-
     return 1.0 - falloff * radial_distance2((height, width))
 
 
