@@ -22,8 +22,10 @@ def add_parser(commands):
                                    "folder in the DiLiGenT layout, for a joint material fit "
                                    "over its images with their listed lights")
     p.add_argument("--model", choices=MODELS, default="auto",
-                   help="auto (default: the lower BIC of Lambert and Phong), lambert, phong, "
-                        "blinn (Blinn-Phong, an extra) or auto-all (all three)")
+                   help="auto (default: the lowest BIC of Lambert, Phong, GGX and Beckmann), "
+                        "lambert, phong, blinn (Blinn-Phong), ggx or beckmann (Cook-Torrance "
+                        "with a rough-coated diffuse, as a plastic), ggx-lambert or "
+                        "beckmann-lambert (with a Lambert diffuse), or auto-all (all of them)")
     p.add_argument("--tone-curve", choices=("auto", "srgb", "gamma", "linear"),
                    help="undo this tone curve (default: the sidecar's image.encoding; where "
                         "nothing says, auto: a sphere's gamma estimated from its shading, "
@@ -72,7 +74,12 @@ def _summary(result):
              + f" = kd {c['kd']:.4f} x surface colour "
              + ", ".join(f"{v:.3f}" for v in c["surface_colour"])
              + f" (C_s normalised: largest channel 1); ka {c['ka']:.4f}"]
-    if "ks" in c:
+    if "roughness" in data:  # a microfacet lobe: its slot holds 1/alpha, not a shininess
+        r = data["roughness"]
+        lines.append(f"ks {c['ks']:.4f} (the highlight's height)  alpha {r['alpha']:.4f} "
+                     f"(95%: {r['ci95'][0]:.4f} to {r['ci95'][1]:.4f}; {r['distribution']}, "
+                     f"{r['diffuse']} diffuse)")
+    elif "ks" in c:
         n = data["shininess"]
         lines.append(f"ks {c['ks']:.4f}  n {n['value']:.2f} (95%: {n['ci95'][0]:.2f} to "
                      f"{n['ci95'][1]:.2f})")

@@ -87,3 +87,18 @@ def test_a_phong_image_stays_phong(scene):
     result = fit_surface(values, normals, view, model="auto")
     assert result.data["model_selection"]["chosen"] == "phong"
     assert "roughness" not in result.data
+
+
+@pytest.mark.slow
+def test_the_command_prints_alpha_not_a_shininess(tmp_path, photofit_cli):
+    # Mitsuba rough plastic GGX alpha 0.1 through the real commands: the summary speaks of
+    # alpha (measured 0.0999, 95% 0.0997-0.1002 at 128 px), not of the slot's 1/alpha as "n"
+    made = photofit_cli("synth", "-o", tmp_path / "m.png", "--renderer", "mitsuba",
+                        "--bsdf", "roughplastic", "--alpha", "0.1", "--size", "128")
+    assert made.returncode == 0, made.stderr
+    run = photofit_cli("fit", tmp_path / "m.png", "-o", tmp_path / "fit.json", "--no-report")
+    assert run.returncode == 0, run.stderr
+    line = next(row for row in run.stdout.splitlines() if row.startswith("ks "))
+    assert " n " not in line and "ggx" in line
+    alpha = float(line.split("alpha ")[1].split()[0])
+    assert alpha == pytest.approx(0.1, rel=0.01)
