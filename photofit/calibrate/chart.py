@@ -41,8 +41,10 @@ The colour correction fitted to the patch values is :mod:`photofit.calibrate.col
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from .chart_grid import (
@@ -111,14 +113,14 @@ class ChartDetection:
     cost: float
     method: str = "opencv-mcc+grid"
 
-    def region_mask(self, index, shape):
+    def region_mask(self, index: int, shape: tuple[int, ...]) -> np.ndarray:
         """(H, W) bool mask of the pixels whose centres lie in patch ``index``'s region."""
         rows, cols = _region_pixels(self.regions[index], shape)
         mask = np.zeros(shape[:2], bool)
         mask[rows, cols] = True
         return mask
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready description."""
         return {"method": self.method, "cost": float(self.cost), "refined": int(self.refined),
                 "corners_px": np.round(self.corners, 3).tolist(),
@@ -169,7 +171,7 @@ def _region_colours(encoded, regions):
     return colours
 
 
-def detect_chart(image, where="image"):
+def detect_chart(image: ArrayLike, where: str = "image") -> ChartDetection:
     """Find a 24-patch ColorChecker (Macbeth) chart in an image.
 
     Parameters
@@ -195,7 +197,7 @@ def detect_chart(image, where="image"):
     import cv2  # start-up cost: OpenCV loads only when used
 
     bgr = _to_bgr8(image, where)
-    detector = cv2.mcc.CCheckerDetector_create()
+    detector = cv2.mcc.CCheckerDetector_create()  # type: ignore[attr-defined]
     if not detector.process(bgr, 1):
         raise PhotofitError(f"{where}: no ColorChecker found")
     checker = detector.getBestColorChecker()
@@ -234,7 +236,8 @@ def detect_chart(image, where="image"):
                           float(checker.getCost()))
 
 
-def patch_values(linear_image, detection, clipped=None, trim=0.2):
+def patch_values(linear_image: ArrayLike, detection: ChartDetection,
+                 clipped: ArrayLike | None = None, trim: float = 0.2) -> np.ndarray:
     r"""Robust mean linear RGB of each patch's sampling region.
 
     Per channel, the mean of the values left after cutting the lowest and highest ``trim``

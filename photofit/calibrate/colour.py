@@ -41,8 +41,10 @@ response included.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError, check_choice
 from .reference import BRIGHT_NEUTRALS, CHART_PATCHES, NEUTRALS, chart_names, chart_reference
@@ -64,7 +66,7 @@ SRGB_TO_XYZ = np.array([[0.4124, 0.3576, 0.1805],
 D65_XYZ = np.array([0.3127 / 0.3290, 1.0, (1.0 - 0.3127 - 0.3290) / 0.3290])
 
 
-def linear_srgb_to_lab(linear_rgb):
+def linear_srgb_to_lab(linear_rgb: ArrayLike) -> np.ndarray:
     r"""CIE Lab (D65 white, :math:`Y_n = 1`) of linear sRGB values, (..., 3) -> (..., 3).
 
     :math:`XYZ = M\,RGB`, :math:`L^* = 116 f(Y/Y_n) - 16`, :math:`a^* = 500 (f(X/X_n) -
@@ -78,7 +80,8 @@ def linear_srgb_to_lab(linear_rgb):
                      200.0 * (f[..., 1] - f[..., 2])], axis=-1)
 
 
-def delta_e_2000(linear_rgb, reference_rgb, reference_lab=None):
+def delta_e_2000(linear_rgb: ArrayLike, reference_rgb: ArrayLike,
+                 reference_lab: ArrayLike | None = None) -> np.ndarray:
     r"""CIEDE2000 colour difference of linear sRGB values, (..., 3) each -> (...).
 
     Both go linear sRGB (D65) :math:`\to` XYZ :math:`\to` CIE Lab (D65 white, :math:`Y = 1`,
@@ -122,14 +125,14 @@ class ColourCorrection:
     delta_e_max: float
     method: str
 
-    def apply(self, linear):
+    def apply(self, linear: ArrayLike) -> np.ndarray:
         """Corrected values :math:`(x \\odot g)\\,C^T` of linear camera values (..., 3)."""
         linear = np.asarray(linear, np.float64)
         if linear.shape[-1:] != (3,):
             raise PhotofitError(f"linear: expected shape (..., 3), got {linear.shape}")
         return (linear * self.gains) @ self.matrix.T
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready description; NaN per-patch ΔE (patches left out) as null."""
         return {"method": self.method,
                 "gains": [float(v) for v in self.gains],
@@ -140,7 +143,7 @@ class ColourCorrection:
                 "delta_e_max": float(self.delta_e_max)}
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: Any) -> ColourCorrection:
         """Inverse of :meth:`to_dict`, validated: a bad field raises a PhotofitError naming it."""
         if not isinstance(data, dict):
             raise PhotofitError("colour correction: expected a JSON object")
@@ -221,7 +224,8 @@ def _linear_matrix(balanced, reference):
     return np.linalg.lstsq(design, rhs, rcond=None)[0]
 
 
-def fit_colour_correction(patch_rgb, reference=None, method="delta_e"):
+def fit_colour_correction(patch_rgb: ArrayLike, reference: ArrayLike | None = None,
+                          method: str = "delta_e") -> ColourCorrection:
     """Fit white-balance gains and a white-preserving 3x3 matrix to a chart.
 
     Parameters
@@ -274,7 +278,8 @@ def fit_colour_correction(patch_rgb, reference=None, method="delta_e"):
                             float(np.nanmean(delta_e)), float(np.nanmax(delta_e)), method)
 
 
-def chart_light(patch_rgb_corrected, correction, reference=None):
+def chart_light(patch_rgb_corrected: ArrayLike, correction: ColourCorrection,
+                reference: ArrayLike | None = None) -> dict[str, Any]:
     r"""The irradiance at the chart, from the bright neutral patches of known albedo.
 
     :math:`E_c = \mathrm{median}_{i}\; v_{ic} / r_{ic}` over white .. neutral 5 (NaN, i.e.

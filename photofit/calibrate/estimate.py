@@ -17,7 +17,11 @@ The stages are estimated in the order each needs the previous ones:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from . import response as response_module
@@ -102,9 +106,14 @@ def _gamma_from_chart(chart, flat, saturation, label, quality):
     return float(estimate["gamma"]), tuple(float(b) for b in estimate["black_level"])
 
 
-def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
-                 response_method="robertson", dark=None, black_level=None, saturation_level=None,
-                 flat=None, chart=None, bit_depth=8, inputs=None, labels=None):
+def make_profile(tone: str = "srgb", gamma: float | None = None,
+                 bracket: Sequence[np.ndarray] | None = None,
+                 exposure_times: ArrayLike | None = None, response_method: str = "robertson",
+                 dark: np.ndarray | None = None, black_level: float | None = None,
+                 saturation_level: float | None = None, flat: np.ndarray | None = None,
+                 chart: np.ndarray | None = None, bit_depth: int = 8,
+                 inputs: dict[str, Any] | None = None,
+                 labels: dict[str, str] | None = None) -> CalibrationProfile:
     """Estimate a :class:`CalibrationProfile` from calibration frames.
 
     Parameters
@@ -135,7 +144,7 @@ def make_profile(tone="srgb", gamma=None, bracket=None, exposure_times=None,
     -------
     CalibrationProfile
     """
-    quality = {}
+    quality: dict[str, Any] = {}
     labels = {"flat": "flat field", "chart": "chart", "dark": "dark frame", **(labels or {})}
     estimated_black = None
     if tone == "gamma" and gamma is None and bracket is None and chart is not None:

@@ -15,7 +15,10 @@ camera's processing may move below the top code. Three measurements:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 
@@ -40,7 +43,7 @@ PILE_UP_MIN_FRACTION = 1e-3
 PILE_UP_ABOVE_FRACTION = 1e-3
 
 
-def integer_top(array, name):
+def integer_top(array: np.ndarray, name: str) -> int:
     """The top code of an integer image (255 for uint8, 65535 for uint16), else an error."""
     dtype = np.asarray(array).dtype
     if dtype == np.uint8:
@@ -50,7 +53,7 @@ def integer_top(array, name):
     raise PhotofitError(f"{name}: expected 8- or 16-bit integer codes (uint8, uint16), got {dtype}")
 
 
-def stored_values(array, name):
+def stored_values(array: ArrayLike, name: str) -> np.ndarray:
     """Stored values in [0, 1] (float64) of an integer image (code / top code) or a float one."""
     array = np.asarray(array)
     if array.dtype in (np.uint8, np.uint16):
@@ -176,7 +179,7 @@ def _pile_up_code(counts):
     return None
 
 
-def saturation_level(images):
+def saturation_level(images: Sequence[np.ndarray] | np.ndarray) -> float:
     r"""The level at which the sensor clips, as a fraction of the range (code / top code).
 
     In the brightest image (the largest mean) each channel's histogram is searched from the top
@@ -214,7 +217,7 @@ def saturation_level(images):
     return min(found) / top if found else 1.0
 
 
-def clipped_mask(stored, saturation_level, margin_px=2):
+def clipped_mask(stored: ArrayLike, saturation_level: float, margin_px: int = 2) -> np.ndarray:
     r"""Pixels clipped in any channel, grown by ``margin_px``: :math:`\max_c E_c \ge s`, dilated.
 
     The dilation is by a square of side :math:`2m + 1` (``cv2.dilate``): noise lets pixels
@@ -242,7 +245,7 @@ def clipped_mask(stored, saturation_level, margin_px=2):
     return grow_mask(np.any(values >= level, axis=2), margin_px)
 
 
-def grow_mask(mask, margin_px):
+def grow_mask(mask: ArrayLike, margin_px: int) -> np.ndarray:
     """A (H, W) bool mask dilated by a square of side ``2 margin_px + 1`` (``cv2.dilate``)."""
     if int(margin_px) != margin_px or margin_px < 0:
         raise PhotofitError(f"margin_px: expected a whole number >= 0, got {margin_px!r}")

@@ -24,8 +24,10 @@ On disk it is JSON with ``schema`` :data:`PROFILE_SCHEMA` and ``schema_version``
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from ..validate import check_numbers, is_number
@@ -86,21 +88,21 @@ class CalibrationProfile:
     clip_margin_px: int = 2
     image_size: tuple | None = None
     vignetting: Vignetting | None = None
-    colour: object | None = None
+    colour: ColourCorrection | None = None
     light: dict | None = None
     quality: dict = field(default_factory=dict)
     inputs: dict = field(default_factory=dict)
 
     # ---- the stages --------------------------------------------------------------------------
 
-    def response(self):
+    def response(self) -> ResponseCurve | None:
         """The tone curve's :class:`~photofit.calibrate.response.ResponseCurve` (or None)."""
         if self.tone.get("curve") != "response":
             return None
 
         return ResponseCurve.from_dict(self.tone["response"])
 
-    def decode(self, stored):
+    def decode(self, stored: ArrayLike) -> np.ndarray:
         r"""Stage 1-2: :math:`f^{-1}(s) - b`, linear values still in the camera's colours."""
         stored = stored_values(stored, "image")
         curve = self.tone.get("curve", "linear")
@@ -112,7 +114,7 @@ class CalibrationProfile:
             values = decode(stored, curve, float(self.tone.get("gamma", 2.2)))
         return values - np.asarray(self.black_level, float)
 
-    def clipped(self, stored):
+    def clipped(self, stored: ArrayLike) -> np.ndarray:
         """Mask (H, W) of pixels at or above the saturation level in any channel, grown by
         ``clip_margin_px``."""
         stored = np.asarray(stored)
@@ -120,7 +122,7 @@ class CalibrationProfile:
             return np.zeros(stored.shape[:2], bool)
         return clipped_mask(stored, self.saturation_level, self.clip_margin_px)
 
-    def check_size(self, shape, where="image"):
+    def check_size(self, shape: tuple[int, ...], where: str = "image") -> None:
         """Refuse an image of another size than the profile's vignetting was fitted on."""
         if self.image_size is None:
             return
@@ -129,7 +131,7 @@ class CalibrationProfile:
             raise PhotofitError(f"{where}: image is {shape[1]}x{shape[0]} but the calibration "
                                 f"profile was made for {width}x{height}")
 
-    def apply(self, stored, where="image"):
+    def apply(self, stored: ArrayLike, where: str = "image") -> tuple[np.ndarray, np.ndarray]:
         """Linear radiance of stored values (H, W, 3) in [0, 1], and the clipped mask.
 
         Returns
@@ -149,13 +151,13 @@ class CalibrationProfile:
             linear = self.vignetting.correct(linear)
         return linear, self.clipped(stored)
 
-    def with_stage(self, **changes):
+    def with_stage(self, **changes: Any) -> CalibrationProfile:
         """A copy with some stages replaced (profiles are immutable)."""
         return replace(self, **changes)
 
     # ---- JSON --------------------------------------------------------------------------------
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready, with the schema and version."""
         return {"schema": PROFILE_SCHEMA, "schema_version": PROFILE_SCHEMA_VERSION,
                 "image_size": None if self.image_size is None else list(self.image_size),
@@ -167,7 +169,7 @@ class CalibrationProfile:
                 "light": self.light, "quality": self.quality, "inputs": self.inputs}
 
     @classmethod
-    def from_dict(cls, data, where="profile"):
+    def from_dict(cls, data: Any, where: str = "profile") -> CalibrationProfile:
         """Validate a profile read from JSON; every error names the field."""
         if not isinstance(data, dict):
             raise PhotofitError(f"{where}: expected a JSON object")
@@ -238,13 +240,13 @@ class CalibrationProfile:
                    size, vignetting, colour, light, dict(data.get("quality", {})),
                    dict(data.get("inputs", {})))
 
-    def light_intensity(self):
+    def light_intensity(self) -> np.ndarray | None:
         """The light's calibrated intensity I_i (3,), or None when the profile has none."""
         if not self.light or "intensity" not in self.light:
             return None
         return np.asarray(self.light["intensity"], float)
 
-    def ambient_intensity(self):
+    def ambient_intensity(self) -> np.ndarray | None:
         """The ambient light's calibrated intensity I_a (3,), or None when the profile has
         none."""
         if not self.light or "ambient" not in self.light:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 
@@ -25,7 +26,7 @@ BRIGHT_NEUTRALS = tuple(range(18, 22))
 
 
 @functools.cache
-def chart_albedos():
+def chart_albedos() -> tuple[np.ndarray, tuple[str, ...]]:
     """Linear sRGB albedo of the 24 patches, row by row, (24, 3), and their names."""
     import colour  # start-up cost: colour-science (~1 s) loads only here, once (cached)
 
@@ -45,12 +46,12 @@ def chart_albedos():
     return np.clip(np.array(albedos), 0.0, 1.0), tuple(names)
 
 
-def chart_names():
+def chart_names() -> tuple[str, ...]:
     """The 24 patch names, row by row (dark skin .. black)."""
     return chart_albedos()[1]
 
 
-def chart_reference(reference=None):
+def chart_reference(reference: ArrayLike | None = None) -> np.ndarray:
     """(24, 3) reference linear sRGB albedos: ``reference`` checked, or the chart's own
     (:func:`chart_albedos`) when None."""
     if reference is None:

@@ -46,9 +46,12 @@ to the clip into it, which truncates the rest. The curve is
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError, check_choice
 from .levels import saturation_level
@@ -74,7 +77,9 @@ CLIP_MARGIN_CODES = 4
 MIN_MEASURED_CODES = 16
 
 
-def check_bracket(images, exposure_times, where="bracket", *, eight_bit=True):
+def check_bracket(images: Sequence[ArrayLike], exposure_times: Sequence[float] | np.ndarray,
+                  where: str = "bracket", *,
+                  eight_bit: bool = True) -> tuple[list[np.ndarray], np.ndarray]:
     """Validate a bracket; return the images as a list and the times as float64.
 
     Parameters
@@ -101,7 +106,7 @@ def check_bracket(images, exposure_times, where="bracket", *, eight_bit=True):
             raise PhotofitError(f"{where}: exposure times must be strictly increasing; "
                                 f"exposure_times[{k}] = {times[k]:g} is not above "
                                 f"exposure_times[{k - 1}] = {times[k - 1]:g}")
-    arrays = []
+    arrays: list[np.ndarray] = []
     for k, image in enumerate(images):
         array = np.asarray(image)
         if array.ndim != 3 or array.shape[2] != 3:
@@ -163,7 +168,7 @@ class ResponseCurve:
         object.__setattr__(self, "table", table)
         object.__setattr__(self, "codes_measured", tuple(int(z) for z in codes))
 
-    def decode(self, stored):
+    def decode(self, stored: ArrayLike) -> np.ndarray:
         r"""Linear values of stored values :math:`E \in [0, 1]` (..., 3), RGB.
 
         The code is :math:`z = 255\,E` (clipped to [0, 255]); the value is the table linearly
@@ -180,14 +185,14 @@ class ResponseCurve:
         channel = np.arange(3)
         return (1.0 - phi) * self.table[low, channel] + phi * self.table[low + 1, channel]
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready description (``schema`` ``photofit.response``, version 1)."""
         return {"schema": "photofit.response", "schema_version": 1, "method": self.method,
                 "codes_measured": list(self.codes_measured),
                 "table": [[float(v) for v in row] for row in self.table]}
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: Any) -> ResponseCurve:
         """Inverse of :meth:`to_dict`; a :class:`PhotofitError` names the first bad field."""
         if not isinstance(data, dict):
             raise PhotofitError("response curve: expected a JSON object")
@@ -272,8 +277,9 @@ def _raw_curve(images, times, method, samples, smoothness):
     return np.asarray(curve, dtype=np.float64).reshape(CODES, 3)[:, ::-1]
 
 
-def fit_response(images, exposure_times, method="debevec", where="bracket", *, samples=300,
-                 smoothness=45.0):
+def fit_response(images: Sequence[ArrayLike], exposure_times: Sequence[float] | np.ndarray,
+                 method: str = "debevec", where: str = "bracket", *, samples: int = 300,
+                 smoothness: float = 45.0) -> ResponseCurve:
     r"""Measure the inverse response curve from an exposure bracket (see the module docstring).
 
     Parameters
@@ -318,8 +324,9 @@ def _deviation(curve, reference):
     return float(error.max()), float(np.sqrt(np.mean(error**2)))
 
 
-def response_stability(images, exposure_times, method="debevec", where="bracket", *,
-                       threshold=STABILITY_THRESHOLD, **options):
+def response_stability(images: Sequence[ArrayLike], exposure_times: Sequence[float] | np.ndarray,
+                       method: str = "debevec", where: str = "bracket", *,
+                       threshold: float = STABILITY_THRESHOLD, **options: Any) -> dict[str, Any]:
     r"""How much the curve changes when one exposure of the bracket is left out.
 
     For each exposure :math:`k` the curve :math:`g_{-k}` is refitted without it and compared

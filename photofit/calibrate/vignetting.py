@@ -17,15 +17,18 @@ the image centre with that linear solve inside. The image is then corrected by d
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 
 __all__ = ["Vignetting", "fit_vignetting", "radial_distance2"]
 
 
-def radial_distance2(shape, centre=None):
+def radial_distance2(shape: tuple[int, ...],
+                     centre: tuple[float, float] | None = None) -> np.ndarray:
     """rho^2 at every pixel centre: squared distance from ``centre`` over the half diagonal^2.
 
     ``centre`` defaults to the image centre, where rho = 1 at the corners.
@@ -54,32 +57,32 @@ class Vignetting:
     coefficients: tuple
     residual_rms: float
 
-    def gain(self, shape):
+    def gain(self, shape: tuple[int, ...]) -> np.ndarray:
         """The gain g (H, W) for an image of ``shape`` (H, W)."""
         rho2 = radial_distance2(shape, self.centre_px)
         k1, k2, k3 = self.coefficients
         return 1.0 + rho2 * (k1 + rho2 * (k2 + rho2 * k3))
 
-    def check_positive(self, shape, where="vignetting"):
+    def check_positive(self, shape: tuple[int, ...], where: str = "vignetting") -> Vignetting:
         """Refuse coefficients whose gain is not > 0 everywhere in a frame of ``shape``."""
         if not np.all(self.gain(shape) > 0):
             raise PhotofitError(f"{where}.coefficients: the gain is not positive everywhere in a "
                                 f"{shape[1]}x{shape[0]} frame")
         return self
 
-    def correct(self, image):
+    def correct(self, image: ArrayLike) -> np.ndarray:
         """Divide a linear (H, W, 3) image by the gain."""
         image = np.asarray(image, np.float64)
         return image / self.gain(image.shape[:2])[..., None]
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         return {"model": "1 + k1 rho^2 + k2 rho^4 + k3 rho^6",
                 "centre_px": [float(c) for c in self.centre_px],
                 "coefficients": [float(k) for k in self.coefficients],
                 "residual_rms": float(self.residual_rms)}
 
     @classmethod
-    def from_dict(cls, data, where="vignetting"):
+    def from_dict(cls, data: Any, where: str = "vignetting") -> Vignetting:
         """Inverse of :meth:`to_dict`; a missing or malformed field is one error naming it."""
         def numbers(key, count):
             value = data.get(key) if isinstance(data, dict) else None
@@ -102,7 +105,7 @@ def _linear_fit(flat, rho2):
     return solution, design @ solution
 
 
-def fit_vignetting(flat, step=4):
+def fit_vignetting(flat: np.ndarray, step: int = 4) -> Vignetting:
     """Fit the vignetting of a linear flat-field frame.
 
     Parameters

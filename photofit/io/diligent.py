@@ -17,9 +17,12 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from .files import (
@@ -48,7 +51,7 @@ class LightSet:
     intensities: np.ndarray | None
     mask_path: str | None
 
-    def image_path(self, index):
+    def image_path(self, index: int) -> str:
         return os.path.join(self.folder, self.filenames[index])
 
 
@@ -90,7 +93,7 @@ def _read_names(path):
     return tuple(read_lines(path))
 
 
-def find_mask(folder):
+def find_mask(folder: str) -> str | None:
     """``mask.png``, else the one file whose name has ``mask`` in it; None when there is none."""
     if os.path.exists(os.path.join(folder, "mask.png")):
         return os.path.join(folder, "mask.png")
@@ -102,7 +105,8 @@ def find_mask(folder):
     return os.path.join(folder, found[0]) if found else None
 
 
-def read_light_set(folder, list_path=None, mask_path=None, require_lights=True):
+def read_light_set(folder: str, list_path: str | None = None, mask_path: str | None = None,
+                   require_lights: bool = True) -> LightSet:
     """Read a light set's lists, checking that they agree.
 
     Parameters
@@ -166,18 +170,20 @@ def read_light_set(folder, list_path=None, mask_path=None, require_lights=True):
     return LightSet(folder, filenames, directions, intensities, mask_path)
 
 
-def format_light_list(rows):
+def format_light_list(rows: Iterable[Iterable[float]]) -> str:
     """Write rows of numbers, one line each, as DiLiGenT's text lists do."""
     return "".join(" ".join(f"{v:.9g}" for v in row) + "\n" for row in rows)
 
 
-def encode_normal_map(normals):
+def encode_normal_map(normals: ArrayLike) -> np.ndarray:
     """Unit normals (H, W, 3) -> uint16 (n + 1) / 2 codes; zero vectors map to mid-grey."""
     return np.rint(np.clip((np.asarray(normals) + 1.0) / 2.0, 0, 1) * 65535).astype(np.uint16)
 
 
-def write_set_folder(output, source_folder, filenames, directions, intensities, mask, sidecar,
-                     results, force=False, link_images=True):
+def write_set_folder(output: str, source_folder: str, filenames: Sequence[str],
+                     directions: np.ndarray, intensities: np.ndarray, mask: np.ndarray,
+                     sidecar: dict[str, Any], results: dict[str, Any], force: bool = False,
+                     link_images: bool = True) -> str:
     """Write a complete light set: the lists, ``mask.png``, the images and two JSON files.
 
     The images are symbolic links to ``source_folder``'s files (relative, so the pair can move

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+
 import numpy as np
 
 from ..errors import PhotofitError
@@ -11,7 +14,7 @@ __all__ = ["exposure_times_from_exif"]
 EXIF_IFD, EXIF_EXPOSURE_TIME = 0x8769, 0x829A
 
 
-def exposure_times_from_exif(paths):
+def exposure_times_from_exif(paths: Sequence[str | os.PathLike[str]]) -> list[float]:
     """Exposure times in seconds from the EXIF ExposureTime tag (0x829A) of JPEG/TIFF files.
 
     The tag is read from the Exif sub-IFD (where cameras write it) or from IFD0 (where TIFF

@@ -9,6 +9,7 @@ linear, so that ``photofit fit`` reads the result without further calibration.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -29,19 +30,20 @@ def _image_suffixes():
     return IMAGE_SUFFIXES + RAW_SUFFIXES
 
 
-def read_profile(path):
+def read_profile(path: str | os.PathLike[str]) -> CalibrationProfile:
     """A calibration profile from its JSON file (every error names the file and the field)."""
     path = os.fspath(path)
     return CalibrationProfile.from_dict(read_json_object(path, "a calibration profile"),
                                         where=path)
 
 
-def write_profile(path, profile, force=False):
+def write_profile(path: str | os.PathLike[str], profile: CalibrationProfile,
+                  force: bool = False) -> None:
     """Write a profile as JSON (atomically; an existing file only with ``force``)."""
     write_json(path, profile.to_dict(), force)
 
 
-def read_frame(path, what):
+def read_frame(path: str | os.PathLike[str], what: str) -> tuple[np.ndarray, int]:
     """One calibration frame as stored, (H, W, 3) float32 in [0, 1], and its bit depth."""
     try:
         return read_image(path)
@@ -66,7 +68,9 @@ def _bracket_from_sidecar(path):
     return [os.path.join(folder, name) for _, name in frames], [float(v) for v, _ in frames]
 
 
-def read_bracket(paths, exposure_times=None):
+def read_bracket(paths: Sequence[str | os.PathLike[str]],
+                 exposure_times: Sequence[float] | None = None
+                 ) -> tuple[list[np.ndarray], list[float], Sequence[str | os.PathLike[str]]]:
     """An exposure bracket: 8-bit frames and their exposure times.
 
     Parameters
@@ -119,7 +123,10 @@ def _inputs(paths):
     return found
 
 
-def linearize_files(profile, paths, output_folder, force=False, progress=None):
+def linearize_files(profile: CalibrationProfile, paths: Sequence[str | os.PathLike[str]],
+                    output_folder: str | os.PathLike[str],
+                    force: bool = False,
+                    progress: Callable[[int, int], None] | None = None) -> list[str]:
     """Apply one profile to many images; returns the written image paths.
 
     For ``NAME.ext`` it writes ``NAME.exr`` (linear), ``NAME_clipped.png`` and, when the image

@@ -15,6 +15,7 @@ calibrate is the colour (a chart) and the vignetting (a flat field); the tone cu
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import numpy as np
 
@@ -27,7 +28,7 @@ RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".nrw", ".arw", ".raf", ".orf", 
                 ".srw", ".3fr", ".iiq", ".erf", ".kdc", ".mrw", ".x3f")
 
 
-def is_raw(path):
+def is_raw(path: str | os.PathLike[str]) -> bool:
     """Whether ``path``'s suffix is a camera RAW format."""
     return os.path.splitext(os.fspath(path))[1].lower() in RAW_SUFFIXES
 
@@ -41,13 +42,13 @@ def _open(path):
         raise PhotofitError(f"{path}: not a camera RAW file LibRaw can read ({exc})") from None
 
 
-def raw_size(path):
+def raw_size(path: str | os.PathLike[str]) -> tuple[int, int]:
     """(width, height) of the developed image, from the file's header."""
     with _open(path) as raw:
         return int(raw.sizes.width), int(raw.sizes.height)
 
 
-def read_raw(path):
+def read_raw(path: str | os.PathLike[str]) -> tuple[np.ndarray, dict[str, Any]]:
     """Read a camera RAW file as linear float32 (H, W, 3) values in [0, 1].
 
     Returns
