@@ -22,7 +22,8 @@ parameters there.
 
 The gain is also dropped where it does not explain the residuals' structure
 (:func:`fit_gain`): on a centred sphere the rim effects of a material the model does not have
-(rough plastic's) are as radial as vignetting.
+(rough plastic's) are as radial as vignetting; and where its fall-off in the corners is under
+:data:`MIN_FALLOFF`, as large as effects no model here has (a pixel's footprint).
 
 The gain is kept when it is significant by BIC (:math:`m \ln(J(0)/J(\hat a)) > \ln m`, one
 parameter more, :math:`m` the residuals). Its uncertainty enters every other parameter's: with
@@ -48,8 +49,8 @@ import numpy as np
 
 from .refine import refine, tangent_basis
 
-__all__ = ["GAIN_STEP", "GAIN_LIMIT", "GainFit", "gain_basis", "profile_gain", "divided",
-           "fit_gain"]
+__all__ = ["GAIN_STEP", "GAIN_LIMIT", "MIN_FALLOFF", "GainFit", "gain_basis", "profile_gain",
+           "divided", "fit_gain"]
 
 #: The profile's step h in a (a 5% change of the gain in the corners).
 GAIN_STEP = 0.05
@@ -63,6 +64,12 @@ SAMPLE_PIXELS = 4096
 ROUNDS = 5
 #: |a| beyond this is not a lens's vignetting (the gain would vanish in the corners).
 GAIN_LIMIT = 0.9
+#: A gain below this fall-off in the corners is not kept: over a sphere it changes the values
+#: by a few tenths of a percent, as much as effects no model here has (the pixel's footprint
+#: on a curved surface, a renderer's reconstruction filter), which it then stands in for. On
+#: Mitsuba's ideal float diffuse sphere the profile finds a = -0.0044 (the light then 0.03 deg
+#: off, 1e-5 without it); left unmodelled, a fall-off of 1% moves the light 0.04 deg there.
+MIN_FALLOFF = 0.01
 
 
 def gain_basis(rows, cols, height, width):
@@ -275,6 +282,12 @@ def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censo
     start = shading
     gain, shading = profile_gain(values, normals, view, q, shading, lobe, robust, censored,
                                  q_censored)
+    if gain.kept and abs(gain.value) < MIN_FALLOFF:
+        gain = replace(gain, kept=False, value=0.0, sensitivity=None,
+                       reason=f"{abs(gain.value):.2%} in the corners, under the "
+                              f"{MIN_FALLOFF:.0%} a lens's vignetting is taken from: "
+                              "a misfit of the model, not the lens")
+        shading = start
     divided_values, divided_tails = values, censored
     if gain.kept:
         divided_values = divided(values, q, gain.value)[0]
