@@ -302,9 +302,9 @@ def test_fit_detect_sphere_on_a_no_ambient_photo_with_a_stand(tmp_path):
     assert np.hypot(found["u"] - centre[0], found["v"] - centre[1]) <= CENTRE_TOL_PX
     assert 0.3 < found["rim_fraction"] < 0.7  # the lit half of the rim, less the stand
     fitted = json.loads((tmp_path / "p_fit.json").read_text())["light"]["direction"]
-    # measured 1.96 deg: the auto tone curve takes gamma 1.76 on this sRGB photo, pulled by the
-    # stand in front of the sphere (0.35 deg with --tone-curve srgb): a known gap (#11)
-    assert np.degrees(np.arccos(np.dot(fitted, light.direction))) < 2.0
+    # measured 0.37 deg: the auto tone curve leaves the stand's pixels out (they miss a first
+    # fit) and takes sRGB (0.35 deg with --tone-curve srgb; 1.96 deg, gamma 1.76, before)
+    assert np.degrees(np.arccos(np.dot(fitted, light.direction))) < 1.1
     blank = subprocess.run([photofit, "fit", "blank.png", "--detect-sphere"], cwd=tmp_path,
                            capture_output=True, text=True, timeout=300)
     assert blank.returncode == 2 and blank.stderr.startswith(

@@ -55,7 +55,7 @@ from .lightset_solve import Problem as _Problem
 from .lightset_solve import statistics as _statistics
 from .sphere_refine import TRUSTED_PX
 
-__all__ = ["fit_set", "SET_MODELS", "set_threads"]
+__all__ = ["fit_set", "set_residuals", "SET_MODELS", "set_threads"]
 
 SET_MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
 _MODES = {"lambert": LAMBERT, "phong": PHONG, "blinn": BLINN}
@@ -166,13 +166,11 @@ def _candidates(data, used, names, lights, intensities, rho, alpha, gamma):
     return fits
 
 
-def _inconsistent_pixels(values, used, normals, view, name, state, encoded, limit=4.0):
-    r"""Pixels the fit misses in most of the images where they are lit.
+def _residual_norms(values, normals, view, name, state, encoded):
+    r"""Per image and pixel, :math:`|r_{kp}|` (RGB norm) and :math:`d_{kp} = \max(0, L_k\cdot N_p)`.
 
-    Per pixel p, the median over the images that light it (:math:`L_k\cdot N_p > 0.1`) of
-    :math:`|r_{kp}| / s`, with :math:`s` = 1.4826 MAD of all lit residuals; above ``limit``
-    the pixel is not the sphere's (a highlight misfit or noise moves with the light, an
-    occluder does not).
+    The model is the module's: :math:`m = I_k(\rho\, d + \sigma\, s) + \alpha`, encoded as
+    :math:`m^{1/\gamma}` when ``encoded``.
     """
     lights, intensities, shared = state
     residual = np.empty(values.shape[:2], np.float32)  # image by image: (P, 3) at a time
@@ -185,6 +183,44 @@ def _inconsistent_pixels(values, used, normals, view, name, state, encoded, limi
                                    lobe=name)
             m += intensities[k] * shared[_SIGMA] * lobe[:, None]
         if encoded:
+    return residual, d
+
+
+def set_residuals(values, normals, view, fit):
+    """The RGB norm of the residual of a :func:`fit_set` result at each image's pixels.
+
+    Parameters
+    ----------
+    values : (K, P, 3) array
+        The values ``fit`` was fitted to (encoded ones when it estimated the gamma).
+    normals, view : (P, 3) arrays
+    fit : dict
+        :func:`fit_set`'s result.
+
+    Returns
+    -------
+    (K, P) float32 array
+    """
+    values = np.asarray(values, np.float32)
+    if values.ndim == 2:
+        values = values[None]
+    shared = np.zeros(_SHARED)
+    shared[_RHO], shared[_SIGMA], shared[_ALPHA] = fit["rho"], fit["sigma"], fit["alpha"]
+    shared[_LOGN], shared[_GAMMA] = np.log(fit["shininess"]), fit["gamma"]
+    state = (np.asarray(fit["lights"]), np.asarray(fit["intensities"]), shared)
+    return _residual_norms(values, np.asarray(normals, float), np.asarray(view, float),
+                           fit["model"], state, fit["fit_gamma"])[0]
+
+
+def _inconsistent_pixels(values, used, normals, view, name, state, encoded, limit=4.0):
+    r"""Pixels the fit misses in most of the images where they are lit.
+
+    Per pixel p, the median over the images that light it (:math:`L_k\cdot N_p > 0.1`) of
+    :math:`|r_{kp}| / s`, with :math:`s` = 1.4826 MAD of all lit residuals; above ``limit``
+    the pixel is not the sphere's (a highlight misfit or noise moves with the light, an
+    occluder does not).
+    """
+    residual, d = _residual_norms(values, normals, view, name, state, encoded)
             m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
         residual[k] = np.sqrt(np.sum((values[k] - m) ** 2, axis=1))
     lit = used & (d > 0.1)

@@ -30,6 +30,10 @@ SRGB_TOLERANCE = 0.005
 #: How far apart (relative) the gammas of the whole disc and of its centre (N.V > 0.5) may be
 #: for the estimate to be trusted (measured on exact-model 8-bit spheres: 0.02-1.1%).
 CONSISTENCY = 0.03
+#: Residuals of a first one-image fit beyond this many robust standard deviations are not the
+#: sphere's (a stand, a clamp) and are left out of the tone tests (:func:`sphere_tone`).
+OUTLIER_SIGMA = 5.0
+ROUNDS = 3
 
 
 @dataclass(frozen=True)
@@ -150,11 +154,12 @@ def sphere_tone(choice, stored, camera, centre, radius, mask=None):
     disc = sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
     stored = disc.values(stored)
     try:
-        srgb = gamma_from_sphere(decode(stored, "srgb"), disc.normals, disc.view)
+        kept = _sphere_pixels(stored, disc)
+        srgb = gamma_from_sphere(decode(stored, "srgb"), disc.normals, disc.view, used=kept)
         if abs(srgb["gamma"] - 1.0) <= max(SRGB_TOLERANCE, 3 * srgb["gamma_std"]):
             return "srgb", 2.2, {**srgb, "curve": "srgb"}
-        estimate = gamma_from_sphere(stored, disc.normals, disc.view)
-        centre = ~np.any(stored >= 0.99, axis=-1) & (np.sum(disc.normals * disc.view, 1) > 0.5)
+        estimate = gamma_from_sphere(stored, disc.normals, disc.view, used=kept)
+        centre = kept & (np.sum(disc.normals * disc.view, 1) > 0.5)
         inner = gamma_from_sphere(stored, disc.normals, disc.view, used=centre)
     except PhotofitError:
         return "srgb", 2.2, None
@@ -163,6 +168,36 @@ def sphere_tone(choice, stored, camera, centre, radius, mask=None):
     if not abs(inner["gamma"] / estimate["gamma"] - 1.0) <= CONSISTENCY:
         return "srgb", 2.2, None
     return "gamma", float(estimate["gamma"]), {**estimate, "curve": "gamma"}
+
+
+def _sphere_pixels(stored, disc):
+    r"""The disc's pixels that are the sphere's: not clipped, and not far off a first fit.
+
+    One image cannot show a stand or a clamp in front of the sphere by consistency (as a set
+    does, :func:`photofit.fit.lightset.fit_set`'s ``reject_pixels``), but it misses a first
+    fit (the power law on the stored values, Huber-weighted) by more than the noise: pixels
+    whose residual exceeds :data:`OUTLIER_SIGMA` robust standard deviations
+    (:math:`s = 1.4826\,\mathrm{median}|r|`) are left out, grown by 2 px (an occluder's edge
+    pixels are part covered), before the tone tests.
+    """
+    from scipy import ndimage
+
+    from .lightset import fit_set, set_residuals
+
+    used = ~np.any(stored >= 0.99, axis=-1)
+    kept = used
+    for _ in range(ROUNDS):
+        first = fit_set(stored[None], kept[None], disc.normals, disc.view, fit_gamma=True)
+        residual = set_residuals(stored, disc.normals, disc.view, first)[0]
+        scale = 1.4826 * np.median(residual[kept]) + 1e-12
+        far = used & (residual > OUTLIER_SIGMA * scale)
+        image = np.zeros(disc.shape, bool)
+        image.ravel()[disc.pixels[far]] = True
+        far = ndimage.binary_dilation(image, iterations=2).ravel()[disc.pixels]
+        if np.array_equal(used & ~far, kept):
+            break
+        kept = used & ~far
+    return kept
 
 
 def set_tone(choice, stored, used, normals, view, jobs=None):
