@@ -26,6 +26,8 @@ own 32 x 32 quadrature over visible normals) and interpolates linearly in :math:
 
 from __future__ import annotations
 
+import base64
+
 import numpy as np
 from numba import njit
 
@@ -106,16 +108,12 @@ def transmittance_table(distribution, n_u=96, n_phi=96):
 
 def encode_table(tables):
     """The stored form of the (2, 65, 64) tables (GGX, Beckmann): base64 of uint16."""
-    import base64
-
     quantised = np.round(np.clip(tables, 0.0, 1.0) * _SCALE).astype("<u2")
     return base64.b64encode(quantised.tobytes()).decode("ascii")
 
 
 def decode_table(text):
     """The (2, 65, 64) float64 tables from :func:`encode_table`'s text."""
-    import base64
-
     raw = np.frombuffer(base64.b64decode(text), "<u2").astype(np.float64) / _SCALE
     return raw.reshape(2, len(LOG_ALPHA_NODES), len(MU_NODES))
 

@@ -25,7 +25,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..camera import OrthographicCamera, look_at
 from ..errors import PhotofitError
+from ..model import shade
+from . import Rendering, gbuffer, project_mesh, rasterize, render
 
 __all__ = ["light_camera", "cast_shadow_mask", "render_with_shadows", "is_convex",
            "SHADOW_MAP_SIZE"]
@@ -36,8 +39,6 @@ SHADOW_MAP_SIZE = 1024
 
 def light_camera(mesh, light_direction_world, size=SHADOW_MAP_SIZE):
     """The orthographic camera that sees the whole mesh from the light, looking along -L."""
-    from ..camera import OrthographicCamera, look_at
-
     direction = np.asarray(light_direction_world, float)
     direction = direction / np.linalg.norm(direction)
     lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
@@ -65,8 +66,6 @@ def cast_shadow_mask(mesh, camera, light, size=SHADOW_MAP_SIZE, bias_texels=1.5)
     bias_texels : float
         :math:`b_{px}` of the slope-scaled depth bias.
     """
-    from . import gbuffer, project_mesh, rasterize
-
     screen = project_mesh(mesh, camera)
     view = gbuffer(rasterize(screen, camera), screen)
     mask = np.zeros(camera.shape, bool)
@@ -98,9 +97,6 @@ def render_with_shadows(mesh, camera, material, light, shading="phong", size=SHA
     shadow : (H, W) bool
         The cast-shadow mask.
     """
-    from ..model import shade
-    from . import Rendering, render
-
     frame = render(mesh, camera, material, light, shading, cull)
     shadow = cast_shadow_mask(mesh, camera, light, size) & frame.mask
     if not shadow.any():

@@ -17,6 +17,8 @@ normal-map geometry, :func:`photofit.geometry_normals.normal_map_surface`).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
@@ -61,6 +63,7 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
         ``estimate`` (:class:`~photofit.stereo.lambert.NormalEstimate`), ``albedo_rgb``
         (P, 3) and ``summary`` (JSON-ready).
     """
+    # start-up cost: the numba kernels; `import photofit.stereo` stays light
     from .lambert import channel_albedo, grey_observations, robust_lambert, woodham
 
     check_choice("method", method, METHODS)
@@ -82,9 +85,9 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
         estimate = robust_lambert(grey[keep], directions, ambient_column, observed[keep])
     estimate, keep = _measured(estimate, keep)
     if method == "refined":
-        from tqdm import tqdm
+        from tqdm import tqdm  # start-up cost: tqdm, only for the refinement
 
-        from .refine import REFINE_ROUNDS, refine_normals
+        from .refine import REFINE_ROUNDS, refine_normals  # start-up cost: the numba kernels
 
         with tqdm(total=REFINE_ROUNDS, desc="refining", unit="round",
                   disable=None if progress else True, leave=False) as bar:
@@ -92,6 +95,7 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
                                       ambient_column, observed[keep], lobe,
                                       progress=bar.update)
         estimate, keep = _measured(estimate, keep)
+    # start-up cost: photofit.model loads the numba kernels
     from ..model import diffuse_factor, specular_factor
 
     light = np.asarray(directions, float)
@@ -139,8 +143,6 @@ def _measured(estimate, keep):
 
 
 def _subset(estimate, rows):
-    from dataclasses import replace
-
     return replace(estimate, normals=estimate.normals[rows], albedo=estimate.albedo[rows],
                    ambient=None if estimate.ambient is None else estimate.ambient[rows],
                    std_deg=estimate.std_deg[rows], weights=estimate.weights[rows])
@@ -148,8 +150,6 @@ def _subset(estimate, rows):
 
 def _scatter(estimate, keep):
     """The estimate over every pixel: NaN normals, zero albedo, infinite error elsewhere."""
-    from dataclasses import replace
-
     def full(array, fill):
         out = np.full((len(keep),) + array.shape[1:], fill, float)
         out[keep] = array

@@ -17,6 +17,15 @@ import tracemalloc
 
 import numpy as np
 
+from ..model import Light, Material
+from ..raster import render
+from ..synth.capture import exact_normals
+from ..synth.lightset import spread_lights
+from ..synth.scene import mesh_scene, pose_matrix
+from ..synth.sensor import Sensor
+from . import angular_errors, estimate_normals
+from .lambert import grey_observations
+
 __all__ = ["make_set", "run_stereo_benchmark", "format_table"]
 
 #: Margin of the framing that makes the capsule cover about 15,000 pixels of 612x512.
@@ -25,13 +34,6 @@ FRAMING_MARGIN = 2.75
 
 def make_set(lights=96, width=612, height=512, seed=0):
     """(values (K, P, 3) float32, truth (P, 3), directions, intensities)."""
-    from ..model import Light, Material
-    from ..raster import render
-    from ..synth.capture import exact_normals
-    from ..synth.lightset import spread_lights
-    from ..synth.scene import mesh_scene, pose_matrix
-    from ..synth.sensor import Sensor
-
     material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=50.0, surface_colour=[0.9, 0.6, 0.4])
     mesh = os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench", "capsule.obj")
     scene = mesh_scene(mesh, material, Light(ambient=[0, 0, 0]), width, height,
@@ -65,9 +67,6 @@ def _measure(call, repeats):
 def run_stereo_benchmark(lights=96, width=612, height=512, repeats=3, refine=True):
     """Rows of ``{"name", "time_s", "ratio", "peak_mib", "mean_error_deg"}``, and the set's
     ``{"images", "pixels"}``."""
-    from . import angular_errors, estimate_normals
-    from .lambert import grey_observations
-
     values, truth, directions, intensities = make_set(lights, width, height)
     estimate_normals(values[:, :64], directions, intensities, method="refined")  # JIT warm-up
 

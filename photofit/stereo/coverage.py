@@ -17,6 +17,15 @@ import os
 
 import numpy as np
 
+from ..model import Light, Material
+from ..raster import render
+from ..synth.capture import exact_normals
+from ..synth.lightset import spread_lights
+from ..synth.scene import mesh_scene, pose_matrix
+from ..synth.sensor import Sensor
+from . import angular_errors, estimate_normals
+from .material import JACKKNIFE_GROUPS, material_with_jackknife
+
 __all__ = ["PARAMETERS", "render_frames", "coverage_study"]
 
 #: The parameters scored, in order: kd*C_s (R, G, B), ks*C_sp (R, G, B), n.
@@ -26,12 +35,6 @@ PARAMETERS = ("kd R", "kd G", "kd B", "ks R", "ks G", "ks B", "n")
 def render_frames(size=64, lights=12, ks=0.3, shininess=40.0, ambient=0.05):
     """Noise-free frames of the capsule: (frames (K, P, 3), directions, intensities, truth (7,),
     normals (P, 3))."""
-    from ..model import Light, Material
-    from ..raster import render
-    from ..synth.capture import exact_normals
-    from ..synth.lightset import spread_lights
-    from ..synth.scene import mesh_scene, pose_matrix
-
     colour = np.array([0.9, 0.6, 0.4])
     material = Material(kd=0.7, ka=0.5, ks=ks, shininess=shininess, surface_colour=colour)
     mesh = os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench", "capsule.obj")
@@ -59,10 +62,6 @@ def coverage_study(seeds, size=64, lights=12, groups=None):
         across seeds; ``se_ratio``: each interval's mean standard error over that spread
         (``classical``, ``jackknife``); ``pixels``; ``mean_normal_error_deg``.
     """
-    from ..synth.sensor import Sensor
-    from . import angular_errors, estimate_normals
-    from .material import JACKKNIFE_GROUPS, material_with_jackknife
-
     groups = groups or JACKKNIFE_GROUPS
     clean, directions, intensities, truth, true_normals = render_frames(size, lights)
     sensor = Sensor(bit_depth=16, full_well=20000, read_noise=5)

@@ -65,6 +65,7 @@ def integrate_normals(normals, mask, pixel_size=(1.0, 1.0), method="poisson"):
 
 
 def _poisson(p, q, mask):
+    # start-up cost: SciPy's sparse solver, only for this method
     from scipy.sparse import coo_matrix, identity
     from scipy.sparse.linalg import spsolve
 
@@ -97,7 +98,7 @@ def _poisson(p, q, mask):
 
 
 def _frankot_chellappa(p, q):
-    from scipy import fft
+    from scipy import fft  # start-up cost: SciPy's FFT, only for this method
 
     height, width = p.shape
     wx = 2 * np.pi * fft.fftfreq(width)[None, :]
@@ -144,7 +145,7 @@ def normal_map_mesh(normals, mask, camera, depth=None):
     photofit.mesh.TriangleMesh
         In world coordinates.
     """
-    from ..mesh import TriangleMesh
+    from ..mesh import TriangleMesh  # start-up cost: photofit.mesh loads the numba kernels
 
     normals = np.asarray(normals, np.float64)
     mask = np.asarray(mask, bool)

@@ -175,7 +175,7 @@ def fit_noise_model(residual, expected, weights, bins=8, relative_floor=1e-7):
     non-negative least squares over the bins. :math:`s_0` is at least ``relative_floor`` of
     the largest expected value (float precision of noise-free data, or the model's own).
     """
-    from scipy.optimize import nnls
+    from scipy.optimize import nnls  # start-up cost: scipy.optimize, only for the noise model
 
     flat_r, flat_x, flat_w = residual.ravel(), expected.ravel(), weights.ravel()
     stride = max(1, len(flat_r) // 200_000)  # the medians need no more samples than this

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PhotofitError
+from ..fit.joint import fit_known_lights
 
 __all__ = ["JACKKNIFE_GROUPS", "material_with_jackknife"]
 
@@ -42,7 +43,7 @@ _BLOCKS = ("diffuse_rgb", "specular_rgb", "ambient_rgb", "shininess", "gamma")
 
 
 def _t975(dof):
-    from scipy.stats import t
+    from scipy.stats import t  # start-up cost: scipy.stats, only for the intervals
 
     return float(t.ppf(0.975, dof))
 
@@ -66,8 +67,6 @@ def material_with_jackknife(values, normals, view, directions, intensities=None,
         jackknife, and ``uncertainty``: the method, G, the t quantile, and the classical
         standard errors it replaced.
     """
-    from ..fit.joint import fit_known_lights
-
     if int(groups) != groups or groups < 2:
         raise PhotofitError(f"groups: must be a whole number >= 2, got {groups}")
     values = np.asarray(values)

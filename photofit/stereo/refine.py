@@ -85,6 +85,7 @@ def profile_material(grey, light, normals, view, weights, ambient_column=None, l
     strength : float
     shininess : float
     """
+    # start-up cost: scipy.optimize, only for the refinement
     from scipy.optimize import minimize_scalar
 
     diffuse = diffuse_factor(light[None], normals[:, None])
