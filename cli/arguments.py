@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 
 #: The largest magnitude of a coefficient, an intensity or a coordinate given on the command
 #: line (1e308 would overflow the moment it is squared).
@@ -189,8 +190,6 @@ def float_list(count=None, low=-LARGEST, high=LARGEST, longest=1000):
 def cores():
     """The CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where the
     system has none)."""
-    import os
-
     try:
         return max(len(os.sched_getaffinity(0)), 1)
     except (AttributeError, OSError):

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import os
+
+from photofit.errors import PhotofitError
+
 from .arguments import cores, int_list_upto, name_list, positive_int, whole_number
+from .choices import SHADING_MODES
 
 
 def add_parser(commands):
-    from .choices import SHADING_MODES
-
     p = commands.add_parser("bench", help="run a benchmark",
                             description="Benchmarks. 'speed' and 'fit' compare photofit with a "
                                         "peer in the same process and print the ratio; 'run' "
@@ -97,12 +100,13 @@ def add_parser(commands):
 
 
 def run_mitsuba(args):
+    # optional dependency: Mitsuba loads only when it renders, not for --help
     from photofit.bench.mitsuba_check import format_table, run_mitsuba_check, standard_cases
-    from photofit.errors import PhotofitError
 
     if not 32 <= args.size <= 2048:
         raise PhotofitError(f"--size: must be in 32..2048, got {args.size}")
     if args.json:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io import check_output_path
 
         check_output_path(args.json, False)
@@ -118,6 +122,7 @@ def run_mitsuba(args):
     print()
     print(format_table(rows))
     if args.json:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.files import write_json
 
         write_json(args.json, {"schema": "photofit.bench.mitsuba", "schema_version": 1,
@@ -125,9 +130,11 @@ def run_mitsuba(args):
 
 
 def run_lights(args):
+    # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.bench.lightset_speed import format_lightset_table, run_lightset_benchmark
 
     if args.accuracy:
+        # start-up cost: NumPy loads when the command runs, not for --help
         from photofit.bench.lightset_speed import format_accuracy_table, run_lightset_accuracy
 
         print(format_accuracy_table(run_lightset_accuracy()))
@@ -142,8 +149,8 @@ def run_lights(args):
 
 
 def run_cli(args):
+    # start-up cost: loaded when the command runs, not for --help
     from photofit.bench.cli_speed import format_cli_table, run_cli_benchmark
-    from photofit.errors import PhotofitError
 
     if not 1 <= args.repeats <= 100:
         raise PhotofitError("--repeats: must be in 1..100")
@@ -191,8 +198,8 @@ def add_run_parser(kinds):
 
 
 def run_speed(args):
+    # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.bench.speed import cold_start_report, format_table, run_speed_benchmark
-    from photofit.errors import PhotofitError
 
     if args.repeats < 1:
         raise PhotofitError("--repeats: must be at least 1")
@@ -221,8 +228,8 @@ def run_speed(args):
 
 
 def run_fit(args):
+    # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.bench.fit_speed import format_fit_report, run_in_one_core
-    from photofit.errors import PhotofitError
 
     if args.repeats < 1:
         raise PhotofitError("--repeats: must be at least 1")
@@ -232,6 +239,7 @@ def run_fit(args):
 
 
 def run_stereo(args):
+    # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.stereo.bench import format_table, run_stereo_benchmark
 
     print("rendering the set and timing (the refinement takes a while) ...", flush=True)
@@ -241,6 +249,7 @@ def run_stereo(args):
 
 
 def run_matrix(args):
+    # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.bench.matrix import load_definition
     from photofit.bench.runner import format_report, run_benchmark
 
@@ -258,11 +267,9 @@ def run_matrix(args):
 
 
 def run_summary(args):
-    import os
-
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.bench.results import read_rows
     from photofit.bench.summary import write_summaries
-    from photofit.errors import PhotofitError
 
     if not os.path.isdir(args.folder):
         raise PhotofitError(f"{args.folder}: no such benchmark folder")

@@ -6,6 +6,8 @@ from __future__ import annotations
 import os
 import sys
 
+from photofit.errors import PhotofitError
+
 from .arguments import add_output_arguments, finite_float, float_list, number
 
 
@@ -107,8 +109,8 @@ def _summary(profile):
 
 
 def run(args):
+    # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.calibrate.estimate import make_profile
-    from photofit.errors import PhotofitError
     from photofit.fit.lights import light_from_sphere
     from photofit.io.files import check_output_path
     from photofit.io.profile import read_bracket, read_frame, write_profile
@@ -152,6 +154,7 @@ def run(args):
                            chart=frames.get("chart"), bit_depth=bit_depth, inputs=inputs,
                            labels=labels)
     if args.light_sphere:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.geometry import sphere_surface
         from photofit.pipeline.capture import capture_scene
 
@@ -171,6 +174,7 @@ def run(args):
 
 
 def run_linearize(args):
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.profile import linearize_files, read_profile
 
     profile = read_profile(args.calib)

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import os
 
+from photofit.errors import PhotofitError
+
 from .arguments import add_jobs_argument, add_output_arguments, intensity_rgb, non_negative_rgb
+from .choices import MODELS
 
 
 def add_parser(commands):
-    from .choices import MODELS
-
     p = commands.add_parser(
         "fit", help="fit the light and the Lambert/Phong material of a capture",
         description="Fit the light direction and the lecture notes' material (Lambert: kd, ka, "
@@ -90,9 +91,9 @@ def _summary(result):
 
 def _fit_on_normal_map(args, mask, profile):
     """``fit IMAGE --normals FILE``: the image on a normal map (photofit.geometry_normals)."""
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.camera import OrthographicCamera, camera_from_dict
     from photofit.clip import DEFAULT_CLIP, ClipPolicy
-    from photofit.errors import PhotofitError
     from photofit.fit import fit
     from photofit.io.capture import find_sidecar, load_sidecar
     from photofit.io.images import read_image
@@ -130,9 +131,9 @@ def _fit_on_normal_map(args, mask, profile):
 
 
 def run(args):
-    import numpy as np
+    import numpy as np  # start-up cost: NumPy loads when the command runs, not for --help
 
-    from photofit.errors import PhotofitError
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.files import display_name, output_transaction, write_json, write_text
     from photofit.pipeline.capture import fit_capture
 
@@ -153,6 +154,7 @@ def run(args):
     for path in [output] + ([report] if report else []):
         check_output_path(path, force=True)
     if os.path.isdir(args.capture):
+        # start-up cost: NumPy loads when the command runs, not for --help
         from photofit.pipeline.lightset import fit_light_set
 
         ignored = [flag for flag, given in (("--detect-sphere", args.detect_sphere),
@@ -162,7 +164,7 @@ def run(args):
         if ignored:
             raise PhotofitError(f"{ignored[0]}: not available for a folder (the joint fit uses "
                                 "the folder's sphere, listed lights and intensities)")
-        from tqdm import tqdm
+        from tqdm import tqdm  # start-up cost: tqdm loads only with a progress bar
 
         with tqdm(unit="image", disable=None, leave=False) as bar:
             def progress(done, total):
@@ -171,6 +173,7 @@ def run(args):
 
             profile = None
             if args.calib:
+                # start-up cost: the numba kernels load when the command runs, not for --help
                 from photofit.io.profile import read_profile
 
                 profile = read_profile(args.calib)
@@ -193,11 +196,13 @@ def run(args):
         return 0
     mask = None
     if args.mask:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.images import read_mask
 
         mask = read_mask(args.mask)
     profile = None
     if args.calib:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.profile import read_profile
 
         profile = read_profile(args.calib)
@@ -205,6 +210,7 @@ def run(args):
     if args.normals:
         result, normal_map = _fit_on_normal_map(args, mask, profile)
     elif args.detect_sphere:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.pipeline.capture import fit_detected_sphere
 
         try:
@@ -224,6 +230,7 @@ def run(args):
                              args.ambient, robust=not args.no_robust, profile=profile)
     page = None
     if result and report:  # built before anything is written: a report error leaves nothing
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.report import build_report
 
         try:

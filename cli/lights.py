@@ -5,14 +5,16 @@ from __future__ import annotations
 import os
 import sys
 
+from photofit.errors import PhotofitError
+
+from .arguments import add_jobs_argument, add_output_arguments
+from .choices import SET_MODELS, TONE_CURVES
+
 OUTPUT_LISTS = ("filenames.txt", "light_directions.txt", "light_intensities.txt", "mask.png",
                 "photofit.json", "lights.json")
 
 
 def add_parser(commands):
-    from .arguments import add_jobs_argument, add_output_arguments
-    from .choices import SET_MODELS, TONE_CURVES
-
     p = commands.add_parser(
         "lights", help="calibrate the lights of a photo set from its sphere",
         description="Estimate the light direction and relative intensity of every image of a "
@@ -59,7 +61,7 @@ def add_parser(commands):
 
 def check_output_folder(folder, names, force):
     """Refuse, before the work, an output folder that is a file or holds one of ``names``."""
-    from photofit.errors import PhotofitError
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.files import check_output_path
 
     if os.path.exists(folder) and not os.path.isdir(folder):
@@ -72,7 +74,7 @@ def check_output_folder(folder, names, force):
 
 
 def _progress():
-    from tqdm import tqdm
+    from tqdm import tqdm  # start-up cost: tqdm loads only with a progress bar
 
     bar = {}
 
@@ -87,9 +89,9 @@ def _progress():
 
 
 def run(args):
-    import numpy as np
+    import numpy as np  # start-up cost: NumPy loads when the command runs, not for --help
 
-    from photofit.errors import PhotofitError
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.files import check_output_path
     from photofit.pipeline.lightset import calibrate_light_set
 
@@ -110,6 +112,7 @@ def run(args):
     if args.calib:
         if args.tone_curve is not None:
             raise PhotofitError("--tone-curve: --calib undoes the tone curve already")
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.profile import read_profile
 
         profile = read_profile(args.calib)
@@ -128,9 +131,11 @@ def run(args):
     baseline = result.get("alone_errors_deg")
     page = None
     if args.report:  # built before anything is written
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.report.lightset import lightset_report
 
         page = lightset_report(result, result["light_set"], jobs=args.jobs)
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.diligent import write_set_folder
     from photofit.pipeline.lightset import lights_json, set_sidecar, sphere_mask
 
@@ -165,6 +170,7 @@ def run(args):
                   f"{np.max(baseline):.3f}°")
     print(f"wrote {len(result['filenames'])} lights to {os.path.join(args.output, '')}")
     if page is not None:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.files import write_text
 
         write_text(args.report, page, args.force)

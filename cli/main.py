@@ -13,6 +13,10 @@ import argparse
 import os
 import signal
 import sys
+import warnings
+
+from photofit import __version__
+from photofit.errors import PhotofitError
 
 from . import bench as bench_command
 from . import calibrate as calibrate_command
@@ -38,8 +42,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser():
-    from photofit import __version__
-
     parser = _Parser(prog="photofit",
                      description="Photometric calibration and Lambert/Phong shading fitter, "
                                  "with a CPU scanline shader.")
@@ -94,17 +96,17 @@ def _terminate(signum, frame):
 def _quiet_libraries():
     """numpy's RuntimeWarnings and OpenCV's log lines stay off stderr (photofit checks the
     values it computes; a warning line would be a second line on stderr)."""
-    import warnings
-
     os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
     warnings.filterwarnings("ignore", category=RuntimeWarning)
 
 
 def _apply_limits(args):
     if args.max_pixels is not None:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.images import set_max_pixels
 
         set_max_pixels(args.max_pixels)
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.files import set_limit
 
     for name, value in (("json_bytes", args.max_json_bytes),
@@ -125,8 +127,6 @@ def _threads_sleep_when_idle():
 
 def main(argv=None):
     """Run the command line; returns the exit status."""
-    from photofit.errors import PhotofitError
-
     _threads_sleep_when_idle()
 
     parser = build_parser()
@@ -149,6 +149,7 @@ def main(argv=None):
             pass
         return 0
     except OSError as exc:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.files import display_name
 
         where = f"{display_name(exc.filename)}: " if getattr(exc, "filename", None) else ""

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import os
 
+from photofit.errors import PhotofitError
+
+from .lights import check_output_folder
+
 #: Written out here (not imported) so that ``photofit --help`` imports nothing heavy; the
 #: tests check them against photofit.stereo's.
 METHODS = ("woodham", "robust", "refined")
@@ -56,10 +60,8 @@ def add_parser(commands):
 
 
 def run(args):
-    from photofit.errors import PhotofitError
+    # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.pipeline.normals import normals_from_folder, output_names, write_outputs
-
-    from .lights import check_output_folder
 
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise PhotofitError(f"{args.output}: exists and is not a folder")

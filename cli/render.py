@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import time
 
+from .choices import CULL_MODES, IMAGE_WRITE_SUFFIXES, SHADING_MODES, TONE_CURVES
 from .scene_args import add_scene_arguments, scene_from_args
 
 
 def add_parser(commands):
-    from .choices import CULL_MODES, IMAGE_WRITE_SUFFIXES, SHADING_MODES, TONE_CURVES
-
     p = commands.add_parser(
         "render", help="render a mesh or sphere with a material and a light",
         description="Render a mesh or a sphere with the lecture notes' Lambert/Phong model using "
@@ -41,6 +40,7 @@ def add_parser(commands):
 
 
 def run(args):
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io import check_output_path, write_image
     from photofit.raster import render
 
@@ -49,6 +49,7 @@ def run(args):
     start = time.perf_counter()
     shadowed = ""
     if args.shadows:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.raster.shadows import render_with_shadows
 
         rendering, shadow = render_with_shadows(scene.mesh, scene.camera, scene.material,

@@ -5,11 +5,10 @@ from __future__ import annotations
 import os
 
 from .arguments import whole_number
+from .choices import REPORT_SUBDIVISIONS
 
 
 def add_parser(commands):
-    from .choices import REPORT_SUBDIVISIONS
-
     p = commands.add_parser(
         "report", help="re-render a fit in flat, Gouraud and Phong shading, as an HTML page",
         description="Re-render the fitted light and material of a capture with photofit's "
@@ -40,6 +39,7 @@ def add_parser(commands):
 
 
 def run(args):
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.files import check_output_path, read_json_object
     from photofit.report import build_report, write_report
     from photofit.report.fit_data import check_fit_data
@@ -50,11 +50,13 @@ def run(args):
                           where=args.fit)
     profile = None
     if args.calib:
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.profile import read_profile
 
         profile = read_profile(args.calib)
     normals = None
     if args.normals:  # its size is checked against the capture's by the report
+        # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.io.normalmap import read_normal_map
 
         normals = read_normal_map(args.normals)

@@ -3,6 +3,8 @@ light and camera, and the library objects they describe."""
 
 from __future__ import annotations
 
+from photofit.errors import PhotofitError
+
 from .arguments import (
     direction,
     image_size,
@@ -12,12 +14,11 @@ from .arguments import (
     vector3,
     whole_number,
 )
+from .choices import MESH_SUFFIXES, PROJECTIONS, SHININESS_RANGE, SPECULAR_TINTS
 
 
 def add_scene_arguments(parser, default_subdivisions):
     """Add the geometry, material, light and camera groups to ``parser``."""
-    from .choices import MESH_SUFFIXES, PROJECTIONS, SHININESS_RANGE, SPECULAR_TINTS
-
     geometry = parser.add_argument_group("geometry")
     which = geometry.add_mutually_exclusive_group()
     which.add_argument("--sphere", action="store_true",
@@ -71,6 +72,7 @@ def add_scene_arguments(parser, default_subdivisions):
 
 
 def material_from_args(args):
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io import load_material
     from photofit.model import Material
 
@@ -82,6 +84,7 @@ def material_from_args(args):
 
 
 def light_from_args(args):
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.model import Light
 
     return Light(direction=args.light_dir, colour=args.light_colour,
@@ -90,11 +93,12 @@ def light_from_args(args):
 
 def scene_from_args(args):
     """The :class:`photofit.synth.scene.Scene` the arguments describe."""
-    from photofit.errors import PhotofitError
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.synth.scene import mesh_scene, pose_matrix, sphere_scene
 
     material = material_from_args(args)
     light = light_from_args(args)
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.images import _limits
 
     width, height = args.size

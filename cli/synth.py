@@ -4,8 +4,17 @@ from __future__ import annotations
 
 import os
 
+from photofit.errors import PhotofitError
+
 from .arguments import finite_float, float_list, vector3
+from .choices import RENDERERS, SENSOR_TONE_CURVES, SHADING_MODES
 from .scene_args import add_scene_arguments, scene_from_args
+from .synth_mitsuba import (
+    add_mitsuba_arguments,
+    check_renderer_flags,
+    mitsuba_capture_from_args,
+    mitsuba_light_set_options,
+)
 
 #: Sensor presets; explicit sensor flags override them.
 PRESETS = {
@@ -19,8 +28,6 @@ SENSOR_FLAGS = ("exposure", "gains", "colour_matrix", "vignetting", "full_well",
 
 
 def add_parser(commands):
-    from .choices import RENDERERS, SENSOR_TONE_CURVES, SHADING_MODES
-
     p = commands.add_parser(
         "synth", help="make a synthetic capture (image + JSON sidecar with the truth)",
         description="Render a sphere or a mesh with a renderer of your choice, pass it through a "
@@ -41,8 +48,6 @@ def add_parser(commands):
                              "mitsuba: Mitsuba 3's physically based BSDFs (--bsdf)")
     render.add_argument("--shading", choices=list(SHADING_MODES), default="phong",
                         help="shading mode for pyrender-phong and scanline (default phong)")
-
-    from .synth_mitsuba import add_mitsuba_arguments
 
     add_mitsuba_arguments(p)
     sensor = p.add_argument_group("camera sensor (flags override --preset)")
@@ -95,7 +100,7 @@ def add_parser(commands):
 
 
 def sensor_from_args(args):
-    from photofit.errors import PhotofitError
+    # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.synth.sensor import Sensor
 
     settings = dict(PRESETS[args.preset])
@@ -140,7 +145,7 @@ def _tuples(settings):
 
 
 def run(args):
-    from photofit.errors import PhotofitError
+    # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io import check_output_path
     from photofit.synth.capture import capture_paths, synthesize, write_capture
     from photofit.synth.lightset import spread_lights, write_light_set
@@ -149,7 +154,6 @@ def run(args):
         raise PhotofitError(f"--seed: must be >= 0, got {args.seed}")
     if args.bracket and max(abs(stops) for stops in args.bracket) > 16:
         raise PhotofitError("--bracket: stops must be within -16..16")
-    from .synth_mitsuba import check_renderer_flags
 
     check_renderer_flags(args)
     sensor = sensor_from_args(args)
@@ -162,6 +166,7 @@ def run(args):
         if args.shadows:  # the scanline shader with shadow mapping
             if args.renderer != "scanline":
                 raise PhotofitError(f"--shadows: needs --renderer scanline, not {args.renderer}")
+            # start-up cost: the numba kernels load when the command runs, not for --help
             from photofit.raster.shadows import render_with_shadows
 
             def shadowed(lit):
@@ -174,8 +179,6 @@ def run(args):
                 "material": scene.material.to_dict(),
                 "ambient": [float(a) for a in scene.light.ambient]}}
         if args.renderer == "mitsuba":
-            from .synth_mitsuba import mitsuba_light_set_options
-
             mitsuba = mitsuba_light_set_options(args, scene)
         write_light_set(args.output, scene, sensor, directions, intensities, args.renderer,
                         args.shading, args.seed, args.force, **mitsuba)
@@ -188,8 +191,6 @@ def run(args):
     check_output_path(args.output, args.force)
     check_output_path(stem + ".json", args.force)
     if args.renderer == "mitsuba":
-        from .synth_mitsuba import mitsuba_capture_from_args
-
         capture = mitsuba_capture_from_args(args, sensor)
     else:
         capture = synthesize(scene_from_args(args), sensor, args.renderer, args.shading,

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import math
 
+from photofit.errors import PhotofitError
+
 from .arguments import finite_float, vector3
+from .choices import BSDF_TYPES, DISTRIBUTIONS
+from .scene_args import scene_from_args
 
 #: Where each material flag goes in each Mitsuba BSDF (Mitsuba's parameter names).
 FLAG_PARAMETERS = {
@@ -25,8 +29,6 @@ NOTES_FLAGS = ("material", "kd", "ka", "ks", "shininess", "surface_colour", "spe
 
 def add_mitsuba_arguments(parser):
     """The ``mitsuba renderer`` group of ``photofit synth``."""
-    from .choices import BSDF_TYPES, DISTRIBUTIONS
-
     group = parser.add_argument_group(
         "mitsuba renderer (--renderer mitsuba: Mitsuba 3's own BSDFs instead of the notes' "
         "material flags)")
@@ -61,7 +63,7 @@ def add_mitsuba_arguments(parser):
 
 def bsdf_from_args(args):
     """The BSDF description the flags give (``check_bsdf`` validates it)."""
-    from photofit.errors import PhotofitError
+    # optional dependency: Mitsuba loads only when it renders, not for --help
     from photofit.synth.mitsuba_render import check_bsdf
 
     for name in NOTES_FLAGS:
@@ -84,8 +86,6 @@ def bsdf_from_args(args):
 
 def check_renderer_flags(args):
     """The Mitsuba flags are read only by ``--renderer mitsuba``: elsewhere they are an error."""
-    from photofit.errors import PhotofitError
-
     if args.renderer == "mitsuba":
         return
     for name in ("bsdf", *FLAG_PARAMETERS, "irradiance", "env_radiance"):
@@ -97,8 +97,6 @@ def check_renderer_flags(args):
 
 
 def _check(args):
-    from photofit.errors import PhotofitError
-
     if list(args.ambient) != [1.0, 1.0, 1.0]:
         raise PhotofitError("--ambient: not used by --renderer mitsuba (use --env-radiance)")
     if not 1 <= args.spp <= 4096:
@@ -109,7 +107,7 @@ def _check(args):
 def mitsuba_light_set_options(args, scene):
     """``render`` and ``truth`` for :func:`photofit.synth.lightset.write_light_set`: each light
     is Mitsuba's directional emitter of irradiance pi x its intensity."""
-    from photofit.errors import PhotofitError
+    # optional dependency: Mitsuba loads only when it renders, not for --help
     from photofit.synth.mitsuba_render import mitsuba_truth, render_mitsuba
 
     bsdf = _check(args)
@@ -131,9 +129,8 @@ def mitsuba_light_set_options(args, scene):
 
 def mitsuba_capture_from_args(args, sensor):
     """The capture ``photofit synth --renderer mitsuba`` writes."""
+    # optional dependency: Mitsuba loads only when it renders, not for --help
     from photofit.synth.mitsuba_capture import synthesize_mitsuba
-
-    from .scene_args import scene_from_args
 
     bsdf = _check(args)
     irradiance = args.irradiance or [math.pi * c for c in args.light_colour]
