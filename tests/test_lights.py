@@ -120,6 +120,27 @@ def test_joint_material_fit_over_images_with_known_lights():
     assert result["shininess"]["value"] == pytest.approx(truth["shininess"], rel=5e-3)
 
 
+def test_known_lights_refine_a_sphere_found_in_the_mask(tmp_path):
+    """photofit fit DIR without a sidecar: the mask's circle (0.1 px large) refined with the
+    material, as photofit lights does."""
+    from photofit.pipeline.lightset import fit_light_set
+
+    folder = tmp_path / "set"
+    shutil.copytree(SAMPLES / "lights12", folder)
+    (folder / "photofit.json").unlink()
+    data = fit_light_set(folder)
+    assert "refined on the set's shading" in data["assumed"]["sphere"], data["assumed"]
+    assert "radius 58.19 px" in data["assumed"]["sphere"]  # the truth: 58.18 (the mask: 58.28)
+    truth = json.loads((SAMPLES / "lights12" / "photofit.json").read_text())["truth"]
+    material = truth["material"]
+    albedo = material["kd"] * np.array(material["surface_colour"])
+    # measured 0.0026% and 0.0079% (the sphere as found: 0.11% and 0.19%)
+    np.testing.assert_allclose(data["diffuse_rgb"]["value"], albedo, rtol=1e-4)
+    np.testing.assert_allclose(data["specular_rgb"]["value"], material["ks"], rtol=3e-4)
+    assert data["shininess"]["value"] == pytest.approx(material["shininess"], rel=1e-3)
+    assert "sphere" not in data and "sphere_refused_px" not in data
+
+
 def exact_set(folder, bits=16, tone="linear", gamma=2.2, count=12, size=112):
     from photofit.model import Material
     from photofit.synth.lightset import spread_lights, write_exact_set

@@ -35,7 +35,7 @@ def _scalar(value, std):
 
 
 def fit_known_lights(values, normals, view, directions, intensities=None, model="auto",
-                     used=None, fit_gamma=False, jobs=None):
+                     used=None, fit_gamma=False, jobs=None, sphere=None):
     """Fit kd*C_s, ks, n and the ambient term to K images under known lights.
 
     Parameters
@@ -50,12 +50,18 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
     used : (K, P) bool array, optional
         Pixels to use (default: all).
 
+    sphere : photofit.fit.sphere_refine.SphereModel, optional
+        The sphere of these pixels, to refine with the material (one found in the images, by
+        its mask or its limb; not one known exactly): :func:`~photofit.fit.lightset.fit_set`'s
+        ``sphere``.
     Returns
     -------
     dict
         JSON-ready: ``model``, ``diffuse_rgb``, ``specular_rgb``, ``ambient_rgb`` (value, std,
         ci95), ``shininess`` (value, std, ci95), ``model_selection``, ``images``, ``pixels``,
-        ``residual_rmse``, ``fit_time_s`` (and ``gamma`` when fitted).
+        ``residual_rmse``, ``fit_time_s`` (and ``gamma`` when fitted); with ``sphere`` also
+        ``sphere`` (the refined one, or None when it was kept as found) and
+        ``sphere_refused_px``, as :func:`~photofit.fit.lightset.fit_set` gives them.
     """
     from .lightset import fit_set
 
@@ -69,7 +75,7 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
         raise PhotofitError("directions and intensities: one per image is needed")
     used = np.ones(values.shape[:2], bool) if used is None else used
     fit = fit_set(values, used, normals, view, model=model, lights=directions,
-                  intensities=intensities, fit_gamma=fit_gamma, jobs=jobs)
+                  intensities=intensities, fit_gamma=fit_gamma, jobs=jobs, sphere=sphere)
     specular = fit["model"] != "lambert"
     result = {"model": fit["model"], "diffuse_rgb": _block(fit["rho"], fit["rho_std"]),
               "specular_rgb": _block(fit["sigma"], fit["sigma_std"]) if specular else None,
@@ -80,5 +86,15 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
               "pixels": int(values.shape[1]), "residual_rmse": fit["residual_rmse"],
               "fit_time_s": fit["fit_time_s"]}
     if fit_gamma:
+    if sphere is not None:
+        refined, refused = fit.get("sphere"), fit["sphere_refused_px"]
+        result["sphere"] = None if refined is None else {
+            "circle_px": [float(x) for x in refined["circle_px"]],
+            "offset_px": [float(x) for x in refined["offset_px"]],
+            "offset_std_px": [float(x) for x in refined["offset_std_px"]],
+            "at_bound": bool(refined["at_bound"]),
+            "centre_camera": [float(x) for x in refined["centre_camera"]],
+            "radius": float(refined["radius"])}
+        result["sphere_refused_px"] = None if refused is None else [float(x) for x in refused]
         result["gamma"] = _scalar(fit["gamma"], fit["gamma_std"])
     return result

@@ -297,8 +297,9 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
 
     The tone curve follows :func:`photofit.fit.tone_choice.decide_tone_curve` (the sidecar's,
     else one gamma estimated from the set). The geometry is the set's sphere, or the object
-    of the normal map ``normals`` (:func:`photofit.pipeline.mapset.map_geometry`). Returns the
-    ``photofit.fit`` JSON data.
+    of the normal map ``normals`` (:func:`photofit.pipeline.mapset.map_geometry`); a sphere
+    found by its mask or limb (not a sidecar's) is refined with the material, as ``photofit
+    lights`` does, and ``assumed.sphere`` says so. Returns the ``photofit.fit`` JSON data.
     """
     from ..fit.joint import fit_known_lights
     from ..fit.tone_choice import apply_tone_curve, set_tone
@@ -330,9 +331,15 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     estimator = fit_known_lights
     if normals is not None:  # a map may be estimated: the jackknife counts its errors
         from ..stereo.material import material_with_jackknife as estimator
+    extra = {}
+    if normals is None:  # a sphere found by its mask or limb is refined with the material
+        extra["sphere"] = _sphere_model(geometry, samples)
     joint = estimator(linear, samples.surface.normals, samples.surface.view,
                       light_set.directions, light_set.intensities, model, used,
-                      fit_gamma=choice.estimated, jobs=jobs)
+                      fit_gamma=choice.estimated, jobs=jobs, **extra)
+    if extra.get("sphere") is not None:
+        geometry = _refined(geometry, {"sphere": joint.pop("sphere"),
+                                       "sphere_refused_px": joint.pop("sphere_refused_px")})
     tone = {"curve": "gamma" if choice.estimated else choice.curve, "source": choice.source}
     if choice.estimated:
         tone.update(gamma=joint["gamma"]["value"], gamma_ci95=joint["gamma"]["ci95"])
