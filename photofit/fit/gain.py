@@ -43,10 +43,11 @@ covariance of :math:`\theta`, the Schur complement of the joint one). The light'
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .diagnostics import STRUCTURED_RATIO
 from .refine import refine, tangent_basis
 
 __all__ = ["GAIN_STEP", "GAIN_LIMIT", "MIN_FALLOFF", "GainFit", "gain_basis", "profile_gain",
@@ -161,8 +162,6 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
     shading : ShadingFit
         The fit at :math:`\\hat a` (``shading`` itself when the gain is not kept).
     """
-    from dataclasses import replace
-
     every = max(1, len(values) // SAMPLE_PIXELS)
 
     def fit_at(a, coarse=False):
@@ -277,8 +276,6 @@ def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censo
     structure : dict or None
         ``structure_of`` of the returned fit (None without it).
     """
-    from dataclasses import replace
-
     start = shading
     gain, shading = profile_gain(values, normals, view, q, shading, lobe, robust, censored,
                                  q_censored)
@@ -309,8 +306,6 @@ def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censo
 
 def _unexplained(before, after):
     """Why a gain does not explain the residuals' structure (None when it does)."""
-    from .diagnostics import STRUCTURED_RATIO
-
     if before is None or after is None or before.get("block_ratio") is None \
             or after.get("block_ratio") is None:
         return None

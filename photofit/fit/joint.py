@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PhotofitError
+from .lightset import fit_set
 
 __all__ = ["fit_known_lights"]
 
@@ -49,11 +50,11 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
     model : {"auto", "lambert", "phong", "blinn", "auto-all"}
     used : (K, P) bool array, optional
         Pixels to use (default: all).
-
     sphere : photofit.fit.sphere_refine.SphereModel, optional
         The sphere of these pixels, to refine with the material (one found in the images, by
         its mask or its limb; not one known exactly): :func:`~photofit.fit.lightset.fit_set`'s
         ``sphere``.
+
     Returns
     -------
     dict
@@ -63,8 +64,6 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
         ``sphere`` (the refined one, or None when it was kept as found) and
         ``sphere_refused_px``, as :func:`~photofit.fit.lightset.fit_set` gives them.
     """
-    from .lightset import fit_set
-
     values = np.asarray(values, np.float32)
     if values.ndim != 3 or values.shape[2] != 3:
         raise PhotofitError(f"values: expected shape (K, P, 3), got {values.shape}")
@@ -86,6 +85,7 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
               "pixels": int(values.shape[1]), "residual_rmse": fit["residual_rmse"],
               "fit_time_s": fit["fit_time_s"]}
     if fit_gamma:
+        result["gamma"] = _scalar(fit["gamma"], fit["gamma_std"])
     if sphere is not None:
         refined, refused = fit.get("sphere"), fit["sphere_refused_px"]
         result["sphere"] = None if refined is None else {
@@ -96,5 +96,4 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
             "centre_camera": [float(x) for x in refined["centre_camera"]],
             "radius": float(refined["radius"])}
         result["sphere_refused_px"] = None if refused is None else [float(x) for x in refused]
-        result["gamma"] = _scalar(fit["gamma"], fit["gamma_std"])
     return result

@@ -19,6 +19,8 @@ import numpy as np
 
 from ..errors import PhotofitError
 from ..model import normalize
+from . import fit_surface
+from .chrome import chrome_blob
 
 __all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg",
            "light_from_sphere"]
@@ -34,8 +36,6 @@ class LightEstimate:
 
 def matte_light(values, surface, valid=None):
     """Light of one image of a matte (or glossy) sphere, from the fit of the notes' model."""
-    from . import fit_surface
-
     result = fit_surface(values, surface.normals, surface.view, valid)
     if not result:
         raise PhotofitError(result.message)
@@ -50,8 +50,6 @@ def chrome_light(values, surface, valid=None):
     :math:`L = 2(N\\cdot V)N - V`; ``valid`` False marks clipped pixels. The intensity is None
     when the highlight is clipped.
     """
-    from .chrome import chrome_blob
-
     clipped = None if valid is None else ~np.asarray(valid, bool)
     direction, intensity, _ = chrome_blob(values, surface.normals, surface.view, clipped)
     return LightEstimate(direction, intensity)
@@ -94,8 +92,6 @@ def light_from_sphere(profile, stored, surface, chrome=False, albedo=None):
         ``profile`` with ``light.direction`` and, when the albedo or the chart's irradiance is
         known, ``light.intensity`` (and with the albedo ``light.ambient``).
     """
-    from . import fit_surface
-
     if chrome and albedo is not None:
         raise PhotofitError("albedo: a chrome sphere has no diffuse albedo")
     if albedo is not None:

@@ -38,10 +38,12 @@ from __future__ import annotations
 
 import time
 
+import numba
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
 from ..model import SHININESS_RANGE, normalize, specular_factor
+from .lambert import fit_lambert
 from .lightset_kernels import BLINN, LAMBERT, PHONG
 from .lightset_solve import ALPHA as _ALPHA
 from .lightset_solve import GAMMA as _GAMMA
@@ -63,8 +65,6 @@ _MODES = {"lambert": LAMBERT, "phong": PHONG, "blinn": BLINN}
 
 def set_threads(jobs):
     """Use ``jobs`` threads for the kernel (None: numba's default)."""
-    import numba
-
     if jobs is not None:
         if int(jobs) != jobs or jobs < 1:
             raise PhotofitError(f"jobs: must be a whole number >= 1, got {jobs}")
@@ -77,8 +77,6 @@ def _linear(values, gamma):
 
 def _lambert_start(values, used, normals, gamma):
     """Per-image closed-form Lambert fits (on the linearised values): L_k, I_k, alpha."""
-    from .lambert import fit_lambert
-
     step = max(1, values.shape[1] // 4096)  # a start: an even sample of the pixels is enough
     values, used, normals = values[:, ::step], used[:, ::step], np.ascontiguousarray(
         normals[::step])
@@ -183,6 +181,8 @@ def _residual_norms(values, normals, view, name, state, encoded):
                                    lobe=name)
             m += intensities[k] * shared[_SIGMA] * lobe[:, None]
         if encoded:
+            m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
+        residual[k] = np.sqrt(np.sum((values[k] - m) ** 2, axis=1))
     return residual, d
 
 
@@ -221,8 +221,6 @@ def _inconsistent_pixels(values, used, normals, view, name, state, encoded, limi
     occluder does not).
     """
     residual, d = _residual_norms(values, normals, view, name, state, encoded)
-            m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
-        residual[k] = np.sqrt(np.sum((values[k] - m) ** 2, axis=1))
     lit = used & (d > 0.1)
     if lit.sum() < 100:
         return np.zeros(values.shape[1], bool)
@@ -247,7 +245,7 @@ def _coarse_problem(values, used, normals, view, mode, free_local, free_global, 
 def _grown(rejected, sphere, iterations=2):
     """``rejected`` grown by ``iterations`` pixels in the image: an occluder's edge pixels,
     part covered, are wrong by less than the rejection's limit, and pull a refined sphere."""
-    from scipy import ndimage
+    from scipy import ndimage  # start-up cost: SciPy's ndimage, only for rejected pixels
 
     if not rejected.any():
         return rejected

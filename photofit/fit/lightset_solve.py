@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import SHININESS_RANGE, normalize
+from .bounds import free_parameters
 from .lightset_kernels import joint_sums
 from .sphere_refine import BOUND_PX
 
@@ -97,7 +98,6 @@ class Problem:
         held_l = np.zeros(bl.shape, bool)
         if state is None:
             return self._solve(u, w, v, bl, bg, held_l, held_g, damping)
-        from .bounds import free_parameters
 
         shared = state[2][self.glob]
         lower, upper = _LOWER[self.glob], _UPPER[self.glob]

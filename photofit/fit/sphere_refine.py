@@ -90,6 +90,7 @@ class SphereModel:
 
     def normals(self, q):
         """(P, 3) unit normals of the sphere moved by q."""
+        # start-up cost: photofit.geometry (the sphere detection); `import photofit.fit` stays light
         from ..geometry import sphere_normals
 
         return sphere_normals(self.origins, self.directions, *self.sphere(q))

@@ -90,7 +90,7 @@ def decide_tone_curve(requested=None, sidecar_image=None, gamma=None):
 
 def apply_tone_curve(stored, choice):
     """Linear values of stored ones under a fixed choice (``auto`` leaves them encoded)."""
-    from ..calibrate.tone import decode
+    from ..calibrate.tone import decode  # start-up cost: photofit.calibrate's package imports scipy
 
     if choice.curve in ("auto", "linear"):
         return stored
@@ -113,6 +113,7 @@ def gamma_from_sphere(values, normals, view, used=None, model="auto"):
     dict
         ``gamma``, ``gamma_std``, ``gamma_ci95`` and the ``model`` the fit chose.
     """
+    # start-up cost: the set solver's numba kernels, not needed for a fixed curve
     from .lightset import fit_set
 
     values = np.asarray(values, np.float32)
@@ -146,6 +147,8 @@ def sphere_tone(choice, stored, camera, centre, radius, mask=None):
     sphere, real-style sensor: 1.62 over the disc, 1.72 at its centre; the light then 4.8 deg
     off, 0.01 deg with sRGB). An estimate that is not trusted gives sRGB, ``estimate`` None.
     """
+    # start-up cost: photofit.calibrate's package imports scipy, photofit.geometry the
+    # sphere detection; `import photofit.fit` stays light
     from ..calibrate.tone import decode
     from ..geometry import sphere_surface
 
@@ -180,9 +183,10 @@ def _sphere_pixels(stored, disc):
     (:math:`s = 1.4826\,\mathrm{median}|r|`) are left out, grown by 2 px (an occluder's edge
     pixels are part covered), before the tone tests.
     """
+    # start-up cost: SciPy's ndimage and the set solver's numba kernels
     from scipy import ndimage
 
-    from .lightset import fit_set, set_residuals
+    from .lightset import fit_set, set_residuals  # start-up cost: the numba kernels
 
     used = ~np.any(stored >= 0.99, axis=-1)
     kept = used
@@ -221,6 +225,8 @@ def set_tone(choice, stored, used, normals, view, jobs=None):
     -------
     ToneChoice
     """
+    # start-up cost: photofit.calibrate's package imports scipy, fit.lightset the set
+    # solver's numba kernels
     from ..calibrate.tone import decode
     from .lightset import fit_set
 
