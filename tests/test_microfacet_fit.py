@@ -102,3 +102,21 @@ def test_the_command_prints_alpha_not_a_shininess(tmp_path, photofit_cli):
     assert " n " not in line and "ggx" in line
     alpha = float(line.split("alpha ")[1].split()[0])
     assert alpha == pytest.approx(0.1, rel=0.01)
+
+
+def test_auto_fits_a_rough_metal_with_a_microfacet_lobe():
+    # Mitsuba's rough conductor (aluminium, GGX alpha 0.1, no diffuse): all the signal is in
+    # the highlight. Levenberg-Marquardt took three rejected steps for a minimum there (the
+    # damping had only reached 1e-3) and stopped 3.6 deg off, so auto picked Phong: 0.39 deg,
+    # 37.7 dB at 256 px. Measured with the damping rule: GGX, light 2e-5 deg, 153 dB
+    from photofit.bench.mitsuba_check import MitsubaCase, run_case
+    from photofit.fit.microfacet import MICROFACET_FAMILIES
+
+    bsdf = {"type": "roughconductor", "distribution": "ggx", "alpha": 0.1, "material": "Al"}
+    result = run_case(MitsubaCase(bsdf, "float", "orthographic", 256, seed=0,
+                                  models=("auto",)))["auto"]
+    assert result["success"]
+    assert result["chosen"] in MICROFACET_FAMILIES
+    assert result["light_error_deg"] <= 0.2
+    assert result["clean_psnr_db"] >= 40
+    assert result["alpha_error_pct"] == pytest.approx(0, abs=10)

@@ -388,7 +388,6 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     cost_floor = 1e-12 * float(np.sum(values**2))
     converged = False
     iteration = 0
-    rejected = 0
     for iteration in range(1, max_iterations + 1):
         if robust and iteration in (3, 6, 9):
             weights = prior * _huber_weights(values, normals, view, light, shininess,
@@ -406,7 +405,6 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         candidate = _apply(light, shininess, coefficients, step, specular)
         new_cost, new_jtj, new_jtr = equations(*candidate)
         if new_cost <= cost + cost_floor:
-            rejected = 0
             improvement = cost - new_cost
             light, shininess, coefficients = candidate
             cost, jtj, jtr = new_cost, new_jtj, new_jtr
@@ -416,10 +414,9 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
                 converged = True
                 break
         else:
-            damping *= 8.0
-            rejected += 1
-            if rejected >= 3 or damping > 1e12:
-                converged = True  # no step decreases the cost: a minimum to precision
+            damping *= 8.0  # a rejected step is too long: damp until one decreases the cost
+            if damping > 1e12 or np.max(np.abs(step[:3 if specular else 2])) < 1e-9:
+                converged = True  # no step, however short, decreases the cost: a minimum
                 break
     observations = 3 * len(values) + (0 if censored is None else 3 * len(censored))
     # a coefficient projected to rounding distance of 0 is at its bound
