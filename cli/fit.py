@@ -63,6 +63,28 @@ def add_parser(commands):
     p.set_defaults(run=run)
 
 
+#: A 95% cone wider than this says nothing of the direction (it is printed as such).
+CONE_MEANINGFUL_DEG = 90.0
+
+
+def _light_interval(light):
+    """The light's interval for the summary: its standard error and 95% cone, with the part
+    the pixel noise explains when the misfit term dominates (over 3x), and no number past
+    :data:`CONE_MEANINGFUL_DEG` (the misfit term grows with the residuals over the noise floor
+    measured in the image: on a nearly noise-free image, an estimated normal map's errors make
+    it hundreds of degrees while the light is within a degree or two)."""
+    noise = light.get("cone95_noise_deg")
+    cone = light["cone95_deg"]
+    if not cone <= CONE_MEANINGFUL_DEG:
+        text = f"95% cone over {CONE_MEANINGFUL_DEG:.0f}°: not a meaningful interval"
+    else:
+        text = f"± {light['angle_std_deg']:.2g}°, 95% cone {cone:.2g}°"
+    if noise is not None and not cone <= 3 * noise:
+        text += (f"; the pixel noise alone: {noise:.2g}°, the rest is the misfit term "
+                 "(see the residuals' warning)")
+    return text
+
+
 def _summary(result):
     data = result.data
     light = data["light"]
@@ -70,7 +92,7 @@ def _summary(result):
     lines = [f"model {data['model']} (BIC), {data['metrics']['pixels_used']:,} pixels, "
              f"residual RMSE {data['metrics']['residual_rmse']:.2e}",
              "light direction " + ", ".join(f"{v:.4f}" for v in light["direction"])
-             + f"  (± {light['angle_std_deg']:.2g}°, 95% cone {light['cone95_deg']:.2g}°)",
+             + f"  ({_light_interval(light)})",
              "diffuse kd*C_s " + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"])
              + f" = kd {c['kd']:.4f} x surface colour "
              + ", ".join(f"{v:.3f}" for v in c["surface_colour"])

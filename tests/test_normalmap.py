@@ -156,3 +156,24 @@ def test_fit_normals_on_the_command_line(tmp_path, capsys):
     assert main(["fit", str(SAMPLES / "glossy-sphere.png"), "--normals", str(small),
                  "-o", str(tmp_path / "x.json")]) == 2
     assert "the map is 100x100 but the image is 256x256" in capsys.readouterr().err
+
+
+def test_the_summary_says_when_the_light_interval_is_the_misfit_term_and_when_it_means_nothing():
+    """fit IMAGE --normals on an estimated map (photofit normals samples/lights12, noise-free
+    16-bit files): measured, residual RMS 15x the image's noise floor, the 95% cone 6.7 deg
+    (the lack-of-fit term, which grows with that ratio) while the light is 0.9 deg off and the
+    noise alone gives 0.44 deg; a smoother map gives a larger ratio and cone (760 deg reported
+    in #11, not reproduced here)."""
+    from photofit_cli.fit import CONE_MEANINGFUL_DEG, _light_interval
+
+    measured = {"angle_std_deg": 3.82, "cone95_deg": 6.70, "cone95_noise_deg": 0.441}
+    text = _light_interval(measured)
+    assert text.startswith("± 3.8°, 95% cone 6.7°") and "noise alone: 0.44°" in text
+    wide = _light_interval({**measured, "angle_std_deg": 430.0, "cone95_deg": 760.0})
+    assert "not a meaningful interval" in wide and "760" not in wide
+    assert "noise alone: 0.44°" in wide
+    for cone in (float("inf"), float("nan"), CONE_MEANINGFUL_DEG + 1):
+        assert "not a meaningful" in _light_interval({**measured, "cone95_deg": cone})
+    plain = _light_interval({"angle_std_deg": 0.1, "cone95_deg": 0.2, "cone95_noise_deg": 0.15})
+    assert plain == "± 0.1°, 95% cone 0.2°"
+    assert _light_interval({"angle_std_deg": 0.1, "cone95_deg": 0.2}) == "± 0.1°, 95% cone 0.2°"
