@@ -16,7 +16,7 @@ def __getattr__(name):
     # Light and Material on first use: importing photofit (and so `photofit --help`) does not
     # compile the numba model
     if name in ("Light", "Material"):
-        from . import model
+        from . import model  # lazy package attribute (see above)
 
         return getattr(model, name)
     raise AttributeError(f"module 'photofit' has no attribute {name!r}")

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import PhotofitError
+from .errors import PhotofitError, check_choice
 from .model import normalize
 
 __all__ = [
@@ -242,8 +242,6 @@ PROJECTIONS = ("orthographic", "perspective")
 
 def camera_from_dict(data: Any, where: str = "camera") -> Camera:
     """A camera from :meth:`Camera.to_dict`'s description; errors name ``where`` and the field."""
-    from .errors import check_choice
-
     if not isinstance(data, dict):
         raise PhotofitError(f"{where}: expected an object")
     projection = check_choice(f"{where}.projection", data.get("projection"), PROJECTIONS)
@@ -281,8 +279,6 @@ def framing_camera(width: int, height: int, centre: ArrayLike, radius: float,
     margin : float
         The bounding sphere fills ``1 / margin`` of the shorter image side.
     """
-    from .errors import check_choice
-
     check_choice("projection", projection, PROJECTIONS)
     centre = np.asarray(centre, dtype=float)
     if not np.isfinite(radius) or radius <= 0:

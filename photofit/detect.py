@@ -95,6 +95,7 @@ def _brightness(image, where="image"):
 
 def _edge_points(brightness, sigma=1.0):
     """Canny edge points ``(N, 2)`` (u, v), their unit gradients ``(N, 2)`` and magnitudes."""
+    # start-up cost: SciPy and scikit-image load only when used
     from scipy import ndimage
     from skimage.feature import canny
 
@@ -216,7 +217,7 @@ def _used_bins(points, gradient, strength, centre, radius, tolerance, erode=2, w
     """(bins,) bool: the sectors (:func:`_sector_count`) with inliers at least ``weak`` times
     as strong as the rim's strong part (its 90th percentile), gaps of one sector closed, ends
     eroded; and the inliers."""
-    from scipy import ndimage
+    from scipy import ndimage  # start-up cost: SciPy loads only when used
 
     bins = int(_sector_count(radius))
     inliers = _support(points, gradient, centre[None], np.array([radius]), tolerance)
@@ -243,7 +244,7 @@ def _spill_fraction(brightness, centre, radius, used_bins, edges=None):
     the rim of a larger disc stop. With a background as bright as the sphere nothing is
     measured (0).
     """
-    from scipy import ndimage
+    from scipy import ndimage  # start-up cost: SciPy loads only when used
 
     height, width = brightness.shape
     rows, cols = np.mgrid[0:height, 0:width]
@@ -290,7 +291,7 @@ def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
     edges = np.zeros(brightness.shape, bool)
     edges[(points[:, 1] - 0.5).astype(int), (points[:, 0] - 0.5).astype(int)] = True
     if mask is not None:
-        from scipy import ndimage
+        from scipy import ndimage  # start-up cost: SciPy loads only when used
 
         near = ndimage.binary_dilation(mask, iterations=3)
         keep = near[(points[:, 1] - 0.5).astype(int), (points[:, 0] - 0.5).astype(int)]

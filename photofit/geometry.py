@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .camera import plane_from_image
 from .detect import Circle, detect_sphere, detect_sphere_in_image, detect_sphere_in_images
 from .errors import PhotofitError
 from .model import normalize
@@ -49,6 +50,7 @@ class Surface:
     @property
     def mask(self):
         """The object's pixels, ``(H, W)`` bool."""
+        # start-up cost (~50 ms): the scanline shader loads only when used
         from .raster.shading import mask_from_pixels
 
         return mask_from_pixels(self.pixels, self.shape)
@@ -128,6 +130,7 @@ def sphere_normals(origins, directions, centre, radius):
 
 def mesh_surface(mesh, camera, mask=None):
     """Normals and view vectors of a mesh at a pose, from the scanline shader's G-buffer."""
+    # start-up cost (~50 ms): the scanline shader loads only when used
     from .raster import gbuffer, project_mesh, rasterize
 
     screen = project_mesh(mesh, camera)
@@ -155,7 +158,7 @@ def object_mask(image, threshold=None):
         Brightness threshold (default: Otsu's, on the log of the brightness so that dark
         shading and a dark background separate).
     """
-    import cv2
+    import cv2  # start-up cost: OpenCV (and SciPy) load only when used
     from scipy import ndimage
 
     brightness = np.asarray(image, float).max(axis=2)
@@ -185,8 +188,6 @@ def sphere_from_circle(camera, circle, radius=1.0):
     Perspective: the silhouette is the cone tangent to the sphere; its axis passes through the
     circle's centre and its half-angle gives ``radius / distance``.
     """
-    from .camera import plane_from_image
-
     a, b = plane_from_image(circle.u, circle.v, camera.fx, camera.fy, camera.cx, camera.cy)
     if not camera.is_perspective:
         world_radius = circle.radius / camera.fy

@@ -111,7 +111,7 @@ def refine_limb(brightness, centre, radius, used_bins, band=4.0, passes=2):
     inside a soft limb), then minimises over centre and radius (Levenberg-Marquardt).
     Returns centre, radius and the rms of what is left (in units of the rim's brightness).
     """
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # start-up cost: SciPy loads only when used
 
     centre, rms = np.asarray(centre, float), 0.0
     sectors = int(round(360 / SECTOR_DEG))

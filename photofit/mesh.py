@@ -7,6 +7,7 @@ converges to the exact surface as the tessellation grows.
 
 from __future__ import annotations
 
+import io
 import os
 from dataclasses import dataclass
 from functools import cached_property
@@ -218,8 +219,6 @@ def load_mesh(path: str | os.PathLike[str], allow_non_manifold: bool = False) ->
     that is not finite, a reference to a file outside the mesh's folder, or (unless
     ``allow_non_manifold``) an edge shared by more than two faces.
     """
-    import io
-
     path = os.fspath(path)
     suffix = os.path.splitext(path)[1].lower()
     if suffix not in MESH_SUFFIXES:
@@ -237,6 +236,7 @@ def load_mesh(path: str | os.PathLike[str], allow_non_manifold: bool = False) ->
     if plain is not None:  # only v and triangle f lines: read here, trimesh not imported
         vertices, faces = plain
     else:
+        # start-up cost: trimesh (with SciPy, Pillow) loads only for files OBJ does not cover
         import trimesh
 
         try:
