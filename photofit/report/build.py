@@ -26,9 +26,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..camera import OrthographicCamera
 from ..clip import DEFAULT_CLIP
 from ..errors import PhotofitError
-from .rerender import REPORT_SUBDIVISIONS, FittedShading, check_fit_data
+from ..geometry import Circle, mesh_surface, sphere_from_circle, sphere_surface
+from ..model import dot
+from .figures import comparison_figure, cosine_figure, highlight_figure, luminance
+from .html import report_html
+from .metrics import image_metrics, rmse
+from .rerender import (
+    REPORT_SUBDIVISIONS,
+    FittedShading,
+    check_fit_data,
+    rerender_modes,
+    sphere_mesh,
+)
 
 __all__ = ["MODES", "CLIP_MARGIN_PX", "Report", "CaptureView", "load_capture_view",
            "build_report", "write_report"]
@@ -71,8 +83,6 @@ class Report:
 
     def html(self):
         """The self-contained HTML page (figures embedded as data URIs)."""
-        from .html import report_html
-
         return report_html(self)
 
 
@@ -95,6 +105,7 @@ class CaptureView:
 
 
 def _decode(stored, curve, gamma, where):
+    # start-up cost (~0.1 s): the photofit.calibrate package loads only when used
     from ..calibrate.tone import decode
 
     if curve not in ("srgb", "gamma", "linear"):
@@ -105,6 +116,7 @@ def _decode(stored, curve, gamma, where):
 
 def _saturation_clipped(stored, bit_depth, assumed):
     """The stored values at or above the fit's saturation level, grown (module docstring)."""
+    # start-up cost (~0.1 s): the photofit.calibrate package loads only when used
     from ..calibrate.levels import clipped_mask
 
     level = assumed.get("saturation", None if bit_depth == 32 else DEFAULT_SATURATION)
@@ -120,9 +132,8 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     its clipped pixels as the fit found them (module docstring). ``normals``: the ``(map,
     mask)`` the fit was made on (``photofit fit --normals``), in place of the sidecar's
     geometry (a capture without a sidecar: orthographic, one unit per pixel, as the fit)."""
-    from ..camera import OrthographicCamera
+    # start-up cost (~0.4 s): the capture pipeline (photofit.io, detection) loads only here
     from ..pipeline.capture import capture_scene, clipped_beside
-    from .rerender import sphere_mesh
 
     capture_path = os.fspath(capture_path)
     recorded = data.get("capture") if isinstance(data.get("capture"), dict) else {}
@@ -137,6 +148,7 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     gamma = 2.2
     listed = None
     if normals is not None and recorded.get("sidecar") is None:
+        # start-up cost (~0.13 s): the photofit.io package loads only when a file is read/written
         from ..io.images import read_image
 
         stored, bit_depth = read_image(capture_path)
@@ -145,7 +157,7 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
         curve = curve or ("srgb" if bit_depth == 8 else "linear")
         gamma = float(assumed.get("gamma", gamma))
     elif recorded.get("detected_sphere_px") is not None and recorded.get("sidecar") is None:
-        from ..geometry import Circle, sphere_from_circle
+        # start-up cost (~0.13 s): the photofit.io package loads only when a file is read/written
         from ..io.images import read_image
 
         stored, bit_depth = read_image(capture_path)
@@ -183,6 +195,7 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     if geometry["kind"] == "sphere":
         mesh = sphere_mesh(camera, geometry["centre_camera"], geometry["radius"], subdivisions)
     elif geometry["kind"] == "normals":  # the map's own mesh: its normals are the G-buffer's
+        # start-up cost: photofit.stereo loads only for a fit on a normal map
         from ..stereo.integrate import normal_map_mesh
 
         mesh = normal_map_mesh(geometry["normals"], geometry["mask"], camera)
@@ -200,12 +213,11 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
 
 
 def _surface(view):
-    from ..geometry import mesh_surface, sphere_surface
-
     geometry = view.geometry
     if geometry["kind"] == "sphere":
         return sphere_surface(view.camera, geometry["centre_camera"], geometry["radius"])
     if geometry["kind"] == "normals":
+        # start-up cost (~50 ms): loaded only for a fit on a normal map
         from ..geometry_normals import normal_map_surface
 
         return normal_map_surface(geometry["normals"], view.camera, geometry["mask"])
@@ -215,8 +227,6 @@ def _surface(view):
 def _highlight_window(surface, diffuse, specular, shape):
     """Centre (row, col) and half size of the window around the brightest fitted highlight
     (the brightest fitted diffuse point when there is none)."""
-    from .figures import luminance
-
     brightest = luminance(specular if specular is not None and np.max(specular) > 0
                           else diffuse)
     row, col = divmod(int(surface.pixels[int(np.argmax(brightest))]), shape[1])
@@ -235,8 +245,8 @@ def _window(compared, centre, half):
 def _score(linear, renders, compared, window):
     """Each mode's metrics on the compared pixels, and the RMSE inside the highlight window
     (NaN when every pixel there is clipped)."""
+    # start-up cost (~0.1 s): the photofit.calibrate package loads only when used
     from ..calibrate.colour import linear_srgb_to_lab
-    from .metrics import image_metrics, rmse
 
     metrics = {}
     reference_lab = linear_srgb_to_lab(np.asarray(linear, np.float64)[compared])  # once
@@ -272,10 +282,6 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
     -------
     Report
     """
-    from ..model import dot
-    from .figures import comparison_figure, cosine_figure, highlight_figure
-    from .rerender import rerender_modes
-
     data = fit_data.to_dict() if hasattr(fit_data, "to_dict") else fit_data
     check_fit_data(data)
     view = load_capture_view(capture_path, data, subdivisions, profile, normals)
@@ -331,6 +337,7 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
 
 def write_report(report, path, force=False):
     """Write the report's HTML page to ``path`` (atomically; an existing file needs ``force``)."""
+    # start-up cost (~0.13 s): the photofit.io package loads only when a file is read/written
     from ..io.files import write_text
 
     write_text(path, report.html(), force)

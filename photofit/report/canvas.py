@@ -9,6 +9,8 @@ returns PNG bytes; no model, no metric.
 from __future__ import annotations
 
 import functools
+import importlib.util
+import os
 
 import numpy as np
 
@@ -37,9 +39,6 @@ def diverging(values, limit):
 def _font_file():
     """DejaVu Sans (Greek letters, minus signs), the copy matplotlib ships (found without
     importing matplotlib), or None."""
-    import importlib.util
-    import os
-
     spec = importlib.util.find_spec("matplotlib")
     for folder in list(spec.submodule_search_locations or []) if spec else []:
         path = os.path.join(folder, "mpl-data", "fonts", "ttf", "DejaVuSans.ttf")
@@ -50,7 +49,7 @@ def _font_file():
 
 @functools.lru_cache(maxsize=4)
 def _font(size):
-    from PIL import ImageFont
+    from PIL import ImageFont  # start-up cost: Pillow loads only to draw
 
     path = _font_file()
     return ImageFont.truetype(path, size) if path else ImageFont.load_default(size=size)
@@ -64,7 +63,7 @@ def png_bytes(pil_image):
     """The image encoded as PNG (no metadata: the same pixels give the same bytes), by OpenCV's
     libpng with run-length deflate: three times faster than Pillow's default for a 20% larger
     file (0.1 s against 0.3-0.5 s for the comparison figure)."""
-    import cv2
+    import cv2  # start-up cost: OpenCV loads only when used
 
     rgb = np.asarray(pil_image.convert("RGB"))
     ok, encoded = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]),
@@ -79,7 +78,7 @@ class Canvas:
     """A white RGB image to paste panels on and write text into."""
 
     def __init__(self, width, height):
-        from PIL import Image, ImageDraw
+        from PIL import Image, ImageDraw  # start-up cost: Pillow loads only to draw
 
         self.image = Image.new("RGB", (int(width), int(height)), WHITE)
         self.draw = ImageDraw.Draw(self.image)
@@ -89,7 +88,7 @@ class Canvas:
 
     def paste(self, image, xy, scale=1):
         """Paste an ``(H, W, 3)`` image in [0, 1], enlarged ``scale`` times (nearest)."""
-        from PIL import Image
+        from PIL import Image  # start-up cost: Pillow loads only to draw
 
         tile = Image.fromarray(_to8(image), "RGB")
         if scale != 1:
@@ -188,7 +187,7 @@ class Plot:
             c = np.clip(cols + dc, 0, pixels.shape[1] - 1)
             pixels[r, c] = (pixels[r, c] * (1 - alpha) + np.asarray(colour) * alpha).astype(
                 np.uint8)
-        from PIL import Image
+        from PIL import Image  # start-up cost: Pillow loads only to draw
 
         self.canvas.image.paste(Image.fromarray(pixels, "RGB"))
 
@@ -219,7 +218,7 @@ class Plot:
             c.text((left - 6, py), f"{value:.3g}", size=11, anchor="rm")
         c.text((left + width / 2, top + height + 22), x_label, anchor="mt")
         c.text((left + width / 2, top - 8), title, anchor="ms")
-        from PIL import Image
+        from PIL import Image  # start-up cost: Pillow loads only to draw
 
         label = Canvas(height, 18)
         label.text((height / 2, 9), y_label, anchor="mm")

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .canvas import Canvas, Plot, diverging, panel_grid
+
 __all__ = ["LUMINANCE", "MODE_NAMES", "luminance", "display", "comparison_figure", "cosine_figure",
            "highlight_figure"]
 
@@ -31,6 +33,7 @@ def luminance(rgb):
 
 def display(linear):
     """Linear RGB as sRGB-encoded values in [0, 1], for showing."""
+    # start-up cost (~0.1 s): the photofit.calibrate package loads only when used
     from ..calibrate.tone import srgb_encode
 
     return srgb_encode(linear)
@@ -78,7 +81,6 @@ def comparison_figure(capture, renders, mask, limit=None):
     if limit is None:
         limit = max(float(np.nanpercentile(np.abs(e), 99.5)) for e in errors.values())
     limit = max(limit, 1e-6)
-    from .canvas import diverging, panel_grid
 
     rows, bars = [], []
     shown_capture = display(capture[box])
@@ -118,8 +120,6 @@ def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, point
     bytes
         PNG.
     """
-    from .canvas import Canvas, Plot
-
     rng = np.random.default_rng(seed)
     candidates = np.arange(len(values)) if kept is None else np.flatnonzero(kept)
     shown = rng.choice(candidates, min(points, len(candidates)), replace=False)
@@ -179,7 +179,6 @@ def highlight_figure(capture, renders, centre, half_size):
            slice(max(col - half_size, 0), min(col + half_size + 1, width)))
     panels = {"capture": capture,
               **{MODE_NAMES.get(mode, mode): image for mode, image in renders.items()}}
-    from .canvas import panel_grid
 
     shown = [(name, display(image[box])) for name, image in panels.items()]
     return panel_grid([shown], _scale(max(shown[0][1].shape[:2]), 200))

@@ -13,6 +13,12 @@ import html
 
 import numpy as np
 
+from ..geometry import sphere_surface
+from ..model import diffuse_factor, specular_factor
+from ..pipeline import read_set_images
+from .canvas import Canvas, Plot, diverging, panel_grid
+from .figures import display, luminance
+
 __all__ = ["lightset_report"]
 
 _STYLE = ("body{font-family:system-ui,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;"
@@ -26,8 +32,6 @@ def _img(png):
 
 def _predicted(fit, k, normals, view):
     """The joint model's linear values of image k at these pixels (numpy, photofit.model)."""
-    from ..model import diffuse_factor, specular_factor
-
     light = np.asarray(fit["lights"][k], float)
     intensity = np.asarray(fit["intensities"][k], float)
     d = diffuse_factor(light, normals)
@@ -39,9 +43,6 @@ def _predicted(fit, k, normals, view):
 
 
 def _sphere_figure(maximum, geometry):
-    from ..report.canvas import Canvas
-    from ..report.figures import display
-
     image = display(maximum / max(float(maximum.max()), 1e-12))
     canvas = Canvas(max(image.shape[1] + 16, 330), image.shape[0] + 36)
     canvas.paste(image, (8, 28))
@@ -55,8 +56,6 @@ def _sphere_figure(maximum, geometry):
 
 
 def _error_plot(angles, errors, label):
-    from ..report.canvas import Canvas, Plot
-
     canvas = Canvas(560, 320)
     top = max(float(np.nanmax(errors)) * 1.15, 1e-6)
     plot = Plot(canvas, (70, 30, 460, 240), (0.0, 90.0), (0.0, top))
@@ -72,11 +71,8 @@ def lightset_report(result, light_set, samples=6, jobs=1):
     (:func:`photofit.pipeline.lightset.calibrate_light_set`); the set's images are read again
     in ``jobs`` threads (:func:`photofit.pipeline.read_set_images`: the same page for any
     number)."""
+    # start-up cost (~0.1 s): the photofit.calibrate package loads only when used
     from ..calibrate.tone import decode
-    from ..geometry import sphere_surface
-    from ..pipeline import read_set_images
-    from ..report.canvas import diverging, panel_grid
-    from ..report.figures import display, luminance
 
     fit, geometry = result["fit"], result["geometry"]
     count = len(result["filenames"])

@@ -52,7 +52,7 @@ SSIM_RADIUS = int(3.5 * SSIM_SIGMA + 0.5)
 
 def _gaussian(image):
     """scipy.ndimage.gaussian_filter(image, 1.5, truncate=3.5, mode="reflect") per channel."""
-    import cv2
+    import cv2  # start-up cost: OpenCV loads only when used
 
     x = np.arange(-SSIM_RADIUS, SSIM_RADIUS + 1, dtype=np.float64)
     kernel = np.exp(-0.5 * (x / SSIM_SIGMA) ** 2)
@@ -98,6 +98,7 @@ def image_metrics(reference, test, mask, reference_lab=None):
     dict
         Metric name -> float.
     """
+    # start-up cost (~0.1 s): the photofit.calibrate package loads only when used
     from ..calibrate.colour import delta_e_2000
 
     mask = np.asarray(mask, bool)

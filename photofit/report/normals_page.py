@@ -10,17 +10,22 @@
 
 from __future__ import annotations
 
+import base64
+import html
+
 import numpy as np
+
+from ..model import Light, Material
+from ..raster import render
+from ..stereo.integrate import normal_map_mesh
+from .canvas import diverging, panel_grid
+from .figures import _bounds, _scale, display
 
 __all__ = ["normals_report_html", "rerender_depth_mesh"]
 
 
 def rerender_depth_mesh(result, direction, intensity, modes=("flat", "gouraud", "phong")):
     """The depth mesh re-rendered under one light: ``{mode: (H, W, 3) linear image}``."""
-    from ..model import Light, Material
-    from ..raster import render
-    from ..stereo.integrate import normal_map_mesh
-
     camera, mask = result["camera"], result["mask"]
     mesh = normal_map_mesh(result["normals"], mask, camera, result["depth"])
     albedo = np.median(result["albedo"][mask], axis=0)
@@ -35,8 +40,6 @@ def rerender_depth_mesh(result, direction, intensity, modes=("flat", "gouraud", 
 
 def _error_colours(values, limit):
     """Angles in [0, limit] as white (0) to red (limit); NaN grey."""
-    from .canvas import diverging
-
     colours = diverging(np.clip(values, 0, limit), limit)
     return np.where(np.isfinite(values)[..., None], colours, 0.85)
 
@@ -57,12 +60,6 @@ def normals_report_html(result, capture, index, direction, intensity, ground_tru
     ground_truth : (H, W) array, optional
         Angular error map (degrees) against the folder's ground truth, NaN off the object.
     """
-    import base64
-    import html
-
-    from .canvas import panel_grid
-    from .figures import _bounds, _scale, display
-
     mask = result["mask"]
     rows, cols = _bounds(mask)
     crop = (rows, cols)

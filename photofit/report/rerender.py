@@ -26,7 +26,10 @@ import numpy as np
 from ..errors import PhotofitError
 from ..fit.refine import predicted_values
 from ..lobes import FAMILIES, family_basis
+from ..mesh import icosphere
 from ..model import diffuse_factor, specular_factor
+from ..raster import project_mesh, rasterize
+from ..raster.shading import shade_fragments_with
 from .fit_data import check_fit_data
 
 __all__ = ["REPORT_SUBDIVISIONS", "FittedShading", "fitted_colour", "sphere_mesh", "rerender",
@@ -123,8 +126,6 @@ def sphere_mesh(camera, centre_camera, radius, subdivisions=REPORT_SUBDIVISIONS)
     The camera's pose is camera-to-world, so the centre is
     :math:`c_w = R\\, c_{cam} + t` with ``pose = [[R, t], [0, 1]]``.
     """
-    from ..mesh import icosphere
-
     pose = camera.pose
     centre_world = pose[:3, :3] @ np.asarray(centre_camera, float) + pose[:3, 3]
     return icosphere(subdivisions, float(radius), centre_world)
@@ -140,9 +141,6 @@ def rerender_modes(data, mesh, camera, modes=("flat", "gouraud", "phong")):
     mask : (H, W) bool
         Pixels the mesh covers.
     """
-    from ..raster import project_mesh, rasterize
-    from ..raster.shading import shade_fragments_with
-
     colour_at = fitted_colour(data)
     screen = project_mesh(mesh, camera)
     fragments = rasterize(screen, camera)
