@@ -13,6 +13,12 @@ top.
   outputs (``photofit normals``).
 """
 
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+
+from ..errors import PhotofitError
+from ..io.images import read_stored
+
 __all__ = ["read_set_images"]
 
 
@@ -42,12 +48,6 @@ def read_set_images(light_set, shape, against, pick, jobs=2, pixels=None):
     result). At most ``2 jobs`` images are decoded ahead of the caller, so a ``pick`` that
     keeps whole frames holds a few of them, not the set.
     """
-    from collections import deque
-    from concurrent.futures import ThreadPoolExecutor
-
-    from ..errors import PhotofitError
-    from ..io.images import read_stored
-
     def one(index):
         path = light_set.image_path(index)
         stored = read_stored(path)

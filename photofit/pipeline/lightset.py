@@ -11,13 +11,29 @@ and only an even sample of at most ``max_pixels`` sphere pixels is kept: a 96-im
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
+from .. import __version__
+from ..camera import OrthographicCamera, camera_from_dict
 from ..errors import PhotofitError
+from ..fit import fit_surface
+from ..fit.chrome import chrome_blob
+from ..fit.joint import fit_known_lights
+from ..fit.lights import angle_errors_deg
+from ..fit.lightset import fit_set
+from ..fit.sphere_refine import SphereModel
+from ..fit.tone_choice import ToneChoice, apply_tone_curve, decide_tone_curve, set_tone
+from ..geometry import detect_sphere, detect_sphere_in_images, sphere_from_circle, sphere_surface
+from ..io.diligent import read_light_set
+from ..io.files import check_number, read_json_object
+from ..io.images import _limits, read_image, read_mask
+from ..stereo.material import material_with_jackknife
+from . import read_set_images
 
 __all__ = ["set_geometry", "read_set_samples", "SetSamples", "calibrate_light_set",
            "fit_light_set", "lights_json", "set_sidecar", "sphere_mask", "SATURATION"]
@@ -47,18 +63,11 @@ class SetSamples:
 
 
 def _read(path):
-    from ..io.images import read_image
-
     return read_image(path)
 
 
 def set_geometry(light_set, detect=False, jobs=None):
     """The camera and the sphere of a light set (see the module docstring)."""
-    from ..camera import OrthographicCamera, camera_from_dict
-    from ..geometry import detect_sphere, detect_sphere_in_images, sphere_from_circle
-    from ..io.files import read_json_object
-    from ..io.images import read_mask
-
     mask = read_mask(light_set.mask_path) if light_set.mask_path else None
     sidecar_path = os.path.join(light_set.folder, "photofit.json")
     if os.path.exists(sidecar_path) and not detect:
@@ -70,8 +79,6 @@ def set_geometry(light_set, detect=False, jobs=None):
         except (KeyError, TypeError, ValueError) as exc:
             raise PhotofitError(f"{sidecar_path}: not a photofit light-set sidecar ({exc})") \
                 from None
-        from ..io.files import check_number
-        from ..io.images import _limits
 
         if centre.shape != (3,) or not np.all(np.isfinite(centre)):
             raise PhotofitError(f"{sidecar_path}: geometry.centre_camera: expected 3 finite "
@@ -117,9 +124,6 @@ def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=
     linear ones (tone curve, black level, colour, vignetting undone) and its clipped mask.
     A ``surface`` (e.g. a normal map's, :mod:`photofit.pipeline.mapset`) replaces the sphere.
     """
-    from ..geometry import sphere_surface
-    from . import read_set_images
-
     camera = geometry.camera
     if surface is None:
         surface = sphere_surface(camera, geometry.centre, geometry.radius, geometry.mask,
@@ -175,11 +179,6 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
         ``fit`` (the engine's result, matte/glossy), ``geometry``, and when the folder lists
         its own lights ``angle_errors_deg`` (K,).
     """
-    from ..fit.chrome import chrome_blob
-    from ..fit.lightset import fit_set
-    from ..fit.tone_choice import apply_tone_curve, set_tone
-    from ..io.diligent import read_light_set
-
     light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
                                require_lights=False)
     if len(light_set.filenames) < 2:
@@ -201,7 +200,6 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
               "bit_depth": samples.bit_depth, "pixels": int(samples.values.shape[1])}
     if chrome:
         if choice.estimated:  # the highlight's centre does not depend on a monotone curve
-            from ..fit.tone_choice import ToneChoice
 
             choice = ToneChoice("linear", None, "assumed (a mirror's highlight gives no curve; "
                                 "the directions do not depend on it, the intensities do)")
@@ -232,8 +230,6 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
     top = np.nanmax(intensities) if np.any(np.isfinite(intensities)) else 1.0
     result["intensities"] = intensities / top
     if light_set.directions is not None:
-        from ..fit.lights import angle_errors_deg
-
         result["angle_errors_deg"] = angle_errors_deg(result["directions"],
                                                       light_set.directions)
         result["listed_directions"] = light_set.directions
@@ -245,8 +241,6 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
 
 def _sphere_model(geometry, samples):
     """The sphere to refine in the joint fit: one found in the images, not a sidecar's."""
-    from ..fit.sphere_refine import SphereModel
-
     if geometry.source == "photofit.json":
         return None
     return SphereModel(geometry.camera, geometry.centre, geometry.radius,
@@ -255,8 +249,6 @@ def _sphere_model(geometry, samples):
 
 def _refined(geometry, fit):
     """The set's geometry with the sphere the joint fit refined (as it was without one)."""
-    import dataclasses
-
     sphere = fit.get("sphere")
     if sphere is None:
         if fit.get("sphere_refused_px") is None:
@@ -276,9 +268,6 @@ def _refined(geometry, fit):
 
 def _each_alone(samples, choice, fit):
     """Each image's light by the single-image fitter, on the same pixels and tone curve."""
-    from ..fit import fit_surface
-    from ..fit.tone_choice import apply_tone_curve
-
     values = apply_tone_curve(samples.values, choice).astype(np.float64)  # a named curve too
     if choice.estimated:
         values = np.power(np.clip(values, 0, None), fit["gamma"])
@@ -301,10 +290,6 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     found by its mask or limb (not a sidecar's) is refined with the material, as ``photofit
     lights`` does, and ``assumed.sphere`` says so. Returns the ``photofit.fit`` JSON data.
     """
-    from ..fit.joint import fit_known_lights
-    from ..fit.tone_choice import apply_tone_curve, set_tone
-    from ..io.diligent import read_light_set
-
     light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
                                require_lights=False)
     if light_set.directions is None:
@@ -315,6 +300,7 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     if normals is None:
         geometry = set_geometry(light_set, jobs=jobs)
     else:
+        # import cycle: pipeline.mapset imports SetGeometry from here
         from .mapset import map_geometry
 
         geometry, surface = map_geometry(light_set, normals)
@@ -330,7 +316,7 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     linear = apply_tone_curve(samples.values, choice)
     estimator = fit_known_lights
     if normals is not None:  # a map may be estimated: the jackknife counts its errors
-        from ..stereo.material import material_with_jackknife as estimator
+        estimator = material_with_jackknife
     extra = {}
     if normals is None:  # a sphere found by its mask or limb is refined with the material
         extra["sphere"] = _sphere_model(geometry, samples)
@@ -413,8 +399,6 @@ def lights_json(result):
 
 def set_sidecar(result):
     """``photofit.json`` of the calibrated set: camera, sphere, and the tone curve found."""
-    from .. import __version__
-
     geometry, tone = result["geometry"], result["tone"]
     image = {"bit_depth": int(result["bit_depth"])}
     if "gamma" in tone:
@@ -432,8 +416,6 @@ def set_sidecar(result):
 
 def sphere_mask(result):
     """The (H, W) bool disc of the sphere (within the given mask), for ``mask.png``."""
-    from ..geometry import sphere_surface
-
     geometry = result["geometry"]
     return sphere_surface(geometry.camera, geometry.centre, geometry.radius, geometry.mask,
                           edge_margin_px=0.0).mask
@@ -441,8 +423,6 @@ def sphere_mask(result):
 
 def _choice(tone_curve, geometry, gamma, profile):
     """The tone curve to undo: the shared rule, or none left after a calibration profile."""
-    from ..fit.tone_choice import ToneChoice, decide_tone_curve
-
     if profile is None:
         return decide_tone_curve(tone_curve, _sidecar_image(geometry), gamma)
     if tone_curve is not None:

@@ -18,7 +18,13 @@ import os
 
 import numpy as np
 
+from ..camera import OrthographicCamera, camera_from_dict
 from ..errors import PhotofitError
+from ..geometry_normals import normal_map_surface
+from ..io.files import read_json_object
+from ..io.images import read_image, read_mask
+from ..io.normalmap import read_normal_map
+from .lightset import SetGeometry
 
 __all__ = ["map_geometry"]
 
@@ -38,13 +44,6 @@ def map_geometry(light_set, normals_path):
         ``centre`` and ``radius`` None; ``source`` names the map.
     surface : photofit.geometry.Surface
     """
-    from ..camera import OrthographicCamera, camera_from_dict
-    from ..geometry_normals import normal_map_surface
-    from ..io.files import read_json_object
-    from ..io.images import read_image, read_mask
-    from ..io.normalmap import read_normal_map
-    from .lightset import SetGeometry
-
     sidecar_path = os.path.join(light_set.folder, "photofit.json")
     sidecar = read_json_object(sidecar_path) if os.path.exists(sidecar_path) else {}
     if "camera" in sidecar:

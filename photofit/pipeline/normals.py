@@ -15,9 +15,19 @@ import os
 import time
 
 import numpy as np
+from tqdm import tqdm
 
+from ..camera import OrthographicCamera, camera_from_dict
 from ..errors import PhotofitError, check_choice
-from ..stereo import METHODS, _subset, angular_errors
+from ..fit.tone_choice import ToneChoice, apply_tone_curve, decide_tone_curve
+from ..io.diligent import read_light_set
+from ..io.files import output_transaction, read_json_object, write_json, write_text
+from ..io.images import read_image, read_mask, write_pixels
+from ..io.normalmap import read_normal_map, write_normal_map
+from ..stereo import METHODS, _subset, angular_errors, estimate_normals
+from ..stereo.integrate import depth_mesh, integrate_normals
+from ..stereo.material import material_with_jackknife
+from . import read_set_images
 
 __all__ = ["METHODS", "normals_from_folder", "write_outputs", "output_names", "angular_errors",
            "integrate_map", "report_page", "MATERIAL_PIXELS"]
@@ -28,7 +38,6 @@ STEREO_SCHEMA_VERSION = 1
 def _lights(light_set, lights):
     if lights is None:
         return light_set.directions, light_set.intensities
-    from ..io.diligent import read_light_set
 
     folder = lights if os.path.isdir(lights) else os.path.dirname(os.path.abspath(lights))
     other = read_light_set(folder)
@@ -44,9 +53,6 @@ def _lights(light_set, lights):
 def _camera(light_set, shape):
     """The set's camera (its ``photofit.json``, else one unit per pixel, orthographic) and
     the sidecar's ``image`` block (the encoding), or None."""
-    from ..camera import OrthographicCamera, camera_from_dict
-    from ..io.files import read_json_object
-
     sidecar = os.path.join(light_set.folder, "photofit.json")
     data = read_json_object(sidecar) if os.path.exists(sidecar) else {}
     image = data.get("image") if isinstance(data.get("image"), dict) else None
@@ -61,8 +67,6 @@ def _camera(light_set, shape):
 
 def _tone_choice(tone_curve, gamma, sidecar_image):
     """The curve to undo: the one asked for, else the sidecar's, else linear (DiLiGenT)."""
-    from ..fit.tone_choice import ToneChoice, decide_tone_curve
-
     if tone_curve == "auto":
         raise PhotofitError("tone_curve: 'auto' estimates a gamma from a sphere (photofit "
                             "lights); give srgb, gamma or linear")
@@ -75,11 +79,6 @@ def _tone_choice(tone_curve, gamma, sidecar_image):
 
 def _read_stack(light_set, mask, choice, saturation):
     """The object's pixels of every image (decoded in threads: OpenCV releases the GIL)."""
-    from tqdm import tqdm
-
-    from ..fit.tone_choice import apply_tone_curve
-    from . import read_set_images
-
     pixels = np.flatnonzero(mask.ravel())
     count = len(light_set.filenames)
     values = np.empty((count, len(pixels), 3), np.float32)
@@ -134,10 +133,6 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
         ``summary`` (JSON-ready), and the arrays ``normals`` (H, W, 3), ``mask``, ``albedo``
         (H, W, 3), ``std_deg`` (H, W), ``depth`` (H, W) or None, and ``camera``.
     """
-    from ..io.diligent import read_light_set
-    from ..io.images import read_mask
-    from ..stereo import estimate_normals
-
     check_choice("method", method, METHODS)
     if material and method != "refined":
         raise PhotofitError("material: needs method 'refined' (the others leave the "
@@ -212,8 +207,6 @@ MATERIAL_PIXELS = 20000
 
 
 def _material(values, estimate, view, observed, directions, intensities):
-    from ..stereo.material import material_with_jackknife
-
     every = max(1, values.shape[1] // MATERIAL_PIXELS)
     used = ((estimate.weights[::every] > 0.1) & observed[::every]).T
     fitted = material_with_jackknife(values[:, ::every], estimate.normals[::every],
@@ -230,14 +223,10 @@ def _material(values, estimate, view, observed, directions, intensities):
 
 def integrate_map(normals, mask, camera, method="poisson"):
     """Depth (H, W) of a normal map seen by ``camera`` (pixel size ``1/fx, 1/fy``)."""
-    from ..stereo.integrate import integrate_normals
-
     return integrate_normals(normals, mask, (1.0 / camera.fx, 1.0 / camera.fy), method)
 
 
 def _ground_truth(folder, mask):
-    from ..io.normalmap import read_normal_map
-
     for name in ("Normal_gt.mat", "Normal_gt.png"):
         path = os.path.join(folder, name)
         if os.path.exists(path):
@@ -256,8 +245,7 @@ def output_names(depth=True, report=False, material=False):
 def report_page(result):
     """The HTML report (:mod:`photofit.report.normals_page`) beside the capture whose light is
     nearest the view axis."""
-    from ..fit.tone_choice import apply_tone_curve
-    from ..io.images import read_image
+    # the report package (above this layer), only for the report output
     from ..report.normals_page import normals_report_html
 
     index = int(np.argmax(result["directions"][:, 2]))
@@ -271,12 +259,7 @@ def write_outputs(result, folder, force=False, report=False):
     """Write a :func:`normals_from_folder` result into ``folder`` (and ``report.html`` with
     ``report``) as one transaction: every file, or none (nothing is replaced without
     ``force``, and every target is checked before the first file is written)."""
-    import trimesh
-
-    from ..io.files import output_transaction, write_json, write_text
-    from ..io.images import write_pixels
-    from ..io.normalmap import write_normal_map
-    from ..stereo.integrate import depth_mesh
+    import trimesh  # start-up cost: trimesh (about 2 s), only for the mesh output
 
     folder = os.fspath(folder)
     if os.path.exists(folder) and not os.path.isdir(folder):
