@@ -38,6 +38,13 @@ Conventions the notes leave open, fixed here:
   in :data:`SHININESS_RANGE`;
 * NaN in any input gives NaN in the outputs it touches and nowhere else; infinite vectors are not
   unit vectors and give NaN or inf, never an exception.
+
+Over the project's 450 lines (about 510), on purpose: the module is the formulas, each once as a
+numba scalar function and once as the ufunc compiled from it, with the two records they take
+(:class:`Material`, :class:`Light`) and :func:`shade`. The records are checked against this
+module's ranges and normalised with its :func:`dot`, and :func:`shade` takes them; moving them
+out would need an import cycle or a second ``dot``, and splitting the scalar functions from their
+ufuncs would put a formula in two files.
 """
 
 from __future__ import annotations
