@@ -122,7 +122,11 @@ def gamma_from_sphere(values, normals, view, used=None, model="auto"):
     if used is None:
         used = ~np.any(values >= 0.99, axis=2)
     used = np.asarray(used, bool).reshape(values.shape[:2])
-    fit = fit_set(values, used, normals, view, model=model, fit_gamma=True)
+    return _gamma_block(fit_set(values, used, normals, view, model=model, fit_gamma=True))
+
+
+def _gamma_block(fit):
+    """:func:`gamma_from_sphere`'s result from a :func:`~.lightset.fit_set` one."""
     half = 1.959964 * fit["gamma_std"]
     return {"gamma": fit["gamma"], "gamma_std": fit["gamma_std"],
             "gamma_ci95": [fit["gamma"] - half, fit["gamma"] + half], "model": fit["model"]}
@@ -157,11 +161,12 @@ def sphere_tone(choice, stored, camera, centre, radius, mask=None):
     disc = sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
     stored = disc.values(stored)
     try:
-        kept = _sphere_pixels(stored, disc)
+        kept, last = _sphere_pixels(stored, disc)
         srgb = gamma_from_sphere(decode(stored, "srgb"), disc.normals, disc.view, used=kept)
         if abs(srgb["gamma"] - 1.0) <= max(SRGB_TOLERANCE, 3 * srgb["gamma_std"]):
             return "srgb", 2.2, {**srgb, "curve": "srgb"}
-        estimate = gamma_from_sphere(stored, disc.normals, disc.view, used=kept)
+        estimate = (_gamma_block(last) if last is not None else
+                    gamma_from_sphere(stored, disc.normals, disc.view, used=kept))
         centre = kept & (np.sum(disc.normals * disc.view, 1) > 0.5)
         inner = gamma_from_sphere(stored, disc.normals, disc.view, used=centre)
     except PhotofitError:
@@ -181,7 +186,8 @@ def _sphere_pixels(stored, disc):
     fit (the power law on the stored values, Huber-weighted) by more than the noise: pixels
     whose residual exceeds :data:`OUTLIER_SIGMA` robust standard deviations
     (:math:`s = 1.4826\,\mathrm{median}|r|`) are left out, grown by 2 px (an occluder's edge
-    pixels are part covered), before the tone tests.
+    pixels are part covered), before the tone tests. Returns the pixels kept, and the fit on
+    them when the last round left them as they were (else None).
     """
     # start-up cost: SciPy's ndimage and the set solver's numba kernels
     from scipy import ndimage
@@ -199,9 +205,9 @@ def _sphere_pixels(stored, disc):
         image.ravel()[disc.pixels[far]] = True
         far = ndimage.binary_dilation(image, iterations=2).ravel()[disc.pixels]
         if np.array_equal(used & ~far, kept):
-            break
+            return kept, first  # the last fit is on the pixels kept: the gamma estimate's
         kept = used & ~far
-    return kept
+    return kept, None
 
 
 def set_tone(choice, stored, used, normals, view, jobs=None):
