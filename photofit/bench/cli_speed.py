@@ -22,6 +22,8 @@ import tempfile
 import time
 from dataclasses import dataclass
 
+from ..samples import sample_path
+
 __all__ = ["CliTiming", "cli_commands", "time_command", "run_cli_benchmark", "format_cli_table",
            "TARGETS_S", "NUMBA_START"]
 
@@ -62,7 +64,7 @@ def _photofit():
 
 
 def _children_cpu():
-    import resource
+    import resource  # POSIX only: the children's CPU time
 
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
@@ -94,8 +96,6 @@ def time_command(argv, cwd, repeats, expect=(0,), warm_up=True, cpu=None):
 
 def cli_commands(work):
     """(name, argv, files to remove before each run) of the commands timed, in ``work``."""
-    from ..samples import sample_path
-
     pf = _photofit()
     glossy = str(sample_path("glossy-sphere.png"))
     mesh = str(sample_path("meshes/sphere-320.obj"))

@@ -37,6 +37,13 @@ import time
 
 import numpy as np
 
+from ..fit import fit
+from ..geometry import sphere_surface
+from ..model import Light, Material, shade, specular_factor
+from ..synth.capture import render_scene
+from ..synth.scene import sphere_scene
+from ..synth.sensor import Sensor
+
 __all__ = ["CONDITIONS", "coverage_case", "run_coverage", "format_coverage", "clipped_capture",
            "clipping_sweep"]
 
@@ -54,9 +61,6 @@ Z95 = 1.959963984540054
 
 
 def _scene(seed, size):
-    from ..model import Light, Material
-    from ..synth.scene import sphere_scene
-
     rng = np.random.default_rng([12, seed])
     polar = np.radians(50.0) * np.sqrt(rng.uniform())
     azimuth = rng.uniform(0, 2 * np.pi)
@@ -71,11 +75,7 @@ def _scene(seed, size):
 
 def _radiance(scene, condition):
     if condition == "pbr":
-        from ..synth.capture import render_scene
-
         return render_scene(scene, "pyrender-pbr")[0]
-    from ..geometry import sphere_surface
-    from ..model import shade
 
     surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
                              scene.geometry["radius"], edge_margin_px=0.0)
@@ -91,10 +91,7 @@ def coverage_case(condition, seed, size=128, fit_vignetting=True):
     ``fit_vignetting`` False fits without the vignetting gain (:mod:`photofit.fit.gain`): the
     comparison line.
     """
-    import cv2
-
-    from ..fit import fit
-    from ..synth.sensor import Sensor
+    import cv2  # start-up cost: OpenCV, only for the JPEG round trip
 
     scene, rng = _scene(seed, size)
     vignetting = VIGNETTING if condition in VIGNETTED else 0.0
@@ -103,6 +100,7 @@ def coverage_case(condition, seed, size=128, fit_vignetting=True):
                     bit_depth=8)
     camera, geometry = scene.camera, scene.geometry
     if condition.startswith("mitsuba"):
+        # optional dependency: Mitsuba 3, only for the mitsuba renderer
         from ..synth.mitsuba_render import render_mitsuba_sphere
 
         render = render_mitsuba_sphere(MITSUBA_BSDFS[seed % 2], scene.light.direction, size)
@@ -208,10 +206,6 @@ def clipped_capture(n, fraction, bits, seed, size=160, sigma=0.003, saturation=0
     """A linear-encoded glossy sphere (kd 0.5, ka 0.05, ks 0.5, n) whose highlight core
     (s >= 0.5) is at or above ``saturation`` over ``fraction`` of its area: the image, the
     scene and the exposure (the truth of ks is exposure * 0.5)."""
-    from ..geometry import sphere_surface
-    from ..model import Light, Material, shade, specular_factor
-    from ..synth.scene import sphere_scene
-
     light = Light(direction=[0.3, 0.5, 0.8])
     material = Material(kd=0.5, ka=0.05, ks=0.5, shininess=n, surface_colour=[0.9, 0.6, 0.3])
     scene = sphere_scene(material, light, size, size)
@@ -230,8 +224,6 @@ def clipped_capture(n, fraction, bits, seed, size=160, sigma=0.003, saturation=0
 
 def clipping_sweep():
     """Relative errors of n and ks, censored and dropped, over n, clipped fraction, bits."""
-    from ..fit import fit
-
     lines = ["| bits | n | clipped | n censored | ks censored | n dropped | ks dropped |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
     for bits in (8, 16):

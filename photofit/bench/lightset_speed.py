@@ -22,6 +22,16 @@ import time
 
 import numpy as np
 
+from ..fit import fit_surface
+from ..fit.lights import angle_errors_deg
+from ..fit.lightset import fit_set
+from ..geometry import sphere_surface
+from ..io.diligent import read_light_set
+from ..model import Material
+from ..pipeline.lightset import read_set_samples, set_geometry
+from ..synth.lightset import render_exact_set, spread_lights, write_exact_set
+from ..synth.sensor import Sensor
+
 __all__ = ["run_lightset_benchmark", "format_lightset_table", "make_bench_set",
            "run_lightset_accuracy", "format_accuracy_table"]
 
@@ -30,10 +40,6 @@ SIZE = (612, 512)
 
 def make_bench_set(folder, count=96, radius_px=215.0, seed=5):
     """Write the benchmark's set (see the module docstring); returns the true directions."""
-    from ..model import Material
-    from ..synth.lightset import spread_lights, write_exact_set
-    from ..synth.sensor import Sensor
-
     directions, intensities = spread_lights(count, seed=1)
     material = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.9, 0.7, 0.5])
     sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=16)
@@ -72,12 +78,6 @@ def _timed(function, repeats):
 
 def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=None):
     """Run the rows of the module docstring; returns (rows, info)."""
-    from ..fit import fit_surface
-    from ..fit.lights import angle_errors_deg
-    from ..fit.lightset import fit_set
-    from ..io.diligent import read_light_set
-    from ..pipeline.lightset import read_set_samples, set_geometry
-
     rows = []
 
     def row(name, seconds, **extra):
@@ -193,14 +193,6 @@ def run_lightset_accuracy(size=160, on_row=None):
     read noise: 10,000 e- at full scale, 3 e- read noise; 8-bit ones gamma 2.2-encoded and the
     gamma estimated); the baseline is the single-image fitter on each image's same pixels.
     """
-    from ..fit import fit_surface
-    from ..fit.lights import angle_errors_deg
-    from ..fit.lightset import fit_set
-    from ..geometry import sphere_surface
-    from ..model import Material
-    from ..synth.lightset import render_exact_set, spread_lights
-    from ..synth.sensor import Sensor
-
     rows = []
     for count in (12, 96):
         for name, ks in (("glossy", 0.5), ("matte", 0.0)):

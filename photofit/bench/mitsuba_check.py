@@ -22,6 +22,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..fit import fit
+from ..geometry import sphere_surface
+from ..report.rerender import fitted_colour
+from ..synth.mitsuba_render import render_mitsuba_sphere
+from ..synth.sensor import Sensor
+
 __all__ = ["ENCODINGS", "MitsubaCase", "standard_cases", "run_case", "run_mitsuba_check",
            "format_table"]
 
@@ -86,9 +92,6 @@ def standard_cases(size=256):
 
 def _capture(case):
     """Stored image in [0, 1], the tone curve to undo, camera, geometry, truth and times."""
-    from ..synth.mitsuba_render import render_mitsuba_sphere
-    from ..synth.sensor import Sensor
-
     start = time.perf_counter()
     render = render_mitsuba_sphere(case.bsdf, case.light, case.size, case.projection)
     render_s = time.perf_counter() - start
@@ -108,9 +111,6 @@ def _angle_deg(a, b):
 def _clean_psnr(data, render, floating):
     """PSNR of the fitted model against Mitsuba's noise-free radiance, on the sphere's pixels
     (1 px inside the silhouette) that the sensor does not clip; peak: their largest value."""
-    from ..geometry import sphere_surface
-    from ..report.rerender import fitted_colour
-
     surface = sphere_surface(render.camera, render.geometry["centre_camera"],
                              render.geometry["radius"])
     clean = surface.values(render.image).astype(np.float64)
@@ -122,8 +122,6 @@ def _clean_psnr(data, render, floating):
 
 def run_case(case):
     """Fit one case with each of its models; a JSON-ready row."""
-    from ..fit import fit
-
     stored, sensor, render, render_s = _capture(case)
     row = {"case": case.name, "bsdf": render.truth["bsdf"], "encoding": case.encoding,
            "projection": case.projection, "size": case.size, "render_s": render_s}

@@ -22,12 +22,14 @@ import contextlib
 import os
 import sys
 import threading
+import warnings
 
 import numpy as np
 
 from ..calibrate.tone import TONE_CURVES, encode
 from ..errors import PhotofitError, check_choice
 from .files import atomic_output, check_output_path, write_bytes
+from .raw import is_raw, raw_size, read_raw
 
 __all__ = ["IMAGE_WRITE_SUFFIXES", "DEFAULT_MAX_PIXELS", "set_max_pixels", "image_size",
            "write_image", "write_pixels", "read_image", "read_stored", "StoredImage",
@@ -47,17 +49,13 @@ def set_max_pixels(count):
 
 def image_size(path):
     """(width, height) from the file's header, without decoding the pixels."""
-    import warnings
-
-    from PIL import Image, UnidentifiedImageError
-
-    from .raw import is_raw, raw_size
+    from PIL import Image, UnidentifiedImageError  # start-up cost: Pillow, only for TGA files
 
     path = os.fspath(path)
     if is_raw(path):
         return raw_size(path)
     if _suffix(path) == ".exr":
-        import OpenEXR
+        import OpenEXR  # start-up cost: OpenEXR, only for .exr files
 
         try:
             with OpenEXR.File(path, header_only=True) as exr:
@@ -210,7 +208,7 @@ def write_pixels(path, pixels, jpeg_quality=None, force=False):
     No tone curve is applied (``write_image`` applies one, then calls this). Atomic, and never
     over an existing file without ``force``.
     """
-    import cv2
+    import cv2  # start-up cost: OpenCV, only when a file is encoded
 
     pixels = np.asarray(pixels)
     if pixels.dtype not in (np.uint8, np.uint16) or pixels.ndim not in (2, 3):
@@ -229,7 +227,7 @@ def write_pixels(path, pixels, jpeg_quality=None, force=False):
 
 
 def _write_exr(path, image, where=None):
-    import OpenEXR
+    import OpenEXR  # start-up cost: OpenEXR, only for .exr files
 
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     try:
@@ -292,7 +290,7 @@ class StoredImage:
 
 def read_stored(path):
     """Decode an image file into a :class:`StoredImage` (checks of :func:`read_image`)."""
-    import cv2
+    import cv2  # start-up cost: OpenCV, only when a file is decoded
 
     path = os.fspath(path)
     if not os.path.isfile(path):
@@ -306,7 +304,6 @@ def read_stored(path):
     _check_claim(path, width, height)
     if width < 2 or height < 2:
         raise PhotofitError(f"{path}: image of {width}x{height} pixels is too small")
-    from .raw import is_raw, read_raw
 
     levels = None  # float data (values as they are) unless the decoder gives integers
     if is_raw(path):  # linear counts over the white level; 16 bits as LibRaw develops them
@@ -353,7 +350,7 @@ def read_mask(path):
 
 
 def _read_tga(path):
-    from PIL import Image, UnidentifiedImageError
+    from PIL import Image, UnidentifiedImageError  # start-up cost: Pillow, only for TGA files
 
     try:
         with Image.open(path) as tga:
@@ -364,7 +361,7 @@ def _read_tga(path):
 
 
 def _read_exr(path):
-    import OpenEXR
+    import OpenEXR  # start-up cost: OpenEXR, only for .exr files
 
     try:
         with OpenEXR.File(path) as exr:

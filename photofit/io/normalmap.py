@@ -20,6 +20,9 @@ import os
 import numpy as np
 
 from ..errors import PhotofitError
+from .diligent import encode_normal_map
+from .files import atomic_output
+from .images import _read_exr, _write_exr, read_image, write_pixels
 
 __all__ = ["NORMAL_MAP_SUFFIXES", "read_normal_map", "write_normal_map", "decode_normal_codes"]
 
@@ -45,7 +48,7 @@ def decode_normal_codes(codes):
 
 
 def _read_mat(path):
-    from scipy.io import loadmat
+    from scipy.io import loadmat  # start-up cost: SciPy's MATLAB reader, only for .mat files
 
     try:
         data = loadmat(path)
@@ -75,12 +78,8 @@ def _read_raw(path, suffix):
     if suffix == ".mat":
         return _read_mat(path), False, 32
     if suffix == ".exr":
-        from .images import _read_exr
-
         return _read_exr(path), True, 32
-    import cv2
-
-    from .images import read_image
+    import cv2  # start-up cost: OpenCV, only for maps in image files
 
     read_image(path)  # the loader's checks (size limit, empty or unreadable file)
     data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
@@ -171,9 +170,6 @@ def write_normal_map(path, normals, mask=None, force=False):
     float32, ``.npy`` float64 normals, ``.mat`` a variable ``Normal_est``. Atomic, and never over
     an existing file without ``force``.
     """
-    from .diligent import encode_normal_map
-    from .files import atomic_output
-
     path = os.fspath(path)
     suffix = _suffix(path)
     normals = np.asarray(normals, np.float64)
@@ -184,19 +180,16 @@ def write_normal_map(path, normals, mask=None, force=False):
     if not np.all(np.isfinite(normals)):
         raise PhotofitError(f"{path}: normals have NaN or infinite values")
     if suffix == ".png":
-        from .images import write_pixels
-
         write_pixels(path, encode_normal_map(normals), force=force)
         return path
     with atomic_output(path, force) as temporary:
         if suffix == ".exr":
-            from .images import _write_exr
-
             _write_exr(temporary, ((normals + 1.0) / 2.0).astype(np.float32))
         elif suffix == ".npy":
             with open(temporary, "wb") as handle:
                 np.save(handle, normals)
         else:
+            # start-up cost: SciPy's MATLAB writer, only for .mat files
             from scipy.io import savemat
 
             savemat(temporary, {"Normal_est": normals})

@@ -58,7 +58,7 @@ def shade_sphere(height, width, centre_px, radius_px, material, light, supersamp
     coverage : (H, W) float32
         Fraction of each pixel the sphere covers.
     """
-    from ..model import shade
+    from ..model import shade  # start-up cost: photofit.model loads the numba kernels
 
     if not (np.isfinite(radius_px) and radius_px > 0):
         raise PhotofitError(f"radius_px: must be a finite number > 0, got {radius_px!r}")
@@ -91,7 +91,7 @@ def shade_sphere(height, width, centre_px, radius_px, material, light, supersamp
 
 def _smooth_noise(rng, height, width, scale_px):
     """Zero-mean, unit-variance Gaussian-filtered noise with a feature size of ``scale_px``."""
-    from scipy import ndimage
+    from scipy import ndimage  # start-up cost: SciPy's ndimage
 
     noise = ndimage.gaussian_filter(rng.standard_normal((height, width)), scale_px)
     return noise / max(noise.std(), 1e-12)
@@ -111,7 +111,7 @@ def make_background(height, width, kind="dark", seed=0, level=None):
     level : float, optional
         Mean brightness (default per kind).
     """
-    import cv2
+    import cv2  # start-up cost: OpenCV
 
     check_choice("background", kind, BACKGROUNDS)
     rng = np.random.default_rng(seed)

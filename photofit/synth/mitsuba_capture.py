@@ -11,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PhotofitError
+from ..model import Light
 from .capture import sensor_capture
+from .chart import draw_chart
 from .mitsuba_render import mitsuba_truth, render_mitsuba
 
 __all__ = ["synthesize_mitsuba"]
@@ -51,9 +53,6 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
                                         ambient_spp)
     chart_truth = None
     if chart:
-        from ..model import Light
-        from .chart import draw_chart
-
         light = Light(scene.light.direction, np.broadcast_to(np.asarray(irradiance, float),
                                                              (3,)) / np.pi,
                       np.zeros(3) if ambient is None else np.broadcast_to(

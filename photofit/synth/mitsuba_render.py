@@ -82,7 +82,7 @@ _BOOLS = {"nonlinear"}
 def _mitsuba():
     """Mitsuba in its ``scalar_rgb`` variant, or a one-line error saying how to install it."""
     try:
-        import mitsuba as mi
+        import mitsuba as mi  # optional dependency: Mitsuba 3 (pip install photofit[mitsuba])
     except ImportError:
         raise PhotofitError("renderer mitsuba: Mitsuba 3 is not installed (pip install "
                             "'photofit[mitsuba]' or pip install mitsuba)") from None
@@ -200,7 +200,7 @@ def _shape(scene, bsdf):
     if geometry.get("kind") == "sphere":
         return {"type": "sphere", "center": [float(c) for c in geometry["centre_world"]],
                 "radius": float(geometry["radius"]), "bsdf": bsdf}
-    import drjit as dr
+    import drjit as dr  # optional dependency: Dr.Jit, installed with Mitsuba 3
 
     mesh = scene.mesh
     props = mi.Properties()
@@ -377,8 +377,9 @@ def render_mitsuba_sphere(bsdf="diffuse", light_direction=(0.3, 0.5, 0.8), size=
     ``size`` is ``W`` or ``(W, H)``; the other arguments are those of :func:`render_mitsuba`
     and :func:`photofit.camera.framing_camera`.
     """
+    # start-up cost: photofit.model loads the numba kernels; check_bsdf needs neither
     from ..model import Light, Material
-    from .scene import sphere_scene
+    from .scene import sphere_scene  # start-up cost: photofit.synth.scene loads the numba kernels
 
     width, height = (size, size) if np.ndim(size) == 0 else size
     light = Light(direction=light_direction).validate()
@@ -419,7 +420,7 @@ def render_mitsuba_light_set(bsdf, directions, irradiances=None, size=128,
     if len(irradiances) != len(directions):
         raise PhotofitError(f"irradiances: {len(irradiances)} values for {len(directions)} "
                             "lights")
-    from ..model import Light
+    from ..model import Light  # start-up cost: photofit.model loads the numba kernels
 
     first = render_mitsuba_sphere(bsdf, directions[0], size, projection, fov_y_deg, margin,
                                   irradiances[0], ambient, spp, seed)
