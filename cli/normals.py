@@ -26,7 +26,7 @@ def add_parser(commands):
                     "normal_std_deg.npy, depth.npy, depth.ply and stereo.json; when the folder "
                     "has Normal_gt.png or Normal_gt.mat, prints the mean and median angular "
                     "error over the mask.",
-        epilog="example: photofit normals samples/lights12 --ambient -o normals12/")
+        epilog="example: photofit normals samples/lights12 -o normals12/")
     p.add_argument("folder", help="the photo set")
     p.add_argument("--lights", metavar="DIR",
                    help="the lights to use (a folder written by photofit lights, or its "
@@ -35,8 +35,13 @@ def add_parser(commands):
                    help="woodham, robust or refined (default)")
     p.add_argument("--lobe", choices=("phong", "blinn"), default="phong",
                    help="the refinement's specular lobe (default phong)")
-    p.add_argument("--ambient", action="store_true",
-                   help="fit a per-pixel ambient term too (images with ambient light)")
+    ambient = p.add_mutually_exclusive_group()
+    ambient.add_argument("--ambient", action="store_const", const=True, default="auto",
+                         help="fit a per-pixel ambient term too (images with ambient light); "
+                              "default: fitted both ways, kept when most pixels have an "
+                              "ambient 3 standard errors above 0")
+    ambient.add_argument("--no-ambient", dest="ambient", action="store_const", const=False,
+                         help="fit no ambient term")
     p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"),
                    help="undo this tone curve (default: the set's photofit.json "
                         "image.encoding, as photofit synth and photofit lights write it, else "
@@ -94,6 +99,7 @@ def run(args):
     print(f"{summary['method']} normals of {summary['pixels']:,} pixels from "
           f"{summary['images']} images; angular standard error median {std['median']:.3g}°, "
           f"90th percentile {std['p90']:.3g}°")
+    print(_ambient_line(summary["ambient_choice"]))
     if "material" in summary:
         material = summary["material"]
         print(f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, "
@@ -114,3 +120,10 @@ def run(args):
     names = ", ".join(output_names(integrate is not None, args.report, args.material))
     print(f"wrote {os.path.join(args.output, '')} ({names}) in {summary['time_s']['total']:.1f} s")
     return 0
+
+
+def _ambient_line(choice):
+    """The printed line that says whether the ambient term was fitted, and why."""
+    chosen = "fitted" if choice["chosen"] else "not fitted"
+    how = "" if choice["asked"] == "auto" else f"--{'' if choice['asked'] else 'no-'}ambient, "
+    return f"ambient term {chosen} ({how}{choice['reason']})"

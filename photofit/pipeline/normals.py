@@ -98,7 +98,7 @@ def _read_stack(light_set, mask, choice, saturation):
     return pixels, values, observed
 
 
-def normals_from_folder(folder, lights=None, method="refined", ambient=False, lobe="phong",
+def normals_from_folder(folder, lights=None, method="refined", ambient="auto", lobe="phong",
                         tone_curve=None, saturation=0.99, integrate="poisson",
                         material=False, gamma=None):
     """Per-pixel normals, albedo and depth of the object of a DiLiGenT-layout folder.
@@ -110,8 +110,10 @@ def normals_from_folder(folder, lights=None, method="refined", ambient=False, lo
         A folder (or its ``light_directions.txt``) with the lights to use instead of the set's
         own, e.g. the output of ``photofit lights``; its ``filenames.txt`` must match.
     method : {"woodham", "robust", "refined"}
-    ambient : bool
-        Fit a per-pixel ambient term too.
+    ambient : {"auto", True, False}
+        Fit a per-pixel ambient term too; "auto" (default): when the data favour it
+        (:func:`photofit.stereo.estimate_normals`; the choice and its reason in the summary's
+        ``ambient_choice``).
     lobe : {"phong", "blinn"}
         The specular lobe of the refinement.
     tone_curve : {None, "linear", "srgb", "gamma"}

@@ -23,9 +23,15 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["estimate_normals", "METHODS", "angular_errors"]
+__all__ = ["estimate_normals", "METHODS", "angular_errors", "ambient_significance",
+           "AMBIENT_Z", "AMBIENT_SHARE"]
 
 METHODS = ("woodham", "robust", "refined")
+#: ``ambient="auto"``: a pixel's ambient is significant when it is this many standard errors
+#: above zero ...
+AMBIENT_Z = 3.0
+#: ... and the ambient term is kept when this share of the measured pixels has one.
+AMBIENT_SHARE = 0.5
 
 
 def angular_errors(estimated, truth):
@@ -35,7 +41,7 @@ def angular_errors(estimated, truth):
 
 
 def estimate_normals(values, directions, intensities=None, view=None, method="refined",
-                     ambient=False, lobe="phong", observed=None, progress=False):
+                     ambient="auto", lobe="phong", observed=None, progress=False):
     """Normals, albedo and confidence of P object pixels seen under K known lights.
 
     Parameters
@@ -49,8 +55,12 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
     view : (P, 3) array, optional
         Unit view vectors (default ``(0, 0, 1)``: orthographic); used by the refinement.
     method : {"woodham", "robust", "refined"}
-    ambient : bool
-        Fit a per-pixel ambient term (not with "woodham").
+    ambient : {"auto", True, False}
+        Fit a per-pixel ambient term (not with "woodham"). "auto" (default): the robust stage
+        is solved with and without it, and the term is kept when the data favour it
+        (:func:`ambient_significance`: at least :data:`AMBIENT_SHARE` of the pixels have an
+        ambient :data:`AMBIENT_Z` standard errors above zero); the refinement then runs once,
+        with the choice.
     lobe : {"phong", "blinn"}
     observed : (P, K) bool array, optional
         Observations that may be used (e.g. not clipped); Woodham's baseline uses all.
@@ -74,7 +84,9 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
     view = np.broadcast_to(np.array([0.0, 0.0, 1.0]) if view is None else
                            np.asarray(view, np.float64), (len(grey), 3))
     observed = np.ones(grey.shape, bool) if observed is None else np.asarray(observed, bool)
-    ambient_column = column if ambient and method != "woodham" else None
+    if ambient not in (True, False, "auto"):
+        raise PhotofitError(f"ambient: expected True, False or 'auto', got {ambient!r}")
+    ambient_column = column if ambient is not False and method != "woodham" else None
     # pixels lit in fewer than three images cannot be measured (dark, or outside the object)
     keep = np.count_nonzero((grey > 0) & observed, axis=1) >= 3
     if not keep.any():
@@ -83,6 +95,17 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
         estimate = woodham(grey[keep], directions)
     else:
         estimate = robust_lambert(grey[keep], directions, ambient_column, observed[keep])
+    choice = _ambient_choice(ambient, method)
+    if ambient == "auto" and method != "woodham":
+        share = ambient_significance(grey[keep], directions, column, estimate)
+        choice = {"chosen": bool(share >= AMBIENT_SHARE), "asked": "auto",
+                  "significant_share": share,
+                  "reason": f"{share:.1%} of the pixels have an ambient {AMBIENT_Z:g} "
+                            f"standard errors above 0 in the robust fit (kept from "
+                            f"{AMBIENT_SHARE:.0%})"}
+        if not choice["chosen"]:
+            ambient_column = None
+            estimate = robust_lambert(grey[keep], directions, None, observed[keep])
     estimate, keep = _measured(estimate, keep)
     if method == "refined":
         from tqdm import tqdm  # start-up cost: tqdm, only for the refinement
@@ -116,7 +139,7 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
     estimate = _scatter(estimate, keep)
     std = estimate.std_deg[np.isfinite(estimate.std_deg)]
     summary = {"estimator": estimate.method, "iterations": int(estimate.iterations),
-               "ambient": bool(ambient_column is not None),
+               "ambient": bool(ambient_column is not None), "ambient_choice": choice,
                "angle_std_deg": {"median": float(np.median(std)) if len(std) else None,
                                  "p90": float(np.percentile(std, 90)) if len(std) else None},
                "observations_used": float(np.mean(estimate.weights[keep] > 0.1)),
@@ -128,6 +151,49 @@ def estimate_normals(values, directions, intensities=None, view=None, method="re
         summary["material"] = {**estimate.material,
                                "units": "grey: light-intensity units, mean over channels"}
     return {"estimate": estimate, "albedo_rgb": albedo, "summary": summary}
+
+
+def _ambient_choice(ambient, method):
+    if method == "woodham":
+        return {"chosen": False, "asked": ambient, "reason": "woodham fits no ambient term"}
+    return {"chosen": ambient is True, "asked": ambient, "reason": "as asked"}
+
+
+def ambient_significance(grey, directions, column, estimate):
+    r"""Share of the pixels whose fitted ambient is more than :data:`AMBIENT_Z` standard
+    errors above zero.
+
+    The standard error of :math:`a` is the (4, 4) element of :math:`(M^T W M)^{-1}`,
+    :math:`M_k = (L_k, u_k)`, :math:`W_k = w_k / \sigma_k^2` with the robust fit's final
+    weights :math:`w_k` and noise model :math:`\sigma_k^2 = s_0^2 + s_1^2 \max(L_k\cdot b, 0)`.
+    With no ambient light, :math:`a/\mathrm{se}(a)` is about standard normal (0.1% above 3).
+
+    Parameters
+    ----------
+    grey : (P, K) array
+    directions : (K, 3) array
+    column : (K,) array
+        The ambient column :math:`u_k`.
+    estimate : NormalEstimate
+        :func:`~photofit.stereo.lambert.robust_lambert` with the ambient term.
+
+    Returns
+    -------
+    float
+    """
+    light = np.asarray(directions, float)
+    light = light / np.linalg.norm(light, axis=1, keepdims=True)
+    design = np.column_stack([light, column])
+    rows = np.all(np.isfinite(estimate.normals), axis=1) & np.isfinite(estimate.ambient)
+    if not rows.any():
+        return 0.0
+    expected = (estimate.normals[rows] * estimate.albedo[rows, None]) @ light.T
+    variance = estimate.noise.s0**2 + estimate.noise.s1**2 * np.maximum(expected, 0.0)
+    normal = np.einsum("pk,ki,kj->pij", estimate.weights[rows] / variance, design, design)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        se = np.sqrt(np.abs(np.linalg.pinv(normal)[:, 3, 3]))
+        z = estimate.ambient[rows] / se
+    return float(np.count_nonzero(np.nan_to_num(z, nan=0.0) > AMBIENT_Z) / len(rows))
 
 
 def _measured(estimate, keep):

@@ -263,10 +263,14 @@ def robust_lambert(grey, directions, ambient_column=None, observed=None, iterati
         if done <= NOISE_ROUNDS:  # then fixed, so that the reweighting settles
             noise = fit_noise_model(residual, expected, weights)
         weights, normal, rhs = _reweight(grey, coefficients, design, allowed, noise)
-        before = b / np.linalg.norm(b, axis=1, keepdims=True)
+        coefficients_before = coefficients
         coefficients, inverse, usable = _solve_normal(normal, rhs, coefficients)
         b = coefficients[:, :3]
-        after = b / np.linalg.norm(b, axis=1, keepdims=True)
+        # a pixel lit in fewer images than unknowns (b = 0) has no direction: NaN, skipped
+        with np.errstate(invalid="ignore", divide="ignore"):
+            before = coefficients_before[:, :3] / np.linalg.norm(coefficients_before[:, :3],
+                                                                 axis=1, keepdims=True)
+            after = b / np.linalg.norm(b, axis=1, keepdims=True)
         moved = np.degrees(np.arccos(np.clip(np.sum(before * after, axis=1), -1.0, 1.0)))
         with np.errstate(invalid="ignore", divide="ignore"):
             typical = np.nanmedian(angular_std_deg(inverse[usable][:, :3, :3], b[usable]))
