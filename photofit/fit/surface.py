@@ -189,6 +189,10 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         gain, shading, values, tails, structure = fitted[chosen]
     else:
         structure = structure_of(chosen)(shading, values) if pixel_rc is not None else None
+    # before the intervals: a fit with nothing lit has a singular Jacobian
+    if not np.any(shading.diffuse > 0) and not (  # a metal: a microfacet lobe, no diffuse
+            is_microfacet(chosen) and np.any(shading.specular > 0)):
+        return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
     lobe = lobe_of(chosen)
     uncertainty = "independent pixels"
     noise_covariance = None
@@ -216,9 +220,6 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         if noise_covariance is not None:
             noise_covariance = noise_covariance + gain.covariance_term()
         uncertainty += "; plus the fitted vignetting gain's (photofit.fit.gain)"
-    if not np.any(shading.diffuse > 0) and not (  # a metal: a microfacet lobe, no diffuse
-            is_microfacet(chosen) and np.any(shading.specular > 0)):
-        return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
     data = roughness_block(describe(shading, chosen, light_colour, ambient_colour,
                                     noise_covariance), chosen)
     data["model_selection"] = selection_record(chosen, selection)
