@@ -137,6 +137,10 @@ def _other_data(kind, mat, light, offset, noise, seed):
     noise=st.sampled_from([0.0, 0.01]), seed=st.integers(0, 2**16),
     model=st.sampled_from(["auto", "lambert", "phong", "blinn"]),
     vignetting=st.sampled_from([None, 0.0, 0.3]))
+# nothing lit above a 0.05 offset: the fit fails, and must not warn from a singular covariance
+@example(kind="lambert", light=np.array([0.0, 1.0, 0.0]),
+         mat=Material(kd=0.5, ka=0.0, ks=1.0, shininess=2.0, surface_colour=[0.125] * 3),
+         offset=0.05, noise=0.0, seed=0, model="auto", vignetting=0.0)
 def test_no_fitted_coefficient_is_ever_negative(kind, light, mat, offset, noise, seed, model,
                                                 vignetting):
     """kd, ka, ks >= 0 over random captures, the notes' model's and others', whatever model is
