@@ -67,7 +67,7 @@ def add_parser(commands):
 CONE_MEANINGFUL_DEG = 90.0
 
 
-def _light_interval(light):
+def _light_interval(light, structured=False):
     """The light's interval for the summary: its standard error and 95% cone, with the part
     the pixel noise explains when the misfit term dominates (over 3x), and no number past
     :data:`CONE_MEANINGFUL_DEG` (the misfit term grows with the residuals over the noise floor
@@ -80,8 +80,8 @@ def _light_interval(light):
     else:
         text = f"± {light['angle_std_deg']:.2g}°, 95% cone {cone:.2g}°"
     if noise is not None and not cone <= 3 * noise:
-        text += (f"; the pixel noise alone: {noise:.2g}°, the rest is the misfit term "
-                 "(see the residuals' warning)")
+        text += (f"; the pixel noise alone: {noise:.2g}°, the rest is the misfit term"
+                 + (" (see the residuals' warning)" if structured else ""))
     return text
 
 
@@ -89,10 +89,11 @@ def _summary(result):
     data = result.data
     light = data["light"]
     c = data["coefficients"]
+    structured = any(w.get("code") == "residuals_structured" for w in data.get("warnings", []))
     lines = [f"model {data['model']} (BIC), {data['metrics']['pixels_used']:,} pixels, "
              f"residual RMSE {data['metrics']['residual_rmse']:.2e}",
              "light direction " + ", ".join(f"{v:.4f}" for v in light["direction"])
-             + f"  ({_light_interval(light)})",
+             + f"  ({_light_interval(light, structured)})",
              "diffuse kd*C_s " + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"])
              + f" = kd {c['kd']:.4f} x surface colour "
              + ", ".join(f"{v:.3f}" for v in c["surface_colour"])

@@ -102,6 +102,9 @@ def test_the_command_prints_alpha_not_a_shininess(tmp_path, photofit_cli):
     assert " n " not in line and "ggx" in line
     alpha = float(line.split("alpha ")[1].split()[0])
     assert alpha == pytest.approx(0.1, rel=0.01)
+    # 91% of its highlight's core clips: the warning names alpha (bounded from above), not n
+    assert "ks is pinned mostly from below and alpha from above" in run.stdout
+    assert "ks and n" not in run.stdout
 
 
 def test_auto_fits_a_rough_metal_with_a_microfacet_lobe():

@@ -196,7 +196,7 @@ def _names(state, specular):
 
 
 def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None,
-                 tone_curve_known=True, gain=None):
+                 tone_curve_known=True, gain=None, shape_name="n"):
     """The warnings of one fit (module docstring).
 
     Parameters
@@ -212,14 +212,19 @@ def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None
     tone_curve_known : bool
     gain : photofit.fit.gain.GainFit, optional
         The vignetting gain profiled (a warning when it was kept).
+    shape_name : str
+        What the lobe's shape parameter is called: "n" (Phong, Blinn), "alpha" (microfacet).
     """
     warnings = []
     if clipped_core is not None and clipped_core[0] > 0:
         clipped, core = clipped_core
         fraction = clipped / max(core, 1)
-        tail = (" — more than half: ks and n are pinned mostly from below, treat them as "
-                "lower bounds" if fraction > 0.5 else "; they are used as censored values "
-                "(at least the clip level)")
+        pinned = ("ks and n are pinned mostly from below, treat them as lower bounds"
+                  if shape_name == "n" else  # a narrower lobe is a higher n, a smaller alpha
+                  f"ks is pinned mostly from below and {shape_name} from above, treat them "
+                  "as bounds")
+        tail = (f" — more than half: {pinned}" if fraction > 0.5 else
+                "; they are used as censored values (at least the clip level)")
         warnings.append({"code": "highlight_clipped", "fraction": float(fraction),
                          "pixels": int(clipped),
                          "message": f"{fraction:.0%} of the highlight's core is clipped "

@@ -235,7 +235,8 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         core = [clipped_count, int(valid.sum()) + int(dropped_clipped)]
     elif core is not None and dropped_clipped:
         core = [core[0] + int(dropped_clipped), core[1] + int(dropped_clipped)]
-    data["warnings"] = fit_warnings(shading, structure, core, near, tone_curve_known, gain)
+    data["warnings"] = fit_warnings(shading, structure, core, near, tone_curve_known, gain,
+                                    "alpha" if is_microfacet(chosen) else "n")
     rss = selection[chosen]["rss"]
     if gain is not None and gain.kept:
         rss = shading.plain_rss if np.isfinite(shading.plain_rss) else shading.rss
