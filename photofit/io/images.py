@@ -28,6 +28,7 @@ import numpy as np
 
 from ..calibrate.tone import TONE_CURVES, encode
 from ..errors import PhotofitError, check_choice
+from .codec import encode_pixels
 from .files import atomic_output, check_output_path, write_bytes
 from .raw import is_raw, raw_size, read_raw
 
@@ -208,22 +209,11 @@ def write_pixels(path, pixels, jpeg_quality=None, force=False):
     No tone curve is applied (``write_image`` applies one, then calls this). Atomic, and never
     over an existing file without ``force``.
     """
-    import cv2  # start-up cost: OpenCV, only when a file is encoded
-
-    pixels = np.asarray(pixels)
-    if pixels.dtype not in (np.uint8, np.uint16) or pixels.ndim not in (2, 3):
-        raise PhotofitError(f"{path}: pixels must be uint8/uint16 (H, W) or (H, W, 3), got "
-                            f"{pixels.dtype} {pixels.shape}")
-    bgr = np.ascontiguousarray(pixels[..., ::-1] if pixels.ndim == 3 else pixels)
-    params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if jpeg_quality else []
-    suffix = _suffix(path)
     # encoded in memory and written by photofit: OpenCV's imwrite can report success on a
     # full disk and leave an undecodable file
-    ok, encoded = cv2.imencode(suffix if suffix != ".tiff" else ".tif", bgr, params)
-    if not ok:
-        raise PhotofitError(f"{path}: OpenCV could not encode the image")
+    encoded = encode_pixels(pixels, _suffix(path), jpeg_quality, where=str(path))
     with atomic_output(path, force) as temporary:
-        write_bytes(temporary, encoded.tobytes())
+        write_bytes(temporary, encoded)
 
 
 def _write_exr(path, image, where=None):
