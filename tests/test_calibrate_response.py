@@ -176,6 +176,14 @@ def test_bad_response_dicts_name_the_field(field, value, message):
         ResponseCurve.from_dict(data)
 
 
+@pytest.mark.parametrize("field", ["table", "method", "codes_measured"])
+def test_a_response_dict_without_a_field_names_it(field):
+    data = valid_dict()
+    del data[field]
+    with pytest.raises(PhotofitError, match=f"^response curve: missing field '{field}'$"):
+        ResponseCurve.from_dict(data)
+
+
 # ---- stability -------------------------------------------------------------------------------
 
 

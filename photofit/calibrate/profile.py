@@ -107,7 +107,7 @@ class CalibrationProfile:
         stored = stored_values(stored, "image")
         curve = self.tone.get("curve", "linear")
         if curve == "response":
-            values = self.response().decode(stored)
+            values = ResponseCurve.from_dict(self.tone["response"]).decode(stored)
         elif curve == "linear":
             values = stored
         else:

@@ -54,6 +54,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError, check_choice
+from ..validate import require
 from .levels import saturation_level
 
 __all__ = ["RESPONSE_METHODS", "ResponseCurve", "check_bracket", "fit_response",
@@ -202,7 +203,10 @@ class ResponseCurve:
         if data.get("schema_version", 1) != 1:
             raise PhotofitError(f"response curve schema_version: unsupported "
                                 f"{data.get('schema_version')!r} (supported: 1)")
-        return cls(data.get("table"), data.get("method"), data.get("codes_measured"))
+        # each field must be there; its value, of any type, is checked by __post_init__
+        table, method, codes = (require(data, key, object, "response curve")
+                                for key in ("table", "method", "codes_measured"))
+        return cls(table, method, codes)
 
 
 def _measured_codes(images, where):

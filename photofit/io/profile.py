@@ -70,7 +70,7 @@ def _bracket_from_sidecar(path):
 
 def read_bracket(paths: Sequence[str | os.PathLike[str]],
                  exposure_times: Sequence[float] | None = None
-                 ) -> tuple[list[np.ndarray], list[float], Sequence[str | os.PathLike[str]]]:
+                 ) -> tuple[list[np.ndarray], list[float], list[str]]:
     """An exposure bracket: 8-bit frames and their exposure times.
 
     Parameters
@@ -87,23 +87,23 @@ def read_bracket(paths: Sequence[str | os.PathLike[str]],
     times : list of float
     paths : list of str
     """
-    paths = [os.fspath(p) for p in paths]
-    if len(paths) == 1 and paths[0].lower().endswith(".json"):
-        paths, sidecar_times = _bracket_from_sidecar(paths[0])
+    names = [os.fspath(p) for p in paths]
+    if len(names) == 1 and names[0].lower().endswith(".json"):
+        names, sidecar_times = _bracket_from_sidecar(names[0])
         exposure_times = exposure_times or sidecar_times
     if exposure_times is None:
-        exposure_times = exposure_times_from_exif(paths)
-    if len(exposure_times) != len(paths):
+        exposure_times = exposure_times_from_exif(names)
+    if len(exposure_times) != len(names):
         raise PhotofitError(f"exposure_times: {len(exposure_times)} times for "
-                            f"{len(paths)} bracket frames")
+                            f"{len(names)} bracket frames")
     frames = []
-    for path in paths:
+    for path in names:
         image, bit_depth = read_frame(path, "bracket")
         if bit_depth != 8:
             raise PhotofitError(f"bracket: {path}: the response calibration takes 8-bit frames "
                                 f"(this one is {bit_depth}-bit)")
         frames.append(np.rint(image * 255.0).astype(np.uint8))
-    return frames, [float(t) for t in exposure_times], paths
+    return frames, [float(t) for t in exposure_times], names
 
 
 def _inputs(paths):
