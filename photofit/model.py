@@ -39,12 +39,12 @@ Conventions the notes leave open, fixed here:
 * NaN in any input gives NaN in the outputs it touches and nowhere else; infinite vectors are not
   unit vectors and give NaN or inf, never an exception.
 
-Over the project's 450 lines (about 510), on purpose: the module is the formulas, each once as a
-numba scalar function and once as the ufunc compiled from it, with the two records they take
-(:class:`Material`, :class:`Light`) and :func:`shade`. The records are checked against this
-module's ranges and normalised with its :func:`dot`, and :func:`shade` takes them; moving them
-out would need an import cycle or a second ``dot``, and splitting the scalar functions from their
-ufuncs would put a formula in two files.
+Over the project's 450 lines (about 490), on purpose: the module is the formulas, each once as a
+numba scalar function and once as the ufunc compiled from it, with the light record
+(:class:`Light`) and :func:`shade`. :class:`Light` is normalised with this module's :func:`dot`
+and :func:`shade` takes it; splitting the scalar functions from their ufuncs would put a formula
+in two files. :class:`Material`, with its lobes and ranges, is :mod:`photofit.material`'s
+(re-exported here).
 """
 
 from __future__ import annotations
@@ -55,6 +55,7 @@ import numpy as np
 from numba import njit, vectorize
 
 from .errors import PhotofitError, check_choice
+from .material import SHININESS_RANGE, SPECULAR_TINTS, Material, lobe_factors
 
 __all__ = [
     "SHININESS_RANGE",
@@ -71,14 +72,10 @@ __all__ = [
     "ambient_intensity",
     "lambert_colour",
     "phong_colour",
+    "shading_factors",
     "shade",
 ]
 
-#: Accepted shininess exponents n (inclusive). The notes use 1..200; fits search up to 1000.
-SHININESS_RANGE = (1.0, 1000.0)
-
-#: Specular tints: "white" is the notes' Phong formula (C_white), "surface" their Gouraud one (w).
-SPECULAR_TINTS = ("white", "surface")
 
 
 # ---- the formulas, once, as scalar functions ------------------------------------------------
@@ -361,64 +358,6 @@ def phong_colour(surface_colour, kd, ka, ks, shininess, light_dir, normal, view_
 
 
 @dataclass(frozen=True)
-class Material:
-    """The material coefficients of the notes.
-
-    Parameters
-    ----------
-    kd : float
-        Diffuse coefficient k_d.
-    ka : float
-        Ambient coefficient k_a.
-    ks : float
-        Specular coefficient k_sp (0 gives the Lambert model).
-    shininess : float
-        Phong exponent n, in :data:`SHININESS_RANGE`.
-    surface_colour : (3,) array_like
-        Linear RGB surface colour C_s (the notes' w), each channel >= 0 (usually at most 1).
-    specular_tint : {"white", "surface"}
-        Colour of the highlight: C_white (the notes' Phong formula) or C_s (their Gouraud one).
-    """
-
-    kd: float = 0.8
-    ka: float = 0.1
-    ks: float = 0.0
-    shininess: float = 20.0
-    surface_colour: np.ndarray = field(default_factory=lambda: np.ones(3))
-    specular_tint: str = "white"
-
-    def __post_init__(self):
-        object.__setattr__(self, "surface_colour", np.asarray(self.surface_colour, dtype=float))
-
-    def validate(self):
-        """Raise :class:`PhotofitError` naming the first coefficient that is out of range."""
-        for name in ("kd", "ka", "ks"):
-            value = getattr(self, name)
-            if not np.all(np.isfinite(value)) or np.any(np.asarray(value) < 0):
-                raise PhotofitError(f"{name}: must be a finite number >= 0, got {value}")
-        lo, hi = SHININESS_RANGE
-        n = self.shininess
-        if not np.all(np.isfinite(n)) or np.any(np.asarray(n) < lo) or np.any(np.asarray(n) > hi):
-            raise PhotofitError(f"shininess: must be in [{lo:g}, {hi:g}], got {n}")
-        colour = self.surface_colour
-        if colour.shape[-1:] != (3,) or not np.all(np.isfinite(colour)) or np.any(colour < 0):
-            raise PhotofitError(f"surface_colour: must be 3 finite numbers >= 0, got {colour}")
-        check_choice("specular_tint", self.specular_tint, SPECULAR_TINTS)
-        return self
-
-    def to_dict(self):
-        """JSON-ready description (stable field names)."""
-        return {
-            "kd": float(self.kd),
-            "ka": float(self.ka),
-            "ks": float(self.ks),
-            "shininess": float(self.shininess),
-            "surface_colour": [float(c) for c in self.surface_colour],
-            "specular_tint": self.specular_tint,
-        }
-
-
-@dataclass(frozen=True)
 class Light:
     """One directional light plus ambient light, in camera space.
 
@@ -464,6 +403,41 @@ class Light:
         }
 
 
+def shading_factors(material, light_dir, normal, view_dir):
+    """A material's diffuse and specular lobe values, :math:`d` and :math:`s`, at surface points:
+    the notes' :func:`diffuse_factor` and :func:`specular_factor` (Phong or Blinn-Phong) for the
+    notes' lobes, else :func:`photofit.material.lobe_factors` (the registry).
+
+    Parameters
+    ----------
+    material : Material
+    light_dir : (3,) array_like
+        The unit light direction L, in the dtype wanted.
+    normal : (..., 3) float32 or float64 array
+    view_dir : (..., 3) array_like or None
+        Only read when ``material.ks`` is not zero or the diffuse lobe is not Lambert's.
+
+    Returns
+    -------
+    d : (...) ndarray
+    s : (...) ndarray, or a 0-d zero when ``material.ks`` is zero (notes' lobes)
+    """
+    dtype = normal.dtype
+    if not material.is_notes_model:
+        if view_dir is None:
+            raise PhotofitError(f"view_dir: needed by the {' and '.join(material.lobes)} lobes")
+        return tuple(f.astype(dtype) for f in lobe_factors(material, light_dir, normal,
+                                                           view_dir))
+    diffuse = diffuse_factor(light_dir, normal)
+    if not np.any(np.asarray(material.ks) != 0):
+        return diffuse, np.zeros((), dtype)
+    if view_dir is None:
+        raise PhotofitError("view_dir: needed when ks is not zero")
+    return diffuse, specular_factor(light_dir, normal, np.asarray(view_dir, dtype=dtype),
+                                    np.asarray(material.shininess, dtype=dtype),
+                                    material.specular_lobe)
+
+
 def shade(normal, view_dir, material, light, *, _validate=True):
     """Colour of surface points under the model of the notes (see the module docstring).
 
@@ -472,13 +446,17 @@ def shade(normal, view_dir, material, light, *, _validate=True):
         C = w \\odot (I_a k_a + I_i k_d \\max(L\\cdot N, 0))
             + t \\odot I_i k_{sp} \\max(R\\cdot V, 0)^n
 
+    and, for a material with other lobes of the registry (:class:`Material`'s
+    ``diffuse_lobe`` and ``specular_lobe``), the same sum with their values
+    (:func:`photofit.material.lobe_factors`) in place of the two cosine terms.
+
     Parameters
     ----------
     normal : (..., 3) array_like
         Unit normals N.
     view_dir : (..., 3) array_like or None
         Unit view vectors V; may be a single (3,) vector (orthographic camera). Only read when
-        ``material.ks`` is not zero.
+        ``material.ks`` is not zero or the diffuse lobe is not Lambert's.
     material : Material
     light : Light
 
@@ -493,17 +471,10 @@ def shade(normal, view_dir, material, light, *, _validate=True):
     normal = np.asarray(normal)
     dtype = normal.dtype if normal.dtype in (np.float32, np.float64) else np.dtype(np.float64)
     normal = normal.astype(dtype, copy=False)
-    light_dir = light.direction.astype(dtype)
-    diffuse = diffuse_factor(light_dir, normal)
-    if np.any(np.asarray(material.ks) != 0):
-        if view_dir is None:
-            raise PhotofitError("view_dir: needed when ks is not zero")
-        highlight = specular_factor(light_dir, normal, np.asarray(view_dir, dtype=dtype),
-                                    np.asarray(material.shininess, dtype=dtype))
-    else:
-        highlight = np.zeros((), dtype)
+    diffuse, highlight = shading_factors(material, light.direction.astype(dtype), normal,
+                                         view_dir)
     surface = material.surface_colour.astype(dtype)
-    tint = np.ones(3, dtype) if material.specular_tint == "white" else surface
+    tint = material.tint().astype(dtype)
 
     shape = np.broadcast_shapes(diffuse.shape, highlight.shape, np.shape(material.kd),
                                 np.shape(material.ka), np.shape(material.ks),

@@ -7,11 +7,13 @@ fitter's own forward model,
 
 .. math::
 
-    m_c = \rho_c \max(L\cdot N, 0) + \alpha_c + \sigma_c \max(R\cdot V, 0)^n,
+    m_c = \rho_c\, d(L, N, V) + \alpha_c + \sigma_c\, s(L, N, V),
 
-with the cosine terms from :func:`photofit.model.diffuse_factor` and
-:func:`photofit.model.specular_factor` and the sum from
-:func:`photofit.fit.refine.predicted_values`. That colour function is handed to
+the notes' :math:`d = \max(L\cdot N, 0)` and :math:`s = \max(R\cdot V, 0)^n`, or the fitted
+family's registry lobes (:data:`photofit.lobes.FAMILIES`: a microfacet lobe at the fitted
+alpha, a rough-coated diffuse), all by :func:`photofit.model.shading_factors` of the fit's
+:class:`~photofit.material.Material` (:func:`photofit.material.material_from_fit`), and the
+sum from :func:`photofit.fit.refine.predicted_values`. That colour function is handed to
 :func:`photofit.raster.shading.shade_fragments_with`, which evaluates it per face (flat), per
 vertex with the colours interpolated (Gouraud), or per pixel at interpolated, renormalised
 normals (Phong): the same three code paths that render a :class:`~photofit.model.Material`.
@@ -19,15 +21,16 @@ normals (Phong): the same three code paths that render a :class:`~photofit.model
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..errors import PhotofitError
 from ..fit.refine import predicted_values
-from ..lobes import FAMILIES, family_basis
+from ..lobes import LOBES
+from ..material import Material, lobes_from_fit
 from ..mesh import icosphere
-from ..model import diffuse_factor, specular_factor
+from ..model import shading_factors, specular_factor
 from ..raster import project_mesh, rasterize
 from ..raster.shading import shade_fragments_with
 from .fit_data import check_fit_data
@@ -43,7 +46,7 @@ REPORT_SUBDIVISIONS = 3
 
 @dataclass(frozen=True)
 class FittedShading:
-    r"""A fit's light, products and lobe, evaluated at surface points (module docstring).
+    r"""A fit's light, products and lobes, evaluated at surface points (module docstring).
 
     Attributes
     ----------
@@ -51,55 +54,73 @@ class FittedShading:
         Fitted unit light direction L.
     coefficients : (2, 3) or (3, 3) float64
         Rows :math:`\rho, \alpha` and, with a highlight, :math:`\sigma`.
-    shininess : float or None
-        n (None for a Lambert fit).
-    lobe : {"phong", "blinn"} or a family of :data:`photofit.lobes.FAMILIES`
-        (``shininess`` then holds the fitter's slot, 1/alpha for a microfacet family).
+    material : photofit.material.Material
+        The lobes (registry names) and their parameters; its coefficients are not read here
+        (the products above are the fit's).
     """
 
     light: np.ndarray
     coefficients: np.ndarray
-    shininess: float | None
-    lobe: str = "phong"
+    material: Material
 
     @classmethod
     def from_fit(cls, data):
         """From a successful fit's ``FitResult.data`` (or its ``fit.json``)."""
         check_fit_data(data)
         rows = [data["diffuse_rgb"]["value"], data["ambient_rgb"]["value"]]
-        shininess = None
         if "specular_rgb" in data:
             rows.append(data["specular_rgb"]["value"])
-            shininess = float(data["shininess"]["value"])
-        model = data.get("model")
-        lobe = model if model in FAMILIES and model != "lambert" else "phong"
+        material = Material(**lobes_from_fit(data))
         return cls(np.asarray(data["light"]["direction"], float), np.array(rows, float),
-                   shininess, lobe)
+                   material)
+
+    @classmethod
+    def from_material(cls, material, light):
+        r"""A material under a light: :math:`\rho = I_i k_d C_s`, :math:`\alpha = I_a k_a C_s`,
+        :math:`\sigma = I_i k_{sp} t` (the products a fit of its image would find)."""
+        material.validate()
+        light.validate()
+        colour = material.surface_colour
+        rows = [light.colour * material.kd * colour, light.ambient * material.ka * colour]
+        if material.ks != 0:
+            rows.append(light.colour * material.ks * material.tint())
+        return cls(np.asarray(light.direction, float), np.array(rows, float), material)
 
     @property
     def has_highlight(self):
-        return self.shininess is not None
+        return len(self.coefficients) == 3
+
+    @property
+    def lobe(self):
+        """The specular lobe's registry name (``"phong"``, ``"ggx"``, ...)."""
+        return self.material.specular_lobe
+
+    @property
+    def shininess(self):
+        """The fitter's shape slot of the specular lobe (n, or 1/alpha); None without one."""
+        if not self.has_highlight:
+            return None
+        shape = LOBES[self.lobe].shape
+        return float(shape.to_slot(self.material.parameter(shape.name)))
 
     def factors(self, normal, view):
-        r""":math:`d = \max(L\cdot N, 0)` and the lobe :math:`s` (None without a highlight)."""
+        r"""The diffuse lobe :math:`d` and the specular lobe :math:`s` (None without a
+        highlight), by :func:`photofit.model.shading_factors`: the same values the scanline
+        shader renders a material with."""
         normal = np.asarray(normal, np.float64)
-        if self.has_highlight and self.lobe not in ("phong", "blinn"):  # a registry family
-            view = np.broadcast_to(np.asarray(view, np.float64), normal.shape)
-            d, s = family_basis(self.lobe, self.light, normal.reshape(-1, 3),
-                                view.reshape(-1, 3), self.shininess)
-            return d.reshape(normal.shape[:-1]), s.reshape(normal.shape[:-1])
-        d = diffuse_factor(self.light, normal)
-        if not self.has_highlight:
-            return d, None
-        view = np.broadcast_to(np.asarray(view, np.float64), normal.shape)
-        return d, specular_factor(self.light, normal, view, self.shininess, self.lobe)
+        # ks only says whether there is a highlight: the heights are the products' sigma
+        material = replace(self.material, ks=1.0 if self.has_highlight else 0.0)
+        d, s = shading_factors(material, self.light, normal, view)
+        return d, (s if self.has_highlight else None)
 
     def lobe_cosine(self, normal, view):
-        r"""The highlight's cosine, :math:`\max(R\cdot V, 0)` (Blinn: :math:`\max(N\cdot H, 0)`),
-        0 where :math:`L\cdot N \le 0`: the lobe with n = 1."""
+        r"""The highlight's cosine, :math:`\max(R\cdot V, 0)` for Phong, else
+        :math:`\max(N\cdot H, 0)` (the argument of Blinn-Phong's and the microfacet
+        distributions), 0 where :math:`L\cdot N \le 0`: the lobe with n = 1."""
         normal = np.asarray(normal, np.float64)
         view = np.broadcast_to(np.asarray(view, np.float64), normal.shape)
-        return specular_factor(self.light, normal, view, 1.0, self.lobe)
+        return specular_factor(self.light, normal, view, 1.0,
+                               "phong" if self.lobe == "phong" else "blinn")
 
     def colour(self, normal, view):
         r""":math:`m_c = \rho_c d + \alpha_c + \sigma_c s`, ``(P, 3)``: the colour function
