@@ -131,7 +131,7 @@ def check_numbers(name: str, value: Any, count: int, low: float = -math.inf) -> 
 
 
 def check_array(name: str, value: Any, shape: Sequence[int | str | None],
-                dtype: Any = "float64") -> Any:
+                dtype: Any = "float64", sizes: dict[str, tuple[int, str]] | None = None) -> Any:
     """``value`` as an array of ``dtype`` whose shape matches ``shape``.
 
     Parameters
@@ -143,6 +143,10 @@ def check_array(name: str, value: Any, shape: Sequence[int | str | None],
         be the same length (``("P", 3)``: any number of rows of three).
     dtype : numpy dtype
         What the values become (float64 by default; ``bool`` for masks).
+    sizes : dict, optional
+        Shared by the checks of several arguments, so that a letter is one length across them
+        (``values`` and ``normals`` both ``("P", 3)``): letter -> (length, the argument that
+        fixed it). Each call adds its letters.
 
     Examples
     --------
@@ -152,6 +156,13 @@ def check_array(name: str, value: Any, shape: Sequence[int | str | None],
     Traceback (most recent call last):
     ...
     photofit.errors.PhotofitError: normals: expected shape (P, 3), got (5, 2)
+    >>> sizes = {}
+    >>> check_array("values", [[0.5, 0.5, 0.5]] * 5, ("P", 3), sizes=sizes).shape
+    (5, 3)
+    >>> check_array("normals", [[0.0, 0.0, 1.0]] * 4, ("P", 3), sizes=sizes)
+    Traceback (most recent call last):
+    ...
+    photofit.errors.PhotofitError: normals: expected shape (P, 3) with P = 5 (as values), got (4, 3)
     """
     import numpy as np  # start-up cost: the JSON checks above need no numpy
 
@@ -162,15 +173,21 @@ def check_array(name: str, value: Any, shape: Sequence[int | str | None],
                             f"({', '.join(map(str, shape))})") from None
     wanted = "(" + ", ".join("?" if s is None else str(s) for s in shape) + \
         ("," if len(shape) == 1 else "") + ")"
-    sizes: dict = {}
+    known = {} if sizes is None else sizes
+    mine: dict[str, int] = {}
     ok = array.ndim == len(shape)
     for axis, spec in zip(array.shape, shape, strict=False) if ok else ():
         if isinstance(spec, int):
             ok = ok and axis == spec
         elif isinstance(spec, str):
-            ok = ok and sizes.setdefault(spec, axis) == axis
+            ok = ok and mine.setdefault(spec, axis) == axis
     if not ok:
         raise PhotofitError(f"{name}: expected shape {wanted}, got {tuple(array.shape)}")
+    for letter, length in mine.items():
+        before, source = known.setdefault(letter, (length, name))
+        if before != length:
+            raise PhotofitError(f"{name}: expected shape {wanted} with {letter} = {before} "
+                                f"(as {source}), got {tuple(array.shape)}")
     if array.dtype.kind not in "biuf":
         raise PhotofitError(f"{name}: expected numbers, got an array of {array.dtype}")
     return array.astype(dtype, copy=False)
