@@ -105,3 +105,71 @@ def test_each_schema_names_the_file_and_the_dotted_field(tmp_path):
     (folder / "photofit.json").write_text(json.dumps(set_sidecar))
     assert _message(lambda: calibrate_light_set(folder)).startswith(
         f"{folder / 'photofit.json'}: geometry.radius: must be in (0, ")
+
+
+def _sphere_data(size=24):
+    """A small exact Lambert sphere: values, normals and view of its pixels (P about 350)."""
+    from photofit.camera import OrthographicCamera, look_at
+    from photofit.geometry import sphere_surface
+    from photofit.model import Light, Material, shade
+
+    camera = OrthographicCamera.fit_extent(size, size, 1.1, pose=look_at([0, 0, 3.0]))
+    surface = sphere_surface(camera, [0.0, 0.0, -3.0], 1.0)
+    values = shade(surface.normals, surface.view, Material(kd=0.6, ka=0.0, ks=0.0),
+                   Light(direction=[0.3, 0.4, 0.866]))
+    return values, surface.normals, surface.view
+
+
+@pytest.mark.parametrize("change, message", [  # {p}: the sphere's pixel count P
+    ({"normals": lambda n: n[:, :2]}, r"normals: expected shape \(P, 3\), got \({p}, 2\)$"),
+    ({"normals": lambda n: n[1:]}, r"normals: expected shape \(P, 3\) with P = {p} \(as "
+                                   r"values\), got \({down}, 3\)$"),
+    ({"values": lambda v: v[:, 0]}, r"values: expected shape \(P, 3\), got \({p},\)$"),
+    ({"view": lambda v: v[:, :2]}, r"view: expected shape \(P, 3\), got \({p}, 2\)$"),
+    ({"view": lambda v: v[0, :2]}, r"view: expected shape \(3,\), got \(2,\)$"),
+    ({"valid": lambda n: np.ones(len(n) + 1, bool)}, r"valid: expected shape \(P,\) with "
+                                                      r"P = {p} \(as values\), got \({up},\)$"),
+    ({"censored": lambda n: np.zeros(len(n), bool)}, r"censored: expected shape \(P, 3\), "
+                                                      r"got \({p},\)$"),
+    ({"gain_basis": lambda n: np.zeros((len(n), 1))}, r"gain_basis: expected shape \(P,\), "
+                                                       r"got \({p}, 1\)$"),
+    ({"clusters": lambda n: np.zeros(5, int)}, r"clusters: expected shape \(P,\) with "
+                                               r"P = {p} \(as values\), got \(5,\)$"),
+    ({"clusters": lambda n: [np.zeros(len(n), int), np.zeros(3, int)]},
+     r"clusters\[1\]: expected shape \(P,\) with P = {p} \(as values\), got \(3,\)$"),
+    ({"pixel_rc": lambda n: (np.zeros(len(n), int),)},
+     r"pixel_rc: expected \(rows, cols\), got 1 arrays$"),
+    ({"pixel_rc": lambda n: (np.zeros(len(n), int), np.zeros(2, int))},
+     r"pixel_rc\[1\]: expected shape \(P,\) with P = {p} \(as values\), got \(2,\)$"),
+    ({"light_colour": lambda n: [1.0, 1.0]}, r"light_colour: expected shape \(3,\), got "
+                                             r"\(2,\)$"),
+    ({"ambient_colour": lambda n: "grey"}, r"ambient_colour: expected numbers, got an array "
+                                           r"of <U4$"),
+    ({"normals": lambda n: n.astype(str)}, r"normals: expected numbers, got an array of <U"),
+])
+def test_fit_surface_names_an_array_argument_of_the_wrong_shape(change, message):
+    """scipy.optimize's habit: every array argument is checked before solving, the message
+    naming it (before, (P, 2) normals crashed inside model.dot)."""
+    from photofit.fit import fit_surface
+
+    values, normals, view = _sphere_data()
+    points = len(values)
+    arguments = {"values": values, "normals": normals, "view": view}
+    (name, make), = change.items()
+    arguments[name] = make(arguments.get(name, normals))
+    wanted = message.format(p=points, up=points + 1, down=points - 1)
+    with pytest.raises(PhotofitError, match=f"^{wanted}"):
+        fit_surface(**arguments)
+
+
+def test_fit_surface_takes_lists_and_one_view_vector():
+    """The checks convert as before: nested lists, one (3,) view vector for every pixel, and
+    an int mask give the same fit as float64 arrays."""
+    from photofit.fit import fit_surface
+
+    values, normals, view = _sphere_data()
+    reference = fit_surface(values, normals, view, model="lambert")
+    assert reference, reference.message
+    again = fit_surface(values.tolist(), normals.tolist(), [0.0, 0.0, 1.0], model="lambert",
+                        valid=np.ones(len(values), int))
+    assert again.data["light"]["direction"] == reference.data["light"]["direction"]

@@ -17,6 +17,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
+from ..validate import check_array
 from .bounds import Censored
 from .covariance import cluster_robust_covariance, lack_of_fit_covariance, positive_part
 from .describe import describe
@@ -40,6 +41,36 @@ MISFIT_BLOCKS = 6
 
 def _block_ids(rows, cols, side):
     return (rows // side) * (int(cols.max()) // side + 2) + cols // side
+
+
+def _checked_arrays(values, normals, view, valid, censored, clusters, pixel_rc, gain_basis,
+                    light_colour, ambient_colour):
+    """:func:`fit_surface`'s array arguments as arrays, each of its documented shape (one P
+    for all), or a :class:`PhotofitError` naming the first that is not."""
+    sizes: dict = {}
+    values = check_array("values", values, ("P", 3), sizes=sizes)
+    normals = check_array("normals", normals, ("P", 3), sizes=sizes)
+    view = check_array("view", view, (3,) if np.ndim(view) == 1 else ("P", 3), sizes=sizes)
+    if valid is not None:
+        valid = check_array("valid", valid, ("P",), bool, sizes)
+    if censored is not None:
+        censored = check_array("censored", censored, ("P", 3), bool, sizes)
+    if clusters is not None:
+        several = not isinstance(clusters, np.ndarray)
+        clusters = [check_array(f"clusters[{k}]" if several else "clusters", ids, ("P",),
+                                np.int64, sizes)
+                    for k, ids in enumerate(clusters if several else [clusters])]
+    if pixel_rc is not None:
+        if len(pixel_rc) != 2:
+            raise PhotofitError(f"pixel_rc: expected (rows, cols), got {len(pixel_rc)} arrays")
+        pixel_rc = tuple(check_array(f"pixel_rc[{k}]", ids, ("P",), np.int64, sizes)
+                         for k, ids in enumerate(pixel_rc))
+    if gain_basis is not None:
+        gain_basis = check_array("gain_basis", gain_basis, ("P",), sizes=sizes)
+    for name, colour in (("light_colour", light_colour), ("ambient_colour", ambient_colour)):
+        if colour is not None:
+            check_array(name, colour, () if np.ndim(colour) == 0 else (3,))
+    return values, normals, view, valid, censored, clusters, pixel_rc, gain_basis
 
 
 def fit_surface(values, normals, view, valid=None, model="auto", light_colour=None,
@@ -89,10 +120,11 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     """
     check_choice("model", model, MODELS)
     start = time.perf_counter()
-    values = np.asarray(values, np.float64)
-    valid = np.ones(len(values), bool) if valid is None else np.asarray(valid, bool)
+    values, normals, view, valid, censored, clusters, pixel_rc, gain_basis = _checked_arrays(
+        values, normals, view, valid, censored, clusters, pixel_rc, gain_basis, light_colour,
+        ambient_colour)
+    valid = np.ones(len(values), bool) if valid is None else valid
     if censored is not None:
-        censored = np.asarray(censored, bool)
         clipped_pixel = valid & censored.any(axis=1)
         clean = valid & ~clipped_pixel
     else:
@@ -109,18 +141,15 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     spread = float(np.max(usable[:: max(1, len(usable) // 16384)].std(axis=0)))
     if spread <= 1e-6 * max(peak, 1e-12):
         return FitResult(False, "no shading variation to fix the light (the object is flat)")
-    normals = np.asarray(normals, np.float64)
-    view = np.asarray(np.broadcast_to(view, normals.shape), np.float64)
+    view = np.broadcast_to(view, normals.shape)
     groups = None
     if pixel_rc is not None:
-        rows, cols = (np.asarray(a, np.int64) for a in pixel_rc)
+        rows, cols = pixel_rc
         if clusters is None:
             clusters = [_block_ids(rows, cols, side) for side in CLUSTER_SIDES]
         extent = max(np.ptp(rows[valid]), np.ptp(cols[valid])) + 1
         side = CLUSTER_PX * max(1, int(round(extent / MISFIT_BLOCKS / CLUSTER_PX)))
         groups = _block_ids(rows, cols, side)
-    if clusters is not None and isinstance(clusters, np.ndarray):
-        clusters = [clusters]
     tails = None
     if clipped_pixel is not None and clipped_pixel.any():
         tails = Censored(values[clipped_pixel], normals[clipped_pixel], view[clipped_pixel],
@@ -133,7 +162,6 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
 
     q_tails = None
     if gain_basis is not None:
-        gain_basis = np.asarray(gain_basis, np.float64)
         q_tails = None if tails is None else gain_basis[clipped_pixel]
         gain_basis = gain_basis[clean]
     clusters = None if clusters is None else [ordered(ids) for ids in clusters]
