@@ -144,6 +144,7 @@ def test_a_row_with_values_that_are_not_finite_is_written_with_nulls(tmp_path):
     assert metric_view(row) == json_line(row)
 
 
+@pytest.mark.slow  # 7 s idle: the 48-case benchmark run again on two processes
 def test_resume_after_a_torn_line_gives_the_uninterrupted_rows(small, tmp_path):
     path, reference = small
     definition = load_definition(path)
@@ -192,6 +193,7 @@ def test_sigkill_midway_then_rerun_gives_the_uninterrupted_rows(small, tmp_path)
     assert len({r["timing"]["worker"] for r in rows}) >= 2  # it did run on the pool
 
 
+@pytest.mark.slow  # 7 s idle: the 48-case benchmark run again on a dask cluster
 def test_dask_local_cluster_gives_the_same_metrics(small, tmp_path):
     distributed = pytest.importorskip("distributed")
     path, reference = small

@@ -75,6 +75,7 @@ def _errors(circle, centre, radius):
     return np.hypot(circle.u - centre[0], circle.v - centre[1]), abs(circle.radius / radius - 1)
 
 
+@pytest.mark.slow  # 16 s idle (the suite's third slowest): 200 captures rendered and detected
 def test_two_hundred_single_photos_dark_and_textured_backgrounds():
     centre_errors, radius_errors, failures = [], [], []
     for seed in range(200):

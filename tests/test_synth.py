@@ -218,6 +218,7 @@ REAL_STYLE = ["--subdivisions", 4, "--size", 160, "--ks", 0.3, "--preset", "real
               "--chart", "--margin", 1.9, "--bracket=-1,1", "--flat-field", "--normals"]
 
 
+@pytest.mark.slow  # 8 s idle: three real-style synth commands (bracket, flat field, chart)
 def test_same_seed_same_bytes_and_another_seed_differs(tmp_path):
     for name, seed in (("a", 7), ("b", 7), ("c", 8)):
         (tmp_path / name).mkdir()
@@ -306,6 +307,7 @@ def test_existing_outputs_are_kept_without_force(tmp_path):
     assert target.exists() and sidecar.read_text() != "the user's notes"
 
 
+@pytest.mark.slow  # 6 s idle: every bundled sample rendered again
 def test_bundled_samples_regenerate_byte_for_byte(tmp_path):
     samples = Path(__file__).resolve().parents[1] / "samples"
     result = subprocess.run([sys.executable, str(samples / "make_samples.py"), str(tmp_path)],
