@@ -29,6 +29,10 @@ MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
 SHININESS_RANGE = (1.0, 1000.0)
 #: photofit.model.SPECULAR_TINTS.
 SPECULAR_TINTS = ("white", "surface")
+#: photofit.material.LOBE_PARAMETERS: the registry's lobe parameters but n, (name, low, high);
+#: one flag each (--alpha, --sigma). The lobe names themselves are checked when the command runs
+#: (a lobe added to the registry needs no edit here).
+LOBE_PARAMETERS = (("sigma", 0.0, 1.0), ("alpha", 0.001, 1.0))
 #: photofit.synth.capture.RENDERERS.
 RENDERERS = ("pyrender-phong", "pyrender-pbr", "scanline")
 #: photofit.synth.sensor.SENSOR_TONE_CURVES.
@@ -45,6 +49,7 @@ LIBRARY = {name: (module, name) for name, module in {
     "IMAGE_WRITE_SUFFIXES": "photofit.io.images", "REPORT_SUBDIVISIONS": "photofit.report",
     "PROJECTIONS": "photofit.camera", "MESH_SUFFIXES": "photofit.mesh",
     "SHININESS_RANGE": "photofit.model", "SPECULAR_TINTS": "photofit.model",
+    "LOBE_PARAMETERS": "photofit.material",
     "RENDERERS": "photofit.synth.capture", "SENSOR_TONE_CURVES": "photofit.synth.sensor",
     "BSDF_TYPES": "photofit.synth.mitsuba_render",
     "DISTRIBUTIONS": "photofit.synth.mitsuba_render",

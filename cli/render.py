@@ -11,10 +11,11 @@ from .scene_args import add_scene_arguments, scene_from_args
 def add_parser(commands):
     p = commands.add_parser(
         "render", help="render a mesh or sphere with a material and a light",
-        description="Render a mesh or a sphere with the lecture notes' Lambert/Phong model using "
-                    "photofit's scanline shader. The camera looks at the object along -z and "
-                    "frames it; the light direction is given in camera space (x right, y up, "
-                    "z toward the viewer).",
+        description="Render a mesh or a sphere with the lecture notes' Lambert/Phong model (or "
+                    "any lobe of the registry: --diffuse-lobe, --specular-lobe, --alpha, or a "
+                    "version-2 --material file) using photofit's scanline shader. The camera "
+                    "looks at the object along -z and frames it; the light direction is given "
+                    "in camera space (x right, y up, z toward the viewer).",
         epilog="example: photofit render --sphere --subdivisions 5 --ks 0.4 --shininess 40 "
                "--light-dir 0.3,0.5,0.8 --shading phong -o sphere.png")
     add_scene_arguments(p, default_subdivisions=5)
@@ -62,6 +63,8 @@ def run(args):
     write_image(args.output, rendering.image, bit_depth=args.bit_depth, encoding=args.encoding,
                 force=args.force)
     width, height = args.size
-    print(f"wrote {args.output}: {width}x{height}, {args.shading} shading, "
+    lobes = "" if scene.material.lobes == ("lambert", "phong") else (
+        f", {' + '.join(scene.material.lobes)} lobes")
+    print(f"wrote {args.output}: {width}x{height}, {args.shading} shading{lobes}, "
           f"{len(scene.mesh.faces):,} faces, {int(rendering.mask.sum()):,} object pixels"
           f"{shadowed}, rendered in {seconds * 1e3:.0f} ms")

@@ -14,7 +14,7 @@ from .arguments import (
     vector3,
     whole_number,
 )
-from .choices import MESH_SUFFIXES, PROJECTIONS, SHININESS_RANGE, SPECULAR_TINTS
+from .choices import LOBE_PARAMETERS, MESH_SUFFIXES, PROJECTIONS, SHININESS_RANGE, SPECULAR_TINTS
 
 
 def add_scene_arguments(parser, default_subdivisions):
@@ -34,8 +34,9 @@ def add_scene_arguments(parser, default_subdivisions):
 
     material = parser.add_argument_group("material (flags override --material)")
     material.add_argument("--material", metavar="FILE",
-                          help="JSON file with kd, ka, ks, shininess, surface_colour, "
-                               "specular_tint")
+                          help="material file: JSON with kd, ka, ks, shininess, surface_colour, "
+                               "specular_tint (version 1), or the lobes by name with their "
+                               "parameters (version 2)")
     material.add_argument("--kd", type=number(0, 100), help="diffuse coefficient (default 0.8)")
     material.add_argument("--ka", type=number(0, 100), help="ambient coefficient (default 0.1)")
     material.add_argument("--ks", type=number(0, 100),
@@ -48,6 +49,17 @@ def add_scene_arguments(parser, default_subdivisions):
     material.add_argument("--specular-tint", choices=SPECULAR_TINTS,
                           help="highlight colour: white (notes' Phong formula, default) or "
                                "surface (notes' Gouraud formula)")
+    material.add_argument("--diffuse-lobe", metavar="LOBE",
+                          help="diffuse lobe of the registry: lambert (the notes', default), "
+                               "coated, rough-coated, oren-nayar, ...")
+    material.add_argument("--specular-lobe", metavar="LOBE",
+                          help="specular lobe of the registry: phong (the notes', default), "
+                               "blinn, ggx, beckmann, ... (ks is the highlight's height)")
+    for name, low, high in LOBE_PARAMETERS:
+        if f"--{name}" not in parser._option_string_actions:  # synth's --alpha is shared
+            material.add_argument(f"--{name}", type=number(),  # the range: Material's check
+                                  help=f"the lobes' parameter {name}, {low:g}..{high:g} (for "
+                                       "the lobes that have it)")
 
     light = parser.add_argument_group("light (camera space; write negative values as "
                                       "--light-dir=-0.4,0.6,0.7)")
@@ -73,11 +85,22 @@ def add_scene_arguments(parser, default_subdivisions):
 
 def material_from_args(args):
     # start-up cost: the numba kernels load when the command runs, not for --help
+    from photofit.errors import check_choice
     from photofit.io import load_material
+    from photofit.material import lobe_names
     from photofit.model import Material
 
     overrides = {k: getattr(args, k) for k in ("kd", "ka", "ks", "shininess", "surface_colour",
                                                "specular_tint") if getattr(args, k) is not None}
+    for kind in ("diffuse", "specular"):
+        name = getattr(args, f"{kind}_lobe")
+        if name is not None:
+            overrides[f"{kind}_lobe"] = check_choice(f"--{kind}-lobe", name, lobe_names(kind))
+    if getattr(args, "renderer", None) != "mitsuba":  # Mitsuba reads --alpha into its BSDF
+        parameters = {name: getattr(args, name) for name, _, _ in LOBE_PARAMETERS
+                      if getattr(args, name, None) is not None}
+        if parameters:
+            overrides["lobe_parameters"] = parameters
     if args.material:
         return load_material(args.material, overrides)
     return Material(**overrides).validate()

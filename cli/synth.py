@@ -43,7 +43,9 @@ def add_parser(commands):
     render.add_argument("--renderer", choices=RENDERERS + ("mitsuba",),
                         default="pyrender-phong",
                         help="pyrender-phong: pyrender with GLSL shaders of the notes' model "
-                             "(default); pyrender-pbr: pyrender's own metallic-roughness "
+                             "(default; a registry lobe the GLSL lacks, such as ggx, is drawn "
+                             "by the scanline shader, and the sidecar's truth.shader says so); "
+                             "pyrender-pbr: pyrender's own metallic-roughness "
                              "shading (model mismatch); scanline: photofit's own shader; "
                              "mitsuba: Mitsuba 3's physically based BSDFs (--bsdf)")
     render.add_argument("--shading", choices=list(SHADING_MODES), default="phong",
@@ -199,6 +201,8 @@ def run(args):
     raw = args.output.lower().endswith(".dng")
     sidecar = write_capture(capture, stem, args.force, raw=raw)
     written = list(capture_paths(stem, capture, raw).values())
+    shader = capture.sidecar["truth"].get("shader")
+    by = f", {shader} shader" if shader not in (None, args.renderer) else ""
     print(f"wrote {len(written)} files: {', '.join(os.path.basename(p) for p in written)} "
-          f"({args.renderer}, sensor {args.preset}); truth in {os.path.basename(sidecar)}")
+          f"({args.renderer}{by}, sensor {args.preset}); truth in {os.path.basename(sidecar)}")
     return 0

@@ -24,7 +24,10 @@ FLAG_PARAMETERS = {
     "specular": {"principled": "specular"},
 }
 #: Notes-model flags that the Mitsuba renderer does not read.
-NOTES_FLAGS = ("material", "kd", "ka", "ks", "shininess", "surface_colour", "specular_tint")
+NOTES_FLAGS = ("material", "kd", "ka", "ks", "shininess", "surface_colour", "specular_tint",
+               "diffuse_lobe", "specular_lobe", "sigma")
+#: Flags the notes' material shares (a microfacet lobe's alpha): scene_args defines them.
+SHARED_FLAGS = ("alpha",)
 
 
 def add_mitsuba_arguments(parser):
@@ -37,9 +40,10 @@ def add_mitsuba_arguments(parser):
     group.add_argument("--reflectance", type=vector3, metavar="R,G,B",
                        help="diffuse reflectance (plastic substrate, principled base_color, "
                             "conductor specular_reflectance); default 0.5")
-    group.add_argument("--alpha", type=finite_float,
-                       help="microfacet roughness alpha of roughplastic / roughconductor "
-                            "(default 0.1)")
+    if "--alpha" not in parser._option_string_actions:  # scene_args' (a microfacet lobe's)
+        group.add_argument("--alpha", type=finite_float,
+                           help="microfacet roughness alpha of roughplastic / roughconductor "
+                                "(default 0.1)")
     group.add_argument("--distribution", choices=DISTRIBUTIONS,
                        help="microfacet distribution (default ggx)")
     group.add_argument("--int-ior", type=finite_float, metavar="IOR",
@@ -89,7 +93,7 @@ def check_renderer_flags(args):
     if args.renderer == "mitsuba":
         return
     for name in ("bsdf", *FLAG_PARAMETERS, "irradiance", "env_radiance"):
-        if getattr(args, name, None) is not None:
+        if getattr(args, name, None) is not None and name not in SHARED_FLAGS:
             raise PhotofitError(f"--{name.replace('_', '-')}: only with --renderer mitsuba "
                                 f"(not {args.renderer})")
     if args.spp != 1:

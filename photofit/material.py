@@ -30,7 +30,8 @@ import numpy as np
 from .errors import PhotofitError, check_choice
 
 __all__ = ["SHININESS_RANGE", "SPECULAR_TINTS", "NOTES_SPECULAR_LOBES", "Material",
-           "lobe_names", "lobe_factors", "lobes_from_fit", "material_from_fit"]
+           "lobe_names", "lobe_parameters",
+           "lobe_factors", "lobes_from_fit", "material_from_fit"]
 
 #: Accepted shininess exponents n (inclusive). The notes use 1..200; fits search up to 1000.
 SHININESS_RANGE = (1.0, 1000.0)
@@ -56,6 +57,27 @@ def _registry():
 def lobe_names(kind):
     """The registered lobes of one kind (``"diffuse"`` or ``"specular"``), in registry order."""
     return tuple(name for name, lobe in _registry().LOBES.items() if lobe.kind == kind)
+
+
+def lobe_parameters():
+    """Every registered lobe parameter but the shininess n, as ``(name, low, high)`` in
+    registry order (the command line's flags, one per name; the first lobe's range)."""
+    found = {}
+    for lobe in _registry().LOBES.values():
+        for p in lobe.parameters:
+            if p.name != SHININESS_PARAMETER:
+                found.setdefault(p.name, (p.name, *map(float, p.range)))
+    return tuple(found.values())
+
+
+#: The lobe parameters, computed on first use (a module attribute the CLI's choices mirror).
+_DERIVED = {"LOBE_PARAMETERS": lobe_parameters}
+
+
+def __getattr__(name):
+    if name in _DERIVED:  # the registry imports photofit.model, which imports this module
+        return _DERIVED[name]()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)

@@ -49,7 +49,8 @@ MATERIALS = pairs()
 
 def test_every_registered_lobe_is_in_some_material():
     assert {name for m in MATERIALS for name in m.lobes} == set(LOBES)
-    assert len(MATERIALS) == 4 * 4 - 2  # rough-coated needs a microfacet alpha
+    # every pairing but those pairs() found refused (rough-coated needs a microfacet alpha)
+    assert ("rough-coated", "ggx") in {m.lobes for m in MATERIALS}
 
 
 @pytest.mark.parametrize("material", MATERIALS, ids=lambda m: "+".join(m.lobes))
@@ -183,3 +184,94 @@ def test_a_mitsuba_roughplastic_fit_rerenders_by_its_lobe():
     surface = sphere_surface(r.camera, r.geometry["centre_camera"], r.geometry["radius"])
     clean = surface.values(r.image).astype(np.float64)
     assert _psnr(shade(surface.normals, surface.view, material, light), clean) >= 40.0
+
+
+GGX = Material(kd=0.6, ka=0.05, ks=0.5, surface_colour=[0.9, 0.6, 0.3], diffuse_lobe="rough-coated",
+               specular_lobe="ggx", lobe_parameters={"alpha": 0.2})
+
+
+def test_pyrender_phong_draws_a_lobe_its_glsl_lacks_with_the_scanline_shader():
+    scene = sphere_scene(GGX, LIGHT, 96, 96, subdivisions=4)
+    capture = synthesize(scene, Sensor(bit_depth=32), "pyrender-phong")
+    assert capture.sidecar["truth"]["shader"] == "scanline"
+    assert capture.sidecar["truth"]["material"]["specular_lobe"] == "ggx"
+    frame = render(scene.mesh, scene.camera, GGX, LIGHT, "phong")
+    np.testing.assert_array_equal(capture.radiance, frame.image)
+    notes = synthesize(scene.with_material(Material(ks=0.4)), Sensor(bit_depth=32),
+                       "pyrender-phong")
+    assert notes.sidecar["truth"]["shader"] == "glsl"
+
+
+@pytest.mark.parametrize("shading", ["phong", "gouraud"])
+def test_the_glsl_blinn_lobe_agrees_with_the_scanline_shader(shading):
+    import cv2
+
+    from photofit.synth.capture import render_scene
+    from tests.conftest import psnr
+
+    blinn = Material(kd=0.6, ka=0.1, ks=0.5, shininess=40, surface_colour=[0.9, 0.6, 0.3],
+                     specular_lobe="blinn")
+    scene = sphere_scene(blinn, LIGHT, 192, 192, projection="perspective", fov_y_deg=40.0)
+    gl_image, coverage = render_scene(scene, "pyrender-phong", shading)
+    frame = render(scene.mesh, scene.camera, blinn, LIGHT, shading)
+    phong = render(scene.mesh, scene.camera, replace_lobe(blinn, "phong"), LIGHT, shading)
+    both = ((coverage >= 1.0) & frame.mask).astype(np.uint8)
+    inside = cv2.erode(both, np.ones((7, 7), np.uint8)).astype(bool)
+    assert psnr(frame.image[inside], gl_image[inside]) >= 45.0
+    assert psnr(phong.image[inside], gl_image[inside]) < 35.0  # it is not Phong's lobe
+
+
+def replace_lobe(material, specular_lobe):
+    from dataclasses import replace
+
+    return replace(material, specular_lobe=specular_lobe)
+
+
+def test_render_and_synth_commands_take_a_microfacet_material(tmp_path):
+    from tests.conftest import run_photofit
+
+    done = run_photofit("render", "--sphere", "--ks", 0.5, "--specular-lobe", "ggx", "--alpha",
+                        0.2, "--diffuse-lobe", "rough-coated", "--size", 64, "-o",
+                        tmp_path / "r.exr")
+    assert done.returncode == 0, done.stderr
+    assert "rough-coated + ggx lobes" in done.stdout
+    write_material(tmp_path / "m.json", GGX)
+    done = run_photofit("synth", "--material", tmp_path / "m.json", "--alpha", 0.3, "--size", 64,
+                        "-o", tmp_path / "c.exr")
+    assert done.returncode == 0, done.stderr
+    truth = json.loads((tmp_path / "c.json").read_text())["truth"]
+    assert truth["shader"] == "scanline" and truth["renderer"] == "pyrender-phong"
+    assert truth["material"]["lobe_parameters"] == {"alpha": 0.3}  # the flag wins over the file
+    for args, message in ((("--alpha", 0.2), "alpha: not a parameter of the lambert and phong"),
+                          (("--specular-lobe", "cook"), "--specular-lobe: unknown value 'cook'"),
+                          (("--specular-lobe", "ggx"), "alpha: needed by the ggx lobe")):
+        done = run_photofit("synth", *args, "--size", 32, "-o", tmp_path / "bad.exr")
+        assert done.returncode == 2 and message in done.stderr, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "bad.exr").exists()
+
+
+def test_the_benchmark_matrix_takes_registry_lobes():
+    from photofit.bench.case import run_case
+    from photofit.bench.matrix import parse_definition
+
+    ggx = {"name": "ggx", "ks": 0.4, "diffuse_lobe": "rough-coated", "specular_lobe": "ggx",
+           "lobe_parameters": {"alpha": 0.15}}
+    def cases(*materials):
+        return parse_definition({"name": "lobes", "settings": {"size": 96},
+                                 "axes": {"material": list(materials)}}, "lobes").cases
+
+    ggx_case, glossy = cases(ggx, {"name": "glossy"})
+    (explicit,) = cases({"name": "glossy", "diffuse_lobe": "lambert", "specular_lobe": "phong"})
+    assert ggx_case.params["material"]["specular_lobe"] == "ggx"
+    assert "specular_lobe" not in glossy.params["material"]  # the notes' case ids are kept
+    assert explicit.case_id == glossy.case_id
+    row = run_case(ggx_case, "lobes")
+    assert row["success"], row["message"]
+    metrics = row["metrics"]
+    assert metrics["model"] == "ggx" and metrics["model_correct"]
+    assert metrics["angle_error_deg"] < 0.01
+    assert abs(metrics["rel_error"]["alpha"]) < 2e-3 and "shininess" not in metrics["rel_error"]
+    with pytest.raises(PhotofitError, match=r"lobes: axes.material\[0\]: alpha: needed"):
+        parse_definition({"name": "bad", "axes": {"material": [
+            {"name": "x", "specular_lobe": "ggx"}]}}, "lobes")

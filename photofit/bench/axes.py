@@ -18,8 +18,8 @@ from ..errors import PhotofitError
 from ..synth.sensor import Sensor
 from ..validate import is_number
 
-__all__ = ["AXIS_PARSERS", "CALIBRATIONS", "DEFAULT_MATERIAL", "SAMPLE_MESHES", "SETTINGS", "Where",
-           "check_profile_sensors", "checked_mesh", "parse_settings"]
+__all__ = ["AXIS_PARSERS", "CALIBRATIONS", "DEFAULT_MATERIAL", "LOBE_FIELDS", "SAMPLE_MESHES",
+           "SETTINGS", "Where", "check_profile_sensors", "checked_mesh", "parse_settings"]
 
 #: Calibrations a case can use between the capture and the fit (see photofit.bench.calibration):
 #: the known sensor undone, or a calibration profile measured on the sensor's frames.
@@ -30,6 +30,11 @@ SETTINGS = {"size": 256, "projection": "orthographic", "shading": "phong", "fit_
 #: The material axis's default value, and the fields a material value may give.
 DEFAULT_MATERIAL = {"name": "glossy", "kd": 0.7, "ka": 0.1, "ks": 0.4, "shininess": 30.0,
                     "surface_colour": [0.9, 0.6, 0.3], "specular_tint": "white"}
+#: A material value's registry lobes (photofit.material.Material's fields): any registered
+#: lobe by name and its parameters by name, ``{"specular_lobe": "ggx", "lobe_parameters":
+#: {"alpha": 0.1}}``. Written out only when they are not the notes' Lambert and Phong, so that
+#: the notes' materials keep their case ids.
+LOBE_FIELDS = ("diffuse_lobe", "specular_lobe", "lobe_parameters")
 #: Where a mesh geometry's file is looked for after the definition's own folder.
 SAMPLE_MESHES = Path(__file__).resolve().parents[2] / "samples" / "meshes"
 _SENSOR_KEYS = ("exposure", "gains", "colour_matrix", "vignetting", "black_level", "tone_curve",
@@ -145,7 +150,17 @@ def _geometry(w, where, value, folder):
 def _material(w, where, value):
     from ..model import SPECULAR_TINTS, Material  # start-up cost: loads the numba kernels
 
-    w.check_keys(where, value, DEFAULT_MATERIAL)
+    w.check_keys(where, value, (*DEFAULT_MATERIAL, *LOBE_FIELDS))
+    value = dict(value)
+    lobes = {k: value.pop(k) for k in LOBE_FIELDS if k in value}
+    for key in ("diffuse_lobe", "specular_lobe"):
+        if key in lobes and not isinstance(lobes[key], str):
+            raise w.error(f"{where}.{key}", "expected a lobe's name")
+    parameters = lobes.get("lobe_parameters", {})
+    if not isinstance(parameters, dict):
+        raise w.error(f"{where}.lobe_parameters", "expected an object of parameters by name")
+    lobes["lobe_parameters"] = {k: _number(w, f"{where}.lobe_parameters.{k}", v)
+                                for k, v in parameters.items()}
     out = dict(DEFAULT_MATERIAL, **value)
     if not isinstance(out["name"], str) or not out["name"]:
         raise w.error(f"{where}.name", "expected a non-empty name")
@@ -158,9 +173,11 @@ def _material(w, where, value):
     if out["specular_tint"] not in SPECULAR_TINTS:
         raise w.error(f"{where}.specular_tint", f"unknown value {out['specular_tint']!r}")
     try:
-        Material(**{k: v for k, v in out.items() if k != "name"}).validate()
+        material = Material(**{k: v for k, v in out.items() if k != "name"}, **lobes).validate()
     except PhotofitError as exc:
         raise w.error(where, str(exc)) from None
+    written = material.to_dict()  # the lobe fields only when not the notes' model
+    out.update({k: written[k] for k in LOBE_FIELDS if k in written})
     return out
 
 

@@ -62,6 +62,8 @@ import numpy as np
 
 from ..clip import DEFAULT_CLIP
 from ..errors import PhotofitError, check_choice
+from ..lobes import FAMILIES, LOBES
+from ..material import lobes_from_fit
 from ..model import Light, Material
 from ..synth.sensor import Sensor
 from .calibration import CALIBRATIONS, CLIP_MARGIN_PX, camera_scale, capture_values
@@ -204,16 +206,21 @@ def _score(params, sensor, data, scene, linear, clipped, radiance, coverage):
     light = np.asarray(params["light"]["direction"], float)
     fitted = np.asarray(data["light"]["direction"], float)
     angle = float(np.degrees(np.arccos(np.clip(np.dot(fitted, light), -1.0, 1.0))))
-    truth_model = "lambert" if params["material"]["ks"] == 0 else "phong"
+    material = Material(**{k: v for k, v in params["material"].items() if k != "name"})
+    truth_model = "lambert" if material.ks == 0 else next(  # the family of the material's lobes
+        (f for f, pair in FAMILIES.items() if pair == material.lobes[::-1]), None)
     errors = {}
     for key, block in (("diffuse", "diffuse_rgb"), ("ambient", "ambient_rgb"),
                        ("specular", "specular_rgb")):
         if block in data:
             for channel, value in _relative(data[block]["value"], truth[key]).items():
                 errors[f"{key}_{channel}"] = value
-    if "shininess" in data and params["material"]["ks"] > 0:  # n means nothing without ks
-        errors["shininess"] = float(data["shininess"]["value"] / params["material"]["shininess"]
-                                    - 1.0)
+    if "shininess" in data and material.ks > 0:  # n (or alpha) means nothing without ks
+        lobes = lobes_from_fit(data)  # the fitted lobe's parameter, against the truth's own
+        name = LOBES[lobes["specular_lobe"]].shape.name
+        if material.parameter(name) is not None:
+            errors["shininess" if name == "n" else name] = float(
+                Material(**lobes).parameter(name) / material.parameter(name) - 1.0)
     rendered, mask = rerender_phong(data, scene.mesh, scene.camera)
     inside = mask & (coverage >= 1.0) & ~clipped
     scale, matrix = camera_scale(params["calibration"], sensor)

@@ -116,8 +116,11 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
         chart_truth = draw_chart(radiance, coverage, scene.light)
         if chart_truth is None:
             raise PhotofitError("chart: no free corner for the chart (use a wider framing)")
+    from .pyrender_render import shader_of  # start-up cost: loads the numba kernels
+
     truth = {
         "renderer": renderer,
+        "shader": shader_of(renderer, scene.material),
         "shading": shading if renderer != "pyrender-pbr" else None,
         "material": scene.material.to_dict(),
         "light": scene.light.to_dict(),

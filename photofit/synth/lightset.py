@@ -13,6 +13,7 @@ from ..io.files import check_output_path, output_transaction, write_json, write_
 from ..io.images import write_pixels
 from ..model import Light, shade
 from .capture import CAPTURE_SCHEMA_VERSION, exact_normals, render_scene
+from .pyrender_render import shader_of
 
 __all__ = ["spread_lights", "write_light_set", "render_exact_set", "write_exact_set"]
 
@@ -88,7 +89,9 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
                                  **({"gamma": float(sensor.gamma)}
                                     if sensor.tone_curve == "gamma" else {})},
                        "truth": {**(truth if truth is not None else {
-                                     "renderer": renderer, "shading": shading,
+                                     "renderer": renderer,
+                                     "shader": shader_of(renderer, scene.material),
+                                     "shading": shading,
                                      "material": scene.material.to_dict(),
                                      "ambient": [float(a) for a in scene.light.ambient]}),
                                  "sensor": sensor.to_dict(), "seed": int(seed)}}

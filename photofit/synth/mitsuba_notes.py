@@ -8,7 +8,8 @@ renders them with its own BSDFs:
   Lambert, :math:`I_i k_d C_s \max(N\cdot L, 0) + I_a k_a C_s`, rendered by another renderer;
 * :math:`k_{sp} > 0`: ``roughplastic`` (GGX, interior IOR 1.49) with diffuse reflectance
   :math:`k_d C_s` and :math:`\alpha = \sqrt{2 / (n + 2)}` (the usual correspondence of a Phong
-  exponent and a microfacet slope, as for pyrender-pbr). The highlight's strength is the
+  exponent and a microfacet slope, as for pyrender-pbr); a material with a GGX or Beckmann lobe
+  gives its own distribution and alpha. The highlight's strength is the
   dielectric's Fresnel reflectance, not :math:`k_{sp}`, and the substrate is seen through the
   coating, so the notes-model truth of these cases is only nominal: the model-mismatch case.
 """
@@ -18,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import PhotofitError
-from .mitsuba_render import render_mitsuba
+from .mitsuba_render import DISTRIBUTIONS, render_mitsuba
 
 __all__ = ["notes_bsdf", "notes_environment", "render_mitsuba_notes"]
 
@@ -28,8 +29,10 @@ def notes_bsdf(material):
     reflectance = [float(v) for v in np.clip(material.surface_colour * material.kd, 0.0, 1.0)]
     if material.ks == 0:
         return {"type": "diffuse", "reflectance": reflectance}
-    alpha = float(np.sqrt(2.0 / (material.shininess + 2.0)))
-    return {"type": "roughplastic", "distribution": "ggx", "alpha": alpha,
+    alpha = material.parameter("alpha")  # a microfacet lobe's own roughness and distribution
+    distribution = material.specular_lobe if material.specular_lobe in DISTRIBUTIONS else "ggx"
+    alpha = float(np.sqrt(2.0 / (material.shininess + 2.0)) if alpha is None else alpha)
+    return {"type": "roughplastic", "distribution": distribution, "alpha": alpha,
             "diffuse_reflectance": reflectance}
 
 

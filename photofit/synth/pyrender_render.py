@@ -5,6 +5,9 @@
   framebuffer: the values read back are linear and unclamped, like the scanline shader's.
   These shaders are the one deliberate second writing of the model's formulas; the tests check
   them against :mod:`photofit.model` pixel by pixel.
+  They have the notes' Lambert and Phong lobes and Blinn-Phong (:data:`GLSL_LOBES`); a
+  material with another registry lobe is drawn by photofit's scanline shader instead, and the
+  capture's sidecar says which (``truth.shader``, :func:`shader_of`).
 * ``pyrender-pbr`` draws with pyrender's own metallic-roughness shader: the honest
   model-mismatch case. That shader gamma-encodes its output with ``x ** (1 / 2.2)`` and clamps it
   to [0, 1]; the value returned here is decoded with ``x ** 2.2`` (so clipped highlights stay
@@ -28,7 +31,8 @@ from ..calibrate.tone import decode
 from ..errors import check_choice
 from .offscreen import offscreen_renderer, pyrender_scene
 
-__all__ = ["PBR_OUTPUT_NOTE", "render_pyrender_phong", "render_pyrender_pbr", "pbr_material"]
+__all__ = ["PBR_OUTPUT_NOTE", "GLSL_LOBES", "shader_of", "render_pyrender_phong",
+           "render_pyrender_pbr", "pbr_material"]
 
 GLSL_DIR = Path(__file__).with_name("glsl")
 
@@ -137,18 +141,35 @@ def _renderer_classes():
     return FloatFramebufferRenderer, NotesModelProgramCache
 
 
+#: The lobes ``glsl/notes_model.glsl`` evaluates, per kind; a material with another registry lobe
+#: is rendered by the scanline shader instead (:func:`shader_of`).
+GLSL_LOBES = {"diffuse": ("lambert",), "specular": ("phong", "blinn")}
+
+
+def shader_of(renderer, material):
+    """Which shader renders ``material`` for ``renderer`` (the sidecar's ``truth.shader``):
+    ``"glsl"`` (photofit's GLSL in pyrender), ``"scanline"`` (photofit's scanline shader: the
+    ``scanline`` renderer, and ``pyrender-phong`` for a lobe the GLSL does not have) or
+    ``"pyrender-pbr"`` (pyrender's own metallic-roughness shader)."""
+    if renderer == "pyrender-pbr":
+        return "pyrender-pbr"
+    glsl = (material.diffuse_lobe in GLSL_LOBES["diffuse"]
+            and (material.specular_lobe in GLSL_LOBES["specular"] or material.ks == 0))
+    return "glsl" if renderer == "pyrender-phong" and glsl else "scanline"
+
+
 def _model_uniforms(material, light, camera):
-    surface = np.asarray(material.surface_colour, np.float32)
     return {
         "light_direction": np.asarray(light.direction, np.float32),
         "light_colour": np.asarray(light.colour, np.float32),
         "ambient_colour": np.asarray(light.ambient, np.float32),
-        "surface_colour": surface,
-        "specular_tint": np.ones(3, np.float32) if material.specular_tint == "white" else surface,
+        "surface_colour": np.asarray(material.surface_colour, np.float32),
+        "specular_tint": np.asarray(material.tint(), np.float32),
         "kd": float(material.kd),
         "ka": float(material.ka),
         "ks": float(material.ks),
         "shininess": float(material.shininess),
+        "blinn": int(material.specular_lobe == "blinn"),
         "perspective": int(camera.is_perspective),
     }
 
@@ -169,6 +190,10 @@ def _float_renderer(width, height, program_cache=None):
 def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
     """Render the notes' model with pyrender and photofit's GLSL shaders.
 
+    A material with a lobe the GLSL does not have (:data:`GLSL_LOBES`; :func:`shader_of` says
+    which) is rendered by photofit's scanline shader, :func:`photofit.raster.render`, whose
+    coverage is 0 or 1 (no multisampling).
+
     Parameters
     ----------
     mesh : photofit.mesh.TriangleMesh
@@ -185,11 +210,14 @@ def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
     coverage : (H, W) float32
         Covered fraction of each pixel (4x multisampling).
     """
-    from ..raster import SHADING_MODES  # start-up cost: loads the numba kernels
+    from ..raster import SHADING_MODES, render  # start-up cost: loads the numba kernels
 
     check_choice("shading", shading, SHADING_MODES)
     material.validate()
     light.validate()
+    if shader_of("pyrender-phong", material) == "scanline":
+        frame = render(mesh, camera, material, light, shading)
+        return frame.image, frame.mask.astype(np.float32)
     _, cache_class = _renderer_classes()
     cache = cache_class(None, shading, _model_uniforms(material, light, camera))
     scene = pyrender_scene(mesh, camera, light, ambient=np.zeros(3))
@@ -201,14 +229,18 @@ def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
 def pbr_material(material):
     """The pyrender metallic-roughness material standing in for a notes material.
 
-    Base colour C_s * k_d, metallic 0. The lobe width follows the usual correspondence of a
-    Phong exponent and a microfacet slope, :math:`\\alpha = \\sqrt{2 / (n + 2)}`; pyrender's
+    Base colour C_s * k_d, metallic 0. A microfacet lobe's roughness (the registry parameter
+    ``alpha``) is its GGX alpha; else the lobe width follows the usual correspondence of a
+    Phong exponent and a microfacet slope, :math:`\\alpha = \\sqrt{2 / (n + 2)}`. pyrender's
     shader squares its ``roughnessFactor`` into the GGX alpha, so the factor passed is
-    :math:`\\sqrt{\\alpha} = (2 / (n + 2))^{1/4}`.
+    :math:`\\sqrt{\\alpha}` (:math:`(2 / (n + 2))^{1/4}` for a Phong exponent).
     """
     import pyrender  # start-up cost: pyrender and OpenGL load only to render
 
-    roughness = float((2.0 / (material.shininess + 2.0)) ** 0.25)
+    alpha = material.parameter("alpha")
+    if alpha is None:
+        alpha = (2.0 / (material.shininess + 2.0)) ** 0.5
+    roughness = float(alpha ** 0.5)
     base = np.clip(np.asarray(material.surface_colour) * material.kd, 0.0, 1.0)
     return pyrender.MetallicRoughnessMaterial(baseColorFactor=[*base, 1.0], metallicFactor=0.0,
                                               roughnessFactor=roughness)
