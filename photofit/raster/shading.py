@@ -9,6 +9,11 @@
 
 Interpolation uses the rasterizer's perspective-correct barycentric coordinates, which is the
 same as walking the values along edges and spans with :math:`P(t) = (1-t)p_0 + t p_1`.
+
+A material shades with its own lobes (:class:`photofit.material.Material`'s ``diffuse_lobe`` and
+``specular_lobe``): the notes' Lambert and Phong by default, or any lobe of
+:data:`photofit.lobes.LOBES`, all evaluated by :func:`photofit.model.shade`; nothing here names
+a lobe.
 """
 
 from __future__ import annotations
