@@ -39,11 +39,11 @@ Conventions the notes leave open, fixed here:
 * NaN in any input gives NaN in the outputs it touches and nowhere else; infinite vectors are not
   unit vectors and give NaN or inf, never an exception.
 
-Over the project's 450 lines (about 490), on purpose: the module is the formulas, each once as a
-numba scalar function and once as the ufunc compiled from it, with the light record
-(:class:`Light`) and :func:`shade`. :class:`Light` is normalised with this module's :func:`dot`
-and :func:`shade` takes it; splitting the scalar functions from their ufuncs would put a formula
-in two files. :class:`Material`, with its lobes and ranges, is :mod:`photofit.material`'s
+Over the project's 450 lines (about 530), on purpose: the module is the formulas, each once as a
+numba scalar function and once as the numba loop that applies it over arrays, with the light
+record (:class:`Light`) and :func:`shade`. :class:`Light` is normalised with this module's
+:func:`dot` and :func:`shade` takes it; splitting the scalar functions from their loops would put
+a formula in two files. :class:`Material`, with its lobes and ranges, is :mod:`photofit.material`'s
 (re-exported here).
 """
 
@@ -52,7 +52,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, vectorize
+from numba import njit
 
 from .errors import PhotofitError, check_choice
 from .material import SHININESS_RANGE, SPECULAR_TINTS, Material, lobe_factors
@@ -79,9 +79,9 @@ __all__ = [
 
 
 # ---- the formulas, once, as scalar functions ------------------------------------------------
-# They are compiled by numba into numpy ufuncs below (float32 and float64 loops, cached on disk),
-# which broadcast like any numpy function; the renderer and the fitters call those ufuncs, and
-# the fitters' numba kernels call the scalar functions (diffuse_scalar, specular_scalar,
+# They are applied over arrays by the numba loops below (float32 and float64, cached on disk),
+# which broadcast like any numpy function; the renderer and the fitters call those, and the
+# fitters' numba kernels call the scalar functions (diffuse_scalar, specular_scalar,
 # blinn_scalar) themselves.
 
 
@@ -131,49 +131,90 @@ def blinn_scalar(lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
     return _clamp_at_zero(_dot3(hx, hy, hz, nx, ny, nz) / length) ** n
 
 
+@njit(cache=True, inline="always")
 def _colour_scalar(diffuse, highlight, w, tint, direct, ambient, kd, ka, ks):
     """One channel of C = w (I_a k_a + I_i k_d diffuse) + t I_i k_sp highlight."""
     return w * (ambient * ka + direct * kd * diffuse) + tint * direct * ks * highlight
 
 
-def _signatures(arity):
-    return [f"float32({', '.join(['float32'] * arity)})",
-            f"float64({', '.join(['float64'] * arity)})"]
+# ---- the same formulas over arrays ----------------------------------------------------------
+# Plain numba loops over 1-D arrays, each of the output's length or of length 1 (a broadcast
+# scalar): loaded from numba's cache in a few milliseconds, where a numba ufunc's wrapper is
+# built by LLVM again in every process (~45 ms of CPU each, cached kernel or not).
 
 
-class _LazyUfunc:
-    """A numba ufunc with a float32 and a float64 loop, each compiled (or loaded from numba's
-    cache) on its first call: building one loop costs tens of milliseconds per process, and a
-    process uses a few of the ten (importing the model no longer pays for all of them).
+@njit(cache=True, inline="always")
+def _at(x, i):
+    return x[i] if x.size > 1 else x[0]
 
-    A call takes the float32 loop when every input casts safely to float32 (numpy's rule for
-    choosing between the two loops of one ufunc, Python scalars weak), else the float64 one.
-    """
 
-    def __init__(self, function, arity):
-        self._function, self._arity, self._loops = function, arity, {}
+@njit(cache=True)
+def _diffuse_loop(out, lx, ly, lz, nx, ny, nz):
+    for i in range(out.size):
+        out[i] = diffuse_scalar(_at(lx, i), _at(ly, i), _at(lz, i), _at(nx, i), _at(ny, i),
+                                _at(nz, i))
 
-    def _loop(self, single):
-        if single not in self._loops:
-            signature = _signatures(self._arity)[0 if single else 1]
-            self._loops[single] = vectorize([signature], cache=True)(self._function)
-        return self._loops[single]
 
-    def __call__(self, *args, **kwargs):
-        out = kwargs.get("out")
+@njit(cache=True)
+def _specular_loop(out, lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
+    for i in range(out.size):
+        out[i] = specular_scalar(_at(lx, i), _at(ly, i), _at(lz, i), _at(nx, i), _at(ny, i),
+                                 _at(nz, i), _at(vx, i), _at(vy, i), _at(vz, i), _at(n, i))
+
+
+@njit(cache=True)
+def _blinn_loop(out, lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
+    for i in range(out.size):
+        out[i] = blinn_scalar(_at(lx, i), _at(ly, i), _at(lz, i), _at(nx, i), _at(ny, i),
+                              _at(nz, i), _at(vx, i), _at(vy, i), _at(vz, i), _at(n, i))
+
+
+@njit(cache=True)
+def _colour_loop(out, diffuse, highlight, w, tint, direct, ambient, kd, ka, ks):
+    for i in range(out.size):
+        out[i] = _colour_scalar(_at(diffuse, i), _at(highlight, i), _at(w, i), _at(tint, i),
+                                _at(direct, i), _at(ambient, i), _at(kd, i), _at(ka, i),
+                                _at(ks, i))
+
+
+@njit(cache=True)
+def _reflect_loop(out, l_c, n_c, l_dot_n):
+    for i in range(out.size):
+        out[i] = _reflect_component(_at(l_c, i), _at(n_c, i), _at(l_dot_n, i))
+
+
+class _Elementwise:
+    """A scalar formula over arrays with numpy's broadcasting, in float32 when every input
+    casts safely to float32 (numpy's rule for a ufunc's float32 and float64 loops, Python
+    scalars weak), else float64; the result is written into ``out`` when given."""
+
+    def __init__(self, loop):
+        self._loop = loop
+
+    def __call__(self, *args, out=None):
         single = np.can_cast(np.result_type(*args), np.float32) and (
             out is None or np.asarray(out).dtype == np.float32)
-        return self._loop(bool(single))(*args, **kwargs)
+        dtype = np.float32 if single else np.float64
+        arrays = [np.asarray(a, dtype) for a in args]
+        shape = np.broadcast_shapes(*(a.shape for a in arrays))
+        flat = [a.reshape(1) if a.size == 1 else
+                np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in arrays]
+        result = np.empty(shape, dtype)
+        self._loop(result.reshape(-1), *flat)
+        if out is not None:
+            out[...] = result
+            return out
+        return result if shape else result[()]
 
 
-_diffuse_ufunc = _LazyUfunc(diffuse_scalar.py_func, 6)
-_specular_ufunc = _LazyUfunc(specular_scalar.py_func, 10)
-_blinn_ufunc = _LazyUfunc(blinn_scalar.py_func, 10)
-_colour_ufunc = _LazyUfunc(_colour_scalar, 9)
-_reflect_ufunc = _LazyUfunc(_reflect_component.py_func, 3)
+_diffuse_array = _Elementwise(_diffuse_loop)
+_specular_array = _Elementwise(_specular_loop)
+_blinn_array = _Elementwise(_blinn_loop)
+_colour_array = _Elementwise(_colour_loop)
+_reflect_array = _Elementwise(_reflect_loop)
 
 #: Specular lobes: the notes' Phong lobe, and Blinn-Phong's half-vector lobe as an extra.
-_SPECULAR_LOBES = {"phong": _specular_ufunc, "blinn": _blinn_ufunc}
+_SPECULAR_LOBES = {"phong": _specular_array, "blinn": _blinn_array}
 
 _QUIET = {"invalid": "ignore", "over": "ignore", "divide": "ignore"}
 
@@ -252,7 +293,7 @@ def reflect(light_dir, normal):
     """
     light_dir, normal = _common_float(light_dir, normal)
     with np.errstate(**_QUIET):
-        return _reflect_ufunc(light_dir, normal, dot(light_dir, normal)[..., None])
+        return _reflect_array(light_dir, normal, dot(light_dir, normal)[..., None])
 
 
 def diffuse_factor(light_dir, normal):
@@ -275,7 +316,7 @@ def diffuse_factor(light_dir, normal):
     """
     with np.errstate(**_QUIET):
         light_dir, normal = _common_float(light_dir, normal)
-        return _diffuse_ufunc(*_components(light_dir), *_components(normal))
+        return _diffuse_array(*_components(light_dir), *_components(normal))
 
 
 def specular_factor(light_dir, normal, view_dir, shininess, lobe="phong"):
@@ -304,11 +345,11 @@ def specular_factor(light_dir, normal, view_dir, shininess, lobe="phong"):
         from .lobes import slot_factor  # the registry builds on this module
 
         return slot_factor(light_dir, normal, view_dir, shininess, lobe)
-    ufunc = _SPECULAR_LOBES[check_choice("lobe", lobe, _SPECULAR_LOBES)]
+    lobe_array = _SPECULAR_LOBES[check_choice("lobe", lobe, _SPECULAR_LOBES)]
     with np.errstate(**_QUIET):
         light_dir, normal, view_dir, shininess = _common_float(light_dir, normal, view_dir,
                                                                shininess)
-        return ufunc(*_components(light_dir), *_components(normal), *_components(view_dir),
+        return lobe_array(*_components(light_dir), *_components(normal), *_components(view_dir),
                      shininess)
 
 
@@ -484,7 +525,7 @@ def shade(normal, view_dir, material, light, *, _validate=True):
     ambient = light.ambient.astype(dtype)
     kd, ka, ks = (np.asarray(k, dtype=dtype) for k in (material.kd, material.ka, material.ks))
     with np.errstate(**_QUIET):
-        for c in range(3):  # one channel at a time keeps the ufunc's inner loop long
-            _colour_ufunc(diffuse, highlight, surface[..., c], tint[..., c], direct[c],
+        for c in range(3):  # one channel at a time keeps the loop long
+            _colour_array(diffuse, highlight, surface[..., c], tint[..., c], direct[c],
                           ambient[c], kd, ka, ks, out=colour[..., c])
     return colour
