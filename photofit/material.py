@@ -170,6 +170,10 @@ class Material:
         return self
 
     def _validate_lobes(self):
+        if (not self.lobe_parameters and self.diffuse_lobe == "lambert"
+                and self.specular_lobe in NOTES_SPECULAR_LOBES):
+            return  # the notes' lobes: n is the shininess checked above (start-up cost: the
+            # registry, ~0.12 s to import, is not loaded for them)
         check_choice("diffuse_lobe", self.diffuse_lobe, lobe_names("diffuse"))
         check_choice("specular_lobe", self.specular_lobe, lobe_names("specular"))
         registry = _registry().LOBES
