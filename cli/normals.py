@@ -104,7 +104,7 @@ def run(args):
         material = summary["material"]
         print(f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, "
               f"n {material['shininess']:.2f}")
-    fitted = result["material"]
+    fitted = None if result["material"] is None else result["material"].data
     if fitted is not None:
         line = (f"material on the estimated normals ({fitted['model']}): kd*C_s "
                 + ", ".join(f"{v:.4f}" for v in fitted["diffuse_rgb"]["value"]))

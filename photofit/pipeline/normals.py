@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from ..camera import OrthographicCamera, camera_from_dict
 from ..errors import PhotofitError, check_choice
+from ..fit.result import FitResult
 from ..fit.tone_choice import ToneChoice, apply_tone_curve, decide_tone_curve
 from ..io.diligent import read_light_set
 from ..io.files import output_transaction, read_json_object, write_json, write_text
@@ -133,7 +134,8 @@ def normals_from_folder(folder, lights=None, method="refined", ambient="auto", l
     -------
     dict
         ``summary`` (JSON-ready), and the arrays ``normals`` (H, W, 3), ``mask``, ``albedo``
-        (H, W, 3), ``std_deg`` (H, W), ``depth`` (H, W) or None, and ``camera``.
+        (H, W, 3), ``std_deg`` (H, W), ``depth`` (H, W) or None, and ``camera``; ``material``:
+        the joint fit's :class:`~photofit.fit.result.FitResult` (``material.json``), or None.
     """
     check_choice("method", method, METHODS)
     if material and method != "refined":
@@ -175,9 +177,10 @@ def normals_from_folder(folder, lights=None, method="refined", ambient="auto", l
     if material:
         fitted = _material(values[:, measured], _subset(estimate, measured), view[measured],
                            observed[measured], directions, intensities)
-        summary["material_fit"] = {key: fitted[key]["value"] if isinstance(fitted[key], dict)
-                                   else fitted[key] for key in ("model", "diffuse_rgb",
-                                                                "specular_rgb", "shininess")}
+        data = fitted.data
+        summary["material_fit"] = {key: data[key]["value"] if isinstance(data[key], dict)
+                                   else data[key] for key in ("model", "diffuse_rgb",
+                                                              "specular_rgb", "shininess")}
     depth = None
     if integrate is not None:
         depth = integrate_map(normals, mask, camera, integrate)
@@ -209,18 +212,21 @@ MATERIAL_PIXELS = 20000
 
 
 def _material(values, estimate, view, observed, directions, intensities):
+    """The joint fit on the estimated normals, as a :class:`~photofit.fit.result.FitResult`
+    (its :meth:`~photofit.fit.result.FitResult.to_dict` is ``material.json``)."""
     every = max(1, values.shape[1] // MATERIAL_PIXELS)
     used = ((estimate.weights[::every] > 0.1) & observed[::every]).T
     fitted = material_with_jackknife(values[:, ::every], estimate.normals[::every],
                                      view[::every], directions, intensities, "auto", used)
-    return {"schema": "photofit.fit", "schema_version": 1, "success": True,
-            "message": f"joint fit over {fitted['images']} images on the normals estimated by "
-                       "photometric stereo", **fitted,
-            "assumed": {"normals": "estimated by photometric stereo (refined); their errors "
-                                   "counted in the intervals by a jackknife over pixels",
-                        "pixels": f"every {every} of the object's",
-                        "observations": "those the refinement kept (cast shadows and outliers "
-                                        "left out)"}}
+    message = (f"joint fit over {fitted['images']} images on the normals estimated by "
+               "photometric stereo")
+    return FitResult(True, message, {
+        **fitted,
+        "assumed": {"normals": "estimated by photometric stereo (refined); their errors "
+                               "counted in the intervals by a jackknife over pixels",
+                    "pixels": f"every {every} of the object's",
+                    "observations": "those the refinement kept (cast shadows and outliers "
+                                    "left out)"}})
 
 
 def integrate_map(normals, mask, camera, method="poisson"):
@@ -292,7 +298,7 @@ def write_outputs(result, folder, force=False, report=False):
                                                                        file_type="ply")
             write_json(at["stereo.json"], result["summary"], True)
             if result["material"] is not None:
-                write_json(at["material.json"], result["material"], True)
+                write_json(at["material.json"], result["material"].to_dict(), True)
             if page is not None:
                 write_text(at["report.html"], page, True)
     except BaseException:
