@@ -28,7 +28,8 @@ CASES = [(None, "lambert", 1.0, 0.0), (None, "coated", 1.0, 0.0), (None, "oren-n
          ("blinn", "lambert", 50.0, 0.0), ("ggx", "lambert", 0.05, 0.0),
          ("ggx", "coated", 0.3, 0.0), ("beckmann", "lambert", 0.1, 0.0),
          ("beckmann", "coated", 0.4, 0.0), ("ggx", "rough-coated", 0.3, 0.0),
-         ("beckmann", "rough-coated", 0.12, 0.0)]
+         ("beckmann", "rough-coated", 0.12, 0.0), ("gltf", "lambert", 0.05, 0.0),
+         ("gltf", "lambert", 0.5, 0.0)]
 
 
 def kinks(light, normals, view):
@@ -190,7 +191,8 @@ ENERGY = [(None, "lambert", 1.0), (None, "coated", 1.0), (None, "oren-nayar", 1.
           ("ggx", "rough-coated", 0.3),
           ("phong", "lambert", 1.0), ("phong", "lambert", 30.0), ("blinn", "lambert", 1.0),
           ("blinn", "lambert", 30.0), ("ggx", "lambert", 0.1), ("ggx", "lambert", 1.0),
-          ("beckmann", "lambert", 0.2), ("beckmann", "lambert", 1.0)]
+          ("beckmann", "lambert", 0.2), ("beckmann", "lambert", 1.0), ("gltf", "lambert", 0.1),
+          ("gltf", "lambert", 1.0)]
 
 
 @pytest.mark.parametrize("specular, diffuse, value", ENERGY)

@@ -1,4 +1,5 @@
-r"""The microfacet families in the single-image fitter: Cook-Torrance GGX and Beckmann.
+r"""The microfacet families in the single-image fitter: Cook-Torrance GGX and Beckmann, and
+glTF (pyrender's metallic-roughness GGX, :mod:`photofit.lobes.gltf`, beside Lambert).
 
 They are fitted by the same separable machinery as the notes' Phong
 (:mod:`photofit.fit.refine`): per channel the model is
@@ -16,20 +17,20 @@ registry's analytic Jacobian (:func:`photofit.fit.kernels.lobe_with_derivatives`
 lobe's alpha derivative is the basis' ninth column). The fitter's shape slot is the sharpness
 :math:`q = 1/\alpha` on a log scale (so :math:`\alpha \in [0.001, 1]`); the JSON's
 ``shininess`` block holds q, and :func:`roughness_block` adds the ``roughness`` block in
-alpha. The physical specular reflectance is :math:`k_s = \sigma / s_0` with
-:math:`s_0 = F_0/(4\pi\alpha^2)` (``ks_physical``, relative to the light's radiance scale).
+alpha. The physical specular reflectance is :math:`k_s = \sigma / s_0` with the lobe's
+peak :math:`s_0` (``brdf_scale``: :math:`F_0/(4\pi\alpha^2)` for Cook-Torrance;
+``ks_physical``, relative to the light's radiance scale).
 """
 
 from __future__ import annotations
 
 from ..lobes import FAMILIES, family_lobe
-from ..lobes.cook_torrance import peak
 
 __all__ = ["MICROFACET_FAMILIES", "is_microfacet", "roughness_block"]
 
 #: Fitter families with a microfacet lobe.
 MICROFACET_FAMILIES = tuple(name for name, (specular, _) in FAMILIES.items()
-                            if specular in ("ggx", "beckmann"))
+                            if specular in ("ggx", "beckmann", "gltf"))
 
 
 def is_microfacet(family):
@@ -55,6 +56,7 @@ def roughness_block(data, family):
         roughness["at_bound"] = {"lower": "upper", "upper": "lower"}[block["at_bound"]]
     specular = data.get("specular_rgb", {}).get("value")
     if specular is not None:
-        roughness["ks_physical_rgb"] = [float(v) / peak(alpha) for v in specular]
+        peak = family_lobe(family).scale_at(alpha)
+        roughness["ks_physical_rgb"] = [float(v) / peak for v in specular]
     data["roughness"] = roughness
     return data

@@ -5,12 +5,13 @@ compiled: :mod:`~photofit.lobes.lambert` and :mod:`~photofit.lobes.phong` (the n
 whose values stay in :mod:`photofit.model`), :mod:`~photofit.lobes.blinn`,
 :mod:`~photofit.lobes.ggx` and :mod:`~photofit.lobes.beckmann` (Cook-Torrance,
 :mod:`~photofit.lobes.cook_torrance`), :mod:`~photofit.lobes.coated` (a plastic's
-Fresnel-weighted substrate) and :mod:`~photofit.lobes.oren_nayar`.
+Fresnel-weighted substrate), :mod:`~photofit.lobes.oren_nayar` and :mod:`~photofit.lobes.gltf`
+(pyrender's metallic-roughness specular, exactly as its shader computes it).
 
 A fitter *family* is a specular lobe with the diffuse lobe fitted beside it (:data:`FAMILIES`):
 ``phong`` and ``blinn`` with Lambert, ``ggx`` and ``beckmann`` with the rough-coated diffuse
 (Mitsuba's rough plastic: the substrate through the rough coating of the same alpha),
-``ggx-lambert`` and ``beckmann-lambert`` with Lambert. Every function here takes
+``ggx-lambert``, ``beckmann-lambert`` and ``gltf`` with Lambert. Every function here takes
 the named parameter (n, alpha); the fitter's shape slot is its
 :meth:`~photofit.lobes.registry.Parameter.to_slot`.
 
@@ -26,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import check_choice
-from . import beckmann, blinn, coated, ggx, lambert, oren_nayar, phong, rough_coated
+from . import beckmann, blinn, coated, ggx, gltf, lambert, oren_nayar, phong, rough_coated
 from .dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
 from .registry import Lobe, Parameter, ParameterLayout
 
@@ -35,13 +36,13 @@ __all__ = ["LOBES", "FAMILIES", "Lobe", "Parameter", "ParameterLayout", "family_
 
 #: Every registered lobe, by name.
 LOBES = {lobe.LOBE.name: lobe.LOBE for lobe in (lambert, coated, rough_coated, oren_nayar, phong,
-                                                 blinn, ggx, beckmann)}
+                                                 blinn, ggx, beckmann, gltf)}
 
 #: Fitter families: name -> (specular lobe or None, diffuse lobe).
 FAMILIES = {"lambert": (None, "lambert"), "phong": ("phong", "lambert"),
             "blinn": ("blinn", "lambert"), "ggx": ("ggx", "rough-coated"),
             "beckmann": ("beckmann", "rough-coated"), "ggx-lambert": ("ggx", "lambert"),
-            "beckmann-lambert": ("beckmann", "lambert")}
+            "beckmann-lambert": ("beckmann", "lambert"), "gltf": ("gltf", "lambert")}
 
 
 def family_mode(family):
@@ -130,26 +131,49 @@ def evaluate(light, normals, view, specular=None, diffuse="lambert", value=1.0, 
     return out
 
 
+@njit(cache=True)
+def _values(light, normals, view, slot, mode, d_out, s_out):
+    """d and s alone (no derivatives: the inlined lobes' derivative arithmetic is dropped)."""
+    lx, ly, lz = light[0], light[1], light[2]
+    for p in range(normals.shape[0]):
+        nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
+        vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
+        d_out[p] = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot,
+                                mode)[0]
+        s_out[p] = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot,
+                                 mode)[0]
+
+
+def _family_values(mode, light, normals, view, slot):
+    normals = np.ascontiguousarray(np.atleast_2d(normals), np.float64)
+    view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
+    d, s = np.empty(len(normals)), np.empty(len(normals))
+    _values(np.asarray(light, np.float64), normals, view, float(slot), mode, d, s)
+    return d, s
+
+
 def family_basis(family, light, normals, view, slot):
     """``(d, s)`` arrays of a fitter family at its shape slot (s None for Lambert)."""
-    specular, diffuse = FAMILIES[check_choice("model", family, FAMILIES)]
-    value = 1.0 if specular is None else from_slot(family, slot)
-    out = evaluate(light, normals, view, specular, diffuse, value)
-    return out[:, 0], (None if specular is None else out[:, 3])
+    specular = FAMILIES[check_choice("model", family, FAMILIES)][0]
+    d, s = _family_values(family_mode(family), light, normals, view,
+                          1.0 if specular is None else slot)
+    return d, (None if specular is None else s)
 
 
 def slot_factor(light_dir, normal, view_dir, slot, lobe):
     """A registry family's specular lobe at the fitter's shape slot, broadcasting like
     :func:`photofit.model.specular_factor` (which hands its non-notes lobes here)."""
-    light_dir, normal, view_dir = np.broadcast_arrays(np.asarray(light_dir, float),
-                                                      np.asarray(normal, float),
-                                                      np.asarray(view_dir, float))
-    shape = normal.shape[:-1]
-    lights = light_dir.reshape(-1, 3)
-    if not np.all(lights == lights[:1]):
-        raise ValueError("slot_factor: one light direction for all points")
     names = [k for k, v in FAMILIES.items() if v[0] is not None]
     specular = family_lobe(check_choice("lobe", lobe, names))
-    out = evaluate(lights[0], normal.reshape(-1, 3), view_dir.reshape(-1, 3), specular.name,
-                   "lambert", float(specular.shape.from_slot(slot)))
-    return out[:, 3].reshape(shape)
+    light_dir = np.asarray(light_dir, float)
+    if light_dir.ndim > 1:
+        lights = light_dir.reshape(-1, 3)
+        if not np.all(lights == lights[:1]):
+            raise ValueError("slot_factor: one light direction for all points")
+    normal, view_dir = np.broadcast_arrays(np.asarray(normal, float),
+                                           np.asarray(view_dir, float))
+    shape = np.broadcast_shapes(light_dir.shape, normal.shape)[:-1]
+    _, s = _family_values(specular.mode, light_dir.reshape(-1, 3)[0],
+                          np.broadcast_to(normal, shape + (3,)).reshape(-1, 3),
+                          np.broadcast_to(view_dir, shape + (3,)).reshape(-1, 3), slot)
+    return s.reshape(shape)

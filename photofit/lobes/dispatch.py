@@ -2,16 +2,16 @@
 
 A fitter mode packs a specular and a diffuse lobe, ``mode = specular + 8 * diffuse``
 (:func:`fitter_mode`); 0 is the notes' Lambert alone. Specular modes: 1 Phong, 2 Blinn-Phong,
-3 GGX, 4 Beckmann; diffuse modes: 0 Lambert, 1 coated, 2 Oren-Nayar (its sigma is passed as
-``param``; the fitter passes none), 3 rough-coated (``param`` is the specular lobe's slot
-1/alpha, its distribution the specular mode's).
+3 GGX, 4 Beckmann, 5 glTF (pyrender's GGX); diffuse modes: 0 Lambert, 1 coated, 2 Oren-Nayar
+(its sigma is passed as ``param``; the fitter passes none), 3 rough-coated (``param`` is the
+specular lobe's slot 1/alpha, its distribution the specular mode's).
 """
 
 from __future__ import annotations
 
 from numba import njit
 
-from . import beckmann, blinn, coated, ggx, lambert, oren_nayar, phong, rough_coated
+from . import beckmann, blinn, coated, ggx, gltf, lambert, oren_nayar, phong, rough_coated
 
 __all__ = ["specular_lobe", "diffuse_lobe", "specular_mode", "diffuse_mode", "DIFFUSE_STRIDE"]
 
@@ -45,6 +45,9 @@ def specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, 
     if m == 4:
         return beckmann.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2,
                                               vt1, vt2, slot)
+    if m == 5:
+        return gltf.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
+                                          vt2, slot)
     return 0.0, 0.0, 0.0, 0.0
 
 
