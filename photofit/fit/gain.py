@@ -20,6 +20,13 @@ refinement at :math:`a = 0, \pm h` gives the profile cost :math:`J(a)`, a parabo
 :math:`h/10` (at most :data:`ROUNDS`), and one more refinement at :math:`\hat a` gives the
 parameters there.
 
+Where the profile about :math:`a = 0` is not convex, the fit at 0 is in another basin than
+the gain's (on a vignetted Phong sphere a broad lobe, n about 1.5 against a few hundred, can
+stand in for the fall-off, and the refinements at :math:`\pm h` start from it): the profile
+starts again from the lowest fit over a grid of :math:`a` (:data:`RESTART_GRID`), each from
+its own start n (:func:`~photofit.fit.refine.initial_shininess` on the divided values),
+:func:`_restart`.
+
 The gain is also dropped where it does not explain the residuals' structure
 (:func:`fit_gain`): on a centred sphere the rim effects of a material the model does not have
 (rough plastic's) are as radial as vignetting; and where its fall-off in the corners is under
@@ -38,7 +45,13 @@ parameter more, :math:`m` the residuals). Its uncertainty enters every other par
 
 (:math:`\hat s^2 = J(\hat a)/(m - p)`; for a model linear in :math:`a` it is the marginal
 covariance of :math:`\theta`, the Schur complement of the joint one). The light's part of
-:math:`b` is the change of :math:`L` in the tangent angles at :math:`\hat L`.
+:math:`b` is the change of :math:`L` in the tangent angles at :math:`\hat L`; every
+parameter is refitted at :math:`\hat a \pm h`, so :math:`b` holds the gain's trade-off with
+the lobe's n or alpha and the light. :math:`2\hat s^2/J''` is the profile's variance for one
+noise variance over all the pixels; the variance used is the sandwich of :math:`\hat a`'s
+efficient score over single pixels (:func:`_robust_std`: shot noise), times the squared
+lack-of-fit ratio where the residuals' noise floor is measured, as the other parameters'
+noise and lack-of-fit parts are taken.
 """
 
 from __future__ import annotations
@@ -47,11 +60,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .covariance import pixel_scores
 from .diagnostics import STRUCTURED_RATIO
-from .refine import refine, tangent_basis
+from .refine import _basis, initial_shininess, predicted_values, refine, tangent_basis
 
-__all__ = ["GAIN_STEP", "GAIN_LIMIT", "MIN_FALLOFF", "GainFit", "gain_basis", "profile_gain",
-           "divided", "fit_gain"]
+__all__ = ["GAIN_LIMIT", "GAIN_STEP", "MIN_FALLOFF", "RESTART_GRID", "GainFit", "divided",
+           "fit_gain", "gain_basis", "profile_gain"]
 
 #: The profile's step h in a (a 5% change of the gain in the corners).
 GAIN_STEP = 0.05
@@ -99,6 +113,8 @@ class GainFit:
         Why a gain BIC favours was not kept (:func:`fit_gain`).
     sensitivity : (p,) array or None
         :math:`b = \\partial\\hat\\theta / \\partial a` in the covariance's parameters.
+    curvature : float or None
+        :math:`J''(\\hat a)` of the profile.
     """
 
     value: float
@@ -107,6 +123,7 @@ class GainFit:
     delta_bic: float
     sensitivity: np.ndarray | None = None
     reason: str | None = None
+    curvature: float | None = None
 
     def covariance_term(self):
         """:math:`b b^T \\mathrm{Var}\\,\\hat a` to add to the parameters' covariance."""
@@ -145,6 +162,10 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
                  q_censored=None, step=GAIN_STEP):
     """Profile the gain's a from the fit ``shading`` at a = 0 (module docstring).
 
+    Where the profile is not convex about a = 0 (the fit there in another basin than the
+    gain's: a broad Phong lobe standing in for the fall-off), it is profiled again from the
+    lowest fit of :func:`_restart`'s grid of a, each from its own start n.
+
     Parameters
     ----------
     values, normals, view : (P, 3) arrays
@@ -164,22 +185,23 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
     """
     every = max(1, len(values) // SAMPLE_PIXELS)
 
-    def fit_at(a, coarse=False):
+    def fit_at(a, coarse, start):
         keep = slice(None, None, every if coarse else 1)
         corrected, prior = divided(values[keep], q[keep], a)
         tails = None
         if censored is not None and len(censored):
             tails = censored.subset(keep)
             tails = replace(tails, values=divided(tails.values, q_censored[keep], a)[0])
-        return refine(corrected, normals[keep], view[keep], shading.light_direction,
-                      shading.shininess, robust, lobe=lobe, censored=tails, prior=prior,
+        return refine(corrected, normals[keep], view[keep], start.light_direction,
+                      start.shininess, robust, lobe=lobe, censored=tails, prior=prior,
                       plain_rss=True)
 
     def cost(fitted):
         return fitted.plain_rss if np.isfinite(fitted.plain_rss) else fitted.rss
 
-    def parabola(a0, coarse):  # the profile's vertex and curvature from a0 - h, a0, a0 + h
-        fits = [fit_at(a0 - step, coarse), fit_at(a0, coarse), fit_at(a0 + step, coarse)]
+    def parabola(a0, coarse, start):  # the vertex and curvature from a0 - h, a0, a0 + h
+        fits = [fit_at(a0 - step, coarse, start), fit_at(a0, coarse, start),
+                fit_at(a0 + step, coarse, start)]
         costs = [cost(f) for f in fits]
         curvature = (costs[0] - 2.0 * costs[1] + costs[2]) / step**2
         if not curvature > 0:
@@ -189,69 +211,109 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
 
     observations = shading.observations
     dof = max(observations - shading.parameters - 1, 1)
-    # the minimum located on an even subsample (every pixel for small images)
-    a, curvature, fits, costs = parabola(0.0, every > 1)
-    if a is None:
-        return GainFit(0.0, float("inf"), False, 0.0, reason="the profile is not convex"), \
-            shading
-    centre = costs[1]  # J(0)
-    sampled = fits[1].observations
-    lowest = min(costs[1] - 0.5 * curvature * a**2, centre)
-    # successive parabolic interpolation: J at the vertex, the parabola of the last three
-    points = [(-step, costs[0]), (0.0, costs[1]), (step, costs[2])]
-    for _ in range(ROUNDS - 1):
-        if abs(a) <= 0.5 * step or any(abs(a - x) <= 0.1 * step for x, _ in points[-3:]):
-            break
-        points.append((a, cost(fit_at(a, every > 1))))
-        (x0, y0), (x1, y1), (x2, y2) = sorted(points[-3:])
-        denominator = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
-        if denominator == 0:
-            break
-        vertex = x1 - 0.5 * ((x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)) \
-            / denominator
-        if not np.isfinite(vertex):
-            break
-        lowest = min(lowest, points[-1][1])
-        a = float(np.clip(vertex, -GAIN_LIMIT, GAIN_LIMIT))
-    if every > 1:
-        # the subsample's BIC difference, scaled to all the pixels: not significant, stop
-        scaled = observations * np.log(max(centre, 1e-300) / max(lowest, 1e-300))
-        if not scaled - np.log(observations) > 0:
-            std = float(np.sqrt(2.0 * costs[1] / max(sampled - shading.parameters - 1, 1)
-                                / curvature * sampled / observations))
-            return GainFit(0.0, std, False, float(scaled - np.log(observations)),
-                           reason="not significant (BIC)"), shading
-        # all the pixels about the subsample's minimum: curvature, sensitivity, one more step
-        start = a
-        a, curvature, fits, costs = parabola(start, False)
+    not_convex = GainFit(0.0, float("inf"), False, 0.0, reason="the profile is not convex")
+
+    def attempt(origin, start, first, centre):
+        """The profile from the fit ``start`` about ``origin`` (``first``: its parabola on
+        the subsample; ``centre``: J(0) there); None where it is not convex."""
+        a, curvature, fits, costs = first
         if a is None:
-            return GainFit(0.0, float("inf"), False, 0.0,
-                           reason="the profile is not convex"), shading
-        plain = cost(shading) if np.isfinite(shading.plain_rss) else np.nan
-        # J(0) from the parabola where the fit at 0 has no plain cost (a robust fit)
-        centre = plain if np.isfinite(plain) else costs[1] + 0.5 * curvature * start**2
-        best = fits[1] if abs(a - start) <= 0.1 * step else fit_at(a)
-    else:
-        if abs(a) > 0.5 * step:  # the curvature and the sensitivity about the minimum
-            start = a
-            a, curvature, fits, costs = parabola(start, False)
+            return None
+        sampled = fits[1].observations
+        lowest = min(costs[1] - 0.5 * curvature * (a - origin) ** 2, centre)
+        # successive parabolic interpolation: J at the vertex, the parabola of the last three
+        points = [(origin - step, costs[0]), (origin, costs[1]), (origin + step, costs[2])]
+        for _ in range(ROUNDS - 1):
+            if abs(a - origin) <= 0.5 * step or any(abs(a - x) <= 0.1 * step
+                                                    for x, _ in points[-3:]):
+                break
+            points.append((a, cost(fit_at(a, every > 1, start))))
+            (x0, y0), (x1, y1), (x2, y2) = sorted(points[-3:])
+            denominator = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
+            if denominator == 0:
+                break
+            vertex = x1 - 0.5 * ((x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)) \
+                / denominator
+            if not np.isfinite(vertex):
+                break
+            lowest = min(lowest, points[-1][1])
+            a = float(np.clip(vertex, -GAIN_LIMIT, GAIN_LIMIT))
+        if every > 1:
+            # the subsample's BIC difference, scaled to all the pixels: not significant, stop
+            scaled = observations * np.log(max(centre, 1e-300) / max(lowest, 1e-300))
+            if not scaled - np.log(observations) > 0:
+                std = float(np.sqrt(2.0 * costs[1] / max(sampled - shading.parameters - 1, 1)
+                                    / curvature * sampled / observations))
+                return GainFit(0.0, std, False, float(scaled - np.log(observations)),
+                               reason="not significant (BIC)"), shading
+            # all the pixels about the subsample's minimum: curvature, sensitivity, one more
+            begin = a
+            a, curvature, fits, costs = parabola(begin, False, start)
             if a is None:
-                return GainFit(0.0, float("inf"), False, 0.0,
-                               reason="the profile is not convex"), shading
-            best = fits[1] if abs(a - start) <= 0.1 * step else fit_at(a)
+                return None
+            plain = cost(shading) if np.isfinite(shading.plain_rss) else np.nan
+            # J(0) from the parabola where the fit at 0 has no plain cost (a robust fit); after
+            # a restart J(0) itself (the profile is not one parabola across the basins)
+            if np.isfinite(plain):
+                centre = plain
+            elif origin == 0.0:
+                centre = costs[1] + 0.5 * curvature * begin**2
+            else:
+                centre = cost(fit_at(0.0, False, shading))
+            best = fits[1] if abs(a - begin) <= 0.1 * step else fit_at(a, False, start)
+        elif abs(a - origin) > 0.5 * step:  # the curvature and the sensitivity about the minimum
+            begin = a
+            a, curvature, fits, costs = parabola(begin, False, start)
+            if a is None:
+                return None
+            best = fits[1] if abs(a - begin) <= 0.1 * step else fit_at(a, False, start)
         else:
-            best = fit_at(a)
-    best_cost = min(cost(best), centre)
-    std = float(np.sqrt(2.0 * best_cost / dof / curvature))
-    delta_bic = float(observations * np.log(max(centre, 1e-300) / max(best_cost, 1e-300))
-                      - np.log(observations))
-    if not delta_bic > 0:
-        return GainFit(0.0, std, False, delta_bic, reason="not significant (BIC)"), shading
-    light = best.light_direction
-    t1, t2 = tangent_basis(light)
-    frame = (t1, t2, light)
-    sensitivity = (_parameters(fits[2], frame) - _parameters(fits[0], frame)) / (2.0 * step)
-    return GainFit(a, std, True, delta_bic, sensitivity), best
+            best = fit_at(a, False, start)
+        best_cost = min(cost(best), centre)
+        std = float(np.sqrt(2.0 * best_cost / dof / curvature))
+        delta_bic = float(observations * np.log(max(centre, 1e-300) / max(best_cost, 1e-300))
+                          - np.log(observations))
+        if not delta_bic > 0:
+            return GainFit(0.0, std, False, delta_bic, reason="not significant (BIC)"), shading
+        light = best.light_direction
+        t1, t2 = tangent_basis(light)
+        frame = (t1, t2, light)
+        sensitivity = (_parameters(fits[2], frame) - _parameters(fits[0], frame)) / (2.0 * step)
+        return GainFit(a, std, True, delta_bic, sensitivity, curvature=float(curvature)), best
+
+    first = parabola(0.0, every > 1, shading)
+    found = attempt(0.0, shading, first, first[3][1])
+    if found is not None:
+        return found
+    restart = _restart(lambda a, start: fit_at(a, every > 1, start), values[::every],
+                       normals[::every], view[::every], q[::every], shading, lobe,
+                       first[3][1], cost)
+    if restart is None:
+        return not_convex, shading
+    found = attempt(restart[0], restart[1], parabola(restart[0], every > 1, restart[1]),
+                    first[3][1])
+    return (not_convex, shading) if found is None else found
+
+
+#: The restart's grid of a (:func:`_restart`): fall-offs of 45% to -15% in the corners.
+RESTART_GRID = (-0.45, -0.3, -0.15, 0.15)
+
+
+def _restart(fit_at, values, normals, view, q, shading, lobe, centre, cost):
+    """Where the profile about a = 0 is not convex: for each a of :data:`RESTART_GRID` the
+    fit of the divided subsample from its own start n (the grid search of
+    :func:`~photofit.fit.refine.initial_shininess`), the lowest if below J(0) (``centre``):
+    ``(a, fit)`` or None."""
+    best = None
+    for a in RESTART_GRID:
+        start = shading
+        if shading.shininess is not None:
+            start = replace(shading, shininess=float(initial_shininess(
+                divided(values, q, a)[0], normals, view, shading.light_direction, lobe=lobe)))
+        fitted = fit_at(a, start)
+        if best is None or cost(fitted) < best[2]:
+            best = (a, fitted, cost(fitted))
+    return None if best is None or not best[2] < centre else best[:2]
 
 
 def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censored=None,
@@ -288,6 +350,8 @@ def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censo
     divided_values, divided_tails = values, censored
     if gain.kept:
         divided_values = divided(values, q, gain.value)[0]
+        gain = replace(gain, std=_robust_std(gain, divided_values, normals, view, q, shading,
+                                             lobe))
         if censored is not None and len(censored):
             divided_tails = replace(censored, values=divided(censored.values, q_censored,
                                                              gain.value)[0])
@@ -301,7 +365,42 @@ def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censo
     if reason is not None:
         gain = replace(gain, kept=False, value=0.0, sensitivity=None, reason=reason)
         return gain, start, values, censored, before
+    if after is not None:  # the lack of fit's excess, as for the other parameters
+        gain = replace(gain, std=gain.std * max(after["ratio"], 1.0))
     return gain, shading, divided_values, divided_tails, after
+
+
+def _robust_std(gain, values, normals, view, q, shading, lobe):
+    r""":math:`\hat a`'s standard error from its efficient score, pixel by pixel.
+
+    For the cost :math:`\sum (I - g m)^2`, with :math:`y = I/g` the divided ``values``,
+    :math:`r = y - m` and :math:`J_\theta` the model's Jacobian, the score of :math:`a` with
+    the parameters projected out (:math:`b` the sensitivity) is, per pixel,
+
+    .. math::
+
+        u_i = g_i\, q_i \sum_c m_{ic} r_{ic} + g_i^2\, b^T J_{\theta,i}^T r_i, \qquad
+        \mathrm{Var}\,\hat a = \frac{\sum_i u_i^2}{(J''/2)^2}
+
+    (the sandwich over single pixels, the censored ones left out). :math:`2 \hat s^2 / J''`
+    takes one variance for every pixel; under shot noise the bright pixels, which inform
+    :math:`a` most, are the noisiest (on Mitsuba's rough plastic through a vignetted 8-bit
+    sensor it is 1.3-1.5x too small), as the other parameters' noise part is taken
+    (:func:`photofit.fit.covariance.cluster_robust_covariance`).
+    """
+    if gain.sensitivity is None or not gain.curvature or not gain.curvature > 0:
+        return gain.std
+    d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
+    coefficients = np.vstack([shading.diffuse, shading.ambient] + (
+        [] if s is None else [shading.specular]))
+    fitted = predicted_values(d, s, coefficients)
+    g = 1.0 + gain.value * np.asarray(q, np.float64)
+    _, scores = pixel_scores(values, normals, view, shading, lobe)
+    u = g * q * np.sum(fitted * (values - fitted), axis=1) \
+        + g * g * (scores[:len(values)] @ gain.sensitivity)
+    correction = shading.observations / max(shading.observations - shading.parameters - 1, 1)
+    variance = correction * float(np.sum(u**2)) / (0.5 * gain.curvature) ** 2
+    return float(np.sqrt(variance))
 
 
 def _unexplained(before, after):
@@ -319,3 +418,4 @@ def _unexplained(before, after):
                 f"{before['block_ratio']:.2f} without it, {after['block_ratio']:.2f} with "
                 "it): a misfit of the model, not the lens")
     return None
+

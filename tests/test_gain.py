@@ -1,0 +1,37 @@
+"""The fitted vignetting gain (photofit.fit.gain) on seeded captures of the coverage bench
+(photofit.bench.coverage): the restart out of a broad Phong lobe's basin, and Mitsuba's rough
+plastic through a vignetted sensor."""
+
+import numpy as np
+
+from photofit.bench.coverage import _summarise, coverage_case
+
+
+def test_gain_restarts_out_of_a_broad_lobe_basin():
+    """Seeds 74 and 191 (128x128, vignetting 0.15 not undone): the Phong fit at a = 0 is a
+    broad lobe (n 1.45 and 1.14 against 287 and 180) standing in for the fall-off, and the
+    profile about a = 0 is not convex. Without the restart no gain was kept and the light was
+    0.87 and 0.95 deg off (cones 0.18, 0.33); with it a = -0.149 and -0.150, the light 0.028
+    and 0.014 deg off (cones 0.061, 0.056)."""
+    for seed in (74, 191):
+        row = coverage_case("vignetting", seed, 128)
+        assert row["success"]
+        assert abs(row["vignetting"] + 0.15) < 0.01, (seed, row["vignetting"])
+        hit, _, angle = row["light"]
+        assert hit and angle < 0.1, (seed, angle)
+
+
+def test_mitsuba_rough_plastic_through_vignetting():
+    """Mitsuba's rough plastic (GGX a 0.1 and Beckmann a 0.2, alternating) through a sensor
+    with 0.15 vignetting not undone, 8 seeds at 128x128: the gain is kept every time with a
+    within 0.02 of -0.15, and the light's cone holds the light in at least 6 of 8.
+
+    Measured: a -0.147 to -0.161, the light in 7 of 8 (seed 7, Beckmann, 0.072 deg off with a
+    0.054 deg cone), width ratio 1.0. Over 80 seeds the light covers 0.94 (README)."""
+    rows = [coverage_case("mitsuba-vignetting", seed, 128) for seed in range(8)]
+    result = _summarise(rows)
+    assert result["failed"] == 0
+    a = np.array([r["vignetting"] for r in rows])
+    assert np.all(np.abs(a + 0.15) < 0.02), a
+    assert result["light"]["coverage"][0] >= 6 / 8, result["light"]
+    assert result["light"]["width_ratio"][0] <= 3.0, result["light"]
