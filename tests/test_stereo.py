@@ -385,7 +385,9 @@ def test_material_intervals_on_estimated_normals_cover_over_fifty_seeded_sets():
           study["se_ratio"]["classical"].round(2))
     # measured (two runs, the joint engine changing under #11): classical 0.78-0.94 0.98-1.00
     # 0.98-1.00 | 0.32 0.36 0.22-0.24 | 0.30; jackknife 0.96-0.98 1.00 0.98-1.00 | 0.68 0.74
-    # 0.64 | 0.80
+    # 0.64 | 0.80. Again after the study stopped fitting a gamma (it passed groups into
+    # fit_gamma): classical 0.94 1.00 1.00 | 0.32 0.36 0.22 | 0.30; jackknife 0.96 1.00 1.00 |
+    # 0.68 0.74 0.64 | 0.80; bias/se -1.48 -1.37 -1.60 | -1.15; se ratio 1.02-1.12
     assert np.all(jackknife[:3] >= 0.9)  # kd*C_s: covered
     assert np.all(ratio[3:] > 0.85) and np.all(ratio[3:] < 1.3)  # measured 1.00-1.12
     assert np.all(study["se_ratio"]["classical"][3:] < 0.6)  # measured 0.39-0.48

@@ -18,10 +18,15 @@ normal-map geometry, :func:`photofit.geometry_normals.normal_map_surface`).
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError, check_choice
+
+if TYPE_CHECKING:  # for the hints only: `import photofit.stereo` stays light (no numba)
+    from .lambert import NormalEstimate
 
 __all__ = ["estimate_normals", "METHODS", "angular_errors", "ambient_significance",
            "AMBIENT_Z", "AMBIENT_SHARE"]
@@ -34,14 +39,17 @@ AMBIENT_Z = 3.0
 AMBIENT_SHARE = 0.5
 
 
-def angular_errors(estimated, truth):
+def angular_errors(estimated: ArrayLike, truth: ArrayLike) -> np.ndarray:
     """Angles (degrees) between rows of two (P, 3) arrays of unit vectors."""
     cosine = np.clip(np.sum(np.asarray(estimated) * np.asarray(truth), axis=-1), -1.0, 1.0)
     return np.degrees(np.arccos(cosine))
 
 
-def estimate_normals(values, directions, intensities=None, view=None, method="refined",
-                     ambient="auto", lobe="phong", observed=None, progress=False):
+def estimate_normals(values: ArrayLike, directions: ArrayLike,
+                     intensities: ArrayLike | None = None, view: ArrayLike | None = None,
+                     method: str = "refined", ambient: str | bool = "auto",
+                     lobe: str = "phong", observed: ArrayLike | None = None,
+                     progress: bool = False) -> dict[str, Any]:
     """Normals, albedo and confidence of P object pixels seen under K known lights.
 
     Parameters
@@ -159,7 +167,8 @@ def _ambient_choice(ambient, method):
     return {"chosen": ambient is True, "asked": ambient, "reason": "as asked"}
 
 
-def ambient_significance(grey, directions, column, estimate):
+def ambient_significance(grey: ArrayLike, directions: ArrayLike, column: ArrayLike,
+                         estimate: NormalEstimate) -> float:
     r"""Share of the pixels whose fitted ambient is more than :data:`AMBIENT_Z` standard
     errors above zero.
 
@@ -181,6 +190,8 @@ def ambient_significance(grey, directions, column, estimate):
     -------
     float
     """
+    if estimate.ambient is None or estimate.noise is None:
+        raise PhotofitError("estimate: needs robust_lambert's fit with the ambient term")
     light = np.asarray(directions, float)
     light = light / np.linalg.norm(light, axis=1, keepdims=True)
     design = np.column_stack([light, column])

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 import time
 import tracemalloc
+from typing import Any
 
 import numpy as np
 
@@ -32,11 +33,13 @@ __all__ = ["make_set", "run_stereo_benchmark", "format_table"]
 FRAMING_MARGIN = 2.75
 
 
-def make_set(lights=96, width=612, height=512, seed=0):
+def make_set(lights: int = 96, width: int = 612, height: int = 512, seed: int = 0
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(values (K, P, 3) float32, truth (P, 3), directions, intensities)."""
-    material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=50.0, surface_colour=[0.9, 0.6, 0.4])
+    material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=50.0,
+                        surface_colour=np.array([0.9, 0.6, 0.4]))
     mesh = os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench", "capsule.obj")
-    scene = mesh_scene(mesh, material, Light(ambient=[0, 0, 0]), width, height,
+    scene = mesh_scene(mesh, material, Light(ambient=np.zeros(3)), width, height,
                        pose=pose_matrix((70, 0, 30)), margin=FRAMING_MARGIN)
     directions, intensities = spread_lights(lights, seed=seed + 3)
     intensities = 0.8 * intensities
@@ -45,7 +48,7 @@ def make_set(lights=96, width=612, height=512, seed=0):
     mask, stack = None, []
     for direction, intensity in zip(directions, intensities, strict=True):
         frame = render(scene.mesh, scene.camera, material,
-                       Light(direction=direction, colour=intensity, ambient=[0, 0, 0]), "phong")
+                       Light(direction=direction, colour=intensity, ambient=np.zeros(3)), "phong")
         mask = frame.mask
         stack.append((sensor.capture(frame.image, rng)[mask] / 65535.0).astype(np.float32))
     truth = exact_normals(scene)[mask].astype(np.float64)
@@ -64,7 +67,9 @@ def _measure(call, repeats):
     return float(np.median(times)), peak / 2**20, result
 
 
-def run_stereo_benchmark(lights=96, width=612, height=512, repeats=3, refine=True):
+def run_stereo_benchmark(lights: int = 96, width: int = 612, height: int = 512,
+                         repeats: int = 3, refine: bool = True
+                         ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Rows of ``{"name", "time_s", "ratio", "peak_mib", "mean_error_deg"}``, and the set's
     ``{"images", "pixels"}``."""
     values, truth, directions, intensities = make_set(lights, width, height)
@@ -92,7 +97,7 @@ def run_stereo_benchmark(lights=96, width=612, height=512, repeats=3, refine=Tru
                   "size": f"{width}x{height}", "cpus": os.cpu_count()}
 
 
-def format_table(rows, info):
+def format_table(rows: list[dict[str, Any]], info: dict[str, Any]) -> str:
     """A Markdown table of the rows."""
     lines = [f"{info['images']} images of {info['size']}, {info['pixels']:,} object pixels, "
              f"{info['cpus']} CPUs",

@@ -14,6 +14,8 @@ another matter).
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
@@ -32,18 +34,20 @@ __all__ = ["PARAMETERS", "render_frames", "coverage_study"]
 PARAMETERS = ("kd R", "kd G", "kd B", "ks R", "ks G", "ks B", "n")
 
 
-def render_frames(size=64, lights=12, ks=0.3, shininess=40.0, ambient=0.05):
+def render_frames(size: int = 64, lights: int = 12, ks: float = 0.3, shininess: float = 40.0,
+                  ambient: float = 0.05
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Noise-free frames of the capsule: (frames (K, P, 3), directions, intensities, truth (7,),
     normals (P, 3))."""
     colour = np.array([0.9, 0.6, 0.4])
     material = Material(kd=0.7, ka=0.5, ks=ks, shininess=shininess, surface_colour=colour)
     mesh = os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench", "capsule.obj")
-    scene = mesh_scene(mesh, material, Light(ambient=[0, 0, 0]), size, size,
+    scene = mesh_scene(mesh, material, Light(ambient=np.zeros(3)), size, size,
                        pose=pose_matrix((70, 0, 30)))
     directions, intensities = spread_lights(lights, seed=2)
     intensities = 0.8 * intensities
     frames = [render(scene.mesh, scene.camera, material,
-                     Light(direction=d, colour=i, ambient=[ambient] * 3), "phong")
+                     Light(direction=d, colour=i, ambient=np.full(3, ambient)), "phong")
               for d, i in zip(directions, intensities, strict=True)]
     mask = frames[0].mask
     truth = np.concatenate([0.7 * colour, np.full(3, ks), [shininess]])
@@ -51,7 +55,8 @@ def render_frames(size=64, lights=12, ks=0.3, shininess=40.0, ambient=0.05):
             exact_normals(scene)[mask].astype(np.float64))
 
 
-def coverage_study(seeds, size=64, lights=12, groups=None):
+def coverage_study(seeds: Iterable[int], size: int = 64, lights: int = 12,
+                   groups: int | None = None) -> dict[str, Any]:
     """Coverage of the classical and the jackknife 95% intervals over ``seeds``.
 
     Returns
@@ -78,7 +83,8 @@ def coverage_study(seeds, size=64, lights=12, groups=None):
                                                           true_normals[ok]))))
         fitted = material_with_jackknife(values[:, ok], estimate.normals[ok],
                                          np.array([0.0, 0.0, 1.0]), directions, intensities,
-                                         "phong", (estimate.weights[ok] > 0.1).T, groups)
+                                         "phong", (estimate.weights[ok] > 0.1).T,
+                                         groups=groups)
         value = np.concatenate([fitted["diffuse_rgb"]["value"], fitted["specular_rgb"]["value"],
                                 [fitted["shininess"]["value"]]])
         jack = np.concatenate([fitted["diffuse_rgb"]["std"], fitted["specular_rgb"]["std"],

@@ -19,9 +19,16 @@ approximation (the object's depth range small against its distance).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError, check_choice
+
+if TYPE_CHECKING:  # for the hints only (photofit.mesh loads the numba kernels)
+    from ..camera import Camera
+    from ..mesh import TriangleMesh
 
 __all__ = ["INTEGRATORS", "integrate_normals", "depth_mesh", "normal_map_mesh"]
 
@@ -37,7 +44,9 @@ def _gradients(normals, mask):
     return p, q
 
 
-def integrate_normals(normals, mask, pixel_size=(1.0, 1.0), method="poisson"):
+def integrate_normals(normals: ArrayLike, mask: ArrayLike,
+                      pixel_size: tuple[float, float] = (1.0, 1.0),
+                      method: str = "poisson") -> np.ndarray:
     """Depth map (H, W) from unit normals (H, W, 3) over ``mask``; NaN off the object.
 
     Parameters
@@ -112,7 +121,7 @@ def _frankot_chellappa(p, q):
     return np.real(fft.ifft2(z_hat))
 
 
-def depth_mesh(depth, camera):
+def depth_mesh(depth: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     """Triangle mesh (vertices (V, 3), faces (F, 3)) of a depth map in camera space.
 
     One vertex per object pixel at its centre, two triangles per 2x2 block of object pixels,
@@ -132,7 +141,8 @@ def depth_mesh(depth, camera):
     return vertices, faces
 
 
-def normal_map_mesh(normals, mask, camera, depth=None):
+def normal_map_mesh(normals: ArrayLike, mask: ArrayLike, camera: Camera,
+                    depth: np.ndarray | None = None) -> TriangleMesh:
     """A normal map as a mesh the scanline shader can render at ``camera``'s pose.
 
     The surface is the depth integrated from the normals (or ``depth``), placed in front of the

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 
@@ -56,7 +57,7 @@ class NoiseModel:
     s0: float
     s1: float
 
-    def sigma(self, expected):
+    def sigma(self, expected: ArrayLike) -> np.ndarray:
         return np.sqrt(self.s0**2 + self.s1**2 * np.maximum(expected, 0.0))
 
 
@@ -93,7 +94,8 @@ class NormalEstimate:
     material: dict | None = None
 
 
-def grey_observations(values, intensities=None):
+def grey_observations(values: ArrayLike, intensities: ArrayLike | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """(K, P, 3) linear values -> (P, K) grey observations :math:`J` and the ambient column u."""
     values = np.asarray(values)
     if values.ndim != 3 or values.shape[2] != 3:
@@ -122,7 +124,7 @@ def _check(grey, directions):
     return directions / np.linalg.norm(directions, axis=1, keepdims=True)
 
 
-def angular_std_deg(covariance, b):
+def angular_std_deg(covariance: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angular standard error (degrees) of N = b/|b| from the (P, 3, 3) covariance of b."""
     length2 = np.einsum("pi,pi->p", b, b)
     n = b / np.sqrt(length2)[:, None]
@@ -132,7 +134,7 @@ def angular_std_deg(covariance, b):
     return np.degrees(np.sqrt(np.maximum(trace, 0.0)))
 
 
-def woodham(grey, directions):
+def woodham(grey: ArrayLike, directions: ArrayLike) -> NormalEstimate:
     """Woodham's least squares: :math:`b = L^+ J` for every pixel, with one pseudo-inverse.
 
     Parameters
@@ -167,7 +169,8 @@ def woodham(grey, directions):
     return NormalEstimate(normals, albedo, None, std, np.ones_like(grey), None, "woodham", 1)
 
 
-def fit_noise_model(residual, expected, weights, bins=8, relative_floor=1e-7):
+def fit_noise_model(residual: np.ndarray, expected: np.ndarray, weights: np.ndarray,
+                    bins: int = 8, relative_floor: float = 1e-7) -> NoiseModel:
     """:class:`NoiseModel` from residuals of the observations in use (weight > 0.5).
 
     Per bin of the expected value (quantiles), the robust standard deviation
@@ -219,8 +222,9 @@ def _solve_normal(normal, rhs, previous):
     return coefficients, inverse, usable
 
 
-def robust_lambert(grey, directions, ambient_column=None, observed=None, iterations=10,
-                   tolerance=0.2):
+def robust_lambert(grey: ArrayLike, directions: ArrayLike,
+                   ambient_column: ArrayLike | None = None, observed: ArrayLike | None = None,
+                   iterations: int = 10, tolerance: float = 0.2) -> NormalEstimate:
     """Robust Lambertian photometric stereo (see the module docstring).
 
     Parameters
@@ -344,7 +348,8 @@ def _reweight_kernel(grey, coefficients, design, allowed, s0, s1, weights, norma
                         normal[p, i, j] += scaled[k] * design[k, i] * design[k, j]
 
 
-def channel_albedo(values, intensities, shading, weights, offset=None):
+def channel_albedo(values: ArrayLike, intensities: ArrayLike, shading: np.ndarray,
+                   weights: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
     """Per-pixel RGB albedo :math:`\\rho_c`, least squares over the images in use.
 
     ``shading`` is the (P, K) diffuse factor :math:`\\max(L_k\\cdot N, 0)`; ``offset`` an

@@ -29,7 +29,10 @@ low, 2-3% and about 1%): their intervals hold the truth in 0.64-0.80 of the sets
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from ..fit.joint import fit_known_lights
@@ -48,8 +51,11 @@ def _t975(dof):
     return float(t.ppf(0.975, dof))
 
 
-def material_with_jackknife(values, normals, view, directions, intensities=None, model="auto",
-                            used=None, fit_gamma=False, groups=JACKKNIFE_GROUPS, jobs=None):
+def material_with_jackknife(values: ArrayLike, normals: ArrayLike, view: ArrayLike,
+                            directions: ArrayLike, intensities: ArrayLike | None = None,
+                            model: str = "auto", used: ArrayLike | None = None,
+                            fit_gamma: bool = False, groups: int = JACKKNIFE_GROUPS,
+                            jobs: int | None = None) -> dict[str, Any]:
     """:func:`photofit.fit.joint.fit_known_lights` with jackknife intervals (module docstring).
 
     Parameters
@@ -81,7 +87,8 @@ def material_with_jackknife(values, normals, view, directions, intensities=None,
                             fit_gamma, jobs)
     chosen = full["model"]
     group = np.arange(pixels) % groups
-    replicates = {name: [] for name in _BLOCKS if full.get(name) is not None}
+    replicates: dict[str, list[np.ndarray]] = {name: [] for name in _BLOCKS
+                                               if full.get(name) is not None}
     for g in range(groups):
         keep = group != g
         part = fit_known_lights(values[:, keep], normals[keep], view[keep], directions,
@@ -91,8 +98,8 @@ def material_with_jackknife(values, normals, view, directions, intensities=None,
     quantile = _t975(groups - 1)
     classical = {}
     for name, reps in replicates.items():
-        reps = np.array(reps)
-        spread = np.sqrt((groups - 1) / groups * np.sum((reps - reps.mean(axis=0)) ** 2,
+        stack = np.array(reps)
+        spread = np.sqrt((groups - 1) / groups * np.sum((stack - stack.mean(axis=0)) ** 2,
                                                         axis=0))
         block = full[name]
         value, std = np.asarray(block["value"], float), np.asarray(block["std"], float)

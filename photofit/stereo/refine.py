@@ -28,8 +28,12 @@ angular standard error is :math:`\sqrt{C_{11} + C_{22}}` of the tangent angles' 
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Callable
 
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..errors import PhotofitError
 from ..model import SHININESS_RANGE, diffuse_factor, normalize, specular_factor
 from .lambert import TUKEY_C, NormalEstimate, fit_noise_model
 
@@ -72,8 +76,10 @@ def _project_out(columns, weights, target):
     return target - np.einsum("pki,pi->pk", columns, coefficients)
 
 
-def profile_material(grey, light, normals, view, weights, ambient_column=None, lobe="phong",
-                     around=None):
+def profile_material(grey: np.ndarray, light: np.ndarray, normals: np.ndarray,
+                     view: np.ndarray, weights: np.ndarray,
+                     ambient_column: np.ndarray | None = None, lobe: str = "phong",
+                     around: float | None = None) -> tuple[float, float]:
     """The shared specular strength S and exponent n for fixed normals (the material step).
 
     n is searched over the whole of :data:`~photofit.model.SHININESS_RANGE` (a log grid, then
@@ -193,8 +199,11 @@ def _normal_steps(grey, light, view, state, weights, ambient_column, strength, s
     return (normals, albedo, ambient), hessian
 
 
-def refine_normals(grey, directions, view, start, ambient_column=None, observed=None,
-                   lobe="phong", rounds=REFINE_ROUNDS, steps=3, progress=None):
+def refine_normals(grey: ArrayLike, directions: ArrayLike, view: ArrayLike,
+                   start: NormalEstimate, ambient_column: np.ndarray | None = None,
+                   observed: ArrayLike | None = None, lobe: str = "phong",
+                   rounds: int = REFINE_ROUNDS, steps: int = 3,
+                   progress: Callable[[], object] | None = None) -> NormalEstimate:
     """Alternate the material step and the normal step (see the module docstring).
 
     Parameters
@@ -228,6 +237,9 @@ def refine_normals(grey, directions, view, start, ambient_column=None, observed=
     if ambient_column is not None:
         lambert = lambert + ambient[:, None] * ambient_column[None]
     noise = start.noise
+    if noise is None:
+        raise PhotofitError("start: needs a noise model (robust_lambert's estimate; woodham's "
+                            "has none)")
     sigma = noise.sigma(lambert)
     # first weights: everything but what is far darker than the Lambertian fit (cast shadows)
     weights = allowed * (grey - lambert > -TUKEY_C * sigma)
@@ -247,6 +259,8 @@ def refine_normals(grey, directions, view, start, ambient_column=None, observed=
             strength, shininess, lobe, steps)
         if progress is not None:
             progress()
+    if hessian is None:
+        raise PhotofitError(f"rounds: must be at least 1, got {rounds}")
     with np.errstate(invalid="ignore"):
         covariance = np.linalg.pinv(hessian)
         std = np.degrees(np.sqrt(np.maximum(covariance[:, 0, 0] + covariance[:, 1, 1], 0.0)))
