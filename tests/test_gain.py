@@ -27,7 +27,9 @@ def test_mitsuba_rough_plastic_through_vignetting():
     within 0.02 of -0.15, and the light's cone holds the light in at least 6 of 8.
 
     Measured: a -0.147 to -0.161, the light in 7 of 8 (seed 7, Beckmann, 0.072 deg off with a
-    0.054 deg cone), width ratio 1.0. Over 80 seeds the light covers 0.94 (README)."""
+    0.053 deg cone), width ratio 0.90. The Beckmann seeds' a is biased by about -0.007 (the
+    rough-coated diffuse's mismatch to Mitsuba's, about 1e-3 of the peak, is radial on a
+    centred sphere); their light misses are those of the 80-seed table (README)."""
     rows = [coverage_case("mitsuba-vignetting", seed, 128) for seed in range(8)]
     result = _summarise(rows)
     assert result["failed"] == 0
