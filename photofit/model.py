@@ -39,7 +39,7 @@ Conventions the notes leave open, fixed here:
 * NaN in any input gives NaN in the outputs it touches and nowhere else; infinite vectors are not
   unit vectors and give NaN or inf, never an exception.
 
-Over the project's 450 lines (about 530), on purpose: the module is the formulas, each once as a
+Over the project's 450 lines (about 540), on purpose: the module is the formulas, each once as a
 numba scalar function and once as the numba loop that applies it over arrays, with the light
 record (:class:`Light`) and :func:`shade`. :class:`Light` is normalised with this module's
 :func:`dot` and :func:`shade` takes it; splitting the scalar functions from their loops would put
@@ -138,49 +138,59 @@ def _colour_scalar(diffuse, highlight, w, tint, direct, ambient, kd, ka, ks):
 
 
 # ---- the same formulas over arrays ----------------------------------------------------------
-# Plain numba loops over 1-D arrays, each of the output's length or of length 1 (a broadcast
-# scalar): loaded from numba's cache in a few milliseconds, where a numba ufunc's wrapper is
-# built by LLVM again in every process (~45 ms of CPU each, cached kernel or not).
+# Plain numba loops over 1-D arrays (views where they can be: no copy), each of the output's
+# length or of length 1 (a broadcast scalar): loaded from numba's cache in a few milliseconds,
+# where a numba ufunc's wrapper is built by LLVM again in every process (~45 ms of CPU each,
+# cached kernel or not).
 
 
 @njit(cache=True, inline="always")
-def _at(x, i):
-    return x[i] if x.size > 1 else x[0]
+def _step(x):
+    """1 for an array of the output's length, 0 for a broadcast scalar (length 1)."""
+    return 1 if x.size > 1 else 0
 
 
 @njit(cache=True)
 def _diffuse_loop(out, lx, ly, lz, nx, ny, nz):
+    a, b, c, d, e, f = _step(lx), _step(ly), _step(lz), _step(nx), _step(ny), _step(nz)
     for i in range(out.size):
-        out[i] = diffuse_scalar(_at(lx, i), _at(ly, i), _at(lz, i), _at(nx, i), _at(ny, i),
-                                _at(nz, i))
+        out[i] = diffuse_scalar(lx[i * a], ly[i * b], lz[i * c], nx[i * d], ny[i * e],
+                                nz[i * f])
 
 
 @njit(cache=True)
 def _specular_loop(out, lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
+    a, b, c, d, e, f = _step(lx), _step(ly), _step(lz), _step(nx), _step(ny), _step(nz)
+    g, h, k, m = _step(vx), _step(vy), _step(vz), _step(n)
     for i in range(out.size):
-        out[i] = specular_scalar(_at(lx, i), _at(ly, i), _at(lz, i), _at(nx, i), _at(ny, i),
-                                 _at(nz, i), _at(vx, i), _at(vy, i), _at(vz, i), _at(n, i))
+        out[i] = specular_scalar(lx[i * a], ly[i * b], lz[i * c], nx[i * d], ny[i * e],
+                                 nz[i * f], vx[i * g], vy[i * h], vz[i * k], n[i * m])
 
 
 @njit(cache=True)
 def _blinn_loop(out, lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
+    a, b, c, d, e, f = _step(lx), _step(ly), _step(lz), _step(nx), _step(ny), _step(nz)
+    g, h, k, m = _step(vx), _step(vy), _step(vz), _step(n)
     for i in range(out.size):
-        out[i] = blinn_scalar(_at(lx, i), _at(ly, i), _at(lz, i), _at(nx, i), _at(ny, i),
-                              _at(nz, i), _at(vx, i), _at(vy, i), _at(vz, i), _at(n, i))
+        out[i] = blinn_scalar(lx[i * a], ly[i * b], lz[i * c], nx[i * d], ny[i * e],
+                              nz[i * f], vx[i * g], vy[i * h], vz[i * k], n[i * m])
 
 
 @njit(cache=True)
 def _colour_loop(out, diffuse, highlight, w, tint, direct, ambient, kd, ka, ks):
+    a, b, c, d, e = _step(diffuse), _step(highlight), _step(w), _step(tint), _step(direct)
+    f, g, h, k = _step(ambient), _step(kd), _step(ka), _step(ks)
     for i in range(out.size):
-        out[i] = _colour_scalar(_at(diffuse, i), _at(highlight, i), _at(w, i), _at(tint, i),
-                                _at(direct, i), _at(ambient, i), _at(kd, i), _at(ka, i),
-                                _at(ks, i))
+        out[i] = _colour_scalar(diffuse[i * a], highlight[i * b], w[i * c], tint[i * d],
+                                direct[i * e], ambient[i * f], kd[i * g], ka[i * h],
+                                ks[i * k])
 
 
 @njit(cache=True)
 def _reflect_loop(out, l_c, n_c, l_dot_n):
+    a, b, c = _step(l_c), _step(n_c), _step(l_dot_n)
     for i in range(out.size):
-        out[i] = _reflect_component(_at(l_c, i), _at(n_c, i), _at(l_dot_n, i))
+        out[i] = _reflect_component(l_c[i * a], n_c[i * b], l_dot_n[i * c])
 
 
 class _Elementwise:
@@ -197,8 +207,9 @@ class _Elementwise:
         dtype = np.float32 if single else np.float64
         arrays = [np.asarray(a, dtype) for a in args]
         shape = np.broadcast_shapes(*(a.shape for a in arrays))
-        flat = [a.reshape(1) if a.size == 1 else
-                np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in arrays]
+        flat = [a.reshape(1) if a.size == 1 else  # a view where it can be (no copy)
+                (a if a.shape == shape else np.broadcast_to(a, shape)).reshape(-1)
+                for a in arrays]
         result = np.empty(shape, dtype)
         self._loop(result.reshape(-1), *flat)
         if out is not None:
