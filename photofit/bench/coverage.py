@@ -135,6 +135,7 @@ def coverage_case(condition, seed, size=128, fit_vignetting=True):
            "warnings": [w["code"] for w in data["warnings"]],
            "vignetting": data["vignetting"]["a"] if "vignetting" in data else None,
            "lack_of_fit": data["metrics"].get("lack_of_fit_ratio"),
+           "censored": data["metrics"]["pixels_censored"],
            "misfit_share": float(np.mean(np.array(data["diffuse_rgb"]["std_misfit"])**2
                                          / np.array(data["diffuse_rgb"]["std"])**2))}
     if condition in ("pbr", "mitsuba", "mitsuba-vignetting"):

@@ -16,14 +16,27 @@ is solved exactly from the normal equations by the Lawson-Hanson active set
 step, the others move, and the result is projected on the bounds.
 
 **Censored observations.** A clipped channel says "the value is at least the clip level"
-:math:`c`. Its Tobit-style residual is
+:math:`c`. With Gaussian noise of sigma :math:`\sigma` at the clip level its likelihood is
+:math:`P(y \ge c) = \Phi(z)`, :math:`z = (m - c)/\sigma` (Tobit). In the units of the squared
+residuals of the other pixels (whose negative log-likelihood is :math:`r^2 / 2\sigma^2`) its
+cost, score residual and Hessian weight are
 
 .. math::
 
-    r = \begin{cases} c - m & m < c \\ 0 & m \ge c \end{cases}
+    \rho^2 = -2\sigma^2 \ln\Phi(z), \qquad
+    -\tfrac12 \frac{\partial \rho^2}{\partial m} = \sigma\lambda(z), \qquad
+    \tfrac12 \frac{\partial^2 \rho^2}{\partial m^2} = \lambda(z)\,(z + \lambda(z)),
+    \qquad \lambda = \varphi / \Phi
 
-(zero when the model predicts at or above the clip, the distance below it otherwise), so a
-highlight whose core is clipped still pins the lobe's height and width from below.
+(:func:`tobit_terms`): the score residual :math:`\sigma\lambda` takes the place of
+:math:`r = y - m` in :math:`J^T r` and the weight :math:`\lambda(z + \lambda) \in (0, 1)` that
+of 1 in :math:`J^T J`. The scores' expectation is 0 at the truth, pixel by pixel: an unclipped
+pixel near the clip level is a sample truncated at :math:`y < c` (its mean residual is
+:math:`-\sigma\varphi(z)`), and the clipped one's :math:`\Phi(z)\,\sigma\lambda(z)` balances it.
+Far below the clip (:math:`z \to -\infty`) :math:`\rho \to c - m` with weight 1; far above, 0.
+Without a sigma (``noise`` None) the limit :math:`\sigma \to 0` is used, the one-sided
+residual :math:`r = \max(c - m, 0)`, which is biased low when the noise is not negligible
+(it leaves the truncated unclipped pixels unbalanced).
 :func:`censored_normal_equations` adds these terms to the refinement's normal equations; the
 clipped pixels are few (a highlight's core), so they are handled row by row.
 """
@@ -33,12 +46,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import log_ndtr
 
 from ..model import SHININESS_RANGE
 from .kernels import basis_rows
 
 __all__ = ["nonnegative_gram_solve", "free_parameters", "parameter_bounds", "HELD",
-           "Censored",
+           "Censored", "tobit_terms",
            "censored_normal_equations", "censored_scores"]
 
 
@@ -182,12 +196,16 @@ class Censored:
     normals, view : (Q, 3) arrays
     censored : (Q, 3) bool array
         Which channels are clipped (the others are plain observations).
+    noise : (3,) array or None
+        Per channel noise sigma at the clip level, for the Tobit terms (module docstring);
+        None: the limit sigma -> 0 (the one-sided residual).
     """
 
     values: np.ndarray
     normals: np.ndarray
     view: np.ndarray
     censored: np.ndarray
+    noise: np.ndarray | None = None
 
     def __len__(self):
         return len(self.values)
@@ -195,11 +213,39 @@ class Censored:
     def subset(self, keep):
         """The pixels ``keep`` (a boolean mask or indices)."""
         return Censored(self.values[keep], self.normals[keep], self.view[keep],
-                        self.censored[keep])
+                        self.censored[keep], self.noise)
+
+
+def tobit_terms(model, level, sigma):
+    r"""Cost :math:`\rho^2`, score residual and Hessian weight of censored observations
+    :math:`y \ge c` (module docstring), elementwise.
+
+    Parameters
+    ----------
+    model, level : arrays
+        The model's value m and the clip level c.
+    sigma : float
+        The noise sigma at the clip level; 0 gives the limit, :math:`r = \max(c - m, 0)` with
+        weight :math:`[m < c]`.
+
+    Returns
+    -------
+    cost, residual, weight : arrays, the shape of ``model``
+    """
+    gap = np.asarray(level, np.float64) - model
+    if not sigma > 0:
+        residual = np.maximum(gap, 0.0)
+        return residual**2, residual, (gap > 0).astype(np.float64)
+    z = -gap / sigma
+    log_cdf = log_ndtr(z)
+    mills = np.exp(-0.5 * z * z - 0.5 * np.log(2 * np.pi) - log_cdf)  # phi / Phi
+    weight = np.clip(mills * (z + mills), 0.0, 1.0)
+    return -2.0 * sigma**2 * log_cdf, sigma * mills, weight
 
 
 def _residuals(censored, light, t1, t2, shininess, mode, coefficients, linear, mix):
-    """Rows B, and per channel the Jacobian rows and the censored residuals (0 if inactive)."""
+    """Rows B, and per channel the Jacobian rows, the cost terms, the score residuals and the
+    Hessian weights (plain residuals, their squares and 1 for the unclipped channels)."""
     k = mix.shape[1]
     rows = np.empty((len(censored), k + 3))
     basis_rows(np.ascontiguousarray(censored.values, np.float64),
@@ -210,9 +256,13 @@ def _residuals(censored, light, t1, t2, shininess, mode, coefficients, linear, m
     for c in range(3):
         model = rows[:, linear] @ coefficients[:, c]
         residual = rows[:, k + c] - model
-        # censored: zero residual where the model reaches the clip level
-        residual[censored.censored[:, c] & (residual < 0)] = 0.0
-        out.append((rows[:, :k] @ mix[c], residual))
+        cost, weight = residual**2, np.ones(len(residual))
+        clipped = censored.censored[:, c]
+        if clipped.any():
+            sigma = 0.0 if censored.noise is None else float(censored.noise[c])
+            cost[clipped], residual[clipped], weight[clipped] = tobit_terms(
+                model[clipped], rows[clipped, k + c], sigma)
+        out.append((rows[:, :k] @ mix[c], cost, residual, weight))
     return out
 
 
@@ -228,13 +278,11 @@ def censored_normal_equations(censored, light, t1, t2, shininess, mode, coeffici
     cost = 0.0
     if len(censored) == 0:
         return cost, jtj, jtr
-    for c, (jac, residual) in enumerate(_residuals(censored, light, t1, t2, shininess, mode,
-                                                   coefficients, linear, mix)):
-        active = ~censored.censored[:, c] | (residual > 0)
-        jac_active = jac[active]
-        jtj[np.ix_(index[c], index[c])] += jac_active.T @ jac_active
+    for c, (jac, terms, residual, weight) in enumerate(_residuals(
+            censored, light, t1, t2, shininess, mode, coefficients, linear, mix)):
+        jtj[np.ix_(index[c], index[c])] += (jac * weight[:, None]).T @ jac
         jtr[index[c]] += jac.T @ residual
-        cost += float(residual @ residual)
+        cost += float(np.sum(terms))
     return cost, jtj, jtr
 
 
@@ -244,8 +292,8 @@ def censored_scores(censored, clusters, n_clusters, light, t1, t2, shininess, mo
     scores = np.zeros((n_clusters, size))
     if len(censored) == 0:
         return scores
-    for c, (jac, residual) in enumerate(_residuals(censored, light, t1, t2, shininess, mode,
-                                                   coefficients, linear, mix)):
+    for c, (jac, _, residual, _) in enumerate(_residuals(censored, light, t1, t2, shininess,
+                                                         mode, coefficients, linear, mix)):
         contribution = np.zeros((len(censored), size))
         contribution[:, index[c]] = jac * residual[:, None]
         np.add.at(scores, clusters, contribution)

@@ -1,14 +1,20 @@
 r"""What a fit's residuals and bounds say about it: the noise floor, misfit, and warnings.
 
 **Noise floor.** Pixel noise is white; a wrong model's residual is smooth over the object. The
-difference of two neighbouring pixels' residuals cancels the smooth part, so
+difference of two neighbouring pixels' residuals cancels the smooth part. Shot noise's
+variance grows with the value, so the pairs are sorted by their fitted value
+:math:`\bar m = (m_p + m_q)/2` into :data:`NOISE_BINS` bins of equal count, the noise is
+measured robustly in each, and the floor is their RMS, the RMS noise over the pixels:
 
 .. math::
 
-    \hat\sigma_\text{noise} = 1.4826\,\mathrm{MAD}(r_p - r_q) / \sqrt 2
+    \hat\sigma_\text{noise}^2 = \frac 1 B \sum_{b=1}^{B}
+    \Bigl(1.4826\,\mathrm{MAD}_{(p, q) \in b}(r_p - r_q)\Bigr)^2 / 2
 
-over horizontally and vertically adjacent pixels p, q measures the noise from the image itself
-(robustly: sharp misfit makes large differences; with shot noise it is the typical pixel's).
+over horizontally and vertically adjacent pixels p, q (per channel; robust: sharp misfit makes
+large differences). One MAD over all the pairs would measure the typical pixel's noise, below
+the RMS when the variance varies over the object (it made the ratio below about 1.10 on
+captures of the exact model under shot noise).
 The lack-of-fit ratio :math:`\hat\sigma_r / \hat\sigma_\text{noise}` (:math:`\hat\sigma_r` the
 residuals' RMS) is 1 for a model that describes the data up to noise.
 
@@ -36,9 +42,9 @@ import numpy as np
 from ..model import dot, specular_factor
 from .refine import _basis, predicted_values
 
-__all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "MISFIT_INFLATION", "OUTSIDE_BOUND_Z",
-           "HIGHLIGHT_PIXELS", "noise_floor", "block_ratio", "residual_structure",
-           "misfit_weight", "fit_warnings", "lobe_counts"]
+__all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "NOISE_BINS", "MISFIT_INFLATION",
+           "OUTSIDE_BOUND_Z", "HIGHLIGHT_PIXELS", "noise_floor", "noise_at", "clip_noise",
+           "block_ratio", "residual_structure", "misfit_weight", "fit_warnings", "lobe_counts"]
 
 #: Block ratio (:func:`block_ratio`) above which the residuals are called structured.
 STRUCTURED_RATIO = 3.0
@@ -51,12 +57,15 @@ MISFIT_FLOOR = 1e-3
 OUTSIDE_BOUND_Z = 3.0
 #: Pixels near the highlight (s >= 0.1) fewer than this cannot pin n.
 HIGHLIGHT_PIXELS = 25
+#: Bins of fitted value the noise floor is measured in (:func:`noise_floor`).
+NOISE_BINS = 8
 _CHANNELS = "RGB"
 
 
-def noise_floor(residuals, rows, cols):
-    """Per channel noise sigma from the differences of adjacent pixels' residuals, or None
-    when fewer than 20 adjacent pairs exist."""
+def _binned_noise(residuals, rows, cols, fitted=None):
+    r"""Per bin of fitted value (module docstring): the pairs' mean fitted value and the noise
+    power :math:`\sigma_b^2`, both (B, 3); None when fewer than 20 adjacent pairs exist.
+    ``fitted`` None: one bin."""
     rows = np.asarray(rows, np.int64)
     cols = np.asarray(cols, np.int64)
     r0, c0 = rows.min(), cols.min()
@@ -72,8 +81,70 @@ def noise_floor(residuals, rows, cols):
     if len(first) < 20:
         return None
     difference = residuals[first] - residuals[second]
-    mad = np.median(np.abs(difference - np.median(difference, axis=0)), axis=0)
-    return 1.4826 * mad / np.sqrt(2.0)
+    channels = difference.shape[1]
+    if fitted is None:
+        level = np.zeros_like(difference)
+        bins = [np.arange(len(first))[:, None].repeat(channels, 1)]
+    else:
+        level = (np.asarray(fitted)[first] + np.asarray(fitted)[second]) / 2.0
+        order = np.argsort(level, axis=0, kind="stable")
+        bins = np.array_split(order, max(1, min(NOISE_BINS, len(first) // 50)))
+    levels = np.empty((len(bins), channels))
+    power = np.empty((len(bins), channels))
+    for b, members in enumerate(bins):
+        d = np.take_along_axis(difference, members, axis=0)
+        mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+        power[b] = (1.4826 * mad) ** 2 / 2.0
+        levels[b] = np.take_along_axis(level, members, axis=0).mean(axis=0)
+    return levels, power
+
+
+def noise_floor(residuals, rows, cols, fitted=None):
+    """Per channel noise sigma (module docstring), or None when fewer than 20 adjacent pairs
+    exist.
+
+    ``fitted`` (P, 3) are the fitted values the pairs are binned by (None: one bin, the
+    typical pixel's noise); a bin holds at least 50 pairs.
+    """
+    binned = _binned_noise(residuals, rows, cols, fitted)
+    return None if binned is None else np.sqrt(binned[1].mean(axis=0))
+
+
+def noise_at(residuals, rows, cols, fitted, level):
+    r"""Per channel noise sigma at the value ``level`` (3,), or None (as :func:`noise_floor`).
+
+    The binned noise powers (module docstring) are fitted by a line in the fitted value,
+    :math:`\sigma^2(m) = a + b\,m` (shot noise's variance grows linearly with the signal,
+    read noise is the constant), which is evaluated at ``level``; never below the smallest
+    bin's power. For the clip level of censored pixels (:class:`photofit.fit.bounds.Censored`).
+    """
+    binned = _binned_noise(residuals, rows, cols, fitted)
+    if binned is None:
+        return None
+    levels, power = binned
+    level = np.broadcast_to(np.asarray(level, np.float64), (power.shape[1],))
+    out = np.empty(power.shape[1])
+    for c in range(power.shape[1]):
+        if len(power) < 2 or np.ptp(levels[:, c]) <= 0:
+            out[c] = power[:, c].mean()
+            continue
+        slope, intercept = np.polyfit(levels[:, c], power[:, c], 1)
+        out[c] = max(intercept + slope * level[c], power[:, c].min())
+    return np.sqrt(out)
+
+
+def clip_noise(shading, values, normals, view, rows, cols, tails, lobe="phong"):
+    """The noise sigma at the clip level (:func:`noise_at`) per channel, measured on the
+    residuals of the fit ``shading`` to the unclipped pixels, for the Tobit terms of the
+    clipped ones ``tails`` (:class:`photofit.fit.bounds.Censored`); None when it cannot be
+    measured."""
+    d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
+    coefficients = np.vstack([shading.diffuse, shading.ambient] + (
+        [] if s is None else [shading.specular]))
+    fitted = predicted_values(d, s, coefficients)
+    level = np.array([np.median(tails.values[tails.censored[:, c], c])
+                      if tails.censored[:, c].any() else values[:, c].max() for c in range(3)])
+    return noise_at(values - fitted, rows, cols, fitted, level)
 
 
 def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
@@ -120,8 +191,9 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
     coefficients = np.vstack([shading.diffuse, shading.ambient] + (
         [] if s is None else [shading.specular]))
-    residuals = values - predicted_values(d, s, coefficients)
-    noise = noise_floor(residuals, rows, cols)
+    fitted = predicted_values(d, s, coefficients)
+    residuals = values - fitted
+    noise = noise_floor(residuals, rows, cols, fitted)
     if noise is None:
         return None
     noise_power = float(np.mean(noise**2))

@@ -21,7 +21,7 @@ from ..validate import check_array
 from .bounds import Censored
 from .covariance import cluster_robust_covariance, lack_of_fit_covariance, positive_part
 from .describe import describe
-from .diagnostics import fit_warnings, misfit_weight, residual_structure
+from .diagnostics import clip_noise, fit_warnings, misfit_weight, residual_structure
 from .gain import fit_gain
 from .lambert import fit_lambert
 from .microfacet import is_microfacet, roughness_block
@@ -185,6 +185,18 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
             n0 = initial_shininess(values, normals, view, lambert.light_direction, lobe=lobe)
             candidates[lobe] = refine(values, normals, view, lambert.light_direction, n0,
                                       robust, lobe=lobe, plain_rss=comparing, censored=tails)
+        if tails is not None and pixel_rc is not None:
+            # the Tobit terms need the noise at the clip level: measured on a first fit's
+            # residuals, then every candidate refitted with it (photofit.fit.bounds)
+            name, first = list(candidates.items())[-1]
+            noise = clip_noise(first, values, normals, view, rows, cols, tails,
+                               name if name != "lambert" else "phong")
+            if noise is not None:
+                tails = replace(tails, noise=noise)
+                candidates = {name: refine(values, normals, view, c.light_direction,
+                                           c.shininess, robust, lobe=name if name != "lambert"
+                                           else "phong", plain_rss=comparing, censored=tails)
+                              for name, c in candidates.items()}
     except PhotofitError as exc:
         return FitResult(False, str(exc))
     chosen, selection, counts = select_model(candidates, model, values, normals, view, tails,
