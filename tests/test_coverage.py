@@ -4,9 +4,11 @@ pyrender's PBR shading (model mismatch). Fewer and smaller captures than the ben
 128x128 (README: the table); the bounds are the measured values here with room for the binomial
 spread of 40 seeds (sd about 0.035 at 95%).
 
-Measured with these seeds: own (96x96) light 1.00, kd 0.875-1.00, ks 0.90-1.00, n 0.975; JPEG
-(128x128, as in the README's table) light 1.00, kd 0.90-0.925, ks 0.825-0.95, n 0.975; pbr
-(96x96, 12 seeds) light 1.00, width ratio 2.7 (1.58 own, 1.93 JPEG).
+Measured with these seeds: own (96x96) light 1.00, kd 1.00/0.85/0.975, ks 0.90/0.95/0.975,
+n 1.00, light width ratio 1.09; JPEG (128x128, as in the README's table) light 1.00, kd
+0.95/0.975/0.95, ks 0.85/0.95/0.85, n 0.975, light width ratio 1.80; pbr (96x96, 12 seeds)
+light 1.00, width ratio 2.7. (Before the per-parameter noise variance,
+photofit.fit.covariance, the own light width ratio was 1.58 and JPEG's 1.93.)
 """
 
 import numpy as np
@@ -20,17 +22,20 @@ def summary(condition, seeds, size=96):
 
 
 def test_own_model_with_noise_covers_90_to_99_percent():
-    """The lower bound 0.82: 33 of 40 (measured at least 35)."""
+    """The lower bound 0.82: 33 of 40 (measured at least 34). 40 seeds cannot tell 0.99 from
+    1.00, so over-coverage is checked on the light's width ratio instead: measured 1.09, 1.58
+    with the noise part taken as the largest in the positive semi-definite sense."""
     result = summary("own", 40)
     assert result["failed"] == 0
     for key in ("light", "diffuse_rgb", "specular_rgb", "shininess"):
         coverage = np.array(result[key]["coverage"])
-        assert np.all((coverage >= 0.82) & (coverage <= 1.0)), (key, coverage)
+        assert np.all(coverage >= 0.82), (key, coverage)
         assert np.all(np.array(result[key]["width_ratio"]) <= 3.0), (key, result[key])
+    assert result["light"]["width_ratio"][0] <= 1.3, result["light"]
 
 
 def test_jpeg_captures():
-    """Measured: light 1.00, kd 0.90/0.925/0.925, ks 0.825/0.95/0.925, n 0.975."""
+    """Measured: light 1.00, kd 0.95/0.975/0.95, ks 0.85/0.95/0.85, n 0.975."""
     result = summary("jpeg", 40, size=128)
     assert result["light"]["coverage"][0] >= 0.85
     assert min(result["diffuse_rgb"]["coverage"]) >= 0.82

@@ -11,9 +11,19 @@ keeps any correlation of the errors inside a cluster (JPEG's 8x8 blocks, interpo
 allows noise whose variance changes from pixel to pixel (shot noise). Its weakness: a parameter
 that only one or two clusters inform (a small highlight inside one 8x8 block) has cluster
 scores that cancel (the normal equations make them sum to 0), and its variance comes out near
-0. So the **noise** part is taken over several cluster sizes (single pixels, 2, 4 and 8 px
-blocks) and the largest in the positive semi-definite sense is kept:
-:math:`C \leftarrow C + (C_\ell - C)_+`.
+0. So the **noise** part is taken over several cluster sizes :math:`\ell` (single pixels, 2,
+4 and 8 px blocks), each parameter's variance the largest of them, with the correlations
+:math:`R` of the single-pixel sandwich :math:`C_1`:
+
+.. math::
+
+    C = D R D, \qquad D = \mathrm{diag} \max_\ell \sqrt{(C_\ell)_{jj}}, \qquad
+    R_{jk} = (C_1)_{jk} / \sqrt{(C_1)_{jj} (C_1)_{kk}}.
+
+(The largest in the positive semi-definite sense, :math:`C \leftarrow C + (C_\ell - C)_+`, is
+biased far up: the sampling noise of the difference, over all the parameters at once, leaks
+into each. On captures of the exact model it made the light's cone 1.45 times the spread of the
+estimates, against 1.14 for this rule.)
 
 The **misfit** part is the same sandwich over coarse blocks (about 1/6 of the object across),
 which also hold residuals structured at the scale of the object, in excess of the noise part:
@@ -112,11 +122,26 @@ def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong"
 
     noise = sandwich(scores)
     levels = [clusters] if isinstance(clusters, np.ndarray) else list(clusters)
+    variance = np.diag(noise).copy()
     for ids in levels:
-        noise = noise + positive_part(sandwich(_sum_by(scores, np.asarray(ids))) - noise)
+        variance = np.maximum(variance, np.diag(sandwich(_sum_by(scores, np.asarray(ids)))))
+    noise = _with_variances(noise, variance)
     if groups is None:
         return noise
     return noise, sandwich(_sum_by(scores, np.asarray(groups)))
+
+
+def _with_variances(covariance, variance):
+    """``covariance``'s correlations with the diagonal ``variance`` (module docstring); a
+    parameter without variance (0, or not finite) keeps its row."""
+    scale = np.sqrt(np.diag(covariance))
+    usable = (scale > 0) & np.isfinite(scale) & np.isfinite(variance)
+    factor = np.ones(len(scale))
+    factor[usable] = np.sqrt(variance[usable]) / scale[usable]
+    out = covariance * np.outer(factor, factor)
+    out[~usable, ~usable] = np.where(np.isfinite(variance[~usable]), variance[~usable],
+                                     covariance[~usable, ~usable])
+    return out
 
 
 def lack_of_fit_covariance(noise, structure, specular):
