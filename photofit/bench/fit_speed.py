@@ -6,7 +6,9 @@ Lambert fit (closed form and robust refinement) and Phong fit (Lambert start, sh
 Levenberg-Marquardt with the analytic Jacobian) are timed against
 ``scipy.optimize.least_squares`` over all eleven parameters jointly with its default
 finite-difference Jacobian, started from a generic guess (light toward the camera, n = 10).
-Both accuracies are printed. A Cook-Torrance row (:data:`MICROFACET`: GGX, alpha 0.1, the
+Both accuracies are printed, and for Phong and GGX the median CPU time of the process beside
+the wall time (on a loaded machine the wall time includes the time other processes held the
+core). A Cook-Torrance row (:data:`MICROFACET`: GGX, alpha 0.1, the
 rough-coated diffuse, rendered by the scanline shader with the registry's lobes) times
 ``fit_surface(model="ggx")`` on the same sphere. Run on one core: :func:`run_in_one_core`
 starts a process with the BLAS and numba thread counts set to 1.
@@ -81,13 +83,22 @@ def _microfacet_capture(size, seed=0):
     return values, surface, direction
 
 
+#: CPU seconds of this process per timed call (time.process_time), by the last _median_s.
+_CPU = []
+
+
 def _median_s(function, repeats):
+    """Median wall seconds of ``repeats`` calls (after one untimed), and the result; the
+    median CPU seconds (this process's, so other processes on a shared core do not count)
+    go to ``_CPU``."""
     function()
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = function()
         times.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    _CPU[:] = [float(np.median(cpu))]
     return float(np.median(times)), result
 
 
@@ -140,6 +151,7 @@ def run_fit_benchmark(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
         "lambert_angle_error_deg": _errors(lambert.light_direction, 1, 1, light, material)[
             "angle_error_deg"],
         "phong_ms": phong_s * 1e3,
+        "phong_cpu_ms": _CPU[0] * 1e3,
         "phong": _errors(np.array(data["light"]["direction"]), data["shininess"]["value"],
                          float(np.mean(data["specular_rgb"]["value"])), light, material),
         "scaling": [],
@@ -148,6 +160,7 @@ def run_fit_benchmark(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
     ggx_s, ggx = _median_s(lambda: fit_surface(mv, ms.normals, ms.view,
                                                model=MICROFACET["family"]), repeats)
     report["ggx_ms"] = ggx_s * 1e3
+    report["ggx_cpu_ms"] = _CPU[0] * 1e3
     report["ggx"] = {"angle_error_deg": float(np.degrees(np.arccos(np.clip(
         np.dot(ggx.data["light"]["direction"], direction), -1, 1)))),
         "alpha_rel_error": abs(ggx.data["roughness"]["alpha"] / MICROFACET["alpha"] - 1),
@@ -169,26 +182,33 @@ def run_fit_benchmark(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
 def format_fit_report(report):
     lines = [f"512² sphere, {report['pixels']:,} object pixels, noise sigma {NOISE}, one core",
              "",
-             "| fit | median ms | light error ° | n rel. error | ks rel. error |",
-             "|---|---:|---:|---:|---:|",
-             f"| photofit Lambert (closed form + robust) | {report['lambert_ms']:.1f} | "
+             "| fit | median ms | CPU ms | light error ° | n rel. error | ks rel. error |",
+             "|---|---:|---:|---:|---:|---:|",
+             f"| photofit Lambert (closed form + robust) | {report['lambert_ms']:.1f} | | "
              f"{report['lambert_angle_error_deg']:.4f} | | |"]
     p = report["phong"]
-    lines.append(f"| photofit Phong | {report['phong_ms']:.1f} | {p['angle_error_deg']:.4f} | "
+    lines.append(f"| photofit Phong | {report['phong_ms']:.1f} | "
+                 f"{report.get('phong_cpu_ms', float('nan')):.1f} | {p['angle_error_deg']:.4f} | "
                  f"{p['shininess_rel_error']:.2e} | {p['ks_rel_error']:.2e} |")
     if "ggx_ms" in report:
         g = report["ggx"]
         lines.append(f"| photofit Cook-Torrance GGX (rough-coated diffuse; alpha rel. error in n "
-                     f"column) | {report['ggx_ms']:.1f} | {g['angle_error_deg']:.4f} | "
+                     f"column) | {report['ggx_ms']:.1f} | "
+                     f"{report.get('ggx_cpu_ms', float('nan')):.1f} | {g['angle_error_deg']:.4f} | "
                      f"{g['alpha_rel_error']:.2e} | {g['ks_rel_error']:.2e} |")
     if "naive_ms" in report:
         q = report["naive"]
-        lines.append(f"| naive least_squares, all 12 parameters | {report['naive_ms']:.1f} | "
+        lines.append(f"| naive least_squares, all 12 parameters | {report['naive_ms']:.1f} | | "
                      f"{q['angle_error_deg']:.4f} | {q['shininess_rel_error']:.2e} | "
                      f"{q['ks_rel_error']:.2e} |")
         lines.append("")
         lines.append(f"photofit Phong is {report['naive_ms'] / report['phong_ms']:.1f}x faster "
                      "than the naive fit")
+    if "ggx_cpu_ms" in report:
+        lines += ["", f"GGX / Phong: {report['ggx_ms'] / report['phong_ms']:.2f} (wall), "
+                  f"{report['ggx_cpu_ms'] / report['phong_cpu_ms']:.2f} (CPU); CPU ms is this "
+                  "process's time.process_time, which other processes on a shared core do not "
+                  "add to"]
     lines += ["", "| image | object pixels | Phong fit ms | µs per pixel |",
               "|---:|---:|---:|---:|"]
     for row in report["scaling"]:

@@ -118,31 +118,41 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
     row[k], row[k + 1], row[k + 2] = values[p, 0], values[p, 1], values[p, 2]
 
 
+#: Pixels per block of :func:`shading_gram`: the rows are filled a block at a time and the
+#: block's Gram matrix added by one BLAS product (a 256 x 12 block is 24 kB, in cache).
+GRAM_BLOCK = 256
+
+
 @njit(cache=True)
 def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights):
-    """Weighted Gram matrix of [B, I] for the refinement (see :mod:`photofit.fit.refine`).
+    r"""Weighted Gram matrix of [B, I] for the refinement (see :mod:`photofit.fit.refine`).
 
     B's columns: Lambert (mode 0) ``[dd1, dd2, d, 1]``; a specular family (Phong 1, Blinn-Phong
     2, the microfacet ones) ``[dd1, dd2, ds1, ds2, ds_logn, d, 1, s, dd_logn]`` (dd_logn, the
     diffuse lobe's slot derivative, is 0 but for the rough-coated diffuse); then the three
     channels of I. d and s are the
     model's own scalar functions; their derivatives follow the refinement's docstring.
+    The sum :math:`\sum_p w_p r_p r_p^T` is taken :data:`GRAM_BLOCK` rows at a time, each
+    block's as one matrix product :math:`(W R)^T R`.
     """
     size = (4 if mode == LAMBERT else 9) + 3
     gram = np.zeros((size, size))
-    row = np.empty(size)
+    rows = np.zeros((GRAM_BLOCK, size))
+    weighted = np.zeros((GRAM_BLOCK, size))
     use_weights = weights.shape[0] > 0
-    for p in range(normals.shape[0]):
-        _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode)
-        w = weights[p] if use_weights else 1.0
-        for i in range(size):
-            wi = w * row[i]
-            for j in range(i, size):
-                gram[i, j] += wi * row[j]
-    for i in range(size):
-        for j in range(i):
-            gram[i, j] = gram[j, i]
-    return gram
+    count = normals.shape[0]
+    for start in range(0, count, GRAM_BLOCK):
+        filled = min(GRAM_BLOCK, count - start)
+        for q in range(filled):
+            p = start + q
+            _basis_row(rows[q], values, normals, view, p, light, t1, t2, shininess, mode)
+            w = weights[p] if use_weights else 1.0
+            for i in range(size):
+                weighted[q, i] = w * rows[q, i]
+        if filled < GRAM_BLOCK:  # the last block: its unused rows add nothing
+            weighted[filled:] = 0.0
+        gram += np.dot(weighted.T, rows)
+    return 0.5 * (gram + gram.T)  # (w r_i) r_j and (w r_j) r_i round differently
 
 
 @njit(cache=True)
