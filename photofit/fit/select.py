@@ -8,6 +8,16 @@ criterion on the plain (not robust-weighted) residuals,
 with m observations and k free parameters (parameters at a bound not counted). The lowest
 wins; under ``"auto"`` a lobe is then kept only if its highlight is measurable
 (:func:`_highlight_matters`), otherwise the Lambert fit is.
+
+**Phong first.** Under ``"auto"`` the microfacet families (GGX, Beckmann) are fitted only when
+Phong's fit leaves a misfit for them to explain (:func:`families_not_fitted`): when Phong's
+residuals are not structured in the sense of the ``residuals_structured`` warning
+(:mod:`photofit.fit.diagnostics`: their 8x8-block means at most :data:`STRUCTURED_RATIO` times
+what the noise floor measured in the image leaves, or their RMS at most :data:`MISFIT_FLOOR` of
+the brightest value), the data hold nothing a lobe of another shape could describe better than
+noise, and a Phong capture does not pay for two more refinements (about half of a fit's time).
+Without a measured noise floor (no pixel positions, a noise-free float render) every family is
+fitted. ``"auto-all"`` always fits every family.
 """
 
 from __future__ import annotations
@@ -16,9 +26,10 @@ import numpy as np
 
 from ..lobes import LOBES, ParameterLayout
 from .describe import Z95
-from .diagnostics import lobe_counts
+from .diagnostics import MISFIT_FLOOR, STRUCTURED_RATIO, lobe_counts
 
-__all__ = ["MODELS", "CANDIDATES", "MIN_LOBE_PIXELS", "select_model"]
+__all__ = ["MODELS", "CANDIDATES", "MIN_LOBE_PIXELS", "select_model", "families_not_fitted",
+           "selection_record"]
 
 #: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
 #: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
@@ -34,6 +45,8 @@ CANDIDATES = {"auto": ["phong", "ggx", "beckmann"],
               **{name: [name] for name in MODELS if name not in ("auto", "auto-all", "lambert")}}
 #: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
 MIN_LOBE_PIXELS = 4
+#: The families "auto" fits only when Phong's residuals are structured (module docstring).
+AFTER_PHONG = ("ggx", "beckmann")
 
 _SELECTION_NOTE = ("lowest BIC (parameters at a bound not counted); Phong only when its "
                    "highlight is also measurable: peak specular term above 0.5% of the "
@@ -102,7 +115,36 @@ def select_model(candidates, model, values, normals, view, tails=None, left_out=
     return chosen, selection, counts
 
 
-def selection_record(chosen, selection):
-    """The ``model_selection`` block of the fit's JSON."""
-    return {"criterion": "BIC", "chosen": chosen, "candidates": selection,
-            "note": _SELECTION_NOTE}
+def families_not_fitted(model, structure):
+    """The families ``model`` leaves unfitted after Phong's fit, with the reason (module
+    docstring): ``{family: reason}``, empty when every family is to be fitted.
+
+    Parameters
+    ----------
+    model : str
+        What was asked (one of :data:`MODELS`); only ``"auto"`` skips.
+    structure : dict or None
+        :func:`photofit.fit.diagnostics.residual_structure` of Phong's fit (None: no noise
+        floor measured).
+    """
+    if model != "auto" or structure is None or structure.get("block_ratio") is None:
+        return {}
+    block, rms = structure["block_ratio"], max(structure["residual_rms"])
+    if block > STRUCTURED_RATIO and rms > MISFIT_FLOOR * structure["peak"]:
+        return {}  # Phong misses structure: the other shapes may describe it
+    reason = ("not fitted: Phong's residuals are not structured: " + (
+        f"their 8x8-block means are {block:.2f}x what the noise floor leaves (at most "
+        f"{STRUCTURED_RATIO:g})" if block <= STRUCTURED_RATIO else
+        f"their RMS is {rms / structure['peak']:.2g} of the brightest value (at most "
+        f"{MISFIT_FLOOR:g})"))
+    return {family: reason for family in AFTER_PHONG if family in CANDIDATES[model]}
+
+
+def selection_record(chosen, selection, not_fitted=None):
+    """The ``model_selection`` block of the fit's JSON; ``not_fitted`` (family -> reason,
+    :func:`families_not_fitted`) when some candidates were not fitted."""
+    record = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
+              "note": _SELECTION_NOTE}
+    if not_fitted:
+        record["not_fitted"] = dict(not_fitted)
+    return record

@@ -27,7 +27,7 @@ from .lambert import fit_lambert
 from .microfacet import is_microfacet, roughness_block
 from .refine import initial_shininess, refine
 from .result import FitResult
-from .select import CANDIDATES, MODELS, select_model, selection_record
+from .select import CANDIDATES, MODELS, families_not_fitted, select_model, selection_record
 
 __all__ = ["CLUSTER_PX", "CLUSTER_SIDES", "MISFIT_BLOCKS", "fit_surface"]
 
@@ -181,10 +181,17 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
             candidates["lambert"] = refine(values, normals, view, lambert.light_direction,
                                            None, robust, plain_rss=comparing, censored=tails)
         lobes = CANDIDATES.get(model, [])
+        not_fitted = {}
         for lobe in lobes:
+            if lobe in not_fitted:
+                continue
             n0 = initial_shininess(values, normals, view, lambert.light_direction, lobe=lobe)
             candidates[lobe] = refine(values, normals, view, lambert.light_direction, n0,
                                       robust, lobe=lobe, plain_rss=comparing, censored=tails)
+            if lobe == "phong" and model == "auto" and pixel_rc is not None:
+                # Phong first: the other shapes only where it leaves a misfit (fit.select)
+                not_fitted = families_not_fitted(model, residual_structure(
+                    candidates[lobe], values, normals, view, rows, cols))
         if tails is not None and pixel_rc is not None:
             # the Tobit terms need the noise at the clip level: measured on a first fit's
             # residuals, then every candidate refitted with it (photofit.fit.bounds)
@@ -262,7 +269,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         uncertainty += "; plus the fitted vignetting gain's (photofit.fit.gain)"
     data = roughness_block(describe(shading, chosen, light_colour, ambient_colour,
                                     noise_covariance), chosen)
-    data["model_selection"] = selection_record(chosen, selection)
+    data["model_selection"] = selection_record(chosen, selection, not_fitted)
     data["uncertainty"] = uncertainty
     if gain is not None:
         data["vignetting"] = {**gain.to_dict(), "models_compared_with_it": sorted(fitted)}
