@@ -11,12 +11,14 @@ from photofit.fit.joint import fit_known_lights
 from photofit.fit.lights import angle_errors_deg
 from photofit.fit.lightset import fit_set
 from photofit.geometry import sphere_surface
+from photofit.lobes import FAMILIES, family_mode
 from photofit.model import Material
 from photofit.synth.lightset import render_exact_set, spread_lights
 from photofit.synth.sensor import Sensor
 
 GLOSSY = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.9, 0.7, 0.5])
 MATTE = Material(kd=0.7, ka=0.0, ks=0.0, surface_colour=[0.9, 0.7, 0.5])
+MICROFACET_MODES = tuple(family_mode(name) for name in ("ggx", "beckmann", "ggx-lambert"))
 
 
 def camera_set(count, material, bits=16, tone="linear", gamma=2.2, size=112, seed=3,
@@ -123,8 +125,10 @@ def test_bad_arguments_are_named():
         fit_set(values, used, surface.normals, surface.view, model="cook")
 
 
-def test_mitsuba_roughplastic_set_joint_beats_one_by_one():
-    """A physically based sphere (GGX rough plastic, alpha 0.1: not the notes' model)."""
+def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
+    """A physically based sphere (Mitsuba 3 GGX rough plastic, alpha 0.1, 12 lights, shot and
+    read noise, 16-bit): the set's model choice finds GGX among the registry's families and the
+    joint fit meets the issue's target."""
     pytest.importorskip("mitsuba")
     from photofit.synth.mitsuba_render import render_mitsuba_light_set
 
@@ -139,15 +143,18 @@ def test_mitsuba_roughplastic_set_joint_beats_one_by_one():
     values = np.stack([surface.values(sensor.capture(image, rng)) for image in images])
     values = values.astype(np.float32) / 65535
     used = ~np.any(values >= 0.99, axis=2)
-    fit = fit_set(values, used, surface.normals, surface.view, model="auto-all")
+    fit = fit_set(values, used, surface.normals, surface.view)
     errors = angle_errors_deg(fit["lights"], directions)
-    # measured with the ambient bounded at 0 (issue 12) and the bounds held in the steps:
-    # joint 0.41 deg median / 0.58 max (Blinn, no pixels rejected, so no Huber weights: they
-    # read 0.74 by down-weighting the highlight's misfit). Unbounded, the joint fit read 0.15 /
-    # 0.24 by bending Phong to GGX's coated-diffuse fall-off with a negative ambient (-0.007,
-    # Mitsuba has none). The single-image fitter now has GGX (issue 13, 85e7c26) and reads
-    # 0.013 deg median one by one on these images: the set engine needs those lobes to match.
-    assert np.median(errors) <= 0.45 and errors.max() <= 0.7, errors
+    alone = angle_errors_deg(one_by_one(values, used, surface, 1.0), directions)
+    # measured: GGX chosen, alpha 0.1000 (slot 9.995); joint 0.0127 deg median / 0.0220 max,
+    # one by one (the single-image fitter's GGX) 0.0128 / 0.0235. Before the registry's lobes
+    # were in the set kernel: Blinn, 0.41 / 0.58. Noise-free the joint fit reads 0.0004 deg: the
+    # lobe is Mitsuba's, and what is left is the noise, which pooling the material barely
+    # reduces (the light is pinned by each image's own highlight).
+    assert fit["model"] == "ggx"
+    assert fit["roughness"] == pytest.approx(0.1, rel=0.01)
+    assert np.median(errors) <= 0.04 and errors.max() <= 0.07, errors
+    assert np.median(errors) <= 1.05 * np.median(alone), (errors, alone)
     assert fit["pixels_rejected"] == 0
     assert np.all(fit["alpha"] >= 0) and np.all(fit["sigma"] >= 0)
 
@@ -182,7 +189,8 @@ def test_known_lights_give_non_negative_coefficients_and_the_simpler_model_on_ma
 
 
 def test_the_kernel_sphere_derivatives_are_those_of_its_residuals():
-    """d(RSS)/dq by central differences against -2 sum J r from the kernel, every lobe."""
+    """d(RSS)/dq by central differences against -2 sum J r from the kernel, every lobe (the
+    microfacet ones' normal gradients are central differences of their values themselves)."""
     from photofit.camera import OrthographicCamera, PerspectiveCamera
     from photofit.fit.lightset_kernels import BLINN, LAMBERT, PHONG, joint_sums
     from photofit.fit.lightset_solve import _tangents
@@ -201,7 +209,7 @@ def test_the_kernel_sphere_derivatives_are_those_of_its_residuals():
         values = rng.uniform(0, 1, (3, len(surface.pixels), 3)).astype(np.float32)
         used = np.ones(values.shape[:2], bool)
         q0 = np.array([0.1, -0.2, 0.05])
-        for mode in (LAMBERT, PHONG, BLINN):
+        for mode in (LAMBERT, PHONG, BLINN, *MICROFACET_MODES):
             for encoded in (False, True):
                 def sums(q, mode=mode, encoded=encoded, sphere=sphere, data=(values, used),
                          view=surface.view, light=(lights, t1, t2, intensities)):
@@ -210,9 +218,54 @@ def test_the_kernel_sphere_derivatives_are_those_of_its_residuals():
                                       np.log(20.0), np.full(3, 0.02), 2.2, encoded, mode, 0.0,
                                       sphere.jacobian(q), True)
                 gradient = sums(q0)[1][:, 16:19].sum(axis=0)
-                numeric = [(sums(q0 + step)[3].sum() - sums(q0 - step)[3].sum()) / 2e-4
-                           for step in np.eye(3) * 1e-4]
+                # a step of 1e-5 px: the rough-coated diffuse is interpolated linearly in the
+                # cosines (Mitsuba's table), and at 1e-4 px some pixels' differences span a node
+                numeric = [(sums(q0 + step)[3].sum() - sums(q0 - step)[3].sum()) / 2e-5
+                           for step in np.eye(3) * 1e-5]
                 np.testing.assert_allclose(numeric, -2 * gradient, rtol=1e-6, atol=1e-6)
+
+
+def test_the_kernel_gradient_of_every_family_is_that_of_its_residuals():
+    """The light angles, rho and the shape slot: d(RSS) by central differences against
+    -2 sum J r, for every family of the registry (the rough-coated diffuse depends on the
+    slot too), linear and encoded values."""
+    from photofit.camera import OrthographicCamera
+    from photofit.fit.lightset_kernels import joint_sums
+    from photofit.fit.lightset_solve import _tangents
+    from photofit.model import normalize
+
+    rng = np.random.default_rng(1)
+    surface = sphere_surface(OrthographicCamera(40, 40, 1.0, 1.0), [0.2, -0.4, -60], 17.0,
+                             edge_margin_px=1.5)
+    lights = normalize(rng.normal(size=(2, 3)) * [0.4, 0.4, 0.2] + [0, 0, 1])
+    t1, t2 = _tangents(lights)
+    intensities = rng.uniform(0.5, 1, (2, 3))
+    values = rng.uniform(0, 1, (2, len(surface.pixels), 3)).astype(np.float32)
+    used = np.ones(values.shape[:2], bool)
+    rho, log12 = np.array([0.7, 0.6, 0.5]), np.log(12.0)
+    for family in FAMILIES:
+        for encoded in (False, True):
+            def rss(lights=lights, rho=rho, log_n=log12, family=family,
+                    encoded=encoded):
+                return joint_sums(values, used, surface.normals, surface.view, lights, t1, t2,
+                                  intensities, rho, np.full(3, 0.3), log_n, np.full(3, 0.02),
+                                  2.2, encoded, family_mode(family), 0.0, np.zeros((1, 3, 3)),
+                                  False)[3].sum()
+            gradient = joint_sums(values, used, surface.normals, surface.view, lights, t1, t2,
+                                  intensities, rho, np.full(3, 0.3), np.log(12.0),
+                                  np.full(3, 0.02), 2.2, encoded, family_mode(family), 0.0,
+                                  np.zeros((1, 3, 3)), False)[1].sum(axis=0)
+            h = 1e-6
+            numeric = []
+            for t in (t1, t2):  # image 0's light moved along its tangents (image 1's too)
+                numeric.append((rss(normalize(lights + h * t)) - rss(normalize(lights - h * t)))
+                               / (2 * h))
+            step = np.array([h, 0, 0])
+            numeric.append((rss(rho=rho + step) - rss(rho=rho - step)) / (2 * h))
+            numeric.append((rss(log_n=np.log(12.0) + h) - rss(log_n=np.log(12.0) - h)) / (2 * h))
+            analytic = -2 * gradient[[0, 1, 5, 11]]
+            np.testing.assert_allclose(numeric, analytic, rtol=1e-5, atol=1e-5,
+                                       err_msg=f"{family} encoded={encoded}")
 
 
 @pytest.mark.parametrize("count, material, bits, tone, size, projection", [

@@ -9,7 +9,8 @@ Every image k of a set shows the same sphere with the same material under its ow
               + \alpha_c, \qquad E_{kpc} = m_{kpc}^{1/\gamma} + \text{noise},
 
 with :math:`\rho_c = k_d C_{s,c}`, :math:`\sigma_c` the specular colour times :math:`k_{sp}`,
-:math:`\alpha_c` a shared ambient (or black) offset and :math:`s` the Phong or Blinn lobe.
+:math:`\alpha_c` a shared ambient (or black) offset and :math:`s` the Phong or Blinn lobe (or
+a microfacet one, with its diffuse lobe in place of :math:`\max(L_k\cdot N_p, 0)`).
 The highlight of a glossy sphere pins each :math:`L_k`; the shading of all images pins the
 material. Both uses run the same engine:
 
@@ -30,8 +31,11 @@ The solver (:mod:`.lightset_solve`) is Levenberg-Marquardt on the analytic Jacob
 (:mod:`.lightset_kernels`) with the block structure of bundle adjustment: per image a 5x5 block
 (two tangent angles of L, three intensities), the shared parameters outside; the shared step
 comes from the Schur complement and the per-image steps follow in closed form, so a step costs
-one pass over the pixels and :math:`O(K)` small solves. Lambert, Phong (and Blinn) are compared
-by BIC over the whole set.
+one pass over the pixels and :math:`O(K)` small solves. The lobes are the registry's families
+(:mod:`photofit.lobes`), those of the single-image fitter: Lambert, Phong, Blinn, and the
+microfacet GGX and Beckmann (:mod:`.microfacet`: Cook-Torrance with the rough-coated diffuse,
+Mitsuba's rough plastic, or with Lambert), compared by BIC over the whole set as
+``--model auto`` compares them for one image (:data:`photofit.fit.select.CANDIDATES`).
 """
 
 from __future__ import annotations
@@ -42,12 +46,13 @@ import numba
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
-from ..model import SHININESS_RANGE, normalize, specular_factor
-from .lambert import fit_lambert
-from .lightset_kernels import BLINN, LAMBERT, PHONG
+from ..lobes import FAMILIES, family_mode
+from ..model import SHININESS_RANGE, normalize
+from .lightset_residuals import grown as _grown
+from .lightset_residuals import inconsistent_pixels as _inconsistent_pixels
+from .lightset_residuals import set_residuals
 from .lightset_solve import ALPHA as _ALPHA
 from .lightset_solve import GAMMA as _GAMMA
-from .lightset_solve import LOG_N as _LOG_N
 from .lightset_solve import LOGN as _LOGN
 from .lightset_solve import RHO as _RHO
 from .lightset_solve import SHARED as _SHARED
@@ -55,12 +60,18 @@ from .lightset_solve import SIGMA as _SIGMA
 from .lightset_solve import SPHERE as _SPHERE
 from .lightset_solve import Problem as _Problem
 from .lightset_solve import statistics as _statistics
+from .lightset_start import lambert_start, linear_values, start_gamma, start_shape
+from .microfacet import is_microfacet
+from .select import CANDIDATES, MODELS
 from .sphere_refine import TRUSTED_PX
 
 __all__ = ["fit_set", "set_residuals", "SET_MODELS", "set_threads"]
 
-SET_MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
-_MODES = {"lambert": LAMBERT, "phong": PHONG, "blinn": BLINN}
+#: The single-image fitter's models (:data:`photofit.fit.select.MODELS`), the same families.
+SET_MODELS = MODELS
+_MODES = {name: family_mode(name) for name in FAMILIES}
+#: The most images the candidate models are compared on (:func:`_choose`).
+SELECTION_IMAGES = 8
 
 
 def set_threads(jobs):
@@ -71,72 +82,16 @@ def set_threads(jobs):
         numba.set_num_threads(min(int(jobs), numba.config.NUMBA_NUM_THREADS))
 
 
-def _linear(values, gamma):
-    return np.power(np.clip(values, 0, None), gamma) if gamma != 1.0 else values
-
-
-def _lambert_start(values, used, normals, gamma):
-    """Per-image closed-form Lambert fits (on the linearised values): L_k, I_k, alpha."""
-    step = max(1, values.shape[1] // 4096)  # a start: an even sample of the pixels is enough
-    values, used, normals = values[:, ::step], used[:, ::step], np.ascontiguousarray(
-        normals[::step])
-    lights, intensities, ambients = [], [], []
-    for k in range(len(values)):
-        linear = np.ascontiguousarray(_linear(values[k].astype(np.float64), gamma))
-        try:
-            estimate = fit_lambert(linear, normals, used[k], iterations=2, sample_pixels=2048)
-        except PhotofitError as exc:
-            raise PhotofitError(f"image {k + 1}: {exc}") from None
-        lights.append(estimate.light_direction)
-        intensities.append(np.maximum(estimate.diffuse, 1e-6))
-        ambients.append(estimate.ambient)
-    return np.array(lights), np.array(intensities), np.median(ambients, axis=0)
-
-
-def _start_gamma(values, used, normals, grid=(1.0, 1.4, 1.8, 2.2, 2.6, 3.0)):
-    """The exponent of the grid whose Lambert fits leave the smallest median residual."""
-    pick = np.linspace(0, len(values) - 1, min(len(values), 6)).astype(int)
-    best, best_score = grid[0], np.inf
-    for gamma in grid:
-        try:
-            lights, intensities, alpha = _lambert_start(values[pick], used[pick], normals, gamma)
-        except PhotofitError:
-            continue
-        d = np.clip(np.einsum("pi,ki->kp", normals, lights), 0, None)
-        model = np.clip(intensities[:, None, :] * d[..., None] + alpha, 1e-9, None)
-        lit = used[pick] & (d > 0.1)
-        score = np.median(((values[pick] - model ** (1 / gamma)) ** 2)[lit])
-        if score < best_score:
-            best, best_score = gamma, score
-    return best
-
-
-def _start_shininess(values, used, normals, view, lights, intensities, rho, alpha, gamma, lobe):
-    """Grid over n with L fixed: sigma_c by linear least squares on what Lambert leaves."""
-    pick = np.linspace(0, len(values) - 1, min(len(values), 12)).astype(int)
-    step = max(1, values.shape[1] // 4096)
-    e = _linear(values[pick, ::step].astype(np.float64), gamma)
-    ok = used[pick, ::step]
-    n_, v_ = normals[::step], view[::step]
-    best = (np.inf, 10.0, np.zeros(3))
-    for shininess in np.exp(np.linspace(*_LOG_N, 14)):
-        rows = [specular_factor(lights[k], n_, v_, shininess, lobe=lobe) for k in pick]
-        s = np.array(rows)[..., None] * intensities[pick][:, None, :]  # (k, p, 3)
-        d = np.clip(np.einsum("pi,ki->kp", n_, lights[pick]), 0, None)
-        rest = e - intensities[pick][:, None, :] * rho * d[..., None] - alpha
-        sigma = np.array([np.sum((s[..., c] * rest[..., c])[ok]) /
-                          max(np.sum((s[..., c] ** 2)[ok]), 1e-300) for c in range(3)])
-        sigma = np.clip(sigma, 0, None)
-        rss = np.sum(((rest - sigma * s) ** 2)[ok])
-        if rss < best[0]:
-            best = (rss, shininess, sigma)
-    return best[1], best[2]
-
-
-def _candidates(data, used, names, lights, intensities, rho, alpha, gamma):
+def _candidates(data, used, names, lights, intensities, rho, alpha, gamma, images=None,
+                shapes=None):
     """Each model's coarse fit from the same start, the sphere as given: name -> (problem,
-    state, sums, BIC)."""
+    state, sums, BIC); on the images ``images`` only, when given (their lights' start).
+    ``shapes`` (a dict) keeps each family's :func:`.lightset_start.start_shape` for reuse."""
+    shapes = {} if shapes is None else shapes
     values, normals, view, known, fit_gamma, robust = data[:6]
+    if images is not None:
+        values, used = values[images], used[images]
+        lights, intensities = lights[images], intensities[images]
     count, fits = len(values), {}
     for name in names:
         shared = np.zeros(_SHARED)
@@ -147,89 +102,52 @@ def _candidates(data, used, names, lights, intensities, rho, alpha, gamma):
         free_global[_RHO] = known
         free_global[_GAMMA] = fit_gamma
         free_global[_SPHERE] = False
+        levels = intensities.copy()
         if name == "lambert":
             free_global[_SIGMA] = free_global[_LOGN] = False
         else:
-            n0, sigma0 = _start_shininess(values, used, normals, view, lights, intensities, rho,
-                                          alpha, gamma, name)
+            if name not in shapes:
+                shapes[name] = start_shape(values, used, normals, view, lights, intensities,
+                                           rho, alpha, gamma, name)
+            n0, sigma0, scale = shapes[name]
             shared[_LOGN], shared[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
+            if known:  # another diffuse lobe's products: rho, or the (relative) intensities
+                shared[_RHO] *= scale
+            else:
+                levels *= scale
         free_local = np.full(5, not known)
         coarse = _coarse_problem(values, used, normals, view, _MODES[name], free_local,
                                  free_global, robust, None)
-        state, sums = coarse.solve((lights.copy(), intensities.copy(), shared),
-                                   tolerance=1e-8)
+        state, sums = coarse.solve((lights.copy(), levels, shared), tolerance=1e-8)
         parameters = len(coarse.glob) + len(coarse.local) * count
         fits[name] = (coarse, state, sums, _bic(sums[2].sum(), int(sums[3].sum()),
                                                 parameters))
     return fits
 
 
-def _residual_norms(values, normals, view, name, state, encoded):
-    r"""Per image and pixel, :math:`|r_{kp}|` (RGB norm) and :math:`d_{kp} = \max(0, L_k\cdot N_p)`.
+def _choose(data, used, names, start):
+    """The model of the lowest BIC among ``names``, each fitted from ``start`` (lights,
+    intensities, rho, alpha, gamma): ``(fits, chosen, selection)``, ``fits`` holding the
+    chosen model's coarse fit on every image.
 
-    The model is the module's: :math:`m = I_k(\rho\, d + \sigma\, s) + \alpha`, encoded as
-    :math:`m^{1/\gamma}` when ``encoded``.
+    With more than :data:`SELECTION_IMAGES` images the candidates are compared on that many,
+    evenly picked, and only the chosen one is fitted on them all: each image shows the whole
+    lobe, and four candidates on every image of a 96-image set would cost twice what the
+    notes' two (Lambert, Phong) did.
     """
-    lights, intensities, shared = state
-    residual = np.empty(values.shape[:2], np.float32)  # image by image: (P, 3) at a time
-    d = np.empty(values.shape[:2], np.float32)
-    for k in range(len(lights)):
-        d[k] = np.clip(normals @ lights[k], 0, None)
-        m = intensities[k] * shared[_RHO] * d[k][:, None] + shared[_ALPHA]
-        if name != "lambert":
-            lobe = specular_factor(lights[k], normals, view, float(np.exp(shared[_LOGN])),
-                                   lobe=name)
-            m += intensities[k] * shared[_SIGMA] * lobe[:, None]
-        if encoded:
-            m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
-        residual[k] = np.sqrt(np.sum((values[k] - m) ** 2, axis=1))
-    return residual, d
-
-
-def set_residuals(values, normals, view, fit):
-    """The RGB norm of the residual of a :func:`fit_set` result at each image's pixels.
-
-    Parameters
-    ----------
-    values : (K, P, 3) array
-        The values ``fit`` was fitted to (encoded ones when it estimated the gamma).
-    normals, view : (P, 3) arrays
-    fit : dict
-        :func:`fit_set`'s result.
-
-    Returns
-    -------
-    (K, P) float32 array
-    """
-    values = np.asarray(values, np.float32)
-    if values.ndim == 2:
-        values = values[None]
-    shared = np.zeros(_SHARED)
-    shared[_RHO], shared[_SIGMA], shared[_ALPHA] = fit["rho"], fit["sigma"], fit["alpha"]
-    shared[_LOGN], shared[_GAMMA] = np.log(fit["shininess"]), fit["gamma"]
-    state = (np.asarray(fit["lights"]), np.asarray(fit["intensities"]), shared)
-    return _residual_norms(values, np.asarray(normals, float), np.asarray(view, float),
-                           fit["model"], state, fit["fit_gamma"])[0]
-
-
-def _inconsistent_pixels(values, used, normals, view, name, state, encoded, limit=4.0):
-    r"""Pixels the fit misses in most of the images where they are lit.
-
-    Per pixel p, the median over the images that light it (:math:`L_k\cdot N_p > 0.1`) of
-    :math:`|r_{kp}| / s`, with :math:`s` = 1.4826 MAD of all lit residuals; above ``limit``
-    the pixel is not the sphere's (a highlight misfit or noise moves with the light, an
-    occluder does not).
-    """
-    residual, d = _residual_norms(values, normals, view, name, state, encoded)
-    lit = used & (d > 0.1)
-    if lit.sum() < 100:
-        return np.zeros(values.shape[1], bool)
-    scale = 1.4826 * np.median(residual[lit]) + 1e-12
-    score = np.where(lit, residual / np.float32(scale), np.float32(np.nan))
-    enough = lit.sum(axis=0) >= 2
-    median = np.full(values.shape[1], 0.0)
-    median[enough] = np.nanmedian(score[:, enough], axis=0)
-    return median > limit
+    count = len(data[0])
+    images = None
+    if len(names) > 1 and count > SELECTION_IMAGES:
+        images = np.unique(np.linspace(0, count - 1, SELECTION_IMAGES).round().astype(int))
+    shapes = {}
+    fits = _candidates(data, used, names, *start, images=images, shapes=shapes)
+    chosen = min(fits, key=lambda key: fits[key][3])  # by BIC on the same coarse sample
+    selection = {"criterion": "BIC" if images is None else
+                 f"BIC on {len(images)} of the {count} images",
+                 **{k: float(v[3]) for k, v in fits.items()}}
+    if images is not None:
+        fits = _candidates(data, used, (chosen,), *start, shapes=shapes)
+    return fits, chosen, selection
 
 
 def _coarse_problem(values, used, normals, view, mode, free_local, free_global, robust,
@@ -240,19 +158,6 @@ def _coarse_problem(values, used, normals, view, mode, free_local, free_global, 
                         normals[every]), np.ascontiguousarray(view[every]), mode,
                     free_local, free_global, robust,
                     sphere.take(every) if sphere is not None else None)
-
-
-def _grown(rejected, sphere, iterations=2):
-    """``rejected`` grown by ``iterations`` pixels in the image: an occluder's edge pixels,
-    part covered, are wrong by less than the rejection's limit, and pull a refined sphere."""
-    from scipy import ndimage  # start-up cost: SciPy's ndimage, only for rejected pixels
-
-    if not rejected.any():
-        return rejected
-    rows, cols = np.divmod(sphere.pixels, sphere.camera.width)
-    image = np.zeros(sphere.camera.shape, bool)
-    image[rows[rejected], cols[rejected]] = True
-    return ndimage.binary_dilation(image, iterations=iterations)[rows, cols]
 
 
 def _with_sphere(fits, name, data, used, q=None):
@@ -290,6 +195,31 @@ def _fine_solve(coarse, data, used, state, sums):
     return state, sums, problem
 
 
+def _linear_finish(encoded, data, used, state):
+    r"""With a fitted gamma, the last solve on the values linearised at it, gamma held.
+
+    The noise of a camera is added before its tone curve: the encoded value of
+    :math:`m + \epsilon` is on average below :math:`m^{1/\gamma}` by
+    :math:`\tfrac12 |f''(m)|\,\mathrm{var}\,\epsilon`, most where m is small, so the
+    encoded residuals see a darker terminator than the model's and tilt every light away from
+    the view (a Mitsuba GGX 8-bit set with shot noise: +0.03 deg in every image), while
+    :math:`E^\gamma` is :math:`m + \epsilon` again, unbiased. The gamma stays the encoded
+    fit's (residuals where 8-bit quantisation is uniform); the lights and the material are
+    solved again from that optimum, in a few Gauss-Newton steps.
+    """
+    values, normals, view, sphere = data[0], data[1], data[2], data[6]
+    linear = np.ascontiguousarray(linear_values(values, float(state[2][_GAMMA])), np.float32)
+    free_global = encoded.global_mask.copy()
+    free_global[_GAMMA] = False
+    problem = _Problem(linear, used, normals, view, encoded.mode, encoded.local_mask,
+                       free_global, data[5], sphere)
+    if problem.robust:
+        _, _, _, rss, count = problem.sums(state)[0]
+        problem.huber = 1.345 * np.sqrt(rss.sum() / max(count.sum(), 1))
+    state, sums = problem.solve(state, iterations=3 if sphere is None else 8, tolerance=1e-7)
+    return state, sums, problem
+
+
 def _highlight_matters(result, z95=1.959963984540054):
     """The single-image rule for a set: ks above 0 at 95% in every channel, n off its floor.
 
@@ -319,8 +249,12 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         Pixels to use (not clipped, inside the mask).
     normals, view : (P, 3) arrays
         Unit normals and view vectors of those pixels (camera space).
-    model : {"auto", "lambert", "phong", "blinn", "auto-all"}
-        "auto": the lower BIC of Lambert and Phong; "auto-all" also Blinn-Phong.
+    model : str
+        One of :data:`SET_MODELS`, the single-image fitter's: a family of the lobe registry
+        (:data:`photofit.lobes.FAMILIES`: "lambert", "phong", "blinn", "ggx", "beckmann",
+        "ggx-lambert", "beckmann-lambert"), or "auto" (the lowest BIC of Lambert and the
+        candidates of :data:`photofit.fit.select.CANDIDATES`: Phong, GGX and Beckmann with
+        the rough-coated diffuse) or "auto-all" (all of them).
     lights, intensities : (K, 3) arrays, optional
         Known light directions and RGB intensities (both, or neither: then they are estimated).
     fit_gamma : bool
@@ -345,7 +279,9 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     dict
         ``model``, ``lights`` ((K, 3)), ``intensities`` ((K, 3)) with ``angle_std_deg``,
         ``intensity_std`` (K, 3), and the shared ``rho``, ``sigma``, ``shininess``, ``alpha``,
-        ``gamma`` with their standard errors (``*_std``), ``model_selection`` (BIC per model),
+        ``gamma`` with their standard errors (``*_std``; ``shininess`` is the family's shape
+        slot, 1/alpha for a microfacet lobe, whose ``roughness`` and ``roughness_std`` are
+        alpha, else None), ``model_selection`` (BIC per model),
         ``residual_rmse``, ``observations``, ``fit_time_s``; with ``sphere`` also ``sphere``
         (``offset_px`` q and ``offset_std_px``, ``at_bound``, ``centre_camera``, ``radius``,
         ``circle_px`` (u, v, radius)); ``sphere_refused_px``: None, or the move q (px) of a
@@ -369,7 +305,7 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         raise PhotofitError(f"sphere: {len(sphere.pixels)} pixels, the values "
                             f"{values.shape[1]}")
     set_threads(jobs)
-    gamma = _start_gamma(values, used, normals) if fit_gamma else 1.0
+    gamma = start_gamma(values, used, normals) if fit_gamma else 1.0
     if known:
         lights = normalize(np.asarray(lights, np.float64))
         intensities = np.asarray(intensities, np.float64)
@@ -377,7 +313,7 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
             raise PhotofitError(f"lights, intensities: one (3,) row per image ({count}) needed")
         step = max(1, values.shape[1] // 4096)  # a start: an even sample is enough
         d = np.clip(np.einsum("pi,ki->kp", normals[::step], lights), 0, None)
-        e = _linear(values[:, ::step].astype(np.float64), gamma)
+        e = linear_values(values[:, ::step].astype(np.float64), gamma)
         sub = used[:, ::step]
         rho, alpha = np.zeros(3), np.zeros(3)
         for c in range(3):
@@ -385,17 +321,16 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
             design = np.column_stack([x, np.ones_like(x)])
             rho[c], alpha[c] = np.linalg.lstsq(design, e[..., c][sub], rcond=None)[0]
     else:
-        lights, intensities, alpha = _lambert_start(values, used, normals, gamma)
+        lights, intensities, alpha = lambert_start(values, used, normals, gamma)
         rho = np.ones(3)
     if fit_gamma:  # m^(1/gamma) is steep at 0: only pixels the first estimate lights
         used = used & (np.einsum("pi,ki->kp", normals, lights) > 0.05)
-    names = {"auto": ("lambert", "phong"), "auto-all": ("lambert", "phong", "blinn")}.get(
-        model, (model,))
+    names = ("lambert", *CANDIDATES[model]) if model.startswith("auto") else (model,)
     data = [values, normals, view, known, fit_gamma, robust, sphere]
     # the model, and the pixels that are not the sphere's, with the sphere as given; then the
     # sphere refined (a stand in front of it would pull it)
-    fits = _candidates(data, used, names, lights, intensities, rho, alpha, gamma)
-    chosen = min(fits, key=lambda key: fits[key][3])  # by BIC on the same coarse sample
+    origin = (lights, intensities, rho, alpha, gamma)
+    fits, chosen, selection = _choose(data, used, names, origin)
     rejected = np.zeros(values.shape[1], bool)
     for _ in range(2 if reject_pixels else 0):  # a stand, a label, dust: wrong in every image
         bad = _inconsistent_pixels(values, used, normals, view, chosen, fits[chosen][1],
@@ -405,10 +340,8 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         rejected |= bad
         used = used & ~rejected[None, :]
         lights, intensities, shared = fits[chosen][1]
-        fits = _candidates(data, used, names, lights, intensities, shared[_RHO],
-                           shared[_ALPHA], shared[_GAMMA])
-        chosen = min(fits, key=lambda key: fits[key][3])
-    selection = {"criterion": "BIC", **{k: float(v[3]) for k, v in fits.items()}}
+        origin = (lights, intensities, shared[_RHO], shared[_ALPHA], shared[_GAMMA])
+        fits, chosen, selection = _choose(data, used, names, origin)
     # the final solves' Huber weights: where occluders were found, or cannot be (one image)
     data[5] = robust and (bool(rejected.any()) or count == 1)
     refused = None
@@ -422,13 +355,23 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     result = _statistics(problem, state, sums, int(sums[3].sum()))
     if model.startswith("auto") and chosen != "lambert" and not _highlight_matters(result):
         chosen = "lambert"  # BIC's pick, but no measurable highlight: the simpler model
+        if chosen not in fits:
+            fits.update(_candidates(data, used, (chosen,), *origin))
         if data[6] is not None:
             refused = _with_sphere(fits, chosen, data, used, state[2][_SPHERE])
             if refused is not None:
                 data[6] = None
         state, sums, problem = _fine_solve(fits[chosen][0], data, used, *fits[chosen][1:3])
         result = _statistics(problem, state, sums, int(sums[3].sum()))
+    if fit_gamma:
+        gamma = {key: result[key] for key in ("gamma", "gamma_std")}
+        state, sums, problem = _linear_finish(problem, data, used, state)
+        result = _statistics(problem, state, sums, int(sums[3].sum()))
+        result.update(gamma)
+    roughness = 1.0 / result["shininess"] if is_microfacet(chosen) else None
     result.update(model=chosen, known_lights=known, fit_gamma=bool(fit_gamma),
+                  roughness=roughness, roughness_std=None if roughness is None else
+                  roughness * result["shininess_std"] / result["shininess"],
                   pixels_rejected=int(rejected.sum()), rejected=rejected,
                   model_selection=selection, sphere_refused_px=refused,
                   fit_time_s=time.perf_counter() - start)

@@ -7,17 +7,26 @@ Image k, pixel p, channel c (see :mod:`photofit.fit.lightset` for the model):
     m_{kpc} = I_{kc}\,(\rho_c\, d_{kp} + \sigma_c\, s_{kp}(n)) + \alpha_c, \qquad
     f_{kpc} = m_{kpc}^{1/\gamma}, \qquad r_{kpc} = E_{kpc} - f_{kpc},
 
-with :math:`d = \max(L_k\cdot N, 0)` and :math:`s` the Phong lobe :math:`\max(R\cdot V, 0)^n`
-or the Blinn lobe :math:`\max(N\cdot H, 0)^n` (zero where :math:`L\cdot N \le 0`), from
-:mod:`photofit.model`. The 16 parameters a residual can depend on are numbered
+with d and s the diffuse and specular lobes of a fitter family of the registry
+(:mod:`photofit.lobes`, through its dispatch :mod:`photofit.lobes.dispatch`; ``mode`` is
+:func:`photofit.lobes.family_mode`): the notes' :math:`d = \max(L_k\cdot N, 0)` with the Phong
+lobe :math:`\max(R\cdot V, 0)^n` or the Blinn lobe :math:`\max(N\cdot H, 0)^n` (zero where
+:math:`L\cdot N \le 0`), or a Cook-Torrance lobe (GGX, Beckmann) with Lambert or the rough-coated
+diffuse. n is the family's shape slot (n itself, or the sharpness :math:`1/\alpha` of a
+microfacet lobe, whose rough-coated diffuse depends on it too). The 16 parameters a residual
+can depend on are numbered
 
 ``0, 1``  the light's two tangent angles (about the current L, along ``t1``, ``t2``);
-``2-4``   :math:`I_{k,c}`; ``5-7`` :math:`\rho_c`; ``8-10`` :math:`\sigma_c`; ``11`` :math:`\log n`;
+``2-4``   :math:`I_{k,c}`; ``5-7`` :math:`\rho_c`; ``8-10`` :math:`\sigma_c`; ``11`` :math:`\log n`
+(:math:`\partial m/\partial\log n = I_{kc}(\rho_c\,\partial d/\partial\log n + \sigma_c\,
+\partial s/\partial\log n)`);
 ``12-14`` :math:`\alpha_c`; ``15`` :math:`\gamma`; ``16-18`` the sphere's three parameters q
 (:mod:`photofit.fit.sphere_refine`: centre and radius), through the normals,
 :math:`\partial f/\partial q_j = f'(m)\, I_{kc}\,(\rho_c \nabla_N d + \sigma_c \nabla_N s)
-\cdot \partial N/\partial q_j` with :math:`\nabla_N d = L` where lit and
-:math:`\nabla_N s` from :func:`lobe_normal_gradient`.
+\cdot \partial N/\partial q_j` with :math:`\nabla_N d = L` where lit (Lambert),
+:math:`\nabla_N s` from :func:`lobe_normal_gradient` (Phong, Blinn) and, for the lobes whose
+derivatives the registry gives in the light only (microfacet, rough-coated), the tangent
+gradient of the lobe's own value by central differences (:func:`numeric_normal_gradient`).
 
 Each residual touches 8 of them (its channel's), and the sphere's 3 when it is refined; the
 kernel accumulates, per image, the 19x19
@@ -32,12 +41,18 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ..lobes.dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
 from ..model import diffuse_scalar
-from .kernels import BLINN, LAMBERT, PHONG, lobe_with_derivatives
+from .kernels import BLINN, LAMBERT, PHONG
 
-__all__ = ["LAMBERT", "PHONG", "BLINN", "joint_sums", "lobe_normal_gradient", "PARAMETERS"]
+__all__ = ["LAMBERT", "PHONG", "BLINN", "joint_sums", "lobe_normal_gradient",
+           "numeric_normal_gradient", "PARAMETERS"]
 
 PARAMETERS = 19
+#: The angle (rad) of the central differences of :func:`numeric_normal_gradient`: its
+#: truncation error is about (h / w)^2 / 6 of the gradient for a lobe of angular width w
+#: (1e-8 at GGX's alpha 0.05), its rounding error about 1e-16 / h of the value.
+NORMAL_STEP = 1e-6
 
 
 @njit(cache=True, inline="always")
@@ -68,6 +83,46 @@ def lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, s, shininess, mode)
     return factor * gx, factor * gy, factor * gz
 
 
+@njit(cache=True, inline="always")
+def _lobe_value(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
+    if specular:
+        return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot,
+                             mode)[0]
+    return diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
+
+
+@njit(cache=True, inline="always")
+def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
+    r"""The tangent part of a registry lobe's gradient in the normal, from its own values.
+
+    With :math:`u_1, u_2` orthonormal and perpendicular to N and
+    :math:`N_\pm = N\cos h \pm u_i \sin h` (unit normals, h = :data:`NORMAL_STEP`),
+    :math:`
+abla_N f pprox \sum_i u_i\,(f(N_+) - f(N_-))/(2h)`: the specular lobe of
+    ``mode`` when ``specular``, else its diffuse lobe (at the shape slot ``slot``). The
+    component along N is left out: a unit normal's derivatives are perpendicular to it.
+    """
+    if abs(nx) < 0.9:  # u1 = N x (1, 0, 0) or N x (0, 1, 0), normalised
+        ux, uy, uz = 0.0, nz, -ny
+    else:
+        ux, uy, uz = -nz, 0.0, nx
+    length = np.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / length, uy / length, uz / length
+    wx, wy, wz = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux  # u2 = N x u1
+    c, sn = np.cos(NORMAL_STEP), np.sin(NORMAL_STEP)
+    gx = gy = gz = 0.0
+    for i in range(2):
+        if i == 1:
+            ux, uy, uz = wx, wy, wz
+        plus = _lobe_value(lx, ly, lz, nx * c + ux * sn, ny * c + uy * sn, nz * c + uz * sn,
+                           vx, vy, vz, slot, mode, specular)
+        minus = _lobe_value(lx, ly, lz, nx * c - ux * sn, ny * c - uy * sn, nz * c - uz * sn,
+                            vx, vy, vz, slot, mode, specular)
+        g = (plus - minus) / (2.0 * NORMAL_STEP)
+        gx, gy, gz = gx + g * ux, gy + g * uy, gz + g * uz
+    return gx, gy, gz
+
+
 @njit(cache=True, parallel=True)
 def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, sigma, log_n,
                alpha, gamma, encoded, mode, huber_scale, normal_jacobian, refine_sphere):
@@ -87,7 +142,8 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
     encoded : bool
         The values are tone-encoded: f = m^(1/gamma) (else f = m and gamma is not used).
     mode : int
-        LAMBERT, PHONG or BLINN.
+        The fitter family's packed mode (:func:`photofit.lobes.family_mode`): LAMBERT, PHONG,
+        BLINN, or a microfacet family's.
     huber_scale : float
         Huber's ``k s`` (the residual beyond which weights fall); 0 for plain least squares.
     normal_jacobian : (P, 3, 3) float64
@@ -108,6 +164,8 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
     count = np.zeros(count_k)
     shininess = np.exp(log_n)
     inverse_gamma = 1.0 / gamma
+    lambert_diffuse = mode < DIFFUSE_STRIDE
+    analytic_lobe = mode == PHONG or mode == BLINN
     for k in prange(count_k):
         lx, ly, lz = lights[k, 0], lights[k, 1], lights[k, 2]
         jac = np.empty(8)
@@ -127,7 +185,7 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
             vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
             l_dot_n = nx * lx + ny * ly + nz * lz
             d = diffuse_scalar(lx, ly, lz, nx, ny, nz)
-            dd1 = dd2 = 0.0
+            dd1 = dd2 = ddn = 0.0
             s = ds1 = ds2 = dsn = 0.0
             if l_dot_n > 0.0:
                 tn1 = nx * t1[k, 0] + ny * t1[k, 1] + nz * t1[k, 2]
@@ -136,19 +194,28 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
                 if mode != LAMBERT:
                     vt1 = vx * t1[k, 0] + vy * t1[k, 1] + vz * t1[k, 2]
                     vt2 = vx * t2[k, 0] + vy * t2[k, 1] + vz * t2[k, 2]
-                    s, ds1, ds2, dsn = lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy,
-                                                             vz, tn1, tn2, vt1, vt2, shininess,
-                                                             mode)
+                    if not lambert_diffuse:
+                        d, dd1, dd2, ddn = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1,
+                                                        tn2, vt1, vt2, shininess, mode)
+                    s, ds1, ds2, dsn = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1,
+                                                     tn2, vt1, vt2, shininess, mode)
                 if refine_sphere:
+                    ax, ay, az = lx, ly, lz  # grad_N d: L for Lambert
+                    if not lambert_diffuse:
+                        ax, ay, az = numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz,
+                                                             shininess, mode, False)
                     sx = sy = sz = 0.0
-                    if mode != LAMBERT:
+                    if analytic_lobe:
                         sx, sy, sz = lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz,
                                                           s, shininess, mode)
+                    elif mode != LAMBERT:
+                        sx, sy, sz = numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz,
+                                                             shininess, mode, True)
                     for j in range(3):
                         jx = normal_jacobian[p, j, 0]
                         jy = normal_jacobian[p, j, 1]
                         jz = normal_jacobian[p, j, 2]
-                        gd[j] = lx * jx + ly * jy + lz * jz
+                        gd[j] = ax * jx + ay * jy + az * jz
                         gs[j] = sx * jx + sy * jy + sz * jz
             elif refine_sphere:
                 for j in range(3):
@@ -174,6 +241,8 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
                 jac[3] = fm * ic * d
                 jac[4] = fm * ic * s
                 jac[5] = fm * ic * sigma[c] * dsn
+                if ddn != 0.0:  # the rough-coated diffuse's alpha is the lobe's
+                    jac[5] += fm * ic * rho[c] * ddn
                 jac[6] = fm
                 jac[7] = fg
                 for i in range(8):

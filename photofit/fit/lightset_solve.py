@@ -18,6 +18,7 @@ projected: the coefficients and intensities stay at or above 0, :math:`\log n` a
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from ..model import SHININESS_RANGE, normalize
@@ -34,6 +35,10 @@ RHO, SIGMA, LOGN, ALPHA, GAMMA, SPHERE = (slice(0, 3), slice(3, 6), 6, slice(7, 
 LOG_N = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
 GAMMA_RANGE = (0.3, 5.0)
 _NO_JACOBIAN = np.zeros((1, 3, 3))
+#: Below this many pixel-images a pass runs on one thread: waking the kernel's threads costs
+#: more than it saves (8 images of 2,237 pixels: 20-30 ms of CPU on two threads against 1-2 ms
+#: on one, on a loaded machine); the sums do not depend on the thread count.
+SERIAL_WORK = 50_000
 _LOWER, _UPPER = np.zeros(SHARED), np.full(SHARED, np.inf)
 _LOWER[LOGN], _UPPER[LOGN] = LOG_N
 _LOWER[GAMMA], _UPPER[GAMMA] = GAMMA_RANGE
@@ -75,11 +80,18 @@ class Problem:
         if self.sphere is not None:
             normals = self.sphere.normals(shared[SPHERE])
             jacobian = self.sphere.jacobian(shared[SPHERE])
-        return joint_sums(self.values, self.used, normals, self.view, lights, t1, t2,
-                          intensities, shared[RHO].copy(), shared[SIGMA].copy(),
-                          float(shared[LOGN]), shared[ALPHA].copy(), float(shared[GAMMA]),
-                          bool(self.global_mask[GAMMA]), self.mode, self.huber, jacobian,
-                          self.sphere is not None), (t1, t2)
+        threads = numba.get_num_threads()
+        if self.values.shape[0] * self.values.shape[1] < SERIAL_WORK:
+            numba.set_num_threads(1)
+        try:
+            sums = joint_sums(self.values, self.used, normals, self.view, lights, t1, t2,
+                              intensities, shared[RHO].copy(), shared[SIGMA].copy(),
+                              float(shared[LOGN]), shared[ALPHA].copy(), float(shared[GAMMA]),
+                              bool(self.global_mask[GAMMA]), self.mode, self.huber, jacobian,
+                              self.sphere is not None)
+        finally:
+            numba.set_num_threads(threads)
+        return sums, (t1, t2)
 
     def blocks(self, hessian, gradient):
         local, glob = self.local, 5 + self.glob

@@ -382,6 +382,10 @@ def lights_json(result):
                             "shininess": {"value": fit["shininess"],
                                           "std": fit["shininess_std"]},
                             "ambient": vec(fit["alpha"]), "ambient_std": vec(fit["alpha_std"])}
+        if fit.get("roughness") is not None:  # a microfacet lobe: shininess holds 1/alpha
+            data["material"]["roughness"] = {"alpha": fit["roughness"],
+                                             "std": fit["roughness_std"],
+                                             "note": "shininess holds the slot 1/alpha"}
         data["metrics"].update(residual_rmse=fit["residual_rmse"],
                                fit_time_s=fit["fit_time_s"])
     else:

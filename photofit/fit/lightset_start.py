@@ -1,0 +1,103 @@
+r"""Starting values of the joint light-set fit (:mod:`photofit.fit.lightset`).
+
+* every image's light and intensity, and the shared offset, from closed-form Lambert fits of
+  the linearised values (:func:`lambert_start`);
+* the tone curve's exponent, the one of a grid whose Lambert fits leave the smallest median
+  residual (:func:`start_gamma`);
+* a family's shape slot (Phong's n, or a microfacet lobe's sharpness :math:`1/\alpha`), the
+  one of a log grid over its range where, with the lights fixed, the linear least-squares
+  specular colour leaves the smallest residual (:func:`start_shape`). The lobes are the
+  registry's (:func:`photofit.lobes.family_basis`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import PhotofitError
+from ..lobes import FAMILIES, family_basis
+from .lambert import fit_lambert
+from .lightset_solve import LOG_N
+
+__all__ = ["linear_values", "lambert_start", "start_gamma", "start_shape"]
+
+
+def linear_values(values, gamma):
+    """Tone-encoded values to linear ones, :math:`E^\\gamma` (as they are when gamma is 1)."""
+    return np.power(np.clip(values, 0, None), gamma) if gamma != 1.0 else values
+
+
+def lambert_start(values, used, normals, gamma):
+    """Per-image closed-form Lambert fits (on the linearised values): L_k, I_k, alpha."""
+    step = max(1, values.shape[1] // 4096)  # a start: an even sample of the pixels is enough
+    values, used, normals = values[:, ::step], used[:, ::step], np.ascontiguousarray(
+        normals[::step])
+    lights, intensities, ambients = [], [], []
+    for k in range(len(values)):
+        linear = np.ascontiguousarray(linear_values(values[k].astype(np.float64), gamma))
+        try:
+            estimate = fit_lambert(linear, normals, used[k], iterations=2, sample_pixels=2048)
+        except PhotofitError as exc:
+            raise PhotofitError(f"image {k + 1}: {exc}") from None
+        lights.append(estimate.light_direction)
+        intensities.append(np.maximum(estimate.diffuse, 1e-6))
+        ambients.append(estimate.ambient)
+    return np.array(lights), np.array(intensities), np.median(ambients, axis=0)
+
+
+def start_gamma(values, used, normals, grid=(1.0, 1.4, 1.8, 2.2, 2.6, 3.0)):
+    """The exponent of the grid whose Lambert fits leave the smallest median residual."""
+    pick = np.linspace(0, len(values) - 1, min(len(values), 6)).astype(int)
+    best, best_score = grid[0], np.inf
+    for gamma in grid:
+        try:
+            lights, intensities, alpha = lambert_start(values[pick], used[pick], normals, gamma)
+        except PhotofitError:
+            continue
+        d = np.clip(np.einsum("pi,ki->kp", normals, lights), 0, None)
+        model = np.clip(intensities[:, None, :] * d[..., None] + alpha, 1e-9, None)
+        lit = used[pick] & (d > 0.1)
+        score = np.median(((values[pick] - model ** (1 / gamma)) ** 2)[lit])
+        if score < best_score:
+            best, best_score = gamma, score
+    return best
+
+
+def start_shape(values, used, normals, view, lights, intensities, rho, alpha, gamma, family,
+                pixels=1024):
+    r"""A grid over the shape slot with L fixed: ``(slot, sigma, scale)``.
+
+    Per channel c, on an even sample of 12 images and of ``pixels`` of their pixels, what the
+    offset leaves, :math:`E^\gamma - \alpha_c`, is fitted by
+    :math:`I_{kc}(a_c \rho_c d + \sigma_c s)` with :math:`a_c = 1` for the notes' Lambert
+    diffuse (the start's own) and by linear least squares for another diffuse lobe (the
+    rough-coated one: ``scale`` a is then the factor that brings the start's Lambert products
+    to it); :math:`\sigma_c \ge 0`.
+    """
+    pick = np.linspace(0, len(values) - 1, min(len(values), 12)).astype(int)
+    step = max(1, values.shape[1] // pixels)
+    ok = used[pick, ::step]
+    rest = (linear_values(values[pick, ::step].astype(np.float64), gamma) - alpha)[ok]  # (m, 3)
+    n_, v_ = np.ascontiguousarray(normals[::step]), np.ascontiguousarray(view[::step])
+    rescale = FAMILIES[family][1] != "lambert"
+    level = np.broadcast_to(intensities[pick][:, None, :], ok.shape + (3,))[ok]  # (m, 3)
+    best = (np.inf, 10.0, np.zeros(3), np.ones(3))
+    d = None
+    for slot in np.exp(np.linspace(*LOG_N, 14)):
+        basis = [family_basis(family, lights[k], n_, v_, slot) for k in pick]
+        if d is None or rescale:  # Lambert's d does not depend on the slot
+            d = np.array([b[0] for b in basis])[ok][:, None] * level * rho
+        s = np.array([b[1] for b in basis])[ok][:, None] * level
+        scale, sigma = np.ones(3), np.zeros(3)
+        for c in range(3):
+            if rescale:
+                solution = np.linalg.lstsq(np.column_stack([d[:, c], s[:, c]]), rest[:, c],
+                                           rcond=None)[0]
+                scale[c], sigma[c] = max(solution[0], 1e-6), solution[1]
+            else:
+                sigma[c] = s[:, c] @ (rest[:, c] - d[:, c]) / max(s[:, c] @ s[:, c], 1e-300)
+        sigma = np.clip(sigma, 0, None)
+        rss = np.sum((rest - scale * d - sigma * s) ** 2)
+        if rss < best[0]:
+            best = (rss, slot, sigma, scale)
+    return best[1:]
