@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import PhotofitError
 from .lightset import fit_set
+from .microfacet import roughness_block
 
 __all__ = ["fit_known_lights"]
 
@@ -84,6 +85,7 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
               "model_selection": fit["model_selection"], "images": int(count),
               "pixels": int(values.shape[1]), "residual_rmse": fit["residual_rmse"],
               "fit_time_s": fit["fit_time_s"]}
+    roughness_block(result, fit["model"])  # alpha of a microfacet lobe (shininess: 1/alpha)
     if fit_gamma:
         result["gamma"] = _scalar(fit["gamma"], fit["gamma_std"])
     if sphere is not None:
