@@ -13,8 +13,8 @@ CULL_MODES = ("none", "back", "front")
 #: photofit.fit.MODELS.
 MODELS = ("auto", "lambert", "phong", "blinn", "ggx", "beckmann", "ggx-lambert",
           "beckmann-lambert", "auto-all")
-#: photofit.fit.lightset.SET_MODELS (the joint set fit has no microfacet families yet).
-SET_MODELS = ("auto", "lambert", "phong", "blinn", "auto-all")
+#: photofit.fit.lightset.SET_MODELS (the single-image fitter's, photofit.fit.MODELS).
+SET_MODELS = MODELS
 #: photofit.calibrate.tone.TONE_CURVES.
 TONE_CURVES = ("srgb", "gamma", "linear")
 #: photofit.io.images.IMAGE_WRITE_SUFFIXES (its keys).
