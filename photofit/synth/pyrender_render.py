@@ -13,6 +13,17 @@
   to [0, 1]; the value returned here is decoded with ``x ** 2.2`` (so clipped highlights stay
   clipped), and :data:`PBR_OUTPUT_NOTE` says so in every sidecar.
 
+  pyrender's ``mesh.frag`` takes the view vector toward the camera's *position*,
+  ``v = normalize(cam_pos - frag_position)``, for every camera: under an orthographic camera
+  (:func:`~photofit.synth.scene.framing_camera` puts its pose 3 radii from the centre) it would
+  shade for a point eye, view vectors up to about 18 degrees off the parallel ones the camera
+  (and the sidecar, and photofit's fit) has. For an orthographic camera the shader is therefore
+  loaded with those three lines' ``normalize(cam_pos - frag_position)`` replaced by the camera's
+  axis, the world direction toward the camera (the pose's third column;
+  :func:`parallel_view_source`, which raises unless it made exactly three replacements, so a
+  pyrender whose shader differs fails loudly rather than rendering the point eye). A
+  perspective camera keeps pyrender's shader unchanged.
+
 pyrender 0.1.45 renders to an 8-bit framebuffer; :class:`_FloatFramebufferRenderer` replaces the
 two methods that allocate and read it, and nothing else. Both renderers draw with pyrender's
 4x multisampling, so silhouette pixels are anti-aliased; the alpha channel returned is the
@@ -28,16 +39,36 @@ from pathlib import Path
 import numpy as np
 
 from ..calibrate.tone import decode
-from ..errors import check_choice
+from ..errors import PhotofitError, check_choice
 from .offscreen import offscreen_renderer, pyrender_scene
 
 __all__ = ["PBR_OUTPUT_NOTE", "GLSL_LOBES", "shader_of", "render_pyrender_phong",
-           "render_pyrender_pbr", "pbr_material"]
+           "render_pyrender_pbr", "pbr_material", "parallel_view_source"]
 
 GLSL_DIR = Path(__file__).with_name("glsl")
 
 PBR_OUTPUT_NOTE = ("pyrender's metallic-roughness shader gamma-encodes (x^(1/2.2)) and clamps "
                    "to [0, 1]; photofit decodes with x^2.2, so values above 1 are lost")
+
+#: The view vector of pyrender's ``mesh.frag`` (toward the camera's position), once per light kind.
+POINT_VIEW = "vec3 v = normalize(cam_pos - frag_position)"
+
+
+def parallel_view_source(source, direction):
+    """pyrender's ``mesh.frag`` with the view vector ``direction`` (world space, toward the
+    camera) in place of :data:`POINT_VIEW`'s ``normalize(cam_pos - frag_position)``.
+
+    Raises
+    ------
+    PhotofitError
+        Unless exactly three lines (directional, point and spot lights) were replaced.
+    """
+    count = source.count(POINT_VIEW)
+    if count != 3:
+        raise PhotofitError(f"pyrender's mesh.frag: {count} view-vector lines "
+                            f"'{POINT_VIEW}' where 3 were expected (pyrender version changed?)")
+    x, y, z = (float(c) for c in np.asarray(direction, float) / np.linalg.norm(direction))
+    return source.replace(POINT_VIEW, f"vec3 v = vec3({x!r}, {y!r}, {z!r})")
 
 
 @functools.cache
@@ -47,7 +78,7 @@ def _renderer_classes():
     from pyrender.renderer import Renderer  # start-up cost: pyrender and OpenGL load only to render
 
     # start-up cost: pyrender and OpenGL load only to render
-    from pyrender.shader_program import ShaderProgram
+    from pyrender.shader_program import ShaderProgram, ShaderProgramCache
 
     class FloatFramebufferRenderer(Renderer):
         """pyrender's renderer with RGBA32F colour buffers read back as float32."""
@@ -138,7 +169,40 @@ def _renderer_classes():
             self.programs = {}
             self.fallback.clear()
 
-    return FloatFramebufferRenderer, NotesModelProgramCache
+    class ParallelViewProgram(ShaderProgram):
+        """pyrender's own program, its ``mesh.frag`` shading for a parallel view."""
+
+        def __init__(self, vertex_shader, fragment_shader, geometry_shader, defines, view):
+            super().__init__(vertex_shader, fragment_shader, geometry_shader, defines)
+            self.view = view
+
+        def _load(self, shader_filename):
+            source = super()._load(shader_filename)
+            if Path(shader_filename).name == "mesh.frag":
+                source = parallel_view_source(source, self.view)
+            return source
+
+    class ParallelViewProgramCache(ShaderProgramCache):
+        """pyrender's program cache, serving :class:`ParallelViewProgram` for ``mesh.frag``."""
+
+        def __init__(self, view):
+            super().__init__()
+            self.view = view
+
+        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None,
+                        defines=None):
+            if fragment_shader != "mesh.frag":
+                return super().get_program(vertex_shader, fragment_shader, geometry_shader,
+                                           defines)
+            key = (vertex_shader, geometry_shader, tuple(sorted((defines or {}).items())))
+            if key not in self._program_cache:
+                files = [str(Path(self.shader_dir) / name) if name else None
+                         for name in (vertex_shader, fragment_shader, geometry_shader)]
+                self._program_cache[key] = ParallelViewProgram(*files, defines or {},
+                                                               self.view)
+            return self._program_cache[key]
+
+    return FloatFramebufferRenderer, NotesModelProgramCache, ParallelViewProgramCache
 
 
 #: The lobes ``glsl/notes_model.glsl`` evaluates, per kind; a material with another registry lobe
@@ -176,13 +240,16 @@ def _model_uniforms(material, light, camera):
 
 @contextlib.contextmanager
 def _float_renderer(width, height, program_cache=None):
-    float_renderer, _ = _renderer_classes()
+    float_renderer = _renderer_classes()[0]
     with offscreen_renderer(width, height) as offscreen:
         # OSMesa contexts have framebuffer objects too; pyrender only assumes they do not
         offscreen._platform.supports_framebuffers = lambda: True
         offscreen._renderer.__class__ = float_renderer
         if program_cache is not None:
-            program_cache.fallback = offscreen._renderer._program_cache
+            if hasattr(program_cache, "fallback"):
+                program_cache.fallback = offscreen._renderer._program_cache
+            else:
+                offscreen._renderer._program_cache.clear()
             offscreen._renderer._program_cache = program_cache
         yield offscreen
 
@@ -218,7 +285,7 @@ def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
     if shader_of("pyrender-phong", material) == "scanline":
         frame = render(mesh, camera, material, light, shading)
         return frame.image, frame.mask.astype(np.float32)
-    _, cache_class = _renderer_classes()
+    cache_class = _renderer_classes()[1]
     cache = cache_class(None, shading, _model_uniforms(material, light, camera))
     scene = pyrender_scene(mesh, camera, light, ambient=np.zeros(3))
     with _float_renderer(camera.width, camera.height, cache) as offscreen:
@@ -249,6 +316,8 @@ def pbr_material(material):
 def render_pyrender_pbr(mesh, camera, material, light):
     """Render with pyrender's own metallic-roughness shading (see :data:`PBR_OUTPUT_NOTE`).
 
+    An orthographic camera's view vectors are its axis (:func:`parallel_view_source`).
+
     Returns
     -------
     image : (H, W, 3) float32
@@ -259,7 +328,10 @@ def render_pyrender_pbr(mesh, camera, material, light):
     light.validate()
     scene = pyrender_scene(mesh, camera, light, material=pbr_material(material),
                            ambient=np.asarray(light.ambient) * material.ka)
-    with _float_renderer(camera.width, camera.height) as offscreen:
+    cache = None
+    if not camera.is_perspective:
+        cache = _renderer_classes()[2](np.asarray(camera.pose, float)[:3, 2])
+    with _float_renderer(camera.width, camera.height, cache) as offscreen:
         rgba, _ = offscreen.render(scene)
 
     linear = decode(np.clip(rgba[..., :3], 0.0, 1.0), "gamma", 2.2)
