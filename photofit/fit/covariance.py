@@ -43,7 +43,7 @@ import numpy as np
 
 from .bounds import _bounded_inverse, _embed_held, censored_scores
 from .kernels import cluster_scores
-from .refine import _channel_maps, _mode, _normal_equations, tangent_basis
+from .normal_equations import channel_maps, kernel_mode, normal_equations, tangent_basis
 
 __all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance",
            "lack_of_fit_covariance"]
@@ -65,11 +65,11 @@ def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
     specular = fit.shininess is not None
     coefficients = np.vstack([fit.diffuse, fit.ambient] + ([fit.specular] if specular else []))
-    _, jtj, _ = _normal_equations(values, normals, view, fit.light_direction, fit.shininess,
+    _, jtj, _ = normal_equations(values, normals, view, fit.light_direction, fit.shininess,
                                   coefficients, np.ones(len(values)), lobe, censored)
-    linear, mix, index = _channel_maps(coefficients, specular)
+    linear, mix, index = channel_maps(coefficients, specular)
     t1, t2 = tangent_basis(fit.light_direction)
-    mode = _mode(fit.shininess, lobe)
+    mode = kernel_mode(fit.shininess, lobe)
     n = 1.0 if not specular else float(fit.shininess)
     scores = cluster_scores(values, normals, view, fit.light_direction, t1, t2, n, mode,
                             coefficients, linear, mix, index, np.arange(len(values)),

@@ -36,32 +36,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PhotofitError
-from ..lobes import family_basis, family_mode
+from ..lobes import family_basis
 from ..model import SHININESS_RANGE, diffuse_factor, specular_factor
 from .bounds import (
     _bound_state,
     _bounded_inverse,
     _embed_held,
     _parameter_values,
-    censored_normal_equations,
     free_parameters,
     nonnegative_gram_solve,
     parameter_bounds,
 )
-from .kernels import LAMBERT, largest_residuals, shading_gram
+from .kernels import largest_residuals
+from .normal_equations import kernel_mode, normal_equations, tangent_basis
 
 __all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis", "parameter_bounds",
            "predicted_values"]
 
 LOG_N_RANGE = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
-
-
-def tangent_basis(direction):
-    """Two unit vectors perpendicular to ``direction`` and to each other."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(direction[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = np.cross(direction, helper)
-    t1 /= np.linalg.norm(t1)
-    return t1, np.cross(direction, t1)
 
 
 @dataclass(frozen=True)
@@ -176,92 +168,6 @@ def _linear_solve(values, d, s, weights, rss_only=False):
     return coefficients
 
 
-# Columns of the basis matrix B (see photofit.fit.kernels.shading_gram): the derivatives of
-# d and s, then d, 1 and s themselves: ("dd1", "dd2", "ds1", "ds2", "ds_logn", "d", "one",
-# "s", "dd_logn") for a specular family (dd_logn: the rough-coated diffuse's slot derivative,
-# 0 for the others), ("dd1", "dd2", "d", "one") for Lambert.
-
-
-def _statistics(values, normals, view, light, shininess, weights, lobe="phong"):
-    """Gram matrix of [B, I] (weighted): everything the normal equations need, in one pass.
-
-    Every channel's Jacobian is B times a small matrix of the coefficients (see
-    :func:`_normal_equations`), so the pixels are visited once per evaluation, by
-    :func:`photofit.fit.kernels.shading_gram`.
-    """
-    t1, t2 = tangent_basis(light)
-    mode = _mode(shininess, lobe)
-    uniform = np.all(weights == 1.0)
-    gram = shading_gram(values, normals, view, light, t1, t2,
-                        1.0 if shininess is None else float(shininess), mode,
-                        np.empty(0) if uniform else np.ascontiguousarray(weights, np.float64))
-    return gram, (4 if shininess is None else 9)
-
-
-def _channel_maps(coefficients, specular):
-    """Per channel c: the matrix M_c with J_c = B @ M_c, and the parameters J_c's columns are.
-
-    Returns ``linear`` (the columns d, 1, (s) of B), ``mix`` (3, k, q) and ``index`` (3, q).
-    """
-    k = 9 if specular else 4
-    shared = 3 if specular else 2
-    per_channel = 3 if specular else 2
-    linear = np.array([5, 6, 7] if specular else [2, 3])
-    mix = np.zeros((3, k, shared + per_channel))
-    index = np.zeros((3, shared + per_channel), np.int64)
-    for c in range(3):
-        x = coefficients[:, c]
-        mix[c, 0, 0] = mix[c, 1, 1] = x[0]  # rho * dd
-        if specular:
-            mix[c, 2, 0] = mix[c, 3, 1] = mix[c, 4, 2] = x[2]  # sigma * ds
-            mix[c, 8, 2] = x[0]  # rho * dd/dlog n (the rough-coated diffuse)
-        for j, column in enumerate(linear):
-            mix[c, column, shared + j] = 1.0
-        index[c] = list(range(shared)) + [shared + per_channel * c + j
-                                          for j in range(per_channel)]
-    return linear, mix, index
-
-
-def _mode(shininess, lobe):
-    """The kernels' mode of a lobe family (:func:`photofit.lobes.family_mode`: Phong 1,
-    Blinn 2, the microfacet families with their diffuse lobe)."""
-    return LAMBERT if shininess is None else family_mode(lobe)
-
-
-def _normal_equations(values, normals, view, light, shininess, coefficients,
-                      weights, lobe="phong", censored=None):
-    """Residual cost, J^T W J and J^T W r of the current parameters.
-
-    ``censored`` (:class:`photofit.fit.bounds.Censored`) adds the clipped pixels' terms.
-    """
-    specular = shininess is not None
-    gram, k = _statistics(values, normals, view, light, shininess, weights, lobe)
-    basis_gram = gram[:k, :k]
-    linear, mix, index = _channel_maps(coefficients, specular)
-    size = int(index.max()) + 1
-    jtj = np.zeros((size, size))
-    jtr = np.zeros(size)
-    cost = 0.0
-    for c in range(3):
-        x = coefficients[:, c]
-        b_dot_i = gram[:k, k + c]
-        model_dot_i = x @ b_dot_i[linear]
-        model_dot_model = x @ basis_gram[np.ix_(linear, linear)] @ x
-        cost += float(gram[k + c, k + c] - 2.0 * model_dot_i + model_dot_model)
-        residual_dot_b = b_dot_i - basis_gram[:, linear] @ x
-        jtj[np.ix_(index[c], index[c])] += mix[c].T @ basis_gram @ mix[c]
-        jtr[index[c]] += mix[c].T @ residual_dot_b
-    cost = max(cost, 0.0)
-    if censored is not None and len(censored):
-        t1, t2 = tangent_basis(light)
-        extra = censored_normal_equations(censored, light, t1, t2,
-                                          1.0 if shininess is None else shininess,
-                                          _mode(shininess, lobe), coefficients, linear, mix,
-                                          index, size)
-        cost, jtj, jtr = cost + extra[0], jtj + extra[1], jtr + extra[2]
-    return cost, jtj, jtr
-
-
 def _unpack_step(step, specular):
     shared = 3 if specular else 2
     per_channel = 3 if specular else 2
@@ -293,7 +199,7 @@ def predicted_values(d, s, coefficients):
 def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345,
                    lobe="phong"):
     """Huber weights min(1, k s / |r|) of each pixel's largest residual, s = 1.4826 MAD."""
-    mode = _mode(shininess, lobe)
+    mode = kernel_mode(shininess, lobe)
     residual = np.empty(len(values))
     largest_residuals(np.ascontiguousarray(values), np.ascontiguousarray(normals),
                       np.ascontiguousarray(np.broadcast_to(view, np.shape(normals))), light,
@@ -379,7 +285,7 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     lower, upper = parameter_bounds(specular)
 
     def equations(light, shininess, coefficients):
-        return _normal_equations(values, normals, view, light, shininess, coefficients,
+        return normal_equations(values, normals, view, light, shininess, coefficients,
                                  weights, lobe, censored)
 
     damping = 1e-3
@@ -440,7 +346,7 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         bound_z[held] = state[held] * unbounded[held] / std  # > 0: past the bound
     plain_cost = cost if np.all(weights == prior) else np.nan
     if plain_rss and not np.all(weights == prior):
-        plain_cost = _normal_equations(values, normals, view, light, shininess,
+        plain_cost = normal_equations(values, normals, view, light, shininess,
                                        coefficients, prior, lobe, censored)[0]
     return ShadingFit(light, shininess, coefficients[0].copy(), coefficients[1].copy(),
                       coefficients[2].copy() if specular else None, covariance, cost,

@@ -1,0 +1,118 @@
+r"""The normal equations of the separable shading fit, assembled from one pass over the pixels.
+
+Every channel's Jacobian is the basis matrix B (the derivatives of d and s along the light's two
+tangent angles and log n, then d, 1 and s themselves; :func:`photofit.fit.kernels.shading_gram`)
+times a small matrix of the coefficients, :math:`J_c = B M_c`, so
+
+.. math::
+
+    J^T W J = \sum_c M_c^T (B^T W B) M_c, \qquad J^T W r = \sum_c M_c^T (B^T W I_c - B^T W B x_c)
+
+needs only the Gram matrix of [B, I]. Split from :mod:`photofit.fit.refine` (the
+Levenberg-Marquardt iteration that uses them) and used by :mod:`photofit.fit.covariance` too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..lobes import family_mode
+from .bounds import censored_normal_equations
+from .kernels import LAMBERT, shading_gram
+
+__all__ = ["tangent_basis", "shading_statistics", "channel_maps", "kernel_mode",
+           "normal_equations"]
+
+
+def tangent_basis(direction):
+    """Two unit vectors perpendicular to ``direction`` and to each other."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(direction[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = np.cross(direction, helper)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(direction, t1)
+
+
+# Columns of the basis matrix B (see photofit.fit.kernels.shading_gram): the derivatives of
+# d and s, then d, 1 and s themselves: ("dd1", "dd2", "ds1", "ds2", "ds_logn", "d", "one",
+# "s", "dd_logn") for a specular family (dd_logn: the rough-coated diffuse's slot derivative,
+# 0 for the others), ("dd1", "dd2", "d", "one") for Lambert.
+
+
+def shading_statistics(values, normals, view, light, shininess, weights, lobe="phong"):
+    """Gram matrix of [B, I] (weighted): everything the normal equations need, in one pass.
+
+    Every channel's Jacobian is B times a small matrix of the coefficients (see
+    :func:`normal_equations`), so the pixels are visited once per evaluation, by
+    :func:`photofit.fit.kernels.shading_gram`.
+    """
+    t1, t2 = tangent_basis(light)
+    mode = kernel_mode(shininess, lobe)
+    uniform = np.all(weights == 1.0)
+    gram = shading_gram(values, normals, view, light, t1, t2,
+                        1.0 if shininess is None else float(shininess), mode,
+                        np.empty(0) if uniform else np.ascontiguousarray(weights, np.float64))
+    return gram, (4 if shininess is None else 9)
+
+
+def channel_maps(coefficients, specular):
+    """Per channel c: the matrix M_c with J_c = B @ M_c, and the parameters J_c's columns are.
+
+    Returns ``linear`` (the columns d, 1, (s) of B), ``mix`` (3, k, q) and ``index`` (3, q).
+    """
+    k = 9 if specular else 4
+    shared = 3 if specular else 2
+    per_channel = 3 if specular else 2
+    linear = np.array([5, 6, 7] if specular else [2, 3])
+    mix = np.zeros((3, k, shared + per_channel))
+    index = np.zeros((3, shared + per_channel), np.int64)
+    for c in range(3):
+        x = coefficients[:, c]
+        mix[c, 0, 0] = mix[c, 1, 1] = x[0]  # rho * dd
+        if specular:
+            mix[c, 2, 0] = mix[c, 3, 1] = mix[c, 4, 2] = x[2]  # sigma * ds
+            mix[c, 8, 2] = x[0]  # rho * dd/dlog n (the rough-coated diffuse)
+        for j, column in enumerate(linear):
+            mix[c, column, shared + j] = 1.0
+        index[c] = list(range(shared)) + [shared + per_channel * c + j
+                                          for j in range(per_channel)]
+    return linear, mix, index
+
+
+def kernel_mode(shininess, lobe):
+    """The kernels' mode of a lobe family (:func:`photofit.lobes.family_mode`: Phong 1,
+    Blinn 2, the microfacet families with their diffuse lobe)."""
+    return LAMBERT if shininess is None else family_mode(lobe)
+
+
+def normal_equations(values, normals, view, light, shininess, coefficients,
+                      weights, lobe="phong", censored=None):
+    """Residual cost, J^T W J and J^T W r of the current parameters.
+
+    ``censored`` (:class:`photofit.fit.bounds.Censored`) adds the clipped pixels' terms.
+    """
+    specular = shininess is not None
+    gram, k = shading_statistics(values, normals, view, light, shininess, weights, lobe)
+    basis_gram = gram[:k, :k]
+    linear, mix, index = channel_maps(coefficients, specular)
+    size = int(index.max()) + 1
+    jtj = np.zeros((size, size))
+    jtr = np.zeros(size)
+    cost = 0.0
+    for c in range(3):
+        x = coefficients[:, c]
+        b_dot_i = gram[:k, k + c]
+        model_dot_i = x @ b_dot_i[linear]
+        model_dot_model = x @ basis_gram[np.ix_(linear, linear)] @ x
+        cost += float(gram[k + c, k + c] - 2.0 * model_dot_i + model_dot_model)
+        residual_dot_b = b_dot_i - basis_gram[:, linear] @ x
+        jtj[np.ix_(index[c], index[c])] += mix[c].T @ basis_gram @ mix[c]
+        jtr[index[c]] += mix[c].T @ residual_dot_b
+    cost = max(cost, 0.0)
+    if censored is not None and len(censored):
+        t1, t2 = tangent_basis(light)
+        extra = censored_normal_equations(censored, light, t1, t2,
+                                          1.0 if shininess is None else shininess,
+                                          kernel_mode(shininess, lobe), coefficients, linear, mix,
+                                          index, size)
+        cost, jtj, jtr = cost + extra[0], jtj + extra[1], jtr + extra[2]
+    return cost, jtj, jtr
