@@ -90,3 +90,20 @@ def test_the_maths_imports_no_io_opengl_or_cli():
                     "cli")) or any(
                     heavy in name for heavy in ("OpenGL", "pyrender", "cv2"))
                 assert not bad, f"{path.relative_to(PACKAGE)} imports {name}"
+
+
+MAX_MODULE_LINES = 450
+
+
+def test_no_module_is_over_450_lines_without_saying_why():
+    """#14: a module over 450 lines says why in its docstring (the phrase "450 lines")."""
+    too_long = []
+    for path in sorted([*PACKAGE.rglob("*.py"),
+                        *ROOT.joinpath("cli").glob("*.py")]):
+        source = path.read_text()
+        if source.count("\n") <= MAX_MODULE_LINES:
+            continue
+        docstring = ast.get_docstring(ast.parse(source)) or ""
+        if "450 lines" not in docstring:
+            too_long.append(f"{path.relative_to(ROOT)} ({source.count(chr(10))} lines)")
+    assert not too_long, "over 450 lines with no reason in the docstring: " + ", ".join(too_long)
