@@ -22,7 +22,7 @@ from .bounds import Censored
 from .covariance import cluster_robust_covariance, lack_of_fit_covariance, positive_part
 from .describe import describe
 from .diagnostics import clip_noise, fit_warnings, misfit_weight, residual_structure
-from .gain import fit_gain
+from .gain_keep import fit_gain
 from .lambert import fit_lambert
 from .microfacet import is_microfacet, roughness_block
 from .refine import initial_shininess, refine
@@ -112,7 +112,7 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     gain_basis : (P,) array, optional
         q of :func:`photofit.fit.gain.gain_basis` per pixel: a vignetting gain 1 + a q is
         profiled and kept where BIC favours it and it leaves the residuals unstructured
-        (:func:`photofit.fit.gain.fit_gain`); its uncertainty enters every interval.
+        (:func:`photofit.fit.gain_keep.fit_gain`); its uncertainty enters every interval.
 
     Returns
     -------
