@@ -315,8 +315,10 @@ def test_a_mitsuba_rough_plastic_set_with_a_black_level_and_no_sidecar(tmp_path)
     """GGX rough plastic (not the notes' model), 8-bit sRGB with a black level of 0.02, the
     sphere from the mask. The sRGB check does not pass on it (the lobes miss the shading) and
     the exponent is not the same over the disc and at its centre (1.82, 1.88): sRGB assumed,
-    not the power law of 1.8 that put the lights 2.2 deg off. The refined sphere would move 1
-    px (the radius, absorbing the coated diffuse's fall-off): kept as found."""
+    not the power law of 1.8 that put the lights 2.2 deg off. The set's model choice finds GGX
+    (with the rough-coated diffuse); under the notes' lobes the refined sphere moved 1 px (the
+    radius absorbing the coated diffuse's fall-off) and was kept as found, now it moves 0.08 px
+    and is used."""
     pytest.importorskip("mitsuba")
     folder = tmp_path / "mitsuba"
     run = subprocess.run([PHOTOFIT, "synth", "--renderer", "mitsuba", "--bsdf", "roughplastic",
@@ -328,6 +330,9 @@ def test_a_mitsuba_rough_plastic_set_with_a_black_level_and_no_sidecar(tmp_path)
     (folder / "photofit.json").unlink()
     result = calibrate_light_set(folder)
     assert result["tone"]["choice"].curve == "srgb", result["tone"]["choice"]
-    assert "kept as found" in result["geometry"].source
+    assert result["fit"]["model"] == "ggx"
+    assert "refined on the set's shading" in result["geometry"].source
     errors = result["angle_errors_deg"]
-    assert np.median(errors) <= 0.2 and errors.max() <= 0.35, errors  # measured 0.117 / 0.231
+    # measured 0.0105 / 0.0211 deg (under Phong/Blinn: 0.117 / 0.231; each image alone with the
+    # single-image fitter's GGX: 0.0495 / 0.0563)
+    assert np.median(errors) <= 0.03 and errors.max() <= 0.06, errors

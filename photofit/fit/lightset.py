@@ -254,7 +254,11 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         (:data:`photofit.lobes.FAMILIES`: "lambert", "phong", "blinn", "ggx", "beckmann",
         "ggx-lambert", "beckmann-lambert"), or "auto" (the lowest BIC of Lambert and the
         candidates of :data:`photofit.fit.select.CANDIDATES`: Phong, GGX and Beckmann with
-        the rough-coated diffuse) or "auto-all" (all of them).
+        the rough-coated diffuse) or "auto-all" (all of them). With ``fit_gamma``, "auto"
+        compares the notes' Lambert and Phong only: the rough-coated diffuse's fall-off
+        trades with the tone curve (a linear 16-bit set with a stand, decoded as sRGB, was
+        fitted better by GGX than by its own Phong, and the set's tone rule took sRGB), so
+        a microfacet family with a fitted gamma is taken only when asked (``--model ggx``).
     lights, intensities : (K, 3) arrays, optional
         Known light directions and RGB intensities (both, or neither: then they are estimated).
     fit_gamma : bool
@@ -326,6 +330,8 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     if fit_gamma:  # m^(1/gamma) is steep at 0: only pixels the first estimate lights
         used = used & (np.einsum("pi,ki->kp", normals, lights) > 0.05)
     names = ("lambert", *CANDIDATES[model]) if model.startswith("auto") else (model,)
+    if fit_gamma and model == "auto":  # the notes' families: see the docstring's ``model``
+        names = ("lambert", "phong")
     data = [values, normals, view, known, fit_gamma, robust, sphere]
     # the model, and the pixels that are not the sphere's, with the sphere as given; then the
     # sphere refined (a stand in front of it would pull it)
