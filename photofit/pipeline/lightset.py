@@ -1,25 +1,18 @@
-"""A light set on disk to the joint fit and back: geometry, sampled pixels, tone curve.
+"""A light set on disk to the joint fit and back: calibrate its lights, or fit it with known ones.
 
-The sphere comes from photofit's sidecar (``photofit.json``: camera, centre, radius), else from
-a mask (a circle fitted to its outline), else it is detected once on the whole set
-(:func:`photofit.geometry.detect_sphere_in_images`: the per-pixel maximum lights every visible
-part of the disc). Each image is read once, in a thread pool (the decoders release the GIL, and
-the order of the results is that of the files, so any number of threads gives the same bytes),
-and only an even sample of at most ``max_pixels`` sphere pixels is kept: a 96-image set of
-612x512 frames then takes tens of megabytes, not gigabytes.
+:func:`calibrate_light_set` (``photofit lights``) and :func:`fit_light_set` (``photofit fit
+DIR``) decide the tone curve, read the set's geometry and sampled sphere pixels
+(:mod:`photofit.pipeline.set_samples`), run the joint fit (:func:`photofit.fit.lightset.fit_set`)
+and return what :mod:`photofit.pipeline.lightset_output` writes (re-exported here).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 
-from .. import __version__
-from ..camera import OrthographicCamera, camera_from_dict
 from ..errors import PhotofitError
 from ..fit import fit_surface
 from ..fit.chrome import chrome_blob
@@ -28,142 +21,13 @@ from ..fit.lights import angle_errors_deg
 from ..fit.lightset import fit_set
 from ..fit.sphere_refine import SphereModel
 from ..fit.tone_choice import ToneChoice, apply_tone_curve, decide_tone_curve, set_tone
-from ..geometry import detect_sphere, detect_sphere_in_images, sphere_from_circle, sphere_surface
 from ..io.diligent import read_light_set
-from ..io.files import check_number, read_json_object
-from ..io.images import _limits, read_image, read_mask
 from ..stereo.material import material_with_jackknife
-from . import read_set_images
+from .lightset_output import lights_json, set_sidecar, sphere_mask
+from .set_samples import SATURATION, SetSamples, read_set_samples, set_geometry, sidecar_image
 
 __all__ = ["set_geometry", "read_set_samples", "SetSamples", "calibrate_light_set",
            "fit_light_set", "lights_json", "set_sidecar", "sphere_mask", "SATURATION"]
-
-#: Stored values at or above this fraction of the range are clipped (censored, left out).
-SATURATION = 0.99
-
-
-@dataclass(frozen=True)
-class SetGeometry:
-    camera: object
-    centre: np.ndarray
-    radius: float
-    source: str
-    mask: np.ndarray | None
-    sidecar: dict | None
-
-
-@dataclass(frozen=True)
-class SetSamples:
-    """The sampled sphere pixels of every image: stored values (K, P, 3), clipped (K, P)."""
-
-    values: np.ndarray
-    clipped: np.ndarray
-    surface: object
-    bit_depth: int
-
-
-def _read(path):
-    return read_image(path)
-
-
-def set_geometry(light_set, detect=False, jobs=None):
-    """The camera and the sphere of a light set (see the module docstring)."""
-    mask = read_mask(light_set.mask_path) if light_set.mask_path else None
-    sidecar_path = os.path.join(light_set.folder, "photofit.json")
-    if os.path.exists(sidecar_path) and not detect:
-        sidecar = read_json_object(sidecar_path)
-        try:
-            camera = camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera")
-            centre = np.asarray(sidecar["geometry"]["centre_camera"], float)
-            radius = float(sidecar["geometry"]["radius"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise PhotofitError(f"{sidecar_path}: not a photofit light-set sidecar ({exc})") \
-                from None
-
-        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
-            raise PhotofitError(f"{sidecar_path}: geometry.centre_camera: expected 3 finite "
-                                f"numbers, got {sidecar['geometry']['centre_camera']!r:.60}")
-        check_number(f"{sidecar_path}: geometry.radius", radius, 0, 1e6, low_open=True)
-        if camera.width * camera.height > _limits["max_pixels"]:
-            raise PhotofitError(f"{sidecar_path}: camera: {camera.width}x{camera.height} is more "
-                                f"than the limit of {_limits['max_pixels']:,} pixels (max_pixels)")
-        if mask is not None and mask.shape != camera.shape:
-            raise PhotofitError(f"{light_set.mask_path}: mask is {mask.shape[1]}x"
-                                f"{mask.shape[0]}, the images {camera.width}x{camera.height}")
-        return SetGeometry(camera, centre, radius, "photofit.json", mask, sidecar)
-    first, _ = _read(light_set.image_path(0))
-    height, width = first.shape[:2]
-    if mask is not None and mask.shape != (height, width):
-        raise PhotofitError(f"{light_set.mask_path}: mask is {mask.shape[1]}x{mask.shape[0]}, "
-                            f"the images {width}x{height}")
-    if mask is not None and not detect:
-        circle, source = detect_sphere(mask), f"circle fitted to {light_set.mask_path}"
-    else:
-        paths = [light_set.image_path(k) for k in range(len(light_set.filenames))]
-        with ThreadPoolExecutor(max_workers=jobs or 2) as pool:
-            images = (image for image, _ in pool.map(_read, paths))
-            circle = detect_sphere_in_images(images, mask=mask)
-        source = "detected on the set"
-    camera = OrthographicCamera(width, height, 1.0, 1.0)
-    centre, radius = sphere_from_circle(camera, circle)
-    # a sphere detected in spite of a sidecar: its image block (the encoding) still holds
-    image = read_json_object(sidecar_path).get("image") if os.path.exists(sidecar_path) \
-        else None
-    return SetGeometry(camera, np.asarray(centre, float), float(radius),
-                       f"{source}: centre ({circle.u:.2f}, {circle.v:.2f}) px, radius "
-                       f"{circle.radius:.2f} px", mask,
-                       {"image": image} if isinstance(image, dict) else None)
-
-
-def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=None,
-                     profile=None, surface=None):
-    """Read every image once and keep its values at an even sample of the sphere's pixels.
-
-    ``max_pixels=None`` keeps every sphere pixel (the chrome fit needs the highlight's
-    neighbourhood at full resolution). With a calibration ``profile`` the values are its
-    linear ones (tone curve, black level, colour, vignetting undone) and its clipped mask.
-    A ``surface`` (e.g. a normal map's, :mod:`photofit.pipeline.mapset`) replaces the sphere.
-    """
-    camera = geometry.camera
-    if surface is None:
-        surface = sphere_surface(camera, geometry.centre, geometry.radius, geometry.mask,
-                                 edge_margin_px=1.5)
-    if max_pixels is not None and len(surface.pixels) > max_pixels:
-        step = int(np.ceil(len(surface.pixels) / max_pixels))
-        keep = np.zeros(len(surface.pixels), bool)
-        keep[::step] = True
-        surface = surface.select(keep)
-    count = len(light_set.filenames)
-    values = np.empty((count, len(surface.pixels), 3), np.float32)
-    clipped = np.empty((count, len(surface.pixels)), bool)
-    depths = set()
-
-    def one(path, image, bit_depth):
-        if profile is not None:
-            linear, clipped_image = profile.apply(image, where=path)
-            return (surface.values(linear).astype(np.float32),
-                    surface.values(clipped_image[..., None])[:, 0]), bit_depth
-        return (image, None), bit_depth  # the kept pixels only: surface.values(frame)
-
-    # without a profile only the kept pixels are converted to float (the same values)
-    images = read_set_images(light_set, camera.shape, "the set's", one, jobs or 2,
-                             pixels=None if profile is not None else surface.pixels)
-    for index, ((picked, flags), bit_depth) in enumerate(images):
-        values[index] = picked
-        if flags is not None:
-            clipped[index] = flags
-        else:
-            clipped[index] = (np.any(picked >= SATURATION, axis=1) if bit_depth != 32
-                              else np.zeros(len(picked), bool))
-        depths.add(bit_depth)
-        if progress is not None:
-            progress(index + 1, count)
-    return SetSamples(values, clipped, surface, max(depths))
-
-
-def _sidecar_image(geometry):
-    return (geometry.sidecar or {}).get("image") if geometry.sidecar else None
-
 
 def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mask_path=None,
                         detect=False, list_path=None, jobs=None, progress=None,
@@ -344,91 +208,10 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
             "tone_curve": tone}
 
 
-def lights_json(result):
-    """The JSON result of a calibration (``schema`` ``photofit.lights``)."""
-    def vec(v):
-        return [float(x) for x in v]
-
-    fit, tone = result["fit"], result["tone"]
-    images = []
-    for k, name in enumerate(result["filenames"]):
-        entry = {"file": name, "direction": vec(result["directions"][k]),
-                 "intensity": vec(result["intensities"][k]) if result["intensity_measured"][k]
-                 else None, "intensity_measured": bool(result["intensity_measured"][k])}
-        if fit is not None:
-            entry.update(angle_std_deg=float(fit["angle_std_deg"][k]),
-                         cone95_deg=float(fit["cone95_deg"][k]))
-        if "angle_errors_deg" in result:
-            entry["angle_error_deg"] = float(result["angle_errors_deg"][k])
-        images.append(entry)
-    data = {"schema": "photofit.lights", "schema_version": 1, "images": images,
-            "intensity_scale": "relative: the products I_i kd C_s over their largest value "
-                               "(one image fixes only products with the sphere's albedo)",
-            "tone_curve": {"curve": "gamma" if tone["choice"].estimated else
-                           tone["choice"].curve, "source": tone["choice"].source,
-                           **({"gamma": tone["gamma"], "gamma_std": tone["gamma_std"],
-                               "gamma_ci95": tone["gamma_ci95"]} if "gamma" in tone else
-                              ({"gamma": tone["choice"].gamma} if tone["choice"].gamma
-                               else {}))},
-            "sphere": {"source": result["geometry"].source,
-                       "centre_camera": vec(result["geometry"].centre),
-                       "radius": float(result["geometry"].radius)},
-            "metrics": {"images": len(images), "pixels_per_image": result["pixels"]}}
-    if fit is not None:
-        data["model"] = fit["model"]
-        data["model_selection"] = fit["model_selection"]
-        data["material"] = {"specular_over_diffuse": vec(fit["sigma"]),
-                            "specular_over_diffuse_std": vec(fit["sigma_std"]),
-                            "shininess": {"value": fit["shininess"],
-                                          "std": fit["shininess_std"]},
-                            "ambient": vec(fit["alpha"]), "ambient_std": vec(fit["alpha_std"])}
-        if fit.get("roughness") is not None:  # a microfacet lobe: shininess holds 1/alpha
-            data["material"]["roughness"] = {"alpha": fit["roughness"],
-                                             "std": fit["roughness_std"],
-                                             "note": "shininess holds the slot 1/alpha"}
-        data["metrics"].update(residual_rmse=fit["residual_rmse"],
-                               fit_time_s=fit["fit_time_s"])
-    else:
-        data["model"] = "chrome"
-    if "angle_errors_deg" in result:
-        errors = result["angle_errors_deg"]
-        data["against_listed"] = {"median_deg": float(np.median(errors)),
-                                  "max_deg": float(np.max(errors))}
-        if "alone_errors_deg" in result:
-            alone = result["alone_errors_deg"]
-            data["against_listed"].update(alone_median_deg=float(np.nanmedian(alone)),
-                                          alone_max_deg=float(np.nanmax(alone)))
-    return data
-
-
-def set_sidecar(result):
-    """``photofit.json`` of the calibrated set: camera, sphere, and the tone curve found."""
-    geometry, tone = result["geometry"], result["tone"]
-    image = {"bit_depth": int(result["bit_depth"])}
-    if "gamma" in tone:
-        image.update(encoding="gamma", gamma=float(tone["gamma"]))
-    else:
-        image["encoding"] = tone["choice"].curve
-        if tone["choice"].gamma:
-            image["gamma"] = float(tone["choice"].gamma)
-    return {"schema": "photofit.lightset", "schema_version": 1,
-            "camera": geometry.camera.to_dict(),
-            "geometry": {"type": "sphere", "centre_camera": [float(c) for c in geometry.centre],
-                         "radius": float(geometry.radius)},
-            "image": image, "made_by": f"photofit {__version__} lights"}
-
-
-def sphere_mask(result):
-    """The (H, W) bool disc of the sphere (within the given mask), for ``mask.png``."""
-    geometry = result["geometry"]
-    return sphere_surface(geometry.camera, geometry.centre, geometry.radius, geometry.mask,
-                          edge_margin_px=0.0).mask
-
-
 def _choice(tone_curve, geometry, gamma, profile):
     """The tone curve to undo: the shared rule, or none left after a calibration profile."""
     if profile is None:
-        return decide_tone_curve(tone_curve, _sidecar_image(geometry), gamma)
+        return decide_tone_curve(tone_curve, sidecar_image(geometry), gamma)
     if tone_curve is not None:
         raise PhotofitError("tone_curve: the calibration profile undoes the tone curve already")
     return ToneChoice("linear", None, "undone by the calibration profile")

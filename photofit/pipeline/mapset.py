@@ -24,7 +24,7 @@ from ..geometry_normals import normal_map_surface
 from ..io.files import read_json_object
 from ..io.images import read_image, read_mask
 from ..io.normalmap import read_normal_map
-from .lightset import SetGeometry
+from .set_samples import SetGeometry
 
 __all__ = ["map_geometry"]
 
