@@ -12,7 +12,7 @@ SHADING_MODES = ("flat", "gouraud", "phong")
 CULL_MODES = ("none", "back", "front")
 #: photofit.fit.MODELS.
 MODELS = ("auto", "lambert", "phong", "blinn", "ggx", "beckmann", "ggx-lambert",
-          "beckmann-lambert", "auto-all")
+          "beckmann-lambert", "gltf", "auto-all")
 #: photofit.fit.lightset.SET_MODELS (the single-image fitter's, photofit.fit.MODELS).
 SET_MODELS = MODELS
 #: photofit.calibrate.tone.TONE_CURVES.

@@ -252,9 +252,9 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     model : str
         One of :data:`SET_MODELS`, the single-image fitter's: a family of the lobe registry
         (:data:`photofit.lobes.FAMILIES`: "lambert", "phong", "blinn", "ggx", "beckmann",
-        "ggx-lambert", "beckmann-lambert"), or "auto" (the lowest BIC of Lambert and the
-        candidates of :data:`photofit.fit.select.CANDIDATES`: Phong, GGX and Beckmann with
-        the rough-coated diffuse) or "auto-all" (all of them). With ``fit_gamma``, "auto"
+        "ggx-lambert", "beckmann-lambert", "gltf"), or "auto" (the lowest BIC of Lambert and
+        the candidates of :data:`photofit.fit.select.CANDIDATES`: Phong, GGX and Beckmann with
+        the rough-coated diffuse, glTF) or "auto-all" (all of them). With ``fit_gamma``, "auto"
         compares the notes' Lambert and Phong only: the rough-coated diffuse's fall-off
         trades with the tone curve (a linear 16-bit set with a stand, decoded as sRGB, was
         fitted better by GGX than by its own Phong, and the set's tone rule took sRGB), so

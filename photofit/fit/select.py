@@ -9,13 +9,14 @@ with m observations and k free parameters (parameters at a bound not counted). T
 wins; under ``"auto"`` a lobe is then kept only if its highlight is measurable
 (:func:`_highlight_matters`), otherwise the Lambert fit is.
 
-**Phong first.** Under ``"auto"`` the microfacet families (GGX, Beckmann) are fitted only when
-Phong's fit leaves a misfit for them to explain (:func:`families_not_fitted`): when Phong's
-residuals are not structured in the sense of the ``residuals_structured`` warning
+**Phong first.** Under ``"auto"`` the microfacet families (GGX, Beckmann, glTF) are fitted
+only when Phong's fit leaves a misfit for them to explain (:func:`families_not_fitted`): when
+Phong's residuals are not structured in the sense of the ``residuals_structured`` warning
 (:mod:`photofit.fit.diagnostics`: their 8x8-block means at most :data:`STRUCTURED_RATIO` times
 what the noise floor measured in the image leaves, or their RMS at most :data:`MISFIT_FLOOR` of
 the brightest value), the data hold nothing a lobe of another shape could describe better than
-noise, and a Phong capture does not pay for two more refinements (about half of a fit's time).
+noise, and a Phong capture does not pay for three more refinements (more than half of a fit's
+time).
 Without a measured noise floor (no pixel positions, a noise-free float render) every family is
 fitted. ``"auto-all"`` always fits every family.
 """
@@ -34,19 +35,20 @@ __all__ = ["MODELS", "CANDIDATES", "MIN_LOBE_PIXELS", "select_model", "families_
 #: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
 #: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
 #: "ggx" and "beckmann" are Cook-Torrance with the rough-coated diffuse (Mitsuba's rough
-#: plastic), "ggx-lambert" and "beckmann-lambert" the same lobes beside Lambert
-#: (:mod:`photofit.lobes`, :mod:`photofit.fit.microfacet`).
+#: plastic), "ggx-lambert" and "beckmann-lambert" the same lobes beside Lambert, "gltf" the
+#: glTF metallic-roughness dielectric as pyrender shades it (:mod:`photofit.lobes.gltf`) beside
+#: Lambert (:mod:`photofit.lobes`, :mod:`photofit.fit.microfacet`).
 MODELS = ("auto", "lambert", "phong", "blinn", "ggx", "beckmann", "ggx-lambert",
-          "beckmann-lambert", "auto-all")
+          "beckmann-lambert", "gltf", "auto-all")
 #: The lobe families each model fits (beside Lambert under "auto*").
-CANDIDATES = {"auto": ["phong", "ggx", "beckmann"],
+CANDIDATES = {"auto": ["phong", "ggx", "beckmann", "gltf"],
               "auto-all": ["phong", "blinn", "ggx", "beckmann", "ggx-lambert",
-                           "beckmann-lambert"],
+                           "beckmann-lambert", "gltf"],
               **{name: [name] for name in MODELS if name not in ("auto", "auto-all", "lambert")}}
 #: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
 MIN_LOBE_PIXELS = 4
 #: The families "auto" fits only when Phong's residuals are structured (module docstring).
-AFTER_PHONG = ("ggx", "beckmann")
+AFTER_PHONG = ("ggx", "beckmann", "gltf")
 
 _SELECTION_NOTE = ("lowest BIC (parameters at a bound not counted); Phong only when its "
                    "highlight is also measurable: peak specular term above 0.5% of the "
