@@ -27,8 +27,9 @@ def vector3(text):
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected three numbers like 0.3,0.5,0.8, got {text!r}")
     if max(abs(v) for v in values) > LARGEST:
-        raise argparse.ArgumentTypeError(f"{text!r}: each number must be at most {LARGEST:g} "
-                                         "in magnitude")
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: each number must be at most {LARGEST:g} in magnitude"
+        )
     return values
 
 
@@ -70,8 +71,9 @@ def number(low=-LARGEST, high=LARGEST, low_open=False):
             raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
         if not (low < value if low_open else low <= value) or value > high:
             bracket = "(" if low_open else "["
-            raise argparse.ArgumentTypeError(f"must be in {bracket}{low:g}, {high:g}], got "
-                                             f"{text!r}")
+            raise argparse.ArgumentTypeError(
+                f"must be in {bracket}{low:g}, {high:g}], got {text!r}"
+            )
         return value
 
     parse.__name__ = "number"
@@ -109,8 +111,9 @@ def image_size(text):
     if len(values) == 1:
         values = values * 2
     if len(values) != 2 or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"expected a size like 512 or 640x480 (>= 1 pixel), "
-                                         f"got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected a size like 512 or 640x480 (>= 1 pixel), got {text!r}"
+        )
     return tuple(values)
 
 
@@ -136,8 +139,9 @@ def int_list(text, high=10**6, longest=64):
     if not values or min(values) < 1:
         raise argparse.ArgumentTypeError(f"expected whole numbers like 256,512, got {text!r}")
     if max(values) > high or len(values) > longest:
-        raise argparse.ArgumentTypeError(f"at most {longest} numbers, each at most {high:,}, "
-                                         f"got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"at most {longest} numbers, each at most {high:,}, got {text!r}"
+        )
     return values
 
 
@@ -158,8 +162,9 @@ def name_list(valid):
         names = [p.strip() for p in text.split(",") if p.strip()]
         bad = [n for n in names if n not in valid]
         if not names or bad:
-            raise argparse.ArgumentTypeError(f"unknown {', '.join(bad) or 'empty list'} "
-                                             f"(valid: {', '.join(valid)})")
+            raise argparse.ArgumentTypeError(
+                f"unknown {', '.join(bad) or 'empty list'} (valid: {', '.join(valid)})"
+            )
         return names
 
     return parse
@@ -174,14 +179,18 @@ def float_list(count=None, low=-LARGEST, high=LARGEST, longest=1000):
             values = [float(p) for p in text.split(",")]
         except ValueError:
             values = []
-        if not values or not all(math.isfinite(v) for v in values) or (
-                count is not None and len(values) != count) or len(values) > longest:
+        if (
+            not values
+            or not all(math.isfinite(v) for v in values)
+            or (count is not None and len(values) != count)
+            or len(values) > longest
+        ):
             what = f"{count} numbers" if count else "numbers"
-            raise argparse.ArgumentTypeError(f"expected {what} separated by commas, "
-                                             f"got {text!r}")
+            raise argparse.ArgumentTypeError(f"expected {what} separated by commas, got {text!r}")
         if min(values) < low or max(values) > high:
-            raise argparse.ArgumentTypeError(f"each number must be in [{low:g}, {high:g}], "
-                                             f"got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"each number must be in [{low:g}, {high:g}], got {text!r}"
+            )
         return values
 
     return parse
@@ -206,6 +215,11 @@ def add_output_arguments(parser, metavar, help, force_help, required=True):
 def add_jobs_argument(parser, what):
     """``--jobs N``: threads for the independent per-image work ``what`` (default: the cores
     there are). Any N gives the same bytes."""
-    parser.add_argument("--jobs", type=whole_number(1, 256), default=cores(), metavar="N",
-                        help=f"threads for {what} (default: the {cores()} cores there are; "
-                             "any number gives the same results)")
+    parser.add_argument(
+        "--jobs",
+        type=whole_number(1, 256),
+        default=cores(),
+        metavar="N",
+        help=f"threads for {what} (default: the {cores()} cores there are; "
+        "any number gives the same results)",
+    )

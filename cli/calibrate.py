@@ -13,91 +13,138 @@ from .arguments import add_output_arguments, finite_float, float_list, number
 
 def add_parser(commands):
     p = commands.add_parser(
-        "calibrate", help="make a photometric calibration profile of a camera",
+        "calibrate",
+        help="make a photometric calibration profile of a camera",
         description="Estimate the camera's tone curve (given, a gamma from a bracket, or a "
-                    "response curve by Debevec or Robertson), black and saturation levels, "
-                    "vignetting (flat field), colour (ColorChecker: white balance and a 3x3 "
-                    "matrix, with ΔE2000 on the chart) and the light (the chart's white patches "
-                    "and a calibration sphere), and write them as a JSON profile for "
-                    "`photofit fit --calib` and `photofit linearize`. Every stage is optional.",
+        "response curve by Debevec or Robertson), black and saturation levels, "
+        "vignetting (flat field), colour (ColorChecker: white balance and a 3x3 "
+        "matrix, with ΔE2000 on the chart) and the light (the chart's white patches "
+        "and a calibration sphere), and write them as a JSON profile for "
+        "`photofit fit --calib` and `photofit linearize`. Every stage is optional.",
         epilog="example: photofit calibrate --bracket capture.json --tone-curve response "
-               "--flat capture_flat.jpg --chart capture.jpg -o camera.json")
+        "--flat capture_flat.jpg --chart capture.jpg -o camera.json",
+    )
     tone = p.add_argument_group("tone curve")
-    tone.add_argument("--tone-curve", choices=("srgb", "gamma", "linear", "response"),
-                      help="srgb, gamma (--gamma, or estimated from --bracket), linear, or "
-                           "response (measured from --bracket); default: response with "
-                           "--bracket, else srgb for 8-bit frames and linear for 16-bit, float "
-                           "and RAW ones")
+    tone.add_argument(
+        "--tone-curve",
+        choices=("srgb", "gamma", "linear", "response"),
+        help="srgb, gamma (--gamma, or estimated from --bracket), linear, or "
+        "response (measured from --bracket); default: response with "
+        "--bracket, else srgb for 8-bit frames and linear for 16-bit, float "
+        "and RAW ones",
+    )
     tone.add_argument("--gamma", type=finite_float, help="a known gamma for --tone-curve gamma")
-    tone.add_argument("--bracket", nargs="+", metavar="FILE",
-                      help="frames of one scene at increasing exposure times (8-bit), or a "
-                           "capture's sidecar that lists its bracket")
-    tone.add_argument("--exposure-times", type=float_list(low=1e-9, high=1e5, longest=64),
-                      metavar="T,...",
-                      help="exposure time of each bracket frame, in seconds (default: from "
-                           "the sidecar or the files' EXIF)")
-    tone.add_argument("--response-method", choices=("robertson", "debevec"),
-                      default="robertson",
-                      help="OpenCV's response calibration (default robertson: on synthetic "
-                           "brackets it was the more accurate and stable of the two)")
+    tone.add_argument(
+        "--bracket",
+        nargs="+",
+        metavar="FILE",
+        help="frames of one scene at increasing exposure times (8-bit), or a "
+        "capture's sidecar that lists its bracket",
+    )
+    tone.add_argument(
+        "--exposure-times",
+        type=float_list(low=1e-9, high=1e5, longest=64),
+        metavar="T,...",
+        help="exposure time of each bracket frame, in seconds (default: from "
+        "the sidecar or the files' EXIF)",
+    )
+    tone.add_argument(
+        "--response-method",
+        choices=("robertson", "debevec"),
+        default="robertson",
+        help="OpenCV's response calibration (default robertson: on synthetic "
+        "brackets it was the more accurate and stable of the two)",
+    )
     levels = p.add_argument_group("levels")
     levels.add_argument("--dark", metavar="FILE", help="a frame with no light (black level)")
-    levels.add_argument("--black-level", type=finite_float, metavar="B",
-                        help="a known black level, fraction of the range")
-    levels.add_argument("--saturation-level", type=number(0, 1, low_open=True), metavar="S",
-                        help="stored value (fraction of the range) from which pixels count as "
-                             "clipped (default: from the bracket, else 0.95)")
+    levels.add_argument(
+        "--black-level",
+        type=finite_float,
+        metavar="B",
+        help="a known black level, fraction of the range",
+    )
+    levels.add_argument(
+        "--saturation-level",
+        type=number(0, 1, low_open=True),
+        metavar="S",
+        help="stored value (fraction of the range) from which pixels count as "
+        "clipped (default: from the bracket, else 0.95)",
+    )
     frames = p.add_argument_group("flat field, chart and light")
     frames.add_argument("--flat", metavar="FILE", help="a uniformly lit white frame (vignetting)")
     frames.add_argument("--chart", metavar="FILE", help="a frame showing a 24-patch ColorChecker")
-    frames.add_argument("--light-sphere", metavar="CAPTURE",
-                        help="a capture (image + sidecar) of a calibration sphere: the light's "
-                             "direction")
-    frames.add_argument("--chrome", action="store_true",
-                        help="the light sphere is a mirror (default: matte)")
-    frames.add_argument("--sphere-albedo", type=float_list(longest=3), metavar="A[,A,A]",
-                        help="the matte light sphere's known diffuse albedo (e.g. 0.9 for a "
-                             "white reference): the light's and the ambient's intensities "
-                             "from it, exactly (without it: from the chart, ambient counted in)")
+    frames.add_argument(
+        "--light-sphere",
+        metavar="CAPTURE",
+        help="a capture (image + sidecar) of a calibration sphere: the light's direction",
+    )
+    frames.add_argument(
+        "--chrome", action="store_true", help="the light sphere is a mirror (default: matte)"
+    )
+    frames.add_argument(
+        "--sphere-albedo",
+        type=float_list(longest=3),
+        metavar="A[,A,A]",
+        help="the matte light sphere's known diffuse albedo (e.g. 0.9 for a "
+        "white reference): the light's and the ambient's intensities "
+        "from it, exactly (without it: from the chart, ambient counted in)",
+    )
     add_output_arguments(p, "PROFILE", "the profile (JSON)", "replace an existing profile")
     p.set_defaults(run=run)
 
     q = commands.add_parser(
-        "linearize", help="apply a calibration profile to images or folders of them",
+        "linearize",
+        help="apply a calibration profile to images or folders of them",
         description="Correct every image with one calibration profile (no re-estimation): "
-                    "write NAME.exr (linear radiance), NAME_clipped.png (the clipped pixels) and, "
-                    "for a capture, NAME.json (its sidecar, now saying the image is linear).",
-        epilog="example: photofit linearize --calib camera.json shots/ -o linear/")
+        "write NAME.exr (linear radiance), NAME_clipped.png (the clipped pixels) and, "
+        "for a capture, NAME.json (its sidecar, now saying the image is linear).",
+        epilog="example: photofit linearize --calib camera.json shots/ -o linear/",
+    )
     q.add_argument("inputs", nargs="+", metavar="IMAGE_OR_FOLDER")
     q.add_argument("--calib", required=True, metavar="PROFILE", help="the calibration profile")
-    add_output_arguments(q, "FOLDER", "the folder for the linear images (created if missing; "
-                         "not the inputs' folder)", "replace existing files there")
+    add_output_arguments(
+        q,
+        "FOLDER",
+        "the folder for the linear images (created if missing; not the inputs' folder)",
+        "replace existing files there",
+    )
     q.set_defaults(run=run_linearize)
 
 
 def _summary(profile):
-    lines = [f"tone curve: {profile.tone['curve']}"
-             + (f" (gamma {profile.tone['gamma']:.4f})" if profile.tone["curve"] == "gamma"
-                else "") + f", {profile.tone.get('source', 'given')}",
-             "black level " + ", ".join(f"{b:.4f}" for b in profile.black_level)
-             + ("" if profile.saturation_level is None
-                else f"; saturation level {profile.saturation_level:.4f}")]
+    lines = [
+        f"tone curve: {profile.tone['curve']}"
+        + (f" (gamma {profile.tone['gamma']:.4f})" if profile.tone["curve"] == "gamma" else "")
+        + f", {profile.tone.get('source', 'given')}",
+        "black level "
+        + ", ".join(f"{b:.4f}" for b in profile.black_level)
+        + (
+            ""
+            if profile.saturation_level is None
+            else f"; saturation level {profile.saturation_level:.4f}"
+        ),
+    ]
     quality = profile.quality
     stability = quality.get("response_stability", {})
     if stability.get("checked") is False:
         lines.append(f"response curve stability: not checked ({stability['reason']})")
     elif stability:
-        lines.append("response curve over subsets of the bracket: "
-                     + ("stable" if stability.get("stable") else "NOT stable")
-                     + f" (max deviation {stability.get('max_deviation', float('nan')):.4f})")
+        lines.append(
+            "response curve over subsets of the bracket: "
+            + ("stable" if stability.get("stable") else "NOT stable")
+            + f" (max deviation {stability.get('max_deviation', float('nan')):.4f})"
+        )
     if profile.vignetting is not None:
-        lines.append(f"vignetting: centre {profile.vignetting.centre_px[0]:.1f}, "
-                     f"{profile.vignetting.centre_px[1]:.1f} px; residual "
-                     f"{100 * profile.vignetting.residual_rms:.2f}%")
+        lines.append(
+            f"vignetting: centre {profile.vignetting.centre_px[0]:.1f}, "
+            f"{profile.vignetting.centre_px[1]:.1f} px; residual "
+            f"{100 * profile.vignetting.residual_rms:.2f}%"
+        )
     if "chart_delta_e2000" in quality:
         delta = quality["chart_delta_e2000"]
-        lines.append(f"colour: ΔE2000 on the chart mean {delta['mean']:.2f}, max "
-                     f"{delta['max']:.2f}")
+        lines.append(
+            f"colour: ΔE2000 on the chart mean {delta['mean']:.2f}, max {delta['max']:.2f}"
+        )
     light = profile.light or {}
     if "direction" in light:
         lines.append("light direction " + ", ".join(f"{v:.4f}" for v in light["direction"]))
@@ -141,18 +188,37 @@ def run(args):
             inputs[name] = os.path.basename(path)
             bit_depths.append(depth)
     if len(set(bit_depths)) > 1:
-        raise PhotofitError("calibration frames: of different bit depths "
-                            f"({', '.join(map(str, sorted(set(bit_depths))))}); use one camera "
-                            "setting for all")
+        raise PhotofitError(
+            "calibration frames: of different bit depths "
+            f"({', '.join(map(str, sorted(set(bit_depths))))}); use one camera "
+            "setting for all"
+        )
     bit_depth = bit_depths[0] if bit_depths else 8
     check_output_path(args.output, args.force)  # after the frames are read: their errors first
-    tone = args.tone_curve or ("gamma" if args.gamma is not None else "response" if bracket
-                               else "srgb" if bit_depth == 8 else "linear")
-    profile = make_profile(tone, args.gamma, bracket, times, args.response_method,
-                           dark=frames.get("dark"), black_level=args.black_level,
-                           saturation_level=args.saturation_level, flat=frames.get("flat"),
-                           chart=frames.get("chart"), bit_depth=bit_depth, inputs=inputs,
-                           labels=labels)
+    tone = args.tone_curve or (
+        "gamma"
+        if args.gamma is not None
+        else "response"
+        if bracket
+        else "srgb"
+        if bit_depth == 8
+        else "linear"
+    )
+    profile = make_profile(
+        tone,
+        args.gamma,
+        bracket,
+        times,
+        args.response_method,
+        dark=frames.get("dark"),
+        black_level=args.black_level,
+        saturation_level=args.saturation_level,
+        flat=frames.get("flat"),
+        chart=frames.get("chart"),
+        bit_depth=bit_depth,
+        inputs=inputs,
+        labels=labels,
+    )
     if args.light_sphere:
         # start-up cost: the numba kernels load when the command runs, not for --help
         from photofit.geometry import sphere_surface
@@ -160,13 +226,17 @@ def run(args):
 
         image, _, _, camera, geometry, image_path, _ = capture_scene(args.light_sphere)
         if geometry["kind"] != "sphere":
-            raise PhotofitError(f"--light-sphere: {args.light_sphere}: the capture's geometry is "
-                                f"a {geometry['kind']}, not a sphere")
+            raise PhotofitError(
+                f"--light-sphere: {args.light_sphere}: the capture's geometry is "
+                f"a {geometry['kind']}, not a sphere"
+            )
         surface = sphere_surface(camera, geometry["centre_camera"], geometry["radius"])
-        profile = light_from_sphere(profile, image, surface, chrome=args.chrome,
-                                    albedo=args.sphere_albedo)
-        profile = profile.with_stage(inputs=dict(profile.inputs,
-                                                 light_sphere=os.path.basename(image_path)))
+        profile = light_from_sphere(
+            profile, image, surface, chrome=args.chrome, albedo=args.sphere_albedo
+        )
+        profile = profile.with_stage(
+            inputs=dict(profile.inputs, light_sphere=os.path.basename(image_path))
+        )
     write_profile(args.output, profile, args.force)
     print(_summary(profile))
     print(f"wrote {args.output}")
@@ -182,8 +252,12 @@ def run_linearize(args):
 
     def progress(done, total):
         if interactive:
-            print(f"\rlinearized {done}/{total}", end="" if done < total else "\n",
-                  file=sys.stderr, flush=True)
+            print(
+                f"\rlinearized {done}/{total}",
+                end="" if done < total else "\n",
+                file=sys.stderr,
+                flush=True,
+            )
 
     written = linearize_files(profile, args.inputs, args.output, args.force, progress)
     print(f"wrote {len(written)} linear images to {args.output} (profile {args.calib})")

@@ -12,53 +12,92 @@ from .choices import MODELS
 
 def add_parser(commands):
     p = commands.add_parser(
-        "fit", help="fit the light and the Lambert/Phong material of a capture",
+        "fit",
+        help="fit the light and the Lambert/Phong material of a capture",
         description="Fit the light direction and the lecture notes' material (Lambert: kd, ka, "
-                    "surface colour; Phong: also ks, n, specular colour) to a capture: an image "
-                    "with its JSON sidecar (camera and geometry). Writes the result with "
-                    "uncertainties as JSON and prints a summary. Exit status: 0 fitted, 1 the fit "
-                    "failed on valid input (the reason is printed), 2 bad input.",
-        epilog="example: photofit fit samples/glossy-sphere.png -o glossy-fit.json")
-    p.add_argument("capture", help="the image (with NAME.json beside it) or the sidecar; or a "
-                                   "folder in the DiLiGenT layout, for a joint material fit "
-                                   "over its images with their listed lights")
-    p.add_argument("--model", choices=MODELS, default="auto",
-                   help="auto (default: the lowest BIC of Lambert, Phong, GGX and Beckmann), "
-                        "lambert, phong, blinn (Blinn-Phong), ggx or beckmann (Cook-Torrance "
-                        "with a rough-coated diffuse, as a plastic), ggx-lambert or "
-                        "beckmann-lambert (with a Lambert diffuse), or auto-all (all of them)")
-    p.add_argument("--tone-curve", choices=("auto", "srgb", "gamma", "linear"),
-                   help="undo this tone curve (default: the sidecar's image.encoding; where "
-                        "nothing says, auto: a sphere's gamma estimated from its shading, "
-                        "the rule of photofit lights)")
-    p.add_argument("--calib", metavar="PROFILE",
-                   help="correct the image with this calibration profile (photofit calibrate): "
-                        "tone curve, black level, colour, vignetting, clipped pixels, and the "
-                        "light's intensity for absolute coefficients")
+        "surface colour; Phong: also ks, n, specular colour) to a capture: an image "
+        "with its JSON sidecar (camera and geometry). Writes the result with "
+        "uncertainties as JSON and prints a summary. Exit status: 0 fitted, 1 the fit "
+        "failed on valid input (the reason is printed), 2 bad input.",
+        epilog="example: photofit fit samples/glossy-sphere.png -o glossy-fit.json",
+    )
+    p.add_argument(
+        "capture",
+        help="the image (with NAME.json beside it) or the sidecar; or a "
+        "folder in the DiLiGenT layout, for a joint material fit "
+        "over its images with their listed lights",
+    )
+    p.add_argument(
+        "--model",
+        choices=MODELS,
+        default="auto",
+        help="auto (default: the lowest BIC of Lambert, Phong, GGX and Beckmann), "
+        "lambert, phong, blinn (Blinn-Phong), ggx or beckmann (Cook-Torrance "
+        "with a rough-coated diffuse, as a plastic), ggx-lambert or "
+        "beckmann-lambert (with a Lambert diffuse), or auto-all (all of them)",
+    )
+    p.add_argument(
+        "--tone-curve",
+        choices=("auto", "srgb", "gamma", "linear"),
+        help="undo this tone curve (default: the sidecar's image.encoding; where "
+        "nothing says, auto: a sphere's gamma estimated from its shading, "
+        "the rule of photofit lights)",
+    )
+    p.add_argument(
+        "--calib",
+        metavar="PROFILE",
+        help="correct the image with this calibration profile (photofit calibrate): "
+        "tone curve, black level, colour, vignetting, clipped pixels, and the "
+        "light's intensity for absolute coefficients",
+    )
     p.add_argument("--mask", metavar="FILE", help="only the pixels that are white in this image")
-    p.add_argument("--normals", metavar="FILE",
-                   help="fit on this normal map instead of the sidecar's geometry (16-bit PNG or "
-                        "EXR of (n+1)/2 codes, .npy or .mat, e.g. photofit normals' normal.npy); "
-                        "the camera is the sidecar's, or orthographic without one; with a "
-                        "folder, the object's joint material over its images and listed lights")
-    p.add_argument("--detect-sphere", action="store_true",
-                   help="no sidecar: find the sphere in the image (orthographic camera assumed; "
-                        "default tone curve: auto, sRGB where it explains the sphere's shading, "
-                        "else a gamma estimated from it; EXR is linear)")
-    p.add_argument("--light-colour", "--light-color", type=intensity_rgb, metavar="R,G,B",
-                   help="known light intensity I_i, for absolute kd, ks")
-    p.add_argument("--ambient", type=non_negative_rgb, metavar="R,G,B",
-                   help="known ambient intensity I_a, for an absolute ka")
-    p.add_argument("--no-robust", action="store_true",
-                   help="plain least squares (no Huber re-weighting)")
-    add_output_arguments(p, "FILE", "result file (default: NAME_fit.json in the current folder)",
-                         "replace an existing result file", required=False)
+    p.add_argument(
+        "--normals",
+        metavar="FILE",
+        help="fit on this normal map instead of the sidecar's geometry (16-bit PNG or "
+        "EXR of (n+1)/2 codes, .npy or .mat, e.g. photofit normals' normal.npy); "
+        "the camera is the sidecar's, or orthographic without one; with a "
+        "folder, the object's joint material over its images and listed lights",
+    )
+    p.add_argument(
+        "--detect-sphere",
+        action="store_true",
+        help="no sidecar: find the sphere in the image (orthographic camera assumed; "
+        "default tone curve: auto, sRGB where it explains the sphere's shading, "
+        "else a gamma estimated from it; EXR is linear)",
+    )
+    p.add_argument(
+        "--light-colour",
+        "--light-color",
+        type=intensity_rgb,
+        metavar="R,G,B",
+        help="known light intensity I_i, for absolute kd, ks",
+    )
+    p.add_argument(
+        "--ambient",
+        type=non_negative_rgb,
+        metavar="R,G,B",
+        help="known ambient intensity I_a, for an absolute ka",
+    )
+    p.add_argument(
+        "--no-robust", action="store_true", help="plain least squares (no Huber re-weighting)"
+    )
+    add_output_arguments(
+        p,
+        "FILE",
+        "result file (default: NAME_fit.json in the current folder)",
+        "replace an existing result file",
+        required=False,
+    )
     add_jobs_argument(p, "a folder: reading its images and the joint fit's loops")
     reporting = p.add_mutually_exclusive_group()
-    reporting.add_argument("--report", metavar="FILE",
-                           help="the re-render report, an HTML page (default: named after the "
-                                "result, beside it: out/a.json gives out/a_report.html, "
-                                "NAME_fit.json NAME_report.html; see photofit report)")
+    reporting.add_argument(
+        "--report",
+        metavar="FILE",
+        help="the re-render report, an HTML page (default: named after the "
+        "result, beside it: out/a.json gives out/a_report.html, "
+        "NAME_fit.json NAME_report.html; see photofit report)",
+    )
     reporting.add_argument("--no-report", action="store_true", help="do not write the report")
     p.set_defaults(run=run)
 
@@ -80,8 +119,9 @@ def _light_interval(light, structured=False):
     else:
         text = f"± {light['angle_std_deg']:.2g}°, 95% cone {cone:.2g}°"
     if noise is not None and not cone <= 3 * noise:
-        text += (f"; the pixel noise alone: {noise:.2g}°, the rest is the misfit term"
-                 + (" (see the residuals' warning)" if structured else ""))
+        text += f"; the pixel noise alone: {noise:.2g}°, the rest is the misfit term" + (
+            " (see the residuals' warning)" if structured else ""
+        )
     return text
 
 
@@ -90,23 +130,30 @@ def _summary(result):
     light = data["light"]
     c = data["coefficients"]
     structured = any(w.get("code") == "residuals_structured" for w in data.get("warnings", []))
-    lines = [f"model {data['model']} (BIC), {data['metrics']['pixels_used']:,} pixels, "
-             f"residual RMSE {data['metrics']['residual_rmse']:.2e}",
-             "light direction " + ", ".join(f"{v:.4f}" for v in light["direction"])
-             + f"  ({_light_interval(light, structured)})",
-             "diffuse kd*C_s " + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"])
-             + f" = kd {c['kd']:.4f} x surface colour "
-             + ", ".join(f"{v:.3f}" for v in c["surface_colour"])
-             + f" (C_s normalised: largest channel 1); ka {c['ka']:.4f}"]
+    lines = [
+        f"model {data['model']} (BIC), {data['metrics']['pixels_used']:,} pixels, "
+        f"residual RMSE {data['metrics']['residual_rmse']:.2e}",
+        "light direction "
+        + ", ".join(f"{v:.4f}" for v in light["direction"])
+        + f"  ({_light_interval(light, structured)})",
+        "diffuse kd*C_s "
+        + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"])
+        + f" = kd {c['kd']:.4f} x surface colour "
+        + ", ".join(f"{v:.3f}" for v in c["surface_colour"])
+        + f" (C_s normalised: largest channel 1); ka {c['ka']:.4f}",
+    ]
     if "roughness" in data:  # a microfacet lobe: its slot holds 1/alpha, not a shininess
         r = data["roughness"]
-        lines.append(f"ks {c['ks']:.4f} (the highlight's height)  alpha {r['alpha']:.4f} "
-                     f"(95%: {r['ci95'][0]:.4f} to {r['ci95'][1]:.4f}; {r['distribution']}, "
-                     f"{r['diffuse']} diffuse)")
+        lines.append(
+            f"ks {c['ks']:.4f} (the highlight's height)  alpha {r['alpha']:.4f} "
+            f"(95%: {r['ci95'][0]:.4f} to {r['ci95'][1]:.4f}; {r['distribution']}, "
+            f"{r['diffuse']} diffuse)"
+        )
     elif "ks" in c:
         n = data["shininess"]
-        lines.append(f"ks {c['ks']:.4f}  n {n['value']:.2f} (95%: {n['ci95'][0]:.2f} to "
-                     f"{n['ci95'][1]:.2f})")
+        lines.append(
+            f"ks {c['ks']:.4f}  n {n['value']:.2f} (95%: {n['ci95'][0]:.2f} to {n['ci95'][1]:.2f})"
+        )
     lines.append(f"scale: {c['scale']}")
     lines += [f"warning: {w['message']}" for w in data.get("warnings", [])]
     return "\n".join(lines)
@@ -127,29 +174,52 @@ def _fit_on_normal_map(args, mask, profile):
     image, bit_depth = read_image(args.capture)
     sidecar_path = find_sidecar(args.capture)
     sidecar = load_sidecar(sidecar_path) if sidecar_path else {}
-    camera = (camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera") if sidecar
-              else OrthographicCamera(image.shape[1], image.shape[0], 1.0, 1.0))
+    camera = (
+        camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera")
+        if sidecar
+        else OrthographicCamera(image.shape[1], image.shape[0], 1.0, 1.0)
+    )
     if camera.shape != image.shape[:2]:
-        raise PhotofitError(f"{args.capture}: image is {image.shape[1]}x{image.shape[0]} but "
-                            f"{sidecar_path} says camera {camera.width}x{camera.height}")
+        raise PhotofitError(
+            f"{args.capture}: image is {image.shape[1]}x{image.shape[0]} but "
+            f"{sidecar_path} says camera {camera.width}x{camera.height}"
+        )
     normals, inside = read_normal_map(args.normals, shape=image.shape[:2])
     geometry = {"kind": "normals", "normals": normals, "mask": inside}
     options = {"mask": mask, "model": args.model, "robust": not args.no_robust}
     if profile is not None:
         linear, clipped = profile.apply(image, where=args.capture)
-        result = fit(linear, camera, geometry, light_colour=args.light_colour or
-                     profile.light_intensity(), ambient_colour=args.ambient or
-                     profile.ambient_intensity(), clipped=clipped,
-                     clip=DEFAULT_CLIP.known_mask(), **options)
+        result = fit(
+            linear,
+            camera,
+            geometry,
+            light_colour=args.light_colour or profile.light_intensity(),
+            ambient_colour=args.ambient or profile.ambient_intensity(),
+            clipped=clipped,
+            clip=DEFAULT_CLIP.known_mask(),
+            **options,
+        )
     else:
-        curve = args.tone_curve or sidecar.get("image", {}).get("encoding") or (
-            "srgb" if bit_depth == 8 else "linear")
-        result = fit(image, camera, geometry, tone_curve="linear" if bit_depth == 32 else curve,
-                     clip=ClipPolicy.for_bit_depth(bit_depth),
-                     light_colour=args.light_colour, ambient_colour=args.ambient, **options)
-    result.data["capture"] = {"image": os.path.basename(args.capture),
-                              "sidecar": os.path.basename(sidecar_path) if sidecar_path else None,
-                              "normals": os.path.basename(args.normals)}
+        curve = (
+            args.tone_curve
+            or sidecar.get("image", {}).get("encoding")
+            or ("srgb" if bit_depth == 8 else "linear")
+        )
+        result = fit(
+            image,
+            camera,
+            geometry,
+            tone_curve="linear" if bit_depth == 32 else curve,
+            clip=ClipPolicy.for_bit_depth(bit_depth),
+            light_colour=args.light_colour,
+            ambient_colour=args.ambient,
+            **options,
+        )
+    result.data["capture"] = {
+        "image": os.path.basename(args.capture),
+        "sidecar": os.path.basename(sidecar_path) if sidecar_path else None,
+        "normals": os.path.basename(args.normals),
+    }
     return result, (normals, inside)
 
 
@@ -180,16 +250,25 @@ def run(args):
         # start-up cost: NumPy loads when the command runs, not for --help
         from photofit.pipeline.lightset import fit_light_set
 
-        ignored = [flag for flag, given in (("--detect-sphere", args.detect_sphere),
-                                            ("--light-colour", args.light_colour),
-                                            ("--ambient", args.ambient),
-                                            ("--report", args.report)) if given]
+        ignored = [
+            flag
+            for flag, given in (
+                ("--detect-sphere", args.detect_sphere),
+                ("--light-colour", args.light_colour),
+                ("--ambient", args.ambient),
+                ("--report", args.report),
+            )
+            if given
+        ]
         if ignored:
-            raise PhotofitError(f"{ignored[0]}: not available for a folder (the joint fit uses "
-                                "the folder's sphere, listed lights and intensities)")
+            raise PhotofitError(
+                f"{ignored[0]}: not available for a folder (the joint fit uses "
+                "the folder's sphere, listed lights and intensities)"
+            )
         from tqdm import tqdm  # start-up cost: tqdm loads only with a progress bar
 
         with tqdm(unit="image", disable=None, leave=False) as bar:
+
             def progress(done, total):
                 bar.total = total
                 bar.update(1)
@@ -200,20 +279,34 @@ def run(args):
                 from photofit.io.profile import read_profile
 
                 profile = read_profile(args.calib)
-            data = fit_light_set(args.capture, args.tone_curve, args.model, args.mask,
-                                 jobs=args.jobs, progress=progress, profile=profile,
-                                 normals=args.normals)
+            data = fit_light_set(
+                args.capture,
+                args.tone_curve,
+                args.model,
+                args.mask,
+                jobs=args.jobs,
+                progress=progress,
+                profile=profile,
+                normals=args.normals,
+            )
         write_json(output, data, args.force)
         tone = data["tone_curve"]
-        print(f"tone curve: {tone['curve']}"
-              + (f" {tone['gamma']:.3f}" if "gamma" in tone else "") + f", {tone['source']}")
-        line = (f"model {data['model']} (BIC), joint fit over {data['images']} images, "
-                f"{data['pixels']:,} pixels each: kd*C_s "
-                + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"]))
+        print(
+            f"tone curve: {tone['curve']}"
+            + (f" {tone['gamma']:.3f}" if "gamma" in tone else "")
+            + f", {tone['source']}"
+        )
+        line = (
+            f"model {data['model']} (BIC), joint fit over {data['images']} images, "
+            f"{data['pixels']:,} pixels each: kd*C_s "
+            + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"])
+        )
         if data["specular_rgb"] is not None:
-            line += (f"; ks {np.mean(data['specular_rgb']['value']):.4f}; n "
-                     f"{data['shininess']['value']:.2f} (95%: {data['shininess']['ci95'][0]:.2f}"
-                     f" to {data['shininess']['ci95'][1]:.2f})")
+            line += (
+                f"; ks {np.mean(data['specular_rgb']['value']):.4f}; n "
+                f"{data['shininess']['value']:.2f} (95%: {data['shininess']['ci95'][0]:.2f}"
+                f" to {data['shininess']['ci95'][1]:.2f})"
+            )
         print(line)
         print(f"wrote {output}")
         return 0
@@ -237,20 +330,37 @@ def run(args):
         from photofit.pipeline.capture import fit_detected_sphere
 
         try:
-            result = fit_detected_sphere(args.capture, args.model, args.tone_curve, mask,
-                                         args.light_colour, args.ambient,
-                                         robust=not args.no_robust, profile=profile)
+            result = fit_detected_sphere(
+                args.capture,
+                args.model,
+                args.tone_curve,
+                mask,
+                args.light_colour,
+                args.ambient,
+                robust=not args.no_robust,
+                profile=profile,
+            )
         except PhotofitError as exc:
             if "sphere: not found" not in str(exc):
                 raise
             raise PhotofitError(f"{exc} (--mask FILE, or a sidecar NAME.json)") from None
         found = result.data.get("capture", {}).get("detected_sphere_px")
         if found:
-            print(f"sphere found: centre ({found['u']:.2f}, {found['v']:.2f}) px, radius "
-                  f"{found['radius']:.2f} px, {found['rim_fraction']:.0%} of the rim used")
+            print(
+                f"sphere found: centre ({found['u']:.2f}, {found['v']:.2f}) px, radius "
+                f"{found['radius']:.2f} px, {found['rim_fraction']:.0%} of the rim used"
+            )
     else:
-        result = fit_capture(args.capture, args.model, args.tone_curve, mask, args.light_colour,
-                             args.ambient, robust=not args.no_robust, profile=profile)
+        result = fit_capture(
+            args.capture,
+            args.model,
+            args.tone_curve,
+            mask,
+            args.light_colour,
+            args.ambient,
+            robust=not args.no_robust,
+            profile=profile,
+        )
     page = None
     if result and report:  # built before anything is written: a report error leaves nothing
         # start-up cost: the numba kernels load when the command runs, not for --help
@@ -260,8 +370,9 @@ def run(args):
             extra = {} if normal_map is None else {"normals": normal_map}
             page = build_report(args.capture, result, profile=profile, **extra).html()
         except PhotofitError as exc:
-            raise PhotofitError(f"{exc} (the report; --no-report writes the fit without it)"
-                                ) from None
+            raise PhotofitError(
+                f"{exc} (the report; --no-report writes the fit without it)"
+            ) from None
     outputs = [output] + ([report] if page is not None else [])
     with output_transaction(outputs, args.force) as staged:  # both files, or neither
         write_json(staged[output], result.to_dict(), force=True)
@@ -282,5 +393,5 @@ def default_report_path(output):
     ``NAME_fit.json`` -> ``NAME_report.html``."""
     base = os.path.splitext(os.path.basename(output))[0]
     if base.endswith("_fit"):
-        base = base[:-len("_fit")]
+        base = base[: -len("_fit")]
     return os.path.join(os.path.dirname(output), f"{base}_report.html")

@@ -42,22 +42,43 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser():
-    parser = _Parser(prog="photofit",
-                     description="Photometric calibration and Lambert/Phong shading fitter, "
-                                 "with a CPU scanline shader.")
+    parser = _Parser(
+        prog="photofit",
+        description="Photometric calibration and Lambert/Phong shading fitter, "
+        "with a CPU scanline shader.",
+    )
     parser.add_argument("--version", action="version", version=f"photofit {__version__}")
-    parser.add_argument("--max-pixels", type=positive_int, default=None, metavar="N",
-                        help="refuse images that claim more than N pixels, before decoding them "
-                             "(default 100,000,000)")
-    parser.add_argument("--max-json-bytes", type=positive_int, default=None, metavar="N",
-                        help="refuse JSON files (sidecars, profiles, fits, definitions) larger "
-                             "than N bytes (default 33,554,432)")
-    parser.add_argument("--max-list-lines", type=positive_int, default=None, metavar="N",
-                        help="refuse lists (a set's filenames.txt, light lists) longer than N "
-                             "lines (default 10,000)")
-    parser.add_argument("--max-cases", type=positive_int, default=None, metavar="N",
-                        help="refuse benchmark definitions of more than N cases (default "
-                             "100,000)")
+    parser.add_argument(
+        "--max-pixels",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="refuse images that claim more than N pixels, before decoding them "
+        "(default 100,000,000)",
+    )
+    parser.add_argument(
+        "--max-json-bytes",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="refuse JSON files (sidecars, profiles, fits, definitions) larger "
+        "than N bytes (default 33,554,432)",
+    )
+    parser.add_argument(
+        "--max-list-lines",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="refuse lists (a set's filenames.txt, light lists) longer than N "
+        "lines (default 10,000)",
+    )
+    parser.add_argument(
+        "--max-cases",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="refuse benchmark definitions of more than N cases (default 100,000)",
+    )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     commands.required = True
     calibrate_command.add_parser(commands)
@@ -109,8 +130,11 @@ def _apply_limits(args):
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.files import set_limit
 
-    for name, value in (("json_bytes", args.max_json_bytes),
-                        ("list_lines", args.max_list_lines), ("cases", args.max_cases)):
+    for name, value in (
+        ("json_bytes", args.max_json_bytes),
+        ("list_lines", args.max_list_lines),
+        ("cases", args.max_cases),
+    ):
         if value is not None:
             set_limit(name, value)
 

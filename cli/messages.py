@@ -45,10 +45,10 @@ FLAGS = {
 }
 
 _NAMES = sorted(FLAGS, key=len, reverse=True)
-_NAME = re.compile(r"(?<![\w.\-])("
-                   + "|".join(re.escape(k) for k in _NAMES if "=" in k) + r")(?!\w)|"
-                   r"(?<![\w.\-])(" + "|".join(re.escape(k) for k in _NAMES if "=" not in k)
-                   + r")(?=[:=)])")
+_NAME = re.compile(
+    r"(?<![\w.\-])(" + "|".join(re.escape(k) for k in _NAMES if "=" in k) + r")(?!\w)|"
+    r"(?<![\w.\-])(" + "|".join(re.escape(k) for k in _NAMES if "=" not in k) + r")(?=[:=)])"
+)
 
 
 def one_line(text):
@@ -56,8 +56,9 @@ def one_line(text):
     text = str(text)
     if text.isprintable():
         return text
-    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
-                   for c in text)
+    return "".join(
+        c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text
+    )
 
 
 def to_cli(message):
@@ -72,6 +73,7 @@ def to_cli(message):
     >>> to_cli("a.png: more than the limit of 10 pixels (max_pixels)")
     'a.png: more than the limit of 10 pixels (--max-pixels)'
     """
+
     def flag(match):
         return FLAGS[match.group(1) or match.group(2)]
 

@@ -16,50 +16,84 @@ INTEGRATORS = ("poisson", "fft")
 
 def add_parser(commands):
     p = commands.add_parser(
-        "normals", help="normals and albedo of an object from a photo set with known lights",
+        "normals",
+        help="normals and albedo of an object from a photo set with known lights",
         description="Photometric stereo on a folder in the DiLiGenT layout (filenames.txt, "
-                    "mask.png, the images, light_directions.txt and light_intensities.txt, or "
-                    "--lights): per-pixel normals, albedo and their angular standard error, by "
-                    "Woodham's least squares, a robust version that leaves out shadows and "
-                    "highlights, or (default) a refinement with a shared Phong/Blinn lobe. "
-                    "Writes normal.png (16-bit (n+1)/2), normal.npy, albedo.png, "
-                    "normal_std_deg.npy, depth.npy, depth.ply and stereo.json; when the folder "
-                    "has Normal_gt.png or Normal_gt.mat, prints the mean and median angular "
-                    "error over the mask.",
-        epilog="example: photofit normals samples/lights12 -o normals12/")
+        "mask.png, the images, light_directions.txt and light_intensities.txt, or "
+        "--lights): per-pixel normals, albedo and their angular standard error, by "
+        "Woodham's least squares, a robust version that leaves out shadows and "
+        "highlights, or (default) a refinement with a shared Phong/Blinn lobe. "
+        "Writes normal.png (16-bit (n+1)/2), normal.npy, albedo.png, "
+        "normal_std_deg.npy, depth.npy, depth.ply and stereo.json; when the folder "
+        "has Normal_gt.png or Normal_gt.mat, prints the mean and median angular "
+        "error over the mask.",
+        epilog="example: photofit normals samples/lights12 -o normals12/",
+    )
     p.add_argument("folder", help="the photo set")
-    p.add_argument("--lights", metavar="DIR",
-                   help="the lights to use (a folder written by photofit lights, or its "
-                        "light_directions.txt); default: the set's own lists")
-    p.add_argument("--method", choices=METHODS, default="refined",
-                   help="woodham, robust or refined (default)")
-    p.add_argument("--lobe", choices=("phong", "blinn"), default="phong",
-                   help="the refinement's specular lobe (default phong)")
+    p.add_argument(
+        "--lights",
+        metavar="DIR",
+        help="the lights to use (a folder written by photofit lights, or its "
+        "light_directions.txt); default: the set's own lists",
+    )
+    p.add_argument(
+        "--method", choices=METHODS, default="refined", help="woodham, robust or refined (default)"
+    )
+    p.add_argument(
+        "--lobe",
+        choices=("phong", "blinn"),
+        default="phong",
+        help="the refinement's specular lobe (default phong)",
+    )
     ambient = p.add_mutually_exclusive_group()
-    ambient.add_argument("--ambient", action="store_const", const=True, default="auto",
-                         help="fit a per-pixel ambient term too (images with ambient light); "
-                              "default: fitted both ways, kept when most pixels have an "
-                              "ambient 3 standard errors above 0")
-    ambient.add_argument("--no-ambient", dest="ambient", action="store_const", const=False,
-                         help="fit no ambient term")
-    p.add_argument("--tone-curve", choices=("srgb", "gamma", "linear"),
-                   help="undo this tone curve (default: the set's photofit.json "
-                        "image.encoding, as photofit synth and photofit lights write it, else "
-                        "linear, as DiLiGenT's 16-bit PNGs)")
+    ambient.add_argument(
+        "--ambient",
+        action="store_const",
+        const=True,
+        default="auto",
+        help="fit a per-pixel ambient term too (images with ambient light); "
+        "default: fitted both ways, kept when most pixels have an "
+        "ambient 3 standard errors above 0",
+    )
+    ambient.add_argument(
+        "--no-ambient",
+        dest="ambient",
+        action="store_const",
+        const=False,
+        help="fit no ambient term",
+    )
+    p.add_argument(
+        "--tone-curve",
+        choices=("srgb", "gamma", "linear"),
+        help="undo this tone curve (default: the set's photofit.json "
+        "image.encoding, as photofit synth and photofit lights write it, else "
+        "linear, as DiLiGenT's 16-bit PNGs)",
+    )
     p.add_argument("--gamma", type=float, help="the exponent for --tone-curve gamma (2.2)")
-    p.add_argument("--integrate", choices=INTEGRATORS + ("none",), default="poisson",
-                   help="depth from the normals: poisson (default, sparse least squares over "
-                        "the mask), fft (Frankot-Chellappa) or none")
-    p.add_argument("--material", action="store_true",
-                   help="also fit the material (kd*C_s, ks, n, ambient, with 95%% intervals "
-                        "that count the normals' errors: a jackknife over pixels, 10 more fits) "
-                        "jointly to the set on the estimated normals, to material.json "
-                        "(method refined)")
-    p.add_argument("--report", action="store_true",
-                   help="also write report.html: the maps, and the depth mesh re-rendered in "
-                        "flat, Gouraud and Phong shading beside a capture")
-    p.add_argument("-o", "--output", required=True, metavar="DIR",
-                   help="the folder to write the results in")
+    p.add_argument(
+        "--integrate",
+        choices=INTEGRATORS + ("none",),
+        default="poisson",
+        help="depth from the normals: poisson (default, sparse least squares over "
+        "the mask), fft (Frankot-Chellappa) or none",
+    )
+    p.add_argument(
+        "--material",
+        action="store_true",
+        help="also fit the material (kd*C_s, ks, n, ambient, with 95%% intervals "
+        "that count the normals' errors: a jackknife over pixels, 10 more fits) "
+        "jointly to the set on the estimated normals, to material.json "
+        "(method refined)",
+    )
+    p.add_argument(
+        "--report",
+        action="store_true",
+        help="also write report.html: the maps, and the depth mesh re-rendered in "
+        "flat, Gouraud and Phong shading beside a capture",
+    )
+    p.add_argument(
+        "-o", "--output", required=True, metavar="DIR", help="the folder to write the results in"
+    )
     p.add_argument("--force", action="store_true", help="replace existing files there")
     p.set_defaults(run=run)
 
@@ -73,8 +107,9 @@ def run(args):
     integrate = None if args.integrate == "none" else args.integrate
     if args.report and integrate is None:
         raise PhotofitError("--report: needs the depth (not with --integrate none)")
-    check_output_folder(args.output, output_names(integrate is not None, args.report,
-                                                  args.material), args.force)
+    check_output_folder(
+        args.output, output_names(integrate is not None, args.report, args.material), args.force
+    )
     if args.lights is not None and not os.path.exists(args.lights):
         raise PhotofitError(f"--lights {args.lights}: no such file or folder")
     if args.gamma is not None and args.tone_curve != "gamma":
@@ -84,39 +119,58 @@ def run(args):
     if args.material and args.method != "refined":
         raise PhotofitError(f"--material: needs --method refined, not {args.method}")
     try:
-        result = normals_from_folder(args.folder, args.lights, args.method, args.ambient,
-                                     args.lobe, args.tone_curve, integrate=integrate,
-                                     material=args.material, gamma=args.gamma)
+        result = normals_from_folder(
+            args.folder,
+            args.lights,
+            args.method,
+            args.ambient,
+            args.lobe,
+            args.tone_curve,
+            integrate=integrate,
+            material=args.material,
+            gamma=args.gamma,
+        )
     except PhotofitError as exc:
         if args.lights is None and str(exc).endswith("light_directions.txt: no such file"):
-            raise PhotofitError(f"{exc} (the lights must be known: --lights DIR, e.g. what "
-                                "photofit lights wrote from a sphere under them)") from None
+            raise PhotofitError(
+                f"{exc} (the lights must be known: --lights DIR, e.g. what "
+                "photofit lights wrote from a sphere under them)"
+            ) from None
         raise
     write_outputs(result, args.output, args.force, report=args.report)
     summary = result["summary"]
     print(result["tone_curve"].describe())
     std = summary["angle_std_deg"]
-    print(f"{summary['method']} normals of {summary['pixels']:,} pixels from "
-          f"{summary['images']} images; angular standard error median {std['median']:.3g}°, "
-          f"90th percentile {std['p90']:.3g}°")
+    print(
+        f"{summary['method']} normals of {summary['pixels']:,} pixels from "
+        f"{summary['images']} images; angular standard error median {std['median']:.3g}°, "
+        f"90th percentile {std['p90']:.3g}°"
+    )
     print(_ambient_line(summary["ambient_choice"]))
     if "material" in summary:
         material = summary["material"]
-        print(f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, "
-              f"n {material['shininess']:.2f}")
+        print(
+            f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, "
+            f"n {material['shininess']:.2f}"
+        )
     fitted = None if result["material"] is None else result["material"].data
     if fitted is not None:
-        line = (f"material on the estimated normals ({fitted['model']}): kd*C_s "
-                + ", ".join(f"{v:.4f}" for v in fitted["diffuse_rgb"]["value"]))
+        line = f"material on the estimated normals ({fitted['model']}): kd*C_s " + ", ".join(
+            f"{v:.4f}" for v in fitted["diffuse_rgb"]["value"]
+        )
         if fitted["specular_rgb"] is not None:
             n = fitted["shininess"]
-            line += (f"; ks {sum(fitted['specular_rgb']['value']) / 3:.4f}; n {n['value']:.2f} "
-                     f"(95%: {n['ci95'][0]:.2f} to {n['ci95'][1]:.2f})")
+            line += (
+                f"; ks {sum(fitted['specular_rgb']['value']) / 3:.4f}; n {n['value']:.2f} "
+                f"(95%: {n['ci95'][0]:.2f} to {n['ci95'][1]:.2f})"
+            )
         print(line)
     error = summary.get("angular_error_deg")
     if error is not None:
-        print(f"angular error against {error['against']} over {error['pixels']:,} pixels: mean "
-              f"{error['mean']:.3f}°, median {error['median']:.3f}°")
+        print(
+            f"angular error against {error['against']} over {error['pixels']:,} pixels: mean "
+            f"{error['mean']:.3f}°, median {error['median']:.3f}°"
+        )
     names = ", ".join(output_names(integrate is not None, args.report, args.material))
     print(f"wrote {os.path.join(args.output, '')} ({names}) in {summary['time_s']['total']:.1f} s")
     return 0

@@ -12,9 +12,13 @@ from .scene_args import scene_from_args
 
 #: Where each material flag goes in each Mitsuba BSDF (Mitsuba's parameter names).
 FLAG_PARAMETERS = {
-    "reflectance": {"diffuse": "reflectance", "plastic": "diffuse_reflectance",
-                    "roughplastic": "diffuse_reflectance", "principled": "base_color",
-                    "roughconductor": "specular_reflectance"},
+    "reflectance": {
+        "diffuse": "reflectance",
+        "plastic": "diffuse_reflectance",
+        "roughplastic": "diffuse_reflectance",
+        "principled": "base_color",
+        "roughconductor": "specular_reflectance",
+    },
     "alpha": {"roughplastic": "alpha", "roughconductor": "alpha"},
     "distribution": {"roughplastic": "distribution", "roughconductor": "distribution"},
     "int_ior": {"plastic": "int_ior", "roughplastic": "int_ior", "principled": "eta"},
@@ -24,8 +28,18 @@ FLAG_PARAMETERS = {
     "specular": {"principled": "specular"},
 }
 #: Notes-model flags that the Mitsuba renderer does not read.
-NOTES_FLAGS = ("material", "kd", "ka", "ks", "shininess", "surface_colour", "specular_tint",
-               "diffuse_lobe", "specular_lobe", "sigma")
+NOTES_FLAGS = (
+    "material",
+    "kd",
+    "ka",
+    "ks",
+    "shininess",
+    "surface_colour",
+    "specular_tint",
+    "diffuse_lobe",
+    "specular_lobe",
+    "sigma",
+)
 #: Flags the notes' material shares (a microfacet lobe's alpha): scene_args defines them.
 SHARED_FLAGS = ("alpha",)
 
@@ -34,35 +48,62 @@ def add_mitsuba_arguments(parser):
     """The ``mitsuba renderer`` group of ``photofit synth``."""
     group = parser.add_argument_group(
         "mitsuba renderer (--renderer mitsuba: Mitsuba 3's own BSDFs instead of the notes' "
-        "material flags)")
-    group.add_argument("--bsdf", choices=BSDF_TYPES,
-                       help="Mitsuba BSDF (default diffuse)")
-    group.add_argument("--reflectance", type=vector3, metavar="R,G,B",
-                       help="diffuse reflectance (plastic substrate, principled base_color, "
-                            "conductor specular_reflectance); default 0.5")
+        "material flags)"
+    )
+    group.add_argument("--bsdf", choices=BSDF_TYPES, help="Mitsuba BSDF (default diffuse)")
+    group.add_argument(
+        "--reflectance",
+        type=vector3,
+        metavar="R,G,B",
+        help="diffuse reflectance (plastic substrate, principled base_color, "
+        "conductor specular_reflectance); default 0.5",
+    )
     if "--alpha" not in parser._option_string_actions:  # scene_args' (a microfacet lobe's)
-        group.add_argument("--alpha", type=finite_float,
-                           help="microfacet roughness alpha of roughplastic / roughconductor "
-                                "(default 0.1)")
-    group.add_argument("--distribution", choices=DISTRIBUTIONS,
-                       help="microfacet distribution (default ggx)")
-    group.add_argument("--int-ior", type=finite_float, metavar="IOR",
-                       help="interior index of refraction of the plastics (1.49) or principled")
-    group.add_argument("--conductor", metavar="NAME",
-                       help="roughconductor material from Mitsuba's table (default Al)")
+        group.add_argument(
+            "--alpha",
+            type=finite_float,
+            help="microfacet roughness alpha of roughplastic / roughconductor (default 0.1)",
+        )
+    group.add_argument(
+        "--distribution", choices=DISTRIBUTIONS, help="microfacet distribution (default ggx)"
+    )
+    group.add_argument(
+        "--int-ior",
+        type=finite_float,
+        metavar="IOR",
+        help="interior index of refraction of the plastics (1.49) or principled",
+    )
+    group.add_argument(
+        "--conductor",
+        metavar="NAME",
+        help="roughconductor material from Mitsuba's table (default Al)",
+    )
     group.add_argument("--roughness", type=finite_float, help="principled roughness (0.5)")
     group.add_argument("--metallic", type=finite_float, help="principled metallic (0)")
     group.add_argument("--specular", type=finite_float, help="principled specular (0.5)")
-    group.add_argument("--irradiance", type=vector3, metavar="R,G,B",
-                       help="directional irradiance E (default pi x --light-colour, so a "
-                            "Lambert fit's kd*C_s is the reflectance)")
-    group.add_argument("--env-radiance", type=vector3, metavar="R,G,B",
-                       help="ambient light: a constant environment of this radiance, "
-                            "rendered by sampling the BSDF (exact for diffuse); default none")
-    group.add_argument("--spp", type=int, default=1, metavar="N",
-                       help="samples per pixel of the directional light: 1 samples each "
-                            "pixel centre once, exact and noise-free (default); more average "
-                            "over each pixel (anti-aliased)")
+    group.add_argument(
+        "--irradiance",
+        type=vector3,
+        metavar="R,G,B",
+        help="directional irradiance E (default pi x --light-colour, so a "
+        "Lambert fit's kd*C_s is the reflectance)",
+    )
+    group.add_argument(
+        "--env-radiance",
+        type=vector3,
+        metavar="R,G,B",
+        help="ambient light: a constant environment of this radiance, "
+        "rendered by sampling the BSDF (exact for diffuse); default none",
+    )
+    group.add_argument(
+        "--spp",
+        type=int,
+        default=1,
+        metavar="N",
+        help="samples per pixel of the directional light: 1 samples each "
+        "pixel centre once, exact and noise-free (default); more average "
+        "over each pixel (anti-aliased)",
+    )
 
 
 def bsdf_from_args(args):
@@ -73,8 +114,10 @@ def bsdf_from_args(args):
     for name in NOTES_FLAGS:
         if getattr(args, name, None) is not None:
             flag = "--colour" if name == "surface_colour" else "--" + name.replace("_", "-")
-            raise PhotofitError(f"{flag}: not used by --renderer mitsuba (its material is "
-                                "--bsdf with --reflectance, --alpha, ...)")
+            raise PhotofitError(
+                f"{flag}: not used by --renderer mitsuba (its material is "
+                "--bsdf with --reflectance, --alpha, ...)"
+            )
     kind = args.bsdf or "diffuse"
     bsdf = {"type": kind}
     for flag, where in FLAG_PARAMETERS.items():
@@ -82,8 +125,9 @@ def bsdf_from_args(args):
         if value is None:
             continue
         if kind not in where:
-            raise PhotofitError(f"--{flag.replace('_', '-')}: the {kind} BSDF has no such "
-                                "parameter")
+            raise PhotofitError(
+                f"--{flag.replace('_', '-')}: the {kind} BSDF has no such parameter"
+            )
         bsdf[where[kind]] = value
     return check_bsdf(bsdf)
 
@@ -94,8 +138,9 @@ def check_renderer_flags(args):
         return
     for name in ("bsdf", *FLAG_PARAMETERS, "irradiance", "env_radiance"):
         if getattr(args, name, None) is not None and name not in SHARED_FLAGS:
-            raise PhotofitError(f"--{name.replace('_', '-')}: only with --renderer mitsuba "
-                                f"(not {args.renderer})")
+            raise PhotofitError(
+                f"--{name.replace('_', '-')}: only with --renderer mitsuba (not {args.renderer})"
+            )
     if args.spp != 1:
         raise PhotofitError(f"--spp: only with --renderer mitsuba (not {args.renderer})")
 
@@ -117,16 +162,26 @@ def mitsuba_light_set_options(args, scene):
     bsdf = _check(args)
     for flag in ("irradiance", "chart"):
         if getattr(args, flag):
-            raise PhotofitError(f"--{flag}: not used with --lights (each light's irradiance is "
-                                "pi x its intensity in light_intensities.txt)")
+            raise PhotofitError(
+                f"--{flag}: not used with --lights (each light's irradiance is "
+                "pi x its intensity in light_intensities.txt)"
+            )
     truth = mitsuba_truth(scene, bsdf, math.pi, args.env_radiance, args.spp)
     truth.pop("notes_model_equivalent")
-    truth["light"] = {"emitter": "directional",
-                      "irradiance": "pi x each light's intensity (light_intensities.txt)"}
+    truth["light"] = {
+        "emitter": "directional",
+        "irradiance": "pi x each light's intensity (light_intensities.txt)",
+    }
 
     def render(lit):
-        return render_mitsuba(lit, bsdf, [math.pi * c for c in lit.light.colour],
-                              args.env_radiance, args.spp, args.seed)
+        return render_mitsuba(
+            lit,
+            bsdf,
+            [math.pi * c for c in lit.light.colour],
+            args.env_radiance,
+            args.spp,
+            args.seed,
+        )
 
     return {"render": render, "truth": truth}
 
@@ -138,7 +193,17 @@ def mitsuba_capture_from_args(args, sensor):
 
     bsdf = _check(args)
     irradiance = args.irradiance or [math.pi * c for c in args.light_colour]
-    return synthesize_mitsuba(scene_from_args(args), bsdf, sensor, irradiance,
-                              args.env_radiance, args.spp, args.seed,
-                              tuple(args.bracket or ()), args.flat_field, args.normals,
-                              args.dark_frame, chart=args.chart)
+    return synthesize_mitsuba(
+        scene_from_args(args),
+        bsdf,
+        sensor,
+        irradiance,
+        args.env_radiance,
+        args.spp,
+        args.seed,
+        tuple(args.bracket or ()),
+        args.flat_field,
+        args.normals,
+        args.dark_frame,
+        chart=args.chart,
+    )

@@ -37,8 +37,7 @@ __all__ = [
 ]
 
 
-def image_from_plane(a: Any, b: Any, fx: float, fy: float, cx: float,
-                     cy: float) -> tuple[Any, Any]:
+def image_from_plane(a: Any, b: Any, fx: float, fy: float, cx: float, cy: float) -> tuple[Any, Any]:
     """Image coordinates of a point of the camera's image plane.
 
     :math:`u = c_x + f_x a, \\quad v = c_y - f_y b` where ``(a, b)`` is ``(x, y)`` for an
@@ -47,14 +46,16 @@ def image_from_plane(a: Any, b: Any, fx: float, fy: float, cx: float,
     return cx + fx * a, cy - fy * b
 
 
-def plane_from_image(u: ArrayLike, v: ArrayLike, fx: float, fy: float, cx: float,
-                     cy: float) -> tuple[np.ndarray, np.ndarray]:
+def plane_from_image(
+    u: ArrayLike, v: ArrayLike, fx: float, fy: float, cx: float, cy: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Inverse of :func:`image_from_plane`: :math:`a = (u - c_x)/f_x, \\ b = -(v - c_y)/f_y`."""
     return (np.asarray(u) - cx) / fx, -(np.asarray(v) - cy) / fy
 
 
-def look_at(eye: ArrayLike, target: ArrayLike = (0.0, 0.0, 0.0),
-            up: ArrayLike = (0.0, 1.0, 0.0)) -> np.ndarray:
+def look_at(
+    eye: ArrayLike, target: ArrayLike = (0.0, 0.0, 0.0), up: ArrayLike = (0.0, 1.0, 0.0)
+) -> np.ndarray:
     """Camera-to-world pose of a camera at ``eye`` looking at ``target``.
 
     Returns
@@ -116,13 +117,15 @@ class Camera:
         for name in ("width", "height"):
             value = getattr(self, name)
             if int(value) != value or value < 1:
-                raise PhotofitError(f"camera {name}: must be a whole number of pixels >= 1, "
-                                    f"got {value}")
+                raise PhotofitError(
+                    f"camera {name}: must be a whole number of pixels >= 1, got {value}"
+                )
         for name in ("fx", "fy", "cx", "cy"):
             value = getattr(self, name)
             if not np.isfinite(value) or (name in ("fx", "fy") and value <= 0):
-                raise PhotofitError(f"camera {name}: must be finite (and > 0 for fx, fy), "
-                                    f"got {value}")
+                raise PhotofitError(
+                    f"camera {name}: must be finite (and > 0 for fx, fy), got {value}"
+                )
         if self.pose.shape != (4, 4) or not np.all(np.isfinite(self.pose)):
             raise PhotofitError("camera pose: must be a finite 4x4 matrix")
         return self
@@ -146,15 +149,19 @@ class Camera:
         """JSON-ready description; :func:`camera_from_dict` reads it back."""
         data: dict[str, Any] = {
             "projection": "perspective" if self.is_perspective else "orthographic",
-            "width": int(self.width), "height": int(self.height),
-            "fx": float(self.fx), "fy": float(self.fy),
-            "cx": float(self.cx), "cy": float(self.cy),
-            "pose": [[float(v) for v in row] for row in self.pose]}
+            "width": int(self.width),
+            "height": int(self.height),
+            "fx": float(self.fx),
+            "fy": float(self.fy),
+            "cx": float(self.cx),
+            "cy": float(self.cy),
+            "pose": [[float(v) for v in row] for row in self.pose],
+        }
         return data
 
     def pixel_centres(self) -> tuple[np.ndarray, np.ndarray]:
         """Image coordinates of every pixel centre, two ``(H, W)`` arrays ``u, v``."""
-        rows, cols = np.mgrid[0:self.height, 0:self.width]
+        rows, cols = np.mgrid[0 : self.height, 0 : self.width]
         return cols + 0.5, rows + 0.5
 
 
@@ -166,12 +173,18 @@ class OrthographicCamera(Camera):
     """
 
     @classmethod
-    def fit_extent(cls, width: int, height: int, half_extent: float,
-                   pose: ArrayLike | None = None) -> OrthographicCamera:
+    def fit_extent(
+        cls, width: int, height: int, half_extent: float, pose: ArrayLike | None = None
+    ) -> OrthographicCamera:
         """A camera whose image spans ``[-half_extent, half_extent]`` along its shorter side."""
         scale = min(width, height) / (2.0 * half_extent)
-        return cls(width, height, scale, scale,
-                   pose=np.eye(4) if pose is None else np.asarray(pose, dtype=float))
+        return cls(
+            width,
+            height,
+            scale,
+            scale,
+            pose=np.eye(4) if pose is None else np.asarray(pose, dtype=float),
+        )
 
     def project(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image coordinates and depth of camera-space points: ``(u, v, d)`` with d = -z."""
@@ -208,14 +221,20 @@ class PerspectiveCamera(Camera):
         return data
 
     @classmethod
-    def from_fov(cls, width: int, height: int, fov_y_deg: float,
-                 pose: ArrayLike | None = None) -> PerspectiveCamera:
+    def from_fov(
+        cls, width: int, height: int, fov_y_deg: float, pose: ArrayLike | None = None
+    ) -> PerspectiveCamera:
         """A camera with the given vertical field of view, principal point at the centre."""
         if not 0 < fov_y_deg < 180:
             raise PhotofitError(f"fov: must be in (0, 180) degrees, got {fov_y_deg}")
         focal = (height / 2.0) / np.tan(np.radians(fov_y_deg) / 2.0)
-        return cls(width, height, focal, focal,
-                   pose=np.eye(4) if pose is None else np.asarray(pose, dtype=float))
+        return cls(
+            width,
+            height,
+            focal,
+            focal,
+            pose=np.eye(4) if pose is None else np.asarray(pose, dtype=float),
+        )
 
     def project(self, points: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Image coordinates and depth of camera-space points: ``(u, v, d)`` with d = -z."""
@@ -261,9 +280,15 @@ def camera_from_dict(data: Any, where: str = "camera") -> Camera:
         raise PhotofitError(f"{where}: bad value ({exc})") from None
 
 
-def framing_camera(width: int, height: int, centre: ArrayLike, radius: float,
-                   projection: str = "orthographic", fov_y_deg: float = 30.0,
-                   margin: float = 1.1) -> Camera:
+def framing_camera(
+    width: int,
+    height: int,
+    centre: ArrayLike,
+    radius: float,
+    projection: str = "orthographic",
+    fov_y_deg: float = 30.0,
+    margin: float = 1.1,
+) -> Camera:
     """A camera on the +z side of an object, looking at it, that fits it in the image.
 
     Parameters
@@ -290,5 +315,6 @@ def framing_camera(width: int, height: int, centre: ArrayLike, radius: float,
     half_angle = np.arctan((min(width, height) / 2.0) / camera.fy)
     distance = margin * radius / np.sin(half_angle)
     pose = look_at(centre + [0.0, 0.0, distance], centre)
-    return PerspectiveCamera(width, height, camera.fx, camera.fy, pose=pose,
-                             znear=max(1e-3, 1e-3 * distance))
+    return PerspectiveCamera(
+        width, height, camera.fx, camera.fy, pose=pose, znear=max(1e-3, 1e-3 * distance)
+    )

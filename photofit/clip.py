@@ -55,17 +55,24 @@ class ClipPolicy:
 
     def __post_init__(self) -> None:
         if self.saturation is not None and (
-                isinstance(self.saturation, bool) or not isinstance(self.saturation, Real)
-                or not np.isfinite(self.saturation) or self.saturation <= 0):
-            raise PhotofitError(f"saturation: expected a level > 0 (1: full scale) or None, "
-                                f"got {self.saturation!r}")
-        if isinstance(self.margin_px, bool) or int(self.margin_px) != self.margin_px \
-                or self.margin_px < 0:
-            raise PhotofitError(f"margin_px: expected a whole number >= 0, got "
-                                f"{self.margin_px!r}")
+            isinstance(self.saturation, bool)
+            or not isinstance(self.saturation, Real)
+            or not np.isfinite(self.saturation)
+            or self.saturation <= 0
+        ):
+            raise PhotofitError(
+                f"saturation: expected a level > 0 (1: full scale) or None, got {self.saturation!r}"
+            )
+        if (
+            isinstance(self.margin_px, bool)
+            or int(self.margin_px) != self.margin_px
+            or self.margin_px < 0
+        ):
+            raise PhotofitError(f"margin_px: expected a whole number >= 0, got {self.margin_px!r}")
         if self.treatment not in CLIP_TREATMENTS:
-            raise PhotofitError(f"treatment: expected one of {', '.join(CLIP_TREATMENTS)}, got "
-                                f"{self.treatment!r}")
+            raise PhotofitError(
+                f"treatment: expected one of {', '.join(CLIP_TREATMENTS)}, got {self.treatment!r}"
+            )
 
     @property
     def censored(self) -> bool:
@@ -99,8 +106,11 @@ class ClipPolicy:
 
     def to_dict(self) -> dict:
         """The JSON form (as a fit's ``assumed`` block states it)."""
-        return {"saturation": self.saturation, "margin_px": int(self.margin_px),
-                "treatment": self.treatment}
+        return {
+            "saturation": self.saturation,
+            "margin_px": int(self.margin_px),
+            "treatment": self.treatment,
+        }
 
 
 #: The policy of ``photofit fit`` on an 8- or 16-bit image without a calibration profile.

@@ -37,8 +37,13 @@ import numpy as np
 from .errors import PhotofitError
 from .limb import refine_limb
 
-__all__ = ["Circle", "detect_sphere", "detect_sphere_in_image", "detect_sphere_in_images",
-           "NOT_FOUND_ADVICE"]
+__all__ = [
+    "Circle",
+    "detect_sphere",
+    "detect_sphere_in_image",
+    "detect_sphere_in_images",
+    "NOT_FOUND_ADVICE",
+]
 
 #: What a failure message tells the user to give instead (no command-line flags here).
 NOT_FOUND_ADVICE = "give a mask of the sphere, or its centre and radius in a sidecar"
@@ -85,8 +90,10 @@ def _brightness(image, where="image"):
     if array.ndim == 3:
         array = array.mean(axis=2, dtype=np.float64)
     if array.ndim != 2 or min(array.shape) < 16:
-        raise PhotofitError(f"{where}: must be an (H, W) or (H, W, C) image of at least "
-                            f"16x16 pixels, got shape {np.shape(image)}")
+        raise PhotofitError(
+            f"{where}: must be an (H, W) or (H, W, C) image of at least "
+            f"16x16 pixels, got shape {np.shape(image)}"
+        )
     array = np.asarray(array, np.float64)
     if not np.all(np.isfinite(array)):
         raise PhotofitError(f"{where}: has values that are not finite")
@@ -107,8 +114,9 @@ def _edge_points(brightness, sigma=1.0):
     magnitude = np.hypot(gu, gv)
     # most pixels are flat: the median magnitude measures the noise (Rayleigh: 1.18 sigma)
     high = max(6.0 * np.median(magnitude), 0.1 * np.percentile(magnitude, 99.9))
-    edges = canny(scaled, sigma=sigma, low_threshold=0.4 * high, high_threshold=high,
-                  mode="nearest")
+    edges = canny(
+        scaled, sigma=sigma, low_threshold=0.4 * high, high_threshold=high, mode="nearest"
+    )
     rows, cols = np.nonzero(edges)
     points = np.column_stack([cols + 0.5, rows + 0.5])
     norm = magnitude[rows, cols]
@@ -136,8 +144,9 @@ def _sector_count(radius):
 def _arc_bins(points, strength, centre, radius, inliers):
     """(H, 360): in each sector of each circle (:func:`_sector_count` of them, the rest 0),
     the strongest inlier's strength (or 0)."""
-    angle = np.arctan2(points[None, :, 1] - centre[:, None, 1],
-                       points[None, :, 0] - centre[:, None, 0])
+    angle = np.arctan2(
+        points[None, :, 1] - centre[:, None, 1], points[None, :, 0] - centre[:, None, 0]
+    )
     bins = _sector_count(radius)[:, None]
     index = ((angle + np.pi) / (2 * np.pi) * bins).astype(int) % bins
     covered = np.zeros((len(centre), 360))
@@ -165,8 +174,12 @@ def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=800, toleran
     radius = 0.5 * (np.abs(ti) + np.abs(tj))
     ok &= np.abs(np.abs(ti) - np.abs(tj)) < 2.0 + 0.03 * radius
     ok &= (radius >= max(6.0, 0.03 * min(shape))) & (radius <= max(shape))
-    ok &= ((centre[:, 0] > -0.5 * radius) & (centre[:, 0] < width + 0.5 * radius)
-           & (centre[:, 1] > -0.5 * radius) & (centre[:, 1] < height + 0.5 * radius))
+    ok &= (
+        (centre[:, 0] > -0.5 * radius)
+        & (centre[:, 0] < width + 0.5 * radius)
+        & (centre[:, 1] > -0.5 * radius)
+        & (centre[:, 1] < height + 0.5 * radius)
+    )
     if not ok.any():
         return None
     centre, radius = centre[ok], radius[ok]
@@ -188,8 +201,9 @@ def _ransac_circle(points, gradient, weight, shape, rng, hypotheses=800, toleran
     if not np.any(score > 0):
         return None
     best = int(np.argmax(score))
-    apart = (np.hypot(*(centre - centre[best]).T) > radius[best] + 0.5 * radius) \
-        & (np.abs(np.log(radius / radius[best])) < np.log(1.5))
+    apart = (np.hypot(*(centre - centre[best]).T) > radius[best] + 0.5 * radius) & (
+        np.abs(np.log(radius / radius[best])) < np.log(1.5)
+    )
     rival = int(np.argmax(np.where(apart, score, -1.0)))
     rival = (centre[rival], score[rival] / score[best]) if apart.any() else (None, 0.0)
     return centre[best], float(radius[best]), rival
@@ -205,8 +219,9 @@ def _fit_edge_circle(points, centre, radius, iterations=12, scale=0.5):
         error = rho - x[2]
         weight = 1.0 / np.sqrt(1.0 + (error / scale) ** 2)
         jacobian = np.column_stack([-du / rho, -dv / rho, -np.ones_like(rho)])
-        step = np.linalg.lstsq(jacobian * np.sqrt(weight)[:, None], -error * np.sqrt(weight),
-                               rcond=None)[0]
+        step = np.linalg.lstsq(
+            jacobian * np.sqrt(weight)[:, None], -error * np.sqrt(weight), rcond=None
+        )[0]
         x += step
         if np.max(np.abs(step)) < 1e-4:
             break
@@ -222,13 +237,24 @@ def _used_bins(points, gradient, strength, centre, radius, tolerance, erode=2, w
     bins = int(_sector_count(radius))
     inliers = _support(points, gradient, centre[None], np.array([radius]), tolerance)
     sectors = _arc_bins(points, strength, centre[None], np.array([radius]), inliers)[0, :bins]
-    covered = sectors >= weak * np.percentile(sectors[sectors > 0], 90) if np.any(sectors) \
+    covered = (
+        sectors >= weak * np.percentile(sectors[sectors > 0], 90)
+        if np.any(sectors)
         else sectors > 0
-    inliers[0] &= covered[(((np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0])
-                             + np.pi) / (2 * np.pi) * bins).astype(int) % bins)]
-    closed = ndimage.binary_closing(np.tile(covered, 3), np.ones(3, bool))[bins:2 * bins]
+    )
+    inliers[0] &= covered[
+        (
+            (
+                (np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0]) + np.pi)
+                / (2 * np.pi)
+                * bins
+            ).astype(int)
+            % bins
+        )
+    ]
+    closed = ndimage.binary_closing(np.tile(covered, 3), np.ones(3, bool))[bins : 2 * bins]
     eroded = ndimage.binary_erosion(np.tile(closed, 3), np.ones(2 * erode + 1, bool))
-    return eroded[bins:2 * bins], inliers[0]
+    return eroded[bins : 2 * bins], inliers[0]
 
 
 def _spill_fraction(brightness, centre, radius, used_bins, edges=None):
@@ -303,8 +329,10 @@ def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
         raise _not_found("no circle fits the edges")
     centre, radius, (rival, ratio) = found
     if ratio >= 0.7:
-        raise _not_found(f"2 objects of similar size look like spheres, at ({centre[0]:.0f}, "
-                         f"{centre[1]:.0f}) and ({rival[0]:.0f}, {rival[1]:.0f}) px")
+        raise _not_found(
+            f"2 objects of similar size look like spheres, at ({centre[0]:.0f}, "
+            f"{centre[1]:.0f}) and ({rival[0]:.0f}, {rival[1]:.0f}) px"
+        )
     for tolerance in (2.0, 1.5, 1.0):
         used, inliers = _used_bins(points, gradient, magnitude, centre, radius, tolerance)
         if inliers.sum() < 8:
@@ -318,10 +346,13 @@ def _detect(brightness, mask=None, seed=0, sigma=1.0, check_spill=True):
     if check_spill:
         spill = _spill_fraction(brightness, centre, radius, used, edges)
         if spill > 0.2 or (spill > 0.1 and rim_fraction < 0.5):
-            raise _not_found(f"the lit outline bulges out of the best circle over {spill:.0%} "
-                             "of its rim: it is not a sphere's")
-    return Circle(float(centre[0]), float(centre[1]), float(radius), int(inliers.sum()),
-                  rim_fraction)
+            raise _not_found(
+                f"the lit outline bulges out of the best circle over {spill:.0%} "
+                "of its rim: it is not a sphere's"
+            )
+    return Circle(
+        float(centre[0]), float(centre[1]), float(radius), int(inliers.sum()), rim_fraction
+    )
 
 
 def detect_sphere_in_image(image, mask=None, seed=0):
@@ -350,8 +381,9 @@ def detect_sphere_in_image(image, mask=None, seed=0):
     if mask is not None:
         mask = np.asarray(mask, bool)
         if mask.shape != brightness.shape:
-            raise PhotofitError(f"mask: shape {mask.shape} differs from the image's "
-                                f"{brightness.shape}")
+            raise PhotofitError(
+                f"mask: shape {mask.shape} differs from the image's {brightness.shape}"
+            )
     return _detect(brightness, mask, seed)
 
 
@@ -376,8 +408,9 @@ def detect_sphere_in_images(images, mask=None, seed=0):
             _brightness(image, f"images[{index}]")  # checked once: shape and values
             combined = image.copy()
         elif image.shape != combined.shape:
-            raise PhotofitError(f"images[{index}]: shape {image.shape} differs from "
-                                f"images[0]'s {combined.shape}")
+            raise PhotofitError(
+                f"images[{index}]: shape {image.shape} differs from images[0]'s {combined.shape}"
+            )
         else:  # per channel, in the images' own type (a 96-image set: ~1 ms an image)
             np.maximum(combined, image, out=combined, casting="unsafe")
     if combined is None:
@@ -400,6 +433,8 @@ def detect_sphere(mask, seed=0, iterations=None, tolerance_px=None):
     rows, cols = np.nonzero(mask)
     outside = np.hypot(cols + 0.5 - circle.u, rows + 0.5 - circle.v) > circle.radius + 1.5
     if outside.mean() > 0.02:
-        raise _not_found(f"{outside.mean():.0%} of the mask lies outside the best circle: "
-                         "the silhouette is not a sphere's")
+        raise _not_found(
+            f"{outside.mean():.0%} of the mask lies outside the best circle: "
+            "the silhouette is not a sphere's"
+        )
     return circle

@@ -21,9 +21,18 @@ from .detect import Circle, detect_sphere, detect_sphere_in_image, detect_sphere
 from .errors import PhotofitError
 from .model import normalize
 
-__all__ = ["Surface", "sphere_surface", "mesh_surface", "object_mask", "detect_sphere",
-           "detect_sphere_in_image", "detect_sphere_in_images", "sphere_from_circle", "Circle",
-           "sphere_normals"]
+__all__ = [
+    "Surface",
+    "sphere_surface",
+    "mesh_surface",
+    "object_mask",
+    "detect_sphere",
+    "detect_sphere_in_image",
+    "detect_sphere_in_images",
+    "sphere_from_circle",
+    "Circle",
+    "sphere_normals",
+]
 
 
 @dataclass(frozen=True)
@@ -94,8 +103,7 @@ def sphere_surface(camera, centre, radius, mask=None, edge_margin_px=1.0):
     if mask is not None:
         mask = np.asarray(mask, bool)
         if mask.shape != camera.shape:
-            raise PhotofitError(f"mask: shape {mask.shape} differs from the image's "
-                                f"{camera.shape}")
+            raise PhotofitError(f"mask: shape {mask.shape} differs from the image's {camera.shape}")
         inside &= mask
     pixels = np.flatnonzero(inside.ravel())
     if len(pixels) == 0:
@@ -137,8 +145,9 @@ def mesh_surface(mesh, camera, mask=None):
     geometry = gbuffer(rasterize(screen, camera), screen)
     pixels = geometry.pixels
     normals = geometry.normal.astype(np.float64)
-    view = np.ascontiguousarray(np.broadcast_to(
-        camera.view_dirs(geometry.position.astype(np.float64)), normals.shape))
+    view = np.ascontiguousarray(
+        np.broadcast_to(camera.view_dirs(geometry.position.astype(np.float64)), normals.shape)
+    )
     keep = np.ones(len(pixels), bool)
     if mask is not None:
         keep &= np.asarray(mask, bool).ravel()[pixels]
@@ -174,9 +183,11 @@ def object_mask(image, threshold=None):
     sizes = ndimage.sum(binary, labels, index=np.arange(1, count + 1))
     ranked = np.sort(sizes)[::-1]
     if count > 1 and ranked[1] >= 0.25 * ranked[0]:
-        raise PhotofitError(f"mask: {int(np.sum(ranked >= 0.25 * ranked[0]))} objects of "
-                            "similar size stand out from the background (give a mask of the "
-                            "one to fit)")
+        raise PhotofitError(
+            f"mask: {int(np.sum(ranked >= 0.25 * ranked[0]))} objects of "
+            "similar size stand out from the background (give a mask of the "
+            "one to fit)"
+        )
     largest = labels == (1 + int(np.argmax(sizes)))
     return ndimage.binary_fill_holes(largest)
 

@@ -42,20 +42,25 @@ def normal_map_surface(normals, camera, mask=None):
     if normals.ndim != 3 or normals.shape[2] != 3:
         raise PhotofitError(f"normals: expected shape (H, W, 3), got {normals.shape}")
     if normals.shape[:2] != camera.shape:
-        raise PhotofitError(f"normals: the map is {normals.shape[1]}x{normals.shape[0]} but the "
-                            f"camera is {camera.width}x{camera.height}")
+        raise PhotofitError(
+            f"normals: the map is {normals.shape[1]}x{normals.shape[0]} but the "
+            f"camera is {camera.width}x{camera.height}"
+        )
     length = np.sqrt(np.einsum("...k,...k->...", normals, normals))
     if mask is None:
         if not np.all(np.isfinite(length)):
-            raise PhotofitError(f"normals: NaN or infinite values at "
-                                f"{int(np.sum(~np.isfinite(length)))} pixels (zero vectors "
-                                "mark the background)")
+            raise PhotofitError(
+                f"normals: NaN or infinite values at "
+                f"{int(np.sum(~np.isfinite(length)))} pixels (zero vectors "
+                "mark the background)"
+            )
         inside = length > 0.5
     else:
         inside = np.asarray(mask, bool)
         if inside.shape != camera.shape:
-            raise PhotofitError(f"mask: shape {inside.shape} differs from the image's "
-                                f"{camera.shape}")
+            raise PhotofitError(
+                f"mask: shape {inside.shape} differs from the image's {camera.shape}"
+            )
     pixels = np.flatnonzero(inside.ravel())
     if len(pixels) == 0:
         raise PhotofitError("normals: no pixel of the map is on the object")
@@ -67,8 +72,10 @@ def normal_map_surface(normals, camera, mask=None):
     bad = np.abs(lengths - 1.0) > UNIT_TOLERANCE
     if bad.any():
         row, col = divmod(int(pixels[np.argmax(bad)]), camera.width)
-        raise PhotofitError(f"normals: {int(bad.sum())} are not unit vectors (|n| = "
-                            f"{lengths[np.argmax(bad)]:.4g} at row {row}, column {col})")
+        raise PhotofitError(
+            f"normals: {int(bad.sum())} are not unit vectors (|n| = "
+            f"{lengths[np.argmax(bad)]:.4g} at row {row}, column {col})"
+        )
     _, directions = camera.pixel_rays()
     view = np.ascontiguousarray(-directions.reshape(-1, 3)[pixels], dtype=np.float64)
     return Surface(pixels, normalize(chosen), view, camera.shape)

@@ -41,8 +41,12 @@ def _box_mean(d, p, q, antiderivative):
     """Mean of a profile over a unit pixel whose centre is at distance ``d`` (see module)."""
     q = np.maximum(q, 1e-3)  # a pixel square to the limb: the limit of a thin trapezoid
     s, t = 0.5 * (p + q), 0.5 * (p - q)
-    return (antiderivative(d + s) - antiderivative(d + t) - antiderivative(d - t)
-            + antiderivative(d - s)) / (p * q)
+    return (
+        antiderivative(d + s)
+        - antiderivative(d + t)
+        - antiderivative(d - t)
+        + antiderivative(d - s)
+    ) / (p * q)
 
 
 def _profile_design(d, p, q, radius, free_ramp=False):
@@ -62,8 +66,9 @@ def _sector_solve(design, values, sector, sectors, coefficients_too=False):
     for a in range(k):
         rhs[:, a] = np.bincount(sector, design[:, a] * values, sectors)
         for b in range(a, k):
-            gram[:, a, b] = gram[:, b, a] = np.bincount(sector, design[:, a] * design[:, b],
-                                                        sectors)
+            gram[:, a, b] = gram[:, b, a] = np.bincount(
+                sector, design[:, a] * design[:, b], sectors
+            )
     scale = np.trace(gram, axis1=1, axis2=2)[:, None, None] / k + 1e-12
     coefficients = np.linalg.solve(gram + 1e-6 * scale * np.eye(k), rhs[..., None])[..., 0]
     residual = values - np.einsum("nk,nk->n", design, coefficients[sector])
@@ -75,7 +80,7 @@ def _profile_pixels(brightness, centre, radius, used_bins, band):
     height, width = brightness.shape
     top, bottom = max(int(centre[1] - radius - band), 0), int(centre[1] + radius + band) + 1
     left, right = max(int(centre[0] - radius - band), 0), int(centre[0] + radius + band) + 1
-    rows, cols = np.mgrid[top:min(bottom, height), left:min(right, width)]
+    rows, cols = np.mgrid[top : min(bottom, height), left : min(right, width)]
     u, v = cols.ravel() + 0.5, rows.ravel() + 0.5
     values = brightness[top:bottom, left:right].ravel()
     near = np.abs(np.hypot(u - centre[0], v - centre[1]) - radius) < band
@@ -90,12 +95,14 @@ def _profile_residuals(u, v, values, sector, sectors, free_ramp):
     """The residual function of the limb model over (centre u, v, radius); ``free_ramp``:
     a bool, or a (sectors,) bool array of the sectors with a free ramp."""
     per_sector = np.ndim(free_ramp) > 0
+
     def residuals(x, coefficients_too=False):
         du, dv = u - x[0], v - x[1]
         r = np.hypot(du, dv)
         p, q = np.abs(du) / r, np.abs(dv) / r
-        design = _profile_design(x[2] - r, np.maximum(p, q), np.minimum(p, q), x[2],
-                                 bool(np.any(free_ramp)))
+        design = _profile_design(
+            x[2] - r, np.maximum(p, q), np.minimum(p, q), x[2], bool(np.any(free_ramp))
+        )
         if per_sector and design.shape[1] == 4:
             design[:, 3] *= free_ramp[sector]
         return _sector_solve(design, values, sector, sectors, coefficients_too)
@@ -128,14 +135,22 @@ def refine_limb(brightness, centre, radius, used_bins, band=4.0, passes=2):
         # a free ramp in the sectors where it pays for itself (AIC): the diffuse of a plastic
         # fades toward the limb as its Fresnel transmission does; the tied model cannot follow
         counts = np.bincount(sector, None, sectors)
-        rss = [np.bincount(sector, _profile_residuals(u, v, values, sector, sectors, free)(start)
-                           ** 2, sectors) + 1e-300 for free in (False, True)]
+        rss = [
+            np.bincount(
+                sector, _profile_residuals(u, v, values, sector, sectors, free)(start) ** 2, sectors
+            )
+            + 1e-300
+            for free in (False, True)
+        ]
         ramp = (counts > 0) & (counts * np.log(rss[1] / rss[0]) + 2.0 < 0)
         residuals = _profile_residuals(u, v, values, sector, sectors, ramp)
         solution = least_squares(residuals, start, diff_step=1e-4, method="lm")
         x = solution.x
-        if not np.all(np.isfinite(x)) or np.hypot(*(x[:2] - centre)) > 2.0 or \
-                abs(x[2] - radius) > 2.5:
+        if (
+            not np.all(np.isfinite(x))
+            or np.hypot(*(x[:2] - centre)) > 2.0
+            or abs(x[2] - radius) > 2.5
+        ):
             break
         centre, radius = x[:2], float(x[2])
         rms = float(np.sqrt(np.mean(solution.fun**2)))

@@ -29,9 +29,17 @@ import numpy as np
 
 from .errors import PhotofitError, check_choice
 
-__all__ = ["SHININESS_RANGE", "SPECULAR_TINTS", "NOTES_SPECULAR_LOBES", "Material",
-           "lobe_names", "lobe_parameters",
-           "lobe_factors", "lobes_from_fit", "material_from_fit"]
+__all__ = [
+    "SHININESS_RANGE",
+    "SPECULAR_TINTS",
+    "NOTES_SPECULAR_LOBES",
+    "Material",
+    "lobe_names",
+    "lobe_parameters",
+    "lobe_factors",
+    "lobes_from_fit",
+    "material_from_fit",
+]
 
 #: Accepted shininess exponents n (inclusive). The notes use 1..200; fits search up to 1000.
 SHININESS_RANGE = (1.0, 1000.0)
@@ -133,7 +141,8 @@ class Material:
         """True when :func:`photofit.model.shade` needs no registry lobe: Lambert, and Phong,
         Blinn-Phong or no highlight."""
         return self.diffuse_lobe == "lambert" and (
-            self.specular_lobe in NOTES_SPECULAR_LOBES or not np.any(np.asarray(self.ks) != 0))
+            self.specular_lobe in NOTES_SPECULAR_LOBES or not np.any(np.asarray(self.ks) != 0)
+        )
 
     def parameter(self, name):
         """A lobe parameter's value by its registry name (None when not given)."""
@@ -162,44 +171,66 @@ class Material:
             raise PhotofitError(f"surface_colour: must be 3 finite numbers >= 0, got {colour}")
         if isinstance(self.specular_tint, str):
             check_choice("specular_tint", self.specular_tint, SPECULAR_TINTS)
-        elif (self.specular_tint.shape != (3,) or not np.all(np.isfinite(self.specular_tint))
-              or np.any(self.specular_tint < 0)):
-            raise PhotofitError("specular_tint: must be white, surface or 3 finite numbers >= 0,"
-                                f" got {self.specular_tint}")
+        elif (
+            self.specular_tint.shape != (3,)
+            or not np.all(np.isfinite(self.specular_tint))
+            or np.any(self.specular_tint < 0)
+        ):
+            raise PhotofitError(
+                "specular_tint: must be white, surface or 3 finite numbers >= 0,"
+                f" got {self.specular_tint}"
+            )
         self._validate_lobes()
         return self
 
     def _validate_lobes(self):
-        if (not self.lobe_parameters and self.diffuse_lobe == "lambert"
-                and self.specular_lobe in NOTES_SPECULAR_LOBES):
+        if (
+            not self.lobe_parameters
+            and self.diffuse_lobe == "lambert"
+            and self.specular_lobe in NOTES_SPECULAR_LOBES
+        ):
             return  # the notes' lobes: n is the shininess checked above (start-up cost: the
             # registry, ~0.12 s to import, is not loaded for them)
         check_choice("diffuse_lobe", self.diffuse_lobe, lobe_names("diffuse"))
         check_choice("specular_lobe", self.specular_lobe, lobe_names("specular"))
         registry = _registry().LOBES
-        wanted = {p.name: (p, lobe) for lobe in (registry[self.diffuse_lobe],
-                                                  registry[self.specular_lobe])
-                  for p in lobe.parameters}
+        wanted = {
+            p.name: (p, lobe)
+            for lobe in (registry[self.diffuse_lobe], registry[self.specular_lobe])
+            for p in lobe.parameters
+        }
         for name in self.lobe_parameters:
             if name == SHININESS_PARAMETER:
                 raise PhotofitError(f"{name}: the Phong exponent is the material's shininess")
             if name not in wanted:
-                raise PhotofitError(f"{name}: not a parameter of the {self.diffuse_lobe} and "
-                                    f"{self.specular_lobe} lobes (theirs: "
-                                    f"{', '.join(wanted) or 'none'})")
+                raise PhotofitError(
+                    f"{name}: not a parameter of the {self.diffuse_lobe} and "
+                    f"{self.specular_lobe} lobes (theirs: "
+                    f"{', '.join(wanted) or 'none'})"
+                )
         for name, (parameter, lobe) in wanted.items():
             value = self.parameter(name)
             if value is None:
-                raise PhotofitError(f"{name}: needed by the {lobe.name} lobe "
-                                    f"({parameter.range[0]:g}..{parameter.range[1]:g})")
+                raise PhotofitError(
+                    f"{name}: needed by the {lobe.name} lobe "
+                    f"({parameter.range[0]:g}..{parameter.range[1]:g})"
+                )
             lo, hi = parameter.range
-            if isinstance(value, bool) or not np.all(np.isfinite(value)) or np.any(
-                    np.asarray(value) < lo) or np.any(np.asarray(value) > hi):
+            if (
+                isinstance(value, bool)
+                or not np.all(np.isfinite(value))
+                or np.any(np.asarray(value) < lo)
+                or np.any(np.asarray(value) > hi)
+            ):
                 raise PhotofitError(f"{name}: must be in [{lo:g}, {hi:g}], got {value}")
         if not self.is_notes_model:
             try:  # a pairing the registry refuses (a rough-coated diffuse needs a microfacet alpha)
-                lobe_factors(self, np.array([0.0, 0.0, 1.0]), np.array([[0.0, 0.0, 1.0]]),
-                             np.array([0.0, 0.0, 1.0]))
+                lobe_factors(
+                    self,
+                    np.array([0.0, 0.0, 1.0]),
+                    np.array([[0.0, 0.0, 1.0]]),
+                    np.array([0.0, 0.0, 1.0]),
+                )
             except ValueError as exc:
                 raise PhotofitError(f"diffuse_lobe: {exc}") from None
 
@@ -212,8 +243,11 @@ class Material:
             "ks": float(self.ks),
             "shininess": float(self.shininess),
             "surface_colour": [float(c) for c in self.surface_colour],
-            "specular_tint": (self.specular_tint if isinstance(self.specular_tint, str)
-                              else [float(c) for c in self.specular_tint]),
+            "specular_tint": (
+                self.specular_tint
+                if isinstance(self.specular_tint, str)
+                else [float(c) for c in self.specular_tint]
+            ),
         }
         if self.lobes != ("lambert", "phong") or self.lobe_parameters:
             out["diffuse_lobe"] = self.diffuse_lobe
@@ -250,9 +284,15 @@ def lobe_factors(material, light_dir, normal, view_dir):
     normal = np.asarray(normal, np.float64)
     shape = normal.shape[:-1]
     view = np.broadcast_to(np.asarray(view_dir, np.float64), normal.shape).reshape(-1, 3)
-    out = lobes.evaluate(np.asarray(light_dir, np.float64), normal.reshape(-1, 3), view,
-                         specular.name, diffuse.name, _lobe_argument(material, specular),
-                         _lobe_argument(material, diffuse))
+    out = lobes.evaluate(
+        np.asarray(light_dir, np.float64),
+        normal.reshape(-1, 3),
+        view,
+        specular.name,
+        diffuse.name,
+        _lobe_argument(material, specular),
+        _lobe_argument(material, diffuse),
+    )
     return out[:, 0].reshape(shape), out[:, 3].reshape(shape)
 
 
@@ -267,8 +307,11 @@ def lobes_from_fit(data):
     if specular is not None:
         shape = lobes.LOBES[specular].shape
         named = {shape.name: float(shape.from_slot(data["shininess"]["value"]))}
-        fields.update(specular_lobe=specular, lobe_parameters=named,
-                      shininess=named.pop(SHININESS_PARAMETER, Material.shininess))
+        fields.update(
+            specular_lobe=specular,
+            lobe_parameters=named,
+            shininess=named.pop(SHININESS_PARAMETER, Material.shininess),
+        )
     return fields
 
 
@@ -302,8 +345,9 @@ def material_from_fit(data):
     kd = float(rho.max()) if rho.max() > 0 else 0.0
     colour = rho / kd if kd > 0 else np.ones(3)
     if np.any((colour <= 0) & (ambient > 0)):
-        raise PhotofitError("fit: a channel with ambient light and no diffuse light has no "
-                            "surface colour to write")
+        raise PhotofitError(
+            "fit: a channel with ambient light and no diffuse light has no surface colour to write"
+        )
     with np.errstate(divide="ignore", invalid="ignore"):
         per_channel = np.where(colour > 0, ambient / colour, 0.0)
     ka = float(per_channel.max())
@@ -312,6 +356,9 @@ def material_from_fit(data):
         sigma = np.asarray(data["specular_rgb"]["value"], float)
         ks = float(sigma.max())
         fields.update(ks=ks, specular_tint=sigma / ks if ks > 0 else "white")
-    light = Light(direction=data["light"]["direction"], colour=np.ones(3),
-                  ambient=per_channel / ka if ka > 0 else np.ones(3))
+    light = Light(
+        direction=data["light"]["direction"],
+        colour=np.ones(3),
+        ambient=per_channel / ka if ka > 0 else np.ones(3),
+    )
     return Material(**fields).validate(), light.validate()

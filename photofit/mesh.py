@@ -48,8 +48,9 @@ class TriangleMesh:
         vertices = np.ascontiguousarray(self.vertices, dtype=np.float64)
         faces = np.asarray(self.faces)
         if vertices.ndim != 2 or vertices.shape[1] != 3:
-            raise PhotofitError(f"{self.name}: vertices must have shape (V, 3), got "
-                                f"{vertices.shape}")
+            raise PhotofitError(
+                f"{self.name}: vertices must have shape (V, 3), got {vertices.shape}"
+            )
         if faces.size == 0:
             raise PhotofitError(f"{self.name}: the mesh has no faces")
         if faces.ndim != 2 or faces.shape[1] != 3 or not np.issubdtype(faces.dtype, np.integer):
@@ -102,25 +103,66 @@ def _area_weighted_vertex_normals(vertices, faces):
 #: building a sphere does not import trimesh).
 _ICO_A, _ICO_B = 0.5257311121191336, 0.85065080835204
 _ICOSAHEDRON_VERTICES = (
-    (-_ICO_A, _ICO_B, 0.0), (_ICO_A, _ICO_B, 0.0), (-_ICO_A, -_ICO_B, 0.0), (_ICO_A, -_ICO_B, 0.0),
-    (0.0, -_ICO_A, _ICO_B), (0.0, _ICO_A, _ICO_B), (0.0, -_ICO_A, -_ICO_B), (0.0, _ICO_A, -_ICO_B),
-    (_ICO_B, 0.0, -_ICO_A), (_ICO_B, 0.0, _ICO_A), (-_ICO_B, 0.0, -_ICO_A), (-_ICO_B, 0.0, _ICO_A))
+    (-_ICO_A, _ICO_B, 0.0),
+    (_ICO_A, _ICO_B, 0.0),
+    (-_ICO_A, -_ICO_B, 0.0),
+    (_ICO_A, -_ICO_B, 0.0),
+    (0.0, -_ICO_A, _ICO_B),
+    (0.0, _ICO_A, _ICO_B),
+    (0.0, -_ICO_A, -_ICO_B),
+    (0.0, _ICO_A, -_ICO_B),
+    (_ICO_B, 0.0, -_ICO_A),
+    (_ICO_B, 0.0, _ICO_A),
+    (-_ICO_B, 0.0, -_ICO_A),
+    (-_ICO_B, 0.0, _ICO_A),
+)
 _ICOSAHEDRON_FACES = (
-    (0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
-    (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9),
-    (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1))
+    (0, 11, 5),
+    (0, 5, 1),
+    (0, 1, 7),
+    (0, 7, 10),
+    (0, 10, 11),
+    (1, 5, 9),
+    (5, 11, 4),
+    (11, 10, 2),
+    (10, 7, 6),
+    (7, 1, 8),
+    (3, 9, 4),
+    (3, 4, 2),
+    (3, 2, 6),
+    (3, 6, 8),
+    (3, 8, 9),
+    (4, 9, 5),
+    (2, 4, 11),
+    (6, 2, 10),
+    (8, 6, 7),
+    (9, 8, 1),
+)
 
 
 def _subdivide(vertices, faces):
     """Each face into four at its edges' midpoints, in trimesh's order (``remesh.subdivide``:
     the unique edges sorted by their second, then first vertex)."""
     edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    _, unique, inverse = np.unique(edges[:, ::-1], axis=0, return_index=True,
-                                   return_inverse=True)
+    _, unique, inverse = np.unique(edges[:, ::-1], axis=0, return_index=True, return_inverse=True)
     middle = vertices[edges[unique]].mean(axis=1)
     m = inverse.reshape(-1, 3) + len(vertices)
-    new_faces = np.column_stack([faces[:, 0], m[:, 0], m[:, 2], m[:, 0], faces[:, 1], m[:, 1],
-                                 m[:, 2], m[:, 1], faces[:, 2], m[:, 0], m[:, 1], m[:, 2]])
+    new_faces = np.column_stack(
+        [
+            faces[:, 0],
+            m[:, 0],
+            m[:, 2],
+            m[:, 0],
+            faces[:, 1],
+            m[:, 1],
+            m[:, 2],
+            m[:, 1],
+            faces[:, 2],
+            m[:, 0],
+            m[:, 1],
+            m[:, 2],
+        ]
+    )
     return np.vstack((vertices, middle)), new_faces.reshape(-1, 3)
 
 
@@ -129,8 +171,9 @@ def _to_unit_sphere(vertices):
     return vertices + (vertices / length[:, None]) * (1.0 - length)[:, None]
 
 
-def icosphere(subdivisions: int = 4, radius: float = 1.0,
-              centre: ArrayLike = (0.0, 0.0, 0.0)) -> TriangleMesh:
+def icosphere(
+    subdivisions: int = 4, radius: float = 1.0, centre: ArrayLike = (0.0, 0.0, 0.0)
+) -> TriangleMesh:
     """A sphere tessellated by subdividing an icosahedron, with exact radial normals.
 
     Each subdivision multiplies the face count by four: ``20 * 4**subdivisions`` faces
@@ -158,8 +201,9 @@ def icosphere(subdivisions: int = 4, radius: float = 1.0,
         vertices = _to_unit_sphere(vertices)
     directions = normalize(vertices)
     vertices = np.asarray(centre, dtype=float) + radius * directions
-    return TriangleMesh(vertices, faces, directions,
-                        name=f"icosphere(subdivisions={int(subdivisions)})")
+    return TriangleMesh(
+        vertices, faces, directions, name=f"icosphere(subdivisions={int(subdivisions)})"
+    )
 
 
 #: Lines of text mesh formats that name other files.
@@ -177,8 +221,12 @@ def _check_references(path, data):
         if len(words) == 2 and words[0].lower() in _REFERENCE_KEYWORDS:
             target = words[1].decode("utf-8", "replace").strip()
             parts = target.replace("\\", "/").split("/")
-            if os.path.isabs(target) or target.startswith(("/", "\\")) or ".." in parts or \
-                    "://" in target:
+            if (
+                os.path.isabs(target)
+                or target.startswith(("/", "\\"))
+                or ".." in parts
+                or "://" in target
+            ):
                 raise PhotofitError(f"{path}: refers to a file outside its folder ({target!r})")
 
 
@@ -222,8 +270,9 @@ def load_mesh(path: str | os.PathLike[str], allow_non_manifold: bool = False) ->
     path = os.fspath(path)
     suffix = os.path.splitext(path)[1].lower()
     if suffix not in MESH_SUFFIXES:
-        raise PhotofitError(f"{path}: not a mesh file photofit reads "
-                            f"(valid: {', '.join(MESH_SUFFIXES)})")
+        raise PhotofitError(
+            f"{path}: not a mesh file photofit reads (valid: {', '.join(MESH_SUFFIXES)})"
+        )
     if not os.path.isfile(path):
         raise PhotofitError(f"{path}: no such file")
     with open(path, "rb") as handle:
@@ -240,8 +289,9 @@ def load_mesh(path: str | os.PathLike[str], allow_non_manifold: bool = False) ->
         import trimesh
 
         try:
-            loaded = trimesh.load(io.BytesIO(data), file_type=suffix[1:], force="mesh",
-                                  process=False, resolver=None)
+            loaded = trimesh.load(
+                io.BytesIO(data), file_type=suffix[1:], force="mesh", process=False, resolver=None
+            )
         except Exception as exc:  # trimesh raises many types for files it cannot parse
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise PhotofitError(f"{path}: cannot parse the mesh ({reason})") from None
@@ -255,6 +305,7 @@ def load_mesh(path: str | os.PathLike[str], allow_non_manifold: bool = False) ->
         _, counts = np.unique(edges, axis=0, return_counts=True)
         shared = int(np.sum(counts > 2))
         if shared:
-            raise PhotofitError(f"{path}: {shared} non-manifold edges (shared by more than two "
-                                "faces)")
+            raise PhotofitError(
+                f"{path}: {shared} non-manifold edges (shared by more than two faces)"
+            )
     return mesh

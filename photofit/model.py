@@ -77,7 +77,6 @@ __all__ = [
 ]
 
 
-
 # ---- the formulas, once, as scalar functions ------------------------------------------------
 # They are applied over arrays by the numba loops below (float32 and float64, cached on disk),
 # which broadcast like any numpy function; the renderer and the fitters call those, and the
@@ -154,8 +153,7 @@ def _step(x):
 def _diffuse_loop(out, lx, ly, lz, nx, ny, nz):
     a, b, c, d, e, f = _step(lx), _step(ly), _step(lz), _step(nx), _step(ny), _step(nz)
     for i in range(out.size):
-        out[i] = diffuse_scalar(lx[i * a], ly[i * b], lz[i * c], nx[i * d], ny[i * e],
-                                nz[i * f])
+        out[i] = diffuse_scalar(lx[i * a], ly[i * b], lz[i * c], nx[i * d], ny[i * e], nz[i * f])
 
 
 @njit(cache=True)
@@ -163,8 +161,18 @@ def _specular_loop(out, lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
     a, b, c, d, e, f = _step(lx), _step(ly), _step(lz), _step(nx), _step(ny), _step(nz)
     g, h, k, m = _step(vx), _step(vy), _step(vz), _step(n)
     for i in range(out.size):
-        out[i] = specular_scalar(lx[i * a], ly[i * b], lz[i * c], nx[i * d], ny[i * e],
-                                 nz[i * f], vx[i * g], vy[i * h], vz[i * k], n[i * m])
+        out[i] = specular_scalar(
+            lx[i * a],
+            ly[i * b],
+            lz[i * c],
+            nx[i * d],
+            ny[i * e],
+            nz[i * f],
+            vx[i * g],
+            vy[i * h],
+            vz[i * k],
+            n[i * m],
+        )
 
 
 @njit(cache=True)
@@ -172,8 +180,18 @@ def _blinn_loop(out, lx, ly, lz, nx, ny, nz, vx, vy, vz, n):
     a, b, c, d, e, f = _step(lx), _step(ly), _step(lz), _step(nx), _step(ny), _step(nz)
     g, h, k, m = _step(vx), _step(vy), _step(vz), _step(n)
     for i in range(out.size):
-        out[i] = blinn_scalar(lx[i * a], ly[i * b], lz[i * c], nx[i * d], ny[i * e],
-                              nz[i * f], vx[i * g], vy[i * h], vz[i * k], n[i * m])
+        out[i] = blinn_scalar(
+            lx[i * a],
+            ly[i * b],
+            lz[i * c],
+            nx[i * d],
+            ny[i * e],
+            nz[i * f],
+            vx[i * g],
+            vy[i * h],
+            vz[i * k],
+            n[i * m],
+        )
 
 
 @njit(cache=True)
@@ -181,9 +199,17 @@ def _colour_loop(out, diffuse, highlight, w, tint, direct, ambient, kd, ka, ks):
     a, b, c, d, e = _step(diffuse), _step(highlight), _step(w), _step(tint), _step(direct)
     f, g, h, k = _step(ambient), _step(kd), _step(ka), _step(ks)
     for i in range(out.size):
-        out[i] = _colour_scalar(diffuse[i * a], highlight[i * b], w[i * c], tint[i * d],
-                                direct[i * e], ambient[i * f], kd[i * g], ka[i * h],
-                                ks[i * k])
+        out[i] = _colour_scalar(
+            diffuse[i * a],
+            highlight[i * b],
+            w[i * c],
+            tint[i * d],
+            direct[i * e],
+            ambient[i * f],
+            kd[i * g],
+            ka[i * h],
+            ks[i * k],
+        )
 
 
 @njit(cache=True)
@@ -203,13 +229,18 @@ class _Elementwise:
 
     def __call__(self, *args, out=None):
         single = np.can_cast(np.result_type(*args), np.float32) and (
-            out is None or np.asarray(out).dtype == np.float32)
+            out is None or np.asarray(out).dtype == np.float32
+        )
         dtype = np.float32 if single else np.float64
         arrays = [np.asarray(a, dtype) for a in args]
         shape = np.broadcast_shapes(*(a.shape for a in arrays))
-        flat = [a.reshape(1) if a.size == 1 else  # a view where it can be (no copy)
-                (a if a.shape == shape else np.broadcast_to(a, shape)).reshape(-1)
-                for a in arrays]
+        flat = [
+            a.reshape(1)
+            if a.size == 1
+            # a view where it can be (no copy)
+            else (a if a.shape == shape else np.broadcast_to(a, shape)).reshape(-1)
+            for a in arrays
+        ]
         result = np.empty(shape, dtype)
         self._loop(result.reshape(-1), *flat)
         if out is not None:
@@ -358,10 +389,12 @@ def specular_factor(light_dir, normal, view_dir, shininess, lobe="phong"):
         return slot_factor(light_dir, normal, view_dir, shininess, lobe)
     lobe_array = _SPECULAR_LOBES[check_choice("lobe", lobe, _SPECULAR_LOBES)]
     with np.errstate(**_QUIET):
-        light_dir, normal, view_dir, shininess = _common_float(light_dir, normal, view_dir,
-                                                               shininess)
-        return lobe_array(*_components(light_dir), *_components(normal), *_components(view_dir),
-                     shininess)
+        light_dir, normal, view_dir, shininess = _common_float(
+            light_dir, normal, view_dir, shininess
+        )
+        return lobe_array(
+            *_components(light_dir), *_components(normal), *_components(view_dir), shininess
+        )
 
 
 def diffuse_intensity(source_intensity, kd, light_dir, normal):
@@ -393,8 +426,13 @@ def lambert_colour(surface_colour, kd, ka, light_dir, normal):
     -------
     (..., 3) ndarray
     """
-    return shade(normal, None, Material(kd=kd, ka=ka, ks=0.0, surface_colour=surface_colour),
-                 Light(direction=light_dir), _validate=False)
+    return shade(
+        normal,
+        None,
+        Material(kd=kd, ka=ka, ks=0.0, surface_colour=surface_colour),
+        Light(direction=light_dir),
+        _validate=False,
+    )
 
 
 def phong_colour(surface_colour, kd, ka, ks, shininess, light_dir, normal, view_dir):
@@ -478,16 +516,19 @@ def shading_factors(material, light_dir, normal, view_dir):
     if not material.is_notes_model:
         if view_dir is None:
             raise PhotofitError(f"view_dir: needed by the {' and '.join(material.lobes)} lobes")
-        return tuple(f.astype(dtype) for f in lobe_factors(material, light_dir, normal,
-                                                           view_dir))
+        return tuple(f.astype(dtype) for f in lobe_factors(material, light_dir, normal, view_dir))
     diffuse = diffuse_factor(light_dir, normal)
     if not np.any(np.asarray(material.ks) != 0):
         return diffuse, np.zeros((), dtype)
     if view_dir is None:
         raise PhotofitError("view_dir: needed when ks is not zero")
-    return diffuse, specular_factor(light_dir, normal, np.asarray(view_dir, dtype=dtype),
-                                    np.asarray(material.shininess, dtype=dtype),
-                                    material.specular_lobe)
+    return diffuse, specular_factor(
+        light_dir,
+        normal,
+        np.asarray(view_dir, dtype=dtype),
+        np.asarray(material.shininess, dtype=dtype),
+        material.specular_lobe,
+    )
 
 
 def shade(normal, view_dir, material, light, *, _validate=True):
@@ -523,20 +564,34 @@ def shade(normal, view_dir, material, light, *, _validate=True):
     normal = np.asarray(normal)
     dtype = normal.dtype if normal.dtype in (np.float32, np.float64) else np.dtype(np.float64)
     normal = normal.astype(dtype, copy=False)
-    diffuse, highlight = shading_factors(material, light.direction.astype(dtype), normal,
-                                         view_dir)
+    diffuse, highlight = shading_factors(material, light.direction.astype(dtype), normal, view_dir)
     surface = material.surface_colour.astype(dtype)
     tint = material.tint().astype(dtype)
 
-    shape = np.broadcast_shapes(diffuse.shape, highlight.shape, np.shape(material.kd),
-                                np.shape(material.ka), np.shape(material.ks),
-                                material.surface_colour.shape[:-1])
+    shape = np.broadcast_shapes(
+        diffuse.shape,
+        highlight.shape,
+        np.shape(material.kd),
+        np.shape(material.ka),
+        np.shape(material.ks),
+        material.surface_colour.shape[:-1],
+    )
     colour = np.empty(shape + (3,), dtype)
     direct = light.colour.astype(dtype)
     ambient = light.ambient.astype(dtype)
     kd, ka, ks = (np.asarray(k, dtype=dtype) for k in (material.kd, material.ka, material.ks))
     with np.errstate(**_QUIET):
         for c in range(3):  # one channel at a time keeps the loop long
-            _colour_array(diffuse, highlight, surface[..., c], tint[..., c], direct[c],
-                          ambient[c], kd, ka, ks, out=colour[..., c])
+            _colour_array(
+                diffuse,
+                highlight,
+                surface[..., c],
+                tint[..., c],
+                direct[c],
+                ambient[c],
+                kd,
+                ka,
+                ks,
+                out=colour[..., c],
+            )
     return colour

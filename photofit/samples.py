@@ -33,8 +33,11 @@ def _root() -> Path:
 def sample_names() -> list[str]:
     """The bundled files, as paths relative to the samples folder (``"meshes/capsule.obj"``)."""
     root = _root()
-    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*")
-                  if p.is_file() and p.suffix != ".py" and "__pycache__" not in p.parts)
+    return sorted(
+        p.relative_to(root).as_posix()
+        for p in root.rglob("*")
+        if p.is_file() and p.suffix != ".py" and "__pycache__" not in p.parts
+    )
 
 
 def sample_path(name: str) -> Path:
@@ -56,7 +59,10 @@ def sample_path(name: str) -> Path:
     """
     path = _root() / name
     if ".." in Path(name).parts or not path.exists():
-        captures = [n for n in sample_names() if "/" not in n and n.endswith((".png", ".jpg"))
-                    and "_mask" not in n]
+        captures = [
+            n
+            for n in sample_names()
+            if "/" not in n and n.endswith((".png", ".jpg")) and "_mask" not in n
+        ]
         raise PhotofitError(f"name: no bundled sample {name!r} (captures: {', '.join(captures)})")
     return path

@@ -28,11 +28,19 @@ from typing import Any
 
 from .errors import PhotofitError
 
-__all__ = ["MAX_INT_DIGITS", "is_number", "check_number", "require", "check_fields",
-           "check_numbers", "check_array"]
+__all__ = [
+    "MAX_INT_DIGITS",
+    "is_number",
+    "check_number",
+    "require",
+    "check_fields",
+    "check_numbers",
+    "check_array",
+]
 
 #: The most digits of an integer photofit accepts (a 4,300-digit one stops Python's int()).
 MAX_INT_DIGITS = 18
+
 
 def is_number(value: Any, finite: bool = False) -> bool:
     """Whether ``value`` is a real number (int, float or numpy scalar; never a bool).
@@ -50,8 +58,14 @@ def _short(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def check_number(name: str, value: Any, low: float = -math.inf, high: float = math.inf,
-                 integer: bool = False, low_open: bool = False) -> float | int:
+def check_number(
+    name: str,
+    value: Any,
+    low: float = -math.inf,
+    high: float = math.inf,
+    integer: bool = False,
+    low_open: bool = False,
+) -> float | int:
     """``value`` as a float (or int), if it is a finite number in ``[low, high]``.
 
     Parameters
@@ -105,11 +119,13 @@ def require(data: dict, key: str, kind: type, where: str) -> Any:
     if key not in data:
         raise PhotofitError(f"{where}: missing field '{key}'")
     value = data[key]
-    ok = is_number(value) if kind is float else (
-        isinstance(value, kind) and not (kind is int and isinstance(value, bool)))
+    ok = (
+        is_number(value)
+        if kind is float
+        else (isinstance(value, kind) and not (kind is int and isinstance(value, bool)))
+    )
     if not ok:
-        raise PhotofitError(f"{where}.{key}: expected {kind.__name__}, got "
-                            f"{type(value).__name__}")
+        raise PhotofitError(f"{where}.{key}: expected {kind.__name__}, got {type(value).__name__}")
     return value
 
 
@@ -123,15 +139,23 @@ def check_fields(data: dict, allowed: Iterable[str], where: str) -> None:
 def check_numbers(name: str, value: Any, count: int, low: float = -math.inf) -> tuple:
     """``value`` as a tuple of ``count`` floats, if it is a list of that many finite numbers
     (each ``>= low``)."""
-    if not (isinstance(value, list | tuple) and len(value) == count
-            and all(is_number(v, finite=True) and v >= low for v in value)):
+    if not (
+        isinstance(value, list | tuple)
+        and len(value) == count
+        and all(is_number(v, finite=True) and v >= low for v in value)
+    ):
         bound = "" if low == -math.inf else f" >= {low:g}"
         raise PhotofitError(f"{name}: expected {count} finite numbers{bound}")
     return tuple(float(v) for v in value)
 
 
-def check_array(name: str, value: Any, shape: Sequence[int | str | None],
-                dtype: Any = "float64", sizes: dict[str, tuple[int, str]] | None = None) -> Any:
+def check_array(
+    name: str,
+    value: Any,
+    shape: Sequence[int | str | None],
+    dtype: Any = "float64",
+    sizes: dict[str, tuple[int, str]] | None = None,
+) -> Any:
     """``value`` as an array of ``dtype`` whose shape matches ``shape``.
 
     Parameters
@@ -169,10 +193,15 @@ def check_array(name: str, value: Any, shape: Sequence[int | str | None],
     try:
         array = np.asarray(value)
     except (TypeError, ValueError):  # ragged nested lists
-        raise PhotofitError(f"{name}: expected an array of shape "
-                            f"({', '.join(map(str, shape))})") from None
-    wanted = "(" + ", ".join("?" if s is None else str(s) for s in shape) + \
-        ("," if len(shape) == 1 else "") + ")"
+        raise PhotofitError(
+            f"{name}: expected an array of shape ({', '.join(map(str, shape))})"
+        ) from None
+    wanted = (
+        "("
+        + ", ".join("?" if s is None else str(s) for s in shape)
+        + ("," if len(shape) == 1 else "")
+        + ")"
+    )
     known = {} if sizes is None else sizes
     mine: dict[str, int] = {}
     ok = array.ndim == len(shape)
@@ -186,8 +215,10 @@ def check_array(name: str, value: Any, shape: Sequence[int | str | None],
     for letter, length in mine.items():
         before, source = known.setdefault(letter, (length, name))
         if before != length:
-            raise PhotofitError(f"{name}: expected shape {wanted} with {letter} = {before} "
-                                f"(as {source}), got {tuple(array.shape)}")
+            raise PhotofitError(
+                f"{name}: expected shape {wanted} with {letter} = {before} "
+                f"(as {source}), got {tuple(array.shape)}"
+            )
     if array.dtype.kind not in "biuf":
         raise PhotofitError(f"{name}: expected numbers, got an array of {array.dtype}")
     return array.astype(dtype, copy=False)

@@ -20,8 +20,14 @@ PHOTOFIT = str(Path(sys.executable).with_name("photofit"))
 
 def run_photofit(*args, cwd=None, timeout=600, **options):
     """Run ``photofit ARGS...`` (each argument ``str``-ed), capturing its text output."""
-    return subprocess.run([PHOTOFIT, *map(str, args)], capture_output=True, text=True,
-                          cwd=cwd, timeout=timeout, **options)
+    return subprocess.run(
+        [PHOTOFIT, *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
+        **options,
+    )
 
 
 @pytest.fixture(scope="session")

@@ -44,8 +44,8 @@ def corpus(tmp_path_factory):
     inf[4, 4] = np.inf
     _write_exr(str(d / "inf.exr"), inf)
     import OpenEXR
-    with OpenEXR.File({"type": OpenEXR.scanlineimage},
-                      {"Z": np.zeros((8, 8), np.float32)}) as exr:
+
+    with OpenEXR.File({"type": OpenEXR.scanlineimage}, {"Z": np.zeros((8, 8), np.float32)}) as exr:
         exr.write(str(d / "nochannels.exr"))
     rgb = cv2.imread(str(d / "good.png"), cv2.IMREAD_UNCHANGED)
     for name, fill in (("black", 0), ("white", 65535)):
@@ -64,14 +64,15 @@ def corpus(tmp_path_factory):
     box = np.zeros((64, 64, 3), np.float32)
     box[10:50, 8:56] = 0.6
     write_image(d / "nosphere.png", box)
-    for name, text in {"nan.obj": "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
-                       "nofaces.obj": "v 0 0 0\nv 1 0 0\n",
-                       "bad.ply": "ply\nformat nonsense\n",
-                       "nonmanifold.obj": "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\n"
-                                          "f 1 2 3\nf 1 2 4\nf 1 2 5\n",
-                       "absolute.obj": "mtllib /etc/passwd\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
-                       "dotdot.obj": "mtllib ../../secret.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
-                                     "f 1 2 3\n"}.items():
+    for name, text in {
+        "nan.obj": "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
+        "nofaces.obj": "v 0 0 0\nv 1 0 0\n",
+        "bad.ply": "ply\nformat nonsense\n",
+        "nonmanifold.obj": "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\n"
+        "f 1 2 3\nf 1 2 4\nf 1 2 5\n",
+        "absolute.obj": "mtllib /etc/passwd\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        "dotdot.obj": "mtllib ../../secret.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+    }.items():
         (d / name).write_text(text)
     yy, xx = (np.mgrid[0:64, 0:64] + 0.5 - 32) / 25.0  # normal maps of a sphere (issue 15)
     unit = np.dstack([xx, -yy, np.sqrt(np.clip(1 - xx**2 - yy**2, 0, None))])
@@ -115,17 +116,25 @@ def corpus(tmp_path_factory):
     import zlib
 
     def chunk(kind, data):
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+        return (
+            struct.pack(">I", len(data))
+            + kind
+            + data
+            + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+        )
 
-    (d / "bomb.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(
-        ">IIBBBBB", 100000, 100000, 8, 2, 0, 0, 0)) + chunk(b"IDAT", zlib.compress(b"\0" * 99))
-        + chunk(b"IEND", b""))
+    (d / "bomb.png").write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", 100000, 100000, 8, 2, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(b"\0" * 99))
+        + chunk(b"IEND", b"")
+    )
     pixels = b"".join(b"\0" + b"\x80" * 64 * 3 for _ in range(64))  # libpng's own warnings
     header = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 64, 64, 8, 2, 0, 0, 0))
     iccp = chunk(b"iCCP", b"bad\0\0" + zlib.compress(b"not a profile" * 10))
-    (d / "iccp.png").write_bytes(header + iccp + chunk(b"IDAT", zlib.compress(pixels))
-                                 + chunk(b"IEND", b""))
+    (d / "iccp.png").write_bytes(
+        header + iccp + chunk(b"IDAT", zlib.compress(pixels)) + chunk(b"IEND", b"")
+    )
     bad = bytearray((d / "iccp.png").read_bytes())
     bad[bad.index(b"IDAT") + 10] ^= 0xFF
     (d / "badcode.png").write_bytes(bytes(bad))
@@ -133,15 +142,24 @@ def corpus(tmp_path_factory):
     from photofit.io.profile import write_profile
 
     flat = Sensor(vignetting=0.3, bit_depth=16).capture(np.full((32, 32, 3), 0.5), None)
-    write_profile(d / "profile32.json", make_profile("linear", flat=flat / 65535.0,
-                                                     bit_depth=16))
+    write_profile(d / "profile32.json", make_profile("linear", flat=flat / 65535.0, bit_depth=16))
     write_image(d / "dark.jpg", np.full((32, 32, 3), 0.2))
     (d / "shots").mkdir()
     write_image(d / "shots" / "shot.jpg", np.full((32, 32, 3), 0.5))
-    (d / "failed_fit.json").write_text(json.dumps({"schema": "photofit.fit", "schema_version": 1,
-                                                   "success": False, "message": "no pixels"}))
+    (d / "failed_fit.json").write_text(
+        json.dumps(
+            {
+                "schema": "photofit.fit",
+                "schema_version": 1,
+                "success": False,
+                "message": "no pixels",
+            }
+        )
+    )
     for name, text in {  # numbers that are valid JSON but not valid values (issue 16)
-        "infinity": '"fx": Infinity', "huge": '"fx": 1e308', "longint": '"fx": ' + "9" * 400,
+        "infinity": '"fx": Infinity',
+        "huge": '"fx": 1e308',
+        "longint": '"fx": ' + "9" * 400,
         "hugeint": '"fx": ' + "9" * 5000,
     }.items():
         shutil.copy(d / "good.png", d / f"{name}.png")
@@ -153,22 +171,37 @@ def corpus(tmp_path_factory):
     (d / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
     jpeg = bytearray((d / "good.jpg").read_bytes())  # header claims 9999x9999: 629-byte trap
     sof = jpeg.index(b"\xff\xc0")
-    jpeg[sof + 5:sof + 9] = (9999).to_bytes(2, "big") * 2
+    jpeg[sof + 5 : sof + 9] = (9999).to_bytes(2, "big") * 2
     (d / "claims.jpg").write_bytes(bytes(jpeg))
-    for name, row in (("rows_list", "[]"), ("rows_number", "5"),
-                      ("rows_no_id", '{"record": "case"}')):
+    for name, row in (
+        ("rows_list", "[]"),
+        ("rows_number", "5"),
+        ("rows_no_id", '{"record": "case"}'),
+    ):
         (d / name).mkdir()
         header = {"record": "definition", "schema": "photofit.bench.results", "benchmark": "x"}
         (d / name / "results.jsonl").write_text(json.dumps(header) + "\n" + row + "\n")
     (d / "seeds.json").write_text(json.dumps({"name": "s", "axes": {"seed": list(range(100_000))}}))
-    (d / "billion.json").write_text(json.dumps({"name": "b", "axes": {
-        "seed": list(range(1000)), "light": [{"name": f"l{i}", "angle_deg": i % 80}
-                                             for i in range(1000)],
-        "noise": [{"name": f"n{i}", "full_well": 1000 + i, "read_noise": 1}
-                  for i in range(1000)]}}))
-    for name, edit in (("set_centre", lambda g, c: g.update(centre_camera=[0.0, 0.0])),
-                       ("set_radius", lambda g, c: g.update(radius="big")),
-                       ("set_camera", lambda g, c: c.update(width=100_000, height=100_000))):
+    (d / "billion.json").write_text(
+        json.dumps(
+            {
+                "name": "b",
+                "axes": {
+                    "seed": list(range(1000)),
+                    "light": [{"name": f"l{i}", "angle_deg": i % 80} for i in range(1000)],
+                    "noise": [
+                        {"name": f"n{i}", "full_well": 1000 + i, "read_noise": 1}
+                        for i in range(1000)
+                    ],
+                },
+            }
+        )
+    )
+    for name, edit in (
+        ("set_centre", lambda g, c: g.update(centre_camera=[0.0, 0.0])),
+        ("set_radius", lambda g, c: g.update(radius="big")),
+        ("set_camera", lambda g, c: c.update(width=100_000, height=100_000)),
+    ):
         shutil.copytree(SAMPLES / "lights12", d / name)
         sidecar = json.loads((d / name / "photofit.json").read_text())
         edit(sidecar["geometry"], sidecar["camera"])
@@ -176,10 +209,11 @@ def corpus(tmp_path_factory):
     shutil.copytree(SAMPLES / "lights12", d / "lights_huge")
     rows = (d / "lights_huge" / "light_directions.txt").read_text().splitlines()
     (d / "lights_huge" / "light_directions.txt").write_text(
-        "\n".join(["1e308 1e308 1e308", *rows[1:]]) + "\n")
+        "\n".join(["1e308 1e308 1e308", *rows[1:]]) + "\n"
+    )
     write_image(d / "shots" / "later.png", np.full((32, 32, 3), 0.5), bit_depth=16)
     whole = (d / "shots" / "later.png").read_bytes()
-    (d / "shots" / "later.png").write_bytes(whole[:int(len(whole) * 0.8)])  # header intact
+    (d / "shots" / "later.png").write_bytes(whole[: int(len(whole) * 0.8)])  # header intact
     (d / "out").mkdir()
     return d
 
@@ -218,134 +252,282 @@ CASES = {
     "mesh without faces": ([*RENDER, "--mesh", "nofaces.obj"], "nofaces.obj: the mesh has no", 2),
     "mesh that does not parse": ([*RENDER, "--mesh", "bad.ply"], "bad.ply: cannot parse", 2),
     "non-manifold mesh": ([*RENDER, "--mesh", "nonmanifold.obj"], "non-manifold edges", 2),
-    "mesh naming an absolute path": ([*RENDER, "--mesh", "absolute.obj"],
-                                     "absolute.obj: refers to a file outside its folder", 2),
-    "mesh naming a .. path": ([*RENDER, "--mesh", "dotdot.obj"],
-                              "dotdot.obj: refers to a file outside its folder", 2),
+    "mesh naming an absolute path": (
+        [*RENDER, "--mesh", "absolute.obj"],
+        "absolute.obj: refers to a file outside its folder",
+        2,
+    ),
+    "mesh naming a .. path": (
+        [*RENDER, "--mesh", "dotdot.obj"],
+        "dotdot.obj: refers to a file outside its folder",
+        2,
+    ),
     "DiLiGenT lists disagree": (["lights", "lights", "-o", "{out}/lights"], "must agree", 2),
     "light set of one image": (["lights", "lights_one", "-o", "{out}/l"], "a set of 1 image", 2),
-    "light set: lights and images disagree": (["lights", "lights_plain", "-o", "{out}/l"],
-                                              "images 3, light_directions.txt 2", 2),
-    "light set: mask of another size": (["lights", "lights_three", "--mask", "small_mask.png",
-                                         "-o", "{out}/l"], "small_mask.png: mask is 20x20", 2),
-    "light set: sphere not found": (["lights", "lights_blank", "--detect-sphere", "-o",
-                                     "{out}/l"], "sphere: not found", 2),
+    "light set: lights and images disagree": (
+        ["lights", "lights_plain", "-o", "{out}/l"],
+        "images 3, light_directions.txt 2",
+        2,
+    ),
+    "light set: mask of another size": (
+        ["lights", "lights_three", "--mask", "small_mask.png", "-o", "{out}/l"],
+        "small_mask.png: mask is 20x20",
+        2,
+    ),
+    "light set: sphere not found": (
+        ["lights", "lights_blank", "--detect-sphere", "-o", "{out}/l"],
+        "sphere: not found",
+        2,
+    ),
     "output path is a folder": (["fit", "good.png", "--output", "{out}"], "is a folder", 2),
-    "output inside a file": (["fit", "good.png", "--output", "a_file/result.json"],
-                             "does not exist", 2),
-    "output folder not writable": (["fit", "good.png", "--output", "/sys/result.json"],
-                                   "/sys/result.json", 2),
+    "output inside a file": (
+        ["fit", "good.png", "--output", "a_file/result.json"],
+        "does not exist",
+        2,
+    ),
+    "output folder not writable": (
+        ["fit", "good.png", "--output", "/sys/result.json"],
+        "/sys/result.json",
+        2,
+    ),
     "unknown shading mode": ([*RENDER, "--shading", "smooth"], "--shading", 2),
-    "report of a file that is not a fit": (["report", "good.png", "good.json", "-o",
-                                            "{out}/r.html"], "not a photofit fit", 2),
-    "report of a failed fit": (["report", "good.png", "failed_fit.json", "-o", "{out}/r.html"],
-                               "the fit failed", 2),
-    "benchmark definition missing": (["bench", "run", "nosuch.json", "-o", "{out}/bench"],
-                                     "nosuch.json", 2),
-    "benchmark definition not JSON": (["bench", "run", "notjson.json", "-o", "{out}/bench"],
-                                      "notjson.json", 2),
-    "bracket of one exposure": ([*CALIBRATE, "--bracket", "good.jpg", "--exposure-times", "1"],
-                                "a bracket needs at least 2 exposures, got 1", 2),
-    "bracket exposures not increasing": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg",
-                                          "--exposure-times", "2,1"], "strictly increasing", 2),
-    "bracket without times": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg"],
-                              "good.jpg", 2),
-    "bracket times miscounted": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg",
-                                  "--exposure-times", "1,2,4"], "3 times for 2", 2),
-    "no chart in the chart frame": ([*CALIBRATE, "--chart", "nosphere.png"],
-                                    "--chart nosphere.png: no ColorChecker found", 2),
-    "flat field of another size": ([*CALIBRATE, "--flat", "good.jpg", "--chart", "nosphere.png"],
-                                   "--chart nosphere.png: frame is 64x64 but --flat good.jpg is "
-                                   "32x32", 2),
-    "saturation level out of range": ([*CALIBRATE, "--flat", "good.png", "--saturation-level",
-                                       "7"], "--saturation-level: must be in (0, 1]", 2),
-    "black level out of range": ([*CALIBRATE, "--flat", "good.png", "--black-level", "5"],
-                                 "--black-level: must be in [0, 0.5)", 2),
-    "negative gamma": ([*CALIBRATE, "--tone-curve", "gamma", "--gamma=-3"],
-                       "--gamma: must be a number > 0", 2),
-    "flat field that is not flat": ([*CALIBRATE, "--flat", "good.png"],
-                                    "--flat good.png: the radial vignetting model leaves", 2),
-    "sphere albedo without a sphere": ([*CALIBRATE, "--flat", "good.png", "--sphere-albedo",
-                                        "0.9"], "--sphere-albedo: needs --light-sphere", 2),
-    "sphere albedo out of range": ([*CALIBRATE, "--light-sphere", "good.png", "--sphere-albedo",
-                                    "2"], "--sphere-albedo: must be in (0, 1]", 2),
-    "profile of another size": ([*FIT, "good.png", "--calib", "profile32.json"],
-                                "made for 32x32", 2),
-    "profile that is not one": ([*FIT, "good.png", "--calib", "good.json"],
-                                "good.json.schema: expected 'photofit.calibration'", 2),
-    "linearize into the inputs' folder": (["linearize", "--calib", "profile32.json", "shots",
-                                           "-o", "shots"], "is the folder of the input", 2),
-    "linearize with a profile of another size": (["linearize", "--calib", "profile32.json",
-                                                  "good.png", "-o", "{out}"], "made for 32x32",
-                                                 2),
+    "report of a file that is not a fit": (
+        ["report", "good.png", "good.json", "-o", "{out}/r.html"],
+        "not a photofit fit",
+        2,
+    ),
+    "report of a failed fit": (
+        ["report", "good.png", "failed_fit.json", "-o", "{out}/r.html"],
+        "the fit failed",
+        2,
+    ),
+    "benchmark definition missing": (
+        ["bench", "run", "nosuch.json", "-o", "{out}/bench"],
+        "nosuch.json",
+        2,
+    ),
+    "benchmark definition not JSON": (
+        ["bench", "run", "notjson.json", "-o", "{out}/bench"],
+        "notjson.json",
+        2,
+    ),
+    "bracket of one exposure": (
+        [*CALIBRATE, "--bracket", "good.jpg", "--exposure-times", "1"],
+        "a bracket needs at least 2 exposures, got 1",
+        2,
+    ),
+    "bracket exposures not increasing": (
+        [*CALIBRATE, "--bracket", "good.jpg", "dark.jpg", "--exposure-times", "2,1"],
+        "strictly increasing",
+        2,
+    ),
+    "bracket without times": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg"], "good.jpg", 2),
+    "bracket times miscounted": (
+        [*CALIBRATE, "--bracket", "good.jpg", "dark.jpg", "--exposure-times", "1,2,4"],
+        "3 times for 2",
+        2,
+    ),
+    "no chart in the chart frame": (
+        [*CALIBRATE, "--chart", "nosphere.png"],
+        "--chart nosphere.png: no ColorChecker found",
+        2,
+    ),
+    "flat field of another size": (
+        [*CALIBRATE, "--flat", "good.jpg", "--chart", "nosphere.png"],
+        "--chart nosphere.png: frame is 64x64 but --flat good.jpg is 32x32",
+        2,
+    ),
+    "saturation level out of range": (
+        [*CALIBRATE, "--flat", "good.png", "--saturation-level", "7"],
+        "--saturation-level: must be in (0, 1]",
+        2,
+    ),
+    "black level out of range": (
+        [*CALIBRATE, "--flat", "good.png", "--black-level", "5"],
+        "--black-level: must be in [0, 0.5)",
+        2,
+    ),
+    "negative gamma": (
+        [*CALIBRATE, "--tone-curve", "gamma", "--gamma=-3"],
+        "--gamma: must be a number > 0",
+        2,
+    ),
+    "flat field that is not flat": (
+        [*CALIBRATE, "--flat", "good.png"],
+        "--flat good.png: the radial vignetting model leaves",
+        2,
+    ),
+    "sphere albedo without a sphere": (
+        [*CALIBRATE, "--flat", "good.png", "--sphere-albedo", "0.9"],
+        "--sphere-albedo: needs --light-sphere",
+        2,
+    ),
+    "sphere albedo out of range": (
+        [*CALIBRATE, "--light-sphere", "good.png", "--sphere-albedo", "2"],
+        "--sphere-albedo: must be in (0, 1]",
+        2,
+    ),
+    "profile of another size": (
+        [*FIT, "good.png", "--calib", "profile32.json"],
+        "made for 32x32",
+        2,
+    ),
+    "profile that is not one": (
+        [*FIT, "good.png", "--calib", "good.json"],
+        "good.json.schema: expected 'photofit.calibration'",
+        2,
+    ),
+    "linearize into the inputs' folder": (
+        ["linearize", "--calib", "profile32.json", "shots", "-o", "shots"],
+        "is the folder of the input",
+        2,
+    ),
+    "linearize with a profile of another size": (
+        ["linearize", "--calib", "profile32.json", "good.png", "-o", "{out}"],
+        "made for 32x32",
+        2,
+    ),
     "zero-size image": (["render", "--size", "0x10", "--output", "{out}/r.png"], "--size", 2),
     # issue 16: rough edges and the bad-input probe's kinds
     "image that does not exist": ([*FIT, "nonexist.png"], "nonexist.png: no such image", 2),
-    "bad input before an existing output": (["fit", "nonexist.png", "-o", "good.json"],
-                                            "nonexist.png: no such image", 2),
+    "bad input before an existing output": (
+        ["fit", "nonexist.png", "-o", "good.json"],
+        "nonexist.png: no such image",
+        2,
+    ),
     "file name with a newline": ([*FIT, "bad\nname.png"], "bad\\nname.png: no such image", 2),
     "sidecar number Infinity": ([*FIT, "infinity.png"], "camera.fx: not a finite number", 2),
     "sidecar number 1e308": ([*FIT, "huge.png"], "camera.fx: 1e+308 is out of range", 2),
     "sidecar 400-digit integer": ([*FIT, "longint.png"], "camera.fx: a 400-digit integer", 2),
     "sidecar 5,000-digit integer": ([*FIT, "hugeint.png"], "camera.fx: a 5000-digit integer", 2),
     "sidecar nested 100,000 deep": ([*FIT, "deep.png"], "deep.json: nested too deeply", 2),
-    "sidecar over the size cap": (["--max-json-bytes", "100", *FIT, "good.png"],
-                                  "more than the limit of 100 for a JSON file (--max-json-bytes)",
-                                  2),
-    "JPEG header claiming 9999x9999": ([*DETECT, "claims.jpg"],
-                                       "claims.jpg: the header claims 9999x9999 pixels", 2),
+    "sidecar over the size cap": (
+        ["--max-json-bytes", "100", *FIT, "good.png"],
+        "more than the limit of 100 for a JSON file (--max-json-bytes)",
+        2,
+    ),
+    "JPEG header claiming 9999x9999": (
+        [*DETECT, "claims.jpg"],
+        "claims.jpg: the header claims 9999x9999 pixels",
+        2,
+    ),
     "--kd 1e308": ([*RENDER, "--kd", "1e308"], "--kd: must be in [0, 100]", 2),
     "--light-dir 1e308": ([*RENDER, "--light-dir", "1e308,1e308,1e308"], "--light-dir", 2),
     "--light-colour 0,0,0": ([*RENDER, "--light-colour", "0,0,0"], "intensity 0", 2),
     "--light-colour negative": ([*RENDER, "--light-colour=-1,-1,-1"], "cannot be negative", 2),
-    "fit --light-colour 0,0,0": ([*FIT, "good.png", "--light-colour", "0,0,0"],
-                                 "intensity 0", 2),
-    "--full-well 1e308": (["synth", "--size", "16", "--full-well", "1e308", "-o",
-                           "{out}/s.png"], "--full-well", 2),
-    "--exposure-times 1e-300,1,1e300": ([*CALIBRATE, "--bracket", "good.jpg", "dark.jpg",
-                                         "good.jpg", "--exposure-times", "1e-300,1,1e300"],
-                                        "--exposure-times: each number must be in", 2),
+    "fit --light-colour 0,0,0": ([*FIT, "good.png", "--light-colour", "0,0,0"], "intensity 0", 2),
+    "--full-well 1e308": (
+        ["synth", "--size", "16", "--full-well", "1e308", "-o", "{out}/s.png"],
+        "--full-well",
+        2,
+    ),
+    "--exposure-times 1e-300,1,1e300": (
+        [
+            *CALIBRATE,
+            "--bracket",
+            "good.jpg",
+            "dark.jpg",
+            "good.jpg",
+            "--exposure-times",
+            "1e-300,1,1e300",
+        ],
+        "--exposure-times: each number must be in",
+        2,
+    ),
     "bench speed --sizes 100000": (["bench", "speed", "--sizes", "100000"], "--sizes", 2),
     "results row []": (["bench", "summary", "rows_list"], "line 2 is not a results row", 2),
     "results row 5": (["bench", "summary", "rows_number"], "line 2 is not a results row", 2),
     "results row without case_id": (["bench", "summary", "rows_no_id"], "line 2", 2),
-    "linearize: a later input does not decode": (["linearize", "--calib", "profile32.json",
-                                                  "shots/shot.jpg", "shots/later.png", "-o",
-                                                  "{out}"], "later.png", 2),
-    "list over the line cap": (["--max-list-lines", "5", "lights", "lights", "-o", "{out}/l"],
-                               "more than the limit of 5 (--max-list-lines)", 2),
-    "light list row of 1e308": (["lights", "lights_huge", "-o", "{out}/l"],
-                                "light_directions.txt: line 1: numbers above 1e6", 2),
-    "benchmark of 100,000 seeds": (["bench", "run", "seeds.json", "-o", "{out}/b"],
-                                   "axes.seed: 100,000 values, more than the limit", 2),
-    "benchmark of 10^9 cases": (["bench", "run", "billion.json", "-o", "{out}/b"],
-                                "cases, the limit (--max-cases)", 2),
+    "linearize: a later input does not decode": (
+        [
+            "linearize",
+            "--calib",
+            "profile32.json",
+            "shots/shot.jpg",
+            "shots/later.png",
+            "-o",
+            "{out}",
+        ],
+        "later.png",
+        2,
+    ),
+    "list over the line cap": (
+        ["--max-list-lines", "5", "lights", "lights", "-o", "{out}/l"],
+        "more than the limit of 5 (--max-list-lines)",
+        2,
+    ),
+    "light list row of 1e308": (
+        ["lights", "lights_huge", "-o", "{out}/l"],
+        "light_directions.txt: line 1: numbers above 1e6",
+        2,
+    ),
+    "benchmark of 100,000 seeds": (
+        ["bench", "run", "seeds.json", "-o", "{out}/b"],
+        "axes.seed: 100,000 values, more than the limit",
+        2,
+    ),
+    "benchmark of 10^9 cases": (
+        ["bench", "run", "billion.json", "-o", "{out}/b"],
+        "cases, the limit (--max-cases)",
+        2,
+    ),
     "libpng warnings stay off stderr": ([*DETECT, "iccp.png"], "iccp.png: sphere: not found", 2),
     "libpng error stays off stderr": ([*DETECT, "badcode.png"], "badcode.png: not an image", 2),
-    "light set photofit.json: 2-value centre": (["fit", "set_centre", "-o", "{out}/f.json"],
-                                                 "geometry.centre_camera: expected 3", 2),
-    "light set photofit.json: radius a string": (["lights", "set_radius", "-o", "{out}/l"],
-                                                 "photofit.json: not a photofit light-set", 2),
-    "light set photofit.json: 100,000² camera": (["fit", "set_camera", "-o", "{out}/f.json"],
-                                                 "100000x100000 is more than the limit", 2),
-    "report cannot be written: no fit either": ([*FIT, "good.png", "--report",
-                                                 "nofolder/r.html"], "does not exist", 2),
-    "normal map of another size": ([*FIT, "good.png", "--normals", "normals_small.npy"],
-                                   "the map is 40x40 but the image is 64x64", 2),
-    "non-unit normals": ([*FIT, "good.png", "--normals", "normals_long.npy"],
-                         "normals_long.npy: 1976 normals are not unit vectors", 2),
-    "NaN in a normal map": ([*FIT, "good.png", "--normals", "normals_nan.npy"],
-                            "normals_nan.npy: NaN or infinite values (first at row 32", 2),
-    "(n+1) over 2 codes in a .npy": ([*FIT, "good.png", "--normals", "normals_codes.npy"],
-                                "look like (n + 1) / 2 codes", 2),
-    "raw normals in an EXR": ([*FIT, "good.png", "--normals", "normals_raw.exr"],
-                              "outside [0, 1]: expected (n + 1) / 2 codes", 2),
-    "normals of a folder that is no photo set": (["normals", "out", "-o", "{out}"],
-                                                 "out: no filenames.txt", 2),
-    "light set on a normal map of another size": (["fit", str(SAMPLES / "lights12"), "--normals",
-                                                   "normals_small.npy", "-o", "{out}/f.json"],
-                                                  "the map is 40x40 but the image is 128x128",
-                                                  2),
+    "light set photofit.json: 2-value centre": (
+        ["fit", "set_centre", "-o", "{out}/f.json"],
+        "geometry.centre_camera: expected 3",
+        2,
+    ),
+    "light set photofit.json: radius a string": (
+        ["lights", "set_radius", "-o", "{out}/l"],
+        "photofit.json: not a photofit light-set",
+        2,
+    ),
+    "light set photofit.json: 100,000² camera": (
+        ["fit", "set_camera", "-o", "{out}/f.json"],
+        "100000x100000 is more than the limit",
+        2,
+    ),
+    "report cannot be written: no fit either": (
+        [*FIT, "good.png", "--report", "nofolder/r.html"],
+        "does not exist",
+        2,
+    ),
+    "normal map of another size": (
+        [*FIT, "good.png", "--normals", "normals_small.npy"],
+        "the map is 40x40 but the image is 64x64",
+        2,
+    ),
+    "non-unit normals": (
+        [*FIT, "good.png", "--normals", "normals_long.npy"],
+        "normals_long.npy: 1976 normals are not unit vectors",
+        2,
+    ),
+    "NaN in a normal map": (
+        [*FIT, "good.png", "--normals", "normals_nan.npy"],
+        "normals_nan.npy: NaN or infinite values (first at row 32",
+        2,
+    ),
+    "(n+1) over 2 codes in a .npy": (
+        [*FIT, "good.png", "--normals", "normals_codes.npy"],
+        "look like (n + 1) / 2 codes",
+        2,
+    ),
+    "raw normals in an EXR": (
+        [*FIT, "good.png", "--normals", "normals_raw.exr"],
+        "outside [0, 1]: expected (n + 1) / 2 codes",
+        2,
+    ),
+    "normals of a folder that is no photo set": (
+        ["normals", "out", "-o", "{out}"],
+        "out: no filenames.txt",
+        2,
+    ),
+    "light set on a normal map of another size": (
+        ["fit", str(SAMPLES / "lights12"), "--normals", "normals_small.npy", "-o", "{out}/f.json"],
+        "the map is 40x40 but the image is 128x128",
+        2,
+    ),
 }
 
 
@@ -356,8 +538,9 @@ def test_bad_input(corpus, case):
     out.mkdir()
     args = [a.format(out=out) for a in args]
     before = sorted(p.name for p in corpus.iterdir())
-    result = subprocess.run([PHOTOFIT, *args], capture_output=True, text=True, cwd=corpus,
-                            timeout=300)
+    result = subprocess.run(
+        [PHOTOFIT, *args], capture_output=True, text=True, cwd=corpus, timeout=300
+    )
     assert result.returncode == status, (result.stdout, result.stderr)
     assert "Traceback" not in result.stderr + result.stdout
     if status == 2:
@@ -383,8 +566,13 @@ def test_grey_alpha_and_rgba_images_are_read(tmp_path, channels):
     else:
         array = np.concatenate([pixels, np.full((*pixels.shape[:2], 1), 255, np.uint8)], -1)
         Image.fromarray(array, "RGBA").save(tmp_path / "cap.png")
-    result = subprocess.run([PHOTOFIT, "fit", "cap.png", "--detect-sphere"], cwd=tmp_path,
-                            capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [PHOTOFIT, "fit", "cap.png", "--detect-sphere"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
 
 

@@ -18,12 +18,16 @@ from photofit.errors import PhotofitError
 from tests.conftest import PHOTOFIT
 
 #: 2 renderers x 2 materials x 2 noise levels x 6 seeds = 48 cases in 4 render groups, 64 px.
-SMALL = {"name": "small", "settings": {"size": 64},
-         "axes": {"renderer": ["scanline", "pyrender-phong"],
-                  "material": [{"name": "matte", "ks": 0.0}, {"name": "glossy"}],
-                  "noise": [{"name": "none"}, {"name": "high", "full_well": 2000,
-                                               "read_noise": 8}],
-                  "seed": [0, 1, 2, 3, 4, 5]}}
+SMALL = {
+    "name": "small",
+    "settings": {"size": 64},
+    "axes": {
+        "renderer": ["scanline", "pyrender-phong"],
+        "material": [{"name": "matte", "ks": 0.0}, {"name": "glossy"}],
+        "noise": [{"name": "none"}, {"name": "high", "full_well": 2000, "read_noise": 8}],
+        "seed": [0, 1, 2, 3, 4, 5],
+    },
+}
 
 
 def _write_definition(folder, data, name="def.json"):
@@ -70,14 +74,23 @@ def test_in_memory_capture_is_synthesize_and_truth_products_are_recovered():
     from photofit.bench.case import run_case, synthesise_case
     from photofit.synth.capture import synthesize
 
-    sensor = {"name": "mixing", "exposure": 0.8, "gains": [1.1, 1.0, 0.9],
-              "colour_matrix": [[0.9, 0.1, 0.0], [0.05, 0.9, 0.05], [0.0, 0.1, 0.9]]}
-    definition = parse_definition({"name": "exact", "settings": {"size": 96}, "axes": {
-        "sensor": [sensor], "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}]}}, "exact")
+    sensor = {
+        "name": "mixing",
+        "exposure": 0.8,
+        "gains": [1.1, 1.0, 0.9],
+        "colour_matrix": [[0.9, 0.1, 0.0], [0.05, 0.9, 0.05], [0.0, 0.1, 0.9]],
+    }
+    definition = parse_definition(
+        {
+            "name": "exact",
+            "settings": {"size": 96},
+            "axes": {"sensor": [sensor], "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}]},
+        },
+        "exact",
+    )
     case = definition.cases[0]
     synthetic = synthesise_case(case)
-    reference = synthesize(synthetic.scene, synthetic.sensor, "scanline", "phong",
-                           seed=case.seed)
+    reference = synthesize(synthetic.scene, synthetic.sensor, "scanline", "phong", seed=case.seed)
     assert np.array_equal(synthetic.pixels, reference.pixels)
     row = run_case(case, "exact")
     assert row["success"], row["message"]
@@ -127,16 +140,28 @@ def test_a_row_with_values_that_are_not_finite_is_written_with_nulls(tmp_path):
     ValueError that ends the run."""
     from photofit.bench.results import json_line
 
-    row = {"record": "case", "case_id": "c0", "success": True,
-           "metrics": {"light_cone95_deg": float("inf"), "angle_error_deg": 0.5,
-                       "rel_error": {"shininess": float("nan"), "diffuse_r": -float("inf"),
-                                     "diffuse_g": np.float64("nan"), "diffuse_b": 0.25},
-                       "intervals": [[1.0, float("inf")], (float("nan"), 2)]}}
+    row = {
+        "record": "case",
+        "case_id": "c0",
+        "success": True,
+        "metrics": {
+            "light_cone95_deg": float("inf"),
+            "angle_error_deg": 0.5,
+            "rel_error": {
+                "shininess": float("nan"),
+                "diffuse_r": -float("inf"),
+                "diffuse_g": np.float64("nan"),
+                "diffuse_b": 0.25,
+            },
+            "intervals": [[1.0, float("inf")], (float("nan"), 2)],
+        },
+    }
     assert json.loads(json_line(row))["metrics"] == {
-        "light_cone95_deg": None, "angle_error_deg": 0.5,
-        "rel_error": {"shininess": None, "diffuse_r": None, "diffuse_g": None,
-                      "diffuse_b": 0.25},
-        "intervals": [[1.0, None], [None, 2]]}
+        "light_cone95_deg": None,
+        "angle_error_deg": 0.5,
+        "rel_error": {"shininess": None, "diffuse_r": None, "diffuse_g": None, "diffuse_b": 0.25},
+        "intervals": [[1.0, None], [None, 2]],
+    }
     path = tmp_path / "results.jsonl"
     with ResultsFile(path, _fake_definition()) as results:
         results.append(row)
@@ -167,10 +192,20 @@ def test_sigkill_midway_then_rerun_gives_the_uninterrupted_rows(small, tmp_path)
     path, reference = small
     out = tmp_path / "killed"
     results = out / "results.jsonl"
-    command = [PHOTOFIT, "bench", "run", str(path), "-o", str(out), "--workers", "2",
-               "--no-summary"]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               start_new_session=True)
+    command = [
+        PHOTOFIT,
+        "bench",
+        "run",
+        str(path),
+        "-o",
+        str(out),
+        "--workers",
+        "2",
+        "--no-summary",
+    ]
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
     deadline = time.monotonic() + 120
     rows_at_kill = 0
     while time.monotonic() < deadline and process.poll() is None:
@@ -197,10 +232,16 @@ def test_sigkill_midway_then_rerun_gives_the_uninterrupted_rows(small, tmp_path)
 def test_dask_local_cluster_gives_the_same_metrics(small, tmp_path):
     distributed = pytest.importorskip("distributed")
     path, reference = small
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
-        report = run_benchmark(load_definition(path), tmp_path / "dask",
-                               scheduler=cluster.scheduler_address, quiet=True, summary=False)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        report = run_benchmark(
+            load_definition(path),
+            tmp_path / "dask",
+            scheduler=cluster.scheduler_address,
+            quiet=True,
+            summary=False,
+        )
     assert report.mode == "Dask worker threads" and report.cases_run == 48
     rows = _metric_rows(tmp_path / "dask")
     assert {metric_view(r) for r in rows} == {metric_view(r) for r in _metric_rows(reference)}
@@ -211,12 +252,28 @@ def test_load_results_gives_a_flat_data_frame(small):
 
     frame = load_results(small[1])
     assert len(frame) == 48
-    expected = {"case_id", "benchmark", "success", "message", "case.renderer", "case.material",
-                "case.noise_level", "case.light_angle_deg", "case.shininess", "case.seed",
-                "metrics.angle_error_deg", "metrics.model", "metrics.rel_error.diffuse_r",
-                "metrics.rel_error.diffuse_max", "metrics.rel_error.ambient_max",
-                "metrics.rel_error.shininess", "metrics.rerender_psnr_db", "timing.fit_s",
-                "timing.render_s", "timing.case_s"}
+    expected = {
+        "case_id",
+        "benchmark",
+        "success",
+        "message",
+        "case.renderer",
+        "case.material",
+        "case.noise_level",
+        "case.light_angle_deg",
+        "case.shininess",
+        "case.seed",
+        "metrics.angle_error_deg",
+        "metrics.model",
+        "metrics.rel_error.diffuse_r",
+        "metrics.rel_error.diffuse_max",
+        "metrics.rel_error.ambient_max",
+        "metrics.rel_error.shininess",
+        "metrics.rerender_psnr_db",
+        "timing.fit_s",
+        "timing.render_s",
+        "timing.case_s",
+    }
     assert expected <= set(frame.columns)
     assert frame["success"].all()
     exact = frame[frame["case.noise"] == "none"]
@@ -234,8 +291,15 @@ def test_summaries_are_written(small):
 
     folder = small[1]
     table = pd.read_csv(folder / "summary.csv")
-    assert set(table["axis"]) == {"all", "renderer", "geometry", "material", "light", "sensor",
-                                  "noise"}
+    assert set(table["axis"]) == {
+        "all",
+        "renderer",
+        "geometry",
+        "material",
+        "light",
+        "sensor",
+        "noise",
+    }
     renderers = table[table["axis"] == "renderer"]
     assert sorted(renderers["value"]) == ["pyrender-phong", "scanline"]
     assert (renderers["cases"] == 24).all()
@@ -255,8 +319,9 @@ def _main(*args):
 
 
 def test_command_help_and_bad_input(small, tmp_path, capsys):
-    result = subprocess.run([PHOTOFIT, "bench", "run", "--help"], capture_output=True,
-                            text=True, timeout=120)
+    result = subprocess.run(
+        [PHOTOFIT, "bench", "run", "--help"], capture_output=True, text=True, timeout=120
+    )
     assert result.returncode == 0 and "--scheduler" in result.stdout
 
     def error_of(*args):
@@ -267,23 +332,34 @@ def test_command_help_and_bad_input(small, tmp_path, capsys):
         return err
 
     assert "nothing.json: no such definition file" in error_of(tmp_path / "nothing.json")
-    bad = {"axis": ({**SMALL, "axes": {"shape": ["cube"]}}, "axes.shape: unknown axis"),
-           "renderer": ({**SMALL, "axes": {"renderer": ["raytracer"]}},
-                        "axes.renderer[0]: unknown renderer 'raytracer'"),
-           "geometry": ({**SMALL, "axes": {"geometry": ["teapot"]}},
-                        "axes.geometry[0]: unknown geometry 'teapot'"),
-           "material": ({**SMALL, "axes": {"material": [{"name": "m", "roughness": 1}]}},
-                        "axes.material[0]: unknown field 'roughness'"),
-           "size": ({**SMALL, "settings": {"size": 8}}, "settings.size"),
-           "notmesh": ({**SMALL, "axes": {"geometry": ["/etc/passwd"]}},
-                       "axes.geometry[0]: /etc/passwd: not a mesh file photofit reads")}
+    bad = {
+        "axis": ({**SMALL, "axes": {"shape": ["cube"]}}, "axes.shape: unknown axis"),
+        "renderer": (
+            {**SMALL, "axes": {"renderer": ["raytracer"]}},
+            "axes.renderer[0]: unknown renderer 'raytracer'",
+        ),
+        "geometry": (
+            {**SMALL, "axes": {"geometry": ["teapot"]}},
+            "axes.geometry[0]: unknown geometry 'teapot'",
+        ),
+        "material": (
+            {**SMALL, "axes": {"material": [{"name": "m", "roughness": 1}]}},
+            "axes.material[0]: unknown field 'roughness'",
+        ),
+        "size": ({**SMALL, "settings": {"size": 8}}, "settings.size"),
+        "notmesh": (
+            {**SMALL, "axes": {"geometry": ["/etc/passwd"]}},
+            "axes.geometry[0]: /etc/passwd: not a mesh file photofit reads",
+        ),
+    }
     for name, (data, message) in bad.items():
         path = _write_definition(tmp_path, data, f"{name}.json")
         err = error_of(path, "-o", tmp_path / name)
         assert f"{name}.json: {message}" in err, err
         assert not (tmp_path / name).exists()
-    other = _write_definition(tmp_path, {**SMALL, "axes": {**SMALL["axes"], "seed": [9]}},
-                              "other.json")
+    other = _write_definition(
+        tmp_path, {**SMALL, "axes": {**SMALL["axes"], "seed": [9]}}, "other.json"
+    )
     before = (small[1] / "results.jsonl").read_bytes()
     err = error_of(other, "-o", small[1])
     assert "holds rows of another benchmark definition ('small'" in err
@@ -297,14 +373,17 @@ def test_a_geometry_file_that_is_not_a_mesh_is_refused_with_the_definition(tmp_p
     folder = tmp_path / "defs"
     folder.mkdir()
     (folder / "notes.obj").write_text("these are my notes\n")
-    (folder / "escape.obj").write_text("mtllib ../../secret.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\n"
-                                       "f 1 2 3\n")
+    (folder / "escape.obj").write_text(
+        "mtllib ../../secret.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"
+    )
     up = "../" * (len(folder.parts) - 1) + "etc/passwd"
     assert (folder / up).resolve() == Path("/etc/passwd")
-    for geometry, message in ((up, "not a mesh file photofit reads"),
-                              ("/etc/passwd", "not a mesh file photofit reads"),
-                              ("notes.obj", "notes.obj: the mesh has no faces"),
-                              ({"name": "escape", "mesh": "escape.obj"}, "escape.obj: ")):
+    for geometry, message in (
+        (up, "not a mesh file photofit reads"),
+        ("/etc/passwd", "not a mesh file photofit reads"),
+        ("notes.obj", "notes.obj: the mesh has no faces"),
+        ({"name": "escape", "mesh": "escape.obj"}, "escape.obj: "),
+    ):
         data = {**SMALL, "axes": {"geometry": ["sphere", geometry]}}
         with pytest.raises(PhotofitError) as caught:
             load_definition(_write_definition(folder, data))
@@ -334,16 +413,31 @@ def test_the_standard_definition_ships_and_parses():
 #: A camera with a colour matrix whose green row does not sum to 1 (so the truth's scale
 #: e g_G (M 1)_G differs from e g_G), white-balance gains, vignetting, a black level and sRGB,
 #: stored in 16 bits: the profile measured on its frames should invert it almost exactly.
-MIXING_SRGB16 = {"name": "mixing-srgb16", "exposure": 0.8, "gains": [1.1, 1.0, 0.9],
-                 "colour_matrix": [[0.85, 0.1, 0.0], [0.05, 0.9, 0.1], [0.0, 0.1, 0.9]],
-                 "vignetting": 0.2, "black_level": 0.01, "tone_curve": "srgb", "bit_depth": 16}
+MIXING_SRGB16 = {
+    "name": "mixing-srgb16",
+    "exposure": 0.8,
+    "gains": [1.1, 1.0, 0.9],
+    "colour_matrix": [[0.85, 0.1, 0.0], [0.05, 0.9, 0.1], [0.0, 0.1, 0.9]],
+    "vignetting": 0.2,
+    "black_level": 0.01,
+    "tone_curve": "srgb",
+    "bit_depth": 16,
+}
 
 
 def _profile_case(noise, calibration="profile", size=96):
-    definition = parse_definition({"name": "profiled", "settings": {
-        "size": size, "calibration": calibration}, "axes": {
-        "sensor": [MIXING_SRGB16], "noise": [noise],
-        "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}]}}, "profiled")
+    definition = parse_definition(
+        {
+            "name": "profiled",
+            "settings": {"size": size, "calibration": calibration},
+            "axes": {
+                "sensor": [MIXING_SRGB16],
+                "noise": [noise],
+                "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}],
+            },
+        },
+        "profiled",
+    )
     return definition.cases[0]
 
 
@@ -384,8 +478,10 @@ def test_a_profile_calibrated_case_scores_small_errors():
     from photofit.bench.case import run_case
 
     rows = {}
-    for name, noise in (("none", {"name": "none"}),
-                        ("low", {"name": "low", "full_well": 20000, "read_noise": 2})):
+    for name, noise in (
+        ("none", {"name": "none"}),
+        ("low", {"name": "low", "full_well": 20000, "read_noise": 2}),
+    ):
         row = run_case(_profile_case(noise), "profiled")
         assert row["success"], row["message"]
         rows[name] = row["metrics"]
@@ -414,16 +510,24 @@ def test_clipped_regions_are_grown_once_in_either_calibration(monkeypatch):
     bright = {"name": "bright-srgb16", "exposure": 1.3, "tone_curve": "srgb", "bit_depth": 16}
     rows = {}
     for calibration in ("profile", "known-sensor"):
-        case = parse_definition({"name": "clipped", "settings": {
-            "size": 96, "calibration": calibration}, "axes": {
-            "sensor": [bright], "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}]}},
-            "clipped").cases[0]
+        case = parse_definition(
+            {
+                "name": "clipped",
+                "settings": {"size": 96, "calibration": calibration},
+                "axes": {
+                    "sensor": [bright],
+                    "material": [{"name": "glossy", "ka": 0.1, "ks": 0.4}],
+                },
+            },
+            "clipped",
+        ).cases[0]
         synthetic = bench_case.synthesise_case(case)
         stored = bench_calibration.capture_values(synthetic.pixels, synthetic.sensor)
         raw = np.any(stored >= 0.95, axis=2)
         geometry = synthetic.scene.geometry
-        pixels = sphere_surface(synthetic.scene.camera, geometry["centre_camera"],
-                                geometry["radius"]).pixels
+        pixels = sphere_surface(
+            synthetic.scene.camera, geometry["centre_camera"], geometry["radius"]
+        ).pixels
         grown = grow_mask(raw, 2)
         assert raw.ravel()[pixels].sum() > 100  # the highlight does clip
         row = bench_case.run_case(case, "clipped")
@@ -433,11 +537,13 @@ def test_clipped_regions_are_grown_once_in_either_calibration(monkeypatch):
         # the renderer's clamp (pyrender-pbr) is grown by the same margin, once
         calibrate = bench_calibration.CALIBRATIONS[calibration]
         clamped = bench_calibration._renderer_clamped(
-            synthetic.sensor.linearize(stored)[0], synthetic.sensor)
+            synthetic.sensor.linearize(stored)[0], synthetic.sensor
+        )
         fake = clamped | np.roll(raw, 20, axis=1)  # a clamped region apart from the clip
         with monkeypatch.context() as patch:
-            patch.setattr(bench_calibration, "_renderer_clamped",
-                          lambda linear, sensor, fake=fake: fake)
+            patch.setattr(
+                bench_calibration, "_renderer_clamped", lambda linear, sensor, fake=fake: fake
+            )
             _, mask = calibrate(stored, synthetic.sensor, clamp_radiance=True)
         assert np.array_equal(mask, grow_mask(raw | fake, 2))
     # one fit: the same pixels left out, the same specular error (13.9% when grown twice)
@@ -479,11 +585,14 @@ def test_standard_with_the_profile_calibration():
     assert len(profiled.cases) == len(definition.cases)
     assert profiled.definition_id != definition.definition_id
     assert not {c.case_id for c in profiled.cases} & {c.case_id for c in definition.cases}
-    assert profiled.with_settings(calibration="known-sensor").definition_id == \
-        definition.definition_id
-    response = {**SMALL, "settings": {"size": 64, "calibration": "profile"},
-                "axes": {"sensor": [{"name": "curved", "tone_curve": "response",
-                                     "bit_depth": 8}]}}
+    assert (
+        profiled.with_settings(calibration="known-sensor").definition_id == definition.definition_id
+    )
+    response = {
+        **SMALL,
+        "settings": {"size": 64, "calibration": "profile"},
+        "axes": {"sensor": [{"name": "curved", "tone_curve": "response", "bit_depth": 8}]},
+    }
     with pytest.raises(PhotofitError, match=r"axes.sensor\[0\]: the 'response' tone curve"):
         parse_definition(response, "response.json")
 
@@ -499,8 +608,10 @@ def test_the_header_records_the_version_and_a_file_of_another_version_is_not_res
     assert header["photofit_version"] == photofit.__version__
     assert header["calibration"] == {"name": "known-sensor"}
     lines = path.read_text().splitlines(keepends=True)
-    for version, message in (("0.0.1", "written by photofit 0.0.1, not by this photofit"),
-                             (None, "written by a photofit that recorded no version")):
+    for version, message in (
+        ("0.0.1", "written by photofit 0.0.1, not by this photofit"),
+        (None, "written by a photofit that recorded no version"),
+    ):
         old = dict(header, photofit_version=version)
         if version is None:
             old.pop("photofit_version")
@@ -518,8 +629,24 @@ def test_the_header_records_the_version_and_a_file_of_another_version_is_not_res
 def test_command_runs_the_profile_calibration(tmp_path, capsys):
     path = _write_definition(tmp_path, {**SMALL, "axes": {**SMALL["axes"], "seed": [0]}})
     out = tmp_path / "profiled"
-    assert _main("bench", "run", path, "-o", out, "--calibration", "profile", "--workers", "1",
-                 "--limit", "3", "--quiet", "--no-summary") == 0
+    assert (
+        _main(
+            "bench",
+            "run",
+            path,
+            "-o",
+            out,
+            "--calibration",
+            "profile",
+            "--workers",
+            "1",
+            "--limit",
+            "3",
+            "--quiet",
+            "--no-summary",
+        )
+        == 0
+    )
     assert "cases/s" in capsys.readouterr().out
     header, rows = read_rows(out / "results.jsonl")
     assert header["calibration"]["name"] == "profile"

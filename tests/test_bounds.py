@@ -75,8 +75,11 @@ def test_lambert_data_fitted_as_phong_holds_ks_at_zero_or_n_at_one():
     assert result, result.message
     specular = result.data["specular_rgb"]
     assert min(specular["value"]) >= 0.0
-    assert (specular.get("at_bound") or result.data["shininess"].get("at_bound")
-            or max(specular["value"]) < 0.01), specular
+    assert (
+        specular.get("at_bound")
+        or result.data["shininess"].get("at_bound")
+        or max(specular["value"]) < 0.01
+    ), specular
     auto = fit_surface(values, SURFACE.normals, SURFACE.view)
     assert auto and auto.data["model"] == "lambert"
 
@@ -84,12 +87,14 @@ def test_lambert_data_fitted_as_phong_holds_ks_at_zero_or_n_at_one():
 def test_small_lambert_jpeg_is_fitted_as_lambert(tmp_path):
     """The issue's case: a 64x64 Lambert sphere stored as an 8-bit sRGB JPEG."""
     material = Material(kd=0.8, ka=0.05, ks=0.0, surface_colour=[0.8, 0.7, 0.6])
-    sensor = Sensor(bit_depth=8, tone_curve="srgb", full_well=4000.0, read_noise=2.0,
-                    jpeg_quality=85)
+    sensor = Sensor(
+        bit_depth=8, tone_curve="srgb", full_well=4000.0, read_noise=2.0, jpeg_quality=85
+    )
     for seed in range(3):
         scene = sphere_scene(material, Light(direction=[0.4, 0.3, 0.87]), 64, 64)
-        path = write_capture(synthesize(scene, sensor, "scanline", seed=seed),
-                             str(tmp_path / f"lambert{seed}"))
+        path = write_capture(
+            synthesize(scene, sensor, "scanline", seed=seed), str(tmp_path / f"lambert{seed}")
+        )
         result = fit_capture(path)
         assert result and result.data["model"] == "lambert", result.data.get("model")
 

@@ -11,8 +11,9 @@ from photofit.synth.sensor import Sensor, vignetting_gain
 @pytest.mark.parametrize("falloff", [0.1, 0.3, 0.5])
 def test_vignetting_from_a_noisy_flat_field(falloff):
     """The sensor's own flat field (shot and read noise, 16-bit): residual <= 0.5%."""
-    sensor = Sensor(vignetting=falloff, full_well=20000.0, read_noise=3.0, bit_depth=16,
-                    tone_curve="linear")
+    sensor = Sensor(
+        vignetting=falloff, full_well=20000.0, read_noise=3.0, bit_depth=16, tone_curve="linear"
+    )
     height, width = 120, 160
     stored = sensor.capture(np.full((height, width, 3), 0.8), np.random.default_rng(5))
     fitted = fit_vignetting(stored / 65535.0)

@@ -36,9 +36,17 @@ MATERIAL = Material(kd=0.7, ka=0.1, ks=0.3, shininess=30.0, surface_colour=[0.9,
 LIGHT = Light(direction=[0.3, 0.5, 0.8], colour=[0.55, 0.52, 0.5], ambient=[0.2, 0.2, 0.22])
 CAMERA_MATRIX = ((0.8, 0.15, 0.05), (0.1, 0.8, 0.1), (0.05, 0.2, 0.75))
 # exposure 1.3 puts the white patch at about 0.85 of the range (a well exposed chart)
-SENSOR = Sensor(exposure=1.3, gains=(1.12, 1.0, 0.88), colour_matrix=CAMERA_MATRIX,
-                full_well=4000, read_noise=4, black_level=0.02, tone_curve="srgb", bit_depth=8,
-                jpeg_quality=92)
+SENSOR = Sensor(
+    exposure=1.3,
+    gains=(1.12, 1.0, 0.88),
+    colour_matrix=CAMERA_MATRIX,
+    full_well=4000,
+    read_noise=4,
+    black_level=0.02,
+    tone_curve="srgb",
+    bit_depth=8,
+    jpeg_quality=92,
+)
 SIZE = 384
 
 
@@ -61,8 +69,7 @@ def capture_and_read(tmp_path, sensor, size, seed, chart=True):
     """Synthesize, write (JPEG), read back; returns stored values, linear values and truth."""
     scene = sphere_scene(MATERIAL, LIGHT, size, size, margin=2.2, subdivisions=4)
     capture = synthesize(scene, sensor, renderer="scanline", chart=chart, seed=seed)
-    stored, _ = read_image(write_capture(capture, str(tmp_path / "cap")).replace(".json",
-                                                                                  ".jpg"))
+    stored, _ = read_image(write_capture(capture, str(tmp_path / "cap")).replace(".json", ".jpg"))
     linear = decode(stored, "srgb") - sensor.black_level
     return stored, linear, capture.sidecar["truth"]
 
@@ -72,8 +79,14 @@ def chart_capture(tmp_path_factory):
     stored, linear, truth = capture_and_read(tmp_path_factory.mktemp("chart"), SENSOR, SIZE, 3)
     detection = detect_chart(stored, where="cap.jpg")
     values = patch_values(linear, detection)
-    return {"stored": stored, "linear": linear, "truth": truth, "detection": detection,
-            "values": values, "correction": fit_colour_correction(values)}
+    return {
+        "stored": stored,
+        "linear": linear,
+        "truth": truth,
+        "detection": detection,
+        "values": values,
+        "correction": fit_colour_correction(values),
+    }
 
 
 def test_detection_regions_lie_inside_the_true_patches(chart_capture):
@@ -86,7 +99,7 @@ def test_detection_regions_lie_inside_the_true_patches(chart_capture):
         assert mask.sum() >= 25, patch["name"]
         # inside the patch and clear of its edge pixels (edges carry blur and JPEG ringing)
         clear = np.zeros_like(mask)
-        clear[y0 + 1:y1 - 1, x0 + 1:x1 - 1] = True
+        clear[y0 + 1 : y1 - 1, x0 + 1 : x1 - 1] = True
         assert not (mask & ~clear).any(), patch["name"]
         # centres: the truth boxes are rounded to whole pixels, hence 1 px
         np.testing.assert_allclose(detection.centres[k], [(x0 + x1) / 2, (y0 + y1) / 2], atol=1.0)
@@ -99,9 +112,11 @@ def test_correction_brings_the_chart_within_delta_e_targets(chart_capture):
     reference = chart_albedos()[0]
     exposure = np.sum(values * reference) / np.sum(reference * reference)  # best single scale
     before = delta_e_2000(values / exposure, reference)
-    print(f"CIEDE2000 before: mean {before.mean():.2f} max {before.max():.2f}; after "
-          f"({correction.method}): mean {correction.delta_e_mean:.2f} "
-          f"max {correction.delta_e_max:.2f}")
+    print(
+        f"CIEDE2000 before: mean {before.mean():.2f} max {before.max():.2f}; after "
+        f"({correction.method}): mean {correction.delta_e_mean:.2f} "
+        f"max {correction.delta_e_max:.2f}"
+    )
     assert correction.delta_e_mean <= 1.0
     assert correction.delta_e_max <= 3.0
     assert before.mean() > 3.0
@@ -143,9 +158,10 @@ def test_chart_light_recovers_the_irradiance_at_the_chart(chart_capture):
     json.dumps(light)
     truth = chart_irradiance(LIGHT)
     # the camera's view of the irradiance, e G (M l): undo the known sensor to compare with l
-    seen = np.linalg.solve(np.array(CAMERA_MATRIX),
-                           np.array(light["irradiance_camera"]) / np.array(SENSOR.gains)
-                           / SENSOR.exposure)
+    seen = np.linalg.solve(
+        np.array(CAMERA_MATRIX),
+        np.array(light["irradiance_camera"]) / np.array(SENSOR.gains) / SENSOR.exposure,
+    )
     # worst of nine captures (as above): 1.9 % (blue, JPEG chroma); intensity 0.7 %
     np.testing.assert_allclose(seen, truth, rtol=0.03)
     assert light["intensity"] == pytest.approx(camera_inverse(SENSOR, LIGHT)[2], rel=0.015)
@@ -164,13 +180,17 @@ def test_clipped_patches_are_left_out(tmp_path):
     assert names[18] in left_out and len(left_out) <= 4, left_out
     correction = fit_colour_correction(values)
     assert np.isnan(correction.delta_e[18]) and np.isfinite(correction.delta_e_mean)
-    print(f"left out {left_out}; CIEDE2000 mean {correction.delta_e_mean:.2f} "
-          f"max {correction.delta_e_max:.2f}")
+    print(
+        f"left out {left_out}; CIEDE2000 mean {correction.delta_e_mean:.2f} "
+        f"max {correction.delta_e_max:.2f}"
+    )
     assert correction.delta_e_mean <= 1.0
     light = chart_light(correction.apply(values), correction)
     assert names[18] not in light["patches"]
-    seen = np.linalg.solve(np.array(CAMERA_MATRIX), np.array(light["irradiance_camera"])
-                           / np.array(sensor.gains) / sensor.exposure)
+    seen = np.linalg.solve(
+        np.array(CAMERA_MATRIX),
+        np.array(light["irradiance_camera"]) / np.array(sensor.gains) / sensor.exposure,
+    )
     np.testing.assert_allclose(seen, chart_irradiance(LIGHT), rtol=0.03)
 
 
@@ -191,8 +211,12 @@ def test_correction_round_trips_through_json(chart_capture):
     np.testing.assert_array_equal(again.gains, correction.gains)
     np.testing.assert_array_equal(again.matrix, correction.matrix)
     np.testing.assert_array_equal(again.delta_e, correction.delta_e)
-    assert (again.scale, again.delta_e_mean, again.delta_e_max, again.method) == \
-        (correction.scale, correction.delta_e_mean, correction.delta_e_max, correction.method)
+    assert (again.scale, again.delta_e_mean, again.delta_e_max, again.method) == (
+        correction.scale,
+        correction.delta_e_mean,
+        correction.delta_e_max,
+        correction.method,
+    )
     linear = chart_capture["linear"][:4, :4]
     np.testing.assert_array_equal(again.apply(linear), correction.apply(linear))
 
@@ -233,5 +257,9 @@ def test_bad_patch_arrays_are_refused():
     with pytest.raises(PhotofitError, match="reference"):
         fit_colour_correction(chart_albedos()[0], reference=-chart_albedos()[0])
     # the default reference, given explicitly, is accepted (some albedos are exactly 0)
-    assert fit_colour_correction(chart_albedos()[0], reference=chart_albedos()[0],
-                                 method="linear").delta_e_max < 1e-6
+    assert (
+        fit_colour_correction(
+            chart_albedos()[0], reference=chart_albedos()[0], method="linear"
+        ).delta_e_max
+        < 1e-6
+    )

@@ -29,9 +29,17 @@ from photofit.synth.sensor import Sensor, response_decode
 
 MATERIAL = Material(kd=0.8, ka=0.1)  # the CLI's defaults
 # the CLI's real-style preset with --tone-curve response
-SENSOR = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000.0,
-                read_noise=4.0, black_level=0.02, tone_curve="response", bit_depth=8,
-                jpeg_quality=92)
+SENSOR = Sensor(
+    exposure=0.9,
+    gains=(1.12, 1.0, 0.88),
+    vignetting=0.3,
+    full_well=4000.0,
+    read_noise=4.0,
+    black_level=0.02,
+    tone_curve="response",
+    bit_depth=8,
+    jpeg_quality=92,
+)
 WHITE, NEUTRAL_8 = 18, 19
 
 # name: (size, exposure, light direction, sphere centre in the frame, margin)
@@ -59,8 +67,12 @@ def capture(tmp_path, size, exposure, light_dir, centre, margin, chart=True, ton
 
 
 def true_centres(truth):
-    return np.array([[(x0 + x1) / 2, (y0 + y1) / 2]
-                     for x0, y0, x1, y1 in (p["box_px"] for p in truth["patches"])])
+    return np.array(
+        [
+            [(x0 + x1) / 2, (y0 + y1) / 2]
+            for x0, y0, x1, y1 in (p["box_px"] for p in truth["patches"])
+        ]
+    )
 
 
 @pytest.fixture(scope="module", params=sorted(CASES))
@@ -72,8 +84,9 @@ def clipped_chart(request, tmp_path_factory):
 @pytest.fixture(scope="module")
 def reported(tmp_path_factory):
     """The report's capture (256 px) and its detection."""
-    stored, truth = capture(tmp_path_factory.mktemp("reported"),
-                            *CASES["the report's capture at 256 px"])
+    stored, truth = capture(
+        tmp_path_factory.mktemp("reported"), *CASES["the report's capture at 256 px"]
+    )
     return stored, truth, detect_chart(stored, where="t.jpg")
 
 
@@ -81,7 +94,7 @@ def test_a_chart_with_clipped_bright_patches_is_found(clipped_chart):
     name, stored, truth = clipped_chart
     white = truth["patches"][WHITE]["box_px"]
     # the case is what it says: the white patch is clipped (most of it at the top code)
-    patch = stored[white[1] + 2:white[3] - 2, white[0] + 2:white[2] - 2]
+    patch = stored[white[1] + 2 : white[3] - 2, white[0] + 2 : white[2] - 2]
     assert np.mean(patch.max(axis=-1) >= 254 / 255) > 0.5, name
     detection = detect_chart(stored, where=name)
     np.testing.assert_allclose(detection.centres, true_centres(truth), atol=1.0, err_msg=name)
@@ -89,7 +102,7 @@ def test_a_chart_with_clipped_bright_patches_is_found(clipped_chart):
     for k, p in enumerate(truth["patches"]):  # every region clear of its patch's edge pixels
         x0, y0, x1, y1 = p["box_px"]
         clear = np.zeros(stored.shape[:2], bool)
-        clear[y0 + 1:y1 - 1, x0 + 1:x1 - 1] = True
+        clear[y0 + 1 : y1 - 1, x0 + 1 : x1 - 1] = True
         mask = detection.region_mask(k, stored.shape)
         assert mask.sum() >= 9 and not (mask & ~clear).any(), (name, p["name"])
     assert detection.refined >= 20, name
@@ -106,13 +119,16 @@ def test_clipped_patches_are_left_out_and_the_rest_calibrate(reported):
     assert np.isnan(correction.delta_e[WHITE])
     # measured 1.31 mean, 2.12 max: the shoulder leaves ~4 % per code at the top of the range,
     # and vignetting (0.3) shades the chart in its corner unevenly
-    print(f"left out {[chart_albedos()[1][k] for k in left_out]}; CIEDE2000 mean "
-          f"{correction.delta_e_mean:.2f} max {correction.delta_e_max:.2f}")
+    print(
+        f"left out {[chart_albedos()[1][k] for k in left_out]}; CIEDE2000 mean "
+        f"{correction.delta_e_mean:.2f} max {correction.delta_e_max:.2f}"
+    )
     assert correction.delta_e_mean <= 2.0
     assert correction.delta_e_max <= 3.5
     # no colour matrix in this camera: the gains undo its white-balance error (measured 3 %)
-    np.testing.assert_allclose(correction.gains, SENSOR.gains[1] / np.array(SENSOR.gains),
-                               rtol=0.06)
+    np.testing.assert_allclose(
+        correction.gains, SENSOR.gains[1] / np.array(SENSOR.gains), rtol=0.06
+    )
 
 
 TRANSFORMS = {  # image transform, and where it takes a point (x, y) of a w x h image
@@ -141,7 +157,7 @@ def grid_image(colours, seed, pitch=30):
     for k, colour in enumerate(colours):
         row, col = divmod(k, 6)
         y, x = 20 + row * pitch, 20 + col * pitch
-        image[y + 4:y + pitch - 4, x + 4:x + pitch - 4] = colour
+        image[y + 4 : y + pitch - 4, x + 4 : x + pitch - 4] = colour
     noise = np.random.default_rng(seed).normal(0.0, 0.01, image.shape)
     return np.clip(image + noise, 0.0, 1.0)
 
@@ -167,8 +183,9 @@ def test_photographs_without_a_chart_are_refused(name):
     import skimage.data
 
     photo = getattr(skimage.data, name)()[..., :3].astype(float) / 255.0
-    photo = cv2.resize(photo, (photo.shape[1] // 2, photo.shape[0] // 2),
-                       interpolation=cv2.INTER_AREA)
+    photo = cv2.resize(
+        photo, (photo.shape[1] // 2, photo.shape[0] // 2), interpolation=cv2.INTER_AREA
+    )
     for turned in (photo, np.rot90(photo), photo[:, ::-1]):
         with pytest.raises(PhotofitError, match=rf"^{name}: no ColorChecker found$"):
             detect_chart(np.ascontiguousarray(turned), where=name)
@@ -182,6 +199,9 @@ def test_a_real_style_capture_without_a_chart_is_refused(tmp_path):
 
 def test_a_chart_saturated_almost_everywhere_is_refused_saying_why(tmp_path):
     stored, _ = capture(tmp_path, 256, 4.0, (0.3, 0.5, 0.8), None, 2.0, tone_curve="srgb")
-    with pytest.raises(PhotofitError, match=r"^over\.jpg: no ColorChecker found \(only \d of 24 "
-                                            r"patches unsaturated, 8 needed .*exposure\)$"):
+    with pytest.raises(
+        PhotofitError,
+        match=r"^over\.jpg: no ColorChecker found \(only \d of 24 "
+        r"patches unsaturated, 8 needed .*exposure\)$",
+    ):
         detect_chart(stored, where="over.jpg")

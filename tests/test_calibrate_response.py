@@ -32,8 +32,14 @@ GAMMA_TARGET = 0.01
 
 
 def noisy_sensor(tone_curve, gamma=2.2):
-    return Sensor(full_well=4000.0, read_noise=4.0, black_level=BLACK, tone_curve=tone_curve,
-                  gamma=gamma, bit_depth=8)
+    return Sensor(
+        full_well=4000.0,
+        read_noise=4.0,
+        black_level=BLACK,
+        tone_curve=tone_curve,
+        gamma=gamma,
+        bit_depth=8,
+    )
 
 
 def ramp_radiance(size=128):
@@ -56,9 +62,12 @@ def sphere_radiance():
     from photofit.synth.capture import render_scene
     from photofit.synth.scene import sphere_scene
 
-    scene = sphere_scene(Material(kd=0.8, ka=0.05, ks=0.0, shininess=10,
-                                  surface_colour=[0.9, 0.7, 0.5]),
-                         Light(direction=[0.3, 0.5, 0.8]), 96, 96)
+    scene = sphere_scene(
+        Material(kd=0.8, ka=0.05, ks=0.0, shininess=10, surface_colour=[0.9, 0.7, 0.5]),
+        Light(direction=[0.3, 0.5, 0.8]),
+        96,
+        96,
+    )
     radiance, coverage = render_scene(scene, renderer="scanline", shading="phong")
     background = np.linspace(0.002, 0.3, 96)[None, :, None] * np.ones((96, 1, 3))
     return radiance + (1.0 - coverage[..., None]) * background
@@ -75,8 +84,8 @@ def curve_error(curve, sensor):
     The curve's own scale (1 at the top measured code) is arbitrary, hence the fitted s.
     """
     low, high = curve.codes_measured
-    truth = sensor.decode(np.arange(256) / 255.0)[low:high + 1] - BLACK
-    g = curve.table[low:high + 1]
+    truth = sensor.decode(np.arange(256) / 255.0)[low : high + 1] - BLACK
+    g = curve.table[low : high + 1]
     scale = (g * truth[:, None]).sum(axis=0) / (g * g).sum(axis=0)
     error = (g * scale - truth[:, None]) / (truth[-1] - truth[0])
     return float(np.sqrt(np.mean(error**2))), float(np.abs(error).max())
@@ -95,8 +104,10 @@ def test_response_curve_matches_the_sensor(method, tone_curve, gamma):
     sensor = noisy_sensor(tone_curve, gamma)
     curve = fit_response(bracket(sensor, ramp_radiance()), TIMES, method)
     rms, worst = curve_error(curve, sensor)
-    print(f"{method} on {tone_curve} {gamma}: codes {curve.codes_measured}, RMS error "
-          f"{rms:.2%}, max {worst:.2%} of the range")
+    print(
+        f"{method} on {tone_curve} {gamma}: codes {curve.codes_measured}, RMS error "
+        f"{rms:.2%}, max {worst:.2%} of the range"
+    )
     assert rms <= CURVE_RMS_TARGET
     assert curve.codes_measured[1] == 255 - 1 - 4
     assert curve.codes_measured[0] <= (130 if tone_curve == "response" else 52)
@@ -111,10 +122,12 @@ def test_channels_are_in_rgb_order():
     """
     gammas = (1.8, 2.2, 2.4)
     radiance = ramp_radiance()
-    per_channel = [bracket(noisy_sensor("gamma", g), radiance, seed=c)
-                   for c, g in enumerate(gammas)]
-    images = [np.stack([per_channel[c][k][..., c] for c in range(3)], axis=-1)
-              for k in range(len(TIMES))]
+    per_channel = [
+        bracket(noisy_sensor("gamma", g), radiance, seed=c) for c, g in enumerate(gammas)
+    ]
+    images = [
+        np.stack([per_channel[c][k][..., c] for c in range(3)], axis=-1) for k in range(len(TIMES))
+    ]
     curve = fit_response(images, TIMES, "robertson")
     low, high = curve.codes_measured
     codes = np.arange(low, high + 1) / 255.0
@@ -122,11 +135,13 @@ def test_channels_are_in_rgb_order():
         errors = []
         for truth_gamma in (gammas[c], gammas[2 - c]):
             truth = codes**truth_gamma - BLACK
-            g_c = curve.table[low:high + 1, c]
+            g_c = curve.table[low : high + 1, c]
             scale = g_c @ truth / (g_c @ g_c)
             errors.append(np.sqrt(np.mean((g_c * scale - truth) ** 2)) / (truth[-1] - truth[0]))
-        print(f"channel {'RGB'[c]} (gamma {g}): RMS {errors[0]:.2%} against its own camera, "
-              f"{errors[1]:.2%} against the mirrored channel's")
+        print(
+            f"channel {'RGB'[c]} (gamma {g}): RMS {errors[0]:.2%} against its own camera, "
+            f"{errors[1]:.2%} against the mirrored channel's"
+        )
         assert errors[0] <= CURVE_RMS_TARGET
         if c != 1:
             assert errors[1] > 3 * CURVE_RMS_TARGET
@@ -137,8 +152,9 @@ def test_decode_interpolates_the_table():
     curve = ResponseCurve(table, "debevec", (10, 250))
     codes = np.array([[0, 17, 255], [100, 101, 254]], float)
     stored = np.stack([codes / 255.0] * 3, axis=-1)
-    np.testing.assert_allclose(curve.decode(stored), np.stack([table[codes.astype(int), 0]] * 3,
-                                                              axis=-1), atol=1e-12)
+    np.testing.assert_allclose(
+        curve.decode(stored), np.stack([table[codes.astype(int), 0]] * 3, axis=-1), atol=1e-12
+    )
     midway = curve.decode(np.full((1, 3), 100.5 / 255.0))
     np.testing.assert_allclose(midway, 0.5 * (table[100] + table[101])[None], rtol=1e-12)
     assert curve.decode(np.array([[-0.5, 1.5, 0.5]]))[0, 0] == table[0, 0]
@@ -155,20 +171,24 @@ def test_response_curve_round_trips_through_json():
 
 
 def valid_dict():
-    return ResponseCurve(np.tile(np.linspace(0, 1, 256)[:, None], 3), "robertson",
-                         (5, 250)).to_dict()
+    return ResponseCurve(
+        np.tile(np.linspace(0, 1, 256)[:, None], 3), "robertson", (5, 250)
+    ).to_dict()
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("method", "mitsunaga", "method: unknown value 'mitsunaga'"),
-    ("table", [[0.0, 0.0, 0.0]] * 10, "table: expected 256 rows"),
-    ("table", "steep", "table: not an array of numbers"),
-    ("table", [[1.0, 1.0, 1.0]] + [[0.5, 0.5, 0.5]] * 255, "table: values must not decrease"),
-    ("table", [[float("nan")] * 3] * 256, "table: values must be finite"),
-    ("codes_measured", [250, 5], "codes_measured: expected"),
-    ("codes_measured", [0.5, 200], "codes_measured: expected"),
-    ("schema_version", 7, "schema_version: unsupported 7"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("method", "mitsunaga", "method: unknown value 'mitsunaga'"),
+        ("table", [[0.0, 0.0, 0.0]] * 10, "table: expected 256 rows"),
+        ("table", "steep", "table: not an array of numbers"),
+        ("table", [[1.0, 1.0, 1.0]] + [[0.5, 0.5, 0.5]] * 255, "table: values must not decrease"),
+        ("table", [[float("nan")] * 3] * 256, "table: values must be finite"),
+        ("codes_measured", [250, 5], "codes_measured: expected"),
+        ("codes_measured", [0.5, 200], "codes_measured: expected"),
+        ("schema_version", 7, "schema_version: unsupported 7"),
+    ],
+)
 def test_bad_response_dicts_name_the_field(field, value, message):
     data = valid_dict()
     data[field] = value
@@ -191,8 +211,10 @@ def test_a_response_dict_without_a_field_names_it(field):
 def test_a_good_bracket_is_stable(method):
     sensor = noisy_sensor("response")
     report = response_stability(bracket(sensor, ramp_radiance()), TIMES, method)
-    print(f"{method}: leave-one-out max deviation {report['max_deviation']:.2%}, RMS "
-          f"{report['rms_deviation']:.2%} of the range (threshold {report['threshold']:.0%})")
+    print(
+        f"{method}: leave-one-out max deviation {report['max_deviation']:.2%}, RMS "
+        f"{report['rms_deviation']:.2%} of the range (threshold {report['threshold']:.0%})"
+    )
     assert report["stable"] is True
     assert report["max_deviation"] <= report["threshold"] == 0.02
     assert len(report["subsets"]) == len(TIMES)
@@ -218,9 +240,11 @@ def test_gamma_from_a_bracket(gamma, sphere_radiance):
     sensor = noisy_sensor("gamma", gamma)
     result = estimate_gamma(bracket(sensor, sphere_radiance, seed=3), TIMES)
     error = result["gamma"] / gamma - 1
-    print(f"bracket, gamma {gamma}: {result['gamma']:.4f} +- {result['gamma_std']:.4f} "
-          f"({error:+.2%}), black {np.round(result['black_level'], 5)}, "
-          f"{result['pixels']} pixel-channels")
+    print(
+        f"bracket, gamma {gamma}: {result['gamma']:.4f} +- {result['gamma_std']:.4f} "
+        f"({error:+.2%}), black {np.round(result['black_level'], 5)}, "
+        f"{result['pixels']} pixel-channels"
+    )
     assert abs(error) <= GAMMA_TARGET
     assert abs(result["gamma"] - gamma) <= 4 * result["gamma_std"] + 1e-3  # honest std
     np.testing.assert_allclose(result["black_level"], BLACK, atol=5e-4)
@@ -254,8 +278,10 @@ def test_gamma_from_chart_patches(gamma, neutral_albedos):
     patches = stored.reshape(size, count, size, 3).mean(axis=(0, 2))
     result = estimate_gamma_from_patches(patches, neutral_albedos)
     error = result["gamma"] / gamma - 1
-    print(f"patches, gamma {gamma}: {result['gamma']:.4f} +- {result['gamma_std']:.4f} "
-          f"({error:+.2%}), black {np.round(result['black_level'], 5)}")
+    print(
+        f"patches, gamma {gamma}: {result['gamma']:.4f} +- {result['gamma_std']:.4f} "
+        f"({error:+.2%}), black {np.round(result['black_level'], 5)}"
+    )
     assert abs(error) <= GAMMA_TARGET
     np.testing.assert_allclose(result["black_level"], BLACK, atol=1e-3)
 
@@ -296,8 +322,7 @@ def test_black_level_from_a_dark_frame(tone_curve, gamma):
 
 
 def test_black_level_from_an_estimate():
-    assert black_level(estimate={"black_level": [0.01, 0.02, 0.03]}).tolist() == [0.01, 0.02,
-                                                                                   0.03]
+    assert black_level(estimate={"black_level": [0.01, 0.02, 0.03]}).tolist() == [0.01, 0.02, 0.03]
     with pytest.raises(PhotofitError, match="either a dark frame or an estimate, not neither"):
         black_level()
     with pytest.raises(PhotofitError, match="not both"):
@@ -319,7 +344,7 @@ def test_saturation_level():
     processed = [np.minimum(image, 235).astype(np.uint8) for image in images]
     assert saturation_level(processed) == 235 / 255
     assert saturation_level(processed[0]) == 1.0  # the darkest does not reach 235
-    sixteen = (processed[-1].astype(np.uint16) * 257)
+    sixteen = processed[-1].astype(np.uint16) * 257
     assert saturation_level(sixteen) == 235 * 257 / 65535
     with pytest.raises(PhotofitError, match="image 0: expected 8- or 16-bit"):
         saturation_level(images[0] / 255.0)
@@ -328,7 +353,7 @@ def test_saturation_level():
 def test_clipped_mask_grows_by_the_margin():
     stored = np.zeros((20, 20, 3), np.uint8)
     stored[10, 10, 2] = 250  # one channel at the level is enough
-    stored[2, 15, :] = 249   # just below
+    stored[2, 15, :] = 249  # just below
     level = 250 / 255
     assert clipped_mask(stored, level, margin_px=0).sum() == 1
     grown = clipped_mask(stored, level, margin_px=2)
@@ -356,13 +381,16 @@ def write_jpeg(path, exposure=None, exif_ifd=True):
 
 
 def test_exposure_times_from_exif(tmp_path):
-    paths = [write_jpeg(tmp_path / "a.jpg", (1, 250)), write_jpeg(tmp_path / "b.jpg", (1, 60)),
-             write_jpeg(tmp_path / "c.jpg", (2, 1), exif_ifd=False)]
+    paths = [
+        write_jpeg(tmp_path / "a.jpg", (1, 250)),
+        write_jpeg(tmp_path / "b.jpg", (1, 60)),
+        write_jpeg(tmp_path / "c.jpg", (2, 1), exif_ifd=False),
+    ]
     tiff = tmp_path / "d.tif"
     Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(
-        tiff, tiffinfo={0x829A: TiffImagePlugin.IFDRational(1, 8)})
-    assert exposure_times_from_exif(paths + [tiff]) == pytest.approx([1 / 250, 1 / 60, 2.0,
-                                                                      1 / 8])
+        tiff, tiffinfo={0x829A: TiffImagePlugin.IFDRational(1, 8)}
+    )
+    assert exposure_times_from_exif(paths + [tiff]) == pytest.approx([1 / 250, 1 / 60, 2.0, 1 / 8])
 
 
 def test_exif_problems_name_the_file(tmp_path):
@@ -389,11 +417,15 @@ def small_bracket():
 @pytest.mark.parametrize("entry", [fit_response, estimate_gamma, response_stability])
 def test_bad_brackets_are_named(entry, small_bracket):
     images, times = small_bracket, TIMES[:3]
-    with pytest.raises(PhotofitError, match="^bracket: a bracket needs at least 2 exposures, "
-                                            "got 1$"):
+    with pytest.raises(
+        PhotofitError, match="^bracket: a bracket needs at least 2 exposures, got 1$"
+    ):
         entry(images[:1], times[:1])
-    with pytest.raises(PhotofitError, match=r"exposure_times\[2\] = 0.25 is not above "
-                                            r"exposure_times\[1\] = 0.25"):
+    with pytest.raises(
+        PhotofitError,
+        match=r"exposure_times\[2\] = 0.25 is not above "
+        r"exposure_times\[1\] = 0.25",
+    ):
         entry(images, [0.125, 0.25, 0.25])
     with pytest.raises(PhotofitError, match=r"exposure_times\[0\] is -1"):
         entry(images, [-1, 0.25, 0.5])
@@ -435,8 +467,9 @@ def test_black_level_near_zero_is_not_biased_by_the_clip(true_black):
     the dark frame at 0; the mean of the rest would be biased by sigma / sqrt(2 pi) = 0.0016.
     The censored fit recovers the level within 2e-4 (its standard error here is about 8e-5:
     sigma over the square root of the ~2,500 pixels above 0)."""
-    sensor = Sensor(full_well=2000.0, read_noise=8.0, black_level=true_black,
-                    tone_curve="linear", bit_depth=16)
+    sensor = Sensor(
+        full_well=2000.0, read_noise=8.0, black_level=true_black, tone_curve="linear", bit_depth=16
+    )
     dark = sensor.capture(np.zeros((64, 64, 3)), np.random.default_rng(4))
     level = black_level(dark)
     naive = (dark / 65535.0).reshape(-1, 3).mean(axis=0)

@@ -29,10 +29,18 @@ from tests.conftest import PHOTOFIT
 
 MATERIAL = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
 LIGHT = Light(direction=[0.3, 0.5, 0.8], ambient=[0.05] * 3)
-SENSOR = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88),
-                colour_matrix=((0.8, 0.15, 0.05), (0.1, 0.8, 0.1), (0.05, 0.2, 0.75)),
-                vignetting=0.3, full_well=4000.0, read_noise=4.0, black_level=0.02,
-                tone_curve="srgb", bit_depth=8, jpeg_quality=92)
+SENSOR = Sensor(
+    exposure=0.9,
+    gains=(1.12, 1.0, 0.88),
+    colour_matrix=((0.8, 0.15, 0.05), (0.1, 0.8, 0.1), (0.05, 0.2, 0.75)),
+    vignetting=0.3,
+    full_well=4000.0,
+    read_noise=4.0,
+    black_level=0.02,
+    tone_curve="srgb",
+    bit_depth=8,
+    jpeg_quality=92,
+)
 SEEDS = range(1, 9)
 
 
@@ -41,34 +49,60 @@ def errors(data):
     scale = SENSOR.exposure * SENSOR.gains[1]
     light = np.asarray(data["light"]["direction"])
     angle = np.degrees(np.arccos(np.clip(light @ LIGHT.direction, -1, 1)))
-    kd = np.array(data["diffuse_rgb"]["value"]) / (scale * MATERIAL.kd
-                                                    * MATERIAL.surface_colour)
+    kd = np.array(data["diffuse_rgb"]["value"]) / (scale * MATERIAL.kd * MATERIAL.surface_colour)
     ks = np.mean(data["specular_rgb"]["value"]) / (scale * MATERIAL.ks)
-    return [angle, np.max(np.abs(kd - 1)), abs(ks - 1),
-            abs(data["shininess"]["value"] / MATERIAL.shininess - 1)]
+    return [
+        angle,
+        np.max(np.abs(kd - 1)),
+        abs(ks - 1),
+        abs(data["shininess"]["value"] / MATERIAL.shininess - 1),
+    ]
 
 
 @pytest.fixture(scope="module")
 def calibrated(tmp_path_factory):
     root = tmp_path_factory.mktemp("e2e")
     scene = sphere_scene(MATERIAL, LIGHT, 512, 512, margin=2.0)
-    calibration = synthesize(scene, SENSOR, "pyrender-phong", seed=0, chart=True,
-                             flat_field=True, dark_frame=True)
+    calibration = synthesize(
+        scene, SENSOR, "pyrender-phong", seed=0, chart=True, flat_field=True, dark_frame=True
+    )
     write_capture(calibration, str(root / "cal"))
     (root / "shots").mkdir()
     for seed in SEEDS:
-        write_capture(synthesize(scene, SENSOR, "pyrender-phong", seed=seed, chart=True),
-                      str(root / "shots" / f"shot{seed}"))
-    made = subprocess.run([PHOTOFIT, "calibrate", "--dark", "cal_dark.jpg", "--flat",
-                           "cal_flat.jpg", "--chart", "cal.jpg", "--light-sphere", "cal.jpg",
-                           "-o", "camera.json"],
-                          cwd=root, capture_output=True, text=True, timeout=300)
+        write_capture(
+            synthesize(scene, SENSOR, "pyrender-phong", seed=seed, chart=True),
+            str(root / "shots" / f"shot{seed}"),
+        )
+    made = subprocess.run(
+        [
+            PHOTOFIT,
+            "calibrate",
+            "--dark",
+            "cal_dark.jpg",
+            "--flat",
+            "cal_flat.jpg",
+            "--chart",
+            "cal.jpg",
+            "--light-sphere",
+            "cal.jpg",
+            "-o",
+            "camera.json",
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert made.returncode == 0, made.stderr
     assert "wrote camera.json" in made.stdout, made.stdout
     (root / "linear").mkdir()
-    applied = subprocess.run([PHOTOFIT, "linearize", "--calib", "camera.json", "shots",
-                              "-o", "linear"], cwd=root, capture_output=True, text=True,
-                             timeout=300)
+    applied = subprocess.run(
+        [PHOTOFIT, "linearize", "--calib", "camera.json", "shots", "-o", "linear"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert applied.returncode == 0, applied.stderr
     return root
 
@@ -80,16 +114,16 @@ def test_a_profile_makes_real_style_jpegs_fit(calibrated):
     assert delta_e["mean"] <= 1.0 and delta_e["max"] <= 3.0, delta_e
     # the light, calibrated on the chart's white patches and the sphere of the calibration frame
     light = profile.light
-    direction_error = np.degrees(np.arccos(np.clip(np.dot(light["direction"], LIGHT.direction),
-                                                   -1, 1)))
+    direction_error = np.degrees(
+        np.arccos(np.clip(np.dot(light["direction"], LIGHT.direction), -1, 1))
+    )
     assert direction_error <= 0.3, direction_error
     # irradiance on the chart: exposure * gain_green * (I_i L_z + I_a); the intensity divides
     # by L_z, so the ambient light on the chart stays in it (documented)
     scale = SENSOR.exposure * SENSOR.gains[1]
     irradiance = scale * (LIGHT.colour * LIGHT.direction[2] + LIGHT.ambient)
     assert np.array(light["irradiance"]) == pytest.approx(irradiance, rel=0.01)
-    assert np.array(light["intensity"]) == pytest.approx(irradiance / LIGHT.direction[2],
-                                                         rel=0.01)
+    assert np.array(light["intensity"]) == pytest.approx(irradiance / LIGHT.direction[2], rel=0.01)
     raw, corrected, folder = [], [], []
     for seed in SEEDS:
         shot = calibrated / "shots" / f"shot{seed}.jpg"
@@ -100,10 +134,17 @@ def test_a_profile_makes_real_style_jpegs_fit(calibrated):
         folder.append(errors(from_folder.data))
         # the folder's EXR is the profile applied once: the same fit within float32 rounding
         assert from_folder.data["light"]["direction"] == pytest.approx(
-            with_profile.data["light"]["direction"], abs=1e-5)
+            with_profile.data["light"]["direction"], abs=1e-5
+        )
     raw, corrected, folder = (np.median(e, axis=0) for e in (raw, corrected, folder))
-    print("median errors (light deg, kd, ks, n): uncalibrated", np.round(raw, 4),
-          "calibrated", np.round(corrected, 4), "linearized folder", np.round(folder, 4))
+    print(
+        "median errors (light deg, kd, ks, n): uncalibrated",
+        np.round(raw, 4),
+        "calibrated",
+        np.round(corrected, 4),
+        "linearized folder",
+        np.round(folder, 4),
+    )
     # the fitter issue's real-style targets, met with the profile ...
     for angle, kd, ks, n in (corrected, folder):
         assert angle <= 0.3 and kd <= 0.01 and ks <= 0.05 and n <= 0.10
@@ -121,10 +162,28 @@ def test_a_reference_sphere_of_known_albedo_makes_the_coefficients_absolute(cali
     reference = Material(kd=0.9, ka=0.9, ks=0.0, surface_colour=[1.0, 1.0, 1.0])
     scene = sphere_scene(reference, LIGHT, 512, 512, margin=2.0)
     write_capture(synthesize(scene, SENSOR, "pyrender-phong", seed=20), str(root / "white"))
-    made = subprocess.run([PHOTOFIT, "calibrate", "--dark", "cal_dark.jpg", "--flat",
-                           "cal_flat.jpg", "--chart", "cal.jpg", "--light-sphere", "white.jpg",
-                           "--sphere-albedo", "0.9", "-o", "absolute.json"],
-                          cwd=root, capture_output=True, text=True, timeout=300)
+    made = subprocess.run(
+        [
+            PHOTOFIT,
+            "calibrate",
+            "--dark",
+            "cal_dark.jpg",
+            "--flat",
+            "cal_flat.jpg",
+            "--chart",
+            "cal.jpg",
+            "--light-sphere",
+            "white.jpg",
+            "--sphere-albedo",
+            "0.9",
+            "-o",
+            "absolute.json",
+        ],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert made.returncode == 0, made.stderr
     profile = read_profile(root / "absolute.json")
     scale = SENSOR.exposure * SENSOR.gains[1]
@@ -132,8 +191,9 @@ def test_a_reference_sphere_of_known_albedo_makes_the_coefficients_absolute(cali
     assert np.array(profile.light["ambient"]) == pytest.approx(scale * LIGHT.ambient, rel=0.05)
     kd, ka, colour = [], [], []
     for seed in SEEDS:
-        coefficients = fit_capture(root / "shots" / f"shot{seed}.jpg", model="phong",
-                                   profile=profile).data["coefficients"]
+        coefficients = fit_capture(
+            root / "shots" / f"shot{seed}.jpg", model="phong", profile=profile
+        ).data["coefficients"]
         assert coefficients["scale"] == "absolute"
         kd.append(coefficients["kd"])
         ka.append(coefficients["ka"])

@@ -29,10 +29,13 @@ def test_plane_image_round_trip():
     np.testing.assert_allclose(plane_from_image(u, v, 40.0, 30.0, 12.0, 7.0), [a, b])
 
 
-@pytest.mark.parametrize("camera", [
-    PerspectiveCamera(32, 24, 30.0, 28.0, 15.5, 12.25),
-    OrthographicCamera(32, 24, 10.0, 10.0),
-])
+@pytest.mark.parametrize(
+    "camera",
+    [
+        PerspectiveCamera(32, 24, 30.0, 28.0, 15.5, 12.25),
+        OrthographicCamera(32, 24, 10.0, 10.0),
+    ],
+)
 def test_pixel_rays_project_back_to_pixel_centres(camera):
     origins, directions = camera.pixel_rays()
     u, v, _ = camera.project(origins + 3.0 * directions)
@@ -47,26 +50,32 @@ def test_pose_world_to_camera():
     np.testing.assert_allclose(camera.world_to_camera([0.0, 1.0, 0.0]), [0.0, 1.0, -5.0])
     side = look_at([5.0, 0.0, 0.0])  # looking along -x
     camera = OrthographicCamera(10, 10, 1.0, 1.0, pose=side)
-    np.testing.assert_allclose(camera.world_to_camera([0.0, 0.0, 0.0]), [0.0, 0.0, -5.0],
-                               atol=1e-12)
-    np.testing.assert_allclose(camera.directions_to_camera([1.0, 0.0, 0.0]), [0.0, 0.0, 1.0],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        camera.world_to_camera([0.0, 0.0, 0.0]), [0.0, 0.0, -5.0], atol=1e-12
+    )
+    np.testing.assert_allclose(
+        camera.directions_to_camera([1.0, 0.0, 0.0]), [0.0, 0.0, 1.0], atol=1e-12
+    )
 
 
 def test_view_vectors():
     persp = PerspectiveCamera(10, 10, 5.0, 5.0)
-    np.testing.assert_allclose(persp.view_dirs([[0.0, 0.0, -3.0], [3.0, 0.0, 0.0]]),
-                               [[0, 0, 1], [-1, 0, 0]])
+    np.testing.assert_allclose(
+        persp.view_dirs([[0.0, 0.0, -3.0], [3.0, 0.0, 0.0]]), [[0, 0, 1], [-1, 0, 0]]
+    )
     ortho = OrthographicCamera(10, 10, 5.0, 5.0)
     np.testing.assert_allclose(ortho.view_dirs(np.zeros((2, 3))), [[0, 0, 1], [0, 0, 1]])
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"width": 0}, "width"),
-    ({"height": 2.5}, "height"),
-    ({"fx": 0.0}, "fx"),
-    ({"cy": np.nan}, "cy"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"width": 0}, "width"),
+        ({"height": 2.5}, "height"),
+        ({"fx": 0.0}, "fx"),
+        ({"cy": np.nan}, "cy"),
+    ],
+)
 def test_bad_camera(kwargs, message):
     args = {"width": 10, "height": 10, "fx": 5.0, "fy": 5.0, **kwargs}
     with pytest.raises(PhotofitError, match=message):

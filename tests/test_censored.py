@@ -21,8 +21,9 @@ from photofit.geometry import sphere_surface
 SATURATION = 0.95
 
 
-CASES = [(n, fraction, bits) for n in (20, 500) for fraction in (0.0, 0.2, 0.5, 0.8)
-         for bits in (8, 16)]
+CASES = [
+    (n, fraction, bits) for n in (20, 500) for fraction in (0.0, 0.2, 0.5, 0.8) for bits in (8, 16)
+]
 
 
 @pytest.mark.parametrize("n, fraction, bits", CASES)
@@ -51,8 +52,9 @@ def test_dropping_the_clipped_core_is_the_worse_line():
     image, scene, exposure = clipped_capture(500, 0.5, 16, seed=516)
     errors = {}
     for censor in (True, False):
-        data = fit(image, scene.camera, scene.geometry, model="phong", saturation=SATURATION,
-                   censor=censor).data
+        data = fit(
+            image, scene.camera, scene.geometry, model="phong", saturation=SATURATION, censor=censor
+        ).data
         errors[censor] = abs(np.mean(data["specular_rgb"]["value"]) / (exposure * 0.5) - 1)
     assert errors[True] < 0.02 and errors[False] > 0.1, errors
 
@@ -63,7 +65,7 @@ def test_a_clipped_channel_keeps_the_pixels_other_channels():
     image[..., 1:] *= 0.5  # G, B far from the clip
     result = fit(image, scene.camera, scene.geometry, model="phong", saturation=SATURATION)
     assert result and result.data["metrics"]["pixels_censored"] > 0
-    ks = np.array(result.data["specular_rgb"]["value"]) / (exposure * 0.5 * np.array([1, .5, .5]))
+    ks = np.array(result.data["specular_rgb"]["value"]) / (exposure * 0.5 * np.array([1, 0.5, 0.5]))
     assert np.max(np.abs(ks - 1)) < 0.02 and abs(result.data["shininess"]["value"] / 60 - 1) < 0.02
 
 
@@ -76,8 +78,7 @@ def test_tobit_terms_are_the_censored_likelihoods_derivatives():
     cost, residual, weight = tobit_terms(model, level, sigma)
     up, down = tobit_terms(model + h, level, sigma)[0], tobit_terms(model - h, level, sigma)[0]
     np.testing.assert_allclose(residual, -(up - down) / (4 * h), rtol=1e-5, atol=1e-12)
-    np.testing.assert_allclose(weight, (up + down - 2 * cost) / (2 * h * h), rtol=1e-3,
-                               atol=1e-6)
+    np.testing.assert_allclose(weight, (up + down - 2 * cost) / (2 * h * h), rtol=1e-3, atol=1e-6)
     assert residual[0] == pytest.approx(0.40, rel=1e-3) and weight[0] == pytest.approx(1, 1e-3)
     assert residual[-1] < 1e-8 and weight[-1] < 1e-6
     cost0, residual0, weight0 = tobit_terms(model, level, 0.0)
@@ -91,17 +92,30 @@ def _clipped_refinements(seeds, noise):
     errors = {True: [], False: []}
     for seed in range(seeds):
         image, scene, exposure = clipped_capture(100, 0.5, 16, seed=seed, size=128, sigma=noise)
-        surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
-                                 scene.geometry["radius"])
+        surface = sphere_surface(
+            scene.camera, scene.geometry["centre_camera"], scene.geometry["radius"]
+        )
         values = surface.values(image)
         clipped = values >= SATURATION
         pixel = clipped.any(axis=1)
         values = np.where(clipped, SATURATION, values)
         for tobit in (True, False):
-            tails = Censored(values[pixel], surface.normals[pixel], surface.view[pixel],
-                             clipped[pixel], np.full(3, noise) if tobit else None)
-            shading = refine(values[~pixel], surface.normals[~pixel], surface.view[~pixel],
-                             scene.light.direction, 100.0, robust=False, censored=tails)
+            tails = Censored(
+                values[pixel],
+                surface.normals[pixel],
+                surface.view[pixel],
+                clipped[pixel],
+                np.full(3, noise) if tobit else None,
+            )
+            shading = refine(
+                values[~pixel],
+                surface.normals[~pixel],
+                surface.view[~pixel],
+                scene.light.direction,
+                100.0,
+                robust=False,
+                censored=tails,
+            )
             errors[tobit].append(np.mean(shading.specular) / (exposure * 0.5) - 1)
     return {k: np.array(v) for k, v in errors.items()}
 

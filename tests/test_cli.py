@@ -1,6 +1,5 @@
 """The real ``photofit`` command: help, rendering, and one-line errors for bad input."""
 
-
 import numpy as np
 import pytest
 import trimesh
@@ -22,20 +21,48 @@ def test_every_command_has_help(command):
 
 def test_render_png_exr_and_a_mesh_file(tmp_path):
     png = tmp_path / "sphere.png"
-    result = photofit("render", "--subdivisions", 3, "--ks", 0.5, "--shininess", 40,
-                      "--size", "96x64", "-o", png)
+    result = photofit(
+        "render", "--subdivisions", 3, "--ks", 0.5, "--shininess", 40, "--size", "96x64", "-o", png
+    )
     assert result.returncode == 0, result.stderr
     image, depth = read_image(png)
     assert image.shape == (64, 96, 3) and depth == 8 and image.max() > 0.5
     exr = tmp_path / "sphere.exr"
-    assert photofit("render", "--subdivisions", 3, "--size", 32, "--shading", "gouraud",
-                    "--projection", "perspective", "-o", exr).returncode == 0
+    assert (
+        photofit(
+            "render",
+            "--subdivisions",
+            3,
+            "--size",
+            32,
+            "--shading",
+            "gouraud",
+            "--projection",
+            "perspective",
+            "-o",
+            exr,
+        ).returncode
+        == 0
+    )
     assert read_image(exr)[1] == 32
     mesh_file = tmp_path / "box.obj"
     trimesh.creation.box().export(mesh_file)
     sixteen = tmp_path / "box.png"
-    result = photofit("render", "--mesh", mesh_file, "--shading", "flat", "--size", 48,
-                      "--bit-depth", 16, "--light-dir", "0.2,0.4,1", "-o", sixteen)
+    result = photofit(
+        "render",
+        "--mesh",
+        mesh_file,
+        "--shading",
+        "flat",
+        "--size",
+        48,
+        "--bit-depth",
+        16,
+        "--light-dir",
+        "0.2,0.4,1",
+        "-o",
+        sixteen,
+    )
     assert result.returncode == 0, result.stderr
     image, depth = read_image(sixteen)
     assert depth == 16 and np.count_nonzero(image.max(axis=2)) > 100
@@ -46,12 +73,15 @@ def test_material_file_and_flags(tmp_path):
     material = tmp_path / "gloss.json"
     material.write_text('{"kd": 0.5, "ks": 0.5, "shininess": 80}')
     renders = {}
-    for name, args in {"file + --kd": ["--material", material, "--kd", 0.9],
-                       "flags": ["--kd", 0.9, "--ks", 0.5, "--shininess", 80],
-                       "file": ["--material", material]}.items():
+    for name, args in {
+        "file + --kd": ["--material", material, "--kd", 0.9],
+        "flags": ["--kd", 0.9, "--ks", 0.5, "--shininess", 80],
+        "file": ["--material", material],
+    }.items():
         out = tmp_path / f"{len(renders)}.png"
-        result = photofit("render", *args, "--subdivisions", 2, "--size", 32, "--bit-depth",
-                          16, "-o", out)
+        result = photofit(
+            "render", *args, "--subdivisions", 2, "--size", 32, "--bit-depth", 16, "-o", out
+        )
         assert result.returncode == 0, result.stderr
         renders[name] = read_image(out)[0]
     assert np.array_equal(renders["file + --kd"], renders["flags"])
@@ -67,13 +97,15 @@ def _write(path, text):
 
 
 BAD_CASES = {
-    "mesh that does not parse": (lambda d: ["--mesh", _write(d / "bad.ply", "ply\nnonsense\n")],
-                                 "bad.ply"),
-    "mesh with NaN vertices": (lambda d: ["--mesh", _write(d / "nan.obj",
-                                                           "v 0 0 0\nv nan 0 0\nv 0 1 0\n"
-                                                           "f 1 2 3\n")], "not finite"),
-    "empty mesh": (lambda d: ["--mesh", _write(d / "empty.obj", "v 0 0 0\nv 1 0 0\n")],
-                   "no faces"),
+    "mesh that does not parse": (
+        lambda d: ["--mesh", _write(d / "bad.ply", "ply\nnonsense\n")],
+        "bad.ply",
+    ),
+    "mesh with NaN vertices": (
+        lambda d: ["--mesh", _write(d / "nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n")],
+        "not finite",
+    ),
+    "empty mesh": (lambda d: ["--mesh", _write(d / "empty.obj", "v 0 0 0\nv 1 0 0\n")], "no faces"),
     "missing mesh": (lambda d: ["--mesh", d / "nowhere.obj"], "no such file"),
     "zero-size image": (lambda d: ["--size", "0"], "--size"),
     "unknown shading mode": (lambda d: ["--shading", "smooth"], "--shading"),
@@ -109,14 +141,16 @@ def test_existing_output_needs_force(tmp_path):
     result = photofit("render", "--subdivisions", 1, "--size", 16, "-o", out)
     assert result.returncode == 2 and "--force" in result.stderr
     assert out.read_bytes() == b"user's file"
-    assert photofit("render", "--subdivisions", 1, "--size", 16, "-o", out,
-                    "--force").returncode == 0
+    assert (
+        photofit("render", "--subdivisions", 1, "--size", 16, "-o", out, "--force").returncode == 0
+    )
     assert out.read_bytes() != b"user's file"
 
 
 def test_speed_benchmark_runs_and_prints_ratios():
-    result = photofit("bench", "speed", "--sizes", 64, "--modes", "phong", "--repeats", 1,
-                      "--subdivisions", 2)
+    result = photofit(
+        "bench", "speed", "--sizes", 64, "--modes", "phong", "--repeats", 1, "--subdivisions", 2
+    )
     assert result.returncode == 0, result.stderr
     assert "| 64² | 320 | phong |" in result.stdout
     assert "kernels loaded from cache" in result.stdout

@@ -60,8 +60,14 @@ def test_closed_pipe_ends_quietly(tmp_path):
     for args in (["fit", GLOSSY, "-o", "p.json"], ["render", "--help"]):
         reader, writer = os.pipe()
         os.close(reader)  # like `| head` that has already exited
-        done = subprocess.run([PHOTOFIT, *args], stdout=writer, stderr=subprocess.PIPE,
-                              text=True, cwd=tmp_path, timeout=300)
+        done = subprocess.run(
+            [PHOTOFIT, *args],
+            stdout=writer,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=tmp_path,
+            timeout=300,
+        )
         os.close(writer)
         assert done.returncode == 0 and done.stderr == "", (args, done.stderr)
 
@@ -74,8 +80,13 @@ def test_progress_bar_only_on_a_terminal(tmp_path):
 
 
 def test_sigterm_leaves_all_outputs_or_none(tmp_path):
-    process = subprocess.Popen([PHOTOFIT, "fit", GLOSSY, "-o", "t.json"], cwd=tmp_path,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [PHOTOFIT, "fit", GLOSSY, "-o", "t.json"],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(1.0)  # start-up and the fit: somewhere inside the command
     process.send_signal(signal.SIGTERM)
     out, err = process.communicate(timeout=300)
@@ -89,10 +100,26 @@ def test_sigterm_leaves_all_outputs_or_none(tmp_path):
 
 
 def test_sigterm_during_a_light_set_leaves_no_half_set(tmp_path):
-    process = subprocess.Popen([PHOTOFIT, "synth", "--lights", "300", "--size", "48",
-                                "--subdivisions", "3", "--renderer", "scanline", "-o", "set"],
-                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               text=True)
+    process = subprocess.Popen(
+        [
+            PHOTOFIT,
+            "synth",
+            "--lights",
+            "300",
+            "--size",
+            "48",
+            "--subdivisions",
+            "3",
+            "--renderer",
+            "scanline",
+            "-o",
+            "set",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(2.5)
     process.send_signal(signal.SIGTERM)
     out, err = process.communicate(timeout=300)
@@ -105,13 +132,21 @@ def test_sigterm_during_a_light_set_leaves_no_half_set(tmp_path):
 
 
 def test_readme_example_runs_from_any_folder(tmp_path):
-    code = ("from photofit.pipeline.capture import fit_capture\n"
-            "from photofit.samples import sample_path\n"
-            "result = fit_capture(sample_path('glossy-sphere.png'))\n"
-            "assert result, result.message\n"
-            "print(round(result.data['shininess']['value']))\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=tmp_path, check=True, timeout=300)
+    code = (
+        "from photofit.pipeline.capture import fit_capture\n"
+        "from photofit.samples import sample_path\n"
+        "result = fit_capture(sample_path('glossy-sphere.png'))\n"
+        "assert result, result.message\n"
+        "print(round(result.data['shininess']['value']))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        check=True,
+        timeout=300,
+    )
     assert done.stdout.strip() == "40"
 
 
@@ -143,15 +178,15 @@ def test_library_errors_name_the_argument_and_the_cli_its_flag(tmp_path):
     from photofit.errors import PhotofitError
     from photofit.fit.lights import light_from_sphere
 
-    cases = [(lambda: make_profile(tone="gamma", gamma=-1.0), "gamma", "--gamma"),
-             (lambda: make_profile(tone="gamma"), "tone", "--tone-curve"),
-             (lambda: make_profile(saturation_level=2.0), "saturation_level",
-              "--saturation-level"),
-             (lambda: make_profile(black_level=0.7), "black_level", "--black-level"),
-             (lambda: run_benchmark(None, tmp_path / "b", chunk_size=0), "chunk_size", "--chunk"),
-             (lambda: run_benchmark(None, tmp_path / "b", workers=0), "workers", "--workers"),
-             (lambda: light_from_sphere(None, None, None, albedo=2.0), "albedo",
-              "--sphere-albedo")]
+    cases = [
+        (lambda: make_profile(tone="gamma", gamma=-1.0), "gamma", "--gamma"),
+        (lambda: make_profile(tone="gamma"), "tone", "--tone-curve"),
+        (lambda: make_profile(saturation_level=2.0), "saturation_level", "--saturation-level"),
+        (lambda: make_profile(black_level=0.7), "black_level", "--black-level"),
+        (lambda: run_benchmark(None, tmp_path / "b", chunk_size=0), "chunk_size", "--chunk"),
+        (lambda: run_benchmark(None, tmp_path / "b", workers=0), "workers", "--workers"),
+        (lambda: light_from_sphere(None, None, None, albedo=2.0), "albedo", "--sphere-albedo"),
+    ]
     for call, name, flag in cases:
         with pytest.raises(PhotofitError) as caught:
             call()
@@ -165,8 +200,12 @@ def test_bench_fit_without_the_naive_baseline_does_not_announce_it():
 
     args = build_parser().parse_args(["bench", "fit", "--no-naive"])
     assert args.no_naive
-    done = subprocess.run([PHOTOFIT, "bench", "fit", "--no-naive", "--sizes", "128",
-                           "--repeats", "1"], capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [PHOTOFIT, "bench", "fit", "--no-naive", "--sizes", "128", "--repeats", "1"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     assert "naive baseline takes a while" not in done.stdout
     assert done.stdout.startswith("fitting (one core) ...")
@@ -193,7 +232,7 @@ def test_sigterm_inside_a_finalizer_still_ends_the_command_quietly():
         "        pass\n"
         "    print('not interrupted')\n"
         "except KeyboardInterrupt:\n"
-        "    print('interrupted')\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=60)
+        "    print('interrupted')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout == "interrupted\n" and done.stderr == "", (done.stdout, done.stderr)

@@ -12,12 +12,26 @@ import sys
 import pytest
 from photofit_cli import choices
 
-HEAVY = ("numpy", "numba", "cv2", "trimesh", "matplotlib", "scipy", "colour", "skimage",
-         "pandas", "pyrender", "mitsuba")
+HEAVY = (
+    "numpy",
+    "numba",
+    "cv2",
+    "trimesh",
+    "matplotlib",
+    "scipy",
+    "colour",
+    "skimage",
+    "pandas",
+    "pyrender",
+    "mitsuba",
+)
 SUBCOMMANDS = ("fit", "render", "report", "synth", "lights", "calibrate", "bench")
 
-HELPS = [["--help"]] + [[s, "--help"] for s in SUBCOMMANDS] + [
-    ["bench", b, "--help"] for b in ("speed", "fit", "run", "cli", "summary")]
+HELPS = (
+    [["--help"]]
+    + [[s, "--help"] for s in SUBCOMMANDS]
+    + [["bench", b, "--help"] for b in ("speed", "fit", "run", "cli", "summary")]
+)
 
 _PROBE = """
 import contextlib, io, sys
@@ -36,8 +50,12 @@ print("heavy:", ",".join(sorted(m for m in {heavy!r} if m in sys.modules)))
 
 def test_help_imports_nothing_heavy():
     # one process runs every --help: none of them may have loaded a heavy module
-    done = subprocess.run([sys.executable, "-c", _PROBE.format(helps=HELPS, heavy=HEAVY)],
-                          capture_output=True, text=True, check=True)
+    done = subprocess.run(
+        [sys.executable, "-c", _PROBE.format(helps=HELPS, heavy=HEAVY)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert done.stdout.splitlines()[-1] == "heavy: "
 
 
@@ -47,14 +65,20 @@ def test_choices_are_the_librarys(name):
     value = getattr(importlib.import_module(module), attribute)
     if isinstance(value, dict):
         value = tuple(value)
-    assert (tuple(value) if isinstance(value, (tuple, list)) else value) == getattr(choices,
-                                                                                    name)
+    assert (tuple(value) if isinstance(value, (tuple, list)) else value) == getattr(choices, name)
 
 
 def test_importing_photofit_does_not_load_the_model():
-    done = subprocess.run([sys.executable, "-c", "import sys, photofit; "
-                           "print('numba' in sys.modules, 'numpy' in sys.modules)"],
-                          capture_output=True, text=True, check=True)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys, photofit; print('numba' in sys.modules, 'numpy' in sys.modules)",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert done.stdout.split() == ["False", "False"]
     import photofit
     from photofit.model import Material
@@ -72,8 +96,9 @@ def test_icosphere_is_trimeshs_without_importing_it():
         reference = trimesh.creation.icosphere(subdivisions=n)
         mesh = icosphere(n, radius=2.0, centre=(1.0, 0.0, 0.0))
         np.testing.assert_array_equal(mesh.faces, reference.faces)
-        np.testing.assert_allclose(mesh.vertices, [1.0, 0.0, 0.0] + 2.0 * reference.vertices,
-                                   rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            mesh.vertices, [1.0, 0.0, 0.0] + 2.0 * reference.vertices, rtol=0, atol=1e-12
+        )
 
 
 @pytest.mark.parametrize("name", ["meshes/sphere-320.obj", "meshes/capsule.obj"])
@@ -103,9 +128,12 @@ def test_pose_matrix_is_scipys_euler_xyz():
 
     rng = np.random.default_rng(1234)
     for angles in rng.uniform(-360, 360, (50, 3)):
-        np.testing.assert_allclose(pose_matrix(angles, (1, 2, 3))[:3, :3],
-                                   Rotation.from_euler("xyz", angles, degrees=True).as_matrix(),
-                                   rtol=0, atol=1e-14)
+        np.testing.assert_allclose(
+            pose_matrix(angles, (1, 2, 3))[:3, :3],
+            Rotation.from_euler("xyz", angles, degrees=True).as_matrix(),
+            rtol=0,
+            atol=1e-14,
+        )
     np.testing.assert_array_equal(pose_matrix(), np.eye(4))
 
 
@@ -127,12 +155,12 @@ def test_bench_cli_times_numbas_start_up_beside_the_commands():
     assert numba.error is None and numba.command == "python -m photofit.bench.numba_start"
     # numba's start-up is well above the floor (measured 0.6 s CPU) and above --help's
     helps = next(r for r in rows if r.name == "--help")
-    assert numba.median_cpu_s > floor.median_cpu_s + 0.1 and numba.median_cpu_s > \
-        helps.median_cpu_s
+    assert numba.median_cpu_s > floor.median_cpu_s + 0.1 and numba.median_cpu_s > helps.median_cpu_s
     assert "numba's start-up is " in format_cli_table(floor, rows)
 
 
 # ---- reading sets: only the kept pixels converted, any number of threads the same bytes -----
+
 
 def _image_files(folder):
     import cv2
@@ -143,11 +171,13 @@ def _image_files(folder):
 
     rng = np.random.default_rng(7)
     files = []
-    for name, data in (("rgb8.png", rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)),
-                       ("rgb16.png", rng.integers(0, 65536, (30, 40, 3), dtype=np.uint16)),
-                       ("grey16.png", rng.integers(0, 65536, (30, 40), dtype=np.uint16)),
-                       ("rgba8.png", rng.integers(0, 256, (30, 40, 4), dtype=np.uint8)),
-                       ("photo.jpg", rng.integers(0, 256, (30, 40, 3), dtype=np.uint8))):
+    for name, data in (
+        ("rgb8.png", rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)),
+        ("rgb16.png", rng.integers(0, 65536, (30, 40, 3), dtype=np.uint16)),
+        ("grey16.png", rng.integers(0, 65536, (30, 40), dtype=np.uint16)),
+        ("rgba8.png", rng.integers(0, 256, (30, 40, 4), dtype=np.uint8)),
+        ("photo.jpg", rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)),
+    ):
         cv2.imwrite(str(folder / name), data)
         files.append(folder / name)
     Image.fromarray(rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)).save(folder / "t.tga")
@@ -190,13 +220,18 @@ def test_a_sets_images_are_the_same_read_by_any_number_of_threads(tmp_path):
     height, width = read_image(light_set.image_path(0))[0].shape[:2]
     shape = (height, width)
     pixels = np.arange(0, height * width, 37)
-    whole = [image.reshape(-1, 3)[pixels].tobytes() for image in
-             read_set_images(light_set, shape, "x", lambda p, image, b: image, 1)]
+    whole = [
+        image.reshape(-1, 3)[pixels].tobytes()
+        for image in read_set_images(light_set, shape, "x", lambda p, image, b: image, 1)
+    ]
     assert len(whole) == len(light_set.filenames)
     for jobs in (1, 2, 3):
-        picked = [image.tobytes() for image in
-                  read_set_images(light_set, shape, "x", lambda p, image, b: image, jobs,
-                                  pixels=pixels)]
+        picked = [
+            image.tobytes()
+            for image in read_set_images(
+                light_set, shape, "x", lambda p, image, b: image, jobs, pixels=pixels
+            )
+        ]
         assert picked == whole, jobs
     reader = read_set_images(light_set, shape, "x", lambda p, image, b: p, 2)
     assert next(reader) == light_set.image_path(0)
@@ -224,8 +259,9 @@ def _photofit(*args, cwd):
     from pathlib import Path
 
     command = str(Path(sys.executable).with_name("photofit"))
-    done = subprocess.run([command, *map(str, args)], capture_output=True, text=True, cwd=cwd,
-                          timeout=600)
+    done = subprocess.run(
+        [command, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
     assert done.returncode == 0, done.stderr
     return done
 
@@ -238,8 +274,17 @@ def test_lights_and_fit_dir_with_1_and_2_jobs_write_the_same_bytes(tmp_path):
     for jobs in (1, 2):
         out = tmp_path / f"jobs{jobs}"
         out.mkdir()
-        _photofit("lights", sets, "-o", out / "set", "--jobs", jobs, "--report",
-                  out / "page.html", cwd=tmp_path)
+        _photofit(
+            "lights",
+            sets,
+            "-o",
+            out / "set",
+            "--jobs",
+            jobs,
+            "--report",
+            out / "page.html",
+            cwd=tmp_path,
+        )
         _photofit("fit", sets, "-o", out / "fit.json", "--jobs", jobs, cwd=tmp_path)
     one, two = _outputs(tmp_path / "jobs1"), _outputs(tmp_path / "jobs2")
     assert {"set/lights.json", "page.html", "fit.json"} <= set(one) and len(one) > 10
@@ -251,13 +296,21 @@ def test_numba_threads_sleep_between_parallel_loops_unless_the_user_says(tmp_pat
     # (cli/main.py); photofit sets the passive policy before numba loads libgomp
     import os
 
-    probe = ("import os, sys\nfrom photofit_cli.main import main\n"
-             "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
-             "sys.stderr.write(os.environ.get('OMP_WAIT_POLICY', 'unset'))")
+    probe = (
+        "import os, sys\nfrom photofit_cli.main import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "sys.stderr.write(os.environ.get('OMP_WAIT_POLICY', 'unset'))"
+    )
     for given, expected in ((None, "PASSIVE"), ("ACTIVE", "ACTIVE")):
         env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
         if given:
             env["OMP_WAIT_POLICY"] = given
-        done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                              env=env, cwd=tmp_path, check=True)
+        done = subprocess.run(
+            [sys.executable, "-c", probe],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=tmp_path,
+            check=True,
+        )
         assert done.stderr == expected

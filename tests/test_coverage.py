@@ -70,6 +70,7 @@ def test_unmodelled_vignetting_is_fitted():
         coverage = np.array(result[key]["coverage"])
         assert np.all(coverage >= 0.82), (key, coverage)
         assert np.all(np.array(result[key]["width_ratio"]) <= 3.0), (key, result[key])
-    without = _summarise([coverage_case("vignetting", seed, 96, fit_vignetting=False)
-                          for seed in range(30)])
+    without = _summarise(
+        [coverage_case("vignetting", seed, 96, fit_vignetting=False) for seed in range(30)]
+    )
     assert without["light"]["coverage"][0] < 0.6

@@ -36,22 +36,42 @@ def _direction(theta_deg, phi):
 def _scene(rng, size):
     """A random disc, material and stand for one capture or one light set."""
     radius = rng.uniform(0.22, 0.4) * size
-    centre = (size / 2 + rng.uniform(-0.15, 0.15) * size,
-              size / 2 + rng.uniform(-0.15, 0.15) * size)
+    centre = (
+        size / 2 + rng.uniform(-0.15, 0.15) * size,
+        size / 2 + rng.uniform(-0.15, 0.15) * size,
+    )
     glossy = rng.random() < 0.5
-    material = Material(kd=rng.uniform(0.4, 0.9), ka=0.0, ks=rng.uniform(0.2, 0.6) * glossy,
-                        shininess=rng.uniform(10, 100), surface_colour=rng.uniform(0.3, 1, 3))
-    stand = {"rim_fraction": rng.uniform(0.0, 0.2), "stand_angle_deg": rng.uniform(0, 360),
-             "stand_level": rng.uniform(0.02, 0.2)}
+    material = Material(
+        kd=rng.uniform(0.4, 0.9),
+        ka=0.0,
+        ks=rng.uniform(0.2, 0.6) * glossy,
+        shininess=rng.uniform(10, 100),
+        surface_colour=rng.uniform(0.3, 1, 3),
+    )
+    stand = {
+        "rim_fraction": rng.uniform(0.0, 0.2),
+        "stand_angle_deg": rng.uniform(0, 360),
+        "stand_level": rng.uniform(0.02, 0.2),
+    }
     return centre, radius, material, stand
 
 
 def _sensor(rng, eight_bit):
     if eight_bit:
-        return Sensor(exposure=rng.uniform(0.7, 1.0), full_well=rng.uniform(1000, 5000),
-                      read_noise=3.0, tone_curve="srgb", bit_depth=8)
-    return Sensor(exposure=rng.uniform(0.7, 1.0), full_well=rng.uniform(3000, 20000),
-                  read_noise=3.0, tone_curve="linear", bit_depth=16)
+        return Sensor(
+            exposure=rng.uniform(0.7, 1.0),
+            full_well=rng.uniform(1000, 5000),
+            read_noise=3.0,
+            tone_curve="srgb",
+            bit_depth=8,
+        )
+    return Sensor(
+        exposure=rng.uniform(0.7, 1.0),
+        full_well=rng.uniform(3000, 20000),
+        read_noise=3.0,
+        tone_curve="linear",
+        bit_depth=16,
+    )
 
 
 def _captured(sensor, radiance, rng):
@@ -115,8 +135,9 @@ def test_light_sets_are_found_once_on_the_per_pixel_maximum(count):
         for direction, intensity in zip(directions, intensities, strict=True):
             light = Light(direction=direction, colour=intensity, ambient=[0, 0, 0])
             radiance, coverage = shade_sphere(size, size, centre, radius, material, light, 2)
-            radiance, _ = add_clutter(radiance, coverage, centre, radius, background,
-                                      seed=seed, **stand)
+            radiance, _ = add_clutter(
+                radiance, coverage, centre, radius, background, seed=seed, **stand
+            )
             images.append(_captured(sensor, radiance, rng))
         circle = detect_sphere_in_images(iter(images))
         e_centre, e_radius = _errors(circle, centre, radius)
@@ -205,30 +226,54 @@ def _mitsuba_sphere(size, centre, radius, light_dir, bsdf, wall, seed):
     mi.set_variant("scalar_rgb")
     transform = mi.ScalarTransform4f
     scene = {
-        "type": "scene", "integrator": {"type": "direct"},
-        "sensor": {"type": "orthographic",
-                   "to_world": transform().look_at(origin=[0, 0, 5], target=[0, 0, 0],
-                                                   up=[0, 1, 0]),
-                   "film": {"type": "hdrfilm", "width": size, "height": size,
-                            "rfilter": {"type": "box"}, "pixel_format": "rgb"},
-                   "sampler": {"type": "independent", "sample_count": 16, "seed": seed}},
-        "ball": {"type": "sphere", "center": [centre[0], centre[1], 0.0], "radius": radius,
-                 "bsdf": bsdf},
-        "sun": {"type": "directional", "direction": [-c for c in light_dir],
-                "irradiance": {"type": "rgb", "value": 2.0}},
-        "rod": {"type": "cube", "bsdf": {"type": "diffuse",
-                                         "reflectance": {"type": "rgb", "value": 0.1}},
-                "to_world": transform().translate([centre[0] + 0.05, centre[1] - 0.6 * radius
-                                                   - 0.5, 1.5]) @ transform().scale(
-                    [0.1, 0.5, 0.1])},
+        "type": "scene",
+        "integrator": {"type": "direct"},
+        "sensor": {
+            "type": "orthographic",
+            "to_world": transform().look_at(origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0]),
+            "film": {
+                "type": "hdrfilm",
+                "width": size,
+                "height": size,
+                "rfilter": {"type": "box"},
+                "pixel_format": "rgb",
+            },
+            "sampler": {"type": "independent", "sample_count": 16, "seed": seed},
+        },
+        "ball": {
+            "type": "sphere",
+            "center": [centre[0], centre[1], 0.0],
+            "radius": radius,
+            "bsdf": bsdf,
+        },
+        "sun": {
+            "type": "directional",
+            "direction": [-c for c in light_dir],
+            "irradiance": {"type": "rgb", "value": 2.0},
+        },
+        "rod": {
+            "type": "cube",
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.1}},
+            "to_world": transform().translate(
+                [centre[0] + 0.05, centre[1] - 0.6 * radius - 0.5, 1.5]
+            )
+            @ transform().scale([0.1, 0.5, 0.1]),
+        },
     }
     if wall:
-        scene["wall"] = {"type": "rectangle", "to_world": transform().translate([0, 0, -2])
-                         @ transform().scale([3, 3, 1]),
-                         "bsdf": {"type": "diffuse", "reflectance": {
-                             "type": "checkerboard", "color0": {"type": "rgb", "value": 0.02},
-                             "color1": {"type": "rgb", "value": 0.06},
-                             "to_uv": mi.ScalarTransform4f().scale([7, 7, 1])}}}
+        scene["wall"] = {
+            "type": "rectangle",
+            "to_world": transform().translate([0, 0, -2]) @ transform().scale([3, 3, 1]),
+            "bsdf": {
+                "type": "diffuse",
+                "reflectance": {
+                    "type": "checkerboard",
+                    "color0": {"type": "rgb", "value": 0.02},
+                    "color1": {"type": "rgb", "value": 0.06},
+                    "to_uv": mi.ScalarTransform4f().scale([7, 7, 1]),
+                },
+            },
+        }
     image = np.array(mi.render(mi.load_dict(scene)), np.float64)
     scale = size / 2.0  # pixels per unit: the camera sees [-1, 1] across the film
     return image, (size / 2 + centre[0] * scale, size / 2 - centre[1] * scale), radius * scale
@@ -238,12 +283,36 @@ def _mitsuba_sphere(size, centre, radius, light_dir, bsdf, wall, seed):
 MITSUBA_CASES = [
     ({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.7, 0.5, 0.3]}}, 30, False),
     ({"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.6, 0.6, 0.6]}}, 65, True),
-    ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.15,
-      "diffuse_reflectance": {"type": "rgb", "value": [0.3, 0.5, 0.7]}}, 45, False),
-    ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
-      "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}, 30, True),
-    ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
-      "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]}}, 15, True),
+    (
+        {
+            "type": "roughplastic",
+            "distribution": "ggx",
+            "alpha": 0.15,
+            "diffuse_reflectance": {"type": "rgb", "value": [0.3, 0.5, 0.7]},
+        },
+        45,
+        False,
+    ),
+    (
+        {
+            "type": "roughplastic",
+            "distribution": "ggx",
+            "alpha": 0.1,
+            "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]},
+        },
+        30,
+        True,
+    ),
+    (
+        {
+            "type": "roughplastic",
+            "distribution": "ggx",
+            "alpha": 0.1,
+            "diffuse_reflectance": {"type": "rgb", "value": [0.6, 0.4, 0.4]},
+        },
+        15,
+        True,
+    ),
 ]
 #: The known gap (see the test below).
 MITSUBA_GAP = (MITSUBA_CASES[-1][0], 15, False)
@@ -275,7 +344,6 @@ def test_mitsuba_plastic_lit_near_the_view_on_black_is_outside_the_target():
     assert e_centre <= 1.5 and e_radius <= 0.018, (e_centre, e_radius)
 
 
-
 def test_fit_detect_sphere_on_a_no_ambient_photo_with_a_stand(tmp_path):
     """photofit fit PHOTO --detect-sphere: the sphere found (and said so), then the light."""
     import json
@@ -289,14 +357,20 @@ def test_fit_detect_sphere_on_a_no_ambient_photo_with_a_stand(tmp_path):
     light = Light(direction=[0.61, 0.46, 0.64], ambient=[0, 0, 0])
     centre, radius = (130.4, 118.2), 88.3
     radiance, coverage = shade_sphere(256, 256, centre, radius, material, light)
-    radiance, _ = add_clutter(radiance, coverage, centre, radius, "textured", 0.15, 290.0, 0.08,
-                              seed=3)
+    radiance, _ = add_clutter(
+        radiance, coverage, centre, radius, "textured", 0.15, 290.0, 0.08, seed=3
+    )
     sensor = Sensor(full_well=3000, read_noise=3, tone_curve="srgb", bit_depth=8)
     Image.fromarray(sensor.capture(radiance, np.random.default_rng(1))).save(tmp_path / "p.png")
     Image.fromarray(np.full((64, 64, 3), 7, np.uint8)).save(tmp_path / "blank.png")
     photofit = str(Path(sys.executable).with_name("photofit"))
-    result = subprocess.run([photofit, "fit", "p.png", "--detect-sphere", "--no-report"],
-                            cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [photofit, "fit", "p.png", "--detect-sphere", "--no-report"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("sphere found: centre (130.4"), result.stdout
     found = json.loads((tmp_path / "p_fit.json").read_text())["capture"]["detected_sphere_px"]
@@ -306,11 +380,20 @@ def test_fit_detect_sphere_on_a_no_ambient_photo_with_a_stand(tmp_path):
     # measured 0.37 deg: the auto tone curve leaves the stand's pixels out (they miss a first
     # fit) and takes sRGB (0.35 deg with --tone-curve srgb; 1.96 deg, gamma 1.76, before)
     assert np.degrees(np.arccos(np.dot(fitted, light.direction))) < 1.1
-    blank = subprocess.run([photofit, "fit", "blank.png", "--detect-sphere"], cwd=tmp_path,
-                           capture_output=True, text=True, timeout=300)
-    assert blank.returncode == 2 and blank.stderr.startswith(
-        "photofit: error: blank.png: sphere: not found (") and "--mask" in blank.stderr
+    blank = subprocess.run(
+        [photofit, "fit", "blank.png", "--detect-sphere"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert (
+        blank.returncode == 2
+        and blank.stderr.startswith("photofit: error: blank.png: sphere: not found (")
+        and "--mask" in blank.stderr
+    )
     assert not list(tmp_path.glob("blank_*"))
+
 
 if __name__ == "__main__":  # the figures of the README: python tests/test_detect.py
     import time
@@ -333,11 +416,13 @@ if __name__ == "__main__":  # the figures of the README: python tests/test_detec
             radius_errors.append(e_radius)
         c, r = np.array(centre_errors), np.array(radius_errors) * 100
         good = np.sum((c <= CENTRE_TOL_PX) & (r <= RADIUS_TOL * 100))
-        print(f"{'/'.join(backgrounds)}: {good}/200 within 0.5 px and 0.5% ({missed} not "
-              f"found); centre error median {np.median(c):.3f} px, 95th percentile "
-              f"{np.percentile(c, 95):.3f} px; radius error median {np.median(r):.3f}%, 95th "
-              f"percentile {np.percentile(r, 95):.3f}%; one detection (160-256 px) median "
-              f"{np.median(seconds) * 1000:.0f} ms wall, {np.median(cpu) * 1000:.0f} ms CPU")
+        print(
+            f"{'/'.join(backgrounds)}: {good}/200 within 0.5 px and 0.5% ({missed} not "
+            f"found); centre error median {np.median(c):.3f} px, 95th percentile "
+            f"{np.percentile(c, 95):.3f} px; radius error median {np.median(r):.3f}%, 95th "
+            f"percentile {np.percentile(r, 95):.3f}%; one detection (160-256 px) median "
+            f"{np.median(seconds) * 1000:.0f} ms wall, {np.median(cpu) * 1000:.0f} ms CPU"
+        )
 
     from photofit.synth.lightset import spread_lights
 
@@ -353,11 +438,15 @@ if __name__ == "__main__":  # the figures of the README: python tests/test_detec
     start, start_cpu = time.perf_counter(), time.process_time()
     circle = detect_sphere_in_images(images)
     e_centre, e_radius = _errors(circle, centre, radius)
-    print(f"96-image 612x512 16-bit set: {circle.describe()}; error {e_centre:.3f} px, "
-          f"{e_radius * 100:.3f}%; {time.perf_counter() - start:.2f} s wall, "
-          f"{time.process_time() - start_cpu:.2f} s CPU")
+    print(
+        f"96-image 612x512 16-bit set: {circle.describe()}; error {e_centre:.3f} px, "
+        f"{e_radius * 100:.3f}%; {time.perf_counter() - start:.2f} s wall, "
+        f"{time.process_time() - start_cpu:.2f} s CPU"
+    )
 
     for bsdf, theta, wall in [*MITSUBA_CASES, MITSUBA_GAP]:
         e_centre, e_radius = _mitsuba_errors(bsdf, theta, wall, seed=theta)
-        print(f"Mitsuba {bsdf['type']}, light {theta} deg from the view, "
-              f"{'checkered wall' if wall else 'black'}: {e_centre:.3f} px, {e_radius:.2%}")
+        print(
+            f"Mitsuba {bsdf['type']}, light {theta} deg from the view, "
+            f"{'checkered wall' if wall else 'black'}: {e_centre:.3f} px, {e_radius:.2%}"
+        )

@@ -19,8 +19,9 @@ FLOAT = Sensor(bit_depth=32)
 
 
 def angle_deg(a, b):
-    return float(np.degrees(np.arccos(np.clip(np.dot(a, b) / np.linalg.norm(a)
-                                              / np.linalg.norm(b), -1, 1))))
+    return float(
+        np.degrees(np.arccos(np.clip(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+    )
 
 
 def relative(fitted, truth):
@@ -33,14 +34,24 @@ def write(tmp_path, scene, renderer="scanline", sensor=FLOAT, name="cap"):
 
 
 EXACT_CASES = [
-    ("scanline", "orthographic", [0.3, 0.5, 0.8],
-     Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])),
-    ("pyrender-phong", "perspective", [0.0, 0.0, 1.0], Material(kd=0.5, ka=0.2, ks=0.6,
-                                                               shininess=120,
-                                                               surface_colour=[0.4, 0.8, 0.6])),
-    ("pyrender-phong", "orthographic", [-0.6, 0.2, 0.5], Material(kd=0.8, ka=0.05, ks=0.3,
-                                                                  shininess=8,
-                                                                  surface_colour=[1, 1, 1])),
+    (
+        "scanline",
+        "orthographic",
+        [0.3, 0.5, 0.8],
+        Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3]),
+    ),
+    (
+        "pyrender-phong",
+        "perspective",
+        [0.0, 0.0, 1.0],
+        Material(kd=0.5, ka=0.2, ks=0.6, shininess=120, surface_colour=[0.4, 0.8, 0.6]),
+    ),
+    (
+        "pyrender-phong",
+        "orthographic",
+        [-0.6, 0.2, 0.5],
+        Material(kd=0.8, ka=0.05, ks=0.3, shininess=8, surface_colour=[1, 1, 1]),
+    ),
 ]
 
 
@@ -75,8 +86,9 @@ def test_known_light_intensity_gives_absolute_coefficients(tmp_path):
     light = Light(direction=[0.2, 0.3, 0.93], colour=[2.0, 2.0, 2.0], ambient=[1.5, 1.5, 1.5])
     path = write(tmp_path, sphere_scene(material, light, 200, 200))
     relative_fit = fit_capture(path, model="phong")
-    absolute_fit = fit_capture(path, model="phong", light_colour=light.colour,
-                               ambient_colour=light.ambient)
+    absolute_fit = fit_capture(
+        path, model="phong", light_colour=light.colour, ambient_colour=light.ambient
+    )
     assert relative_fit.data["coefficients"]["kd"] == pytest.approx(1.2, rel=1e-3)
     assert absolute_fit.data["coefficients"]["kd"] == pytest.approx(0.6, rel=1e-3)
     assert absolute_fit.data["coefficients"]["ka"] == pytest.approx(0.2, rel=1e-3)
@@ -110,11 +122,14 @@ def test_noisy_fits_are_close_and_their_intervals_are_honest():
     assert 0.67 <= ratio <= 1.5, ratio
 
 
-@pytest.mark.parametrize("image, reason", [
-    (np.zeros((128, 128, 3)), "nothing is lit"),
-    (np.ones((128, 128, 3)), "saturated"),
-    (np.full((128, 128, 3), 0.4), "no shading variation"),
-])
+@pytest.mark.parametrize(
+    "image, reason",
+    [
+        (np.zeros((128, 128, 3)), "nothing is lit"),
+        (np.ones((128, 128, 3)), "saturated"),
+        (np.full((128, 128, 3), 0.4), "no shading variation"),
+    ],
+)
 def test_degenerate_inputs_fail_with_the_reason(image, reason):
     from photofit.fit import fit
 
@@ -167,16 +182,26 @@ def _edit_sidecar(path, edit):
 
 BAD_FIT = {
     "sidecar not JSON": (lambda p: Path(p).write_text("{broken"), "not valid JSON"),
-    "missing field": (lambda p: _edit_sidecar(p, lambda d: d["geometry"].pop("radius")),
-                      "geometry: missing field 'radius'"),
-    "wrong type": (lambda p: _edit_sidecar(p, lambda d: d.update(schema_version="one")),
-                   "schema_version: expected int"),
-    "unknown schema version": (lambda p: _edit_sidecar(p, lambda d: d.update(schema_version=9)),
-                               "schema_version: 9 is not supported"),
-    "extra field": (lambda p: _edit_sidecar(p, lambda d: d.update(colour="red")),
-                    "unknown field 'colour'"),
-    "camera of another size": (lambda p: _edit_sidecar(p, lambda d: d["camera"].update(
-        width=50)), "says camera 50x96"),
+    "missing field": (
+        lambda p: _edit_sidecar(p, lambda d: d["geometry"].pop("radius")),
+        "geometry: missing field 'radius'",
+    ),
+    "wrong type": (
+        lambda p: _edit_sidecar(p, lambda d: d.update(schema_version="one")),
+        "schema_version: expected int",
+    ),
+    "unknown schema version": (
+        lambda p: _edit_sidecar(p, lambda d: d.update(schema_version=9)),
+        "schema_version: 9 is not supported",
+    ),
+    "extra field": (
+        lambda p: _edit_sidecar(p, lambda d: d.update(colour="red")),
+        "unknown field 'colour'",
+    ),
+    "camera of another size": (
+        lambda p: _edit_sidecar(p, lambda d: d["camera"].update(width=50)),
+        "says camera 50x96",
+    ),
 }
 
 
@@ -209,8 +234,10 @@ def test_image_with_nan_is_refused(tmp_path):
     capture.pixels[40, 40] = np.nan
     from photofit.io.images import _write_exr  # write the NaN through (write_image refuses it)
 
-    write_capture(synthesize(sphere_scene(Material(), Light(), 96, 96), FLOAT, "scanline"),
-                  str(tmp_path / "cap"))
+    write_capture(
+        synthesize(sphere_scene(Material(), Light(), 96, 96), FLOAT, "scanline"),
+        str(tmp_path / "cap"),
+    )
     _write_exr(str(tmp_path / "cap.exr"), capture.pixels)
     result = fit_command(tmp_path / "cap.exr", cwd=tmp_path)
     assert result.returncode == 2 and "NaN" in result.stderr
@@ -219,8 +246,9 @@ def test_image_with_nan_is_refused(tmp_path):
 def test_sphere_found_in_an_image_without_sidecar(tmp_path):
     material = Material(kd=0.7, ka=0.05, ks=0.3, shininess=25, surface_colour=[0.9, 0.7, 0.5])
     light = Light(direction=[0.3, 0.4, 0.87])
-    capture = synthesize(sphere_scene(material, light, 256, 256, margin=1.4), FLOAT,
-                         "pyrender-phong")
+    capture = synthesize(
+        sphere_scene(material, light, 256, 256, margin=1.4), FLOAT, "pyrender-phong"
+    )
     write_capture(capture, str(tmp_path / "cap"))
     (tmp_path / "cap.json").unlink()
     result = fit_command(tmp_path / "cap.exr", "--detect-sphere", cwd=tmp_path)
@@ -260,9 +288,17 @@ def test_real_style_captures_with_the_known_sensor_undone():
     material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
     light = Light(direction=[0.3, 0.5, 0.8])
     scene = sphere_scene(material, light, 256, 256)
-    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000.0,
-                    read_noise=4.0, black_level=0.02, tone_curve="srgb", bit_depth=8,
-                    jpeg_quality=92)
+    sensor = Sensor(
+        exposure=0.9,
+        gains=(1.12, 1.0, 0.88),
+        vignetting=0.3,
+        full_well=4000.0,
+        read_noise=4.0,
+        black_level=0.02,
+        tone_curve="srgb",
+        bit_depth=8,
+        jpeg_quality=92,
+    )
     radiance, _ = render_scene(scene, "pyrender-phong")
     effective = sensor.exposure * np.array(sensor.gains)
     errors = []
@@ -274,12 +310,18 @@ def test_real_style_captures_with_the_known_sensor_undone():
         result = fit(linear, scene.camera, scene.geometry, model="phong", clipped=clipped)
         assert result, result.message
         data = result.data
-        kd = np.array(data["diffuse_rgb"]["value"]) / (effective * material.kd
-                                                       * material.surface_colour)
+        kd = np.array(data["diffuse_rgb"]["value"]) / (
+            effective * material.kd * material.surface_colour
+        )
         ks = np.array(data["specular_rgb"]["value"]) / (effective * material.ks)
-        errors.append([angle_deg(data["light"]["direction"], light.direction),
-                       np.max(np.abs(kd - 1)), abs(np.mean(ks) - 1),
-                       abs(data["shininess"]["value"] / material.shininess - 1)])
+        errors.append(
+            [
+                angle_deg(data["light"]["direction"], light.direction),
+                np.max(np.abs(kd - 1)),
+                abs(np.mean(ks) - 1),
+                abs(data["shininess"]["value"] / material.shininess - 1),
+            ]
+        )
     angle, kd, ks, n = np.median(errors, axis=0)
     assert angle <= 0.3 and kd <= 0.01 and ks <= 0.05 and n <= 0.10, (angle, kd, ks, n)
 
@@ -306,17 +348,24 @@ def test_mesh_capture_is_fitted_through_the_g_buffer():
     truth = json.loads((samples / "capsule.json").read_text())["truth"]
     assert result, result.message
     assert angle_deg(result.data["light"]["direction"], truth["light"]["direction"]) < 0.05
-    assert result.data["shininess"]["value"] == pytest.approx(truth["material"]["shininess"],
-                                                              rel=0.01)
+    assert result.data["shininess"]["value"] == pytest.approx(
+        truth["material"]["shininess"], rel=0.01
+    )
 
 
 PBR_CASES = [
-    (Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3]),
-     [0.3, 0.5, 0.8]),
-    (Material(kd=0.6, ka=0.05, ks=0.2, shininess=80, surface_colour=[0.4, 0.7, 0.9]),
-     [-0.5, 0.2, 0.84]),
-    (Material(kd=0.8, ka=0.1, ks=0.0, shininess=10, surface_colour=[0.8, 0.8, 0.8]),
-     [0.0, 0.6, 0.8]),
+    (
+        Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3]),
+        [0.3, 0.5, 0.8],
+    ),
+    (
+        Material(kd=0.6, ka=0.05, ks=0.2, shininess=80, surface_colour=[0.4, 0.7, 0.9]),
+        [-0.5, 0.2, 0.84],
+    ),
+    (
+        Material(kd=0.8, ka=0.1, ks=0.0, shininess=10, surface_colour=[0.8, 0.8, 0.8]),
+        [0.0, 0.6, 0.8],
+    ),
 ]
 
 
@@ -350,13 +399,23 @@ def test_intervals_cover_the_truth_on_real_style_captures():
     material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
     light = Light(direction=[0.3, 0.5, 0.8])
     scene = sphere_scene(material, light, 128, 128)
-    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000.0,
-                    read_noise=4.0, black_level=0.02, tone_curve="srgb", bit_depth=8)
+    sensor = Sensor(
+        exposure=0.9,
+        gains=(1.12, 1.0, 0.88),
+        vignetting=0.3,
+        full_well=4000.0,
+        read_noise=4.0,
+        black_level=0.02,
+        tone_curve="srgb",
+        bit_depth=8,
+    )
     radiance, _ = render_scene(scene, "pyrender-phong")
     effective = sensor.exposure * np.array(sensor.gains)
-    truth = {"diffuse_rgb": effective * material.kd * material.surface_colour,
-             "ambient_rgb": effective * material.ka * material.surface_colour,
-             "specular_rgb": effective * material.ks}
+    truth = {
+        "diffuse_rgb": effective * material.kd * material.surface_colour,
+        "ambient_rgb": effective * material.ka * material.surface_colour,
+        "specular_rgb": effective * material.ks,
+    }
     inside = {key: np.zeros(3) for key in truth}
     shininess_inside = 0
     cases = 200

@@ -53,8 +53,10 @@ def sources(tmp_path):
     from photofit.synth.sensor import Sensor
 
     flat = Sensor(vignetting=0.3, bit_depth=16).capture(np.full((24, 32, 3), 0.5), None)
-    write_profile(tmp_path / "seed.json", make_profile("gamma", gamma=2.2, dark=flat * 0.0,
-                                                       flat=flat / 65535.0, bit_depth=16))
+    write_profile(
+        tmp_path / "seed.json",
+        make_profile("gamma", gamma=2.2, dark=flat * 0.0, flat=flat / 65535.0, bit_depth=16),
+    )
     write_dng(tmp_path / "seed.dng", np.random.default_rng(3).uniform(0, 1, (16, 24, 3)))
     return {
         "profile": (tmp_path / "seed.json", read_profile),
@@ -69,8 +71,9 @@ def sources(tmp_path):
     }
 
 
-@pytest.mark.parametrize("kind", ["png", "jpeg", "exr", "dng", "sidecar", "material", "profile",
-                                  "obj", "ply"])
+@pytest.mark.parametrize(
+    "kind", ["png", "jpeg", "exr", "dng", "sidecar", "material", "profile", "obj", "ply"]
+)
 def test_fuzzed_files(tmp_path, kind):
     source, loader = sources(tmp_path)[kind]
     original = source.read_bytes()
@@ -97,16 +100,30 @@ def test_fuzzed_light_set_lists(tmp_path):
             break
         for name in ("filenames.txt", "light_directions.txt", "light_intensities.txt"):
             original = (SAMPLES / "lights12" / name).read_bytes()
-            (folder / name).write_bytes(mutate(original, rng) if rng.random() < 0.5
-                                        else original)
+            (folder / name).write_bytes(mutate(original, rng) if rng.random() < 0.5 else original)
         try:
             read_light_set(folder)
         except PhotofitError as exc:
             assert "\n" not in str(exc)
 
 
-HOSTILE_NUMBERS = ["Infinity", "-Infinity", "NaN", "1e308", "-1e400", "9" * 400, "9" * 5000,
-                   '"1"', "true", "null", "[]", "{}", "[1, 2]", "-0", "1e-320"]
+HOSTILE_NUMBERS = [
+    "Infinity",
+    "-Infinity",
+    "NaN",
+    "1e308",
+    "-1e400",
+    "9" * 400,
+    "9" * 5000,
+    '"1"',
+    "true",
+    "null",
+    "[]",
+    "{}",
+    "[1, 2]",
+    "-0",
+    "1e-320",
+]
 
 
 def _numbers_replaced(text, rng):
@@ -114,8 +131,10 @@ def _numbers_replaced(text, rng):
     import re
 
     spans = [m.span() for m in re.finditer(r"(?<![\w.\"])-?\d+(\.\d+)?([eE][-+]?\d+)?", text)]
-    for k in sorted(rng.choice(len(spans), min(len(spans), int(rng.integers(1, 4))),
-                           replace=False), reverse=True):
+    for k in sorted(
+        rng.choice(len(spans), min(len(spans), int(rng.integers(1, 4))), replace=False),
+        reverse=True,
+    ):
         start, end = spans[k]
         text = text[:start] + HOSTILE_NUMBERS[int(rng.integers(len(HOSTILE_NUMBERS)))] + text[end:]
     return text
@@ -140,8 +159,13 @@ def test_hostile_numbers_in_json(tmp_path, kind):
     from photofit.bench.matrix import load_definition
 
     found = sources(tmp_path)
-    source, loader = {**found, "definition": (Path(__file__).resolve().parents[1] / "photofit"
-                                              / "bench" / "standard.json", load_definition)}[kind]
+    source, loader = {
+        **found,
+        "definition": (
+            Path(__file__).resolve().parents[1] / "photofit" / "bench" / "standard.json",
+            load_definition,
+        ),
+    }[kind]
     original = source.read_text()
     rng = np.random.default_rng(zlib.crc32(b"numbers" + kind.encode()))
     target = tmp_path / "fuzz_numbers.json"

@@ -15,8 +15,9 @@ from photofit.io import atomic_output, load_material, read_image, write_image
 @pytest.fixture
 def gradient():
     ramp = np.linspace(0.0, 1.0, 64, dtype=np.float32)
-    return np.stack([np.tile(ramp, (8, 1)), np.tile(ramp[::-1], (8, 1)),
-                     np.full((8, 64), 0.25, np.float32)], -1)
+    return np.stack(
+        [np.tile(ramp, (8, 1)), np.tile(ramp[::-1], (8, 1)), np.full((8, 64), 0.25, np.float32)], -1
+    )
 
 
 def test_png_8_bit_is_srgb_encoded_rgb(tmp_path, gradient):
@@ -65,11 +66,14 @@ def test_failed_write_leaves_nothing(tmp_path, gradient):
     assert os.listdir(tmp_path) == []
 
 
-@pytest.mark.parametrize("image, message", [
-    (np.zeros((0, 4, 3)), "shape"),
-    (np.zeros((4, 4)), "shape"),
-    (np.full((2, 2, 3), np.nan), "NaN"),
-])
+@pytest.mark.parametrize(
+    "image, message",
+    [
+        (np.zeros((0, 4, 3)), "shape"),
+        (np.zeros((4, 4)), "shape"),
+        (np.full((2, 2, 3), np.nan), "NaN"),
+    ],
+)
 def test_bad_images_are_refused(tmp_path, image, message):
     with pytest.raises(PhotofitError, match=message):
         write_image(tmp_path / "a.png", image)
@@ -97,21 +101,25 @@ def test_truncated_png_is_a_one_line_error(tmp_path, gradient):
 
 def test_material_file(tmp_path):
     path = tmp_path / "m.json"
-    path.write_text(json.dumps({"kd": 0.6, "ks": 0.3, "shininess": 50,
-                                "surface_colour": [1, 0.5, 0.25]}))
+    path.write_text(
+        json.dumps({"kd": 0.6, "ks": 0.3, "shininess": 50, "surface_colour": [1, 0.5, 0.25]})
+    )
     material = load_material(path, {"ka": 0.2})
     assert (material.kd, material.ka, material.ks, material.shininess) == (0.6, 0.2, 0.3, 50)
     np.testing.assert_array_equal(material.surface_colour, [1, 0.5, 0.25])
 
 
-@pytest.mark.parametrize("content, message", [
-    ("{not json", "not valid JSON"),
-    ('{"kd": "high"}', "'kd' has the wrong type"),
-    ('{"glossiness": 1}', "unknown field 'glossiness'"),
-    ('{"surface_colour": [1, 2]}', "3 numbers"),
-    ('{"ks": -1}', "ks"),
-    ("[1, 2]", "JSON object"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{not json", "not valid JSON"),
+        ('{"kd": "high"}', "'kd' has the wrong type"),
+        ('{"glossiness": 1}', "unknown field 'glossiness'"),
+        ('{"surface_colour": [1, 2]}', "3 numbers"),
+        ('{"ks": -1}', "ks"),
+        ("[1, 2]", "JSON object"),
+    ],
+)
 def test_bad_material_files(tmp_path, content, message):
     path = tmp_path / "m.json"
     path.write_text(content)

@@ -18,8 +18,12 @@ SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 
 def synth_set(folder, *material):
-    result = subprocess.run([PHOTOFIT, "synth", "--lights", "12", "--size", "160", *material,
-                             "-o", str(folder)], capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [PHOTOFIT, "synth", "--lights", "12", "--size", "160", *material, "-o", str(folder)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0, result.stderr
 
 
@@ -39,8 +43,12 @@ def test_chrome_sphere_uses_the_mirror_direction(tmp_path):
 
 def test_glossy_sample_set_and_the_command(tmp_path):
     out = tmp_path / "estimated"
-    run = subprocess.run([PHOTOFIT, "lights", str(SAMPLES / "lights12"), "-o", str(out)],
-                         capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [PHOTOFIT, "lights", str(SAMPLES / "lights12"), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     assert "median" in run.stdout
     estimated = read_light_set(out)
@@ -81,8 +89,12 @@ def test_lists_of_different_lengths_are_refused(tmp_path):
     (folder / "light_directions.txt").write_text("\n".join(lines[:-1]) + "\n")
     with pytest.raises(PhotofitError, match="must agree"):
         read_light_set(folder)
-    run = subprocess.run([PHOTOFIT, "lights", str(folder), "-o", str(tmp_path / "out")],
-                         capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [PHOTOFIT, "lights", str(folder), "-o", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 2 and "must agree" in run.stderr
 
 
@@ -109,10 +121,15 @@ def test_joint_material_fit_over_images_with_known_lights():
     camera = camera_from_dict(sidecar["camera"])
     mask = cv2.imread(str(folder / "mask.png"), cv2.IMREAD_GRAYSCALE) == 255
     surface = sphere_surface(camera, sidecar["geometry"]["centre_camera"], 1.0, mask)
-    values = np.stack([surface.values(read_image(light_set.image_path(k))[0])
-                       for k in range(len(light_set.filenames))])
-    result = fit_known_lights(values, surface.normals, surface.view, light_set.directions,
-                              light_set.intensities)
+    values = np.stack(
+        [
+            surface.values(read_image(light_set.image_path(k))[0])
+            for k in range(len(light_set.filenames))
+        ]
+    )
+    result = fit_known_lights(
+        values, surface.normals, surface.view, light_set.directions, light_set.intensities
+    )
     truth = sidecar["truth"]["material"]
     albedo = truth["kd"] * np.array(truth["surface_colour"])
     np.testing.assert_allclose(result["diffuse_rgb"]["value"], albedo, rtol=2e-3)
@@ -148,10 +165,10 @@ def exact_set(folder, bits=16, tone="linear", gamma=2.2, count=12, size=112):
 
     directions, intensities = spread_lights(count, seed=1)
     material = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.9, 0.7, 0.5])
-    sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=bits,
-                    tone_curve=tone, gamma=gamma)
-    write_exact_set(folder, directions, intensities, material, sensor, size=(size, size),
-                    seed=3)
+    sensor = Sensor(
+        exposure=0.6, full_well=10000, read_noise=3, bit_depth=bits, tone_curve=tone, gamma=gamma
+    )
+    write_exact_set(folder, directions, intensities, material, sensor, size=(size, size), seed=3)
     return directions
 
 
@@ -169,28 +186,44 @@ def test_plain_folder_with_count_lines_and_a_mask_of_any_name(tmp_path):
         (folder / name).write_text("12\n" + (folder / name).read_text())
     out = tmp_path / "calibrated"
     report = tmp_path / "set.html"
-    run = subprocess.run([PHOTOFIT, "lights", str(folder), "--compare", "-o", str(out),
-                          "--report", str(report)], capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [PHOTOFIT, "lights", str(folder), "--compare", "-o", str(out), "--report", str(report)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     page = report.read_text()
     assert page.count("data:image/png;base64") == 3 and "re-render" in page
     assert "ball.mask.tga" in run.stdout and "tone curve: gamma 1.0" in run.stdout
     assert "each image fitted alone" in run.stdout
-    for name in ("filenames.txt", "light_directions.txt", "light_intensities.txt", "mask.png",
-                 "photofit.json", "lights.json", "001.png"):
+    for name in (
+        "filenames.txt",
+        "light_directions.txt",
+        "light_intensities.txt",
+        "mask.png",
+        "photofit.json",
+        "lights.json",
+        "001.png",
+    ):
         assert (out / name).exists(), name
     calibrated = read_light_set(out)
     truth = read_light_set(folder)
-    errors = np.degrees(np.arccos(np.clip(np.sum(calibrated.directions * truth.directions,
-                                                 axis=1), -1, 1)))
+    errors = np.degrees(
+        np.arccos(np.clip(np.sum(calibrated.directions * truth.directions, axis=1), -1, 1))
+    )
     assert np.median(errors) <= 0.1 and errors.max() <= 0.3, errors  # measured 0.03 / 0.06
     result = json.loads((out / "lights.json").read_text())
     assert result["model"] == "phong" and result["tone_curve"]["curve"] == "gamma"
     low, high = result["tone_curve"]["gamma_ci95"]
     assert low < 1.0 < high or abs(result["tone_curve"]["gamma"] - 1) < 0.01
     # the output is a light set photofit fit DIR reads as is (the tone curve from its sidecar)
-    fit = subprocess.run([PHOTOFIT, "fit", str(out), "-o", str(tmp_path / "fit.json")],
-                         capture_output=True, text=True, timeout=600)
+    fit = subprocess.run(
+        [PHOTOFIT, "fit", str(out), "-o", str(tmp_path / "fit.json")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert fit.returncode == 0, fit.stderr
     assert "the sidecar's image.encoding" in fit.stdout and "model phong" in fit.stdout
     data = json.loads((tmp_path / "fit.json").read_text())
@@ -201,22 +234,40 @@ def test_plain_folder_with_count_lines_and_a_mask_of_any_name(tmp_path):
 def test_unknown_lights_an_eight_bit_gamma_and_the_sphere_detected(tmp_path):
     folder = tmp_path / "shots"
     truth = exact_set(folder, bits=8, tone="gamma", gamma=2.2)
-    for name in ("photofit.json", "mask.png", "light_directions.txt", "light_intensities.txt",
-                 "filenames.txt"):
+    for name in (
+        "photofit.json",
+        "mask.png",
+        "light_directions.txt",
+        "light_intensities.txt",
+        "filenames.txt",
+    ):
         (folder / name).unlink()
     (tmp_path / "order.txt").write_text("".join(f"{k:03d}.png\n" for k in range(12, 0, -1)))
     out = tmp_path / "calibrated"
-    run = subprocess.run([PHOTOFIT, "lights", str(folder), "--detect-sphere", "--list",
-                          str(tmp_path / "order.txt"), "-o", str(out)],
-                         capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [
+            PHOTOFIT,
+            "lights",
+            str(folder),
+            "--detect-sphere",
+            "--list",
+            str(tmp_path / "order.txt"),
+            "-o",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     assert "detected on the set" in run.stdout and "angle error" not in run.stdout
     gamma = float(run.stdout.split("tone curve: gamma ")[1].split()[0])
     assert gamma == pytest.approx(2.2, rel=0.02)
     calibrated = read_light_set(out)
     assert calibrated.filenames[0] == "012.png"
-    errors = np.degrees(np.arccos(np.clip(np.sum(calibrated.directions * truth[::-1], axis=1),
-                                          -1, 1)))
+    errors = np.degrees(
+        np.arccos(np.clip(np.sum(calibrated.directions * truth[::-1], axis=1), -1, 1))
+    )
     assert np.median(errors) <= 0.06, errors  # measured 0.019° (max 0.046°)
 
 
@@ -237,8 +288,16 @@ def test_a_stand_in_front_of_the_sphere_is_left_out(tmp_path):
     for k, (direction, intensity) in enumerate(zip(directions, intensities, strict=True)):
         light = Light(direction=direction, colour=intensity, ambient=np.zeros(3))
         radiance, coverage = shade_sphere(160, 200, (97.3, 81.6), 60.0, material, light)
-        radiance, _ = add_clutter(radiance, coverage, (97.3, 81.6), 60.0, background="dark",
-                                  rim_fraction=0.15, stand_angle_deg=270, seed=0)
+        radiance, _ = add_clutter(
+            radiance,
+            coverage,
+            (97.3, 81.6),
+            60.0,
+            background="dark",
+            rim_fraction=0.15,
+            stand_angle_deg=270,
+            seed=0,
+        )
         write_pixels(str(folder / f"{k:03d}.png"), sensor.capture(radiance, rng))
     np.savetxt(folder / "light_directions.txt", directions)
     result = calibrate_light_set(folder, detect=True, compare=True)
@@ -257,18 +316,38 @@ def test_a_calibration_profile_undoes_vignetting_and_black_level(tmp_path):
     from photofit.synth.lightset import spread_lights, write_exact_set
     from photofit.synth.sensor import Sensor
 
-    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000,
-                    read_noise=4, black_level=0.02, tone_curve="srgb", bit_depth=8)
+    sensor = Sensor(
+        exposure=0.9,
+        gains=(1.12, 1.0, 0.88),
+        vignetting=0.3,
+        full_well=4000,
+        read_noise=4,
+        black_level=0.02,
+        tone_curve="srgb",
+        bit_depth=8,
+    )
     directions, intensities = spread_lights(12, seed=1)
     material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=30, surface_colour=[0.9, 0.7, 0.5])
-    write_exact_set(tmp_path / "set", directions, intensities, material, sensor,
-                    size=(128, 128), seed=3)
+    write_exact_set(
+        tmp_path / "set", directions, intensities, material, sensor, size=(128, 128), seed=3
+    )
     flat = sensor.capture(np.full((128, 128, 3), 0.6), np.random.default_rng(9))
     dark = sensor.capture(np.zeros((128, 128, 3)), np.random.default_rng(10))
     write_profile(tmp_path / "camera.json", make_profile(tone="srgb", flat=flat, dark=dark))
-    run = subprocess.run([PHOTOFIT, "lights", str(tmp_path / "set"), "--calib",
-                          str(tmp_path / "camera.json"), "-o", str(tmp_path / "out")],
-                         capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [
+            PHOTOFIT,
+            "lights",
+            str(tmp_path / "set"),
+            "--calib",
+            str(tmp_path / "camera.json"),
+            "-o",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     assert "undone by the calibration profile" in run.stdout
     median = float(run.stdout.split("median ")[1].split("°")[0])
@@ -281,11 +360,16 @@ def test_the_same_lights_for_any_number_of_jobs(tmp_path):
     texts = []
     for jobs in ("1", "2"):
         out = tmp_path / f"jobs{jobs}"
-        run = subprocess.run([PHOTOFIT, "lights", str(SAMPLES / "lights12"), "--jobs", jobs,
-                              "-o", str(out)], capture_output=True, text=True, timeout=600)
+        run = subprocess.run(
+            [PHOTOFIT, "lights", str(SAMPLES / "lights12"), "--jobs", jobs, "-o", str(out)],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert run.returncode == 0, run.stderr
-        texts.append([(out / n).read_bytes() for n in ("light_directions.txt",
-                                                        "light_intensities.txt")])
+        texts.append(
+            [(out / n).read_bytes() for n in ("light_directions.txt", "light_intensities.txt")]
+        )
     assert texts[0] == texts[1]
 
 
@@ -294,18 +378,38 @@ def test_compare_without_listed_lights_and_a_detected_sphere_keeps_the_encoding(
     shutil.copytree(SAMPLES / "lights12", folder)
     (folder / "light_directions.txt").unlink()
     for extra in (["--compare"], ["--chrome", "--compare"]):
-        run = subprocess.run([PHOTOFIT, "lights", str(folder), *extra, "-o",
-                              str(tmp_path / "out")], capture_output=True, text=True, timeout=600)
+        run = subprocess.run(
+            [PHOTOFIT, "lights", str(folder), *extra, "-o", str(tmp_path / "out")],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert run.returncode == 2 and run.stderr.startswith("photofit: error: --compare: ")
         assert run.stderr.count("\n") == 1 and not (tmp_path / "out").exists()
     (tmp_path / "out").mkdir()  # a missing set beside an existing output folder
-    run = subprocess.run([PHOTOFIT, "lights", str(tmp_path / "missing"), "-o",
-                          str(tmp_path / "out")], capture_output=True, text=True, timeout=600)
-    assert run.returncode == 2 and run.stderr == f"photofit: error: {tmp_path / 'missing'}: " \
-        "not a folder\n", run.stderr
-    run = subprocess.run([PHOTOFIT, "lights", str(SAMPLES / "lights12"), "--detect-sphere",
-                          "-o", str(tmp_path / "out")], capture_output=True, text=True,
-                         timeout=600)
+    run = subprocess.run(
+        [PHOTOFIT, "lights", str(tmp_path / "missing"), "-o", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert (
+        run.returncode == 2
+        and run.stderr == f"photofit: error: {tmp_path / 'missing'}: not a folder\n"
+    ), run.stderr
+    run = subprocess.run(
+        [
+            PHOTOFIT,
+            "lights",
+            str(SAMPLES / "lights12"),
+            "--detect-sphere",
+            "-o",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     assert "tone curve: linear, the sidecar's image.encoding" in run.stdout
 
@@ -321,11 +425,39 @@ def test_a_mitsuba_rough_plastic_set_with_a_black_level_and_no_sidecar(tmp_path)
     and is used."""
     pytest.importorskip("mitsuba")
     folder = tmp_path / "mitsuba"
-    run = subprocess.run([PHOTOFIT, "synth", "--renderer", "mitsuba", "--bsdf", "roughplastic",
-                          "--alpha", "0.1", "--reflectance", "0.6,0.5,0.4", "--lights", "12",
-                          "--size", "160", "--black-level", "0.02", "--tone-curve", "srgb",
-                          "--bit-depth", "8", "--full-well", "10000", "--read-noise", "3",
-                          "-o", str(folder)], capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [
+            PHOTOFIT,
+            "synth",
+            "--renderer",
+            "mitsuba",
+            "--bsdf",
+            "roughplastic",
+            "--alpha",
+            "0.1",
+            "--reflectance",
+            "0.6,0.5,0.4",
+            "--lights",
+            "12",
+            "--size",
+            "160",
+            "--black-level",
+            "0.02",
+            "--tone-curve",
+            "srgb",
+            "--bit-depth",
+            "8",
+            "--full-well",
+            "10000",
+            "--read-noise",
+            "3",
+            "-o",
+            str(folder),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     (folder / "photofit.json").unlink()
     result = calibrate_light_set(folder)

@@ -21,14 +21,35 @@ MATTE = Material(kd=0.7, ka=0.0, ks=0.0, surface_colour=[0.9, 0.7, 0.5])
 MICROFACET_MODES = tuple(family_mode(name) for name in ("ggx", "beckmann", "ggx-lambert"))
 
 
-def camera_set(count, material, bits=16, tone="linear", gamma=2.2, size=112, seed=3,
-               exposure=0.6, projection="orthographic"):
+def camera_set(
+    count,
+    material,
+    bits=16,
+    tone="linear",
+    gamma=2.2,
+    size=112,
+    seed=3,
+    exposure=0.6,
+    projection="orthographic",
+):
     directions, intensities = spread_lights(count, seed=1)
-    sensor = Sensor(exposure=exposure, full_well=10000, read_noise=3, bit_depth=bits,
-                    tone_curve=tone, gamma=gamma)
+    sensor = Sensor(
+        exposure=exposure,
+        full_well=10000,
+        read_noise=3,
+        bit_depth=bits,
+        tone_curve=tone,
+        gamma=gamma,
+    )
     images, camera, centre, radius, mask = render_exact_set(
-        directions, intensities, material, sensor, size=(size, size), seed=seed,
-        projection=projection)
+        directions,
+        intensities,
+        material,
+        sensor,
+        size=(size, size),
+        seed=seed,
+        projection=projection,
+    )
     surface = sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
     values = np.stack([surface.values(i) for i in images]).astype(np.float32) / (2**bits - 1)
     return values, ~np.any(values >= 0.99, axis=2), surface, directions, intensities
@@ -36,22 +57,32 @@ def camera_set(count, material, bits=16, tone="linear", gamma=2.2, size=112, see
 
 def one_by_one(values, used, surface, gamma, images=None):
     linear = np.power(values.astype(np.float64), gamma)
-    return np.array([fit_surface(linear[k], surface.normals, surface.view, used[k])
-                     .data["light"]["direction"] for k in images or range(len(values))])
+    return np.array(
+        [
+            fit_surface(linear[k], surface.normals, surface.view, used[k]).data["light"][
+                "direction"
+            ]
+            for k in images or range(len(values))
+        ]
+    )
 
 
-@pytest.mark.parametrize("count, material, bits, tone, model, projection", [
-    (12, GLOSSY, 16, "linear", "phong", "orthographic"),
-    (12, GLOSSY, 16, "linear", "phong", "perspective"),
-    (12, MATTE, 8, "gamma", "lambert", "orthographic"),
-    (96, GLOSSY, 8, "gamma", "phong", "orthographic"),
-    (96, MATTE, 16, "linear", "lambert", "orthographic"),
-])
-def test_joint_lights_meet_the_targets_and_beat_one_by_one(count, material, bits, tone, model,
-                                                           projection):
-    values, used, surface, truth, _ = camera_set(count, material, bits, tone,
-                                                 size=112 if count == 12 else 80,
-                                                 projection=projection)
+@pytest.mark.parametrize(
+    "count, material, bits, tone, model, projection",
+    [
+        (12, GLOSSY, 16, "linear", "phong", "orthographic"),
+        (12, GLOSSY, 16, "linear", "phong", "perspective"),
+        (12, MATTE, 8, "gamma", "lambert", "orthographic"),
+        (96, GLOSSY, 8, "gamma", "phong", "orthographic"),
+        (96, MATTE, 16, "linear", "lambert", "orthographic"),
+    ],
+)
+def test_joint_lights_meet_the_targets_and_beat_one_by_one(
+    count, material, bits, tone, model, projection
+):
+    values, used, surface, truth, _ = camera_set(
+        count, material, bits, tone, size=112 if count == 12 else 80, projection=projection
+    )
     fit = fit_set(values, used, surface.normals, surface.view, fit_gamma=tone != "linear")
     errors = angle_errors_deg(fit["lights"], truth)
     some = list(range(0, count, count // 12))  # the baseline on 12 of the images
@@ -71,10 +102,13 @@ def test_joint_lights_meet_the_targets_and_beat_one_by_one(count, material, bits
 def test_chrome_set_with_clipped_highlights_orthographic_and_perspective():
     chrome = Material(kd=0.0, ka=0.0, ks=1.0, shininess=1000)
     for projection in ("orthographic", "perspective"):
-        values, used, surface, truth, _ = camera_set(12, chrome, exposure=3.0,
-                                                     projection=projection)
-        found = [chrome_blob(values[k], surface.normals, surface.view, ~used[k])
-                 for k in range(len(values))]
+        values, used, surface, truth, _ = camera_set(
+            12, chrome, exposure=3.0, projection=projection
+        )
+        found = [
+            chrome_blob(values[k], surface.normals, surface.view, ~used[k])
+            for k in range(len(values))
+        ]
         assert all(intensity is None for _, intensity, _ in found)  # clipped: not measured
         errors = angle_errors_deg(np.array([d for d, _, _ in found]), truth)
         assert np.median(errors) <= 0.03 and errors.max() <= 0.1, errors  # measured 0.004
@@ -98,10 +132,12 @@ def test_tone_curve_from_the_sphere_on_eight_bit_sets(gamma):
 
 def test_known_lights_material_and_the_same_result_for_any_thread_count():
     values, used, surface, truth, intensities = camera_set(12, GLOSSY, size=96)
-    one = fit_known_lights(values, surface.normals, surface.view, truth, intensities,
-                           used=used, jobs=1)
-    two = fit_known_lights(values, surface.normals, surface.view, truth, intensities,
-                           used=used, jobs=2)
+    one = fit_known_lights(
+        values, surface.normals, surface.view, truth, intensities, used=used, jobs=1
+    )
+    two = fit_known_lights(
+        values, surface.normals, surface.view, truth, intensities, used=used, jobs=2
+    )
     assert one["model"] == "phong"
     for key in ("diffuse_rgb", "specular_rgb", "ambient_rgb", "shininess"):
         assert one[key]["value"] == two[key]["value"]
@@ -133,11 +169,20 @@ def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
     from photofit.synth.mitsuba_render import render_mitsuba_light_set
 
     directions, _ = spread_lights(12, seed=1)
-    bsdf = {"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
-            "diffuse_reflectance": [0.6, 0.5, 0.4]}
+    bsdf = {
+        "type": "roughplastic",
+        "distribution": "ggx",
+        "alpha": 0.1,
+        "diffuse_reflectance": [0.6, 0.5, 0.4],
+    }
     images, first, _ = render_mitsuba_light_set(bsdf, directions, size=128)
-    surface = sphere_surface(first.camera, first.geometry["centre_camera"],
-                             first.geometry["radius"], first.mask, edge_margin_px=1.5)
+    surface = sphere_surface(
+        first.camera,
+        first.geometry["centre_camera"],
+        first.geometry["radius"],
+        first.mask,
+        edge_margin_px=1.5,
+    )
     sensor = Sensor(exposure=0.5, full_well=10000, read_noise=3, bit_depth=16)
     rng = np.random.default_rng(0)
     values = np.stack([surface.values(sensor.capture(image, rng)) for image in images])
@@ -174,14 +219,16 @@ def test_gamma_from_one_image_for_the_single_image_fit():
 
 
 @pytest.mark.parametrize("material, model", [(MATTE, "lambert"), (GLOSSY, "phong")])
-def test_known_lights_give_non_negative_coefficients_and_the_simpler_model_on_matte(material,
-                                                                                     model):
+def test_known_lights_give_non_negative_coefficients_and_the_simpler_model_on_matte(
+    material, model
+):
     # before the bounds, a matte set with known lights came out Phong with ks 2e-5, n 1.00
     # (the lobe at its floor) and could report a negative ambient; measured now: Lambert, and
     # the glossy set stays Phong
     values, used, surface, truth, intensities = camera_set(12, material, 16, size=96, seed=5)
-    fit = fit_set(values, used, surface.normals, surface.view, lights=truth,
-                  intensities=intensities)
+    fit = fit_set(
+        values, used, surface.normals, surface.view, lights=truth, intensities=intensities
+    )
     assert fit["model"] == model
     for name in ("rho", "sigma", "alpha"):
         assert np.all(fit[name] >= 0), (name, fit[name])
@@ -198,8 +245,10 @@ def test_the_kernel_sphere_derivatives_are_those_of_its_residuals():
     from photofit.model import normalize
 
     rng = np.random.default_rng(0)
-    for camera, centre, radius in ((OrthographicCamera(48, 48, 1.0, 1.0), [0.3, -0.7, -60], 19.0),
-                                   (PerspectiveCamera.from_fov(48, 48, 30), [0.05, 0.02, -3], 0.4)):
+    for camera, centre, radius in (
+        (OrthographicCamera(48, 48, 1.0, 1.0), [0.3, -0.7, -60], 19.0),
+        (PerspectiveCamera.from_fov(48, 48, 30), [0.05, 0.02, -3], 0.4),
+    ):
         surface = sphere_surface(camera, centre, radius, edge_margin_px=1.5)
         sphere = SphereModel(camera, centre, radius, surface.pixels)
         assert np.array_equal(sphere.normals(np.zeros(3)), surface.normals)
@@ -211,17 +260,40 @@ def test_the_kernel_sphere_derivatives_are_those_of_its_residuals():
         q0 = np.array([0.1, -0.2, 0.05])
         for mode in (LAMBERT, PHONG, BLINN, *MICROFACET_MODES):
             for encoded in (False, True):
-                def sums(q, mode=mode, encoded=encoded, sphere=sphere, data=(values, used),
-                         view=surface.view, light=(lights, t1, t2, intensities)):
-                    return joint_sums(*data, sphere.normals(q), view, *light,
-                                      np.array([0.7, 0.6, 0.5]), np.full(3, 0.3),
-                                      np.log(20.0), np.full(3, 0.02), 2.2, encoded, mode, 0.0,
-                                      sphere.jacobian(q), True)
+
+                def sums(
+                    q,
+                    mode=mode,
+                    encoded=encoded,
+                    sphere=sphere,
+                    data=(values, used),
+                    view=surface.view,
+                    light=(lights, t1, t2, intensities),
+                ):
+                    return joint_sums(
+                        *data,
+                        sphere.normals(q),
+                        view,
+                        *light,
+                        np.array([0.7, 0.6, 0.5]),
+                        np.full(3, 0.3),
+                        np.log(20.0),
+                        np.full(3, 0.02),
+                        2.2,
+                        encoded,
+                        mode,
+                        0.0,
+                        sphere.jacobian(q),
+                        True,
+                    )
+
                 gradient = sums(q0)[1][:, 16:19].sum(axis=0)
                 # a step of 1e-5 px: the rough-coated diffuse is interpolated linearly in the
                 # cosines (Mitsuba's table), and at 1e-4 px some pixels' differences span a node
-                numeric = [(sums(q0 + step)[3].sum() - sums(q0 - step)[3].sum()) / 2e-5
-                           for step in np.eye(3) * 1e-5]
+                numeric = [
+                    (sums(q0 + step)[3].sum() - sums(q0 - step)[3].sum()) / 2e-5
+                    for step in np.eye(3) * 1e-5
+                ]
                 np.testing.assert_allclose(numeric, -2 * gradient, rtol=1e-6, atol=1e-6)
 
 
@@ -235,8 +307,9 @@ def test_the_kernel_gradient_of_every_family_is_that_of_its_residuals():
     from photofit.model import normalize
 
     rng = np.random.default_rng(1)
-    surface = sphere_surface(OrthographicCamera(40, 40, 1.0, 1.0), [0.2, -0.4, -60], 17.0,
-                             edge_margin_px=1.5)
+    surface = sphere_surface(
+        OrthographicCamera(40, 40, 1.0, 1.0), [0.2, -0.4, -60], 17.0, edge_margin_px=1.5
+    )
     lights = normalize(rng.normal(size=(2, 3)) * [0.4, 0.4, 0.2] + [0, 0, 1])
     t1, t2 = _tangents(lights)
     intensities = rng.uniform(0.5, 1, (2, 3))
@@ -245,47 +318,86 @@ def test_the_kernel_gradient_of_every_family_is_that_of_its_residuals():
     rho, log12 = np.array([0.7, 0.6, 0.5]), np.log(12.0)
     for family in FAMILIES:
         for encoded in (False, True):
-            def rss(lights=lights, rho=rho, log_n=log12, family=family,
-                    encoded=encoded):
-                return joint_sums(values, used, surface.normals, surface.view, lights, t1, t2,
-                                  intensities, rho, np.full(3, 0.3), log_n, np.full(3, 0.02),
-                                  2.2, encoded, family_mode(family), 0.0, np.zeros((1, 3, 3)),
-                                  False)[3].sum()
-            gradient = joint_sums(values, used, surface.normals, surface.view, lights, t1, t2,
-                                  intensities, rho, np.full(3, 0.3), np.log(12.0),
-                                  np.full(3, 0.02), 2.2, encoded, family_mode(family), 0.0,
-                                  np.zeros((1, 3, 3)), False)[1].sum(axis=0)
+
+            def rss(lights=lights, rho=rho, log_n=log12, family=family, encoded=encoded):
+                return joint_sums(
+                    values,
+                    used,
+                    surface.normals,
+                    surface.view,
+                    lights,
+                    t1,
+                    t2,
+                    intensities,
+                    rho,
+                    np.full(3, 0.3),
+                    log_n,
+                    np.full(3, 0.02),
+                    2.2,
+                    encoded,
+                    family_mode(family),
+                    0.0,
+                    np.zeros((1, 3, 3)),
+                    False,
+                )[3].sum()
+
+            gradient = joint_sums(
+                values,
+                used,
+                surface.normals,
+                surface.view,
+                lights,
+                t1,
+                t2,
+                intensities,
+                rho,
+                np.full(3, 0.3),
+                np.log(12.0),
+                np.full(3, 0.02),
+                2.2,
+                encoded,
+                family_mode(family),
+                0.0,
+                np.zeros((1, 3, 3)),
+                False,
+            )[1].sum(axis=0)
             h = 1e-6
             numeric = []
             for t in (t1, t2):  # image 0's light moved along its tangents (image 1's too)
-                numeric.append((rss(normalize(lights + h * t)) - rss(normalize(lights - h * t)))
-                               / (2 * h))
+                numeric.append(
+                    (rss(normalize(lights + h * t)) - rss(normalize(lights - h * t))) / (2 * h)
+                )
             step = np.array([h, 0, 0])
             numeric.append((rss(rho=rho + step) - rss(rho=rho - step)) / (2 * h))
             numeric.append((rss(log_n=np.log(12.0) + h) - rss(log_n=np.log(12.0) - h)) / (2 * h))
             analytic = -2 * gradient[[0, 1, 5, 11]]
-            np.testing.assert_allclose(numeric, analytic, rtol=1e-5, atol=1e-5,
-                                       err_msg=f"{family} encoded={encoded}")
+            np.testing.assert_allclose(
+                numeric, analytic, rtol=1e-5, atol=1e-5, err_msg=f"{family} encoded={encoded}"
+            )
 
 
-@pytest.mark.parametrize("count, material, bits, tone, size, projection", [
-    (12, GLOSSY, 16, "linear", 112, "orthographic"),
-    (12, MATTE, 16, "linear", 112, "perspective"),
-    (96, MATTE, 8, "gamma", 80, "orthographic"),
-])
-def test_a_sphere_found_a_fraction_of_a_pixel_off_is_refined_by_the_set(count, material, bits,
-                                                                          tone, size,
-                                                                          projection):
+@pytest.mark.parametrize(
+    "count, material, bits, tone, size, projection",
+    [
+        (12, GLOSSY, 16, "linear", 112, "orthographic"),
+        (12, MATTE, 16, "linear", 112, "perspective"),
+        (96, MATTE, 8, "gamma", 80, "orthographic"),
+    ],
+)
+def test_a_sphere_found_a_fraction_of_a_pixel_off_is_refined_by_the_set(
+    count, material, bits, tone, size, projection
+):
     """The sphere as found 0.3 px and 0.2 px off centre and 0.15 px small: the joint fit
     moves it back, and the lights come out as with the exact sphere."""
     from photofit.fit.sphere_refine import SphereModel
 
     directions, intensities = spread_lights(count, seed=1)
-    sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=bits,
-                    tone_curve=tone, gamma=2.2)
+    sensor = Sensor(
+        exposure=0.6, full_well=10000, read_noise=3, bit_depth=bits, tone_curve=tone, gamma=2.2
+    )
     images, camera, centre, radius, mask = render_exact_set(
-        directions, intensities, material, sensor, size=(size, size), seed=3,
-        projection=projection)
+        directions, intensities, material, sensor, size=(size, size), seed=3, projection=projection
+    )
     found = SphereModel(camera, centre, radius, np.zeros(0, np.int64)).sphere([0.3, -0.2, -0.15])
     surface = sphere_surface(camera, *found, edge_margin_px=1.5)
     values = np.stack([surface.values(i) for i in images]).astype(np.float32) / (2**bits - 1)
@@ -294,8 +406,9 @@ def test_a_sphere_found_a_fraction_of_a_pixel_off_is_refined_by_the_set(count, m
     errors = {}
     for refine in (False, True):
         sphere = SphereModel(camera, *found, surface.pixels) if refine else None
-        fit = fit_set(values, used, surface.normals, surface.view, fit_gamma=bits == 8,
-                      sphere=sphere)
+        fit = fit_set(
+            values, used, surface.normals, surface.view, fit_gamma=bits == 8, sphere=sphere
+        )
         errors[refine] = angle_errors_deg(fit["lights"], directions)
     refined = SphereModel(camera, *found, surface.pixels).normals(fit["sphere"]["offset_px"])
     normal_error = np.degrees(np.arccos(np.clip(np.sum(refined * exact, axis=1), -1, 1)))
@@ -309,16 +422,16 @@ def test_a_sphere_found_a_fraction_of_a_pixel_off_is_refined_by_the_set(count, m
     assert np.all(fit["sphere"]["offset_std_px"] > 0)
 
 
-@pytest.mark.parametrize("curve, gamma", [("gamma", 1.0), ("gamma", 1.8), ("gamma", 2.2),
-                                          ("gamma", 2.4), ("srgb", 2.2)])
+@pytest.mark.parametrize(
+    "curve, gamma", [("gamma", 1.0), ("gamma", 1.8), ("gamma", 2.2), ("gamma", 2.4), ("srgb", 2.2)]
+)
 def test_the_set_tone_rule_keeps_a_consistent_gamma_and_recognises_srgb(curve, gamma):
     """8-bit exact-model sets: a power law is left to the joint fit (its exponent is the same
     over the disc and at its centre), an sRGB set is taken as sRGB."""
     from photofit.fit.tone_choice import decide_tone_curve, set_tone
 
     values, used, surface, _, _ = camera_set(4, GLOSSY, 8, curve, gamma, size=80)
-    choice = set_tone(decide_tone_curve(None, None), values, used, surface.normals,
-                      surface.view)
+    choice = set_tone(decide_tone_curve(None, None), values, used, surface.normals, surface.view)
     if curve == "srgb":
         assert choice.curve == "srgb" and "explains" in choice.source, choice
     else:  # the exponent itself: test_tone_curve_from_the_sphere_on_eight_bit_sets

@@ -23,13 +23,22 @@ def points(count=400):
 
 
 # (specular, diffuse, parameter, sigma)
-CASES = [(None, "lambert", 1.0, 0.0), (None, "coated", 1.0, 0.0), (None, "oren-nayar", 1.0, 0.3),
-         ("phong", "lambert", 20.0, 0.0), ("phong", "lambert", 300.0, 0.0),
-         ("blinn", "lambert", 50.0, 0.0), ("ggx", "lambert", 0.05, 0.0),
-         ("ggx", "coated", 0.3, 0.0), ("beckmann", "lambert", 0.1, 0.0),
-         ("beckmann", "coated", 0.4, 0.0), ("ggx", "rough-coated", 0.3, 0.0),
-         ("beckmann", "rough-coated", 0.12, 0.0), ("gltf", "lambert", 0.05, 0.0),
-         ("gltf", "lambert", 0.5, 0.0)]
+CASES = [
+    (None, "lambert", 1.0, 0.0),
+    (None, "coated", 1.0, 0.0),
+    (None, "oren-nayar", 1.0, 0.3),
+    ("phong", "lambert", 20.0, 0.0),
+    ("phong", "lambert", 300.0, 0.0),
+    ("blinn", "lambert", 50.0, 0.0),
+    ("ggx", "lambert", 0.05, 0.0),
+    ("ggx", "coated", 0.3, 0.0),
+    ("beckmann", "lambert", 0.1, 0.0),
+    ("beckmann", "coated", 0.4, 0.0),
+    ("ggx", "rough-coated", 0.3, 0.0),
+    ("beckmann", "rough-coated", 0.12, 0.0),
+    ("gltf", "lambert", 0.05, 0.0),
+    ("gltf", "lambert", 0.5, 0.0),
+]
 
 
 def kinks(light, normals, view):
@@ -59,10 +68,12 @@ def test_derivatives_match_finite_differences(specular, diffuse, value, sigma):
     out = evaluate(light, normals, view, specular, diffuse, value, sigma, (t1, t2))
     h = 1e-5
     for k, t in ((0, t1), (1, t2)):
-        plus = evaluate(unit(light + h * t), normals, view, specular, diffuse, value, sigma,
-                        (t1, t2))
-        minus = evaluate(unit(light - h * t), normals, view, specular, diffuse, value, sigma,
-                         (t1, t2))
+        plus = evaluate(
+            unit(light + h * t), normals, view, specular, diffuse, value, sigma, (t1, t2)
+        )
+        minus = evaluate(
+            unit(light - h * t), normals, view, specular, diffuse, value, sigma, (t1, t2)
+        )
         numeric = (plus - minus) / (2 * h)
         for value_col, deriv_col in ((0, 1 + k), (3, 4 + k)):
             scale = max(np.abs(out[:, deriv_col]).max(), 1e-300)
@@ -70,10 +81,26 @@ def test_derivatives_match_finite_differences(specular, diffuse, value, sigma):
     if specular is not None:  # d s / d log(slot)
         lobe = LOBES[specular]
         slot = lobe.shape.to_slot(value)
-        up = evaluate(light, normals, view, specular, diffuse,
-                      lobe.shape.from_slot(slot * np.exp(h)), sigma, (t1, t2))
-        down = evaluate(light, normals, view, specular, diffuse,
-                        lobe.shape.from_slot(slot * np.exp(-h)), sigma, (t1, t2))
+        up = evaluate(
+            light,
+            normals,
+            view,
+            specular,
+            diffuse,
+            lobe.shape.from_slot(slot * np.exp(h)),
+            sigma,
+            (t1, t2),
+        )
+        down = evaluate(
+            light,
+            normals,
+            view,
+            specular,
+            diffuse,
+            lobe.shape.from_slot(slot * np.exp(-h)),
+            sigma,
+            (t1, t2),
+        )
         numeric = (up[:, 3] - down[:, 3]) / (2 * h)
         scale = np.abs(out[:, 6]).max()
         assert scale > 0
@@ -87,17 +114,21 @@ def test_derivatives_match_finite_differences(specular, diffuse, value, sigma):
 
 def test_oren_nayar_sigma_derivative_and_lambert_limit():
     from photofit.lobes.oren_nayar import value_and_derivatives
+
     light, normals, view = points(50)
     for p in range(50):
-        if kinks(light, normals[p:p + 1], view[p:p + 1])[0] < 1e-3:
+        if kinks(light, normals[p : p + 1], view[p : p + 1])[0] < 1e-3:
             continue
         args = (*light, *normals[p], *view[p], 0.0, 0.0, 0.0, 0.0)
         d, _, _, dsig = value_and_derivatives(*args, 0.3)
-        numeric = (value_and_derivatives(*args, 0.3 + 1e-6)[0]
-                   - value_and_derivatives(*args, 0.3 - 1e-6)[0]) / 2e-6
+        numeric = (
+            value_and_derivatives(*args, 0.3 + 1e-6)[0]
+            - value_and_derivatives(*args, 0.3 - 1e-6)[0]
+        ) / 2e-6
         assert abs(numeric - dsig) <= 1e-6 * max(abs(dsig), 1e-3)
         assert value_and_derivatives(*args, 0.0)[0] == pytest.approx(
-            max(light @ normals[p], 0), abs=1e-15)
+            max(light @ normals[p], 0), abs=1e-15
+        )
 
 
 def test_notes_lobes_are_the_models_formulas():
@@ -112,8 +143,9 @@ def test_fresnel_derivatives():
     c = np.linspace(0.01, 0.99, 97)
     for function, argument in ((dielectric_fresnel, MITSUBA_ETA), (schlick_fresnel, 0.04)):
         slope = np.array([function(x, argument)[1] for x in c])
-        numeric = np.array([(function(x + 1e-6, argument)[0] - function(x - 1e-6, argument)[0])
-                            / 2e-6 for x in c])
+        numeric = np.array(
+            [(function(x + 1e-6, argument)[0] - function(x - 1e-6, argument)[0]) / 2e-6 for x in c]
+        )
         assert np.abs(numeric - slope).max() <= 1e-6 * np.abs(slope).max()
     # at normal incidence both are F0 = ((eta - 1)/(eta + 1))^2
     f0 = ((MITSUBA_ETA - 1) / (MITSUBA_ETA + 1)) ** 2
@@ -136,15 +168,26 @@ def walter(normals, view, light, alpha, distribution):
 
         def g1(c):
             b = c / (alpha * np.sqrt(1 - c**2))
-            return np.where(b < 1.6, (3.535 * b + 2.181 * b**2) / (1 + 2.276 * b + 2.577 * b**2),
-                            1.0)
+            return np.where(
+                b < 1.6, (3.535 * b + 2.181 * b**2) / (1 + 2.276 * b + 2.577 * b**2), 1.0
+            )
+
     cos = half @ light
     t = np.sqrt(1 - (1 - cos**2) / MITSUBA_ETA**2)
-    fresnel = 0.5 * (((cos - MITSUBA_ETA * t) / (cos + MITSUBA_ETA * t)) ** 2
-                     + ((MITSUBA_ETA * cos - t) / (MITSUBA_ETA * cos + t)) ** 2)
+    fresnel = 0.5 * (
+        ((cos - MITSUBA_ETA * t) / (cos + MITSUBA_ETA * t)) ** 2
+        + ((MITSUBA_ETA * cos - t) / (MITSUBA_ETA * cos + t)) ** 2
+    )
     lit = (nl > 0) & (nv > 0)
-    return np.where(lit, d * g1(np.clip(nv, 1e-9, 1)) * g1(np.clip(nl, 1e-9, 1)) * fresnel
-                    / (4 * np.clip(nv, 1e-9, 1)), 0)
+    return np.where(
+        lit,
+        d
+        * g1(np.clip(nv, 1e-9, 1))
+        * g1(np.clip(nl, 1e-9, 1))
+        * fresnel
+        / (4 * np.clip(nv, 1e-9, 1)),
+        0,
+    )
 
 
 @pytest.mark.parametrize("distribution", ["ggx", "beckmann"])
@@ -170,8 +213,9 @@ def hemisphere(count=1200):
     return directions, np.full(len(directions), (1 / count) * (np.pi / count))
 
 
-@pytest.mark.parametrize("name, alpha", [("ggx", 0.1), ("ggx", 0.5), ("beckmann", 0.1),
-                                         ("beckmann", 0.5)])
+@pytest.mark.parametrize(
+    "name, alpha", [("ggx", 0.1), ("ggx", 0.5), ("beckmann", 0.1), ("beckmann", 0.5)]
+)
 def test_microfacet_distributions_are_normalised(name, alpha):
     # the projected microfacet area is the macro surface's: integral of D(n.h) n.h = 1
     directions, weight = hemisphere(1500)
@@ -187,12 +231,22 @@ def test_microfacet_distributions_are_normalised(name, alpha):
     assert np.sum(dist * c * weight) == pytest.approx(1.0, abs=2e-3)
 
 
-ENERGY = [(None, "lambert", 1.0), (None, "coated", 1.0), (None, "oren-nayar", 1.0),
-          ("ggx", "rough-coated", 0.3),
-          ("phong", "lambert", 1.0), ("phong", "lambert", 30.0), ("blinn", "lambert", 1.0),
-          ("blinn", "lambert", 30.0), ("ggx", "lambert", 0.1), ("ggx", "lambert", 1.0),
-          ("beckmann", "lambert", 0.2), ("beckmann", "lambert", 1.0), ("gltf", "lambert", 0.1),
-          ("gltf", "lambert", 1.0)]
+ENERGY = [
+    (None, "lambert", 1.0),
+    (None, "coated", 1.0),
+    (None, "oren-nayar", 1.0),
+    ("ggx", "rough-coated", 0.3),
+    ("phong", "lambert", 1.0),
+    ("phong", "lambert", 30.0),
+    ("blinn", "lambert", 1.0),
+    ("blinn", "lambert", 30.0),
+    ("ggx", "lambert", 0.1),
+    ("ggx", "lambert", 1.0),
+    ("beckmann", "lambert", 0.2),
+    ("beckmann", "lambert", 1.0),
+    ("gltf", "lambert", 0.1),
+    ("gltf", "lambert", 1.0),
+]
 
 
 @pytest.mark.parametrize("specular, diffuse, value", ENERGY)
@@ -233,17 +287,20 @@ def test_layout_and_modes():
 def test_the_registry_is_model_layer():
     import subprocess
     import sys
-    probe = ("import sys, photofit.lobes\n"
-             "print(sorted(m for m in sys.modules if m.startswith(('photofit.io', 'photofit.fit',"
-             " 'photofit.pipeline', 'photofit.report', 'photofit.synth', 'cv2', 'pyrender'))))")
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          check=True)
+
+    probe = (
+        "import sys, photofit.lobes\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('photofit.io', 'photofit.fit',"
+        " 'photofit.pipeline', 'photofit.report', 'photofit.synth', 'cv2', 'pyrender'))))"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"
 
 
 def test_the_stored_rough_transmittance_is_the_integral():
     from photofit.lobes.rough_coated import TABLES
     from photofit.lobes.rough_transmittance import LOG_ALPHA_NODES, MU_NODES, directional_albedo
+
     for d, name in enumerate(("ggx", "beckmann")):
         for i, j in ((0, 5), (32, 40), (64, 63), (47, 10)):
             alpha = np.exp(LOG_ALPHA_NODES[i])

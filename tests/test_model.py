@@ -65,27 +65,41 @@ class TestHandWorked:
 
     def test_lambert_colour(self):
         # C_s {kd cos(alpha) + ka} = (1, .5, .2) * (0.8 * 0.70710678 + 0.1)
-        close(lambert_colour([1, 0.5, 0.2], 0.8, 0.1, [0, S, S], Z),
-              [0.665685424949238, 0.332842712474619, 0.133137084989848])
+        close(
+            lambert_colour([1, 0.5, 0.2], 0.8, 0.1, [0, S, S], Z),
+            [0.665685424949238, 0.332842712474619, 0.133137084989848],
+        )
 
     def test_phong_colour_white_highlight(self):
         # Lambert part as above plus C_white * ks * 1
-        close(phong_colour([1, 0.5, 0.2], 0.8, 0.1, 0.5, 10, [0, S, S], Z, [0, -S, S]),
-              [1.165685424949238, 0.832842712474619, 0.633137084989848])
+        close(
+            phong_colour([1, 0.5, 0.2], 0.8, 0.1, 0.5, 10, [0, S, S], Z, [0, -S, S]),
+            [1.165685424949238, 0.832842712474619, 0.633137084989848],
+        )
 
     def test_surface_tinted_highlight_is_the_gouraud_formula(self):
-        material = Material(kd=0.8, ka=0.1, ks=0.5, shininess=10, surface_colour=[1, 0.5, 0.2],
-                            specular_tint="surface")
-        close(shade(Z, [0, -S, S], material, Light(direction=[0, S, S])),
-              [0.665685424949238 + 0.5, 0.332842712474619 + 0.25, 0.133137084989848 + 0.1])
+        material = Material(
+            kd=0.8,
+            ka=0.1,
+            ks=0.5,
+            shininess=10,
+            surface_colour=[1, 0.5, 0.2],
+            specular_tint="surface",
+        )
+        close(
+            shade(Z, [0, -S, S], material, Light(direction=[0, S, S])),
+            [0.665685424949238 + 0.5, 0.332842712474619 + 0.25, 0.133137084989848 + 0.1],
+        )
 
     def test_separate_light_colours(self):
         # I = I_a ka w + I_i kd (L.N) w + I_i ks (R.V)^n
         material = Material(kd=0.5, ka=0.2, ks=0.3, shininess=4, surface_colour=[0.5, 1, 1])
         light = Light(direction=[0, S, S], colour=[2, 1, 0], ambient=[0.5, 0.5, 0.5])
-        expected = (np.array([0.5, 0.5, 0.5]) * 0.2 * [0.5, 1, 1]
-                    + np.array([2, 1, 0]) * 0.5 * S * [0.5, 1, 1]
-                    + np.array([2, 1, 0]) * 0.3 * 1.0)
+        expected = (
+            np.array([0.5, 0.5, 0.5]) * 0.2 * [0.5, 1, 1]
+            + np.array([2, 1, 0]) * 0.5 * S * [0.5, 1, 1]
+            + np.array([2, 1, 0]) * 0.3 * 1.0
+        )
         close(shade(Z, [0, -S, S], material, light), expected)
 
     def test_light_direction_is_normalised(self):
@@ -148,14 +162,17 @@ class TestNonFinite:
 
 
 class TestValidation:
-    @pytest.mark.parametrize("field, value, message", [
-        ("ks", -0.1, "ks"),
-        ("kd", np.nan, "kd"),
-        ("shininess", 0.5, "shininess"),
-        ("shininess", 5000.0, "shininess"),
-        ("specular_tint", "gold", "specular_tint"),
-        ("surface_colour", [1.0, -1.0, 0.0], "surface_colour"),
-    ])
+    @pytest.mark.parametrize(
+        "field, value, message",
+        [
+            ("ks", -0.1, "ks"),
+            ("kd", np.nan, "kd"),
+            ("shininess", 0.5, "shininess"),
+            ("shininess", 5000.0, "shininess"),
+            ("specular_tint", "gold", "specular_tint"),
+            ("surface_colour", [1.0, -1.0, 0.0], "surface_colour"),
+        ],
+    )
     def test_bad_material(self, field, value, message):
         with pytest.raises(PhotofitError, match=message):
             Material(**{field: value}).validate()

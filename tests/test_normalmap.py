@@ -23,8 +23,9 @@ def sphere_map(size=40):
     return np.where(inside[..., None], np.dstack([x, y, z]), 0.0), inside
 
 
-@pytest.mark.parametrize(("suffix", "tolerance_deg"),
-                         [(".png", 0.005), (".exr", 1e-4), (".npy", 1e-12), (".mat", 1e-12)])
+@pytest.mark.parametrize(
+    ("suffix", "tolerance_deg"), [(".png", 0.005), (".exr", 1e-4), (".npy", 1e-12), (".mat", 1e-12)]
+)
 def test_round_trip(tmp_path, suffix, tolerance_deg):
     normals, inside = sphere_map()
     path = write_normal_map(tmp_path / f"n{suffix}", normals, inside)
@@ -60,8 +61,10 @@ def _one_line_error(call, match):
 def test_bad_maps_get_one_line_errors(tmp_path):
     normals, inside = sphere_map()
     np.save(tmp_path / "ok.npy", normals)
-    _one_line_error(lambda: read_normal_map(tmp_path / "ok.npy", shape=(30, 40)),
-                    r"the map is 40x40 but the image is 40x30")
+    _one_line_error(
+        lambda: read_normal_map(tmp_path / "ok.npy", shape=(30, 40)),
+        r"the map is 40x40 but the image is 40x30",
+    )
     long = normals * 1.2
     np.save(tmp_path / "long.npy", long)
     _one_line_error(lambda: read_normal_map(tmp_path / "long.npy"), "not unit vectors")
@@ -81,10 +84,10 @@ def test_bad_maps_get_one_line_errors(tmp_path):
     (tmp_path / "junk.mat").write_bytes(b"not matlab")
     _one_line_error(lambda: read_normal_map(tmp_path / "junk.mat"), "not a readable MATLAB")
     camera = OrthographicCamera(30, 40, 1.0, 1.0)
-    _one_line_error(lambda: normal_map_surface(normals, camera), "the map is 40x40 but the "
-                                                                 "camera is 30x40")
-    _one_line_error(lambda: normal_map_surface(nan, OrthographicCamera(40, 40, 1.0, 1.0)),
-                    "NaN")
+    _one_line_error(
+        lambda: normal_map_surface(normals, camera), "the map is 40x40 but the camera is 30x40"
+    )
+    _one_line_error(lambda: normal_map_surface(nan, OrthographicCamera(40, 40, 1.0, 1.0)), "NaN")
 
 
 def test_a_sphere_given_as_its_exact_normal_map_fits_like_the_sphere(tmp_path):
@@ -104,8 +107,7 @@ def test_a_sphere_given_as_its_exact_normal_map_fits_like_the_sphere(tmp_path):
     on_map = fit_capture(tmp_path / "capture.png", tone_curve="srgb")
     assert on_sphere and on_map, (on_sphere.message, on_map.message)
     a, b = on_sphere.data, on_map.data
-    assert a["model"] == b["model"] and a["metrics"]["pixels_used"] == \
-        b["metrics"]["pixels_used"]
+    assert a["model"] == b["model"] and a["metrics"]["pixels_used"] == b["metrics"]["pixels_used"]
     np.testing.assert_allclose(b["light"]["direction"], a["light"]["direction"], atol=1e-6)
     for block in ("diffuse_rgb", "ambient_rgb", "specular_rgb"):
         np.testing.assert_allclose(b[block]["value"], a[block]["value"], atol=1e-6)
@@ -130,11 +132,25 @@ def test_fit_normals_on_the_command_line(tmp_path, capsys):
     normals.reshape(-1, 3)[surface.pixels] = surface.normals
     write_normal_map(tmp_path / "n.png", normals)  # 16-bit codes: close, not exact
     out = tmp_path / "fit.json"
-    assert main(["fit", str(SAMPLES / "glossy-sphere.png"), "--normals", str(tmp_path / "n.png"),
-                 "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "fit",
+                str(SAMPLES / "glossy-sphere.png"),
+                "--normals",
+                str(tmp_path / "n.png"),
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     data = json.loads(out.read_text())
-    np.testing.assert_allclose(data["light"]["direction"], np.array([0.303, 0.505, 0.808]) /
-                               np.linalg.norm([0.303, 0.505, 0.808]), atol=2e-4)
+    np.testing.assert_allclose(
+        data["light"]["direction"],
+        np.array([0.303, 0.505, 0.808]) / np.linalg.norm([0.303, 0.505, 0.808]),
+        atol=2e-4,
+    )
     assert data["shininess"]["value"] == pytest.approx(40, rel=0.01)
     assert data["capture"]["normals"] == "n.png"
     # its report, as the sphere fit's: the map's own mesh re-rendered in the three modes
@@ -142,19 +158,52 @@ def test_fit_normals_on_the_command_line(tmp_path, capsys):
     page = (tmp_path / "fit_report.html").read_text()
     assert f"wrote {tmp_path / 'fit_report.html'}" in printed
     assert page.count("data:image/png;base64,") >= 3 and "normals" in page
-    assert main(["report", str(SAMPLES / "glossy-sphere.png"), str(out), "--normals",
-                 str(tmp_path / "n.png"), "-o", str(tmp_path / "again.html")]) == 0
+    assert (
+        main(
+            [
+                "report",
+                str(SAMPLES / "glossy-sphere.png"),
+                str(out),
+                "--normals",
+                str(tmp_path / "n.png"),
+                "-o",
+                str(tmp_path / "again.html"),
+            ]
+        )
+        == 0
+    )
     phong = [line for line in capsys.readouterr().out.splitlines() if "phong" in line]
     assert phong and float(phong[0].split("PSNR")[1].split("dB")[0]) > 30, phong
-    assert main(["report", str(SAMPLES / "glossy-sphere.png"), str(out), "-o",
-                 str(tmp_path / "no.html")]) == 2  # the map is needed: not the sidecar's sphere
+    assert (
+        main(
+            [
+                "report",
+                str(SAMPLES / "glossy-sphere.png"),
+                str(out),
+                "-o",
+                str(tmp_path / "no.html"),
+            ]
+        )
+        == 2
+    )  # the map is needed: not the sidecar's sphere
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "normal map 'n.png'" in err, err
     assert not (tmp_path / "no.html").exists()
     small = tmp_path / "small.npy"
     np.save(small, normals[:100, :100])
-    assert main(["fit", str(SAMPLES / "glossy-sphere.png"), "--normals", str(small),
-                 "-o", str(tmp_path / "x.json")]) == 2
+    assert (
+        main(
+            [
+                "fit",
+                str(SAMPLES / "glossy-sphere.png"),
+                "--normals",
+                str(small),
+                "-o",
+                str(tmp_path / "x.json"),
+            ]
+        )
+        == 2
+    )
     assert "the map is 100x100 but the image is 256x256" in capsys.readouterr().err
 
 

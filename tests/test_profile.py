@@ -12,8 +12,14 @@ from photofit.calibrate.vignetting import Vignetting
 from photofit.io.profile import read_profile, write_profile
 from photofit.synth.sensor import Sensor, vignetting_gain
 
-SENSOR = Sensor(vignetting=0.3, full_well=20000.0, read_noise=2.0, black_level=0.03,
-                tone_curve="srgb", bit_depth=16)
+SENSOR = Sensor(
+    vignetting=0.3,
+    full_well=20000.0,
+    read_noise=2.0,
+    black_level=0.03,
+    tone_curve="srgb",
+    bit_depth=16,
+)
 
 
 def frames(shape=(96, 128)):
@@ -31,8 +37,12 @@ def test_profile_undoes_the_sensor():
     assert profile.image_size == (128, 96)
     height, width = 96, 128
     radiance = np.repeat(np.linspace(0.05, 0.9, width)[None, :, None], height, 0) * np.ones(3)
-    stored = Sensor(vignetting=0.3, black_level=0.03, tone_curve="srgb",
-                    bit_depth=16).capture(radiance, None) / 65535.0
+    stored = (
+        Sensor(vignetting=0.3, black_level=0.03, tone_curve="srgb", bit_depth=16).capture(
+            radiance, None
+        )
+        / 65535.0
+    )
     linear, clipped = profile.apply(stored)
     assert not clipped.any()
     # the flat field's brightness stays in the gain: compare up to one scale
@@ -43,8 +53,9 @@ def test_profile_undoes_the_sensor():
 
 def test_profile_json_round_trip(tmp_path):
     flat, dark = frames()
-    profile = make_profile("gamma", gamma=2.2, flat=flat, dark=dark, bit_depth=16,
-                           inputs={"flat": "flat.png"})
+    profile = make_profile(
+        "gamma", gamma=2.2, flat=flat, dark=dark, bit_depth=16, inputs={"flat": "flat.png"}
+    )
     path = tmp_path / "camera.json"
     write_profile(path, profile)
     again = read_profile(path)
@@ -55,23 +66,28 @@ def test_profile_json_round_trip(tmp_path):
         write_profile(path, profile)
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"schema": "photofit.capture"}, "schema: expected 'photofit.calibration'"),
-    ({"schema_version": 7}, "schema_version: 7 is not supported"),
-    ({"tone": {"curve": "sepia"}}, "tone.curve: expected one of"),
-    ({"tone": {"curve": "gamma", "gamma": -1}}, "tone.gamma"),
-    ({"black_level": [0, 0]}, "black_level: expected 3 finite numbers"),
-    ({"saturation_level": 2}, "saturation_level"),
-    ({"image_size": None}, "image_size: needed with vignetting"),
-    ({"vignetting": {"centre_px": [1, 2], "coefficients": [0, 0]}}, "vignetting.coefficients"),
-    ({"surprise": 1}, "unknown field 'surprise'"),
-    ({"black_level": [5, 0, 0]}, "black_level: expected values in"),
-    ({"light": {"intensity": [0, 1, 1]}}, "light.intensity: expected values > 0"),
-    ({"light": {"direction": [0, 0, 2]}}, "light.direction: expected a unit vector"),
-    ({"vignetting": {"centre_px": [24, 16], "coefficients": [-2, 0, 0]}},
-     "vignetting.coefficients: the gain is not positive"),
-    ({"colour": {"gains": [1, 1]}}, "colour: "),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"schema": "photofit.capture"}, "schema: expected 'photofit.calibration'"),
+        ({"schema_version": 7}, "schema_version: 7 is not supported"),
+        ({"tone": {"curve": "sepia"}}, "tone.curve: expected one of"),
+        ({"tone": {"curve": "gamma", "gamma": -1}}, "tone.gamma"),
+        ({"black_level": [0, 0]}, "black_level: expected 3 finite numbers"),
+        ({"saturation_level": 2}, "saturation_level"),
+        ({"image_size": None}, "image_size: needed with vignetting"),
+        ({"vignetting": {"centre_px": [1, 2], "coefficients": [0, 0]}}, "vignetting.coefficients"),
+        ({"surprise": 1}, "unknown field 'surprise'"),
+        ({"black_level": [5, 0, 0]}, "black_level: expected values in"),
+        ({"light": {"intensity": [0, 1, 1]}}, "light.intensity: expected values > 0"),
+        ({"light": {"direction": [0, 0, 2]}}, "light.direction: expected a unit vector"),
+        (
+            {"vignetting": {"centre_px": [24, 16], "coefficients": [-2, 0, 0]}},
+            "vignetting.coefficients: the gain is not positive",
+        ),
+        ({"colour": {"gains": [1, 1]}}, "colour: "),
+    ],
+)
 def test_bad_profiles_are_refused(tmp_path, change, message):
     flat, dark = frames((32, 48))
     data = make_profile("srgb", flat=flat, dark=dark, bit_depth=16).to_dict()
@@ -84,10 +100,12 @@ def test_bad_profiles_are_refused(tmp_path, change, message):
 
 
 def test_a_profile_refuses_images_of_another_size():
-    profile = CalibrationProfile(image_size=(64, 48),
-                                 vignetting=Vignetting((32.0, 24.0), (-0.3, 0.0, 0.0), 0.0))
-    with pytest.raises(PhotofitError, match="image is 40x30 but the calibration profile was "
-                                            "made for 64x48"):
+    profile = CalibrationProfile(
+        image_size=(64, 48), vignetting=Vignetting((32.0, 24.0), (-0.3, 0.0, 0.0), 0.0)
+    )
+    with pytest.raises(
+        PhotofitError, match="image is 40x30 but the calibration profile was made for 64x48"
+    ):
         profile.apply(np.zeros((30, 40, 3)), where="shot.png")
 
 
@@ -115,19 +133,30 @@ def test_gamma_from_the_chart_within_one_percent(gamma):
     from photofit.synth.capture import synthesize
     from photofit.synth.scene import sphere_scene
 
-    scene = sphere_scene(Material(ks=0.3), Light(direction=[0.3, 0.5, 0.8], ambient=[0.05] * 3),
-                         512, 512, margin=2.0)
-    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=4000.0,
-                    read_noise=4.0, black_level=0.02, tone_curve="gamma", gamma=gamma,
-                    bit_depth=8, jpeg_quality=92)
+    scene = sphere_scene(
+        Material(ks=0.3), Light(direction=[0.3, 0.5, 0.8], ambient=[0.05] * 3), 512, 512, margin=2.0
+    )
+    sensor = Sensor(
+        exposure=0.9,
+        gains=(1.12, 1.0, 0.88),
+        vignetting=0.3,
+        full_well=4000.0,
+        read_noise=4.0,
+        black_level=0.02,
+        tone_curve="gamma",
+        gamma=gamma,
+        bit_depth=8,
+        jpeg_quality=92,
+    )
     capture = synthesize(scene, sensor, "scanline", seed=2, chart=True, flat_field=True)
 
     def stored(pixels):
         _, data = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
         return cv2.imdecode(data, cv2.IMREAD_UNCHANGED)[..., ::-1] / 255.0
 
-    profile = make_profile("gamma", chart=stored(capture.pixels),
-                           flat=stored(capture.extras["flat"]), bit_depth=8)
+    profile = make_profile(
+        "gamma", chart=stored(capture.pixels), flat=stored(capture.extras["flat"]), bit_depth=8
+    )
     print("gamma", gamma, "->", profile.tone["gamma"], "black", profile.black_level)
     assert profile.tone["gamma"] == pytest.approx(gamma, rel=0.01)
     assert profile.black_level == pytest.approx((0.02,) * 3, abs=0.003)
@@ -146,16 +175,28 @@ def test_calibrate_command_reads_a_bracket_from_a_sidecar_or_exif(tmp_path):
     from photofit.synth.capture import synthesize, write_capture
     from photofit.synth.scene import sphere_scene
 
-    sensor = Sensor(full_well=8000.0, read_noise=3.0, black_level=0.02, tone_curve="gamma",
-                    gamma=2.4, bit_depth=8, jpeg_quality=95)
+    sensor = Sensor(
+        full_well=8000.0,
+        read_noise=3.0,
+        black_level=0.02,
+        tone_curve="gamma",
+        gamma=2.4,
+        bit_depth=8,
+        jpeg_quality=95,
+    )
     scene = sphere_scene(Material(ks=0.3), Light(direction=[0.3, 0.5, 0.8]), 256, 256)
     capture = synthesize(scene, sensor, "scanline", seed=3, bracket=(-3, -2, -1, 1))
     write_capture(capture, str(tmp_path / "cal"))
     photofit = str(Path(sys.executable).with_name("photofit"))
 
     def calibrate(*args):
-        done = subprocess.run([photofit, "calibrate", *args], cwd=tmp_path, capture_output=True,
-                              text=True, timeout=300)
+        done = subprocess.run(
+            [photofit, "calibrate", *args],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert done.returncode == 0, done.stderr
         return read_profile(tmp_path / args[-1])
 
@@ -165,16 +206,22 @@ def test_calibrate_command_reads_a_bracket_from_a_sidecar_or_exif(tmp_path):
     assert from_sidecar.black_level == pytest.approx((0.02,) * 3, abs=2e-3)
     assert from_sidecar.inputs["exposure_times"] == [0.125, 0.25, 0.5, 1.0, 2.0]
     names = []
-    for stops, name in ((-3, "cal_ev-3.jpg"), (-2, "cal_ev-2.jpg"), (-1, "cal_ev-1.jpg"),
-                        (0, "cal.jpg"), (1, "cal_ev+1.jpg")):
+    for stops, name in (
+        (-3, "cal_ev-3.jpg"),
+        (-2, "cal_ev-2.jpg"),
+        (-1, "cal_ev-1.jpg"),
+        (0, "cal.jpg"),
+        (1, "cal_ev+1.jpg"),
+    ):
         exif = Image.Exif()
         exif[0x829A] = 2.0**stops / 100  # ExposureTime, seconds
         with Image.open(tmp_path / name) as frame:
             frame.save(tmp_path / f"exif{stops}.jpg", exif=exif, quality=100)
         names.append(f"exif{stops}.jpg")
     from_exif = calibrate("--bracket", *names, "--tone-curve", "gamma", "-o", "b.json")
-    assert from_exif.inputs["exposure_times"] == pytest.approx([2.0**s / 100
-                                                                for s in (-3, -2, -1, 0, 1)])
+    assert from_exif.inputs["exposure_times"] == pytest.approx(
+        [2.0**s / 100 for s in (-3, -2, -1, 0, 1)]
+    )
     assert from_exif.tone["gamma"] == pytest.approx(2.4, rel=0.01)
     response = calibrate("--bracket", "cal.json", "-o", "c.json")
     assert response.tone["curve"] == "response"
@@ -187,8 +234,9 @@ def test_a_two_frame_bracket_gives_a_curve_without_a_stability_check():
     says so instead of refusing the bracket."""
     from dataclasses import replace
 
-    sensor = Sensor(full_well=4000.0, read_noise=4.0, black_level=0.02, tone_curve="response",
-                    bit_depth=8)
+    sensor = Sensor(
+        full_well=4000.0, read_noise=4.0, black_level=0.02, tone_curve="response", bit_depth=8
+    )
     across = 10.0 ** (-3.0 + 3.0 * np.linspace(0.0, 1.0, 128))
     radiance = np.stack([across, 0.8 * across, 0.6 * across], -1)[None].repeat(64, 0)
     rng = np.random.default_rng(0)
@@ -203,8 +251,12 @@ def test_a_frame_that_is_not_flat_is_refused_as_a_flat_field():
     from photofit.synth.capture import synthesize
     from photofit.synth.scene import sphere_scene
 
-    sphere = synthesize(sphere_scene(Material(), Light(), 64, 64), Sensor(bit_depth=16),
-                        "scanline").pixels / 65535.0
+    sphere = (
+        synthesize(
+            sphere_scene(Material(), Light(), 64, 64), Sensor(bit_depth=16), "scanline"
+        ).pixels
+        / 65535.0
+    )
     with pytest.raises(PhotofitError, match="flat field: the radial vignetting model leaves"):
         make_profile("linear", flat=sphere, bit_depth=16)
 

@@ -11,14 +11,23 @@ from photofit.mesh import icosphere
 from photofit.model import Light, Material, normalize, shade
 from photofit.raster import FrameBuffers, project_mesh, rasterize, render
 
-FAST = settings(max_examples=25, deadline=None, derandomize=True,
-                suppress_health_check=[HealthCheck.too_slow])
-unit = st.tuples(*[st.floats(-1, 1)] * 3).filter(lambda v: 0.1 < np.linalg.norm(v)).map(
-    lambda v: np.array(v) / np.linalg.norm(v))
+FAST = settings(
+    max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
+unit = (
+    st.tuples(*[st.floats(-1, 1)] * 3)
+    .filter(lambda v: 0.1 < np.linalg.norm(v))
+    .map(lambda v: np.array(v) / np.linalg.norm(v))
+)
 facing = unit.filter(lambda v: v[2] > 0.35)  # lights the camera-facing half well enough
-material = st.builds(Material, kd=st.floats(0.05, 1), ka=st.floats(0.0, 0.5),
-                     ks=st.floats(0.05, 1), shininess=st.floats(2, 200),
-                     surface_colour=st.tuples(*[st.floats(0.1, 1)] * 3).map(np.array))
+material = st.builds(
+    Material,
+    kd=st.floats(0.05, 1),
+    ka=st.floats(0.0, 0.5),
+    ks=st.floats(0.05, 1),
+    shininess=st.floats(2, 200),
+    surface_colour=st.tuples(*[st.floats(0.1, 1)] * 3).map(np.array),
+)
 
 
 @FAST
@@ -56,12 +65,20 @@ def exact_values(mat, light):
 
 @settings(FAST, max_examples=80)
 @given(light=facing, mat=material)
-@example(light=np.array([1.0, 1.0, 5.0]) / np.sqrt(27.0),  # found by a random run once
-         mat=Material(kd=0.125, ka=0.0, ks=1.0, shininess=2.0,
-                      surface_colour=np.array([1.0, 0.5, 0.125])))
+@example(
+    light=np.array([1.0, 1.0, 5.0]) / np.sqrt(27.0),  # found by a random run once
+    mat=Material(
+        kd=0.125, ka=0.0, ks=1.0, shininess=2.0, surface_colour=np.array([1.0, 0.5, 0.125])
+    ),
+)
 def test_exact_model_data_the_intervals_contain_the_truth(light, mat):
-    result = fit_surface(exact_values(mat, Light(direction=light)), SURFACE.normals,
-                         SURFACE.view, model="phong", robust=False)
+    result = fit_surface(
+        exact_values(mat, Light(direction=light)),
+        SURFACE.normals,
+        SURFACE.view,
+        model="phong",
+        robust=False,
+    )
     if not result:  # a failure with a reason is allowed; a confident wrong answer is not
         assert result.message
         return
@@ -82,8 +99,9 @@ def test_rotating_the_scene_rotates_the_fitted_light(light, mat, axis, angle):
     rotation = Rotation.from_rotvec(np.radians(angle) * axis).as_matrix()
     values = exact_values(mat, Light(direction=light))
     first = fit_surface(values, SURFACE.normals, SURFACE.view, model="phong", robust=False)
-    turned = fit_surface(values, SURFACE.normals @ rotation.T, SURFACE.view @ rotation.T,
-                         model="phong", robust=False)
+    turned = fit_surface(
+        values, SURFACE.normals @ rotation.T, SURFACE.view @ rotation.T, model="phong", robust=False
+    )
     # the same data turned: a fit that holds must hold turned (a failure with a reason is
     # test_exact_model_data_...'s case; hypothesis refuses a run where it always fails)
     assume(first)
@@ -101,8 +119,11 @@ def test_scaling_the_image_scales_the_diffuse_coefficients(light, scale):
     base = fit_surface(values, SURFACE.normals, SURFACE.view, model="lambert")
     scaled = fit_surface(values * scale, SURFACE.normals, SURFACE.view, model="lambert")
     assert base and scaled
-    np.testing.assert_allclose(scaled.data["diffuse_rgb"]["value"],
-                               scale * np.array(base.data["diffuse_rgb"]["value"]), rtol=1e-6)
+    np.testing.assert_allclose(
+        scaled.data["diffuse_rgb"]["value"],
+        scale * np.array(base.data["diffuse_rgb"]["value"]),
+        rtol=1e-6,
+    )
 
 
 def test_normalize_is_idempotent():
@@ -118,13 +139,17 @@ def _other_data(kind, mat, light, offset, noise, seed):
     if kind == "lambert":
         mat = Material(kd=mat.kd, ka=mat.ka, ks=0.0, surface_colour=mat.surface_colour)
     if kind == "black shadows":
-        mat = Material(kd=mat.kd, ka=0.0, ks=mat.ks, shininess=mat.shininess,
-                       surface_colour=mat.surface_colour)
+        mat = Material(
+            kd=mat.kd, ka=0.0, ks=mat.ks, shininess=mat.shininess, surface_colour=mat.surface_colour
+        )
     if kind == "blinn":
         d = diffuse_factor(light, SURFACE.normals)
         s = specular_factor(light, SURFACE.normals, SURFACE.view, mat.shininess, lobe="blinn")
-        values = (np.outer(d, mat.kd * mat.surface_colour) + mat.ka * mat.surface_colour
-                  + mat.ks * s[:, None])
+        values = (
+            np.outer(d, mat.kd * mat.surface_colour)
+            + mat.ka * mat.surface_colour
+            + mat.ks * s[:, None]
+        )
     else:
         values = exact_values(mat, Light(direction=light))
     rng = np.random.default_rng(seed)
@@ -132,17 +157,30 @@ def _other_data(kind, mat, light, offset, noise, seed):
 
 
 @settings(FAST, max_examples=60)
-@given(kind=st.sampled_from(["phong", "lambert", "black shadows", "blinn"]), light=unit.filter(
-    lambda v: v[2] > -0.3), mat=material, offset=st.sampled_from([0.0, 0.0, 0.05]),
-    noise=st.sampled_from([0.0, 0.01]), seed=st.integers(0, 2**16),
+@given(
+    kind=st.sampled_from(["phong", "lambert", "black shadows", "blinn"]),
+    light=unit.filter(lambda v: v[2] > -0.3),
+    mat=material,
+    offset=st.sampled_from([0.0, 0.0, 0.05]),
+    noise=st.sampled_from([0.0, 0.01]),
+    seed=st.integers(0, 2**16),
     model=st.sampled_from(["auto", "lambert", "phong", "blinn"]),
-    vignetting=st.sampled_from([None, 0.0, 0.3]))
+    vignetting=st.sampled_from([None, 0.0, 0.3]),
+)
 # nothing lit above a 0.05 offset: the fit fails, and must not warn from a singular covariance
-@example(kind="lambert", light=np.array([0.0, 1.0, 0.0]),
-         mat=Material(kd=0.5, ka=0.0, ks=1.0, shininess=2.0, surface_colour=[0.125] * 3),
-         offset=0.05, noise=0.0, seed=0, model="auto", vignetting=0.0)
-def test_no_fitted_coefficient_is_ever_negative(kind, light, mat, offset, noise, seed, model,
-                                                vignetting):
+@example(
+    kind="lambert",
+    light=np.array([0.0, 1.0, 0.0]),
+    mat=Material(kd=0.5, ka=0.0, ks=1.0, shininess=2.0, surface_colour=[0.125] * 3),
+    offset=0.05,
+    noise=0.0,
+    seed=0,
+    model="auto",
+    vignetting=0.0,
+)
+def test_no_fitted_coefficient_is_ever_negative(
+    kind, light, mat, offset, noise, seed, model, vignetting
+):
     """kd, ka, ks >= 0 over random captures, the notes' model's and others', whatever model is
     fitted, with and without a vignetting (the fit's gain profiled: photofit.fit.gain); a
     coefficient at 0 is marked at its bound with an interval from 0."""
@@ -165,8 +203,9 @@ def test_no_fitted_coefficient_is_ever_negative(kind, light, mat, offset, noise,
             continue
         block = data[key]
         assert min(block["value"]) >= 0.0, (key, block["value"])
-        for value, bound, (low, _) in zip(block["value"], block.get("at_bound", [None] * 3),
-                                          block["ci95"], strict=True):
+        for value, bound, (low, _) in zip(
+            block["value"], block.get("at_bound", [None] * 3), block["ci95"], strict=True
+        ):
             assert (bound == "lower") == (value == 0.0) and (bound != "lower" or low == 0.0)
     coefficients = data["coefficients"]
     assert coefficients["kd"] >= 0 and coefficients["ka"] >= 0 and coefficients.get("ks", 0) >= 0

@@ -34,8 +34,9 @@ def test_phong_shading_matches_the_exact_sphere(fine_sphere, projection):
     view = camera.view_dirs(point)
     reference = shade(np.where(hit[..., None], normal, 0.0), view, GLOSSY, LIGHT)
     inside = hit & rendering.mask & (margin_px > 2.0)  # silhouette pixels excluded
-    assert inside.sum() > 0.6 * np.pi * (size / 2.2) ** 2 * (0.7 if projection != "orthographic"
-                                                             else 1.0)
+    assert inside.sum() > 0.6 * np.pi * (size / 2.2) ** 2 * (
+        0.7 if projection != "orthographic" else 1.0
+    )
     value = psnr(reference[inside], rendering.image[inside])
     assert value >= 50.0, f"PSNR {value:.1f} dB"
     # and the silhouettes agree up to the facets' sagitta (well under a pixel here)
@@ -111,14 +112,15 @@ def test_closed_mesh_covers_each_pixel_exactly_once_per_layer():
 def test_edges_through_pixel_centres_are_not_drawn_twice():
     """A double-sided grid whose vertices (and so all edges) lie exactly on pixel centres."""
     n = 12
-    ys, xs = np.mgrid[0:n + 1, 0:n + 1]
+    ys, xs = np.mgrid[0 : n + 1, 0 : n + 1]
     # one world unit per pixel; the camera's pixel centres sit at x = col + 0.5 - cx
     camera = OrthographicCamera(40, 40, 1.0, 1.0, cx=0.0, cy=0.0)
     vertices = np.stack([xs + 3.5, -(ys + 5.5), np.full(xs.shape, -1.0)], -1).reshape(-1, 3)
     index = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
     a, b, c, d = index[:-1, :-1], index[:-1, 1:], index[1:, :-1], index[1:, 1:]
-    front = np.concatenate([np.stack([a, c, b], -1).reshape(-1, 3),
-                            np.stack([b, c, d], -1).reshape(-1, 3)])
+    front = np.concatenate(
+        [np.stack([a, c, b], -1).reshape(-1, 3), np.stack([b, c, d], -1).reshape(-1, 3)]
+    )
     faces = np.concatenate([front, front[:, ::-1]])  # the back layer: same triangles reversed
     mesh = TriangleMesh(vertices, faces)
     for cull in ("back", "front"):
@@ -126,14 +128,16 @@ def test_edges_through_pixel_centres_are_not_drawn_twice():
         assert counts.max() == 1, cull
         # top-left rule: the n x n pixels whose centres lie in [x0, x1) x [y0, y1)
         assert counts.sum() == n * n, cull
-        assert counts[5:5 + n, 3:3 + n].min() == 1
+        assert counts[5 : 5 + n, 3 : 3 + n].min() == 1
 
 
 def test_z_buffer_keeps_the_nearest_surface():
     near = icosphere(4, radius=0.5, centre=(0.2, 0.0, 1.6))
     far = icosphere(4, radius=1.0)
-    both = TriangleMesh(np.vstack([near.vertices, far.vertices]),
-                        np.vstack([near.faces, far.faces + len(near.vertices)]))
+    both = TriangleMesh(
+        np.vstack([near.vertices, far.vertices]),
+        np.vstack([near.faces, far.faces + len(near.vertices)]),
+    )
     camera = OrthographicCamera.fit_extent(128, 128, 1.2, pose=look_at([0, 0, 4.0]))
     fragments = rasterize(project_mesh(both, camera), camera)
     hit_near, _, point_near, margin_near = analytic_sphere(camera, (0.2, 0.0, 1.6), 0.5)
@@ -163,8 +167,9 @@ def test_perspective_correct_interpolation_on_a_tilted_plane():
     exact = rays * t[:, None]
     assert len(exact) > 500
     np.testing.assert_allclose(geometry.position, exact, atol=2e-5 * np.abs(exact).max())
-    np.testing.assert_allclose(fragments.depth.reshape(-1)[geometry.pixels], -exact[:, 2],
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        fragments.depth.reshape(-1)[geometry.pixels], -exact[:, 2], rtol=1e-9
+    )
 
 
 def test_caller_owned_buffers_are_reused_without_state_leaking():

@@ -11,8 +11,10 @@ from photofit.synth.dng import DNG_BLACK, DNG_WHITE, mosaic, write_dng
 
 def smooth_values(height=64, width=96):
     rows, cols = np.mgrid[0:height, 0:width]
-    return np.stack([0.1 + 0.8 * cols / width, 0.5 + 0.2 * np.sin(rows / 9.0),
-                     0.05 + 0.9 * rows / height], axis=-1)
+    return np.stack(
+        [0.1 + 0.8 * cols / width, 0.5 + 0.2 * np.sin(rows / 9.0), 0.05 + 0.9 * rows / height],
+        axis=-1,
+    )
 
 
 def test_mosaic_keeps_the_rggb_channel():
@@ -73,18 +75,42 @@ def test_raw_captures_calibrate_and_fit(tmp_path):
 
     material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
     light = Light(direction=[0.3, 0.5, 0.8], ambient=[0.05] * 3)
-    sensor = Sensor(exposure=0.7, gains=(1.12, 1.0, 0.88), vignetting=0.3, full_well=8000.0,
-                    read_noise=4.0, black_level=0.02,
-                    colour_matrix=((0.8, 0.15, 0.05), (0.1, 0.8, 0.1), (0.05, 0.2, 0.75)))
+    sensor = Sensor(
+        exposure=0.7,
+        gains=(1.12, 1.0, 0.88),
+        vignetting=0.3,
+        full_well=8000.0,
+        read_noise=4.0,
+        black_level=0.02,
+        colour_matrix=((0.8, 0.15, 0.05), (0.1, 0.8, 0.1), (0.05, 0.2, 0.75)),
+    )
     scene = sphere_scene(material, light, 320, 320, margin=2.0)
-    write_capture(synthesize(scene, sensor, "scanline", seed=1, chart=True, flat_field=True,
-                             dark_frame=True), str(tmp_path / "cal"), raw=True)
+    write_capture(
+        synthesize(scene, sensor, "scanline", seed=1, chart=True, flat_field=True, dark_frame=True),
+        str(tmp_path / "cal"),
+        raw=True,
+    )
     write_capture(synthesize(scene, sensor, "scanline", seed=2), str(tmp_path / "shot"), raw=True)
     assert (tmp_path / "cal.dng").is_file() and (tmp_path / "cal_flat.dng").is_file()
     photofit = str(Path(sys.executable).with_name("photofit"))
-    made = subprocess.run([photofit, "calibrate", "--dark", "cal_dark.dng", "--flat",
-                           "cal_flat.dng", "--chart", "cal.dng", "-o", "raw.json"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300)
+    made = subprocess.run(
+        [
+            photofit,
+            "calibrate",
+            "--dark",
+            "cal_dark.dng",
+            "--flat",
+            "cal_flat.dng",
+            "--chart",
+            "cal.dng",
+            "-o",
+            "raw.json",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert made.returncode == 0, made.stderr
     profile = read_profile(tmp_path / "raw.json")
     assert profile.tone["curve"] == "linear"
@@ -95,8 +121,9 @@ def test_raw_captures_calibrate_and_fit(tmp_path):
     result = fit_capture(tmp_path / "shot.dng", model="phong", profile=profile)
     assert result, result.message
     data = result.data
-    angle = np.degrees(np.arccos(np.clip(np.dot(data["light"]["direction"], light.direction),
-                                         -1, 1)))
+    angle = np.degrees(
+        np.arccos(np.clip(np.dot(data["light"]["direction"], light.direction), -1, 1))
+    )
     scale = sensor.exposure * sensor.gains[1]
     kd = np.array(data["diffuse_rgb"]["value"]) / (scale * material.kd * material.surface_colour)
     print("RAW: ΔE2000", delta_e, "light error", angle, "kd", kd)

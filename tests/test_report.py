@@ -74,11 +74,14 @@ def test_products_shade_as_the_material_they_come_from():
     from photofit.raster import render
 
     scene = sphere_scene(MATERIAL, LIGHT, 96, 96, subdivisions=2)
-    data = {"model": "phong", "light": {"direction": LIGHT.direction.tolist()},
-            "diffuse_rgb": {"value": (MATERIAL.kd * MATERIAL.surface_colour).tolist()},
-            "ambient_rgb": {"value": (MATERIAL.ka * MATERIAL.surface_colour).tolist()},
-            "specular_rgb": {"value": [MATERIAL.ks] * 3},
-            "shininess": {"value": MATERIAL.shininess}}
+    data = {
+        "model": "phong",
+        "light": {"direction": LIGHT.direction.tolist()},
+        "diffuse_rgb": {"value": (MATERIAL.kd * MATERIAL.surface_colour).tolist()},
+        "ambient_rgb": {"value": (MATERIAL.ka * MATERIAL.surface_colour).tolist()},
+        "specular_rgb": {"value": [MATERIAL.ks] * 3},
+        "shininess": {"value": MATERIAL.shininess},
+    }
     images, mask = rerender_modes(data, scene.mesh, scene.camera)
     for mode, image in images.items():
         expected = render(scene.mesh, scene.camera, MATERIAL, LIGHT, mode)
@@ -148,8 +151,11 @@ def test_report_metrics_follow_the_notes(report):
         assert 0 < values["ssim"] <= 1
     assert m["phong"]["psnr_db"] > m["gouraud"]["psnr_db"] > m["flat"]["psnr_db"]
     assert m["phong"]["ssim"] > m["gouraud"]["ssim"] > m["flat"]["ssim"]
-    assert (m["phong"]["delta_e2000_mean"] < m["gouraud"]["delta_e2000_mean"]
-            < m["flat"]["delta_e2000_mean"])
+    assert (
+        m["phong"]["delta_e2000_mean"]
+        < m["gouraud"]["delta_e2000_mean"]
+        < m["flat"]["delta_e2000_mean"]
+    )
     assert m["phong"]["highlight_rmse"] < 0.5 * m["gouraud"]["highlight_rmse"]
     # measured: flat 37.60, Gouraud 39.90, Phong 42.54 dB; Phong is limited by the 8-bit noise
     # (highlight RMSE: Gouraud 0.0277, Phong 0.0099)
@@ -162,8 +168,10 @@ def test_report_metrics_follow_the_notes(report):
 
 def test_a_fine_tessellation_brings_the_modes_together(capture, fitted, report):
     fine = build_report(capture, fitted, subdivisions=5)
-    spread = {name: r.metrics["phong"]["psnr_db"] - r.metrics["flat"]["psnr_db"]
-              for name, r in (("coarse", report), ("fine", fine))}
+    spread = {
+        name: r.metrics["phong"]["psnr_db"] - r.metrics["flat"]["psnr_db"]
+        for name, r in (("coarse", report), ("fine", fine))
+    }
     assert spread["fine"] < 0.5 * spread["coarse"]
 
 
@@ -195,14 +203,31 @@ def test_page_is_self_contained(page, report, fitted):
 
     text = page.read_text(encoding="utf-8")
     markup = DATA_URI.sub("<img>", text)
-    for outside in ("http:", "https:", "//", "<script", "<link", "url(", "@import", "<iframe",
-                    "file:"):
+    for outside in (
+        "http:",
+        "https:",
+        "//",
+        "<script",
+        "<link",
+        "url(",
+        "@import",
+        "<iframe",
+        "file:",
+    ):
         assert outside not in markup, outside
     assert re.findall(r'src="([^"]{0,22})', text) == ["data:image/png;base64,"] * 3
     images = [Image.open(io.BytesIO(base64.b64decode(b))) for b in DATA_URI.findall(text)]
     assert [im.size[0] > 100 for im in images] == [True] * 3
-    for needle in ("flat", "Gouraud", "Phong", "icosphere, 3 subdivisions", "1,280 faces",
-                   "95% interval", "SSIM", "ΔE2000"):
+    for needle in (
+        "flat",
+        "Gouraud",
+        "Phong",
+        "icosphere, 3 subdivisions",
+        "1,280 faces",
+        "95% interval",
+        "SSIM",
+        "ΔE2000",
+    ):
         assert needle in text, needle
     assert f"{report.metrics['phong']['psnr_db']:.2f}" in text
     assert fitted.message.replace(",", "") in text.replace(",", "")
@@ -212,30 +237,43 @@ def _probe(page, tmp_path):
     """Open a copy of the page with a probe script in headless Chromium; each image's
     (complete, naturalWidth), read back from the DOM after the load event."""
     probe = tmp_path / "probe.html"
-    script = ("<img id=broken src='data:image/png;base64,AAAA'><script>"
-              "window.addEventListener('load', () => document.body.setAttribute('data-widths',"
-              " JSON.stringify(Array.from(document.images, i => [i.complete, i.naturalWidth]))))"
-              "</script></body>")
-    probe.write_text(page.read_text(encoding="utf-8").replace("</body>", script),
-                     encoding="utf-8")
-    result = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                             "--disable-dev-shm-usage", f"--user-data-dir={tmp_path / 'profile'}",
-                             "--dump-dom", probe.as_uri()],
-                            capture_output=True, text=True, timeout=120)
+    script = (
+        "<img id=broken src='data:image/png;base64,AAAA'><script>"
+        "window.addEventListener('load', () => document.body.setAttribute('data-widths',"
+        " JSON.stringify(Array.from(document.images, i => [i.complete, i.naturalWidth]))))"
+        "</script></body>"
+    )
+    probe.write_text(page.read_text(encoding="utf-8").replace("</body>", script), encoding="utf-8")
+    result = subprocess.run(
+        [
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-dev-shm-usage",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--dump-dom",
+            probe.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     found = re.search(r'data-widths="([^"]*)"', result.stdout)
     assert found, result.stderr[-2000:]
     return json.loads(found.group(1).replace("&quot;", '"'))
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
-                    "(make test installs it: make test-deps)")
+@pytest.mark.skipif(
+    CHROMIUM is None,
+    reason="Debian's chromium is not installed (make test installs it: make test-deps)",
+)
 def test_every_figure_decodes_in_headless_chromium(page, tmp_path):
     from PIL import Image
 
     widths = _probe(page, tmp_path)
     text = page.read_text(encoding="utf-8")
-    expected = [Image.open(io.BytesIO(base64.b64decode(b))).size[0]
-                for b in DATA_URI.findall(text)]
+    expected = [Image.open(io.BytesIO(base64.b64decode(b))).size[0] for b in DATA_URI.findall(text)]
     assert len(expected) == 3
     assert widths[:-1] == [[True, w] for w in expected]
     assert widths[-1] == [True, 0], "the probe's broken image must not decode"
@@ -277,14 +315,23 @@ def test_a_calibrated_fit_needs_its_profile(capture):
 #: offset camera has a black level of 0.05 and gains 0.8, 1, 1.2: its profile's corrected full
 #: scale is (1 - 0.05) g^-1, not 1.
 CLIPPING = {
-    "exposure 1": (Sensor(bit_depth=8, tone_curve="srgb", full_well=4000.0, read_noise=2.0),
-                   False),
-    "exposure 1.6": (Sensor(exposure=1.6, bit_depth=8, tone_curve="srgb", full_well=4000.0,
-                            read_noise=2.0), False),
-    "exposure 1.6, offset, profile": (Sensor(exposure=1.6, black_level=0.05,
-                                             gains=(0.8, 1.0, 1.2), bit_depth=8,
-                                             tone_curve="srgb", full_well=4000.0,
-                                             read_noise=2.0), True),
+    "exposure 1": (Sensor(bit_depth=8, tone_curve="srgb", full_well=4000.0, read_noise=2.0), False),
+    "exposure 1.6": (
+        Sensor(exposure=1.6, bit_depth=8, tone_curve="srgb", full_well=4000.0, read_noise=2.0),
+        False,
+    ),
+    "exposure 1.6, offset, profile": (
+        Sensor(
+            exposure=1.6,
+            black_level=0.05,
+            gains=(0.8, 1.0, 1.2),
+            bit_depth=8,
+            tone_curve="srgb",
+            full_well=4000.0,
+            read_noise=2.0,
+        ),
+        True,
+    ),
 }
 
 
@@ -292,10 +339,12 @@ def _offset_profile():
     from photofit.calibrate.colour import ColourCorrection
     from photofit.calibrate.profile import CalibrationProfile
 
-    gains = ColourCorrection(np.array([1 / 0.8, 1.0, 1 / 1.2]), np.eye(3), 1.0,
-                             np.full(24, np.nan), 0.0, 0.0, "linear")
-    return CalibrationProfile(tone={"curve": "srgb", "source": "given"},
-                              black_level=(0.05, 0.05, 0.05), colour=gains)
+    gains = ColourCorrection(
+        np.array([1 / 0.8, 1.0, 1 / 1.2]), np.eye(3), 1.0, np.full(24, np.nan), 0.0, 0.0, "linear"
+    )
+    return CalibrationProfile(
+        tone={"curve": "srgb", "source": "given"}, black_level=(0.05, 0.05, 0.05), colour=gains
+    )
 
 
 @pytest.mark.parametrize("name", list(CLIPPING))
@@ -316,9 +365,12 @@ def test_clipped_pixels_are_left_out_as_the_fit_left_them_out(name, tmp_path):
     details, fit_pixels = report.details, result.data["metrics"]
     # measured: 272, 6,931 and 3,584 clipped pixels
     assert details["pixels_clipped"] == fit_pixels["pixels_saturated"] > 250
-    assert (details["pixels_compared"] + details["pixels_clipped"]
-            + details["object_pixels_not_covered"]
-            == fit_pixels["pixels_used"] + fit_pixels["pixels_excluded"])
+    assert (
+        details["pixels_compared"]
+        + details["pixels_clipped"]
+        + details["object_pixels_not_covered"]
+        == fit_pixels["pixels_used"] + fit_pixels["pixels_excluded"]
+    )
     assert details["rerender_clipped_at_full_scale"] is not calibrated
     m = report.metrics
     assert m["phong"]["psnr_db"] > m["gouraud"]["psnr_db"] > m["flat"]["psnr_db"]
@@ -361,14 +413,18 @@ BAD_FIELDS = {
     "ambient_rgb.ci95": ([[0.0, 0.1]], "ambient_rgb.ci95: expected 3 pairs of numbers"),
     "specular_rgb": ([0.4, 0.4, 0.4], "specular_rgb: expected a JSON object"),
     "coefficients.kd": ("0.6", "coefficients.kd: expected a finite number"),
-    "coefficients.surface_colour": (..., "coefficients.surface_colour: expected 3 finite "
-                                         "numbers (missing)"),
+    "coefficients.surface_colour": (
+        ...,
+        "coefficients.surface_colour: expected 3 finite numbers (missing)",
+    ),
     "metrics.residual_rmse": ([0.01], "metrics.residual_rmse: expected a number or null"),
     "model_selection": ("lowest BIC", "model_selection: expected a JSON object"),
     "model": (3, "model: expected a string"),
     "assumed.saturation": (95, "assumed.saturation: expected a level in (0, 1] or null"),
-    "capture": ({"image": "glossy.png", "detected_sphere_px": {"u": 80, "v": 80}},
-                "capture.detected_sphere_px.radius: expected a number > 0 (missing)"),
+    "capture": (
+        {"image": "glossy.png", "detected_sphere_px": {"u": 80, "v": 80}},
+        "capture.detected_sphere_px.radius: expected a number > 0 (missing)",
+    ),
 }
 
 
@@ -386,9 +442,18 @@ def test_optional_blocks_may_be_left_out(capture, fitted, tmp_path, capsys):
     (a hand-written fit, say) the page is made, with "—" for what is not known; a light
     direction rounded to 4 decimals (|L| within 1e-3 of 1) is accepted."""
     data = fitted.to_dict()
-    for path in ("diffuse_rgb.ci95", "ambient_rgb.ci95", "specular_rgb.ci95", "shininess.ci95",
-                 "light.angle_std_deg", "light.cone95_deg", "coefficients", "metrics",
-                 "model_selection", "message"):
+    for path in (
+        "diffuse_rgb.ci95",
+        "ambient_rgb.ci95",
+        "specular_rgb.ci95",
+        "shininess.ci95",
+        "light.angle_std_deg",
+        "light.cone95_deg",
+        "coefficients",
+        "metrics",
+        "model_selection",
+        "message",
+    ):
         data = _changed(data, path, ...)
     data["light"]["direction"] = [round(v, 4) for v in data["light"]["direction"]]
     data["diffuse_rgb"]["ci95"] = [[None, None]] * 3  # JSON's null: the fit could not bound it
@@ -423,8 +488,7 @@ def test_report_command(capture, fitted, tmp_path, capsys):
     assert status == 2 and "already exists" in err
 
 
-def test_fit_command_writes_the_report_unless_told_not_to(capture, tmp_path, capsys,
-                                                          monkeypatch):
+def test_fit_command_writes_the_report_unless_told_not_to(capture, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     status, out, err = run(capsys, "fit", capture, "--no-report")
     assert status == 0, err
@@ -433,8 +497,7 @@ def test_fit_command_writes_the_report_unless_told_not_to(capture, tmp_path, cap
     status, out, err = run(capsys, "fit", capture, "-o", "results/g.json")
     assert status == 0, err
     # the report is named after the result, beside it (issue 16: not after the capture)
-    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["g.json",
-                                                                      "g_report.html"]
+    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["g.json", "g_report.html"]
     assert "wrote results/g_report.html" in out
     status, out, err = run(capsys, "fit", capture, "--force")
     assert status == 0 and "wrote glossy_report.html" in out, err
@@ -442,15 +505,17 @@ def test_fit_command_writes_the_report_unless_told_not_to(capture, tmp_path, cap
     assert status == 0 and (tmp_path / "mine.html").exists(), err
 
 
-def test_fit_command_writes_nothing_when_its_report_cannot_be_made(capture, tmp_path, capsys,
-                                                                   monkeypatch):
+def test_fit_command_writes_nothing_when_its_report_cannot_be_made(
+    capture, tmp_path, capsys, monkeypatch
+):
     """The report is made before anything is written: a report error is one line, exit 2, and
     neither the fit nor the page (exit status and files agree); --no-report writes the fit."""
     import photofit.report
 
     def refuse(capture_path, fit_data, subdivisions=3, profile=None):
-        raise PhotofitError(f"{capture_path}: the re-rendered object covers only 3 of the "
-                            "capture's object pixels")
+        raise PhotofitError(
+            f"{capture_path}: the re-rendered object covers only 3 of the capture's object pixels"
+        )
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(photofit.report, "build_report", refuse)
@@ -471,14 +536,23 @@ def _bad_inputs(root, capture, fitted):
     good = root / "good_fit.json"
     good.write_text(json.dumps(fitted.to_dict()))
     failed = root / "failed_fit.json"
-    failed.write_text(json.dumps({"schema": "photofit.fit", "schema_version": 1,
-                                  "success": False, "message": "nothing is lit"}))
+    failed.write_text(
+        json.dumps(
+            {
+                "schema": "photofit.fit",
+                "schema_version": 1,
+                "success": False,
+                "message": "nothing is lit",
+            }
+        )
+    )
     sidecar = capture.with_suffix(".json")
     notjson = root / "broken.json"
     notjson.write_text("{broken")
     for name in ("small", "other"):
-        write_capture(synthesize(sphere_scene(MATERIAL, LIGHT, 96, 96), SENSOR, "scanline"),
-                      str(root / name))
+        write_capture(
+            synthesize(sphere_scene(MATERIAL, LIGHT, 96, 96), SENSOR, "scanline"), str(root / name)
+        )
     data = json.loads((root / "small.json").read_text())
     data["camera"]["width"] = 50
     (root / "small.json").write_text(json.dumps(data))
@@ -492,10 +566,11 @@ def _bad_inputs(root, capture, fitted):
         "fit file not JSON": ([capture, notjson], "not valid JSON"),
         "fit file missing": ([capture, root / "nothing.json"], "no such file"),
         "a failed fit": ([capture, failed], "the fit failed (nothing is lit)"),
-        "capture of another size than its camera": ([root / "small.png", good],
-                                                     "small.json"),
-        "another capture than the fitted one": ([root / "other.png", good],
-                                                "made from 'glossy.png'"),
+        "capture of another size than its camera": ([root / "small.png", good], "small.json"),
+        "another capture than the fitted one": (
+            [root / "other.png", good],
+            "made from 'glossy.png'",
+        ),
     }
 
 
@@ -529,10 +604,11 @@ def test_delta_e_2000_matches_colour_science_without_importing_it():
 
     reference = colour.delta_E(lab(a), lab(b), method="CIE 2000")
     np.testing.assert_allclose(delta_e_2000(a, b), reference, rtol=0, atol=1e-9)
-    probe = ("import sys, numpy as np; from photofit.calibrate.colour import delta_e_2000; "
-             "delta_e_2000(np.ones(3), np.zeros(3)); print('colour' in sys.modules)")
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          check=True)
+    probe = (
+        "import sys, numpy as np; from photofit.calibrate.colour import delta_e_2000; "
+        "delta_e_2000(np.ones(3), np.zeros(3)); print('colour' in sys.modules)"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "False"
 
 
@@ -540,13 +616,14 @@ def test_figures_are_drawn_without_matplotlib(tmp_path):
     import subprocess
     import sys
 
-    probe = ("import sys; from photofit_cli.main import main; "
-             f"main(['fit', {str(SAMPLES / 'glossy-sphere.png')!r}, '-o', "
-             f"{str(tmp_path / 'g.json')!r}]); "
-             "print(sorted(m for m in ('matplotlib', 'colour', 'trimesh', 'scipy.ndimage') "
-             "if m in sys.modules))")
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          check=True)
+    probe = (
+        "import sys; from photofit_cli.main import main; "
+        f"main(['fit', {str(SAMPLES / 'glossy-sphere.png')!r}, '-o', "
+        f"{str(tmp_path / 'g.json')!r}]); "
+        "print(sorted(m for m in ('matplotlib', 'colour', 'trimesh', 'scipy.ndimage') "
+        "if m in sys.modules))"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert done.stdout.strip().splitlines()[-1] == "[]"
     assert (tmp_path / "g_report.html").stat().st_size > 10_000
 
@@ -559,7 +636,14 @@ def test_ssim_map_is_scikit_images():
     rng = np.random.default_rng(1234)
     a = rng.uniform(0, 1, (40, 56, 3))
     b = np.clip(a + rng.normal(0, 0.1, a.shape), 0, 1)
-    _, reference = structural_similarity(a, b, channel_axis=2, data_range=1.0,
-                                         gaussian_weights=True, sigma=1.5,
-                                         use_sample_covariance=False, full=True)
+    _, reference = structural_similarity(
+        a,
+        b,
+        channel_axis=2,
+        data_range=1.0,
+        gaussian_weights=True,
+        sigma=1.5,
+        use_sample_covariance=False,
+        full=True,
+    )
     np.testing.assert_allclose(ssim_map(a, b), reference, rtol=0, atol=1e-9)

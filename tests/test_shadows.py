@@ -15,8 +15,9 @@ from photofit.raster.shadows import cast_shadow_mask, render_with_shadows
 def bumps(n=96):
     """A square height field with two Gaussian bumps: concave around their feet."""
     x, y = np.meshgrid(np.linspace(-1, 1, n), np.linspace(-1, 1, n))
-    z = (0.6 * np.exp(-((x - 0.2) ** 2 + (y - 0.1) ** 2) / 0.08)
-         + 0.35 * np.exp(-((x + 0.45) ** 2 + (y + 0.4) ** 2) / 0.03))
+    z = 0.6 * np.exp(-((x - 0.2) ** 2 + (y - 0.1) ** 2) / 0.08) + 0.35 * np.exp(
+        -((x + 0.45) ** 2 + (y + 0.4) ** 2) / 0.03
+    )
     index = np.arange(n * n).reshape(n, n)
     a, b = index[:-1, :-1].ravel(), index[:-1, 1:].ravel()
     c, d = index[1:, :-1].ravel(), index[1:, 1:].ravel()
@@ -51,8 +52,7 @@ def test_shadow_masks_agree_with_mitsuba_away_from_the_edges():
     lit_side = view.mask & (coverage > 0.5) & (facing > 0.02)
     theirs = lit_side & (radiance.max(axis=2) < 1e-6)  # facing the light, yet dark: shadowed
     assert theirs.sum() > 300 and ours.sum() > 300  # a real shadow: about 420 pixels
-    edge = ndimage.binary_dilation(ours, iterations=2) & ~ndimage.binary_erosion(ours,
-                                                                                  iterations=2)
+    edge = ndimage.binary_dilation(ours, iterations=2) & ~ndimage.binary_erosion(ours, iterations=2)
     away = lit_side & ~edge
     assert np.mean(ours[away] == theirs[away]) >= 0.99  # measured 99.96%
 
@@ -71,8 +71,9 @@ def test_shadow_masks_agree_with_pyrenders_directional_shadows():
         node._bounds = np.array([mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)])
     with offscreen_renderer(*camera.shape[::-1]) as renderer:
         lit = renderer.render(scene, flags=pyrender.RenderFlags.RGBA)[0]
-        dark = renderer.render(scene, flags=pyrender.RenderFlags.RGBA
-                               | pyrender.RenderFlags.SHADOWS_DIRECTIONAL)[0]
+        dark = renderer.render(
+            scene, flags=pyrender.RenderFlags.RGBA | pyrender.RenderFlags.SHADOWS_DIRECTIONAL
+        )[0]
     lit, dark = lit[..., :3].max(axis=2).astype(float), dark[..., :3].max(axis=2).astype(float)
     view = view_geometry(mesh, camera)
     facing = np.zeros(camera.shape)
@@ -80,8 +81,7 @@ def test_shadow_masks_agree_with_pyrenders_directional_shadows():
     lit_side = view.mask & (facing > 0.02) & (lit > 10)
     theirs = lit_side & (dark < 0.5 * lit)  # what pyrender's shadow map darkens
     assert theirs.sum() > 300
-    edge = ndimage.binary_dilation(ours, iterations=2) & ~ndimage.binary_erosion(ours,
-                                                                                  iterations=2)
+    edge = ndimage.binary_dilation(ours, iterations=2) & ~ndimage.binary_erosion(ours, iterations=2)
     away = lit_side & ~edge
     assert np.mean(ours[away] == theirs[away]) >= 0.99  # measured 99.96%
 
@@ -93,8 +93,11 @@ def test_shadowed_pixels_get_only_the_ambient_term_and_a_plane_has_none():
     light = low_light(colour=[1.0, 0.9, 0.8], ambient=[0.5, 0.5, 0.5])
     frame, shadow = render_with_shadows(mesh, camera, material, light)
     assert shadow.sum() > 100
-    np.testing.assert_allclose(frame.image[shadow], np.tile(0.5 * 0.2 * np.array(
-        [0.9, 0.6, 0.4]), (int(shadow.sum()), 1)), rtol=1e-6)
+    np.testing.assert_allclose(
+        frame.image[shadow],
+        np.tile(0.5 * 0.2 * np.array([0.9, 0.6, 0.4]), (int(shadow.sum()), 1)),
+        rtol=1e-6,
+    )
     flat = TriangleMesh(mesh.vertices * [1, 1, 0], mesh.faces, name="plane")
     assert not cast_shadow_mask(flat, camera, low_light(elevation_deg=15.0)).any()
 
@@ -113,8 +116,12 @@ def test_photometric_stereo_on_a_self_shadowing_glossy_object():
     images, shadowed = [], 0
     for direction, intensity in zip(directions, 0.8 * intensities, strict=True):
         frame, shadow = render_with_shadows(
-            mesh, camera, material, Light(direction=direction, colour=intensity,
-                                          ambient=[0, 0, 0]), size=256)
+            mesh,
+            camera,
+            material,
+            Light(direction=direction, colour=intensity, ambient=[0, 0, 0]),
+            size=256,
+        )
         images.append(sensor.capture(frame.image, rng) / 65535.0)
         shadowed += shadow.sum()
     mask = frame.mask
@@ -143,17 +150,52 @@ def test_a_self_shadowing_light_set_from_the_command_line(tmp_path, capsys):
     mesh = bumps(48)
     trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(tmp_path / "bumps.obj")
     folder, out = tmp_path / "set", tmp_path / "out"
-    assert main(["synth", "--lights", "24", "--mesh", str(tmp_path / "bumps.obj"),
-                 "--renderer", "scanline", "--shadows", "--size", "64", "--ks", "0",
-                 "--ka", "0", "-o", str(folder)]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--lights",
+                "24",
+                "--mesh",
+                str(tmp_path / "bumps.obj"),
+                "--renderer",
+                "scanline",
+                "--shadows",
+                "--size",
+                "64",
+                "--ks",
+                "0",
+                "--ka",
+                "0",
+                "-o",
+                str(folder),
+            ]
+        )
+        == 0
+    )
     sidecar = json.loads((folder / "photofit.json").read_text())
     assert sidecar["truth"]["shadows"] == "shadow mapping"
-    assert main(["normals", str(folder), "--method", "robust", "--integrate", "none",
-                 "-o", str(out)]) == 0
+    assert (
+        main(["normals", str(folder), "--method", "robust", "--integrate", "none", "-o", str(out)])
+        == 0
+    )
     error = json.loads((out / "stereo.json").read_text())["angular_error_deg"]
     assert error["mean"] < 0.05, error  # noise-free: measured 0.0007° (Woodham 4.6°)
-    assert main(["synth", "--lights", "3", "--renderer", "pyrender-phong", "--shadows",
-                 "-o", str(tmp_path / "x")]) == 2
+    assert (
+        main(
+            [
+                "synth",
+                "--lights",
+                "3",
+                "--renderer",
+                "pyrender-phong",
+                "--shadows",
+                "-o",
+                str(tmp_path / "x"),
+            ]
+        )
+        == 2
+    )
     assert "--shadows: needs --renderer scanline" in capsys.readouterr().err
 
 
@@ -170,12 +212,14 @@ def test_a_mesh_fit_leaves_the_cast_shadows_out():
     material = Material(kd=0.7, ka=0.1, ks=0.3, shininess=30, surface_colour=[0.9, 0.6, 0.4])
     light = low_light(elevation_deg=35.0, ambient=[1, 1, 1])
     frame, shadow = render_with_shadows(mesh, camera, material, light)
-    result = fit(frame.image.astype(np.float64), camera, {"kind": "mesh", "mesh": mesh},
-                 saturation=None)
+    result = fit(
+        frame.image.astype(np.float64), camera, {"kind": "mesh", "mesh": mesh}, saturation=None
+    )
     assert result, result.message
     # with the shadows in, the light was 0.34° off and the highlight lost (Lambert chosen)
-    error = np.degrees(np.arccos(np.clip(np.dot(result.data["light"]["direction"],
-                                                light.direction), -1, 1)))
+    error = np.degrees(
+        np.arccos(np.clip(np.dot(result.data["light"]["direction"], light.direction), -1, 1))
+    )
     assert error < 0.01 and result.data["model"] == "phong"  # measured 4e-5°
     assert result.data["metrics"]["pixels_in_cast_shadow"] == pytest.approx(shadow.sum(), abs=20)
     assert result.data["shininess"]["value"] == pytest.approx(30, rel=0.01)

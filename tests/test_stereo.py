@@ -39,8 +39,13 @@ def render_set(material, lights=96, noise=True, seed=0):
     rng = np.random.default_rng(seed)
     images = []
     for direction, intensity in zip(directions, intensities, strict=True):
-        frame = render(scene.mesh, scene.camera, material,
-                       Light(direction=direction, colour=intensity, ambient=[0, 0, 0]), "phong")
+        frame = render(
+            scene.mesh,
+            scene.camera,
+            material,
+            Light(direction=direction, colour=intensity, ambient=[0, 0, 0]),
+            "phong",
+        )
         images.append(sensor.capture(frame.image, rng).astype(np.float64) / 65535)
     mask = frame.mask
     values = np.stack([image[mask] for image in images])
@@ -101,27 +106,33 @@ def test_lambertian_capsule_noise_free_and_noisy():
 def test_glossy_capsule_robust_and_refined_normals_and_material(ks, shininess):
     from photofit.fit.joint import fit_known_lights
 
-    material = Material(kd=0.7, ka=0.0, ks=ks, shininess=shininess,
-                        surface_colour=[0.9, 0.6, 0.4])
+    material = Material(kd=0.7, ka=0.0, ks=ks, shininess=shininess, surface_colour=[0.9, 0.6, 0.4])
     values, truth, directions, intensities = render_set(material, noise=True, seed=7)
-    plain = mean_error(estimate_normals(values, directions, intensities,
-                                        method="woodham")["estimate"], truth)
-    robust = mean_error(estimate_normals(values, directions, intensities,
-                                         method="robust")["estimate"], truth)
+    plain = mean_error(
+        estimate_normals(values, directions, intensities, method="woodham")["estimate"], truth
+    )
+    robust = mean_error(
+        estimate_normals(values, directions, intensities, method="robust")["estimate"], truth
+    )
     refined_result = estimate_normals(values, directions, intensities, method="refined")
     refined = refined_result["estimate"]
     error = mean_error(refined, truth)
-    print(f"ks {ks} n {shininess}: Woodham {plain:.3f}°, robust {robust:.3f}°, "
-          f"refined {error:.3f}°")
+    print(
+        f"ks {ks} n {shininess}: Woodham {plain:.3f}°, robust {robust:.3f}°, refined {error:.3f}°"
+    )
     assert robust <= plain / 2
     assert error <= plain / 4 and error <= 1.0
     assert refined.material["specular"] == pytest.approx(ks, rel=0.15)
     assert refined.material["shininess"] == pytest.approx(shininess, rel=0.15)
     # the material fitted on the estimated normals, by the joint known-lights fit
     every = slice(None, None, 4)
-    fitted = fit_known_lights(values[:, every], refined.normals[every],
-                              np.tile([0.0, 0.0, 1.0], (len(truth[every]), 1)), directions,
-                              intensities)
+    fitted = fit_known_lights(
+        values[:, every],
+        refined.normals[every],
+        np.tile([0.0, 0.0, 1.0], (len(truth[every]), 1)),
+        directions,
+        intensities,
+    )
     kd_cs = np.array(fitted["diffuse_rgb"]["value"])
     np.testing.assert_allclose(kd_cs, 0.7 * np.array([0.9, 0.6, 0.4]), rtol=0.05)
     assert np.mean(fitted["specular_rgb"]["value"]) == pytest.approx(ks, rel=0.15)
@@ -149,11 +160,19 @@ def write_capsule_set(folder, lights=12):
     from photofit.synth.sensor import Sensor
 
     material = Material(kd=0.7, ka=0.0, ks=0.3, shininess=40, surface_colour=[0.9, 0.6, 0.4])
-    scene = mesh_scene(CAPSULE, material, Light(ambient=[0, 0, 0]), 64, 64,
-                       pose=pose_matrix((70, 0, 30)))
+    scene = mesh_scene(
+        CAPSULE, material, Light(ambient=[0, 0, 0]), 64, 64, pose=pose_matrix((70, 0, 30))
+    )
     directions, intensities = spread_lights(lights, seed=2)
-    write_light_set(folder, scene, Sensor(bit_depth=16, full_well=20000, read_noise=5),
-                    directions, 0.8 * intensities, renderer="scanline", seed=4)
+    write_light_set(
+        folder,
+        scene,
+        Sensor(bit_depth=16, full_well=20000, read_noise=5),
+        directions,
+        0.8 * intensities,
+        renderer="scanline",
+        seed=4,
+    )
 
 
 def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, capsys):
@@ -175,8 +194,9 @@ def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, 
     assert summary["angular_error_deg"]["mean"] < 0.35, summary["angular_error_deg"]  # 0.110°
     normals, mask = read_normal_map(out / "normal.png")
     stored = np.load(out / "normal.npy")
-    assert np.degrees(np.arccos(np.clip(np.sum(normals[mask] * stored[mask], 1), -1, 1))).max() \
-        < 0.01  # 16-bit codes
+    assert (
+        np.degrees(np.arccos(np.clip(np.sum(normals[mask] * stored[mask], 1), -1, 1))).max() < 0.01
+    )  # 16-bit codes
     mesh = trimesh.load(out / "depth.ply", process=False)
     assert len(mesh.vertices) == int(np.isfinite(np.load(out / "depth.npy")).sum())
     page = (out / "report.html").read_text()
@@ -211,13 +231,16 @@ def test_normals_help_imports_nothing_heavy_and_its_choices_are_the_librarys():
 
     assert normals.METHODS == METHODS and normals.INTEGRATORS == INTEGRATORS
     # the parser of this command alone (the others are tests/test_cli_speed.py's)
-    probe = ("import argparse, sys\nfrom cli import normals\n"
-             "commands = argparse.ArgumentParser(prog='photofit').add_subparsers()\n"
-             "normals.add_parser(commands)\n"
-             "print(sorted(m for m in ('numpy', 'scipy', 'numba', 'cv2', 'trimesh') "
-             "if m in sys.modules))")
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
-                          check=True, cwd=ROOT)
+    probe = (
+        "import argparse, sys\nfrom cli import normals\n"
+        "commands = argparse.ArgumentParser(prog='photofit').add_subparsers()\n"
+        "normals.add_parser(commands)\n"
+        "print(sorted(m for m in ('numpy', 'scipy', 'numba', 'cv2', 'trimesh') "
+        "if m in sys.modules))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, cwd=ROOT
+    )
     assert done.stdout.strip() == "[]"
 
 
@@ -258,14 +281,17 @@ def test_mitsuba_renders_of_the_capsule_and_pixels_never_lit():
     from photofit.synth.mitsuba_render import render_mitsuba
     from photofit.synth.scene import mesh_scene, pose_matrix
 
-    scene = mesh_scene(CAPSULE, MATTE, Light(ambient=[0, 0, 0]), SIZE, SIZE,
-                       pose=pose_matrix((70, 0, 30)))
+    scene = mesh_scene(
+        CAPSULE, MATTE, Light(ambient=[0, 0, 0]), SIZE, SIZE, pose=pose_matrix((70, 0, 30))
+    )
     directions, _ = spread_lights(24, seed=3)
     images = []
     for direction in directions:
         radiance, coverage = render_mitsuba(
             scene.with_light(Light(direction=direction, ambient=[0, 0, 0])),
-            {"type": "diffuse", "reflectance": [0.8, 0.6, 0.4]}, spp=1)
+            {"type": "diffuse", "reflectance": [0.8, 0.6, 0.4]},
+            spp=1,
+        )
         images.append(radiance)
     mask = coverage > 0.5
     truth = exact_normals(scene)[mask]
@@ -278,8 +304,9 @@ def test_mitsuba_renders_of_the_capsule_and_pixels_never_lit():
         assert not measured[:5].any() and result["summary"]["pixels_unmeasured"] <= 10
         errors = angular_errors(normals[measured], truth[measured])
         assert errors.mean() <= 0.05  # measured 0.0056° (robust) and 0.0057° (refined)
-        np.testing.assert_allclose(np.median(result["albedo_rgb"][measured], axis=0),
-                                   [0.8, 0.6, 0.4], rtol=0.01)
+        np.testing.assert_allclose(
+            np.median(result["albedo_rgb"][measured], axis=0), [0.8, 0.6, 0.4], rtol=0.01
+        )
 
 
 def test_a_perspective_camera_needs_each_pixels_view_vector():
@@ -290,13 +317,22 @@ def test_a_perspective_camera_needs_each_pixels_view_vector():
     from photofit.synth.sensor import Sensor
 
     material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=50, surface_colour=[0.9, 0.6, 0.4])
-    scene = mesh_scene(CAPSULE, material, Light(ambient=[0, 0, 0]), SIZE, SIZE,
-                       pose=pose_matrix((70, 0, 30)), projection="perspective", fov_y_deg=40)
+    scene = mesh_scene(
+        CAPSULE,
+        material,
+        Light(ambient=[0, 0, 0]),
+        SIZE,
+        SIZE,
+        pose=pose_matrix((70, 0, 30)),
+        projection="perspective",
+        fov_y_deg=40,
+    )
     directions, intensities = spread_lights(48, seed=3)
     sensor, rng = Sensor(bit_depth=16, full_well=20000, read_noise=5), np.random.default_rng(0)
-    frames = [render(scene.mesh, scene.camera, material,
-                     Light(direction=d, colour=e, ambient=[0, 0, 0])) for d, e in
-              zip(directions, intensities, strict=True)]
+    frames = [
+        render(scene.mesh, scene.camera, material, Light(direction=d, colour=e, ambient=[0, 0, 0]))
+        for d, e in zip(directions, intensities, strict=True)
+    ]
     mask = frames[0].mask
     values = np.stack([sensor.capture(f.image, rng)[mask] / 65535.0 for f in frames])
     _, rays = scene.camera.pixel_rays()
@@ -312,10 +348,30 @@ def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     # an 8-bit gamma-2.2 set (photofit.json image.encoding gamma): read as linear, the
     # normals were 10.5° off (mean); decoded by the sidecar's curve, 0.115°
     folder = tmp_path / "set"
-    assert main(["synth", "--sphere", "--lights", "8", "--size", "64", "--tone-curve", "gamma",
-                 "--bit-depth", "8", "--ka", "0", "-o", str(folder)]) == 0
-    assert main(["normals", str(folder), "--integrate", "none", "-o",
-                 str(tmp_path / "n") + "/"]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--sphere",
+                "--lights",
+                "8",
+                "--size",
+                "64",
+                "--tone-curve",
+                "gamma",
+                "--bit-depth",
+                "8",
+                "--ka",
+                "0",
+                "-o",
+                str(folder),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(["normals", str(folder), "--integrate", "none", "-o", str(tmp_path / "n") + "/"]) == 0
+    )
     out = capsys.readouterr().out
     assert f"wrote {tmp_path / 'n'}/ (" in out  # one slash, however the folder was written
     assert "tone curve: gamma 2.2, the sidecar's image.encoding" in out
@@ -327,8 +383,10 @@ def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     (folder / "light_directions.txt").unlink()
     assert main(["normals", str(folder), "-o", str(tmp_path / "m")]) == 2
     err = capsys.readouterr().err
-    assert err.endswith("light_directions.txt: no such file (the lights must be known: --lights "
-                        "DIR, e.g. what photofit lights wrote from a sphere under them)\n"), err
+    assert err.endswith(
+        "light_directions.txt: no such file (the lights must be known: --lights "
+        "DIR, e.g. what photofit lights wrote from a sphere under them)\n"
+    ), err
 
 
 def test_fit_a_folder_on_a_normal_map_given_or_estimated(tmp_path, capsys):
@@ -338,13 +396,19 @@ def test_fit_a_folder_on_a_normal_map_given_or_estimated(tmp_path, capsys):
     folder = tmp_path / "capsule"
     write_capsule_set(folder)
     assert main(["normals", str(folder), "-o", str(tmp_path / "stereo")]) == 0
-    for name, normals in (("given", folder / "Normal_gt.png"),
-                          ("estimated", tmp_path / "stereo" / "normal.npy")):
+    for name, normals in (
+        ("given", folder / "Normal_gt.png"),
+        ("estimated", tmp_path / "stereo" / "normal.npy"),
+    ):
         out = tmp_path / f"{name}.json"
         assert main(["fit", str(folder), "--normals", str(normals), "-o", str(out)]) == 0
         data = json.loads(out.read_text())
-        print(name, data["diffuse_rgb"]["value"], data["specular_rgb"]["value"],
-              data["shininess"]["value"])
+        print(
+            name,
+            data["diffuse_rgb"]["value"],
+            data["specular_rgb"]["value"],
+            data["shininess"]["value"],
+        )
         assert data["model"] == "phong" and data["images"] == 12
         np.testing.assert_allclose(data["diffuse_rgb"]["value"], [0.63, 0.42, 0.28], rtol=0.05)
         np.testing.assert_allclose(data["specular_rgb"]["value"], 0.3, rtol=0.15)
@@ -353,8 +417,10 @@ def test_fit_a_folder_on_a_normal_map_given_or_estimated(tmp_path, capsys):
         assert np.all(np.array(high) > np.array(low))
         assert data["assumed"]["normals"].startswith(f"normal map {normals.name}")
         assert data["uncertainty"]["method"].startswith("delete-a-group jackknife over pixels")
-        assert np.all(np.array(data["specular_rgb"]["std"]) >=
-                      np.array(data["uncertainty"]["classical_std"]["specular_rgb"]))
+        assert np.all(
+            np.array(data["specular_rgb"]["std"])
+            >= np.array(data["uncertainty"]["classical_std"]["specular_rgb"])
+        )
         assert "sphere" not in data["assumed"]
     assert "wrote" in capsys.readouterr().out
     small = tmp_path / "small.npy"
@@ -380,9 +446,17 @@ def test_material_intervals_on_estimated_normals_cover_over_fifty_seeded_sets():
     study = coverage_study(range(50), size=48, lights=12)
     classical, jackknife = study["classical"], study["jackknife"]
     ratio = study["se_ratio"]["jackknife"]
-    print("classical", classical.round(2), "jackknife", jackknife.round(2), "bias/se",
-          study["bias_over_se"].round(2), "se ratio", ratio.round(2),
-          study["se_ratio"]["classical"].round(2))
+    print(
+        "classical",
+        classical.round(2),
+        "jackknife",
+        jackknife.round(2),
+        "bias/se",
+        study["bias_over_se"].round(2),
+        "se ratio",
+        ratio.round(2),
+        study["se_ratio"]["classical"].round(2),
+    )
     # measured (two runs, the joint engine changing under #11): classical 0.78-0.94 0.98-1.00
     # 0.98-1.00 | 0.32 0.36 0.22-0.24 | 0.30; jackknife 0.96-0.98 1.00 0.98-1.00 | 0.68 0.74
     # 0.64 | 0.80. Again after the study stopped fitting a gamma (it passed groups into
@@ -407,27 +481,38 @@ def test_mitsuba_diffuse_and_roughplastic_capsule_under_twelve_lights():
     from photofit.synth.mitsuba_render import render_mitsuba
     from photofit.synth.scene import mesh_scene, pose_matrix
 
-    scene = mesh_scene(CAPSULE, MATTE, Light(ambient=[0, 0, 0]), 64, 64,
-                       pose=pose_matrix((70, 0, 30)))
+    scene = mesh_scene(
+        CAPSULE, MATTE, Light(ambient=[0, 0, 0]), 64, 64, pose=pose_matrix((70, 0, 30))
+    )
     directions, _ = spread_lights(12, seed=3)
     errors = {}
-    for name, bsdf in (("diffuse", {"type": "diffuse", "reflectance": [0.8, 0.6, 0.4]}),
-                       ("roughplastic 0.1", {"type": "roughplastic", "alpha": 0.1,
-                                             "diffuse_reflectance": [0.8, 0.6, 0.4]}),
-                       ("roughplastic 0.2", {"type": "roughplastic", "alpha": 0.2,
-                                             "diffuse_reflectance": [0.8, 0.6, 0.4]})):
-        images = [render_mitsuba(scene.with_light(Light(direction=d, ambient=[0, 0, 0])), bsdf,
-                                 spp=1) for d in directions]
+    for name, bsdf in (
+        ("diffuse", {"type": "diffuse", "reflectance": [0.8, 0.6, 0.4]}),
+        (
+            "roughplastic 0.1",
+            {"type": "roughplastic", "alpha": 0.1, "diffuse_reflectance": [0.8, 0.6, 0.4]},
+        ),
+        (
+            "roughplastic 0.2",
+            {"type": "roughplastic", "alpha": 0.2, "diffuse_reflectance": [0.8, 0.6, 0.4]},
+        ),
+    ):
+        images = [
+            render_mitsuba(scene.with_light(Light(direction=d, ambient=[0, 0, 0])), bsdf, spp=1)
+            for d in directions
+        ]
         mask = images[0][1] > 0.5
         truth = exact_normals(scene)[mask]
         values = np.stack([radiance[mask] for radiance, _ in images])
         for method in ("woodham", "robust", "refined"):
             options = {"lobe": "blinn"} if method == "refined" else {}
-            normals = estimate_normals(values, directions, method=method,
-                                       **options)["estimate"].normals
+            normals = estimate_normals(values, directions, method=method, **options)[
+                "estimate"
+            ].normals
             measured = np.all(np.isfinite(normals), axis=1)
-            errors[name, method] = float(np.mean(angular_errors(normals[measured],
-                                                                truth[measured])))
+            errors[name, method] = float(
+                np.mean(angular_errors(normals[measured], truth[measured]))
+            )
     print({key: round(value, 3) for key, value in errors.items()})
     # measured: diffuse 6.25 / 0.006 / 0.006; rough plastic 0.1: 6.40 / 3.17 / 3.20; 0.2: 6.28 /
     # 3.27 / 1.73 (Woodham / robust / refined, mean degrees)

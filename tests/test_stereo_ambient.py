@@ -30,8 +30,20 @@ def test_the_command_decides_the_ambient_term_on_the_bundled_sample(tmp_path, ca
     assert "ambient term fitted (99.6% of the pixels" in printed
     assert summary["angular_error_deg"]["mean"] <= 0.2  # measured 0.140° (median 0.011°)
     # --no-ambient forces it off: the error the default used to give
-    assert main(["normals", str(folder), "--no-ambient", "--integrate", "none", "-o",
-                 str(tmp_path / "b")]) == 0
+    assert (
+        main(
+            [
+                "normals",
+                str(folder),
+                "--no-ambient",
+                "--integrate",
+                "none",
+                "-o",
+                str(tmp_path / "b"),
+            ]
+        )
+        == 0
+    )
     assert "ambient term not fitted (--no-ambient, as asked)" in capsys.readouterr().out
     off = json.loads((tmp_path / "b" / "stereo.json").read_text())
     assert not off["ambient"] and off["angular_error_deg"]["mean"] > 3  # measured 4.89°
@@ -49,8 +61,7 @@ def test_a_set_without_ambient_light_keeps_no_ambient_term(tmp_path, capsys, lig
     runs = {}
     for name, flags in (("auto", []), ("off", ["--no-ambient"])):
         out = tmp_path / name
-        assert main(["normals", str(folder), "--integrate", "none", *flags, "-o",
-                     str(out)]) == 0
+        assert main(["normals", str(folder), "--integrate", "none", *flags, "-o", str(out)]) == 0
         runs[name] = (json.loads((out / "stereo.json").read_text()), np.load(out / "normal.npy"))
     printed = capsys.readouterr().out
     summary = runs["auto"][0]
@@ -61,8 +72,9 @@ def test_a_set_without_ambient_light_keeps_no_ambient_term(tmp_path, capsys, lig
     np.testing.assert_array_equal(runs["auto"][1], runs["off"][1])
     assert summary["angular_error_deg"] == runs["off"][0]["angular_error_deg"]
     assert summary["angular_error_deg"]["mean"] < 0.35
-    print(lights, summary["ambient_choice"]["significant_share"],
-          summary["angular_error_deg"]["mean"])
+    print(
+        lights, summary["ambient_choice"]["significant_share"], summary["angular_error_deg"]["mean"]
+    )
 
 
 def test_estimate_normals_auto_ambient_matches_the_forced_choices():
@@ -81,10 +93,8 @@ def test_estimate_normals_auto_ambient_matches_the_forced_choices():
     # measured (robust, 12 lights): 0.83° with the term, 3.43° without it on these images;
     # 0.42° on the images without ambient light, 0.81° had the term been forced there
     plain = estimate_normals(lit, directions, intensities, method="robust", ambient=False)
-    assert mean_error(with_ambient["estimate"], truth) <= mean_error(plain["estimate"],
-                                                                     truth) / 3
-    forced_dark = estimate_normals(values, directions, intensities, method="robust",
-                                   ambient=True)
+    assert mean_error(with_ambient["estimate"], truth) <= mean_error(plain["estimate"], truth) / 3
+    forced_dark = estimate_normals(values, directions, intensities, method="robust", ambient=True)
     assert mean_error(auto["estimate"], truth) < mean_error(forced_dark["estimate"], truth)
     with pytest.raises(PhotofitError, match="ambient: expected"):
         estimate_normals(values, directions, intensities, ambient="yes")

@@ -51,8 +51,9 @@ def test_pyrender_phong_and_scanline_agree(scene, shading):
 def test_each_renderer_agrees_with_the_analytic_model(scene, renderer):
     image, coverage = render_scene(scene, renderer, "phong")
     hit, normal, point, margin = analytic_sphere(scene.camera, [0, 0, 0], 1.0)
-    reference = shade(np.where(hit[..., None], normal, 0.0), scene.camera.view_dirs(point),
-                      GLOSSY, LIGHT)
+    reference = shade(
+        np.where(hit[..., None], normal, 0.0), scene.camera.view_dirs(point), GLOSSY, LIGHT
+    )
     inside = hit & (coverage >= 1.0) & (margin > 3)
     value = psnr(reference[inside], image[inside])
     assert value >= 45.0, f"{renderer}: PSNR {value:.1f} dB"
@@ -71,6 +72,7 @@ def test_pyrender_pbr_is_a_plausible_mismatch(scene):
 
 
 # ---- the sensor model, stage by stage ----------------------------------------------------------
+
 
 def test_poisson_gaussian_noise_statistics(rng):
     sensor = Sensor(full_well=1000.0, read_noise=5.0, bit_depth=32)
@@ -120,8 +122,10 @@ def test_colour_matrix_then_gains():
     matrix = ((0.8, 0.2, 0.0), (0.1, 0.8, 0.1), (0.0, 0.3, 0.7))
     sensor = Sensor(colour_matrix=matrix, gains=(1.2, 1.0, 0.9), bit_depth=32)
     x = np.array([[[0.2, 0.5, 0.1]]])
-    np.testing.assert_allclose(sensor.expose(x, np.random.default_rng(0))[0, 0],
-                               (np.array(matrix) @ x[0, 0]) * [1.2, 1.0, 0.9])
+    np.testing.assert_allclose(
+        sensor.expose(x, np.random.default_rng(0))[0, 0],
+        (np.array(matrix) @ x[0, 0]) * [1.2, 1.0, 0.9],
+    )
 
 
 def test_eight_bit_srgb_capture_decodes_to_the_radiance(rng):
@@ -131,9 +135,16 @@ def test_eight_bit_srgb_capture_decodes_to_the_radiance(rng):
     np.testing.assert_allclose(srgb_decode(codes / 255.0), radiance, atol=0.01)
 
 
-@pytest.mark.parametrize("field, value", [("vignetting", 0.7), ("exposure", 0.0),
-                                          ("black_level", -0.1), ("tone_curve", "log"),
-                                          ("gains", (1.0, 0.0, 1.0))])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("vignetting", 0.7),
+        ("exposure", 0.0),
+        ("black_level", -0.1),
+        ("tone_curve", "log"),
+        ("gains", (1.0, 0.0, 1.0)),
+    ],
+)
 def test_bad_sensor(field, value):
     with pytest.raises(PhotofitError, match=field):
         replace(Sensor(bit_depth=8, tone_curve="srgb"), **{field: value}).validate()
@@ -141,10 +152,12 @@ def test_bad_sensor(field, value):
 
 # ---- headless OpenGL, released renderers ------------------------------------------------------
 
+
 def test_egl_is_chosen_by_default(monkeypatch):
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
     assert select_gl_platform() in ("egl", "osmesa")
     import ctypes.util
+
     if ctypes.util.find_library("EGL"):
         assert os.environ["PYOPENGL_PLATFORM"] == "egl"
 
@@ -154,24 +167,28 @@ def test_osmesa_is_the_fallback(monkeypatch):
 
     real = ctypes.util.find_library
     monkeypatch.delenv("PYOPENGL_PLATFORM", raising=False)
-    monkeypatch.setattr(ctypes.util, "find_library", lambda name: None if name == "EGL"
-                        else real(name))
+    monkeypatch.setattr(
+        ctypes.util, "find_library", lambda name: None if name == "EGL" else real(name)
+    )
     assert select_gl_platform() == "osmesa"
 
 
 def test_rendering_through_osmesa_gives_the_same_image(tmp_path):
-    script = ("import numpy as np\n"
-              "from photofit.model import Light, Material\n"
-              "from photofit.synth.scene import sphere_scene\n"
-              "from photofit.synth.capture import render_scene\n"
-              "s = sphere_scene(Material(ks=0.3), Light(), 64, 64, subdivisions=3)\n"
-              "image, _ = render_scene(s, 'pyrender-phong')\n"
-              f"np.save({str(tmp_path)!r} + '/' + __import__('os').environ['PYOPENGL_PLATFORM'],"
-              " image)\n")
+    script = (
+        "import numpy as np\n"
+        "from photofit.model import Light, Material\n"
+        "from photofit.synth.scene import sphere_scene\n"
+        "from photofit.synth.capture import render_scene\n"
+        "s = sphere_scene(Material(ks=0.3), Light(), 64, 64, subdivisions=3)\n"
+        "image, _ = render_scene(s, 'pyrender-phong')\n"
+        f"np.save({str(tmp_path)!r} + '/' + __import__('os').environ['PYOPENGL_PLATFORM'],"
+        " image)\n"
+    )
     for platform in ("egl", "osmesa"):
         env = dict(os.environ, PYOPENGL_PLATFORM=platform)
-        result = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                                text=True, timeout=300)
+        result = subprocess.run(
+            [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300
+        )
         assert result.returncode == 0, result.stderr[-2000:]
     egl, osmesa = np.load(tmp_path / "egl.npy"), np.load(tmp_path / "osmesa.npy")
     assert psnr(egl, osmesa) > 60
@@ -183,26 +200,29 @@ def test_repeated_renders_do_not_grow_memory():
     # over one sample every 10 renders. Measured without a leak: 0.2-4.8 kB per render (the
     # allocator's noise; the old test allowed 5% of 345 MB over 950 renders, 18 kB each); a
     # 20 kB per render leak put in on purpose reads 17. A leaked OpenGL context costs far more.
-    script = ("import numpy as np\n"
-              "from photofit.model import Light, Material\n"
-              "from photofit.synth.scene import sphere_scene\n"
-              "from photofit.synth.capture import render_scene\n"
-              "def rss():\n"
-              "    for line in open('/proc/self/status'):\n"
-              "        if line.startswith('VmRSS'):\n"
-              "            return int(line.split()[1])\n"
-              "s = sphere_scene(Material(ks=0.3), Light(), 16, 16, subdivisions=1)\n"
-              "for _ in range(30):\n"
-              "    render_scene(s, 'pyrender-phong')\n"
-              "samples = []\n"
-              "for i in range(200):\n"
-              "    render_scene(s, 'pyrender-phong')\n"
-              "    if i % 10 == 9:\n"
-              "        samples.append(rss())\n"
-              "slope = np.polyfit(np.arange(10, 201, 10), samples, 1)[0]\n"
-              "print(samples[0], slope)\n")
-    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                            timeout=600)
+    script = (
+        "import numpy as np\n"
+        "from photofit.model import Light, Material\n"
+        "from photofit.synth.scene import sphere_scene\n"
+        "from photofit.synth.capture import render_scene\n"
+        "def rss():\n"
+        "    for line in open('/proc/self/status'):\n"
+        "        if line.startswith('VmRSS'):\n"
+        "            return int(line.split()[1])\n"
+        "s = sphere_scene(Material(ks=0.3), Light(), 16, 16, subdivisions=1)\n"
+        "for _ in range(30):\n"
+        "    render_scene(s, 'pyrender-phong')\n"
+        "samples = []\n"
+        "for i in range(200):\n"
+        "    render_scene(s, 'pyrender-phong')\n"
+        "    if i % 10 == 9:\n"
+        "        samples.append(rss())\n"
+        "slope = np.polyfit(np.arange(10, 201, 10), samples, 1)[0]\n"
+        "print(samples[0], slope)\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=600
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     warm, slope = map(float, result.stdout.split())
     assert slope <= 10.0, f"RSS grows by {slope:.1f} kB per render (from {warm:.0f} kB)"
@@ -210,12 +230,27 @@ def test_repeated_renders_do_not_grow_memory():
 
 # ---- files, seeds, bad input -------------------------------------------------------------------
 
+
 def synth(*args):
     return run_photofit("synth", *args, timeout=300)
 
 
-REAL_STYLE = ["--subdivisions", 4, "--size", 160, "--ks", 0.3, "--preset", "real-style",
-              "--chart", "--margin", 1.9, "--bracket=-1,1", "--flat-field", "--normals"]
+REAL_STYLE = [
+    "--subdivisions",
+    4,
+    "--size",
+    160,
+    "--ks",
+    0.3,
+    "--preset",
+    "real-style",
+    "--chart",
+    "--margin",
+    1.9,
+    "--bracket=-1,1",
+    "--flat-field",
+    "--normals",
+]
 
 
 @pytest.mark.slow  # 8 s idle: three real-style synth commands (bracket, flat field, chart)
@@ -310,8 +345,12 @@ def test_existing_outputs_are_kept_without_force(tmp_path):
 @pytest.mark.slow  # 6 s idle: every bundled sample rendered again
 def test_bundled_samples_regenerate_byte_for_byte(tmp_path):
     samples = Path(__file__).resolve().parents[1] / "samples"
-    result = subprocess.run([sys.executable, str(samples / "make_samples.py"), str(tmp_path)],
-                            capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [sys.executable, str(samples / "make_samples.py"), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0, result.stderr[-2000:]
     made = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
     assert len(made) > 30

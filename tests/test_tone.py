@@ -10,8 +10,7 @@ from photofit.calibrate.tone import TONE_CURVES, decode, encode, srgb_encode
 
 def test_srgb_matches_colour_science():
     x = np.linspace(0, 1, 1001)
-    np.testing.assert_allclose(srgb_encode(x), colour.cctf_encoding(x, function="sRGB"),
-                               atol=1e-12)
+    np.testing.assert_allclose(srgb_encode(x), colour.cctf_encoding(x, function="sRGB"), atol=1e-12)
 
 
 @pytest.mark.parametrize("curve", TONE_CURVES)

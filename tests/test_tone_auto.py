@@ -39,8 +39,11 @@ def test_gamma_of_one_8_bit_image_from_the_sphere(gamma, tmp_path):
     assert "estimated" in assumed["tone_curve_rule"]
     error = angle_between_deg(result.data["light"]["direction"], LIGHT.direction)
     assert error < 0.3, error  # measured 0.01-0.07 deg at 256 px
-    assert any("gamma" in w["message"] for w in result.data["warnings"]
-               if w["code"] == "tone_curve_assumed")
+    assert any(
+        "gamma" in w["message"]
+        for w in result.data["warnings"]
+        if w["code"] == "tone_curve_assumed"
+    )
 
 
 def test_srgb_image_is_taken_as_srgb_and_a_named_curve_as_named(tmp_path):
@@ -68,12 +71,36 @@ def test_a_rough_plastic_photo_with_a_real_sensor_falls_back_to_srgb(tmp_path):
     from tests.conftest import PHOTOFIT
 
     pytest.importorskip("mitsuba")
-    run = subprocess.run([PHOTOFIT, "synth", "--renderer", "mitsuba", "--bsdf", "roughplastic",
-                          "--alpha", "0.1", "--reflectance", "0.6,0.5,0.4",
-                          "--light-dir=-0.6,0.3,0.74", "--size", "320", "--preset",
-                          "real-style", "--exposure", "1.6", "--tone-curve", "srgb",
-                          "--bit-depth", "8", "-o", str(tmp_path / "ball.png")],
-                         capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [
+            PHOTOFIT,
+            "synth",
+            "--renderer",
+            "mitsuba",
+            "--bsdf",
+            "roughplastic",
+            "--alpha",
+            "0.1",
+            "--reflectance",
+            "0.6,0.5,0.4",
+            "--light-dir=-0.6,0.3,0.74",
+            "--size",
+            "320",
+            "--preset",
+            "real-style",
+            "--exposure",
+            "1.6",
+            "--tone-curve",
+            "srgb",
+            "--bit-depth",
+            "8",
+            "-o",
+            str(tmp_path / "ball.png"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr
     (tmp_path / "ball.json").unlink()
     result = fit_detected_sphere(str(tmp_path / "ball.png"))

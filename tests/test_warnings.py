@@ -17,12 +17,14 @@ LIGHT = Light(direction=[0.3, 0.5, 0.8])
 GLOSSY = Material(kd=0.6, ka=0.05, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
 
 
-def capture(material=GLOSSY, size=128, exposure=0.85, offset=0.0, vignetting=0.0, sigma=0.004,
-            seed=0):
+def capture(
+    material=GLOSSY, size=128, exposure=0.85, offset=0.0, vignetting=0.0, sigma=0.004, seed=0
+):
     """An 8-bit linear capture of the notes' model, with optional unmodelled effects."""
     scene = sphere_scene(material, LIGHT, size, size)
-    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
-                             scene.geometry["radius"])
+    surface = sphere_surface(
+        scene.camera, scene.geometry["centre_camera"], scene.geometry["radius"]
+    )
     values = exposure * shade(surface.normals, surface.view, material, LIGHT) + offset
     if vignetting:
         rows, cols = np.divmod(surface.pixels, size)
@@ -54,8 +56,12 @@ def test_parameter_at_bound_and_optimum_outside():
     found = codes(*capture(offset=-0.08), model="phong")
     assert "ambient R/G/B at 0" in found["parameter_at_bound"]["parameters"]
     assert found["optimum_outside_bounds"]["z"] > 3
-    mild = codes(*capture(material=Material(kd=0.6, ka=0.0, ks=0.4, shininess=30,
-                                            surface_colour=[0.9, 0.6, 0.3])), model="phong")
+    mild = codes(
+        *capture(
+            material=Material(kd=0.6, ka=0.0, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+        ),
+        model="phong",
+    )
     assert "optimum_outside_bounds" not in mild  # ka's truth is 0: at the bound, not past it
 
 
@@ -76,8 +82,9 @@ def test_vignetting_fitted():
     assert abs(warning["a"] + 0.6) < 0.03 and warning["std"] < 0.01, warning
     assert "residuals_structured" not in found
     # the model chosen with it: Phong (without it a microfacet lobe takes part of the gain)
-    result = fit(*capture(vignetting=0.3)[:1], *[getattr(capture()[1], k) for k in
-                                                  ("camera", "geometry")])
+    result = fit(
+        *capture(vignetting=0.3)[:1], *[getattr(capture()[1], k) for k in ("camera", "geometry")]
+    )
     assert result.data["model"] == "phong" and result.data["vignetting"]["kept"]
 
 
@@ -91,9 +98,12 @@ def test_too_few_pixels_near_the_highlight():
 @pytest.mark.parametrize("encoding_given", [True, False])
 def test_tone_curve_assumed_unless_the_sidecar_says(tmp_path, encoding_given):
     scene = sphere_scene(GLOSSY, LIGHT, 96, 96)
-    sidecar = write_capture(synthesize(scene, Sensor(bit_depth=16, tone_curve="linear",
-                                                     full_well=20000.0), "scanline", seed=0),
-                            str(tmp_path / "cap"))
+    sidecar = write_capture(
+        synthesize(
+            scene, Sensor(bit_depth=16, tone_curve="linear", full_well=20000.0), "scanline", seed=0
+        ),
+        str(tmp_path / "cap"),
+    )
     if not encoding_given:
         path = tmp_path / "cap.json"
         data = json.loads(path.read_text())

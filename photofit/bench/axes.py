@@ -18,18 +18,40 @@ from ..errors import PhotofitError
 from ..synth.sensor import Sensor
 from ..validate import is_number
 
-__all__ = ["AXIS_PARSERS", "CALIBRATIONS", "DEFAULT_MATERIAL", "LOBE_FIELDS", "SAMPLE_MESHES",
-           "SETTINGS", "Where", "check_profile_sensors", "checked_mesh", "parse_settings"]
+__all__ = [
+    "AXIS_PARSERS",
+    "CALIBRATIONS",
+    "DEFAULT_MATERIAL",
+    "LOBE_FIELDS",
+    "SAMPLE_MESHES",
+    "SETTINGS",
+    "Where",
+    "check_profile_sensors",
+    "checked_mesh",
+    "parse_settings",
+]
 
 #: Calibrations a case can use between the capture and the fit (see photofit.bench.calibration):
 #: the known sensor undone, or a calibration profile measured on the sensor's frames.
 CALIBRATIONS = ("known-sensor", "profile")
 #: Settings shared by every case, and their defaults.
-SETTINGS = {"size": 256, "projection": "orthographic", "shading": "phong", "fit_model": "auto",
-            "calibration": "known-sensor"}
+SETTINGS = {
+    "size": 256,
+    "projection": "orthographic",
+    "shading": "phong",
+    "fit_model": "auto",
+    "calibration": "known-sensor",
+}
 #: The material axis's default value, and the fields a material value may give.
-DEFAULT_MATERIAL = {"name": "glossy", "kd": 0.7, "ka": 0.1, "ks": 0.4, "shininess": 30.0,
-                    "surface_colour": [0.9, 0.6, 0.3], "specular_tint": "white"}
+DEFAULT_MATERIAL = {
+    "name": "glossy",
+    "kd": 0.7,
+    "ka": 0.1,
+    "ks": 0.4,
+    "shininess": 30.0,
+    "surface_colour": [0.9, 0.6, 0.3],
+    "specular_tint": "white",
+}
 #: A material value's registry lobes (photofit.material.Material's fields): any registered
 #: lobe by name and its parameters by name, ``{"specular_lobe": "ggx", "lobe_parameters":
 #: {"alpha": 0.1}}``. Written out only when they are not the notes' Lambert and Phong, so that
@@ -37,8 +59,17 @@ DEFAULT_MATERIAL = {"name": "glossy", "kd": 0.7, "ka": 0.1, "ks": 0.4, "shinines
 LOBE_FIELDS = ("diffuse_lobe", "specular_lobe", "lobe_parameters")
 #: Where a mesh geometry's file is looked for after the definition's own folder.
 SAMPLE_MESHES = Path(__file__).resolve().parents[2] / "samples" / "meshes"
-_SENSOR_KEYS = ("exposure", "gains", "colour_matrix", "vignetting", "black_level", "tone_curve",
-                "gamma", "bit_depth", "jpeg_quality")
+_SENSOR_KEYS = (
+    "exposure",
+    "gains",
+    "colour_matrix",
+    "vignetting",
+    "black_level",
+    "tone_curve",
+    "gamma",
+    "bit_depth",
+    "jpeg_quality",
+)
 
 
 class Where:
@@ -55,8 +86,9 @@ class Where:
             raise self.error(where, "expected an object")
         unknown = sorted(set(value) - set(allowed))
         if unknown:
-            raise self.error(where, f"unknown field {unknown[0]!r} (valid: "
-                                    f"{', '.join(sorted(allowed))})")
+            raise self.error(
+                where, f"unknown field {unknown[0]!r} (valid: {', '.join(sorted(allowed))})"
+            )
 
 
 def _number(w, where, value, low=-np.inf, high=np.inf):
@@ -71,17 +103,23 @@ def parse_settings(w, data):
     out = dict(SETTINGS, **settings)
     size = out["size"]
     if isinstance(size, bool) or not isinstance(size, int) or not 32 <= size <= 4096:
-        raise w.error("settings.size", f"expected a whole number of pixels in 32..4096, got "
-                                       f"{size!r}")
+        raise w.error(
+            "settings.size", f"expected a whole number of pixels in 32..4096, got {size!r}"
+        )
     from ..camera import PROJECTIONS  # start-up cost: loads the numba kernels
     from ..fit import MODELS  # start-up cost: loads the numba kernels
     from ..raster import SHADING_MODES  # start-up cost: loads the numba kernels
 
-    for key, valid in (("projection", PROJECTIONS), ("shading", SHADING_MODES),
-                       ("fit_model", MODELS), ("calibration", CALIBRATIONS)):
+    for key, valid in (
+        ("projection", PROJECTIONS),
+        ("shading", SHADING_MODES),
+        ("fit_model", MODELS),
+        ("calibration", CALIBRATIONS),
+    ):
         if out[key] not in valid:
-            raise w.error(f"settings.{key}", f"unknown value {out[key]!r} (valid: "
-                                             f"{', '.join(valid)})")
+            raise w.error(
+                f"settings.{key}", f"unknown value {out[key]!r} (valid: {', '.join(valid)})"
+            )
     return out
 
 
@@ -101,8 +139,11 @@ def _mesh_file(w, where, name, folder):
     for candidate in candidates:
         if candidate.is_file():
             return candidate
-    raise w.error(where, f"unknown geometry {name!r}: not 'sphere', 'icosphere-N' or a mesh "
-                         f"file beside the definition or in {SAMPLE_MESHES}")
+    raise w.error(
+        where,
+        f"unknown geometry {name!r}: not 'sphere', 'icosphere-N' or a mesh "
+        f"file beside the definition or in {SAMPLE_MESHES}",
+    )
 
 
 def checked_mesh(w, where, name, folder):
@@ -128,8 +169,9 @@ def _geometry(w, where, value, folder):
     name = value.get("name", value.get("mesh"))
     if not isinstance(name, str) or not name:
         raise w.error(where, "expected a name or a 'mesh' file")
-    rotate = [_number(w, f"{where}.rotate_deg", r, -360, 360)
-              for r in value.get("rotate_deg", [0, 0, 0])]
+    rotate = [
+        _number(w, f"{where}.rotate_deg", r, -360, 360) for r in value.get("rotate_deg", [0, 0, 0])
+    ]
     if len(rotate) != 3:
         raise w.error(f"{where}.rotate_deg", "expected three angles (degrees about x, y, z)")
     if "mesh" not in value and name == "sphere":
@@ -138,8 +180,7 @@ def _geometry(w, where, value, folder):
         level = name.split("-", 1)[1]
         if not level.isdigit() or len(level) > 2 or not 0 <= int(level) <= 7:
             raise w.error(where, f"unknown geometry {name!r} (icosphere-N takes N in 0..7)")
-        return {"name": name, "kind": "icosphere", "subdivisions": int(level),
-                "rotate_deg": rotate}
+        return {"name": name, "kind": "icosphere", "subdivisions": int(level), "rotate_deg": rotate}
     mesh = value.get("mesh", name)
     if not isinstance(mesh, str) or not mesh:
         raise w.error(f"{where}.mesh", "expected a mesh file name")
@@ -159,8 +200,9 @@ def _material(w, where, value):
     parameters = lobes.get("lobe_parameters", {})
     if not isinstance(parameters, dict):
         raise w.error(f"{where}.lobe_parameters", "expected an object of parameters by name")
-    lobes["lobe_parameters"] = {k: _number(w, f"{where}.lobe_parameters.{k}", v)
-                                for k, v in parameters.items()}
+    lobes["lobe_parameters"] = {
+        k: _number(w, f"{where}.lobe_parameters.{k}", v) for k, v in parameters.items()
+    }
     out = dict(DEFAULT_MATERIAL, **value)
     if not isinstance(out["name"], str) or not out["name"]:
         raise w.error(f"{where}.name", "expected a non-empty name")
@@ -193,14 +235,16 @@ def _light(w, where, value):
     elif "angle_deg" in value:
         angle = np.radians(_number(w, f"{where}.angle_deg", value["angle_deg"], 0, 89))
         azimuth = np.radians(_number(w, f"{where}.azimuth_deg", value.get("azimuth_deg", 0)))
-        vector = np.array([np.sin(angle) * np.cos(azimuth), np.sin(angle) * np.sin(azimuth),
-                           np.cos(angle)])
+        vector = np.array(
+            [np.sin(angle) * np.cos(azimuth), np.sin(angle) * np.sin(azimuth), np.cos(angle)]
+        )
     else:
         raise w.error(where, "expected 'direction' or 'angle_deg'")
     norm = float(np.linalg.norm(vector))
     if not norm > 0 or vector[2] <= 0:
-        raise w.error(where, "the light must have non-zero length and come from the camera's "
-                             "side (z > 0)")
+        raise w.error(
+            where, "the light must have non-zero length and come from the camera's side (z > 0)"
+        )
     unit = [float(c) for c in vector / norm]
     angle_deg = float(np.degrees(np.arccos(np.clip(unit[2], -1, 1))))
     name = value.get("name", f"{angle_deg:.0f}deg@" + ",".join(f"{c:.2f}" for c in unit))
@@ -229,9 +273,12 @@ def check_profile_sensors(w, sensors):
     curve would have to be measured from a bracket (not part of the benchmark)."""
     for index, sensor in enumerate(sensors):
         if sensor["tone_curve"] == "response" and sensor["bit_depth"] != 32:
-            raise w.error(f"axes.sensor[{index}]", "the 'response' tone curve cannot be given "
-                                                   "to a calibration profile (settings."
-                                                   "calibration 'profile'): use 'known-sensor'")
+            raise w.error(
+                f"axes.sensor[{index}]",
+                "the 'response' tone curve cannot be given "
+                "to a calibration profile (settings."
+                "calibration 'profile'): use 'known-sensor'",
+            )
 
 
 def _noise(w, where, value):
@@ -257,5 +304,12 @@ def _seed(w, where, value):
 
 #: Each axis' value parser, (w, where, value) -> normalised value; ``geometry`` takes the
 #: definition's folder too.
-AXIS_PARSERS = {"renderer": _renderer, "material": _material, "light": _light,
-                "sensor": _sensor, "noise": _noise, "seed": _seed, "geometry": _geometry}
+AXIS_PARSERS = {
+    "renderer": _renderer,
+    "material": _material,
+    "light": _light,
+    "sensor": _sensor,
+    "noise": _noise,
+    "seed": _seed,
+    "geometry": _geometry,
+}

@@ -34,9 +34,18 @@ from ..model import Light, Material
 from ..synth.sensor import Sensor
 from .matrix import canonical_json
 
-__all__ = ["CALIBRATIONS", "CHART_FRAME_MIN_SIZE", "CHART_LIGHT", "CLIP_MARGIN_PX",
-           "calibration_record", "camera_scale", "capture_values", "known_sensor",
-           "measured_profile", "profile_calibration"]
+__all__ = [
+    "CALIBRATIONS",
+    "CHART_FRAME_MIN_SIZE",
+    "CHART_LIGHT",
+    "CLIP_MARGIN_PX",
+    "calibration_record",
+    "camera_scale",
+    "capture_values",
+    "known_sensor",
+    "measured_profile",
+    "profile_calibration",
+]
 
 
 def capture_values(pixels, sensor):
@@ -109,10 +118,13 @@ def _calibration_frames(sensor, width, height, seed, chart=True):
 
     light = Light(direction=[0.0, 0.0, 1.0], colour=[CHART_LIGHT] * 3, ambient=[0.0] * 3)
     scene = sphere_scene(Material(), light, width, height, margin=2.0)
-    capture = synthesize(scene, sensor, "scanline", seed=seed, chart=chart, flat_field=True,
-                         dark_frame=True)
-    frames = {"flat": capture_values(capture.extras["flat"], sensor),
-              "dark": capture_values(capture.extras["dark"], sensor)}
+    capture = synthesize(
+        scene, sensor, "scanline", seed=seed, chart=chart, flat_field=True, dark_frame=True
+    )
+    frames = {
+        "flat": capture_values(capture.extras["flat"], sensor),
+        "dark": capture_values(capture.extras["dark"], sensor),
+    }
     if chart:
         frames["chart"] = capture_values(capture.pixels, sensor)
     return frames
@@ -129,11 +141,20 @@ def _profile_from_frames(sensor, frames, where):
     if np.all(flat == flat.reshape(-1, 3)[0]):
         flat = None
     tone = sensor.tone_curve if sensor.bit_depth != 32 else "linear"
-    labels = {"flat": f"{where}: flat field", "chart": f"{where}: chart frame",
-              "dark": f"{where}: dark frame"}
-    return make_profile(tone=tone, gamma=sensor.gamma if tone == "gamma" else None,
-                        dark=frames["dark"], flat=flat, chart=frames.get("chart"),
-                        bit_depth=sensor.bit_depth, labels=labels)
+    labels = {
+        "flat": f"{where}: flat field",
+        "chart": f"{where}: chart frame",
+        "dark": f"{where}: dark frame",
+    }
+    return make_profile(
+        tone=tone,
+        gamma=sensor.gamma if tone == "gamma" else None,
+        dark=frames["dark"],
+        flat=flat,
+        chart=frames.get("chart"),
+        bit_depth=sensor.bit_depth,
+        labels=labels,
+    )
 
 
 @functools.lru_cache(maxsize=32)
@@ -145,17 +166,22 @@ def _cached_profile(key):
     width, height = params["size"]
     small = width < CHART_FRAME_MIN_SIZE
     try:
-        frames = _calibration_frames(sensor, width, height, _frame_seed(key, "frames"),
-                                     chart=not small)
-        profile = _profile_from_frames(sensor, frames,
-                                       f"calibration 'profile' at {width}x{height}")
+        frames = _calibration_frames(
+            sensor, width, height, _frame_seed(key, "frames"), chart=not small
+        )
+        profile = _profile_from_frames(sensor, frames, f"calibration 'profile' at {width}x{height}")
         if small:
             size = CHART_FRAME_MIN_SIZE
             chart = _profile_from_frames(
-                sensor, _calibration_frames(sensor, size, size, _frame_seed(key, "chart")),
-                f"calibration 'profile', chart at {size}x{size}")
-            quality = dict(profile.quality, chart_frame_px=[size, size],
-                           chart_delta_e2000=chart.quality["chart_delta_e2000"])
+                sensor,
+                _calibration_frames(sensor, size, size, _frame_seed(key, "chart")),
+                f"calibration 'profile', chart at {size}x{size}",
+            )
+            quality = dict(
+                profile.quality,
+                chart_frame_px=[size, size],
+                chart_delta_e2000=chart.quality["chart_delta_e2000"],
+            )
             profile = profile.with_stage(colour=chart.colour, light=chart.light, quality=quality)
     except PhotofitError as exc:
         return str(exc)
@@ -183,10 +209,11 @@ def measured_profile(sensor, shape):
         curve a profile cannot be given: ``response``), naming the calibration.
     """
     if sensor.tone_curve == "response" and sensor.bit_depth != 32:
-        raise PhotofitError("calibration 'profile': a sensor with the 'response' tone curve "
-                            "needs a measured response curve (not given in the benchmark)")
-    key = canonical_json({"sensor": sensor.to_dict(),
-                          "size": [int(shape[1]), int(shape[0])]})
+        raise PhotofitError(
+            "calibration 'profile': a sensor with the 'response' tone curve "
+            "needs a measured response curve (not given in the benchmark)"
+        )
+    key = canonical_json({"sensor": sensor.to_dict(), "size": [int(shape[1]), int(shape[0])]})
     profile = _cached_profile(key)
     if isinstance(profile, str):
         raise PhotofitError(profile)
@@ -218,10 +245,14 @@ CALIBRATIONS = {"known-sensor": known_sensor, "profile": profile_calibration}
 def calibration_record(name):
     """What the results file's header says about a calibration (JSON-ready)."""
     if name == "profile":
-        return {"name": name, "tone_curve": "the sensor's own, given",
-                "frames": "dark frame, flat field (radiance 0.5), chart frame "
-                          "(sphere_scene margin 2.0, scanline)",
-                "chart_light": CHART_LIGHT, "chart_frame_min_size": CHART_FRAME_MIN_SIZE}
+        return {
+            "name": name,
+            "tone_curve": "the sensor's own, given",
+            "frames": "dark frame, flat field (radiance 0.5), chart frame "
+            "(sphere_scene margin 2.0, scanline)",
+            "chart_light": CHART_LIGHT,
+            "chart_frame_min_size": CHART_FRAME_MIN_SIZE,
+        }
     return {"name": name}
 
 

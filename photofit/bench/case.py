@@ -97,11 +97,13 @@ def _base_scene(geometry_json, mesh_path, size, projection):
 
 def _scene(case):
     params = case.params
-    base = _base_scene(canonical_json(params["geometry"]), case.mesh_path, params["size"],
-                       params["projection"])
+    base = _base_scene(
+        canonical_json(params["geometry"]), case.mesh_path, params["size"], params["projection"]
+    )
     material = {k: v for k, v in params["material"].items() if k != "name"}
     return base.with_material(Material(**material)).with_light(
-        Light(direction=params["light"]["direction"]))
+        Light(direction=params["light"]["direction"])
+    )
 
 
 class _RenderCache:
@@ -164,15 +166,15 @@ def synthesise_case(case):
     start = time.perf_counter()
     scene = _scene(case)
     sensor = _sensor(params).validate()
-    (radiance, coverage), cached = _RENDERS.get(case.render_key, lambda: _render(
-        scene, params["renderer"], params["shading"]))
+    (radiance, coverage), cached = _RENDERS.get(
+        case.render_key, lambda: _render(scene, params["renderer"], params["shading"])
+    )
     render_s = time.perf_counter() - start
     radiance = np.array(radiance, np.float32)  # as synthesize() does
     pixels = sensor.capture(radiance, np.random.default_rng(case.seed))
-    return Synthetic(scene, sensor, radiance, np.asarray(coverage, np.float32), pixels, cached,
-                     render_s)
-
-
+    return Synthetic(
+        scene, sensor, radiance, np.asarray(coverage, np.float32), pixels, cached, render_s
+    )
 
 
 def _truth_products(params, sensor):
@@ -181,9 +183,11 @@ def _truth_products(params, sensor):
     colour = np.asarray(material["surface_colour"], float)
     tint = np.ones(3) if material["specular_tint"] == "white" else colour
     camera, matrix = camera_scale(params["calibration"], sensor)
-    return {"diffuse": camera * (matrix @ (light_colour * material["kd"] * colour)),
-            "ambient": camera * (matrix @ (light_colour * material["ka"] * colour)),
-            "specular": camera * (matrix @ (light_colour * material["ks"] * tint))}
+    return {
+        "diffuse": camera * (matrix @ (light_colour * material["kd"] * colour)),
+        "ambient": camera * (matrix @ (light_colour * material["ka"] * colour)),
+        "specular": camera * (matrix @ (light_colour * material["ks"] * tint)),
+    }
 
 
 def _relative(fitted, truth):
@@ -207,11 +211,19 @@ def _score(params, sensor, data, scene, linear, clipped, radiance, coverage):
     fitted = np.asarray(data["light"]["direction"], float)
     angle = float(np.degrees(np.arccos(np.clip(np.dot(fitted, light), -1.0, 1.0))))
     material = Material(**{k: v for k, v in params["material"].items() if k != "name"})
-    truth_model = "lambert" if material.ks == 0 else next(  # the family of the material's lobes
-        (f for f, pair in FAMILIES.items() if pair == material.lobes[::-1]), None)
+    truth_model = (
+        "lambert"
+        if material.ks == 0
+        else next(  # the family of the material's lobes
+            (f for f, pair in FAMILIES.items() if pair == material.lobes[::-1]), None
+        )
+    )
     errors = {}
-    for key, block in (("diffuse", "diffuse_rgb"), ("ambient", "ambient_rgb"),
-                       ("specular", "specular_rgb")):
+    for key, block in (
+        ("diffuse", "diffuse_rgb"),
+        ("ambient", "ambient_rgb"),
+        ("specular", "specular_rgb"),
+    ):
         if block in data:
             for channel, value in _relative(data[block]["value"], truth[key]).items():
                 errors[f"{key}_{channel}"] = value
@@ -220,19 +232,24 @@ def _score(params, sensor, data, scene, linear, clipped, radiance, coverage):
         name = LOBES[lobes["specular_lobe"]].shape.name
         if material.parameter(name) is not None:
             errors["shininess" if name == "n" else name] = float(
-                Material(**lobes).parameter(name) / material.parameter(name) - 1.0)
+                Material(**lobes).parameter(name) / material.parameter(name) - 1.0
+            )
     rendered, mask = rerender_phong(data, scene.mesh, scene.camera)
     inside = mask & (coverage >= 1.0) & ~clipped
     scale, matrix = camera_scale(params["calibration"], sensor)
     clean = scale * (radiance.astype(np.float64) @ matrix.T)
-    metrics = {"model": data["model"], "model_correct": data["model"] == truth_model,
-               "angle_error_deg": angle, "light_cone95_deg": data["light"]["cone95_deg"],
-               "light_in_cone95": angle <= data["light"]["cone95_deg"],
-               "rel_error": errors,
-               "rerender_psnr_db": _finite(psnr(linear[inside], rendered[inside])),
-               "rerender_clean_psnr_db": _finite(psnr(clean[inside], rendered[inside])),
-               "pixels_used": data["metrics"]["pixels_used"],
-               "pixels_saturated": data["metrics"].get("pixels_saturated", 0)}
+    metrics = {
+        "model": data["model"],
+        "model_correct": data["model"] == truth_model,
+        "angle_error_deg": angle,
+        "light_cone95_deg": data["light"]["cone95_deg"],
+        "light_in_cone95": angle <= data["light"]["cone95_deg"],
+        "rel_error": errors,
+        "rerender_psnr_db": _finite(psnr(linear[inside], rendered[inside])),
+        "rerender_clean_psnr_db": _finite(psnr(clean[inside], rendered[inside])),
+        "pixels_used": data["metrics"]["pixels_used"],
+        "pixels_saturated": data["metrics"].get("pixels_saturated", 0),
+    }
     return metrics
 
 
@@ -256,37 +273,60 @@ def run_case(case, benchmark):
     clock = time.perf_counter
     start = clock()
     synthetic = synthesise_case(case)
-    scene, sensor, radiance, coverage = (synthetic.scene, synthetic.sensor, synthetic.radiance,
-                                         synthetic.coverage)
+    scene, sensor, radiance, coverage = (
+        synthetic.scene,
+        synthetic.sensor,
+        synthetic.radiance,
+        synthetic.coverage,
+    )
     stored = capture_values(synthetic.pixels, sensor)
     synthesised = clock()
     calibrate = CALIBRATIONS[check_choice("calibration", params["calibration"], CALIBRATIONS)]
     try:
-        linear, clipped = calibrate(stored, sensor,
-                                    clamp_radiance=params["renderer"] == "pyrender-pbr")
+        linear, clipped = calibrate(
+            stored, sensor, clamp_radiance=params["renderer"] == "pyrender-pbr"
+        )
     except PhotofitError as exc:  # the calibration frames could not be calibrated
         linear, message = None, str(exc)
     calibrated = clock()
     try:
         if linear is None:
             raise PhotofitError(message)
-        result = fit(linear, scene.camera, _fit_geometry(scene), model=params["fit_model"],
-                     clipped=clipped, clip=DEFAULT_CLIP.known_mask())  # grown once already
+        result = fit(
+            linear,
+            scene.camera,
+            _fit_geometry(scene),
+            model=params["fit_model"],
+            clipped=clipped,
+            clip=DEFAULT_CLIP.known_mask(),
+        )  # grown once already
     except PhotofitError as exc:
         result = None
         message = str(exc)
     fitted = clock()
-    row = {"record": "case", "benchmark": benchmark, "case_id": case.case_id,
-           "case": dict(case.labels), "success": bool(result),
-           "message": result.message if result is not None else message}
+    row = {
+        "record": "case",
+        "benchmark": benchmark,
+        "case_id": case.case_id,
+        "case": dict(case.labels),
+        "success": bool(result),
+        "message": result.message if result is not None else message,
+    }
     if result:
-        row["metrics"] = _score(params, sensor, result.data, scene, linear, clipped,
-                                radiance, coverage)
+        row["metrics"] = _score(
+            params, sensor, result.data, scene, linear, clipped, radiance, coverage
+        )
     scored = clock()
-    row["timing"] = {"render_s": synthetic.render_s, "render_cached": synthetic.cached,
-                     "synthesise_s": synthesised - start, "calibrate_s": calibrated - synthesised,
-                     "fit_s": fitted - calibrated, "score_s": scored - fitted,
-                     "case_s": scored - start, "worker": os.getpid()}
+    row["timing"] = {
+        "render_s": synthetic.render_s,
+        "render_cached": synthetic.cached,
+        "synthesise_s": synthesised - start,
+        "calibrate_s": calibrated - synthesised,
+        "fit_s": fitted - calibrated,
+        "score_s": scored - fitted,
+        "case_s": scored - start,
+        "worker": os.getpid(),
+    }
     return row
 
 
@@ -294,8 +334,10 @@ def warm_up(renderers):
     """Load the numba kernels and open the OpenGL platform once in this process (a 48-pixel
     case per renderer); returns the seconds it took."""
     start = time.perf_counter()
-    tiny = parse_definition({"name": "warm-up", "settings": {"size": 48},
-                             "axes": {"renderer": list(renderers)}}, "warm-up")
+    tiny = parse_definition(
+        {"name": "warm-up", "settings": {"size": 48}, "axes": {"renderer": list(renderers)}},
+        "warm-up",
+    )
     for case in tiny.cases:
         run_case(case, "warm-up")
     _RENDERS.entries.clear()

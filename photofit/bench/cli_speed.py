@@ -24,17 +24,30 @@ from dataclasses import dataclass
 
 from ..samples import sample_path
 
-__all__ = ["CliTiming", "cli_commands", "time_command", "run_cli_benchmark", "format_cli_table",
-           "TARGETS_S", "NUMBA_START"]
+__all__ = [
+    "CliTiming",
+    "cli_commands",
+    "time_command",
+    "run_cli_benchmark",
+    "format_cli_table",
+    "TARGETS_S",
+    "NUMBA_START",
+]
 
 #: The row of numba's fixed start-up (:mod:`photofit.bench.numba_start`): paid once by every
 #: command that calls a numba kernel (fit, render, report), whatever photofit's code does.
 NUMBA_START = "numba start-up (import, first cached kernel)"
 
 #: The issue's targets, whole process, seconds (None: no target).
-TARGETS_S = {"--help": 0.3, "SUBCOMMAND --help (slowest)": 0.3, "fit sample, with report": 1.0,
-             "fit sample --no-report": None, "fit 512² capture, with report": 1.5,
-             "render demo mesh": 0.8, "report sample": None}
+TARGETS_S = {
+    "--help": 0.3,
+    "SUBCOMMAND --help (slowest)": 0.3,
+    "fit sample, with report": 1.0,
+    "fit sample --no-report": None,
+    "fit 512² capture, with report": 1.5,
+    "render demo mesh": 0.8,
+    "report sample": None,
+}
 
 
 @dataclass(frozen=True)
@@ -83,15 +96,16 @@ def time_command(argv, cwd, repeats, expect=(0,), warm_up=True, cpu=None):
     seconds = []
     for _ in range(repeats + bool(warm_up)):
         start, start_cpu = time.perf_counter(), _children_cpu()
-        done = subprocess.run(argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                              text=True, check=False)
+        done = subprocess.run(
+            argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False
+        )
         seconds.append(time.perf_counter() - start)
         if cpu is not None and len(seconds) > bool(warm_up):
             cpu.append(_children_cpu() - start_cpu)
         if done.returncode not in expect:
             last = (done.stderr.strip().splitlines() or ["no message"])[-1]
             raise RuntimeError(f"{' '.join(argv[2:])}: exit {done.returncode}: {last}")
-    return tuple(seconds[bool(warm_up):])
+    return tuple(seconds[bool(warm_up) :])
 
 
 def cli_commands(work):
@@ -106,19 +120,39 @@ def cli_commands(work):
         *[(f"{sub} --help", pf + [sub, "--help"], []) for sub in subcommands],
         (NUMBA_START, [sys.executable, "-m", "photofit.bench.numba_start"], []),
         ("fit sample, with report", pf + ["fit", glossy, "-o", "g.json", "--force"], []),
-        ("fit sample --no-report", pf + ["fit", glossy, "-o", "n.json", "--no-report",
-                                          "--force"], []),
+        (
+            "fit sample --no-report",
+            pf + ["fit", glossy, "-o", "n.json", "--no-report", "--force"],
+            [],
+        ),
         ("fit 512² capture, with report", pf + ["fit", big, "-o", "b.json", "--force"], []),
-        ("render demo mesh", pf + ["render", "--mesh", mesh, "--size", "384", "-o", "r.png",
-                                   "--force"], []),
+        (
+            "render demo mesh",
+            pf + ["render", "--mesh", mesh, "--size", "384", "-o", "r.png", "--force"],
+            [],
+        ),
         ("report sample", pf + ["report", glossy, "g.json", "-o", "page.html", "--force"], []),
     ]
 
 
 def _make_big_capture(work):
-    argv = _photofit() + ["synth", "--renderer", "scanline", "--size", "512", "--ks", "0.4",
-                          "--shininess", "40", "--colour", "0.9,0.6,0.3", "--seed", "1",
-                          "-o", os.path.join(work, "big.png")]
+    argv = _photofit() + [
+        "synth",
+        "--renderer",
+        "scanline",
+        "--size",
+        "512",
+        "--ks",
+        "0.4",
+        "--shininess",
+        "40",
+        "--colour",
+        "0.9,0.6,0.3",
+        "--seed",
+        "1",
+        "-o",
+        os.path.join(work, "big.png"),
+    ]
     time_command(argv, work, 1, warm_up=False)
 
 
@@ -146,8 +180,13 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
     try:
         floor_argv = [sys.executable, "-c", "import numpy"]
         cpu = []
-        floor = CliTiming("python -c 'import numpy' (floor)", " ".join(floor_argv[1:]),
-                          time_command(floor_argv, work, repeats, cpu=cpu), None, tuple(cpu))
+        floor = CliTiming(
+            "python -c 'import numpy' (floor)",
+            " ".join(floor_argv[1:]),
+            time_command(floor_argv, work, repeats, cpu=cpu),
+            None,
+            tuple(cpu),
+        )
         if on_row:
             on_row(floor)
         commands = [c for c in cli_commands(work) if only is None or only(c[0])]
@@ -158,12 +197,14 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
                 pass
         rows = []
         for name, argv, _ in commands:
-            shown = " ".join(["photofit"] + argv[3:] if argv[:3] == _photofit()
-                             else ["python"] + argv[1:])
+            shown = " ".join(
+                ["photofit"] + argv[3:] if argv[:3] == _photofit() else ["python"] + argv[1:]
+            )
             try:
                 cpu = []
-                row = CliTiming(name, shown, time_command(argv, work, repeats, cpu=cpu), None,
-                                tuple(cpu))
+                row = CliTiming(
+                    name, shown, time_command(argv, work, repeats, cpu=cpu), None, tuple(cpu)
+                )
             except RuntimeError as exc:  # reported in the table; the other rows still run
                 row = CliTiming(name, shown, (float("nan"),), str(exc))
             rows.append(row)
@@ -176,11 +217,14 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
 
 def format_cli_table(floor, rows):
     """A Markdown table: command, median s, ratio to the floor, target."""
-    lines = [f"whole process, median of {len(floor.seconds)} runs; floor = "
-             f"`python -c \"import numpy\"` {floor.median_s:.3f} s wall, "
-             f"{floor.median_cpu_s:.3f} s CPU", "",
-             "| command | median s | × floor | CPU s | CPU × floor | target s |",
-             "|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"whole process, median of {len(floor.seconds)} runs; floor = "
+        f'`python -c "import numpy"` {floor.median_s:.3f} s wall, '
+        f"{floor.median_cpu_s:.3f} s CPU",
+        "",
+        "| command | median s | × floor | CPU s | CPU × floor | target s |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     helps = [r for r in rows if r.name.endswith("--help") and r.name != "--help"]
     for row in rows:
         key = "SUBCOMMAND --help (slowest)" if row in helps else row.name
@@ -188,12 +232,17 @@ def format_cli_table(floor, rows):
         if row.error:
             lines.append(f"| `{row.name}` | failed | | | | {row.error} |")
             continue
-        lines.append(f"| `{row.name}` | {row.median_s:.3f} | {row.median_s / floor.median_s:.1f} "
-                     f"| {row.median_cpu_s:.3f} | {row.median_cpu_s / floor.median_cpu_s:.1f} "
-                     f"| {'' if target is None else f'{target:g}'} |")
+        lines.append(
+            f"| `{row.name}` | {row.median_s:.3f} | {row.median_s / floor.median_s:.1f} "
+            f"| {row.median_cpu_s:.3f} | {row.median_cpu_s / floor.median_cpu_s:.1f} "
+            f"| {'' if target is None else f'{target:g}'} |"
+        )
     numba = next((r for r in rows if r.name == NUMBA_START and not r.error), None)
     if numba is not None:
-        lines += ["", f"numba's start-up is {numba.median_s - floor.median_s:.3f} s wall, "
-                      f"{numba.median_cpu_s - floor.median_cpu_s:.3f} s CPU above the floor: "
-                      "every fit, render and report pays it once (photofit.bench.numba_start)"]
+        lines += [
+            "",
+            f"numba's start-up is {numba.median_s - floor.median_s:.3f} s wall, "
+            f"{numba.median_cpu_s - floor.median_cpu_s:.3f} s CPU above the floor: "
+            "every fit, render and report pays it once (photofit.bench.numba_start)",
+        ]
     return "\n".join(lines)

@@ -44,8 +44,14 @@ from ..synth.capture import render_scene
 from ..synth.scene import sphere_scene
 from ..synth.sensor import Sensor
 
-__all__ = ["CONDITIONS", "coverage_case", "run_coverage", "format_coverage", "clipped_capture",
-           "clipping_sweep"]
+__all__ = [
+    "CONDITIONS",
+    "coverage_case",
+    "run_coverage",
+    "format_coverage",
+    "clipped_capture",
+    "clipping_sweep",
+]
 
 CONDITIONS = ("own", "jpeg", "vignetting", "pbr", "mitsuba", "mitsuba-vignetting")
 #: The conditions whose sensor's vignetting (:data:`VIGNETTING`) is not undone.
@@ -53,10 +59,20 @@ VIGNETTED = ("vignetting", "mitsuba-vignetting")
 #: Their sensor's fall-off in the corners.
 VIGNETTING = 0.15
 #: The ``mitsuba`` condition's materials, alternating by seed (rough plastic, model mismatch).
-MITSUBA_BSDFS = ({"type": "roughplastic", "distribution": "ggx", "alpha": 0.1,
-                  "diffuse_reflectance": [0.6, 0.5, 0.4]},
-                 {"type": "roughplastic", "distribution": "beckmann", "alpha": 0.2,
-                  "diffuse_reflectance": [0.6, 0.5, 0.4]})
+MITSUBA_BSDFS = (
+    {
+        "type": "roughplastic",
+        "distribution": "ggx",
+        "alpha": 0.1,
+        "diffuse_reflectance": [0.6, 0.5, 0.4],
+    },
+    {
+        "type": "roughplastic",
+        "distribution": "beckmann",
+        "alpha": 0.2,
+        "diffuse_reflectance": [0.6, 0.5, 0.4],
+    },
+)
 Z95 = 1.959963984540054
 
 
@@ -64,12 +80,15 @@ def _scene(seed, size):
     rng = np.random.default_rng([12, seed])
     polar = np.radians(50.0) * np.sqrt(rng.uniform())
     azimuth = rng.uniform(0, 2 * np.pi)
-    direction = [np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth),
-                 np.cos(polar)]
+    direction = [np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)]
     colour = rng.uniform(0.3, 1.0, 3)
-    material = Material(kd=rng.uniform(0.4, 0.8), ka=rng.uniform(0.03, 0.12),
-                        ks=rng.uniform(0.15, 0.5), shininess=float(np.exp(rng.uniform(
-                            np.log(10), np.log(300)))), surface_colour=colour / colour.max())
+    material = Material(
+        kd=rng.uniform(0.4, 0.8),
+        ka=rng.uniform(0.03, 0.12),
+        ks=rng.uniform(0.15, 0.5),
+        shininess=float(np.exp(rng.uniform(np.log(10), np.log(300)))),
+        surface_colour=colour / colour.max(),
+    )
     return sphere_scene(material, Light(direction=direction), size, size), rng
 
 
@@ -77,11 +96,13 @@ def _radiance(scene, condition):
     if condition == "pbr":
         return render_scene(scene, "pyrender-pbr")[0]
 
-    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
-                             scene.geometry["radius"], edge_margin_px=0.0)
+    surface = sphere_surface(
+        scene.camera, scene.geometry["centre_camera"], scene.geometry["radius"], edge_margin_px=0.0
+    )
     image = np.zeros((*scene.camera.shape, 3))
-    image.reshape(-1, 3)[surface.pixels] = shade(surface.normals, surface.view,
-                                                 scene.material, scene.light)
+    image.reshape(-1, 3)[surface.pixels] = shade(
+        surface.normals, surface.view, scene.material, scene.light
+    )
     return image
 
 
@@ -95,9 +116,16 @@ def coverage_case(condition, seed, size=128, fit_vignetting=True):
 
     scene, rng = _scene(seed, size)
     vignetting = VIGNETTING if condition in VIGNETTED else 0.0
-    sensor = Sensor(exposure=0.9, gains=(1.12, 1.0, 0.88), vignetting=vignetting,
-                    full_well=4000.0, read_noise=4.0, black_level=0.02, tone_curve="srgb",
-                    bit_depth=8)
+    sensor = Sensor(
+        exposure=0.9,
+        gains=(1.12, 1.0, 0.88),
+        vignetting=vignetting,
+        full_well=4000.0,
+        read_noise=4.0,
+        black_level=0.02,
+        tone_curve="srgb",
+        bit_depth=8,
+    )
     camera, geometry = scene.camera, scene.geometry
     if condition.startswith("mitsuba"):
         # optional dependency: Mitsuba 3, only for the mitsuba renderer
@@ -112,45 +140,69 @@ def coverage_case(condition, seed, size=128, fit_vignetting=True):
         _, jpeg = cv2.imencode(".jpg", pixels[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 92])
         pixels = cv2.imdecode(jpeg, cv2.IMREAD_UNCHANGED)[..., ::-1]
     stored = pixels / 255.0
-    known = Sensor(**{**sensor.to_dict(), "vignetting": 0.0}) if condition in VIGNETTED \
-        else sensor
+    known = Sensor(**{**sensor.to_dict(), "vignetting": 0.0}) if condition in VIGNETTED else sensor
     linear, _ = known.linearize(stored, saturation=0.95)
     # no vignetting is undone, so the clip level is the same everywhere: censored, in linear
     level = float(known.decode(np.array([0.95]))[0]) - sensor.black_level
-    result = fit(linear, camera, geometry,
-                 model="auto" if condition.startswith("mitsuba") else "phong",
-                 saturation=level, vignetting=fit_vignetting)
+    result = fit(
+        linear,
+        camera,
+        geometry,
+        model="auto" if condition.startswith("mitsuba") else "phong",
+        saturation=level,
+        vignetting=fit_vignetting,
+    )
     if not result:
         return {"condition": condition, "seed": seed, "success": False}
     data = result.data
     material, light = scene.material, scene.light
     effective = sensor.exposure * np.array(sensor.gains)
-    angle = float(np.degrees(np.arccos(np.clip(np.dot(data["light"]["direction"],
-                                                      light.direction), -1, 1))))
-    row = {"condition": condition, "seed": seed, "success": True,
-           # the cone's per-axis sigma (cone / sqrt(chi2_2)) against the angle's per-axis RMS
-           # (RMS angle / sqrt 2): as a half-width, sqrt 2 Z95 cone / sqrt(chi2_2)
-           "light": (angle <= data["light"]["cone95_deg"], data["light"]["cone95_deg"]
-                     * np.sqrt(2.0 / 5.991464547107979) * Z95, angle),
-           "warnings": [w["code"] for w in data["warnings"]],
-           "vignetting": data["vignetting"]["a"] if "vignetting" in data else None,
-           "lack_of_fit": data["metrics"].get("lack_of_fit_ratio"),
-           "censored": data["metrics"]["pixels_censored"],
-           "misfit_share": float(np.mean(np.array(data["diffuse_rgb"]["std_misfit"])**2
-                                         / np.array(data["diffuse_rgb"]["std"])**2))}
+    angle = float(
+        np.degrees(np.arccos(np.clip(np.dot(data["light"]["direction"], light.direction), -1, 1)))
+    )
+    row = {
+        "condition": condition,
+        "seed": seed,
+        "success": True,
+        # the cone's per-axis sigma (cone / sqrt(chi2_2)) against the angle's per-axis RMS
+        # (RMS angle / sqrt 2): as a half-width, sqrt 2 Z95 cone / sqrt(chi2_2)
+        "light": (
+            angle <= data["light"]["cone95_deg"],
+            data["light"]["cone95_deg"] * np.sqrt(2.0 / 5.991464547107979) * Z95,
+            angle,
+        ),
+        "warnings": [w["code"] for w in data["warnings"]],
+        "vignetting": data["vignetting"]["a"] if "vignetting" in data else None,
+        "lack_of_fit": data["metrics"].get("lack_of_fit_ratio"),
+        "censored": data["metrics"]["pixels_censored"],
+        "misfit_share": float(
+            np.mean(
+                np.array(data["diffuse_rgb"]["std_misfit"]) ** 2
+                / np.array(data["diffuse_rgb"]["std"]) ** 2
+            )
+        ),
+    }
     if condition in ("pbr", "mitsuba", "mitsuba-vignetting"):
         return row
-    truth = {"diffuse_rgb": effective * material.kd * material.surface_colour,
-             "specular_rgb": effective * material.ks}
+    truth = {
+        "diffuse_rgb": effective * material.kd * material.surface_colour,
+        "specular_rgb": effective * material.ks,
+    }
     for key, values in truth.items():
         low, high = np.array(data[key]["ci95"]).T
         estimate = np.array(data[key]["value"])
-        row[key] = (list((low <= values) & (values <= high)), list((high - low) / 2 / values),
-                    list(estimate / values - 1))
+        row[key] = (
+            list((low <= values) & (values <= high)),
+            list((high - low) / 2 / values),
+            list(estimate / values - 1),
+        )
     low, high = data["shininess"]["ci95"]
     n = material.shininess
-    row["shininess"] = ([low <= n <= high], [np.log(high / low) / 2],
-                        [np.log(data["shininess"]["value"] / n)])
+    row["shininess"] = (
+        [low <= n <= high],
+        [np.log(high / low) / 2],
+        [np.log(data["shininess"]["value"] / n)],
+    )
     return row
 
 
@@ -169,8 +221,11 @@ def _summarise(rows):
             half = np.array([p[1] for p in present])
             error = np.array([p[2] for p in present])
         ratio = np.sqrt(np.mean(half**2, axis=0)) / (Z95 * np.sqrt(np.mean(error**2, axis=0)))
-        summary[key] = {"coverage": hits.mean(axis=0).tolist(), "width_ratio": ratio.tolist(),
-                        "cases": len(present)}
+        summary[key] = {
+            "coverage": hits.mean(axis=0).tolist(),
+            "width_ratio": ratio.tolist(),
+            "cases": len(present),
+        }
     summary["failed"] = sum(not r.get("success") for r in rows)
     return summary
 
@@ -186,9 +241,13 @@ def run_coverage(conditions=CONDITIONS, seeds=200, size=128, fit_vignetting=True
 
 def format_coverage(summary, seeds, size):
     """A Markdown table of :func:`run_coverage`'s result."""
-    lines = [f"{seeds} seeded {size}² captures per condition; coverage of the 95% intervals "
-             "(width ratio: RMS half-width / (1.96 RMS error))", "",
-             "| condition | light cone | kd R/G/B | ks R/G/B | n |", "|---|---|---|---|---|"]
+    lines = [
+        f"{seeds} seeded {size}² captures per condition; coverage of the 95% intervals "
+        "(width ratio: RMS half-width / (1.96 RMS error))",
+        "",
+        "| condition | light cone | kd R/G/B | ks R/G/B | n |",
+        "|---|---|---|---|---|",
+    ]
 
     def cell(entry):
         if entry is None:
@@ -198,8 +257,14 @@ def format_coverage(summary, seeds, size):
         return f"{cover} ({ratio})"
 
     for condition, entry in summary.items():
-        lines.append(f"| {condition} | " + " | ".join(cell(entry.get(key)) for key in (
-            "light", "diffuse_rgb", "specular_rgb", "shininess")) + " |")
+        lines.append(
+            f"| {condition} | "
+            + " | ".join(
+                cell(entry.get(key))
+                for key in ("light", "diffuse_rgb", "specular_rgb", "shininess")
+            )
+            + " |"
+        )
     return "\n".join(lines)
 
 
@@ -210,12 +275,16 @@ def clipped_capture(n, fraction, bits, seed, size=160, sigma=0.003, saturation=0
     light = Light(direction=[0.3, 0.5, 0.8])
     material = Material(kd=0.5, ka=0.05, ks=0.5, shininess=n, surface_colour=[0.9, 0.6, 0.3])
     scene = sphere_scene(material, light, size, size)
-    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"],
-                             scene.geometry["radius"])
+    surface = sphere_surface(
+        scene.camera, scene.geometry["centre_camera"], scene.geometry["radius"]
+    )
     clean = shade(surface.normals, surface.view, material, light)
     core = specular_factor(light.direction, surface.normals, surface.view, n) >= 0.5
-    exposure = (0.9 / clean.max() if fraction == 0 else
-                saturation / np.quantile(clean.max(axis=1)[core], 1 - fraction))
+    exposure = (
+        0.9 / clean.max()
+        if fraction == 0
+        else saturation / np.quantile(clean.max(axis=1)[core], 1 - fraction)
+    )
     values = exposure * clean + np.random.default_rng(seed).normal(0, sigma, clean.shape)
     top = 2**bits - 1
     image = np.zeros((size, size, 3))
@@ -225,16 +294,19 @@ def clipped_capture(n, fraction, bits, seed, size=160, sigma=0.003, saturation=0
 
 def clipping_sweep():
     """Relative errors of n and ks, censored and dropped, over n, clipped fraction, bits."""
-    lines = ["| bits | n | clipped | n censored | ks censored | n dropped | ks dropped |",
-             "|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| bits | n | clipped | n censored | ks censored | n dropped | ks dropped |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for bits in (8, 16):
         for n in (20, 100, 500):
             for fraction in (0.0, 0.2, 0.5, 0.8):
                 image, scene, exposure = clipped_capture(n, fraction, bits, seed=n + bits)
                 cells = []
                 for censor in (True, False):
-                    data = fit(image, scene.camera, scene.geometry, model="phong",
-                               censor=censor).data
+                    data = fit(
+                        image, scene.camera, scene.geometry, model="phong", censor=censor
+                    ).data
                     ks = np.mean(data["specular_rgb"]["value"]) / (exposure * 0.5)
                     cells += [f"{data['shininess']['value'] / n - 1:+.3f}", f"{ks - 1:+.3f}"]
                 lines.append(f"| {bits} | {n} | {fraction:.0%} | " + " | ".join(cells) + " |")

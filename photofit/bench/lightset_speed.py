@@ -32,8 +32,13 @@ from ..pipeline.lightset import read_set_samples, set_geometry
 from ..synth.lightset import render_exact_set, spread_lights, write_exact_set
 from ..synth.sensor import Sensor
 
-__all__ = ["run_lightset_benchmark", "format_lightset_table", "make_bench_set",
-           "run_lightset_accuracy", "format_accuracy_table"]
+__all__ = [
+    "run_lightset_benchmark",
+    "format_lightset_table",
+    "make_bench_set",
+    "run_lightset_accuracy",
+    "format_accuracy_table",
+]
 
 SIZE = (612, 512)
 
@@ -43,22 +48,34 @@ def make_bench_set(folder, count=96, radius_px=215.0, seed=5):
     directions, intensities = spread_lights(count, seed=1)
     material = Material(kd=0.7, ka=0.0, ks=0.5, shininess=40, surface_colour=[0.9, 0.7, 0.5])
     sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=16)
-    write_exact_set(folder, directions, intensities, material, sensor, force=True, size=SIZE,
-                    radius_px=radius_px, seed=seed)
+    write_exact_set(
+        folder,
+        directions,
+        intensities,
+        material,
+        sensor,
+        force=True,
+        size=SIZE,
+        radius_px=radius_px,
+        seed=seed,
+    )
     return directions
 
 
 def _command(args):
     """Wall time, peak memory (MB) and CPU time of a photofit command in a new process."""
-    code = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
-            "r = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
-            "dt = time.perf_counter() - t; "
-            "u = resource.getrusage(resource.RUSAGE_CHILDREN); "
-            "print(dt, u.ru_maxrss / 1024, u.ru_utime + u.ru_stime, r.returncode); "
-            "sys.stderr.write(r.stderr)")
+    code = (
+        "import resource, subprocess, sys, time; t = time.perf_counter(); "
+        "r = subprocess.run(sys.argv[1:], capture_output=True, text=True); "
+        "dt = time.perf_counter() - t; "
+        "u = resource.getrusage(resource.RUSAGE_CHILDREN); "
+        "print(dt, u.ru_maxrss / 1024, u.ru_utime + u.ru_stime, r.returncode); "
+        "sys.stderr.write(r.stderr)"
+    )
     photofit = os.path.join(os.path.dirname(sys.executable), "photofit")
-    out = subprocess.run([sys.executable, "-c", code, photofit, *args],
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        [sys.executable, "-c", code, photofit, *args], capture_output=True, text=True, timeout=600
+    )
     wall, memory, cpu, status = out.stdout.split()
     if int(status) != 0:
         raise RuntimeError(out.stderr)
@@ -93,46 +110,87 @@ def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=Non
         light_set = read_light_set(folder)
         geometry = set_geometry(light_set)
         samples = read_set_samples(light_set, geometry, jobs=jobs)  # warm-up (and numba)
-        fit_set(samples.values[:4], ~samples.clipped[:4], samples.surface.normals,
-                samples.surface.view, jobs=jobs)
-        for args, name in ((["lights", folder, "-o", os.path.join(tmp, "out"), "--force",
-                             "--jobs", str(jobs)], "photofit lights (whole command)"),
-                           (["fit", folder, "-o", os.path.join(tmp, "fit.json"), "--force"],
-                            "photofit fit DIR, known lights (whole command)")):
+        fit_set(
+            samples.values[:4],
+            ~samples.clipped[:4],
+            samples.surface.normals,
+            samples.surface.view,
+            jobs=jobs,
+        )
+        for args, name in (
+            (
+                ["lights", folder, "-o", os.path.join(tmp, "out"), "--force", "--jobs", str(jobs)],
+                "photofit lights (whole command)",
+            ),
+            (
+                ["fit", folder, "-o", os.path.join(tmp, "fit.json"), "--force"],
+                "photofit fit DIR, known lights (whole command)",
+            ),
+        ):
             walls = [_command(args) for _ in range(repeats)]
-            row(name, float(np.median([w for w, _, _ in walls])),
+            row(
+                name,
+                float(np.median([w for w, _, _ in walls])),
                 peak_mb=max(m for _, m, _ in walls),
-                cpu_s=float(np.median([c for _, _, c in walls])))
-        seconds, samples = _timed(lambda: read_set_samples(light_set, geometry, jobs=jobs),
-                                  repeats)
+                cpu_s=float(np.median([c for _, _, c in walls])),
+            )
+        seconds, samples = _timed(lambda: read_set_samples(light_set, geometry, jobs=jobs), repeats)
         row("read the set (sampled pixels)", seconds)
         used = ~samples.clipped
         normals, view = samples.surface.normals, samples.surface.view
-        seconds, fit = _timed(lambda: fit_set(samples.values, used, normals, view, jobs=jobs),
-                              repeats)
+        seconds, fit = _timed(
+            lambda: fit_set(samples.values, used, normals, view, jobs=jobs), repeats
+        )
         errors = angle_errors_deg(fit["lights"], truth)
-        row("joint calibration (unknown lights)", seconds, median_deg=float(np.median(errors)),
-            max_deg=float(errors.max()))
-        seconds, _ = _timed(lambda: fit_set(samples.values, used, normals, view,
-                                            lights=light_set.directions,
-                                            intensities=light_set.intensities, jobs=jobs),
-                            repeats)
+        row(
+            "joint calibration (unknown lights)",
+            seconds,
+            median_deg=float(np.median(errors)),
+            max_deg=float(errors.max()),
+        )
+        seconds, _ = _timed(
+            lambda: fit_set(
+                samples.values,
+                used,
+                normals,
+                view,
+                lights=light_set.directions,
+                intensities=light_set.intensities,
+                jobs=jobs,
+            ),
+            repeats,
+        )
         row("joint fit, known lights", seconds)
 
         def alone():
-            return np.array([fit_surface(samples.values[k].astype(np.float64), normals, view,
-                                         used[k]).data["light"]["direction"]
-                             for k in range(len(samples.values))])
+            return np.array(
+                [
+                    fit_surface(samples.values[k].astype(np.float64), normals, view, used[k]).data[
+                        "light"
+                    ]["direction"]
+                    for k in range(len(samples.values))
+                ]
+            )
 
         seconds, directions = _timed(alone, 1)
         errors = angle_errors_deg(directions, truth)
-        row("baseline: each image fitted alone", seconds, median_deg=float(np.median(errors)),
-            max_deg=float(errors.max()))
+        row(
+            "baseline: each image fitted alone",
+            seconds,
+            median_deg=float(np.median(errors)),
+            max_deg=float(errors.max()),
+        )
         pixels = len(geometry.camera.pixel_centres()[0].ravel())
     scale = []
     if scaling:
-        for images, radius in ((12, 215.0), (24, 215.0), (48, 215.0), (96, 215.0),
-                               (24, 54.0), (24, 108.0)):
+        for images, radius in (
+            (12, 215.0),
+            (24, 215.0),
+            (48, 215.0),
+            (96, 215.0),
+            (24, 54.0),
+            (24, 108.0),
+        ):
             with tempfile.TemporaryDirectory(prefix="photofit-bench-lights-") as tmp:
                 make_bench_set(tmp, images, radius)
                 light_set = read_light_set(tmp)
@@ -140,49 +198,68 @@ def run_lightset_benchmark(count=96, repeats=3, jobs=2, scaling=True, on_row=Non
 
                 def calibrate(light_set=light_set, geometry=geometry):
                     s = read_set_samples(light_set, geometry, jobs=jobs)
-                    fit_set(s.values, ~s.clipped, s.surface.normals, s.surface.view,
-                            jobs=jobs)
+                    fit_set(s.values, ~s.clipped, s.surface.normals, s.surface.view, jobs=jobs)
                     return s
 
                 seconds, s = _timed(calibrate, 1)
                 sphere = int(np.pi * radius**2)
-                scale.append({"images": images, "radius_px": radius, "sphere_pixels": sphere,
-                              "sampled": int(s.values.shape[1]), "seconds": seconds,
-                              "cpu_s": _timed.cpu, "cpu_ms_per_image": 1000 * _timed.cpu
-                              / images})
+                scale.append(
+                    {
+                        "images": images,
+                        "radius_px": radius,
+                        "sphere_pixels": sphere,
+                        "sampled": int(s.values.shape[1]),
+                        "seconds": seconds,
+                        "cpu_s": _timed.cpu,
+                        "cpu_ms_per_image": 1000 * _timed.cpu / images,
+                    }
+                )
                 if on_row is not None:
-                    on_row({"name": f"scaling {images} images, radius {radius:g}",
-                            "seconds": seconds})
+                    on_row(
+                        {"name": f"scaling {images} images, radius {radius:g}", "seconds": seconds}
+                    )
     return rows, {"images": count, "jobs": jobs, "frame_pixels": pixels, "scaling": scale}
 
 
 def format_lightset_table(rows, info):
     """Markdown tables of :func:`run_lightset_benchmark`'s rows."""
-    lines = [f"{info['images']} images of {SIZE[0]}x{SIZE[1]} 16-bit PNG, glossy exact-model "
-             f"sphere (radius 215 px), {info['jobs']} threads", "",
-             "| step | median wall s | CPU s | peak MB | light error median ° | max ° |",
-             "|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"{info['images']} images of {SIZE[0]}x{SIZE[1]} 16-bit PNG, glossy exact-model "
+        f"sphere (radius 215 px), {info['jobs']} threads",
+        "",
+        "| step | median wall s | CPU s | peak MB | light error median ° | max ° |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
         peak = f"{r['peak_mb']:.0f}" if "peak_mb" in r else ""
         med = f"{r['median_deg']:.4f}" if "median_deg" in r else ""
         top = f"{r['max_deg']:.4f}" if "max_deg" in r else ""
-        lines.append(f"| {r['name']} | {r['seconds']:.2f} | {r['cpu_s']:.2f} | {peak} | {med} "
-                     f"| {top} |")
+        lines.append(
+            f"| {r['name']} | {r['seconds']:.2f} | {r['cpu_s']:.2f} | {peak} | {med} | {top} |"
+        )
     by_name = {r["name"]: r["seconds"] for r in rows}
     joint = by_name["joint calibration (unknown lights)"]
     alone = by_name["baseline: each image fitted alone"]
-    lines += ["", f"joint calibration / one by one: {joint / alone:.2f} (time ratio, same "
-              "samples, same process); CPU s: user + system of all threads (the wall time on "
-              f"an idle machine with {info['jobs']} cores is about CPU / {info['jobs']} where "
-              "the work is parallel)"]
+    lines += [
+        "",
+        f"joint calibration / one by one: {joint / alone:.2f} (time ratio, same "
+        "samples, same process); CPU s: user + system of all threads (the wall time on "
+        f"an idle machine with {info['jobs']} cores is about CPU / {info['jobs']} where "
+        "the work is parallel)",
+    ]
     if info["scaling"]:
-        lines += ["", "| images | sphere radius px | sphere pixels | sampled per image | "
-                      "read + calibrate wall s | CPU s | CPU ms per image |",
-                  "|---:|---:|---:|---:|---:|---:|---:|"]
+        lines += [
+            "",
+            "| images | sphere radius px | sphere pixels | sampled per image | "
+            "read + calibrate wall s | CPU s | CPU ms per image |",
+            "|---:|---:|---:|---:|---:|---:|---:|",
+        ]
         for s in info["scaling"]:
-            lines.append(f"| {s['images']} | {s['radius_px']:g} | {s['sphere_pixels']:,} | "
-                         f"{s['sampled']:,} | {s['seconds']:.2f} | {s['cpu_s']:.2f} | "
-                         f"{s['cpu_ms_per_image']:.1f} |")
+            lines.append(
+                f"| {s['images']} | {s['radius_px']:g} | {s['sphere_pixels']:,} | "
+                f"{s['sampled']:,} | {s['seconds']:.2f} | {s['cpu_s']:.2f} | "
+                f"{s['cpu_ms_per_image']:.1f} |"
+            )
     return "\n".join(lines)
 
 
@@ -198,40 +275,70 @@ def run_lightset_accuracy(size=160, on_row=None):
         for name, ks in (("glossy", 0.5), ("matte", 0.0)):
             for bits, tone in ((16, "linear"), (8, "gamma")):
                 directions, intensities = spread_lights(count, seed=1)
-                material = Material(kd=0.7, ka=0.0, ks=ks, shininess=40,
-                                    surface_colour=[0.9, 0.7, 0.5])
-                sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=bits,
-                                tone_curve=tone, gamma=2.2)
+                material = Material(
+                    kd=0.7, ka=0.0, ks=ks, shininess=40, surface_colour=[0.9, 0.7, 0.5]
+                )
+                sensor = Sensor(
+                    exposure=0.6,
+                    full_well=10000,
+                    read_noise=3,
+                    bit_depth=bits,
+                    tone_curve=tone,
+                    gamma=2.2,
+                )
                 images, camera, centre, radius, mask = render_exact_set(
-                    directions, intensities, material, sensor, size=(size, size), seed=3)
+                    directions, intensities, material, sensor, size=(size, size), seed=3
+                )
                 surface = sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
                 values = np.stack([surface.values(i) for i in images]).astype(np.float32)
                 values /= 2**bits - 1
                 used = ~np.any(values >= 0.99, axis=2)
-                fit = fit_set(values, used, surface.normals, surface.view,
-                              fit_gamma=tone != "linear")
+                fit = fit_set(
+                    values, used, surface.normals, surface.view, fit_gamma=tone != "linear"
+                )
                 joint = angle_errors_deg(fit["lights"], directions)
                 linear = np.power(values.astype(np.float64), fit["gamma"])
-                alone = angle_errors_deg(np.array([
-                    fit_surface(linear[k], surface.normals, surface.view, used[k])
-                    .data["light"]["direction"] for k in range(count)]), directions)
-                rows.append({"images": count, "sphere": name, "bits": bits,
-                             "gamma": fit["gamma"], "model": fit["model"],
-                             "joint_median": float(np.median(joint)),
-                             "joint_max": float(joint.max()),
-                             "alone_median": float(np.median(alone)),
-                             "alone_max": float(alone.max())})
+                alone = angle_errors_deg(
+                    np.array(
+                        [
+                            fit_surface(linear[k], surface.normals, surface.view, used[k]).data[
+                                "light"
+                            ]["direction"]
+                            for k in range(count)
+                        ]
+                    ),
+                    directions,
+                )
+                rows.append(
+                    {
+                        "images": count,
+                        "sphere": name,
+                        "bits": bits,
+                        "gamma": fit["gamma"],
+                        "model": fit["model"],
+                        "joint_median": float(np.median(joint)),
+                        "joint_max": float(joint.max()),
+                        "alone_median": float(np.median(alone)),
+                        "alone_max": float(alone.max()),
+                    }
+                )
                 if on_row is not None:
                     on_row({"name": f"{count} {name} {bits}-bit", "seconds": 0.0})
     return rows
 
 
 def format_accuracy_table(rows, size=160):
-    lines = [f"{size}x{size} exact-model sets, no ambient light, noise of a real camera", "",
-             "| images | sphere | bits | model | gamma found | joint median ° | joint max ° | "
-             "alone median ° | alone max ° |", "|---:|---|---:|---|---:|---:|---:|---:|---:|"]
+    lines = [
+        f"{size}x{size} exact-model sets, no ambient light, noise of a real camera",
+        "",
+        "| images | sphere | bits | model | gamma found | joint median ° | joint max ° | "
+        "alone median ° | alone max ° |",
+        "|---:|---|---:|---|---:|---:|---:|---:|---:|",
+    ]
     for r in rows:
-        lines.append(f"| {r['images']} | {r['sphere']} | {r['bits']} | {r['model']} | "
-                     f"{r['gamma']:.4f} | {r['joint_median']:.4f} | {r['joint_max']:.4f} | "
-                     f"{r['alone_median']:.4f} | {r['alone_max']:.4f} |")
+        lines.append(
+            f"| {r['images']} | {r['sphere']} | {r['bits']} | {r['model']} | "
+            f"{r['gamma']:.4f} | {r['joint_median']:.4f} | {r['joint_max']:.4f} | "
+            f"{r['alone_median']:.4f} | {r['alone_max']:.4f} |"
+        )
     return "\n".join(lines)

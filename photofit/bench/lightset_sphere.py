@@ -24,8 +24,9 @@ from ..synth.sensor import Sensor
 __all__ = ["run_sphere_accuracy", "format_sphere_table", "CASES"]
 
 #: (images, sphere, bits) of every row.
-CASES = tuple((count, name, bits) for count in (12, 96) for name in ("glossy", "matte")
-              for bits in (16, 8))
+CASES = tuple(
+    (count, name, bits) for count in (12, 96) for name in ("glossy", "matte") for bits in (16, 8)
+)
 
 
 def _values(images, surface, bits):
@@ -34,8 +35,9 @@ def _values(images, surface, bits):
     return values, ~np.any(values >= 0.99, axis=2)
 
 
-def run_sphere_accuracy(size=(160, 160), radius_px=None, cases=CASES, alone=True, seed=3,
-                        on_row=None):
+def run_sphere_accuracy(
+    size=(160, 160), radius_px=None, cases=CASES, alone=True, seed=3, on_row=None
+):
     """One row per case of :data:`CASES` (see the module docstring)."""
     from ..fit import fit_surface  # start-up cost: loads the numba kernels
     from ..fit.lights import angle_errors_deg  # start-up cost: loads the numba kernels
@@ -53,45 +55,78 @@ def run_sphere_accuracy(size=(160, 160), radius_px=None, cases=CASES, alone=True
 
     # start-up cost: loads the numba kernels
     from ..synth.lightset import render_exact_set, spread_lights
+
     rows = []
     for count, name, bits in cases:
         directions, intensities = spread_lights(count, seed=1)
-        material = Material(kd=0.7, ka=0.0, ks=0.5 if name == "glossy" else 0.0, shininess=40,
-                            surface_colour=[0.9, 0.7, 0.5])
-        sensor = Sensor(exposure=0.6, full_well=10000, read_noise=3, bit_depth=bits,
-                        tone_curve="linear" if bits == 16 else "gamma", gamma=2.2)
+        material = Material(
+            kd=0.7,
+            ka=0.0,
+            ks=0.5 if name == "glossy" else 0.0,
+            shininess=40,
+            surface_colour=[0.9, 0.7, 0.5],
+        )
+        sensor = Sensor(
+            exposure=0.6,
+            full_well=10000,
+            read_noise=3,
+            bit_depth=bits,
+            tone_curve="linear" if bits == 16 else "gamma",
+            gamma=2.2,
+        )
         images, camera, centre, radius, mask = render_exact_set(
-            directions, intensities, material, sensor, size=size, radius_px=radius_px,
-            seed=seed)
+            directions, intensities, material, sensor, size=size, radius_px=radius_px, seed=seed
+        )
         truth = SphereModel(camera, centre, radius, np.zeros(0, np.int64))
         true_circle = np.array(truth.circle(np.zeros(3)))
         row = {"images": count, "sphere": name, "bits": bits, "radius_px": true_circle[2]}
         spheres = {"exact": (centre, radius)}
-        for source, circle in (("mask", detect_sphere(mask)),
-                               ("detected", detect_sphere_in_images(images))):
+        for source, circle in (
+            ("mask", detect_sphere(mask)),
+            ("detected", detect_sphere_in_images(images)),
+        ):
             spheres[source] = sphere_from_circle(camera, circle)
         for source, (c, r) in spheres.items():
             surface = sphere_surface(camera, c, r, edge_margin_px=1.5)
             values, used = _values(images, surface, bits)
             model = SphereModel(camera, c, r, surface.pixels)
             found = np.array(model.circle(np.zeros(3))) - true_circle
-            for refine in ((False,) if source == "exact" else (False, True)):
-                fit = fit_set(values, used, surface.normals, surface.view, fit_gamma=bits == 8,
-                              sphere=model if refine else None)
+            for refine in (False,) if source == "exact" else (False, True):
+                fit = fit_set(
+                    values,
+                    used,
+                    surface.normals,
+                    surface.view,
+                    fit_gamma=bits == 8,
+                    sphere=model if refine else None,
+                )
                 errors = angle_errors_deg(fit["lights"], directions)
                 key = source + ("_refined" if refine else "")
-                row[key] = {"median": float(np.median(errors)), "max": float(errors.max()),
-                            "gamma": fit["gamma"], "model": fit["model"]}
+                row[key] = {
+                    "median": float(np.median(errors)),
+                    "max": float(errors.max()),
+                    "gamma": fit["gamma"],
+                    "model": fit["model"],
+                }
                 if source != "exact":
-                    after = (np.array(fit["sphere"]["circle_px"]) - true_circle if refine
-                             else found)
-                    row[key].update(centre_px=float(np.hypot(*after[:2])),
-                                    radius_pct=float(100 * abs(after[2]) / true_circle[2]))
+                    after = np.array(fit["sphere"]["circle_px"]) - true_circle if refine else found
+                    row[key].update(
+                        centre_px=float(np.hypot(*after[:2])),
+                        radius_pct=float(100 * abs(after[2]) / true_circle[2]),
+                    )
             if source == "detected" and alone:
                 linear = np.power(values.astype(np.float64), row[key]["gamma"])
-                each = angle_errors_deg(np.array([
-                    fit_surface(linear[k], surface.normals, surface.view, used[k])
-                    .data["light"]["direction"] for k in range(count)]), directions)
+                each = angle_errors_deg(
+                    np.array(
+                        [
+                            fit_surface(linear[k], surface.normals, surface.view, used[k]).data[
+                                "light"
+                            ]["direction"]
+                            for k in range(count)
+                        ]
+                    ),
+                    directions,
+                )
                 row["alone"] = {"median": float(np.median(each)), "max": float(each.max())}
         rows.append(row)
         if on_row is not None:
@@ -101,28 +136,35 @@ def run_sphere_accuracy(size=(160, 160), radius_px=None, cases=CASES, alone=True
 
 def format_sphere_table(rows, size=(160, 160)):
     """Markdown table of :func:`run_sphere_accuracy`'s rows (light errors in degrees)."""
-    lines = [f"{size[0]}x{size[1]} exact-model sets (sphere radius {rows[0]['radius_px']:.0f} "
-             "px), no ambient light, noise of a real camera; light error median / max in "
-             "degrees; sphere error: centre px / radius %", "",
-             "| images | sphere | bits | exact sphere | mask, as found | mask, refined | "
-             "detected, as found | detected, refined | each image alone (detected) | "
-             "mask's sphere error found -> refined | detected's found -> refined |",
-             "|---:|---|---:|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"{size[0]}x{size[1]} exact-model sets (sphere radius {rows[0]['radius_px']:.0f} "
+        "px), no ambient light, noise of a real camera; light error median / max in "
+        "degrees; sphere error: centre px / radius %",
+        "",
+        "| images | sphere | bits | exact sphere | mask, as found | mask, refined | "
+        "detected, as found | detected, refined | each image alone (detected) | "
+        "mask's sphere error found -> refined | detected's found -> refined |",
+        "|---:|---|---:|---|---|---|---|---|---|---|---|",
+    ]
 
     def pair(block):
         return f"{block['median']:.4f} / {block['max']:.4f}"
 
     def sphere(row, source):
         a, b = row[source], row[source + "_refined"]
-        return (f"{a['centre_px']:.3f} / {a['radius_pct']:.3f} -> {b['centre_px']:.3f} / "
-                f"{b['radius_pct']:.3f}")
+        return (
+            f"{a['centre_px']:.3f} / {a['radius_pct']:.3f} -> {b['centre_px']:.3f} / "
+            f"{b['radius_pct']:.3f}"
+        )
 
     for r in rows:
         alone = pair(r["alone"]) if "alone" in r else ""
-        lines.append(f"| {r['images']} | {r['sphere']} | {r['bits']} | {pair(r['exact'])} | "
-                     f"{pair(r['mask'])} | {pair(r['mask_refined'])} | {pair(r['detected'])} | "
-                     f"{pair(r['detected_refined'])} | {alone} | {sphere(r, 'mask')} | "
-                     f"{sphere(r, 'detected')} |")
+        lines.append(
+            f"| {r['images']} | {r['sphere']} | {r['bits']} | {pair(r['exact'])} | "
+            f"{pair(r['mask'])} | {pair(r['mask_refined'])} | {pair(r['detected'])} | "
+            f"{pair(r['detected_refined'])} | {alone} | {sphere(r, 'mask')} | "
+            f"{sphere(r, 'detected')} |"
+        )
     return "\n".join(lines)
 
 
@@ -130,13 +172,21 @@ if __name__ == "__main__":  # pragma: no cover - a benchmark run by hand
     import argparse
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--size", type=float, nargs=3, default=(160, 160, 0),
-                        metavar=("WIDTH", "HEIGHT", "RADIUS"),
-                        help="frame and sphere radius in pixels (radius 0: 0.42 of the frame)")
+    parser.add_argument(
+        "--size",
+        type=float,
+        nargs=3,
+        default=(160, 160, 0),
+        metavar=("WIDTH", "HEIGHT", "RADIUS"),
+        help="frame and sphere radius in pixels (radius 0: 0.42 of the frame)",
+    )
     parser.add_argument("--no-alone", action="store_true", help="leave out the baseline")
     args = parser.parse_args()
     frame = (int(args.size[0]), int(args.size[1]))
-    found = run_sphere_accuracy(frame, args.size[2] or None, alone=not args.no_alone,
-                                on_row=lambda r: print(f"{r['images']} {r['sphere']} "
-                                                       f"{r['bits']}-bit done", flush=True))
+    found = run_sphere_accuracy(
+        frame,
+        args.size[2] or None,
+        alone=not args.no_alone,
+        on_row=lambda r: print(f"{r['images']} {r['sphere']} {r['bits']}-bit done", flush=True),
+    )
     print(format_sphere_table(found, frame))

@@ -57,15 +57,31 @@ from .axes import (
     parse_settings,
 )
 
-__all__ = ["DEFINITION_SCHEMA", "AXES", "SETTINGS", "Definition", "Case", "load_definition",
-           "parse_definition", "shipped_definitions", "canonical_json", "noise_level"]
+__all__ = [
+    "DEFINITION_SCHEMA",
+    "AXES",
+    "SETTINGS",
+    "Definition",
+    "Case",
+    "load_definition",
+    "parse_definition",
+    "shipped_definitions",
+    "canonical_json",
+    "noise_level",
+]
 
 DEFINITION_SCHEMA = "photofit.bench.definition"
 DEFINITION_SCHEMA_VERSION = 1
 #: The axes of the matrix, in the order cases are enumerated, with their defaults.
-AXES = {"renderer": ["scanline"], "geometry": ["sphere"], "material": [DEFAULT_MATERIAL],
-        "light": [[0.3, 0.5, 0.8]], "sensor": [{"name": "ideal"}], "noise": [{"name": "none"}],
-        "seed": [0]}
+AXES = {
+    "renderer": ["scanline"],
+    "geometry": ["sphere"],
+    "material": [DEFAULT_MATERIAL],
+    "light": [[0.3, 0.5, 0.8]],
+    "sensor": [{"name": "ideal"}],
+    "noise": [{"name": "none"}],
+    "seed": [0],
+}
 #: Axes whose values fix the rendered radiance (cases that share them share one render).
 RENDER_AXES = ("renderer", "geometry", "material", "light")
 SHIPPED_FOLDER = Path(__file__).resolve().parent
@@ -172,8 +188,10 @@ def load_definition(name_or_path):
     if not path.is_file() and text in shipped_definitions():
         path = SHIPPED_FOLDER / f"{text}.json"
     elif not path.is_file():
-        raise PhotofitError(f"{text}: no such definition file or shipped definition (shipped: "
-                            f"{', '.join(shipped_definitions())})")
+        raise PhotofitError(
+            f"{text}: no such definition file or shipped definition (shipped: "
+            f"{', '.join(shipped_definitions())})"
+        )
     data = read_json_object(path, "a benchmark definition (a JSON object)")
     return parse_definition(data, os.fspath(path))
 
@@ -185,8 +203,9 @@ def parse_definition(data, source="definition"):
     ``"my.json: axes.shape: unknown axis (valid: renderer, geometry, ...)"``.
     """
     w = Where(source)
-    w.check_keys("definition", data, ("schema", "schema_version", "name", "description",
-                                      "settings", "axes"))
+    w.check_keys(
+        "definition", data, ("schema", "schema_version", "name", "description", "settings", "axes")
+    )
     if data.get("schema", DEFINITION_SCHEMA) != DEFINITION_SCHEMA:
         raise w.error("schema", f"expected {DEFINITION_SCHEMA!r}, got {data['schema']!r}")
     if data.get("schema_version", DEFINITION_SCHEMA_VERSION) != DEFINITION_SCHEMA_VERSION:
@@ -202,8 +221,9 @@ def parse_definition(data, source="definition"):
         if axis not in AXES:
             raise w.error(f"axes.{axis}", f"unknown axis (valid: {', '.join(AXES)})")
     folder = os.path.dirname(os.path.abspath(source))
-    parsers = dict(AXIS_PARSERS, geometry=lambda w, where, v: AXIS_PARSERS["geometry"](
-        w, where, v, folder))
+    parsers = dict(
+        AXIS_PARSERS, geometry=lambda w, where, v: AXIS_PARSERS["geometry"](w, where, v, folder)
+    )
     from ..io.files import LIMITS  # start-up cost: the photofit.io package loads the image codecs
 
     count = 1
@@ -212,12 +232,17 @@ def parse_definition(data, source="definition"):
         if not isinstance(values, list) or not values:
             raise w.error(f"axes.{axis}", "expected a non-empty list of values")
         if len(values) > LIMITS["list_lines"]:
-            raise w.error(f"axes.{axis}", f"{len(values):,} values, more than the limit of "
-                                          f"{LIMITS['list_lines']:,} (list_lines)")
+            raise w.error(
+                f"axes.{axis}",
+                f"{len(values):,} values, more than the limit of "
+                f"{LIMITS['list_lines']:,} (list_lines)",
+            )
         count *= len(values)
         if count > LIMITS["cases"]:
-            raise w.error(f"axes.{axis}", f"the matrix has more than {LIMITS['cases']:,} "
-                                          "cases, the limit (cases)")
+            raise w.error(
+                f"axes.{axis}",
+                f"the matrix has more than {LIMITS['cases']:,} cases, the limit (cases)",
+            )
     axes = {}
     for axis, default in AXES.items():
         values = axes_in.get(axis, default)
@@ -229,24 +254,42 @@ def parse_definition(data, source="definition"):
         repeated = sorted({n for n in names if counts[n] > 1}, key=str)
         if repeated:
             raise w.error(f"axes.{axis}", f"the value {repeated[0]!r} appears twice")
-    normalised = {"schema": DEFINITION_SCHEMA, "schema_version": DEFINITION_SCHEMA_VERSION,
-                  "name": name, "settings": settings, "axes": axes}
-    meshes = {g["name"]: checked_mesh(w, f"axes.geometry[{index}]", g["mesh"], folder)
-              for index, g in enumerate(axes["geometry"]) if g["kind"] == "mesh"}
+    normalised = {
+        "schema": DEFINITION_SCHEMA,
+        "schema_version": DEFINITION_SCHEMA_VERSION,
+        "name": name,
+        "settings": settings,
+        "axes": axes,
+    }
+    meshes = {
+        g["name"]: checked_mesh(w, f"axes.geometry[{index}]", g["mesh"], folder)
+        for index, g in enumerate(axes["geometry"])
+        if g["kind"] == "mesh"
+    }
     cases = tuple(_cases(settings, axes, meshes))
-    return Definition(name, _digest(normalised)[:16], normalised, source, cases,
-                      json.loads(json.dumps(data)))
+    return Definition(
+        name, _digest(normalised)[:16], normalised, source, cases, json.loads(json.dumps(data))
+    )
 
 
 def _labels(params):
     material, noise = params["material"], params["noise"]
-    return {"renderer": params["renderer"], "geometry": params["geometry"]["name"],
-            "material": material["name"], "kd": material["kd"], "ka": material["ka"],
-            "ks": material["ks"], "shininess": material["shininess"],
-            "light": params["light"]["name"], "light_angle_deg": params["light"]["angle_deg"],
-            "sensor": params["sensor"]["name"], "noise": noise["name"],
-            "noise_level": noise_level(noise["full_well"], noise["read_noise"]),
-            "seed": params["seed"], "size": params["size"]}
+    return {
+        "renderer": params["renderer"],
+        "geometry": params["geometry"]["name"],
+        "material": material["name"],
+        "kd": material["kd"],
+        "ka": material["ka"],
+        "ks": material["ks"],
+        "shininess": material["shininess"],
+        "light": params["light"]["name"],
+        "light_angle_deg": params["light"]["angle_deg"],
+        "sensor": params["sensor"]["name"],
+        "noise": noise["name"],
+        "noise_level": noise_level(noise["full_well"], noise["read_noise"]),
+        "seed": params["seed"],
+        "size": params["size"],
+    }
 
 
 def _cases(settings, axes, meshes):
@@ -254,5 +297,10 @@ def _cases(settings, axes, meshes):
         params = dict(zip(axes, values, strict=True))
         params.update(settings)
         digest = _digest(params)
-        yield Case(digest[:16], params, _labels(params), int(digest[16:24], 16),
-                   meshes.get(params["geometry"]["name"]))
+        yield Case(
+            digest[:16],
+            params,
+            _labels(params),
+            int(digest[16:24], 16),
+            meshes.get(params["geometry"]["name"]),
+        )

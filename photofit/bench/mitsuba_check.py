@@ -28,16 +28,21 @@ from ..report.rerender import fitted_colour
 from ..synth.mitsuba_render import render_mitsuba_sphere
 from ..synth.sensor import Sensor
 
-__all__ = ["ENCODINGS", "MitsubaCase", "standard_cases", "run_case", "run_mitsuba_check",
-           "format_table"]
+__all__ = [
+    "ENCODINGS",
+    "MitsubaCase",
+    "standard_cases",
+    "run_case",
+    "run_mitsuba_check",
+    "format_table",
+]
 
 #: Sensors of the cases: ideal float; 16-bit linear and 8-bit sRGB, each with shot and read
 #: noise (a full well of 20,000 electrons, 2 electrons read noise).
 ENCODINGS = {
     "float": {},
     "16-bit": {"bit_depth": 16, "full_well": 20000.0, "read_noise": 2.0},
-    "8-bit-srgb": {"bit_depth": 8, "tone_curve": "srgb", "full_well": 20000.0,
-                   "read_noise": 2.0},
+    "8-bit-srgb": {"bit_depth": 8, "tone_curve": "srgb", "full_well": 20000.0, "read_noise": 2.0},
 }
 LIGHT = (0.3, 0.5, 0.8)
 REFLECTANCE = [0.6, 0.5, 0.4]
@@ -68,25 +73,59 @@ class MitsubaCase:
 
 def standard_cases(size=256):
     """The table's cases: diffuse in every encoding and projection, then the glossy spheres."""
-    cases = [MitsubaCase({"type": "diffuse", "reflectance": REFLECTANCE}, encoding, projection,
-                         size, models=("lambert",))
-             for projection in ("orthographic", "perspective") for encoding in ENCODINGS]
-    for encoding, projection in (("float", "orthographic"), ("float", "perspective"),
-                                 ("16-bit", "orthographic"), ("8-bit-srgb", "orthographic")):
+    cases = [
+        MitsubaCase(
+            {"type": "diffuse", "reflectance": REFLECTANCE},
+            encoding,
+            projection,
+            size,
+            models=("lambert",),
+        )
+        for projection in ("orthographic", "perspective")
+        for encoding in ENCODINGS
+    ]
+    for encoding, projection in (
+        ("float", "orthographic"),
+        ("float", "perspective"),
+        ("16-bit", "orthographic"),
+        ("8-bit-srgb", "orthographic"),
+    ):
         for distribution in ("ggx", "beckmann"):
             for alpha in (0.05, 0.1, 0.2, 0.4):
-                cases.append(MitsubaCase({"type": "roughplastic", "distribution": distribution,
-                                          "alpha": alpha, "diffuse_reflectance": REFLECTANCE},
-                                         encoding, projection, size))
+                cases.append(
+                    MitsubaCase(
+                        {
+                            "type": "roughplastic",
+                            "distribution": distribution,
+                            "alpha": alpha,
+                            "diffuse_reflectance": REFLECTANCE,
+                        },
+                        encoding,
+                        projection,
+                        size,
+                    )
+                )
         for alpha in (0.1, 0.3):
-            cases.append(MitsubaCase({"type": "roughconductor", "distribution": "ggx",
-                                      "alpha": alpha, "material": "Al"}, encoding, projection,
-                                     size))
-    cases.append(MitsubaCase({"type": "plastic", "diffuse_reflectance": REFLECTANCE},
-                             size=size))
+            cases.append(
+                MitsubaCase(
+                    {
+                        "type": "roughconductor",
+                        "distribution": "ggx",
+                        "alpha": alpha,
+                        "material": "Al",
+                    },
+                    encoding,
+                    projection,
+                    size,
+                )
+            )
+    cases.append(MitsubaCase({"type": "plastic", "diffuse_reflectance": REFLECTANCE}, size=size))
     for roughness in (0.3, 0.6):
-        cases.append(MitsubaCase({"type": "principled", "base_color": REFLECTANCE,
-                                  "roughness": roughness}, size=size))
+        cases.append(
+            MitsubaCase(
+                {"type": "principled", "base_color": REFLECTANCE, "roughness": roughness}, size=size
+            )
+        )
     return cases
 
 
@@ -111,8 +150,9 @@ def _angle_deg(a, b):
 def _clean_psnr(data, render, floating):
     """PSNR of the fitted model against Mitsuba's noise-free radiance, on the sphere's pixels
     (1 px inside the silhouette) that the sensor does not clip; peak: their largest value."""
-    surface = sphere_surface(render.camera, render.geometry["centre_camera"],
-                             render.geometry["radius"])
+    surface = sphere_surface(
+        render.camera, render.geometry["centre_camera"], render.geometry["radius"]
+    )
     clean = surface.values(render.image).astype(np.float64)
     keep = np.ones(len(clean), bool) if floating else np.all(clean < 1.0, axis=1)
     model = fitted_colour(data)(surface.normals, surface.view)
@@ -123,29 +163,45 @@ def _clean_psnr(data, render, floating):
 def run_case(case):
     """Fit one case with each of its models; a JSON-ready row."""
     stored, sensor, render, render_s = _capture(case)
-    row = {"case": case.name, "bsdf": render.truth["bsdf"], "encoding": case.encoding,
-           "projection": case.projection, "size": case.size, "render_s": render_s}
+    row = {
+        "case": case.name,
+        "bsdf": render.truth["bsdf"],
+        "encoding": case.encoding,
+        "projection": case.projection,
+        "size": case.size,
+        "render_s": render_s,
+    }
     floating = sensor.bit_depth == 32
     for model in case.models:
         start = time.perf_counter()
-        result = fit(stored, render.camera, render.geometry, model=model,
-                     tone_curve=sensor.tone_curve, saturation=None if floating else 0.95)
+        result = fit(
+            stored,
+            render.camera,
+            render.geometry,
+            model=model,
+            tone_curve=sensor.tone_curve,
+            saturation=None if floating else 0.95,
+        )
         fit_s = time.perf_counter() - start
         if not result:
             row[model] = {"success": False, "message": result.message}
             continue
         data = result.data
-        entry = {"success": True, "chosen": data["model"],
-                 "light_error_deg": _angle_deg(data["light"]["direction"], case.light),
-                 "psnr_db": data["metrics"]["psnr_db"], "fit_s": fit_s,
-                 "bic": {name: c["bic"] for name, c in
-                         data["model_selection"]["candidates"].items()}}
+        entry = {
+            "success": True,
+            "chosen": data["model"],
+            "light_error_deg": _angle_deg(data["light"]["direction"], case.light),
+            "psnr_db": data["metrics"]["psnr_db"],
+            "fit_s": fit_s,
+            "bic": {name: c["bic"] for name, c in data["model_selection"]["candidates"].items()},
+        }
         entry["clean_psnr_db"] = _clean_psnr(data, render, floating)
         if "roughness" in data:
             entry["alpha"] = data["roughness"]["alpha"]
             if "alpha" in case.bsdf:
-                entry["alpha_error_pct"] = float(100 * (data["roughness"]["alpha"]
-                                                        / case.bsdf["alpha"] - 1))
+                entry["alpha_error_pct"] = float(
+                    100 * (data["roughness"]["alpha"] / case.bsdf["alpha"] - 1)
+                )
         equivalent = render.truth["notes_model_equivalent"]
         if equivalent is not None:
             fitted = np.asarray(data["diffuse_rgb"]["value"])
@@ -174,17 +230,21 @@ def _cell(entry, key, digits):
 
 def format_table(rows):
     """A Markdown table of the rows."""
-    lines = ["| case | encoding | projection | model chosen | light error ° | Lambert light "
-             "error ° | albedo error % | PSNR dB | clean PSNR dB | alpha | alpha error % |",
-             "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = [
+        "| case | encoding | projection | model chosen | light error ° | Lambert light "
+        "error ° | albedo error % | PSNR dB | clean PSNR dB | alpha | alpha error % |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
     for row in rows:
         main = row.get("auto") or row.get("lambert")
         lambert = row.get("lambert")
         chosen = main.get("chosen", "failed") if main else "-"
-        lines.append(f"| {row['case']} | {row['encoding']} | {row['projection'][:5]} | {chosen} "
-                     f"| {_cell(main, 'light_error_deg', 4)} "
-                     f"| {_cell(lambert, 'light_error_deg', 4)} "
-                     f"| {_cell(main, 'albedo_error_pct', 3)} | {_cell(main, 'psnr_db', 1)} "
-                     f"| {_cell(main, 'clean_psnr_db', 1)} | {_cell(main, 'alpha', 4)} "
-                     f"| {_cell(main, 'alpha_error_pct', 1)} |")
+        lines.append(
+            f"| {row['case']} | {row['encoding']} | {row['projection'][:5]} | {chosen} "
+            f"| {_cell(main, 'light_error_deg', 4)} "
+            f"| {_cell(lambert, 'light_error_deg', 4)} "
+            f"| {_cell(main, 'albedo_error_pct', 3)} | {_cell(main, 'psnr_db', 1)} "
+            f"| {_cell(main, 'clean_psnr_db', 1)} | {_cell(main, 'alpha', 4)} "
+            f"| {_cell(main, 'alpha_error_pct', 1)} |"
+        )
     return "\n".join(lines)

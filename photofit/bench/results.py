@@ -25,8 +25,16 @@ from .. import __version__
 from ..errors import PhotofitError
 from ..io.files import check_output_path, finite_json
 
-__all__ = ["RESULTS_SCHEMA", "TIMING_FIELD", "ResultsFile", "read_rows", "metric_view",
-           "load_results", "json_line", "header_record"]
+__all__ = [
+    "RESULTS_SCHEMA",
+    "TIMING_FIELD",
+    "ResultsFile",
+    "read_rows",
+    "metric_view",
+    "load_results",
+    "json_line",
+    "header_record",
+]
 
 RESULTS_SCHEMA = "photofit.bench.results"
 RESULTS_SCHEMA_VERSION = 1
@@ -38,8 +46,9 @@ TIMING_FIELD = "timing"
 def json_line(data):
     """One JSON line (sorted keys, no NaN: a value that is not finite is written as null, e.g.
     a light's ``cone95_deg`` of inf)."""
-    return json.dumps(finite_json(data), sort_keys=True, separators=(",", ":"),
-                      allow_nan=False) + "\n"
+    return (
+        json.dumps(finite_json(data), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
+    )
 
 
 def metric_view(row):
@@ -60,13 +69,16 @@ def _parse_lines(path, data):
             if number == len(complete) and not tail:
                 torn = True  # the last line, finished by a newline but not parsable
                 break
-            raise PhotofitError(f"{path}: line {number} is not JSON: not a results file, or "
-                                "damaged") from None
+            raise PhotofitError(
+                f"{path}: line {number} is not JSON: not a results file, or damaged"
+            ) from None
         if not isinstance(records[-1], dict) or (
-                records[-1].get("record") == "case"
-                and not isinstance(records[-1].get("case_id"), str)):
-            raise PhotofitError(f"{path}: line {number} is not a results row (an object with "
-                                "a record and, for a case, its case_id): damaged")
+            records[-1].get("record") == "case" and not isinstance(records[-1].get("case_id"), str)
+        ):
+            raise PhotofitError(
+                f"{path}: line {number} is not a results row (an object with "
+                "a record and, for a case, its case_id): damaged"
+            )
         good += len(line) + 1
     if tail:
         torn = True
@@ -93,11 +105,16 @@ def header_record(definition):
     # start-up cost: bench.calibration loads photofit.io and the calibration
     from .calibration import calibration_record
 
-    return {"record": "definition", "schema": RESULTS_SCHEMA,
-            "schema_version": RESULTS_SCHEMA_VERSION, "benchmark": definition.name,
-            "definition_id": definition.definition_id, "definition": definition.data,
-            "photofit_version": __version__,
-            "calibration": calibration_record(definition.data["settings"]["calibration"])}
+    return {
+        "record": "definition",
+        "schema": RESULTS_SCHEMA,
+        "schema_version": RESULTS_SCHEMA_VERSION,
+        "benchmark": definition.name,
+        "definition_id": definition.definition_id,
+        "definition": definition.data,
+        "photofit_version": __version__,
+        "calibration": calibration_record(definition.data["settings"]["calibration"]),
+    }
 
 
 def _check_same_writer(path, found, expected):
@@ -105,13 +122,17 @@ def _check_same_writer(path, found, expected):
     version = found.get("photofit_version")
     if version != expected["photofit_version"]:
         written = f"photofit {version}" if version else "a photofit that recorded no version"
-        raise PhotofitError(f"{path}: written by {written}, not by this photofit "
-                            f"{expected['photofit_version']}: its rows are not resumed; use "
-                            "another output folder")
+        raise PhotofitError(
+            f"{path}: written by {written}, not by this photofit "
+            f"{expected['photofit_version']}: its rows are not resumed; use "
+            "another output folder"
+        )
     if found.get("calibration") != expected["calibration"]:
-        raise PhotofitError(f"{path}: written with the calibration {found.get('calibration')}, "
-                            f"not {expected['calibration']}: its rows are not resumed; use "
-                            "another output folder")
+        raise PhotofitError(
+            f"{path}: written with the calibration {found.get('calibration')}, "
+            f"not {expected['calibration']}: its rows are not resumed; use "
+            "another output folder"
+        )
 
 
 class ResultsFile:
@@ -169,7 +190,8 @@ class ResultsFile:
             raise PhotofitError(
                 f"{self.path}: holds rows of another benchmark definition "
                 f"({header.get('benchmark')!r}, id {header.get('definition_id')}), not of "
-                f"{definition.source} (id {definition.definition_id}); use another output folder")
+                f"{definition.source} (id {definition.definition_id}); use another output folder"
+            )
         _check_same_writer(self.path, records[0], header_record(definition))
         self.rows = [r for r in records[1:] if r.get("record") == "case"]
         self.done = {r["case_id"] for r in self.rows}

@@ -55,7 +55,7 @@ def plan_chunks(cases, workers, chunk_size=None):
     for group in groups.values():
         pieces = math.ceil(len(group) / chunk_size)
         size = math.ceil(len(group) / pieces)
-        chunks += [group[i:i + size] for i in range(0, len(group), size)]
+        chunks += [group[i : i + size] for i in range(0, len(group), size)]
     return chunks
 
 
@@ -71,8 +71,11 @@ class RunReport:
     cases_run: int = 0
     failed: int = 0
     wall_s: float = 0.0
-    stages: dict = field(default_factory=lambda: dict.fromkeys(
-        ("render", "sensor", "calibrate", "fit", "score"), 0.0))
+    stages: dict = field(
+        default_factory=lambda: dict.fromkeys(
+            ("render", "sensor", "calibrate", "fit", "score"), 0.0
+        )
+    )
     case_s: float = 0.0
     renders: int = 0
     startup_s: list = field(default_factory=list)
@@ -104,19 +107,22 @@ class RunReport:
 def format_report(report):
     """Throughput and the breakdown of worker time, as printed after a run."""
     r = report
-    lines = [f"{r.benchmark}: {r.cases_run} cases run in {r.wall_s:.1f} s on {r.workers} "
-             f"{r.mode}: {r.cases_per_s:.2f} cases/s ({r.cases_before + r.cases_run} of "
-             f"{r.cases_total} done, {r.failed} fits failed)"]
+    lines = [
+        f"{r.benchmark}: {r.cases_run} cases run in {r.wall_s:.1f} s on {r.workers} "
+        f"{r.mode}: {r.cases_per_s:.2f} cases/s ({r.cases_before + r.cases_run} of "
+        f"{r.cases_total} done, {r.failed} fits failed)"
+    ]
     if not r.cases_run:
         return lines[0]
     capacity = r.wall_s * r.workers
     startup = sum(r.startup_s) + sum(r.spawn_s)
     other = capacity - r.case_s - startup
-    lines.append(f"where the worker time went ({r.workers} x {r.wall_s:.1f} s = "
-                 f"{capacity:.1f} s):")
-    notes = {"render": f"{r.renders} renders, {1000 * r.stages['render'] / max(r.renders, 1):.0f}"
-                       f" ms each; {r.cases_run - r.renders} cases reused one",
-             "fit": f"{1000 * r.stages['fit'] / r.cases_run:.0f} ms per case"}
+    lines.append(f"where the worker time went ({r.workers} x {r.wall_s:.1f} s = {capacity:.1f} s):")
+    notes = {
+        "render": f"{r.renders} renders, {1000 * r.stages['render'] / max(r.renders, 1):.0f}"
+        f" ms each; {r.cases_run - r.renders} cases reused one",
+        "fit": f"{1000 * r.stages['fit'] / r.cases_run:.0f} ms per case",
+    }
     for name, seconds in r.stages.items():
         note = f"  ({notes[name]})" if name in notes else ""
         lines.append(f"  {name:<18}{seconds:8.1f} s {100 * seconds / capacity:5.1f}%{note}")
@@ -124,13 +130,19 @@ def format_report(report):
     lines.append(f"  {'case bookkeeping':<18}{in_case:8.1f} s {100 * in_case / capacity:5.1f}%")
     if r.startup_s or r.spawn_s:
         spawn = f"spawn + import {sum(r.spawn_s):.1f} s, " if r.spawn_s else ""
-        lines.append(f"  {'process start-up':<18}{startup:8.1f} s {100 * startup / capacity:5.1f}%"
-                     f"  ({spawn}warm-up {sum(r.startup_s):.1f} s, over "
-                     f"{max(len(r.startup_s), 1)} processes)")
-    lines.append(f"  {'other':<18}{other:8.1f} s {100 * other / capacity:5.1f}%  (scheduling, "
-                 f"idle workers at the end, results IO: {r.write_s:.2f} s of writes + fsync)")
-    per_renderer = ", ".join(f"{name} {1000 * total / count:.0f}"
-                             for name, (count, total) in sorted(r.by_renderer.items()))
+        lines.append(
+            f"  {'process start-up':<18}{startup:8.1f} s {100 * startup / capacity:5.1f}%"
+            f"  ({spawn}warm-up {sum(r.startup_s):.1f} s, over "
+            f"{max(len(r.startup_s), 1)} processes)"
+        )
+    lines.append(
+        f"  {'other':<18}{other:8.1f} s {100 * other / capacity:5.1f}%  (scheduling, "
+        f"idle workers at the end, results IO: {r.write_s:.2f} s of writes + fsync)"
+    )
+    per_renderer = ", ".join(
+        f"{name} {1000 * total / count:.0f}"
+        for name, (count, total) in sorted(r.by_renderer.items())
+    )
     lines.append(f"per-case ms by renderer: {per_renderer}")
     return "\n".join(lines)
 
@@ -185,6 +197,7 @@ def _run_chunk_dask(chunk, benchmark, renderers):
 
 # ---- drivers ---------------------------------------------------------------------------------
 
+
 def _run_serial(chunks, definition, write, report):
     # start-up cost: the fitter and renderers load only when cases run
     from .case import warm_up
@@ -205,8 +218,12 @@ def _run_local(chunks, definition, write, report, workers):
     queue = context.Queue()
     saved = {k: os.environ.get(k) for k in _ONE_THREAD}
     os.environ.update(_ONE_THREAD)  # the spawned processes inherit it
-    executor = cf.ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
-                                      initargs=(queue, definition.renderers, time.time()))
+    executor = cf.ProcessPoolExecutor(
+        workers,
+        mp_context=context,
+        initializer=_init_worker,
+        initargs=(queue, definition.renderers, time.time()),
+    )
     try:
         pending = {executor.submit(_run_chunk, chunk, definition.name) for chunk in chunks}
         for key, value in saved.items():
@@ -260,28 +277,34 @@ def _dask_client(scheduler):
     try:
         import distributed  # optional dependency (the dask extra)
     except ImportError:
-        raise PhotofitError("scheduler: Dask is not installed (pip install "
-                            "'dask[distributed]')") from None
+        raise PhotofitError(
+            "scheduler: Dask is not installed (pip install 'dask[distributed]')"
+        ) from None
     if isinstance(scheduler, distributed.Client):
         return scheduler, False
     try:
         return distributed.Client(scheduler, timeout=10), True
     except (OSError, TimeoutError, ValueError) as exc:
-        raise PhotofitError(f"scheduler: cannot reach the Dask scheduler at {scheduler} "
-                            f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
-                            ) from None
+        raise PhotofitError(
+            f"scheduler: cannot reach the Dask scheduler at {scheduler} "
+            f"({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
 
 
 def _dask_workers(client):
-    return max(1, sum(w.get("nthreads", 1) for w in
-                      client.scheduler_info(n_workers=-1)["workers"].values()))
+    return max(
+        1,
+        sum(w.get("nthreads", 1) for w in client.scheduler_info(n_workers=-1)["workers"].values()),
+    )
 
 
 def _run_dask(chunks, definition, write, report, client):
     import distributed  # optional dependency (the dask extra)
 
-    futures = [client.submit(_run_chunk_dask, chunk, definition.name, definition.renderers,
-                             pure=False) for chunk in chunks]
+    futures = [
+        client.submit(_run_chunk_dask, chunk, definition.name, definition.renderers, pure=False)
+        for chunk in chunks
+    ]
     try:
         for future in distributed.as_completed(futures):
             startup, rows = future.result()
@@ -297,12 +320,28 @@ def _run_dask(chunks, definition, write, report, client):
 def _progress(total, initial, name, quiet):
     from tqdm import tqdm  # start-up cost: tqdm loads only with a progress bar
 
-    return tqdm(total=total, initial=initial, desc=name, unit="case", file=sys.stderr,
-                disable=quiet or not sys.stderr.isatty(), dynamic_ncols=True, smoothing=0.05)
+    return tqdm(
+        total=total,
+        initial=initial,
+        desc=name,
+        unit="case",
+        file=sys.stderr,
+        disable=quiet or not sys.stderr.isatty(),
+        dynamic_ncols=True,
+        smoothing=0.05,
+    )
 
 
-def run_benchmark(definition, out_dir, workers=None, scheduler=None, chunk_size=None,
-                  limit=None, quiet=False, summary=True):
+def run_benchmark(
+    definition,
+    out_dir,
+    workers=None,
+    scheduler=None,
+    chunk_size=None,
+    limit=None,
+    quiet=False,
+    summary=True,
+):
     """Run the cases of ``definition`` not yet in ``out_dir/results.jsonl``.
 
     Parameters
@@ -340,7 +379,7 @@ def run_benchmark(definition, out_dir, workers=None, scheduler=None, chunk_size=
         raise PhotofitError(f"chunk_size: must be at least 1, got {chunk_size}")
     if limit is not None and limit < 1:
         raise PhotofitError(f"limit: must be at least 1, got {limit}")
-    client, own_client = (_dask_client(scheduler) if scheduler is not None else (None, False))
+    client, own_client = _dask_client(scheduler) if scheduler is not None else (None, False)
     try:
         os.makedirs(out_dir, exist_ok=True)
         cases = definition.cases[:limit] if limit else definition.cases
@@ -349,12 +388,14 @@ def run_benchmark(definition, out_dir, workers=None, scheduler=None, chunk_size=
             if client is not None:
                 workers, mode = _dask_workers(client), "Dask worker threads"
             else:
-                workers = workers or (len(os.sched_getaffinity(0)) if hasattr(
-                    os, "sched_getaffinity") else os.cpu_count() or 1)
+                workers = workers or (
+                    len(os.sched_getaffinity(0))
+                    if hasattr(os, "sched_getaffinity")
+                    else os.cpu_count() or 1
+                )
                 workers = max(1, min(workers, len(todo)))
                 mode = "local processes" if workers > 1 else "process (this one)"
-            report = RunReport(definition.name, mode, workers, len(cases),
-                               len(cases) - len(todo))
+            report = RunReport(definition.name, mode, workers, len(cases), len(cases) - len(todo))
             chunks = plan_chunks(todo, workers, chunk_size)
             bar = _progress(len(cases), len(cases) - len(todo), definition.name, quiet)
 

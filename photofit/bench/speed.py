@@ -24,8 +24,13 @@ __all__ = ["SpeedRow", "run_speed_benchmark", "format_table", "cold_start_report
 
 BENCH_SCENE = {
     "subdivisions": 6,
-    "material": {"kd": 0.7, "ka": 0.1, "ks": 0.4, "shininess": 30.0,
-                 "surface_colour": [0.9, 0.6, 0.3]},
+    "material": {
+        "kd": 0.7,
+        "ka": 0.1,
+        "ks": 0.4,
+        "shininess": 30.0,
+        "surface_colour": [0.9, 0.6, 0.3],
+    },
     "light_direction": [0.3, 0.5, 0.8],
 }
 
@@ -67,8 +72,13 @@ def _scene(size, subdivisions):
     return mesh, camera, material, light
 
 
-def run_speed_benchmark(sizes=(256, 512, 1024), modes=("flat", "gouraud", "phong"),
-                        repeats=7, subdivisions=6, on_row=None):
+def run_speed_benchmark(
+    sizes=(256, 512, 1024),
+    modes=("flat", "gouraud", "phong"),
+    repeats=7,
+    subdivisions=6,
+    on_row=None,
+):
     """Time both renderers on the same scenes.
 
     Parameters
@@ -107,18 +117,22 @@ def run_speed_benchmark(sizes=(256, 512, 1024), modes=("flat", "gouraud", "phong
             start = time.perf_counter()
             render(mesh, camera, material, light, "phong", buffers=buffers)
             first = (time.perf_counter() - start) * 1e3
-            steady = _median_ms(partial(render, mesh, camera, material, light, "phong",
-                                        buffers=buffers), 3)
+            steady = _median_ms(
+                partial(render, mesh, camera, material, light, "phong", buffers=buffers), 3
+            )
             kernels = (rasterize_kernel, interpolate_kernel)
-            jit = {"first_call_ms": first - steady,
-                   "hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
-                   "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels)}
+            jit = {
+                "first_call_ms": first - steady,
+                "hits": sum(sum(k.stats.cache_hits.values()) for k in kernels),
+                "misses": sum(sum(k.stats.cache_misses.values()) for k in kernels),
+            }
         with offscreen_renderer(size, size) as gl:
             scene = pyrender_scene(mesh, camera, light)
             pyrender_ms = _median_ms(partial(gl.render, scene), repeats)
         for mode in modes:
-            scanline_ms = _median_ms(partial(render, mesh, camera, material, light, mode,
-                                             buffers=buffers), repeats)
+            scanline_ms = _median_ms(
+                partial(render, mesh, camera, material, light, mode, buffers=buffers), repeats
+            )
             row = SpeedRow(size, mode, len(mesh.faces), scanline_ms, pyrender_ms)
             rows.append(row)
             if on_row is not None:
@@ -128,11 +142,15 @@ def run_speed_benchmark(sizes=(256, 512, 1024), modes=("flat", "gouraud", "phong
 
 def format_table(rows):
     """A Markdown table of the rows."""
-    lines = ["| size | faces | shading | scanline ms | pyrender ms | ratio |",
-             "|---:|---:|---|---:|---:|---:|"]
+    lines = [
+        "| size | faces | shading | scanline ms | pyrender ms | ratio |",
+        "|---:|---:|---|---:|---:|---:|",
+    ]
     for r in rows:
-        lines.append(f"| {r.size}² | {r.faces:,} | {r.shading} | {r.scanline_ms:.1f} | "
-                     f"{r.pyrender_ms:.1f} | {r.ratio:.2f}× |")
+        lines.append(
+            f"| {r.size}² | {r.faces:,} | {r.shading} | {r.scanline_ms:.1f} | "
+            f"{r.pyrender_ms:.1f} | {r.ratio:.2f}× |"
+        )
     return "\n".join(lines)
 
 
@@ -158,6 +176,7 @@ print(json.dumps({"import_ms": (imported - start) * 1e3,
 
 def cold_start_report():
     """Import and first-render cost of a new Python process (it loads the numba cache)."""
-    result = subprocess.run([sys.executable, "-c", _COLD_START], capture_output=True, text=True,
-                            check=True)
+    result = subprocess.run(
+        [sys.executable, "-c", _COLD_START], capture_output=True, text=True, check=True
+    )
     return json.loads(result.stdout.strip().splitlines()[-1])

@@ -23,8 +23,14 @@ import numpy as np
 
 from .results import load_results, read_rows
 
-__all__ = ["SUMMARY_METRICS", "GROUP_AXES", "summary_table", "format_markdown",
-           "write_summaries", "write_plots"]
+__all__ = [
+    "SUMMARY_METRICS",
+    "GROUP_AXES",
+    "summary_table",
+    "format_markdown",
+    "write_summaries",
+    "write_plots",
+]
 
 #: Column of :func:`photofit.bench.load_results` -> (short name, heading, kind).
 SUMMARY_METRICS = {
@@ -76,9 +82,13 @@ def summary_table(frame, order=None):
     rows = []
     for axis, value, part in groups:
         good = part[part["_ok"]]
-        row = {"axis": axis, "value": value, "cases": len(part),
-               "success_rate": float(part["_ok"].mean()) if len(part) else np.nan,
-               "model_correct_rate": float(part["_correct"].mean()) if len(part) else np.nan}
+        row = {
+            "axis": axis,
+            "value": value,
+            "cases": len(part),
+            "success_rate": float(part["_ok"].mean()) if len(part) else np.nan,
+            "model_correct_rate": float(part["_correct"].mean()) if len(part) else np.nan,
+        }
         for column, (short, _, kind) in SUMMARY_METRICS.items():
             values = good[column].dropna().to_numpy(float)
             values = values[np.isfinite(values)]
@@ -106,18 +116,26 @@ def format_markdown(table, title=None):
     """The summary as Markdown: one table per axis (median / tail in each metric's cell)."""
     lines = [f"# {title}", ""] if title else []
     heads = ["cases", "fit ok", "model ok"] + [
-        f"{heading} (median / p{_tail(kind)})" for heading, kind in
-        ((h, k) for _, h, k in SUMMARY_METRICS.values())]
+        f"{heading} (median / p{_tail(kind)})"
+        for heading, kind in ((h, k) for _, h, k in SUMMARY_METRICS.values())
+    ]
     for axis in dict.fromkeys(table["axis"]):
         part = table[table["axis"] == axis]
         if axis != "all" and len(part) < 2:
             continue  # one value: the same numbers as all cases
-        lines += [f"## by {axis}" if axis != "all" else "## all cases", "",
-                  f"| {axis if axis != 'all' else ''} | " + " | ".join(heads) + " |",
-                  "|---|" + "---:|" * len(heads)]
+        lines += [
+            f"## by {axis}" if axis != "all" else "## all cases",
+            "",
+            f"| {axis if axis != 'all' else ''} | " + " | ".join(heads) + " |",
+            "|---|" + "---:|" * len(heads),
+        ]
         for _, row in part.iterrows():
-            cells = [str(row["value"]), f"{row['cases']}", _cell(row["success_rate"], "relative"),
-                     _cell(row["model_correct_rate"], "relative")]
+            cells = [
+                str(row["value"]),
+                f"{row['cases']}",
+                _cell(row["success_rate"], "relative"),
+                _cell(row["model_correct_rate"], "relative"),
+            ]
             for short, _, kind in SUMMARY_METRICS.values():
                 median = _cell(row[f"{short}_median"], kind)
                 tail = _cell(row[f"{short}_p{_tail(kind)}"], kind)
@@ -139,9 +157,11 @@ def _save(figure, path):
         figure.savefig(temporary, format="png", dpi=110)
 
 
-_PLOT_PANELS = (("metrics.angle_error_deg", "light error (°)"),
-                ("metrics.rel_error.diffuse_max", "diffuse |rel. error|"),
-                ("metrics.rel_error.shininess", "n |rel. error|"))
+_PLOT_PANELS = (
+    ("metrics.angle_error_deg", "light error (°)"),
+    ("metrics.rel_error.diffuse_max", "diffuse |rel. error|"),
+    ("metrics.rel_error.shininess", "n |rel. error|"),
+)
 
 
 def _plot(frame, x_column, x_label, path):
@@ -157,14 +177,28 @@ def _plot(frame, x_column, x_label, path):
         for index, (renderer, part) in enumerate(good.groupby("case.renderer", sort=True)):
             values = pd.to_numeric(part[column], errors="coerce").abs()
             by_x = values.groupby(part[x_column]).agg(
-                [("median", "median"), ("p95", lambda v: np.nanpercentile(v, 95)
-                                        if v.notna().any() else np.nan)])
+                [
+                    ("median", "median"),
+                    ("p95", lambda v: np.nanpercentile(v, 95) if v.notna().any() else np.nan),
+                ]
+            )
             colour = f"C{index}"
             floor = 1e-6  # exact fits give errors of 0, which a log axis cannot show
-            ax.plot(by_x.index, np.maximum(by_x["median"], floor), "o-", color=colour,
-                    label=f"{renderer} median")
-            ax.plot(by_x.index, np.maximum(by_x["p95"], floor), "s--", color=colour,
-                    alpha=0.7, label=f"{renderer} p95")
+            ax.plot(
+                by_x.index,
+                np.maximum(by_x["median"], floor),
+                "o-",
+                color=colour,
+                label=f"{renderer} median",
+            )
+            ax.plot(
+                by_x.index,
+                np.maximum(by_x["p95"], floor),
+                "s--",
+                color=colour,
+                alpha=0.7,
+                label=f"{renderer} p95",
+            )
         ax.set_yscale("log")
         ax.set_xlabel(x_label)
         ax.set_ylabel(label)
@@ -176,11 +210,11 @@ def _plot(frame, x_column, x_label, path):
 def write_plots(frame, folder):
     """Error against noise level, light angle and shininess; returns the paths written."""
     os.makedirs(folder, exist_ok=True)
-    plots = {"error_vs_noise.png": ("case.noise_level",
-                                    "noise std at mid-grey (linear units)"),
-             "error_vs_light_angle.png": ("case.light_angle_deg",
-                                          "light angle from the view axis (°)"),
-             "error_vs_shininess.png": ("case.shininess", "shininess n (materials with ks > 0)")}
+    plots = {
+        "error_vs_noise.png": ("case.noise_level", "noise std at mid-grey (linear units)"),
+        "error_vs_light_angle.png": ("case.light_angle_deg", "light angle from the view axis (°)"),
+        "error_vs_shininess.png": ("case.shininess", "shininess n (materials with ks > 0)"),
+    }
     paths = []
     for name, (column, label) in plots.items():
         if column not in frame or frame.empty:
@@ -201,12 +235,15 @@ def write_summaries(folder, frame=None, title=None):
     """
     # start-up cost: the photofit.io package loads the image codecs
     from ..io.files import write_text
+
     header, _ = read_rows(os.path.join(folder, "results.jsonl"))
     if frame is None:
         frame = load_results(os.path.join(folder, "results.jsonl"))
     axes = header.get("definition", {}).get("axes", {})
-    order = {axis: [v["name"] if isinstance(v, dict) else v for v in values]
-             for axis, values in axes.items()}
+    order = {
+        axis: [v["name"] if isinstance(v, dict) else v for v in values]
+        for axis, values in axes.items()
+    }
     table = summary_table(frame, order)
     write_text(os.path.join(folder, "summary.csv"), table.to_csv(index=False), force=True)
     markdown = format_markdown(table, title)

@@ -122,12 +122,20 @@ class ChartDetection:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description."""
-        return {"method": self.method, "cost": float(self.cost), "refined": int(self.refined),
-                "corners_px": np.round(self.corners, 3).tolist(),
-                "patches": [{"name": name, "centre_px": np.round(c, 3).tolist(),
-                             "region_px": np.round(r, 3).tolist()}
-                            for name, c, r in zip(self.names, self.centres, self.regions,
-                                                  strict=True)]}
+        return {
+            "method": self.method,
+            "cost": float(self.cost),
+            "refined": int(self.refined),
+            "corners_px": np.round(self.corners, 3).tolist(),
+            "patches": [
+                {
+                    "name": name,
+                    "centre_px": np.round(c, 3).tolist(),
+                    "region_px": np.round(r, 3).tolist(),
+                }
+                for name, c, r in zip(self.names, self.centres, self.regions, strict=True)
+            ],
+        }
 
 
 def _region_pixels(quad, shape):
@@ -144,8 +152,9 @@ def _region_pixels(quad, shape):
     rows, cols = np.mgrid[y0:y1, x0:x1]
     px, py = cols.ravel() + 0.5, rows.ravel() + 0.5
     start, edge = quad, np.roll(quad, -1, axis=0) - quad
-    cross = (edge[:, 0, None] * (py - start[:, 1, None])
-             - edge[:, 1, None] * (px - start[:, 0, None]))
+    cross = edge[:, 0, None] * (py - start[:, 1, None]) - edge[:, 1, None] * (
+        px - start[:, 0, None]
+    )
     inside = np.all(cross >= 0, axis=0) | np.all(cross <= 0, axis=0)
     return rows.ravel()[inside], cols.ravel()[inside]
 
@@ -158,7 +167,6 @@ def _to_bgr8(image, where):
         raise PhotofitError(f"{where}: image has NaN or infinite values")
     rgb8 = np.rint(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
     return np.ascontiguousarray(rgb8[..., ::-1])
-
 
 
 def _region_colours(encoded, regions):
@@ -215,29 +223,45 @@ def detect_chart(image: ArrayLike, where: str = "image") -> ChartDetection:
     square = SAMPLING_SHRINK * half * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
     regions = _map(homography, (grid[:, None, :] + square).reshape(-1, 2)).reshape(-1, 4, 2)
     centres = _map(homography, grid)
-    corners = _map(homography, [[-0.5, -0.5], [CHART_COLUMNS - 0.5, -0.5],
-                                [CHART_COLUMNS - 0.5, CHART_ROWS - 0.5], [-0.5, CHART_ROWS - 0.5]])
+    corners = _map(
+        homography,
+        [
+            [-0.5, -0.5],
+            [CHART_COLUMNS - 0.5, -0.5],
+            [CHART_COLUMNS - 0.5, CHART_ROWS - 0.5],
+            [-0.5, CHART_ROWS - 0.5],
+        ],
+    )
     sizes = [_region_pixels(r, encoded.shape)[0].size for r in regions]
     if min(sizes) < MIN_REGION_PIXELS:
-        raise PhotofitError(f"{where}: no ColorChecker found (a chart too small to sample: "
-                            f"{min(sizes)} pixels in a patch)")
+        raise PhotofitError(
+            f"{where}: no ColorChecker found (a chart too small to sample: "
+            f"{min(sizes)} pixels in a patch)"
+        )
     colours = _region_colours(encoded, regions)
     if not _ladder_ok(colours[list(NEUTRALS)].mean(axis=1), len(NEUTRALS)):
         raise PhotofitError(f"{where}: no ColorChecker found")
     unsaturated = _unsaturated(colours)
     count = int(np.isfinite(unsaturated).all(axis=1).sum())
     if count < MIN_UNSATURATED:
-        raise PhotofitError(f"{where}: no ColorChecker found (only {count} of {CHART_PATCHES} "
-                            f"patches unsaturated, {MIN_UNSATURATED} needed to recognise the "
-                            f"chart's colours; lower the exposure)")
+        raise PhotofitError(
+            f"{where}: no ColorChecker found (only {count} of {CHART_PATCHES} "
+            f"patches unsaturated, {MIN_UNSATURATED} needed to recognise the "
+            f"chart's colours; lower the exposure)"
+        )
     if _colour_misfit(unsaturated, chart_reference(None)) > MAX_COLOUR_MISFIT:
         raise PhotofitError(f"{where}: no ColorChecker found")
-    return ChartDetection(regions, centres, corners, tuple(chart_names()), refined,
-                          float(checker.getCost()))
+    return ChartDetection(
+        regions, centres, corners, tuple(chart_names()), refined, float(checker.getCost())
+    )
 
 
-def patch_values(linear_image: ArrayLike, detection: ChartDetection,
-                 clipped: ArrayLike | None = None, trim: float = 0.2) -> np.ndarray:
+def patch_values(
+    linear_image: ArrayLike,
+    detection: ChartDetection,
+    clipped: ArrayLike | None = None,
+    trim: float = 0.2,
+) -> np.ndarray:
     r"""Robust mean linear RGB of each patch's sampling region.
 
     Per channel, the mean of the values left after cutting the lowest and highest ``trim``
@@ -266,8 +290,9 @@ def patch_values(linear_image: ArrayLike, detection: ChartDetection,
     if clipped is not None:
         clipped = np.asarray(clipped, bool)
         if clipped.shape != image.shape[:2]:
-            raise PhotofitError(f"clipped: shape {clipped.shape} does not match the image's "
-                                f"{image.shape[:2]}")
+            raise PhotofitError(
+                f"clipped: shape {clipped.shape} does not match the image's {image.shape[:2]}"
+            )
     values = np.full((CHART_PATCHES, 3), np.nan)
     for k, quad in enumerate(detection.regions):
         rows, cols = _region_pixels(quad, image.shape)
@@ -275,5 +300,5 @@ def patch_values(linear_image: ArrayLike, detection: ChartDetection,
             continue
         samples = np.sort(image[rows, cols], axis=0)
         cut = int(np.floor(trim * samples.shape[0]))
-        values[k] = samples[cut:samples.shape[0] - cut].mean(axis=0)
+        values[k] = samples[cut : samples.shape[0] - cut].mean(axis=0)
     return values

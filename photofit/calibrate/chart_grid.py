@@ -53,11 +53,12 @@ def _measure_patch(encoded, seed, pitch):
     if not (0 <= cx < width and 0 <= cy < height):
         return None
     x0, y0 = max(cx - half, 0), max(cy - half, 0)
-    window = encoded[y0:min(cy + half + 1, height), x0:min(cx + half + 1, width)]
+    window = encoded[y0 : min(cy + half + 1, height), x0 : min(cx + half + 1, width)]
     sx, sy = cx - x0, cy - y0  # the seed in the window
     core_r = max(1, int(round(0.12 * pitch)))
-    core = window[max(sy - core_r, 0):sy + core_r + 1,
-                  max(sx - core_r, 0):sx + core_r + 1].reshape(-1, 3)
+    core = window[
+        max(sy - core_r, 0) : sy + core_r + 1, max(sx - core_r, 0) : sx + core_r + 1
+    ].reshape(-1, 3)
     centre_colour = np.median(core, axis=0)
     spread = 1.4826 * np.max(np.median(np.abs(core - centre_colour), axis=0))
     tau = max(0.05, 5.0 * spread)
@@ -67,8 +68,13 @@ def _measure_patch(encoded, seed, pitch):
     if label == 0:
         return None
     left, top, w, h, area = stats[label]
-    if left == 0 or top == 0 or left + w == close.shape[1] or top + h == close.shape[0] \
-            or area < 0.1 * pitch**2:
+    if (
+        left == 0
+        or top == 0
+        or left + w == close.shape[1]
+        or top + h == close.shape[0]
+        or area < 0.1 * pitch**2
+    ):
         return None
     return centroids[label] + (x0 + 0.5, y0 + 0.5), float(area), centre_colour
 
@@ -84,8 +90,11 @@ def _measure_lattice(encoded, homography, pitch):
     The lattice extends the grid by :data:`SEARCH_CELLS` cells on every side; a point whose
     measurement is None (card, background, a patch merged with the card) is left out.
     """
-    cells = [(j, i) for i in range(-SEARCH_CELLS, CHART_ROWS + SEARCH_CELLS)
-             for j in range(-SEARCH_CELLS, CHART_COLUMNS + SEARCH_CELLS)]
+    cells = [
+        (j, i)
+        for i in range(-SEARCH_CELLS, CHART_ROWS + SEARCH_CELLS)
+        for j in range(-SEARCH_CELLS, CHART_COLUMNS + SEARCH_CELLS)
+    ]
     points = _map(homography, np.array(cells, float))
     found = {}
     for cell, point in zip(cells, points, strict=True):
@@ -156,8 +165,9 @@ def _register(encoded, seed_h):
     if len(found) >= 8:  # the lattice refitted to the patches themselves, measured again
         cells = np.array(list(found), float)
         centroids = np.array([m[0] for m in found.values()])
-        lattice_h, _ = cv2.findHomography(cells, centroids, cv2.RANSAC,
-                                          ransacReprojThreshold=0.1 * pitch)
+        lattice_h, _ = cv2.findHomography(
+            cells, centroids, cv2.RANSAC, ransacReprojThreshold=0.1 * pitch
+        )
         if lattice_h is not None:
             seed_h, pitch = lattice_h, _pitch(lattice_h)
             found = _measure_lattice(encoded, seed_h, pitch)
@@ -188,8 +198,9 @@ def _fit_grid(measured, pitch):
     if len(used) < 8:
         return None, None, 0
     centroids = np.array([measured[k][0] for k in used])
-    homography, inliers = cv2.findHomography(grid[used], centroids, cv2.RANSAC,
-                                             ransacReprojThreshold=0.1 * pitch)
+    homography, inliers = cv2.findHomography(
+        grid[used], centroids, cv2.RANSAC, ransacReprojThreshold=0.1 * pitch
+    )
     if homography is None:
         return None, None, 0
     inliers = inliers.ravel().astype(bool)
@@ -219,5 +230,6 @@ def _ladder_ok(levels, fewest):
     """
     levels = np.asarray(levels, float)
     levels = levels[np.isfinite(levels)]
-    return bool(levels.size >= fewest and np.all(np.diff(levels) <= 0.02)
-                and levels[0] - levels[-1] > 0.1)
+    return bool(
+        levels.size >= fewest and np.all(np.diff(levels) <= 0.02) and levels[0] - levels[-1] > 0.1
+    )

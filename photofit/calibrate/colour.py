@@ -49,8 +49,14 @@ from numpy.typing import ArrayLike
 from ..errors import PhotofitError, check_choice
 from .reference import BRIGHT_NEUTRALS, CHART_PATCHES, NEUTRALS, chart_names, chart_reference
 
-__all__ = ["CORRECTION_METHODS", "ColourCorrection", "chart_light", "delta_e_2000",
-           "fit_colour_correction", "linear_srgb_to_lab"]
+__all__ = [
+    "CORRECTION_METHODS",
+    "ColourCorrection",
+    "chart_light",
+    "delta_e_2000",
+    "fit_colour_correction",
+    "linear_srgb_to_lab",
+]
 
 #: Most alternations of the white balance and matrix steps (they settle in a few).
 WHITE_BALANCE_ITERATIONS = 20
@@ -59,9 +65,9 @@ CORRECTION_METHODS = ("linear", "delta_e")
 
 
 #: Linear sRGB to CIE XYZ (IEC 61966-2-1, D65), the matrix colour-science uses too.
-SRGB_TO_XYZ = np.array([[0.4124, 0.3576, 0.1805],
-                        [0.2126, 0.7152, 0.0722],
-                        [0.0193, 0.1192, 0.9505]])
+SRGB_TO_XYZ = np.array(
+    [[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]]
+)
 #: The D65 white point (CIE 1931 2°, x 0.3127, y 0.3290) as XYZ with Y = 1.
 D65_XYZ = np.array([0.3127 / 0.3290, 1.0, (1.0 - 0.3127 - 0.3290) / 0.3290])
 
@@ -76,12 +82,19 @@ def linear_srgb_to_lab(linear_rgb: ArrayLike) -> np.ndarray:
     t = (np.asarray(linear_rgb, float) @ SRGB_TO_XYZ.T) / D65_XYZ
     delta = 6.0 / 29.0
     f = np.where(t > delta**3, np.cbrt(t), t / (3.0 * delta * delta) + 4.0 / 29.0)
-    return np.stack([116.0 * f[..., 1] - 16.0, 500.0 * (f[..., 0] - f[..., 1]),
-                     200.0 * (f[..., 1] - f[..., 2])], axis=-1)
+    return np.stack(
+        [
+            116.0 * f[..., 1] - 16.0,
+            500.0 * (f[..., 0] - f[..., 1]),
+            200.0 * (f[..., 1] - f[..., 2]),
+        ],
+        axis=-1,
+    )
 
 
-def delta_e_2000(linear_rgb: ArrayLike, reference_rgb: ArrayLike,
-                 reference_lab: ArrayLike | None = None) -> np.ndarray:
+def delta_e_2000(
+    linear_rgb: ArrayLike, reference_rgb: ArrayLike, reference_lab: ArrayLike | None = None
+) -> np.ndarray:
     r"""CIEDE2000 colour difference of linear sRGB values, (..., 3) each -> (...).
 
     Both go linear sRGB (D65) :math:`\to` XYZ :math:`\to` CIE Lab (D65 white, :math:`Y = 1`,
@@ -134,21 +147,22 @@ class ColourCorrection:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description; NaN per-patch ΔE (patches left out) as null."""
-        return {"method": self.method,
-                "gains": [float(v) for v in self.gains],
-                "matrix": [[float(v) for v in row] for row in self.matrix],
-                "scale": float(self.scale),
-                "delta_e": [None if not np.isfinite(v) else float(v) for v in self.delta_e],
-                "delta_e_mean": float(self.delta_e_mean),
-                "delta_e_max": float(self.delta_e_max)}
+        return {
+            "method": self.method,
+            "gains": [float(v) for v in self.gains],
+            "matrix": [[float(v) for v in row] for row in self.matrix],
+            "scale": float(self.scale),
+            "delta_e": [None if not np.isfinite(v) else float(v) for v in self.delta_e],
+            "delta_e_mean": float(self.delta_e_mean),
+            "delta_e_max": float(self.delta_e_max),
+        }
 
     @classmethod
     def from_dict(cls, data: Any) -> ColourCorrection:
         """Inverse of :meth:`to_dict`, validated: a bad field raises a PhotofitError naming it."""
         if not isinstance(data, dict):
             raise PhotofitError("colour correction: expected a JSON object")
-        fields = ("method", "gains", "matrix", "scale", "delta_e", "delta_e_mean",
-                  "delta_e_max")
+        fields = ("method", "gains", "matrix", "scale", "delta_e", "delta_e_mean", "delta_e_max")
         for name in fields:
             if name not in data:
                 raise PhotofitError(f"colour correction {name}: missing")
@@ -166,8 +180,7 @@ class ColourCorrection:
         if scale <= 0:
             raise PhotofitError("colour correction scale: must be > 0")
         delta_e = _numbers(data, "delta_e", (CHART_PATCHES,), allow_null=True)
-        stats = {name: float(_numbers(data, name, ())) for name in ("delta_e_mean",
-                                                                     "delta_e_max")}
+        stats = {name: float(_numbers(data, name, ())) for name in ("delta_e_mean", "delta_e_max")}
         if np.any(delta_e < 0) or min(stats.values()) < 0:
             raise PhotofitError("colour correction delta_e: must be >= 0")
         return cls(gains, matrix, float(scale), delta_e, method=data["method"], **stats)
@@ -183,8 +196,10 @@ def _numbers(data, name, shape, allow_null=False):
         raise PhotofitError(f"colour correction {name}: must be numbers") from None
     finite = np.isfinite(array) | (np.isnan(array) if allow_null else False)
     if array.shape != shape or not np.all(finite):
-        raise PhotofitError(f"colour correction {name}: expected {'x'.join(map(str, shape)) or 'a'}"
-                            f" finite number{'s' if shape else ''}")
+        raise PhotofitError(
+            f"colour correction {name}: expected {'x'.join(map(str, shape)) or 'a'}"
+            f" finite number{'s' if shape else ''}"
+        )
     return array
 
 
@@ -224,8 +239,9 @@ def _linear_matrix(balanced, reference):
     return np.linalg.lstsq(design, rhs, rcond=None)[0]
 
 
-def fit_colour_correction(patch_rgb: ArrayLike, reference: ArrayLike | None = None,
-                          method: str = "delta_e") -> ColourCorrection:
+def fit_colour_correction(
+    patch_rgb: ArrayLike, reference: ArrayLike | None = None, method: str = "delta_e"
+) -> ColourCorrection:
     """Fit white-balance gains and a white-preserving 3x3 matrix to a chart.
 
     Parameters
@@ -246,8 +262,10 @@ def fit_colour_correction(patch_rgb: ArrayLike, reference: ArrayLike | None = No
     method = check_choice("method", method, CORRECTION_METHODS)
     patch_rgb = np.asarray(patch_rgb, float)
     if patch_rgb.shape != (CHART_PATCHES, 3) or np.any(np.isinf(patch_rgb)):
-        raise PhotofitError(f"patch_rgb: must be (24, 3) finite values (NaN rows left out), "
-                            f"got shape {patch_rgb.shape}")
+        raise PhotofitError(
+            f"patch_rgb: must be (24, 3) finite values (NaN rows left out), "
+            f"got shape {patch_rgb.shape}"
+        )
     reference = chart_reference(reference)
     usable = np.all(np.isfinite(patch_rgb), axis=1)
     if usable.sum() < 8:
@@ -255,8 +273,10 @@ def fit_colour_correction(patch_rgb: ArrayLike, reference: ArrayLike | None = No
     gains = _white_balance(patch_rgb, reference, usable, np.eye(3))
     for _ in range(WHITE_BALANCE_ITERATIONS):
         params = _linear_matrix(patch_rgb[usable] * gains, reference[usable])
-        previous, gains = gains, _white_balance(patch_rgb, reference, usable,
-                                                _matrix_from(params)[0])
+        previous, gains = (
+            gains,
+            _white_balance(patch_rgb, reference, usable, _matrix_from(params)[0]),
+        )
         if np.max(np.abs(gains / previous - 1.0)) < 1e-12:
             break
     balanced, target = patch_rgb[usable] * gains, reference[usable]
@@ -274,12 +294,20 @@ def fit_colour_correction(patch_rgb: ArrayLike, reference: ArrayLike | None = No
     matrix, scale = _matrix_from(params)
     delta_e = np.full(CHART_PATCHES, np.nan)
     delta_e[usable] = delta_e_2000(balanced @ matrix.T / scale, target)
-    return ColourCorrection(gains, matrix, float(scale), delta_e,
-                            float(np.nanmean(delta_e)), float(np.nanmax(delta_e)), method)
+    return ColourCorrection(
+        gains,
+        matrix,
+        float(scale),
+        delta_e,
+        float(np.nanmean(delta_e)),
+        float(np.nanmax(delta_e)),
+        method,
+    )
 
 
-def chart_light(patch_rgb_corrected: ArrayLike, correction: ColourCorrection,
-                reference: ArrayLike | None = None) -> dict[str, Any]:
+def chart_light(
+    patch_rgb_corrected: ArrayLike, correction: ColourCorrection, reference: ArrayLike | None = None
+) -> dict[str, Any]:
     r"""The irradiance at the chart, from the bright neutral patches of known albedo.
 
     :math:`E_c = \mathrm{median}_{i}\; v_{ic} / r_{ic}` over white .. neutral 5 (NaN, i.e.
@@ -317,11 +345,13 @@ def chart_light(patch_rgb_corrected: ArrayLike, correction: ColourCorrection,
         raise PhotofitError("patch_rgb_corrected: the neutral patches give a non-positive light")
     native = irradiance / correction.gains
     names = chart_names()
-    return {"irradiance": irradiance.tolist(),
-            "intensity": float(irradiance.mean()),
-            "colour": (irradiance / irradiance.max()).tolist(),
-            "irradiance_camera": native.tolist(),
-            "colour_camera": (native / native.max()).tolist(),
-            "patches": [names[k] for k in used],
-            "note": "light colour and camera white balance cannot be told apart from one chart "
-                    "image; the colour is given in the camera's native channels"}
+    return {
+        "irradiance": irradiance.tolist(),
+        "intensity": float(irradiance.mean()),
+        "colour": (irradiance / irradiance.max()).tolist(),
+        "irradiance_camera": native.tolist(),
+        "colour_camera": (native / native.max()).tolist(),
+        "patches": [names[k] for k in used],
+        "note": "light colour and camera white balance cannot be told apart from one chart "
+        "image; the colour is given in the camera's native channels",
+    }

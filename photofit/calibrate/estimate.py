@@ -51,28 +51,41 @@ def _tone_stage(tone, gamma, bracket, times, response_method, quality):
             raise PhotofitError(f"gamma: must be a number > 0, got {gamma:g}")
         return {"curve": "gamma", "gamma": float(gamma), "source": "given"}, None
     if bracket is None:
-        raise PhotofitError(f"tone: {tone!r} needs an exposure bracket (bracket) to "
-                            "estimate it" if tone == "response" else
-                            "tone: 'gamma' needs its gamma (gamma=...), or a bracket or a chart "
-                            "to estimate it")
+        raise PhotofitError(
+            f"tone: {tone!r} needs an exposure bracket (bracket) to estimate it"
+            if tone == "response"
+            else "tone: 'gamma' needs its gamma (gamma=...), or a bracket or a chart to estimate it"
+        )
 
     if tone == "response":
         curve = response_module.fit_response(bracket, times, response_method)
         if len(bracket) >= 3:
             quality["response_stability"] = response_module.response_stability(
-                bracket, times, response_method)
+                bracket, times, response_method
+            )
         else:
-            quality["response_stability"] = {"checked": False, "reason": "a bracket of 2 has "
-                                             "no subsets to compare (3 frames or more needed)"}
-        return {"curve": "response", "response": curve.to_dict(),
-                "source": f"{response_method} calibration from a bracket of {len(bracket)}"}, None
+            quality["response_stability"] = {
+                "checked": False,
+                "reason": "a bracket of 2 has no subsets to compare (3 frames or more needed)",
+            }
+        return {
+            "curve": "response",
+            "response": curve.to_dict(),
+            "source": f"{response_method} calibration from a bracket of {len(bracket)}",
+        }, None
 
     estimate = estimate_gamma(bracket, times)
-    quality["gamma"] = {key: float(value) for key, value in estimate.items()
-                        if isinstance(value, int | float)}
-    return ({"curve": "gamma", "gamma": float(estimate["gamma"]),
-             "source": f"estimated from a bracket of {len(bracket)}"},
-            tuple(float(b) for b in np.broadcast_to(estimate["black_level"], 3)))
+    quality["gamma"] = {
+        key: float(value) for key, value in estimate.items() if isinstance(value, int | float)
+    }
+    return (
+        {
+            "curve": "gamma",
+            "gamma": float(estimate["gamma"]),
+            "source": f"estimated from a bracket of {len(bracket)}",
+        },
+        tuple(float(b) for b in np.broadcast_to(estimate["black_level"], 3)),
+    )
 
 
 def _gamma_from_chart(chart, flat, saturation, label, quality):
@@ -90,30 +103,41 @@ def _gamma_from_chart(chart, flat, saturation, label, quality):
     albedo = chart_albedos()[0][neutrals]
     gain = np.ones(len(neutrals))
     for _ in range(3 if flat is not None else 1):
-        estimate = estimate_gamma_from_patches(encoded[usable], (albedo * gain[:, None])[usable],
-                                               where=f"{label}: neutral patches")
+        estimate = estimate_gamma_from_patches(
+            encoded[usable], (albedo * gain[:, None])[usable], where=f"{label}: neutral patches"
+        )
         if flat is None:
             break
         black = np.asarray(estimate["black_level"], float)
         vignetting = fit_vignetting(decode(flat, "gamma", estimate["gamma"]) - black)
         u, v = detection.centres[neutrals].T
         shape = flat.shape[:2]
-        gain = vignetting.gain(shape)[np.clip(v.astype(int), 0, shape[0] - 1),
-                                      np.clip(u.astype(int), 0, shape[1] - 1)]
-    quality["gamma"] = {"gamma": float(estimate["gamma"]),
-                        "gamma_std": float(estimate["gamma_std"]),
-                        "source": "the chart's neutral patches"}
+        gain = vignetting.gain(shape)[
+            np.clip(v.astype(int), 0, shape[0] - 1), np.clip(u.astype(int), 0, shape[1] - 1)
+        ]
+    quality["gamma"] = {
+        "gamma": float(estimate["gamma"]),
+        "gamma_std": float(estimate["gamma_std"]),
+        "source": "the chart's neutral patches",
+    }
     return float(estimate["gamma"]), tuple(float(b) for b in estimate["black_level"])
 
 
-def make_profile(tone: str = "srgb", gamma: float | None = None,
-                 bracket: Sequence[np.ndarray] | None = None,
-                 exposure_times: ArrayLike | None = None, response_method: str = "robertson",
-                 dark: np.ndarray | None = None, black_level: float | None = None,
-                 saturation_level: float | None = None, flat: np.ndarray | None = None,
-                 chart: np.ndarray | None = None, bit_depth: int = 8,
-                 inputs: dict[str, Any] | None = None,
-                 labels: dict[str, str] | None = None) -> CalibrationProfile:
+def make_profile(
+    tone: str = "srgb",
+    gamma: float | None = None,
+    bracket: Sequence[np.ndarray] | None = None,
+    exposure_times: ArrayLike | None = None,
+    response_method: str = "robertson",
+    dark: np.ndarray | None = None,
+    black_level: float | None = None,
+    saturation_level: float | None = None,
+    flat: np.ndarray | None = None,
+    chart: np.ndarray | None = None,
+    bit_depth: int = 8,
+    inputs: dict[str, Any] | None = None,
+    labels: dict[str, str] | None = None,
+) -> CalibrationProfile:
     """Estimate a :class:`CalibrationProfile` from calibration frames.
 
     Parameters
@@ -148,19 +172,26 @@ def make_profile(tone: str = "srgb", gamma: float | None = None,
     labels = {"flat": "flat field", "chart": "chart", "dark": "dark frame", **(labels or {})}
     estimated_black = None
     if tone == "gamma" and gamma is None and bracket is None and chart is not None:
-        gamma, estimated_black = _gamma_from_chart(chart, flat, saturation_level or 0.95,
-                                                   labels["chart"], quality)
-        tone_block = {"curve": "gamma", "gamma": gamma,
-                      "source": "estimated from the chart's neutral patches"}
+        gamma, estimated_black = _gamma_from_chart(
+            chart, flat, saturation_level or 0.95, labels["chart"], quality
+        )
+        tone_block = {
+            "curve": "gamma",
+            "gamma": gamma,
+            "source": "estimated from the chart's neutral patches",
+        }
     else:
-        tone_block, estimated_black = _tone_stage(tone, gamma, bracket, exposure_times,
-                                                  response_method, quality)
-    profile = CalibrationProfile(tone=tone_block, inputs=dict(inputs or {}),
-                                 saturation_level=None if bit_depth == 32 else 0.95)
+        tone_block, estimated_black = _tone_stage(
+            tone, gamma, bracket, exposure_times, response_method, quality
+        )
+    profile = CalibrationProfile(
+        tone=tone_block,
+        inputs=dict(inputs or {}),
+        saturation_level=None if bit_depth == 32 else 0.95,
+    )
     if saturation_level is not None:
         if not (np.isfinite(saturation_level) and 0 < saturation_level <= 1):
-            raise PhotofitError(f"saturation_level: must be in (0, 1], got "
-                                f"{saturation_level:g}")
+            raise PhotofitError(f"saturation_level: must be in (0, 1], got {saturation_level:g}")
         profile = profile.with_stage(saturation_level=float(saturation_level))
     elif bracket is not None:
         # where the bracket piles up, but never above 0.95: JPEG rings below the clip and a
@@ -172,23 +203,31 @@ def make_profile(tone: str = "srgb", gamma: float | None = None,
             raise PhotofitError(f"black_level: must be in [0, 0.5), got {black_level:g}")
         profile = profile.with_stage(black_level=(float(black_level),) * 3)
     elif dark is not None and tone_block["curve"] == "response":
-        quality["black_level"] = ("dark frame not used: a response curve is measured above the "
-                                  "black level, which it already removes")
+        quality["black_level"] = (
+            "dark frame not used: a response curve is measured above the "
+            "black level, which it already removes"
+        )
     elif dark is not None:
         linear_dark = profile.decode(dark)
-        profile = profile.with_stage(black_level=tuple(float(b) for b in
-                                                       find_black(dark_frame=linear_dark)))
+        profile = profile.with_stage(
+            black_level=tuple(float(b) for b in find_black(dark_frame=linear_dark))
+        )
     if estimated_black is not None and black_level is None and dark is None:
         profile = profile.with_stage(black_level=estimated_black)  # the tone curve's own estimate
-    frames = [(name, frame) for name, frame in (("flat", flat), ("chart", chart), ("dark", dark))
-              if frame is not None]
+    frames = [
+        (name, frame)
+        for name, frame in (("flat", flat), ("chart", chart), ("dark", dark))
+        if frame is not None
+    ]
     if frames:
         first, shape = frames[0][0], frames[0][1].shape
         for name, frame in frames[1:]:
             if frame.shape[:2] != shape[:2]:
-                raise PhotofitError(f"{labels[name]}: frame is {frame.shape[1]}x"
-                                    f"{frame.shape[0]} but {labels[first]} is {shape[1]}x"
-                                    f"{shape[0]} (one camera setting for all frames)")
+                raise PhotofitError(
+                    f"{labels[name]}: frame is {frame.shape[1]}x"
+                    f"{frame.shape[0]} but {labels[first]} is {shape[1]}x"
+                    f"{shape[0]} (one camera setting for all frames)"
+                )
         profile = profile.with_stage(image_size=(shape[1], shape[0]))
     if flat is not None:
         try:
@@ -196,9 +235,11 @@ def make_profile(tone: str = "srgb", gamma: float | None = None,
         except PhotofitError as exc:
             raise PhotofitError(f"{labels['flat']}: {exc}") from None
         if vignetting.residual_rms > FLAT_FIELD_MAX_RESIDUAL:
-            raise PhotofitError(f"{labels['flat']}: the radial vignetting model leaves a "
-                                f"{100 * vignetting.residual_rms:.0f}% residual: not a uniformly "
-                                "lit white frame?")
+            raise PhotofitError(
+                f"{labels['flat']}: the radial vignetting model leaves a "
+                f"{100 * vignetting.residual_rms:.0f}% residual: not a uniformly "
+                "lit white frame?"
+            )
         profile = profile.with_stage(vignetting=vignetting)
         quality["vignetting_residual_rms"] = vignetting.residual_rms
     if chart is not None:
@@ -209,10 +250,15 @@ def make_profile(tone: str = "srgb", gamma: float | None = None,
         patches = patch_values(linear, detection, clipped=profile.clipped(chart))
         correction = fit_colour_correction(patches)
         profile = profile.with_stage(colour=correction)
-        quality["chart_delta_e2000"] = {"mean": float(correction.delta_e_mean),
-                                        "max": float(correction.delta_e_max)}
+        quality["chart_delta_e2000"] = {
+            "mean": float(correction.delta_e_mean),
+            "max": float(correction.delta_e_max),
+        }
         light = chart_light(correction.apply(patches), correction)
-        profile = profile.with_stage(light={
-            "irradiance": [float(v) for v in np.broadcast_to(light["irradiance"], 3)],
-            "source": "the chart's neutral patches (known albedo), facing the camera"})
+        profile = profile.with_stage(
+            light={
+                "irradiance": [float(v) for v in np.broadcast_to(light["irradiance"], 3)],
+                "source": "the chart's neutral patches (known albedo), facing the camera",
+            }
+        )
     return profile.with_stage(quality=quality)

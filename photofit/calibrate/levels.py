@@ -22,8 +22,14 @@ from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 
-__all__ = ["black_level", "saturation_level", "clipped_mask", "grow_mask", "integer_top",
-           "stored_values"]
+__all__ = [
+    "black_level",
+    "saturation_level",
+    "clipped_mask",
+    "grow_mask",
+    "integer_top",
+    "stored_values",
+]
 
 #: A dark frame's pixels further than this many robust standard deviations (1.4826 MAD) from
 #: the median are left out of the black level (hot pixels, cosmic rays).
@@ -104,8 +110,10 @@ def black_level(dark_frame=None, *, decode=None, estimate=None):
     (3,) float64 array
     """
     if (dark_frame is None) == (estimate is None):
-        raise PhotofitError("black_level: give either a dark frame or an estimate, not "
-                            + ("both" if dark_frame is not None else "neither"))
+        raise PhotofitError(
+            "black_level: give either a dark frame or an estimate, not "
+            + ("both" if dark_frame is not None else "neither")
+        )
     if estimate is not None:
         try:
             value = np.asarray(estimate.get("black_level"), dtype=np.float64)
@@ -171,10 +179,11 @@ def _pile_up_code(counts):
     for code in np.nonzero(counts)[0][::-1]:
         if above[code] > PILE_UP_ABOVE_FRACTION * total:
             return None  # past the top of the histogram: nothing piles up there
-        below = counts[max(0, code - PILE_UP_WINDOW):code]
+        below = counts[max(0, code - PILE_UP_WINDOW) : code]
         baseline = below.mean() if below.size else 0.0
-        if (counts[code] >= PILE_UP_MIN_FRACTION * total
-                and counts[code] >= PILE_UP_RATIO * (baseline + 1.0)):
+        if counts[code] >= PILE_UP_MIN_FRACTION * total and counts[code] >= PILE_UP_RATIO * (
+            baseline + 1.0
+        ):
             return int(code)
     return None
 
@@ -211,8 +220,7 @@ def saturation_level(images: Sequence[np.ndarray] | np.ndarray) -> float:
     brightness = [array.mean() / top for array, top in zip(arrays, tops, strict=True)]
     brightest = int(np.argmax(brightness))
     array, top = arrays[brightest], tops[brightest]
-    codes = [_pile_up_code(np.bincount(array[..., c].ravel(), minlength=top + 1))
-             for c in range(3)]
+    codes = [_pile_up_code(np.bincount(array[..., c].ravel(), minlength=top + 1)) for c in range(3)]
     found = [code for code in codes if code is not None]
     return min(found) / top if found else 1.0
 
@@ -238,10 +246,15 @@ def clipped_mask(stored: ArrayLike, saturation_level: float, margin_px: int = 2)
     """
     values = stored_values(_check_colour_image(stored, "stored"), "stored")
     level = np.asarray(saturation_level, dtype=np.float64)
-    if level.shape not in ((), (3,)) or not np.all(np.isfinite(level)) \
-            or np.any(level <= 0) or np.any(level > 1):
-        raise PhotofitError(f"saturation_level: expected a level in (0, 1] (or three), got "
-                            f"{saturation_level!r}")
+    if (
+        level.shape not in ((), (3,))
+        or not np.all(np.isfinite(level))
+        or np.any(level <= 0)
+        or np.any(level > 1)
+    ):
+        raise PhotofitError(
+            f"saturation_level: expected a level in (0, 1] (or three), got {saturation_level!r}"
+        )
     return grow_mask(np.any(values >= level, axis=2), margin_px)
 
 

@@ -37,15 +37,26 @@ from .response import ResponseCurve
 from .tone import decode
 from .vignetting import Vignetting
 
-__all__ = ["PROFILE_SCHEMA", "PROFILE_SCHEMA_VERSION", "PROFILE_TONE_CURVES",
-           "CalibrationProfile"]
+__all__ = ["PROFILE_SCHEMA", "PROFILE_SCHEMA_VERSION", "PROFILE_TONE_CURVES", "CalibrationProfile"]
 
 PROFILE_SCHEMA = "photofit.calibration"
 PROFILE_SCHEMA_VERSION = 1
 #: Tone curves a profile can undo.
 PROFILE_TONE_CURVES = ("srgb", "gamma", "linear", "response")
-_FIELDS = {"schema", "schema_version", "image_size", "tone", "black_level", "saturation_level",
-           "clip_margin_px", "vignetting", "colour", "light", "quality", "inputs"}
+_FIELDS = {
+    "schema",
+    "schema_version",
+    "image_size",
+    "tone",
+    "black_level",
+    "saturation_level",
+    "clip_margin_px",
+    "vignetting",
+    "colour",
+    "light",
+    "quality",
+    "inputs",
+}
 
 
 def _numbers(data, key, count, where, low=-np.inf):
@@ -128,8 +139,10 @@ class CalibrationProfile:
             return
         width, height = self.image_size
         if tuple(shape[:2]) != (height, width):
-            raise PhotofitError(f"{where}: image is {shape[1]}x{shape[0]} but the calibration "
-                                f"profile was made for {width}x{height}")
+            raise PhotofitError(
+                f"{where}: image is {shape[1]}x{shape[0]} but the calibration "
+                f"profile was made for {width}x{height}"
+            )
 
     def apply(self, stored: ArrayLike, where: str = "image") -> tuple[np.ndarray, np.ndarray]:
         """Linear radiance of stored values (H, W, 3) in [0, 1], and the clipped mask.
@@ -159,14 +172,20 @@ class CalibrationProfile:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready, with the schema and version."""
-        return {"schema": PROFILE_SCHEMA, "schema_version": PROFILE_SCHEMA_VERSION,
-                "image_size": None if self.image_size is None else list(self.image_size),
-                "tone": self.tone, "black_level": [float(b) for b in self.black_level],
-                "saturation_level": self.saturation_level,
-                "clip_margin_px": int(self.clip_margin_px),
-                "vignetting": None if self.vignetting is None else self.vignetting.to_dict(),
-                "colour": None if self.colour is None else self.colour.to_dict(),
-                "light": self.light, "quality": self.quality, "inputs": self.inputs}
+        return {
+            "schema": PROFILE_SCHEMA,
+            "schema_version": PROFILE_SCHEMA_VERSION,
+            "image_size": None if self.image_size is None else list(self.image_size),
+            "tone": self.tone,
+            "black_level": [float(b) for b in self.black_level],
+            "saturation_level": self.saturation_level,
+            "clip_margin_px": int(self.clip_margin_px),
+            "vignetting": None if self.vignetting is None else self.vignetting.to_dict(),
+            "colour": None if self.colour is None else self.colour.to_dict(),
+            "light": self.light,
+            "quality": self.quality,
+            "inputs": self.inputs,
+        }
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "profile") -> CalibrationProfile:
@@ -174,20 +193,26 @@ class CalibrationProfile:
         if not isinstance(data, dict):
             raise PhotofitError(f"{where}: expected a JSON object")
         if data.get("schema") != PROFILE_SCHEMA:
-            raise PhotofitError(f"{where}.schema: expected {PROFILE_SCHEMA!r} (is this a "
-                                f"calibration profile?), got {data.get('schema')!r}")
+            raise PhotofitError(
+                f"{where}.schema: expected {PROFILE_SCHEMA!r} (is this a "
+                f"calibration profile?), got {data.get('schema')!r}"
+            )
         if data.get("schema_version") != PROFILE_SCHEMA_VERSION:
-            raise PhotofitError(f"{where}.schema_version: {data.get('schema_version')!r} is not "
-                                f"supported (this photofit reads {PROFILE_SCHEMA_VERSION})")
+            raise PhotofitError(
+                f"{where}.schema_version: {data.get('schema_version')!r} is not "
+                f"supported (this photofit reads {PROFILE_SCHEMA_VERSION})"
+            )
         unknown = sorted(set(data) - _FIELDS)
         if unknown:
             raise PhotofitError(f"{where}: unknown field '{unknown[0]}'")
         tone = data.get("tone", {"curve": "linear"})
         if not isinstance(tone, dict) or tone.get("curve") not in PROFILE_TONE_CURVES:
-            raise PhotofitError(f"{where}.tone.curve: expected one of "
-                                f"{', '.join(PROFILE_TONE_CURVES)}")
-        if tone["curve"] == "gamma" and not (is_number(tone.get("gamma"), finite=True)
-                                             and tone["gamma"] > 0):
+            raise PhotofitError(
+                f"{where}.tone.curve: expected one of {', '.join(PROFILE_TONE_CURVES)}"
+            )
+        if tone["curve"] == "gamma" and not (
+            is_number(tone.get("gamma"), finite=True) and tone["gamma"] > 0
+        ):
             raise PhotofitError(f"{where}.tone.gamma: expected a number > 0")
         if tone["curve"] == "response":
             try:
@@ -204,8 +229,9 @@ class CalibrationProfile:
         if not all(-0.1 < b < 0.5 for b in black):
             raise PhotofitError(f"{where}.black_level: expected values in (-0.1, 0.5)")
         saturation = data.get("saturation_level", 0.95)
-        if saturation is not None and not (is_number(saturation, finite=True)
-                                           and 0 < saturation <= 1):
+        if saturation is not None and not (
+            is_number(saturation, finite=True) and 0 < saturation <= 1
+        ):
             raise PhotofitError(f"{where}.saturation_level: expected a number in (0, 1] or null")
         margin = data.get("clip_margin_px", 2)
         if not (isinstance(margin, int) and not isinstance(margin, bool) and 0 <= margin <= 64):
@@ -215,7 +241,8 @@ class CalibrationProfile:
             if size is None:
                 raise PhotofitError(f"{where}.image_size: needed with vignetting")
             vignetting = Vignetting.from_dict(vignetting, f"{where}.vignetting").check_positive(
-                (size[1], size[0]), f"{where}.vignetting")
+                (size[1], size[0]), f"{where}.vignetting"
+            )
         colour = data.get("colour")
         if colour is not None:
             try:
@@ -236,9 +263,18 @@ class CalibrationProfile:
         for key in ("quality", "inputs"):
             if not isinstance(data.get(key, {}), dict):
                 raise PhotofitError(f"{where}.{key}: expected an object")
-        return cls(dict(tone), black, None if saturation is None else float(saturation), margin,
-                   size, vignetting, colour, light, dict(data.get("quality", {})),
-                   dict(data.get("inputs", {})))
+        return cls(
+            dict(tone),
+            black,
+            None if saturation is None else float(saturation),
+            margin,
+            size,
+            vignetting,
+            colour,
+            light,
+            dict(data.get("quality", {})),
+            dict(data.get("inputs", {})),
+        )
 
     def light_intensity(self) -> np.ndarray | None:
         """The light's calibrated intensity I_i (3,), or None when the profile has none."""

@@ -15,8 +15,16 @@ from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 
-__all__ = ["BRIGHT_NEUTRALS", "CHART_COLUMNS", "CHART_PATCHES", "CHART_ROWS", "NEUTRALS",
-           "chart_albedos", "chart_names", "chart_reference"]
+__all__ = [
+    "BRIGHT_NEUTRALS",
+    "CHART_COLUMNS",
+    "CHART_PATCHES",
+    "CHART_ROWS",
+    "NEUTRALS",
+    "chart_albedos",
+    "chart_names",
+    "chart_reference",
+]
 
 CHART_ROWS, CHART_COLUMNS, CHART_PATCHES = 4, 6, 24
 #: Indices of the neutral patches (white, neutral 8, 6.5, 5, 3.5, black).
@@ -40,8 +48,12 @@ def chart_albedos() -> tuple[np.ndarray, tuple[str, ...]]:
     white_y = colour.sd_to_XYZ(white, cmfs, illuminant, method="Integration")[1]
     albedos = []
     for name in names:
-        xyz = colour.sd_to_XYZ(checker[name].copy().align(shape), cmfs, illuminant,
-                               method="Integration") / white_y
+        xyz = (
+            colour.sd_to_XYZ(
+                checker[name].copy().align(shape), cmfs, illuminant, method="Integration"
+            )
+            / white_y
+        )
         albedos.append(colour.XYZ_to_sRGB(xyz, apply_cctf_encoding=False))
     return np.clip(np.array(albedos), 0.0, 1.0), tuple(names)
 
@@ -57,8 +69,14 @@ def chart_reference(reference: ArrayLike | None = None) -> np.ndarray:
     if reference is None:
         return np.array(chart_albedos()[0], float)
     reference = np.asarray(reference, float)
-    if reference.shape != (CHART_PATCHES, 3) or not np.all(np.isfinite(reference)) \
-            or np.any(reference < 0) or np.any(reference[list(NEUTRALS)] <= 0):
-        raise PhotofitError(f"reference: must be (24, 3) finite albedos >= 0 (neutrals > 0), "
-                            f"got shape {reference.shape}")
+    if (
+        reference.shape != (CHART_PATCHES, 3)
+        or not np.all(np.isfinite(reference))
+        or np.any(reference < 0)
+        or np.any(reference[list(NEUTRALS)] <= 0)
+    ):
+        raise PhotofitError(
+            f"reference: must be (24, 3) finite albedos >= 0 (neutrals > 0), "
+            f"got shape {reference.shape}"
+        )
     return reference

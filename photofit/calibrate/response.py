@@ -57,8 +57,14 @@ from ..errors import PhotofitError, check_choice
 from ..validate import require
 from .levels import saturation_level
 
-__all__ = ["RESPONSE_METHODS", "ResponseCurve", "check_bracket", "fit_response",
-           "response_stability", "STABILITY_THRESHOLD"]
+__all__ = [
+    "RESPONSE_METHODS",
+    "ResponseCurve",
+    "check_bracket",
+    "fit_response",
+    "response_stability",
+    "STABILITY_THRESHOLD",
+]
 
 #: Ways of recovering a response curve from a bracket.
 RESPONSE_METHODS = ("debevec", "robertson")
@@ -78,9 +84,13 @@ CLIP_MARGIN_CODES = 4
 MIN_MEASURED_CODES = 16
 
 
-def check_bracket(images: Sequence[ArrayLike], exposure_times: Sequence[float] | np.ndarray,
-                  where: str = "bracket", *,
-                  eight_bit: bool = True) -> tuple[list[np.ndarray], np.ndarray]:
+def check_bracket(
+    images: Sequence[ArrayLike],
+    exposure_times: Sequence[float] | np.ndarray,
+    where: str = "bracket",
+    *,
+    eight_bit: bool = True,
+) -> tuple[list[np.ndarray], np.ndarray]:
     """Validate a bracket; return the images as a list and the times as float64.
 
     Parameters
@@ -100,13 +110,16 @@ def check_bracket(images: Sequence[ArrayLike], exposure_times: Sequence[float] |
         raise PhotofitError(f"{where}: {len(images)} images but {times.size} exposure times")
     for k, t in enumerate(times):
         if not np.isfinite(t) or t <= 0:
-            raise PhotofitError(f"{where}: exposure_times[{k}] is {t:g}; exposure times must "
-                                "be finite and > 0")
+            raise PhotofitError(
+                f"{where}: exposure_times[{k}] is {t:g}; exposure times must be finite and > 0"
+            )
     for k in range(1, times.size):
         if times[k] <= times[k - 1]:
-            raise PhotofitError(f"{where}: exposure times must be strictly increasing; "
-                                f"exposure_times[{k}] = {times[k]:g} is not above "
-                                f"exposure_times[{k - 1}] = {times[k - 1]:g}")
+            raise PhotofitError(
+                f"{where}: exposure times must be strictly increasing; "
+                f"exposure_times[{k}] = {times[k]:g} is not above "
+                f"exposure_times[{k - 1}] = {times[k - 1]:g}"
+            )
     arrays: list[np.ndarray] = []
     for k, image in enumerate(images):
         array = np.asarray(image)
@@ -114,13 +127,19 @@ def check_bracket(images: Sequence[ArrayLike], exposure_times: Sequence[float] |
             raise PhotofitError(f"{where}: image {k} has shape {array.shape}, expected (H, W, 3)")
         if eight_bit and array.dtype != np.uint8:
             raise PhotofitError(f"{where}: image {k} is {array.dtype}, not 8-bit (uint8)")
-        if not eight_bit and array.dtype not in (np.uint8, np.uint16) \
-                and not np.issubdtype(array.dtype, np.floating):
-            raise PhotofitError(f"{where}: image {k} is {array.dtype}; expected uint8, uint16 "
-                                "or floats in [0, 1]")
+        if (
+            not eight_bit
+            and array.dtype not in (np.uint8, np.uint16)
+            and not np.issubdtype(array.dtype, np.floating)
+        ):
+            raise PhotofitError(
+                f"{where}: image {k} is {array.dtype}; expected uint8, uint16 or floats in [0, 1]"
+            )
         if arrays and array.shape != arrays[0].shape:
-            raise PhotofitError(f"{where}: image {k} is {array.shape[1]}x{array.shape[0]}, "
-                                f"image 0 is {arrays[0].shape[1]}x{arrays[0].shape[0]}")
+            raise PhotofitError(
+                f"{where}: image {k} is {array.shape[1]}x{array.shape[0]}, "
+                f"image 0 is {arrays[0].shape[1]}x{arrays[0].shape[0]}"
+            )
         arrays.append(array)
     return arrays, times
 
@@ -152,19 +171,24 @@ class ResponseCurve:
         except (TypeError, ValueError):
             raise PhotofitError("response curve table: not an array of numbers") from None
         if table.shape != (CODES, 3):
-            raise PhotofitError(f"response curve table: expected 256 rows of 3 values, got "
-                                f"shape {table.shape}")
+            raise PhotofitError(
+                f"response curve table: expected 256 rows of 3 values, got shape {table.shape}"
+            )
         if not np.all(np.isfinite(table)) or np.any(table < 0):
             raise PhotofitError("response curve table: values must be finite and >= 0")
         if np.any(np.diff(table, axis=0) < 0):
             raise PhotofitError("response curve table: values must not decrease with the code")
         codes = self.codes_measured
-        if (not isinstance(codes, (list, tuple)) or len(codes) != 2
-                or not all(isinstance(z, (int, np.integer)) and not isinstance(z, bool)
-                           for z in codes)
-                or not 0 <= codes[0] < codes[1] <= CODES - 1):
-            raise PhotofitError(f"response curve codes_measured: expected [low, high] codes "
-                                f"with 0 <= low < high <= 255, got {codes!r}")
+        if (
+            not isinstance(codes, (list, tuple))
+            or len(codes) != 2
+            or not all(isinstance(z, (int, np.integer)) and not isinstance(z, bool) for z in codes)
+            or not 0 <= codes[0] < codes[1] <= CODES - 1
+        ):
+            raise PhotofitError(
+                f"response curve codes_measured: expected [low, high] codes "
+                f"with 0 <= low < high <= 255, got {codes!r}"
+            )
         table.setflags(write=False)
         object.__setattr__(self, "table", table)
         object.__setattr__(self, "codes_measured", tuple(int(z) for z in codes))
@@ -188,9 +212,13 @@ class ResponseCurve:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description (``schema`` ``photofit.response``, version 1)."""
-        return {"schema": "photofit.response", "schema_version": 1, "method": self.method,
-                "codes_measured": list(self.codes_measured),
-                "table": [[float(v) for v in row] for row in self.table]}
+        return {
+            "schema": "photofit.response",
+            "schema_version": 1,
+            "method": self.method,
+            "codes_measured": list(self.codes_measured),
+            "table": [[float(v) for v in row] for row in self.table],
+        }
 
     @classmethod
     def from_dict(cls, data: Any) -> ResponseCurve:
@@ -198,14 +226,19 @@ class ResponseCurve:
         if not isinstance(data, dict):
             raise PhotofitError("response curve: expected a JSON object")
         if data.get("schema", "photofit.response") != "photofit.response":
-            raise PhotofitError(f"response curve schema: expected 'photofit.response', got "
-                                f"{data.get('schema')!r}")
+            raise PhotofitError(
+                f"response curve schema: expected 'photofit.response', got {data.get('schema')!r}"
+            )
         if data.get("schema_version", 1) != 1:
-            raise PhotofitError(f"response curve schema_version: unsupported "
-                                f"{data.get('schema_version')!r} (supported: 1)")
+            raise PhotofitError(
+                f"response curve schema_version: unsupported "
+                f"{data.get('schema_version')!r} (supported: 1)"
+            )
         # each field must be there; its value, of any type, is checked by __post_init__
-        table, method, codes = (require(data, key, object, "response curve")
-                                for key in ("table", "method", "codes_measured"))
+        table, method, codes = (
+            require(data, key, object, "response curve")
+            for key in ("table", "method", "codes_measured")
+        )
         return cls(table, method, codes)
 
 
@@ -218,32 +251,36 @@ def _measured_codes(images, where):
     lows, highs = [], []
     for c in range(3):
         counts = np.bincount(stacked[..., c].ravel(), minlength=CODES)
-        seen = np.nonzero(counts[:max(clip_code - CLIP_MARGIN_CODES, 0)] >= need)[0]
+        seen = np.nonzero(counts[: max(clip_code - CLIP_MARGIN_CODES, 0)] >= need)[0]
         if seen.size == 0:
             raise PhotofitError(f"{where}: no code is well exposed in channel {'RGB'[c]}")
         lows.append(seen[0])
         highs.append(seen[-1])
     low, high = int(max(lows)), int(min(highs))
     if high - low + 1 < MIN_MEASURED_CODES:
-        raise PhotofitError(f"{where}: only codes {low}..{high} are well exposed in every "
-                            f"channel; the bracket must span more of the range")
+        raise PhotofitError(
+            f"{where}: only codes {low}..{high} are well exposed in every "
+            f"channel; the bracket must span more of the range"
+        )
     return low, high, clip_code
 
 
 def _normalise(raw, low, high, clip_code):
     """The module docstring's normalisation and monotone fix of a raw (256, 3) curve."""
     table = np.array(raw, dtype=np.float64)
-    if not np.all(np.isfinite(table[low:high + 1])) or np.any(table[high] <= 0):
-        raise PhotofitError("response curve: the solver returned no usable curve (is the "
-                            "bracket's exposure varied enough?)")
+    if not np.all(np.isfinite(table[low : high + 1])) or np.any(table[high] <= 0):
+        raise PhotofitError(
+            "response curve: the solver returned no usable curve (is the "
+            "bracket's exposure varied enough?)"
+        )
     table = np.where(np.isfinite(table), table, 0.0) / table[high]
-    inside = table[low:high + 1]
+    inside = table[low : high + 1]
     rising = np.maximum.accumulate(inside, axis=0)
     falling = np.minimum.accumulate(inside[::-1], axis=0)[::-1]
-    table[low:high + 1] = 0.5 * (rising + falling)
+    table[low : high + 1] = 0.5 * (rising + falling)
     table[high:clip_code] = np.maximum.accumulate(table[high:clip_code], axis=0)
     table[clip_code:] = table[clip_code - 1]
-    table[:low + 1] = np.minimum.accumulate(table[:low + 1][::-1], axis=0)[::-1]
+    table[: low + 1] = np.minimum.accumulate(table[: low + 1][::-1], axis=0)[::-1]
     table = np.clip(table, 0.0, None)
     return table / table[high]
 
@@ -281,9 +318,15 @@ def _raw_curve(images, times, method, samples, smoothness):
     return np.asarray(curve, dtype=np.float64).reshape(CODES, 3)[:, ::-1]
 
 
-def fit_response(images: Sequence[ArrayLike], exposure_times: Sequence[float] | np.ndarray,
-                 method: str = "debevec", where: str = "bracket", *, samples: int = 300,
-                 smoothness: float = 45.0) -> ResponseCurve:
+def fit_response(
+    images: Sequence[ArrayLike],
+    exposure_times: Sequence[float] | np.ndarray,
+    method: str = "debevec",
+    where: str = "bracket",
+    *,
+    samples: int = 300,
+    smoothness: float = 45.0,
+) -> ResponseCurve:
     r"""Measure the inverse response curve from an exposure bracket (see the module docstring).
 
     Parameters
@@ -321,16 +364,22 @@ def _deviation(curve, reference):
     high = min(curve.codes_measured[1], reference.codes_measured[1])
     if high <= low:
         return float("inf"), float("inf")
-    g, ref = curve.table[low:high + 1], reference.table[low:high + 1]
+    g, ref = curve.table[low : high + 1], reference.table[low : high + 1]
     scale = np.sum(g * ref, axis=0) / np.maximum(np.sum(g * g, axis=0), 1e-300)
     span = ref[-1] - ref[0]
     error = np.abs(g * scale - ref) / span
     return float(error.max()), float(np.sqrt(np.mean(error**2)))
 
 
-def response_stability(images: Sequence[ArrayLike], exposure_times: Sequence[float] | np.ndarray,
-                       method: str = "debevec", where: str = "bracket", *,
-                       threshold: float = STABILITY_THRESHOLD, **options: Any) -> dict[str, Any]:
+def response_stability(
+    images: Sequence[ArrayLike],
+    exposure_times: Sequence[float] | np.ndarray,
+    method: str = "debevec",
+    where: str = "bracket",
+    *,
+    threshold: float = STABILITY_THRESHOLD,
+    **options: Any,
+) -> dict[str, Any]:
     r"""How much the curve changes when one exposure of the bracket is left out.
 
     For each exposure :math:`k` the curve :math:`g_{-k}` is refitted without it and compared
@@ -358,8 +407,10 @@ def response_stability(images: Sequence[ArrayLike], exposure_times: Sequence[flo
     check_choice("method", method, RESPONSE_METHODS)
     images, times = check_bracket(images, exposure_times, where)
     if len(images) < 3:
-        raise PhotofitError(f"{where}: response stability needs at least 3 exposures (one is "
-                            f"left out at a time), got {len(images)}")
+        raise PhotofitError(
+            f"{where}: response stability needs at least 3 exposures (one is "
+            f"left out at a time), got {len(images)}"
+        )
     if not np.isfinite(threshold) or threshold <= 0:
         raise PhotofitError(f"threshold: must be a finite number > 0, got {threshold}")
     full = fit_response(images, times, method, where, **options)
@@ -374,7 +425,13 @@ def response_stability(images: Sequence[ArrayLike], exposure_times: Sequence[flo
         subsets.append({"left_out": k, "max_deviation": worst, "rms_deviation": rms})
     worst = max(s["max_deviation"] for s in subsets)
     rms = float(np.sqrt(np.mean([s["rms_deviation"] ** 2 for s in subsets])))
-    return {"method": method, "exposures": len(images),
-            "codes_measured": list(full.codes_measured), "max_deviation": worst,
-            "rms_deviation": rms, "threshold": float(threshold),
-            "stable": bool(worst <= threshold), "subsets": subsets}
+    return {
+        "method": method,
+        "exposures": len(images),
+        "codes_measured": list(full.codes_measured),
+        "max_deviation": worst,
+        "rms_deviation": rms,
+        "threshold": float(threshold),
+        "stable": bool(worst <= threshold),
+        "subsets": subsets,
+    }

@@ -122,8 +122,10 @@ def _fit_power_law(encoded, multiplier, unit, channel, units, where, iterations=
     try:
         return _levenberg_marquardt(encoded, multiplier, unit, channel, units, iterations)
     except np.linalg.LinAlgError:
-        raise PhotofitError(f"{where}: the values do not determine gamma and the black level "
-                            "(singular normal equations)") from None
+        raise PhotofitError(
+            f"{where}: the values do not determine gamma and the black level "
+            "(singular normal equations)"
+        ) from None
 
 
 def _levenberg_marquardt(encoded, multiplier, unit, channel, units, iterations):
@@ -147,14 +149,17 @@ def _levenberg_marquardt(encoded, multiplier, unit, channel, units, iterations):
     used = np.concatenate([[0], 1 + present])  # gamma and the channels observed
     for _ in range(iterations):
         _, global_jac, local_jac = model
-        step_theta, step_x, _ = _schur_step(global_jac[:, used], local_jac, unit, residual,
-                                            units, damping)
+        step_theta, step_x, _ = _schur_step(
+            global_jac[:, used], local_jac, unit, residual, units, damping
+        )
         step = np.zeros(4)
         step[used] = step_theta
-        trial = _power_model(gamma + step[0], black + step[1:], x + step_x, multiplier, unit,
-                             channel)
-        trial_cost = np.inf if trial is None or gamma + step[0] <= 0 else \
-            np.sum((trial[0] - encoded) ** 2)
+        trial = _power_model(
+            gamma + step[0], black + step[1:], x + step_x, multiplier, unit, channel
+        )
+        trial_cost = (
+            np.inf if trial is None or gamma + step[0] <= 0 else np.sum((trial[0] - encoded) ** 2)
+        )
         if trial_cost < cost:
             converged = cost - trial_cost <= 1e-10 * cost
             gamma, black, x, model = gamma + step[0], black + step[1:], x + step_x, trial
@@ -171,16 +176,27 @@ def _levenberg_marquardt(encoded, multiplier, unit, channel, units, iterations):
     covariance = variance * np.linalg.inv(schur)
     std = np.zeros(4)
     std[used] = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
-    return {"gamma": float(gamma), "gamma_std": float(std[0]),
-            "black_level": [float(v) for v in black], "black_level_std": [float(v)
-                                                                          for v in std[1:]],
-            "residual_rms": float(np.sqrt(cost / encoded.size)),
-            "observations": int(encoded.size), "dof": int(dof)}
+    return {
+        "gamma": float(gamma),
+        "gamma_std": float(std[0]),
+        "black_level": [float(v) for v in black],
+        "black_level_std": [float(v) for v in std[1:]],
+        "residual_rms": float(np.sqrt(cost / encoded.size)),
+        "observations": int(encoded.size),
+        "dof": int(dof),
+    }
 
 
-def estimate_gamma(images: Sequence[np.ndarray], exposure_times: Sequence[float],
-                   where: str = "bracket", *, samples: int = 3000, low: float = 0.02,
-                   high: float = 0.95, seed: int = 0) -> dict[str, Any]:
+def estimate_gamma(
+    images: Sequence[np.ndarray],
+    exposure_times: Sequence[float],
+    where: str = "bracket",
+    *,
+    samples: int = 3000,
+    low: float = 0.02,
+    high: float = 0.95,
+    seed: int = 0,
+) -> dict[str, Any]:
     r"""The exponent :math:`\gamma` and black level :math:`b` of a gamma camera, from a bracket.
 
     A pixel-channel :math:`p` of linear exposure :math:`x_p` per unit time, seen at the times
@@ -226,24 +242,29 @@ def estimate_gamma(images: Sequence[np.ndarray], exposure_times: Sequence[float]
         raise PhotofitError(f"low, high: expected 0 <= low < high <= 1, got {low}, {high}")
     if int(samples) != samples or samples < 10:
         raise PhotofitError(f"samples: expected a whole number >= 10, got {samples!r}")
-    encoded = np.stack([stored_values(image, f"{where}: image {k}").ravel()
-                        for k, image in enumerate(images)])  # (K, H*W*3)
+    encoded = np.stack(
+        [stored_values(image, f"{where}: image {k}").ravel() for k, image in enumerate(images)]
+    )  # (K, H*W*3)
     valid = (encoded > low) & (encoded < high)
     candidates = np.nonzero(valid.sum(axis=0) >= 2)[0]
     if candidates.size < 10:
-        raise PhotofitError(f"{where}: only {candidates.size} pixel values are well exposed "
-                            "in two or more exposures; a gamma fit needs at least 10")
+        raise PhotofitError(
+            f"{where}: only {candidates.size} pixel values are well exposed "
+            "in two or more exposures; a gamma fit needs at least 10"
+        )
     rng = np.random.default_rng(seed)
     chosen = np.sort(rng.choice(candidates, min(int(samples), candidates.size), replace=False))
     exposure, unit = np.nonzero(valid[:, chosen])
-    result = _fit_power_law(encoded[exposure, chosen[unit]], times[exposure], unit,
-                            chosen[unit] % 3, chosen.size, where)
+    result = _fit_power_law(
+        encoded[exposure, chosen[unit]], times[exposure], unit, chosen[unit] % 3, chosen.size, where
+    )
     result.update(pixels=int(chosen.size), source="bracket")
     return result
 
 
-def estimate_gamma_from_patches(encoded: ArrayLike, relative_linear: ArrayLike,
-                                where: str = "patches") -> dict[str, Any]:
+def estimate_gamma_from_patches(
+    encoded: ArrayLike, relative_linear: ArrayLike, where: str = "patches"
+) -> dict[str, Any]:
     r"""The exponent :math:`\gamma` and black level from patches of known relative radiance.
 
     Patches :math:`n` of known relative linear radiance :math:`a_n` (a chart's neutral patches:
@@ -276,32 +297,41 @@ def estimate_gamma_from_patches(encoded: ArrayLike, relative_linear: ArrayLike,
     if encoded.ndim == 1:
         encoded = encoded[:, None]
     if encoded.ndim != 2 or not 1 <= encoded.shape[1] <= 3:
-        raise PhotofitError(f"{where}: encoded values must have shape (N,) or (N, C) with "
-                            f"C <= 3, got {encoded.shape}")
+        raise PhotofitError(
+            f"{where}: encoded values must have shape (N,) or (N, C) with "
+            f"C <= 3, got {encoded.shape}"
+        )
     linear = np.asarray(relative_linear, dtype=np.float64)
     if linear.shape == encoded.shape[:1]:
         linear = np.repeat(linear[:, None], encoded.shape[1], axis=1)
     if linear.shape != encoded.shape:
-        raise PhotofitError(f"{where}: relative_linear has shape {np.shape(relative_linear)}, "
-                            f"encoded {encoded.shape}: expected ({encoded.shape[0]},) or the same")
+        raise PhotofitError(
+            f"{where}: relative_linear has shape {np.shape(relative_linear)}, "
+            f"encoded {encoded.shape}: expected ({encoded.shape[0]},) or the same"
+        )
     patches, channels = encoded.shape
     if not np.all(np.isfinite(encoded)) or not np.all(np.isfinite(linear)):
         raise PhotofitError(f"{where}: values must be finite")
     bad = np.argwhere((encoded <= 0) | (encoded >= 1))
     if bad.size:
         n, c = bad[0]
-        raise PhotofitError(f"{where}: patch {n} channel {c} is {encoded[n, c]:g}, clipped "
-                            "(leave clipped patches out)")
+        raise PhotofitError(
+            f"{where}: patch {n} channel {c} is {encoded[n, c]:g}, clipped "
+            "(leave clipped patches out)"
+        )
     if np.any(linear < 0):
         raise PhotofitError(f"{where}: relative_linear must be >= 0")
     needed = -(-(2 + 2 * channels) // channels)  # one more value than the 1 + 2C unknowns
     if patches < needed:
-        raise PhotofitError(f"{where}: {patches} patches cannot fix gamma, a black level and a "
-                            f"scale per channel; give at least {needed}")
+        raise PhotofitError(
+            f"{where}: {patches} patches cannot fix gamma, a black level and a "
+            f"scale per channel; give at least {needed}"
+        )
     for c in range(channels):
         if np.ptp(linear[:, c]) <= 0:
-            raise PhotofitError(f"{where}: the patches' relative_linear values are all equal "
-                                f"in channel {c}")
+            raise PhotofitError(
+                f"{where}: the patches' relative_linear values are all equal in channel {c}"
+            )
     channel = np.tile(np.arange(channels), patches)
     result = _fit_power_law(encoded.ravel(), linear.ravel(), channel, channel, channels, where)
     result["black_level"] = result["black_level"][:channels]

@@ -27,8 +27,9 @@ from ..errors import PhotofitError
 __all__ = ["Vignetting", "fit_vignetting", "radial_distance2"]
 
 
-def radial_distance2(shape: tuple[int, ...],
-                     centre: tuple[float, float] | None = None) -> np.ndarray:
+def radial_distance2(
+    shape: tuple[int, ...], centre: tuple[float, float] | None = None
+) -> np.ndarray:
     """rho^2 at every pixel centre: squared distance from ``centre`` over the half diagonal^2.
 
     ``centre`` defaults to the image centre, where rho = 1 at the corners.
@@ -66,8 +67,10 @@ class Vignetting:
     def check_positive(self, shape: tuple[int, ...], where: str = "vignetting") -> Vignetting:
         """Refuse coefficients whose gain is not > 0 everywhere in a frame of ``shape``."""
         if not np.all(self.gain(shape) > 0):
-            raise PhotofitError(f"{where}.coefficients: the gain is not positive everywhere in a "
-                                f"{shape[1]}x{shape[0]} frame")
+            raise PhotofitError(
+                f"{where}.coefficients: the gain is not positive everywhere in a "
+                f"{shape[1]}x{shape[0]} frame"
+            )
         return self
 
     def correct(self, image: ArrayLike) -> np.ndarray:
@@ -76,19 +79,27 @@ class Vignetting:
         return image / self.gain(image.shape[:2])[..., None]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"model": "1 + k1 rho^2 + k2 rho^4 + k3 rho^6",
-                "centre_px": [float(c) for c in self.centre_px],
-                "coefficients": [float(k) for k in self.coefficients],
-                "residual_rms": float(self.residual_rms)}
+        return {
+            "model": "1 + k1 rho^2 + k2 rho^4 + k3 rho^6",
+            "centre_px": [float(c) for c in self.centre_px],
+            "coefficients": [float(k) for k in self.coefficients],
+            "residual_rms": float(self.residual_rms),
+        }
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "vignetting") -> Vignetting:
         """Inverse of :meth:`to_dict`; a missing or malformed field is one error naming it."""
+
         def numbers(key, count):
             value = data.get(key) if isinstance(data, dict) else None
-            if not (isinstance(value, list) and len(value) == count
-                    and all(isinstance(v, int | float) and not isinstance(v, bool)
-                            and np.isfinite(v) for v in value)):
+            if not (
+                isinstance(value, list)
+                and len(value) == count
+                and all(
+                    isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v)
+                    for v in value
+                )
+            ):
                 raise PhotofitError(f"{where}.{key}: expected {count} finite numbers")
             return tuple(float(v) for v in value)
 
@@ -99,8 +110,9 @@ class Vignetting:
 
 
 def _linear_fit(flat, rho2):
-    design = np.column_stack([np.ones(rho2.size), rho2.ravel(), rho2.ravel() ** 2,
-                              rho2.ravel() ** 3])
+    design = np.column_stack(
+        [np.ones(rho2.size), rho2.ravel(), rho2.ravel() ** 2, rho2.ravel() ** 3]
+    )
     solution, *_ = np.linalg.lstsq(design, flat.ravel(), rcond=None)
     return solution, design @ solution
 
@@ -132,11 +144,12 @@ def fit_vignetting(flat: np.ndarray, step: int = 4) -> Vignetting:
         centre = (flat.shape[1] / 2.0, flat.shape[0] / 2.0)
         return Vignetting(centre, (0.0, 0.0, 0.0), 0.0)
     if np.mean(flat >= 0.999 * flat.max()) > 0.25:
-        raise PhotofitError("flat field: a quarter of the frame is at its maximum (clipped: "
-                            "expose it darker)")
+        raise PhotofitError(
+            "flat field: a quarter of the frame is at its maximum (clipped: expose it darker)"
+        )
     height, width = flat.shape
-    sample = flat[step // 2::step, step // 2::step]
-    rows, cols = np.mgrid[step // 2:height:step, step // 2:width:step]
+    sample = flat[step // 2 :: step, step // 2 :: step]
+    rows, cols = np.mgrid[step // 2 : height : step, step // 2 : width : step]
     half_diagonal = 0.5 * np.hypot(width, height)
 
     def residuals(centre):
@@ -147,8 +160,10 @@ def fit_vignetting(flat: np.ndarray, step: int = 4) -> Vignetting:
     start = np.array([width / 2.0, height / 2.0])
     centre = least_squares(residuals, start, x_scale=np.array([width, height]) * 0.1).x
     amplitude, *scaled = _linear_fit(flat, radial_distance2(flat.shape, centre))[0]
-    vignetting = Vignetting(tuple(float(c) for c in centre),
-                            tuple(float(k / amplitude) for k in scaled), 0.0)
+    vignetting = Vignetting(
+        tuple(float(c) for c in centre), tuple(float(k / amplitude) for k in scaled), 0.0
+    )
     relative = flat / (amplitude * vignetting.gain(flat.shape)) - 1.0
-    return Vignetting(vignetting.centre_px, vignetting.coefficients,
-                      float(np.sqrt(np.mean(relative**2))))
+    return Vignetting(
+        vignetting.centre_px, vignetting.coefficients, float(np.sqrt(np.mean(relative**2)))
+    )

@@ -23,5 +23,14 @@ from .result import FIT_SCHEMA_VERSION, FitResult
 from .select import MIN_LOBE_PIXELS, MODELS
 from .surface import CLUSTER_PX, CLUSTER_SIDES, MISFIT_BLOCKS, fit_surface
 
-__all__ = ["FIT_SCHEMA_VERSION", "MODELS", "FitResult", "fit_surface", "fit", "CLUSTER_PX",
-           "CLUSTER_SIDES", "MISFIT_BLOCKS", "MIN_LOBE_PIXELS"]
+__all__ = [
+    "FIT_SCHEMA_VERSION",
+    "MODELS",
+    "FitResult",
+    "fit_surface",
+    "fit",
+    "CLUSTER_PX",
+    "CLUSTER_SIDES",
+    "MISFIT_BLOCKS",
+    "MIN_LOBE_PIXELS",
+]

@@ -51,9 +51,16 @@ from scipy.special import log_ndtr
 from ..model import SHININESS_RANGE
 from .kernels import basis_rows
 
-__all__ = ["nonnegative_gram_solve", "free_parameters", "parameter_bounds", "HELD",
-           "Censored", "tobit_terms",
-           "censored_normal_equations", "censored_scores"]
+__all__ = [
+    "nonnegative_gram_solve",
+    "free_parameters",
+    "parameter_bounds",
+    "HELD",
+    "Censored",
+    "tobit_terms",
+    "censored_normal_equations",
+    "censored_scores",
+]
 
 
 def nonnegative_gram_solve(gram, rhs, bounded=None, tolerance=1e-12):
@@ -78,8 +85,12 @@ def nonnegative_gram_solve(gram, rhs, bounded=None, tolerance=1e-12):
     gram = np.asarray(gram, np.float64)
     rhs = np.asarray(rhs, np.float64)
     if rhs.ndim == 2:
-        return np.column_stack([nonnegative_gram_solve(gram, rhs[:, j], bounded, tolerance)
-                                for j in range(rhs.shape[1])])
+        return np.column_stack(
+            [
+                nonnegative_gram_solve(gram, rhs[:, j], bounded, tolerance)
+                for j in range(rhs.shape[1])
+            ]
+        )
     k = len(rhs)
     bounded = np.ones(k, bool) if bounded is None else np.asarray(bounded, bool)
     scale = tolerance * max(float(np.max(np.abs(rhs))), 1e-300)
@@ -157,8 +168,9 @@ def _bound_state(shininess, coefficients):
     state = np.zeros(len(values), np.int8)
     state[values <= lower] = -1  # the coefficients: exactly 0 (projected, or set so)
     if shininess is not None:  # log n, within rounding of an end of its range
-        state[2] = -1 if values[2] <= lower[2] + 1e-12 else (
-            1 if values[2] >= upper[2] - 1e-12 else 0)
+        state[2] = (
+            -1 if values[2] <= lower[2] + 1e-12 else (1 if values[2] >= upper[2] - 1e-12 else 0)
+        )
     if shininess is not None and np.all(coefficients[2] == 0):
         state[2] = HELD  # no highlight: n has no effect on the model
     return state
@@ -212,8 +224,9 @@ class Censored:
 
     def subset(self, keep):
         """The pixels ``keep`` (a boolean mask or indices)."""
-        return Censored(self.values[keep], self.normals[keep], self.view[keep],
-                        self.censored[keep], self.noise)
+        return Censored(
+            self.values[keep], self.normals[keep], self.view[keep], self.censored[keep], self.noise
+        )
 
 
 def tobit_terms(model, level, sigma):
@@ -248,10 +261,17 @@ def _residuals(censored, light, t1, t2, shininess, mode, coefficients, linear, m
     Hessian weights (plain residuals, their squares and 1 for the unclipped channels)."""
     k = mix.shape[1]
     rows = np.empty((len(censored), k + 3))
-    basis_rows(np.ascontiguousarray(censored.values, np.float64),
-               np.ascontiguousarray(censored.normals, np.float64),
-               np.ascontiguousarray(censored.view, np.float64), light, t1, t2,
-               float(shininess), mode, rows)
+    basis_rows(
+        np.ascontiguousarray(censored.values, np.float64),
+        np.ascontiguousarray(censored.normals, np.float64),
+        np.ascontiguousarray(censored.view, np.float64),
+        light,
+        t1,
+        t2,
+        float(shininess),
+        mode,
+        rows,
+    )
     out = []
     for c in range(3):
         model = rows[:, linear] @ coefficients[:, c]
@@ -261,13 +281,15 @@ def _residuals(censored, light, t1, t2, shininess, mode, coefficients, linear, m
         if clipped.any():
             sigma = 0.0 if censored.noise is None else float(censored.noise[c])
             cost[clipped], residual[clipped], weight[clipped] = tobit_terms(
-                model[clipped], rows[clipped, k + c], sigma)
+                model[clipped], rows[clipped, k + c], sigma
+            )
         out.append((rows[:, :k] @ mix[c], cost, residual, weight))
     return out
 
 
-def censored_normal_equations(censored, light, t1, t2, shininess, mode, coefficients, linear,
-                              mix, index, size):
+def censored_normal_equations(
+    censored, light, t1, t2, shininess, mode, coefficients, linear, mix, index, size
+):
     """Cost, J^T J and J^T r of the censored pixels (module docstring), to add to the rest.
 
     ``coefficients`` (k_lin, 3) multiply the columns ``linear`` of the basis B; channel c's
@@ -278,22 +300,37 @@ def censored_normal_equations(censored, light, t1, t2, shininess, mode, coeffici
     cost = 0.0
     if len(censored) == 0:
         return cost, jtj, jtr
-    for c, (jac, terms, residual, weight) in enumerate(_residuals(
-            censored, light, t1, t2, shininess, mode, coefficients, linear, mix)):
+    for c, (jac, terms, residual, weight) in enumerate(
+        _residuals(censored, light, t1, t2, shininess, mode, coefficients, linear, mix)
+    ):
         jtj[np.ix_(index[c], index[c])] += (jac * weight[:, None]).T @ jac
         jtr[index[c]] += jac.T @ residual
         cost += float(np.sum(terms))
     return cost, jtj, jtr
 
 
-def censored_scores(censored, clusters, n_clusters, light, t1, t2, shininess, mode,
-                    coefficients, linear, mix, index, size):
+def censored_scores(
+    censored,
+    clusters,
+    n_clusters,
+    light,
+    t1,
+    t2,
+    shininess,
+    mode,
+    coefficients,
+    linear,
+    mix,
+    index,
+    size,
+):
     """(n_clusters, size) sums of the censored pixels' scores J^T r, by cluster."""
     scores = np.zeros((n_clusters, size))
     if len(censored) == 0:
         return scores
-    for c, (jac, _, residual, _) in enumerate(_residuals(censored, light, t1, t2, shininess,
-                                                         mode, coefficients, linear, mix)):
+    for c, (jac, _, residual, _) in enumerate(
+        _residuals(censored, light, t1, t2, shininess, mode, coefficients, linear, mix)
+    ):
         contribution = np.zeros((len(censored), size))
         contribution[:, index[c]] = jac * residual[:, None]
         np.add.at(scores, clusters, contribution)

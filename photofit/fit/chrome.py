@@ -35,8 +35,7 @@ def _basis(direction):
     return t1, np.cross(direction, t1)
 
 
-def chrome_blob(values, normals, view, clipped=None, window_deg=12.0, floor=0.02,
-                iterations=8):
+def chrome_blob(values, normals, view, clipped=None, window_deg=12.0, floor=0.02, iterations=8):
     """Light direction (and intensity) from the highlight of a mirror sphere.
 
     Parameters
@@ -77,16 +76,20 @@ def chrome_blob(values, normals, view, clipped=None, window_deg=12.0, floor=0.02
         cosine = mirror @ direction
         near = (cosine > cos_window) & ~clipped & (brightness > floor * peak)
         if near.sum() < 8:
-            raise PhotofitError(f"the chrome sphere's highlight has {int(near.sum())} usable "
-                                "pixels (at least 8 are needed around it)")
+            raise PhotofitError(
+                f"the chrome sphere's highlight has {int(near.sum())} usable "
+                "pixels (at least 8 are needed around it)"
+            )
         x = (mirror[near] @ t1) / cosine[near]
         y = (mirror[near] @ t2) / cosine[near]
         design = np.column_stack([np.ones_like(x), x, y, x * x, x * y, y * y])
         weights = np.sqrt(brightness[near])
-        coefficients = np.linalg.lstsq(design * weights[:, None],
-                                       np.log(brightness[near]) * weights, rcond=None)[0]
-        hessian = np.array([[2 * coefficients[3], coefficients[4]],
-                            [coefficients[4], 2 * coefficients[5]]])
+        coefficients = np.linalg.lstsq(
+            design * weights[:, None], np.log(brightness[near]) * weights, rcond=None
+        )[0]
+        hessian = np.array(
+            [[2 * coefficients[3], coefficients[4]], [coefficients[4], 2 * coefficients[5]]]
+        )
         if np.any(np.linalg.eigvalsh(hessian) >= 0):
             raise PhotofitError("the chrome sphere's highlight is not a peak (no blob fits it)")
         apex = np.linalg.solve(hessian, -coefficients[1:3])

@@ -45,8 +45,7 @@ from .bounds import _bounded_inverse, _embed_held, censored_scores
 from .kernels import cluster_scores
 from .normal_equations import channel_maps, kernel_mode, normal_equations, tangent_basis
 
-__all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance",
-           "lack_of_fit_covariance"]
+__all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance", "lack_of_fit_covariance"]
 
 
 def positive_part(matrix):
@@ -65,19 +64,59 @@ def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
     specular = fit.shininess is not None
     coefficients = np.vstack([fit.diffuse, fit.ambient] + ([fit.specular] if specular else []))
-    _, jtj, _ = normal_equations(values, normals, view, fit.light_direction, fit.shininess,
-                                  coefficients, np.ones(len(values)), lobe, censored)
+    _, jtj, _ = normal_equations(
+        values,
+        normals,
+        view,
+        fit.light_direction,
+        fit.shininess,
+        coefficients,
+        np.ones(len(values)),
+        lobe,
+        censored,
+    )
     linear, mix, index = channel_maps(coefficients, specular)
     t1, t2 = tangent_basis(fit.light_direction)
     mode = kernel_mode(fit.shininess, lobe)
     n = 1.0 if not specular else float(fit.shininess)
-    scores = cluster_scores(values, normals, view, fit.light_direction, t1, t2, n, mode,
-                            coefficients, linear, mix, index, np.arange(len(values)),
-                            len(values), len(jtj))
+    scores = cluster_scores(
+        values,
+        normals,
+        view,
+        fit.light_direction,
+        t1,
+        t2,
+        n,
+        mode,
+        coefficients,
+        linear,
+        mix,
+        index,
+        np.arange(len(values)),
+        len(values),
+        len(jtj),
+    )
     if censored is not None and len(censored):
-        scores = np.vstack([scores, censored_scores(
-            censored, np.arange(len(censored)), len(censored), fit.light_direction, t1, t2, n,
-            mode, coefficients, linear, mix, index, len(jtj))])
+        scores = np.vstack(
+            [
+                scores,
+                censored_scores(
+                    censored,
+                    np.arange(len(censored)),
+                    len(censored),
+                    fit.light_direction,
+                    t1,
+                    t2,
+                    n,
+                    mode,
+                    coefficients,
+                    linear,
+                    mix,
+                    index,
+                    len(jtj),
+                ),
+            ]
+        )
     return jtj, scores
 
 
@@ -87,8 +126,9 @@ def _sum_by(scores, ids):
     return np.add.reduceat(scores[order], starts, axis=0)
 
 
-def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong",
-                              censored=None, groups=None):
+def cluster_robust_covariance(
+    values, normals, view, fit, clusters, lobe="phong", censored=None, groups=None
+):
     """Noise covariance over ``clusters`` (module docstring), and the coarse one.
 
     Parameters
@@ -112,13 +152,14 @@ def cluster_robust_covariance(values, normals, view, fit, clusters, lobe="phong"
 
     def sandwich(block_scores):
         count = len(block_scores)
-        correction = count / max(count - 1, 1) * (observations - 1) / max(
-            observations - free, 1)
+        correction = count / max(count - 1, 1) * (observations - 1) / max(observations - free, 1)
         covariance = correction * bread @ (block_scores.T @ block_scores) @ bread
-        ratio = float(np.median(np.diag(covariance)[inside] / classical[inside])) \
-            if inside.any() else 1.0
-        return _embed_held(covariance, full * fit.rss / max(observations - free, 1), state,
-                           ratio)
+        ratio = (
+            float(np.median(np.diag(covariance)[inside] / classical[inside]))
+            if inside.any()
+            else 1.0
+        )
+        return _embed_held(covariance, full * fit.rss / max(observations - free, 1), state, ratio)
 
     noise = sandwich(scores)
     levels = [clusters] if isinstance(clusters, np.ndarray) else list(clusters)
@@ -139,8 +180,9 @@ def _with_variances(covariance, variance):
     factor = np.ones(len(scale))
     factor[usable] = np.sqrt(variance[usable]) / scale[usable]
     out = covariance * np.outer(factor, factor)
-    out[~usable, ~usable] = np.where(np.isfinite(variance[~usable]), variance[~usable],
-                                     covariance[~usable, ~usable])
+    out[~usable, ~usable] = np.where(
+        np.isfinite(variance[~usable]), variance[~usable], covariance[~usable, ~usable]
+    )
     return out
 
 
@@ -168,4 +210,3 @@ def lack_of_fit_covariance(noise, structure, specular):
     channel = np.maximum((rms / floor) ** 2 - 1.0, 0.0)
     scale = np.sqrt(np.concatenate([np.full(shared, pooled), np.repeat(channel, per)]))
     return noise * np.outer(scale, scale)
-

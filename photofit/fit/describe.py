@@ -38,14 +38,14 @@ def _channel_block(values, std, state, noise_std=None):
         else:
             intervals.append([float(v - Z95 * s), float(v + Z95 * s)])
         at_bound.append("lower" if b < 0 else None)
-    block = {"value": [float(v) for v in values], "std": [float(s) for s in std],
-             "ci95": intervals}
+    block = {"value": [float(v) for v in values], "std": [float(s) for s in std], "ci95": intervals}
     if any(at_bound):
         block["at_bound"] = at_bound
     if noise_std is not None:
         block["std_noise"] = [float(min(n, s)) for n, s in zip(noise_std, std, strict=True)]
-        block["std_misfit"] = [float(np.sqrt(max(s * s - n * n, 0.0)))
-                               for n, s in zip(noise_std, std, strict=True)]
+        block["std_misfit"] = [
+            float(np.sqrt(max(s * s - n * n, 0.0))) for n, s in zip(noise_std, std, strict=True)
+        ]
     return block
 
 
@@ -72,8 +72,10 @@ def _cone(covariance):
 def _angle_std(covariance):
     if not np.all(np.abs(np.diag(covariance)[:2]) < 1e150):
         return float("inf")
-    return max(float(np.degrees(np.sqrt(max(np.trace(covariance[:2, :2]), 0.0)))),
-               float(np.degrees(PRECISION_FLOOR)))
+    return max(
+        float(np.degrees(np.sqrt(max(np.trace(covariance[:2, :2]), 0.0)))),
+        float(np.degrees(PRECISION_FLOOR)),
+    )
 
 
 def describe(shading, model, light_colour=None, ambient_colour=None, noise_covariance=None):
@@ -85,35 +87,55 @@ def describe(shading, model, light_colour=None, ambient_colour=None, noise_covar
     cov = shading.covariance
     specular = shading.specular is not None
     state = shading.bound if shading.bound is not None else np.zeros(len(cov), np.int8)
-    values = np.concatenate([[0.0, 0.0], [] if not specular else [1.0],
-                             np.column_stack([shading.diffuse, shading.ambient] + (
-                                 [] if not specular else [shading.specular])).ravel()])
+    values = np.concatenate(
+        [
+            [0.0, 0.0],
+            [] if not specular else [1.0],
+            np.column_stack(
+                [shading.diffuse, shading.ambient] + ([] if not specular else [shading.specular])
+            ).ravel(),
+        ]
+    )
     std = _std(cov, values)
     noise_std = None if noise_covariance is None else _std(noise_covariance, values)
     shared = 3 if specular else 2
     per = 3 if specular else 2
-    idx = {name: [shared + per * c + k for c in range(3)]
-           for k, name in enumerate(["diffuse", "ambient", "specular"][:per])}
-    light = {"direction": [float(v) for v in shading.light_direction],
-             "angle_std_deg": _angle_std(cov), "cone95_deg": _cone(cov)}
+    idx = {
+        name: [shared + per * c + k for c in range(3)]
+        for k, name in enumerate(["diffuse", "ambient", "specular"][:per])
+    }
+    light = {
+        "direction": [float(v) for v in shading.light_direction],
+        "angle_std_deg": _angle_std(cov),
+        "cone95_deg": _cone(cov),
+    }
     if noise_covariance is not None:
         light["cone95_noise_deg"] = min(_cone(noise_covariance), light["cone95_deg"])
         light["angle_std_noise_deg"] = min(_angle_std(noise_covariance), light["angle_std_deg"])
     result = {"model": model, "light": light}
-    for name, key in (("diffuse", "diffuse_rgb"), ("ambient", "ambient_rgb"),
-                      ("specular", "specular_rgb"))[:per]:
-        result[key] = _channel_block(getattr(shading, name), std[idx[name]], state[idx[name]],
-                                     None if noise_std is None else noise_std[idx[name]])
+    for name, key in (
+        ("diffuse", "diffuse_rgb"),
+        ("ambient", "ambient_rgb"),
+        ("specular", "specular_rgb"),
+    )[:per]:
+        result[key] = _channel_block(
+            getattr(shading, name),
+            std[idx[name]],
+            state[idx[name]],
+            None if noise_std is None else noise_std[idx[name]],
+        )
     if specular:
         n, log_n_std = shading.shininess, float(std[2])
         low, high = SHININESS_RANGE
 
         def within(log_offset):  # n e^offset, inside n's range
-            return float(np.clip(np.exp(np.clip(np.log(n) + log_offset, -700, 700)), low,
-                                 high))
+            return float(np.clip(np.exp(np.clip(np.log(n) + log_offset, -700, 700)), low, high))
 
-        block = {"value": float(n), "std": float(n * log_n_std),
-                 "ci95": [within(-Z95 * log_n_std), within(Z95 * log_n_std)]}
+        block = {
+            "value": float(n),
+            "std": float(n * log_n_std),
+            "ci95": [within(-Z95 * log_n_std), within(Z95 * log_n_std)],
+        }
         if state[2] < 0:
             block["at_bound"] = "lower"
             block["ci95"] = [float(n), within(Z95_ONE_SIDED * log_n_std)]
@@ -125,7 +147,7 @@ def describe(shading, model, light_colour=None, ambient_colour=None, noise_covar
             block["ci95"] = [float(low), float(high)]
         if noise_std is not None and state[2] <= 1:
             block["std_noise"] = float(n * min(noise_std[2], log_n_std))
-            block["std_misfit"] = float(n * np.sqrt(max(log_n_std**2 - noise_std[2]**2, 0.0)))
+            block["std_misfit"] = float(n * np.sqrt(max(log_n_std**2 - noise_std[2] ** 2, 0.0)))
         result["shininess"] = block
     result["coefficients"] = _coefficients(shading, light_colour, ambient_colour)
     return result
@@ -140,15 +162,20 @@ def _coefficients(shading, light_colour, ambient_colour):
     colour = albedo / kd if kd > 0 else albedo
     with np.errstate(divide="ignore", invalid="ignore"):
         ka_per_channel = shading.ambient / ambient / np.where(colour > 0, colour, np.nan)
-    derived = {"kd": kd, "surface_colour": [float(c) for c in colour],
-               "ka": float(np.nanmean(ka_per_channel)) if np.any(colour > 0) else 0.0,
-               "scale": "absolute" if light_colour is not None else
-                        "relative to the light's intensity (unknown: I_i = 1 assumed)",
-               "convention": "kd is the largest channel of kd*C_s; surface_colour = kd*C_s / kd"}
+    derived = {
+        "kd": kd,
+        "surface_colour": [float(c) for c in colour],
+        "ka": float(np.nanmean(ka_per_channel)) if np.any(colour > 0) else 0.0,
+        "scale": "absolute"
+        if light_colour is not None
+        else "relative to the light's intensity (unknown: I_i = 1 assumed)",
+        "convention": "kd is the largest channel of kd*C_s; surface_colour = kd*C_s / kd",
+    }
     if shading.specular is not None:
         per_channel = shading.specular / direct
         derived["ks"] = float(np.mean(per_channel))
-        derived["specular_colour"] = [float(c) for c in per_channel / max(np.max(per_channel),
-                                                                            1e-300)]
+        derived["specular_colour"] = [
+            float(c) for c in per_channel / max(np.max(per_channel), 1e-300)
+        ]
         derived["shininess"] = float(shading.shininess)
     return derived

@@ -42,9 +42,22 @@ import numpy as np
 from ..model import dot, specular_factor
 from .refine import _basis, predicted_values
 
-__all__ = ["STRUCTURED_RATIO", "MISFIT_FLOOR", "NOISE_BINS", "MISFIT_INFLATION",
-           "OUTSIDE_BOUND_Z", "HIGHLIGHT_PIXELS", "noise_floor", "noise_at", "clip_noise",
-           "block_ratio", "residual_structure", "misfit_weight", "fit_warnings", "lobe_counts"]
+__all__ = [
+    "STRUCTURED_RATIO",
+    "MISFIT_FLOOR",
+    "NOISE_BINS",
+    "MISFIT_INFLATION",
+    "OUTSIDE_BOUND_Z",
+    "HIGHLIGHT_PIXELS",
+    "noise_floor",
+    "noise_at",
+    "clip_noise",
+    "block_ratio",
+    "residual_structure",
+    "misfit_weight",
+    "fit_warnings",
+    "lobe_counts",
+]
 
 #: Block ratio (:func:`block_ratio`) above which the residuals are called structured.
 STRUCTURED_RATIO = 3.0
@@ -139,11 +152,18 @@ def clip_noise(shading, values, normals, view, rows, cols, tails, lobe="phong"):
     clipped ones ``tails`` (:class:`photofit.fit.bounds.Censored`); None when it cannot be
     measured."""
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
-    coefficients = np.vstack([shading.diffuse, shading.ambient] + (
-        [] if s is None else [shading.specular]))
+    coefficients = np.vstack(
+        [shading.diffuse, shading.ambient] + ([] if s is None else [shading.specular])
+    )
     fitted = predicted_values(d, s, coefficients)
-    level = np.array([np.median(tails.values[tails.censored[:, c], c])
-                      if tails.censored[:, c].any() else values[:, c].max() for c in range(3)])
+    level = np.array(
+        [
+            np.median(tails.values[tails.censored[:, c], c])
+            if tails.censored[:, c].any()
+            else values[:, c].max()
+            for c in range(3)
+        ]
+    )
     return noise_at(values - fitted, rows, cols, fitted, level)
 
 
@@ -169,9 +189,11 @@ def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
 def _regions(shading, normals, view, d, s):
     """Named parts of the object (boolean masks), for saying where the misfit is."""
     n_dot_v = dot(normals, view)
-    regions = {"in attached shadow (N.L <= 0)": d <= 0.0,
-               "near the terminator (0 < N.L < 0.15)": (d > 0) & (d < 0.15),
-               "near the silhouette (N.V < 0.25)": n_dot_v < 0.25}
+    regions = {
+        "in attached shadow (N.L <= 0)": d <= 0.0,
+        "near the terminator (0 < N.L < 0.15)": (d > 0) & (d < 0.15),
+        "near the silhouette (N.V < 0.25)": n_dot_v < 0.25,
+    }
     if s is not None:
         regions["in the highlight"] = s >= 0.1
     taken = np.zeros(len(d), bool)
@@ -189,8 +211,9 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
     noise-free image).
     """
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
-    coefficients = np.vstack([shading.diffuse, shading.ambient] + (
-        [] if s is None else [shading.specular]))
+    coefficients = np.vstack(
+        [shading.diffuse, shading.ambient] + ([] if s is None else [shading.specular])
+    )
     fitted = predicted_values(d, s, coefficients)
     residuals = values - fitted
     noise = noise_floor(residuals, rows, cols, fitted)
@@ -210,10 +233,15 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
         excess = float(np.mean(residuals[mask] ** 2)) / noise_power - 1.0
         if excess > where_ratio:
             where, where_ratio = name, excess
-    return {"ratio": ratio, "block_ratio": blocks, "noise_sigma": [float(v) for v in noise],
-            "peak": scale,
-            "residual_rms": [float(v) for v in rms], "where": where,
-            "where_ratio": float(np.sqrt(max(where_ratio, 0.0) + 1.0))}
+    return {
+        "ratio": ratio,
+        "block_ratio": blocks,
+        "noise_sigma": [float(v) for v in noise],
+        "peak": scale,
+        "residual_rms": [float(v) for v in rms],
+        "where": where,
+        "where_ratio": float(np.sqrt(max(where_ratio, 0.0) + 1.0)),
+    }
 
 
 def misfit_weight(structure):
@@ -237,13 +265,18 @@ def lobe_counts(shading, normals, view, lobe="phong", censored=None, left_out=No
     """Pixels in the fitted lobe's core (s >= 0.5) and near it (s >= 0.1), of the fitted ones,
     the censored ones and the ``left_out`` ones (a pair of normals and view vectors):
     ``{"core", "near", "core_clipped", "near_clipped", "core_left_out", "near_left_out"}``."""
-    counts = {f"{kind}{suffix}": 0 for kind in ("core", "near")
-              for suffix in ("", "_clipped", "_left_out")}
+    counts = {
+        f"{kind}{suffix}": 0
+        for kind in ("core", "near")
+        for suffix in ("", "_clipped", "_left_out")
+    }
     if shading.shininess is None:
         return counts
-    for suffix, (nrm, vw) in (("", (normals, view)), ("_clipped", (
-            (censored.normals, censored.view) if censored is not None else (None, None))),
-            ("_left_out", left_out if left_out is not None else (None, None))):
+    for suffix, (nrm, vw) in (
+        ("", (normals, view)),
+        ("_clipped", ((censored.normals, censored.view) if censored is not None else (None, None))),
+        ("_left_out", left_out if left_out is not None else (None, None)),
+    ):
         if nrm is None or not len(nrm):
             continue
         s = specular_factor(shading.light_direction, nrm, vw, shading.shininess, lobe)
@@ -258,8 +291,11 @@ def _names(state, specular):
     kinds = ["diffuse", "ambient", "specular"][:per]
     names = []
     if specular and state[2] != 0:
-        names.append({-1: "n at 1 (its lower bound)", 1: "n at 1000 (its upper bound)"}.get(
-            int(state[2]), "n undetermined (no highlight)"))
+        names.append(
+            {-1: "n at 1 (its lower bound)", 1: "n at 1000 (its upper bound)"}.get(
+                int(state[2]), "n undetermined (no highlight)"
+            )
+        )
     for k, kind in enumerate(kinds):
         channels = [_CHANNELS[c] for c in range(3) if state[shared + per * c + k] != 0]
         if channels:
@@ -267,8 +303,15 @@ def _names(state, specular):
     return names
 
 
-def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None,
-                 tone_curve_known=True, gain=None, shape_name="n"):
+def fit_warnings(
+    shading,
+    structure=None,
+    clipped_core=None,
+    near_highlight=None,
+    tone_curve_known=True,
+    gain=None,
+    shape_name="n",
+):
     """The warnings of one fit (module docstring).
 
     Parameters
@@ -291,58 +334,100 @@ def fit_warnings(shading, structure=None, clipped_core=None, near_highlight=None
     if clipped_core is not None and clipped_core[0] > 0:
         clipped, core = clipped_core
         fraction = clipped / max(core, 1)
-        pinned = ("ks and n are pinned mostly from below, treat them as lower bounds"
-                  if shape_name == "n" else  # a narrower lobe is a higher n, a smaller alpha
-                  f"ks is pinned mostly from below and {shape_name} from above, treat them "
-                  "as bounds")
-        tail = (f" — more than half: {pinned}" if fraction > 0.5 else
-                "; they are used as censored values (at least the clip level)")
-        warnings.append({"code": "highlight_clipped", "fraction": float(fraction),
-                         "pixels": int(clipped),
-                         "message": f"{fraction:.0%} of the highlight's core is clipped "
-                                    f"({clipped} of {core} pixels){tail}"})
+        pinned = (
+            "ks and n are pinned mostly from below, treat them as lower bounds"
+            if shape_name == "n"
+            # a narrower lobe is a higher n, a smaller alpha
+            else f"ks is pinned mostly from below and {shape_name} from above, treat them as bounds"
+        )
+        tail = (
+            f" — more than half: {pinned}"
+            if fraction > 0.5
+            else "; they are used as censored values (at least the clip level)"
+        )
+        warnings.append(
+            {
+                "code": "highlight_clipped",
+                "fraction": float(fraction),
+                "pixels": int(clipped),
+                "message": f"{fraction:.0%} of the highlight's core is clipped "
+                f"({clipped} of {core} pixels){tail}",
+            }
+        )
     state = shading.bound
     specular = shading.shininess is not None
     if state is not None and np.any(state != 0):
         names = _names(state, specular)
-        warnings.append({"code": "parameter_at_bound", "parameters": names,
-                         "message": "held at a physical bound: " + ", ".join(names)})
+        warnings.append(
+            {
+                "code": "parameter_at_bound",
+                "parameters": names,
+                "message": "held at a physical bound: " + ", ".join(names),
+            }
+        )
         z = shading.bound_z
         if z is not None and np.max(z) > OUTSIDE_BOUND_Z:
             outside = _names(np.where(z > OUTSIDE_BOUND_Z, state, 0), specular)
-            warnings.append({"code": "optimum_outside_bounds", "parameters": outside,
-                             "z": float(np.max(z)),
-                             "message": "the unbounded optimum lies {:.1f} standard errors "
-                                        "past the bound ({}): the model does not describe "
-                                        "these data well".format(np.max(z),
-                                                                 ", ".join(outside))})
-    if (structure is not None and (structure["block_ratio"] or 0.0) > STRUCTURED_RATIO
-            and max(structure["residual_rms"]) > MISFIT_FLOOR * structure["peak"]):
+            warnings.append(
+                {
+                    "code": "optimum_outside_bounds",
+                    "parameters": outside,
+                    "z": float(np.max(z)),
+                    "message": "the unbounded optimum lies {:.1f} standard errors "
+                    "past the bound ({}): the model does not describe "
+                    "these data well".format(np.max(z), ", ".join(outside)),
+                }
+            )
+    if (
+        structure is not None
+        and (structure["block_ratio"] or 0.0) > STRUCTURED_RATIO
+        and max(structure["residual_rms"]) > MISFIT_FLOOR * structure["peak"]
+    ):
         where = structure["where"] or "over the whole object"
-        warnings.append({"code": "residuals_structured", "ratio": structure["block_ratio"],
-                         "lack_of_fit_ratio": structure["ratio"], "where": where,
-                         "message": f"residuals are structured: their 8x8-block means are "
-                                    f"{structure['block_ratio']:.1f}x what the noise floor "
-                                    f"measured in the image leaves (RMS {structure['ratio']:.2f}x"
-                                    f" the floor), most {where} ({structure['where_ratio']:.1f}x)"
-                                    ": the model misses structure; the intervals include a "
-                                    "misfit term"})
+        warnings.append(
+            {
+                "code": "residuals_structured",
+                "ratio": structure["block_ratio"],
+                "lack_of_fit_ratio": structure["ratio"],
+                "where": where,
+                "message": f"residuals are structured: their 8x8-block means are "
+                f"{structure['block_ratio']:.1f}x what the noise floor "
+                f"measured in the image leaves (RMS {structure['ratio']:.2f}x"
+                f" the floor), most {where} ({structure['where_ratio']:.1f}x)"
+                ": the model misses structure; the intervals include a "
+                "misfit term",
+            }
+        )
     if specular and near_highlight is not None and near_highlight < HIGHLIGHT_PIXELS:
-        warnings.append({"code": "highlight_underdetermined", "pixels": int(near_highlight),
-                         "message": f"only {near_highlight} pixels near the highlight "
-                                    f"(fewer than {HIGHLIGHT_PIXELS}): n is poorly pinned"})
+        warnings.append(
+            {
+                "code": "highlight_underdetermined",
+                "pixels": int(near_highlight),
+                "message": f"only {near_highlight} pixels near the highlight "
+                f"(fewer than {HIGHLIGHT_PIXELS}): n is poorly pinned",
+            }
+        )
     if not tone_curve_known:
-        warnings.append({"code": "tone_curve_assumed",
-                         "message": "the tone curve was assumed, not known (no encoding in a "
-                                    "sidecar, no calibration, none given): every value "
-                                    "depends on it"})
+        warnings.append(
+            {
+                "code": "tone_curve_assumed",
+                "message": "the tone curve was assumed, not known (no encoding in a "
+                "sidecar, no calibration, none given): every value "
+                "depends on it",
+            }
+        )
     if gain is not None and gain.kept:
         low, high = gain.value - 1.96 * gain.std, gain.value + 1.96 * gain.std
-        warnings.append({"code": "vignetting_fitted", "a": float(gain.value),
-                         "std": float(gain.std),
-                         "message": f"the image's gain changes by {gain.value:+.1%} (95%: "
-                                    f"{low:+.1%} to {high:+.1%}) from its centre to its "
-                                    "corners (vignetting): fitted as 1 + a r^2 and undone, "
-                                    "its uncertainty in every interval; a flat field "
-                                    "(photofit calibrate) would measure it instead"})
+        warnings.append(
+            {
+                "code": "vignetting_fitted",
+                "a": float(gain.value),
+                "std": float(gain.std),
+                "message": f"the image's gain changes by {gain.value:+.1%} (95%: "
+                f"{low:+.1%} to {high:+.1%}) from its centre to its "
+                "corners (vignetting): fitted as 1 + a r^2 and undone, "
+                "its uncertainty in every interval; a flat field "
+                "(photofit calibrate) would measure it instead",
+            }
+        )
     return warnings

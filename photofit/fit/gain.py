@@ -63,8 +63,15 @@ import numpy as np
 
 from .refine import initial_shininess, refine, tangent_basis
 
-__all__ = ["GAIN_LIMIT", "GAIN_STEP", "RESTART_GRID", "GainFit", "divided", "gain_basis",
-           "profile_gain"]
+__all__ = [
+    "GAIN_LIMIT",
+    "GAIN_STEP",
+    "RESTART_GRID",
+    "GainFit",
+    "divided",
+    "gain_basis",
+    "profile_gain",
+]
 
 #: The profile's step h in a (a 5% change of the gain in the corners).
 GAIN_STEP = 0.05
@@ -75,12 +82,15 @@ SAMPLE_PIXELS = 4096
 ROUNDS = 5
 #: |a| beyond this is not a lens's vignetting (the gain would vanish in the corners).
 GAIN_LIMIT = 0.9
+
+
 def gain_basis(rows, cols, height, width):
     """q per pixel: the squared distance of the pixel centre from the image centre over the
     squared half diagonal (1 in the corners)."""
     half_diagonal2 = (width**2 + height**2) / 4.0
-    return ((np.asarray(cols) + 0.5 - width / 2.0) ** 2
-            + (np.asarray(rows) + 0.5 - height / 2.0) ** 2) / half_diagonal2
+    return (
+        (np.asarray(cols) + 0.5 - width / 2.0) ** 2 + (np.asarray(rows) + 0.5 - height / 2.0) ** 2
+    ) / half_diagonal2
 
 
 @dataclass(frozen=True)
@@ -120,12 +130,18 @@ class GainFit:
         return np.outer(self.sensitivity, self.sensitivity) * self.std**2
 
     def to_dict(self):
-        return {"model": "1 + a q, q = (distance from the image centre / half diagonal)^2",
-                "a": float(self.value), "std": float(self.std),
-                "ci95": [float(self.value - 1.959963984540054 * self.std),
-                         float(self.value + 1.959963984540054 * self.std)],
-                "kept": bool(self.kept), "delta_bic": float(self.delta_bic),
-                **({} if self.reason is None else {"not_kept": self.reason})}
+        return {
+            "model": "1 + a q, q = (distance from the image centre / half diagonal)^2",
+            "a": float(self.value),
+            "std": float(self.std),
+            "ci95": [
+                float(self.value - 1.959963984540054 * self.std),
+                float(self.value + 1.959963984540054 * self.std),
+            ],
+            "kept": bool(self.kept),
+            "delta_bic": float(self.delta_bic),
+            **({} if self.reason is None else {"not_kept": self.reason}),
+        }
 
 
 def divided(values, q, a):
@@ -138,16 +154,29 @@ def _parameters(shading, basis_light):
     """The fit's parameters in the covariance's order, L as tangent angles about a fixed L."""
     t1, t2, centre = basis_light
     light = shading.light_direction
-    angles = [float(np.arctan2(light @ t1, light @ centre)),
-              float(np.arctan2(light @ t2, light @ centre))]
+    angles = [
+        float(np.arctan2(light @ t1, light @ centre)),
+        float(np.arctan2(light @ t2, light @ centre)),
+    ]
     shared = angles + ([] if shading.shininess is None else [float(np.log(shading.shininess))])
     columns = [shading.diffuse, shading.ambient] + (
-        [] if shading.specular is None else [shading.specular])
+        [] if shading.specular is None else [shading.specular]
+    )
     return np.concatenate([shared, np.column_stack(columns).ravel()])
 
 
-def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, censored=None,
-                 q_censored=None, step=GAIN_STEP):
+def profile_gain(
+    values,
+    normals,
+    view,
+    q,
+    shading,
+    lobe="phong",
+    robust=True,
+    censored=None,
+    q_censored=None,
+    step=GAIN_STEP,
+):
     """Profile the gain's a from the fit ``shading`` at a = 0 (module docstring).
 
     Where the profile is not convex about a = 0 (the fit there in another basin than the
@@ -180,16 +209,28 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
         if censored is not None and len(censored):
             tails = censored.subset(keep)
             tails = replace(tails, values=divided(tails.values, q_censored[keep], a)[0])
-        return refine(corrected, normals[keep], view[keep], start.light_direction,
-                      start.shininess, robust, lobe=lobe, censored=tails, prior=prior,
-                      plain_rss=True)
+        return refine(
+            corrected,
+            normals[keep],
+            view[keep],
+            start.light_direction,
+            start.shininess,
+            robust,
+            lobe=lobe,
+            censored=tails,
+            prior=prior,
+            plain_rss=True,
+        )
 
     def cost(fitted):
         return fitted.plain_rss if np.isfinite(fitted.plain_rss) else fitted.rss
 
     def parabola(a0, coarse, start):  # the vertex and curvature from a0 - h, a0, a0 + h
-        fits = [fit_at(a0 - step, coarse, start), fit_at(a0, coarse, start),
-                fit_at(a0 + step, coarse, start)]
+        fits = [
+            fit_at(a0 - step, coarse, start),
+            fit_at(a0, coarse, start),
+            fit_at(a0 + step, coarse, start),
+        ]
         costs = [cost(f) for f in fits]
         curvature = (costs[0] - 2.0 * costs[1] + costs[2]) / step**2
         if not curvature > 0:
@@ -212,16 +253,18 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
         # successive parabolic interpolation: J at the vertex, the parabola of the last three
         points = [(origin - step, costs[0]), (origin, costs[1]), (origin + step, costs[2])]
         for _ in range(ROUNDS - 1):
-            if abs(a - origin) <= 0.5 * step or any(abs(a - x) <= 0.1 * step
-                                                    for x, _ in points[-3:]):
+            if abs(a - origin) <= 0.5 * step or any(
+                abs(a - x) <= 0.1 * step for x, _ in points[-3:]
+            ):
                 break
             points.append((a, cost(fit_at(a, every > 1, start))))
             (x0, y0), (x1, y1), (x2, y2) = sorted(points[-3:])
             denominator = (x1 - x0) * (y1 - y2) - (x1 - x2) * (y1 - y0)
             if denominator == 0:
                 break
-            vertex = x1 - 0.5 * ((x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)) \
-                / denominator
+            vertex = (
+                x1 - 0.5 * ((x1 - x0) ** 2 * (y1 - y2) - (x1 - x2) ** 2 * (y1 - y0)) / denominator
+            )
             if not np.isfinite(vertex):
                 break
             lowest = min(lowest, points[-1][1])
@@ -230,10 +273,23 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
             # the subsample's BIC difference, scaled to all the pixels: not significant, stop
             scaled = observations * np.log(max(centre, 1e-300) / max(lowest, 1e-300))
             if not scaled - np.log(observations) > 0:
-                std = float(np.sqrt(2.0 * costs[1] / max(sampled - shading.parameters - 1, 1)
-                                    / curvature * sampled / observations))
-                return GainFit(0.0, std, False, float(scaled - np.log(observations)),
-                               reason="not significant (BIC)"), shading
+                std = float(
+                    np.sqrt(
+                        2.0
+                        * costs[1]
+                        / max(sampled - shading.parameters - 1, 1)
+                        / curvature
+                        * sampled
+                        / observations
+                    )
+                )
+                return GainFit(
+                    0.0,
+                    std,
+                    False,
+                    float(scaled - np.log(observations)),
+                    reason="not significant (BIC)",
+                ), shading
             # all the pixels about the subsample's minimum: curvature, sensitivity, one more
             begin = a
             a, curvature, fits, costs = parabola(begin, False, start)
@@ -259,8 +315,10 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
             best = fit_at(a, False, start)
         best_cost = min(cost(best), centre)
         std = float(np.sqrt(2.0 * best_cost / dof / curvature))
-        delta_bic = float(observations * np.log(max(centre, 1e-300) / max(best_cost, 1e-300))
-                          - np.log(observations))
+        delta_bic = float(
+            observations * np.log(max(centre, 1e-300) / max(best_cost, 1e-300))
+            - np.log(observations)
+        )
         if not delta_bic > 0:
             return GainFit(0.0, std, False, delta_bic, reason="not significant (BIC)"), shading
         light = best.light_direction
@@ -273,13 +331,22 @@ def profile_gain(values, normals, view, q, shading, lobe="phong", robust=True, c
     found = attempt(0.0, shading, first, first[3][1])
     if found is not None:
         return found
-    restart = _restart(lambda a, start: fit_at(a, every > 1, start), values[::every],
-                       normals[::every], view[::every], q[::every], shading, lobe,
-                       first[3][1], cost)
+    restart = _restart(
+        lambda a, start: fit_at(a, every > 1, start),
+        values[::every],
+        normals[::every],
+        view[::every],
+        q[::every],
+        shading,
+        lobe,
+        first[3][1],
+        cost,
+    )
     if restart is None:
         return not_convex, shading
-    found = attempt(restart[0], restart[1], parabola(restart[0], every > 1, restart[1]),
-                    first[3][1])
+    found = attempt(
+        restart[0], restart[1], parabola(restart[0], every > 1, restart[1]), first[3][1]
+    )
     return (not_convex, shading) if found is None else found
 
 
@@ -296,8 +363,14 @@ def _restart(fit_at, values, normals, view, q, shading, lobe, centre, cost):
     for a in RESTART_GRID:
         start = shading
         if shading.shininess is not None:
-            start = replace(shading, shininess=float(initial_shininess(
-                divided(values, q, a)[0], normals, view, shading.light_direction, lobe=lobe)))
+            start = replace(
+                shading,
+                shininess=float(
+                    initial_shininess(
+                        divided(values, q, a)[0], normals, view, shading.light_direction, lobe=lobe
+                    )
+                ),
+            )
         fitted = fit_at(a, start)
         if best is None or cost(fitted) < best[2]:
             best = (a, fitted, cost(fitted))

@@ -31,8 +31,18 @@ EXPLAINED = 0.5
 MIN_FALLOFF = 0.01
 
 
-def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censored=None,
-             q_censored=None, structure_of=None):
+def fit_gain(
+    values,
+    normals,
+    view,
+    q,
+    shading,
+    lobe="phong",
+    robust=True,
+    censored=None,
+    q_censored=None,
+    structure_of=None,
+):
     """:func:`profile_gain`, kept only where it also explains the residuals' structure.
 
     A gain that BIC favours but after which the residuals are still structured (their
@@ -54,22 +64,30 @@ def fit_gain(values, normals, view, q, shading, lobe="phong", robust=True, censo
         ``structure_of`` of the returned fit (None without it).
     """
     start = shading
-    gain, shading = profile_gain(values, normals, view, q, shading, lobe, robust, censored,
-                                 q_censored)
+    gain, shading = profile_gain(
+        values, normals, view, q, shading, lobe, robust, censored, q_censored
+    )
     if gain.kept and abs(gain.value) < MIN_FALLOFF:
-        gain = replace(gain, kept=False, value=0.0, sensitivity=None,
-                       reason=f"{abs(gain.value):.2%} in the corners, under the "
-                              f"{MIN_FALLOFF:.0%} a lens's vignetting is taken from: "
-                              "a misfit of the model, not the lens")
+        gain = replace(
+            gain,
+            kept=False,
+            value=0.0,
+            sensitivity=None,
+            reason=f"{abs(gain.value):.2%} in the corners, under the "
+            f"{MIN_FALLOFF:.0%} a lens's vignetting is taken from: "
+            "a misfit of the model, not the lens",
+        )
         shading = start
     divided_values, divided_tails = values, censored
     if gain.kept:
         divided_values = divided(values, q, gain.value)[0]
-        gain = replace(gain, std=robust_gain_std(gain, divided_values, normals, view, q, shading,
-                                             lobe))
+        gain = replace(
+            gain, std=robust_gain_std(gain, divided_values, normals, view, q, shading, lobe)
+        )
         if censored is not None and len(censored):
-            divided_tails = replace(censored, values=divided(censored.values, q_censored,
-                                                             gain.value)[0])
+            divided_tails = replace(
+                censored, values=divided(censored.values, q_censored, gain.value)[0]
+            )
     if structure_of is None:
         return gain, shading, divided_values, divided_tails, None
     before = structure_of(start, values)
@@ -106,13 +124,15 @@ def robust_gain_std(gain, values, normals, view, q, shading, lobe):
     if gain.sensitivity is None or not gain.curvature or not gain.curvature > 0:
         return gain.std
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
-    coefficients = np.vstack([shading.diffuse, shading.ambient] + (
-        [] if s is None else [shading.specular]))
+    coefficients = np.vstack(
+        [shading.diffuse, shading.ambient] + ([] if s is None else [shading.specular])
+    )
     fitted = predicted_values(d, s, coefficients)
     g = 1.0 + gain.value * np.asarray(q, np.float64)
     _, scores = pixel_scores(values, normals, view, shading, lobe)
-    u = g * q * np.sum(fitted * (values - fitted), axis=1) \
-        + g * g * (scores[:len(values)] @ gain.sensitivity)
+    u = g * q * np.sum(fitted * (values - fitted), axis=1) + g * g * (
+        scores[: len(values)] @ gain.sensitivity
+    )
     correction = shading.observations / max(shading.observations - shading.parameters - 1, 1)
     variance = correction * float(np.sum(u**2)) / (0.5 * gain.curvature) ** 2
     return float(np.sqrt(variance))
@@ -120,16 +140,24 @@ def robust_gain_std(gain, values, normals, view, q, shading, lobe):
 
 def _unexplained(before, after):
     """Why a gain does not explain the residuals' structure (None when it does)."""
-    if before is None or after is None or before.get("block_ratio") is None \
-            or after.get("block_ratio") is None:
+    if (
+        before is None
+        or after is None
+        or before.get("block_ratio") is None
+        or after.get("block_ratio") is None
+    ):
         return None
     excess_before = before["block_ratio"] ** 2 - 1.0
     excess_after = after["block_ratio"] ** 2 - 1.0
     if after["block_ratio"] > STRUCTURED_RATIO:
-        return (f"the residuals stay structured after it (block ratio "
-                f"{after['block_ratio']:.1f}): a misfit of the model, not the lens")
+        return (
+            f"the residuals stay structured after it (block ratio "
+            f"{after['block_ratio']:.1f}): a misfit of the model, not the lens"
+        )
     if excess_after > EXPLAINED * max(excess_before, 0.0):
-        return (f"it explains little of the residuals' structure (block ratio "
-                f"{before['block_ratio']:.2f} without it, {after['block_ratio']:.2f} with "
-                "it): a misfit of the model, not the lens")
+        return (
+            f"it explains little of the residuals' structure (block ratio "
+            f"{before['block_ratio']:.2f} without it, {after['block_ratio']:.2f} with "
+            "it): a misfit of the model, not the lens"
+        )
     return None

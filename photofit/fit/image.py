@@ -22,9 +22,25 @@ from .surface import fit_surface
 __all__ = ["fit"]
 
 
-def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", gamma=2.2,
-        saturation=0.95, light_colour=None, ambient_colour=None, robust=True, clipped=None,
-        clip_margin_px=2, censor=True, tone_curve_known=True, clip=None, vignetting=True):
+def fit(
+    image,
+    camera,
+    geometry,
+    mask=None,
+    model="auto",
+    tone_curve="linear",
+    gamma=2.2,
+    saturation=0.95,
+    light_colour=None,
+    ambient_colour=None,
+    robust=True,
+    clipped=None,
+    clip_margin_px=2,
+    censor=True,
+    tone_curve_known=True,
+    clip=None,
+    vignetting=True,
+):
     """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
 
     Parameters
@@ -68,11 +84,14 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
     if image.ndim != 3 or image.shape[2] != 3:
         raise PhotofitError(f"image: expected shape (H, W, 3), got {image.shape}")
     if image.shape[:2] != camera.shape:
-        raise PhotofitError(f"image: size {image.shape[1]}x{image.shape[0]} differs from the "
-                            f"camera's {camera.width}x{camera.height}")
+        raise PhotofitError(
+            f"image: size {image.shape[1]}x{image.shape[0]} differs from the "
+            f"camera's {camera.width}x{camera.height}"
+        )
     if mask is not None and np.asarray(mask).shape != camera.shape:
-        raise PhotofitError(f"mask: shape {np.asarray(mask).shape} differs from the image's "
-                            f"{camera.shape}")
+        raise PhotofitError(
+            f"mask: shape {np.asarray(mask).shape} differs from the image's {camera.shape}"
+        )
     if not np.all(np.isfinite(image)):
         raise PhotofitError("image: has NaN or infinite values")
     if geometry.get("kind") == "sphere":
@@ -107,10 +126,21 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
         values = np.where(censored, level, values)
     rows, cols = np.divmod(surface.pixels, camera.width)
     gain = gain_basis(rows, cols, camera.height, camera.width) if vignetting else None
-    result = fit_surface(values, surface.normals, surface.view, ~dropped, model, light_colour,
-                         ambient_colour, robust, censored=censored, pixel_rc=(rows, cols),
-                         tone_curve_known=tone_curve_known, dropped_clipped=int(dropped.sum()),
-                         gain_basis=gain)
+    result = fit_surface(
+        values,
+        surface.normals,
+        surface.view,
+        ~dropped,
+        model,
+        light_colour,
+        ambient_colour,
+        robust,
+        censored=censored,
+        pixel_rc=(rows, cols),
+        tone_curve_known=tone_curve_known,
+        dropped_clipped=int(dropped.sum()),
+        gain_basis=gain,
+    )
     shadowed = None
     if result and geometry.get("kind") == "mesh" and not _is_convex(geometry["mesh"]):
         # the fitted light's cast shadows hold only the ambient term: left out, and refitted
@@ -120,22 +150,40 @@ def fit(image, camera, geometry, mask=None, model="auto", tone_curve="linear", g
         light = Light(direction=result.data["light"]["direction"])
         shadowed = cast_shadow_mask(geometry["mesh"], camera, light).ravel()[surface.pixels]
         if shadowed.any() and np.sum(~dropped & ~shadowed) >= 50:
-            result = fit_surface(values, surface.normals, surface.view, ~dropped & ~shadowed,
-                                 model, light_colour, ambient_colour, robust, censored=censored,
-                                 pixel_rc=(rows, cols), tone_curve_known=tone_curve_known,
-                                 dropped_clipped=int(dropped.sum()), gain_basis=gain)
+            result = fit_surface(
+                values,
+                surface.normals,
+                surface.view,
+                ~dropped & ~shadowed,
+                model,
+                light_colour,
+                ambient_colour,
+                robust,
+                censored=censored,
+                pixel_rc=(rows, cols),
+                tone_curve_known=tone_curve_known,
+                dropped_clipped=int(dropped.sum()),
+                gain_basis=gain,
+            )
     if result:
         if shadowed is not None:
             result.data["metrics"]["pixels_in_cast_shadow"] = int(shadowed.sum())
         # the clipped regions grown by the margin (what a comparison of values leaves out)
-        result.data["metrics"]["pixels_saturated"] = int(dropped.sum()) if censored is None \
+        result.data["metrics"]["pixels_saturated"] = (
+            int(dropped.sum())
+            if censored is None
             else int(clip.grown(clip.clipped(image)).ravel()[surface.pixels].sum())
-        result.data["assumed"] = {"tone_curve": tone_curve, "saturation": clip.saturation,
-                                  "clipped": "censored (at least the saturation level)"
-                                  if censored is not None else "left out",
-                                  "geometry": geometry.get("kind"),
-                                  "identifiability": "one image fixes L and the products "
-                                  "I_i*kd*C_s, I_a*ka*C_s, I_i*ks and n"}
+        )
+        result.data["assumed"] = {
+            "tone_curve": tone_curve,
+            "saturation": clip.saturation,
+            "clipped": "censored (at least the saturation level)"
+            if censored is not None
+            else "left out",
+            "geometry": geometry.get("kind"),
+            "identifiability": "one image fixes L and the products "
+            "I_i*kd*C_s, I_a*ka*C_s, I_i*ks and n",
+        }
         if tone_curve == "gamma":
             result.data["assumed"]["gamma"] = float(gamma)
     return result

@@ -27,17 +27,33 @@ Z95 = 1.959964
 
 def _block(values, stds):
     values, stds = np.asarray(values, float), np.asarray(stds, float)
-    return {"value": values.tolist(), "std": stds.tolist(),
-            "ci95": [(values - Z95 * stds).tolist(), (values + Z95 * stds).tolist()]}
+    return {
+        "value": values.tolist(),
+        "std": stds.tolist(),
+        "ci95": [(values - Z95 * stds).tolist(), (values + Z95 * stds).tolist()],
+    }
 
 
 def _scalar(value, std):
-    return {"value": float(value), "std": float(std),
-            "ci95": [float(value - Z95 * std), float(value + Z95 * std)]}
+    return {
+        "value": float(value),
+        "std": float(std),
+        "ci95": [float(value - Z95 * std), float(value + Z95 * std)],
+    }
 
 
-def fit_known_lights(values, normals, view, directions, intensities=None, model="auto",
-                     used=None, fit_gamma=False, jobs=None, sphere=None):
+def fit_known_lights(
+    values,
+    normals,
+    view,
+    directions,
+    intensities=None,
+    model="auto",
+    used=None,
+    fit_gamma=False,
+    jobs=None,
+    sphere=None,
+):
     """Fit kd*C_s, ks, n and the ambient term to K images under known lights.
 
     Parameters
@@ -74,28 +90,47 @@ def fit_known_lights(values, normals, view, directions, intensities=None, model=
     if len(directions) != count or len(intensities) != count:
         raise PhotofitError("directions and intensities: one per image is needed")
     used = np.ones(values.shape[:2], bool) if used is None else used
-    fit = fit_set(values, used, normals, view, model=model, lights=directions,
-                  intensities=intensities, fit_gamma=fit_gamma, jobs=jobs, sphere=sphere)
+    fit = fit_set(
+        values,
+        used,
+        normals,
+        view,
+        model=model,
+        lights=directions,
+        intensities=intensities,
+        fit_gamma=fit_gamma,
+        jobs=jobs,
+        sphere=sphere,
+    )
     specular = fit["model"] != "lambert"
-    result = {"model": fit["model"], "diffuse_rgb": _block(fit["rho"], fit["rho_std"]),
-              "specular_rgb": _block(fit["sigma"], fit["sigma_std"]) if specular else None,
-              "ambient_rgb": _block(fit["alpha"], fit["alpha_std"]),
-              "shininess": _scalar(fit["shininess"], fit["shininess_std"]) if specular
-              else None,
-              "model_selection": fit["model_selection"], "images": int(count),
-              "pixels": int(values.shape[1]), "residual_rmse": fit["residual_rmse"],
-              "fit_time_s": fit["fit_time_s"]}
+    result = {
+        "model": fit["model"],
+        "diffuse_rgb": _block(fit["rho"], fit["rho_std"]),
+        "specular_rgb": _block(fit["sigma"], fit["sigma_std"]) if specular else None,
+        "ambient_rgb": _block(fit["alpha"], fit["alpha_std"]),
+        "shininess": _scalar(fit["shininess"], fit["shininess_std"]) if specular else None,
+        "model_selection": fit["model_selection"],
+        "images": int(count),
+        "pixels": int(values.shape[1]),
+        "residual_rmse": fit["residual_rmse"],
+        "fit_time_s": fit["fit_time_s"],
+    }
     roughness_block(result, fit["model"])  # alpha of a microfacet lobe (shininess: 1/alpha)
     if fit_gamma:
         result["gamma"] = _scalar(fit["gamma"], fit["gamma_std"])
     if sphere is not None:
         refined, refused = fit.get("sphere"), fit["sphere_refused_px"]
-        result["sphere"] = None if refined is None else {
-            "circle_px": [float(x) for x in refined["circle_px"]],
-            "offset_px": [float(x) for x in refined["offset_px"]],
-            "offset_std_px": [float(x) for x in refined["offset_std_px"]],
-            "at_bound": bool(refined["at_bound"]),
-            "centre_camera": [float(x) for x in refined["centre_camera"]],
-            "radius": float(refined["radius"])}
+        result["sphere"] = (
+            None
+            if refined is None
+            else {
+                "circle_px": [float(x) for x in refined["circle_px"]],
+                "offset_px": [float(x) for x in refined["offset_px"]],
+                "offset_std_px": [float(x) for x in refined["offset_std_px"]],
+                "at_bound": bool(refined["at_bound"]),
+                "centre_camera": [float(x) for x in refined["centre_camera"]],
+                "radius": float(refined["radius"]),
+            }
+        )
         result["sphere_refused_px"] = None if refused is None else [float(x) for x in refused]
     return result

@@ -18,9 +18,19 @@ from ..lobes.dispatch import diffuse_lobe, specular_lobe
 #: ``photofit.lobes.family_mode("ggx")`` etc.).
 LAMBERT, PHONG, BLINN = 0, 1, 2
 
-__all__ = ["normal_gram", "cosine_gram", "select_lit_inliers", "shading_gram",
-           "cluster_scores", "largest_residuals", "basis_rows", "lobe_with_derivatives", "LAMBERT",
-           "PHONG", "BLINN"]
+__all__ = [
+    "normal_gram",
+    "cosine_gram",
+    "select_lit_inliers",
+    "shading_gram",
+    "cluster_scores",
+    "largest_residuals",
+    "basis_rows",
+    "lobe_with_derivatives",
+    "LAMBERT",
+    "PHONG",
+    "BLINN",
+]
 
 
 @njit(cache=True)
@@ -63,8 +73,7 @@ def cosine_gram(normals, values, used, light):
 
 
 @njit(cache=True)
-def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit_threshold,
-                       out):
+def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit_threshold, out):
     """out[p] = valid, lit (N.L > lit_threshold) and |I - (rho N.L + alpha)| <= tolerance."""
     count = 0
     for p in range(normals.shape[0]):
@@ -83,8 +92,7 @@ def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit
 
 
 @njit(cache=True, inline="always")
-def lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess,
-                          mode):
+def lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode):
     """The specular lobe of ``mode`` and its derivatives ``(s, ds1, ds2, ds/dlog slot)``.
 
     The formulas are the registry's (:mod:`photofit.lobes`, e.g. :mod:`photofit.lobes.phong`:
@@ -105,15 +113,17 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
     tn2 = nx * t2[0] + ny * t2[1] + nz * t2[2]
     vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
     vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
-    d, row[0], row[1], dd_slot = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2,
-                                              vt1, vt2, shininess, mode)
+    d, row[0], row[1], dd_slot = diffuse_lobe(
+        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode
+    )
     k = 4
     if mode == LAMBERT:
         row[2], row[3] = d, 1.0
     else:
         k = 9
-        s, row[2], row[3], row[4] = lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz,
-                                                          tn1, tn2, vt1, vt2, shininess, mode)
+        s, row[2], row[3], row[4] = lobe_with_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode
+        )
         row[5], row[6], row[7], row[8] = d, 1.0, s, dd_slot
     row[k], row[k + 1], row[k + 2] = values[p, 0], values[p, 1], values[p, 2]
 
@@ -156,8 +166,23 @@ def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights)
 
 
 @njit(cache=True)
-def cluster_scores(values, normals, view, light, t1, t2, shininess, mode, coefficients, linear,
-                   mix, index, clusters, n_clusters, n_parameters):
+def cluster_scores(
+    values,
+    normals,
+    view,
+    light,
+    t1,
+    t2,
+    shininess,
+    mode,
+    coefficients,
+    linear,
+    mix,
+    index,
+    clusters,
+    n_clusters,
+    n_parameters,
+):
     """Per-cluster sums of the score J_i^T r_i, for a cluster-robust (sandwich) covariance.
 
     ``coefficients`` (k_lin, 3) are the linear coefficients of the columns ``linear`` of B;
@@ -190,10 +215,10 @@ def largest_residuals(values, normals, view, light, shininess, mode, coefficient
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
         vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
-        d = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess,
-                         mode)[0]
-        s = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess,
-                          mode)[0]
+        d = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess, mode)[0]
+        s = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess, mode)[
+            0
+        ]
         largest = 0.0
         for c in range(3):
             model = coefficients[0, c] * d + coefficients[1, c]

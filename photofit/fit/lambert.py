@@ -56,8 +56,7 @@ class LambertEstimate:
 def _solve_gram(gram, unknowns):
     """Least-squares coefficients (unknowns, 3) and the RSS from a Gram matrix of [X, I]."""
     coefficients = np.linalg.solve(gram[:unknowns, :unknowns], gram[:unknowns, unknowns:])
-    rss = np.trace(gram[unknowns:, unknowns:]) - np.sum(coefficients * gram[:unknowns,
-                                                                              unknowns:])
+    rss = np.trace(gram[unknowns:, unknowns:]) - np.sum(coefficients * gram[:unknowns, unknowns:])
     return coefficients, float(max(rss, 0.0))
 
 
@@ -91,13 +90,13 @@ def _select(values, normals, valid, light, used, outlier_sigmas, step):
     scale = 1.4826 * np.median(np.abs(residual - centre), axis=0)
     tolerance = outlier_sigmas * np.maximum(scale, 1e-12) + 1e-9 * np.abs(values).max()
     selected = np.empty(len(values), bool)
-    select_lit_inliers(normals, values, valid, light, rho, alpha + centre, tolerance,
-                       LIT_THRESHOLD, selected)
+    select_lit_inliers(
+        normals, values, valid, light, rho, alpha + centre, tolerance, LIT_THRESHOLD, selected
+    )
     return selected
 
 
-def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5,
-                sample_pixels=4096):
+def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5, sample_pixels=4096):
     """Estimate L, rho and alpha from (P, 3) pixel values and (P, 3) unit normals.
 
     The refinement rounds run on an even subsample of about ``sample_pixels`` pixels; the final

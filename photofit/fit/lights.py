@@ -22,8 +22,7 @@ from ..model import normalize
 from . import fit_surface
 from .chrome import chrome_blob
 
-__all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg",
-           "light_from_sphere"]
+__all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg", "light_from_sphere"]
 
 
 @dataclass(frozen=True)
@@ -39,8 +38,9 @@ def matte_light(values, surface, valid=None):
     result = fit_surface(values, surface.normals, surface.view, valid)
     if not result:
         raise PhotofitError(result.message)
-    return LightEstimate(np.array(result.data["light"]["direction"]),
-                         np.array(result.data["diffuse_rgb"]["value"]))
+    return LightEstimate(
+        np.array(result.data["light"]["direction"]), np.array(result.data["diffuse_rgb"]["value"])
+    )
 
 
 def chrome_light(values, surface, valid=None):
@@ -104,25 +104,35 @@ def light_from_sphere(profile, stored, surface, chrome=False, albedo=None):
     light = dict(profile.light or {})
     if chrome:
         estimate = chrome_light(values, surface, valid)
-        light.update(direction=[float(v) for v in estimate.direction],
-                     direction_source="highlight of a chrome sphere")
+        light.update(
+            direction=[float(v) for v in estimate.direction],
+            direction_source="highlight of a chrome sphere",
+        )
     else:
         result = fit_surface(values, surface.normals, surface.view, valid)
         if not result:
             raise PhotofitError(f"light sphere: the fit failed ({result.message})")
-        light.update(direction=[float(v) for v in result.data["light"]["direction"]],
-                     direction_std_deg=float(result.data["light"]["angle_std_deg"]),
-                     direction_source="fit of the notes' model to a matte sphere")
+        light.update(
+            direction=[float(v) for v in result.data["light"]["direction"]],
+            direction_std_deg=float(result.data["light"]["angle_std_deg"]),
+            direction_source="fit of the notes' model to a matte sphere",
+        )
     if albedo is not None:
-        light["intensity"] = [float(v) for v in
-                              np.asarray(result.data["diffuse_rgb"]["value"]) / albedo]
-        light["ambient"] = [float(v) for v in
-                            np.asarray(result.data["ambient_rgb"]["value"]) / albedo]
-        light["intensity_note"] = ("the sphere's fitted products over its known albedo: "
-                                   "I_i = rho / albedo, I_a = alpha / albedo (ka C_s = albedo)")
+        light["intensity"] = [
+            float(v) for v in np.asarray(result.data["diffuse_rgb"]["value"]) / albedo
+        ]
+        light["ambient"] = [
+            float(v) for v in np.asarray(result.data["ambient_rgb"]["value"]) / albedo
+        ]
+        light["intensity_note"] = (
+            "the sphere's fitted products over its known albedo: "
+            "I_i = rho / albedo, I_a = alpha / albedo (ka C_s = albedo)"
+        )
     elif "irradiance" in light:
         cosine = max(float(light["direction"][2]), 0.05)
         light["intensity"] = [float(e) / cosine for e in light["irradiance"]]
-        light["intensity_note"] = ("irradiance on the chart / cos(angle between the light and "
-                                   "the chart's normal); ambient light on the chart counted in")
+        light["intensity_note"] = (
+            "irradiance on the chart / cos(angle between the light and "
+            "the chart's normal); ambient light on the chart counted in"
+        )
     return profile.with_stage(light=light)

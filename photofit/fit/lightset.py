@@ -82,8 +82,9 @@ def set_threads(jobs):
         numba.set_num_threads(min(int(jobs), numba.config.NUMBA_NUM_THREADS))
 
 
-def _candidates(data, used, names, lights, intensities, rho, alpha, gamma, images=None,
-                shapes=None):
+def _candidates(
+    data, used, names, lights, intensities, rho, alpha, gamma, images=None, shapes=None
+):
     """Each model's coarse fit from the same start, the sphere as given: name -> (problem,
     state, sums, BIC); on the images ``images`` only, when given (their lights' start).
     ``shapes`` (a dict) keeps each family's :func:`.lightset_start.start_shape` for reuse."""
@@ -107,8 +108,9 @@ def _candidates(data, used, names, lights, intensities, rho, alpha, gamma, image
             free_global[_SIGMA] = free_global[_LOGN] = False
         else:
             if name not in shapes:
-                shapes[name] = start_shape(values, used, normals, view, lights, intensities,
-                                           rho, alpha, gamma, name)
+                shapes[name] = start_shape(
+                    values, used, normals, view, lights, intensities, rho, alpha, gamma, name
+                )
             n0, sigma0, scale = shapes[name]
             shared[_LOGN], shared[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
             if known:  # another diffuse lobe's products: rho, or the (relative) intensities
@@ -116,12 +118,12 @@ def _candidates(data, used, names, lights, intensities, rho, alpha, gamma, image
             else:
                 levels *= scale
         free_local = np.full(5, not known)
-        coarse = _coarse_problem(values, used, normals, view, _MODES[name], free_local,
-                                 free_global, robust, None)
+        coarse = _coarse_problem(
+            values, used, normals, view, _MODES[name], free_local, free_global, robust, None
+        )
         state, sums = coarse.solve((lights.copy(), levels, shared), tolerance=1e-8)
         parameters = len(coarse.glob) + len(coarse.local) * count
-        fits[name] = (coarse, state, sums, _bic(sums[2].sum(), int(sums[3].sum()),
-                                                parameters))
+        fits[name] = (coarse, state, sums, _bic(sums[2].sum(), int(sums[3].sum()), parameters))
     return fits
 
 
@@ -142,22 +144,30 @@ def _choose(data, used, names, start):
     shapes = {}
     fits = _candidates(data, used, names, *start, images=images, shapes=shapes)
     chosen = min(fits, key=lambda key: fits[key][3])  # by BIC on the same coarse sample
-    selection = {"criterion": "BIC" if images is None else
-                 f"BIC on {len(images)} of the {count} images",
-                 **{k: float(v[3]) for k, v in fits.items()}}
+    selection = {
+        "criterion": "BIC" if images is None else f"BIC on {len(images)} of the {count} images",
+        **{k: float(v[3]) for k, v in fits.items()},
+    }
     if images is not None:
         fits = _candidates(data, used, (chosen,), *start, shapes=shapes)
     return fits, chosen, selection
 
 
-def _coarse_problem(values, used, normals, view, mode, free_local, free_global, robust,
-                    sphere, stride=8):
+def _coarse_problem(
+    values, used, normals, view, mode, free_local, free_global, robust, sphere, stride=8
+):
     every = slice(None, None, stride)
-    return _Problem(np.ascontiguousarray(values[:, every]),
-                    np.ascontiguousarray(used[:, every]), np.ascontiguousarray(
-                        normals[every]), np.ascontiguousarray(view[every]), mode,
-                    free_local, free_global, robust,
-                    sphere.take(every) if sphere is not None else None)
+    return _Problem(
+        np.ascontiguousarray(values[:, every]),
+        np.ascontiguousarray(used[:, every]),
+        np.ascontiguousarray(normals[every]),
+        np.ascontiguousarray(view[every]),
+        mode,
+        free_local,
+        free_global,
+        robust,
+        sphere.take(every) if sphere is not None else None,
+    )
 
 
 def _with_sphere(fits, name, data, used, q=None):
@@ -172,8 +182,17 @@ def _with_sphere(fits, name, data, used, q=None):
         state = (state[0], state[1], shared)
     free_global = coarse.global_mask.copy()
     free_global[_SPHERE] = True
-    problem = _coarse_problem(values, used, normals, view, coarse.mode, coarse.local_mask,
-                              free_global, coarse.robust, sphere)
+    problem = _coarse_problem(
+        values,
+        used,
+        normals,
+        view,
+        coarse.mode,
+        coarse.local_mask,
+        free_global,
+        coarse.robust,
+        sphere,
+    )
     state, sums = problem.solve(state, tolerance=1e-8)
     if np.max(np.abs(state[2][_SPHERE])) > TRUSTED_PX:
         return state[2][_SPHERE].copy()
@@ -185,8 +204,17 @@ def _with_sphere(fits, name, data, used, q=None):
 def _fine_solve(coarse, data, used, state, sums):
     """Finish on every pixel from the coarse optimum (Huber weights from its residuals)."""
     values, normals, view, sphere = data[0], data[1], data[2], data[6]
-    problem = _Problem(values, used, normals, view, coarse.mode, coarse.local_mask,
-                       coarse.global_mask, data[5], sphere)
+    problem = _Problem(
+        values,
+        used,
+        normals,
+        view,
+        coarse.mode,
+        coarse.local_mask,
+        coarse.global_mask,
+        data[5],
+        sphere,
+    )
     if problem.robust:
         problem.huber = 1.345 * np.sqrt(sums[2].sum() / max(sums[3].sum(), 1))
     # from the coarse optimum, within noise of this one, Gauss-Newton needs a step or two (the
@@ -211,8 +239,9 @@ def _linear_finish(encoded, data, used, state):
     linear = np.ascontiguousarray(linear_values(values, float(state[2][_GAMMA])), np.float32)
     free_global = encoded.global_mask.copy()
     free_global[_GAMMA] = False
-    problem = _Problem(linear, used, normals, view, encoded.mode, encoded.local_mask,
-                       free_global, data[5], sphere)
+    problem = _Problem(
+        linear, used, normals, view, encoded.mode, encoded.local_mask, free_global, data[5], sphere
+    )
     if problem.robust:
         _, _, _, rss, count = problem.sums(state)[0]
         problem.huber = 1.345 * np.sqrt(rss.sum() / max(count.sum(), 1))
@@ -227,17 +256,31 @@ def _highlight_matters(result, z95=1.959963984540054):
     from 0 is not a highlight the data measure, whatever BIC says of a few extra parameters.
     """
     sigma, sigma_std = result["sigma"], result["sigma_std"]
-    return bool(np.all(sigma - z95 * sigma_std > 0)
-                and result["shininess"] > SHININESS_RANGE[0] * 1.001)
+    return bool(
+        np.all(sigma - z95 * sigma_std > 0) and result["shininess"] > SHININESS_RANGE[0] * 1.001
+    )
 
 
 def _bic(rss, observations, parameters):
     return observations * np.log(max(rss, 1e-300) / observations) + parameters * np.log(
-        observations)
+        observations
+    )
 
 
-def fit_set(values, used, normals, view, model="auto", lights=None, intensities=None,
-            fit_gamma=False, robust=True, jobs=None, reject_pixels=True, sphere=None):
+def fit_set(
+    values,
+    used,
+    normals,
+    view,
+    model="auto",
+    lights=None,
+    intensities=None,
+    fit_gamma=False,
+    robust=True,
+    jobs=None,
+    reject_pixels=True,
+    sphere=None,
+):
     """Fit one material (and, when not given, every image's light) to a set of K images.
 
     Parameters
@@ -306,8 +349,7 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     if count < 1:
         raise PhotofitError("values: no images")
     if sphere is not None and len(sphere.pixels) != values.shape[1]:
-        raise PhotofitError(f"sphere: {len(sphere.pixels)} pixels, the values "
-                            f"{values.shape[1]}")
+        raise PhotofitError(f"sphere: {len(sphere.pixels)} pixels, the values {values.shape[1]}")
     set_threads(jobs)
     gamma = start_gamma(values, used, normals) if fit_gamma else 1.0
     if known:
@@ -339,8 +381,10 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
     fits, chosen, selection = _choose(data, used, names, origin)
     rejected = np.zeros(values.shape[1], bool)
     for _ in range(2 if reject_pixels else 0):  # a stand, a label, dust: wrong in every image
-        bad = _inconsistent_pixels(values, used, normals, view, chosen, fits[chosen][1],
-                                   fit_gamma) & ~rejected
+        bad = (
+            _inconsistent_pixels(values, used, normals, view, chosen, fits[chosen][1], fit_gamma)
+            & ~rejected
+        )
         if bad.sum() <= 0.001 * len(bad):
             break
         rejected |= bad
@@ -375,10 +419,18 @@ def fit_set(values, used, normals, view, model="auto", lights=None, intensities=
         result = _statistics(problem, state, sums, int(sums[3].sum()))
         result.update(gamma)
     roughness = 1.0 / result["shininess"] if is_microfacet(chosen) else None
-    result.update(model=chosen, known_lights=known, fit_gamma=bool(fit_gamma),
-                  roughness=roughness, roughness_std=None if roughness is None else
-                  roughness * result["shininess_std"] / result["shininess"],
-                  pixels_rejected=int(rejected.sum()), rejected=rejected,
-                  model_selection=selection, sphere_refused_px=refused,
-                  fit_time_s=time.perf_counter() - start)
+    result.update(
+        model=chosen,
+        known_lights=known,
+        fit_gamma=bool(fit_gamma),
+        roughness=roughness,
+        roughness_std=None
+        if roughness is None
+        else roughness * result["shininess_std"] / result["shininess"],
+        pixels_rejected=int(rejected.sum()),
+        rejected=rejected,
+        model_selection=selection,
+        sphere_refused_px=refused,
+        fit_time_s=time.perf_counter() - start,
+    )
     return result

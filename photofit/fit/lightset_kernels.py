@@ -45,8 +45,15 @@ from ..lobes.dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
 from ..model import diffuse_scalar
 from .kernels import BLINN, LAMBERT, PHONG
 
-__all__ = ["LAMBERT", "PHONG", "BLINN", "joint_sums", "lobe_normal_gradient",
-           "numeric_normal_gradient", "PARAMETERS"]
+__all__ = [
+    "LAMBERT",
+    "PHONG",
+    "BLINN",
+    "joint_sums",
+    "lobe_normal_gradient",
+    "numeric_normal_gradient",
+    "PARAMETERS",
+]
 
 PARAMETERS = 19
 #: The angle (rad) of the central differences of :func:`numeric_normal_gradient`: its
@@ -86,8 +93,7 @@ def lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, s, shininess, mode)
 @njit(cache=True, inline="always")
 def _lobe_value(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
     if specular:
-        return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot,
-                             mode)[0]
+        return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
     return diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
 
 
@@ -95,12 +101,12 @@ def _lobe_value(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
 def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
     r"""The tangent part of a registry lobe's gradient in the normal, from its own values.
 
-    With :math:`u_1, u_2` orthonormal and perpendicular to N and
-    :math:`N_\pm = N\cos h \pm u_i \sin h` (unit normals, h = :data:`NORMAL_STEP`),
-    :math:`
-abla_N f pprox \sum_i u_i\,(f(N_+) - f(N_-))/(2h)`: the specular lobe of
-    ``mode`` when ``specular``, else its diffuse lobe (at the shape slot ``slot``). The
-    component along N is left out: a unit normal's derivatives are perpendicular to it.
+        With :math:`u_1, u_2` orthonormal and perpendicular to N and
+        :math:`N_\pm = N\cos h \pm u_i \sin h` (unit normals, h = :data:`NORMAL_STEP`),
+        :math:`
+    abla_N f pprox \sum_i u_i\,(f(N_+) - f(N_-))/(2h)`: the specular lobe of
+        ``mode`` when ``specular``, else its diffuse lobe (at the shape slot ``slot``). The
+        component along N is left out: a unit normal's derivatives are perpendicular to it.
     """
     if abs(nx) < 0.9:  # u1 = N x (1, 0, 0) or N x (0, 1, 0), normalised
         ux, uy, uz = 0.0, nz, -ny
@@ -114,18 +120,60 @@ abla_N f pprox \sum_i u_i\,(f(N_+) - f(N_-))/(2h)`: the specular lobe of
     for i in range(2):
         if i == 1:
             ux, uy, uz = wx, wy, wz
-        plus = _lobe_value(lx, ly, lz, nx * c + ux * sn, ny * c + uy * sn, nz * c + uz * sn,
-                           vx, vy, vz, slot, mode, specular)
-        minus = _lobe_value(lx, ly, lz, nx * c - ux * sn, ny * c - uy * sn, nz * c - uz * sn,
-                            vx, vy, vz, slot, mode, specular)
+        plus = _lobe_value(
+            lx,
+            ly,
+            lz,
+            nx * c + ux * sn,
+            ny * c + uy * sn,
+            nz * c + uz * sn,
+            vx,
+            vy,
+            vz,
+            slot,
+            mode,
+            specular,
+        )
+        minus = _lobe_value(
+            lx,
+            ly,
+            lz,
+            nx * c - ux * sn,
+            ny * c - uy * sn,
+            nz * c - uz * sn,
+            vx,
+            vy,
+            vz,
+            slot,
+            mode,
+            specular,
+        )
         g = (plus - minus) / (2.0 * NORMAL_STEP)
         gx, gy, gz = gx + g * ux, gy + g * uy, gz + g * uz
     return gx, gy, gz
 
 
 @njit(cache=True, parallel=True)
-def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, sigma, log_n,
-               alpha, gamma, encoded, mode, huber_scale, normal_jacobian, refine_sphere):
+def joint_sums(
+    values,
+    used,
+    normals,
+    view,
+    lights,
+    t1,
+    t2,
+    intensities,
+    rho,
+    sigma,
+    log_n,
+    alpha,
+    gamma,
+    encoded,
+    mode,
+    huber_scale,
+    normal_jacobian,
+    refine_sphere,
+):
     r"""Per-image Gauss-Newton sums of the joint model.
 
     Parameters
@@ -195,22 +243,27 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
                     vt1 = vx * t1[k, 0] + vy * t1[k, 1] + vz * t1[k, 2]
                     vt2 = vx * t2[k, 0] + vy * t2[k, 1] + vz * t2[k, 2]
                     if not lambert_diffuse:
-                        d, dd1, dd2, ddn = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1,
-                                                        tn2, vt1, vt2, shininess, mode)
-                    s, ds1, ds2, dsn = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1,
-                                                     tn2, vt1, vt2, shininess, mode)
+                        d, dd1, dd2, ddn = diffuse_lobe(
+                            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode
+                        )
+                    s, ds1, ds2, dsn = specular_lobe(
+                        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode
+                    )
                 if refine_sphere:
                     ax, ay, az = lx, ly, lz  # grad_N d: L for Lambert
                     if not lambert_diffuse:
-                        ax, ay, az = numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz,
-                                                             shininess, mode, False)
+                        ax, ay, az = numeric_normal_gradient(
+                            lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess, mode, False
+                        )
                     sx = sy = sz = 0.0
                     if analytic_lobe:
-                        sx, sy, sz = lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz,
-                                                          s, shininess, mode)
+                        sx, sy, sz = lobe_normal_gradient(
+                            lx, ly, lz, nx, ny, nz, vx, vy, vz, s, shininess, mode
+                        )
                     elif mode != LAMBERT:
-                        sx, sy, sz = numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz,
-                                                             shininess, mode, True)
+                        sx, sy, sz = numeric_normal_gradient(
+                            lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess, mode, True
+                        )
                     for j in range(3):
                         jx = normal_jacobian[p, j, 0]
                         jy = normal_jacobian[p, j, 1]
@@ -228,7 +281,7 @@ def joint_sums(values, used, normals, view, lights, t1, t2, intensities, rho, si
                     f, fm, fg = m, 1.0, 0.0
                 else:
                     mm = max(m, 1e-9)
-                    f = mm ** inverse_gamma
+                    f = mm**inverse_gamma
                     fm = f * inverse_gamma / mm
                     fg = -f * np.log(mm) * inverse_gamma * inverse_gamma
                 r = values[k, p, c] - f

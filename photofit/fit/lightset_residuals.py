@@ -66,8 +66,14 @@ def set_residuals(values, normals, view, fit):
     shared[_RHO], shared[_SIGMA], shared[_ALPHA] = fit["rho"], fit["sigma"], fit["alpha"]
     shared[_LOGN], shared[_GAMMA] = np.log(fit["shininess"]), fit["gamma"]
     state = (np.asarray(fit["lights"]), np.asarray(fit["intensities"]), shared)
-    return residual_norms(values, np.asarray(normals, float), np.asarray(view, float),
-                           fit["model"], state, fit["fit_gamma"])[0]
+    return residual_norms(
+        values,
+        np.asarray(normals, float),
+        np.asarray(view, float),
+        fit["model"],
+        state,
+        fit["fit_gamma"],
+    )[0]
 
 
 def inconsistent_pixels(values, used, normals, view, name, state, encoded, limit=4.0):

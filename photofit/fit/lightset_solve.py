@@ -26,12 +26,17 @@ from .bounds import free_parameters
 from .lightset_kernels import joint_sums
 from .sphere_refine import BOUND_PX
 
-__all__ = ["Problem", "statistics", "SHARED", "RHO", "SIGMA", "LOGN", "ALPHA", "GAMMA",
-           "SPHERE"]
+__all__ = ["Problem", "statistics", "SHARED", "RHO", "SIGMA", "LOGN", "ALPHA", "GAMMA", "SPHERE"]
 
 SHARED = 14
-RHO, SIGMA, LOGN, ALPHA, GAMMA, SPHERE = (slice(0, 3), slice(3, 6), 6, slice(7, 10), 10,
-                                          slice(11, 14))
+RHO, SIGMA, LOGN, ALPHA, GAMMA, SPHERE = (
+    slice(0, 3),
+    slice(3, 6),
+    6,
+    slice(7, 10),
+    10,
+    slice(11, 14),
+)
 LOG_N = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
 GAMMA_RANGE = (0.3, 5.0)
 _NO_JACOBIAN = np.zeros((1, 3, 3))
@@ -58,8 +63,9 @@ class Problem:
     function of the state's q; without it, or with q not free, ``normals`` are fixed.
     """
 
-    def __init__(self, values, used, normals, view, mode, free_local, free_global, robust,
-                 sphere=None):
+    def __init__(
+        self, values, used, normals, view, mode, free_local, free_global, robust, sphere=None
+    ):
         self.values, self.used, self.normals, self.view = values, used, normals, view
         self.mode = mode
         self.local_mask, self.global_mask = free_local, free_global
@@ -84,11 +90,26 @@ class Problem:
         if self.values.shape[0] * self.values.shape[1] < SERIAL_WORK:
             numba.set_num_threads(1)
         try:
-            sums = joint_sums(self.values, self.used, normals, self.view, lights, t1, t2,
-                              intensities, shared[RHO].copy(), shared[SIGMA].copy(),
-                              float(shared[LOGN]), shared[ALPHA].copy(), float(shared[GAMMA]),
-                              bool(self.global_mask[GAMMA]), self.mode, self.huber, jacobian,
-                              self.sphere is not None)
+            sums = joint_sums(
+                self.values,
+                self.used,
+                normals,
+                self.view,
+                lights,
+                t1,
+                t2,
+                intensities,
+                shared[RHO].copy(),
+                shared[SIGMA].copy(),
+                float(shared[LOGN]),
+                shared[ALPHA].copy(),
+                float(shared[GAMMA]),
+                bool(self.global_mask[GAMMA]),
+                self.mode,
+                self.huber,
+                jacobian,
+                self.sphere is not None,
+            )
         finally:
             numba.set_num_threads(threads)
         return sums, (t1, t2)
@@ -141,8 +162,9 @@ class Problem:
         if damping:
             v = v + damping * np.diag(np.diag(v) + 1e-12)
             if len(self.local):
-                u = u + damping * (np.eye(len(self.local)) * (np.diagonal(u, axis1=1, axis2=2)
-                                                              + 1e-12)[:, None, :])
+                u = u + damping * (
+                    np.eye(len(self.local)) * (np.diagonal(u, axis1=1, axis2=2) + 1e-12)[:, None, :]
+                )
         dl = np.zeros((k, len(self.local)))
         if len(self.local):
             u_inv = np.linalg.inv(u)
@@ -219,8 +241,9 @@ def statistics(problem, state, sums, observations):
         reduced = v - np.einsum("kla,klb->ab", w, uw)
         s_inv = np.linalg.pinv(reduced) if len(problem.glob) else np.zeros((0, 0))
         cov_local = u_inv + np.einsum("kag,gh,kbh->kab", uw, s_inv, uw)
-        local_std[:, problem.local] = np.sqrt(np.clip(np.diagonal(cov_local, axis1=1,
-                                                                  axis2=2), 0, None) * variance)
+        local_std[:, problem.local] = np.sqrt(
+            np.clip(np.diagonal(cov_local, axis1=1, axis2=2), 0, None) * variance
+        )
         light_cov = cov_local[:, :2, :2] * variance
     else:
         s_inv = np.linalg.pinv(v) if len(problem.glob) else np.zeros((0, 0))
@@ -233,23 +256,36 @@ def statistics(problem, state, sums, observations):
     light_cov = 0.5 * (light_cov + light_cov.transpose(0, 2, 1))
     angle_std = np.array([_angle_std(c) for c in light_cov])
     cone95 = np.array([_cone(c) for c in light_cov])
-    result = {"lights": lights, "intensities": intensities, "angle_std_deg": angle_std,
-              "cone95_deg": cone95,
-              "intensity_std": local_std[:, 2:5],
-              "rho": shared[RHO], "rho_std": shared_std[RHO],
-              "sigma": shared[SIGMA], "sigma_std": shared_std[SIGMA],
-              "shininess": float(np.exp(shared[LOGN])),
-              "shininess_std": float(np.exp(shared[LOGN]) * shared_std[LOGN]),
-              "alpha": shared[ALPHA], "alpha_std": shared_std[ALPHA],
-              "gamma": float(shared[GAMMA]), "gamma_std": float(shared_std[GAMMA]),
-              "residual_rmse": float(np.sqrt(rss / max(observations, 1))),
-              "observations": int(observations), "images": int(len(lights)),
-              "pixels": int(problem.values.shape[1])}
+    result = {
+        "lights": lights,
+        "intensities": intensities,
+        "angle_std_deg": angle_std,
+        "cone95_deg": cone95,
+        "intensity_std": local_std[:, 2:5],
+        "rho": shared[RHO],
+        "rho_std": shared_std[RHO],
+        "sigma": shared[SIGMA],
+        "sigma_std": shared_std[SIGMA],
+        "shininess": float(np.exp(shared[LOGN])),
+        "shininess_std": float(np.exp(shared[LOGN]) * shared_std[LOGN]),
+        "alpha": shared[ALPHA],
+        "alpha_std": shared_std[ALPHA],
+        "gamma": float(shared[GAMMA]),
+        "gamma_std": float(shared_std[GAMMA]),
+        "residual_rmse": float(np.sqrt(rss / max(observations, 1))),
+        "observations": int(observations),
+        "images": int(len(lights)),
+        "pixels": int(problem.values.shape[1]),
+    }
     if problem.sphere is not None:
         q = shared[SPHERE]
         centre, radius = problem.sphere.sphere(q)
-        result["sphere"] = {"offset_px": q.copy(), "offset_std_px": shared_std[SPHERE],
-                            "at_bound": bool(np.any(np.abs(q) >= BOUND_PX)),
-                            "centre_camera": centre, "radius": radius,
-                            "circle_px": problem.sphere.circle(q)}
+        result["sphere"] = {
+            "offset_px": q.copy(),
+            "offset_std_px": shared_std[SPHERE],
+            "at_bound": bool(np.any(np.abs(q) >= BOUND_PX)),
+            "centre_camera": centre,
+            "radius": radius,
+            "circle_px": problem.sphere.circle(q),
+        }
     return result

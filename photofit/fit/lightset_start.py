@@ -30,8 +30,11 @@ def linear_values(values, gamma):
 def lambert_start(values, used, normals, gamma):
     """Per-image closed-form Lambert fits (on the linearised values): L_k, I_k, alpha."""
     step = max(1, values.shape[1] // 4096)  # a start: an even sample of the pixels is enough
-    values, used, normals = values[:, ::step], used[:, ::step], np.ascontiguousarray(
-        normals[::step])
+    values, used, normals = (
+        values[:, ::step],
+        used[:, ::step],
+        np.ascontiguousarray(normals[::step]),
+    )
     lights, intensities, ambients = [], [], []
     for k in range(len(values)):
         linear = np.ascontiguousarray(linear_values(values[k].astype(np.float64), gamma))
@@ -63,8 +66,9 @@ def start_gamma(values, used, normals, grid=(1.0, 1.4, 1.8, 2.2, 2.6, 3.0)):
     return best
 
 
-def start_shape(values, used, normals, view, lights, intensities, rho, alpha, gamma, family,
-                pixels=1024):
+def start_shape(
+    values, used, normals, view, lights, intensities, rho, alpha, gamma, family, pixels=1024
+):
     r"""A grid over the shape slot with L fixed: ``(slot, sigma, scale)``.
 
     Per channel c, on an even sample of 12 images and of ``pixels`` of their pixels, what the
@@ -91,8 +95,9 @@ def start_shape(values, used, normals, view, lights, intensities, rho, alpha, ga
         scale, sigma = np.ones(3), np.zeros(3)
         for c in range(3):
             if rescale:
-                solution = np.linalg.lstsq(np.column_stack([d[:, c], s[:, c]]), rest[:, c],
-                                           rcond=None)[0]
+                solution = np.linalg.lstsq(
+                    np.column_stack([d[:, c], s[:, c]]), rest[:, c], rcond=None
+                )[0]
                 scale[c], sigma[c] = max(solution[0], 1e-6), solution[1]
             else:
                 sigma[c] = s[:, c] @ (rest[:, c] - d[:, c]) / max(s[:, c] @ s[:, c], 1e-300)

@@ -29,8 +29,9 @@ from ..lobes import FAMILIES, family_lobe
 __all__ = ["MICROFACET_FAMILIES", "is_microfacet", "roughness_block"]
 
 #: Fitter families with a microfacet lobe.
-MICROFACET_FAMILIES = tuple(name for name, (specular, _) in FAMILIES.items()
-                            if specular in ("ggx", "beckmann", "gltf"))
+MICROFACET_FAMILIES = tuple(
+    name for name, (specular, _) in FAMILIES.items() if specular in ("ggx", "beckmann", "gltf")
+)
 
 
 def is_microfacet(family):
@@ -47,11 +48,14 @@ def roughness_block(data, family):
     alpha = float(shape.from_slot(block["value"]))
     low, high = (float(shape.from_slot(v)) for v in block["ci95"])
     relative = None if block.get("std") is None else block["std"] / block["value"]
-    roughness = {"alpha": alpha, "std": None if relative is None else alpha * relative,
-                 "ci95": [min(low, high), max(low, high)],
-                 "distribution": family_lobe(family).name,
-                 "diffuse": FAMILIES[family][1],
-                 "note": "shininess holds the fitter's slot 1/alpha"}
+    roughness = {
+        "alpha": alpha,
+        "std": None if relative is None else alpha * relative,
+        "ci95": [min(low, high), max(low, high)],
+        "distribution": family_lobe(family).name,
+        "diffuse": FAMILIES[family][1],
+        "note": "shininess holds the fitter's slot 1/alpha",
+    }
     if "at_bound" in block:
         roughness["at_bound"] = {"lower": "upper", "upper": "lower"}[block["at_bound"]]
     specular = data.get("specular_rgb", {}).get("value")

@@ -20,8 +20,7 @@ from ..lobes import family_mode
 from .bounds import censored_normal_equations
 from .kernels import LAMBERT, shading_gram
 
-__all__ = ["tangent_basis", "shading_statistics", "channel_maps", "kernel_mode",
-           "normal_equations"]
+__all__ = ["tangent_basis", "shading_statistics", "channel_maps", "kernel_mode", "normal_equations"]
 
 
 def tangent_basis(direction):
@@ -48,9 +47,17 @@ def shading_statistics(values, normals, view, light, shininess, weights, lobe="p
     t1, t2 = tangent_basis(light)
     mode = kernel_mode(shininess, lobe)
     uniform = np.all(weights == 1.0)
-    gram = shading_gram(values, normals, view, light, t1, t2,
-                        1.0 if shininess is None else float(shininess), mode,
-                        np.empty(0) if uniform else np.ascontiguousarray(weights, np.float64))
+    gram = shading_gram(
+        values,
+        normals,
+        view,
+        light,
+        t1,
+        t2,
+        1.0 if shininess is None else float(shininess),
+        mode,
+        np.empty(0) if uniform else np.ascontiguousarray(weights, np.float64),
+    )
     return gram, (4 if shininess is None else 9)
 
 
@@ -73,8 +80,7 @@ def channel_maps(coefficients, specular):
             mix[c, 8, 2] = x[0]  # rho * dd/dlog n (the rough-coated diffuse)
         for j, column in enumerate(linear):
             mix[c, column, shared + j] = 1.0
-        index[c] = list(range(shared)) + [shared + per_channel * c + j
-                                          for j in range(per_channel)]
+        index[c] = list(range(shared)) + [shared + per_channel * c + j for j in range(per_channel)]
     return linear, mix, index
 
 
@@ -84,8 +90,9 @@ def kernel_mode(shininess, lobe):
     return LAMBERT if shininess is None else family_mode(lobe)
 
 
-def normal_equations(values, normals, view, light, shininess, coefficients,
-                      weights, lobe="phong", censored=None):
+def normal_equations(
+    values, normals, view, light, shininess, coefficients, weights, lobe="phong", censored=None
+):
     """Residual cost, J^T W J and J^T W r of the current parameters.
 
     ``censored`` (:class:`photofit.fit.bounds.Censored`) adds the clipped pixels' terms.
@@ -110,9 +117,18 @@ def normal_equations(values, normals, view, light, shininess, coefficients,
     cost = max(cost, 0.0)
     if censored is not None and len(censored):
         t1, t2 = tangent_basis(light)
-        extra = censored_normal_equations(censored, light, t1, t2,
-                                          1.0 if shininess is None else shininess,
-                                          kernel_mode(shininess, lobe), coefficients, linear, mix,
-                                          index, size)
+        extra = censored_normal_equations(
+            censored,
+            light,
+            t1,
+            t2,
+            1.0 if shininess is None else shininess,
+            kernel_mode(shininess, lobe),
+            coefficients,
+            linear,
+            mix,
+            index,
+            size,
+        )
         cost, jtj, jtr = cost + extra[0], jtj + extra[1], jtr + extra[2]
     return cost, jtj, jtr

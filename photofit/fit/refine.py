@@ -50,8 +50,14 @@ from .bounds import (
 from .kernels import largest_residuals
 from .normal_equations import kernel_mode, normal_equations, tangent_basis
 
-__all__ = ["ShadingFit", "refine", "initial_shininess", "tangent_basis", "parameter_bounds",
-           "predicted_values"]
+__all__ = [
+    "ShadingFit",
+    "refine",
+    "initial_shininess",
+    "tangent_basis",
+    "parameter_bounds",
+    "predicted_values",
+]
 
 LOG_N_RANGE = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
 
@@ -106,8 +112,11 @@ class ShadingFit:
     @property
     def parameters(self):
         """Free parameters (those at a bound are not): what the information criterion counts."""
-        total = 2 + (1 if self.shininess is not None else 0) + 3 * (
-            3 if self.specular is not None else 2)
+        total = (
+            2
+            + (1 if self.shininess is not None else 0)
+            + 3 * (3 if self.specular is not None else 2)
+        )
         return total - (0 if self.bound is None else int(np.count_nonzero(self.bound)))
 
     @property
@@ -162,8 +171,7 @@ def _linear_solve(values, d, s, weights, rss_only=False):
         return np.inf
     coefficients = nonnegative_gram_solve(gram, rhs)
     if rss_only:
-        signal = np.sum(values * values if weights is None else values * values
-                        * weights[:, None])
+        signal = np.sum(values * values if weights is None else values * values * weights[:, None])
         return float(signal - np.sum(coefficients * rhs))
     return coefficients
 
@@ -196,23 +204,40 @@ def predicted_values(d, s, coefficients):
     return model
 
 
-def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345,
-                   lobe="phong"):
+def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345, lobe="phong"):
     """Huber weights min(1, k s / |r|) of each pixel's largest residual, s = 1.4826 MAD."""
     mode = kernel_mode(shininess, lobe)
     residual = np.empty(len(values))
-    largest_residuals(np.ascontiguousarray(values), np.ascontiguousarray(normals),
-                      np.ascontiguousarray(np.broadcast_to(view, np.shape(normals))), light,
-                      1.0 if shininess is None else float(shininess), mode,
-                      np.ascontiguousarray(coefficients, np.float64), residual)
+    largest_residuals(
+        np.ascontiguousarray(values),
+        np.ascontiguousarray(normals),
+        np.ascontiguousarray(np.broadcast_to(view, np.shape(normals))),
+        light,
+        1.0 if shininess is None else float(shininess),
+        mode,
+        np.ascontiguousarray(coefficients, np.float64),
+        residual,
+    )
     scale = 1.4826 * np.median(residual[:: max(1, len(residual) // 16384)])
     if not scale > 1e-12 * max(np.abs(values).max(), 1e-300):
         return np.ones(len(values))
     return np.minimum(1.0, k * scale / np.maximum(residual, 1e-300))
 
 
-def refine(values, normals, view, light, shininess=None, robust=False, sample_pixels=16384,
-           max_iterations=50, lobe="phong", plain_rss=True, censored=None, prior=None):
+def refine(
+    values,
+    normals,
+    view,
+    light,
+    shininess=None,
+    robust=False,
+    sample_pixels=16384,
+    max_iterations=50,
+    lobe="phong",
+    plain_rss=True,
+    censored=None,
+    prior=None,
+):
     """Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
 
     The iterations run first on an even subsample of about ``sample_pixels`` pixels, then a few
@@ -222,30 +247,75 @@ def refine(values, normals, view, light, shininess=None, robust=False, sample_pi
     values = np.asarray(values, np.float64)
     step = max(1, len(values) // max(sample_pixels, 1))
     if step > 1:
-        coarse = _levenberg_marquardt(values[::step], normals[::step],
-                                      view[::step] if np.ndim(view) == 2 else view, light,
-                                      shininess, robust, max_iterations, lobe=lobe,
-                                      censored=None if censored is None
-                                      else censored.subset(slice(None, None, step)),
-                                      prior=None if prior is None else prior[::step])
+        coarse = _levenberg_marquardt(
+            values[::step],
+            normals[::step],
+            view[::step] if np.ndim(view) == 2 else view,
+            light,
+            shininess,
+            robust,
+            max_iterations,
+            lobe=lobe,
+            censored=None if censored is None else censored.subset(slice(None, None, step)),
+            prior=None if prior is None else prior[::step],
+        )
         light, shininess = coarse.light_direction, coarse.shininess
-        start = np.vstack([coarse.diffuse, coarse.ambient] + (
-            [] if coarse.specular is None else [coarse.specular]))
+        start = np.vstack(
+            [coarse.diffuse, coarse.ambient]
+            + ([] if coarse.specular is None else [coarse.specular])
+        )
         # the coarse stage settled the robust weights' pattern: compute them once, here
-        weights = (_huber_weights(values, normals, view, light, shininess, start, lobe=lobe)
-                   if robust else None)
-        return _levenberg_marquardt(values, normals, view, light, shininess, False,
-                                    3 if censored is None or not len(censored) else 8,
-                                    lobe=lobe, coefficients=start, weights=weights,
-                                    plain_rss=plain_rss, censored=censored, prior=prior)
-    return _levenberg_marquardt(values, normals, view, light, shininess, robust,
-                                max_iterations, lobe=lobe, plain_rss=plain_rss,
-                                censored=censored, prior=prior)
+        weights = (
+            _huber_weights(values, normals, view, light, shininess, start, lobe=lobe)
+            if robust
+            else None
+        )
+        return _levenberg_marquardt(
+            values,
+            normals,
+            view,
+            light,
+            shininess,
+            False,
+            3 if censored is None or not len(censored) else 8,
+            lobe=lobe,
+            coefficients=start,
+            weights=weights,
+            plain_rss=plain_rss,
+            censored=censored,
+            prior=prior,
+        )
+    return _levenberg_marquardt(
+        values,
+        normals,
+        view,
+        light,
+        shininess,
+        robust,
+        max_iterations,
+        lobe=lobe,
+        plain_rss=plain_rss,
+        censored=censored,
+        prior=prior,
+    )
 
 
-def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=False,
-                         max_iterations=50, tolerance=1e-9, lobe="phong", coefficients=None,
-                         weights=None, plain_rss=True, censored=None, prior=None):
+def _levenberg_marquardt(
+    values,
+    normals,
+    view,
+    light,
+    shininess=None,
+    robust=False,
+    max_iterations=50,
+    tolerance=1e-9,
+    lobe="phong",
+    coefficients=None,
+    weights=None,
+    plain_rss=True,
+    censored=None,
+    prior=None,
+):
     """Bounded Levenberg-Marquardt on all the given pixels.
 
     Each step moves the parameters :func:`photofit.fit.bounds.free_parameters` allows (a
@@ -285,8 +355,9 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     lower, upper = parameter_bounds(specular)
 
     def equations(light, shininess, coefficients):
-        return normal_equations(values, normals, view, light, shininess, coefficients,
-                                 weights, lobe, censored)
+        return normal_equations(
+            values, normals, view, light, shininess, coefficients, weights, lobe, censored
+        )
 
     damping = 1e-3
     cost, jtj, jtr = equations(light, shininess, coefficients)
@@ -296,8 +367,9 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
     iteration = 0
     for iteration in range(1, max_iterations + 1):
         if robust and iteration in (3, 6, 9):
-            weights = prior * _huber_weights(values, normals, view, light, shininess,
-                                             coefficients, lobe=lobe)
+            weights = prior * _huber_weights(
+                values, normals, view, light, shininess, coefficients, lobe=lobe
+            )
             cost, jtj, jtr = equations(light, shininess, coefficients)
         free = free_parameters(_parameter_values(shininess, coefficients), jtr, lower, upper)
         diagonal = np.diag(jtj).copy()
@@ -315,25 +387,27 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
             light, shininess, coefficients = candidate
             cost, jtj, jtr = new_cost, new_jtj, new_jtr
             damping = max(damping / 4.0, 1e-12)
-            small_step = np.max(np.abs(step[:3 if specular else 2])) < 1e-9
+            small_step = np.max(np.abs(step[: 3 if specular else 2])) < 1e-9
             if small_step or improvement <= tolerance * cost + cost_floor:
                 converged = True
                 break
         else:
             damping *= 8.0  # a rejected step is too long: damp until one decreases the cost
-            if damping > 1e12 or np.max(np.abs(step[:3 if specular else 2])) < 1e-9:
+            if damping > 1e12 or np.max(np.abs(step[: 3 if specular else 2])) < 1e-9:
                 converged = True  # no step, however short, decreases the cost: a minimum
                 break
     observations = 3 * len(values) + (0 if censored is None else 3 * len(censored))
     # a coefficient projected to rounding distance of 0 is at its bound
-    coefficients = np.where(np.abs(coefficients) <= 1e-12 * max(np.abs(coefficients).max(),
-                                                                1e-300), 0.0, coefficients)
+    coefficients = np.where(
+        np.abs(coefficients) <= 1e-12 * max(np.abs(coefficients).max(), 1e-300), 0.0, coefficients
+    )
     state = _bound_state(shininess, coefficients)
     dof = max(observations - int(np.sum(state == 0)), 1)
     inverse, full = _bounded_inverse(jtj, state)
     with np.errstate(invalid="ignore"):  # a singular system (inf) at zero cost: unbounded
-        covariance = np.nan_to_num(_embed_held(inverse * (cost / dof), full, state, cost / dof),
-                                   nan=np.inf)
+        covariance = np.nan_to_num(
+            _embed_held(inverse * (cost / dof), full, state, cost / dof), nan=np.inf
+        )
     bound_z = np.zeros(len(jtr))
     if np.any(np.abs(state) == 1) and np.all(np.isfinite(full)):
         # where the unbounded optimum lies, one Gauss-Newton step away, in standard errors
@@ -346,8 +420,21 @@ def _levenberg_marquardt(values, normals, view, light, shininess=None, robust=Fa
         bound_z[held] = state[held] * unbounded[held] / std  # > 0: past the bound
     plain_cost = cost if np.all(weights == prior) else np.nan
     if plain_rss and not np.all(weights == prior):
-        plain_cost = normal_equations(values, normals, view, light, shininess,
-                                       coefficients, prior, lobe, censored)[0]
-    return ShadingFit(light, shininess, coefficients[0].copy(), coefficients[1].copy(),
-                      coefficients[2].copy() if specular else None, covariance, cost,
-                      plain_cost, observations, iteration, converged, state, bound_z)
+        plain_cost = normal_equations(
+            values, normals, view, light, shininess, coefficients, prior, lobe, censored
+        )[0]
+    return ShadingFit(
+        light,
+        shininess,
+        coefficients[0].copy(),
+        coefficients[1].copy(),
+        coefficients[2].copy() if specular else None,
+        covariance,
+        cost,
+        plain_cost,
+        observations,
+        iteration,
+        converged,
+        state,
+        bound_z,
+    )

@@ -34,8 +34,13 @@ class FitResult:
 
     def to_dict(self) -> dict:
         """The ``photofit.fit`` JSON object: schema, version, success, message and ``data``."""
-        return {"schema": "photofit.fit", "schema_version": FIT_SCHEMA_VERSION,
-                "success": self.success, "message": self.message, **self.data}
+        return {
+            "schema": "photofit.fit",
+            "schema_version": FIT_SCHEMA_VERSION,
+            "success": self.success,
+            "message": self.message,
+            **self.data,
+        }
 
     @property
     def light_direction(self) -> np.ndarray | None:

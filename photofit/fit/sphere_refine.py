@@ -59,8 +59,10 @@ class SphereModel:
         self.pixels = np.asarray(pixels, np.int64)
         if _rays is None:
             origins, directions = camera.pixel_rays()
-            _rays = (np.ascontiguousarray(origins.reshape(-1, 3)[self.pixels]),
-                     np.ascontiguousarray(directions.reshape(-1, 3)[self.pixels]))
+            _rays = (
+                np.ascontiguousarray(origins.reshape(-1, 3)[self.pixels]),
+                np.ascontiguousarray(directions.reshape(-1, 3)[self.pixels]),
+            )
         self.origins, self.directions = _rays
         depth = max(-self.centre[2], 1e-12)
         self.units_per_px = depth / camera.fy if camera.is_perspective else 1.0 / camera.fy
@@ -68,15 +70,21 @@ class SphereModel:
 
     def take(self, index):
         """The same sphere at a subset of its pixels (an index or a slice)."""
-        return SphereModel(self.camera, self.centre, self.radius, self.pixels[index],
-                           (self.origins[index], self.directions[index]))
+        return SphereModel(
+            self.camera,
+            self.centre,
+            self.radius,
+            self.pixels[index],
+            (self.origins[index], self.directions[index]),
+        )
 
     def sphere(self, q):
         """``(centre, radius)`` of the sphere moved by q."""
         du, dv, dr = np.asarray(q, float)
         scale = self.units_per_px
-        centre = self.centre + np.array([du * scale * self.camera.fy / self.camera.fx,
-                                         -dv * scale, 0.0])
+        centre = self.centre + np.array(
+            [du * scale * self.camera.fy / self.camera.fx, -dv * scale, 0.0]
+        )
         if self.camera.is_perspective:
             return centre * (self.radius_px / (self.radius_px + dr)), self.radius
         return centre, self.radius + dr * scale

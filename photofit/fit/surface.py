@@ -43,8 +43,18 @@ def _block_ids(rows, cols, side):
     return (rows // side) * (int(cols.max()) // side + 2) + cols // side
 
 
-def _checked_arrays(values, normals, view, valid, censored, clusters, pixel_rc, gain_basis,
-                    light_colour, ambient_colour):
+def _checked_arrays(
+    values,
+    normals,
+    view,
+    valid,
+    censored,
+    clusters,
+    pixel_rc,
+    gain_basis,
+    light_colour,
+    ambient_colour,
+):
     """:func:`fit_surface`'s array arguments as arrays, each of its documented shape (one P
     for all), or a :class:`PhotofitError` naming the first that is not."""
     sizes: dict = {}
@@ -57,14 +67,17 @@ def _checked_arrays(values, normals, view, valid, censored, clusters, pixel_rc, 
         censored = check_array("censored", censored, ("P", 3), bool, sizes)
     if clusters is not None:
         several = not isinstance(clusters, np.ndarray)
-        clusters = [check_array(f"clusters[{k}]" if several else "clusters", ids, ("P",),
-                                np.int64, sizes)
-                    for k, ids in enumerate(clusters if several else [clusters])]
+        clusters = [
+            check_array(f"clusters[{k}]" if several else "clusters", ids, ("P",), np.int64, sizes)
+            for k, ids in enumerate(clusters if several else [clusters])
+        ]
     if pixel_rc is not None:
         if len(pixel_rc) != 2:
             raise PhotofitError(f"pixel_rc: expected (rows, cols), got {len(pixel_rc)} arrays")
-        pixel_rc = tuple(check_array(f"pixel_rc[{k}]", ids, ("P",), np.int64, sizes)
-                         for k, ids in enumerate(pixel_rc))
+        pixel_rc = tuple(
+            check_array(f"pixel_rc[{k}]", ids, ("P",), np.int64, sizes)
+            for k, ids in enumerate(pixel_rc)
+        )
     if gain_basis is not None:
         gain_basis = check_array("gain_basis", gain_basis, ("P",), sizes=sizes)
     for name, colour in (("light_colour", light_colour), ("ambient_colour", ambient_colour)):
@@ -73,9 +86,22 @@ def _checked_arrays(values, normals, view, valid, censored, clusters, pixel_rc, 
     return values, normals, view, valid, censored, clusters, pixel_rc, gain_basis
 
 
-def fit_surface(values, normals, view, valid=None, model="auto", light_colour=None,
-                ambient_colour=None, robust=True, clusters=None, censored=None, pixel_rc=None,
-                tone_curve_known=True, dropped_clipped=0, gain_basis=None):
+def fit_surface(
+    values,
+    normals,
+    view,
+    valid=None,
+    model="auto",
+    light_colour=None,
+    ambient_colour=None,
+    robust=True,
+    clusters=None,
+    censored=None,
+    pixel_rc=None,
+    tone_curve_known=True,
+    dropped_clipped=0,
+    gain_basis=None,
+):
     """Fit the notes' model to pixel values at known normals and view vectors.
 
     Parameters
@@ -121,8 +147,17 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     check_choice("model", model, MODELS)
     start = time.perf_counter()
     values, normals, view, valid, censored, clusters, pixel_rc, gain_basis = _checked_arrays(
-        values, normals, view, valid, censored, clusters, pixel_rc, gain_basis, light_colour,
-        ambient_colour)
+        values,
+        normals,
+        view,
+        valid,
+        censored,
+        clusters,
+        pixel_rc,
+        gain_basis,
+        light_colour,
+        ambient_colour,
+    )
     valid = np.ones(len(values), bool) if valid is None else valid
     if censored is not None:
         clipped_pixel = valid & censored.any(axis=1)
@@ -130,8 +165,9 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
     else:
         clipped_pixel, clean = None, valid
     if len(values) < 50 or clean.sum() < 50:
-        return FitResult(False, f"too few object pixels to fit ({int(clean.sum())} usable, "
-                                "50 needed)")
+        return FitResult(
+            False, f"too few object pixels to fit ({int(clean.sum())} usable, 50 needed)"
+        )
     usable = values if clean.all() else values[clean]  # one copy at most
     if not np.all(np.isfinite(values[valid])):
         return FitResult(False, "the image has NaN or infinite values on the object")
@@ -152,13 +188,16 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         groups = _block_ids(rows, cols, side)
     tails = None
     if clipped_pixel is not None and clipped_pixel.any():
-        tails = Censored(values[clipped_pixel], normals[clipped_pixel], view[clipped_pixel],
-                         censored[clipped_pixel])
+        tails = Censored(
+            values[clipped_pixel],
+            normals[clipped_pixel],
+            view[clipped_pixel],
+            censored[clipped_pixel],
+        )
 
     def ordered(ids):  # the fitted pixels' ids, the censored ones' after them
         ids = np.asarray(ids)
-        return ids[clean] if tails is None else np.concatenate([ids[clean],
-                                                                ids[clipped_pixel]])
+        return ids[clean] if tails is None else np.concatenate([ids[clean], ids[clipped_pixel]])
 
     q_tails = None
     if gain_basis is not None:
@@ -171,43 +210,83 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         lambert = fit_lambert(values, normals, clean)
         candidates = {}
         if not clean.all():  # the pixels to fit, copied once
-            left_out = (normals[~clean & ~clipped_pixel], view[~clean & ~clipped_pixel]) \
-                if clipped_pixel is not None else (normals[~clean], view[~clean])
+            left_out = (
+                (normals[~clean & ~clipped_pixel], view[~clean & ~clipped_pixel])
+                if clipped_pixel is not None
+                else (normals[~clean], view[~clean])
+            )
             values, normals, view = usable, normals[clean], view[clean]
             if pixel_rc is not None:
                 rows, cols = rows[clean], cols[clean]
         comparing = model.startswith("auto")  # plain residuals are needed to compare models
         if model in ("auto", "auto-all", "lambert"):
-            candidates["lambert"] = refine(values, normals, view, lambert.light_direction,
-                                           None, robust, plain_rss=comparing, censored=tails)
+            candidates["lambert"] = refine(
+                values,
+                normals,
+                view,
+                lambert.light_direction,
+                None,
+                robust,
+                plain_rss=comparing,
+                censored=tails,
+            )
         lobes = CANDIDATES.get(model, [])
         not_fitted = {}
         for lobe in lobes:
             if lobe in not_fitted:
                 continue
             n0 = initial_shininess(values, normals, view, lambert.light_direction, lobe=lobe)
-            candidates[lobe] = refine(values, normals, view, lambert.light_direction, n0,
-                                      robust, lobe=lobe, plain_rss=comparing, censored=tails)
+            candidates[lobe] = refine(
+                values,
+                normals,
+                view,
+                lambert.light_direction,
+                n0,
+                robust,
+                lobe=lobe,
+                plain_rss=comparing,
+                censored=tails,
+            )
             if lobe == "phong" and model == "auto" and pixel_rc is not None:
                 # Phong first: the other shapes only where it leaves a misfit (fit.select)
-                not_fitted = families_not_fitted(model, residual_structure(
-                    candidates[lobe], values, normals, view, rows, cols))
+                not_fitted = families_not_fitted(
+                    model, residual_structure(candidates[lobe], values, normals, view, rows, cols)
+                )
         if tails is not None and pixel_rc is not None:
             # the Tobit terms need the noise at the clip level: measured on a first fit's
             # residuals, then every candidate refitted with it (photofit.fit.bounds)
             name, first = list(candidates.items())[-1]
-            noise = clip_noise(first, values, normals, view, rows, cols, tails,
-                               name if name != "lambert" else "phong")
+            noise = clip_noise(
+                first,
+                values,
+                normals,
+                view,
+                rows,
+                cols,
+                tails,
+                name if name != "lambert" else "phong",
+            )
             if noise is not None:
                 tails = replace(tails, noise=noise)
-                candidates = {name: refine(values, normals, view, c.light_direction,
-                                           c.shininess, robust, lobe=name if name != "lambert"
-                                           else "phong", plain_rss=comparing, censored=tails)
-                              for name, c in candidates.items()}
+                candidates = {
+                    name: refine(
+                        values,
+                        normals,
+                        view,
+                        c.light_direction,
+                        c.shininess,
+                        robust,
+                        lobe=name if name != "lambert" else "phong",
+                        plain_rss=comparing,
+                        censored=tails,
+                    )
+                    for name, c in candidates.items()
+                }
     except PhotofitError as exc:
         return FitResult(False, str(exc))
-    chosen, selection, counts = select_model(candidates, model, values, normals, view, tails,
-                                             left_out)
+    chosen, selection, counts = select_model(
+        candidates, model, values, normals, view, tails, left_out
+    )
     shading = candidates[chosen]
 
     def lobe_of(name):
@@ -217,13 +296,25 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         if pixel_rc is None:
             return None
         return lambda fitted, fitted_values: residual_structure(
-            fitted, fitted_values, normals, view, rows, cols, lobe_of(name))
+            fitted, fitted_values, normals, view, rows, cols, lobe_of(name)
+        )
 
     gain = None
     if gain_basis is not None:
+
         def gained(name):
-            return fit_gain(values, normals, view, gain_basis, candidates[name], lobe_of(name),
-                            robust, tails, q_tails, structure_of(name))
+            return fit_gain(
+                values,
+                normals,
+                view,
+                gain_basis,
+                candidates[name],
+                lobe_of(name),
+                robust,
+                tails,
+                q_tails,
+                structure_of(name),
+            )
 
         fitted = {chosen: gained(chosen)}
         if fitted[chosen][0].delta_bic > 0 and len(candidates) > 1:
@@ -231,44 +322,56 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
             # model with more shape freedom absorbs part of a gain the data's model needs)
             fitted.update({name: gained(name) for name in candidates if name != chosen})
             chosen, selection, counts = select_model(
-                {name: f[1] for name, f in fitted.items()}, model, values, normals, view,
-                tails, left_out)
+                {name: f[1] for name, f in fitted.items()},
+                model,
+                values,
+                normals,
+                view,
+                tails,
+                left_out,
+            )
         gain, shading, values, tails, structure = fitted[chosen]
     else:
         structure = structure_of(chosen)(shading, values) if pixel_rc is not None else None
     # before the intervals: a fit with nothing lit has a singular Jacobian
     if not np.any(shading.diffuse > 0) and not (  # a metal: a microfacet lobe, no diffuse
-            is_microfacet(chosen) and np.any(shading.specular > 0)):
+        is_microfacet(chosen) and np.any(shading.specular > 0)
+    ):
         return FitResult(False, "nothing is lit: the fitted diffuse term is not positive")
     lobe = lobe_of(chosen)
     uncertainty = "independent pixels"
     noise_covariance = None
     if clusters is not None:
-        covariance = cluster_robust_covariance(values, normals, view, shading, clusters, lobe,
-                                               tails, groups)
+        covariance = cluster_robust_covariance(
+            values, normals, view, shading, clusters, lobe, tails, groups
+        )
         uncertainty = "cluster-robust (sandwich), clusters of neighbouring pixels"
         if groups is not None:
             noise_covariance, total = covariance
             weight = misfit_weight(structure)
             misfit = weight * positive_part(total - noise_covariance)
             # what the parameters absorbed: at least the lack of fit's excess over the noise
-            excess = lack_of_fit_covariance(noise_covariance, structure,
-                                            shading.shininess is not None)
+            excess = lack_of_fit_covariance(
+                noise_covariance, structure, shading.shininess is not None
+            )
             misfit = misfit + positive_part(excess - misfit)
             covariance = noise_covariance + misfit
-            uncertainty = ("cluster-robust (sandwich) over single pixels and 2, 4 and 8 "
-                           "px blocks, the largest (noise), plus a misfit term: the positive "
-                           f"part of the sandwich over blocks about 1/{MISFIT_BLOCKS} of the "
-                           f"object across in excess of it, times {weight:.3g} "
-                           "(photofit.fit.diagnostics.misfit_weight)")
+            uncertainty = (
+                "cluster-robust (sandwich) over single pixels and 2, 4 and 8 "
+                "px blocks, the largest (noise), plus a misfit term: the positive "
+                f"part of the sandwich over blocks about 1/{MISFIT_BLOCKS} of the "
+                f"object across in excess of it, times {weight:.3g} "
+                "(photofit.fit.diagnostics.misfit_weight)"
+            )
         shading = replace(shading, covariance=covariance)
     if gain is not None and gain.kept:  # the gain's uncertainty, in every parameter's
         shading = replace(shading, covariance=shading.covariance + gain.covariance_term())
         if noise_covariance is not None:
             noise_covariance = noise_covariance + gain.covariance_term()
         uncertainty += "; plus the fitted vignetting gain's (photofit.fit.gain)"
-    data = roughness_block(describe(shading, chosen, light_colour, ambient_colour,
-                                    noise_covariance), chosen)
+    data = roughness_block(
+        describe(shading, chosen, light_colour, ambient_colour, noise_covariance), chosen
+    )
     data["model_selection"] = selection_record(chosen, selection, not_fitted)
     data["uncertainty"] = uncertainty
     if gain is not None:
@@ -282,18 +385,27 @@ def fit_surface(values, normals, view, valid=None, model="auto", light_colour=No
         core = [clipped_count, int(valid.sum()) + int(dropped_clipped)]
     elif core is not None and dropped_clipped:
         core = [core[0] + int(dropped_clipped), core[1] + int(dropped_clipped)]
-    data["warnings"] = fit_warnings(shading, structure, core, near, tone_curve_known, gain,
-                                    "alpha" if is_microfacet(chosen) else "n")
+    data["warnings"] = fit_warnings(
+        shading,
+        structure,
+        core,
+        near,
+        tone_curve_known,
+        gain,
+        "alpha" if is_microfacet(chosen) else "n",
+    )
     rss = selection[chosen]["rss"]
     if gain is not None and gain.kept:
         rss = shading.plain_rss if np.isfinite(shading.plain_rss) else shading.rss
     residual_rms = float(np.sqrt(rss / shading.observations))
-    data["metrics"] = {"pixels_used": int(valid.sum()), "pixels_excluded": int((~valid).sum()),
-                       "pixels_censored": 0 if tails is None else len(tails),
-                       "residual_rmse": residual_rms,
-                       "psnr_db": float(20 * np.log10(peak / residual_rms)) if residual_rms > 0
-                       else float("inf"),
-                       "fit_time_s": time.perf_counter() - start}
+    data["metrics"] = {
+        "pixels_used": int(valid.sum()),
+        "pixels_excluded": int((~valid).sum()),
+        "pixels_censored": 0 if tails is None else len(tails),
+        "residual_rmse": residual_rms,
+        "psnr_db": float(20 * np.log10(peak / residual_rms)) if residual_rms > 0 else float("inf"),
+        "fit_time_s": time.perf_counter() - start,
+    }
     if structure is not None:
         data["metrics"]["noise_sigma"] = structure["noise_sigma"]
         data["metrics"]["lack_of_fit_ratio"] = structure["ratio"]

@@ -21,8 +21,15 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["TONE_CHOICES", "ToneChoice", "decide_tone_curve", "apply_tone_curve",
-           "gamma_from_sphere", "sphere_tone", "set_tone"]
+__all__ = [
+    "TONE_CHOICES",
+    "ToneChoice",
+    "decide_tone_curve",
+    "apply_tone_curve",
+    "gamma_from_sphere",
+    "sphere_tone",
+    "set_tone",
+]
 
 TONE_CHOICES = ("auto", "srgb", "gamma", "linear")
 #: How far from 1 the power law left in sRGB-decoded values may be for sRGB to explain them.
@@ -51,8 +58,11 @@ class ToneChoice:
     def describe(self, gamma=None, gamma_ci95=None):
         """One line for the output: the curve assumed (or found) and where it came from."""
         if self.curve == "auto" and gamma is not None:
-            interval = (f" (95%: {gamma_ci95[0]:.3f} to {gamma_ci95[1]:.3f})"
-                        if gamma_ci95 is not None else "")
+            interval = (
+                f" (95%: {gamma_ci95[0]:.3f} to {gamma_ci95[1]:.3f})"
+                if gamma_ci95 is not None
+                else ""
+            )
             return f"tone curve: gamma {gamma:.3f}{interval}, {self.source}"
         if self.curve == "gamma":
             return f"tone curve: gamma {self.gamma:g}, {self.source}"
@@ -76,10 +86,14 @@ def decide_tone_curve(requested=None, sidecar_image=None, gamma=None):
     if gamma is not None and not (np.isfinite(gamma) and gamma > 0):
         raise PhotofitError(f"gamma: must be a finite number > 0, got {gamma}")
     if requested not in (None, "auto"):
-        return ToneChoice(requested, (gamma or 2.2) if requested == "gamma" else None,
-                          "as requested")
-    if requested is None and isinstance(sidecar_image, dict) and \
-            sidecar_image.get("encoding") in ("srgb", "gamma", "linear"):
+        return ToneChoice(
+            requested, (gamma or 2.2) if requested == "gamma" else None, "as requested"
+        )
+    if (
+        requested is None
+        and isinstance(sidecar_image, dict)
+        and sidecar_image.get("encoding") in ("srgb", "gamma", "linear")
+    ):
         encoding = sidecar_image["encoding"]
         value = sidecar_image.get("gamma", 2.2) if encoding == "gamma" else None
         if value is not None and not (isinstance(value, (int, float)) and value > 0):
@@ -128,8 +142,12 @@ def gamma_from_sphere(values, normals, view, used=None, model="auto"):
 def _gamma_block(fit):
     """:func:`gamma_from_sphere`'s result from a :func:`~.lightset.fit_set` one."""
     half = 1.959964 * fit["gamma_std"]
-    return {"gamma": fit["gamma"], "gamma_std": fit["gamma_std"],
-            "gamma_ci95": [fit["gamma"] - half, fit["gamma"] + half], "model": fit["model"]}
+    return {
+        "gamma": fit["gamma"],
+        "gamma_std": fit["gamma_std"],
+        "gamma_ci95": [fit["gamma"] - half, fit["gamma"] + half],
+        "model": fit["model"],
+    }
 
 
 def sphere_tone(choice, stored, camera, centre, radius, mask=None):
@@ -165,8 +183,11 @@ def sphere_tone(choice, stored, camera, centre, radius, mask=None):
         srgb = gamma_from_sphere(decode(stored, "srgb"), disc.normals, disc.view, used=kept)
         if abs(srgb["gamma"] - 1.0) <= max(SRGB_TOLERANCE, 3 * srgb["gamma_std"]):
             return "srgb", 2.2, {**srgb, "curve": "srgb"}
-        estimate = (_gamma_block(last) if last is not None else
-                    gamma_from_sphere(stored, disc.normals, disc.view, used=kept))
+        estimate = (
+            _gamma_block(last)
+            if last is not None
+            else gamma_from_sphere(stored, disc.normals, disc.view, used=kept)
+        )
         centre = kept & (np.sum(disc.normals * disc.view, 1) > 0.5)
         inner = gamma_from_sphere(stored, disc.normals, disc.view, used=centre)
     except PhotofitError:
@@ -249,15 +270,21 @@ def set_tone(choice, stored, used, normals, view, jobs=None):
     try:
         left, left_std = gamma(decode(stored, "srgb").astype(np.float32), used)
         if abs(left - 1.0) <= max(SRGB_TOLERANCE, 3 * left_std):
-            return ToneChoice("srgb", None, f"sRGB: it explains the sphere's shading (the power "
-                                            f"law left after it: {left:.4f}, 1 expected)")
+            return ToneChoice(
+                "srgb",
+                None,
+                f"sRGB: it explains the sphere's shading (the power "
+                f"law left after it: {left:.4f}, 1 expected)",
+            )
         whole, _ = gamma(stored, used)
         inner, _ = gamma(stored, used & (np.sum(normals * view, axis=1) > 0.5)[None, :])
     except PhotofitError:
-        return ToneChoice("srgb", None, "sRGB assumed (the sphere's shading could not fix a "
-                                        "curve)")
+        return ToneChoice("srgb", None, "sRGB assumed (the sphere's shading could not fix a curve)")
     if abs(inner / whole - 1.0) <= CONSISTENCY:
         return choice
-    return ToneChoice("srgb", None, f"sRGB assumed (the sphere's shading gives no one gamma: "
-                                    f"{whole:.3f} over the disc, {inner:.3f} at its centre)")
-
+    return ToneChoice(
+        "srgb",
+        None,
+        f"sRGB assumed (the sphere's shading gives no one gamma: "
+        f"{whole:.3f} over the disc, {inner:.3f} at its centre)",
+    )

@@ -17,13 +17,26 @@ from ..validate import check_fields, is_number, require
 from .files import read_json_object
 from .images import read_image
 
-__all__ = ["CAPTURE_SCHEMA", "SUPPORTED_SCHEMA_VERSIONS", "load_sidecar", "load_capture",
-           "find_sidecar"]
+__all__ = [
+    "CAPTURE_SCHEMA",
+    "SUPPORTED_SCHEMA_VERSIONS",
+    "load_sidecar",
+    "load_capture",
+    "find_sidecar",
+]
 
 CAPTURE_SCHEMA = "photofit.capture"
 SUPPORTED_SCHEMA_VERSIONS = (1,)
-_TOP_LEVEL = {"schema", "schema_version", "camera", "geometry", "image", "files", "truth",
-              "bracket"}
+_TOP_LEVEL = {
+    "schema",
+    "schema_version",
+    "camera",
+    "geometry",
+    "image",
+    "files",
+    "truth",
+    "bracket",
+}
 
 
 def load_sidecar(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -35,8 +48,10 @@ def load_sidecar(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise PhotofitError(f"{path}.schema: expected {CAPTURE_SCHEMA!r}, got {data['schema']!r}")
     version = require(data, "schema_version", int, path)
     if version not in SUPPORTED_SCHEMA_VERSIONS:
-        raise PhotofitError(f"{path}.schema_version: {version} is not supported (this photofit "
-                            f"reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))})")
+        raise PhotofitError(
+            f"{path}.schema_version: {version} is not supported (this photofit "
+            f"reads {', '.join(map(str, SUPPORTED_SCHEMA_VERSIONS))})"
+        )
     from ..camera import camera_from_dict  # start-up cost: loads the numba kernels
 
     camera_from_dict(require(data, "camera", dict, path), where=f"{path}: camera")
@@ -52,15 +67,17 @@ def load_sidecar(path: str | os.PathLike[str]) -> dict[str, Any]:
     elif kind == "mesh":
         require(geometry, "path", str, f"{path}: geometry")
         pose = require(geometry, "pose", list, f"{path}: geometry")
-        if len(pose) != 4 or not all(isinstance(row, list) and len(row) == 4
-                                     and all(is_number(v, finite=True) for v in row)
-                                     for row in pose):
+        if len(pose) != 4 or not all(
+            isinstance(row, list) and len(row) == 4 and all(is_number(v, finite=True) for v in row)
+            for row in pose
+        ):
             raise PhotofitError(f"{path}: geometry.pose: expected a 4x4 matrix of finite numbers")
     elif kind == "normals":  # a normal map file beside the sidecar (photofit.io.normalmap)
         require(geometry, "path", str, f"{path}: geometry")
     else:
-        raise PhotofitError(f"{path}: geometry.kind: expected 'sphere', 'mesh' or 'normals', "
-                            f"got {kind!r}")
+        raise PhotofitError(
+            f"{path}: geometry.kind: expected 'sphere', 'mesh' or 'normals', got {kind!r}"
+        )
     image = data.get("image", {})
     if not isinstance(image, dict):
         raise PhotofitError(f"{path}.image: expected dict, got {type(image).__name__}")
@@ -78,8 +95,7 @@ def find_sidecar(image_path: str | os.PathLike[str]) -> str | None:
     return candidate if os.path.isfile(candidate) else None
 
 
-def load_capture(path: str | os.PathLike[str]
-                 ) -> tuple[np.ndarray, int, dict[str, Any], str, str]:
+def load_capture(path: str | os.PathLike[str]) -> tuple[np.ndarray, int, dict[str, Any], str, str]:
     """An image and its sidecar, from the path of either.
 
     Returns
@@ -105,13 +121,17 @@ def load_capture(path: str | os.PathLike[str]
             raise PhotofitError(f"{path}: no such image")
         found = find_sidecar(path)
         if found is None:
-            raise PhotofitError(f"{path}: no sidecar {os.path.splitext(path)[0]}.json beside it "
-                                "(or find the sphere in the image: detect_sphere=True)")
+            raise PhotofitError(
+                f"{path}: no sidecar {os.path.splitext(path)[0]}.json beside it "
+                "(or find the sphere in the image: detect_sphere=True)"
+            )
         sidecar_path = found
         sidecar = load_sidecar(sidecar_path)
     image, bit_depth = read_image(image_path)
     width, height = sidecar["camera"]["width"], sidecar["camera"]["height"]
     if image.shape[:2] != (height, width):
-        raise PhotofitError(f"{image_path}: image is {image.shape[1]}x{image.shape[0]} but "
-                            f"{sidecar_path} says camera {width}x{height}")
+        raise PhotofitError(
+            f"{image_path}: image is {image.shape[1]}x{image.shape[0]} but "
+            f"{sidecar_path} says camera {width}x{height}"
+        )
     return image, bit_depth, sidecar, image_path, sidecar_path

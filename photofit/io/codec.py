@@ -16,8 +16,9 @@ from ..errors import PhotofitError
 __all__ = ["decode_pixels", "encode_pixels", "round_trip"]
 
 
-def encode_pixels(pixels: np.ndarray, suffix: str = ".jpg", jpeg_quality: int | None = None,
-                  where: str = "pixels") -> bytes:
+def encode_pixels(
+    pixels: np.ndarray, suffix: str = ".jpg", jpeg_quality: int | None = None, where: str = "pixels"
+) -> bytes:
     """The bytes of a file of format ``suffix`` (``".jpg"``, ``".png"``, ...) holding ``pixels``.
 
     Parameters
@@ -35,8 +36,10 @@ def encode_pixels(pixels: np.ndarray, suffix: str = ".jpg", jpeg_quality: int | 
 
     pixels = np.asarray(pixels)
     if pixels.dtype not in (np.uint8, np.uint16) or pixels.ndim not in (2, 3):
-        raise PhotofitError(f"{where}: pixels must be uint8/uint16 (H, W) or (H, W, 3), got "
-                            f"{pixels.dtype} {pixels.shape}")
+        raise PhotofitError(
+            f"{where}: pixels must be uint8/uint16 (H, W) or (H, W, 3), got "
+            f"{pixels.dtype} {pixels.shape}"
+        )
     bgr = np.ascontiguousarray(pixels[..., ::-1] if pixels.ndim == 3 else pixels)
     params = [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)] if jpeg_quality else []
     ok, encoded = cv2.imencode(suffix if suffix != ".tiff" else ".tif", bgr, params)

@@ -33,8 +33,15 @@ from .files import (
 )
 from .images import write_pixels
 
-__all__ = ["LightSet", "read_light_set", "find_mask", "format_light_list", "encode_normal_map",
-           "write_set_folder", "IMAGE_SUFFIXES"]
+__all__ = [
+    "LightSet",
+    "read_light_set",
+    "find_mask",
+    "format_light_list",
+    "encode_normal_map",
+    "write_set_folder",
+    "IMAGE_SUFFIXES",
+]
 
 
 @dataclass(frozen=True)
@@ -63,8 +70,10 @@ def _read_rows(path, columns):
         except ValueError:
             declared = -1.0
         if declared != len(lines) - 1:
-            raise PhotofitError(f"{path}: line 1 is not {columns} numbers, nor the count of the "
-                                f"{len(lines) - 1} rows below it")
+            raise PhotofitError(
+                f"{path}: line 1 is not {columns} numbers, nor the count of the "
+                f"{len(lines) - 1} rows below it"
+            )
         lines = lines[1:]
     rows = []
     for number, parts in enumerate(lines, 1):
@@ -97,16 +106,22 @@ def find_mask(folder: str) -> str | None:
     """``mask.png``, else the one file whose name has ``mask`` in it; None when there is none."""
     if os.path.exists(os.path.join(folder, "mask.png")):
         return os.path.join(folder, "mask.png")
-    found = sorted(n for n in os.listdir(folder) if "mask" in n.lower()
-                   and n.lower().endswith(IMAGE_SUFFIXES))
+    found = sorted(
+        n for n in os.listdir(folder) if "mask" in n.lower() and n.lower().endswith(IMAGE_SUFFIXES)
+    )
     if len(found) > 1:
-        raise PhotofitError(f"{folder}: several mask files ({', '.join(found[:3])}); give the "
-                            "one to use")
+        raise PhotofitError(
+            f"{folder}: several mask files ({', '.join(found[:3])}); give the one to use"
+        )
     return os.path.join(folder, found[0]) if found else None
 
 
-def read_light_set(folder: str, list_path: str | None = None, mask_path: str | None = None,
-                   require_lights: bool = True) -> LightSet:
+def read_light_set(
+    folder: str,
+    list_path: str | None = None,
+    mask_path: str | None = None,
+    require_lights: bool = True,
+) -> LightSet:
     """Read a light set's lists, checking that they agree.
 
     Parameters
@@ -124,15 +139,22 @@ def read_light_set(folder: str, list_path: str | None = None, mask_path: str | N
     folder = os.fspath(folder)
     if not os.path.isdir(folder):
         raise PhotofitError(f"{folder}: not a folder")
-    names_path = os.path.join(folder, "filenames.txt") if list_path is None else \
-        os.fspath(list_path)
+    names_path = (
+        os.path.join(folder, "filenames.txt") if list_path is None else os.fspath(list_path)
+    )
     if list_path is not None or os.path.exists(names_path):
         filenames = _read_names(names_path)
     else:
         names_path = folder
-        filenames = tuple(sorted(n for n in os.listdir(folder)
-                                 if n.lower().endswith(IMAGE_SUFFIXES) and not _is_auxiliary(n)
-                                 and os.path.isfile(os.path.join(folder, n))))
+        filenames = tuple(
+            sorted(
+                n
+                for n in os.listdir(folder)
+                if n.lower().endswith(IMAGE_SUFFIXES)
+                and not _is_auxiliary(n)
+                and os.path.isfile(os.path.join(folder, n))
+            )
+        )
         if not filenames:
             raise PhotofitError(f"{folder}: no filenames.txt and no image files")
     for name in filenames:
@@ -153,13 +175,18 @@ def read_light_set(folder: str, list_path: str | None = None, mask_path: str | N
     if intensities is not None:
         counts.append(("light_intensities.txt", len(intensities)))
     if len({n for _, n in counts}) > 1:
-        raise PhotofitError(f"{folder}: " + ", ".join(f"{what} {n}" for what, n in counts)
-                            + " lines: they must agree")
+        raise PhotofitError(
+            f"{folder}: "
+            + ", ".join(f"{what} {n}" for what, n in counts)
+            + " lines: they must agree"
+        )
     if directions is not None:
         lengths = np.linalg.norm(directions, axis=1)
         if np.any(lengths == 0):
-            raise PhotofitError(f"{directions_path}: line {int(np.argmin(lengths)) + 1} is a "
-                                "direction of zero length")
+            raise PhotofitError(
+                f"{directions_path}: line {int(np.argmin(lengths)) + 1} is a "
+                "direction of zero length"
+            )
         directions = directions / lengths[:, None]
         if intensities is None:
             intensities = np.ones((len(filenames), 3))
@@ -180,10 +207,18 @@ def encode_normal_map(normals: ArrayLike) -> np.ndarray:
     return np.rint(np.clip((np.asarray(normals) + 1.0) / 2.0, 0, 1) * 65535).astype(np.uint16)
 
 
-def write_set_folder(output: str, source_folder: str, filenames: Sequence[str],
-                     directions: np.ndarray, intensities: np.ndarray, mask: np.ndarray,
-                     sidecar: dict[str, Any], results: dict[str, Any], force: bool = False,
-                     link_images: bool = True) -> str:
+def write_set_folder(
+    output: str,
+    source_folder: str,
+    filenames: Sequence[str],
+    directions: np.ndarray,
+    intensities: np.ndarray,
+    mask: np.ndarray,
+    sidecar: dict[str, Any],
+    results: dict[str, Any],
+    force: bool = False,
+    link_images: bool = True,
+) -> str:
     """Write a complete light set: the lists, ``mask.png``, the images and two JSON files.
 
     The images are symbolic links to ``source_folder``'s files (relative, so the pair can move
@@ -192,21 +227,23 @@ def write_set_folder(output: str, source_folder: str, filenames: Sequence[str],
     is checked before anything is written.
     """
     output = os.fspath(output)
-    names = ("filenames.txt", "light_directions.txt", "light_intensities.txt", "mask.png",
-             "photofit.json", "lights.json")
+    names = (
+        "filenames.txt",
+        "light_directions.txt",
+        "light_intensities.txt",
+        "mask.png",
+        "photofit.json",
+        "lights.json",
+    )
     links = [] if not link_images else list(filenames)
     if os.path.isdir(output):
         for name in names + tuple(links):
             check_output_path(os.path.join(output, name), force)
     os.makedirs(output, exist_ok=True)
-    write_text(os.path.join(output, "filenames.txt"), "".join(f + "\n" for f in filenames),
-               force)
-    write_text(os.path.join(output, "light_directions.txt"), format_light_list(directions),
-               force)
-    write_text(os.path.join(output, "light_intensities.txt"), format_light_list(intensities),
-               force)
-    write_pixels(os.path.join(output, "mask.png"), np.asarray(mask, np.uint8) * 255,
-                 force=force)
+    write_text(os.path.join(output, "filenames.txt"), "".join(f + "\n" for f in filenames), force)
+    write_text(os.path.join(output, "light_directions.txt"), format_light_list(directions), force)
+    write_text(os.path.join(output, "light_intensities.txt"), format_light_list(intensities), force)
+    write_pixels(os.path.join(output, "mask.png"), np.asarray(mask, np.uint8) * 255, force=force)
     for name in links:
         source = os.path.abspath(os.path.join(source_folder, name))
         target = os.path.join(output, name)
@@ -214,8 +251,7 @@ def write_set_folder(output: str, source_folder: str, filenames: Sequence[str],
         if os.path.lexists(target):
             os.remove(target)
         try:
-            os.symlink(os.path.relpath(source, os.path.dirname(os.path.abspath(target))),
-                       target)
+            os.symlink(os.path.relpath(source, os.path.dirname(os.path.abspath(target))), target)
         except OSError:
             shutil.copyfile(source, target)
     write_json(os.path.join(output, "photofit.json"), sidecar, force)

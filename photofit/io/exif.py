@@ -28,8 +28,7 @@ def exposure_times_from_exif(paths: Sequence[str | os.PathLike[str]]) -> list[fl
         try:
             with Image.open(path) as image:
                 exif = image.getexif()
-                value = exif.get_ifd(EXIF_IFD).get(EXIF_EXPOSURE_TIME,
-                                                   exif.get(EXIF_EXPOSURE_TIME))
+                value = exif.get_ifd(EXIF_IFD).get(EXIF_EXPOSURE_TIME, exif.get(EXIF_EXPOSURE_TIME))
         except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as exc:
             raise PhotofitError(f"{path}: cannot read its EXIF ({exc})") from None
         if value is None:

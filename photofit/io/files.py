@@ -28,10 +28,25 @@ from typing import Any
 from ..errors import PhotofitError
 from ..validate import MAX_INT_DIGITS, check_number
 
-__all__ = ["LIMITS", "MAX_JSON_DEPTH", "MAX_JSON_MAGNITUDE", "MAX_INT_DIGITS", "set_limit",
-           "check_number", "check_output_path", "output_transaction", "atomic_output",
-           "read_json_object", "parse_json", "write_bytes", "write_text", "write_json",
-           "finite_json", "display_name", "read_lines"]
+__all__ = [
+    "LIMITS",
+    "MAX_JSON_DEPTH",
+    "MAX_JSON_MAGNITUDE",
+    "MAX_INT_DIGITS",
+    "set_limit",
+    "check_number",
+    "check_output_path",
+    "output_transaction",
+    "atomic_output",
+    "read_json_object",
+    "parse_json",
+    "write_bytes",
+    "write_text",
+    "write_json",
+    "finite_json",
+    "display_name",
+    "read_lines",
+]
 
 #: Size caps on inputs; ``set_limit`` (``photofit --max-json-bytes``) raises them.
 LIMITS = {"json_bytes": 32 * 2**20, "list_lines": 10_000, "cases": 100_000}
@@ -86,12 +101,15 @@ def _check_tree(value, where, depth=0):
     elif isinstance(value, _HugeInt):
         raise PhotofitError(f"{where}: a {value.digits}-digit integer is out of range")
     elif isinstance(value, float) and not math.isfinite(value):
-        raise PhotofitError(f"{where}: not a finite number ({value}; JSON has no NaN or "
-                            "Infinity)")
-    elif isinstance(value, int | float) and not isinstance(value, bool) and \
-            abs(value) > MAX_JSON_MAGNITUDE:
-        raise PhotofitError(f"{where}: {value:g} is out of range (larger than "
-                            f"{MAX_JSON_MAGNITUDE:g})")
+        raise PhotofitError(f"{where}: not a finite number ({value}; JSON has no NaN or Infinity)")
+    elif (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and abs(value) > MAX_JSON_MAGNITUDE
+    ):
+        raise PhotofitError(
+            f"{where}: {value:g} is out of range (larger than {MAX_JSON_MAGNITUDE:g})"
+        )
 
 
 def parse_json(text: str, where: str = "JSON") -> Any:
@@ -130,8 +148,9 @@ def check_output_path(path: str | os.PathLike[str], force: bool = False) -> str:
 
 
 @contextlib.contextmanager
-def output_transaction(paths: Iterable[str | os.PathLike[str]],
-                       force: bool = False) -> Iterator[dict[str, str]]:
+def output_transaction(
+    paths: Iterable[str | os.PathLike[str]], force: bool = False
+) -> Iterator[dict[str, str]]:
     """Stage several output files; they all move into place at the end, or none does.
 
     Yields a dict: each target path -> the staged path to write it at (in a hidden staging
@@ -149,8 +168,9 @@ def output_transaction(paths: Iterable[str | os.PathLike[str]],
                 try:
                     folders[folder] = tempfile.mkdtemp(prefix=".photofit-staging-", dir=folder)
                 except OSError as exc:
-                    raise PhotofitError(f"{path}: cannot write in {folder} "
-                                        f"({exc.strerror})") from None
+                    raise PhotofitError(
+                        f"{path}: cannot write in {folder} ({exc.strerror})"
+                    ) from None
             staged[path] = os.path.join(folders[folder], os.path.basename(path))
         yield dict(staged)
         umask = os.umask(0)
@@ -187,8 +207,10 @@ def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
         handle.flush()
         os.fsync(handle.fileno())
     if os.path.getsize(path) != len(data):
-        raise PhotofitError(f"{display_name(path)}: only {os.path.getsize(path):,} of "
-                            f"{len(data):,} bytes were written (disk full?)")
+        raise PhotofitError(
+            f"{display_name(path)}: only {os.path.getsize(path):,} of "
+            f"{len(data):,} bytes were written (disk full?)"
+        )
 
 
 def _read_capped(path, kind, folder_message):
@@ -199,8 +221,10 @@ def _read_capped(path, kind, folder_message):
     try:
         size = os.path.getsize(path)
         if size > LIMITS["json_bytes"]:
-            raise PhotofitError(f"{where}: {size:,} bytes, more than the limit of "
-                                f"{LIMITS['json_bytes']:,} for {kind} (json_bytes)")
+            raise PhotofitError(
+                f"{where}: {size:,} bytes, more than the limit of "
+                f"{LIMITS['json_bytes']:,} for {kind} (json_bytes)"
+            )
         with open(path, "rb") as handle:
             return handle.read()
     except FileNotFoundError:
@@ -235,8 +259,10 @@ def read_lines(path: str | os.PathLike[str]) -> list[str]:
     except UnicodeDecodeError:
         raise PhotofitError(f"{where}: not a text file") from None
     if len(lines) > LIMITS["list_lines"]:
-        raise PhotofitError(f"{where}: {len(lines):,} lines, more than the limit of "
-                            f"{LIMITS['list_lines']:,} (list_lines)")
+        raise PhotofitError(
+            f"{where}: {len(lines):,} lines, more than the limit of "
+            f"{LIMITS['list_lines']:,} (list_lines)"
+        )
     return lines
 
 

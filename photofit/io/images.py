@@ -32,9 +32,18 @@ from .codec import encode_pixels
 from .files import atomic_output, check_output_path, write_bytes
 from .raw import is_raw, raw_size, read_raw
 
-__all__ = ["IMAGE_WRITE_SUFFIXES", "DEFAULT_MAX_PIXELS", "set_max_pixels", "image_size",
-           "write_image", "write_pixels", "read_image", "read_stored", "StoredImage",
-           "read_mask"]
+__all__ = [
+    "IMAGE_WRITE_SUFFIXES",
+    "DEFAULT_MAX_PIXELS",
+    "set_max_pixels",
+    "image_size",
+    "write_image",
+    "write_pixels",
+    "read_image",
+    "read_stored",
+    "StoredImage",
+    "read_mask",
+]
 
 #: Images claiming more pixels than this are refused before decoding (``photofit --max-pixels``).
 DEFAULT_MAX_PIXELS = 100_000_000
@@ -73,13 +82,18 @@ def image_size(path):
         # Pillow refuses above twice its own limit before telling the size: that is enough
         claimed = 2 * Image.MAX_IMAGE_PIXELS
         if claimed <= _limits["max_pixels"]:
-            raise PhotofitError(f"{path}: claims more than {claimed:,} pixels, more than "
-                                "photofit can decode") from None
-        raise PhotofitError(f"{path}: claims more than {claimed:,} pixels, more than the limit "
-                            f"of {_limits['max_pixels']:,} (max_pixels)") from None
+            raise PhotofitError(
+                f"{path}: claims more than {claimed:,} pixels, more than photofit can decode"
+            ) from None
+        raise PhotofitError(
+            f"{path}: claims more than {claimed:,} pixels, more than the limit "
+            f"of {_limits['max_pixels']:,} (max_pixels)"
+        ) from None
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError):
-        raise PhotofitError(f"{path}: not an image file photofit can read (truncated or of an "
-                            "unknown type)") from None
+        raise PhotofitError(
+            f"{path}: not an image file photofit can read (truncated or of an unknown type)"
+        ) from None
+
 
 #: Suffix -> (allowed bit depths, default bit depth).
 IMAGE_WRITE_SUFFIXES = {
@@ -148,8 +162,10 @@ def _check_claim(path, width, height):
         return
     size = os.path.getsize(path)
     if width * height > MAX_PIXELS_PER_BYTE * size:
-        raise PhotofitError(f"{path}: the header claims {width}x{height} pixels but the file has "
-                            f"only {size:,} bytes (truncated, or a decompression bomb)")
+        raise PhotofitError(
+            f"{path}: the header claims {width}x{height} pixels but the file has "
+            f"only {size:,} bytes (truncated, or a decompression bomb)"
+        )
 
 
 def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, force=False):
@@ -175,13 +191,16 @@ def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, 
     path = check_output_path(path, force)
     suffix = _suffix(path)
     if suffix not in IMAGE_WRITE_SUFFIXES:
-        raise PhotofitError(f"{path}: cannot write this image type "
-                            f"(valid: {', '.join(IMAGE_WRITE_SUFFIXES)})")
+        raise PhotofitError(
+            f"{path}: cannot write this image type (valid: {', '.join(IMAGE_WRITE_SUFFIXES)})"
+        )
     depths, default_depth = IMAGE_WRITE_SUFFIXES[suffix]
     bit_depth = default_depth if bit_depth is None else int(bit_depth)
     if bit_depth not in depths:
-        raise PhotofitError(f"{path}: bit depth {bit_depth} is not available for {suffix} "
-                            f"(valid: {', '.join(map(str, depths))})")
+        raise PhotofitError(
+            f"{path}: bit depth {bit_depth} is not available for {suffix} "
+            f"(valid: {', '.join(map(str, depths))})"
+        )
     if encoding is None:
         encoding = "srgb" if bit_depth == 8 else "linear"
     check_choice("encoding", encoding, TONE_CURVES)
@@ -198,8 +217,7 @@ def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, 
             _write_exr(temporary, image, path)
         return
     top = 2**bit_depth - 1
-    coded = np.rint(encode(image, encoding) * top).astype(np.uint8 if bit_depth == 8
-                                                          else np.uint16)
+    coded = np.rint(encode(image, encoding) * top).astype(np.uint8 if bit_depth == 8 else np.uint16)
     write_pixels(path, coded, jpeg_quality if suffix in (".jpg", ".jpeg") else None, force)
 
 
@@ -289,8 +307,10 @@ def read_stored(path):
         raise PhotofitError(f"{path}: the file is empty")
     width, height = image_size(path)
     if width * height > _limits["max_pixels"]:
-        raise PhotofitError(f"{path}: claims {width}x{height} pixels, more than the limit of "
-                            f"{_limits['max_pixels']:,} (max_pixels)")
+        raise PhotofitError(
+            f"{path}: claims {width}x{height} pixels, more than the limit of "
+            f"{_limits['max_pixels']:,} (max_pixels)"
+        )
     _check_claim(path, width, height)
     if width < 2 or height < 2:
         raise PhotofitError(f"{path}: image of {width}x{height} pixels is too small")

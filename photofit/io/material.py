@@ -30,8 +30,15 @@ from ..errors import PhotofitError
 from ..material import SHININESS_PARAMETER, Material
 from .files import read_json_object, write_json
 
-__all__ = ["MATERIAL_FIELDS", "MATERIAL_SCHEMA", "MATERIAL_SCHEMA_VERSION", "load_material",
-           "material_to_file", "material_from_file", "write_material"]
+__all__ = [
+    "MATERIAL_FIELDS",
+    "MATERIAL_SCHEMA",
+    "MATERIAL_SCHEMA_VERSION",
+    "load_material",
+    "material_to_file",
+    "material_from_file",
+    "write_material",
+]
 
 MATERIAL_SCHEMA = "photofit.material"
 MATERIAL_SCHEMA_VERSION = 2
@@ -49,26 +56,38 @@ MATERIAL_FIELDS = {
 }
 
 #: Version 2's top-level fields, and each lobe block's own (besides the lobe's parameters).
-_V2_FIELDS = {"schema": (str,), "schema_version": (int,), "surface_colour": (list,),
-              "ka": _NUMBER, "diffuse": (dict,), "specular": (dict,)}
-_LOBE_FIELDS = {"diffuse": {"lobe": (str,), "kd": _NUMBER},
-                "specular": {"lobe": (str,), "ks": _NUMBER, "tint": (str, list)}}
+_V2_FIELDS = {
+    "schema": (str,),
+    "schema_version": (int,),
+    "surface_colour": (list,),
+    "ka": _NUMBER,
+    "diffuse": (dict,),
+    "specular": (dict,),
+}
+_LOBE_FIELDS = {
+    "diffuse": {"lobe": (str,), "kd": _NUMBER},
+    "specular": {"lobe": (str,), "ks": _NUMBER, "tint": (str, list)},
+}
 
 
 def _check_fields(path, data, fields, where=""):
     for key, value in data.items():
         if key not in fields:
-            raise PhotofitError(f"{path}: unknown field '{where}{key}' "
-                                f"(valid: {', '.join(fields)})")
+            raise PhotofitError(
+                f"{path}: unknown field '{where}{key}' (valid: {', '.join(fields)})"
+            )
         if isinstance(value, bool) or not isinstance(value, fields[key]):
-            raise PhotofitError(f"{path}: field '{where}{key}' has the wrong type "
-                                f"({type(value).__name__})")
+            raise PhotofitError(
+                f"{path}: field '{where}{key}' has the wrong type ({type(value).__name__})"
+            )
 
 
 def _check_rgb(path, data, key, where=""):
     value = data.get(key)
-    if isinstance(value, list) and (len(value) != 3 or not all(
-            isinstance(c, _NUMBER) and not isinstance(c, bool) for c in value)):
+    if isinstance(value, list) and (
+        len(value) != 3
+        or not all(isinstance(c, _NUMBER) and not isinstance(c, bool) for c in value)
+    ):
         raise PhotofitError(f"{path}: field '{where}{key}' must be 3 numbers")
 
 
@@ -89,12 +108,14 @@ def _v2_fields(path, data):
     parameters = {}
     for kind, coefficient in (("diffuse", "kd"), ("specular", "ks")):
         block = dict(data.get(kind, {}))
-        name = block.pop("lobe", Material.diffuse_lobe if kind == "diffuse"
-                         else Material.specular_lobe)
+        name = block.pop(
+            "lobe", Material.diffuse_lobe if kind == "diffuse" else Material.specular_lobe
+        )
         if name not in LOBES or LOBES[name].kind != kind:
             valid = [k for k, lobe in LOBES.items() if lobe.kind == kind]
-            raise PhotofitError(f"{path}: field '{kind}.lobe': unknown value {name!r} "
-                                f"(valid: {', '.join(valid)})")
+            raise PhotofitError(
+                f"{path}: field '{kind}.lobe': unknown value {name!r} (valid: {', '.join(valid)})"
+            )
         own = dict(_LOBE_FIELDS[kind])
         own.update({p.name: _NUMBER for p in LOBES[name].parameters})
         _check_fields(path, block, own, f"{kind}.")
@@ -118,8 +139,10 @@ def material_from_file(data: dict[str, Any], path: str = "material") -> dict[str
         return _v1_fields(path, data)
     version = data["schema_version"]
     if version != MATERIAL_SCHEMA_VERSION or isinstance(version, bool):
-        raise PhotofitError(f"{path}: schema_version {version!r} is not one photofit reads "
-                            f"(1: no schema_version, or {MATERIAL_SCHEMA_VERSION})")
+        raise PhotofitError(
+            f"{path}: schema_version {version!r} is not one photofit reads "
+            f"(1: no schema_version, or {MATERIAL_SCHEMA_VERSION})"
+        )
     return _v2_fields(path, data)
 
 
@@ -133,9 +156,14 @@ def material_to_file(material: Material) -> dict[str, Any]:
     for block in (diffuse, specular):
         for parameter in LOBES[block["lobe"]].parameters:
             block[parameter.name] = float(material.parameter(parameter.name))
-    return {"schema": MATERIAL_SCHEMA, "schema_version": MATERIAL_SCHEMA_VERSION,
-            "surface_colour": flat["surface_colour"], "ka": flat["ka"], "diffuse": diffuse,
-            "specular": specular}
+    return {
+        "schema": MATERIAL_SCHEMA,
+        "schema_version": MATERIAL_SCHEMA_VERSION,
+        "surface_colour": flat["surface_colour"],
+        "ka": flat["ka"],
+        "diffuse": diffuse,
+        "specular": specular,
+    }
 
 
 def write_material(path: str | os.PathLike[str], material: Material, force: bool = False) -> None:
@@ -158,16 +186,19 @@ def _with_overrides(fields, overrides):
     if {"diffuse_lobe", "specular_lobe"} & set(overrides) and parameters:
         from ..lobes import LOBES  # start-up cost: the registry's numba kernels load when read
 
-        lobes = [LOBES.get(out.get(key, getattr(Material, key)))
-                 for key in ("diffuse_lobe", "specular_lobe")]
+        lobes = [
+            LOBES.get(out.get(key, getattr(Material, key)))
+            for key in ("diffuse_lobe", "specular_lobe")
+        ]
         names = {p.name for lobe in lobes if lobe is not None for p in lobe.parameters}
         given = set(overrides.get("lobe_parameters", ()))
         out["lobe_parameters"] = {k: v for k, v in parameters.items() if k in names or k in given}
     return out
 
 
-def load_material(path: str | os.PathLike[str],
-                  overrides: dict[str, Any] | None = None) -> Material:
+def load_material(
+    path: str | os.PathLike[str], overrides: dict[str, Any] | None = None
+) -> Material:
     """Read a material file (version 1 or 2); ``overrides`` (a dict of
     :class:`~photofit.material.Material` fields) win over the file's values."""
     path = os.fspath(path)

@@ -37,8 +37,9 @@ MAT_NAMES = ("Normal_gt", "Normal_est", "normal", "normals", "N")
 def _suffix(path):
     suffix = os.path.splitext(os.fspath(path))[1].lower()
     if suffix not in NORMAL_MAP_SUFFIXES:
-        raise PhotofitError(f"{path}: not a normal map file (valid: "
-                            f"{', '.join(NORMAL_MAP_SUFFIXES)})")
+        raise PhotofitError(
+            f"{path}: not a normal map file (valid: {', '.join(NORMAL_MAP_SUFFIXES)})"
+        )
     return suffix
 
 
@@ -57,11 +58,15 @@ def _read_mat(path):
     for name in MAT_NAMES:
         if name in data:
             return np.asarray(data[name])
-    arrays = [v for k, v in data.items() if not k.startswith("__")
-              and isinstance(v, np.ndarray) and v.ndim == 3 and v.shape[2] == 3]
+    arrays = [
+        v
+        for k, v in data.items()
+        if not k.startswith("__") and isinstance(v, np.ndarray) and v.ndim == 3 and v.shape[2] == 3
+    ]
     if len(arrays) != 1:
-        raise PhotofitError(f"{path}: expected one (H, W, 3) array (e.g. 'Normal_gt'), found "
-                            f"{len(arrays)}")
+        raise PhotofitError(
+            f"{path}: expected one (H, W, 3) array (e.g. 'Normal_gt'), found {len(arrays)}"
+        )
     return arrays[0]
 
 
@@ -84,8 +89,10 @@ def _read_raw(path, suffix):
     read_image(path)  # the loader's checks (size limit, empty or unreadable file)
     data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
     if data.ndim != 3 or data.shape[2] < 3:
-        raise PhotofitError(f"{path}: a normal map needs three channels (RGB = xyz), got "
-                            f"{1 if data.ndim == 2 else data.shape[2]}")
+        raise PhotofitError(
+            f"{path}: a normal map needs three channels (RGB = xyz), got "
+            f"{1 if data.ndim == 2 else data.shape[2]}"
+        )
     bit_depth = 16 if data.dtype == np.uint16 else 8
     return data[..., 2::-1].astype(np.float64) / (2**bit_depth - 1), True, bit_depth
 
@@ -113,28 +120,36 @@ def read_normal_map(path, shape=None, mask=None):
     data, encoded, bit_depth = _read_raw(path, suffix)
     data = np.asarray(data)
     if data.ndim != 3 or data.shape[2] not in (3, 4) or not np.issubdtype(data.dtype, np.number):
-        raise PhotofitError(f"{path}: expected an (H, W, 3) array of numbers, got "
-                            f"{data.dtype} {data.shape}")
+        raise PhotofitError(
+            f"{path}: expected an (H, W, 3) array of numbers, got {data.dtype} {data.shape}"
+        )
     data = data[..., :3].astype(np.float64)
     if shape is not None and data.shape[:2] != tuple(shape):
-        raise PhotofitError(f"{path}: the map is {data.shape[1]}x{data.shape[0]} but the image "
-                            f"is {shape[1]}x{shape[0]}")
+        raise PhotofitError(
+            f"{path}: the map is {data.shape[1]}x{data.shape[0]} but the image "
+            f"is {shape[1]}x{shape[0]}"
+        )
     if mask is not None:
         mask = np.asarray(mask, bool)
         if mask.shape != data.shape[:2]:
-            raise PhotofitError(f"{path}: the map is {data.shape[1]}x{data.shape[0]} but the "
-                                f"mask is {mask.shape[1]}x{mask.shape[0]}")
+            raise PhotofitError(
+                f"{path}: the map is {data.shape[1]}x{data.shape[0]} but the "
+                f"mask is {mask.shape[1]}x{mask.shape[0]}"
+            )
     finite = np.all(np.isfinite(data), axis=2)
     if not finite[mask if mask is not None else Ellipsis].all():
         rows, cols = np.nonzero(~finite & (mask if mask is not None else True))
-        raise PhotofitError(f"{path}: NaN or infinite values (first at row {rows[0]}, column "
-                            f"{cols[0]})")
+        raise PhotofitError(
+            f"{path}: NaN or infinite values (first at row {rows[0]}, column {cols[0]})"
+        )
     data = np.where(finite[..., None], data, 0.0)
     if encoded:
         if data.min() < -1e-6 or data.max() > 1 + 1e-6:
-            raise PhotofitError(f"{path}: values from {data.min():.3g} to {data.max():.3g} are "
-                                "outside [0, 1]: expected (n + 1) / 2 codes (normals "
-                                "themselves belong in .npy or .mat)")
+            raise PhotofitError(
+                f"{path}: values from {data.min():.3g} to {data.max():.3g} are "
+                "outside [0, 1]: expected (n + 1) / 2 codes (normals "
+                "themselves belong in .npy or .mat)"
+            )
         background = np.all(data == 0, axis=2)  # black codes
         data = decode_normal_codes(data)
     else:
@@ -152,12 +167,17 @@ def read_normal_map(path, shape=None, mask=None):
         rows, cols = np.nonzero(bad)
         hint = ""
         lengths_if_codes = np.linalg.norm(2 * data[mask] - 1, axis=1)
-        if not encoded and data[mask].min() >= 0 and np.median(
-                np.abs(lengths_if_codes - 1)) < UNIT_TOLERANCE[bit_depth]:
+        if (
+            not encoded
+            and data[mask].min() >= 0
+            and np.median(np.abs(lengths_if_codes - 1)) < UNIT_TOLERANCE[bit_depth]
+        ):
             hint = " (these look like (n + 1) / 2 codes: store them as .png or .exr)"
-        raise PhotofitError(f"{path}: {int(bad.sum())} normals are not unit vectors (|n| = "
-                            f"{length[rows[0], cols[0]]:.4g} at row {rows[0]}, column "
-                            f"{cols[0]}){hint}")
+        raise PhotofitError(
+            f"{path}: {int(bad.sum())} normals are not unit vectors (|n| = "
+            f"{length[rows[0], cols[0]]:.4g} at row {rows[0]}, column "
+            f"{cols[0]}){hint}"
+        )
     normals = np.zeros_like(data)
     normals[mask] = data[mask] / length[mask][:, None]
     return normals, mask

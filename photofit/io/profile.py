@@ -33,12 +33,12 @@ def _image_suffixes():
 def read_profile(path: str | os.PathLike[str]) -> CalibrationProfile:
     """A calibration profile from its JSON file (every error names the file and the field)."""
     path = os.fspath(path)
-    return CalibrationProfile.from_dict(read_json_object(path, "a calibration profile"),
-                                        where=path)
+    return CalibrationProfile.from_dict(read_json_object(path, "a calibration profile"), where=path)
 
 
-def write_profile(path: str | os.PathLike[str], profile: CalibrationProfile,
-                  force: bool = False) -> None:
+def write_profile(
+    path: str | os.PathLike[str], profile: CalibrationProfile, force: bool = False
+) -> None:
     """Write a profile as JSON (atomically; an existing file only with ``force``)."""
     write_json(path, profile.to_dict(), force)
 
@@ -58,19 +58,21 @@ def _bracket_from_sidecar(path):
     if not isinstance(bracket, dict) or not bracket or not isinstance(files, dict):
         raise PhotofitError(f"{path}: has no 'bracket' block (relative exposure per frame)")
     folder = os.path.dirname(os.path.abspath(path))
-    frames = [(1.0, files.get("image"))] + [(value, files.get(name))
-                                            for name, value in bracket.items()]
+    frames = [(1.0, files.get("image"))] + [
+        (value, files.get(name)) for name, value in bracket.items()
+    ]
     for value, name in frames:
         if not isinstance(name, str) or not isinstance(value, int | float):
-            raise PhotofitError(f"{path}: bracket: each frame needs a file under 'files' and a "
-                                "relative exposure")
+            raise PhotofitError(
+                f"{path}: bracket: each frame needs a file under 'files' and a relative exposure"
+            )
     frames.sort()
     return [os.path.join(folder, name) for _, name in frames], [float(v) for v, _ in frames]
 
 
-def read_bracket(paths: Sequence[str | os.PathLike[str]],
-                 exposure_times: Sequence[float] | None = None
-                 ) -> tuple[list[np.ndarray], list[float], list[str]]:
+def read_bracket(
+    paths: Sequence[str | os.PathLike[str]], exposure_times: Sequence[float] | None = None
+) -> tuple[list[np.ndarray], list[float], list[str]]:
     """An exposure bracket: 8-bit frames and their exposure times.
 
     Parameters
@@ -94,14 +96,17 @@ def read_bracket(paths: Sequence[str | os.PathLike[str]],
     if exposure_times is None:
         exposure_times = exposure_times_from_exif(names)
     if len(exposure_times) != len(names):
-        raise PhotofitError(f"exposure_times: {len(exposure_times)} times for "
-                            f"{len(names)} bracket frames")
+        raise PhotofitError(
+            f"exposure_times: {len(exposure_times)} times for {len(names)} bracket frames"
+        )
     frames = []
     for path in names:
         image, bit_depth = read_frame(path, "bracket")
         if bit_depth != 8:
-            raise PhotofitError(f"bracket: {path}: the response calibration takes 8-bit frames "
-                                f"(this one is {bit_depth}-bit)")
+            raise PhotofitError(
+                f"bracket: {path}: the response calibration takes 8-bit frames "
+                f"(this one is {bit_depth}-bit)"
+            )
         frames.append(np.rint(image * 255.0).astype(np.uint8))
     return frames, [float(t) for t in exposure_times], names
 
@@ -111,9 +116,12 @@ def _inputs(paths):
     found = []
     for path in map(os.fspath, paths):
         if os.path.isdir(path):
-            found += sorted(os.path.join(path, name) for name in os.listdir(path)
-                            if name.lower().endswith(_image_suffixes())
-                            and not os.path.splitext(name)[0].endswith("_mask"))
+            found += sorted(
+                os.path.join(path, name)
+                for name in os.listdir(path)
+                if name.lower().endswith(_image_suffixes())
+                and not os.path.splitext(name)[0].endswith("_mask")
+            )
         elif os.path.isfile(path):
             found.append(path)
         else:
@@ -123,10 +131,13 @@ def _inputs(paths):
     return found
 
 
-def linearize_files(profile: CalibrationProfile, paths: Sequence[str | os.PathLike[str]],
-                    output_folder: str | os.PathLike[str],
-                    force: bool = False,
-                    progress: Callable[[int, int], None] | None = None) -> list[str]:
+def linearize_files(
+    profile: CalibrationProfile,
+    paths: Sequence[str | os.PathLike[str]],
+    output_folder: str | os.PathLike[str],
+    force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[str]:
     """Apply one profile to many images; returns the written image paths.
 
     For ``NAME.ext`` it writes ``NAME.exr`` (linear), ``NAME_clipped.png`` and, when the image
@@ -136,6 +147,7 @@ def linearize_files(profile: CalibrationProfile, paths: Sequence[str | os.PathLi
     """
     # start-up cost: the capture sidecar reader loads the camera model
     from .capture import find_sidecar
+
     output_folder = os.fspath(output_folder)
     inputs = _inputs(paths)
     for path in inputs:  # every size checked before anything is written
@@ -143,14 +155,18 @@ def linearize_files(profile: CalibrationProfile, paths: Sequence[str | os.PathLi
         profile.check_size((height, width), where=path)
     exists = os.path.isdir(output_folder)
     if not exists and not os.path.isdir(os.path.dirname(os.path.abspath(output_folder))):
-        raise PhotofitError(f"{output_folder}: its folder "
-                            f"{os.path.dirname(os.path.abspath(output_folder))} does not exist")
+        raise PhotofitError(
+            f"{output_folder}: its folder "
+            f"{os.path.dirname(os.path.abspath(output_folder))} does not exist"
+        )
     plan = []
     for path in inputs:
         stem = os.path.join(output_folder, os.path.splitext(os.path.basename(path))[0])
         if exists and os.path.samefile(os.path.dirname(os.path.abspath(path)), output_folder):
-            raise PhotofitError(f"{output_folder}: is the folder of the input {path}; write the "
-                                "linear images elsewhere")
+            raise PhotofitError(
+                f"{output_folder}: is the folder of the input {path}; write the "
+                "linear images elsewhere"
+            )
         sidecar = find_sidecar(path)
         outputs = {"image": stem + ".exr", "clipped": stem + "_clipped.png"}
         if sidecar is not None:
@@ -177,14 +193,18 @@ def linearize_files(profile: CalibrationProfile, paths: Sequence[str | os.PathLi
                     data = read_json_object(sidecar, "a capture sidecar")
                     data["image"] = dict(data.get("image", {}), encoding="linear", bit_depth=32)
                     data["image"].pop("gamma", None)
-                    data["files"] = {"image": os.path.basename(outputs["image"]),
-                                     "clipped": os.path.basename(outputs["clipped"])}
+                    data["files"] = {
+                        "image": os.path.basename(outputs["image"]),
+                        "clipped": os.path.basename(outputs["clipped"]),
+                    }
                     geometry = data.get("geometry", {})
                     if isinstance(geometry, dict) and isinstance(geometry.get("path"), str):
-                        original = os.path.join(os.path.dirname(os.path.abspath(sidecar)),
-                                                geometry["path"])
-                        data["geometry"] = dict(geometry, path=os.path.relpath(
-                            original, output_folder))
+                        original = os.path.join(
+                            os.path.dirname(os.path.abspath(sidecar)), geometry["path"]
+                        )
+                        data["geometry"] = dict(
+                            geometry, path=os.path.relpath(original, output_folder)
+                        )
                     write_json(staged[outputs["sidecar"]], data, True)
                 written.append(outputs["image"])
                 if progress is not None:

@@ -24,8 +24,25 @@ from ..errors import PhotofitError
 __all__ = ["RAW_SUFFIXES", "is_raw", "raw_size", "read_raw"]
 
 #: File suffixes read as camera RAW.
-RAW_SUFFIXES = (".dng", ".cr2", ".cr3", ".nef", ".nrw", ".arw", ".raf", ".orf", ".rw2", ".pef",
-                ".srw", ".3fr", ".iiq", ".erf", ".kdc", ".mrw", ".x3f")
+RAW_SUFFIXES = (
+    ".dng",
+    ".cr2",
+    ".cr3",
+    ".nef",
+    ".nrw",
+    ".arw",
+    ".raf",
+    ".orf",
+    ".rw2",
+    ".pef",
+    ".srw",
+    ".3fr",
+    ".iiq",
+    ".erf",
+    ".kdc",
+    ".mrw",
+    ".x3f",
+)
 
 
 def is_raw(path: str | os.PathLike[str]) -> bool:
@@ -64,14 +81,22 @@ def read_raw(path: str | os.PathLike[str]) -> tuple[np.ndarray, dict[str, Any]]:
     with _open(path) as raw:
         try:
             developed = raw.postprocess(
-                gamma=(1.0, 1.0), no_auto_bright=True, output_bps=16, user_wb=[1.0, 1.0, 1.0, 1.0],
-                output_color=rawpy.ColorSpace.raw, highlight_mode=rawpy.HighlightMode.Clip,
-                adjust_maximum_thr=0.0, user_flip=0)
+                gamma=(1.0, 1.0),
+                no_auto_bright=True,
+                output_bps=16,
+                user_wb=[1.0, 1.0, 1.0, 1.0],
+                output_color=rawpy.ColorSpace.raw,
+                highlight_mode=rawpy.HighlightMode.Clip,
+                adjust_maximum_thr=0.0,
+                user_flip=0,
+            )
         except (rawpy.LibRawError, ValueError) as exc:
             raise PhotofitError(f"{path}: LibRaw could not develop the raw data ({exc})") from None
-        metadata = {"black_level": [int(b) for b in raw.black_level_per_channel],
-                    "white_level": int(raw.white_level),
-                    "camera_wb": [float(v) for v in raw.camera_whitebalance],
-                    "colour_description": raw.color_desc.decode("ascii", "replace")}
+        metadata = {
+            "black_level": [int(b) for b in raw.black_level_per_channel],
+            "white_level": int(raw.white_level),
+            "camera_wb": [float(v) for v in raw.camera_whitebalance],
+            "colour_description": raw.color_desc.decode("ascii", "replace"),
+        }
     image = developed.astype(np.float32) / 65535.0
     return np.ascontiguousarray(image), metadata

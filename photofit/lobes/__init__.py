@@ -31,18 +31,38 @@ from . import beckmann, blinn, coated, ggx, gltf, lambert, oren_nayar, phong, ro
 from .dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
 from .registry import Lobe, Parameter, ParameterLayout
 
-__all__ = ["LOBES", "FAMILIES", "Lobe", "Parameter", "ParameterLayout", "family_mode",
-           "family_lobe", "evaluate", "family_basis", "to_slot", "from_slot", "slot_factor"]
+__all__ = [
+    "LOBES",
+    "FAMILIES",
+    "Lobe",
+    "Parameter",
+    "ParameterLayout",
+    "family_mode",
+    "family_lobe",
+    "evaluate",
+    "family_basis",
+    "to_slot",
+    "from_slot",
+    "slot_factor",
+]
 
 #: Every registered lobe, by name.
-LOBES = {lobe.LOBE.name: lobe.LOBE for lobe in (lambert, coated, rough_coated, oren_nayar, phong,
-                                                 blinn, ggx, beckmann, gltf)}
+LOBES = {
+    lobe.LOBE.name: lobe.LOBE
+    for lobe in (lambert, coated, rough_coated, oren_nayar, phong, blinn, ggx, beckmann, gltf)
+}
 
 #: Fitter families: name -> (specular lobe or None, diffuse lobe).
-FAMILIES = {"lambert": (None, "lambert"), "phong": ("phong", "lambert"),
-            "blinn": ("blinn", "lambert"), "ggx": ("ggx", "rough-coated"),
-            "beckmann": ("beckmann", "rough-coated"), "ggx-lambert": ("ggx", "lambert"),
-            "beckmann-lambert": ("beckmann", "lambert"), "gltf": ("gltf", "lambert")}
+FAMILIES = {
+    "lambert": (None, "lambert"),
+    "phong": ("phong", "lambert"),
+    "blinn": ("blinn", "lambert"),
+    "ggx": ("ggx", "rough-coated"),
+    "beckmann": ("beckmann", "rough-coated"),
+    "ggx-lambert": ("ggx", "lambert"),
+    "beckmann-lambert": ("beckmann", "lambert"),
+    "gltf": ("gltf", "lambert"),
+}
 
 
 def family_mode(family):
@@ -78,10 +98,25 @@ def _evaluate(light, normals, view, t1, t2, slot, sigma, mode, out):
         vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
         vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
         out[p, 0], out[p, 1], out[p, 2], out[p, 7] = diffuse_lobe(
-            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2,
-            slot if mode // DIFFUSE_STRIDE == 3 else sigma, mode)
+            lx,
+            ly,
+            lz,
+            nx,
+            ny,
+            nz,
+            vx,
+            vy,
+            vz,
+            tn1,
+            tn2,
+            vt1,
+            vt2,
+            slot if mode // DIFFUSE_STRIDE == 3 else sigma,
+            mode,
+        )
         out[p, 3], out[p, 4], out[p, 5], out[p, 6] = specular_lobe(
-            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode)
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode
+        )
 
 
 def _tangents(direction):
@@ -91,8 +126,9 @@ def _tangents(direction):
     return t1, np.cross(direction, t1)
 
 
-def evaluate(light, normals, view, specular=None, diffuse="lambert", value=1.0, sigma=0.0,
-             tangents=None):
+def evaluate(
+    light, normals, view, specular=None, diffuse="lambert", value=1.0, sigma=0.0, tangents=None
+):
     """Values and derivatives of a diffuse and a specular lobe at many points.
 
     Parameters
@@ -126,8 +162,17 @@ def evaluate(light, normals, view, specular=None, diffuse="lambert", value=1.0, 
         slot = float(LOBES[specular].shape.to_slot(value))
     t1, t2 = _tangents(light) if tangents is None else tangents
     out = np.empty((len(normals), 8))
-    _evaluate(light, normals, view, np.asarray(t1, float), np.asarray(t2, float), slot,
-              float(sigma), mode, out)
+    _evaluate(
+        light,
+        normals,
+        view,
+        np.asarray(t1, float),
+        np.asarray(t2, float),
+        slot,
+        float(sigma),
+        mode,
+        out,
+    )
     return out
 
 
@@ -138,10 +183,12 @@ def _values(light, normals, view, slot, mode, d_out, s_out):
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
         vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
-        d_out[p] = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot,
-                                mode)[0]
-        s_out[p] = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot,
-                                 mode)[0]
+        d_out[p] = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[
+            0
+        ]
+        s_out[p] = specular_lobe(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode
+        )[0]
 
 
 def _family_values(mode, light, normals, view, slot):
@@ -155,8 +202,9 @@ def _family_values(mode, light, normals, view, slot):
 def family_basis(family, light, normals, view, slot):
     """``(d, s)`` arrays of a fitter family at its shape slot (s None for Lambert)."""
     specular = FAMILIES[check_choice("model", family, FAMILIES)][0]
-    d, s = _family_values(family_mode(family), light, normals, view,
-                          1.0 if specular is None else slot)
+    d, s = _family_values(
+        family_mode(family), light, normals, view, 1.0 if specular is None else slot
+    )
     return d, (None if specular is None else s)
 
 
@@ -170,10 +218,13 @@ def slot_factor(light_dir, normal, view_dir, slot, lobe):
         lights = light_dir.reshape(-1, 3)
         if not np.all(lights == lights[:1]):
             raise ValueError("slot_factor: one light direction for all points")
-    normal, view_dir = np.broadcast_arrays(np.asarray(normal, float),
-                                           np.asarray(view_dir, float))
+    normal, view_dir = np.broadcast_arrays(np.asarray(normal, float), np.asarray(view_dir, float))
     shape = np.broadcast_shapes(light_dir.shape, normal.shape)[:-1]
-    _, s = _family_values(specular.mode, light_dir.reshape(-1, 3)[0],
-                          np.broadcast_to(normal, shape + (3,)).reshape(-1, 3),
-                          np.broadcast_to(view_dir, shape + (3,)).reshape(-1, 3), slot)
+    _, s = _family_values(
+        specular.mode,
+        light_dir.reshape(-1, 3)[0],
+        np.broadcast_to(normal, shape + (3,)).reshape(-1, 3),
+        np.broadcast_to(view_dir, shape + (3,)).reshape(-1, 3),
+        slot,
+    )
     return s.reshape(shape)

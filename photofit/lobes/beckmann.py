@@ -30,8 +30,11 @@ def distribution(c, alpha):
     """``(D, dD/dc, dD/dalpha)``."""
     c2, a2 = c * c, alpha * alpha
     d = np.exp(-(1.0 - c2) / (c2 * a2)) / (np.pi * a2 * c2 * c2)
-    return (d, d * (2.0 / (c2 * c * a2) - 4.0 / c),
-            d * (2.0 * (1.0 - c2) / (c2 * a2 * alpha) - 2.0 / alpha))
+    return (
+        d,
+        d * (2.0 / (c2 * c * a2) - 4.0 / c),
+        d * (2.0 * (1.0 - c2) / (c2 * a2 * alpha) - 2.0 / alpha),
+    )
 
 
 @njit(cache=True, inline="always")
@@ -52,11 +55,33 @@ def smith_g1(c, alpha):
 @njit(cache=True, inline="always")
 def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sharpness):
     """``(s, ds/de1, ds/de2, ds/dlog(1/alpha))``, F the dielectric at Mitsuba's eta."""
-    return combine(distribution, smith_g1, lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                   vt2, sharpness, -1.0)
+    return combine(
+        distribution,
+        smith_g1,
+        lx,
+        ly,
+        lz,
+        nx,
+        ny,
+        nz,
+        vx,
+        vy,
+        vz,
+        tn1,
+        tn2,
+        vt1,
+        vt2,
+        sharpness,
+        -1.0,
+    )
 
 
-LOBE = Lobe("beckmann", "specular", 4, (Parameter("alpha", (0.001, 1.0), "log", -1.0),),
-            brdf_scale=peak,
-            summary="Cook-Torrance, Beckmann D, Smith G (Walter's G1), dielectric Fresnel",
-            diffuse="coated")
+LOBE = Lobe(
+    "beckmann",
+    "specular",
+    4,
+    (Parameter("alpha", (0.001, 1.0), "log", -1.0),),
+    brdf_scale=peak,
+    summary="Cook-Torrance, Beckmann D, Smith G (Walter's G1), dielectric Fresnel",
+    diffuse="coated",
+)

@@ -45,7 +45,12 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
     return s, 0.0, 0.0, 0.0
 
 
-LOBE = Lobe("blinn", "specular", 2, (Parameter("n", (1.0, 1000.0), "log", 1.0),),
-            brdf_scale=lambda n: ((n + 2.0) * (n + 4.0)
-            / (8.0 * np.pi * (2.0 ** (-n / 2.0) + n))),
-            summary="Blinn-Phong: max(N.H, 0)^n", diffuse="lambert")
+LOBE = Lobe(
+    "blinn",
+    "specular",
+    2,
+    (Parameter("n", (1.0, 1000.0), "log", 1.0),),
+    brdf_scale=lambda n: (n + 2.0) * (n + 4.0) / (8.0 * np.pi * (2.0 ** (-n / 2.0) + n)),
+    summary="Blinn-Phong: max(N.H, 0)^n",
+    diffuse="lambert",
+)

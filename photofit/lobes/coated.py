@@ -36,5 +36,11 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
     return (1.0 - fv) * (1.0 - fl) * nl, slope * tn1, slope * tn2
 
 
-LOBE = Lobe("coated", "diffuse", 1, (), brdf_scale=1.0 / 3.141592653589793,
-            summary="coated plastic: Fresnel-weighted Lambert (1 - F_l)(1 - F_v) max(L.N, 0)")
+LOBE = Lobe(
+    "coated",
+    "diffuse",
+    1,
+    (),
+    brdf_scale=1.0 / 3.141592653589793,
+    summary="coated plastic: Fresnel-weighted Lambert (1 - F_l)(1 - F_v) max(L.N, 0)",
+)

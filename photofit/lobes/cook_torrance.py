@@ -48,8 +48,25 @@ def peak(alpha, schlick_f0=-1.0):
 
 
 @njit(cache=True, inline="always")
-def combine(distribution, smith_g1, lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2,
-            sharpness, schlick_f0):
+def combine(
+    distribution,
+    smith_g1,
+    lx,
+    ly,
+    lz,
+    nx,
+    ny,
+    nz,
+    vx,
+    vy,
+    vz,
+    tn1,
+    tn2,
+    vt1,
+    vt2,
+    sharpness,
+    schlick_f0,
+):
     """``(s, ds/de1, ds/de2, ds/dlog q)`` for a distribution and its G1 (numba functions
     returning ``(value, d/dcos, d/dalpha)``)."""
     nl = nx * lx + ny * ly + nz * lz

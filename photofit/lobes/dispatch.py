@@ -34,20 +34,25 @@ def specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, 
     """``(s, ds/de1, ds/de2, ds/dlog slot)`` of the specular lobe of ``mode`` (0: none)."""
     m = mode % DIFFUSE_STRIDE
     if m == 1:
-        return phong.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                                           vt2, slot)
+        return phong.value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot
+        )
     if m == 2:
-        return blinn.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                                           vt2, slot)
+        return blinn.value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot
+        )
     if m == 3:
-        return ggx.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                                         vt2, slot)
+        return ggx.value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot
+        )
     if m == 4:
-        return beckmann.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2,
-                                              vt1, vt2, slot)
+        return beckmann.value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot
+        )
     if m == 5:
-        return gltf.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                                          vt2, slot)
+        return gltf.value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot
+        )
     return 0.0, 0.0, 0.0, 0.0
 
 
@@ -57,17 +62,34 @@ def diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, 
     for the rough-coated lobe, whose alpha is the specular slot's)."""
     m = mode // DIFFUSE_STRIDE
     if m == 1:
-        d, d1, d2 = coated.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2,
-                                                 vt1, vt2)
+        d, d1, d2 = coated.value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
+        )
         return d, d1, d2, 0.0
     if m == 2:
-        d, d1, d2, _ = oren_nayar.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz,
-                                                        tn1, tn2, vt1, vt2, param)
+        d, d1, d2, _ = oren_nayar.value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param
+        )
         return d, d1, d2, 0.0
     if m == 3:
-        return rough_coated.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2,
-                                                  vt1, vt2, param,
-                                                  0 if mode % DIFFUSE_STRIDE == 3 else 1)
-    d, d1, d2 = lambert.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                                              vt2)
+        return rough_coated.value_and_derivatives(
+            lx,
+            ly,
+            lz,
+            nx,
+            ny,
+            nz,
+            vx,
+            vy,
+            vz,
+            tn1,
+            tn2,
+            vt1,
+            vt2,
+            param,
+            0 if mode % DIFFUSE_STRIDE == 3 else 1,
+        )
+    d, d1, d2 = lambert.value_and_derivatives(
+        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
+    )
     return d, d1, d2, 0.0

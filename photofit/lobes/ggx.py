@@ -34,8 +34,11 @@ def distribution(c, alpha):
     a2 = alpha * alpha
     k = c * c * (a2 - 1.0) + 1.0
     k3 = k * k * k
-    return (a2 / (np.pi * k * k), -4.0 * a2 * c * (a2 - 1.0) / (np.pi * k3),
-            2.0 * alpha * (k - 2.0 * a2 * c * c) / (np.pi * k3))
+    return (
+        a2 / (np.pi * k * k),
+        -4.0 * a2 * c * (a2 - 1.0) / (np.pi * k3),
+        2.0 * alpha * (k - 2.0 * a2 * c * c) / (np.pi * k3),
+    )
 
 
 @njit(cache=True, inline="always")
@@ -50,11 +53,33 @@ def smith_g1(c, alpha):
 @njit(cache=True, inline="always")
 def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sharpness):
     """``(s, ds/de1, ds/de2, ds/dlog(1/alpha))``, F the dielectric at Mitsuba's eta."""
-    return combine(distribution, smith_g1, lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                   vt2, sharpness, -1.0)
+    return combine(
+        distribution,
+        smith_g1,
+        lx,
+        ly,
+        lz,
+        nx,
+        ny,
+        nz,
+        vx,
+        vy,
+        vz,
+        tn1,
+        tn2,
+        vt1,
+        vt2,
+        sharpness,
+        -1.0,
+    )
 
 
-LOBE = Lobe("ggx", "specular", 3, (Parameter("alpha", (0.001, 1.0), "log", -1.0),),
-            brdf_scale=peak,
-            summary="Cook-Torrance, GGX D, Smith G, dielectric Fresnel (Mitsuba roughplastic)",
-            diffuse="coated")
+LOBE = Lobe(
+    "ggx",
+    "specular",
+    3,
+    (Parameter("alpha", (0.001, 1.0), "log", -1.0),),
+    brdf_scale=peak,
+    summary="Cook-Torrance, GGX D, Smith G, dielectric Fresnel (Mitsuba roughplastic)",
+    diffuse="coated",
+)

@@ -75,8 +75,7 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
     r = np.sqrt(alpha)
     k = (r + 1.0) * (r + 1.0) / 8.0
     dk_da = (r + 1.0) / (8.0 * r)
-    raw_c, dc1, dc2, length = half_cosine(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1,
-                                          vt2)
+    raw_c, dc1, dc2, length = half_cosine(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2)
     c = min(max(raw_c, 0.0), 1.0)
     c_moves = 1.0 if 0.0 < raw_c < 1.0 else 0.0
     d, d_dc, d_da = distribution(c, alpha)
@@ -98,9 +97,14 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
     return s, ds1, ds2, -alpha * ds_da - 2.0 * s
 
 
-LOBE = Lobe("gltf", "specular", 5, (Parameter("alpha", (0.001, 1.0), "log", -1.0),),
-            brdf_scale=peak,
-            summary="glTF metallic-roughness dielectric as pyrender shades it: GGX D "
-                    "(alpha = roughness^2), Schlick-Smith G (k = (roughness + 1)^2 / 8), "
-                    "Schlick F (F0 0.04)",
-            diffuse="lambert")
+LOBE = Lobe(
+    "gltf",
+    "specular",
+    5,
+    (Parameter("alpha", (0.001, 1.0), "log", -1.0),),
+    brdf_scale=peak,
+    summary="glTF metallic-roughness dielectric as pyrender shades it: GGX D "
+    "(alpha = roughness^2), Schlick-Smith G (k = (roughness + 1)^2 / 8), "
+    "Schlick F (F0 0.04)",
+    diffuse="lambert",
+)

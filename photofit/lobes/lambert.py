@@ -24,5 +24,11 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
     return d, lit * tn1, lit * tn2
 
 
-LOBE = Lobe("lambert", "diffuse", 0, (), brdf_scale=1.0 / 3.141592653589793,
-            summary="Lambert: d = max(L.N, 0) (the notes)")
+LOBE = Lobe(
+    "lambert",
+    "diffuse",
+    0,
+    (),
+    brdf_scale=1.0 / 3.141592653589793,
+    summary="Lambert: d = max(L.N, 0) (the notes)",
+)

@@ -45,11 +45,20 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
         light_side = 1.0 if nl >= nv else 0.0
         dr1 = ((vt1 - tn1 * nv) * m - g * tn1 * light_side) / (m * m)
         dr2 = ((vt2 - tn2 * nv) * m - g * tn2 * light_side) / (m * m)
-        return (nl * (a + b * ratio), tn1 * (a + b * ratio) + nl * b * dr1,
-                tn2 * (a + b * ratio) + nl * b * dr2, nl * (da + db * ratio))
+        return (
+            nl * (a + b * ratio),
+            tn1 * (a + b * ratio) + nl * b * dr1,
+            tn2 * (a + b * ratio) + nl * b * dr2,
+            nl * (da + db * ratio),
+        )
     return nl * a, tn1 * a, tn2 * a, nl * da
 
 
-LOBE = Lobe("oren-nayar", "diffuse", 2, (Parameter("sigma", (0.0, 1.0), "linear", 0.0),),
-            brdf_scale=1.0 / 3.141592653589793,
-            summary="Oren-Nayar (qualitative): rough diffuse with roughness sigma")
+LOBE = Lobe(
+    "oren-nayar",
+    "diffuse",
+    2,
+    (Parameter("sigma", (0.0, 1.0), "linear", 0.0),),
+    brdf_scale=1.0 / 3.141592653589793,
+    summary="Oren-Nayar (qualitative): rough diffuse with roughness sigma",
+)

@@ -36,11 +36,21 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
         n_dot_v = nx * vx + ny * vy + nz * vz
         cos_beta = 2.0 * (nx * lx + ny * ly + nz * lz) * n_dot_v - (vx * lx + vy * ly + vz * lz)
         factor = n * s / cos_beta
-        return (s, factor * (2.0 * tn1 * n_dot_v - vt1), factor * (2.0 * tn2 * n_dot_v - vt2),
-                n * s * np.log(cos_beta))
+        return (
+            s,
+            factor * (2.0 * tn1 * n_dot_v - vt1),
+            factor * (2.0 * tn2 * n_dot_v - vt2),
+            n * s * np.log(cos_beta),
+        )
     return s, 0.0, 0.0, 0.0
 
 
-LOBE = Lobe("phong", "specular", 1, (Parameter("n", (1.0, 1000.0), "log", 1.0),),
-            brdf_scale=lambda n: (n + 2.0) / (2.0 * np.pi),
-            summary="Phong: max(R.V, 0)^n (the notes)", diffuse="lambert")
+LOBE = Lobe(
+    "phong",
+    "specular",
+    1,
+    (Parameter("n", (1.0, 1000.0), "log", 1.0),),
+    brdf_scale=lambda n: (n + 2.0) / (2.0 * np.pi),
+    summary="Phong: max(R.V, 0)^n (the notes)",
+    diffuse="lambert",
+)

@@ -59,13 +59,17 @@ def transmittance(mu, log_alpha, table):
     a1 = table[i + 1, j] + w * (table[i + 1, j + 1] - table[i + 1, j])
     slope0 = table[i, j + 1] - table[i, j]
     slope1 = table[i + 1, j + 1] - table[i + 1, j]
-    return (a0 + v * (a1 - a0), (slope0 + v * (slope1 - slope0)) * (_N_MU - 1),
-            inside * (a1 - a0) / _LOG_STEP)
+    return (
+        a0 + v * (a1 - a0),
+        (slope0 + v * (slope1 - slope0)) * (_N_MU - 1),
+        inside * (a1 - a0) / _LOG_STEP,
+    )
 
 
 @njit(cache=True, inline="always")
-def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sharpness,
-                          distribution):
+def value_and_derivatives(
+    lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sharpness, distribution
+):
     """``(d, dd/de1, dd/de2, dd/dln q)``; ``distribution`` 0 GGX, 1 Beckmann."""
     nl = nx * lx + ny * ly + nz * lz
     if not nl > 0.0:
@@ -78,6 +82,12 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
     return tl * tv * nl, slope * tn1, slope * tn2, -(tl_a * tv + tl * tv_a) * nl
 
 
-LOBE = Lobe("rough-coated", "diffuse", 3, (), brdf_scale=1.0 / np.pi,
-            summary="rough plastic: (1 - R_l)(1 - R_v) max(L.N, 0), R the rough coating's "
-                    "albedo (Mitsuba roughplastic's diffuse; alpha from the specular lobe)")
+LOBE = Lobe(
+    "rough-coated",
+    "diffuse",
+    3,
+    (),
+    brdf_scale=1.0 / np.pi,
+    summary="rough plastic: (1 - R_l)(1 - R_v) max(L.N, 0), R the rough coating's "
+    "albedo (Mitsuba roughplastic's diffuse; alpha from the specular lobe)",
+)

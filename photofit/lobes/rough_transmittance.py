@@ -34,8 +34,12 @@ from numba import njit
 from . import beckmann, ggx
 from ._fresnel import MITSUBA_ETA, dielectric_fresnel
 
-__all__ = ["MU_NODES", "LOG_ALPHA_NODES", "directional_albedo", "transmittance_table",
-           ]
+__all__ = [
+    "MU_NODES",
+    "LOG_ALPHA_NODES",
+    "directional_albedo",
+    "transmittance_table",
+]
 
 #: Mitsuba's cosines: 64, uniform, the first 1e-6.
 MU_NODES = np.maximum(1e-6, np.linspace(0.0, 1.0, 64))
@@ -90,8 +94,7 @@ def directional_albedo(mu, alpha, distribution, transmitted=False, n_u=96, n_phi
     """R(mu) (or T(mu), ``transmitted``) of the coating (``distribution`` "ggx", "beckmann")."""
     x, w = np.polynomial.legendre.leggauss(n_u)
     mode = {"ggx": 3, "beckmann": 4}[distribution]
-    return _albedo(float(mu), float(alpha), mode, 0.5 * (x + 1.0), 0.5 * w, n_phi,
-                   transmitted)
+    return _albedo(float(mu), float(alpha), mode, 0.5 * (x + 1.0), 0.5 * w, n_phi, transmitted)
 
 
 def transmittance_table(distribution, n_u=96, n_phi=96):
@@ -101,8 +104,9 @@ def transmittance_table(distribution, n_u=96, n_phi=96):
     table = np.empty((len(LOG_ALPHA_NODES), len(MU_NODES)))
     for i, log_alpha in enumerate(LOG_ALPHA_NODES):
         for j, mu in enumerate(MU_NODES):
-            table[i, j] = _albedo(mu, np.exp(log_alpha), mode, 0.5 * (x + 1.0), 0.5 * w, n_phi,
-                                  True)
+            table[i, j] = _albedo(
+                mu, np.exp(log_alpha), mode, 0.5 * (x + 1.0), 0.5 * w, n_phi, True
+            )
     return table
 
 

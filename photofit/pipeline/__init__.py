@@ -48,13 +48,15 @@ def read_set_images(light_set, shape, against, pick, jobs=2, pixels=None):
     result). At most ``2 jobs`` images are decoded ahead of the caller, so a ``pick`` that
     keeps whole frames holds a few of them, not the set.
     """
+
     def one(index):
         path = light_set.image_path(index)
         stored = read_stored(path)
         if stored.shape != tuple(shape):
             height, width = stored.shape
-            raise PhotofitError(f"{path}: image is {width}x{height}, {against} "
-                                f"{shape[1]}x{shape[0]}")
+            raise PhotofitError(
+                f"{path}: image is {width}x{height}, {against} {shape[1]}x{shape[0]}"
+            )
         return pick(path, stored.values(pixels), stored.bit_depth)
 
     count = len(light_set.filenames)

@@ -34,8 +34,16 @@ from ..mesh import load_mesh
 __all__ = ["capture_scene", "clipped_beside", "fit_capture", "fit_detected_sphere"]
 
 
-def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_colour=None,
-                        ambient_colour=None, robust=True, profile=None):
+def fit_detected_sphere(
+    path,
+    model="auto",
+    tone_curve=None,
+    mask=None,
+    light_colour=None,
+    ambient_colour=None,
+    robust=True,
+    profile=None,
+):
     """Fit an image without a sidecar: the sphere is found in it, the camera is orthographic.
 
     The sphere is the circle fitted to its limb in the image (:func:`photofit.detect.
@@ -51,8 +59,9 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
     image, bit_depth = read_image(path)
     height, width = image.shape[:2]
     if mask is not None and np.asarray(mask).shape != (height, width):
-        raise PhotofitError(f"mask: shape {np.asarray(mask).shape} differs from the image's "
-                            f"{(height, width)}")
+        raise PhotofitError(
+            f"mask: shape {np.asarray(mask).shape} differs from the image's {(height, width)}"
+        )
     silhouette = None if mask is None else np.asarray(mask, bool)
     try:
         if silhouette is not None:
@@ -66,21 +75,47 @@ def fit_detected_sphere(path, model="auto", tone_curve=None, mask=None, light_co
     centre, radius = sphere_from_circle(camera, circle)
     geometry = {"kind": "sphere", "centre_camera": centre, "radius": radius}
     if profile is not None:
-        result = _fit_profiled(image, path, camera, geometry, profile, tone_curve,
-                               mask=silhouette, model=model, light_colour=light_colour,
-                               ambient_colour=ambient_colour, robust=robust)
+        result = _fit_profiled(
+            image,
+            path,
+            camera,
+            geometry,
+            profile,
+            tone_curve,
+            mask=silhouette,
+            model=model,
+            light_colour=light_colour,
+            ambient_colour=ambient_colour,
+            robust=robust,
+        )
     else:  # the one rule of photofit lights too: named, else estimated from the sphere
         choice = decide_tone_curve("linear" if bit_depth == 32 else tone_curve)
         curve, gamma, estimate = sphere_tone(choice, image, camera, centre, radius, silhouette)
-        result = fit(image, camera, geometry, mask=silhouette, model=model, tone_curve=curve,
-                     gamma=gamma, clip=ClipPolicy.for_bit_depth(bit_depth),
-                     light_colour=light_colour, ambient_colour=ambient_colour, robust=robust,
-                     tone_curve_known=tone_curve not in (None, "auto") or bit_depth == 32)
+        result = fit(
+            image,
+            camera,
+            geometry,
+            mask=silhouette,
+            model=model,
+            tone_curve=curve,
+            gamma=gamma,
+            clip=ClipPolicy.for_bit_depth(bit_depth),
+            light_colour=light_colour,
+            ambient_colour=ambient_colour,
+            robust=robust,
+            tone_curve_known=tone_curve not in (None, "auto") or bit_depth == 32,
+        )
         _state_tone(result, choice, estimate)
-    result.data["capture"] = {"image": os.path.basename(path), "sidecar": None,
-                              "detected_sphere_px": {"u": circle.u, "v": circle.v,
-                                                     "radius": circle.radius,
-                                                     "rim_fraction": circle.rim_fraction}}
+    result.data["capture"] = {
+        "image": os.path.basename(path),
+        "sidecar": None,
+        "detected_sphere_px": {
+            "u": circle.u,
+            "v": circle.v,
+            "radius": circle.radius,
+            "rim_fraction": circle.rim_fraction,
+        },
+    }
     return result
 
 
@@ -94,8 +129,15 @@ def _fit_profiled(image, where, camera, geometry, profile, tone_curve, **options
         options["light_colour"] = profile.light_intensity()
     if options["ambient_colour"] is None:
         options["ambient_colour"] = profile.ambient_intensity()
-    return fit(linear, camera, geometry, tone_curve="linear", clipped=clipped,
-               clip=DEFAULT_CLIP.known_mask(), **options)
+    return fit(
+        linear,
+        camera,
+        geometry,
+        tone_curve="linear",
+        clipped=clipped,
+        clip=DEFAULT_CLIP.known_mask(),
+        **options,
+    )
 
 
 def capture_scene(path):
@@ -144,25 +186,41 @@ def _state_tone(result, choice, estimate):
         return
     assumed = result.data["assumed"]
     assumed["tone_curve_rule"] = (
-        choice.source if not choice.estimated else
-        "sRGB assumed (the sphere's shading could not fix a curve)" if estimate is None else
-        "sRGB: it explains the sphere's shading" if estimate["curve"] == "srgb" else
-        "gamma estimated from the sphere's shading")
+        choice.source
+        if not choice.estimated
+        else "sRGB assumed (the sphere's shading could not fix a curve)"
+        if estimate is None
+        else "sRGB: it explains the sphere's shading"
+        if estimate["curve"] == "srgb"
+        else "gamma estimated from the sphere's shading"
+    )
     if estimate is not None and estimate["curve"] == "gamma":
         assumed["gamma"], assumed["gamma_ci95"] = estimate["gamma"], estimate["gamma_ci95"]
     if estimate is not None:
         low, high = estimate["gamma_ci95"]
-        found = (f"gamma {estimate['gamma']:.3f} (95%: {low:.3f} to {high:.3f})"
-                 if estimate["curve"] == "gamma" else
-                 f"sRGB (the power law left after it: {estimate['gamma']:.4f}, 1 expected)")
+        found = (
+            f"gamma {estimate['gamma']:.3f} (95%: {low:.3f} to {high:.3f})"
+            if estimate["curve"] == "gamma"
+            else f"sRGB (the power law left after it: {estimate['gamma']:.4f}, 1 expected)"
+        )
         for warning in result.data["warnings"]:
             if warning["code"] == "tone_curve_assumed":
-                warning["message"] = (f"the tone curve was not known: {found}, decided from "
-                                      "the sphere's shading; every value depends on it")
+                warning["message"] = (
+                    f"the tone curve was not known: {found}, decided from "
+                    "the sphere's shading; every value depends on it"
+                )
 
 
-def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=None,
-                ambient_colour=None, robust=True, profile=None):
+def fit_capture(
+    path,
+    model="auto",
+    tone_curve=None,
+    mask=None,
+    light_colour=None,
+    ambient_colour=None,
+    robust=True,
+    profile=None,
+):
     """Fit a capture on disk (image + sidecar).
 
     ``tone_curve`` defaults to the sidecar's ``image.encoding``; where it names none (or with
@@ -175,42 +233,74 @@ def fit_capture(path, model="auto", tone_curve=None, mask=None, light_colour=Non
     image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path = capture_scene(path)
     image_block = sidecar.get("image", {})
     if profile is not None:
-        result = _fit_profiled(image, image_path, camera, geometry, profile, tone_curve,
-                               mask=mask, model=model, light_colour=light_colour,
-                               ambient_colour=ambient_colour, robust=robust)
+        result = _fit_profiled(
+            image,
+            image_path,
+            camera,
+            geometry,
+            profile,
+            tone_curve,
+            mask=mask,
+            model=model,
+            light_colour=light_colour,
+            ambient_colour=ambient_colour,
+            robust=robust,
+        )
         if result:
             result.data["assumed"]["calibration"] = {
                 "saturation_level": profile.saturation_level,
                 "tone_curve": profile.tone.get("curve"),
-                "stages": [name for name in ("vignetting", "colour", "light")
-                           if getattr(profile, name) is not None]}
+                "stages": [
+                    name
+                    for name in ("vignetting", "colour", "light")
+                    if getattr(profile, name) is not None
+                ],
+            }
             result.data["assumed"]["saturation"] = profile.saturation_level
     else:
         clipped = clipped_beside(sidecar, sidecar_path)
         curve = tone_curve or image_block.get("encoding", "linear")
         gamma, choice, estimate = float(image_block.get("gamma", 2.2)), None, None
-        if geometry.get("kind") == "sphere" and bit_depth != 32 and (
-                tone_curve == "auto" or (tone_curve is None and "encoding" not in image_block)):
+        if (
+            geometry.get("kind") == "sphere"
+            and bit_depth != 32
+            and (tone_curve == "auto" or (tone_curve is None and "encoding" not in image_block))
+        ):
             choice = decide_tone_curve("auto")
-            curve, gamma, estimate = sphere_tone(choice, image, camera,
-                                                 geometry["centre_camera"], geometry["radius"],
-                                                 mask)
+            curve, gamma, estimate = sphere_tone(
+                choice, image, camera, geometry["centre_camera"], geometry["radius"], mask
+            )
         elif tone_curve == "auto":
-            raise PhotofitError("tone_curve: 'auto' estimates the gamma from a sphere; this "
-                                "capture's geometry is not one (name the curve instead)")
+            raise PhotofitError(
+                "tone_curve: 'auto' estimates the gamma from a sphere; this "
+                "capture's geometry is not one (name the curve instead)"
+            )
         if curve not in ("srgb", "gamma", "linear"):
-            raise PhotofitError(f"{sidecar_path}: image.encoding {curve!r} cannot be undone "
-                                "without a calibration (profile=...); name the curve: srgb, "
-                                "gamma or linear (tone_curve=...)")
+            raise PhotofitError(
+                f"{sidecar_path}: image.encoding {curve!r} cannot be undone "
+                "without a calibration (profile=...); name the curve: srgb, "
+                "gamma or linear (tone_curve=...)"
+            )
         clip = ClipPolicy.for_bit_depth(bit_depth)
-        result = fit(image, camera, geometry, mask=mask, model=model, tone_curve=curve,
-                     gamma=gamma, light_colour=light_colour, ambient_colour=ambient_colour,
-                     robust=robust, clipped=clipped,
-                     clip=clip if clipped is None else clip.known_mask(),
-                     tone_curve_known=tone_curve not in (None, "auto") or
-                     "encoding" in image_block)
+        result = fit(
+            image,
+            camera,
+            geometry,
+            mask=mask,
+            model=model,
+            tone_curve=curve,
+            gamma=gamma,
+            light_colour=light_colour,
+            ambient_colour=ambient_colour,
+            robust=robust,
+            clipped=clipped,
+            clip=clip if clipped is None else clip.known_mask(),
+            tone_curve_known=tone_curve not in (None, "auto") or "encoding" in image_block,
+        )
         if choice is not None:
             _state_tone(result, choice, estimate)
-    result.data["capture"] = {"image": os.path.basename(image_path),
-                              "sidecar": os.path.basename(sidecar_path)}
+    result.data["capture"] = {
+        "image": os.path.basename(image_path),
+        "sidecar": os.path.basename(sidecar_path),
+    }
     return result

@@ -26,12 +26,34 @@ from ..stereo.material import material_with_jackknife
 from .lightset_output import lights_json, set_sidecar, sphere_mask
 from .set_samples import SATURATION, SetSamples, read_set_samples, set_geometry, sidecar_image
 
-__all__ = ["set_geometry", "read_set_samples", "SetSamples", "calibrate_light_set",
-           "fit_light_set", "lights_json", "set_sidecar", "sphere_mask", "SATURATION"]
+__all__ = [
+    "set_geometry",
+    "read_set_samples",
+    "SetSamples",
+    "calibrate_light_set",
+    "fit_light_set",
+    "lights_json",
+    "set_sidecar",
+    "sphere_mask",
+    "SATURATION",
+]
 
-def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mask_path=None,
-                        detect=False, list_path=None, jobs=None, progress=None,
-                        max_pixels=20000, gamma=None, compare=False, profile=None):
+
+def calibrate_light_set(
+    folder,
+    chrome=False,
+    tone_curve=None,
+    model="auto",
+    mask_path=None,
+    detect=False,
+    list_path=None,
+    jobs=None,
+    progress=None,
+    max_pixels=20000,
+    gamma=None,
+    compare=False,
+    profile=None,
+):
     """Estimate every image's light of a set, jointly (or from each highlight, ``chrome``).
 
     Returns
@@ -43,63 +65,99 @@ def calibrate_light_set(folder, chrome=False, tone_curve=None, model="auto", mas
         ``fit`` (the engine's result, matte/glossy), ``geometry``, and when the folder lists
         its own lights ``angle_errors_deg`` (K,).
     """
-    light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
-                               require_lights=False)
+    light_set = read_light_set(
+        folder, list_path=list_path, mask_path=mask_path, require_lights=False
+    )
     if len(light_set.filenames) < 2:
-        raise PhotofitError(f"{folder}: a set of {len(light_set.filenames)} image; calibrating "
-                            "lights jointly needs at least 2")
+        raise PhotofitError(
+            f"{folder}: a set of {len(light_set.filenames)} image; calibrating "
+            "lights jointly needs at least 2"
+        )
     if compare and (chrome or light_set.directions is None):
-        raise PhotofitError(f"compare: needs the set's own lights "
-                            f"({folder} has no light_directions.txt)" if not chrome else
-                            "compare: a chrome sphere has no single-image fit to compare with")
+        raise PhotofitError(
+            f"compare: needs the set's own lights ({folder} has no light_directions.txt)"
+            if not chrome
+            else "compare: a chrome sphere has no single-image fit to compare with"
+        )
     geometry = set_geometry(light_set, detect=detect, jobs=jobs)
     choice = _choice(tone_curve, geometry, gamma, profile)
-    samples = read_set_samples(light_set, geometry, None if chrome else max_pixels, jobs,
-                               progress, profile)
+    samples = read_set_samples(
+        light_set, geometry, None if chrome else max_pixels, jobs, progress, profile
+    )
     if not chrome:
-        choice = set_tone(choice, samples.values, ~samples.clipped, samples.surface.normals,
-                          samples.surface.view, jobs)
-    result = {"filenames": list(light_set.filenames), "geometry": geometry,
-              "light_set": light_set,
-              "bit_depth": samples.bit_depth, "pixels": int(samples.values.shape[1])}
+        choice = set_tone(
+            choice,
+            samples.values,
+            ~samples.clipped,
+            samples.surface.normals,
+            samples.surface.view,
+            jobs,
+        )
+    result = {
+        "filenames": list(light_set.filenames),
+        "geometry": geometry,
+        "light_set": light_set,
+        "bit_depth": samples.bit_depth,
+        "pixels": int(samples.values.shape[1]),
+    }
     if chrome:
         if choice.estimated:  # the highlight's centre does not depend on a monotone curve
-
-            choice = ToneChoice("linear", None, "assumed (a mirror's highlight gives no curve; "
-                                "the directions do not depend on it, the intensities do)")
+            choice = ToneChoice(
+                "linear",
+                None,
+                "assumed (a mirror's highlight gives no curve; "
+                "the directions do not depend on it, the intensities do)",
+            )
         linear = apply_tone_curve(samples.values, choice)
         directions, intensities, measured = [], [], []
         for k in range(len(light_set.filenames)):
             try:
-                direction, intensity, _ = chrome_blob(linear[k], samples.surface.normals,
-                                                      samples.surface.view, samples.clipped[k])
+                direction, intensity, _ = chrome_blob(
+                    linear[k], samples.surface.normals, samples.surface.view, samples.clipped[k]
+                )
             except PhotofitError as exc:
                 raise PhotofitError(f"{light_set.image_path(k)}: {exc}") from None
             directions.append(direction)
             measured.append(intensity is not None)
             intensities.append(intensity if intensity is not None else np.full(3, np.nan))
         intensities = np.array(intensities)
-        result.update(directions=np.array(directions), intensity_measured=np.array(measured),
-                      angle_std_deg=None, fit=None, tone={"choice": choice})
+        result.update(
+            directions=np.array(directions),
+            intensity_measured=np.array(measured),
+            angle_std_deg=None,
+            fit=None,
+            tone={"choice": choice},
+        )
     else:
         linear = apply_tone_curve(samples.values, choice)
-        fit = fit_set(linear, ~samples.clipped, samples.surface.normals, samples.surface.view,
-                      model=model, fit_gamma=choice.estimated, jobs=jobs,
-                      sphere=_sphere_model(geometry, samples))
+        fit = fit_set(
+            linear,
+            ~samples.clipped,
+            samples.surface.normals,
+            samples.surface.view,
+            model=model,
+            fit_gamma=choice.estimated,
+            jobs=jobs,
+            sphere=_sphere_model(geometry, samples),
+        )
         result["geometry"] = _refined(geometry, fit)
         intensities = np.asarray(fit["intensities"], float)
-        result.update(directions=fit["lights"], angle_std_deg=fit["angle_std_deg"], fit=fit,
-                      intensity_measured=np.ones(len(intensities), bool),
-                      tone={"choice": choice, **_gamma_block(fit, choice)})
+        result.update(
+            directions=fit["lights"],
+            angle_std_deg=fit["angle_std_deg"],
+            fit=fit,
+            intensity_measured=np.ones(len(intensities), bool),
+            tone={"choice": choice, **_gamma_block(fit, choice)},
+        )
     top = np.nanmax(intensities) if np.any(np.isfinite(intensities)) else 1.0
     result["intensities"] = intensities / top
     if light_set.directions is not None:
-        result["angle_errors_deg"] = angle_errors_deg(result["directions"],
-                                                      light_set.directions)
+        result["angle_errors_deg"] = angle_errors_deg(result["directions"], light_set.directions)
         result["listed_directions"] = light_set.directions
         if compare and not chrome:
             result["alone_errors_deg"] = angle_errors_deg(
-                _each_alone(samples, choice, result["fit"]), light_set.directions)
+                _each_alone(samples, choice, result["fit"]), light_set.directions
+            )
     return result
 
 
@@ -107,8 +165,7 @@ def _sphere_model(geometry, samples):
     """The sphere to refine in the joint fit: one found in the images, not a sidecar's."""
     if geometry.source == "photofit.json":
         return None
-    return SphereModel(geometry.camera, geometry.centre, geometry.radius,
-                       samples.surface.pixels)
+    return SphereModel(geometry.camera, geometry.centre, geometry.radius, samples.surface.pixels)
 
 
 def _refined(geometry, fit):
@@ -118,16 +175,21 @@ def _refined(geometry, fit):
         if fit.get("sphere_refused_px") is None:
             return geometry
         du, dv, dr = fit["sphere_refused_px"]
-        return dataclasses.replace(geometry, source=f"{geometry.source}; kept as found: the set's "
-                                   f"shading would move it ({du:+.2f}, {dv:+.2f}, {dr:+.2f} px), "
-                                   "more than the limb allows (the model misses the shading)")
+        return dataclasses.replace(
+            geometry,
+            source=f"{geometry.source}; kept as found: the set's "
+            f"shading would move it ({du:+.2f}, {dv:+.2f}, {dr:+.2f} px), "
+            "more than the limb allows (the model misses the shading)",
+        )
     u, v, radius = sphere["circle_px"]
     du, dv, dr = sphere["offset_px"]
     return dataclasses.replace(
-        geometry, centre=np.asarray(sphere["centre_camera"], float),
+        geometry,
+        centre=np.asarray(sphere["centre_camera"], float),
         radius=float(sphere["radius"]),
         source=f"{geometry.source}; refined on the set's shading: centre ({u:.2f}, {v:.2f}) px, "
-               f"radius {radius:.2f} px (moved {du:+.3f}, {dv:+.3f}, {dr:+.3f} px)")
+        f"radius {radius:.2f} px (moved {du:+.3f}, {dv:+.3f}, {dr:+.3f} px)",
+    )
 
 
 def _each_alone(samples, choice, fit):
@@ -137,15 +199,26 @@ def _each_alone(samples, choice, fit):
         values = np.power(np.clip(values, 0, None), fit["gamma"])
     directions = []
     for k in range(len(values)):
-        alone = fit_surface(values[k], samples.surface.normals, samples.surface.view,
-                            ~samples.clipped[k])
+        alone = fit_surface(
+            values[k], samples.surface.normals, samples.surface.view, ~samples.clipped[k]
+        )
         directions.append(alone.data["light"]["direction"] if alone else [np.nan] * 3)
     return np.array(directions)
 
 
-def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_path=None,
-                  jobs=None, progress=None, max_pixels=20000, gamma=None, profile=None,
-                  normals=None):
+def fit_light_set(
+    folder,
+    tone_curve=None,
+    model="auto",
+    mask_path=None,
+    list_path=None,
+    jobs=None,
+    progress=None,
+    max_pixels=20000,
+    gamma=None,
+    profile=None,
+    normals=None,
+):
     """:func:`photofit.fit.joint.fit_known_lights` on a light-set folder with its listed lights.
 
     The tone curve follows :func:`photofit.fit.tone_choice.decide_tone_curve` (the sidecar's,
@@ -154,12 +227,15 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     found by its mask or limb (not a sidecar's) is refined with the material, as ``photofit
     lights`` does, and ``assumed.sphere`` says so. Returns the ``photofit.fit`` JSON data.
     """
-    light_set = read_light_set(folder, list_path=list_path, mask_path=mask_path,
-                               require_lights=False)
+    light_set = read_light_set(
+        folder, list_path=list_path, mask_path=mask_path, require_lights=False
+    )
     if light_set.directions is None:
-        raise PhotofitError(f"{os.path.join(os.fspath(folder), 'light_directions.txt')}: no "
-                            "such file (a joint fit with known lights needs them; photofit "
-                            "lights estimates them)")
+        raise PhotofitError(
+            f"{os.path.join(os.fspath(folder), 'light_directions.txt')}: no "
+            "such file (a joint fit with known lights needs them; photofit "
+            "lights estimates them)"
+        )
     surface = None
     if normals is None:
         geometry = set_geometry(light_set, jobs=jobs)
@@ -169,14 +245,16 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
 
         geometry, surface = map_geometry(light_set, normals)
     choice = _choice(tone_curve, geometry, gamma, profile)
-    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile,
-                               surface)
+    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile, surface)
     used = ~samples.clipped
     if used.sum() < 50:
-        raise PhotofitError(f"{folder}: fewer than 50 {'sphere' if normals is None else 'object'}"
-                            " pixels are unsaturated")
-    choice = set_tone(choice, samples.values, used, samples.surface.normals,
-                      samples.surface.view, jobs)
+        raise PhotofitError(
+            f"{folder}: fewer than 50 {'sphere' if normals is None else 'object'}"
+            " pixels are unsaturated"
+        )
+    choice = set_tone(
+        choice, samples.values, used, samples.surface.normals, samples.surface.view, jobs
+    )
     linear = apply_tone_curve(samples.values, choice)
     estimator = fit_known_lights
     if normals is not None:  # a map may be estimated: the jackknife counts its errors
@@ -184,28 +262,49 @@ def fit_light_set(folder, tone_curve=None, model="auto", mask_path=None, list_pa
     extra = {}
     if normals is None:  # a sphere found by its mask or limb is refined with the material
         extra["sphere"] = _sphere_model(geometry, samples)
-    joint = estimator(linear, samples.surface.normals, samples.surface.view,
-                      light_set.directions, light_set.intensities, model, used,
-                      fit_gamma=choice.estimated, jobs=jobs, **extra)
+    joint = estimator(
+        linear,
+        samples.surface.normals,
+        samples.surface.view,
+        light_set.directions,
+        light_set.intensities,
+        model,
+        used,
+        fit_gamma=choice.estimated,
+        jobs=jobs,
+        **extra,
+    )
     if extra.get("sphere") is not None:
-        geometry = _refined(geometry, {"sphere": joint.pop("sphere"),
-                                       "sphere_refused_px": joint.pop("sphere_refused_px")})
+        geometry = _refined(
+            geometry,
+            {"sphere": joint.pop("sphere"), "sphere_refused_px": joint.pop("sphere_refused_px")},
+        )
     tone = {"curve": "gamma" if choice.estimated else choice.curve, "source": choice.source}
     if choice.estimated:
         tone.update(gamma=joint["gamma"]["value"], gamma_ci95=joint["gamma"]["ci95"])
     elif choice.gamma:
         tone["gamma"] = choice.gamma
-    return {"schema": "photofit.fit", "schema_version": 1, "success": True,
-            "message": f"joint fit over {joint['images']} images with known lights",
-            **joint, "light": None,
-            "metrics": {"pixels_used": int(used.sum()), "residual_rmse": joint["residual_rmse"],
-                        "fit_time_s": joint["fit_time_s"], "images": joint["images"]},
-            "assumed": {"tone_curve": tone,
-                        ("sphere" if normals is None else "normals"): geometry.source,
-                        "lights": "the folder's light_directions.txt and "
-                                  "light_intensities.txt (fixed)",
-                        "clipped_pixels_left_out": int(samples.clipped.sum())},
-            "tone_curve": tone}
+    return {
+        "schema": "photofit.fit",
+        "schema_version": 1,
+        "success": True,
+        "message": f"joint fit over {joint['images']} images with known lights",
+        **joint,
+        "light": None,
+        "metrics": {
+            "pixels_used": int(used.sum()),
+            "residual_rmse": joint["residual_rmse"],
+            "fit_time_s": joint["fit_time_s"],
+            "images": joint["images"],
+        },
+        "assumed": {
+            "tone_curve": tone,
+            ("sphere" if normals is None else "normals"): geometry.source,
+            "lights": "the folder's light_directions.txt and light_intensities.txt (fixed)",
+            "clipped_pixels_left_out": int(samples.clipped.sum()),
+        },
+        "tone_curve": tone,
+    }
 
 
 def _choice(tone_curve, geometry, gamma, profile):
@@ -221,5 +320,8 @@ def _gamma_block(fit, choice):
     if not choice.estimated:
         return {}
     half = 1.959964 * fit["gamma_std"]
-    return {"gamma": fit["gamma"], "gamma_std": fit["gamma_std"],
-            "gamma_ci95": [fit["gamma"] - half, fit["gamma"] + half]}
+    return {
+        "gamma": fit["gamma"],
+        "gamma_std": fit["gamma_std"],
+        "gamma_ci95": [fit["gamma"] - half, fit["gamma"] + half],
+    }

@@ -56,14 +56,20 @@ def map_geometry(light_set, normals_path):
     if light_set.mask_path:
         mask = read_mask(light_set.mask_path)
         if mask.shape != camera.shape:
-            raise PhotofitError(f"{light_set.mask_path}: mask is {mask.shape[1]}x"
-                                f"{mask.shape[0]}, the images {camera.width}x{camera.height}")
+            raise PhotofitError(
+                f"{light_set.mask_path}: mask is {mask.shape[1]}x"
+                f"{mask.shape[0]}, the images {camera.width}x{camera.height}"
+            )
         valid = valid & mask
     if not valid.any():
-        raise PhotofitError(f"{normals_path}: no pixel of the map is inside "
-                            f"{light_set.mask_path}")
+        raise PhotofitError(f"{normals_path}: no pixel of the map is inside {light_set.mask_path}")
     surface = normal_map_surface(np.where(valid[..., None], normals, 0.0), camera, valid)
     image = sidecar.get("image")
-    return SetGeometry(camera, None, None, f"normal map {os.path.basename(normals_path)} "
-                       "(the intervals by a jackknife over pixels)", mask,
-                       {"image": image} if isinstance(image, dict) else None), surface
+    return SetGeometry(
+        camera,
+        None,
+        None,
+        f"normal map {os.path.basename(normals_path)} (the intervals by a jackknife over pixels)",
+        mask,
+        {"image": image} if isinstance(image, dict) else None,
+    ), surface

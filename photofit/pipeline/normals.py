@@ -30,8 +30,16 @@ from ..stereo.integrate import depth_mesh, integrate_normals
 from ..stereo.material import material_with_jackknife
 from . import read_set_images
 
-__all__ = ["METHODS", "normals_from_folder", "write_outputs", "output_names", "angular_errors",
-           "integrate_map", "report_page", "MATERIAL_PIXELS"]
+__all__ = [
+    "METHODS",
+    "normals_from_folder",
+    "write_outputs",
+    "output_names",
+    "angular_errors",
+    "integrate_map",
+    "report_page",
+    "MATERIAL_PIXELS",
+]
 
 STEREO_SCHEMA_VERSION = 1
 
@@ -43,11 +51,13 @@ def _lights(light_set, lights):
     folder = lights if os.path.isdir(lights) else os.path.dirname(os.path.abspath(lights))
     other = read_light_set(folder)
     if len(other.filenames) != len(light_set.filenames):
-        raise PhotofitError(f"{lights}: lists {len(other.filenames)} lights for "
-                            f"{len(light_set.filenames)} images")
+        raise PhotofitError(
+            f"{lights}: lists {len(other.filenames)} lights for {len(light_set.filenames)} images"
+        )
     if tuple(other.filenames) != tuple(light_set.filenames):
-        raise PhotofitError(f"{lights}: its filenames.txt names other images than "
-                            f"{light_set.folder}'s")
+        raise PhotofitError(
+            f"{lights}: its filenames.txt names other images than {light_set.folder}'s"
+        )
     return other.directions, other.intensities
 
 
@@ -60,8 +70,10 @@ def _camera(light_set, shape):
     if "camera" in data:
         camera = camera_from_dict(data["camera"], where=f"{sidecar}: camera")
         if camera.shape != shape:
-            raise PhotofitError(f"{sidecar}: camera is {camera.width}x{camera.height} but "
-                                f"the mask is {shape[1]}x{shape[0]}")
+            raise PhotofitError(
+                f"{sidecar}: camera is {camera.width}x{camera.height} but "
+                f"the mask is {shape[1]}x{shape[0]}"
+            )
         return camera, image
     return OrthographicCamera(shape[1], shape[0], 1.0, 1.0), image  # one unit per pixel
 
@@ -69,12 +81,17 @@ def _camera(light_set, shape):
 def _tone_choice(tone_curve, gamma, sidecar_image):
     """The curve to undo: the one asked for, else the sidecar's, else linear (DiLiGenT)."""
     if tone_curve == "auto":
-        raise PhotofitError("tone_curve: 'auto' estimates a gamma from a sphere (photofit "
-                            "lights); give srgb, gamma or linear")
+        raise PhotofitError(
+            "tone_curve: 'auto' estimates a gamma from a sphere (photofit "
+            "lights); give srgb, gamma or linear"
+        )
     choice = decide_tone_curve(tone_curve, sidecar_image, gamma)
     if choice.estimated:
-        return ToneChoice("linear", None, "assumed (no photofit.json image.encoding: linear "
-                                          "as DiLiGenT's 16-bit PNGs)")
+        return ToneChoice(
+            "linear",
+            None,
+            "assumed (no photofit.json image.encoding: linear as DiLiGenT's 16-bit PNGs)",
+        )
     return choice
 
 
@@ -90,18 +107,27 @@ def _read_stack(light_set, mask, choice, saturation):
         seen = ~np.any(stored >= saturation, axis=1) if bit_depth != 32 else True
         return apply_tone_curve(stored, choice), seen
 
-    images = read_set_images(light_set, mask.shape, "the mask", pick,
-                             min(4, os.cpu_count() or 1))
-    for k, (value, seen) in enumerate(tqdm(images, total=count, desc="images", unit="image",
-                                           disable=None, leave=False)):
+    images = read_set_images(light_set, mask.shape, "the mask", pick, min(4, os.cpu_count() or 1))
+    for k, (value, seen) in enumerate(
+        tqdm(images, total=count, desc="images", unit="image", disable=None, leave=False)
+    ):
         values[k] = value
         observed[:, k] = seen
     return pixels, values, observed
 
 
-def normals_from_folder(folder, lights=None, method="refined", ambient="auto", lobe="phong",
-                        tone_curve=None, saturation=0.99, integrate="poisson",
-                        material=False, gamma=None):
+def normals_from_folder(
+    folder,
+    lights=None,
+    method="refined",
+    ambient="auto",
+    lobe="phong",
+    tone_curve=None,
+    saturation=0.99,
+    integrate="poisson",
+    material=False,
+    gamma=None,
+):
     """Per-pixel normals, albedo and depth of the object of a DiLiGenT-layout folder.
 
     Parameters
@@ -139,8 +165,9 @@ def normals_from_folder(folder, lights=None, method="refined", ambient="auto", l
     """
     check_choice("method", method, METHODS)
     if material and method != "refined":
-        raise PhotofitError("material: needs method 'refined' (the others leave the "
-                            "highlights out)")
+        raise PhotofitError(
+            "material: needs method 'refined' (the others leave the highlights out)"
+        )
     start = time.perf_counter()
     light_set = read_light_set(folder, require_lights=lights is None)
     if light_set.mask_path is None:
@@ -153,8 +180,9 @@ def normals_from_folder(folder, lights=None, method="refined", ambient="auto", l
     read_s = time.perf_counter() - start
     _, rays = camera.pixel_rays()
     view = -rays.reshape(-1, 3)[pixels]
-    result = estimate_normals(values, directions, intensities, view, method, ambient, lobe,
-                              observed, progress=True)
+    result = estimate_normals(
+        values, directions, intensities, view, method, ambient, lobe, observed, progress=True
+    )
     solve_s = time.perf_counter() - start - read_s
     shape = mask.shape
     estimate = result["estimate"]
@@ -167,25 +195,43 @@ def normals_from_folder(folder, lights=None, method="refined", ambient="auto", l
     albedo.reshape(-1, 3)[pixels] = result["albedo_rgb"]
     std = np.full(shape, np.nan)
     std.ravel()[pixels] = result["estimate"].std_deg
-    summary = {"schema": "photofit.stereo", "schema_version": STEREO_SCHEMA_VERSION,
-               "folder": os.fspath(folder), "method": method, "images": len(directions),
-               "pixels": int(len(pixels)), "lights": "own" if lights is None else lights,
-               "tone_curve": {"curve": choice.curve, "source": choice.source,
-                              **({"gamma": choice.gamma} if choice.gamma else {})},
-               **result["summary"]}
+    summary = {
+        "schema": "photofit.stereo",
+        "schema_version": STEREO_SCHEMA_VERSION,
+        "folder": os.fspath(folder),
+        "method": method,
+        "images": len(directions),
+        "pixels": int(len(pixels)),
+        "lights": "own" if lights is None else lights,
+        "tone_curve": {
+            "curve": choice.curve,
+            "source": choice.source,
+            **({"gamma": choice.gamma} if choice.gamma else {}),
+        },
+        **result["summary"],
+    }
     fitted = None
     if material:
-        fitted = _material(values[:, measured], _subset(estimate, measured), view[measured],
-                           observed[measured], directions, intensities)
+        fitted = _material(
+            values[:, measured],
+            _subset(estimate, measured),
+            view[measured],
+            observed[measured],
+            directions,
+            intensities,
+        )
         data = fitted.data
-        summary["material_fit"] = {key: data[key]["value"] if isinstance(data[key], dict)
-                                   else data[key] for key in ("model", "diffuse_rgb",
-                                                              "specular_rgb", "shininess")}
+        summary["material_fit"] = {
+            key: data[key]["value"] if isinstance(data[key], dict) else data[key]
+            for key in ("model", "diffuse_rgb", "specular_rgb", "shininess")
+        }
     depth = None
     if integrate is not None:
         depth = integrate_map(normals, mask, camera, integrate)
-        summary["depth"] = {"integrator": integrate,
-                            "range": float(np.nanmax(depth) - np.nanmin(depth))}
+        summary["depth"] = {
+            "integrator": integrate,
+            "range": float(np.nanmax(depth) - np.nanmin(depth)),
+        }
     truth = _ground_truth(light_set.folder, mask)
     error_map = None
     if truth is not None:
@@ -194,17 +240,29 @@ def normals_from_folder(folder, lights=None, method="refined", ambient="auto", l
         errors = angular_errors(estimate.normals[both], gt.reshape(-1, 3)[pixels][both])
         error_map = np.full(shape, np.nan)
         error_map.ravel()[pixels[both]] = errors
-        summary["angular_error_deg"] = {"against": name, "pixels": int(both.sum()),
-                                        "mean": float(np.mean(errors)),
-                                        "median": float(np.median(errors)),
-                                        "p90": float(np.percentile(errors, 90))}
-    summary["time_s"] = {"read": read_s, "solve": solve_s,
-                         "total": time.perf_counter() - start}
-    return {"summary": summary, "normals": normals, "mask": mask, "albedo": albedo,
-            "std_deg": std, "depth": depth, "camera": camera, "error_deg": error_map,
-            "directions": np.asarray(directions), "intensities": np.asarray(intensities),
-            "images": [light_set.image_path(k) for k in range(len(directions))],
-            "tone_curve": choice, "material": fitted}
+        summary["angular_error_deg"] = {
+            "against": name,
+            "pixels": int(both.sum()),
+            "mean": float(np.mean(errors)),
+            "median": float(np.median(errors)),
+            "p90": float(np.percentile(errors, 90)),
+        }
+    summary["time_s"] = {"read": read_s, "solve": solve_s, "total": time.perf_counter() - start}
+    return {
+        "summary": summary,
+        "normals": normals,
+        "mask": mask,
+        "albedo": albedo,
+        "std_deg": std,
+        "depth": depth,
+        "camera": camera,
+        "error_deg": error_map,
+        "directions": np.asarray(directions),
+        "intensities": np.asarray(intensities),
+        "images": [light_set.image_path(k) for k in range(len(directions))],
+        "tone_curve": choice,
+        "material": fitted,
+    }
 
 
 #: Most pixels the material fit on the estimated normals uses (an even subsample).
@@ -216,17 +274,31 @@ def _material(values, estimate, view, observed, directions, intensities):
     (its :meth:`~photofit.fit.result.FitResult.to_dict` is ``material.json``)."""
     every = max(1, values.shape[1] // MATERIAL_PIXELS)
     used = ((estimate.weights[::every] > 0.1) & observed[::every]).T
-    fitted = material_with_jackknife(values[:, ::every], estimate.normals[::every],
-                                     view[::every], directions, intensities, "auto", used)
-    message = (f"joint fit over {fitted['images']} images on the normals estimated by "
-               "photometric stereo")
-    return FitResult(True, message, {
-        **fitted,
-        "assumed": {"normals": "estimated by photometric stereo (refined); their errors "
-                               "counted in the intervals by a jackknife over pixels",
-                    "pixels": f"every {every} of the object's",
-                    "observations": "those the refinement kept (cast shadows and outliers "
-                                    "left out)"}})
+    fitted = material_with_jackknife(
+        values[:, ::every],
+        estimate.normals[::every],
+        view[::every],
+        directions,
+        intensities,
+        "auto",
+        used,
+    )
+    message = (
+        f"joint fit over {fitted['images']} images on the normals estimated by photometric stereo"
+    )
+    return FitResult(
+        True,
+        message,
+        {
+            **fitted,
+            "assumed": {
+                "normals": "estimated by photometric stereo (refined); their errors "
+                "counted in the intervals by a jackknife over pixels",
+                "pixels": f"every {every} of the object's",
+                "observations": "those the refinement kept (cast shadows and outliers left out)",
+            },
+        },
+    )
 
 
 def integrate_map(normals, mask, camera, method="poisson"):
@@ -246,8 +318,12 @@ def _ground_truth(folder, mask):
 def output_names(depth=True, report=False, material=False):
     """The files :func:`write_outputs` writes."""
     names = ["normal.png", "normal.npy", "albedo.png", "normal_std_deg.npy", "stereo.json"]
-    return names + (["depth.npy", "depth.ply"] if depth else []) + (
-        ["material.json"] if material else []) + (["report.html"] if report else [])
+    return (
+        names
+        + (["depth.npy", "depth.ply"] if depth else [])
+        + (["material.json"] if material else [])
+        + (["report.html"] if report else [])
+    )
 
 
 def report_page(result):
@@ -259,8 +335,14 @@ def report_page(result):
     index = int(np.argmax(result["directions"][:, 2]))
     image, _ = read_image(result["images"][index])
     image = apply_tone_curve(image, result["tone_curve"])
-    return normals_report_html(result, image, index, result["directions"][index],
-                               result["intensities"][index], result["error_deg"])
+    return normals_report_html(
+        result,
+        image,
+        index,
+        result["directions"][index],
+        result["intensities"][index],
+        result["error_deg"],
+    )
 
 
 def write_outputs(result, folder, force=False, report=False):
@@ -286,16 +368,20 @@ def write_outputs(result, folder, force=False, report=False):
             at = {name: staging[path] for name, path in paths.items()}
             write_normal_map(at["normal.png"], result["normals"], mask, True)
             write_normal_map(at["normal.npy"], result["normals"], mask, True)
-            write_pixels(at["albedo.png"], np.rint(np.clip(albedo / peak, 0, 1) * 65535)
-                         .astype(np.uint16), force=True)
+            write_pixels(
+                at["albedo.png"],
+                np.rint(np.clip(albedo / peak, 0, 1) * 65535).astype(np.uint16),
+                force=True,
+            )
             with open(at["normal_std_deg.npy"], "wb") as handle:
                 np.save(handle, result["std_deg"].astype(np.float32))
             if result["depth"] is not None:
                 with open(at["depth.npy"], "wb") as handle:
                     np.save(handle, result["depth"].astype(np.float32))
                 vertices, faces = depth_mesh(result["depth"], result["camera"])
-                trimesh.Trimesh(vertices, faces, process=False).export(at["depth.ply"],
-                                                                       file_type="ply")
+                trimesh.Trimesh(vertices, faces, process=False).export(
+                    at["depth.ply"], file_type="ply"
+                )
             write_json(at["stereo.json"], result["summary"], True)
             if result["material"] is not None:
                 write_json(at["material.json"], result["material"].to_dict(), True)

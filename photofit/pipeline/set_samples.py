@@ -25,8 +25,14 @@ from ..io.files import check_number, read_json_object
 from ..io.images import _limits, read_image, read_mask
 from . import read_set_images
 
-__all__ = ["SATURATION", "SetGeometry", "SetSamples", "read_set_samples", "set_geometry",
-           "sidecar_image"]
+__all__ = [
+    "SATURATION",
+    "SetGeometry",
+    "SetSamples",
+    "read_set_samples",
+    "set_geometry",
+    "sidecar_image",
+]
 
 #: Stored values at or above this fraction of the range are clipped (censored, left out).
 SATURATION = 0.99
@@ -67,25 +73,34 @@ def set_geometry(light_set, detect=False, jobs=None):
             centre = np.asarray(sidecar["geometry"]["centre_camera"], float)
             radius = float(sidecar["geometry"]["radius"])
         except (KeyError, TypeError, ValueError) as exc:
-            raise PhotofitError(f"{sidecar_path}: not a photofit light-set sidecar ({exc})") \
-                from None
+            raise PhotofitError(
+                f"{sidecar_path}: not a photofit light-set sidecar ({exc})"
+            ) from None
 
         if centre.shape != (3,) or not np.all(np.isfinite(centre)):
-            raise PhotofitError(f"{sidecar_path}: geometry.centre_camera: expected 3 finite "
-                                f"numbers, got {sidecar['geometry']['centre_camera']!r:.60}")
+            raise PhotofitError(
+                f"{sidecar_path}: geometry.centre_camera: expected 3 finite "
+                f"numbers, got {sidecar['geometry']['centre_camera']!r:.60}"
+            )
         check_number(f"{sidecar_path}: geometry.radius", radius, 0, 1e6, low_open=True)
         if camera.width * camera.height > _limits["max_pixels"]:
-            raise PhotofitError(f"{sidecar_path}: camera: {camera.width}x{camera.height} is more "
-                                f"than the limit of {_limits['max_pixels']:,} pixels (max_pixels)")
+            raise PhotofitError(
+                f"{sidecar_path}: camera: {camera.width}x{camera.height} is more "
+                f"than the limit of {_limits['max_pixels']:,} pixels (max_pixels)"
+            )
         if mask is not None and mask.shape != camera.shape:
-            raise PhotofitError(f"{light_set.mask_path}: mask is {mask.shape[1]}x"
-                                f"{mask.shape[0]}, the images {camera.width}x{camera.height}")
+            raise PhotofitError(
+                f"{light_set.mask_path}: mask is {mask.shape[1]}x"
+                f"{mask.shape[0]}, the images {camera.width}x{camera.height}"
+            )
         return SetGeometry(camera, centre, radius, "photofit.json", mask, sidecar)
     first, _ = _read(light_set.image_path(0))
     height, width = first.shape[:2]
     if mask is not None and mask.shape != (height, width):
-        raise PhotofitError(f"{light_set.mask_path}: mask is {mask.shape[1]}x{mask.shape[0]}, "
-                            f"the images {width}x{height}")
+        raise PhotofitError(
+            f"{light_set.mask_path}: mask is {mask.shape[1]}x{mask.shape[0]}, "
+            f"the images {width}x{height}"
+        )
     if mask is not None and not detect:
         circle, source = detect_sphere(mask), f"circle fitted to {light_set.mask_path}"
     else:
@@ -97,16 +112,20 @@ def set_geometry(light_set, detect=False, jobs=None):
     camera = OrthographicCamera(width, height, 1.0, 1.0)
     centre, radius = sphere_from_circle(camera, circle)
     # a sphere detected in spite of a sidecar: its image block (the encoding) still holds
-    image = read_json_object(sidecar_path).get("image") if os.path.exists(sidecar_path) \
-        else None
-    return SetGeometry(camera, np.asarray(centre, float), float(radius),
-                       f"{source}: centre ({circle.u:.2f}, {circle.v:.2f}) px, radius "
-                       f"{circle.radius:.2f} px", mask,
-                       {"image": image} if isinstance(image, dict) else None)
+    image = read_json_object(sidecar_path).get("image") if os.path.exists(sidecar_path) else None
+    return SetGeometry(
+        camera,
+        np.asarray(centre, float),
+        float(radius),
+        f"{source}: centre ({circle.u:.2f}, {circle.v:.2f}) px, radius {circle.radius:.2f} px",
+        mask,
+        {"image": image} if isinstance(image, dict) else None,
+    )
 
 
-def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=None,
-                     profile=None, surface=None):
+def read_set_samples(
+    light_set, geometry, max_pixels=20000, jobs=None, progress=None, profile=None, surface=None
+):
     """Read every image once and keep its values at an even sample of the sphere's pixels.
 
     ``max_pixels=None`` keeps every sphere pixel (the chrome fit needs the highlight's
@@ -116,8 +135,9 @@ def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=
     """
     camera = geometry.camera
     if surface is None:
-        surface = sphere_surface(camera, geometry.centre, geometry.radius, geometry.mask,
-                                 edge_margin_px=1.5)
+        surface = sphere_surface(
+            camera, geometry.centre, geometry.radius, geometry.mask, edge_margin_px=1.5
+        )
     if max_pixels is not None and len(surface.pixels) > max_pixels:
         step = int(np.ceil(len(surface.pixels) / max_pixels))
         keep = np.zeros(len(surface.pixels), bool)
@@ -131,20 +151,31 @@ def read_set_samples(light_set, geometry, max_pixels=20000, jobs=None, progress=
     def one(path, image, bit_depth):
         if profile is not None:
             linear, clipped_image = profile.apply(image, where=path)
-            return (surface.values(linear).astype(np.float32),
-                    surface.values(clipped_image[..., None])[:, 0]), bit_depth
+            return (
+                surface.values(linear).astype(np.float32),
+                surface.values(clipped_image[..., None])[:, 0],
+            ), bit_depth
         return (image, None), bit_depth  # the kept pixels only: surface.values(frame)
 
     # without a profile only the kept pixels are converted to float (the same values)
-    images = read_set_images(light_set, camera.shape, "the set's", one, jobs or 2,
-                             pixels=None if profile is not None else surface.pixels)
+    images = read_set_images(
+        light_set,
+        camera.shape,
+        "the set's",
+        one,
+        jobs or 2,
+        pixels=None if profile is not None else surface.pixels,
+    )
     for index, ((picked, flags), bit_depth) in enumerate(images):
         values[index] = picked
         if flags is not None:
             clipped[index] = flags
         else:
-            clipped[index] = (np.any(picked >= SATURATION, axis=1) if bit_depth != 32
-                              else np.zeros(len(picked), bool))
+            clipped[index] = (
+                np.any(picked >= SATURATION, axis=1)
+                if bit_depth != 32
+                else np.zeros(len(picked), bool)
+            )
         depths.add(bit_depth)
         if progress is not None:
             progress(index + 1, count)

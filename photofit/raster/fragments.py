@@ -126,8 +126,12 @@ class Fragments:
 
     def copy(self):
         """A record that owns its arrays (unchanged by later frames in the same buffers)."""
-        return Fragments(self.face_index.copy(), self.barycentric.copy(), self.depth.copy(),
-                         None if self.coverage is None else self.coverage.copy())
+        return Fragments(
+            self.face_index.copy(),
+            self.barycentric.copy(),
+            self.depth.copy(),
+            None if self.coverage is None else self.coverage.copy(),
+        )
 
     @property
     def mask(self):
@@ -165,11 +169,25 @@ def rasterize(screen_mesh, camera, cull="back", buffers=None):
         raise ValueError("buffers: size differs from the camera's image size")
     buffers.clear()
     min_depth = camera.znear if camera.is_perspective else -np.inf
-    rasterize_kernel(screen_mesh.u, screen_mesh.v, screen_mesh.depth, screen_mesh.weight,
-                     screen_mesh.faces, CULL_MODES[cull], float(min_depth),
-                     buffers.face_index, buffers.barycentric, buffers.zbuffer, buffers.coverage)
-    return Fragments(buffers.face_index, buffers.barycentric, buffers.zbuffer,
-                     buffers.coverage if buffers.count_coverage else None)
+    rasterize_kernel(
+        screen_mesh.u,
+        screen_mesh.v,
+        screen_mesh.depth,
+        screen_mesh.weight,
+        screen_mesh.faces,
+        CULL_MODES[cull],
+        float(min_depth),
+        buffers.face_index,
+        buffers.barycentric,
+        buffers.zbuffer,
+        buffers.coverage,
+    )
+    return Fragments(
+        buffers.face_index,
+        buffers.barycentric,
+        buffers.zbuffer,
+        buffers.coverage if buffers.count_coverage else None,
+    )
 
 
 def interpolate(fragments, faces, vertex_values, pixels=None):
@@ -193,6 +211,12 @@ def interpolate(fragments, faces, vertex_values, pixels=None):
     values = np.ascontiguousarray(vertex_values)
     out = np.empty((len(pixels), values.shape[1]), values.dtype)
     height, width = fragments.face_index.shape
-    interpolate_kernel(pixels, fragments.face_index.reshape(-1),
-                       fragments.barycentric.reshape(height * width, 3), faces, values, out)
+    interpolate_kernel(
+        pixels,
+        fragments.face_index.reshape(-1),
+        fragments.barycentric.reshape(height * width, 3),
+        faces,
+        values,
+        out,
+    )
     return out

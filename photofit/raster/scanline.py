@@ -46,8 +46,9 @@ def _lerp(a, b, t):
 
 
 @njit(cache=True)
-def rasterize_kernel(sx, sy, depth, weight, faces, cull, min_depth,
-                     face_index, barycentric, zbuffer, coverage):
+def rasterize_kernel(
+    sx, sy, depth, weight, faces, cull, min_depth, face_index, barycentric, zbuffer, coverage
+):
     """Rasterize all faces into caller-owned buffers.
 
     Parameters

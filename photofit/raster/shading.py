@@ -26,8 +26,14 @@ from ..errors import check_choice
 from ..model import normalize, shade
 from .fragments import interpolate
 
-__all__ = ["SHADING_MODES", "GBuffer", "gbuffer", "mask_from_pixels", "shade_fragments",
-           "shade_fragments_with"]
+__all__ = [
+    "SHADING_MODES",
+    "GBuffer",
+    "gbuffer",
+    "mask_from_pixels",
+    "shade_fragments",
+    "shade_fragments_with",
+]
 
 
 @dataclass(frozen=True)
@@ -58,8 +64,7 @@ class GBuffer:
 
     def to_image(self, values, background=0.0):
         """Scatter per-pixel ``(P, C)`` values into an ``(H, W, C)`` image."""
-        image = np.full((self.shape[0] * self.shape[1], values.shape[1]), background,
-                        values.dtype)
+        image = np.full((self.shape[0] * self.shape[1], values.shape[1]), background, values.dtype)
         image[self.pixels] = values
         return image.reshape(*self.shape, values.shape[1])
 
@@ -75,23 +80,27 @@ def gbuffer(fragments, screen_mesh):
     """Interpolated normals and positions at every covered pixel."""
     pixels = fragments.pixels
     faces = screen_mesh.faces
-    normal = normalize(interpolate(fragments, faces, screen_mesh.vertex_normals.astype(np.float32),
-                                   pixels))
+    normal = normalize(
+        interpolate(fragments, faces, screen_mesh.vertex_normals.astype(np.float32), pixels)
+    )
     position = interpolate(fragments, faces, screen_mesh.vertices.astype(np.float32), pixels)
     return GBuffer(pixels, normal, position, fragments.face_index.shape)
 
 
 def _flat(fragments, screen_mesh, camera, colour_at):
     centroids = screen_mesh.face_centroids
-    colours = colour_at(screen_mesh.face_normals.astype(np.float32),
-                        camera.view_dirs(centroids).astype(np.float32))
+    colours = colour_at(
+        screen_mesh.face_normals.astype(np.float32), camera.view_dirs(centroids).astype(np.float32)
+    )
     pixels = fragments.pixels
     return pixels, colours[fragments.face_index.reshape(-1)[pixels]]
 
 
 def _gouraud(fragments, screen_mesh, camera, colour_at):
-    colours = colour_at(screen_mesh.vertex_normals.astype(np.float32),
-                        camera.view_dirs(screen_mesh.vertices).astype(np.float32))
+    colours = colour_at(
+        screen_mesh.vertex_normals.astype(np.float32),
+        camera.view_dirs(screen_mesh.vertices).astype(np.float32),
+    )
     pixels = fragments.pixels
     return pixels, interpolate(fragments, screen_mesh.faces, colours, pixels)
 
@@ -106,8 +115,7 @@ def _phong(fragments, screen_mesh, camera, colour_at):
 SHADING_MODES = {"flat": _flat, "gouraud": _gouraud, "phong": _phong}
 
 
-def shade_fragments(fragments, screen_mesh, camera, material, light, mode="phong",
-                    background=0.0):
+def shade_fragments(fragments, screen_mesh, camera, material, light, mode="phong", background=0.0):
     """Shade a fragments record into a linear RGB image.
 
     Parameters
@@ -126,13 +134,17 @@ def shade_fragments(fragments, screen_mesh, camera, material, light, mode="phong
     -------
     (H, W, 3) float32
     """
-    return shade_fragments_with(fragments, screen_mesh, camera,
-                                lambda normal, view: shade(normal, view, material, light), mode,
-                                background)
+    return shade_fragments_with(
+        fragments,
+        screen_mesh,
+        camera,
+        lambda normal, view: shade(normal, view, material, light),
+        mode,
+        background,
+    )
 
 
-def shade_fragments_with(fragments, screen_mesh, camera, colour_at, mode="phong",
-                         background=0.0):
+def shade_fragments_with(fragments, screen_mesh, camera, colour_at, mode="phong", background=0.0):
     """Shade a fragments record with any colour function of the normal and view vector.
 
     :func:`shade_fragments` is this with :func:`photofit.model.shade` of a material and a light;

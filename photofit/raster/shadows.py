@@ -30,8 +30,13 @@ from ..errors import PhotofitError
 from ..model import shade
 from . import Rendering, gbuffer, project_mesh, rasterize, render
 
-__all__ = ["light_camera", "cast_shadow_mask", "render_with_shadows", "is_convex",
-           "SHADOW_MAP_SIZE"]
+__all__ = [
+    "light_camera",
+    "cast_shadow_mask",
+    "render_with_shadows",
+    "is_convex",
+    "SHADOW_MAP_SIZE",
+]
 
 #: Shadow-map side in texels (default).
 SHADOW_MAP_SIZE = 1024
@@ -87,8 +92,9 @@ def cast_shadow_mask(mesh, camera, light, size=SHADOW_MAP_SIZE, bias_texels=1.5)
     return mask
 
 
-def render_with_shadows(mesh, camera, material, light, shading="phong", size=SHADOW_MAP_SIZE,
-                        cull="back"):
+def render_with_shadows(
+    mesh, camera, material, light, shading="phong", size=SHADOW_MAP_SIZE, cull="back"
+):
     """:func:`photofit.raster.render` with cast shadows: shadowed pixels get the ambient term.
 
     Returns
@@ -128,9 +134,13 @@ def is_convex(mesh, tolerance=1e-6):
     pair = np.flatnonzero(np.all(key[1:] == key[:-1], axis=1))  # an edge and its twin
     first, second = owner[pair], owner[pair + 1]
     size = float(np.ptp(vertices, axis=0).max()) or 1.0
-    ahead = np.concatenate([
-        np.einsum("ij,ij->i", normals[first], vertices[opposite[pair + 1]] - a[first]),
-        np.einsum("ij,ij->i", normals[second], vertices[opposite[pair]] - a[second])])
-    scale = np.concatenate([np.linalg.norm(normals[first], axis=1),
-                            np.linalg.norm(normals[second], axis=1)])
+    ahead = np.concatenate(
+        [
+            np.einsum("ij,ij->i", normals[first], vertices[opposite[pair + 1]] - a[first]),
+            np.einsum("ij,ij->i", normals[second], vertices[opposite[pair]] - a[second]),
+        ]
+    )
+    scale = np.concatenate(
+        [np.linalg.norm(normals[first], axis=1), np.linalg.norm(normals[second], axis=1)]
+    )
     return bool(np.all(ahead <= tolerance * size * np.maximum(scale, 1e-300)))

@@ -13,5 +13,15 @@ from .build import MODES, Report, build_report, write_report
 from .metrics import METRIC_NAMES, psnr
 from .rerender import REPORT_SUBDIVISIONS, rerender, rerender_modes, rerender_phong
 
-__all__ = ["METRIC_NAMES", "MODES", "REPORT_SUBDIVISIONS", "Report", "build_report",
-           "psnr", "rerender", "rerender_modes", "rerender_phong", "write_report"]
+__all__ = [
+    "METRIC_NAMES",
+    "MODES",
+    "REPORT_SUBDIVISIONS",
+    "Report",
+    "build_report",
+    "psnr",
+    "rerender",
+    "rerender_modes",
+    "rerender_phong",
+    "write_report",
+]

@@ -42,8 +42,15 @@ from .rerender import (
     sphere_mesh,
 )
 
-__all__ = ["MODES", "CLIP_MARGIN_PX", "Report", "CaptureView", "load_capture_view",
-           "build_report", "write_report"]
+__all__ = [
+    "MODES",
+    "CLIP_MARGIN_PX",
+    "Report",
+    "CaptureView",
+    "load_capture_view",
+    "build_report",
+    "write_report",
+]
 
 #: The shading modes compared, in the notes' order.
 MODES = ("flat", "gouraud", "phong")
@@ -109,8 +116,7 @@ def _decode(stored, curve, gamma, where):
     from ..calibrate.tone import decode
 
     if curve not in ("srgb", "gamma", "linear"):
-        raise PhotofitError(f"{where}: tone curve {curve!r} cannot be undone without a "
-                            "calibration")
+        raise PhotofitError(f"{where}: tone curve {curve!r} cannot be undone without a calibration")
     return np.asarray(stored, np.float64) if curve == "linear" else decode(stored, curve, gamma)
 
 
@@ -125,8 +131,9 @@ def _saturation_clipped(stored, bit_depth, assumed):
     return clipped_mask(stored, level, CLIP_MARGIN_PX)
 
 
-def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, profile=None,
-                      normals=None):
+def load_capture_view(
+    capture_path, data, subdivisions=REPORT_SUBDIVISIONS, profile=None, normals=None
+):
     """Read the capture of a fit, with its sidecar or as the fit detected its sphere, and
     linearise it as the fit did: with the calibration ``profile``, or the fit's tone curve;
     its clipped pixels as the fit found them (module docstring). ``normals``: the ``(map,
@@ -139,11 +146,15 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
     recorded = data.get("capture") if isinstance(data.get("capture"), dict) else {}
     assumed = data.get("assumed") if isinstance(data.get("assumed"), dict) else {}
     if assumed.get("calibration") is not None and profile is None:
-        raise PhotofitError(f"{capture_path}: the fit corrected it with a calibration profile; "
-                            "give the same profile (--calib PROFILE)")
+        raise PhotofitError(
+            f"{capture_path}: the fit corrected it with a calibration profile; "
+            "give the same profile (--calib PROFILE)"
+        )
     if recorded.get("normals") is not None and normals is None:
-        raise PhotofitError(f"{capture_path}: the fit was made on the normal map "
-                            f"{recorded['normals']!r}; give it (--normals FILE)")
+        raise PhotofitError(
+            f"{capture_path}: the fit was made on the normal map "
+            f"{recorded['normals']!r}; give it (--normals FILE)"
+        )
     curve = assumed.get("tone_curve")
     gamma = 2.2
     listed = None
@@ -166,31 +177,40 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
         camera = OrthographicCamera(width, height, 1.0, 1.0)
         px = recorded["detected_sphere_px"]
         centre, radius = sphere_from_circle(camera, Circle(px["u"], px["v"], px["radius"], 0))
-        geometry = {"kind": "sphere", "centre_camera": [float(c) for c in centre],
-                    "radius": float(radius)}
+        geometry = {
+            "kind": "sphere",
+            "centre_camera": [float(c) for c in centre],
+            "radius": float(radius),
+        }
         curve = curve or ("srgb" if bit_depth == 8 else "linear")
         gamma = float(assumed.get("gamma", gamma))  # the fit's, estimated from the sphere
     else:
-        stored, bit_depth, sidecar, camera, geometry, image_path, sidecar_path = \
-            capture_scene(capture_path)
+        stored, bit_depth, sidecar, camera, geometry, image_path, sidecar_path = capture_scene(
+            capture_path
+        )
         image_block = sidecar.get("image", {})
         curve = curve or image_block.get("encoding", "linear")
         gamma = float(assumed.get("gamma", image_block.get("gamma", gamma)))
         if stored.shape[:2] != camera.shape:
-            raise PhotofitError(f"{image_path}: size {stored.shape[1]}x{stored.shape[0]} differs "
-                                f"from its sidecar camera's {camera.width}x{camera.height}")
+            raise PhotofitError(
+                f"{image_path}: size {stored.shape[1]}x{stored.shape[0]} differs "
+                f"from its sidecar camera's {camera.width}x{camera.height}"
+            )
         if profile is None:
             listed = clipped_beside(sidecar, sidecar_path)
     name = os.path.basename(image_path)
     fitted_name = recorded.get("image")
     if isinstance(fitted_name, str) and fitted_name != name:
-        raise PhotofitError(f"{capture_path}: the fit was made from {fitted_name!r}, not from "
-                            "this capture")
+        raise PhotofitError(
+            f"{capture_path}: the fit was made from {fitted_name!r}, not from this capture"
+        )
     if normals is not None:
         if np.shape(normals[0])[:2] != camera.shape:
-            raise PhotofitError(f"normals: the map is {np.shape(normals[0])[1]}x"
-                                f"{np.shape(normals[0])[0]} but {name} is {camera.width}x"
-                                f"{camera.height}")
+            raise PhotofitError(
+                f"normals: the map is {np.shape(normals[0])[1]}x"
+                f"{np.shape(normals[0])[0]} but {name} is {camera.width}x"
+                f"{camera.height}"
+            )
         geometry = {"kind": "normals", "normals": normals[0], "mask": normals[1]}
     if geometry["kind"] == "sphere":
         mesh = sphere_mesh(camera, geometry["centre_camera"], geometry["radius"], subdivisions)
@@ -206,8 +226,7 @@ def load_capture_view(capture_path, data, subdivisions=REPORT_SUBDIVISIONS, prof
         curve = "calibration profile"
     else:
         linear = _decode(stored, curve, gamma, image_path)
-        clipped = (listed if listed is not None
-                   else _saturation_clipped(stored, bit_depth, assumed))
+        clipped = listed if listed is not None else _saturation_clipped(stored, bit_depth, assumed)
     clips = profile is None and bit_depth != 32
     return CaptureView(name, linear, clips, clipped, camera, geometry, mesh, curve)
 
@@ -227,8 +246,7 @@ def _surface(view):
 def _highlight_window(surface, diffuse, specular, shape):
     """Centre (row, col) and half size of the window around the brightest fitted highlight
     (the brightest fitted diffuse point when there is none)."""
-    brightest = luminance(specular if specular is not None and np.max(specular) > 0
-                          else diffuse)
+    brightest = luminance(specular if specular is not None and np.max(specular) > 0 else diffuse)
     row, col = divmod(int(surface.pixels[int(np.argmax(brightest))]), shape[1])
     radius_px = np.sqrt(len(surface.pixels) / np.pi)
     return (row, col), max(6, int(round(0.22 * radius_px)))
@@ -237,8 +255,10 @@ def _highlight_window(surface, diffuse, specular, shape):
 def _window(compared, centre, half):
     """The compared pixels inside the square of side ``2 half + 1`` around ``centre``."""
     window = np.zeros(compared.shape, bool)
-    window[max(centre[0] - half, 0):centre[0] + half + 1,
-           max(centre[1] - half, 0):centre[1] + half + 1] = True
+    window[
+        max(centre[0] - half, 0) : centre[0] + half + 1,
+        max(centre[1] - half, 0) : centre[1] + half + 1,
+    ] = True
     return window & compared
 
 
@@ -252,13 +272,15 @@ def _score(linear, renders, compared, window):
     reference_lab = linear_srgb_to_lab(np.asarray(linear, np.float64)[compared])  # once
     for mode, image in renders.items():
         metrics[mode] = image_metrics(linear, image, compared, reference_lab)
-        metrics[mode]["highlight_rmse"] = (rmse(linear[window], image[window]) if window.any()
-                                           else float("nan"))
+        metrics[mode]["highlight_rmse"] = (
+            rmse(linear[window], image[window]) if window.any() else float("nan")
+        )
     return metrics
 
 
-def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profile=None,
-                 normals=None):
+def build_report(
+    capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profile=None, normals=None
+):
     """Re-render a fit in flat, Gouraud and Phong shading and score it against its capture.
 
     Parameters
@@ -293,13 +315,17 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
     surface = _surface(view)
     overlap = surface.mask & covered
     if overlap.sum() < 16:
-        raise PhotofitError(f"{capture_path}: the re-rendered object covers only "
-                            f"{int(overlap.sum())} of the capture's object pixels")
+        raise PhotofitError(
+            f"{capture_path}: the re-rendered object covers only "
+            f"{int(overlap.sum())} of the capture's object pixels"
+        )
     compared = overlap & ~view.clipped
     if compared.sum() < 16:
-        raise PhotofitError(f"{capture_path}: only {int(compared.sum())} of the "
-                            f"{int(overlap.sum())} object pixels the re-render covers are not "
-                            "clipped")
+        raise PhotofitError(
+            f"{capture_path}: only {int(compared.sum())} of the "
+            f"{int(overlap.sum())} object pixels the re-render covers are not "
+            "clipped"
+        )
     values = surface.values(linear)
     diffuse, specular = shading.parts(surface.normals, surface.view)
     centre, half = _highlight_window(surface, diffuse, specular, linear.shape)
@@ -311,16 +337,24 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
         highlight = (shading.lobe_cosine(surface.normals, surface.view), specular, label)
     figures = {
         "comparison": comparison_figure(linear, renders, compared),
-        "cosine": cosine_figure(values, dot(shading.light, surface.normals), diffuse,
-                                highlight, kept=~view.clipped.ravel()[surface.pixels]),
+        "cosine": cosine_figure(
+            values,
+            dot(shading.light, surface.normals),
+            diffuse,
+            highlight,
+            kept=~view.clipped.ravel()[surface.pixels],
+        ),
         "highlight": highlight_figure(linear, renders, centre, half),
     }
     faces = len(view.mesh.faces)
     details = {
         "capture": view.name,
         "geometry": view.geometry["kind"],
-        "mesh": (f"icosphere, {subdivisions} subdivisions" if view.geometry["kind"] == "sphere"
-                 else os.path.basename(view.mesh.name)),
+        "mesh": (
+            f"icosphere, {subdivisions} subdivisions"
+            if view.geometry["kind"] == "sphere"
+            else os.path.basename(view.mesh.name)
+        ),
         "subdivisions": subdivisions if view.geometry["kind"] == "sphere" else None,
         "faces": faces,
         "image_size": [int(view.camera.width), int(view.camera.height)],
@@ -329,8 +363,11 @@ def build_report(capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profi
         "pixels_clipped": int((overlap & view.clipped).sum()),
         "object_pixels_not_covered": int((surface.mask & ~covered).sum()),
         "rerender_clipped_at_full_scale": bool(view.clips),
-        "highlight_window": {"centre_row_col": list(centre), "size_px": 2 * half + 1,
-                             "pixels_compared": int(window.sum())},
+        "highlight_window": {
+            "centre_row_col": list(centre),
+            "size_px": 2 * half + 1,
+            "pixels_compared": int(window.sum()),
+        },
     }
     return Report(f"photofit report: {view.name}", data, metrics, figures, details)
 

@@ -17,9 +17,25 @@ import numpy as np
 __all__ = ["diverging", "Canvas", "panel_grid", "png_bytes", "Plot"]
 
 #: ColorBrewer's RdBu, reversed (blue for negative, red for positive): 11 anchors.
-_RDBU_R = np.array([[5, 48, 97], [33, 102, 172], [67, 147, 195], [146, 197, 222],
-                    [209, 229, 240], [247, 247, 247], [253, 219, 199], [244, 165, 130],
-                    [214, 96, 77], [178, 24, 43], [103, 0, 31]], float) / 255.0
+_RDBU_R = (
+    np.array(
+        [
+            [5, 48, 97],
+            [33, 102, 172],
+            [67, 147, 195],
+            [146, 197, 222],
+            [209, 229, 240],
+            [247, 247, 247],
+            [253, 219, 199],
+            [244, 165, 130],
+            [214, 96, 77],
+            [178, 24, 43],
+            [103, 0, 31],
+        ],
+        float,
+    )
+    / 255.0
+)
 WHITE = (255, 255, 255)
 INK = (34, 34, 34)
 GREY = (150, 150, 150)
@@ -66,9 +82,11 @@ def png_bytes(pil_image):
     import cv2  # start-up cost: OpenCV loads only when used
 
     rgb = np.asarray(pil_image.convert("RGB"))
-    ok, encoded = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]),
-                               [cv2.IMWRITE_PNG_COMPRESSION, 3,
-                                cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE])
+    ok, encoded = cv2.imencode(
+        ".png",
+        np.ascontiguousarray(rgb[..., ::-1]),
+        [cv2.IMWRITE_PNG_COMPRESSION, 3, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE],
+    )
     if not ok:
         raise RuntimeError("OpenCV could not encode a report figure")
     return encoded.tobytes()
@@ -121,8 +139,9 @@ def panel_grid(rows, scale=1, colour_bars=None, pad=8, title_px=20):
     width, height = width * scale, height * scale
     bar = 70 if colour_bars else 0
     columns = max(len(r) for r in rows)
-    canvas = Canvas(pad + columns * (width + pad) + bar,
-                    pad + len(rows) * (height + title_px + pad))
+    canvas = Canvas(
+        pad + columns * (width + pad) + bar, pad + len(rows) * (height + title_px + pad)
+    )
     for r, panels in enumerate(rows):
         top = pad + r * (height + title_px + pad)
         for c, (title, image) in enumerate(panels):
@@ -135,8 +154,7 @@ def panel_grid(rows, scale=1, colour_bars=None, pad=8, title_px=20):
             steps = np.linspace(limit, -limit, height)[:, None] * np.ones((1, 12))
             canvas.paste(diverging(steps, limit), (left, top + title_px))
             for value, y in ((limit, 0), (0.0, height / 2), (-limit, height)):
-                canvas.text((left + 15, top + title_px + y), f"{value:+.2g}", size=11,
-                            anchor="lm")
+                canvas.text((left + 15, top + title_px + y), f"{value:+.2g}", size=11, anchor="lm")
             canvas.text((left, top + title_px - 5), label, size=11, anchor="ls")
     return canvas.png()
 
@@ -171,8 +189,7 @@ class Plot:
     def _pixels(self, x, y):
         left, top, width, height = self.box
         px = left + (np.asarray(x, float) - self.x_range[0]) / np.ptp(self.x_range) * width
-        py = top + height - (np.asarray(y, float) - self.y_range[0]) / np.ptp(self.y_range) \
-            * height
+        py = top + height - (np.asarray(y, float) - self.y_range[0]) / np.ptp(self.y_range) * height
         return px, py
 
     def points(self, x, y, colour, alpha=0.3):
@@ -186,7 +203,8 @@ class Plot:
             r = np.clip(rows + dr, 0, pixels.shape[0] - 1)
             c = np.clip(cols + dc, 0, pixels.shape[1] - 1)
             pixels[r, c] = (pixels[r, c] * (1 - alpha) + np.asarray(colour) * alpha).astype(
-                np.uint8)
+                np.uint8
+            )
         from PIL import Image  # start-up cost: Pillow loads only to draw
 
         self.canvas.image.paste(Image.fromarray(pixels, "RGB"))
@@ -200,8 +218,12 @@ class Plot:
             index = np.linspace(0, len(px) - 1, points).astype(int)
             px, py = px[index], py[index]
         if len(px) >= 2:
-            self.canvas.draw.line(list(zip(px.tolist(), py.tolist(), strict=True)),
-                                  fill=tuple(colour), width=width, joint="curve")
+            self.canvas.draw.line(
+                list(zip(px.tolist(), py.tolist(), strict=True)),
+                fill=tuple(colour),
+                width=width,
+                joint="curve",
+            )
 
     def axes(self, x_label, y_label, title, legend=()):
         """The frame, ticks, labels, title and a legend of (label, colour)."""

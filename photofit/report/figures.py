@@ -16,8 +16,15 @@ import numpy as np
 
 from .canvas import Canvas, Plot, diverging, panel_grid
 
-__all__ = ["LUMINANCE", "MODE_NAMES", "luminance", "display", "comparison_figure", "cosine_figure",
-           "highlight_figure"]
+__all__ = [
+    "LUMINANCE",
+    "MODE_NAMES",
+    "luminance",
+    "display",
+    "comparison_figure",
+    "cosine_figure",
+    "highlight_figure",
+]
 
 #: Rec. 709 / sRGB luminance weights of linear R, G, B.
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
@@ -51,8 +58,10 @@ def _bounds(mask, margin=4):
     """Row and column slices of the mask's bounding box, grown by ``margin`` pixels."""
     rows, cols = np.nonzero(mask)
     height, width = mask.shape
-    return (slice(max(rows.min() - margin, 0), min(rows.max() + margin + 1, height)),
-            slice(max(cols.min() - margin, 0), min(cols.max() + margin + 1, width)))
+    return (
+        slice(max(rows.min() - margin, 0), min(rows.max() + margin + 1, height)),
+        slice(max(cols.min() - margin, 0), min(cols.max() + margin + 1, width)),
+    )
 
 
 def comparison_figure(capture, renders, mask, limit=None):
@@ -76,8 +85,10 @@ def comparison_figure(capture, renders, mask, limit=None):
         PNG.
     """
     box = _bounds(mask)
-    errors = {mode: np.where(mask, luminance(image) - luminance(capture), np.nan)[box]
-              for mode, image in renders.items()}
+    errors = {
+        mode: np.where(mask, luminance(image) - luminance(capture), np.nan)[box]
+        for mode, image in renders.items()
+    }
     if limit is None:
         limit = max(float(np.nanpercentile(np.abs(e), 99.5)) for e in errors.values())
     limit = max(limit, 1e-6)
@@ -86,15 +97,19 @@ def comparison_figure(capture, renders, mask, limit=None):
     shown_capture = display(capture[box])
     for mode, image in renders.items():
         name = MODE_NAMES.get(mode, mode)
-        rows.append([("capture", shown_capture), (f"{name} re-render", display(image[box])),
-                     (f"{name}: ΔY, re-render − capture", diverging(errors[mode], limit))])
+        rows.append(
+            [
+                ("capture", shown_capture),
+                (f"{name} re-render", display(image[box])),
+                (f"{name}: ΔY, re-render − capture", diverging(errors[mode], limit)),
+            ]
+        )
         bars.append((limit, "ΔY linear"))
     height, width = shown_capture.shape[:2]
     return panel_grid(rows, _scale(max(height, width), 280), bars)
 
 
-def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, points=4000,
-                  kept=None):
+def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, points=4000, kept=None):
     """The capture's values against :math:`\\cos\\alpha`, with the fitted curves.
 
     Parameters
@@ -134,31 +149,41 @@ def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, point
         pad = 0.04 * (high - low or 1.0)
         return low - pad, high + pad
 
-    plot = Plot(canvas, box, (float(min(cos_alpha.min(), 0.0)), 1.0),
-                y_range(values[shown], diffuse_part))
+    plot = Plot(
+        canvas, box, (float(min(cos_alpha.min(), 0.0)), 1.0), y_range(values[shown], diffuse_part)
+    )
     for c, (name, _) in enumerate(_CHANNELS):
         plot.points(cos_alpha[shown], values[shown, c], _CHANNEL_RGB[name], alpha=0.25)
     for c, (name, _) in enumerate(_CHANNELS):
         plot.line(cos_alpha[order], diffuse_part[order, c], _CHANNEL_RGB[name])
-    plot.axes("cos α = L·N (fitted L)", "linear capture value", "diffuse: value against cos α",
-              [(f"{name}: fitted ρ max(cos α, 0) + α", _CHANNEL_RGB[name])
-               for name, _ in _CHANNELS])
+    plot.axes(
+        "cos α = L·N (fitted L)",
+        "linear capture value",
+        "diffuse: value against cos α",
+        [(f"{name}: fitted ρ max(cos α, 0) + α", _CHANNEL_RGB[name]) for name, _ in _CHANNELS],
+    )
     if highlight is not None:
         cos_beta, specular_part, label = highlight
         lit = cos_beta > 0
         order = np.flatnonzero(lit)[np.argsort(cos_beta[lit])]
         rest = values - diffuse_part
         points_lit = shown[lit[shown]]
-        plot = Plot(canvas, (box[0] + 520, *box[1:]), (0.0, 1.0),
-                    y_range(rest[points_lit], specular_part[order]))
+        plot = Plot(
+            canvas,
+            (box[0] + 520, *box[1:]),
+            (0.0, 1.0),
+            y_range(rest[points_lit], specular_part[order]),
+        )
         for c, (name, _) in enumerate(_CHANNELS):
             plot.points(cos_beta[points_lit], rest[points_lit, c], _CHANNEL_RGB[name], 0.25)
         for c, (name, _) in enumerate(_CHANNELS):
             plot.line(cos_beta[order], specular_part[order, c], _CHANNEL_RGB[name])
-        plot.axes(label, "capture − fitted diffuse and ambient",
-                  "highlight: what is left against cos β",
-                  [(f"{name}: fitted σ max(cos β, 0)^n", _CHANNEL_RGB[name])
-                   for name, _ in _CHANNELS])
+        plot.axes(
+            label,
+            "capture − fitted diffuse and ambient",
+            "highlight: what is left against cos β",
+            [(f"{name}: fitted σ max(cos β, 0)^n", _CHANNEL_RGB[name]) for name, _ in _CHANNELS],
+        )
     return canvas.png()
 
 
@@ -175,10 +200,14 @@ def highlight_figure(capture, renders, centre, half_size):
     """
     row, col = centre
     height, width = capture.shape[:2]
-    box = (slice(max(row - half_size, 0), min(row + half_size + 1, height)),
-           slice(max(col - half_size, 0), min(col + half_size + 1, width)))
-    panels = {"capture": capture,
-              **{MODE_NAMES.get(mode, mode): image for mode, image in renders.items()}}
+    box = (
+        slice(max(row - half_size, 0), min(row + half_size + 1, height)),
+        slice(max(col - half_size, 0), min(col + half_size + 1, width)),
+    )
+    panels = {
+        "capture": capture,
+        **{MODE_NAMES.get(mode, mode): image for mode, image in renders.items()},
+    }
 
     shown = [(name, display(image[box])) for name, image in panels.items()]
     return panel_grid([shown], _scale(max(shown[0][1].shape[:2]), 200))

@@ -97,27 +97,38 @@ class _Fields:
         if "ci95" not in data:
             return
         value = data["ci95"]
-        ok = (self.interval(value) if count == 1 else
-              isinstance(value, list) and len(value) == count and all(map(self.interval, value)))
+        ok = (
+            self.interval(value)
+            if count == 1
+            else isinstance(value, list) and len(value) == count and all(map(self.interval, value))
+        )
         if not ok:
-            self.fail(f"{path}.ci95", "a pair of numbers (low, high)" if count == 1
-                      else f"{count} pairs of numbers (low, high)")
+            self.fail(
+                f"{path}.ci95",
+                "a pair of numbers (low, high)"
+                if count == 1
+                else f"{count} pairs of numbers (low, high)",
+            )
 
 
 def _check_kind(data, where):
     if not isinstance(data, dict):
         raise PhotofitError(f"{where}: expected a photofit fit (a JSON object)")
     if "schema" in data and data["schema"] != "photofit.fit":
-        raise PhotofitError(f"{where}: not a photofit fit (schema {data['schema']!r}, expected "
-                            "'photofit.fit')")
+        raise PhotofitError(
+            f"{where}: not a photofit fit (schema {data['schema']!r}, expected 'photofit.fit')"
+        )
     if data.get("success") is False:
-        raise PhotofitError(f"{where}: the fit failed ({data.get('message', 'no reason given')})"
-                            "; there is nothing to re-render")
+        raise PhotofitError(
+            f"{where}: the fit failed ({data.get('message', 'no reason given')})"
+            "; there is nothing to re-render"
+        )
     for key in _REQUIRED:
         if key not in data:
             if "images" in data:
-                raise PhotofitError(f"{where}: a joint fit over a photo set has no single "
-                                    "capture to re-render")
+                raise PhotofitError(
+                    f"{where}: a joint fit over a photo set has no single capture to re-render"
+                )
             raise PhotofitError(f"{where}: not a photofit fit (missing field '{key}')")
 
 
@@ -126,11 +137,14 @@ def _check_light(fields, data):
     direction = fields.numbers(light, "direction", "light.direction")
     length = math.sqrt(sum(v * v for v in direction))
     if abs(length - 1.0) > UNIT_TOLERANCE:
-        fields.fail("light.direction", f"a unit vector (|L| = {length:.6g}, not within "
-                                       f"{UNIT_TOLERANCE:g} of 1)")
+        fields.fail(
+            "light.direction",
+            f"a unit vector (|L| = {length:.6g}, not within {UNIT_TOLERANCE:g} of 1)",
+        )
     for key in ("angle_std_deg", "cone95_deg"):
-        fields.number(light, key, f"light.{key}", required=False, check=_bound,
-                      expected="a number or null")
+        fields.number(
+            light, key, f"light.{key}", required=False, check=_bound, expected="a number or null"
+        )
 
 
 def _check_products(fields, data):
@@ -142,9 +156,13 @@ def _check_products(fields, data):
     if "specular_rgb" in data:
         shininess = fields.block(data, "shininess")
         low, high = SHININESS_RANGE
-        fields.number(shininess, "value", "shininess.value",
-                      check=lambda n: _finite(n) and low <= n <= high,
-                      expected=f"a shininess n from {low:g} to {high:g}")
+        fields.number(
+            shininess,
+            "value",
+            "shininess.value",
+            check=lambda n: _finite(n) and low <= n <= high,
+            expected=f"a shininess n from {low:g} to {high:g}",
+        )
         fields.intervals(shininess, "shininess", 1)
 
 
@@ -154,25 +172,41 @@ _BOUNDS = (None, "lower", "upper")
 def _check_bounds_and_warnings(fields, data):
     """``at_bound`` (per channel "lower"/"upper"/null, or one for n) and ``warnings`` (a list
     of objects with a ``code`` and a ``message``)."""
-    for key, count in (("diffuse_rgb", 3), ("ambient_rgb", 3), ("specular_rgb", 3),
-                       ("shininess", 1)):
+    for key, count in (
+        ("diffuse_rgb", 3),
+        ("ambient_rgb", 3),
+        ("specular_rgb", 3),
+        ("shininess", 1),
+    ):
         block = data.get(key)
         if not isinstance(block, dict) or "at_bound" not in block:
             continue
         value = block["at_bound"]
-        ok = (value in _BOUNDS if count == 1 else isinstance(value, list)
-              and len(value) == count and all(v in _BOUNDS for v in value))
+        ok = (
+            value in _BOUNDS
+            if count == 1
+            else isinstance(value, list)
+            and len(value) == count
+            and all(v in _BOUNDS for v in value)
+        )
         if not ok:
-            fields.fail(f"{key}.at_bound", '"lower", "upper" or null' if count == 1 else
-                        f'{count} of "lower", "upper" or null')
+            fields.fail(
+                f"{key}.at_bound",
+                '"lower", "upper" or null'
+                if count == 1
+                else f'{count} of "lower", "upper" or null',
+            )
     if "warnings" not in data:
         return
     warnings = data["warnings"]
     if not isinstance(warnings, list):
         fields.fail("warnings", "a list")
     for i, warning in enumerate(warnings):
-        if not (isinstance(warning, dict) and isinstance(warning.get("code"), str)
-                and isinstance(warning.get("message"), str)):
+        if not (
+            isinstance(warning, dict)
+            and isinstance(warning.get("code"), str)
+            and isinstance(warning.get("message"), str)
+        ):
             fields.fail(f"warnings[{i}]", "an object with a code and a message (strings)")
 
 
@@ -193,27 +227,53 @@ def _check_optional_blocks(fields, data):
     assumed = fields.block(data, "assumed", required=False)
     if assumed is not None:
         fields.text(assumed, "tone_curve", "assumed.tone_curve")
-        fields.number(assumed, "saturation", "assumed.saturation", required=False,
-                      check=lambda s: s is None or (_finite(s) and 0 < s <= 1),
-                      expected="a level in (0, 1] or null")
-        fields.number(assumed, "gamma", "assumed.gamma", required=False,
-                      check=lambda g: _finite(g) and 0 < g <= 10, expected="a gamma in (0, 10]")
+        fields.number(
+            assumed,
+            "saturation",
+            "assumed.saturation",
+            required=False,
+            check=lambda s: s is None or (_finite(s) and 0 < s <= 1),
+            expected="a level in (0, 1] or null",
+        )
+        fields.number(
+            assumed,
+            "gamma",
+            "assumed.gamma",
+            required=False,
+            check=lambda g: _finite(g) and 0 < g <= 10,
+            expected="a gamma in (0, 10]",
+        )
     capture = fields.block(data, "capture", required=False)
     if capture is not None:
         fields.text(capture, "image", "capture.image")
-        circle = (fields.block(capture, "detected_sphere_px", "capture.detected_sphere_px",
-                               required=False)
-                  if capture.get("detected_sphere_px") is not None else None)
+        circle = (
+            fields.block(
+                capture, "detected_sphere_px", "capture.detected_sphere_px", required=False
+            )
+            if capture.get("detected_sphere_px") is not None
+            else None
+        )
         if circle is not None:
             for key in ("u", "v"):
                 fields.number(circle, key, f"capture.detected_sphere_px.{key}")
-            fields.number(circle, "radius", "capture.detected_sphere_px.radius",
-                          check=lambda r: _finite(r) and r > 0, expected="a number > 0")
+            fields.number(
+                circle,
+                "radius",
+                "capture.detected_sphere_px.radius",
+                check=lambda r: _finite(r) and r > 0,
+                expected="a number > 0",
+            )
     metrics = fields.block(data, "metrics", required=False)
     if metrics is not None:
         for key in ("residual_rmse", "psnr_db", "pixels_used"):
-            fields.number(metrics, key, f"metrics.{key}", required=False, check=_bound,
-                          expected="a number or null")
+            fields.number(
+                metrics,
+                key,
+                f"metrics.{key}",
+                required=False,
+                check=_bound,
+                expected="a number or null",
+            )
 
 
 def check_fit_data(data, where="fit"):

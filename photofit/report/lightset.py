@@ -21,9 +21,11 @@ from .figures import display, luminance
 
 __all__ = ["lightset_report"]
 
-_STYLE = ("body{font-family:system-ui,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;"
-          "color:#222}table{border-collapse:collapse}th,td{border:1px solid #ccc;padding:.2rem "
-          ".5rem}td.num{text-align:right}figure img{max-width:100%}.note{color:#555}")
+_STYLE = (
+    "body{font-family:system-ui,sans-serif;max-width:60rem;margin:2rem auto;padding:0 1rem;"
+    "color:#222}table{border-collapse:collapse}th,td{border:1px solid #ccc;padding:.2rem "
+    ".5rem}td.num{text-align:right}figure img{max-width:100%}.note{color:#555}"
+)
 
 
 def _img(png):
@@ -76,8 +78,9 @@ def lightset_report(result, light_set, samples=6, jobs=1):
 
     fit, geometry = result["fit"], result["geometry"]
     count = len(result["filenames"])
-    surface = sphere_surface(geometry.camera, geometry.centre, geometry.radius, geometry.mask,
-                             edge_margin_px=1.5)
+    surface = sphere_surface(
+        geometry.camera, geometry.centre, geometry.radius, geometry.mask, edge_margin_px=1.5
+    )
     tone = result["tone"]
     gamma = tone.get("gamma", tone["choice"].gamma or 2.2)
     curve = "gamma" if "gamma" in tone else tone["choice"].curve
@@ -85,8 +88,9 @@ def lightset_report(result, light_set, samples=6, jobs=1):
     rows, maximum = [], None
     rr, cc = np.divmod(surface.pixels, geometry.camera.width)
     box = (slice(max(rr.min() - 4, 0), rr.max() + 5), slice(max(cc.min() - 4, 0), cc.max() + 5))
-    images = read_set_images(light_set, geometry.camera.shape, "the set's",
-                             lambda path, image, bit_depth: image, jobs)
+    images = read_set_images(
+        light_set, geometry.camera.shape, "the set's", lambda path, image, bit_depth: image, jobs
+    )
     for k, stored in enumerate(images):
         maximum = stored if maximum is None else np.maximum(maximum, stored)
         if k not in picks or fit is None:
@@ -97,28 +101,39 @@ def lightset_report(result, light_set, samples=6, jobs=1):
         flat[surface.pixels] = _predicted(fit, k, surface.normals, surface.view)
         error = np.full(linear.shape[:2], np.nan)
         error.reshape(-1)[surface.pixels] = luminance(flat[surface.pixels]) - luminance(
-            linear.reshape(-1, 3)[surface.pixels])
+            linear.reshape(-1, 3)[surface.pixels]
+        )
         top = max(float(linear[box].max()), 1e-12)
         limit = max(float(np.nanmax(np.abs(error))), 1e-6)
-        rows.append([(f"{result['filenames'][k]}", display(linear[box] / top)),
-                     ("re-render", display(np.clip(render[box] / top, 0, 1))),
-                     (f"error (±{limit:.2g})", diverging(error[box], limit))])
-    parts = [f"<!doctype html><meta charset='utf-8'><title>photofit light set</title>"
-             f"<style>{_STYLE}</style><h1>Light set: {html.escape(light_set.folder)}</h1>",
-             f"<p>{count} images; sphere: {html.escape(geometry.source)}; "
-             f"{html.escape(tone['choice'].describe(tone.get('gamma'), tone.get('gamma_ci95')))}"
-             "</p>"]
+        rows.append(
+            [
+                (f"{result['filenames'][k]}", display(linear[box] / top)),
+                ("re-render", display(np.clip(render[box] / top, 0, 1))),
+                (f"error (±{limit:.2g})", diverging(error[box], limit)),
+            ]
+        )
+    parts = [
+        f"<!doctype html><meta charset='utf-8'><title>photofit light set</title>"
+        f"<style>{_STYLE}</style><h1>Light set: {html.escape(light_set.folder)}</h1>",
+        f"<p>{count} images; sphere: {html.escape(geometry.source)}; "
+        f"{html.escape(tone['choice'].describe(tone.get('gamma'), tone.get('gamma_ci95')))}"
+        "</p>",
+    ]
     if fit is not None:
-        parts.append(f"<p>model {fit['model']} (BIC over the set); residual RMSE "
-                     f"{fit['residual_rmse']:.3g}; {fit['pixels']:,} sampled pixels per image, "
-                     f"{fit['pixels_rejected']:,} left out as not the sphere's (missed in most "
-                     "images: a stand, a clamp)</p>")
+        parts.append(
+            f"<p>model {fit['model']} (BIC over the set); residual RMSE "
+            f"{fit['residual_rmse']:.3g}; {fit['pixels']:,} sampled pixels per image, "
+            f"{fit['pixels_rejected']:,} left out as not the sphere's (missed in most "
+            "images: a stand, a clamp)</p>"
+        )
     parts.append(f"<figure>{_img(_sphere_figure(maximum, geometry))}</figure>")
     if rows:
         scale = max(1, min(4, 200 // max(rows[0][0][1].shape[:2])))
-        parts.append(f"<h2>Capture | re-render | error</h2><figure>"
-                     f"{_img(panel_grid(rows, scale))}<figcaption>luminance of the re-render "
-                     "minus the capture, linear</figcaption></figure>")
+        parts.append(
+            f"<h2>Capture | re-render | error</h2><figure>"
+            f"{_img(panel_grid(rows, scale))}<figcaption>luminance of the re-render "
+            "minus the capture, linear</figcaption></figure>"
+        )
     angles = np.degrees(np.arccos(np.clip(np.asarray(result["directions"])[:, 2], -1, 1)))
     if "angle_errors_deg" in result:
         errors, label = result["angle_errors_deg"], "error against the list (deg)"
@@ -127,15 +142,24 @@ def lightset_report(result, light_set, samples=6, jobs=1):
     else:
         errors = None
     if errors is not None:
-        parts.append(f"<h2>Error per image</h2><figure>{_img(_error_plot(angles, errors, label))}"
-                     "</figure>")
+        parts.append(
+            f"<h2>Error per image</h2><figure>{_img(_error_plot(angles, errors, label))}</figure>"
+        )
     table = "".join(
         f"<tr><td>{html.escape(name)}</td><td class=num>{angles[k]:.1f}</td>"
         + "".join(f"<td class=num>{v:.4f}</td>" for v in result["directions"][k])
-        + (f"<td class=num>{result['angle_errors_deg'][k]:.3f}</td>"
-           if "angle_errors_deg" in result else "") + "</tr>"
-        for k, name in enumerate(result["filenames"]))
-    head = ("<tr><th>image</th><th>angle from view °</th><th>x</th><th>y</th><th>z</th>"
-            + ("<th>error °</th>" if "angle_errors_deg" in result else "") + "</tr>")
+        + (
+            f"<td class=num>{result['angle_errors_deg'][k]:.3f}</td>"
+            if "angle_errors_deg" in result
+            else ""
+        )
+        + "</tr>"
+        for k, name in enumerate(result["filenames"])
+    )
+    head = (
+        "<tr><th>image</th><th>angle from view °</th><th>x</th><th>y</th><th>z</th>"
+        + ("<th>error °</th>" if "angle_errors_deg" in result else "")
+        + "</tr>"
+    )
     parts.append(f"<h2>Lights</h2><table>{head}{table}</table>")
     return "\n".join(parts)

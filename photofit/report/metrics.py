@@ -57,8 +57,13 @@ def _gaussian(image):
     x = np.arange(-SSIM_RADIUS, SSIM_RADIUS + 1, dtype=np.float64)
     kernel = np.exp(-0.5 * (x / SSIM_SIGMA) ** 2)
     kernel /= kernel.sum()
-    return cv2.sepFilter2D(np.ascontiguousarray(image, np.float64), cv2.CV_64F, kernel, kernel,
-                           borderType=cv2.BORDER_REFLECT)
+    return cv2.sepFilter2D(
+        np.ascontiguousarray(image, np.float64),
+        cv2.CV_64F,
+        kernel,
+        kernel,
+        borderType=cv2.BORDER_REFLECT,
+    )
 
 
 def ssim_map(reference, test, data_range=1.0):
@@ -69,8 +74,11 @@ def ssim_map(reference, test, data_range=1.0):
     var_x = _gaussian(x * x) - mu_x * mu_x
     var_y = _gaussian(y * y) - mu_y * mu_y
     cov = _gaussian(x * y) - mu_x * mu_y
-    return ((2 * mu_x * mu_y + c1) * (2 * cov + c2)
-            / ((mu_x * mu_x + mu_y * mu_y + c1) * (var_x + var_y + c2)))
+    return (
+        (2 * mu_x * mu_y + c1)
+        * (2 * cov + c2)
+        / ((mu_x * mu_x + mu_y * mu_y + c1) * (var_x + var_y + c2))
+    )
 
 
 def ssim(reference, test, mask, data_range=1.0):
@@ -106,7 +114,10 @@ def image_metrics(reference, test, mask, reference_lab=None):
     test = np.asarray(test, np.float64)
     inside_ref, inside_test = reference[mask], test[mask]
     differences = delta_e_2000(inside_test, inside_ref, reference_lab)
-    return {"rmse": rmse(inside_ref, inside_test), "psnr_db": psnr(inside_ref, inside_test),
-            "ssim": ssim(reference, test, mask),
-            "delta_e2000_mean": float(np.mean(differences)),
-            "delta_e2000_p95": float(np.percentile(differences, 95))}
+    return {
+        "rmse": rmse(inside_ref, inside_test),
+        "psnr_db": psnr(inside_ref, inside_test),
+        "ssim": ssim(reference, test, mask),
+        "delta_e2000_mean": float(np.mean(differences)),
+        "delta_e2000_p95": float(np.percentile(differences, 95)),
+    }

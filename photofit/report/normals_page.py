@@ -31,9 +31,13 @@ def rerender_depth_mesh(result, direction, intensity, modes=("flat", "gouraud", 
     albedo = np.median(result["albedo"][mask], axis=0)
     strength = result["summary"].get("material", {})
     kd = float(np.max(albedo)) if np.max(albedo) > 0 else 1.0
-    material = Material(kd=kd, ka=0.0, ks=float(strength.get("specular", 0.0)),
-                        shininess=float(strength.get("shininess", 20.0)),
-                        surface_colour=albedo / kd)
+    material = Material(
+        kd=kd,
+        ka=0.0,
+        ks=float(strength.get("specular", 0.0)),
+        shininess=float(strength.get("shininess", 20.0)),
+        surface_colour=albedo / kd,
+    )
     light = Light(direction=direction, colour=intensity, ambient=[0.0, 0.0, 0.0])
     return {mode: render(mesh, camera, material, light, mode).image for mode in modes}
 
@@ -69,54 +73,72 @@ def normals_report_html(result, capture, index, direction, intensity, ground_tru
     albedo = np.clip(result["albedo"] / max(top, 1e-12), 0, 1)
     std = result["std_deg"]
     std_limit = float(np.nanpercentile(std, 95)) if np.isfinite(std).any() else 1.0
-    maps = [("normals (n+1)/2", normals[crop]),
-            ("albedo", display(np.where(mask[..., None], albedo, 1.0))[crop]),
-            (f"angular s.e. (0-{std_limit:.2g}°)", _error_colours(std, std_limit)[crop])]
+    maps = [
+        ("normals (n+1)/2", normals[crop]),
+        ("albedo", display(np.where(mask[..., None], albedo, 1.0))[crop]),
+        (f"angular s.e. (0-{std_limit:.2g}°)", _error_colours(std, std_limit)[crop]),
+    ]
     if ground_truth is not None:
         limit = float(np.nanpercentile(ground_truth, 95)) or 1.0
-        maps.append((f"error vs truth (0-{limit:.2g}°)",
-                     _error_colours(ground_truth, limit)[crop]))
+        maps.append((f"error vs truth (0-{limit:.2g}°)", _error_colours(ground_truth, limit)[crop]))
     panels = [maps]
     if result["depth"] is not None:
         renders = rerender_depth_mesh(result, direction, intensity)
         peak = max(float(np.max(capture[mask])), 1e-12)
         shown = [(f"capture {index + 1}", display(np.clip(capture / peak, 0, 1))[crop])]
-        shown += [(name, display(np.clip(image / peak, 0, 1))[crop])
-                  for name, image in zip(("flat", "Gouraud", "Phong"), renders.values(),
-                                         strict=True)]
+        shown += [
+            (name, display(np.clip(image / peak, 0, 1))[crop])
+            for name, image in zip(("flat", "Gouraud", "Phong"), renders.values(), strict=True)
+        ]
         panels.append(shown)
     png = panel_grid(panels, scale=scale)
     summary = result["summary"]
-    table = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
-                    for k, v in _rows(summary))
+    table = "".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>"
+        for k, v in _rows(summary)
+    )
     image = base64.b64encode(png).decode("ascii")
-    return ("<!doctype html><html><head><meta charset=utf-8><title>photofit normals</title>"
-            "<style>body{font-family:system-ui,sans-serif;max-width:64rem;margin:2rem auto;"
-            "padding:0 1rem;color:#222}table{border-collapse:collapse}th,td{border:1px solid "
-            "#ccc;padding:.25rem .6rem;text-align:left}figure img{max-width:100%}"
-            "figcaption{color:#555}</style></head><body>"
-            f"<h1>Photometric stereo: {html.escape(str(summary['folder']))}</h1>"
-            f"<table>{table}</table><figure><img alt='normal map, albedo, errors, re-renders' "
-            f"src='data:image/png;base64,{image}'><figcaption>Top: the estimated normals, the "
-            "albedo (sRGB), the angular standard error and, with a ground truth, the angular "
-            "error against it. Bottom: one capture of the set and the integrated depth mesh "
-            "(estimated normals as its vertex normals, the estimated material) re-rendered "
-            "under the same light by photofit's scanline shader in flat, Gouraud and Phong "
-            "shading; all shown on the capture's scale.</figcaption></figure></body></html>")
+    return (
+        "<!doctype html><html><head><meta charset=utf-8><title>photofit normals</title>"
+        "<style>body{font-family:system-ui,sans-serif;max-width:64rem;margin:2rem auto;"
+        "padding:0 1rem;color:#222}table{border-collapse:collapse}th,td{border:1px solid "
+        "#ccc;padding:.25rem .6rem;text-align:left}figure img{max-width:100%}"
+        "figcaption{color:#555}</style></head><body>"
+        f"<h1>Photometric stereo: {html.escape(str(summary['folder']))}</h1>"
+        f"<table>{table}</table><figure><img alt='normal map, albedo, errors, re-renders' "
+        f"src='data:image/png;base64,{image}'><figcaption>Top: the estimated normals, the "
+        "albedo (sRGB), the angular standard error and, with a ground truth, the angular "
+        "error against it. Bottom: one capture of the set and the integrated depth mesh "
+        "(estimated normals as its vertex normals, the estimated material) re-rendered "
+        "under the same light by photofit's scanline shader in flat, Gouraud and Phong "
+        "shading; all shown on the capture's scale.</figcaption></figure></body></html>"
+    )
 
 
 def _rows(summary):
-    yield "method", f"{summary['method']} ({summary['images']} images, " \
-                    f"{summary['pixels']:,} pixels)"
+    yield (
+        "method",
+        f"{summary['method']} ({summary['images']} images, {summary['pixels']:,} pixels)",
+    )
     std = summary["angle_std_deg"]
     yield "angular standard error", f"median {std['median']:.3g}°, 90th pct. {std['p90']:.3g}°"
     error = summary.get("angular_error_deg")
     if error:
-        yield f"error vs {error['against']}", (f"mean {error['mean']:.3f}°, median "
-                                               f"{error['median']:.3f}°, 90th pct. "
-                                               f"{error['p90']:.3f}°")
+        yield (
+            f"error vs {error['against']}",
+            (
+                f"mean {error['mean']:.3f}°, median "
+                f"{error['median']:.3f}°, 90th pct. "
+                f"{error['p90']:.3f}°"
+            ),
+        )
     material = summary.get("material")
     if material:
-        yield "shared lobe", (f"{material['lobe']}: specular {material['specular']:.4f}, "
-                              f"n {material['shininess']:.2f}")
+        yield (
+            "shared lobe",
+            (
+                f"{material['lobe']}: specular {material['specular']:.4f}, "
+                f"n {material['shininess']:.2f}"
+            ),
+        )
     yield "time", f"{summary['time_s']['total']:.1f} s"

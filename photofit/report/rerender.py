@@ -35,8 +35,15 @@ from ..raster import project_mesh, rasterize
 from ..raster.shading import shade_fragments_with
 from .fit_data import check_fit_data
 
-__all__ = ["REPORT_SUBDIVISIONS", "FittedShading", "fitted_colour", "sphere_mesh", "rerender",
-           "rerender_modes", "rerender_phong"]
+__all__ = [
+    "REPORT_SUBDIVISIONS",
+    "FittedShading",
+    "fitted_colour",
+    "sphere_mesh",
+    "rerender",
+    "rerender_modes",
+    "rerender_phong",
+]
 
 #: Icosphere subdivisions for re-rendering a sphere: 1,280 faces, a few pixels to a dozen
 #: across at 128-512 px. The notes' comparison needs facets that can be seen: on a fine
@@ -71,8 +78,7 @@ class FittedShading:
         if "specular_rgb" in data:
             rows.append(data["specular_rgb"]["value"])
         material = Material(**lobes_from_fit(data))
-        return cls(np.asarray(data["light"]["direction"], float), np.array(rows, float),
-                   material)
+        return cls(np.asarray(data["light"]["direction"], float), np.array(rows, float), material)
 
     @classmethod
     def from_material(cls, material, light):
@@ -119,8 +125,9 @@ class FittedShading:
         distributions), 0 where :math:`L\cdot N \le 0`: the lobe with n = 1."""
         normal = np.asarray(normal, np.float64)
         view = np.broadcast_to(np.asarray(view, np.float64), normal.shape)
-        return specular_factor(self.light, normal, view, 1.0,
-                               "phong" if self.lobe == "phong" else "blinn")
+        return specular_factor(
+            self.light, normal, view, 1.0, "phong" if self.lobe == "phong" else "blinn"
+        )
 
     def colour(self, normal, view):
         r""":math:`m_c = \rho_c d + \alpha_c + \sigma_c s`, ``(P, 3)``: the colour function
@@ -165,8 +172,9 @@ def rerender_modes(data, mesh, camera, modes=("flat", "gouraud", "phong")):
     colour_at = fitted_colour(data)
     screen = project_mesh(mesh, camera)
     fragments = rasterize(screen, camera)
-    images = {mode: shade_fragments_with(fragments, screen, camera, colour_at, mode)
-              for mode in modes}
+    images = {
+        mode: shade_fragments_with(fragments, screen, camera, colour_at, mode) for mode in modes
+    }
     return images, fragments.mask.copy()
 
 

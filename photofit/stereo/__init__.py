@@ -28,8 +28,14 @@ from ..errors import PhotofitError, check_choice
 if TYPE_CHECKING:  # for the hints only: `import photofit.stereo` stays light (no numba)
     from .lambert import NormalEstimate
 
-__all__ = ["estimate_normals", "METHODS", "angular_errors", "ambient_significance",
-           "AMBIENT_Z", "AMBIENT_SHARE"]
+__all__ = [
+    "estimate_normals",
+    "METHODS",
+    "angular_errors",
+    "ambient_significance",
+    "AMBIENT_Z",
+    "AMBIENT_SHARE",
+]
 
 METHODS = ("woodham", "robust", "refined")
 #: ``ambient="auto"``: a pixel's ambient is significant when it is this many standard errors
@@ -45,11 +51,17 @@ def angular_errors(estimated: ArrayLike, truth: ArrayLike) -> np.ndarray:
     return np.degrees(np.arccos(cosine))
 
 
-def estimate_normals(values: ArrayLike, directions: ArrayLike,
-                     intensities: ArrayLike | None = None, view: ArrayLike | None = None,
-                     method: str = "refined", ambient: str | bool = "auto",
-                     lobe: str = "phong", observed: ArrayLike | None = None,
-                     progress: bool = False) -> dict[str, Any]:
+def estimate_normals(
+    values: ArrayLike,
+    directions: ArrayLike,
+    intensities: ArrayLike | None = None,
+    view: ArrayLike | None = None,
+    method: str = "refined",
+    ambient: str | bool = "auto",
+    lobe: str = "phong",
+    observed: ArrayLike | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
     """Normals, albedo and confidence of P object pixels seen under K known lights.
 
     Parameters
@@ -89,8 +101,9 @@ def estimate_normals(values: ArrayLike, directions: ArrayLike,
     grey, column = grey_observations(values, intensities)
     count = grey.shape[1]
     intensities = np.ones((count, 3)) if intensities is None else np.asarray(intensities, float)
-    view = np.broadcast_to(np.array([0.0, 0.0, 1.0]) if view is None else
-                           np.asarray(view, np.float64), (len(grey), 3))
+    view = np.broadcast_to(
+        np.array([0.0, 0.0, 1.0]) if view is None else np.asarray(view, np.float64), (len(grey), 3)
+    )
     observed = np.ones(grey.shape, bool) if observed is None else np.asarray(observed, bool)
     if ambient not in (True, False, "auto"):
         raise PhotofitError(f"ambient: expected True, False or 'auto', got {ambient!r}")
@@ -106,11 +119,14 @@ def estimate_normals(values: ArrayLike, directions: ArrayLike,
     choice = _ambient_choice(ambient, method)
     if ambient == "auto" and method != "woodham":
         share = ambient_significance(grey[keep], directions, column, estimate)
-        choice = {"chosen": bool(share >= AMBIENT_SHARE), "asked": "auto",
-                  "significant_share": share,
-                  "reason": f"{share:.1%} of the pixels have an ambient {AMBIENT_Z:g} "
-                            f"standard errors above 0 in the robust fit (kept from "
-                            f"{AMBIENT_SHARE:.0%})"}
+        choice = {
+            "chosen": bool(share >= AMBIENT_SHARE),
+            "asked": "auto",
+            "significant_share": share,
+            "reason": f"{share:.1%} of the pixels have an ambient {AMBIENT_Z:g} "
+            f"standard errors above 0 in the robust fit (kept from "
+            f"{AMBIENT_SHARE:.0%})",
+        }
         if not choice["chosen"]:
             ambient_column = None
             estimate = robust_lambert(grey[keep], directions, None, observed[keep])
@@ -120,11 +136,23 @@ def estimate_normals(values: ArrayLike, directions: ArrayLike,
 
         from .refine import REFINE_ROUNDS, refine_normals  # start-up cost: the numba kernels
 
-        with tqdm(total=REFINE_ROUNDS, desc="refining", unit="round",
-                  disable=None if progress else True, leave=False) as bar:
-            estimate = refine_normals(grey[keep], directions, view[keep], estimate,
-                                      ambient_column, observed[keep], lobe,
-                                      progress=bar.update)
+        with tqdm(
+            total=REFINE_ROUNDS,
+            desc="refining",
+            unit="round",
+            disable=None if progress else True,
+            leave=False,
+        ) as bar:
+            estimate = refine_normals(
+                grey[keep],
+                directions,
+                view[keep],
+                estimate,
+                ambient_column,
+                observed[keep],
+                lobe,
+                progress=bar.update,
+            )
         estimate, keep = _measured(estimate, keep)
     # start-up cost: photofit.model loads the numba kernels
     from ..model import diffuse_factor, specular_factor
@@ -135,29 +163,45 @@ def estimate_normals(values: ArrayLike, directions: ArrayLike,
     offset = None
     if estimate.material is not None:
         offset = estimate.material["specular"] * specular_factor(
-            light[None], estimate.normals[:, None], view[keep][:, None],
-            estimate.material["shininess"], lobe)
+            light[None],
+            estimate.normals[:, None],
+            view[keep][:, None],
+            estimate.material["shininess"],
+            lobe,
+        )
     if estimate.ambient is not None:
         extra = estimate.ambient[:, None] * column[None]
         offset = extra if offset is None else offset + extra
     weights = estimate.weights if method != "woodham" else (shading > 0).astype(float)
     albedo = np.zeros((len(grey), 3))
-    albedo[keep] = channel_albedo(np.asarray(values)[:, keep], intensities, shading, weights,
-                                  offset)
+    albedo[keep] = channel_albedo(
+        np.asarray(values)[:, keep], intensities, shading, weights, offset
+    )
     estimate = _scatter(estimate, keep)
     std = estimate.std_deg[np.isfinite(estimate.std_deg)]
-    summary = {"estimator": estimate.method, "iterations": int(estimate.iterations),
-               "ambient": bool(ambient_column is not None), "ambient_choice": choice,
-               "angle_std_deg": {"median": float(np.median(std)) if len(std) else None,
-                                 "p90": float(np.percentile(std, 90)) if len(std) else None},
-               "observations_used": float(np.mean(estimate.weights[keep] > 0.1)),
-               "pixels_unmeasured": int(np.sum(~keep))}
+    summary = {
+        "estimator": estimate.method,
+        "iterations": int(estimate.iterations),
+        "ambient": bool(ambient_column is not None),
+        "ambient_choice": choice,
+        "angle_std_deg": {
+            "median": float(np.median(std)) if len(std) else None,
+            "p90": float(np.percentile(std, 90)) if len(std) else None,
+        },
+        "observations_used": float(np.mean(estimate.weights[keep] > 0.1)),
+        "pixels_unmeasured": int(np.sum(~keep)),
+    }
     if estimate.noise is not None:
-        summary["noise_model"] = {"s0": estimate.noise.s0, "s1": estimate.noise.s1,
-                                  "formula": "sigma^2 = s0^2 + s1^2 * expected (grey units)"}
+        summary["noise_model"] = {
+            "s0": estimate.noise.s0,
+            "s1": estimate.noise.s1,
+            "formula": "sigma^2 = s0^2 + s1^2 * expected (grey units)",
+        }
     if estimate.material is not None:
-        summary["material"] = {**estimate.material,
-                               "units": "grey: light-intensity units, mean over channels"}
+        summary["material"] = {
+            **estimate.material,
+            "units": "grey: light-intensity units, mean over channels",
+        }
     return {"estimate": estimate, "albedo_rgb": albedo, "summary": summary}
 
 
@@ -167,8 +211,9 @@ def _ambient_choice(ambient, method):
     return {"chosen": ambient is True, "asked": ambient, "reason": "as asked"}
 
 
-def ambient_significance(grey: ArrayLike, directions: ArrayLike, column: ArrayLike,
-                         estimate: NormalEstimate) -> float:
+def ambient_significance(
+    grey: ArrayLike, directions: ArrayLike, column: ArrayLike, estimate: NormalEstimate
+) -> float:
     r"""Share of the pixels whose fitted ambient is more than :data:`AMBIENT_Z` standard
     errors above zero.
 
@@ -220,19 +265,29 @@ def _measured(estimate, keep):
 
 
 def _subset(estimate, rows):
-    return replace(estimate, normals=estimate.normals[rows], albedo=estimate.albedo[rows],
-                   ambient=None if estimate.ambient is None else estimate.ambient[rows],
-                   std_deg=estimate.std_deg[rows], weights=estimate.weights[rows])
+    return replace(
+        estimate,
+        normals=estimate.normals[rows],
+        albedo=estimate.albedo[rows],
+        ambient=None if estimate.ambient is None else estimate.ambient[rows],
+        std_deg=estimate.std_deg[rows],
+        weights=estimate.weights[rows],
+    )
 
 
 def _scatter(estimate, keep):
     """The estimate over every pixel: NaN normals, zero albedo, infinite error elsewhere."""
+
     def full(array, fill):
         out = np.full((len(keep),) + array.shape[1:], fill, float)
         out[keep] = array
         return out
 
-    return replace(estimate, normals=full(estimate.normals, np.nan),
-                   albedo=full(estimate.albedo, 0.0),
-                   ambient=None if estimate.ambient is None else full(estimate.ambient, 0.0),
-                   std_deg=full(estimate.std_deg, np.inf), weights=full(estimate.weights, 0.0))
+    return replace(
+        estimate,
+        normals=full(estimate.normals, np.nan),
+        albedo=full(estimate.albedo, 0.0),
+        ambient=None if estimate.ambient is None else full(estimate.ambient, 0.0),
+        std_deg=full(estimate.std_deg, np.inf),
+        weights=full(estimate.weights, 0.0),
+    )

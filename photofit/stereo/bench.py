@@ -33,22 +33,36 @@ __all__ = ["make_set", "run_stereo_benchmark", "format_table"]
 FRAMING_MARGIN = 2.75
 
 
-def make_set(lights: int = 96, width: int = 612, height: int = 512, seed: int = 0
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def make_set(
+    lights: int = 96, width: int = 612, height: int = 512, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(values (K, P, 3) float32, truth (P, 3), directions, intensities)."""
-    material = Material(kd=0.7, ka=0.0, ks=0.4, shininess=50.0,
-                        surface_colour=np.array([0.9, 0.6, 0.4]))
+    material = Material(
+        kd=0.7, ka=0.0, ks=0.4, shininess=50.0, surface_colour=np.array([0.9, 0.6, 0.4])
+    )
     mesh = os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench", "capsule.obj")
-    scene = mesh_scene(mesh, material, Light(ambient=np.zeros(3)), width, height,
-                       pose=pose_matrix((70, 0, 30)), margin=FRAMING_MARGIN)
+    scene = mesh_scene(
+        mesh,
+        material,
+        Light(ambient=np.zeros(3)),
+        width,
+        height,
+        pose=pose_matrix((70, 0, 30)),
+        margin=FRAMING_MARGIN,
+    )
     directions, intensities = spread_lights(lights, seed=seed + 3)
     intensities = 0.8 * intensities
     sensor = Sensor(bit_depth=16, full_well=20000, read_noise=5)
     rng = np.random.default_rng(seed)
     mask, stack = None, []
     for direction, intensity in zip(directions, intensities, strict=True):
-        frame = render(scene.mesh, scene.camera, material,
-                       Light(direction=direction, colour=intensity, ambient=np.zeros(3)), "phong")
+        frame = render(
+            scene.mesh,
+            scene.camera,
+            material,
+            Light(direction=direction, colour=intensity, ambient=np.zeros(3)),
+            "phong",
+        )
         mask = frame.mask
         stack.append((sensor.capture(frame.image, rng)[mask] / 65535.0).astype(np.float32))
     truth = exact_normals(scene)[mask].astype(np.float64)
@@ -67,9 +81,9 @@ def _measure(call, repeats):
     return float(np.median(times)), peak / 2**20, result
 
 
-def run_stereo_benchmark(lights: int = 96, width: int = 612, height: int = 512,
-                         repeats: int = 3, refine: bool = True
-                         ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+def run_stereo_benchmark(
+    lights: int = 96, width: int = 612, height: int = 512, repeats: int = 3, refine: bool = True
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Rows of ``{"name", "time_s", "ratio", "peak_mib", "mean_error_deg"}``, and the set's
     ``{"images", "pixels"}``."""
     values, truth, directions, intensities = make_set(lights, width, height)
@@ -82,29 +96,51 @@ def run_stereo_benchmark(lights: int = 96, width: int = 612, height: int = 512,
 
     rows = []
     base_s, peak, normals = _measure(plain, repeats)
-    rows.append({"name": "numpy lstsq (Woodham, plain)", "time_s": base_s, "ratio": 1.0,
-                 "peak_mib": peak, "mean_error_deg": float(np.mean(angular_errors(normals,
-                                                                                 truth)))})
+    rows.append(
+        {
+            "name": "numpy lstsq (Woodham, plain)",
+            "time_s": base_s,
+            "ratio": 1.0,
+            "peak_mib": peak,
+            "mean_error_deg": float(np.mean(angular_errors(normals, truth))),
+        }
+    )
     methods = ["woodham", "robust"] + (["refined"] if refine else [])
     for method in methods:
         seconds, peak, result = _measure(
             lambda m=method: estimate_normals(values, directions, intensities, method=m),
-            repeats if method != "refined" else 1)
+            repeats if method != "refined" else 1,
+        )
         error = float(np.mean(angular_errors(result["estimate"].normals, truth)))
-        rows.append({"name": f"photofit {method}", "time_s": seconds, "ratio": seconds / base_s,
-                     "peak_mib": peak, "mean_error_deg": error})
-    return rows, {"images": int(values.shape[0]), "pixels": int(values.shape[1]),
-                  "size": f"{width}x{height}", "cpus": os.cpu_count()}
+        rows.append(
+            {
+                "name": f"photofit {method}",
+                "time_s": seconds,
+                "ratio": seconds / base_s,
+                "peak_mib": peak,
+                "mean_error_deg": error,
+            }
+        )
+    return rows, {
+        "images": int(values.shape[0]),
+        "pixels": int(values.shape[1]),
+        "size": f"{width}x{height}",
+        "cpus": os.cpu_count(),
+    }
 
 
 def format_table(rows: list[dict[str, Any]], info: dict[str, Any]) -> str:
     """A Markdown table of the rows."""
-    lines = [f"{info['images']} images of {info['size']}, {info['pixels']:,} object pixels, "
-             f"{info['cpus']} CPUs",
-             "",
-             "| estimator | time (s) | / numpy lstsq | peak memory (MiB) | mean error (°) |",
-             "|---|---:|---:|---:|---:|"]
+    lines = [
+        f"{info['images']} images of {info['size']}, {info['pixels']:,} object pixels, "
+        f"{info['cpus']} CPUs",
+        "",
+        "| estimator | time (s) | / numpy lstsq | peak memory (MiB) | mean error (°) |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for row in rows:
-        lines.append(f"| {row['name']} | {row['time_s']:.3f} | {row['ratio']:.1f} | "
-                     f"{row['peak_mib']:.0f} | {row['mean_error_deg']:.3f} |")
+        lines.append(
+            f"| {row['name']} | {row['time_s']:.3f} | {row['ratio']:.1f} | "
+            f"{row['peak_mib']:.0f} | {row['mean_error_deg']:.3f} |"
+        )
     return "\n".join(lines)

@@ -34,29 +34,47 @@ __all__ = ["PARAMETERS", "render_frames", "coverage_study"]
 PARAMETERS = ("kd R", "kd G", "kd B", "ks R", "ks G", "ks B", "n")
 
 
-def render_frames(size: int = 64, lights: int = 12, ks: float = 0.3, shininess: float = 40.0,
-                  ambient: float = 0.05
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def render_frames(
+    size: int = 64,
+    lights: int = 12,
+    ks: float = 0.3,
+    shininess: float = 40.0,
+    ambient: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Noise-free frames of the capsule: (frames (K, P, 3), directions, intensities, truth (7,),
     normals (P, 3))."""
     colour = np.array([0.9, 0.6, 0.4])
     material = Material(kd=0.7, ka=0.5, ks=ks, shininess=shininess, surface_colour=colour)
     mesh = os.path.join(os.path.dirname(os.path.dirname(__file__)), "bench", "capsule.obj")
-    scene = mesh_scene(mesh, material, Light(ambient=np.zeros(3)), size, size,
-                       pose=pose_matrix((70, 0, 30)))
+    scene = mesh_scene(
+        mesh, material, Light(ambient=np.zeros(3)), size, size, pose=pose_matrix((70, 0, 30))
+    )
     directions, intensities = spread_lights(lights, seed=2)
     intensities = 0.8 * intensities
-    frames = [render(scene.mesh, scene.camera, material,
-                     Light(direction=d, colour=i, ambient=np.full(3, ambient)), "phong")
-              for d, i in zip(directions, intensities, strict=True)]
+    frames = [
+        render(
+            scene.mesh,
+            scene.camera,
+            material,
+            Light(direction=d, colour=i, ambient=np.full(3, ambient)),
+            "phong",
+        )
+        for d, i in zip(directions, intensities, strict=True)
+    ]
     mask = frames[0].mask
     truth = np.concatenate([0.7 * colour, np.full(3, ks), [shininess]])
-    return (np.stack([frame.image[mask] for frame in frames]), directions, intensities, truth,
-            exact_normals(scene)[mask].astype(np.float64))
+    return (
+        np.stack([frame.image[mask] for frame in frames]),
+        directions,
+        intensities,
+        truth,
+        exact_normals(scene)[mask].astype(np.float64),
+    )
 
 
-def coverage_study(seeds: Iterable[int], size: int = 64, lights: int = 12,
-                   groups: int | None = None) -> dict[str, Any]:
+def coverage_study(
+    seeds: Iterable[int], size: int = 64, lights: int = 12, groups: int | None = None
+) -> dict[str, Any]:
     """Coverage of the classical and the jackknife 95% intervals over ``seeds``.
 
     Returns
@@ -74,33 +92,56 @@ def coverage_study(seeds: Iterable[int], size: int = 64, lights: int = 12,
     for seed in seeds:
         rng = np.random.default_rng(seed)
         # the sensor sees the whole frame; only the object's pixels matter, so they are its
-        values = np.stack([sensor.capture(frame[:, None, :], rng)[:, 0] / 65535.0
-                           for frame in clean])
-        estimate = estimate_normals(values, directions, intensities, method="refined",
-                                    ambient=True)["estimate"]
+        values = np.stack(
+            [sensor.capture(frame[:, None, :], rng)[:, 0] / 65535.0 for frame in clean]
+        )
+        estimate = estimate_normals(
+            values, directions, intensities, method="refined", ambient=True
+        )["estimate"]
         ok = np.all(np.isfinite(estimate.normals), axis=1)
-        normal_errors.append(float(np.mean(angular_errors(estimate.normals[ok],
-                                                          true_normals[ok]))))
-        fitted = material_with_jackknife(values[:, ok], estimate.normals[ok],
-                                         np.array([0.0, 0.0, 1.0]), directions, intensities,
-                                         "phong", (estimate.weights[ok] > 0.1).T,
-                                         groups=groups)
-        value = np.concatenate([fitted["diffuse_rgb"]["value"], fitted["specular_rgb"]["value"],
-                                [fitted["shininess"]["value"]]])
-        jack = np.concatenate([fitted["diffuse_rgb"]["std"], fitted["specular_rgb"]["std"],
-                               [fitted["shininess"]["std"]]])
+        normal_errors.append(float(np.mean(angular_errors(estimate.normals[ok], true_normals[ok]))))
+        fitted = material_with_jackknife(
+            values[:, ok],
+            estimate.normals[ok],
+            np.array([0.0, 0.0, 1.0]),
+            directions,
+            intensities,
+            "phong",
+            (estimate.weights[ok] > 0.1).T,
+            groups=groups,
+        )
+        value = np.concatenate(
+            [
+                fitted["diffuse_rgb"]["value"],
+                fitted["specular_rgb"]["value"],
+                [fitted["shininess"]["value"]],
+            ]
+        )
+        jack = np.concatenate(
+            [
+                fitted["diffuse_rgb"]["std"],
+                fitted["specular_rgb"]["std"],
+                [fitted["shininess"]["std"]],
+            ]
+        )
         plain = fitted["uncertainty"]["classical_std"]
-        classical = np.concatenate([plain["diffuse_rgb"], plain["specular_rgb"],
-                                    [plain["shininess"]]])
+        classical = np.concatenate(
+            [plain["diffuse_rgb"], plain["specular_rgb"], [plain["shininess"]]]
+        )
         rows.append((value, classical, jack, fitted["uncertainty"]["t975"]))
     value, classical, jack = (np.array([row[i] for row in rows]) for i in range(3))
     quantile = rows[0][3]
     error = value - truth
     spread = error.std(axis=0)
-    return {"classical": np.mean(np.abs(error) <= 1.959964 * classical, axis=0),
-            "jackknife": np.mean(np.abs(error) <= quantile * jack, axis=0),
-            "bias_over_se": error.mean(axis=0) / spread,
-            "se_ratio": {"classical": classical.mean(axis=0) / spread,
-                         "jackknife": jack.mean(axis=0) / spread},
-            "pixels": int(clean.shape[1]), "seeds": len(rows),
-            "mean_normal_error_deg": float(np.mean(normal_errors))}
+    return {
+        "classical": np.mean(np.abs(error) <= 1.959964 * classical, axis=0),
+        "jackknife": np.mean(np.abs(error) <= quantile * jack, axis=0),
+        "bias_over_se": error.mean(axis=0) / spread,
+        "se_ratio": {
+            "classical": classical.mean(axis=0) / spread,
+            "jackknife": jack.mean(axis=0) / spread,
+        },
+        "pixels": int(clean.shape[1]),
+        "seeds": len(rows),
+        "mean_normal_error_deg": float(np.mean(normal_errors)),
+    }

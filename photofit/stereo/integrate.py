@@ -44,9 +44,12 @@ def _gradients(normals, mask):
     return p, q
 
 
-def integrate_normals(normals: ArrayLike, mask: ArrayLike,
-                      pixel_size: tuple[float, float] = (1.0, 1.0),
-                      method: str = "poisson") -> np.ndarray:
+def integrate_normals(
+    normals: ArrayLike,
+    mask: ArrayLike,
+    pixel_size: tuple[float, float] = (1.0, 1.0),
+    method: str = "poisson",
+) -> np.ndarray:
     """Depth map (H, W) from unit normals (H, W, 3) over ``mask``; NaN off the object.
 
     Parameters
@@ -61,8 +64,9 @@ def integrate_normals(normals: ArrayLike, mask: ArrayLike,
     normals = np.asarray(normals, np.float64)
     mask = np.asarray(mask, bool)
     if normals.shape[:2] != mask.shape:
-        raise PhotofitError(f"normals: shape {normals.shape[:2]} differs from the mask's "
-                            f"{mask.shape}")
+        raise PhotofitError(
+            f"normals: shape {normals.shape[:2]} differs from the mask's {mask.shape}"
+        )
     dx, dy = (float(s) for s in pixel_size)
     p, q = _gradients(normals, mask)
     if method == "fft":
@@ -97,8 +101,10 @@ def _poisson(p, q, mask):
         values += [np.ones(len(plus)), -np.ones(len(plus))]
         count += len(plus)
     unknowns = int(mask.sum())
-    system = coo_matrix((np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))),
-                        shape=(count, unknowns)).tocsr()
+    system = coo_matrix(
+        (np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(count, unknowns),
+    ).tocsr()
     normal = (system.T @ system + 1e-9 * identity(unknowns)).tocsc()
     solution = spsolve(normal, system.T @ np.concatenate(targets))
     depth = np.zeros(mask.shape)
@@ -141,8 +147,9 @@ def depth_mesh(depth: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarra
     return vertices, faces
 
 
-def normal_map_mesh(normals: ArrayLike, mask: ArrayLike, camera: Camera,
-                    depth: np.ndarray | None = None) -> TriangleMesh:
+def normal_map_mesh(
+    normals: ArrayLike, mask: ArrayLike, camera: Camera, depth: np.ndarray | None = None
+) -> TriangleMesh:
     """A normal map as a mesh the scanline shader can render at ``camera``'s pose.
 
     The surface is the depth integrated from the normals (or ``depth``), placed in front of the
@@ -172,5 +179,9 @@ def normal_map_mesh(normals: ArrayLike, mask: ArrayLike, camera: Camera,
     else:
         vertices[:, 2] -= np.nanmax(depth) + 1.0  # in front of the camera plane z = 0
     rotation, origin = camera.pose[:3, :3], camera.pose[:3, 3]
-    return TriangleMesh(vertices @ rotation.T + origin, faces,
-                        vertex_normals=normals[inside] @ rotation.T, name="normal map")
+    return TriangleMesh(
+        vertices @ rotation.T + origin,
+        faces,
+        vertex_normals=normals[inside] @ rotation.T,
+        name="normal map",
+    )

@@ -38,8 +38,18 @@ from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 
-__all__ = ["NormalEstimate", "grey_observations", "woodham", "robust_lambert", "NoiseModel",
-           "fit_noise_model", "angular_std_deg", "channel_albedo", "TUKEY_C", "SHADOW_C"]
+__all__ = [
+    "NormalEstimate",
+    "grey_observations",
+    "woodham",
+    "robust_lambert",
+    "NoiseModel",
+    "fit_noise_model",
+    "angular_std_deg",
+    "channel_albedo",
+    "TUKEY_C",
+    "SHADOW_C",
+]
 
 #: Tukey's biweight constant, in noise standard deviations (95% efficiency for Gaussian noise).
 TUKEY_C = 4.685
@@ -94,8 +104,9 @@ class NormalEstimate:
     material: dict | None = None
 
 
-def grey_observations(values: ArrayLike, intensities: ArrayLike | None = None
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def grey_observations(
+    values: ArrayLike, intensities: ArrayLike | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(K, P, 3) linear values -> (P, K) grey observations :math:`J` and the ambient column u."""
     values = np.asarray(values)
     if values.ndim != 3 or values.shape[2] != 3:
@@ -103,8 +114,9 @@ def grey_observations(values: ArrayLike, intensities: ArrayLike | None = None
     count = values.shape[0]
     intensities = np.ones((count, 3)) if intensities is None else np.asarray(intensities, float)
     if intensities.shape != (count, 3) or not np.all(intensities > 0):
-        raise PhotofitError(f"intensities: expected ({count}, 3) positive values, got "
-                            f"{intensities.shape}")
+        raise PhotofitError(
+            f"intensities: expected ({count}, 3) positive values, got {intensities.shape}"
+        )
     scale = (1.0 / (3.0 * intensities)).astype(np.float32)
     grey = np.einsum("kpc,kc->pk", values.astype(np.float32, copy=False), scale)
     return np.ascontiguousarray(grey, np.float64), scale.sum(axis=1).astype(np.float64)
@@ -117,8 +129,9 @@ def _check(grey, directions):
     if grey.shape[1] != len(directions):
         raise PhotofitError(f"directions: {len(directions)} lights for {grey.shape[1]} images")
     if len(directions) < 3 or np.linalg.matrix_rank(directions) < 3:
-        raise PhotofitError("directions: photometric stereo needs at least 3 lights not in one "
-                            "plane")
+        raise PhotofitError(
+            "directions: photometric stereo needs at least 3 lights not in one plane"
+        )
     if not np.all(np.isfinite(grey)):
         raise PhotofitError("values: NaN or infinite values on the object")
     return directions / np.linalg.norm(directions, axis=1, keepdims=True)
@@ -169,8 +182,13 @@ def woodham(grey: ArrayLike, directions: ArrayLike) -> NormalEstimate:
     return NormalEstimate(normals, albedo, None, std, np.ones_like(grey), None, "woodham", 1)
 
 
-def fit_noise_model(residual: np.ndarray, expected: np.ndarray, weights: np.ndarray,
-                    bins: int = 8, relative_floor: float = 1e-7) -> NoiseModel:
+def fit_noise_model(
+    residual: np.ndarray,
+    expected: np.ndarray,
+    weights: np.ndarray,
+    bins: int = 8,
+    relative_floor: float = 1e-7,
+) -> NoiseModel:
     """:class:`NoiseModel` from residuals of the observations in use (weight > 0.5).
 
     Per bin of the expected value (quantiles), the robust standard deviation
@@ -222,9 +240,14 @@ def _solve_normal(normal, rhs, previous):
     return coefficients, inverse, usable
 
 
-def robust_lambert(grey: ArrayLike, directions: ArrayLike,
-                   ambient_column: ArrayLike | None = None, observed: ArrayLike | None = None,
-                   iterations: int = 10, tolerance: float = 0.2) -> NormalEstimate:
+def robust_lambert(
+    grey: ArrayLike,
+    directions: ArrayLike,
+    ambient_column: ArrayLike | None = None,
+    observed: ArrayLike | None = None,
+    iterations: int = 10,
+    tolerance: float = 0.2,
+) -> NormalEstimate:
     """Robust Lambertian photometric stereo (see the module docstring).
 
     Parameters
@@ -272,8 +295,9 @@ def robust_lambert(grey: ArrayLike, directions: ArrayLike,
         b = coefficients[:, :3]
         # a pixel lit in fewer images than unknowns (b = 0) has no direction: NaN, skipped
         with np.errstate(invalid="ignore", divide="ignore"):
-            before = coefficients_before[:, :3] / np.linalg.norm(coefficients_before[:, :3],
-                                                                 axis=1, keepdims=True)
+            before = coefficients_before[:, :3] / np.linalg.norm(
+                coefficients_before[:, :3], axis=1, keepdims=True
+            )
             after = b / np.linalg.norm(b, axis=1, keepdims=True)
         moved = np.degrees(np.arccos(np.clip(np.sum(before * after, axis=1), -1.0, 1.0)))
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -287,8 +311,16 @@ def robust_lambert(grey: ArrayLike, directions: ArrayLike,
         std = angular_std_deg(inverse[:, :3, :3], b)
         normals = b / albedo[:, None]
     std[~usable] = np.inf
-    return NormalEstimate(normals, albedo, None if ambient_column is None else coefficients[:, 3],
-                          std, weights, noise, "robust", done)
+    return NormalEstimate(
+        normals,
+        albedo,
+        None if ambient_column is None else coefficients[:, 3],
+        std,
+        weights,
+        noise,
+        "robust",
+        done,
+    )
 
 
 def _reweight(grey, coefficients, design, allowed, noise):
@@ -298,9 +330,17 @@ def _reweight(grey, coefficients, design, allowed, noise):
     weights = np.empty_like(grey)
     normal = np.zeros((len(grey), m, m))
     rhs = np.zeros((len(grey), m))
-    _reweight_kernel(grey, np.ascontiguousarray(coefficients), np.ascontiguousarray(design),
-                     np.ascontiguousarray(allowed), float(noise.s0), float(noise.s1), weights,
-                     normal, rhs)
+    _reweight_kernel(
+        grey,
+        np.ascontiguousarray(coefficients),
+        np.ascontiguousarray(design),
+        np.ascontiguousarray(allowed),
+        float(noise.s0),
+        float(noise.s1),
+        weights,
+        normal,
+        rhs,
+    )
     return weights, normal, rhs
 
 
@@ -317,8 +357,11 @@ def _reweight_kernel(grey, coefficients, design, allowed, s0, s1, weights, norma
     for p in range(count):
         kept = 0
         for k in range(lights):
-            e = (coefficients[p, 0] * design[k, 0] + coefficients[p, 1] * design[k, 1]
-                 + coefficients[p, 2] * design[k, 2])
+            e = (
+                coefficients[p, 0] * design[k, 0]
+                + coefficients[p, 1] * design[k, 1]
+                + coefficients[p, 2] * design[k, 2]
+            )
             predicted = e
             for j in range(3, m):
                 predicted += coefficients[p, j] * design[k, j]
@@ -334,8 +377,11 @@ def _reweight_kernel(grey, coefficients, design, allowed, s0, s1, weights, norma
                 kept += 1
         if kept < m + 1:
             for k in range(lights):
-                e = (coefficients[p, 0] * design[k, 0] + coefficients[p, 1] * design[k, 1]
-                     + coefficients[p, 2] * design[k, 2])
+                e = (
+                    coefficients[p, 0] * design[k, 0]
+                    + coefficients[p, 1] * design[k, 1]
+                    + coefficients[p, 2] * design[k, 2]
+                )
                 variance = s0 * s0 + s1 * s1 * max(e, 0.0)
                 w = 1.0 if allowed[p, k] and e > 0.0 else 0.0
                 weights[p, k] = w
@@ -348,8 +394,13 @@ def _reweight_kernel(grey, coefficients, design, allowed, s0, s1, weights, norma
                         normal[p, i, j] += scaled[k] * design[k, i] * design[k, j]
 
 
-def channel_albedo(values: ArrayLike, intensities: ArrayLike, shading: np.ndarray,
-                   weights: np.ndarray, offset: np.ndarray | None = None) -> np.ndarray:
+def channel_albedo(
+    values: ArrayLike,
+    intensities: ArrayLike,
+    shading: np.ndarray,
+    weights: np.ndarray,
+    offset: np.ndarray | None = None,
+) -> np.ndarray:
     """Per-pixel RGB albedo :math:`\\rho_c`, least squares over the images in use.
 
     ``shading`` is the (P, K) diffuse factor :math:`\\max(L_k\\cdot N, 0)`; ``offset`` an

@@ -51,11 +51,18 @@ def _t975(dof):
     return float(t.ppf(0.975, dof))
 
 
-def material_with_jackknife(values: ArrayLike, normals: ArrayLike, view: ArrayLike,
-                            directions: ArrayLike, intensities: ArrayLike | None = None,
-                            model: str = "auto", used: ArrayLike | None = None,
-                            fit_gamma: bool = False, groups: int = JACKKNIFE_GROUPS,
-                            jobs: int | None = None) -> dict[str, Any]:
+def material_with_jackknife(
+    values: ArrayLike,
+    normals: ArrayLike,
+    view: ArrayLike,
+    directions: ArrayLike,
+    intensities: ArrayLike | None = None,
+    model: str = "auto",
+    used: ArrayLike | None = None,
+    fit_gamma: bool = False,
+    groups: int = JACKKNIFE_GROUPS,
+    jobs: int | None = None,
+) -> dict[str, Any]:
     """:func:`photofit.fit.joint.fit_known_lights` with jackknife intervals (module docstring).
 
     Parameters
@@ -80,39 +87,53 @@ def material_with_jackknife(values: ArrayLike, normals: ArrayLike, view: ArrayLi
     view = np.broadcast_to(np.asarray(view, np.float64), normals.shape)
     pixels = values.shape[1]
     if pixels < 20 * groups:
-        raise PhotofitError(f"values: {pixels} pixels are too few for a {groups}-group "
-                            "jackknife")
+        raise PhotofitError(f"values: {pixels} pixels are too few for a {groups}-group jackknife")
     used = np.ones(values.shape[:2], bool) if used is None else np.asarray(used, bool)
-    full = fit_known_lights(values, normals, view, directions, intensities, model, used,
-                            fit_gamma, jobs)
+    full = fit_known_lights(
+        values, normals, view, directions, intensities, model, used, fit_gamma, jobs
+    )
     chosen = full["model"]
     group = np.arange(pixels) % groups
-    replicates: dict[str, list[np.ndarray]] = {name: [] for name in _BLOCKS
-                                               if full.get(name) is not None}
+    replicates: dict[str, list[np.ndarray]] = {
+        name: [] for name in _BLOCKS if full.get(name) is not None
+    }
     for g in range(groups):
         keep = group != g
-        part = fit_known_lights(values[:, keep], normals[keep], view[keep], directions,
-                                intensities, chosen, used[:, keep], fit_gamma, jobs)
+        part = fit_known_lights(
+            values[:, keep],
+            normals[keep],
+            view[keep],
+            directions,
+            intensities,
+            chosen,
+            used[:, keep],
+            fit_gamma,
+            jobs,
+        )
         for name in replicates:
             replicates[name].append(np.asarray(part[name]["value"], float))
     quantile = _t975(groups - 1)
     classical = {}
     for name, reps in replicates.items():
         stack = np.array(reps)
-        spread = np.sqrt((groups - 1) / groups * np.sum((stack - stack.mean(axis=0)) ** 2,
-                                                        axis=0))
+        spread = np.sqrt((groups - 1) / groups * np.sum((stack - stack.mean(axis=0)) ** 2, axis=0))
         block = full[name]
         value, std = np.asarray(block["value"], float), np.asarray(block["std"], float)
         classical[name] = block["std"]
         wide = np.maximum(spread, std)
         scalar = np.ndim(value) == 0
-        full[name] = {"value": block["value"],
-                      "std": float(wide) if scalar else wide.tolist(),
-                      "ci95": [float(value - quantile * wide), float(value + quantile * wide)]
-                      if scalar else [(value - quantile * wide).tolist(),
-                                      (value + quantile * wide).tolist()]}
+        full[name] = {
+            "value": block["value"],
+            "std": float(wide) if scalar else wide.tolist(),
+            "ci95": [float(value - quantile * wide), float(value + quantile * wide)]
+            if scalar
+            else [(value - quantile * wide).tolist(), (value + quantile * wide).tolist()],
+        }
     full["uncertainty"] = {
         "method": "delete-a-group jackknife over pixels (normals estimated: their errors "
-                  "counted), the classical standard error as a floor",
-        "groups": int(groups), "t975": quantile, "classical_std": classical}
+        "counted), the classical standard error as a floor",
+        "groups": int(groups),
+        "t975": quantile,
+        "classical_std": classical,
+    }
     return full

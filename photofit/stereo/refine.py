@@ -76,10 +76,16 @@ def _project_out(columns, weights, target):
     return target - np.einsum("pki,pi->pk", columns, coefficients)
 
 
-def profile_material(grey: np.ndarray, light: np.ndarray, normals: np.ndarray,
-                     view: np.ndarray, weights: np.ndarray,
-                     ambient_column: np.ndarray | None = None, lobe: str = "phong",
-                     around: float | None = None) -> tuple[float, float]:
+def profile_material(
+    grey: np.ndarray,
+    light: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    weights: np.ndarray,
+    ambient_column: np.ndarray | None = None,
+    lobe: str = "phong",
+    around: float | None = None,
+) -> tuple[float, float]:
     """The shared specular strength S and exponent n for fixed normals (the material step).
 
     n is searched over the whole of :data:`~photofit.model.SHININESS_RANGE` (a log grid, then
@@ -95,15 +101,19 @@ def profile_material(grey: np.ndarray, light: np.ndarray, normals: np.ndarray,
     from scipy.optimize import minimize_scalar
 
     diffuse = diffuse_factor(light[None], normals[:, None])
-    columns = diffuse[..., None] if ambient_column is None else np.stack(
-        [diffuse, np.broadcast_to(ambient_column[None], diffuse.shape)], axis=-1)
+    columns = (
+        diffuse[..., None]
+        if ambient_column is None
+        else np.stack([diffuse, np.broadcast_to(ambient_column[None], diffuse.shape)], axis=-1)
+    )
     projected = _project_out(columns, weights, grey)
     weighted = weights * projected
     total = float(np.einsum("pk,pk->", weighted, projected))
 
     def solve(log_n):
-        highlight = specular_factor(light[None], normals[:, None], view[:, None],
-                                    float(np.exp(log_n)), lobe)
+        highlight = specular_factor(
+            light[None], normals[:, None], view[:, None], float(np.exp(log_n)), lobe
+        )
         off = _project_out(columns, weights, highlight)
         denominator = float(np.einsum("pk,pk,pk->", weights, off, off))
         across = float(np.einsum("pk,pk->", weighted, off))
@@ -120,9 +130,12 @@ def profile_material(grey: np.ndarray, light: np.ndarray, normals: np.ndarray,
     else:
         centre, half = float(np.log(around)), 0.5
         best_cost = solve(centre)[1]
-    result = minimize_scalar(lambda g: solve(g)[1], method="bounded",
-                             bounds=(max(lo, centre - half), min(hi, centre + half)),
-                             options={"xatol": 1e-3})
+    result = minimize_scalar(
+        lambda g: solve(g)[1],
+        method="bounded",
+        bounds=(max(lo, centre - half), min(hi, centre + half)),
+        options={"xatol": 1e-3},
+    )
     log_n = float(result.x) if result.fun <= best_cost else float(centre)
     return solve(log_n)[0], float(np.exp(log_n))
 
@@ -155,13 +168,15 @@ def _normal_equations(columns, weights, residual):
     return hessian, gradient
 
 
-def _normal_steps(grey, light, view, state, weights, ambient_column, strength, shininess, lobe,
-                  steps):
+def _normal_steps(
+    grey, light, view, state, weights, ambient_column, strength, shininess, lobe, steps
+):
     """Per-pixel Levenberg-Marquardt over (two tangent angles, albedo[, ambient])."""
     normals, albedo, ambient = state
     damping = np.full(len(grey), 1e-3)
-    value, diffuse, specular = _model(light, normals, view, albedo, ambient, ambient_column,
-                                      strength, shininess, lobe)
+    value, diffuse, specular = _model(
+        light, normals, view, albedo, ambient, ambient_column, strength, shininess, lobe
+    )
     cost = np.einsum("pk,pk->p", weights, (grey - value) ** 2)
     hessian = None
     for _ in range(steps):
@@ -170,8 +185,9 @@ def _normal_steps(grey, light, view, state, weights, ambient_column, strength, s
         for tangent in (first, second):
             moved = normalize(normals + ANGLE_STEP * tangent)
             d2, s2 = _terms(light, moved, view, shininess, lobe)
-            columns.append((albedo[:, None] * (d2 - diffuse) + strength * (s2 - specular))
-                           / ANGLE_STEP)
+            columns.append(
+                (albedo[:, None] * (d2 - diffuse) + strength * (s2 - specular)) / ANGLE_STEP
+            )
         columns.append(diffuse)
         if ambient_column is not None:
             columns.append(np.broadcast_to(ambient_column[None], diffuse.shape))
@@ -183,8 +199,16 @@ def _normal_steps(grey, light, view, state, weights, ambient_column, strength, s
         trial_albedo = albedo + step[:, 2]
         trial_ambient = ambient + step[:, 3] if ambient_column is not None else ambient
         trial, trial_diffuse, trial_specular = _model(
-            light, trial_normals, view, trial_albedo, trial_ambient, ambient_column, strength,
-            shininess, lobe)
+            light,
+            trial_normals,
+            view,
+            trial_albedo,
+            trial_ambient,
+            ambient_column,
+            strength,
+            shininess,
+            lobe,
+        )
         trial_cost = np.einsum("pk,pk->p", weights, (grey - trial) ** 2)
         better = trial_cost < cost
         kept = better[:, None]
@@ -199,11 +223,18 @@ def _normal_steps(grey, light, view, state, weights, ambient_column, strength, s
     return (normals, albedo, ambient), hessian
 
 
-def refine_normals(grey: ArrayLike, directions: ArrayLike, view: ArrayLike,
-                   start: NormalEstimate, ambient_column: np.ndarray | None = None,
-                   observed: ArrayLike | None = None, lobe: str = "phong",
-                   rounds: int = REFINE_ROUNDS, steps: int = 3,
-                   progress: Callable[[], object] | None = None) -> NormalEstimate:
+def refine_normals(
+    grey: ArrayLike,
+    directions: ArrayLike,
+    view: ArrayLike,
+    start: NormalEstimate,
+    ambient_column: np.ndarray | None = None,
+    observed: ArrayLike | None = None,
+    lobe: str = "phong",
+    rounds: int = REFINE_ROUNDS,
+    steps: int = 3,
+    progress: Callable[[], object] | None = None,
+) -> NormalEstimate:
     """Alternate the material step and the normal step (see the module docstring).
 
     Parameters
@@ -238,25 +269,43 @@ def refine_normals(grey: ArrayLike, directions: ArrayLike, view: ArrayLike,
         lambert = lambert + ambient[:, None] * ambient_column[None]
     noise = start.noise
     if noise is None:
-        raise PhotofitError("start: needs a noise model (robust_lambert's estimate; woodham's "
-                            "has none)")
+        raise PhotofitError(
+            "start: needs a noise model (robust_lambert's estimate; woodham's has none)"
+        )
     sigma = noise.sigma(lambert)
     # first weights: everything but what is far darker than the Lambertian fit (cast shadows)
     weights = allowed * (grey - lambert > -TUKEY_C * sigma)
     strength, shininess = 0.0, float(SHININESS_RANGE[0])
     hessian = None
     for round_ in range(rounds):
-        strength, shininess = profile_material(grey, light, normals, view, weights / sigma**2,
-                                               ambient_column, lobe,
-                                               around=shininess if round_ else None)
-        value = _model(light, normals, view, albedo, ambient, ambient_column, strength,
-                       shininess, lobe)[0]
+        strength, shininess = profile_material(
+            grey,
+            light,
+            normals,
+            view,
+            weights / sigma**2,
+            ambient_column,
+            lobe,
+            around=shininess if round_ else None,
+        )
+        value = _model(
+            light, normals, view, albedo, ambient, ambient_column, strength, shininess, lobe
+        )[0]
         noise = fit_noise_model(grey - value, value, weights, relative_floor=MODEL_PRECISION)
         sigma = noise.sigma(value)
         weights = allowed * _tukey(grey - value, sigma)
         (normals, albedo, ambient), hessian = _normal_steps(
-            grey, light, view, (normals, albedo, ambient), weights / sigma**2, ambient_column,
-            strength, shininess, lobe, steps)
+            grey,
+            light,
+            view,
+            (normals, albedo, ambient),
+            weights / sigma**2,
+            ambient_column,
+            strength,
+            shininess,
+            lobe,
+            steps,
+        )
         if progress is not None:
             progress()
     if hessian is None:
@@ -265,5 +314,14 @@ def refine_normals(grey: ArrayLike, directions: ArrayLike, view: ArrayLike,
         covariance = np.linalg.pinv(hessian)
         std = np.degrees(np.sqrt(np.maximum(covariance[:, 0, 0] + covariance[:, 1, 1], 0.0)))
     material = {"lobe": lobe, "specular": float(strength), "shininess": float(shininess)}
-    return NormalEstimate(normals, albedo, None if ambient_column is None else ambient, std,
-                          weights, noise, "refined", rounds, material)
+    return NormalEstimate(
+        normals,
+        albedo,
+        None if ambient_column is None else ambient,
+        std,
+        weights,
+        noise,
+        "refined",
+        rounds,
+        material,
+    )

@@ -19,8 +19,16 @@ from ..io.images import write_image, write_pixels
 from .chart import draw_chart
 from .dng import write_dng
 
-__all__ = ["CAPTURE_SCHEMA", "CAPTURE_SCHEMA_VERSION", "RENDERERS", "Capture", "render_scene",
-           "synthesize", "sensor_capture", "write_capture"]
+__all__ = [
+    "CAPTURE_SCHEMA",
+    "CAPTURE_SCHEMA_VERSION",
+    "RENDERERS",
+    "Capture",
+    "render_scene",
+    "synthesize",
+    "sensor_capture",
+    "write_capture",
+]
 
 CAPTURE_SCHEMA = "photofit.capture"
 CAPTURE_SCHEMA_VERSION = 1
@@ -82,8 +90,18 @@ class Capture:
     normals: np.ndarray | None = None
 
 
-def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0, chart=False,
-               bracket=(), flat_field=False, normals=False, dark_frame=False):
+def synthesize(
+    scene,
+    sensor,
+    renderer="pyrender-phong",
+    shading="phong",
+    seed=0,
+    chart=False,
+    bracket=(),
+    flat_field=False,
+    normals=False,
+    dark_frame=False,
+):
     """Render a scene and pass it through a sensor.
 
     Parameters
@@ -131,12 +149,34 @@ def synthesize(scene, sensor, renderer="pyrender-phong", shading="phong", seed=0
         from .pyrender_render import PBR_OUTPUT_NOTE  # start-up cost: loads the numba kernels
 
         truth["renderer_note"] = PBR_OUTPUT_NOTE
-    return sensor_capture(scene, sensor, radiance, coverage, truth, seed, chart_truth, bracket,
-                          flat_field, dark_frame, normals)
+    return sensor_capture(
+        scene,
+        sensor,
+        radiance,
+        coverage,
+        truth,
+        seed,
+        chart_truth,
+        bracket,
+        flat_field,
+        dark_frame,
+        normals,
+    )
 
 
-def sensor_capture(scene, sensor, radiance, coverage, truth, seed=0, chart_truth=None,
-                   bracket=(), flat_field=False, dark_frame=False, normals=False):
+def sensor_capture(
+    scene,
+    sensor,
+    radiance,
+    coverage,
+    truth,
+    seed=0,
+    chart_truth=None,
+    bracket=(),
+    flat_field=False,
+    dark_frame=False,
+    normals=False,
+):
     """A rendered radiance through the sensor: the frames and the sidecar of a capture.
 
     Every renderer's capture ends here (:func:`synthesize`,
@@ -170,25 +210,27 @@ def sensor_capture(scene, sensor, radiance, coverage, truth, seed=0, chart_truth
         "schema_version": CAPTURE_SCHEMA_VERSION,
         "camera": scene.camera.to_dict(),
         "geometry": scene.geometry,
-        "image": {"bit_depth": sensor.bit_depth,
-                  "encoding": sensor.tone_curve if sensor.bit_depth != 32 else "linear",
-                  **({"gamma": sensor.gamma} if sensor.tone_curve == "gamma" else {})},
+        "image": {
+            "bit_depth": sensor.bit_depth,
+            "encoding": sensor.tone_curve if sensor.bit_depth != 32 else "linear",
+            **({"gamma": sensor.gamma} if sensor.tone_curve == "gamma" else {}),
+        },
         "truth": truth,
     }
     if exposures:
         # what a photographer knows: the relative exposure times of the bracket
         sidecar["bracket"] = {name: value / sensor.exposure for name, value in exposures.items()}
     normal_map = exact_normals(scene).astype(np.float32) if normals else None
-    return Capture(pixels, radiance, np.asarray(coverage, np.float32), sidecar, extras,
-                   normal_map)
+    return Capture(pixels, radiance, np.asarray(coverage, np.float32), sidecar, extras, normal_map)
 
 
 def _suffix_for(sensor_dict, raw=False):
     if sensor_dict["bit_depth"] == 32:
         return ".dng" if raw else ".exr"
     if raw:
-        raise PhotofitError("raw: a RAW capture keeps the linear sensor values (bit depth 32, "
-                            "no tone curve)")
+        raise PhotofitError(
+            "raw: a RAW capture keeps the linear sensor values (bit depth 32, no tone curve)"
+        )
     return ".jpg" if sensor_dict.get("jpeg_quality") else ".png"
 
 
@@ -238,23 +280,31 @@ def _write_files(capture, paths, staged, raw):
     sensor = capture.sidecar["truth"]["sensor"]
     quality = sensor.get("jpeg_quality")
     black = float(sensor.get("black_level", 0.0)) if raw else 0.0
-    _write_pixels(staged["image"], capture.pixels - black if raw else capture.pixels, quality,
-                  force)
+    _write_pixels(
+        staged["image"], capture.pixels - black if raw else capture.pixels, quality, force
+    )
     for name, pixels in capture.extras.items():
         _write_pixels(staged[name], pixels - black if raw else pixels, quality, force)
-    _write_pixels(staged["mask"], np.repeat(
-        np.rint(np.clip(capture.coverage, 0, 1) * 255).astype(np.uint8)[..., None], 3, axis=2),
-        None, force)
+    _write_pixels(
+        staged["mask"],
+        np.repeat(
+            np.rint(np.clip(capture.coverage, 0, 1) * 255).astype(np.uint8)[..., None], 3, axis=2
+        ),
+        None,
+        force,
+    )
     if capture.normals is not None:
         write_image(staged["normals"], capture.normals, force=force)
     sidecar = dict(capture.sidecar)
     if raw:  # LibRaw develops DNGs to 16-bit linear values
         sidecar["image"] = {"bit_depth": 16, "encoding": "linear", "raw": True}
     folder = os.path.dirname(os.path.abspath(paths["sidecar"]))
-    sidecar["files"] = {name: os.path.basename(path) for name, path in paths.items()
-                        if name != "sidecar"}
+    sidecar["files"] = {
+        name: os.path.basename(path) for name, path in paths.items() if name != "sidecar"
+    }
     geometry = sidecar.get("geometry", {})
     if geometry.get("kind") == "mesh":  # the mesh is found relative to the sidecar
-        sidecar["geometry"] = dict(geometry, path=os.path.relpath(
-            os.path.abspath(geometry["path"]), folder))
+        sidecar["geometry"] = dict(
+            geometry, path=os.path.relpath(os.path.abspath(geometry["path"]), folder)
+        )
     write_json(staged["sidecar"], sidecar, force)

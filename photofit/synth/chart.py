@@ -41,15 +41,19 @@ def draw_chart(radiance, mask, light):
     chart_h = int(chart_w * CHART_ROWS / CHART_COLUMNS)
     pad = max(2, width // 64)
     occupied = np.asarray(mask) > 0
-    for x0, y0 in ((width - chart_w - pad, height - chart_h - pad), (pad, height - chart_h - pad),
-                   (width - chart_w - pad, pad), (pad, pad)):
-        if x0 >= 0 and y0 >= 0 and not occupied[y0:y0 + chart_h, x0:x0 + chart_w].any():
+    for x0, y0 in (
+        (width - chart_w - pad, height - chart_h - pad),
+        (pad, height - chart_h - pad),
+        (width - chart_w - pad, pad),
+        (pad, pad),
+    ):
+        if x0 >= 0 and y0 >= 0 and not occupied[y0 : y0 + chart_h, x0 : x0 + chart_w].any():
             break
     else:
         return None
     albedos, names = chart_albedos()
     lit = shade(np.array([0.0, 0.0, 1.0]), None, Material(kd=1.0, ka=1.0, ks=0.0), light)
-    radiance[y0:y0 + chart_h, x0:x0 + chart_w] = CHART_BODY_ALBEDO * lit
+    radiance[y0 : y0 + chart_h, x0 : x0 + chart_w] = CHART_BODY_ALBEDO * lit
     cell_w, cell_h = chart_w / CHART_COLUMNS, chart_h / CHART_ROWS
     gap = 0.15
     patches = []
@@ -60,9 +64,21 @@ def draw_chart(radiance, mask, light):
         py0 = int(round(y0 + (row + gap) * cell_h))
         py1 = int(round(y0 + (row + 1 - gap) * cell_h))
         radiance[py0:py1, px0:px1] = albedo * lit
-        patches.append({"name": name, "box_px": [px0, py0, px1, py1],
-                        "albedo_linear_srgb": [float(a) for a in albedo]})
-    return {"kind": "ColorChecker N Ohta", "illuminant": "D65",
-            "corners_px": [[x0, y0], [x0 + chart_w, y0], [x0 + chart_w, y0 + chart_h],
-                           [x0, y0 + chart_h]],
-            "patches": patches}
+        patches.append(
+            {
+                "name": name,
+                "box_px": [px0, py0, px1, py1],
+                "albedo_linear_srgb": [float(a) for a in albedo],
+            }
+        )
+    return {
+        "kind": "ColorChecker N Ohta",
+        "illuminant": "D65",
+        "corners_px": [
+            [x0, y0],
+            [x0 + chart_w, y0],
+            [x0 + chart_w, y0 + chart_h],
+            [x0, y0 + chart_h],
+        ],
+        "patches": patches,
+    }

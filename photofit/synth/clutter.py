@@ -25,8 +25,14 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["BACKGROUNDS", "shade_sphere", "make_background", "draw_stand", "add_clutter",
-           "stand_width_px"]
+__all__ = [
+    "BACKGROUNDS",
+    "shade_sphere",
+    "make_background",
+    "draw_stand",
+    "add_clutter",
+    "stand_width_px",
+]
 
 #: Backgrounds :func:`make_background` draws.
 BACKGROUNDS = ("black", "dark", "textured", "bright", "cluttered")
@@ -85,8 +91,10 @@ def shade_sphere(height, width, centre_px, radius_px, material, light, supersamp
     coverage[np.flatnonzero(interior.ravel())] = 1.0
     radiance[band] = colour[count:].reshape(len(band), s * s, 3).mean(axis=1)
     coverage[band] = inside[count:].reshape(len(band), s * s).mean(axis=1)
-    return (radiance.reshape(height, width, 3).astype(np.float32),
-            coverage.reshape(height, width).astype(np.float32))
+    return (
+        radiance.reshape(height, width, 3).astype(np.float32),
+        coverage.reshape(height, width).astype(np.float32),
+    )
 
 
 def _smooth_noise(rng, height, width, scale_px):
@@ -126,16 +134,21 @@ def make_background(height, width, kind="dark", seed=0, level=None):
     slope = rng.uniform(-0.5, 0.5, 2) * base
     grey = base + slope[0] * (cols - 0.5) + slope[1] * (rows - 0.5)
     if kind == "textured":
-        grey = grey * (1.0 + 0.35 * _smooth_noise(rng, height, width, 1.0)
-                       + 0.35 * _smooth_noise(rng, height, width, 6.0))
+        grey = grey * (
+            1.0
+            + 0.35 * _smooth_noise(rng, height, width, 1.0)
+            + 0.35 * _smooth_noise(rng, height, width, 6.0)
+        )
     image = np.clip(grey, 0.0, None)[..., None] * tint
     if kind == "cluttered":
         image = np.ascontiguousarray(image)
         for _ in range(rng.integers(6, 12)):
             colour = tuple(float(c) for c in rng.uniform(0.0, 0.6) * rng.uniform(0.3, 1.0, 3))
             centre = (int(rng.integers(0, width)), int(rng.integers(0, height)))
-            size = (int(rng.integers(4, max(width, height) // 4)),
-                    int(rng.integers(4, max(width, height) // 4)))
+            size = (
+                int(rng.integers(4, max(width, height) // 4)),
+                int(rng.integers(4, max(width, height) // 4)),
+            )
             shape = rng.integers(0, 3)
             if shape == 0:
                 corner = (centre[0] + size[0], centre[1] + size[1])
@@ -144,8 +157,17 @@ def make_background(height, width, kind="dark", seed=0, level=None):
                 end = (int(rng.integers(0, width)), int(rng.integers(0, height)))
                 cv2.line(image, centre, end, colour, int(rng.integers(2, 6)), cv2.LINE_AA)
             else:
-                cv2.ellipse(image, centre, (size[0] // 2, size[1] // 2),
-                            float(rng.uniform(0, 180)), 0, 360, colour, -1, cv2.LINE_AA)
+                cv2.ellipse(
+                    image,
+                    centre,
+                    (size[0] // 2, size[1] // 2),
+                    float(rng.uniform(0, 180)),
+                    0,
+                    360,
+                    colour,
+                    -1,
+                    cv2.LINE_AA,
+                )
     return image.astype(np.float32)
 
 
@@ -156,8 +178,9 @@ def stand_width_px(radius_px, rim_fraction):
     return 2.0 * radius_px * np.sin(np.pi * rim_fraction)
 
 
-def draw_stand(height, width, centre_px, radius_px, rim_fraction=0.15, angle_deg=270.0,
-               reach=0.5, level=0.05):
+def draw_stand(
+    height, width, centre_px, radius_px, rim_fraction=0.15, angle_deg=270.0, reach=0.5, level=0.05
+):
     r"""Coverage and shading of a rod from the image border to the sphere, in front of it.
 
     The rod runs along the direction ``angle_deg`` from the sphere's centre (image angles:
@@ -182,15 +205,26 @@ def draw_stand(height, width, centre_px, radius_px, rim_fraction=0.15, angle_deg
     along = u * np.cos(angle) - v * np.sin(angle)
     across = u * np.sin(angle) + v * np.cos(angle)
     # coverage: the product of the pixel's overlaps across and along the rod (a box filter)
-    coverage = (np.clip(half - np.abs(across) + 0.5, 0.0, 1.0)
-                * np.clip(along - reach * radius_px + 0.5, 0.0, 1.0))
+    coverage = np.clip(half - np.abs(across) + 0.5, 0.0, 1.0) * np.clip(
+        along - reach * radius_px + 0.5, 0.0, 1.0
+    )
     shading = level * (0.4 + 0.6 * np.sqrt(np.clip(1.0 - (across / half) ** 2, 0.0, 1.0)))
     radiance = np.repeat((coverage * shading)[..., None], 3, axis=2)
     return coverage.astype(np.float32), radiance.astype(np.float32)
 
 
-def add_clutter(radiance, coverage, centre_px, radius_px, background="dark", rim_fraction=0.0,
-                stand_angle_deg=270.0, stand_level=0.05, stand_reach=0.5, seed=0):
+def add_clutter(
+    radiance,
+    coverage,
+    centre_px,
+    radius_px,
+    background="dark",
+    rim_fraction=0.0,
+    stand_angle_deg=270.0,
+    stand_level=0.05,
+    stand_reach=0.5,
+    seed=0,
+):
     """Put a sphere rendering in front of a background and behind a stand.
 
     Parameters
@@ -221,14 +255,23 @@ def add_clutter(radiance, coverage, centre_px, radius_px, background="dark", rim
     coverage = np.asarray(coverage, np.float64)
     height, width = coverage.shape
     if radiance.shape != (height, width, 3):
-        raise PhotofitError(f"radiance: shape {radiance.shape} is not coverage's "
-                            f"{(height, width)} with 3 channels")
+        raise PhotofitError(
+            f"radiance: shape {radiance.shape} is not coverage's {(height, width)} with 3 channels"
+        )
     back = make_background(height, width, background, seed)
     image = radiance + (1.0 - coverage[..., None]) * back
     stand = np.zeros_like(coverage)
     if rim_fraction > 0:
-        stand, stand_radiance = draw_stand(height, width, centre_px, radius_px, rim_fraction,
-                                           stand_angle_deg, stand_reach, stand_level)
+        stand, stand_radiance = draw_stand(
+            height,
+            width,
+            centre_px,
+            radius_px,
+            rim_fraction,
+            stand_angle_deg,
+            stand_reach,
+            stand_level,
+        )
         image = (1.0 - stand[..., None]) * image + stand_radiance
     mask = coverage * (1.0 - stand) >= 0.5
     return image.astype(np.float32), mask

@@ -43,21 +43,25 @@ def write_dng(path, values, force=False):
 
     values = np.asarray(values, np.float64)
     if values.ndim != 3 or values.shape[2] != 3 or min(values.shape[:2]) < 2:
-        raise PhotofitError(f"{path}: expected sensor values of shape (H, W, 3), got "
-                            f"{values.shape}")
+        raise PhotofitError(
+            f"{path}: expected sensor values of shape (H, W, 3), got {values.shape}"
+        )
     if not np.all(np.isfinite(values)):
         raise PhotofitError(f"{path}: sensor values have NaN or infinite entries")
     counts = np.rint(DNG_BLACK + np.clip(mosaic(values), 0.0, 1.0) * (DNG_WHITE - DNG_BLACK))
     identity = (1, 1, 0, 1, 0, 1, 0, 1, 1, 1, 0, 1, 0, 1, 0, 1, 1, 1)  # 3x3 SRATIONAL
-    tags = [(50706, "B", 4, (1, 4, 0, 0), True),        # DNGVersion
-            (50708, "s", 0, "photofit synthetic", True),  # UniqueCameraModel
-            (33421, "H", 2, (2, 2), True),              # CFARepeatPatternDim
-            (33422, "B", 4, tuple(_RGGB.ravel()), True),  # CFAPattern
-            (50714, "H", 1, (DNG_BLACK,), True),         # BlackLevel
-            (50717, "H", 1, (DNG_WHITE,), True),         # WhiteLevel
-            (50721, "2i", 9, identity, True),            # ColorMatrix1
-            (50778, "H", 1, (21,), True),                # CalibrationIlluminant1: D65
-            (50728, "2I", 3, (1, 1, 1, 1, 1, 1), True)]  # AsShotNeutral
+    tags = [
+        (50706, "B", 4, (1, 4, 0, 0), True),  # DNGVersion
+        (50708, "s", 0, "photofit synthetic", True),  # UniqueCameraModel
+        (33421, "H", 2, (2, 2), True),  # CFARepeatPatternDim
+        (33422, "B", 4, tuple(_RGGB.ravel()), True),  # CFAPattern
+        (50714, "H", 1, (DNG_BLACK,), True),  # BlackLevel
+        (50717, "H", 1, (DNG_WHITE,), True),  # WhiteLevel
+        (50721, "2i", 9, identity, True),  # ColorMatrix1
+        (50778, "H", 1, (21,), True),  # CalibrationIlluminant1: D65
+        (50728, "2I", 3, (1, 1, 1, 1, 1, 1), True),
+    ]  # AsShotNeutral
     with atomic_output(path, force) as temporary:
-        tifffile.imwrite(temporary, counts.astype(np.uint16), photometric=32803,
-                         extratags=tags, metadata=None)
+        tifffile.imwrite(
+            temporary, counts.astype(np.uint16), photometric=32803, extratags=tags, metadata=None
+        )

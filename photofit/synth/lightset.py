@@ -30,14 +30,26 @@ def spread_lights(count, seed=0, min_elevation_deg=25.0, max_elevation_deg=65.0)
     azimuths = np.radians(rng.uniform(0, 360) + np.arange(count) * 360.0 / count)
     tilt = np.where(np.arange(count) % 2 == 0, min_elevation_deg, max_elevation_deg)
     polar = np.radians(90.0 - tilt)  # angle from the view axis +z
-    directions = np.stack([np.sin(polar) * np.cos(azimuths), np.sin(polar) * np.sin(azimuths),
-                           np.cos(polar)], axis=-1)
+    directions = np.stack(
+        [np.sin(polar) * np.cos(azimuths), np.sin(polar) * np.sin(azimuths), np.cos(polar)], axis=-1
+    )
     intensities = rng.uniform(0.7, 1.3, size=(count, 3))
     return directions, intensities
 
 
-def write_light_set(folder, scene, sensor, directions, intensities, renderer="pyrender-phong",
-                    shading="phong", seed=0, force=False, render=None, truth=None):
+def write_light_set(
+    folder,
+    scene,
+    sensor,
+    directions,
+    intensities,
+    renderer="pyrender-phong",
+    shading="phong",
+    seed=0,
+    force=False,
+    render=None,
+    truth=None,
+):
     """Render one image per light and write the folder in the DiLiGenT layout.
 
     The images are PNGs of the sensor's bit depth (8 or 16; float sensors give 16), encoded
@@ -58,8 +70,14 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
         sensor = replace(sensor, bit_depth=16, jpeg_quality=None)
     sensor.validate()
     names = [f"{k + 1:03d}.png" for k in range(len(directions))]
-    outputs = names + ["filenames.txt", "light_directions.txt", "light_intensities.txt",
-                       "mask.png", "Normal_gt.png", "photofit.json"]
+    outputs = names + [
+        "filenames.txt",
+        "light_directions.txt",
+        "light_intensities.txt",
+        "mask.png",
+        "Normal_gt.png",
+        "photofit.json",
+    ]
     for name in outputs:
         check_output_path(os.path.join(folder, name), force)
     targets = {name: os.path.join(folder, name) for name in outputs}
@@ -71,30 +89,47 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
             for name, direction, intensity in zip(names, directions, intensities, strict=True):
                 light = Light(direction=direction, colour=intensity, ambient=scene.light.ambient)
                 lit = scene.with_light(light.validate())
-                radiance, coverage = (render(lit) if render is not None
-                                      else render_scene(lit, renderer, shading))
+                radiance, coverage = (
+                    render(lit) if render is not None else render_scene(lit, renderer, shading)
+                )
                 write_pixels(at[name], sensor.capture(radiance, rng), force=True)
-            texts = {"filenames.txt": "".join(n + "\n" for n in names),
-                     "light_directions.txt": format_light_list(directions),
-                     "light_intensities.txt": format_light_list(intensities)}
+            texts = {
+                "filenames.txt": "".join(n + "\n" for n in names),
+                "light_directions.txt": format_light_list(directions),
+                "light_intensities.txt": format_light_list(intensities),
+            }
             for name, text in texts.items():
                 write_text(at[name], text, True)
-            write_pixels(at["mask.png"],
-                         np.rint(np.clip(coverage, 0, 1) * 255).astype(np.uint8), force=True)
-            write_pixels(at["Normal_gt.png"], encode_normal_map(exact_normals(scene)),
-                         force=True)
-            sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
-                       "camera": scene.camera.to_dict(), "geometry": scene.geometry,
-                       "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve,
-                                 **({"gamma": float(sensor.gamma)}
-                                    if sensor.tone_curve == "gamma" else {})},
-                       "truth": {**(truth if truth is not None else {
-                                     "renderer": renderer,
-                                     "shader": shader_of(renderer, scene.material),
-                                     "shading": shading,
-                                     "material": scene.material.to_dict(),
-                                     "ambient": [float(a) for a in scene.light.ambient]}),
-                                 "sensor": sensor.to_dict(), "seed": int(seed)}}
+            write_pixels(
+                at["mask.png"], np.rint(np.clip(coverage, 0, 1) * 255).astype(np.uint8), force=True
+            )
+            write_pixels(at["Normal_gt.png"], encode_normal_map(exact_normals(scene)), force=True)
+            sidecar = {
+                "schema": "photofit.lightset",
+                "schema_version": CAPTURE_SCHEMA_VERSION,
+                "camera": scene.camera.to_dict(),
+                "geometry": scene.geometry,
+                "image": {
+                    "bit_depth": sensor.bit_depth,
+                    "encoding": sensor.tone_curve,
+                    **({"gamma": float(sensor.gamma)} if sensor.tone_curve == "gamma" else {}),
+                },
+                "truth": {
+                    **(
+                        truth
+                        if truth is not None
+                        else {
+                            "renderer": renderer,
+                            "shader": shader_of(renderer, scene.material),
+                            "shading": shading,
+                            "material": scene.material.to_dict(),
+                            "ambient": [float(a) for a in scene.light.ambient],
+                        }
+                    ),
+                    "sensor": sensor.to_dict(),
+                    "seed": int(seed),
+                },
+            }
             write_json(at["photofit.json"], sidecar, True)
     except BaseException:
         if created and os.path.isdir(folder) and not os.listdir(folder):
@@ -103,9 +138,19 @@ def write_light_set(folder, scene, sensor, directions, intensities, renderer="py
     return folder
 
 
-def render_exact_set(directions, intensities, material, sensor, size=(160, 160), radius_px=None,
-                     centre_px=None, projection="orthographic", fov_y_deg=30.0, ambient=0.0,
-                     seed=0):
+def render_exact_set(
+    directions,
+    intensities,
+    material,
+    sensor,
+    size=(160, 160),
+    radius_px=None,
+    centre_px=None,
+    projection="orthographic",
+    fov_y_deg=30.0,
+    ambient=0.0,
+    seed=0,
+):
     """A light set rendered with the notes' model at every pixel centre of an exact sphere.
 
     The fastest of photofit's own renderers (no mesh, no OpenGL): N and V come from the exact
@@ -127,10 +172,10 @@ def render_exact_set(directions, intensities, material, sensor, size=(160, 160),
     radius_px = 0.42 * min(width, height) if radius_px is None else float(radius_px)
     cu, cv = (width / 2.0, height / 2.0) if centre_px is None else centre_px
     if projection == "orthographic":
-        camera = OrthographicCamera(width, height, radius_px, radius_px, cx=width / 2.0,
-                                    cy=height / 2.0)
-        centre = np.array([(cu - width / 2.0) / radius_px, (height / 2.0 - cv) / radius_px,
-                           -3.0])
+        camera = OrthographicCamera(
+            width, height, radius_px, radius_px, cx=width / 2.0, cy=height / 2.0
+        )
+        centre = np.array([(cu - width / 2.0) / radius_px, (height / 2.0 - cv) / radius_px, -3.0])
     else:
         camera = PerspectiveCamera.from_fov(width, height, fov_y_deg)
         distance = 1.0 / np.sin(np.arctan(radius_px / camera.fy))
@@ -150,27 +195,43 @@ def render_exact_set(directions, intensities, material, sensor, size=(160, 160),
 def write_exact_set(folder, directions, intensities, material, sensor, force=False, **options):
     """:func:`render_exact_set` written in the DiLiGenT layout with photofit's sidecar."""
     folder = os.fspath(folder)
-    images, camera, centre, radius, mask = render_exact_set(directions, intensities, material,
-                                                            sensor, **options)
+    images, camera, centre, radius, mask = render_exact_set(
+        directions, intensities, material, sensor, **options
+    )
     os.makedirs(folder, exist_ok=True)
     names = [f"{k + 1:03d}.png" for k in range(len(images))]
     for name, image in zip(names, images, strict=True):
         write_pixels(os.path.join(folder, name), image, force=force)
-    texts = {"filenames.txt": "".join(n + "\n" for n in names),
-             "light_directions.txt": format_light_list(directions),
-             "light_intensities.txt": format_light_list(intensities)}
+    texts = {
+        "filenames.txt": "".join(n + "\n" for n in names),
+        "light_directions.txt": format_light_list(directions),
+        "light_intensities.txt": format_light_list(intensities),
+    }
     for name, text in texts.items():
         write_text(os.path.join(folder, name), text, force)
     write_pixels(os.path.join(folder, "mask.png"), mask.astype(np.uint8) * 255, force=force)
     u, v, _ = camera.project(np.asarray(centre, float))
-    sidecar = {"schema": "photofit.lightset", "schema_version": CAPTURE_SCHEMA_VERSION,
-               "camera": camera.to_dict(),
-               "geometry": {"type": "sphere", "centre_camera": [float(c) for c in centre],
-                            "radius": float(radius), "centre_image": [float(u), float(v)]},
-               "image": {"bit_depth": sensor.bit_depth, "encoding": sensor.tone_curve,
-                         **({"gamma": float(sensor.gamma)} if sensor.tone_curve == "gamma"
-                            else {})},
-               "truth": {"renderer": "exact", "material": material.to_dict(),
-                         "sensor": sensor.to_dict(), "gamma": float(sensor.gamma)}}
+    sidecar = {
+        "schema": "photofit.lightset",
+        "schema_version": CAPTURE_SCHEMA_VERSION,
+        "camera": camera.to_dict(),
+        "geometry": {
+            "type": "sphere",
+            "centre_camera": [float(c) for c in centre],
+            "radius": float(radius),
+            "centre_image": [float(u), float(v)],
+        },
+        "image": {
+            "bit_depth": sensor.bit_depth,
+            "encoding": sensor.tone_curve,
+            **({"gamma": float(sensor.gamma)} if sensor.tone_curve == "gamma" else {}),
+        },
+        "truth": {
+            "renderer": "exact",
+            "material": material.to_dict(),
+            "sensor": sensor.to_dict(),
+            "gamma": float(sensor.gamma),
+        },
+    }
     write_json(os.path.join(folder, "photofit.json"), sidecar, force)
     return folder

@@ -23,22 +23,47 @@ DISTRIBUTIONS = ("ggx", "beckmann")
 #: one number; ``material`` names a conductor from Mitsuba's table (``"Al"``, ``"Au"``, ...).
 BSDF_PARAMETERS = {
     "diffuse": {"reflectance": 0.5},
-    "plastic": {"diffuse_reflectance": 0.5, "specular_reflectance": None, "int_ior": 1.49,
-                "ext_ior": 1.000277, "nonlinear": False},
-    "roughplastic": {"distribution": "ggx", "alpha": 0.1, "diffuse_reflectance": 0.5,
-                     "specular_reflectance": None, "int_ior": 1.49, "ext_ior": 1.000277,
-                     "nonlinear": False},
-    "roughconductor": {"distribution": "ggx", "alpha": 0.1, "material": "Al", "eta": None,
-                       "k": None, "specular_reflectance": None},
-    "principled": {"base_color": 0.5, "roughness": 0.5, "metallic": 0.0, "specular": 0.5,
-                   "spec_tint": None, "anisotropic": None, "sheen": None, "clearcoat": None,
-                   "clearcoat_gloss": None, "spec_trans": None, "eta": None},
+    "plastic": {
+        "diffuse_reflectance": 0.5,
+        "specular_reflectance": None,
+        "int_ior": 1.49,
+        "ext_ior": 1.000277,
+        "nonlinear": False,
+    },
+    "roughplastic": {
+        "distribution": "ggx",
+        "alpha": 0.1,
+        "diffuse_reflectance": 0.5,
+        "specular_reflectance": None,
+        "int_ior": 1.49,
+        "ext_ior": 1.000277,
+        "nonlinear": False,
+    },
+    "roughconductor": {
+        "distribution": "ggx",
+        "alpha": 0.1,
+        "material": "Al",
+        "eta": None,
+        "k": None,
+        "specular_reflectance": None,
+    },
+    "principled": {
+        "base_color": 0.5,
+        "roughness": 0.5,
+        "metallic": 0.0,
+        "specular": 0.5,
+        "spec_tint": None,
+        "anisotropic": None,
+        "sheen": None,
+        "clearcoat": None,
+        "clearcoat_gloss": None,
+        "spec_trans": None,
+        "eta": None,
+    },
 }
-_COLOURS = {"reflectance", "diffuse_reflectance", "specular_reflectance", "base_color", "eta",
-            "k"}
+_COLOURS = {"reflectance", "diffuse_reflectance", "specular_reflectance", "base_color", "eta", "k"}
 _STRINGS = {"distribution", "material"}
 _BOOLS = {"nonlinear"}
-
 
 
 def check_bsdf(bsdf):
@@ -63,8 +88,9 @@ def check_bsdf(bsdf):
     known = BSDF_PARAMETERS[kind]
     unknown = sorted(set(bsdf) - set(known) - {"type"})
     if unknown:
-        raise PhotofitError(f"bsdf: {kind} has no parameter {unknown[0]!r} (it has "
-                            f"{', '.join(known)})")
+        raise PhotofitError(
+            f"bsdf: {kind} has no parameter {unknown[0]!r} (it has {', '.join(known)})"
+        )
     out = {"type": kind}
     for name, default in known.items():
         value = bsdf.get(name, default)
@@ -79,10 +105,11 @@ def check_bsdf(bsdf):
             value = bool(value)
         else:
             array = np.asarray(value, float)
-            if array.shape not in ((), (3,)) or not np.all(np.isfinite(array)) or np.any(
-                    array < 0):
-                raise PhotofitError(f"bsdf {name}: must be a number or an RGB triple, finite "
-                                    f"and >= 0, got {value!r}")
+            if array.shape not in ((), (3,)) or not np.all(np.isfinite(array)) or np.any(array < 0):
+                raise PhotofitError(
+                    f"bsdf {name}: must be a number or an RGB triple, finite "
+                    f"and >= 0, got {value!r}"
+                )
             if name == "alpha" and (array.shape != () or not 0 < float(array) <= 1):
                 raise PhotofitError(f"bsdf alpha: must be in (0, 1] (one number), got {value!r}")
             value = [float(v) for v in array] if array.shape == (3,) else float(array)

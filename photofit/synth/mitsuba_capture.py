@@ -19,9 +19,21 @@ from .mitsuba_render import mitsuba_truth, render_mitsuba
 __all__ = ["synthesize_mitsuba"]
 
 
-def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=1, seed=0,
-                       bracket=(), flat_field=False, normals=False, dark_frame=False,
-                       ambient_spp=16, chart=False):
+def synthesize_mitsuba(
+    scene,
+    bsdf,
+    sensor,
+    irradiance=np.pi,
+    ambient=None,
+    spp=1,
+    seed=0,
+    bracket=(),
+    flat_field=False,
+    normals=False,
+    dark_frame=False,
+    ambient_spp=16,
+    chart=False,
+):
     r"""Render a scene's geometry with a Mitsuba BSDF and pass it through a sensor.
 
     Parameters
@@ -49,19 +61,32 @@ def synthesize_mitsuba(scene, bsdf, sensor, irradiance=np.pi, ambient=None, spp=
     sensor.validate()
     if not isinstance(seed, int | np.integer) or seed < 0:
         raise PhotofitError(f"seed: must be a whole number >= 0, got {seed!r}")
-    radiance, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, int(seed),
-                                        ambient_spp)
+    radiance, coverage = render_mitsuba(
+        scene, bsdf, irradiance, ambient, spp, int(seed), ambient_spp
+    )
     chart_truth = None
     if chart:
-        light = Light(scene.light.direction, np.broadcast_to(np.asarray(irradiance, float),
-                                                             (3,)) / np.pi,
-                      np.zeros(3) if ambient is None else np.broadcast_to(
-                          np.asarray(ambient, float), (3,)))
+        light = Light(
+            scene.light.direction,
+            np.broadcast_to(np.asarray(irradiance, float), (3,)) / np.pi,
+            np.zeros(3) if ambient is None else np.broadcast_to(np.asarray(ambient, float), (3,)),
+        )
         chart_truth = draw_chart(radiance, coverage, light.validate())
         if chart_truth is None:
             raise PhotofitError("chart: no free corner for the chart (use a wider framing)")
     truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp, ambient_spp)
     truth["sensor"] = sensor.to_dict()
     truth["seed"] = int(seed)
-    return sensor_capture(scene, sensor, radiance, coverage, truth, seed, chart_truth, bracket,
-                          flat_field, dark_frame, normals)
+    return sensor_capture(
+        scene,
+        sensor,
+        radiance,
+        coverage,
+        truth,
+        seed,
+        chart_truth,
+        bracket,
+        flat_field,
+        dark_frame,
+        normals,
+    )

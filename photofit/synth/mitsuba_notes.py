@@ -32,8 +32,12 @@ def notes_bsdf(material):
     alpha = material.parameter("alpha")  # a microfacet lobe's own roughness and distribution
     distribution = material.specular_lobe if material.specular_lobe in DISTRIBUTIONS else "ggx"
     alpha = float(np.sqrt(2.0 / (material.shininess + 2.0)) if alpha is None else alpha)
-    return {"type": "roughplastic", "distribution": distribution, "alpha": alpha,
-            "diffuse_reflectance": reflectance}
+    return {
+        "type": "roughplastic",
+        "distribution": distribution,
+        "alpha": alpha,
+        "diffuse_reflectance": reflectance,
+    }
 
 
 def notes_environment(material, light):
@@ -42,14 +46,22 @@ def notes_environment(material, light):
     if not np.any(ambient > 0):
         return None
     if material.kd <= 0:
-        raise PhotofitError("material: with kd = 0 the mitsuba renderer has no diffuse surface "
-                            "to reflect the ambient light (ka > 0)")
+        raise PhotofitError(
+            "material: with kd = 0 the mitsuba renderer has no diffuse surface "
+            "to reflect the ambient light (ka > 0)"
+        )
     return [float(v) for v in ambient / material.kd]
 
 
 def render_mitsuba_notes(scene, ambient_spp=16, seed=0):
     """Radiance (H, W, 3) float32 and coverage (H, W) of a scene, by Mitsuba (see above)."""
     material, light = scene.material.validate(), scene.light.validate()
-    return render_mitsuba(scene, notes_bsdf(material), np.pi * np.asarray(light.colour, float),
-                          notes_environment(material, light), spp=1, seed=seed,
-                          ambient_spp=ambient_spp)
+    return render_mitsuba(
+        scene,
+        notes_bsdf(material),
+        np.pi * np.asarray(light.colour, float),
+        notes_environment(material, light),
+        spp=1,
+        seed=seed,
+        ambient_spp=ambient_spp,
+    )

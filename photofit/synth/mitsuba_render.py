@@ -49,9 +49,18 @@ import numpy as np
 from ..errors import PhotofitError
 from .mitsuba_bsdf import BSDF_PARAMETERS, BSDF_TYPES, DISTRIBUTIONS, check_bsdf, mitsuba_bsdf
 
-__all__ = ["BSDF_TYPES", "BSDF_PARAMETERS", "DISTRIBUTIONS", "check_bsdf", "render_mitsuba",
-           "mitsuba_truth", "MitsubaSphere", "render_mitsuba_sphere",
-           "render_mitsuba_light_set"]
+__all__ = [
+    "BSDF_TYPES",
+    "BSDF_PARAMETERS",
+    "DISTRIBUTIONS",
+    "check_bsdf",
+    "render_mitsuba",
+    "mitsuba_truth",
+    "MitsubaSphere",
+    "render_mitsuba_sphere",
+    "render_mitsuba_light_set",
+]
+
 
 @functools.cache
 def _mitsuba():
@@ -59,8 +68,10 @@ def _mitsuba():
     try:
         import mitsuba as mi  # optional dependency: Mitsuba 3 (pip install photofit[mitsuba])
     except ImportError:
-        raise PhotofitError("renderer mitsuba: Mitsuba 3 is not installed (pip install "
-                            "'photofit[mitsuba]' or pip install mitsuba)") from None
+        raise PhotofitError(
+            "renderer mitsuba: Mitsuba 3 is not installed (pip install "
+            "'photofit[mitsuba]' or pip install mitsuba)"
+        ) from None
     mi.set_variant("scalar_rgb")
     return mi
 
@@ -68,8 +79,9 @@ def _mitsuba():
 def _rgb(value, name):
     array = np.broadcast_to(np.asarray(value, float), (3,))
     if not np.all(np.isfinite(array)) or np.any(array < 0):
-        raise PhotofitError(f"{name}: must be a number or an RGB triple, finite and >= 0, got "
-                            f"{value!r}")
+        raise PhotofitError(
+            f"{name}: must be a number or an RGB triple, finite and >= 0, got {value!r}"
+        )
     return [float(v) for v in array]
 
 
@@ -80,24 +92,39 @@ def _sensor(camera, spp, seed):
     # Mitsuba's camera frame is photofit's turned half a turn about y: x left, z forward
     flip = np.diag([-1.0, 1.0, -1.0, 1.0])
     width, height = camera.shape[1], camera.shape[0]
-    film = {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"},
-            "pixel_format": "rgba", "component_format": "float32"}
+    film = {
+        "type": "hdrfilm",
+        "width": width,
+        "height": height,
+        "rfilter": {"type": "box"},
+        "pixel_format": "rgba",
+        "component_format": "float32",
+    }
     if spp == 1:
         sampler = {"type": "stratified", "sample_count": 1, "jitter": False}
     else:
         sampler = {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
     if camera.is_perspective:
         if abs(camera.fx - camera.fy) > 1e-9 * camera.fy:
-            raise PhotofitError("camera: Mitsuba's perspective camera has square pixels "
-                                f"(fx = fy), got fx={camera.fx}, fy={camera.fy}")
+            raise PhotofitError(
+                "camera: Mitsuba's perspective camera has square pixels "
+                f"(fx = fy), got fx={camera.fx}, fy={camera.fy}"
+            )
         fov = float(np.degrees(2.0 * np.arctan(height / (2.0 * camera.fy))))
         to_world = camera.pose @ flip
         # Mitsuba's offsets move the optical axis to (W/2 - x W, H/2 - y H) in the image
-        return {"type": "perspective", "fov": fov, "fov_axis": "y",
-                "principal_point_offset_x": float((width / 2.0 - camera.cx) / width),
-                "principal_point_offset_y": float((height / 2.0 - camera.cy) / height),
-                "near_clip": float(camera.znear), "far_clip": 1e7,
-                "to_world": transform(to_world), "film": film, "sampler": sampler}
+        return {
+            "type": "perspective",
+            "fov": fov,
+            "fov_axis": "y",
+            "principal_point_offset_x": float((width / 2.0 - camera.cx) / width),
+            "principal_point_offset_y": float((height / 2.0 - camera.cy) / height),
+            "near_clip": float(camera.znear),
+            "far_clip": 1e7,
+            "to_world": transform(to_world),
+            "film": film,
+            "sampler": sampler,
+        }
     # Mitsuba's orthographic film spans [-1, 1] along x and [-H/W, H/W] along y before
     # to_world; scale both to photofit's W/fx and H/fy, and shift to the principal point
     shift = np.eye(4)
@@ -105,8 +132,14 @@ def _sensor(camera, spp, seed):
     shift[1, 3] = (camera.cy - height / 2.0) / camera.fy
     scale = np.diag([width / (2.0 * camera.fx), width / (2.0 * camera.fy), 1.0, 1.0])
     to_world = camera.pose @ shift @ flip @ scale
-    return {"type": "orthographic", "near_clip": 1e-4, "far_clip": 1e7,
-            "to_world": transform(to_world), "film": film, "sampler": sampler}
+    return {
+        "type": "orthographic",
+        "near_clip": 1e-4,
+        "far_clip": 1e7,
+        "to_world": transform(to_world),
+        "film": film,
+        "sampler": sampler,
+    }
 
 
 def _shape(scene, bsdf):
@@ -114,19 +147,28 @@ def _shape(scene, bsdf):
     mi = _mitsuba()
     geometry = scene.geometry
     if geometry.get("kind") == "sphere":
-        return {"type": "sphere", "center": [float(c) for c in geometry["centre_world"]],
-                "radius": float(geometry["radius"]), "bsdf": bsdf}
+        return {
+            "type": "sphere",
+            "center": [float(c) for c in geometry["centre_world"]],
+            "radius": float(geometry["radius"]),
+            "bsdf": bsdf,
+        }
     import drjit as dr  # optional dependency: Dr.Jit, installed with Mitsuba 3
 
     mesh = scene.mesh
     props = mi.Properties()
     props["bsdf"] = mi.load_dict(bsdf)
-    shape = mi.Mesh(mesh.name, len(mesh.vertices), len(mesh.faces), props=props,
-                    has_vertex_normals=True, has_vertex_texcoords=False)
+    shape = mi.Mesh(
+        mesh.name,
+        len(mesh.vertices),
+        len(mesh.faces),
+        props=props,
+        has_vertex_normals=True,
+        has_vertex_texcoords=False,
+    )
     params = mi.traverse(shape)
     params["vertex_positions"] = dr.scalar.ArrayXf(mesh.vertices.astype(np.float32).ravel())
-    params["vertex_normals"] = dr.scalar.ArrayXf(
-        mesh.vertex_normals.astype(np.float32).ravel())
+    params["vertex_normals"] = dr.scalar.ArrayXf(mesh.vertex_normals.astype(np.float32).ravel())
     params["faces"] = dr.scalar.ArrayXu(mesh.faces.astype(np.uint32).ravel())
     params.update()
     return shape
@@ -194,22 +236,33 @@ def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0, a
     except RuntimeError:
         _load(mi, entry)  # Mitsuba's message about the BSDF
         raise
-    loaded = _load(mi, {
-        "type": "scene",
-        "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
-        "sensor": _sensor(camera, int(spp), int(seed)),
-        "object": shape,
-        "sun": {"type": "directional", "direction": [float(-c) for c in light_world],
-                "irradiance": {"type": "rgb", "value": irradiance}}})
+    loaded = _load(
+        mi,
+        {
+            "type": "scene",
+            "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
+            "sensor": _sensor(camera, int(spp), int(seed)),
+            "object": shape,
+            "sun": {
+                "type": "directional",
+                "direction": [float(-c) for c in light_world],
+                "irradiance": {"type": "rgb", "value": irradiance},
+            },
+        },
+    )
     rgba = np.array(mi.render(loaded, seed=int(seed)), np.float32)
     radiance, coverage = rgba[..., :3], rgba[..., 3]
     if ambient is not None:
-        sky = _load(mi, {
-            "type": "scene",
-            "integrator": {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1},
-            "sensor": _sensor(camera, max(int(ambient_spp), 2), int(seed) + 1),
-            "object": _shape(scene, entry),
-            "sky": {"type": "constant", "radiance": {"type": "rgb", "value": ambient}}})
+        sky = _load(
+            mi,
+            {
+                "type": "scene",
+                "integrator": {"type": "direct", "emitter_samples": 0, "bsdf_samples": 1},
+                "sensor": _sensor(camera, max(int(ambient_spp), 2), int(seed) + 1),
+                "object": _shape(scene, entry),
+                "sky": {"type": "constant", "radiance": {"type": "rgb", "value": ambient}},
+            },
+        )
         glow = np.array(mi.render(sky, seed=int(seed) + 1), np.float32)
         covered = glow[..., 3:] > 0
         part = np.where(covered, glow[..., :3] / np.where(covered, glow[..., 3:], 1), 0)
@@ -223,11 +276,13 @@ def notes_equivalent(spec, irradiance, ambient):
         return None
     rho = np.broadcast_to(np.asarray(spec["reflectance"], float), (3,))
     ambient = np.zeros(3) if ambient is None else np.asarray(ambient, float)
-    return {"model": "lambert",
-            "rho": [float(v) for v in rho * np.asarray(irradiance) / np.pi],
-            "alpha": [float(v) for v in rho * ambient],
-            "note": "rho_c = I_i kd C_s = reflectance * irradiance / pi; alpha_c = I_a ka C_s "
-                    "= reflectance * environment radiance (convex object)"}
+    return {
+        "model": "lambert",
+        "rho": [float(v) for v in rho * np.asarray(irradiance) / np.pi],
+        "alpha": [float(v) for v in rho * ambient],
+        "note": "rho_c = I_i kd C_s = reflectance * irradiance / pi; alpha_c = I_a ka C_s "
+        "= reflectance * environment radiance (convex object)",
+    }
 
 
 def mitsuba_truth(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, ambient_spp=16):
@@ -239,18 +294,30 @@ def mitsuba_truth(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, ambient_sp
     return {
         "renderer": "mitsuba",
         "shading": None,
-        "mitsuba": {"version": mi.__version__, "variant": "scalar_rgb", "integrator": "direct",
-                    "spp": int(spp), "sampling": "pixel centres" if spp == 1 else
-                    "random over each pixel (box filter)",
-                    "object": "sphere (exact)" if scene.geometry.get("kind") == "sphere"
-                    else "triangle mesh with vertex normals"},
+        "mitsuba": {
+            "version": mi.__version__,
+            "variant": "scalar_rgb",
+            "integrator": "direct",
+            "spp": int(spp),
+            "sampling": "pixel centres" if spp == 1 else "random over each pixel (box filter)",
+            "object": "sphere (exact)"
+            if scene.geometry.get("kind") == "sphere"
+            else "triangle mesh with vertex normals",
+        },
         "bsdf": spec,
-        "light": {"emitter": "directional",
-                  "direction": [float(c) for c in scene.light.direction],
-                  "irradiance": irradiance},
-        "ambient": None if ambient is None else {"emitter": "constant", "radiance": ambient,
-                                                 "spp": int(ambient_spp),
-                                                 "sampling": "the BSDF's, rendered apart"},
+        "light": {
+            "emitter": "directional",
+            "direction": [float(c) for c in scene.light.direction],
+            "irradiance": irradiance,
+        },
+        "ambient": None
+        if ambient is None
+        else {
+            "emitter": "constant",
+            "radiance": ambient,
+            "spp": int(ambient_spp),
+            "sampling": "the BSDF's, rendered apart",
+        },
         "notes_model_equivalent": notes_equivalent(spec, irradiance, ambient),
     }
 
@@ -285,9 +352,19 @@ class MitsubaSphere:
     scene: object
 
 
-def render_mitsuba_sphere(bsdf="diffuse", light_direction=(0.3, 0.5, 0.8), size=128,
-                          projection="orthographic", fov_y_deg=30.0, margin=1.1,
-                          irradiance=np.pi, ambient=None, spp=1, seed=0, ambient_spp=16):
+def render_mitsuba_sphere(
+    bsdf="diffuse",
+    light_direction=(0.3, 0.5, 0.8),
+    size=128,
+    projection="orthographic",
+    fov_y_deg=30.0,
+    margin=1.1,
+    irradiance=np.pi,
+    ambient=None,
+    spp=1,
+    seed=0,
+    ambient_spp=16,
+):
     """A unit sphere framed as :func:`photofit.synth.scene.sphere_scene` frames it, by Mitsuba.
 
     ``size`` is ``W`` or ``(W, H)``; the other arguments are those of :func:`render_mitsuba`
@@ -299,17 +376,35 @@ def render_mitsuba_sphere(bsdf="diffuse", light_direction=(0.3, 0.5, 0.8), size=
 
     width, height = (size, size) if np.ndim(size) == 0 else size
     light = Light(direction=light_direction).validate()
-    scene = sphere_scene(Material(), light, int(width), int(height), projection=projection,
-                         fov_y_deg=fov_y_deg, margin=margin, subdivisions=0)
+    scene = sphere_scene(
+        Material(),
+        light,
+        int(width),
+        int(height),
+        projection=projection,
+        fov_y_deg=fov_y_deg,
+        margin=margin,
+        subdivisions=0,
+    )
     image, coverage = render_mitsuba(scene, bsdf, irradiance, ambient, spp, seed, ambient_spp)
     truth = mitsuba_truth(scene, bsdf, irradiance, ambient, spp, ambient_spp)
-    return MitsubaSphere(image, coverage > 0.5, coverage, scene.camera, scene.geometry, truth,
-                         scene)
+    return MitsubaSphere(
+        image, coverage > 0.5, coverage, scene.camera, scene.geometry, truth, scene
+    )
 
 
-def render_mitsuba_light_set(bsdf, directions, irradiances=None, size=128,
-                             projection="orthographic", fov_y_deg=30.0, margin=1.1,
-                             ambient=None, spp=1, seed=0):
+def render_mitsuba_light_set(
+    bsdf,
+    directions,
+    irradiances=None,
+    size=128,
+    projection="orthographic",
+    fov_y_deg=30.0,
+    margin=1.1,
+    ambient=None,
+    spp=1,
+    seed=0,
+):
     """One Mitsuba sphere image per light: a light set in memory (no sensor).
 
     Parameters
@@ -334,12 +429,12 @@ def render_mitsuba_light_set(bsdf, directions, irradiances=None, size=128,
         raise PhotofitError(f"directions: expected shape (K, 3), got {directions.shape}")
     irradiances = [np.pi] * len(directions) if irradiances is None else list(irradiances)
     if len(irradiances) != len(directions):
-        raise PhotofitError(f"irradiances: {len(irradiances)} values for {len(directions)} "
-                            "lights")
+        raise PhotofitError(f"irradiances: {len(irradiances)} values for {len(directions)} lights")
     from ..model import Light  # start-up cost: photofit.model loads the numba kernels
 
-    first = render_mitsuba_sphere(bsdf, directions[0], size, projection, fov_y_deg, margin,
-                                  irradiances[0], ambient, spp, seed)
+    first = render_mitsuba_sphere(
+        bsdf, directions[0], size, projection, fov_y_deg, margin, irradiances[0], ambient, spp, seed
+    )
     images, truths = [first.image], [first.truth]
     for k in range(1, len(directions)):
         scene = first.scene.with_light(Light(direction=directions[k]).validate())

@@ -27,8 +27,10 @@ def select_gl_platform():
         elif ctypes.util.find_library("OSMesa"):
             platform = "osmesa"
         else:
-            raise PhotofitError("pyrender: neither EGL nor OSMesa is installed "
-                                "(run 'make setup' or install libegl1 and libgl1-mesa-dri)")
+            raise PhotofitError(
+                "pyrender: neither EGL nor OSMesa is installed "
+                "(run 'make setup' or install libegl1 and libgl1-mesa-dri)"
+            )
         os.environ["PYOPENGL_PLATFORM"] = platform
     return platform
 
@@ -67,18 +69,23 @@ def pyrender_scene(mesh, camera, light, material=None, ambient=None):
     import pyrender  # start-up cost: pyrender and OpenGL load only to render
     import trimesh  # start-up cost: pyrender and OpenGL load only to render
 
-    surface = trimesh.Trimesh(mesh.vertices, mesh.faces, vertex_normals=mesh.vertex_normals,
-                              process=False)
+    surface = trimesh.Trimesh(
+        mesh.vertices, mesh.faces, vertex_normals=mesh.vertex_normals, process=False
+    )
     ambient = np.zeros(3) if ambient is None else np.asarray(ambient, float)
     scene = pyrender.Scene(ambient_light=ambient, bg_color=np.zeros(4))
     scene.add(pyrender.Mesh.from_trimesh(surface, material=material, smooth=True))
     if camera.is_perspective:
-        gl_camera = pyrender.IntrinsicsCamera(camera.fx, camera.fy, camera.cx, camera.cy,
-                                              znear=camera.znear)
+        gl_camera = pyrender.IntrinsicsCamera(
+            camera.fx, camera.fy, camera.cx, camera.cy, znear=camera.znear
+        )
     else:
-        gl_camera = pyrender.OrthographicCamera(xmag=camera.width / (2 * camera.fx),
-                                                ymag=camera.height / (2 * camera.fy),
-                                                znear=0.01, zfar=1000.0)
+        gl_camera = pyrender.OrthographicCamera(
+            xmag=camera.width / (2 * camera.fx),
+            ymag=camera.height / (2 * camera.fy),
+            znear=0.01,
+            zfar=1000.0,
+        )
     scene.add(gl_camera, pose=camera.pose)
     # a pyrender directional light shines along its own -z axis: make +z point at the light
     to_light = camera.pose[:3, :3] @ light.direction
@@ -89,6 +96,8 @@ def pyrender_scene(mesh, camera, light, material=None, ambient=None):
     light_pose[:3, 0] = x_axis
     light_pose[:3, 1] = np.cross(to_light, x_axis)
     light_pose[:3, 2] = to_light
-    scene.add(pyrender.DirectionalLight(color=np.clip(light.colour, 0, None), intensity=np.pi),
-              pose=light_pose)
+    scene.add(
+        pyrender.DirectionalLight(color=np.clip(light.colour, 0, None), intensity=np.pi),
+        pose=light_pose,
+    )
     return scene

@@ -76,24 +76,45 @@ def _sphere_geometry(camera, centre, radius):
         radius_px = camera.fy * radius / np.sqrt(depth**2 - radius**2)
     else:
         radius_px = camera.fy * radius
-    return {"kind": "sphere", "radius": float(radius),
-            "centre_world": [float(c) for c in centre],
-            "centre_camera": [float(c) for c in centre_cam],
-            "centre_image": [float(u), float(v)],
-            "radius_image_px": float(radius_px)}
+    return {
+        "kind": "sphere",
+        "radius": float(radius),
+        "centre_world": [float(c) for c in centre],
+        "centre_camera": [float(c) for c in centre_cam],
+        "centre_image": [float(u), float(v)],
+        "radius_image_px": float(radius_px),
+    }
 
 
-def sphere_scene(material, light, width, height, radius=1.0, centre=(0.0, 0.0, 0.0),
-                 projection="orthographic", fov_y_deg=30.0, margin=1.1,
-                 subdivisions=SPHERE_SUBDIVISIONS):
+def sphere_scene(
+    material,
+    light,
+    width,
+    height,
+    radius=1.0,
+    centre=(0.0, 0.0, 0.0),
+    projection="orthographic",
+    fov_y_deg=30.0,
+    margin=1.1,
+    subdivisions=SPHERE_SUBDIVISIONS,
+):
     """A sphere framed by a camera on its +z side (see :func:`photofit.camera.framing_camera`)."""
     camera = framing_camera(width, height, centre, radius, projection, fov_y_deg, margin)
     mesh = icosphere(subdivisions, radius, centre)
     return Scene(mesh, _sphere_geometry(camera, centre, radius), camera, material, light)
 
 
-def mesh_scene(path, material, light, width, height, pose=None, projection="orthographic",
-               fov_y_deg=30.0, margin=1.1):
+def mesh_scene(
+    path,
+    material,
+    light,
+    width,
+    height,
+    pose=None,
+    projection="orthographic",
+    fov_y_deg=30.0,
+    margin=1.1,
+):
     """A mesh file at a pose (object-to-world 4x4), framed by a camera on its +z side."""
     pose = np.eye(4) if pose is None else np.asarray(pose, float)
     mesh = load_mesh(path).transformed(pose)
@@ -103,6 +124,9 @@ def mesh_scene(path, material, light, width, height, pose=None, projection="orth
     if not radius > 0:
         raise PhotofitError(f"{path}: the mesh has no extent (all vertices coincide)")
     camera = framing_camera(width, height, centre, radius, projection, fov_y_deg, margin)
-    geometry = {"kind": "mesh", "path": os.fspath(path),
-                "pose": [[float(v) for v in row] for row in pose]}
+    geometry = {
+        "kind": "mesh",
+        "path": os.fspath(path),
+        "pose": [[float(v) for v in row] for row in pose],
+    }
     return Scene(mesh, geometry, camera, material, light)

@@ -31,8 +31,7 @@ from ..calibrate.tone import decode, encode
 from ..calibrate.vignetting import radial_distance2
 from ..errors import PhotofitError, check_choice
 
-__all__ = ["SENSOR_TONE_CURVES", "Sensor", "response_encode", "response_decode",
-           "vignetting_gain"]
+__all__ = ["SENSOR_TONE_CURVES", "Sensor", "response_encode", "response_decode", "vignetting_gain"]
 
 #: Tone curves a synthetic sensor can apply.
 SENSOR_TONE_CURVES = ("srgb", "gamma", "response", "linear")
@@ -106,6 +105,7 @@ class Sensor:
 
     def validate(self):
         """Raise :class:`PhotofitError` naming the first parameter out of range."""
+
         def check(name, ok):
             if not ok:
                 raise PhotofitError(f"sensor {name}: out of range ({getattr(self, name)!r})")
@@ -116,15 +116,19 @@ class Sensor:
         matrix = np.asarray(self.colour_matrix, float)
         check("colour_matrix", matrix.shape == (3, 3) and np.all(np.isfinite(matrix)))
         check("vignetting", 0.0 <= self.vignetting <= 0.5)
-        check("full_well", self.full_well is None or (np.isfinite(self.full_well)
-                                                      and self.full_well >= 1))
+        check(
+            "full_well",
+            self.full_well is None or (np.isfinite(self.full_well) and self.full_well >= 1),
+        )
         check("read_noise", np.isfinite(self.read_noise) and self.read_noise >= 0)
         check("black_level", 0.0 <= self.black_level <= 0.5)
         check_choice("sensor tone_curve", self.tone_curve, SENSOR_TONE_CURVES)
         check("gamma", np.isfinite(self.gamma) and self.gamma > 0)
         check("bit_depth", self.bit_depth in (8, 16, 32))
-        check("jpeg_quality", self.jpeg_quality is None or (self.bit_depth == 8
-                                                            and 1 <= self.jpeg_quality <= 100))
+        check(
+            "jpeg_quality",
+            self.jpeg_quality is None or (self.bit_depth == 8 and 1 <= self.jpeg_quality <= 100),
+        )
         check("tone_curve", not (self.bit_depth == 32 and self.tone_curve != "linear"))
         return self
 
@@ -182,13 +186,18 @@ class Sensor:
         linear values and the mask of pixels clipped in any channel.
         """
         stored = np.asarray(stored, np.float64)
-        clipped = np.any(stored >= saturation, axis=-1) if self.bit_depth != 32 else \
-            np.zeros(stored.shape[:-1], bool)
+        clipped = (
+            np.any(stored >= saturation, axis=-1)
+            if self.bit_depth != 32
+            else np.zeros(stored.shape[:-1], bool)
+        )
         values = stored if self.bit_depth == 32 else self.decode(stored)
         values = values - self.black_level
         if self.vignetting:
-            values = values / vignetting_gain(stored.shape[0], stored.shape[1],
-                                              self.vignetting)[..., None]
+            values = (
+                values
+                / vignetting_gain(stored.shape[0], stored.shape[1], self.vignetting)[..., None]
+            )
         return values, clipped
 
     def quantise(self, encoded):
