@@ -652,3 +652,29 @@ def test_command_runs_the_profile_calibration(tmp_path, capsys):
     assert header["calibration"]["name"] == "profile"
     assert header["definition"]["settings"]["calibration"] == "profile"
     assert len(rows) == 3 and all(r["success"] for r in rows)
+
+
+def test_a_pyrender_pbr_case_counts_the_gltf_family_as_the_right_model():
+    """pyrender-pbr shades with pyrender's own glTF metallic-roughness shader whatever the
+    notes' lobes of the case's material, so the family that made the image is ``gltf``
+    (photofit/lobes/gltf.py); a fit choosing it is the right model (before, only Phong was)."""
+    from photofit.bench.case import run_case
+
+    definition = parse_definition(
+        {
+            "name": "pbr",
+            "settings": {"size": 128},
+            "axes": {
+                "renderer": ["pyrender-pbr"],
+                "sensor": [{"name": "ideal"}],
+                "material": [{"name": "glossy", "ka": 0.05, "ks": 0.5, "shininess": 60}],
+            },
+        },
+        "pbr",
+    )
+    row = run_case(definition.cases[0], "pbr")
+    assert row["success"], row["message"]
+    metrics = row["metrics"]
+    assert metrics["model"] == "gltf", metrics["model"]
+    assert metrics["model_correct"]
+    assert metrics["angle_error_deg"] < 0.1

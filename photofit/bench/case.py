@@ -211,13 +211,13 @@ def _score(params, sensor, data, scene, linear, clipped, radiance, coverage):
     fitted = np.asarray(data["light"]["direction"], float)
     angle = float(np.degrees(np.arccos(np.clip(np.dot(fitted, light), -1.0, 1.0))))
     material = Material(**{k: v for k, v in params["material"].items() if k != "name"})
-    truth_model = (
-        "lambert"
-        if material.ks == 0
-        else next(  # the family of the material's lobes
-            (f for f, pair in FAMILIES.items() if pair == material.lobes[::-1]), None
-        )
-    )
+    if material.ks == 0:
+        truth_model = "lambert"
+    elif params["renderer"] == "pyrender-pbr":  # pyrender's own glTF shader, whatever the lobes
+        truth_model = "gltf"
+    else:  # the family of the material's lobes
+        pairs = FAMILIES.items()
+        truth_model = next((f for f, pair in pairs if pair == material.lobes[::-1]), None)
     errors = {}
     for key, block in (
         ("diffuse", "diffuse_rgb"),
