@@ -78,6 +78,7 @@ bench: setup
 
 lint: setup
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check photofit cli tests samples
 
 # mypy on the modules [tool.mypy] lists in pyproject.toml (the typed public ones).
 typecheck: setup

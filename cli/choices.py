@@ -11,8 +11,18 @@ SHADING_MODES = ("flat", "gouraud", "phong")
 #: photofit.raster.CULL_MODES (its keys).
 CULL_MODES = ("none", "back", "front")
 #: photofit.fit.MODELS.
-MODELS = ("auto", "lambert", "phong", "blinn", "ggx", "beckmann", "ggx-lambert",
-          "beckmann-lambert", "gltf", "auto-all")
+MODELS = (
+    "auto",
+    "lambert",
+    "phong",
+    "blinn",
+    "ggx",
+    "beckmann",
+    "ggx-lambert",
+    "beckmann-lambert",
+    "gltf",
+    "auto-all",
+)
 #: photofit.fit.lightset.SET_MODELS (the single-image fitter's, photofit.fit.MODELS).
 SET_MODELS = MODELS
 #: photofit.calibrate.tone.TONE_CURVES.
@@ -42,15 +52,24 @@ BSDF_TYPES = ("diffuse", "plastic", "roughplastic", "roughconductor", "principle
 DISTRIBUTIONS = ("ggx", "beckmann")
 
 #: Each name above -> (module, attribute) of the library's constant (for the test).
-LIBRARY = {name: (module, name) for name, module in {
-    "SHADING_MODES": "photofit.raster", "CULL_MODES": "photofit.raster",
-    "MODELS": "photofit.fit", "SET_MODELS": "photofit.fit.lightset",
-    "TONE_CURVES": "photofit.calibrate.tone",
-    "IMAGE_WRITE_SUFFIXES": "photofit.io.images", "REPORT_SUBDIVISIONS": "photofit.report",
-    "PROJECTIONS": "photofit.camera", "MESH_SUFFIXES": "photofit.mesh",
-    "SHININESS_RANGE": "photofit.model", "SPECULAR_TINTS": "photofit.model",
-    "LOBE_PARAMETERS": "photofit.material",
-    "RENDERERS": "photofit.synth.capture", "SENSOR_TONE_CURVES": "photofit.synth.sensor",
-    "BSDF_TYPES": "photofit.synth.mitsuba_render",
-    "DISTRIBUTIONS": "photofit.synth.mitsuba_render",
-}.items()}
+LIBRARY = {
+    name: (module, name)
+    for name, module in {
+        "SHADING_MODES": "photofit.raster",
+        "CULL_MODES": "photofit.raster",
+        "MODELS": "photofit.fit",
+        "SET_MODELS": "photofit.fit.lightset",
+        "TONE_CURVES": "photofit.calibrate.tone",
+        "IMAGE_WRITE_SUFFIXES": "photofit.io.images",
+        "REPORT_SUBDIVISIONS": "photofit.report",
+        "PROJECTIONS": "photofit.camera",
+        "MESH_SUFFIXES": "photofit.mesh",
+        "SHININESS_RANGE": "photofit.model",
+        "SPECULAR_TINTS": "photofit.model",
+        "LOBE_PARAMETERS": "photofit.material",
+        "RENDERERS": "photofit.synth.capture",
+        "SENSOR_TONE_CURVES": "photofit.synth.sensor",
+        "BSDF_TYPES": "photofit.synth.mitsuba_render",
+        "DISTRIBUTIONS": "photofit.synth.mitsuba_render",
+    }.items()
+}

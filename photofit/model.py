@@ -39,7 +39,7 @@ Conventions the notes leave open, fixed here:
 * NaN in any input gives NaN in the outputs it touches and nowhere else; infinite vectors are not
   unit vectors and give NaN or inf, never an exception.
 
-Over the project's 450 lines (about 540), on purpose: the module is the formulas, each once as a
+Over the project's 450 lines (about 600), on purpose: the module is the formulas, each once as a
 numba scalar function and once as the numba loop that applies it over arrays, with the light
 record (:class:`Light`) and :func:`shade`. :class:`Light` is normalised with this module's
 :func:`dot` and :func:`shade` takes it; splitting the scalar functions from their loops would put

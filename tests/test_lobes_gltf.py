@@ -77,8 +77,9 @@ def _pbr_sphere(projection):
     scene = sphere_scene(GLOSSY, LIGHT, 160, 160, projection=projection)
     image, coverage = render_scene(scene, "pyrender-pbr")
     centre = np.asarray(scene.geometry["centre_camera"], float)
-    surface = sphere_surface(scene.camera, centre, 1.0, (coverage >= 1)
-                             & np.all(image < 0.999, axis=-1))
+    surface = sphere_surface(
+        scene.camera, centre, 1.0, (coverage >= 1) & np.all(image < 0.999, axis=-1)
+    )
     view = np.broadcast_to(surface.view, surface.normals.shape)
     return surface.values(image).astype(np.float64), surface.normals, view
 
@@ -96,8 +97,7 @@ def _mesh_frag_pixels(normals, view):
     base = np.clip(np.asarray(GLOSSY.surface_colour) * GLOSSY.kd, 0.0, 1.0)
     colour = np.clip(np.asarray(LIGHT.colour, float), 0.0, None)
     diffuse = (nl * (1.0 - fresnel))[:, None] * base * (1.0 - F0) / np.pi
-    return (np.pi * colour * (diffuse + spec[:, None])
-            + base * np.asarray(LIGHT.ambient) * GLOSSY.ka)
+    return np.pi * colour * (diffuse + spec[:, None]) + base * np.asarray(LIGHT.ambient) * GLOSSY.ka
 
 
 def test_orthographic_pbr_pixels_are_the_lobe_with_parallel_views():

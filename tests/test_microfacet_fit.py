@@ -20,10 +20,9 @@ def colour_function(family, alpha):
     specular, diffuse = FAMILIES[family]
 
     def colour_at(normal, view):
-        out = evaluate(LIGHT, normal, np.broadcast_to(view, normal.shape), specular, diffuse,
-                       alpha)
-        return (np.outer(out[:, 0], RHO) + AMBIENT + SIGMA * out[:, 3][:, None]).astype(
-            np.float32)
+        out = evaluate(LIGHT, normal, np.broadcast_to(view, normal.shape), specular, diffuse, alpha)
+        return (np.outer(out[:, 0], RHO) + AMBIENT + SIGMA * out[:, 3][:, None]).astype(np.float32)
+
     return colour_at
 
 
@@ -38,12 +37,13 @@ def scene():
     return camera, screen, fragments, geometry.normal.astype(np.float64), view
 
 
-@pytest.mark.parametrize("family, alpha", [("ggx", 0.05), ("ggx", 0.3), ("beckmann", 0.1),
-                                           ("beckmann", 0.4), ("ggx-lambert", 0.2)])
+@pytest.mark.parametrize(
+    "family, alpha",
+    [("ggx", 0.05), ("ggx", 0.3), ("beckmann", 0.1), ("beckmann", 0.4), ("ggx-lambert", 0.2)],
+)
 def test_exact_round_trip_through_the_scanline_shader(scene, family, alpha):
     camera, screen, fragments, normals, view = scene
-    image = shade_fragments_with(fragments, screen, camera, colour_function(family, alpha),
-                                 "phong")
+    image = shade_fragments_with(fragments, screen, camera, colour_function(family, alpha), "phong")
     values = image.reshape(-1, 3)[fragments.pixels].astype(np.float64)
     result = fit_surface(values, normals, view, model=family)
     assert result, result.message
@@ -54,8 +54,9 @@ def test_exact_round_trip_through_the_scanline_shader(scene, family, alpha):
     np.testing.assert_allclose(data["diffuse_rgb"]["value"], RHO, rtol=1e-3)
     np.testing.assert_allclose(data["specular_rgb"]["value"], SIGMA, rtol=1e-3)
     np.testing.assert_allclose(data["ambient_rgb"]["value"], AMBIENT, rtol=1e-3, atol=1e-5)
-    assert data["roughness"]["ci95"][0] <= data["roughness"]["alpha"] <= \
-        data["roughness"]["ci95"][1]
+    assert (
+        data["roughness"]["ci95"][0] <= data["roughness"]["alpha"] <= data["roughness"]["ci95"][1]
+    )
     # the fit re-rendered by the report's colour function is the image again
     again = FittedShading.from_fit(data).colour(normals, view)
     assert np.abs(again - values).max() <= 1e-3 * values.max()
@@ -64,8 +65,7 @@ def test_exact_round_trip_through_the_scanline_shader(scene, family, alpha):
 @pytest.mark.parametrize("family, alpha", [("ggx", 0.1), ("beckmann", 0.2)])
 def test_auto_picks_the_family_that_made_the_image(scene, family, alpha):
     camera, screen, fragments, normals, view = scene
-    image = shade_fragments_with(fragments, screen, camera, colour_function(family, alpha),
-                                 "phong")
+    image = shade_fragments_with(fragments, screen, camera, colour_function(family, alpha), "phong")
     values = image.reshape(-1, 3)[fragments.pixels].astype(np.float64)
     values = values + np.random.default_rng(1).normal(0, 1e-3, values.shape)
     result = fit_surface(values, normals, view, model="auto")
@@ -77,11 +77,16 @@ def test_auto_picks_the_family_that_made_the_image(scene, family, alpha):
 
 def test_a_phong_image_stays_phong(scene):
     from photofit.model import Light, Material, shade
+
     camera, screen, fragments, normals, view = scene
     material = Material(kd=0.7, ka=0.05, ks=0.4, shininess=40.0)
-    image = shade_fragments_with(fragments, screen, camera,
-                                 lambda n, v: shade(n, v, material, Light(direction=LIGHT)),
-                                 "phong")
+    image = shade_fragments_with(
+        fragments,
+        screen,
+        camera,
+        lambda n, v: shade(n, v, material, Light(direction=LIGHT)),
+        "phong",
+    )
     values = image.reshape(-1, 3)[fragments.pixels].astype(np.float64)
     values = values + np.random.default_rng(2).normal(0, 1e-3, values.shape)
     result = fit_surface(values, normals, view, model="auto")
@@ -93,8 +98,19 @@ def test_a_phong_image_stays_phong(scene):
 def test_the_command_prints_alpha_not_a_shininess(tmp_path, photofit_cli):
     # Mitsuba rough plastic GGX alpha 0.1 through the real commands: the summary speaks of
     # alpha (measured 0.0999, 95% 0.0997-0.1002 at 128 px), not of the slot's 1/alpha as "n"
-    made = photofit_cli("synth", "-o", tmp_path / "m.png", "--renderer", "mitsuba",
-                        "--bsdf", "roughplastic", "--alpha", "0.1", "--size", "128")
+    made = photofit_cli(
+        "synth",
+        "-o",
+        tmp_path / "m.png",
+        "--renderer",
+        "mitsuba",
+        "--bsdf",
+        "roughplastic",
+        "--alpha",
+        "0.1",
+        "--size",
+        "128",
+    )
     assert made.returncode == 0, made.stderr
     run = photofit_cli("fit", tmp_path / "m.png", "-o", tmp_path / "fit.json", "--no-report")
     assert run.returncode == 0, run.stderr
@@ -116,8 +132,9 @@ def test_auto_fits_a_rough_metal_with_a_microfacet_lobe():
     from photofit.fit.microfacet import MICROFACET_FAMILIES
 
     bsdf = {"type": "roughconductor", "distribution": "ggx", "alpha": 0.1, "material": "Al"}
-    result = run_case(MitsubaCase(bsdf, "float", "orthographic", 256, seed=0,
-                                  models=("auto",)))["auto"]
+    result = run_case(MitsubaCase(bsdf, "float", "orthographic", 256, seed=0, models=("auto",)))[
+        "auto"
+    ]
     assert result["success"]
     assert result["chosen"] in MICROFACET_FAMILIES
     assert result["light_error_deg"] <= 0.2

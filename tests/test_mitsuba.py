@@ -46,21 +46,46 @@ def test_diffuse_sphere_is_lambert_at_every_pixel_centre(projection, size):
     assert np.all(r.image[~r.mask] == 0)
 
 
-@pytest.mark.parametrize("camera", [
-    OrthographicCamera(100, 80, 30.0, 33.0, cx=47.3, cy=44.1,
-                       pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1], [0.2, 1, 0])),
-    PerspectiveCamera(100, 80, 90.0, 90.0, cx=53.6, cy=37.2,
-                      pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1], [0.2, 1, 0]))])
+@pytest.mark.parametrize(
+    "camera",
+    [
+        OrthographicCamera(
+            100,
+            80,
+            30.0,
+            33.0,
+            cx=47.3,
+            cy=44.1,
+            pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1], [0.2, 1, 0]),
+        ),
+        PerspectiveCamera(
+            100,
+            80,
+            90.0,
+            90.0,
+            cx=53.6,
+            cy=37.2,
+            pose=look_at([2, 1.5, 2.5], [0.1, 0.2, -0.1], [0.2, 1, 0]),
+        ),
+    ],
+)
 def test_any_pose_and_principal_point(camera):
     light = np.array([-0.2, 0.4, 0.7]) / np.linalg.norm([-0.2, 0.4, 0.7])
     centre = [0.1, 0.2, -0.1]
-    scene = Scene(icosphere(0, 0.8, centre), _sphere_geometry(camera, centre, 0.8), camera,
-                  Material(), Light(direction=light))
+    scene = Scene(
+        icosphere(0, 0.8, centre),
+        _sphere_geometry(camera, centre, 0.8),
+        camera,
+        Material(),
+        Light(direction=light),
+    )
     image, coverage = render_mitsuba(scene, {"type": "diffuse", "reflectance": 0.7})
     surface = sphere_surface(camera, scene.geometry["centre_camera"], 0.8, edge_margin_px=0)
     assert np.array_equal(surface.mask, coverage > 0.5)
-    assert np.abs(surface.values(image)[:, 0] - 0.7 * np.clip(surface.normals @ light, 0, None)
-                  ).max() < 1e-4
+    assert (
+        np.abs(surface.values(image)[:, 0] - 0.7 * np.clip(surface.normals @ light, 0, None)).max()
+        < 1e-4
+    )
 
 
 # The issue's diffuse targets: light <= 0.01 deg, albedo <= 0.2%, in every encoding and
@@ -140,8 +165,10 @@ def walter_microfacet(normals, view, light, alpha, distribution):
 
         def g1(c):
             b = c / (alpha * np.sqrt(np.maximum(1 - c**2, 1e-300)))
-            return np.where(b < 1.6, (3.535 * b + 2.181 * b**2) / (1 + 2.276 * b + 2.577 * b**2),
-                            1.0)
+            return np.where(
+                b < 1.6, (3.535 * b + 2.181 * b**2) / (1 + 2.276 * b + 2.577 * b**2), 1.0
+            )
+
     return np.where(lit, np.pi * d * g1(nv) * g1(nl) / (4 * nv), 0)
 
 
@@ -149,8 +176,17 @@ def walter_microfacet(normals, view, light, alpha, distribution):
 @pytest.mark.parametrize("distribution, alpha", [("ggx", 0.1), ("beckmann", 0.3)])
 def test_roughconductor_is_walters_microfacet(projection, distribution, alpha):
     # pins Mitsuba's microfacet conventions for the lobes that will be fitted to it
-    r = render_mitsuba_sphere({"type": "roughconductor", "distribution": distribution,
-                               "alpha": alpha, "material": "none"}, L, 64, projection)
+    r = render_mitsuba_sphere(
+        {
+            "type": "roughconductor",
+            "distribution": distribution,
+            "alpha": alpha,
+            "material": "none",
+        },
+        L,
+        64,
+        projection,
+    )
     surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
     expected = walter_microfacet(surface.normals, surface.view, L, alpha, distribution)
     difference = np.abs(surface.values(r.image)[:, 0] - expected)
@@ -177,22 +213,38 @@ def test_plastic_is_the_fresnel_weighted_substrate(projection):
     surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
     nl = surface.normals @ L
     nv = np.clip(np.sum(surface.normals * surface.view, -1), 1e-9, 1)
-    expected = np.where(nl > 0, 0.6 * (1 - dielectric_fresnel(nv, eta))
-                        * (1 - dielectric_fresnel(np.clip(nl, 1e-9, 1), eta)) * nl
-                        / (eta**2 * (1 - fdr)), 0)
+    expected = np.where(
+        nl > 0,
+        0.6
+        * (1 - dielectric_fresnel(nv, eta))
+        * (1 - dielectric_fresnel(np.clip(nl, 1e-9, 1), eta))
+        * nl
+        / (eta**2 * (1 - fdr)),
+        0,
+    )
     # 8e-6 (ortho), 6e-5 (perspective, at grazing view) of a 0.61 peak measured
     assert np.abs(surface.values(r.image)[:, 0] - expected).max() < 2e-4
 
 
-@pytest.mark.parametrize("distribution, alpha", [("ggx", 0.1), ("ggx", 0.4), ("beckmann", 0.1),
-                                                 ("beckmann", 0.4)])
+@pytest.mark.parametrize(
+    "distribution, alpha", [("ggx", 0.1), ("ggx", 0.4), ("beckmann", 0.1), ("beckmann", 0.4)]
+)
 def test_roughplastic_substrate_is_the_rough_coated_lobe(distribution, alpha):
     # with no specular part, roughplastic is its substrate seen through the rough coating:
     # rho T(n.l) T(n.v) n.l, T the coating's tabulated transmittance (photofit.lobes.rough_coated)
     from photofit.lobes import evaluate
-    r = render_mitsuba_sphere({"type": "roughplastic", "distribution": distribution,
-                               "alpha": alpha, "diffuse_reflectance": 0.6,
-                               "specular_reflectance": 0.0}, L, 96)
+
+    r = render_mitsuba_sphere(
+        {
+            "type": "roughplastic",
+            "distribution": distribution,
+            "alpha": alpha,
+            "diffuse_reflectance": 0.6,
+            "specular_reflectance": 0.0,
+        },
+        L,
+        96,
+    )
     surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
     value = surface.values(r.image)[:, 0].astype(float)
     d = evaluate(L, surface.normals, surface.view, distribution, "rough-coated", alpha)[:, 0]
@@ -206,32 +258,42 @@ def test_roughplastic_substrate_is_the_rough_coated_lobe(distribution, alpha):
 def test_roughplastic_coating_is_fresnel_times_microfacet(distribution, alpha):
     # with a black substrate, roughplastic is its coating alone: the dielectric's exact Fresnel
     # reflectance at the half vector times Walter's microfacet (1.9e-6 of the peak measured)
-    r = render_mitsuba_sphere({"type": "roughplastic", "distribution": distribution,
-                               "alpha": alpha, "diffuse_reflectance": 0.0}, L, 64)
+    r = render_mitsuba_sphere(
+        {
+            "type": "roughplastic",
+            "distribution": distribution,
+            "alpha": alpha,
+            "diffuse_reflectance": 0.0,
+        },
+        L,
+        64,
+    )
     surface = sphere_surface(r.camera, r.geometry["centre_camera"], 1.0, edge_margin_px=0)
     half = surface.view + L
     half /= np.linalg.norm(half, axis=-1, keepdims=True)
-    expected = walter_microfacet(surface.normals, surface.view, L, alpha, distribution) \
-        * dielectric_fresnel(half @ L, 1.49 / 1.000277)
+    expected = walter_microfacet(
+        surface.normals, surface.view, L, alpha, distribution
+    ) * dielectric_fresnel(half @ L, 1.49 / 1.000277)
     difference = np.abs(surface.values(r.image)[:, 0] - expected)
     assert difference.max() < 1e-5 * expected.max()
 
 
 def test_mesh_capture_matches_the_gbuffer():
     light = Light(direction=L)
-    scene = mesh_scene("photofit/bench/capsule.obj", Material(), light, 96, 96,
-                       pose_matrix((30, 20, 0)))
+    scene = mesh_scene(
+        "photofit/bench/capsule.obj", Material(), light, 96, 96, pose_matrix((30, 20, 0))
+    )
     image, coverage = render_mitsuba(scene, {"type": "diffuse", "reflectance": 0.7})
     surface = mesh_surface(scene.mesh, scene.camera)
     assert np.array_equal(surface.mask, coverage > 0.5)
-    difference = np.abs(surface.values(image)[:, 0]
-                        - 0.7 * np.clip(surface.normals @ L, 0, None))
+    difference = np.abs(surface.values(image)[:, 0] - 0.7 * np.clip(surface.normals @ L, 0, None))
     # Mitsuba shadows a few pixels near the terminator, where the interpolated normal faces
     # the light but the triangle does not (9 of 2,576 here); the rest agree to float32
     assert np.median(difference) < 1e-6
     assert np.mean(difference > 1e-3) < 0.01
-    result = fit(image, scene.camera, {"kind": "mesh", "mesh": scene.mesh}, model="lambert",
-                 saturation=None)
+    result = fit(
+        image, scene.camera, {"kind": "mesh", "mesh": scene.mesh}, model="lambert", saturation=None
+    )
     assert result and np.degrees(np.arccos(result.light_direction @ L)) < 0.06  # 0.019
 
 
@@ -269,12 +331,30 @@ def test_light_set_and_irradiance_scale():
 
 def test_cli_capture_sidecar_and_fit(tmp_path):
     out = tmp_path / "sphere.png"
-    assert main(["synth", "--renderer", "mitsuba", "--bsdf", "diffuse", "--reflectance",
-                 "0.6,0.5,0.4", "--size", "128", "-o", str(out)]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--renderer",
+                "mitsuba",
+                "--bsdf",
+                "diffuse",
+                "--reflectance",
+                "0.6,0.5,0.4",
+                "--size",
+                "128",
+                "-o",
+                str(out),
+            ]
+        )
+        == 0
+    )
     sidecar = json.loads((tmp_path / "sphere.json").read_text())
     truth = sidecar["truth"]
-    assert truth["renderer"] == "mitsuba" and truth["bsdf"] == {"type": "diffuse",
-                                                                "reflectance": REFLECTANCE}
+    assert truth["renderer"] == "mitsuba" and truth["bsdf"] == {
+        "type": "diffuse",
+        "reflectance": REFLECTANCE,
+    }
     assert truth["light"]["irradiance"] == [np.pi] * 3 and truth["sensor"]["bit_depth"] == 16
     assert sidecar["image"] == {"bit_depth": 16, "encoding": "linear"}
     result = fit_capture(str(tmp_path / "sphere.json"), model="lambert")
@@ -282,20 +362,41 @@ def test_cli_capture_sidecar_and_fit(tmp_path):
     assert np.allclose(result.data["diffuse_rgb"]["value"], REFLECTANCE, rtol=2e-3)
 
     glossy = tmp_path / "glossy.exr"
-    assert main(["synth", "--renderer", "mitsuba", "--bsdf", "roughplastic", "--distribution",
-                 "beckmann", "--alpha", "0.2", "--size", "32", "-o", str(glossy)]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--renderer",
+                "mitsuba",
+                "--bsdf",
+                "roughplastic",
+                "--distribution",
+                "beckmann",
+                "--alpha",
+                "0.2",
+                "--size",
+                "32",
+                "-o",
+                str(glossy),
+            ]
+        )
+        == 0
+    )
     bsdf = json.loads((tmp_path / "glossy.json").read_text())["truth"]["bsdf"]
     assert bsdf["distribution"] == "beckmann" and bsdf["alpha"] == 0.2
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--alpha", "0.1"], "--alpha: the diffuse BSDF has no such parameter"),
-    (["--ks", "0.3"], "--ks: not used by --renderer mitsuba"),
-    (["--ambient", "0.5,0.5,0.5"], "--ambient: not used by --renderer mitsuba"),
-    (["--bsdf", "roughplastic", "--alpha", "2"], "bsdf alpha: must be in (0, 1]"),
-    (["--lights", "3", "--irradiance", "1,1,1"], "--irradiance: not used with --lights"),
-    (["--spp", "0"], "--spp: must be in 1..4096"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--alpha", "0.1"], "--alpha: the diffuse BSDF has no such parameter"),
+        (["--ks", "0.3"], "--ks: not used by --renderer mitsuba"),
+        (["--ambient", "0.5,0.5,0.5"], "--ambient: not used by --renderer mitsuba"),
+        (["--bsdf", "roughplastic", "--alpha", "2"], "bsdf alpha: must be in (0, 1]"),
+        (["--lights", "3", "--irradiance", "1,1,1"], "--irradiance: not used with --lights"),
+        (["--spp", "0"], "--spp: must be in 1..4096"),
+    ],
+)
 def test_cli_bad_input(tmp_path, capsys, argv, message):
     out = tmp_path / ("set" if "--lights" in argv else "x.png")
     assert main(["synth", "--renderer", "mitsuba", "--size", "16", "-o", str(out), *argv]) == 2
@@ -303,11 +404,14 @@ def test_cli_bad_input(tmp_path, capsys, argv, message):
     assert list(tmp_path.iterdir()) == []  # nothing half-written
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--bsdf", "plastic"], "--bsdf: only with --renderer mitsuba (not scanline)"),
-    (["--env-radiance", "0.1,0.1,0.1"], "--env-radiance: only with --renderer mitsuba"),
-    (["--spp", "4"], "--spp: only with --renderer mitsuba"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--bsdf", "plastic"], "--bsdf: only with --renderer mitsuba (not scanline)"),
+        (["--env-radiance", "0.1,0.1,0.1"], "--env-radiance: only with --renderer mitsuba"),
+        (["--spp", "4"], "--spp: only with --renderer mitsuba"),
+    ],
+)
 def test_cli_mitsuba_flags_need_mitsuba(tmp_path, capsys, argv, message):
     out = tmp_path / "x.png"
     assert main(["synth", "--renderer", "scanline", "--size", "16", "-o", str(out), *argv]) == 2
@@ -319,8 +423,12 @@ def test_cli_mitsuba_flags_need_mitsuba(tmp_path, capsys, argv, message):
 def test_bsdf_checks():
     with pytest.raises(PhotofitError, match=r"bsdf alpha: must be in \(0, 1\] \(one number\)"):
         check_bsdf({"type": "roughplastic", "alpha": [0.1, 0.1, 0.1]})
-    assert check_bsdf("roughconductor") == {"type": "roughconductor", "distribution": "ggx",
-                                            "alpha": 0.1, "material": "Al"}
+    assert check_bsdf("roughconductor") == {
+        "type": "roughconductor",
+        "distribution": "ggx",
+        "alpha": 0.1,
+        "material": "Al",
+    }
     with pytest.raises(PhotofitError, match="bsdf type"):
         check_bsdf({"type": "mirror"})
     with pytest.raises(PhotofitError, match="has no parameter 'shininess'"):
@@ -353,13 +461,27 @@ def test_bench_matrix_renderer_axis():
     from photofit.bench.case import run_case as run_matrix_case
     from photofit.bench.matrix import parse_definition
 
-    definition = parse_definition({"name": "mitsuba", "settings": {"size": 96}, "axes": {
-        "renderer": ["mitsuba"],
-        "material": [{"name": "matte", "kd": 0.8, "ka": 0.05, "ks": 0.0,
-                      "surface_colour": [0.8, 0.7, 0.6]},
-                     {"name": "glossy", "kd": 0.6, "ka": 0.05, "ks": 0.4, "shininess": 40}],
-        "sensor": [{"name": "linear-16bit", "tone_curve": "linear", "bit_depth": 16}]}},
-        "mitsuba.json")
+    definition = parse_definition(
+        {
+            "name": "mitsuba",
+            "settings": {"size": 96},
+            "axes": {
+                "renderer": ["mitsuba"],
+                "material": [
+                    {
+                        "name": "matte",
+                        "kd": 0.8,
+                        "ka": 0.05,
+                        "ks": 0.0,
+                        "surface_colour": [0.8, 0.7, 0.6],
+                    },
+                    {"name": "glossy", "kd": 0.6, "ka": 0.05, "ks": 0.4, "shininess": 40},
+                ],
+                "sensor": [{"name": "linear-16bit", "tone_curve": "linear", "bit_depth": 16}],
+            },
+        },
+        "mitsuba.json",
+    )
     matte, glossy = (run_matrix_case(case, "mitsuba") for case in definition.cases)
     # matte: Mitsuba's diffuse BSDF in a constant environment is the notes' Lambert exactly
     assert matte["success"] and matte["metrics"]["model"] == "lambert"
@@ -382,8 +504,9 @@ def test_chart_under_mitsubas_light():
     from photofit.synth.sensor import Sensor
 
     scene = sphere_scene(Material(), Light(direction=L), 128, 128, margin=1.8, subdivisions=0)
-    capture = synthesize_mitsuba(scene, "diffuse", Sensor(), irradiance=3.0, ambient=0.1,
-                                 chart=True)
+    capture = synthesize_mitsuba(
+        scene, "diffuse", Sensor(), irradiance=3.0, ambient=0.1, chart=True
+    )
     white = capture.sidecar["truth"]["chart"]["patches"][18]
     x0, y0, x1, y1 = white["box_px"]
     # a Lambertian patch facing the camera: albedo * (E / pi * L_z + L_e)
@@ -396,18 +519,36 @@ def test_cli_light_set(tmp_path):
     from photofit.io.images import read_image
 
     folder = tmp_path / "set"
-    assert main(["synth", "--renderer", "mitsuba", "--bsdf", "diffuse", "--reflectance",
-                 "0.6,0.5,0.4", "--lights", "4", "--size", "64", "-o", str(folder)]) == 0
+    assert (
+        main(
+            [
+                "synth",
+                "--renderer",
+                "mitsuba",
+                "--bsdf",
+                "diffuse",
+                "--reflectance",
+                "0.6,0.5,0.4",
+                "--lights",
+                "4",
+                "--size",
+                "64",
+                "-o",
+                str(folder),
+            ]
+        )
+        == 0
+    )
     light_set = read_light_set(str(folder))
     truth = json.loads((folder / "photofit.json").read_text())["truth"]
     assert truth["renderer"] == "mitsuba" and truth["bsdf"]["type"] == "diffuse"
     assert "material" not in truth and truth["ambient"] is None
     # each image: reflectance x intensity x cos (irradiance pi x intensity), 16-bit linear
-    surface = sphere_surface(render_mitsuba_sphere("diffuse", L, 64).camera, [0.0, 0.0, -3.0],
-                             1.0)
+    surface = sphere_surface(render_mitsuba_sphere("diffuse", L, 64).camera, [0.0, 0.0, -3.0], 1.0)
     image, _ = read_image(str(folder / light_set.filenames[0]))
-    expected = lambert(surface.normals, light_set.directions[0], REFLECTANCE) \
-        * light_set.intensities[0]
+    expected = (
+        lambert(surface.normals, light_set.directions[0], REFLECTANCE) * light_set.intensities[0]
+    )
     assert np.abs(surface.values(image) - expected).max() < 1e-4
 
 
@@ -419,14 +560,28 @@ def test_matte_capsule_with_shadowed_pixels_fits():
     from photofit.bench.case import run_case as run_matrix_case
     from photofit.bench.matrix import parse_definition
 
-    definition = parse_definition({"name": "capsule", "settings": {"size": 256}, "axes": {
-        "renderer": ["mitsuba"],
-        "geometry": [{"name": "capsule", "mesh": "capsule.obj", "rotate_deg": [70, 0, 30]}],
-        "material": [{"name": "matte", "kd": 0.8, "ka": 0.05, "ks": 0.0,
-                      "surface_colour": [0.8, 0.7, 0.6]}],
-        "light": [{"name": "35deg", "angle_deg": 35, "azimuth_deg": 60}],
-        "sensor": [{"name": "linear-16bit", "tone_curve": "linear", "bit_depth": 16}]}},
-        "capsule.json")
+    definition = parse_definition(
+        {
+            "name": "capsule",
+            "settings": {"size": 256},
+            "axes": {
+                "renderer": ["mitsuba"],
+                "geometry": [{"name": "capsule", "mesh": "capsule.obj", "rotate_deg": [70, 0, 30]}],
+                "material": [
+                    {
+                        "name": "matte",
+                        "kd": 0.8,
+                        "ka": 0.05,
+                        "ks": 0.0,
+                        "surface_colour": [0.8, 0.7, 0.6],
+                    }
+                ],
+                "light": [{"name": "35deg", "angle_deg": 35, "azimuth_deg": 60}],
+                "sensor": [{"name": "linear-16bit", "tone_curve": "linear", "bit_depth": 16}],
+            },
+        },
+        "capsule.json",
+    )
     row = run_matrix_case(definition.cases[0], "capsule")
     assert row["success"], row["message"]
     assert row["metrics"]["angle_error_deg"] < 0.035
@@ -435,8 +590,10 @@ def test_matte_capsule_with_shadowed_pixels_fits():
 def test_bench_table_and_its_command(tmp_path, capsys):
     from photofit.bench.mitsuba_check import format_table, run_mitsuba_check
 
-    cases = [MitsubaCase(DIFFUSE, "8-bit-srgb", "perspective", 64, models=("lambert",)),
-             MitsubaCase(rough("roughplastic", "beckmann", 0.2), size=48)]
+    cases = [
+        MitsubaCase(DIFFUSE, "8-bit-srgb", "perspective", 64, models=("lambert",)),
+        MitsubaCase(rough("roughplastic", "beckmann", 0.2), size=48),
+    ]
     rows = run_mitsuba_check(cases)
     table = format_table(rows).splitlines()
     assert len(table) == 4 and table[2].startswith("| diffuse | 8-bit-srgb | persp | lambert |")

@@ -18,17 +18,22 @@ def structure(block, rms, peak=1.0):
     return {"block_ratio": block, "residual_rms": [rms, rms / 2, rms / 3], "peak": peak}
 
 
-@pytest.mark.parametrize("block, rms, skipped", [
-    (1.1, 0.01, True),      # noise-like residuals (8x8-block means as white noise leaves them)
-    (13.8, 2e-5, True),     # structured but tiny (the 16-bit glossy sample: 2e-5 of the peak)
-    (13.8, 0.01, False),    # structured and large: the other shapes may describe it
-    (3.01, 0.0011, False),  # just past both limits
-])
+@pytest.mark.parametrize(
+    "block, rms, skipped",
+    [
+        (1.1, 0.01, True),  # noise-like residuals (8x8-block means as white noise leaves them)
+        (13.8, 2e-5, True),  # structured but tiny (the 16-bit glossy sample: 2e-5 of the peak)
+        (13.8, 0.01, False),  # structured and large: the other shapes may describe it
+        (3.01, 0.0011, False),  # just past both limits
+    ],
+)
 def test_the_rule(block, rms, skipped):
     not_fitted = families_not_fitted("auto", structure(block, rms))
     assert set(not_fitted) == (set(AFTER_PHONG) if skipped else set())
-    assert all(reason.startswith("not fitted: Phong's residuals are not structured")
-               for reason in not_fitted.values())
+    assert all(
+        reason.startswith("not fitted: Phong's residuals are not structured")
+        for reason in not_fitted.values()
+    )
 
 
 def test_only_auto_skips_and_only_with_a_noise_floor():
@@ -76,11 +81,26 @@ def test_a_mitsuba_ggx_capture_still_gets_its_microfacet_lobe(encoding):
     pytest.importorskip("mitsuba")
     from photofit.bench.mitsuba_check import REFLECTANCE, MitsubaCase, _capture
 
-    case = MitsubaCase({"type": "roughplastic", "distribution": "ggx", "alpha": 0.2,
-                        "diffuse_reflectance": REFLECTANCE}, encoding, "orthographic", 128)
+    case = MitsubaCase(
+        {
+            "type": "roughplastic",
+            "distribution": "ggx",
+            "alpha": 0.2,
+            "diffuse_reflectance": REFLECTANCE,
+        },
+        encoding,
+        "orthographic",
+        128,
+    )
     stored, sensor, render, _ = _capture(case)
-    result = fit(stored, render.camera, render.geometry, model="auto",
-                 tone_curve=sensor.tone_curve, saturation=0.95)
+    result = fit(
+        stored,
+        render.camera,
+        render.geometry,
+        model="auto",
+        tone_curve=sensor.tone_curve,
+        saturation=0.95,
+    )
     assert result, result.message
     selection = result.data["model_selection"]
     assert "not_fitted" not in selection

@@ -29,8 +29,14 @@ from ..lobes import LOBES, ParameterLayout
 from .describe import Z95
 from .diagnostics import MISFIT_FLOOR, STRUCTURED_RATIO, lobe_counts
 
-__all__ = ["MODELS", "CANDIDATES", "MIN_LOBE_PIXELS", "select_model", "families_not_fitted",
-           "selection_record"]
+__all__ = [
+    "MODELS",
+    "CANDIDATES",
+    "MIN_LOBE_PIXELS",
+    "select_model",
+    "families_not_fitted",
+    "selection_record",
+]
 
 #: Models the fitter knows; "auto" picks between them by BIC. "blinn" (Blinn-Phong's
 #: half-vector lobe) is an extra beyond the notes, and only taken when asked or in "auto-all".
@@ -38,28 +44,42 @@ __all__ = ["MODELS", "CANDIDATES", "MIN_LOBE_PIXELS", "select_model", "families_
 #: plastic), "ggx-lambert" and "beckmann-lambert" the same lobes beside Lambert, "gltf" the
 #: glTF metallic-roughness dielectric as pyrender shades it (:mod:`photofit.lobes.gltf`) beside
 #: Lambert (:mod:`photofit.lobes`, :mod:`photofit.fit.microfacet`).
-MODELS = ("auto", "lambert", "phong", "blinn", "ggx", "beckmann", "ggx-lambert",
-          "beckmann-lambert", "gltf", "auto-all")
+MODELS = (
+    "auto",
+    "lambert",
+    "phong",
+    "blinn",
+    "ggx",
+    "beckmann",
+    "ggx-lambert",
+    "beckmann-lambert",
+    "gltf",
+    "auto-all",
+)
 #: The lobe families each model fits (beside Lambert under "auto*").
-CANDIDATES = {"auto": ["phong", "ggx", "beckmann", "gltf"],
-              "auto-all": ["phong", "blinn", "ggx", "beckmann", "ggx-lambert",
-                           "beckmann-lambert", "gltf"],
-              **{name: [name] for name in MODELS if name not in ("auto", "auto-all", "lambert")}}
+CANDIDATES = {
+    "auto": ["phong", "ggx", "beckmann", "gltf"],
+    "auto-all": ["phong", "blinn", "ggx", "beckmann", "ggx-lambert", "beckmann-lambert", "gltf"],
+    **{name: [name] for name in MODELS if name not in ("auto", "auto-all", "lambert")},
+}
 #: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
 MIN_LOBE_PIXELS = 4
 #: The families "auto" fits only when Phong's residuals are structured (module docstring).
 AFTER_PHONG = ("ggx", "beckmann", "gltf")
 
-_SELECTION_NOTE = ("lowest BIC (parameters at a bound not counted); Phong only when its "
-                   "highlight is also measurable: peak specular term above 0.5% of the "
-                   "brightest pixel, ks's 95% interval above zero, n above its lower bound, and "
-                   f"at least {MIN_LOBE_PIXELS} pixels in the lobe's core")
+_SELECTION_NOTE = (
+    "lowest BIC (parameters at a bound not counted); Phong only when its "
+    "highlight is also measurable: peak specular term above 0.5% of the "
+    "brightest pixel, ks's 95% interval above zero, n above its lower bound, and "
+    f"at least {MIN_LOBE_PIXELS} pixels in the lobe's core"
+)
 
 
 def _bic(rss, observations, parameters):
     """BIC = m ln(RSS/m) + k ln m (RSS floored at 1e-300)."""
-    return float(observations * np.log(max(rss, 1e-300) / observations)
-                 + parameters * np.log(observations))
+    return float(
+        observations * np.log(max(rss, 1e-300) / observations) + parameters * np.log(observations)
+    )
 
 
 def _highlight_matters(phong, values, counts):
@@ -104,15 +124,18 @@ def select_model(candidates, model, values, normals, view, tails=None, left_out=
     for name, shading in candidates.items():
         # compare the models on the plain residuals: robust weights differ between models
         rss = shading.plain_rss if np.isfinite(shading.plain_rss) else shading.rss
-        selection[name] = {"rss": rss, "parameters": shading.parameters,
-                           "bic": _bic(rss, shading.observations, shading.parameters),
-                           "converged": shading.converged, "iterations": shading.iterations}
+        selection[name] = {
+            "rss": rss,
+            "parameters": shading.parameters,
+            "bic": _bic(rss, shading.observations, shading.parameters),
+            "converged": shading.converged,
+            "iterations": shading.iterations,
+        }
     chosen = min(selection, key=lambda name: selection[name]["bic"])
     counts = None
     if chosen != "lambert":
         counts = lobe_counts(candidates[chosen], normals, view, chosen, tails, left_out)
-        if model.startswith("auto") and not _highlight_matters(candidates[chosen], values,
-                                                               counts):
+        if model.startswith("auto") and not _highlight_matters(candidates[chosen], values, counts):
             chosen, counts = "lambert", None  # a highlight too faint to matter: keep it simple
     return chosen, selection, counts
 
@@ -134,19 +157,25 @@ def families_not_fitted(model, structure):
     block, rms = structure["block_ratio"], max(structure["residual_rms"])
     if block > STRUCTURED_RATIO and rms > MISFIT_FLOOR * structure["peak"]:
         return {}  # Phong misses structure: the other shapes may describe it
-    reason = ("not fitted: Phong's residuals are not structured: " + (
+    reason = "not fitted: Phong's residuals are not structured: " + (
         f"their 8x8-block means are {block:.2f}x what the noise floor leaves (at most "
-        f"{STRUCTURED_RATIO:g})" if block <= STRUCTURED_RATIO else
-        f"their RMS is {rms / structure['peak']:.2g} of the brightest value (at most "
-        f"{MISFIT_FLOOR:g})"))
+        f"{STRUCTURED_RATIO:g})"
+        if block <= STRUCTURED_RATIO
+        else f"their RMS is {rms / structure['peak']:.2g} of the brightest value (at most "
+        f"{MISFIT_FLOOR:g})"
+    )
     return {family: reason for family in AFTER_PHONG if family in CANDIDATES[model]}
 
 
 def selection_record(chosen, selection, not_fitted=None):
     """The ``model_selection`` block of the fit's JSON; ``not_fitted`` (family -> reason,
     :func:`families_not_fitted`) when some candidates were not fitted."""
-    record = {"criterion": "BIC", "chosen": chosen, "candidates": selection,
-              "note": _SELECTION_NOTE}
+    record = {
+        "criterion": "BIC",
+        "chosen": chosen,
+        "candidates": selection,
+        "note": _SELECTION_NOTE,
+    }
     if not_fitted:
         record["not_fitted"] = dict(not_fitted)
     return record

@@ -42,13 +42,22 @@ from ..calibrate.tone import decode
 from ..errors import PhotofitError, check_choice
 from .offscreen import offscreen_renderer, pyrender_scene
 
-__all__ = ["PBR_OUTPUT_NOTE", "GLSL_LOBES", "shader_of", "render_pyrender_phong",
-           "render_pyrender_pbr", "pbr_material", "parallel_view_source"]
+__all__ = [
+    "PBR_OUTPUT_NOTE",
+    "GLSL_LOBES",
+    "shader_of",
+    "render_pyrender_phong",
+    "render_pyrender_pbr",
+    "pbr_material",
+    "parallel_view_source",
+]
 
 GLSL_DIR = Path(__file__).with_name("glsl")
 
-PBR_OUTPUT_NOTE = ("pyrender's metallic-roughness shader gamma-encodes (x^(1/2.2)) and clamps "
-                   "to [0, 1]; photofit decodes with x^2.2, so values above 1 are lost")
+PBR_OUTPUT_NOTE = (
+    "pyrender's metallic-roughness shader gamma-encodes (x^(1/2.2)) and clamps "
+    "to [0, 1]; photofit decodes with x^2.2, so values above 1 are lost"
+)
 
 #: The view vector of pyrender's ``mesh.frag`` (toward the camera's position), once per light kind.
 POINT_VIEW = "vec3 v = normalize(cam_pos - frag_position)"
@@ -65,8 +74,10 @@ def parallel_view_source(source, direction):
     """
     count = source.count(POINT_VIEW)
     if count != 3:
-        raise PhotofitError(f"pyrender's mesh.frag: {count} view-vector lines "
-                            f"'{POINT_VIEW}' where 3 were expected (pyrender version changed?)")
+        raise PhotofitError(
+            f"pyrender's mesh.frag: {count} view-vector lines "
+            f"'{POINT_VIEW}' where 3 were expected (pyrender version changed?)"
+        )
     x, y, z = (float(c) for c in np.asarray(direction, float) / np.linalg.norm(direction))
     return source.replace(POINT_VIEW, f"vec3 v = vec3({x!r}, {y!r}, {z!r})")
 
@@ -99,8 +110,9 @@ def _renderer_classes():
             width, height = self._main_fb_dims
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)
             GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
-            GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height,
-                                 GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+            GL.glBlitFramebuffer(
+                0, 0, width, height, 0, 0, width, height, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST
+            )
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
             data = GL.glReadPixels(0, 0, width, height, GL.GL_RGBA, GL.GL_FLOAT)
             rgba = np.frombuffer(data, dtype=np.float32).reshape(height, width, 4)
@@ -115,10 +127,12 @@ def _renderer_classes():
                 GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, fmt, *size)
         framebuffer = GL.glGenFramebuffers(1)
         GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, framebuffer)
-        GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
-                                     GL.GL_RENDERBUFFER, colour)
-        GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT,
-                                     GL.GL_RENDERBUFFER, depth)
+        GL.glFramebufferRenderbuffer(
+            GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, colour
+        )
+        GL.glFramebufferRenderbuffer(
+            GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, depth
+        )
         return framebuffer
 
     class NotesModelProgram(ShaderProgram):
@@ -127,14 +141,18 @@ def _renderer_classes():
         def __init__(self, shading, defines, uniforms):
             defines = dict(defines)
             defines[f"SHADING_{shading.upper()}"] = 1
-            super().__init__(str(GLSL_DIR / "notes_model.vert"),
-                             str(GLSL_DIR / "notes_model.frag"), defines=defines)
+            super().__init__(
+                str(GLSL_DIR / "notes_model.vert"),
+                str(GLSL_DIR / "notes_model.frag"),
+                defines=defines,
+            )
             self.uniforms = uniforms
 
         def _load(self, shader_filename):
             source = Path(shader_filename).read_text()
-            source = source.replace("//INCLUDE notes_model.glsl",
-                                    (GLSL_DIR / "notes_model.glsl").read_text())
+            source = source.replace(
+                "//INCLUDE notes_model.glsl", (GLSL_DIR / "notes_model.glsl").read_text()
+            )
             version, rest = source.split("\n", 1)
             defines = "".join(f"#define {k} {v}\n" for k, v in self.defines.items())
             return f"{version}\n{defines}{rest}"
@@ -153,11 +171,11 @@ def _renderer_classes():
             self.uniforms = uniforms
             self.programs = {}
 
-        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None,
-                        defines=None):
+        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
             if vertex_shader != "mesh.vert":
-                return self.fallback.get_program(vertex_shader, fragment_shader,
-                                                 geometry_shader, defines)
+                return self.fallback.get_program(
+                    vertex_shader, fragment_shader, geometry_shader, defines
+                )
             key = tuple(sorted((defines or {}).items()))
             if key not in self.programs:
                 self.programs[key] = NotesModelProgram(self.shading, defines or {}, self.uniforms)
@@ -189,17 +207,16 @@ def _renderer_classes():
             super().__init__()
             self.view = view
 
-        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None,
-                        defines=None):
+        def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
             if fragment_shader != "mesh.frag":
-                return super().get_program(vertex_shader, fragment_shader, geometry_shader,
-                                           defines)
+                return super().get_program(vertex_shader, fragment_shader, geometry_shader, defines)
             key = (vertex_shader, geometry_shader, tuple(sorted((defines or {}).items())))
             if key not in self._program_cache:
-                files = [str(Path(self.shader_dir) / name) if name else None
-                         for name in (vertex_shader, fragment_shader, geometry_shader)]
-                self._program_cache[key] = ParallelViewProgram(*files, defines or {},
-                                                               self.view)
+                files = [
+                    str(Path(self.shader_dir) / name) if name else None
+                    for name in (vertex_shader, fragment_shader, geometry_shader)
+                ]
+                self._program_cache[key] = ParallelViewProgram(*files, defines or {}, self.view)
             return self._program_cache[key]
 
     return FloatFramebufferRenderer, NotesModelProgramCache, ParallelViewProgramCache
@@ -217,8 +234,9 @@ def shader_of(renderer, material):
     ``"pyrender-pbr"`` (pyrender's own metallic-roughness shader)."""
     if renderer == "pyrender-pbr":
         return "pyrender-pbr"
-    glsl = (material.diffuse_lobe in GLSL_LOBES["diffuse"]
-            and (material.specular_lobe in GLSL_LOBES["specular"] or material.ks == 0))
+    glsl = material.diffuse_lobe in GLSL_LOBES["diffuse"] and (
+        material.specular_lobe in GLSL_LOBES["specular"] or material.ks == 0
+    )
     return "glsl" if renderer == "pyrender-phong" and glsl else "scanline"
 
 
@@ -307,10 +325,11 @@ def pbr_material(material):
     alpha = material.parameter("alpha")
     if alpha is None:
         alpha = (2.0 / (material.shininess + 2.0)) ** 0.5
-    roughness = float(alpha ** 0.5)
+    roughness = float(alpha**0.5)
     base = np.clip(np.asarray(material.surface_colour) * material.kd, 0.0, 1.0)
-    return pyrender.MetallicRoughnessMaterial(baseColorFactor=[*base, 1.0], metallicFactor=0.0,
-                                              roughnessFactor=roughness)
+    return pyrender.MetallicRoughnessMaterial(
+        baseColorFactor=[*base, 1.0], metallicFactor=0.0, roughnessFactor=roughness
+    )
 
 
 def render_pyrender_pbr(mesh, camera, material, light):
@@ -326,8 +345,13 @@ def render_pyrender_pbr(mesh, camera, material, light):
     """
     material.validate()
     light.validate()
-    scene = pyrender_scene(mesh, camera, light, material=pbr_material(material),
-                           ambient=np.asarray(light.ambient) * material.ka)
+    scene = pyrender_scene(
+        mesh,
+        camera,
+        light,
+        material=pbr_material(material),
+        ambient=np.asarray(light.ambient) * material.ka,
+    )
     cache = None
     if not camera.is_perspective:
         cache = _renderer_classes()[2](np.asarray(camera.pose, float)[:3, 2])
