@@ -6,8 +6,8 @@ spread of 40 seeds (sd about 0.035 at 95%).
 
 Measured with these seeds: own (96x96) light 1.00, kd 1.00/0.85/0.975, ks 0.90/0.95/0.975,
 n 1.00, light width ratio 1.09; JPEG (128x128, as in the README's table) light 1.00, kd
-0.95/0.975/0.95, ks 0.85/0.95/0.85, n 0.975, light width ratio 1.80; pbr (96x96, 12 seeds)
-light 1.00, width ratio 2.7. (Before the per-parameter noise variance,
+0.95/0.975/0.95, ks 0.85/0.95/0.85, n 0.975, light width ratio 1.80; pbr (96x96, 40 seeds)
+light 0.90, width ratio 2.52. (Before the per-parameter noise variance,
 photofit.fit.covariance, the own light width ratio was 1.58 and JPEG's 1.93.)
 """
 
@@ -47,9 +47,14 @@ def test_jpeg_captures():
 
 @pytest.mark.slow  # pyrender renders each seed's scene
 def test_pbr_light_cone_holds_the_light():
-    result = summary("pbr", 12)
-    assert result["light"]["coverage"][0] >= 0.85
-    assert result["light"]["width_ratio"][0] <= 3.0
+    """Phong fitted to pyrender's glTF shading (model mismatch). Measured at 96x96 since the
+    renderer shades an orthographic camera for its parallel view (55bc3c5): 40 seeds cover
+    0.90 with a width ratio 2.52 (12 seeds: 0.83 and 3.27; the RMS error is dominated by one or
+    two seeds, so fewer seeds cannot pin the ratio). The bound 0.82: 33 of 40."""
+    result = summary("pbr", 40)
+    assert result["failed"] == 0
+    assert result["light"]["coverage"][0] >= 0.82, result["light"]
+    assert result["light"]["width_ratio"][0] <= 3.0, result["light"]
 
 
 def test_unmodelled_vignetting_is_fitted():
