@@ -54,6 +54,7 @@ __all__ = [
     "clip_noise",
     "block_ratio",
     "residual_structure",
+    "residuals_structured",
     "misfit_weight",
     "fit_warnings",
     "lobe_counts",
@@ -244,6 +245,20 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
     }
 
 
+def residuals_structured(structure):
+    """Whether the residuals are structured: their :func:`block_ratio` above
+    :data:`STRUCTURED_RATIO` and their RMS above :data:`MISFIT_FLOOR` of the brightest value
+    (the ``residuals_structured`` warning's rule, and the model choice's for fitting the shapes
+    after Phong). False without a measured noise floor (``structure`` None or no block ratio).
+    """
+    if structure is None or structure.get("block_ratio") is None:
+        return False
+    return bool(
+        structure["block_ratio"] > STRUCTURED_RATIO
+        and max(structure["residual_rms"]) > MISFIT_FLOOR * structure["peak"]
+    )
+
+
 def misfit_weight(structure):
     r"""Weight of the misfit term: :data:`MISFIT_INFLATION` times how clearly the residuals
     are structured, :math:`\mathrm{clip}((T - 1) / (T_s - 1), 0, 1)` with :math:`T` the squared
@@ -378,11 +393,7 @@ def fit_warnings(
                     "these data well".format(np.max(z), ", ".join(outside)),
                 }
             )
-    if (
-        structure is not None
-        and (structure["block_ratio"] or 0.0) > STRUCTURED_RATIO
-        and max(structure["residual_rms"]) > MISFIT_FLOOR * structure["peak"]
-    ):
+    if residuals_structured(structure):
         where = structure["where"] or "over the whole object"
         warnings.append(
             {

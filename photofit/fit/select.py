@@ -27,7 +27,7 @@ import numpy as np
 
 from ..lobes import LOBES, ParameterLayout
 from .describe import Z95
-from .diagnostics import MISFIT_FLOOR, STRUCTURED_RATIO, lobe_counts
+from .diagnostics import MISFIT_FLOOR, STRUCTURED_RATIO, lobe_counts, residuals_structured
 
 __all__ = [
     "MODELS",
@@ -154,9 +154,9 @@ def families_not_fitted(model, structure):
     """
     if model != "auto" or structure is None or structure.get("block_ratio") is None:
         return {}
-    block, rms = structure["block_ratio"], max(structure["residual_rms"])
-    if block > STRUCTURED_RATIO and rms > MISFIT_FLOOR * structure["peak"]:
+    if residuals_structured(structure):
         return {}  # Phong misses structure: the other shapes may describe it
+    block, rms = structure["block_ratio"], max(structure["residual_rms"])
     reason = "not fitted: Phong's residuals are not structured: " + (
         f"their 8x8-block means are {block:.2f}x what the noise floor leaves (at most "
         f"{STRUCTURED_RATIO:g})"
