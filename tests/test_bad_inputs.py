@@ -566,12 +566,12 @@ def test_grey_alpha_and_rgba_images_are_read(tmp_path, channels):
     else:
         array = np.concatenate([pixels, np.full((*pixels.shape[:2], 1), 255, np.uint8)], -1)
         Image.fromarray(array, "RGBA").save(tmp_path / "cap.png")
-    result = subprocess.run(
-        [PHOTOFIT, "fit", "cap.png", "--detect-sphere"],
+    result = subprocess.run(  # the suite's first whole fit: in a fresh clone it compiles the
+        [PHOTOFIT, "fit", "cap.png", "--detect-sphere"],  # numba kernels (about 160 s idle)
         cwd=tmp_path,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=900,
     )
     assert result.returncode == 0, result.stderr
 

@@ -90,23 +90,26 @@ def lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, s, shininess, mode)
     return factor * gx, factor * gy, factor * gz
 
 
-@njit(cache=True, inline="always")
+# Not inlined (nor numeric_normal_gradient): each call site of an inlined lobe value copies
+# every registered lobe's code (the dispatch branches on a run-time mode), and the gradient
+# takes four of them, which made joint_sums' first compile take minutes; called, the lobes
+# compile once.
+@njit(cache=True)
 def _lobe_value(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
     if specular:
         return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
     return diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
     r"""The tangent part of a registry lobe's gradient in the normal, from its own values.
 
-        With :math:`u_1, u_2` orthonormal and perpendicular to N and
-        :math:`N_\pm = N\cos h \pm u_i \sin h` (unit normals, h = :data:`NORMAL_STEP`),
-        :math:`
-    abla_N f pprox \sum_i u_i\,(f(N_+) - f(N_-))/(2h)`: the specular lobe of
-        ``mode`` when ``specular``, else its diffuse lobe (at the shape slot ``slot``). The
-        component along N is left out: a unit normal's derivatives are perpendicular to it.
+    With :math:`u_1, u_2` orthonormal and perpendicular to N and
+    :math:`N_\pm = N\cos h \pm u_i \sin h` (unit normals, h = :data:`NORMAL_STEP`),
+    :math:`\nabla_N f \approx \sum_i u_i\,(f(N_+) - f(N_-))/(2h)`: the specular lobe of
+    ``mode`` when ``specular``, else its diffuse lobe (at the shape slot ``slot``). The
+    component along N is left out: a unit normal's derivatives are perpendicular to it.
     """
     if abs(nx) < 0.9:  # u1 = N x (1, 0, 0) or N x (0, 1, 0), normalised
         ux, uy, uz = 0.0, nz, -ny
