@@ -6,13 +6,16 @@ model (Lambert for ``ks = 0``, else Phong; pyrender-pbr's dielectric has a highl
 ``ks = 0``, so Phong is the better pick there and counts as a miss), and for each metric of
 :data:`SUMMARY_METRICS` the median and the 95th percentile over the successful fits. For the
 re-render PSNR, where low is bad, the tail given is the 5th percentile. Relative errors are
-taken as absolute values (the largest channel's for the per-channel products).
+taken as absolute values (the largest channel's for the per-channel products). Every lobe
+parameter whose relative error the rows hold (``rel_error.<name>``, the registry's parameter
+name: ``shininess`` for n, ``alpha``, ``sigma``, ...) gets its own column
+(:func:`summary_metrics`), so a microfacet case's roughness is summarised like Phong's n.
 
 Written into the benchmark's folder: ``summary.csv`` (one row per group), ``summary.md`` (one
 table per axis that has more than one value, in the definition's order) and
 ``plots/error_vs_noise.png``, ``error_vs_light_angle.png``, ``error_vs_shininess.png``
-(median solid, 95th percentile dashed, one colour per renderer). They are derived from
-``results.jsonl`` and rewritten from it on every run.
+(median solid, 95th percentile dashed, one colour per renderer; a panel per lobe parameter).
+They are derived from ``results.jsonl`` and rewritten from it on every run.
 """
 
 from __future__ import annotations
@@ -21,10 +24,12 @@ import os
 
 import numpy as np
 
+from ..lobes import LOBES
 from .results import load_results, read_rows
 
 __all__ = [
     "SUMMARY_METRICS",
+    "summary_metrics",
     "GROUP_AXES",
     "summary_table",
     "format_markdown",
@@ -32,7 +37,8 @@ __all__ = [
     "write_plots",
 ]
 
-#: Column of :func:`photofit.bench.load_results` -> (short name, heading, kind).
+#: Column of :func:`photofit.bench.load_results` -> (short name, heading, kind): the metrics
+#: every summary has (:func:`summary_metrics` adds the lobe parameters beside n).
 SUMMARY_METRICS = {
     "metrics.angle_error_deg": ("angle_error_deg", "light error °", "error"),
     "metrics.rel_error.diffuse_max": ("diffuse_rel", "diffuse rel.", "relative"),
@@ -42,8 +48,47 @@ SUMMARY_METRICS = {
     "metrics.rerender_psnr_db": ("rerender_psnr_db", "re-render PSNR dB", "psnr"),
     "timing.fit_s": ("fit_s", "fit ms", "time"),
 }
+_REL = "metrics.rel_error."
+_PRODUCTS = ("diffuse_", "ambient_", "specular_")
+#: The registry's lobe parameter names, in registration order (n's column is "shininess").
+_PARAMETERS = list(
+    dict.fromkeys(
+        "shininess" if p.name == "n" else p.name for lobe in LOBES.values() for p in lobe.parameters
+    )
+)
 #: Columns the tables group by (the axes' readable labels).
 GROUP_AXES = ("renderer", "geometry", "material", "light", "sensor", "noise")
+
+
+def summary_metrics(columns):
+    """:data:`SUMMARY_METRICS` with a column for every lobe parameter's relative error among
+    ``columns`` (``metrics.rel_error.<name>`` other than the per-channel products), after n's:
+    the registry's parameters in its order, any other name after them.
+    """
+    present = [
+        c[len(_REL) :]
+        for c in columns
+        if c.startswith(_REL) and not c[len(_REL) :].startswith(_PRODUCTS)
+    ]
+    names = [n for n in _PARAMETERS if n in present and n != "shininess"]
+    names += sorted(n for n in present if n not in names and n != "shininess")
+    out = {}
+    for column, spec in SUMMARY_METRICS.items():
+        out[column] = spec
+        if column == _REL + "shininess":
+            out.update({_REL + n: (f"{n}_rel", f"{n} rel.", "relative") for n in names})
+    return out
+
+
+def _table_metrics(table):
+    """The metrics a :func:`summary_table` has columns for."""
+    shorts = {short for short, _, _ in SUMMARY_METRICS.values()}
+    names = [
+        c[: -len("_rel_median")]
+        for c in table.columns
+        if c.endswith("_rel_median") and c[: -len("_median")] not in shorts
+    ]
+    return summary_metrics([_REL + n for n in names])
 
 
 def _tail(kind):
@@ -59,13 +104,14 @@ def summary_table(frame, order=None):
     import pandas as pd  # start-up cost: pandas loads only for tables
 
     order = order or {}
+    metrics = summary_metrics(frame.columns)
 
     frame = frame.copy()
-    for column in SUMMARY_METRICS:
+    for column in metrics:
         if column not in frame:
             frame[column] = np.nan
         frame[column] = pd.to_numeric(frame[column], errors="coerce")
-        if SUMMARY_METRICS[column][2] == "relative":
+        if metrics[column][2] == "relative":
             frame[column] = frame[column].abs()
     ok = frame["success"].astype(bool)
     frame["_ok"] = ok
@@ -89,7 +135,7 @@ def summary_table(frame, order=None):
             "success_rate": float(part["_ok"].mean()) if len(part) else np.nan,
             "model_correct_rate": float(part["_correct"].mean()) if len(part) else np.nan,
         }
-        for column, (short, _, kind) in SUMMARY_METRICS.items():
+        for column, (short, _, kind) in metrics.items():
             values = good[column].dropna().to_numpy(float)
             values = values[np.isfinite(values)]
             median = float(np.median(values)) if len(values) else np.nan
@@ -115,9 +161,9 @@ def _cell(value, kind):
 def format_markdown(table, title=None):
     """The summary as Markdown: one table per axis (median / tail in each metric's cell)."""
     lines = [f"# {title}", ""] if title else []
+    metrics = _table_metrics(table)
     heads = ["cases", "fit ok", "model ok"] + [
-        f"{heading} (median / p{_tail(kind)})"
-        for heading, kind in ((h, k) for _, h, k in SUMMARY_METRICS.values())
+        f"{heading} (median / p{_tail(kind)})" for _, heading, kind in metrics.values()
     ]
     for axis in dict.fromkeys(table["axis"]):
         part = table[table["axis"] == axis]
@@ -136,7 +182,7 @@ def format_markdown(table, title=None):
                 _cell(row["success_rate"], "relative"),
                 _cell(row["model_correct_rate"], "relative"),
             ]
-            for short, _, kind in SUMMARY_METRICS.values():
+            for short, _, kind in metrics.values():
                 median = _cell(row[f"{short}_median"], kind)
                 tail = _cell(row[f"{short}_p{_tail(kind)}"], kind)
                 cells.append(f"{median} / {tail}" if median else "")
@@ -164,14 +210,21 @@ _PLOT_PANELS = (
 )
 
 
+def _plot_panels(columns):
+    """:data:`_PLOT_PANELS`, then a panel per other lobe parameter (:func:`summary_metrics`)."""
+    extra = [c for c in summary_metrics(columns) if c not in SUMMARY_METRICS]
+    return _PLOT_PANELS + tuple((c, f"{c[len(_REL) :]} |rel. error|") for c in extra)
+
+
 def _plot(frame, x_column, x_label, path):
     import pandas as pd  # start-up cost: pandas loads only for tables
     from matplotlib.figure import Figure  # start-up cost: matplotlib loads only to plot
 
-    figure = Figure(figsize=(12, 3.6), layout="constrained")
-    axes = figure.subplots(1, len(_PLOT_PANELS))
+    panels = _plot_panels(frame.columns)
+    figure = Figure(figsize=(4 * len(panels), 3.6), layout="constrained")
+    axes = figure.subplots(1, len(panels))
     good = frame[frame["success"].astype(bool)]
-    for ax, (column, label) in zip(axes, _PLOT_PANELS, strict=True):
+    for ax, (column, label) in zip(axes, panels, strict=True):
         if column not in good:
             continue
         for index, (renderer, part) in enumerate(good.groupby("case.renderer", sort=True)):
