@@ -270,6 +270,12 @@ def profile_gain(
             lowest = min(lowest, points[-1][1])
             a = float(np.clip(vertex, -GAIN_LIMIT, GAIN_LIMIT))
         if every > 1:
+            if lowest < min(y for _, y in points):
+                # the lowest J is the parabola's, extrapolated: on a nearly noise-free image
+                # (J(0) tiny against J(+-h)) the profile's cubic term alone moves the vertex
+                # and predicts a fall of J it does not have; J measured there decides (one
+                # subsample fit)
+                lowest = min([y for _, y in points] + [cost(fit_at(a, True, start)), centre])
             # the subsample's BIC difference, scaled to all the pixels: not significant, stop
             scaled = observations * np.log(max(centre, 1e-300) / max(lowest, 1e-300))
             if not scaled - np.log(observations) > 0:
