@@ -63,12 +63,18 @@ test-deps:
 	  || { echo "could not install chromium; install it and run make test again"; exit 1; }; \
 	fi
 
+# The tests run on pytest-xdist's workers, one per logical core (`make test WORKERS=0`: in one
+# process); --dist loadgroup keeps the tests of an xdist_group (tests/conftest.py: the modules
+# whose module-scoped fixtures are costly) on one worker, so those fixtures are built once.
+WORKERS ?= logical
+PYTEST_PARALLEL := -n $(WORKERS) --dist loadgroup
+
 test: setup test-deps
-	$(BIN)/python -m pytest --durations=15
+	$(BIN)/python -m pytest $(PYTEST_PARALLEL) --durations=15
 
 # The edit loop: everything but the tests marked slow (CI runs them all, with `make test`).
 test-fast: setup test-deps
-	$(BIN)/python -m pytest -m "not slow" --durations=10
+	$(BIN)/python -m pytest $(PYTEST_PARALLEL) -m "not slow" --durations=15
 
 samples: setup
 	$(BIN)/python samples/make_samples.py

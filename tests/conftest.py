@@ -74,3 +74,44 @@ def analytic_sphere(camera, centre, radius):
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+# ---- pytest-xdist (make test, make test-fast: -n logical --dist loadgroup) -------------------
+
+#: Test modules whose module-scoped fixtures are costly (a benchmark run, renders at 256-512 px,
+#: a fitted capture): under ``--dist loadgroup`` each is one xdist group, so its tests run on
+#: one worker and the fixture is built once, not once per worker.
+GROUPED_MODULES = frozenset(
+    {
+        "test_bench",  # small: the 48-case benchmark, run in-process
+        "test_bench_summary",  # lobed: a benchmark run and its plots
+        "test_calibration_e2e",  # calibrated: 512 px pyrender captures, calibrated
+        "test_calibrate_colour",  # chart_capture: a chart rendered, detected, corrected
+        "test_calibrate_colour_detection",  # clipped_chart (4 cases), reported (256 px)
+        "test_report",  # capture, fitted: a rendered capture, fitted, its report
+    }
+)
+
+
+@pytest.hookimpl(trylast=True)  # after pytest's own reordering by fixture scope
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist: group :data:`GROUPED_MODULES`, and start the tests marked slow first.
+
+    The slow tests go first (longest-first is the classic rule for balancing work over
+    workers): left to collection order, one that starts near the end keeps one worker busy
+    after the other has run out of tests. Slow tests of a grouped module stay with their group
+    (moved apart, the module's fixture would be built again); xdist sends the groups first.
+    """
+    if not hasattr(config, "workerinput"):  # not an xdist worker: a plain run keeps its order
+        return
+    grouped = []
+    for item in items:
+        module = item.path.stem if item.path.parent.name == "tests" else None
+        if module in GROUPED_MODULES:
+            item.add_marker(pytest.mark.xdist_group(module))
+        grouped.append(module in GROUPED_MODULES)
+    first = [
+        i for i, g in zip(items, grouped, strict=True) if not g and i.get_closest_marker("slow")
+    ]
+    chosen = set(map(id, first))
+    items[:] = first + [item for item in items if id(item) not in chosen]

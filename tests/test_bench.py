@@ -203,21 +203,22 @@ def test_sigkill_midway_then_rerun_gives_the_uninterrupted_rows(small, tmp_path)
         "2",
         "--no-summary",
     ]
-    process = subprocess.Popen(
+    # `with`: the stderr pipe is closed even when an assertion fails (left open, it surfaces as
+    # a ResourceWarning, an error under filterwarnings, in whichever test collects it next)
+    with subprocess.Popen(
         command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
-    )
-    deadline = time.monotonic() + 120
-    rows_at_kill = 0
-    while time.monotonic() < deadline and process.poll() is None:
-        if results.exists():
-            rows_at_kill = results.read_bytes().count(b"\n") - 1
-            if rows_at_kill >= 3:
-                os.killpg(process.pid, signal.SIGKILL)
-                break
-        time.sleep(0.005)
-    process.wait(timeout=60)
-    assert process.returncode == -signal.SIGKILL, process.stderr.read().decode()
-    process.stderr.close()
+    ) as process:
+        deadline = time.monotonic() + 120
+        rows_at_kill = 0
+        while time.monotonic() < deadline and process.poll() is None:
+            if results.exists():
+                rows_at_kill = results.read_bytes().count(b"\n") - 1
+                if rows_at_kill >= 3:
+                    os.killpg(process.pid, signal.SIGKILL)
+                    break
+            time.sleep(0.005)
+        process.wait(timeout=60)
+        assert process.returncode == -signal.SIGKILL, process.stderr.read().decode()
     assert 3 <= rows_at_kill < 48
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
