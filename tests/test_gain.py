@@ -5,6 +5,7 @@ plastic through a vignetted sensor."""
 import numpy as np
 
 from photofit.bench.coverage import _summarise, coverage_case
+from photofit.fit.gain import GainFit
 
 
 def test_gain_restarts_out_of_a_broad_lobe_basin():
@@ -37,3 +38,21 @@ def test_mitsuba_rough_plastic_through_vignetting():
     assert np.all(np.abs(a + 0.15) < 0.02), a
     assert result["light"]["coverage"][0] >= 6 / 8, result["light"]
     assert result["light"]["width_ratio"][0] <= 3.0, result["light"]
+
+
+def test_gain_std_splits_into_noise_and_misfit():
+    """The gain's standard error is its noise part (the single-pixel sandwich) times the
+    lack-of-fit ratio; the noise covariance takes b b^T times the noise part only, the total
+    covariance the whole, and to_dict says both parts (they add in quadrature). Before, the
+    lack of fit's share of the gain's variance was counted as noise."""
+    b = np.array([0.1, -0.05, 0.2])
+    gain = GainFit(-0.15, 0.005, True, 100.0, b, curvature=1.0, std_noise=0.004)
+    assert np.allclose(gain.covariance_term(), np.outer(b, b) * 0.005**2)
+    assert np.allclose(gain.covariance_term(noise_only=True), np.outer(b, b) * 0.004**2)
+    data = gain.to_dict()
+    assert data["std_noise"] == 0.004
+    assert abs(data["std_misfit"] - 0.003) < 1e-12  # sqrt(0.005^2 - 0.004^2)
+    # no split made: all of it is noise
+    plain = GainFit(-0.15, 0.005, True, 100.0, b)
+    assert plain.to_dict()["std_misfit"] == 0.0
+    assert np.allclose(plain.covariance_term(noise_only=True), plain.covariance_term())

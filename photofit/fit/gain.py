@@ -113,6 +113,10 @@ class GainFit:
         :math:`b = \\partial\\hat\\theta / \\partial a` in the covariance's parameters.
     curvature : float or None
         :math:`J''(\\hat a)` of the profile.
+    std_noise : float or None
+        The part of ``std`` the pixel noise explains (the single-pixel sandwich,
+        :func:`photofit.fit.gain_keep.robust_gain_std`); the rest, in quadrature, is the lack
+        of fit's (``std`` is it times the lack-of-fit ratio). None: all of ``std`` is noise.
     """
 
     value: float
@@ -122,18 +126,33 @@ class GainFit:
     sensitivity: np.ndarray | None = None
     reason: str | None = None
     curvature: float | None = None
+    std_noise: float | None = None
 
-    def covariance_term(self):
-        """:math:`b b^T \\mathrm{Var}\\,\\hat a` to add to the parameters' covariance."""
+    @property
+    def noise_std(self) -> float:
+        """The noise part of :attr:`std` (all of it where no split was made)."""
+        return self.std if self.std_noise is None else min(self.std_noise, self.std)
+
+    @property
+    def misfit_std(self) -> float:
+        """The lack of fit's part of :attr:`std`: :math:`\\sqrt{s^2 - s_\\text{noise}^2}`."""
+        return float(np.sqrt(max(self.std**2 - self.noise_std**2, 0.0)))
+
+    def covariance_term(self, noise_only: bool = False) -> np.ndarray | float:
+        """:math:`b b^T \\mathrm{Var}\\,\\hat a` to add to the parameters' covariance
+        (``noise_only``: with the noise part of the variance, for the noise covariance)."""
         if not self.kept or self.sensitivity is None:
             return 0.0
-        return np.outer(self.sensitivity, self.sensitivity) * self.std**2
+        std = self.noise_std if noise_only else self.std
+        return np.outer(self.sensitivity, self.sensitivity) * std**2
 
     def to_dict(self):
         return {
             "model": "1 + a q, q = (distance from the image centre / half diagonal)^2",
             "a": float(self.value),
             "std": float(self.std),
+            "std_noise": float(self.noise_std),
+            "std_misfit": self.misfit_std,
             "ci95": [
                 float(self.value - 1.959963984540054 * self.std),
                 float(self.value + 1.959963984540054 * self.std),

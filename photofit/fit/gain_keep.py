@@ -99,7 +99,7 @@ def fit_gain(
         gain = replace(gain, kept=False, value=0.0, sensitivity=None, reason=reason)
         return gain, start, values, censored, before
     if after is not None:  # the lack of fit's excess, as for the other parameters
-        gain = replace(gain, std=gain.std * max(after["ratio"], 1.0))
+        gain = replace(gain, std=gain.std * max(after["ratio"], 1.0), std_noise=gain.std)
     return gain, shading, divided_values, divided_tails, after
 
 
