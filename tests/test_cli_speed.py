@@ -314,3 +314,35 @@ def test_numba_threads_sleep_between_parallel_loops_unless_the_user_says(tmp_pat
             check=True,
         )
         assert done.stderr == expected
+
+
+def test_special_functions_are_scipys_without_importing_it():
+    import numpy as np
+    from scipy import special
+
+    from photofit.fit.special import gammaincinv, log_ndtr
+
+    z = np.concatenate([np.linspace(-60.0, 30.0, 40001), [-30.0, 0.0, -1e3]])
+    # measured: 1.8e-13 at the top (erfc's relative error near 1e-197)
+    np.testing.assert_allclose(log_ndtr(z), special.log_ndtr(z), rtol=5e-13, atol=0)
+    for a in np.linspace(0.3, 3.0, 28):
+        for p in (0.5, 0.95, 0.99):  # measured: 4e-14
+            assert gammaincinv(a, p) == pytest.approx(special.gammaincinv(a, p), rel=1e-13)
+
+
+def test_a_fit_does_not_import_scipy_special():
+    # the fit path's two special functions are photofit's own (0.05-0.1 s of start-up)
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from photofit.pipeline.capture import fit_capture; "
+            "from photofit.samples import sample_path; "
+            "assert fit_capture(sample_path('glossy-sphere.png')); "
+            "print('scipy.special' in sys.modules)",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert done.stdout.split() == ["False"]

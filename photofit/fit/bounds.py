@@ -39,17 +39,27 @@ residual :math:`r = \max(c - m, 0)`, which is biased low when the noise is not n
 (it leaves the truncated unclipped pixels unbalanced).
 :func:`censored_normal_equations` adds these terms to the refinement's normal equations; the
 clipped pixels are few (a highlight's core), so they are handled row by row.
+
+**The refit with the noise** (:func:`refit_in_contention`). The candidates are fitted first
+with the limit :math:`\sigma \to 0`, the noise at the clip level is measured on their
+residuals, and the fits are refitted with it. Only the censored terms change, and never
+downwards: :math:`-2\sigma^2 \ln\Phi(z) \ge \max(c - m, 0)^2` everywhere (for
+:math:`m < c`, :math:`\Phi(-x) \le \tfrac12 e^{-x^2/2}`; for :math:`m \ge c` the right side
+is 0), so a refit's minimum cost is at least the first one's. A candidate whose first-fit BIC,
+with its RSS lowered by :data:`CONTENTION_RSS` (for the robust weights and a local minimum's
+slack), still exceeds the refitted first-fit winner's BIC cannot win, and keeps its first fit.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import log_ndtr
 
 from ..model import SHININESS_RANGE
 from .kernels import basis_rows
+from .special import log_ndtr
 
 __all__ = [
     "nonnegative_gram_solve",
@@ -60,6 +70,8 @@ __all__ = [
     "tobit_terms",
     "censored_normal_equations",
     "censored_scores",
+    "CONTENTION_RSS",
+    "refit_in_contention",
 ]
 
 
@@ -335,3 +347,40 @@ def censored_scores(
         contribution[:, index[c]] = jac * residual[:, None]
         np.add.at(scores, clusters, contribution)
     return scores
+
+
+#: The share of its RSS a candidate's refit with the measured clip noise is allowed to lose in
+#: :func:`refit_in_contention` (module docstring): 10%. Measured on 96x96 own, JPEG and Mitsuba
+#: captures with clipped highlights under "auto" (lambert to gltf, every candidate refitted):
+#: the refit raised the RSS by up to about 1% and lowered it by at most 0.4% (Oren-Nayar on a
+#: JPEG capture, whose robust weights moved).
+CONTENTION_RSS = 0.1
+
+
+def refit_in_contention(candidates: dict, refit: Callable, bic: Callable) -> tuple[dict, list]:
+    """Refit (``refit(name, fit)``) the candidates that can still have the lowest BIC.
+
+    ``bic(rss, fit)`` is the candidate's BIC for a residual sum of squares. The first fits'
+    winner is refitted; another candidate is refitted unless its BIC at ``(1 -
+    CONTENTION_RSS)`` times its first RSS is above the refitted winner's (module docstring).
+
+    Returns
+    -------
+    candidates : dict
+        In the same order; the refitted fits, the first fits of the others.
+    kept : list of str
+        The candidates left with their first fit.
+    """
+
+    def rss(fit):
+        return fit.plain_rss if np.isfinite(fit.plain_rss) else fit.rss
+
+    first = min(candidates, key=lambda name: bic(rss(candidates[name]), candidates[name]))
+    done = {first: refit(first, candidates[first])}
+    best = bic(rss(done[first]), done[first])
+    for name, fit in candidates.items():
+        if name not in done and bic((1.0 - CONTENTION_RSS) * rss(fit), fit) <= best:
+            done[name] = refit(name, fit)
+    return {name: done.get(name, fit) for name, fit in candidates.items()}, [
+        name for name in candidates if name not in done
+    ]

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import SHININESS_RANGE
+from .special import gammaincinv
 
 __all__ = ["Z95", "Z95_ONE_SIDED", "PRECISION_FLOOR", "describe"]
 
@@ -58,8 +59,6 @@ def _cone(covariance):
     \lambda_2)`, :math:`\nu = (\lambda_1 + \lambda_2)^2 / (\lambda_1^2 + \lambda_2^2)`;
     exact for a round error (:math:`\chi^2_2`) and a flat one (:math:`\chi^2_1`).
     """
-    from scipy.special import gammaincinv  # (scipy.stats would import scipy.ndimage)
-
     block = covariance[:2, :2]
     if not np.all(np.abs(block) < 1e150):
         return float("inf")  # not determined

@@ -133,8 +133,10 @@ def noise_at(residuals, rows, cols, fitted, level):
     bin's power. For the clip level of censored pixels (:class:`photofit.fit.bounds.Censored`).
     """
     binned = _binned_noise(residuals, rows, cols, fitted)
-    if binned is None:
-        return None
+    return None if binned is None else _noise_at_binned(binned, level)
+
+
+def _noise_at_binned(binned, level):  # noise_at from _binned_noise's (levels, powers)
     levels, power = binned
     level = np.broadcast_to(np.asarray(level, np.float64), (power.shape[1],))
     out = np.empty(power.shape[1])
@@ -148,24 +150,20 @@ def noise_at(residuals, rows, cols, fitted, level):
 
 
 def clip_noise(shading, values, normals, view, rows, cols, tails, lobe="phong"):
-    """The noise sigma at the clip level (:func:`noise_at`) per channel, measured on the
-    residuals of the fit ``shading`` to the unclipped pixels, for the Tobit terms of the
-    clipped ones ``tails`` (:class:`photofit.fit.bounds.Censored`); None when it cannot be
-    measured."""
+    """Per channel the noise sigma at the clip level (:func:`noise_at`), measured on the fit
+    ``shading``'s residuals on the unclipped pixels, for the Tobit terms of the clipped ones
+    ``tails`` (:class:`photofit.fit.bounds.Censored`); None where it cannot be measured."""
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
     coefficients = np.vstack(
         [shading.diffuse, shading.ambient] + ([] if s is None else [shading.specular])
     )
     fitted = predicted_values(d, s, coefficients)
-    level = np.array(
-        [
-            np.median(tails.values[tails.censored[:, c], c])
-            if tails.censored[:, c].any()
-            else values[:, c].max()
-            for c in range(3)
-        ]
-    )
-    return noise_at(values - fitted, rows, cols, fitted, level)
+    return noise_at(values - fitted, rows, cols, fitted, _clip_level(values, tails))
+
+
+def _clip_level(values, tails):  # per channel the clip levels' median (else the brightest)
+    pairs = zip(tails.values.T, tails.censored.T, values.T, strict=True)
+    return np.array([np.median(t[c]) if c.any() else v.max() for t, c, v in pairs])
 
 
 def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
@@ -204,12 +202,12 @@ def _regions(shading, normals, view, d, s):
     return regions
 
 
-def residual_structure(shading, values, normals, view, rows, cols, lobe="phong"):
+def residual_structure(shading, values, normals, view, rows, cols, lobe="phong", tails=None):
     """Lack-of-fit ratio, the noise floor, and where the misfit is largest.
 
     Returns a dict ``{"ratio", "noise_sigma" (3,), "residual_rms" (3,), "where",
     "where_ratio"}`` or None when the noise cannot be measured (no adjacent pixels, or a
-    noise-free image).
+    noise-free image); with ``tails`` (clipped pixels) also ``"clip_noise"``, measured once.
     """
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
     coefficients = np.vstack(
@@ -217,9 +215,10 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
     )
     fitted = predicted_values(d, s, coefficients)
     residuals = values - fitted
-    noise = noise_floor(residuals, rows, cols, fitted)
-    if noise is None:
+    binned = _binned_noise(residuals, rows, cols, fitted)
+    if binned is None:
         return None
+    noise = np.sqrt(binned[1].mean(axis=0))  # noise_floor's
     noise_power = float(np.mean(noise**2))
     rms = np.sqrt(np.mean(residuals**2, axis=0))
     scale = max(float(np.max(np.abs(values))), 1e-300)
@@ -234,7 +233,7 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
         excess = float(np.mean(residuals[mask] ** 2)) / noise_power - 1.0
         if excess > where_ratio:
             where, where_ratio = name, excess
-    return {
+    out = {
         "ratio": ratio,
         "block_ratio": blocks,
         "noise_sigma": [float(v) for v in noise],
@@ -243,6 +242,9 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong")
         "where": where,
         "where_ratio": float(np.sqrt(max(where_ratio, 0.0) + 1.0)),
     }
+    if tails is not None:  # clip_noise's, from the same noise powers
+        out["clip_noise"] = _noise_at_binned(binned, _clip_level(values, tails))
+    return out
 
 
 def residuals_structured(structure):

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import PhotofitError, check_choice
 from ..validate import check_array
-from .bounds import Censored
+from .bounds import Censored, refit_in_contention
 from .covariance import cluster_robust_covariance, lack_of_fit_covariance, positive_part
 from .describe import describe
 from .diagnostics import clip_noise, fit_warnings, misfit_weight, residual_structure
@@ -27,7 +27,14 @@ from .lambert import fit_lambert
 from .microfacet import is_microfacet, roughness_block
 from .refine import initial_shininess, refine
 from .result import FitResult
-from .select import CANDIDATES, MODELS, families_not_fitted, select_model, selection_record
+from .select import (
+    CANDIDATES,
+    MODELS,
+    _bic,
+    families_not_fitted,
+    select_model,
+    selection_record,
+)
 
 __all__ = ["CLUSTER_PX", "CLUSTER_SIDES", "MISFIT_BLOCKS", "fit_surface"]
 
@@ -37,6 +44,10 @@ CLUSTER_PX = 8
 CLUSTER_SIDES = (2, 4, CLUSTER_PX)
 #: The misfit term's blocks: about this many across the object (each a union of clusters).
 MISFIT_BLOCKS = 6
+
+
+def _bic_of(rss, fit):
+    return _bic(rss, fit.observations, fit.parameters)
 
 
 def _block_ids(rows, cols, side):
@@ -205,7 +216,12 @@ def fit_surface(
         gain_basis = gain_basis[clean]
     clusters = None if clusters is None else [ordered(ids) for ids in clusters]
     groups = None if groups is None else ordered(groups)
-    left_out = None
+    left_out = phong = None
+    first_fits: list = []  # candidates not refitted with the clip noise (fit.bounds)
+
+    def lobe_of(name):
+        return name if name != "lambert" else "phong"
+
     try:
         lambert = fit_lambert(values, normals, clean)
         candidates = {}
@@ -249,48 +265,48 @@ def fit_surface(
             )
             if lobe == "phong" and model == "auto" and pixel_rc is not None:
                 # Phong first: the other shapes only where it leaves a misfit (fit.select)
-                not_fitted = families_not_fitted(
-                    model, residual_structure(candidates[lobe], values, normals, view, rows, cols)
+                phong = residual_structure(
+                    candidates[lobe], values, normals, view, rows, cols, tails=tails
                 )
+                not_fitted = families_not_fitted(model, phong)
         if tails is not None and pixel_rc is not None:
             # the Tobit terms need the noise at the clip level: measured on a first fit's
-            # residuals, then every candidate refitted with it (photofit.fit.bounds)
+            # residuals, then the candidates that can still win refitted with it (fit.bounds)
             name, first = list(candidates.items())[-1]
-            noise = clip_noise(
-                first,
-                values,
-                normals,
-                view,
-                rows,
-                cols,
-                tails,
-                name if name != "lambert" else "phong",
-            )
+            if phong is not None and first is candidates.get("phong") and "clip_noise" in phong:
+                noise = phong["clip_noise"]  # measured with Phong's structure, above
+            else:
+                noise = clip_noise(first, values, normals, view, rows, cols, tails, lobe_of(name))
+
+            def refit(name, c):
+                return refine(
+                    values,
+                    normals,
+                    view,
+                    c.light_direction,
+                    c.shininess,
+                    robust,
+                    lobe=lobe_of(name),
+                    plain_rss=comparing,
+                    censored=tails,
+                )
+
             if noise is not None:
                 tails = replace(tails, noise=noise)
-                candidates = {
-                    name: refine(
-                        values,
-                        normals,
-                        view,
-                        c.light_direction,
-                        c.shininess,
-                        robust,
-                        lobe=name if name != "lambert" else "phong",
-                        plain_rss=comparing,
-                        censored=tails,
-                    )
-                    for name, c in candidates.items()
-                }
+                candidates, first_fits = refit_in_contention(candidates, refit, _bic_of)
     except PhotofitError as exc:
         return FitResult(False, str(exc))
-    chosen, selection, counts = select_model(
-        candidates, model, values, normals, view, tails, left_out
-    )
-    shading = candidates[chosen]
 
-    def lobe_of(name):
-        return name if name != "lambert" else "phong"
+    def select():  # a candidate chosen on its first fit is refitted, and the choice made again
+        choice = select_model(candidates, model, values, normals, view, tails, left_out)
+        if choice[0] not in first_fits:
+            return choice
+        first_fits.remove(choice[0])
+        candidates[choice[0]] = refit(choice[0], candidates[choice[0]])
+        return select()
+
+    chosen, selection, counts = select()
+    shading = candidates[chosen]
 
     def structure_of(name):
         if pixel_rc is None:
@@ -320,6 +336,9 @@ def fit_surface(
         if fitted[chosen][0].delta_bic > 0 and len(candidates) > 1:
             # a radial gain is in the data: each candidate with its own, and BIC again (a
             # model with more shape freedom absorbs part of a gain the data's model needs)
+            for name in first_fits:  # each candidate refitted with the clip noise first
+                candidates[name] = refit(name, candidates[name])
+            first_fits.clear()
             fitted.update({name: gained(name) for name in candidates if name != chosen})
             chosen, selection, counts = select_model(
                 {name: f[1] for name, f in fitted.items()},
@@ -367,12 +386,17 @@ def fit_surface(
     if gain is not None and gain.kept:  # the gain's uncertainty, in every parameter's
         shading = replace(shading, covariance=shading.covariance + gain.covariance_term())
         if noise_covariance is not None:
-            noise_covariance = noise_covariance + gain.covariance_term()
+            noise_covariance = noise_covariance + gain.covariance_term(noise_only=True)
         uncertainty += "; plus the fitted vignetting gain's (photofit.fit.gain)"
     data = roughness_block(
         describe(shading, chosen, light_colour, ambient_colour, noise_covariance), chosen
     )
     data["model_selection"] = selection_record(chosen, selection, not_fitted)
+    if first_fits:
+        data["model_selection"]["not_refitted"] = {
+            name: "out of contention: its fit without the clip noise (fit.bounds)"
+            for name in first_fits
+        }
     data["uncertainty"] = uncertainty
     if gain is not None:
         data["vignetting"] = {**gain.to_dict(), "models_compared_with_it": sorted(fitted)}
