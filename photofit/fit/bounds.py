@@ -190,14 +190,26 @@ def _bound_state(shininess, coefficients):
 
 def _bounded_inverse(matrix, state):
     """Inverse of ``matrix`` over the parameters inside their bounds (0 elsewhere), and the
-    full inverse's diagonal (what the held parameters' variances would be if they were free)."""
+    full inverse's diagonal (what the held parameters' variances would be if they were free).
+
+    A singular full matrix (a held parameter the data do not inform: n or alpha with no
+    highlight) leaves the free block's inverse as it is, and each held parameter j gets the
+    variance it has freed alone, :math:`1 / (A_{jj} - A_{jF} A_{FF}^{-1} A_{Fj})`: inf where
+    that Schur complement is not positive (undetermined)."""
     free = state == 0
     inverse = np.zeros_like(matrix)
     try:
         inverse[np.ix_(free, free)] = np.linalg.inv(matrix[np.ix_(free, free)])
-        full = np.diag(np.linalg.inv(matrix)).copy()
     except np.linalg.LinAlgError:
         return np.full_like(matrix, np.inf), np.full(len(matrix), np.inf)
+    try:
+        full = np.diag(np.linalg.inv(matrix)).copy()
+    except np.linalg.LinAlgError:
+        full = np.diag(inverse).copy()
+        for j in np.flatnonzero(~free):
+            coupling = matrix[j, free]
+            schur = matrix[j, j] - coupling @ inverse[np.ix_(free, free)] @ coupling
+            full[j] = 1.0 / schur if schur > 1e-12 * abs(matrix[j, j]) else np.inf
     return inverse, full
 
 

@@ -34,7 +34,10 @@ lack of fit's excess, :math:`D\,C_\text{noise} D` with :math:`D = \mathrm{diag}\
 1)_+}` (:func:`lack_of_fit_covariance`): :math:`\rho` the residuals' RMS over the noise floor
 measured in the image, per channel for that channel's coefficients (JPEG's subsampled chroma
 misfits R and B more than G), over all channels for the light and n. Parameters at a bound are
-held: the sandwich is over the free ones.
+held: the sandwich is over the free ones, and a held parameter gets the variance it would have
+if free, infinite where the data do not inform it (n or alpha without a highlight: stored as
+:data:`UNDETERMINED`, the largest float); it stays out of the others' variances (no inf * 0)
+and out of the misfit terms.
 """
 
 from __future__ import annotations
@@ -48,12 +51,38 @@ from .normal_equations import channel_maps, kernel_mode, normal_equations, tange
 __all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance", "lack_of_fit_covariance"]
 
 
+#: What an undetermined variance is stored as (the refinement's convention: inf through
+#: ``np.nan_to_num``), so that differences and products of covariances stay defined; anything
+#: from :data:`DETERMINED` up means "not determined" (:mod:`photofit.fit.describe` too).
+UNDETERMINED = float(np.finfo(np.float64).max)
+DETERMINED = 1e150
+
+
+def _determined(matrix):
+    """Which parameters' rows and columns are finite and below :data:`DETERMINED`."""
+    small = np.isfinite(matrix) & (np.abs(matrix) < DETERMINED)
+    return np.all(small, axis=0) & np.all(small, axis=1)
+
+
 def positive_part(matrix):
-    """The positive semi-definite part of a symmetric matrix (negative eigenvalues dropped)."""
-    if not np.all(np.isfinite(matrix)):
-        return np.zeros_like(matrix)
-    eigen, vectors = np.linalg.eigh((matrix + matrix.T) / 2.0)
-    return (vectors * np.maximum(eigen, 0.0)) @ vectors.T
+    """The positive semi-definite part of a symmetric matrix (negative eigenvalues dropped),
+    over the determined parameters (:func:`_determined`); an undetermined one's rows (a held
+    parameter's infinite variance) get 0, and the others keep their part."""
+    determined = _determined(matrix)
+    out = np.zeros_like(matrix)
+    if determined.any():
+        block = matrix[np.ix_(determined, determined)]
+        eigen, vectors = np.linalg.eigh((block + block.T) / 2.0)
+        out[np.ix_(determined, determined)] = (vectors * np.maximum(eigen, 0.0)) @ vectors.T
+    return out
+
+
+def _held_variances(full_diagonal, scale):
+    """``full_diagonal * scale``, :data:`UNDETERMINED` where the diagonal is not finite (a held
+    parameter the data do not inform, :func:`photofit.fit.bounds._bounded_inverse`), even where
+    ``scale`` is 0 (inf * 0 would be NaN)."""
+    finite = np.isfinite(full_diagonal) & (np.abs(full_diagonal) < DETERMINED)
+    return np.where(finite, np.where(finite, full_diagonal, 0.0) * scale, UNDETERMINED)
 
 
 def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
@@ -159,7 +188,8 @@ def cluster_robust_covariance(
             if inside.any()
             else 1.0
         )
-        return _embed_held(covariance, full * fit.rss / max(observations - free, 1), state, ratio)
+        held = _held_variances(full, fit.rss / max(observations - free, 1) * ratio)
+        return _embed_held(covariance, held, state, 1.0)
 
     noise = sandwich(scores)
     levels = [clusters] if isinstance(clusters, np.ndarray) else list(clusters)
@@ -209,4 +239,7 @@ def lack_of_fit_covariance(noise, structure, specular):
     floor = np.maximum(np.asarray(structure["noise_sigma"], float), 1e-300)
     channel = np.maximum((rms / floor) ** 2 - 1.0, 0.0)
     scale = np.sqrt(np.concatenate([np.full(shared, pooled), np.repeat(channel, per)]))
-    return noise * np.outer(scale, scale)
+    # an undetermined (held) parameter: no excess to add to its infinite variance
+    determined = _determined(noise)
+    keep = np.outer(determined, determined)
+    return np.where(keep, np.where(keep, noise, 0.0) * np.outer(scale, scale), 0.0)

@@ -373,7 +373,9 @@ def _levenberg_marquardt(
             cost, jtj, jtr = equations(light, shininess, coefficients)
         free = free_parameters(_parameter_values(shininess, coefficients), jtr, lower, upper)
         diagonal = np.diag(jtj).copy()
-        diagonal[diagonal <= 0] = 1.0
+        # a column the pixels do not see (a lobe too narrow to reach any of them: 1e-218 of
+        # the others) is damped as an empty one, else the damped system stays singular
+        diagonal[diagonal <= 1e-14 * diagonal.max()] = 1.0
         step = np.zeros(len(jtr))
         try:
             system = (jtj + damping * np.diag(diagonal))[np.ix_(free, free)]

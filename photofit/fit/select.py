@@ -6,8 +6,12 @@ criterion on the plain (not robust-weighted) residuals,
 .. math:: \\mathrm{BIC} = m \\ln(\\mathrm{RSS}/m) + k \\ln m,
 
 with m observations and k free parameters (parameters at a bound not counted). The lowest
-wins; under ``"auto"`` a lobe is then kept only if its highlight is measurable
-(:func:`_highlight_matters`), otherwise the Lambert fit is.
+wins; under ``"auto"`` a specular lobe beside Lambert (:data:`HIGHLIGHT_RULE_FAMILIES`) is then
+kept only if its highlight is measurable (:func:`_highlight_matters`), otherwise the Lambert fit
+is. The coated-diffuse families (GGX and Beckmann with the rough-coated substrate) are taken on
+BIC alone: their diffuse fall-off differs from Lambert's with no highlight at all (Mitsuba's
+smooth plastic, whose delta highlight is never seen, is their alpha -> 0 limit: light 0.0004 to
+0.010 deg where the rule's Lambert was 1.4 to 1.6 deg off).
 
 **Phong first.** Under ``"auto"`` the microfacet families (GGX, Beckmann, glTF) are fitted
 only when Phong's fit leaves a misfit for them to explain (:func:`families_not_fitted`): when
@@ -25,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..lobes import LOBES, ParameterLayout
+from ..lobes import FAMILIES, LOBES, ParameterLayout
 from .describe import Z95
 from .diagnostics import MISFIT_FLOOR, STRUCTURED_RATIO, lobe_counts, residuals_structured
 
@@ -64,12 +68,20 @@ CANDIDATES = {
 }
 #: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
 MIN_LOBE_PIXELS = 4
+#: The families whose pick under "auto*" needs a measurable highlight (:func:`_highlight_matters`):
+#: a specular lobe beside Lambert. A coated diffuse (GGX's and Beckmann's rough-coated substrate)
+#: differs from Lambert without a highlight -- its Fresnel fall-off toward the silhouette is
+#: itself what the data measure (Mitsuba's smooth plastic, whose delta highlight is never
+#: seen) -- so those families are taken on BIC alone.
+HIGHLIGHT_RULE_FAMILIES = tuple(
+    name for name, (specular, diffuse) in FAMILIES.items() if specular and diffuse == "lambert"
+)
 #: The families "auto" fits only when Phong's residuals are structured (module docstring).
 AFTER_PHONG = ("ggx", "beckmann", "gltf")
 
 _SELECTION_NOTE = (
-    "lowest BIC (parameters at a bound not counted); Phong only when its "
-    "highlight is also measurable: peak specular term above 0.5% of the "
+    "lowest BIC (parameters at a bound not counted); a lobe beside Lambert (Phong, "
+    "Blinn, glTF) only when its highlight is also measurable: peak specular term above 0.5% of the "
     "brightest pixel, ks's 95% interval above zero, n above its lower bound, and "
     f"at least {MIN_LOBE_PIXELS} pixels in the lobe's core"
 )
@@ -135,7 +147,11 @@ def select_model(candidates, model, values, normals, view, tails=None, left_out=
     counts = None
     if chosen != "lambert":
         counts = lobe_counts(candidates[chosen], normals, view, chosen, tails, left_out)
-        if model.startswith("auto") and not _highlight_matters(candidates[chosen], values, counts):
+        if (
+            model.startswith("auto")
+            and chosen in HIGHLIGHT_RULE_FAMILIES
+            and not _highlight_matters(candidates[chosen], values, counts)
+        ):
             chosen, counts = "lambert", None  # a highlight too faint to matter: keep it simple
     return chosen, selection, counts
 
