@@ -3,7 +3,7 @@
 A fitter mode packs a specular and a diffuse lobe, ``mode = specular + 8 * diffuse``
 (:func:`fitter_mode`); 0 is the notes' Lambert alone. Specular modes: 1 Phong, 2 Blinn-Phong,
 3 GGX, 4 Beckmann, 5 glTF (pyrender's GGX); diffuse modes: 0 Lambert, 1 coated, 2 Oren-Nayar
-(its sigma is passed as ``param``; the fitter passes none), 3 rough-coated (``param`` is the
+(``param`` is the fitter's slot 1/sigma), 3 rough-coated (``param`` is the
 specular lobe's slot 1/alpha, its distribution the specular mode's).
 """
 
@@ -59,7 +59,7 @@ def specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, 
 @njit(cache=True, inline="always")
 def diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode):
     """``(d, dd/de1, dd/de2, dd/dlog slot)`` of the diffuse lobe of ``mode`` (the last is 0 but
-    for the rough-coated lobe, whose alpha is the specular slot's)."""
+    for the rough-coated lobe, whose alpha is the specular slot's, and Oren-Nayar's)."""
     m = mode // DIFFUSE_STRIDE
     if m == 1:
         d, d1, d2 = coated.value_and_derivatives(
@@ -67,10 +67,11 @@ def diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, 
         )
         return d, d1, d2, 0.0
     if m == 2:
-        d, d1, d2, _ = oren_nayar.value_and_derivatives(
-            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param
+        sigma = 1.0 / param  # the slot q = 1/sigma: dd/dlog q = -sigma dd/dsigma
+        d, d1, d2, dsigma = oren_nayar.value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sigma
         )
-        return d, d1, d2, 0.0
+        return d, d1, d2, -sigma * dsigma
     if m == 3:
         return rough_coated.value_and_derivatives(
             lx,
