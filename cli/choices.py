@@ -21,10 +21,12 @@ MODELS = (
     "ggx-lambert",
     "beckmann-lambert",
     "gltf",
+    "oren-nayar",
     "auto-all",
 )
-#: photofit.fit.lightset.SET_MODELS (the single-image fitter's, photofit.fit.MODELS).
-SET_MODELS = MODELS
+#: photofit.fit.lightset.SET_MODELS (the single-image fitter's, photofit.fit.MODELS, but
+#: Oren-Nayar).
+SET_MODELS = tuple(name for name in MODELS if name != "oren-nayar")
 #: photofit.calibrate.tone.TONE_CURVES.
 TONE_CURVES = ("srgb", "gamma", "linear")
 #: photofit.io.images.IMAGE_WRITE_SUFFIXES (its keys).

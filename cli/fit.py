@@ -142,7 +142,13 @@ def _summary(result):
         + ", ".join(f"{v:.3f}" for v in c["surface_colour"])
         + f" (C_s normalised: largest channel 1); ka {c['ka']:.4f}",
     ]
-    if "roughness" in data:  # a microfacet lobe: its slot holds 1/alpha, not a shininess
+    if "sigma" in data.get("roughness", {}):  # Oren-Nayar: its slot holds 1/sigma
+        r = data["roughness"]
+        lines.append(
+            f"roughness sigma {r['sigma']:.4f} rad = {r['sigma_deg']:.2f} deg (95%: "
+            f"{r['ci95'][0]:.4f} to {r['ci95'][1]:.4f}; {r['diffuse']} diffuse, no highlight)"
+        )
+    elif "roughness" in data:  # a microfacet lobe: its slot holds 1/alpha, not a shininess
         r = data["roughness"]
         lines.append(
             f"ks {c['ks']:.4f} (the highlight's height)  alpha {r['alpha']:.4f} "

@@ -312,6 +312,9 @@ def lobes_from_fit(data):
             lobe_parameters=named,
             shininess=named.pop(SHININESS_PARAMETER, Material.shininess),
         )
+    elif lobes.LOBES[diffuse].parameters and "shininess" in data:  # Oren-Nayar's sigma
+        shape = lobes.LOBES[diffuse].shape
+        fields["lobe_parameters"] = {shape.name: float(shape.from_slot(data["shininess"]["value"]))}
     return fields
 
 

@@ -70,7 +70,7 @@ def test_auto_picks_the_family_that_made_the_image(scene, family, alpha):
     values = values + np.random.default_rng(1).normal(0, 1e-3, values.shape)
     result = fit_surface(values, normals, view, model="auto")
     candidates = result.data["model_selection"]["candidates"]
-    assert set(candidates) == {"lambert", "phong", "ggx", "beckmann", "gltf"}
+    assert set(candidates) == {"lambert", "phong", "ggx", "beckmann", "gltf", "oren-nayar"}
     assert result.data["model_selection"]["chosen"] == family
     assert candidates[family]["bic"] < candidates["phong"]["bic"]
 

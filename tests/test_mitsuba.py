@@ -599,7 +599,14 @@ def test_bench_table_and_its_command(tmp_path, capsys):
     assert len(table) == 4 and table[2].startswith("| diffuse | 8-bit-srgb | persp | lambert |")
     assert table[3].startswith("| roughplastic beckmann a=0.2 | float | ortho | beckmann |")
     assert rows[1]["bsdf"]["alpha"] == 0.2
-    assert set(rows[1]["auto"]["bic"]) == {"lambert", "phong", "ggx", "beckmann", "gltf"}
+    assert set(rows[1]["auto"]["bic"]) == {
+        "lambert",
+        "phong",
+        "ggx",
+        "beckmann",
+        "gltf",
+        "oren-nayar",
+    }
     assert abs(rows[1]["auto"]["alpha_error_pct"]) < 10
     assert main(["bench", "mitsuba", "--size", "8"]) == 2
     assert "--size: must be in 32..2048" in capsys.readouterr().err

@@ -196,7 +196,9 @@ def run_case(case):
             "bic": {name: c["bic"] for name, c in data["model_selection"]["candidates"].items()},
         }
         entry["clean_psnr_db"] = _clean_psnr(data, render, floating)
-        if "roughness" in data:
+        if "sigma" in data.get("roughness", {}):  # Oren-Nayar
+            entry["sigma"] = data["roughness"]["sigma"]
+        elif "roughness" in data:
             entry["alpha"] = data["roughness"]["alpha"]
             if "alpha" in case.bsdf:
                 entry["alpha_error_pct"] = float(

@@ -150,15 +150,18 @@ def free_parameters(values, gradient, lower, upper):
     return ~((at_lower & (gradient <= 0)) | (at_upper & (gradient >= 0)))
 
 
-def parameter_bounds(specular):
+def parameter_bounds(specular, slot=None):
     """Lower and upper bounds of ``[delta_1, delta_2, (log n), per channel (rho, alpha,
-    (sigma))]``: the angles are free, log n within log SHININESS_RANGE, the rest >= 0."""
-    shared = 3 if specular else 2
+    (sigma))]``: the angles are free, log n within log SHININESS_RANGE, the rest >= 0.
+    ``slot`` (default: ``specular``) says whether there is a shape slot: Oren-Nayar has one
+    (its 1/sigma) and no specular coefficient."""
+    slot = specular if slot is None else slot
+    shared = 3 if slot else 2
     size = shared + 3 * (3 if specular else 2)
     lower = np.zeros(size)
     upper = np.full(size, np.inf)
     lower[:2], upper[:2] = -np.inf, np.inf
-    if specular:
+    if slot:
         lower[2], upper[2] = np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1])
     return lower, upper
 
@@ -174,8 +177,10 @@ HELD = 2
 
 def _bound_state(shininess, coefficients):
     """Per parameter: -1 at its lower bound, +1 at its upper bound, 0 inside; n is
-    :data:`HELD` (not free, not at a bound) when the specular term is 0 in every channel."""
-    lower, upper = parameter_bounds(shininess is not None)
+    :data:`HELD` (not free, not at a bound) when the specular term is 0 in every channel
+    (``coefficients`` (3, 3); (2, 3) without a specular row: Lambert, Oren-Nayar)."""
+    specular = len(coefficients) == 3
+    lower, upper = parameter_bounds(specular, shininess is not None)
     values = _parameter_values(shininess, coefficients)
     state = np.zeros(len(values), np.int8)
     state[values <= lower] = -1  # the coefficients: exactly 0 (projected, or set so)
@@ -183,7 +188,7 @@ def _bound_state(shininess, coefficients):
         state[2] = (
             -1 if values[2] <= lower[2] + 1e-12 else (1 if values[2] >= upper[2] - 1e-12 else 0)
         )
-    if shininess is not None and np.all(coefficients[2] == 0):
+    if specular and np.all(coefficients[2] == 0):
         state[2] = HELD  # no highlight: n has no effect on the model
     return state
 

@@ -91,8 +91,10 @@ def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
     values = np.ascontiguousarray(values, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
-    specular = fit.shininess is not None
-    coefficients = np.vstack([fit.diffuse, fit.ambient] + ([fit.specular] if specular else []))
+    slot = fit.shininess is not None
+    coefficients = np.vstack(
+        [fit.diffuse, fit.ambient] + ([] if fit.specular is None else [fit.specular])
+    )
     _, jtj, _ = normal_equations(
         values,
         normals,
@@ -104,10 +106,10 @@ def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
         lobe,
         censored,
     )
-    linear, mix, index = channel_maps(coefficients, specular)
+    linear, mix, index = channel_maps(coefficients, slot)
     t1, t2 = tangent_basis(fit.light_direction)
     mode = kernel_mode(fit.shininess, lobe)
-    n = 1.0 if not specular else float(fit.shininess)
+    n = 1.0 if not slot else float(fit.shininess)
     scores = cluster_scores(
         values,
         normals,

@@ -85,11 +85,12 @@ def describe(shading, model, light_colour=None, ambient_colour=None, noise_covar
     """
     cov = shading.covariance
     specular = shading.specular is not None
+    slot = shading.shininess is not None  # Oren-Nayar: a slot (1/sigma), no specular row
     state = shading.bound if shading.bound is not None else np.zeros(len(cov), np.int8)
     values = np.concatenate(
         [
             [0.0, 0.0],
-            [] if not specular else [1.0],
+            [] if not slot else [1.0],
             np.column_stack(
                 [shading.diffuse, shading.ambient] + ([] if not specular else [shading.specular])
             ).ravel(),
@@ -97,7 +98,7 @@ def describe(shading, model, light_colour=None, ambient_colour=None, noise_covar
     )
     std = _std(cov, values)
     noise_std = None if noise_covariance is None else _std(noise_covariance, values)
-    shared = 3 if specular else 2
+    shared = 3 if slot else 2
     per = 3 if specular else 2
     idx = {
         name: [shared + per * c + k for c in range(3)]
@@ -123,7 +124,7 @@ def describe(shading, model, light_colour=None, ambient_colour=None, noise_covar
             state[idx[name]],
             None if noise_std is None else noise_std[idx[name]],
         )
-    if specular:
+    if slot:
         n, log_n_std = shading.shininess, float(std[2])
         low, high = SHININESS_RANGE
 

@@ -287,7 +287,7 @@ def lobe_counts(shading, normals, view, lobe="phong", censored=None, left_out=No
         for kind in ("core", "near")
         for suffix in ("", "_clipped", "_left_out")
     }
-    if shading.shininess is None:
+    if shading.shininess is None or shading.specular is None:  # no specular lobe
         return counts
     for suffix, (nrm, vw) in (
         ("", (normals, view)),
@@ -302,12 +302,15 @@ def lobe_counts(shading, normals, view, lobe="phong", censored=None, left_out=No
     return counts
 
 
-def _names(state, specular):
-    shared = 3 if specular else 2
+def _names(state, specular, slot=None):
+    slot = specular if slot is None else slot  # Oren-Nayar: a slot (sigma), no specular
+    shared = 3 if slot else 2
     per = 3 if specular else 2
     kinds = ["diffuse", "ambient", "specular"][:per]
     names = []
-    if specular and state[2] != 0:
+    if slot and not specular and state[2] != 0:
+        names.append({-1: "sigma at 1 (its upper bound)"}.get(int(state[2]), "sigma at 0.001"))
+    elif specular and state[2] != 0:
         names.append(
             {-1: "n at 1 (its lower bound)", 1: "n at 1000 (its upper bound)"}.get(
                 int(state[2]), "n undetermined (no highlight)"
@@ -372,9 +375,10 @@ def fit_warnings(
             }
         )
     state = shading.bound
-    specular = shading.shininess is not None
+    specular = shading.specular is not None
+    slot = shading.shininess is not None
     if state is not None and np.any(state != 0):
-        names = _names(state, specular)
+        names = _names(state, specular, slot)
         warnings.append(
             {
                 "code": "parameter_at_bound",
@@ -384,7 +388,7 @@ def fit_warnings(
         )
         z = shading.bound_z
         if z is not None and np.max(z) > OUTSIDE_BOUND_Z:
-            outside = _names(np.where(z > OUTSIDE_BOUND_Z, state, 0), specular)
+            outside = _names(np.where(z > OUTSIDE_BOUND_Z, state, 0), specular, slot)
             warnings.append(
                 {
                     "code": "optimum_outside_bounds",

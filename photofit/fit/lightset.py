@@ -67,8 +67,9 @@ from .sphere_refine import TRUSTED_PX
 
 __all__ = ["fit_set", "set_residuals", "SET_MODELS", "set_threads"]
 
-#: The single-image fitter's models (:data:`photofit.fit.select.MODELS`), the same families.
-SET_MODELS = MODELS
+#: The single-image fitter's models (:data:`photofit.fit.select.MODELS`), the same families
+#: but Oren-Nayar (a diffuse lobe in the shape slot: the set engine's slot is a specular lobe's).
+SET_MODELS = tuple(name for name in MODELS if name != "oren-nayar")
 _MODES = {name: family_mode(name) for name in FAMILIES}
 #: The most images the candidate models are compared on (:func:`_choose`).
 SELECTION_IMAGES = 8
@@ -371,7 +372,11 @@ def fit_set(
         rho = np.ones(3)
     if fit_gamma:  # m^(1/gamma) is steep at 0: only pixels the first estimate lights
         used = used & (np.einsum("pi,ki->kp", normals, lights) > 0.05)
-    names = ("lambert", *CANDIDATES[model]) if model.startswith("auto") else (model,)
+    names = (
+        ("lambert", *(name for name in CANDIDATES[model] if name in SET_MODELS))
+        if model.startswith("auto")
+        else (model,)
+    )
     if fit_gamma and model == "auto":  # the notes' families: see the docstring's ``model``
         names = ("lambert", "phong")
     data = [values, normals, view, known, fit_gamma, robust, sphere]

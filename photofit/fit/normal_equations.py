@@ -61,15 +61,19 @@ def shading_statistics(values, normals, view, light, shininess, weights, lobe="p
     return gram, (4 if shininess is None else 9)
 
 
-def channel_maps(coefficients, specular):
+def channel_maps(coefficients, slot):
     """Per channel c: the matrix M_c with J_c = B @ M_c, and the parameters J_c's columns are.
 
+    ``slot``: whether the family has a shape slot (B has 9 columns); ``coefficients`` (3, 3)
+    with a specular row, (2, 3) without (Lambert; Oren-Nayar, whose slot is its diffuse
+    lobe's: only its dd_logn column moves the slot).
     Returns ``linear`` (the columns d, 1, (s) of B), ``mix`` (3, k, q) and ``index`` (3, q).
     """
-    k = 9 if specular else 4
-    shared = 3 if specular else 2
+    specular = len(coefficients) == 3
+    k = 9 if slot else 4
+    shared = 3 if slot else 2
     per_channel = 3 if specular else 2
-    linear = np.array([5, 6, 7] if specular else [2, 3])
+    linear = np.array([5, 6, 7] if specular else ([5, 6] if slot else [2, 3]))
     mix = np.zeros((3, k, shared + per_channel))
     index = np.zeros((3, shared + per_channel), np.int64)
     for c in range(3):
@@ -77,7 +81,8 @@ def channel_maps(coefficients, specular):
         mix[c, 0, 0] = mix[c, 1, 1] = x[0]  # rho * dd
         if specular:
             mix[c, 2, 0] = mix[c, 3, 1] = mix[c, 4, 2] = x[2]  # sigma * ds
-            mix[c, 8, 2] = x[0]  # rho * dd/dlog n (the rough-coated diffuse)
+        if slot:
+            mix[c, 8, 2] = x[0]  # rho * dd/dlog n (the rough-coated diffuse, Oren-Nayar)
         for j, column in enumerate(linear):
             mix[c, column, shared + j] = 1.0
         index[c] = list(range(shared)) + [shared + per_channel * c + j for j in range(per_channel)]
@@ -97,10 +102,9 @@ def normal_equations(
 
     ``censored`` (:class:`photofit.fit.bounds.Censored`) adds the clipped pixels' terms.
     """
-    specular = shininess is not None
     gram, k = shading_statistics(values, normals, view, light, shininess, weights, lobe)
     basis_gram = gram[:k, :k]
-    linear, mix, index = channel_maps(coefficients, specular)
+    linear, mix, index = channel_maps(coefficients, shininess is not None)
     size = int(index.max()) + 1
     jtj = np.zeros((size, size))
     jtr = np.zeros(size)

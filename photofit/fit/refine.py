@@ -176,19 +176,21 @@ def _linear_solve(values, d, s, weights, rss_only=False):
     return coefficients
 
 
-def _unpack_step(step, specular):
-    shared = 3 if specular else 2
-    per_channel = 3 if specular else 2
-    return step[:2], (step[2] if specular else 0.0), step[shared:].reshape(3, per_channel).T
+def _unpack_step(step, slot, per_channel):
+    """The step's light angles, slot and (k, 3) coefficients: ``slot`` says whether there is a
+    shape slot, ``per_channel`` is 3 with a specular coefficient, else 2 (Lambert, and
+    Oren-Nayar, whose slot is its diffuse lobe's sigma)."""
+    shared = 3 if slot else 2
+    return step[:2], (step[2] if slot else 0.0), step[shared:].reshape(3, per_channel).T
 
 
-def _apply(light, shininess, coefficients, step, specular):
-    delta, dlogn, dcoef = _unpack_step(step, specular)
+def _apply(light, shininess, coefficients, step, slot):
+    delta, dlogn, dcoef = _unpack_step(step, slot, len(coefficients))
     t1, t2 = tangent_basis(light)
     new_light = light + delta[0] * t1 + delta[1] * t2
     new_light /= np.linalg.norm(new_light)
     new_n = None
-    if specular:
+    if slot:
         new_n = float(np.exp(np.clip(np.log(shininess) + dlogn, *LOG_N_RANGE)))
     return new_light, new_n, np.maximum(coefficients + dcoef, 0.0)  # projected on x >= 0
 
@@ -208,6 +210,8 @@ def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.34
     """Huber weights min(1, k s / |r|) of each pixel's largest residual, s = 1.4826 MAD."""
     mode = kernel_mode(shininess, lobe)
     residual = np.empty(len(values))
+    if len(coefficients) == 2:  # no specular row (Lambert, Oren-Nayar): the kernel reads three
+        coefficients = np.vstack([coefficients, np.zeros(3)])
     largest_residuals(
         np.ascontiguousarray(values),
         np.ascontiguousarray(normals),
@@ -343,8 +347,8 @@ def _levenberg_marquardt(
     normals = np.ascontiguousarray(normals, np.float64)
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
     light = np.asarray(light, np.float64) / np.linalg.norm(light)
-    specular = shininess is not None
-    if specular:
+    slot = shininess is not None  # a shape slot: n, 1/alpha or Oren-Nayar's 1/sigma
+    if slot:
         shininess = float(np.clip(shininess, *SHININESS_RANGE))
     prior = np.ones(len(values)) if prior is None else np.asarray(prior, np.float64)
     weights = prior if weights is None else np.asarray(weights, np.float64) * prior
@@ -352,7 +356,8 @@ def _levenberg_marquardt(
         d, s = _basis(light, normals, view, shininess, lobe)
         coefficients = _linear_solve(values, d, s, weights)
     coefficients = np.maximum(coefficients, 0.0)
-    lower, upper = parameter_bounds(specular)
+    specular = len(coefficients) == 3
+    lower, upper = parameter_bounds(specular, slot)
 
     def equations(light, shininess, coefficients):
         return normal_equations(
@@ -382,20 +387,20 @@ def _levenberg_marquardt(
             step[free] = np.linalg.solve(system, jtr[free])
         except np.linalg.LinAlgError:
             raise PhotofitError("no shading variation to fix the light direction") from None
-        candidate = _apply(light, shininess, coefficients, step, specular)
+        candidate = _apply(light, shininess, coefficients, step, slot)
         new_cost, new_jtj, new_jtr = equations(*candidate)
         if new_cost <= cost + cost_floor:
             improvement = cost - new_cost
             light, shininess, coefficients = candidate
             cost, jtj, jtr = new_cost, new_jtj, new_jtr
             damping = max(damping / 4.0, 1e-12)
-            small_step = np.max(np.abs(step[: 3 if specular else 2])) < 1e-9
+            small_step = np.max(np.abs(step[: 3 if slot else 2])) < 1e-9
             if small_step or improvement <= tolerance * cost + cost_floor:
                 converged = True
                 break
         else:
             damping *= 8.0  # a rejected step is too long: damp until one decreases the cost
-            if damping > 1e12 or np.max(np.abs(step[: 3 if specular else 2])) < 1e-9:
+            if damping > 1e12 or np.max(np.abs(step[: 3 if slot else 2])) < 1e-9:
                 converged = True  # no step, however short, decreases the cost: a minimum
                 break
     observations = 3 * len(values) + (0 if censored is None else 3 * len(censored))

@@ -32,6 +32,7 @@ import numpy as np
 from ..lobes import FAMILIES, LOBES, ParameterLayout
 from .describe import Z95
 from .diagnostics import MISFIT_FLOOR, STRUCTURED_RATIO, lobe_counts, residuals_structured
+from .rough_diffuse import ROUGH_DIFFUSE_FAMILIES, roughness_matters
 
 __all__ = [
     "MODELS",
@@ -58,12 +59,22 @@ MODELS = (
     "ggx-lambert",
     "beckmann-lambert",
     "gltf",
+    "oren-nayar",
     "auto-all",
 )
 #: The lobe families each model fits (beside Lambert under "auto*").
 CANDIDATES = {
-    "auto": ["phong", "ggx", "beckmann", "gltf"],
-    "auto-all": ["phong", "blinn", "ggx", "beckmann", "ggx-lambert", "beckmann-lambert", "gltf"],
+    "auto": ["phong", "ggx", "beckmann", "gltf", "oren-nayar"],
+    "auto-all": [
+        "phong",
+        "blinn",
+        "ggx",
+        "beckmann",
+        "ggx-lambert",
+        "beckmann-lambert",
+        "gltf",
+        "oren-nayar",
+    ],
     **{name: [name] for name in MODELS if name not in ("auto", "auto-all", "lambert")},
 }
 #: Fewest pixels in the fitted lobe's core (s >= 0.5) for a highlight to count.
@@ -77,7 +88,7 @@ HIGHLIGHT_RULE_FAMILIES = tuple(
     name for name, (specular, diffuse) in FAMILIES.items() if specular and diffuse == "lambert"
 )
 #: The families "auto" fits only when Phong's residuals are structured (module docstring).
-AFTER_PHONG = ("ggx", "beckmann", "gltf")
+AFTER_PHONG = ("ggx", "beckmann", "gltf", "oren-nayar")
 
 _SELECTION_NOTE = (
     "lowest BIC (parameters at a bound not counted); a lobe beside Lambert (Phong, "
@@ -145,7 +156,12 @@ def select_model(candidates, model, values, normals, view, tails=None, left_out=
         }
     chosen = min(selection, key=lambda name: selection[name]["bic"])
     counts = None
-    if chosen != "lambert":
+    if chosen in ROUGH_DIFFUSE_FAMILIES:  # Oren-Nayar: kept when its roughness is measurable
+        if model.startswith("auto") and not roughness_matters(
+            candidates[chosen], values, normals, view
+        ):
+            chosen = "lambert"
+    elif chosen != "lambert":
         counts = lobe_counts(candidates[chosen], normals, view, chosen, tails, left_out)
         if (
             model.startswith("auto")

@@ -27,6 +27,7 @@ from .lambert import fit_lambert
 from .microfacet import is_microfacet, roughness_block
 from .refine import initial_shininess, refine
 from .result import FitResult
+from .rough_diffuse import sigma_block
 from .select import (
     CANDIDATES,
     MODELS,
@@ -391,6 +392,7 @@ def fit_surface(
     data = roughness_block(
         describe(shading, chosen, light_colour, ambient_colour, noise_covariance), chosen
     )
+    data = sigma_block(data, chosen)
     data["model_selection"] = selection_record(chosen, selection, not_fitted)
     if first_fits:
         data["model_selection"]["not_refitted"] = {
@@ -416,7 +418,7 @@ def fit_surface(
         near,
         tone_curve_known,
         gain,
-        "alpha" if is_microfacet(chosen) else "n",
+        "alpha" if is_microfacet(chosen) else ("n" if shading.specular is not None else "sigma"),
     )
     rss = selection[chosen]["rss"]
     if gain is not None and gain.kept:

@@ -11,8 +11,9 @@ Fresnel-weighted substrate), :mod:`~photofit.lobes.oren_nayar` and :mod:`~photof
 A fitter *family* is a specular lobe with the diffuse lobe fitted beside it (:data:`FAMILIES`):
 ``phong`` and ``blinn`` with Lambert, ``ggx`` and ``beckmann`` with the rough-coated diffuse
 (Mitsuba's rough plastic: the substrate through the rough coating of the same alpha),
-``ggx-lambert``, ``beckmann-lambert`` and ``gltf`` with Lambert. Every function here takes
-the named parameter (n, alpha); the fitter's shape slot is its
+``ggx-lambert``, ``beckmann-lambert`` and ``gltf`` with Lambert; ``oren-nayar`` is a diffuse
+lobe alone, whose roughness sigma takes the fitter's shape slot (:func:`family_shape`). Every
+function here takes the named parameter (n, alpha, sigma); the fitter's shape slot is its
 :meth:`~photofit.lobes.registry.Parameter.to_slot`.
 
 How to add a lobe: one file here with ``value_and_derivatives`` (numba, the formula in its
@@ -39,6 +40,7 @@ __all__ = [
     "ParameterLayout",
     "family_mode",
     "family_lobe",
+    "family_shape",
     "evaluate",
     "family_basis",
     "to_slot",
@@ -62,6 +64,7 @@ FAMILIES = {
     "ggx-lambert": ("ggx", "lambert"),
     "beckmann-lambert": ("beckmann", "lambert"),
     "gltf": ("gltf", "lambert"),
+    "oren-nayar": (None, "oren-nayar"),
 }
 
 
@@ -77,18 +80,25 @@ def family_lobe(family):
     return None if specular is None else LOBES[specular]
 
 
+def family_shape(family: str) -> Parameter | None:
+    """The :class:`Parameter` in a family's shape slot: its specular lobe's, else its diffuse
+    lobe's (Oren-Nayar's sigma); None for Lambert."""
+    specular, diffuse = FAMILIES[check_choice("model", family, FAMILIES)]
+    return LOBES[diffuse if specular is None else specular].shape
+
+
 def to_slot(family, value):
-    """The fitter's shape slot of a family's parameter value (n itself, 1/alpha)."""
-    return float(family_lobe(family).shape.to_slot(value))
+    """The fitter's shape slot of a family's parameter value (n itself, 1/alpha, 1/sigma)."""
+    return float(family_shape(family).to_slot(value))
 
 
 def from_slot(family, slot):
-    """The named parameter (n, alpha) of a family's shape slot."""
-    return float(family_lobe(family).shape.from_slot(slot))
+    """The named parameter (n, alpha, sigma) of a family's shape slot."""
+    return float(family_shape(family).from_slot(slot))
 
 
 @njit(cache=True)
-def _evaluate(light, normals, view, t1, t2, slot, sigma, mode, out):
+def _evaluate(light, normals, view, t1, t2, slot, sigma_slot, mode, out):
     lx, ly, lz = light[0], light[1], light[2]
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
@@ -111,7 +121,7 @@ def _evaluate(light, normals, view, t1, t2, slot, sigma, mode, out):
             tn2,
             vt1,
             vt2,
-            slot if mode // DIFFUSE_STRIDE == 3 else sigma,
+            slot if mode // DIFFUSE_STRIDE == 3 else sigma_slot,
             mode,
         )
         out[p, 3], out[p, 4], out[p, 5], out[p, 6] = specular_lobe(
@@ -141,7 +151,7 @@ def evaluate(
     value : float
         The specular lobe's parameter (n, alpha).
     sigma : float
-        Oren-Nayar's roughness.
+        Oren-Nayar's roughness (its slot 1/sigma is what the kernels take).
     tangents : pair of (3,) vectors, optional
         The light's tangent directions (default: two perpendicular to L).
 
@@ -160,6 +170,8 @@ def evaluate(
     if specular is not None:
         mode += LOBES[specular].mode
         slot = float(LOBES[specular].shape.to_slot(value))
+    # Oren-Nayar's sigma as the fitter's slot 1/sigma (sigma 0, Lambert: an infinite slot)
+    sigma_slot = float(LOBES["oren-nayar"].shape.to_slot(sigma)) if sigma > 0 else np.inf
     t1, t2 = _tangents(light) if tangents is None else tangents
     out = np.empty((len(normals), 8))
     _evaluate(
@@ -169,7 +181,7 @@ def evaluate(
         np.asarray(t1, float),
         np.asarray(t2, float),
         slot,
-        float(sigma),
+        sigma_slot,
         mode,
         out,
     )
@@ -200,10 +212,11 @@ def _family_values(mode, light, normals, view, slot):
 
 
 def family_basis(family, light, normals, view, slot):
-    """``(d, s)`` arrays of a fitter family at its shape slot (s None for Lambert)."""
+    """``(d, s)`` arrays of a fitter family at its shape slot (s None without a specular
+    lobe: Lambert, Oren-Nayar)."""
     specular = FAMILIES[check_choice("model", family, FAMILIES)][0]
     d, s = _family_values(
-        family_mode(family), light, normals, view, 1.0 if specular is None else slot
+        family_mode(family), light, normals, view, 1.0 if family_shape(family) is None else slot
     )
     return d, (None if specular is None else s)
 

@@ -12,9 +12,19 @@ the usual form of :math:`\max(0, \cos(\phi_i - \phi_o)) \sin\alpha \tan\beta` (:
 N\cdot V)`: :math:`\partial g/\partial e_i = vt_i - tn_i (N\cdot V)`,
 :math:`\partial m/\partial e_i = tn_i [N\cdot L \ge N\cdot V]`,
 :math:`A' = -0.33\sigma/(\sigma^2 + 0.33)^2`, :math:`B' = 0.081\sigma/(\sigma^2 + 0.09)^2`.
-sigma in [0, 1] on a linear scale; it has no slot in the single-image fitter (its one shape
-slot is the specular lobe's), so it is rendered and tested, not fitted yet. :math:`\sigma = 0`
-is Lambert.
+This is the *qualitative* model of Oren and Nayar (1994, "Generalization of Lambert's
+reflectance model", SIGGRAPH, section 4.4), not the full one: no interreflection term,
+and the full model's :math:`C_2` and :math:`C_3` terms replaced by the constant :math:`B`
+(the "simplified" form renderers use). Its BRDF is
+:math:`(\rho/\pi)(A + B \max(0,\cos\Delta\phi) \sin\alpha \tan\beta)`, so with the
+diffuse coefficient :math:`\rho` the registry value is that BRDF times :math:`\pi N\cdot L`
+(``brdf_scale`` :math:`1/\pi`).
+
+sigma (radians, the standard deviation of the V-cavities' slope angle) is in [0, 1];
+:math:`\sigma = 0` is Lambert. The single-image fitter searches it on a log scale through its
+shape slot :math:`q = 1/\sigma` (``slot_power`` -1, as a microfacet alpha), so the fitter's
+sigma is in [0.001, 1]; the dispatch (:func:`photofit.lobes.dispatch.diffuse_lobe`) gives the
+slot derivative :math:`\partial d/\partial\ln q = -\sigma\,\partial d/\partial\sigma`.
 """
 
 from __future__ import annotations
@@ -58,7 +68,7 @@ LOBE = Lobe(
     "oren-nayar",
     "diffuse",
     2,
-    (Parameter("sigma", (0.0, 1.0), "linear", 0.0),),
+    (Parameter("sigma", (0.0, 1.0), "log", -1.0),),
     brdf_scale=1.0 / 3.141592653589793,
     summary="Oren-Nayar (qualitative): rough diffuse with roughness sigma",
 )

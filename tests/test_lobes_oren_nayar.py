@@ -1,0 +1,201 @@
+"""Oren-Nayar's rough diffuse lobe as a fitter family: its slot derivative against finite
+differences, its energy, the exact round trip through the scanline shader, the model choice on
+Lambert captures, and the qualitative model against a numerical V-cavity integration."""
+
+import numpy as np
+import pytest
+
+from photofit.camera import PerspectiveCamera
+from photofit.fit import fit_surface
+from photofit.lobes import LOBES, evaluate, family_mode, family_shape
+from photofit.mesh import icosphere
+from photofit.model import Light, Material, shade
+from photofit.raster import gbuffer, project_mesh, rasterize
+from photofit.raster.shading import shade_fragments_with
+from photofit.report.rerender import FittedShading
+
+RNG = np.random.default_rng(17)
+LIGHT = np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])
+RHO, AMBIENT = np.array([0.6, 0.5, 0.4]), np.array([0.03, 0.02, 0.02])
+
+
+def unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def test_sigma_slot_derivative_matches_finite_differences():
+    # dd/dln q (q = 1/sigma, the fitter's slot), column 7 of evaluate, against central
+    # differences in ln q; the light-angle columns are the shared test's (tests/test_lobes.py)
+    normals = unit(RNG.normal(size=(400, 3)) * [1, 1, 0.3] + [0, 0, 1])
+    view = unit(RNG.normal(size=(400, 3)) * 0.4 + [0, 0, 1])
+    nl, nv = normals @ LIGHT, np.sum(normals * view, -1)
+    g = view @ LIGHT - nl * nv
+    smooth = np.min(np.abs(np.stack([nl, nv, g, nl - nv])), axis=0) > 1e-3
+    normals, view = normals[smooth], view[smooth]
+    h = 1e-6
+    for sigma in (0.05, 0.3, 0.9):
+        out = evaluate(LIGHT, normals, view, None, "oren-nayar", sigma=sigma)
+        up = evaluate(LIGHT, normals, view, None, "oren-nayar", sigma=sigma * np.exp(-h))
+        down = evaluate(LIGHT, normals, view, None, "oren-nayar", sigma=sigma * np.exp(h))
+        numeric = (up[:, 0] - down[:, 0]) / (2 * h)
+        scale = np.abs(out[:, 7]).max()
+        assert scale > 0
+        assert np.abs(numeric - out[:, 7]).max() <= 1e-6 * scale
+
+
+def test_slot_layout_and_mode():
+    shape = family_shape("oren-nayar")
+    assert shape is LOBES["oren-nayar"].shape and shape.name == "sigma"
+    assert shape.from_slot(shape.to_slot(0.25)) == pytest.approx(0.25)
+    assert family_mode("oren-nayar") == 8 * LOBES["oren-nayar"].mode
+    assert family_shape("lambert") is None
+
+
+@pytest.mark.parametrize("sigma", [0.1, 0.2, 0.4, 1.0])
+def test_energy(sigma):
+    # albedo(L) = integral of (1/pi) d / (N.L) cos(theta_o) d omega_o, on a midpoint grid, and
+    # the same written again in one dimension: A + B I(theta_i), I = (2/pi) integral of
+    # sin(max) tan(min) cos(theta_o) sin(theta_o) d theta_o. The qualitative model is not
+    # exactly energy conserving: at grazing light it reflects up to 1.5% more than it receives
+    # (measured 1.0151 at theta_i 89.9 deg, sigma 0.2; 1.0065 at 85 deg, sigma 0.1); up to 60
+    # deg it reflects at most what it receives (measured max 0.9999)
+    t, p = np.meshgrid(
+        (np.arange(300) + 0.5) * (np.pi / 2) / 300, (np.arange(600) + 0.5) * 2 * np.pi / 600
+    )
+    directions = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1)
+    weight = (np.sin(t) * (np.pi / 2 / 300) * (2 * np.pi / 600)).ravel()
+    directions = directions.reshape(-1, 3)
+    normals = np.tile([0.0, 0.0, 1.0], (len(directions), 1))
+    s2 = sigma * sigma
+    a, b = 1.0 - 0.5 * s2 / (s2 + 0.33), 0.45 * s2 / (s2 + 0.09)
+    theta_o = np.linspace(0.0, np.pi / 2, 20001)
+    for theta in (0.0, 30.0, 60.0, 85.0):
+        light = np.array([np.sin(np.radians(theta)), 0.0, np.cos(np.radians(theta))])
+        out = evaluate(light, normals, directions, None, "oren-nayar", sigma=sigma)
+        f = LOBES["oren-nayar"].scale_at(sigma) * out[:, 0] / light[2]
+        albedo = float(np.sum(f * directions[:, 2] * weight))
+        big, small = np.maximum(theta_o, np.radians(theta)), np.minimum(theta_o, np.radians(theta))
+        integrand = np.sin(big) * np.tan(small) * np.cos(theta_o) * np.sin(theta_o)
+        expected = a + b * (2 / np.pi) * np.trapezoid(integrand, theta_o)
+        assert albedo == pytest.approx(expected, abs=2e-3)
+        assert albedo <= (1.0 + 1e-3 if theta <= 60.0 else 1.016), (theta, albedo)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    camera = PerspectiveCamera.from_fov(160, 160, 30.0)
+    mesh = icosphere(4, 1.0, (0.0, 0.0, -4.5))
+    screen = project_mesh(mesh, camera)
+    fragments = rasterize(screen, camera)
+    geometry = gbuffer(fragments, screen)
+    view = camera.view_dirs(geometry.position)
+    return camera, screen, fragments, geometry.normal.astype(np.float64), view
+
+
+def render(scene, sigma, light=LIGHT):
+    """The scanline shader's Phong-shaded image of an Oren-Nayar material (the fitter's pixels)."""
+    camera, screen, fragments, normals, view = scene
+    material = Material(
+        kd=0.6,
+        ka=0.05,
+        surface_colour=RHO / 0.6,
+        diffuse_lobe="oren-nayar",
+        lobe_parameters={"sigma": sigma},
+    )
+    lit = Light(direction=light)
+    image = shade_fragments_with(
+        fragments, screen, camera, lambda n, v: shade(n, v, material, lit), "phong"
+    )
+    return image.reshape(-1, 3)[fragments.pixels].astype(np.float64)
+
+
+@pytest.mark.parametrize("sigma", [0.15, 0.5])
+def test_exact_round_trip_through_the_scanline_shader(scene, sigma):
+    _, _, _, normals, view = scene
+    # the light off the view axis: backscatter (L.V > N.L N.V) covers much of the sphere
+    light = unit(np.array([0.5, 0.4, 0.75]))
+    values = render(scene, sigma, light)
+    result = fit_surface(values, normals, view, model="oren-nayar")
+    assert result, result.message
+    data = result.data
+    error = np.degrees(np.arccos(np.clip(np.dot(data["light"]["direction"], light), -1, 1)))
+    assert error <= 0.01
+    assert data["roughness"]["sigma"] == pytest.approx(sigma, rel=1e-3)
+    assert data["roughness"]["ci95"][0] <= sigma <= data["roughness"]["ci95"][1]
+    np.testing.assert_allclose(data["diffuse_rgb"]["value"], RHO, rtol=1e-3)
+    # the fit re-rendered by the report's colour function is the image again
+    again = FittedShading.from_fit(data).colour(normals, view)
+    assert np.abs(again - values).max() <= 1e-3 * values.max()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_auto_keeps_lambert_on_lambert_captures(scene, seed):
+    # a noisy Lambert sphere (noise 1% of the peak): Oren-Nayar is fitted (no pixel positions,
+    # so no noise floor: every family is) but not chosen
+    _, _, _, normals, view = scene
+    values = render(scene, 0.0)
+    values = values + np.random.default_rng(seed).normal(0, 0.01 * values.max(), values.shape)
+    for model in ("auto", "auto-all"):
+        result = fit_surface(values, normals, view, model=model)
+        selection = result.data["model_selection"]
+        assert "oren-nayar" in selection["candidates"]
+        assert selection["chosen"] == "lambert"
+
+
+def test_auto_picks_oren_nayar_on_a_rough_capture(scene):
+    _, _, _, normals, view = scene
+    light = unit(np.array([0.5, 0.4, 0.75]))
+    values = render(scene, 0.4, light)
+    values = values + np.random.default_rng(3).normal(0, 0.002, values.shape)
+    result = fit_surface(values, normals, view, model="auto")
+    selection = result.data["model_selection"]
+    assert selection["chosen"] == "oren-nayar"
+    assert selection["candidates"]["oren-nayar"]["bic"] < selection["candidates"]["lambert"]["bic"]
+    assert result.data["roughness"]["sigma"] == pytest.approx(0.4, rel=0.05)
+
+
+def v_cavity(theta_i, theta_o, dphi, sigma, n=300):
+    r"""The V-cavity model Oren and Nayar's qualitative model approximates, integrated
+    numerically (no interreflections): Lambertian facets with Gaussian slope angles (std sigma,
+    uniform azimuth), Torrance-Sparrow V-groove masking-shadowing
+    :math:`G = \min(1, 2 (n\cdot m)(n\cdot o)/(o\cdot m), 2 (n\cdot m)(n\cdot i)/(i\cdot m))`:
+    :math:`\pi f \cos\theta_i/\rho = E[(i\cdot m)(o\cdot m) G / (n\cdot m)] / (n\cdot o)`."""
+    th = (np.arange(n) + 0.5) * (np.pi / 2) / n
+    ph = (np.arange(2 * n) + 0.5) * np.pi / n
+    t, p = np.meshgrid(th, ph, indexing="ij")
+    m = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], -1)
+    i = np.array([np.sin(theta_i), 0, np.cos(theta_i)])
+    o = np.array([np.sin(theta_o) * np.cos(dphi), np.sin(theta_o) * np.sin(dphi), np.cos(theta_o)])
+    im, om, nm = m @ i, m @ o, m[..., 2]
+    lit = (im > 0) & (om > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.minimum(1, np.minimum(2 * nm * o[2] / om, 2 * nm * i[2] / im))
+        term = np.where(lit, im * om * g / nm, 0.0)
+    weight = np.exp(-(t**2) / (2 * sigma**2))
+    return float(np.sum(term * weight) / np.sum(weight)) / o[2]
+
+
+# (theta_i, theta_o, delta phi) in degrees
+GEOMETRIES = [(0, 0, 0), (30, 30, 0), (60, 0, 0), (60, 60, 0), (60, 60, 180), (75, 45, 0)]
+GEOMETRIES += [(75, 75, 0), (30, 60, 180)]
+
+
+@pytest.mark.parametrize("sigma", [0.2, 0.4])
+def test_against_the_v_cavity_model_integrated_numerically(sigma):
+    # Measured (800 x 1600 grid): the qualitative model within 3.5% (sigma 0.2) and 9.4% (0.4)
+    # of the V-cavity integral but for backscatter at 60-75 deg, where it is brighter: +11%
+    # (60/60 deg) and +18% (75/75) at sigma 0.2, +12% and +22% at 0.4 -- the approximation's
+    # error, not a numerical one (it is a fit to Oren and Nayar's numerical results). Both
+    # agree on which way each geometry departs from Lambert (darker head-on and forward,
+    # brighter in backscatter)
+    for ti, to, dp in GEOMETRIES:
+        a, b, c = np.radians([ti, to, dp])
+        light = np.array([np.sin(a), 0.0, np.cos(a)])
+        view = np.array([[np.sin(b) * np.cos(c), np.sin(b) * np.sin(c), np.cos(b)]])
+        model = evaluate(light, np.array([[0.0, 0.0, 1.0]]), view, None, "oren-nayar", 1.0, sigma)
+        model = float(model[0, 0])
+        numeric = v_cavity(a, b, c, sigma)
+        assert abs(model - numeric) <= 0.25 * numeric, (ti, to, dp, model, numeric)
+        lambert = np.cos(a)
+        if abs(numeric - lambert) > 0.01:
+            assert np.sign(model - lambert) == np.sign(numeric - lambert), (ti, to, dp)
