@@ -531,7 +531,37 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(CASES))
+#: The cases ``make test-fast`` runs: each case is a whole ``photofit`` process, about 1 s of CPU
+#: (97 cases: 93 CPU-s measured, -n 2), the biggest single share of the edit loop's time; so the
+#: loop runs one or two per command and every kind of check (decoding, the sidecar, outputs, a
+#: fit that fails, the size caps), and ``make test`` (CI) runs every case.
+FAST_CASES = frozenset(
+    {
+        "zero-byte PNG",
+        "all black",
+        "sidecar missing field",
+        "output folder not writable",
+        "mesh without faces",
+        "light set: lights and images disagree",
+        "report of a failed fit",
+        "benchmark definition not JSON",
+        "bracket of one exposure",
+        "linearize into the inputs' folder",
+        "--full-well 1e308",
+        "normals of a folder that is no photo set",
+        "sidecar over the size cap",
+    }
+)
+
+
+def test_the_fast_cases_are_cases():
+    assert FAST_CASES <= CASES.keys()  # a misspelt name would silently leave the loop's sample
+
+
+@pytest.mark.parametrize(
+    "case",
+    [pytest.param(c, marks=() if c in FAST_CASES else pytest.mark.slow) for c in CASES],
+)
 def test_bad_input(corpus, case):
     args, expected, status = CASES[case]
     out = corpus / "out" / case.replace(" ", "_")
