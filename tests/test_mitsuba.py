@@ -106,42 +106,59 @@ def test_diffuse_targets(projection, encoding):
         assert result["light_error_deg"] < 1e-3 and result["albedo_error_pct"] < 1e-3
 
 
-# The current fitter (auto: Lambert or the notes' Phong by BIC) on Mitsuba's glossy spheres at
-# 128 px: (light error deg, re-render PSNR dB against Mitsuba's noise-free radiance) measured;
-# asserted with 3x margin (light error <= 3x, RMSE <= 3x, i.e. PSNR >= measured - 9.5 dB).
-# BIC picks Phong on all the rough ones today. The issue's target for microfacet lobes:
-# light <= 0.2 deg (8-bit 0.4), PSNR >= 40 dB.
+# The issue's targets on Mitsuba's glossy spheres at 128 px, under auto: BIC picks the
+# microfacet family of the BSDF's own distribution (a microfacet family over Phong), light
+# <= 0.2 deg (8-bit 0.4), re-render PSNR against Mitsuba's noise-free radiance >= 40 dB, alpha
+# within 10%. Measured (light deg, clean PSNR dB, alpha error %) in each row; the light is held
+# to 3x its measured error (at least 0.005 deg), the PSNR to 9.5 dB under it (3x the RMSE).
+# Before (Phong first, the highlight rule on every family) the smooth plastic was Lambert at
+# 1.37 deg; the 66-case table at 256 px: /work/notes/s6/E.md.
 def rough(kind, distribution, alpha):
     extra = {"diffuse_reflectance": REFLECTANCE} if kind == "roughplastic" else {"material": "Al"}
     return {"type": kind, "distribution": distribution, "alpha": alpha, **extra}
 
 
+ORTHO, PERSP = "orthographic", "perspective"
 GLOSSY = [
-    (rough("roughplastic", "ggx", 0.05), "float", 0.245, 44.2),
-    (rough("roughplastic", "ggx", 0.1), "float", 0.723, 37.6),
-    (rough("roughplastic", "ggx", 0.2), "float", 0.779, 34.6),
-    (rough("roughplastic", "ggx", 0.4), "float", 0.968, 36.4),
-    (rough("roughplastic", "beckmann", 0.05), "float", 0.123, 47.3),
-    (rough("roughplastic", "beckmann", 0.1), "float", 0.466, 38.5),
-    (rough("roughplastic", "beckmann", 0.2), "float", 0.962, 34.5),
-    (rough("roughplastic", "beckmann", 0.4), "float", 0.856, 39.5),
-    (rough("roughconductor", "ggx", 0.1), "float", 0.427, 36.3),
-    (rough("roughconductor", "ggx", 0.3), "float", 1.284, 35.0),
-    (rough("roughplastic", "ggx", 0.1), "8-bit-srgb", 0.693, 34.9),
-    (rough("roughconductor", "ggx", 0.1), "8-bit-srgb", 0.598, 35.4),
-    # smooth plastic: its delta highlight never meets the delta light; the Fresnel-weighted
-    # substrate alone bends a Lambert fit by 1.4 deg (BIC keeps Lambert here)
-    ({"type": "plastic", "diffuse_reflectance": REFLECTANCE}, "float", 1.371, 29.5),
-    ({"type": "principled", "base_color": REFLECTANCE, "roughness": 0.3}, "float", 0.001, 45.5),
-    ({"type": "principled", "base_color": REFLECTANCE, "roughness": 0.6}, "float", 0.245, 36.9),
+    (rough("roughplastic", "ggx", 0.05), "float", ORTHO, 0.0008, 99.4),  # alpha -0.02%
+    (rough("roughplastic", "ggx", 0.1), "float", ORTHO, 0.0039, 87.9),  # -0.06%
+    (rough("roughplastic", "ggx", 0.2), "float", ORTHO, 0.0045, 79.4),  # -0.17%
+    (rough("roughplastic", "ggx", 0.4), "float", ORTHO, 0.0027, 81.4),  # -0.8%
+    (rough("roughplastic", "beckmann", 0.05), "float", ORTHO, 0.0001, 120.2),  # 0.0%
+    (rough("roughplastic", "beckmann", 0.1), "float", ORTHO, 0.0007, 98.5),  # 0.0%
+    (rough("roughplastic", "beckmann", 0.2), "float", ORTHO, 0.0008, 75.9),  # -0.01%
+    (rough("roughplastic", "beckmann", 0.4), "float", ORTHO, 0.0012, 67.3),  # 0.6%
+    (rough("roughconductor", "ggx", 0.1), "float", ORTHO, 0.0000, 152.3),  # 0.0%
+    (rough("roughconductor", "ggx", 0.3), "float", ORTHO, 0.0000, 145.6),  # 0.0%
+    (rough("roughplastic", "ggx", 0.1), "8-bit-srgb", ORTHO, 0.0014, 77.7),  # 0.01%
+    (rough("roughconductor", "ggx", 0.1), "8-bit-srgb", ORTHO, 0.0071, 76.1),  # -0.44%
+    (rough("roughplastic", "beckmann", 0.2), "16-bit", PERSP, 0.0096, 73.8),  # 0.03%
+    (rough("roughplastic", "ggx", 0.4), "8-bit-srgb", PERSP, 0.0247, 74.4),  # -0.87%
 ]
 
 
-@pytest.mark.parametrize("bsdf, encoding, light_deg, psnr_db", GLOSSY)
-def test_glossy_baseline(bsdf, encoding, light_deg, psnr_db):
-    result = run_case(MitsubaCase(bsdf, encoding, size=128, models=("auto",)))["auto"]
+@pytest.mark.parametrize("bsdf, encoding, projection, light_deg, psnr_db", GLOSSY)
+def test_glossy_targets(bsdf, encoding, projection, light_deg, psnr_db):
+    case = MitsubaCase(bsdf, encoding, projection, size=128, models=("auto",))
+    result = run_case(case)["auto"]
     assert result["success"]
-    assert result["light_error_deg"] <= 3 * light_deg
+    assert result["chosen"] == bsdf["distribution"]
+    assert result["light_error_deg"] <= min(
+        max(3 * light_deg, 0.005), 0.4 if "8" in encoding else 0.2
+    )
+    assert result["clean_psnr_db"] >= max(psnr_db - 9.5, 40.0)
+    assert abs(result["alpha_error_pct"]) <= 10.0
+
+
+# Neither is a family photofit fits: the principled BSDF (a GGX specular over a Disney diffuse)
+# at 128 px, measured (chosen, light deg, clean PSNR dB): roughness 0.3 glTF, 0.0026, 68.0;
+# roughness 0.6 GGX, 0.222, 41.2 (the light 0.245 and 36.9 dB with Phong before).
+@pytest.mark.parametrize("roughness, light_deg, psnr_db", [(0.3, 0.0026, 68.0), (0.6, 0.222, 41.2)])
+def test_principled_baseline(roughness, light_deg, psnr_db):
+    bsdf = {"type": "principled", "base_color": REFLECTANCE, "roughness": roughness}
+    result = run_case(MitsubaCase(bsdf, size=128, models=("auto",)))["auto"]
+    assert result["success"]
+    assert result["light_error_deg"] <= max(3 * light_deg, 0.005)
     assert result["clean_psnr_db"] >= psnr_db - 9.5
 
 
