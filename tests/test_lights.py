@@ -27,12 +27,14 @@ def synth_set(folder, *material):
     assert result.returncode == 0, result.stderr
 
 
+@pytest.mark.slow  # 8.8 CPU-s measured (photofit processes included; make test-fast, -n 2)
 def test_matte_sphere_lights_within_three_tenths_of_a_degree(tmp_path):
     synth_set(tmp_path / "matte", "--kd", "0.8", "--ka", "0.02", "--ks", "0")
     errors = calibrate_light_set(tmp_path / "matte")["angle_errors_deg"]
     assert np.median(errors) <= 0.002, errors  # measured 0.00059° (max 0.00066°)
 
 
+@pytest.mark.slow  # 6.7 CPU-s measured (photofit processes included; make test-fast, -n 2)
 def test_chrome_sphere_uses_the_mirror_direction(tmp_path):
     # a mirror-like sphere: only a tight highlight, at N = normalize(L + V)
     synth_set(tmp_path / "chrome", "--kd", "0", "--ka", "0", "--ks", "1", "--shininess", "1000")
@@ -172,6 +174,7 @@ def exact_set(folder, bits=16, tone="linear", gamma=2.2, count=12, size=112):
     return directions
 
 
+@pytest.mark.slow  # 13.3 CPU-s measured (photofit processes included; make test-fast, -n 2)
 def test_plain_folder_with_count_lines_and_a_mask_of_any_name(tmp_path):
     from PIL import Image
 
@@ -231,6 +234,7 @@ def test_plain_folder_with_count_lines_and_a_mask_of_any_name(tmp_path):
     assert data["diffuse_rgb"]["ci95"][0][0] < data["diffuse_rgb"]["value"][0]
 
 
+@pytest.mark.slow  # 6.1 CPU-s measured (photofit processes included; make test-fast, -n 2)
 def test_unknown_lights_an_eight_bit_gamma_and_the_sphere_detected(tmp_path):
     folder = tmp_path / "shots"
     truth = exact_set(folder, bits=8, tone="gamma", gamma=2.2)
