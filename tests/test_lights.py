@@ -275,6 +275,7 @@ def test_unknown_lights_an_eight_bit_gamma_and_the_sphere_detected(tmp_path):
     assert np.median(errors) <= 0.06, errors  # measured 0.019° (max 0.046°)
 
 
+@pytest.mark.slow  # 15.2 CPU-s measured (photofit processes included; make test-fast, -n 2)
 def test_a_stand_in_front_of_the_sphere_is_left_out(tmp_path):
     """No ambient light, a dark background, a stand over 15% of the rim, sphere detected."""
     from photofit.io.images import write_pixels
@@ -360,6 +361,7 @@ def test_a_calibration_profile_undoes_vignetting_and_black_level(tmp_path):
     assert median <= 0.1 and np.median(plain) > 5 * median, (median, np.median(plain))
 
 
+@pytest.mark.slow  # 7.4 CPU-s measured (photofit processes included; make test-fast, -n 2)
 def test_the_same_lights_for_any_number_of_jobs(tmp_path):
     texts = []
     for jobs in ("1", "2"):
