@@ -6,9 +6,12 @@ spread of 40 seeds (sd about 0.035 at 95%).
 
 Measured with these seeds: own (96x96) light 1.00, kd 1.00/0.85/0.975, ks 0.90/0.95/0.975,
 n 1.00, light width ratio 1.09; JPEG (128x128, as in the README's table) light 1.00, kd
-0.95/0.975/0.95, ks 0.85/0.95/0.85, n 0.975, light width ratio 1.80; pbr (96x96, 40 seeds)
-light 0.90, width ratio 2.52. (Before the per-parameter noise variance,
-photofit.fit.covariance, the own light width ratio was 1.58 and JPEG's 1.93.)
+0.95/0.975/0.95, ks 0.875/0.95/0.95 (width ratios 0.81/1.09/1.01), n 0.975, light width ratio
+1.81 (before the leverage-adjusted cluster scores of photofit.fit.covariance: ks 0.85/0.95/0.85,
+0.70/0.84/0.85); pbr (96x96, 40 seeds) light 0.90, width ratio 2.52. (Before the per-parameter
+noise variance, the own light width ratio was 1.58 and JPEG's 1.93.) The own and vignetting
+figures are from before the leverage adjustment; on 60 own 128x128 seeds it left the coverage
+as it was (ks width ratios 1.19/1.05/0.73 -> 1.32/1.42/0.83, the light's 1.16 -> 1.19).
 """
 
 import numpy as np
@@ -35,11 +38,12 @@ def test_own_model_with_noise_covers_90_to_99_percent():
 
 
 def test_jpeg_captures():
-    """Measured: light 1.00, kd 0.95/0.975/0.95, ks 0.85/0.95/0.85, n 0.975."""
+    """Measured: light 1.00, kd 0.95/0.975/0.95, ks 0.875/0.95/0.95 (0.85/0.95/0.85 before the
+    leverage adjustment, photofit.fit.covariance), n 0.975. The bounds 0.82: 33 of 40."""
     result = summary("jpeg", 40, size=128)
     assert result["light"]["coverage"][0] >= 0.85
     assert min(result["diffuse_rgb"]["coverage"]) >= 0.82
-    assert min(result["specular_rgb"]["coverage"]) >= 0.75
+    assert min(result["specular_rgb"]["coverage"]) >= 0.82, result["specular_rgb"]
     assert result["shininess"]["coverage"][0] >= 0.85
     for key in ("light", "diffuse_rgb", "specular_rgb", "shininess"):
         assert max(result[key]["width_ratio"]) <= 3.0, (key, result[key])

@@ -11,9 +11,24 @@ keeps any correlation of the errors inside a cluster (JPEG's 8x8 blocks, interpo
 allows noise whose variance changes from pixel to pixel (shot noise). Its weakness: a parameter
 that only one or two clusters inform (a small highlight inside one 8x8 block) has cluster
 scores that cancel (the normal equations make them sum to 0), and its variance comes out near
-0. So the **noise** part is taken over several cluster sizes :math:`\ell` (single pixels, 2,
-4 and 8 px blocks), each parameter's variance the largest of them, with the correlations
-:math:`R` of the single-pixel sandwich :math:`C_1`:
+0. Two remedies. Each cluster's score is **leverage-adjusted** (the "CR2" sandwich of Bell and
+McCaffrey): the fit drew toward the cluster by its own information :math:`A_b = \sum_{i \in b}
+J_i^T J_i`, so its residuals are shrunk by :math:`I - H_{bb}`, and
+
+.. math::
+
+    \tilde g_b = J_b^T (I - H_{bb})^{-1/2} r_b
+    = A^{1/2} (I - \Lambda_b)^{-1/2} A^{-1/2} g_b, \qquad
+    \Lambda_b = A^{-1/2} A_b A^{-1/2}
+
+(the same from :math:`A_b` alone; :func:`_leverage_adjusted`, each factor at most
+:data:`LEVERAGE_CAP`). It matters where a cluster holds much of a parameter's information, the
+highlight's for ks and n: on JPEG captures their noise part's width rose from 0.36-0.46 to
+0.46-0.62 of the estimates' spread, the light's and kd's by under 5%, and ks R/B's coverage
+from 0.867/0.900 to 0.900/0.967 (60 seeds, 128x128). And the **noise** part is
+taken over several cluster sizes :math:`\ell` (single pixels, unadjusted, and 2, 4 and 8 px
+blocks), each parameter's variance the largest of them, with the correlations :math:`R` of the
+single-pixel sandwich :math:`C_1`:
 
 .. math::
 
@@ -33,7 +48,14 @@ fitter (:func:`photofit.fit.fit_surface`) also takes the misfit part at least as
 lack of fit's excess, :math:`D\,C_\text{noise} D` with :math:`D = \mathrm{diag}\sqrt{(\rho^2 -
 1)_+}` (:func:`lack_of_fit_covariance`): :math:`\rho` the residuals' RMS over the noise floor
 measured in the image, per channel for that channel's coefficients (JPEG's subsampled chroma
-misfits R and B more than G), over all channels for the light and n. Parameters at a bound are
+misfits R and B more than G), over all channels for the light and n. (As a copy of the visible
+misfit, :math:`D^2 = 1 - \rho^{-2}`, it would not count twice what the noise part, made of the
+residuals themselves, holds, nor JPEG's block noise, which the floor's neighbour differences do
+not see: on JPEG captures it brought the light's coverage to 0.983 and kept ks's, but on Mitsuba
+captures with unmodelled vignetting, whose misfit the light and the gain absorb far beyond the
+visible one, the light's fell from 1.0 to 0.7, 10 seeds. So :math:`\rho^2 - 1` stays.) The
+coarse blocks' sandwich is not leverage-adjusted (the misfit weight is calibrated on it).
+Parameters at a bound are
 held: the sandwich is over the free ones, and a held parameter gets the variance it would have
 if free, infinite where the data do not inform it (n or alpha without a highlight: stored as
 :data:`UNDETERMINED`, the largest float); it stays out of the others' variances (no inf * 0)
@@ -44,7 +66,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bounds import _bounded_inverse, _embed_held, censored_scores
+from .bounds import _bounded_inverse, _embed_held, censored_normal_equations, censored_scores
 from .kernels import cluster_scores
 from .normal_equations import channel_maps, kernel_mode, normal_equations, tangent_basis
 
@@ -195,13 +217,130 @@ def cluster_robust_covariance(
 
     noise = sandwich(scores)
     levels = [clusters] if isinstance(clusters, np.ndarray) else list(clusters)
+    jacobians = _pixel_jacobians(values, normals, view, fit, lobe, censored, scores[: len(values)])
+
+    finer = None  # the last level's (ids, information): a coarser level nesting it sums them
+
+    def adjusted(ids):  # the clusters' scores, leverage-adjusted (module docstring)
+        nonlocal finer
+        ids = np.asarray(ids)
+        information = _nested_information(finer, ids)
+        if information is None:
+            information = _cluster_information(jacobians, ids)
+        finer = (ids, information)
+        return _leverage_adjusted(_sum_by(scores, ids), information, jtj, state)
+
     variance = np.diag(noise).copy()
     for ids in levels:
-        variance = np.maximum(variance, np.diag(sandwich(_sum_by(scores, np.asarray(ids)))))
+        variance = np.maximum(variance, np.diag(sandwich(adjusted(ids))))
     noise = _with_variances(noise, variance)
     if groups is None:
         return noise
     return noise, sandwich(_sum_by(scores, np.asarray(groups)))
+
+
+def _pixel_jacobians(values, normals, view, fit, lobe, censored, scores):
+    """Each fitted pixel's information :math:`J_i^T J_i` (P, p * p), and what the censored
+    pixels' need (:func:`_cluster_information`).
+
+    The score :math:`J_i^T r_i` is linear in the pixel's values (the Jacobian is evaluated at
+    the fit), so adding 1 to channel c of every value adds the Jacobian row :math:`J_{ic}^T`
+    to each pixel's score ``scores`` (P, p): three more passes of the score kernel.
+    """
+    values = np.ascontiguousarray(values, np.float64)
+    normals = np.ascontiguousarray(normals, np.float64)
+    view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
+    slot = fit.shininess is not None
+    coefficients = np.vstack(
+        [fit.diffuse, fit.ambient] + ([] if fit.specular is None else [fit.specular])
+    )
+    linear, mix, index = channel_maps(coefficients, slot)
+    t1, t2 = tangent_basis(fit.light_direction)
+    n = 1.0 if not slot else float(fit.shininess)
+    mode = kernel_mode(fit.shininess, lobe)
+    count, p = scores.shape
+    rows = []
+    for c in range(3):
+        shifted = values.copy()
+        shifted[:, c] += 1.0
+        arguments = (fit.light_direction, t1, t2, n, mode, coefficients, linear, mix, index)
+        pixels = np.arange(count)
+        rows.append(cluster_scores(shifted, normals, view, *arguments, pixels, count, p) - scores)
+    jacobian = np.stack(rows, axis=1)
+    outer = (jacobian.transpose(0, 2, 1) @ jacobian).reshape(count, -1)
+    if censored is None or not len(censored):
+        return outer, None
+    terms = (fit.light_direction, t1, t2, n, mode, coefficients, linear, mix, index)
+    return outer, (censored, terms)
+
+
+def _cluster_information(jacobians, ids):
+    r""":math:`A_b = \sum_{i \in b} J_i^T J_i` (K, p, p) of the clusters ``ids`` (in the order
+    of :func:`_sum_by`), the censored pixels' Tobit terms included
+    (:func:`photofit.fit.bounds.censored_normal_equations`)."""
+    outer, tails = jacobians
+    count, p = len(outer), int(round(np.sqrt(outer.shape[1])))
+    clusters, index = np.unique(ids, return_inverse=True)
+    information = np.zeros((len(clusters), p * p))
+    order = np.argsort(index[:count], kind="stable")
+    present, starts = np.unique(index[:count][order], return_index=True)
+    information[present] = np.add.reduceat(outer[order], starts, axis=0)
+    information = information.reshape(len(clusters), p, p)
+    if tails is not None:
+        censored, terms = tails
+        for k in np.unique(index[count:]):
+            rows = censored.subset(np.flatnonzero(index[count:] == k))
+            information[k] += censored_normal_equations(rows, *terms, p)[1]
+    return information
+
+
+def _nested_information(finer, ids):
+    """The clusters ``ids``' information summed from a finer level's, ``finer`` = (ids,
+    information), when each of its clusters lies in one of ``ids``' (else None)."""
+    if finer is None:
+        return None
+    fine_ids, fine = finer
+    _, first, inverse = np.unique(fine_ids, return_index=True, return_inverse=True)
+    if not np.array_equal(ids[first][inverse], ids):
+        return None
+    coarse = np.unique(ids, return_inverse=True)[1][first]
+    order = np.argsort(coarse, kind="stable")
+    _, starts = np.unique(coarse[order], return_index=True)
+    return np.add.reduceat(fine[order], starts, axis=0)
+
+
+#: The leverage adjustment's largest factor on a cluster's score, :math:`(1 - \lambda)^{-1/2}`
+#: as :math:`\lambda \to 1` (a cluster that alone determines a direction of the parameters).
+LEVERAGE_CAP = 10.0
+#: Leverage below which the adjustment's series is used (:func:`_leverage_adjusted`).
+LEVERAGE_EXACT = 0.1
+
+
+def _leverage_adjusted(block_scores, information, jtj, state):
+    r"""The clusters' scores :math:`A^{1/2} (I - \Lambda_b)^{-1/2} A^{-1/2} g_b`,
+    :math:`\Lambda_b = A^{-1/2} A_b A^{-1/2}`, over the free parameters (module docstring).
+    Where :math:`\mathrm{tr}\,\Lambda_b` is below :data:`LEVERAGE_EXACT`, the series
+    :math:`I + \Lambda_b / 2` (the next term, :math:`3 \Lambda_b^2 / 8`, is below 0.4%)."""
+    free = state == 0
+    out = block_scores.copy()
+    if not free.any():
+        return out
+    eigen, vectors = np.linalg.eigh(jtj[np.ix_(free, free)])
+    if not np.all(eigen > 0):
+        return out
+    inverse_root = (vectors / np.sqrt(eigen)) @ vectors.T
+    root = (vectors * np.sqrt(eigen)) @ vectors.T
+    own = inverse_root @ information[:, free][:, :, free] @ inverse_root
+    whitened = block_scores[:, free] @ inverse_root
+    adjusted = whitened + 0.5 * np.einsum("kpq,kq->kp", own, whitened)
+    large = np.flatnonzero(np.trace(own, axis1=1, axis2=2) > LEVERAGE_EXACT)
+    if len(large):
+        leverage, directions = np.linalg.eigh(own[large])
+        factor = 1.0 / np.sqrt(np.clip(1.0 - leverage, LEVERAGE_CAP**-2, None))
+        along = np.einsum("kqp,kq->kp", directions, whitened[large]) * factor
+        adjusted[large] = np.einsum("kpq,kq->kp", directions, along)
+    out[:, free] = adjusted @ root
+    return out
 
 
 def _with_variances(covariance, variance):
