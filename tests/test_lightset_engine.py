@@ -2,6 +2,8 @@
 shot and read noise of a real camera (10,000 electrons at full scale, 3 e- read noise), 8- and
 16-bit; against the same images fitted one by one."""
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -161,10 +163,9 @@ def test_bad_arguments_are_named():
         fit_set(values, used, surface.normals, surface.view, model="cook")
 
 
-def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
-    """A physically based sphere (Mitsuba 3 GGX rough plastic, alpha 0.1, 12 lights, shot and
-    read noise, 16-bit): the set's model choice finds GGX among the registry's families and the
-    joint fit meets the issue's target."""
+@functools.cache
+def mitsuba_ggx_render():
+    """Mitsuba 3 GGX rough plastic (alpha 0.1) under 12 lights, 128 px: images and surface."""
     pytest.importorskip("mitsuba")
     from photofit.synth.mitsuba_render import render_mitsuba_light_set
 
@@ -183,6 +184,14 @@ def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
         first.mask,
         edge_margin_px=1.5,
     )
+    return images, surface, directions
+
+
+def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
+    """A physically based sphere (Mitsuba 3 GGX rough plastic, alpha 0.1, 12 lights, shot and
+    read noise, 16-bit): the set's model choice finds GGX among the registry's families and the
+    joint fit meets the issue's target."""
+    images, surface, directions = mitsuba_ggx_render()
     sensor = Sensor(exposure=0.5, full_well=10000, read_noise=3, bit_depth=16)
     rng = np.random.default_rng(0)
     values = np.stack([surface.values(sensor.capture(image, rng)) for image in images])
@@ -202,6 +211,35 @@ def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
     assert np.median(errors) <= 1.05 * np.median(alone), (errors, alone)
     assert fit["pixels_rejected"] == 0
     assert np.all(fit["alpha"] >= 0) and np.all(fit["sigma"] >= 0)
+
+
+def test_mitsuba_ggx_eight_bit_gamma_set_under_auto_finds_the_curve_and_the_lobe():
+    """The same Mitsuba set in 8 bits with gamma 2.2 under ``--tone-curve auto``: the tone rule
+    keeps the power law (its BIC in the stored values beats sRGB's), the joint fit compares
+    every family with the gamma free and finds GGX and gamma 2.2 (under Lambert and Phong
+    only, as before: Phong, gamma 1.805, lights 0.744 deg median)."""
+    from photofit.fit.tone_choice import apply_tone_curve, decide_tone_curve, set_tone
+
+    images, surface, directions = mitsuba_ggx_render()
+    sensor = Sensor(
+        exposure=0.5, full_well=10000, read_noise=3, bit_depth=8, tone_curve="gamma", gamma=2.2
+    )
+    rng = np.random.default_rng(0)
+    values = np.stack([surface.values(sensor.capture(image, rng)) for image in images])
+    values = values.astype(np.float32) / 255
+    used = ~np.any(values >= 0.99, axis=2)
+    choice = set_tone(decide_tone_curve(None, None), values, used, surface.normals, surface.view)
+    assert choice.estimated, choice
+    linear = apply_tone_curve(values, choice)
+    fit = fit_set(linear, used, surface.normals, surface.view, fit_gamma=True)
+    errors = angle_errors_deg(fit["lights"], directions)
+    alone = angle_errors_deg(one_by_one(values, used, surface, fit["gamma"]), directions)
+    # measured: GGX, gamma 2.2018 +- 0.0003, 0.0134 / 0.0247 deg (the same as --model ggx);
+    # one by one at that gamma 0.0163 / 0.0267
+    assert fit["model"] == "ggx"
+    assert fit["gamma"] == pytest.approx(2.2, rel=0.005)
+    assert np.median(errors) <= 0.04 and errors.max() <= 0.075, errors
+    assert np.median(errors) <= np.median(alone), (errors, alone)
 
 
 def test_gamma_from_one_image_for_the_single_image_fit():

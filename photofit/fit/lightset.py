@@ -281,6 +281,7 @@ def fit_set(
     jobs=None,
     reject_pixels=True,
     sphere=None,
+    families=None,
 ):
     """Fit one material (and, when not given, every image's light) to a set of K images.
 
@@ -298,11 +299,10 @@ def fit_set(
         (:data:`photofit.lobes.FAMILIES`: "lambert", "phong", "blinn", "ggx", "beckmann",
         "ggx-lambert", "beckmann-lambert", "gltf"), or "auto" (the lowest BIC of Lambert and
         the candidates of :data:`photofit.fit.select.CANDIDATES`: Phong, GGX and Beckmann with
-        the rough-coated diffuse, glTF) or "auto-all" (all of them). With ``fit_gamma``, "auto"
-        compares the notes' Lambert and Phong only: the rough-coated diffuse's fall-off
-        trades with the tone curve (a linear 16-bit set with a stand, decoded as sRGB, was
-        fitted better by GGX than by its own Phong, and the set's tone rule took sRGB), so
-        a microfacet family with a fitted gamma is taken only when asked (``--model ggx``).
+        the rough-coated diffuse, glTF) or "auto-all" (all of them), with a fitted gamma too
+        (the tone rule, :func:`photofit.fit.tone_choice.set_tone`, compares the gamma of one
+        family over the disc and at its centre, so a family that trades its diffuse fall-off
+        with the tone curve on a subset does not make a curve look inconsistent).
     lights, intensities : (K, 3) arrays, optional
         Known light directions and RGB intensities (both, or neither: then they are estimated).
     fit_gamma : bool
@@ -321,6 +321,9 @@ def fit_set(
     sphere : photofit.fit.sphere_refine.SphereModel, optional
         The sphere of these pixels (its normals at q = 0 are ``normals``): refine its centre
         and radius with the rest (for a sphere found in the images, not one known exactly).
+    families : sequence of str, optional
+        Under "auto*", the families compared beside Lambert instead of the model's candidates
+        (a single image's tone checks: :func:`photofit.fit.tone_choice.gamma_from_sphere`).
 
     Returns
     -------
@@ -377,8 +380,8 @@ def fit_set(
         if model.startswith("auto")
         else (model,)
     )
-    if fit_gamma and model == "auto":  # the notes' families: see the docstring's ``model``
-        names = ("lambert", "phong")
+    if families is not None and model.startswith("auto"):
+        names = ("lambert", *families)
     data = [values, normals, view, known, fit_gamma, robust, sphere]
     # the model, and the pixels that are not the sphere's, with the sphere as given; then the
     # sphere refined (a stand in front of it would pull it)

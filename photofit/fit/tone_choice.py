@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
+from ..lobes import family_basis
 
 __all__ = [
     "TONE_CHOICES",
@@ -29,6 +30,7 @@ __all__ = [
     "gamma_from_sphere",
     "sphere_tone",
     "set_tone",
+    "stored_rss",
 ]
 
 TONE_CHOICES = ("auto", "srgb", "gamma", "linear")
@@ -41,6 +43,9 @@ CONSISTENCY = 0.03
 #: sphere's (a stand, a clamp) and are left out of the tone tests (:func:`sphere_tone`).
 OUTLIER_SIGMA = 5.0
 ROUNDS = 3
+#: The families a single image's tone checks compare beside Lambert (:func:`sphere_tone`): the
+#: notes' Phong, as before the set rule compared every family (not re-measured on one image).
+ONE_IMAGE_FAMILIES = ("phong",)
 
 
 @dataclass(frozen=True)
@@ -111,7 +116,7 @@ def apply_tone_curve(stored, choice):
     return decode(stored, choice.curve, choice.gamma or 2.2).astype(np.float32)
 
 
-def gamma_from_sphere(values, normals, view, used=None, model="auto"):
+def gamma_from_sphere(values, normals, view, used=None, model="auto", families=ONE_IMAGE_FAMILIES):
     """The tone curve's gamma from one image of a sphere, or from a set (``auto``'s estimate).
 
     Parameters
@@ -121,6 +126,8 @@ def gamma_from_sphere(values, normals, view, used=None, model="auto"):
     normals, view : (P, 3) arrays
     used : (P,) or (K, P) bool array, optional
         Pixels to use (default: those below 0.99 in every channel).
+    model, families
+        As :func:`~.lightset.fit_set`'s (default: Lambert and Phong compared).
 
     Returns
     -------
@@ -136,7 +143,9 @@ def gamma_from_sphere(values, normals, view, used=None, model="auto"):
     if used is None:
         used = ~np.any(values >= 0.99, axis=2)
     used = np.asarray(used, bool).reshape(values.shape[:2])
-    return _gamma_block(fit_set(values, used, normals, view, model=model, fit_gamma=True))
+    return _gamma_block(
+        fit_set(values, used, normals, view, model=model, fit_gamma=True, families=families)
+    )
 
 
 def _gamma_block(fit):
@@ -218,7 +227,14 @@ def _sphere_pixels(stored, disc):
     used = ~np.any(stored >= 0.99, axis=-1)
     kept = used
     for _ in range(ROUNDS):
-        first = fit_set(stored[None], kept[None], disc.normals, disc.view, fit_gamma=True)
+        first = fit_set(
+            stored[None],
+            kept[None],
+            disc.normals,
+            disc.view,
+            fit_gamma=True,
+            families=ONE_IMAGE_FAMILIES,
+        )
         residual = set_residuals(stored, disc.normals, disc.view, first)[0]
         scale = 1.4826 * np.median(residual[kept]) + 1e-12
         far = used & (residual > OUTLIER_SIGMA * scale)
@@ -232,13 +248,28 @@ def _sphere_pixels(stored, disc):
 
 
 def set_tone(choice, stored, used, normals, view, jobs=None):
-    """The curve a light set's joint fit undoes under ``choice``: :func:`sphere_tone`'s rule.
+    r"""The curve a light set's joint fit undoes under ``choice``: sRGB or the power law.
 
-    A named curve is returned as is. ``auto``: sRGB when it explains the shading (the power
-    law left in the sRGB-decoded values is 1 within :data:`SRGB_TOLERANCE` or three standard
-    errors); else ``auto`` is kept (the joint fit estimates the gamma) when the disc and its
-    centre (N.V > 0.5) give the same exponent within :data:`CONSISTENCY`; else sRGB is
+    A named curve is returned as is. ``auto`` fits both curves with every family (the joint
+    fit's "auto"): the power law :math:`E = m^{1/\gamma}` on the stored values, and the model
+    on the sRGB-decoded ones, and compares them by BIC in the stored values,
+    :math:`n \ln(\mathrm{RSS}/n) + k \ln n` with :math:`\mathrm{RSS} = \sum (E - f(m))^2`
+    over the pixels both fits light and keep (:func:`stored_rss`; f the curve, the power law
+    one parameter more). sRGB when its BIC is the lower. Otherwise ``auto`` is kept (the
+    joint fit estimates the gamma) when the family the power law chose gives the same exponent
+    at the disc's centre (:math:`N\cdot V > 0.5`) within :data:`CONSISTENCY`; else sRGB is
     assumed. The checks run on every fourth sampled pixel.
+
+    The residuals, not the exponent left after sRGB, decide: a microfacet family's rough-coated
+    diffuse falls off toward the limb as a tone curve would, so the exponent left is not 1 on
+    an sRGB set (Mitsuba GGX 8-bit sRGB with a black level: 1.0053, tolerance 0.005) and near 1
+    on a power law's (gamma 2.2: 1.0124); the stored values' BIC separates them by 890 and
+    17,100. Measured (12 images, 8-bit, BIC of sRGB minus the power law's): sRGB sets -890
+    (Mitsuba GGX, black level 0.02), -9,800 (exact glossy), -12,100 (matte), -29,300 (Mitsuba
+    GGX); gamma 2.2 sets +17,100 (Mitsuba GGX), +6,700 (glossy), +3,600 (matte); gamma 1.8
+    +62,700; a linear 16-bit set with a stand +40,200. The consistency check runs the power
+    law's family at the centre: there "auto" may pick another (the stand set: Phong over the
+    disc, 0.989, Beckmann at the centre, 1.060, and sRGB was assumed, lights 1.69 deg off).
 
     Parameters
     ----------
@@ -260,31 +291,72 @@ def set_tone(choice, stored, used, normals, view, jobs=None):
     if not choice.estimated:
         return choice
     step = slice(None, None, 4) if stored.shape[1] >= 4000 else slice(None)
-    stored, used = np.asarray(stored)[:, step], np.asarray(used)[:, step]
-    normals, view = normals[step], view[step]
-
-    def gamma(values, keep):
-        fit = fit_set(values, keep, normals, view, fit_gamma=True, jobs=jobs)
-        return fit["gamma"], fit["gamma_std"]
-
+    stored = np.asarray(stored, np.float32)[:, step]
+    used, normals, view = np.asarray(used)[:, step], normals[step], view[step]
     try:
-        left, left_std = gamma(decode(stored, "srgb").astype(np.float32), used)
-        if abs(left - 1.0) <= max(SRGB_TOLERANCE, 3 * left_std):
+        power = fit_set(stored, used, normals, view, fit_gamma=True, jobs=jobs)
+        srgb = fit_set(decode(stored, "srgb").astype(np.float32), used, normals, view, jobs=jobs)
+        keep = used & ~(power["rejected"] | srgb["rejected"])[None, :]
+        keep &= np.einsum("pi,ki->kp", normals, power["lights"]) > 0.05
+        rss_power = stored_rss(stored, keep, normals, view, power)
+        rss_srgb = stored_rss(stored, keep, normals, view, srgb, curve="srgb")
+        n = 3 * int(keep.sum())
+        excess = n * np.log(rss_srgb / rss_power) - np.log(n)  # sRGB's BIC less the power law's
+        if excess <= 0:
             return ToneChoice(
                 "srgb",
                 None,
-                f"sRGB: it explains the sphere's shading (the power "
-                f"law left after it: {left:.4f}, 1 expected)",
+                f"sRGB: it explains the sphere's shading better than a power law (residual "
+                f"{rss_srgb / rss_power:.3f} of gamma {power['gamma']:.3f}'s)",
             )
-        whole, _ = gamma(stored, used)
-        inner, _ = gamma(stored, used & (np.sum(normals * view, axis=1) > 0.5)[None, :])
+        inner = fit_set(
+            stored,
+            used & (np.sum(normals * view, axis=1) > 0.5)[None, :],
+            normals,
+            view,
+            model=power["model"],
+            fit_gamma=True,
+            jobs=jobs,
+        )
     except PhotofitError:
         return ToneChoice("srgb", None, "sRGB assumed (the sphere's shading could not fix a curve)")
-    if abs(inner / whole - 1.0) <= CONSISTENCY:
+    whole = power["gamma"]
+    if abs(inner["gamma"] / whole - 1.0) <= CONSISTENCY:
         return choice
     return ToneChoice(
         "srgb",
         None,
         f"sRGB assumed (the sphere's shading gives no one gamma: "
-        f"{whole:.3f} over the disc, {inner:.3f} at its centre)",
+        f"{whole:.3f} over the disc, {inner['gamma']:.3f} at its centre)",
     )
+
+
+def stored_rss(
+    stored: np.ndarray,
+    keep: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    fit: dict,
+    curve: str | None = None,
+) -> float:
+    r"""The squared residual of a set fit in the stored values, :math:`\sum (E - f(m))^2`.
+
+    ``fit`` is :func:`~.lightset.fit_set`'s; m its model in linear values (the family's lobes
+    at its lights, :math:`m = I_k(\rho\, d + \sigma\, s) + \alpha`) and f the power law
+    :math:`m^{1/\gamma}` of a fitted gamma, or the named ``curve`` (``"srgb"``) of a fit to
+    values decoded by it; summed over ``keep`` ((K, P) bool) and the channels.
+    """
+    from ..calibrate.tone import encode  # start-up cost: photofit.calibrate imports scipy
+
+    total = 0.0
+    for k in range(len(stored)):
+        diffuse, lobe = family_basis(
+            fit["model"], fit["lights"][k], normals, view, float(fit["shininess"])
+        )
+        m = fit["intensities"][k] * fit["rho"] * diffuse[:, None] + fit["alpha"]
+        if lobe is not None:
+            m = m + fit["intensities"][k] * fit["sigma"] * lobe[:, None]
+        m = np.clip(m, 1e-9, None)
+        encoded = encode(m, curve) if curve is not None else m ** (1.0 / fit["gamma"])
+        total += float(np.sum((stored[k] - encoded)[keep[k]] ** 2))
+    return total
