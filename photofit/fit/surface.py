@@ -217,7 +217,7 @@ def fit_surface(
         gain_basis = gain_basis[clean]
     clusters = None if clusters is None else [ordered(ids) for ids in clusters]
     groups = None if groups is None else ordered(groups)
-    left_out = phong = None
+    left_out = phong = phong_fit = None
     first_fits: list = []  # candidates not refitted with the clip noise (fit.bounds)
 
     def lobe_of(name):
@@ -266,8 +266,9 @@ def fit_surface(
             )
             if lobe == "phong" and model == "auto" and pixel_rc is not None:
                 # Phong first: the other shapes only where it leaves a misfit (fit.select)
+                phong_fit = candidates[lobe]
                 phong = residual_structure(
-                    candidates[lobe], values, normals, view, rows, cols, tails=tails
+                    phong_fit, values, normals, view, rows, cols, tails=tails
                 )
                 not_fitted = families_not_fitted(model, phong)
         if tails is not None and pixel_rc is not None:
@@ -312,8 +313,10 @@ def fit_surface(
     def structure_of(name):
         if pixel_rc is None:
             return None
-        return lambda fitted, fitted_values: residual_structure(
-            fitted, fitted_values, normals, view, rows, cols, lobe_of(name)
+        return lambda fitted, fitted_values: (
+            phong  # Phong's first fit, not refitted: its structure is measured already
+            if phong is not None and fitted is phong_fit and fitted_values is values
+            else residual_structure(fitted, fitted_values, normals, view, rows, cols, lobe_of(name))
         )
 
     gain = None
