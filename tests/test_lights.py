@@ -379,6 +379,7 @@ def test_the_same_lights_for_any_number_of_jobs(tmp_path):
     assert texts[0] == texts[1]
 
 
+@pytest.mark.slow  # 6.9 CPU-s measured (make test-fast, -n 2)
 def test_compare_without_listed_lights_and_a_detected_sphere_keeps_the_encoding(tmp_path):
     folder = tmp_path / "set"
     shutil.copytree(SAMPLES / "lights12", folder)

@@ -187,6 +187,7 @@ def mitsuba_ggx_render():
     return images, surface, directions
 
 
+@pytest.mark.slow  # 5.9 CPU-s measured (make test-fast, -n 2)
 def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
     """A physically based sphere (Mitsuba 3 GGX rough plastic, alpha 0.1, 12 lights, shot and
     read noise, 16-bit): the set's model choice finds GGX among the registry's families and the
@@ -213,6 +214,7 @@ def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
     assert np.all(fit["alpha"] >= 0) and np.all(fit["sigma"] >= 0)
 
 
+@pytest.mark.slow  # 8.2 CPU-s measured (make test-fast, -n 2)
 def test_mitsuba_ggx_eight_bit_gamma_set_under_auto_finds_the_curve_and_the_lobe():
     """The same Mitsuba set in 8 bits with gamma 2.2 under ``--tone-curve auto``: the tone rule
     keeps the power law (its BIC in the stored values beats sRGB's), the joint fit compares
@@ -273,6 +275,7 @@ def test_known_lights_give_non_negative_coefficients_and_the_simpler_model_on_ma
     assert np.all(fit["intensities"] >= 0)
 
 
+@pytest.mark.slow  # 8.7 CPU-s measured (make test-fast, -n 2)
 def test_the_kernel_sphere_derivatives_are_those_of_its_residuals():
     """d(RSS)/dq by central differences against -2 sum J r from the kernel, every lobe (the
     microfacet ones' normal gradients are central differences of their values themselves)."""
