@@ -52,7 +52,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from .errors import PhotofitError, check_choice
 from .material import SHININESS_RANGE, SPECULAR_TINTS, Material, lobe_factors
@@ -140,7 +140,9 @@ def _colour_scalar(diffuse, highlight, w, tint, direct, ambient, kd, ka, ks):
 # Plain numba loops over 1-D arrays (views where they can be: no copy), each of the output's
 # length or of length 1 (a broadcast scalar): loaded from numba's cache in a few milliseconds,
 # where a numba ufunc's wrapper is built by LLVM again in every process (~45 ms of CPU each,
-# cached kernel or not).
+# cached kernel or not). Each loop has one signature per dtype, any-layout read-only inputs
+# (_Elementwise): the views it is given are contiguous or strided, writeable or read-only
+# (np.broadcast_to) from call to call, and numba would compile one copy for each mixture.
 
 
 @njit(cache=True, inline="always")
@@ -222,10 +224,28 @@ def _reflect_loop(out, l_c, n_c, l_dot_n):
 class _Elementwise:
     """A scalar formula over arrays with numpy's broadcasting, in float32 when every input
     casts safely to float32 (numpy's rule for a ufunc's float32 and float64 loops, Python
-    scalars weak), else float64; the result is written into ``out`` when given."""
+    scalars weak), else float64; the result is written into ``out`` when given.
+
+    The loop is compiled (or loaded from numba's cache) for one signature per dtype, on first
+    use: a writeable output and read-only inputs of any layout, to which numba converts every
+    1-D array of that dtype; new signatures are not compiled.
+    """
 
     def __init__(self, loop):
         self._loop = loop
+        self._dtypes = set()
+
+    def _compile(self, dtype):
+        """Compile (or load) the loop's signature for ``dtype``, once."""
+        if dtype in self._dtypes:
+            return
+        scalar = types.float32 if dtype == np.float32 else types.float64
+        inputs = types.Array(scalar, 1, "A", readonly=True)
+        count = self._loop.py_func.__code__.co_argcount - 1
+        self._loop.disable_compile(False)
+        self._loop.compile((types.Array(scalar, 1, "A"),) + (inputs,) * count)
+        self._loop.disable_compile(True)  # calls convert to the signature, never compile
+        self._dtypes.add(dtype)
 
     def __call__(self, *args, out=None):
         single = np.can_cast(np.result_type(*args), np.float32) and (
@@ -242,6 +262,7 @@ class _Elementwise:
             for a in arrays
         ]
         result = np.empty(shape, dtype)
+        self._compile(dtype)
         self._loop(result.reshape(-1), *flat)
         if out is not None:
             out[...] = result

@@ -1,6 +1,12 @@
-"""The rasterizer's numba kernels are compiled once and loaded from the cache by later processes."""
+"""numba's cost: kernels compiled once (one signature each, one lobe family each) and loaded from
+the cache by later processes."""
 
+import numpy as np
+import pytest
+
+from photofit import lobes, model
 from photofit.bench.speed import _scene, cold_start_report
+from photofit.lobes import dispatch
 from photofit.raster import render
 
 
@@ -10,3 +16,62 @@ def test_a_new_process_loads_the_kernels_instead_of_compiling():
     report = cold_start_report()
     assert report["misses"] == 0, report
     assert report["hits"] >= 2, report
+
+
+def _normals(count=64, seed=0):
+    normals = np.random.default_rng(seed).normal(size=(count, 3))
+    normals[:, 2] = np.abs(normals[:, 2])
+    return normals / np.linalg.norm(normals, axis=1, keepdims=True)
+
+
+def test_read_only_and_writeable_arrays_share_one_signature():
+    # Fragments' views and np.broadcast_to are read-only: numba typed them apart from writeable
+    # arrays and compiled each kernel twice (lobes._values had three signatures).
+    normals = _normals()
+    frozen = normals.copy()
+    frozen.flags.writeable = False
+    light = np.array([0.0, 0.6, 0.8])
+    kernel = lobes._KERNELS.family(lobes.family_mode("lambert"))._values
+    first = lobes.family_basis("lambert", light, normals, np.array([0.0, 0.0, 1.0]), 1.0)[0]
+    second = lobes.family_basis(
+        "lambert", light, frozen, np.broadcast_to([0.0, 0.0, 1.0], (64, 3)), 1.0
+    )[0]
+    np.testing.assert_array_equal(first, second)
+    assert len(kernel.signatures) == 1, kernel.signatures
+    assert not any(array.mutable for array in kernel.signatures[0][:3])
+
+
+def test_a_family_kernel_holds_only_its_own_lobes():
+    # The kernels are specialised per lobe pair: Phong's call Phong's lobe itself, not a
+    # run-time branch over every registered lobe (which compiled GGX into a Phong fit).
+    phong = lobes._KERNELS.family(lobes.family_mode("phong"))._values.py_func.__globals__
+    ggx = lobes._KERNELS.family(lobes.family_mode("ggx"))._values.py_func.__globals__
+    assert phong["specular_lobe"] is dispatch.SPECULAR[lobes.LOBES["phong"].mode][1]
+    assert phong["diffuse_lobe"] is dispatch.DIFFUSE[lobes.LOBES["lambert"].mode][1]
+    assert ggx["specular_lobe"] is dispatch.SPECULAR[lobes.LOBES["ggx"].mode][1]
+    assert ggx["diffuse_lobe"] is not phong["diffuse_lobe"]  # the rough-coated diffuse
+    # each family's kernel has a cache file of its own, named after its lobes
+    assert "phong_lambert" in lobes._KERNELS.family(1)._values.py_func.__qualname__
+
+
+def test_an_unregistered_mode_is_refused():
+    with pytest.raises(ValueError, match="mode"):
+        lobes._KERNELS.family(7)
+
+
+def test_the_elementwise_loops_have_one_signature_per_dtype():
+    # Component views are strided, broadcast scalars read-only: every mixture of layouts and
+    # flags was a signature of its own (four of _specular_loop in one checkout's cache).
+    normals = _normals()
+    strided = np.repeat(normals, 2, axis=0)[::2]
+    light = [0.0, 0.6, 0.8]
+    a = model.specular_factor(light, normals, [0.0, 0.0, 1.0], 30.0)
+    b = model.specular_factor(
+        np.broadcast_to(light, normals.shape), strided, normals * 0 + [0, 0, 1], np.full(64, 30.0)
+    )
+    np.testing.assert_array_equal(a, b)
+    model.specular_factor(
+        np.float32(light), normals.astype(np.float32), np.float32([0, 0, 1]), 30.0
+    )
+    dtypes = [signature[0].dtype for signature in model._specular_loop.signatures]
+    assert len(dtypes) == len(set(dtypes)) <= 2, model._specular_loop.signatures

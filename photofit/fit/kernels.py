@@ -4,6 +4,11 @@ Each visits the pixels once and keeps only small sums, instead of building (P, k
 matrices: for the Lambert estimator the Gram matrices of ``[N, 1, I]`` and ``[N.L, 1, I]`` and
 the selection of lit, non-outlier pixels; for the refinement the Gram matrix of the model's
 basis and its derivatives with the pixel values (:func:`shading_gram`).
+
+The public functions are Python wrappers: they pass every array the kernel reads as a read-only
+view (:func:`photofit.jit.readonly`: one numba signature per kernel), and the kernels
+that evaluate lobes are templates compiled per lobe family on its first use
+(:class:`photofit.lobes.dispatch.FamilyKernels`).
 """
 
 from __future__ import annotations
@@ -11,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..lobes.dispatch import diffuse_lobe, specular_lobe
+from ..jit import readonly
+from ..lobes.dispatch import FamilyKernels, diffuse_lobe, specular_lobe
 
 #: Modes of :func:`shading_gram`: the packed fitter modes of the lobe registry
 #: (:func:`photofit.lobes.family_mode`; GGX and Beckmann with the coated diffuse are
@@ -32,10 +38,17 @@ __all__ = [
     "BLINN",
 ]
 
+#: The kernels that evaluate lobes, per packed mode (``_LOBE_KERNELS.family(mode)``).
+_LOBE_KERNELS = FamilyKernels()
 
-@njit(cache=True)
+
 def normal_gram(normals, values, used):
     """Gram matrix (7, 7) of the rows [nx, ny, nz, 1, I_r, I_g, I_b] of the used pixels."""
+    return _normal_gram(readonly(normals), readonly(values), readonly(used))
+
+
+@njit(cache=True)
+def _normal_gram(normals, values, used):
     gram = np.zeros((7, 7))
     row = np.empty(7)
     for p in range(normals.shape[0]):
@@ -52,9 +65,13 @@ def normal_gram(normals, values, used):
     return gram
 
 
-@njit(cache=True)
 def cosine_gram(normals, values, used, light):
     """Gram matrix (5, 5) of the rows [N.L, 1, I_r, I_g, I_b] of the used pixels."""
+    return _cosine_gram(readonly(normals), readonly(values), readonly(used), readonly(light))
+
+
+@njit(cache=True)
+def _cosine_gram(normals, values, used, light):
     gram = np.zeros((5, 5))
     row = np.empty(5)
     for p in range(normals.shape[0]):
@@ -72,9 +89,15 @@ def cosine_gram(normals, values, used, light):
     return gram
 
 
-@njit(cache=True)
 def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit_threshold, out):
-    """out[p] = valid, lit (N.L > lit_threshold) and |I - (rho N.L + alpha)| <= tolerance."""
+    """out[p] = valid, lit (N.L > lit_threshold) and |I - (rho N.L + alpha)| <= tolerance;
+    returns the count."""
+    arrays = (normals, values, valid, light, rho, alpha, tolerance)
+    return _select_lit_inliers(*map(readonly, arrays), float(lit_threshold), out)
+
+
+@njit(cache=True)
+def _select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit_threshold, out):
     count = 0
     for p in range(normals.shape[0]):
         keep = valid[p]
@@ -91,19 +114,20 @@ def select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, lit
     return count
 
 
-@njit(cache=True, inline="always")
+@_LOBE_KERNELS.template(inline="always")
 def lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode):
     """The specular lobe of ``mode`` and its derivatives ``(s, ds1, ds2, ds/dlog slot)``.
 
     The formulas are the registry's (:mod:`photofit.lobes`, e.g. :mod:`photofit.lobes.phong`:
     d(R.V)/de_i = 2 tn_i (N.V) - vt_i, ds/de_i = n s / cos beta * dcos/de_i,
     ds/d(log n) = n s log(cos beta)); ``shininess`` is the fitter's shape slot (n, or 1/alpha
-    for a microfacet lobe). The fitter and the joint set fit both use it.
+    for a microfacet lobe). A template (see the module); the kernels of the fitter and of the
+    joint set fit call it.
     """
     return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode)
 
 
-@njit(cache=True, inline="always")
+@_LOBE_KERNELS.template(inline="always")
 def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
     """Fill ``row`` with pixel p's [B, I] (the columns are listed in :func:`shading_gram`)."""
     lx, ly, lz = light[0], light[1], light[2]
@@ -133,7 +157,6 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
 GRAM_BLOCK = 256
 
 
-@njit(cache=True)
 def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights):
     r"""Weighted Gram matrix of [B, I] for the refinement (see :mod:`photofit.fit.refine`).
 
@@ -143,8 +166,15 @@ def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights)
     channels of I. d and s are the
     model's own scalar functions; their derivatives follow the refinement's docstring.
     The sum :math:`\sum_p w_p r_p r_p^T` is taken :data:`GRAM_BLOCK` rows at a time, each
-    block's as one matrix product :math:`(W R)^T R`.
+    block's as one matrix product :math:`(W R)^T R`. ``weights`` empty: all 1.
     """
+    arrays = map(readonly, (values, normals, view, light, t1, t2))
+    kernel = _LOBE_KERNELS.family(mode)._shading_gram
+    return kernel(*arrays, float(shininess), int(mode), readonly(weights))
+
+
+@_LOBE_KERNELS.template(cache=True)
+def _shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights):
     size = (4 if mode == LAMBERT else 9) + 3
     gram = np.zeros((size, size))
     rows = np.zeros((GRAM_BLOCK, size))
@@ -165,7 +195,6 @@ def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights)
     return 0.5 * (gram + gram.T)  # (w r_i) r_j and (w r_j) r_i round differently
 
 
-@njit(cache=True)
 def cluster_scores(
     values,
     normals,
@@ -188,6 +217,35 @@ def cluster_scores(
     ``coefficients`` (k_lin, 3) are the linear coefficients of the columns ``linear`` of B;
     channel c's Jacobian row is ``B @ mix[c]`` and lands on the parameters ``index[c]``.
     """
+    kernel = _LOBE_KERNELS.family(mode)._cluster_scores
+    return kernel(
+        *map(readonly, (values, normals, view, light, t1, t2)),
+        float(shininess),
+        int(mode),
+        *map(readonly, (coefficients, linear, mix, index, clusters)),
+        int(n_clusters),
+        int(n_parameters),
+    )
+
+
+@_LOBE_KERNELS.template(cache=True)
+def _cluster_scores(
+    values,
+    normals,
+    view,
+    light,
+    t1,
+    t2,
+    shininess,
+    mode,
+    coefficients,
+    linear,
+    mix,
+    index,
+    clusters,
+    n_clusters,
+    n_parameters,
+):
     size = (4 if mode == LAMBERT else 9) + 3
     k = size - 3
     scores = np.zeros((n_clusters, n_parameters))
@@ -208,9 +266,15 @@ def cluster_scores(
     return scores
 
 
-@njit(cache=True)
 def largest_residuals(values, normals, view, light, shininess, mode, coefficients, out):
     """out[p] = max over channels of |I_c - (rho_c d + alpha_c + sigma_c s)| at pixel p."""
+    kernel = _LOBE_KERNELS.family(mode)._largest_residuals
+    arrays = map(readonly, (values, normals, view, light))
+    kernel(*arrays, float(shininess), int(mode), readonly(coefficients), out)
+
+
+@_LOBE_KERNELS.template(cache=True)
+def _largest_residuals(values, normals, view, light, shininess, mode, coefficients, out):
     lx, ly, lz = light[0], light[1], light[2]
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
@@ -228,9 +292,15 @@ def largest_residuals(values, normals, view, light, shininess, mode, coefficient
         out[p] = largest
 
 
-@njit(cache=True)
 def basis_rows(values, normals, view, light, t1, t2, shininess, mode, out):
     """out[p] = pixel p's row [B, I] (columns as in :func:`shading_gram`), for the few pixels
     whose residuals are not plain squares (censored, clipped ones)."""
+    kernel = _LOBE_KERNELS.family(mode)._basis_rows
+    arrays = map(readonly, (values, normals, view, light, t1, t2))
+    kernel(*arrays, float(shininess), int(mode), out)
+
+
+@_LOBE_KERNELS.template(cache=True)
+def _basis_rows(values, normals, view, light, t1, t2, shininess, mode, out):
     for p in range(normals.shape[0]):
         _basis_row(out[p], values, normals, view, p, light, t1, t2, shininess, mode)

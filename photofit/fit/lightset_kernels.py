@@ -34,6 +34,10 @@ matrix :math:`\sum w J J^T`, the vector :math:`\sum w J r`, the Huber loss and
 :math:`\sum r^2`, with Huber weights :math:`w = \min(1, k s / |r|)` when a scale ``s`` > 0
 is given. Images run in parallel (``prange``); each writes only its own sums, so the result
 is the same for any thread count.
+
+:func:`joint_sums` is a Python wrapper: the kernel is a template compiled per lobe family on
+its first use (:class:`photofit.lobes.dispatch.FamilyKernels`), and every array it reads is
+passed read-only (one numba signature).
 """
 
 from __future__ import annotations
@@ -41,7 +45,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..lobes.dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
+from ..jit import readonly
+from ..lobes.dispatch import DIFFUSE_STRIDE, FamilyKernels, diffuse_lobe, specular_lobe
 from ..model import diffuse_scalar
 from .kernels import BLINN, LAMBERT, PHONG
 
@@ -60,6 +65,9 @@ PARAMETERS = 19
 #: truncation error is about (h / w)^2 / 6 of the gradient for a lobe of angular width w
 #: (1e-8 at GGX's alpha 0.05), its rounding error about 1e-16 / h of the value.
 NORMAL_STEP = 1e-6
+
+#: The kernels that evaluate lobes, per packed mode (``_LOBE_KERNELS.family(mode)``).
+_LOBE_KERNELS = FamilyKernels()
 
 
 @njit(cache=True, inline="always")
@@ -90,18 +98,16 @@ def lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, s, shininess, mode)
     return factor * gx, factor * gy, factor * gz
 
 
-# Not inlined (nor numeric_normal_gradient): each call site of an inlined lobe value copies
-# every registered lobe's code (the dispatch branches on a run-time mode), and the gradient
-# takes four of them, which made joint_sums' first compile take minutes; called, the lobes
-# compile once.
-@njit(cache=True)
+# Not inlined (nor numeric_normal_gradient): the gradient takes four lobe values, and joint_sums
+# two gradients; called, each lobe compiles once per kernel.
+@_LOBE_KERNELS.template(cache=True)
 def _lobe_value(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
     if specular:
         return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
     return diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
 
 
-@njit(cache=True)
+@_LOBE_KERNELS.template(cache=True)
 def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
     r"""The tangent part of a registry lobe's gradient in the normal, from its own values.
 
@@ -156,7 +162,6 @@ def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, spec
     return gx, gy, gz
 
 
-@njit(cache=True, parallel=True)
 def joint_sums(
     values,
     used,
@@ -207,6 +212,41 @@ def joint_sums(
     -------
     hessian : (K, 19, 19), gradient : (K, 19), loss : (K,) (Huber's), rss : (K,), count : (K,)
     """
+    arrays = (values, used, normals, view, lights, t1, t2, intensities, rho, sigma)
+    return _LOBE_KERNELS.family(mode)._joint_sums(
+        *map(readonly, arrays),
+        float(log_n),
+        readonly(alpha),
+        float(gamma),
+        bool(encoded),
+        int(mode),
+        float(huber_scale),
+        readonly(normal_jacobian),
+        bool(refine_sphere),
+    )
+
+
+@_LOBE_KERNELS.template(cache=True, parallel=True)
+def _joint_sums(
+    values,
+    used,
+    normals,
+    view,
+    lights,
+    t1,
+    t2,
+    intensities,
+    rho,
+    sigma,
+    log_n,
+    alpha,
+    gamma,
+    encoded,
+    mode,
+    huber_scale,
+    normal_jacobian,
+    refine_sphere,
+):
     count_k, count_p = values.shape[0], values.shape[1]
     hessian = np.zeros((count_k, PARAMETERS, PARAMETERS))
     gradient = np.zeros((count_k, PARAMETERS))

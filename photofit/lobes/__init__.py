@@ -17,19 +17,22 @@ function here takes the named parameter (n, alpha, sigma); the fitter's shape sl
 :meth:`~photofit.lobes.registry.Parameter.to_slot`.
 
 How to add a lobe: one file here with ``value_and_derivatives`` (numba, the formula in its
-docstring) and ``LOBE``; a branch in :mod:`~photofit.lobes.dispatch`; an entry in
-:data:`LOBES` (and :data:`FAMILIES` to fit it); tests/test_lobes.py then checks its gradient
-against finite differences and its energy.
+docstring) and ``LOBE``; its entry in :mod:`~photofit.lobes.dispatch` (a specular lobe's module
+in the tuple of :data:`~photofit.lobes.dispatch.SPECULAR`, a diffuse lobe's adapter in
+:data:`~photofit.lobes.dispatch.DIFFUSE`); an entry in :data:`LOBES` (and :data:`FAMILIES` to
+fit it); tests/test_lobes.py then checks its gradient against finite differences and its
+energy. The kernels are compiled per lobe pair on first use, so a new lobe costs nothing to
+the fits that do not use it.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ..errors import check_choice
+from ..jit import readonly
 from . import beckmann, blinn, coated, ggx, gltf, lambert, oren_nayar, phong, rough_coated
-from .dispatch import DIFFUSE_STRIDE, diffuse_lobe, specular_lobe
+from .dispatch import DIFFUSE_STRIDE, FamilyKernels, diffuse_lobe, specular_lobe
 from .registry import Lobe, Parameter, ParameterLayout
 
 __all__ = [
@@ -97,7 +100,11 @@ def from_slot(family, slot):
     return float(family_shape(family).from_slot(slot))
 
 
-@njit(cache=True)
+#: The kernels that evaluate lobes, per packed mode (:class:`.dispatch.FamilyKernels`).
+_KERNELS = FamilyKernels()
+
+
+@_KERNELS.template(cache=True)
 def _evaluate(light, normals, view, t1, t2, slot, sigma_slot, mode, out):
     lx, ly, lz = light[0], light[1], light[2]
     for p in range(normals.shape[0]):
@@ -174,12 +181,12 @@ def evaluate(
     sigma_slot = float(LOBES["oren-nayar"].shape.to_slot(sigma)) if sigma > 0 else np.inf
     t1, t2 = _tangents(light) if tangents is None else tangents
     out = np.empty((len(normals), 8))
-    _evaluate(
-        light,
-        normals,
-        view,
-        np.asarray(t1, float),
-        np.asarray(t2, float),
+    _KERNELS.family(mode)._evaluate(
+        readonly(light),
+        readonly(normals),
+        readonly(view),
+        readonly(np.asarray(t1, float)),
+        readonly(np.asarray(t2, float)),
         slot,
         sigma_slot,
         mode,
@@ -188,7 +195,7 @@ def evaluate(
     return out
 
 
-@njit(cache=True)
+@_KERNELS.template(cache=True)
 def _values(light, normals, view, slot, mode, d_out, s_out):
     """d and s alone (no derivatives: the inlined lobes' derivative arithmetic is dropped)."""
     lx, ly, lz = light[0], light[1], light[2]
@@ -207,7 +214,8 @@ def _family_values(mode, light, normals, view, slot):
     normals = np.ascontiguousarray(np.atleast_2d(normals), np.float64)
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
     d, s = np.empty(len(normals)), np.empty(len(normals))
-    _values(np.asarray(light, np.float64), normals, view, float(slot), mode, d, s)
+    arrays = map(readonly, (np.asarray(light, np.float64), normals, view))
+    _KERNELS.family(mode)._values(*arrays, float(slot), int(mode), d, s)
     return d, s
 
 

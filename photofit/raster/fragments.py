@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import check_choice
+from ..jit import readonly
 from .scanline import CULL_MODES, interpolate_kernel, rasterize_kernel
 
 __all__ = ["FrameBuffers", "Fragments", "ScreenMesh", "project_mesh", "rasterize", "interpolate"]
@@ -169,12 +170,12 @@ def rasterize(screen_mesh, camera, cull="back", buffers=None):
         raise ValueError("buffers: size differs from the camera's image size")
     buffers.clear()
     min_depth = camera.znear if camera.is_perspective else -np.inf
-    rasterize_kernel(
-        screen_mesh.u,
-        screen_mesh.v,
-        screen_mesh.depth,
-        screen_mesh.weight,
-        screen_mesh.faces,
+    rasterize_kernel(  # the inputs read-only (one numba signature: photofit.jit)
+        readonly(screen_mesh.u),
+        readonly(screen_mesh.v),
+        readonly(screen_mesh.depth),
+        readonly(screen_mesh.weight),
+        readonly(screen_mesh.faces),
         CULL_MODES[cull],
         float(min_depth),
         buffers.face_index,
@@ -211,12 +212,12 @@ def interpolate(fragments, faces, vertex_values, pixels=None):
     values = np.ascontiguousarray(vertex_values)
     out = np.empty((len(pixels), values.shape[1]), values.dtype)
     height, width = fragments.face_index.shape
-    interpolate_kernel(
-        pixels,
-        fragments.face_index.reshape(-1),
-        fragments.barycentric.reshape(height * width, 3),
-        faces,
-        values,
+    interpolate_kernel(  # the inputs read-only (one numba signature: photofit.jit)
+        readonly(pixels),
+        readonly(fragments.face_index.reshape(-1)),
+        readonly(fragments.barycentric.reshape(height * width, 3)),
+        readonly(faces),
+        readonly(values),
         out,
     )
     return out
