@@ -8,6 +8,7 @@ the CLI sits on top. The source check below covers the stereo maths too (tests/t
 import ast
 import subprocess
 import sys
+import tomllib
 import warnings
 from pathlib import Path
 
@@ -140,3 +141,17 @@ def test_no_module_is_over_450_lines_without_saying_why():
         if "450 lines" not in docstring:
             too_long.append(f"{path.relative_to(ROOT)} ({source.count(chr(10))} lines)")
     assert not too_long, "over 450 lines with no reason in the docstring: " + ", ".join(too_long)
+
+
+def test_every_package_is_in_the_distribution():
+    """A package missing from pyproject's list installs (non-editable, a wheel) without its
+    modules: photofit.lobes was missing, so ``pip install .`` shipped no lobe registry."""
+    listed = set(
+        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
+    found = {
+        ".".join(path.parent.relative_to(ROOT).parts) for path in PACKAGE.rglob("__init__.py")
+    } | {"photofit_cli"}
+    assert found == listed, (
+        f"not listed: {sorted(found - listed)}; listed, absent: {sorted(listed - found)}"
+    )
