@@ -66,8 +66,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .bounds import _bounded_inverse, _embed_held, censored_normal_equations, censored_scores
-from .kernels import cluster_scores
+from .bounds import _bounded_inverse, _embed_held, _residuals, censored_scores
+from .kernels import basis_rows, cluster_scores
 from .normal_equations import channel_maps, kernel_mode, normal_equations, tangent_basis
 
 __all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance", "lack_of_fit_covariance"]
@@ -174,9 +174,22 @@ def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
 
 
 def _sum_by(scores, ids):
-    order = np.argsort(ids, kind="stable")
-    _, starts = np.unique(ids[order], return_index=True)
-    return np.add.reduceat(scores[order], starts, axis=0)
+    """The rows of ``scores`` (N, m) summed by ``ids`` (N,): (K, m), K the distinct ids in
+    sorted order."""
+    return _segment_sums(scores.T, ids).T
+
+
+def _segment_sums(rows, ids):
+    """The columns of ``rows`` (m, N) summed by ``ids``: (m, K), each sum in the order of the
+    columns (a ``np.bincount`` per row: far cheaper than ``np.add.reduceat`` of sorted rows)."""
+    ids = np.asarray(ids)
+    if ids.dtype.kind in "iu" and len(ids) and 0 <= ids.min() and ids.max() < 4 * len(ids):
+        present = np.bincount(ids) > 0  # the sorted distinct ids without a sort
+        inverse = (np.cumsum(present) - 1)[ids]
+    else:
+        inverse = np.unique(ids, return_inverse=True)[1]
+    count = int(inverse.max()) + 1 if len(inverse) else 0
+    return np.array([np.bincount(inverse, row, count) for row in rows]).reshape(len(rows), count)
 
 
 def cluster_robust_covariance(
@@ -217,7 +230,7 @@ def cluster_robust_covariance(
 
     noise = sandwich(scores)
     levels = [clusters] if isinstance(clusters, np.ndarray) else list(clusters)
-    jacobians = _pixel_jacobians(values, normals, view, fit, lobe, censored, scores[: len(values)])
+    entries, distinct = _pixel_jacobians(values, normals, view, fit, lobe, censored)
 
     finer = None  # the last level's (ids, information): a coarser level nesting it sums them
 
@@ -226,8 +239,9 @@ def cluster_robust_covariance(
         ids = np.asarray(ids)
         information = _nested_information(finer, ids)
         if information is None:
-            information = _cluster_information(jacobians, ids)
+            information = _cluster_information(entries, ids)
         finer = (ids, information)
+        information = _unpacked(information, distinct, len(jtj))
         return _leverage_adjusted(_sum_by(scores, ids), information, jtj, state)
 
     variance = np.diag(noise).copy()
@@ -239,13 +253,16 @@ def cluster_robust_covariance(
     return noise, sandwich(_sum_by(scores, np.asarray(groups)))
 
 
-def _pixel_jacobians(values, normals, view, fit, lobe, censored, scores):
-    """Each fitted pixel's information :math:`J_i^T J_i` (P, p * p), and what the censored
-    pixels' need (:func:`_cluster_information`).
+def _pixel_jacobians(values, normals, view, fit, lobe, censored):
+    r"""Each pixel's information :math:`J_i^T J_i`, its distinct entries as rows (m, P + Q), and
+    where they go in a p x p matrix (:func:`_unpacked`).
 
-    The score :math:`J_i^T r_i` is linear in the pixel's values (the Jacobian is evaluated at
-    the fit), so adding 1 to channel c of every value adds the Jacobian row :math:`J_{ic}^T`
-    to each pixel's score ``scores`` (P, p): three more passes of the score kernel.
+    Channel c's Jacobian row is :math:`J_{ic} = B_i M_c` on the parameters ``index[c]``
+    (:func:`photofit.fit.normal_equations.channel_maps`; B from one pass of the basis kernel),
+    so :math:`J_i^T J_i = \sum_c J_{ic}^T J_{ic}` holds only the products :math:`J_{icq}
+    J_{icr}` of each channel's q columns, summed over the channels where they share parameters
+    (the light's, n's). A censored pixel's are its Tobit information
+    (:func:`photofit.fit.bounds.censored_normal_equations`): its Hessian weight times them.
     """
     values = np.ascontiguousarray(values, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -258,40 +275,50 @@ def _pixel_jacobians(values, normals, view, fit, lobe, censored, scores):
     t1, t2 = tangent_basis(fit.light_direction)
     n = 1.0 if not slot else float(fit.shininess)
     mode = kernel_mode(fit.shininess, lobe)
-    count, p = scores.shape
-    rows = []
-    for c in range(3):
-        shifted = values.copy()
-        shifted[:, c] += 1.0
-        arguments = (fit.light_direction, t1, t2, n, mode, coefficients, linear, mix, index)
-        pixels = np.arange(count)
-        rows.append(cluster_scores(shifted, normals, view, *arguments, pixels, count, p) - scores)
-    jacobian = np.stack(rows, axis=1)
-    outer = (jacobian.transpose(0, 2, 1) @ jacobian).reshape(count, -1)
-    if censored is None or not len(censored):
-        return outer, None
-    terms = (fit.light_direction, t1, t2, n, mode, coefficients, linear, mix, index)
-    return outer, (censored, terms)
+    k, q = mix.shape[1], mix.shape[2]
+    rows = np.empty((len(values), k + 3))
+    basis_rows(values, normals, view, fit.light_direction, t1, t2, n, mode, rows)
+    basis = np.ascontiguousarray(rows[:, :k].T)
+    count = len(values) + (0 if censored is None else len(censored))
+    jacobian = np.zeros((3, q, count))  # channel c's q Jacobian rows, B @ M_c, as the kernel
+    for c, i, j in zip(*np.nonzero(mix), strict=True):  # sums it (M_c is mostly 0 and 1)
+        jacobian[c, j, : len(values)] += mix[c, i, j] * basis[i]
+    weights = None
+    if count > len(values):
+        terms = (fit.light_direction, t1, t2, n, mode, coefficients, linear, mix)
+        weights = np.ones((3, count))
+        for c, (jac, _, _, weight) in enumerate(_residuals(censored, *terms)):
+            jacobian[c, :, len(values) :] = jac.T
+            weights[c, len(values) :] = weight  # Tobit: w_ic J_ic^T J_ic, w = 1 elsewhere
+    first, second = np.triu_indices(q)
+    p = int(index.max()) + 1
+    keys = index[:, first] * p + index[:, second]  # upper triangle: index rises
+    distinct = np.unique(keys)
+    entries = np.zeros((len(distinct), count))
+    term = np.empty(count)
+    for c in range(3):  # a shared parameter pair (the light's, n's) summed in channel order
+        scaled = jacobian[c] if weights is None else jacobian[c] * weights[c]
+        for a, b, key in zip(first, second, keys[c], strict=True):
+            np.multiply(scaled[a], jacobian[c, b], out=term)
+            entries[np.searchsorted(distinct, key)] += term
+    return entries, distinct
 
 
-def _cluster_information(jacobians, ids):
-    r""":math:`A_b = \sum_{i \in b} J_i^T J_i` (K, p, p) of the clusters ``ids`` (in the order
-    of :func:`_sum_by`), the censored pixels' Tobit terms included
-    (:func:`photofit.fit.bounds.censored_normal_equations`)."""
-    outer, tails = jacobians
-    count, p = len(outer), int(round(np.sqrt(outer.shape[1])))
-    clusters, index = np.unique(ids, return_inverse=True)
-    information = np.zeros((len(clusters), p * p))
-    order = np.argsort(index[:count], kind="stable")
-    present, starts = np.unique(index[:count][order], return_index=True)
-    information[present] = np.add.reduceat(outer[order], starts, axis=0)
-    information = information.reshape(len(clusters), p, p)
-    if tails is not None:
-        censored, terms = tails
-        for k in np.unique(index[count:]):
-            rows = censored.subset(np.flatnonzero(index[count:] == k))
-            information[k] += censored_normal_equations(rows, *terms, p)[1]
-    return information
+def _unpacked(entries, distinct, p):
+    """(K, p, p) symmetric matrices from sums of :func:`_pixel_jacobians`' distinct entries
+    (m, K) at the upper-triangle places ``distinct`` (row * p + column)."""
+    where = np.full((p, p), len(distinct))  # the 0 appended below
+    rows, columns = np.divmod(distinct, p)
+    where[rows, columns] = where[columns, rows] = np.arange(len(distinct))
+    padded = np.concatenate([entries, np.zeros((1, entries.shape[1]))])
+    return np.ascontiguousarray(padded[where.ravel()].T).reshape(-1, p, p)
+
+
+def _cluster_information(entries, ids):
+    r""":math:`A_b = \sum_{i \in b} J_i^T J_i` of the clusters ``ids`` (in the order of
+    :func:`_sum_by`), as :func:`_pixel_jacobians`' distinct entries (m, K), the censored
+    pixels' Tobit terms included."""
+    return _segment_sums(entries, ids)
 
 
 def _nested_information(finer, ids):
@@ -303,10 +330,7 @@ def _nested_information(finer, ids):
     _, first, inverse = np.unique(fine_ids, return_index=True, return_inverse=True)
     if not np.array_equal(ids[first][inverse], ids):
         return None
-    coarse = np.unique(ids, return_inverse=True)[1][first]
-    order = np.argsort(coarse, kind="stable")
-    _, starts = np.unique(coarse[order], return_index=True)
-    return np.add.reduceat(fine[order], starts, axis=0)
+    return _segment_sums(fine, np.unique(ids, return_inverse=True)[1][first])
 
 
 #: The leverage adjustment's largest factor on a cluster's score, :math:`(1 - \lambda)^{-1/2}`
@@ -330,12 +354,19 @@ def _leverage_adjusted(block_scores, information, jtj, state):
         return out
     inverse_root = (vectors / np.sqrt(eigen)) @ vectors.T
     root = (vectors * np.sqrt(eigen)) @ vectors.T
-    own = inverse_root @ information[:, free][:, :, free] @ inverse_root
+    # Lambda_b w = A^(-1/2) (A_b (A^(-1/2) w)) and tr Lambda_b = tr(A_b A^-1), with A^(-1/2)
+    # embedded in the p x p (0 on the held parameters, so A_b needs no selection), Lambda_b
+    # itself only for the clusters that need its eigenvectors
+    embedded = np.zeros_like(jtj)
+    embedded[np.ix_(free, free)] = inverse_root
     whitened = block_scores[:, free] @ inverse_root
-    adjusted = whitened + 0.5 * np.einsum("kpq,kq->kp", own, whitened)
-    large = np.flatnonzero(np.trace(own, axis1=1, axis2=2) > LEVERAGE_EXACT)
+    drawn = np.einsum("kpq,kq->kp", information, block_scores @ (embedded @ embedded))
+    adjusted = whitened + 0.5 * (drawn @ embedded)[:, free]
+    trace = np.einsum("kpq,qp->k", information, embedded @ embedded)
+    large = np.flatnonzero(trace > LEVERAGE_EXACT)
     if len(large):
-        leverage, directions = np.linalg.eigh(own[large])
+        own = inverse_root @ information[large][:, free][:, :, free] @ inverse_root
+        leverage, directions = np.linalg.eigh(own)
         factor = 1.0 / np.sqrt(np.clip(1.0 - leverage, LEVERAGE_CAP**-2, None))
         along = np.einsum("kqp,kq->kp", directions, whitened[large]) * factor
         adjusted[large] = np.einsum("kpq,kq->kp", directions, along)
