@@ -1,6 +1,7 @@
 """Synthetic captures: cross-renderer agreement, the sensor model piece by piece, headless
 OpenGL, released renderers, seeds, and bad input."""
 
+import json
 import os
 import subprocess
 import sys
@@ -342,6 +343,24 @@ def test_existing_outputs_are_kept_without_force(tmp_path):
     assert target.exists() and sidecar.read_text() != "the user's notes"
 
 
+def _same_numbers(a, b, path=""):
+    """``a == b`` for parsed JSON, floats to 1e-12 relative: the truth blocks' derived numbers
+    (a chart's patch values) move in the last bit with the numpy/colour-science release (numpy
+    2.4.6, colour-science 0.4.7: real-style.json's patches by 1 ulp, every image byte the same)."""
+    if isinstance(a, float) or isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-15), path
+    elif isinstance(a, dict) and isinstance(b, dict):
+        assert a.keys() == b.keys(), path
+        for key in a:
+            _same_numbers(a[key], b[key], f"{path}.{key}")
+    elif isinstance(a, list) and isinstance(b, list):
+        assert len(a) == len(b), path
+        for index, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same_numbers(x, y, f"{path}[{index}]")
+    else:
+        assert a == b, path
+
+
 @pytest.mark.slow  # 6 s idle: every bundled sample rendered again
 def test_bundled_samples_regenerate_byte_for_byte(tmp_path):
     samples = Path(__file__).resolve().parents[1] / "samples"
@@ -355,4 +374,8 @@ def test_bundled_samples_regenerate_byte_for_byte(tmp_path):
     made = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
     assert len(made) > 30
     for name in made:
-        assert (samples / name).read_bytes() == (tmp_path / name).read_bytes(), name
+        ours, again = (samples / name).read_bytes(), (tmp_path / name).read_bytes()
+        if name.suffix == ".json":  # the images byte for byte, the sidecars' numbers to 1e-12
+            _same_numbers(json.loads(ours), json.loads(again), str(name))
+        else:
+            assert ours == again, name
