@@ -11,7 +11,8 @@ kept only if its highlight is measurable (:func:`_highlight_matters`), otherwise
 is. The coated-diffuse families (GGX and Beckmann with the rough-coated substrate) are taken on
 BIC alone: their diffuse fall-off differs from Lambert's with no highlight at all (Mitsuba's
 smooth plastic, whose delta highlight is never seen, is their alpha -> 0 limit: light 0.0004 to
-0.010 deg where the rule's Lambert was 1.4 to 1.6 deg off).
+0.010 deg where the rule's Lambert was 1.4 to 1.6 deg off), unless their specular lobe is a
+broad one at alpha's bound standing in for misfit (:func:`_coated_pick_rejected`).
 
 **Phong first.** Under ``"auto"`` the microfacet families (GGX, Beckmann, glTF) are fitted
 only when Phong's fit leaves a misfit for them to explain (:func:`families_not_fitted`): when
@@ -119,6 +120,22 @@ def _highlight_matters(phong, values, counts):
     return counts["core"] + counts["core_clipped"] + counts["core_left_out"] >= MIN_LOBE_PIXELS
 
 
+def _coated_pick_rejected(name, fit):
+    """Whether a coated-diffuse family's pick falls back to Lambert: its fit has a specular lobe
+    (some ks > 0) pinned at alpha's broad bound (1/alpha at 1), a lobe that stands in for diffuse
+    or misfit rather than a highlight. (A Lambertian Mitsuba capsule with shadowed terminator
+    pixels: GGX with ks 0.2 at alpha 1 won on BIC with its light 0.077 deg off, Lambert's
+    0.0115. Smooth plastic's coated diffuse, ks 0 or within noise, is kept.)
+    """
+    if name in HIGHLIGHT_RULE_FAMILIES or name not in FAMILIES or not FAMILIES[name][0]:
+        return False
+    specular = getattr(fit, "specular", None)
+    bound = getattr(fit, "bound", None)
+    if specular is None or bound is None or not np.any(np.asarray(specular) > 0):
+        return False
+    return bool(bound[ParameterLayout(LOBES["phong"]).shape] < 0)
+
+
 def select_model(candidates, model, values, normals, view, tails=None, left_out=None):
     """Choose among fitted candidates by BIC (and, under ``"auto*"``, a measurable highlight).
 
@@ -167,7 +184,7 @@ def select_model(candidates, model, values, normals, view, tails=None, left_out=
             model.startswith("auto")
             and chosen in HIGHLIGHT_RULE_FAMILIES
             and not _highlight_matters(candidates[chosen], values, counts)
-        ):
+        ) or (model.startswith("auto") and _coated_pick_rejected(chosen, candidates[chosen])):
             chosen, counts = "lambert", None  # a highlight too faint to matter: keep it simple
     return chosen, selection, counts
 
