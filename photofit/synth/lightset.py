@@ -65,7 +65,6 @@ def write_light_set(
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise PhotofitError(f"{folder}: exists and is not a folder")
     created = not os.path.isdir(folder)
-    os.makedirs(folder, exist_ok=True)
     if sensor.bit_depth not in (8, 16) or sensor.jpeg_quality is not None:
         sensor = replace(sensor, bit_depth=16, jpeg_quality=None)
     sensor.validate()
@@ -78,10 +77,12 @@ def write_light_set(
         "Normal_gt.png",
         "photofit.json",
     ]
-    for name in outputs:
-        check_output_path(os.path.join(folder, name), force)
     targets = {name: os.path.join(folder, name) for name in outputs}
     try:  # one transaction: every file of the set, or none (and no folder it created)
+        # made inside the try: a Ctrl-C or SIGTERM just after it removes it too
+        os.makedirs(folder, exist_ok=True)
+        for path in targets.values():
+            check_output_path(path, force)
         with output_transaction(list(targets.values()), force) as staged:
             at = {name: staged[path] for name, path in targets.items()}
             rng = np.random.default_rng(seed)
