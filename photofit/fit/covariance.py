@@ -107,16 +107,23 @@ def _held_variances(full_diagonal, scale):
     return np.where(finite, np.where(finite, full_diagonal, 0.0) * scale, UNDETERMINED)
 
 
-def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
-    """J^T J of the fit and each pixel's score J_i^T r_i: (p, p) and (P + Q, p), the censored
-    pixels' rows (:class:`photofit.fit.bounds.Censored`) after the others."""
+def _fit_arrays(values, normals, view, fit):
+    """The kernels' float64 C arrays of the pixels (``view`` broadcast to the normals' shape),
+    whether the fit has a shape slot, and its linear coefficients stacked (diffuse, ambient,
+    specular if any)."""
     values = np.ascontiguousarray(values, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
-    slot = fit.shininess is not None
     coefficients = np.vstack(
         [fit.diffuse, fit.ambient] + ([] if fit.specular is None else [fit.specular])
     )
+    return values, normals, view, fit.shininess is not None, coefficients
+
+
+def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
+    """J^T J of the fit and each pixel's score J_i^T r_i: (p, p) and (P + Q, p), the censored
+    pixels' rows (:class:`photofit.fit.bounds.Censored`) after the others."""
+    values, normals, view, slot, coefficients = _fit_arrays(values, normals, view, fit)
     _, jtj, _ = normal_equations(
         values,
         normals,
@@ -264,13 +271,7 @@ def _pixel_jacobians(values, normals, view, fit, lobe, censored):
     (the light's, n's). A censored pixel's are its Tobit information
     (:func:`photofit.fit.bounds.censored_normal_equations`): its Hessian weight times them.
     """
-    values = np.ascontiguousarray(values, np.float64)
-    normals = np.ascontiguousarray(normals, np.float64)
-    view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
-    slot = fit.shininess is not None
-    coefficients = np.vstack(
-        [fit.diffuse, fit.ambient] + ([] if fit.specular is None else [fit.specular])
-    )
+    values, normals, view, slot, coefficients = _fit_arrays(values, normals, view, fit)
     linear, mix, index = channel_maps(coefficients, slot)
     t1, t2 = tangent_basis(fit.light_direction)
     n = 1.0 if not slot else float(fit.shininess)
