@@ -10,6 +10,7 @@ staged outputs are removed; a closed pipe (``photofit ... | head``) ends it quie
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -101,17 +102,47 @@ def _error(message):
 
 
 def _terminate(signum, frame):
-    """SIGTERM as Ctrl-C: finally blocks run, staged outputs are removed. Not inside a
-    finalizer (a ``__del__`` of numba's llvmlite, say), where Python would swallow the
-    interrupt and print "Exception ignored": there, ask again in 10 ms (SIGALRM)."""
-    caller = frame
-    while caller is not None:
-        if caller.f_code.co_name == "__del__":
-            signal.signal(signal.SIGALRM, _terminate)
-            signal.setitimer(signal.ITIMER_REAL, 0.01)
-            return
-        caller = caller.f_back
+    """SIGTERM (and Ctrl-C) as KeyboardInterrupt: finally blocks run, staged outputs are
+    removed. See :func:`_unraisable`, which raises it again where Python swallows it."""
+    global _interrupted
+    _interrupted = True
     raise KeyboardInterrupt
+
+
+def _unraisable(unraisable):
+    """``sys.unraisablehook``: Python swallows an exception raised inside a finalizer
+    (``__del__``), a weakref callback (importlib's module locks) or a ctypes callback
+    (llvmlite's object cache) and prints "Exception ignored". An interrupt that landed there
+    is said nowhere and raised again 10 ms later (SIGALRM), in ordinary code; any other
+    unraisable exception goes to Python's own hook."""
+    if _interrupted and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        signal.signal(signal.SIGALRM, _terminate)
+        signal.setitimer(signal.ITIMER_REAL, 0.01)
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+_interrupted = False
+
+
+@contextlib.contextmanager
+def interrupts_end_the_command():
+    """SIGTERM, and Ctrl-C unless it is ignored (``nohup``), raise KeyboardInterrupt in
+    ordinary code, never only inside a finalizer or callback (:func:`_unraisable`); restored
+    on leaving, with no second interrupt pending."""
+    global _interrupted
+    _interrupted = False
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _terminate)}
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous[signal.SIGINT] = signal.signal(signal.SIGINT, _terminate)
+    previous_hook, sys.unraisablehook = sys.unraisablehook, _unraisable
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        for name, handler in previous.items():
+            signal.signal(name, handler)
+        sys.unraisablehook = previous_hook
 
 
 def _quiet_libraries():
@@ -154,7 +185,12 @@ def main(argv=None):
     _threads_sleep_when_idle()
 
     parser = build_parser()
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    with interrupts_end_the_command():
+        return _run(parser, argv)
+
+
+def _run(parser, argv):
+    """:func:`main`'s body: the command, and the error each failure ends in."""
     try:
         args = parser.parse_args(argv)  # inside: --help into a closed pipe ends quietly too
         _quiet_libraries()
@@ -183,8 +219,6 @@ def main(argv=None):
         sys.stdout.flush()
         print("photofit: interrupted", file=sys.stderr)
         return 130
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

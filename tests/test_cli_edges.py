@@ -92,20 +92,32 @@ def test_sigterm_leaves_all_outputs_or_none(tmp_path):
     out, err = process.communicate(timeout=300)
     left = sorted(p.name for p in tmp_path.iterdir())
     assert "Traceback" not in err and len(err.splitlines()) <= 1, err
-    if process.returncode == 0:  # finished before the signal
-        assert left == ["t.json", "t_report.html"]
+    if left == ["t.json", "t_report.html"]:  # finished before the signal, or it landed in
+        assert process.returncode in (0, -signal.SIGTERM)  # the interpreter's shutdown
     else:
         assert process.returncode in (130, -signal.SIGTERM), (process.returncode, err)
         assert left == [], left  # no staging folder, no half of the pair
 
 
+def _wait_for_staging(folder, process, seconds=240.0):
+    """Until a staging folder exists under ``folder`` (the command is writing), or it ended."""
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline and process.poll() is None:
+        if folder.is_dir() and any(folder.glob(".photofit-staging-*")):
+            return
+        time.sleep(0.02)
+
+
 def test_sigterm_during_a_light_set_leaves_no_half_set(tmp_path):
+    # 2,000 lights: rendering takes far longer than the wait below, so the signal lands while
+    # the set is being written (a fixed sleep once landed after a loaded CI run had finished
+    # the set, in interpreter shutdown, where SIGTERM's default action ends the process)
     process = subprocess.Popen(
         [
             PHOTOFIT,
             "synth",
             "--lights",
-            "300",
+            "2000",
             "--size",
             "48",
             "--subdivisions",
@@ -120,15 +132,13 @@ def test_sigterm_during_a_light_set_leaves_no_half_set(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(2.5)
+    _wait_for_staging(tmp_path / "set", process)
+    time.sleep(0.3)  # a few images into the set
     process.send_signal(signal.SIGTERM)
     out, err = process.communicate(timeout=300)
-    assert "Traceback" not in err and len(err.splitlines()) <= 1, err
-    if process.returncode == 0:
-        assert len(list((tmp_path / "set").iterdir())) == 306
-    else:
-        assert process.returncode in (130, -signal.SIGTERM)
-        assert list(tmp_path.iterdir()) == []  # not the folder, not a staging folder
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert process.returncode == 130 and err == "photofit: interrupted\n", (process.returncode, err)
+    assert list(tmp_path.iterdir()) == []  # not the folder, not a staging folder
 
 
 def test_readme_example_runs_from_any_folder(tmp_path):
@@ -211,28 +221,40 @@ def test_bench_fit_without_the_naive_baseline_does_not_announce_it():
     assert done.stdout.startswith("fitting (one core) ...")
 
 
-def test_sigterm_inside_a_finalizer_still_ends_the_command_quietly():
+@pytest.mark.parametrize(
+    "swallower",
+    [
+        "class D:\n    def __del__(self):\n        land()\nD()\n",
+        # importlib's module locks free themselves in a weakref callback
+        "import weakref\nclass O:\n    pass\no = O()\nr = weakref.ref(o, lambda _: land())\n"
+        "del o\n",
+        # llvmlite's object cache calls back into Python through ctypes
+        "import ctypes\ncb = ctypes.CFUNCTYPE(None)(land)\ncb()\n",
+    ],
+    ids=["finalizer", "weakref-callback", "ctypes-callback"],
+)
+def test_sigterm_inside_a_finalizer_or_callback_still_ends_the_command_quietly(swallower):
     # a SIGTERM that lands in a __del__ (numba's llvmlite frees its modules there while a cold
-    # cache compiles) was swallowed by Python with an "Exception ignored ... Traceback" on
-    # stderr, and the command went on; the fresh clone's CI hit it once in three runs
+    # cache compiles), a weakref callback or a ctypes callback was swallowed by Python with an
+    # "Exception ignored ... Traceback" on stderr, and the command went on; the fresh clone's
+    # CI hit it once in three runs, and a loaded loop of 150 interrupted light sets 3 times
     code = (
         "import os, signal, time\n"
         "from photofit_cli import main as m\n"
-        "signal.signal(signal.SIGTERM, m._terminate)\n"
-        "class D:\n"
-        "    def __del__(self):\n"
-        "        os.kill(os.getpid(), signal.SIGTERM)\n"
-        "        t = time.time()\n"
-        "        while time.time() - t < 0.2:\n"
-        "            pass\n"
-        "try:\n"
-        "    D()\n"
+        "def land():\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
         "    t = time.time()\n"
-        "    while time.time() - t < 5:\n"
+        "    while time.time() - t < 0.2:\n"
         "        pass\n"
-        "    print('not interrupted')\n"
-        "except KeyboardInterrupt:\n"
-        "    print('interrupted')\n"
+        "with m.interrupts_end_the_command():\n"
+        "    try:\n"
+        + "".join("        " + line + "\n" for line in swallower.splitlines())
+        + "        t = time.time()\n"
+        "        while time.time() - t < 5:\n"
+        "            pass\n"
+        "        print('not interrupted')\n"
+        "    except KeyboardInterrupt:\n"
+        "        print('interrupted')\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout == "interrupted\n" and done.stderr == "", (done.stdout, done.stderr)
