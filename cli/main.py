@@ -103,21 +103,44 @@ def _error(message):
 
 def _terminate(signum, frame):
     """SIGTERM (and Ctrl-C) as KeyboardInterrupt: finally blocks run, staged outputs are
-    removed. See :func:`_unraisable`, which raises it again where Python swallows it."""
+    removed. Python can lose it: an exception raised inside a finalizer (``__del__``), a
+    weakref callback (importlib's module locks) or a ctypes callback (llvmlite's object cache)
+    is swallowed with an "Exception ignored" line, and a compiled module's start-up (numpy's
+    random generators registering with ``abc``) clears it. So until the command has caught
+    it, a watchdog (SIGALRM every 50 ms, :func:`_raise_again`) raises it again."""
     global _interrupted
     _interrupted = True
+    signal.signal(signal.SIGALRM, _raise_again)
+    signal.setitimer(signal.ITIMER_REAL, 0.05, 0.05)
     raise KeyboardInterrupt
 
 
+def _raise_again(signum, frame):
+    """The watchdog of :func:`_terminate`: the interrupt again, unless it is on its way up
+    (a finally block, an ``except`` that cleans up and re-raises: Python's handled
+    exception, or one it led to, is a KeyboardInterrupt) or the command has caught it."""
+    if not _interrupted:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        return
+    handled = sys.exc_info()[1]
+    while handled is not None:
+        if isinstance(handled, KeyboardInterrupt):
+            return
+        handled = handled.__context__
+    raise KeyboardInterrupt
+
+
+def _interrupt_caught():
+    """The command has caught the interrupt: the watchdog stops."""
+    global _interrupted
+    _interrupted = False
+    signal.setitimer(signal.ITIMER_REAL, 0)
+
+
 def _unraisable(unraisable):
-    """``sys.unraisablehook``: Python swallows an exception raised inside a finalizer
-    (``__del__``), a weakref callback (importlib's module locks) or a ctypes callback
-    (llvmlite's object cache) and prints "Exception ignored". An interrupt that landed there
-    is said nowhere and raised again 10 ms later (SIGALRM), in ordinary code; any other
-    unraisable exception goes to Python's own hook."""
+    """``sys.unraisablehook``: an interrupt Python swallowed is said nowhere (the watchdog
+    raises it again in ordinary code); any other such exception goes to Python's own hook."""
     if _interrupted and issubclass(unraisable.exc_type, KeyboardInterrupt):
-        signal.signal(signal.SIGALRM, _terminate)
-        signal.setitimer(signal.ITIMER_REAL, 0.01)
         return
     sys.__unraisablehook__(unraisable)
 
@@ -132,14 +155,15 @@ def interrupts_end_the_command():
     on leaving, with no second interrupt pending."""
     global _interrupted
     _interrupted = False
-    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _terminate)}
+    previous = {signal.SIGALRM: signal.getsignal(signal.SIGALRM)}  # the watchdog's
+    previous[signal.SIGTERM] = signal.signal(signal.SIGTERM, _terminate)
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         previous[signal.SIGINT] = signal.signal(signal.SIGINT, _terminate)
     previous_hook, sys.unraisablehook = sys.unraisablehook, _unraisable
     try:
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
+        _interrupt_caught()
         for name, handler in previous.items():
             signal.signal(name, handler)
         sys.unraisablehook = previous_hook
@@ -216,6 +240,7 @@ def _run(parser, argv):
         _error(f"{where}{exc.strerror or exc}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
+        _interrupt_caught()
         sys.stdout.flush()
         print("photofit: interrupted", file=sys.stderr)
         return 130

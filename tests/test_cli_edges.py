@@ -230,14 +230,17 @@ def test_bench_fit_without_the_naive_baseline_does_not_announce_it():
         "del o\n",
         # llvmlite's object cache calls back into Python through ctypes
         "import ctypes\ncb = ctypes.CFUNCTYPE(None)(land)\ncb()\n",
+        # a compiled module's start-up (numpy.random registering with abc) clears it outright
+        "try:\n    land()\nexcept BaseException:\n    pass\n",
     ],
-    ids=["finalizer", "weakref-callback", "ctypes-callback"],
+    ids=["finalizer", "weakref-callback", "ctypes-callback", "cleared"],
 )
 def test_sigterm_inside_a_finalizer_or_callback_still_ends_the_command_quietly(swallower):
     # a SIGTERM that lands in a __del__ (numba's llvmlite frees its modules there while a cold
     # cache compiles), a weakref callback or a ctypes callback was swallowed by Python with an
     # "Exception ignored ... Traceback" on stderr, and the command went on; the fresh clone's
-    # CI hit it once in three runs, and a loaded loop of 150 interrupted light sets 3 times
+    # CI hit it once in three runs, and a loaded loop of 150 interrupted light sets 3 times;
+    # one more in 150 landed in numpy.random's start-up, which cleared it with no message
     code = (
         "import os, signal, time\n"
         "from photofit_cli import main as m\n"
