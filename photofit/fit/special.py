@@ -64,10 +64,13 @@ def gammaincinv(a: float, p: float) -> float:
     if not (a > 0 and 0 < p < 1):
         raise ValueError(f"gammaincinv: needs a > 0 and 0 < p < 1, got a={a}, p={p}")
     x = max(a, -math.log1p(-p))  # the exponential's quantile for a = 1
+    last = math.inf
     for _ in range(100):
         density = math.exp((a - 1.0) * math.log(x) - x - math.lgamma(a))
         step = (_lower_regularised(a, x) - p) / density
-        x = max(x - step, 0.5 * x)
+        if abs(step) >= last:  # rounding noise: Newton's steps shrink until they are that
+            break
+        x, last = max(x - step, 0.5 * x), abs(step)
         if abs(step) <= 1e-15 * x:
             break
     return x
