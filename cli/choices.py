@@ -45,6 +45,8 @@ SPECULAR_TINTS = ("white", "surface")
 #: one flag each (--alpha, --sigma). The lobe names themselves are checked when the command runs
 #: (a lobe added to the registry needs no edit here).
 LOBE_PARAMETERS = (("sigma", 0.0, 1.0), ("alpha", 0.001, 1.0))
+#: photofit.coating.IOR_RANGE: the coating's index of refraction (--ior).
+IOR_RANGE = (1.05, 3.0)
 #: photofit.synth.capture.RENDERERS.
 RENDERERS = ("pyrender-phong", "pyrender-pbr", "scanline")
 #: photofit.synth.sensor.SENSOR_TONE_CURVES.
@@ -69,6 +71,7 @@ LIBRARY = {
         "SHININESS_RANGE": "photofit.model",
         "SPECULAR_TINTS": "photofit.model",
         "LOBE_PARAMETERS": "photofit.material",
+        "IOR_RANGE": "photofit.coating",
         "RENDERERS": "photofit.synth.capture",
         "SENSOR_TONE_CURVES": "photofit.synth.sensor",
         "BSDF_TYPES": "photofit.synth.mitsuba_render",

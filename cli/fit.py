@@ -6,8 +6,14 @@ import os
 
 from photofit.errors import PhotofitError
 
-from .arguments import add_jobs_argument, add_output_arguments, intensity_rgb, non_negative_rgb
-from .choices import MODELS
+from .arguments import (
+    add_jobs_argument,
+    add_output_arguments,
+    intensity_rgb,
+    non_negative_rgb,
+    number,
+)
+from .choices import IOR_RANGE, MODELS
 
 
 def add_parser(commands):
@@ -80,6 +86,19 @@ def add_parser(commands):
         help="known ambient intensity I_a, for an absolute ka",
     )
     p.add_argument(
+        "--ior",
+        type=number(*IOR_RANGE),
+        metavar="N",
+        help="the coating's index of refraction, a given material constant "
+        f"({IOR_RANGE[0]:g}..{IOR_RANGE[1]:g}, default 1.49, Mitsuba's plastic; its int_ior): "
+        "the dielectric Fresnel and rough-coated diffuse of the ggx and beckmann "
+        "families; ks_physical scales as 1/F0 of it. Not fitted: on Mitsuba's rough "
+        "plastic the fit's BIC is lowest at the true index, but on a BSDF that is not the "
+        "family's (Mitsuba principled; a GGX plastic fitted as beckmann) it is lowest at "
+        "the ends of the range, a fitted index absorbing the misfit, so give the "
+        "material's (water 1.33, acrylic 1.49, polycarbonate 1.58)",
+    )
+    p.add_argument(
         "--no-robust", action="store_true", help="plain least squares (no Huber re-weighting)"
     )
     add_output_arguments(
@@ -99,7 +118,7 @@ def add_parser(commands):
         "NAME_fit.json NAME_report.html; see photofit report)",
     )
     reporting.add_argument("--no-report", action="store_true", help="do not write the report")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run_with_coating)
 
 
 #: A 95% cone wider than this says nothing of the direction (it is printed as such).
@@ -227,6 +246,14 @@ def _fit_on_normal_map(args, mask, profile):
         "normals": os.path.basename(args.normals),
     }
     return result, (normals, inside)
+
+
+def run_with_coating(args):
+    """:func:`run` with the Fresnel lobes at ``--ior`` (every fit and report it makes)."""
+    from photofit.coating import coating  # start-up cost: loaded when the command runs
+
+    with coating(args.ior, "--ior"):
+        return run(args)
 
 
 def run(args):

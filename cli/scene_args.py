@@ -14,7 +14,14 @@ from .arguments import (
     vector3,
     whole_number,
 )
-from .choices import LOBE_PARAMETERS, MESH_SUFFIXES, PROJECTIONS, SHININESS_RANGE, SPECULAR_TINTS
+from .choices import (
+    IOR_RANGE,
+    LOBE_PARAMETERS,
+    MESH_SUFFIXES,
+    PROJECTIONS,
+    SHININESS_RANGE,
+    SPECULAR_TINTS,
+)
 
 
 def add_scene_arguments(parser, default_subdivisions):
@@ -98,6 +105,14 @@ def add_scene_arguments(parser, default_subdivisions):
                 type=number(),  # the range: Material's check
                 help=f"the lobes' parameter {name}, {low:g}..{high:g} (for the lobes that have it)",
             )
+    material.add_argument(
+        "--ior",
+        type=number(*IOR_RANGE),
+        metavar="N",
+        help="the coating's index of refraction (Mitsuba's int_ior) of the ggx and beckmann "
+        "lobes' dielectric Fresnel and the coated and rough-coated diffuse, "
+        f"{IOR_RANGE[0]:g}..{IOR_RANGE[1]:g} (default 1.49)",
+    )
 
     light = parser.add_argument_group(
         "light (camera space; write negative values as --light-dir=-0.4,0.6,0.7)"
@@ -163,8 +178,8 @@ def material_from_args(args):
 
     overrides = {
         k: getattr(args, k)
-        for k in ("kd", "ka", "ks", "shininess", "surface_colour", "specular_tint")
-        if getattr(args, k) is not None
+        for k in ("kd", "ka", "ks", "shininess", "surface_colour", "specular_tint", "ior")
+        if getattr(args, k, None) is not None
     }
     for kind in ("diffuse", "specular"):
         name = getattr(args, f"{kind}_lobe")

@@ -39,6 +39,7 @@ NOTES_FLAGS = (
     "diffuse_lobe",
     "specular_lobe",
     "sigma",
+    "ior",
 )
 #: Flags the notes' material shares (a microfacet lobe's alpha): scene_args defines them.
 SHARED_FLAGS = ("alpha",)
@@ -116,7 +117,9 @@ def bsdf_from_args(args):
             flag = "--colour" if name == "surface_colour" else "--" + name.replace("_", "-")
             raise PhotofitError(
                 f"{flag}: not used by --renderer mitsuba (its material is "
-                "--bsdf with --reflectance, --alpha, ...)"
+                "--bsdf with --reflectance, --alpha, "
+                + ("--int-ior" if name == "ior" else "...")
+                + ")"
             )
     kind = args.bsdf or "diffuse"
     bsdf = {"type": kind}

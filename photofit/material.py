@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .coating import MITSUBA_IOR, check_ior
 from .errors import PhotofitError, check_choice
 
 __all__ = [
@@ -113,6 +114,10 @@ class Material:
         ``"phong"`` by default.
     lobe_parameters : dict
         The lobes' other parameters by their registry names (``{"alpha": 0.1}``).
+    ior : float
+        The coating's index of refraction (Mitsuba's ``int_ior``, against air 1.000277): the
+        dielectric Fresnel of the GGX and Beckmann lobes and the coated and rough-coated
+        diffuse's transmittance (:mod:`photofit.coating`); default 1.49. The other lobes ignore it.
     """
 
     kd: float = 0.8
@@ -124,6 +129,7 @@ class Material:
     diffuse_lobe: str = "lambert"
     specular_lobe: str = "phong"
     lobe_parameters: dict = field(default_factory=dict)
+    ior: float = MITSUBA_IOR
 
     def __post_init__(self):
         object.__setattr__(self, "surface_colour", np.asarray(self.surface_colour, dtype=float))
@@ -180,6 +186,7 @@ class Material:
                 "specular_tint: must be white, surface or 3 finite numbers >= 0,"
                 f" got {self.specular_tint}"
             )
+        check_ior("ior", self.ior)
         self._validate_lobes()
         return self
 
@@ -253,6 +260,8 @@ class Material:
             out["diffuse_lobe"] = self.diffuse_lobe
             out["specular_lobe"] = self.specular_lobe
             out["lobe_parameters"] = {k: float(v) for k, v in self.lobe_parameters.items()}
+        if self.ior != MITSUBA_IOR:  # written only when given (the default keeps old files)
+            out["ior"] = float(self.ior)
         return out
 
 
@@ -292,6 +301,7 @@ def lobe_factors(material, light_dir, normal, view_dir):
         diffuse.name,
         _lobe_argument(material, specular),
         _lobe_argument(material, diffuse),
+        ior=material.ior,
     )
     return out[:, 0].reshape(shape), out[:, 3].reshape(shape)
 
@@ -315,6 +325,9 @@ def lobes_from_fit(data):
     elif lobes.LOBES[diffuse].parameters and "shininess" in data:  # Oren-Nayar's sigma
         shape = lobes.LOBES[diffuse].shape
         fields["lobe_parameters"] = {shape.name: float(shape.from_slot(data["shininess"]["value"]))}
+    ior = data.get("roughness", {}).get("ior")
+    if ior is not None and ior != MITSUBA_IOR:  # the coating's index the fit was given
+        fields["ior"] = float(ior)
     return fields
 
 

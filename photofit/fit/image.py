@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..clip import ClipPolicy
+from ..coating import coating
 from ..errors import PhotofitError
 from ..model import Light
 from .gain import gain_basis
@@ -40,6 +41,7 @@ def fit(
     tone_curve_known=True,
     clip=None,
     vignetting=True,
+    ior=None,
 ):
     """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
 
@@ -74,7 +76,56 @@ def fit(
         Profile a radial gain about the image centre (vignetting not undone) and keep it where
         it is significant and explains the residuals (:mod:`photofit.fit.gain`); False for an
         image whose vignetting is known to be undone.
+    ior : float, optional
+        The coating's index of refraction (a given material constant, not fitted: one light
+        hardly fixes it, :mod:`photofit.coating`), in [1.05, 3]: the dielectric Fresnel of the GGX
+        and Beckmann families and their rough-coated diffuse's transmittance. Default: the
+        current coating's (:func:`photofit.coating.coating`; 1.49, Mitsuba's plastic, unless set).
     """
+    with coating(ior) as index:
+        result = _fit(
+            image,
+            camera,
+            geometry,
+            mask,
+            model,
+            tone_curve,
+            gamma,
+            saturation,
+            light_colour,
+            ambient_colour,
+            robust,
+            clipped,
+            clip_margin_px,
+            censor,
+            tone_curve_known,
+            clip,
+            vignetting,
+        )
+    if result:
+        result.data["assumed"]["ior"] = index
+    return result
+
+
+def _fit(
+    image,
+    camera,
+    geometry,
+    mask,
+    model,
+    tone_curve,
+    gamma,
+    saturation,
+    light_colour,
+    ambient_colour,
+    robust,
+    clipped,
+    clip_margin_px,
+    censor,
+    tone_curve_known,
+    clip,
+    vignetting,
+):
     # start-up cost: photofit.calibrate's package imports scipy, photofit.geometry the
     # sphere detection; `import photofit.fit` stays light
     from ..calibrate.tone import decode

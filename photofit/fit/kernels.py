@@ -8,7 +8,8 @@ basis and its derivatives with the pixel values (:func:`shading_gram`).
 The public functions are Python wrappers: they pass every array the kernel reads as a read-only
 view (:func:`photofit.jit.readonly`: one numba signature per kernel), and the kernels
 that evaluate lobes are templates compiled per lobe family on its first use
-(:class:`photofit.lobes.dispatch.FamilyKernels`).
+(:class:`photofit.lobes.dispatch.FamilyKernels`), given the current coating's index and table
+at run time (``medium``, :func:`photofit.lobes.medium.coating_medium`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from numba import njit
 
 from ..jit import readonly
 from ..lobes.dispatch import FamilyKernels, diffuse_lobe, specular_lobe
+from ..lobes.medium import coating_medium
 
 #: Modes of :func:`shading_gram`: the packed fitter modes of the lobe registry
 #: (:func:`photofit.lobes.family_mode`; GGX and Beckmann with the coated diffuse are
@@ -115,7 +117,9 @@ def _select_lit_inliers(normals, values, valid, light, rho, alpha, tolerance, li
 
 
 @_LOBE_KERNELS.template(inline="always")
-def lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode):
+def lobe_with_derivatives(
+    lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode, medium
+):
     """The specular lobe of ``mode`` and its derivatives ``(s, ds1, ds2, ds/dlog slot)``.
 
     The formulas are the registry's (:mod:`photofit.lobes`, e.g. :mod:`photofit.lobes.phong`:
@@ -124,11 +128,13 @@ def lobe_with_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
     for a microfacet lobe). A template (see the module); the kernels of the fitter and of the
     joint set fit call it.
     """
-    return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode)
+    return specular_lobe(
+        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode, medium
+    )
 
 
 @_LOBE_KERNELS.template(inline="always")
-def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
+def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode, medium):
     """Fill ``row`` with pixel p's [B, I] (the columns are listed in :func:`shading_gram`)."""
     lx, ly, lz = light[0], light[1], light[2]
     nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
@@ -138,7 +144,7 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
     vt1 = vx * t1[0] + vy * t1[1] + vz * t1[2]
     vt2 = vx * t2[0] + vy * t2[1] + vz * t2[2]
     d, row[0], row[1], dd_slot = diffuse_lobe(
-        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode
+        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode, medium
     )
     k = 4
     if mode == LAMBERT:
@@ -146,7 +152,7 @@ def _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode):
     else:
         k = 9
         s, row[2], row[3], row[4] = lobe_with_derivatives(
-            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode, medium
         )
         row[5], row[6], row[7], row[8] = d, 1.0, s, dd_slot
     row[k], row[k + 1], row[k + 2] = values[p, 0], values[p, 1], values[p, 2]
@@ -170,11 +176,11 @@ def shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights)
     """
     arrays = map(readonly, (values, normals, view, light, t1, t2))
     kernel = _LOBE_KERNELS.family(mode)._shading_gram
-    return kernel(*arrays, float(shininess), int(mode), readonly(weights))
+    return kernel(*arrays, float(shininess), int(mode), coating_medium(mode), readonly(weights))
 
 
 @_LOBE_KERNELS.template(cache=True)
-def _shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights):
+def _shading_gram(values, normals, view, light, t1, t2, shininess, mode, medium, weights):
     size = (4 if mode == LAMBERT else 9) + 3
     gram = np.zeros((size, size))
     rows = np.zeros((GRAM_BLOCK, size))
@@ -185,7 +191,7 @@ def _shading_gram(values, normals, view, light, t1, t2, shininess, mode, weights
         filled = min(GRAM_BLOCK, count - start)
         for q in range(filled):
             p = start + q
-            _basis_row(rows[q], values, normals, view, p, light, t1, t2, shininess, mode)
+            _basis_row(rows[q], values, normals, view, p, light, t1, t2, shininess, mode, medium)
             w = weights[p] if use_weights else 1.0
             for i in range(size):
                 weighted[q, i] = w * rows[q, i]
@@ -222,6 +228,7 @@ def cluster_scores(
         *map(readonly, (values, normals, view, light, t1, t2)),
         float(shininess),
         int(mode),
+        coating_medium(mode),
         *map(readonly, (coefficients, linear, mix, index, clusters)),
         int(n_clusters),
         int(n_parameters),
@@ -238,6 +245,7 @@ def _cluster_scores(
     t2,
     shininess,
     mode,
+    medium,
     coefficients,
     linear,
     mix,
@@ -251,7 +259,7 @@ def _cluster_scores(
     scores = np.zeros((n_clusters, n_parameters))
     row = np.empty(size)
     for p in range(normals.shape[0]):
-        _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode)
+        _basis_row(row, values, normals, view, p, light, t1, t2, shininess, mode, medium)
         cluster = clusters[p]
         for c in range(3):
             model = 0.0
@@ -270,19 +278,21 @@ def largest_residuals(values, normals, view, light, shininess, mode, coefficient
     """out[p] = max over channels of |I_c - (rho_c d + alpha_c + sigma_c s)| at pixel p."""
     kernel = _LOBE_KERNELS.family(mode)._largest_residuals
     arrays = map(readonly, (values, normals, view, light))
-    kernel(*arrays, float(shininess), int(mode), readonly(coefficients), out)
+    kernel(*arrays, float(shininess), int(mode), coating_medium(mode), readonly(coefficients), out)
 
 
 @_LOBE_KERNELS.template(cache=True)
-def _largest_residuals(values, normals, view, light, shininess, mode, coefficients, out):
+def _largest_residuals(values, normals, view, light, shininess, mode, medium, coefficients, out):
     lx, ly, lz = light[0], light[1], light[2]
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
         vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
-        d = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess, mode)[0]
-        s = specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess, mode)[
-            0
-        ]
+        d = diffuse_lobe(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess, mode, medium
+        )[0]
+        s = specular_lobe(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, shininess, mode, medium
+        )[0]
         largest = 0.0
         for c in range(3):
             model = coefficients[0, c] * d + coefficients[1, c]
@@ -297,10 +307,10 @@ def basis_rows(values, normals, view, light, t1, t2, shininess, mode, out):
     whose residuals are not plain squares (censored, clipped ones)."""
     kernel = _LOBE_KERNELS.family(mode)._basis_rows
     arrays = map(readonly, (values, normals, view, light, t1, t2))
-    kernel(*arrays, float(shininess), int(mode), out)
+    kernel(*arrays, float(shininess), int(mode), coating_medium(mode), out)
 
 
 @_LOBE_KERNELS.template(cache=True)
-def _basis_rows(values, normals, view, light, t1, t2, shininess, mode, out):
+def _basis_rows(values, normals, view, light, t1, t2, shininess, mode, medium, out):
     for p in range(normals.shape[0]):
-        _basis_row(out[p], values, normals, view, p, light, t1, t2, shininess, mode)
+        _basis_row(out[p], values, normals, view, p, light, t1, t2, shininess, mode, medium)

@@ -37,7 +37,8 @@ is the same for any thread count.
 
 :func:`joint_sums` is a Python wrapper: the kernel is a template compiled per lobe family on
 its first use (:class:`photofit.lobes.dispatch.FamilyKernels`), and every array it reads is
-passed read-only (one numba signature).
+passed read-only (one numba signature), with the current coating's ``medium``
+(:func:`photofit.lobes.medium.coating_medium`: the Fresnel lobes' index, run time).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from numba import njit, prange
 
 from ..jit import readonly
 from ..lobes.dispatch import DIFFUSE_STRIDE, FamilyKernels, diffuse_lobe, specular_lobe
+from ..lobes.medium import coating_medium
 from ..model import diffuse_scalar
 from .kernels import BLINN, LAMBERT, PHONG
 
@@ -101,14 +103,18 @@ def lobe_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, s, shininess, mode)
 # Not inlined (nor numeric_normal_gradient): the gradient takes four lobe values, and joint_sums
 # two gradients; called, each lobe compiles once per kernel.
 @_LOBE_KERNELS.template(cache=True)
-def _lobe_value(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
+def _lobe_value(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, medium, specular):
     if specular:
-        return specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
-    return diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[0]
+        return specular_lobe(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode, medium
+        )[0]
+    return diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode, medium)[
+        0
+    ]
 
 
 @_LOBE_KERNELS.template(cache=True)
-def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, specular):
+def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, medium, specular):
     r"""The tangent part of a registry lobe's gradient in the normal, from its own values.
 
     With :math:`u_1, u_2` orthonormal and perpendicular to N and
@@ -141,6 +147,7 @@ def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, spec
             vz,
             slot,
             mode,
+            medium,
             specular,
         )
         minus = _lobe_value(
@@ -155,6 +162,7 @@ def numeric_normal_gradient(lx, ly, lz, nx, ny, nz, vx, vy, vz, slot, mode, spec
             vz,
             slot,
             mode,
+            medium,
             specular,
         )
         g = (plus - minus) / (2.0 * NORMAL_STEP)
@@ -220,6 +228,7 @@ def joint_sums(
         float(gamma),
         bool(encoded),
         int(mode),
+        coating_medium(mode),
         float(huber_scale),
         readonly(normal_jacobian),
         bool(refine_sphere),
@@ -243,6 +252,7 @@ def _joint_sums(
     gamma,
     encoded,
     mode,
+    medium,
     huber_scale,
     normal_jacobian,
     refine_sphere,
@@ -287,16 +297,46 @@ def _joint_sums(
                     vt2 = vx * t2[k, 0] + vy * t2[k, 1] + vz * t2[k, 2]
                     if not lambert_diffuse:
                         d, dd1, dd2, ddn = diffuse_lobe(
-                            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode
+                            lx,
+                            ly,
+                            lz,
+                            nx,
+                            ny,
+                            nz,
+                            vx,
+                            vy,
+                            vz,
+                            tn1,
+                            tn2,
+                            vt1,
+                            vt2,
+                            shininess,
+                            mode,
+                            medium,
                         )
                     s, ds1, ds2, dsn = specular_lobe(
-                        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, shininess, mode
+                        lx,
+                        ly,
+                        lz,
+                        nx,
+                        ny,
+                        nz,
+                        vx,
+                        vy,
+                        vz,
+                        tn1,
+                        tn2,
+                        vt1,
+                        vt2,
+                        shininess,
+                        mode,
+                        medium,
                     )
                 if refine_sphere:
                     ax, ay, az = lx, ly, lz  # grad_N d: L for Lambert
                     if not lambert_diffuse:
                         ax, ay, az = numeric_normal_gradient(
-                            lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess, mode, False
+                            lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess, mode, medium, False
                         )
                     sx = sy = sz = 0.0
                     if analytic_lobe:
@@ -305,7 +345,7 @@ def _joint_sums(
                         )
                     elif mode != LAMBERT:
                         sx, sy, sz = numeric_normal_gradient(
-                            lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess, mode, True
+                            lx, ly, lz, nx, ny, nz, vx, vy, vz, shininess, mode, medium, True
                         )
                     for j in range(3):
                         jx = normal_jacobian[p, j, 0]

@@ -19,11 +19,14 @@ lobe's alpha derivative is the basis' ninth column). The fitter's shape slot is 
 ``shininess`` block holds q, and :func:`roughness_block` adds the ``roughness`` block in
 alpha. The physical specular reflectance is :math:`k_s = \sigma / s_0` with the lobe's
 peak :math:`s_0` (``brdf_scale``: :math:`F_0/(4\pi\alpha^2)` for Cook-Torrance;
-``ks_physical``, relative to the light's radiance scale).
+``ks_physical``, relative to the light's radiance scale). F, F0 and the rough-coated diffuse's
+transmittance are those of the coating's given index of refraction (:mod:`photofit.coating`; the
+block's ``ior``, the GGX and Beckmann families only: glTF's Fresnel is Schlick's with F0 0.04).
 """
 
 from __future__ import annotations
 
+from ..coating import current_ior
 from ..lobes import FAMILIES, family_lobe
 
 __all__ = ["MICROFACET_FAMILIES", "is_microfacet", "roughness_block"]
@@ -56,6 +59,8 @@ def roughness_block(data, family):
         "diffuse": FAMILIES[family][1],
         "note": "shininess holds the fitter's slot 1/alpha",
     }
+    if family_lobe(family).name in ("ggx", "beckmann"):  # the dielectric Fresnel's, as given
+        roughness["ior"] = current_ior()
     if "at_bound" in block:
         roughness["at_bound"] = {"lower": "upper", "upper": "lower"}[block["at_bound"]]
     specular = data.get("specular_rgb", {}).get("value")

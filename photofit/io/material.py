@@ -8,6 +8,8 @@ their registry names (:data:`photofit.lobes.LOBES`)::
      "diffuse": {"lobe": "rough-coated", "kd": 0.7},
      "specular": {"lobe": "ggx", "ks": 0.4, "tint": "white", "alpha": 0.1}}
 
+``ior``, optional (default 1.49), is the coating's index of refraction of the Fresnel lobes
+(GGX, Beckmann, coated, rough-coated; :mod:`photofit.coating`), written only when it is not 1.49.
 ``diffuse`` and ``specular`` each hold ``lobe``, its coefficient (``kd``, ``ks``), the lobe's
 parameters (Phong's ``n``, a microfacet ``alpha``, Oren-Nayar's ``sigma``) and, for the
 specular lobe, ``tint`` (``"white"``, ``"surface"`` or 3 numbers). Version 1, a file without
@@ -61,6 +63,7 @@ _V2_FIELDS = {
     "schema_version": (int,),
     "surface_colour": (list,),
     "ka": _NUMBER,
+    "ior": _NUMBER,
     "diffuse": (dict,),
     "specular": (dict,),
 }
@@ -104,7 +107,7 @@ def _v2_fields(path, data):
     if data.get("schema", MATERIAL_SCHEMA) != MATERIAL_SCHEMA:
         raise PhotofitError(f"{path}: schema is {data['schema']!r}, not {MATERIAL_SCHEMA!r}")
     _check_rgb(path, data, "surface_colour")
-    fields = {k: data[k] for k in ("surface_colour", "ka") if k in data}
+    fields = {k: data[k] for k in ("surface_colour", "ka", "ior") if k in data}
     parameters = {}
     for kind, coefficient in (("diffuse", "kd"), ("specular", "ks")):
         block = dict(data.get(kind, {}))
@@ -156,7 +159,7 @@ def material_to_file(material: Material) -> dict[str, Any]:
     for block in (diffuse, specular):
         for parameter in LOBES[block["lobe"]].parameters:
             block[parameter.name] = float(material.parameter(parameter.name))
-    return {
+    out = {
         "schema": MATERIAL_SCHEMA,
         "schema_version": MATERIAL_SCHEMA_VERSION,
         "surface_colour": flat["surface_colour"],
@@ -164,6 +167,9 @@ def material_to_file(material: Material) -> dict[str, Any]:
         "diffuse": diffuse,
         "specular": specular,
     }
+    if "ior" in flat:  # only when not the default 1.49 (Material.to_dict)
+        out["ior"] = flat["ior"]
+    return out
 
 
 def write_material(path: str | os.PathLike[str], material: Material, force: bool = False) -> None:

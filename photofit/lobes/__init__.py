@@ -33,6 +33,7 @@ from ..errors import check_choice
 from ..jit import readonly
 from . import beckmann, blinn, coated, ggx, gltf, lambert, oren_nayar, phong, rough_coated
 from .dispatch import DIFFUSE_STRIDE, FamilyKernels, diffuse_lobe, specular_lobe
+from .medium import coating_medium
 from .registry import Lobe, Parameter, ParameterLayout
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "to_slot",
     "from_slot",
     "slot_factor",
+    "coating_medium",
 ]
 
 #: Every registered lobe, by name.
@@ -105,7 +107,7 @@ _KERNELS = FamilyKernels()
 
 
 @_KERNELS.template(cache=True)
-def _evaluate(light, normals, view, t1, t2, slot, sigma_slot, mode, out):
+def _evaluate(light, normals, view, t1, t2, slot, sigma_slot, mode, medium, out):
     lx, ly, lz = light[0], light[1], light[2]
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
@@ -130,9 +132,10 @@ def _evaluate(light, normals, view, t1, t2, slot, sigma_slot, mode, out):
             vt2,
             slot if mode // DIFFUSE_STRIDE == 3 else sigma_slot,
             mode,
+            medium,
         )
         out[p, 3], out[p, 4], out[p, 5], out[p, 6] = specular_lobe(
-            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode, medium
         )
 
 
@@ -144,7 +147,15 @@ def _tangents(direction):
 
 
 def evaluate(
-    light, normals, view, specular=None, diffuse="lambert", value=1.0, sigma=0.0, tangents=None
+    light,
+    normals,
+    view,
+    specular=None,
+    diffuse="lambert",
+    value=1.0,
+    sigma=0.0,
+    tangents=None,
+    ior=None,
 ):
     """Values and derivatives of a diffuse and a specular lobe at many points.
 
@@ -161,6 +172,9 @@ def evaluate(
         Oren-Nayar's roughness (its slot 1/sigma is what the kernels take).
     tangents : pair of (3,) vectors, optional
         The light's tangent directions (default: two perpendicular to L).
+    ior : float, optional
+        The coating's index of refraction of the Fresnel lobes (default: the current coating's,
+        :mod:`photofit.coating`).
 
     Returns
     -------
@@ -190,23 +204,24 @@ def evaluate(
         slot,
         sigma_slot,
         mode,
+        coating_medium(mode, ior),
         out,
     )
     return out
 
 
 @_KERNELS.template(cache=True)
-def _values(light, normals, view, slot, mode, d_out, s_out):
+def _values(light, normals, view, slot, mode, medium, d_out, s_out):
     """d and s alone (no derivatives: the inlined lobes' derivative arithmetic is dropped)."""
     lx, ly, lz = light[0], light[1], light[2]
     for p in range(normals.shape[0]):
         nx, ny, nz = normals[p, 0], normals[p, 1], normals[p, 2]
         vx, vy, vz = view[p, 0], view[p, 1], view[p, 2]
-        d_out[p] = diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode)[
-            0
-        ]
+        d_out[p] = diffuse_lobe(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode, medium
+        )[0]
         s_out[p] = specular_lobe(
-            lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, slot, mode, medium
         )[0]
 
 
@@ -215,7 +230,8 @@ def _family_values(mode, light, normals, view, slot):
     view = np.ascontiguousarray(np.broadcast_to(view, normals.shape), np.float64)
     d, s = np.empty(len(normals)), np.empty(len(normals))
     arrays = map(readonly, (np.asarray(light, np.float64), normals, view))
-    _KERNELS.family(mode)._values(*arrays, float(slot), int(mode), d, s)
+    medium = coating_medium(mode)
+    _KERNELS.family(mode)._values(*arrays, float(slot), int(mode), medium, d, s)
     return d, s
 
 

@@ -53,8 +53,9 @@ def smith_g1(c, alpha):
 
 
 @njit(cache=True, inline="always")
-def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sharpness):
-    """``(s, ds/de1, ds/de2, ds/dlog(1/alpha))``, F the dielectric at Mitsuba's eta."""
+def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sharpness, eta):
+    """``(s, ds/de1, ds/de2, ds/dlog(1/alpha))``, F the dielectric at relative index eta (the
+    coating's, :mod:`photofit.coating`)."""
     return combine(
         distribution,
         smith_g1,
@@ -73,6 +74,7 @@ def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
         vt2,
         sharpness,
         -1.0,
+        eta,
     )
 
 

@@ -4,8 +4,9 @@ r"""Diffuse substrate under a smooth dielectric coating (a plastic), Fresnel-wei
 
     d = (1 - F(N\cdot L))\,(1 - F(N\cdot V))\, \max(N\cdot L, 0),
 
-F the exact dielectric reflectance at :math:`\eta` = :data:`~photofit.lobes._fresnel.MITSUBA_ETA`
-(:mod:`photofit.lobes._fresnel`). Light enters through the coating, scatters in the substrate
+F the exact dielectric reflectance at the coating's relative index :math:`\eta` (a run-time
+argument, :mod:`photofit.coating`; default :data:`~photofit.lobes._fresnel.MITSUBA_ETA`,
+:mod:`photofit.lobes._fresnel`). Light enters through the coating, scatters in the substrate
 and leaves through it; the constant :math:`1/(\eta^2 (1 - F_{dr}))` of Mitsuba's ``plastic``
 is absorbed by the diffuse coefficient. Mitsuba's ``roughplastic`` replaces :math:`1 - F` by
 a rough interface's transmittance, tabulated per alpha: equal at small alpha, slightly
@@ -18,20 +19,20 @@ from __future__ import annotations
 
 from numba import njit
 
-from ._fresnel import MITSUBA_ETA, dielectric_fresnel
+from ._fresnel import dielectric_fresnel
 from .registry import Lobe
 
 __all__ = ["LOBE", "value_and_derivatives"]
 
 
 @njit(cache=True, inline="always")
-def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2):
-    """``(d, dd/de1, dd/de2)``."""
+def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, eta):
+    """``(d, dd/de1, dd/de2)`` at relative index ``eta``."""
     nl = nx * lx + ny * ly + nz * lz
     if not nl > 0.0:
         return 0.0, 0.0, 0.0
-    fv, _ = dielectric_fresnel(nx * vx + ny * vy + nz * vz, MITSUBA_ETA)
-    fl, dfl = dielectric_fresnel(nl, MITSUBA_ETA)
+    fv, _ = dielectric_fresnel(nx * vx + ny * vy + nz * vz, eta)
+    fl, dfl = dielectric_fresnel(nl, eta)
     slope = (1.0 - fv) * ((1.0 - fl) - dfl * nl)
     return (1.0 - fv) * (1.0 - fl) * nl, slope * tn1, slope * tn2
 

@@ -16,10 +16,12 @@ specular coefficient is the highlight's height as for the notes' Phong lobe (and
 physical reflectance is :math:`k_s = \sigma / s_0`; ``brdf_scale`` is :math:`s_0`).
 With :math:`\log\tilde s = \log s + 2\log\alpha + \text{const}`, the slot derivative
 gains :math:`-2\tilde s`. F is the exact dielectric Fresnel reflectance at
-:math:`\eta` = :data:`~photofit.lobes._fresnel.MITSUBA_ETA` (Mitsuba's ``roughplastic``), or
-Schlick's with :math:`F_0` (``schlick_f0 >= 0``). With the light moved by tangent angles,
-:math:`L\cdot H = |L+V|/2` and :math:`\partial (L\cdot H)/\partial e_i = vt_i / (2|L+V|)`; the
-product rule gives the angle derivatives. The fitter's slot is the sharpness
+the coating's relative index :math:`\eta` (a run-time argument: :mod:`photofit.coating`, default
+:data:`~photofit.lobes._fresnel.MITSUBA_ETA`, Mitsuba's ``roughplastic``), or Schlick's with
+:math:`F_0` (``schlick_f0 >= 0``; :math:`\eta` is then not used). With the light moved by
+tangent angles, :math:`L\cdot H = |L+V|/2` and
+:math:`\partial (L\cdot H)/\partial e_i = vt_i / (2|L+V|)`; the product rule gives the angle
+derivatives. The fitter's slot is the sharpness
 :math:`q = 1/\alpha`, so :math:`\partial s/\partial \log q = -\alpha\, \partial s/\partial\alpha`.
 """
 
@@ -28,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..coating import eta as coating_eta
 from ._fresnel import MITSUBA_ETA, dielectric_fresnel, schlick_fresnel
 from .blinn import half_cosine
 
@@ -35,16 +38,18 @@ __all__ = ["combine", "peak", "MITSUBA_ETA"]
 
 
 @njit(cache=True, inline="always")
-def fresnel(c, schlick_f0):
-    """``(F, dF/dc)``: dielectric at Mitsuba's eta, or Schlick's when ``schlick_f0 >= 0``."""
+def fresnel(c, schlick_f0, eta):
+    """``(F, dF/dc)``: dielectric at relative index eta, or Schlick's when ``schlick_f0 >= 0``."""
     if schlick_f0 >= 0.0:
         return schlick_fresnel(c, schlick_f0)
-    return dielectric_fresnel(c, MITSUBA_ETA)
+    return dielectric_fresnel(c, eta)
 
 
-def peak(alpha, schlick_f0=-1.0):
-    """The raw lobe's peak s0 = F0 / (4 pi alpha^2), the registry value's unit."""
-    return float(fresnel(1.0, schlick_f0)[0]) / (4.0 * np.pi * alpha * alpha)
+def peak(alpha, schlick_f0=-1.0, eta=None):
+    """The raw lobe's peak s0 = F0 / (4 pi alpha^2), the registry value's unit; ``eta`` None:
+    the current coating's (:func:`photofit.coating.eta`)."""
+    eta = coating_eta() if eta is None else float(eta)
+    return float(fresnel(1.0, schlick_f0, eta)[0]) / (4.0 * np.pi * alpha * alpha)
 
 
 @njit(cache=True, inline="always")
@@ -66,9 +71,10 @@ def combine(
     vt2,
     sharpness,
     schlick_f0,
+    eta,
 ):
     """``(s, ds/de1, ds/de2, ds/dlog q)`` for a distribution and its G1 (numba functions
-    returning ``(value, d/dcos, d/dalpha)``)."""
+    returning ``(value, d/dcos, d/dalpha)``), F at relative index ``eta``."""
     nl = nx * lx + ny * ly + nz * lz
     nv = nx * vx + ny * vy + nz * vz
     if not (nl > 0.0 and nv > 0.0):
@@ -78,8 +84,8 @@ def combine(
     d, d_dc, d_da = distribution(c, alpha)
     gv, _, gv_da = smith_g1(nv, alpha)
     gl, gl_dc, gl_da = smith_g1(nl, alpha)
-    f, f_dc = fresnel(0.5 * length, schlick_f0)
-    f0 = fresnel(1.0, schlick_f0)[0]
+    f, f_dc = fresnel(0.5 * length, schlick_f0, eta)
+    f0 = fresnel(1.0, schlick_f0, eta)[0]
     scale = np.pi * alpha * alpha / (f0 * nv)  # 1 / (4 nv s0)
     s = d * gv * gl * f * scale
     common = gv * scale

@@ -15,6 +15,13 @@ Specular modes: 1 Phong, 2 Blinn-Phong, 3 GGX, 4 Beckmann, 5 glTF (pyrender's GG
 the fitter's slot 1/sigma), 3 rough-coated (``param`` is the specular lobe's slot 1/alpha, its
 distribution the specular lobe's), each through its adapter here (:data:`DIFFUSE`).
 
+Every lobe is also given the kernel's ``medium``, a run-time argument: the tuple
+``(eta, table)`` of the coating's relative index (:mod:`photofit.coating`) and the rough coating's
+transmittance table for the mode's distribution (:func:`photofit.lobes.medium.coating_medium`,
+which the kernels' Python wrappers build). The Fresnel lobes (GGX, Beckmann, coated,
+rough-coated) read it, the others ignore it; so the index is no compile-time constant and no
+kernel is compiled per index.
+
 The on-disk cache: numba invalidates a cached kernel when the file it is written in changes, not
 when a function it inlines from another file does. A specialised kernel's name carries its lobes
 and a digest of the sources it inlines (the lobe files and ``photofit/model.py``), so that
@@ -62,19 +69,20 @@ def diffuse_mode(mode):
     return mode // DIFFUSE_STRIDE
 
 
-def specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode):
+def specular_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode, medium):
     """In a template: ``(s, ds/de1, ds/de2, ds/dlog slot)`` of the kernel's specular lobe.
 
     At one point: light L, normal N, view V, ``tn_i = N.t_i`` and ``vt_i = V.t_i`` for the
     light's tangents t_i (the derivatives are along the light's tangent angles e_i), ``slot`` the
-    fitter's shape slot; ``mode`` is the kernel's packed mode (the lobe is already the mode's).
+    fitter's shape slot; ``mode`` is the kernel's packed mode (the lobe is already the mode's),
+    ``medium`` the coating's ``(eta, table)`` (see the module).
     All zeros for a mode without a specular lobe. Only the specialised copies of
     :meth:`FamilyKernels.family` call a lobe: this name stands for it in the template's source.
     """
     raise TypeError("specular_lobe: only a kernel of FamilyKernels.family(mode) calls a lobe")
 
 
-def diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode):
+def diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode, medium):
     """In a template: ``(d, dd/de1, dd/de2, dd/dlog slot)`` of the kernel's diffuse lobe.
 
     Arguments as :func:`specular_lobe`'s; ``param`` is the lobe's parameter in the fitter's slot
@@ -85,7 +93,7 @@ def diffuse_lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, 
 
 
 @njit(inline="always")
-def _no_specular(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode):
+def _no_specular(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode, medium):
     return 0.0, 0.0, 0.0, 0.0
 
 
@@ -93,14 +101,26 @@ def _specular_adapter(value_and_derivatives):
     """A specular lobe's ``value_and_derivatives`` with the protocol's arguments."""
 
     @njit(inline="always")
-    def lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode):
+    def lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode, medium):
         return value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot)
 
     return lobe
 
 
+def _dielectric_adapter(value_and_derivatives):
+    """A Fresnel specular lobe's ``value_and_derivatives``, given the medium's eta."""
+
+    @njit(inline="always")
+    def lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, mode, medium):
+        return value_and_derivatives(
+            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, slot, medium[0]
+        )
+
+    return lobe
+
+
 @njit(inline="always")
-def _lambert(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode):
+def _lambert(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode, medium):
     d, d1, d2 = lambert.value_and_derivatives(
         lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2
     )
@@ -108,13 +128,15 @@ def _lambert(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode
 
 
 @njit(inline="always")
-def _coated(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode):
-    d, d1, d2 = coated.value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2)
+def _coated(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode, medium):
+    d, d1, d2 = coated.value_and_derivatives(
+        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, medium[0]
+    )
     return d, d1, d2, 0.0
 
 
 @njit(inline="always")
-def _oren_nayar(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode):
+def _oren_nayar(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode, medium):
     sigma = 1.0 / param  # the slot q = 1/sigma: dd/dlog q = -sigma dd/dsigma
     d, d1, d2, dsigma = oren_nayar.value_and_derivatives(
         lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sigma
@@ -122,36 +144,33 @@ def _oren_nayar(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, m
     return d, d1, d2, -sigma * dsigma
 
 
-def _rough_coated(distribution):
-    """The rough-coated diffuse under the coating of ``distribution`` (0 GGX, 1 Beckmann)."""
-
-    @njit(inline="always")
-    def lobe(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode):
-        return rough_coated.value_and_derivatives(
-            lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, distribution
-        )
-
-    return lobe
+@njit(inline="always")
+def _rough_coated(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, mode, medium):
+    # the medium's table is the mode's distribution's (coating_medium picks it)
+    return rough_coated.value_and_derivatives(
+        lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, param, medium[1]
+    )
 
 
 #: Specular mode -> (name, the lobe with the protocol's arguments); 0: none.
-SPECULAR = {0: ("none", _no_specular)} | {
-    module.LOBE.mode: (module.LOBE.name, _specular_adapter(module.value_and_derivatives))
-    for module in (phong, blinn, ggx, beckmann, gltf)
-}
+SPECULAR = (
+    {0: ("none", _no_specular)}
+    | {
+        module.LOBE.mode: (module.LOBE.name, _specular_adapter(module.value_and_derivatives))
+        for module in (phong, blinn, gltf)
+    }
+    | {
+        module.LOBE.mode: (module.LOBE.name, _dielectric_adapter(module.value_and_derivatives))
+        for module in (ggx, beckmann)
+    }
+)
 
-_ROUGH_COATED = (_rough_coated(0), _rough_coated(1))
-
-#: Diffuse mode -> (name, the lobe with the protocol's arguments, or a callable of the
-#: specular mode that gives it: the rough-coated lobe's distribution is the specular lobe's).
+#: Diffuse mode -> (name, the lobe with the protocol's arguments).
 DIFFUSE = {
     lambert.LOBE.mode: (lambert.LOBE.name, _lambert),
     coated.LOBE.mode: (coated.LOBE.name, _coated),
     oren_nayar.LOBE.mode: (oren_nayar.LOBE.name, _oren_nayar),
-    rough_coated.LOBE.mode: (
-        rough_coated.LOBE.name,
-        lambda specular: _ROUGH_COATED[0 if specular == ggx.LOBE.mode else 1],
-    ),
+    rough_coated.LOBE.mode: (rough_coated.LOBE.name, _rough_coated),
 }
 
 
@@ -164,8 +183,6 @@ def _lobes(mode):
         raise ValueError(f"mode: no registered lobes have the packed mode {mode}")
     specular_name, specular_lobe = SPECULAR[specular]
     diffuse_name, diffuse_lobe = DIFFUSE[diffuse]
-    if isinstance(diffuse_lobe, types.FunctionType):  # picked by the specular lobe
-        diffuse_lobe = diffuse_lobe(specular)
     tag = f"{specular_name}_{diffuse_name}".replace("-", "_")
     return specular_lobe, diffuse_lobe, tag
 
@@ -173,11 +190,14 @@ def _lobes(mode):
 @functools.cache
 def _lobe_digest():
     """8 hex digits of the SHA-1 of the sources a kernel inlines: the lobe files (not the
-    registry's ``__init__.py`` and ``registry.py``, which hold no numba code a kernel inlines)
+    registry's ``__init__.py``, ``registry.py`` and ``medium.py``, which hold no numba code a
+    kernel inlines)
     and photofit/model.py."""
     here = Path(__file__).resolve().parent
     digest = hashlib.sha1()
-    lobe_files = [p for p in here.glob("*.py") if p.name not in ("__init__.py", "registry.py")]
+    lobe_files = [
+        p for p in here.glob("*.py") if p.name not in ("__init__.py", "registry.py", "medium.py")
+    ]
     for path in sorted(lobe_files) + [here.parent / "model.py"]:
         digest.update(path.name.encode())
         digest.update(path.read_bytes())

@@ -5,9 +5,11 @@ r"""Diffuse substrate under a rough dielectric coating: Mitsuba 3's ``roughplast
     d = T(N\cdot L)\, T(N\cdot V)\, \max(N\cdot L, 0), \qquad T(\mu) = 1 - R(\mu; \alpha),
 
 :math:`R` the coating's directional albedo for the specular lobe's own distribution and alpha
-(:mod:`photofit.lobes.rough_transmittance`), tabulated at Mitsuba's 64 cosines and
-interpolated linearly in :math:`\mu` as Mitsuba does, and linearly in :math:`\ln\alpha`
-between the stored alpha nodes. The constant :math:`1/(\eta^2 (1 - R_{int}))` is absorbed by
+(:mod:`photofit.lobes.rough_transmittance`) at the coating's index (:mod:`photofit.coating`),
+tabulated at Mitsuba's 64 cosines and interpolated linearly in :math:`\mu` as Mitsuba does, and
+linearly in :math:`\ln\alpha` between the alpha nodes. The kernel is given the table at run
+time (:func:`photofit.lobes.coating_medium`: the stored :data:`TABLES` at Mitsuba's 1.49, else
+the table of the given index). The constant :math:`1/(\eta^2 (1 - R_{int}))` is absorbed by
 the diffuse coefficient. It shares alpha with the specular lobe, so it has a derivative in
 the fitter's slot :math:`q = 1/\alpha`:
 
@@ -33,7 +35,7 @@ from .rough_transmittance import LOG_ALPHA_NODES, MU_NODES, decode_table
 
 __all__ = ["LOBE", "TABLES", "transmittance", "value_and_derivatives"]
 
-#: T at (distribution: GGX, Beckmann; LOG_ALPHA_NODES; MU_NODES).
+#: T at Mitsuba's 1.49, at (distribution: GGX, Beckmann; LOG_ALPHA_NODES; MU_NODES).
 TABLES = decode_table("".join(DATA))
 _LOG_ALPHA0 = float(LOG_ALPHA_NODES[0])
 _LOG_STEP = float(LOG_ALPHA_NODES[1] - LOG_ALPHA_NODES[0])
@@ -67,14 +69,12 @@ def transmittance(mu, log_alpha, table):
 
 
 @njit(cache=True, inline="always")
-def value_and_derivatives(
-    lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sharpness, distribution
-):
-    """``(d, dd/de1, dd/de2, dd/dln q)``; ``distribution`` 0 GGX, 1 Beckmann."""
+def value_and_derivatives(lx, ly, lz, nx, ny, nz, vx, vy, vz, tn1, tn2, vt1, vt2, sharpness, table):
+    """``(d, dd/de1, dd/de2, dd/dln q)``; ``table`` T of the specular lobe's distribution at
+    the coating's index, (len(LOG_ALPHA_NODES), len(MU_NODES))."""
     nl = nx * lx + ny * ly + nz * lz
     if not nl > 0.0:
         return 0.0, 0.0, 0.0, 0.0
-    table = TABLES[distribution]
     log_alpha = -np.log(sharpness)
     tl, tl_mu, tl_a = transmittance(nl, log_alpha, table)
     tv, _, tv_a = transmittance(nx * vx + ny * vy + nz * vz, log_alpha, table)

@@ -13,7 +13,8 @@ to masking, so :math:`T < 1 - R` at large alpha):
         \frac{\omega_i\cdot h}{\mu\,(n\cdot h)}\, D(h)(n\cdot h)\, d\omega_h,
 
 :math:`\omega_r` the mirror of :math:`\omega_i` about h and :math:`\omega_t` its refraction
-into the coating (index :data:`~photofit.lobes._fresnel.MITSUBA_ETA`), over the half vectors
+into the coating (relative index :math:`\eta`, :mod:`photofit.coating`; the stored table is at
+:data:`~photofit.lobes._fresnel.MITSUBA_ETA`), over the half vectors
 with :math:`D(h)(n\cdot h)\,d\omega_h` as the measure (GGX: :math:`\tan^2\theta_h = \alpha^2
 u/(1-u)`; Beckmann: :math:`\tan^2\theta_h = -\alpha^2\ln(1-u)`; Gauss-Legendre in u, uniform
 in :math:`\phi`). Mitsuba evaluates T at 64 cosines :math:`\mu_j = \max(10^{-6}, j/63)` (by its
@@ -52,10 +53,10 @@ _SCALE = 65535.0
 
 
 @njit(cache=True)
-def _albedo(mu, alpha, distribution, u_nodes, u_weights, n_phi, transmitted):
+def _albedo(mu, alpha, distribution, u_nodes, u_weights, n_phi, transmitted, eta):
     """R (``transmitted`` False) or T (True) at incidence mu (see the module)."""
     sin_i = np.sqrt(max(1.0 - mu * mu, 0.0))
-    inv_eta = 1.0 / MITSUBA_ETA
+    inv_eta = 1.0 / eta
     total = 0.0
     for a in range(u_nodes.shape[0]):
         u = u_nodes[a]
@@ -71,7 +72,7 @@ def _albedo(mu, alpha, distribution, u_nodes, u_weights, n_phi, transmitted):
             i_dot_h = sin_i * hx + mu * hz
             if i_dot_h <= 0.0:
                 continue
-            fresnel = dielectric_fresnel(i_dot_h, MITSUBA_ETA)[0]
+            fresnel = dielectric_fresnel(i_dot_h, eta)[0]
             if transmitted:  # the refracted direction, into the coating
                 cos_t = np.sqrt(max(1.0 - inv_eta * inv_eta * (1.0 - i_dot_h * i_dot_h), 0.0))
                 oz = -(-inv_eta * mu + (inv_eta * i_dot_h - cos_t) * hz)
@@ -90,22 +91,28 @@ def _albedo(mu, alpha, distribution, u_nodes, u_weights, n_phi, transmitted):
     return total
 
 
-def directional_albedo(mu, alpha, distribution, transmitted=False, n_u=96, n_phi=96):
-    """R(mu) (or T(mu), ``transmitted``) of the coating (``distribution`` "ggx", "beckmann")."""
+def directional_albedo(
+    mu, alpha, distribution, transmitted=False, n_u=96, n_phi=96, eta=MITSUBA_ETA
+):
+    """R(mu) (or T(mu), ``transmitted``) of the coating (``distribution`` "ggx", "beckmann")
+    at relative index ``eta``."""
     x, w = np.polynomial.legendre.leggauss(n_u)
     mode = {"ggx": 3, "beckmann": 4}[distribution]
-    return _albedo(float(mu), float(alpha), mode, 0.5 * (x + 1.0), 0.5 * w, n_phi, transmitted)
+    return _albedo(
+        float(mu), float(alpha), mode, 0.5 * (x + 1.0), 0.5 * w, n_phi, transmitted, float(eta)
+    )
 
 
-def transmittance_table(distribution, n_u=96, n_phi=96):
-    """T at (:data:`LOG_ALPHA_NODES`, :data:`MU_NODES`), shape (65, 64)."""
+def transmittance_table(distribution, n_u=96, n_phi=96, eta=MITSUBA_ETA):
+    """T at (:data:`LOG_ALPHA_NODES`, :data:`MU_NODES`), shape (65, 64), at relative index
+    ``eta``."""
     x, w = np.polynomial.legendre.leggauss(n_u)
     mode = {"ggx": 3, "beckmann": 4}[distribution]
     table = np.empty((len(LOG_ALPHA_NODES), len(MU_NODES)))
     for i, log_alpha in enumerate(LOG_ALPHA_NODES):
         for j, mu in enumerate(MU_NODES):
             table[i, j] = _albedo(
-                mu, np.exp(log_alpha), mode, 0.5 * (x + 1.0), 0.5 * w, n_phi, True
+                mu, np.exp(log_alpha), mode, 0.5 * (x + 1.0), 0.5 * w, n_phi, True, float(eta)
             )
     return table
 

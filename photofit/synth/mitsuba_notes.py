@@ -6,7 +6,8 @@ renders them with its own BSDFs:
 * :math:`k_{sp} = 0`: ``diffuse`` with reflectance :math:`\rho = k_d C_s` under irradiance
   :math:`E = \pi I_i`, in a constant environment :math:`L_e = I_a k_a / k_d`: exactly the notes'
   Lambert, :math:`I_i k_d C_s \max(N\cdot L, 0) + I_a k_a C_s`, rendered by another renderer;
-* :math:`k_{sp} > 0`: ``roughplastic`` (GGX, interior IOR 1.49) with diffuse reflectance
+* :math:`k_{sp} > 0`: ``roughplastic`` (GGX, interior IOR the material's ``ior``, default 1.49,
+  as ``int_ior``) with diffuse reflectance
   :math:`k_d C_s` and :math:`\alpha = \sqrt{2 / (n + 2)}` (the usual correspondence of a Phong
   exponent and a microfacet slope, as for pyrender-pbr); a material with a GGX or Beckmann lobe
   gives its own distribution and alpha. The highlight's strength is the
@@ -37,6 +38,7 @@ def notes_bsdf(material):
         "distribution": distribution,
         "alpha": alpha,
         "diffuse_reflectance": reflectance,
+        "int_ior": float(material.ior),
     }
 
 
