@@ -147,6 +147,18 @@ def test_bench_cli_prints_medians_beside_the_floor():
     assert "| `--help` |" in table and "× floor" in table and "| 0.3 |" in table
 
 
+def test_bench_cli_processes_use_bytecode_as_an_installed_package(tmp_path, monkeypatch):
+    # the timed commands compile nothing from source, also where this environment says not
+    # to write bytecode (it cost 0.18 s of CPU per fit)
+    from photofit.bench.cli_speed import bytecode_env, time_command
+
+    monkeypatch.setenv("PYTHONDONTWRITEBYTECODE", "1")
+    probe = "import sys; sys.exit(0 if not sys.dont_write_bytecode else 3)"
+    time_command([sys.executable, "-c", probe], tmp_path, 1, env=bytecode_env())
+    with pytest.raises(RuntimeError, match="exit 3"):
+        time_command([sys.executable, "-c", probe], tmp_path, 1)
+
+
 def test_bench_cli_times_numbas_start_up_beside_the_commands():
     from photofit.bench.cli_speed import NUMBA_START, format_cli_table, run_cli_benchmark
 

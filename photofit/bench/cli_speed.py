@@ -9,6 +9,12 @@ the wall time measures the queue. The fits and renders write into a temporary fo
 removed afterwards; the 512² capture is synthesised there first (not timed). One row times
 numba's own start-up (:mod:`photofit.bench.numba_start`), the part of every fit, render and
 report that photofit's code does not set.
+
+The processes use compiled bytecode as an installed package does, also where the environment
+says not to write it (``PYTHONDONTWRITEBYTECODE`` is left out of theirs, so the untimed run
+writes photofit's ``.pyc`` files into ``__pycache__``, where numba's cache is too): without
+them each command compiled photofit's ~90 modules from source, 0.18 s of CPU of a fit that a
+user does not pay.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from ..samples import sample_path
 
 __all__ = [
     "CliTiming",
+    "bytecode_env",
     "cli_commands",
     "time_command",
     "run_cli_benchmark",
@@ -83,10 +90,17 @@ def _children_cpu():
     return usage.ru_utime + usage.ru_stime
 
 
-def time_command(argv, cwd, repeats, expect=(0,), warm_up=True, cpu=None):
+def bytecode_env():
+    """The environment of the timed processes: this one's, with bytecode written and used
+    (module docstring)."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def time_command(argv, cwd, repeats, expect=(0,), warm_up=True, cpu=None, env=None):
     """Wall seconds of ``repeats`` runs of ``argv`` (each a new process; output discarded),
     after one untimed run (``warm_up``: numba's on-disk cache and the OS's file cache filled).
-    ``cpu``, a list, receives each timed run's CPU seconds (user + system).
+    ``cpu``, a list, receives each timed run's CPU seconds (user + system); ``env``: the
+    processes' environment (None: this one's).
 
     Raises
     ------
@@ -97,7 +111,13 @@ def time_command(argv, cwd, repeats, expect=(0,), warm_up=True, cpu=None):
     for _ in range(repeats + bool(warm_up)):
         start, start_cpu = time.perf_counter(), _children_cpu()
         done = subprocess.run(
-            argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, check=False
+            argv,
+            cwd=cwd,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            check=False,
         )
         seconds.append(time.perf_counter() - start)
         if cpu is not None and len(seconds) > bool(warm_up):
@@ -135,7 +155,7 @@ def cli_commands(work):
     ]
 
 
-def _make_big_capture(work):
+def _make_big_capture(work, env=None):
     argv = _photofit() + [
         "synth",
         "--renderer",
@@ -153,7 +173,7 @@ def _make_big_capture(work):
         "-o",
         os.path.join(work, "big.png"),
     ]
-    time_command(argv, work, 1, warm_up=False)
+    time_command(argv, work, 1, warm_up=False, env=env)
 
 
 def run_cli_benchmark(repeats=3, only=None, on_row=None):
@@ -177,13 +197,14 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
     if repeats < 1:
         raise ValueError(f"repeats: must be at least 1, got {repeats}")
     work = tempfile.mkdtemp(prefix="photofit-bench-cli-")
+    env = bytecode_env()
     try:
         floor_argv = [sys.executable, "-c", "import numpy"]
         cpu = []
         floor = CliTiming(
             "python -c 'import numpy' (floor)",
             " ".join(floor_argv[1:]),
-            time_command(floor_argv, work, repeats, cpu=cpu),
+            time_command(floor_argv, work, repeats, cpu=cpu, env=env),
             None,
             tuple(cpu),
         )
@@ -192,7 +213,7 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
         commands = [c for c in cli_commands(work) if only is None or only(c[0])]
         if any("512" in name for name, _, _ in commands):
             try:
-                _make_big_capture(work)
+                _make_big_capture(work, env)
             except RuntimeError:  # its row says it failed
                 pass
         rows = []
@@ -203,7 +224,11 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
             try:
                 cpu = []
                 row = CliTiming(
-                    name, shown, time_command(argv, work, repeats, cpu=cpu), None, tuple(cpu)
+                    name,
+                    shown,
+                    time_command(argv, work, repeats, cpu=cpu, env=env),
+                    None,
+                    tuple(cpu),
                 )
             except RuntimeError as exc:  # reported in the table; the other rows still run
                 row = CliTiming(name, shown, (float("nan"),), str(exc))
@@ -218,7 +243,7 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
 def format_cli_table(floor, rows):
     """A Markdown table: command, median s, ratio to the floor, target."""
     lines = [
-        f"whole process, median of {len(floor.seconds)} runs; floor = "
+        f"whole process, median of {len(floor.seconds)} runs, bytecode cached; floor = "
         f'`python -c "import numpy"` {floor.median_s:.3f} s wall, '
         f"{floor.median_cpu_s:.3f} s CPU",
         "",
