@@ -7,10 +7,7 @@ Importing it sets up the command's process, before NumPy loads; none of it chang
   OpenBLAS's threads only spin on them: 0.5 s of CPU in the fit of a 512² capture with its
   report (3.8 -> 3.3 s, the same bytes written). Independent work runs in processes
   (``--jobs``) instead.
-* The garbage collector's youngest generation is collected every 10,000 allocations instead
-  of 700: numba's start-up makes ~130,000 objects, and the two full collections it set off
-  cost 0.08 s of the fit of the sample (0.13 -> 0.075 s of collecting in all).
-* The collector is frozen when the interpreter exits (an :mod:`atexit` handler, registered
+* The garbage collector is frozen when the interpreter exits (an :mod:`atexit` handler, registered
   first so that it runs after every other): the shutdown's collections then skip numba's
   objects, which cost 0.25 s of CPU per command (the fit of the sample 2.21 -> 1.96 s, a
   render 1.30 -> 1.06 s). The objects are still freed; only unreachable cycles are left to the
@@ -22,5 +19,4 @@ import gc
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-gc.set_threshold(10_000, 10, 10)
 atexit.register(gc.freeze)
