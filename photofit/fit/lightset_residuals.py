@@ -28,18 +28,25 @@ def residual_norms(values, normals, view, name, state, encoded):
     :math:`m^{1/\gamma}` when ``encoded``, d and s the family's lobes at its shape slot.
     """
     lights, intensities, shared = state
-    residual = np.empty(values.shape[:2], np.float32)  # image by image: (P, 3) at a time
+    residual = np.empty(values.shape[:2], np.float32)  # image by image, a channel at a time
     d = np.empty(values.shape[:2], np.float32)
     slot = float(np.exp(shared[_LOGN]))
     for k in range(len(lights)):
         d[k] = np.clip(normals @ lights[k], 0, None)
         diffuse, lobe = family_basis(name, lights[k], normals, view, slot)
-        m = intensities[k] * shared[_RHO] * diffuse[:, None] + shared[_ALPHA]
-        if lobe is not None:
-            m += intensities[k] * shared[_SIGMA] * lobe[:, None]
-        if encoded:
-            m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
-        residual[k] = np.sqrt(np.sum((values[k] - m) ** 2, axis=1))
+        # per channel on (P,) arrays: numpy's loops over a last axis of 3 cost 4x more; the
+        # same operations in the same order, so the same numbers
+        rho, sigma = intensities[k] * shared[_RHO], intensities[k] * shared[_SIGMA]
+        total = None
+        for c in range(3):
+            m = rho[c] * diffuse + shared[_ALPHA][c]
+            if lobe is not None:
+                m += sigma[c] * lobe
+            if encoded:
+                m = np.power(np.clip(m, 1e-9, None), 1.0 / shared[_GAMMA])
+            square = (values[k, :, c] - m) ** 2
+            total = square if total is None else total + square
+        residual[k] = np.sqrt(total)
     return residual, d
 
 
