@@ -7,8 +7,8 @@ import sys
 
 from photofit.errors import PhotofitError
 
-from .arguments import add_jobs_argument, add_output_arguments
-from .choices import SET_MODELS, TONE_CURVES
+from .arguments import add_jobs_argument, add_output_arguments, number
+from .choices import IOR_RANGE, SET_MODELS, TONE_CURVES
 
 OUTPUT_LISTS = (
     "filenames.txt",
@@ -56,6 +56,14 @@ def add_parser(commands):
     )
     p.add_argument("--gamma", type=float, help="the exponent for --tone-curve gamma (2.2)")
     p.add_argument(
+        "--ior",
+        type=number(*IOR_RANGE),
+        metavar="N",
+        help="the sphere coating's index of refraction for the ggx and beckmann models, "
+        f"a given constant ({IOR_RANGE[0]:g}..{IOR_RANGE[1]:g}, default 1.49; see photofit "
+        "fit --help: it is not fitted)",
+    )
+    p.add_argument(
         "--calib",
         metavar="PROFILE",
         help="correct every image with this calibration profile (photofit "
@@ -93,7 +101,15 @@ def add_parser(commands):
     add_output_arguments(
         p, "FOLDER", "the calibrated light set to write", "replace existing files there"
     )
-    p.set_defaults(run=run)
+    p.set_defaults(run=run_with_coating)
+
+
+def run_with_coating(args):
+    """:func:`run` with the Fresnel lobes at ``--ior``."""
+    from photofit.coating import coating  # start-up cost: loaded when the command runs
+
+    with coating(args.ior, "--ior"):
+        return run(args)
 
 
 def check_output_folder(folder, names, force):

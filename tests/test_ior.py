@@ -186,7 +186,12 @@ def test_the_material_carries_its_index_to_files_renders_and_mitsuba(tmp_path):
 
 @pytest.mark.parametrize("value, says", [("0.5", "must be in"), ("nan", "finite")])
 def test_a_bad_ior_flag_is_one_line_naming_it(tmp_path, value, says):
-    for command in (["fit", tmp_path / "none.png"], ["synth", "-o", tmp_path / "x.png"]):
+    commands = (
+        ["fit", tmp_path / "none.png"],
+        ["lights", tmp_path / "none", "-o", tmp_path / "out"],
+        ["synth", "-o", tmp_path / "x.png"],
+    )
+    for command in commands:
         done = run_photofit(*command, "--ior", value, cwd=tmp_path)
         assert done.returncode == 2
         lines = done.stderr.strip().splitlines()
