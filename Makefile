@@ -11,7 +11,7 @@ OUT    := out
 # (llvmpipe), and OSMesa as the fallback.
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libosmesa6
 
-.PHONY: setup system-deps test-deps demo test test-fast bench samples lint typecheck clean
+.PHONY: setup system-deps test-deps warm demo test test-fast bench samples lint typecheck clean
 
 setup: $(STAMP)
 
@@ -69,11 +69,23 @@ test-deps:
 WORKERS ?= logical
 PYTEST_PARALLEL := -n $(WORKERS) --dist loadgroup
 
-test: setup test-deps
+# A fresh checkout has no compiled numba kernels: left to the tests, both workers (and the CLI
+# tests' subprocesses) compile the same kernels at the same time. `warm` compiles them once
+# first, its steps two at a time (photofit/bench/warm.py; a step that fails only costs the
+# speed-up, the tests then compile what they need); compileall writes the bytecode the
+# subprocesses import (not written where PYTHONDONTWRITEBYTECODE is set).
+# (`make test WARM=` skips it: about 20 CPU-s when the cache is warm already.)
+WARM ?= warm
+
+warm: setup
+	@$(BIN)/python -m compileall -q photofit cli
+	-$(BIN)/python -m photofit.bench.warm --jobs 2
+
+test: setup test-deps $(WARM)
 	$(BIN)/python -m pytest $(PYTEST_PARALLEL) --durations=15
 
 # The edit loop: everything but the tests marked slow (CI runs them all, with `make test`).
-test-fast: setup test-deps
+test-fast: setup test-deps $(WARM)
 	$(BIN)/python -m pytest $(PYTEST_PARALLEL) -m "not slow" --durations=15
 
 samples: setup

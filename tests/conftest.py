@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import json
+import os
+import resource
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -115,3 +119,82 @@ def pytest_collection_modifyitems(config, items):
     ]
     chosen = set(map(id, first))
     items[:] = first + [item for item in items if id(item) not in chosen]
+
+
+# ---- per-test CPU (PHOTOFIT_TEST_CPU=DIR: where the suite's time goes) -----------------------
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """With ``PHOTOFIT_TEST_CPU=DIR``: one JSON line per test in ``DIR/<worker>.jsonl``.
+
+    A test's CPU seconds (user + sys of this process, and of the subprocesses it waited for:
+    the CLI tests) over its setup, call and teardown (a module fixture counts in its first
+    test), and the part of them numba spent compiling (its ``numba:compile`` events, outermost
+    only; a subprocess's compiles are in its CPU, not in that part). CPU, not wall: the machine
+    is shared, and each worker's CPU is its own.
+    """
+    directory = os.environ.get("PHOTOFIT_TEST_CPU")
+    if not directory:
+        yield
+        return
+    _install_compile_listener()
+    before, compile_before, wall = _cpu(), _COMPILE_CPU[0], time.perf_counter()
+    yield
+    after = _cpu()
+    record = {
+        "test": item.nodeid,
+        "worker": _worker(item.config),
+        "cpu": round(after[0] - before[0], 3),
+        "children": round(after[1] - before[1], 3),
+        "compile": round(_COMPILE_CPU[0] - compile_before, 3),
+        "wall": round(time.perf_counter() - wall, 3),
+    }
+    with open(Path(directory) / f"{record['worker']}.jsonl", "a") as log:
+        log.write(json.dumps(record) + "\n")
+
+
+def pytest_collection_finish(session):
+    """With ``PHOTOFIT_TEST_CPU``: this process's CPU up to the end of collection (imports)."""
+    directory = os.environ.get("PHOTOFIT_TEST_CPU")
+    if directory:
+        worker = _worker(session.config)
+        record = {"test": "<start+collection>", "worker": worker, "cpu": round(_cpu()[0], 3)}
+        with open(Path(directory) / f"{worker}.jsonl", "a") as log:
+            log.write(json.dumps(record) + "\n")
+
+
+_COMPILE_CPU = [0.0]
+_LISTENING = []
+
+
+def _install_compile_listener():
+    if _LISTENING:
+        return
+    from numba.core import event  # only when measuring (numba's import is not free)
+
+    class CompileCPU(event.Listener):
+        depth = 0
+
+        def on_start(self, event):
+            CompileCPU.depth += 1
+            if CompileCPU.depth == 1:
+                self.start = time.process_time()
+
+        def on_end(self, event):
+            CompileCPU.depth -= 1
+            if CompileCPU.depth == 0:
+                _COMPILE_CPU[0] += time.process_time() - self.start
+
+    event.register("numba:compile", CompileCPU())
+    _LISTENING.append(True)
+
+
+def _cpu():
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime, children.ru_utime + children.ru_stime
+
+
+def _worker(config):
+    return getattr(config, "workerinput", {}).get("workerid", "main")
