@@ -6,8 +6,13 @@ runtime compiled by LLVM, and a BLAS check that imports scipy.linalg). Every pho
 that calls a numba kernel pays it once, however few kernels it uses and whether or not they are
 cached: it is the part of a command's time that photofit's own code does not set.
 
-Run as ``python -m photofit.bench.numba_start``.
+Run as ``python -m photofit.bench.numba_start``. Its process exits as photofit's commands do:
+the garbage collector frozen first (:mod:`photofit_cli`), so that the shutdown's collections
+skip numba's objects (0.23 s of CPU otherwise), and the row measures what a command pays.
 """
+
+import atexit
+import gc
 
 from numba import njit
 
@@ -25,4 +30,5 @@ def first_call():
 
 
 if __name__ == "__main__":
+    atexit.register(gc.freeze)  # as photofit_cli does for every command
     first_call()
