@@ -103,6 +103,12 @@ def add_parser(commands):
     )
     mitsuba.add_argument("--size", type=int, default=256, help="image size (default 256)")
     mitsuba.add_argument("--json", metavar="FILE", help="also write the rows to FILE")
+    mitsuba.add_argument(
+        "--ior-grid",
+        action="store_true",
+        help="instead: rough plastics of int_ior 1.33, 1.49 and 1.7 (GGX and Beckmann, alpha "
+        "0.1 and 0.3, 16-bit and 8-bit sRGB), fitted with their index given (fit --ior)",
+    )
     mitsuba.set_defaults(run=run_mitsuba)
     lights = kinds.add_parser(
         "lights",
@@ -149,7 +155,12 @@ def add_parser(commands):
 
 def run_mitsuba(args):
     # optional dependency: Mitsuba loads only when it renders, not for --help
-    from photofit.bench.mitsuba_check import format_table, run_mitsuba_check, standard_cases
+    from photofit.bench.mitsuba_check import (
+        format_table,
+        ior_cases,
+        run_mitsuba_check,
+        standard_cases,
+    )
 
     if not 32 <= args.size <= 2048:
         raise PhotofitError(f"--size: must be in 32..2048, got {args.size}")
@@ -158,7 +169,7 @@ def run_mitsuba(args):
         from photofit.io import check_output_path
 
         check_output_path(args.json, False)
-    cases = standard_cases(args.size)
+    cases = ior_cases(args.size) if args.ior_grid else standard_cases(args.size)
     count = []
 
     def progress(row):

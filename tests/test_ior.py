@@ -267,3 +267,12 @@ def test_a_mitsuba_plastic_of_water_is_fitted_with_its_index():
             np.testing.assert_allclose(data["roughness"]["ks_physical_rgb"], np.pi, rtol=0.04)
     assert errors[1.33] < 0.03  # 0.0092 deg measured
     assert errors[None] > 0.15  # 0.261 deg measured at the default 1.49
+
+
+def test_the_benchmarks_ior_grid_gives_each_sphere_its_index():
+    from photofit.bench.mitsuba_check import ior_cases
+
+    cases = ior_cases(64)
+    assert len(cases) == 24 and {c.bsdf["int_ior"] for c in cases} == {1.33, 1.49, 1.7}
+    assert len({(c.name, c.encoding) for c in cases}) == 24  # the index is in the case's name
+    assert all(c.models == ("auto",) and c.size == 64 for c in cases)

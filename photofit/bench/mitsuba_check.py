@@ -12,6 +12,9 @@ The validation case every estimator needs: captures by a renderer nobody here wr
   (:math:`20 \\log_{10}(\\max / \\mathrm{RMSE})`, the fit's own, noise included) and its
   "clean" PSNR against Mitsuba's noise-free radiance (the re-render PSNR of the issue).
 
+* :func:`ior_cases`: rough plastics of another coating index (``int_ior`` 1.33, 1.49, 1.7),
+  fitted with that index given (``fit(..., ior=int_ior)``, :mod:`photofit.coating`).
+
 Every case has a fixed seed; the same call prints the same table.
 """
 
@@ -32,6 +35,7 @@ __all__ = [
     "ENCODINGS",
     "MitsubaCase",
     "standard_cases",
+    "ior_cases",
     "run_case",
     "run_mitsuba_check",
     "format_table",
@@ -66,6 +70,8 @@ class MitsubaCase:
         label = bsdf["type"]
         if "distribution" in bsdf:
             label += f" {bsdf['distribution']} a={bsdf['alpha']:g}"
+        if "int_ior" in bsdf:
+            label += f" ior={bsdf['int_ior']:g}"
         if "roughness" in bsdf:
             label += f" roughness={bsdf['roughness']:g}"
         return label
@@ -129,6 +135,30 @@ def standard_cases(size=256):
     return cases
 
 
+def ior_cases(size=256):
+    """Rough plastics GGX and Beckmann of int_ior 1.33, 1.49 and 1.7, alpha 0.1 and 0.3, 16-bit
+    and 8-bit sRGB (orthographic), each fitted under ``auto`` with its index given."""
+    return [
+        MitsubaCase(
+            {
+                "type": "roughplastic",
+                "distribution": distribution,
+                "alpha": alpha,
+                "diffuse_reflectance": REFLECTANCE,
+                "int_ior": ior,
+            },
+            encoding,
+            "orthographic",
+            size,
+            models=("auto",),
+        )
+        for encoding in ("16-bit", "8-bit-srgb")
+        for distribution in ("beckmann", "ggx")
+        for ior in (1.33, 1.49, 1.7)
+        for alpha in (0.1, 0.3)
+    ]
+
+
 def _capture(case):
     """Stored image in [0, 1], the tone curve to undo, camera, geometry, truth and times."""
     start = time.perf_counter()
@@ -181,6 +211,7 @@ def run_case(case):
             model=model,
             tone_curve=sensor.tone_curve,
             saturation=None if floating else 0.95,
+            ior=case.bsdf.get("int_ior"),  # the coating's index, given (None: 1.49)
         )
         fit_s = time.perf_counter() - start
         if not result:
