@@ -12,6 +12,7 @@ from photofit.fit.chrome import chrome_blob
 from photofit.fit.joint import fit_known_lights
 from photofit.fit.lights import angle_errors_deg
 from photofit.fit.lightset import fit_set
+from photofit.fit.tone_choice import TONE_IMAGES, decide_tone_curve, set_tone
 from photofit.geometry import sphere_surface
 from photofit.lobes import FAMILIES, family_mode
 from photofit.model import Material
@@ -242,6 +243,19 @@ def test_mitsuba_ggx_eight_bit_gamma_set_under_auto_finds_the_curve_and_the_lobe
     assert fit["gamma"] == pytest.approx(2.2, rel=0.005)
     assert np.median(errors) <= 0.04 and errors.max() <= 0.075, errors
     assert np.median(errors) <= np.median(alone), (errors, alone)
+
+
+def test_the_set_tone_rule_decides_on_twelve_images_of_a_larger_set():
+    """A set of more than :data:`TONE_IMAGES` images: the rule fits that many, evenly picked,
+    and decides as on those alone (on Mitsuba GGX sets of 96 lights, as on all 96: 0.41x the
+    CPU; on the bench's 96-image set 1.69 CPU s against 6.57)."""
+    values, used, surface, _, _ = camera_set(20, GLOSSY, 8, "srgb", size=80)
+    choice = set_tone(decide_tone_curve(None, None), values, used, surface.normals, surface.view)
+    pick = np.unique(np.linspace(0, len(values) - 1, TONE_IMAGES).round().astype(int))
+    alone = set_tone(
+        decide_tone_curve(None, None), values[pick], used[pick], surface.normals, surface.view
+    )
+    assert choice == alone and choice.curve == "srgb", (choice, alone)
 
 
 def test_gamma_from_one_image_for_the_single_image_fit():

@@ -5,10 +5,14 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from photofit.clip import ClipPolicy
+from photofit.fit import fit
 from photofit.fit.lights import angle_errors_deg
+from photofit.fit.tone_choice import decide_tone_curve, sphere_tone
 from photofit.model import Light, Material
 from photofit.pipeline.capture import fit_detected_sphere
 from photofit.synth.clutter import shade_sphere
+from photofit.synth.mitsuba_render import render_mitsuba_sphere
 from photofit.synth.sensor import Sensor
 
 LIGHT = Light(direction=[0.4, 0.3, 0.866], ambient=[0, 0, 0])
@@ -61,11 +65,12 @@ def test_srgb_image_is_taken_as_srgb_and_a_named_curve_as_named(tmp_path):
 
 
 @pytest.mark.slow  # about 18 s at load 8 (the Mitsuba render and two fits)
-def test_a_rough_plastic_photo_with_a_real_sensor_falls_back_to_srgb(tmp_path):
+def test_a_rough_plastic_photo_with_a_real_sensor_is_taken_as_srgb(tmp_path):
     """Mitsuba GGX rough plastic (not the notes' model), real-style sensor (vignetting 0.3,
     black level 0.02, white-balance gains, 8-bit sRGB, JPEG 92), clipped highlight, no sidecar:
-    the exponent the shading gives is not consistent over the disc (1.62 whole, 1.72 at its
-    centre: the coated diffuse's fall-off is absorbed), so sRGB is assumed."""
+    sRGB explains the stored values better than the best power law (every family each; the
+    residual 0.786 of gamma 1.591's). Before the light sets' rule the Phong family's exponent
+    was not consistent over the disc (1.62 whole, 1.72 at its centre) and sRGB was assumed."""
     import subprocess
 
     from tests.conftest import PHOTOFIT
@@ -106,7 +111,49 @@ def test_a_rough_plastic_photo_with_a_real_sensor_falls_back_to_srgb(tmp_path):
     result = fit_detected_sphere(str(tmp_path / "ball.png"))
     assert result, result.message
     assumed = result.data["assumed"]
-    assert assumed["tone_curve"] == "srgb" and "could not fix" in assumed["tone_curve_rule"]
+    assert assumed["tone_curve"] == "srgb" and "explains" in assumed["tone_curve_rule"]
+    assert assumed["tone_curve_test"]["srgb_bic_minus_power_law"] < 0
     # measured: 0.011 deg (with the power law estimated before this rule: 4.8 deg)
     error = angle_between_deg(result.data["light"]["direction"], [-0.6, 0.3, 0.74])
     assert error < 0.1, error
+
+
+@pytest.mark.slow  # a Mitsuba render and two single-image fits with every family's tone test
+def test_a_mitsuba_ggx_photo_in_srgb_or_gamma_2_2_gets_its_own_curve():
+    """The light sets' rule on one image: Mitsuba GGX rough plastic (alpha 0.1), no ambient
+    light, the light 58 deg from the view, 8 bits, real-camera noise, the sphere known. The
+    rule before read the sRGB file as gamma 1.835 (the notes' Phong family's exponent; the
+    light 1.56 deg off at 256 px) and the gamma 2.2 one as gamma 1.859 (1.57 deg off)."""
+    pytest.importorskip("mitsuba")
+    light = np.array([0.72, 0.45, 0.53]) / np.linalg.norm([0.72, 0.45, 0.53])
+    bsdf = {"type": "roughplastic", "distribution": "ggx", "alpha": 0.1}
+    render = render_mitsuba_sphere({**bsdf, "diffuse_reflectance": [0.6, 0.5, 0.4]}, light, 192)
+    centre, radius = render.geometry["centre_camera"], render.geometry["radius"]
+    found = {}
+    for curve in ("srgb", "gamma"):
+        sensor = Sensor(full_well=20000.0, read_noise=2.0, tone_curve=curve, bit_depth=8)
+        stored = sensor.capture(render.image, np.random.default_rng(0)).astype(np.float32) / 255
+        tone, gamma, estimate = sphere_tone(
+            decide_tone_curve("auto"), stored, render.camera, centre, radius
+        )
+        result = fit(
+            stored,
+            render.camera,
+            render.geometry,
+            tone_curve=tone,
+            gamma=gamma,
+            clip=ClipPolicy.for_bit_depth(8),
+        )
+        found[curve] = (
+            tone,
+            gamma,
+            estimate,
+            angle_between_deg(result.data["light"]["direction"], light),
+        )
+    tone, _, estimate, error = found["srgb"]
+    assert tone == "srgb" and not estimate["assumed"] and estimate["bic_excess"] < 0, estimate
+    assert error < 0.02, error  # measured 0.0065 deg (BIC excess -11,800)
+    tone, gamma, estimate, error = found["gamma"]
+    assert tone == "gamma" and gamma == pytest.approx(2.2, rel=0.002), estimate  # 2.2012
+    assert estimate["gamma_ci95"][0] < gamma < estimate["gamma_ci95"][1]
+    assert error < 0.035, error  # measured 0.0108 deg (BIC excess +5,170)

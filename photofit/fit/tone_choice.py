@@ -4,10 +4,12 @@
    ``auto`` asks for the estimate even when a sidecar names a curve;
 2. otherwise the sidecar's ``image.encoding`` (and ``image.gamma``), when there is a sidecar
    that says;
-3. otherwise ``auto``: the exponent of a power law :math:`E = x^{1/\\gamma}` is estimated from
-   the sphere itself (:func:`photofit.fit.lightset.fit_set` with ``fit_gamma``: the shading of
-   a sphere is the notes' model in the linear values only under the right curve), shared by
-   every image of a set, and stated in the result with its interval.
+3. otherwise ``auto``: sRGB or a power law :math:`E = x^{1/\\gamma}` whose exponent is
+   estimated from the sphere itself (:func:`photofit.fit.lightset.fit_set` with
+   ``fit_gamma``: the shading of a sphere is the notes' model in the linear values only under
+   the right curve), whichever explains the stored values better (:func:`compare_curves`, the
+   same rule for a set, :func:`set_tone`, and one image, :func:`sphere_tone`); a gamma is
+   shared by every image of a set and stated in the result with its interval.
 
 Machine-vision PNGs and TGAs are often linear and phone JPEGs are not, so no bit depth implies
 a curve.
@@ -30,12 +32,11 @@ __all__ = [
     "gamma_from_sphere",
     "sphere_tone",
     "set_tone",
+    "compare_curves",
     "stored_rss",
 ]
 
 TONE_CHOICES = ("auto", "srgb", "gamma", "linear")
-#: How far from 1 the power law left in sRGB-decoded values may be for sRGB to explain them.
-SRGB_TOLERANCE = 0.005
 #: How far apart (relative) the gammas of the whole disc and of its centre (N.V > 0.5) may be
 #: for the estimate to be trusted (measured on exact-model 8-bit spheres: 0.02-1.1%).
 CONSISTENCY = 0.03
@@ -43,8 +44,12 @@ CONSISTENCY = 0.03
 #: sphere's (a stand, a clamp) and are left out of the tone tests (:func:`sphere_tone`).
 OUTLIER_SIGMA = 5.0
 ROUNDS = 3
-#: The families a single image's tone checks compare beside Lambert (:func:`sphere_tone`): the
-#: notes' Phong, as before the set rule compared every family (not re-measured on one image).
+#: The most images of a set the tone rule fits (:func:`set_tone`), evenly picked: on a Mitsuba
+#: GGX set of 96 lights (8-bit gamma 2.2 and sRGB, 16-bit linear) 12 of them decide as all 96
+#: do, at 0.41x the CPU (gamma 2.2: 2.43 s against 5.91; sRGB: 1.35 against 3.25).
+TONE_IMAGES = 12
+#: The families the first fits of a single image compare beside Lambert, those that find the
+#: pixels that are not the sphere's (:func:`_sphere_pixels`): the notes' Phong.
 ONE_IMAGE_FAMILIES = ("phong",)
 
 
@@ -162,50 +167,64 @@ def _gamma_block(fit):
 def sphere_tone(choice, stored, camera, centre, radius, mask=None):
     r"""The curve a one-image sphere fit undoes under ``choice``: ``(curve, gamma, estimate)``.
 
-    A named curve is returned as is (``estimate`` None). ``auto`` first asks whether the sRGB
-    curve, the commonest, explains the sphere: its decoded values need no further power law
-    (:func:`gamma_from_sphere` on them gives 1 within :data:`SRGB_TOLERANCE`, or three
-    standard errors); then ``("srgb", None, estimate)``. Otherwise the power law's exponent is
-    estimated on the stored values: ``("gamma", gamma, estimate)``. Measured on 8-bit 256^2
-    spheres: sRGB files give 0.9997 +- 0.0008 and are taken as sRGB; gamma 2.2 files give
-    0.977 there and then 2.1985 (1.0, 1.8, 2.4: within 0.3%). When the shading cannot fix a
-    gamma, sRGB is assumed (``estimate`` None).
+    A named curve is returned as is (``estimate`` None). ``auto`` runs the light sets' rule
+    (:func:`compare_curves`, as :func:`set_tone`) on the one image: the power law
+    :math:`E = m^{1/\gamma}` fitted on the stored values and the model on the sRGB-decoded
+    ones, every family each, compared by BIC in the stored values; the power law's gamma is
+    kept when its family gives the same exponent at the disc's centre within
+    :data:`CONSISTENCY`. It runs on every fourth pixel of the disc that is the sphere's
+    (:func:`_sphere_pixels`: not clipped, not an occluder), as the set rule does.
 
-    The estimate is trusted only when the centre of the disc (:math:`N\cdot V > 0.5`) gives the
-    same exponent within :data:`CONSISTENCY`: a shading the model misses (a rough plastic's
-    coated diffuse falling off toward the limb, vignetting) is absorbed into the exponent, and
-    by different amounts where the limb is in the data and where it is not (a Mitsuba GGX
-    sphere, real-style sensor: 1.62 over the disc, 1.72 at its centre; the light then 4.8 deg
-    off, 0.01 deg with sRGB). An estimate that is not trusted gives sRGB, ``estimate`` None.
+    ``estimate`` says what was found: ``curve`` (``"srgb"`` or ``"gamma"``), the power law's
+    ``gamma``, ``gamma_std``, ``gamma_ci95`` and ``model``, ``rule`` (why, with the numbers),
+    ``bic_excess`` (sRGB's BIC less the power law's) and ``assumed`` (True when sRGB is
+    assumed because the power law's gamma is not one over the disc); None when the shading
+    could not fix a curve (a fit failed), sRGB then assumed.
+
+    The rule before this one (sRGB when its decoded values leave a power law of 1 within
+    0.005, else the notes' Phong family's gamma) read an 8-bit sRGB Mitsuba GGX photograph
+    (alpha 0.1, light 58 deg from the view) as gamma 1.835, its light 1.56 deg off; this rule
+    finds sRGB (residual 0.36 of the power law's) and the light within 0.006 deg. Measured on
+    36 Mitsuba spheres (256 px; diffuse, GGX alpha 0.1 and Beckmann alpha 0.2 rough plastic;
+    lights 37 and 58 deg from the view; sRGB, gamma 2.2 and linear; 8 and 16 bits; shot and
+    read noise): every curve found, gammas within 1.2%, lights within 0.064 deg; the rule
+    before missed 20 of the 24 rough plastics (linear files as sRGB: up to 6.6 deg), at 1.16x
+    this rule's CPU. The gamma and its interval are those of the quarter of the pixels the
+    test fits (a fit on all of them with the family chosen is not better: on a 192 px GGX
+    sphere it found a worse optimum, gamma 2.163 and the light 0.13 deg off, against 2.201).
     """
-    # start-up cost: photofit.calibrate's package imports scipy, photofit.geometry the
-    # sphere detection; `import photofit.fit` stays light
-    from ..calibrate.tone import decode
+    # start-up cost: photofit.geometry the sphere detection; `import photofit.fit` stays light
     from ..geometry import sphere_surface
 
     if not choice.estimated:
         return choice.curve, choice.gamma or 2.2, None
     disc = sphere_surface(camera, centre, radius, mask, edge_margin_px=1.5)
-    stored = disc.values(stored)
+    stored = np.asarray(disc.values(stored), np.float32)
+    step = slice(None, None, 4) if len(stored) >= 4000 else slice(None)
     try:
-        kept, last = _sphere_pixels(stored, disc)
-        srgb = gamma_from_sphere(decode(stored, "srgb"), disc.normals, disc.view, used=kept)
-        if abs(srgb["gamma"] - 1.0) <= max(SRGB_TOLERANCE, 3 * srgb["gamma_std"]):
-            return "srgb", 2.2, {**srgb, "curve": "srgb"}
-        estimate = (
-            _gamma_block(last)
-            if last is not None
-            else gamma_from_sphere(stored, disc.normals, disc.view, used=kept)
+        kept = _sphere_pixels(stored, disc)
+        decided, power = compare_curves(
+            choice, stored[None, step], kept[None, step], disc.normals[step], disc.view[step]
         )
-        centre = kept & (np.sum(disc.normals * disc.view, 1) > 0.5)
-        inner = gamma_from_sphere(stored, disc.normals, disc.view, used=centre)
     except PhotofitError:
         return "srgb", 2.2, None
+    estimate = {
+        **_gamma_block(power),
+        "curve": "gamma" if decided.estimated else "srgb",
+        "rule": decided.source,
+        "bic_excess": power["tone_bic_excess"],
+        "assumed": not decided.estimated and power["tone_bic_excess"] > 0,
+    }
+    if not decided.estimated:
+        return "srgb", 2.2, estimate
     if not (np.isfinite(estimate["gamma"]) and np.all(np.isfinite(estimate["gamma_ci95"]))):
         return "srgb", 2.2, None
-    if not abs(inner["gamma"] / estimate["gamma"] - 1.0) <= CONSISTENCY:
-        return "srgb", 2.2, None
-    return "gamma", float(estimate["gamma"]), {**estimate, "curve": "gamma"}
+    estimate["rule"] = (
+        f"gamma estimated from the sphere's shading (the power law's BIC in the stored values "
+        f"{power['tone_bic_excess']:.0f} below sRGB's; {power['tone_inner_gamma']:.3f} at the "
+        "disc's centre)"
+    )
+    return "gamma", float(estimate["gamma"]), estimate
 
 
 def _sphere_pixels(stored, disc):
@@ -216,8 +235,7 @@ def _sphere_pixels(stored, disc):
     fit (the power law on the stored values, Huber-weighted) by more than the noise: pixels
     whose residual exceeds :data:`OUTLIER_SIGMA` robust standard deviations
     (:math:`s = 1.4826\,\mathrm{median}|r|`) are left out, grown by 2 px (an occluder's edge
-    pixels are part covered), before the tone tests. Returns the pixels kept, and the fit on
-    them when the last round left them as they were (else None).
+    pixels are part covered), before the tone tests. Returns the pixels kept.
     """
     # start-up cost: SciPy's ndimage and the set solver's numba kernels
     from scipy import ndimage
@@ -242,9 +260,9 @@ def _sphere_pixels(stored, disc):
         image.ravel()[disc.pixels[far]] = True
         far = ndimage.binary_dilation(image, iterations=2).ravel()[disc.pixels]
         if np.array_equal(used & ~far, kept):
-            return kept, first  # the last fit is on the pixels kept: the gamma estimate's
+            return kept
         kept = used & ~far
-    return kept, None
+    return kept
 
 
 def set_tone(choice, stored, used, normals, view, jobs=None):
@@ -255,8 +273,9 @@ def set_tone(choice, stored, used, normals, view, jobs=None):
     on the sRGB-decoded ones, and compares them by BIC in the stored values,
     :math:`n \ln(\mathrm{RSS}/n) + k \ln n` with :math:`\mathrm{RSS} = \sum (E - f(m))^2`
     over the pixels both fits light and keep (:func:`stored_rss`; f the curve, the power law
-    one parameter more). sRGB when its BIC is the lower. Otherwise ``auto`` is kept (the
-    joint fit estimates the gamma) when the family the power law chose gives the same exponent
+    one parameter more), on at most :data:`TONE_IMAGES` images of the set, evenly picked.
+    sRGB when its BIC is the lower. Otherwise ``auto`` is kept (the joint fit estimates the
+    gamma) when the family the power law chose gives the same exponent
     at the disc's centre (:math:`N\cdot V > 0.5`) within :data:`CONSISTENCY`; else sRGB is
     assumed. The checks run on every fourth sampled pixel.
 
@@ -283,52 +302,75 @@ def set_tone(choice, stored, used, normals, view, jobs=None):
     -------
     ToneChoice
     """
+    if not choice.estimated:
+        return choice
+    images = slice(None)
+    if len(stored) > TONE_IMAGES:  # the curve is the set's: 12 images show it (module note)
+        images = np.unique(np.linspace(0, len(stored) - 1, TONE_IMAGES).round().astype(int))
+    step = slice(None, None, 4) if stored.shape[1] >= 4000 else slice(None)
+    stored = np.asarray(stored, np.float32)[images, step]
+    used, normals, view = np.asarray(used)[images, step], normals[step], view[step]
+    try:
+        decided, _ = compare_curves(choice, stored, used, normals, view, jobs=jobs)
+    except PhotofitError:
+        return ToneChoice("srgb", None, "sRGB assumed (the sphere's shading could not fix a curve)")
+    return decided
+
+
+def compare_curves(choice, stored, used, normals, view, jobs=None, families=None):
+    r""":func:`set_tone`'s rule on the pixels given: ``(ToneChoice, power law fit)``.
+
+    The power law's fit (:func:`~.lightset.fit_set` with ``fit_gamma``, every family or
+    ``families``) is returned for its gamma; the choice is ``choice`` itself when the gamma is
+    kept, else sRGB with the reason. Raises :class:`PhotofitError` when a fit fails.
+    """
     # start-up cost: photofit.calibrate's package imports scipy, fit.lightset the set
     # solver's numba kernels
     from ..calibrate.tone import decode
     from .lightset import fit_set
 
-    if not choice.estimated:
-        return choice
-    step = slice(None, None, 4) if stored.shape[1] >= 4000 else slice(None)
-    stored = np.asarray(stored, np.float32)[:, step]
-    used, normals, view = np.asarray(used)[:, step], normals[step], view[step]
-    try:
-        power = fit_set(stored, used, normals, view, fit_gamma=True, jobs=jobs)
-        srgb = fit_set(decode(stored, "srgb").astype(np.float32), used, normals, view, jobs=jobs)
-        keep = used & ~(power["rejected"] | srgb["rejected"])[None, :]
-        keep &= np.einsum("pi,ki->kp", normals, power["lights"]) > 0.05
-        rss_power = stored_rss(stored, keep, normals, view, power)
-        rss_srgb = stored_rss(stored, keep, normals, view, srgb, curve="srgb")
-        n = 3 * int(keep.sum())
-        excess = n * np.log(rss_srgb / rss_power) - np.log(n)  # sRGB's BIC less the power law's
-        if excess <= 0:
-            return ToneChoice(
-                "srgb",
-                None,
-                f"sRGB: it explains the sphere's shading better than a power law (residual "
-                f"{rss_srgb / rss_power:.3f} of gamma {power['gamma']:.3f}'s)",
-            )
-        inner = fit_set(
-            stored,
-            used & (np.sum(normals * view, axis=1) > 0.5)[None, :],
-            normals,
-            view,
-            model=power["model"],
-            fit_gamma=True,
-            jobs=jobs,
-        )
-    except PhotofitError:
-        return ToneChoice("srgb", None, "sRGB assumed (the sphere's shading could not fix a curve)")
+    power = fit_set(stored, used, normals, view, fit_gamma=True, jobs=jobs, families=families)
+    srgb = fit_set(
+        decode(stored, "srgb").astype(np.float32),
+        used,
+        normals,
+        view,
+        jobs=jobs,
+        families=families,
+    )
+    keep = used & ~(power["rejected"] | srgb["rejected"])[None, :]
+    keep &= np.einsum("pi,ki->kp", normals, power["lights"]) > 0.05
+    rss_power = stored_rss(stored, keep, normals, view, power)
+    rss_srgb = stored_rss(stored, keep, normals, view, srgb, curve="srgb")
+    n = 3 * int(keep.sum())
+    excess = n * np.log(rss_srgb / rss_power) - np.log(n)  # sRGB's BIC less the power law's
+    power["tone_bic_excess"] = float(excess)
+    if excess <= 0:
+        return ToneChoice(
+            "srgb",
+            None,
+            f"sRGB: it explains the sphere's shading better than a power law (residual "
+            f"{rss_srgb / rss_power:.3f} of gamma {power['gamma']:.3f}'s)",
+        ), power
+    inner = fit_set(
+        stored,
+        used & (np.sum(normals * view, axis=1) > 0.5)[None, :],
+        normals,
+        view,
+        model=power["model"],
+        fit_gamma=True,
+        jobs=jobs,
+    )
     whole = power["gamma"]
+    power["tone_inner_gamma"] = float(inner["gamma"])
     if abs(inner["gamma"] / whole - 1.0) <= CONSISTENCY:
-        return choice
+        return choice, power
     return ToneChoice(
         "srgb",
         None,
         f"sRGB assumed (the sphere's shading gives no one gamma: "
         f"{whole:.3f} over the disc, {inner['gamma']:.3f} at its centre)",
-    )
+    ), power
 
 
 def stored_rss(

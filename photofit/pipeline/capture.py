@@ -51,10 +51,12 @@ def fit_detected_sphere(
     ``mask``, to the mask's outline (:func:`photofit.detect.detect_sphere`); the fit uses the
     disc (and the mask). A stand in front of the sphere is left to the robust fit; a mask
     leaves it out exactly. Without ``tone_curve`` (or with ``"auto"``) the curve is decided as
-    for a light set (:func:`photofit.fit.tone_choice.decide_tone_curve`): a gamma estimated
-    from the sphere's shading (:func:`~photofit.fit.tone_choice.gamma_from_sphere`), stated in
-    ``assumed`` with its interval (sRGB when the shading cannot fix one); float files are
-    linear. A calibration ``profile`` replaces it (as in :func:`fit_capture`).
+    for a light set (:func:`photofit.fit.tone_choice.decide_tone_curve`): sRGB or a gamma
+    estimated from the sphere's shading, whichever explains the stored values better
+    (:func:`~photofit.fit.tone_choice.sphere_tone`, the light sets' rule), stated in
+    ``assumed`` with the test's numbers and the gamma's interval (sRGB, said to be assumed,
+    when the shading cannot fix one); float files are linear. A calibration ``profile``
+    replaces it (as in :func:`fit_capture`).
     """
     image, bit_depth = read_image(path)
     height, width = image.shape[:2]
@@ -181,7 +183,12 @@ def clipped_beside(sidecar, sidecar_path):
 
 
 def _state_tone(result, choice, estimate):
-    """Say in ``result`` how the tone curve was decided, and the gamma estimated if any."""
+    """Say in ``result`` how the tone curve was decided, and the gamma estimated if any.
+
+    ``estimate`` is :func:`~photofit.fit.tone_choice.sphere_tone`'s: ``assumed.tone_curve_rule``
+    gives its rule (with the residuals or the gammas that decided), ``assumed.tone_curve_test``
+    the numbers (sRGB's BIC less the power law's, the power law's gamma and family).
+    """
     if not result:
         return
     assumed = result.data["assumed"]
@@ -190,25 +197,30 @@ def _state_tone(result, choice, estimate):
         if not choice.estimated
         else "sRGB assumed (the sphere's shading could not fix a curve)"
         if estimate is None
-        else "sRGB: it explains the sphere's shading"
-        if estimate["curve"] == "srgb"
-        else "gamma estimated from the sphere's shading"
+        else estimate["rule"]
     )
-    if estimate is not None and estimate["curve"] == "gamma":
+    if estimate is None:
+        return
+    assumed["tone_curve_test"] = {
+        "srgb_bic_minus_power_law": estimate["bic_excess"],
+        "power_law_gamma": estimate["gamma"],
+        "power_law_gamma_ci95": estimate["gamma_ci95"],
+        "power_law_model": estimate["model"],
+    }
+    if estimate["curve"] == "gamma":
         assumed["gamma"], assumed["gamma_ci95"] = estimate["gamma"], estimate["gamma_ci95"]
-    if estimate is not None:
         low, high = estimate["gamma_ci95"]
-        found = (
-            f"gamma {estimate['gamma']:.3f} (95%: {low:.3f} to {high:.3f})"
-            if estimate["curve"] == "gamma"
-            else f"sRGB (the power law left after it: {estimate['gamma']:.4f}, 1 expected)"
-        )
-        for warning in result.data["warnings"]:
-            if warning["code"] == "tone_curve_assumed":
-                warning["message"] = (
-                    f"the tone curve was not known: {found}, decided from "
-                    "the sphere's shading; every value depends on it"
-                )
+        found = f"gamma {estimate['gamma']:.3f} (95%: {low:.3f} to {high:.3f})"
+    elif estimate["assumed"]:
+        found = f"sRGB assumed, not decided ({estimate['rule']})"
+    else:
+        found = f"sRGB (better than a power law, gamma {estimate['gamma']:.3f})"
+    for warning in result.data["warnings"]:
+        if warning["code"] == "tone_curve_assumed":
+            warning["message"] = (
+                f"the tone curve was not known: {found}, decided from "
+                "the sphere's shading; every value depends on it"
+            )
 
 
 def fit_capture(
