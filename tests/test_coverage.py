@@ -5,11 +5,13 @@ pyrender's PBR shading (model mismatch). Fewer and smaller captures than the ben
 spread of 40 seeds (sd about 0.035 at 95%).
 
 Measured with these seeds: own (96x96) light 1.00, kd 1.00/0.85/0.975, ks 0.90/0.95/0.975,
-n 1.00, light width ratio 1.09; JPEG (128x128, as in the README's table) light 1.00, kd
-0.95/0.975/0.95, ks 0.875/0.95/0.95 (width ratios 0.81/1.09/1.01), n 0.975, light width ratio
-1.81 (before the leverage-adjusted cluster scores of photofit.fit.covariance: ks 0.85/0.95/0.85,
-0.70/0.84/0.85); pbr (96x96, 40 seeds) light 0.90, width ratio 2.52. (Before the per-parameter
-noise variance, the own light width ratio was 1.58 and JPEG's 1.93.) The own and vignetting
+n 1.00, light width ratio 1.09; JPEG (128x128, as in the README's table) light 0.95, kd
+0.95/0.975/0.95, ks 0.85/0.95/0.95 (width ratios 0.81/1.08/1.00), n 0.95, light width ratio
+0.98 (before photofit.fit.misfit's floors at the noise part's scale for the light and n: light
+1.00 (1.81), n 0.975 (1.48); before the leverage-adjusted cluster scores of
+photofit.fit.covariance: ks 0.85/0.95/0.85, 0.70/0.84/0.85); pbr (96x96, 40 seeds) light
+0.90, width ratio 2.52. (Before the per-parameter noise variance, the own light width ratio was
+1.58 and JPEG's 1.93.) The own and vignetting
 figures are from before the leverage adjustment; on 60 own 128x128 seeds it left the coverage
 as it was (ks width ratios 1.19/1.05/0.73 -> 1.32/1.42/0.83, the light's 1.16 -> 1.19).
 """
@@ -38,10 +40,16 @@ def test_own_model_with_noise_covers_90_to_99_percent():
 
 
 def test_jpeg_captures():
-    """Measured: light 1.00, kd 0.95/0.975/0.95, ks 0.875/0.95/0.95 (0.85/0.95/0.85 before the
-    leverage adjustment, photofit.fit.covariance), n 0.975. The bounds 0.82: 33 of 40."""
+    """Measured: light 0.95, kd 0.95/0.975/0.95, ks 0.85/0.95/0.95, n 0.95, width ratios light
+    0.98, n 0.98 (photofit.fit.misfit: JPEG's block noise is noise for the light and n; before,
+    light 1.00 and n 0.975 with width ratios 1.81 and 1.48, ks 0.875/0.95/0.95; before the
+    leverage adjustment of photofit.fit.covariance ks 0.85/0.95/0.85). The bounds 0.82: 33 of
+    40; 40 seeds cannot tell 0.99 from 1.00, so the over-coverage is checked on the width
+    ratios."""
     result = summary("jpeg", 40, size=128)
     assert result["light"]["coverage"][0] >= 0.85
+    assert result["light"]["width_ratio"][0] <= 1.4, result["light"]
+    assert result["shininess"]["width_ratio"][0] <= 1.4, result["shininess"]
     assert min(result["diffuse_rgb"]["coverage"]) >= 0.82
     assert min(result["specular_rgb"]["coverage"]) >= 0.82, result["specular_rgb"]
     assert result["shininess"]["coverage"][0] >= 0.85

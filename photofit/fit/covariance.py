@@ -42,20 +42,15 @@ estimates, against 1.14 for this rule.)
 
 The **misfit** part is the same sandwich over coarse blocks (about 1/6 of the object across),
 which also hold residuals structured at the scale of the object, in excess of the noise part:
-:math:`(C_\text{coarse} - C_\text{noise})_+`; :func:`photofit.fit.diagnostics.misfit_weight`
-scales it. The misfit the parameters absorbed leaves no residual for a sandwich to see, so the
-fitter (:func:`photofit.fit.fit_surface`) also takes the misfit part at least as large as the
-lack of fit's excess, :math:`D\,C_\text{noise} D` with :math:`D = \mathrm{diag}\sqrt{(\rho^2 -
-1)_+}` (:func:`lack_of_fit_covariance`): :math:`\rho` the residuals' RMS over the noise floor
-measured in the image, per channel for that channel's coefficients (JPEG's subsampled chroma
-misfits R and B more than G), over all channels for the light and n. (As a copy of the visible
-misfit, :math:`D^2 = 1 - \rho^{-2}`, it would not count twice what the noise part, made of the
-residuals themselves, holds, nor JPEG's block noise, which the floor's neighbour differences do
-not see: on JPEG captures it brought the light's coverage to 0.983 and kept ks's, but on Mitsuba
-captures with unmodelled vignetting, whose misfit the light and the gain absorb far beyond the
-visible one, the light's fell from 1.0 to 0.7, 10 seeds. So :math:`\rho^2 - 1` stays.) The
-coarse blocks' sandwich is not leverage-adjusted (the misfit weight is calibrated on it).
-Parameters at a bound are
+:math:`(C_\text{coarse} - C_\text{noise})_+`, scaled by the misfit weights
+(:func:`photofit.fit.diagnostics.misfit_weight`). The misfit the parameters absorbed leaves no
+residual for a sandwich to see, so the fitter also takes the misfit part at least as large as
+the lack of fit's excess, :math:`D\,C_\text{noise} D` with :math:`D =
+\mathrm{diag}\sqrt{(\rho^2 - 1)_+}` (:func:`lack_of_fit_covariance`), :math:`\rho` the
+residuals' RMS over the noise floor measured in the image; the light and the lobe's shape take
+both from other floors than the channel coefficients (:mod:`photofit.fit.misfit`). The coarse
+blocks' sandwich is not leverage-adjusted (the misfit weight is calibrated on it). Parameters
+at a bound are
 held: the sandwich is over the free ones, and a held parameter gets the variance it would have
 if free, infinite where the data do not inform it (n or alpha without a highlight: stored as
 :data:`UNDETERMINED`, the largest float); it stays out of the others' variances (no inf * 0)
@@ -70,7 +65,12 @@ from .bounds import _bounded_inverse, _embed_held, _residuals, censored_scores
 from .kernels import basis_rows, cluster_scores
 from .normal_equations import channel_maps, kernel_mode, normal_equations, tangent_basis
 
-__all__ = ["positive_part", "pixel_scores", "cluster_robust_covariance", "lack_of_fit_covariance"]
+__all__ = [
+    "positive_part",
+    "pixel_scores",
+    "cluster_robust_covariance",
+    "lack_of_fit_covariance",
+]
 
 
 #: What an undetermined variance is stored as (the refinement's convention: inf through
@@ -391,7 +391,10 @@ def _with_variances(covariance, variance):
 
 def lack_of_fit_covariance(noise, structure, specular):
     r""":math:`D\,C_\text{noise} D`, :math:`D = \mathrm{diag}\sqrt{(\rho^2 - 1)_+}` (module
-    docstring): the covariance the misfit adds at least.
+    docstring): the covariance the misfit adds at least; for the shared parameters
+    :math:`\rho` is the structure's ``ratio_lagged`` (the floor at the noise part's scale,
+    :mod:`photofit.fit.misfit`), for each channel's coefficients that channel's RMS over its
+    ``noise_sigma``.
 
     Parameters
     ----------
@@ -399,15 +402,15 @@ def lack_of_fit_covariance(noise, structure, specular):
         The noise covariance, parameters ``[delta_1, delta_2, (log n), then per channel
         (rho_c, alpha_c, (sigma_c))]``.
     structure : dict or None
-        :func:`photofit.fit.diagnostics.residual_structure` (``ratio``, ``residual_rms`` and
-        ``noise_sigma`` per channel); None gives 0.
+        :func:`photofit.fit.diagnostics.residual_structure` (``ratio_lagged``, and
+        ``residual_rms`` and ``noise_sigma`` per channel); None gives 0.
     specular : bool
     """
     if structure is None:
         return np.zeros_like(noise)
     shared = 3 if specular else 2
     per = (len(noise) - shared) // 3
-    pooled = max(structure["ratio"] ** 2 - 1.0, 0.0)
+    pooled = max(structure.get("ratio_lagged", structure["ratio"]) ** 2 - 1.0, 0.0)
     rms = np.asarray(structure["residual_rms"], float)
     floor = np.maximum(np.asarray(structure["noise_sigma"], float), 1e-300)
     channel = np.maximum((rms / floor) ** 2 - 1.0, 0.0)

@@ -1,22 +1,13 @@
 r"""What a fit's residuals and bounds say about it: the noise floor, misfit, and warnings.
 
-**Noise floor.** Pixel noise is white; a wrong model's residual is smooth over the object. The
-difference of two neighbouring pixels' residuals cancels the smooth part. Shot noise's
-variance grows with the value, so the pairs are sorted by their fitted value
-:math:`\bar m = (m_p + m_q)/2` into :data:`NOISE_BINS` bins of equal count, the noise is
-measured robustly in each, and the floor is their RMS, the RMS noise over the pixels:
-
-.. math::
-
-    \hat\sigma_\text{noise}^2 = \frac 1 B \sum_{b=1}^{B}
-    \Bigl(1.4826\,\mathrm{MAD}_{(p, q) \in b}(r_p - r_q)\Bigr)^2 / 2
-
-over horizontally and vertically adjacent pixels p, q (per channel; robust: sharp misfit makes
-large differences). One MAD over all the pairs would measure the typical pixel's noise, below
-the RMS when the variance varies over the object (it made the ratio below about 1.10 on
-captures of the exact model under shot noise).
-The lack-of-fit ratio :math:`\hat\sigma_r / \hat\sigma_\text{noise}` (:math:`\hat\sigma_r` the
-residuals' RMS) is 1 for a model that describes the data up to noise.
+**Noise floor** (:mod:`photofit.fit.noise`): the residuals' noise measured in the image from
+the differences of neighbouring pixels, binned by the fitted value; the lack-of-fit ratio
+:math:`\hat\sigma_r / \hat\sigma_\text{noise}` (:math:`\hat\sigma_r` the residuals' RMS)
+is 1 for a model that describes the data up to noise. For the uncertainty's lack-of-fit and
+misfit terms (:mod:`photofit.fit.covariance`) it is also measured at the scale of the noise
+part's clusters (pairs :data:`~photofit.fit.noise.NOISE_LAG` pixels apart, and the block means
+against neighbouring blocks'), where noise correlated over a few pixels (JPEG's blocks) is
+noise.
 
 **Warnings** (:func:`fit_warnings`), each ``{"code", "message", ...numbers}``:
 
@@ -40,6 +31,15 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import dot, specular_factor
+from .noise import (
+    NOISE_BINS,
+    _binned_noise,
+    _noise_at_binned,
+    block_ratio,
+    correlation_factors,
+    noise_at,
+    noise_floor,
+)
 from .refine import _basis, predicted_values
 
 __all__ = [
@@ -71,82 +71,7 @@ MISFIT_FLOOR = 1e-3
 OUTSIDE_BOUND_Z = 3.0
 #: Pixels near the highlight (s >= 0.1) fewer than this cannot pin n.
 HIGHLIGHT_PIXELS = 25
-#: Bins of fitted value the noise floor is measured in (:func:`noise_floor`).
-NOISE_BINS = 8
 _CHANNELS = "RGB"
-
-
-def _binned_noise(residuals, rows, cols, fitted=None):
-    r"""Per bin of fitted value (module docstring): the pairs' mean fitted value and the noise
-    power :math:`\sigma_b^2`, both (B, 3); None when fewer than 20 adjacent pairs exist.
-    ``fitted`` None: one bin."""
-    rows = np.asarray(rows, np.int64)
-    cols = np.asarray(cols, np.int64)
-    r0, c0 = rows.min(), cols.min()
-    height, width = rows.max() - r0 + 2, cols.max() - c0 + 2
-    index = np.full((height, width), -1, np.int64)
-    index[rows - r0, cols - c0] = np.arange(len(rows))
-    pairs = []
-    for a, b in ((index[:, :-1], index[:, 1:]), (index[:-1, :], index[1:, :])):
-        both = (a >= 0) & (b >= 0)
-        pairs.append((a[both], b[both]))
-    first = np.concatenate([p[0] for p in pairs])
-    second = np.concatenate([p[1] for p in pairs])
-    if len(first) < 20:
-        return None
-    difference = residuals[first] - residuals[second]
-    channels = difference.shape[1]
-    if fitted is None:
-        level = np.zeros_like(difference)
-        bins = [np.arange(len(first))[:, None].repeat(channels, 1)]
-    else:
-        level = (np.asarray(fitted)[first] + np.asarray(fitted)[second]) / 2.0
-        order = np.argsort(level, axis=0, kind="stable")
-        bins = np.array_split(order, max(1, min(NOISE_BINS, len(first) // 50)))
-    levels = np.empty((len(bins), channels))
-    power = np.empty((len(bins), channels))
-    for b, members in enumerate(bins):
-        d = np.take_along_axis(difference, members, axis=0)
-        mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
-        power[b] = (1.4826 * mad) ** 2 / 2.0
-        levels[b] = np.take_along_axis(level, members, axis=0).mean(axis=0)
-    return levels, power
-
-
-def noise_floor(residuals, rows, cols, fitted=None):
-    """Per channel noise sigma (module docstring), or None when fewer than 20 adjacent pairs
-    exist.
-
-    ``fitted`` (P, 3) are the fitted values the pairs are binned by (None: one bin, the
-    typical pixel's noise); a bin holds at least 50 pairs.
-    """
-    binned = _binned_noise(residuals, rows, cols, fitted)
-    return None if binned is None else np.sqrt(binned[1].mean(axis=0))
-
-
-def noise_at(residuals, rows, cols, fitted, level):
-    r"""Per channel noise sigma at the value ``level`` (3,), or None (as :func:`noise_floor`).
-
-    The binned noise powers (module docstring) are fitted by a line in the fitted value,
-    :math:`\sigma^2(m) = a + b\,m` (shot noise's variance grows linearly with the signal,
-    read noise is the constant), which is evaluated at ``level``; never below the smallest
-    bin's power. For the clip level of censored pixels (:class:`photofit.fit.bounds.Censored`).
-    """
-    binned = _binned_noise(residuals, rows, cols, fitted)
-    return None if binned is None else _noise_at_binned(binned, level)
-
-
-def _noise_at_binned(binned, level):  # noise_at from _binned_noise's (levels, powers)
-    levels, power = binned
-    level = np.broadcast_to(np.asarray(level, np.float64), (power.shape[1],))
-    out = np.empty(power.shape[1])
-    for c in range(power.shape[1]):
-        if len(power) < 2 or np.ptp(levels[:, c]) <= 0:
-            out[c] = power[:, c].mean()
-            continue
-        slope, intercept = np.polyfit(levels[:, c], power[:, c], 1)
-        out[c] = max(intercept + slope * level[c], power[:, c].min())
-    return np.sqrt(out)
 
 
 def clip_noise(shading, values, normals, view, rows, cols, tails, lobe="phong"):
@@ -164,25 +89,6 @@ def clip_noise(shading, values, normals, view, rows, cols, tails, lobe="phong"):
 def _clip_level(values, tails):  # per channel the clip levels' median (else the brightest)
     pairs = zip(tails.values.T, tails.censored.T, values.T, strict=True)
     return np.array([np.median(t[c]) if c.any() else v.max() for t, c, v in pairs])
-
-
-def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
-    r"""RMS of the residuals' block means against what white noise leaves in them.
-
-    :math:`T = \overline{n_b \bar r_b^2} / \hat\sigma^2_\text{noise}` over ``side`` x
-    ``side`` blocks with at least ``fewest`` pixels (and the channels); white noise gives
-    :math:`T \approx 1`, residuals smooth over the object :math:`T \approx 1 + n_b
-    \sigma^2_\text{misfit} / \sigma^2_\text{noise}`. Returns :math:`\sqrt T`.
-    """
-    ids = (np.asarray(rows) // side) * (int(np.max(cols)) // side + 2) + np.asarray(cols) // side
-    _, index, counts = np.unique(ids, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(counts), residuals.shape[1]))
-    np.add.at(sums, index, residuals)
-    full = counts >= fewest
-    if not full.any():
-        return None
-    statistic = (sums[full] ** 2 / counts[full, None]).mean() / noise_power
-    return float(np.sqrt(statistic))
 
 
 def _regions(shading, normals, view, d, s):
@@ -203,11 +109,15 @@ def _regions(shading, normals, view, d, s):
 
 
 def residual_structure(shading, values, normals, view, rows, cols, lobe="phong", tails=None):
-    """Lack-of-fit ratio, the noise floor, and where the misfit is largest.
+    r"""Lack-of-fit ratio, the noise floor, and where the misfit is largest.
 
     Returns a dict ``{"ratio", "noise_sigma" (3,), "residual_rms" (3,), "where",
     "where_ratio"}`` or None when the noise cannot be measured (no adjacent pixels, or a
     noise-free image); with ``tails`` (clipped pixels) also ``"clip_noise"``, measured once.
+    At the scale of the noise part's clusters, with the noise's correlation factors
+    :math:`\kappa` (:func:`photofit.fit.noise.correlation_factors`): ``"ratio_lagged"`` (the
+    ratio over :math:`\sqrt{\kappa_\ell}`; the ratio where it cannot be measured) and
+    ``"block_noise_ratio"`` (the block ratio over :math:`\sqrt{\kappa_b}`; None where not).
     """
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
     coefficients = np.vstack(
@@ -242,6 +152,9 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong",
         "where": where,
         "where_ratio": float(np.sqrt(max(where_ratio, 0.0) + 1.0)),
     }
+    lagged, block = correlation_factors(residuals, rows, cols, fitted, binned)
+    out["ratio_lagged"] = float(ratio / np.sqrt(lagged)) if lagged else ratio
+    out["block_noise_ratio"] = float(blocks / np.sqrt(block)) if block and blocks else None
     if tails is not None:  # clip_noise's, from the same noise powers
         out["clip_noise"] = _noise_at_binned(binned, _clip_level(values, tails))
     return out
@@ -261,11 +174,14 @@ def residuals_structured(structure):
     )
 
 
-def misfit_weight(structure):
+def misfit_weight(structure, statistic="block_ratio"):
     r"""Weight of the misfit term: :data:`MISFIT_INFLATION` times how clearly the residuals
     are structured, :math:`\mathrm{clip}((T - 1) / (T_s - 1), 0, 1)` with :math:`T` the squared
     :func:`block_ratio` and :math:`T_s` = :data:`STRUCTURED_RATIO` squared; 0 without a
-    measured noise floor (then the intervals are noise only).
+    measured noise floor (then the intervals are noise only). ``statistic``
+    ``"block_noise_ratio"``: :math:`T` the squared block ratio against what noise leaves in
+    block means, however correlated inside a block (:func:`residual_structure`; the
+    :func:`block_ratio` where it cannot be measured).
 
     The coarse-block sandwich sees only the misfit the parameters could not absorb; what they
     absorbed (a radial fall-off taken up by the light's tilt and kd) biases them without a
@@ -274,7 +190,7 @@ def misfit_weight(structure):
     """
     if structure is None or structure.get("block_ratio") is None:
         return 0.0
-    t = structure["block_ratio"] ** 2
+    t = (structure.get(statistic) or structure["block_ratio"]) ** 2
     return MISFIT_INFLATION * float(np.clip((t - 1.0) / (STRUCTURED_RATIO**2 - 1.0), 0.0, 1.0))
 
 

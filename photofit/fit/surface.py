@@ -19,12 +19,13 @@ import numpy as np
 from ..errors import PhotofitError, check_choice
 from ..validate import check_array
 from .bounds import Censored, refit_in_contention
-from .covariance import cluster_robust_covariance, lack_of_fit_covariance, positive_part
+from .covariance import cluster_robust_covariance
 from .describe import describe
-from .diagnostics import clip_noise, fit_warnings, misfit_weight, residual_structure
+from .diagnostics import clip_noise, fit_warnings, residual_structure
 from .gain_keep import fit_gain
 from .lambert import fit_lambert
 from .microfacet import is_microfacet, roughness_block
+from .misfit import misfit_covariance
 from .refine import initial_shininess, refine
 from .result import FitResult
 from .rough_diffuse import sigma_block
@@ -371,20 +372,17 @@ def fit_surface(
         uncertainty = "cluster-robust (sandwich), clusters of neighbouring pixels"
         if groups is not None:
             noise_covariance, total = covariance
-            weight = misfit_weight(structure)
-            misfit = weight * positive_part(total - noise_covariance)
             # what the parameters absorbed: at least the lack of fit's excess over the noise
-            excess = lack_of_fit_covariance(
-                noise_covariance, structure, shading.shininess is not None
+            misfit, weights = misfit_covariance(
+                noise_covariance, total, structure, shading.shininess is not None
             )
-            misfit = misfit + positive_part(excess - misfit)
             covariance = noise_covariance + misfit
             uncertainty = (
                 "cluster-robust (sandwich) over single pixels and 2, 4 and 8 "
                 "px blocks, the largest (noise), plus a misfit term: the positive "
                 f"part of the sandwich over blocks about 1/{MISFIT_BLOCKS} of the "
-                f"object across in excess of it, times {weight:.3g} "
-                "(photofit.fit.diagnostics.misfit_weight)"
+                "object across in excess of it, times {:.3g} on the light and the lobe's "
+                "shape, {:.3g} on the coefficients (photofit.fit.misfit)".format(*weights)
             )
         shading = replace(shading, covariance=covariance)
     if gain is not None and gain.kept:  # the gain's uncertainty, in every parameter's

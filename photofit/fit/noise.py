@@ -1,0 +1,193 @@
+r"""The noise floor measured in an image: white, and correlated over a few pixels.
+
+**The white-noise floor.** Pixel noise is white; a wrong model's residual is smooth over the
+object. The difference of two neighbouring pixels' residuals cancels the smooth part. Shot
+noise's variance grows with the value, so the pairs are sorted by their fitted value
+:math:`\bar m = (m_p + m_q)/2` into :data:`NOISE_BINS` bins of equal count, the noise is
+measured robustly in each, and the floor is their RMS, the RMS noise over the pixels:
+
+.. math::
+
+    \hat\sigma_\text{noise}^2 = \frac 1 B \sum_{b=1}^{B}
+    \Bigl(1.4826\,\mathrm{MAD}_{(p, q) \in b}(r_p - r_q)\Bigr)^2 / 2
+
+over horizontally and vertically adjacent pixels p, q (per channel; robust: sharp misfit makes
+large differences). One MAD over all the pairs would measure the typical pixel's noise, below
+the RMS when the variance varies over the object (it made the ratio below about 1.10 on
+captures of the exact model under shot noise).
+The lack-of-fit ratio :math:`\hat\sigma_r / \hat\sigma_\text{noise}` (:math:`\hat\sigma_r` the
+residuals' RMS) is 1 for a model that describes the data up to noise.
+
+**Noise correlated over a few pixels** (a JPEG's 8x8 blocks, which quantise away much of the
+noise's high frequencies and keep its low ones; demosaicing; interpolation) cancels in
+adjacent differences too: on JPEG (quality 92) captures of the exact model the white-noise
+floor is about half the residuals' RMS (lack-of-fit ratio 1.7-2.1), and 8x8 blocks' means are
+4.3-6.3 times what it leaves in them (:func:`block_ratio`), although the model is exact (JPEG
+seeds 0-25 of :mod:`photofit.bench.coverage`). The uncertainty's noise part holds such errors
+(its cluster sandwich over blocks up to 8 px, :mod:`photofit.fit.covariance`), so what is
+compared with it is measured at that scale, as the noise's **correlation factors**
+(:func:`correlation_factors`): how much more noise power the pairs :data:`NOISE_LAG` px apart
+(where noise correlated within a block has lost its correlation, and a misfit smooth over the
+object still cancels), and the block means (from neighbouring blocks' differences, which
+cancel a smooth misfit as adjacent pixels' do, and hold noise however it is correlated inside a
+block), hold than the adjacent pairs say. Each is the median over the bins of fitted value and
+the channels: noise correlated over a few pixels is so everywhere on the object, while a misfit
+local to a part of it (a highlight whose shape the lobe does not match) moves a bin or two.
+Divided by their square roots, the lack-of-fit ratio is 1.16-1.41 and the block ratio
+1.03-1.73 on those JPEG captures; on pyrender-pbr captures (seeds 0-9) they are 1.00-1.15
+against 0.99-1.16 and 1.07-2.45 against 1.18-3.30. For white noise both factors are 1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "NOISE_BINS",
+    "NOISE_LAG",
+    "noise_floor",
+    "noise_at",
+    "block_ratio",
+    "correlation_factors",
+]
+
+#: Bins of fitted value the noise floor is measured in (:func:`noise_floor`).
+NOISE_BINS = 8
+#: Pixels between the pairs of the floor for noise correlated over a few pixels: the largest
+#: cluster of the uncertainty's noise part (:data:`photofit.fit.surface.CLUSTER_PX`).
+NOISE_LAG = 8
+
+
+def _binned_noise(residuals, rows, cols, fitted=None, lag=1):
+    r"""Per bin of fitted value (module docstring): the pairs' mean fitted value and the noise
+    power :math:`\sigma_b^2`, both (B, 3); None when fewer than 20 pairs exist. The pairs are
+    ``lag`` pixels apart along a row or a column (1: adjacent). ``fitted`` None: one bin."""
+    rows = np.asarray(rows, np.int64)
+    cols = np.asarray(cols, np.int64)
+    r0, c0 = rows.min(), cols.min()
+    height, width = rows.max() - r0 + 1 + lag, cols.max() - c0 + 1 + lag
+    index = np.full((height, width), -1, np.int64)
+    index[rows - r0, cols - c0] = np.arange(len(rows))
+    pairs = []
+    for a, b in ((index[:, :-lag], index[:, lag:]), (index[:-lag, :], index[lag:, :])):
+        both = (a >= 0) & (b >= 0)
+        pairs.append((a[both], b[both]))
+    first = np.concatenate([p[0] for p in pairs])
+    second = np.concatenate([p[1] for p in pairs])
+    if len(first) < 20:
+        return None
+    difference = residuals[first] - residuals[second]
+    channels = difference.shape[1]
+    if fitted is None:
+        level = np.zeros_like(difference)
+        bins = [np.arange(len(first))[:, None].repeat(channels, 1)]
+    else:
+        level = (np.asarray(fitted)[first] + np.asarray(fitted)[second]) / 2.0
+        order = np.argsort(level, axis=0, kind="stable")
+        bins = np.array_split(order, max(1, min(NOISE_BINS, len(first) // 50)))
+    levels = np.empty((len(bins), channels))
+    power = np.empty((len(bins), channels))
+    for b, members in enumerate(bins):
+        d = np.take_along_axis(difference, members, axis=0)
+        mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
+        power[b] = (1.4826 * mad) ** 2 / 2.0
+        levels[b] = np.take_along_axis(level, members, axis=0).mean(axis=0)
+    return levels, power
+
+
+def noise_floor(residuals, rows, cols, fitted=None, lag=1):
+    """Per channel noise sigma (module docstring), or None when fewer than 20 pairs exist.
+
+    ``fitted`` (P, 3) are the fitted values the pairs are binned by (None: one bin, the
+    typical pixel's noise); a bin holds at least 50 pairs. ``lag``: the pairs' distance in
+    pixels (1, adjacent: white noise; :data:`NOISE_LAG`: noise correlated over fewer pixels).
+    """
+    binned = _binned_noise(residuals, rows, cols, fitted, lag)
+    return None if binned is None else np.sqrt(binned[1].mean(axis=0))
+
+
+def noise_at(residuals, rows, cols, fitted, level):
+    r"""Per channel noise sigma at the value ``level`` (3,), or None (as :func:`noise_floor`).
+
+    The binned noise powers (module docstring) are fitted by a line in the fitted value,
+    :math:`\sigma^2(m) = a + b\,m` (shot noise's variance grows linearly with the signal,
+    read noise is the constant), which is evaluated at ``level``; never below the smallest
+    bin's power. For the clip level of censored pixels (:class:`photofit.fit.bounds.Censored`).
+    """
+    binned = _binned_noise(residuals, rows, cols, fitted)
+    return None if binned is None else _noise_at_binned(binned, level)
+
+
+def _noise_at_binned(binned, level):  # noise_at from _binned_noise's (levels, powers)
+    levels, power = binned
+    level = np.broadcast_to(np.asarray(level, np.float64), (power.shape[1],))
+    out = np.empty(power.shape[1])
+    for c in range(power.shape[1]):
+        if len(power) < 2 or np.ptp(levels[:, c]) <= 0:
+            out[c] = power[:, c].mean()
+            continue
+        slope, intercept = np.polyfit(levels[:, c], power[:, c], 1)
+        out[c] = max(intercept + slope * level[c], power[:, c].min())
+    return np.sqrt(out)
+
+
+def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
+    r"""RMS of the residuals' block means against what white noise leaves in them.
+
+    :math:`T = \overline{n_b \bar r_b^2} / \hat\sigma^2_\text{noise}` over ``side`` x
+    ``side`` blocks with at least ``fewest`` pixels (and the channels); white noise gives
+    :math:`T \approx 1`, residuals smooth over the object :math:`T \approx 1 + n_b
+    \sigma^2_\text{misfit} / \sigma^2_\text{noise}`. Returns :math:`\sqrt T`.
+    """
+    ids = (np.asarray(rows) // side) * (int(np.max(cols)) // side + 2) + np.asarray(cols) // side
+    _, index, counts = np.unique(ids, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(counts), residuals.shape[1]))
+    np.add.at(sums, index, residuals)
+    full = counts >= fewest
+    if not full.any():
+        return None
+    statistic = (sums[full] ** 2 / counts[full, None]).mean() / noise_power
+    return float(np.sqrt(statistic))
+
+
+def correlation_factors(residuals, rows, cols, fitted, adjacent, side=8, fewest=16):
+    r"""How much more noise the pairs :data:`NOISE_LAG` px apart and the ``side`` x ``side``
+    blocks' means hold than the adjacent pairs say (module docstring): :math:`(\kappa_\ell,
+    \kappa_b)`, each 1 for white noise; None where it cannot be measured.
+
+    :math:`\kappa = \mathrm{median}_{b, c}\, \sigma^2_{b c} / \sigma^2_{1, c}(\bar m_b)`
+    over the bins :math:`b` of fitted value and the channels :math:`c`, :math:`\sigma^2_1`
+    the adjacent pairs' power ``adjacent`` (:func:`_binned_noise`) as a line in the fitted
+    value (:func:`noise_at`). For the blocks :math:`\sigma^2_{b c}` is the floor of
+    :math:`z = \sqrt{n}\,\bar r` over the grid of blocks (neighbouring blocks' differences),
+    :math:`\bar r` a block's mean residual, :math:`n` its pixels (at least ``fewest``).
+    The median over the object: noise correlated over a few pixels is so everywhere, while a
+    misfit local to a part of it (a highlight the model's lobe does not match) moves a bin or
+    two.
+    """
+    rows = np.asarray(rows, np.int64)
+    cols = np.asarray(cols, np.int64)
+
+    def factor(binned):
+        if binned is None or adjacent is None:
+            return None
+        levels, power = binned
+        reference = np.array([_noise_at_binned(adjacent, level) ** 2 for level in levels])
+        return float(np.median(power / np.maximum(reference, 1e-300)))
+
+    lagged = factor(_binned_noise(residuals, rows, cols, fitted, NOISE_LAG))
+    width = int(cols.max()) // side + 2
+    ids = (rows // side) * width + cols // side
+    blocks, index, counts = np.unique(ids, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(counts), residuals.shape[1]))
+    levels = np.zeros((len(counts), residuals.shape[1]))
+    np.add.at(sums, index, residuals)
+    np.add.at(levels, index, fitted)
+    full = counts >= fewest
+    if not full.any():
+        return lagged, None
+    z = sums[full] / np.sqrt(counts[full, None])
+    grid = blocks[full]
+    return lagged, factor(
+        _binned_noise(z, grid // width, grid % width, levels[full] / counts[full, None])
+    )
