@@ -119,16 +119,22 @@ def noise_at(residuals, rows, cols, fitted, level):
 
 
 def _noise_at_binned(binned, level):  # noise_at from _binned_noise's (levels, powers)
+    slope, intercept, lowest = _power_lines(binned)
+    return np.sqrt(np.maximum(intercept + slope * np.asarray(level, np.float64), lowest))
+
+
+def _power_lines(binned):
+    r"""Per channel the line :math:`\sigma^2 = a + b\,m` through the binned powers (slope b,
+    intercept a; b = 0 and a their mean with fewer than two distinct levels) and the smallest
+    power, which the line is never taken below (:func:`noise_at`)."""
     levels, power = binned
-    level = np.broadcast_to(np.asarray(level, np.float64), (power.shape[1],))
-    out = np.empty(power.shape[1])
+    slope, intercept = np.zeros(power.shape[1]), np.empty(power.shape[1])
     for c in range(power.shape[1]):
-        if len(power) < 2 or np.ptp(levels[:, c]) <= 0:
-            out[c] = power[:, c].mean()
-            continue
-        slope, intercept = np.polyfit(levels[:, c], power[:, c], 1)
-        out[c] = max(intercept + slope * level[c], power[:, c].min())
-    return np.sqrt(out)
+        if len(power) >= 2 and np.ptp(levels[:, c]) > 0:
+            slope[c], intercept[c] = np.polyfit(levels[:, c], power[:, c], 1)
+        else:
+            intercept[c] = power[:, c].mean()
+    return slope, intercept, power.min(axis=0)
 
 
 def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
@@ -172,17 +178,15 @@ def correlation_factors(residuals, rows, cols, fitted, adjacent, side=8, fewest=
         if binned is None or adjacent is None:
             return None
         levels, power = binned
-        reference = np.array([_noise_at_binned(adjacent, level) ** 2 for level in levels])
+        reference = _noise_at_binned(adjacent, levels) ** 2  # (B, channels)
         return float(np.median(power / np.maximum(reference, 1e-300)))
 
     lagged = factor(_binned_noise(residuals, rows, cols, fitted, NOISE_LAG))
     width = int(cols.max()) // side + 2
     ids = (rows // side) * width + cols // side
     blocks, index, counts = np.unique(ids, return_inverse=True, return_counts=True)
-    sums = np.zeros((len(counts), residuals.shape[1]))
-    levels = np.zeros((len(counts), residuals.shape[1]))
-    np.add.at(sums, index, residuals)
-    np.add.at(levels, index, fitted)
+    sums = np.array([np.bincount(index, r, len(counts)) for r in residuals.T]).T
+    levels = np.array([np.bincount(index, f, len(counts)) for f in np.asarray(fitted).T]).T
     full = counts >= fewest
     if not full.any():
         return lagged, None
