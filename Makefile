@@ -74,7 +74,7 @@ PYTEST_PARALLEL := -n $(WORKERS) --dist loadgroup
 # first, its steps two at a time (photofit/bench/warm.py; a step that fails only costs the
 # speed-up, the tests then compile what they need); compileall writes the bytecode the
 # subprocesses import (not written where PYTHONDONTWRITEBYTECODE is set).
-# (`make test WARM=` skips it: about 20 CPU-s when the cache is warm already.)
+# (`make test WARM=` skips it: 14 CPU-s when the cache is warm already, 405 from empty.)
 WARM ?= warm
 
 warm: setup
