@@ -4,16 +4,16 @@ pyrender's PBR shading (model mismatch). Fewer and smaller captures than the ben
 128x128 (README: the table); the bounds are the measured values here with room for the binomial
 spread of 40 seeds (sd about 0.035 at 95%).
 
-Measured with these seeds: own (96x96) light 1.00, kd 1.00/0.85/0.975, ks 0.90/0.95/0.975,
-n 1.00, light width ratio 1.09; JPEG (128x128, as in the README's table) light 0.95, kd
+Measured with these seeds: own (96x96) light 1.00, kd 1.00/0.85/0.975, ks 0.90/0.95/0.975, n
+1.00, light width ratio 1.09; JPEG (128x128, as in the README's table) light 0.95, kd
 0.95/0.975/0.95, ks 0.85/0.95/0.95 (width ratios 0.81/1.08/1.00), n 0.95, light width ratio
 0.98 (before photofit.fit.misfit's floors at the noise part's scale for the light and n: light
 1.00 (1.81), n 0.975 (1.48); before the leverage-adjusted cluster scores of
-photofit.fit.covariance: ks 0.85/0.95/0.85, 0.70/0.84/0.85); pbr (96x96, 40 seeds) light
-0.90, width ratio 2.52. (Before the per-parameter noise variance, the own light width ratio was
-1.58 and JPEG's 1.93.) The own and vignetting
-figures are from before the leverage adjustment; on 60 own 128x128 seeds it left the coverage
-as it was (ks width ratios 1.19/1.05/0.73 -> 1.32/1.42/0.83, the light's 1.16 -> 1.19).
+photofit.fit.covariance: ks 0.85/0.95/0.85, 0.70/0.84/0.85); pbr (96x96, 40 seeds) light 0.90,
+width ratio 1.85 (2.15 before). (Before the per-parameter noise variance, the own light width
+ratio was 1.58 and JPEG's 1.93.) The own and vignetting figures are from before the leverage
+adjustment; on 60 own 128x128 seeds it left the coverage as it was (ks width ratios
+1.19/1.05/0.73 -> 1.32/1.42/0.83, the light's 1.16 -> 1.19).
 """
 
 import numpy as np
@@ -61,8 +61,10 @@ def test_jpeg_captures():
 def test_pbr_light_cone_holds_the_light():
     """Phong fitted to pyrender's glTF shading (model mismatch). Measured at 96x96 since the
     renderer shades an orthographic camera for its parallel view (55bc3c5): 40 seeds cover
-    0.90 with a width ratio 2.52 (12 seeds: 0.83 and 3.27; the RMS error is dominated by one or
-    two seeds, so fewer seeds cannot pin the ratio). The bound 0.82: 33 of 40."""
+    0.90 with a width ratio 1.85 (2.15 before photofit.fit.misfit's floors for the light, the
+    same seeds covered; 2.52 when first measured; 12 seeds: 0.83 and 3.27; the RMS error is
+    dominated by one or two seeds, so fewer seeds cannot pin the ratio). The bound 0.82: 33 of
+    40."""
     result = summary("pbr", 40)
     assert result["failed"] == 0
     assert result["light"]["coverage"][0] >= 0.82, result["light"]
