@@ -74,7 +74,9 @@ PYTEST_PARALLEL := -n $(WORKERS) --dist loadgroup
 # first, its steps two at a time (photofit/bench/warm.py; a step that fails only costs the
 # speed-up, the tests then compile what they need); compileall writes the bytecode the
 # subprocesses import (not written where PYTHONDONTWRITEBYTECODE is set).
-# (`make test WARM=` skips it: 14 CPU-s when the cache is warm already, 405 from empty.)
+# (`make test WARM=` skips it: 14 CPU-s when the cache is warm already, 405 from empty.) On a
+# fresh clone of the whole suite it is neutral in wall time (warm-up 180 s + pytest 666 s, against
+# pytest 848 s without it, session 7); it pays where a few tests are run from a cold cache.
 WARM ?= warm
 
 warm: setup
