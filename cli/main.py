@@ -152,9 +152,7 @@ _interrupted = False
 def interrupts_end_the_command():
     """SIGTERM, and Ctrl-C unless it is ignored (``nohup``), raise KeyboardInterrupt in
     ordinary code, never only inside a finalizer or callback (:func:`_unraisable`); restored
-    on leaving, with no second interrupt pending."""
-    global _interrupted
-    _interrupted = False
+    on leaving, with no second interrupt pending (``_interrupted`` is False outside it)."""
     previous = {signal.SIGALRM: signal.getsignal(signal.SIGALRM)}  # the watchdog's
     previous[signal.SIGTERM] = signal.signal(signal.SIGTERM, _terminate)
     if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
