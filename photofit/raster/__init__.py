@@ -8,12 +8,18 @@ record) -> ``shade_fragments`` (flat, Gouraud or Phong, through :func:`photofit.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .fragments import Fragments, FrameBuffers, ScreenMesh, interpolate, project_mesh, rasterize
 from .scanline import CULL_MODES
 from .shading import SHADING_MODES, GBuffer, gbuffer, shade_fragments
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..mesh import TriangleMesh
+    from ..model import Light, Material
+    from .fragments import ImageCamera
 
 __all__ = [
     "CULL_MODES",
@@ -40,12 +46,20 @@ class Rendering:
     fragments: Fragments
 
     @property
-    def mask(self):
+    def mask(self) -> np.ndarray:
         """Pixels covered by the mesh, ``(H, W)`` bool."""
         return self.fragments.mask
 
 
-def render(mesh, camera, material, light, shading="phong", cull="back", buffers=None):
+def render(
+    mesh: TriangleMesh,
+    camera: ImageCamera,
+    material: Material,
+    light: Light,
+    shading: str = "phong",
+    cull: str = "back",
+    buffers: FrameBuffers | None = None,
+) -> Rendering:
     """Render a mesh with the notes' model.
 
     Parameters

@@ -11,12 +11,21 @@ owns its arrays.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..camera import PerspectiveCamera
 from ..errors import check_choice
 from ..jit import readonly
 from .scanline import CULL_MODES, interpolate_kernel, rasterize_kernel
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..camera import OrthographicCamera
+    from ..mesh import TriangleMesh
+
+    #: A camera that projects (the base class :class:`~photofit.camera.Camera` does not).
+    ImageCamera = OrthographicCamera | PerspectiveCamera
 
 __all__ = ["FrameBuffers", "Fragments", "ScreenMesh", "project_mesh", "rasterize", "interpolate"]
 
@@ -37,14 +46,14 @@ class FrameBuffers:
     width: int
     count_coverage: bool = False
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.face_index = np.empty((self.height, self.width), np.int32)
         self.barycentric = np.empty((self.height, self.width, 3), np.float32)
         self.zbuffer = np.empty((self.height, self.width), np.float64)
         shape = (self.height, self.width) if self.count_coverage else (0, 0)
         self.coverage = np.empty(shape, np.int32)
 
-    def clear(self):
+    def clear(self) -> None:
         """Reset to an empty frame: no face, infinite depth, zero coverage."""
         self.face_index.fill(-1)
         self.barycentric.fill(0.0)
@@ -78,8 +87,9 @@ class ScreenMesh:
     weight: np.ndarray
 
 
-def project_mesh(mesh, camera):
+def project_mesh(mesh: TriangleMesh, camera: ImageCamera) -> ScreenMesh:
     """Transform a :class:`~photofit.mesh.TriangleMesh` into the camera and project it."""
+    assert mesh.vertex_normals is not None  # TriangleMesh computes them when not given
     vertices = camera.world_to_camera(mesh.vertices)
     u, v, depth = camera.project(vertices)
     weight = 1.0 / depth if camera.is_perspective else np.ones_like(depth)
@@ -117,7 +127,7 @@ class Fragments:
     depth: np.ndarray
     coverage: np.ndarray | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("face_index", "barycentric", "depth", "coverage"):
             array = getattr(self, name)
             if array is not None:
@@ -125,7 +135,7 @@ class Fragments:
                 view.setflags(write=False)  # the record never changes through its own arrays
                 object.__setattr__(self, name, view)
 
-    def copy(self):
+    def copy(self) -> Fragments:
         """A record that owns its arrays (unchanged by later frames in the same buffers)."""
         return Fragments(
             self.face_index.copy(),
@@ -135,17 +145,22 @@ class Fragments:
         )
 
     @property
-    def mask(self):
+    def mask(self) -> np.ndarray:
         """Pixels covered by the mesh, ``(H, W)`` bool."""
         return self.face_index >= 0
 
     @property
-    def pixels(self):
+    def pixels(self) -> np.ndarray:
         """Flat indices of the covered pixels, in row-major order."""
         return np.flatnonzero(self.face_index.ravel() >= 0)
 
 
-def rasterize(screen_mesh, camera, cull="back", buffers=None):
+def rasterize(
+    screen_mesh: ScreenMesh,
+    camera: ImageCamera,
+    cull: str = "back",
+    buffers: FrameBuffers | None = None,
+) -> Fragments:
     """Scanline-rasterize a projected mesh (see :mod:`photofit.raster.scanline`).
 
     Parameters
@@ -169,7 +184,7 @@ def rasterize(screen_mesh, camera, cull="back", buffers=None):
     elif (buffers.height, buffers.width) != (height, width):
         raise ValueError("buffers: size differs from the camera's image size")
     buffers.clear()
-    min_depth = camera.znear if camera.is_perspective else -np.inf
+    min_depth = camera.znear if isinstance(camera, PerspectiveCamera) else -np.inf
     rasterize_kernel(  # the inputs read-only (one numba signature: photofit.jit)
         readonly(screen_mesh.u),
         readonly(screen_mesh.v),
@@ -191,7 +206,12 @@ def rasterize(screen_mesh, camera, cull="back", buffers=None):
     )
 
 
-def interpolate(fragments, faces, vertex_values, pixels=None):
+def interpolate(
+    fragments: Fragments,
+    faces: np.ndarray,
+    vertex_values: np.ndarray,
+    pixels: np.ndarray | None = None,
+) -> np.ndarray:
     """Vertex values interpolated at the covered pixels.
 
     Parameters

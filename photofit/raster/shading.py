@@ -18,13 +18,22 @@ a lobe.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import check_choice
 from ..model import normalize, shade
-from .fragments import interpolate
+from .fragments import Fragments, ScreenMesh, interpolate
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..model import Light, Material
+    from .fragments import ImageCamera
+
+#: ``colour_at(normal, view)``: (P, 3) float32 unit normals and view vectors -> (P, 3) RGB.
+ColourAt = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 __all__ = [
     "SHADING_MODES",
@@ -55,28 +64,28 @@ class GBuffer:
     pixels: np.ndarray
     normal: np.ndarray
     position: np.ndarray
-    shape: tuple
+    shape: tuple[int, int]
 
     @property
-    def mask(self):
+    def mask(self) -> np.ndarray:
         """Covered pixels, ``(H, W)`` bool."""
         return mask_from_pixels(self.pixels, self.shape)
 
-    def to_image(self, values, background=0.0):
+    def to_image(self, values: np.ndarray, background: float = 0.0) -> np.ndarray:
         """Scatter per-pixel ``(P, C)`` values into an ``(H, W, C)`` image."""
         image = np.full((self.shape[0] * self.shape[1], values.shape[1]), background, values.dtype)
         image[self.pixels] = values
         return image.reshape(*self.shape, values.shape[1])
 
 
-def mask_from_pixels(pixels, shape):
+def mask_from_pixels(pixels: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     """An ``(H, W)`` bool mask that is True at the flat (row-major) indices ``pixels``."""
     mask = np.zeros(shape[0] * shape[1], bool)
     mask[pixels] = True
     return mask.reshape(shape)
 
 
-def gbuffer(fragments, screen_mesh):
+def gbuffer(fragments: Fragments, screen_mesh: ScreenMesh) -> GBuffer:
     """Interpolated normals and positions at every covered pixel."""
     pixels = fragments.pixels
     faces = screen_mesh.faces
@@ -115,7 +124,15 @@ def _phong(fragments, screen_mesh, camera, colour_at):
 SHADING_MODES = {"flat": _flat, "gouraud": _gouraud, "phong": _phong}
 
 
-def shade_fragments(fragments, screen_mesh, camera, material, light, mode="phong", background=0.0):
+def shade_fragments(
+    fragments: Fragments,
+    screen_mesh: ScreenMesh,
+    camera: ImageCamera,
+    material: Material,
+    light: Light,
+    mode: str = "phong",
+    background: float = 0.0,
+) -> np.ndarray:
     """Shade a fragments record into a linear RGB image.
 
     Parameters
@@ -144,7 +161,14 @@ def shade_fragments(fragments, screen_mesh, camera, material, light, mode="phong
     )
 
 
-def shade_fragments_with(fragments, screen_mesh, camera, colour_at, mode="phong", background=0.0):
+def shade_fragments_with(
+    fragments: Fragments,
+    screen_mesh: ScreenMesh,
+    camera: ImageCamera,
+    colour_at: ColourAt,
+    mode: str = "phong",
+    background: float = 0.0,
+) -> np.ndarray:
     """Shade a fragments record with any colour function of the normal and view vector.
 
     :func:`shade_fragments` is this with :func:`photofit.model.shade` of a material and a light;

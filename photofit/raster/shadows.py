@@ -22,6 +22,7 @@ A pixel in cast shadow receives only the ambient term :math:`w\, I_a k_a`
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +30,13 @@ from ..camera import OrthographicCamera, look_at
 from ..errors import PhotofitError
 from ..model import shade
 from . import Rendering, gbuffer, project_mesh, rasterize, render
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from collections.abc import Sequence
+
+    from ..mesh import TriangleMesh
+    from ..model import Light, Material
+    from .fragments import ImageCamera
 
 __all__ = [
     "light_camera",
@@ -42,7 +50,11 @@ __all__ = [
 SHADOW_MAP_SIZE = 1024
 
 
-def light_camera(mesh, light_direction_world, size=SHADOW_MAP_SIZE):
+def light_camera(
+    mesh: TriangleMesh,
+    light_direction_world: Sequence[float] | np.ndarray,
+    size: int = SHADOW_MAP_SIZE,
+) -> OrthographicCamera:
     """The orthographic camera that sees the whole mesh from the light, looking along -L."""
     direction = np.asarray(light_direction_world, float)
     direction = direction / np.linalg.norm(direction)
@@ -56,7 +68,13 @@ def light_camera(mesh, light_direction_world, size=SHADOW_MAP_SIZE):
     return OrthographicCamera.fit_extent(size, size, 1.01 * radius, pose=pose)
 
 
-def cast_shadow_mask(mesh, camera, light, size=SHADOW_MAP_SIZE, bias_texels=1.5):
+def cast_shadow_mask(
+    mesh: TriangleMesh,
+    camera: ImageCamera,
+    light: Light,
+    size: int = SHADOW_MAP_SIZE,
+    bias_texels: float = 1.5,
+) -> np.ndarray:
     """(H, W) bool: the pixels of ``camera``'s view of ``mesh`` in cast shadow of ``light``.
 
     Parameters
@@ -93,8 +111,14 @@ def cast_shadow_mask(mesh, camera, light, size=SHADOW_MAP_SIZE, bias_texels=1.5)
 
 
 def render_with_shadows(
-    mesh, camera, material, light, shading="phong", size=SHADOW_MAP_SIZE, cull="back"
-):
+    mesh: TriangleMesh,
+    camera: ImageCamera,
+    material: Material,
+    light: Light,
+    shading: str = "phong",
+    size: int = SHADOW_MAP_SIZE,
+    cull: str = "back",
+) -> tuple[Rendering, np.ndarray]:
     """:func:`photofit.raster.render` with cast shadows: shadowed pixels get the ambient term.
 
     Returns
@@ -114,7 +138,7 @@ def render_with_shadows(
     return Rendering(image, frame.fragments), shadow
 
 
-def is_convex(mesh, tolerance=1e-6):
+def is_convex(mesh: TriangleMesh, tolerance: float = 1e-6) -> bool:
     """Whether no two neighbouring faces of ``mesh`` fold inward (then it cannot shadow itself).
 
     For every edge shared by two faces, the third vertex of each face must not lie in front of
