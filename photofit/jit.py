@@ -1,4 +1,19 @@
-"""The numba boundary: how arrays are handed to photofit's numba kernels.
+"""The numba boundary: how photofit's numba kernels are loaded, and how arrays are handed to them.
+
+Loading cached kernels without numba's compiler set-up
+-------------------------------------------------------
+numba's cache loader refreshes the CPU target before it reads a cached kernel: it imports and
+installs every typing and lowering registry numba has (about 0.5 CPU-s, with scipy.linalg), which
+only *compiling* needs. A kernel read from the cache is machine code that calls numba's runtime
+(NRT) and C helpers; both are set up without the registries (the helpers when the target context
+is created, the NRT by ``rtsys.initialize``). Importing this module makes numba's
+``Cache.load_overload`` initialise only the NRT and read the kernel; a cache miss still compiles
+through numba's compiler, which refreshes the target in full itself
+(``numba.core.compiler.compile_extra``), and a load that fails this way is retried with the full
+refresh. photofit's kernels use no ``objmode`` block (which would need the Python-object
+registries at load; :func:`tests.test_jit` checks the source). The CLI's ``render`` went from
+0.83–1.01 to 0.28–0.33 CPU-s of work after start-up with byte-identical output. Set
+``PHOTOFIT_NUMBA_FULL_REFRESH=1`` for numba's own loader (the same results, slower).
 
 numba compiles a kernel once per signature, and a read-only array (a
 :class:`photofit.raster.Fragments` view, ``np.broadcast_to``'s result, a file reader's array)
@@ -9,10 +24,56 @@ reads through :func:`readonly`, so each kernel has one signature per dtype.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
+from numba.core import caching
+from numba.core.runtime import rtsys
 from numpy.typing import ArrayLike
 
-__all__ = ["readonly"]
+__all__ = ["readonly", "load_cached_kernels_lazily"]
+
+_NUMBA_LOAD_OVERLOAD = caching.Cache.load_overload
+
+
+def _load_overload_lazily(self, sig, target_context):
+    """numba's ``Cache.load_overload`` without the target's registry refresh (see the module)."""
+    rtsys.initialize(target_context)
+    try:
+        with self._guard_against_spurious_io_errors():
+            return self._load_overload(sig, target_context)
+    except Exception:
+        # numba's own loader, which refreshes first: the same kernel, or numba's own error
+        return _NUMBA_LOAD_OVERLOAD(self, sig, target_context)
+
+
+def load_cached_kernels_lazily(enable: bool = True) -> bool:
+    """Make numba read cached kernels without refreshing its compiler's registries.
+
+    Parameters
+    ----------
+    enable : bool
+        True installs the lazy loader, False restores numba's own.
+
+    Returns
+    -------
+    bool
+        Whether the lazy loader is installed: False when asked, when
+        ``PHOTOFIT_NUMBA_FULL_REFRESH`` is set, or when this numba has no
+        ``Cache._load_overload`` to call (numba's own loader is kept then).
+    """
+    lazy = (
+        enable
+        and not os.environ.get("PHOTOFIT_NUMBA_FULL_REFRESH")
+        and hasattr(caching.Cache, "_load_overload")
+        and hasattr(caching.Cache, "_guard_against_spurious_io_errors")
+    )
+    loader = _load_overload_lazily if lazy else _NUMBA_LOAD_OVERLOAD
+    caching.Cache.load_overload = loader  # type: ignore[method-assign]
+    return lazy
+
+
+load_cached_kernels_lazily()
 
 
 def readonly(array: ArrayLike) -> np.ndarray:

@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit, types
 
+from . import jit  # noqa: F401  (numba reads cached kernels lazily: photofit.jit)
 from .errors import PhotofitError, check_choice
 from .material import SHININESS_RANGE, SPECULAR_TINTS, Material, lobe_factors
 

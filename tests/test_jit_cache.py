@@ -1,10 +1,18 @@
 """numba's cost: kernels compiled once (one signature each, one lobe family each) and loaded from
 the cache by later processes."""
 
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+from numba.core import caching
 
-from photofit import lobes, model
+import photofit
+from photofit import jit, lobes, model
 from photofit.bench.speed import _scene, cold_start_report
 from photofit.lobes import dispatch
 from photofit.raster import render
@@ -75,3 +83,50 @@ def test_the_elementwise_loops_have_one_signature_per_dtype():
     )
     dtypes = [signature[0].dtype for signature in model._specular_loop.signatures]
     assert len(dtypes) == len(set(dtypes)) <= 2, model._specular_loop.signatures
+
+
+_FIRST_CALL = (
+    "import sys; from photofit.bench.numba_start import first_call; "
+    "print(first_call(), 'numba.np.linalg' in sys.modules)"
+)
+
+
+def _first_call_in_a_new_process(cache_dir, **env):
+    environment = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir)}
+    environment.pop("PHOTOFIT_NUMBA_FULL_REFRESH", None)
+    environment.update(env)
+    done = subprocess.run(
+        [sys.executable, "-c", _FIRST_CALL],
+        env=environment,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return done.stdout.split()
+
+
+def test_a_cached_kernel_loads_without_numba_s_compiler_registries(tmp_path):
+    # photofit.jit: a cache hit initialises only numba's runtime, not the registries (0.5 CPU-s
+    # with scipy.linalg) that compiling needs; numba_start measured 1.0 -> 0.56 CPU-s.
+    compiled = _first_call_in_a_new_process(tmp_path)  # compiles into tmp_path
+    assert compiled == ["2.0", "True"]  # compiling refreshes the whole target
+    loaded = _first_call_in_a_new_process(tmp_path)
+    assert loaded == ["2.0", "False"]
+    numba_s_own = _first_call_in_a_new_process(tmp_path, PHOTOFIT_NUMBA_FULL_REFRESH="1")
+    assert numba_s_own == ["2.0", "True"]
+
+
+def test_no_kernel_uses_an_objmode_block():
+    # the lazy cache loads (photofit.jit) skip the registries an objmode block would need
+    sources = Path(photofit.__file__).parent.rglob("*.py")
+    uses = re.compile(r"objmode\s*\(|import[^\n]*\bobjmode\b")
+    assert not [path for path in sources if uses.search(path.read_text())]
+
+
+def test_numba_s_own_loader_can_be_restored():
+    try:
+        assert jit.load_cached_kernels_lazily(False) is False
+        assert caching.Cache.load_overload is jit._NUMBA_LOAD_OVERLOAD
+    finally:
+        assert jit.load_cached_kernels_lazily() is True
+    assert caching.Cache.load_overload is jit._load_overload_lazily

@@ -1,10 +1,10 @@
 """numba's fixed start-up, as ``photofit bench cli`` times it: ``import numba`` and the first
 call of a kernel that numba loads from its on-disk cache.
 
-That first call initialises numba's CPU target (its typing and lowering registries, the NRT
-runtime compiled by LLVM, and a BLAS check that imports scipy.linalg). Every photofit process
-that calls a numba kernel pays it once, however few kernels it uses and whether or not they are
-cached: it is the part of a command's time that photofit's own code does not set.
+That first call initialises numba's CPU target: the NRT runtime compiled by LLVM and, as
+photofit loads cached kernels (:mod:`photofit.jit`), not the typing and lowering registries that
+only compiling needs. Every photofit process that calls a numba kernel pays it once, however few
+kernels it uses: it is the part of a command's time that photofit's own code does not set.
 
 Run as ``python -m photofit.bench.numba_start``. Its process exits as photofit's commands do:
 the garbage collector frozen first (:mod:`photofit_cli`), so that the shutdown's collections
@@ -15,6 +15,8 @@ import atexit
 import gc
 
 from numba import njit
+
+from photofit import jit  # noqa: F401  (the lazy cache loads every photofit command has)
 
 __all__ = ["first_call"]
 

@@ -36,6 +36,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from .. import jit  # noqa: F401  (numba reads cached kernels lazily: photofit.jit)
 from ..errors import PhotofitError
 
 __all__ = [
