@@ -13,7 +13,13 @@ import pytest
 
 from photofit.fit.covariance import lack_of_fit_covariance, positive_part
 from photofit.fit.misfit import misfit_covariance
-from photofit.fit.noise import NOISE_LAG, _binned_noise, block_ratio, correlation_factors
+from photofit.fit.noise import (
+    NOISE_LAG,
+    _binned_noise,
+    block_ratio,
+    correlation_factors,
+    scale_growth,
+)
 from photofit.fit.surface import CLUSTER_PX
 
 SIGMA = 0.01
@@ -118,3 +124,12 @@ def test_misfit_part_per_group(specular):
     single = weights[0] * positive_part(coarse - noise)  # the one weight of before
     single = single + positive_part(lack_of_fit_covariance(noise, white, specular) - single)
     assert np.allclose(misfit, single, rtol=1e-12, atol=1e-24)
+
+
+def test_scale_growth_tells_block_noise_from_smooth_misfit():
+    """The block means' power from 8 to 32 px blocks: flat for white noise and for noise
+    independent from one 8x8 block to the next (0.65-1.37 and 0.90-1.38 over seeds 1-6), grown
+    by a misfit smooth over the object (2.88-3.32)."""
+    for kind, low, high in (("white", 0.0, 1.8), ("blocky", 0.0, 1.8), ("smooth", 1.8, 4.5)):
+        growth = scale_growth(*disc_residuals(kind)[:3])
+        assert low < growth < high, (kind, growth)

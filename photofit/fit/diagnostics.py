@@ -17,8 +17,9 @@ noise.
 * ``optimum_outside_bounds``: the unbounded optimum lies more than
   :data:`OUTSIDE_BOUND_Z` standard errors past a bound (the model does not describe the data);
 * ``residuals_structured``: the :func:`block_ratio` is above :data:`STRUCTURED_RATIO` (and
-  the residuals above :data:`MISFIT_FLOOR` of the peak), with the lack-of-fit ratio and where
-  on the object the misfit is largest;
+  the residuals above :data:`MISFIT_FLOOR` of the peak) and the block means' power grows
+  with the block's size (:func:`smooth_misfit`: a JPEG's block noise does not), with the
+  lack-of-fit ratio and where on the object the misfit is largest;
 * ``highlight_underdetermined``: fewer than :data:`HIGHLIGHT_PIXELS` pixels near the
   highlight (:math:`s \ge 0.1`) to pin n;
 * ``tone_curve_assumed``: the tone curve was assumed, not known;
@@ -39,12 +40,14 @@ from .noise import (
     correlation_factors,
     noise_at,
     noise_floor,
+    scale_growth,
 )
 from .refine import _basis, predicted_values
 
 __all__ = [
     "STRUCTURED_RATIO",
     "MISFIT_FLOOR",
+    "SMOOTH_GROWTH",
     "NOISE_BINS",
     "MISFIT_INFLATION",
     "OUTSIDE_BOUND_Z",
@@ -55,6 +58,7 @@ __all__ = [
     "block_ratio",
     "residual_structure",
     "residuals_structured",
+    "smooth_misfit",
     "misfit_weight",
     "fit_warnings",
     "lobe_counts",
@@ -67,6 +71,11 @@ MISFIT_INFLATION = 6.0
 #: ... and the residuals' RMS above this fraction of the brightest value (below it, a 16-bit
 #: or float image's misfit is too small to matter).
 MISFIT_FLOOR = 1e-3
+#: The ``residuals_structured`` warning's least growth of the block-mean power from 8 to 32 px
+#: blocks (:func:`photofit.fit.noise.scale_growth`): measured 0.49-1.15 on JPEGs (quality 92)
+#: and 0.70-0.91 on PNGs of the exact model, 2.51-3.02 with a 10% or 30% vignetting left
+#: unmodelled (128x128, seeds 0-3, /work/notes/s8/E/structure_probe.py).
+SMOOTH_GROWTH = 1.8
 #: Standard errors past a bound beyond which the unbounded optimum is "well outside".
 OUTSIDE_BOUND_Z = 3.0
 #: Pixels near the highlight (s >= 0.1) fewer than this cannot pin n.
@@ -155,6 +164,7 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong",
     lagged, block = correlation_factors(residuals, rows, cols, fitted, binned)
     out["ratio_lagged"] = float(ratio / np.sqrt(lagged)) if lagged else ratio
     out["block_noise_ratio"] = float(blocks / np.sqrt(block)) if block and blocks else None
+    out["scale_growth"] = scale_growth(residuals, rows, cols)
     if tails is not None:  # clip_noise's, from the same noise powers
         out["clip_noise"] = _noise_at_binned(binned, _clip_level(values, tails))
     return out
@@ -172,6 +182,17 @@ def residuals_structured(structure):
         structure["block_ratio"] > STRUCTURED_RATIO
         and max(structure["residual_rms"]) > MISFIT_FLOOR * structure["peak"]
     )
+
+
+def smooth_misfit(structure):
+    """Whether the residuals' block-mean power grows with the block's size
+    (:func:`photofit.fit.noise.scale_growth` above :data:`SMOOTH_GROWTH`), as a misfit smooth
+    over the object's makes it and noise independent from block to block (a JPEG's 8x8 blocks)
+    does not; True where the growth cannot be measured. With :func:`residuals_structured`, the
+    ``residuals_structured`` warning's rule (the model choice keeps :func:`residuals_structured`
+    alone)."""
+    growth = None if structure is None else structure.get("scale_growth")
+    return growth is None or growth > SMOOTH_GROWTH
 
 
 def misfit_weight(structure, statistic="block_ratio"):
@@ -315,7 +336,7 @@ def fit_warnings(
                     "these data well".format(np.max(z), ", ".join(outside)),
                 }
             )
-    if residuals_structured(structure):
+    if residuals_structured(structure) and smooth_misfit(structure):
         where = structure["where"] or "over the whole object"
         warnings.append(
             {

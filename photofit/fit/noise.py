@@ -195,3 +195,40 @@ def correlation_factors(residuals, rows, cols, fitted, adjacent, side=8, fewest=
     return lagged, factor(
         _binned_noise(z, grid // width, grid % width, levels[full] / counts[full, None])
     )
+
+
+def _block_power(residuals, rows, cols, side, full):
+    """:math:`P(S)`: the mean of :math:`n_b \bar r_b^2` over the ``side`` px blocks at least
+    ``full`` filled, and the channels; None without such a block."""
+    ids = (rows // side) * (int(np.max(cols)) // side + 2) + cols // side
+    _, index, counts = np.unique(ids, return_inverse=True, return_counts=True)
+    keep = counts >= full * side * side
+    if not keep.any():
+        return None
+    sums = np.stack(
+        [np.bincount(index, residuals[:, c], len(counts)) for c in range(residuals.shape[1])], 1
+    )
+    return float(np.mean(sums[keep] ** 2 / counts[keep, None]))
+
+
+def scale_growth(residuals, rows, cols, fine=8, coarse=32, full=0.75):
+    r"""How the residuals' block-mean power grows from ``fine`` to ``coarse`` px blocks:
+    :math:`\sqrt{P(S_c) / P(S_f)}`, :math:`P(S) = \overline{n_b ar r_b^2}` over the blocks
+    at least ``full`` filled (and the channels); None where either cannot be measured.
+
+    Noise independent from block to block, however correlated inside a block of up to
+    :math:`S_f` px (a JPEG's 8x8 blocks), has the same :math:`P` at every scale from
+    :math:`S_f` up: the growth is about 1. A misfit coherent over :math:`S_c` grows it toward
+    :math:`S_c / S_f` (4). Measured on :func:`photofit.fit.diagnostics.residual_structure`'s
+    residuals of Phong fits to the exact model (128x128, 8-bit, seeds 0-1): 1.02-1.15 for a
+    JPEG of quality 92, 0.65-0.9 without JPEG, 2.6-3.0 for an unmodelled 10% or 30%
+    vignetting, with or without JPEG, where the block ratio against the white-noise floor is
+    7 for the clean JPEG and 7-31 with the vignetting.
+    """
+    rows = np.asarray(rows, np.int64)
+    cols = np.asarray(cols, np.int64)
+    low = _block_power(residuals, rows, cols, fine, full)
+    high = _block_power(residuals, rows, cols, coarse, full)
+    if low is None or high is None or not low > 0:
+        return None
+    return float(np.sqrt(high / low))
