@@ -2,6 +2,7 @@
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -34,6 +35,10 @@ def capture(
     image = np.zeros((size, size, 3))
     image.reshape(-1, 3)[surface.pixels] = np.round(np.clip(values, 0, 1) * 255) / 255
     return image, scene
+
+
+def unit(v):
+    return np.asarray(v, float) / np.linalg.norm(v)
 
 
 def codes(image, scene, **kwargs):
@@ -71,6 +76,27 @@ def test_structured_residuals_say_where():
     warning = codes(*capture(vignetting=0.3), vignetting=False)["residuals_structured"]
     assert warning["ratio"] > 3 and warning["where"]
     assert "residuals_structured" not in codes(*capture(), vignetting=False)
+
+
+def jpeg(image, quality=92):
+    """The image stored as a JPEG (OpenCV, 4:2:0 chroma) and read back."""
+    _, stored = cv2.imencode(
+        ".jpg",
+        np.round(image * 255).astype(np.uint8)[..., ::-1],
+        [cv2.IMWRITE_JPEG_QUALITY, quality],
+    )
+    return cv2.imdecode(stored, cv2.IMREAD_UNCHANGED)[..., ::-1] / 255.0
+
+
+def test_jpeg_block_noise_is_not_structure():
+    """A JPEG of the exact model: its 8x8 blocks' means are 7x what the white-noise floor leaves
+    in them, but their power does not grow from 8 to 32 px blocks (0.49-1.15 over seeds 0-3);
+    the same JPEG with the 30% vignetting left unmodelled grows it 2.56-2.61, and warns."""
+    image, scene = capture()
+    assert "residuals_structured" not in codes(jpeg(image), scene, vignetting=False)
+    image, scene = capture(vignetting=0.3)
+    warning = codes(jpeg(image), scene, vignetting=False)["residuals_structured"]
+    assert warning["ratio"] > 3
 
 
 def test_vignetting_fitted():
@@ -126,3 +152,8 @@ def test_tone_curve_assumed_for_an_image_without_sidecar(tmp_path):
     assert assumed and told
     assert "tone_curve_assumed" in {w["code"] for w in assumed.data["warnings"]}
     assert "tone_curve_assumed" not in {w["code"] for w in told.data["warnings"]}
+    # the detected circle's error widens the light's cone (photofit.fit.geometry_term)
+    light = told.data["light"]
+    assert 0 < light["cone95_geometry_deg"] <= light["cone95_deg"]
+    error = np.degrees(np.arccos(min(1.0, told.light_direction @ unit(LIGHT.direction))))
+    assert error < light["cone95_deg"], (error, light)

@@ -16,6 +16,7 @@ files.
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 
@@ -24,6 +25,7 @@ from ..camera import OrthographicCamera, camera_from_dict
 from ..clip import DEFAULT_CLIP, ClipPolicy
 from ..errors import PhotofitError
 from ..fit import fit
+from ..fit.geometry_term import DETECTED_SIGMA_PX, geometry_covariance, widen_light
 from ..fit.tone_choice import decide_tone_curve, sphere_tone
 from ..geometry import detect_sphere, detect_sphere_in_image, sphere_from_circle
 from ..io.capture import load_capture
@@ -77,37 +79,46 @@ def fit_detected_sphere(
     centre, radius = sphere_from_circle(camera, circle)
     geometry = {"kind": "sphere", "centre_camera": centre, "radius": radius}
     if profile is not None:
-        result = _fit_profiled(
-            image,
-            path,
-            camera,
-            geometry,
-            profile,
-            tone_curve,
-            mask=silhouette,
-            model=model,
-            light_colour=light_colour,
-            ambient_colour=ambient_colour,
-            robust=robust,
-        )
+
+        def run(geometry, model):
+            return _fit_profiled(
+                image,
+                path,
+                camera,
+                geometry,
+                profile,
+                tone_curve,
+                mask=silhouette,
+                model=model,
+                light_colour=light_colour,
+                ambient_colour=ambient_colour,
+                robust=robust,
+            )
+
+        result = run(geometry, model)
     else:  # the one rule of photofit lights too: named, else estimated from the sphere
         choice = decide_tone_curve("linear" if bit_depth == 32 else tone_curve)
         curve, gamma, estimate = sphere_tone(choice, image, camera, centre, radius, silhouette)
-        result = fit(
-            image,
-            camera,
-            geometry,
-            mask=silhouette,
-            model=model,
-            tone_curve=curve,
-            gamma=gamma,
-            clip=ClipPolicy.for_bit_depth(bit_depth),
-            light_colour=light_colour,
-            ambient_colour=ambient_colour,
-            robust=robust,
-            tone_curve_known=tone_curve not in (None, "auto") or bit_depth == 32,
-        )
+
+        def run(geometry, model):
+            return fit(
+                image,
+                camera,
+                geometry,
+                mask=silhouette,
+                model=model,
+                tone_curve=curve,
+                gamma=gamma,
+                clip=ClipPolicy.for_bit_depth(bit_depth),
+                light_colour=light_colour,
+                ambient_colour=ambient_colour,
+                robust=robust,
+                tone_curve_known=tone_curve not in (None, "auto") or bit_depth == 32,
+            )
+
+        result = run(geometry, model)
         _state_tone(result, choice, estimate)
+    _add_circle_term(result, circle, camera, run)
     result.data["capture"] = {
         "image": os.path.basename(path),
         "sidecar": None,
@@ -119,6 +130,32 @@ def fit_detected_sphere(
         },
     }
     return result
+
+
+def _add_circle_term(result, circle, camera, run):
+    """Widen the light's cone by the detected circle's error (:mod:`photofit.fit.
+    geometry_term`): the chosen model refitted with the circle's centre and radius each moved
+    by its standard error."""
+    if not result or not np.isfinite(result.data["light"]["cone95_deg"]):
+        return
+    moved = []
+    for k, step in enumerate(DETECTED_SIGMA_PX):
+        numbers = [circle.u, circle.v, circle.radius]
+        numbers[k] += step
+        centre, radius = sphere_from_circle(
+            camera, replace(circle, u=numbers[0], v=numbers[1], radius=numbers[2])
+        )
+        moved_sphere = {"kind": "sphere", "centre_camera": centre, "radius": radius}
+        again = run(moved_sphere, result.data["model"])
+        if not again:
+            return
+        moved.append(again.light_direction)
+    term = geometry_covariance(result.light_direction, moved)
+    result.data["light"] = widen_light(result.data["light"], term)
+    result.data["uncertainty"] = result.data.get("uncertainty", "") + (
+        "; plus the detected circle's (centre and radius to {:.2g}, {:.2g} and {:.2g} px, "
+        "photofit.fit.geometry_term)".format(*DETECTED_SIGMA_PX)
+    )
 
 
 def _fit_profiled(image, where, camera, geometry, profile, tone_curve, **options):
