@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +35,16 @@ from ..model import dot
 from .figures import comparison_figure, cosine_figure, highlight_figure, luminance
 from .html import report_html
 from .metrics import image_metrics, rmse
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..calibrate.profile import CalibrationProfile
+    from ..fit.result import FitResult
+    from ..mesh import TriangleMesh
+    from ..raster.fragments import ImageCamera
+
+    #: A normal map and its mask: ``(H, W, 3)`` float and ``(H, W)`` bool arrays.
+    NormalMap = tuple[np.ndarray, np.ndarray]
+
 from .rerender import (
     REPORT_SUBDIVISIONS,
     FittedShading,
@@ -83,12 +94,12 @@ class Report:
     """
 
     title: str
-    fit: dict
-    metrics: dict
-    figures: dict
-    details: dict = field(default_factory=dict)
+    fit: dict[str, Any]
+    metrics: dict[str, dict[str, float]]
+    figures: dict[str, bytes]
+    details: dict[str, Any] = field(default_factory=dict)
 
-    def html(self):
+    def html(self) -> str:
         """The self-contained HTML page (figures embedded as data URIs)."""
         return report_html(self)
 
@@ -105,9 +116,9 @@ class CaptureView:
     linear: np.ndarray
     clips: bool
     clipped: np.ndarray
-    camera: object
-    geometry: dict
-    mesh: object
+    camera: ImageCamera
+    geometry: dict[str, Any]
+    mesh: TriangleMesh
     tone_curve: str
 
 
@@ -132,8 +143,12 @@ def _saturation_clipped(stored, bit_depth, assumed):
 
 
 def load_capture_view(
-    capture_path, data, subdivisions=REPORT_SUBDIVISIONS, profile=None, normals=None
-):
+    capture_path: str | os.PathLike[str],
+    data: dict[str, Any],
+    subdivisions: int = REPORT_SUBDIVISIONS,
+    profile: CalibrationProfile | None = None,
+    normals: NormalMap | None = None,
+) -> CaptureView:
     """Read the capture of a fit, with its sidecar or as the fit detected its sphere, and
     linearise it as the fit did: with the calibration ``profile``, or the fit's tone curve;
     its clipped pixels as the fit found them (module docstring). ``normals``: the ``(map,
@@ -143,8 +158,8 @@ def load_capture_view(
     from ..pipeline.capture import capture_scene, clipped_beside
 
     capture_path = os.fspath(capture_path)
-    recorded = data.get("capture") if isinstance(data.get("capture"), dict) else {}
-    assumed = data.get("assumed") if isinstance(data.get("assumed"), dict) else {}
+    recorded: dict[str, Any] = data["capture"] if isinstance(data.get("capture"), dict) else {}
+    assumed: dict[str, Any] = data["assumed"] if isinstance(data.get("assumed"), dict) else {}
     if assumed.get("calibration") is not None and profile is None:
         raise PhotofitError(
             f"{capture_path}: the fit corrected it with a calibration profile; "
@@ -177,7 +192,7 @@ def load_capture_view(
         camera = OrthographicCamera(width, height, 1.0, 1.0)
         px = recorded["detected_sphere_px"]
         centre, radius = sphere_from_circle(camera, Circle(px["u"], px["v"], px["radius"], 0))
-        geometry = {
+        geometry: dict[str, Any] = {
             "kind": "sphere",
             "centre_camera": [float(c) for c in centre],
             "radius": float(radius),
@@ -279,8 +294,12 @@ def _score(linear, renders, compared, window):
 
 
 def build_report(
-    capture_path, fit_data, subdivisions=REPORT_SUBDIVISIONS, profile=None, normals=None
-):
+    capture_path: str | os.PathLike[str],
+    fit_data: dict[str, Any] | FitResult,
+    subdivisions: int = REPORT_SUBDIVISIONS,
+    profile: CalibrationProfile | None = None,
+    normals: NormalMap | None = None,
+) -> Report:
     """Re-render a fit in flat, Gouraud and Phong shading and score it against its capture.
 
     Parameters
@@ -332,7 +351,7 @@ def build_report(
     window = _window(compared, centre, half)
     metrics = _score(linear, renders, compared, window)
     highlight = None
-    if shading.has_highlight:
+    if shading.has_highlight and specular is not None:  # a highlight has its part
         label = "cos β = R·V" if shading.lobe == "phong" else "N·H (Blinn-Phong)"
         highlight = (shading.lobe_cosine(surface.normals, surface.view), specular, label)
     figures = {
@@ -372,7 +391,7 @@ def build_report(
     return Report(f"photofit report: {view.name}", data, metrics, figures, details)
 
 
-def write_report(report, path, force=False):
+def write_report(report: Report, path: str | os.PathLike[str], force: bool = False) -> None:
     """Write the report's HTML page to ``path`` (atomically; an existing file needs ``force``)."""
     # start-up cost (~0.13 s): the photofit.io package loads only when a file is read/written
     from ..io.files import write_text

@@ -11,8 +11,14 @@ from __future__ import annotations
 import functools
 import importlib.util
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from PIL import Image
 
 __all__ = ["diverging", "Canvas", "panel_grid", "png_bytes", "Plot"]
 
@@ -41,7 +47,7 @@ INK = (34, 34, 34)
 GREY = (150, 150, 150)
 
 
-def diverging(values, limit):
+def diverging(values: ArrayLike, limit: float) -> np.ndarray:
     """``values`` in [-limit, limit] as RdBu_r colours, (..., 3) floats in [0, 1]; NaN white."""
     t = np.clip((np.asarray(values, float) / limit + 1.0) / 2.0, 0.0, 1.0)
     t = np.where(np.isfinite(t), t, 0.5)
@@ -75,7 +81,7 @@ def _to8(image):
     return (np.clip(np.asarray(image, float), 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
 
-def png_bytes(pil_image):
+def png_bytes(pil_image: Image.Image) -> bytes:
     """The image encoded as PNG (no metadata: the same pixels give the same bytes), by OpenCV's
     libpng with run-length deflate: three times faster than Pillow's default for a 20% larger
     file (0.1 s against 0.3-0.5 s for the comparison figure)."""
@@ -95,30 +101,43 @@ def png_bytes(pil_image):
 class Canvas:
     """A white RGB image to paste panels on and write text into."""
 
-    def __init__(self, width, height):
+    def __init__(self, width: float, height: float) -> None:
         from PIL import Image, ImageDraw  # start-up cost: Pillow loads only to draw
 
         self.image = Image.new("RGB", (int(width), int(height)), WHITE)
         self.draw = ImageDraw.Draw(self.image)
 
-    def text(self, xy, text, size=13, anchor="la", fill=INK):
+    def text(
+        self,
+        xy: tuple[float, float],
+        text: str,
+        size: int = 13,
+        anchor: str = "la",
+        fill: tuple[int, int, int] = INK,
+    ) -> None:
         self.draw.text(xy, text, font=_font(size), anchor=anchor, fill=fill)
 
-    def paste(self, image, xy, scale=1):
+    def paste(self, image: np.ndarray, xy: tuple[float, float], scale: int = 1) -> tuple[int, int]:
         """Paste an ``(H, W, 3)`` image in [0, 1], enlarged ``scale`` times (nearest)."""
         from PIL import Image  # start-up cost: Pillow loads only to draw
 
         tile = Image.fromarray(_to8(image), "RGB")
         if scale != 1:
-            tile = tile.resize((tile.width * scale, tile.height * scale), Image.NEAREST)
+            tile = tile.resize((tile.width * scale, tile.height * scale), Image.Resampling.NEAREST)
         self.image.paste(tile, (int(xy[0]), int(xy[1])))
         return tile.size
 
-    def png(self):
+    def png(self) -> bytes:
         return png_bytes(self.image)
 
 
-def panel_grid(rows, scale=1, colour_bars=None, pad=8, title_px=20):
+def panel_grid(
+    rows: Sequence[Sequence[tuple[str, np.ndarray]]],
+    scale: int = 1,
+    colour_bars: Sequence[tuple[float, str] | None] | None = None,
+    pad: int = 8,
+    title_px: int = 20,
+) -> bytes:
     """Image panels in a grid, each with its title above it.
 
     Parameters
@@ -148,8 +167,9 @@ def panel_grid(rows, scale=1, colour_bars=None, pad=8, title_px=20):
             left = pad + c * (width + pad)
             canvas.text((left + width / 2, top + title_px - 5), title, anchor="ms")
             canvas.paste(image, (left, top + title_px), scale)
-        if colour_bars and colour_bars[r] is not None:
-            limit, label = colour_bars[r]
+        bar_of_row = colour_bars[r] if colour_bars else None
+        if bar_of_row is not None:
+            limit, label = bar_of_row
             left = pad + columns * (width + pad)
             steps = np.linspace(limit, -limit, height)[:, None] * np.ones((1, 12))
             canvas.paste(diverging(steps, limit), (left, top + title_px))
@@ -181,7 +201,13 @@ class Plot:
     x_range, y_range : (float, float)
     """
 
-    def __init__(self, canvas, box, x_range, y_range):
+    def __init__(
+        self,
+        canvas: Canvas,
+        box: tuple[float, float, float, float],
+        x_range: tuple[float, float],
+        y_range: tuple[float, float],
+    ) -> None:
         self.canvas, self.box = canvas, box
         self.x_range = x_range if x_range[1] > x_range[0] else (x_range[0], x_range[0] + 1)
         self.y_range = y_range if y_range[1] > y_range[0] else (y_range[0], y_range[0] + 1)
@@ -192,7 +218,7 @@ class Plot:
         py = top + height - (np.asarray(y, float) - self.y_range[0]) / np.ptp(self.y_range) * height
         return px, py
 
-    def points(self, x, y, colour, alpha=0.3):
+    def points(self, x: ArrayLike, y: ArrayLike, colour: Any, alpha: float = 0.3) -> None:
         """Dots of one pixel's size blended over what is there (``alpha``)."""
         px, py = self._pixels(x, y)
         inside = np.isfinite(px) & np.isfinite(py)
@@ -209,7 +235,9 @@ class Plot:
 
         self.canvas.image.paste(Image.fromarray(pixels, "RGB"))
 
-    def line(self, x, y, colour, width=2, points=400):
+    def line(
+        self, x: ArrayLike, y: ArrayLike, colour: Any, width: int = 2, points: int = 400
+    ) -> None:
         """A polyline through (x, y), thinned to about ``points`` vertices."""
         px, py = self._pixels(x, y)
         keep = np.isfinite(px) & np.isfinite(py)
@@ -225,7 +253,13 @@ class Plot:
                 joint="curve",
             )
 
-    def axes(self, x_label, y_label, title, legend=()):
+    def axes(
+        self,
+        x_label: str,
+        y_label: str,
+        title: str,
+        legend: Sequence[tuple[str, Any]] = (),
+    ) -> None:
         """The frame, ticks, labels, title and a legend of (label, colour)."""
         left, top, width, height = self.box
         c = self.canvas
@@ -244,7 +278,7 @@ class Plot:
 
         label = Canvas(height, 18)
         label.text((height / 2, 9), y_label, anchor="mm")
-        c.image.paste(label.image.transpose(Image.ROTATE_90), (left - 62, top))
+        c.image.paste(label.image.transpose(Image.Transpose.ROTATE_90), (int(left) - 62, int(top)))
         for k, (name, colour) in enumerate(legend):
             y = top + 10 + 15 * k
             c.draw.line([left + 8, y, left + 26, y], fill=tuple(colour), width=2)

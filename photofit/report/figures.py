@@ -12,7 +12,10 @@ capture's pixels (:mod:`photofit.report.rerender`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .canvas import Canvas, Plot, diverging, panel_grid
 
@@ -33,12 +36,12 @@ _CHANNELS = (("R", "#d62728"), ("G", "#2ca02c"), ("B", "#1f77b4"))
 MODE_NAMES = {"flat": "flat", "gouraud": "Gouraud", "phong": "Phong"}
 
 
-def luminance(rgb):
+def luminance(rgb: ArrayLike) -> np.ndarray:
     """Relative luminance :math:`Y = 0.2126 R + 0.7152 G + 0.0722 B` of linear RGB."""
     return np.asarray(rgb, float) @ LUMINANCE
 
 
-def display(linear):
+def display(linear: ArrayLike) -> np.ndarray:
     """Linear RGB as sRGB-encoded values in [0, 1], for showing."""
     # start-up cost (~0.1 s): the photofit.calibrate package loads only when used
     from ..calibrate.tone import srgb_encode
@@ -64,7 +67,12 @@ def _bounds(mask, margin=4):
     )
 
 
-def comparison_figure(capture, renders, mask, limit=None):
+def comparison_figure(
+    capture: np.ndarray,
+    renders: Mapping[str, np.ndarray],
+    mask: np.ndarray,
+    limit: float | None = None,
+) -> bytes:
     """Capture | re-render | signed luminance error (re-render minus capture), per mode.
 
     Parameters
@@ -109,7 +117,15 @@ def comparison_figure(capture, renders, mask, limit=None):
     return panel_grid(rows, _scale(max(height, width), 280), bars)
 
 
-def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, points=4000, kept=None):
+def cosine_figure(
+    values: np.ndarray,
+    cos_alpha: np.ndarray,
+    diffuse_part: np.ndarray,
+    highlight: tuple[np.ndarray, np.ndarray, str] | None = None,
+    seed: int = 0,
+    points: int = 4000,
+    kept: np.ndarray | None = None,
+) -> bytes:
     """The capture's values against :math:`\\cos\\alpha`, with the fitted curves.
 
     Parameters
@@ -187,7 +203,12 @@ def cosine_figure(values, cos_alpha, diffuse_part, highlight=None, seed=0, point
     return canvas.png()
 
 
-def highlight_figure(capture, renders, centre, half_size):
+def highlight_figure(
+    capture: np.ndarray,
+    renders: Mapping[str, np.ndarray],
+    centre: tuple[int, int],
+    half_size: int,
+) -> bytes:
     """The square of side ``2 half_size + 1`` around ``centre`` (row, col), enlarged.
 
     The crops share one display scale (sRGB-encoded, clipped at full scale), so a highlight

@@ -27,6 +27,7 @@ one for n) and the ``warnings`` list (objects with a ``code`` and a ``message``)
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from ..errors import PhotofitError
 from ..model import SHININESS_RANGE
@@ -276,7 +277,7 @@ def _check_optional_blocks(fields, data):
             )
 
 
-def check_fit_data(data, where="fit"):
+def check_fit_data(data: dict[str, Any], where: str = "fit") -> dict[str, Any]:
     """Raise :class:`PhotofitError` unless ``data`` holds everything the report reads, well
     formed (module docstring); return ``data``.
 

@@ -7,8 +7,12 @@ from __future__ import annotations
 
 import base64
 import html
+from typing import TYPE_CHECKING
 
 from .figures import MODE_NAMES
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .build import Report
 
 __all__ = ["report_html"]
 
@@ -143,7 +147,7 @@ def _figure(png, alt, caption):
     )
 
 
-def report_html(report):
+def report_html(report: Report) -> str:
     """The page of a :class:`~photofit.report.build.Report`, as a string."""
     details = report.details
     mesh = _e(details.get("mesh", ""))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import html
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from ..model import diffuse_factor, specular_factor
 from ..pipeline import read_set_images
 from .canvas import Canvas, Plot, diverging, panel_grid
 from .figures import display, luminance
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..io.diligent import LightSet
 
 __all__ = ["lightset_report"]
 
@@ -68,7 +72,9 @@ def _error_plot(angles, errors, label):
     return canvas.png()
 
 
-def lightset_report(result, light_set, samples=6, jobs=1):
+def lightset_report(
+    result: dict[str, Any], light_set: LightSet, samples: int = 6, jobs: int = 1
+) -> str:
     """The HTML page of a calibration result
     (:func:`photofit.pipeline.lightset.calibrate_light_set`); the set's images are read again
     in ``jobs`` threads (:func:`photofit.pipeline.read_set_images`: the same page for any

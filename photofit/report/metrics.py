@@ -26,6 +26,7 @@ tone curve). The metric names are fixed (:data:`METRIC_NAMES`):
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["METRIC_NAMES", "SSIM_SIGMA", "rmse", "psnr", "ssim", "ssim_map", "image_metrics"]
 
@@ -33,13 +34,13 @@ __all__ = ["METRIC_NAMES", "SSIM_SIGMA", "rmse", "psnr", "ssim", "ssim_map", "im
 METRIC_NAMES = ("rmse", "psnr_db", "ssim", "delta_e2000_mean", "delta_e2000_p95")
 
 
-def rmse(reference, test):
+def rmse(reference: ArrayLike, test: ArrayLike) -> float:
     """Root-mean-square difference over every element."""
     difference = np.asarray(test, float) - np.asarray(reference, float)
     return float(np.sqrt(np.mean(difference**2)))
 
 
-def psnr(reference, test, peak=1.0):
+def psnr(reference: ArrayLike, test: ArrayLike, peak: float = 1.0) -> float:
     """Peak signal-to-noise ratio in dB, :math:`10\\log_{10}(peak^2/MSE)` (inf if identical)."""
     mse = float(np.mean((np.asarray(reference, float) - np.asarray(test, float)) ** 2))
     return float("inf") if mse == 0 else float(10.0 * np.log10(peak**2 / mse))
@@ -66,7 +67,7 @@ def _gaussian(image):
     )
 
 
-def ssim_map(reference, test, data_range=1.0):
+def ssim_map(reference: ArrayLike, test: ArrayLike, data_range: float = 1.0) -> np.ndarray:
     """The SSIM map of two ``(H, W, 3)`` float images (module docstring), ``(H, W, 3)``."""
     c1, c2 = (0.01 * data_range) ** 2, (0.03 * data_range) ** 2
     x, y = np.asarray(reference, np.float64), np.asarray(test, np.float64)
@@ -81,7 +82,7 @@ def ssim_map(reference, test, data_range=1.0):
     )
 
 
-def ssim(reference, test, mask, data_range=1.0):
+def ssim(reference: ArrayLike, test: ArrayLike, mask: ArrayLike, data_range: float = 1.0) -> float:
     """Mean SSIM over the masked pixels of two ``(H, W, 3)`` images (module docstring)."""
     mask = np.asarray(mask, bool)
     reference = np.where(mask[..., None], np.asarray(reference, np.float64), 0.0)
@@ -89,7 +90,12 @@ def ssim(reference, test, mask, data_range=1.0):
     return float(np.mean(ssim_map(reference, test, data_range)[mask]))
 
 
-def image_metrics(reference, test, mask, reference_lab=None):
+def image_metrics(
+    reference: ArrayLike,
+    test: ArrayLike,
+    mask: ArrayLike,
+    reference_lab: np.ndarray | None = None,
+) -> dict[str, float]:
     """Every metric of :data:`METRIC_NAMES` for ``test`` against ``reference`` on ``mask``.
 
     Parameters

@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import base64
 import html
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..model import Light, Material
 from ..raster import render
@@ -24,7 +27,12 @@ from .figures import _bounds, _scale, display
 __all__ = ["normals_report_html", "rerender_depth_mesh"]
 
 
-def rerender_depth_mesh(result, direction, intensity, modes=("flat", "gouraud", "phong")):
+def rerender_depth_mesh(
+    result: dict[str, Any],
+    direction: ArrayLike,
+    intensity: ArrayLike,
+    modes: Sequence[str] = ("flat", "gouraud", "phong"),
+) -> dict[str, np.ndarray]:
     """The depth mesh re-rendered under one light: ``{mode: (H, W, 3) linear image}``."""
     camera, mask = result["camera"], result["mask"]
     mesh = normal_map_mesh(result["normals"], mask, camera, result["depth"])
@@ -38,7 +46,11 @@ def rerender_depth_mesh(result, direction, intensity, modes=("flat", "gouraud", 
         shininess=float(strength.get("shininess", 20.0)),
         surface_colour=albedo / kd,
     )
-    light = Light(direction=direction, colour=intensity, ambient=[0.0, 0.0, 0.0])
+    light = Light(
+        direction=np.asarray(direction, float),
+        colour=np.asarray(intensity, float),
+        ambient=np.zeros(3),
+    )
     return {mode: render(mesh, camera, material, light, mode).image for mode in modes}
 
 
@@ -48,7 +60,14 @@ def _error_colours(values, limit):
     return np.where(np.isfinite(values)[..., None], colours, 0.85)
 
 
-def normals_report_html(result, capture, index, direction, intensity, ground_truth=None):
+def normals_report_html(
+    result: dict[str, Any],
+    capture: np.ndarray,
+    index: int,
+    direction: ArrayLike,
+    intensity: ArrayLike,
+    ground_truth: np.ndarray | None = None,
+) -> str:
     """The page, as a string.
 
     Parameters

@@ -21,9 +21,12 @@ normals (Phong): the same three code paths that render a :class:`~photofit.model
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from ..fit.refine import predicted_values
@@ -34,6 +37,12 @@ from ..model import shading_factors, specular_factor
 from ..raster import project_mesh, rasterize
 from ..raster.shading import shade_fragments_with
 from .fit_data import check_fit_data
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..mesh import TriangleMesh
+    from ..model import Light
+    from ..raster.fragments import ImageCamera
+    from ..raster.shading import ColourAt
 
 __all__ = [
     "REPORT_SUBDIVISIONS",
@@ -71,7 +80,7 @@ class FittedShading:
     material: Material
 
     @classmethod
-    def from_fit(cls, data):
+    def from_fit(cls, data: dict[str, Any]) -> FittedShading:
         """From a successful fit's ``FitResult.data`` (or its ``fit.json``)."""
         check_fit_data(data)
         rows = [data["diffuse_rgb"]["value"], data["ambient_rgb"]["value"]]
@@ -81,7 +90,7 @@ class FittedShading:
         return cls(np.asarray(data["light"]["direction"], float), np.array(rows, float), material)
 
     @classmethod
-    def from_material(cls, material, light):
+    def from_material(cls, material: Material, light: Light) -> FittedShading:
         r"""A material under a light: :math:`\rho = I_i k_d C_s`, :math:`\alpha = I_a k_a C_s`,
         :math:`\sigma = I_i k_{sp} t` (the products a fit of its image would find)."""
         material.validate()
@@ -93,23 +102,23 @@ class FittedShading:
         return cls(np.asarray(light.direction, float), np.array(rows, float), material)
 
     @property
-    def has_highlight(self):
+    def has_highlight(self) -> bool:
         return len(self.coefficients) == 3
 
     @property
-    def lobe(self):
+    def lobe(self) -> str:
         """The specular lobe's registry name (``"phong"``, ``"ggx"``, ...)."""
         return self.material.specular_lobe
 
     @property
-    def shininess(self):
+    def shininess(self) -> float | None:
         """The fitter's shape slot of the specular lobe (n, or 1/alpha); None without one."""
         if not self.has_highlight:
             return None
         shape = LOBES[self.lobe].shape
         return float(shape.to_slot(self.material.parameter(shape.name)))
 
-    def factors(self, normal, view):
+    def factors(self, normal: ArrayLike, view: ArrayLike) -> tuple[np.ndarray, np.ndarray | None]:
         r"""The diffuse lobe :math:`d` and the specular lobe :math:`s` (None without a
         highlight), by :func:`photofit.model.shading_factors`: the same values the scanline
         shader renders a material with."""
@@ -119,7 +128,7 @@ class FittedShading:
         d, s = shading_factors(material, self.light, normal, view)
         return d, (s if self.has_highlight else None)
 
-    def lobe_cosine(self, normal, view):
+    def lobe_cosine(self, normal: ArrayLike, view: ArrayLike) -> np.ndarray:
         r"""The highlight's cosine, :math:`\max(R\cdot V, 0)` for Phong, else
         :math:`\max(N\cdot H, 0)` (the argument of Blinn-Phong's and the microfacet
         distributions), 0 where :math:`L\cdot N \le 0`: the lobe with n = 1."""
@@ -129,13 +138,13 @@ class FittedShading:
             self.light, normal, view, 1.0, "phong" if self.lobe == "phong" else "blinn"
         )
 
-    def colour(self, normal, view):
+    def colour(self, normal: ArrayLike, view: ArrayLike) -> np.ndarray:
         r""":math:`m_c = \rho_c d + \alpha_c + \sigma_c s`, ``(P, 3)``: the colour function
         that :func:`~photofit.raster.shading.shade_fragments_with` shades."""
         d, s = self.factors(normal, view)
         return predicted_values(d, s, self.coefficients)
 
-    def parts(self, normal, view):
+    def parts(self, normal: ArrayLike, view: ArrayLike) -> tuple[np.ndarray, np.ndarray | None]:
         r"""The diffuse-and-ambient part :math:`\rho_c d + \alpha_c` and the highlight
         :math:`\sigma_c s` (None without one), each ``(P, 3)``."""
         d, s = self.factors(normal, view)
@@ -143,12 +152,17 @@ class FittedShading:
         return diffuse, None if s is None else predicted_values(d, s, self.coefficients) - diffuse
 
 
-def fitted_colour(data):
+def fitted_colour(data: dict[str, Any]) -> ColourAt:
     """The fit's colour function ``colour_at(normal, view) -> (P, 3)`` (module docstring)."""
     return FittedShading.from_fit(data).colour
 
 
-def sphere_mesh(camera, centre_camera, radius, subdivisions=REPORT_SUBDIVISIONS):
+def sphere_mesh(
+    camera: ImageCamera,
+    centre_camera: ArrayLike,
+    radius: float,
+    subdivisions: int = REPORT_SUBDIVISIONS,
+) -> TriangleMesh:
     """An icosphere at a capture's sphere, in world coordinates.
 
     The camera's pose is camera-to-world, so the centre is
@@ -159,7 +173,12 @@ def sphere_mesh(camera, centre_camera, radius, subdivisions=REPORT_SUBDIVISIONS)
     return icosphere(subdivisions, float(radius), centre_world)
 
 
-def rerender_modes(data, mesh, camera, modes=("flat", "gouraud", "phong")):
+def rerender_modes(
+    data: dict[str, Any],
+    mesh: TriangleMesh,
+    camera: ImageCamera,
+    modes: Sequence[str] = ("flat", "gouraud", "phong"),
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """The fit shaded in each mode; the mesh is rasterized once.
 
     Returns
@@ -178,13 +197,17 @@ def rerender_modes(data, mesh, camera, modes=("flat", "gouraud", "phong")):
     return images, fragments.mask.copy()
 
 
-def rerender(data, mesh, camera, mode="phong"):
+def rerender(
+    data: dict[str, Any], mesh: TriangleMesh, camera: ImageCamera, mode: str = "phong"
+) -> tuple[np.ndarray, np.ndarray]:
     """The fit shaded in one mode: ``(image, mask)`` as in :func:`rerender_modes`."""
     images, mask = rerender_modes(data, mesh, camera, (mode,))
     return images[mode], mask
 
 
-def rerender_phong(data, mesh, camera):
+def rerender_phong(
+    data: dict[str, Any], mesh: TriangleMesh, camera: ImageCamera
+) -> tuple[np.ndarray, np.ndarray]:
     """The fitted model, Phong-shaded by the scanline shader at the capture's camera.
 
     Parameters
