@@ -138,7 +138,11 @@ def _light_interval(light, structured=False):
     else:
         text = f"± {light['angle_std_deg']:.2g}°, 95% cone {cone:.2g}°"
     if noise is not None and not cone <= 3 * noise:
-        text += f"; the pixel noise alone: {noise:.2g}°, the rest is the misfit term" + (
+        circle = light.get("cone95_geometry_deg")
+        rest = "the misfit term" + (
+            "" if circle is None else f" and the detected circle ({circle:.2g}° alone)"
+        )
+        text += f"; the pixel noise alone: {noise:.2g}°, the rest is {rest}" + (
             " (see the residuals' warning)" if structured else ""
         )
     return text

@@ -157,3 +157,9 @@ def test_tone_curve_assumed_for_an_image_without_sidecar(tmp_path):
     assert 0 < light["cone95_geometry_deg"] <= light["cone95_deg"]
     error = np.degrees(np.arccos(min(1.0, told.light_direction @ unit(LIGHT.direction))))
     assert error < light["cone95_deg"], (error, light)
+    from photofit_cli.fit import _light_interval
+
+    # the summary of the session-7 Mitsuba photograph (fit photo.png --detect-sphere)
+    measured = {"angle_std_deg": 0.056, "cone95_deg": 0.11, "cone95_noise_deg": 0.0054}
+    text = _light_interval({**measured, "cone95_geometry_deg": 0.109})
+    assert text.endswith("the misfit term and the detected circle (0.11° alone)"), text
