@@ -288,7 +288,7 @@ def framing_camera(
     projection: str = "orthographic",
     fov_y_deg: float = 30.0,
     margin: float = 1.1,
-) -> Camera:
+) -> OrthographicCamera | PerspectiveCamera:
     """A camera on the +z side of an object, looking at it, that fits it in the image.
 
     Parameters

@@ -9,7 +9,9 @@ material, light, sensor, renderer and seed. The fitter never reads ``truth``; th
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +20,10 @@ from ..io.files import check_output_path, output_transaction, write_json
 from ..io.images import write_image, write_pixels
 from .chart import draw_chart
 from .dng import write_dng
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .scene import Scene
+    from .sensor import Sensor
 
 __all__ = [
     "CAPTURE_SCHEMA",
@@ -37,7 +43,9 @@ CAPTURE_SCHEMA_VERSION = 1
 RENDERERS = ("pyrender-phong", "pyrender-pbr", "scanline")
 
 
-def render_scene(scene, renderer="pyrender-phong", shading="phong"):
+def render_scene(
+    scene: Scene, renderer: str = "pyrender-phong", shading: str = "phong"
+) -> tuple[np.ndarray, np.ndarray]:
     """Linear radiance (H, W, 3) float32 and coverage (H, W) float32 of a scene."""
     check_choice("renderer", renderer, RENDERERS)
     if renderer == "scanline":
@@ -53,7 +61,7 @@ def render_scene(scene, renderer="pyrender-phong", shading="phong"):
     return render_pyrender_phong(scene.mesh, scene.camera, scene.material, scene.light, shading)
 
 
-def exact_normals(scene):
+def exact_normals(scene: Scene) -> np.ndarray:
     """Camera-space normal map (H, W, 3) of the scene's surface (0 outside), from the G-buffer."""
     from ..raster import gbuffer, project_mesh, rasterize  # start-up cost: loads the numba kernels
 
@@ -85,23 +93,23 @@ class Capture:
     pixels: np.ndarray
     radiance: np.ndarray
     coverage: np.ndarray
-    sidecar: dict
-    extras: dict = field(default_factory=dict)
+    sidecar: dict[str, Any]
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
     normals: np.ndarray | None = None
 
 
 def synthesize(
-    scene,
-    sensor,
-    renderer="pyrender-phong",
-    shading="phong",
-    seed=0,
-    chart=False,
-    bracket=(),
-    flat_field=False,
-    normals=False,
-    dark_frame=False,
-):
+    scene: Scene,
+    sensor: Sensor,
+    renderer: str = "pyrender-phong",
+    shading: str = "phong",
+    seed: int = 0,
+    chart: bool = False,
+    bracket: Sequence[float] = (),
+    flat_field: bool = False,
+    normals: bool = False,
+    dark_frame: bool = False,
+) -> Capture:
     """Render a scene and pass it through a sensor.
 
     Parameters
@@ -165,18 +173,18 @@ def synthesize(
 
 
 def sensor_capture(
-    scene,
-    sensor,
-    radiance,
-    coverage,
-    truth,
-    seed=0,
-    chart_truth=None,
-    bracket=(),
-    flat_field=False,
-    dark_frame=False,
-    normals=False,
-):
+    scene: Scene,
+    sensor: Sensor,
+    radiance: np.ndarray,
+    coverage: np.ndarray,
+    truth: dict[str, Any],
+    seed: int = 0,
+    chart_truth: dict[str, Any] | None = None,
+    bracket: Sequence[float] = (),
+    flat_field: bool = False,
+    dark_frame: bool = False,
+    normals: bool = False,
+) -> Capture:
     """A rendered radiance through the sensor: the frames and the sidecar of a capture.
 
     Every renderer's capture ends here (:func:`synthesize`,
@@ -244,7 +252,7 @@ def _write_pixels(path, pixels, jpeg_quality, force):
         write_pixels(path, pixels, jpeg_quality, force)
 
 
-def capture_paths(stem, capture, raw=False):
+def capture_paths(stem: str, capture: Capture, raw: bool = False) -> dict[str, str]:
     """Every file :func:`write_capture` would write for ``stem`` (path without suffix)."""
     suffix = _suffix_for(capture.sidecar["truth"]["sensor"], raw)
     paths = {"image": stem + suffix, "sidecar": stem + ".json", "mask": stem + "_mask.png"}
@@ -255,7 +263,9 @@ def capture_paths(stem, capture, raw=False):
     return paths
 
 
-def write_capture(capture, stem, force=False, raw=False):
+def write_capture(
+    capture: Capture, stem: str | os.PathLike[str], force: bool = False, raw: bool = False
+) -> str:
     """Write the capture's files next to each other; returns the sidecar path.
 
     Every path is checked first, so an existing file (without ``force``) or an unwritable folder

@@ -8,10 +8,12 @@ a flat Lambertian card facing the camera, lit by the scene's light: its radiance
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..calibrate.reference import chart_albedos
-from ..model import Material, shade
+from ..model import Light, Material, shade
 
 __all__ = ["CHART_ROWS", "CHART_COLUMNS", "chart_albedos", "draw_chart"]
 
@@ -19,7 +21,7 @@ CHART_ROWS, CHART_COLUMNS = 4, 6
 CHART_BODY_ALBEDO = 0.03  # the black card between the patches
 
 
-def draw_chart(radiance, mask, light):
+def draw_chart(radiance: np.ndarray, mask: np.ndarray, light: Light) -> dict[str, Any] | None:
     """Paint the chart into the image where the object is not, in the largest free corner.
 
     Parameters

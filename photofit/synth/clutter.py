@@ -21,9 +21,16 @@ A stand covering a fraction :math:`f` of the rim crosses the limb with a width
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError, check_choice
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..model import Light, Material
 
 __all__ = [
     "BACKGROUNDS",
@@ -38,7 +45,15 @@ __all__ = [
 BACKGROUNDS = ("black", "dark", "textured", "bright", "cluttered")
 
 
-def shade_sphere(height, width, centre_px, radius_px, material, light, supersample=4):
+def shade_sphere(
+    height: int,
+    width: int,
+    centre_px: Sequence[float] | np.ndarray,
+    radius_px: float,
+    material: Material,
+    light: Light,
+    supersample: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
     r"""An orthographic sphere under the exact model, anti-aliased by supersampling.
 
     At image point :math:`(u, v)` inside the disc, with :math:`x = (u - u_0)/R` and
@@ -105,7 +120,9 @@ def _smooth_noise(rng, height, width, scale_px):
     return noise / max(noise.std(), 1e-12)
 
 
-def make_background(height, width, kind="dark", seed=0, level=None):
+def make_background(
+    height: int, width: int, kind: str = "dark", seed: int = 0, level: float | None = None
+) -> np.ndarray:
     """A background image (H, W, 3) float32 in linear radiance.
 
     Parameters
@@ -171,7 +188,7 @@ def make_background(height, width, kind="dark", seed=0, level=None):
     return image.astype(np.float32)
 
 
-def stand_width_px(radius_px, rim_fraction):
+def stand_width_px(radius_px: float, rim_fraction: float) -> float:
     r"""Width of a stand that hides ``rim_fraction`` of the rim: :math:`2R\sin(\pi f)`."""
     if not 0.0 <= rim_fraction < 0.5:
         raise PhotofitError(f"rim_fraction: must be in [0, 0.5), got {rim_fraction!r}")
@@ -179,8 +196,15 @@ def stand_width_px(radius_px, rim_fraction):
 
 
 def draw_stand(
-    height, width, centre_px, radius_px, rim_fraction=0.15, angle_deg=270.0, reach=0.5, level=0.05
-):
+    height: int,
+    width: int,
+    centre_px: Sequence[float] | np.ndarray,
+    radius_px: float,
+    rim_fraction: float = 0.15,
+    angle_deg: float = 270.0,
+    reach: float = 0.5,
+    level: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
     r"""Coverage and shading of a rod from the image border to the sphere, in front of it.
 
     The rod runs along the direction ``angle_deg`` from the sphere's centre (image angles:
@@ -214,17 +238,17 @@ def draw_stand(
 
 
 def add_clutter(
-    radiance,
-    coverage,
-    centre_px,
-    radius_px,
-    background="dark",
-    rim_fraction=0.0,
-    stand_angle_deg=270.0,
-    stand_level=0.05,
-    stand_reach=0.5,
-    seed=0,
-):
+    radiance: ArrayLike,
+    coverage: ArrayLike,
+    centre_px: Sequence[float] | np.ndarray,
+    radius_px: float,
+    background: str = "dark",
+    rim_fraction: float = 0.0,
+    stand_angle_deg: float = 270.0,
+    stand_level: float = 0.05,
+    stand_reach: float = 0.5,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Put a sphere rendering in front of a background and behind a stand.
 
     Parameters

@@ -15,7 +15,10 @@ colour matrix). LibRaw reads them back (:func:`photofit.io.raw.read_raw`).
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from ..io.files import atomic_output
@@ -27,14 +30,14 @@ DNG_BLACK, DNG_WHITE = 512, 16383
 _RGGB = np.array([[0, 1], [1, 2]])
 
 
-def mosaic(values):
+def mosaic(values: np.ndarray) -> np.ndarray:
     """(H, W, 3) -> (H, W): each pixel keeps the channel its RGGB filter passes."""
     values = np.asarray(values)
     rows, cols = np.indices(values.shape[:2])
     return np.take_along_axis(values, _RGGB[rows % 2, cols % 2][..., None], axis=2)[..., 0]
 
 
-def write_dng(path, values, force=False):
+def write_dng(path: str | os.PathLike[str], values: ArrayLike, force: bool = False) -> None:
     """Write linear sensor values (H, W, 3) in [0, 1] as an RGGB DNG (see the module docstring).
 
     Values are clipped to [0, 1] (the sensor saturates at the white level).

@@ -3,22 +3,35 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import PhotofitError
 from ..io.diligent import encode_normal_map, format_light_list
-from ..io.files import check_output_path, output_transaction, write_json, write_text
+from ..io.files import LIMITS, check_output_path, output_transaction, write_json, write_text
 from ..io.images import write_pixels
 from ..model import Light, shade
 from .capture import CAPTURE_SCHEMA_VERSION, exact_normals, render_scene
 from .pyrender_render import shader_of
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..model import Material
+    from ..raster.fragments import ImageCamera
+    from .scene import Scene
+    from .sensor import Sensor
+
+#: Per light, a 3-vector: an ``(N, 3)`` array or a sequence of triples.
+Vectors = Sequence[Sequence[float]] | np.ndarray
+
 __all__ = ["spread_lights", "write_light_set", "render_exact_set", "write_exact_set"]
 
 
-def spread_lights(count, seed=0, min_elevation_deg=25.0, max_elevation_deg=65.0):
+def spread_lights(
+    count: int, seed: int = 0, min_elevation_deg: float = 25.0, max_elevation_deg: float = 65.0
+) -> tuple[np.ndarray, np.ndarray]:
     """``count`` light directions around the view axis, and RGB intensities near 1.
 
     Azimuths are evenly spaced (with a seeded offset), elevations (angle from the image plane)
@@ -26,6 +39,11 @@ def spread_lights(count, seed=0, min_elevation_deg=25.0, max_elevation_deg=65.0)
     """
     if int(count) != count or count < 1:
         raise PhotofitError(f"lights: must be a whole number >= 1, got {count}")
+    if count > LIMITS["list_lines"]:  # the set's own lists could not be read back
+        raise PhotofitError(
+            f"lights: {count:,} lights, more than the limit of {LIMITS['list_lines']:,} "
+            "for a set's lists (list_lines)"
+        )
     rng = np.random.default_rng(seed)
     azimuths = np.radians(rng.uniform(0, 360) + np.arange(count) * 360.0 / count)
     tilt = np.where(np.arange(count) % 2 == 0, min_elevation_deg, max_elevation_deg)
@@ -38,18 +56,18 @@ def spread_lights(count, seed=0, min_elevation_deg=25.0, max_elevation_deg=65.0)
 
 
 def write_light_set(
-    folder,
-    scene,
-    sensor,
-    directions,
-    intensities,
-    renderer="pyrender-phong",
-    shading="phong",
-    seed=0,
-    force=False,
-    render=None,
-    truth=None,
-):
+    folder: str | os.PathLike[str],
+    scene: Scene,
+    sensor: Sensor,
+    directions: Vectors,
+    intensities: Vectors,
+    renderer: str = "pyrender-phong",
+    shading: str = "phong",
+    seed: int = 0,
+    force: bool = False,
+    render: Callable[[Scene], tuple[np.ndarray, np.ndarray]] | None = None,
+    truth: dict[str, Any] | None = None,
+) -> str:
     """Render one image per light and write the folder in the DiLiGenT layout.
 
     The images are PNGs of the sensor's bit depth (8 or 16; float sensors give 16), encoded
@@ -86,9 +104,13 @@ def write_light_set(
         with output_transaction(list(targets.values()), force) as staged:
             at = {name: staged[path] for name, path in targets.items()}
             rng = np.random.default_rng(seed)
-            coverage = None
+            coverage: np.ndarray | None = None
             for name, direction, intensity in zip(names, directions, intensities, strict=True):
-                light = Light(direction=direction, colour=intensity, ambient=scene.light.ambient)
+                light = Light(
+                    direction=np.asarray(direction, float),
+                    colour=np.asarray(intensity, float),
+                    ambient=scene.light.ambient,
+                )
                 lit = scene.with_light(light.validate())
                 radiance, coverage = (
                     render(lit) if render is not None else render_scene(lit, renderer, shading)
@@ -101,6 +123,7 @@ def write_light_set(
             }
             for name, text in texts.items():
                 write_text(at[name], text, True)
+            assert coverage is not None  # one render per light, and names has one per light
             write_pixels(
                 at["mask.png"], np.rint(np.clip(coverage, 0, 1) * 255).astype(np.uint8), force=True
             )
@@ -140,18 +163,18 @@ def write_light_set(
 
 
 def render_exact_set(
-    directions,
-    intensities,
-    material,
-    sensor,
-    size=(160, 160),
-    radius_px=None,
-    centre_px=None,
-    projection="orthographic",
-    fov_y_deg=30.0,
-    ambient=0.0,
-    seed=0,
-):
+    directions: Vectors,
+    intensities: Vectors,
+    material: Material,
+    sensor: Sensor,
+    size: tuple[int, int] = (160, 160),
+    radius_px: float | None = None,
+    centre_px: Sequence[float] | None = None,
+    projection: str = "orthographic",
+    fov_y_deg: float = 30.0,
+    ambient: float = 0.0,
+    seed: int = 0,
+) -> tuple[list[np.ndarray], ImageCamera, np.ndarray, float, np.ndarray]:
     """A light set rendered with the notes' model at every pixel centre of an exact sphere.
 
     The fastest of photofit's own renderers (no mesh, no OpenGL): N and V come from the exact
@@ -172,6 +195,7 @@ def render_exact_set(
     width, height = size
     radius_px = 0.42 * min(width, height) if radius_px is None else float(radius_px)
     cu, cv = (width / 2.0, height / 2.0) if centre_px is None else centre_px
+    camera: OrthographicCamera | PerspectiveCamera
     if projection == "orthographic":
         camera = OrthographicCamera(
             width, height, radius_px, radius_px, cx=width / 2.0, cy=height / 2.0
@@ -186,14 +210,26 @@ def render_exact_set(
     rng = np.random.default_rng(seed)
     images = []
     for direction, intensity in zip(directions, intensities, strict=True):
-        light = Light(direction=direction, colour=intensity, ambient=np.full(3, ambient))
+        light = Light(
+            direction=np.asarray(direction, float),
+            colour=np.asarray(intensity, float),
+            ambient=np.full(3, ambient),
+        )
         radiance = np.zeros((height * width, 3))
         radiance[surface.pixels] = shade(surface.normals, surface.view, material, light)
         images.append(sensor.capture(radiance.reshape(height, width, 3), rng))
     return images, camera, centre, 1.0, surface.mask
 
 
-def write_exact_set(folder, directions, intensities, material, sensor, force=False, **options):
+def write_exact_set(
+    folder: str | os.PathLike[str],
+    directions: Vectors,
+    intensities: Vectors,
+    material: Material,
+    sensor: Sensor,
+    force: bool = False,
+    **options: Any,
+) -> str:
     """:func:`render_exact_set` written in the DiLiGenT layout with photofit's sidecar."""
     folder = os.fspath(folder)
     images, camera, centre, radius, mask = render_exact_set(

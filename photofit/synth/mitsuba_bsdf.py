@@ -8,6 +8,8 @@ and turned into Mitsuba's scene-dictionary form by :func:`mitsuba_bsdf`. Split f
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
@@ -21,7 +23,7 @@ DISTRIBUTIONS = ("ggx", "beckmann")
 #: Parameters of each BSDF (Mitsuba's names), with the defaults used here. ``None`` means
 #: Mitsuba's own default applies (and the parameter is left out). Colours are RGB triples or
 #: one number; ``material`` names a conductor from Mitsuba's table (``"Al"``, ``"Au"``, ...).
-BSDF_PARAMETERS = {
+BSDF_PARAMETERS: dict[str, dict[str, Any]] = {
     "diffuse": {"reflectance": 0.5},
     "plastic": {
         "diffuse_reflectance": 0.5,
@@ -66,7 +68,7 @@ _STRINGS = {"distribution", "material"}
 _BOOLS = {"nonlinear"}
 
 
-def check_bsdf(bsdf):
+def check_bsdf(bsdf: dict[str, Any] | str) -> dict[str, Any]:
     """A complete, validated BSDF description: ``{"type": ..., parameter: value, ...}``.
 
     Parameters
@@ -117,7 +119,7 @@ def check_bsdf(bsdf):
     return out
 
 
-def mitsuba_bsdf(spec):
+def mitsuba_bsdf(spec: dict[str, Any]) -> dict[str, Any]:
     """Mitsuba's scene-dictionary form of a checked BSDF description."""
     entry = {}
     for name, value in spec.items():

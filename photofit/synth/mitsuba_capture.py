@@ -8,7 +8,11 @@ Mitsuba's terms (:func:`photofit.synth.mitsuba_render.mitsuba_truth`) plus the s
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from ..model import Light
@@ -16,24 +20,29 @@ from .capture import sensor_capture
 from .chart import draw_chart
 from .mitsuba_render import mitsuba_truth, render_mitsuba
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .capture import Capture
+    from .scene import Scene
+    from .sensor import Sensor
+
 __all__ = ["synthesize_mitsuba"]
 
 
 def synthesize_mitsuba(
-    scene,
-    bsdf,
-    sensor,
-    irradiance=np.pi,
-    ambient=None,
-    spp=1,
-    seed=0,
-    bracket=(),
-    flat_field=False,
-    normals=False,
-    dark_frame=False,
-    ambient_spp=16,
-    chart=False,
-):
+    scene: Scene,
+    bsdf: dict[str, Any] | str,
+    sensor: Sensor,
+    irradiance: ArrayLike = np.pi,
+    ambient: ArrayLike | None = None,
+    spp: int = 1,
+    seed: int = 0,
+    bracket: Sequence[float] = (),
+    flat_field: bool = False,
+    normals: bool = False,
+    dark_frame: bool = False,
+    ambient_spp: int = 16,
+    chart: bool = False,
+) -> Capture:
     r"""Render a scene's geometry with a Mitsuba BSDF and pass it through a sensor.
 
     Parameters

@@ -17,15 +17,21 @@ renders them with its own BSDFs:
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from ..errors import PhotofitError
 from .mitsuba_render import DISTRIBUTIONS, render_mitsuba
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..model import Light, Material
+    from .scene import Scene
+
 __all__ = ["notes_bsdf", "notes_environment", "render_mitsuba_notes"]
 
 
-def notes_bsdf(material):
+def notes_bsdf(material: Material) -> dict[str, Any]:
     """The Mitsuba BSDF description standing in for a notes material."""
     reflectance = [float(v) for v in np.clip(material.surface_colour * material.kd, 0.0, 1.0)]
     if material.ks == 0:
@@ -42,7 +48,7 @@ def notes_bsdf(material):
     }
 
 
-def notes_environment(material, light):
+def notes_environment(material: Material, light: Light) -> list[float] | None:
     """Radiance :math:`L_e = I_a k_a / k_d` of the environment, or None without ambient."""
     ambient = np.asarray(light.ambient, float) * material.ka
     if not np.any(ambient > 0):
@@ -55,7 +61,9 @@ def notes_environment(material, light):
     return [float(v) for v in ambient / material.kd]
 
 
-def render_mitsuba_notes(scene, ambient_spp=16, seed=0):
+def render_mitsuba_notes(
+    scene: Scene, ambient_spp: int = 16, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
     """Radiance (H, W, 3) float32 and coverage (H, W) of a scene, by Mitsuba (see above)."""
     material, light = scene.material.validate(), scene.light.validate()
     return render_mitsuba(

@@ -42,12 +42,19 @@ light direction, environment radiance), with the notes-model equivalent where on
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from .mitsuba_bsdf import BSDF_PARAMETERS, BSDF_TYPES, DISTRIBUTIONS, check_bsdf, mitsuba_bsdf
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..raster.fragments import ImageCamera
+    from .scene import Scene
 
 __all__ = [
     "BSDF_TYPES",
@@ -182,7 +189,15 @@ def _load(mi, description):
         raise PhotofitError(f"bsdf: Mitsuba refused the scene ({message})") from None
 
 
-def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0, ambient_spp=16):
+def render_mitsuba(
+    scene: Scene,
+    bsdf: dict[str, Any] | str,
+    irradiance: ArrayLike = np.pi,
+    ambient: ArrayLike | None = None,
+    spp: int = 1,
+    seed: int = 0,
+    ambient_spp: int = 16,
+) -> tuple[np.ndarray, np.ndarray]:
     r"""Render a photofit scene's geometry and camera with a Mitsuba BSDF.
 
     The scene's light direction (camera space, toward the light) is used; its colours and the
@@ -251,7 +266,8 @@ def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0, a
         },
     )
     rgba = np.array(mi.render(loaded, seed=int(seed)), np.float32)
-    radiance, coverage = rgba[..., :3], rgba[..., 3]
+    radiance: np.ndarray = rgba[..., :3]  # float32 here, float64 with the ambient added
+    coverage = rgba[..., 3]
     if ambient is not None:
         sky = _load(
             mi,
@@ -270,7 +286,9 @@ def render_mitsuba(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, seed=0, a
     return np.ascontiguousarray(radiance, np.float32), np.ascontiguousarray(coverage)
 
 
-def notes_equivalent(spec, irradiance, ambient):
+def notes_equivalent(
+    spec: dict[str, Any], irradiance: ArrayLike, ambient: ArrayLike | None
+) -> dict[str, Any] | None:
     """The notes-model products a Lambert fit should find, where the BSDF is Lambertian."""
     if spec["type"] != "diffuse":
         return None
@@ -285,7 +303,14 @@ def notes_equivalent(spec, irradiance, ambient):
     }
 
 
-def mitsuba_truth(scene, bsdf, irradiance=np.pi, ambient=None, spp=1, ambient_spp=16):
+def mitsuba_truth(
+    scene: Scene,
+    bsdf: dict[str, Any] | str,
+    irradiance: ArrayLike = np.pi,
+    ambient: ArrayLike | None = None,
+    spp: int = 1,
+    ambient_spp: int = 16,
+) -> dict[str, Any]:
     """The truth block of a Mitsuba capture, in Mitsuba's own terms (JSON-ready)."""
     mi = _mitsuba()
     spec = check_bsdf(bsdf)
@@ -346,25 +371,25 @@ class MitsubaSphere:
     image: np.ndarray
     mask: np.ndarray
     coverage: np.ndarray
-    camera: object
-    geometry: dict
-    truth: dict
-    scene: object
+    camera: ImageCamera
+    geometry: dict[str, Any]
+    truth: dict[str, Any]
+    scene: Scene
 
 
 def render_mitsuba_sphere(
-    bsdf="diffuse",
-    light_direction=(0.3, 0.5, 0.8),
-    size=128,
-    projection="orthographic",
-    fov_y_deg=30.0,
-    margin=1.1,
-    irradiance=np.pi,
-    ambient=None,
-    spp=1,
-    seed=0,
-    ambient_spp=16,
-):
+    bsdf: dict[str, Any] | str = "diffuse",
+    light_direction: ArrayLike = (0.3, 0.5, 0.8),
+    size: int | tuple[int, int] = 128,
+    projection: str = "orthographic",
+    fov_y_deg: float = 30.0,
+    margin: float = 1.1,
+    irradiance: ArrayLike = np.pi,
+    ambient: ArrayLike | None = None,
+    spp: int = 1,
+    seed: int = 0,
+    ambient_spp: int = 16,
+) -> MitsubaSphere:
     """A unit sphere framed as :func:`photofit.synth.scene.sphere_scene` frames it, by Mitsuba.
 
     ``size`` is ``W`` or ``(W, H)``; the other arguments are those of :func:`render_mitsuba`
@@ -374,8 +399,11 @@ def render_mitsuba_sphere(
     from ..model import Light, Material
     from .scene import sphere_scene  # start-up cost: photofit.synth.scene loads the numba kernels
 
-    width, height = (size, size) if np.ndim(size) == 0 else size
-    light = Light(direction=light_direction).validate()
+    if np.ndim(size) == 0:
+        width = height = cast(int, size)
+    else:
+        width, height = cast(tuple[int, int], size)
+    light = Light(direction=np.asarray(light_direction, float)).validate()
     scene = sphere_scene(
         Material(),
         light,
@@ -394,17 +422,17 @@ def render_mitsuba_sphere(
 
 
 def render_mitsuba_light_set(
-    bsdf,
-    directions,
-    irradiances=None,
-    size=128,
-    projection="orthographic",
-    fov_y_deg=30.0,
-    margin=1.1,
-    ambient=None,
-    spp=1,
-    seed=0,
-):
+    bsdf: dict[str, Any] | str,
+    directions: ArrayLike,
+    irradiances: Sequence[ArrayLike] | None = None,
+    size: int | tuple[int, int] = 128,
+    projection: str = "orthographic",
+    fov_y_deg: float = 30.0,
+    margin: float = 1.1,
+    ambient: ArrayLike | None = None,
+    spp: int = 1,
+    seed: int = 0,
+) -> tuple[np.ndarray, MitsubaSphere, list[dict[str, Any]]]:
     """One Mitsuba sphere image per light: a light set in memory (no sensor).
 
     Parameters

@@ -10,15 +10,23 @@ from __future__ import annotations
 import contextlib
 import ctypes.util
 import os
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..mesh import TriangleMesh
+    from ..model import Light
+    from ..raster.fragments import ImageCamera
 
 __all__ = ["select_gl_platform", "offscreen_renderer", "pyrender_scene"]
 
 
-def select_gl_platform():
+def select_gl_platform() -> str:
     """Set and return ``PYOPENGL_PLATFORM`` (``egl``, else ``osmesa``; a user's choice stays)."""
     platform = os.environ.get("PYOPENGL_PLATFORM")
     if not platform:
@@ -36,7 +44,7 @@ def select_gl_platform():
 
 
 @contextlib.contextmanager
-def offscreen_renderer(width, height):
+def offscreen_renderer(width: int, height: int) -> Iterator[Any]:
     """A ``pyrender.OffscreenRenderer`` that is deleted (its GL context freed) on exit."""
     select_gl_platform()
     import pyrender  # start-up cost: pyrender and OpenGL load only to render
@@ -48,7 +56,13 @@ def offscreen_renderer(width, height):
         renderer.delete()
 
 
-def pyrender_scene(mesh, camera, light, material=None, ambient=None):
+def pyrender_scene(
+    mesh: TriangleMesh,
+    camera: ImageCamera,
+    light: Light,
+    material: Any = None,
+    ambient: ArrayLike | None = None,
+) -> Any:
     """A pyrender scene of a :class:`~photofit.mesh.TriangleMesh` seen by a photofit camera.
 
     Parameters
@@ -75,7 +89,9 @@ def pyrender_scene(mesh, camera, light, material=None, ambient=None):
     ambient = np.zeros(3) if ambient is None else np.asarray(ambient, float)
     scene = pyrender.Scene(ambient_light=ambient, bg_color=np.zeros(4))
     scene.add(pyrender.Mesh.from_trimesh(surface, material=material, smooth=True))
-    if camera.is_perspective:
+    from ..camera import PerspectiveCamera  # start-up cost: photofit.camera loads photofit.model
+
+    if isinstance(camera, PerspectiveCamera):  # the cameras with is_perspective
         gl_camera = pyrender.IntrinsicsCamera(
             camera.fx, camera.fy, camera.cx, camera.cy, znear=camera.znear
         )

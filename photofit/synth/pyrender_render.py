@@ -35,12 +35,19 @@ from __future__ import annotations
 import contextlib
 import functools
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..calibrate.tone import decode
 from ..errors import PhotofitError, check_choice
 from .offscreen import offscreen_renderer, pyrender_scene
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..mesh import TriangleMesh
+    from ..model import Light, Material
+    from ..raster.fragments import ImageCamera
 
 __all__ = [
     "PBR_OUTPUT_NOTE",
@@ -63,7 +70,7 @@ PBR_OUTPUT_NOTE = (
 POINT_VIEW = "vec3 v = normalize(cam_pos - frag_position)"
 
 
-def parallel_view_source(source, direction):
+def parallel_view_source(source: str, direction: ArrayLike) -> str:
     """pyrender's ``mesh.frag`` with the view vector ``direction`` (world space, toward the
     camera) in place of :data:`POINT_VIEW`'s ``normalize(cam_pos - frag_position)``.
 
@@ -227,7 +234,7 @@ def _renderer_classes():
 GLSL_LOBES = {"diffuse": ("lambert",), "specular": ("phong", "blinn")}
 
 
-def shader_of(renderer, material):
+def shader_of(renderer: str, material: Material) -> str:
     """Which shader renders ``material`` for ``renderer`` (the sidecar's ``truth.shader``):
     ``"glsl"`` (photofit's GLSL in pyrender), ``"scanline"`` (photofit's scanline shader: the
     ``scanline`` renderer, and ``pyrender-phong`` for a lobe the GLSL does not have) or
@@ -272,7 +279,13 @@ def _float_renderer(width, height, program_cache=None):
         yield offscreen
 
 
-def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
+def render_pyrender_phong(
+    mesh: TriangleMesh,
+    camera: ImageCamera,
+    material: Material,
+    light: Light,
+    shading: str = "phong",
+) -> tuple[np.ndarray, np.ndarray]:
     """Render the notes' model with pyrender and photofit's GLSL shaders.
 
     A material with a lobe the GLSL does not have (:data:`GLSL_LOBES`; :func:`shader_of` says
@@ -311,7 +324,7 @@ def render_pyrender_phong(mesh, camera, material, light, shading="phong"):
     return np.ascontiguousarray(rgba[..., :3]), np.ascontiguousarray(rgba[..., 3])
 
 
-def pbr_material(material):
+def pbr_material(material: Material) -> Any:
     """The pyrender metallic-roughness material standing in for a notes material.
 
     Base colour C_s * k_d, metallic 0. A microfacet lobe's roughness (the registry parameter
@@ -332,7 +345,9 @@ def pbr_material(material):
     )
 
 
-def render_pyrender_pbr(mesh, camera, material, light):
+def render_pyrender_pbr(
+    mesh: TriangleMesh, camera: ImageCamera, material: Material, light: Light
+) -> tuple[np.ndarray, np.ndarray]:
     """Render with pyrender's own metallic-roughness shading (see :data:`PBR_OUTPUT_NOTE`).
 
     An orthographic camera's view vectors are its axis (:func:`parallel_view_source`).

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..camera import framing_camera
 from ..errors import PhotofitError
-from ..mesh import icosphere, load_mesh
+from ..mesh import TriangleMesh, icosphere, load_mesh
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..model import Light, Material
+    from ..raster.fragments import ImageCamera
 
 __all__ = ["Scene", "sphere_scene", "mesh_scene", "pose_matrix"]
 
@@ -18,7 +25,9 @@ __all__ = ["Scene", "sphere_scene", "mesh_scene", "pose_matrix"]
 SPHERE_SUBDIVISIONS = 6
 
 
-def pose_matrix(rotate_deg=(0.0, 0.0, 0.0), translate=(0.0, 0.0, 0.0)):
+def pose_matrix(
+    rotate_deg: Sequence[float] = (0.0, 0.0, 0.0), translate: Sequence[float] = (0.0, 0.0, 0.0)
+) -> np.ndarray:
     """Object-to-world 4x4: rotations about x, then y, then z (degrees), then a translation.
 
     :math:`R = R_z(\\gamma) R_y(\\beta) R_x(\\alpha)` about the fixed axes (scipy's
@@ -52,17 +61,17 @@ class Scene:
         In camera space.
     """
 
-    mesh: object
-    geometry: dict
-    camera: object
-    material: object
-    light: object
+    mesh: TriangleMesh
+    geometry: dict[str, Any]
+    camera: ImageCamera
+    material: Material
+    light: Light
 
-    def with_light(self, light):
+    def with_light(self, light: Light) -> Scene:
         """The same scene under another light."""
         return Scene(self.mesh, self.geometry, self.camera, self.material, light)
 
-    def with_material(self, material):
+    def with_material(self, material: Material) -> Scene:
         """The same scene with another material."""
         return Scene(self.mesh, self.geometry, self.camera, material, self.light)
 
@@ -87,17 +96,17 @@ def _sphere_geometry(camera, centre, radius):
 
 
 def sphere_scene(
-    material,
-    light,
-    width,
-    height,
-    radius=1.0,
-    centre=(0.0, 0.0, 0.0),
-    projection="orthographic",
-    fov_y_deg=30.0,
-    margin=1.1,
-    subdivisions=SPHERE_SUBDIVISIONS,
-):
+    material: Material,
+    light: Light,
+    width: int,
+    height: int,
+    radius: float = 1.0,
+    centre: ArrayLike = (0.0, 0.0, 0.0),
+    projection: str = "orthographic",
+    fov_y_deg: float = 30.0,
+    margin: float = 1.1,
+    subdivisions: int = SPHERE_SUBDIVISIONS,
+) -> Scene:
     """A sphere framed by a camera on its +z side (see :func:`photofit.camera.framing_camera`)."""
     camera = framing_camera(width, height, centre, radius, projection, fov_y_deg, margin)
     mesh = icosphere(subdivisions, radius, centre)
@@ -105,16 +114,16 @@ def sphere_scene(
 
 
 def mesh_scene(
-    path,
-    material,
-    light,
-    width,
-    height,
-    pose=None,
-    projection="orthographic",
-    fov_y_deg=30.0,
-    margin=1.1,
-):
+    path: str | os.PathLike[str],
+    material: Material,
+    light: Light,
+    width: int,
+    height: int,
+    pose: ArrayLike | None = None,
+    projection: str = "orthographic",
+    fov_y_deg: float = 30.0,
+    margin: float = 1.1,
+) -> Scene:
     """A mesh file at a pose (object-to-world 4x4), framed by a camera on its +z side."""
     pose = np.eye(4) if pose is None else np.asarray(pose, float)
     mesh = load_mesh(path).transformed(pose)

@@ -24,8 +24,10 @@ Randomness comes only from the ``numpy.random.Generator`` passed in.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..calibrate.tone import decode, encode
 from ..calibrate.vignetting import radial_distance2
@@ -37,7 +39,7 @@ __all__ = ["SENSOR_TONE_CURVES", "Sensor", "response_encode", "response_decode",
 SENSOR_TONE_CURVES = ("srgb", "gamma", "response", "linear")
 
 
-def response_encode(x, strength=4.0):
+def response_encode(x: ArrayLike, strength: float = 4.0) -> np.ndarray:
     r"""A camera-like response with a shoulder: :math:`f(y) = (1 + a)\,y / (y + a)`, y = x^(1/2.2).
 
     Monotone, :math:`f(0) = 0`, :math:`f(1) = 1`, with a shoulder controlled by
@@ -48,7 +50,7 @@ def response_encode(x, strength=4.0):
     return (1.0 + a) * y / (y + a)
 
 
-def response_decode(e, strength=4.0):
+def response_decode(e: ArrayLike, strength: float = 4.0) -> np.ndarray:
     """Inverse of :func:`response_encode`."""
     a = 1.0 / strength
     e = np.clip(np.asarray(e, np.float64), 0.0, 1.0)
@@ -56,7 +58,7 @@ def response_decode(e, strength=4.0):
     return decode(y, "gamma", 2.2)
 
 
-def vignetting_gain(height, width, falloff):
+def vignetting_gain(height: int, width: int, falloff: float) -> np.ndarray:
     """Radial gain :math:`1 - v r^2`, r the distance from the image centre over the half
     diagonal (0 at the centre, 1 at the corners)."""
     return 1.0 - falloff * radial_distance2((height, width))
@@ -103,7 +105,7 @@ class Sensor:
     bit_depth: int = 32
     jpeg_quality: int | None = None
 
-    def validate(self):
+    def validate(self) -> Sensor:
         """Raise :class:`PhotofitError` naming the first parameter out of range."""
 
         def check(name, ok):
@@ -122,6 +124,11 @@ class Sensor:
         )
         check("read_noise", np.isfinite(self.read_noise) and self.read_noise >= 0)
         check("black_level", 0.0 <= self.black_level <= 0.5)
+        check(
+            "jpeg_quality",
+            self.jpeg_quality is None
+            or (int(self.jpeg_quality) == self.jpeg_quality and 1 <= self.jpeg_quality <= 100),
+        )
         check_choice("sensor tone_curve", self.tone_curve, SENSOR_TONE_CURVES)
         check("gamma", np.isfinite(self.gamma) and self.gamma > 0)
         check("bit_depth", self.bit_depth in (8, 16, 32))
@@ -132,7 +139,7 @@ class Sensor:
         check("tone_curve", not (self.bit_depth == 32 and self.tone_curve != "linear"))
         return self
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready description (stable field names)."""
         data = asdict(self)
         data["gains"] = [float(g) for g in self.gains]
@@ -140,7 +147,7 @@ class Sensor:
         return data
 
     @classmethod
-    def from_dict(cls, data):
+    def from_dict(cls, data: dict[str, Any]) -> Sensor:
         data = dict(data)
         data["gains"] = tuple(data.get("gains", (1.0, 1.0, 1.0)))
         if "colour_matrix" in data:
@@ -149,7 +156,7 @@ class Sensor:
 
     # ---- the pipeline ----------------------------------------------------------------------
 
-    def expose(self, radiance, rng):
+    def expose(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Stages 1-4: linear radiance (H, W, 3) -> sensor values d in [0, 1] (float64)."""
         self.validate()
         x = np.asarray(radiance, np.float64) * self.exposure
@@ -166,19 +173,21 @@ class Sensor:
             return x + self.black_level  # float captures keep values above 1
         return np.clip(self.black_level + x, 0.0, 1.0)
 
-    def encode(self, values):
+    def encode(self, values: ArrayLike) -> np.ndarray:
         """Stage 5: the tone curve."""
         if self.tone_curve == "response":
             return response_encode(values)
         return encode(values, self.tone_curve, self.gamma)
 
-    def decode(self, encoded):
+    def decode(self, encoded: ArrayLike) -> np.ndarray:
         """Inverse of :meth:`encode` (for tests and for the benchmark's known-sensor runs)."""
         if self.tone_curve == "response":
             return response_decode(encoded)
         return decode(encoded, self.tone_curve, self.gamma)
 
-    def linearize(self, stored, saturation=0.99):
+    def linearize(
+        self, stored: np.ndarray, saturation: float = 0.99
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Undo the known sensor on stored values in [0, 1] (for benchmarks with known truth).
 
         Decodes the tone curve, subtracts the black level and divides out the vignetting (not
@@ -200,7 +209,7 @@ class Sensor:
             )
         return values, clipped
 
-    def quantise(self, encoded):
+    def quantise(self, encoded: ArrayLike) -> np.ndarray:
         """Stage 6: integer codes (uint8 / uint16), or float32 for bit_depth 32."""
         if self.bit_depth == 32:
             return np.asarray(encoded, np.float32)
@@ -208,7 +217,7 @@ class Sensor:
         dtype = np.uint8 if self.bit_depth == 8 else np.uint16
         return np.rint(np.clip(encoded, 0.0, 1.0) * top).astype(dtype)
 
-    def capture(self, radiance, rng):
+    def capture(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """All stages: radiance -> stored pixel values (uint8, uint16 or float32), (H, W, 3)."""
         sensor_values = self.expose(radiance, rng)
         if self.bit_depth == 32:
