@@ -20,10 +20,16 @@ from __future__ import annotations
 
 import json
 import os
+from typing import TYPE_CHECKING, Any
 
 from .. import __version__
 from ..errors import PhotofitError
 from ..io.files import check_output_path, finite_json
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import pandas as pd
+
+    from .matrix import Definition
 
 __all__ = [
     "RESULTS_SCHEMA",
@@ -43,7 +49,7 @@ RESULTS_SCHEMA_VERSION = 1
 TIMING_FIELD = "timing"
 
 
-def json_line(data):
+def json_line(data: dict[str, Any]) -> str:
     """One JSON line (sorted keys, no NaN: a value that is not finite is written as null, e.g.
     a light's ``cone95_deg`` of inf)."""
     return (
@@ -51,7 +57,7 @@ def json_line(data):
     )
 
 
-def metric_view(row):
+def metric_view(row: dict[str, Any]) -> str:
     """The deterministic part of a row: all of it but :data:`TIMING_FIELD`, as JSON text."""
     return json_line({k: v for k, v in row.items() if k != TIMING_FIELD})
 
@@ -85,7 +91,7 @@ def _parse_lines(path, data):
     return records, good, torn
 
 
-def read_rows(path):
+def read_rows(path: str | os.PathLike[str]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The header and case rows of a results file (a torn last line is ignored)."""
     path = os.fspath(path)
     try:
@@ -99,7 +105,7 @@ def read_rows(path):
     return records[0], [r for r in records[1:] if r.get("record") == "case"]
 
 
-def header_record(definition):
+def header_record(definition: Definition) -> dict[str, Any]:
     """The results file's first line for ``definition`` (a dict): schema, benchmark, the
     normalised definition, the photofit version and the calibration."""
     # start-up cost: bench.calibration loads photofit.io and the calibration
@@ -144,12 +150,12 @@ class ResultsFile:
     ids already there. An exclusive lock keeps a second run from writing to it at once.
     """
 
-    def __init__(self, path, definition):
+    def __init__(self, path: str | os.PathLike[str], definition: Definition) -> None:
         self.path = os.fspath(path)
         self.definition = definition
-        self.done = set()
-        self.rows = []
-        self._fd = None
+        self.done: set[str] = set()
+        self.rows: list[dict[str, Any]] = []
+        self._fd: int | None = None
 
     def __enter__(self):
         import fcntl  # POSIX only (the results file's lock)
@@ -196,8 +202,9 @@ class ResultsFile:
         self.rows = [r for r in records[1:] if r.get("record") == "case"]
         self.done = {r["case_id"] for r in self.rows}
 
-    def append(self, row):
+    def append(self, row: dict[str, Any]) -> None:
         """Write one row and make it durable (one ``write``, then ``fsync``)."""
+        assert self._fd is not None, "append inside the with block"  # __enter__ opens it
         data = json_line(row).encode()
         written = os.write(self._fd, data)
         if written != len(data):  # a full disk: cut the partial line away and stop
@@ -220,7 +227,7 @@ def _fsync_folder(path):
         os.close(folder)
 
 
-def load_results(path):
+def load_results(path: str | os.PathLike[str]) -> pd.DataFrame:
     """A results file as a :class:`pandas.DataFrame`, one row per case.
 
     Nested fields are flattened with dots: ``case.renderer``, ``case.noise_level``,

@@ -29,24 +29,31 @@ import queue as queue_module
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from ..errors import PhotofitError
 from .results import ResultsFile
 from .summary import write_summaries
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .matrix import Case, Definition
 
 __all__ = ["RunReport", "plan_chunks", "run_benchmark", "format_report"]
 
 _ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
-def plan_chunks(cases, workers, chunk_size=None):
+def plan_chunks(
+    cases: Sequence[Case], workers: int, chunk_size: int | None = None
+) -> list[list[Case]]:
     """Group cases by render key and cut the groups into chunks (lists of cases).
 
     The default chunk size keeps about four chunks per worker when there are few cases, and
     never splits a render group needlessly.
     """
-    groups = {}
+    groups: dict[Any, list[Case]] = {}
     for case in cases:
         groups.setdefault(case.render_key, []).append(case)
     if chunk_size is None:
@@ -83,7 +90,7 @@ class RunReport:
     write_s: float = 0.0
     by_renderer: dict = field(default_factory=dict)
 
-    def add(self, row):
+    def add(self, row: dict[str, Any]) -> None:
         timing = row["timing"]
         self.cases_run += 1
         self.failed += not row["success"]
@@ -100,11 +107,11 @@ class RunReport:
         totals[1] += timing["case_s"]
 
     @property
-    def cases_per_s(self):
+    def cases_per_s(self) -> float:
         return self.cases_run / self.wall_s if self.wall_s > 0 else 0.0
 
 
-def format_report(report):
+def format_report(report: RunReport) -> str:
     """Throughput and the breakdown of worker time, as printed after a run."""
     r = report
     lines = [
@@ -150,7 +157,7 @@ def format_report(report):
 # ---- workers ---------------------------------------------------------------------------------
 
 _QUEUE = None
-_WARM = {}
+_WARM: dict[int, bool] = {}
 
 
 def _init_worker(queue, renderers, submitted_at):
@@ -333,15 +340,15 @@ def _progress(total, initial, name, quiet):
 
 
 def run_benchmark(
-    definition,
-    out_dir,
-    workers=None,
-    scheduler=None,
-    chunk_size=None,
-    limit=None,
-    quiet=False,
-    summary=True,
-):
+    definition: Definition,
+    out_dir: str | os.PathLike[str],
+    workers: int | None = None,
+    scheduler: Any = None,
+    chunk_size: int | None = None,
+    limit: int | None = None,
+    quiet: bool = False,
+    summary: bool = True,
+) -> RunReport:
     """Run the cases of ``definition`` not yet in ``out_dir/results.jsonl``.
 
     Parameters
@@ -422,7 +429,7 @@ def run_benchmark(
                 bar.close()
             report.wall_s = time.perf_counter() - start
     finally:
-        if own_client:
+        if own_client and client is not None:
             client.close()
     if summary:
         write_summaries(out_dir, title=f"{definition.name} benchmark")

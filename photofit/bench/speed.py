@@ -15,8 +15,10 @@ import json
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +48,7 @@ class SpeedRow:
     pyrender_ms: float
 
     @property
-    def ratio(self):
+    def ratio(self) -> float:
         return self.scanline_ms / self.pyrender_ms
 
 
@@ -73,12 +75,12 @@ def _scene(size, subdivisions):
 
 
 def run_speed_benchmark(
-    sizes=(256, 512, 1024),
-    modes=("flat", "gouraud", "phong"),
-    repeats=7,
-    subdivisions=6,
-    on_row=None,
-):
+    sizes: Sequence[int] = (256, 512, 1024),
+    modes: Sequence[str] = ("flat", "gouraud", "phong"),
+    repeats: int = 7,
+    subdivisions: int = 6,
+    on_row: Callable[[SpeedRow], None] | None = None,
+) -> tuple[list[SpeedRow], dict[str, Any]]:
     """Time both renderers on the same scenes.
 
     Parameters
@@ -109,7 +111,7 @@ def run_speed_benchmark(
     from ..synth.offscreen import offscreen_renderer, pyrender_scene
 
     rows = []
-    jit = {}
+    jit: dict[str, Any] = {}
     for size in sizes:
         mesh, camera, material, light = _scene(size, subdivisions)
         buffers = FrameBuffers(size, size)
@@ -140,7 +142,7 @@ def run_speed_benchmark(
     return rows, jit
 
 
-def format_table(rows):
+def format_table(rows: Sequence[SpeedRow]) -> str:
     """A Markdown table of the rows."""
     lines = [
         "| size | faces | shading | scanline ms | pyrender ms | ratio |",
@@ -174,7 +176,7 @@ print(json.dumps({"import_ms": (imported - start) * 1e3,
 """
 
 
-def cold_start_report():
+def cold_start_report() -> dict[str, Any]:
     """Import and first-render cost of a new Python process (it loads the numba cache)."""
     result = subprocess.run(
         [sys.executable, "-c", _COLD_START], capture_output=True, text=True, check=True

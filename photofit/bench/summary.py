@@ -21,11 +21,16 @@ They are derived from ``results.jsonl`` and rewritten from it on every run.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..lobes import LOBES
 from .results import load_results, read_rows
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import pandas as pd
 
 __all__ = [
     "SUMMARY_METRICS",
@@ -60,7 +65,7 @@ _PARAMETERS = list(
 GROUP_AXES = ("renderer", "geometry", "material", "light", "sensor", "noise")
 
 
-def summary_metrics(columns):
+def summary_metrics(columns: Sequence[str]) -> dict[str, tuple[str, str, str]]:
     """:data:`SUMMARY_METRICS` with a column for every lobe parameter's relative error among
     ``columns`` (``metrics.rel_error.<name>`` other than the per-channel products), after n's:
     the registry's parameters in its order, any other name after them.
@@ -95,7 +100,7 @@ def _tail(kind):
     return 5 if kind == "psnr" else 95
 
 
-def summary_table(frame, order=None):
+def summary_table(frame: pd.DataFrame, order: dict[str, list[str]] | None = None) -> pd.DataFrame:
     """One row per (axis, value) group: counts, rates, medians and tails (a DataFrame).
 
     ``order`` maps an axis to its value names in the order wanted (the definition's); other
@@ -158,7 +163,7 @@ def _cell(value, kind):
     return f"{value:.3g}"
 
 
-def format_markdown(table, title=None):
+def format_markdown(table: pd.DataFrame, title: str | None = None) -> str:
     """The summary as Markdown: one table per axis (median / tail in each metric's cell)."""
     lines = [f"# {title}", ""] if title else []
     metrics = _table_metrics(table)
@@ -260,7 +265,7 @@ def _plot(frame, x_column, x_label, path):
     _save(figure, path)
 
 
-def write_plots(frame, folder):
+def write_plots(frame: pd.DataFrame, folder: str | os.PathLike[str]) -> list[str]:
     """Error against noise level, light angle and shininess; returns the paths written."""
     os.makedirs(folder, exist_ok=True)
     plots = {
@@ -281,7 +286,9 @@ def write_plots(frame, folder):
     return paths
 
 
-def write_summaries(folder, frame=None, title=None):
+def write_summaries(
+    folder: str | os.PathLike[str], frame: pd.DataFrame | None = None, title: str | None = None
+) -> str:
     """Write ``summary.csv``, ``summary.md`` and the plots into a benchmark folder.
 
     Returns the Markdown text.
