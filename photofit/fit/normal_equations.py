@@ -24,11 +24,21 @@ __all__ = ["tangent_basis", "shading_statistics", "channel_maps", "kernel_mode",
 
 
 def tangent_basis(direction):
-    """Two unit vectors perpendicular to ``direction`` and to each other."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(direction[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    t1 = np.cross(direction, helper)
+    """Two unit vectors perpendicular to ``direction`` and to each other.
+
+    :math:`t_1 = d \\times h / |d \\times h|` (h the x axis, or y where d is near it) and
+    :math:`t_2 = d \\times t_1`, the cross products written out: ``np.cross``'s own (the same
+    products and differences, so the same numbers) costs 40 us a call in axis handling, and a
+    single-image fit calls this about 4,700 times.
+    """
+    x, y, z = float(direction[0]), float(direction[1]), float(direction[2])
+    if abs(x) < 0.9:  # h = (1, 0, 0): d x h = (0, z, -y)
+        t1 = np.array([0.0, z, -y])
+    else:  # h = (0, 1, 0): d x h = (-z, 0, x)
+        t1 = np.array([-z, 0.0, x])
     t1 /= np.linalg.norm(t1)
-    return t1, np.cross(direction, t1)
+    a, b, c = t1
+    return t1, np.array([y * c - z * b, z * a - x * c, x * b - y * a])
 
 
 # Columns of the basis matrix B (see photofit.fit.kernels.shading_gram): the derivatives of

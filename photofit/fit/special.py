@@ -2,7 +2,11 @@ r"""The two special functions the single-image fit needs, without importing ``sc
 
 Importing ``scipy.special`` costs 0.05-0.1 s of CPU per process (its array-API wrappers parse
 every function's docstring), more than a fit spends in both functions; numba's own start-up
-imports ``scipy.linalg`` but not it. Both agree with SciPy's to 2e-13 relative (a test):
+imports ``scipy.linalg`` but not it. Both agree with SciPy's to 2e-13 relative (a test). The
+erfc of :func:`log_ndtr` runs in a numba loop over C's ``erfc`` (the function Python's
+``math.erfc`` calls: bit-identical); as a NumPy ``frompyfunc`` of ``math.erfc`` it was a
+Python call per element, 2.3 of the 16 CPU-s of a 320 px Mitsuba capture's detected-sphere fit
+with a clipped highlight (its Tobit terms evaluate it about 4,700 times).
 
 * :func:`log_ndtr` — :math:`\ln\Phi(z)`, the Tobit terms' log-probability
   (:mod:`photofit.fit.bounds`): :math:`\ln(\tfrac12\operatorname{erfc}(-z/\sqrt2))` for
@@ -22,13 +26,28 @@ import math
 
 import numpy as np
 import numpy.typing as npt
+from numba import njit
+
+from ..jit import readonly
 
 __all__ = ["ASYMPTOTIC_Z", "log_ndtr", "gammaincinv"]
 
 #: Below this z, :func:`log_ndtr` uses the asymptotic series (erfc(-z/sqrt 2) is 1e-197 at
 #: -30; the series' first omitted term there is 2e-16 of the sum).
 ASYMPTOTIC_Z = -30.0
-_ERFC = np.frompyfunc(math.erfc, 1, 1)
+
+
+@njit(cache=True, nogil=True)
+def _erfc_kernel(x):
+    out = np.empty_like(x)
+    for i in range(x.size):
+        out[i] = math.erfc(x[i])
+    return out
+
+
+def _erfc(x: np.ndarray) -> np.ndarray:
+    """:math:`\\operatorname{erfc}` of a float64 array, elementwise (``math.erfc``'s values)."""
+    return _erfc_kernel(readonly(np.asarray(x, np.float64).ravel())).reshape(np.shape(x))
 
 
 def log_ndtr(z: npt.ArrayLike) -> np.ndarray:
@@ -37,8 +56,8 @@ def log_ndtr(z: npt.ArrayLike) -> np.ndarray:
     out = np.empty_like(z)
     high, low = z > 0.0, z < ASYMPTOTIC_Z
     middle = ~high & ~low
-    out[high] = np.log1p(-0.5 * _ERFC(z[high] / math.sqrt(2.0)).astype(np.float64))
-    out[middle] = np.log(0.5 * _ERFC(-z[middle] / math.sqrt(2.0)).astype(np.float64))
+    out[high] = np.log1p(-0.5 * _erfc(z[high] / math.sqrt(2.0)))
+    out[middle] = np.log(0.5 * _erfc(-z[middle] / math.sqrt(2.0)))
     if low.any():
         w = 1.0 / z[low] ** 2
         series = 1.0 + w * (-1.0 + w * (3.0 + w * (-15.0 + w * (105.0 + w * (-945.0)))))
