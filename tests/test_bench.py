@@ -51,6 +51,19 @@ def small(tmp_path_factory):
     return path, folder / "reference"
 
 
+@pytest.fixture(scope="module")
+def started(tmp_path_factory):
+    """The small definition's file, and a run of its first case only: a results folder of that
+    definition, all a refusal of another definition's rows needs (``small`` costs 13 CPU-s)."""
+    folder = tmp_path_factory.mktemp("bench_one")
+    path = _write_definition(folder, SMALL)
+    report = run_benchmark(
+        load_definition(path), folder / "one", workers=1, quiet=True, limit=1, summary=False
+    )
+    assert report.cases_run == 1 and report.failed == 0
+    return path, folder / "one"
+
+
 def test_matrix_cases_ids_and_seeds():
     definition = parse_definition(SMALL, "small.json")
     again = parse_definition(json.loads(json.dumps(SMALL)), "elsewhere/small.json")
@@ -248,6 +261,7 @@ def test_dask_local_cluster_gives_the_same_metrics(small, tmp_path):
     assert {metric_view(r) for r in rows} == {metric_view(r) for r in _metric_rows(reference)}
 
 
+@pytest.mark.slow  # the 48-case run (small): 13 CPU-s measured
 def test_load_results_gives_a_flat_data_frame(small):
     from photofit.bench import load_results
 
@@ -286,6 +300,7 @@ def test_load_results_gives_a_flat_data_frame(small):
     assert frame[frame["case.material"] == "matte"]["metrics.rel_error.specular_max"].isna().all()
 
 
+@pytest.mark.slow  # the 48-case run (small): 13 CPU-s measured
 def test_summaries_are_written(small):
     import cv2
     import pandas as pd
@@ -319,7 +334,7 @@ def _main(*args):
     return main([str(a) for a in args])
 
 
-def test_command_help_and_bad_input(small, tmp_path, capsys):
+def test_command_help_and_bad_input(started, tmp_path, capsys):
     result = subprocess.run(
         [PHOTOFIT, "bench", "run", "--help"], capture_output=True, text=True, timeout=120
     )
@@ -361,10 +376,10 @@ def test_command_help_and_bad_input(small, tmp_path, capsys):
     other = _write_definition(
         tmp_path, {**SMALL, "axes": {**SMALL["axes"], "seed": [9]}}, "other.json"
     )
-    before = (small[1] / "results.jsonl").read_bytes()
-    err = error_of(other, "-o", small[1])
+    before = (started[1] / "results.jsonl").read_bytes()
+    err = error_of(other, "-o", started[1])
     assert "holds rows of another benchmark definition ('small'" in err
-    assert (small[1] / "results.jsonl").read_bytes() == before
+    assert (started[1] / "results.jsonl").read_bytes() == before
 
 
 def test_a_geometry_file_that_is_not_a_mesh_is_refused_with_the_definition(tmp_path):

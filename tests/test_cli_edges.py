@@ -72,6 +72,7 @@ def test_closed_pipe_ends_quietly(tmp_path):
         assert done.returncode == 0 and done.stderr == "", (args, done.stderr)
 
 
+@pytest.mark.slow  # 18.8 CPU-s measured (photofit fit of the 12-image set)
 def test_progress_bar_only_on_a_terminal(tmp_path):
     done = photofit("fit", SAMPLES / "lights12", "-o", "l.json", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
@@ -205,6 +206,7 @@ def test_library_errors_name_the_argument_and_the_cli_its_flag(tmp_path):
         assert to_cli(message).startswith(f"{flag}: "), to_cli(message)
 
 
+@pytest.mark.slow  # 5.8 CPU-s measured (a photofit bench fit subprocess)
 def test_bench_fit_without_the_naive_baseline_does_not_announce_it():
     from photofit_cli.main import build_parser
 

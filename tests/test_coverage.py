@@ -26,6 +26,7 @@ def summary(condition, seeds, size=96):
     return _summarise([coverage_case(condition, seed, size) for seed in range(seeds)])
 
 
+@pytest.mark.slow  # 10.9 CPU-s measured (40 seeded fits; the bound needs the 40)
 def test_own_model_with_noise_covers_90_to_99_percent():
     """The lower bound 0.82: 33 of 40 (measured at least 34). 40 seeds cannot tell 0.99 from
     1.00, so over-coverage is checked on the light's width ratio instead: measured 1.09, 1.58
@@ -39,6 +40,7 @@ def test_own_model_with_noise_covers_90_to_99_percent():
     assert result["light"]["width_ratio"][0] <= 1.3, result["light"]
 
 
+@pytest.mark.slow  # 16.2 CPU-s measured (40 seeded fits at 128 px)
 def test_jpeg_captures():
     """Measured: light 0.95, kd 0.95/0.975/0.95, ks 0.85/0.95/0.95, n 0.95, width ratios light
     0.98, n 0.98 (photofit.fit.misfit: JPEG's block noise is noise for the light and n; before,
@@ -71,6 +73,7 @@ def test_pbr_light_cone_holds_the_light():
     assert result["light"]["width_ratio"][0] <= 3.0, result["light"]
 
 
+@pytest.mark.slow  # 18.5 CPU-s measured (30 seeds fitted twice)
 def test_unmodelled_vignetting_is_fitted():
     """The sensor's vignetting (0.15 in the corners) not undone. The fitted gain takes it
     (a = -0.15 in the sensor's units) and the intervals cover; without the gain the light's

@@ -369,6 +369,7 @@ PBR_CASES = [
 ]
 
 
+@pytest.mark.slow  # 6.1 CPU-s a case measured (pyrender's PBR render and the fit)
 @pytest.mark.parametrize("material, direction", PBR_CASES)
 def test_pyrender_pbr_captures_light_and_phong_rerender(material, direction):
     """Model mismatch: pyrender's metallic-roughness shading, fitted with the notes' model."""

@@ -3,6 +3,7 @@
 plastic through a vignetted sensor."""
 
 import numpy as np
+import pytest
 
 from photofit.bench.coverage import _summarise, coverage_case
 from photofit.fit.gain import GainFit
@@ -22,6 +23,7 @@ def test_gain_restarts_out_of_a_broad_lobe_basin():
         assert hit and angle < 0.1, (seed, angle)
 
 
+@pytest.mark.slow  # 23.0 CPU-s measured (8 Mitsuba renders at 128 px and their fits)
 def test_mitsuba_rough_plastic_through_vignetting():
     """Mitsuba's rough plastic (GGX a 0.1 and Beckmann a 0.2, alternating) through a sensor
     with 0.15 vignetting not undone, 8 seeds at 128x128: the gain is kept every time with a
