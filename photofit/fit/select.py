@@ -22,6 +22,9 @@ what the noise floor measured in the image leaves, or their RMS at most :data:`M
 the brightest value), the data hold nothing a lobe of another shape could describe better than
 noise, and a Phong capture does not pay for three more refinements (more than half of a fit's
 time).
+glTF, left out so, is still fitted where a cheap screen at Phong's light finds its RSS below
+Phong's (:mod:`photofit.fit.screen`: pyrender's shader differs from Phong by less than the
+block test sees on a noisy capture, but far more than BIC does).
 Without a measured noise floor (no pixel positions, a noise-free float render) every family is
 fitted. ``"auto-all"`` always fits every family.
 """

@@ -29,6 +29,7 @@ from .misfit import misfit_covariance
 from .refine import initial_shininess, refine
 from .result import FitResult
 from .rough_diffuse import sigma_block
+from .screen import screened
 from .select import (
     CANDIDATES,
     MODELS,
@@ -272,6 +273,7 @@ def fit_surface(
                     phong_fit, values, normals, view, rows, cols, tails=tails
                 )
                 not_fitted = families_not_fitted(model, phong)
+                not_fitted = screened(not_fitted, phong_fit, values, normals, view)  # fit.screen
         if tails is not None and pixel_rc is not None:
             # the Tobit terms need the noise at the clip level: measured on a first fit's
             # residuals, then the candidates that can still win refitted with it (fit.bounds)
