@@ -17,6 +17,11 @@ import os
 LARGEST = 1e6
 
 
+def _shown(text):
+    """The text a user gave, as an error message quotes it (at most 40 characters)."""
+    return repr(text) if len(text) <= 40 else repr(text[:37] + "...")
+
+
 def vector3(text):
     """``"x,y,z"`` -> three finite floats, each of magnitude at most :data:`LARGEST`."""
     parts = text.split(",")
@@ -25,10 +30,12 @@ def vector3(text):
     except ValueError:
         values = []
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"expected three numbers like 0.3,0.5,0.8, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected three numbers like 0.3,0.5,0.8, got {_shown(text)}"
+        )
     if max(abs(v) for v in values) > LARGEST:
         raise argparse.ArgumentTypeError(
-            f"{text!r}: each number must be at most {LARGEST:g} in magnitude"
+            f"{_shown(text)}: each number must be at most {LARGEST:g} in magnitude"
         )
     return values
 
@@ -37,7 +44,7 @@ def direction(text):
     """``"x,y,z"``: a direction, three numbers not all zero (normalised by the library)."""
     values = vector3(text)
     if math.hypot(*values) < 1e-9:
-        raise argparse.ArgumentTypeError(f"{text!r}: the light direction cannot be zero")
+        raise argparse.ArgumentTypeError(f"{_shown(text)}: the light direction cannot be zero")
     return values
 
 
@@ -45,9 +52,17 @@ def intensity_rgb(text):
     """``"r,g,b"``: a light's intensity, each >= 0 and not all zero."""
     values = vector3(text)
     if min(values) < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: intensities cannot be negative")
+        raise argparse.ArgumentTypeError(f"{_shown(text)}: intensities cannot be negative")
     if max(values) <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: a light of intensity 0 lights nothing")
+        raise argparse.ArgumentTypeError(f"{_shown(text)}: a light of intensity 0 lights nothing")
+    return values
+
+
+def positive_rgb(text):
+    """``"r,g,b"``, each > 0 (gains)."""
+    values = vector3(text)
+    if min(values) <= 0:
+        raise argparse.ArgumentTypeError(f"{_shown(text)}: each value must be > 0")
     return values
 
 
@@ -55,7 +70,7 @@ def non_negative_rgb(text):
     """``"r,g,b"``, each >= 0 (an ambient intensity, a colour; zero allowed)."""
     values = vector3(text)
     if min(values) < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: values cannot be negative")
+        raise argparse.ArgumentTypeError(f"{_shown(text)}: values cannot be negative")
     return values
 
 
@@ -68,11 +83,11 @@ def number(low=-LARGEST, high=LARGEST, low_open=False):
         except ValueError:
             value = math.nan
         if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {_shown(text)}")
         if not (low < value if low_open else low <= value) or value > high:
             bracket = "(" if low_open else "["
             raise argparse.ArgumentTypeError(
-                f"must be in {bracket}{low:g}, {high:g}], got {text!r}"
+                f"must be in {bracket}{low:g}, {high:g}], got {_shown(text)}"
             )
         return value
 
@@ -87,9 +102,11 @@ def whole_number(low=0, high=10**9):
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number, got {_shown(text)}"
+            ) from None
         if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"must be in {low:,}..{high:,}, got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be in {low:,}..{high:,}, got {_shown(text)}")
         return value
 
     parse.__name__ = "whole number"
@@ -112,7 +129,7 @@ def image_size(text):
         values = values * 2
     if len(values) != 2 or min(values) < 1:
         raise argparse.ArgumentTypeError(
-            f"expected a size like 512 or 640x480 (>= 1 pixel), got {text!r}"
+            f"expected a size like 512 or 640x480 (>= 1 pixel), got {_shown(text)}"
         )
     return tuple(values)
 
@@ -124,9 +141,11 @@ def finite_float(text):
     except ValueError:
         value = math.nan
     if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {_shown(text)}")
     if abs(value) > LARGEST:
-        raise argparse.ArgumentTypeError(f"{text!r}: must be at most {LARGEST:g} in magnitude")
+        raise argparse.ArgumentTypeError(
+            f"{_shown(text)}: must be at most {LARGEST:g} in magnitude"
+        )
     return value
 
 
@@ -137,10 +156,10 @@ def int_list(text, high=10**6, longest=64):
     except ValueError:
         values = []
     if not values or min(values) < 1:
-        raise argparse.ArgumentTypeError(f"expected whole numbers like 256,512, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected whole numbers like 256,512, got {_shown(text)}")
     if max(values) > high or len(values) > longest:
         raise argparse.ArgumentTypeError(
-            f"at most {longest} numbers, each at most {high:,}, got {text!r}"
+            f"at most {longest} numbers, each at most {high:,}, got {_shown(text)}"
         )
     return values
 
@@ -186,10 +205,12 @@ def float_list(count=None, low=-LARGEST, high=LARGEST, longest=1000):
             or len(values) > longest
         ):
             what = f"{count} numbers" if count else "numbers"
-            raise argparse.ArgumentTypeError(f"expected {what} separated by commas, got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"expected {what} separated by commas, got {_shown(text)}"
+            )
         if min(values) < low or max(values) > high:
             raise argparse.ArgumentTypeError(
-                f"each number must be in [{low:g}, {high:g}], got {text!r}"
+                f"each number must be in [{low:g}, {high:g}], got {_shown(text)}"
             )
         return values
 

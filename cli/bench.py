@@ -101,7 +101,9 @@ def add_parser(commands):
         "would, and print the light and albedo errors, the model BIC chose and "
         "its PSNR.",
     )
-    mitsuba.add_argument("--size", type=int, default=256, help="image size (default 256)")
+    mitsuba.add_argument(
+        "--size", type=whole_number(16, 4096), default=256, help="image size (default 256)"
+    )
     mitsuba.add_argument("--json", metavar="FILE", help="also write the rows to FILE")
     mitsuba.add_argument(
         "--ior-grid",

@@ -54,7 +54,11 @@ def add_parser(commands):
         help="undo this tone curve; auto estimates one gamma from the sphere "
         "(default: the sidecar's image.encoding, else auto)",
     )
-    p.add_argument("--gamma", type=float, help="the exponent for --tone-curve gamma (2.2)")
+    p.add_argument(
+        "--gamma",
+        type=number(0, 10, low_open=True),
+        help="the exponent for --tone-curve gamma (2.2)",
+    )
     p.add_argument(
         "--ior",
         type=number(*IOR_RANGE),

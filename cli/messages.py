@@ -42,6 +42,14 @@ FLAGS = {
     "jobs": "--jobs",
     "repeats": "--repeats",
     "sizes": "--sizes",
+    "exposure": "--exposure",
+    "gains": "--gains",
+    "vignetting": "--vignetting",
+    "colour_matrix": "--colour-matrix",
+    "jpeg_quality": "--jpeg-quality",
+    "alpha": "--alpha",
+    "sigma": "--sigma",
+    "lights": "--lights",
 }
 
 _NAMES = sorted(FLAGS, key=len, reverse=True)

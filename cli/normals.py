@@ -6,6 +6,7 @@ import os
 
 from photofit.errors import PhotofitError
 
+from .arguments import number
 from .lights import check_output_folder
 
 #: Written out here (not imported) so that ``photofit --help`` imports nothing heavy; the
@@ -69,7 +70,11 @@ def add_parser(commands):
         "image.encoding, as photofit synth and photofit lights write it, else "
         "linear, as DiLiGenT's 16-bit PNGs)",
     )
-    p.add_argument("--gamma", type=float, help="the exponent for --tone-curve gamma (2.2)")
+    p.add_argument(
+        "--gamma",
+        type=number(0, 10, low_open=True),
+        help="the exponent for --tone-curve gamma (2.2)",
+    )
     p.add_argument(
         "--integrate",
         choices=INTEGRATORS + ("none",),

@@ -6,7 +6,7 @@ import os
 
 from photofit.errors import PhotofitError
 
-from .arguments import finite_float, float_list, vector3
+from .arguments import LARGEST, float_list, number, positive_rgb, whole_number
 from .choices import RENDERERS, SENSOR_TONE_CURVES, SHADING_MODES
 from .scene_args import add_scene_arguments, scene_from_args
 from .synth_mitsuba import (
@@ -88,10 +88,12 @@ def add_parser(commands):
         help="ideal: linear float, no noise (default); real-style: 8-bit sRGB "
         "JPEG with noise, vignetting, black level and a white-balance error",
     )
-    sensor.add_argument("--exposure", type=finite_float, help="radiance scale (default 1)")
+    sensor.add_argument(
+        "--exposure", type=number(0, LARGEST, low_open=True), help="radiance scale (default 1)"
+    )
     sensor.add_argument(
         "--gains",
-        type=vector3,
+        type=positive_rgb,
         metavar="R,G,B",
         help="per-channel gains, a white-balance error (default 1,1,1)",
     )
@@ -102,23 +104,23 @@ def add_parser(commands):
         help="3x3 colour mixing, row by row (default identity)",
     )
     sensor.add_argument(
-        "--vignetting", type=finite_float, help="fall-off at the corners, 0..0.5 (default 0)"
+        "--vignetting", type=number(0, 0.5), help="fall-off at the corners, 0..0.5 (default 0)"
     )
     sensor.add_argument(
         "--full-well",
-        type=finite_float,
+        type=number(1, LARGEST),
         metavar="ELECTRONS",
         help="electrons at saturation; sets Poisson noise (default: no noise)",
     )
     sensor.add_argument(
         "--read-noise",
-        type=finite_float,
+        type=number(0, LARGEST),
         metavar="ELECTRONS",
         help="Gaussian read noise, standard deviation in electrons",
     )
     sensor.add_argument(
         "--black-level",
-        type=finite_float,
+        type=number(0, 0.5),
         help="offset before clipping, fraction of the range (default 0)",
     )
     sensor.add_argument(
@@ -126,14 +128,18 @@ def add_parser(commands):
         choices=SENSOR_TONE_CURVES,
         help="srgb, gamma, response (camera-like) or linear",
     )
-    sensor.add_argument("--gamma", type=finite_float, help="for --tone-curve gamma (2.2)")
+    sensor.add_argument(
+        "--gamma", type=number(0, 10, low_open=True), help="for --tone-curve gamma (2.2)"
+    )
     sensor.add_argument(
         "--bit-depth",
         type=int,
         choices=(8, 16),
         help="PNG bit depth (default: 8 for JPEG, 16 for PNG)",
     )
-    sensor.add_argument("--jpeg-quality", type=int, metavar="Q", help="1..100 (default 92)")
+    sensor.add_argument(
+        "--jpeg-quality", type=whole_number(1, 100), metavar="Q", help="1..100 (default 92)"
+    )
 
     extra = p.add_argument_group("extras")
     extra.add_argument(
@@ -160,7 +166,7 @@ def add_parser(commands):
     )
     extra.add_argument(
         "--lights",
-        type=int,
+        type=whole_number(1, 10**6),
         metavar="N",
         help="write an N-light set in the DiLiGenT layout into the output folder",
     )
@@ -179,7 +185,9 @@ def add_parser(commands):
         metavar="PATH",
         help="image file (.png, .jpg, .exr), or a folder with --lights",
     )
-    out.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    out.add_argument(
+        "--seed", type=whole_number(0, 2**63 - 1), default=0, help="noise seed (default 0)"
+    )
     out.add_argument("--force", action="store_true", help="replace existing output files")
     p.set_defaults(run=run)
 

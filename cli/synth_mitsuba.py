@@ -6,7 +6,7 @@ import math
 
 from photofit.errors import PhotofitError
 
-from .arguments import finite_float, vector3
+from .arguments import finite_float, vector3, whole_number
 from .choices import BSDF_TYPES, DISTRIBUTIONS
 from .scene_args import scene_from_args
 
@@ -98,7 +98,7 @@ def add_mitsuba_arguments(parser):
     )
     group.add_argument(
         "--spp",
-        type=int,
+        type=whole_number(1, 4096),
         default=1,
         metavar="N",
         help="samples per pixel of the directional light: 1 samples each "

@@ -23,8 +23,10 @@ from numpy.typing import ArrayLike
 
 from .errors import PhotofitError, check_choice
 from .model import normalize
+from .validate import LARGEST_SIDE, check_number
 
 __all__ = [
+    "LARGEST_SIDE",
     "image_from_plane",
     "plane_from_image",
     "look_at",
@@ -113,21 +115,48 @@ class Camera:
         self.validate()
 
     def validate(self) -> Camera:
-        """Raise :class:`PhotofitError` for a zero-size image or a bad intrinsic or pose."""
+        """Raise :class:`PhotofitError` for a zero-size image or a bad intrinsic or pose.
+
+        Every field goes through :func:`photofit.validate.check_number` (finite, not a bool,
+        in range): ``width``/``height`` whole, 1..:data:`LARGEST_SIDE`; ``fx``/``fy`` in
+        :math:`(10^{-6}, 10^9]`; ``|cx|, |cy| <= 10^9``; ``pose`` a rigid 4x4 transform
+        (rotation R with :math:`R^T R = I`, det R = 1 to 1e-4; translation at most
+        1e9; last row 0 0 0 1).
+        """
         for name in ("width", "height"):
             value = getattr(self, name)
-            if int(value) != value or value < 1:
+            if isinstance(value, bool) or not isinstance(value, int | float | np.integer):
+                raise PhotofitError(f"camera {name}: expected a number, got {value!r:.40}")
+            if not np.isfinite(value) or int(value) != value or value < 1:
                 raise PhotofitError(
                     f"camera {name}: must be a whole number of pixels >= 1, got {value}"
                 )
+            check_number(f"camera {name}", value, 1, LARGEST_SIDE, integer=True)
         for name in ("fx", "fy", "cx", "cy"):
             value = getattr(self, name)
-            if not np.isfinite(value) or (name in ("fx", "fy") and value <= 0):
-                raise PhotofitError(
-                    f"camera {name}: must be finite (and > 0 for fx, fy), got {value}"
-                )
-        if self.pose.shape != (4, 4) or not np.all(np.isfinite(self.pose)):
+            if not isinstance(value, bool) and isinstance(value, int | float | np.number):
+                if not np.isfinite(value) or (name in ("fx", "fy") and value <= 0):
+                    raise PhotofitError(
+                        f"camera {name}: must be finite (and > 0 for fx, fy), got {value}"
+                    )
+            if name in ("fx", "fy"):
+                check_number(f"camera {name}", value, 1e-6, 1e9)
+            else:
+                check_number(f"camera {name}", value, -1e9, 1e9)
+        pose = self.pose
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise PhotofitError("camera pose: must be a finite 4x4 matrix")
+        rotation = pose[:3, :3]
+        if (
+            np.abs(rotation.T @ rotation - np.eye(3)).max() > 1e-4
+            or abs(np.linalg.det(rotation) - 1.0) > 1e-4
+            or np.abs(pose[3] - (0.0, 0.0, 0.0, 1.0)).max() > 1e-9
+            or np.abs(pose[:3, 3]).max() > 1e9
+        ):
+            raise PhotofitError(
+                "camera pose: must be a rigid transform (a rotation, a translation of at most "
+                "1e9, and a last row 0 0 0 1)"
+            )
         return self
 
     @property

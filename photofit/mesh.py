@@ -24,6 +24,10 @@ __all__ = ["TriangleMesh", "icosphere", "load_mesh", "MESH_SUFFIXES"]
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
 
 
+#: The largest magnitude of a vertex coordinate (areas and normals square it; 1e308 overflows).
+LARGEST_COORDINATE = 1e9
+
+
 @dataclass(frozen=True)
 class TriangleMesh:
     """An indexed triangle mesh with per-vertex unit normals.
@@ -60,6 +64,12 @@ class TriangleMesh:
         if not np.all(np.isfinite(vertices)):
             bad = int(np.flatnonzero(~np.all(np.isfinite(vertices), axis=1))[0])
             raise PhotofitError(f"{self.name}: vertex {bad} is not finite (NaN or inf)")
+        if np.abs(vertices).max() > LARGEST_COORDINATE:  # its squares would overflow
+            bad = int(np.flatnonzero(np.abs(vertices).max(axis=1) > LARGEST_COORDINATE)[0])
+            raise PhotofitError(
+                f"{self.name}: vertex {bad} is out of range (a coordinate above "
+                f"{LARGEST_COORDINATE:g})"
+            )
         faces = np.ascontiguousarray(faces, dtype=np.int32)
         object.__setattr__(self, "vertices", vertices)
         object.__setattr__(self, "faces", faces)

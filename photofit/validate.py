@@ -30,6 +30,7 @@ from .errors import PhotofitError
 
 __all__ = [
     "MAX_INT_DIGITS",
+    "LARGEST_SIDE",
     "is_number",
     "check_number",
     "require",
@@ -37,6 +38,10 @@ __all__ = [
     "check_numbers",
     "check_array",
 ]
+
+#: The longest side of an image photofit takes, in pixels (a camera's width or height, a
+#: profile's image size; the pixel count is capped separately: ``set_max_pixels``).
+LARGEST_SIDE = 1_000_000
 
 #: The most digits of an integer photofit accepts (a 4,300-digit one stops Python's int()).
 MAX_INT_DIGITS = 18

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from .. import __version__
 from ..errors import PhotofitError
-from ..io.files import check_output_path, finite_json
+from ..io.files import JSONSyntaxError, check_output_path, finite_json, parse_json
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     import pandas as pd
@@ -69,9 +69,9 @@ def _parse_lines(path, data):
     complete = lines[:-1]  # the piece after the last newline is not a finished line
     tail = lines[-1]
     for number, line in enumerate(complete, start=1):
-        try:
-            records.append(json.loads(line))
-        except (json.JSONDecodeError, UnicodeDecodeError):
+        try:  # the one JSON check: finite numbers of sane size, bounded nesting
+            records.append(parse_json(line.decode("utf-8"), f"{path}: line {number}"))
+        except (JSONSyntaxError, UnicodeDecodeError):
             if number == len(complete) and not tail:
                 torn = True  # the last line, finished by a newline but not parsable
                 break
@@ -91,6 +91,15 @@ def _parse_lines(path, data):
     return records, good, torn
 
 
+def _check_header(path, header):
+    """The header's blocks the summaries read: ``definition`` (with ``axes``) an object."""
+    definition = header.get("definition", {})
+    if not isinstance(definition, dict) or not isinstance(definition.get("axes", {}), dict):
+        raise PhotofitError(
+            f"{path}: line 1: definition: expected an object with its axes (damaged header)"
+        )
+
+
 def read_rows(path: str | os.PathLike[str]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The header and case rows of a results file (a torn last line is ignored)."""
     path = os.fspath(path)
@@ -102,6 +111,7 @@ def read_rows(path: str | os.PathLike[str]) -> tuple[dict[str, Any], list[dict[s
     records, _, _ = _parse_lines(path, data)
     if not records or records[0].get("schema") != RESULTS_SCHEMA:
         raise PhotofitError(f"{path}: not a photofit benchmark results file (no header line)")
+    _check_header(path, records[0])
     return records[0], [r for r in records[1:] if r.get("record") == "case"]
 
 

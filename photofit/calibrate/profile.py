@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
-from ..validate import check_numbers, is_number
+from ..validate import LARGEST_SIDE, check_numbers, is_number
 from .colour import ColourCorrection
 from .levels import clipped_mask, stored_values
 from .response import ResponseCurve
@@ -222,8 +222,10 @@ class CalibrationProfile:
         size = data.get("image_size")
         if size is not None:
             size = _numbers(data, "image_size", 2, where, low=1)
-            if any(int(v) != v for v in size):
-                raise PhotofitError(f"{where}.image_size: expected whole numbers")
+            if any(int(v) != v or v > LARGEST_SIDE for v in size):
+                raise PhotofitError(
+                    f"{where}.image_size: expected whole numbers 1..{LARGEST_SIDE:,}"
+                )
             size = tuple(int(v) for v in size)
         black = _numbers(data, "black_level", 3, where) if "black_level" in data else (0.0,) * 3
         if not all(-0.1 < b < 0.5 for b in black):

@@ -6,14 +6,13 @@ The sidecar's schema is written by :mod:`photofit.synth.capture`; users' own cap
 
 from __future__ import annotations
 
-import math
 import os
 from typing import Any
 
 import numpy as np
 
-from ..errors import PhotofitError
-from ..validate import check_fields, is_number, require
+from ..errors import PhotofitError, check_choice
+from ..validate import check_fields, check_number, check_numbers, is_number, require
 from .files import read_json_object
 from .images import read_image
 
@@ -23,7 +22,12 @@ __all__ = [
     "load_sidecar",
     "load_capture",
     "find_sidecar",
+    "check_sphere_geometry",
+    "check_image_block",
 ]
+
+#: The tone curves a sidecar's ``image.encoding`` may name.
+ENCODINGS = ("srgb", "gamma", "linear", "response")
 
 CAPTURE_SCHEMA = "photofit.capture"
 SUPPORTED_SCHEMA_VERSIONS = (1,)
@@ -58,12 +62,7 @@ def load_sidecar(path: str | os.PathLike[str]) -> dict[str, Any]:
     geometry = require(data, "geometry", dict, path)
     kind = require(geometry, "kind", str, f"{path}: geometry")
     if kind == "sphere":
-        radius = require(geometry, "radius", float, f"{path}: geometry")
-        if not (math.isfinite(radius) and radius > 0):
-            raise PhotofitError(f"{path}: geometry.radius: must be a finite number > 0")
-        centre = require(geometry, "centre_camera", list, f"{path}: geometry")
-        if len(centre) != 3 or not all(is_number(c, finite=True) for c in centre):
-            raise PhotofitError(f"{path}: geometry.centre_camera: expected 3 finite numbers")
+        check_sphere_geometry(geometry, f"{path}: geometry")
     elif kind == "mesh":
         require(geometry, "path", str, f"{path}: geometry")
         pose = require(geometry, "pose", list, f"{path}: geometry")
@@ -78,15 +77,40 @@ def load_sidecar(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise PhotofitError(
             f"{path}: geometry.kind: expected 'sphere', 'mesh' or 'normals', got {kind!r}"
         )
-    image = data.get("image", {})
-    if not isinstance(image, dict):
-        raise PhotofitError(f"{path}.image: expected dict, got {type(image).__name__}")
-    if "gamma" in image and not (is_number(image["gamma"]) and image["gamma"] > 0):
-        raise PhotofitError(f"{path}: image.gamma: must be a number > 0")
+    check_image_block(data.get("image", {}), f"{path}: image")
     files = data.get("files", {})
     if not isinstance(files, dict):
         raise PhotofitError(f"{path}.files: expected dict, got {type(files).__name__}")
     return data
+
+
+def check_sphere_geometry(geometry: dict[str, Any], where: str) -> None:
+    """A sphere's ``geometry`` block (a capture's sidecar, a light set's ``photofit.json``):
+    ``radius`` in (0, 1e9], ``centre_camera`` three finite numbers, and where given
+    ``centre_image`` two and ``radius_image_px`` > 0 (each at most 1e9 in magnitude)."""
+    radius = require(geometry, "radius", float, where)
+    check_number(f"{where}.radius", radius, 0, 1e9, low_open=True)
+    check_numbers(f"{where}.centre_camera", require(geometry, "centre_camera", list, where), 3)
+    for value in require(geometry, "centre_camera", list, where):
+        check_number(f"{where}.centre_camera", value, -1e9, 1e9)
+    if "centre_image" in geometry:
+        for value in check_numbers(f"{where}.centre_image", geometry["centre_image"], 2):
+            check_number(f"{where}.centre_image", value, -1e9, 1e9)
+    if "radius_image_px" in geometry:
+        check_number(f"{where}.radius_image_px", geometry["radius_image_px"], 0, 1e9, low_open=True)
+
+
+def check_image_block(image: Any, where: str) -> None:
+    """A sidecar's ``image`` block: ``bit_depth`` a whole number 1..32, ``encoding`` one of
+    the tone curves photofit undoes, ``gamma`` in (0, 10]."""
+    if not isinstance(image, dict):
+        raise PhotofitError(f"{where}: expected dict, got {type(image).__name__}")
+    if "bit_depth" in image:
+        check_number(f"{where}.bit_depth", image["bit_depth"], 1, 32, integer=True)
+    if "encoding" in image:
+        check_choice(f"{where}.encoding", image["encoding"], ENCODINGS)
+    if "gamma" in image:
+        check_number(f"{where}.gamma", image["gamma"], 0, 10, low_open=True)
 
 
 def find_sidecar(image_path: str | os.PathLike[str]) -> str | None:

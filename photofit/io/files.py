@@ -40,6 +40,7 @@ __all__ = [
     "atomic_output",
     "read_json_object",
     "parse_json",
+    "JSONSyntaxError",
     "write_bytes",
     "write_text",
     "write_json",
@@ -76,6 +77,10 @@ def display_name(path: str | os.PathLike[str] | bytes) -> str:
     if text.isprintable():
         return text
     return text.encode("unicode_escape").decode("ascii")
+
+
+class JSONSyntaxError(PhotofitError):
+    """Text that is not JSON at all (:func:`parse_json`); its other errors are about values."""
 
 
 class _HugeInt:
@@ -120,7 +125,7 @@ def parse_json(text: str, where: str = "JSON") -> Any:
     except RecursionError:
         raise PhotofitError(f"{where}: nested too deeply to read") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise PhotofitError(f"{where}: not valid JSON ({exc})") from None
+        raise JSONSyntaxError(f"{where}: not valid JSON ({exc})") from None
     try:
         _check_tree(data, "")
     except PhotofitError as exc:
@@ -172,7 +177,21 @@ def output_transaction(
                         f"{path}: cannot write in {folder} ({exc.strerror})"
                     ) from None
             staged[path] = os.path.join(folders[folder], os.path.basename(path))
-        yield dict(staged)
+        try:
+            yield dict(staged)
+        except OSError as exc:  # a full disk, a file-size limit: name the output, not the stage
+            raise PhotofitError(
+                _unstaged(
+                    f"{display_name(_target_of(exc, staged))}: cannot be written "
+                    f"({exc.strerror or exc}; nothing was written)",
+                    staged,
+                )
+            ) from None
+        except PhotofitError as exc:  # a writer's message names what the user asked for
+            message = _unstaged(str(exc), staged)
+            if message != str(exc):
+                raise PhotofitError(message) from None
+            raise
         umask = os.umask(0)
         os.umask(umask)
         for path, temporary in staged.items():
@@ -186,6 +205,26 @@ def output_transaction(
     finally:
         for folder in folders.values():
             shutil.rmtree(folder, ignore_errors=True)
+
+
+def _unstaged(message: str, staged: dict[str, str]) -> str:
+    """``message`` with each staged path (a nested writer's target) put back as the output
+    it stands for."""
+    for path, temporary in sorted(staged.items(), key=lambda item: -len(item[1])):
+        message = message.replace(temporary, display_name(path))
+    return message
+
+
+def _target_of(exc: OSError, staged: dict[str, str]) -> str:
+    """The output an OSError was about: the target whose staged file (or staging folder) it
+    names; else the only target; else the targets' folder."""
+    name = os.path.abspath(os.fsdecode(exc.filename)) if exc.filename else None
+    for path, temporary in staged.items():
+        if name and (name == temporary or name.startswith(temporary + os.sep)):
+            return path
+    if len(staged) == 1 or not staged:
+        return next(iter(staged), "output")
+    return os.path.dirname(os.path.abspath(next(iter(staged))))
 
 
 @contextlib.contextmanager

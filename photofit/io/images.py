@@ -36,6 +36,7 @@ __all__ = [
     "IMAGE_WRITE_SUFFIXES",
     "DEFAULT_MAX_PIXELS",
     "set_max_pixels",
+    "max_pixels",
     "image_size",
     "write_image",
     "write_pixels",
@@ -55,6 +56,11 @@ def set_max_pixels(count):
     if int(count) != count or count < 1:
         raise PhotofitError(f"max_pixels: must be a whole number >= 1, got {count}")
     _limits["max_pixels"] = int(count)
+
+
+def max_pixels():
+    """The largest image (width x height) photofit decodes now (:func:`set_max_pixels`)."""
+    return _limits["max_pixels"]
 
 
 def image_size(path):

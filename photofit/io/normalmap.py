@@ -70,16 +70,47 @@ def _read_mat(path):
     return arrays[0]
 
 
+def _read_npy(path):
+    """A ``.npy`` array, its header checked before anything is allocated: numbers (not
+    objects), at most ``max_pixels`` rows x columns, and as many bytes as the shape says."""
+    from .images import max_pixels
+
+    try:
+        with open(path, "rb") as handle:
+            version = np.lib.format.read_magic(handle)
+            if version == (1, 0):
+                shape, _, dtype = np.lib.format.read_array_header_1_0(handle)
+            else:
+                shape, _, dtype = np.lib.format.read_array_header_2_0(handle)
+            header = handle.tell()
+    except (ValueError, OSError, EOFError, SyntaxError) as exc:
+        raise PhotofitError(f"{path}: not a readable .npy file ({exc})") from None
+    if dtype.kind not in "biuf":
+        raise PhotofitError(f"{path}: expected an array of numbers, got {dtype}")
+    pixels = int(np.prod(shape[:2], dtype=object)) if len(shape) >= 2 else 0
+    if pixels > max_pixels():
+        raise PhotofitError(
+            f"{path}: an array of shape {shape} is more than the limit of "
+            f"{max_pixels():,} pixels (max_pixels)"
+        )
+    expected = int(np.prod(shape, dtype=object)) * dtype.itemsize
+    if os.path.getsize(path) - header != expected:
+        raise PhotofitError(
+            f"{path}: the header says shape {shape} ({expected:,} bytes) but the file holds "
+            f"{os.path.getsize(path) - header:,} (truncated or damaged)"
+        )
+    try:
+        return np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise PhotofitError(f"{path}: not a readable .npy file ({exc})") from None
+
+
 def _read_raw(path, suffix):
     """(array as stored, is_encoded, bit_depth)."""
     if not os.path.isfile(path):
         raise PhotofitError(f"{path}: no such file")
     if suffix == ".npy":
-        try:
-            data = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise PhotofitError(f"{path}: not a readable .npy file ({exc})") from None
-        return data, False, 32
+        return _read_npy(path), False, 32
     if suffix == ".mat":
         return _read_mat(path), False, 32
     if suffix == ".exr":

@@ -21,8 +21,10 @@ import numpy as np
 from ..camera import OrthographicCamera, camera_from_dict
 from ..errors import PhotofitError
 from ..geometry import detect_sphere, detect_sphere_in_images, sphere_from_circle, sphere_surface
-from ..io.files import check_number, read_json_object
+from ..io.capture import check_image_block, check_sphere_geometry
+from ..io.files import read_json_object
 from ..io.images import _limits, read_image, read_mask
+from ..validate import require
 from . import read_set_images
 
 __all__ = [
@@ -68,21 +70,24 @@ def set_geometry(light_set, detect=False, jobs=None):
     sidecar_path = os.path.join(light_set.folder, "photofit.json")
     if os.path.exists(sidecar_path) and not detect:
         sidecar = read_json_object(sidecar_path)
-        try:
-            camera = camera_from_dict(sidecar["camera"], where=f"{sidecar_path}: camera")
-            centre = np.asarray(sidecar["geometry"]["centre_camera"], float)
-            radius = float(sidecar["geometry"]["radius"])
-        except (KeyError, TypeError, ValueError) as exc:
+        if sidecar.get("schema") != "photofit.lightset" or sidecar.get("schema_version") != 1:
             raise PhotofitError(
-                f"{sidecar_path}: not a photofit light-set sidecar ({exc})"
-            ) from None
-
-        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
-            raise PhotofitError(
-                f"{sidecar_path}: geometry.centre_camera: expected 3 finite "
-                f"numbers, got {sidecar['geometry']['centre_camera']!r:.60}"
+                f"{sidecar_path}: not a photofit light-set sidecar (schema "
+                f"'photofit.lightset', schema_version 1)"
             )
-        check_number(f"{sidecar_path}: geometry.radius", radius, 0, 1e6, low_open=True)
+        camera = camera_from_dict(
+            require(sidecar, "camera", dict, sidecar_path), where=f"{sidecar_path}: camera"
+        )
+        geometry = require(sidecar, "geometry", dict, sidecar_path)
+        if geometry.get("kind", "sphere") != "sphere":
+            raise PhotofitError(
+                f"{sidecar_path}: geometry.kind: a light set's object is a sphere, "
+                f"got {geometry['kind']!r:.40}"
+            )
+        check_sphere_geometry(geometry, f"{sidecar_path}: geometry")
+        check_image_block(sidecar.get("image", {}), f"{sidecar_path}: image")
+        centre = np.asarray(geometry["centre_camera"], float)
+        radius = float(geometry["radius"])
         if camera.width * camera.height > _limits["max_pixels"]:
             raise PhotofitError(
                 f"{sidecar_path}: camera: {camera.width}x{camera.height} is more "

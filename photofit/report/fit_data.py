@@ -214,6 +214,10 @@ def _check_bounds_and_warnings(fields, data):
 def _check_optional_blocks(fields, data):
     _check_bounds_and_warnings(fields, data)
     fields.text(data, "model", "model")
+    from .. import lobes  # start-up cost: the lobe registry (numba kernels) only when a fit is read
+
+    if "model" in data and data["model"] not in lobes.FAMILIES:
+        fields.fail("model", f"one of {', '.join(lobes.FAMILIES)}")
     fields.text(data, "message", "message")
     selection = fields.block(data, "model_selection", required=False)
     if selection is not None:
