@@ -26,7 +26,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from ..samples import sample_path
 
@@ -68,11 +70,11 @@ class CliTiming:
     cpu_seconds: tuple = ()
 
     @property
-    def median_s(self):
+    def median_s(self) -> float:
         return statistics.median(self.seconds)
 
     @property
-    def median_cpu_s(self):
+    def median_cpu_s(self) -> float:
         """User + system CPU seconds of the process (median): what a busy machine's other jobs
         change least."""
         return statistics.median(self.cpu_seconds) if self.cpu_seconds else float("nan")
@@ -90,13 +92,21 @@ def _children_cpu():
     return usage.ru_utime + usage.ru_stime
 
 
-def bytecode_env():
+def bytecode_env() -> dict[str, str]:
     """The environment of the timed processes: this one's, with bytecode written and used
     (module docstring)."""
     return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
 
 
-def time_command(argv, cwd, repeats, expect=(0,), warm_up=True, cpu=None, env=None):
+def time_command(
+    argv: Sequence[str],
+    cwd: str,
+    repeats: int,
+    expect: Sequence[int] = (0,),
+    warm_up: bool = True,
+    cpu: list[float] | None = None,
+    env: dict[str, str] | None = None,
+) -> tuple[float, ...]:
     """Wall seconds of ``repeats`` runs of ``argv`` (each a new process; output discarded),
     after one untimed run (``warm_up``: numba's on-disk cache and the OS's file cache filled).
     ``cpu``, a list, receives each timed run's CPU seconds (user + system); ``env``: the
@@ -128,7 +138,7 @@ def time_command(argv, cwd, repeats, expect=(0,), warm_up=True, cpu=None, env=No
     return tuple(seconds[bool(warm_up) :])
 
 
-def cli_commands(work):
+def cli_commands(work: str) -> list[tuple[str, list[str], list[str]]]:
     """(name, argv, files to remove before each run) of the commands timed, in ``work``."""
     pf = _photofit()
     glossy = str(sample_path("glossy-sphere.png"))
@@ -176,7 +186,11 @@ def _make_big_capture(work, env=None):
     time_command(argv, work, 1, warm_up=False, env=env)
 
 
-def run_cli_benchmark(repeats=3, only=None, on_row=None):
+def run_cli_benchmark(
+    repeats: int = 3,
+    only: Callable[[str], bool] | None = None,
+    on_row: Callable[[CliTiming], Any] | None = None,
+) -> tuple[CliTiming, list[CliTiming]]:
     """Time every command of :func:`cli_commands` and the floor.
 
     Parameters
@@ -200,7 +214,7 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
     env = bytecode_env()
     try:
         floor_argv = [sys.executable, "-c", "import numpy"]
-        cpu = []
+        cpu: list[float] = []
         floor = CliTiming(
             "python -c 'import numpy' (floor)",
             " ".join(floor_argv[1:]),
@@ -240,7 +254,7 @@ def run_cli_benchmark(repeats=3, only=None, on_row=None):
         shutil.rmtree(work, ignore_errors=True)
 
 
-def format_cli_table(floor, rows):
+def format_cli_table(floor: CliTiming, rows: Sequence[CliTiming]) -> str:
     """A Markdown table: command, median s, ratio to the floor, target."""
     lines = [
         f"whole process, median of {len(floor.seconds)} runs, bytecode cached; floor = "

@@ -21,6 +21,8 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -48,7 +50,13 @@ def _capture(size, seed=0):
 
 
 #: The Cook-Torrance row's truth: GGX with the coated diffuse (Mitsuba's rough plastic).
-MICROFACET = {"family": "ggx", "alpha": 0.1, "rho": [0.6, 0.5, 0.4], "ambient": 0.02, "sigma": 0.35}
+MICROFACET: dict[str, Any] = {
+    "family": "ggx",
+    "alpha": 0.1,
+    "rho": [0.6, 0.5, 0.4],
+    "ambient": 0.02,
+    "sigma": 0.35,
+}
 
 
 def _microfacet_capture(size, seed=0):
@@ -92,7 +100,7 @@ def _microfacet_capture(size, seed=0):
 
 
 #: CPU seconds of this process per timed call (time.process_time), by the last _median_s.
-_CPU = []
+_CPU: list[float] = []
 
 
 def _median_s(function, repeats):
@@ -145,7 +153,9 @@ def _naive_fit(values, surface):
     return light, float(n), float(np.mean(sigma))
 
 
-def run_fit_benchmark(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
+def run_fit_benchmark(
+    repeats: int = 5, sizes: Sequence[int] = (128, 256, 512, 1024, 2048), naive: bool = True
+) -> dict[str, Any]:
     """Time the fits; returns a JSON-ready dict (see :func:`format_fit_report`)."""
     from ..fit import fit_surface  # start-up cost: loads the numba kernels
     from ..fit.lambert import fit_lambert  # start-up cost: loads the numba kernels
@@ -209,7 +219,7 @@ def run_fit_benchmark(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
     return report
 
 
-def format_fit_report(report):
+def format_fit_report(report: dict[str, Any]) -> str:
     lines = [
         f"512² sphere, {report['pixels']:,} object pixels, noise sigma {NOISE}, one core",
         "",
@@ -265,7 +275,9 @@ def format_fit_report(report):
     return "\n".join(lines)
 
 
-def run_in_one_core(repeats=5, sizes=(128, 256, 512, 1024, 2048), naive=True):
+def run_in_one_core(
+    repeats: int = 5, sizes: Sequence[int] = (128, 256, 512, 1024, 2048), naive: bool = True
+) -> dict[str, Any]:
     """Run :func:`run_fit_benchmark` in a new process limited to one thread everywhere."""
     env = dict(
         os.environ,
