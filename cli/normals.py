@@ -13,6 +13,8 @@ from .lights import check_output_folder
 #: tests check them against photofit.stereo's.
 METHODS = ("woodham", "robust", "refined")
 INTEGRATORS = ("poisson", "fft")
+#: photofit.stereo.refine.LOBES, mirrored so --help loads no numba (a test checks they agree).
+REFINEMENT_LOBES = ("phong", "blinn", "ggx", "beckmann", "ggx-lambert", "beckmann-lambert", "gltf")
 
 
 def add_parser(commands):
@@ -42,9 +44,11 @@ def add_parser(commands):
     )
     p.add_argument(
         "--lobe",
-        choices=("phong", "blinn"),
+        choices=REFINEMENT_LOBES,
         default="phong",
-        help="the refinement's specular lobe (default phong)",
+        help="the refinement's shared lobe: phong (default), blinn, or a family of the lobe "
+        "registry (ggx and beckmann: Mitsuba's rough plastic, with the rough-coated diffuse; "
+        "ggx-lambert, beckmann-lambert, gltf)",
     )
     ambient = p.add_mutually_exclusive_group()
     ambient.add_argument(
@@ -154,10 +158,12 @@ def run(args):
     print(_ambient_line(summary["ambient_choice"]))
     if "material" in summary:
         material = summary["material"]
-        print(
-            f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, "
-            f"n {material['shininess']:.2f}"
+        shape = (
+            f"alpha {material['alpha']:.4f}"
+            if "alpha" in material
+            else f"n {material['shininess']:.2f}"
         )
+        print(f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, {shape}")
     fitted = None if result["material"] is None else result["material"].data
     if fitted is not None:
         line = f"material on the estimated normals ({fitted['model']}): kd*C_s " + ", ".join(

@@ -228,8 +228,10 @@ def test_normals_help_imports_nothing_heavy_and_its_choices_are_the_librarys():
     from cli import normals
     from photofit.stereo import METHODS
     from photofit.stereo.integrate import INTEGRATORS
+    from photofit.stereo.refine import LOBES
 
     assert normals.METHODS == METHODS and normals.INTEGRATORS == INTEGRATORS
+    assert normals.REFINEMENT_LOBES == LOBES
     # the parser of this command alone (the others are tests/test_cli_speed.py's)
     probe = (
         "import argparse, sys\nfrom cli import normals\n"
@@ -473,8 +475,10 @@ def test_material_intervals_on_estimated_normals_cover_over_fifty_seeded_sets():
 
 def test_mitsuba_diffuse_and_roughplastic_capsule_under_twelve_lights():
     """Mitsuba 3's ray-traced capsule, 64x64, photofit's 12 lights, noise-free: its diffuse BSDF
-    is photofit's Lambert, its GGX rough plastic is not any of the refinement's lobes (Fresnel
-    on the diffuse part too): the error that stays is the model's gap, recorded here."""
+    is photofit's Lambert; its GGX rough plastic is not the notes' Phong or Blinn (Fresnel on
+    the diffuse part too): the error that stays with those is the model's gap, recorded here.
+    The refinement on the registry's GGX family (rough-coated diffuse) is Mitsuba's model and
+    closes most of it (photofit.stereo.refine.LOBES)."""
     pytest.importorskip("mitsuba")
     from photofit.synth.capture import exact_normals
     from photofit.synth.lightset import spread_lights
@@ -504,16 +508,27 @@ def test_mitsuba_diffuse_and_roughplastic_capsule_under_twelve_lights():
         mask = images[0][1] > 0.5
         truth = exact_normals(scene)[mask]
         values = np.stack([radiance[mask] for radiance, _ in images])
-        for method in ("woodham", "robust", "refined"):
+        for method in ("woodham", "robust", "refined") + (("ggx",) if "rough" in name else ()):
             options = {"lobe": "blinn"} if method == "refined" else {}
-            normals = estimate_normals(values, directions, method=method, **options)[
+            if method == "ggx":
+                options = {"method": "refined", "lobe": "ggx"}
+            estimate = estimate_normals(values, directions, **{"method": method, **options})[
                 "estimate"
-            ].normals
+            ]
+            normals = estimate.normals
             measured = np.all(np.isfinite(normals), axis=1)
             errors[name, method] = float(
                 np.mean(angular_errors(normals[measured], truth[measured]))
             )
+            if method == "ggx":
+                errors[name, "alpha"] = estimate.material["alpha"]
     print({key: round(value, 3) for key, value in errors.items()})
+    # the registry's GGX family: measured 0.126 deg, alpha 0.1071 (alpha 0.1); 0.268 deg, alpha
+    # 0.2004 (alpha 0.2); not run on the diffuse capsule (forced there: 0.758 deg, alpha 1)
+    assert errors["roughplastic 0.1", "ggx"] <= 0.4
+    assert errors["roughplastic 0.2", "ggx"] <= 0.8
+    assert errors["roughplastic 0.1", "alpha"] == pytest.approx(0.1, rel=0.21)
+    assert errors["roughplastic 0.2", "alpha"] == pytest.approx(0.2, rel=0.01)
     # measured: diffuse 6.25 / 0.006 / 0.006; rough plastic 0.1: 6.40 / 3.17 / 3.20; 0.2: 6.28 /
     # 3.27 / 1.73 (Woodham / robust / refined, mean degrees)
     assert errors["diffuse", "robust"] <= 0.05 and errors["diffuse", "refined"] <= 0.05

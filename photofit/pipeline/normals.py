@@ -141,8 +141,9 @@ def normals_from_folder(
         Fit a per-pixel ambient term too; "auto" (default): when the data favour it
         (:func:`photofit.stereo.estimate_normals`; the choice and its reason in the summary's
         ``ambient_choice``).
-    lobe : {"phong", "blinn"}
-        The specular lobe of the refinement.
+    lobe : str
+        The refinement's shared lobe (:data:`photofit.stereo.refine.LOBES`: Phong, Blinn or a
+        registry family with a specular lobe).
     tone_curve : {None, "linear", "srgb", "gamma"}
         None: the set's ``photofit.json`` ``image.encoding`` (what ``photofit synth`` and
         ``photofit lights`` write), else linear (DiLiGenT's 16-bit PNGs).

@@ -81,7 +81,10 @@ def estimate_normals(
         (:func:`ambient_significance`: at least :data:`AMBIENT_SHARE` of the pixels have an
         ambient :data:`AMBIENT_Z` standard errors above zero); the refinement then runs once,
         with the choice.
-    lobe : {"phong", "blinn"}
+    lobe : str
+        The refinement's shared lobe: a family of the lobe registry with a specular lobe
+        (:data:`photofit.stereo.refine.LOBES`: "phong" (default), "blinn", "ggx", "beckmann",
+        "ggx-lambert", "beckmann-lambert", "gltf"), its diffuse lobe the per-pixel albedo's.
     observed : (P, K) bool array, optional
         Observations that may be used (e.g. not clipped); Woodham's baseline uses all.
     progress : bool
@@ -95,9 +98,10 @@ def estimate_normals(
     """
     # start-up cost: the numba kernels; `import photofit.stereo` stays light
     from .lambert import channel_albedo, grey_observations, robust_lambert, woodham
+    from .refine import LOBES
 
     check_choice("method", method, METHODS)
-    check_choice("lobe", lobe, ("phong", "blinn"))
+    check_choice("lobe", lobe, LOBES)
     grey, column = grey_observations(values, intensities)
     count = grey.shape[1]
     intensities = np.ones((count, 3)) if intensities is None else np.asarray(intensities, float)
@@ -134,10 +138,11 @@ def estimate_normals(
     if method == "refined":
         from tqdm import tqdm  # start-up cost: tqdm, only for the refinement
 
-        from .refine import REFINE_ROUNDS, refine_normals  # start-up cost: the numba kernels
+        # start-up cost: the numba kernels
+        from .refine import NOTES_LOBES, REFINE_ROUNDS, REGISTRY_ROUNDS, refine_normals
 
         with tqdm(
-            total=REFINE_ROUNDS,
+            total=REFINE_ROUNDS if lobe in NOTES_LOBES else REGISTRY_ROUNDS,
             desc="refining",
             unit="round",
             disable=None if progress else True,
@@ -155,20 +160,18 @@ def estimate_normals(
             )
         estimate, keep = _measured(estimate, keep)
     # start-up cost: photofit.model loads the numba kernels
-    from ..model import diffuse_factor, specular_factor
+    from ..model import diffuse_factor
+    from .refine import lobe_terms
 
     light = np.asarray(directions, float)
     light = light / np.linalg.norm(light, axis=1, keepdims=True)
     shading = diffuse_factor(light[None], estimate.normals[:, None])
     offset = None
-    if estimate.material is not None:
-        offset = estimate.material["specular"] * specular_factor(
-            light[None],
-            estimate.normals[:, None],
-            view[keep][:, None],
-            estimate.material["shininess"],
-            lobe,
+    if estimate.material is not None:  # the refinement's family: its diffuse and its lobe
+        shading, specular = lobe_terms(
+            light, estimate.normals, view[keep], estimate.material["shininess"], lobe
         )
+        offset = estimate.material["specular"] * specular
     if estimate.ambient is not None:
         extra = estimate.ambient[:, None] * column[None]
         offset = extra if offset is None else offset + extra

@@ -9,7 +9,12 @@ notes' terms, from :mod:`photofit.model` (one formula, one place):
 
 with the per-pixel albedo :math:`\rho_p` (and ambient :math:`a_p`), and one specular strength
 :math:`S` and exponent :math:`n` for the whole object (the Phong lobe
-:math:`s = \max(R\cdot V, 0)^n`, or Blinn-Phong's). Starting from the robust Lambertian
+:math:`s = \max(R\cdot V, 0)^n`, or Blinn-Phong's). Any other family of the lobe registry
+with a specular lobe (:data:`LOBES`: GGX and Beckmann with the rough-coated diffuse, beside
+Lambert, glTF) replaces :math:`\max(L\cdot N, 0)` by its diffuse lobe :math:`d` and
+:math:`s` by its peak-normalised specular lobe (:func:`photofit.lobes.family_basis`), n by the
+fitter's slot :math:`q = 1/\alpha` (a rough-coated :math:`d` moves with it: the material step
+then projects the per-pixel terms out again at every q). Starting from the robust Lambertian
 normals, two steps alternate:
 
 * **material step** — for a given n the model is linear in :math:`\rho_p, a_p` (per pixel) and
@@ -34,13 +39,34 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
+from ..lobes import FAMILIES, family_basis, family_shape
 from ..model import SHININESS_RANGE, diffuse_factor, normalize, specular_factor
 from .lambert import TUKEY_C, NormalEstimate, fit_noise_model
 
-__all__ = ["REFINE_ROUNDS", "refine_normals", "profile_material"]
+__all__ = [
+    "REFINE_ROUNDS",
+    "REGISTRY_ROUNDS",
+    "LOBES",
+    "lobe_terms",
+    "refine_normals",
+    "profile_material",
+]
 
-#: Alternations of the material step and the normal step.
+#: The notes' lobes, evaluated by photofit.model's formulas (bit for bit as before the registry).
+NOTES_LOBES = ("phong", "blinn")
+#: The refinement's shared lobes: every registry family with a specular lobe (its diffuse lobe
+#: the per-pixel albedo's), Phong and Blinn first.
+LOBES = NOTES_LOBES + tuple(
+    name for name, (specular, _) in FAMILIES.items() if specular and name not in NOTES_LOBES
+)
+
+#: Alternations of the material step and the normal step (the notes' lobes) ...
 REFINE_ROUNDS = 4
+#: ... and a registry family's, whose slot (1/alpha) is searched over its whole range every
+#: round (a rough-coated diffuse moves with it, so a local search can be trapped: on Mitsuba's
+#: GGX alpha 0.2 rough-plastic capsule the local search ended at alpha 0.98, 0.86 deg; the
+#: whole range every round 0.30 deg, and 8 rounds 0.27 deg, alpha 0.2004).
+REGISTRY_ROUNDS = 8
 #: The noise model's floor in the refinement, relative to the brightest value: the model's own
 #: precision (renderers and ground truths interpolate shading normals differently at about this
 #: level, and a highlight magnifies it); without it noise-free data reject the highlights.
@@ -54,10 +80,17 @@ def _tukey(residual, sigma):
     return np.where(np.abs(scaled) < 1.0, (1.0 - scaled**2) ** 2, 0.0)
 
 
-def _terms(light, normals, view, shininess, lobe):
-    """(P, K) diffuse and specular factors of the notes' model."""
-    diffuse = diffuse_factor(light[None], normals[:, None])
-    specular = specular_factor(light[None], normals[:, None], view[:, None], shininess, lobe)
+def lobe_terms(light, normals, view, shininess, lobe):
+    """(P, K) diffuse and specular factors: the notes' model for Phong and Blinn, else the
+    registry family's (:func:`photofit.lobes.family_basis`, one light at a time) at the slot
+    ``shininess``."""
+    if lobe in NOTES_LOBES:
+        diffuse = diffuse_factor(light[None], normals[:, None])
+        specular = specular_factor(light[None], normals[:, None], view[:, None], shininess, lobe)
+        return diffuse, specular
+    diffuse, specular = np.empty((2, len(normals), len(light)))
+    for k, direction in enumerate(light):
+        diffuse[:, k], specular[:, k] = family_basis(lobe, direction, normals, view, shininess)
     return diffuse, specular
 
 
@@ -100,20 +133,30 @@ def profile_material(
     # start-up cost: scipy.optimize, only for the refinement
     from scipy.optimize import minimize_scalar
 
-    diffuse = diffuse_factor(light[None], normals[:, None])
-    columns = (
-        diffuse[..., None]
-        if ambient_column is None
-        else np.stack([diffuse, np.broadcast_to(ambient_column[None], diffuse.shape)], axis=-1)
-    )
-    projected = _project_out(columns, weights, grey)
-    weighted = weights * projected
-    total = float(np.einsum("pk,pk->", weighted, projected))
+    fixed = None
+
+    def projected_out(diffuse):  # the per-pixel terms' columns, and grey without them
+        columns = (
+            diffuse[..., None]
+            if ambient_column is None
+            else np.stack([diffuse, np.broadcast_to(ambient_column[None], diffuse.shape)], -1)
+        )
+        projected = _project_out(columns, weights, grey)
+        weighted = weights * projected
+        return columns, weighted, float(np.einsum("pk,pk->", weighted, projected))
+
+    if lobe in NOTES_LOBES or FAMILIES[lobe][1] == "lambert":  # d does not depend on the slot
+        fixed = projected_out(lobe_terms(light, normals, view, SHININESS_RANGE[0], lobe)[0])
 
     def solve(log_n):
-        highlight = specular_factor(
-            light[None], normals[:, None], view[:, None], float(np.exp(log_n)), lobe
-        )
+        if lobe in NOTES_LOBES:  # the notes' lobe alone (its d is fixed)
+            diffuse = None
+            highlight = specular_factor(
+                light[None], normals[:, None], view[:, None], float(np.exp(log_n)), lobe
+            )
+        else:
+            diffuse, highlight = lobe_terms(light, normals, view, float(np.exp(log_n)), lobe)
+        columns, weighted, total = fixed if fixed is not None else projected_out(diffuse)
         off = _project_out(columns, weights, highlight)
         denominator = float(np.einsum("pk,pk,pk->", weights, off, off))
         across = float(np.einsum("pk,pk->", weighted, off))
@@ -147,7 +190,7 @@ def _tangents(normals):
 
 
 def _model(light, normals, view, albedo, ambient, ambient_column, strength, shininess, lobe):
-    diffuse, specular = _terms(light, normals, view, shininess, lobe)
+    diffuse, specular = lobe_terms(light, normals, view, shininess, lobe)
     value = albedo[:, None] * diffuse + strength * specular
     if ambient_column is not None:
         value = value + ambient[:, None] * ambient_column[None]
@@ -184,7 +227,7 @@ def _normal_steps(
         columns = []
         for tangent in (first, second):
             moved = normalize(normals + ANGLE_STEP * tangent)
-            d2, s2 = _terms(light, moved, view, shininess, lobe)
+            d2, s2 = lobe_terms(light, moved, view, shininess, lobe)
             columns.append(
                 (albedo[:, None] * (d2 - diffuse) + strength * (s2 - specular)) / ANGLE_STEP
             )
@@ -231,7 +274,7 @@ def refine_normals(
     ambient_column: np.ndarray | None = None,
     observed: ArrayLike | None = None,
     lobe: str = "phong",
-    rounds: int = REFINE_ROUNDS,
+    rounds: int | None = None,
     steps: int = 3,
     progress: Callable[[], object] | None = None,
 ) -> NormalEstimate:
@@ -245,16 +288,20 @@ def refine_normals(
         Unit view vectors.
     start : NormalEstimate
         The robust Lambertian estimate (normals, albedo, noise model, its weights).
-    lobe : {"phong", "blinn"}
+    lobe : str
+        One of :data:`LOBES` (a registry family with a specular lobe; the slot is its shape
+        parameter's: n, or 1/alpha for a microfacet lobe).
     rounds, steps : int
-        Alternations, and normal steps in each.
+        Alternations (default :data:`REFINE_ROUNDS` for Phong and Blinn,
+        :data:`REGISTRY_ROUNDS` for the others), and normal steps in each.
     progress : callable, optional
         Called once per round.
 
     Returns
     -------
     NormalEstimate
-        With ``material`` = ``{"lobe", "specular", "shininess"}`` (specular in the grey
+        With ``material`` = ``{"lobe", "specular", "shininess"}`` (and ``alpha`` for a
+        microfacet lobe, ``shininess`` then its slot 1/alpha; specular in the grey
         observations' units: :math:`k_{sp}` times the specular tint's mean, relative to the
         lights' intensities).
     """
@@ -277,6 +324,8 @@ def refine_normals(
     weights = allowed * (grey - lambert > -TUKEY_C * sigma)
     strength, shininess = 0.0, float(SHININESS_RANGE[0])
     hessian = None
+    notes = lobe in NOTES_LOBES
+    rounds = (REFINE_ROUNDS if notes else REGISTRY_ROUNDS) if rounds is None else rounds
     for round_ in range(rounds):
         strength, shininess = profile_material(
             grey,
@@ -286,7 +335,7 @@ def refine_normals(
             weights / sigma**2,
             ambient_column,
             lobe,
-            around=shininess if round_ else None,
+            around=shininess if round_ and notes else None,
         )
         value = _model(
             light, normals, view, albedo, ambient, ambient_column, strength, shininess, lobe
@@ -314,6 +363,9 @@ def refine_normals(
         covariance = np.linalg.pinv(hessian)
         std = np.degrees(np.sqrt(np.maximum(covariance[:, 0, 0] + covariance[:, 1, 1], 0.0)))
     material = {"lobe": lobe, "specular": float(strength), "shininess": float(shininess)}
+    shape = family_shape(lobe)
+    if shape is not None and shape.name != "n":  # a microfacet lobe: the slot is 1/alpha
+        material[shape.name] = float(shape.from_slot(shininess))
     return NormalEstimate(
         normals,
         albedo,
