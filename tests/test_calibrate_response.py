@@ -207,7 +207,10 @@ def test_a_response_dict_without_a_field_names_it(field):
 # ---- stability -------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("method", ["debevec", "robertson"])
+@pytest.mark.parametrize(
+    "method",
+    [pytest.param("debevec", marks=pytest.mark.slow), "robertson"],  # debevec 5.5 CPU-s measured
+)
 def test_a_good_bracket_is_stable(method):
     sensor = noisy_sensor("response")
     report = response_stability(bracket(sensor, ramp_radiance()), TIMES, method)

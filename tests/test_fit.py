@@ -243,6 +243,7 @@ def test_image_with_nan_is_refused(tmp_path):
     assert result.returncode == 2 and "NaN" in result.stderr
 
 
+@pytest.mark.slow  # 4.2 CPU-s measured
 def test_sphere_found_in_an_image_without_sidecar(tmp_path):
     material = Material(kd=0.7, ka=0.05, ks=0.3, shininess=25, surface_colour=[0.9, 0.7, 0.5])
     light = Light(direction=[0.3, 0.4, 0.87])

@@ -60,6 +60,7 @@ def test_glossy_sample_set_and_the_command(tmp_path):
     assert estimated.intensities.max() == pytest.approx(1.0)
 
 
+@pytest.mark.slow  # 4.1 CPU-s measured
 def test_without_photofit_json_the_sphere_is_found_in_the_mask(tmp_path):
     folder = tmp_path / "set"
     shutil.copytree(SAMPLES / "lights12", folder)

@@ -90,6 +90,7 @@ def test_bad_maps_get_one_line_errors(tmp_path):
     _one_line_error(lambda: normal_map_surface(nan, OrthographicCamera(40, 40, 1.0, 1.0)), "NaN")
 
 
+@pytest.mark.slow  # 14.8 CPU-s measured (three fits, one through the command)
 def test_a_sphere_given_as_its_exact_normal_map_fits_like_the_sphere(tmp_path):
     from photofit.fit import fit
     from photofit.geometry import sphere_surface

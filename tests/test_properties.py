@@ -1,6 +1,7 @@
 """Property tests (hypothesis) on the model, the rasterizer and the fitter."""
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
@@ -156,6 +157,7 @@ def _other_data(kind, mat, light, offset, noise, seed):
     return values - offset + rng.normal(0.0, noise, values.shape)
 
 
+@pytest.mark.slow  # 26.5 CPU-s measured (60 hypothesis examples, each a fit, auto often)
 @settings(FAST, max_examples=60)
 @given(
     kind=st.sampled_from(["phong", "lambert", "black shadows", "blinn"]),

@@ -178,6 +178,7 @@ def test_a_fine_tessellation_brings_the_modes_together(capture, fitted, report):
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 
 
+@pytest.mark.slow  # 5.5 (capsule) and 6.7 (matte sphere) CPU-s measured
 @pytest.mark.parametrize("sample", ["capsule.png", "matte-sphere.png"])
 def test_mesh_and_detected_sphere_captures(sample, tmp_path):
     """A mesh at its pose (1,152 faces), and a sphere found in an image without a sidecar."""

@@ -102,6 +102,7 @@ def test_lambertian_capsule_noise_free_and_noisy():
     assert 0.7 < np.sqrt(np.mean(noisy.std_deg**2)) / rms < 1.3
 
 
+@pytest.mark.slow  # 5.2 and 4.2 CPU-s measured
 @pytest.mark.parametrize(("ks", "shininess"), [(0.6, 20.0), (0.2, 200.0)])
 def test_glossy_capsule_robust_and_refined_normals_and_material(ks, shininess):
     from photofit.fit.joint import fit_known_lights
@@ -175,6 +176,7 @@ def write_capsule_set(folder, lights=12):
     )
 
 
+@pytest.mark.slow  # 7.7 CPU-s measured
 def test_the_command_writes_diligent_outputs_and_refuses_to_overwrite(tmp_path, capsys):
     import trimesh
 
@@ -346,6 +348,7 @@ def test_a_perspective_camera_needs_each_pixels_view_vector():
     assert lobe["shininess"] == pytest.approx(50, rel=0.05)  # V = (0, 0, 1)); 50.003 (39.4)
 
 
+@pytest.mark.slow  # 4.1 CPU-s measured
 def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     # an 8-bit gamma-2.2 set (photofit.json image.encoding gamma): read as linear, the
     # normals were 10.5° off (mean); decoded by the sidecar's curve, 0.115°

@@ -174,6 +174,7 @@ def test_osmesa_is_the_fallback(monkeypatch):
     assert select_gl_platform() == "osmesa"
 
 
+@pytest.mark.slow  # 4.6 CPU-s measured (a fresh OSMesa process)
 def test_rendering_through_osmesa_gives_the_same_image(tmp_path):
     script = (
         "import numpy as np\n"
