@@ -302,8 +302,13 @@ class StoredImage:
         return np.ascontiguousarray(data, dtype=np.float32)
 
 
-def read_stored(path):
-    """Decode an image file into a :class:`StoredImage` (checks of :func:`read_image`)."""
+def read_stored(path, fast_png=False):
+    """Decode an image file into a :class:`StoredImage` (checks of :func:`read_image`).
+
+    ``fast_png`` decodes a PNG with :func:`photofit.io.png.decode_png` (libdeflate, where it
+    is installed: the same array in 0.6x OpenCV's CPU), else OpenCV; it imports numba, so
+    only a reader that loads numba anyway asks for it (a light set's).
+    """
     import cv2  # start-up cost: OpenCV, only when a file is decoded
 
     path = os.fspath(path)
@@ -332,8 +337,14 @@ def read_stored(path):
     elif _suffix(path) == ".tga":  # OpenCV has no TGA codec; Pillow has
         data, bit_depth = _read_tga(path), 8
     else:
-        with library_output_silenced():
-            data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        data = None
+        if fast_png and _suffix(path) == ".png":
+            from .png import decode_png  # start-up cost: numba, only for a light set's PNGs
+
+            data = decode_png(path)
+        if data is None:  # every other file, and every PNG the fast path leaves to OpenCV
+            with library_output_silenced():
+                data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
         if data is None:
             raise PhotofitError(f"{path}: not an image OpenCV can decode (truncated or unknown)")
         if data.dtype == np.uint8:

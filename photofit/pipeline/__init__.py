@@ -51,7 +51,7 @@ def read_set_images(light_set, shape, against, pick, jobs=2, pixels=None):
 
     def one(index):
         path = light_set.image_path(index)
-        stored = read_stored(path)
+        stored = read_stored(path, fast_png=True)  # the set's fit has loaded numba
         if stored.shape != tuple(shape):
             height, width = stored.shape
             raise PhotofitError(
