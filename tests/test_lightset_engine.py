@@ -152,6 +152,19 @@ def test_known_lights_material_and_the_same_result_for_any_thread_count():
     assert low < one["shininess"]["value"] < high
 
 
+def test_the_kernels_a_set_fit_runs_are_loaded_ahead_of_it():
+    # photofit lights / fit DIR load them in a thread while the images are decoded
+    from photofit.fit.lightset_kernels import _LOBE_KERNELS
+    from photofit.fit.lightset_solve import load_kernels, model_names
+
+    assert model_names("auto") == ("lambert", "phong", "ggx", "beckmann", "gltf")
+    assert model_names("auto", families=("phong",)) == ("lambert", "phong")
+    assert model_names("blinn") == ("blinn",)
+    load_kernels(model_names("auto"))
+    for name in model_names("auto"):
+        assert _LOBE_KERNELS.family(family_mode(name))._joint_sums.signatures, name
+
+
 def test_bad_arguments_are_named():
     from photofit import PhotofitError
 

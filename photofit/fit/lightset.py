@@ -55,6 +55,7 @@ from .lightset_solve import ALPHA as _ALPHA
 from .lightset_solve import GAMMA as _GAMMA
 from .lightset_solve import LOGN as _LOGN
 from .lightset_solve import RHO as _RHO
+from .lightset_solve import SET_MODELS, model_names
 from .lightset_solve import SHARED as _SHARED
 from .lightset_solve import SIGMA as _SIGMA
 from .lightset_solve import SPHERE as _SPHERE
@@ -62,14 +63,10 @@ from .lightset_solve import Problem as _Problem
 from .lightset_solve import statistics as _statistics
 from .lightset_start import lambert_start, linear_values, start_gamma, start_shape
 from .microfacet import is_microfacet
-from .select import CANDIDATES, MODELS
 from .sphere_refine import TRUSTED_PX
 
-__all__ = ["fit_set", "set_residuals", "SET_MODELS", "set_threads"]
+__all__ = ["fit_set", "set_residuals", "SET_MODELS", "set_threads", "model_names"]
 
-#: The single-image fitter's models (:data:`photofit.fit.select.MODELS`), the same families
-#: but Oren-Nayar (a diffuse lobe in the shape slot: the set engine's slot is a specular lobe's).
-SET_MODELS = tuple(name for name in MODELS if name != "oren-nayar")
 _MODES = {name: family_mode(name) for name in FAMILIES}
 #: The most images the candidate models are compared on (:func:`_choose`).
 SELECTION_IMAGES = 8
@@ -104,7 +101,7 @@ def _candidates(
         free_global[_RHO] = known
         free_global[_GAMMA] = fit_gamma
         free_global[_SPHERE] = False
-        levels = intensities.copy()
+        starts = [(intensities.copy(), shared)]
         if name == "lambert":
             free_global[_SIGMA] = free_global[_LOGN] = False
         else:
@@ -112,17 +109,23 @@ def _candidates(
                 shapes[name] = start_shape(
                     values, used, normals, view, lights, intensities, rho, alpha, gamma, name
                 )
-            n0, sigma0, scale = shapes[name]
-            shared[_LOGN], shared[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
-            if known:  # another diffuse lobe's products: rho, or the (relative) intensities
-                shared[_RHO] *= scale
-            else:
-                levels *= scale
+            starts = []
+            for n0, sigma0, scale in shapes[name]:  # each local minimum of the grid
+                levels, begin = intensities.copy(), shared.copy()
+                begin[_LOGN], begin[_SIGMA] = np.log(n0), np.maximum(sigma0, 1e-4)
+                if known:  # another diffuse lobe's products: rho, or the (relative) intensities
+                    begin[_RHO] *= scale
+                else:
+                    levels *= scale
+                starts.append((levels, begin))
         free_local = np.full(5, not known)
         coarse = _coarse_problem(
             values, used, normals, view, _MODES[name], free_local, free_global, robust, None
         )
-        state, sums = coarse.solve((lights.copy(), levels, shared), tolerance=1e-8)
+        state, sums = min(
+            (coarse.solve((lights.copy(), *begin), tolerance=1e-8) for begin in starts),
+            key=lambda solved: float(solved[1][2].sum()),
+        )
         parameters = len(coarse.glob) + len(coarse.local) * count
         fits[name] = (coarse, state, sums, _bic(sums[2].sum(), int(sums[3].sum()), parameters))
     return fits
@@ -375,13 +378,7 @@ def fit_set(
         rho = np.ones(3)
     if fit_gamma:  # m^(1/gamma) is steep at 0: only pixels the first estimate lights
         used = used & (np.einsum("pi,ki->kp", normals, lights) > 0.05)
-    names = (
-        ("lambert", *(name for name in CANDIDATES[model] if name in SET_MODELS))
-        if model.startswith("auto")
-        else (model,)
-    )
-    if families is not None and model.startswith("auto"):
-        names = ("lambert", *families)
+    names = model_names(model, families)
     data = [values, normals, view, known, fit_gamma, robust, sphere]
     # the model, and the pixels that are not the sphere's, with the sphere as given; then the
     # sphere refined (a stand in front of it would pull it)

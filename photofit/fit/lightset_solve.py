@@ -21,12 +21,31 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..lobes import family_basis, family_mode
 from ..model import SHININESS_RANGE, normalize
 from .bounds import free_parameters
 from .lightset_kernels import joint_sums
+from .select import CANDIDATES, MODELS
 from .sphere_refine import BOUND_PX
 
-__all__ = ["Problem", "statistics", "SHARED", "RHO", "SIGMA", "LOGN", "ALPHA", "GAMMA", "SPHERE"]
+__all__ = [
+    "Problem",
+    "statistics",
+    "load_kernels",
+    "model_names",
+    "SET_MODELS",
+    "SHARED",
+    "RHO",
+    "SIGMA",
+    "LOGN",
+    "ALPHA",
+    "GAMMA",
+    "SPHERE",
+]
+
+#: The single-image fitter's models (:data:`photofit.fit.select.MODELS`), the same families
+#: but Oren-Nayar (a diffuse lobe in the shape slot: the set engine's slot is a specular lobe's).
+SET_MODELS = tuple(name for name in MODELS if name != "oren-nayar")
 
 SHARED = 14
 RHO, SIGMA, LOGN, ALPHA, GAMMA, SPHERE = (
@@ -289,3 +308,40 @@ def statistics(problem, state, sums, observations):
             "circle_px": problem.sphere.circle(q),
         }
     return result
+
+
+def model_names(model: str, families=None) -> tuple:
+    """The families :func:`photofit.fit.lightset.fit_set` fits under ``model`` (Lambert
+    first under "auto*"): what :func:`load_kernels` loads ahead of it."""
+    if not model.startswith("auto"):
+        return (model,)
+    chosen = families if families is not None else [n for n in CANDIDATES[model] if n in SET_MODELS]
+    return ("lambert", *chosen)
+
+
+def load_kernels(names) -> None:
+    """Load the numba kernels a set fit of the families ``names`` runs (from numba's cache).
+
+    Each family's kernels are read from the cache on their first call, 0.06-0.15 CPU-s each
+    (nine for "auto" on a known-light set, :func:`photofit.fit.lightset.model_names`: 0.4-0.6
+    CPU-s in all). A light set's pipeline runs this in a thread while its images are decoded
+    (the decoders release the GIL), so that time is spent beside the reading, not after it.
+    It runs each kernel once on tiny arrays of the fit's own types (one numba signature per
+    kernel) and keeps nothing.
+    """
+    normals = normalize(np.array([[0.1, 0.2, 1.0], [0.3, -0.1, 1.0], [-0.2, 0.1, 1.0]]))
+    view = np.tile([0.0, 0.0, 1.0], (len(normals), 1))
+    values = np.full((1, len(normals), 3), 0.5, np.float32)
+    used = np.ones(values.shape[:2], bool)
+    lights, levels = normalize(np.array([[0.2, 0.1, 1.0]])), np.ones((1, 3))
+    shared = np.zeros(SHARED)
+    shared[RHO], shared[SIGMA], shared[LOGN], shared[GAMMA] = 0.5, 0.1, np.log(10.0), 1.0
+    free_global = np.ones(SHARED, bool)
+    free_global[SPHERE] = False
+    for name in names:
+        if name != "lambert":  # its lobe values: a lobe's start and the residuals
+            family_basis(name, lights[0], normals, view, 10.0)
+        problem = Problem(
+            values, used, normals, view, family_mode(name), np.ones(5, bool), free_global, False
+        )
+        problem.sums((lights, levels, shared))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import threading
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from ..fit.chrome import chrome_blob
 from ..fit.joint import fit_known_lights
 from ..fit.lights import angle_errors_deg
 from ..fit.lightset import fit_set
+from ..fit.lightset_solve import load_kernels, model_names
 from ..fit.sphere_refine import SphereModel
 from ..fit.tone_choice import ToneChoice, apply_tone_curve, decide_tone_curve, set_tone
 from ..io.diligent import read_light_set
@@ -81,9 +83,12 @@ def calibrate_light_set(
         )
     geometry = set_geometry(light_set, detect=detect, jobs=jobs)
     choice = _choice(tone_curve, geometry, gamma, profile)
+    loading = None if chrome else _kernels_beside(model)
     samples = read_set_samples(
         light_set, geometry, None if chrome else max_pixels, jobs, progress, profile
     )
+    if loading is not None:
+        loading.join()
     if not chrome:
         choice = set_tone(
             choice,
@@ -159,6 +164,22 @@ def calibrate_light_set(
                 _each_alone(samples, choice, result["fit"]), light_set.directions
             )
     return result
+
+
+def _kernels_beside(model):
+    """A thread that loads the joint fit's numba kernels (:func:`photofit.fit.lightset_solve.
+    load_kernels`) while the images are decoded: on the 96-image 612x512 set of ``photofit
+    bench lights`` their 0.4-0.6 CPU-s otherwise come after the reading, on one core."""
+
+    def load():
+        try:
+            load_kernels(model_names(model))
+        except Exception:  # the fit itself reports what is wrong (a bad model, say)
+            pass
+
+    thread = threading.Thread(target=load, name="photofit-kernels", daemon=True)
+    thread.start()
+    return thread
 
 
 def _sphere_model(geometry, samples):
@@ -245,7 +266,9 @@ def fit_light_set(
 
         geometry, surface = map_geometry(light_set, normals)
     choice = _choice(tone_curve, geometry, gamma, profile)
+    loading = _kernels_beside(model)
     samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile, surface)
+    loading.join()
     used = ~samples.clipped
     if used.sum() < 50:
         raise PhotofitError(
