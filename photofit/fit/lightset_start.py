@@ -4,9 +4,10 @@ r"""Starting values of the joint light-set fit (:mod:`photofit.fit.lightset`).
   the linearised values (:func:`lambert_start`);
 * the tone curve's exponent, the one of a grid whose Lambert fits leave the smallest median
   residual (:func:`start_gamma`);
-* a family's shape slot (Phong's n, or a microfacet lobe's sharpness :math:`1/\alpha`), the
-  one of a log grid over its range where, with the lights fixed, the linear least-squares
-  specular colour leaves the smallest residual (:func:`start_shape`). The lobes are the
+* a family's shape slot (Phong's n, or a microfacet lobe's sharpness :math:`1/\alpha`): the
+  local minima of the residual over a log grid of its range where, with the lights fixed, the
+  linear least-squares specular colour leaves the smallest residual (:func:`start_shape`),
+  the two lowest; the joint fit starts from each and keeps the better. The lobes are the
   registry's (:func:`photofit.lobes.family_basis`).
 """
 
@@ -19,7 +20,10 @@ from ..lobes import FAMILIES, family_basis
 from .lambert import fit_lambert
 from .lightset_solve import LOG_N
 
-__all__ = ["linear_values", "lambert_start", "start_gamma", "start_shape"]
+__all__ = ["linear_values", "lambert_start", "start_gamma", "start_shape", "SHAPE_STARTS"]
+
+#: The most starts of a shape slot (:func:`start_shape`): the grid's lowest local minima.
+SHAPE_STARTS = 2
 
 
 def linear_values(values, gamma):
@@ -69,7 +73,7 @@ def start_gamma(values, used, normals, grid=(1.0, 1.4, 1.8, 2.2, 2.6, 3.0)):
 def start_shape(
     values, used, normals, view, lights, intensities, rho, alpha, gamma, family, pixels=1024
 ):
-    r"""A grid over the shape slot with L fixed: ``(slot, sigma, scale)``.
+    r"""A grid over the shape slot with L fixed: the starts ``[(slot, sigma, scale), ...]``.
 
     Per channel c, on an even sample of 12 images and of ``pixels`` of their pixels, what the
     offset leaves, :math:`E^\gamma - \alpha_c`, is fitted by
@@ -77,6 +81,13 @@ def start_shape(
     diffuse (the start's own) and by linear least squares for another diffuse lobe (the
     rough-coated one: ``scale`` a is then the factor that brings the start's Lambert products
     to it); :math:`\sigma_c \ge 0`.
+
+    The grid's local minima of the residual are returned, the lowest first, at most
+    :data:`SHAPE_STARTS`. The start's lights are the Lambert fits', a few degrees off on a
+    rough plastic, and a lobe as broad as the range allows can take up that misfit instead of
+    the highlight: on a Mitsuba GGX alpha 0.3 set of int_ior 1.33 (F0 0.020, the highlight
+    half as bright as at 1.49) the lowest was at alpha 1 (the fit then ended at alpha 0.81,
+    0.125 deg median), the next at alpha 0.20, from which it ends at the truth.
     """
     pick = np.linspace(0, len(values) - 1, min(len(values), 12)).astype(int)
     step = max(1, values.shape[1] // pixels)
@@ -85,7 +96,7 @@ def start_shape(
     n_, v_ = np.ascontiguousarray(normals[::step]), np.ascontiguousarray(view[::step])
     rescale = FAMILIES[family][1] != "lambert"
     level = np.broadcast_to(intensities[pick][:, None, :], ok.shape + (3,))[ok]  # (m, 3)
-    best = (np.inf, 10.0, np.zeros(3), np.ones(3))
+    profile = []
     d = None
     for slot in np.exp(np.linspace(*LOG_N, 14)):
         basis = [family_basis(family, lights[k], n_, v_, slot) for k in pick]
@@ -102,7 +113,9 @@ def start_shape(
             else:
                 sigma[c] = s[:, c] @ (rest[:, c] - d[:, c]) / max(s[:, c] @ s[:, c], 1e-300)
         sigma = np.clip(sigma, 0, None)
-        rss = np.sum((rest - scale * d - sigma * s) ** 2)
-        if rss < best[0]:
-            best = (rss, slot, sigma, scale)
-    return best[1:]
+        profile.append((float(np.sum((rest - scale * d - sigma * s) ** 2)), slot, sigma, scale))
+    rss = np.array([row[0] for row in profile])
+    padded = np.concatenate([[np.inf], rss, [np.inf]])
+    minima = np.flatnonzero((rss <= padded[:-2]) & (rss <= padded[2:]))
+    minima = minima[np.argsort(rss[minima], kind="stable")][:SHAPE_STARTS]
+    return [profile[i][1:] for i in minima]
