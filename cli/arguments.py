@@ -53,8 +53,10 @@ def intensity_rgb(text):
     values = vector3(text)
     if min(values) < 0:
         raise argparse.ArgumentTypeError(f"{_shown(text)}: intensities cannot be negative")
-    if max(values) <= 0:
-        raise argparse.ArgumentTypeError(f"{_shown(text)}: a light of intensity 0 lights nothing")
+    if max(values) < 1e-6:  # 1e-320 is not zero, but dividing by it overflows
+        raise argparse.ArgumentTypeError(
+            f"{_shown(text)}: a light of intensity 0 (below 1e-6) lights nothing"
+        )
     return values
 
 

@@ -1,16 +1,30 @@
-"""A corpus of bad inputs, each through the real ``photofit`` command: one line on stderr that
-names the file or argument, exit status 2 (1 for a fit that fails on valid input), no
-traceback, and nothing written."""
+"""A corpus of bad inputs, each through the ``photofit`` command's entry point: one line on
+stderr that names the file or argument, exit status 2 (1 for a fit that fails on valid input),
+no traceback, and nothing written.
 
+Most cases run in this process, through the same ``main(argv)`` the console script calls, with
+file descriptors 1 and 2 captured (``capfd``: what C libraries write to fd 2 counts too) and the
+``SystemExit`` of argparse taken as the exit status: a ``photofit`` process costs about 1 CPU-s
+of start-up, the case itself a few hundredths. :data:`SUBPROCESS_CASES` still run as real
+processes, the end-to-end check of the console script, the OS's exit status and stderr.
+"""
+
+import argparse
 import json
+import os
+import resource
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from photofit_cli import arguments
+from photofit_cli.main import build_parser, main
 
+from photofit.io import files, images
 from photofit.io.images import _write_exr, write_image
 from photofit.model import Light, Material
 from photofit.synth.capture import synthesize, write_capture
@@ -214,6 +228,41 @@ def corpus(tmp_path_factory):
     write_image(d / "shots" / "later.png", np.full((32, 32, 3), 0.5), bit_depth=16)
     whole = (d / "shots" / "later.png").read_bytes()
     (d / "shots" / "later.png").write_bytes(whole[: int(len(whole) * 0.8)])  # header intact
+    # kinds found by session 8's probe (F): each checked by one mechanism, one case each here
+    for name, edit in (
+        ("width_bool", lambda s: s["camera"].update(width=True)),
+        ("pose_zero", lambda s: s["camera"].update(pose=[[0.0] * 4] * 4)),
+    ):
+        shutil.copy(d / "good.png", d / f"{name}.png")
+        sidecar = json.loads((d / "good.json").read_text())
+        sidecar["files"]["image"] = f"{name}.png"
+        edit(sidecar)
+        (d / f"{name}.json").write_text(json.dumps(sidecar))
+    for name, edit in (
+        ("set_kind", lambda s: s["geometry"].update(kind="cube")),
+        ("set_encoding", lambda s: s["image"].update(encoding=["srgb"])),
+    ):
+        shutil.copytree(SAMPLES / "lights12", d / name)
+        sidecar = json.loads((d / name / "photofit.json").read_text())
+        edit(sidecar)
+        (d / name / "photofit.json").write_text(json.dumps(sidecar))
+    np.save(d / "normals_claims.npy", np.zeros((2, 2, 3)))  # a header claiming 9999x9999x3
+    claims = (d / "normals_claims.npy").read_bytes().replace(b"(2, 2, 3)", b"(9999, 9999, 3)")
+    (d / "normals_claims.npy").write_bytes(claims)
+    for name, row in (
+        ("rows_digits", '{"record": "case", "case_id": "a", "case": {"seed": ' + "9" * 5000 + "}}"),
+        ("rows_deep", '{"record": "case", "case_id": "a", "x": ' + "[" * 10**5 + "]" * 10**5 + "}"),
+    ):
+        (d / name).mkdir()
+        header = {"record": "definition", "schema": "photofit.bench.results", "benchmark": "x"}
+        (d / name / "results.jsonl").write_text(json.dumps(header) + "\n" + row + "\n")
+    (d / "rows_header").mkdir()
+    header = {"record": "definition", "schema": "photofit.bench.results", "definition": [1, 2]}
+    (d / "rows_header" / "results.jsonl").write_text(json.dumps(header) + "\n")
+    (d / "huge.obj").write_text("v 0 0 0\nv 1e308 0 0\nv 0 1e308 0\nf 1 2 3\n")
+    profile = json.loads((d / "profile32.json").read_text())
+    profile["image_size"] = [10**8, 10**8]
+    (d / "profile_huge.json").write_text(json.dumps(profile))
     (d / "out").mkdir()
     return d
 
@@ -480,7 +529,7 @@ CASES = {
     ),
     "light set photofit.json: radius a string": (
         ["lights", "set_radius", "-o", "{out}/l"],
-        "photofit.json: not a photofit light-set",
+        "photofit.json: geometry.radius: expected float, got str",
         2,
     ),
     "light set photofit.json: 100,000² camera": (
@@ -528,19 +577,96 @@ CASES = {
         "the map is 40x40 but the image is 128x128",
         2,
     ),
+    # session 8's probe (F): one case per newly found kind
+    "sidecar camera width true": ([*FIT, "width_bool.png"], "camera width: expected a number", 2),
+    "sidecar camera pose not rigid": ([*FIT, "pose_zero.png"], "must be a rigid transform", 2),
+    "light set photofit.json: kind cube": (
+        ["fit", "set_kind", "-o", "{out}/f.json"],
+        "geometry.kind: a light set's object is a sphere",
+        2,
+    ),
+    "light set photofit.json: encoding a list": (
+        ["lights", "set_encoding", "-o", "{out}/l"],
+        "image.encoding: unknown value",
+        2,
+    ),
+    ".npy header claiming 9999x9999x3": (
+        [*FIT, "good.png", "--normals", "normals_claims.npy"],
+        "normals_claims.npy: the header says shape (9999, 9999, 3)",
+        2,
+    ),
+    "results row with a 5,000-digit integer": (
+        ["bench", "summary", "rows_digits"],
+        "line 2: case.seed: a 5000-digit integer",
+        2,
+    ),
+    "results row nested 100,000 deep": (
+        ["bench", "summary", "rows_deep"],
+        "line 2: nested too deeply",
+        2,
+    ),
+    "results header whose definition is a list": (
+        ["bench", "summary", "rows_header"],
+        "line 1: definition: expected an object",
+        2,
+    ),
+    "mesh vertex of 1e308": ([*RENDER, "--mesh", "huge.obj"], "huge.obj: vertex 1 is out of", 2),
+    "profile image_size 10^8": (
+        [*FIT, "good.png", "--calib", "profile_huge.json"],
+        "profile_huge.json.image_size: expected whole numbers 1..1,000,000",
+        2,
+    ),
+    "--jpeg-quality 1000": (
+        ["synth", "--size", "16", "--jpeg-quality", "1000", "-o", "{out}/s.jpg"],
+        "--jpeg-quality: must be in 1..100",
+        2,
+    ),
+    "--seed of 400 digits": (
+        ["synth", "--size", "16", "--seed", "9" * 400, "-o", "{out}/s.png"],
+        "--seed: must be in 0..",
+        2,
+    ),
+    "--exposure 0": (
+        ["synth", "--size", "16", "--exposure", "0", "-o", "{out}/s.png"],
+        "--exposure: must be in (0,",
+        2,
+    ),
+    "--alpha for a lobe without it": ([*RENDER, "--alpha", "0.2"], "--alpha: not a parameter", 2),
+    "lights --gamma nan": (
+        ["lights", "lights_three", "--gamma", "nan", "-o", "{out}/l"],
+        "--gamma",
+        2,
+    ),
+    "synth --lights 100000": (
+        ["synth", "--size", "16", "--lights", "100000", "-o", "{out}/set"],
+        "--lights: 100,000 lights, more than the limit of 10,000",
+        2,
+    ),
 }
 
 
-#: The cases ``make test-fast`` runs: each case is a whole ``photofit`` process, about 1 s of CPU
-#: (97 cases: 93 CPU-s measured, -n 2), the biggest single share of the edit loop's time; so the
-#: loop runs one or two per command and every kind of check (decoding, the sidecar, outputs, a
-#: fit that fails, the size caps), and ``make test`` (CI) runs every case.
-FAST_CASES = frozenset(
+#: The cases that run as real ``photofit`` processes (the rest run in this process through the
+#: same entry point, :func:`_run_in_process`): the console script end to end, the C libraries'
+#: own stderr (libpng), a name with a newline on the real argv, a top-level limit, a fit that
+#: fails (exit 1), and an unwritable folder.
+SUBPROCESS_CASES = frozenset(
     {
         "zero-byte PNG",
         "all black",
-        "sidecar missing field",
         "output folder not writable",
+        "libpng warnings stay off stderr",
+        "libpng error stays off stderr",
+        "file name with a newline",
+        "sidecar over the size cap",
+    }
+)
+
+#: The cases ``make test-fast`` runs: the subprocess ones (about 1 CPU-s each) and one or two
+#: per command and kind of check in this process (hundredths of a second each);
+#: ``make test`` (CI) runs every case.
+FAST_CASES = SUBPROCESS_CASES | frozenset(
+    {
+        "sidecar missing field",
         "mesh without faces",
         "light set: lights and images disagree",
         "report of a failed fit",
@@ -549,7 +675,9 @@ FAST_CASES = frozenset(
         "linearize into the inputs' folder",
         "--full-well 1e308",
         "normals of a folder that is no photo set",
-        "sidecar over the size cap",
+        "sidecar camera pose not rigid",
+        "results row nested 100,000 deep",
+        "--jpeg-quality 1000",
     }
 )
 
@@ -558,29 +686,118 @@ def test_the_fast_cases_are_cases():
     assert FAST_CASES <= CASES.keys()  # a misspelt name would silently leave the loop's sample
 
 
+def _run_in_process(args, cwd, capfd):
+    """``photofit ARGS`` through ``photofit_cli.main.main`` in this process, in ``cwd``:
+    (exit status, stdout, stderr). The status is main's return value or argparse's
+    ``SystemExit`` code; stdout and stderr are file descriptors 1 and 2 (C libraries too).
+    The process-wide state a command sets is put back: the size caps (``--max-*``), the
+    environment, the working directory (warnings filters: pytest restores them per test)."""
+    limits, pixels, environ = dict(files.LIMITS), dict(images._limits), dict(os.environ)
+    here = os.getcwd()
+    capfd.readouterr()  # what came before is not the command's
+    os.chdir(cwd)
+    try:
+        status = main(list(args))
+    except SystemExit as exc:  # argparse: --help, or a bad argument
+        status = exc.code
+    finally:
+        os.chdir(here)
+        files.LIMITS.clear()
+        files.LIMITS.update(limits)
+        images._limits.clear()
+        images._limits.update(pixels)
+        os.environ.clear()
+        os.environ.update(environ)
+    out, err = capfd.readouterr()
+    return status, out, err
+
+
 @pytest.mark.parametrize(
     "case",
     [pytest.param(c, marks=() if c in FAST_CASES else pytest.mark.slow) for c in CASES],
 )
-def test_bad_input(corpus, case):
+def test_bad_input(corpus, case, capfd):
     args, expected, status = CASES[case]
     out = corpus / "out" / case.replace(" ", "_")
     out.mkdir()
     args = [a.format(out=out) for a in args]
     before = sorted(p.name for p in corpus.iterdir())
-    result = subprocess.run(
-        [PHOTOFIT, *args], capture_output=True, text=True, cwd=corpus, timeout=300
-    )
-    assert result.returncode == status, (result.stdout, result.stderr)
-    assert "Traceback" not in result.stderr + result.stdout
+    if case in SUBPROCESS_CASES:
+        result = subprocess.run(
+            [PHOTOFIT, *args], capture_output=True, text=True, cwd=corpus, timeout=300
+        )
+        returncode, stdout, stderr = result.returncode, result.stdout, result.stderr
+    else:
+        returncode, stdout, stderr = _run_in_process(args, corpus, capfd)
+    assert returncode == status, (stdout, stderr)
+    assert "Traceback" not in stderr + stdout
     if status == 2:
-        lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("photofit"), result.stderr
+        lines = stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("photofit"), stderr
         assert expected in lines[0], lines[0]
         assert list(out.iterdir()) == [], "no output is written for bad input"
     else:
-        assert expected in result.stdout
+        assert expected in stdout
     assert sorted(p.name for p in corpus.iterdir()) == before, "nothing else is written"
+
+
+def test_a_full_disk_names_the_output_and_leaves_nothing(corpus, tmp_path):
+    """A write that the OS cuts short (RLIMIT_FSIZE here; a full disk gives the same error
+    path: ENOSPC instead of EFBIG) is one line naming the output, never its staging folder,
+    and nothing is left beside it. A real process: the limit is the process's."""
+
+    def small_files():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+    result = subprocess.run(
+        [
+            PHOTOFIT,
+            "synth",
+            "--size",
+            "256",
+            "--subdivisions",
+            "2",
+            "--bit-depth",
+            "16",
+            "-o",
+            "s.png",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+        preexec_fn=small_files,
+    )
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("photofit: error: s.png: cannot be written"), (
+        lines
+    )
+    assert "staging" not in lines[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_every_number_on_the_command_line_is_checked():
+    """Every option that takes a number parses it with one of ``cli.arguments``' checked types
+    (finite, in range, the right kind) or lists its choices: no bare ``int`` or ``float``."""
+    checked = {
+        getattr(arguments, name) for name in dir(arguments) if callable(getattr(arguments, name))
+    }
+    unchecked = []
+
+    def walk(parser, prog):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    walk(sub, f"{prog} {name}")
+            elif action.type is None or action.type is str or action.choices:
+                continue  # text, a flag, or a list of choices argparse checks
+            elif action.type.__module__ != arguments.__name__ and action.type not in checked:
+                unchecked.append(f"{prog} {action.option_strings} ({action.type})")
+
+    walk(build_parser(), "photofit")
+    assert unchecked == []
 
 
 @pytest.mark.parametrize("channels", [2, 4])

@@ -5,12 +5,14 @@ Times are measured by ``photofit bench cli``, not asserted here; what is asserte
 of a slow --help: a heavy module imported before argparse has parsed.
 """
 
+import argparse
 import importlib
 import subprocess
 import sys
 
 import pytest
 from photofit_cli import choices
+from photofit_cli.main import build_parser
 
 HEAVY = (
     "numpy",
@@ -25,13 +27,28 @@ HEAVY = (
     "pyrender",
     "mitsuba",
 )
-SUBCOMMANDS = ("fit", "render", "report", "synth", "lights", "calibrate", "bench")
+SUBCOMMANDS = (
+    "fit", "render", "report", "synth", "lights", "calibrate", "linearize", "normals", "bench"
+)  # fmt: skip
+BENCHMARKS = ("speed", "fit", "stereo", "run", "summary", "mitsuba", "lights", "cli")
 
 HELPS = (
     [["--help"]]
     + [[s, "--help"] for s in SUBCOMMANDS]
-    + [["bench", b, "--help"] for b in ("speed", "fit", "run", "cli", "summary")]
+    + [["bench", b, "--help"] for b in BENCHMARKS]
 )
+
+
+def test_help_covers_every_subcommand():
+    # a new subcommand or benchmark is added to HELPS's lists, or this fails
+    def names(parser):
+        action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        return action.choices
+
+    commands = names(build_parser())
+    assert set(commands) == set(SUBCOMMANDS)
+    assert set(names(commands["bench"])) == set(BENCHMARKS)
+
 
 _PROBE = """
 import contextlib, io, sys
