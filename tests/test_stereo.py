@@ -394,6 +394,7 @@ def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     ), err
 
 
+@pytest.mark.slow  # 20.0 CPU-s measured (set fits on a given and an estimated map)
 def test_fit_a_folder_on_a_normal_map_given_or_estimated(tmp_path, capsys):
     """``photofit fit DIR --normals MAP``: the object's material jointly over its 12 images with
     their listed lights, on its ground-truth map and on the map ``photofit normals`` estimated

@@ -18,6 +18,7 @@ from tests.test_stereo import mean_error, render_set, write_capsule_set
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow  # 4.0 CPU-s measured
 def test_the_command_decides_the_ambient_term_on_the_bundled_sample(tmp_path, capsys):
     # the bundled sample has ambient light (ka 0.1): without a flag the term is fitted
     folder = ROOT / "samples" / "lights12"

@@ -99,6 +99,7 @@ def test_jpeg_block_noise_is_not_structure():
     assert warning["ratio"] > 3
 
 
+@pytest.mark.slow  # 5.2 CPU-s measured
 def test_vignetting_fitted():
     """The same vignetting, fitted: 1 - 0.3 (d / half width)^2 is 1 + a q with a = -0.6 (q
     over the half diagonal^2); the residuals are then unstructured. The clean capture has no
@@ -141,18 +142,22 @@ def test_tone_curve_assumed_unless_the_sidecar_says(tmp_path, encoding_given):
     assert ("tone_curve_assumed" in found) is not encoding_given
 
 
-def test_tone_curve_assumed_for_an_image_without_sidecar(tmp_path):
+@pytest.mark.slow  # 8.3 CPU-s measured
+def test_tone_curve_assumed_for_an_image_without_sidecar(tmp_path, monkeypatch):
     from photofit.io.images import write_image
+    from photofit.pipeline import capture as capture_module
     from photofit.pipeline.capture import fit_detected_sphere
 
     image, _ = capture(material=Material(kd=0.7, ka=0.1, ks=0.0, surface_colour=[1, 1, 1]))
     write_image(str(tmp_path / "ball.png"), image.astype(np.float32), bit_depth=8)
-    assumed = fit_detected_sphere(str(tmp_path / "ball.png"))
+    assumed = fit_detected_sphere(str(tmp_path / "ball.png"))  # the circle's refits: dense
+    monkeypatch.setattr(capture_module, "SPARSE_RADIUS_PX", 0.0)  # ... and on a quarter
     told = fit_detected_sphere(str(tmp_path / "ball.png"), tone_curve="srgb")
     assert assumed and told
     assert "tone_curve_assumed" in {w["code"] for w in assumed.data["warnings"]}
     assert "tone_curve_assumed" not in {w["code"] for w in told.data["warnings"]}
     # the detected circle's error widens the light's cone (photofit.fit.geometry_term)
+    assert 0 < assumed.data["light"]["cone95_geometry_deg"] <= assumed.data["light"]["cone95_deg"]
     light = told.data["light"]
     assert 0 < light["cone95_geometry_deg"] <= light["cone95_deg"]
     error = np.degrees(np.arccos(min(1.0, told.light_direction @ unit(LIGHT.direction))))
