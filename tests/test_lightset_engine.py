@@ -74,10 +74,11 @@ def one_by_one(values, used, surface, gamma, images=None):
     "count, material, bits, tone, model, projection",
     [
         (12, GLOSSY, 16, "linear", "phong", "orthographic"),
-        (12, GLOSSY, 16, "linear", "phong", "perspective"),
-        (12, MATTE, 8, "gamma", "lambert", "orthographic"),
-        (96, GLOSSY, 8, "gamma", "phong", "orthographic"),
-        (96, MATTE, 16, "linear", "lambert", "orthographic"),
+        # the others slow (make test runs them): 4.1, 4.8, 4.6, 3.9 CPU-s measured
+        pytest.param(12, GLOSSY, 16, "linear", "phong", "perspective", marks=pytest.mark.slow),
+        pytest.param(12, MATTE, 8, "gamma", "lambert", "orthographic", marks=pytest.mark.slow),
+        pytest.param(96, GLOSSY, 8, "gamma", "phong", "orthographic", marks=pytest.mark.slow),
+        pytest.param(96, MATTE, 16, "linear", "lambert", "orthographic", marks=pytest.mark.slow),
     ],
 )
 def test_joint_lights_meet_the_targets_and_beat_one_by_one(
