@@ -35,6 +35,9 @@ from ..mesh import load_mesh
 
 __all__ = ["capture_scene", "clipped_beside", "fit_capture", "fit_detected_sphere"]
 
+#: Circles at least this large (px) take the light's changes on a quarter of the pixels.
+SPARSE_RADIUS_PX = 64.0
+
 
 def fit_detected_sphere(
     path,
@@ -80,7 +83,7 @@ def fit_detected_sphere(
     geometry = {"kind": "sphere", "centre_camera": centre, "radius": radius}
     if profile is not None:
 
-        def run(geometry, model):
+        def run(geometry, model, mask=silhouette):
             return _fit_profiled(
                 image,
                 path,
@@ -88,7 +91,7 @@ def fit_detected_sphere(
                 geometry,
                 profile,
                 tone_curve,
-                mask=silhouette,
+                mask=mask,
                 model=model,
                 light_colour=light_colour,
                 ambient_colour=ambient_colour,
@@ -100,12 +103,12 @@ def fit_detected_sphere(
         choice = decide_tone_curve("linear" if bit_depth == 32 else tone_curve)
         curve, gamma, estimate = sphere_tone(choice, image, camera, centre, radius, silhouette)
 
-        def run(geometry, model):
+        def run(geometry, model, mask=silhouette):
             return fit(
                 image,
                 camera,
                 geometry,
-                mask=silhouette,
+                mask=mask,
                 model=model,
                 tone_curve=curve,
                 gamma=gamma,
@@ -118,7 +121,7 @@ def fit_detected_sphere(
 
         result = run(geometry, model)
         _state_tone(result, choice, estimate)
-    _add_circle_term(result, circle, camera, run)
+    _add_circle_term(result, circle, camera, run, silhouette)
     result.data["capture"] = {
         "image": os.path.basename(path),
         "sidecar": None,
@@ -132,25 +135,42 @@ def fit_detected_sphere(
     return result
 
 
-def _add_circle_term(result, circle, camera, run):
+def _add_circle_term(result, circle, camera, run, silhouette):
     """Widen the light's cone by the detected circle's error (:mod:`photofit.fit.
     geometry_term`): the chosen model refitted with the circle's centre and radius each moved
-    by its standard error."""
+    by its standard error. On a circle of :data:`SPARSE_RADIUS_PX` or more the light's changes
+    are taken on every other row and column (a quarter of the pixels, the unmoved circle
+    refitted there too): on the session-7 Mitsuba photograph (radius 145 px) they are within
+    5% (radius) and 0.003 deg of the full refits' and cost 1.8 against 3.4 CPU-s."""
     if not result or not np.isfinite(result.data["light"]["cone95_deg"]):
         return
-    moved = []
-    for k, step in enumerate(DETECTED_SIGMA_PX):
-        numbers = [circle.u, circle.v, circle.radius]
-        numbers[k] += step
-        centre, radius = sphere_from_circle(
-            camera, replace(circle, u=numbers[0], v=numbers[1], radius=numbers[2])
-        )
-        moved_sphere = {"kind": "sphere", "centre_camera": centre, "radius": radius}
-        again = run(moved_sphere, result.data["model"])
-        if not again:
-            return
-        moved.append(again.light_direction)
-    term = geometry_covariance(result.light_direction, moved)
+    model = result.data["model"]
+    numbers = [circle.u, circle.v, circle.radius]
+
+    def lights(mask, base):  # the light at the circle (unless given) and moved by each step
+        def at(u, v, radius):
+            centre, r = sphere_from_circle(camera, replace(circle, u=u, v=v, radius=radius))
+            again = run({"kind": "sphere", "centre_camera": centre, "radius": r}, model, mask)
+            return again.light_direction if again else None
+
+        found = [base if base is not None else at(*numbers)]
+        for k, step in enumerate(DETECTED_SIGMA_PX):
+            shifted = list(numbers)
+            shifted[k] += step
+            found.append(at(*shifted))
+        return None if any(light is None for light in found) else found
+
+    found = None
+    if circle.radius >= SPARSE_RADIUS_PX:
+        rows, cols = np.indices(camera.shape)
+        lattice = (rows % 2 == 0) & (cols % 2 == 0)
+        found = lights(lattice if silhouette is None else lattice & silhouette, None)
+    if found is None:  # a small circle, or a sparse refit that failed: every pixel
+        found = lights(silhouette, result.light_direction)
+    if found is None:
+        return
+    base, moved = found[0], found[1:]
+    term = geometry_covariance(base, moved)
     result.data["light"] = widen_light(result.data["light"], term)
     result.data["uncertainty"] = result.data.get("uncertainty", "") + (
         "; plus the detected circle's (centre and radius to {:.2g}, {:.2g} and {:.2g} px, "
