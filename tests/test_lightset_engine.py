@@ -229,6 +229,47 @@ def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
     assert np.all(fit["alpha"] >= 0) and np.all(fit["sigma"] >= 0)
 
 
+@pytest.mark.slow  # a 12-light Mitsuba render and a set fit at a new index (its T table)
+def test_mitsuba_ggx_set_of_a_low_index_coating_keeps_its_weaker_highlight():
+    """Unknown lights on Mitsuba 3 GGX rough plastic, alpha 0.3, int_ior 1.33 given (F0 0.020,
+    the highlight half as bright as at 1.49): the start's grid over alpha has its lowest
+    residual at alpha 1 (a broad lobe taking up the Lambert start's misfit), the next at
+    alpha 0.2; the fit starts from both and keeps the better."""
+    pytest.importorskip("mitsuba")
+    from photofit.coating import coating
+    from photofit.synth.mitsuba_render import render_mitsuba_light_set
+
+    directions, _ = spread_lights(12, seed=1)
+    bsdf = {
+        "type": "roughplastic",
+        "distribution": "ggx",
+        "alpha": 0.3,
+        "int_ior": 1.33,
+        "diffuse_reflectance": [0.6, 0.5, 0.4],
+    }
+    images, first, _ = render_mitsuba_light_set(bsdf, directions, size=128)
+    surface = sphere_surface(
+        first.camera,
+        first.geometry["centre_camera"],
+        first.geometry["radius"],
+        first.mask,
+        edge_margin_px=1.5,
+    )
+    sensor = Sensor(exposure=0.5, full_well=10000, read_noise=3, bit_depth=16)
+    rng = np.random.default_rng(0)
+    values = np.stack([surface.values(sensor.capture(image, rng)) for image in images])
+    values = values.astype(np.float32) / 65535
+    used = ~np.any(values >= 0.99, axis=2)
+    with coating(1.33):
+        fit = fit_set(values, used, surface.normals, surface.view)
+    errors = angle_errors_deg(fit["lights"], directions)
+    # measured: GGX, alpha 0.2980, 0.0243 / 0.0438 deg (median / max); from the lowest grid
+    # point alone: GGX alpha 0.805, 0.1246 / 0.1481 deg
+    assert fit["model"] == "ggx"
+    assert fit["roughness"] == pytest.approx(0.3, rel=0.02)
+    assert np.median(errors) <= 0.073 and errors.max() <= 0.13, errors
+
+
 @pytest.mark.slow  # 8.2 CPU-s measured (make test-fast, -n 2)
 def test_mitsuba_ggx_eight_bit_gamma_set_under_auto_finds_the_curve_and_the_lobe():
     """The same Mitsuba set in 8 bits with gamma 2.2 under ``--tone-curve auto``: the tone rule

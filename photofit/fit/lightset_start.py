@@ -7,8 +7,8 @@ r"""Starting values of the joint light-set fit (:mod:`photofit.fit.lightset`).
 * a family's shape slot (Phong's n, or a microfacet lobe's sharpness :math:`1/\alpha`): the
   local minima of the residual over a log grid of its range where, with the lights fixed, the
   linear least-squares specular colour leaves the smallest residual (:func:`start_shape`),
-  the two lowest; the joint fit starts from each and keeps the better. The lobes are the
-  registry's (:func:`photofit.lobes.family_basis`).
+  and the next where that is the broadest lobe; the joint fit starts from each and keeps the
+  better. The lobes are the registry's (:func:`photofit.lobes.family_basis`).
 """
 
 from __future__ import annotations
@@ -82,12 +82,13 @@ def start_shape(
     rough-coated one: ``scale`` a is then the factor that brings the start's Lambert products
     to it); :math:`\sigma_c \ge 0`.
 
-    The grid's local minima of the residual are returned, the lowest first, at most
-    :data:`SHAPE_STARTS`. The start's lights are the Lambert fits', a few degrees off on a
-    rough plastic, and a lobe as broad as the range allows can take up that misfit instead of
-    the highlight: on a Mitsuba GGX alpha 0.3 set of int_ior 1.33 (F0 0.020, the highlight
-    half as bright as at 1.49) the lowest was at alpha 1 (the fit then ended at alpha 0.81,
-    0.125 deg median), the next at alpha 0.20, from which it ends at the truth.
+    The grid's lowest local minimum is returned, and where that is the grid's broadest lobe
+    (its first point) the next lowest too (at most :data:`SHAPE_STARTS`). The start's lights
+    are the Lambert fits', a few degrees off on a rough plastic, and a lobe as broad as the
+    range allows can take up that misfit instead of the highlight: on a Mitsuba GGX alpha 0.3
+    set of int_ior 1.33 (F0 0.020, the highlight half as bright as at 1.49) the lowest was at
+    alpha 1 (the fit then ended at alpha 0.81, 0.125 deg median), the next at alpha 0.20, from
+    which it ends at the truth (alpha 0.298, 0.024 deg).
     """
     pick = np.linspace(0, len(values) - 1, min(len(values), 12)).astype(int)
     step = max(1, values.shape[1] // pixels)
@@ -117,5 +118,7 @@ def start_shape(
     rss = np.array([row[0] for row in profile])
     padded = np.concatenate([[np.inf], rss, [np.inf]])
     minima = np.flatnonzero((rss <= padded[:-2]) & (rss <= padded[2:]))
-    minima = minima[np.argsort(rss[minima], kind="stable")][:SHAPE_STARTS]
-    return [profile[i][1:] for i in minima]
+    minima = minima[np.argsort(rss[minima], kind="stable")]
+    if minima[0] != 0:  # a highlight's own minimum: one start (the broadest lobe is the suspect)
+        minima = minima[:1]
+    return [profile[i][1:] for i in minima[:SHAPE_STARTS]]
