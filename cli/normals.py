@@ -13,8 +13,17 @@ from .lights import check_output_folder
 #: tests check them against photofit.stereo's.
 METHODS = ("woodham", "robust", "refined")
 INTEGRATORS = ("poisson", "fft")
-#: photofit.stereo.refine.LOBES, mirrored so --help loads no numba (a test checks they agree).
-REFINEMENT_LOBES = ("phong", "blinn", "ggx", "beckmann", "ggx-lambert", "beckmann-lambert", "gltf")
+#: photofit.stereo.refine.LOBES and "auto", mirrored so --help loads no numba (a test checks).
+REFINEMENT_LOBES = (
+    "phong",
+    "blinn",
+    "ggx",
+    "beckmann",
+    "ggx-lambert",
+    "beckmann-lambert",
+    "gltf",
+    "auto",
+)
 
 
 def add_parser(commands):
@@ -46,9 +55,10 @@ def add_parser(commands):
         "--lobe",
         choices=REFINEMENT_LOBES,
         default="phong",
-        help="the refinement's shared lobe: phong (default), blinn, or a family of the lobe "
+        help="the refinement's shared lobe: phong (default), blinn, a family of the lobe "
         "registry (ggx and beckmann: Mitsuba's rough plastic, with the rough-coated diffuse; "
-        "ggx-lambert, beckmann-lambert, gltf)",
+        "ggx-lambert, beckmann-lambert, gltf), or auto (phong, ggx and beckmann each refined, "
+        "the lowest robust loss kept; about 5x phong's time)",
     )
     ambient = p.add_mutually_exclusive_group()
     ambient.add_argument(
@@ -163,7 +173,10 @@ def run(args):
             if "alpha" in material
             else f"n {material['shininess']:.2f}"
         )
-        print(f"shared {material['lobe']} lobe: specular {material['specular']:.4f}, {shape}")
+        chosen = " (auto: the lowest Tukey loss)" if "candidates" in material else ""
+        print(
+            f"shared {material['lobe']} lobe{chosen}: specular {material['specular']:.4f}, {shape}"
+        )
     fitted = None if result["material"] is None else result["material"].data
     if fitted is not None:
         line = f"material on the estimated normals ({fitted['model']}): kd*C_s " + ", ".join(

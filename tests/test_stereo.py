@@ -233,7 +233,7 @@ def test_normals_help_imports_nothing_heavy_and_its_choices_are_the_librarys():
     from photofit.stereo.refine import LOBES
 
     assert normals.METHODS == METHODS and normals.INTEGRATORS == INTEGRATORS
-    assert normals.REFINEMENT_LOBES == LOBES
+    assert normals.REFINEMENT_LOBES == (*LOBES, "auto")
     # the parser of this command alone (the others are tests/test_cli_speed.py's)
     probe = (
         "import argparse, sys\nfrom cli import normals\n"
@@ -477,6 +477,7 @@ def test_material_intervals_on_estimated_normals_cover_over_fifty_seeded_sets():
     assert np.all(study["bias_over_se"][3:] < -0.8) and np.all(jackknife[3:] < 0.9)
 
 
+@pytest.mark.slow  # three Mitsuba sets and 13 estimates, 3 of them lobe="auto": 8.7 CPU-s
 def test_mitsuba_diffuse_and_roughplastic_capsule_under_twelve_lights():
     """Mitsuba 3's ray-traced capsule, 64x64, photofit's 12 lights, noise-free: its diffuse BSDF
     is photofit's Lambert; its GGX rough plastic is not the notes' Phong or Blinn (Fresnel on
@@ -512,10 +513,11 @@ def test_mitsuba_diffuse_and_roughplastic_capsule_under_twelve_lights():
         mask = images[0][1] > 0.5
         truth = exact_normals(scene)[mask]
         values = np.stack([radiance[mask] for radiance, _ in images])
-        for method in ("woodham", "robust", "refined") + (("ggx",) if "rough" in name else ()):
+        extra = {"diffuse": ("auto",), "roughplastic 0.1": ("ggx",), "roughplastic 0.2": ("auto",)}
+        for method in ("woodham", "robust", "refined") + extra[name]:
             options = {"lobe": "blinn"} if method == "refined" else {}
-            if method == "ggx":
-                options = {"method": "refined", "lobe": "ggx"}
+            if method in ("ggx", "auto"):
+                options = {"method": "refined", "lobe": method}
             estimate = estimate_normals(values, directions, **{"method": method, **options})[
                 "estimate"
             ]
@@ -524,11 +526,17 @@ def test_mitsuba_diffuse_and_roughplastic_capsule_under_twelve_lights():
             errors[name, method] = float(
                 np.mean(angular_errors(normals[measured], truth[measured]))
             )
-            if method == "ggx":
-                errors[name, "alpha"] = estimate.material["alpha"]
-    print({key: round(value, 3) for key, value in errors.items()})
+            if method in ("ggx", "auto"):
+                errors[name, "lobe"] = estimate.material["lobe"]
+                errors[name, "alpha"] = estimate.material.get("alpha")
+                errors[name, "ggx"] = errors.pop((name, method))
+    print(errors)
     # the registry's GGX family: measured 0.126 deg, alpha 0.1071 (alpha 0.1); 0.268 deg, alpha
-    # 0.2004 (alpha 0.2); not run on the diffuse capsule (forced there: 0.758 deg, alpha 1)
+    # 0.2004 (alpha 0.2), chosen there by lobe="auto" (Tukey losses: phong 42,102, ggx 3,324,
+    # beckmann 25,274); on the diffuse capsule "auto" keeps Phong (345 against 38,030 and
+    # 45,607; GGX forced there: 0.758 deg, alpha 1)
+    assert errors["diffuse", "lobe"] == "phong" and errors["diffuse", "ggx"] <= 0.05
+    assert errors["roughplastic 0.2", "lobe"] == "ggx"
     assert errors["roughplastic 0.1", "ggx"] <= 0.4
     assert errors["roughplastic 0.2", "ggx"] <= 0.8
     assert errors["roughplastic 0.1", "alpha"] == pytest.approx(0.1, rel=0.21)

@@ -84,7 +84,9 @@ def estimate_normals(
     lobe : str
         The refinement's shared lobe: a family of the lobe registry with a specular lobe
         (:data:`photofit.stereo.refine.LOBES`: "phong" (default), "blinn", "ggx", "beckmann",
-        "ggx-lambert", "beckmann-lambert", "gltf"), its diffuse lobe the per-pixel albedo's.
+        "ggx-lambert", "beckmann-lambert", "gltf"), its diffuse lobe the per-pixel albedo's;
+        or "auto": Phong, GGX and Beckmann each refined, the lowest Tukey loss under one noise
+        model kept (:mod:`photofit.stereo.choose`).
     observed : (P, K) bool array, optional
         Observations that may be used (e.g. not clipped); Woodham's baseline uses all.
     progress : bool
@@ -101,7 +103,7 @@ def estimate_normals(
     from .refine import LOBES
 
     check_choice("method", method, METHODS)
-    check_choice("lobe", lobe, LOBES)
+    check_choice("lobe", lobe, (*LOBES, "auto"))
     grey, column = grey_observations(values, intensities)
     count = grey.shape[1]
     intensities = np.ones((count, 3)) if intensities is None else np.asarray(intensities, float)
@@ -139,25 +141,22 @@ def estimate_normals(
         from tqdm import tqdm  # start-up cost: tqdm, only for the refinement
 
         # start-up cost: the numba kernels
+        from .choose import AUTO_LOBES, refine_auto
         from .refine import NOTES_LOBES, REFINE_ROUNDS, REGISTRY_ROUNDS, refine_normals
 
+        families = AUTO_LOBES if lobe == "auto" else (lobe,)
         with tqdm(
-            total=REFINE_ROUNDS if lobe in NOTES_LOBES else REGISTRY_ROUNDS,
+            total=sum(REFINE_ROUNDS if f in NOTES_LOBES else REGISTRY_ROUNDS for f in families),
             desc="refining",
             unit="round",
             disable=None if progress else True,
             leave=False,
         ) as bar:
-            estimate = refine_normals(
-                grey[keep],
-                directions,
-                view[keep],
-                estimate,
-                ambient_column,
-                observed[keep],
-                lobe,
-                progress=bar.update,
-            )
+            arguments = (grey[keep], directions, view[keep], estimate, ambient_column)
+            if lobe == "auto":
+                estimate = refine_auto(*arguments, observed[keep], progress=bar.update)
+            else:
+                estimate = refine_normals(*arguments, observed[keep], lobe, progress=bar.update)
         estimate, keep = _measured(estimate, keep)
     # start-up cost: photofit.model loads the numba kernels
     from ..model import diffuse_factor
@@ -168,8 +167,9 @@ def estimate_normals(
     shading = diffuse_factor(light[None], estimate.normals[:, None])
     offset = None
     if estimate.material is not None:  # the refinement's family: its diffuse and its lobe
+        material = estimate.material
         shading, specular = lobe_terms(
-            light, estimate.normals, view[keep], estimate.material["shininess"], lobe
+            light, estimate.normals, view[keep], material["shininess"], material["lobe"]
         )
         offset = estimate.material["specular"] * specular
     if estimate.ambient is not None:
