@@ -143,7 +143,7 @@ def normals_from_folder(
         ``ambient_choice``).
     lobe : str
         The refinement's shared lobe (:data:`photofit.stereo.refine.LOBES`: Phong, Blinn or a
-        registry family with a specular lobe).
+        registry family with a specular lobe), or "auto" (:mod:`photofit.stereo.choose`).
     tone_curve : {None, "linear", "srgb", "gamma"}
         None: the set's ``photofit.json`` ``image.encoding`` (what ``photofit synth`` and
         ``photofit lights`` write), else linear (DiLiGenT's 16-bit PNGs).
