@@ -96,7 +96,7 @@ def test_jpeg_block_noise_is_not_structure():
     assert "residuals_structured" not in codes(jpeg(image), scene, vignetting=False)
     image, scene = capture(vignetting=0.3)
     warning = codes(jpeg(image), scene, vignetting=False)["residuals_structured"]
-    assert warning["ratio"] > 3
+    assert warning["ratio"] > 3 and warning["scale_growth"] > 1.8
 
 
 @pytest.mark.slow  # 5.2 CPU-s measured

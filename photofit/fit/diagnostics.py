@@ -342,6 +342,7 @@ def fit_warnings(
             {
                 "code": "residuals_structured",
                 "ratio": structure["block_ratio"],
+                "scale_growth": structure.get("scale_growth"),
                 "lack_of_fit_ratio": structure["ratio"],
                 "where": where,
                 "message": f"residuals are structured: their 8x8-block means are "
