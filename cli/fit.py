@@ -325,7 +325,7 @@ def run(args):
                 progress=progress,
                 profile=profile,
                 normals=args.normals,
-            )
+            ).to_dict()  # the photofit.fit JSON, as a single image's
         write_json(output, data, args.force)
         tone = data["tone_curve"]
         print(

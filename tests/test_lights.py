@@ -148,7 +148,9 @@ def test_known_lights_refine_a_sphere_found_in_the_mask(tmp_path):
     folder = tmp_path / "set"
     shutil.copytree(SAMPLES / "lights12", folder)
     (folder / "photofit.json").unlink()
-    data = fit_light_set(folder)
+    result = fit_light_set(folder)  # the single-image fit's result type (#14)
+    assert result and result.to_dict()["schema"] == "photofit.fit"
+    data = result.data
     assert "refined on the set's shading" in data["assumed"]["sphere"], data["assumed"]
     assert "radius 58.19 px" in data["assumed"]["sphere"]  # the truth: 58.18 (the mask: 58.28)
     truth = json.loads((SAMPLES / "lights12" / "photofit.json").read_text())["truth"]

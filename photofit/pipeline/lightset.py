@@ -21,6 +21,7 @@ from ..fit.joint import fit_known_lights
 from ..fit.lights import angle_errors_deg
 from ..fit.lightset import fit_set
 from ..fit.lightset_solve import load_kernels, model_names
+from ..fit.result import FitResult
 from ..fit.sphere_refine import SphereModel
 from ..fit.tone_choice import ToneChoice, apply_tone_curve, decide_tone_curve, set_tone
 from ..io.diligent import read_light_set
@@ -246,7 +247,15 @@ def fit_light_set(
     else one gamma estimated from the set). The geometry is the set's sphere, or the object
     of the normal map ``normals`` (:func:`photofit.pipeline.mapset.map_geometry`); a sphere
     found by its mask or limb (not a sidecar's) is refined with the material, as ``photofit
-    lights`` does, and ``assumed.sphere`` says so. Returns the ``photofit.fit`` JSON data.
+    lights`` does, and ``assumed.sphere`` says so.
+
+    Returns
+    -------
+    photofit.fit.FitResult
+        As a single image's fit returns (its :meth:`~photofit.fit.FitResult.to_dict` is the
+        ``photofit.fit`` JSON ``photofit fit DIR`` writes); ``data`` holds the joint fit's
+        blocks (:func:`photofit.fit.joint.fit_known_lights`), with ``light`` None (one per
+        image: the folder's), ``metrics``, ``assumed`` and ``tone_curve``.
     """
     light_set = read_light_set(
         folder, list_path=list_path, mask_path=mask_path, require_lights=False
@@ -307,11 +316,7 @@ def fit_light_set(
         tone.update(gamma=joint["gamma"]["value"], gamma_ci95=joint["gamma"]["ci95"])
     elif choice.gamma:
         tone["gamma"] = choice.gamma
-    return {
-        "schema": "photofit.fit",
-        "schema_version": 1,
-        "success": True,
-        "message": f"joint fit over {joint['images']} images with known lights",
+    data = {
         **joint,
         "light": None,
         "metrics": {
@@ -328,6 +333,7 @@ def fit_light_set(
         },
         "tone_curve": tone,
     }
+    return FitResult(True, f"joint fit over {joint['images']} images with known lights", data)
 
 
 def _choice(tone_curve, geometry, gamma, profile):
