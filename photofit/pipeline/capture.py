@@ -150,7 +150,10 @@ def _add_circle_term(result, circle, camera, run, silhouette):
     def lights(mask, base):  # the light at the circle (unless given) and moved by each step
         def at(u, v, radius):
             centre, r = sphere_from_circle(camera, replace(circle, u=u, v=v, radius=radius))
-            again = run({"kind": "sphere", "centre_camera": centre, "radius": r}, model, mask)
+            try:
+                again = run({"kind": "sphere", "centre_camera": centre, "radius": r}, model, mask)
+            except PhotofitError:  # too little left to fit: no term rather than no result
+                return None
             return again.light_direction if again else None
 
         found = [base if base is not None else at(*numbers)]
@@ -167,7 +170,10 @@ def _add_circle_term(result, circle, camera, run, silhouette):
         found = lights(lattice if silhouette is None else lattice & silhouette, None)
     if found is None:  # a small circle, or a sparse refit that failed: every pixel
         found = lights(silhouette, result.light_direction)
-    if found is None:
+    if found is None:  # said, not hidden: the cone holds the fit's part alone
+        result.data["uncertainty"] = result.data.get("uncertainty", "") + (
+            "; not the detected circle's (its refits failed)"
+        )
         return
     base, moved = found[0], found[1:]
     term = geometry_covariance(base, moved)
