@@ -741,28 +741,30 @@ def test_bad_input(corpus, case, capfd):
     assert sorted(p.name for p in corpus.iterdir()) == before, "nothing else is written"
 
 
-def test_a_full_disk_names_the_output_and_leaves_nothing(corpus, tmp_path):
+@pytest.mark.parametrize(
+    "args, limit, named",
+    [
+        (["synth", "--size", "256", "--subdivisions", "2", "--bit-depth", "16", "-o", "s.png"],
+         20_000, "s.png"),
+        pytest.param(
+            ["lights", str(SAMPLES / "lights12"), "-o", "set"], 2_000, "set/lights.json",
+            marks=pytest.mark.slow,  # 3.1 CPU-s measured: a whole light-set calibration
+        ),
+    ],
+    ids=["synth", "lights"],
+)  # fmt: skip
+def test_a_full_disk_names_the_output_and_leaves_nothing(tmp_path, args, limit, named):
     """A write that the OS cuts short (RLIMIT_FSIZE here; a full disk gives the same error
     path: ENOSPC instead of EFBIG) is one line naming the output, never its staging folder,
-    and nothing is left beside it. A real process: the limit is the process's."""
+    and nothing is left: not a file, not the set's folder the command made. A real process:
+    the limit is the process's."""
 
     def small_files():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
-        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
     result = subprocess.run(
-        [
-            PHOTOFIT,
-            "synth",
-            "--size",
-            "256",
-            "--subdivisions",
-            "2",
-            "--bit-depth",
-            "16",
-            "-o",
-            "s.png",
-        ],
+        [PHOTOFIT, *args],
         capture_output=True,
         text=True,
         cwd=tmp_path,
@@ -771,9 +773,8 @@ def test_a_full_disk_names_the_output_and_leaves_nothing(corpus, tmp_path):
     )
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("photofit: error: s.png: cannot be written"), (
-        lines
-    )
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"photofit: error: {named}: cannot be written"), lines
     assert "staging" not in lines[0]
     assert list(tmp_path.iterdir()) == []
 

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import PhotofitError
 from .files import (
-    check_output_path,
+    output_transaction,
     read_lines,  # size and line caps
     write_json,
     write_text,
@@ -207,6 +207,17 @@ def encode_normal_map(normals: ArrayLike) -> np.ndarray:
     return np.rint(np.clip((np.asarray(normals) + 1.0) / 2.0, 0, 1) * 65535).astype(np.uint16)
 
 
+#: The files of a calibrated light set besides its images.
+_SET_FILES = (
+    "filenames.txt",
+    "light_directions.txt",
+    "light_intensities.txt",
+    "mask.png",
+    "photofit.json",
+    "lights.json",
+)
+
+
 def write_set_folder(
     output: str,
     source_folder: str,
@@ -224,36 +235,42 @@ def write_set_folder(
     The images are symbolic links to ``source_folder``'s files (relative, so the pair can move
     together), or copies where links cannot be made; ``photofit.json`` is the set's sidecar
     (camera, sphere, the tone curve found) and ``results`` goes to ``lights.json``. Every path
-    is checked before anything is written.
+    is checked before anything is written, and the set is one transaction
+    (:func:`photofit.io.files.output_transaction`): all of it appears, or none of it, and a
+    folder this call made is removed again.
     """
     output = os.fspath(output)
-    names = (
-        "filenames.txt",
-        "light_directions.txt",
-        "light_intensities.txt",
-        "mask.png",
-        "photofit.json",
-        "lights.json",
-    )
     links = [] if not link_images else list(filenames)
-    if os.path.isdir(output):
-        for name in names + tuple(links):
-            check_output_path(os.path.join(output, name), force)
-    os.makedirs(output, exist_ok=True)
-    write_text(os.path.join(output, "filenames.txt"), "".join(f + "\n" for f in filenames), force)
-    write_text(os.path.join(output, "light_directions.txt"), format_light_list(directions), force)
-    write_text(os.path.join(output, "light_intensities.txt"), format_light_list(intensities), force)
-    write_pixels(os.path.join(output, "mask.png"), np.asarray(mask, np.uint8) * 255, force=force)
-    for name in links:
-        source = os.path.abspath(os.path.join(source_folder, name))
-        target = os.path.join(output, name)
-        os.makedirs(os.path.dirname(target) or ".", exist_ok=True)
-        if os.path.lexists(target):
-            os.remove(target)
-        try:
-            os.symlink(os.path.relpath(source, os.path.dirname(os.path.abspath(target))), target)
-        except OSError:
-            shutil.copyfile(source, target)
-    write_json(os.path.join(output, "photofit.json"), sidecar, force)
-    write_json(os.path.join(output, "lights.json"), results, force)
+    at = {name: os.path.join(output, name) for name in (*_SET_FILES, *links)}
+    created = []  # the folders this call makes: removed again if it fails
+    for folder in {output, *(os.path.dirname(path) for path in at.values())}:
+        missing, folder = [], os.path.abspath(folder)
+        while not os.path.isdir(folder):
+            missing.append(folder)
+            folder = os.path.dirname(folder)
+        for made in reversed(missing):
+            os.mkdir(made)
+            created.append(made)
+    try:
+        # one transaction: every file staged, then all moved into place, or none
+        with output_transaction(at.values(), force) as staged:
+            listed = "".join(f + "\n" for f in filenames)
+            write_text(staged[at["filenames.txt"]], listed, True)
+            write_text(staged[at["light_directions.txt"]], format_light_list(directions), True)
+            write_text(staged[at["light_intensities.txt"]], format_light_list(intensities), True)
+            mask_codes = np.asarray(mask, np.uint8) * 255
+            write_pixels(staged[at["mask.png"]], mask_codes, force=True)
+            for name in links:
+                source = os.path.abspath(os.path.join(source_folder, name))
+                final = os.path.dirname(os.path.abspath(at[name]))  # the link's text is
+                try:  # relative to where it will lie, so the pair can move together
+                    os.symlink(os.path.relpath(source, final), staged[at[name]])
+                except OSError:
+                    shutil.copyfile(source, staged[at[name]])
+            write_json(staged[at["photofit.json"]], sidecar, True)
+            write_json(staged[at["lights.json"]], results, True)
+    except BaseException:
+        for folder in reversed(created):
+            shutil.rmtree(folder, ignore_errors=True)
+        raise
     return output

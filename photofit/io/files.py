@@ -195,9 +195,10 @@ def output_transaction(
         umask = os.umask(0)
         os.umask(umask)
         for path, temporary in staged.items():
-            if not os.path.isfile(temporary):
+            if not (os.path.isfile(temporary) or os.path.islink(temporary)):  # a set's links
                 raise PhotofitError(f"{path}: was not written")
-            os.chmod(temporary, 0o666 & ~umask)  # the usual permissions
+            if not os.path.islink(temporary):  # a link has no permissions of its own
+                os.chmod(temporary, 0o666 & ~umask)  # the usual permissions
             if os.path.lexists(path) and not force:  # appeared while we were writing
                 raise PhotofitError(f"{path}: already exists (force=True replaces it)")
         for path, temporary in staged.items():
