@@ -10,7 +10,11 @@ On the Mitsuba GGX 0.15 photograph with the light 69 degrees from the view the l
 0.022-0.031 degrees off whether 0%, 32% or 100% of the highlight's core is clipped, against a
 cone of 0.010-0.012 degrees; with the true circle it is 0.001-0.003 degrees off, inside a cone
 of 0.005-0.011. So the detected circle's error, not the censored highlight, is what the cone
-left out.
+left out. That radius error is the renders' point sampling (spp 1: each pixel the value at its
+centre) against the box-filtered pixel :mod:`photofit.limb` models: rendered with 16 samples
+over each pixel the same photograph's detected radius is 0.02 px off, the centre 0.02 px, and
+the light 0.007 degrees (the fit's own cone 0.008). The standard errors below cover both; on
+box-filtered pixels (a real sensor's) the cone is then about 15 times the error.
 
 The term added: the light's sensitivity to each of the circle's numbers, taken by refitting at
 the circle moved by its standard error :math:`\sigma_k` (:data:`DETECTED_SIGMA_PX`, the
