@@ -23,6 +23,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from ..io.codec import round_trip
 from ..model import Light, Material
 from ..synth.sensor import Sensor
 from .matrix import canonical_json
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..calibrate.profile import CalibrationProfile
 
 __all__ = [
     "CALIBRATIONS",
@@ -48,7 +52,7 @@ __all__ = [
 ]
 
 
-def capture_values(pixels, sensor):
+def capture_values(pixels: np.ndarray, sensor: Sensor) -> np.ndarray:
     """Stored pixels (uint8, uint16 or float32) as the values in [0, 1] a reader returns;
     a JPEG sensor's 8-bit pixels go through an in-memory JPEG first
     (:func:`photofit.io.codec.round_trip`, the codec calls of photofit's image files)."""
@@ -73,7 +77,9 @@ def _renderer_clamped(linear, sensor):
 CLIP_MARGIN_PX = DEFAULT_CLIP.margin_px
 
 
-def known_sensor(stored, sensor, clamp_radiance=False):
+def known_sensor(
+    stored: np.ndarray, sensor: Sensor, clamp_radiance: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """The ``known-sensor`` calibration: :meth:`Sensor.linearize` (saturation 0.95), its
     clipped regions grown by :data:`CLIP_MARGIN_PX`.
 
@@ -81,7 +87,9 @@ def known_sensor(stored, sensor, clamp_radiance=False):
     of the level radiance 1 reaches, :math:`e\\,g \\odot (M \\mathbf{1})`, are marked clipped too
     (and grown alike).
     """
-    linear, clipped = sensor.linearize(stored, saturation=DEFAULT_CLIP.saturation)
+    saturation = DEFAULT_CLIP.saturation
+    assert saturation is not None  # the default policy has a saturation level (0.95)
+    linear, clipped = sensor.linearize(stored, saturation=saturation)
     if clamp_radiance:
         clipped = clipped | _renderer_clamped(linear, sensor)
     return linear, grow_mask(clipped, CLIP_MARGIN_PX)
@@ -188,7 +196,7 @@ def _cached_profile(key):
     return profile
 
 
-def measured_profile(sensor, shape):
+def measured_profile(sensor: Sensor, shape: tuple[int, ...]) -> CalibrationProfile:
     """The calibration profile measured for ``sensor`` and images of ``shape`` (H, W, ...).
 
     Synthetic calibration frames of the same sensor (noise included) at the same size: a dark
@@ -220,7 +228,9 @@ def measured_profile(sensor, shape):
     return profile
 
 
-def profile_calibration(stored, sensor, clamp_radiance=False):
+def profile_calibration(
+    stored: np.ndarray, sensor: Sensor, clamp_radiance: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """The ``profile`` calibration: :meth:`CalibrationProfile.apply` of
     :func:`measured_profile` (saturation 0.95, clipped regions grown by the profile's
     ``clip_margin_px``, :data:`CLIP_MARGIN_PX`).
@@ -242,7 +252,7 @@ def profile_calibration(stored, sensor, clamp_radiance=False):
 CALIBRATIONS = {"known-sensor": known_sensor, "profile": profile_calibration}
 
 
-def calibration_record(name):
+def calibration_record(name: str) -> dict[str, Any]:
     """What the results file's header says about a calibration (JSON-ready)."""
     if name == "profile":
         return {
@@ -256,7 +266,7 @@ def calibration_record(name):
     return {"name": name}
 
 
-def camera_scale(calibration, sensor):
+def camera_scale(calibration: str, sensor: Sensor) -> tuple[np.ndarray, np.ndarray]:
     r"""The camera scale left in calibrated values: (scale (3,), matrix (3, 3)) such that the
     calibrated value of linear sRGB radiance :math:`x` is :math:`\mathrm{scale} \odot
     (\mathrm{matrix}\,x)` for exact data.
