@@ -23,7 +23,7 @@ from ..errors import PhotofitError
 from ..geometry import detect_sphere, detect_sphere_in_images, sphere_from_circle, sphere_surface
 from ..io.capture import check_image_block, check_sphere_geometry
 from ..io.files import read_json_object
-from ..io.images import _limits, read_image, read_mask
+from ..io.images import _limits, read_mask, read_stored
 from ..validate import require
 from . import read_set_images
 
@@ -61,7 +61,9 @@ class SetSamples:
 
 
 def _read(path):
-    return read_image(path)
+    """:func:`photofit.io.images.read_image`, PNGs on its fast path (:mod:`photofit.io.png`)."""
+    stored = read_stored(path, fast_png=True)  # numba is loaded here already (geometry)
+    return stored.values(), stored.bit_depth
 
 
 def set_geometry(light_set, detect=False, jobs=None):
