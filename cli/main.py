@@ -168,10 +168,11 @@ def interrupts_end_the_command():
 
 
 def _quiet_libraries():
-    """numpy's RuntimeWarnings and OpenCV's log lines stay off stderr (photofit checks the
-    values it computes; a warning line would be a second line on stderr)."""
+    """Python warnings (numpy's RuntimeWarnings, matplotlib's UserWarnings) and OpenCV's log
+    lines stay off stderr (photofit checks the values it computes and says what matters in its
+    own output; a warning line would be a second line on stderr)."""
     os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")
-    warnings.filterwarnings("ignore", category=RuntimeWarning)
+    warnings.simplefilter("ignore")  # matplotlib's UserWarnings too; photofit warns in its output
 
 
 def _apply_limits(args):

@@ -750,8 +750,10 @@ def test_bad_input(corpus, case, capfd):
             ["lights", str(SAMPLES / "lights12"), "-o", "set"], 2_000, "set/lights.json",
             marks=pytest.mark.slow,  # 3.1 CPU-s measured: a whole light-set calibration
         ),
+        (["bench", "run", "../def.json", "-o", "b", "--workers", "1", "--quiet"], 500,
+         "b/results.jsonl"),
     ],
-    ids=["synth", "lights"],
+    ids=["synth", "lights", "bench run"],
 )  # fmt: skip
 def test_a_full_disk_names_the_output_and_leaves_nothing(tmp_path, args, limit, named):
     """A write that the OS cuts short (RLIMIT_FSIZE here; a full disk gives the same error
@@ -763,11 +765,13 @@ def test_a_full_disk_names_the_output_and_leaves_nothing(tmp_path, args, limit, 
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
+    (tmp_path / "def.json").write_text(json.dumps(TINY_BENCHMARK))
+    (tmp_path / "out").mkdir()
     result = subprocess.run(
         [PHOTOFIT, *args],
         capture_output=True,
         text=True,
-        cwd=tmp_path,
+        cwd=tmp_path / "out",
         timeout=300,
         preexec_fn=small_files,
     )
@@ -776,7 +780,29 @@ def test_a_full_disk_names_the_output_and_leaves_nothing(tmp_path, args, limit, 
     assert len(lines) == 1, lines
     assert lines[0].startswith(f"photofit: error: {named}: cannot be written"), lines
     assert "staging" not in lines[0]
-    assert list(tmp_path.iterdir()) == []
+    assert list((tmp_path / "out").iterdir()) == []
+
+
+#: A one-case benchmark (32 px).
+TINY_BENCHMARK = {
+    "name": "tiny",
+    "settings": {"size": 32},
+    "axes": {"renderer": ["scanline"], "geometry": ["sphere"], "seed": [0]},
+}
+
+
+@pytest.mark.slow  # 3.0 CPU-s measured: the summary's plots (matplotlib)
+def test_library_warnings_stay_off_stderr(corpus, tmp_path):
+    """A results file whose metrics are not numbers (damaged, but every row an object) is
+    summarised with empty cells; matplotlib's UserWarning about an empty legend stays off
+    stderr. A real process: in pytest, warnings go to pytest's own capture."""
+    row = {"record": "case", "case_id": "a", "success": True, "metrics": "good", "case": {}}
+    header = {"record": "definition", "schema": "photofit.bench.results", "benchmark": "x"}
+    (tmp_path / "results.jsonl").write_text(json.dumps(header) + "\n" + json.dumps(row) + "\n")
+    result = subprocess.run(
+        [PHOTOFIT, "bench", "summary", str(tmp_path)], capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0 and result.stderr == "", result.stderr
 
 
 def test_every_number_on_the_command_line_is_checked():

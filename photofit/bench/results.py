@@ -216,10 +216,13 @@ class ResultsFile:
         """Write one row and make it durable (one ``write``, then ``fsync``)."""
         assert self._fd is not None, "append inside the with block"  # __enter__ opens it
         data = json_line(row).encode()
-        written = os.write(self._fd, data)
+        try:
+            written = os.write(self._fd, data)
+        except OSError as exc:  # a full disk, a file-size limit: nothing of the row is there
+            raise PhotofitError(f"{self.path}: cannot be written ({exc.strerror})") from None
         if written != len(data):  # a full disk: cut the partial line away and stop
             os.ftruncate(self._fd, os.fstat(self._fd).st_size - written)
-            raise PhotofitError(f"{self.path}: could not write a whole row (disk full?)")
+            raise PhotofitError(f"{self.path}: cannot be written (a row cut short: disk full?)")
         os.fsync(self._fd)
         if row.get("record") == "case":
             self.done.add(row["case_id"])

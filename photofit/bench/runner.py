@@ -26,6 +26,7 @@ import math
 import multiprocessing
 import os
 import queue as queue_module
+import shutil
 import signal
 import sys
 import time
@@ -339,6 +340,16 @@ def _progress(total, initial, name, quiet):
     )
 
 
+def _has_rows(path):
+    """Whether a results file holds a case row (a run that made its folder and failed before
+    one removes the folder: nothing half-written)."""
+    try:
+        with open(path, "rb") as handle:
+            return b'"record":"case"' in handle.read()
+    except OSError:
+        return False
+
+
 def run_benchmark(
     definition: Definition,
     out_dir: str | os.PathLike[str],
@@ -387,6 +398,7 @@ def run_benchmark(
     if limit is not None and limit < 1:
         raise PhotofitError(f"limit: must be at least 1, got {limit}")
     client, own_client = _dask_client(scheduler) if scheduler is not None else (None, False)
+    made = not os.path.exists(out_dir)
     try:
         os.makedirs(out_dir, exist_ok=True)
         cases = definition.cases[:limit] if limit else definition.cases
@@ -428,6 +440,10 @@ def run_benchmark(
             finally:
                 bar.close()
             report.wall_s = time.perf_counter() - start
+    except BaseException:
+        if made and not _has_rows(os.path.join(out_dir, "results.jsonl")):
+            shutil.rmtree(out_dir, ignore_errors=True)  # nothing of this run is kept: no folder
+        raise
     finally:
         if own_client and client is not None:
             client.close()
