@@ -32,14 +32,12 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from ..errors import PhotofitError
+from .matrix import Case, Definition  # loaded with the runner anyway (its cases are these)
 from .results import ResultsFile
 from .summary import write_summaries
-
-if TYPE_CHECKING:  # the annotations' types only (no import at run time)
-    from .matrix import Case, Definition
 
 __all__ = ["RunReport", "plan_chunks", "run_benchmark", "format_report"]
 
