@@ -260,6 +260,16 @@ def corpus(tmp_path_factory):
     header = {"record": "definition", "schema": "photofit.bench.results", "definition": [1, 2]}
     (d / "rows_header" / "results.jsonl").write_text(json.dumps(header) + "\n")
     (d / "huge.obj").write_text("v 0 0 0\nv 1e308 0 0\nv 0 1e308 0\nf 1 2 3\n")
+    for name, listed, edit in (
+        ("lights_dup", "001.png\n002.png\n001.png\n", None),
+        ("lights_dark", "001.png\n002.png\n003.png\n", "0 0 0\n1 1 1\n1 1 1\n"),
+    ):
+        shutil.copytree(d / "lights_three", d / name)
+        (d / name / "filenames.txt").write_text(listed)
+        rows = (SAMPLES / "lights12" / "light_directions.txt").read_text().splitlines()[:3]
+        (d / name / "light_directions.txt").write_text("\n".join(rows) + "\n")
+        if edit:
+            (d / name / "light_intensities.txt").write_text(edit)
     profile = json.loads((d / "profile32.json").read_text())
     profile["image_size"] = [10**8, 10**8]
     (d / "profile_huge.json").write_text(json.dumps(profile))
@@ -635,6 +645,16 @@ CASES = {
     "lights --gamma nan": (
         ["lights", "lights_three", "--gamma", "nan", "-o", "{out}/l"],
         "--gamma",
+        2,
+    ),
+    "light list: a name twice": (
+        ["lights", "lights_dup", "-o", "{out}/l"],
+        "filenames.txt: line 3: '001.png' is listed twice (line 1)",
+        2,
+    ),
+    "light list: an intensity of 0": (
+        ["fit", "lights_dark", "-o", "{out}/f.json"],
+        "light_intensities.txt: line 1: intensities must be at least 1e-6",
         2,
     ),
     "synth --lights 100000": (

@@ -62,7 +62,7 @@ class LightSet:
         return os.path.join(self.folder, self.filenames[index])
 
 
-def _read_rows(path, columns):
+def _read_rows(path, columns, positive=False):
     lines = [line.split() for line in read_lines(path)]
     if lines and len(lines[0]) == 1 and columns > 1:  # a count line on top: "12" then 12 rows
         try:
@@ -85,6 +85,8 @@ def _read_rows(path, columns):
             raise PhotofitError(f"{path}: line {number} is not {columns} finite numbers")
         if max(abs(v) for v in values) > 1e6:  # 1e308 overflows when it is normalised
             raise PhotofitError(f"{path}: line {number}: numbers above 1e6 in magnitude")
+        if positive and min(values) < 1e-6:  # an intensity: the albedo is divided by it
+            raise PhotofitError(f"{path}: line {number}: intensities must be at least 1e-6")
         rows.append(values)
     return np.array(rows, dtype=float).reshape(-1, columns)
 
@@ -162,13 +164,20 @@ def read_light_set(
             raise PhotofitError(f"{names_path}: {name!r} points outside the folder")
     if len(filenames) == 0:
         raise PhotofitError(f"{names_path}: lists no images")
+    seen: dict[str, int] = {}
+    for number, name in enumerate(filenames, 1):
+        first = seen.setdefault(os.path.normpath(name), number)
+        if first != number:
+            raise PhotofitError(
+                f"{names_path}: line {number}: {name!r} is listed twice (line {first})"
+            )
     directions_path = os.path.join(folder, "light_directions.txt")
     directions = intensities = None
     if os.path.exists(directions_path) or require_lights:
         directions = _read_rows(directions_path, 3)
     intensities_path = os.path.join(folder, "light_intensities.txt")
     if os.path.exists(intensities_path):
-        intensities = _read_rows(intensities_path, 3)
+        intensities = _read_rows(intensities_path, 3, positive=True)
     counts = [("images", len(filenames))]
     if directions is not None:
         counts.append(("light_directions.txt", len(directions)))
