@@ -768,7 +768,7 @@ def test_bad_input(corpus, case, capfd):
          20_000, "s.png"),
         pytest.param(
             ["lights", str(SAMPLES / "lights12"), "-o", "set"], 2_000, "set/lights.json",
-            marks=pytest.mark.slow,  # 3.1 CPU-s measured: a whole light-set calibration
+            marks=pytest.mark.slow,  # 2.3-3.1 CPU-s measured: a light-set calibration
         ),
         (["bench", "run", "../def.json", "-o", "b", "--workers", "1", "--quiet"], 500,
          "b/results.jsonl"),
@@ -811,7 +811,7 @@ TINY_BENCHMARK = {
 }
 
 
-@pytest.mark.slow  # 3.0 CPU-s measured: the summary's plots (matplotlib)
+@pytest.mark.slow  # 1.4-3.0 CPU-s measured: the summary's plots (matplotlib)
 def test_library_warnings_stay_off_stderr(corpus, tmp_path):
     """A results file whose metrics are not numbers (damaged, but every row an object) is
     summarised with empty cells; matplotlib's UserWarning about an empty legend stays off
