@@ -21,14 +21,16 @@ Every case has a fixed seed; the same call prints the same table.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ..fit import fit
 from ..geometry import sphere_surface
 from ..report.rerender import fitted_colour
-from ..synth.mitsuba_render import render_mitsuba_sphere
+from ..synth.mitsuba_sphere import render_mitsuba_sphere
 from ..synth.sensor import Sensor
 
 __all__ = [
@@ -65,7 +67,7 @@ class MitsubaCase:
     models: tuple = field(default=("auto", "lambert"))
 
     @property
-    def name(self):
+    def name(self) -> str:
         bsdf = self.bsdf
         label = bsdf["type"]
         if "distribution" in bsdf:
@@ -77,7 +79,7 @@ class MitsubaCase:
         return label
 
 
-def standard_cases(size=256):
+def standard_cases(size: int = 256) -> list[MitsubaCase]:
     """The table's cases: diffuse in every encoding and projection, then the glossy spheres."""
     cases = [
         MitsubaCase(
@@ -135,7 +137,7 @@ def standard_cases(size=256):
     return cases
 
 
-def ior_cases(size=256):
+def ior_cases(size: int = 256) -> list[MitsubaCase]:
     """Rough plastics GGX and Beckmann of int_ior 1.33, 1.49 and 1.7, alpha 0.1 and 0.3, 16-bit
     and 8-bit sRGB (orthographic), each fitted under ``auto`` with its index given."""
     return [
@@ -190,7 +192,7 @@ def _clean_psnr(data, render, floating):
     return float(20 * np.log10(clean[keep].max() / rmse)) if rmse > 0 else float("inf")
 
 
-def run_case(case):
+def run_case(case: MitsubaCase) -> dict[str, Any]:
     """Fit one case with each of its models; a JSON-ready row."""
     stored, sensor, render, render_s = _capture(case)
     row = {
@@ -244,7 +246,10 @@ def run_case(case):
     return row
 
 
-def run_mitsuba_check(cases=None, on_row=None):
+def run_mitsuba_check(
+    cases: Sequence[MitsubaCase] | None = None,
+    on_row: Callable[[dict[str, Any]], Any] | None = None,
+) -> list[dict[str, Any]]:
     """Run the cases (default :func:`standard_cases`); returns the rows."""
     rows = []
     for case in standard_cases() if cases is None else cases:
@@ -261,7 +266,7 @@ def _cell(entry, key, digits):
     return "-" if value is None else f"{value:.{digits}f}"
 
 
-def format_table(rows):
+def format_table(rows: Sequence[dict[str, Any]]) -> str:
     """A Markdown table of the rows."""
     lines = [
         "| case | encoding | projection | model chosen | light error ° | Lambert light "
