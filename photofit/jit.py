@@ -7,7 +7,8 @@ installs every typing and lowering registry numba has (about 0.5 CPU-s, with sci
 only *compiling* needs. A kernel read from the cache is machine code that calls numba's runtime
 (NRT) and C helpers; both are set up without the registries (the helpers when the target context
 is created, the NRT by ``rtsys.initialize``). Importing this module makes numba's
-``Cache.load_overload`` initialise only the NRT and read the kernel; a cache miss still compiles
+``Cache.load_overload`` initialise only the NRT and read the kernel, for photofit's own kernels
+(a kernel of any other module, a user's, loads as numba loads it); a cache miss still compiles
 through numba's compiler, which refreshes the target in full itself
 (``numba.core.compiler.compile_extra``), and a load that fails this way is retried with the full
 refresh. photofit's kernels use no ``objmode`` block (which would need the Python-object
@@ -37,7 +38,11 @@ _NUMBA_LOAD_OVERLOAD = caching.Cache.load_overload
 
 
 def _load_overload_lazily(self, sig, target_context):
-    """numba's ``Cache.load_overload`` without the target's registry refresh (see the module)."""
+    """numba's ``Cache.load_overload`` without the target's registry refresh (see the module),
+    for photofit's own kernels; any other numba code in the process loads as numba does."""
+    module = getattr(getattr(self, "_py_func", None), "__module__", None) or ""
+    if not module.startswith("photofit."):
+        return _NUMBA_LOAD_OVERLOAD(self, sig, target_context)
     rtsys.initialize(target_context)
     try:
         with self._guard_against_spurious_io_errors():

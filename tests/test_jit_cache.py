@@ -85,6 +85,14 @@ def test_the_elementwise_loops_have_one_signature_per_dtype():
     assert len(dtypes) == len(set(dtypes)) <= 2, model._specular_loop.signatures
 
 
+_PRIVATE_API = hasattr(caching.Cache, "_load_overload") and hasattr(
+    caching.Cache, "_guard_against_spurious_io_errors"
+)
+needs_numba_s_cache_api = pytest.mark.skipif(
+    not _PRIVATE_API, reason="this numba's Cache has no _load_overload: numba's own loader is kept"
+)
+
+
 _FIRST_CALL = (
     "import sys; from photofit.bench.numba_start import first_call; "
     "print(first_call(), 'numba.np.linalg' in sys.modules)"
@@ -105,6 +113,7 @@ def _first_call_in_a_new_process(cache_dir, **env):
     return done.stdout.split()
 
 
+@needs_numba_s_cache_api
 def test_a_cached_kernel_loads_without_numba_s_compiler_registries(tmp_path):
     # photofit.jit: a cache hit initialises only numba's runtime, not the registries (0.5 CPU-s
     # with scipy.linalg) that compiling needs; numba_start measured 1.0 -> 0.56 CPU-s.
@@ -123,6 +132,7 @@ def test_no_kernel_uses_an_objmode_block():
     assert not [path for path in sources if uses.search(path.read_text())]
 
 
+@needs_numba_s_cache_api
 def test_numba_s_own_loader_can_be_restored():
     try:
         assert jit.load_cached_kernels_lazily(False) is False
@@ -130,3 +140,27 @@ def test_numba_s_own_loader_can_be_restored():
     finally:
         assert jit.load_cached_kernels_lazily() is True
     assert caching.Cache.load_overload is jit._load_overload_lazily
+
+
+def test_other_modules_kernels_load_as_numba_loads_them(tmp_path):
+    # the lazy loader is photofit's own: a user's cached kernel in the same process still
+    # refreshes numba's registries first
+    script = tmp_path / "users_kernel.py"
+    script.write_text(
+        "import sys\n"
+        "import photofit.jit\n"
+        "from numba import njit\n"
+        "@njit(cache=True)\n"
+        "def twice(x):\n"
+        "    return 2.0 * x\n"
+        "print(twice(1.0), 'numba.np.linalg' in sys.modules)\n"
+    )
+    environment = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    environment.pop("PHOTOFIT_NUMBA_FULL_REFRESH", None)
+    runs = [
+        subprocess.run(
+            [sys.executable, str(script)], env=environment, capture_output=True, text=True
+        ).stdout.split()
+        for _ in range(2)
+    ]
+    assert runs == [["2.0", "True"], ["2.0", "True"]]  # compiled, then loaded with the refresh
