@@ -239,10 +239,32 @@ def _run(parser, argv):
         _error(f"{where}{exc.strerror or exc}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        _interrupt_caught()
-        sys.stdout.flush()
-        print("photofit: interrupted", file=sys.stderr)
-        return 130
+        return _interrupted_status()
+    except Exception as exc:
+        if not (_interrupted or _follows_an_interrupt(exc)):
+            raise
+        # a library caught the interrupt (``except BaseException``) and failed on in a state it
+        # left half made (a module half imported): the interrupt is what ended the command
+        return _interrupted_status()
+
+
+def _follows_an_interrupt(exc):
+    """Whether ``exc`` was raised while a KeyboardInterrupt was being handled."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__context__ or exc.__cause__
+    return False
+
+
+def _interrupted_status():
+    """The end of an interrupted command: one line, exit 130."""
+    _interrupt_caught()
+    sys.stdout.flush()
+    print("photofit: interrupted", file=sys.stderr)
+    return 130
 
 
 if __name__ == "__main__":

@@ -263,3 +263,28 @@ def test_sigterm_inside_a_finalizer_or_callback_still_ends_the_command_quietly(s
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout == "interrupted\n" and done.stderr == "", (done.stdout, done.stderr)
+
+
+def test_an_error_that_follows_an_interrupt_is_the_interrupt(tmp_path):
+    # a library that catches the interrupt (except BaseException) and then fails in the state it
+    # left (a module half imported: ImportError) gave a 25-line traceback and exit 1 (F's probe,
+    # photofit normals under SIGTERM at load 9); the command was interrupted: one line, 130
+    code = (
+        "import os, signal, time\n"
+        "from photofit_cli import main as m, render\n"
+        "def run(args):\n"
+        "    try:\n"
+        "        os.kill(os.getpid(), signal.SIGTERM)\n"
+        "        t = time.time()\n"
+        "        while time.time() - t < 0.2:\n"
+        "            pass\n"
+        "    except BaseException:\n"
+        "        raise ImportError('cannot import name x (partially initialized module)')\n"
+        "render.run = run\n"
+        "raise SystemExit(m.main(['render', '-o', 'x.png']))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
+    assert done.returncode == 130 and done.stderr == "photofit: interrupted\n", done.stderr
+    assert list(tmp_path.iterdir()) == []
