@@ -3,6 +3,7 @@
 import json
 import shutil
 import subprocess
+import threading
 from pathlib import Path
 
 import cv2
@@ -99,6 +100,18 @@ def test_lists_of_different_lengths_are_refused(tmp_path):
         timeout=300,
     )
     assert run.returncode == 2 and "must agree" in run.stderr
+
+
+def test_a_failed_read_leaves_no_kernel_thread_running(tmp_path):
+    # the joint fit's kernels load in a thread while the images are read; a bad image must not
+    # leave it running beside the next fit (numba's workqueue layer aborts on concurrent use)
+    folder = tmp_path / "set"
+    shutil.copytree(SAMPLES / "lights12", folder)
+    first = sorted(folder.glob("0*.png"))[1]
+    cv2.imwrite(str(first), np.zeros((8, 8, 3), np.uint16))
+    with pytest.raises(PhotofitError):
+        calibrate_light_set(folder)
+    assert not [t for t in threading.enumerate() if t.name == "photofit-kernels"]
 
 
 def test_filenames_outside_the_folder_are_refused(tmp_path):

@@ -8,6 +8,7 @@ and return what :mod:`photofit.pipeline.lightset_output` writes (re-exported her
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import threading
@@ -84,12 +85,10 @@ def calibrate_light_set(
         )
     geometry = set_geometry(light_set, detect=detect, jobs=jobs)
     choice = _choice(tone_curve, geometry, gamma, profile)
-    loading = None if chrome else _kernels_beside(model)
-    samples = read_set_samples(
-        light_set, geometry, None if chrome else max_pixels, jobs, progress, profile
-    )
-    if loading is not None:
-        loading.join()
+    with contextlib.nullcontext() if chrome else _kernels_beside(model):
+        samples = read_set_samples(
+            light_set, geometry, None if chrome else max_pixels, jobs, progress, profile
+        )
     if not chrome:
         choice = set_tone(
             choice,
@@ -167,10 +166,12 @@ def calibrate_light_set(
     return result
 
 
+@contextlib.contextmanager
 def _kernels_beside(model):
-    """A thread that loads the joint fit's numba kernels (:func:`photofit.fit.lightset_solve.
-    load_kernels`) while the images are decoded: on the 96-image 612x512 set of ``photofit
-    bench lights`` their 0.4-0.6 CPU-s otherwise come after the reading, on one core."""
+    """Load the joint fit's numba kernels (:func:`photofit.fit.lightset_solve.load_kernels`) in
+    a thread while the block runs (the images are decoded): on the 96-image 612x512 set of
+    ``photofit bench lights`` their 0.4-0.6 CPU-s otherwise come after the reading, on one core.
+    The thread is joined however the block ends, so no kernel runs beside the next fit."""
 
     def load():
         try:
@@ -180,7 +181,10 @@ def _kernels_beside(model):
 
     thread = threading.Thread(target=load, name="photofit-kernels", daemon=True)
     thread.start()
-    return thread
+    try:
+        yield
+    finally:
+        thread.join()
 
 
 def _sphere_model(geometry, samples):
@@ -275,9 +279,10 @@ def fit_light_set(
 
         geometry, surface = map_geometry(light_set, normals)
     choice = _choice(tone_curve, geometry, gamma, profile)
-    loading = _kernels_beside(model)
-    samples = read_set_samples(light_set, geometry, max_pixels, jobs, progress, profile, surface)
-    loading.join()
+    with _kernels_beside(model):
+        samples = read_set_samples(
+            light_set, geometry, max_pixels, jobs, progress, profile, surface
+        )
     used = ~samples.clipped
     if used.sum() < 50:
         raise PhotofitError(
