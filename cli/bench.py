@@ -102,7 +102,7 @@ def add_parser(commands):
         "its PSNR.",
     )
     mitsuba.add_argument(
-        "--size", type=whole_number(16, 4096), default=256, help="image size (default 256)"
+        "--size", type=whole_number(32, 2048), default=256, help="image size (default 256)"
     )
     mitsuba.add_argument("--json", metavar="FILE", help="also write the rows to FILE")
     mitsuba.add_argument(

@@ -403,20 +403,28 @@ def test_cli_capture_sidecar_and_fit(tmp_path):
     assert bsdf["distribution"] == "beckmann" and bsdf["alpha"] == 0.2
 
 
+def _status(argv):
+    """``main``'s exit status: its return value, or argparse's ``SystemExit`` for a bad option."""
+    try:
+        return main(argv)
+    except SystemExit as exit_:
+        return exit_.code
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
         (["--alpha", "0.1"], "--alpha: the diffuse BSDF has no such parameter"),
         (["--ks", "0.3"], "--ks: not used by --renderer mitsuba"),
         (["--ambient", "0.5,0.5,0.5"], "--ambient: not used by --renderer mitsuba"),
-        (["--bsdf", "roughplastic", "--alpha", "2"], "bsdf alpha: must be in (0, 1]"),
+        (["--bsdf", "roughplastic", "--alpha", "2"], "bsdf --alpha: must be in (0, 1]"),
         (["--lights", "3", "--irradiance", "1,1,1"], "--irradiance: not used with --lights"),
-        (["--spp", "0"], "--spp: must be in 1..4096"),
+        (["--spp", "0"], "--spp: must be in 1..4,096"),
     ],
 )
 def test_cli_bad_input(tmp_path, capsys, argv, message):
     out = tmp_path / ("set" if "--lights" in argv else "x.png")
-    assert main(["synth", "--renderer", "mitsuba", "--size", "16", "-o", str(out), *argv]) == 2
+    assert _status(["synth", "--renderer", "mitsuba", "--size", "16", "-o", str(out), *argv]) == 2
     assert message in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []  # nothing half-written
 
@@ -625,5 +633,5 @@ def test_bench_table_and_its_command(tmp_path, capsys):
         "oren-nayar",
     }
     assert abs(rows[1]["auto"]["alpha_error_pct"]) < 10
-    assert main(["bench", "mitsuba", "--size", "8"]) == 2
-    assert "--size: must be in 32..2048" in capsys.readouterr().err
+    assert _status(["bench", "mitsuba", "--size", "8"]) == 2
+    assert "--size: must be in 32..2,048" in capsys.readouterr().err
