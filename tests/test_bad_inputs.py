@@ -12,10 +12,9 @@ processes, the end-to-end check of the console script, the OS's exit status and 
 import argparse
 import json
 import os
-import resource
 import shutil
-import signal
 import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -761,6 +760,15 @@ def test_bad_input(corpus, case, capfd):
     assert sorted(p.name for p in corpus.iterdir()) == before, "nothing else is written"
 
 
+#: Files of at most argv[1] bytes (EFBIG instead of SIGXFSZ's kill), then exec argv[2:].
+_SMALL_FILES = (
+    "import os, resource, signal, sys; "
+    "signal.signal(signal.SIGXFSZ, signal.SIG_IGN); "
+    "resource.setrlimit(resource.RLIMIT_FSIZE, (int(sys.argv[1]), int(sys.argv[1]))); "
+    "os.execv(sys.argv[2], sys.argv[2:])"
+)
+
+
 @pytest.mark.parametrize(
     "args, limit, named",
     [
@@ -779,21 +787,19 @@ def test_a_full_disk_names_the_output_and_leaves_nothing(tmp_path, args, limit, 
     """A write that the OS cuts short (RLIMIT_FSIZE here; a full disk gives the same error
     path: ENOSPC instead of EFBIG) is one line naming the output, never its staging folder,
     and nothing is left: not a file, not the set's folder the command made. A real process:
-    the limit is the process's."""
-
-    def small_files():
-        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of being killed
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-
+    the limit is the process's. The command runs once without it first, so that numba's cache
+    files (the limit covers them too) are written before, whatever the cache held; the limit
+    is set by a small Python that then execs photofit (no preexec_fn in a threaded worker)."""
     (tmp_path / "def.json").write_text(json.dumps(TINY_BENCHMARK))
-    (tmp_path / "out").mkdir()
+    for folder in ("warm", "out"):
+        (tmp_path / folder).mkdir()
+    subprocess.run([PHOTOFIT, *args], capture_output=True, cwd=tmp_path / "warm", timeout=300)
     result = subprocess.run(
-        [PHOTOFIT, *args],
+        [sys.executable, "-c", _SMALL_FILES, str(limit), PHOTOFIT, *args],
         capture_output=True,
         text=True,
         cwd=tmp_path / "out",
         timeout=300,
-        preexec_fn=small_files,
     )
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
