@@ -82,7 +82,8 @@ def add_parser(commands):
         choices=("srgb", "gamma", "linear"),
         help="undo this tone curve (default: the set's photofit.json "
         "image.encoding, as photofit synth and photofit lights write it, else "
-        "linear, as DiLiGenT's 16-bit PNGs)",
+        "the --lights folder's, the curve photofit lights decided for the sphere, "
+        "else linear, as DiLiGenT's 16-bit PNGs)",
     )
     p.add_argument(
         "--gamma",

@@ -385,6 +385,21 @@ def test_the_sets_sidecar_names_the_tone_curve(tmp_path, capsys):
     assert summary["angular_error_deg"]["mean"] < 0.35, summary["angular_error_deg"]
     assert main(["normals", str(folder), "--gamma", "2", "-o", str(tmp_path / "m")]) == 2
     assert capsys.readouterr().err.startswith("photofit: error: --gamma: only with")
+    # no sidecar of its own: the curve of the light calibration (what photofit lights decided
+    # for the sphere, same camera); an 8-bit sRGB Mitsuba capsule read as linear was 3.66° off
+    # (mean), with its calibration's sRGB 0.21°
+    calibration = tmp_path / "cal"
+    calibration.mkdir()
+    for name in ("filenames.txt", "light_directions.txt", "light_intensities.txt"):
+        (calibration / name).write_bytes((folder / name).read_bytes())
+    (folder / "photofit.json").rename(calibration / "photofit.json")
+    argv = ["normals", str(folder), "--lights", str(calibration), "--integrate", "none"]
+    assert main([*argv, "-o", str(tmp_path / "c")]) == 0
+    out = capsys.readouterr().out
+    source = f"the light calibration's ({calibration / 'photofit.json'}: image.encoding)"
+    assert f"tone curve: gamma 2.2, {source}" in out, out
+    summary = json.loads((tmp_path / "c" / "stereo.json").read_text())
+    assert summary["angular_error_deg"]["mean"] < 0.35, summary["angular_error_deg"]
     (folder / "light_directions.txt").unlink()
     assert main(["normals", str(folder), "-o", str(tmp_path / "m")]) == 2
     err = capsys.readouterr().err

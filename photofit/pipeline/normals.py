@@ -78,14 +78,35 @@ def _camera(light_set, shape):
     return OrthographicCamera(shape[1], shape[0], 1.0, 1.0), image  # one unit per pixel
 
 
-def _tone_choice(tone_curve, gamma, sidecar_image):
-    """The curve to undo: the one asked for, else the sidecar's, else linear (DiLiGenT)."""
+def _calibration_image(lights):
+    """The ``image`` block of the light calibration's ``photofit.json`` (what ``photofit
+    lights`` decided for the sphere's images: the same camera), and its path; else None."""
+    folder = lights if os.path.isdir(lights) else os.path.dirname(os.path.abspath(lights))
+    path = os.path.join(folder, "photofit.json")
+    if not os.path.exists(path):
+        return None, path
+    image = read_json_object(path).get("image")
+    known = isinstance(image, dict) and image.get("encoding") in ("srgb", "gamma", "linear")
+    return (image if known else None), path
+
+
+def _tone_choice(tone_curve, gamma, sidecar_image, lights=None):
+    """The curve to undo: the one asked for, else the set's sidecar's, else the light
+    calibration's (``lights``' photofit.json: the camera that took the sphere), else linear
+    (DiLiGenT)."""
     if tone_curve == "auto":
         raise PhotofitError(
             "tone_curve: 'auto' estimates a gamma from a sphere (photofit "
             "lights); give srgb, gamma or linear"
         )
     choice = decide_tone_curve(tone_curve, sidecar_image, gamma)
+    if choice.estimated and lights is not None:
+        calibration, path = _calibration_image(lights)
+        if calibration is not None:
+            known = decide_tone_curve(None, calibration, gamma)
+            return ToneChoice(
+                known.curve, known.gamma, f"the light calibration's ({path}: image.encoding)"
+            )
     if choice.estimated:
         return ToneChoice(
             "linear",
@@ -146,7 +167,9 @@ def normals_from_folder(
         registry family with a specular lobe), or "auto" (:mod:`photofit.stereo.choose`).
     tone_curve : {None, "linear", "srgb", "gamma"}
         None: the set's ``photofit.json`` ``image.encoding`` (what ``photofit synth`` and
-        ``photofit lights`` write), else linear (DiLiGenT's 16-bit PNGs).
+        ``photofit lights`` write), else that of ``lights``' ``photofit.json`` (the curve
+        ``photofit lights`` decided for the sphere, taken by the same camera), else linear
+        (DiLiGenT's 16-bit PNGs).
     saturation : float
         Stored values at or above it are clipped observations, left out.
     integrate : {"poisson", "fft"} or None
@@ -176,7 +199,7 @@ def normals_from_folder(
     mask = read_mask(light_set.mask_path)
     directions, intensities = _lights(light_set, lights)
     camera, sidecar_image = _camera(light_set, mask.shape)
-    choice = _tone_choice(tone_curve, gamma, sidecar_image)
+    choice = _tone_choice(tone_curve, gamma, sidecar_image, lights)
     pixels, values, observed = _read_stack(light_set, mask, choice, saturation)
     read_s = time.perf_counter() - start
     _, rays = camera.pixel_rays()
