@@ -288,7 +288,7 @@ class PerspectiveCamera(Camera):
 PROJECTIONS = ("orthographic", "perspective")
 
 
-def camera_from_dict(data: Any, where: str = "camera") -> Camera:
+def camera_from_dict(data: Any, where: str = "camera") -> OrthographicCamera | PerspectiveCamera:
     """A camera from :meth:`Camera.to_dict`'s description; errors name ``where`` and the field."""
     if not isinstance(data, dict):
         raise PhotofitError(f"{where}: expected an object")

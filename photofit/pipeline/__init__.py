@@ -13,16 +13,32 @@ top.
   outputs (``photofit normals``).
 """
 
+from __future__ import annotations
+
 from collections import deque
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING, Any
 
 from ..errors import PhotofitError
 from ..io.images import read_stored
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import numpy as np
+
+    from ..io.diligent import LightSet
+
 __all__ = ["read_set_images"]
 
 
-def read_set_images(light_set, shape, against, pick, jobs=2, pixels=None):
+def read_set_images(
+    light_set: LightSet,
+    shape: tuple[int, int],
+    against: str,
+    pick: Callable[[str, np.ndarray, int], Any],
+    jobs: int = 2,
+    pixels: np.ndarray | None = None,
+) -> Iterator[Any]:
     """Read every image of a light set in a thread pool, each checked for its size.
 
     Parameters

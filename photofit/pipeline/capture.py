@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +34,13 @@ from ..io.images import read_image
 from ..io.normalmap import read_normal_map
 from ..mesh import load_mesh
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from ..calibrate.profile import CalibrationProfile
+    from ..fit.result import FitResult
+    from ..raster.fragments import ImageCamera
+
 __all__ = ["capture_scene", "clipped_beside", "fit_capture", "fit_detected_sphere"]
 
 #: Circles at least this large (px) take the light's changes on a quarter of the pixels.
@@ -40,15 +48,15 @@ SPARSE_RADIUS_PX = 64.0
 
 
 def fit_detected_sphere(
-    path,
-    model="auto",
-    tone_curve=None,
-    mask=None,
-    light_colour=None,
-    ambient_colour=None,
-    robust=True,
-    profile=None,
-):
+    path: str,
+    model: str = "auto",
+    tone_curve: str | None = None,
+    mask: ArrayLike | None = None,
+    light_colour: ArrayLike | None = None,
+    ambient_colour: ArrayLike | None = None,
+    robust: bool = True,
+    profile: CalibrationProfile | None = None,
+) -> FitResult:
     """Fit an image without a sidecar: the sphere is found in it, the camera is orthographic.
 
     The sphere is the circle fitted to its limb in the image (:func:`photofit.detect.
@@ -205,7 +213,9 @@ def _fit_profiled(image, where, camera, geometry, profile, tone_curve, **options
     )
 
 
-def capture_scene(path):
+def capture_scene(
+    path: str | os.PathLike[str],
+) -> tuple[np.ndarray, int, dict[str, Any], ImageCamera, dict[str, Any], str, str]:
     """A capture on disk with its camera and posed geometry, ready for :func:`fit`.
 
     Returns
@@ -233,7 +243,7 @@ def capture_scene(path):
     return image, bit_depth, sidecar, camera, geometry, image_path, sidecar_path
 
 
-def clipped_beside(sidecar, sidecar_path):
+def clipped_beside(sidecar: dict[str, Any], sidecar_path: str) -> np.ndarray | None:
     """The clipped-pixel mask a sidecar lists under ``files.clipped`` (``photofit linearize``
     writes one beside each linear image), or None."""
     name = sidecar.get("files", {}).get("clipped")
@@ -287,15 +297,15 @@ def _state_tone(result, choice, estimate):
 
 
 def fit_capture(
-    path,
-    model="auto",
-    tone_curve=None,
-    mask=None,
-    light_colour=None,
-    ambient_colour=None,
-    robust=True,
-    profile=None,
-):
+    path: str,
+    model: str = "auto",
+    tone_curve: str | None = None,
+    mask: ArrayLike | None = None,
+    light_colour: ArrayLike | None = None,
+    ambient_colour: ArrayLike | None = None,
+    robust: bool = True,
+    profile: CalibrationProfile | None = None,
+) -> FitResult:
     """Fit a capture on disk (image + sidecar).
 
     ``tone_curve`` defaults to the sidecar's ``image.encoding``; where it names none (or with

@@ -12,6 +12,8 @@ import contextlib
 import dataclasses
 import os
 import threading
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,6 +32,9 @@ from ..stereo.material import material_with_jackknife
 from .lightset_output import lights_json, set_sidecar, sphere_mask
 from .set_samples import SATURATION, SetSamples, read_set_samples, set_geometry, sidecar_image
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..calibrate.profile import CalibrationProfile
+
 __all__ = [
     "set_geometry",
     "read_set_samples",
@@ -44,20 +49,20 @@ __all__ = [
 
 
 def calibrate_light_set(
-    folder,
-    chrome=False,
-    tone_curve=None,
-    model="auto",
-    mask_path=None,
-    detect=False,
-    list_path=None,
-    jobs=None,
-    progress=None,
-    max_pixels=20000,
-    gamma=None,
-    compare=False,
-    profile=None,
-):
+    folder: str,
+    chrome: bool = False,
+    tone_curve: str | None = None,
+    model: str = "auto",
+    mask_path: str | None = None,
+    detect: bool = False,
+    list_path: str | None = None,
+    jobs: int | None = None,
+    progress: Callable[[int, int], object] | None = None,
+    max_pixels: int = 20000,
+    gamma: float | None = None,
+    compare: bool = False,
+    profile: CalibrationProfile | None = None,
+) -> dict[str, Any]:
     """Estimate every image's light of a set, jointly (or from each highlight, ``chrome``).
 
     Returns
@@ -114,7 +119,7 @@ def calibrate_light_set(
                 "the directions do not depend on it, the intensities do)",
             )
         linear = apply_tone_curve(samples.values, choice)
-        directions, intensities, measured = [], [], []
+        directions, found, measured = [], [], []
         for k in range(len(light_set.filenames)):
             try:
                 direction, intensity, _ = chrome_blob(
@@ -124,8 +129,8 @@ def calibrate_light_set(
                 raise PhotofitError(f"{light_set.image_path(k)}: {exc}") from None
             directions.append(direction)
             measured.append(intensity is not None)
-            intensities.append(intensity if intensity is not None else np.full(3, np.nan))
-        intensities = np.array(intensities)
+            found.append(intensity if intensity is not None else np.full(3, np.nan))
+        intensities = np.array(found)
         result.update(
             directions=np.array(directions),
             intensity_measured=np.array(measured),
@@ -233,18 +238,18 @@ def _each_alone(samples, choice, fit):
 
 
 def fit_light_set(
-    folder,
-    tone_curve=None,
-    model="auto",
-    mask_path=None,
-    list_path=None,
-    jobs=None,
-    progress=None,
-    max_pixels=20000,
-    gamma=None,
-    profile=None,
-    normals=None,
-):
+    folder: str,
+    tone_curve: str | None = None,
+    model: str = "auto",
+    mask_path: str | None = None,
+    list_path: str | None = None,
+    jobs: int | None = None,
+    progress: Callable[[int, int], object] | None = None,
+    max_pixels: int = 20000,
+    gamma: float | None = None,
+    profile: CalibrationProfile | None = None,
+    normals: str | None = None,
+) -> FitResult:
     """:func:`photofit.fit.joint.fit_known_lights` on a light-set folder with its listed lights.
 
     The tone curve follows :func:`photofit.fit.tone_choice.decide_tone_curve` (the sidecar's,
@@ -293,7 +298,7 @@ def fit_light_set(
         choice, samples.values, used, samples.surface.normals, samples.surface.view, jobs
     )
     linear = apply_tone_curve(samples.values, choice)
-    estimator = fit_known_lights
+    estimator: Callable[..., dict[str, Any]] = fit_known_lights
     if normals is not None:  # a map may be estimated: the jackknife counts its errors
         estimator = material_with_jackknife
     extra = {}

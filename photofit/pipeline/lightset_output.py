@@ -5,6 +5,8 @@ From the result of :func:`photofit.pipeline.lightset.calibrate_light_set` (split
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .. import __version__
@@ -13,16 +15,16 @@ from ..geometry import sphere_surface
 __all__ = ["lights_json", "set_sidecar", "sphere_mask"]
 
 
-def lights_json(result):
+def lights_json(result: dict[str, Any]) -> dict[str, Any]:
     """The JSON result of a calibration (``schema`` ``photofit.lights``)."""
 
     def vec(v):
         return [float(x) for x in v]
 
     fit, tone = result["fit"], result["tone"]
-    images = []
+    images: list[dict[str, Any]] = []
     for k, name in enumerate(result["filenames"]):
-        entry = {
+        entry: dict[str, Any] = {
             "file": name,
             "direction": vec(result["directions"][k]),
             "intensity": vec(result["intensities"][k]) if result["intensity_measured"][k] else None,
@@ -35,7 +37,7 @@ def lights_json(result):
         if "angle_errors_deg" in result:
             entry["angle_error_deg"] = float(result["angle_errors_deg"][k])
         images.append(entry)
-    data = {
+    data: dict[str, Any] = {
         "schema": "photofit.lights",
         "schema_version": 1,
         "images": images,
@@ -94,10 +96,10 @@ def lights_json(result):
     return data
 
 
-def set_sidecar(result):
+def set_sidecar(result: dict[str, Any]) -> dict[str, Any]:
     """``photofit.json`` of the calibrated set: camera, sphere, and the tone curve found."""
     geometry, tone = result["geometry"], result["tone"]
-    image = {"bit_depth": int(result["bit_depth"])}
+    image: dict[str, Any] = {"bit_depth": int(result["bit_depth"])}
     if "gamma" in tone:
         image.update(encoding="gamma", gamma=float(tone["gamma"]))
     else:
@@ -118,7 +120,7 @@ def set_sidecar(result):
     }
 
 
-def sphere_mask(result):
+def sphere_mask(result: dict[str, Any]) -> np.ndarray:
     """The (H, W) bool disc of the sphere (within the given mask), for ``mask.png``."""
     geometry = result["geometry"]
     return sphere_surface(

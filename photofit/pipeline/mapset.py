@@ -15,6 +15,7 @@ itself an estimate (``photofit normals``' ``normal.npy``) are counted.
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,10 +27,14 @@ from ..io.images import read_image, read_mask
 from ..io.normalmap import read_normal_map
 from .set_samples import SetGeometry
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..geometry import Surface
+    from ..io.diligent import LightSet
+
 __all__ = ["map_geometry"]
 
 
-def map_geometry(light_set, normals_path):
+def map_geometry(light_set: LightSet, normals_path: str) -> tuple[SetGeometry, Surface]:
     """The set's camera and the map's surface: ``(SetGeometry, Surface)``.
 
     Parameters

@@ -13,8 +13,10 @@ and only an even sample of at most ``max_pixels`` sphere pixels is kept: a 96-im
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,6 +28,12 @@ from ..io.files import read_json_object
 from ..io.images import _limits, read_mask, read_stored
 from ..validate import require
 from . import read_set_images
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..calibrate.profile import CalibrationProfile
+    from ..geometry import Surface
+    from ..io.diligent import LightSet
+    from ..raster.fragments import ImageCamera
 
 __all__ = [
     "SATURATION",
@@ -42,12 +50,12 @@ SATURATION = 0.99
 
 @dataclass(frozen=True)
 class SetGeometry:
-    camera: object
-    centre: np.ndarray
-    radius: float
+    camera: ImageCamera
+    centre: np.ndarray | None
+    radius: float | None
     source: str
     mask: np.ndarray | None
-    sidecar: dict | None
+    sidecar: dict[str, Any] | None
 
 
 @dataclass(frozen=True)
@@ -56,7 +64,7 @@ class SetSamples:
 
     values: np.ndarray
     clipped: np.ndarray
-    surface: object
+    surface: Surface
     bit_depth: int
 
 
@@ -66,7 +74,7 @@ def _read(path):
     return stored.values(), stored.bit_depth
 
 
-def set_geometry(light_set, detect=False, jobs=None):
+def set_geometry(light_set: LightSet, detect: bool = False, jobs: int | None = None) -> SetGeometry:
     """The camera and the sphere of a light set (see the module docstring)."""
     mask = read_mask(light_set.mask_path) if light_set.mask_path else None
     sidecar_path = os.path.join(light_set.folder, "photofit.json")
@@ -131,8 +139,14 @@ def set_geometry(light_set, detect=False, jobs=None):
 
 
 def read_set_samples(
-    light_set, geometry, max_pixels=20000, jobs=None, progress=None, profile=None, surface=None
-):
+    light_set: LightSet,
+    geometry: SetGeometry,
+    max_pixels: int | None = 20000,
+    jobs: int | None = None,
+    progress: Callable[[int, int], object] | None = None,
+    profile: CalibrationProfile | None = None,
+    surface: Surface | None = None,
+) -> SetSamples:
     """Read every image once and keep its values at an even sample of the sphere's pixels.
 
     ``max_pixels=None`` keeps every sphere pixel (the chrome fit needs the highlight's
@@ -189,6 +203,6 @@ def read_set_samples(
     return SetSamples(values, clipped, surface, max(depths))
 
 
-def sidecar_image(geometry):
+def sidecar_image(geometry: SetGeometry) -> dict[str, Any] | None:
     """The sidecar's ``image`` block of a set (its encoding, bit depth), or None."""
     return (geometry.sidecar or {}).get("image") if geometry.sidecar else None

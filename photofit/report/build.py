@@ -179,7 +179,7 @@ def load_capture_view(
 
         stored, bit_depth = read_image(capture_path)
         image_path = capture_path
-        camera = OrthographicCamera(stored.shape[1], stored.shape[0], 1.0, 1.0)
+        camera: ImageCamera = OrthographicCamera(stored.shape[1], stored.shape[0], 1.0, 1.0)
         curve = curve or ("srgb" if bit_depth == 8 else "linear")
         gamma = float(assumed.get("gamma", gamma))
     elif recorded.get("detected_sphere_px") is not None and recorded.get("sidecar") is None:
