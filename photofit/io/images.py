@@ -23,6 +23,8 @@ import os
 import sys
 import threading
 import warnings
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -31,6 +33,9 @@ from ..errors import PhotofitError, check_choice
 from .codec import encode_pixels
 from .files import atomic_output, check_output_path, write_bytes
 from .raw import is_raw, raw_size, read_raw
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "IMAGE_WRITE_SUFFIXES",
@@ -51,19 +56,19 @@ DEFAULT_MAX_PIXELS = 100_000_000
 _limits = {"max_pixels": DEFAULT_MAX_PIXELS}
 
 
-def set_max_pixels(count):
+def set_max_pixels(count: int) -> None:
     """Set the largest image (width x height) :func:`read_image` will decode."""
     if int(count) != count or count < 1:
         raise PhotofitError(f"max_pixels: must be a whole number >= 1, got {count}")
     _limits["max_pixels"] = int(count)
 
 
-def max_pixels():
+def max_pixels() -> int:
     """The largest image (width x height) photofit decodes now (:func:`set_max_pixels`)."""
     return _limits["max_pixels"]
 
 
-def image_size(path):
+def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:
     """(width, height) from the file's header, without decoding the pixels."""
     from PIL import Image, UnidentifiedImageError  # start-up cost: Pillow, only for TGA files
 
@@ -86,7 +91,8 @@ def image_size(path):
                 return header.size
     except Image.DecompressionBombError:
         # Pillow refuses above twice its own limit before telling the size: that is enough
-        claimed = 2 * Image.MAX_IMAGE_PIXELS
+        # Pillow raises it only with a limit set: MAX_IMAGE_PIXELS is not None here
+        claimed = 2 * Image.MAX_IMAGE_PIXELS  # type: ignore[operator]
         if claimed <= _limits["max_pixels"]:
             raise PhotofitError(
                 f"{path}: claims more than {claimed:,} pixels, more than photofit can decode"
@@ -124,11 +130,11 @@ MAX_PIXELS_PER_BYTE = 1100
 
 
 _SILENCE_LOCK = threading.Lock()
-_silence = {"depth": 0, "saved": None, "devnull": None}
+_silence: dict[str, Any] = {"depth": 0, "saved": None, "devnull": None}
 
 
 @contextlib.contextmanager
-def library_output_silenced():
+def library_output_silenced() -> Iterator[None]:
     """File descriptor 2 sent to /dev/null while a C library decodes (libpng, libjpeg, LibRaw
     and OpenEXR write their warnings straight to it): photofit's own error is then the only
     line on stderr, and it says what matters.
@@ -174,7 +180,15 @@ def _check_claim(path, width, height):
         )
 
 
-def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, force=False):
+def write_image(
+    path: str | os.PathLike[str],
+    image: ArrayLike,
+    *,
+    bit_depth: int | None = None,
+    encoding: str | None = None,
+    jpeg_quality: int = 95,
+    force: bool = False,
+) -> None:
     """Write a linear RGB image.
 
     Parameters
@@ -227,7 +241,12 @@ def write_image(path, image, *, bit_depth=None, encoding=None, jpeg_quality=95, 
     write_pixels(path, coded, jpeg_quality if suffix in (".jpg", ".jpeg") else None, force)
 
 
-def write_pixels(path, pixels, jpeg_quality=None, force=False):
+def write_pixels(
+    path: str | os.PathLike[str],
+    pixels: np.ndarray,
+    jpeg_quality: int | None = None,
+    force: bool = False,
+) -> None:
     """Write integer pixels as they are: (H, W) grey or (H, W, 3) RGB, uint8 or uint16.
 
     No tone curve is applied (``write_image`` applies one, then calls this). Atomic, and never
@@ -251,7 +270,9 @@ def _write_exr(path, image, where=None):
         raise PhotofitError(f"{where or path}: could not write the EXR file ({exc})") from None
 
 
-def read_image(path, pixels=None):
+def read_image(
+    path: str | os.PathLike[str], pixels: np.ndarray | None = None
+) -> tuple[np.ndarray, int]:
     """Read an image file as float32 (H, W, 3) RGB values in [0, 1] (EXR: as stored).
 
     Values are returned as stored (sRGB-encoded files stay encoded); undoing the tone curve is
@@ -286,15 +307,15 @@ class StoredImage:
 
     __slots__ = ("data", "bit_depth", "levels")
 
-    def __init__(self, data, bit_depth, levels):
+    def __init__(self, data: np.ndarray, bit_depth: int, levels: int | None) -> None:
         self.data, self.bit_depth, self.levels = data, bit_depth, levels
 
     @property
-    def shape(self):
+    def shape(self) -> tuple[int, int]:
         """(height, width)."""
         return self.data.shape[:2]
 
-    def values(self, pixels=None):
+    def values(self, pixels: np.ndarray | None = None) -> np.ndarray:
         """float32 (H, W, 3), or (P, 3) at the flat pixel indices ``pixels``."""
         data = self.data if pixels is None else self.data.reshape(-1, 3)[pixels]
         if self.levels is not None:  # an integer sample type: s / (2^b - 1), in float32
@@ -302,7 +323,7 @@ class StoredImage:
         return np.ascontiguousarray(data, dtype=np.float32)
 
 
-def read_stored(path, fast_png=False):
+def read_stored(path: str | os.PathLike[str], fast_png: bool = False) -> StoredImage:
     """Decode an image file into a :class:`StoredImage` (checks of :func:`read_image`).
 
     ``fast_png`` decodes a PNG with :func:`photofit.io.png.decode_png` (libdeflate, where it
@@ -337,16 +358,17 @@ def read_stored(path, fast_png=False):
     elif _suffix(path) == ".tga":  # OpenCV has no TGA codec; Pillow has
         data, bit_depth = _read_tga(path), 8
     else:
-        data = None
+        decoded = None
         if fast_png and _suffix(path) == ".png":
             from .png import decode_png  # start-up cost: numba, only for a light set's PNGs
 
-            data = decode_png(path)
-        if data is None:  # every other file, and every PNG the fast path leaves to OpenCV
+            decoded = decode_png(path)
+        if decoded is None:  # every other file, and every PNG the fast path leaves to OpenCV
             with library_output_silenced():
-                data = cv2.imread(path, cv2.IMREAD_UNCHANGED)
-        if data is None:
+                decoded = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        if decoded is None:
             raise PhotofitError(f"{path}: not an image OpenCV can decode (truncated or unknown)")
+        data = decoded
         if data.dtype == np.uint8:
             bit_depth = 8
         elif data.dtype == np.uint16:
@@ -367,7 +389,7 @@ def read_stored(path, fast_png=False):
     return StoredImage(data[..., :3], bit_depth, levels)
 
 
-def read_mask(path):
+def read_mask(path: str | os.PathLike[str]) -> np.ndarray:
     """A mask image (white = inside) as an (H, W) bool array, through :func:`read_image`."""
     image, _ = read_image(path)
     mask = image.max(axis=2) > 0.5

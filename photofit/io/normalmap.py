@@ -16,6 +16,7 @@ range and that the object's normals are unit vectors — and says in one line wh
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from ..errors import PhotofitError
 from .diligent import encode_normal_map
 from .files import atomic_output
 from .images import _read_exr, _write_exr, read_image, write_pixels
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
 
 __all__ = ["NORMAL_MAP_SUFFIXES", "read_normal_map", "write_normal_map", "decode_normal_codes"]
 
@@ -43,7 +47,7 @@ def _suffix(path):
     return suffix
 
 
-def decode_normal_codes(codes):
+def decode_normal_codes(codes: ArrayLike) -> np.ndarray:
     """Codes in [0, 1] -> normals, :math:`n = 2c - 1` (the inverse of DiLiGenT's encoding)."""
     return 2.0 * np.asarray(codes, np.float64) - 1.0
 
@@ -128,7 +132,11 @@ def _read_raw(path, suffix):
     return data[..., 2::-1].astype(np.float64) / (2**bit_depth - 1), True, bit_depth
 
 
-def read_normal_map(path, shape=None, mask=None):
+def read_normal_map(
+    path: str | os.PathLike[str],
+    shape: tuple[int, int] | None = None,
+    mask: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Read and check a normal map.
 
     Parameters
@@ -214,7 +222,12 @@ def read_normal_map(path, shape=None, mask=None):
     return normals, mask
 
 
-def write_normal_map(path, normals, mask=None, force=False):
+def write_normal_map(
+    path: str | os.PathLike[str],
+    normals: ArrayLike,
+    mask: ArrayLike | None = None,
+    force: bool = False,
+) -> str:
     """Write unit normals ``(H, W, 3)``; outside ``mask`` (or where zero) a zero vector.
 
     ``.png`` is 16-bit :math:`(n+1)/2` (DiLiGenT's ``Normal_gt.png``), ``.exr`` the same codes as

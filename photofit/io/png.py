@@ -128,7 +128,7 @@ def _chunks(data):
     return None
 
 
-def decode_png(path) -> np.ndarray | None:
+def decode_png(path: str) -> np.ndarray | None:
     """The array OpenCV's ``imread(path, IMREAD_UNCHANGED)`` gives, or None (module docstring).
 
     Returns
