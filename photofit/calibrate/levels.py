@@ -15,7 +15,8 @@ camera's processing may move below the top code. Three measurements:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -78,7 +79,12 @@ def _check_colour_image(array, name):
     return array
 
 
-def black_level(dark_frame=None, *, decode=None, estimate=None):
+def black_level(
+    dark_frame: ArrayLike | None = None,
+    *,
+    decode: Callable[[np.ndarray], np.ndarray] | None = None,
+    estimate: dict[str, Any] | None = None,
+) -> np.ndarray:
     r"""The black level :math:`b` per channel, as a fraction of the linear range.
 
     From a dark frame (lens capped, or the shortest exposure of a black target): the values

@@ -80,7 +80,9 @@ def _tukey(residual, sigma):
     return np.where(np.abs(scaled) < 1.0, (1.0 - scaled**2) ** 2, 0.0)
 
 
-def lobe_terms(light, normals, view, shininess, lobe):
+def lobe_terms(
+    light: np.ndarray, normals: np.ndarray, view: np.ndarray, shininess: float, lobe: str
+) -> tuple[np.ndarray, np.ndarray]:
     """(P, K) diffuse and specular factors: the notes' model for Phong and Blinn, else the
     registry family's (:func:`photofit.lobes.family_basis`, one light at a time) at the slot
     ``shininess``."""
