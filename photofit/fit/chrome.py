@@ -35,7 +35,15 @@ def _basis(direction):
     return t1, np.cross(direction, t1)
 
 
-def chrome_blob(values, normals, view, clipped=None, window_deg=12.0, floor=0.02, iterations=8):
+def chrome_blob(
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    clipped: np.ndarray | None = None,
+    window_deg: float = 12.0,
+    floor: float = 0.02,
+    iterations: int = 8,
+) -> tuple[np.ndarray, np.ndarray | None, int]:
     """Light direction (and intensity) from the highlight of a mirror sphere.
 
     Parameters
@@ -101,7 +109,8 @@ def chrome_blob(values, normals, view, clipped=None, window_deg=12.0, floor=0.02
     intensity = None
     if not clipped.any():
         ax, ay = apex  # the last fit's apex, in its own tangent coordinates
-        log_peak = float(coefficients @ [1.0, ax, ay, ax * ax, ax * ay, ay * ay])
+        # the loop ran (iterations >= 1; with 0 this line fails: noted in session 8's T.md)
+        log_peak = float(coefficients @ [1.0, ax, ay, ax * ax, ax * ay, ay * ay])  # type: ignore[operator]
         brightest = values[np.argmax(brightness)]
         intensity = np.exp(log_peak) * brightest / max(brightest.sum(), 1e-300)
     return direction, intensity, pixels

@@ -59,11 +59,17 @@ and out of the misfit terms.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
 
 from .bounds import _bounded_inverse, _embed_held, _residuals, censored_scores
 from .kernels import basis_rows, cluster_scores
 from .normal_equations import channel_maps, kernel_mode, normal_equations, tangent_basis
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .bounds import Censored
+    from .refine import ShadingFit
 
 __all__ = [
     "positive_part",
@@ -86,7 +92,7 @@ def _determined(matrix):
     return np.all(small, axis=0) & np.all(small, axis=1)
 
 
-def positive_part(matrix):
+def positive_part(matrix: np.ndarray) -> np.ndarray:
     """The positive semi-definite part of a symmetric matrix (negative eigenvalues dropped),
     over the determined parameters (:func:`_determined`); an undetermined one's rows (a held
     parameter's infinite variance) get 0, and the others keep their part."""
@@ -120,7 +126,14 @@ def _fit_arrays(values, normals, view, fit):
     return values, normals, view, fit.shininess is not None, coefficients
 
 
-def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
+def pixel_scores(
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    fit: ShadingFit,
+    lobe: str = "phong",
+    censored: Censored | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """J^T J of the fit and each pixel's score J_i^T r_i: (p, p) and (P + Q, p), the censored
     pixels' rows (:class:`photofit.fit.bounds.Censored`) after the others."""
     values, normals, view, slot, coefficients = _fit_arrays(values, normals, view, fit)
@@ -138,7 +151,7 @@ def pixel_scores(values, normals, view, fit, lobe="phong", censored=None):
     linear, mix, index = channel_maps(coefficients, slot)
     t1, t2 = tangent_basis(fit.light_direction)
     mode = kernel_mode(fit.shininess, lobe)
-    n = 1.0 if not slot else float(fit.shininess)
+    n = 1.0 if not slot else float(cast(float, fit.shininess))  # slot: not None
     scores = cluster_scores(
         values,
         normals,
@@ -200,8 +213,15 @@ def _segment_sums(rows, ids):
 
 
 def cluster_robust_covariance(
-    values, normals, view, fit, clusters, lobe="phong", censored=None, groups=None
-):
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    fit: ShadingFit,
+    clusters: np.ndarray | list[np.ndarray],
+    lobe: str = "phong",
+    censored: Censored | None = None,
+    groups: np.ndarray | None = None,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Noise covariance over ``clusters`` (module docstring), and the coarse one.
 
     Parameters
@@ -274,7 +294,7 @@ def _pixel_jacobians(values, normals, view, fit, lobe, censored):
     values, normals, view, slot, coefficients = _fit_arrays(values, normals, view, fit)
     linear, mix, index = channel_maps(coefficients, slot)
     t1, t2 = tangent_basis(fit.light_direction)
-    n = 1.0 if not slot else float(fit.shininess)
+    n = 1.0 if not slot else float(cast(float, fit.shininess))  # slot: not None
     mode = kernel_mode(fit.shininess, lobe)
     k, q = mix.shape[1], mix.shape[2]
     rows = np.empty((len(values), k + 3))
@@ -389,7 +409,9 @@ def _with_variances(covariance, variance):
     return out
 
 
-def lack_of_fit_covariance(noise, structure, specular):
+def lack_of_fit_covariance(
+    noise: np.ndarray, structure: dict[str, Any] | None, specular: bool
+) -> np.ndarray:
     r""":math:`D\,C_\text{noise} D`, :math:`D = \mathrm{diag}\sqrt{(\rho^2 - 1)_+}` (module
     docstring): the covariance the misfit adds at least; for the shared parameters
     :math:`\rho` is the structure's ``ratio_lagged`` (the floor at the noise part's scale,

@@ -12,10 +12,17 @@ misfit term the standard errors are split into the part the pixel noise explains
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
 
 from ..model import SHININESS_RANGE
 from .special import gammaincinv
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from .refine import ShadingFit
 
 __all__ = ["Z95", "Z95_ONE_SIDED", "PRECISION_FLOOR", "describe"]
 
@@ -77,7 +84,13 @@ def _angle_std(covariance):
     )
 
 
-def describe(shading, model, light_colour=None, ambient_colour=None, noise_covariance=None):
+def describe(
+    shading: ShadingFit,
+    model: str,
+    light_colour: ArrayLike | None = None,
+    ambient_colour: ArrayLike | None = None,
+    noise_covariance: np.ndarray | None = None,
+) -> dict[str, Any]:
     """The light, product and coefficient blocks of a :class:`~photofit.fit.refine.ShadingFit`.
 
     ``noise_covariance`` (the part of ``shading.covariance`` the pixel noise explains), when
@@ -92,7 +105,8 @@ def describe(shading, model, light_colour=None, ambient_colour=None, noise_covar
             [0.0, 0.0],
             [] if not slot else [1.0],
             np.column_stack(
-                [shading.diffuse, shading.ambient] + ([] if not specular else [shading.specular])
+                [shading.diffuse, shading.ambient]
+                + ([] if shading.specular is None else [shading.specular])
             ).ravel(),
         ]
     )
@@ -125,7 +139,7 @@ def describe(shading, model, light_colour=None, ambient_colour=None, noise_covar
             None if noise_std is None else noise_std[idx[name]],
         )
     if slot:
-        n, log_n_std = shading.shininess, float(std[2])
+        n, log_n_std = cast(float, shading.shininess), float(std[2])  # slot: not None
         low, high = SHININESS_RANGE
 
         def within(log_offset):  # n e^offset, inside n's range

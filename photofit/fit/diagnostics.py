@@ -29,6 +29,8 @@ noise.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
 
 from ..model import dot, specular_factor
@@ -43,6 +45,11 @@ from .noise import (
     scale_growth,
 )
 from .refine import _basis, predicted_values
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .bounds import Censored
+    from .gain import GainFit
+    from .refine import ShadingFit
 
 __all__ = [
     "STRUCTURED_RATIO",
@@ -83,13 +90,23 @@ HIGHLIGHT_PIXELS = 25
 _CHANNELS = "RGB"
 
 
-def clip_noise(shading, values, normals, view, rows, cols, tails, lobe="phong"):
+def clip_noise(
+    shading: ShadingFit,
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    tails: Censored,
+    lobe: str = "phong",
+) -> np.ndarray | None:
     """Per channel the noise sigma at the clip level (:func:`noise_at`), measured on the fit
     ``shading``'s residuals on the unclipped pixels, for the Tobit terms of the clipped ones
     ``tails`` (:class:`photofit.fit.bounds.Censored`); None where it cannot be measured."""
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
     coefficients = np.vstack(
-        [shading.diffuse, shading.ambient] + ([] if s is None else [shading.specular])
+        [shading.diffuse, shading.ambient]
+        + ([] if s is None else [cast(np.ndarray, shading.specular)])  # s: a specular lobe
     )
     fitted = predicted_values(d, s, coefficients)
     return noise_at(values - fitted, rows, cols, fitted, _clip_level(values, tails))
@@ -117,7 +134,16 @@ def _regions(shading, normals, view, d, s):
     return regions
 
 
-def residual_structure(shading, values, normals, view, rows, cols, lobe="phong", tails=None):
+def residual_structure(
+    shading: ShadingFit,
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    lobe: str = "phong",
+    tails: Censored | None = None,
+) -> dict[str, Any] | None:
     r"""Lack-of-fit ratio, the noise floor, and where the misfit is largest.
 
     Returns a dict ``{"ratio", "noise_sigma" (3,), "residual_rms" (3,), "where",
@@ -130,7 +156,8 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong",
     """
     d, s = _basis(shading.light_direction, normals, view, shading.shininess, lobe)
     coefficients = np.vstack(
-        [shading.diffuse, shading.ambient] + ([] if s is None else [shading.specular])
+        [shading.diffuse, shading.ambient]
+        + ([] if s is None else [cast(np.ndarray, shading.specular)])  # s: a specular lobe
     )
     fitted = predicted_values(d, s, coefficients)
     residuals = values - fitted
@@ -170,7 +197,7 @@ def residual_structure(shading, values, normals, view, rows, cols, lobe="phong",
     return out
 
 
-def residuals_structured(structure):
+def residuals_structured(structure: dict[str, Any] | None) -> bool:
     """Whether the residuals are structured: their :func:`block_ratio` above
     :data:`STRUCTURED_RATIO` and their RMS above :data:`MISFIT_FLOOR` of the brightest value
     (the ``residuals_structured`` warning's rule, and the model choice's for fitting the shapes
@@ -184,7 +211,7 @@ def residuals_structured(structure):
     )
 
 
-def smooth_misfit(structure):
+def smooth_misfit(structure: dict[str, Any] | None) -> bool:
     """Whether the residuals' block-mean power grows with the block's size
     (:func:`photofit.fit.noise.scale_growth` above :data:`SMOOTH_GROWTH`), as a misfit smooth
     over the object's makes it and noise independent from block to block (a JPEG's 8x8 blocks)
@@ -195,7 +222,7 @@ def smooth_misfit(structure):
     return growth is None or growth > SMOOTH_GROWTH
 
 
-def misfit_weight(structure, statistic="block_ratio"):
+def misfit_weight(structure: dict[str, Any] | None, statistic: str = "block_ratio") -> float:
     r"""Weight of the misfit term: :data:`MISFIT_INFLATION` times how clearly the residuals
     are structured, :math:`\mathrm{clip}((T - 1) / (T_s - 1), 0, 1)` with :math:`T` the squared
     :func:`block_ratio` and :math:`T_s` = :data:`STRUCTURED_RATIO` squared; 0 without a
@@ -215,7 +242,14 @@ def misfit_weight(structure, statistic="block_ratio"):
     return MISFIT_INFLATION * float(np.clip((t - 1.0) / (STRUCTURED_RATIO**2 - 1.0), 0.0, 1.0))
 
 
-def lobe_counts(shading, normals, view, lobe="phong", censored=None, left_out=None):
+def lobe_counts(
+    shading: ShadingFit,
+    normals: np.ndarray,
+    view: np.ndarray,
+    lobe: str = "phong",
+    censored: Censored | None = None,
+    left_out: tuple[np.ndarray, np.ndarray] | None = None,
+) -> dict[str, int]:
     """Pixels in the fitted lobe's core (s >= 0.5) and near it (s >= 0.1), of the fitted ones,
     the censored ones and the ``left_out`` ones (a pair of normals and view vectors):
     ``{"core", "near", "core_clipped", "near_clipped", "core_left_out", "near_left_out"}``."""
@@ -261,14 +295,14 @@ def _names(state, specular, slot=None):
 
 
 def fit_warnings(
-    shading,
-    structure=None,
-    clipped_core=None,
-    near_highlight=None,
-    tone_curve_known=True,
-    gain=None,
-    shape_name="n",
-):
+    shading: ShadingFit,
+    structure: dict[str, Any] | None = None,
+    clipped_core: tuple[int, int] | None = None,
+    near_highlight: int | None = None,
+    tone_curve_known: bool = True,
+    gain: GainFit | None = None,
+    shape_name: str = "n",
+) -> list[dict[str, Any]]:
     """The warnings of one fit (module docstring).
 
     Parameters
@@ -287,7 +321,7 @@ def fit_warnings(
     shape_name : str
         What the lobe's shape parameter is called: "n" (Phong, Blinn), "alpha" (microfacet).
     """
-    warnings = []
+    warnings: list[dict[str, Any]] = []
     if clipped_core is not None and clipped_core[0] > 0:
         clipped, core = clipped_core
         fraction = clipped / max(core, 1)
@@ -336,7 +370,7 @@ def fit_warnings(
                     "these data well".format(np.max(z), ", ".join(outside)),
                 }
             )
-    if residuals_structured(structure) and smooth_misfit(structure):
+    if structure is not None and residuals_structured(structure) and smooth_misfit(structure):
         where = structure["where"] or "over the whole object"
         warnings.append(
             {

@@ -10,6 +10,8 @@ again without the fitted light's cast shadows. No file is read here: reading a c
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from ..clip import ClipPolicy
@@ -20,29 +22,34 @@ from .gain import gain_basis
 from .result import FitResult
 from .surface import fit_surface
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from ..raster.fragments import ImageCamera
+
 __all__ = ["fit"]
 
 
 def fit(
-    image,
-    camera,
-    geometry,
-    mask=None,
-    model="auto",
-    tone_curve="linear",
-    gamma=2.2,
-    saturation=0.95,
-    light_colour=None,
-    ambient_colour=None,
-    robust=True,
-    clipped=None,
-    clip_margin_px=2,
-    censor=True,
-    tone_curve_known=True,
-    clip=None,
-    vignetting=True,
-    ior=None,
-):
+    image: ArrayLike,
+    camera: ImageCamera,
+    geometry: dict[str, Any],
+    mask: ArrayLike | None = None,
+    model: str = "auto",
+    tone_curve: str = "linear",
+    gamma: float = 2.2,
+    saturation: float | None = 0.95,
+    light_colour: ArrayLike | None = None,
+    ambient_colour: ArrayLike | None = None,
+    robust: bool = True,
+    clipped: ArrayLike | None = None,
+    clip_margin_px: int = 2,
+    censor: bool = True,
+    tone_curve_known: bool = True,
+    clip: ClipPolicy | None = None,
+    vignetting: bool = True,
+    ior: float | None = None,
+) -> FitResult:
     """Fit an image (encoded values in [0, 1]) of a sphere or mesh seen by ``camera``.
 
     Parameters

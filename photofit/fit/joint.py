@@ -14,11 +14,18 @@ with :math:`d_k = \max(L_k\cdot N, 0)`, :math:`s_k` the Phong (or Blinn) lobe,
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from ..errors import PhotofitError
 from .lightset import fit_set
 from .microfacet import roughness_block
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from .sphere_refine import SphereModel
 
 __all__ = ["fit_known_lights"]
 
@@ -43,17 +50,17 @@ def _scalar(value, std):
 
 
 def fit_known_lights(
-    values,
-    normals,
-    view,
-    directions,
-    intensities=None,
-    model="auto",
-    used=None,
-    fit_gamma=False,
-    jobs=None,
-    sphere=None,
-):
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    directions: ArrayLike,
+    intensities: ArrayLike | None = None,
+    model: str = "auto",
+    used: np.ndarray | None = None,
+    fit_gamma: bool = False,
+    jobs: int | None = None,
+    sphere: SphereModel | None = None,
+) -> dict[str, Any]:
     """Fit kd*C_s, ks, n and the ambient term to K images under known lights.
 
     Parameters

@@ -96,7 +96,14 @@ def _select(values, normals, valid, light, used, outlier_sigmas, step):
     return selected
 
 
-def fit_lambert(values, normals, valid=None, iterations=3, outlier_sigmas=3.5, sample_pixels=4096):
+def fit_lambert(
+    values: np.ndarray,
+    normals: np.ndarray,
+    valid: np.ndarray | None = None,
+    iterations: int = 3,
+    outlier_sigmas: float = 3.5,
+    sample_pixels: int = 4096,
+) -> LambertEstimate:
     """Estimate L, rho and alpha from (P, 3) pixel values and (P, 3) unit normals.
 
     The refinement rounds run on an even subsample of about ``sample_pixels`` pixels; the final

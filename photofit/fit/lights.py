@@ -14,6 +14,7 @@ folders are read and written by :mod:`photofit.pipeline.lightset` (``calibrate_l
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -21,6 +22,12 @@ from ..errors import PhotofitError
 from ..model import normalize
 from . import fit_surface
 from .chrome import chrome_blob
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from ..calibrate.profile import CalibrationProfile
+    from ..geometry import Surface
 
 __all__ = ["LightEstimate", "matte_light", "chrome_light", "angle_errors_deg", "light_from_sphere"]
 
@@ -30,10 +37,12 @@ class LightEstimate:
     """One image's light: unit direction and RGB intensity (relative, unscaled)."""
 
     direction: np.ndarray
-    intensity: np.ndarray
+    intensity: np.ndarray | None
 
 
-def matte_light(values, surface, valid=None):
+def matte_light(
+    values: np.ndarray, surface: Surface, valid: np.ndarray | None = None
+) -> LightEstimate:
     """Light of one image of a matte (or glossy) sphere, from the fit of the notes' model."""
     result = fit_surface(values, surface.normals, surface.view, valid)
     if not result:
@@ -43,7 +52,9 @@ def matte_light(values, surface, valid=None):
     )
 
 
-def chrome_light(values, surface, valid=None):
+def chrome_light(
+    values: np.ndarray, surface: Surface, valid: np.ndarray | None = None
+) -> LightEstimate:
     """Light of one image of a chrome (mirror) sphere, from a blob fitted to its highlight.
 
     See :func:`photofit.fit.chrome.chrome_blob`: sub-pixel, in the space of mirror directions
@@ -55,14 +66,20 @@ def chrome_light(values, surface, valid=None):
     return LightEstimate(direction, intensity)
 
 
-def angle_errors_deg(estimated, truth):
+def angle_errors_deg(estimated: ArrayLike, truth: ArrayLike) -> np.ndarray:
     """Angles between rows of two (K, 3) arrays of directions, in degrees."""
     a = normalize(np.asarray(estimated, float))
     b = normalize(np.asarray(truth, float))
     return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
 
 
-def light_from_sphere(profile, stored, surface, chrome=False, albedo=None):
+def light_from_sphere(
+    profile: CalibrationProfile,
+    stored: np.ndarray,
+    surface: Surface,
+    chrome: bool = False,
+    albedo: ArrayLike | None = None,
+) -> CalibrationProfile:
     r"""Calibrate the light on a sphere, in a frame corrected by ``profile``.
 
     The direction is the fitter's (a matte or glossy sphere) or the mirror direction at a chrome

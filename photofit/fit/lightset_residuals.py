@@ -8,6 +8,8 @@ with d and s the fitter family's lobes (:func:`photofit.lobes.family_basis`), en
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any
+
 import numpy as np
 
 from ..lobes import family_basis
@@ -18,10 +20,23 @@ from .lightset_solve import RHO as _RHO
 from .lightset_solve import SHARED as _SHARED
 from .lightset_solve import SIGMA as _SIGMA
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .sphere_refine import SphereModel
+
+#: ``(lights (K, 3), intensities (K, 3), shared)``: a fit's state (:mod:`.lightset_solve`).
+State = tuple[np.ndarray, np.ndarray, np.ndarray]
+
 __all__ = ["residual_norms", "set_residuals", "inconsistent_pixels", "grown"]
 
 
-def residual_norms(values, normals, view, name, state, encoded):
+def residual_norms(
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    name: str,
+    state: State,
+    encoded: bool,
+) -> tuple[np.ndarray, np.ndarray]:
     r"""Per image and pixel, :math:`|r_{kp}|` (RGB norm) and :math:`\max(0, L_k\cdot N_p)`.
 
     The model is the module's: :math:`m = I_k(\rho\, d + \sigma\, s) + \alpha`, encoded as
@@ -37,7 +52,7 @@ def residual_norms(values, normals, view, name, state, encoded):
         # per channel on (P,) arrays: numpy's loops over a last axis of 3 cost 4x more; the
         # same operations in the same order, so the same numbers
         rho, sigma = intensities[k] * shared[_RHO], intensities[k] * shared[_SIGMA]
-        total = None
+        total: Any = None  # the sum of the channels so far (an array after the first)
         for c in range(3):
             m = rho[c] * diffuse + shared[_ALPHA][c]
             if lobe is not None:
@@ -50,7 +65,9 @@ def residual_norms(values, normals, view, name, state, encoded):
     return residual, d
 
 
-def set_residuals(values, normals, view, fit):
+def set_residuals(
+    values: np.ndarray, normals: np.ndarray, view: np.ndarray, fit: dict[str, Any]
+) -> np.ndarray:
     """The RGB norm of the residual of a fit (:func:`~photofit.fit.lightset.fit_set`) at each
     image's pixels.
 
@@ -83,7 +100,16 @@ def set_residuals(values, normals, view, fit):
     )[0]
 
 
-def inconsistent_pixels(values, used, normals, view, name, state, encoded, limit=4.0):
+def inconsistent_pixels(
+    values: np.ndarray,
+    used: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    name: str,
+    state: State,
+    encoded: bool,
+    limit: float = 4.0,
+) -> np.ndarray:
     r"""Pixels the fit misses in most of the images where they are lit.
 
     Per pixel p, the median over the images that light it (:math:`L_k\cdot N_p > 0.1`) of
@@ -107,7 +133,7 @@ def inconsistent_pixels(values, used, normals, view, name, state, encoded, limit
     return median > limit
 
 
-def grown(rejected, sphere, iterations=2):
+def grown(rejected: np.ndarray, sphere: SphereModel, iterations: int = 2) -> np.ndarray:
     """``rejected`` grown by ``iterations`` pixels in the image: an occluder's edge pixels,
     part covered, are wrong by less than the rejection's limit, and pull a refined sphere."""
     from scipy import ndimage  # start-up cost: SciPy's ndimage, only for rejected pixels

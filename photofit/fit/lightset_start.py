@@ -13,6 +13,8 @@ r"""Starting values of the joint light-set fit (:mod:`photofit.fit.lightset`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from ..errors import PhotofitError
@@ -26,12 +28,14 @@ __all__ = ["linear_values", "lambert_start", "start_gamma", "start_shape", "SHAP
 SHAPE_STARTS = 2
 
 
-def linear_values(values, gamma):
+def linear_values(values: np.ndarray, gamma: float) -> np.ndarray:
     """Tone-encoded values to linear ones, :math:`E^\\gamma` (as they are when gamma is 1)."""
     return np.power(np.clip(values, 0, None), gamma) if gamma != 1.0 else values
 
 
-def lambert_start(values, used, normals, gamma):
+def lambert_start(
+    values: np.ndarray, used: np.ndarray, normals: np.ndarray, gamma: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-image closed-form Lambert fits (on the linearised values): L_k, I_k, alpha."""
     step = max(1, values.shape[1] // 4096)  # a start: an even sample of the pixels is enough
     values, used, normals = (
@@ -52,7 +56,12 @@ def lambert_start(values, used, normals, gamma):
     return np.array(lights), np.array(intensities), np.median(ambients, axis=0)
 
 
-def start_gamma(values, used, normals, grid=(1.0, 1.4, 1.8, 2.2, 2.6, 3.0)):
+def start_gamma(
+    values: np.ndarray,
+    used: np.ndarray,
+    normals: np.ndarray,
+    grid: Sequence[float] = (1.0, 1.4, 1.8, 2.2, 2.6, 3.0),
+) -> float:
     """The exponent of the grid whose Lambert fits leave the smallest median residual."""
     pick = np.linspace(0, len(values) - 1, min(len(values), 6)).astype(int)
     best, best_score = grid[0], np.inf
@@ -71,8 +80,18 @@ def start_gamma(values, used, normals, grid=(1.0, 1.4, 1.8, 2.2, 2.6, 3.0)):
 
 
 def start_shape(
-    values, used, normals, view, lights, intensities, rho, alpha, gamma, family, pixels=1024
-):
+    values: np.ndarray,
+    used: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    lights: np.ndarray,
+    intensities: np.ndarray,
+    rho: np.ndarray,
+    alpha: np.ndarray,
+    gamma: float,
+    family: str,
+    pixels: int = 1024,
+) -> list[tuple[float, np.ndarray, np.ndarray]]:
     r"""A grid over the shape slot with L fixed: the starts ``[(slot, sigma, scale), ...]``.
 
     Per channel c, on an even sample of 12 images and of ``pixels`` of their pixels, what the

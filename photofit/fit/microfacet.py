@@ -26,8 +26,13 @@ block's ``ior``, the GGX and Beckmann families only: glTF's Fresnel is Schlick's
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
 from ..coating import current_ior
 from ..lobes import FAMILIES, family_lobe
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..lobes.registry import Lobe, Parameter
 
 __all__ = ["MICROFACET_FAMILIES", "is_microfacet", "roughness_block"]
 
@@ -37,16 +42,17 @@ MICROFACET_FAMILIES = tuple(
 )
 
 
-def is_microfacet(family):
+def is_microfacet(family: str) -> bool:
     return family in MICROFACET_FAMILIES
 
 
-def roughness_block(data, family):
+def roughness_block(data: dict[str, Any], family: str) -> dict[str, Any]:
     """Add ``roughness`` (alpha, its std and 95% interval, the diffuse lobe) to a fit's data
     whose ``shininess`` block holds the slot 1/alpha; a no-op for other families."""
     if not is_microfacet(family) or "shininess" not in data:
         return data
-    shape = family_lobe(family).shape
+    lobe = cast("Lobe", family_lobe(family))  # a microfacet family: a specular lobe
+    shape = cast("Parameter", lobe.shape)  # with its roughness slot
     block = data["shininess"]
     alpha = float(shape.from_slot(block["value"]))
     low, high = (float(shape.from_slot(v)) for v in block["ci95"])
@@ -55,17 +61,17 @@ def roughness_block(data, family):
         "alpha": alpha,
         "std": None if relative is None else alpha * relative,
         "ci95": [min(low, high), max(low, high)],
-        "distribution": family_lobe(family).name,
+        "distribution": lobe.name,
         "diffuse": FAMILIES[family][1],
         "note": "shininess holds the fitter's slot 1/alpha",
     }
-    if family_lobe(family).name in ("ggx", "beckmann"):  # the dielectric Fresnel's, as given
+    if lobe.name in ("ggx", "beckmann"):  # the dielectric Fresnel's, as given
         roughness["ior"] = current_ior()
     if "at_bound" in block:
         roughness["at_bound"] = {"lower": "upper", "upper": "lower"}[block["at_bound"]]
     specular = data.get("specular_rgb", {}).get("value")
     if specular is not None:
-        peak = family_lobe(family).scale_at(alpha)
+        peak = lobe.scale_at(alpha)
         roughness["ks_physical_rgb"] = [float(v) / peak for v in specular]
     data["roughness"] = roughness
     return data

@@ -40,7 +40,12 @@ against 0.99-1.16 and 1.07-2.45 against 1.18-3.30. For white noise both factors 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "NOISE_BINS",
@@ -95,7 +100,13 @@ def _binned_noise(residuals, rows, cols, fitted=None, lag=1):
     return levels, power
 
 
-def noise_floor(residuals, rows, cols, fitted=None, lag=1):
+def noise_floor(
+    residuals: np.ndarray,
+    rows: ArrayLike,
+    cols: ArrayLike,
+    fitted: np.ndarray | None = None,
+    lag: int = 1,
+) -> np.ndarray | None:
     """Per channel noise sigma (module docstring), or None when fewer than 20 pairs exist.
 
     ``fitted`` (P, 3) are the fitted values the pairs are binned by (None: one bin, the
@@ -106,7 +117,9 @@ def noise_floor(residuals, rows, cols, fitted=None, lag=1):
     return None if binned is None else np.sqrt(binned[1].mean(axis=0))
 
 
-def noise_at(residuals, rows, cols, fitted, level):
+def noise_at(
+    residuals: np.ndarray, rows: ArrayLike, cols: ArrayLike, fitted: np.ndarray, level: ArrayLike
+) -> np.ndarray | None:
     r"""Per channel noise sigma at the value ``level`` (3,), or None (as :func:`noise_floor`).
 
     The binned noise powers (module docstring) are fitted by a line in the fitted value,
@@ -137,7 +150,14 @@ def _power_lines(binned):
     return slope, intercept, power.min(axis=0)
 
 
-def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
+def block_ratio(
+    residuals: np.ndarray,
+    rows: ArrayLike,
+    cols: ArrayLike,
+    noise_power: np.ndarray | float,
+    side: int = 8,
+    fewest: int = 16,
+) -> float | None:
     r"""RMS of the residuals' block means against what white noise leaves in them.
 
     :math:`T = \overline{n_b \bar r_b^2} / \hat\sigma^2_\text{noise}` over ``side`` x
@@ -156,7 +176,15 @@ def block_ratio(residuals, rows, cols, noise_power, side=8, fewest=16):
     return float(np.sqrt(statistic))
 
 
-def correlation_factors(residuals, rows, cols, fitted, adjacent, side=8, fewest=16):
+def correlation_factors(
+    residuals: np.ndarray,
+    rows: ArrayLike,
+    cols: ArrayLike,
+    fitted: np.ndarray,
+    adjacent: tuple[np.ndarray, np.ndarray] | None,
+    side: int = 8,
+    fewest: int = 16,
+) -> tuple[float | None, float | None]:
     r"""How much more noise the pairs :data:`NOISE_LAG` px apart and the ``side`` x ``side``
     blocks' means hold than the adjacent pairs say (module docstring): :math:`(\kappa_\ell,
     \kappa_b)`, each 1 for white noise; None where it cannot be measured.
@@ -211,7 +239,14 @@ def _block_power(residuals, rows, cols, side, full):
     return float(np.mean(sums[keep] ** 2 / counts[keep, None]))
 
 
-def scale_growth(residuals, rows, cols, fine=8, coarse=32, full=0.75):
+def scale_growth(
+    residuals: np.ndarray,
+    rows: ArrayLike,
+    cols: ArrayLike,
+    fine: int = 8,
+    coarse: int = 32,
+    full: float = 0.75,
+) -> float | None:
     r"""How the residuals' block-mean power grows from ``fine`` to ``coarse`` px blocks:
     :math:`\sqrt{P(S_c) / P(S_f)}`, :math:`P(S) = \overline{n_b ar r_b^2}` over the blocks
     at least ``full`` filled (and the channels); None where either cannot be measured.

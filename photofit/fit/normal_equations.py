@@ -14,16 +14,21 @@ Levenberg-Marquardt iteration that uses them) and used by :mod:`photofit.fit.cov
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..lobes import family_mode
 from .bounds import censored_normal_equations
 from .kernels import LAMBERT, shading_gram
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .bounds import Censored
+
 __all__ = ["tangent_basis", "shading_statistics", "channel_maps", "kernel_mode", "normal_equations"]
 
 
-def tangent_basis(direction):
+def tangent_basis(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors perpendicular to ``direction`` and to each other.
 
     :math:`t_1 = d \\times h / |d \\times h|` (h the x axis, or y where d is near it) and
@@ -47,7 +52,15 @@ def tangent_basis(direction):
 # 0 for the others), ("dd1", "dd2", "d", "one") for Lambert.
 
 
-def shading_statistics(values, normals, view, light, shininess, weights, lobe="phong"):
+def shading_statistics(
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    light: np.ndarray,
+    shininess: float | None,
+    weights: np.ndarray,
+    lobe: str = "phong",
+) -> tuple[np.ndarray, int]:
     """Gram matrix of [B, I] (weighted): everything the normal equations need, in one pass.
 
     Every channel's Jacobian is B times a small matrix of the coefficients (see
@@ -71,7 +84,7 @@ def shading_statistics(values, normals, view, light, shininess, weights, lobe="p
     return gram, (4 if shininess is None else 9)
 
 
-def channel_maps(coefficients, slot):
+def channel_maps(coefficients: np.ndarray, slot: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per channel c: the matrix M_c with J_c = B @ M_c, and the parameters J_c's columns are.
 
     ``slot``: whether the family has a shape slot (B has 9 columns); ``coefficients`` (3, 3)
@@ -99,15 +112,23 @@ def channel_maps(coefficients, slot):
     return linear, mix, index
 
 
-def kernel_mode(shininess, lobe):
+def kernel_mode(shininess: float | None, lobe: str) -> int:
     """The kernels' mode of a lobe family (:func:`photofit.lobes.family_mode`: Phong 1,
     Blinn 2, the microfacet families with their diffuse lobe)."""
     return LAMBERT if shininess is None else family_mode(lobe)
 
 
 def normal_equations(
-    values, normals, view, light, shininess, coefficients, weights, lobe="phong", censored=None
-):
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    light: np.ndarray,
+    shininess: float | None,
+    coefficients: np.ndarray,
+    weights: np.ndarray,
+    lobe: str = "phong",
+    censored: Censored | None = None,
+) -> tuple[float, np.ndarray, np.ndarray]:
     """Residual cost, J^T W J and J^T W r of the current parameters.
 
     ``censored`` (:class:`photofit.fit.bounds.Censored`) adds the clipped pixels' terms.

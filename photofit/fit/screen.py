@@ -24,10 +24,15 @@ evenly strided.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..model import SHININESS_RANGE
 from .refine import _basis, _linear_solve
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .refine import ShadingFit
 
 __all__ = ["SCREENED", "GRID", "FINE", "MAX_PIXELS", "screen", "screened"]
 
@@ -55,7 +60,13 @@ def _rss(values, d, s):
     return float(np.sum(values * values) - np.sum(x * moments))
 
 
-def screen(phong, values, normals, view, family: str = "gltf") -> dict:
+def screen(
+    phong: ShadingFit,
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    family: str = "gltf",
+) -> dict:
     """Phong's RSS and ``family``'s best RSS at Phong's light (module docstring).
 
     Parameters
@@ -95,7 +106,9 @@ def screen(phong, values, normals, view, family: str = "gltf") -> dict:
     }
 
 
-def screened(not_fitted: dict, phong, values, normals, view) -> dict:
+def screened(
+    not_fitted: dict, phong: ShadingFit, values: np.ndarray, normals: np.ndarray, view: np.ndarray
+) -> dict:
     """``not_fitted`` (family -> reason, :func:`photofit.fit.select.families_not_fitted`)
     without the :data:`SCREENED` families that beat Phong in :func:`screen`; those still left
     out have the screen's figure added to their reason."""

@@ -28,7 +28,14 @@ is not the material's (a Mitsuba GGX set under the Phong/Blinn lobes: the radius
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from ..raster.fragments import ImageCamera
 
 __all__ = ["SphereModel", "BOUND_PX", "TRUSTED_PX"]
 
@@ -52,7 +59,14 @@ class SphereModel:
         Flat (row-major) pixel indices, as in :class:`photofit.geometry.Surface`.
     """
 
-    def __init__(self, camera, centre, radius, pixels, _rays=None):
+    def __init__(
+        self,
+        camera: ImageCamera,
+        centre: ArrayLike,
+        radius: float,
+        pixels: ArrayLike,
+        _rays: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         self.camera = camera
         self.centre = np.asarray(centre, float)
         self.radius = float(radius)
@@ -68,7 +82,7 @@ class SphereModel:
         self.units_per_px = depth / camera.fy if camera.is_perspective else 1.0 / camera.fy
         self.radius_px = self.radius / self.units_per_px
 
-    def take(self, index):
+    def take(self, index: np.ndarray | slice) -> SphereModel:
         """The same sphere at a subset of its pixels (an index or a slice)."""
         return SphereModel(
             self.camera,
@@ -78,7 +92,7 @@ class SphereModel:
             (self.origins[index], self.directions[index]),
         )
 
-    def sphere(self, q):
+    def sphere(self, q: ArrayLike) -> tuple[np.ndarray, float]:
         """``(centre, radius)`` of the sphere moved by q."""
         du, dv, dr = np.asarray(q, float)
         scale = self.units_per_px
@@ -89,21 +103,21 @@ class SphereModel:
             return centre * (self.radius_px / (self.radius_px + dr)), self.radius
         return centre, self.radius + dr * scale
 
-    def circle(self, q):
+    def circle(self, q: np.ndarray) -> tuple[float, float, float]:
         """The moved sphere's silhouette ``(u, v, radius)`` in pixels (orthographic exact;
         perspective to first order)."""
         centre, _ = self.sphere(q)
         u, v, _ = self.camera.project(centre)
         return float(u), float(v), float(self.radius_px + q[2])
 
-    def normals(self, q):
+    def normals(self, q: ArrayLike) -> np.ndarray:
         """(P, 3) unit normals of the sphere moved by q."""
         # start-up cost: photofit.geometry (the sphere detection); `import photofit.fit` stays light
         from ..geometry import sphere_normals
 
         return sphere_normals(self.origins, self.directions, *self.sphere(q))
 
-    def jacobian(self, q):
+    def jacobian(self, q: ArrayLike) -> np.ndarray:
         """(P, 3, 3) :math:`\\partial N_p / \\partial q_j` as ``[p, j, component]``."""
         q = np.asarray(q, float)
         out = np.empty((len(self.pixels), 3, 3))

@@ -17,12 +17,19 @@ a curve.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import PhotofitError, check_choice
 from ..lobes import family_basis
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from ..raster.fragments import ImageCamera
 
 __all__ = [
     "TONE_CHOICES",
@@ -62,10 +69,12 @@ class ToneChoice:
     source: str
 
     @property
-    def estimated(self):
+    def estimated(self) -> bool:
         return self.curve == "auto"
 
-    def describe(self, gamma=None, gamma_ci95=None):
+    def describe(
+        self, gamma: float | None = None, gamma_ci95: Sequence[float] | None = None
+    ) -> str:
         """One line for the output: the curve assumed (or found) and where it came from."""
         if self.curve == "auto" and gamma is not None:
             interval = (
@@ -79,7 +88,11 @@ class ToneChoice:
         return f"tone curve: {self.curve}, {self.source}"
 
 
-def decide_tone_curve(requested=None, sidecar_image=None, gamma=None):
+def decide_tone_curve(
+    requested: str | None = None,
+    sidecar_image: dict[str, Any] | None = None,
+    gamma: float | None = None,
+) -> ToneChoice:
     """Which tone curve to undo (see the module docstring for the rule).
 
     Parameters
@@ -112,7 +125,7 @@ def decide_tone_curve(requested=None, sidecar_image=None, gamma=None):
     return ToneChoice("auto", None, "estimated from the sphere (one gamma for all images)")
 
 
-def apply_tone_curve(stored, choice):
+def apply_tone_curve(stored: np.ndarray, choice: ToneChoice) -> np.ndarray:
     """Linear values of stored ones under a fixed choice (``auto`` leaves them encoded)."""
     from ..calibrate.tone import decode  # start-up cost: photofit.calibrate's package imports scipy
 
@@ -121,7 +134,14 @@ def apply_tone_curve(stored, choice):
     return decode(stored, choice.curve, choice.gamma or 2.2).astype(np.float32)
 
 
-def gamma_from_sphere(values, normals, view, used=None, model="auto", families=ONE_IMAGE_FAMILIES):
+def gamma_from_sphere(
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    used: np.ndarray | None = None,
+    model: str = "auto",
+    families: Sequence[str] | None = ONE_IMAGE_FAMILIES,
+) -> dict[str, Any]:
     """The tone curve's gamma from one image of a sphere, or from a set (``auto``'s estimate).
 
     Parameters
@@ -164,7 +184,14 @@ def _gamma_block(fit):
     }
 
 
-def sphere_tone(choice, stored, camera, centre, radius, mask=None):
+def sphere_tone(
+    choice: ToneChoice,
+    stored: np.ndarray,
+    camera: ImageCamera,
+    centre: ArrayLike,
+    radius: float,
+    mask: ArrayLike | None = None,
+) -> tuple[str, float, dict[str, Any] | None]:
     r"""The curve a one-image sphere fit undoes under ``choice``: ``(curve, gamma, estimate)``.
 
     A named curve is returned as is (``estimate`` None). ``auto`` runs the light sets' rule
@@ -265,7 +292,14 @@ def _sphere_pixels(stored, disc):
     return kept
 
 
-def set_tone(choice, stored, used, normals, view, jobs=None):
+def set_tone(
+    choice: ToneChoice,
+    stored: np.ndarray,
+    used: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    jobs: int | None = None,
+) -> ToneChoice:
     r"""The curve a light set's joint fit undoes under ``choice``: sRGB or the power law.
 
     A named curve is returned as is. ``auto`` fits both curves with every family (the joint
@@ -304,7 +338,7 @@ def set_tone(choice, stored, used, normals, view, jobs=None):
     """
     if not choice.estimated:
         return choice
-    images = slice(None)
+    images: slice | np.ndarray = slice(None)
     if len(stored) > TONE_IMAGES:  # the curve is the set's: 12 images show it (module note)
         images = np.unique(np.linspace(0, len(stored) - 1, TONE_IMAGES).round().astype(int))
     step = slice(None, None, 4) if stored.shape[1] >= 4000 else slice(None)
@@ -317,7 +351,15 @@ def set_tone(choice, stored, used, normals, view, jobs=None):
     return decided
 
 
-def compare_curves(choice, stored, used, normals, view, jobs=None, families=None):
+def compare_curves(
+    choice: ToneChoice,
+    stored: np.ndarray,
+    used: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    jobs: int | None = None,
+    families: Sequence[str] | None = None,
+) -> tuple[ToneChoice, dict[str, Any]]:
     r""":func:`set_tone`'s rule on the pixels given: ``(ToneChoice, power law fit)``.
 
     The power law's fit (:func:`~.lightset.fit_set` with ``fit_gamma``, every family or

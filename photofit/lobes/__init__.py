@@ -27,6 +27,8 @@ the fits that do not use it.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, cast
+
 import numpy as np
 
 from ..errors import check_choice
@@ -35,6 +37,9 @@ from . import beckmann, blinn, coated, ggx, gltf, lambert, oren_nayar, phong, ro
 from .dispatch import DIFFUSE_STRIDE, FamilyKernels, diffuse_lobe, specular_lobe
 from .medium import coating_medium
 from .registry import Lobe, Parameter, ParameterLayout
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "LOBES",
@@ -73,13 +78,13 @@ FAMILIES = {
 }
 
 
-def family_mode(family):
+def family_mode(family: str) -> int:
     """The packed numba mode of a fitter family (see :mod:`photofit.lobes.dispatch`)."""
     specular, diffuse = FAMILIES[check_choice("model", family, FAMILIES)]
     return (0 if specular is None else LOBES[specular].mode) + DIFFUSE_STRIDE * LOBES[diffuse].mode
 
 
-def family_lobe(family):
+def family_lobe(family: str) -> Lobe | None:
     """The specular :class:`Lobe` of a family (None for Lambert)."""
     specular = FAMILIES[check_choice("model", family, FAMILIES)][0]
     return None if specular is None else LOBES[specular]
@@ -92,14 +97,14 @@ def family_shape(family: str) -> Parameter | None:
     return LOBES[diffuse if specular is None else specular].shape
 
 
-def to_slot(family, value):
+def to_slot(family: str, value: float) -> float:
     """The fitter's shape slot of a family's parameter value (n itself, 1/alpha, 1/sigma)."""
-    return float(family_shape(family).to_slot(value))
+    return float(cast(Parameter, family_shape(family)).to_slot(value))  # None: Lambert
 
 
-def from_slot(family, slot):
+def from_slot(family: str, slot: float) -> float:
     """The named parameter (n, alpha, sigma) of a family's shape slot."""
-    return float(family_shape(family).from_slot(slot))
+    return float(cast(Parameter, family_shape(family)).from_slot(slot))  # None: Lambert
 
 
 #: The kernels that evaluate lobes, per packed mode (:class:`.dispatch.FamilyKernels`).
@@ -147,16 +152,16 @@ def _tangents(direction):
 
 
 def evaluate(
-    light,
-    normals,
-    view,
-    specular=None,
-    diffuse="lambert",
-    value=1.0,
-    sigma=0.0,
-    tangents=None,
-    ior=None,
-):
+    light: ArrayLike,
+    normals: ArrayLike,
+    view: ArrayLike,
+    specular: str | None = None,
+    diffuse: str = "lambert",
+    value: float = 1.0,
+    sigma: float = 0.0,
+    tangents: tuple[np.ndarray, np.ndarray] | None = None,
+    ior: float | None = None,
+) -> np.ndarray:
     """Values and derivatives of a diffuse and a specular lobe at many points.
 
     Parameters
@@ -235,7 +240,9 @@ def _family_values(mode, light, normals, view, slot):
     return d, s
 
 
-def family_basis(family, light, normals, view, slot):
+def family_basis(
+    family: str, light: np.ndarray, normals: np.ndarray, view: np.ndarray, slot: float
+) -> tuple[np.ndarray, np.ndarray | None]:
     """``(d, s)`` arrays of a fitter family at its shape slot (s None without a specular
     lobe: Lambert, Oren-Nayar)."""
     specular = FAMILIES[check_choice("model", family, FAMILIES)][0]
@@ -245,11 +252,13 @@ def family_basis(family, light, normals, view, slot):
     return d, (None if specular is None else s)
 
 
-def slot_factor(light_dir, normal, view_dir, slot, lobe):
+def slot_factor(
+    light_dir: ArrayLike, normal: ArrayLike, view_dir: ArrayLike, slot: float, lobe: str
+) -> np.ndarray:
     """A registry family's specular lobe at the fitter's shape slot, broadcasting like
     :func:`photofit.model.specular_factor` (which hands its non-notes lobes here)."""
     names = [k for k, v in FAMILIES.items() if v[0] is not None]
-    specular = family_lobe(check_choice("lobe", lobe, names))
+    specular = cast(Lobe, family_lobe(check_choice("lobe", lobe, names)))  # one with a lobe
     light_dir = np.asarray(light_dir, float)
     if light_dir.ndim > 1:
         lights = light_dir.reshape(-1, 3)

@@ -11,9 +11,14 @@ d s / d log(slot).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
 
 __all__ = ["Parameter", "Lobe", "ParameterLayout", "SLOT_RANGE"]
 
@@ -41,10 +46,10 @@ class Parameter:
     scale: str = "log"
     slot_power: float = 1.0
 
-    def to_slot(self, value):
+    def to_slot(self, value: ArrayLike) -> np.ndarray:
         return np.asarray(value, float) ** self.slot_power
 
-    def from_slot(self, slot):
+    def from_slot(self, slot: ArrayLike) -> np.ndarray:
         return np.asarray(slot, float) ** (1.0 / self.slot_power)
 
 
@@ -74,15 +79,15 @@ class Lobe:
     kind: str
     mode: int
     parameters: tuple
-    brdf_scale: object = 1.0
+    brdf_scale: float | Callable[..., float] = 1.0
     summary: str = ""
     diffuse: str | None = None
 
-    def scale_at(self, *values):
+    def scale_at(self, *values: float) -> float:
         return self.brdf_scale(*values) if callable(self.brdf_scale) else self.brdf_scale
 
     @property
-    def shape(self):
+    def shape(self) -> Parameter | None:
         """The parameter in the fitter's shape slot (None without one)."""
         return self.parameters[0] if self.parameters else None
 
@@ -102,7 +107,7 @@ class ParameterLayout:
 
     CHANNELS = 3
 
-    def __init__(self, specular=None):
+    def __init__(self, specular: Lobe | None = None) -> None:
         self.lobe = specular
         self.light = np.array([0, 1])
         self.shape = 2 if specular is not None else None
@@ -116,14 +121,14 @@ class ParameterLayout:
         self.size = shared + per * self.CHANNELS
 
     @property
-    def names(self):
+    def names(self) -> list[str]:
         names = ["delta_1", "delta_2"]
         if self.lobe is not None:
-            names.append(f"log_{self.lobe.shape.name}_slot")
+            names.append(f"log_{cast(Parameter, self.lobe.shape).name}_slot")  # a specular lobe
         for c in "rgb":
             names += [f"rho_{c}", f"ambient_{c}"] + ([f"sigma_{c}"] if self.lobe else [])
         return names
 
-    def index(self, name):
+    def index(self, name: str) -> int:
         """The index of a parameter by its name (see :attr:`names`)."""
         return self.names.index(name)

@@ -103,7 +103,7 @@ def calibrate_light_set(
             samples.surface.view,
             jobs,
         )
-    result = {
+    result: dict[str, Any] = {
         "filenames": list(light_set.filenames),
         "geometry": geometry,
         "light_set": light_set,
@@ -321,7 +321,10 @@ def fit_light_set(
             geometry,
             {"sphere": joint.pop("sphere"), "sphere_refused_px": joint.pop("sphere_refused_px")},
         )
-    tone = {"curve": "gamma" if choice.estimated else choice.curve, "source": choice.source}
+    tone: dict[str, Any] = {
+        "curve": "gamma" if choice.estimated else choice.curve,
+        "source": choice.source,
+    }
     if choice.estimated:
         tone.update(gamma=joint["gamma"]["value"], gamma_ci95=joint["gamma"]["ci95"])
     elif choice.gamma:
