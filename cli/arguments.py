@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Callable, Sequence
 
 #: The largest magnitude of a coefficient, an intensity or a coordinate given on the command
 #: line (1e308 would overflow the moment it is squared).
@@ -22,7 +23,7 @@ def _shown(text):
     return repr(text) if len(text) <= 40 else repr(text[:37] + "...")
 
 
-def vector3(text):
+def vector3(text: str) -> list[float]:
     """``"x,y,z"`` -> three finite floats, each of magnitude at most :data:`LARGEST`."""
     parts = text.split(",")
     try:
@@ -40,7 +41,7 @@ def vector3(text):
     return values
 
 
-def direction(text):
+def direction(text: str) -> list[float]:
     """``"x,y,z"``: a direction, three numbers not all zero (normalised by the library)."""
     values = vector3(text)
     if math.hypot(*values) < 1e-9:
@@ -48,7 +49,7 @@ def direction(text):
     return values
 
 
-def intensity_rgb(text):
+def intensity_rgb(text: str) -> list[float]:
     """``"r,g,b"``: a light's intensity, each >= 0 and not all zero."""
     values = vector3(text)
     if min(values) < 0:
@@ -60,7 +61,7 @@ def intensity_rgb(text):
     return values
 
 
-def positive_rgb(text):
+def positive_rgb(text: str) -> list[float]:
     """``"r,g,b"``, each > 0 (gains)."""
     values = vector3(text)
     if min(values) <= 0:
@@ -68,7 +69,7 @@ def positive_rgb(text):
     return values
 
 
-def non_negative_rgb(text):
+def non_negative_rgb(text: str) -> list[float]:
     """``"r,g,b"``, each >= 0 (an ambient intensity, a colour; zero allowed)."""
     values = vector3(text)
     if min(values) < 0:
@@ -76,7 +77,9 @@ def non_negative_rgb(text):
     return values
 
 
-def number(low=-LARGEST, high=LARGEST, low_open=False):
+def number(
+    low: float = -LARGEST, high: float = LARGEST, low_open: bool = False
+) -> Callable[[str], float]:
     """A finite float in ``[low, high]`` (``low_open``: above ``low``)."""
 
     def parse(text):
@@ -97,7 +100,7 @@ def number(low=-LARGEST, high=LARGEST, low_open=False):
     return parse
 
 
-def whole_number(low=0, high=10**9):
+def whole_number(low: int = 0, high: int = 10**9) -> Callable[[str], int]:
     """A whole number in ``[low, high]``."""
 
     def parse(text):
@@ -115,12 +118,12 @@ def whole_number(low=0, high=10**9):
     return parse
 
 
-def positive_int(text):
+def positive_int(text: str) -> int:
     """A whole number >= 1 (a limit, a count)."""
     return whole_number(1, 10**15)(text)
 
 
-def image_size(text):
+def image_size(text: str) -> tuple[int, ...]:
     """``"512"`` or ``"640x480"`` -> (width, height), each >= 1."""
     parts = text.lower().split("x")
     try:
@@ -136,7 +139,7 @@ def image_size(text):
     return tuple(values)
 
 
-def finite_float(text):
+def finite_float(text: str) -> float:
     """A finite float of magnitude at most :data:`LARGEST`."""
     try:
         value = float(text)
@@ -151,7 +154,7 @@ def finite_float(text):
     return value
 
 
-def int_list(text, high=10**6, longest=64):
+def int_list(text: str, high: int = 10**6, longest: int = 64) -> list[int]:
     """``"256,512"`` -> [256, 512], each in 1..``high``, at most ``longest`` of them."""
     try:
         values = [int(p) for p in text.split(",")]
@@ -166,7 +169,7 @@ def int_list(text, high=10**6, longest=64):
     return values
 
 
-def int_list_upto(high, longest=64):
+def int_list_upto(high: int, longest: int = 64) -> Callable[[str], list[int]]:
     """:func:`int_list` with another largest value."""
 
     def parse(text):
@@ -176,7 +179,7 @@ def int_list_upto(high, longest=64):
     return parse
 
 
-def name_list(valid):
+def name_list(valid: Sequence[str]) -> Callable[[str], list[str]]:
     """A comma-separated list of names out of ``valid``."""
 
     def parse(text):
@@ -191,7 +194,12 @@ def name_list(valid):
     return parse
 
 
-def float_list(count=None, low=-LARGEST, high=LARGEST, longest=1000):
+def float_list(
+    count: int | None = None,
+    low: float = -LARGEST,
+    high: float = LARGEST,
+    longest: int = 1000,
+) -> Callable[[str], list[float]]:
     """Comma-separated finite floats in ``[low, high]`` (exactly ``count`` of them when given,
     at most ``longest``)."""
 
@@ -219,7 +227,7 @@ def float_list(count=None, low=-LARGEST, high=LARGEST, longest=1000):
     return parse
 
 
-def cores():
+def cores() -> int:
     """The CPU cores this process may run on (its affinity mask; ``os.cpu_count()`` where the
     system has none)."""
     try:
@@ -228,14 +236,20 @@ def cores():
         return os.cpu_count() or 1
 
 
-def add_output_arguments(parser, metavar, help, force_help, required=True):
+def add_output_arguments(
+    parser: argparse.ArgumentParser,
+    metavar: str,
+    help: str,
+    force_help: str,
+    required: bool = True,
+) -> None:
     """``-o/--output`` (the file or folder to write) and ``--force`` (replace what is there):
     every writing command's pair."""
     parser.add_argument("-o", "--output", required=required, metavar=metavar, help=help)
     parser.add_argument("--force", action="store_true", help=force_help)
 
 
-def add_jobs_argument(parser, what):
+def add_jobs_argument(parser: argparse.ArgumentParser, what: str) -> None:
     """``--jobs N``: threads for the independent per-image work ``what`` (default: the cores
     there are). Any N gives the same bytes."""
     parser.add_argument(

@@ -15,6 +15,7 @@ import os
 import signal
 import sys
 import warnings
+from collections.abc import Iterator
 
 from photofit import __version__
 from photofit.errors import PhotofitError
@@ -42,7 +43,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="photofit",
         description="Photometric calibration and Lambert/Phong shading fitter, "
@@ -149,7 +150,7 @@ _interrupted = False
 
 
 @contextlib.contextmanager
-def interrupts_end_the_command():
+def interrupts_end_the_command() -> Iterator[None]:
     """SIGTERM, and Ctrl-C unless it is ignored (``nohup``), raise KeyboardInterrupt in
     ordinary code, never only inside a finalizer or callback (:func:`_unraisable`); restored
     on leaving, with no second interrupt pending (``_interrupted`` is False outside it)."""
@@ -203,7 +204,7 @@ def _threads_sleep_when_idle():
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     _threads_sleep_when_idle()
 

@@ -54,7 +54,7 @@ _NAME = re.compile(
 )
 
 
-def one_line(text):
+def one_line(text: object) -> str:
     """``text`` on one printable line: newlines and other control characters escaped."""
     text = str(text)
     if text.isprintable():
@@ -64,7 +64,7 @@ def one_line(text):
     )
 
 
-def to_cli(message):
+def to_cli(message: str) -> str:
     """A library message in the command line's words (module docstring).
 
     Examples
