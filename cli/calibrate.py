@@ -5,13 +5,17 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import TYPE_CHECKING
 
 from photofit.errors import PhotofitError
 
 from .arguments import add_output_arguments, finite_float, float_list, number
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
 
-def add_parser(commands):
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "calibrate",
         help="make a photometric calibration profile of a camera",
@@ -155,7 +159,7 @@ def _summary(profile):
     return "\n".join(lines)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.calibrate.estimate import make_profile
     from photofit.fit.lights import light_from_sphere
@@ -172,7 +176,7 @@ def run(args):
         raise PhotofitError("--sphere-albedo: needs --light-sphere")
     if args.sphere_albedo is not None and len(args.sphere_albedo) not in (1, 3):
         raise PhotofitError("--sphere-albedo: one value or three (R,G,B)")
-    inputs = {}
+    inputs: dict[str, object] = {}
     bracket = times = None
     bit_depths = []
     if args.bracket:
@@ -243,7 +247,7 @@ def run(args):
     return 0
 
 
-def run_linearize(args):
+def run_linearize(args: argparse.Namespace) -> int:
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.profile import linearize_files, read_profile
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 from photofit.errors import PhotofitError
 
@@ -15,8 +16,11 @@ from .arguments import (
 )
 from .choices import IOR_RANGE, MODELS
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
 
-def add_parser(commands):
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "fit",
         help="fit the light and the Lambert/Phong material of a capture",
@@ -252,7 +256,7 @@ def _fit_on_normal_map(args, mask, profile):
     return result, (normals, inside)
 
 
-def run_with_coating(args):
+def run_with_coating(args: argparse.Namespace) -> int:
     """:func:`run` with the Fresnel lobes at ``--ior`` (every fit and report it makes)."""
     from photofit.coating import coating  # start-up cost: loaded when the command runs
 
@@ -260,7 +264,7 @@ def run_with_coating(args):
         return run(args)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     import numpy as np  # start-up cost: NumPy loads when the command runs, not for --help
 
     # start-up cost: the numba kernels load when the command runs, not for --help
@@ -414,7 +418,7 @@ def run(args):
     with output_transaction(outputs, args.force) as staged:  # both files, or neither
         write_json(staged[output], result.to_dict(), force=True)
         if page is not None:
-            write_text(staged[report], page, force=True)
+            write_text(staged[report], page, force=True)  # type: ignore[index]  # page: report set
     if not result:
         print(f"photofit: fit failed: {result.message} (details in {output})")
         return 1
@@ -425,7 +429,7 @@ def run(args):
     return 0
 
 
-def default_report_path(output):
+def default_report_path(output: str) -> str:
     """The report beside the result, named after it: ``out/a.json`` -> ``out/a_report.html``,
     ``NAME_fit.json`` -> ``NAME_report.html``."""
     base = os.path.splitext(os.path.basename(output))[0]

@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import TYPE_CHECKING
 
 from photofit.errors import PhotofitError
 
 from .arguments import add_jobs_argument, add_output_arguments, number
 from .choices import IOR_RANGE, SET_MODELS, TONE_CURVES
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
+    from collections.abc import Iterable
 
 OUTPUT_LISTS = (
     "filenames.txt",
@@ -20,7 +25,7 @@ OUTPUT_LISTS = (
 )
 
 
-def add_parser(commands):
+def add_parser(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "lights",
         help="calibrate the lights of a photo set from its sphere",
@@ -108,7 +113,7 @@ def add_parser(commands):
     p.set_defaults(run=run_with_coating)
 
 
-def run_with_coating(args):
+def run_with_coating(args: argparse.Namespace) -> int:
     """:func:`run` with the Fresnel lobes at ``--ior``."""
     from photofit.coating import coating  # start-up cost: loaded when the command runs
 
@@ -116,7 +121,7 @@ def run_with_coating(args):
         return run(args)
 
 
-def check_output_folder(folder, names, force):
+def check_output_folder(folder: str, names: Iterable[str], force: bool) -> None:
     """Refuse, before the work, an output folder that is a file or holds one of ``names``."""
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.files import check_output_path
@@ -145,7 +150,7 @@ def _progress():
     return update
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     import numpy as np  # start-up cost: NumPy loads when the command runs, not for --help
 
     # start-up cost: the numba kernels load when the command runs, not for --help

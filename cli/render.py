@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from .choices import CULL_MODES, IMAGE_WRITE_SUFFIXES, SHADING_MODES, TONE_CURVES
 from .scene_args import add_scene_arguments, scene_from_args
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
 
-def add_parser(commands):
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "render",
         help="render a mesh or sphere with a material and a light",
@@ -55,7 +59,7 @@ def add_parser(commands):
     p.set_defaults(run=run)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> None:
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io import check_output_path, write_image
     from photofit.raster import render

@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 from .arguments import whole_number
 from .choices import REPORT_SUBDIVISIONS
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
 
-def add_parser(commands):
+    from photofit.report.build import Report
+
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "report",
         help="re-render a fit in flat, Gouraud and Phong shading, as an HTML page",
@@ -53,7 +59,7 @@ def add_parser(commands):
     p.set_defaults(run=run)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io.files import check_output_path, read_json_object
     from photofit.report import build_report, write_report
@@ -86,7 +92,7 @@ def run(args):
     return 0
 
 
-def format_metrics(report):
+def format_metrics(report: Report) -> str:
     """The metrics of each shading mode, one line each."""
     details = report.details
     lines = [
