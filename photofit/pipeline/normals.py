@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -29,6 +30,9 @@ from ..stereo import METHODS, _subset, angular_errors, estimate_normals
 from ..stereo.integrate import depth_mesh, integrate_normals
 from ..stereo.material import material_with_jackknife
 from . import read_set_images
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from ..raster.fragments import ImageCamera
 
 __all__ = [
     "METHODS",
@@ -138,17 +142,17 @@ def _read_stack(light_set, mask, choice, saturation):
 
 
 def normals_from_folder(
-    folder,
-    lights=None,
-    method="refined",
-    ambient="auto",
-    lobe="phong",
-    tone_curve=None,
-    saturation=0.99,
-    integrate="poisson",
-    material=False,
-    gamma=None,
-):
+    folder: str,
+    lights: str | None = None,
+    method: str = "refined",
+    ambient: str | bool = "auto",
+    lobe: str = "phong",
+    tone_curve: str | None = None,
+    saturation: float = 0.99,
+    integrate: str | None = "poisson",
+    material: bool = False,
+    gamma: float | None = None,
+) -> dict[str, Any]:
     """Per-pixel normals, albedo and depth of the object of a DiLiGenT-layout folder.
 
     Parameters
@@ -325,7 +329,9 @@ def _material(values, estimate, view, observed, directions, intensities):
     )
 
 
-def integrate_map(normals, mask, camera, method="poisson"):
+def integrate_map(
+    normals: np.ndarray, mask: np.ndarray, camera: ImageCamera, method: str = "poisson"
+) -> np.ndarray:
     """Depth (H, W) of a normal map seen by ``camera`` (pixel size ``1/fx, 1/fy``)."""
     return integrate_normals(normals, mask, (1.0 / camera.fx, 1.0 / camera.fy), method)
 
@@ -339,7 +345,7 @@ def _ground_truth(folder, mask):
     return None
 
 
-def output_names(depth=True, report=False, material=False):
+def output_names(depth: bool = True, report: bool = False, material: bool = False) -> list[str]:
     """The files :func:`write_outputs` writes."""
     names = ["normal.png", "normal.npy", "albedo.png", "normal_std_deg.npy", "stereo.json"]
     return (
@@ -350,7 +356,7 @@ def output_names(depth=True, report=False, material=False):
     )
 
 
-def report_page(result):
+def report_page(result: dict[str, Any]) -> str:
     """The HTML report (:mod:`photofit.report.normals_page`) beside the capture whose light is
     nearest the view axis."""
     # the report package (above this layer), only for the report output
@@ -369,7 +375,9 @@ def report_page(result):
     )
 
 
-def write_outputs(result, folder, force=False, report=False):
+def write_outputs(
+    result: dict[str, Any], folder: str, force: bool = False, report: bool = False
+) -> list[str]:
     """Write a :func:`normals_from_folder` result into ``folder`` (and ``report.html`` with
     ``report``) as one transaction: every file, or none (nothing is replaced without
     ``force``, and every target is checked before the first file is written)."""
