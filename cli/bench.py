@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 from photofit.errors import PhotofitError
 
 from .arguments import cores, int_list_upto, name_list, positive_int, whole_number
 from .choices import SHADING_MODES
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
 
-def add_parser(commands):
+
+def add_parser(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "bench",
         help="run a benchmark",
@@ -155,7 +159,7 @@ def add_parser(commands):
     cli.set_defaults(run=run_cli)
 
 
-def run_mitsuba(args):
+def run_mitsuba(args: argparse.Namespace) -> None:
     # optional dependency: Mitsuba loads only when it renders, not for --help
     from photofit.bench.mitsuba_check import (
         format_table,
@@ -193,7 +197,7 @@ def run_mitsuba(args):
         )
 
 
-def run_lights(args):
+def run_lights(args: argparse.Namespace) -> None:
     # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.bench.lightset_speed import format_lightset_table, run_lightset_benchmark
 
@@ -216,7 +220,7 @@ def run_lights(args):
     print(format_lightset_table(rows, info))
 
 
-def run_cli(args):
+def run_cli(args: argparse.Namespace) -> None:
     # start-up cost: loaded when the command runs, not for --help
     from photofit.bench.cli_speed import format_cli_table, run_cli_benchmark
 
@@ -229,7 +233,7 @@ def run_cli(args):
     print(format_cli_table(floor, rows))
 
 
-def add_run_parser(kinds):
+def add_run_parser(kinds: argparse._SubParsersAction) -> None:
     run = kinds.add_parser(
         "run",
         help="the benchmark matrix: synthesise, calibrate, fit and score every case",
@@ -289,7 +293,7 @@ def add_run_parser(kinds):
     summary.set_defaults(run=run_summary)
 
 
-def run_speed(args):
+def run_speed(args: argparse.Namespace) -> None:
     # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.bench.speed import cold_start_report, format_table, run_speed_benchmark
 
@@ -327,7 +331,7 @@ def run_speed(args):
     )
 
 
-def run_fit(args):
+def run_fit(args: argparse.Namespace) -> None:
     # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.bench.fit_speed import format_fit_report, run_in_one_core
 
@@ -342,7 +346,7 @@ def run_fit(args):
     print(format_fit_report(run_in_one_core(args.repeats, args.sizes, not args.no_naive)))
 
 
-def run_stereo(args):
+def run_stereo(args: argparse.Namespace) -> None:
     # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.stereo.bench import format_table, run_stereo_benchmark
 
@@ -351,7 +355,7 @@ def run_stereo(args):
     print(format_table(rows, info))
 
 
-def run_matrix(args):
+def run_matrix(args: argparse.Namespace) -> None:
     # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.bench.matrix import load_definition
     from photofit.bench.runner import format_report, run_benchmark
@@ -376,7 +380,7 @@ def run_matrix(args):
         print(f"summaries: {out}/summary.md, {out}/summary.csv, {out}/plots/")
 
 
-def run_summary(args):
+def run_summary(args: argparse.Namespace) -> None:
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.bench.results import read_rows
     from photofit.bench.summary import write_summaries

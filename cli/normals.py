@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 from photofit.errors import PhotofitError
 
 from .arguments import number
 from .lights import check_output_folder
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
+
 
 #: Written out here (not imported) so that ``photofit --help`` imports nothing heavy; the
 #: tests check them against photofit.stereo's.
@@ -26,7 +31,7 @@ REFINEMENT_LOBES = (
 )
 
 
-def add_parser(commands):
+def add_parser(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "normals",
         help="normals and albedo of an object from a photo set with known lights",
@@ -118,7 +123,7 @@ def add_parser(commands):
     p.set_defaults(run=run)
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.pipeline.normals import normals_from_folder, output_names, write_outputs
 

@@ -3,6 +3,8 @@ light and camera, and the library objects they describe."""
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from photofit.errors import PhotofitError
 
 from .arguments import (
@@ -23,8 +25,14 @@ from .choices import (
     SPECULAR_TINTS,
 )
 
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
 
-def add_scene_arguments(parser, default_subdivisions):
+    from photofit.model import Light, Material
+    from photofit.synth.scene import Scene
+
+
+def add_scene_arguments(parser: argparse.ArgumentParser, default_subdivisions: int) -> None:
     """Add the geometry, material, light and camera groups to ``parser``."""
     geometry = parser.add_argument_group("geometry")
     which = geometry.add_mutually_exclusive_group()
@@ -169,7 +177,7 @@ def add_scene_arguments(parser, default_subdivisions):
     )
 
 
-def material_from_args(args):
+def material_from_args(args: argparse.Namespace) -> Material:
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.errors import check_choice
     from photofit.io import load_material
@@ -198,7 +206,7 @@ def material_from_args(args):
     return Material(**overrides).validate()
 
 
-def light_from_args(args):
+def light_from_args(args: argparse.Namespace) -> Light:
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.model import Light
 
@@ -207,7 +215,7 @@ def light_from_args(args):
     ).validate()
 
 
-def scene_from_args(args):
+def scene_from_args(args: argparse.Namespace) -> Scene:
     """The :class:`photofit.synth.scene.Scene` the arguments describe."""
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.synth.scene import mesh_scene, pose_matrix, sphere_scene

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING, Any
 
 from photofit.errors import PhotofitError
 
@@ -15,6 +16,11 @@ from .synth_mitsuba import (
     mitsuba_capture_from_args,
     mitsuba_light_set_options,
 )
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
+
+    from photofit.synth.sensor import Sensor
 
 #: Sensor presets; explicit sensor flags override them.
 PRESETS = {
@@ -46,7 +52,7 @@ SENSOR_FLAGS = (
 )
 
 
-def add_parser(commands):
+def add_parser(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser(
         "synth",
         help="make a synthetic capture (image + JSON sidecar with the truth)",
@@ -192,7 +198,7 @@ def add_parser(commands):
     p.set_defaults(run=run)
 
 
-def sensor_from_args(args):
+def sensor_from_args(args: argparse.Namespace) -> Sensor:
     # start-up cost: NumPy loads when the command runs, not for --help
     from photofit.synth.sensor import Sensor
 
@@ -238,7 +244,7 @@ def _tuples(settings):
     return settings
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     # start-up cost: the numba kernels load when the command runs, not for --help
     from photofit.io import check_output_path
     from photofit.synth.capture import capture_paths, synthesize, write_capture
@@ -256,7 +262,7 @@ def run(args):
             raise PhotofitError(f"--lights: must be at least 1, got {args.lights}")
         scene = scene_from_args(args)
         directions, intensities = spread_lights(args.lights, args.seed)
-        mitsuba = {}
+        mitsuba: dict[str, Any] = {}  # write_light_set's render and truth
         if args.shadows:  # the scanline shader with shadow mapping
             if args.renderer != "scanline":
                 raise PhotofitError(f"--shadows: needs --renderer scanline, not {args.renderer}")

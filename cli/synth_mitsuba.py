@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from photofit.errors import PhotofitError
 
 from .arguments import finite_float, vector3, whole_number
 from .choices import BSDF_TYPES, DISTRIBUTIONS
 from .scene_args import scene_from_args
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    import argparse
+    from typing import Any
+
+    from photofit.synth.capture import Capture
+    from photofit.synth.scene import Scene
+    from photofit.synth.sensor import Sensor
 
 #: Where each material flag goes in each Mitsuba BSDF (Mitsuba's parameter names).
 FLAG_PARAMETERS = {
@@ -45,7 +54,7 @@ NOTES_FLAGS = (
 SHARED_FLAGS = ("alpha",)
 
 
-def add_mitsuba_arguments(parser):
+def add_mitsuba_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``mitsuba renderer`` group of ``photofit synth``."""
     group = parser.add_argument_group(
         "mitsuba renderer (--renderer mitsuba: Mitsuba 3's own BSDFs instead of the notes' "
@@ -107,7 +116,7 @@ def add_mitsuba_arguments(parser):
     )
 
 
-def bsdf_from_args(args):
+def bsdf_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """The BSDF description the flags give (``check_bsdf`` validates it)."""
     # optional dependency: Mitsuba loads only when it renders, not for --help
     from photofit.synth.mitsuba_render import check_bsdf
@@ -135,7 +144,7 @@ def bsdf_from_args(args):
     return check_bsdf(bsdf)
 
 
-def check_renderer_flags(args):
+def check_renderer_flags(args: argparse.Namespace) -> None:
     """The Mitsuba flags are read only by ``--renderer mitsuba``: elsewhere they are an error."""
     if args.renderer == "mitsuba":
         return
@@ -156,7 +165,7 @@ def _check(args):
     return bsdf_from_args(args)
 
 
-def mitsuba_light_set_options(args, scene):
+def mitsuba_light_set_options(args: argparse.Namespace, scene: Scene) -> dict[str, Any]:
     """``render`` and ``truth`` for :func:`photofit.synth.lightset.write_light_set`: each light
     is Mitsuba's directional emitter of irradiance pi x its intensity."""
     # optional dependency: Mitsuba loads only when it renders, not for --help
@@ -189,7 +198,7 @@ def mitsuba_light_set_options(args, scene):
     return {"render": render, "truth": truth}
 
 
-def mitsuba_capture_from_args(args, sensor):
+def mitsuba_capture_from_args(args: argparse.Namespace, sensor: Sensor) -> Capture:
     """The capture ``photofit synth --renderer mitsuba`` writes."""
     # optional dependency: Mitsuba loads only when it renders, not for --help
     from photofit.synth.mitsuba_capture import synthesize_mitsuba
