@@ -13,6 +13,7 @@ Everything is in camera space (x right, y up, z toward the viewer).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,12 @@ from .camera import plane_from_image
 from .detect import Circle, detect_sphere, detect_sphere_in_image, detect_sphere_in_images
 from .errors import PhotofitError
 from .model import normalize
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from .mesh import TriangleMesh
+    from .raster.fragments import ImageCamera
 
 __all__ = [
     "Surface",
@@ -54,27 +61,33 @@ class Surface:
     pixels: np.ndarray
     normals: np.ndarray
     view: np.ndarray
-    shape: tuple
+    shape: tuple[int, int]
 
     @property
-    def mask(self):
+    def mask(self) -> np.ndarray:
         """The object's pixels, ``(H, W)`` bool."""
         # start-up cost (~50 ms): the scanline shader loads only when used
         from .raster.shading import mask_from_pixels
 
         return mask_from_pixels(self.pixels, self.shape)
 
-    def select(self, keep):
+    def select(self, keep: np.ndarray) -> Surface:
         """The surface restricted to ``keep`` (a (P,) bool array)."""
         return Surface(self.pixels[keep], self.normals[keep], self.view[keep], self.shape)
 
-    def values(self, image):
+    def values(self, image: ArrayLike) -> np.ndarray:
         """The image's (P, C) values at the surface's pixels."""
         image = np.asarray(image)
         return image.reshape(self.shape[0] * self.shape[1], -1)[self.pixels]
 
 
-def sphere_surface(camera, centre, radius, mask=None, edge_margin_px=1.0):
+def sphere_surface(
+    camera: ImageCamera,
+    centre: ArrayLike,
+    radius: float,
+    mask: ArrayLike | None = None,
+    edge_margin_px: float = 1.0,
+) -> Surface:
     """Exact normals and view vectors of a sphere at every pixel centre it covers.
 
     Parameters
@@ -114,7 +127,9 @@ def sphere_surface(camera, centre, radius, mask=None, edge_margin_px=1.0):
     return Surface(pixels, normals, view, camera.shape)
 
 
-def sphere_normals(origins, directions, centre, radius):
+def sphere_normals(
+    origins: np.ndarray, directions: np.ndarray, centre: ArrayLike, radius: float
+) -> np.ndarray:
     r"""Unit normals where rays first meet a sphere: :math:`N = (o + t d - C) / r`.
 
     :math:`t = -b - \sqrt{b^2 - c}` with :math:`b = (o - C)\cdot d`,
@@ -136,7 +151,9 @@ def sphere_normals(origins, directions, centre, radius):
     return normalize((origins + t[..., None] * directions - centre) / radius)
 
 
-def mesh_surface(mesh, camera, mask=None):
+def mesh_surface(
+    mesh: TriangleMesh, camera: ImageCamera, mask: np.ndarray | None = None
+) -> Surface:
     """Normals and view vectors of a mesh at a pose, from the scanline shader's G-buffer."""
     # start-up cost (~50 ms): the scanline shader loads only when used
     from .raster import gbuffer, project_mesh, rasterize
@@ -156,7 +173,7 @@ def mesh_surface(mesh, camera, mask=None):
     return Surface(pixels, normals, view, camera.shape).select(keep)
 
 
-def object_mask(image, threshold=None):
+def object_mask(image: np.ndarray, threshold: float | None = None) -> np.ndarray:
     """The object against its background: a threshold, the largest blob, holes filled.
 
     Parameters
@@ -192,7 +209,9 @@ def object_mask(image, threshold=None):
     return ndimage.binary_fill_holes(largest)
 
 
-def sphere_from_circle(camera, circle, radius=1.0):
+def sphere_from_circle(
+    camera: ImageCamera, circle: Circle, radius: float = 1.0
+) -> tuple[np.ndarray, float]:
     """The sphere (centre in camera space, radius) whose silhouette is ``circle``.
 
     Orthographic: the centre is at depth ``3 * radius`` (depth does not change N or V).

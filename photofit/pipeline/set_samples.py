@@ -155,9 +155,13 @@ def read_set_samples(
     A ``surface`` (e.g. a normal map's, :mod:`photofit.pipeline.mapset`) replaces the sphere.
     """
     camera = geometry.camera
-    if surface is None:
+    if surface is None:  # a sphere's geometry: a normal map's (no centre) comes with its surface
         surface = sphere_surface(
-            camera, geometry.centre, geometry.radius, geometry.mask, edge_margin_px=1.5
+            camera,
+            geometry.centre,  # type: ignore[arg-type]
+            geometry.radius,  # type: ignore[arg-type]
+            geometry.mask,
+            edge_margin_px=1.5,
         )
     if max_pixels is not None and len(surface.pixels) > max_pixels:
         step = int(np.ceil(len(surface.pixels) / max_pixels))
