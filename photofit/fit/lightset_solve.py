@@ -18,6 +18,9 @@ projected: the coefficients and intensities stay at or above 0, :math:`\log n` a
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
+
 import numba
 import numpy as np
 
@@ -27,6 +30,12 @@ from .bounds import free_parameters
 from .lightset_kernels import joint_sums
 from .select import CANDIDATES, MODELS
 from .sphere_refine import BOUND_PX
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from .sphere_refine import SphereModel
+
+    #: ``(lights (K, 3), intensities (K, 3), shared)``: the state of a fit.
+    State = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 __all__ = [
     "Problem",
@@ -83,8 +92,17 @@ class Problem:
     """
 
     def __init__(
-        self, values, used, normals, view, mode, free_local, free_global, robust, sphere=None
-    ):
+        self,
+        values: np.ndarray,
+        used: np.ndarray,
+        normals: np.ndarray,
+        view: np.ndarray,
+        mode: int,
+        free_local: np.ndarray,
+        free_global: np.ndarray,
+        robust: bool,
+        sphere: SphereModel | None = None,
+    ) -> None:
         self.values, self.used, self.normals, self.view = values, used, normals, view
         self.mode = mode
         self.local_mask, self.global_mask = free_local, free_global
@@ -94,11 +112,11 @@ class Problem:
         self.robust = robust
         self.sphere = sphere if sphere is not None and free_global[SPHERE].any() else None
 
-    def normals_at(self, shared):
+    def normals_at(self, shared: np.ndarray) -> np.ndarray:
         """The normals under the state's sphere."""
         return self.normals if self.sphere is None else self.sphere.normals(shared[SPHERE])
 
-    def sums(self, state):
+    def sums(self, state: State) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, np.ndarray]]:
         lights, intensities, shared = state
         t1, t2 = _tangents(lights)
         normals, jacobian = self.normals, _NO_JACOBIAN
@@ -133,14 +151,22 @@ class Problem:
             numba.set_num_threads(threads)
         return sums, (t1, t2)
 
-    def blocks(self, hessian, gradient):
+    def blocks(
+        self, hessian: np.ndarray, gradient: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         local, glob = self.local, 5 + self.glob
         u = hessian[:, local][:, :, local]
         w = hessian[:, local][:, :, glob]
         v = hessian[:, glob][:, :, glob].sum(axis=0)
         return u, w, v, gradient[:, local], gradient[:, glob].sum(axis=0)
 
-    def step(self, hessian, gradient, damping, state=None):
+    def step(
+        self,
+        hessian: np.ndarray,
+        gradient: np.ndarray,
+        damping: float,
+        state: State | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The damped step; with ``state``, a parameter at a bound is held there when the
         gradient pulls it outward (:func:`photofit.fit.bounds.free_parameters`) or the step
         would take it out: a projected step that moved it would not be the step the model
@@ -202,7 +228,13 @@ class Problem:
             dl = np.einsum("kab,kb->ka", u_inv, bl - np.einsum("kag,g->ka", w, dg))
         return dl, dg
 
-    def apply(self, state, tangents, dl, dg):
+    def apply(
+        self,
+        state: State,
+        tangents: tuple[np.ndarray, np.ndarray],
+        dl: np.ndarray,
+        dg: np.ndarray,
+    ) -> State:
         lights, intensities, shared = state
         full = np.zeros((len(lights), 5))
         full[:, self.local] = dl
@@ -219,7 +251,9 @@ class Problem:
         shared[SPHERE] = np.clip(shared[SPHERE], -BOUND_PX, BOUND_PX)
         return lights, intensities, shared
 
-    def solve(self, state, iterations=60, tolerance=1e-10):
+    def solve(
+        self, state: State, iterations: int = 60, tolerance: float = 1e-10
+    ) -> tuple[State, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
         (hessian, gradient, loss, rss, count), tangents = self.sums(state)
         damping, total = 1e-4, loss.sum()
         for _ in range(iterations):
@@ -243,11 +277,16 @@ class Problem:
         return state, (hessian, gradient, rss, count)
 
 
-def statistics(problem, state, sums, observations):
+def statistics(
+    problem: Problem,
+    state: State,
+    sums: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    observations: int,
+) -> dict[str, Any]:
     """Standard errors from the undamped Gauss-Newton matrix (classical, sigma^2 from RSS)."""
     lights, intensities, shared = state
-    hessian, gradient, rss, count = sums
-    rss = float(rss.sum())
+    hessian, gradient, rss_per_image, count = sums
+    rss = float(rss_per_image.sum())
     free = len(problem.glob) + len(problem.local) * len(lights)
     variance = rss / max(observations - free, 1)
     u, w, v, _, _ = problem.blocks(hessian, gradient)
@@ -310,7 +349,7 @@ def statistics(problem, state, sums, observations):
     return result
 
 
-def model_names(model: str, families=None) -> tuple:
+def model_names(model: str, families: Sequence[str] | None = None) -> tuple[str, ...]:
     """The families :func:`photofit.fit.lightset.fit_set` fits under ``model`` (Lambert
     first under "auto*"): what :func:`load_kernels` loads ahead of it."""
     if not model.startswith("auto"):
@@ -319,7 +358,7 @@ def model_names(model: str, families=None) -> tuple:
     return ("lambert", *chosen)
 
 
-def load_kernels(names) -> None:
+def load_kernels(names: Iterable[str]) -> None:
     """Load the numba kernels a set fit of the families ``names`` runs (from numba's cache).
 
     Each family's kernels are read from the cache on their first call, 0.06-0.15 CPU-s each
