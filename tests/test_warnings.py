@@ -99,7 +99,7 @@ def test_jpeg_block_noise_is_not_structure():
     assert warning["ratio"] > 3 and warning["scale_growth"] > 1.8
 
 
-@pytest.mark.slow  # 5.2 CPU-s measured
+@pytest.mark.slow  # 3.8 CPU-s measured (5.2 before the gain was profiled only in contention)
 def test_vignetting_fitted():
     """The same vignetting, fitted: 1 - 0.3 (d / half width)^2 is 1 + a q with a = -0.6 (q
     over the half diagonal^2); the residuals are then unstructured. The clean capture has no
@@ -113,6 +113,13 @@ def test_vignetting_fitted():
         *capture(vignetting=0.3)[:1], *[getattr(capture()[1], k) for k in ("camera", "geometry")]
     )
     assert result.data["model"] == "phong" and result.data["vignetting"]["kept"]
+    # GGX, chosen without the gain, keeps none; Phong can win with one (its subsample's profile
+    # predicts RSS 0.545 against GGX's 2.26) and is profiled in full; Lambert, Oren-Nayar (25.6,
+    # 25.8), Beckmann (1.57) and glTF (0.97, against Phong's 0.54 by then) cannot, and their
+    # profiles end after the subsample (fit.gain_keep.gains_in_contention)
+    vignetting = result.data["vignetting"]
+    assert vignetting["models_compared_with_it"] == ["ggx", "phong"], vignetting
+    assert vignetting["models_out_of_contention"] == ["beckmann", "gltf", "lambert", "oren-nayar"]
 
 
 def test_too_few_pixels_near_the_highlight():

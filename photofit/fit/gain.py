@@ -66,6 +66,7 @@ from .refine import initial_shininess, refine, tangent_basis
 __all__ = [
     "GAIN_LIMIT",
     "GAIN_STEP",
+    "OUT_OF_CONTENTION",
     "RESTART_GRID",
     "GainFit",
     "divided",
@@ -82,6 +83,8 @@ SAMPLE_PIXELS = 4096
 ROUNDS = 5
 #: |a| beyond this is not a lens's vignetting (the gain would vanish in the corners).
 GAIN_LIMIT = 0.9
+#: :func:`profile_gain`'s reason where its ``contention`` test ends the profile.
+OUT_OF_CONTENTION = "out of contention: its subsample's profile (photofit.fit.gain_keep)"
 
 
 def gain_basis(rows, cols, height, width):
@@ -195,6 +198,7 @@ def profile_gain(
     censored=None,
     q_censored=None,
     step=GAIN_STEP,
+    contention=None,
 ):
     """Profile the gain's a from the fit ``shading`` at a = 0 (module docstring).
 
@@ -212,6 +216,11 @@ def profile_gain(
         The fit at a = 0 (its light and n start the others).
     censored : photofit.fit.bounds.Censored, optional
         The clipped pixels, with their ``q_censored``: their clip levels are divided too.
+    contention : callable, optional
+        ``contention(rss)``: whether a fit of this plain RSS could still be chosen. Given, the
+        subsample's profile (:math:`J(\\hat a)/J(0)` there, times the fit's RSS) asks it
+        before all the pixels are profiled; False ends the profile with
+        :data:`OUT_OF_CONTENTION`.
 
     Returns
     -------
@@ -314,6 +323,10 @@ def profile_gain(
                     False,
                     float(scaled - np.log(observations)),
                     reason="not significant (BIC)",
+                ), shading
+            if contention is not None and not contention(cost(shading) * lowest / centre):
+                return GainFit(
+                    0.0, float("nan"), False, float(scaled), reason=OUT_OF_CONTENTION
                 ), shading
             # all the pixels about the subsample's minimum: curvature, sensitivity, one more
             begin = a

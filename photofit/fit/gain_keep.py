@@ -9,20 +9,38 @@ single-pixel sandwich of its efficient score (:func:`robust_gain_std`). Split fr
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 
 from .covariance import pixel_scores
 from .diagnostics import STRUCTURED_RATIO
-from .gain import divided, profile_gain
+from .gain import OUT_OF_CONTENTION, divided, profile_gain
 from .refine import _basis, predicted_values
+from .select import _bic
 
-__all__ = ["EXPLAINED", "MIN_FALLOFF", "fit_gain", "robust_gain_std"]
+__all__ = [
+    "EXPLAINED",
+    "GAIN_CONTENTION_RSS",
+    "MIN_FALLOFF",
+    "fit_gain",
+    "gains_in_contention",
+    "robust_gain_std",
+]
 
 #: A kept gain takes at least this share of the residuals' block-scale structure away: its
 #: excess T - 1 (T the squared block ratio) falls at least to this fraction.
 EXPLAINED = 0.5
+#: :func:`gains_in_contention`'s slack: a candidate's RSS predicted by its gain's profile on the
+#: subsample, lowered by this share, must reach the bar for the profile to go on to all the
+#: pixels. Measured over 110 candidates' profiles run in full (the tests of the gain, the
+#: selection, the fit, the warnings and the censored pixels; the README's 320 px Mitsuba GGX
+#: capture, 3 more Mitsuba and 2 pyrender-pbr ones of photofit.synth, with and without
+#: vignetting; the coverage bench's vignetted cases): the full profile's RSS at a-hat was at
+#: most 9.5% below the prediction (glTF on a vignetted Mitsuba Beckmann capture), 3.3% on the
+#: 320 px capture; 0.3 is about 3x the largest.
+GAIN_CONTENTION_RSS = 0.3
 #: A gain below this fall-off in the corners is not kept: over a sphere it changes the values
 #: by a few tenths of a percent, as much as effects no model here has (the pixel's footprint
 #: on a curved surface, a renderer's reconstruction filter), which it then stands in for. On
@@ -42,6 +60,7 @@ def fit_gain(
     censored=None,
     q_censored=None,
     structure_of=None,
+    contention=None,
 ):
     """:func:`profile_gain`, kept only where it also explains the residuals' structure.
 
@@ -52,7 +71,8 @@ def fit_gain(
     than :data:`EXPLAINED`), is standing in for a misfit of the material (rough plastic's rim,
     which on a centred sphere is as radial as vignetting): it is dropped, and the misfit term
     covers what is left. ``structure_of(shading, values)`` gives
-    :func:`~photofit.fit.diagnostics.residual_structure` (None: not checked).
+    :func:`~photofit.fit.diagnostics.residual_structure` (None: not checked). ``contention``
+    goes to :func:`profile_gain`: a profile it ends returns ``shading`` and no structure.
 
     Returns
     -------
@@ -65,8 +85,10 @@ def fit_gain(
     """
     start = shading
     gain, shading = profile_gain(
-        values, normals, view, q, shading, lobe, robust, censored, q_censored
+        values, normals, view, q, shading, lobe, robust, censored, q_censored, contention=contention
     )
+    if gain.reason == OUT_OF_CONTENTION:
+        return gain, shading, values, censored, None
     if gain.kept and abs(gain.value) < MIN_FALLOFF:
         gain = replace(
             gain,
@@ -161,3 +183,70 @@ def _unexplained(before, after):
             "it): a misfit of the model, not the lens"
         )
     return None
+
+
+def gains_in_contention(
+    fitted: dict, candidates: dict, gained: Callable, select: Callable
+) -> tuple[str, dict, dict | None, list]:
+    r"""Each candidate's own gain, profiled in full only while it could still be chosen.
+
+    ``fitted`` holds the chosen model's :func:`fit_gain`, ``candidates`` every candidate's fit
+    without a gain; ``gained(name, contention)`` is :func:`fit_gain` of candidate ``name`` and
+    ``select(fits)`` the model choice over ``{name: shading}``
+    (:func:`photofit.fit.select.select_model`). The bar is the lowest BIC of the fits
+    profiled in full so far. A candidate's profile asks, after its subsample stage
+    (:func:`~photofit.fit.gain.profile_gain`), whether its RSS predicted there,
+    :math:`J_0\, \hat J_s(\hat a) / J_s(0)` (:math:`J_0` its RSS without the gain, the
+    ratio the subsample's), lowered by :data:`GAIN_CONTENTION_RSS` and counted with no
+    parameters at all, reaches the bar. If not it cannot have the lowest BIC
+    and keeps its fit without a gain. Where the choice then falls on a candidate left so (a
+    fallback to Lambert), it is profiled in full and the choice made again.
+
+    The subsample's profile is the full one's first stage (its restart out of a broad lobe's
+    basin included), so nothing is linearised; what it misses is the subsample's noise and
+    the refinement on all the pixels, which lowered the RSS by at most 9.5% more
+    (:data:`GAIN_CONTENTION_RSS`); counting no parameters adds :math:`k \ln m` of slack. (A
+    first-order bound, the Gauss-Newton reduction of the gain's column over every parameter,
+    was tried first: the profiles went up to 17x below it, 5x on the README's capture, where
+    the candidates needed factors of 2.6 to 42 to be left out: no saving with a safety
+    factor.)
+
+    Returns
+    -------
+    chosen, selection, counts
+        ``select``'s.
+    left : list of str
+        The candidates not profiled in full.
+    """
+    left: list = []
+
+    def bic(rss, fit, parameters):
+        return _bic(rss, fit.observations, parameters)
+
+    def bar():
+        return min(
+            bic(_rss(f[1]), f[1], f[1].parameters) for n, f in fitted.items() if n not in left
+        )
+
+    for name, fit in candidates.items():
+        if name in fitted:
+            continue
+        level = bar()
+        fitted[name] = gained(
+            name,
+            lambda rss, fit=fit, level=level: (
+                bic((1.0 - GAIN_CONTENTION_RSS) * rss, fit, 0) <= level
+            ),
+        )
+        if fitted[name][0].reason == OUT_OF_CONTENTION:
+            left.append(name)
+    while True:
+        chosen, selection, counts = select({name: f[1] for name, f in fitted.items()})
+        if chosen not in left:
+            return chosen, selection, counts, left
+        left.remove(chosen)
+        fitted[chosen] = gained(chosen, None)
+
+
+def _rss(fit):
+    return fit.plain_rss if np.isfinite(fit.plain_rss) else fit.rss

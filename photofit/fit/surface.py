@@ -22,7 +22,7 @@ from .bounds import Censored, refit_in_contention
 from .covariance import cluster_robust_covariance
 from .describe import describe
 from .diagnostics import clip_noise, fit_warnings, residual_structure
-from .gain_keep import fit_gain
+from .gain_keep import fit_gain, gains_in_contention
 from .lambert import fit_lambert
 from .microfacet import is_microfacet, roughness_block
 from .misfit import misfit_covariance
@@ -322,10 +322,10 @@ def fit_surface(
             else residual_structure(fitted, fitted_values, normals, view, rows, cols, lobe_of(name))
         )
 
-    gain = None
+    gain, left = None, []
     if gain_basis is not None:
 
-        def gained(name):
+        def gained(name, contention=None):
             return fit_gain(
                 values,
                 normals,
@@ -337,24 +337,22 @@ def fit_surface(
                 tails,
                 q_tails,
                 structure_of(name),
+                contention,
             )
 
         fitted = {chosen: gained(chosen)}
         if fitted[chosen][0].delta_bic > 0 and len(candidates) > 1:
-            # a radial gain is in the data: each candidate with its own, and BIC again (a
-            # model with more shape freedom absorbs part of a gain the data's model needs)
+            # a radial gain is in the data: each candidate that can still win with its own,
+            # and BIC again (a model with more shape freedom absorbs part of a gain the data's
+            # model needs; fit.gain_keep.gains_in_contention)
             for name in first_fits:  # each candidate refitted with the clip noise first
                 candidates[name] = refit(name, candidates[name])
             first_fits.clear()
-            fitted.update({name: gained(name) for name in candidates if name != chosen})
-            chosen, selection, counts = select_model(
-                {name: f[1] for name, f in fitted.items()},
-                model,
-                values,
-                normals,
-                view,
-                tails,
-                left_out,
+            chosen, selection, counts, left = gains_in_contention(
+                fitted,
+                candidates,
+                gained,
+                lambda fits: select_model(fits, model, values, normals, view, tails, left_out),
             )
         gain, shading, values, tails, structure = fitted[chosen]
     else:
@@ -404,7 +402,9 @@ def fit_surface(
         }
     data["uncertainty"] = uncertainty
     if gain is not None:
-        data["vignetting"] = {**gain.to_dict(), "models_compared_with_it": sorted(fitted)}
+        compared = sorted(set(fitted) - set(left))  # left: out of contention (fit.gain_keep)
+        data["vignetting"] = {**gain.to_dict(), "models_compared_with_it": compared}
+        data["vignetting"].update({"models_out_of_contention": sorted(left)} if left else {})
     core = near = None
     if counts is not None:
         core = [counts["core_clipped"], counts["core"] + counts["core_clipped"]]
