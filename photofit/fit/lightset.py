@@ -41,6 +41,8 @@ Mitsuba's rough plastic, or with Lambert), compared by BIC over the whole set as
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
+from typing import Any
 
 import numba
 import numpy as np
@@ -63,7 +65,7 @@ from .lightset_solve import Problem as _Problem
 from .lightset_solve import statistics as _statistics
 from .lightset_start import lambert_start, linear_values, start_gamma, start_shape
 from .microfacet import is_microfacet
-from .sphere_refine import TRUSTED_PX
+from .sphere_refine import TRUSTED_PX, SphereModel
 
 __all__ = ["fit_set", "set_residuals", "SET_MODELS", "set_threads", "model_names"]
 
@@ -72,12 +74,13 @@ _MODES = {name: family_mode(name) for name in FAMILIES}
 SELECTION_IMAGES = 8
 
 
-def set_threads(jobs):
+def set_threads(jobs: int | None) -> None:
     """Use ``jobs`` threads for the kernel (None: numba's default)."""
     if jobs is not None:
         if int(jobs) != jobs or jobs < 1:
             raise PhotofitError(f"jobs: must be a whole number >= 1, got {jobs}")
-        numba.set_num_threads(min(int(jobs), numba.config.NUMBA_NUM_THREADS))
+        # numba.config sets NUMBA_NUM_THREADS when it is imported (mypy cannot see it)
+        numba.set_num_threads(min(int(jobs), numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
 
 
 def _candidates(
@@ -272,20 +275,20 @@ def _bic(rss, observations, parameters):
 
 
 def fit_set(
-    values,
-    used,
-    normals,
-    view,
-    model="auto",
-    lights=None,
-    intensities=None,
-    fit_gamma=False,
-    robust=True,
-    jobs=None,
-    reject_pixels=True,
-    sphere=None,
-    families=None,
-):
+    values: np.ndarray,
+    used: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    model: str = "auto",
+    lights: np.ndarray | None = None,
+    intensities: np.ndarray | None = None,
+    fit_gamma: bool = False,
+    robust: bool = True,
+    jobs: int | None = None,
+    reject_pixels: bool = True,
+    sphere: SphereModel | None = None,
+    families: Sequence[str] | None = None,
+) -> dict[str, Any]:
     """Fit one material (and, when not given, every image's light) to a set of K images.
 
     Parameters
@@ -419,10 +422,10 @@ def fit_set(
         state, sums, problem = _fine_solve(fits[chosen][0], data, used, *fits[chosen][1:3])
         result = _statistics(problem, state, sums, int(sums[3].sum()))
     if fit_gamma:
-        gamma = {key: result[key] for key in ("gamma", "gamma_std")}
+        gamma_block = {key: result[key] for key in ("gamma", "gamma_std")}
         state, sums, problem = _linear_finish(problem, data, used, state)
         result = _statistics(problem, state, sums, int(sums[3].sum()))
-        result.update(gamma)
+        result.update(gamma_block)
     roughness = 1.0 / result["shininess"] if is_microfacet(chosen) else None
     result.update(
         model=chosen,
