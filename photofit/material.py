@@ -24,11 +24,17 @@ which imports this module).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .coating import MITSUBA_IOR, check_ior
 from .errors import PhotofitError, check_choice
+
+if TYPE_CHECKING:  # the annotations' types only (no import at run time)
+    from numpy.typing import ArrayLike
+
+    from .model import Light
 
 __all__ = [
     "SHININESS_RANGE",
@@ -63,15 +69,15 @@ def _registry():
     return lobes
 
 
-def lobe_names(kind):
+def lobe_names(kind: str) -> tuple[str, ...]:
     """The registered lobes of one kind (``"diffuse"`` or ``"specular"``), in registry order."""
     return tuple(name for name, lobe in _registry().LOBES.items() if lobe.kind == kind)
 
 
-def lobe_parameters():
+def lobe_parameters() -> tuple[tuple[str, float, float], ...]:
     """Every registered lobe parameter but the shininess n, as ``(name, low, high)`` in
     registry order (the command line's flags, one per name; the first lobe's range)."""
-    found = {}
+    found: dict[str, tuple] = {}  # name -> (name, low, high)
     for lobe in _registry().LOBES.values():
         for p in lobe.parameters:
             if p.name != SHININESS_PARAMETER:
@@ -125,7 +131,7 @@ class Material:
     ks: float = 0.0
     shininess: float = 20.0
     surface_colour: np.ndarray = field(default_factory=lambda: np.ones(3))
-    specular_tint: object = "white"
+    specular_tint: str | np.ndarray = "white"
     diffuse_lobe: str = "lambert"
     specular_lobe: str = "phong"
     lobe_parameters: dict = field(default_factory=dict)
@@ -138,31 +144,31 @@ class Material:
         object.__setattr__(self, "lobe_parameters", dict(self.lobe_parameters))
 
     @property
-    def lobes(self):
+    def lobes(self) -> tuple[str, str]:
         """``(diffuse lobe, specular lobe)``: the registry names this material shades with."""
         return self.diffuse_lobe, self.specular_lobe
 
     @property
-    def is_notes_model(self):
+    def is_notes_model(self) -> bool:
         """True when :func:`photofit.model.shade` needs no registry lobe: Lambert, and Phong,
         Blinn-Phong or no highlight."""
         return self.diffuse_lobe == "lambert" and (
             self.specular_lobe in NOTES_SPECULAR_LOBES or not np.any(np.asarray(self.ks) != 0)
         )
 
-    def parameter(self, name):
+    def parameter(self, name: str) -> float | None:
         """A lobe parameter's value by its registry name (None when not given)."""
         if name == SHININESS_PARAMETER:
             return self.shininess
         return self.lobe_parameters.get(name)
 
-    def tint(self):
+    def tint(self) -> np.ndarray:
         """The highlight's colour t, ``(3,)`` (see ``specular_tint``)."""
         if isinstance(self.specular_tint, str):
             return np.ones(3) if self.specular_tint == "white" else self.surface_colour
         return self.specular_tint
 
-    def validate(self):
+    def validate(self) -> Material:
         """Raise :class:`PhotofitError` naming the first coefficient that is out of range."""
         for name in ("kd", "ka", "ks"):
             value = getattr(self, name)
@@ -241,7 +247,7 @@ class Material:
             except ValueError as exc:
                 raise PhotofitError(f"diffuse_lobe: {exc}") from None
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready description (stable field names; ``Material(**d)`` gives it back). The lobe
         fields appear only when they differ from the notes' defaults."""
         out = {
@@ -270,7 +276,9 @@ def _lobe_argument(material, lobe):
     return 0.0 if not lobe.parameters else float(material.parameter(lobe.parameters[0].name))
 
 
-def lobe_factors(material, light_dir, normal, view_dir):
+def lobe_factors(
+    material: Material, light_dir: ArrayLike, normal: ArrayLike, view_dir: ArrayLike
+) -> tuple[np.ndarray, np.ndarray]:
     r"""The diffuse and specular lobes of a material, :math:`d(L, N, V)` and :math:`s(L, N, V)`,
     evaluated by the registry (:func:`photofit.lobes.evaluate`).
 
@@ -306,7 +314,7 @@ def lobe_factors(material, light_dir, normal, view_dir):
     return out[:, 0].reshape(shape), out[:, 3].reshape(shape)
 
 
-def lobes_from_fit(data):
+def lobes_from_fit(data: dict[str, Any]) -> dict[str, Any]:
     """The :class:`Material` fields that name a fit's lobes and their fitted parameters
     (``diffuse_lobe``, ``specular_lobe``, ``shininess`` or ``lobe_parameters``), from its family
     (:data:`photofit.lobes.FAMILIES`) and its shape slot."""
@@ -331,7 +339,7 @@ def lobes_from_fit(data):
     return fields
 
 
-def material_from_fit(data):
+def material_from_fit(data: dict[str, Any]) -> tuple[Material, Light]:
     r"""A material and a light that shade exactly as a fit's model does.
 
     One image fixes the products :math:`\rho_c = I_i k_d C_{s,c}`,

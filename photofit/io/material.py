@@ -158,7 +158,8 @@ def material_to_file(material: Material) -> dict[str, Any]:
 
     for block in (diffuse, specular):
         for parameter in LOBES[block["lobe"]].parameters:
-            block[parameter.name] = float(material.parameter(parameter.name))
+            # the lobe's own parameter: set (a default or given), never None here
+            block[parameter.name] = float(material.parameter(parameter.name))  # type: ignore[arg-type]
     out = {
         "schema": MATERIAL_SCHEMA,
         "schema_version": MATERIAL_SCHEMA_VERSION,
