@@ -110,7 +110,14 @@ def _profile_residuals(u, v, values, sector, sectors, free_ramp):
     return residuals
 
 
-def refine_limb(brightness, centre, radius, used_bins, band=4.0, passes=2):
+def refine_limb(
+    brightness: np.ndarray,
+    centre: np.ndarray,
+    radius: float,
+    used_bins: np.ndarray,
+    band: float = 4.0,
+    passes: int = 2,
+) -> tuple[np.ndarray, float, float]:
     """Centre and radius from the limb's brightness profile in the used sectors (see module).
 
     Each pass takes the pixels within ``band`` of the current circle, scans the radius in
