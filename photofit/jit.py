@@ -46,10 +46,39 @@ def _load_overload_lazily(self, sig, target_context):
     rtsys.initialize(target_context)
     try:
         with self._guard_against_spurious_io_errors():
-            return self._load_overload(sig, target_context)
+            return _read_cached_kernel(self, sig, target_context)
     except Exception:
         # numba's own loader, which refreshes first: the same kernel, or numba's own error
         return _NUMBA_LOAD_OVERLOAD(self, sig, target_context)
+
+
+def _read_cached_kernel(cache, sig, target_context):
+    """numba's ``Cache._load_overload``, with SciPy's BLAS/LAPACK modules imported first for a
+    kernel whose machine code calls numba's BLAS or LAPACK helpers (``numba_x…``,
+    ``numba_ez_…``). Those helpers import ``scipy.linalg.cython_blas``/``cython_lapack`` at
+    their first call, from C; numba's registry refresh imported them before, and an interrupt
+    landing in that import from C is a fatal error ("BLAS wrapper returned with an error").
+    Imported here, the import is Python's, and an interrupt in it is an ordinary one."""
+    if not cache._enabled:
+        return None
+    data = cache._cache_file.load(cache._index_key(sig, target_context.codegen()))
+    if data is None:
+        return None
+    if _calls_blas_or_lapack(data):
+        # start-up cost: scipy.linalg only for the kernels that call BLAS/LAPACK
+        import scipy.linalg.cython_blas  # noqa: F401
+        import scipy.linalg.cython_lapack  # noqa: F401
+    return cache._impl.rebuild(target_context, data)
+
+
+def _calls_blas_or_lapack(data: tuple) -> bool:
+    """Whether a cached kernel's object code names numba's BLAS/LAPACK helpers (True where the
+    cache entry's layout is not the one known: the import is then made to be safe)."""
+    try:
+        blobs = [part for part in data[0][2] if isinstance(part, bytes)]
+    except (TypeError, IndexError, KeyError):
+        return True
+    return not blobs or any(b"numba_x" in blob or b"numba_ez_" in blob for blob in blobs)
 
 
 def load_cached_kernels_lazily(enable: bool = True) -> bool:

@@ -164,3 +164,61 @@ def test_other_modules_kernels_load_as_numba_loads_them(tmp_path):
         for _ in range(2)
     ]
     assert runs == [["2.0", "True"], ["2.0", "True"]]  # compiled, then loaded with the refresh
+
+
+_BLAS_PROBE_KERNELS = """
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def product(a):
+    return np.dot(a, a)
+
+
+@njit(cache=True)
+def plain(a):
+    return a + 1.0
+"""
+
+#: Loads the kernels above as a module of photofit's (the lazy loader's own), then each
+#: kernel from the cache without calling it: was SciPy's BLAS imported by then?
+_BLAS_PROBE = """
+import importlib.util
+import sys
+
+import photofit.jit
+from numba import types
+
+spec = importlib.util.spec_from_file_location("photofit._blas_probe", sys.argv[1])
+probe = importlib.util.module_from_spec(spec)
+sys.modules[spec.name] = probe
+spec.loader.exec_module(probe)
+probe.plain.compile((types.float64[:, ::1],))
+before = "scipy.linalg.cython_blas" in sys.modules
+probe.product.compile((types.float64[:, ::1],))
+hits = sum(probe.product.stats.cache_hits.values())
+print(before, "scipy.linalg.cython_blas" in sys.modules, hits)
+"""
+
+
+@needs_numba_s_cache_api
+def test_a_kernel_calling_blas_imports_scipy_s_blas_before_it_runs(tmp_path):
+    # numba's BLAS helper imports scipy.linalg.cython_blas from C at its first call; SIGTERM
+    # landing in that import was "Fatal Python error: BLAS wrapper returned with an error"
+    # (CI, test_sigterm_leaves_all_outputs_or_none). The lazy loader imports it first.
+    kernels = tmp_path / "probe_kernels.py"
+    kernels.write_text(_BLAS_PROBE_KERNELS)
+    environment = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    environment.pop("PHOTOFIT_NUMBA_FULL_REFRESH", None)
+    runs = [
+        subprocess.run(
+            [sys.executable, "-c", _BLAS_PROBE, str(kernels)],
+            env=environment,
+            capture_output=True,
+            text=True,
+        ).stdout.split()
+        for _ in range(2)
+    ]
+    assert runs[0] == ["True", "True", "0"]  # compiled: numba's refresh imports SciPy's BLAS
+    assert runs[1] == ["False", "True", "1"]  # loaded: not for the plain kernel, for the other
