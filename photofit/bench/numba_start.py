@@ -33,4 +33,8 @@ def first_call():
 
 if __name__ == "__main__":
     atexit.register(gc.freeze)  # as photofit_cli does for every command
-    first_call()
+    # the kernel of photofit.bench.numba_start, not of __main__: photofit.jit loads only
+    # photofit's own kernels lazily, as a command's are
+    from photofit.bench.numba_start import first_call as photofit_s_first_call
+
+    photofit_s_first_call()
