@@ -12,7 +12,9 @@ is created, the NRT by ``rtsys.initialize``). Importing this module makes numba'
 through numba's compiler, which refreshes the target in full itself
 (``numba.core.compiler.compile_extra``), and a load that fails this way is retried with the full
 refresh. photofit's kernels use no ``objmode`` block (which would need the Python-object
-registries at load; :func:`tests.test_jit` checks the source). The CLI's ``render`` went from
+registries at load; ``tests/test_jit_cache.py`` checks the source). A kernel whose machine
+code calls numba's BLAS/LAPACK helpers gets SciPy's BLAS/LAPACK modules imported before it
+loads (:func:`_read_cached_kernel`). The CLI's ``render`` went from
 0.83–1.01 to 0.28–0.33 CPU-s of work after start-up with byte-identical output. Set
 ``PHOTOFIT_NUMBA_FULL_REFRESH=1`` for numba's own loader (the same results, slower).
 
