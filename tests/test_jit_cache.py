@@ -99,18 +99,20 @@ _FIRST_CALL = (
 )
 
 
-def _first_call_in_a_new_process(cache_dir, **env):
+def _printed_by_a_new_process(arguments, cache_dir, **env):
+    """The words a new Python process prints, run with ``arguments`` and numba's cache in
+    ``cache_dir`` (photofit.jit's lazy loader on unless ``env`` turns it off)."""
     environment = {**os.environ, "NUMBA_CACHE_DIR": str(cache_dir)}
     environment.pop("PHOTOFIT_NUMBA_FULL_REFRESH", None)
     environment.update(env)
     done = subprocess.run(
-        [sys.executable, "-c", _FIRST_CALL],
-        env=environment,
-        capture_output=True,
-        text=True,
-        check=True,
+        [sys.executable, *arguments], env=environment, capture_output=True, text=True, check=True
     )
     return done.stdout.split()
+
+
+def _first_call_in_a_new_process(cache_dir, **env):
+    return _printed_by_a_new_process(["-c", _FIRST_CALL], cache_dir, **env)
 
 
 @needs_numba_s_cache_api
@@ -155,14 +157,7 @@ def test_other_modules_kernels_load_as_numba_loads_them(tmp_path):
         "    return 2.0 * x\n"
         "print(twice(1.0), 'numba.np.linalg' in sys.modules)\n"
     )
-    environment = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-    environment.pop("PHOTOFIT_NUMBA_FULL_REFRESH", None)
-    runs = [
-        subprocess.run(
-            [sys.executable, str(script)], env=environment, capture_output=True, text=True
-        ).stdout.split()
-        for _ in range(2)
-    ]
+    runs = [_printed_by_a_new_process([str(script)], tmp_path / "cache") for _ in range(2)]
     assert runs == [["2.0", "True"], ["2.0", "True"]]  # compiled, then loaded with the refresh
 
 
@@ -209,15 +204,8 @@ def test_a_kernel_calling_blas_imports_scipy_s_blas_before_it_runs(tmp_path):
     # (CI, test_sigterm_leaves_all_outputs_or_none). The lazy loader imports it first.
     kernels = tmp_path / "probe_kernels.py"
     kernels.write_text(_BLAS_PROBE_KERNELS)
-    environment = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-    environment.pop("PHOTOFIT_NUMBA_FULL_REFRESH", None)
     runs = [
-        subprocess.run(
-            [sys.executable, "-c", _BLAS_PROBE, str(kernels)],
-            env=environment,
-            capture_output=True,
-            text=True,
-        ).stdout.split()
+        _printed_by_a_new_process(["-c", _BLAS_PROBE, str(kernels)], tmp_path / "cache")
         for _ in range(2)
     ]
     assert runs[0] == ["True", "True", "0"]  # compiled: numba's refresh imports SciPy's BLAS

@@ -48,12 +48,22 @@ __all__ = [
 STEREO_SCHEMA_VERSION = 1
 
 
+def _lights_folder(lights):
+    """The folder of ``--lights``: the folder given, or the one its light list is in."""
+    return lights if os.path.isdir(lights) else os.path.dirname(os.path.abspath(lights))
+
+
+def _sidecar(folder):
+    """A folder's ``photofit.json`` (its path, and its contents or {} where it has none)."""
+    path = os.path.join(folder, "photofit.json")
+    return path, (read_json_object(path) if os.path.exists(path) else {})
+
+
 def _lights(light_set, lights):
     if lights is None:
         return light_set.directions, light_set.intensities
 
-    folder = lights if os.path.isdir(lights) else os.path.dirname(os.path.abspath(lights))
-    other = read_light_set(folder)
+    other = read_light_set(_lights_folder(lights))
     if len(other.filenames) != len(light_set.filenames):
         raise PhotofitError(
             f"{lights}: lists {len(other.filenames)} lights for {len(light_set.filenames)} images"
@@ -68,8 +78,7 @@ def _lights(light_set, lights):
 def _camera(light_set, shape):
     """The set's camera (its ``photofit.json``, else one unit per pixel, orthographic) and
     the sidecar's ``image`` block (the encoding), or None."""
-    sidecar = os.path.join(light_set.folder, "photofit.json")
-    data = read_json_object(sidecar) if os.path.exists(sidecar) else {}
+    sidecar, data = _sidecar(light_set.folder)
     image = data.get("image") if isinstance(data.get("image"), dict) else None
     if "camera" in data:
         camera = camera_from_dict(data["camera"], where=f"{sidecar}: camera")
@@ -85,11 +94,8 @@ def _camera(light_set, shape):
 def _calibration_image(lights):
     """The ``image`` block of the light calibration's ``photofit.json`` (what ``photofit
     lights`` decided for the sphere's images: the same camera), and its path; else None."""
-    folder = lights if os.path.isdir(lights) else os.path.dirname(os.path.abspath(lights))
-    path = os.path.join(folder, "photofit.json")
-    if not os.path.exists(path):
-        return None, path
-    image = read_json_object(path).get("image")
+    path, data = _sidecar(_lights_folder(lights))
+    image = data.get("image")
     known = isinstance(image, dict) and image.get("encoding") in ("srgb", "gamma", "linear")
     return (image if known else None), path
 
