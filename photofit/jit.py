@@ -38,7 +38,7 @@ from numba.core import caching
 from numba.core.runtime import rtsys
 from numpy.typing import ArrayLike
 
-__all__ = ["readonly", "load_cached_kernels_lazily"]
+__all__ = ["readonly", "load_cached_kernels_lazily", "drop_llvm_lock_events"]
 
 _NUMBA_LOAD_OVERLOAD = caching.Cache.load_overload
 
@@ -193,6 +193,31 @@ def load_cached_kernels_lazily(enable: bool = True) -> bool:
 
 
 load_cached_kernels_lazily()
+
+
+def drop_llvm_lock_events() -> int:
+    """Unregister numba's callbacks on llvmlite's lock (``numba.core.base``'s
+    ``_initialize_llvm_lock_event``): every call into LLVM broadcast a ``numba:llvm_lock``
+    start and end event, only so that a compilation's metadata can say how long it held the
+    lock. A cached kernel's load makes about 160 such calls (the glossy sample's fit, 17 loads,
+    2,714 calls): 0.17 -> 0.14 CPU-s of loading (``/work/notes/s10/A.md``). Nothing else reads
+    the events; a compilation's ``llvm_lock`` time then reads 0. Returns how many callback
+    pairs were removed (0 where llvmlite's lock is laid out otherwise: nothing is changed)."""
+    try:
+        from llvmlite.binding import ffi
+
+        pairs = list(ffi.lib._lock._cblist)
+    except Exception:  # another llvmlite: its callbacks are left as they are
+        return 0
+    removed = 0
+    for acquire, release in pairs:
+        if "_initialize_llvm_lock_event" in getattr(acquire, "__qualname__", ""):
+            ffi.unregister_lock_callback(acquire, release)
+            removed += 1
+    return removed
+
+
+drop_llvm_lock_events()
 
 
 def readonly(array: ArrayLike) -> np.ndarray:
