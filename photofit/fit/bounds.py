@@ -103,14 +103,28 @@ def nonnegative_gram_solve(
     gram = np.asarray(gram, np.float64)
     rhs = np.asarray(rhs, np.float64)
     if rhs.ndim == 2:
+        conditioned = bool(np.linalg.cond(gram) < 1e10)  # once for the columns
         return np.column_stack(
             [
-                nonnegative_gram_solve(gram, rhs[:, j], bounded, tolerance)
+                _nonnegative_solve(gram, rhs[:, j], bounded, tolerance, conditioned)
                 for j in range(rhs.shape[1])
             ]
         )
+    return _nonnegative_solve(gram, rhs, bounded, tolerance)
+
+
+def _nonnegative_solve(gram, rhs, bounded, tolerance, conditioned=None):
+    """One column of :func:`nonnegative_gram_solve`; ``conditioned``: whether cond(G) < 1e10
+    (None: not known yet)."""
     k = len(rhs)
     bounded = np.ones(k, bool) if bounded is None else np.asarray(bounded, bool)
+    interior = _solve(gram, rhs, np.ones(k, bool))
+    if np.all(interior[bounded] > 1e-6 * np.max(np.abs(interior))) and (
+        np.linalg.cond(gram) < 1e10 if conditioned is None else conditioned
+    ):
+        # the unbounded optimum is well inside the bounds: it is the bounded one, and the
+        # active set below would end on this same solve (the same numbers) after k more
+        return interior
     scale = tolerance * max(float(np.max(np.abs(rhs))), 1e-300)
     passive = ~bounded
     x = np.zeros(k)

@@ -83,21 +83,43 @@ def initial_shininess(
     max_pixels: int = 4096,
     lobe: str = "phong",
 ) -> float:
-    """The exponent on a log grid (1..1000) whose linear solve fits best, with L fixed."""
-    grid = np.geomspace(*SHININESS_RANGE, 13) if grid is None else grid
+    """The exponent on a log grid (1..1000) whose linear solve fits best, with L fixed.
+
+    The grid's linear problems are assembled and solved as one stack: each exponent's Gram
+    matrix of [d, 1, (s)] and its unbounded solve; only an exponent whose optimum is not well
+    inside x >= 0 gets :func:`_linear_solve`'s bounded solve (the same residual sums).
+    """
+    grid = np.geomspace(*SHININESS_RANGE, 13) if grid is None else np.asarray(grid, np.float64)
     step = max(1, len(values) // max_pixels)
     v, nrm, vw = values[::step], normals[::step], view[::step]
-    d = _basis(light, nrm, vw, grid[0], lobe)[0]
-    best, best_rss = grid[0], np.inf
-    for n in grid:
-        if lobe in ("phong", "blinn"):
-            s = specular_factor(light, nrm, vw, n, lobe)
-        else:  # a registry family: its diffuse lobe may share the slot (rough-coated)
-            d, s = _basis(light, nrm, vw, n, lobe)
-        total = _linear_solve(v, d, s, None, rss_only=True)
-        if total < best_rss:
-            best, best_rss = n, total
-    return float(best)
+    if lobe in ("phong", "blinn"):
+        d = diffuse_factor(light, nrm)
+        bases = [(d, specular_factor(light, nrm, vw, n, lobe)) for n in grid]
+    else:  # a registry family: its diffuse lobe may share the slot (rough-coated, Oren-Nayar)
+        bases = [_basis(light, nrm, vw, n, lobe) for n in grid]
+    rows = np.empty((len(grid), 2 if bases[0][1] is None else 3, len(v)))
+    rows[:, 1] = 1.0
+    for k, (d, s) in enumerate(bases):
+        rows[k, 0] = d
+        if s is not None:
+            rows[k, 2] = s
+    gram = rows @ rows.transpose(0, 2, 1)
+    rhs = rows @ v
+    signal = np.sum(v * v)
+    conditioned = np.linalg.cond(gram)
+    totals = np.full(len(grid), np.inf)
+    ok = conditioned < 1e12
+    interior = np.zeros(len(grid), bool)
+    if ok.any():
+        x = np.linalg.solve(gram[ok], rhs[ok])
+        margin = 1e-6 * np.max(np.abs(x), axis=1, keepdims=True)
+        inside = np.all(x > margin, axis=(1, 2)) & (conditioned[ok] < 1e10)
+        interior[np.flatnonzero(ok)[inside]] = True
+        totals[interior] = signal - np.sum(x[inside] * rhs[interior], axis=(1, 2))
+    for k in np.flatnonzero(ok & ~interior):  # an optimum at or near x = 0: bounded
+        totals[k] = float(signal - np.sum(nonnegative_gram_solve(gram[k], rhs[k]) * rhs[k]))
+    totals[np.isnan(totals)] = np.inf
+    return float(grid[int(np.argmin(totals))])
 
 
 def _linear_solve(values, d, s, weights, rss_only=False):

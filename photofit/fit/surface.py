@@ -184,9 +184,10 @@ def fit_surface(
             False, f"too few object pixels to fit ({int(clean.sum())} usable, 50 needed)"
         )
     usable = values if clean.all() else values[clean]  # one copy at most
-    if not np.all(np.isfinite(values[valid])):
+    on_object = values if valid.all() else values[valid]
+    if not np.all(np.isfinite(on_object)):
         return FitResult(False, "the image has NaN or infinite values on the object")
-    peak = float(values[valid].max())
+    peak = float(on_object.max())
     if peak <= 1e-6:
         return FitResult(False, "nothing is lit: the object is black")
     spread = float(np.max(usable[:: max(1, len(usable) // 16384)].std(axis=0)))
