@@ -116,8 +116,8 @@ def initial_shininess(
         inside = np.all(x > margin, axis=(1, 2)) & (conditioned[ok] < 1e10)
         interior[np.flatnonzero(ok)[inside]] = True
         totals[interior] = signal - np.sum(x[inside] * rhs[interior], axis=(1, 2))
-    for k in np.flatnonzero(ok & ~interior):  # an optimum at or near x = 0: bounded
-        totals[k] = float(signal - np.sum(nonnegative_gram_solve(gram[k], rhs[k]) * rhs[k]))
+    for j in np.flatnonzero(ok & ~interior):  # an optimum at or near x = 0: bounded
+        totals[j] = float(signal - np.sum(nonnegative_gram_solve(gram[j], rhs[j]) * rhs[j]))
     totals[np.isnan(totals)] = np.inf
     return float(grid[int(np.argmin(totals))])
 
