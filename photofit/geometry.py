@@ -116,9 +116,30 @@ def sphere_normals(
 
 
 def mesh_surface(
-    mesh: TriangleMesh, camera: ImageCamera, mask: np.ndarray | None = None
+    mesh: TriangleMesh,
+    camera: ImageCamera,
+    mask: np.ndarray | None = None,
+    edge_margin_px: int = 1,
 ) -> Surface:
-    """Normals and view vectors of a mesh at a pose, from the scanline shader's G-buffer."""
+    """Normals and view vectors of a mesh at a pose, from the scanline shader's G-buffer.
+
+    Parameters
+    ----------
+    mesh : photofit.mesh.TriangleMesh
+    camera : photofit.raster.fragments.ImageCamera
+    mask : (H, W) bool array, optional
+        Only these pixels.
+    edge_margin_px : int
+        Pixels within this many steps (8-neighbourhood) of the mesh's outline are left out: a
+        pixel is kept when every pixel centre within ``edge_margin_px`` rows and columns of it
+        is on the mesh. With 1, no pixel the outline crosses is kept (a straight edge through
+        a pixel's square passes within 0.71 px of its centre, and so beyond one of its 8
+        neighbours' centres): those pixels mix object and background, as
+        :func:`sphere_surface`'s do (on the standard matrix's pyrender-pbr capsule, 176
+        partly covered pixels of 23,280 held most of the plain residual sum, and a GGX fit
+        with alpha 0.84 modelled them where the truth's alpha is 0.447). Occlusion edges
+        inside the outline (a non-convex mesh in front of itself) are not left out.
+    """
     # start-up cost (~50 ms): the scanline shader loads only when used
     from .raster import gbuffer, project_mesh, rasterize
 
@@ -130,11 +151,32 @@ def mesh_surface(
     # V again in float64 from the float32 positions: the G-buffer's own V is float32
     view = np.ascontiguousarray(np.broadcast_to(camera.view_dirs(position), normals.shape))
     keep = np.ones(len(pixels), bool)
+    if edge_margin_px > 0:
+        covered = np.zeros(camera.shape, bool)
+        covered.ravel()[pixels] = True
+        keep &= _eroded(covered, int(edge_margin_px)).ravel()[pixels]
     if mask is not None:
         keep &= np.asarray(mask, bool).ravel()[pixels]
     if not keep.any():
-        raise PhotofitError(f"{mesh.name}: the mesh covers no pixel of the image at its pose")
+        inside = f" {edge_margin_px} px inside its outline" if len(pixels) and mask is None else ""
+        raise PhotofitError(
+            f"{mesh.name}: the mesh covers no pixel of the image{inside} at its pose"
+        )
     return Surface(pixels, normals, view, camera.shape, position).select(keep)
+
+
+def _eroded(covered: np.ndarray, steps: int) -> np.ndarray:
+    """``covered`` where every pixel within ``steps`` rows and columns is covered too (a
+    binary erosion by a square; outside the image counts as not covered)."""
+    height, width = covered.shape
+    for _ in range(steps):
+        padded = np.pad(covered, 1)
+        inner = covered.copy()
+        for dr in (0, 1, 2):
+            for dc in (0, 1, 2):
+                inner &= padded[dr : dr + height, dc : dc + width]
+        covered = inner
+    return covered
 
 
 def object_mask(image: np.ndarray, threshold: float | None = None) -> np.ndarray:

@@ -301,8 +301,14 @@ def test_mesh_capture_matches_the_gbuffer():
         "photofit/bench/capsule.obj", Material(), light, 96, 96, pose_matrix((30, 20, 0))
     )
     image, coverage = render_mitsuba(scene, {"type": "diffuse", "reflectance": 0.7})
-    surface = mesh_surface(scene.mesh, scene.camera)
+    surface = mesh_surface(scene.mesh, scene.camera, edge_margin_px=0)  # every covered pixel
     assert np.array_equal(surface.mask, coverage > 0.5)
+    # the default leaves out the outline's pixels: those with an uncovered 8-neighbour (2,576
+    # pixels, 2,336 kept here; scipy's erosion is the reference)
+    from scipy import ndimage  # the reference only
+
+    inner = mesh_surface(scene.mesh, scene.camera)
+    assert np.array_equal(inner.mask, ndimage.binary_erosion(surface.mask, np.ones((3, 3))))
     difference = np.abs(surface.values(image)[:, 0] - 0.7 * np.clip(surface.normals @ L, 0, None))
     # Mitsuba shadows a few pixels near the terminator, where the interpolated normal faces
     # the light but the triangle does not (9 of 2,576 here); the rest agree to float32
