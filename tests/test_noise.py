@@ -133,3 +133,31 @@ def test_scale_growth_tells_block_noise_from_smooth_misfit():
     for kind, low, high in (("white", 0.0, 1.8), ("blocky", 0.0, 1.8), ("smooth", 1.8, 4.5)):
         growth = scale_growth(*disc_residuals(kind)[:3])
         assert low < growth < high, (kind, growth)
+
+
+def test_the_noise_bins_and_cluster_sums_are_the_same_for_any_number_of_threads():
+    """photofit.fit.threads: each channel's bins and each row's cluster sums are computed
+    alone, so one thread and two give the same bits (a 256x256 disc: its pairs and pixels are
+    above the size that is shared among threads)."""
+    from photofit.fit.covariance import _segment_sums
+    from photofit.fit.threads import MIN_PARALLEL_ELEMENTS, set_fit_threads
+
+    rng = np.random.default_rng(2)
+    yy, xx = np.mgrid[0:256, 0:256]
+    disc = (yy - 127.5) ** 2 + (xx - 127.5) ** 2 < 120**2
+    rows, cols = yy[disc], xx[disc]
+    fitted = np.repeat((0.2 + 0.6 * cols / 255.0)[:, None], 3, axis=1)
+    fitted[::7] = 0.3  # ties at a bin's first value, as an attached shadow's ka makes
+    residuals = rng.normal(0, SIGMA, (len(rows), 3))
+    scores = rng.normal(size=(5, len(rows)))
+    assert len(rows) > MIN_PARALLEL_ELEMENTS
+    found = []
+    try:
+        for threads in (1, 2):
+            set_fit_threads(threads)
+            binned = _binned_noise(residuals, rows, cols, fitted)
+            found.append((*binned, _segment_sums(scores, (rows // 4) * 64 + cols // 4)))
+    finally:
+        set_fit_threads(None)
+    for one, two in zip(*found, strict=True):
+        assert np.array_equal(one, two)

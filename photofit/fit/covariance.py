@@ -25,10 +25,10 @@ J_i^T J_i`, so its residuals are shrunk by :math:`I - H_{bb}`, and
 :data:`LEVERAGE_CAP`). It matters where a cluster holds much of a parameter's information, the
 highlight's for ks and n: on JPEG captures their noise part's width rose from 0.36-0.46 to
 0.46-0.62 of the estimates' spread, the light's and kd's by under 5%, and ks R/B's coverage
-from 0.867/0.900 to 0.900/0.967 (60 seeds, 128x128). And the **noise** part is
-taken over several cluster sizes :math:`\ell` (single pixels, unadjusted, and 2, 4 and 8 px
-blocks), each parameter's variance the largest of them, with the correlations :math:`R` of the
-single-pixel sandwich :math:`C_1`:
+from 0.867/0.900 to 0.900/0.967 (60 seeds, 128x128). And the **noise** part is taken over
+several cluster sizes :math:`\ell` (single pixels, unadjusted, and 2, 4 and 8 px blocks), each
+parameter's variance the largest of them, with the correlations :math:`R` of the single-pixel
+sandwich :math:`C_1`:
 
 .. math::
 
@@ -50,11 +50,10 @@ the lack of fit's excess, :math:`D\,C_\text{noise} D` with :math:`D =
 residuals' RMS over the noise floor measured in the image; the light and the lobe's shape take
 both from other floors than the channel coefficients (:mod:`photofit.fit.misfit`). The coarse
 blocks' sandwich is not leverage-adjusted (the misfit weight is calibrated on it). Parameters
-at a bound are
-held: the sandwich is over the free ones, and a held parameter gets the variance it would have
-if free, infinite where the data do not inform it (n or alpha without a highlight: stored as
-:data:`UNDETERMINED`, the largest float); it stays out of the others' variances (no inf * 0)
-and out of the misfit terms.
+at a bound are held: the sandwich is over the free ones, and a held parameter gets the variance
+it would have if free, infinite where the data do not inform it (n or alpha without a
+highlight: stored as :data:`UNDETERMINED`, the largest float); it stays out of the others'
+variances (no inf * 0) and out of the misfit terms.
 """
 
 from __future__ import annotations
@@ -66,6 +65,7 @@ import numpy as np
 from .bounds import _bounded_inverse, _embed_held, _residuals, censored_scores
 from .kernels import basis_rows, cluster_scores
 from .normal_equations import channel_maps, kernel_mode, normal_equations, tangent_basis
+from .threads import thread_map
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     from .bounds import Censored
@@ -194,16 +194,17 @@ def pixel_scores(
 
 
 def _sum_by(scores, ids):
-    """The rows of ``scores`` (N, m) summed by ``ids`` (N,): (K, m), K the distinct ids in
-    sorted order."""
+    """The rows of ``scores`` (N, m) summed by ``ids`` (N,): (K, m), K the sorted distinct ids."""
     return _segment_sums(scores.T, ids).T
 
 
 def _segment_sums(rows, ids):
     """The columns of ``rows`` (m, N) summed by ``ids``: (m, K), each sum in the order of the
-    columns (a ``np.bincount`` per row: far cheaper than ``np.add.reduceat`` of sorted rows)."""
+    columns (a ``np.bincount`` per row, far cheaper than ``np.add.reduceat``; rows at once in
+    threads, :mod:`photofit.fit.threads`)."""
     inverse, count = _inverse(ids)
-    return np.array([np.bincount(inverse, row, count) for row in rows]).reshape(len(rows), count)
+    sums = thread_map(lambda row: np.bincount(inverse, row, count), rows, len(inverse))
+    return np.array(sums).reshape(len(rows), count)
 
 
 def cluster_robust_covariance(

@@ -44,6 +44,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .threads import thread_map
+
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     from numpy.typing import ArrayLike
 
@@ -116,13 +118,14 @@ def _equal_count_bins(difference, level, count):
     sizes = np.full(count, total // count)
     sizes[: total % count] += 1
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    ordered = np.ascontiguousarray(np.sort(level.T, axis=1).T)  # sorted along contiguous rows
+    sorted_rows = thread_map(np.sort, level.T, total)  # a channel's sort each, as np.sort's
+    ordered = np.ascontiguousarray(np.array(sorted_rows).T)  # sorted along contiguous rows
     levels = np.empty((count, channels))
-    mad = np.empty((count, channels))
     for b in range(count):
         levels[b] = ordered[starts[b] : starts[b] + sizes[b]].mean(axis=0)
     differences = np.ascontiguousarray(difference.T)  # a channel's: a contiguous row
-    for c in range(channels):
+
+    def channel_mad(c):  # one channel's bins' MADs (channels at once: fit.threads)
         column, values = level[:, c], ordered[:, c]
         firsts = values[starts[1:]]  # t_k, k = 1 .. count - 1
         which = np.searchsorted(firsts, column, side="left")
@@ -139,9 +142,13 @@ def _equal_count_bins(difference, level, count):
             which[tied[by_value]] = np.searchsorted(starts, rank, side="right") - 1
         members = np.argsort(which.astype(np.int8), kind="stable")  # a radix sort
         grouped_difference = np.take(differences[c], members)
+        out = np.empty(count)
         for b in range(count):
             d = grouped_difference[starts[b] : starts[b] + sizes[b]]
-            mad[b, c] = _median(np.abs(d - _median(d)))
+            out[b] = _median(np.abs(d - _median(d)))
+        return out
+
+    mad = np.stack(thread_map(channel_mad, range(channels), total), axis=1)
     return levels, (1.4826 * mad) ** 2 / 2.0  # as arrays: a scalar's ** 2 rounds otherwise
 
 
