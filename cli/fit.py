@@ -15,7 +15,7 @@ from .arguments import (
     number,
 )
 from .choices import IOR_RANGE, MODELS
-from .startup import collector_paused
+from .startup import collector_paused, numba_without_yaml
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     import argparse
@@ -270,7 +270,7 @@ def run_with_coating(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    with collector_paused():  # the imports' objects frozen (cli.startup)
+    with collector_paused(), numba_without_yaml():  # the imports' objects frozen (cli.startup)
         import numpy as np  # start-up cost: NumPy loads when the command runs, not for --help
 
         # start-up cost: the numba kernels load when the command runs, not for --help

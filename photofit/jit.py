@@ -34,7 +34,7 @@ import sys
 import threading
 
 import numpy as np
-from numba.core import caching
+from numba.core import caching, environment
 from numba.core.runtime import rtsys
 from numpy.typing import ArrayLike
 
@@ -67,13 +67,55 @@ def _read_cached_kernel(cache, sig, target_context):
     Imported here, the import is Python's, and an interrupt in it is an ordinary one."""
     if not cache._enabled:
         return None
-    data = cache._cache_file.load(cache._index_key(sig, target_context.codegen()))
+    _reading.active = True
+    try:
+        data = cache._cache_file.load(cache._index_key(sig, target_context.codegen()))
+    finally:
+        _reading.active = False
     if data is None:
         return None
     if _calls_blas_or_lapack(data):
         import_blas_lapack()
     return cache._impl.rebuild(target_context, data)
 
+
+#: Set while this thread unpickles one of photofit's cached kernels (:func:`_read_cached_kernel`).
+_reading = threading.local()
+_NUMBA_REBUILD_ENV = environment._rebuild_env
+
+
+def _rebuild_env_unimported(modname, consts, env_name):
+    """numba's ``_rebuild_env`` (the unpickler of a kernel's :class:`numba.core.environment.
+    Environment`), without importing a numba module of its own that is not imported yet, while
+    one of photofit's kernels is read. A kernel's machine code names the environments of the
+    numba functions it inlined (``numba.np.arrayobj``'s array constructors, ``numba.np.
+    npyimpl``'s ufunc loops); numba imports each such module only to hand its globals to the
+    environment, which only object-mode code reads (numba's ``pylowering``): photofit's
+    kernels are nopython (``tests/test_jit_cache.py`` checks that they use no ``objmode``).
+    Those imports were 0.04 CPU-s of the glossy sample's fit (``numba.np.arrayobj`` with
+    ``numba.cpython.charseq`` and ``unicode``, ``numba.np.npyimpl`` with its ufunc table). The
+    environment gets the module's name for globals (numba's test of a cacheable environment)
+    and the pickled constants, as numba's does; any other environment is numba's own."""
+    if (
+        getattr(_reading, "active", False)
+        and modname
+        and modname.startswith("numba.")
+        and modname not in sys.modules
+        and environment.lookup_environment(env_name) is None
+    ):
+        env = environment.Environment({"__name__": modname})
+        env.consts[:] = consts
+        env.env_name = env_name
+        environment.Environment._memo[env_name] = env
+        return env
+    return _NUMBA_REBUILD_ENV(modname, consts, env_name)
+
+
+# numba's name: an environment pickled into a new cache entry names numba's function, which a
+# process without photofit unpickles as numba does
+_rebuild_env_unimported.__module__ = _NUMBA_REBUILD_ENV.__module__
+_rebuild_env_unimported.__qualname__ = _NUMBA_REBUILD_ENV.__qualname__
+environment._rebuild_env = _rebuild_env_unimported
 
 #: Held while :func:`import_blas_lapack` loads the modules: one thread loads them, once.
 _BLAS_LOCK = threading.Lock()
