@@ -178,10 +178,10 @@ def test_a_fine_tessellation_brings_the_modes_together(capture, fitted, report):
 
 
 def test_the_report_is_the_same_for_any_number_of_threads(capture, fitted, report):
-    # the modes' metrics run in threads while the figures are drawn (report.build._score):
+    # the figures and the modes' metrics are shared among threads (report.build._run_tasks):
     # one thread, two and four give the same page, byte for byte
     page = report.html()
-    for jobs in (1, 2, 4):  # 2: one thread, so the main thread scores the queued modes
+    for jobs in (1, 2, 4):
         assert build_report(capture, fitted, jobs=jobs).html() == page
 
 

@@ -21,9 +21,9 @@ and channel, and the clipped pixels are out of the comparison anyway.
 
 from __future__ import annotations
 
+import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import nullcontext
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -279,12 +279,10 @@ def _window(compared, centre, half):
     return window & compared
 
 
-def _score(linear, renders, compared, window, pool=None):
+def _score(linear, renders, compared, window):
     """Each mode's metrics on the compared pixels, and the RMSE inside the highlight window
-    (NaN when every pixel there is clipped). With a thread ``pool`` the modes are scored in
-    its threads (NumPy's and OpenCV's loops release the GIL). Returns a callable that gives
-    the metrics: it computes itself the modes no thread has started, and waits for the rest.
-    Each mode's numbers are computed alone, the same for any number of threads."""
+    (NaN when every pixel there is clipped), as one task per mode (:func:`_run_tasks`); each
+    mode's numbers are computed alone, the same for any number of threads."""
     # start-up cost (~0.1 s): the photofit.calibrate package loads only when used
     from ..calibrate.colour import linear_srgb_to_lab
 
@@ -297,16 +295,38 @@ def _score(linear, renders, compared, window, pool=None):
         )
         return metrics
 
-    if pool is None:
-        metrics = {mode: one(image) for mode, image in renders.items()}
-        return lambda: metrics
-    futures = {mode: pool.submit(one, image) for mode, image in renders.items()}
+    return {mode: (lambda image=image: one(image)) for mode, image in renders.items()}
 
-    def gathered():
-        here = {m: one(renders[m]) for m in reversed(list(futures)) if futures[m].cancel()}
-        return {m: here[m] if m in here else futures[m].result() for m in futures}
 
-    return gathered
+def _run_tasks(tasks, threads):
+    """The results of ``tasks`` (name -> callable), shared among ``threads`` threads, this one
+    among them: each takes the next task not taken yet, in the order given (the largest
+    first balances them). NumPy's, OpenCV's and Pillow's loops release the GIL, so the figures
+    and the modes' metrics run at once. Which thread runs a task varies, never its result."""
+    names = list(tasks)
+    if threads <= 1 or len(names) <= 1:
+        return {name: tasks[name]() for name in names}
+    results, errors = {}, []
+    taken = itertools.count()  # next() on it is atomic under the GIL
+
+    def drain():
+        try:
+            while not errors:
+                index = next(taken)
+                if index >= len(names):
+                    return
+                results[names[index]] = tasks[names[index]]()
+        except BaseException as exc:  # raised in this thread, below
+            errors.append(exc)
+
+    with ThreadPoolExecutor(min(threads, len(names)) - 1) as pool:
+        futures = [pool.submit(drain) for _ in range(pool._max_workers)]
+        drain()
+        for future in futures:
+            future.result()  # drain keeps its errors: this only waits
+    if errors:
+        raise errors[0]
+    return {name: results[name] for name in names}
 
 
 def report_threads(jobs: int | None = None) -> int:
@@ -344,8 +364,9 @@ def build_report(
         The normal map and its mask the fit was made on (``photofit fit --normals``): the
         re-renders are of the map's own mesh (:func:`photofit.stereo.integrate.normal_map_mesh`).
     jobs : int, optional
-        Threads (:func:`report_threads`; default the cores there are): the modes' metrics are
-        computed in them while the figures are drawn. The report is the same for any number.
+        Threads (:func:`report_threads`; default the cores there are): the three figures and
+        the modes' metrics are shared among them (:func:`_run_tasks`). The report is the same
+        for any number.
 
     Returns
     -------
@@ -377,26 +398,22 @@ def build_report(
     diffuse, specular = shading.parts(surface.normals, surface.view)
     centre, half = _highlight_window(surface, diffuse, specular, linear.shape)
     window = _window(compared, centre, half)
-    threads = report_threads(jobs)
-    # the modes' metrics in threads (threads - 1 of them) while this one draws the figures
-    with ThreadPoolExecutor(threads - 1) if threads > 1 else nullcontext() as pool:
-        scored = _score(linear, renders, compared, window, pool)
-        highlight = None
-        if shading.has_highlight and specular is not None:  # a highlight has its part
-            label = "cos β = R·V" if shading.lobe == "phong" else "N·H (Blinn-Phong)"
-            highlight = (shading.lobe_cosine(surface.normals, surface.view), specular, label)
-        figures = {
-            "comparison": comparison_figure(linear, renders, compared),
-            "cosine": cosine_figure(
-                values,
-                dot(shading.light, surface.normals),
-                diffuse,
-                highlight,
-                kept=~view.clipped.ravel()[surface.pixels],
-            ),
-            "highlight": highlight_figure(linear, renders, centre, half),
-        }
-        metrics = scored()  # inside: the modes no thread has started are scored here
+    highlight = None
+    if shading.has_highlight and specular is not None:  # a highlight has its part
+        label = "cos β = R·V" if shading.lobe == "phong" else "N·H (Blinn-Phong)"
+        highlight = (shading.lobe_cosine(surface.normals, surface.view), specular, label)
+    light_cosine = dot(shading.light, surface.normals)
+    kept = ~view.clipped.ravel()[surface.pixels]
+    scores = _score(linear, renders, compared, window)
+    tasks = {  # the largest first (_run_tasks)
+        "comparison": lambda: comparison_figure(linear, renders, compared),
+        **{f"metrics {mode}": task for mode, task in scores.items()},
+        "cosine": lambda: cosine_figure(values, light_cosine, diffuse, highlight, kept=kept),
+        "highlight": lambda: highlight_figure(linear, renders, centre, half),
+    }
+    done = _run_tasks(tasks, report_threads(jobs))
+    figures = {name: done[name] for name in ("comparison", "cosine", "highlight")}
+    metrics = {mode: done[f"metrics {mode}"] for mode in renders}
     faces = len(view.mesh.faces)
     details = {
         "capture": view.name,
