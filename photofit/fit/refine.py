@@ -64,6 +64,9 @@ __all__ = [
 ]
 
 LOG_N_RANGE = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
+#: LM stops where a Gauss-Newton step would decrease the cost by at most this many residual
+#: variances: the optimum is at most sqrt(SETTLED) = 0.032 standard errors away (see refine).
+SETTLED = 1e-3
 
 
 def _basis(light, normals, view, shininess, lobe="phong"):
@@ -213,16 +216,26 @@ def refine(
     censored: Censored | None = None,
     prior: np.ndarray | None = None,
 ) -> ShadingFit:
-    """Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
+    r"""Levenberg-Marquardt refinement of the Lambert (``shininess=None``) or Phong model.
 
     The iterations run first on an even subsample of about ``sample_pixels`` pixels, then a few
     more on all of them (which also give the covariance), so the cost grows with the pixel count
     only through those last iterations. See :func:`_levenberg_marquardt` for the parameters.
+
+    Without censored pixels either stage stops when the undamped Gauss-Newton step
+    :math:`\delta` is predicted to decrease the cost by at most :data:`SETTLED` residual
+    variances :math:`\hat s^2`. With :math:`\mathrm{cov} = \hat s^2 (J^T W J)^{-1}` that
+    decrease is :math:`\delta^T J^T W J \delta = \hat s^2 \lVert\delta\rVert^2`, the squared
+    length of the step in standard errors. So the estimate is within 0.032 standard errors of
+    the optimum (of the cost's quadratic model), and that step is not evaluated. On all the
+    pixels that is usually the second step from the subsample's optimum: the Gram matrix is
+    evaluated there and after the first step, whose Gram matrix gives the covariance. The
+    second stage starts with the damping the first ended with (at most 1e-3).
     """
     values = np.asarray(values, np.float64)
     step = max(1, len(values) // max(sample_pixels, 1))
     if step > 1:
-        coarse = _levenberg_marquardt(
+        coarse, damping = _levenberg_marquardt(
             values[::step],
             normals[::step],
             view[::step] if np.ndim(view) == 2 else view,
@@ -233,6 +246,7 @@ def refine(
             lobe=lobe,
             censored=None if censored is None else censored.subset(slice(None, None, step)),
             prior=None if prior is None else prior[::step],
+            plain_rss=False,  # not used: the second stage's is
         )
         light, shininess = coarse.light_direction, coarse.shininess
         start = np.vstack(
@@ -259,7 +273,8 @@ def refine(
             plain_rss=plain_rss,
             censored=censored,
             prior=prior,
-        )
+            damping=min(damping, 1e-3),  # the first stage's, at most the usual start
+        )[0]
     return _levenberg_marquardt(
         values,
         normals,
@@ -272,7 +287,17 @@ def refine(
         plain_rss=plain_rss,
         censored=censored,
         prior=prior,
-    )
+    )[0]
+
+
+def _settled(jtj, jtr, free, threshold):
+    """Whether the undamped Gauss-Newton step over the free parameters would decrease the cost
+    by at most ``threshold``: :math:`g^T H^{-1} g` with :math:`g = J^T W r`, :math:`H = J^T W J`."""
+    try:
+        newton = np.linalg.solve(jtj[np.ix_(free, free)], jtr[free])
+    except np.linalg.LinAlgError:
+        return False
+    return bool(newton @ jtr[free] <= threshold)
 
 
 def _levenberg_marquardt(
@@ -290,8 +315,9 @@ def _levenberg_marquardt(
     plain_rss=True,
     censored=None,
     prior=None,
+    damping=1e-3,
 ):
-    """Bounded Levenberg-Marquardt on all the given pixels.
+    """Bounded Levenberg-Marquardt on all the given pixels: the fit and the final damping.
 
     Each step moves the parameters :func:`photofit.fit.bounds.free_parameters` allows (a
     coefficient at 0 pulled lower, or n at an end of its range pulled outward, is held) and is
@@ -313,6 +339,8 @@ def _levenberg_marquardt(
         Fixed per-pixel weights (e.g. :math:`g^2` for values divided by a gain g, so that the
         cost is that of the undivided values, :mod:`photofit.fit.gain`); the robust weights
         multiply them, and ``plain_rss`` keeps them.
+    damping : float
+        The initial Marquardt damping (of the diagonal of J^T W J).
     """
     values = np.ascontiguousarray(values, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -335,12 +363,13 @@ def _levenberg_marquardt(
             values, normals, view, light, shininess, coefficients, weights, lobe, censored
         )
 
-    damping = 1e-3
     cost, jtj, jtr = equations(light, shininess, coefficients)
     # the cost comes from expanded sums (I.I - 2 x.B^T I + x^T G x): below this it is rounding
     cost_floor = 1e-12 * float(np.sum(values**2))
     converged = False
     iteration = 0
+    observations = 3 * len(values) + (0 if censored is None else 3 * len(censored))
+    settles = censored is None or not len(censored)  # the Tobit terms are not Gauss-Newton's
     for iteration in range(1, max_iterations + 1):
         if robust and iteration in (3, 6, 9):
             weights = prior * _huber_weights(
@@ -358,6 +387,9 @@ def _levenberg_marquardt(
             step[free] = np.linalg.solve(system, jtr[free])
         except np.linalg.LinAlgError:
             raise PhotofitError("no shading variation to fix the light direction") from None
+        if settles and _settled(jtj, jtr, free, SETTLED * cost / max(observations - len(jtr), 1)):
+            converged = True  # the optimum is at most 0.032 standard errors away (see refine)
+            break
         candidate = _apply(light, shininess, coefficients, step, slot)
         new_cost, new_jtj, new_jtr = equations(*candidate)
         if new_cost <= cost + cost_floor:
@@ -374,7 +406,6 @@ def _levenberg_marquardt(
             if damping > 1e12 or np.max(np.abs(step[: 3 if slot else 2])) < 1e-9:
                 converged = True  # no step, however short, decreases the cost: a minimum
                 break
-    observations = 3 * len(values) + (0 if censored is None else 3 * len(censored))
     # a coefficient projected to rounding distance of 0 is at its bound
     coefficients = np.where(
         np.abs(coefficients) <= 1e-12 * max(np.abs(coefficients).max(), 1e-300), 0.0, coefficients
@@ -401,7 +432,7 @@ def _levenberg_marquardt(
         plain_cost = normal_equations(
             values, normals, view, light, shininess, coefficients, prior, lobe, censored
         )[0]
-    return ShadingFit(
+    fit = ShadingFit(
         light,
         shininess,
         coefficients[0].copy(),
@@ -416,3 +447,4 @@ def _levenberg_marquardt(
         state,
         bound_z,
     )
+    return fit, damping
