@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 from .choices import CULL_MODES, IMAGE_WRITE_SUFFIXES, SHADING_MODES, TONE_CURVES
 from .scene_args import add_scene_arguments, scene_from_args
+from .startup import collector_paused, numba_without_yaml
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     import argparse
@@ -60,9 +61,10 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    # start-up cost: the numba kernels load when the command runs, not for --help
-    from photofit.io import check_output_path, write_image
-    from photofit.raster import render
+    with collector_paused("photofit.raster"), numba_without_yaml():  # cli.startup
+        # start-up cost: the numba kernels load when the command runs, not for --help
+        from photofit.io import check_output_path, write_image
+        from photofit.raster import render
 
     scene = scene_from_args(args)  # the input's errors first, then the output's
     check_output_path(args.output, args.force)  # before the render

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 from .arguments import whole_number
 from .choices import REPORT_SUBDIVISIONS
+from .startup import collector_paused, numba_without_yaml
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     import argparse
@@ -60,10 +61,11 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    # start-up cost: the numba kernels load when the command runs, not for --help
-    from photofit.io.files import check_output_path, read_json_object
-    from photofit.report import build_report, write_report
-    from photofit.report.fit_data import check_fit_data
+    with collector_paused("photofit.report"), numba_without_yaml():  # cli.startup
+        # start-up cost: the numba kernels load when the command runs, not for --help
+        from photofit.io.files import check_output_path, read_json_object
+        from photofit.report import build_report, write_report
+        from photofit.report.fit_data import check_fit_data
 
     stem = os.path.splitext(os.path.basename(os.path.normpath(args.capture)))[0]
     output = args.output or f"{stem}_report.html"
