@@ -15,6 +15,11 @@ from .arguments import (
     number,
 )
 from .choices import IOR_RANGE, MODELS
+from .fit_summary import (  # noqa: F401  # re-exported: the tests import them from here
+    CONE_MEANINGFUL_DEG,
+    _light_interval,
+    _summary,
+)
 from .startup import collector_paused, numba_without_yaml
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
@@ -116,7 +121,9 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         required=False,
     )
     add_jobs_argument(
-        p, "a folder: reading its images and the joint fit's loops; an image: its report"
+        p,
+        "a folder: reading its images and the joint fit's loops; an image: its noise "
+        "floor's and cluster sums' pieces and its report",
     )
     reporting = p.add_mutually_exclusive_group()
     reporting.add_argument(
@@ -128,73 +135,6 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
     )
     reporting.add_argument("--no-report", action="store_true", help="do not write the report")
     p.set_defaults(run=run_with_coating)
-
-
-#: A 95% cone wider than this says nothing of the direction (it is printed as such).
-CONE_MEANINGFUL_DEG = 90.0
-
-
-def _light_interval(light, structured=False):
-    """The light's interval for the summary: its standard error and 95% cone, with the part
-    the pixel noise explains when the misfit term dominates (over 3x), and no number past
-    :data:`CONE_MEANINGFUL_DEG` (the misfit term grows with the residuals over the noise floor
-    measured in the image: on a nearly noise-free image, an estimated normal map's errors make
-    it hundreds of degrees while the light is within a degree or two)."""
-    noise = light.get("cone95_noise_deg")
-    cone = light["cone95_deg"]
-    if not cone <= CONE_MEANINGFUL_DEG:
-        text = f"95% cone over {CONE_MEANINGFUL_DEG:.0f}°: not a meaningful interval"
-    else:
-        text = f"± {light['angle_std_deg']:.2g}°, 95% cone {cone:.2g}°"
-    if noise is not None and not cone <= 3 * noise:
-        circle = light.get("cone95_geometry_deg")
-        rest = "the misfit term" + (
-            "" if circle is None else f" and the detected circle ({circle:.2g}° alone)"
-        )
-        text += f"; the pixel noise alone: {noise:.2g}°, the rest is {rest}" + (
-            " (see the residuals' warning)" if structured else ""
-        )
-    return text
-
-
-def _summary(result):
-    data = result.data
-    light = data["light"]
-    c = data["coefficients"]
-    structured = any(w.get("code") == "residuals_structured" for w in data.get("warnings", []))
-    lines = [
-        f"model {data['model']} (BIC), {data['metrics']['pixels_used']:,} pixels, "
-        f"residual RMSE {data['metrics']['residual_rmse']:.2e}",
-        "light direction "
-        + ", ".join(f"{v:.4f}" for v in light["direction"])
-        + f"  ({_light_interval(light, structured)})",
-        "diffuse kd*C_s "
-        + ", ".join(f"{v:.4f}" for v in data["diffuse_rgb"]["value"])
-        + f" = kd {c['kd']:.4f} x surface colour "
-        + ", ".join(f"{v:.3f}" for v in c["surface_colour"])
-        + f" (C_s normalised: largest channel 1); ka {c['ka']:.4f}",
-    ]
-    if "sigma" in data.get("roughness", {}):  # Oren-Nayar: its slot holds 1/sigma
-        r = data["roughness"]
-        lines.append(
-            f"roughness sigma {r['sigma']:.4f} (95%: "
-            f"{r['ci95'][0]:.4f} to {r['ci95'][1]:.4f}; {r['diffuse']} diffuse, no highlight)"
-        )
-    elif "roughness" in data:  # a microfacet lobe: its slot holds 1/alpha, not a shininess
-        r = data["roughness"]
-        lines.append(
-            f"ks {c['ks']:.4f} (the highlight's height)  alpha {r['alpha']:.4f} "
-            f"(95%: {r['ci95'][0]:.4f} to {r['ci95'][1]:.4f}; {r['distribution']}, "
-            f"{r['diffuse']} diffuse)"
-        )
-    elif "ks" in c:
-        n = data["shininess"]
-        lines.append(
-            f"ks {c['ks']:.4f}  n {n['value']:.2f} (95%: {n['ci95'][0]:.2f} to {n['ci95'][1]:.2f})"
-        )
-    lines.append(f"scale: {c['scale']}")
-    lines += [f"warning: {w['message']}" for w in data.get("warnings", [])]
-    return "\n".join(lines)
 
 
 def _fit_on_normal_map(args, mask, profile):
@@ -264,9 +204,14 @@ def _fit_on_normal_map(args, mask, profile):
 def run_with_coating(args: argparse.Namespace) -> int:
     """:func:`run` with the Fresnel lobes at ``--ior`` (every fit and report it makes)."""
     from photofit.coating import coating  # start-up cost: loaded when the command runs
+    from photofit.fit.threads import set_fit_threads
 
-    with coating(args.ior, "--ior"):
-        return run(args)
+    set_fit_threads(args.jobs)  # an image's noise floor and cluster sums (fit.threads)
+    try:
+        with coating(args.ior, "--ior"):
+            return run(args)
+    finally:
+        set_fit_threads(None)
 
 
 def run(args: argparse.Namespace) -> int:
