@@ -23,6 +23,7 @@ import os
 import sys
 import threading
 import warnings
+import zlib
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
@@ -68,11 +69,29 @@ def max_pixels() -> int:
     return _limits["max_pixels"]
 
 
+def _png_size(path: str) -> tuple[int, int] | None:
+    """(width, height) of a PNG with a sound header (signature, IHDR, its CRC) within the pixel
+    limit, read here; None otherwise: Pillow then reads it and words its errors (Pillow's PNG
+    plugin is 14 ms of CPU to import, on the path of every ``photofit fit`` of a PNG)."""
+    try:
+        with open(path, "rb") as file:
+            head = file.read(33)
+    except OSError:
+        return None
+    if len(head) < 33 or head[:16] != b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR":
+        return None
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    sound = zlib.crc32(head[12:29]) == int.from_bytes(head[29:33], "big")
+    return (width, height) if sound and 0 < width * height <= _limits["max_pixels"] else None
+
+
 def image_size(path: str | os.PathLike[str]) -> tuple[int, int]:
     """(width, height) from the file's header, without decoding the pixels."""
+    path = os.fspath(path)
+    if _suffix(path) == ".png" and (size := _png_size(path)) is not None:
+        return size
     from PIL import Image, UnidentifiedImageError  # start-up cost: Pillow, only for TGA files
 
-    path = os.fspath(path)
     if is_raw(path):
         return raw_size(path)
     if _suffix(path) == ".exr":
