@@ -202,7 +202,11 @@ def test_repeated_renders_do_not_grow_memory():
     # over one sample every 10 renders. Measured without a leak: 0.2-4.8 kB per render (the
     # allocator's noise; the old test allowed 5% of 345 MB over 950 renders, 18 kB each); a
     # 20 kB per render leak put in on purpose reads 17. A leaked OpenGL context costs far more.
+    # pyrender's OffscreenRenderer.delete runs gc.collect() at every render: gc.freeze() after
+    # the warm-up leaves the objects alive by then out of those collections (0.055 of the 0.125
+    # CPU-s a render); what a render leaves behind is still collected, or counted if it stays.
     script = (
+        "import gc\n"
         "import numpy as np\n"
         "from photofit.model import Light, Material\n"
         "from photofit.synth.scene import sphere_scene\n"
@@ -214,6 +218,7 @@ def test_repeated_renders_do_not_grow_memory():
         "s = sphere_scene(Material(ks=0.3), Light(), 16, 16, subdivisions=1)\n"
         "for _ in range(30):\n"
         "    render_scene(s, 'pyrender-phong')\n"
+        "gc.freeze()\n"
         "samples = []\n"
         "for i in range(200):\n"
         "    render_scene(s, 'pyrender-phong')\n"
