@@ -17,7 +17,9 @@ from photofit.bench.runner import plan_chunks, run_benchmark
 from photofit.errors import PhotofitError
 from tests.conftest import PHOTOFIT
 
-#: 2 renderers x 2 materials x 2 noise levels x 6 seeds = 48 cases in 4 render groups, 64 px.
+#: 2 renderers x 2 materials x 2 noise levels x 3 seeds = 24 cases in 4 render groups, 64 px
+#: (the resumption, the kill, Dask and the summaries each run it whole: 6 seeds cost twice as
+#: much and check nothing more).
 SMALL = {
     "name": "small",
     "settings": {"size": 64},
@@ -25,9 +27,10 @@ SMALL = {
         "renderer": ["scanline", "pyrender-phong"],
         "material": [{"name": "matte", "ks": 0.0}, {"name": "glossy"}],
         "noise": [{"name": "none"}, {"name": "high", "full_well": 2000, "read_noise": 8}],
-        "seed": [0, 1, 2, 3, 4, 5],
+        "seed": [0, 1, 2],
     },
 }
+SMALL_CASES = 24
 
 
 def _write_definition(folder, data, name="def.json"):
@@ -47,14 +50,14 @@ def small(tmp_path_factory):
     folder = tmp_path_factory.mktemp("bench")
     path = _write_definition(folder, SMALL)
     report = run_benchmark(load_definition(path), folder / "reference", workers=1, quiet=True)
-    assert report.cases_run == 48 and report.failed == 0
+    assert report.cases_run == SMALL_CASES and report.failed == 0
     return path, folder / "reference"
 
 
 @pytest.fixture(scope="module")
 def started(tmp_path_factory):
     """The small definition's file, and a run of its first case only: a results folder of that
-    definition, all a refusal of another definition's rows needs (``small`` costs 13 CPU-s)."""
+    definition, all a refusal of another definition's rows needs (``small`` costs about 6 CPU-s)."""
     folder = tmp_path_factory.mktemp("bench_one")
     path = _write_definition(folder, SMALL)
     report = run_benchmark(
@@ -67,11 +70,11 @@ def started(tmp_path_factory):
 def test_matrix_cases_ids_and_seeds():
     definition = parse_definition(SMALL, "small.json")
     again = parse_definition(json.loads(json.dumps(SMALL)), "elsewhere/small.json")
-    assert len(definition.cases) == 48
+    assert len(definition.cases) == SMALL_CASES
     ids = [c.case_id for c in definition.cases]
-    assert len(set(ids)) == 48 and ids == [c.case_id for c in again.cases]
+    assert len(set(ids)) == SMALL_CASES and ids == [c.case_id for c in again.cases]
     assert definition.definition_id == again.definition_id
-    assert len({c.seed for c in definition.cases}) == 48
+    assert len({c.seed for c in definition.cases}) == SMALL_CASES
     changed = parse_definition({**SMALL, "settings": {"size": 65}}, "small.json")
     assert not set(ids) & {c.case_id for c in changed.cases}
     chunks = plan_chunks(definition.cases, workers=2)
@@ -182,19 +185,19 @@ def test_a_row_with_values_that_are_not_finite_is_written_with_nulls(tmp_path):
     assert metric_view(row) == json_line(row)
 
 
-@pytest.mark.slow  # 7 s idle: the 48-case benchmark run again on two processes
+@pytest.mark.slow  # 12.4 CPU-s measured, small's run included: the 24 cases run again
 def test_resume_after_a_torn_line_gives_the_uninterrupted_rows(small, tmp_path):
     path, reference = small
     definition = load_definition(path)
     out = tmp_path / "resumed"
-    first = run_benchmark(definition, out, workers=1, limit=20, quiet=True, summary=False)
-    assert first.cases_run == 20
+    first = run_benchmark(definition, out, workers=1, limit=10, quiet=True, summary=False)
+    assert first.cases_run == 10
     with open(out / "results.jsonl", "ab") as handle:
         handle.write(b'{"benchmark":"small","case_id":')
     second = run_benchmark(definition, out, workers=1, quiet=True, summary=False)
-    assert second.cases_before == 20 and second.cases_run == 28
+    assert second.cases_before == 10 and second.cases_run == SMALL_CASES - 10
     rows = _metric_rows(out)
-    assert len(rows) == 48 and len({r["case_id"] for r in rows}) == 48
+    assert len(rows) == SMALL_CASES and len({r["case_id"] for r in rows}) == SMALL_CASES
     assert {metric_view(r) for r in rows} == {metric_view(r) for r in _metric_rows(reference)}
 
 
@@ -232,17 +235,17 @@ def test_sigkill_midway_then_rerun_gives_the_uninterrupted_rows(small, tmp_path)
             time.sleep(0.005)
         process.wait(timeout=60)
         assert process.returncode == -signal.SIGKILL, process.stderr.read().decode()
-    assert 3 <= rows_at_kill < 48
+    assert 3 <= rows_at_kill < SMALL_CASES
     again = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert "cases/s" in again.stdout and "fit" in again.stdout
     rows = _metric_rows(out)
-    assert len(rows) == 48 and len({r["case_id"] for r in rows}) == 48
+    assert len(rows) == SMALL_CASES and len({r["case_id"] for r in rows}) == SMALL_CASES
     assert {metric_view(r) for r in rows} == {metric_view(r) for r in _metric_rows(reference)}
     assert len({r["timing"]["worker"] for r in rows}) >= 2  # it did run on the pool
 
 
-@pytest.mark.slow  # 7 s idle: the 48-case benchmark run again on a dask cluster
+@pytest.mark.slow  # 4.2 CPU-s measured: the 24-case benchmark run again on a dask cluster
 def test_dask_local_cluster_gives_the_same_metrics(small, tmp_path):
     distributed = pytest.importorskip("distributed")
     path, reference = small
@@ -256,17 +259,17 @@ def test_dask_local_cluster_gives_the_same_metrics(small, tmp_path):
             quiet=True,
             summary=False,
         )
-    assert report.mode == "Dask worker threads" and report.cases_run == 48
+    assert report.mode == "Dask worker threads" and report.cases_run == SMALL_CASES
     rows = _metric_rows(tmp_path / "dask")
     assert {metric_view(r) for r in rows} == {metric_view(r) for r in _metric_rows(reference)}
 
 
-@pytest.mark.slow  # the 48-case run (small): 13 CPU-s measured
+@pytest.mark.slow  # the 24-case run (small): about 6 CPU-s measured
 def test_load_results_gives_a_flat_data_frame(small):
     from photofit.bench import load_results
 
     frame = load_results(small[1])
-    assert len(frame) == 48
+    assert len(frame) == SMALL_CASES
     expected = {
         "case_id",
         "benchmark",
@@ -300,7 +303,7 @@ def test_load_results_gives_a_flat_data_frame(small):
     assert frame[frame["case.material"] == "matte"]["metrics.rel_error.specular_max"].isna().all()
 
 
-@pytest.mark.slow  # the 48-case run (small): 13 CPU-s measured
+@pytest.mark.slow  # the 24-case run (small): about 6 CPU-s measured
 def test_summaries_are_written(small):
     import cv2
     import pandas as pd
@@ -318,7 +321,7 @@ def test_summaries_are_written(small):
     }
     renderers = table[table["axis"] == "renderer"]
     assert sorted(renderers["value"]) == ["pyrender-phong", "scanline"]
-    assert (renderers["cases"] == 24).all()
+    assert (renderers["cases"] == SMALL_CASES // 2).all()
     assert (renderers["angle_error_deg_p95"] >= renderers["angle_error_deg_median"]).all()
     markdown = (folder / "summary.md").read_text()
     assert "## by renderer" in markdown and "## by noise" in markdown
