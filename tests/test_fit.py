@@ -352,6 +352,9 @@ def test_mesh_capture_is_fitted_through_the_g_buffer():
     assert result.data["shininess"]["value"] == pytest.approx(
         truth["material"]["shininess"], rel=0.01
     )
+    # the outline's pixels, which mix the background in, are left out (geometry.mesh_surface):
+    # the cone is 0.035 deg (70 deg with them in), the light 0.0010 deg off (0.0025)
+    assert result.data["light"]["cone95_deg"] < 0.1
 
 
 PBR_CASES = [
