@@ -96,6 +96,9 @@ def test_joint_lights_meet_the_targets_and_beat_one_by_one(
     assert np.median(errors) <= 0.05 and errors.max() <= 0.15, errors
     assert np.median(errors[some]) <= np.median(alone) * 1.05, (errors[some], alone)
     assert fit["model"] == model
+    # the weights' noise model: the sensor's 10,000 e- full well (measured: b = 0.998e-4
+    # orthographic, 1.008e-4 perspective; 8-bit, with the quantisation, 1.04-1.07e-4)
+    assert fit["noise"]["shot"] == pytest.approx(1e-4, rel=0.03 if tone == "linear" else 0.2)
     # the intervals: the errors are of the size of the standard errors
     assert np.median(errors / fit["angle_std_deg"]) < 3.0
     # the single-image fit's 95% cone: between the radius of a round error (sqrt(5.991 / 2)
@@ -226,15 +229,17 @@ def test_mitsuba_roughplastic_set_joint_meets_the_target_with_the_ggx_lobe():
     fit = fit_set(values, used, surface.normals, surface.view)
     errors = angle_errors_deg(fit["lights"], directions)
     alone = angle_errors_deg(one_by_one(values, used, surface, 1.0), directions)
-    # measured: GGX chosen, alpha 0.1000 (slot 9.995); joint 0.0127 deg median / 0.0220 max,
-    # one by one (the single-image fitter's GGX) 0.0128 / 0.0235. Before the registry's lobes
-    # were in the set kernel: Blinn, 0.41 / 0.58. Noise-free the joint fit reads 0.0004 deg: the
-    # lobe is Mitsuba's, and what is left is the noise, which pooling the material barely
-    # reduces (the light is pinned by each image's own highlight).
+    # measured: GGX chosen, alpha 0.1001; joint 0.0084 deg median / 0.0188 max (unweighted,
+    # fit_set(weighted=False): 0.0127 / 0.0220), one by one (the single-image fitter's GGX)
+    # 0.0125 / 0.0209. Before the registry's lobes were in the set kernel: Blinn, 0.41 / 0.58.
+    # Noise-free the joint fit reads 0.0001 deg: the lobe is Mitsuba's, and what is left is the
+    # noise, which the set's noise model weights (shot noise b = 1.015e-4 measured, 1e-4 true).
     assert fit["model"] == "ggx"
     assert fit["roughness"] == pytest.approx(0.1, rel=0.01)
+    assert fit["noise"]["shot"] == pytest.approx(1e-4, rel=0.05)
     assert np.median(errors) <= 0.04 and errors.max() <= 0.07, errors
-    assert np.median(errors) <= 1.05 * np.median(alone), (errors, alone)
+    assert np.median(errors) <= 0.9 * np.median(alone), (errors, alone)
+    assert errors.max() <= 1.05 * alone.max(), (errors, alone)
     assert fit["pixels_rejected"] == 0
     assert np.all(fit["alpha"] >= 0) and np.all(fit["sigma"] >= 0)
 

@@ -50,6 +50,8 @@ import numpy as np
 from ..errors import PhotofitError, check_choice
 from ..lobes import FAMILIES, family_mode
 from ..model import SHININESS_RANGE, normalize
+from .lightset_finish import linear_finish as _linear_finish
+from .lightset_finish import stabilised_finish as _stabilised_finish
 from .lightset_residuals import grown as _grown
 from .lightset_residuals import inconsistent_pixels as _inconsistent_pixels
 from .lightset_residuals import set_residuals
@@ -233,32 +235,6 @@ def _fine_solve(coarse, data, used, state, sums):
     return state, sums, problem
 
 
-def _linear_finish(encoded, data, used, state):
-    r"""With a fitted gamma, the last solve on the values linearised at it, gamma held.
-
-    The noise of a camera is added before its tone curve: the encoded value of
-    :math:`m + \epsilon` is on average below :math:`m^{1/\gamma}` by
-    :math:`\tfrac12 |f''(m)|\,\mathrm{var}\,\epsilon`, most where m is small, so the
-    encoded residuals see a darker terminator than the model's and tilt every light away from
-    the view (a Mitsuba GGX 8-bit set with shot noise: +0.03 deg in every image), while
-    :math:`E^\gamma` is :math:`m + \epsilon` again, unbiased. The gamma stays the encoded
-    fit's (residuals where 8-bit quantisation is uniform); the lights and the material are
-    solved again from that optimum, in a few Gauss-Newton steps.
-    """
-    values, normals, view, sphere = data[0], data[1], data[2], data[6]
-    linear = np.ascontiguousarray(linear_values(values, float(state[2][_GAMMA])), np.float32)
-    free_global = encoded.global_mask.copy()
-    free_global[_GAMMA] = False
-    problem = _Problem(
-        linear, used, normals, view, encoded.mode, encoded.local_mask, free_global, data[5], sphere
-    )
-    if problem.robust:
-        _, _, _, rss, count = problem.sums(state)[0]
-        problem.huber = 1.345 * np.sqrt(rss.sum() / max(count.sum(), 1))
-    state, sums = problem.solve(state, iterations=3 if sphere is None else 8, tolerance=1e-7)
-    return state, sums, problem
-
-
 def _highlight_matters(result, family, z95=1.959963984540054):
     """The single-image rule for a set: ks above 0 at 95% in every channel, n off its floor
     (a rough diffuse family: :func:`.rough_diffuse.set_roughness_matters`).
@@ -294,6 +270,7 @@ def fit_set(
     reject_pixels: bool = True,
     sphere: SphereModel | None = None,
     families: Sequence[str] | None = None,
+    weighted: bool = True,
 ) -> dict[str, Any]:
     """Fit one material (and, when not given, every image's light) to a set of K images.
 
@@ -336,6 +313,10 @@ def fit_set(
     families : sequence of str, optional
         Under "auto*", the families compared beside Lambert instead of the model's candidates
         (a single image's tone checks: :func:`photofit.fit.tone_choice.gamma_from_sphere`).
+    weighted : bool
+        Unknown lights, two images or more: finish by weighted least squares under the camera's
+        noise, measured on the set, on the linear (or linearised) values
+        (:func:`.lightset_finish.stabilised_finish`).
 
     Returns
     -------
@@ -348,7 +329,8 @@ def fit_set(
         ``residual_rmse``, ``observations``, ``fit_time_s``; with ``sphere`` also ``sphere``
         (``offset_px`` q and ``offset_std_px``, ``at_bound``, ``centre_camera``, ``radius``,
         ``circle_px`` (u, v, radius)); ``sphere_refused_px``: None, or the move q (px) of a
-        refined sphere that was not used (:data:`.sphere_refine.TRUSTED_PX`).
+        refined sphere that was not used (:data:`.sphere_refine.TRUSTED_PX`); ``noise``: None,
+        or the noise measured for the weights (``read``, ``shot``, ``offset``).
     """
     start = time.perf_counter()
     check_choice("model", model, SET_MODELS)
@@ -432,6 +414,16 @@ def fit_set(
         state, sums, problem = _linear_finish(problem, data, used, state)
         result = _statistics(problem, state, sums, int(sums[3].sum()))
         result.update(gamma_block)
+    noise = None
+    if not known and weighted and count > 1:  # the camera's noise, pooled (lightset_finish)
+        linear = linear_values(values, state[2][_GAMMA]) if fit_gamma else None
+        finished = _stabilised_finish(problem, data, used, state, chosen, linear)
+        if finished is not None:
+            state, sums, weighted_problem, noise = finished
+            plain = {key: result[key] for key in ("residual_rmse", "observations", "gamma")}
+            plain["gamma_std"] = result["gamma_std"]
+            result = _statistics(weighted_problem, state, sums, int(sums[3].sum()))
+            result.update(plain)
     rough = is_microfacet(chosen) or chosen in ROUGH_DIFFUSE_FAMILIES  # alpha or sigma
     roughness, ratio = (1.0 / result["shininess"], result["shininess_std"] / result["shininess"])
     result.update(
@@ -444,6 +436,7 @@ def fit_set(
         rejected=rejected,
         model_selection=selection,
         sphere_refused_px=refused,
+        noise=noise,
         fit_time_s=time.perf_counter() - start,
     )
     return result

@@ -85,10 +85,12 @@ def _tangents(lights):
 
 
 class Problem:
-    """The data and the free parameters of one fit.
+    r"""The data and the free parameters of one fit.
 
     ``sphere`` (a :class:`.sphere_refine.SphereModel` of these pixels) makes the normals a
     function of the state's q; without it, or with q not free, ``normals`` are fixed.
+    ``encoded``: the model is :math:`m^{1/\gamma}` (None: where gamma is free; True with gamma
+    held, :func:`.lightset_finish.stabilised_finish`'s square root).
     """
 
     def __init__(
@@ -102,8 +104,10 @@ class Problem:
         free_global: np.ndarray,
         robust: bool,
         sphere: SphereModel | None = None,
+        encoded: bool | None = None,
     ) -> None:
         self.values, self.used, self.normals, self.view = values, used, normals, view
+        self.encoded = bool(free_global[GAMMA]) if encoded is None else encoded
         self.mode = mode
         self.local_mask, self.global_mask = free_local, free_global
         self.local = np.flatnonzero(free_local)
@@ -141,7 +145,7 @@ class Problem:
                 float(shared[LOGN]),
                 shared[ALPHA].copy(),
                 float(shared[GAMMA]),
-                bool(self.global_mask[GAMMA]),
+                self.encoded,
                 self.mode,
                 self.huber,
                 jacobian,
