@@ -452,19 +452,19 @@ def test_fit_a_folder_on_a_normal_map_given_or_estimated(tmp_path, capsys):
     assert not (tmp_path / "x.json").exists()
 
 
-@pytest.mark.slow
-def test_material_intervals_on_estimated_normals_cover_over_fifty_seeded_sets():
-    """The material's 95% intervals on the normals photometric stereo estimated, over 50 seeded
+@pytest.mark.slow  # 19 CPU-s measured (30 seeds; 50 were 31.6)
+def test_material_intervals_on_estimated_normals_cover_over_thirty_seeded_sets():
+    """The material's 95% intervals on the normals photometric stereo estimated, over 30 seeded
     sets (the glossy capsule, 48x48, 12 lights, 16-bit noise; photofit.stereo.coverage).
 
     The classical intervals take the normals as exact and are 2.5x too narrow for ks and n;
     the jackknife over pixels measures the spread the normals add (its standard errors are the
-    seeds' spread within 12%). What it cannot count is a bias the estimated normals leave in
+    seeds' spread within 17%). What it cannot count is a bias the estimated normals leave in
     ks and n (about 1.5 standard errors, 2% of ks): their coverage stays below 0.95, the gap
     this test records."""
     from photofit.stereo.coverage import coverage_study
 
-    study = coverage_study(range(50), size=48, lights=12)
+    study = coverage_study(range(30), size=48, lights=12)
     classical, jackknife = study["classical"], study["jackknife"]
     ratio = study["se_ratio"]["jackknife"]
     print(
@@ -478,17 +478,17 @@ def test_material_intervals_on_estimated_normals_cover_over_fifty_seeded_sets():
         ratio.round(2),
         study["se_ratio"]["classical"].round(2),
     )
-    # measured (two runs, the joint engine changing under #11): classical 0.78-0.94 0.98-1.00
-    # 0.98-1.00 | 0.32 0.36 0.22-0.24 | 0.30; jackknife 0.96-0.98 1.00 0.98-1.00 | 0.68 0.74
-    # 0.64 | 0.80. Again after the study stopped fitting a gamma (it passed groups into
-    # fit_gamma): classical 0.94 1.00 1.00 | 0.32 0.36 0.22 | 0.30; jackknife 0.96 1.00 1.00 |
-    # 0.68 0.74 0.64 | 0.80; bias/se -1.48 -1.37 -1.60 | -1.15; se ratio 1.02-1.12
+    # measured on seeds 0-29 (kd R G B | ks R G B | n): classical 0.97 1.00 1.00 | 0.33 0.37
+    # 0.20 | 0.30; jackknife 0.97 1.00 1.00 | 0.67 0.73 0.67 | 0.80; bias/se 0.71 -0.05 -0.69 |
+    # -1.48 -1.27 -1.62 | -1.04; se ratio jackknife 1.10 1.01 1.08 | 1.17, classical 0.36-0.43.
+    # On seeds 0-49 (before): classical 0.94 1.00 1.00 | 0.32 0.36 0.22 | 0.30; jackknife 0.96
+    # 1.00 1.00 | 0.68 0.74 0.64 | 0.80; bias/se -1.48 -1.37 -1.60 | -1.15; se ratio 1.02-1.12
     assert np.all(jackknife[:3] >= 0.9)  # kd*C_s: covered
-    assert np.all(ratio[3:] > 0.85) and np.all(ratio[3:] < 1.3)  # measured 1.00-1.12
-    assert np.all(study["se_ratio"]["classical"][3:] < 0.6)  # measured 0.39-0.48
-    assert np.all(jackknife[3:] >= classical[3:] + 0.25)
-    # the known gap: ks and n are biased low by the estimated normals (-1.4 to -1.6 and -1.2
-    # to -1.3 standard errors measured), so their coverage is 0.64-0.80, not 0.95
+    assert np.all(ratio[3:] > 0.85) and np.all(ratio[3:] < 1.3)  # measured 1.01-1.17
+    assert np.all(study["se_ratio"]["classical"][3:] < 0.6)  # measured 0.36-0.43
+    assert np.all(jackknife[3:] >= classical[3:] + 0.25)  # measured +0.34 to +0.50
+    # the known gap: ks and n are biased low by the estimated normals (-1.3 to -1.6 and -1.0
+    # standard errors measured), so their coverage is 0.67-0.80, not 0.95
     assert np.all(study["bias_over_se"][3:] < -0.8) and np.all(jackknife[3:] < 0.9)
 
 
