@@ -30,6 +30,7 @@ from . import report as report_command
 from . import synth as synth_command
 from .arguments import positive_int
 from .messages import to_cli
+from .startup import collector_paused
 
 __all__ = ["main", "build_parser"]
 
@@ -177,13 +178,13 @@ def _quiet_libraries():
 
 
 def _apply_limits(args):
-    if args.max_pixels is not None:
+    with collector_paused("photofit.io"):  # NumPy's import too (cli.startup): 5 ms less
         # start-up cost: the numba kernels load when the command runs, not for --help
+        from photofit.io.files import set_limit
         from photofit.io.images import set_max_pixels
 
+    if args.max_pixels is not None:
         set_max_pixels(args.max_pixels)
-    # start-up cost: the numba kernels load when the command runs, not for --help
-    from photofit.io.files import set_limit
 
     for name, value in (
         ("json_bytes", args.max_json_bytes),
