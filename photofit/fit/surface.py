@@ -48,6 +48,8 @@ CLUSTER_PX = 8
 CLUSTER_SIDES = (2, 4, CLUSTER_PX)
 #: The misfit term's blocks: about this many across the object (each a union of clusters).
 MISFIT_BLOCKS = 6
+#: Usable pixels (about; an even subsample) of the Lambert fit whose light starts refine.
+START_PIXELS = 16384
 
 
 def _bic_of(rss, fit):
@@ -228,7 +230,8 @@ def fit_surface(
         return name if name != "lambert" else "phong"
 
     try:
-        lambert = fit_lambert(values, normals, clean)
+        thin = max(1, int(clean.sum()) // START_PIXELS)  # only a start: from a subsample
+        lambert = fit_lambert(values[::thin], normals[::thin], clean[::thin])
         candidates = {}
         if not clean.all():  # the pixels to fit, copied once
             left_out = (
