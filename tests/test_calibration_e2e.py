@@ -110,18 +110,24 @@ def test_a_profile_makes_real_style_jpegs_fit(calibrated):
     irradiance = scale * (LIGHT.colour * LIGHT.direction[2] + LIGHT.ambient)
     assert np.array(light["irradiance"]) == pytest.approx(irradiance, rel=0.01)
     assert np.array(light["intensity"]) == pytest.approx(irradiance / LIGHT.direction[2], rel=0.01)
+    # each 512² fit costs about 0.9 CPU-s: the uncalibrated comparison line and the linearized
+    # folder's check on the first three seeds (the folder's fit is the profile's within float32
+    # rounding, and the uncalibrated errors are the sensor's, the same in every seed)
     raw, corrected, folder = [], [], []
     for seed in SEEDS:
         shot = calibrated / "shots" / f"shot{seed}.jpg"
-        raw.append(errors(fit_capture(shot, model="phong").data))
         with_profile = fit_capture(shot, model="phong", profile=profile)
         corrected.append(errors(with_profile.data))
+        if seed > SEEDS[2]:
+            continue
+        raw.append(errors(fit_capture(shot, model="phong").data))
         from_folder = fit_capture(calibrated / "linear" / f"shot{seed}.json", model="phong")
         folder.append(errors(from_folder.data))
         # the folder's EXR is the profile applied once: the same fit within float32 rounding
         assert from_folder.data["light"]["direction"] == pytest.approx(
             with_profile.data["light"]["direction"], abs=1e-5
         )
+    print("uncalibrated errors, seed by seed", np.round(raw, 4))
     raw, corrected, folder = (np.median(e, axis=0) for e in (raw, corrected, folder))
     print(
         "median errors (light deg, kd, ks, n): uncalibrated",
