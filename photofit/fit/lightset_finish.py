@@ -61,6 +61,10 @@ Sums = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 __all__ = ["linear_finish", "noise_model", "stabilised_finish", "LIT", "MIN_SHOT", "MAX_OFFSET"]
 
+#: Levenberg-Marquardt steps of the weighted solve at most: it starts within noise of its
+#: optimum, and stops after one or two (1, 2 and 4 give the same lights to 5 digits on the
+#: bench's 96-image set).
+ITERATIONS = 4
 #: The pixels of the weighted solve: lit by N.L above this at the unweighted optimum.
 LIT = 0.05
 #: No weighted solve below this shot-noise slope b (a full well of 10 million electrons over
@@ -120,10 +124,11 @@ def noise_model(
     residual, _ = residual_norms(values, normals, view, name, state, False)
     square = residual[used].astype(np.float64) ** 2
     level = values[used].astype(np.float64).sum(axis=1)
-    if len(level) < 3 or np.ptp(level) <= 0:
+    spread = level - level.mean() if len(level) >= 3 else np.zeros(1)
+    if not np.any(spread):
         return 0.0, 0.0
-    b, intercept = np.polyfit(level, square, 1)
-    return max(float(intercept) / 3.0, 0.0), float(b)
+    b = float(spread @ (square - square.mean()) / (spread @ spread))  # the least-squares line
+    return max(float(square.mean() - b * level.mean()) / 3.0, 0.0), b
 
 
 def stabilised_finish(
@@ -171,7 +176,7 @@ def stabilised_finish(
         _, _, _, rss, count = problem.sums((lights, intensities, start))[0]
         problem.huber = 1.345 * np.sqrt(rss.sum() / max(count.sum(), 1))
     solved, sums = problem.solve(
-        (lights, intensities, start), iterations=4 if sphere is None else 8, tolerance=1e-7
+        (lights, intensities, start), iterations=ITERATIONS if sphere is None else 8, tolerance=1e-7
     )
     shared = solved[2].copy()
     shared[ALPHA] = np.maximum(shared[ALPHA] - offset, 0.0)
