@@ -34,6 +34,7 @@ import sys
 import threading
 
 import numpy as np
+from llvmlite.binding import ffi
 from numba.core import caching, environment
 from numba.core.runtime import rtsys
 from numpy.typing import ArrayLike
@@ -242,12 +243,10 @@ def drop_llvm_lock_events() -> int:
     ``_initialize_llvm_lock_event``): every call into LLVM broadcast a ``numba:llvm_lock``
     start and end event, only so that a compilation's metadata can say how long it held the
     lock. A cached kernel's load makes about 160 such calls (the glossy sample's fit, 17 loads,
-    2,714 calls): 0.17 -> 0.14 CPU-s of loading (``/work/notes/s10/A.md``). Nothing else reads
+    2,714 calls): 0.141 -> 0.120 CPU-s of loading (``/work/notes/s10/A.md``). Nothing else reads
     the events; a compilation's ``llvm_lock`` time then reads 0. Returns how many callback
     pairs were removed (0 where llvmlite's lock is laid out otherwise: nothing is changed)."""
     try:
-        from llvmlite.binding import ffi
-
         pairs = list(ffi.lib._lock._cblist)
     except Exception:  # another llvmlite: its callbacks are left as they are
         return 0
