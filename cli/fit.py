@@ -203,8 +203,10 @@ def _fit_on_normal_map(args, mask, profile):
 
 def run_with_coating(args: argparse.Namespace) -> int:
     """:func:`run` with the Fresnel lobes at ``--ior`` (every fit and report it makes)."""
-    from photofit.coating import coating  # start-up cost: loaded when the command runs
-    from photofit.fit.threads import set_fit_threads
+    with collector_paused(), numba_without_yaml():  # photofit.fit loads numba (cli.startup)
+        # start-up cost: loaded when the command runs
+        from photofit.coating import coating
+        from photofit.fit.threads import set_fit_threads
 
     set_fit_threads(args.jobs)  # an image's noise floor and cluster sums (fit.threads)
     try:
