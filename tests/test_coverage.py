@@ -73,7 +73,7 @@ def test_pbr_light_cone_holds_the_light():
     assert result["light"]["width_ratio"][0] <= 3.0, result["light"]
 
 
-@pytest.mark.slow  # 18.5 CPU-s measured (30 seeds fitted twice)
+@pytest.mark.slow  # 9.1 CPU-s measured (30 seeds with the gain, 12 without; 14.0 with 30)
 def test_unmodelled_vignetting_is_fitted():
     """The sensor's vignetting (0.15 in the corners) not undone. The fitted gain takes it
     (a = -0.15 in the sensor's units) and the intervals cover; without the gain the light's
@@ -81,7 +81,10 @@ def test_unmodelled_vignetting_is_fitted():
 
     Measured (30 seeds, 96x96): with the gain light 0.933, kd 0.967-1.00, ks 0.933-1.00, n
     0.967, width ratios 1.15-1.86; a -0.149 (RMS error 0.004); without it light 0.333, kd
-    0.50-0.567, n 0.40 (width ratios 0.51-0.54). The bound 0.82: 25 of 30.
+    0.50-0.567, n 0.40 (width ratios 0.51-0.54). The bound 0.82: 25 of 30. Without the gain
+    again in session 10: light 0.133 over the 30 seeds, 0.083 over the first 12 (kd
+    0.67-0.75, n 0.17), so the comparison line fits 12 seeds (0.14 CPU-s each) with the bound
+    0.5 (6 of 12).
     """
     rows = [coverage_case("vignetting", seed, 96) for seed in range(30)]
     result = _summarise(rows)
@@ -93,6 +96,6 @@ def test_unmodelled_vignetting_is_fitted():
         assert np.all(coverage >= 0.82), (key, coverage)
         assert np.all(np.array(result[key]["width_ratio"]) <= 3.0), (key, result[key])
     without = _summarise(
-        [coverage_case("vignetting", seed, 96, fit_vignetting=False) for seed in range(30)]
+        [coverage_case("vignetting", seed, 96, fit_vignetting=False) for seed in range(12)]
     )
-    assert without["light"]["coverage"][0] < 0.6
+    assert without["light"]["coverage"][0] < 0.5
