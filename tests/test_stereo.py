@@ -480,12 +480,12 @@ def test_material_intervals_on_estimated_normals_cover_over_thirty_seeded_sets()
     )
     # measured on seeds 0-29 (kd R G B | ks R G B | n): classical 0.97 1.00 1.00 | 0.33 0.37
     # 0.20 | 0.30; jackknife 0.97 1.00 1.00 | 0.67 0.73 0.67 | 0.80; bias/se 0.71 -0.05 -0.69 |
-    # -1.48 -1.27 -1.62 | -1.04; se ratio jackknife 1.10 1.01 1.08 | 1.17, classical 0.36-0.43.
+    # -1.48 -1.27 -1.62 | -1.04; se ratio jackknife 1.10 1.01 1.08 | 1.17, classical 0.35-0.43.
     # On seeds 0-49 (before): classical 0.94 1.00 1.00 | 0.32 0.36 0.22 | 0.30; jackknife 0.96
     # 1.00 1.00 | 0.68 0.74 0.64 | 0.80; bias/se -1.48 -1.37 -1.60 | -1.15; se ratio 1.02-1.12
     assert np.all(jackknife[:3] >= 0.9)  # kd*C_s: covered
     assert np.all(ratio[3:] > 0.85) and np.all(ratio[3:] < 1.3)  # measured 1.01-1.17
-    assert np.all(study["se_ratio"]["classical"][3:] < 0.6)  # measured 0.36-0.43
+    assert np.all(study["se_ratio"]["classical"][3:] < 0.6)  # measured 0.35-0.43
     assert np.all(jackknife[3:] >= classical[3:] + 0.25)  # measured +0.34 to +0.50
     # the known gap: ks and n are biased low by the estimated normals (-1.3 to -1.6 and -1.0
     # standard errors measured), so their coverage is 0.67-0.80, not 0.95
