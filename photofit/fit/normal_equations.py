@@ -25,7 +25,14 @@ from .kernels import LAMBERT, shading_gram
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     from .bounds import Censored
 
-__all__ = ["tangent_basis", "shading_statistics", "channel_maps", "kernel_mode", "normal_equations"]
+__all__ = [
+    "tangent_basis",
+    "shading_statistics",
+    "channel_maps",
+    "kernel_mode",
+    "normal_equations",
+    "newton_decrease",
+]
 
 
 def tangent_basis(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -167,3 +174,15 @@ def normal_equations(
         )
         cost, jtj, jtr = cost + extra[0], jtj + extra[1], jtr + extra[2]
     return cost, jtj, jtr
+
+
+def newton_decrease(jtj: np.ndarray, jtr: np.ndarray, free: np.ndarray) -> float:
+    r"""The decrease of the cost the undamped Gauss-Newton step over the ``free`` parameters
+    predicts: :math:`g^T H^{-1} g` with :math:`g = J^T W r`, :math:`H = J^T W J` (inf where H
+    is singular). With :math:`\mathrm{cov} = \hat s^2 H^{-1}` it is :math:`\hat s^2` times
+    the step's squared length in standard errors."""
+    try:
+        newton = np.linalg.solve(jtj[np.ix_(free, free)], jtr[free])
+    except np.linalg.LinAlgError:
+        return float("inf")
+    return float(newton @ jtr[free])

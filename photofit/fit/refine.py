@@ -48,7 +48,7 @@ from .bounds import (
     parameter_bounds,
 )
 from .kernels import largest_residuals
-from .normal_equations import kernel_mode, normal_equations, tangent_basis
+from .normal_equations import kernel_mode, newton_decrease, normal_equations, tangent_basis
 from .shading_fit import ShadingFit
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
@@ -230,7 +230,8 @@ def refine(
     the optimum (of the cost's quadratic model), and that step is not evaluated. On all the
     pixels that is usually the second step from the subsample's optimum: the Gram matrix is
     evaluated there and after the first step, whose Gram matrix gives the covariance. The
-    second stage starts with the damping the first ended with (at most 1e-3).
+    second stage starts with the damping the first ended with (at most 1e-3); a rejected step
+    raises it to at least 1e-3, the first stage's start.
     """
     values = np.asarray(values, np.float64)
     step = max(1, len(values) // max(sample_pixels, 1))
@@ -274,6 +275,7 @@ def refine(
             censored=censored,
             prior=prior,
             damping=min(damping, 1e-3),  # the first stage's, at most the usual start
+            rejected=1e-3,
         )[0]
     return _levenberg_marquardt(
         values,
@@ -288,16 +290,6 @@ def refine(
         censored=censored,
         prior=prior,
     )[0]
-
-
-def _settled(jtj, jtr, free, threshold):
-    """Whether the undamped Gauss-Newton step over the free parameters would decrease the cost
-    by at most ``threshold``: :math:`g^T H^{-1} g` with :math:`g = J^T W r`, :math:`H = J^T W J`."""
-    try:
-        newton = np.linalg.solve(jtj[np.ix_(free, free)], jtr[free])
-    except np.linalg.LinAlgError:
-        return False
-    return bool(newton @ jtr[free] <= threshold)
 
 
 def _levenberg_marquardt(
@@ -316,6 +308,7 @@ def _levenberg_marquardt(
     censored=None,
     prior=None,
     damping=1e-3,
+    rejected=0.0,
 ):
     """Bounded Levenberg-Marquardt on all the given pixels: the fit and the final damping.
 
@@ -339,8 +332,9 @@ def _levenberg_marquardt(
         Fixed per-pixel weights (e.g. :math:`g^2` for values divided by a gain g, so that the
         cost is that of the undivided values, :mod:`photofit.fit.gain`); the robust weights
         multiply them, and ``plain_rss`` keeps them.
-    damping : float
-        The initial Marquardt damping (of the diagonal of J^T W J).
+    damping, rejected : float
+        The initial Marquardt damping (of the diagonal of J^T W J), and the least it is after
+        a rejected step (which multiplies it by 8).
     """
     values = np.ascontiguousarray(values, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
@@ -387,7 +381,9 @@ def _levenberg_marquardt(
             step[free] = np.linalg.solve(system, jtr[free])
         except np.linalg.LinAlgError:
             raise PhotofitError("no shading variation to fix the light direction") from None
-        if settles and _settled(jtj, jtr, free, SETTLED * cost / max(observations - len(jtr), 1)):
+        if settles and newton_decrease(jtj, jtr, free) <= SETTLED * cost / max(
+            observations - len(jtr), 1
+        ):
             converged = True  # the optimum is at most 0.032 standard errors away (see refine)
             break
         candidate = _apply(light, shininess, coefficients, step, slot)
@@ -402,7 +398,7 @@ def _levenberg_marquardt(
                 converged = True
                 break
         else:
-            damping *= 8.0  # a rejected step is too long: damp until one decreases the cost
+            damping = max(8.0 * damping, rejected)  # too long: damp until one decreases the cost
             if damping > 1e12 or np.max(np.abs(step[: 3 if slot else 2])) < 1e-9:
                 converged = True  # no step, however short, decreases the cost: a minimum
                 break
