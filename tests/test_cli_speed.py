@@ -381,21 +381,21 @@ def test_a_fit_command_imports_neither_pyyaml_nor_numbas_unused_modules(tmp_path
     # cli.startup.numba_without_yaml (no .numba_config.yaml in the folder: numba needs no
     # PyYAML, 17-21 ms), photofit.jit's environments of numba modules (numba.np.arrayobj
     # and npyimpl: 0.04 s) and io.images' PNG header (Pillow's PNG plugin: 14 ms); about
-    # 1 CPU-s (the sample's fit without its report, in a new process)
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            "import sys; from photofit_cli.main import main; "
-            "from photofit.samples import sample_path; "
-            f"assert main(['fit', str(sample_path('glossy-sphere.png')), '-o', "
-            f"{str(tmp_path / 'g.json')!r}, '--no-report']) == 0; "
-            "print(*(m in sys.modules for m in ('numba', 'yaml', 'numba.np.arrayobj', "
-            "'numba.np.npyimpl', 'PIL.PngImagePlugin')))",
-        ],
-        capture_output=True,
-        text=True,
-        check=True,
-        cwd=tmp_path,
-    )
+    # 1 CPU-s (the sample's fit without its report, in a new process). A kernel that is
+    # compiled, not loaded from numba's cache (a cold cache, or the first run after a kernel
+    # edit), imports numba's lowering modules; the run is then repeated once, on the cache the
+    # first run filled, and only the repeat is judged (R6 of session 10).
+    command = [
+        sys.executable,
+        "-c",
+        "import sys; from photofit_cli.main import main; "
+        "from photofit.samples import sample_path; "
+        f"assert main(['fit', str(sample_path('glossy-sphere.png')), '-o', "
+        f"{str(tmp_path / 'g.json')!r}, '--no-report', '--force']) == 0; "
+        "print(*(m in sys.modules for m in ('numba', 'yaml', 'numba.np.arrayobj', "
+        "'numba.np.npyimpl', 'PIL.PngImagePlugin')))",
+    ]
+    done = subprocess.run(command, capture_output=True, text=True, check=True, cwd=tmp_path)
+    if done.stdout.split()[-5:][2:4] != ["False", "False"]:
+        done = subprocess.run(command, capture_output=True, text=True, check=True, cwd=tmp_path)
     assert done.stdout.split()[-5:] == ["True", "False", "False", "False", "False"]
