@@ -17,7 +17,12 @@ with :math:`n_l = \mathrm{clamp}(N\cdot L, 0.001, 1)` and
 shadow: the shader's clamp, kept). Its diffuse term is :math:`(1 - F(V\cdot H))\, c_{diff}
 \, n_l/\pi`: with an orthographic camera :math:`V\cdot H` is one number per image, so it is
 the Lambert lobe up to a constant the diffuse coefficient absorbs (the family is fitted with
-Lambert). The value is divided by its peak :math:`s_0 = F_0/(4.001\,\pi\alpha^2)` (at
+Lambert). The specular's clamps are kept; the diffuse's are not: pyrender's diffuse keeps
+:math:`0.001\,c_{diff}/\pi` in attached shadow, a step at the terminator that Lambert and one
+constant ambient cannot follow. On noise-free pyrender-pbr captures it tilts the fitted light by
+about 0.03° (0.0001° with that clamp taken out of pyrender's shader; session 10's D2 study); no
+real surface has it, so the fitter does not model it. The value is divided by its peak
+:math:`s_0 = F_0/(4.001\,\pi\alpha^2)` (at
 :math:`N = H = V = L`), so the coefficient is the highlight's height. The fitter's shape slot
 is :math:`q = 1/\alpha` (:math:`\alpha` = pyrender's ``roughnessFactor`` squared).
 
