@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from photofit.fit import fit_surface
+from photofit.fit.refine import refine
 from photofit.geometry import sphere_surface
 from photofit.model import Light, Material, shade
 from photofit.pipeline.capture import fit_capture
@@ -120,6 +121,37 @@ def test_noisy_fits_are_close_and_their_intervals_are_honest():
     # 1.18 (0.098 against 0.083); a 40-case std is itself uncertain by about 11%
     ratio = np.mean(stds) / np.std(estimates, ddof=1)
     assert 0.67 <= ratio <= 1.5, ratio
+
+
+@pytest.mark.parametrize(
+    "size, fraction, seed, plain_measured, measured",
+    [(128, 0.05, 0, 0.272, 0.0188), (256, 0.10, 2, 0.191, 0.0078)],
+)
+def test_a_robust_fit_started_at_the_plain_optimum_re_weights_until_its_weights_settle(
+    size, fraction, seed, plain_measured, measured
+):
+    """Outliers (a share of the pixels brightened by 0.2-0.5: speckle, a reflection) and a
+    robust refine started at the plain least-squares optimum (a refit's start). The fit
+    settles there at once on its first weights (all 1): it must re-weight and go on, not stop.
+    128 px is one stage; 256 px two, whose subsample stage settles before its scheduled
+    re-weighting (R3 of session 10). The parameters are the light errors measured, in degrees
+    (plain, robust); 1094016's robust fits: 0.272 and 0.052 (934b4d7's: 0.272 and passes).
+    About 0.1 CPU-s.
+    """
+    material = Material(kd=0.7, ka=0.1, ks=0.4, shininess=30, surface_colour=[0.9, 0.6, 0.3])
+    light = Light(direction=[0.3, 0.5, 0.8])
+    scene = sphere_scene(material, light, size, size)
+    surface = sphere_surface(scene.camera, scene.geometry["centre_camera"], 1.0)
+    rng = np.random.default_rng(seed)
+    values = shade(surface.normals, surface.view, material, light)
+    values = values + rng.normal(0.0, 0.005, values.shape)
+    outliers = rng.random(len(values)) < fraction
+    values[outliers] += rng.uniform(0.2, 0.5, (int(outliers.sum()), 1))
+    normals, view = surface.normals, surface.view
+    plain = refine(values, normals, view, light.direction, 30.0, sample_pixels=10**9)
+    robust = refine(values, normals, view, plain.light_direction, plain.shininess, robust=True)
+    assert angle_deg(plain.light_direction, light.direction) > plain_measured / 3
+    assert angle_deg(robust.light_direction, light.direction) < 3 * measured
 
 
 @pytest.mark.parametrize(

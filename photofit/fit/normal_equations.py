@@ -20,7 +20,7 @@ import numpy as np
 
 from ..lobes import family_mode
 from .bounds import censored_normal_equations
-from .kernels import LAMBERT, shading_gram
+from .kernels import LAMBERT, largest_residuals, shading_gram
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     from .bounds import Censored
@@ -32,6 +32,8 @@ __all__ = [
     "kernel_mode",
     "normal_equations",
     "newton_decrease",
+    "huber_weights",
+    "reweighted_equations",
 ]
 
 
@@ -186,3 +188,68 @@ def newton_decrease(jtj: np.ndarray, jtr: np.ndarray, free: np.ndarray) -> float
     except np.linalg.LinAlgError:
         return float("inf")
     return float(newton @ jtr[free])
+
+
+def huber_weights(
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    light: np.ndarray,
+    shininess: float | None,
+    coefficients: np.ndarray,
+    k: float = 1.345,
+    lobe: str = "phong",
+) -> np.ndarray:
+    """Huber weights min(1, k s / |r|) of each pixel's largest residual, s = 1.4826 MAD."""
+    residual = np.empty(len(values))
+    if len(coefficients) == 2:  # no specular row (Lambert, Oren-Nayar): the kernel reads three
+        coefficients = np.vstack([coefficients, np.zeros(3)])
+    largest_residuals(
+        np.ascontiguousarray(values),
+        np.ascontiguousarray(normals),
+        np.ascontiguousarray(np.broadcast_to(view, np.shape(normals))),
+        light,
+        1.0 if shininess is None else float(shininess),
+        kernel_mode(shininess, lobe),
+        np.ascontiguousarray(coefficients, np.float64),
+        residual,
+    )
+    scale = 1.4826 * np.median(residual[:: max(1, len(residual) // 16384)])
+    if not scale > 1e-12 * max(np.abs(values).max(), 1e-300):
+        return np.ones(len(values))
+    return np.minimum(1.0, k * scale / np.maximum(residual, 1e-300))
+
+
+def reweighted_equations(
+    equations: tuple[float, np.ndarray, np.ndarray],
+    old: np.ndarray,
+    new: np.ndarray,
+    values: np.ndarray,
+    normals: np.ndarray,
+    view: np.ndarray,
+    estimate: tuple[np.ndarray, float | None, np.ndarray],
+    lobe: str = "phong",
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    r"""The normal equations (:func:`normal_equations`: cost, J^T W J, J^T W r) with the
+    weights ``new`` from their ``equations`` with the weights ``old``, and the gradient the
+    change adds, :math:`\Delta g = J^T (W' - W) r`; ``estimate`` is (light, shininess,
+    coefficients).
+
+    All three sums are linear in the weights, so only the pixels whose weight changed are
+    visited (those Huber weighs below 1 before or after: 3.6% on the bench's clean sphere), the
+    increases and the decreases each with non-negative weights. The censored pixels' terms
+    (weight 1) do not change.
+    """
+    change = new - old
+    cost, jtj, jtr = equations
+    gradient = np.zeros(len(jtr))
+    for sign, part in ((1.0, change > 0), (-1.0, change < 0)):
+        if part.any():
+            data = values[part], normals[part], view[part]
+            terms = normal_equations(*data, *estimate, np.abs(change[part]), lobe)
+            cost, jtj, gradient = (
+                cost + sign * terms[0],
+                jtj + sign * terms[1],
+                gradient + sign * terms[2],
+            )
+    return max(cost, 0.0), jtj, jtr + gradient, gradient

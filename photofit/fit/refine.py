@@ -47,9 +47,14 @@ from .bounds import (
     nonnegative_gram_solve,
     parameter_bounds,
 )
-from .kernels import largest_residuals
-from .normal_equations import kernel_mode, newton_decrease, normal_equations, tangent_basis
-from .shading_fit import ShadingFit
+from .normal_equations import (
+    huber_weights,
+    newton_decrease,
+    normal_equations,
+    reweighted_equations,
+    tangent_basis,
+)
+from .shading_fit import ShadingFit, predicted_values
 
 if TYPE_CHECKING:  # the annotations' types only (no import at run time)
     from .bounds import Censored
@@ -67,6 +72,9 @@ LOG_N_RANGE = (np.log(SHININESS_RANGE[0]), np.log(SHININESS_RANGE[1]))
 #: LM stops where a Gauss-Newton step would decrease the cost by at most this many residual
 #: variances: the optimum is at most sqrt(SETTLED) = 0.032 standard errors away (see refine).
 SETTLED = 1e-3
+#: A robust fit re-weights at most this many times (every 3 iterations, and where it stops with
+#: weights computed before its last step; see refine).
+REWEIGHTINGS = 6
 
 
 def _basis(light, normals, view, shininess, lobe="phong"):
@@ -169,39 +177,6 @@ def _apply(light, shininess, coefficients, step, slot):
     return new_light, new_n, np.maximum(coefficients + dcoef, 0.0)  # projected on x >= 0
 
 
-def predicted_values(d: np.ndarray, s: np.ndarray | None, coefficients: np.ndarray) -> np.ndarray:
-    """The fitted model's pixel values, :math:`m_c = \\rho_c d + \\alpha_c + \\sigma_c s`.
-
-    ``coefficients`` is (2, 3) [rho, alpha] or (3, 3) [rho, alpha, sigma]; ``s`` may be None.
-    """
-    model = np.outer(d, coefficients[0]) + coefficients[1]
-    if s is not None:
-        model = model + np.outer(s, coefficients[2])
-    return model
-
-
-def _huber_weights(values, normals, view, light, shininess, coefficients, k=1.345, lobe="phong"):
-    """Huber weights min(1, k s / |r|) of each pixel's largest residual, s = 1.4826 MAD."""
-    mode = kernel_mode(shininess, lobe)
-    residual = np.empty(len(values))
-    if len(coefficients) == 2:  # no specular row (Lambert, Oren-Nayar): the kernel reads three
-        coefficients = np.vstack([coefficients, np.zeros(3)])
-    largest_residuals(
-        np.ascontiguousarray(values),
-        np.ascontiguousarray(normals),
-        np.ascontiguousarray(np.broadcast_to(view, np.shape(normals))),
-        light,
-        1.0 if shininess is None else float(shininess),
-        mode,
-        np.ascontiguousarray(coefficients, np.float64),
-        residual,
-    )
-    scale = 1.4826 * np.median(residual[:: max(1, len(residual) // 16384)])
-    if not scale > 1e-12 * max(np.abs(values).max(), 1e-300):
-        return np.ones(len(values))
-    return np.minimum(1.0, k * scale / np.maximum(residual, 1e-300))
-
-
 def refine(
     values: np.ndarray,
     normals: np.ndarray,
@@ -232,6 +207,13 @@ def refine(
     evaluated there and after the first step, whose Gram matrix gives the covariance. The
     second stage starts with the damping the first ended with (at most 1e-3); a rejected step
     raises it to at least 1e-3, the first stage's start.
+
+    A robust fit (iteratively re-weighted) computes its Huber weights every 3 iterations, and
+    where it would stop with weights computed before its last step; from then on after every
+    step. It stops only with weights computed at the estimate (re-weighted and settled, or
+    re-weighted by so little that the optimum moves by at most 0.032 standard errors:
+    :math:`\Delta g^T H^{-1} \Delta g \le` :data:`SETTLED` :math:`\hat s^2`, with
+    :math:`\Delta g = J^T \Delta W r`), or after :data:`REWEIGHTINGS` re-weightings.
     """
     values = np.asarray(values, np.float64)
     step = max(1, len(values) // max(sample_pixels, 1))
@@ -256,7 +238,7 @@ def refine(
         )
         # the coarse stage settled the robust weights' pattern: compute them once, here
         weights = (
-            _huber_weights(values, normals, view, light, shininess, start, lobe=lobe)
+            huber_weights(values, normals, view, light, shininess, start, lobe=lobe)
             if robust
             else None
         )
@@ -325,7 +307,7 @@ def _levenberg_marquardt(
     shininess : float or None
         Initial n for the Phong model; None fits Lambert.
     robust : bool
-        Huber re-weighting of the residuals.
+        Huber re-weighting of the residuals (IRLS; when, see :func:`refine`).
     censored : photofit.fit.bounds.Censored, optional
         Clipped pixels, with Tobit-style residuals (weight 1).
     prior : (P,) array, optional
@@ -364,13 +346,27 @@ def _levenberg_marquardt(
     iteration = 0
     observations = 3 * len(values) + (0 if censored is None else 3 * len(censored))
     settles = censored is None or not len(censored)  # the Tobit terms are not Gauss-Newton's
+    # robust: the weights are stale (not computed at the current estimate); how many times they
+    # were computed, the iteration they last were, whether a stop asked for them, and whether
+    # one did before (then they are computed after every step: IRLS; see refine)
+    stale, reweightings, last, pending, eager = robust, 0, 0, False, False
     for iteration in range(1, max_iterations + 1):
-        if robust and iteration in (3, 6, 9):
-            weights = prior * _huber_weights(
+        reweight = stale and reweightings < REWEIGHTINGS and (eager or iteration - last >= 3)
+        if reweight:
+            new_weights = prior * huber_weights(
                 values, normals, view, light, shininess, coefficients, lobe=lobe
             )
-            cost, jtj, jtr = equations(light, shininess, coefficients)
+            estimate = (light, shininess, coefficients)
+            cost, jtj, jtr, pull = reweighted_equations(
+                (cost, jtj, jtr), weights, new_weights, values, normals, view, estimate, lobe
+            )
+            weights, stale, reweightings, last = new_weights, False, reweightings + 1, iteration
         free = free_parameters(_parameter_values(shininess, coefficients), jtr, lower, upper)
+        variance = cost / max(observations - len(jtr), 1)
+        if reweight and pending and newton_decrease(jtj, pull, free) <= SETTLED * variance:
+            converged = True  # the new weights move the optimum by at most 0.032 standard errors
+            break
+        pending = False
         diagonal = np.diag(jtj).copy()
         # a column the pixels do not see (a lobe too narrow to reach any of them: 1e-218 of
         # the others) is damped as an empty one, else the damped system stays singular
@@ -381,27 +377,28 @@ def _levenberg_marquardt(
             step[free] = np.linalg.solve(system, jtr[free])
         except np.linalg.LinAlgError:
             raise PhotofitError("no shading variation to fix the light direction") from None
-        if settles and newton_decrease(jtj, jtr, free) <= SETTLED * cost / max(
-            observations - len(jtr), 1
-        ):
-            converged = True  # the optimum is at most 0.032 standard errors away (see refine)
+        # the optimum is at most 0.032 standard errors away (see refine): the step is not taken
+        stop = settles and newton_decrease(jtj, jtr, free) <= SETTLED * variance
+        if not stop:
+            candidate = _apply(light, shininess, coefficients, step, slot)
+            new_cost, new_jtj, new_jtr = equations(*candidate)
+            if new_cost <= cost + cost_floor:
+                improvement = cost - new_cost
+                light, shininess, coefficients = candidate
+                cost, jtj, jtr = new_cost, new_jtj, new_jtr
+                damping = max(damping / 4.0, 1e-12)
+                small_step = np.max(np.abs(step[: 3 if slot else 2])) < 1e-9
+                stop = small_step or improvement <= tolerance * cost + cost_floor
+                stale = stale or (robust and not stop)
+            else:
+                damping = max(8.0 * damping, rejected)  # too long: damp until one decreases it
+                # no step, however short, decreases the cost: a minimum
+                stop = damping > 1e12 or np.max(np.abs(step[: 3 if slot else 2])) < 1e-9
+        if stop and stale and reweightings < REWEIGHTINGS:
+            pending = eager = True  # the optimum of stale weights: re-weight here, go on
+        elif stop:
+            converged = True
             break
-        candidate = _apply(light, shininess, coefficients, step, slot)
-        new_cost, new_jtj, new_jtr = equations(*candidate)
-        if new_cost <= cost + cost_floor:
-            improvement = cost - new_cost
-            light, shininess, coefficients = candidate
-            cost, jtj, jtr = new_cost, new_jtj, new_jtr
-            damping = max(damping / 4.0, 1e-12)
-            small_step = np.max(np.abs(step[: 3 if slot else 2])) < 1e-9
-            if small_step or improvement <= tolerance * cost + cost_floor:
-                converged = True
-                break
-        else:
-            damping = max(8.0 * damping, rejected)  # too long: damp until one decreases the cost
-            if damping > 1e12 or np.max(np.abs(step[: 3 if slot else 2])) < 1e-9:
-                converged = True  # no step, however short, decreases the cost: a minimum
-                break
     # a coefficient projected to rounding distance of 0 is at its bound
     coefficients = np.where(
         np.abs(coefficients) <= 1e-12 * max(np.abs(coefficients).max(), 1e-300), 0.0, coefficients

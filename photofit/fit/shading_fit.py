@@ -1,5 +1,6 @@
 """The result record of the refinement (:func:`photofit.fit.refine.refine`): the light, the
-exponent and the coefficients, their covariance and the fit's figures."""
+exponent and the coefficients, their covariance and the fit's figures; and the model's values
+from the coefficients (:func:`predicted_values`)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ShadingFit"]
+__all__ = ["ShadingFit", "predicted_values"]
 
 
 @dataclass(frozen=True)
@@ -71,3 +72,14 @@ class ShadingFit:
     def light_angle_std_deg(self) -> float:
         """RMS angular standard error of L, in degrees: sqrt(var(delta_1) + var(delta_2))."""
         return float(np.degrees(np.sqrt(max(np.trace(self.covariance[:2, :2]), 0.0))))
+
+
+def predicted_values(d: np.ndarray, s: np.ndarray | None, coefficients: np.ndarray) -> np.ndarray:
+    """The fitted model's pixel values, :math:`m_c = \\rho_c d + \\alpha_c + \\sigma_c s`.
+
+    ``coefficients`` is (2, 3) [rho, alpha] or (3, 3) [rho, alpha, sigma]; ``s`` may be None.
+    """
+    model = np.outer(d, coefficients[0]) + coefficients[1]
+    if s is not None:
+        model = model + np.outer(s, coefficients[2])
+    return model
