@@ -114,6 +114,9 @@ def fit(
     return result
 
 
+SHADOW_ROUNDS = 3  # cast-shadow masks and refits of a non-convex mesh's fit, at most
+
+
 def _fit(
     image,
     camera,
@@ -201,14 +204,24 @@ def _fit(
     )
     shadowed = None
     if result and geometry.get("kind") == "mesh" and not _is_convex(geometry["mesh"]):
-        # the fitted light's cast shadows hold only the ambient term: left out, and refitted
-        # (the rasterizer is imported only for meshes that need it: start-up cost)
+        # the fitted light's cast shadows hold only the ambient term: left out, and refitted;
+        # the first light was fitted with the shadows in, so the mask is made again from each
+        # refit's light until it no longer changes (SHADOW_ROUNDS at most): the pixels left out
+        # are the final light's shadows (the rasterizer is imported only for meshes that need
+        # it: start-up cost)
         from ..raster.shadows import cast_shadow_mask
 
-        light = Light(direction=result.data["light"]["direction"])
-        shadowed = cast_shadow_mask(geometry["mesh"], camera, light).ravel()[surface.pixels]
-        if shadowed.any() and np.sum(~dropped & ~shadowed) >= 50:
-            result = fit_surface(
+        for round_index in range(SHADOW_ROUNDS):
+            light = Light(direction=result.data["light"]["direction"])
+            mask_now = cast_shadow_mask(geometry["mesh"], camera, light).ravel()[surface.pixels]
+            if shadowed is not None and np.array_equal(mask_now, shadowed):
+                break
+            if np.sum(~dropped & ~mask_now) < 50:
+                break
+            shadowed = mask_now
+            if round_index == 0 and not shadowed.any():
+                break
+            refit = fit_surface(
                 values,
                 surface.normals,
                 surface.view,
@@ -223,6 +236,9 @@ def _fit(
                 dropped_clipped=int(dropped.sum()),
                 gain_basis=gain,
             )
+            result = refit
+            if not result:
+                break
     if result:
         if shadowed is not None:
             result.data["metrics"]["pixels_in_cast_shadow"] = int(shadowed.sum())
