@@ -36,24 +36,22 @@ sandwich :math:`C_1`:
     R_{jk} = (C_1)_{jk} / \sqrt{(C_1)_{jj} (C_1)_{kk}}.
 
 (The largest in the positive semi-definite sense, :math:`C \leftarrow C + (C_\ell - C)_+`, is
-biased far up: the sampling noise of the difference, over all the parameters at once, leaks
-into each. On captures of the exact model it made the light's cone 1.45 times the spread of the
-estimates, against 1.14 for this rule.)
+biased far up: the difference's sampling noise leaks into each parameter; on captures of the
+exact model it made the light's cone 1.45 times the estimates' spread, this rule's 1.14.)
 
-The **misfit** part is the same sandwich over coarse blocks (about 1/6 of the object across),
-which also hold residuals structured at the scale of the object, in excess of the noise part:
+The **misfit** part is the same sandwich over coarse blocks (about 1/6 of the object across), which
+also hold residuals structured at the scale of the object, in excess of the noise part:
 :math:`(C_\text{coarse} - C_\text{noise})_+`, scaled by the misfit weights
 (:func:`photofit.fit.diagnostics.misfit_weight`). The misfit the parameters absorbed leaves no
-residual for a sandwich to see, so the fitter also takes the misfit part at least as large as
-the lack of fit's excess, :math:`D\,C_\text{noise} D` with :math:`D =
-\mathrm{diag}\sqrt{(\rho^2 - 1)_+}` (:func:`lack_of_fit_covariance`), :math:`\rho` the
-residuals' RMS over the noise floor measured in the image; the light and the lobe's shape take
-both from other floors than the channel coefficients (:mod:`photofit.fit.misfit`). The coarse
-blocks' sandwich is not leverage-adjusted (the misfit weight is calibrated on it). Parameters
-at a bound are held: the sandwich is over the free ones, and a held parameter gets the variance
-it would have if free, infinite where the data do not inform it (n or alpha without a
-highlight: stored as :data:`UNDETERMINED`, the largest float); it stays out of the others'
-variances (no inf * 0) and out of the misfit terms.
+residual for a sandwich to see, so the fitter also takes the misfit part at least as large as the
+lack of fit's excess, :math:`D\,C_\text{noise} D` with :math:`D = \mathrm{diag}\sqrt{(\rho^2 -
+1)_+}` (:func:`lack_of_fit_covariance`), :math:`\rho` the residuals' RMS over the noise floor
+measured in the image; the light and the lobe's shape take both from other floors than the channel
+coefficients (:mod:`photofit.fit.misfit`). The coarse blocks' sandwich is not leverage-adjusted
+(the misfit weight is calibrated on it). Parameters at a bound are held: the sandwich is over the
+free ones, and a held parameter gets the variance it would have if free, infinite where the data do
+not inform it (n or alpha without a highlight: stored as :data:`UNDETERMINED`, the largest float);
+it stays out of the others' variances (no inf * 0) and out of the misfit terms.
 """
 
 from __future__ import annotations
@@ -106,10 +104,9 @@ def positive_part(matrix: np.ndarray) -> np.ndarray:
 
 
 def _held_variances(full_diagonal, scale):
-    """``full_diagonal * scale``, :data:`UNDETERMINED` where the diagonal is not finite (a held
-    parameter the data do not inform, :func:`photofit.fit.bounds._bounded_inverse`), even where
-    ``scale`` is 0 (inf * 0 would be NaN)."""
-    finite = np.isfinite(full_diagonal) & (np.abs(full_diagonal) < DETERMINED)
+    """``full_diagonal * scale``, :data:`UNDETERMINED` where the diagonal is not finite or is
+    negative (a held parameter the data do not inform), even where ``scale`` is 0."""
+    finite = np.isfinite(full_diagonal) & (full_diagonal >= 0) & (full_diagonal < DETERMINED)
     return np.where(finite, np.where(finite, full_diagonal, 0.0) * scale, UNDETERMINED)
 
 
@@ -403,16 +400,19 @@ def _leverage_adjusted(block_scores, information, jtj, state):
 
 
 def _with_variances(covariance, variance):
-    """``covariance``'s correlations with the diagonal ``variance`` (module docstring); a
-    parameter without variance (0, or not finite) keeps its row."""
-    scale = np.sqrt(np.diag(covariance))
-    usable = (scale > 0) & np.isfinite(scale) & np.isfinite(variance)
-    factor = np.ones(len(scale))
-    factor[usable] = np.sqrt(variance[usable]) / scale[usable]
+    """``covariance``'s correlations with the diagonal ``variance`` (module docstring); a row
+    without variance (0, not finite) is kept, a negative one (round-off) :data:`UNDETERMINED`."""
+    diagonal = np.diag(covariance)
+    usable = (diagonal > 0) & np.isfinite(diagonal) & np.isfinite(variance) & (variance >= 0)
+    factor = np.ones(len(diagonal))
+    factor[usable] = np.sqrt(variance[usable]) / np.sqrt(diagonal[usable])
     out = covariance * np.outer(factor, factor)
     out[~usable, ~usable] = np.where(
         np.isfinite(variance[~usable]), variance[~usable], covariance[~usable, ~usable]
     )
+    negative = ~(np.diag(out) >= 0)
+    out[negative, :] = out[:, negative] = 0.0
+    out[negative, negative] = UNDETERMINED
     return out
 
 
