@@ -243,7 +243,7 @@ def drop_llvm_lock_events() -> int:
     ``_initialize_llvm_lock_event``): every call into LLVM broadcast a ``numba:llvm_lock``
     start and end event, only so that a compilation's metadata can say how long it held the
     lock. A cached kernel's load makes about 160 such calls (the glossy sample's fit, 17 loads,
-    2,714 calls): 0.141 -> 0.120 CPU-s of loading (``/work/notes/s10/A.md``). Nothing else reads
+    2,714 calls): 0.141 -> 0.120 CPU-s of loading (session 10). Nothing else reads
     the events; a compilation's ``llvm_lock`` time then reads 0. Returns how many callback
     pairs were removed (0 where llvmlite's lock is laid out otherwise: nothing is changed)."""
     try:

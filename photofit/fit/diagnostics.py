@@ -81,7 +81,7 @@ MISFIT_FLOOR = 1e-3
 #: The ``residuals_structured`` warning's least growth of the block-mean power from 8 to 32 px
 #: blocks (:func:`photofit.fit.noise.scale_growth`): measured 0.49-1.15 on JPEGs (quality 92)
 #: and 0.70-0.91 on PNGs of the exact model, 2.51-3.02 with a 10% or 30% vignetting left
-#: unmodelled (128x128, seeds 0-3, /work/notes/s8/E/structure_probe.py).
+#: unmodelled (128x128, seeds 0-3; a session-8 probe script).
 SMOOTH_GROWTH = 1.8
 #: Standard errors past a bound beyond which the unbounded optimum is "well outside".
 OUTSIDE_BOUND_Z = 3.0

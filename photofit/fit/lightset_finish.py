@@ -36,7 +36,7 @@ lobes' terminator) is least exact.
 On Mitsuba's rough plastic (GGX alpha 0.1, 12 lights, 16-bit, shot and read noise, seeds
 100-107) the lights' median error falls from 0.0120 to 0.0083 deg and the max from 0.024 to
 0.017 deg; the unweighted fit on the same lit pixels alone gives 0.0119 / 0.0241 deg, so the
-gain is the weights' (``/work/notes/s10/F_scripts/proto.py``). On its 8-bit sRGB-like
+gain is the weights' (a session-10 prototype script). On its 8-bit sRGB-like
 (gamma 2.2) sets, seeds 100-105: 0.0125 / 0.0252 to 0.0090 / 0.0171 deg. Linearised 8-bit
 values hold the quantisation's noise too, :math:`\propto m^{2(\gamma-1)/\gamma}`, near
 linear in m and a twentieth of the shot noise there: the line a + b m takes it in (b 1.04-1.07
