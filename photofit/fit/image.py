@@ -221,7 +221,7 @@ def _fit(
             shadowed = mask_now
             if round_index == 0 and not shadowed.any():
                 break
-            refit = fit_surface(
+            result = fit_surface(
                 values,
                 surface.normals,
                 surface.view,
@@ -236,7 +236,6 @@ def _fit(
                 dropped_clipped=int(dropped.sum()),
                 gain_basis=gain,
             )
-            result = refit
             if not result:
                 break
     if result:
